@@ -1,0 +1,41 @@
+# hystctl: every result is reproducible from configs/ with one command.
+PY      ?= python3
+VENV    := .venv
+BIN     := $(VENV)/bin
+HYST    := $(BIN)/hystctl
+R       := results
+SHARED  ?= ../shared
+
+.PHONY: setup test test-slow lint all fit synth simulate diagnose report bench clean
+
+setup:
+	$(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+
+lint:
+	$(BIN)/ruff check hystctl tests bench
+
+test: lint
+	$(BIN)/python -m pytest -q -m "not slow" -n 2
+
+test-slow:
+	$(BIN)/python -m pytest -q -m slow -n 2
+
+fit:
+	$(HYST) fit configs/fit.yaml --out $(R)/fit.h5 --json > $(R)/fit.json
+
+synth:
+	$(HYST) synth --h2   configs/synth.yaml --case ii  --out $(R)/synth-h2-ii.h5   --json > $(R)/synth-h2-ii.json
+	$(HYST) synth --hinf configs/synth.yaml --case ii  --out $(R)/synth-hinf-ii.h5 --json > $(R)/synth-hinf-ii.json
+	$(HYST) synth --h2   configs/synth.yaml --case iii --out $(R)/synth-h2-iii.h5  --json > $(R)/synth-h2-iii.json
+	$(HYST) synth --hinf configs/synth.yaml --case iii --out $(R)/synth-hinf-iii.h5 --json > $(R)/synth-hinf-iii.json
+
+all: fit synth
+	@echo "results in $(R)/"
+
+bench:
+	$(BIN)/python -m bench.run --out $(R)/bench.json
+
+clean:
+	rm -rf $(R)/*.h5 $(R)/*.png $(R)/*.json $(R)/report.md

@@ -1,0 +1,63 @@
+"""Command-line interface: ``hystctl fit | synth | simulate | diagnose | report``.
+
+:func:`main` is the console-script entry point.  Any
+:class:`~hystctl.errors.HystctlError` becomes one line on stderr and exit code 2;
+``--debug`` (anywhere on the command line) shows the traceback instead.
+"""
+
+from __future__ import annotations
+
+import sys
+import traceback
+
+import typer
+from typer.exceptions import Abort, Exit, TyperException
+
+from hystctl.cli.app import app
+from hystctl.errors import HystctlError
+
+# Each command module registers itself on ``app`` when imported.
+from hystctl.cli import commands  # noqa: E402,F401  isort: skip
+
+__all__ = ["app", "main"]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the CLI; return (and, as a console script, exit with) the exit code."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in args
+    args = [a for a in args if a != "--debug"]
+    command = typer.main.get_command(app)
+    try:
+        result = command.main(args=args, prog_name="hystctl", standalone_mode=False)
+        code = int(result) if isinstance(result, int) else 0
+    except HystctlError as exc:
+        if debug:
+            traceback.print_exc()
+        message = " ".join(str(exc).split())
+        sys.stderr.write(f"hystctl: error: {message}\n")
+        code = 2
+    except Exit as exc:
+        code = exc.exit_code
+    except Abort:
+        sys.stderr.write("hystctl: aborted\n")
+        code = 130
+    except TyperException as exc:
+        if debug:
+            traceback.print_exc()
+        if hasattr(exc, "show"):
+            exc.show()
+        else:
+            sys.stderr.write(f"hystctl: error: {exc.format_message()}\n")
+        code = 2
+    except Exception as exc:  # an internal error, not bad input
+        if debug:
+            traceback.print_exc()
+        else:
+            sys.stderr.write(
+                f"hystctl: internal error: {type(exc).__name__}: {exc} (rerun with --debug)\n"
+            )
+        code = 1
+    if argv is None:
+        sys.exit(code)
+    return code

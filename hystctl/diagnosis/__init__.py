@@ -1,0 +1,1 @@
+"""Model discrepancy: residual fingerprints, a catalogue of physical effects, held-out selection."""

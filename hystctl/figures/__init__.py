@@ -1,0 +1,1 @@
+"""Figures (PNG).  Figure code only consumes result dataclasses; it computes no physics."""

@@ -1,0 +1,1 @@
+"""Edges: configuration files, measured-data files and HDF5 results."""

@@ -1,0 +1,125 @@
+"""HDF5 results: nested data plus the config and provenance, written atomically.
+
+Every command writes one file through :func:`write_result`.  The tree is a
+nested mapping: mappings become groups, arrays and numbers become datasets,
+and the special key ``"@attrs"`` of a mapping holds that group's attributes.
+The file is written to a temporary name beside the target and renamed only on
+success, so a failed run never leaves a half-written result.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import platform
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from hystctl import __version__
+from hystctl.io.config import config_hash, to_mapping
+
+ATTRS = "@attrs"
+
+
+def provenance(config: Any, seed: int | None, command: str) -> dict[str, Any]:
+    """Provenance attributes: package version, config hash, seed, command, time."""
+    return {
+        "hystctl_version": __version__,
+        "config_hash": config_hash(config),
+        "seed": -1 if seed is None else int(seed),
+        "command": command,
+        "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+    }
+
+
+def write_result(
+    path: str | Path,
+    tree: dict[str, Any],
+    config: Any,
+    seed: int | None,
+    command: str,
+) -> Path:
+    """Write ``tree`` with ``/config`` (JSON) and provenance attributes, atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        with h5py.File(tmp, "w") as f:
+            for key, value in provenance(config, seed, command).items():
+                f.attrs[key] = value
+            f.create_dataset("config", data=json.dumps(to_mapping(config), sort_keys=True))
+            _write_group(f, tree)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _write_group(group: h5py.Group, tree: dict[str, Any]) -> None:
+    for key, value in tree.items():
+        if key == ATTRS:
+            for ak, av in value.items():
+                group.attrs[ak] = _attr_value(av)
+            continue
+        if isinstance(value, dict):
+            _write_group(group.require_group(key), value)
+        elif value is None:
+            continue
+        elif isinstance(value, str):
+            group.create_dataset(key, data=value)
+        else:
+            arr = np.asarray(value)
+            if arr.dtype.kind in "OU":
+                group.create_dataset(key, data=json.dumps(to_mapping(value), default=str))
+            else:
+                group.create_dataset(key, data=arr)
+
+
+def _attr_value(value: Any) -> Any:
+    if value is None:
+        return "null"
+    if isinstance(value, (dict, list, tuple)):
+        return json.dumps(to_mapping(value), default=str)
+    return value
+
+
+def read_result(path: str | Path) -> dict[str, Any]:
+    """Read a result written by :func:`write_result` back into a nested mapping.
+
+    Root attributes (provenance) are under ``"@attrs"``; ``"config"`` is decoded
+    from JSON.
+    """
+    with h5py.File(path, "r") as f:
+        tree = _read_group(f)
+    if "config" in tree and isinstance(tree["config"], str):
+        tree["config"] = json.loads(tree["config"])
+    return tree
+
+
+def _read_group(group: h5py.Group) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    if group.attrs:
+        out[ATTRS] = {k: _decode(v) for k, v in group.attrs.items()}
+    for key, item in group.items():
+        if isinstance(item, h5py.Group):
+            out[key] = _read_group(item)
+        else:
+            out[key] = _decode(item[()])
+    return out
+
+
+def _decode(value: Any) -> Any:
+    if isinstance(value, bytes):
+        return value.decode()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value

@@ -1,0 +1,1 @@
+"""Closed-loop simulation of the milling task (Section 4)."""
