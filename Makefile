@@ -6,7 +6,7 @@ HYST    := $(BIN)/hystctl
 R       := results
 SHARED  ?= ../shared
 
-.PHONY: setup test test-slow lint all fit synth simulate diagnose report bench clean
+.PHONY: setup test test-slow lint all fit invert synth simulate study diagnose report bench clean
 
 setup:
 	$(PY) -m venv $(VENV)
@@ -22,8 +22,12 @@ test: lint
 test-slow:
 	$(BIN)/python -m pytest -q -m slow -n 2
 
+# --- make all: every result and figure from configs/ (each target owns its lines) ---
 fit:
 	$(HYST) fit configs/fit.yaml --out $(R)/fit.h5 --json > $(R)/fit.json
+
+invert:
+	$(HYST) invert configs/invert.yaml --out $(R)/invert.h5 --json > $(R)/invert.json
 
 synth:
 	$(HYST) synth --h2   configs/synth.yaml --case ii  --out $(R)/synth-h2-ii.h5   --json > $(R)/synth-h2-ii.json
@@ -31,8 +35,19 @@ synth:
 	$(HYST) synth --h2   configs/synth.yaml --case iii --out $(R)/synth-h2-iii.h5  --json > $(R)/synth-h2-iii.json
 	$(HYST) synth --hinf configs/synth.yaml --case iii --out $(R)/synth-hinf-iii.h5 --json > $(R)/synth-hinf-iii.json
 
-all: fit synth
-	@echo "results in $(R)/"
+simulate: synth
+
+study: synth
+
+diagnose:
+
+report:
+
+all:
+	@mkdir -p $(R)
+	@start=$$(date +%s); \
+	$(MAKE) --no-print-directory fit invert synth simulate study diagnose report test-slow && \
+	echo "make all: finished in $$(( $$(date +%s) - start )) s"
 
 bench:
 	$(BIN)/python -m bench.run --out $(R)/bench.json
