@@ -1,0 +1,339 @@
+"""Measured-data files (``docs/data-format.md``, version 1): read, validate, write.
+
+One experiment per CSV file: optional ``# key: value`` metadata lines, a header
+row, then one numeric row per sample, everything in SI units.  A data set is a
+folder of such files or a list of them.  :func:`read_experiment` returns an
+:class:`~hystctl.measurements.Experiment`; :func:`write_experiment` writes one,
+so synthetic and measured data take the same path.
+
+Columns
+-------
+=========  =====  ==========================================  ==========
+name       unit   meaning                                     required
+=========  =====  ==========================================  ==========
+``t``      s      sample time, strictly increasing            no
+``H``      A/m    applied field                               yes
+``M``      A/m    magnetization                               M or B
+``B``      T      flux density (M = B/mu0 - H if M absent)    M or B
+``strain`` 1      longitudinal strain                         no
+``y``      m      tip displacement                            no
+``I``      A      solenoid current                            no
+``T``      K      temperature                                 no
+=========  =====  ==========================================  ==========
+
+Unit suffixes.  The format is SI only, so a column is named by its bare symbol.
+A header may also carry the column's own SI unit as a suffix, in one of the
+forms ``H[A/m]``, ``H (A/m)`` or ``H_A/m`` (for ``strain`` the unit is written
+``1`` or ``-``); such a name is read as the bare symbol.  A suffix naming any
+other unit (``H[kA/m]``, ``H_kA/m``, ``y[um]``) is rejected: convert the
+column to SI and rename it.  Any other column name is rejected too, with the
+list of valid names.
+
+Validation (each failure is a :class:`~hystctl.errors.DataFormatError` with
+one line ``file:line: problem; fix``): empty file, unsupported format version
+(``# hystctl-data`` other than ``1``; a file without that line is read as
+version 1), no header, unknown or duplicated column, unknown unit suffix,
+missing ``H`` or both ``M`` and ``B`` missing, wrong number of cells in a row,
+non-numeric cell, NaN or inf, time not strictly increasing, fewer than
+:data:`MIN_ROWS` rows.  Unknown metadata keys are kept.  Blank lines are skipped.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+import re
+import tempfile
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from hystctl.errors import DataFormatError
+from hystctl.measurements import MU0, Experiment
+
+FORMAT_VERSION = "1"
+"""The data-format version this module reads and writes."""
+
+MIN_ROWS = 10
+"""Fewest data rows a file may hold [-]."""
+
+#: Column symbol -> (SI unit, Experiment attribute or None).
+COLUMNS: dict[str, tuple[str, str | None]] = {
+    "t": ("s", "time"),
+    "H": ("A/m", "field"),
+    "M": ("A/m", "magnetization"),
+    "B": ("T", None),
+    "strain": ("1", "strain"),
+    "y": ("m", "displacement"),
+    "I": ("A", "current"),
+    "T": ("K", "temperature"),
+}
+_UNIT_ALIASES = {"strain": {"1", "-", ""}}
+_WRITE_ORDER = ("t", "H", "M", "strain", "y", "I", "T")
+_SUFFIX = re.compile(r"^(?P<sym>[A-Za-z]+)\s*(?:\[(?P<br>[^\]]*)\]|\((?P<pa>[^)]*)\)|_(?P<us>.+))$")
+
+
+def _fail(path: str | Path, line: int | None, problem: str) -> DataFormatError:
+    where = f"{path}:{line}" if line is not None else f"{path}"
+    return DataFormatError(f"{where}: {problem}")
+
+
+def _column_symbol(name: str, path: str | Path, line: int) -> str:
+    """The column symbol of a header cell, checking any unit suffix (see module doc)."""
+    if name in COLUMNS:
+        return name
+    m = _SUFFIX.match(name)
+    if m and m.group("sym") in COLUMNS:
+        sym = m.group("sym")
+        unit = next(g for g in (m.group("br"), m.group("pa"), m.group("us")) if g is not None)
+        unit = unit.strip()
+        si = COLUMNS[sym][0]
+        if unit == si or unit in _UNIT_ALIASES.get(sym, set()):
+            return sym
+        raise _fail(
+            path, line,
+            f"column '{name}' has unit suffix '{unit}', but the format is SI only: "
+            f"convert the column to {si} and name it '{sym}'",
+        )
+    raise _fail(
+        path, line,
+        f"unknown column '{name}'; valid columns are {', '.join(COLUMNS)} (SI units, "
+        "see docs/data-format.md)",
+    )
+
+
+def read_experiment(path: str | Path) -> Experiment:
+    """Read and validate one data file.
+
+    Parameters
+    ----------
+    path : str or Path
+        A CSV file in the format of ``docs/data-format.md``.
+
+    Returns
+    -------
+    Experiment
+        Arrays in SI units; ``magnetization`` is ``M``, or ``B/mu0 - H`` where
+        the file has ``B`` but no ``M``.  ``name`` is the ``experiment`` metadata
+        value, else the file stem; ``source`` is ``str(path)``.
+
+    Raises
+    ------
+    DataFormatError
+        On any rule of the format, naming the file and the line.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise _fail(path, None, "data file not found; check the path") from None
+    except UnicodeDecodeError:
+        raise _fail(path, None, "not a UTF-8 text file; export the data as CSV") from None
+    except OSError as exc:
+        raise _fail(path, None, f"cannot read data file ({exc.strerror})") from None
+    return parse_experiment(text, source=str(path), name=path.stem)
+
+
+def parse_experiment(text: str, source: str = "<data>", name: str = "data") -> Experiment:
+    """Parse the text of a data file (see :func:`read_experiment`)."""
+    if not text.strip():
+        raise _fail(source, 1, "file is empty; expected '# key: value' metadata, a header "
+                    "row and at least 10 data rows")
+    lines = text.splitlines()
+    metadata: dict[str, str] = {}
+    header_line = None
+    for number, raw in enumerate(lines, start=1):
+        stripped = raw.strip()
+        if not stripped:
+            continue
+        if stripped.startswith("#"):
+            body = stripped[1:].strip()
+            if ":" in body:
+                key, value = body.split(":", 1)
+                metadata[key.strip()] = value.strip()
+            continue  # a '#' line without ':' is a comment
+        header_line = number
+        break
+    version = metadata.get("hystctl-data", FORMAT_VERSION)
+    if version != FORMAT_VERSION:
+        vline = next(
+            (i for i, raw in enumerate(lines, start=1)
+             if raw.strip().startswith("#") and "hystctl-data" in raw),
+            1,
+        )
+        raise _fail(source, vline, f"unsupported format version 'hystctl-data: {version}'; "
+                    f"this hystctl reads version {FORMAT_VERSION}")
+    if header_line is None:
+        raise _fail(source, len(lines), "no header row; add a header such as 't,H,M,strain'")
+
+    header = [c.strip() for c in next(csv.reader([lines[header_line - 1]]))]
+    symbols: list[str] = []
+    for cell in header:
+        sym = _column_symbol(cell, source, header_line)
+        if sym in symbols:
+            raise _fail(source, header_line, f"column '{sym}' appears twice; keep one")
+        symbols.append(sym)
+    if "H" not in symbols:
+        raise _fail(source, header_line, "missing required column 'H' (applied field [A/m]); "
+                    f"header is '{','.join(header)}'")
+    if "M" not in symbols and "B" not in symbols:
+        raise _fail(source, header_line, "missing column 'M' (magnetization [A/m]) or 'B' "
+                    "(flux density [T]); the format needs one of them")
+
+    rows: list[list[float]] = []
+    row_lines: list[int] = []
+    ncol = len(symbols)
+    for number in range(header_line + 1, len(lines) + 1):
+        raw = lines[number - 1]
+        if not raw.strip():
+            continue
+        cells = next(csv.reader([raw]))
+        if len(cells) != ncol:
+            raise _fail(source, number, f"row has {len(cells)} cells but the header "
+                        f"'{','.join(header)}' has {ncol}; fix or remove the row")
+        values = []
+        for sym, cell in zip(symbols, cells, strict=True):
+            cell = cell.strip()
+            try:
+                value = float(cell)
+            except ValueError:
+                raise _fail(source, number, f"column '{sym}' is not a number ({cell!r}); "
+                            "fix or remove the row") from None
+            if not math.isfinite(value):
+                raise _fail(source, number, f"column '{sym}' is {cell!r} (NaN or inf); "
+                            "give a finite number or remove the row")
+            values.append(value)
+        rows.append(values)
+        row_lines.append(number)
+    if len(rows) < MIN_ROWS:
+        raise _fail(source, header_line, f"only {len(rows)} data rows; a file needs at least "
+                    f"{MIN_ROWS}")
+
+    data = np.asarray(rows, dtype=float)
+    columns = {sym: data[:, k].copy() for k, sym in enumerate(symbols)}
+    if "t" in columns:
+        dt = np.diff(columns["t"])
+        bad = np.flatnonzero(dt <= 0)
+        if bad.size:
+            k = int(bad[0]) + 1
+            now, before = float(columns["t"][k]), float(columns["t"][k - 1])
+            raise _fail(source, row_lines[k], f"time t = {now!r} s does not increase "
+                        f"(previous row t = {before!r} s); time must be strictly increasing: "
+                        "fix or remove the row")
+    field = columns["H"]
+    magnetization = columns["M"] if "M" in columns else columns["B"] / MU0 - field
+    return Experiment(
+        name=metadata.get("experiment") or name,
+        field=field,
+        magnetization=magnetization,
+        time=columns.get("t"),
+        strain=columns.get("strain"),
+        displacement=columns.get("y"),
+        current=columns.get("I"),
+        temperature=columns.get("T"),
+        metadata=metadata,
+        source=source,
+    )
+
+
+def _expand(paths: Iterable[str | Path]) -> list[Path]:
+    files: list[Path] = []
+    for p in paths:
+        p = Path(p)
+        if p.is_dir():
+            found = sorted(q for q in p.glob("*.csv") if q.is_file())
+            if not found:
+                raise _fail(p, None, "folder holds no *.csv data files; check the path")
+            files.extend(found)
+        elif p.exists():
+            files.append(p)
+        else:
+            raise _fail(p, None, "data file or folder not found; check the path")
+    return files
+
+
+def read_dataset(paths: str | Path | Sequence[str | Path]) -> list[Experiment]:
+    """Read a data set: files, and folders of ``*.csv`` files (sorted by name).
+
+    Parameters
+    ----------
+    paths : path or sequence of paths
+        Files and/or folders, in the order given; each folder contributes its
+        ``*.csv`` files in sorted order.
+
+    Raises
+    ------
+    DataFormatError
+        If a path does not exist, a folder is empty, or a file is invalid.
+    """
+    if isinstance(paths, (str, Path)):
+        paths = [paths]
+    files = _expand(paths)
+    if not files:
+        raise DataFormatError("no data files given; pass a file or a folder of *.csv files")
+    return [read_experiment(f) for f in files]
+
+
+def _format(value: float) -> str:
+    return repr(float(value))
+
+
+def format_experiment(experiment: Experiment) -> str:
+    """The text of ``experiment`` in the data format (see :func:`write_experiment`)."""
+    n = len(experiment)
+    columns: dict[str, np.ndarray] = {}
+    for sym in _WRITE_ORDER:
+        attr = COLUMNS[sym][1]
+        value = getattr(experiment, attr)
+        if value is None:
+            continue
+        arr = np.asarray(value, dtype=float)
+        if arr.shape != (n,):
+            raise DataFormatError(
+                f"experiment '{experiment.name}': {attr} has shape {arr.shape}, expected ({n},)"
+            )
+        if not np.all(np.isfinite(arr)):
+            raise DataFormatError(
+                f"experiment '{experiment.name}': {attr} holds NaN or inf; cannot write it"
+            )
+        columns[sym] = arr
+    meta = {"hystctl-data": FORMAT_VERSION}
+    meta.update({k: v for k, v in experiment.metadata.items() if k != "hystctl-data"})
+    meta.setdefault("experiment", experiment.name)
+    buf = io.StringIO()
+    for key, value in meta.items():
+        key = " ".join(str(key).replace(":", " ").split())
+        value = " ".join(str(value).split())
+        buf.write(f"# {key}: {value}\n")
+    buf.write(",".join(columns) + "\n")
+    stacked = np.column_stack(list(columns.values()))
+    for row in stacked:
+        buf.write(",".join(_format(v) for v in row) + "\n")
+    return buf.getvalue()
+
+
+def write_experiment(path: str | Path, experiment: Experiment) -> Path:
+    """Write ``experiment`` as a version-1 data file, atomically.
+
+    The file starts with ``# hystctl-data: 1``, then the metadata (the
+    ``experiment`` key defaults to ``experiment.name``), then the header and one
+    row per sample with the columns present (``t, H, M, strain, y, I, T``).
+    Values are written with full precision, so reading the file back gives the
+    same arrays.  The text goes to a temporary file beside ``path`` that is
+    renamed only on success.
+    """
+    path = Path(path)
+    text = format_experiment(experiment)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
