@@ -10,17 +10,32 @@ the effective field H + H_{e_j} reaches H_{c_i} and down when it reaches
 Because the relay state enters linearly, M is an affine function of H between
 switching events, with slope C sum(w) / eta'.  That structure is what the fast
 step and the exact inverse exploit.
+
+Two implementations of a step share one state:
+
+* :meth:`HomogenizedEnergyModel.step` (the default): compiled
+  (:mod:`._relay_kernels`), visits only the relays whose thresholds the field
+  crossed, found in the sorted threshold arrays, and keeps the irreversible sum
+  sum(w Delta) incrementally;
+* :meth:`HomogenizedEnergyModel.step_reference`: the plain vectorized rule over
+  every relay, kept as the reference the tests compare against.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from hystctl.models import _relay_kernels as kern
 from hystctl.models.base import HysteresisModel
 from hystctl.models.densities import RelayGrid, relay_grid
 from hystctl.models.parameters import HEMParameters, QuadratureSettings
+
+
+def _unknown_cache() -> np.ndarray:
+    return np.array([np.nan, 0.0])
 
 
 @dataclass
@@ -33,13 +48,24 @@ class RelayState:
         Relay orientations Delta_ij = +-1, row-major over (coercive, interaction) [1].
     field : float
         Last applied field [A/m].
+    cache : ndarray, shape (2,)
+        Bookkeeping of the fast step: the irreversible sum sum(w Delta)
+        [A^2/m^2] (NaN when unknown, e.g. after ``orientation`` was edited by
+        hand; call :meth:`invalidate` then) and the flips since it was last
+        computed exactly [1].
     """
 
     orientation: np.ndarray
     field: float
+    cache: np.ndarray = dataclasses.field(default_factory=_unknown_cache)
 
     def copy(self) -> RelayState:
-        return RelayState(self.orientation.copy(), float(self.field))
+        return RelayState(self.orientation.copy(), float(self.field), self.cache.copy())
+
+    def invalidate(self) -> None:
+        """Forget the cached irreversible sum (after editing ``orientation`` directly)."""
+        self.cache[0] = np.nan
+        self.cache[1] = 0.0
 
 
 class HomogenizedEnergyModel(HysteresisModel):
@@ -51,6 +77,15 @@ class HomogenizedEnergyModel(HysteresisModel):
         Material parameters [SI].
     quadrature : QuadratureSettings
         Discretization of the densities.
+
+    Attributes
+    ----------
+    slope : float
+        dM/dH between switching events, C sum(w) / eta' [1].
+    offset : float
+        C sum(w H_e) / eta' [A/m].
+    jump_scale : float
+        C M_R eta / eta'; a flip of relay (i, j) moves M by 2 jump_scale w_ij [m^2/A].
     """
 
     name = "hem"
@@ -64,7 +99,7 @@ class HomogenizedEnergyModel(HysteresisModel):
         self.quadrature = quadrature or QuadratureSettings()
         self.grid: RelayGrid = relay_grid(params, self.quadrature)
         eta_eff = params.effective_reciprocal_slope
-        w = self.grid.weights.ravel()
+        w = np.ascontiguousarray(self.grid.weights.ravel(), dtype=float)
         self._weights = w
         self._up = self.grid.up_thresholds.ravel()
         self._down = self.grid.down_thresholds.ravel()
@@ -72,7 +107,17 @@ class HomogenizedEnergyModel(HysteresisModel):
         self.slope = params.density_scale * w.sum() / eta_eff
         he = np.broadcast_to(self.grid.interaction_fields[None, :], self.grid.weights.shape)
         self.offset = params.density_scale * float(np.sum(self.grid.weights * he)) / eta_eff
-        self.jump_scale = params.density_scale * params.remanence * params.reciprocal_slope / eta_eff
+        self.jump_scale = (
+            params.density_scale * params.remanence * params.reciprocal_slope / eta_eff
+        )
+        # Sorted thresholds and their permutations for the fast step (stable sort:
+        # deterministic order of relays sharing a threshold).
+        up_perm = np.argsort(self._up, kind="stable")
+        down_perm = np.argsort(self._down, kind="stable")
+        self._thresholds = np.ascontiguousarray(
+            np.vstack([self._up[up_perm], self._down[down_perm]])
+        )
+        self._perm = np.ascontiguousarray(np.vstack([up_perm, down_perm]).astype(np.int64))
 
     # -- state ---------------------------------------------------------------------
     def initial_state(self, field: float = 0.0) -> RelayState:
@@ -90,21 +135,64 @@ class HomogenizedEnergyModel(HysteresisModel):
             orient = -np.ones(n_c * n_e)
         orient[field >= self._up] = 1.0
         orient[field <= self._down] = -1.0
-        return RelayState(orient, float(field))
+        cache = np.array([kern.irreversible_sum(self._weights, orient), 0.0])
+        return RelayState(orient, float(field), cache)
 
-    # -- reference step -------------------------------------------------------------
+    # -- steps ----------------------------------------------------------------------
     def step_reference(self, state: RelayState, field: float) -> float:
         """Plain vectorized step over every relay (the reference implementation)."""
         state.orientation[field >= self._up] = 1.0
         state.orientation[field <= self._down] = -1.0
         state.field = float(field)
+        state.invalidate()
         return self.output(state)
 
     def step(self, state: RelayState, field: float, dt: float = 0.0) -> float:
-        return self.step_reference(state, field)
+        """Advance ``state`` to ``field`` [A/m] and return M [A/m] of (14); ``dt`` is ignored.
+
+        Compiled; visits only the relays whose thresholds lie between the
+        previous and the new field.  Same result as :meth:`step_reference` for
+        every state made by :meth:`initial_state` and the steps.
+        """
+        s = kern.advance(
+            self._thresholds, self._perm, self._weights, state.orientation, state.cache,
+            state.field, field,
+        )
+        state.field = field
+        return self.slope * field + self.offset + self.jump_scale * s
+
+    def magnetization(
+        self,
+        field: np.ndarray,
+        time: np.ndarray | None = None,
+        state: RelayState | None = None,
+    ) -> np.ndarray:
+        """M [A/m] of (14) along ``field`` [A/m], in one compiled loop.
+
+        Same results as stepping :meth:`step` sample by sample.  Starts from a
+        copy of ``state`` (left untouched) or from :meth:`initial_state` at
+        ``field[0]``.  ``time`` [s] is accepted for the interface; the relay
+        model is rate independent.
+        """
+        field = np.ascontiguousarray(field, dtype=float)
+        if field.ndim != 1:
+            raise ValueError(f"field must be one-dimensional, got shape {field.shape}")
+        if time is not None and np.shape(time) != field.shape:
+            raise ValueError(
+                f"time has shape {np.shape(time)}; expected {field.shape} to match the field"
+            )
+        if field.size == 0:
+            return np.empty(0)
+        st = self.initial_state(float(field[0])) if state is None else state.copy()
+        out = np.empty_like(field)
+        kern.trajectory(
+            self._thresholds, self._perm, self._weights, st.orientation, st.cache,
+            float(st.field), field, self.slope, self.offset, self.jump_scale, out,
+        )
+        return out
 
     def output(self, state: RelayState) -> float:
-        """M [A/m] of (14) for the current relay state and field."""
+        """M [A/m] of (14) for the current relay state and field (full sum, no cache)."""
         irreversible = float(self._weights @ state.orientation)
         return self.slope * state.field + self.offset + self.jump_scale * irreversible
 
@@ -121,6 +209,11 @@ class HomogenizedEnergyModel(HysteresisModel):
     def saturation_irreversible(self) -> float:
         """Irreversible magnetization with every relay up, C M_R sum(w) eta/eta' [A/m]."""
         return self.jump_scale * float(self._weights.sum())
+
+    @property
+    def max_jump(self) -> float:
+        """Largest jump of M at one relay switch, 2 jump_scale max(w_ij) [A/m]."""
+        return 2.0 * abs(self.jump_scale) * float(self._weights.max())
 
     def parameters_dict(self) -> dict:
         return {"params": asdict(self.params), "quadrature": asdict(self.quadrature)}
