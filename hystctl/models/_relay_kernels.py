@@ -170,15 +170,18 @@ def exact_inverse_step(
     offset: float,
     jump_scale: float,
     target: float,
+    nearest: bool,
 ) -> tuple[float, float]:
     """Field [A/m] at which (14) reaches ``target`` [A/m] along the branch from ``field_prev``.
 
     Between switching events (14) is affine in H with slope ``slope``; the walk
     goes through the sorted thresholds of the relays that switch in the
     direction of the target, solving each affine segment exactly.  If the target
-    lies inside a jump, the switching field is returned.  The relay state is
-    advanced to the returned field exactly as :func:`advance` would.  Returns
-    ``(field, M(field))``.
+    lies inside a jump, the switching field is returned: with ``nearest`` the
+    side of the jump nearer the target (the threshold itself, relays switched,
+    or the float just before it, relays not switched), otherwise always the
+    switched side.  The relay state is advanced to the returned field exactly
+    as :func:`advance` would.  Returns ``(field, M(field))``.
     """
     s = _current_sum(weights, orientation, cache)
     n = weights.size
@@ -196,14 +199,26 @@ def exact_inverse_step(
                 h = hs
                 break
             h = up[k]
-            while k < n and up[k] == h:
-                r = perm[0, k]
+            k_end = k
+            ds = 0.0
+            while k_end < n and up[k_end] == h:
+                r = perm[0, k_end]
+                if orientation[r] < 0.0:
+                    ds += 2.0 * weights[r]
+                k_end += 1
+            m_before = slope * h + offset + jump_scale * s
+            m_after = slope * h + offset + jump_scale * (s + ds)
+            if m_after >= target and nearest and target - m_before < m_after - target:
+                h = np.nextafter(h, -np.inf)  # stay below the switch
+                break
+            for kk in range(k, k_end):
+                r = perm[0, kk]
                 if orientation[r] < 0.0:
                     orientation[r] = 1.0
                     s += 2.0 * weights[r]
                     flips += 1
-                k += 1
-            if slope * h + offset + jump_scale * s >= target:
+            k = k_end
+            if m_after >= target:
                 break  # the target lies inside this jump
     elif target < m:
         down = thresholds[1]
@@ -216,14 +231,26 @@ def exact_inverse_step(
                 h = hs
                 break
             h = down[k]
-            while k >= 0 and down[k] == h:
-                r = perm[1, k]
+            k_end = k
+            ds = 0.0
+            while k_end >= 0 and down[k_end] == h:
+                r = perm[1, k_end]
+                if orientation[r] > 0.0:
+                    ds -= 2.0 * weights[r]
+                k_end -= 1
+            m_before = slope * h + offset + jump_scale * s
+            m_after = slope * h + offset + jump_scale * (s + ds)
+            if m_after <= target and nearest and m_before - target < target - m_after:
+                h = np.nextafter(h, np.inf)  # stay above the switch
+                break
+            for kk in range(k, k_end, -1):
+                r = perm[1, kk]
                 if orientation[r] > 0.0:
                     orientation[r] = -1.0
                     s -= 2.0 * weights[r]
                     flips += 1
-                k -= 1
-            if slope * h + offset + jump_scale * s <= target:
+            k = k_end
+            if m_after <= target:
                 break
     if flips > 0:
         s = _commit(weights, orientation, cache, s, flips)
@@ -242,6 +269,7 @@ def exact_inverse_trajectory(
     offset: float,
     jump_scale: float,
     targets: np.ndarray,
+    nearest: bool,
     out_field: np.ndarray,
     out_magnetization: np.ndarray,
 ) -> None:
@@ -250,7 +278,7 @@ def exact_inverse_trajectory(
     for k in range(targets.size):
         h, m = exact_inverse_step(
             thresholds, perm, weights, orientation, cache, h, slope, offset, jump_scale,
-            targets[k],
+            targets[k], nearest,
         )
         out_field[k] = h
         out_magnetization[k] = m
