@@ -1,0 +1,526 @@
+"""Closed-loop milling simulation of Section 4: plant (21) + homogenized energy model.
+
+Signal flow (Figure 10).  The controller K maps the measured tracking error
+e = r - (y + s + n) [m] to u [A/m], a demanded change of magnetization about
+the bias.  The actuator turns u into the plant input v [A/m]:
+
+* case i (``case-i``): v = u, a linear input relation, d = 0;
+* case ii (``case-ii``): the inverse filter (Algorithm 1 with a large field
+  step, or the exact inverse) finds the total field H_0 + H with
+  M(H_0 + H) ~= M_0 + u; the forward model (14) gives M; v = M - M_0;
+* case iii (``case-iii``): a linear scale factor, H = u / kappa; the forward
+  model gives M; v = M - M_0.
+
+In every case d = v - u is the input disturbance of Figure 10.
+
+Bias point (Section 2.3).  The permanent magnet biases the rod to (H_0, M_0)
+and (21) is linearized about M_0, so the plant input is M - M_0.  The paper
+does not give H_0.  We take the rod from the AC-demagnetized state up to the
+bias field H_0 on its initial curve; M_0 is the magnetization there.  The
+default H_0 = 0 A/m gives M_0 = 0, the centre of the major loop, and
+reproduces the paper's description of Figure 16: the head is at y = 0 with no
+coil field and a coil field of about 2e4 A/m brings it to the hold position.
+The stroke then runs over the hysteretic, saturating part of the loop that
+the paper describes ("errors at the apogee" and "as fields are cycled to
+zero").  ``hystctl study`` reports how the result moves with H_0.
+
+Scale factor (case iii).  kappa [1] is the chord slope dM/dH of the biased
+loop that the reference cycles: with the nominal model, the exact inverse
+finds the fields at which the steady loop reaches M_0 + v_min and M_0 + v_max
+(v_min, v_max: the plant inputs whose static response is the reference's
+extremes), and kappa = (M_max - M_min) / (H_max - H_min).  Field and
+magnetization then have the same scale, as Section 4 asks.
+
+Integration.  The controller runs in discrete time at ``control_rate``
+(ZOH equivalent of the continuous design, with e held over a sample); the
+inverse and forward model are stepped at that rate, and the plant (21) is
+advanced EXACTLY over each sample by the matrix exponential for the
+zero-order-held input v.  The simulation refuses (``SimulationError``) a rate
+at which the sampled linear loop is unstable although the continuous loop is
+stable.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+
+from hystctl.errors import ConfigError, SimulationError
+from hystctl.models.hem import HomogenizedEnergyModel
+from hystctl.simulation import kernels
+from hystctl.simulation.reference import ReferenceTrajectory
+
+CASES = ("case-i", "case-ii", "case-iii")
+_CASE_CODE = {"case-i": 0, "case-ii": 1, "case-iii": 2}
+INVERSES = ("algorithm1", "exact")
+
+
+@dataclass(frozen=True)
+class SensorNoise:
+    """Sensor noise added to the measured tip position (Section 4).
+
+    Attributes
+    ----------
+    amplitude : float
+        Amplitude of the narrowband signal s; 5e-6 m in the paper [m].
+    frequency : float
+        Frequency of s; 60 Hz in the paper [Hz].
+    phase : float
+        Phase of s at t = 0 [rad].
+    broadband_rms : float
+        RMS of the optional white broadband noise n; 0 (off) as in the paper [m].
+    seed : int
+        Seed of the broadband noise generator [-].
+    """
+
+    amplitude: float = 5.0e-6
+    frequency: float = 60.0
+    phase: float = 0.0
+    broadband_rms: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("amplitude", "frequency", "broadband_rms"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ConfigError(f"SensorNoise.{name} = {value!r} must be finite and >= 0")
+
+    def __call__(self, t: np.ndarray) -> np.ndarray:
+        """s(t) + n(t) [m] at times ``t`` [s]."""
+        t = np.asarray(t, dtype=float)
+        out = self.amplitude * np.sin(2.0 * np.pi * self.frequency * t + self.phase)
+        if self.broadband_rms > 0.0:
+            out = out + self.broadband_rms * np.random.default_rng(self.seed).standard_normal(
+                t.size)
+        return out
+
+
+@dataclass(frozen=True)
+class LoopSettings:
+    """How the milling loop is sampled and actuated.
+
+    Attributes
+    ----------
+    control_rate : float
+        Sample rate of the discrete controller, inverse and forward model; the
+        real-time rate a controller would need (plant resonance ~1.3 kHz) [Hz].
+    bias_field : float
+        Bias field H_0 of the permanent magnet (Section 2.3); M_0 is reached on
+        the initial curve from the demagnetized state [A/m].
+    inverse : str
+        Inverse filter of case ii: ``"algorithm1"`` (Algorithm 1) or ``"exact"`` [-].
+    inverse_field_step : float
+        Delta-H of Algorithm 1; "sufficiently large to permit real-time
+        implementation" (Section 4) [A/m].
+    scale_factor : float or None
+        kappa of case iii, H = u / kappa; None: the chord slope of the biased
+        loop the reference cycles (see module docstring) [1].
+    tolerance : float
+        Milling tolerance on |r - y| (Section 4: 1-2 um) [m].
+    divergence_limit : float
+        |r - y| above which the run is declared unstable and stopped [m].
+    """
+
+    control_rate: float = 20_000.0
+    bias_field: float = 0.0
+    inverse: str = "algorithm1"
+    inverse_field_step: float = 50.0
+    scale_factor: float | None = None
+    tolerance: float = 2.0e-6
+    divergence_limit: float = 1.0e-3
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.control_rate) and self.control_rate > 0.0):
+            raise ConfigError(
+                f"LoopSettings.control_rate = {self.control_rate!r} must be a positive rate [Hz]"
+            )
+        if not math.isfinite(self.bias_field):
+            raise ConfigError("LoopSettings.bias_field must be finite [A/m]")
+        if self.inverse not in INVERSES:
+            raise ConfigError(
+                f"LoopSettings.inverse = {self.inverse!r}; use one of {', '.join(INVERSES)}"
+            )
+        for name in ("inverse_field_step", "tolerance", "divergence_limit"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ConfigError(f"LoopSettings.{name} = {value!r} must be positive and finite")
+        if self.scale_factor is not None and not (
+            math.isfinite(self.scale_factor) and self.scale_factor > 0.0
+        ):
+            raise ConfigError(
+                f"LoopSettings.scale_factor = {self.scale_factor!r} must be positive, or null "
+                "for the chord slope"
+            )
+
+
+@dataclass(frozen=True)
+class StateSpace:
+    """A continuous-time linear system dx/dt = A x + B w, z = C x + D w (SI units).
+
+    Attributes
+    ----------
+    A, B, C, D : ndarray
+        State-space matrices; for the controller w = e [m] and z = u [A/m], for
+        the plant (21) w = v [A/m] and z = y [m].
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+
+    @classmethod
+    def from_any(cls, system: Any, what: str) -> StateSpace:
+        """Build from an object with A, B, C, D (python-control, scipy) or a 4-tuple."""
+        try:
+            if hasattr(system, "A"):
+                mats = (system.A, system.B, system.C, system.D)
+            else:
+                mats = tuple(system)
+            a, b, c, d = (np.atleast_2d(np.asarray(m, dtype=float)) for m in mats)
+        except (TypeError, ValueError) as exc:
+            raise SimulationError(f"{what}: not a state-space system ({exc})") from None
+        n = a.shape[0]
+        if a.shape != (n, n) or b.shape[0] != n or c.shape[1] != n:
+            raise SimulationError(
+                f"{what}: inconsistent state-space shapes A {a.shape}, B {b.shape}, C {c.shape}"
+            )
+        if d.shape != (c.shape[0], b.shape[1]):
+            raise SimulationError(f"{what}: D has shape {d.shape}; expected "
+                                  f"({c.shape[0]}, {b.shape[1]})")
+        if not all(np.all(np.isfinite(m)) for m in (a, b, c, d)):
+            raise SimulationError(f"{what}: state-space matrices contain NaN or inf")
+        return cls(a, b, c, d)
+
+    def require_siso(self, what: str, input_name: str, output_name: str) -> None:
+        """Raise SimulationError unless the system has one input and one output."""
+        if self.B.shape[1] != 1:
+            raise SimulationError(
+                f"{what} has {self.B.shape[1]} inputs; expected 1 ({input_name})"
+            )
+        if self.C.shape[0] != 1:
+            raise SimulationError(
+                f"{what} has {self.C.shape[0]} outputs; expected 1 ({output_name})"
+            )
+
+
+def transducer_plant(damping: float, stiffness: float, gain: float) -> StateSpace:
+    """State space of (21): y'' + c y' + k y = varsigma v, x = (y, y').
+
+    Parameters
+    ----------
+    damping : float
+        c-hat [1/s].
+    stiffness : float
+        k [1/s^2].
+    gain : float
+        varsigma-hat [m s^-2 per A/m].
+    """
+    return StateSpace(
+        np.array([[0.0, 1.0], [-stiffness, -damping]]),
+        np.array([[0.0], [gain]]),
+        np.array([[1.0, 0.0]]),
+        np.zeros((1, 1)),
+    )
+
+
+def zoh(system: StateSpace, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact discretization for a zero-order-held input: (exp(A dt), int_0^dt exp(A s) ds B)."""
+    n, m = system.B.shape
+    big = np.zeros((n + m, n + m))
+    big[:n, :n] = system.A * dt
+    big[:n, n:] = system.B * dt
+    ex = scipy.linalg.expm(big)
+    return ex[:n, :n], ex[:n, n:]
+
+
+# -- relay model arrays for the compiled kernels ---------------------------------------
+def relay_arrays(model: HomogenizedEnergyModel) -> tuple:
+    """The model tuple the kernels use: sorted thresholds, weights and the affine map (14)."""
+    up = np.asarray(model._up, dtype=float)
+    down = np.asarray(model._down, dtype=float)
+    iu = np.argsort(up, kind="stable")
+    idn = np.argsort(down, kind="stable")
+    return (up[iu].copy(), iu.astype(np.int64), down[idn].copy(), idn.astype(np.int64),
+            np.asarray(model._weights, dtype=float).copy(), float(model.slope),
+            float(model.offset), float(model.jump_scale))
+
+
+def bias_state(model: HomogenizedEnergyModel, bias_field: float) -> tuple[np.ndarray, float]:
+    """Relay orientations and sum(w Delta) at H_0, reached on the initial curve from H = 0."""
+    state = model.initial_state(0.0)
+    model.step_reference(state, bias_field)
+    orient = state.orientation.astype(float).copy()
+    return orient, float(model._weights @ orient)
+
+
+def chord_scale_factor(model: HomogenizedEnergyModel, bias_field: float, v_min: float,
+                       v_max: float) -> float:
+    """kappa [1]: chord slope of the biased loop between M_0 + v_min and M_0 + v_max."""
+    arrays = relay_arrays(model)
+    orient, irr = bias_state(model, bias_field)
+    m0 = kernels.magnetization(arrays, bias_field, irr)
+    state = np.array([bias_field, irr])
+    fields = []
+    for target in (m0 + v_max, m0 + v_min, m0 + v_max, m0 + v_min):
+        h, _ = kernels.exact_step(arrays, orient, state, target)
+        fields.append(h)
+    h_hi, h_lo = fields[2], fields[3]
+    if not h_hi > h_lo:
+        raise SimulationError("case iii: degenerate biased loop; cannot form the chord slope")
+    return (v_max - v_min) / (h_hi - h_lo)
+
+
+# -- results --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class MillingMetrics:
+    """Tracking metrics of one run (Section 4).
+
+    Attributes
+    ----------
+    max_error_um : float
+        Peak |r - y| in the milling phase after its first period [um].
+    rms_error_um : float
+        RMS of r - y over the same window [um].
+    hold_max_error_um : float
+        Peak |r - y| during the hold [um].
+    meets_tolerance : bool
+        Stable and ``max_error_um`` <= the tolerance [-].
+    tolerance_um : float
+        The tolerance used [um].
+    unstable : bool
+        The error grew past the divergence limit; the run stopped early [-].
+    stopped_at : float
+        Time the run stopped; the end time for a complete run [s].
+    max_abs_d : float
+        Peak |d| over the metrics window [A/m].
+    """
+
+    max_error_um: float
+    rms_error_um: float
+    hold_max_error_um: float
+    meets_tolerance: bool
+    tolerance_um: float
+    unstable: bool
+    stopped_at: float
+    max_abs_d: float
+
+
+@dataclass(frozen=True)
+class ClosedLoopResult:
+    """Time series and metrics of one closed-loop run; one entry per control sample.
+
+    Attributes
+    ----------
+    case : str
+        ``case-i``, ``case-ii`` or ``case-iii`` [-].
+    t : ndarray
+        Sample times [s].
+    r : ndarray
+        Reference [m].
+    y : ndarray
+        Tip displacement about the bias position [m].
+    y_measured : ndarray
+        y + s + n, what the controller sees [m].
+    e : ndarray
+        Tracking error r - y [m].
+    u : ndarray
+        Controller output [A/m].
+    H : ndarray
+        Coil field H (total field H_0 + H); NaN in case i, which has no field [A/m].
+    M : ndarray
+        Magnetization of the rod (M_0 + u in case i) [A/m].
+    d : ndarray
+        Input disturbance d = (M - M_0) - u [A/m].
+    metrics : MillingMetrics
+        Tracking metrics.
+    bias_field : float
+        H_0 [A/m].
+    bias_magnetization : float
+        M_0 [A/m].
+    scale_factor : float
+        kappa used in case iii (computed for every case) [1].
+    control_rate : float
+        Sample rate [Hz].
+    forward_evaluations : int
+        Forward-model evaluations made by the inverse filter [-].
+    wall_time : float
+        Wall-clock time of the sample loop [s].
+    """
+
+    case: str
+    t: np.ndarray
+    r: np.ndarray
+    y: np.ndarray
+    y_measured: np.ndarray
+    e: np.ndarray
+    u: np.ndarray
+    H: np.ndarray
+    M: np.ndarray
+    d: np.ndarray
+    metrics: MillingMetrics
+    bias_field: float
+    bias_magnetization: float
+    scale_factor: float
+    control_rate: float
+    forward_evaluations: int
+    wall_time: float
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def unstable(self) -> bool:
+        return self.metrics.unstable
+
+    @property
+    def realtime_factor(self) -> float:
+        """Simulated seconds per wall-clock second of the sample loop [1]."""
+        simulated = self.t.size / self.control_rate
+        return simulated / self.wall_time if self.wall_time > 0 else math.inf
+
+
+def milling_metrics(t: np.ndarray, e: np.ndarray, d: np.ndarray,
+                    reference: ReferenceTrajectory, tolerance: float, unstable: bool,
+                    stopped_at: float) -> MillingMetrics:
+    """Metrics over the milling phase after its first period and over the hold."""
+    masks = reference.phase_masks(t)
+    win = masks["metrics"]
+    if unstable or not np.any(win):
+        peak = rms = dmax = math.nan
+    else:
+        peak = float(np.max(np.abs(e[win]))) * 1e6
+        rms = float(np.sqrt(np.mean(e[win] ** 2))) * 1e6
+        dmax = float(np.nanmax(np.abs(d[win])))
+    hold = masks["hold"]
+    hold_peak = float(np.max(np.abs(e[hold]))) * 1e6 if np.any(hold) else math.nan
+    meets = (not unstable) and math.isfinite(peak) and peak <= tolerance * 1e6
+    return MillingMetrics(peak, rms, hold_peak, bool(meets), tolerance * 1e6, bool(unstable),
+                          float(stopped_at), dmax)
+
+
+def check_sampled_stability(plant: StateSpace, controller: StateSpace, dt: float) -> None:
+    """SimulationError if the sampled linear loop is unstable while the continuous one is not."""
+    ap, bp = zoh(plant, dt)
+    ac, bc = zoh(controller, dt)
+    cp, cc, dc = plant.C, controller.C, controller.D
+    n, m = ap.shape[0], ac.shape[0]
+    # x+ = Ap x + Bp u, u = Cc xc + Dc (r - Cp x), xc+ = Ac xc + Bc (r - Cp x)
+    top = np.hstack([ap - bp @ dc @ cp, bp @ cc])
+    bottom = np.hstack([-bc @ cp, ac])
+    rho = float(np.max(np.abs(np.linalg.eigvals(np.vstack([top, bottom])))))
+    acl = np.block([[plant.A - plant.B @ controller.D @ plant.C, plant.B @ controller.C],
+                    [-controller.B @ plant.C, controller.A]])
+    cont_stable = float(np.max(np.linalg.eigvals(acl).real)) < 0.0
+    if rho >= 1.0 and cont_stable:
+        raise SimulationError(
+            f"control step {dt:.3g} s is too large for a stable sampled loop (spectral radius "
+            f"{rho:.4f} >= 1 although the continuous loop is stable); raise "
+            "loop.control_rate"
+        )
+    del n, m
+
+
+def simulate(
+    case: str,
+    controller: Any,
+    plant: StateSpace,
+    model: HomogenizedEnergyModel,
+    reference: ReferenceTrajectory | None = None,
+    noise: SensorNoise | None = None,
+    settings: LoopSettings | None = None,
+    *,
+    inverse_model: HomogenizedEnergyModel | None = None,
+) -> ClosedLoopResult:
+    """Simulate the milling loop of Section 4 for one disturbance case.
+
+    Parameters
+    ----------
+    case : str
+        ``case-i``, ``case-ii`` or ``case-iii``.
+    controller : StateSpace-like
+        Continuous-time controller K, input e [m], output u [A/m].
+    plant : StateSpace
+        Transducer model (21), input v = M - M_0 [A/m], output y [m].
+    model : HomogenizedEnergyModel
+        The rod's hysteresis model (14) (the "real" material).
+    reference, noise, settings
+        Reference trajectory, sensor noise and loop settings; defaults as in Section 4.
+    inverse_model : HomogenizedEnergyModel, optional
+        Model the inverse filter and the scale factor are built from; defaults
+        to ``model`` (no mismatch).
+
+    Returns
+    -------
+    ClosedLoopResult
+        With ``metrics.unstable`` set (and the series truncated) if the error
+        grew past ``settings.divergence_limit``.
+    """
+    if case not in CASES:
+        raise SimulationError(f"unknown case {case!r}; use one of {', '.join(CASES)}")
+    reference = reference or ReferenceTrajectory()
+    noise = noise or SensorNoise()
+    settings = settings or LoopSettings()
+    ctrl = StateSpace.from_any(controller, "controller")
+    ctrl.require_siso("controller", "tracking error e [m]", "u [A/m]")
+    plant = StateSpace.from_any(plant, "plant")
+    plant.require_siso("plant", "v [A/m]", "y [m]")
+    if plant.A.shape != (2, 2):
+        raise SimulationError(f"plant has {plant.A.shape[0]} states; (21) has 2")
+    if not isinstance(model, HomogenizedEnergyModel):
+        raise SimulationError(
+            f"the compiled loop needs a HomogenizedEnergyModel, got {type(model).__name__}"
+        )
+    inverse_model = inverse_model or model
+    dt = 1.0 / settings.control_rate
+    check_sampled_stability(plant, ctrl, dt)
+
+    n = int(math.floor(reference.end_time * settings.control_rate)) + 1
+    t = np.arange(n) * dt
+    r = reference(t)
+    meas_noise = noise(t)
+    ap, bp = zoh(plant, dt)
+    ac, bc = zoh(ctrl, dt)
+
+    plant_arrays = relay_arrays(model)
+    inv_arrays = relay_arrays(inverse_model)
+    plant_orient, plant_irr = bias_state(model, settings.bias_field)
+    inv_orient, inv_irr = bias_state(inverse_model, settings.bias_field)
+    bias_m = float(kernels.magnetization(plant_arrays, settings.bias_field, plant_irr))
+    bias_m_nominal = float(kernels.magnetization(inv_arrays, settings.bias_field, inv_irr))
+    gain = float((-plant.C @ np.linalg.solve(plant.A, plant.B))[0, 0])  # static y / v
+    r_lo, r_hi = float(r.min()), float(r.max())
+    if settings.scale_factor is not None:
+        kappa = settings.scale_factor
+    else:
+        kappa = chord_scale_factor(inverse_model, settings.bias_field, r_lo / gain, r_hi / gain)
+
+    out = [np.full(n, np.nan) for _ in range(5)]
+    start = time.perf_counter()
+    done, unstable, evals = kernels.closed_loop(
+        _CASE_CODE[case], r, meas_noise, ac, bc, ctrl.C, ctrl.D, ap, bp, plant.C,
+        plant_arrays, plant_orient, plant_irr, inv_arrays, inv_orient, inv_irr,
+        float(settings.bias_field), bias_m, bias_m_nominal,
+        float(settings.inverse_field_step), 0 if settings.inverse == "algorithm1" else 1,
+        float(kappa), float(settings.divergence_limit), *out,
+    )
+    wall = time.perf_counter() - start
+    # The inverse aims at the nominal M_0 + u; the plant input is M - M_0 about the
+    # plant's own bias, which (21) is linearized about.
+    y, u, h, m, d = out
+    keep = done + 1 if unstable else done
+    keep = min(keep, n)
+    sl = slice(0, keep)
+    e = r[sl] - y[sl]
+    metrics = milling_metrics(t[sl], e, d[sl], reference, settings.tolerance, bool(unstable),
+                              float(t[keep - 1]))
+    return ClosedLoopResult(
+        case=case, t=t[sl], r=r[sl], y=y[sl], y_measured=y[sl] + meas_noise[sl], e=e,
+        u=u[sl], H=h[sl], M=m[sl], d=d[sl], metrics=metrics,
+        bias_field=float(settings.bias_field), bias_magnetization=bias_m,
+        scale_factor=float(kappa), control_rate=float(settings.control_rate),
+        forward_evaluations=int(evals), wall_time=wall,
+    )

@@ -1,0 +1,253 @@
+"""Compiled per-sample kernels of the closed loop: relay model (14), inverses, the loop.
+
+The closed-loop engine in :mod:`hystctl.simulation.closed_loop` runs every
+sample of the milling simulation inside one numba function, so that the
+controller, the inverse filter, the forward model and the exact plant update
+cost about a microsecond per sample.  The relay kernels here mirror
+:meth:`hystctl.models.hem.HomogenizedEnergyModel.step_reference` exactly and are
+checked against it in ``tests/test_closed_loop.py``.
+
+Relay bookkeeping (8): at any time the relays with up threshold
+alpha = H_c - H_e <= H are up and those with down threshold beta = -H_c - H_e >= H
+are down, so moving the field from H_old to H_new can only switch the relays
+whose threshold lies between the two fields.  With the thresholds sorted, a
+step costs a binary search plus the relays actually crossed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+# Model tuple layout (see closed_loop.relay_arrays):
+# (up_sorted, up_index, down_sorted, down_index, weights, slope, offset, jump_scale)
+
+
+@njit(cache=True)
+def _first_greater(a: np.ndarray, x: float) -> int:
+    """Index of the first element of sorted ``a`` strictly greater than ``x``."""
+    lo, hi = 0, a.size
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if a[mid] <= x:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@njit(cache=True)
+def _first_not_less(a: np.ndarray, x: float) -> int:
+    """Index of the first element of sorted ``a`` that is >= ``x``."""
+    lo, hi = 0, a.size
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if a[mid] < x:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@njit(cache=True)
+def relay_delta(model, orient, h_old, h_new, commit):
+    """Change of sum(w * Delta) when the field moves h_old -> h_new; switch if ``commit``."""
+    up_s, up_i, dn_s, dn_i, w = model[0], model[1], model[2], model[3], model[4]
+    delta = 0.0
+    if h_new > h_old:
+        i0 = _first_greater(up_s, h_old)
+        i1 = _first_greater(up_s, h_new)
+        for p in range(i0, i1):
+            j = up_i[p]
+            if orient[j] < 0.0:
+                delta += 2.0 * w[j]
+                if commit:
+                    orient[j] = 1.0
+    elif h_new < h_old:
+        i0 = _first_not_less(dn_s, h_new)
+        i1 = _first_not_less(dn_s, h_old)
+        for p in range(i0, i1):
+            j = dn_i[p]
+            if orient[j] > 0.0:
+                delta -= 2.0 * w[j]
+                if commit:
+                    orient[j] = -1.0
+    return delta
+
+
+@njit(cache=True)
+def magnetization(model, field, irreversible):
+    """M [A/m] of (14): slope * H + offset + jump_scale * sum(w * Delta)."""
+    return model[5] * field + model[6] + model[7] * irreversible
+
+
+@njit(cache=True)
+def forward_run(model, orient, irreversible, field0, fields):
+    """Step the relay model (14) along ``fields`` from ``field0``; return M per sample."""
+    out = np.empty(fields.size)
+    h = field0
+    s = irreversible
+    for k in range(fields.size):
+        s += relay_delta(model, orient, h, fields[k], True)
+        h = fields[k]
+        out[k] = magnetization(model, h, s)
+    return out
+
+
+@njit(cache=True)
+def algorithm1_step(model, orient, state, target, field_step):
+    """Algorithm 1 of Section 2.2: field that drives the internal model to ``target`` M.
+
+    ``state`` is a length-2 array (field [A/m], irreversible sum) updated in place.
+    The field is advanced in steps of ``field_step`` in the direction of
+    dM = target - M until the predicted M passes the target, and the final field
+    is interpolated linearly between the last two predictions.  The internal
+    relay state is committed to the interpolated field, not to the overshoot.
+    Returns (field, number of forward evaluations).
+    """
+    h_a = state[0]
+    s_a = state[1]
+    m_a = magnetization(model, h_a, s_a)
+    dm = target - m_a
+    if dm == 0.0:
+        return h_a, 0
+    sgn = 1.0 if dm > 0.0 else -1.0
+    evals = 0
+    while True:
+        h_b = h_a + sgn * field_step
+        s_b = s_a + relay_delta(model, orient, h_a, h_b, False)
+        m_b = magnetization(model, h_b, s_b)
+        evals += 1
+        if sgn * (target - m_b) >= 0.0:
+            s_a += relay_delta(model, orient, h_a, h_b, True)
+            h_a = h_b
+            m_a = m_b
+            continue
+        h_new = h_a + (target - m_a) * (h_b - h_a) / (m_b - m_a)
+        s_a += relay_delta(model, orient, h_a, h_new, True)
+        state[0] = h_new
+        state[1] = s_a
+        return h_new, evals
+
+
+@njit(cache=True)
+def exact_step(model, orient, state, target):
+    """Exact inverse of (14): walk the switching thresholds to the field giving ``target``.
+
+    Between thresholds M is affine in H with slope ``model[5]``; at a threshold
+    it jumps.  A target inside a jump returns the threshold field (error bounded
+    by the jump).  Returns (field, number of thresholds crossed).
+    """
+    up_s, dn_s = model[0], model[2]
+    slope = model[5]
+    h = state[0]
+    s = state[1]
+    m = magnetization(model, h, s)
+    crossed = 0
+    if target > m:
+        p = _first_greater(up_s, h)
+        while True:
+            if p >= up_s.size or target <= magnetization(model, up_s[p], s):
+                h_new = h + (target - m) / slope
+                s += relay_delta(model, orient, h, h_new, True)
+                h = h_new
+                break
+            a = up_s[p]
+            s += relay_delta(model, orient, h, a, True)
+            h = a
+            m = magnetization(model, h, s)
+            crossed += 1
+            if m >= target:
+                break
+            p = _first_greater(up_s, h)
+    elif target < m:
+        p = _first_not_less(dn_s, h) - 1
+        while True:
+            if p < 0 or target >= magnetization(model, dn_s[p], s):
+                h_new = h + (target - m) / slope
+                s += relay_delta(model, orient, h, h_new, True)
+                h = h_new
+                break
+            b = dn_s[p]
+            s += relay_delta(model, orient, h, b, True)
+            h = b
+            m = magnetization(model, h, s)
+            crossed += 1
+            if m <= target:
+                break
+            p = _first_not_less(dn_s, h) - 1
+    state[0] = h
+    state[1] = s
+    return h, crossed
+
+
+@njit(cache=True)
+def closed_loop(case, r, noise, ac, bc, cc, dc, ap, bp, cp,
+                plant, plant_orient, plant_irr,
+                inv, inv_orient, inv_irr,
+                bias_field, bias_m, inv_bias_m, field_step, inverse_mode, scale, limit,
+                out_y, out_u, out_h, out_m, out_d):
+    """Run the sampled milling loop; return (samples done, unstable, forward evaluations).
+
+    Per sample k (Section 4, Figure 10): y_k = C_p x_k; e_k = r_k - (y_k + noise_k);
+    u_k = C_c xc_k + D_c e_k, xc_{k+1} = A_c xc_k + B_c e_k; the actuator maps u_k
+    to the plant input v_k (case 0: v = u; case 1: inverse filter then forward
+    model; case 2: H = u / scale then forward model; v = M - M_0); the plant
+    (21) is advanced exactly over the sample with v held: x_{k+1} = A_p x_k + B_p v_k.
+    """
+    n = r.size
+    nc = ac.shape[0]
+    xc = np.zeros(nc)
+    xc_new = np.zeros(nc)
+    x0 = 0.0
+    x1 = 0.0
+    h_plant = bias_field
+    s_plant = plant_irr
+    inv_state = np.empty(2)
+    inv_state[0] = bias_field
+    inv_state[1] = inv_irr
+    evals = 0
+    for k in range(n):
+        y = cp[0, 0] * x0 + cp[0, 1] * x1
+        out_y[k] = y
+        err = r[k] - (y + noise[k])
+        if not (abs(r[k] - y) <= limit):
+            return k, True, evals
+        u = dc[0, 0] * err
+        for i in range(nc):
+            u += cc[0, i] * xc[i]
+        for i in range(nc):
+            acc = bc[i, 0] * err
+            for j in range(nc):
+                acc += ac[i, j] * xc[j]
+            xc_new[i] = acc
+        for i in range(nc):
+            xc[i] = xc_new[i]
+        if case == 0:
+            v = u
+            h_coil = np.nan
+            m_total = bias_m + u
+        else:
+            if case == 1:
+                if inverse_mode == 0:
+                    h_tot, ne = algorithm1_step(inv, inv_orient, inv_state, inv_bias_m + u,
+                                                field_step)
+                else:
+                    h_tot, ne = exact_step(inv, inv_orient, inv_state, inv_bias_m + u)
+                evals += ne
+            else:
+                h_tot = bias_field + u / scale
+            s_plant += relay_delta(plant, plant_orient, h_plant, h_tot, True)
+            h_plant = h_tot
+            m_total = magnetization(plant, h_tot, s_plant)
+            h_coil = h_tot - bias_field
+            v = m_total - bias_m
+        out_u[k] = u
+        out_h[k] = h_coil
+        out_m[k] = m_total
+        out_d[k] = v - u
+        n0 = ap[0, 0] * x0 + ap[0, 1] * x1 + bp[0, 0] * v
+        n1 = ap[1, 0] * x0 + ap[1, 1] * x1 + bp[1, 0] * v
+        x0 = n0
+        x1 = n1
+    return n, False, evals

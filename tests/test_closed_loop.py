@@ -1,0 +1,168 @@
+"""The closed-loop milling engine: kernels, exact plant discretization, the loop itself.
+
+The controller used here is a PI law designed in this file (crossover ~100 Hz, well
+below the 1.28 kHz plant resonance); the synthesized H2/H-infinity controllers are
+exercised in tests/test_cli_simulate.py.
+"""
+
+from __future__ import annotations
+
+import control
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from hystctl.errors import SimulationError
+from hystctl.inverse import Algorithm1Inverse, ExactInverse
+from hystctl.models.hem import HomogenizedEnergyModel
+from hystctl.models.parameters import TERFENOL_D, QuadratureSettings
+from hystctl.simulation import kernels
+from hystctl.simulation.closed_loop import (
+    LoopSettings,
+    SensorNoise,
+    StateSpace,
+    bias_state,
+    relay_arrays,
+    simulate,
+    zoh,
+)
+from hystctl.simulation.reference import ReferenceTrajectory
+from hystctl.transducer import PAPER_TRANSDUCER
+
+PLANT = StateSpace(*PAPER_TRANSDUCER.state_space())
+QUAD = QuadratureSettings(coercive_points=16, interaction_points=16)
+MODEL = HomogenizedEnergyModel(TERFENOL_D, QUAD)
+# A short reference (5 Hz stroke) keeps each run to ~0.6 s of simulated time.
+SHORT = ReferenceTrajectory(ramp_start=0.02, ramp_end=0.12, milling_start=0.2, end_time=0.6,
+                            stroke_frequency=5.0)
+
+
+def pi_controller(ki: float = 3e12, corner_hz: float = 100.0) -> StateSpace:
+    """u = (kp + ki/s) e; |K P| = 1 near 100 Hz with the plant's DC gain 2.14e-10 m/(A/m)."""
+    kp = ki / (2 * np.pi * corner_hz)
+    return StateSpace(np.zeros((1, 1)), np.ones((1, 1)), np.array([[ki]]), np.array([[kp]]))
+
+
+def test_relay_kernel_matches_vectorized_reference() -> None:
+    # Reference: HomogenizedEnergyModel.step_reference (every relay, vectorized rule (8)).
+    rng = np.random.default_rng(1)
+    fields = np.cumsum(rng.normal(0, 4e3, 400))
+    arrays = relay_arrays(MODEL)
+    orient, irr = bias_state(MODEL, 0.0)
+    got = kernels.forward_run(arrays, orient, irr, 0.0, fields)
+    st = MODEL.initial_state(0.0)
+    want = np.array([MODEL.step_reference(st, h) for h in fields])
+    # Incremental sum vs full sum: round-off only (1e-9 of the 5e5 A/m scale).
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-6)
+    np.testing.assert_array_equal(orient, st.orientation)
+
+
+def test_algorithm1_kernel_matches_engineer_a_inverse() -> None:
+    # Reference: hystctl.inverse.Algorithm1Inverse (Algorithm 1 as published), an
+    # independent implementation; both commit the model state to the interpolated
+    # field, so the fields agree to round-off.
+    t = np.linspace(0, 2, 600)
+    target = 3e5 * np.sin(2 * np.pi * t) + 5e4 * np.sin(2 * np.pi * 7 * t)
+    arrays = relay_arrays(MODEL)
+    orient, irr = bias_state(MODEL, 0.0)
+    state = np.array([0.0, irr])
+    want = Algorithm1Inverse(MODEL, field_step=50.0).invert(target, field0=0.0)
+    got = np.array([kernels.algorithm1_step(arrays, orient, state, m, 50.0)[0]
+                    for m in target])
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-6)
+
+
+def test_exact_kernel_is_exact_up_to_a_relay_jump() -> None:
+    # Reference: the forward model (step_reference) run on the returned fields, and
+    # hystctl.inverse.ExactInverse's jump bound (largest single-relay jump of M).  Where
+    # the target lies inside a jump, ExactInverse keeps the threshold field while this
+    # kernel reverses reversibly onto the target; elsewhere they agree to round-off.
+    t = np.linspace(0, 2, 600)
+    target = 3e5 * np.sin(2 * np.pi * t) + 5e4 * np.sin(2 * np.pi * 7 * t)
+    arrays = relay_arrays(MODEL)
+    orient, irr = bias_state(MODEL, 0.0)
+    state = np.array([0.0, irr])
+    got = np.array([kernels.exact_step(arrays, orient, state, m)[0] for m in target])
+    st = MODEL.initial_state(0.0)
+    realized = np.array([MODEL.step_reference(st, h) for h in got])
+    exact = ExactInverse(MODEL)
+    assert np.max(np.abs(realized - target)) <= exact.jump_bound + 1e-6
+    want = exact.invert(target, field0=0.0)
+    assert np.mean(np.isclose(got, want, rtol=1e-9, atol=1e-6)) > 0.5
+
+
+def test_exact_plant_discretization_matches_solve_ivp() -> None:
+    # Reference: scipy solve_ivp (Radau, rtol 1e-11) of (21) with the input held on each
+    # sample; the matrix exponential is exact, so they agree to the ODE solver's accuracy.
+    dt = 1e-4
+    v = 1e5 * np.sin(np.arange(60) * 0.7)
+    ad, bd = zoh(PLANT, dt)
+    x = np.zeros(2)
+    xs = []
+    for vk in v:
+        x = ad @ x + bd[:, 0] * vk
+        xs.append(x[0])
+    z = np.zeros(2)
+    ref = []
+    for vk in v:
+        sol = solve_ivp(lambda _t, s, vk=vk: PLANT.A @ s + PLANT.B[:, 0] * vk, (0, dt), z,
+                        method="Radau", rtol=1e-11, atol=1e-18)
+        z = sol.y[:, -1]
+        ref.append(z[0])
+    np.testing.assert_allclose(xs, ref, rtol=1e-6, atol=1e-14)
+
+
+def test_case_i_matches_python_control_sampled_loop() -> None:
+    # Reference: python-control (an independent tool): ZOH-sample P and K, close the
+    # loop y = PK/(1+PK) (r - s) and run forced_response.  Same sampled system, so the
+    # positions agree to round-off relative to the 1e-4 m stroke.
+    settings = LoopSettings(control_rate=10_000.0)
+    noise = SensorNoise()
+    k = pi_controller()
+    res = simulate("case-i", k, PLANT, MODEL, SHORT, noise, settings)
+    dt = 1.0 / settings.control_rate
+    pd = control.sample_system(control.ss(*PAPER_TRANSDUCER.state_space()), dt, "zoh")
+    kd = control.sample_system(control.ss(k.A, k.B, k.C, k.D), dt, "zoh")
+    loop = control.feedback(pd * kd, 1)
+    resp = control.forced_response(loop, T=res.t, U=res.r - noise(res.t))
+    np.testing.assert_allclose(res.y, np.ravel(resp.outputs), rtol=0, atol=1e-12)
+    assert not res.unstable and np.all(res.d == 0.0)
+
+
+@pytest.mark.parametrize("case, quadrature", [("case-iii", QUAD),
+                                                ("case-ii", QuadratureSettings())])
+def test_halving_the_step_changes_peak_error_by_under_5_percent(case, quadrature) -> None:
+    # The issue's convergence criterion.  Case iii (forward model only) checks the
+    # integration; case ii adds the inverse, whose error depends on the sample rate by
+    # design, so it uses the default 32x32 quadrature (smaller relay jumps; measured
+    # 6.49 -> 6.35 um, 2 %; the 16x16 model changes by 7 %).
+    model = HomogenizedEnergyModel(TERFENOL_D, quadrature)
+    coarse = simulate(case, pi_controller(), PLANT, model, SHORT, SensorNoise(),
+                      LoopSettings(control_rate=20_000.0))
+    fine = simulate(case, pi_controller(), PLANT, model, SHORT, SensorNoise(),
+                    LoopSettings(control_rate=40_000.0))
+    a, b = coarse.metrics.max_error_um, fine.metrics.max_error_um
+    assert abs(a - b) / b < 0.05
+
+
+def test_unstable_run_stops_early_and_is_flagged() -> None:
+    # Positive feedback (negated PI gains) diverges within a few ms.
+    bad = pi_controller()
+    bad = StateSpace(bad.A, bad.B, -bad.C, -bad.D)
+    res = simulate("case-iii", bad, PLANT, MODEL, SHORT, SensorNoise(), LoopSettings())
+    assert res.unstable and res.metrics.unstable
+    assert res.t[-1] < SHORT.end_time / 2
+    assert not res.metrics.meets_tolerance
+    assert np.isnan(res.metrics.max_error_um)
+
+
+def test_bad_inputs_raise_simulation_errors() -> None:
+    with pytest.raises(SimulationError, match="unknown case"):
+        simulate("case-iv", pi_controller(), PLANT, MODEL, SHORT)
+    two_in = StateSpace(np.zeros((1, 1)), np.ones((1, 2)), np.ones((1, 1)), np.zeros((1, 2)))
+    with pytest.raises(SimulationError, match="2 inputs; expected 1"):
+        simulate("case-i", two_in, PLANT, MODEL, SHORT)
+    # A 1 kHz rate puts the sampled loop past its stability limit (PI with a 3e12 gain).
+    with pytest.raises(SimulationError, match="too large for a stable sampled loop"):
+        simulate("case-i", pi_controller(ki=3e13, corner_hz=2.0), PLANT, MODEL, SHORT,
+                 settings=LoopSettings(control_rate=1_000.0))
