@@ -1,4 +1,6 @@
 """Imports every command module so that each registers on the app."""
 
+# ruff: noqa: I001  (one import line per command module, in any order)
 # One line per command module; each defines its command with ``@app.command``.
 from hystctl.cli import info  # noqa: F401
+from hystctl.cli import invert  # noqa: F401

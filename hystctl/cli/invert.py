@@ -1,0 +1,59 @@
+"""``hystctl invert``: Figure 7, inversion errors of Algorithm 1 and the exact inverse."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from hystctl.cli.app import app, emit
+from hystctl.experiments.invert import InvertConfig, run_invert
+from hystctl.io.config import load_config
+from hystctl.io.hdf5 import write_result
+
+
+@app.command()
+def invert(
+    config: Path | None = typer.Argument(
+        None, help="YAML config (configs/invert.yaml); built-in defaults if omitted."
+    ),
+    out: Path = typer.Option(Path("results/invert.h5"), "--out", help="HDF5 result file."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
+) -> None:
+    """Target sine magnetization -> inverse -> forward model: error d of both inverses."""
+    from hystctl.figures.inverse import plot_inverse_errors
+
+    cfg = load_config(InvertConfig, config)
+    result = run_invert(cfg)
+    summary = result.summary()
+    tree = {
+        "@attrs": {k: v for k, v in summary.items() if not isinstance(v, dict)},
+        "time": result.time,
+        "target_magnetization": result.target,
+    }
+    for name in ("algorithm1", "exact"):
+        inv = getattr(result, name)
+        tree[name] = {
+            "@attrs": summary[name],
+            "field": inv.field,
+            "magnetization": inv.magnetization,
+            "error": inv.error,
+        }
+    written = write_result(out, tree, cfg, seed=None, command="invert")
+    figure = plot_inverse_errors(result, written.with_suffix(".png"))
+    summary["out"] = str(written)
+    summary["figure"] = str(figure)
+    a, e = summary["algorithm1"], summary["exact"]
+    text = "\n".join(
+        [
+            f"Figure 7: {result.target.size} samples, Delta-H = {result.field_step:g} A/m",
+            f"  Algorithm 1: max |d| = {a['max_abs_error_A_per_m']:.4g} A/m "
+            f"({100 * a['max_rel_error']:.3g} %), RMS {a['rms_abs_error_A_per_m']:.4g} A/m",
+            f"  exact:       max |d| = {e['max_abs_error_A_per_m']:.4g} A/m "
+            f"({100 * e['max_rel_error']:.3g} %), RMS {e['rms_abs_error_A_per_m']:.4g} A/m",
+            f"  largest relay jump {result.jump_bound:.4g} A/m; exact inverse "
+            f"{result.speedup:.0f}x faster than Algorithm 1",
+            f"  wrote {written} and {figure}",
+        ]
+    )
+    emit(summary, as_json, text)
