@@ -162,7 +162,11 @@ def test_bad_inputs_raise_simulation_errors() -> None:
     two_in = StateSpace(np.zeros((1, 1)), np.ones((1, 2)), np.ones((1, 1)), np.zeros((1, 2)))
     with pytest.raises(SimulationError, match="2 inputs; expected 1"):
         simulate("case-i", two_in, PLANT, MODEL, SHORT)
-    # A 1 kHz rate puts the sampled loop past its stability limit (PI with a 3e12 gain).
+    # 2.6 kHz resolves the 1.28 kHz resonance (Nyquist) but the sampled PI loop is unstable
+    # there (spectral radius 1.15, from check_sampled_stability); 1 kHz does not resolve it.
     with pytest.raises(SimulationError, match="too large for a stable sampled loop"):
-        simulate("case-i", pi_controller(ki=3e13, corner_hz=2.0), PLANT, MODEL, SHORT,
+        simulate("case-i", pi_controller(), PLANT, MODEL, SHORT,
+                 settings=LoopSettings(control_rate=2_600.0))
+    with pytest.raises(SimulationError, match="below twice the plant's 1276 Hz"):
+        simulate("case-i", pi_controller(), PLANT, MODEL, SHORT,
                  settings=LoopSettings(control_rate=1_000.0))

@@ -3,4 +3,5 @@
 # ruff: noqa: I001  (one import line per command module, in any order)
 # One line per command module; each defines its command with ``@app.command``.
 from hystctl.cli import info  # noqa: F401
+from hystctl.cli import simulate  # noqa: F401
 from hystctl.cli import invert  # noqa: F401

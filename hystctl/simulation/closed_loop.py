@@ -403,11 +403,21 @@ def milling_metrics(t: np.ndarray, e: np.ndarray, d: np.ndarray,
 
 
 def check_sampled_stability(plant: StateSpace, controller: StateSpace, dt: float) -> None:
-    """SimulationError if the sampled linear loop is unstable while the continuous one is not."""
+    """SimulationError if the step cannot resolve the plant or destabilizes the sampled loop.
+
+    The rate must exceed twice the plant's natural frequency (Nyquist), and the
+    sampled linear loop (case i) must be stable whenever the continuous one is.
+    """
+    f_n = float(np.max(np.abs(np.linalg.eigvals(plant.A)))) / (2.0 * np.pi)
+    if 1.0 / dt < 2.0 * f_n:
+        raise SimulationError(
+            f"control step {dt:.3g} s is too large: {1.0 / dt:g} Hz is below twice the plant's "
+            f"{f_n:.0f} Hz natural frequency (Nyquist); raise loop.control_rate to at least "
+            f"{2.0 * f_n:.0f} Hz"
+        )
     ap, bp = zoh(plant, dt)
     ac, bc = zoh(controller, dt)
     cp, cc, dc = plant.C, controller.C, controller.D
-    n, m = ap.shape[0], ac.shape[0]
     # x+ = Ap x + Bp u, u = Cc xc + Dc (r - Cp x), xc+ = Ac xc + Bc (r - Cp x)
     top = np.hstack([ap - bp @ dc @ cp, bp @ cc])
     bottom = np.hstack([-bc @ cp, ac])
@@ -421,7 +431,6 @@ def check_sampled_stability(plant: StateSpace, controller: StateSpace, dt: float
             f"{rho:.4f} >= 1 although the continuous loop is stable); raise "
             "loop.control_rate"
         )
-    del n, m
 
 
 def simulate(

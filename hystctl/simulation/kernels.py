@@ -50,22 +50,34 @@ def _first_not_less(a: np.ndarray, x: float) -> int:
 
 
 @njit(cache=True)
-def relay_delta(model, orient, h_old, h_new, commit):
-    """Change of sum(w * Delta) when the field moves h_old -> h_new; switch if ``commit``."""
-    up_s, up_i, dn_s, dn_i, w = model[0], model[1], model[2], model[3], model[4]
-    delta = 0.0
+def crossed_range(model, h_old, h_new):
+    """Sorted-threshold index range [i0, i1) the field crosses moving h_old -> h_new.
+
+    Up thresholds in (h_old, h_new] when rising, down thresholds in [h_new, h_old)
+    when falling.
+    """
     if h_new > h_old:
-        i0 = _first_greater(up_s, h_old)
-        i1 = _first_greater(up_s, h_new)
+        return _first_greater(model[0], h_old), _first_greater(model[0], h_new)
+    if h_new < h_old:
+        return _first_not_less(model[2], h_new), _first_not_less(model[2], h_old)
+    return 0, 0
+
+
+@njit(cache=True)
+def scan_range(model, orient, rising, i0, i1, commit):
+    """Change of sum(w * Delta) from the relays [i0, i1) of the crossed thresholds."""
+    w = model[4]
+    delta = 0.0
+    if rising:
+        up_i = model[1]
         for p in range(i0, i1):
             j = up_i[p]
             if orient[j] < 0.0:
                 delta += 2.0 * w[j]
                 if commit:
                     orient[j] = 1.0
-    elif h_new < h_old:
-        i0 = _first_not_less(dn_s, h_new)
-        i1 = _first_not_less(dn_s, h_old)
+    else:
+        dn_i = model[3]
         for p in range(i0, i1):
             j = dn_i[p]
             if orient[j] > 0.0:
@@ -73,6 +85,13 @@ def relay_delta(model, orient, h_old, h_new, commit):
                 if commit:
                     orient[j] = -1.0
     return delta
+
+
+@njit(cache=True)
+def relay_delta(model, orient, h_old, h_new, commit):
+    """Change of sum(w * Delta) when the field moves h_old -> h_new; switch if ``commit``."""
+    i0, i1 = crossed_range(model, h_old, h_new)
+    return scan_range(model, orient, h_new > h_old, i0, i1, commit)
 
 
 @njit(cache=True)
@@ -112,15 +131,18 @@ def algorithm1_step(model, orient, state, target, field_step):
     if dm == 0.0:
         return h_a, 0
     sgn = 1.0 if dm > 0.0 else -1.0
+    rising = dm > 0.0
     evals = 0
     while True:
         h_b = h_a + sgn * field_step
-        s_b = s_a + relay_delta(model, orient, h_a, h_b, False)
+        i0, i1 = crossed_range(model, h_a, h_b)
+        s_b = s_a + scan_range(model, orient, rising, i0, i1, False)
         m_b = magnetization(model, h_b, s_b)
         evals += 1
         if sgn * (target - m_b) >= 0.0:
-            s_a += relay_delta(model, orient, h_a, h_b, True)
+            scan_range(model, orient, rising, i0, i1, True)
             h_a = h_b
+            s_a = s_b
             m_a = m_b
             continue
         h_new = h_a + (target - m_a) * (h_b - h_a) / (m_b - m_a)

@@ -1,0 +1,32 @@
+# hystctl simulate: the closed-loop milling runs of Section 4 (make simulate).
+# SI units throughout; every key is documented in the dataclass it maps to.
+reference:            # Figure 1b (hystctl.simulation.reference.ReferenceTrajectory)
+  ramp_start: 0.1     # [s] end of the rest
+  ramp_end: 0.5       # [s] head adjacent to the part
+  milling_start: 1.0  # [s] end of the hold
+  end_time: 4.0       # [s] metrics: milling after its first period, 2-4 s
+  hold_position: 5.0e-5   # [m] centre of the stroke
+  stroke: 1.0e-4          # [m] peak-to-peak; the paper's reference magnitude
+  stroke_frequency: 1.0   # [Hz] normalized milling frequency (Section 4)
+noise:                # sensor noise s of Section 4 (SensorNoise)
+  amplitude: 5.0e-6   # [m] 5 % of the reference
+  frequency: 60.0     # [Hz]
+  phase: 0.0          # [rad]
+  broadband_rms: 0.0  # [m] n is omitted, as in the paper's examples
+  seed: 0
+loop:                 # LoopSettings
+  control_rate: 20000.0     # [Hz] controller, inverse and forward model rate
+  bias_field: 0.0           # [A/m] H_0; M_0 on the initial curve (see README)
+  inverse: algorithm1       # case ii: Algorithm 1 (or exact)
+  inverse_field_step: 50.0  # [A/m] Delta-H, "large" for real time
+  scale_factor: null        # case iii kappa; null = chord slope of the biased loop
+  tolerance: 2.0e-6         # [m]
+  divergence_limit: 1.0e-3  # [m] |r - y| beyond this: unstable, stop
+quadrature:           # of (14); the default 32 x 32 relays
+  coercive_points: 32
+  interaction_points: 32
+  points_per_panel: 8
+  truncation: 4.0
+controllers:
+  results_dir: results          # synth-<kind>-<design>.h5 from make synth
+  synth_config: configs/synth.yaml

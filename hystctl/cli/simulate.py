@@ -1,0 +1,145 @@
+"""``hystctl simulate``: one closed-loop milling run of Section 4 (cases i-iii)."""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import typer
+
+from hystctl.cli.app import app, emit
+from hystctl.control.controller import Controller
+from hystctl.errors import SimulationError
+from hystctl.experiments.simulate import (
+    DESIGN_FOR_CASE,
+    PAPER_RESULTS,
+    SimulateConfig,
+    check_case,
+    check_kind,
+    run_simulation,
+)
+from hystctl.io.config import load_config
+from hystctl.io.hdf5 import write_result
+
+#: Exit code of a run that went unstable (its partial result is still written).
+EXIT_UNSTABLE = 3
+
+
+def controller_path(results_dir: Path, kind: str, design: str) -> Path:
+    """Where ``make synth`` writes the controller of ``kind`` for the ``design`` weights."""
+    return Path(results_dir) / f"synth-{kind}-{design}.h5"
+
+
+def obtain_controller(cfg: SimulateConfig, kind: str, design: str,
+                      controller_file: Path | None) -> tuple[Controller, str]:
+    """Read the synthesized controller, or synthesize it when no result file exists.
+
+    Returns the controller and a description of where it came from.
+    """
+    from hystctl.io.controller import read_controller
+
+    path = controller_file or controller_path(Path(cfg.controllers.results_dir), kind, design)
+    if path.exists() or controller_file is not None:
+        return read_controller(path), str(path)
+    return synthesize_controller(Path(cfg.controllers.synth_config), kind, design)
+
+
+def synthesize_controller(synth_config: Path, kind: str, design: str) -> tuple[Controller, str]:
+    """Run engineer C's synthesis orchestration for ``kind`` and the ``design`` weights."""
+    try:
+        from hystctl.experiments import synth as synth_experiment
+    except ImportError:
+        raise SimulationError(
+            f"no controller result for --controller {kind} (case {design} design) and "
+            "'hystctl synth' is not available; run 'make synth' first"
+        ) from None
+    return synth_experiment.synthesize_for_simulation(synth_config, kind, design)
+
+
+def simulation_summary(result: Any, case: str, kind: str, source: str) -> dict[str, Any]:
+    """The JSON summary: metrics with the names the issue fixes, plus context."""
+    m = result.metrics
+    paper_text, paper_bound = PAPER_RESULTS[(case, kind)]
+    return {
+        "case": case,
+        "controller": kind,
+        "controller_source": source,
+        "max_error_um": m.max_error_um,
+        "rms_error_um": m.rms_error_um,
+        "meets_tolerance": m.meets_tolerance,
+        "hold_max_error_um": m.hold_max_error_um,
+        "tolerance_um": m.tolerance_um,
+        "unstable": m.unstable,
+        "stopped_at_s": m.stopped_at,
+        "max_abs_d_A_per_m": m.max_abs_d,
+        "paper": paper_text,
+        "paper_bound_um": paper_bound,
+        "control_rate_hz": result.control_rate,
+        "bias_field_A_per_m": result.bias_field,
+        "bias_magnetization_A_per_m": result.bias_magnetization,
+        "scale_factor": result.scale_factor,
+        "forward_evaluations_per_sample": result.forward_evaluations / max(result.t.size, 1),
+        "realtime_factor": result.realtime_factor,
+    }
+
+
+@app.command()
+def simulate(
+    case: str = typer.Argument(..., help="case-i | case-ii | case-iii (Section 4)."),
+    config: Path | None = typer.Argument(
+        None, help="YAML config (configs/simulate.yaml); built-in defaults if omitted."
+    ),
+    controller: str = typer.Option("h2", "--controller", help="h2 or hinf."),
+    controller_file: Path | None = typer.Option(
+        None, "--controller-file",
+        help="Use this 'hystctl synth' result instead of <results_dir>/synth-<kind>-<design>.h5.",
+    ),
+    out: Path | None = typer.Option(
+        None, "--out", help="HDF5 result; default <results_dir>/sim-<case>-<kind>.h5."
+    ),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
+) -> None:
+    """Simulate the milling loop: plant (21) + homogenized energy model + controller."""
+    from hystctl.figures.simulation import loops_figure, tracking_figure
+    from hystctl.io.simulation import simulation_tree
+
+    check_case(case)
+    kind = check_kind(controller)
+    cfg = load_config(SimulateConfig, config)
+    design = DESIGN_FOR_CASE[case]
+    ctrl, source = obtain_controller(cfg, kind, design, controller_file)
+    result = run_simulation(cfg, case, ctrl)
+    out = out or Path(cfg.controllers.results_dir) / f"sim-{case}-{kind}.h5"
+    model = {"material": asdict(cfg.material),
+             "inverse_material": asdict(cfg.inverse_material or cfg.material),
+             "quadrature": asdict(cfg.quadrature), "transducer": asdict(cfg.transducer)}
+    tree = simulation_tree(result, ctrl, kind, source, model)
+    written = write_result(out, tree, cfg, seed=cfg.noise.seed, command=f"simulate {case}")
+    title = f"{case}, {kind.upper()} controller ({design} design)"
+    fig1 = tracking_figure(result, written.with_suffix(".png"), title)
+    fig2 = loops_figure(result, written.with_name(written.stem + "-loops.png"), title)
+    summary = simulation_summary(result, case, kind, source)
+    summary.update({"out": str(written), "figures": [str(fig1), str(fig2)]})
+    m = result.metrics
+    if m.unstable:
+        text = (f"{case} / {kind}: UNSTABLE, stopped at t = {m.stopped_at:.4g} s; partial "
+                f"series in {written}")
+    else:
+        verdict = "meets" if m.meets_tolerance else "FAILS"
+        text = "\n".join([
+            f"{case} / {kind} ({design} design, {result.control_rate:g} Hz): milling peak "
+            f"{m.max_error_um:.3f} um, RMS {m.rms_error_um:.3f} um, hold peak "
+            f"{m.hold_max_error_um:.3f} um -> {verdict} the {m.tolerance_um:g} um tolerance",
+            f"  paper: {summary['paper']}",
+            f"  wrote {written}, {fig1.name}, {fig2.name}",
+        ])
+    emit(summary, as_json, text)
+    if m.unstable:
+        sys.stderr.write(
+            f"hystctl: error: {case} / {kind} went unstable at t = {m.stopped_at:.4g} s "
+            f"(|r - y| > {cfg.loop.divergence_limit:g} m); partial result flagged unstable in "
+            f"{written}\n"
+        )
+        raise typer.Exit(EXIT_UNSTABLE)

@@ -1,0 +1,141 @@
+"""Orchestration of one closed-loop milling simulation (Section 4).
+
+:func:`run_simulation` builds the rod model, the transducer (21) and the
+reference from a :class:`SimulateConfig`, and runs
+:func:`hystctl.simulation.closed_loop.simulate` with a synthesized controller.
+Case i uses the case ii design and case iii its own design (Section 4: each
+design is optimized for its disturbance).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from hystctl.control.controller import KINDS, Controller
+from hystctl.errors import SimulationError
+from hystctl.models.hem import HomogenizedEnergyModel
+from hystctl.models.parameters import TERFENOL_D, HEMParameters, QuadratureSettings
+from hystctl.simulation.closed_loop import (
+    CASES,
+    ClosedLoopResult,
+    LoopSettings,
+    SensorNoise,
+    StateSpace,
+    simulate,
+)
+from hystctl.simulation.reference import ReferenceTrajectory
+from hystctl.transducer import TransducerParameters
+
+#: The synthesis design ("ii" or "iii" weights) each simulation case uses.
+DESIGN_FOR_CASE = {"case-i": "ii", "case-ii": "ii", "case-iii": "iii"}
+
+#: The paper's published milling-phase error per (case, controller kind): text and
+#: the upper bound in um used for the comparison, with the figure it comes from.
+PAPER_RESULTS = {
+    ("case-i", "h2"): ("~1 um after 2.5 s, within 2 um (Fig. 15)", 2.0),
+    ("case-i", "hinf"): ("within 1 um while milling (Fig. 20)", 1.0),
+    ("case-ii", "h2"): ("under 2 um (Fig. 16)", 2.0),
+    ("case-ii", "hinf"): ("under 2 um (Fig. 21)", 2.0),
+    ("case-iii", "h2"): ("6-7 um at the apogee, 3-4 um near zero field: fails (Fig. 19)", 7.0),
+    ("case-iii", "hinf"): ("6-7 um at the apogee: fails (Fig. 23)", 7.0),
+}
+
+
+@dataclass(frozen=True)
+class ControllerSource:
+    """Where ``hystctl simulate`` finds (or how it makes) the controller.
+
+    Attributes
+    ----------
+    results_dir : str
+        Folder holding ``synth-<kind>-<design>.h5`` written by ``hystctl synth`` [-].
+    synth_config : str
+        Synthesis config used when no result file exists [-].
+    """
+
+    results_dir: str = "results"
+    synth_config: str = "configs/synth.yaml"
+
+
+@dataclass(frozen=True)
+class SimulateConfig:
+    """Config of ``hystctl simulate``: one section per dataclass.
+
+    Attributes
+    ----------
+    reference : ReferenceTrajectory
+        Figure 1b trajectory [SI].
+    noise : SensorNoise
+        Sensor noise s (and optional n) [SI].
+    loop : LoopSettings
+        Control rate, bias point, inverse, scale factor, tolerance [SI].
+    material : HEMParameters
+        The rod's homogenized energy model; the paper's Section 2.1 set [SI].
+    inverse_material : HEMParameters or None
+        Parameters the inverse filter and scale factor are built from; None: the
+        rod's own (no model mismatch) [SI].
+    quadrature : QuadratureSettings
+        Quadrature of (14) [-].
+    transducer : TransducerParameters
+        Plant (21) coefficients [SI].
+    controllers : ControllerSource
+        Where the synthesized controllers are [-].
+    """
+
+    reference: ReferenceTrajectory = field(default_factory=ReferenceTrajectory)
+    noise: SensorNoise = field(default_factory=SensorNoise)
+    loop: LoopSettings = field(default_factory=LoopSettings)
+    material: HEMParameters = TERFENOL_D
+    inverse_material: HEMParameters | None = None
+    quadrature: QuadratureSettings = field(default_factory=QuadratureSettings)
+    transducer: TransducerParameters = field(default_factory=TransducerParameters)
+    controllers: ControllerSource = field(default_factory=ControllerSource)
+
+
+def check_case(case: str) -> str:
+    """Return ``case`` or raise a one-line SimulationError naming the valid cases."""
+    if case not in CASES:
+        raise SimulationError(f"unknown case {case!r}; use one of {', '.join(CASES)}")
+    return case
+
+
+def check_kind(kind: str) -> str:
+    """Return the controller ``kind`` or raise a one-line SimulationError."""
+    if kind not in KINDS:
+        raise SimulationError(
+            f"unknown controller kind {kind!r}; use --controller {' or '.join(KINDS)}"
+        )
+    return kind
+
+
+def run_simulation(
+    config: SimulateConfig,
+    case: str,
+    controller: Controller,
+    *,
+    material: HEMParameters | None = None,
+) -> ClosedLoopResult:
+    """Run the milling loop for ``case`` with ``controller``.
+
+    Parameters
+    ----------
+    config : SimulateConfig
+        All settings.
+    case : str
+        ``case-i``, ``case-ii`` or ``case-iii``.
+    controller : Controller
+        K: e [m] -> u [A/m] from ``hystctl synth``.
+    material : HEMParameters, optional
+        Overrides ``config.material`` for the rod (the Monte Carlo of
+        ``hystctl study`` perturbs it); the inverse keeps ``config.inverse_material``
+        or the nominal ``config.material``.
+    """
+    check_case(case)
+    plant = StateSpace(*config.transducer.state_space())
+    nominal = HomogenizedEnergyModel(config.inverse_material or config.material,
+                                     config.quadrature)
+    rod_params = material or config.material
+    rod = (nominal if rod_params == (config.inverse_material or config.material)
+           else HomogenizedEnergyModel(rod_params, config.quadrature))
+    return simulate(case, controller, plant, rod, config.reference, config.noise, config.loop,
+                    inverse_model=nominal)

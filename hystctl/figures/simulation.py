@@ -1,0 +1,76 @@
+"""Figures of a milling simulation, in the style of the paper's Section 4.
+
+* :func:`tracking_figure`: (a) reference r and position y, (b) error e = r - y
+  [um] with the 2 um tolerance band (Figures 15, 16, 19, 20, 21, 23);
+* :func:`loops_figure`: (a) the H-M and (b) the H-y relations met during the
+  run (Figure 17).
+
+These functions only draw the series of a result; they compute no physics.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from hystctl.simulation.closed_loop import ClosedLoopResult  # noqa: E402
+
+
+def tracking_figure(result: ClosedLoopResult, path: str | Path, title: str) -> Path:
+    """Reference vs position and the tracking error; PNG at ``path``."""
+    path = Path(path)
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    ax1.plot(result.t, result.r * 1e6, "k--", lw=1.0, label="reference r")
+    ax1.plot(result.t, result.y * 1e6, "C0", lw=0.8, label="position y")
+    ax1.set_ylabel("position [um]")
+    ax1.legend(loc="upper left", fontsize=8)
+    ax1.set_title(title, fontsize=10)
+    ax2.plot(result.t, result.e * 1e6, "C3", lw=0.6)
+    tol = result.metrics.tolerance_um
+    ax2.axhline(tol, color="0.5", ls=":", lw=0.8)
+    ax2.axhline(-tol, color="0.5", ls=":", lw=0.8)
+    if np.any(np.isfinite(result.e)):
+        lim = max(3 * tol, min(float(np.nanmax(np.abs(result.e))) * 1e6 * 1.1, 50 * tol))
+        ax2.set_ylim(-lim, lim)
+    ax2.set_ylabel("error e = r - y [um]")
+    ax2.set_xlabel("time [s]")
+    flag = "UNSTABLE (stopped early)" if result.metrics.unstable else (
+        f"milling peak {result.metrics.max_error_um:.2f} um, "
+        f"rms {result.metrics.rms_error_um:.2f} um")
+    ax2.set_title(flag, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def loops_figure(result: ClosedLoopResult, path: str | Path, title: str) -> Path:
+    """H-M and H-y relations of the run (Figure 17); PNG at ``path``."""
+    path = Path(path)
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
+    h = result.H
+    ok = np.isfinite(h)
+    if np.any(ok):
+        ax1.plot(h[ok] * 1e-3, result.M[ok] * 1e-3, "C0", lw=0.6)
+        ax2.plot(h[ok] * 1e-3, result.y[ok] * 1e6, "C1", lw=0.6)
+        ax1.set_xlabel("coil field H [kA/m]")
+        ax2.set_xlabel("coil field H [kA/m]")
+    else:
+        ax1.plot(result.u * 1e-3, result.M * 1e-3, "C0", lw=0.6)
+        ax2.plot(result.u * 1e-3, result.y * 1e6, "C1", lw=0.6)
+        ax1.set_xlabel("u [kA/m] (case i: no field)")
+        ax2.set_xlabel("u [kA/m] (case i: no field)")
+    ax1.set_ylabel("magnetization M [kA/m]")
+    ax2.set_ylabel("displacement y [um]")
+    ax1.set_title("(a) H-M", fontsize=9)
+    ax2.set_title("(b) H-y", fontsize=9)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,118 @@
+"""``hystctl simulate``: outputs, HDF5 layout, and one-line errors with exit code 2.
+
+These runs use a short reference (5 Hz stroke, 0.6 s), the 16 x 16 quadrature, and a
+PI controller written to a synth-style HDF5 file, so each takes well under a second.
+The runs with the synthesized H2 / H-infinity controllers are the slow test at the end.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from hystctl.cli import main
+from hystctl.control.controller import Controller
+from hystctl.io.controller import controller_tree
+from hystctl.io.hdf5 import read_result, write_result
+
+SHORT = {
+    "reference": {"ramp_start": 0.02, "ramp_end": 0.12, "milling_start": 0.2, "end_time": 0.6,
+                  "stroke_frequency": 5.0},
+    "quadrature": {"coercive_points": 16, "interaction_points": 16},
+}
+
+
+def write_config(tmp_path: Path, **overrides: dict) -> Path:
+    cfg = {k: dict(v) for k, v in SHORT.items()}
+    for section, values in overrides.items():
+        cfg.setdefault(section, {}).update(values)
+    cfg["controllers"] = {"results_dir": str(tmp_path)}
+    path = tmp_path / "sim.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    return path
+
+
+def write_pi(path: Path, kind: str = "h2", sign: float = 1.0, inputs: int = 1) -> Path:
+    ki = 3e12
+    kp = ki / (2 * np.pi * 100.0)
+    c = Controller(A=np.zeros((1, 1)), B=np.ones((1, inputs)), C=[[sign * ki]],
+                   D=sign * kp * np.ones((1, inputs)), kind=kind, gamma=1.0)
+    write_result(path, {"controller": controller_tree(c)}, {"test": "pi"}, None, "test")
+    return path
+
+
+def test_simulate_writes_result_figures_and_json(tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    cfg = write_config(tmp_path)
+    write_pi(tmp_path / "synth-h2-ii.h5")  # found through controllers.results_dir
+    code = main(["simulate", "case-ii", str(cfg), "--json"])
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out)
+    for key in ("max_error_um", "rms_error_um", "meets_tolerance", "hold_max_error_um",
+                "unstable"):
+        assert key in summary
+    assert summary["unstable"] is False
+    assert summary["controller_source"].endswith("synth-h2-ii.h5")
+    out = tmp_path / "sim-case-ii-h2.h5"
+    tree = read_result(out)
+    series = tree["series"]
+    n = int(0.6 * 20_000) + 1
+    for name in ("t", "r", "y", "e", "u", "H", "M", "d"):
+        assert series[name].shape == (n,)
+    np.testing.assert_allclose(series["e"], series["r"] - series["y"])
+    assert tree["metrics"]["@attrs"]["max_error_um"] == pytest.approx(summary["max_error_um"])
+    assert tree["@attrs"]["case"] == "case-ii" and tree["@attrs"]["unstable"] == 0
+    assert set(tree["controller"]) >= {"A", "B", "C", "D"}
+    assert tree["config"]["loop"]["control_rate"] == 20_000.0
+    assert (tmp_path / "sim-case-ii-h2.png").stat().st_size > 0
+    assert (tmp_path / "sim-case-ii-h2-loops.png").stat().st_size > 0
+
+
+def test_unstable_run_exits_3_and_flags_the_partial_result(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    cfg = write_config(tmp_path)
+    ctrl = write_pi(tmp_path / "bad.h5", sign=-1.0)
+    out = tmp_path / "unstable.h5"
+    code = main(["simulate", "case-iii", str(cfg), "--controller-file", str(ctrl), "--out",
+                 str(out), "--json"])
+    captured = capsys.readouterr()
+    assert code == 3
+    assert json.loads(captured.out)["unstable"] is True
+    assert captured.err.count("\n") == 1 and "unstable" in captured.err
+    tree = read_result(out)
+    assert tree["@attrs"]["unstable"] == 1
+    assert tree["series"]["t"][-1] < 0.3
+
+
+@pytest.mark.parametrize(
+    "argv, overrides, fragment",
+    [
+        (["case-iv"], {}, "unknown case 'case-iv'"),
+        (["case-i", "--controller", "lqg"], {}, "unknown controller kind 'lqg'"),
+        (["case-i"], {"reference": {"ramp_end": 0.3}}, "timings overlap"),
+        (["case-i"], {"loop": {"control_rate": 1000.0}}, "below twice the plant's"),
+        (["case-i"], {"loop": {"control_rate": 2600.0}}, "too large for a stable sampled loop"),
+        (["case-i"], {"loop": {"contol_rate": 1000.0}}, "unknown key 'loop.contol_rate'"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                      argv: list[str], overrides: dict, fragment: str) -> None:
+    cfg = write_config(tmp_path, **overrides)
+    write_pi(tmp_path / "synth-h2-ii.h5")
+    code = main(["simulate", argv[0], str(cfg), *argv[1:]])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.count("\n") == 1 and fragment in err, err
+
+
+def test_controller_dimension_mismatch_is_exit_2(tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    cfg = write_config(tmp_path)
+    ctrl = write_pi(tmp_path / "two.h5", inputs=2)
+    assert main(["simulate", "case-i", str(cfg), "--controller-file", str(ctrl)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "2 input(s)" in err
