@@ -1,0 +1,218 @@
+"""Thermally activated kernel (5)-(6) of the homogenized energy model.
+
+Each relay (i, j) of the discretized population (14) becomes a two-state
+population: a fraction x_+ of its moments in the positive well, x_- = 1 - x_+
+in the negative one, evolving by
+
+    dx_+/dt = -p_{+-} x_+ + p_{-+} x_-                                  # (6)
+
+Energy barriers.  With the piecewise-quadratic Helmholtz energy (1) and the
+Gibbs energy G = psi - H M (2) (mu0 absorbed, so G is in (A/m)^2), the
+positive well at effective field h = H + H_e has its minimum at
+M_+ = M_R + h / eta, which exists for h > -H_c, with H_c = eta (M_R - M_I).
+Its barrier to the inflection point M_I is
+
+    G(h, M_I) - G(h, M_+) = (H_c + h)^2 / (2 eta),   h > -H_c,
+
+and symmetrically (H_c - h)^2 / (2 eta) for the negative well, h < H_c.  Past
+the coercive field the well is gone.
+
+Large-barrier (Laplace) approximation of (6).  For barriers large compared with
+kT/V, the integrals of exp(-G V / kT) over each well are dominated by the
+quadratic neighbourhood of its minimum:
+int_{M_I}^inf exp(-G V/kT) dM ~ exp(-G(h, M_+) V/kT) sqrt(2 pi kT / (V eta)).  Then
+
+    p_{+-} = (1 / tau) exp(-(H_c + h)^2 V / (2 eta kT)),
+    1 / tau = sqrt(kT / (2 pi m)) / sqrt(2 pi kT / (V eta)) = sqrt(V eta / m) / (2 pi),
+
+an Arrhenius (Neel) rate whose attempt time tau does not depend on kT, and
+<M_+-> = +-M_R + h / eta (the truncation of the Gaussian at M_I is neglected).
+So the local magnetization is (7) with Delta replaced by 2 x_+ - 1, and the
+bulk magnetization is (14) with the same slope, offset and jump scale as the
+relay model.  A relay whose effective field is past its coercive field has no
+metastable well: its population switches at once (the limit of the rate as the
+barrier vanishes, beyond the reach of the approximation).  As kT/V -> 0 the
+rates inside the wells vanish and the model reduces to the relay kernel (8).
+
+Time stepping.  Over each step the field is held at its new value (zero-order
+hold) and the linear two-state ODE is integrated exactly:
+x_+(t + dt) = x_eq + (x_+(t) - x_eq) exp(-(p_{+-} + p_{-+}) dt), with
+x_eq = p_{-+} / (p_{+-} + p_{-+}) = 1 / (1 + exp(-2 H_c h V / (eta kT))).
+With dt = 0 (``time=None``) nothing relaxes: the model is the relay model.
+The magnetoelastic term of (7) is not included (epsilon = 0, as in the paper).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from numba import njit
+
+from hystctl.errors import ConfigError
+from hystctl.models.base import HysteresisModel, _time_steps
+from hystctl.models.hem import HomogenizedEnergyModel
+from hystctl.models.parameters import HEMParameters, QuadratureSettings
+
+
+@dataclass(frozen=True)
+class ThermalParameters:
+    """Thermal activation of the kernel (5)-(6).
+
+    Attributes
+    ----------
+    thermal_energy_density : float
+        Relative thermal energy kT/V, in the units of the Gibbs energy (2) with
+        mu0 absorbed [A^2/m^2].  Barriers are (H_c +- h)^2 / (2 eta) in the same units.
+    attempt_time : float
+        tau = 2 pi sqrt(m / (V eta)), the inverse attempt rate of the
+        large-barrier switching likelihoods p_{+-}, p_{-+} [s].
+    """
+
+    thermal_energy_density: float = 200.0
+    attempt_time: float = 1.0e-9
+
+    def __post_init__(self) -> None:
+        for name in ("thermal_energy_density", "attempt_time"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ConfigError(
+                    f"ThermalParameters.{name} = {value!r} must be a positive finite number"
+                )
+
+
+@dataclass
+class ThermalState:
+    """History of the two-state relay populations.
+
+    Attributes
+    ----------
+    x_plus : ndarray, shape (N_i * N_j,)
+        Fraction x_+ of moments in the positive well of each relay, row-major [1].
+    field : float
+        Last applied field [A/m].
+    """
+
+    x_plus: np.ndarray
+    field: float
+
+    def copy(self) -> ThermalState:
+        return ThermalState(self.x_plus.copy(), float(self.field))
+
+
+@njit(cache=True)
+def _relax(hc, he, weights, x, field, dt, eta, kt, tau):
+    """Advance every population to ``field`` [A/m] over ``dt`` [s]; return sum w (2x - 1)."""
+    s = 0.0
+    log_dt_tau = math.log(dt / tau) if dt > 0.0 else -math.inf
+    for r in range(x.size):
+        h = field + he[r]
+        c = hc[r]
+        if h >= c:  # the negative well is gone
+            x[r] = 1.0
+        elif h <= -c:  # the positive well is gone
+            x[r] = 0.0
+        elif dt > 0.0:
+            b_plus = (c + h) * (c + h) / (2.0 * eta)  # barrier + -> -
+            b_minus = (c - h) * (c - h) / (2.0 * eta)  # barrier - -> +
+            # (p_{+-} + p_{-+}) dt in log form: no underflow for long holds
+            b_low = min(b_plus, b_minus)
+            exponent = log_dt_tau - b_low / kt
+            if exponent > -745.0:
+                rate_dt = math.exp(exponent) * (1.0 + math.exp(-abs(b_plus - b_minus) / kt))
+                x_eq = 1.0 / (1.0 + math.exp(-2.0 * c * h / (eta * kt)))
+                x[r] = x_eq + (x[r] - x_eq) * math.exp(-rate_dt)
+        s += weights[r] * (2.0 * x[r] - 1.0)
+    return s
+
+
+@njit(cache=True)
+def _trajectory(hc, he, weights, x, fields, dts, eta, kt, tau, slope, offset, jump, out):
+    for k in range(fields.size):
+        s = _relax(hc, he, weights, x, fields[k], dts[k], eta, kt, tau)
+        out[k] = slope * fields[k] + offset + jump * s
+
+
+class ThermalHEM(HysteresisModel):
+    """Homogenized energy model (14) with the thermally activated kernel (5)-(6).
+
+    Parameters
+    ----------
+    params : HEMParameters
+        Material parameters [SI]; ``kernel_strain`` must be 0.
+    quadrature : QuadratureSettings
+        Discretization of the densities.
+    thermal : ThermalParameters
+        kT/V and the attempt time.
+    """
+
+    name = "thermal_relaxation"
+
+    def __init__(
+        self,
+        params: HEMParameters,
+        quadrature: QuadratureSettings | None = None,
+        thermal: ThermalParameters | None = None,
+    ) -> None:
+        if params.kernel_strain != 0.0:
+            raise ConfigError(
+                "ThermalHEM: HEMParameters.kernel_strain must be 0 (the thermal kernel "
+                "uses the barriers of (1)-(2) without the magnetoelastic term)"
+            )
+        self.params = params
+        self.thermal = thermal or ThermalParameters()
+        self.base = HomogenizedEnergyModel(params, quadrature)
+        self.quadrature = self.base.quadrature
+        self.grid = self.base.grid
+        self.slope, self.offset, self.jump_scale = (
+            self.base.slope, self.base.offset, self.base.jump_scale,
+        )
+        n_c, n_e = self.grid.weights.shape
+        self._hc = np.ascontiguousarray(np.repeat(self.grid.coercive_fields, n_e))
+        self._he = np.ascontiguousarray(np.tile(self.grid.interaction_fields, n_c))
+        self._weights = self.base._weights
+
+    def initial_state(self, field: float = 0.0) -> ThermalState:
+        """Populations of the relay model's initial state xi (8): x_+ = (Delta + 1) / 2."""
+        relays = self.base.initial_state(field)
+        return ThermalState(0.5 * (relays.orientation + 1.0), float(field))
+
+    def _args(self):
+        p = self.params
+        return p.reciprocal_slope, self.thermal.thermal_energy_density, self.thermal.attempt_time
+
+    def step(self, state: ThermalState, field: float, dt: float = 0.0) -> float:
+        """Advance to ``field`` [A/m], relaxing over ``dt`` [s]; return M [A/m]."""
+        if dt < 0:
+            raise ValueError(f"dt = {dt} s must be >= 0 (time must not decrease)")
+        s = _relax(self._hc, self._he, self._weights, state.x_plus, float(field), float(dt),
+                   *self._args())
+        state.field = float(field)
+        return self.slope * state.field + self.offset + self.jump_scale * s
+
+    def magnetization(
+        self,
+        field: np.ndarray,
+        time: np.ndarray | None = None,
+        state: ThermalState | None = None,
+    ) -> np.ndarray:
+        """M [A/m] along ``field`` [A/m] at ``time`` [s], in one compiled loop."""
+        field = np.ascontiguousarray(field, dtype=float)
+        if field.size == 0:
+            return np.empty(0)
+        dts = np.ascontiguousarray(_time_steps(field.size, time))
+        if np.any(dts < 0):
+            raise ValueError("time must be non-decreasing")
+        st = self.initial_state(float(field[0])) if state is None else state.copy()
+        out = np.empty_like(field)
+        _trajectory(self._hc, self._he, self._weights, st.x_plus, field, dts, *self._args(),
+                    self.slope, self.offset, self.jump_scale, out)
+        return out
+
+    def strain(self, magnetization: np.ndarray) -> np.ndarray:
+        """Magnetostriction lambda = zeta M^2 [1], as for the relay model."""
+        return self.base.strain(magnetization)
+
+    def parameters_dict(self) -> dict:
+        return {**self.base.parameters_dict(), "thermal": asdict(self.thermal)}

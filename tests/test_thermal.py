@@ -1,0 +1,129 @@
+"""Thermally activated kernel (5)-(6): limits and the magnetic after-effect."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from hystctl.errors import ConfigError
+from hystctl.models.hem import HomogenizedEnergyModel
+from hystctl.models.parameters import TERFENOL_D, HEMParameters, QuadratureSettings
+from hystctl.models.thermal import ThermalHEM, ThermalParameters, ThermalState
+
+Q16 = QuadratureSettings(coercive_points=16, interaction_points=16)
+RELAY = HomogenizedEnergyModel(TERFENOL_D, Q16)
+SCALE = RELAY.saturation_irreversible
+
+
+def _drive(seed: int, n: int, amplitude: float) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    knots = rng.uniform(-amplitude, amplitude, size=n // 20 + 2)
+    knots *= rng.uniform(0.05, 1.0, size=knots.size)
+    return np.interp(np.linspace(0, knots.size - 1, n), np.arange(knots.size), knots)
+
+
+@given(seed=st.integers(0, 2**31 - 1), rate=st.sampled_from([1e-3, 1.0, 1e3]))
+def test_zero_temperature_limit_is_the_relay_model(seed: int, rate: float) -> None:
+    # kT/V -> 0: rates inside the wells vanish, only over-barrier switching is
+    # left, which is the relay kernel (8).  kT/V = 1e-9 A^2/m^2 leaves a thermal
+    # band of sqrt(2 eta kT/V ln(dt/tau)) < 1e-3 A/m around each threshold,
+    # which a random drive does not hit; the tolerance is round-off of the sum.
+    model = ThermalHEM(TERFENOL_D, Q16, ThermalParameters(1e-9, 1e-9))
+    field = _drive(seed, 400, 5e4)
+    time = np.arange(field.size) / (rate * 1e3)
+    np.testing.assert_allclose(
+        model.magnetization(field, time), RELAY.magnetization(field), rtol=0, atol=1e-9 * SCALE
+    )
+
+
+def test_no_elapsed_time_is_the_relay_model_and_minor_loops_close() -> None:
+    # dt = 0 (quasi-static drive, time=None): nothing relaxes, even at finite
+    # kT/V; the model is the relay model, whose minor loops close.
+    model = ThermalHEM(TERFENOL_D, Q16, ThermalParameters(5e4, 1e-9))
+    cycle = np.concatenate([np.linspace(-2e3, 1.5e4, 30), np.linspace(1.5e4, -2e3, 30)])
+    field = np.concatenate([_drive(3, 200, 4e4), cycle, cycle])
+    out = model.magnetization(field)
+    np.testing.assert_allclose(out, RELAY.magnetization(field), rtol=0, atol=1e-9 * SCALE)
+    np.testing.assert_allclose(out[-30:], out[-90:-60], rtol=0, atol=1e-9 * SCALE)
+
+
+def test_quasi_static_limit_closes_minor_loops_at_finite_temperature() -> None:
+    # Quasi-static in the thermal sense: each cycle is short against the
+    # relaxation times of every relay still in its well; the loop closes to
+    # within what creeps in one cycle (checked to be small against the loop).
+    model = ThermalHEM(TERFENOL_D, Q16, ThermalParameters(200.0, 1e-9))
+    cycle = np.concatenate([np.linspace(0.0, 1.2e4, 50), np.linspace(1.2e4, 0.0, 50)])
+    field = np.concatenate([_drive(5, 200, 4e4), cycle, cycle, cycle])
+    time = np.arange(field.size) * 1e-3
+    out = model.magnetization(field, time)
+    loop = np.ptp(out[-100:])
+    assert abs(out[-1] - out[-101]) < 1e-3 * loop
+    assert abs(out[-1] - out[-201]) < 1e-3 * loop
+
+
+def test_after_effect_grows_like_log_time() -> None:
+    # Magnetic after-effect: at a held field, relays below their threshold cross
+    # by thermal activation at times tau exp(barrier V/kT); a broad barrier
+    # distribution spreads them uniformly over log(t), so M grows by a similar
+    # amount per decade (Neel / Street-Woolley log-t law).  With 64 x 64 relays
+    # and kT/V = 5e4 A^2/m^2 the creep window holds ~10 relay barriers per
+    # decade; the factor-4 spread allowed between decades is the graininess of
+    # the discrete population.  A single relaxation time would put nearly
+    # everything into one or two decades.
+    q = QuadratureSettings(coercive_points=64, interaction_points=64)
+    model = ThermalHEM(TERFENOL_D, q, ThermalParameters(5e4, 1e-9))
+    ramp_t = np.linspace(0.0, 1e-3, 101)
+    hold_t = 1e-3 + np.logspace(-2, 3, 6)  # 1e-2 .. 1e3 s after the ramp
+    field = np.concatenate([np.linspace(0.0, 8e3, 101), np.full(hold_t.size, 8e3)])
+    m = model.magnetization(field, np.concatenate([ramp_t, hold_t]))
+    per_decade = np.diff(m[101:])
+    assert np.all(per_decade > 0)
+    assert per_decade.max() / per_decade.min() < 4.0
+    assert per_decade.max() < 0.4 * per_decade.sum()
+
+
+def test_creep_direction_and_equilibrium() -> None:
+    # Held long enough (1e30 s: with kT/V = 5e5 A^2/m^2 every barrier, at most
+    # (H_c + |h|)^2 / (2 eta) ~ 3e7 A^2/m^2, is crossed) a population reaches the
+    # two-state equilibrium x_eq = 1 / (1 + exp(-2 H_c h V / (eta kT))) of (6).
+    thermal = ThermalParameters(5e5, 1e-9)
+    model = ThermalHEM(TERFENOL_D, QuadratureSettings(8, 8, 4), thermal)
+    state = model.initial_state(0.0)
+    m_before = model.step(state, 3e3, 0.0)
+    m_after = model.step(state, 3e3, 1e30)
+    assert m_after > m_before
+    h = 3e3 + model._he
+    inside = np.abs(h) < model._hc
+    x_eq = 1.0 / (1.0 + np.exp(-2.0 * model._hc * h / (TERFENOL_D.reciprocal_slope * 5e5)))
+    np.testing.assert_allclose(state.x_plus[inside], x_eq[inside], rtol=0, atol=1e-12)
+
+
+def test_step_matches_trajectory_and_state_copy() -> None:
+    model = ThermalHEM(TERFENOL_D, Q16, ThermalParameters(2e3, 1e-9))
+    field = _drive(8, 300, 3e4)
+    time = np.cumsum(np.full(field.size, 1e-3))
+    whole = model.magnetization(field, time)
+    st_: ThermalState = model.initial_state(float(field[0]))
+    snap = st_.copy()
+    dts = np.concatenate([[0.0], np.diff(time)])
+    stepped = np.array([model.step(st_, float(h), float(d)) for h, d in zip(field, dts,
+                                                                              strict=True)])
+    np.testing.assert_array_equal(whole, stepped)
+    assert not np.array_equal(snap.x_plus, st_.x_plus)
+    np.testing.assert_array_equal(model.magnetization(field, time), whole)  # deterministic
+
+
+def test_bad_parameters() -> None:
+    for bad in ({"thermal_energy_density": 0.0}, {"attempt_time": -1.0},
+                {"thermal_energy_density": float("nan")}):
+        with pytest.raises(ConfigError, match="ThermalParameters"):
+            ThermalParameters(**bad)
+    with pytest.raises(ConfigError, match="kernel_strain"):
+        ThermalHEM(HEMParameters(kernel_strain=1e-4), Q16)
+    model = ThermalHEM(TERFENOL_D, Q16)
+    with pytest.raises(ValueError, match="dt"):
+        model.step(model.initial_state(), 1.0, -1.0)
+    with pytest.raises(ValueError, match="non-decreasing"):
+        model.magnetization(np.zeros(3), np.array([0.0, 1.0, 0.5]))
