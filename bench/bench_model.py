@@ -1,0 +1,69 @@
+"""Speed of the model core: fast relay step, whole trajectory, exact inverse vs Algorithm 1.
+
+Forward: Terfenol-D (Section 2.1), 32 x 32 quadrature, a realistic drive (a
+1 Hz, 3.7e4 A/m sine with a superposed 7.3 Hz minor-loop ripple, sampled at
+1 kHz; the field that gives M ~ 4e5 A/m).  Inverse: the Figure 7 signal (1 Hz,
+4e5 A/m target magnetization, 1 kHz, 2 s) with Delta-H = 2 A/m.  All ratios are
+measured against a reference run in the same process.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from hystctl.experiments.invert import InvertConfig, run_invert
+from hystctl.models.hem import HomogenizedEnergyModel
+from hystctl.models.parameters import TERFENOL_D, QuadratureSettings
+
+
+def _per_step(fn, n: int, repeats: int) -> float:
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best / n * 1e6
+
+
+def run() -> dict:
+    model = HomogenizedEnergyModel(TERFENOL_D, QuadratureSettings(32, 32))
+    t = np.arange(20_000) / 1e3
+    field = 3.7e4 * np.sin(2 * np.pi * t) * (1.0 + 0.3 * np.sin(2 * np.pi * 7.3 * t))
+    samples = [float(h) for h in field]
+    model.magnetization(field[:10])  # compile
+
+    def fast() -> None:
+        st = model.initial_state(0.0)
+        step = model.step
+        for h in samples:
+            step(st, h)
+
+    def reference() -> None:
+        st = model.initial_state(0.0)
+        step = model.step_reference
+        for h in samples:
+            step(st, h)
+
+    fast()
+    fast_us = _per_step(fast, field.size, 5)
+    ref_us = _per_step(reference, field.size, 2)
+    traj_us = _per_step(lambda: model.magnetization(field), field.size, 10)
+
+    res = run_invert(InvertConfig())  # Figure 7: 32 x 32, Delta-H = 2, 1 kHz, 2 s
+    s = res.summary()
+    return {
+        "forward_step_us": fast_us,
+        "forward_reference_step_us": ref_us,
+        "forward_speedup_vs_reference": ref_us / fast_us,
+        "forward_trajectory_step_us": traj_us,
+        "inverse_speedup_vs_algorithm1": res.speedup,
+        "inverse_exact_us_per_sample": res.exact.seconds / res.target.size * 1e6,
+        "inverse_algorithm1_us_per_sample": res.algorithm1.seconds / res.target.size * 1e6,
+        "inverse_rel_error_exact": s["exact"]["max_rel_error"],
+        "inverse_rel_error_algorithm1": s["algorithm1"]["max_rel_error"],
+        "inverse_rms_rel_error_exact": s["exact"]["rms_rel_error"],
+        "inverse_rms_rel_error_algorithm1": s["algorithm1"]["rms_rel_error"],
+        "inverse_jump_bound_rel": s["jump_bound_rel"],
+    }
