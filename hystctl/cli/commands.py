@@ -5,3 +5,4 @@
 from hystctl.cli import info  # noqa: F401
 from hystctl.cli import simulate  # noqa: F401
 from hystctl.cli import invert  # noqa: F401
+from hystctl.cli import fit  # noqa: F401

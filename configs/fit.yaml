@@ -1,0 +1,31 @@
+# hystctl fit, embedded default: synthetic "measured" Terfenol-D data from the
+# Section 2.1 parameters (model:), 0.5 % noise, fixed seed; fit the high drive
+# (8e4 A/m, near saturation), predict the moderate drive (3e4 A/m).
+# eta is held at 14 (only C/eta and C*M_R are identifiable); Hc_bar is held at
+# 300 A/m if the first fit's SVD finds it poorly determined.
+model:
+  coercive_field_mean: 300.0
+  remanence: 3.7e4
+  reciprocal_slope: 14.0
+  coercive_spread: 1.0e8
+  interaction_spread: 8.0e8
+  density_scale: 2.52e-8
+  magnetoelastic_coupling: 4.5e-15
+quadrature:
+  coercive_points: 64
+  interaction_points: 64
+  points_per_panel: 8
+  truncation: 4.0
+synthetic:
+  amplitudes: [8.0e4, 3.0e4]
+  frequency: 1.0
+  samples_per_period: 1200
+  periods: 1.25
+  noise: 0.005
+  seed: 20240
+fit:
+  use_strain: true
+  strain_weight: 1.0
+  max_nfev: 200
+  weak_threshold: 0.01
+  hold_if_weak: [Hc_bar]

@@ -1,0 +1,67 @@
+"""``hystctl fit``: fit the homogenized energy model to M-H (and strain-H) data."""
+
+from __future__ import annotations
+
+import tempfile
+from dataclasses import replace
+from pathlib import Path
+
+import typer
+
+from hystctl.cli.app import app, emit
+from hystctl.experiments.fit import FitConfig, result_tree, run_fit, synthetic_experiments
+from hystctl.figures.fit import plot_fit
+from hystctl.fitting import hem_combinations
+from hystctl.io.config import load_config
+from hystctl.io.data import read_dataset, write_experiment
+from hystctl.io.hdf5 import write_result
+
+
+@app.command()
+def fit(
+    config_path: Path = typer.Argument(None, metavar="[CONFIG]", help="YAML config."),
+    data: list[str] = typer.Option(None, "--data", help="Fit data file or folder."),
+    validate: list[str] = typer.Option(None, "--validate", help="Validation file or folder."),
+    out: Path = typer.Option(Path("results/fit.h5"), "--out", help="HDF5 result path."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
+) -> None:
+    """Fit (14) by least squares; report intervals, identifiability and RMSE."""
+    config = load_config(FitConfig, config_path)
+    if data:
+        config = replace(config, data=tuple(data))
+    if validate:
+        config = replace(config, validate=tuple(validate))
+    seed = truth = None
+    if config.data:
+        fit_exps = read_dataset(list(config.data))
+        val_exps = read_dataset(list(config.validate)) if config.validate else []
+    else:
+        # Synthetic data take the same path as measured data: written, then read.
+        generated = synthetic_experiments(config)
+        with tempfile.TemporaryDirectory() as tmp:
+            paths = [write_experiment(Path(tmp) / f"{k:02d}_{e.name}.csv", e)
+                     for k, e in enumerate(generated)]
+            read = read_dataset(paths)
+        fit_exps, val_exps = read[:1], read[1:]
+        if config.validate:
+            val_exps += read_dataset(list(config.validate))
+        seed = config.synthetic.seed
+        truth = hem_combinations(config.model)
+    result = run_fit(config, fit_exps, val_exps, truth=truth, seed=seed)
+    write_result(out, result_tree(result), config, seed, "fit")
+    png = plot_fit(result, out.with_suffix(".png"))
+    summary = result.summary()
+    summary["out"] = str(out)
+    summary["figure"] = str(png)
+    lines = ["hystctl fit: converged" + (f" (held {result.held})" if result.held else "")]
+    for sym, value in result.symbols.items():
+        c = result.confidence[sym]
+        lines.append(f"  {sym:7s} = {value:.5g}" + (f" +- {c:.2g}" if c is not None else
+                                                     f"   ({result.reasons.get(sym, '')})"))
+    for k, v in summary["fit_rmse"].items():
+        lines.append(f"  fit RMSE {k}: {v['abs']:.4g} ({v['percent']:.2f} % of range)")
+    for k, v in summary["validate_rmse"].items():
+        lines.append(f"  validation RMSE {k}: {v['abs']:.4g} ({v['percent']:.2f} % of range)")
+    lines += [f"  note: {n}" for n in result.notes]
+    lines.append(f"  wrote {out} and {png}")
+    emit(summary, as_json, "\n".join(lines))

@@ -1,0 +1,45 @@
+"""Figure 6 style plot of a fit: data against model, M-H and strain-H, fit and validation."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from hystctl.experiments.fit import FitRunResult  # noqa: E402
+
+
+def plot_fit(result: FitRunResult, path: str | Path) -> Path:
+    """Write a PNG: rows M-H and strain-H; columns fit data and validation data."""
+    path = Path(path)
+    groups = [("fit", result.fit_experiments, result.fit_curves),
+              ("validation", result.validate_experiments, result.validate_curves)]
+    groups = [g for g in groups if g[1]]
+    has_strain = any(e.strain is not None for _, exps, _ in groups for e in exps)
+    rows = 2 if has_strain else 1
+    fig, axes = plt.subplots(rows, len(groups), figsize=(5 * len(groups), 4 * rows),
+                             squeeze=False)
+    for col, (label, exps, curves) in enumerate(groups):
+        ax = axes[0, col]
+        for e, (m, _) in zip(exps, curves, strict=True):
+            ax.plot(e.field, e.magnetization, ".", ms=1.5, alpha=0.5, label=f"data {e.name}")
+            ax.plot(e.field, m, "-", lw=1.0, label=f"model {e.name}")
+        ax.set(xlabel="H [A/m]", ylabel="M [A/m]", title=f"M-H, {label}")
+        ax.legend(fontsize=6)
+        if has_strain:
+            ax = axes[1, col]
+            for e, (_, s) in zip(exps, curves, strict=True):
+                if e.strain is None or s is None:
+                    continue
+                ax.plot(e.field, e.strain * 1e6, ".", ms=1.5, alpha=0.5, label=f"data {e.name}")
+                ax.plot(e.field, s * 1e6, "-", lw=1.0, label=f"model {e.name}")
+            ax.set(xlabel="H [A/m]", ylabel="strain [1e-6]", title=f"strain-H, {label}")
+            ax.legend(fontsize=6)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

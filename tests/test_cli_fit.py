@@ -1,0 +1,118 @@
+"""``hystctl fit``: the default run, and bad input (exit 2, one line, nothing written)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hystctl.cli import main
+from hystctl.fitting import hem_combinations
+from hystctl.io.hdf5 import read_result
+from hystctl.models.parameters import TERFENOL_D
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _bad(capsys, tmp_path: Path, argv: list[str], fragment: str) -> None:
+    out = tmp_path / "out" / "fit.h5"
+    code = main(["fit", *argv, "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert err.count("\n") == 1 and fragment in err, err
+    assert not out.parent.exists() or not list(out.parent.iterdir())
+
+
+def test_default_config_recovers_terfenol(capsys, tmp_path: Path) -> None:
+    out = tmp_path / "fit.h5"
+    assert main(["fit", str(REPO / "configs" / "fit.yaml"), "--out", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["converged"] is True
+    truth = hem_combinations(TERFENOL_D)
+    # Section 2.1 values; the identifiable ones must lie within their 95 % intervals
+    # and within 5 % (the issue's acceptance criterion).
+    for name, value in summary["identifiable"].items():
+        half = summary["identifiable_confidence"][name]
+        assert abs(value - truth[name]) <= half, name
+        assert abs(value / truth[name] - 1) < 0.05, name
+    # Every reported interval (paper symbols) holds the true value.
+    paper = {"Hc_bar": 300.0, "M_R": 3.7e4, "eta": 14.0, "b": 1e8, "b_bar": 8e8,
+             "C": 2.52e-8, "zeta": 4.5e-15}
+    for sym, half in summary["confidence"].items():
+        if half is not None:
+            assert abs(summary["parameters"][sym] - paper[sym]) <= half, sym
+        else:
+            assert summary["reasons"][sym]
+    # The noise is 0.5 % of range: a converged fit reaches about that RMSE.
+    assert summary["fit_rmse"]["M"]["percent"] < 0.6
+    assert summary["validate_rmse"]["M"]["percent"] < 1.0
+    tree = read_result(out)
+    assert tree["@attrs"]["seed"] == 20240 and tree["@attrs"]["config_hash"]
+    assert np.asarray(tree["fit_data"]["00"]["model_magnetization"]).size == 1500
+    assert out.with_suffix(".png").exists()
+
+
+def test_malformed_yaml(capsys, tmp_path: Path) -> None:
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text("model: [unclosed\n")
+    _bad(capsys, tmp_path, [str(cfg)], "malformed YAML")
+
+
+def test_unknown_key(capsys, tmp_path: Path) -> None:
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text("model:\n  coercive_feld_mean: 300\n")
+    _bad(capsys, tmp_path, [str(cfg)], "unknown key 'model.coercive_feld_mean'")
+
+
+def test_wrong_type(capsys, tmp_path: Path) -> None:
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text("fit:\n  max_nfev: many\n")
+    _bad(capsys, tmp_path, [str(cfg)], "fit.max_nfev")
+
+
+def test_negative_coercive_field(capsys, tmp_path: Path) -> None:
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text("model:\n  coercive_field_mean: -300\n")
+    _bad(capsys, tmp_path, [str(cfg)], "coercive_field_mean")
+
+
+def test_zero_amplitude(capsys, tmp_path: Path) -> None:
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text("synthetic:\n  amplitudes: [0.0]\n")
+    _bad(capsys, tmp_path, [str(cfg)], "amplitudes")
+
+
+def test_bad_data_file(capsys, tmp_path: Path) -> None:
+    data = tmp_path / "bad.csv"
+    data.write_text("H,M\n" + "\n".join(f"{i},{i}" for i in range(12)) + "\n1,abc\n")
+    _bad(capsys, tmp_path, ["--data", str(data)], "bad.csv:14: column 'M' is not a number")
+
+
+def test_fit_that_does_not_converge(capsys, tmp_path: Path) -> None:
+    cfg = tmp_path / "tiny.yaml"
+    cfg.write_text("quadrature:\n  coercive_points: 16\n  interaction_points: 16\n"
+                   "fit:\n  max_nfev: 1\n")
+    _bad(capsys, tmp_path, [str(cfg)], "did not converge")
+    # ...and names the final cost.
+
+
+def test_nonconvergence_message_has_cost(capsys, tmp_path: Path) -> None:
+    cfg = tmp_path / "tiny.yaml"
+    cfg.write_text("quadrature:\n  coercive_points: 16\n  interaction_points: 16\n"
+                   "fit:\n  max_nfev: 1\n")
+    _bad(capsys, tmp_path, [str(cfg)], "final cost")
+
+
+@pytest.mark.slow
+def test_real_ferrite_fit(capsys, tmp_path: Path, measured_dir: Path) -> None:
+    out = tmp_path / "mnzn.h5"
+    folder = measured_dir / "mnzn-ferrite"
+    code = main(["fit", str(REPO / "configs" / "fit-mnzn.yaml"), "--data",
+                 str(folder / "loop_4_Hmax_80.csv"),
+                 "--validate", str(folder / "loop_1_Hmax_8.csv"),
+                 "--validate", str(folder / "loop_2_Hmax_16.csv"), "--out", str(out), "--json"])
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["converged"] and summary["fit_rmse"]["M"]["percent"] < 20
