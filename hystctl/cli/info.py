@@ -15,7 +15,8 @@ from hystctl.models.parameters import PARAMETER_SETS
 def info(as_json: bool = typer.Option(False, "--json", help="Print one JSON summary.")) -> None:
     """Show the package version and the named material parameter sets."""
     sets = {
-        name: {"parameters": asdict(p), "citation": cite} for name, (p, cite) in PARAMETER_SETS.items()
+        name: {"parameters": asdict(p), "citation": cite}
+        for name, (p, cite) in PARAMETER_SETS.items()
     }
     lines = [f"hystctl {__version__}", "named parameter sets:"]
     for name, entry in sets.items():
