@@ -25,6 +25,10 @@ test-slow:
 # --- make all: every result and figure from configs/ (each target owns its lines) ---
 fit:
 	$(HYST) fit configs/fit.yaml --out $(R)/fit.h5 --json > $(R)/fit.json
+	if [ -d $(SHARED)/data/measured ]; then \
+	  $(HYST) fit configs/fit-mnzn.yaml --out $(R)/fit-mnzn.h5 --json > $(R)/fit-mnzn.json && \
+	  $(HYST) fit configs/fit-steel.yaml --out $(R)/fit-steel.h5 --json > $(R)/fit-steel.json; \
+	fi
 
 invert:
 	$(HYST) invert configs/invert.yaml --out $(R)/invert.h5 --json > $(R)/invert.json
