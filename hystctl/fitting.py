@@ -75,6 +75,13 @@ Build = Callable[[dict[str, float]], HysteresisModel]
 DEFAULT_RCOND = 1e-3
 """Relative singular value below which a direction is called not identifiable [1]."""
 
+COVARIANCE_STEP = 0.1
+"""Smallest central-difference step (z units) of the Jacobian behind the intervals [1].
+
+A relay model's residuals carry a staircase of relay jumps; a step of 10 %
+averages over many of them, where a small one makes J^T J too large (the jump
+noise adds to it) and the intervals too narrow."""
+
 LOADING_THRESHOLD = 0.1
 """|component| of a null direction above which a parameter is said to load on it [1]."""
 
@@ -372,7 +379,7 @@ class _Objective:
 def _central_jacobian(fun, z: np.ndarray, lower, upper, step: float) -> np.ndarray:
     cols = []
     for k in range(z.size):
-        h = step * max(1.0, abs(z[k]))
+        h = step  # z is ln p or p/|p0|: the same relative step for every parameter
         zp, zm = z.copy(), z.copy()
         zp[k] = min(z[k] + h, upper[k])
         zm[k] = max(z[k] - h, lower[k])
@@ -496,7 +503,7 @@ def fit_model(
             "values or fix poorly determined parameters"
         )
     z = sol.x + shift
-    jac = _central_jacobian(objective, z, lo, hi, step)
+    jac = _central_jacobian(objective, z, lo, hi, max(step, COVARIANCE_STEP))
     r = objective(z)
     ident = identifiability(jac, parameters, rcond)
     m = r.size
