@@ -34,8 +34,10 @@ by a few field samples: ``diff_step = clip(3 * max|dH| / max|H|, 1e-3, 5e-2)``,
 the relative threshold shift that spans about three sample spacings, in z
 units (scipy uses ``diff_step * max(1, |z|)``; z is centred on the initial
 value so that is ``diff_step`` near the start).  The Jacobian for the
-confidence intervals is recomputed by central differences with the same step
-at the solution.
+confidence intervals is recomputed at the solution by central differences with
+step ``max(diff_step, COVARIANCE_STEP)`` (0.1), which averages over many relay
+jumps; with a small step the jump noise inflates J^T J and the intervals come
+out too narrow.
 
 Confidence and identifiability
 ------------------------------
