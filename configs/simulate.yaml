@@ -22,9 +22,9 @@ loop:                 # LoopSettings
   scale_factor: null        # case iii kappa; null = chord slope of the biased loop
   tolerance: 2.0e-6         # [m]
   divergence_limit: 1.0e-3  # [m] |r - y| beyond this: unstable, stop
-quadrature:           # of (14); the default 32 x 32 relays
-  coercive_points: 32
-  interaction_points: 32
+quadrature:           # of (14): 64 x 64 relays (one relay jump ~ 1 % of the stroke in M)
+  coercive_points: 64
+  interaction_points: 64
   points_per_panel: 8
   truncation: 4.0
 controllers:

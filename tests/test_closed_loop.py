@@ -65,7 +65,7 @@ def test_algorithm1_kernel_matches_engineer_a_inverse() -> None:
     target = 3e5 * np.sin(2 * np.pi * t) + 5e4 * np.sin(2 * np.pi * 7 * t)
     arrays = relay_arrays(MODEL)
     orient, irr = bias_state(MODEL, 0.0)
-    state = np.array([0.0, irr])
+    state = kernels.new_state(arrays, 0.0, irr)
     want = Algorithm1Inverse(MODEL, field_step=50.0).invert(target, field0=0.0)
     got = np.array([kernels.algorithm1_step(arrays, orient, state, m, 50.0)[0]
                     for m in target])
@@ -81,7 +81,7 @@ def test_exact_kernel_is_exact_up_to_a_relay_jump() -> None:
     target = 3e5 * np.sin(2 * np.pi * t) + 5e4 * np.sin(2 * np.pi * 7 * t)
     arrays = relay_arrays(MODEL)
     orient, irr = bias_state(MODEL, 0.0)
-    state = np.array([0.0, irr])
+    state = kernels.new_state(arrays, 0.0, irr)
     got = np.array([kernels.exact_step(arrays, orient, state, m)[0] for m in target])
     st = MODEL.initial_state(0.0)
     realized = np.array([MODEL.step_reference(st, h) for h in got])

@@ -75,7 +75,9 @@ class SimulateConfig:
         Parameters the inverse filter and scale factor are built from; None: the
         rod's own (no model mismatch) [SI].
     quadrature : QuadratureSettings
-        Quadrature of (14) [-].
+        Quadrature of (14); 64 x 64 relays, so that one relay's jump (~4e3 A/m,
+        1 % of the 4e5 A/m stroke in M) is below the inversion error the paper's
+        Figure 7 shows; with 32 x 32 single jumps reach 1.3e4 A/m and dominate d [-].
     transducer : TransducerParameters
         Plant (21) coefficients [SI].
     controllers : ControllerSource
@@ -87,7 +89,8 @@ class SimulateConfig:
     loop: LoopSettings = field(default_factory=LoopSettings)
     material: HEMParameters = TERFENOL_D
     inverse_material: HEMParameters | None = None
-    quadrature: QuadratureSettings = field(default_factory=QuadratureSettings)
+    quadrature: QuadratureSettings = field(
+        default_factory=lambda: QuadratureSettings(coercive_points=64, interaction_points=64))
     transducer: TransducerParameters = field(default_factory=TransducerParameters)
     controllers: ControllerSource = field(default_factory=ControllerSource)
 

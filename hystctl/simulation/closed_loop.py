@@ -239,6 +239,22 @@ def zoh(system: StateSpace, dt: float) -> tuple[np.ndarray, np.ndarray]:
     return ex[:n, :n], ex[:n, n:]
 
 
+def schur_controller(controller: StateSpace, dt: float
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """ZOH-sampled controller in real Schur coordinates: (Z^T A_d Z, Z^T B_d, C Z).
+
+    An orthogonal similarity (well conditioned, same input-output map) that makes
+    A_d upper quasi-triangular, halving the per-sample matrix-vector product.
+    """
+    ad, bd = zoh(controller, dt)
+    if ad.shape[0] == 0:
+        return ad, bd, controller.C
+    s, z = scipy.linalg.schur(ad, output="real")
+    s = np.triu(s, -1)
+    return np.ascontiguousarray(s), np.ascontiguousarray(z.T @ bd), np.ascontiguousarray(
+        controller.C @ z)
+
+
 # -- relay model arrays for the compiled kernels ---------------------------------------
 def relay_arrays(model: HomogenizedEnergyModel) -> tuple:
     """The model tuple the kernels use: sorted thresholds, weights and the affine map (14)."""
@@ -265,7 +281,7 @@ def chord_scale_factor(model: HomogenizedEnergyModel, bias_field: float, v_min: 
     arrays = relay_arrays(model)
     orient, irr = bias_state(model, bias_field)
     m0 = kernels.magnetization(arrays, bias_field, irr)
-    state = np.array([bias_field, irr])
+    state = kernels.new_state(arrays, bias_field, irr)
     fields = []
     for target in (m0 + v_max, m0 + v_min, m0 + v_max, m0 + v_min):
         h, _ = kernels.exact_step(arrays, orient, state, target)
@@ -492,7 +508,7 @@ def simulate(
     r = reference(t)
     meas_noise = noise(t)
     ap, bp = zoh(plant, dt)
-    ac, bc = zoh(ctrl, dt)
+    ac, bc, cc = schur_controller(ctrl, dt)
 
     plant_arrays = relay_arrays(model)
     inv_arrays = relay_arrays(inverse_model)
@@ -510,7 +526,7 @@ def simulate(
     out = [np.full(n, np.nan) for _ in range(5)]
     start = time.perf_counter()
     done, unstable, evals = kernels.closed_loop(
-        _CASE_CODE[case], r, meas_noise, ac, bc, ctrl.C, ctrl.D, ap, bp, plant.C,
+        _CASE_CODE[case], r, meas_noise, ac, bc, cc, ctrl.D, ap, bp, plant.C,
         plant_arrays, plant_orient, plant_irr, inv_arrays, inv_orient, inv_irr,
         float(settings.bias_field), bias_m, bias_m_nominal,
         float(settings.inverse_field_step), 0 if settings.inverse == "algorithm1" else 1,
@@ -533,3 +549,49 @@ def simulate(
         scale_factor=float(kappa), control_rate=float(settings.control_rate),
         forward_evaluations=int(evals), wall_time=wall,
     )
+
+
+def inverse_cost(model: HomogenizedEnergyModel, bias_field: float, targets: np.ndarray,
+                 inverse: str, field_step: float, repeats: int = 3) -> dict[str, float]:
+    """Cost of the compiled inverse on a magnetization signal, per sample.
+
+    Parameters
+    ----------
+    model : HomogenizedEnergyModel
+        The inverse's model (14).
+    bias_field : float
+        H_0 the inverse starts from [A/m].
+    targets : ndarray
+        Target magnetization per control sample, M_0 + u [A/m].
+    inverse : str
+        ``"algorithm1"`` or ``"exact"``.
+    field_step : float
+        Delta-H of Algorithm 1 [A/m].
+    repeats : int
+        Timing repeats; the fastest is kept [-].
+
+    Returns
+    -------
+    dict
+        ``us_per_sample`` [us], ``evaluations_per_sample`` [-], and
+        ``max_abs_error`` [A/m] of M(H) - target with the inverse's own model.
+    """
+    arrays = relay_arrays(model)
+    targets = np.ascontiguousarray(targets, dtype=float)
+    mode = 0 if inverse == "algorithm1" else 1
+    best = math.inf
+    evals = 0
+    fields = np.empty_like(targets)
+    for _ in range(max(1, repeats)):
+        orient, irr = bias_state(model, bias_field)
+        start = time.perf_counter()
+        evals = kernels.inverse_run(arrays, orient, float(bias_field), irr, targets,
+                                    float(field_step), mode, fields)
+        best = min(best, time.perf_counter() - start)
+    orient, irr = bias_state(model, bias_field)
+    realized = kernels.forward_run(arrays, orient, irr, bias_field, fields)
+    return {
+        "us_per_sample": best / targets.size * 1e6,
+        "evaluations_per_sample": evals / targets.size,
+        "max_abs_error": float(np.max(np.abs(realized - targets))),
+    }

@@ -101,59 +101,109 @@ def magnetization(model, field, irreversible):
 
 
 @njit(cache=True)
+def new_state(model, field, irreversible):
+    """Kernel state [field, sum(w Delta), p_up, p_dn] with the threshold pointers at ``field``.
+
+    p_up indexes the first up threshold > field, p_dn the first down threshold >= field,
+    so a step only walks the thresholds it crosses (no search).
+    """
+    st = np.empty(4)
+    st[0] = field
+    st[1] = irreversible
+    st[2] = _first_greater(model[0], field)
+    st[3] = _first_not_less(model[2], field)
+    return st
+
+
+@njit(cache=True)
+def _walk(model, p_up, p_dn, h_new):
+    """Pointers valid at ``h_new`` from pointers valid at the previous field."""
+    up_s, dn_s = model[0], model[2]
+    n = up_s.size
+    while p_up < n and up_s[p_up] <= h_new:
+        p_up += 1
+    while p_up > 0 and up_s[p_up - 1] > h_new:
+        p_up -= 1
+    while p_dn < n and dn_s[p_dn] < h_new:
+        p_dn += 1
+    while p_dn > 0 and dn_s[p_dn - 1] >= h_new:
+        p_dn -= 1
+    return p_up, p_dn
+
+
+@njit(cache=True)
+def _move(model, orient, st, h_new, commit):
+    """sum(w Delta) after moving the field of state ``st`` to ``h_new``; commit if asked."""
+    p_up, p_dn = int(st[2]), int(st[3])
+    q_up, q_dn = _walk(model, p_up, p_dn, h_new)
+    h_old = st[0]
+    if h_new > h_old:
+        delta = scan_range(model, orient, True, p_up, q_up, commit)
+    elif h_new < h_old:
+        delta = scan_range(model, orient, False, q_dn, p_dn, commit)
+    else:
+        delta = 0.0
+    s_new = st[1] + delta
+    if commit:
+        st[0] = h_new
+        st[1] = s_new
+        st[2] = q_up
+        st[3] = q_dn
+    return s_new
+
+
+@njit(cache=True)
+def step(model, orient, st, h_new):
+    """Forward step of (14) to ``h_new`` for kernel state ``st``; returns M [A/m]."""
+    s_new = _move(model, orient, st, h_new, True)
+    return magnetization(model, h_new, s_new)
+
+
+@njit(cache=True)
 def forward_run(model, orient, irreversible, field0, fields):
     """Step the relay model (14) along ``fields`` from ``field0``; return M per sample."""
     out = np.empty(fields.size)
-    h = field0
-    s = irreversible
+    st = new_state(model, field0, irreversible)
     for k in range(fields.size):
-        s += relay_delta(model, orient, h, fields[k], True)
-        h = fields[k]
-        out[k] = magnetization(model, h, s)
+        out[k] = step(model, orient, st, fields[k])
     return out
 
 
 @njit(cache=True)
-def algorithm1_step(model, orient, state, target, field_step):
+def algorithm1_step(model, orient, st, target, field_step):
     """Algorithm 1 of Section 2.2: field that drives the internal model to ``target`` M.
 
-    ``state`` is a length-2 array (field [A/m], irreversible sum) updated in place.
-    The field is advanced in steps of ``field_step`` in the direction of
-    dM = target - M until the predicted M passes the target, and the final field
-    is interpolated linearly between the last two predictions.  The internal
-    relay state is committed to the interpolated field, not to the overshoot.
-    Returns (field, number of forward evaluations).
+    ``st`` is the kernel state of :func:`new_state`, updated in place.  The field
+    is advanced in steps of ``field_step`` in the direction of dM = target - M
+    until the predicted M passes the target, and the final field is interpolated
+    linearly between the last two predictions.  The internal relay state is
+    committed to the interpolated field, not to the overshoot.  Returns
+    (field, number of forward evaluations).
     """
-    h_a = state[0]
-    s_a = state[1]
-    m_a = magnetization(model, h_a, s_a)
+    h_a = st[0]
+    m_a = magnetization(model, h_a, st[1])
     dm = target - m_a
     if dm == 0.0:
         return h_a, 0
     sgn = 1.0 if dm > 0.0 else -1.0
-    rising = dm > 0.0
     evals = 0
     while True:
         h_b = h_a + sgn * field_step
-        i0, i1 = crossed_range(model, h_a, h_b)
-        s_b = s_a + scan_range(model, orient, rising, i0, i1, False)
+        s_b = _move(model, orient, st, h_b, False)
         m_b = magnetization(model, h_b, s_b)
         evals += 1
         if sgn * (target - m_b) >= 0.0:
-            scan_range(model, orient, rising, i0, i1, True)
+            _move(model, orient, st, h_b, True)
             h_a = h_b
-            s_a = s_b
             m_a = m_b
             continue
         h_new = h_a + (target - m_a) * (h_b - h_a) / (m_b - m_a)
-        s_a += relay_delta(model, orient, h_a, h_new, True)
-        state[0] = h_new
-        state[1] = s_a
+        _move(model, orient, st, h_new, True)
         return h_new, evals
 
 
 @njit(cache=True)
-def exact_step(model, orient, state, target):
+def exact_step(model, orient, st, target):
     """Exact inverse of (14): walk the switching thresholds to the field giving ``target``.
 
     Between thresholds M is affine in H with slope ``model[5]``; at a threshold
@@ -162,45 +212,29 @@ def exact_step(model, orient, state, target):
     """
     up_s, dn_s = model[0], model[2]
     slope = model[5]
-    h = state[0]
-    s = state[1]
-    m = magnetization(model, h, s)
     crossed = 0
+    m = magnetization(model, st[0], st[1])
     if target > m:
-        p = _first_greater(up_s, h)
         while True:
-            if p >= up_s.size or target <= magnetization(model, up_s[p], s):
-                h_new = h + (target - m) / slope
-                s += relay_delta(model, orient, h, h_new, True)
-                h = h_new
+            p = int(st[2])
+            if p >= up_s.size or target <= magnetization(model, up_s[p], st[1]):
+                _move(model, orient, st, st[0] + (target - m) / slope, True)
                 break
-            a = up_s[p]
-            s += relay_delta(model, orient, h, a, True)
-            h = a
-            m = magnetization(model, h, s)
+            m = step(model, orient, st, up_s[p])
             crossed += 1
             if m >= target:
                 break
-            p = _first_greater(up_s, h)
     elif target < m:
-        p = _first_not_less(dn_s, h) - 1
         while True:
-            if p < 0 or target >= magnetization(model, dn_s[p], s):
-                h_new = h + (target - m) / slope
-                s += relay_delta(model, orient, h, h_new, True)
-                h = h_new
+            p = int(st[3]) - 1
+            if p < 0 or target >= magnetization(model, dn_s[p], st[1]):
+                _move(model, orient, st, st[0] + (target - m) / slope, True)
                 break
-            b = dn_s[p]
-            s += relay_delta(model, orient, h, b, True)
-            h = b
-            m = magnetization(model, h, s)
+            m = step(model, orient, st, dn_s[p])
             crossed += 1
             if m <= target:
                 break
-            p = _first_not_less(dn_s, h) - 1
-    state[0] = h
-    state[1] = s
-    return h, crossed
+    return st[0], crossed
 
 
 @njit(cache=True)
@@ -219,15 +253,13 @@ def closed_loop(case, r, noise, ac, bc, cc, dc, ap, bp, cp,
     """
     n = r.size
     nc = ac.shape[0]
+    act = np.ascontiguousarray(ac.T)
     xc = np.zeros(nc)
     xc_new = np.zeros(nc)
     x0 = 0.0
     x1 = 0.0
-    h_plant = bias_field
-    s_plant = plant_irr
-    inv_state = np.empty(2)
-    inv_state[0] = bias_field
-    inv_state[1] = inv_irr
+    plant_state = new_state(plant, bias_field, plant_irr)
+    inv_state = new_state(inv, bias_field, inv_irr)
     evals = 0
     for k in range(n):
         y = cp[0, 0] * x0 + cp[0, 1] * x1
@@ -238,11 +270,14 @@ def closed_loop(case, r, noise, ac, bc, cc, dc, ap, bp, cp,
         u = dc[0, 0] * err
         for i in range(nc):
             u += cc[0, i] * xc[i]
+        # ac is upper quasi-triangular (real Schur form): skip the zero lower part; the
+        # column-wise update has independent accumulators (vectorizes).
         for i in range(nc):
-            acc = bc[i, 0] * err
-            for j in range(nc):
-                acc += ac[i, j] * xc[j]
-            xc_new[i] = acc
+            xc_new[i] = bc[i, 0] * err
+        for j in range(nc):
+            xj = xc[j]
+            for i in range(min(j + 2, nc)):
+                xc_new[i] += act[j, i] * xj
         for i in range(nc):
             xc[i] = xc_new[i]
         if case == 0:
@@ -259,9 +294,7 @@ def closed_loop(case, r, noise, ac, bc, cc, dc, ap, bp, cp,
                 evals += ne
             else:
                 h_tot = bias_field + u / scale
-            s_plant += relay_delta(plant, plant_orient, h_plant, h_tot, True)
-            h_plant = h_tot
-            m_total = magnetization(plant, h_tot, s_plant)
+            m_total = step(plant, plant_orient, plant_state, h_tot)
             h_coil = h_tot - bias_field
             v = m_total - bias_m
         out_u[k] = u
@@ -273,3 +306,21 @@ def closed_loop(case, r, noise, ac, bc, cc, dc, ap, bp, cp,
         x0 = n0
         x1 = n1
     return n, False, evals
+
+
+@njit(cache=True)
+def inverse_run(model, orient, field0, irreversible, targets, field_step, mode, out):
+    """Run an inverse over a target signal (mode 0: Algorithm 1, 1: exact); fields in ``out``.
+
+    Returns the number of forward evaluations (Algorithm 1) or thresholds crossed (exact).
+    """
+    total = 0
+    state = new_state(model, field0, irreversible)
+    for k in range(targets.size):
+        if mode == 0:
+            h, ne = algorithm1_step(model, orient, state, targets[k], field_step)
+        else:
+            h, ne = exact_step(model, orient, state, targets[k])
+        out[k] = h
+        total += ne
+    return total
