@@ -39,7 +39,13 @@ synth:
 	$(HYST) synth --h2   configs/synth.yaml --case iii --out $(R)/synth-h2-iii.h5  --json > $(R)/synth-h2-iii.json
 	$(HYST) synth --hinf configs/synth.yaml --case iii --out $(R)/synth-hinf-iii.h5 --json > $(R)/synth-hinf-iii.json
 
+# Six closed-loop runs (Section 4); exit 3 = the run went unstable (flagged in its .h5).
+SIM = $(HYST) simulate
 simulate: synth
+	for k in h2 hinf; do for c in case-i case-ii case-iii; do \
+	  $(SIM) $$c configs/simulate.yaml --controller $$k --out $(R)/sim-$$c-$$k.h5 --json \
+	    > $(R)/sim-$$c-$$k.json || [ $$? -eq 3 ] || exit 1; \
+	done; done
 
 study: synth
 
@@ -49,7 +55,7 @@ report:
 
 all:
 	@mkdir -p $(R)
-	@start=$$(date +%s); \
+	@start=$$(date +%s); echo $$start > $(R)/make-all.start; \
 	$(MAKE) --no-print-directory fit invert synth simulate study diagnose report test-slow && \
 	echo "make all: finished in $$(( $$(date +%s) - start )) s"
 

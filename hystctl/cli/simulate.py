@@ -11,7 +11,6 @@ import typer
 
 from hystctl.cli.app import app, emit
 from hystctl.control.controller import Controller
-from hystctl.errors import SimulationError
 from hystctl.experiments.simulate import (
     DESIGN_FOR_CASE,
     PAPER_RESULTS,
@@ -47,15 +46,16 @@ def obtain_controller(cfg: SimulateConfig, kind: str, design: str,
 
 
 def synthesize_controller(synth_config: Path, kind: str, design: str) -> tuple[Controller, str]:
-    """Run engineer C's synthesis orchestration for ``kind`` and the ``design`` weights."""
-    try:
-        from hystctl.experiments import synth as synth_experiment
-    except ImportError:
-        raise SimulationError(
-            f"no controller result for --controller {kind} (case {design} design) and "
-            "'hystctl synth' is not available; run 'make synth' first"
-        ) from None
-    return synth_experiment.synthesize_for_simulation(synth_config, kind, design)
+    """Run the synthesis orchestration (``hystctl synth``) for ``kind`` and ``design``.
+
+    Uses ``synth_config`` when it exists, else the synthesis defaults.
+    """
+    from hystctl.experiments.synth import SynthConfig, run_synth
+
+    path = synth_config if synth_config.exists() else None
+    result = run_synth(load_config(SynthConfig, path), kind, design)
+    where = str(synth_config) if path else "built-in synth defaults"
+    return result.synthesis.controller, f"synthesized in-process ({kind}, case {design}, {where})"
 
 
 def simulation_summary(result: Any, case: str, kind: str, source: str) -> dict[str, Any]:
