@@ -1,0 +1,76 @@
+"""``hystctl diagnose``: name the physical cause of model discrepancy and measure the gain."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import typer
+
+from hystctl.cli.app import app, emit, progress
+from hystctl.diagnosis.synthetic import generate
+from hystctl.experiments.diagnose import (
+    DiagnoseConfig,
+    markdown_summary,
+    result_tree,
+    run_diagnose,
+)
+from hystctl.figures.diagnosis import plot_diagnosis
+from hystctl.io.config import load_config
+from hystctl.io.data import read_dataset, write_experiment
+from hystctl.io.hdf5 import write_result
+
+
+@app.command()
+def diagnose(
+    data: list[str] = typer.Argument(..., metavar="DATA...", help="Folder or files."),
+    holdout: list[str] = typer.Option(None, "--holdout", help="Held-out file pattern(s)."),
+    out: Path = typer.Option(Path("results/diagnose"), "--out", help="Output folder."),
+    config_path: Path = typer.Option(None, "--config", help="YAML config (diagnose section)."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
+) -> None:
+    """Fit the base model, test each catalogued cause on held-out files, report."""
+    config = load_config(DiagnoseConfig, config_path)
+    settings = config.diagnose
+    if holdout:
+        settings = replace(settings, holdout=list(holdout))
+    experiments = read_dataset(list(data))
+    with progress("diagnose", total=1 + len(settings.causes)) as advance:
+        result = run_diagnose(experiments, settings, advance)
+    out.mkdir(parents=True, exist_ok=True)
+    write_result(out / "diagnose.h5", result_tree(result), config, None, "diagnose")
+    figures = plot_diagnosis(result, out)
+    (out / "summary.md").write_text(markdown_summary(result))
+    summary = {**result.summary(), "out": str(out), "figures": [str(p) for p in figures]}
+    text = "\n".join([
+        f"cause: {result.cause}",
+        result.evidence,
+        f"held out: {', '.join(result.holdout)} ({result.holdout_reason})",
+        f"held-out RMSE base {result.base.holdout_rmse:.3%} -> extended "
+        f"{result.extended.holdout_rmse:.3%} (gain {result.gain:.1%})",
+        *[f"  {c.cause:26s} {c.status:14s} {c.reason}" for c in result.candidates],
+        f"wrote {out}/diagnose.h5, summary.md, {', '.join(p.name for p in figures)}",
+    ])
+    emit(summary, as_json, text)
+
+
+@app.command("diagnose-synth")
+def diagnose_synth(
+    out: Path = typer.Argument(..., help="Folder for the generated data files."),
+    effect: str = typer.Option(None, "--effect", help="Hidden effect (or none)."),
+    seed: int = typer.Option(None, "--seed", help="Random seed."),
+    noise: str = typer.Option(None, "--noise", help="white or ar1."),
+    config_path: Path = typer.Option(None, "--config", help="YAML config (synthetic section)."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
+) -> None:
+    """Generate a 7-file synthetic data set with one hidden effect (for diagnose)."""
+    config = load_config(DiagnoseConfig, config_path)
+    spec = config.synthetic
+    changes = {k: v for k, v in (("effect", effect), ("seed", seed), ("noise", noise))
+               if v is not None}
+    spec = replace(spec, **changes)
+    ds = generate(spec)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [str(write_experiment(out / f"{e.name}.csv", e)) for e in ds.experiments]
+    summary = {"effect": ds.effect, "strength": ds.strength, "files": paths, "seed": spec.seed}
+    emit(summary, as_json, f"wrote {len(paths)} files to {out} (hidden: {ds.effect})")

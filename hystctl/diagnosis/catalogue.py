@@ -1,0 +1,663 @@
+"""The catalogue of physical causes: data needed, fingerprint, extension, bounds.
+
+Every entry names one physical effect the quasi-static HEM (14) leaves out,
+the data without which it cannot be tested, a *fingerprint* statistic computed
+from a model's residuals (a z-like number: large when the effect is present and
+unexplained), and how to build the extended model with its extra parameters.
+
+Fingerprints (r = data - model, hat-quantities from the model):
+
+* ``rate_dependence`` -- joint regression of r_M on -chi dM/dt (rate: the
+  relays see H - tau dM/dt, so r ~ -tau chi dM/dt with chi = dM/dH), -dM/dt
+  (delay) and chi sign(dH/dt) (a static widening the base fit may have
+  absorbed); statistic: t of the first coefficient.  Needs time stamps and two
+  or more drive frequencies.
+* ``sensor_delay`` -- same regression, t of the -dM/dt coefficient: a pure time
+  shift has the same lag in time everywhere on the loop, a rate effect a lag
+  tau chi that is large only where the loop is steep.  Needs time stamps.
+* ``thermal_relaxation`` -- drift during dwells (field held) against log time,
+  signed by the direction of the last field change, skipping the first 10 % of
+  each dwell (fast transients of rate or delay); t of the slope.  Needs time
+  stamps and a dwell.
+* ``quartic_magnetostriction`` -- strain residual against M, taken at the
+  measured M (strain - lambda(M_data)), regressed on M^2 and M^4; |t| of M^4.
+  Only the strain-M relation: a density change moves the M-H loop, not this.
+  Needs strain.
+* ``lognormal_coercivity`` -- the static, rate-independent part of r_M: binned
+  means of r_M against H on each branch, from the slowest drives only; an
+  F-like z of the bin means against the within-bin scatter (n_eff-corrected).
+* ``sensor_offset`` -- the mean of r_M over all data, t with n_eff.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from hystctl.diagnosis.statistics import effective_size, regression_t
+from hystctl.measurements import Experiment
+from hystctl.models.base import HysteresisModel
+from hystctl.models.densities import relay_grid
+from hystctl.models.extensions import (
+    QuarticMagnetostriction,
+    RateDependentHEM,
+    SensorDelay,
+    SensorOffset,
+    quasi_static,
+)
+from hystctl.models.parameters import HEMParameters, QuadratureSettings
+
+CAUSES = (
+    "rate_dependence",
+    "thermal_relaxation",
+    "lognormal_coercivity",
+    "quartic_magnetostriction",
+    "sensor_delay",
+    "sensor_offset",
+)
+"""Catalogued causes, in table order; ``none`` is the answer when none is accepted."""
+
+NONE = "none"
+
+#: Quadrature of the diagnosis fits: 64 x 64 relays.  The compiled sweep visits only
+#: the relays a step switches, so the cost is nearly independent of the grid, and the
+#: staircase error of 16 x 16 (about 1.2 % of the M range for Terfenol-D, measured
+#: against 256 x 256) would exceed the effects being looked for; 64 x 64 gives 0.13 %.
+DIAGNOSIS_QUADRATURE = QuadratureSettings(64, 64, 8, 4.0)
+
+
+# --------------------------------------------------------------------------------------
+# The base parametrization: normalized densities, physical amplitudes
+# --------------------------------------------------------------------------------------
+BASE_NAMES = (
+    "coercive_field_mean",
+    "coercive_width",
+    "interaction_width",
+    "irreversible_magnetization",
+    "reversible_susceptibility",
+)
+STRAIN_NAME = "magnetoelastic_coupling"
+
+
+def hem_parameters(
+    values: dict[str, float],
+    coercive_density: str = "normal",
+    log_spread: float = 0.5,
+    quadrature: QuadratureSettings = DIAGNOSIS_QUADRATURE,
+) -> HEMParameters:
+    """HEMParameters from the diagnosis coordinates.
+
+    The densities are normalized (C = 1 / sum of the weights of (14)) so that
+    ``irreversible_magnetization`` is C M_R sum(w) [A/m] (the irreversible part at
+    saturation) and ``reversible_susceptibility`` is C sum(w) / eta [1]; the
+    widths are standard deviations, b = 2 width^2 of (9) and (11) [A/m].
+    """
+    p1 = HEMParameters(
+        coercive_field_mean=values["coercive_field_mean"],
+        remanence=1.0,
+        reciprocal_slope=1.0,
+        coercive_spread=2.0 * values["coercive_width"] ** 2,
+        interaction_spread=2.0 * values["interaction_width"] ** 2,
+        density_scale=1.0,
+        magnetoelastic_coupling=values.get(STRAIN_NAME, 1e-15),
+        coercive_density=coercive_density,
+        coercive_log_spread=log_spread,
+    )
+    total = float(relay_grid(p1, quadrature).weights.sum())
+    c = 1.0 / total
+    return replace(
+        p1,
+        density_scale=c,
+        remanence=values["irreversible_magnetization"],
+        reciprocal_slope=1.0 / values["reversible_susceptibility"],
+    )
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """Initial value and bounds of one fitted parameter [unit of the parameter]."""
+
+    initial: float
+    lower: float
+    upper: float
+    log: bool = True
+
+
+def initial_guess(experiments: Sequence[Experiment]) -> dict[str, Bounds]:
+    """Data-driven starting values and bounds for the base model (any material, any scale).
+
+    From the file with the largest field excursion: high-field slope (top 15 %
+    of |H|) for the reversible susceptibility, M_max minus the reversible part
+    for the irreversible magnetization, the |H| at sign changes of M for the
+    coercive field, and the steepest slope for the width of the switching-field
+    distribution (a normal CDF rising by 2 M_irr has slope 2 M_irr / (sqrt(2 pi)
+    sigma)), split evenly between coercive and interaction widths.
+    """
+    e = max(experiments, key=lambda x: float(np.ptp(x.field)))
+    h, m = e.field, e.magnetization
+    hmax = float(np.max(np.abs(h)))
+    mmax = float(np.max(np.abs(m)))
+    top = np.abs(h) > 0.85 * hmax
+    chi_hi = 0.0
+    if np.count_nonzero(top) >= 3 and np.ptp(h[top]) > 0:
+        hs, ms = h[top], m[top]
+        sign = np.sign(hs)
+        chi_hi = float(np.polyfit(hs, ms - 0 * sign, 1)[0]) if np.ptp(sign) == 0 else float(
+            np.sum((hs - hs.mean()) * (ms - ms.mean())) / np.sum((hs - hs.mean()) ** 2)
+        )
+        # with both tips present the pooled slope mixes them; use each tip's own slope
+        slopes = []
+        for sg in (-1.0, 1.0):
+            sel = sign == sg
+            if np.count_nonzero(sel) >= 3 and np.ptp(hs[sel]) > 0:
+                slopes.append(float(np.polyfit(hs[sel], ms[sel], 1)[0]))
+        if slopes:
+            chi_hi = float(np.median(slopes))
+    chi_hi = max(chi_hi, 1e-3 * mmax / hmax)
+    m_irr = max(mmax - chi_hi * hmax, 0.2 * mmax)
+    dh = np.diff(h)
+    crossings = np.flatnonzero((np.sign(m[:-1]) != np.sign(m[1:])) & (dh != 0))
+    hc = float(np.median(np.abs(h[crossings]))) if crossings.size else 0.1 * hmax
+    hc = float(np.clip(hc, 0.01 * hmax, 0.8 * hmax))
+    big = np.abs(dh) > 1e-3 * hmax
+    dm = np.diff(m)
+    chi = np.abs(dm[big] / dh[big]) if np.any(big) else np.array([mmax / hmax])
+    chi_max = float(np.percentile(chi, 95)) if chi.size else mmax / hmax
+    sigma = 2.0 * m_irr / (math.sqrt(2 * math.pi) * max(chi_max, chi_hi * 2))
+    sigma = float(np.clip(sigma, 0.02 * hmax, hmax))
+    width = sigma / math.sqrt(2.0)
+    guess = {
+        "coercive_field_mean": Bounds(hc, 1e-3 * hmax, 2.0 * hmax),
+        "coercive_width": Bounds(width, 2e-3 * hmax, 3.0 * hmax),
+        "interaction_width": Bounds(width, 2e-3 * hmax, 3.0 * hmax),
+        "irreversible_magnetization": Bounds(m_irr, 0.02 * m_irr, 50.0 * m_irr),
+        "reversible_susceptibility": Bounds(0.7 * chi_hi, 1e-4 * chi_hi, 100.0 * chi_hi),
+    }
+    strains = [(x.magnetization, x.strain) for x in experiments if x.strain is not None]
+    if strains:
+        mm = np.concatenate([a for a, _ in strains])
+        ss = np.concatenate([b for _, b in strains])
+        zeta = float(np.sum(ss * mm**2) / max(np.sum(mm**4), 1e-300))
+        zeta = abs(zeta) if zeta != 0 else 1e-15
+        guess[STRAIN_NAME] = Bounds(zeta, zeta / 100.0, zeta * 100.0)
+    return guess
+
+
+# --------------------------------------------------------------------------------------
+# Derived signals of a model prediction, shared by the fingerprints
+# --------------------------------------------------------------------------------------
+@dataclass
+class Signals:
+    """Per experiment: data, model prediction and derived rates.
+
+    Attributes
+    ----------
+    experiment : Experiment
+    m_model : ndarray
+        Model magnetization [A/m].
+    strain_model : ndarray or None
+        Model strain at the model's M [1].
+    strain_at_data : ndarray or None
+        Model strain relation evaluated at the measured M [1].
+    """
+
+    experiment: Experiment
+    m_model: np.ndarray
+    strain_model: np.ndarray | None
+    strain_at_data: np.ndarray | None
+
+    @property
+    def residual(self) -> np.ndarray:
+        """r_M = M_data - M_model [A/m]."""
+        return self.experiment.magnetization - self.m_model
+
+    def rates(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """(dM_model/dt [A/m/s], chi = dM/dH [1], dH/dt [A/m/s]) or None without time."""
+        t = self.experiment.time
+        if t is None:
+            return None
+        h = self.experiment.field
+        dmdt = np.gradient(self.m_model, t)
+        dhdt = np.gradient(h, t)
+        dm = np.gradient(self.m_model)
+        dh = np.gradient(h)
+        small = np.abs(dh) < 1e-6 * max(float(np.max(np.abs(h))), 1e-300)
+        chi = np.where(small, 0.0, dm / np.where(small, 1.0, dh))
+        chi = np.clip(chi, 0.0, None)
+        return dmdt, chi, dhdt
+
+
+def signals(model: HysteresisModel, experiments: Sequence[Experiment]) -> list[Signals]:
+    """Run ``model`` along every experiment."""
+    out = []
+    for e in experiments:
+        m = model.magnetization(e.field, e.time)
+        s_model = s_data = None
+        if e.strain is not None:
+            try:
+                s_model = model.strain(m)
+                s_data = model.strain(e.magnetization)
+            except NotImplementedError:
+                pass
+        out.append(Signals(e, m, s_model, s_data))
+    return out
+
+
+def dwell_segments(e: Experiment, min_samples: int = 20) -> list[tuple[int, int]]:
+    """Index ranges [i0, i1) where the field is held (|dH| < 1e-6 max|H|) [-]."""
+    h = e.field
+    held = np.abs(np.diff(h)) <= 1e-6 * max(float(np.max(np.abs(h))), 1e-300)
+    out = []
+    k = 0
+    n = held.size
+    while k < n:
+        if held[k]:
+            j = k
+            while j < n and held[j]:
+                j += 1
+            if j - k + 1 >= min_samples:
+                out.append((k, j + 1))
+            k = j
+        else:
+            k += 1
+    return out
+
+
+def drive_frequencies(experiments: Sequence[Experiment]) -> list[float]:
+    """Distinct positive drive frequencies of the timed experiments [Hz]."""
+    fs = {round(e.frequency, 9) for e in experiments
+          if e.time is not None and e.frequency is not None and e.frequency > 0}
+    return sorted(fs)
+
+
+# --------------------------------------------------------------------------------------
+# Fingerprints
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Fingerprint:
+    """A fingerprint statistic and what it estimates.
+
+    Attributes
+    ----------
+    statistic : float
+        z-like statistic; large when the effect is present and unexplained [1].
+    estimate : float or None
+        Rough strength of the effect it implies (starting value of the fit)
+        [unit of the extension parameter].
+    note : str
+        One-line reading of the statistic [-].
+    """
+
+    statistic: float
+    estimate: float | None
+    note: str
+
+
+def _dynamic_regression(sig: Sequence[Signals]) -> tuple[np.ndarray, np.ndarray] | None:
+    ys, xs = [], []
+    for s in sig:
+        rates = s.rates()
+        if rates is None:
+            continue
+        dmdt, chi, dhdt = rates
+        moving = np.abs(dhdt) > 0
+        if np.count_nonzero(moving) < 10:
+            continue
+        x = np.column_stack([-chi * dmdt, -dmdt, chi * np.sign(dhdt)])[moving]
+        ys.append(s.residual[moving])
+        xs.append(x)
+    if not ys:
+        return None
+    return regression_t(ys, xs)
+
+
+def fingerprint_rate(sig: Sequence[Signals]) -> Fingerprint:
+    reg = _dynamic_regression(sig)
+    if reg is None:
+        return Fingerprint(0.0, None, "no timed data")
+    coef, t = reg
+    return Fingerprint(float(t[0]), float(max(coef[0], 0.0)) or None,
+                       f"residual ~ -tau chi dM/dt: tau ~ {coef[0]:.3g} s, t = {t[0]:.1f}")
+
+
+def fingerprint_delay(sig: Sequence[Signals]) -> Fingerprint:
+    reg = _dynamic_regression(sig)
+    if reg is None:
+        return Fingerprint(0.0, None, "no timed data")
+    coef, t = reg
+    return Fingerprint(float(t[1]), float(max(coef[1], 0.0)) or None,
+                       f"residual ~ -tau_d dM/dt: tau_d ~ {coef[1]:.3g} s, t = {t[1]:.1f}")
+
+
+def dwell_drift(sig: Sequence[Signals]) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """Per dwell: (time since the dwell began [s], residual [A/m], direction +-1)."""
+    out = []
+    for s in sig:
+        e = s.experiment
+        if e.time is None:
+            continue
+        for i0, i1 in dwell_segments(e):
+            before = e.field[max(i0 - 5, 0)]
+            direction = float(np.sign(e.field[i0] - before)) or 1.0
+            tt = e.time[i0:i1] - e.time[i0] + (e.time[i0] - e.time[max(i0 - 1, 0)])
+            out.append((tt, s.residual[i0:i1], direction))
+    return out
+
+
+def fingerprint_thermal(sig: Sequence[Signals]) -> Fingerprint:
+    ys, xs = [], []
+    for tt, r, d in dwell_drift(sig):
+        skip = max(int(0.1 * tt.size), 2)
+        if tt.size - skip < 8:
+            continue
+        ys.append(r[skip:])
+        xs.append((d * np.log(tt[skip:]))[:, None])
+    if not ys:
+        return Fingerprint(0.0, None, "no dwell")
+    coef, t = regression_t(ys, xs)
+    return Fingerprint(float(t[0]), None,
+                       f"dwell drift {coef[0]:.3g} A/m per e-fold of time, t = {t[0]:.1f}")
+
+
+def fingerprint_quartic(sig: Sequence[Signals]) -> Fingerprint:
+    ys, xs = [], []
+    scale = max(max(float(np.max(np.abs(s.experiment.magnetization))) for s in sig), 1e-300)
+    for s in sig:
+        e = s.experiment
+        if e.strain is None or s.strain_model is None:
+            continue
+        # regress on the (noise-free) model M: measured M would bias the M^4 term
+        # (errors in variables); the M misfit enters through lambda'(M) r_M, a nuisance
+        mn = s.m_model / scale
+        lam = s.strain_model
+        slope = 2.0 * lam / np.where(s.m_model == 0, 1.0, s.m_model)
+        ys.append(e.strain - lam)
+        xs.append(np.column_stack([mn**2, mn**4, slope * s.residual]))
+    if not ys:
+        return Fingerprint(0.0, None, "no strain")
+    coef, t = regression_t(ys, xs)
+    gamma2 = float(coef[1]) / scale**4
+    return Fingerprint(float(abs(t[1])), gamma2,
+                       f"strain residual ~ M^4: gamma_2 ~ {gamma2:.3g} m^4/A^4, t = {t[1]:.1f}")
+
+
+def _slow(sig: Sequence[Signals]) -> list[Signals]:
+    """Experiments at the slowest periodic drive (or untimed ones): rate effects smallest."""
+    untimed = [s for s in sig if s.experiment.time is None]
+    if untimed:
+        return untimed
+    fs = [s.experiment.frequency for s in sig
+          if s.experiment.frequency is not None and s.experiment.frequency > 0]
+    if not fs:
+        return list(sig)
+    fmin = min(fs)
+    return [s for s in sig if s.experiment.frequency is not None
+            and 0 < s.experiment.frequency <= fmin * 1.0001]
+
+
+def static_structure(sig: Sequence[Signals], bins: int = 16):
+    """Binned mean residual against H per branch, from the slowest drives.
+
+    Returns (bin centres [A/m], mean on rising branch, mean on falling branch [A/m],
+    z statistic [1]).
+    """
+    chosen = _slow(sig)
+    hmax = max(float(np.max(np.abs(s.experiment.field))) for s in chosen)
+    edges = np.linspace(-hmax, hmax, bins + 1)
+    centres = 0.5 * (edges[1:] + edges[:-1])
+    means = np.full((2, bins), np.nan)
+    total_ss = 0.0
+    dof = 0
+    resid_all = []
+    for s in chosen:
+        resid_all.append(s.residual - np.mean(s.residual))
+    n_eff = effective_size(resid_all)
+    r = np.concatenate([s.residual for s in chosen])
+    h = np.concatenate([s.experiment.field for s in chosen])
+    dh = np.concatenate([np.gradient(s.experiment.field) for s in chosen])
+    n = r.size
+    within = 0.0
+    for b, sel_dir in enumerate((dh > 0, dh < 0)):
+        idx = np.clip(np.digitize(h, edges) - 1, 0, bins - 1)
+        for k in range(bins):
+            sel = sel_dir & (idx == k)
+            if np.count_nonzero(sel) >= 3:
+                mu = float(np.mean(r[sel]))
+                means[b, k] = mu
+                total_ss += np.count_nonzero(sel) * mu**2
+                within += float(np.sum((r[sel] - mu) ** 2))
+                dof += 1
+    if dof == 0 or within <= 0:
+        return centres, means[0], means[1], 0.0
+    s2 = within / max(n - dof, 1)
+    # the bin means' sum of squares, in units of their n_eff-inflated variance
+    chi2 = total_ss / (s2 * n / n_eff)
+    z = (chi2 - dof) / math.sqrt(2.0 * dof)
+    return centres, means[0], means[1], float(z)
+
+
+def fingerprint_lognormal(sig: Sequence[Signals]) -> Fingerprint:
+    _, _, _, z = static_structure(sig)
+    return Fingerprint(z, None, f"static residual structure against H, z = {z:.1f}")
+
+
+def fingerprint_offset(sig: Sequence[Signals]) -> Fingerprint:
+    ys = [s.residual for s in sig]
+    xs = [np.ones((y.size, 1)) for y in ys]
+    coef, t = regression_t(ys, xs, per_segment_intercept=False)
+    return Fingerprint(float(abs(t[0])), float(coef[0]),
+                       f"mean residual {coef[0]:.3g} A/m, t = {t[0]:.1f}")
+
+
+# --------------------------------------------------------------------------------------
+# The catalogue
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ExtraParameter:
+    """An extension parameter: name, unit and bounds relative to the data."""
+
+    name: str
+    unit: str
+    bounds: Callable[[Sequence[Experiment], dict[str, float], Fingerprint], Bounds]
+
+
+@dataclass(frozen=True)
+class Cause:
+    """One catalogue entry.
+
+    Attributes
+    ----------
+    name : str
+        Cause name, e.g. ``"rate_dependence"`` [-].
+    needs : str
+        The data it needs, in words [-].
+    fingerprint_name : str
+        What the fingerprint statistic is [-].
+    extension : str
+        The model extension [-].
+    extra : tuple of ExtraParameter
+        Parameters the extension adds [-].
+    replaces : tuple of str
+        Base parameters it replaces (e.g. the lognormal spread replaces the width) [-].
+    """
+
+    name: str
+    needs: str
+    fingerprint_name: str
+    extension: str
+    extra: tuple[ExtraParameter, ...]
+    fingerprint: Callable[[Sequence[Signals]], Fingerprint]
+    testable: Callable[[Sequence[Experiment], Sequence[Experiment]], str | None]
+    replaces: tuple[str, ...] = ()
+
+
+def _needs_time(all_e, train) -> str | None:
+    if not all(e.time is not None for e in all_e):
+        return "needs time stamps (a t column) in every file"
+    return None
+
+
+def _needs_frequencies(all_e, train) -> str | None:
+    msg = _needs_time(all_e, train)
+    if msg:
+        return msg
+    if len(drive_frequencies(all_e)) < 2:
+        return "needs periodic drives at two or more frequencies (frequency_Hz metadata)"
+    return None
+
+
+def _needs_dwell(all_e, train) -> str | None:
+    msg = _needs_time(all_e, train)
+    if msg:
+        return msg
+    if not any(dwell_segments(e) for e in train):
+        return "needs a dwell (field held for 20 or more samples) in the training files"
+    return None
+
+
+def _needs_strain(all_e, train) -> str | None:
+    if not all(e.strain is not None for e in all_e):
+        return "needs strain in every file"
+    return None
+
+
+def _always(all_e, train) -> str | None:
+    return None
+
+
+def _min_dt(es) -> float:
+    return min(float(np.min(np.diff(e.time))) for e in es if e.time is not None)
+
+
+def _tau_bounds(es, base, fp) -> Bounds:
+    # loop-widening time constant: from ~1e-6 of a sample step to many sample steps
+    dt = _min_dt(es)
+    lo, hi = 1e-7 * dt, 1e3 * dt
+    init = fp.estimate if fp.estimate and lo < fp.estimate < hi else 1e-4 * dt
+    return Bounds(init, lo, hi)
+
+
+def _delay_bounds(es, base, fp) -> Bounds:
+    dt = _min_dt(es)
+    lo, hi = 1e-3 * dt, 200.0 * dt
+    init = fp.estimate if fp.estimate and lo < fp.estimate < hi else 0.5 * dt
+    return Bounds(init, lo, hi)
+
+
+def _quartic_bounds(es, base, fp) -> Bounds:
+    mmax = max(float(np.max(np.abs(e.magnetization))) for e in es)
+    zeta = base.get(STRAIN_NAME, 1e-15)
+    span = 5.0 * zeta / mmax**2
+    init = fp.estimate if fp.estimate is not None and abs(fp.estimate) < span else 0.0
+    return Bounds(init, -span, span, log=False)
+
+
+def _lognormal_bounds(es, base, fp) -> Bounds:
+    # match the mean and spread of the fitted normal (9), truncated at H_c > 0
+    mu, w = base["coercive_field_mean"], base["coercive_width"]
+    x = np.linspace(1e-9, mu + 6 * w, 2001)
+    f = np.exp(-((x - mu) ** 2) / (2 * w * w))
+    mean = float(np.sum(x * f) / np.sum(f))
+    var = float(np.sum((x - mean) ** 2 * f) / np.sum(f))
+    s_log = math.sqrt(math.log1p(var / mean**2))
+    b = float(np.clip(s_log / math.sqrt(2.0), 0.03, 1.5))
+    return Bounds(b, 0.01, 2.0)
+
+
+def _lognormal_median(base: dict[str, float]) -> float:
+    mu, w = base["coercive_field_mean"], base["coercive_width"]
+    x = np.linspace(1e-9, mu + 6 * w, 2001)
+    f = np.exp(-((x - mu) ** 2) / (2 * w * w))
+    mean = float(np.sum(x * f) / np.sum(f))
+    var = float(np.sum((x - mean) ** 2 * f) / np.sum(f))
+    return mean / math.sqrt(1.0 + var / mean**2)
+
+
+def _offset_bounds(es, base, fp) -> Bounds:
+    span = 0.2 * max(float(np.ptp(e.magnetization)) for e in es)
+    init = fp.estimate if fp.estimate is not None and abs(fp.estimate) < span else 0.0
+    return Bounds(init, -span, span, log=False)
+
+
+CATALOGUE: dict[str, Cause] = {
+    "rate_dependence": Cause(
+        "rate_dependence", "time stamps and drives at two or more frequencies",
+        "residual against chi dM/dt (loop widening ~ tau chi^2 dH/dt)",
+        "RateDependentHEM: relays driven by H - tau dM/dt",
+        (ExtraParameter("time_constant", "s", _tau_bounds),),
+        fingerprint_rate, _needs_frequencies,
+    ),
+    "thermal_relaxation": Cause(
+        "thermal_relaxation", "time stamps and a dwell (field held)",
+        "dwell drift against log time",
+        "ThermalHEM: thermally activated kernel (5)-(6)",
+        (),
+        fingerprint_thermal, _needs_dwell,
+    ),
+    "lognormal_coercivity": Cause(
+        "lognormal_coercivity", "M-H loops",
+        "static residual structure against H on the slowest loops",
+        "coercive density (10) instead of (9)",
+        (ExtraParameter("log_spread", "1", _lognormal_bounds),),
+        fingerprint_lognormal, _always, replaces=("coercive_width",),
+    ),
+    "quartic_magnetostriction": Cause(
+        "quartic_magnetostriction", "strain",
+        "strain residual at the measured M against M^4",
+        "lambda = gamma_1 M^2 + gamma_2 M^4",
+        (ExtraParameter("quartic_coefficient", "m^4/A^4", _quartic_bounds),),
+        fingerprint_quartic, _needs_strain,
+    ),
+    "sensor_delay": Cause(
+        "sensor_delay", "time stamps",
+        "residual against dM/dt (constant time lag; cross-correlation lag)",
+        "SensorDelay: output observed at t - tau_d",
+        (ExtraParameter("delay", "s", _delay_bounds),),
+        fingerprint_delay, _needs_time,
+    ),
+    "sensor_offset": Cause(
+        "sensor_offset", "M-H loops",
+        "mean residual",
+        "SensorOffset: M_obs = M + offset",
+        (ExtraParameter("offset", "A/m", _offset_bounds),),
+        fingerprint_offset, _always,
+    ),
+}
+
+
+def build_model(
+    cause: str, values: dict[str, float], quadrature: QuadratureSettings = DIAGNOSIS_QUADRATURE
+) -> HysteresisModel:
+    """The base model (``cause == "none"``) or a cause's extension at ``values``."""
+    if cause == "lognormal_coercivity":
+        v = dict(values)
+        v.setdefault("coercive_width", 1.0)
+        params = hem_parameters(v, "lognormal", values["log_spread"], quadrature)
+        return quasi_static(params, quadrature)
+    params = hem_parameters(values, "normal", 0.5, quadrature)
+    base = quasi_static(params, quadrature)
+    if cause == NONE:
+        return base
+    if cause == "rate_dependence":
+        return RateDependentHEM(base, values["time_constant"])
+    if cause == "sensor_delay":
+        return SensorDelay(base, values["delay"])
+    if cause == "quartic_magnetostriction":
+        return QuarticMagnetostriction(base, values["quartic_coefficient"])
+    if cause == "sensor_offset":
+        return SensorOffset(base, values["offset"])
+    if cause == "thermal_relaxation":
+        from hystctl.diagnosis.thermal import build_thermal
+
+        return build_thermal(params, quadrature, values)
+    raise KeyError(f"unknown cause {cause!r}; known: {', '.join(CAUSES)}")
+
+
+def lognormal_start(base: dict[str, float]) -> dict[str, float]:
+    """Base values mapped to the lognormal coordinates (median instead of mean)."""
+    v = {k: x for k, x in base.items() if k != "coercive_width"}
+    v["coercive_field_mean"] = _lognormal_median(base)
+    return v

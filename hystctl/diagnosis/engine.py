@@ -1,0 +1,708 @@
+"""Diagnose model discrepancy: fit the base model, name the cause, measure the gain.
+
+Procedure (:func:`diagnose`):
+
+1. Check the data set (one material, two or more files, enough samples).
+2. Hold out whole conditions (files): by default the highest-frequency drive
+   (rate effects grow with frequency, so it is the hardest extrapolation), or,
+   without time stamps, the smallest-amplitude loop (fit the large loops,
+   predict the small one); ``holdout`` patterns override.
+3. Fit the quasi-static HEM (14) (normal densities (9), (11), lambda = zeta M^2)
+   on the training files with :func:`hystctl.fitting.fit_model`.
+4. For every catalogued cause: untestable (with the reason) if the data lack
+   what it needs; else compute its fingerprint on the base residuals; a cause
+   is *nominated* when the fingerprint exceeds ``nominate_z``; each nominated
+   extension is refitted on the training files (a failed fit is recorded as
+   ``failed``).
+5. A cause is accepted only when all of these hold: the held-out RMSE improves
+   by at least ``min_gain`` and the paired improvement of squared residuals is
+   ``holdout_z`` standard errors above zero (n_eff-corrected: well above the
+   noise floor); the BIC with effective sample size n_eff = n (1-rho)/(1+rho)
+   drops by ``bic_margin``; its fingerprint on the extended residuals falls
+   below ``max(nominate_z, fingerprint_fraction * before)``; no extension
+   parameter sits at a bound.  Of the accepted causes the one with the lowest
+   BIC wins; if none, the answer is ``none``.
+
+Residuals are compared in the fit's scaled units: M residuals divided by the
+data set's M range and strain residuals by its strain range (each channel
+weighs the same).
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import math
+import time as _time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hystctl.diagnosis.catalogue import (
+    BASE_NAMES,
+    CATALOGUE,
+    CAUSES,
+    NONE,
+    STRAIN_NAME,
+    Bounds,
+    Fingerprint,
+    Signals,
+    build_model,
+    dwell_segments,
+    initial_guess,
+    lognormal_start,
+    signals,
+)
+from hystctl.diagnosis.statistics import bic, effective_size, improvement_z
+from hystctl.errors import ConfigError, DiagnosisError, FitError, HystctlError
+from hystctl.fitting import FitParameter, fit_model
+from hystctl.measurements import Experiment
+from hystctl.models.parameters import QuadratureSettings
+
+MIN_SAMPLES_PER_FILE = 20
+MIN_TRAINING_SAMPLES = 200
+
+
+@dataclass(frozen=True)
+class DiagnosisSettings:
+    """Settings of ``hystctl diagnose`` (config section ``diagnose``).
+
+    Attributes
+    ----------
+    holdout : list of str
+        Glob patterns of held-out files (matched against file name, stem and
+        experiment name); empty for the default rule [-].
+    causes : list of str
+        Causes to test, from the catalogue [-].
+    quadrature_points : int
+        Relays per density axis of the diagnosis fits (multiple of 8) [-].
+    nominate_z : float
+        Fingerprint above which a cause is nominated and refitted [1].
+    holdout_z : float
+        Required z of the paired held-out improvement [1].
+    min_gain : float
+        Required relative reduction of the held-out RMSE [1].
+    bic_margin : float
+        Required BIC drop (effective sample size) on the training files [1].
+    fingerprint_fraction : float
+        The fingerprint must fall below this fraction of its base value
+        (or below ``nominate_z``) once the extension is fitted [1].
+    max_nfev : int
+        Evaluation budget of each least-squares fit [-].
+    """
+
+    holdout: list[str] = field(default_factory=list)
+    causes: list[str] = field(default_factory=lambda: list(CAUSES))
+    quadrature_points: int = 64
+    nominate_z: float = 4.0
+    holdout_z: float = 3.0
+    min_gain: float = 0.05
+    bic_margin: float = 10.0
+    fingerprint_fraction: float = 0.5
+    max_nfev: int = 300
+
+    def __post_init__(self) -> None:
+        bad = [c for c in self.causes if c not in CATALOGUE]
+        if bad:
+            raise ConfigError(
+                f"DiagnosisSettings.causes: unknown cause(s) {bad}; use some of {', '.join(CAUSES)}"
+            )
+        if self.quadrature_points < 8 or self.quadrature_points % 8:
+            raise ConfigError(
+                f"DiagnosisSettings.quadrature_points = {self.quadrature_points} must be a "
+                "multiple of 8, at least 8"
+            )
+        for name in ("nominate_z", "holdout_z", "bic_margin", "max_nfev"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"DiagnosisSettings.{name} must be positive")
+        if not 0 <= self.min_gain < 1:
+            raise ConfigError("DiagnosisSettings.min_gain must be in [0, 1)")
+        if not 0 < self.fingerprint_fraction <= 1:
+            raise ConfigError("DiagnosisSettings.fingerprint_fraction must be in (0, 1]")
+
+    @property
+    def quadrature(self) -> QuadratureSettings:
+        n = self.quadrature_points
+        return QuadratureSettings(n, n, 8, 4.0)
+
+
+@dataclass
+class ModelFit:
+    """A fitted model and its errors.
+
+    Attributes
+    ----------
+    cause : str
+        ``"none"`` for the base model, else the cause [-].
+    values : dict
+        Fitted values (diagnosis coordinates, SI) [unit of each].
+    fit_rmse, holdout_rmse : float
+        Scaled RMSE (fraction of the channel range) on training / held-out files [1].
+    fit_rmse_M, holdout_rmse_M : float
+        RMSE of M on training / held-out files [A/m].
+    residuals : dict
+        File name -> (M residual [A/m], strain residual [1] or None), data - model.
+    nfev : int
+        Model evaluations of the fit [-].
+    seconds : float
+        Wall time of the fit [s].
+    """
+
+    cause: str
+    values: dict[str, float]
+    fit_rmse: float
+    holdout_rmse: float
+    fit_rmse_M: float
+    holdout_rmse_M: float
+    residuals: dict[str, tuple[np.ndarray, np.ndarray | None]]
+    model_M: dict[str, np.ndarray]
+    nfev: int
+    seconds: float
+
+
+@dataclass
+class Candidate:
+    """One row of the candidate table."""
+
+    cause: str
+    status: str  # accepted | rejected | failed | untestable | not nominated
+    reason: str
+    fingerprint: float | None = None
+    fingerprint_after: float | None = None
+    holdout_rmse: float | None = None
+    criterion: float | None = None  # BIC(extended) - BIC(base), effective sample size
+    holdout_z: float | None = None
+    gain: float | None = None
+    values: dict[str, float] = field(default_factory=dict)
+    fit: ModelFit | None = None
+
+    @property
+    def accepted(self) -> bool:
+        return self.status == "accepted"
+
+    def row(self) -> dict:
+        """The JSON row: cause, holdout_rmse, criterion, accepted, status and details."""
+        return {
+            "cause": self.cause,
+            "holdout_rmse": self.holdout_rmse,
+            "criterion": self.criterion,
+            "accepted": self.accepted,
+            "status": self.status,
+            "reason": self.reason,
+            "fingerprint": self.fingerprint,
+            "fingerprint_after": self.fingerprint_after,
+            "holdout_z": self.holdout_z,
+            "gain": self.gain,
+            "parameters": {k: v for k, v in self.values.items()
+                           if k not in BASE_NAMES and k != STRAIN_NAME},
+        }
+
+
+@dataclass
+class DiagnosisResult:
+    """Outcome of :func:`diagnose`.
+
+    Attributes
+    ----------
+    cause : str
+        Chosen cause or ``"none"`` [-].
+    evidence : str
+        One sentence a person can read [-].
+    holdout : list of str
+        Held-out files [-].
+    holdout_reason : str
+        Why those were held out [-].
+    training : list of str
+        Training files [-].
+    base : ModelFit
+    extended : ModelFit
+        The chosen model's fit (the base fit when ``cause == "none"``).
+    candidates : list of Candidate
+    gain : float
+        Relative reduction of the held-out RMSE by the chosen model, in [0, 1] [1].
+    fingerprints : dict
+        Data for the fingerprint plots [various].
+    settings : DiagnosisSettings
+    seconds : float
+        Wall time [s].
+    """
+
+    cause: str
+    evidence: str
+    holdout: list[str]
+    holdout_reason: str
+    training: list[str]
+    base: ModelFit
+    extended: ModelFit
+    candidates: list[Candidate]
+    gain: float
+    experiments: list[Experiment]
+    fingerprints: dict
+    settings: DiagnosisSettings
+    seconds: float
+
+    def summary(self) -> dict:
+        """The ``--json`` object."""
+        return {
+            "cause": self.cause,
+            "candidates": [c.row() for c in self.candidates],
+            "base": {"fit_rmse": self.base.fit_rmse, "holdout_rmse": self.base.holdout_rmse,
+                     "fit_rmse_M_A_per_m": self.base.fit_rmse_M,
+                     "holdout_rmse_M_A_per_m": self.base.holdout_rmse_M},
+            "extended": {"fit_rmse": self.extended.fit_rmse,
+                         "holdout_rmse": self.extended.holdout_rmse,
+                         "fit_rmse_M_A_per_m": self.extended.fit_rmse_M,
+                         "holdout_rmse_M_A_per_m": self.extended.holdout_rmse_M},
+            "gain": self.gain,
+            "holdout": self.holdout,
+            "holdout_reason": self.holdout_reason,
+            "evidence": self.evidence,
+            "rmse_units": "fraction of the data set's range of each channel (M, strain)",
+            "seconds": self.seconds,
+        }
+
+
+# --------------------------------------------------------------------------------------
+def file_label(e: Experiment) -> str:
+    """Name of an experiment's file (or its experiment name) [-]."""
+    return Path(e.source).name if e.source else e.name
+
+
+def check_dataset(experiments: Sequence[Experiment]) -> None:
+    """One material, two or more files, enough samples; else DiagnosisError."""
+    if len(experiments) < 2:
+        where = file_label(experiments[0]) if experiments else "the data set"
+        raise DiagnosisError(
+            f"{where}: a single file leaves nothing to hold out; give two or more files "
+            "of one material under different drive conditions"
+        )
+    materials = {e.material.strip().lower() for e in experiments if e.material.strip()}
+    if len(materials) > 1:
+        listing = ", ".join(f"{file_label(e)}: {e.material!r}" for e in experiments)
+        raise DiagnosisError(
+            f"the data set mixes materials ({listing}); diagnose one material at a time"
+        )
+    for e in experiments:
+        if len(e) < MIN_SAMPLES_PER_FILE:
+            raise DiagnosisError(
+                f"{file_label(e)}: {len(e)} samples are too short to fit; give at least "
+                f"{MIN_SAMPLES_PER_FILE} per file"
+            )
+        if float(np.ptp(e.field)) <= 0:
+            raise DiagnosisError(f"{file_label(e)}: the field H is constant; nothing to fit")
+
+
+def _matches(e: Experiment, pattern: str) -> bool:
+    names = {file_label(e), Path(file_label(e)).stem, e.name}
+    return any(fnmatch.fnmatch(n, pattern) for n in names)
+
+
+def choose_holdout(
+    experiments: Sequence[Experiment], patterns: Sequence[str]
+) -> tuple[list[int], str]:
+    """Indices of the held-out files and the reason."""
+    if patterns:
+        idx = [i for i, e in enumerate(experiments) if any(_matches(e, p) for p in patterns)]
+        if not idx:
+            raise DiagnosisError(
+                f"--holdout {' '.join(patterns)} matches no file; files are: "
+                + ", ".join(file_label(e) for e in experiments)
+            )
+        if len(idx) == len(experiments):
+            raise DiagnosisError(
+                f"--holdout {' '.join(patterns)} matches every file; leave some to fit"
+            )
+        return idx, f"chosen by --holdout {' '.join(patterns)}"
+    timed = [i for i, e in enumerate(experiments)
+             if e.time is not None and e.frequency is not None and e.frequency > 0]
+    freqs = {experiments[i].frequency for i in timed}
+    if len(freqs) >= 2:
+        fmax = max(freqs)
+        top = [i for i in timed if experiments[i].frequency == fmax]
+        i = max(top, key=lambda k: float(np.ptp(experiments[k].field)))
+        return [i], (
+            f"the highest drive frequency ({fmax:g} Hz): rate effects grow with frequency, "
+            "so predicting it from slower drives is the hardest test"
+        )
+    amps = [float(np.ptp(e.field)) for e in experiments]
+    i = int(np.argmin(amps))
+    return [i], (
+        "the smallest-amplitude loop: fit the larger loops and predict the small one "
+        "(no set of frequencies to extrapolate in)"
+    )
+
+
+# --------------------------------------------------------------------------------------
+class _Scorer:
+    """Scaled residuals and RMSEs of a model on the data set."""
+
+    def __init__(self, experiments: Sequence[Experiment]) -> None:
+        self.experiments = list(experiments)
+        self.m_range = float(np.ptp(np.concatenate([e.magnetization for e in experiments])))
+        strains = [e.strain for e in experiments if e.strain is not None]
+        self.s_range = float(np.ptp(np.concatenate(strains))) if strains else 0.0
+
+    def scaled(self, sig: Signals) -> list[np.ndarray]:
+        parts = [sig.residual / self.m_range]
+        e = sig.experiment
+        if e.strain is not None and sig.strain_model is not None and self.s_range > 0:
+            parts.append((e.strain - sig.strain_model) / self.s_range)
+        return parts
+
+    def rmse(self, sigs: Sequence[Signals]) -> tuple[float, float]:
+        if not sigs:
+            return math.nan, math.nan
+        parts = [p for s in sigs for p in self.scaled(s)]
+        allr = np.concatenate(parts)
+        m = np.concatenate([s.residual for s in sigs])
+        return float(np.sqrt(np.mean(allr**2))), float(np.sqrt(np.mean(m**2)))
+
+
+def _fit_parameters(
+    guess: dict[str, Bounds], start: dict[str, float], names: Sequence[str]
+) -> list[FitParameter]:
+    out = []
+    for n in names:
+        b = guess[n]
+        lo, hi = b.lower, b.upper
+        x = start.get(n, b.initial)
+        if b.log:
+            lo, hi = min(lo, x / 10.0), max(hi, x * 10.0)
+        x = float(np.clip(x, lo, hi))
+        out.append(FitParameter(n, x, lo, hi, log=b.log))
+    return out
+
+
+def _model_fit(
+    cause: str, values: dict[str, float], quad: QuadratureSettings, scorer: _Scorer,
+    train: Sequence[Experiment], hold: Sequence[Experiment], nfev: int, seconds: float,
+) -> tuple[ModelFit, list[Signals], list[Signals]]:
+    model = build_model(cause, values, quad)
+    st = signals(model, train)
+    sh = signals(model, hold)
+    fr, fm = scorer.rmse(st)
+    hr, hm = scorer.rmse(sh)
+    res = {}
+    mm = {}
+    for s in st + sh:
+        e = s.experiment
+        sr = (e.strain - s.strain_model) if (e.strain is not None and
+                                             s.strain_model is not None) else None
+        res[file_label(e)] = (s.residual, sr)
+        mm[file_label(e)] = s.m_model
+    return ModelFit(cause, dict(values), fr, hr, fm, hm, res, mm, nfev, seconds), st, sh
+
+
+def _training_stats(scorer: _Scorer, sigs: Sequence[Signals]) -> tuple[float, int, list]:
+    parts = [p for s in sigs for p in scorer.scaled(s)]
+    allr = np.concatenate(parts)
+    return float(allr @ allr), int(allr.size), parts
+
+
+def _fingerprint(cause: str, sig: Sequence[Signals]) -> Fingerprint:
+    return CATALOGUE[cause].fingerprint(sig)
+
+
+def _at_bound(p: FitParameter, value: float) -> bool:
+    z, lo, hi = p.to_z(value), p.to_z(p.lower), p.to_z(p.upper)
+    return min(z - lo, hi - z) < 0.01 * (hi - lo)
+
+
+def diagnose(
+    experiments: Sequence[Experiment],
+    settings: DiagnosisSettings | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> DiagnosisResult:
+    """Fit the base model, test every catalogued cause, choose one or ``none``.
+
+    Parameters
+    ----------
+    experiments : sequence of Experiment
+        One material under several drive conditions (two or more files).
+    settings : DiagnosisSettings or None
+        Holdout patterns, thresholds and the quadrature; defaults if None.
+    progress : callable or None
+        Called with 1 after each fit (for a progress bar).
+
+    Returns
+    -------
+    DiagnosisResult
+
+    Raises
+    ------
+    DiagnosisError
+        For a data set that cannot be diagnosed (mixed materials, one file,
+        too short); FitError if the base model itself cannot be fitted.
+    """
+    t_start = _time.perf_counter()
+    settings = settings or DiagnosisSettings()
+    tick = progress or (lambda n=1: None)
+    experiments = list(experiments)
+    check_dataset(experiments)
+    hold_idx, hold_reason = choose_holdout(experiments, settings.holdout)
+    hold = [experiments[i] for i in hold_idx]
+    train = [e for i, e in enumerate(experiments) if i not in hold_idx]
+    n_train = sum(len(e) for e in train)
+    if n_train < MIN_TRAINING_SAMPLES:
+        raise DiagnosisError(
+            f"the training files hold {n_train} samples, too few to fit the base model; "
+            f"give at least {MIN_TRAINING_SAMPLES}"
+        )
+    quad = settings.quadrature
+    scorer = _Scorer(experiments)
+    use_strain = all(e.strain is not None for e in experiments)
+    guess = initial_guess(train)
+    base_names = list(BASE_NAMES) + ([STRAIN_NAME] if use_strain else [])
+    fixed = {} if use_strain else {STRAIN_NAME: 1e-15}
+
+    # -- 1. base fit ---------------------------------------------------------------------
+    t0 = _time.perf_counter()
+    base_res = None
+    errors = []
+    for start in base_starts(guess):
+        try:
+            res = fit_model(
+                lambda v: build_model(NONE, v, quad), _fit_parameters(guess, start, base_names),
+                train, use_strain=use_strain, max_nfev=settings.max_nfev, fixed=fixed,
+            )
+        except HystctlError as exc:
+            errors.append(str(exc))
+            continue
+        if base_res is None or res.cost < base_res.cost:
+            base_res = res
+    tick(1)
+    if base_res is None:
+        raise FitError(f"the base model could not be fitted from any start: {errors[0]}")
+    base_values = {**base_res.fixed, **base_res.values}
+    base_fit, base_st, base_sh = _model_fit(
+        NONE, base_values, quad, scorer, train, hold, base_res.nfev,
+        _time.perf_counter() - t0,
+    )
+    rss0, n0, parts0 = _training_stats(scorer, base_st)
+    n_eff = effective_size(parts0)
+
+    # -- 2. candidates ---------------------------------------------------------------------
+    candidates: list[Candidate] = []
+    fp_data: dict = {}
+    for cause in CAUSES:
+        entry = CATALOGUE[cause]
+        if cause not in settings.causes:
+            candidates.append(Candidate(cause, "not tested", "excluded by the settings"))
+            continue
+        why = entry.testable(experiments, train)
+        if why:
+            candidates.append(Candidate(cause, "untestable", why))
+            continue
+        try:
+            fp = _fingerprint(cause, base_st)
+        except Exception as exc:  # a fingerprint that cannot be computed is a failed test
+            candidates.append(Candidate(cause, "failed", f"fingerprint failed: {exc}"))
+            continue
+        cand = Candidate(cause, "rejected", "", fingerprint=fp.statistic)
+        if not fp.statistic > settings.nominate_z:
+            cand.status = "not nominated"
+            cand.reason = (f"fingerprint {fp.statistic:.1f} <= {settings.nominate_z:g}: "
+                           f"{fp.note}")
+            candidates.append(cand)
+            continue
+        t0 = _time.perf_counter()
+        try:
+            ext_values, nfev, params = _fit_extension(
+                cause, fp, guess, base_values, base_names, train, quad, use_strain, fixed,
+                settings,
+            )
+        except (HystctlError, ValueError, ArithmeticError, ImportError,
+                NotImplementedError, RuntimeError) as exc:
+            cand.status = "failed"
+            cand.reason = f"extended fit failed: {' '.join(str(exc).split())}"
+            candidates.append(cand)
+            tick(1)
+            continue
+        tick(1)
+        fit, st, sh = _model_fit(cause, ext_values, quad, scorer, train, hold, nfev,
+                                 _time.perf_counter() - t0)
+        cand.fit = fit
+        cand.values = ext_values
+        cand.holdout_rmse = fit.holdout_rmse
+        rss1, _, _ = _training_stats(scorer, st)
+        dk = len(entry.extra) - len(entry.replaces)
+        cand.criterion = bic(rss1, n0, n_eff, len(base_names) + dk) - bic(
+            rss0, n0, n_eff, len(base_names))
+        # held-out test on the channel the extension changes (strain only for quartic)
+        ch = slice(1, 2) if cause == "quartic_magnetostriction" else slice(None)
+        b_list = [p for s in base_sh for p in scorer.scaled(s)[ch]]
+        e_list = [p for s in sh for p in scorer.scaled(s)[ch]]
+        b_parts, e_parts = np.concatenate(b_list), np.concatenate(e_list)
+        gain = 1.0 - math.sqrt(np.mean(e_parts**2) / np.mean(b_parts**2))
+        cand.gain = float(gain)
+        bounds_, k = [], 0
+        for p in e_list:
+            bounds_.append(slice(k, k + p.size))
+            k += p.size
+        cand.holdout_z = improvement_z(b_parts, e_parts, bounds_)
+        after = _fingerprint(cause, st)
+        cand.fingerprint_after = after.statistic
+        extra_params = [p for p in params if p.name not in base_names]
+        at_bound = [p.name for p in extra_params if _at_bound(p, ext_values[p.name])]
+        fails = []
+        if not gain >= settings.min_gain:
+            fails.append(f"held-out gain {gain:.1%} < {settings.min_gain:.0%}")
+        if not cand.holdout_z > settings.holdout_z:
+            fails.append(f"held-out improvement z = {cand.holdout_z:.1f} <= "
+                         f"{settings.holdout_z:g} (within the noise)")
+        if not cand.criterion < -settings.bic_margin:
+            fails.append(f"BIC change {cand.criterion:+.1f} > -{settings.bic_margin:g}")
+        limit = max(settings.nominate_z, settings.fingerprint_fraction * fp.statistic)
+        if not after.statistic < limit:
+            fails.append(f"fingerprint stays ({fp.statistic:.1f} -> {after.statistic:.1f})")
+        if at_bound:
+            fails.append(f"{', '.join(at_bound)} at a bound (implausible)")
+        strength = ", ".join(f"{p.name} = {ext_values[p.name]:.3g}" for p in extra_params)
+        if fails:
+            cand.status = "rejected"
+            cand.reason = "; ".join(fails) + (f" ({strength})" if strength else "")
+        else:
+            cand.status = "accepted"
+            cand.reason = (f"held-out RMSE -{gain:.0%} (z = {cand.holdout_z:.1f}), BIC "
+                           f"{cand.criterion:+.0f}, fingerprint {fp.statistic:.1f} -> "
+                           f"{after.statistic:.1f}" + (f"; {strength}" if strength else ""))
+        candidates.append(cand)
+
+    accepted = [c for c in candidates if c.accepted]
+    if accepted:
+        best = min(accepted, key=lambda c: c.criterion)
+        cause = best.cause
+        extended = best.fit
+        gain = float(np.clip(best.gain, 0.0, 1.0))
+        others = [c.cause for c in accepted if c is not best]
+        evidence = (
+            f"{cause} explains the discrepancy: {best.reason}"
+            + (f"; also accepted but with a higher BIC: {', '.join(others)}" if others else "")
+            + "."
+        )
+    else:
+        cause = NONE
+        extended = base_fit
+        gain = 0.0
+        untestable = [c.cause for c in candidates if c.status == "untestable"]
+        failed = [c.cause for c in candidates if c.status == "failed"]
+        evidence = (
+            f"No extension earns its keep: the base model's held-out RMSE is "
+            f"{base_fit.holdout_rmse:.2%} of range"
+            + ("" if not untestable else
+               f"; untestable here: {', '.join(untestable)} (see the table for what each needs)")
+            + ("" if not failed else f"; failed fits: {', '.join(failed)}")
+            + "."
+        )
+    for c in candidates:
+        if c.status == "accepted" and c.cause != cause:
+            c.status = "accepted"  # kept: accepted but not chosen (see evidence)
+    fp_data = fingerprint_data(base_st + base_sh, extended, quad)
+    return DiagnosisResult(
+        cause=cause, evidence=evidence, holdout=[file_label(e) for e in hold],
+        holdout_reason=hold_reason, training=[file_label(e) for e in train],
+        base=base_fit, extended=extended, candidates=candidates, gain=gain,
+        experiments=experiments, fingerprints=fp_data, settings=settings,
+        seconds=_time.perf_counter() - t_start,
+    )
+
+
+def base_starts(guess: dict[str, Bounds]) -> list[dict[str, float]]:
+    """Starting points of the base fit (the relay fit has local minima).
+
+    The loop's coercivity can come from the mean coercive field or from a wide,
+    truncated coercive density (the paper's Terfenol-D set has mean 300 A/m and
+    width 7 kA/m), and its steepness from either width, so three starts span
+    those readings of the same loop; the best fit wins.
+    """
+    hc = guess["coercive_field_mean"].initial
+    w = guess["coercive_width"].initial
+    sigma = math.sqrt(2.0) * w
+    return [
+        {},
+        {"coercive_field_mean": 0.1 * hc, "coercive_width": 1.25 * hc,
+         "interaction_width": max(math.sqrt(max(sigma**2 - (1.25 * hc) ** 2, 0.0)), 0.5 * w)},
+        {"coercive_field_mean": hc, "coercive_width": 0.3 * hc, "interaction_width": sigma},
+    ]
+
+
+def _fit_extension(
+    cause, fp, guess, base_values, base_names, train, quad, use_strain, fixed, settings,
+):
+    entry = CATALOGUE[cause]
+    start = dict(base_values)
+    local_guess = dict(guess)
+    for extra in entry.extra:
+        local_guess[extra.name] = extra.bounds(train, base_values, fp)
+        start[extra.name] = local_guess[extra.name].initial
+    names = [n for n in base_names if n not in entry.replaces]
+    fixed_local = dict(fixed)
+    if cause == "lognormal_coercivity":
+        ln = lognormal_start(base_values)
+        start.update(ln)
+    if cause == "quartic_magnetostriction":
+        # only the strain relation changes: keep the M parameters of the base fit
+        names = [STRAIN_NAME]
+        fixed_local.update({n: base_values[n] for n in BASE_NAMES})
+    if cause == "thermal_relaxation":
+        from hystctl.diagnosis.thermal import thermal_parameters
+
+        for name, b in thermal_parameters(train, base_values).items():
+            local_guess[name] = b
+            start[name] = b.initial
+        names = names + list(thermal_parameters(train, base_values))
+    names = names + [x.name for x in entry.extra]
+    params = _fit_parameters(local_guess, start, names)
+    res = fit_model(
+        lambda v: build_model(cause, v, quad), params, train, use_strain=use_strain,
+        max_nfev=settings.max_nfev, fixed=fixed_local,
+    )
+    return {**res.fixed, **res.values}, res.nfev, params
+
+
+def fingerprint_data(sigs: Sequence[Signals], extended: ModelFit, quad) -> dict:
+    """Arrays for the fingerprint figures (no physics left for the figure code)."""
+    out: dict = {"files": {}}
+    for s in sigs:
+        e = s.experiment
+        d: dict = {"H": e.field, "residual_M": s.residual}
+        if e.time is not None:
+            d["t"] = e.time
+            rates = s.rates()
+            if rates is not None:
+                d["dHdt"] = rates[2]
+                d["dMdt"] = rates[0]
+            # cross-correlation of the residual with the input rate, lags in samples
+            r = s.residual - s.residual.mean()
+            u = np.gradient(e.field, e.time)
+            u = u - u.mean()
+            maxlag = min(50, e.field.size // 4)
+            lags = np.arange(-maxlag, maxlag + 1)
+            den = math.sqrt(float(r @ r) * float(u @ u)) or 1.0
+            cc = np.array([float(np.sum(r[max(0, -k):r.size - max(0, k)] *
+                                        u[max(0, k):u.size - max(0, -k)])) for k in lags]) / den
+            d["xcorr_lag_s"] = lags * float(np.median(np.diff(e.time)))
+            d["xcorr"] = cc
+            segs = dwell_segments(e)
+            if segs:
+                d["dwells"] = np.array(segs)
+        if e.strain is not None and s.strain_at_data is not None:
+            d["M"] = e.magnetization
+            d["strain_residual_at_M"] = e.strain - s.strain_at_data
+        if e.frequency is not None:
+            d["frequency"] = e.frequency
+        d["loop_area_data"] = loop_area(e.field, e.magnetization)
+        d["loop_area_model"] = loop_area(e.field, s.m_model)
+        ext_m = extended.model_M.get(file_label(e))
+        if ext_m is not None:
+            d["loop_area_extended"] = loop_area(e.field, ext_m)
+            d["residual_M_extended"] = e.magnetization - ext_m
+        out["files"][file_label(e)] = d
+    return out
+
+
+def loop_area(h: np.ndarray, m: np.ndarray) -> float:
+    """Enclosed area |closed integral of M dH| over the last drive period, approximated
+    by the whole signal's |sum M dH| [A^2/m^2] (energy loss per volume / mu0)."""
+    return float(abs(np.sum(0.5 * (m[1:] + m[:-1]) * np.diff(h))))

@@ -1,0 +1,57 @@
+"""The ``thermal_relaxation`` candidate: A's ThermalHEM (5)-(6) in diagnosis coordinates.
+
+Only kT/V is fitted: for barriers large against kT/V the switching time is
+tau exp(barrier V / kT), so the attempt time tau and kT/V enter almost only
+through kT ln(t / tau); tau is fixed at :data:`ATTEMPT_TIME`.  Relays creep
+when their effective field is within about sqrt(2 eta kT ln(t / tau)) of
+their coercive field, which sets the bounds from the data's field scale.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from hystctl.diagnosis.catalogue import Bounds
+from hystctl.measurements import Experiment
+from hystctl.models.base import HysteresisModel
+from hystctl.models.parameters import HEMParameters, QuadratureSettings
+from hystctl.models.thermal import ThermalHEM, ThermalParameters
+
+ATTEMPT_TIME = 1e-9
+"""Fixed attempt time tau of the switching likelihoods [s]."""
+
+NAME = "thermal_energy_density"
+
+
+def creep_width(kt: float, eta: float, seconds: float = 1.0) -> float:
+    """Field distance from the threshold within which relays creep in ``seconds`` [A/m]."""
+    return math.sqrt(2.0 * eta * kt * math.log(seconds / ATTEMPT_TIME))
+
+
+def kt_for_width(width: float, eta: float, seconds: float = 1.0) -> float:
+    """kT/V giving a creep width ``width`` [A/m] (inverse of :func:`creep_width`) [A^2/m^2]."""
+    return width**2 / (2.0 * eta * math.log(seconds / ATTEMPT_TIME))
+
+
+def build_thermal(params: HEMParameters, quadrature: QuadratureSettings,
+                  values: dict[str, float]) -> HysteresisModel:
+    """ThermalHEM at the fitted kT/V."""
+    return ThermalHEM(params, quadrature, ThermalParameters(values[NAME], ATTEMPT_TIME))
+
+
+def thermal_parameters(train: Sequence[Experiment], base: dict[str, float]) -> dict[str, Bounds]:
+    """Bounds of kT/V: creep widths from 1e-4 to 0.2 of max|H| [A^2/m^2]."""
+    hmax = max(float(np.max(np.abs(e.field))) for e in train)
+    eta = 1.0 / base["reversible_susceptibility"]
+    lo, hi = kt_for_width(1e-4 * hmax, eta), kt_for_width(0.2 * hmax, eta)
+    return {NAME: Bounds(kt_for_width(5e-3 * hmax, eta), lo, hi)}
+
+
+def synthetic_thermal(params: HEMParameters, quadrature: QuadratureSettings,
+                      strength: float) -> HysteresisModel:
+    """Generator model: ``strength`` scales kT/V from a creep width of 0.3 % of 1e5 A/m."""
+    kt = strength * kt_for_width(300.0, params.reciprocal_slope)
+    return ThermalHEM(params, quadrature, ThermalParameters(kt, ATTEMPT_TIME))

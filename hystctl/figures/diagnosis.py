@@ -1,0 +1,104 @@
+"""Figures of ``hystctl diagnose``: residuals and fingerprint plots (PNG; no physics here)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from hystctl.diagnosis.engine import DiagnosisResult  # noqa: E402
+
+
+def plot_diagnosis(result: DiagnosisResult, folder: str | Path) -> list[Path]:
+    """Write residuals.png (vs time, vs H, per loop) and fingerprints.png; return the paths."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    files = result.fingerprints["files"]
+    paths = []
+
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    offset = 0.0
+    for name, d in files.items():
+        x = d["t"] + offset if "t" in d else np.arange(d["H"].size) + offset
+        axes[0].plot(x, d["residual_M"], lw=0.6, label=name)
+        offset = float(x[-1]) if "t" in d else float(x[-1]) + 1
+        axes[1].plot(d["H"], d["residual_M"], lw=0.6)
+    axes[0].set_xlabel("time, files concatenated [s] (sample index without time)")
+    axes[0].set_ylabel("M residual, data - base [A/m]")
+    axes[0].legend(fontsize=6)
+    axes[1].set_xlabel("H [A/m]")
+    axes[1].set_ylabel("M residual [A/m]")
+    names = list(files)
+    rms_b = [float(np.sqrt(np.mean(files[n]["residual_M"] ** 2))) for n in names]
+    rms_e = [float(np.sqrt(np.mean(files[n].get("residual_M_extended",
+                                                  files[n]["residual_M"]) ** 2))) for n in names]
+    xs = np.arange(len(names))
+    axes[2].bar(xs - 0.2, rms_b, 0.4, label="base")
+    axes[2].bar(xs + 0.2, rms_e, 0.4, label=f"extended ({result.cause})")
+    axes[2].set_xticks(xs, [n + (" (held out)" if n in result.holdout else "") for n in names],
+                       rotation=60, fontsize=6, ha="right")
+    axes[2].set_ylabel("RMS M residual per loop [A/m]")
+    axes[2].legend(fontsize=7)
+    fig.suptitle(f"Residuals of the base model; cause: {result.cause}")
+    fig.tight_layout()
+    p = folder / "residuals.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    paths.append(p)
+
+    fig, ax = plt.subplots(2, 3, figsize=(15, 8))
+    ax = ax.ravel()
+    for name, d in files.items():
+        if "dHdt" in d:
+            ax[0].plot(d["dHdt"], d["residual_M"], ".", ms=1, label=name)
+        if "xcorr" in d:
+            ax[3].plot(d["xcorr_lag_s"], d["xcorr"], lw=0.8, label=name)
+        if "dwells" in d:
+            for i0, i1 in d["dwells"]:
+                tt = d["t"][i0:i1] - d["t"][i0] + (d["t"][i0] - d["t"][max(i0 - 1, 0)])
+                ax[1].semilogx(tt, d["residual_M"][i0:i1] - d["residual_M"][i0], lw=0.8)
+        if "strain_residual_at_M" in d:
+            ax[4].plot(d["M"], d["strain_residual_at_M"], ".", ms=1)
+    ax[0].set_xlabel("dH/dt [A/m/s]")
+    ax[0].set_ylabel("M residual [A/m]")
+    ax[0].set_title("rate_dependence / sensor_delay: residual vs dH/dt")
+    ax[1].set_xlabel("time in dwell [s]")
+    ax[1].set_ylabel("M residual drift [A/m]")
+    ax[1].set_title("thermal_relaxation: dwell drift vs log time")
+    fr = [(d["frequency"], d["loop_area_data"], d["loop_area_model"],
+           d.get("loop_area_extended", np.nan)) for d in files.values()
+          if d.get("frequency", 0) and d["frequency"] > 0]
+    if fr:
+        fr = np.array(sorted(fr))
+        ax[2].plot(fr[:, 0], fr[:, 1], "o", label="data")
+        ax[2].plot(fr[:, 0], fr[:, 2], "s", label="base")
+        ax[2].plot(fr[:, 0], fr[:, 3], "^", label="extended")
+        ax[2].set_xscale("log")
+        ax[2].legend(fontsize=7)
+    ax[2].set_xlabel("drive frequency [Hz]")
+    ax[2].set_ylabel("|sum M dH| [A^2/m^2]")
+    ax[2].set_title("loop area vs frequency")
+    ax[3].set_xlabel("lag [s]")
+    ax[3].set_ylabel("corr(residual, dH/dt)")
+    ax[3].set_title("sensor_delay: residual-input cross-correlation")
+    ax[4].set_xlabel("M [A/m]")
+    ax[4].set_ylabel("strain - lambda(M) [1]")
+    ax[4].set_title("quartic_magnetostriction: strain residual vs M")
+    rows = [c for c in result.candidates if c.fingerprint is not None]
+    ax[5].barh([c.cause for c in rows], [c.fingerprint for c in rows], label="base")
+    ax[5].barh([c.cause for c in rows],
+               [c.fingerprint_after if c.fingerprint_after is not None else np.nan for c in rows],
+               height=0.4, label="extended")
+    ax[5].set_xlabel("fingerprint statistic [1]")
+    ax[5].legend(fontsize=7)
+    ax[5].set_title("fingerprints, base vs refitted extension")
+    fig.tight_layout()
+    p = folder / "fingerprints.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    paths.append(p)
+    return paths
