@@ -7,3 +7,4 @@ from hystctl.cli import simulate  # noqa: F401
 from hystctl.cli import invert  # noqa: F401
 from hystctl.cli import fit  # noqa: F401
 from hystctl.cli import diagnose  # noqa: F401
+from hystctl.cli import synth  # noqa: F401

@@ -1,0 +1,86 @@
+"""``hystctl synth --h2|--hinf``: weighted plant (22), H2 / H-infinity controller, analysis."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import typer
+
+from hystctl.cli.app import app, emit
+from hystctl.errors import ConfigError
+from hystctl.experiments.synth import SynthConfig, run_synth
+from hystctl.io.config import load_config
+from hystctl.io.controller import controller_tree
+from hystctl.io.hdf5 import write_result
+
+
+@app.command()
+def synth(
+    config: Path | None = typer.Argument(
+        None, help="YAML config (configs/synth.yaml); built-in defaults if omitted."
+    ),
+    h2: bool = typer.Option(False, "--h2", help="H2 design (Theorem 1, controller (29))."),
+    hinf: bool = typer.Option(False, "--hinf", help="H-infinity design (Theorem 2, (32))."),
+    case: str = typer.Option("ii", "--case", help="Disturbance weight W_d: ii or iii."),
+    out: Path | None = typer.Option(
+        None, "--out", help="HDF5 result [default results/synth-<kind>-<case>.h5]."
+    ),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
+) -> None:
+    """Design the weights, build G, check A1-A5, synthesize and verify one controller."""
+    from hystctl.figures.control import plot_synthesis
+
+    if h2 == hinf:
+        raise ConfigError("give exactly one of --h2 or --hinf")
+    if case not in ("ii", "iii"):
+        raise ConfigError(f"--case {case!r}; use ii or iii")
+    kind = "h2" if h2 else "hinf"
+    cfg = load_config(SynthConfig, config)
+    out = out or Path(f"results/synth-{kind}-{case}.h5")
+    result = run_synth(cfg, kind, case)
+    summary = result.summary()
+    a, s, gp = result.analysis, result.synthesis, result.plant
+    f = a.frequency
+    weights = {name: w.freqresp(f)[:, 0, 0] for name, w in result.weights.items()}
+    tree = {
+        "@attrs": {"kind": kind, "case": case, "gamma": s.gamma},
+        "controller": controller_tree(s.controller),
+        "plant": {
+            "@attrs": {"u_scale": gp.u_scale, "e_scale": gp.e_scale,
+                       "inputs": "r, d, n, s, u_s", "outputs": "e_hat, u_hat, e_s",
+                       "state_labels": list(gp.state_labels)},
+            "A": gp.A, "B1": gp.B1, "B2": gp.B2, "C1": gp.C1, "C2": gp.C2,
+            "D11": gp.D11, "D12": gp.D12, "D21": gp.D21, "D22": gp.D22,
+        },
+        "state_counts": {"@attrs": dataclasses.asdict(result.counts)},
+        "frequency_response": {
+            "frequency": f, "S": a.S, "Sd": a.Sd, "loop": a.L, "sigma_T": a.sigma_T,
+            **{f"weight_{k}": v for k, v in weights.items()},
+        },
+        "assumptions": {c.name: {"@attrs": dataclasses.asdict(c)} for c in result.assumptions},
+        "riccati": {r.name: {"@attrs": dataclasses.asdict(r)} for r in s.riccati},
+        "summary": {"@attrs": {k: v for k, v in summary.items()
+                               if not isinstance(v, dict)} | {"margins": a.margins}},
+    }
+    if s.history:
+        tree["gamma_search"] = {"gamma": [g for g, _ in s.history],
+                                "feasible": [int(ok) for _, ok in s.history]}
+    png = out.with_suffix(".png")
+    path = write_result(out, tree, cfg, None, f"synth --{kind} --case {case}")
+    plot_synthesis(png, f, weights, a.S, a.Sd,
+                   f"{kind.upper()} design, case {case}: gamma = {s.gamma:.4g}")
+    summary["out"] = str(path)
+    summary["figure"] = str(png)
+    m = a.margins
+    text = (
+        f"{kind} case {case}: gamma = {s.gamma:.5g}, ||T||_2 = {a.h2_norm:.5g}, "
+        f"||T||_inf = {a.hinf_norm:.5g}\n"
+        f"states: entrywise {result.counts.entrywise} -> minimal "
+        f"{result.counts.entrywise_minimal}; "
+        f"interconnection {result.counts.interconnection}\n"
+        f"|S(1 Hz)| = {a.S_1hz:.4g}, |S(60 Hz)| = {a.S_60hz:.4g}, stable = {a.stable}, "
+        f"GM = {m['gain_margin_db']:.3g} dB, PM = {m['phase_margin_deg']:.3g} deg\n"
+        f"wrote {path} and {png}"
+    )
+    emit(summary, as_json, text)

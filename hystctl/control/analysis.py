@@ -1,0 +1,151 @@
+"""Closed-loop analysis: sensitivities (34)-(35), margins, norms and stability.
+
+With the plant P of (21) (M [A/m] -> y [m]) and the controller K (e [m] -> u [A/m]):
+
+.. math:: S = (I + P K)^{-1}, \\qquad S_d = (I + P K)^{-1} P.      # (34), (35)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hystctl.control.controller import Controller
+from hystctl.control.plant import GeneralizedPlant
+from hystctl.control.statespace import StateSpace, grid_peak, h2_norm, hinf_norm
+from hystctl.control.synthesis import closed_loop
+from hystctl.transducer import TransducerParameters
+
+
+def frequency_grid(f_min: float = 1e-2, f_max: float = 1e4, n: int = 4000) -> np.ndarray:
+    """Log-spaced analysis grid [Hz] with 1 Hz and 60 Hz included exactly."""
+    return np.unique(np.concatenate([np.logspace(np.log10(f_min), np.log10(f_max), n),
+                                     [1.0, 60.0]]))
+
+
+def sensitivities(transducer: TransducerParameters, controller: Controller,
+                  frequency: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(S, S_d, L = P K) at ``frequency`` [Hz]; S [1], S_d [m per A/m], L [1]."""
+    P = transducer.frequency_response(frequency)
+    K = controller.frequency_response(frequency)[:, 0, 0]
+    L = P * K
+    S = 1.0 / (1.0 + L)  # (34)
+    return S, S * P, L  # (35)
+
+
+def margins(L: np.ndarray, frequency: np.ndarray) -> dict[str, float]:
+    """Gain and phase margins of the loop L = P K from its response on a dense grid.
+
+    Returns gain_margin_db (smallest over the -180 deg crossings; inf if none),
+    phase_margin_deg (smallest over the |L| = 1 crossings) and their frequencies [Hz].
+    Crossings are located by linear interpolation between grid points.
+    """
+    mag = np.abs(L)
+    ph = np.unwrap(np.angle(L))
+    out = {"gain_margin_db": float("inf"), "gain_crossover_hz": float("nan"),
+           "phase_margin_deg": float("inf"), "phase_crossover_hz": float("nan")}
+    lm = np.log(mag)
+    for i in np.where(np.sign(lm[:-1]) != np.sign(lm[1:]))[0]:
+        t = lm[i] / (lm[i] - lm[i + 1])
+        phase = ph[i] + t * (ph[i + 1] - ph[i])
+        pm = (np.degrees(phase) + 180.0) % 360.0
+        pm = pm - 360.0 if pm > 180.0 else pm
+        if abs(pm) < abs(out["phase_margin_deg"]):
+            out["phase_margin_deg"] = float(pm)
+            out["phase_crossover_hz"] = float(frequency[i] + t * (frequency[i + 1] - frequency[i]))
+    # phase crossings of -180 deg (mod 360)
+    shifted = (ph + np.pi) / (2 * np.pi)
+    k = np.floor(shifted)
+    for i in np.where(k[:-1] != k[1:])[0]:
+        target = max(k[i], k[i + 1]) * 2 * np.pi - np.pi
+        t = (target - ph[i]) / (ph[i + 1] - ph[i])
+        g = mag[i] * (mag[i + 1] / mag[i]) ** t
+        gm = -20 * np.log10(g)
+        if abs(gm) < abs(out["gain_margin_db"]):
+            out["gain_margin_db"] = float(gm)
+            out["gain_crossover_hz"] = float(frequency[i] + t * (frequency[i + 1] - frequency[i]))
+    return out
+
+
+def feedback_loop(transducer: TransducerParameters, controller: Controller) -> StateSpace:
+    """The physical loop (P, K) with u = K e, e = r - y: r -> e (S) as a state-space model."""
+    Ap, Bp, Cp, _ = transducer.state_space()
+    Ak, Bk, Ck = controller.A, controller.B, controller.C
+    A = np.block([[Ap, Bp @ Ck], [-Bk @ Cp, Ak]])
+    B = np.vstack([np.zeros((Ap.shape[0], 1)), Bk])
+    C = np.hstack([-Cp, np.zeros((1, Ak.shape[0]))])
+    return StateSpace(A, B, C, np.ones((1, 1)))
+
+
+@dataclass(frozen=True, eq=False)
+class LoopAnalysis:
+    """Closed-loop figures of merit.
+
+    Attributes
+    ----------
+    stable : bool
+        All closed-loop eigenvalues have Re < 0 [-].
+    spectral_abscissa : float
+        max Re of the closed-loop eigenvalues [1/s] (-eps_e: the W_e error mode).
+    h2_norm, hinf_norm : float
+        Weighted closed-loop norms ||T_zw||_2, ||T_zw||_inf [1] (norm routines).
+    hinf_peak_hz : float
+        Where the H-infinity norm peaks [Hz].
+    hinf_grid : float
+        max sigma(T_zw) on the dense grid [1] (independent of the Hamiltonian method).
+    S_1hz, S_60hz : float
+        |S| at 1 Hz and 60 Hz [1].
+    Sd_max_0_350 : float
+        max |S_d| over 0-350 Hz [m per A/m].
+    Sd_attenuation_0_350_db : float
+        max over 0-350 Hz of |S_d| / |P|, i.e. of |S| there, in dB [dB].
+    margins : dict
+        gain margin [dB], phase margin [deg] and crossover frequencies [Hz].
+    frequency, S, Sd, L, sigma_T : ndarray
+        Responses on the grid [Hz], [1], [m per A/m], [1], [1].
+    """
+
+    stable: bool
+    spectral_abscissa: float
+    h2_norm: float
+    hinf_norm: float
+    hinf_peak_hz: float
+    hinf_grid: float
+    S_1hz: float
+    S_60hz: float
+    Sd_max_0_350: float
+    Sd_attenuation_0_350_db: float
+    margins: dict
+    frequency: np.ndarray
+    S: np.ndarray
+    Sd: np.ndarray
+    L: np.ndarray
+    sigma_T: np.ndarray
+
+
+def analyze(transducer: TransducerParameters, plant: GeneralizedPlant, controller: Controller,
+            K_scaled: StateSpace, frequency: np.ndarray | None = None) -> LoopAnalysis:
+    """Everything Section 4 reports about a design, from one controller."""
+    f = frequency_grid() if frequency is None else np.asarray(frequency, dtype=float)
+    S, Sd, L = sensitivities(transducer, controller, f)
+    cl = closed_loop(plant, K_scaled)
+    ev = np.linalg.eigvals(cl.A)
+    loop = feedback_loop(transducer, controller)
+    ev_loop = np.linalg.eigvals(loop.A)
+    absc = float(max(ev.real.max(), ev_loop.real.max()))
+    sig = np.linalg.svd(cl.freqresp(f), compute_uv=False)[:, 0]
+    hinf, fpk = hinf_norm(cl)
+    fine = np.linspace(max(fpk * 0.9, 0.0), fpk * 1.1 + 1e-9, 2001)
+    g_peak = max(float(sig.max()), grid_peak(cl, fine)[0])
+    band = f <= 350.0
+    Pmag = np.abs(transducer.frequency_response(f[band]))
+    return LoopAnalysis(
+        stable=bool(absc < 0), spectral_abscissa=absc,
+        h2_norm=h2_norm(cl), hinf_norm=hinf, hinf_peak_hz=fpk, hinf_grid=g_peak,
+        S_1hz=float(np.abs(sensitivities(transducer, controller, np.array([1.0]))[0][0])),
+        S_60hz=float(np.abs(sensitivities(transducer, controller, np.array([60.0]))[0][0])),
+        Sd_max_0_350=float(np.abs(Sd[band]).max()),
+        Sd_attenuation_0_350_db=float(20 * np.log10((np.abs(Sd[band]) / Pmag).max())),
+        margins=margins(L, f), frequency=f, S=S, Sd=Sd, L=L, sigma_T=sig,
+    )

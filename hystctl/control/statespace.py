@@ -1,0 +1,379 @@
+"""Small state-space toolkit for the synthesis: realizations, reductions, norms.
+
+Everything works on plain numpy arrays (A, B, C, D) so that the numerics of
+Section 3 are visible and testable.  The norm routines handle the
+near-integrator mode of W_e = gamma_e / (s + eps_e): a slow mode that is
+uncontrollable or unobservable (PBH test) is deflated before the norm is
+computed, so a pole at -1e-8 that cannot be excited does not make the norm
+infinite (python-control's ``norm`` treats it as lying on the imaginary axis).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+
+@dataclass(frozen=True, eq=False)
+class StateSpace:
+    """A continuous-time LTI system x' = A x + B u, y = C x + D u (units by context)."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+
+    def __post_init__(self) -> None:
+        A = np.atleast_2d(np.asarray(self.A, dtype=float))
+        D = np.atleast_2d(np.asarray(self.D, dtype=float))
+        n = A.shape[0] if A.size else 0
+        A = A.reshape(n, n)
+        B = np.asarray(self.B, dtype=float).reshape(n, D.shape[1])
+        C = np.asarray(self.C, dtype=float).reshape(D.shape[0], n)
+        for name, arr in (("A", A), ("B", B), ("C", C), ("D", D)):
+            object.__setattr__(self, name, arr)
+
+    @property
+    def n(self) -> int:
+        """Number of states."""
+        return int(self.A.shape[0])
+
+    @property
+    def n_inputs(self) -> int:
+        return int(self.D.shape[1])
+
+    @property
+    def n_outputs(self) -> int:
+        return int(self.D.shape[0])
+
+    def poles(self) -> np.ndarray:
+        return np.linalg.eigvals(self.A) if self.n else np.zeros(0, complex)
+
+    def freqresp(self, frequency: np.ndarray) -> np.ndarray:
+        """Complex gain at ``frequency`` [Hz]; shape (len(f), n_outputs, n_inputs)."""
+        return freqresp(self.A, self.B, self.C, self.D, frequency)
+
+    def transform(self, T: np.ndarray, Ti: np.ndarray) -> StateSpace:
+        """Similarity transform x = T z (``Ti`` is the inverse of ``T``)."""
+        return StateSpace(Ti @ self.A @ T, Ti @ self.B, self.C @ T, self.D)
+
+
+def freqresp(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
+             frequency: np.ndarray) -> np.ndarray:
+    """C (j w I - A)^-1 B + D at w = 2 pi f, via a Hessenberg form (batched solves)."""
+    f = np.atleast_1d(np.asarray(frequency, dtype=float))
+    n = A.shape[0]
+    out = np.empty((f.size, D.shape[0], D.shape[1]), dtype=complex)
+    if n == 0:
+        out[:] = D
+        return out
+    H, Q = sla.hessenberg(A, calc_q=True)
+    Bh, Ch = Q.T @ B, C @ Q
+    eye = np.eye(n)
+    for start in range(0, f.size, 256):
+        w = 2j * np.pi * f[start:start + 256]
+        M = w[:, None, None] * eye - H
+        X = np.linalg.solve(M, np.broadcast_to(Bh, (w.size,) + Bh.shape))
+        out[start:start + 256] = Ch @ X + D
+    return out
+
+
+def series(first: StateSpace, second: StateSpace) -> StateSpace:
+    """The cascade ``second * first`` (first's output drives second's input)."""
+    A = np.block([[first.A, np.zeros((first.n, second.n))],
+                  [second.B @ first.C, second.A]])
+    B = np.vstack([first.B, second.B @ first.D])
+    C = np.hstack([second.D @ first.C, second.C])
+    return StateSpace(A, B, C, second.D @ first.D)
+
+
+def sos_realization(sos: np.ndarray) -> StateSpace:
+    """Cascade realization of analog second-order sections (scipy ``output='sos'``).
+
+    Each section (b0 s^2 + b1 s + b2) / (s^2 + a1 s + a2) is realized with the
+    state [x1, x2] = [w0 q, s q] / ..., i.e. A = [[0, w0], [-w0, -a1]], whose
+    entries are all of the size of the section's natural frequency w0 instead
+    of spanning 1 ... w0^2 as the companion form of 'ba' does.  First-order
+    rows (a0 = 0) become one state.  The cascade is balanced afterwards by
+    :func:`balanced_realization`.
+    """
+    sos = np.atleast_2d(np.asarray(sos, dtype=float))
+    system: StateSpace | None = None
+    for b0, b1, b2, a0, a1, a2 in sos:
+        if a0 == 0.0:
+            if a1 == 0.0:
+                raise ValueError("degenerate section with a constant denominator")
+            # (b1 s + b2) / (a1 s + a2)
+            p = a2 / a1
+            d = b1 / a1
+            c = b2 / a1 - d * p
+            sec = StateSpace([[-p]], [[1.0]], [[c]], [[d]])
+        else:
+            b0, b1, b2, a1, a2 = b0 / a0, b1 / a0, b2 / a0, a1 / a0, a2 / a0
+            w0 = np.sqrt(a2)
+            A = np.array([[0.0, w0], [-w0, -a1]])
+            # x1 / u = w0 / den, x2 / u = s / den
+            C = np.array([[(b2 - b0 * a2) / w0, b1 - b0 * a1]])
+            sec = StateSpace(A, [[0.0], [1.0]], C, [[b0]])
+        system = sec if system is None else series(system, sec)
+    assert system is not None
+    return system
+
+
+def _psd_sqrt_factor(W: np.ndarray) -> np.ndarray:
+    """A factor L with L L^T = W for a symmetric positive semidefinite W."""
+    vals, vecs = np.linalg.eigh(0.5 * (W + W.T))
+    vals = np.clip(vals, 0.0, None)
+    return vecs * np.sqrt(vals)
+
+
+def gramians(sys: StateSpace) -> tuple[np.ndarray, np.ndarray]:
+    """Controllability and observability Gramians of a stable system."""
+    Wc = sla.solve_continuous_lyapunov(sys.A, -sys.B @ sys.B.T)
+    Wo = sla.solve_continuous_lyapunov(sys.A.T, -sys.C.T @ sys.C)
+    return Wc, Wo
+
+
+def balanced_realization(sys: StateSpace) -> tuple[StateSpace, np.ndarray]:
+    """Square-root balanced realization of a stable, minimal system.
+
+    Returns the balanced system (equal, diagonal Gramians) and the Hankel
+    singular values.  Raises ``ValueError`` for an unstable or non-minimal input.
+    """
+    if sys.n == 0:
+        return sys, np.zeros(0)
+    if np.max(sys.poles().real) >= 0:
+        raise ValueError("balanced realization needs a stable system")
+    Wc, Wo = gramians(sys)
+    Lc, Lo = _psd_sqrt_factor(Wc), _psd_sqrt_factor(Wo)
+    U, s, Vt = np.linalg.svd(Lo.T @ Lc)
+    if s[-1] <= 1e-13 * s[0]:
+        raise ValueError("balanced realization needs a minimal system")
+    si = 1.0 / np.sqrt(s)
+    T = Lc @ Vt.T * si
+    Ti = (si[:, None] * U.T) @ Lo.T
+    return sys.transform(T, Ti), s
+
+
+def _orth_krylov(A: np.ndarray, B: np.ndarray, tol: float) -> np.ndarray:
+    """Orthonormal basis of the reachable subspace of (A, B) (block Arnoldi, SVD ranks)."""
+    n = A.shape[0]
+    scale = max(np.linalg.norm(A, 2), 1e-300)
+    Q = np.zeros((n, 0))
+    V = B / max(np.linalg.norm(B, 2), 1e-300)
+    thresh = tol
+    while Q.shape[1] < n:
+        for _ in range(2):  # re-orthogonalize
+            V = V - Q @ (Q.T @ V)
+        if V.size == 0:
+            break
+        U, s, _ = np.linalg.svd(V, full_matrices=False)
+        r = int(np.sum(s > thresh))
+        if r == 0:
+            break
+        Qn = U[:, :r]
+        Q = np.hstack([Q, Qn])
+        V = A @ Qn / scale
+    return Q
+
+
+def staircase_minimal(sys: StateSpace, tol: float = 1e-9) -> StateSpace:
+    """Remove uncontrollable, then unobservable states (orthogonal Krylov staircase).
+
+    ``tol`` is relative to the 2-norms of A and B (or C).  When the modes span
+    many decades (here 1e-8 ... 2e4 rad/s) the Krylov sequence loses the slow
+    directions and this *keeps* duplicate modes or *deletes* real slow ones;
+    it is kept as a fallback for defective A and for comparison.
+    """
+    if sys.n == 0:
+        return sys
+    Q = _orth_krylov(sys.A, sys.B, tol)
+    red = StateSpace(Q.T @ sys.A @ Q, Q.T @ sys.B, sys.C @ Q, sys.D)
+    if red.n == 0:
+        return red
+    Qo = _orth_krylov(red.A.T, red.C.T, tol)
+    return StateSpace(Qo.T @ red.A @ Qo, Qo.T @ red.B, red.C @ Qo, red.D)
+
+
+def _clusters(lam: np.ndarray, tol: float) -> list[np.ndarray]:
+    order = np.argsort(lam.real + 1e-3 * lam.imag)
+    groups: list[list[int]] = []
+    for i in order:
+        for g in groups:
+            ref = lam[g[0]]
+            if abs(lam[i] - ref) <= tol * max(1.0, abs(ref)):
+                g.append(int(i))
+                break
+        else:
+            groups.append([int(i)])
+    return [np.array(g) for g in groups]
+
+
+def minimal_realization(sys: StateSpace, tol: float = 1e-8,
+                        cluster_tol: float = 1e-7) -> StateSpace:
+    """Minimal realization by residues (Gilbert's method), scale-free per mode.
+
+    In modal coordinates the poles are grouped into clusters of equal
+    eigenvalues (relative ``cluster_tol``); a semisimple cluster at lambda
+    contributes R / (s - lambda) with residue R = C_c B_c, and its minimal
+    order is rank(R).  The rank is decided per cluster, relative to
+    ||C_c|| ||B_c||, so a slow or small mode is never confused with a missing
+    one (the failure of a global relative tolerance).  The result is real,
+    with 2x2 blocks for complex pairs.  Falls back to
+    :func:`staircase_minimal` when A is defective (ill-conditioned eigenvectors).
+    """
+    if sys.n == 0:
+        return sys
+    lam, V = np.linalg.eig(sys.A)
+    if np.linalg.cond(V) > 1e10:
+        return staircase_minimal(sys, tol)
+    Bm = np.linalg.solve(V, sys.B.astype(complex))
+    Cm = sys.C @ V
+    blocks_A, blocks_B, blocks_C = [], [], []
+    for g in _clusters(lam, cluster_tol):
+        mu = lam[g].mean()
+        if mu.imag < -1e-12 * max(1.0, abs(mu)):
+            continue  # the conjugate cluster carries it
+        Bc, Cc = Bm[g], Cm[:, g]
+        R = Cc @ Bc
+        scale = np.linalg.norm(Cc, 2) * np.linalg.norm(Bc, 2)
+        if scale == 0:
+            continue
+        U, S, Vh = np.linalg.svd(R)
+        r = int(np.sum(S > tol * scale))
+        if r == 0:
+            continue
+        sq = np.sqrt(S[:r])
+        Cr = U[:, :r] * sq
+        Br = sq[:, None] * Vh[:r]
+        if abs(mu.imag) <= 1e-12 * max(1.0, abs(mu)):
+            blocks_A.append(mu.real * np.eye(r))
+            blocks_B.append(Br.real)
+            blocks_C.append(Cr.real)
+        else:
+            sg, om = mu.real, mu.imag
+            eye = np.eye(r)
+            blocks_A.append(np.block([[sg * eye, -om * eye], [om * eye, sg * eye]]))
+            blocks_B.append(np.vstack([Br.real, Br.imag]))
+            blocks_C.append(np.hstack([2 * Cr.real, -2 * Cr.imag]))
+    if not blocks_A:
+        return StateSpace(np.zeros((0, 0)), np.zeros((0, sys.n_inputs)),
+                          np.zeros((sys.n_outputs, 0)), sys.D)
+    from scipy.linalg import block_diag
+
+    return StateSpace(block_diag(*blocks_A), np.vstack(blocks_B), np.hstack(blocks_C), sys.D)
+
+
+def deflate_slow_modes(sys: StateSpace, rate: float = 1e-5,
+                       pbh_tol: float = 1e-7) -> tuple[StateSpace, int]:
+    """Remove near-imaginary-axis modes that do not reach the input-output map.
+
+    A mode with |Re lambda| < ``rate`` * max(1, |lambda|) whose PBH test shows it
+    uncontrollable (w^T B ~ 0 for its left eigenvector w) or unobservable
+    (C v ~ 0 for its right eigenvector v) is projected out; the transfer
+    function is unchanged.  Returns the reduced system and the number of modes
+    removed.  This is how the closed loop's W_e error mode at -eps_e (exactly
+    decoupled from w, see :mod:`hystctl.control.synthesis`) is handled.
+    """
+    removed = 0
+    cur = sys
+    for _ in range(sys.n):
+        if cur.n == 0:
+            break
+        lam, vl, vr = sla.eig(cur.A, left=True, right=True)
+        slow = np.where(np.abs(lam.real) < rate * np.maximum(1.0, np.abs(lam)))[0]
+        done = True
+        bn = max(np.linalg.norm(cur.B, 2), 1e-300)
+        cn = max(np.linalg.norm(cur.C, 2), 1e-300)
+        for i in slow:
+            if abs(lam[i].imag) > 0:
+                continue  # only real slow modes occur here (weight poles near 0)
+            w = np.real(vl[:, i])
+            v = np.real(vr[:, i])
+            w /= np.linalg.norm(w)
+            v /= np.linalg.norm(v)
+            if np.linalg.norm(w @ cur.B) < pbh_tol * bn:
+                # uncontrollable: w^T x stays 0; keep the complement of w
+                Q = sla.null_space(w[None, :])
+                cur = StateSpace(Q.T @ cur.A @ Q, Q.T @ cur.B, cur.C @ Q, cur.D)
+            elif np.linalg.norm(cur.C @ v) < pbh_tol * cn:
+                # unobservable: span(v) is invariant and invisible; quotient it out
+                Q = sla.null_space(v[None, :])
+                P = np.linalg.solve(np.hstack([v[:, None], Q]), np.eye(cur.n))[1:]
+                cur = StateSpace(P @ cur.A @ Q, P @ cur.B, cur.C @ Q, cur.D)
+            else:
+                continue
+            removed += 1
+            done = False
+            break
+        if done:
+            break
+    return cur, removed
+
+
+def h2_norm(sys: StateSpace) -> float:
+    """H2 norm (25) of a stable, strictly proper system (slow invisible modes deflated)."""
+    red, _ = deflate_slow_modes(sys)
+    if red.n == 0:
+        return 0.0 if not np.any(red.D) else float("inf")
+    if np.any(np.abs(red.D) > 0):
+        return float("inf")
+    if np.max(red.poles().real) >= 0:
+        return float("inf")
+    Wc = sla.solve_continuous_lyapunov(red.A, -red.B @ red.B.T)
+    return float(np.sqrt(max(np.trace(red.C @ Wc @ red.C.T), 0.0)))
+
+
+def hinf_norm(sys: StateSpace, rel_tol: float = 1e-6,
+              max_iter: int = 60) -> tuple[float, float]:
+    """H-infinity norm (26) by the Hamiltonian level-set method (Bruinsma-Steinbuch).
+
+    Slow modes invisible at the input-output map are deflated first.  Returns
+    (norm, peak frequency [Hz]); inf for an unstable system.  The iteration is
+    bounded by ``max_iter``.
+    """
+    red, _ = deflate_slow_modes(sys)
+    A, B, C, D = red.A, red.B, red.C, red.D
+    if red.n == 0:
+        return float(np.linalg.norm(D, 2)), 0.0
+    lam = np.linalg.eigvals(A)
+    if np.max(lam.real) >= 0:
+        return float("inf"), 0.0
+    # Start from the largest of: D, gain at 0, at the pole frequencies.
+    cand = np.concatenate([[0.0], np.abs(lam.imag) / (2 * np.pi),
+                           np.abs(lam) / (2 * np.pi)])
+    gains = [np.linalg.norm(g, 2) for g in freqresp(A, B, C, D, cand)]
+    k = int(np.argmax(gains))
+    lo, f_peak = float(gains[k]), float(cand[k])
+    lo = max(lo, float(np.linalg.norm(D, 2)))
+    for _ in range(max_iter):
+        g = (1.0 + 2.0 * rel_tol) * lo
+        R = g * g * np.eye(D.shape[1]) - D.T @ D
+        Ri = np.linalg.inv(R)
+        Ah = A + B @ Ri @ D.T @ C
+        Qh = C.T @ (np.eye(D.shape[0]) + D @ Ri @ D.T) @ C
+        Hm = np.block([[Ah, B @ Ri @ B.T], [-Qh, -Ah.T]])
+        ev = np.linalg.eigvals(Hm)
+        scale = max(np.abs(ev).max(), 1.0)
+        on_axis = np.sort(np.abs(ev[np.abs(ev.real) < 1e-9 * scale].imag))
+        on_axis = np.unique(np.round(on_axis, 12))
+        if on_axis.size < 2:
+            return g, f_peak
+        mids = 0.5 * (on_axis[:-1] + on_axis[1:])
+        resp = freqresp(A, B, C, D, mids / (2 * np.pi))
+        gains = [np.linalg.norm(r, 2) for r in resp]
+        k = int(np.argmax(gains))
+        if gains[k] <= lo * (1 + rel_tol):
+            return g, f_peak
+        lo, f_peak = float(gains[k]), float(mids[k] / (2 * np.pi))
+    return (1.0 + 2.0 * rel_tol) * lo, f_peak
+
+
+def grid_peak(sys: StateSpace, frequency: np.ndarray) -> tuple[float, float]:
+    """Largest singular value over a frequency grid [Hz] and where it occurs."""
+    resp = sys.freqresp(frequency)
+    s = np.linalg.svd(resp, compute_uv=False)[:, 0]
+    k = int(np.argmax(s))
+    return float(s[k]), float(np.asarray(frequency)[k])

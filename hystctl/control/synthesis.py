@@ -1,0 +1,441 @@
+"""H2 (Theorem 1, controller (29)) and H-infinity (Theorem 2, controller (32)) synthesis.
+
+Both controllers are computed from their two Riccati equations with
+``scipy.linalg.solve_continuous_are`` on the scaled generalized plant of
+:mod:`hystctl.control.plant` (D12^T D12 = I, D21 D21^T = I, D11 = 0,
+D22 = 0).  Our plant has D12^T C1 = 0 but B1 D21^T != 0 (the noise n drives
+both W_n and e), so the filter Riccati equations carry the cross term
+B1 D21^T, i.e. (28) with A - B1 D21^T R2^-1 C2 in place of the printed
+A - B2 R1^-1 D12^T C1 (Zhou & Doyle 1998, Theorem 14.7), and the H-infinity
+central controller of Glover & Doyle (1988) for D11 = 0 without orthogonality:
+
+    F = -(B2^T X + D12^T C1),  L = -(Y C2^T + B1 D21^T),  Z = (I - g^-2 Y X)^-1,
+    A_K = A + g^-2 B1 B1^T X + B2 F + Z L (C2 + g^-2 D21 B1^T X),  B_K = -Z L,  C_K = F,
+
+which reduces to (32) when B1 D21^T = 0.
+
+The W_e near-integrator (eps_e = 1e-8)
+---------------------------------------
+Why the published problem is singular, in one line: the W_e state x_e is
+driven only by the measured e and never seen by it, so at s = -eps_e the row
+[e_xe^T, -b_e] annihilates [A - sI, B1; C2, D21] and the filter Hamiltonians
+J2 / J_inf have the eigenvalue pair +-eps_e -- A5 holds only with margin eps_e.
+
+Structural treatment: because x_e = W_e[e] is a known filter of the
+measurement, its estimation error is exactly zero.  In the partition
+x = (x1, x_e) one has C2[:, e] = 0, A[1, e] = 0 and
+A[e, 1] - B1[e] D21^T C2[:, 1] = 0, B1[e] (I - D21^T D21) = 0, so both filter
+Riccati equations decouple and Y = blkdiag(Y11, 0) exactly, with Y11 from the
+reduced filter problem on x1 (whose A5 margin is O(1)).  The controller then
+contains W_e itself (x_e-hat' = -eps_e x_e-hat + b_e e), the closed loop keeps
+one mode at -eps_e that w cannot excite, and the norm routines deflate it
+(:func:`hystctl.control.statespace.deflate_slow_modes`).  Nothing is
+regularized: eps_e = 1e-8 is used as published.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg as sla
+
+from hystctl.control.controller import Controller
+from hystctl.control.plant import GeneralizedPlant
+from hystctl.control.statespace import StateSpace, h2_norm, hinf_norm
+from hystctl.errors import ConfigError, SynthesisError
+
+
+@dataclass(frozen=True)
+class SynthesisSettings:
+    """Numerical settings of the synthesis (config section ``synthesis``).
+
+    Attributes
+    ----------
+    gamma_min : float or None
+        Lower end of the gamma search [1]; None: gamma_max * 1e-4.
+    gamma_max : float or None
+        Upper end of the gamma search [1]; None: 1.01 * the closed-loop
+        H-infinity norm reached by the H2 controller (always feasible).
+    rel_tol : float
+        Stop the bisection when gamma_hi / gamma_lo - 1 < rel_tol [1].
+    backoff : float
+        The controller is built at gamma = (1 + backoff) * gamma_hi, away from
+        the optimum where X_inf and Z_inf blow up [1].
+    max_iter : int
+        Hard bound on bisection steps (never hang) [-].
+    filter_treatment : str
+        ``"structural"`` (Y = blkdiag(Y11, 0) for the W_e state, see module doc)
+        or ``"full"`` (solve the full filter Riccati equation) [-].
+    """
+
+    gamma_min: float | None = None
+    gamma_max: float | None = None
+    rel_tol: float = 1e-3
+    backoff: float = 0.01
+    max_iter: int = 60
+    filter_treatment: str = "structural"
+
+    def __post_init__(self) -> None:
+        for name in ("gamma_min", "gamma_max"):
+            v = getattr(self, name)
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise ConfigError(f"synthesis.{name} = {v!r} must be a positive number or null")
+        if (self.gamma_min is not None and self.gamma_max is not None
+                and self.gamma_min >= self.gamma_max):
+            raise ConfigError(
+                f"synthesis.gamma_min = {self.gamma_min} must be below gamma_max = "
+                f"{self.gamma_max}; widen the range"
+            )
+        if not (0 < self.rel_tol < 1):
+            raise ConfigError(f"synthesis.rel_tol = {self.rel_tol} must lie in (0, 1)")
+        if not (0 <= self.backoff < 1):
+            raise ConfigError(f"synthesis.backoff = {self.backoff} must lie in [0, 1)")
+        if not (1 <= self.max_iter <= 200):
+            raise ConfigError(f"synthesis.max_iter = {self.max_iter} must be 1..200")
+        if self.filter_treatment not in ("structural", "full"):
+            raise ConfigError(
+                f"synthesis.filter_treatment = {self.filter_treatment!r}; "
+                "use 'structural' or 'full'"
+            )
+
+
+@dataclass(frozen=True)
+class RiccatiInfo:
+    """Diagnostics of one Riccati solution.
+
+    Attributes
+    ----------
+    name : str
+        Which equation (``"X2"``, ``"Y2"``, ``"Xinf"``, ``"Yinf"``) [-].
+    condition : float
+        Condition number of U11 in the stable invariant subspace [U11; U21] of the
+        Hamiltonian (X = U21 U11^-1): how well X is determined [-].
+    norm : float
+        ||X||_2 [1].
+    min_eig : float
+        Smallest eigenvalue of X (>= 0 required) [1].
+    residual : float
+        Relative residual of the Riccati equation [1].
+    stability_margin : float
+        -max Re lambda of the closed-loop matrix (stabilizing when > 0) [1/s].
+    hamiltonian_axis_distance : float
+        min |Re lambda| of the Hamiltonian (0: not in dom(Ric)) [1/s].
+    """
+
+    name: str
+    condition: float
+    norm: float
+    min_eig: float
+    residual: float
+    stability_margin: float
+    hamiltonian_axis_distance: float
+
+
+#: A Hamiltonian eigenvalue with |Re| below AXIS_TOL * (spectral radius) counts as lying on
+#: the imaginary axis.  Below the optimal gamma, solve_continuous_are still returns a
+#: residual-small "solution" whose Hamiltonian eigenvalues sit at |Re| ~ 1e-10 (roundoff);
+#: a genuinely feasible gamma 0.01 % above the optimum already gives |Re| ~ 3e-3.
+AXIS_TOL = 1e-9
+
+
+class _RiccatiFailure(Exception):
+    pass
+
+
+def _care(name: str, A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
+          S: np.ndarray) -> tuple[np.ndarray, RiccatiInfo]:
+    """Stabilizing X of A^T X + X A - (X B + S) R^-1 (B^T X + S^T) + Q = 0 (R may be indefinite)."""
+    try:
+        with np.errstate(all="ignore"):
+            X = sla.solve_continuous_are(A, B, Q, R, s=S)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise _RiccatiFailure(
+            f"{name}: Riccati equation has no stabilizing solution ({exc})"
+        ) from None
+    if not np.all(np.isfinite(X)):
+        raise _RiccatiFailure(f"{name}: non-finite solution")
+    X = 0.5 * (X + X.T)
+    Ri = np.linalg.inv(R)
+    K = Ri @ (B.T @ X + S.T)
+    Acl = A - B @ K
+    res = A.T @ X + X @ A - (X @ B + S) @ K + Q
+    scale = (2 * np.linalg.norm(A, 2) * np.linalg.norm(X, 2) + np.linalg.norm(Q, 2)
+             + np.linalg.norm(X @ B + S, 2) * np.linalg.norm(K, 2) + 1e-300)
+    cl = np.linalg.eigvals(Acl)
+    Ab = A - B @ Ri @ S.T
+    H = np.block([[Ab, -B @ Ri @ B.T], [-(Q - S @ Ri @ S.T), -Ab.T]])
+    hev = np.linalg.eigvals(H)
+    n = A.shape[0]
+    try:
+        T, U, _ = sla.schur(H, sort="lhp")
+        cond = float(np.linalg.cond(U[:n, :n]))
+    except (np.linalg.LinAlgError, ValueError):
+        cond = float("inf")
+    info = RiccatiInfo(
+        name=name, condition=cond, norm=float(np.linalg.norm(X, 2)),
+        min_eig=float(np.linalg.eigvalsh(X).min()), residual=float(np.linalg.norm(res, 2) / scale),
+        stability_margin=float(-cl.real.max()),
+        hamiltonian_axis_distance=float(np.abs(hev.real).min()),
+    )
+    axis_tol = AXIS_TOL * max(float(np.abs(hev).max()), 1.0)
+    if info.hamiltonian_axis_distance <= axis_tol:
+        raise _RiccatiFailure(
+            f"{name}: Hamiltonian has eigenvalues on the imaginary axis "
+            f"(|Re| = {info.hamiltonian_axis_distance:.1e} <= {axis_tol:.1e}), not in dom(Ric)"
+        )
+    if info.stability_margin <= 0:
+        raise _RiccatiFailure(f"{name}: solution is not stabilizing")
+    if info.residual > 1e-6:
+        raise _RiccatiFailure(f"{name}: inaccurate solution (residual {info.residual:.1e})")
+    return X, info
+
+
+def _filter_split(plant: GeneralizedPlant, treatment: str) -> tuple[np.ndarray, np.ndarray]:
+    """Indices (kept, filter) for the structural Y; filter empty when not applicable."""
+    n = plant.n
+    idx2 = np.array(plant.filter_states if treatment == "structural" else (), dtype=int)
+    idx1 = np.setdiff1d(np.arange(n), idx2)
+    if idx2.size == 0:
+        return idx1, idx2
+    A, B1, C2, D21, B2 = plant.A, plant.B1, plant.C2, plant.D21, plant.B2
+    tol = 1e-12 * max(np.abs(A).max(), 1.0)
+    checks = [
+        np.abs(C2[:, idx2]).max(),
+        np.abs(A[np.ix_(idx1, idx2)]).max(),
+        np.abs(B2[idx2]).max(),
+        np.abs(A[np.ix_(idx2, idx1)] - B1[idx2] @ D21.T @ C2[:, idx1]).max(),
+        np.abs(B1[idx2] @ (np.eye(D21.shape[1]) - D21.T @ D21)).max(),
+    ]
+    if max(checks) > tol:
+        return np.arange(n), np.zeros(0, dtype=int)  # structure absent: full filter equation
+    return idx1, idx2
+
+
+def _embed(Y11: np.ndarray, idx1: np.ndarray, n: int) -> np.ndarray:
+    Y = np.zeros((n, n))
+    Y[np.ix_(idx1, idx1)] = Y11
+    return Y
+
+
+def _filter_riccati(name: str, plant: GeneralizedPlant, treatment: str,
+                    gamma: float | None) -> tuple[np.ndarray, RiccatiInfo]:
+    idx1, _ = _filter_split(plant, treatment)
+    A = plant.A[np.ix_(idx1, idx1)]
+    B1 = plant.B1[idx1]
+    C2 = plant.C2[:, idx1]
+    C1 = plant.C1[:, idx1]
+    D21 = plant.D21
+    if gamma is None:  # (28): dual of the control equation
+        Y11, info = _care(name, A.T, C2.T, B1 @ B1.T, D21 @ D21.T, B1 @ D21.T)
+    else:
+        Bd = np.hstack([C1.T, C2.T])
+        Rd = sla.block_diag(-gamma ** 2 * np.eye(C1.shape[0]), D21 @ D21.T)
+        Sd = np.hstack([B1 @ plant.D11.T, B1 @ D21.T])
+        Y11, info = _care(name, A.T, Bd, B1 @ B1.T, Rd, Sd)
+    return _embed(Y11, idx1, plant.n), info
+
+
+@dataclass(frozen=True, eq=False)
+class SynthesisResult:
+    """A controller with its certificates.
+
+    Attributes
+    ----------
+    controller : Controller
+        K in physical units: e [m] -> u [A/m].
+    scaled : StateSpace
+        K in the scaled signals of the plant (e_s -> u_s) [1].
+    gamma : float
+        H-infinity: the bound used to build K; H2: the optimal H2 cost [1].
+    gamma_opt : float
+        H-infinity: upper end of the final bisection bracket (nan for H2) [1].
+    gamma_lo : float
+        H-infinity: lower end of the final bracket (infeasible or gamma_min) [1].
+    bisection_steps : int
+        Number of feasibility tests [-].
+    spectral_radius : float
+        rho(X Y); Theorem 2 needs < gamma^2 [1].
+    riccati : tuple of RiccatiInfo
+        Diagnostics of the two Riccati equations.
+    h2_cost : float
+        sqrt(tr(B1^T X2 B1) + tr(F2 Y2 F2^T)) for H2 (nan for H-infinity) [1].
+    filter_treatment : str
+        How the W_e state was treated (``"structural"`` or ``"full"``) [-].
+    """
+
+    controller: Controller
+    scaled: StateSpace
+    gamma: float
+    gamma_opt: float
+    gamma_lo: float
+    bisection_steps: int
+    spectral_radius: float
+    riccati: tuple[RiccatiInfo, ...]
+    h2_cost: float
+    filter_treatment: str
+    history: tuple[tuple[float, bool], ...] = field(default=())
+
+
+def _physical(plant: GeneralizedPlant, Ak: np.ndarray, Bk: np.ndarray, Ck: np.ndarray,
+              kind: str, gamma: float) -> tuple[Controller, StateSpace]:
+    scaled = StateSpace(Ak, Bk, Ck, np.zeros((Ck.shape[0], Bk.shape[1])))
+    ctrl = Controller(A=Ak, B=Bk / plant.e_scale, C=Ck * plant.u_scale,
+                      D=np.zeros((Ck.shape[0], Bk.shape[1])), kind=kind, gamma=gamma)
+    return ctrl, scaled
+
+
+def _check_plant(plant: GeneralizedPlant) -> None:
+    if np.any(plant.D11) or np.any(plant.D22):
+        raise SynthesisError("the plant needs D11 = 0 and D22 = 0 (strictly proper P and W_e)")
+    if not np.allclose(plant.D12.T @ plant.D12, np.eye(plant.D12.shape[1])):
+        raise SynthesisError("assumption A3: D12 is not normalized (D12^T D12 != I)")
+    if not np.allclose(plant.D21 @ plant.D21.T, np.eye(plant.D21.shape[0])):
+        raise SynthesisError("assumption A3: D21 is not normalized (D21 D21^T != I)")
+
+
+def h2_synthesis(plant: GeneralizedPlant, settings: SynthesisSettings | None = None
+                 ) -> SynthesisResult:
+    """The optimal H2 controller (29) of Theorem 1.
+
+    Raises
+    ------
+    SynthesisError
+        When a Riccati equation has no stabilizing solution (A2, A4 or A5 fails).
+    """
+    settings = settings or SynthesisSettings()
+    _check_plant(plant)
+    A, B1, B2, C1, C2, D12, D21 = (plant.A, plant.B1, plant.B2, plant.C1, plant.C2,
+                                   plant.D12, plant.D21)
+    try:
+        X2, ix = _care("X2", A, B2, C1.T @ C1, D12.T @ D12, C1.T @ D12)  # (27)
+        Y2, iy = _filter_riccati("Y2", plant, settings.filter_treatment, None)  # (28)
+    except _RiccatiFailure as exc:
+        raise SynthesisError(
+            f"H2 synthesis (Theorem 1) failed: {exc}; check the assumption report "
+            "(A2, A4, A5) and the weights"
+        ) from None
+    F2 = -(B2.T @ X2 + D12.T @ C1)  # (29)
+    L2 = -(Y2 @ C2.T + B1 @ D21.T)
+    Ak = A + B2 @ F2 + L2 @ C2
+    cost = math.sqrt(max(np.trace(B1.T @ X2 @ B1) + np.trace(F2 @ Y2 @ F2.T), 0.0))
+    ctrl, scaled = _physical(plant, Ak, -L2, F2, "h2", cost)
+    rho = float(np.max(np.abs(np.linalg.eigvals(X2 @ Y2))))
+    return SynthesisResult(ctrl, scaled, cost, float("nan"), float("nan"), 0, rho,
+                           (ix, iy), cost, settings.filter_treatment)
+
+
+def _hinf_at(plant: GeneralizedPlant, gamma: float, treatment: str):
+    """Theorem 2 at one gamma: (X, Y, infos, rho) or raise _RiccatiFailure with the reason."""
+    A, B1, B2, C1, D12 = plant.A, plant.B1, plant.B2, plant.C1, plant.D12
+    g2 = gamma * gamma
+    B = np.hstack([B1, B2])
+    R = sla.block_diag(-g2 * np.eye(B1.shape[1]), D12.T @ D12)
+    S = np.hstack([C1.T @ plant.D11, C1.T @ D12])
+    X, ix = _care("Xinf", A, B, C1.T @ C1, R, S)  # (30)
+    if ix.min_eig < -1e-9 * max(ix.norm, 1e-300):
+        raise _RiccatiFailure("Xinf is not positive semidefinite")
+    Y, iy = _filter_riccati("Yinf", plant, treatment, gamma)  # (31)
+    if iy.min_eig < -1e-9 * max(iy.norm, 1e-300):
+        raise _RiccatiFailure("Yinf is not positive semidefinite")
+    rho = float(np.max(np.abs(np.linalg.eigvals(X @ Y))))
+    if rho >= g2:
+        raise _RiccatiFailure(f"rho(Xinf Yinf) = {rho:.4g} >= gamma^2 = {g2:.4g}")
+    return X, Y, (ix, iy), rho
+
+
+def hinf_controller(plant: GeneralizedPlant, gamma: float,
+                    treatment: str = "structural") -> tuple[Controller, StateSpace, tuple, float]:
+    """The central H-infinity controller (32) at a given feasible ``gamma``."""
+    _check_plant(plant)
+    try:
+        X, Y, infos, rho = _hinf_at(plant, gamma, treatment)
+    except _RiccatiFailure as exc:
+        raise SynthesisError(f"Theorem 2 fails at gamma = {gamma:.6g}: {exc}") from None
+    A, B1, B2, C1, C2, D12, D21 = (plant.A, plant.B1, plant.B2, plant.C1, plant.C2,
+                                   plant.D12, plant.D21)
+    g2 = gamma * gamma
+    F = -(B2.T @ X + D12.T @ C1)  # (32)
+    L = -(Y @ C2.T + B1 @ D21.T)
+    Z = np.linalg.inv(np.eye(plant.n) - Y @ X / g2)
+    ZL = Z @ L
+    Ak = A + B1 @ B1.T @ X / g2 + B2 @ F + ZL @ (C2 + D21 @ B1.T @ X / g2)
+    ctrl, scaled = _physical(plant, Ak, -ZL, F, "hinf", gamma)
+    return ctrl, scaled, infos, rho
+
+
+def hinf_synthesis(plant: GeneralizedPlant, settings: SynthesisSettings | None = None,
+                   gamma_start: float | None = None) -> SynthesisResult:
+    """Bounded gamma bisection for Theorem 2, then the controller (32) at a backed-off gamma.
+
+    ``gamma_start`` is a known feasible gamma (e.g. the closed-loop H-infinity
+    norm of the H2 design) used when ``settings.gamma_max`` is None.
+
+    Raises
+    ------
+    SynthesisError
+        When gamma_max is infeasible (the message names the failing condition)
+        or no upper bound is available.
+    """
+    settings = settings or SynthesisSettings()
+    _check_plant(plant)
+    treat = settings.filter_treatment
+    hi = settings.gamma_max if settings.gamma_max is not None else (
+        None if gamma_start is None else 1.01 * gamma_start)
+    if hi is None:
+        raise SynthesisError("no upper gamma: set synthesis.gamma_max")
+    history: list[tuple[float, bool]] = []
+
+    def feasible(g: float) -> tuple[bool, str]:
+        try:
+            _hinf_at(plant, g, treat)
+        except _RiccatiFailure as exc:
+            history.append((g, False))
+            return False, str(exc)
+        history.append((g, True))
+        return True, ""
+
+    ok, why = feasible(hi)
+    if not ok:
+        raise SynthesisError(
+            f"infeasible gamma range: Theorem 2 fails at synthesis.gamma_max = {hi:.6g} "
+            f"({why}); raise synthesis.gamma_max or set it to null for an automatic bound"
+        )
+    lo = settings.gamma_min if settings.gamma_min is not None else hi * 1e-4
+    lo_ok, _ = feasible(lo)
+    if lo_ok:
+        hi = lo  # the whole range is feasible: the optimum lies below gamma_min
+    else:
+        for _ in range(settings.max_iter):
+            if hi / lo - 1.0 < settings.rel_tol:
+                break
+            mid = math.sqrt(lo * hi)
+            ok, _ = feasible(mid)
+            if ok:
+                hi = mid
+            else:
+                lo = mid
+    gamma = hi * (1.0 + settings.backoff)
+    ctrl, scaled, infos, rho = hinf_controller(plant, gamma, treat)
+    return SynthesisResult(ctrl, scaled, gamma, hi, lo, len(history), rho, infos,
+                           float("nan"), treat, tuple(history))
+
+
+def closed_loop(plant: GeneralizedPlant, K: StateSpace) -> StateSpace:
+    """Lower LFT F_l(G, K): w = (r, d, n, s) -> z = (e_hat, u_hat), scaled K (D22 = 0)."""
+    A, B1, B2, C1, C2 = plant.A, plant.B1, plant.B2, plant.C1, plant.C2
+    Dk = K.D
+    Acl = np.block([[A + B2 @ Dk @ C2, B2 @ K.C], [K.B @ C2, K.A]])
+    Bcl = np.vstack([B1 + B2 @ Dk @ plant.D21, K.B @ plant.D21])
+    Ccl = np.hstack([C1 + plant.D12 @ Dk @ C2, plant.D12 @ K.C])
+    Dcl = plant.D11 + plant.D12 @ Dk @ plant.D21
+    return StateSpace(Acl, Bcl, Ccl, Dcl)
+
+
+def closed_loop_norms(plant: GeneralizedPlant, K: StateSpace) -> tuple[float, float, float]:
+    """(H2 norm, H-infinity norm, peak frequency [Hz]) of the weighted closed loop."""
+    cl = closed_loop(plant, K)
+    h2 = h2_norm(cl)
+    hinf, fpk = hinf_norm(cl)
+    return h2, hinf, fpk

@@ -1,0 +1,270 @@
+"""Weighting filters of Section 3.2, designed with scipy.signal and balanced.
+
+Each weight is specified by a frozen dataclass (one config section each) and
+designed with ``scipy.signal.cheby1`` / ``butter`` (``analog=True``) in
+second-order sections; the cascade of sections is then converted to a
+square-root balanced realization.  The companion form of the 'ba'
+polynomials is never used: for the 1 Hz band-pass its coefficients span
+twenty orders of magnitude, and a relative minimal-realization tolerance then
+deletes real channels.
+
+Conventions
+-----------
+* ``order`` is the order N passed to ``cheby1`` / ``butter`` (MATLAB's n).  A
+  band-pass of order N has 2N states (the paper's "sixth-order band-pass"
+  W_s and W_r have 12 states), a low- or high-pass of order N has N states.
+* A band-pass of width ``bandwidth`` centred at ``center`` has its pass-band
+  edges f1 < f2 with f2 - f1 = bandwidth and sqrt(f1 f2) = center (analog
+  band-pass filters are symmetric on a log-frequency axis).
+* ``gain`` multiplies the filter whose pass-band peak is 1.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.signal
+
+from hystctl.control.statespace import StateSpace, balanced_realization, sos_realization
+from hystctl.errors import ConfigError
+
+
+def _check(obj: object, name: str, *, positive: bool = True, allow_zero: bool = False) -> None:
+    value = getattr(obj, name)
+    label = f"{getattr(obj, '_label', type(obj).__name__)}.{name}"
+    if not (isinstance(value, (int, float)) and math.isfinite(value)):
+        raise ConfigError(f"{label} = {value!r} must be a finite number")
+    if positive and (value < 0 or (value == 0 and not allow_zero)):
+        need = "non-negative" if allow_zero else "positive"
+        raise ConfigError(f"{label} = {value!r} must be {need}; give a value > 0")
+
+
+def _check_order(obj: object) -> None:
+    order = obj.order  # type: ignore[attr-defined]
+    label = f"{getattr(obj, '_label', type(obj).__name__)}.order"
+    if not isinstance(order, int) or isinstance(order, bool) or not 1 <= order <= 12:
+        raise ConfigError(f"{label} = {order!r} must be an integer from 1 to 12")
+
+
+@dataclass(frozen=True)
+class BandPassWeight:
+    """A Chebyshev type I band-pass weight (W_s, W_r).
+
+    Attributes
+    ----------
+    center : float
+        Geometric centre frequency sqrt(f1 f2) of the pass band [Hz].
+    bandwidth : float
+        Pass-band width f2 - f1 [Hz].
+    order : int
+        Prototype order N of ``cheby1``; the filter has 2N states [-].
+    ripple : float
+        Pass-band ripple of ``cheby1`` [dB].
+    gain : float
+        Pass-band peak gain [output unit per input unit].
+    """
+
+    center: float = 60.0
+    bandwidth: float = 10.0
+    order: int = 6
+    ripple: float = 0.5
+    gain: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("center", "bandwidth", "ripple"):
+            _check(self, name)
+        _check(self, "gain", allow_zero=True)
+        _check_order(self)
+
+    @property
+    def edges(self) -> tuple[float, float]:
+        """Pass-band edges (f1, f2) [Hz] with f2 - f1 = bandwidth, sqrt(f1 f2) = center."""
+        half = 0.5 * self.bandwidth
+        f1 = -half + math.sqrt(half * half + self.center * self.center)
+        return f1, f1 + self.bandwidth
+
+    def sos(self) -> np.ndarray:
+        f1, f2 = self.edges
+        return scipy.signal.cheby1(self.order, self.ripple, [2 * np.pi * f1, 2 * np.pi * f2],
+                                   btype="bandpass", analog=True, output="sos")
+
+
+@dataclass(frozen=True)
+class ButterworthWeight:
+    """A Butterworth low- or high-pass weight (W_n, W_d).
+
+    Attributes
+    ----------
+    cutoff : float
+        -3 dB frequency [Hz].
+    order : int
+        Order N of ``butter`` (N states) [-].
+    gain : float
+        Pass-band gain [output unit per input unit].
+    btype : str
+        ``"lowpass"`` or ``"highpass"`` [-].
+    """
+
+    cutoff: float = 400.0
+    order: int = 1
+    gain: float = 1.0
+    btype: str = "lowpass"
+
+    def __post_init__(self) -> None:
+        _check(self, "cutoff")
+        _check(self, "gain", allow_zero=True)
+        _check_order(self)
+        if self.btype not in ("lowpass", "highpass"):
+            raise ConfigError(f"btype = {self.btype!r}; use 'lowpass' or 'highpass'")
+
+    def sos(self) -> np.ndarray:
+        return scipy.signal.butter(self.order, 2 * np.pi * self.cutoff, btype=self.btype,
+                                   analog=True, output="sos")
+
+
+@dataclass(frozen=True)
+class ErrorWeight:
+    """W_e = gamma_e / (s + eps_e) of Section 3.2.
+
+    Attributes
+    ----------
+    gain : float
+        gamma_e [1/(m s)] (1.8e6 in the paper).
+    pole : float
+        eps_e, the pole shift off the integrator [1/s] (1e-8 in the paper).
+    """
+
+    gain: float = 1.8e6
+    pole: float = 1.0e-8
+
+    def __post_init__(self) -> None:
+        _check(self, "gain")
+        _check(self, "pole", allow_zero=True)
+
+
+def _label(obj: object, name: str) -> object:
+    object.__setattr__(obj, "_label", name)
+    return obj
+
+
+@dataclass(frozen=True)
+class WeightsConfig:
+    """All weights of Section 3.2 (one config section ``weights``).
+
+    Attributes
+    ----------
+    sensor_tone : BandPassWeight
+        W_s on the 60 Hz sensor noise s [m per unit s].
+    sensor_noise : ButterworthWeight
+        W_n on the broadband sensor noise n (high-pass) [m per unit n].
+    reference : BandPassWeight
+        W_r on the reference r [m per unit r].
+    disturbance_ii : ButterworthWeight
+        W_d for case ii (inversion error; low-pass) [A/m per unit d].
+    disturbance_iii : ButterworthWeight
+        W_d for case iii (uncompensated hysteresis; low-pass) [A/m per unit d].
+    error : ErrorWeight
+        W_e on the tracking error [1 per m].
+    control : float
+        W_u, the static weight on the plant input [1 per A/m].
+    """
+
+    sensor_tone: BandPassWeight = field(default_factory=lambda: BandPassWeight(
+        center=60.0, bandwidth=10.0, order=6, ripple=0.5, gain=5.0e-7))
+    sensor_noise: ButterworthWeight = field(default_factory=lambda: ButterworthWeight(
+        cutoff=2000.0, order=4, gain=1.0e-7, btype="highpass"))
+    reference: BandPassWeight = field(default_factory=lambda: BandPassWeight(
+        center=1.0, bandwidth=1.0, order=6, ripple=0.5, gain=1.0e-5))
+    disturbance_ii: ButterworthWeight = field(default_factory=lambda: ButterworthWeight(
+        cutoff=400.0, order=1, gain=1.0e3, btype="lowpass"))
+    disturbance_iii: ButterworthWeight = field(default_factory=lambda: ButterworthWeight(
+        cutoff=10.0, order=4, gain=1.0e4, btype="lowpass"))
+    error: ErrorWeight = field(default_factory=ErrorWeight)
+    control: float = 5.0e-6
+
+    def __post_init__(self) -> None:
+        for name in ("sensor_tone", "sensor_noise", "reference", "disturbance_ii",
+                     "disturbance_iii"):
+            _label(getattr(self, name), f"weights.{name}")
+        _check(self, "control", allow_zero=True)
+        if self.sensor_noise.btype != "highpass":
+            raise ConfigError("weights.sensor_noise.btype must be 'highpass' (W_n, Section 3.2)")
+        for name in ("disturbance_ii", "disturbance_iii"):
+            if getattr(self, name).btype != "lowpass":
+                raise ConfigError(f"weights.{name}.btype must be 'lowpass' (W_d, Section 3.2)")
+
+    def disturbance(self, case: str) -> ButterworthWeight:
+        """W_d of case ``"ii"`` or ``"iii"``."""
+        if case not in ("ii", "iii"):
+            raise ConfigError(f"case {case!r}; use 'ii' or 'iii'")
+        return self.disturbance_ii if case == "ii" else self.disturbance_iii
+
+
+def realize(spec: BandPassWeight | ButterworthWeight) -> StateSpace:
+    """Balanced state-space realization of a band-pass / Butterworth weight.
+
+    Sections from scipy are first rescaled so each has unit peak gain (scipy
+    lumps the whole gain into the first section), then cascaded
+    (:func:`~hystctl.control.statespace.sos_realization`) and balanced.  A
+    zero ``gain`` gives the zero system with the same states (kept so the
+    assumption check can name the weight).
+    """
+    sos = np.array(spec.sos(), dtype=float)
+    total = 1.0
+    w = np.logspace(-3, 6, 2000) * 2 * np.pi
+    for row in sos:
+        _, h = scipy.signal.freqs(row[:3], row[3:], worN=w)
+        peak = float(np.max(np.abs(h)))
+        row[:3] /= peak
+        total *= peak
+    sys = sos_realization(sos)
+    bal, _ = balanced_realization(sys)
+    # normalize the pass-band peak of the whole filter to 1, then apply the gain
+    peak = float(np.max(np.abs(bal.freqresp(_peak_grid(spec))[:, 0, 0])))
+    k = np.sqrt(abs(spec.gain) / peak)
+    return StateSpace(bal.A, bal.B * k, bal.C * k, bal.D * (spec.gain / peak))
+
+
+def _peak_grid(spec: BandPassWeight | ButterworthWeight) -> np.ndarray:
+    if isinstance(spec, BandPassWeight):
+        f1, f2 = spec.edges
+        return np.linspace(f1, f2, 2001)
+    return np.array([0.0]) if spec.btype == "lowpass" else np.array([1e3 * spec.cutoff])
+
+
+def realize_error_weight(spec: ErrorWeight) -> StateSpace:
+    """W_e = gamma_e / (s + eps_e): one state, balanced (b = c = sqrt(gamma_e)), D = 0."""
+    b = math.sqrt(spec.gain)
+    return StateSpace([[-spec.pole]], [[b]], [[b]], [[0.0]])
+
+
+@dataclass(frozen=True, eq=False)
+class WeightSet:
+    """Realized weights for one case (each a :class:`StateSpace`, units as in WeightsConfig)."""
+
+    W_s: StateSpace
+    W_n: StateSpace
+    W_r: StateSpace
+    W_d: StateSpace
+    W_e: StateSpace
+    W_u: float
+    case: str
+
+    def items(self) -> list[tuple[str, StateSpace]]:
+        return [("W_r", self.W_r), ("W_d", self.W_d), ("W_n", self.W_n), ("W_s", self.W_s),
+                ("W_e", self.W_e)]
+
+
+def design_weights(config: WeightsConfig, case: str) -> WeightSet:
+    """Design and balance every weight of Section 3.2 for case ``"ii"`` or ``"iii"``."""
+    return WeightSet(
+        W_s=realize(config.sensor_tone),
+        W_n=realize(config.sensor_noise),
+        W_r=realize(config.reference),
+        W_d=realize(config.disturbance(case)),
+        W_e=realize_error_weight(config.error),
+        W_u=float(config.control),
+        case=case,
+    )

@@ -1,0 +1,255 @@
+"""One synthesis run: weights -> generalized plant -> assumptions -> controller -> analysis.
+
+:func:`run_synth` returns a :class:`SynthResult`; the CLI writes it.  No file I/O here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hystctl.control.analysis import LoopAnalysis, analyze, frequency_grid
+from hystctl.control.assumptions import AssumptionCheck, check_assumptions, require_assumptions
+from hystctl.control.plant import (
+    GeneralizedPlant,
+    StateCounts,
+    build_generalized_plant,
+    state_counts,
+)
+from hystctl.control.synthesis import (
+    SynthesisResult,
+    SynthesisSettings,
+    closed_loop_norms,
+    h2_synthesis,
+    hinf_synthesis,
+)
+from hystctl.control.weights import WeightsConfig, WeightSet, design_weights
+from hystctl.errors import ConfigError, SynthesisError
+from hystctl.transducer import TransducerParameters
+
+
+@dataclass(frozen=True)
+class AnalysisSettings:
+    """Frequency grid of the analysis (config section ``analysis``).
+
+    Attributes
+    ----------
+    f_min : float
+        Lowest grid frequency [Hz].
+    f_max : float
+        Highest grid frequency [Hz].
+    points : int
+        Number of log-spaced points (1 Hz and 60 Hz are added) [-].
+    """
+
+    f_min: float = 1e-2
+    f_max: float = 1e4
+    points: int = 2000
+
+    def __post_init__(self) -> None:
+        if not (0 < self.f_min < self.f_max):
+            raise ConfigError(f"analysis: need 0 < f_min < f_max, got {self.f_min}, {self.f_max}")
+        if not (10 <= self.points <= 100000):
+            raise ConfigError(f"analysis.points = {self.points} must be 10..100000")
+
+
+@dataclass(frozen=True)
+class SynthConfig:
+    """The whole ``hystctl synth`` config (configs/synth.yaml)."""
+
+    transducer: TransducerParameters = field(default_factory=TransducerParameters)
+    weights: WeightsConfig = field(default_factory=WeightsConfig)
+    synthesis: SynthesisSettings = field(default_factory=SynthesisSettings)
+    analysis: AnalysisSettings = field(default_factory=AnalysisSettings)
+
+
+@dataclass(frozen=True, eq=False)
+class SynthResult:
+    """Everything one synthesis run produces.
+
+    Attributes
+    ----------
+    kind, case : str
+        ``"h2"`` / ``"hinf"`` and ``"ii"`` / ``"iii"`` [-].
+    synthesis : SynthesisResult
+        Controller, gamma, Riccati diagnostics.
+    plant : GeneralizedPlant
+        The scaled generalized plant (23).
+    weights : WeightSet
+        The realized weights.
+    counts : StateCounts
+        State counts before / after minimal realization.
+    assumptions : list of AssumptionCheck
+        A1-A5 with margins.
+    analysis : LoopAnalysis
+        Sensitivities, margins, norms, stability.
+    h2_reference_hinf : float
+        Closed-loop H-infinity norm of the H2 design (the automatic gamma_max) [1].
+    wall_s : float
+        Synthesis wall time (H2 reference included for hinf) [s].
+    """
+
+    kind: str
+    case: str
+    synthesis: SynthesisResult
+    plant: GeneralizedPlant
+    weights: WeightSet
+    counts: StateCounts
+    assumptions: list[AssumptionCheck]
+    analysis: LoopAnalysis
+    h2_reference_hinf: float
+    wall_s: float
+
+    def summary(self) -> dict:
+        """The ``--json`` summary."""
+        a = self.analysis
+        return {
+            "kind": self.kind,
+            "case": self.case,
+            "gamma": self.synthesis.gamma,
+            "gamma_opt": None if math.isnan(self.synthesis.gamma_opt) else self.synthesis.gamma_opt,
+            "closed_loop_h2": a.h2_norm,
+            "closed_loop_hinf": a.hinf_norm,
+            "closed_loop_hinf_grid": a.hinf_grid,
+            "states": dataclasses.asdict(self.counts),
+            "controller_states": self.synthesis.controller.n_states,
+            "stable": a.stable,
+            "spectral_abscissa": a.spectral_abscissa,
+            "controller_stable": self.synthesis.controller.is_stable(),
+            "margins": a.margins,
+            "S_1hz": a.S_1hz,
+            "S_60hz": a.S_60hz,
+            "Sd_max_0_350": a.Sd_max_0_350,
+            "Sd_attenuation_0_350_db": a.Sd_attenuation_0_350_db,
+            "spectral_radius_XY": self.synthesis.spectral_radius,
+            "riccati_condition": {r.name: r.condition for r in self.synthesis.riccati},
+            "assumptions": {c.name: {"passed": c.passed, "margin": c.margin}
+                            for c in self.assumptions},
+            "filter_treatment": self.synthesis.filter_treatment,
+            "wall_s": self.wall_s,
+        }
+
+
+def prepare(config: SynthConfig, case: str) -> tuple[WeightSet, GeneralizedPlant,
+                                                     list[AssumptionCheck]]:
+    """Weights, scaled plant and the assumption report; raises on a violated assumption."""
+    if case not in ("ii", "iii"):
+        raise ConfigError(f"case {case!r}; use 'ii' or 'iii'")
+    weights = design_weights(config.weights, case)
+    plant = build_generalized_plant(config.transducer, weights)
+    checks = check_assumptions(plant)
+    require_assumptions(checks, structural=config.synthesis.filter_treatment == "structural")
+    return weights, plant, checks
+
+
+def synthesize(plant: GeneralizedPlant, kind: str, settings: SynthesisSettings
+               ) -> tuple[SynthesisResult, float]:
+    """The controller of ``kind`` and the H2 design's closed-loop H-infinity norm."""
+    if kind not in ("h2", "hinf"):
+        raise ConfigError(f"kind {kind!r}; use 'h2' or 'hinf'")
+    h2 = h2_synthesis(plant, settings)
+    _, h2_inf, _ = closed_loop_norms(plant, h2.scaled)
+    if kind == "h2":
+        return h2, h2_inf
+    return hinf_synthesis(plant, settings, gamma_start=h2_inf), h2_inf
+
+
+def run_synth(config: SynthConfig, kind: str, case: str = "ii") -> SynthResult:
+    """One ``hystctl synth`` run (Section 3): design, synthesize, verify, analyze.
+
+    Raises
+    ------
+    SynthesisError
+        On a violated assumption, an infeasible gamma range, or a closed loop
+        that fails verification (unstable, or ||T||_inf > gamma).
+    """
+    weights, plant, checks = prepare(config, case)
+    counts = state_counts(config.transducer, weights, plant)
+    t0 = time.perf_counter()
+    result, h2_inf = synthesize(plant, kind, config.synthesis)
+    wall = time.perf_counter() - t0
+    a = config.analysis
+    f = frequency_grid(a.f_min, a.f_max, a.points)
+    analysis = analyze(config.transducer, plant, result.controller, result.scaled, f)
+    if not analysis.stable:
+        raise SynthesisError(
+            f"{kind} controller does not stabilize the loop (spectral abscissa "
+            f"{analysis.spectral_abscissa:.3g} 1/s); check the weights"
+        )
+    if kind == "hinf" and max(analysis.hinf_norm, analysis.hinf_grid) > result.gamma * (1 + 1e-6):
+        raise SynthesisError(
+            f"verification failed: closed-loop H-infinity norm {analysis.hinf_norm:.6g} "
+            f"exceeds gamma = {result.gamma:.6g}; increase synthesis.backoff"
+        )
+    return SynthResult(kind, case, result, plant, weights, counts, checks, analysis, h2_inf, wall)
+
+
+def vary(config: SynthConfig, path: str, value: object) -> SynthConfig:
+    """A copy of ``config`` with the dotted field ``path`` (e.g. 'weights.sensor_tone.gain') set."""
+    head, _, rest = path.partition(".")
+    if not rest:
+        return dataclasses.replace(config, **{head: value})
+    return dataclasses.replace(config, **{head: vary(getattr(config, head), rest, value)})
+
+
+#: The choices the paper leaves open, and the values docs/weights.md varies them over.
+CHOICES: tuple[tuple[str, tuple], ...] = (
+    ("weights.sensor_tone.ripple", (0.1, 0.5, 1.0)),
+    ("weights.reference.ripple", (0.1, 0.5, 1.0)),
+    ("weights.sensor_tone.order", (2, 3, 6)),
+    ("weights.sensor_tone.gain", (5e-8, 5e-7, 5e-6)),
+    ("weights.reference.gain", (1e-6, 1e-5, 1e-4)),
+    ("weights.sensor_noise.gain", (1e-8, 1e-7, 1e-6)),
+    ("weights.sensor_noise.cutoff", (500.0, 2000.0, 5000.0)),
+    ("weights.sensor_noise.order", (2, 4)),
+    ("weights.disturbance_ii.gain", (1e2, 1e3, 1e4)),
+    ("weights.disturbance_ii.order", (1, 2, 4)),
+    ("weights.error.pole", (1e-8, 1e-5, 1e-3)),
+)
+
+
+def sensitivity_rows(config: SynthConfig | None = None, case: str = "ii",
+                     choices: tuple[tuple[str, tuple], ...] = CHOICES) -> list[dict]:
+    """Re-synthesize H2 and H-infinity for each choice value; one row per (choice, value)."""
+    config = config or SynthConfig()
+    rows = []
+    for path, values in choices:
+        for value in values:
+            cfg = vary(config, path, value)
+            row: dict = {"choice": path, "value": value}
+            for kind in ("h2", "hinf"):
+                try:
+                    r = run_synth(cfg, kind, case)
+                except SynthesisError as exc:
+                    row[kind] = {"error": str(exc)}
+                    continue
+                a = r.analysis
+                row[kind] = {"S_1hz": a.S_1hz, "S_60hz": a.S_60hz, "gamma": r.synthesis.gamma,
+                             "h2": a.h2_norm, "hinf": a.hinf_norm,
+                             "pm": a.margins["phase_margin_deg"],
+                             "maxS_db": float(20 * np.log10(np.abs(a.S).max()))}
+            rows.append(row)
+    return rows
+
+
+def sensitivity_markdown(rows: list[dict]) -> str:
+    """The docs/weights.md table from :func:`sensitivity_rows`."""
+    head = ("| choice | value | H2 \\|S\\|(1 Hz) | H2 \\|S\\|(60 Hz) | H2 \\|\\|T\\|\\|_2 "
+            "| Hinf gamma | Hinf \\|S\\|(1 Hz) | Hinf \\|S\\|(60 Hz) | Hinf \\|\\|T\\|\\|_inf "
+            "| Hinf \\|\\|T\\|\\|_2 | max\\|S\\| dB (Hinf) | PM deg (Hinf) |")
+    lines = [head, "|" + " --- |" * 12]
+    for r in rows:
+        h2, hi = r["h2"], r["hinf"]
+        if "error" in h2 or "error" in hi:
+            msg = (h2.get("error") or hi.get("error"))[:80]
+            lines.append(f"| `{r['choice']}` | {r['value']:g} | failed: {msg} |" + " |" * 9)
+            continue
+        lines.append(
+            f"| `{r['choice']}` | {r['value']:g} | {h2['S_1hz']:.4g} | {h2['S_60hz']:.4g} | "
+            f"{h2['h2']:.4g} | {hi['gamma']:.4g} | {hi['S_1hz']:.4g} | {hi['S_60hz']:.4g} | "
+            f"{hi['hinf']:.4g} | {hi['h2']:.4g} | {hi['maxS_db']:.2f} | {hi['pm']:.1f} |")
+    return "\n".join(lines) + "\n"
