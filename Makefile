@@ -50,6 +50,12 @@ simulate: synth
 study: synth
 
 diagnose:
+	$(HYST) diagnose-synth $(R)/diagnose-data --config configs/diagnose.yaml --json > $(R)/diagnose-data.json
+	$(HYST) diagnose $(R)/diagnose-data --config configs/diagnose.yaml --out $(R)/diagnose --json > $(R)/diagnose.json
+	@if [ -d $(SHARED)/data/measured ]; then \
+	  $(HYST) diagnose $(SHARED)/data/measured/mnzn-ferrite --config configs/diagnose.yaml --out $(R)/diagnose-mnzn --json > $(R)/diagnose-mnzn.json && \
+	  $(HYST) diagnose $(SHARED)/data/measured/m130-27s-steel --config configs/diagnose.yaml --out $(R)/diagnose-m130 --json > $(R)/diagnose-m130.json; \
+	fi
 
 report:
 

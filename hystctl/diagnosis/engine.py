@@ -487,12 +487,12 @@ def diagnose(
     fp_data: dict = {}
     for cause in CAUSES:
         entry = CATALOGUE[cause]
-        if cause not in settings.causes:
-            candidates.append(Candidate(cause, "not tested", "excluded by the settings"))
-            continue
         why = entry.testable(experiments, train)
         if why:
             candidates.append(Candidate(cause, "untestable", why))
+            continue
+        if cause not in settings.causes:
+            candidates.append(Candidate(cause, "not tested", "excluded by the settings"))
             continue
         try:
             fp = _fingerprint(cause, base_st)

@@ -1,0 +1,28 @@
+"""Speed of ``diagnose`` on a generated 7-file, ~9,000-sample data set (target < 120 s)."""
+
+from __future__ import annotations
+
+import time
+
+from hystctl.diagnosis.engine import diagnose
+from hystctl.diagnosis.synthetic import SyntheticSpec, generate
+from hystctl.models.extensions import quasi_static
+from hystctl.models.parameters import TERFENOL_D, QuadratureSettings
+
+
+def run() -> dict:
+    ds = generate(SyntheticSpec(effect="sensor_delay", seed=1))
+    n = sum(len(e) for e in ds.experiments)
+    # reference: one forward evaluation of the base model over the whole set
+    model = quasi_static(TERFENOL_D, QuadratureSettings(64, 64, 8, 4.0))
+    t0 = time.perf_counter()
+    for e in ds.experiments:
+        model.magnetization(e.field, e.time)
+    ref = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    r = diagnose(ds.experiments)
+    wall = time.perf_counter() - t0
+    return {"diagnose_samples": n, "diagnose_files": len(ds.experiments),
+            "diagnose_seconds": wall, "diagnose_under_2_minutes": wall < 120.0,
+            "diagnose_over_one_forward_evaluation": wall / max(ref, 1e-9),
+            "diagnose_cause_found": r.cause}

@@ -1,0 +1,97 @@
+"""``hystctl diagnose`` end to end: JSON keys, output folder, bad input -> exit 2, one line."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from hystctl.cli import main
+from hystctl.diagnosis.synthetic import SyntheticSpec, generate
+from hystctl.io.data import write_experiment
+from hystctl.io.hdf5 import read_result
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory) -> Path:
+    folder = tmp_path_factory.mktemp("syn")
+    for e in generate(SyntheticSpec(effect="sensor_delay", seed=1)).experiments:
+        write_experiment(folder / f"{e.name}.csv", e)
+    return folder
+
+
+def test_diagnose_json_and_outputs(dataset: Path, tmp_path: Path, capsys) -> None:
+    out = tmp_path / "out"
+    assert main(["diagnose", str(dataset), "--out", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    for key in ("cause", "candidates", "base", "extended", "gain", "holdout", "evidence"):
+        assert key in summary
+    assert summary["cause"] == "sensor_delay"
+    assert summary["holdout"] == ["major_16Hz.csv"]
+    assert 0 <= summary["gain"] <= 1
+    for row in summary["candidates"]:
+        assert {"cause", "holdout_rmse", "criterion", "accepted", "status"} <= set(row)
+    tree = read_result(out / "diagnose.h5")
+    assert tree["@attrs"]["cause"] == "sensor_delay"
+    assert "base" in tree and "extended" in tree and "config" in tree
+    assert (out / "summary.md").read_text().startswith("# Model discrepancy")
+    assert (out / "residuals.png").stat().st_size > 0
+    assert (out / "fingerprints.png").stat().st_size > 0
+
+
+def test_holdout_pattern_overrides(dataset: Path, tmp_path: Path, capsys) -> None:
+    code = main(["diagnose", str(dataset), "--holdout", "minor_small*", "--out",
+                 str(tmp_path / "o"), "--json"])
+    assert code == 0
+    assert json.loads(capsys.readouterr().out)["holdout"] == ["minor_small_4Hz.csv"]
+
+
+def _one_line_error(capsys) -> str:
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and err.startswith("hystctl: error:")
+    return err
+
+
+def test_single_file_exit_2(dataset: Path, tmp_path: Path, capsys) -> None:
+    assert main(["diagnose", str(dataset / "dwell.csv"), "--out", str(tmp_path / "o")]) == 2
+    assert "nothing to hold out" in _one_line_error(capsys)
+
+
+def test_mixed_materials_exit_2(dataset: Path, tmp_path: Path, capsys) -> None:
+    other = tmp_path / "other.csv"
+    text = (dataset / "major_1Hz.csv").read_text().replace(
+        "material: Terfenol-D (synthetic)", "material: MnZn ferrite")
+    other.write_text(text)
+    code = main(["diagnose", str(dataset / "dwell.csv"), str(other), "--out",
+                 str(tmp_path / "o")])
+    assert code == 2
+    assert "mixes materials" in _one_line_error(capsys)
+
+
+def test_missing_column_exit_2(tmp_path: Path, capsys) -> None:
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,H\n" + "\n".join(f"{k},{k}" for k in range(20)) + "\n")
+    assert main(["diagnose", str(bad), str(bad), "--out", str(tmp_path / "o")]) == 2
+    _one_line_error(capsys)
+
+
+def test_too_short_exit_2(tmp_path: Path, capsys) -> None:
+    for name in ("a", "b"):
+        (tmp_path / f"{name}.csv").write_text(
+            "H,M\n" + "\n".join(f"{k * 10.0},{k * 100.0}" for k in range(12)) + "\n")
+    assert main(["diagnose", str(tmp_path / "a.csv"), str(tmp_path / "b.csv"),
+                 "--out", str(tmp_path / "o")]) == 2
+    assert "too short" in _one_line_error(capsys)
+
+
+def test_measured_ferrite_runs_and_marks_untestable(measured_dir: Path, tmp_path: Path,
+                                                    capsys) -> None:
+    code = main(["diagnose", str(measured_dir / "mnzn-ferrite"), "--out", str(tmp_path / "o"),
+                 "--json"])
+    assert code == 0
+    s = json.loads(capsys.readouterr().out)
+    status = {r["cause"]: r["status"] for r in s["candidates"]}
+    assert status["rate_dependence"] == "untestable"
+    assert status["quartic_magnetostriction"] == "untestable"
+    assert s["holdout"] == ["loop_1_Hmax_8.csv"]
