@@ -136,7 +136,7 @@ def analyze(transducer: TransducerParameters, plant: GeneralizedPlant, controlle
     absc = float(max(ev.real.max(), ev_loop.real.max()))
     sig = np.linalg.svd(cl.freqresp(f), compute_uv=False)[:, 0]
     hinf, fpk = hinf_norm(cl)
-    fine = np.linspace(max(fpk * 0.9, 0.0), fpk * 1.1 + 1e-9, 2001)
+    fine = np.linspace(max(fpk * 0.98, 0.0), fpk * 1.02 + 1e-9, 201)
     g_peak = max(float(sig.max()), grid_peak(cl, fine)[0])
     band = f <= 350.0
     Pmag = np.abs(transducer.frequency_response(f[band]))

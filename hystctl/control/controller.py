@@ -109,13 +109,15 @@ class Controller:
         """
         f = np.atleast_1d(np.asarray(frequency, dtype=float))
         out = np.empty((f.size, self.n_outputs, self.n_inputs), dtype=complex)
+        if not self.n_states:
+            out[:] = self.D
+            return out
         eye = np.eye(self.n_states)
-        for i, fi in enumerate(f):
-            s = 2j * np.pi * fi
-            if self.n_states:
-                out[i] = self.C @ np.linalg.solve(s * eye - self.A, self.B) + self.D
-            else:
-                out[i] = self.D
+        for start in range(0, f.size, 256):
+            s = 2j * np.pi * f[start:start + 256]
+            M = s[:, None, None] * eye - self.A
+            X = np.linalg.solve(M, np.broadcast_to(self.B, (s.size,) + self.B.shape))
+            out[start:start + 256] = self.C @ X + self.D
         return out
 
     def is_stable(self) -> bool:

@@ -62,20 +62,34 @@ class StateSpace:
 
 def freqresp(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
              frequency: np.ndarray) -> np.ndarray:
-    """C (j w I - A)^-1 B + D at w = 2 pi f, via a Hessenberg form (batched solves)."""
+    """C (j w I - A)^-1 B + D at w = 2 pi f [Hz]; shape (len(f), outputs, inputs).
+
+    Modal evaluation (one eigendecomposition, then O(n) per frequency) when the
+    eigenvector matrix is well conditioned; otherwise batched solves on the
+    Hessenberg form.
+    """
     f = np.atleast_1d(np.asarray(frequency, dtype=float))
     n = A.shape[0]
     out = np.empty((f.size, D.shape[0], D.shape[1]), dtype=complex)
     if n == 0:
         out[:] = D
         return out
+    w = 2j * np.pi * f
+    lam, V = np.linalg.eig(A)
+    if np.linalg.cond(V) < 1e8:
+        Cm = C @ V
+        Bm = np.linalg.solve(V, B)
+        for start in range(0, f.size, 512):
+            g = 1.0 / (w[start:start + 512, None] - lam[None, :])
+            out[start:start + 512] = np.einsum("on,fn,ni->foi", Cm, g, Bm) + D
+        return out
     H, Q = sla.hessenberg(A, calc_q=True)
     Bh, Ch = Q.T @ B, C @ Q
     eye = np.eye(n)
     for start in range(0, f.size, 256):
-        w = 2j * np.pi * f[start:start + 256]
-        M = w[:, None, None] * eye - H
-        X = np.linalg.solve(M, np.broadcast_to(Bh, (w.size,) + Bh.shape))
+        ws = w[start:start + 256]
+        M = ws[:, None, None] * eye - H
+        X = np.linalg.solve(M, np.broadcast_to(Bh, (ws.size,) + Bh.shape))
         out[start:start + 256] = Ch @ X + D
     return out
 

@@ -1,0 +1,83 @@
+"""Generalized plant (22): interconnection vs the transfer matrix, state counts, A1-A5."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hystctl.control.assumptions import check_assumptions
+from hystctl.control.plant import (
+    build_generalized_plant,
+    entrywise_realization,
+    physical_interconnection,
+    state_counts,
+)
+from hystctl.control.statespace import minimal_realization
+from hystctl.control.weights import WeightsConfig, design_weights
+from hystctl.errors import SynthesisError
+from hystctl.experiments.synth import SynthConfig, prepare, vary
+from hystctl.transducer import PAPER_TRANSDUCER
+
+
+@pytest.fixture(scope="module")
+def weights_ii():
+    return design_weights(WeightsConfig(), "ii")
+
+
+def test_interconnection_equals_transfer_matrix(weights_ii) -> None:
+    # Reference: (22) entry by entry from the individual frequency responses.
+    # Same rational functions evaluated two ways, so 1e-9 relative per entry.
+    f = np.logspace(-1, 4, 60)
+    w = {n: s.freqresp(f)[:, 0, 0] for n, s in weights_ii.items()}
+    P = PAPER_TRANSDUCER.frequency_response(f)
+    We, Wr, Wd, Wn, Ws = w["W_e"], w["W_r"], w["W_d"], w["W_n"], w["W_s"]
+    ref = np.zeros((f.size, 3, 5), complex)
+    ref[:, 0] = np.stack([We * Wr, -We * P * Wd, -We * Wn, -We * Ws, -We * P], axis=1)
+    ref[:, 1, 4] = weights_ii.W_u
+    ref[:, 2] = np.stack([Wr, -P * Wd, -Wn, -Ws, -P], axis=1)
+    G, _ = physical_interconnection(PAPER_TRANSDUCER, weights_ii)
+    got = G.freqresp(f)
+    for i in range(3):
+        for j in range(5):
+            scale = max(np.abs(ref[:, i, j]).max(), 1e-300)
+            np.testing.assert_allclose(got[:, i, j], ref[:, i, j], atol=1e-9 * scale)
+
+
+@pytest.mark.parametrize("case, before, after", [("ii", 71, 32), ("iii", 77, 35)])
+def test_state_counts(case, before, after) -> None:
+    # Counts derived by hand (docs/README): entrywise = 69 + 2 n_d, minimal = 31 + n_d with
+    # n_d = 1 (ii) or 4 (iii); the paper reports 70 -> 31.
+    ws = design_weights(WeightsConfig(), case)
+    gp = build_generalized_plant(PAPER_TRANSDUCER, ws)
+    c = state_counts(PAPER_TRANSDUCER, ws, gp)
+    assert (c.entrywise, c.entrywise_minimal, c.interconnection, c.interconnection_minimal) == (
+        before, after, after, after)
+    # the reduced entrywise realization has the same transfer matrix (1e-6 relative)
+    ew = entrywise_realization(PAPER_TRANSDUCER, ws, gp.u_scale, gp.e_scale)
+    mr = minimal_realization(ew)
+    f = np.logspace(-1, 4, 40)
+    a, b = gp.system().freqresp(f), mr.freqresp(f)
+    assert np.abs(a - b).max() <= 1e-6 * np.abs(a).max()
+
+
+def test_a3_normalization_and_report(weights_ii) -> None:
+    gp = build_generalized_plant(PAPER_TRANSDUCER, weights_ii)
+    np.testing.assert_allclose(gp.D12.T @ gp.D12, np.eye(1))
+    np.testing.assert_allclose(gp.D21 @ gp.D21.T, np.eye(1))
+    # u_scale = 1 / W_u (paper's W_u = 5e-6), e_scale = |D of W_n|
+    assert gp.u_scale == pytest.approx(1 / 5e-6)
+    report = {c.name: c for c in check_assumptions(gp)}
+    for name in ("A2", "A3", "A4", "A5-reduced"):
+        assert report[name].passed, report[name].detail
+    # the W_e mode is what makes A2 / A5 marginal: margin eps_e = 1e-8 exactly
+    assert report["A5"].margin == pytest.approx(1e-8, rel=1e-6)
+    assert report["A2"].margin == pytest.approx(1e-8, rel=1e-6)
+
+
+def test_violated_assumptions_are_named() -> None:
+    with pytest.raises(SynthesisError, match="A3.*sensor_noise"):
+        prepare(vary(SynthConfig(), "weights.sensor_noise.gain", 0.0), "ii")
+    with pytest.raises(SynthesisError, match="A3.*control"):
+        prepare(vary(SynthConfig(), "weights.control", 0.0), "ii")
+    with pytest.raises(SynthesisError, match="A2.*error.pole"):
+        prepare(vary(SynthConfig(), "weights.error.pole", 0.0), "ii")
