@@ -144,6 +144,63 @@ class ErrorWeight:
         _check(self, "pole", allow_zero=True)
 
 
+@dataclass(frozen=True)
+class SensorToneWeight(BandPassWeight):
+    """W_s with its own defaults (so a partial config section keeps them); fields as
+    :class:`BandPassWeight`: center [Hz], bandwidth [Hz], order [-], ripple [dB], gain [m]."""
+
+    center: float = 60.0
+    bandwidth: float = 10.0
+    order: int = 6
+    ripple: float = 0.5
+    gain: float = 5.0e-7
+
+
+@dataclass(frozen=True)
+class ReferenceWeight(BandPassWeight):
+    """W_r defaults; fields as :class:`BandPassWeight`: center [Hz], bandwidth [Hz],
+    order [-], ripple [dB], gain [m]."""
+
+    center: float = 1.0
+    bandwidth: float = 1.0
+    order: int = 6
+    ripple: float = 0.5
+    gain: float = 1.0e-5
+
+
+@dataclass(frozen=True)
+class SensorNoiseWeight(ButterworthWeight):
+    """W_n defaults; fields as :class:`ButterworthWeight`: cutoff [Hz], order [-],
+    gain [m], btype [-]."""
+
+    cutoff: float = 2000.0
+    order: int = 4
+    gain: float = 1.0e-7
+    btype: str = "highpass"
+
+
+@dataclass(frozen=True)
+class DisturbanceIIWeight(ButterworthWeight):
+    """W_d of case ii; fields as :class:`ButterworthWeight`: cutoff [Hz], order [-],
+    gain [A/m], btype [-]."""
+
+    cutoff: float = 400.0
+    order: int = 1
+    gain: float = 1.0e3
+    btype: str = "lowpass"
+
+
+@dataclass(frozen=True)
+class DisturbanceIIIWeight(ButterworthWeight):
+    """W_d of case iii; fields as :class:`ButterworthWeight`: cutoff [Hz], order [-],
+    gain [A/m], btype [-]."""
+
+    cutoff: float = 10.0
+    order: int = 4
+    gain: float = 1.0e4
+    btype: str = "lowpass"
+
+
 def _label(obj: object, name: str) -> object:
     object.__setattr__(obj, "_label", name)
     return obj
@@ -171,16 +228,11 @@ class WeightsConfig:
         W_u, the static weight on the plant input [1 per A/m].
     """
 
-    sensor_tone: BandPassWeight = field(default_factory=lambda: BandPassWeight(
-        center=60.0, bandwidth=10.0, order=6, ripple=0.5, gain=5.0e-7))
-    sensor_noise: ButterworthWeight = field(default_factory=lambda: ButterworthWeight(
-        cutoff=2000.0, order=4, gain=1.0e-7, btype="highpass"))
-    reference: BandPassWeight = field(default_factory=lambda: BandPassWeight(
-        center=1.0, bandwidth=1.0, order=6, ripple=0.5, gain=1.0e-5))
-    disturbance_ii: ButterworthWeight = field(default_factory=lambda: ButterworthWeight(
-        cutoff=400.0, order=1, gain=1.0e3, btype="lowpass"))
-    disturbance_iii: ButterworthWeight = field(default_factory=lambda: ButterworthWeight(
-        cutoff=10.0, order=4, gain=1.0e4, btype="lowpass"))
+    sensor_tone: SensorToneWeight = field(default_factory=SensorToneWeight)
+    sensor_noise: SensorNoiseWeight = field(default_factory=SensorNoiseWeight)
+    reference: ReferenceWeight = field(default_factory=ReferenceWeight)
+    disturbance_ii: DisturbanceIIWeight = field(default_factory=DisturbanceIIWeight)
+    disturbance_iii: DisturbanceIIIWeight = field(default_factory=DisturbanceIIIWeight)
     error: ErrorWeight = field(default_factory=ErrorWeight)
     control: float = 5.0e-6
 

@@ -1,0 +1,77 @@
+"""``hystctl synth``: the command, its HDF5 / PNG / JSON outputs and bad inputs."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hystctl.cli import main
+from hystctl.io.controller import read_controller
+from hystctl.io.hdf5 import read_result
+from hystctl.transducer import PAPER_TRANSDUCER
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_synth_hinf_writes_everything(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "r" / "synth-hinf-ii.h5"
+    code = main(["synth", "--hinf", str(REPO / "configs" / "synth.yaml"), "--case", "ii",
+                 "--out", str(out), "--json"])
+    assert code == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["kind"] == "hinf" and s["case"] == "ii" and s["stable"] is True
+    assert s["closed_loop_hinf"] <= s["gamma"]
+    assert s["states"] == {"entrywise": 71, "entrywise_minimal": 32, "interconnection": 32,
+                           "interconnection_minimal": 32}
+    for key in ("closed_loop_h2", "margins", "S_1hz", "S_60hz", "Sd_attenuation_0_350_db"):
+        assert key in s
+    assert out.with_suffix(".png").stat().st_size > 0
+    tree = read_result(out)
+    assert tree["controller"]["@attrs"]["kind"] == "hinf"
+    assert tree["controller"]["@attrs"]["gamma"] == pytest.approx(s["gamma"])
+    for group in ("plant", "frequency_response", "assumptions", "riccati", "gamma_search"):
+        assert group in tree
+    assert tree["config"]["weights"]["error"]["pole"] == 1e-8
+    assert "config_hash" in tree["@attrs"]
+    # The reader engineer D uses; |S(1 Hz)| recomputed from the stored K must match.
+    K = read_controller(out)
+    P = PAPER_TRANSDUCER.frequency_response(np.array([1.0]))
+    S1 = abs(1 / (1 + P[0] * K.frequency_response([1.0])[0, 0, 0]))
+    assert S1 == pytest.approx(s["S_1hz"], rel=1e-9)
+
+
+def _bad(tmp_path: Path, capsys, yaml_text: str, *extra: str) -> str:
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text(yaml_text)
+    out = tmp_path / "bad.h5"
+    code = main(["synth", *(extra or ("--h2",)), str(cfg), "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.count("\n") == 1 and err.startswith("hystctl: error:")
+    assert not out.exists() and not out.with_suffix(".png").exists()
+    assert not list(tmp_path.glob("bad.h5.*"))  # no temporary left behind
+    return err
+
+
+@pytest.mark.parametrize("yaml_text, pattern", [
+    ("weights: {reference: {bandwidth: -1.0}}\n", "bandwidth"),
+    ("weights: {sensor_tone: {order: 0}}\n", "order"),
+    ("weights: {sensor_noise: {gain: 0.0}}\n", "A3"),
+    ("weights: {error: {pole: 0.0}}\n", "A2"),
+    ("weights: {bogus: 1}\n", "unknown key 'weights.bogus'"),
+])
+def test_bad_input(tmp_path: Path, capsys, yaml_text: str, pattern: str) -> None:
+    assert pattern in _bad(tmp_path, capsys, yaml_text)
+
+
+def test_infeasible_gamma_range(tmp_path: Path, capsys) -> None:
+    err = _bad(tmp_path, capsys, "synthesis: {gamma_max: 0.01}\n", "--hinf")
+    assert "infeasible gamma range" in err
+
+
+def test_needs_exactly_one_kind(tmp_path: Path, capsys) -> None:
+    err = _bad(tmp_path, capsys, "{}\n", "--h2", "--hinf")
+    assert "exactly one" in err
