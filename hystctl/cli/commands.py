@@ -4,6 +4,7 @@
 # One line per command module; each defines its command with ``@app.command``.
 from hystctl.cli import info  # noqa: F401
 from hystctl.cli import simulate  # noqa: F401
+from hystctl.cli import study  # noqa: F401
 from hystctl.cli import invert  # noqa: F401
 from hystctl.cli import fit  # noqa: F401
 from hystctl.cli import diagnose  # noqa: F401

@@ -74,3 +74,64 @@ def loops_figure(result: ClosedLoopResult, path: str | Path, title: str) -> Path
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def mismatch_figure(rows: list[dict], tolerance_um: float, nominal_um: float,
+                    path: str | Path, title: str) -> Path:
+    """Histogram of the Monte Carlo peak errors with the tolerance and the nominal run."""
+    path = Path(path)
+    peaks = np.array([r["max_error_um"] for r in rows], dtype=float)
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.hist(peaks[np.isfinite(peaks)], bins=15, color="C0", alpha=0.8)
+    ax.axvline(tolerance_um, color="C3", ls="--", label=f"tolerance {tolerance_um:g} um")
+    ax.axvline(nominal_um, color="k", ls=":", label=f"no mismatch {nominal_um:.2f} um")
+    ax.set_xlabel("peak milling error [um]")
+    ax.set_ylabel("draws")
+    ax.legend(fontsize=8)
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def delta_h_figure(rows: list[dict], path: str | Path, title: str) -> Path:
+    """Peak error and inverse cost per sample against Delta-H (exact inverse dashed)."""
+    path = Path(path)
+    alg = [r for r in rows if r["inverse"] == "algorithm1"]
+    exact = [r for r in rows if r["inverse"] == "exact"]
+    steps = np.array([r["field_step_A_per_m"] for r in alg])
+    fig, ax1 = plt.subplots(figsize=(6.5, 4))
+    ax1.semilogx(steps, [r["max_error_um"] for r in alg], "o-C0", label="peak error")
+    ax1.set_xlabel("Delta-H [A/m]")
+    ax1.set_ylabel("peak milling error [um]", color="C0")
+    ax2 = ax1.twinx()
+    ax2.semilogx(steps, [r["inverse_us_per_sample"] for r in alg], "s-C1", label="cost")
+    ax2.set_ylabel("inverse cost [us / sample]", color="C1")
+    for r in exact:
+        ax1.axhline(r["max_error_um"], color="C0", ls="--", lw=0.8)
+        ax2.axhline(r["inverse_us_per_sample"], color="C1", ls="--", lw=0.8)
+    ax1.set_title(title + " (dashed: exact inverse)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def bias_figure(rows: list[dict], tolerance_um: float, path: str | Path, title: str) -> Path:
+    """Peak milling error against the bias field H_0, one line per case."""
+    path = Path(path)
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for i, case in enumerate(sorted({r["case"] for r in rows})):
+        sel = [r for r in rows if r["case"] == case and "max_error_um" in r]
+        ax.plot([r["bias_field_A_per_m"] * 1e-3 for r in sel],
+                [r["max_error_um"] for r in sel], "o-", color=f"C{i}", label=case)
+    ax.axhline(tolerance_um, color="C3", ls="--", lw=0.8)
+    ax.set_xlabel("bias field H_0 [kA/m]")
+    ax.set_ylabel("peak milling error [um]")
+    ax.legend(fontsize=8)
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

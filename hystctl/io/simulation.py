@@ -13,6 +13,8 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from hystctl.control.controller import Controller
 from hystctl.io.controller import controller_tree
 from hystctl.io.hdf5 import ATTRS, read_result
@@ -62,3 +64,30 @@ def read_simulation(path: str | Path) -> dict[str, Any]:
         "series": {k: v for k, v in tree.get("series", {}).items() if k != ATTRS},
         "config": tree.get("config", {}),
     }
+
+
+def rows_tree(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """A list of row dicts as one dataset per column (NaN / "" where a row lacks it)."""
+    columns: list[str] = []
+    for row in rows:
+        columns.extend(k for k in row if k not in columns)
+    out: dict[str, Any] = {ATTRS: {"columns": columns, "rows": len(rows)}}
+    for col in columns:
+        values = [row.get(col) for row in rows]
+        if all(isinstance(v, (bool, int, float)) or v is None for v in values):
+            out[col] = np.array([np.nan if v is None else float(v) for v in values])
+        else:
+            out[col] = np.array(["" if v is None else str(v) for v in values], dtype="S")
+    return out
+
+
+def study_tree(name: str, rows: list[dict[str, Any]], summary: dict[str, Any],
+               controllers: dict[str, tuple[Controller, str]]) -> dict[str, Any]:
+    """The result tree of one ``hystctl study`` run."""
+    tree: dict[str, Any] = {ATTRS: {"study": name, **{k: v for k, v in summary.items()}},
+                            "rows": rows_tree(rows), "controllers": {}}
+    for label, (ctrl, source) in controllers.items():
+        group = controller_tree(ctrl)
+        group[ATTRS]["source"] = source
+        tree["controllers"][label] = group
+    return tree

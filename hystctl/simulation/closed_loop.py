@@ -431,22 +431,37 @@ def check_sampled_stability(plant: StateSpace, controller: StateSpace, dt: float
             f"{f_n:.0f} Hz natural frequency (Nyquist); raise loop.control_rate to at least "
             f"{2.0 * f_n:.0f} Hz"
         )
+    if not _continuous_stable(plant, controller):
+        return  # the run itself will diverge and be flagged unstable
+    rho = _sampled_radius(plant, controller, dt)
+    if rho >= 1.0:
+        rate = 1.0 / dt
+        needed = next((r for r in rate * 2.0 ** np.arange(1, 8)
+                       if _sampled_radius(plant, controller, 1.0 / r) < 1.0), None)
+        fix = (f"raise loop.control_rate to at least {needed:.0f} Hz" if needed else
+               f"no rate up to {rate * 128:.0f} Hz works: the controller has almost no "
+               "delay margin; re-synthesize it")
+        raise SimulationError(
+            f"control step {dt:.3g} s is too large for a stable sampled loop (spectral radius "
+            f"{rho:.4f} >= 1 at {rate:g} Hz although the continuous loop is stable); {fix}"
+        )
+
+
+def _continuous_stable(plant: StateSpace, controller: StateSpace) -> bool:
+    acl = np.block([[plant.A - plant.B @ controller.D @ plant.C, plant.B @ controller.C],
+                    [-controller.B @ plant.C, controller.A]])
+    return float(np.max(np.linalg.eigvals(acl).real)) < 0.0
+
+
+def _sampled_radius(plant: StateSpace, controller: StateSpace, dt: float) -> float:
+    """Spectral radius of the sampled linear loop (case i) at step ``dt``."""
     ap, bp = zoh(plant, dt)
     ac, bc = zoh(controller, dt)
     cp, cc, dc = plant.C, controller.C, controller.D
     # x+ = Ap x + Bp u, u = Cc xc + Dc (r - Cp x), xc+ = Ac xc + Bc (r - Cp x)
     top = np.hstack([ap - bp @ dc @ cp, bp @ cc])
     bottom = np.hstack([-bc @ cp, ac])
-    rho = float(np.max(np.abs(np.linalg.eigvals(np.vstack([top, bottom])))))
-    acl = np.block([[plant.A - plant.B @ controller.D @ plant.C, plant.B @ controller.C],
-                    [-controller.B @ plant.C, controller.A]])
-    cont_stable = float(np.max(np.linalg.eigvals(acl).real)) < 0.0
-    if rho >= 1.0 and cont_stable:
-        raise SimulationError(
-            f"control step {dt:.3g} s is too large for a stable sampled loop (spectral radius "
-            f"{rho:.4f} >= 1 although the continuous loop is stable); raise "
-            "loop.control_rate"
-        )
+    return float(np.max(np.abs(np.linalg.eigvals(np.vstack([top, bottom])))))
 
 
 def simulate(

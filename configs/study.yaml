@@ -1,0 +1,26 @@
+# hystctl study NAME: the studies beyond the paper (make study).  SI units.
+simulate_config: configs/simulate.yaml   # every study varies this simulation
+speed:                      # milling-50hz: the real 3000 rpm stroke
+  stroke_frequency: 50.0    # [Hz]
+  milling_start: 1.0        # [s] same rest / ramp / hold as at 1 Hz
+  end_time: 1.5             # [s] 25 periods; metrics after the first
+  synth_config: configs/synth-50hz.yaml
+  reference_center: 50.0    # [Hz] must equal weights.reference.center there
+  variants:                 # designs compared (dotted synth keys overriding synth-50hz.yaml)
+    recentred: {}           # Section 3.2 literally: only the W_r centre moves to 50 Hz
+    recentred-we-x50:       # plus W_e's gain x50, so |W_e| at 50 Hz equals its 1 Hz value
+      weights.error.gain: 9.0e7
+mismatch:                   # case ii, rod perturbed around the inverse's parameters
+  draws: 50
+  spread: 0.10              # uniform in [0.9, 1.1] x nominal, each parameter independently
+  seed: 20240
+  parameters: [coercive_field_mean, remanence, reciprocal_slope, coercive_spread,
+               interaction_spread, density_scale]
+  end_time: 3.0             # [s] cheaper horizon: metrics over the second milling period
+  case: case-ii
+delta_h:                    # Algorithm 1 step sweep (plus the exact inverse)
+  field_steps: [2.0, 10.0, 50.0, 200.0, 1000.0, 5000.0]   # [A/m]
+  include_exact: true
+bias:                       # bias point H_0 (Section 2.3 leaves it open)
+  bias_fields: [-2.0e4, -1.0e4, 0.0, 1.0e4, 2.0e4]       # [A/m]
+  cases: [case-ii, case-iii]

@@ -1,0 +1,53 @@
+# hystctl synth at the real milling speed: 3000 rpm = 50 Hz stroke (hystctl study milling-50hz).
+# Identical to configs/synth.yaml except W_r, re-centred at 50 Hz as Section 3.2 says
+# ("one would simply change the center point"); its 1 Hz bandwidth is kept, which keeps
+# the pass band (49.5-50.5 Hz) clear of the 60 Hz W_s band (55-65 Hz).
+# Values marked "paper" are published; every other value is our choice (see docs/weights.md
+# for how |S|, gamma and the closed-loop norms move when each is varied).
+transducer:               # (21), paper Section 2.3
+  damping: 7.8899e3       # c [1/s] (paper)
+  stiffness: 6.4251e7     # k [1/s^2] (paper)
+  gain: 1.3724e-2         # varsigma [m s^-2 per A/m] (paper)
+weights:
+  sensor_tone:            # W_s: Chebyshev I band-pass on the 60 Hz sensor noise s
+    center: 60.0          # [Hz] (paper)
+    bandwidth: 10.0       # [Hz] (paper)
+    order: 6              # cheby1 N (paper: "sixth-order"); a band-pass has 2N = 12 states
+    ripple: 0.5           # [dB] choice: common Chebyshev default; 0.1-1 dB barely moves |S|
+    gain: 5.0e-7          # [m] choice: 5 % noise-to-data (Section 4) of a 10 um reference
+  sensor_noise:           # W_n: Butterworth high-pass on the broadband sensor noise n
+    cutoff: 2000.0        # [Hz] choice: above the 350 Hz disturbance band and the 1.28 kHz resonance
+    order: 4              # (paper: fourth-order)
+    gain: 1.0e-7          # [m] choice: 0.1 um broadband noise; it is D21 (A3), so nonzero
+    btype: highpass
+  reference:              # W_r: Chebyshev I band-pass on the reference r
+    center: 50.0          # [Hz] 3000 rpm; the only change from configs/synth.yaml
+    bandwidth: 1.0        # [Hz] (paper)
+    order: 6              # cheby1 N (paper: "sixth-order")
+    ripple: 0.5           # [dB] choice, as W_s
+    gain: 1.0e-5          # [m] choice: a 10 um reference amplitude
+  disturbance_ii:         # W_d case ii (inversion error, Figure 13b): Butterworth low-pass
+    cutoff: 400.0         # [Hz] (paper)
+    order: 1              # choice: the paper warns higher orders add states; 1 keeps 32 states
+    gain: 1.0e3           # [A/m] choice: inversion error ~ 1e3 A/m
+    btype: lowpass
+  disturbance_iii:        # W_d case iii (uncompensated hysteresis, Figure 14b)
+    cutoff: 10.0          # [Hz] (paper)
+    order: 4              # (paper: fourth-order)
+    gain: 1.0e4           # [A/m] choice: hysteresis ~ 10x the inversion error (Section 3.2)
+    btype: lowpass
+  error:                  # W_e = gain / (s + pole)
+    gain: 1.8e6           # gamma_e (paper)
+    pole: 1.0e-8          # eps_e [1/s] (paper; used as published, structural treatment)
+  control: 5.0e-6         # W_u [1 per A/m] (paper)
+synthesis:
+  gamma_min: null         # null: gamma_max * 1e-4
+  gamma_max: null         # null: 1.01 x the H2 design's closed-loop H-infinity norm
+  rel_tol: 1.0e-3         # bisection stops at gamma_hi / gamma_lo - 1 < rel_tol
+  backoff: 0.01           # controller built at (1 + backoff) * gamma_hi
+  max_iter: 60            # hard bound on bisection steps
+  filter_treatment: structural   # W_e state: Y = blkdiag(Y11, 0) (see control/synthesis.py)
+analysis:
+  f_min: 0.01             # [Hz]
+  f_max: 10000.0          # [Hz]
+  points: 2000

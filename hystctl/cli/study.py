@@ -1,0 +1,138 @@
+"""``hystctl study NAME``: the studies beyond the paper (50 Hz stroke, mismatch, Delta-H, bias)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import typer
+
+from hystctl.cli.app import app, emit, progress
+from hystctl.cli.simulate import obtain_controller
+from hystctl.control.controller import Controller
+from hystctl.errors import ConfigError, HystctlError, SimulationError
+from hystctl.experiments import study as st
+from hystctl.experiments.simulate import SimulateConfig, check_kind
+from hystctl.io.config import load_config
+from hystctl.io.hdf5 import write_result
+
+
+def _speed_controllers(cfg: st.StudyConfig, kinds: tuple[str, ...]
+                       ) -> dict[tuple[str, str, str], tuple[Controller, str]]:
+    """Synthesize the 50 Hz designs in-process from ``speed.synth_config`` and its variants."""
+    from hystctl.experiments.synth import SynthConfig, run_synth, vary
+
+    path = Path(cfg.speed.synth_config)
+    synth_cfg = load_config(SynthConfig, path)
+    center = synth_cfg.weights.reference.center
+    if abs(center - cfg.speed.reference_center) > 1e-9 * max(1.0, center):
+        raise ConfigError(
+            f"{path}: weights.reference.center = {center:g} Hz but speed.reference_center = "
+            f"{cfg.speed.reference_center:g} Hz; re-centre W_r at the stroke frequency"
+        )
+    configs = {}
+    for variant, overrides in cfg.speed.variants.items():
+        variant_cfg = synth_cfg
+        for key, value in overrides.items():
+            if isinstance(value, str):  # YAML 1.1 reads 9.0e7 (no exponent sign) as text
+                try:
+                    value = float(value)
+                except ValueError:
+                    pass
+            try:
+                variant_cfg = vary(variant_cfg, key, value)
+            except (TypeError, AttributeError):
+                raise ConfigError(f"speed.variants.{variant}: unknown synthesis key {key!r}; "
+                                  "give a dotted key of the synth config") from None
+            except HystctlError as exc:
+                raise ConfigError(f"speed.variants.{variant}.{key}: {exc}") from None
+        configs[variant] = (variant_cfg, overrides)
+    out = {}
+    for variant, (variant_cfg, overrides) in configs.items():
+        for kind in kinds:
+            for design in ("ii", "iii"):
+                try:
+                    res = run_synth(variant_cfg, kind, design)
+                except HystctlError:
+                    continue  # reported as a row with "synthesis failed"
+                out[(variant, kind, design)] = (
+                    res.synthesis.controller, f"synthesized from {path} + {overrides}")
+    return out
+
+
+@app.command()
+def study(
+    name: str = typer.Argument(..., help=f"One of: {', '.join(st.STUDIES)}."),
+    config: Path | None = typer.Argument(
+        None, help="YAML config (configs/study.yaml); built-in defaults if omitted."
+    ),
+    controller: str = typer.Option("h2", "--controller", help="h2 or hinf (not milling-50hz)."),
+    out: Path | None = typer.Option(
+        None, "--out", help="HDF5 result; default <results_dir>/study-<name>.h5."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
+) -> None:
+    """Run one study beyond the paper; writes an HDF5 table, a figure and a summary."""
+    from hystctl.figures import simulation as figs
+    from hystctl.io.simulation import study_tree
+
+    if name not in st.STUDIES:
+        raise SimulationError(f"unknown study {name!r}; use one of {', '.join(st.STUDIES)}")
+    kind = check_kind(controller)
+    cfg = load_config(st.StudyConfig, config)
+    sim = load_config(SimulateConfig, Path(cfg.simulate_config))
+    results_dir = Path(sim.controllers.results_dir)
+    out = out or results_dir / f"study-{name}.h5"
+    used: dict[str, tuple[Controller, str]] = {}
+    figures: list[Path] = []
+    if name == "milling-50hz":
+        ctrls = _speed_controllers(cfg, ("h2", "hinf"))
+        result = st.run_speed(cfg, sim, {k: v[0] for k, v in ctrls.items()})
+        used = {f"{n}-{k}-{d}": v for (n, k, d), v in ctrls.items()}
+    elif name == "mismatch":
+        used["ii"] = obtain_controller(sim, kind, "ii", None)
+        with progress("mismatch Monte Carlo", cfg.mismatch.draws) as advance:
+            result = st.run_mismatch(cfg, sim, used["ii"][0], advance)
+    elif name == "delta-h":
+        used["ii"] = obtain_controller(sim, kind, "ii", None)
+        result = st.run_delta_h(cfg, sim, used["ii"][0])
+    else:
+        used["ii"] = obtain_controller(sim, kind, "ii", None)
+        try:
+            used["iii"] = obtain_controller(sim, kind, "iii", None)
+        except HystctlError:
+            pass  # the case iii rows say so
+        result = st.run_bias(cfg, sim, {k: v[0] for k, v in used.items()})
+    tree = study_tree(name, result.rows, {**result.summary, "controller_kind": kind}, used)
+    written = write_result(out, tree, {"study": cfg, "simulate": sim},
+                           seed=cfg.mismatch.seed if name == "mismatch" else None,
+                           command=f"study {name}")
+    stem = written.with_suffix("")
+    tol = sim.loop.tolerance * 1e6
+    if name == "mismatch":
+        figures.append(figs.mismatch_figure(
+            result.rows, tol, result.summary["nominal_max_error_um"],
+            stem.with_suffix(".png"), f"case ii, {kind}: rod parameters +-"
+            f"{100 * cfg.mismatch.spread:g} %, {cfg.mismatch.draws} draws"))
+    elif name == "delta-h":
+        figures.append(figs.delta_h_figure(result.rows, stem.with_suffix(".png"),
+                                           f"case ii, {kind}: Algorithm 1 Delta-H"))
+    elif name == "bias":
+        figures.append(figs.bias_figure(result.rows, tol, stem.with_suffix(".png"),
+                                        f"{kind}: bias field H_0"))
+    else:
+        for label, run in result.runs.items():
+            figures.append(figs.tracking_figure(
+                run, written.with_name(f"{written.stem}-{label}.png"),
+                f"{label} at {cfg.speed.stroke_frequency:g} Hz (W_r at "
+                f"{cfg.speed.reference_center:g} Hz)"))
+    summary: dict[str, Any] = {"study": name, "controller": kind, **result.summary,
+                               "rows": result.rows, "out": str(written),
+                               "figures": [str(f) for f in figures]}
+    emit(summary, as_json, _text(name, result, written))
+
+
+def _text(name: str, result: st.StudyResult, written: Path) -> str:
+    lines = [f"study {name}: {len(result.rows)} runs -> {written}"]
+    for key, value in result.summary.items():
+        lines.append(f"  {key}: {value:.4g}" if isinstance(value, float) else f"  {key}: {value}")
+    return "\n".join(lines)

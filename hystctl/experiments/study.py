@@ -1,0 +1,335 @@
+"""Studies beyond the paper (``hystctl study NAME``): one function per study, no file I/O.
+
+* ``milling-50hz``: the real 3000 rpm (50 Hz) stroke, with W_r re-centred at 50 Hz
+  (Section 3.2: "one would simply change the center point") and every case re-run;
+* ``mismatch``: case ii with the rod's hysteresis parameters perturbed around the
+  inverse's (seeded Monte Carlo, uniform within +-spread);
+* ``delta-h``: the speed-accuracy trade of Algorithm 1's Delta-H (Section 2.2),
+  with the exact inverse, side by side with the inverse's cost per sample;
+* ``bias``: sensitivity of the results to the bias field H_0 (Section 2.3 leaves it open).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hystctl.control.controller import Controller
+from hystctl.errors import ConfigError, SimulationError
+from hystctl.experiments.simulate import SimulateConfig, run_simulation
+from hystctl.models.hem import HomogenizedEnergyModel
+from hystctl.models.parameters import HEMParameters
+from hystctl.simulation.closed_loop import CASES, ClosedLoopResult, inverse_cost
+
+STUDIES = ("milling-50hz", "mismatch", "delta-h", "bias")
+PERTURBABLE = ("coercive_field_mean", "remanence", "reciprocal_slope", "coercive_spread",
+               "interaction_spread", "density_scale")
+
+
+@dataclass(frozen=True)
+class SpeedStudy:
+    """The 3000 rpm stroke (config section ``speed``).
+
+    Attributes
+    ----------
+    stroke_frequency : float
+        Milling frequency; 3000 rpm = 50 Hz [Hz].
+    milling_start : float
+        Start of the stroke (after the same rest, ramp and hold as at 1 Hz) [s].
+    end_time : float
+        End of the horizon; metrics after the first period [s].
+    synth_config : str
+        Synthesis config with W_r centred at ``stroke_frequency`` [-].
+    reference_center : float
+        W_r centre the synthesis config must have; checked, so the two cannot drift [Hz].
+    variants : dict
+        Named designs: each maps dotted synthesis-config keys to the values that
+        replace those of ``synth_config`` ({} = the config as is) [-].
+    """
+
+    stroke_frequency: float = 50.0
+    milling_start: float = 1.0
+    end_time: float = 1.5
+    synth_config: str = "configs/synth-50hz.yaml"
+    reference_center: float = 50.0
+    variants: dict = field(default_factory=lambda: {"recentred": {}})
+
+    def __post_init__(self) -> None:
+        if not self.variants or not all(isinstance(v, dict) for v in self.variants.values()):
+            raise ConfigError("speed.variants must map names to mappings of synthesis keys")
+
+
+@dataclass(frozen=True)
+class MismatchStudy:
+    """Model-mismatch Monte Carlo (config section ``mismatch``).
+
+    Attributes
+    ----------
+    draws : int
+        Number of perturbed rods [-].
+    spread : float
+        Each parameter is drawn uniformly in [1 - spread, 1 + spread] times the
+        inverse's value [1].
+    seed : int
+        Seed of numpy's default generator [-].
+    parameters : tuple of str
+        HEMParameters fields perturbed (independently) [-].
+    end_time : float
+        Shorter horizon to keep the Monte Carlo cheap: two milling periods at
+        1 Hz, metrics over the second [s].
+    case : str
+        Disturbance case simulated [-].
+    """
+
+    draws: int = 50
+    spread: float = 0.10
+    seed: int = 20240
+    parameters: tuple[str, ...] = PERTURBABLE
+    end_time: float = 3.0
+    case: str = "case-ii"
+
+    def __post_init__(self) -> None:
+        if self.draws < 1:
+            raise ConfigError(f"mismatch.draws = {self.draws} must be >= 1")
+        if not 0.0 <= self.spread < 1.0:
+            raise ConfigError(f"mismatch.spread = {self.spread} must be in [0, 1)")
+        for name in self.parameters:
+            if name not in PERTURBABLE:
+                raise ConfigError(f"mismatch.parameters: unknown {name!r}; use of "
+                                  f"{', '.join(PERTURBABLE)}")
+        if self.case not in CASES:
+            raise ConfigError(f"mismatch.case = {self.case!r}; use one of {', '.join(CASES)}")
+
+
+@dataclass(frozen=True)
+class DeltaHStudy:
+    """Delta-H sweep of Algorithm 1 (config section ``delta_h``).
+
+    Attributes
+    ----------
+    field_steps : tuple of float
+        Delta-H values [A/m].
+    include_exact : bool
+        Add the exact inverse as a last row [-].
+    """
+
+    field_steps: tuple[float, ...] = (2.0, 10.0, 50.0, 200.0, 1000.0, 5000.0)
+    include_exact: bool = True
+
+    def __post_init__(self) -> None:
+        if not self.field_steps or min(self.field_steps) <= 0:
+            raise ConfigError("delta_h.field_steps must be a non-empty list of positive fields")
+
+
+@dataclass(frozen=True)
+class BiasStudy:
+    """Bias-point sensitivity (config section ``bias``).
+
+    Attributes
+    ----------
+    bias_fields : tuple of float
+        H_0 values; M_0 on the initial curve from the demagnetized state [A/m].
+    cases : tuple of str
+        Cases simulated at each bias [-].
+    """
+
+    bias_fields: tuple[float, ...] = (-2.0e4, -1.0e4, 0.0, 1.0e4, 2.0e4)
+    cases: tuple[str, ...] = ("case-ii", "case-iii")
+
+
+@dataclass(frozen=True)
+class StudyConfig:
+    """The ``hystctl study`` config: the simulation config it varies, one section per study.
+
+    Attributes
+    ----------
+    simulate_config : str
+        The ``hystctl simulate`` config every study starts from [-].
+    """
+
+    simulate_config: str = "configs/simulate.yaml"
+    speed: SpeedStudy = field(default_factory=SpeedStudy)
+    mismatch: MismatchStudy = field(default_factory=MismatchStudy)
+    delta_h: DeltaHStudy = field(default_factory=DeltaHStudy)
+    bias: BiasStudy = field(default_factory=BiasStudy)
+
+
+@dataclass(frozen=True)
+class StudyResult:
+    """Rows of one study and its headline numbers.
+
+    Attributes
+    ----------
+    name : str
+        Study name [-].
+    rows : list of dict
+        One row per run; metric keys carry their unit in the name (``_um``, ``_us``) [-].
+    summary : dict
+        Headline numbers (e.g. median and 95th percentile of the peak error) [-].
+    runs : dict
+        Representative ClosedLoopResults for figures, keyed by a label [-].
+    """
+
+    name: str
+    rows: list[dict]
+    summary: dict
+    runs: dict = field(default_factory=dict)
+
+
+def _row(result: ClosedLoopResult, **extra: object) -> dict:
+    m = result.metrics
+    row = dict(extra)
+    row.update({
+        "max_error_um": m.max_error_um, "rms_error_um": m.rms_error_um,
+        "hold_max_error_um": m.hold_max_error_um, "meets_tolerance": m.meets_tolerance,
+        "unstable": m.unstable, "stopped_at_s": m.stopped_at, "max_abs_d_A_per_m": m.max_abs_d,
+    })
+    return row
+
+
+def _with(cfg: SimulateConfig, **sections: dict) -> SimulateConfig:
+    """A copy of ``cfg`` with fields of its sections replaced."""
+    changes = {name: dataclasses.replace(getattr(cfg, name), **values)
+               for name, values in sections.items()}
+    return dataclasses.replace(cfg, **changes)
+
+
+def run_speed(config: StudyConfig, sim: SimulateConfig,
+              controllers: dict[tuple[str, str, str], Controller]) -> StudyResult:
+    """Every case and controller kind at the 50 Hz stroke, with the 50 Hz designs.
+
+    ``controllers`` maps (variant, kind, design) to the controller synthesized
+    from ``config.speed.synth_config`` with that variant's overrides.
+    """
+    s = config.speed
+    cfg = _with(sim, reference={"stroke_frequency": s.stroke_frequency,
+                                "milling_start": s.milling_start, "end_time": s.end_time})
+    rows, runs = [], {}
+    for variant in s.variants:
+        for kind in ("h2", "hinf"):
+            for case in CASES:
+                design = "iii" if case == "case-iii" else "ii"
+                ctrl = controllers.get((variant, kind, design))
+                head = {"variant": variant, "case": case, "controller": kind}
+                if ctrl is None:
+                    rows.append({**head, "error": "synthesis failed"})
+                    continue
+                try:
+                    res = run_simulation(cfg, case, ctrl)
+                except SimulationError as exc:
+                    rows.append({**head, "error": str(exc)})
+                    continue
+                rows.append(_row(res, **head, stroke_frequency_hz=s.stroke_frequency))
+                runs[f"{variant}-{case}-{kind}"] = res
+    ok = [r for r in rows if "error" not in r]
+    return StudyResult("milling-50hz", rows, {
+        "stroke_frequency_hz": s.stroke_frequency,
+        "cases_meeting_tolerance": sum(bool(r["meets_tolerance"]) for r in ok),
+        "runs": len(rows),
+    }, runs)
+
+
+def perturbed_parameters(nominal: HEMParameters, study: MismatchStudy) -> list[dict]:
+    """The seeded draws: each listed parameter times U(1 - spread, 1 + spread)."""
+    rng = np.random.default_rng(study.seed)
+    draws = []
+    for _ in range(study.draws):
+        factors = rng.uniform(1.0 - study.spread, 1.0 + study.spread, len(study.parameters))
+        draws.append({name: getattr(nominal, name) * float(f)
+                      for name, f in zip(study.parameters, factors, strict=True)})
+    return draws
+
+
+def run_mismatch(config: StudyConfig, sim: SimulateConfig, controller: Controller,
+                 advance: Callable[[int], None] | None = None) -> StudyResult:
+    """Case ii with the rod perturbed and the inverse nominal; the peak-error distribution."""
+    s = config.mismatch
+    cfg = _with(sim, reference={"end_time": s.end_time})
+    nominal = cfg.inverse_material or cfg.material
+    rows, runs = [], {}
+    base = run_simulation(cfg, s.case, controller)
+    runs["nominal"] = base
+    for i, values in enumerate(perturbed_parameters(nominal, s)):
+        rod = dataclasses.replace(nominal, **values)
+        res = run_simulation(cfg, s.case, controller, material=rod)
+        rows.append(_row(res, draw=i, **{f"factor_{k}": v / getattr(nominal, k)
+                                         for k, v in values.items()}))
+        if advance:
+            advance(1)
+    peaks = np.array([r["max_error_um"] for r in rows], dtype=float)
+    stable = np.isfinite(peaks)
+    worst = int(np.nanargmax(peaks)) if np.any(stable) else 0
+    summary = {
+        "draws": s.draws, "spread": s.spread, "seed": s.seed, "case": s.case,
+        "horizon_s": s.end_time,
+        "nominal_max_error_um": base.metrics.max_error_um,
+        "median_max_error_um": float(np.median(peaks[stable])) if np.any(stable) else math.nan,
+        "p95_max_error_um": float(np.percentile(peaks[stable], 95)) if np.any(stable)
+        else math.nan,
+        "worst_max_error_um": float(peaks[worst]) if np.any(stable) else math.nan,
+        "fraction_meeting_tolerance": float(np.mean([r["meets_tolerance"] for r in rows])),
+        "unstable_draws": int(np.sum(~stable)),
+    }
+    return StudyResult("mismatch", rows, summary, runs)
+
+
+def run_delta_h(config: StudyConfig, sim: SimulateConfig,
+                controller: Controller) -> StudyResult:
+    """Peak tracking error of case ii and the inverse's cost per sample, per Delta-H."""
+    s = config.delta_h
+    cfg = sim
+    model = HomogenizedEnergyModel(cfg.inverse_material or cfg.material, cfg.quadrature)
+    variants = [("algorithm1", step) for step in s.field_steps]
+    if s.include_exact:
+        variants.append(("exact", float("nan")))
+    rows, runs = [], {}
+    for inverse, step in variants:
+        loop = {"inverse": inverse}
+        if inverse == "algorithm1":
+            loop["inverse_field_step"] = float(step)
+        res = run_simulation(_with(cfg, loop=loop), "case-ii", controller)
+        # Cost on the run's own command signal M_0 + u, isolated from the loop.
+        targets = res.bias_magnetization + res.u[np.isfinite(res.u)]
+        cost = inverse_cost(model, cfg.loop.bias_field, targets, inverse,
+                            step if inverse == "algorithm1" else 1.0)
+        label = f"delta-h-{step:g}" if inverse == "algorithm1" else "exact"
+        rows.append(_row(res, inverse=inverse, field_step_A_per_m=step,
+                         inverse_us_per_sample=cost["us_per_sample"],
+                         evaluations_per_sample=cost["evaluations_per_sample"],
+                         inverse_max_abs_error_A_per_m=cost["max_abs_error"],
+                         loop_realtime_factor=res.realtime_factor))
+        runs[label] = res
+    return StudyResult("delta-h", rows, {"control_rate_hz": cfg.loop.control_rate,
+                                         "jump_bound_A_per_m": model.max_jump}, runs)
+
+
+def run_bias(config: StudyConfig, sim: SimulateConfig,
+             controllers: dict[str, Controller]) -> StudyResult:
+    """Cases at each bias field H_0; ``controllers`` maps the design ('ii', 'iii') to K."""
+    s = config.bias
+    rows, runs = [], {}
+    for h0 in s.bias_fields:
+        cfg = _with(sim, loop={"bias_field": float(h0)})
+        for case in s.cases:
+            design = "iii" if case == "case-iii" else "ii"
+            if design not in controllers:
+                rows.append({"case": case, "bias_field_A_per_m": float(h0),
+                             "error": f"no case {design} controller"})
+                continue
+            try:
+                res = run_simulation(cfg, case, controllers[design])
+            except SimulationError as exc:
+                rows.append({"case": case, "bias_field_A_per_m": float(h0), "error": str(exc)})
+                continue
+            rows.append(_row(res, case=case, bias_field_A_per_m=float(h0),
+                             bias_magnetization_A_per_m=res.bias_magnetization,
+                             scale_factor=res.scale_factor,
+                             max_coil_field_A_per_m=float(np.nanmax(np.abs(res.H)))))
+            runs[f"{case}-H0-{h0:g}"] = res
+    return StudyResult("bias", rows, {"bias_fields_A_per_m": list(s.bias_fields),
+                                      "default_bias_field_A_per_m": sim.loop.bias_field},
+                       runs)
