@@ -1,7 +1,8 @@
 """H2 (Theorem 1, controller (29)) and H-infinity (Theorem 2, controller (32)) synthesis.
 
-Both controllers are computed from their two Riccati equations with
-``scipy.linalg.solve_continuous_are`` on the scaled generalized plant of
+Both controllers are computed from their two Riccati equations (ordered
+Hamiltonian Schur form, ``scipy.linalg.schur``; ``solve_continuous_are`` as a
+fallback) on the scaled generalized plant of
 :mod:`hystctl.control.plant` (D12^T D12 = I, D21 D21^T = I, D11 = 0,
 D22 = 0).  Our plant has D12^T C1 = 0 but B1 D21^T != 0 (the noise n drives
 both W_n and e), so the filter Riccati equations carry the cross term
@@ -144,47 +145,87 @@ class _RiccatiFailure(Exception):
     pass
 
 
+def _quasi_triangular_eigvals(T: np.ndarray) -> np.ndarray:
+    """Eigenvalues of a real quasi-triangular Schur factor, from its 1x1 / 2x2 blocks."""
+    n = T.shape[0]
+    out = np.empty(n, dtype=complex)
+    i = 0
+    while i < n:
+        if i + 1 < n and T[i + 1, i] != 0.0:
+            a, b, c, d = T[i, i], T[i, i + 1], T[i + 1, i], T[i + 1, i + 1]
+            m = 0.5 * (a + d)
+            disc = complex(0.25 * (a - d) ** 2 + b * c)
+            r = np.sqrt(disc)
+            out[i], out[i + 1] = m + r, m - r
+            i += 2
+        else:
+            out[i] = T[i, i]
+            i += 1
+    return out
+
+
 def _care(name: str, A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
           S: np.ndarray) -> tuple[np.ndarray, RiccatiInfo]:
-    """Stabilizing X of A^T X + X A - (X B + S) R^-1 (B^T X + S^T) + Q = 0 (R may be indefinite)."""
-    try:
-        with np.errstate(all="ignore"):
-            X = sla.solve_continuous_are(A, B, Q, R, s=S)
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        raise _RiccatiFailure(
-            f"{name}: Riccati equation has no stabilizing solution ({exc})"
-        ) from None
-    if not np.all(np.isfinite(X)):
-        raise _RiccatiFailure(f"{name}: non-finite solution")
-    X = 0.5 * (X + X.T)
+    """Stabilizing X of A^T X + X A - (X B + S) R^-1 (B^T X + S^T) + Q = 0 (R may be indefinite).
+
+    Ordered real Schur form of the Hamiltonian H = [[Ab, -B R^-1 B^T], [-(Q - S R^-1 S^T),
+    -Ab^T]], Ab = A - B R^-1 S^T: X = U21 U11^-1 from its stable invariant subspace.
+    X in dom(Ric) needs exactly n eigenvalues with Re < 0 and none on the axis
+    (|Re| <= AXIS_TOL * spectral radius); cond(U11) is reported.  Falls back to
+    ``scipy.linalg.solve_continuous_are`` (balanced pencil) when the residual is poor.
+    """
+    n = A.shape[0]
     Ri = np.linalg.inv(R)
-    K = Ri @ (B.T @ X + S.T)
-    Acl = A - B @ K
-    res = A.T @ X + X @ A - (X @ B + S) @ K + Q
-    scale = (2 * np.linalg.norm(A, 2) * np.linalg.norm(X, 2) + np.linalg.norm(Q, 2)
-             + np.linalg.norm(X @ B + S, 2) * np.linalg.norm(K, 2) + 1e-300)
-    cl = np.linalg.eigvals(Acl)
     Ab = A - B @ Ri @ S.T
     H = np.block([[Ab, -B @ Ri @ B.T], [-(Q - S @ Ri @ S.T), -Ab.T]])
-    hev = np.linalg.eigvals(H)
-    n = A.shape[0]
-    try:
-        T, U, _ = sla.schur(H, sort="lhp")
-        cond = float(np.linalg.cond(U[:n, :n]))
-    except (np.linalg.LinAlgError, ValueError):
-        cond = float("inf")
-    info = RiccatiInfo(
-        name=name, condition=cond, norm=float(np.linalg.norm(X, 2)),
-        min_eig=float(np.linalg.eigvalsh(X).min()), residual=float(np.linalg.norm(res, 2) / scale),
-        stability_margin=float(-cl.real.max()),
-        hamiltonian_axis_distance=float(np.abs(hev.real).min()),
-    )
-    axis_tol = AXIS_TOL * max(float(np.abs(hev).max()), 1.0)
-    if info.hamiltonian_axis_distance <= axis_tol:
+    T, U, sdim = sla.schur(H, sort="lhp")
+    hev = _quasi_triangular_eigvals(T)
+    radius = max(float(np.abs(hev).max()), 1.0)
+    axis = float(np.abs(hev.real).min())
+    if axis <= AXIS_TOL * radius:
         raise _RiccatiFailure(
             f"{name}: Hamiltonian has eigenvalues on the imaginary axis "
-            f"(|Re| = {info.hamiltonian_axis_distance:.1e} <= {axis_tol:.1e}), not in dom(Ric)"
+            f"(|Re| = {axis:.1e} <= {AXIS_TOL * radius:.1e}), not in dom(Ric)"
         )
+    U11, U21 = U[:n, :n], U[n:, :n]
+    cond = float(np.linalg.cond(U11)) if sdim == n else float("inf")
+    if sdim == n and np.isfinite(cond) and cond < 1e14:
+        X = np.linalg.solve(U11.T, U21.T).T
+        X = 0.5 * (X + X.T)
+    else:
+        # reordering of clustered eigenvalues went wrong: let scipy's balanced solver try
+        X = np.full((n, n), np.nan)
+
+    def residual(X: np.ndarray) -> tuple[float, np.ndarray]:
+        K = Ri @ (B.T @ X + S.T)
+        res = A.T @ X + X @ A - (X @ B + S) @ K + Q
+        scale = (2 * np.linalg.norm(A, 1) * np.linalg.norm(X, 1) + np.linalg.norm(Q, 1)
+                 + np.linalg.norm(X @ B + S, 1) * np.linalg.norm(K, 1) + 1e-300)
+        return float(np.linalg.norm(res, 1) / scale), K
+
+    rel, K = residual(X) if np.all(np.isfinite(X)) else (float("inf"), None)
+    from_schur = rel <= 1e-9
+    if not from_schur:
+        try:
+            with np.errstate(all="ignore"):
+                X2 = sla.solve_continuous_are(A, B, Q, R, s=S)
+            X2 = 0.5 * (X2 + X2.T)
+            rel2, K2 = residual(X2)
+            if rel2 < rel:
+                X, rel, K = X2, rel2, K2
+                from_schur = False
+        except (np.linalg.LinAlgError, ValueError):
+            pass
+    if K is None or not np.all(np.isfinite(X)):
+        raise _RiccatiFailure(f"{name}: Riccati equation has no stabilizing solution")
+    # from the Schur solution the closed-loop eigenvalues are the stable Hamiltonian ones
+    cl = hev[hev.real < 0] if (sdim == n and from_schur) else np.linalg.eigvals(A - B @ K)
+    xev = np.linalg.eigvalsh(X)
+    info = RiccatiInfo(
+        name=name, condition=cond, norm=float(np.abs(xev).max()),
+        min_eig=float(xev.min()), residual=rel,
+        stability_margin=float(-cl.real.max()), hamiltonian_axis_distance=axis,
+    )
     if info.stability_margin <= 0:
         raise _RiccatiFailure(f"{name}: solution is not stabilizing")
     if info.residual > 1e-6:
