@@ -16,4 +16,4 @@ validate:
   - ../shared/data/measured/mnzn-ferrite/loop_3_Hmax_40.csv
 fit:
   use_strain: false
-  hold_if_weak: []
+  profile: [Hc_bar]

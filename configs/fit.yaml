@@ -1,8 +1,11 @@
 # hystctl fit, embedded default: synthetic "measured" Terfenol-D data from the
 # Section 2.1 parameters (model:), 0.5 % noise, fixed seed; fit the high drive
 # (8e4 A/m, near saturation), predict the moderate drive (3e4 A/m).
-# eta is held at 14 (only C/eta and C*M_R are identifiable); Hc_bar is held at
-# 300 A/m if the first fit's SVD finds it poorly determined.
+# Fitted in the observables chi (reversible susceptibility), M_irr (irreversible
+# saturation), Hc_bar, b, b_bar, zeta; eta is held at 14 (C, M_R, eta enter only
+# through chi and M_irr).  Hc_bar (weak next to the wide density) gets a
+# profile-likelihood interval (<= 6 refits); a refit at 48x48 quadrature adds the
+# discretization/optimization uncertainty.
 model:
   coercive_field_mean: 300.0
   remanence: 3.7e4
@@ -27,5 +30,6 @@ fit:
   use_strain: true
   strain_weight: 1.0
   max_nfev: 200
-  weak_threshold: 0.01
-  hold_if_weak: [Hc_bar]
+  profile: [Hc_bar]
+  profile_points: 6
+  resolution_check: 0.75

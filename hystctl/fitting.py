@@ -69,6 +69,7 @@ from scipy import optimize, stats
 from hystctl.errors import ConfigError, FitError, HystctlError
 from hystctl.measurements import Experiment
 from hystctl.models.base import HysteresisModel
+from hystctl.models.densities import relay_grid
 from hystctl.models.hem import HomogenizedEnergyModel
 from hystctl.models.parameters import HEMParameters, QuadratureSettings
 
@@ -772,3 +773,136 @@ def hem_initial_guess(
         if zeta > 0:
             guess["zeta"] = zeta
     return guess
+
+
+# -----------------------------------------------------------------------------------
+# The HEM in its physical observables: reversible susceptibility and irreversible
+# saturation (decorrelates the amplitudes from the density widths)
+# -----------------------------------------------------------------------------------
+
+#: Fitted coordinates of the HEM in observables, in the paper's symbols.
+HEM_OBSERVABLE_NAMES = ("chi", "M_irr", "Hc_bar", "b", "b_bar", "zeta")
+
+
+def hem_density_sum(params: HEMParameters, quadrature: QuadratureSettings | None = None) -> float:
+    """sum_ij w_ij of (14): the discretized density mass [A^2/m^2].
+
+    Depends on the density shape (Hc_bar, b, b_bar, the density kind) and on the
+    quadrature (truncation, points), not on C, M_R, eta or zeta.
+    """
+    return float(relay_grid(params, quadrature or QuadratureSettings()).weights.sum())
+
+
+def hem_observables(
+    params: HEMParameters, quadrature: QuadratureSettings | None = None
+) -> dict[str, float]:
+    """The observable coordinates :data:`HEM_OBSERVABLE_NAMES` of a parameter set [SI].
+
+    ``chi = C sum(w) / eta'`` [1] and ``M_irr = C M_R sum(w) eta / eta'`` [A/m];
+    with eps = 0 (eta' = eta) ``M_irr = C M_R sum(w)``.
+    """
+    s = hem_density_sum(params, quadrature)
+    eta_eff = params.effective_reciprocal_slope
+    spread = params.coercive_log_spread if params.coercive_density == "lognormal" else \
+        params.coercive_spread
+    return {
+        "chi": params.density_scale * s / eta_eff,
+        "M_irr": params.density_scale * params.remanence * s * params.reciprocal_slope / eta_eff,
+        "Hc_bar": params.coercive_field_mean,
+        "b": spread,
+        "b_bar": params.interaction_spread,
+        "zeta": params.magnetoelastic_coupling,
+    }
+
+
+def hem_observable_parameters(
+    base: HEMParameters, values: Mapping[str, float],
+    quadrature: QuadratureSettings | None = None,
+) -> HEMParameters:
+    """HEMParameters of observable values, eta from ``base`` (see the parametrization)."""
+    spread_field = "coercive_log_spread" if base.coercive_density == "lognormal" else \
+        "coercive_spread"
+    shape = replace(
+        base,
+        coercive_field_mean=float(values["Hc_bar"]),
+        interaction_spread=float(values["b_bar"]),
+        magnetoelastic_coupling=float(values.get("zeta", base.magnetoelastic_coupling)),
+        **{spread_field: float(values["b"])},
+    )
+    s = hem_density_sum(shape, quadrature)
+    eta = base.reciprocal_slope
+    c = float(values["chi"]) * eta / s
+    return replace(shape, density_scale=c, remanence=float(values["M_irr"]) / (c * s))
+
+
+def hem_observable_parametrization(
+    base: HEMParameters, quadrature: QuadratureSettings | None = None
+) -> Build:
+    """Factory of HEM models from the observables (chi, M_irr, Hc_bar, b, b_bar, zeta).
+
+    Derivation.  With the relay kernel (7)-(8) and eps = 0 (eta' = eta), (14) is
+
+        M(H) = C sum_ij w_ij [(H + H_e_j)/eta + Delta_ij M_R]
+             = chi [H + <H_e>_w] + M_irr <Delta>_w,
+
+    with ``S = sum_ij w_ij`` (the discretized density mass), the normalized
+    averages ``<x>_w = sum_ij w_ij x_ij / S``, the reversible susceptibility
+    ``chi = C S / eta`` [1] (the slope dM/dH between switching events) and the
+    irreversible saturation ``M_irr = C M_R S`` [A/m] (M at positive saturation
+    minus the reversible part).  The normalized averages depend on the density
+    *shape* (Hc_bar, b, b_bar) only; the amplitudes chi, M_irr are what the loop
+    shows directly (its slope and its height).
+
+    Why this decorrelates.  For the normal densities (9), (11) on domains
+    truncated at t standard deviations, ``S ~ pi sqrt(b b_bar) erf(t)^2`` (less
+    where Hc_bar - t sqrt(b/2) < 0 cuts the coercive domain).  In the
+    (C/eta, C*M_R) coordinates a relative change d ln b therefore changes the
+    reversible slope and the jump height by ~d ln b / 2 as well as moving the
+    thresholds: the amplitude columns and the width columns of the Jacobian
+    are nearly parallel (the SVD found C/eta^1 * b^0.1 * b_bar^-0.3 at
+    relative singular value 0.01).  In (chi, M_irr) the width parameters only
+    redistribute a fixed mass over the thresholds, so d M / d ln b is the pure
+    shape change and the columns are nearly orthogonal.  The derived
+    combinations C/eta = chi / S and C*M_R = M_irr / S follow with delta-method
+    intervals (S is smooth in the shape parameters).  C, M_R and eta stay
+    individually non-identifiable (the scaling (C, eta, M_R) -> (kC, k eta, M_R/k)
+    leaves M unchanged), so eta is held at ``base.reciprocal_slope``:
+    C = chi eta / S and M_R = M_irr / (chi eta).  Requires ``kernel_strain == 0``.
+    ``values`` may omit ``zeta`` (then ``base``'s value is used).
+    """
+    if base.kernel_strain != 0.0:
+        raise ConfigError(
+            "HEMParameters.kernel_strain must be 0 to fit chi and M_irr: with eps != 0 the "
+            "kernel (7) does not factor; set kernel_strain: 0"
+        )
+
+    def build(values: dict[str, float]) -> HomogenizedEnergyModel:
+        return HomogenizedEnergyModel(hem_observable_parameters(base, values, quadrature),
+                                      quadrature)
+
+    return build
+
+
+def autocorrelation_factor(segments: Sequence[np.ndarray], max_lag: int = 20) -> float:
+    """Variance inflation of a mean-square from autocorrelated residuals [1].
+
+    ``kappa = 1 + 2 sum_{l=1}^{L} rho_l`` (the integrated autocorrelation time),
+    with rho_l the lag-l autocorrelation pooled over ``segments`` (one per
+    channel and experiment) and L the first lag where rho turns negative (at
+    most ``max_lag``).  Clipped below at 1: white residuals give 1; residuals
+    dominated by a smooth model misfit give kappa >> 1, and the intervals
+    widen by sqrt(kappa).
+    """
+    segs = [np.asarray(s, dtype=float) - np.mean(s) for s in segments if len(s) > max_lag + 1]
+    if not segs:
+        return 1.0
+    var = sum(float(s @ s) for s in segs)
+    if var <= 0:
+        return 1.0
+    total = 0.0
+    for lag in range(1, max_lag + 1):
+        rho = sum(float(s[:-lag] @ s[lag:]) for s in segs) / var
+        if rho <= 0:
+            break
+        total += rho
+    return max(1.0, 1.0 + 2.0 * total)

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from hystctl.cli import main
-from hystctl.fitting import hem_combinations
+from hystctl.fitting import hem_combinations, hem_observables
 from hystctl.io.hdf5 import read_result
-from hystctl.models.parameters import TERFENOL_D
+from hystctl.models.parameters import TERFENOL_D, QuadratureSettings
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -30,9 +30,11 @@ def test_default_config_recovers_terfenol(capsys, tmp_path: Path) -> None:
     assert main(["fit", str(REPO / "configs" / "fit.yaml"), "--out", str(out), "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["converged"] is True
-    truth = hem_combinations(TERFENOL_D)
+    q64 = QuadratureSettings(64, 64)  # configs/fit.yaml's quadrature (sum(w) depends on it)
+    truth = {**hem_observables(TERFENOL_D, q64), **hem_combinations(TERFENOL_D)}
     # Section 2.1 values; the identifiable ones must lie within their 95 % intervals
     # and within 5 % (the acceptance criterion).
+    assert {"C/eta", "C*M_R", "chi", "M_irr", "b", "b_bar", "zeta"} <= set(summary["identifiable"])
     for name, value in summary["identifiable"].items():
         half = summary["identifiable_confidence"][name]
         assert abs(value - truth[name]) <= half, name
@@ -45,6 +47,13 @@ def test_default_config_recovers_terfenol(capsys, tmp_path: Path) -> None:
             assert abs(summary["parameters"][sym] - paper[sym]) <= half, sym
         else:
             assert summary["reasons"][sym]
+    # Hc_bar is not held at the truth: it has a profile-likelihood interval.
+    assert summary["held"] == {}
+    lo, hi = summary["intervals"]["Hc_bar"]
+    assert lo <= 300.0 <= hi
+    assert summary["parameters"]["Hc_bar"] != 300.0
+    for sym in ("C", "M_R", "eta"):
+        assert summary["confidence"][sym] is None and "not identifiable" in summary["reasons"][sym]
     # The noise is 0.5 % of range: a converged fit reaches about that RMSE.
     assert summary["fit_rmse"]["M"]["percent"] < 0.6
     assert summary["validate_rmse"]["M"]["percent"] < 1.0
@@ -116,3 +125,23 @@ def test_real_ferrite_fit(capsys, tmp_path: Path, measured_dir: Path) -> None:
     assert code == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["converged"] and summary["fit_rmse"]["M"]["percent"] < 20
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [1, 2, pytest.param(3, marks=pytest.mark.xfail(
+    strict=True, reason="known gap: the first fit stalls on the relay staircase at "
+    "Hc_bar ~ 925 and no profile refit finds the lower basin; chi, b_bar, C/eta miss"))])
+def test_default_fit_covers_truth_on_other_seeds(capsys, tmp_path: Path, seed: int) -> None:
+    # Coverage on other noise seeds: every reported interval holds the Section 2.1
+    # truth, and the well-determined quantities come back within 5 %.
+    cfg = tmp_path / "fit.yaml"
+    text = (REPO / "configs" / "fit.yaml").read_text().replace("seed: 20240", f"seed: {seed}")
+    cfg.write_text(text)
+    assert main(["fit", str(cfg), "--out", str(tmp_path / "f.h5"), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    truth = {**hem_observables(TERFENOL_D, QuadratureSettings(64, 64)),
+             **hem_combinations(TERFENOL_D)}
+    for name, (lo, hi) in ((k, v) for k, v in summary["intervals"].items() if v):
+        assert lo <= truth[name] <= hi, (seed, name, lo, hi)
+    for name, value in summary["identifiable"].items():
+        assert abs(value / truth[name] - 1) < 0.05, (seed, name)

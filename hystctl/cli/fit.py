@@ -11,7 +11,7 @@ import typer
 from hystctl.cli.app import app, emit
 from hystctl.experiments.fit import FitConfig, result_tree, run_fit, synthetic_experiments
 from hystctl.figures.fit import plot_fit
-from hystctl.fitting import hem_combinations
+from hystctl.fitting import hem_combinations, hem_observables
 from hystctl.io.config import load_config
 from hystctl.io.data import read_dataset, write_experiment
 from hystctl.io.hdf5 import write_result
@@ -46,7 +46,8 @@ def fit(
         if config.validate:
             val_exps += read_dataset(list(config.validate))
         seed = config.synthetic.seed
-        truth = hem_combinations(config.model)
+        truth = {**hem_observables(config.model, config.quadrature),
+                 **hem_combinations(config.model)}
     result = run_fit(config, fit_exps, val_exps, truth=truth, seed=seed)
     write_result(out, result_tree(result), config, seed, "fit")
     png = plot_fit(result, out.with_suffix(".png"))

@@ -20,21 +20,26 @@ at its reference value and refitting; the note says so.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
+from scipy import stats
 
 from hystctl.errors import ConfigError, FitError
 from hystctl.fitting import (
-    HEM_FIT_NAMES,
+    HEM_OBSERVABLE_NAMES,
     HEM_SYMBOL_FIELDS,
     RMSE,
     FitParameter,
     FitResult,
+    autocorrelation_factor,
     fit_model,
-    hem_combinations,
+    hem_density_sum,
     hem_initial_guess,
-    hem_parametrization,
+    hem_observable_parameters,
+    hem_observable_parametrization,
+    hem_observables,
+    loop_coercivity,
     predict,
     rmse,
 )
@@ -103,10 +108,17 @@ class FitSettings:
     bounds_factor : float
         Each parameter is bounded to [initial / f, initial * f] [1].
     weak_threshold : float
-        Relative singular value below which a direction is poorly determined [1].
+        Kept for old configs; no longer used (weak parameters are profiled) [1].
     hold_if_weak : tuple of str
-        Parameters held at their reference value when a poorly determined
-        direction is dominated by them (paper symbols) [-].
+        Parameters held at their reference value (paper symbols); empty by
+        default: holding a parameter at the truth is not a recovery [-].
+    profile : tuple of str
+        Weakly determined parameters given a profile-likelihood interval
+        instead of a Jacobian one (default Hc_bar) [-].
+    profile_points : int
+        Refits per profiled parameter (at most 6: 4 coarse + 2 refinements) [-].
+    resolution_check : float
+        Second-quadrature refit at this fraction of the points (0: off) [1].
     """
 
     use_strain: bool = True
@@ -114,7 +126,10 @@ class FitSettings:
     max_nfev: int = 200
     bounds_factor: float = 1000.0
     weak_threshold: float = 1e-2
-    hold_if_weak: tuple[str, ...] = ("Hc_bar",)
+    hold_if_weak: tuple[str, ...] = ()
+    profile: tuple[str, ...] = ("Hc_bar",)
+    profile_points: int = 6
+    resolution_check: float = 0.75
 
     def __post_init__(self) -> None:
         if self.max_nfev < 1:
@@ -127,12 +142,21 @@ class FitSettings:
             raise ConfigError(
                 f"FitSettings.weak_threshold = {self.weak_threshold!r} must be in (0, 1)"
             )
-        for name in self.hold_if_weak:
-            if name not in HEM_FIT_NAMES:
-                raise ConfigError(
-                    f"FitSettings.hold_if_weak: unknown parameter {name!r}; use "
-                    f"{', '.join(HEM_FIT_NAMES)}"
-                )
+        for key in ("hold_if_weak", "profile"):
+            for name in getattr(self, key):
+                if name not in HEM_OBSERVABLE_NAMES:
+                    raise ConfigError(
+                        f"FitSettings.{key}: unknown parameter {name!r}; use "
+                        f"{', '.join(HEM_OBSERVABLE_NAMES)}"
+                    )
+        if not 1 <= self.profile_points <= 6:
+            raise ConfigError(
+                f"FitSettings.profile_points = {self.profile_points} must be in 1..6"
+            )
+        if not 0 <= self.resolution_check < 1:
+            raise ConfigError(
+                f"FitSettings.resolution_check = {self.resolution_check!r} must be in [0, 1)"
+            )
 
 
 @dataclass(frozen=True)
@@ -201,6 +225,15 @@ class FitRunResult:
         True fitted combinations for synthetic data, else None [SI].
     seed : int or None
         Noise seed for synthetic data [-].
+    intervals : dict
+        Quantity -> [lower, upper] of its 95 % interval (profile intervals are
+        asymmetric; ``confidence`` holds the larger side) or None [SI].
+    profiles : dict
+        Profiled parameter -> :class:`Profile`.
+    kappa : float
+        Residual autocorrelation inflation of the variances [1].
+    total_nfev : int
+        Model evaluations over all refits [-].
     """
 
     parameters: HEMParameters
@@ -222,6 +255,10 @@ class FitRunResult:
     validate_rmse_each: list[dict[str, RMSE]]
     truth: dict[str, float] | None
     seed: int | None
+    intervals: dict[str, list[float] | None] = field(default_factory=dict)
+    profiles: dict = field(default_factory=dict)
+    kappa: float = 1.0
+    total_nfev: int = 0
 
     def summary(self) -> dict:
         """The ``--json`` summary (plain data)."""
@@ -230,6 +267,7 @@ class FitRunResult:
             "confidence": self.confidence,
             "identifiable": self.identifiable,
             "identifiable_confidence": self.identifiable_confidence,
+            "intervals": self.intervals,
             "held": self.held,
             "reasons": self.reasons,
             "fit_rmse": {k: v.as_dict() for k, v in self.fit_rmse.items()},
@@ -241,7 +279,11 @@ class FitRunResult:
             },
             "converged": self.fit.converged,
             "cost": self.fit.cost,
-            "nfev": self.fit.nfev + (self.first_fit.nfev if self.first_fit else 0),
+            "nfev": self.total_nfev or self.fit.nfev,
+            "kappa": self.kappa,
+            "profiles": {k: {"values": p.values.tolist(), "costs": p.costs.tolist(),
+                             "threshold": p.threshold, "interval": [p.lower, p.upper]}
+                         for k, p in self.profiles.items()},
             "singular_values": self.fit.singular_values.tolist(),
             "relative_singular_values":
                 self.fit.identifiability.relative_singular_values.tolist(),
@@ -290,15 +332,64 @@ def synthetic_experiments(config: FitConfig) -> list[Experiment]:
     return out
 
 
-def _parameters_for(config: FitConfig, guess: dict[str, float], held: dict[str, float],
-                    use_strain: bool) -> tuple[list[FitParameter], dict[str, float]]:
-    f = config.fit.bounds_factor
-    fixed = dict(held)
-    if not use_strain:
-        fixed["zeta"] = config.model.magnetoelastic_coupling
-    params = [FitParameter(name, guess[name], guess[name] / f, guess[name] * f)
-              for name in HEM_FIT_NAMES if name not in fixed]
-    return params, fixed
+def _observable_guess(experiments, base, quadrature, fixed_mean=None) -> dict[str, float]:
+    """:func:`hem_initial_guess` converted to the observables (chi, M_irr, ...)."""
+    g = hem_initial_guess(experiments, base, quadrature, fixed_mean=fixed_mean)
+    shape = replace(base, coercive_field_mean=g["Hc_bar"], interaction_spread=g["b_bar"],
+                    **{_spread_field(base): g["b"]})
+    s = hem_density_sum(shape, quadrature)
+    out = {k: g[k] for k in ("Hc_bar", "b", "b_bar", "zeta")}
+    out["chi"], out["M_irr"] = g["C/eta"] * s, g["C*M_R"] * s
+    return out
+
+
+def _spread_field(base: HEMParameters) -> str:
+    return "coercive_log_spread" if base.coercive_density == "lognormal" else "coercive_spread"
+
+
+def _derived(base: HEMParameters, quadrature, values: dict[str, float]) -> dict[str, float]:
+    """Reported quantities of a set of observable values: the fitted ones, C/eta, C*M_R."""
+    p = hem_observable_parameters(base, values, quadrature)
+    return {**values, "C/eta": p.density_scale / p.reciprocal_slope,
+            "C*M_R": p.density_scale * p.remanence}
+
+
+@dataclass(frozen=True)
+class Profile:
+    """Profile likelihood of one weakly determined parameter.
+
+    Attributes
+    ----------
+    name : str
+        Profiled parameter (paper symbol) [-].
+    values, costs : ndarray
+        Fixed values [SI] and the refitted cost 0.5 sum r^2 at each [1].
+    threshold : float
+        Cost rise that bounds the 95 % interval, 0.5 chi2_1(0.95) s^2 kappa [1].
+    lower, upper : float or None
+        Interval end points [SI]; lower 0 where the profile stays below the
+        threshold down to the physical limit, upper None where it does down to
+        the largest value tried (then the parameter is not identifiable).
+    """
+
+    name: str
+    values: np.ndarray
+    costs: np.ndarray
+    threshold: float
+    lower: float | None
+    upper: float | None
+
+
+def _crossing(anchor: float, points: list[tuple[float, float]], scale: float) -> float | None:
+    """Where the signed root sqrt(rise / scale) reaches chi2_1(0.95)^0.5, walking outwards."""
+    crit = math.sqrt(stats.chi2.ppf(0.95, 1))
+    prev_v, prev_r = anchor, 0.0
+    for v, rise in points:
+        r = math.sqrt(max(rise, 0.0) / scale)
+        if r >= crit:
+            return prev_v + (crit - prev_r) / (r - prev_r) * (v - prev_v)
+        prev_v, prev_r = v, max(prev_r, r)
+    return None
 
 
 def run_fit(
@@ -310,6 +401,31 @@ def run_fit(
 ) -> FitRunResult:
     """Fit (14) to ``fit_experiments`` and predict ``validate_experiments``.
 
+    The procedure (each step is stated in the result's notes):
+
+    1. Fit the observables (chi, M_irr, Hc_bar, b, b_bar, zeta) of
+       :func:`hystctl.fitting.hem_observable_parametrization` from the
+       data-driven start of :func:`hystctl.fitting.hem_initial_guess`; eta is
+       held at the reference (C, M_R, eta enter only through chi and M_irr).
+    2. Profile likelihood of each parameter in ``fit.profile`` (default
+       Hc_bar): refit with it fixed at a coarse data-scaled grid (Hc_bar: 0.01,
+       0.04, 0.15, 0.6 times the loop's coercive field, each from its own
+       variable-projection start), re-polish from the best grid point if it
+       beats the fit, then two refinements at 0.75 and 4/3 of the estimate,
+       warm-started: ``fit.profile_points`` (6) refits in all.  The 95 %
+       interval is where the cost rises by 0.5 chi2_1(0.95) s^2 kappa
+       (s^2 = 2 cost / (m - r), kappa the residuals' integrated
+       autocorrelation, :func:`hystctl.fitting.autocorrelation_factor`), found
+       by linear interpolation of the signed root sqrt(2 rise / (s^2 kappa))
+       between profile points; no crossing below the estimate gives the
+       one-sided lower end 0, none on either side: not identifiable (null).
+    3. Optimization/discretization uncertainty: refit (profiled parameters
+       held at their estimate) at a second quadrature, ``fit.resolution_check``
+       times the points; the shift of every quantity is added in quadrature to
+       its Jacobian (delta-method, kappa-inflated) half-width.  The conditional
+       dependence on a profiled parameter across its interval (slopes from the
+       nearest profile points) is added linearly.
+
     Raises
     ------
     FitError
@@ -318,84 +434,257 @@ def run_fit(
     validate_experiments = list(validate_experiments or [])
     if not fit_experiments:
         raise FitError("no fit data; give --data FILE_OR_DIR or use the synthetic default")
-    base = config.model
-    build = hem_parametrization(base, config.quadrature)
+    base, quad, fs = config.model, config.quadrature, config.fit
+    build = hem_observable_parametrization(base, quad)
     has_strain = any(e.strain is not None for e in fit_experiments)
-    use_strain = config.fit.use_strain and has_strain
+    use_strain = fs.use_strain and has_strain
     notes = [
-        "C, M_R and eta enter (14) only through C/eta and C*M_R (eps = 0); eta is held at "
-        f"the reference {base.reciprocal_slope:g} so C and M_R follow from it and have no "
-        "interval of their own",
+        "fitted in the observables chi = C sum(w)/eta (reversible susceptibility) and M_irr = "
+        "C M_R sum(w) (irreversible saturation) with the density shape; C, M_R and eta enter "
+        "(14) only through these, so eta is held at the reference "
+        f"{base.reciprocal_slope:g} and C/eta = chi/sum(w), C*M_R = M_irr/sum(w) are reported "
+        "as the identifiable combinations",
     ]
+    fixed: dict[str, float] = {}
     if not use_strain:
+        fixed["zeta"] = base.magnetoelastic_coupling
         notes.append(
             f"no strain data fitted: zeta is held at the reference {base.magnetoelastic_coupling:g}"
             " m^2/A^2 and has no interval"
         )
-    held: dict[str, float] = {}
-    guess = hem_initial_guess(fit_experiments, base, config.quadrature)
-    params, fixed = _parameters_for(config, guess, held, use_strain)
-    kwargs = dict(use_strain=use_strain, strain_weight=config.fit.strain_weight,
-                  max_nfev=config.fit.max_nfev)
-    first = fit_model(build, params, fit_experiments, fixed=fixed, **kwargs)
-    final, first_fit = first, None
-    weak = first.weak_directions(config.fit.weak_threshold)
-    to_hold = []
-    for direction in weak:
-        top = max(direction.loadings, key=lambda k: abs(direction.loadings[k]))
-        if top in config.fit.hold_if_weak and top not in to_hold:
-            to_hold.append(top)
-            ref = hem_combinations(base)[top]
+    held = {n: hem_observables(base, quad)[n] for n in fs.hold_if_weak}
+    for n, v in held.items():
+        notes.append(f"{n} held at the configured reference {v:.4g} (fit.hold_if_weak)")
+    fixed.update(held)
+    guess = _observable_guess(fit_experiments, base, quad)
+    names = [n for n in HEM_OBSERVABLE_NAMES if n not in fixed]
+    f = fs.bounds_factor
+    bounds = {n: (guess[n] / f, guess[n] * f) for n in names}
+    kwargs = dict(use_strain=use_strain, strain_weight=fs.strain_weight, max_nfev=fs.max_nfev)
+
+    def fit_at(start: dict[str, float], free: list[str], extra: dict[str, float],
+               quadrature=quad, aux: bool = False):
+        # Auxiliary refits (profile points, the resolution check) stop at ftol = xtol
+        # = 1e-6: the relay staircase makes tighter tolerances meaningless there,
+        # and one that still does not converge is skipped (never reported).
+        pars = [FitParameter(n, float(np.clip(start[n], *bounds[n])), *bounds[n]) for n in free]
+        b = build if quadrature is quad else hem_observable_parametrization(base, quadrature)
+        tol = dict(ftol=1e-6, xtol=1e-6) if aux else {}
+        try:
+            return fit_model(b, pars, fit_experiments, fixed={**fixed, **extra}, **kwargs, **tol)
+        except FitError as exc:
+            if not aux:
+                raise
+            notes.append(f"an auxiliary refit at {extra} was skipped: {exc}")
+            return None
+
+    first = fit_at(guess, names, {})
+    best = first
+    nfev = first.nfev
+    profiles: dict[str, Profile] = {}
+    prof_points: dict[str, list[tuple[float, float, dict[str, float]]]] = {}
+    hcoer = loop_coercivity(max(fit_experiments, key=lambda e: float(np.max(np.abs(e.field)))))
+    for pname in [n for n in fs.profile if n in names]:
+        free = [n for n in names if n != pname]
+        pts: list[tuple[float, float, dict[str, float]]] = []
+        coarse = ([hcoer * r for r in (0.01, 0.04, 0.15, 0.6)] if pname == "Hc_bar"
+                  else [best.values[pname] * r for r in (0.25, 0.5, 2.0, 4.0)])
+        n_refine = 2
+        coarse = coarse[: max(fs.profile_points - n_refine, 0)]
+        for v in coarse:
+            v = float(np.clip(v, *bounds[pname]))
+            start = (_observable_guess(fit_experiments, base, quad, fixed_mean=v)
+                     if pname == "Hc_bar" else best.values)
+            r = fit_at(start, free, {pname: v}, aux=True)
+            if r is not None:
+                nfev += r.nfev
+                pts.append((v, r.cost, r.values))
+        low = min(pts, key=lambda t: t[1]) if pts else None
+        if low is not None and low[1] < best.cost:
+            polished = fit_at({**low[2], pname: low[0]}, names, {})
+            nfev += polished.nfev
             notes.append(
-                f"{top} is poorly determined: the direction {direction.combination} has "
-                f"relative singular value {direction.relative_singular_value:.2g} < "
-                f"{config.fit.weak_threshold:g} (first fit gave {top} = {first.values[top]:.4g}); "
-                f"it is held at the reference {ref:.4g} and the rest refitted"
+                f"profile of {pname}: the refit at {pname} = {low[0]:.4g} (cost {low[1]:.6g}) "
+                f"beat the first fit ({pname} = {best.values[pname]:.4g}, cost {best.cost:.6g}); "
+                f"re-polished from there to cost {polished.cost:.6g}"
             )
-        else:
-            notes.append(
-                f"poorly determined direction {direction.combination} (relative singular value "
-                f"{direction.relative_singular_value:.2g}); its parameters get no interval"
-            )
-    if to_hold:
-        held = {name: hem_combinations(base)[name] for name in to_hold}
-        mean = held.get("Hc_bar")
-        guess = hem_initial_guess(fit_experiments, base, config.quadrature, fixed_mean=mean)
-        guess.update(held)
-        params, fixed = _parameters_for(config, guess, held, use_strain)
-        first_fit = first
-        final = fit_model(build, params, fit_experiments, fixed=fixed, **kwargs)
-    # Parameters on a remaining poorly determined direction get no interval.
-    confidence_fit = dict(final.confidence)
-    reasons = dict(final.reasons)
-    for direction in final.weak_directions(config.fit.weak_threshold):
-        for name, load in direction.loadings.items():
-            if abs(load) > 0.1 and confidence_fit.get(name) is not None:
-                confidence_fit[name] = None
-                reasons[name] = (f"poorly determined: on the direction {direction.combination} "
-                                 f"(relative singular value "
-                                 f"{direction.relative_singular_value:.2g})")
-    values = final.all_values
-    model = final.model()
+            if polished.cost < best.cost:
+                best = polished
+        est = best.values[pname]
+        for factor in (0.75, 4.0 / 3.0)[: max(fs.profile_points - len(coarse), 0)]:
+            v = float(np.clip(est * factor, *bounds[pname]))
+            r = fit_at(best.values, free, {pname: v}, aux=True)
+            if r is not None:
+                nfev += r.nfev
+                pts.append((v, r.cost, r.values))
+        prof_points[pname] = pts
+    # Residual statistics at the final fit.
+    m = sum(r.size for r in best.residuals) + sum(
+        r.size for r in best.strain_residuals if r is not None)
+    rank = int(np.sum(best.identifiability.relative_singular_values >= best.identifiability.rcond))
+    dof = max(m - rank, 1)
+    s2 = 2.0 * best.cost / dof
+    segments = list(best.residuals) + [r for r in best.strain_residuals if r is not None]
+    kappa = autocorrelation_factor(segments)
+    notes.append(
+        f"residual variance s^2 = 2 cost/(m - r) = {s2:.3g} (m = {m}, r = {rank}); "
+        f"integrated autocorrelation kappa = {kappa:.3g} inflates every interval by sqrt(kappa)"
+    )
+    scale = 0.5 * s2 * kappa
+    threshold = scale * float(stats.chi2.ppf(0.95, 1))
+    # Optimization noise: how far above a better point the first fit stalled on the
+    # relay staircase (the profile's re-polish measures it).  Every profile point is
+    # a fit of the same kind, so its cost is uncertain by as much: a point is
+    # excluded only if its rise exceeds the statistical threshold plus this.
+    stall = max(0.0, first.cost - best.cost)
+    # ... and where a profile falls again walking outwards (a true profile cannot):
+    # the drop is a refit that stalled higher nearer the estimate.
+    for pname, pts in prof_points.items():
+        est = best.values[pname]
+        for side in (1.0, -1.0):
+            rises = [c - best.cost for v, c, _ in sorted(pts, key=lambda t: side * t[0])
+                     if side * (v - est) > 0]
+            for j in range(1, len(rises)):
+                stall = max(stall, max(rises[:j]) - rises[j])
+    if stall > 0:
+        notes.append(
+            f"optimization noise: refits stall up to {stall:.3g} in cost above better points "
+            f"(first fit vs re-polish, non-monotone profile; {stall / threshold:.3g} times the "
+            "95 % threshold); the profile admits a value whose refit rises by less than "
+            "threshold + this stall"
+        )
+    scale = (threshold + stall) / float(stats.chi2.ppf(0.95, 1))
+    threshold = threshold + stall
+    for pname, pts in prof_points.items():
+        est = best.values[pname]
+        below = sorted([(v, c - best.cost) for v, c, _ in pts if v < est], key=lambda t: -t[0])
+        above = sorted([(v, c - best.cost) for v, c, _ in pts if v > est], key=lambda t: t[0])
+        lo = _crossing(est, below, scale)
+        hi = _crossing(est, above, scale)
+        lo = 0.0 if lo is None else max(lo, 0.0)
+        profiles[pname] = Profile(pname, np.array([p[0] for p in pts]),
+                                  np.array([p[1] for p in pts]), threshold, lo, hi)
+        tried = ", ".join(f"{v:.4g}: {c - best.cost:+.3g}" for v, c, _ in sorted(pts))
+        notes.append(
+            f"profile likelihood of {pname} ({len(pts)} refits, {pname}: cost rise = {tried}); "
+            f"95 % rule: rise <= 0.5 chi2_1(0.95) s^2 kappa = {threshold:.3g}; interval "
+            + (f"[{lo:.4g}, {hi:.4g}]" if hi is not None
+               else f"[{lo:.4g}, >{max(p[0] for p in pts):.4g}]")
+            + (" (one-sided: the profile stays below the threshold down to 0)" if lo == 0.0 else "")
+        )
+    # Second quadrature: discretization + optimization (staircase-minimum) uncertainty.
+    shifts: dict[str, float] = {}
+    q2 = None
+    if fs.resolution_check > 0:
+        ppp = quad.points_per_panel
+
+        def other(n: int) -> int:
+            k = max(ppp, int(round(fs.resolution_check * n / ppp)) * ppp)
+            return k if k != n else n + ppp
+
+        q2 = replace(quad, coercive_points=other(quad.coercive_points),
+                     interaction_points=other(quad.interaction_points))
+        free = [n for n in names if n not in profiles]
+        pinned = {n: best.values[n] for n in profiles}
+        r2 = fit_at(best.values, free, pinned, quadrature=q2, aux=True)
+        if r2 is None:
+            raise FitError(f"the resolution-check refit at {q2.coercive_points}x"
+                           f"{q2.interaction_points} quadrature did not converge; set "
+                           "fit.resolution_check: 0 or raise fit.max_nfev")
+        nfev += r2.nfev
+        d1 = _derived(base, quad, best.all_values)
+        d2 = _derived(base, q2, {**fixed, **r2.values, **pinned})
+        shifts = {k: abs(d2[k] - d1[k]) for k in d1 if k not in profiles}
+        notes.append(
+            f"discretization/optimization check: refit at {q2.coercive_points}x"
+            f"{q2.interaction_points} quadrature; relative shifts "
+            + ", ".join(f"{k} {shifts[k] / abs(d1[k]):.2g}" for k in shifts)
+            + " are added in quadrature to the Jacobian half-widths"
+        )
+    # Delta-method half-widths (kappa-inflated) of every reported quantity.
+    z_names = [p.name for p in best.parameters]
+    cov = kappa * best.covariance
+    tq = float(stats.t.ppf(0.975, dof))
+    z_hat = np.array([p.to_z(best.values[p.name]) for p in best.parameters])
+    q_hat = _derived(base, quad, best.all_values)
+
+    def q_at(z: np.ndarray) -> dict[str, float]:
+        vals = {p.name: p.from_z(float(zi)) for p, zi in zip(best.parameters, z, strict=True)}
+        return _derived(base, quad, {**best.fixed, **vals})
+
+    grads = {k: np.zeros(len(z_names)) for k in q_hat}
+    for j in range(len(z_names)):
+        if z_names[j] in profiles:
+            continue  # its uncertainty enters through the profile envelope below
+        h = 1e-4
+        zp, zm = z_hat.copy(), z_hat.copy()
+        zp[j] += h
+        zm[j] -= h
+        qp, qm = q_at(zp), q_at(zm)
+        for k in q_hat:
+            grads[k][j] = (qp[k] - qm[k]) / (2 * h)
+    interval: dict[str, tuple[float, float] | None] = {}
+    env: dict[str, float] = {}
+    confidence_q: dict[str, float | None] = {}
+    reasons: dict[str, str] = {}
+    for k, value in q_hat.items():
+        if k in profiles:
+            pr = profiles[k]
+            if pr.lower == 0.0 and pr.upper is None:
+                confidence_q[k] = None
+                interval[k] = None
+                reasons[k] = (f"not identifiable: its profile likelihood stays within "
+                              f"{pr.threshold:.3g} of the best cost over all values tried "
+                              f"({pr.values.min():.4g} to {pr.values.max():.4g})")
+            elif pr.upper is None:
+                confidence_q[k] = None
+                interval[k] = (pr.lower, math.inf)
+                reasons[k] = f"bounded below only: profile interval [{pr.lower:.4g}, inf)"
+            else:
+                interval[k] = (pr.lower, pr.upper)
+                confidence_q[k] = max(pr.upper - value, value - pr.lower)
+            continue
+        if k in best.confidence and best.confidence[k] is None:
+            confidence_q[k] = None
+            interval[k] = None
+            reasons[k] = best.reasons.get(k, "not identifiable")
+            continue
+        g = grads[k]
+        half = tq * math.sqrt(max(float(g @ cov @ g), 0.0))
+        half = math.hypot(half, shifts.get(k, 0.0))
+        # Spread over the profile refits admitted by the profiled parameter's interval.
+        for pname, pr in profiles.items():
+            lo_p, hi_p = pr.lower, math.inf if pr.upper is None else pr.upper
+            for v, _, vals in prof_points[pname]:
+                if lo_p <= v <= hi_p:
+                    qv = _derived(base, quad, {**fixed, **vals, pname: v})[k]
+                    env[k] = max(env.get(k, 0.0), abs(qv - value))
+        half += env.get(k, 0.0)
+        confidence_q[k] = half
+        interval[k] = (value - half, value + half)
+    model = best.model()
     p = model.params
     symbols = {sym: float(getattr(p, fld)) for sym, fld in HEM_SYMBOL_FIELDS.items()}
     if base.coercive_density == "lognormal":
         symbols["b"] = float(p.coercive_log_spread)
     conf: dict[str, float | None] = {}
     for sym in symbols:
-        if sym in confidence_fit:
-            conf[sym] = confidence_fit[sym]
-        else:
+        if sym in ("C", "M_R", "eta"):
             conf[sym] = None
-            if sym in ("C", "M_R", "eta"):
-                reasons[sym] = (f"not identifiable on its own: only C/eta and C*M_R are; eta "
-                                f"held at the reference {base.reciprocal_slope:g}")
-            elif sym in held:
-                reasons[sym] = f"held at the reference {held[sym]:.4g} (poorly determined)"
-            elif sym == "zeta":
-                reasons[sym] = "held at the reference value (no strain data fitted)"
-    identifiable = {k: values[k] for k, c in confidence_fit.items() if c is not None}
-    identifiable_conf = {k: float(c) for k, c in confidence_fit.items() if c is not None}
+            reasons[sym] = (f"not identifiable on its own: only chi, M_irr (and C/eta, C*M_R) "
+                            f"are; eta held at the reference {base.reciprocal_slope:g}")
+        elif sym in fixed:
+            conf[sym] = None
+            reasons[sym] = (f"held at the reference {fixed[sym]:.4g}" +
+                            (" (no strain data fitted)" if sym == "zeta" and not use_strain
+                             else " (fit.hold_if_weak)"))
+        else:
+            conf[sym] = confidence_q.get(sym)
+    identifiable = {k: float(v) for k, v in q_hat.items()
+                    if k not in fixed and k not in profiles and confidence_q.get(k) is not None}
+    identifiable_conf = {k: float(confidence_q[k]) for k in identifiable}
+    intervals = {k: (None if iv is None else [float(iv[0]), float(iv[1])])
+                 for k, iv in interval.items() if k not in fixed}
     fit_curves = [predict(model, e) for e in fit_experiments]
     val_curves = [predict(model, e) for e in validate_experiments]
     val_rmse = _channel_rmse(validate_experiments, val_curves, use_strain)
@@ -404,11 +693,13 @@ def run_fit(
     return FitRunResult(
         parameters=p, symbols=symbols, confidence=conf, identifiable=identifiable,
         identifiable_confidence=identifiable_conf, reasons=reasons, held=held, notes=notes,
-        fit=final, first_fit=first_fit, fit_experiments=list(fit_experiments),
+        fit=best, first_fit=first if best is not first else None,
+        fit_experiments=list(fit_experiments),
         validate_experiments=validate_experiments, fit_curves=fit_curves,
         validate_curves=val_curves,
         fit_rmse=_channel_rmse(fit_experiments, fit_curves, use_strain),
         validate_rmse=val_rmse, validate_rmse_each=each, truth=truth, seed=seed,
+        intervals=intervals, profiles=profiles, kappa=kappa, total_nfev=nfev,
     )
 
 
