@@ -336,6 +336,15 @@ def h2_norm(sys: StateSpace) -> float:
         return float("inf")
     if np.max(red.poles().real) >= 0:
         return float("inf")
+    lam, V = np.linalg.eig(red.A)
+    if np.linalg.cond(V) < 1e8:
+        # modal Gramian: Wc_ij = -(b_i b_j^H) / (l_i + conj(l_j)); exact, and free of
+        # scipy's "eigenvalue pair sums to zero" perturbation for the lightly damped
+        # 1 Hz band-pass poles.
+        Bm = np.linalg.solve(V, red.B)
+        Cm = red.C @ V
+        Wc = -(Bm @ Bm.conj().T) / (lam[:, None] + lam.conj()[None, :])
+        return float(np.sqrt(max(np.trace(Cm @ Wc @ Cm.conj().T).real, 0.0)))
     Wc = sla.solve_continuous_lyapunov(red.A, -red.B @ red.B.T)
     return float(np.sqrt(max(np.trace(red.C @ Wc @ red.C.T), 0.0)))
 
