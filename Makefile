@@ -39,15 +39,25 @@ synth:
 	$(HYST) synth --h2   configs/synth.yaml --case iii --out $(R)/synth-h2-iii.h5  --json > $(R)/synth-h2-iii.json
 	$(HYST) synth --hinf configs/synth.yaml --case iii --out $(R)/synth-hinf-iii.h5 --json > $(R)/synth-hinf-iii.json
 
-# Six closed-loop runs (Section 4); exit 3 = the run went unstable (flagged in its .h5).
+# Six closed-loop runs (Section 4).  Exit 3: the run went unstable (flagged in its .h5);
+# exit 2: it could not run (e.g. a controller that cannot be sampled) -- the one-line
+# reason is kept in sim-<case>-<kind>.err and the report says so.  Anything else stops make.
 SIM = $(HYST) simulate
 simulate: synth
-	for k in h2 hinf; do for c in case-i case-ii case-iii; do \
-	  $(SIM) $$c configs/simulate.yaml --controller $$k --out $(R)/sim-$$c-$$k.h5 --json \
-	    > $(R)/sim-$$c-$$k.json || [ $$? -eq 3 ] || exit 1; \
+	@for k in h2 hinf; do for c in case-i case-ii case-iii; do \
+	  s=$(R)/sim-$$c-$$k; rc=0; \
+	  $(SIM) $$c configs/simulate.yaml --controller $$k --controllers $(R) --out $$s.h5 \
+	    --json > $$s.json \
+	    2> $$s.err || rc=$$?; cat $$s.err >&2; \
+	  case $$rc in 0|3) rm -f $$s.err;; 2) rm -f $$s.h5 $$s.json;; *) exit $$rc;; esac; \
 	done; done
 
+# Studies beyond the paper (hystctl study); each writes study-<name>.h5/.json/.png.
 study: synth
+	for s in milling-50hz mismatch delta-h bias; do \
+	  $(HYST) study $$s configs/study.yaml --controllers $(R) --out $(R)/study-$$s.h5 \
+	    --json > $(R)/study-$$s.json || exit 1; \
+	done
 
 diagnose:
 	$(HYST) diagnose-synth $(R)/diagnose-data --config configs/diagnose.yaml --json > $(R)/diagnose-data.json
@@ -58,6 +68,7 @@ diagnose:
 	fi
 
 report:
+	$(HYST) report $(R) --out $(R)/report.md --json > $(R)/report.json
 
 all:
 	@mkdir -p $(R)

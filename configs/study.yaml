@@ -10,6 +10,7 @@ speed:                      # milling-50hz: the real 3000 rpm stroke
     recentred: {}           # Section 3.2 literally: only the W_r centre moves to 50 Hz
     recentred-we-x50:       # plus W_e's gain x50, so |W_e| at 50 Hz equals its 1 Hz value
       weights.error.gain: 9.0e7
+  analysis_points: 200      # coarse loop-analysis grid: only the controllers are used
 mismatch:                   # case ii, rod perturbed around the inverse's parameters
   draws: 50
   spread: 0.10              # uniform in [0.9, 1.1] x nominal, each parameter independently

@@ -5,6 +5,7 @@
 from hystctl.cli import info  # noqa: F401
 from hystctl.cli import simulate  # noqa: F401
 from hystctl.cli import study  # noqa: F401
+from hystctl.cli import report  # noqa: F401
 from hystctl.cli import invert  # noqa: F401
 from hystctl.cli import fit  # noqa: F401
 from hystctl.cli import diagnose  # noqa: F401

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from dataclasses import asdict
 from pathlib import Path
@@ -29,6 +30,14 @@ EXIT_UNSTABLE = 3
 def controller_path(results_dir: Path, kind: str, design: str) -> Path:
     """Where ``make synth`` writes the controller of ``kind`` for the ``design`` weights."""
     return Path(results_dir) / f"synth-{kind}-{design}.h5"
+
+
+def with_results_dir(cfg: SimulateConfig, folder: Path | None) -> SimulateConfig:
+    """``cfg`` with ``controllers.results_dir`` replaced by ``folder`` (if given)."""
+    if folder is None:
+        return cfg
+    return dataclasses.replace(
+        cfg, controllers=dataclasses.replace(cfg.controllers, results_dir=str(folder)))
 
 
 def obtain_controller(cfg: SimulateConfig, kind: str, design: str,
@@ -96,6 +105,9 @@ def simulate(
         None, "--controller-file",
         help="Use this 'hystctl synth' result instead of <results_dir>/synth-<kind>-<design>.h5.",
     ),
+    controllers: Path | None = typer.Option(
+        None, "--controllers", help="Folder of synth-<kind>-<design>.h5 and default outputs "
+        "(overrides controllers.results_dir of the config)."),
     out: Path | None = typer.Option(
         None, "--out", help="HDF5 result; default <results_dir>/sim-<case>-<kind>.h5."
     ),
@@ -107,7 +119,7 @@ def simulate(
 
     check_case(case)
     kind = check_kind(controller)
-    cfg = load_config(SimulateConfig, config)
+    cfg = with_results_dir(load_config(SimulateConfig, config), controllers)
     design = DESIGN_FOR_CASE[case]
     ctrl, source = obtain_controller(cfg, kind, design, controller_file)
     result = run_simulation(cfg, case, ctrl)

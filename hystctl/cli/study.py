@@ -8,7 +8,7 @@ from typing import Any
 import typer
 
 from hystctl.cli.app import app, emit, progress
-from hystctl.cli.simulate import obtain_controller
+from hystctl.cli.simulate import obtain_controller, with_results_dir
 from hystctl.control.controller import Controller
 from hystctl.errors import ConfigError, HystctlError, SimulationError
 from hystctl.experiments import study as st
@@ -23,7 +23,8 @@ def _speed_controllers(cfg: st.StudyConfig, kinds: tuple[str, ...]
     from hystctl.experiments.synth import SynthConfig, run_synth, vary
 
     path = Path(cfg.speed.synth_config)
-    synth_cfg = load_config(SynthConfig, path)
+    synth_cfg = vary(load_config(SynthConfig, path), "analysis.points",
+                     cfg.speed.analysis_points)
     center = synth_cfg.weights.reference.center
     if abs(center - cfg.speed.reference_center) > 1e-9 * max(1.0, center):
         raise ConfigError(
@@ -69,6 +70,9 @@ def study(
     controller: str = typer.Option("h2", "--controller", help="h2 or hinf (not milling-50hz)."),
     out: Path | None = typer.Option(
         None, "--out", help="HDF5 result; default <results_dir>/study-<name>.h5."),
+    controllers: Path | None = typer.Option(
+        None, "--controllers", help="Folder of synth-<kind>-<design>.h5 (overrides the "
+        "simulate config's controllers.results_dir)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
 ) -> None:
     """Run one study beyond the paper; writes an HDF5 table, a figure and a summary."""
@@ -79,7 +83,7 @@ def study(
         raise SimulationError(f"unknown study {name!r}; use one of {', '.join(st.STUDIES)}")
     kind = check_kind(controller)
     cfg = load_config(st.StudyConfig, config)
-    sim = load_config(SimulateConfig, Path(cfg.simulate_config))
+    sim = with_results_dir(load_config(SimulateConfig, Path(cfg.simulate_config)), controllers)
     results_dir = Path(sim.controllers.results_dir)
     out = out or results_dir / f"study-{name}.h5"
     used: dict[str, tuple[Controller, str]] = {}

@@ -49,6 +49,9 @@ class SpeedStudy:
     variants : dict
         Named designs: each maps dotted synthesis-config keys to the values that
         replace those of ``synth_config`` ({} = the config as is) [-].
+    analysis_points : int
+        Frequency points of the synthesis' loop analysis; only the controller is
+        used here, so a coarse grid saves time [-].
     """
 
     stroke_frequency: float = 50.0
@@ -57,6 +60,7 @@ class SpeedStudy:
     synth_config: str = "configs/synth-50hz.yaml"
     reference_center: float = 50.0
     variants: dict = field(default_factory=lambda: {"recentred": {}})
+    analysis_points: int = 200
 
     def __post_init__(self) -> None:
         if not self.variants or not all(isinstance(v, dict) for v in self.variants.values()):

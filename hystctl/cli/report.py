@@ -1,0 +1,152 @@
+"""``hystctl report``: results/report.md from the simulation and study result files."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import typer
+
+from hystctl.cli.app import app, emit
+from hystctl.errors import DataFormatError
+from hystctl.experiments.report import KINDS, build_report
+from hystctl.experiments.study import STUDIES
+from hystctl.io.hdf5 import ATTRS, read_result
+from hystctl.io.simulation import read_simulation
+from hystctl.simulation.closed_loop import CASES
+
+
+def _read(path: Path) -> dict[str, Any]:
+    try:
+        return read_result(path)
+    except OSError as exc:
+        raise DataFormatError(f"{path}: not a readable HDF5 result ({exc}); rerun make all") \
+            from None
+
+
+def _rows(table: dict[str, Any]) -> list[dict[str, Any]]:
+    attrs = table.get(ATTRS, {})
+    columns = attrs.get("columns", [])
+    columns = json.loads(columns) if isinstance(columns, str) else list(columns)
+    n = int(attrs.get("rows", 0))
+    rows = []
+    for i in range(n):
+        row: dict[str, Any] = {}
+        for col in columns:
+            value = np.asarray(table[col])[i]
+            if isinstance(value, bytes):
+                text = value.decode()
+                if text:
+                    row[col] = text
+            else:
+                row[col] = float(value)
+        rows.append(row)
+    return rows
+
+
+def _simulations(results: Path) -> dict[tuple[str, str], dict[str, Any]]:
+    sims: dict[tuple[str, str], dict[str, Any]] = {}
+    for case in CASES:
+        for kind in KINDS:
+            stem = f"sim-{case}-{kind}"
+            h5, err = results / f"{stem}.h5", results / f"{stem}.err"
+            if err.exists() and err.read_text().strip():
+                sims[(case, kind)] = {"error": err.read_text().strip().splitlines()[-1]
+                                      .removeprefix("hystctl: error: ")}
+            elif h5.exists():
+                data = read_simulation(h5)
+                figures = [p.name for p in (results / f"{stem}.png",
+                                            results / f"{stem}-loops.png") if p.exists()]
+                sims[(case, kind)] = {"metrics": data["metrics"], "attrs": data["attrs"],
+                                      "config": data["config"], "figures": figures}
+    return sims
+
+
+def _studies(results: Path) -> dict[str, dict[str, Any]]:
+    out: dict[str, dict[str, Any]] = {}
+    for name in STUDIES:
+        path = results / f"study-{name}.h5"
+        if not path.exists():
+            continue
+        tree = _read(path)
+        summary = {k: v for k, v in tree.get(ATTRS, {}).items()}
+        out[name] = {"rows": _rows(tree["rows"]), "summary": summary,
+                     "figures": [p.name for p in sorted(results.glob(f"study-{name}*.png"))]}
+    return out
+
+
+def _notes(sims: dict[tuple[str, str], dict[str, Any]]) -> dict[str, str]:
+    ref = next((s for s in sims.values() if "config" in s), None)
+    if ref is None:
+        return {}
+    cfg, attrs = ref["config"], ref["attrs"]
+    loop, reference, quad = cfg["loop"], cfg["reference"], cfg["quadrature"]
+    return {
+        "reference (Figure 1b)": (
+            f"rest to {reference['ramp_start']} s, linear ramp to {reference['hold_position']} m "
+            f"by {reference['ramp_end']} s, hold to {reference['milling_start']} s, then a "
+            f"{reference['stroke_frequency']} Hz sine of {reference['stroke']} m peak-to-peak "
+            f"about the hold position to {reference['end_time']} s (r spans 0 to 1e-4 m)"),
+        "control rate": (
+            f"{loop['control_rate']:g} Hz: the controller is the ZOH-sampled synthesis "
+            "result; the inverse and the forward model are stepped at that rate; the plant "
+            "(21) is advanced exactly (matrix exponential) over each sample. Halving the step "
+            "changes the peak milling error by < 5 % (tests/test_closed_loop.py)"),
+        "bias point": (
+            f"H_0 = {loop['bias_field']:g} A/m, M_0 = "
+            f"{attrs.get('bias_magnetization_A_per_m', math.nan):.3g} A/m, reached from the "
+            "demagnetized rod on its initial curve; the plant input is M - M_0. H_0 = 0 puts "
+            "the head at y = 0 with no coil field and needs ~2e4 A/m for the hold, as the "
+            "paper's Figure 16 discussion says; the bias study shows the sensitivity"),
+        "inverse filter (case ii)": (
+            f"{loop['inverse']} with Delta-H = {loop['inverse_field_step']:g} A/m (about one "
+            "forward evaluation per sample: the real-time choice; see the Delta-H study)"),
+        "scale factor (case iii)": (
+            f"kappa = {attrs.get('scale_factor', math.nan):.3g}, the chord slope dM/dH of the "
+            "biased loop between the magnetizations the reference's extremes need"
+            if loop.get("scale_factor") is None else f"kappa = {loop['scale_factor']:g} (config)"),
+        "quadrature": (
+            f"{quad['coercive_points']} x {quad['interaction_points']} relays: one relay jump "
+            "is ~1 % of the stroke in M, the size of the paper's Figure 7 inversion error"),
+    }
+
+
+@app.command()
+def report(
+    results_dir: Path = typer.Argument(Path("results"), help="Folder of result files."),
+    out: Path | None = typer.Option(None, "--out", help="Markdown file; default "
+                                    "<results_dir>/report.md."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
+) -> None:
+    """Write the reproduction report: Section 4 table beside the paper, the studies."""
+    if not results_dir.is_dir():
+        raise DataFormatError(f"{results_dir}: no such results folder; run make all first")
+    sims = _simulations(results_dir)
+    studies = _studies(results_dir)
+    stamp = results_dir / "make-all.start"
+    elapsed = None
+    if stamp.exists():
+        try:
+            elapsed = time.time() - float(stamp.read_text().strip())
+        except ValueError:
+            elapsed = None
+    bench_path = results_dir / "bench.json"
+    bench = json.loads(bench_path.read_text()) if bench_path.exists() else None
+    text = build_report(sims, studies, make_all_seconds=elapsed, bench=bench,
+                        config_notes=_notes(sims))
+    out = out or results_dir / "report.md"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(".md.tmp")
+    tmp.write_text(text)
+    tmp.replace(out)
+    rows = {f"{c}/{k}": {key: s.get("metrics", {}).get(key) for key in
+                         ("max_error_um", "rms_error_um", "meets_tolerance", "unstable")}
+            | ({"error": s["error"]} if "error" in s else {})
+            for (c, k), s in sims.items()}
+    summary = {"out": str(out), "simulations": rows, "studies": sorted(studies),
+               "make_all_seconds": elapsed}
+    emit(summary, as_json, f"wrote {out} ({len(sims)} simulations, {len(studies)} studies)")

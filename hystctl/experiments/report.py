@@ -1,0 +1,212 @@
+"""The reproduction report (``hystctl report``): markdown from already-read results.
+
+:func:`build_report` takes plain data (what the CLI read from ``results/``) and
+returns the markdown text; it reads and writes nothing itself.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from hystctl.experiments.simulate import DESIGN_FOR_CASE, PAPER_RESULTS
+from hystctl.simulation.closed_loop import CASES
+
+KINDS = ("h2", "hinf")
+
+
+def _f(value: Any, digits: int = 2) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "-"
+    return f"{value:.{digits}f}"
+
+
+def paper_verdict(case: str, metrics: dict[str, Any] | None, error: str | None) -> str:
+    """Does this run reproduce the paper's qualitative outcome? One short phrase."""
+    if error:
+        return "no: not run (see below)"
+    if metrics is None:
+        return "no: missing"
+    if metrics.get("unstable"):
+        return "no: unstable"
+    peak = metrics["max_error_um"]
+    passes = bool(metrics["meets_tolerance"])
+    if case in ("case-i", "case-ii"):
+        return "yes (passes)" if passes else "no: fails where the paper passes"
+    if passes:
+        return "no: passes where the paper fails"
+    return "yes (fails, in the paper's 6-7 um range)" if 5.0 <= peak <= 8.0 else (
+        "partly: fails, but outside the paper's 6-7 um")
+
+
+def _fig(links: list[str]) -> str:
+    return " ".join(f"[{name.rsplit('-', 1)[-1] if 'loops' in name else 'r,y,e'}]({name})"
+                    for name in links) or "-"
+
+
+def build_report(sims: dict[tuple[str, str], dict[str, Any]],
+                 studies: dict[str, dict[str, Any]],
+                 *, make_all_seconds: float | None, bench: dict[str, Any] | None,
+                 config_notes: dict[str, Any]) -> str:
+    """Markdown of the reproduction report.
+
+    Parameters
+    ----------
+    sims : dict
+        (case, kind) -> {"metrics": {...}, "attrs": {...}, "figures": [names],
+        "error": str or None}.
+    studies : dict
+        Study name -> {"rows": [dict], "summary": {...}, "figures": [names]}.
+    make_all_seconds : float or None
+        Elapsed time of ``make all`` up to the report [s].
+    bench : dict or None
+        ``results/bench.json`` if present.
+    config_notes : dict
+        The choices to state: control rate, bias, Delta-H, quadrature, scale factor.
+    """
+    lines = ["# hystctl reproduction report: Smith & Nealis, Section 4", ""]
+    if make_all_seconds is not None:
+        lines += [f"`make all` had run for **{make_all_seconds:.0f} s** when this report was "
+                  "written (everything but the slow tests that follow it; the final total is "
+                  "printed by make).", ""]
+    lines += [
+        "Milling-phase metrics are over the stroke after its first period; the tracking "
+        "error is the true r - y (the 60 Hz sensor noise enters through the controller, not "
+        "the metric).  Tolerance 2 um.", "",
+        "## Section 4: six runs (and the 3000 rpm stroke)", "",
+        "| case | controller | design | peak [um] | RMS [um] | hold peak [um] | "
+        "paper | pass 2 um | reproduces the paper? | figures |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    notes = []
+    for kind in KINDS:
+        for case in CASES:
+            sim = sims.get((case, kind))
+            paper = PAPER_RESULTS[(case, kind)][0]
+            metrics = sim.get("metrics") if sim else None
+            error = sim.get("error") if sim else None
+            verdict = paper_verdict(case, metrics, error)
+            if metrics and not error:
+                passed = "PASS" if metrics["meets_tolerance"] else (
+                    "UNSTABLE" if metrics.get("unstable") else "FAIL")
+                lines.append(
+                    f"| {case} | {kind} | {DESIGN_FOR_CASE[case]} | "
+                    f"{_f(metrics['max_error_um'])} | {_f(metrics['rms_error_um'])} | "
+                    f"{_f(metrics['hold_max_error_um'])} | {paper} | {passed} | {verdict} | "
+                    f"{_fig(sim.get('figures', []))} |")
+            else:
+                lines.append(f"| {case} | {kind} | {DESIGN_FOR_CASE[case]} | - | - | - | "
+                             f"{paper} | - | {verdict} | - |")
+            if error:
+                notes.append(f"* **{case} / {kind}** did not run: `{error}`")
+            elif verdict.startswith(("no", "partly")):
+                notes.append(f"* **{case} / {kind}**: {verdict}; " + _explain(case, metrics))
+    speed = studies.get("milling-50hz")
+    if speed:
+        for r in speed["rows"]:
+            label = f"{r['case']} @ {speed['summary'].get('stroke_frequency_hz', 50):g} Hz"
+            if "error" in r:
+                lines.append(f"| {label} | {r['controller']} | {r['variant']} | - | - | - | "
+                             "(not in the paper) | - | - | - |")
+                continue
+            passed = "PASS" if r["meets_tolerance"] else "FAIL"
+            fig = f"study-milling-50hz-{r['variant']}-{r['case']}-{r['controller']}.png"
+            lines.append(f"| {label} | {r['controller']} | {r['variant']} | "
+                         f"{_f(r['max_error_um'])} | {_f(r['rms_error_um'])} | "
+                         f"{_f(r['hold_max_error_um'])} | (not in the paper) | {passed} | - | "
+                         f"[r,y,e]({fig}) |")
+    lines.append("")
+    if notes:
+        lines += ["### Where the paper is not reproduced, and why", ""] + notes + [""]
+    lines += _studies(studies)
+    lines += _choices(config_notes, bench)
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def _explain(case: str, metrics: dict[str, Any] | None) -> str:
+    if metrics is None:
+        return "no result file."
+    if metrics.get("unstable"):
+        return ("the error grew without bound: the uncompensated hysteresis changes the "
+                "loop gain (local slope of M(H) against the scale factor) beyond the "
+                "design's margins, which the linear design cannot see.")
+    if case == "case-iii":
+        return ("the size of the uncompensated-hysteresis error depends on the bias point "
+                "and the scale factor, which the paper does not give (see the bias study).")
+    return ("the design's tracking at 1 Hz and its 60 Hz noise rejection set this error; "
+            "the paper does not publish the weight gains this design uses.")
+
+
+def _studies(studies: dict[str, dict[str, Any]]) -> list[str]:
+    out: list[str] = []
+    mm = studies.get("mismatch")
+    if mm:
+        s = mm["summary"]
+        out += ["## Model mismatch (case ii, beyond the paper)", "",
+                f"The rod's hysteresis parameters ({s.get('parameters', 'six HEM parameters')}) "
+                f"drawn uniformly within +-{100 * s['spread']:g} % of the inverse's, "
+                f"{s['draws']} seeded draws (seed {s['seed']}), {s['horizon_s']:g} s horizon "
+                "(metrics over the second milling period, to keep it cheap).", "",
+                "| no mismatch [um] | median peak [um] | 95th percentile [um] | worst [um] | "
+                "fraction meeting 2 um | unstable draws |",
+                "| --- | --- | --- | --- | --- | --- |",
+                f"| {_f(s['nominal_max_error_um'])} | {_f(s['median_max_error_um'])} | "
+                f"{_f(s['p95_max_error_um'])} | {_f(s['worst_max_error_um'])} | "
+                f"{s['fraction_meeting_tolerance']:.2f} | {s['unstable_draws']} |", "",
+                f"![mismatch]({mm['figures'][0]})" if mm.get("figures") else "", ""]
+    dh = studies.get("delta-h")
+    if dh:
+        out += ["## Delta-H of Algorithm 1: accuracy against cost (case ii)", "",
+                f"Largest single-relay jump of the model: "
+                f"{dh['summary'].get('jump_bound_A_per_m', float('nan')):.0f} A/m "
+                "(the floor of any inverse's error).", "",
+                "| inverse | Delta-H [A/m] | peak [um] | RMS [um] | max abs d [A/m] | "
+                "forward evals / sample | inverse cost [us / sample] |",
+                "| --- | --- | --- | --- | --- | --- | --- |"]
+        for r in dh["rows"]:
+            step = "-" if r["inverse"] == "exact" else f"{r['field_step_A_per_m']:g}"
+            out.append(f"| {r['inverse']} | {step} | {_f(r.get('max_error_um'))} | "
+                       f"{_f(r.get('rms_error_um'))} | {_f(r.get('max_abs_d_A_per_m'), 0)} | "
+                       f"{_f(r['evaluations_per_sample'])} | "
+                       f"{_f(r['inverse_us_per_sample'], 3)} |")
+        out += ["", f"![delta-h]({dh['figures'][0]})" if dh.get("figures") else "", ""]
+    bias = studies.get("bias")
+    if bias:
+        out += ["## Bias point H_0 (Section 2.3 leaves it open)", "",
+                "| case | H_0 [A/m] | M_0 [A/m] | scale factor | peak [um] | RMS [um] | "
+                "max coil field [A/m] | note |",
+                "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+        for r in bias["rows"]:
+            if "error" in r:
+                out.append(f"| {r['case']} | {r['bias_field_A_per_m']:g} | - | - | - | - | - | "
+                           f"not run: {r['error'][:90]} |")
+                continue
+            out.append(f"| {r['case']} | {r['bias_field_A_per_m']:g} | "
+                       f"{r['bias_magnetization_A_per_m']:.3g} | {r['scale_factor']:.3g} | "
+                       f"{_f(r['max_error_um'])} | {_f(r['rms_error_um'])} | "
+                       f"{r['max_coil_field_A_per_m']:.3g} | "
+                       f"{'unstable' if r['unstable'] else ''} |")
+        out += ["", f"![bias]({bias['figures'][0]})" if bias.get("figures") else "", ""]
+    speed = studies.get("milling-50hz")
+    if speed:
+        errs = [r for r in speed["rows"] if "error" in r]
+        out += ["## 3000 rpm (50 Hz stroke)", "",
+                f"{speed['summary'].get('cases_meeting_tolerance', 0)} of "
+                f"{speed['summary'].get('runs', 0)} runs meet 2 um (rows in the table above).",
+                ""]
+        out += [f"* {r['variant']} {r['case']} / {r['controller']} not run: `{r['error']}`"
+                for r in errs]
+        out.append("")
+    return out
+
+
+def _choices(notes: dict[str, Any], bench: dict[str, Any] | None) -> list[str]:
+    out = ["## Choices the paper leaves open", ""]
+    out += [f"* **{k}**: {v}" for k, v in notes.items()]
+    if bench:
+        rt = bench.get("case_ii_realtime_factor")
+        us = bench.get("case_ii_us_per_sample")
+        if rt is not None and us is not None:
+            out.append(f"* **speed** (make bench): case ii loop {us:.2f} us per sample, "
+                       f"{rt:.0f}x faster than real time at the control rate.")
+    return out + [""]

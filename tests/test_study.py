@@ -1,0 +1,101 @@
+"""``hystctl study``: the Monte Carlo, Delta-H and bias studies on cheap settings.
+
+Cheap settings: 16 x 16 quadrature, a 5 Hz stroke over 0.6 s, and the PI controller of
+tests/test_closed_loop.py; the 50 Hz study (8 syntheses) runs in the slow test only.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from hystctl.cli import main
+from hystctl.experiments import study as st
+from hystctl.experiments.simulate import SimulateConfig
+from hystctl.io.hdf5 import read_result
+from hystctl.models.parameters import TERFENOL_D, QuadratureSettings
+from hystctl.simulation.reference import ReferenceTrajectory
+from tests.test_cli_simulate import SHORT, write_config, write_pi
+from tests.test_closed_loop import pi_controller
+
+SIM = dataclasses.replace(
+    SimulateConfig(),
+    reference=ReferenceTrajectory(**SHORT["reference"]),
+    quadrature=QuadratureSettings(coercive_points=16, interaction_points=16),
+)
+
+
+def _controller():
+    k = pi_controller()
+    from hystctl.control.controller import Controller
+
+    return Controller(A=k.A, B=k.B, C=k.C, D=k.D, kind="h2", gamma=1.0)
+
+
+def test_mismatch_draws_are_seeded_and_within_the_spread() -> None:
+    study = st.MismatchStudy(draws=20, spread=0.1, seed=7)
+    a = st.perturbed_parameters(TERFENOL_D, study)
+    b = st.perturbed_parameters(TERFENOL_D, study)
+    assert a == b  # seeded
+    factors = np.array([[d[k] / getattr(TERFENOL_D, k) for k in study.parameters] for d in a])
+    assert factors.min() >= 0.9 and factors.max() <= 1.1
+    assert len({tuple(f) for f in factors}) == 20
+
+
+def test_mismatch_summary_matches_its_rows() -> None:
+    cfg = st.StudyConfig(mismatch=st.MismatchStudy(draws=4, end_time=0.6))
+    res = st.run_mismatch(cfg, SIM, _controller())
+    peaks = np.array([r["max_error_um"] for r in res.rows])
+    assert res.summary["median_max_error_um"] == pytest.approx(np.median(peaks))
+    assert res.summary["fraction_meeting_tolerance"] == pytest.approx(
+        np.mean([p <= 2.0 for p in peaks]))
+    # A perturbed rod differs from the nominal one, so its error differs too.
+    assert not np.allclose(peaks, res.summary["nominal_max_error_um"])
+
+
+def test_delta_h_cost_falls_as_the_step_grows() -> None:
+    # Fewer forward evaluations per sample with a larger Delta-H is the trade Section 2.2
+    # describes; the count is deterministic (timings are not, so they are not compared).
+    cfg = st.StudyConfig(delta_h=st.DeltaHStudy(field_steps=(5.0, 500.0)))
+    res = st.run_delta_h(cfg, SIM, _controller())
+    evals = [r["evaluations_per_sample"] for r in res.rows]
+    assert evals[0] > 5 * evals[1]
+    assert [r["inverse"] for r in res.rows] == ["algorithm1", "algorithm1", "exact"]
+    assert all(r["inverse_us_per_sample"] > 0 for r in res.rows)
+
+
+def test_bias_rows_carry_the_bias_point() -> None:
+    cfg = st.StudyConfig(bias=st.BiasStudy(bias_fields=(0.0, 1.0e4), cases=("case-iii",)))
+    res = st.run_bias(cfg, SIM, {"iii": _controller()})
+    assert [r["bias_field_A_per_m"] for r in res.rows] == [0.0, 1.0e4]
+    # M_0 on the initial curve: 0 at H_0 = 0 for the symmetric demagnetized rod, > 0 above.
+    assert res.rows[0]["bias_magnetization_A_per_m"] == pytest.approx(0.0, abs=1e-6)
+    assert res.rows[1]["bias_magnetization_A_per_m"] > 5e4
+    assert res.rows[0]["scale_factor"] != res.rows[1]["scale_factor"]
+
+
+def test_study_cli_writes_table_and_figure(tmp_path: Path,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    sim = write_config(tmp_path)
+    write_pi(tmp_path / "synth-h2-ii.h5")
+    cfg = tmp_path / "study.yaml"
+    cfg.write_text(yaml.safe_dump({"simulate_config": str(sim),
+                                   "mismatch": {"draws": 3, "end_time": 0.6}}))
+    assert main(["study", "mismatch", str(cfg), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["draws"] == 3 and len(summary["rows"]) == 3
+    tree = read_result(tmp_path / "study-mismatch.h5")
+    assert tree["rows"]["max_error_um"].shape == (3,)
+    assert tree["@attrs"]["seed"] == 20240
+    assert (tmp_path / "study-mismatch.png").stat().st_size > 0
+
+
+def test_unknown_study_is_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["study", "speed-of-light"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "unknown study 'speed-of-light'" in err
