@@ -116,3 +116,35 @@ def test_controller_dimension_mismatch_is_exit_2(tmp_path: Path,
     assert main(["simulate", "case-i", str(cfg), "--controller-file", str(ctrl)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "2 input(s)" in err
+
+
+@pytest.mark.slow
+def test_six_paper_runs_with_synthesized_controllers() -> None:
+    # The Section 4 runs with the H2 and H-infinity designs of hystctl synth (configs/
+    # synth.yaml), synthesized in-process.  Paper (Figures 15, 16, 20, 21): cases i and ii
+    # stay within 2 um.  Convergence with the real controller: halving the step changes
+    # the case ii peak by < 5 %.  Case iii is only required to be stable or refused with
+    # a SimulationError (its design may not be samplable; the report states which).
+    import dataclasses
+
+    from hystctl.errors import SimulationError
+    from hystctl.experiments.simulate import SimulateConfig, run_simulation
+    from hystctl.experiments.synth import SynthConfig, run_synth
+    from hystctl.io.config import load_config
+
+    synth = load_config(SynthConfig, Path(__file__).resolve().parents[1] / "configs/synth.yaml")
+    cfg = SimulateConfig()
+    for kind in ("h2", "hinf"):
+        k2 = run_synth(synth, kind, "ii").synthesis.controller
+        for case in ("case-i", "case-ii"):
+            res = run_simulation(cfg, case, k2)
+            assert not res.unstable and res.metrics.meets_tolerance, (kind, case)
+        fine = run_simulation(dataclasses.replace(
+            cfg, loop=dataclasses.replace(cfg.loop, control_rate=40_000.0)), "case-ii", k2)
+        coarse = run_simulation(cfg, "case-ii", k2)
+        assert abs(coarse.metrics.max_error_um / fine.metrics.max_error_um - 1) < 0.05
+        try:
+            k3 = run_synth(synth, kind, "iii").synthesis.controller
+            run_simulation(cfg, "case-iii", k3)
+        except SimulationError as exc:
+            assert "too large for a stable sampled loop" in str(exc)

@@ -99,3 +99,42 @@ def test_unknown_study_is_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["study", "speed-of-light"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "unknown study 'speed-of-light'" in err
+
+
+def test_report_table_verdicts_and_missing_runs(tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    sim = write_config(tmp_path)
+    write_pi(tmp_path / "synth-h2-ii.h5")
+    assert main(["simulate", "case-ii", str(sim), "--json"]) == 0
+    (tmp_path / "sim-case-iii-h2.err").write_text(
+        "hystctl: error: control step 5e-05 s is too large for a stable sampled loop\n")
+    capsys.readouterr()
+    assert main(["report", str(tmp_path), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    text = (tmp_path / "report.md").read_text()
+    ours = summary["simulations"]["case-ii/h2"]["max_error_um"]
+    row = next(line for line in text.splitlines() if line.startswith("| case-ii | h2 |"))
+    assert f"{ours:.2f}" in row and "under 2 um (Fig. 16)" in row
+    assert "[r,y,e](sim-case-ii-h2.png)" in row
+    assert "**case-iii / h2** did not run: `control step 5e-05 s" in text
+    assert summary["simulations"]["case-iii/h2"]["error"].startswith("control step")
+
+
+@pytest.mark.parametrize(
+    "case, metrics, verdict",
+    [
+        ("case-ii", {"max_error_um": 1.5, "meets_tolerance": True, "unstable": False}, "yes"),
+        ("case-ii", {"max_error_um": 2.5, "meets_tolerance": False, "unstable": False}, "no"),
+        ("case-iii", {"max_error_um": 6.5, "meets_tolerance": False, "unstable": False}, "yes"),
+        ("case-iii", {"max_error_um": 3.0, "meets_tolerance": False, "unstable": False},
+         "partly"),
+        ("case-iii", {"max_error_um": 1.0, "meets_tolerance": True, "unstable": False}, "no"),
+        ("case-i", {"max_error_um": float("nan"), "meets_tolerance": False, "unstable": True},
+         "no: unstable"),
+    ],
+)
+def test_paper_verdicts(case: str, metrics: dict, verdict: str) -> None:
+    # The paper's outcomes (Section 4): cases i and ii pass 2 um; case iii fails at 6-7 um.
+    from hystctl.experiments.report import paper_verdict
+
+    assert paper_verdict(case, metrics, None).startswith(verdict)
