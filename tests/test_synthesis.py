@@ -58,12 +58,17 @@ def test_hinf_gamma_against_frequencywise_bound(designs) -> None:
 def test_eps_e_does_not_matter() -> None:
     # Issue requirement: |S| at 1 and 60 Hz and the closed-loop norms agree within 1 %
     # across eps_e = 1e-8 ... 1e-3 (the published value and a regularized one).
+    f = np.array([1.0, 60.0])
+    P = PAPER_TRANSDUCER.frequency_response(f)
     rows = {}
     for eps in (1e-8, 1e-5, 1e-3):
         cfg = vary(SynthConfig(), "weights.error.pole", eps)
+        _, gp, _ = prepare(cfg, "ii")
         for kind in ("h2", "hinf"):
-            a = run_synth(cfg, kind, "ii").analysis
-            rows[(kind, eps)] = np.array([a.S_1hz, a.S_60hz, a.h2_norm, a.hinf_norm])
+            r, _ = synthesize(gp, kind, cfg.synthesis)
+            S = np.abs(1 / (1 + P * r.controller.frequency_response(f)[:, 0, 0]))
+            h2, hinf, _ = closed_loop_norms(gp, r.scaled)
+            rows[(kind, eps)] = np.array([S[0], S[1], h2, hinf])
     for kind in ("h2", "hinf"):
         ref = rows[(kind, 1e-8)]
         for eps in (1e-5, 1e-3):
