@@ -51,6 +51,11 @@ simulate: synth
 	    2> $$s.err || rc=$$?; cat $$s.err >&2; \
 	  case $$rc in 0|3) rm -f $$s.err;; 2) rm -f $$s.h5 $$s.json;; *) exit $$rc;; esac; \
 	done; done
+	@# Supplementary: case iii driven by the case ii design (reported beside the paper's case iii).
+	@for k in h2 hinf; do s=$(R)/sim-case-iii-$$k-ii-design; \
+	  $(SIM) case-iii configs/simulate.yaml --controller $$k --controller-file \
+	    $(R)/synth-$$k-ii.h5 --out $$s.h5 --json > $$s.json || [ $$? -eq 3 ] || exit 1; \
+	done
 
 # Studies beyond the paper (hystctl study); each writes study-<name>.h5/.json/.png.
 study: synth

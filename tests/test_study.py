@@ -115,7 +115,7 @@ def test_report_table_verdicts_and_missing_runs(tmp_path: Path,
     ours = summary["simulations"]["case-ii/h2"]["max_error_um"]
     row = next(line for line in text.splitlines() if line.startswith("| case-ii | h2 |"))
     assert f"{ours:.2f}" in row and "under 2 um (Fig. 16)" in row
-    assert "[r,y,e](sim-case-ii-h2.png)" in row
+    assert "[r, y, e](sim-case-ii-h2.png)" in row
     assert "**case-iii / h2** did not run: `control step 5e-05 s" in text
     assert summary["simulations"]["case-iii/h2"]["error"].startswith("control step")
 

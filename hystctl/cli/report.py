@@ -50,19 +50,20 @@ def _rows(table: dict[str, Any]) -> list[dict[str, Any]]:
 
 def _simulations(results: Path) -> dict[tuple[str, str], dict[str, Any]]:
     sims: dict[tuple[str, str], dict[str, Any]] = {}
-    for case in CASES:
-        for kind in KINDS:
-            stem = f"sim-{case}-{kind}"
-            h5, err = results / f"{stem}.h5", results / f"{stem}.err"
-            if err.exists() and err.read_text().strip():
-                sims[(case, kind)] = {"error": err.read_text().strip().splitlines()[-1]
-                                      .removeprefix("hystctl: error: ")}
-            elif h5.exists():
-                data = read_simulation(h5)
-                figures = [p.name for p in (results / f"{stem}.png",
-                                            results / f"{stem}-loops.png") if p.exists()]
-                sims[(case, kind)] = {"metrics": data["metrics"], "attrs": data["attrs"],
-                                      "config": data["config"], "figures": figures}
+    pairs = [(c, k) for c in CASES for k in KINDS] + [("case-iii", f"{k}-ii-design")
+                                                      for k in KINDS]
+    for case, kind in pairs:
+        stem = f"sim-{case}-{kind}"
+        h5, err = results / f"{stem}.h5", results / f"{stem}.err"
+        if err.exists() and err.read_text().strip():
+            sims[(case, kind)] = {"error": err.read_text().strip().splitlines()[-1]
+                                  .removeprefix("hystctl: error: ")}
+        elif h5.exists():
+            data = read_simulation(h5)
+            figures = [p.name for p in (results / f"{stem}.png",
+                                        results / f"{stem}-loops.png") if p.exists()]
+            sims[(case, kind)] = {"metrics": data["metrics"], "attrs": data["attrs"],
+                                  "config": data["config"], "figures": figures}
     return sims
 
 

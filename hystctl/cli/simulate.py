@@ -129,7 +129,8 @@ def simulate(
              "quadrature": asdict(cfg.quadrature), "transducer": asdict(cfg.transducer)}
     tree = simulation_tree(result, ctrl, kind, source, model)
     written = write_result(out, tree, cfg, seed=cfg.noise.seed, command=f"simulate {case}")
-    title = f"{case}, {kind.upper()} controller ({design} design)"
+    title = (f"{case}, {kind.upper()} controller ({design} design)" if controller_file is None
+             else f"{case}, {kind.upper()} controller from {controller_file.name}")
     fig1 = tracking_figure(result, written.with_suffix(".png"), title)
     fig2 = loops_figure(result, written.with_name(written.stem + "-loops.png"), title)
     summary = simulation_summary(result, case, kind, source)

@@ -21,7 +21,8 @@ def _f(value: Any, digits: int = 2) -> str:
     return f"{value:.{digits}f}"
 
 
-def paper_verdict(case: str, metrics: dict[str, Any] | None, error: str | None) -> str:
+def paper_verdict(case: str, metrics: dict[str, Any] | None, error: str | None,
+                  paper_bound_um: float = 2.0) -> str:
     """Does this run reproduce the paper's qualitative outcome? One short phrase."""
     if error:
         return "no: not run (see below)"
@@ -32,7 +33,10 @@ def paper_verdict(case: str, metrics: dict[str, Any] | None, error: str | None) 
     peak = metrics["max_error_um"]
     passes = bool(metrics["meets_tolerance"])
     if case in ("case-i", "case-ii"):
-        return "yes (passes)" if passes else "no: fails where the paper passes"
+        if not passes:
+            return "no: fails where the paper passes"
+        return "yes (passes)" if peak <= paper_bound_um else (
+            f"partly: passes 2 um, above the paper's {paper_bound_um:g} um")
     if passes:
         return "no: passes where the paper fails"
     return "yes (fails, in the paper's 6-7 um range)" if 5.0 <= peak <= 8.0 else (
@@ -40,7 +44,7 @@ def paper_verdict(case: str, metrics: dict[str, Any] | None, error: str | None) 
 
 
 def _fig(links: list[str]) -> str:
-    return " ".join(f"[{name.rsplit('-', 1)[-1] if 'loops' in name else 'r,y,e'}]({name})"
+    return " ".join(f"[{'H-M, H-y' if name.endswith('-loops.png') else 'r, y, e'}]({name})"
                     for name in links) or "-"
 
 
@@ -82,10 +86,10 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
     for kind in KINDS:
         for case in CASES:
             sim = sims.get((case, kind))
-            paper = PAPER_RESULTS[(case, kind)][0]
+            paper, bound = PAPER_RESULTS[(case, kind)]
             metrics = sim.get("metrics") if sim else None
             error = sim.get("error") if sim else None
-            verdict = paper_verdict(case, metrics, error)
+            verdict = paper_verdict(case, metrics, error, bound)
             if metrics and not error:
                 passed = "PASS" if metrics["meets_tolerance"] else (
                     "UNSTABLE" if metrics.get("unstable") else "FAIL")
@@ -98,9 +102,21 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
                 lines.append(f"| {case} | {kind} | {DESIGN_FOR_CASE[case]} | - | - | - | "
                              f"{paper} | - | {verdict} | - |")
             if error:
-                notes.append(f"* **{case} / {kind}** did not run: `{error}`")
+                notes.append(f"* **{case} / {kind}** did not run: `{error}`. "
+                             + _explain_error(error))
             elif verdict.startswith(("no", "partly")):
                 notes.append(f"* **{case} / {kind}**: {verdict}; " + _explain(case, metrics))
+    for kind in KINDS:
+        extra = sims.get(("case-iii", f"{kind}-ii-design"))
+        if extra and extra.get("metrics"):
+            m = extra["metrics"]
+            passed = "PASS" if m["meets_tolerance"] else (
+                "UNSTABLE" if m.get("unstable") else "FAIL")
+            lines.append(
+                f"| case-iii (supplementary) | {kind} | ii | {_f(m['max_error_um'])} | "
+                f"{_f(m['rms_error_um'])} | {_f(m['hold_max_error_um'])} | "
+                f"{PAPER_RESULTS[('case-iii', kind)][0]} | {passed} | "
+                f"{paper_verdict('case-iii', m, None)} | {_fig(extra.get('figures', []))} |")
     speed = studies.get("milling-50hz")
     if speed:
         for r in speed["rows"]:
@@ -114,13 +130,24 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
             lines.append(f"| {label} | {r['controller']} | {r['variant']} | "
                          f"{_f(r['max_error_um'])} | {_f(r['rms_error_um'])} | "
                          f"{_f(r['hold_max_error_um'])} | (not in the paper) | {passed} | - | "
-                         f"[r,y,e]({fig}) |")
+                         f"[r, y, e]({fig}) |")
     lines.append("")
     if notes:
         lines += ["### Where the paper is not reproduced, and why", ""] + notes + [""]
     lines += _studies(studies)
     lines += _choices(config_notes, bench)
     return "\n".join(lines).rstrip() + "\n"
+
+
+def _explain_error(error: str) -> str:
+    if "stable sampled loop" in error:
+        return ("The controller stabilizes the continuous loop but has almost no delay "
+                "margin: sampled at the control rate (zero-order hold, about half a sample "
+                "of delay) the linear loop is already unstable (python-control's "
+                "sample_system agrees).  The paper gives no sample rate (its runs were "
+                "presumably continuous-time), so this design is not realizable at a real-time "
+                "rate; the supplementary row runs case iii with the case ii design instead.")
+    return "See the message; fix the input and rerun make all."
 
 
 def _explain(case: str, metrics: dict[str, Any] | None) -> str:
