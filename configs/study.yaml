@@ -25,3 +25,4 @@ delta_h:                    # Algorithm 1 step sweep (plus the exact inverse)
 bias:                       # bias point H_0 (Section 2.3 leaves it open)
   bias_fields: [-2.0e4, -1.0e4, 0.0, 1.0e4, 2.0e4]       # [A/m]
   cases: [case-ii, case-iii]
+  case_iii_design: ii       # the case iii designs cannot be sampled at 20 kHz (see the report)

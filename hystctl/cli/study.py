@@ -101,10 +101,11 @@ def study(
         result = st.run_delta_h(cfg, sim, used["ii"][0])
     else:
         used["ii"] = obtain_controller(sim, kind, "ii", None)
-        try:
-            used["iii"] = obtain_controller(sim, kind, "iii", None)
-        except HystctlError:
-            pass  # the case iii rows say so
+        if cfg.bias.case_iii_design == "iii":
+            try:
+                used["iii"] = obtain_controller(sim, kind, "iii", None)
+            except HystctlError:
+                pass  # the case iii rows say so
         result = st.run_bias(cfg, sim, {k: v[0] for k, v in used.items()})
     tree = study_tree(name, result.rows, {**result.summary, "controller_kind": kind}, used)
     written = write_result(out, tree, {"study": cfg, "simulate": sim},

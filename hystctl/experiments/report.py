@@ -200,15 +200,15 @@ def _studies(studies: dict[str, dict[str, Any]]) -> list[str]:
     bias = studies.get("bias")
     if bias:
         out += ["## Bias point H_0 (Section 2.3 leaves it open)", "",
-                "| case | H_0 [A/m] | M_0 [A/m] | scale factor | peak [um] | RMS [um] | "
+                "| case | design | H_0 [A/m] | M_0 [A/m] | scale factor | peak [um] | RMS [um] | "
                 "max coil field [A/m] | note |",
-                "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+                "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
         for r in bias["rows"]:
             if "error" in r:
-                out.append(f"| {r['case']} | {r['bias_field_A_per_m']:g} | - | - | - | - | - | "
-                           f"not run: {r['error'][:90]} |")
+                out.append(f"| {r['case']} | - | {r['bias_field_A_per_m']:g} | - | - | - | - | - "
+                           f"| - | not run: {r['error'][:90]} |")
                 continue
-            out.append(f"| {r['case']} | {r['bias_field_A_per_m']:g} | "
+            out.append(f"| {r['case']} | {r.get('design', '-')} | {r['bias_field_A_per_m']:g} | "
                        f"{r['bias_magnetization_A_per_m']:.3g} | {r['scale_factor']:.3g} | "
                        f"{_f(r['max_error_um'])} | {_f(r['rms_error_um'])} | "
                        f"{r['max_coil_field_A_per_m']:.3g} | "

@@ -139,10 +139,17 @@ class BiasStudy:
         H_0 values; M_0 on the initial curve from the demagnetized state [A/m].
     cases : tuple of str
         Cases simulated at each bias [-].
+    case_iii_design : str
+        Synthesis design ("ii" or "iii") driving case iii here [-].
     """
 
     bias_fields: tuple[float, ...] = (-2.0e4, -1.0e4, 0.0, 1.0e4, 2.0e4)
     cases: tuple[str, ...] = ("case-ii", "case-iii")
+    case_iii_design: str = "iii"
+
+    def __post_init__(self) -> None:
+        if self.case_iii_design not in ("ii", "iii"):
+            raise ConfigError(f"bias.case_iii_design = {self.case_iii_design!r}; use ii or iii")
 
 
 @dataclass(frozen=True)
@@ -319,7 +326,7 @@ def run_bias(config: StudyConfig, sim: SimulateConfig,
     for h0 in s.bias_fields:
         cfg = _with(sim, loop={"bias_field": float(h0)})
         for case in s.cases:
-            design = "iii" if case == "case-iii" else "ii"
+            design = s.case_iii_design if case == "case-iii" else "ii"
             if design not in controllers:
                 rows.append({"case": case, "bias_field_A_per_m": float(h0),
                              "error": f"no case {design} controller"})
@@ -329,7 +336,7 @@ def run_bias(config: StudyConfig, sim: SimulateConfig,
             except SimulationError as exc:
                 rows.append({"case": case, "bias_field_A_per_m": float(h0), "error": str(exc)})
                 continue
-            rows.append(_row(res, case=case, bias_field_A_per_m=float(h0),
+            rows.append(_row(res, case=case, design=design, bias_field_A_per_m=float(h0),
                              bias_magnetization_A_per_m=res.bias_magnetization,
                              scale_factor=res.scale_factor,
                              max_coil_field_A_per_m=float(np.nanmax(np.abs(res.H)))))
