@@ -31,5 +31,5 @@ fit:
   strain_weight: 1.0
   max_nfev: 200
   profile: [Hc_bar]
-  profile_points: 6
+  profile_points: 7
   resolution_check: 0.75

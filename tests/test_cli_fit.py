@@ -128,9 +128,7 @@ def test_real_ferrite_fit(capsys, tmp_path: Path, measured_dir: Path) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [1, 2, pytest.param(3, marks=pytest.mark.xfail(
-    strict=True, reason="known gap: the first fit stalls on the relay staircase at "
-    "Hc_bar ~ 925 and no profile refit finds the lower basin; chi, b_bar, C/eta miss"))])
+@pytest.mark.parametrize("seed", [1, 2, 3, 4, 5])
 def test_default_fit_covers_truth_on_other_seeds(capsys, tmp_path: Path, seed: int) -> None:
     # Coverage on other noise seeds: every reported interval holds the Section 2.1
     # truth, and the well-determined quantities come back within 5 %.

@@ -116,3 +116,92 @@ def test_loop_coercivity_of_a_shifted_line() -> None:
     exp = Experiment(name="x", field=np.concatenate([h, h[::-1]]),
                      magnetization=np.concatenate([h - 2.5, h[::-1] + 2.5]))
     assert loop_coercivity(exp) == pytest.approx(2.5)
+
+
+def test_observable_parametrization_reproduces_the_model() -> None:
+    # (14) rewritten as M = chi (H + <H_e>_w) + M_irr <Delta>_w is an identity, so the
+    # observable builder at hem_observables(p) must give p's M and strain to round-off
+    # (1e-12: a few ulps through C = chi eta / sum(w), M_R = M_irr / (C sum(w))).
+    from hystctl.fitting import hem_observable_parametrization, hem_observables
+
+    ref = _loop()
+    model = hem_observable_parametrization(TERFENOL_D, Q16)(hem_observables(TERFENOL_D, Q16))
+    m = model.magnetization(ref.field)
+    np.testing.assert_allclose(m, ref.magnetization, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(model.strain(m), ref.strain, rtol=1e-12)
+    with pytest.raises(ConfigError, match="kernel_strain"):
+        hem_observable_parametrization(replace(TERFENOL_D, kernel_strain=1e-4))
+
+
+@pytest.mark.parametrize("rho", [0.0, 0.5, 0.8])
+def test_autocorrelation_factor_of_ar1(rho: float) -> None:
+    # AR(1) x_t = rho x_{t-1} + e_t has rho_l = rho^l, so the integrated
+    # autocorrelation 1 + 2 sum rho^l = (1 + rho)/(1 - rho) (closed form; the sum
+    # stops at max_lag = 20 where rho^21 < 1e-2).  With 4 x 50000 samples the
+    # estimated rho_l have standard error ~ 1/sqrt(2e5) ~ 2e-3 each; summed over
+    # up to 20 lags (times 2) that is < 0.1 absolute, hence the tolerance below.
+    from hystctl.fitting import autocorrelation_factor
+
+    rng = np.random.default_rng(7)
+    segs = []
+    for _ in range(4):
+        e = rng.standard_normal(50_000)
+        x = np.empty_like(e)
+        x[0] = e[0] / np.sqrt(1 - rho**2)
+        for t in range(1, e.size):
+            x[t] = rho * x[t - 1] + e[t]
+        segs.append(x)
+    expected = (1 + rho) / (1 - rho)
+    assert autocorrelation_factor(segs) == pytest.approx(expected, abs=0.1 + 0.03 * expected)
+
+
+def test_variable_projection_amplitudes_are_the_least_squares_optimum() -> None:
+    # For a fixed shape (Hc_bar, b, b_bar), (14) is linear in chi, M_irr and the
+    # strain linear in zeta.  Noiseless data at the true shape: the projected
+    # amplitudes are the truth and the cost is 0 (round-off, 1e-9 relative).
+    from hystctl.fitting import HEMVariableProjection, hem_observables
+
+    truth = hem_observables(TERFENOL_D, Q16)
+    exp = _loop()
+    vp = HEMVariableProjection(TERFENOL_D, Q16, [exp])
+    proj = vp.project(truth)
+    for name in ("chi", "M_irr", "zeta"):
+        assert proj.values[name] == pytest.approx(truth[name], rel=1e-9), name
+    assert proj.cost < 1e-20
+    # Noisy data at a shape off the truth: the projected amplitudes must equal the
+    # generic least-squares optimum of fit_model over (chi, M_irr, zeta) with the
+    # shape held (same scaled cost).  With the shape held the residuals are smooth in
+    # the amplitudes, so fit_model runs with a small finite-difference step (1e-7)
+    # and ftol = xtol = 1e-10: agreement to 1e-6 relative in the values, 1e-9 in the
+    # cost is expected.
+    from hystctl.fitting import hem_observable_parametrization
+
+    rng = np.random.default_rng(3)
+    noise = 0.005 * rng.standard_normal((2, len(exp)))
+    noisy = exp.with_(magnetization=exp.magnetization + noise[0] * np.ptp(exp.magnetization),
+                      strain=exp.strain + noise[1] * np.ptp(exp.strain))
+    shape = {"Hc_bar": 500.0, "b": 1.2e8, "b_bar": 7.5e8}
+    vp = HEMVariableProjection(TERFENOL_D, Q16, [noisy])
+    proj = vp.project(shape)
+    pars = [FitParameter(n, truth[n], truth[n] / 10, truth[n] * 10)
+            for n in ("chi", "M_irr", "zeta")]
+    res = fit_model(hem_observable_parametrization(TERFENOL_D, Q16), pars, [noisy],
+                    fixed=shape, ftol=1e-10, xtol=1e-10, gtol=1e-10, max_nfev=200,
+                    diff_step=1e-7)
+    for name in ("chi", "M_irr", "zeta"):
+        assert proj.values[name] == pytest.approx(res.values[name], rel=1e-6), name
+    assert proj.cost == pytest.approx(res.cost, rel=1e-9)
+
+
+def test_projected_search_finds_the_shape_of_noiseless_data() -> None:
+    # Global search (grid + Nelder-Mead) on noiseless data must land in the true
+    # basin: the widths b, b_bar within 2 % (the grid spans factors 400-600 and the
+    # data determine the widths to ~0.1 % without noise; 2 % allows for the relay
+    # staircase of a 16 x 16 quadrature).
+    from hystctl.fitting import HEMVariableProjection, hem_shape_grid
+
+    exp = _loop()
+    vp = HEMVariableProjection(TERFENOL_D, Q16, [exp])
+    best = vp.search(hem_shape_grid([exp], TERFENOL_D, points=(4, 8, 10)), refine=2)[0]
+    assert best.values["b"] == pytest.approx(1e8, rel=0.02)
+    assert best.values["b_bar"] == pytest.approx(8e8, rel=0.02)

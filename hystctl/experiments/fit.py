@@ -27,19 +27,20 @@ from scipy import stats
 
 from hystctl.errors import ConfigError, FitError
 from hystctl.fitting import (
+    HEM_AMPLITUDE_NAMES,
     HEM_OBSERVABLE_NAMES,
+    HEM_SHAPE_NAMES,
     HEM_SYMBOL_FIELDS,
     RMSE,
     FitParameter,
     FitResult,
+    HEMVariableProjection,
     autocorrelation_factor,
     fit_model,
-    hem_density_sum,
-    hem_initial_guess,
     hem_observable_parameters,
     hem_observable_parametrization,
     hem_observables,
-    loop_coercivity,
+    hem_shape_grid,
     predict,
     rmse,
 )
@@ -116,7 +117,12 @@ class FitSettings:
         Weakly determined parameters given a profile-likelihood interval
         instead of a Jacobian one (default Hc_bar) [-].
     profile_points : int
-        Refits per profiled parameter (at most 6: 4 coarse + 2 refinements) [-].
+        Sweep points of the profiled parameter over its data-driven range
+        (:func:`hystctl.fitting.hem_shape_grid`; 4 refinements around the
+        estimate follow), 3..16 [-].
+    search_points : int
+        Grid points per density width in the variable-projection search (the
+        interaction width gets 2 more), 4..24 [-].
     resolution_check : float
         Second-quadrature refit at this fraction of the points (0: off) [1].
     """
@@ -128,7 +134,8 @@ class FitSettings:
     weak_threshold: float = 1e-2
     hold_if_weak: tuple[str, ...] = ()
     profile: tuple[str, ...] = ("Hc_bar",)
-    profile_points: int = 6
+    profile_points: int = 7
+    search_points: int = 10
     resolution_check: float = 0.75
 
     def __post_init__(self) -> None:
@@ -142,6 +149,12 @@ class FitSettings:
             raise ConfigError(
                 f"FitSettings.weak_threshold = {self.weak_threshold!r} must be in (0, 1)"
             )
+        for name in self.profile:
+            if name not in HEM_SHAPE_NAMES:
+                raise ConfigError(
+                    f"FitSettings.profile: {name!r} cannot be profiled; profile a shape "
+                    f"parameter ({', '.join(HEM_SHAPE_NAMES)})"
+                )
         for key in ("hold_if_weak", "profile"):
             for name in getattr(self, key):
                 if name not in HEM_OBSERVABLE_NAMES:
@@ -149,9 +162,13 @@ class FitSettings:
                         f"FitSettings.{key}: unknown parameter {name!r}; use "
                         f"{', '.join(HEM_OBSERVABLE_NAMES)}"
                     )
-        if not 1 <= self.profile_points <= 6:
+        if not 3 <= self.profile_points <= 16:
             raise ConfigError(
-                f"FitSettings.profile_points = {self.profile_points} must be in 1..6"
+                f"FitSettings.profile_points = {self.profile_points} must be in 3..16"
+            )
+        if not 4 <= self.search_points <= 24:
+            raise ConfigError(
+                f"FitSettings.search_points = {self.search_points} must be in 4..24"
             )
         if not 0 <= self.resolution_check < 1:
             raise ConfigError(
@@ -332,17 +349,6 @@ def synthetic_experiments(config: FitConfig) -> list[Experiment]:
     return out
 
 
-def _observable_guess(experiments, base, quadrature, fixed_mean=None) -> dict[str, float]:
-    """:func:`hem_initial_guess` converted to the observables (chi, M_irr, ...)."""
-    g = hem_initial_guess(experiments, base, quadrature, fixed_mean=fixed_mean)
-    shape = replace(base, coercive_field_mean=g["Hc_bar"], interaction_spread=g["b_bar"],
-                    **{_spread_field(base): g["b"]})
-    s = hem_density_sum(shape, quadrature)
-    out = {k: g[k] for k in ("Hc_bar", "b", "b_bar", "zeta")}
-    out["chi"], out["M_irr"] = g["C/eta"] * s, g["C*M_R"] * s
-    return out
-
-
 def _spread_field(base: HEMParameters) -> str:
     return "coercive_log_spread" if base.coercive_density == "lognormal" else "coercive_spread"
 
@@ -403,24 +409,30 @@ def run_fit(
 
     The procedure (each step is stated in the result's notes):
 
-    1. Fit the observables (chi, M_irr, Hc_bar, b, b_bar, zeta) of
-       :func:`hystctl.fitting.hem_observable_parametrization` from the
-       data-driven start of :func:`hystctl.fitting.hem_initial_guess`; eta is
-       held at the reference (C, M_R, eta enter only through chi and M_irr).
-    2. Profile likelihood of each parameter in ``fit.profile`` (default
-       Hc_bar): refit with it fixed at a coarse data-scaled grid (Hc_bar: 0.01,
-       0.04, 0.15, 0.6 times the loop's coercive field, each from its own
-       variable-projection start), re-polish from the best grid point if it
-       beats the fit, then two refinements at 0.75 and 4/3 of the estimate,
-       warm-started: ``fit.profile_points`` (6) refits in all.  The 95 %
-       interval is where the cost rises by 0.5 chi2_1(0.95) s^2 kappa
-       (s^2 = 2 cost / (m - r), kappa the residuals' integrated
-       autocorrelation, :func:`hystctl.fitting.autocorrelation_factor`), found
-       by linear interpolation of the signed root sqrt(2 rise / (s^2 kappa))
-       between profile points; no crossing below the estimate gives the
-       one-sided lower end 0, none on either side: not identifiable (null).
+    1. Variable projection (:class:`hystctl.fitting.HEMVariableProjection`):
+       for a density shape (Hc_bar, b, b_bar) the amplitudes (chi, M_irr, zeta)
+       are solved exactly, so the search runs over the shape only.  The
+       profiled parameter (Hc_bar) is swept over ``fit.profile_points``
+       log-spaced values of its data-driven range
+       (:func:`hystctl.fitting.hem_shape_grid`); at each, a 2-D grid over
+       (b, b_bar) plus Nelder-Mead from the best grid minima.  The lowest
+       sweep point is refined in 3-D, then all observables are polished by
+       least squares (:func:`hystctl.fitting.fit_model`), eta held at the
+       reference.
+    2. Profile likelihood: every sweep point, and four more at 0.5, 0.75,
+       4/3, 2 times the estimate (each a fresh 2-D global search), is
+       polished with the profiled parameter fixed.  The 95 % interval is where
+       the cost rises by 0.5 chi2_1(0.95) s^2 kappa (s^2 = 2 cost / (m - r),
+       kappa the residuals' integrated autocorrelation,
+       :func:`hystctl.fitting.autocorrelation_factor`) plus the measured
+       optimization noise (first fit vs re-polish, non-monotone profile drops,
+       and the relay-staircase jitter of the cost at 0.3 % shape changes),
+       interpolated in the signed root between profile points; no crossing
+       below the estimate gives the one-sided lower end 0, none on either
+       side: not identifiable (null).
     3. Optimization/discretization uncertainty: refit (profiled parameters
-       held at their estimate) at a second quadrature, ``fit.resolution_check``
+       held at their estimate; projected Nelder-Mead, then least squares) at a
+       second quadrature, ``fit.resolution_check``
        times the points; the shift of every quantity is added in quadrature to
        its Jacobian (delta-method, kappa-inflated) half-width.  The conditional
        dependence on a profiled parameter across its interval (slopes from the
@@ -456,8 +468,43 @@ def run_fit(
     for n, v in held.items():
         notes.append(f"{n} held at the configured reference {v:.4g} (fit.hold_if_weak)")
     fixed.update(held)
-    guess = _observable_guess(fit_experiments, base, quad)
     names = [n for n in HEM_OBSERVABLE_NAMES if n not in fixed]
+    # Variable projection: for a density shape the amplitudes (chi, M_irr, zeta) are
+    # solved exactly, so the search runs over the shape only, globally.
+    amp_fixed = {k: v for k, v in fixed.items() if k in HEM_AMPLITUDE_NAMES}
+    shape_fixed = {k: v for k, v in fixed.items() if k in HEM_SHAPE_NAMES}
+    vp = HEMVariableProjection(base, quad, fit_experiments, use_strain=use_strain,
+                               strain_weight=fs.strain_weight, fixed=amp_fixed)
+    grid = hem_shape_grid(fit_experiments, base,
+                          points=(fs.profile_points, fs.search_points, fs.search_points + 2))
+    shape_free = [n for n in HEM_SHAPE_NAMES if n not in fixed]
+    profiled = [n for n in fs.profile if n in shape_free]
+    sweep: dict[str, list] = {}
+    if profiled:
+        # Profile sweep of the first profiled parameter over its whole data-driven
+        # range (each point a global search over the other shape coordinates): it is
+        # also the global search of the fit.
+        pname = profiled[0]
+        others = [n for n in shape_free if n != pname]
+        sweep[pname] = []
+        for v in grid[pname]:
+            cands = vp.search({n: grid[n] for n in others}, {**shape_fixed, pname: float(v)},
+                              refine=2)
+            sweep[pname].append((float(v), cands[0]))
+        start = min((c for _, c in sweep[pname]), key=lambda c: c.cost)
+    else:
+        start = vp.search({n: grid[n] for n in shape_free}, shape_fixed, refine=3)[0]
+    start = vp.refine(start.values, shape_free, {n: 0.3 for n in shape_free})
+    if not math.isfinite(start.cost):
+        raise FitError("no density shape gives positive amplitudes (chi, M_irr, zeta) for "
+                       "these data; check the sign convention and units of H and M")
+    guess = start.values
+    notes.append(
+        f"variable projection: (chi, M_irr, zeta) solved exactly for each density shape; "
+        f"global search over {', '.join(shape_free)} ({vp.nfev} projected evaluations: "
+        "log-spaced data-driven grid, Nelder-Mead from the best grid minima) gave cost "
+        f"{start.cost:.6g} before the least-squares polish of all parameters"
+    )
     f = fs.bounds_factor
     bounds = {n: (guess[n] / f, guess[n] * f) for n in names}
     kwargs = dict(use_strain=use_strain, strain_weight=fs.strain_weight, max_nfev=fs.max_nfev)
@@ -480,25 +527,36 @@ def run_fit(
 
     first = fit_at(guess, names, {})
     best = first
-    nfev = first.nfev
+    nfev = first.nfev + vp.nfev
     profiles: dict[str, Profile] = {}
     prof_points: dict[str, list[tuple[float, float, dict[str, float]]]] = {}
-    hcoer = loop_coercivity(max(fit_experiments, key=lambda e: float(np.max(np.abs(e.field)))))
-    for pname in [n for n in fs.profile if n in names]:
+
+    def profile_point(pname: str, v: float, proj=None):
+        """Global 2-D search (unless given) + least-squares polish at pname = v."""
+        nonlocal nfev
+        others = [n for n in shape_free if n != pname]
+        if proj is None:
+            n0 = vp.nfev
+            proj = vp.search({n: grid[n] for n in others}, {**shape_fixed, pname: v},
+                             refine=2)[0]
+            nfev += vp.nfev - n0
         free = [n for n in names if n != pname]
-        pts: list[tuple[float, float, dict[str, float]]] = []
-        coarse = ([hcoer * r for r in (0.01, 0.04, 0.15, 0.6)] if pname == "Hc_bar"
-                  else [best.values[pname] * r for r in (0.25, 0.5, 2.0, 4.0)])
-        n_refine = 2
-        coarse = coarse[: max(fs.profile_points - n_refine, 0)]
-        for v in coarse:
-            v = float(np.clip(v, *bounds[pname]))
-            start = (_observable_guess(fit_experiments, base, quad, fixed_mean=v)
-                     if pname == "Hc_bar" else best.values)
-            r = fit_at(start, free, {pname: v}, aux=True)
-            if r is not None:
-                nfev += r.nfev
-                pts.append((v, r.cost, r.values))
+        r = fit_at(proj.values, free, {pname: v}, aux=True) if math.isfinite(proj.cost) \
+            else None
+        if r is not None:
+            nfev += r.nfev
+        if r is not None and r.cost <= proj.cost:
+            return (v, r.cost, r.values)
+        return (v, proj.cost, {n: proj.values[n] for n in free}) if math.isfinite(
+            proj.cost) else None
+
+    for pname in profiled:
+        pts = []
+        if pname in sweep:
+            pts = [profile_point(pname, v, c) for v, c in sweep[pname]]
+        else:
+            pts = [profile_point(pname, float(v)) for v in grid[pname]]
+        pts = [p for p in pts if p is not None]
         low = min(pts, key=lambda t: t[1]) if pts else None
         if low is not None and low[1] < best.cost:
             polished = fit_at({**low[2], pname: low[0]}, names, {})
@@ -511,12 +569,11 @@ def run_fit(
             if polished.cost < best.cost:
                 best = polished
         est = best.values[pname]
-        for factor in (0.75, 4.0 / 3.0)[: max(fs.profile_points - len(coarse), 0)]:
+        for factor in (0.5, 0.75, 4.0 / 3.0, 2.0):
             v = float(np.clip(est * factor, *bounds[pname]))
-            r = fit_at(best.values, free, {pname: v}, aux=True)
-            if r is not None:
-                nfev += r.nfev
-                pts.append((v, r.cost, r.values))
+            pt = profile_point(pname, v)
+            if pt is not None:
+                pts.append(pt)
         prof_points[pname] = pts
     # Residual statistics at the final fit.
     m = sum(r.size for r in best.residuals) + sum(
@@ -537,6 +594,18 @@ def run_fit(
     # a fit of the same kind, so its cost is uncertain by as much: a point is
     # excluded only if its rise exceeds the statistical threshold plus this.
     stall = max(0.0, first.cost - best.cost)
+    # ... and the staircase roughness itself: the projected cost at shape changes of
+    # 0.3 % (ten times below the widths' resolution, so a smooth cost would move by
+    # ~1 % of the threshold) jumps by as much as a lucky minimum lies below the
+    # smooth envelope that the profile points sample.
+    rng = np.random.default_rng(0)
+    jitter = 0.0
+    for _ in range(8):
+        shape = {n: best.all_values[n] * (1.0 + 0.003 * rng.choice([-1.0, 1.0]))
+                 if n in shape_free else best.all_values[n] for n in HEM_SHAPE_NAMES}
+        jitter = max(jitter, abs(vp.project(shape).cost - best.cost))
+    nfev += 8
+    stall = max(stall, jitter)
     # ... and where a profile falls again walking outwards (a true profile cannot):
     # the drop is a refit that stalled higher nearer the estimate.
     for pname, pts in prof_points.items():
@@ -549,7 +618,8 @@ def run_fit(
     if stall > 0:
         notes.append(
             f"optimization noise: refits stall up to {stall:.3g} in cost above better points "
-            f"(first fit vs re-polish, non-monotone profile; {stall / threshold:.3g} times the "
+            f"(first fit vs re-polish, non-monotone profile, cost jitter {jitter:.3g} at 0.3 % "
+            f"shape changes; {stall / threshold:.3g} times the "
             "95 % threshold); the profile admits a value whose refit rises by less than "
             "threshold + this stall"
         )
@@ -586,7 +656,12 @@ def run_fit(
                      interaction_points=other(quad.interaction_points))
         free = [n for n in names if n not in profiles]
         pinned = {n: best.values[n] for n in profiles}
-        r2 = fit_at(best.values, free, pinned, quadrature=q2, aux=True)
+        vp2 = HEMVariableProjection(base, q2, fit_experiments, use_strain=use_strain,
+                                    strain_weight=fs.strain_weight, fixed=amp_fixed)
+        start2 = vp2.refine(best.values, [n for n in shape_free if n not in pinned],
+                            {n: 0.1 for n in shape_free})
+        nfev += vp2.nfev
+        r2 = fit_at(start2.values, free, pinned, quadrature=q2, aux=True)
         if r2 is None:
             raise FitError(f"the resolution-check refit at {q2.coercive_points}x"
                            f"{q2.interaction_points} quadrature did not converge; set "
