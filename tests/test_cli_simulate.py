@@ -18,6 +18,7 @@ from hystctl.cli import main
 from hystctl.control.controller import Controller
 from hystctl.io.controller import controller_tree
 from hystctl.io.hdf5 import read_result, write_result
+from hystctl.io.simulation import read_closed_loop_result
 
 SHORT = {
     "reference": {"ramp_start": 0.02, "ramp_end": 0.12, "milling_start": 0.2, "end_time": 0.6,
@@ -70,6 +71,9 @@ def test_simulate_writes_result_figures_and_json(tmp_path: Path,
     assert tree["config"]["loop"]["control_rate"] == 20_000.0
     assert (tmp_path / "sim-case-ii-h2.png").stat().st_size > 0
     assert (tmp_path / "sim-case-ii-h2-loops.png").stat().st_size > 0
+    back = read_closed_loop_result(out)  # the reader returns the same dataclass
+    assert back.case == "case-ii" and back.metrics.max_error_um == summary["max_error_um"]
+    np.testing.assert_array_equal(back.M, series["M"])
 
 
 def test_unstable_run_exits_3_and_flags_the_partial_result(

@@ -91,3 +91,24 @@ def study_tree(name: str, rows: list[dict[str, Any]], summary: dict[str, Any],
         group[ATTRS]["source"] = source
         tree["controllers"][label] = group
     return tree
+
+
+def read_closed_loop_result(path: str | Path) -> ClosedLoopResult:
+    """Read a ``hystctl simulate`` file back into the :class:`ClosedLoopResult` it stored."""
+    from hystctl.simulation.closed_loop import MillingMetrics
+
+    data = read_simulation(path)
+    attrs, series = data["attrs"], data["series"]
+    m = data["metrics"]
+    metrics = MillingMetrics(**{k: (bool(v) if k in ("meets_tolerance", "unstable") else
+                                    float(v)) for k, v in m.items()})
+    return ClosedLoopResult(
+        case=str(attrs["case"]), t=series["t"], r=series["r"], y=series["y"],
+        y_measured=series["y_measured"], e=series["e"], u=series["u"], H=series["H"],
+        M=series["M"], d=series["d"], metrics=metrics,
+        bias_field=float(attrs["bias_field_A_per_m"]),
+        bias_magnetization=float(attrs["bias_magnetization_A_per_m"]),
+        scale_factor=float(attrs["scale_factor"]), control_rate=float(attrs["control_rate_hz"]),
+        forward_evaluations=int(attrs["forward_evaluations"]),
+        wall_time=float(attrs["loop_wall_time_s"]),
+    )
