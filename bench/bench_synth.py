@@ -35,14 +35,14 @@ def run() -> dict:
     _, gp, _ = prepare(cfg, "ii")
     G = gp.system()
     n = G.n
-    t_h2 = _best(lambda: h2_synthesis(gp, cfg.synthesis))
-    t_h2_ref = _best(lambda: slycot.sb10hd(n, 5, 3, 1, 1, G.A, G.B, G.C, G.D))
+    t_h2 = _best(lambda: h2_synthesis(gp, cfg.synthesis), repeat=7)
+    t_h2_ref = _best(lambda: slycot.sb10hd(n, 5, 3, 1, 1, G.A, G.B, G.C, G.D), repeat=7)
     _, h2_inf = synthesize(gp, "h2", cfg.synthesis)
     # hystctl: bisection from the H2 design's norm to rel_tol 1e-3, plus the controller
-    t_inf = _best(lambda: hinf_synthesis(gp, cfg.synthesis, gamma_start=h2_inf), repeat=2)
+    t_inf = _best(lambda: hinf_synthesis(gp, cfg.synthesis, gamma_start=h2_inf), repeat=3)
     # slycot: sb10ad's own gamma iteration from the same upper bound, tolerance 1e-3
     t_inf_ref = _best(lambda: slycot.sb10ad(n, 5, 3, 1, 1, 1.01 * h2_inf, G.A, G.B, G.C, G.D,
-                                            job=1, gtol=1e-3), repeat=2)
+                                            job=1, gtol=1e-3), repeat=3)
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         subprocess.run([str(Path(sys.executable).parent / "hystctl"), "synth", "--hinf",

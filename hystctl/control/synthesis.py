@@ -164,6 +164,27 @@ def _quasi_triangular_eigvals(T: np.ndarray) -> np.ndarray:
     return out
 
 
+def _sign_function_solution(H: np.ndarray, n: int, max_iter: int = 100
+                            ) -> tuple[np.ndarray, float]:
+    """X = U21 U11^-1 from range(I - sign(H)) (scaled Newton iteration, bounded)."""
+    Z = H.copy()
+    for _ in range(max_iter):
+        _, logdet = np.linalg.slogdet(Z)
+        c = float(np.exp(-logdet / Z.shape[0]))
+        Zn = 0.5 * (c * Z + np.linalg.inv(c * Z))
+        done = np.linalg.norm(Zn - Z, 1) <= 1e-13 * np.linalg.norm(Zn, 1)
+        Z = Zn
+        if done:
+            break
+    Qm, _, _ = sla.qr(np.eye(2 * n) - Z, pivoting=True)
+    U11, U21 = Qm[:n, :n], Qm[n:, :n]
+    cond = float(np.linalg.cond(U11))
+    if not np.isfinite(cond) or cond > 1e14:
+        return np.full((n, n), np.nan), cond
+    X = np.linalg.solve(U11.T, U21.T).T
+    return 0.5 * (X + X.T), cond
+
+
 def _care(name: str, A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
           S: np.ndarray) -> tuple[np.ndarray, RiccatiInfo]:
     """Stabilizing X of A^T X + X A - (X B + S) R^-1 (B^T X + S^T) + Q = 0 (R may be indefinite).
@@ -193,8 +214,9 @@ def _care(name: str, A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
         X = np.linalg.solve(U11.T, U21.T).T
         X = 0.5 * (X + X.T)
     else:
-        # reordering of clustered eigenvalues went wrong: let scipy's balanced solver try
-        X = np.full((n, n), np.nan)
+        # Reordering clustered eigenvalues (the W_r poles come in near-equal groups) can
+        # misplace one: take the stable subspace from the matrix sign function instead.
+        X, cond = _sign_function_solution(H, n)
 
     def residual(X: np.ndarray) -> tuple[float, np.ndarray]:
         K = Ri @ (B.T @ X + S.T)
