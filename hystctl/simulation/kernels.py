@@ -19,6 +19,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+#: |u| beyond this [A/m] (100x the saturation scale of Terfenol-D) means the loop diverged;
+#: it also bounds the work of one Algorithm 1 call.
+U_LIMIT = 1.0e8
+
 # Model tuple layout (see closed_loop.relay_arrays):
 # (up_sorted, up_index, down_sorted, down_index, weights, slope, offset, jump_scale)
 
@@ -280,6 +284,8 @@ def closed_loop(case, r, noise, ac, bc, cc, dc, ap, bp, cp,
                 xc_new[i] += act[j, i] * xj
         for i in range(nc):
             xc[i] = xc_new[i]
+        if not abs(u) <= U_LIMIT:  # a diverging (or NaN) command: stop, flagged unstable
+            return k, True, evals
         if case == 0:
             v = u
             h_coil = np.nan
