@@ -3,9 +3,10 @@
 # (8e4 A/m, near saturation), predict the moderate drive (3e4 A/m).
 # Fitted in the observables chi (reversible susceptibility), M_irr (irreversible
 # saturation), Hc_bar, b, b_bar, zeta; eta is held at 14 (C, M_R, eta enter only
-# through chi and M_irr).  Hc_bar (weak next to the wide density) gets a
-# profile-likelihood interval (<= 6 refits); a refit at 48x48 quadrature adds the
-# discretization/optimization uncertainty.
+# through chi and M_irr).  Variable projection: chi, M_irr, zeta are solved exactly
+# per density shape and the shape is searched globally.  Hc_bar (weak next to the
+# wide density) gets a profile-likelihood interval (7 sweep points + 4 around the
+# estimate); a refit at 48x48 quadrature adds the discretization uncertainty.
 model:
   coercive_field_mean: 300.0
   remanence: 3.7e4
