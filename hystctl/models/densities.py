@@ -10,11 +10,21 @@ C_1, C_2 are absorbed into C, as in the paper.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 
 from hystctl.models.parameters import HEMParameters, QuadratureSettings
+
+
+@functools.lru_cache(maxsize=64)
+def _gauss_legendre(points: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Legendre nodes and weights on [-1, 1], cached (read-only arrays)."""
+    x, w = np.polynomial.legendre.leggauss(points)
+    x.setflags(write=False)
+    w.setflags(write=False)
+    return x, w
 
 
 def composite_gauss_legendre(
@@ -39,7 +49,7 @@ def composite_gauss_legendre(
     if upper <= lower:
         raise ValueError(f"empty quadrature interval [{lower}, {upper}]")
     panels = points // points_per_panel
-    x, w = np.polynomial.legendre.leggauss(points_per_panel)
+    x, w = _gauss_legendre(points_per_panel)
     edges = np.linspace(lower, upper, panels + 1)
     half = 0.5 * np.diff(edges)
     mid = 0.5 * (edges[:-1] + edges[1:])
