@@ -75,3 +75,21 @@ def test_infeasible_gamma_range(tmp_path: Path, capsys) -> None:
 def test_needs_exactly_one_kind(tmp_path: Path, capsys) -> None:
     err = _bad(tmp_path, capsys, "{}\n", "--h2", "--hinf")
     assert "exactly one" in err
+
+
+def test_reference_weight_recentred_from_config(tmp_path: Path, capsys) -> None:
+    # Engineer D's use: W_r at 50 Hz (3000 rpm) from config.  W_e ~ gamma_e / s is 50x
+    # smaller at 50 Hz than at 1 Hz, so gamma_e is raised 50x to keep the same emphasis;
+    # the dip of |S| must then sit at 50 Hz (measured 0.0066 at 1 Hz in the default).
+    cfg = tmp_path / "w50.yaml"
+    cfg.write_text("weights:\n  reference: {center: 50.0, bandwidth: 2.0}\n"
+                   "  error: {gain: 9.0e7}\n")
+    out = tmp_path / "w50.h5"
+    assert main(["synth", "--h2", str(cfg), "--out", str(out), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    K = read_controller(out)
+    f = np.array([50.0])
+    P = PAPER_TRANSDUCER.frequency_response(f)
+    S50 = abs(1 / (1 + P[0] * K.frequency_response(f)[0, 0, 0]))
+    assert S50 < 0.05 and s["stable"] is True
+    assert read_result(out)["config"]["weights"]["reference"]["center"] == 50.0

@@ -132,3 +132,18 @@ def test_hinf_norm_below_gamma_for_perturbed_gains(ks: float, kd: float, kn: flo
     r, _ = synthesize(gp, "hinf", cfg.synthesis)
     _, hinf, _ = closed_loop_norms(gp, r.scaled)
     assert hinf <= r.gamma
+
+
+def test_norm_routine_matches_python_control_where_it_works() -> None:
+    # Independent tool: python-control's norm (SLICOT ab13dd / Lyapunov) on the
+    # eps_e = 1e-3 closed loop, where it works.  Ours is the Bruinsma-Steinbuch level
+    # set with rel_tol 1e-6 (an upper bound, so within 1e-5) and an exact modal H2 norm.
+    import control
+
+    cfg = vary(SynthConfig(), "weights.error.pole", 1e-3)
+    _, gp, _ = prepare(cfg, "ii")
+    r, _ = synthesize(gp, "hinf", cfg.synthesis)
+    cl = closed_loop(gp, r.scaled)
+    ref = control.ss(cl.A, cl.B, cl.C, cl.D)
+    assert hinf_norm(cl)[0] == pytest.approx(control.norm(ref, "inf"), rel=1e-5)
+    assert h2_norm(cl) == pytest.approx(control.norm(ref, 2), rel=1e-6)
