@@ -28,7 +28,7 @@ def test_diagnose_json_and_outputs(dataset: Path, tmp_path: Path, capsys) -> Non
     for key in ("cause", "candidates", "base", "extended", "gain", "holdout", "evidence"):
         assert key in summary
     assert summary["cause"] == "sensor_delay"
-    assert summary["holdout"] == ["major_16Hz.csv"]
+    assert summary["holdout"] == ["major_16Hz.csv", "minor_moderate_1Hz.csv", "dwell_b.csv"]
     assert 0 <= summary["gain"] <= 1
     for row in summary["candidates"]:
         assert {"cause", "holdout_rmse", "criterion", "accepted", "status"} <= set(row)
@@ -41,10 +41,10 @@ def test_diagnose_json_and_outputs(dataset: Path, tmp_path: Path, capsys) -> Non
 
 
 def test_holdout_pattern_overrides(dataset: Path, tmp_path: Path, capsys) -> None:
-    code = main(["diagnose", str(dataset), "--holdout", "minor_small*", "--out",
+    code = main(["diagnose", str(dataset), "--holdout", "minor_biased*", "--out",
                  str(tmp_path / "o"), "--json"])
     assert code == 0
-    assert json.loads(capsys.readouterr().out)["holdout"] == ["minor_small_4Hz.csv"]
+    assert json.loads(capsys.readouterr().out)["holdout"] == ["minor_biased_1Hz.csv"]
 
 
 def _one_line_error(capsys) -> str:
@@ -54,7 +54,7 @@ def _one_line_error(capsys) -> str:
 
 
 def test_single_file_exit_2(dataset: Path, tmp_path: Path, capsys) -> None:
-    assert main(["diagnose", str(dataset / "dwell.csv"), "--out", str(tmp_path / "o")]) == 2
+    assert main(["diagnose", str(dataset / "dwell_a.csv"), "--out", str(tmp_path / "o")]) == 2
     assert "nothing to hold out" in _one_line_error(capsys)
 
 
@@ -63,7 +63,7 @@ def test_mixed_materials_exit_2(dataset: Path, tmp_path: Path, capsys) -> None:
     text = (dataset / "major_1Hz.csv").read_text().replace(
         "material: Terfenol-D (synthetic)", "material: MnZn ferrite")
     other.write_text(text)
-    code = main(["diagnose", str(dataset / "dwell.csv"), str(other), "--out",
+    code = main(["diagnose", str(dataset / "dwell_a.csv"), str(other), "--out",
                  str(tmp_path / "o")])
     assert code == 2
     assert "mixes materials" in _one_line_error(capsys)

@@ -16,8 +16,8 @@ Fingerprints (r = data - model, hat-quantities from the model):
   shift has the same lag in time everywhere on the loop, a rate effect a lag
   tau chi that is large only where the loop is steep.  Needs time stamps.
 * ``thermal_relaxation`` -- drift during dwells (field held) against log time,
-  signed by the direction of the last field change, skipping the first 10 % of
-  each dwell (fast transients of rate or delay); t of the slope.  Needs time
+  signed by the direction of the last field change, skipping the first 3 samples
+  of each dwell (fast transients of rate or delay); t of the slope.  Needs time
   stamps and a dwell.
 * ``quartic_magnetostriction`` -- strain residual against M, taken at the
   measured M (strain - lambda(M_data)), regressed on M^2 and M^4; |t| of M^4.
@@ -350,7 +350,10 @@ def dwell_drift(sig: Sequence[Signals]) -> list[tuple[np.ndarray, np.ndarray, fl
 def fingerprint_thermal(sig: Sequence[Signals]) -> Fingerprint:
     ys, xs = [], []
     for tt, r, d in dwell_drift(sig):
-        skip = max(int(0.1 * tt.size), 2)
+        # skip the first samples only: rate and delay transients last tau chi and
+        # tau_d, far below one sample of a hold, and the early hold carries most of a
+        # log-time creep
+        skip = 3
         if tt.size - skip < 8:
             continue
         ys.append(r[skip:])
@@ -555,25 +558,51 @@ def _quartic_bounds(es, base, fp) -> Bounds:
     return Bounds(init, -span, span, log=False)
 
 
+def coercive_moments(params: HEMParameters, n: int = 256) -> tuple[float, float]:
+    """Mean [A/m] and variance [A^2/m^2] of the coercive-field marginal of (14).
+
+    Taken from the truncated, discretized density that the relay grid uses.
+    """
+    grid = relay_grid(params, QuadratureSettings(n, 8, 8, params_truncation(params)))
+    w = grid.weights.sum(axis=1)
+    hc = grid.coercive_fields
+    mean = float(np.sum(w * hc) / np.sum(w))
+    return mean, float(np.sum(w * (hc - mean) ** 2) / np.sum(w))
+
+
+def params_truncation(params: HEMParameters) -> float:
+    """Truncation (in standard deviations) of the diagnosis grids [1]."""
+    return DIAGNOSIS_QUADRATURE.truncation
+
+
+def lognormal_for_mean(mean: float, log_spread: float) -> float:
+    """Parameter H_c-bar of (10) whose density has mean coercive field ``mean`` [A/m].
+
+    Density (10), exp(-(ln(H_c / H_c-bar) / (2 b))^2) in dH_c, is a lognormal
+    with ln H_c ~ N(ln H_c-bar + s^2, s^2), s^2 = 2 b^2; its mean is
+    H_c-bar exp(1.5 s^2).
+    """
+    return mean * math.exp(-3.0 * log_spread**2)
+
+
+def lognormal_match(mean: float, var: float) -> tuple[float, float]:
+    """(H_c-bar [A/m], b [1]) of (10) with the given coercive mean and variance.
+
+    Moment matching: s^2 = ln(1 + var / mean^2), b = s / sqrt(2).
+    """
+    s2 = math.log1p(var / mean**2)
+    b = math.sqrt(s2 / 2.0)
+    return lognormal_for_mean(mean, b), b
+
+
+def _base_moments(base: dict[str, float]) -> tuple[float, float]:
+    return coercive_moments(hem_parameters(base, "normal", 0.5, DIAGNOSIS_QUADRATURE))
+
+
 def _lognormal_bounds(es, base, fp) -> Bounds:
-    # match the mean and spread of the fitted normal (9), truncated at H_c > 0
-    mu, w = base["coercive_field_mean"], base["coercive_width"]
-    x = np.linspace(1e-9, mu + 6 * w, 2001)
-    f = np.exp(-((x - mu) ** 2) / (2 * w * w))
-    mean = float(np.sum(x * f) / np.sum(f))
-    var = float(np.sum((x - mean) ** 2 * f) / np.sum(f))
-    s_log = math.sqrt(math.log1p(var / mean**2))
-    b = float(np.clip(s_log / math.sqrt(2.0), 0.03, 1.5))
-    return Bounds(b, 0.01, 2.0)
-
-
-def _lognormal_median(base: dict[str, float]) -> float:
-    mu, w = base["coercive_field_mean"], base["coercive_width"]
-    x = np.linspace(1e-9, mu + 6 * w, 2001)
-    f = np.exp(-((x - mu) ** 2) / (2 * w * w))
-    mean = float(np.sum(x * f) / np.sum(f))
-    var = float(np.sum((x - mean) ** 2 * f) / np.sum(f))
-    return mean / math.sqrt(1.0 + var / mean**2)
+    # start at the b that matches the mean and variance of the fitted normal (9)
+    _, b = lognormal_match(*_base_moments(base))
+    return Bounds(float(np.clip(b, 0.03, 1.5)), 0.01, 2.0)
 
 
 def _offset_bounds(es, base, fp) -> Bounds:
@@ -656,8 +685,21 @@ def build_model(
     raise KeyError(f"unknown cause {cause!r}; known: {', '.join(CAUSES)}")
 
 
-def lognormal_start(base: dict[str, float]) -> dict[str, float]:
-    """Base values mapped to the lognormal coordinates (median instead of mean)."""
+def lognormal_start(base: dict[str, float], log_spread: float | None = None) -> dict[str, float]:
+    """Base values mapped to the lognormal coordinates of (10), keeping the mean H_c.
+
+    The lognormal density gets the mean coercive field of the fitted normal (9)
+    and, with ``log_spread`` None, its variance too (moment matching); else the
+    given b.  A normal fitted to lognormal data is narrower than the lognormal
+    (it fits the steep part), so a moment-matched start alone can sit far from
+    the data's b: the engine also starts from fixed b values.
+    """
+    mean, var = _base_moments(base)
+    hbar, b = lognormal_match(mean, var)
+    if log_spread is not None:
+        b = float(log_spread)
+        hbar = lognormal_for_mean(mean, b)
     v = {k: x for k, x in base.items() if k != "coercive_width"}
-    v["coercive_field_mean"] = _lognormal_median(base)
+    v["coercive_field_mean"] = hbar
+    v["log_spread"] = float(np.clip(b, 0.03, 1.5))
     return v

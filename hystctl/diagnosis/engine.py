@@ -34,7 +34,7 @@ import fnmatch
 import math
 import time as _time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -82,7 +82,9 @@ class DiagnosisSettings:
     holdout_z : float
         Required z of the paired held-out improvement [1].
     min_gain : float
-        Required relative reduction of the held-out RMSE [1].
+        Required relative reduction of the held-out RMSE, a small floor [1]; the
+        noise-floor test is ``holdout_z`` (the MSE reduction in units of the
+        sampling error of the held-out MSE, n_eff-corrected, per channel changed).
     bic_margin : float
         Required BIC drop (effective sample size) on the training files [1].
     fingerprint_fraction : float
@@ -90,6 +92,16 @@ class DiagnosisSettings:
         (or below ``nominate_z``) once the extension is fitted [1].
     max_nfev : int
         Evaluation budget of each least-squares fit [-].
+    base_starts : int
+        Starting points of the base fit, 1 to 3 (see :func:`base_starts`) [-].
+    restarts : int
+        Most restarts of the best fit from its own solution (base and every
+        extension alike), while each lowers the cost by more than 0.1 %.  The relay
+        staircase makes least squares stop early on flat steps; a restart resets
+        the trust region.  The thermal refit gets at most one (each costs ~5 s) [-].
+    lognormal_log_spreads : list of float
+        Extra starts of the lognormal refit (besides the moment-matched one): b of
+        (10) at the fitted normal's mean coercive field [1].
     """
 
     holdout: list[str] = field(default_factory=list)
@@ -97,10 +109,13 @@ class DiagnosisSettings:
     quadrature_points: int = 64
     nominate_z: float = 4.0
     holdout_z: float = 3.0
-    min_gain: float = 0.05
+    min_gain: float = 0.02
     bic_margin: float = 10.0
     fingerprint_fraction: float = 0.5
     max_nfev: int = 300
+    base_starts: int = 3
+    restarts: int = 3
+    lognormal_log_spreads: list[float] = field(default_factory=lambda: [0.3, 0.55])
 
     def __post_init__(self) -> None:
         bad = [c for c in self.causes if c not in CATALOGUE]
@@ -118,6 +133,13 @@ class DiagnosisSettings:
                 raise ConfigError(f"DiagnosisSettings.{name} must be positive")
         if not 0 <= self.min_gain < 1:
             raise ConfigError("DiagnosisSettings.min_gain must be in [0, 1)")
+        if self.restarts < 0:
+            raise ConfigError("DiagnosisSettings.restarts must be >= 0")
+        if not 1 <= self.base_starts <= 3:
+            raise ConfigError("DiagnosisSettings.base_starts must be 1, 2 or 3")
+        if self.lognormal_log_spreads and min(self.lognormal_log_spreads) <= 0:
+            raise ConfigError("DiagnosisSettings.lognormal_log_spreads: give positive b "
+                              "values, e.g. [0.3, 0.55]")
         if not 0 < self.fingerprint_fraction <= 1:
             raise ConfigError("DiagnosisSettings.fingerprint_fraction must be in (0, 1]")
 
@@ -176,6 +198,8 @@ class Candidate:
     gain: float | None = None
     values: dict[str, float] = field(default_factory=dict)
     fit: ModelFit | None = None
+    explains: list[str] = field(default_factory=list)
+    train_signals: list | None = field(default=None, repr=False)
 
     @property
     def accepted(self) -> bool:
@@ -194,6 +218,7 @@ class Candidate:
             "fingerprint_after": self.fingerprint_after,
             "holdout_z": self.holdout_z,
             "gain": self.gain,
+            "explains": list(self.explains),
             "parameters": {k: v for k, v in self.values.items()
                            if k not in BASE_NAMES and k != STRAIN_NAME},
         }
@@ -317,14 +342,35 @@ def choose_holdout(
     timed = [i for i, e in enumerate(experiments)
              if e.time is not None and e.frequency is not None and e.frequency > 0]
     freqs = {experiments[i].frequency for i in timed}
+    dwells = [i for i, e in enumerate(experiments)
+              if e.time is not None and dwell_segments(e)]
     if len(freqs) >= 2:
         fmax = max(freqs)
         top = [i for i in timed if experiments[i].frequency == fmax]
         i = max(top, key=lambda k: float(np.ptp(experiments[k].field)))
-        return [i], (
+        idx, why = [i], (
             f"the highest drive frequency ({fmax:g} Hz): rate effects grow with frequency, "
             "so predicting it from slower drives is the hardest test"
         )
+        periodic = [k for k in timed if k != i]
+        if len(periodic) >= 4:
+            # the smallest-amplitude loop too: static (density) effects show in how the
+            # model carries from large loops to small ones, not at a higher frequency
+            small = min(periodic, key=lambda k: (float(np.max(np.abs(experiments[k].field))),
+                                                 file_label(experiments[k])))
+            idx.append(small)
+            why += (f"; and the smallest-amplitude loop ({file_label(experiments[small])}):"
+                    " static effects show in carrying large loops over to small ones")
+        others = [k for k in dwells if k != i]
+        if len(others) >= 2:
+            # a dwell too, so after-effects are tested on held-out data; one stays in
+            # training for the dwell fingerprint
+            d = max(others, key=lambda k: file_label(experiments[k]))
+            idx.append(d)
+            why += (f"; and one of the {len(others)} dwell files "
+                    f"({file_label(experiments[d])}): creep must be predicted in a hold "
+                    "the fit has not seen")
+        return idx, why
     amps = [float(np.ptp(e.field)) for e in experiments]
     i = int(np.argmin(amps))
     return [i], (
@@ -454,17 +500,23 @@ def diagnose(
     use_strain = all(e.strain is not None for e in experiments)
     guess = initial_guess(train)
     base_names = list(BASE_NAMES) + ([STRAIN_NAME] if use_strain else [])
-    fixed = {} if use_strain else {STRAIN_NAME: 1e-15}
+    m_names = list(BASE_NAMES)
+    fixed = {STRAIN_NAME: 1e-15}  # placeholder while M is fitted; zeta comes after
 
     # -- 1. base fit ---------------------------------------------------------------------
+    # The M-H loop does not depend on the strain coefficients, so the M parameters
+    # are fitted on M alone and lambda = zeta M^2 is then a linear least-squares fit
+    # of the strain on the model's M.  A joint fit would let a strain misfit (e.g. a
+    # quartic term) bend the M parameters, and the bent loop would then show as
+    # M-H structure (a false lognormal fingerprint).
     t0 = _time.perf_counter()
     base_res = None
     errors = []
-    for start in base_starts(guess):
+    for start in base_starts(guess)[: settings.base_starts]:
         try:
             res = fit_model(
-                lambda v: build_model(NONE, v, quad), _fit_parameters(guess, start, base_names),
-                train, use_strain=use_strain, max_nfev=settings.max_nfev, fixed=fixed,
+                lambda v: build_model(NONE, v, quad), _fit_parameters(guess, start, m_names),
+                train, use_strain=False, max_nfev=settings.max_nfev, fixed=fixed,
             )
         except HystctlError as exc:
             errors.append(str(exc))
@@ -474,7 +526,11 @@ def diagnose(
     tick(1)
     if base_res is None:
         raise FitError(f"the base model could not be fitted from any start: {errors[0]}")
+    base_res = restarted_fit(lambda v: build_model(NONE, v, quad), base_res, train,
+                             settings.restarts, settings.max_nfev, fixed)
     base_values = {**base_res.fixed, **base_res.values}
+    if use_strain:
+        base_values.update(strain_fit(NONE, base_values, train, quad))
     base_fit, base_st, base_sh = _model_fit(
         NONE, base_values, quad, scorer, train, hold, base_res.nfev,
         _time.perf_counter() - t0,
@@ -523,6 +579,7 @@ def diagnose(
         fit, st, sh = _model_fit(cause, ext_values, quad, scorer, train, hold, nfev,
                                  _time.perf_counter() - t0)
         cand.fit = fit
+        cand.train_signals = st
         cand.values = ext_values
         cand.holdout_rmse = fit.holdout_rmse
         rss1, _, _ = _training_stats(scorer, st)
@@ -569,16 +626,37 @@ def diagnose(
                            f"{after.statistic:.1f}" + (f"; {strength}" if strength else ""))
         candidates.append(cand)
 
+    # -- 3. confusable causes: which nominated fingerprints does each extension remove?
+    # A cause that leaves another nominated fingerprint standing (rate dependence
+    # leaves the dwell creep of thermal relaxation; a lognormal density leaves a
+    # strain-M^4 residual) explains less than one that removes both.
+    nominated = {c.cause: c.fingerprint for c in candidates
+                 if c.fingerprint is not None and c.status not in ("not nominated", "failed")}
+    for c in candidates:
+        if c.train_signals is None:
+            continue
+        for other, before in nominated.items():
+            try:
+                now = _fingerprint(other, c.train_signals).statistic
+            except Exception:  # noqa: BLE001 - a fingerprint that fails explains nothing
+                continue
+            if now < max(settings.nominate_z, settings.fingerprint_fraction * before):
+                c.explains.append(other)
+        c.train_signals = None
     accepted = [c for c in candidates if c.accepted]
     if accepted:
-        best = min(accepted, key=lambda c: c.criterion)
+        best = min(accepted, key=lambda c: (-len(c.explains), c.criterion))
         cause = best.cause
         extended = best.fit
         gain = float(np.clip(best.gain, 0.0, 1.0))
         others = [c.cause for c in accepted if c is not best]
         evidence = (
             f"{cause} explains the discrepancy: {best.reason}"
-            + (f"; also accepted but with a higher BIC: {', '.join(others)}" if others else "")
+            + (f"; its fit also removes the fingerprints of "
+               f"{', '.join(x for x in best.explains if x != cause)}"
+               if len(best.explains) > 1 else "")
+            + (f"; also accepted but explaining fewer fingerprints or with a higher BIC: "
+               f"{', '.join(others)}" if others else "")
             + "."
         )
     else:
@@ -627,38 +705,127 @@ def base_starts(guess: dict[str, Bounds]) -> list[dict[str, float]]:
     ]
 
 
+def restarted_fit(build, res, train: Sequence[Experiment], restarts: int, max_nfev: int,
+                  fixed: dict[str, float]):
+    """Restart a least-squares fit from its own solution while that lowers the cost.
+
+    Returns the best :class:`hystctl.fitting.FitResult` (its ``nfev`` counts all runs).
+    """
+    total = res.nfev
+    for _ in range(restarts):
+        params = []
+        for p in res.parameters:
+            x = float(np.clip(res.values[p.name], p.lower, p.upper))
+            params.append(replace(p, initial=x))
+        try:
+            new = fit_model(build, params, train, use_strain=False, max_nfev=max_nfev,
+                            fixed=fixed)
+        except HystctlError:
+            break
+        total += new.nfev
+        improved = new.cost < res.cost * (1.0 - 1e-3)
+        if new.cost < res.cost:
+            res = new
+        if not improved:
+            break
+    return replace(res, nfev=total)
+
+
+def strain_fit(
+    cause: str, values: dict[str, float], train: Sequence[Experiment],
+    quad: QuadratureSettings,
+) -> dict[str, float]:
+    """Linear least squares of the strain on the model's M: zeta (and gamma_2 for quartic).
+
+    lambda = zeta M^2 (+ gamma_2 M^4) is linear in its coefficients once M is
+    given, so these need no iterative fit [1, m^4/A^4].
+    """
+    model = build_model(cause, {**values, STRAIN_NAME: values.get(STRAIN_NAME, 1e-15),
+                                **({"quartic_coefficient": 0.0}
+                                   if cause == "quartic_magnetostriction" else {})}, quad)
+    ms, ss = [], []
+    for e in train:
+        if e.strain is None:
+            continue
+        ms.append(model.magnetization(e.field, e.time))
+        ss.append(e.strain)
+    if not ms:
+        return {}
+    m = np.concatenate(ms)
+    y = np.concatenate(ss)
+    cols = [m**2] + ([m**4] if cause == "quartic_magnetostriction" else [])
+    a = np.column_stack(cols)
+    scale = np.sqrt(np.sum(a**2, axis=0))
+    scale[scale == 0] = 1.0
+    coef = np.linalg.lstsq(a / scale, y, rcond=None)[0] / scale
+    out = {STRAIN_NAME: float(abs(coef[0])) or 1e-15}
+    if cause == "quartic_magnetostriction":
+        if coef[0] <= 0:
+            raise FitError("the strain fit gives zeta <= 0 with a quartic term; the strain "
+                           "is not a magnetostriction lambda = gamma_1 M^2 + gamma_2 M^4")
+        out["quartic_coefficient"] = float(coef[1])
+    return out
+
+
 def _fit_extension(
     cause, fp, guess, base_values, base_names, train, quad, use_strain, fixed, settings,
 ):
+    """Refit one extension on the training files: (values, nfev, fitted parameters)."""
     entry = CATALOGUE[cause]
     start = dict(base_values)
     local_guess = dict(guess)
     for extra in entry.extra:
         local_guess[extra.name] = extra.bounds(train, base_values, fp)
         start[extra.name] = local_guess[extra.name].initial
-    names = [n for n in base_names if n not in entry.replaces]
-    fixed_local = dict(fixed)
-    if cause == "lognormal_coercivity":
-        ln = lognormal_start(base_values)
-        start.update(ln)
+    m_names = [n for n in BASE_NAMES if n not in entry.replaces]
+    extra_names = [x.name for x in entry.extra]
     if cause == "quartic_magnetostriction":
-        # only the strain relation changes: keep the M parameters of the base fit
-        names = [STRAIN_NAME]
-        fixed_local.update({n: base_values[n] for n in BASE_NAMES})
+        # only the strain relation changes: the M parameters stay those of the base fit
+        # and gamma_1, gamma_2 are a linear least-squares fit
+        values = dict(base_values)
+        values.update(strain_fit(cause, base_values, train, quad))
+        params = _fit_parameters(local_guess, start, extra_names)
+        return values, 1, params
+    starts = [start]
+    if cause == "lognormal_coercivity":
+        # data-driven starts: the lognormal (10) with the fitted normal's mean and
+        # variance, and with the same mean at fixed b values (multi-start)
+        starts = []
+        for b in [None, *settings.lognormal_log_spreads]:
+            st = dict(start)
+            st.update(lognormal_start(base_values, b))
+            starts.append(st)
     if cause == "thermal_relaxation":
-        from hystctl.diagnosis.thermal import thermal_parameters
+        from hystctl.diagnosis.thermal import scan_start, thermal_parameters
 
         for name, b in thermal_parameters(train, base_values).items():
             local_guess[name] = b
-            start[name] = b.initial
-        names = names + list(thermal_parameters(train, base_values))
-    names = names + [x.name for x in entry.extra]
-    params = _fit_parameters(local_guess, start, names)
-    res = fit_model(
-        lambda v: build_model(cause, v, quad), params, train, use_strain=use_strain,
-        max_nfev=settings.max_nfev, fixed=fixed_local,
-    )
-    return {**res.fixed, **res.values}, res.nfev, params
+            start[name] = scan_start(train, base_values, b, quad)
+            extra_names = extra_names + [name]
+    names = m_names + extra_names
+    best, best_params, errors = None, None, []
+    for st in starts:
+        params = _fit_parameters(local_guess, st, names)
+        try:
+            res = fit_model(
+                lambda v: build_model(cause, v, quad), params, train, use_strain=False,
+                max_nfev=settings.max_nfev, fixed={**fixed, STRAIN_NAME: 1e-15},
+            )
+        except HystctlError as exc:
+            errors.append(str(exc))
+            continue
+        if best is None or res.cost < best.cost:
+            best, best_params = res, params
+    if best is None:
+        raise FitError(errors[0])
+    best = restarted_fit(lambda v: build_model(cause, v, quad), best, train,
+                         min(settings.restarts, 1) if cause == "thermal_relaxation"
+                         else settings.restarts, settings.max_nfev,
+                         {**fixed, STRAIN_NAME: 1e-15})
+    values = {**best.fixed, **best.values}
+    if use_strain:
+        values.update(strain_fit(cause, values, train, quad))
+    return values, best.nfev, best_params
 
 
 def fingerprint_data(sigs: Sequence[Signals], extended: ModelFit, quad) -> dict:

@@ -1,13 +1,17 @@
 """Synthetic data sets with one hidden effect, for testing ``diagnose`` (pure numerics).
 
 :func:`generate` makes 7 experiments of one Terfenol-D-like material: major
-loops at 1, 4 and 16 Hz, a moderate and a biased minor loop at 1 Hz, a small
-loop at 4 Hz and a dwell sequence (field ramped, held, reversed, held).  The
+loops at 1, 4 and 16 Hz, a moderate and a biased minor loop at 1 Hz and two
+dwell sequences (from saturation to a field just past the steepest point of
+the loop, held 2.5 s, then the same from the other side; see :func:`drives`).  The
 base parameters are the paper's set (Section 2.1) with each varied by a
 lognormal factor (``parameter_spread``), simulated on a fine 128 x 128 grid.
 One effect of the catalogue (or none) is hidden at a seeded random moderate
 strength: the strength is scaled so that the RMS change the effect makes to
-its channel is ``U(effect_min, effect_max)`` times the noise level.  Noise is
+its channel is ``U(effect_min, effect_max)`` times the noise level (for
+``thermal_relaxation``: the creep within the holds; for ``quartic_magnetostriction``:
+the strain change orthogonal to M^2; ``lognormal_coercivity`` draws b of (10)
+from U(0.35, 0.6) at the same mean coercive field).  Noise is
 white or AR(1), on M and strain.  Write the files with
 :func:`hystctl.io.data.write_experiment`.
 """
@@ -101,10 +105,20 @@ class SyntheticDataset:
     metadata: dict[str, str] = field(default_factory=dict)
 
 
-def drives(amplitude: float, samples_per_cycle: int) -> list[tuple[str, np.ndarray, np.ndarray,
-                                                                     float, str]]:
-    """The 7 drive conditions: (name, t [s], H [A/m], frequency [Hz], waveform)."""
+def drives(amplitude: float, samples_per_cycle: int, dwell_field: float | None = None
+           ) -> list[tuple[str, np.ndarray, np.ndarray, float, str]]:
+    """The 7 drive conditions: (name, t [s], H [A/m], frequency [Hz], waveform).
+
+    Five periodic drives (major loops at 1, 4 and 16 Hz, a moderate and a biased
+    minor loop at 1 Hz) and two dwell sequences.  Each dwell file comes from
+    negative (positive) saturation, ramps to +-h_d and holds it for 2.5 s, where
+    h_d is ``dwell_field`` (default 0.1 ``amplitude``), in the second file 1.3 h_d:
+    a hold just past the steep part of the loop is where relays sit near their
+    thresholds, so thermally activated creep (5)-(6) shows there and not near
+    saturation.
+    """
     a = amplitude
+    hd = 0.1 * a if dwell_field is None else float(dwell_field)
     out = []
 
     def periodic(name, f, amp, bias=0.0, cycles=2.0):
@@ -118,19 +132,55 @@ def drives(amplitude: float, samples_per_cycle: int) -> list[tuple[str, np.ndarr
     periodic("major_16Hz", 16.0, a)
     periodic("minor_moderate_1Hz", 1.0, 0.45 * a)
     periodic("minor_biased_1Hz", 1.0, 0.2 * a, bias=0.35 * a, cycles=2.25)
-    periodic("minor_small_4Hz", 4.0, 0.25 * a)
-    # dwell: ramp to +0.6 a, hold, ramp to -0.4 a, hold
+    # ramps of 0.4 s and holds of 2.5 s, sampled every 4 ms (about as fine as 1 Hz loops)
     dt = 4e-3
-    seg = [(0.5, 0.6 * a), (2.5, 0.6 * a), (0.5, -0.4 * a), (2.5, -0.4 * a)]
-    ts, hs = [0.0], [0.0]
-    for dur, target in seg:
-        n = int(round(dur / dt))
-        h0 = hs[-1]
-        for k in range(1, n + 1):
-            ts.append(ts[-1] + dt)
-            hs.append(h0 + (target - h0) * k / n)
-    out.append(("dwell", np.array(ts), np.array(hs), 0.0, "dwell"))
+    for name, level in (("dwell_a", hd), ("dwell_b", 1.3 * hd)):
+        seg = [(0.4, -a), (0.4, level), (2.5, level), (0.4, a), (0.4, -level), (2.5, -level)]
+        ts, hs = [0.0], [0.0]
+        for dur, target in seg:
+            n = int(round(dur / dt))
+            h0 = hs[-1]
+            for k in range(1, n + 1):
+                ts.append(ts[-1] + dt)
+                hs.append(h0 + (target - h0) * k / n)
+        out.append((name, np.array(ts), np.array(hs), 0.0, "dwell"))
     return out
+
+
+def steepest_field(model: HysteresisModel, amplitude: float) -> float:
+    """Field of the steepest point of the ascending major branch [A/m]."""
+    h = amplitude * np.concatenate([np.linspace(0, -1, 200), np.linspace(-1, 1, 801)])
+    m = model.magnetization(h)[200:]
+    chi = np.gradient(m, h[200:])
+    return float(abs(h[200:][int(np.argmax(chi))]))
+
+
+def dwell_creep(trial, clean, conds, skip: int = 3) -> float:
+    """RMS over the holds of the within-hold change the effect adds [A/m].
+
+    In each hold (after ``skip`` samples), the difference to the clean response
+    with its hold mean removed: the part of a creep a quasi-static model (which
+    is constant during a hold) cannot follow.
+    """
+    parts = []
+    for (m1, _), (m0, _), (_, _, h, _, wave) in zip(trial, clean, conds, strict=True):
+        if wave != "dwell":
+            continue
+        held = np.abs(np.diff(h)) == 0
+        k = 0
+        while k < held.size:
+            if held[k]:
+                j = k
+                while j < held.size and held[j]:
+                    j += 1
+                d = (m1 - m0)[k + 1 + skip:j + 1]
+                if d.size > 5:
+                    parts.append(d - d.mean())
+                k = j
+            else:
+                k += 1
+    d = np.concatenate(parts) if parts else np.zeros(1)
+    return float(np.sqrt(np.mean(d**2)))
 
 
 def varied_parameters(rng: np.random.Generator, spread: float) -> HEMParameters:
@@ -177,16 +227,52 @@ def _effect_model(effect: str, params: HEMParameters, strength: float) -> Hyster
 
 
 def _lognormal_params(params: HEMParameters, log_spread: float) -> HEMParameters:
-    # same mean coercive field as the (truncated) normal density
-    mu, w = params.coercive_field_mean, math.sqrt(params.coercive_spread / 2.0)
-    x = np.linspace(1e-9, mu + 6 * w, 4001)
-    f = np.exp(-((x - mu) ** 2) / (2 * w * w))
-    mean = float(np.sum(x * f) / np.sum(f))
-    s = math.sqrt(2.0) * log_spread
-    median = mean / math.exp(0.5 * s * s)
-    return replace(params, coercive_density="lognormal", coercive_log_spread=log_spread,
-                   coercive_field_mean=median)
+    # the same mean coercive field as the (truncated) normal density (9)
+    from hystctl.diagnosis.catalogue import coercive_moments, lognormal_for_mean
 
+    mean, _ = coercive_moments(params)
+    return replace(params, coercive_density="lognormal", coercive_log_spread=log_spread,
+                   coercive_field_mean=lognormal_for_mean(mean, log_spread))
+
+
+def _thermal_strength(params: HEMParameters, conds, clean, target: float) -> float:
+    """kT/V scale whose creep in the holds has RMS ``target`` [A/m] (see :func:`dwell_creep`).
+
+    Creep is not monotonic in kT/V: too cold and no relay crosses its barrier
+    within a hold, too hot and every relay is at equilibrium within one sample.
+    So a log grid of creep widths 30 A/m - 30 kA/m is scanned (on the dwell files
+    only) and the target is found by bisection on the cold side of the peak; if
+    the peak is below the target, the peak is used.
+    """
+    idx = [k for k, c in enumerate(conds) if c[4] == "dwell"]
+    dconds = [conds[k] for k in idx]
+    dclean = [clean[k] for k in idx]
+
+    def creep(x: float) -> float:
+        return dwell_creep(_simulate(_effect_model("thermal_relaxation", params, x), dconds),
+                           dclean, dconds)
+
+    grid = (np.geomspace(30.0, 3.0e4, 13) / 300.0) ** 2
+    values = [creep(x) for x in grid]
+    peak = int(np.argmax(values))
+    if values[peak] <= target:
+        return float(grid[peak])
+    below = [k for k in range(peak) if values[k] < target]
+    if not below:
+        return float(grid[0])
+    lo, hi = math.log(grid[below[-1]]), math.log(grid[below[-1] + 1])
+    for _ in range(7):
+        mid = 0.5 * (lo + hi)
+        if creep(math.exp(mid)) < target:
+            lo = mid
+        else:
+            hi = mid
+    return float(math.exp(0.5 * (lo + hi)))
+
+
+#: Creep RMS in the holds per unit of ``effect_min..effect_max``, in noise sigmas [1]:
+#: the generator's creep peaks near 0.15 sigma (at the kT/V where the holds creep most).
+THERMAL_CREEP_SCALE = 0.05
 
 #: Reference strength of each effect (its RMS is then scaled to the target).
 REFERENCE_STRENGTH = {
@@ -220,8 +306,10 @@ def generate(spec: SyntheticSpec) -> SyntheticDataset:
     rng = np.random.default_rng(spec.seed)
     params = varied_parameters(rng, spec.parameter_spread)
     amplitude = spec.amplitude * float(np.exp(0.05 * rng.standard_normal()))
-    conds = drives(amplitude, spec.samples_per_cycle)
-    clean = _simulate(_effect_model(NONE, params, 0.0), conds)
+    base_model = _effect_model(NONE, params, 0.0)
+    dwell_field = 1.1 * steepest_field(base_model, amplitude)
+    conds = drives(amplitude, spec.samples_per_cycle, dwell_field)
+    clean = _simulate(base_model, conds)
     m_range = float(np.ptp(np.concatenate([c[0] for c in clean])))
     s_range = float(np.ptp(np.concatenate([c[1] for c in clean])))
     sigma_m, sigma_s = spec.noise_level * m_range, spec.noise_level * s_range
@@ -230,6 +318,13 @@ def generate(spec: SyntheticSpec) -> SyntheticDataset:
     effect = spec.effect
     if effect == NONE:
         truth = clean
+    elif effect == "thermal_relaxation":
+        # creep in a hold is physically small (kT ln(t / tau) grows slowly): its RMS is
+        # drawn as U(effect_min, effect_max) * THERMAL_CREEP_SCALE times the noise
+        s = _thermal_strength(params, conds, clean, target * THERMAL_CREEP_SCALE * sigma_m)
+        strength["strength"] = s
+        truth = _simulate(_effect_model(effect, params, s), conds)
+        strength["creep_rms_over_noise"] = dwell_creep(truth, clean, conds) / sigma_m
     elif effect == "lognormal_coercivity":
         b = float(rng.uniform(0.35, 0.6))
         strength["log_spread"] = b
@@ -244,16 +339,27 @@ def generate(spec: SyntheticSpec) -> SyntheticDataset:
         if effect == "sensor_offset":
             ref = ref * sigma_m * (1 if rng.uniform() < 0.5 else -1)
         s = ref
-        for _ in range(3):  # scale the strength until the RMS change hits the target
+        for _ in range(4):  # scale the strength until the RMS change hits the target
             trial = _simulate(_effect_model(effect, params, s), conds)
             proj = (np.concatenate([c[0] for c in clean]) ** 2
                     if effect == "quartic_magnetostriction" else None)
-            rms = _rms(trial, clean, channel, proj)
+            if effect == "thermal_relaxation":
+                # thermal activation also softens every loop, which a refit of the
+                # base model largely absorbs; its own signature is creep in a hold,
+                # so that is what is scaled to the target
+                rms = dwell_creep(trial, clean, conds)
+            else:
+                rms = _rms(trial, clean, channel, proj)
             if rms <= 0:
                 break
             ratio = target * sigma / rms
             s = s * (ratio**2 if effect == "thermal_relaxation" else ratio)
         truth = _simulate(_effect_model(effect, params, s), conds)
+        if effect == "quartic_magnetostriction":
+            mmax = float(np.max(np.abs(np.concatenate([c[0] for c in clean]))))
+            # gamma_2 M^4 / (gamma_1 M^2) at the largest |M| of the data set [1]
+            strength["quartic_over_quadratic_at_Mmax"] = (
+                s * mmax**2 / params.magnetoelastic_coupling)
         strength[{"rate_dependence": "time_constant", "sensor_delay": "delay",
                   "quartic_magnetostriction": "quartic_coefficient",
                   "sensor_offset": "offset", "thermal_relaxation": "strength"}[effect]] = s

@@ -55,3 +55,33 @@ def synthetic_thermal(params: HEMParameters, quadrature: QuadratureSettings,
     """Generator model: ``strength`` scales kT/V from a creep width of 0.3 % of 1e5 A/m."""
     kt = strength * kt_for_width(300.0, params.reciprocal_slope)
     return ThermalHEM(params, quadrature, ThermalParameters(kt, ATTEMPT_TIME))
+
+
+def scan_start(train: Sequence[Experiment], base: dict[str, float], bounds: Bounds,
+               quadrature: QuadratureSettings, points: int = 9) -> float:
+    """Starting kT/V: the value on a log grid whose creep best matches the dwell data.
+
+    On the training files with a hold only, each grid value's ThermalHEM (at the
+    base fit's material values) is compared with the data after removing each
+    hold's mean: what is left is the creep shape the base model cannot follow.
+    Creep is not monotonic in kT/V (too cold: no relay crosses; too hot: all at
+    equilibrium within a sample), so a local fit from a fixed start can stall [A^2/m^2].
+    """
+    from hystctl.diagnosis.catalogue import dwell_segments, hem_parameters
+
+    dwell = [e for e in train if e.time is not None and dwell_segments(e)]
+    if not dwell:
+        return bounds.initial
+    params = hem_parameters(base, "normal", 0.5, quadrature)
+    best, best_cost = bounds.initial, math.inf
+    for kt in np.geomspace(bounds.lower, bounds.upper, points):
+        model = build_thermal(params, quadrature, {NAME: float(kt)})
+        cost = 0.0
+        for e in dwell:
+            r = e.magnetization - model.magnetization(e.field, e.time)
+            for i0, i1 in dwell_segments(e):
+                seg = r[i0 + 3:i1]
+                cost += float(np.sum((seg - seg.mean()) ** 2))
+        if cost < best_cost:
+            best, best_cost = float(kt), cost
+    return best
