@@ -39,30 +39,35 @@ synth:
 	$(HYST) synth --h2   configs/synth.yaml --case iii --out $(R)/synth-h2-iii.h5  --json > $(R)/synth-h2-iii.json
 	$(HYST) synth --hinf configs/synth.yaml --case iii --out $(R)/synth-hinf-iii.h5 --json > $(R)/synth-hinf-iii.json
 
-# Six closed-loop runs (Section 4).  Exit 3: the run went unstable (flagged in its .h5);
-# exit 2: it could not run (e.g. a controller that cannot be sampled) -- the one-line
-# reason is kept in sim-<case>-<kind>.err and the report says so.  Anything else stops make.
+# Six closed-loop runs (Section 4), H2 and H-infinity in parallel (2 cores).  Exit 3: the
+# run went unstable (flagged in its .h5); exit 2: it could not run (e.g. a controller that
+# cannot be sampled) -- the one-line reason is kept in sim-<case>-<kind>.err and the report
+# says so.  Anything else stops make.  Then, supplementary: case iii with the case ii design.
 SIM = $(HYST) simulate
 simulate: synth
-	@for k in h2 hinf; do for c in case-i case-ii case-iii; do \
-	  s=$(R)/sim-$$c-$$k; rc=0; \
-	  $(SIM) $$c configs/simulate.yaml --controller $$k --controllers $(R) --out $$s.h5 \
-	    --json > $$s.json \
-	    2> $$s.err || rc=$$?; cat $$s.err >&2; \
-	  case $$rc in 0|3) rm -f $$s.err;; 2) rm -f $$s.h5 $$s.json;; *) exit $$rc;; esac; \
-	done; done
-	@# Supplementary: case iii driven by the case ii design (reported beside the paper's case iii).
-	@for k in h2 hinf; do s=$(R)/sim-case-iii-$$k-ii-design; \
+	@pids=""; for k in h2 hinf; do ( \
+	  for c in case-i case-ii case-iii; do \
+	    s=$(R)/sim-$$c-$$k; rc=0; \
+	    $(SIM) $$c configs/simulate.yaml --controller $$k --controllers $(R) --out $$s.h5 \
+	      --json > $$s.json 2> $$s.err || rc=$$?; cat $$s.err >&2; \
+	    case $$rc in 0|3) rm -f $$s.err;; 2) rm -f $$s.h5 $$s.json;; *) exit $$rc;; esac; \
+	  done; \
+	  s=$(R)/sim-case-iii-$$k-ii-design; \
 	  $(SIM) case-iii configs/simulate.yaml --controller $$k --controller-file \
-	    $(R)/synth-$$k-ii.h5 --out $$s.h5 --json > $$s.json || [ $$? -eq 3 ] || exit 1; \
-	done
+	    $(R)/synth-$$k-ii.h5 --out $$s.h5 --json > $$s.json || [ $$? -eq 3 ] ) & \
+	  pids="$$pids $$!"; done; \
+	for p in $$pids; do wait $$p || exit 1; done
 
 # Studies beyond the paper (hystctl study); each writes study-<name>.h5/.json/.png.
+# The 50 Hz study (8 syntheses) runs beside the other three.
+STUDY = $(HYST) study
 study: synth
-	for s in milling-50hz mismatch delta-h bias; do \
-	  $(HYST) study $$s configs/study.yaml --controllers $(R) --out $(R)/study-$$s.h5 \
+	@( $(STUDY) milling-50hz configs/study.yaml --controllers $(R) \
+	    --out $(R)/study-milling-50hz.h5 --json > $(R)/study-milling-50hz.json ) & p=$$!; \
+	for s in mismatch delta-h bias; do \
+	  $(STUDY) $$s configs/study.yaml --controllers $(R) --out $(R)/study-$$s.h5 \
 	    --json > $(R)/study-$$s.json || exit 1; \
-	done
+	done; wait $$p
 
 diagnose:
 	$(HYST) diagnose-synth $(R)/diagnose-data --config configs/diagnose.yaml --json > $(R)/diagnose-data.json
