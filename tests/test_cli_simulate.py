@@ -152,3 +152,19 @@ def test_six_paper_runs_with_synthesized_controllers() -> None:
             run_simulation(cfg, "case-iii", k3)
         except SimulationError as exc:
             assert "too large for a stable sampled loop" in str(exc)
+
+
+def test_missing_controller_is_synthesized_in_process(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # No synth-h2-ii.h5 in the results folder: simulate calls the synthesis orchestration
+    # with configs/synth.yaml and records where the controller came from.
+    cfg = write_config(tmp_path)
+    data = yaml.safe_load(cfg.read_text())
+    data["controllers"]["synth_config"] = str(
+        Path(__file__).resolve().parents[1] / "configs" / "synth.yaml")
+    cfg.write_text(yaml.safe_dump(data))
+    assert main(["simulate", "case-i", str(cfg), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["controller_source"].startswith("synthesized in-process (h2, case ii")
+    tree = read_result(tmp_path / "sim-case-i-h2.h5")
+    assert tree["controller"]["A"].shape[0] > 2  # the weighted design, not a stand-in
