@@ -13,11 +13,9 @@ import traceback
 import typer
 from typer.exceptions import Abort, Exit, TyperException
 
+from hystctl.cli import commands
 from hystctl.cli.app import app
 from hystctl.errors import HystctlError
-
-# Each command module registers itself on ``app`` when imported.
-from hystctl.cli import commands  # noqa: E402,F401  isort: skip
 
 __all__ = ["app", "main"]
 
@@ -27,8 +25,9 @@ def main(argv: list[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in args
     args = [a for a in args if a != "--debug"]
-    command = typer.main.get_command(app)
     try:
+        commands.load(args)
+        command = typer.main.get_command(app)
         result = command.main(args=args, prog_name="hystctl", standalone_mode=False)
         code = int(result) if isinstance(result, int) else 0
     except HystctlError as exc:
