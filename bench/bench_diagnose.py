@@ -1,4 +1,9 @@
-"""Speed of ``diagnose`` on a generated 7-file, ~9,000-sample data set (target < 120 s)."""
+"""Speed of ``diagnose`` on a generated 7-file, ~9,500-sample data set (target < 120 s).
+
+Two sets: sensor_delay hidden (a fast refit) and thermal_relaxation hidden (the
+slowest candidate: the thermal kernel (5)-(6) is evaluated for all relays each
+sample).  Ratios are against one forward evaluation of the base model.
+"""
 
 from __future__ import annotations
 
@@ -22,7 +27,14 @@ def run() -> dict:
     t0 = time.perf_counter()
     r = diagnose(ds.experiments)
     wall = time.perf_counter() - t0
+    th = generate(SyntheticSpec(effect="thermal_relaxation", seed=1))
+    t0 = time.perf_counter()
+    rt = diagnose(th.experiments)
+    wall_t = time.perf_counter() - t0
     return {"diagnose_samples": n, "diagnose_files": len(ds.experiments),
             "diagnose_seconds": wall, "diagnose_under_2_minutes": wall < 120.0,
             "diagnose_over_one_forward_evaluation": wall / max(ref, 1e-9),
-            "diagnose_cause_found": r.cause}
+            "diagnose_cause_found": r.cause,
+            "diagnose_thermal_seconds": wall_t,
+            "diagnose_thermal_under_2_minutes": wall_t < 120.0,
+            "diagnose_thermal_cause_found": rt.cause}

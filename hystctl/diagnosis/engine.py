@@ -4,11 +4,15 @@ Procedure (:func:`diagnose`):
 
 1. Check the data set (one material, two or more files, enough samples).
 2. Hold out whole conditions (files): by default the highest-frequency drive
-   (rate effects grow with frequency, so it is the hardest extrapolation), or,
+   (rate effects grow with frequency, so it is the hardest extrapolation), plus,
+   with four or more other periodic files, the smallest-amplitude loop (static
+   density effects), plus, with two or more dwell files, one dwell (creep);
    without time stamps, the smallest-amplitude loop (fit the large loops,
    predict the small one); ``holdout`` patterns override.
 3. Fit the quasi-static HEM (14) (normal densities (9), (11), lambda = zeta M^2)
-   on the training files with :func:`hystctl.fitting.fit_model`.
+   on the training files: the M parameters on M alone with
+   :func:`hystctl.fitting.fit_model` (3 starts, restarts), then zeta by linear
+   least squares of the strain on the model's M.
 4. For every catalogued cause: untestable (with the reason) if the data lack
    what it needs; else compute its fingerprint on the base residuals; a cause
    is *nominated* when the fingerprint exceeds ``nominate_z``; each nominated
@@ -20,8 +24,12 @@ Procedure (:func:`diagnose`):
    noise floor); the BIC with effective sample size n_eff = n (1-rho)/(1+rho)
    drops by ``bic_margin``; its fingerprint on the extended residuals falls
    below ``max(nominate_z, fingerprint_fraction * before)``; no extension
-   parameter sits at a bound.  Of the accepted causes the one with the lowest
-   BIC wins; if none, the answer is ``none``.
+   parameter sits at a bound.  If any is accepted, the base is refitted from
+   each accepted extension's solution; a lower base cost means the base fit was
+   stuck, and the diagnosis is redone from that start (once).  Of the accepted
+   causes the one removing the most *specific* nominated fingerprints wins (so
+   thermal relaxation, which removes the dwell creep, beats rate dependence,
+   which cannot), then the lowest held-out RMSE; if none, the answer is ``none``.
 
 Residuals are compared in the fit's scaled units: M residuals divided by the
 data set's M range and strain residuals by its strain range (each channel
@@ -61,6 +69,10 @@ from hystctl.measurements import Experiment
 from hystctl.models.parameters import QuadratureSettings
 
 MIN_SAMPLES_PER_FILE = 20
+
+#: Fingerprints that any better-fitting loop reduces; they nominate a cause but do
+#: not tell confusable causes apart.
+GENERIC_FINGERPRINTS = frozenset({"lognormal_coercivity", "sensor_offset"})
 MIN_TRAINING_SAMPLES = 200
 
 
@@ -459,6 +471,7 @@ def diagnose(
     experiments: Sequence[Experiment],
     settings: DiagnosisSettings | None = None,
     progress: Callable[[int], None] | None = None,
+    _extra_starts: Sequence[dict[str, float]] = (),
 ) -> DiagnosisResult:
     """Fit the base model, test every catalogued cause, choose one or ``none``.
 
@@ -512,7 +525,7 @@ def diagnose(
     t0 = _time.perf_counter()
     base_res = None
     errors = []
-    for start in base_starts(guess)[: settings.base_starts]:
+    for start in [*base_starts(guess)[: settings.base_starts], *_extra_starts]:
         try:
             res = fit_model(
                 lambda v: build_model(NONE, v, quad), _fit_parameters(guess, start, m_names),
@@ -627,9 +640,12 @@ def diagnose(
         candidates.append(cand)
 
     # -- 3. confusable causes: which nominated fingerprints does each extension remove?
-    # A cause that leaves another nominated fingerprint standing (rate dependence
-    # leaves the dwell creep of thermal relaxation; a lognormal density leaves a
-    # strain-M^4 residual) explains less than one that removes both.
+    # A cause that leaves another nominated specific fingerprint standing (rate
+    # dependence leaves the dwell creep of thermal relaxation; a lognormal density
+    # leaves a strain-M^4 residual and a dM/dt lag) explains less than one that
+    # removes both.  The static-structure and mean-residual fingerprints are generic
+    # (any loop-shape misfit shows there, and any better loop removes them), so they
+    # do not count; ties go to the lowest held-out RMSE.
     nominated = {c.cause: c.fingerprint for c in candidates
                  if c.fingerprint is not None and c.status not in ("not nominated", "failed")}
     for c in candidates:
@@ -644,8 +660,34 @@ def diagnose(
                 c.explains.append(other)
         c.train_signals = None
     accepted = [c for c in candidates if c.accepted]
+    if accepted and not _extra_starts:
+        # Was the base fit stuck?  Refit the base from each accepted extension's
+        # solution mapped back to the base coordinates; if that finds a lower base
+        # cost, the comparison was unfair to the base: redo the diagnosis with it.
+        back = [base_coordinates(c.cause, c.values) for c in accepted]
+        better = None
+        for st in back:
+            try:
+                res = fit_model(
+                    lambda v: build_model(NONE, v, quad), _fit_parameters(guess, st, m_names),
+                    train, use_strain=False, max_nfev=settings.max_nfev, fixed=fixed,
+                )
+                res = restarted_fit(lambda v: build_model(NONE, v, quad), res, train,
+                                    settings.restarts, settings.max_nfev, fixed)
+            except HystctlError:
+                continue
+            if res.cost < base_res.cost * (1.0 - 1e-3) and (
+                    better is None or res.cost < better.cost):
+                better = res
+        if better is not None:
+            again = diagnose(experiments, settings, progress,
+                             _extra_starts=[dict(better.values)])
+            again.seconds = _time.perf_counter() - t_start
+            return again
     if accepted:
-        best = min(accepted, key=lambda c: (-len(c.explains), c.criterion))
+        # rank: most *specific* fingerprints removed, then the lowest held-out RMSE
+        best = min(accepted, key=lambda c: (
+            -sum(x not in GENERIC_FINGERPRINTS for x in c.explains), c.holdout_rmse))
         cause = best.cause
         extended = best.fit
         gain = float(np.clip(best.gain, 0.0, 1.0))
@@ -655,7 +697,8 @@ def diagnose(
             + (f"; its fit also removes the fingerprints of "
                f"{', '.join(x for x in best.explains if x != cause)}"
                if len(best.explains) > 1 else "")
-            + (f"; also accepted but explaining fewer fingerprints or with a higher BIC: "
+            + (f"; also accepted but removing fewer specific fingerprints or with a higher "
+               f"held-out RMSE: "
                f"{', '.join(others)}" if others else "")
             + "."
         )
@@ -703,6 +746,24 @@ def base_starts(guess: dict[str, Bounds]) -> list[dict[str, float]]:
          "interaction_width": max(math.sqrt(max(sigma**2 - (1.25 * hc) ** 2, 0.0)), 0.5 * w)},
         {"coercive_field_mean": hc, "coercive_width": 0.3 * hc, "interaction_width": sigma},
     ]
+
+
+def base_coordinates(cause: str, values: dict[str, float]) -> dict[str, float]:
+    """An extension's fitted values mapped to a start of the base model [SI].
+
+    Extra parameters are dropped; a lognormal density (10) becomes the normal (9)
+    with its mean and standard deviation.
+    """
+    v = {k: x for k, x in values.items() if k in BASE_NAMES}
+    if cause == "lognormal_coercivity":
+        from hystctl.diagnosis.catalogue import coercive_moments, hem_parameters
+
+        p = hem_parameters({**values, "coercive_width": 1.0}, "lognormal",
+                           values["log_spread"])
+        mean, var = coercive_moments(p)
+        v["coercive_field_mean"] = mean
+        v["coercive_width"] = math.sqrt(var)
+    return v
 
 
 def restarted_fit(build, res, train: Sequence[Experiment], restarts: int, max_nfev: int,

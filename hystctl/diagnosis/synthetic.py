@@ -36,6 +36,11 @@ from hystctl.models.extensions import (
 from hystctl.models.parameters import TERFENOL_D, HEMParameters, QuadratureSettings
 
 EFFECTS = (NONE,) + CAUSES
+
+#: Minor-loop amplitudes and bias, as fractions of the major-loop amplitude [1].
+MINOR_AMPLITUDE = 0.45
+BIASED_AMPLITUDE = 0.2
+BIAS = 0.35
 GENERATOR_QUADRATURE = QuadratureSettings(128, 128, 8, 4.0)
 
 
@@ -130,8 +135,8 @@ def drives(amplitude: float, samples_per_cycle: int, dwell_field: float | None =
     periodic("major_1Hz", 1.0, a)
     periodic("major_4Hz", 4.0, a)
     periodic("major_16Hz", 16.0, a)
-    periodic("minor_moderate_1Hz", 1.0, 0.45 * a)
-    periodic("minor_biased_1Hz", 1.0, 0.2 * a, bias=0.35 * a, cycles=2.25)
+    periodic("minor_moderate_1Hz", 1.0, MINOR_AMPLITUDE * a)
+    periodic("minor_biased_1Hz", 1.0, BIASED_AMPLITUDE * a, bias=BIAS * a, cycles=2.25)
     # ramps of 0.4 s and holds of 2.5 s, sampled every 4 ms (about as fine as 1 Hz loops)
     dt = 4e-3
     for name, level in (("dwell_a", hd), ("dwell_b", 1.3 * hd)):
@@ -204,8 +209,8 @@ def _noise(rng, n, sigma, kind, rho) -> np.ndarray:
     return sigma * e
 
 
-def _effect_model(effect: str, params: HEMParameters, strength: float) -> HysteresisModel:
-    q = GENERATOR_QUADRATURE
+def _effect_model(effect: str, params: HEMParameters, strength: float,
+                  q: QuadratureSettings = GENERATOR_QUADRATURE) -> HysteresisModel:
     if effect == "lognormal_coercivity":
         return quasi_static(_lognormal_params(params, strength), q)
     base = quasi_static(params, q)
@@ -248,9 +253,13 @@ def _thermal_strength(params: HEMParameters, conds, clean, target: float) -> flo
     dconds = [conds[k] for k in idx]
     dclean = [clean[k] for k in idx]
 
+    # the search runs on a 64 x 64 grid (4x cheaper; creep within 10 % of 128 x 128)
+    q = QuadratureSettings(64, 64, 8, 4.0)
+    dclean = _simulate(_effect_model(NONE, params, 0.0, q), dconds)
+
     def creep(x: float) -> float:
-        return dwell_creep(_simulate(_effect_model("thermal_relaxation", params, x), dconds),
-                           dclean, dconds)
+        return dwell_creep(_simulate(_effect_model("thermal_relaxation", params, x, q),
+                                     dconds), dclean, dconds)
 
     grid = (np.geomspace(30.0, 3.0e4, 13) / 300.0) ** 2
     values = [creep(x) for x in grid]
