@@ -9,7 +9,8 @@ Two inverses share one interface (``initial_state``, ``step``, ``invert``):
   between the last two points.  The published line ``H_tmp = H_tmp + Delta H dM``
   is read, as the issue states ("a step of Delta-H"), as a field step of size
   Delta-H [A/m] in the direction of dM: ``H_tmp += Delta_H * sgn(dM)``.  The
-  reference.
+  reference.  Compiled for the homogenized energy model (the same kernel the
+  closed loop runs); a plain Python loop over ``model.step`` for other models.
 * :class:`ExactInverse` -- exploits that the discretized model (14) is affine in
   H between switching events (slope ``model.slope``): it walks the sorted
   thresholds of the relays that switch in the direction of dM and solves each
@@ -20,10 +21,11 @@ Two inverses share one interface (``initial_state``, ``step``, ``invert``):
   nearer the target (the threshold itself, relay switched, or the float just
   below it, relay not yet switched), which halves the bound.
 
-Both keep the forward model's relay state consistent: the state they are given
-is advanced to the returned field exactly as the forward model would advance
-it, so running the forward model on the returned fields reproduces the
-inverse's own predictions.
+The compiled kernels are those of :mod:`hystctl.models._relay_kernels`, the
+one implementation of the relay physics.  Both keep the forward model's relay
+state consistent: the state they are given is advanced to the returned field
+exactly as the forward model would advance it, so running the forward model on
+the returned fields reproduces the inverse's own predictions.
 """
 
 from __future__ import annotations
@@ -123,8 +125,38 @@ class Algorithm1Inverse:
     def step(self, state: InverseState, target_magnetization: float) -> float:
         """Field H_new [A/m] for M_new = ``target_magnetization`` [A/m] (Algorithm 1).
 
-        Advances ``state`` to H_new.
+        Advances ``state`` to H_new.  Compiled
+        (:func:`hystctl.models._relay_kernels.algorithm1_step`) for the
+        homogenized energy model; a plain Python loop over ``model.step`` for
+        any other model.
         """
+        if not isinstance(self.model, HomogenizedEnergyModel):
+            return self._step_generic(state, target_magnetization)
+        m = self.model
+        st: RelayState = state.model_state
+        m_new = float(target_magnetization)
+        h_new, m_at, n, bracket = kern.algorithm1_step(
+            m._thresholds, m._perm, m._weights, st.orientation, st.cache, st.field,
+            m.slope, m.offset, m.jump_scale, m_new, self.field_step, self.max_steps,
+        )
+        if n < 0:
+            raise self._not_reached(m_new, st.field)
+        self.last_evaluations += n
+        st.field = h_new
+        state.field, state.magnetization = h_new, m_at
+        self.last_error = m_at - m_new
+        self.last_bracket = bracket
+        return h_new
+
+    def _not_reached(self, m_new: float, h_prev: float) -> SimulationError:
+        return SimulationError(
+            f"Algorithm 1 did not reach M = {m_new:.6g} A/m within {self.max_steps} "
+            f"steps of {self.field_step:g} A/m from H = {h_prev:.6g} A/m; the target "
+            "is out of the model's range or the field step is too small"
+        )
+
+    def _step_generic(self, state: InverseState, target_magnetization: float) -> float:
+        """Algorithm 1 over any model's ``initial_state``/``step`` (plain Python loop)."""
         model = self.model
         m_new = float(target_magnetization)
         h_prev, m_prev = state.field, state.magnetization
@@ -145,11 +177,7 @@ class Algorithm1Inverse:
             m_tmp = model.step(work, h_tmp)
             n += 1
             if n > self.max_steps:
-                raise SimulationError(
-                    f"Algorithm 1 did not reach M = {m_new:.6g} A/m within {self.max_steps} "
-                    f"steps of {self.field_step:g} A/m from H = {h_prev:.6g} A/m; the target "
-                    "is out of the model's range or the field step is too small"
-                )
+                raise self._not_reached(m_new, h_prev)
         self.last_evaluations += n
         # H_new by linear interpolation between the last two predicted points
         h_new = h_last + (m_new - m_last) * (h_tmp - h_last) / (m_tmp - m_last)
@@ -167,10 +195,25 @@ class Algorithm1Inverse:
         errors = np.empty_like(target)
         brackets = np.empty_like(target)
         self.last_evaluations = 0
-        for k in range(target.size):
-            out[k] = self.step(state, float(target[k]))
-            errors[k] = self.last_error
-            brackets[k] = self.last_bracket
+        if isinstance(self.model, HomogenizedEnergyModel):
+            m = self.model
+            st: RelayState = state.model_state
+            mag = np.empty_like(target)
+            total = kern.algorithm1_trajectory(
+                m._thresholds, m._perm, m._weights, st.orientation, st.cache, st.field,
+                m.slope, m.offset, m.jump_scale, target, self.field_step, self.max_steps,
+                out, mag, brackets,
+            )
+            if total < 0:
+                k = -total - 1
+                raise self._not_reached(float(target[k]), float(out[k - 1]) if k else field0)
+            self.last_evaluations = total
+            errors = mag - target
+        else:
+            for k in range(target.size):
+                out[k] = self.step(state, float(target[k]))
+                errors[k] = self.last_error
+                brackets[k] = self.last_bracket
         self.last_errors = errors
         self.last_brackets = brackets
         return out
@@ -227,7 +270,7 @@ class ExactInverse:
         """Field [A/m] at which (14) reaches ``target_magnetization`` [A/m]; advances ``state``."""
         m = self.model
         st: RelayState = state.model_state
-        h, m_at = kern.exact_inverse_step(
+        h, m_at, _ = kern.exact_inverse_step(
             m._thresholds, m._perm, m._weights, st.orientation, st.cache, st.field,
             m.slope, m.offset, m.jump_scale, float(target_magnetization), self.nearest_side,
         )

@@ -15,7 +15,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from hystctl.errors import ConfigError
+from hystctl.errors import ConfigError, SimulationError
 from hystctl.inverse import Algorithm1Inverse, ExactInverse
 from hystctl.models.hem import HomogenizedEnergyModel
 from hystctl.models.parameters import TERFENOL_D, QuadratureSettings
@@ -101,6 +101,42 @@ def test_algorithm1_step_matches_invert_and_keeps_state() -> None:
     assert state.field == whole[-1]
     # dM = 0: the published loop would not terminate; H_prev is returned
     assert inv.step(state, state.magnetization) == whole[-1]
+
+
+class _PlainModel:
+    """MODEL with its vectorized reference step: Algorithm1Inverse runs its Python loop."""
+
+    def initial_state(self, field: float = 0.0):
+        return MODEL.initial_state(field)
+
+    def step(self, state, field: float, dt: float = 0.0) -> float:
+        return MODEL.step_reference(state, field)
+
+
+@given(seed=st.integers(0, 2**31 - 1), field_step=st.sampled_from([2.0, 50.0, 500.0]))
+def test_compiled_algorithm1_matches_plain_python_loop(seed: int, field_step: float) -> None:
+    # Reference: the published Algorithm 1 as a plain Python loop over the vectorized
+    # reference step (no compiled code).  Same walk and same interpolation, so fields
+    # and evaluation counts agree; only the incremental sum's round-off differs.
+    target = _targets(seed, 60, 4e5)
+    fast = Algorithm1Inverse(MODEL, field_step)
+    plain = Algorithm1Inverse(_PlainModel(), field_step)  # type: ignore[arg-type]
+    np.testing.assert_allclose(fast.invert(target), plain.invert(target), rtol=1e-12,
+                               atol=1e-9)
+    assert fast.last_evaluations == plain.last_evaluations
+    np.testing.assert_allclose(fast.last_brackets, plain.last_brackets, rtol=0, atol=ROUNDOFF)
+
+
+def test_algorithm1_out_of_range_raises_and_leaves_state() -> None:
+    inv = Algorithm1Inverse(MODEL, 2.0, max_steps=10)
+    state = inv.initial_state(0.0)
+    before = state.copy()
+    with pytest.raises(SimulationError, match="did not reach"):
+        inv.step(state, 0.9 * SCALE)
+    np.testing.assert_array_equal(state.model_state.orientation, before.model_state.orientation)
+    assert state.field == before.field
+    with pytest.raises(SimulationError, match="did not reach"):
+        inv.invert(np.array([0.0, 0.9 * SCALE]))
 
 
 def test_exact_step_matches_invert_and_keeps_state() -> None:

@@ -1,4 +1,9 @@
-"""Compiled kernels of the relay model (14): fast step, whole trajectory, exact inverse.
+"""Compiled kernels of the relay model (14): the one implementation of its physics.
+
+Everything that moves relays lives here and is shared: the model's fast step
+and trajectory (:mod:`hystctl.models.hem`), Algorithm 1 and the exact inverse
+(:mod:`hystctl.inverse`), and the closed-loop engine
+(:mod:`hystctl.simulation.kernels`, whose numba loop calls these functions).
 
 The relays of the discretized population (14) switch up at H_c - H_e and down at
 -H_c - H_e (8).  Both threshold sets are kept sorted, with permutation arrays
@@ -27,6 +32,8 @@ orientation : (N,) float64
 cache : (2,) float64
     cache[0]: the irreversible sum S, NaN when unknown; cache[1]: flips since
     S was last computed exactly.  Mutated in place.
+slope, offset, jump_scale : float
+    The affine map of (14): M = slope * H + offset + jump_scale * S.
 """
 
 from __future__ import annotations
@@ -60,16 +67,11 @@ def _first_greater(a: np.ndarray, x: float) -> int:
 
 @njit(cache=True)
 def _first_not_less(a: np.ndarray, x: float) -> int:
-    """Index of the first element of sorted ``a`` not less than ``x`` (searchsorted left)."""
-    lo = 0
-    hi = a.size
-    while lo < hi:
-        mid = (lo + hi) >> 1
-        if a[mid] < x:
-            lo = mid + 1
-        else:
-            hi = mid
-    return lo
+    """Index of the first element of sorted ``a`` not less than ``x`` (searchsorted left).
+
+    For finite floats a >= x exactly when a > the float just below x.
+    """
+    return _first_greater(a, np.nextafter(x, -np.inf))
 
 
 @njit(cache=True)
@@ -97,6 +99,46 @@ def _commit(
 
 
 @njit(cache=True)
+def _rise(thresholds, perm, weights, orientation, k, field, s, commit):
+    """Relays of sorted up thresholds k, k+1, ... <= ``field`` go up (8).
+
+    Returns (S after, flips, index of the first up threshold > field).  With
+    ``commit`` False the orientations are left as they are (a look-ahead).
+    """
+    up = thresholds[0]
+    n = up.size
+    flips = 0
+    while k < n and up[k] <= field:
+        r = perm[0, k]
+        if orientation[r] < 0.0:
+            if commit:
+                orientation[r] = 1.0
+            s += 2.0 * weights[r]
+            flips += 1
+        k += 1
+    return s, flips, k
+
+
+@njit(cache=True)
+def _fall(thresholds, perm, weights, orientation, k, field, s, commit):
+    """Relays of sorted down thresholds k, k-1, ... >= ``field`` go down (8).
+
+    Returns (S after, flips, index of the last down threshold < field, or -1).
+    """
+    down = thresholds[1]
+    flips = 0
+    while k >= 0 and down[k] >= field:
+        r = perm[1, k]
+        if orientation[r] > 0.0:
+            if commit:
+                orientation[r] = -1.0
+            s -= 2.0 * weights[r]
+            flips += 1
+        k -= 1
+    return s, flips, k
+
+
+@njit(cache=True)
 def advance(
     thresholds: np.ndarray,
     perm: np.ndarray,
@@ -108,28 +150,13 @@ def advance(
 ) -> float:
     """Move the relays from ``field_prev`` to ``field`` [A/m]; return S [A^2/m^2]."""
     s = _current_sum(weights, orientation, cache)
-    n = weights.size
     flips = 0
     if field > field_prev:
-        up = thresholds[0]
-        k = _first_greater(up, field_prev)
-        while k < n and up[k] <= field:
-            r = perm[0, k]
-            if orientation[r] < 0.0:
-                orientation[r] = 1.0
-                s += 2.0 * weights[r]
-                flips += 1
-            k += 1
+        k = _first_greater(thresholds[0], field_prev)
+        s, flips, k = _rise(thresholds, perm, weights, orientation, k, field, s, True)
     elif field < field_prev:
-        down = thresholds[1]
-        k = _first_not_less(down, field_prev) - 1
-        while k >= 0 and down[k] >= field:
-            r = perm[1, k]
-            if orientation[r] > 0.0:
-                orientation[r] = -1.0
-                s -= 2.0 * weights[r]
-                flips += 1
-            k -= 1
+        k = _first_not_less(thresholds[1], field_prev) - 1
+        s, flips, k = _fall(thresholds, perm, weights, orientation, k, field, s, True)
     if flips == 0:
         return s
     return _commit(weights, orientation, cache, s, flips)
@@ -159,6 +186,106 @@ def trajectory(
 
 
 @njit(cache=True)
+def algorithm1_step(
+    thresholds: np.ndarray,
+    perm: np.ndarray,
+    weights: np.ndarray,
+    orientation: np.ndarray,
+    cache: np.ndarray,
+    field_prev: float,
+    slope: float,
+    offset: float,
+    jump_scale: float,
+    target: float,
+    field_step: float,
+    max_steps: int,
+) -> tuple[float, float, int, float]:
+    """Algorithm 1 of Section 2.2 from the state at ``field_prev`` to M = ``target`` [A/m].
+
+    From (H_prev, M_prev) the field is stepped by Delta-H = ``field_step`` [A/m]
+    in the direction of dM = target - M_prev, evaluating (14) after every step,
+    until the predicted M passes the target; H_new is interpolated linearly
+    between the last two predictions.  The walk only looks ahead (its steps are
+    monotone, so each step's crossed relays are disjoint from the earlier ones
+    and the orientations need not change); the relay state is then advanced
+    from ``field_prev`` to H_new once, exactly as :func:`advance` would.  For
+    dM = 0, H_prev is returned.
+
+    Returns ``(H_new, M(H_new), evaluations, bracket)``: bracket = |M_tmp - M_last|
+    across the final step [A/m].  ``evaluations`` is -1, and the state is left
+    untouched, if the target is not passed within ``max_steps`` steps.
+    """
+    s = _current_sum(weights, orientation, cache)
+    h_last = field_prev
+    m_last = slope * h_last + offset + jump_scale * s
+    dm = target - m_last
+    if dm == 0.0:
+        return h_last, m_last, 0, 0.0
+    rising = dm > 0.0
+    sgn = 1.0 if rising else -1.0
+    if rising:
+        k = _first_greater(thresholds[0], field_prev)
+    else:
+        k = _first_not_less(thresholds[1], field_prev) - 1
+    n = 0
+    while True:
+        h_tmp = h_last + field_step * sgn
+        if rising:
+            s, flips, k = _rise(thresholds, perm, weights, orientation, k, h_tmp, s, False)
+        else:
+            s, flips, k = _fall(thresholds, perm, weights, orientation, k, h_tmp, s, False)
+        m_tmp = slope * h_tmp + offset + jump_scale * s
+        n += 1
+        if n > max_steps:
+            return field_prev, m_last, -1, 0.0
+        if sgn * (target - m_tmp) < 0.0:
+            break
+        h_last, m_last = h_tmp, m_tmp
+    h_new = h_last + (target - m_last) * (h_tmp - h_last) / (m_tmp - m_last)
+    s_new = advance(thresholds, perm, weights, orientation, cache, field_prev, h_new)
+    return h_new, slope * h_new + offset + jump_scale * s_new, n, abs(m_tmp - m_last)
+
+
+@njit(cache=True)
+def algorithm1_trajectory(
+    thresholds: np.ndarray,
+    perm: np.ndarray,
+    weights: np.ndarray,
+    orientation: np.ndarray,
+    cache: np.ndarray,
+    field_prev: float,
+    slope: float,
+    offset: float,
+    jump_scale: float,
+    targets: np.ndarray,
+    field_step: float,
+    max_steps: int,
+    out_field: np.ndarray,
+    out_magnetization: np.ndarray,
+    out_bracket: np.ndarray,
+) -> int:
+    """:func:`algorithm1_step` over a whole target signal [A/m].
+
+    Returns the total forward evaluations, or -(k + 1) if sample k failed
+    (the outputs then hold samples 0 .. k-1).
+    """
+    h = field_prev
+    total = 0
+    for k in range(targets.size):
+        h, m, n, bracket = algorithm1_step(
+            thresholds, perm, weights, orientation, cache, h, slope, offset, jump_scale,
+            targets[k], field_step, max_steps,
+        )
+        if n < 0:
+            return -(k + 1)
+        out_field[k] = h
+        out_magnetization[k] = m
+        out_bracket[k] = bracket
+        total += n
+    return total
+
+
+@njit(cache=True)
 def exact_inverse_step(
     thresholds: np.ndarray,
     perm: np.ndarray,
@@ -171,7 +298,7 @@ def exact_inverse_step(
     jump_scale: float,
     target: float,
     nearest: bool,
-) -> tuple[float, float]:
+) -> tuple[float, float, int]:
     """Field [A/m] at which (14) reaches ``target`` [A/m] along the branch from ``field_prev``.
 
     Between switching events (14) is affine in H with slope ``slope``; the walk
@@ -181,12 +308,14 @@ def exact_inverse_step(
     side of the jump nearer the target (the threshold itself, relays switched,
     or the float just before it, relays not switched), otherwise always the
     switched side.  The relay state is advanced to the returned field exactly
-    as :func:`advance` would.  Returns ``(field, M(field))``.
+    as :func:`advance` would.  Returns ``(field, M(field), thresholds)``: the
+    number of distinct switching fields the walk stopped at [-].
     """
     s = _current_sum(weights, orientation, cache)
     n = weights.size
     h = field_prev
     flips = 0
+    crossed = 0
     m = slope * h + offset + jump_scale * s
     if target > m:
         up = thresholds[0]
@@ -199,6 +328,7 @@ def exact_inverse_step(
                 h = hs
                 break
             h = up[k]
+            crossed += 1
             k_end = k
             ds = 0.0
             while k_end < n and up[k_end] == h:
@@ -231,6 +361,7 @@ def exact_inverse_step(
                 h = hs
                 break
             h = down[k]
+            crossed += 1
             k_end = k
             ds = 0.0
             while k_end >= 0 and down[k_end] == h:
@@ -254,7 +385,7 @@ def exact_inverse_step(
                 break
     if flips > 0:
         s = _commit(weights, orientation, cache, s, flips)
-    return h, slope * h + offset + jump_scale * s
+    return h, slope * h + offset + jump_scale * s, crossed
 
 
 @njit(cache=True)
@@ -272,13 +403,16 @@ def exact_inverse_trajectory(
     nearest: bool,
     out_field: np.ndarray,
     out_magnetization: np.ndarray,
-) -> None:
-    """:func:`exact_inverse_step` over a whole target signal [A/m]."""
+) -> int:
+    """:func:`exact_inverse_step` over a whole target signal [A/m]; returns the thresholds met."""
     h = field_prev
+    total = 0
     for k in range(targets.size):
-        h, m = exact_inverse_step(
+        h, m, c = exact_inverse_step(
             thresholds, perm, weights, orientation, cache, h, slope, offset, jump_scale,
             targets[k], nearest,
         )
         out_field[k] = h
         out_magnetization[k] = m
+        total += c
+    return total
