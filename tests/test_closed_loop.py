@@ -14,6 +14,7 @@ from scipy.integrate import solve_ivp
 
 from hystctl.errors import SimulationError
 from hystctl.inverse import Algorithm1Inverse, ExactInverse
+from hystctl.models import _relay_kernels as kern
 from hystctl.models.hem import HomogenizedEnergyModel
 from hystctl.models.parameters import TERFENOL_D, QuadratureSettings
 from hystctl.simulation import kernels
@@ -44,51 +45,70 @@ def pi_controller(ki: float = 3e12, corner_hz: float = 100.0) -> StateSpace:
 
 
 def test_relay_kernel_matches_vectorized_reference() -> None:
-    # Reference: HomogenizedEnergyModel.step_reference (every relay, vectorized rule (8)).
+    # Reference: HomogenizedEnergyModel.step_reference (every relay, vectorized rule (8)),
+    # run on the bias state and the model tuple the loop hands to the shared kernels.
     rng = np.random.default_rng(1)
     fields = np.cumsum(rng.normal(0, 4e3, 400))
     arrays = relay_arrays(MODEL)
-    orient, irr = bias_state(MODEL, 0.0)
-    got = kernels.forward_run(arrays, orient, irr, 0.0, fields)
-    st = MODEL.initial_state(0.0)
-    want = np.array([MODEL.step_reference(st, h) for h in fields])
+    st = bias_state(MODEL, 0.0)
+    got = np.empty_like(fields)
+    kern.trajectory(arrays[0], arrays[1], arrays[2], st.orientation, st.cache, st.field,
+                    fields, *arrays[3:], got)
+    ref = MODEL.initial_state(0.0)
+    want = np.array([MODEL.step_reference(ref, h) for h in fields])
     # Incremental sum vs full sum: round-off only (1e-9 of the 5e5 A/m scale).
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-6)
-    np.testing.assert_array_equal(orient, st.orientation)
+    np.testing.assert_array_equal(st.orientation, ref.orientation)
 
 
-def test_algorithm1_kernel_matches_engineer_a_inverse() -> None:
-    # Reference: hystctl.inverse.Algorithm1Inverse (Algorithm 1 as published), an
-    # independent implementation; both commit the model state to the interpolated
-    # field, so the fields agree to round-off.
+class _ReferenceStepModel:
+    """The model with its plain vectorized step: Algorithm1Inverse then runs its Python loop."""
+
+    def initial_state(self, field: float = 0.0):
+        return MODEL.initial_state(field)
+
+    def step(self, state, field: float, dt: float = 0.0) -> float:
+        return MODEL.step_reference(state, field)
+
+
+def test_algorithm1_kernel_in_the_loop_matches_plain_algorithm1() -> None:
+    # Reference: Algorithm 1 as published, the plain Python loop of Algorithm1Inverse
+    # over the vectorized reference step (no compiled code).  The loop's kernel call,
+    # from the bias state, gives the same fields up to the incremental-sum round-off.
     t = np.linspace(0, 2, 600)
     target = 3e5 * np.sin(2 * np.pi * t) + 5e4 * np.sin(2 * np.pi * 7 * t)
     arrays = relay_arrays(MODEL)
-    orient, irr = bias_state(MODEL, 0.0)
-    state = kernels.new_state(arrays, 0.0, irr)
-    want = Algorithm1Inverse(MODEL, field_step=50.0).invert(target, field0=0.0)
-    got = np.array([kernels.algorithm1_step(arrays, orient, state, m, 50.0)[0]
-                    for m in target])
+    st = bias_state(MODEL, 0.0)
+    got = []
+    h = st.field
+    for m in target:
+        h, _, _, _ = kern.algorithm1_step(arrays[0], arrays[1], arrays[2], st.orientation,
+                                          st.cache, h, *arrays[3:], m, 50.0,
+                                          kernels.NO_STEP_LIMIT)
+        got.append(h)
+    want = Algorithm1Inverse(_ReferenceStepModel(), field_step=50.0).invert(target, 0.0)
     np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-6)
 
 
-def test_exact_kernel_is_exact_up_to_a_relay_jump() -> None:
+def test_exact_kernel_in_the_loop_is_exact_up_to_a_relay_jump() -> None:
     # Reference: the forward model (step_reference) run on the returned fields, and
-    # hystctl.inverse.ExactInverse's jump bound (largest single-relay jump of M).  Where
-    # the target lies inside a jump, ExactInverse keeps the threshold field while this
-    # kernel reverses reversibly onto the target; elsewhere they agree to round-off.
+    # hystctl.inverse.ExactInverse's jump bound (largest single-relay jump of M).  The
+    # loop takes the switched side inside a jump: ExactInverse(nearest_side=False).
     t = np.linspace(0, 2, 600)
     target = 3e5 * np.sin(2 * np.pi * t) + 5e4 * np.sin(2 * np.pi * 7 * t)
     arrays = relay_arrays(MODEL)
-    orient, irr = bias_state(MODEL, 0.0)
-    state = kernels.new_state(arrays, 0.0, irr)
-    got = np.array([kernels.exact_step(arrays, orient, state, m)[0] for m in target])
-    st = MODEL.initial_state(0.0)
-    realized = np.array([MODEL.step_reference(st, h) for h in got])
-    exact = ExactInverse(MODEL)
+    st = bias_state(MODEL, 0.0)
+    got = []
+    h = st.field
+    for m in target:
+        h, _, _ = kern.exact_inverse_step(arrays[0], arrays[1], arrays[2], st.orientation,
+                                          st.cache, h, *arrays[3:], m, False)
+        got.append(h)
+    ref = MODEL.initial_state(0.0)
+    realized = np.array([MODEL.step_reference(ref, h) for h in got])
+    exact = ExactInverse(MODEL, nearest_side=False)
     assert np.max(np.abs(realized - target)) <= exact.jump_bound + 1e-6
-    want = exact.invert(target, field0=0.0)
-    assert np.mean(np.isclose(got, want, rtol=1e-9, atol=1e-6)) > 0.5
+    np.testing.assert_allclose(got, exact.invert(target, field0=0.0), rtol=1e-12, atol=1e-9)
 
 
 def test_exact_plant_discretization_matches_solve_ivp() -> None:

@@ -51,7 +51,8 @@ import numpy as np
 import scipy.linalg
 
 from hystctl.errors import ConfigError, SimulationError
-from hystctl.models.hem import HomogenizedEnergyModel
+from hystctl.models import _relay_kernels as kern
+from hystctl.models.hem import HomogenizedEnergyModel, RelayState
 from hystctl.simulation import kernels
 from hystctl.simulation.reference import ReferenceTrajectory
 
@@ -257,34 +258,42 @@ def schur_controller(controller: StateSpace, dt: float
 
 # -- relay model arrays for the compiled kernels ---------------------------------------
 def relay_arrays(model: HomogenizedEnergyModel) -> tuple:
-    """The model tuple the kernels use: sorted thresholds, weights and the affine map (14)."""
-    up = np.asarray(model._up, dtype=float)
-    down = np.asarray(model._down, dtype=float)
-    iu = np.argsort(up, kind="stable")
-    idn = np.argsort(down, kind="stable")
-    return (up[iu].copy(), iu.astype(np.int64), down[idn].copy(), idn.astype(np.int64),
-            np.asarray(model._weights, dtype=float).copy(), float(model.slope),
+    """The model tuple the loop hands to the shared relay kernels (14).
+
+    ``(thresholds, perm, weights, slope, offset, jump_scale)``: the model's own
+    sorted thresholds, permutations and weights (see
+    :mod:`hystctl.models._relay_kernels`) and the affine map M = slope H +
+    offset + jump_scale sum(w Delta).
+    """
+    return (model._thresholds, model._perm, model._weights, float(model.slope),
             float(model.offset), float(model.jump_scale))
 
 
-def bias_state(model: HomogenizedEnergyModel, bias_field: float) -> tuple[np.ndarray, float]:
-    """Relay orientations and sum(w Delta) at H_0, reached on the initial curve from H = 0."""
+def bias_state(model: HomogenizedEnergyModel, bias_field: float) -> RelayState:
+    """Relay state at H_0, reached on the initial curve from H = 0 (field = H_0)."""
     state = model.initial_state(0.0)
     model.step_reference(state, bias_field)
-    orient = state.orientation.astype(float).copy()
-    return orient, float(model._weights @ orient)
+    state.cache[0] = float(model._weights @ state.orientation)
+    state.cache[1] = 0.0
+    return state
+
+
+def _magnetization(arrays: tuple, state: RelayState) -> float:
+    """M [A/m] of (14) for a bias state, from its cached sum(w Delta)."""
+    return arrays[3] * state.field + arrays[4] + arrays[5] * float(state.cache[0])
 
 
 def chord_scale_factor(model: HomogenizedEnergyModel, bias_field: float, v_min: float,
                        v_max: float) -> float:
     """kappa [1]: chord slope of the biased loop between M_0 + v_min and M_0 + v_max."""
-    arrays = relay_arrays(model)
-    orient, irr = bias_state(model, bias_field)
-    m0 = kernels.magnetization(arrays, bias_field, irr)
-    state = kernels.new_state(arrays, bias_field, irr)
+    state = bias_state(model, bias_field)
+    m0 = _magnetization(relay_arrays(model), state)
     fields = []
+    h = state.field
     for target in (m0 + v_max, m0 + v_min, m0 + v_max, m0 + v_min):
-        h, _ = kernels.exact_step(arrays, orient, state, target)
+        h, _, _ = kern.exact_inverse_step(
+            model._thresholds, model._perm, model._weights, state.orientation, state.cache, h,
+            model.slope, model.offset, model.jump_scale, target, False)
         fields.append(h)
     h_hi, h_lo = fields[2], fields[3]
     if not h_hi > h_lo:
@@ -527,10 +536,10 @@ def simulate(
 
     plant_arrays = relay_arrays(model)
     inv_arrays = relay_arrays(inverse_model)
-    plant_orient, plant_irr = bias_state(model, settings.bias_field)
-    inv_orient, inv_irr = bias_state(inverse_model, settings.bias_field)
-    bias_m = float(kernels.magnetization(plant_arrays, settings.bias_field, plant_irr))
-    bias_m_nominal = float(kernels.magnetization(inv_arrays, settings.bias_field, inv_irr))
+    plant_state = bias_state(model, settings.bias_field)
+    inv_state = bias_state(inverse_model, settings.bias_field)
+    bias_m = _magnetization(plant_arrays, plant_state)
+    bias_m_nominal = _magnetization(inv_arrays, inv_state)
     gain = float((-plant.C @ np.linalg.solve(plant.A, plant.B))[0, 0])  # static y / v
     r_lo, r_hi = float(r.min()), float(r.max())
     if settings.scale_factor is not None:
@@ -542,7 +551,8 @@ def simulate(
     start = time.perf_counter()
     done, unstable, evals = kernels.closed_loop(
         _CASE_CODE[case], r, meas_noise, ac, bc, cc, ctrl.D, ap, bp, plant.C,
-        plant_arrays, plant_orient, plant_irr, inv_arrays, inv_orient, inv_irr,
+        plant_arrays, plant_state.orientation, plant_state.cache,
+        inv_arrays, inv_state.orientation, inv_state.cache,
         float(settings.bias_field), bias_m, bias_m_nominal,
         float(settings.inverse_field_step), 0 if settings.inverse == "algorithm1" else 1,
         float(kappa), float(settings.divergence_limit), *out,
@@ -591,20 +601,28 @@ def inverse_cost(model: HomogenizedEnergyModel, bias_field: float, targets: np.n
         ``us_per_sample`` [us], ``evaluations_per_sample`` [-], and
         ``max_abs_error`` [A/m] of M(H) - target with the inverse's own model.
     """
-    arrays = relay_arrays(model)
     targets = np.ascontiguousarray(targets, dtype=float)
-    mode = 0 if inverse == "algorithm1" else 1
     best = math.inf
     evals = 0
     fields = np.empty_like(targets)
+    mags = np.empty_like(targets)
+    brackets = np.empty_like(targets)
     for _ in range(max(1, repeats)):
-        orient, irr = bias_state(model, bias_field)
+        st = bias_state(model, bias_field)
+        args = (model._thresholds, model._perm, model._weights, st.orientation, st.cache,
+                float(bias_field), model.slope, model.offset, model.jump_scale, targets)
         start = time.perf_counter()
-        evals = kernels.inverse_run(arrays, orient, float(bias_field), irr, targets,
-                                    float(field_step), mode, fields)
+        if inverse == "algorithm1":
+            evals = kern.algorithm1_trajectory(*args, float(field_step), kernels.NO_STEP_LIMIT,
+                                               fields, mags, brackets)
+        else:  # switched side inside a jump, as in the loop
+            evals = kern.exact_inverse_trajectory(*args, False, fields, mags)
         best = min(best, time.perf_counter() - start)
-    orient, irr = bias_state(model, bias_field)
-    realized = kernels.forward_run(arrays, orient, irr, bias_field, fields)
+    st = bias_state(model, bias_field)
+    realized = np.empty_like(targets)
+    kern.trajectory(model._thresholds, model._perm, model._weights, st.orientation, st.cache,
+                    float(bias_field), fields, model.slope, model.offset, model.jump_scale,
+                    realized)
     return {
         "us_per_sample": best / targets.size * 1e6,
         "evaluations_per_sample": evals / targets.size,
