@@ -13,9 +13,15 @@ weights:
     ripple: 0.5           # [dB] choice: common Chebyshev default; 0.1-1 dB barely moves |S|
     gain: 5.0e-7          # [m] choice: 5 % noise-to-data (Section 4) of a 10 um reference
   sensor_noise:           # W_n: Butterworth high-pass on the broadband sensor noise n
-    cutoff: 2000.0        # [Hz] choice: above the 350 Hz disturbance band and the 1.28 kHz resonance
+    cutoff: 20.0          # [Hz] choice (was 2 kHz): n weighted from an octave above the 10 Hz W_d iii
+                          # band up, so a weight bounds the loop between the W_d band and the
+                          # resonance.  With 2 kHz none did: case iii ended at PM 0.07 deg, max|S|
+                          # +58 dB, unstable sampled at 20 kHz.  5 Hz costs case ii (2.05 um
+                          # simulated), 30 Hz case iii (PM 25 deg); see docs/weights.md
     order: 4              # (paper: fourth-order)
-    gain: 1.0e-7          # [m] choice: 0.1 um broadband noise; it is D21 (A3), so nonzero
+    gain: 3.0e-7          # [m] choice (was 1e-7): 0.3 um broadband noise, D21 (A3), so nonzero;
+                          # 1e-7 leaves case iii at PM 38 deg / max|S| +6.3 dB (its simulation
+                          # diverges), 1e-6 costs case ii PM (49 deg) and error (2.1 um)
     btype: highpass
   reference:              # W_r: Chebyshev I band-pass on the reference r
     center: 1.0           # [Hz] (paper); set 50.0 for 3000 rpm (Section 3.2)

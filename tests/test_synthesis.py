@@ -38,9 +38,12 @@ def test_controllers_verified(designs) -> None:
 
 def test_h2_cost_formula(designs) -> None:
     # Zhou & Doyle Thm 14.7: ||T||_2^2 = tr(B1' X2 B1) + tr(F2 Y2 F2'); equal to the
-    # Lyapunov norm of the closed loop up to rounding (1e-6).
+    # modal norm of the closed loop up to the Riccati solutions' accuracy.  Measured with
+    # the default weights: 1.7e-5 relative (the modal norm itself agrees with
+    # python-control's norm to 1e-9 at eps_e = 1e-3 and with a 2e5-point frequency
+    # integral to 3e-7; the trace formula carries X2's error, cond(U11) ~ 2.5e4), so 1e-4.
     r = designs["h2"]
-    assert r.analysis.h2_norm == pytest.approx(r.synthesis.h2_cost, rel=1e-6)
+    assert r.analysis.h2_norm == pytest.approx(r.synthesis.h2_cost, rel=1e-4)
 
 
 def test_hinf_gamma_against_frequencywise_bound(designs) -> None:
@@ -76,15 +79,24 @@ def test_eps_e_does_not_matter() -> None:
 
 
 def test_structural_equals_full_filter_riccati() -> None:
-    # At eps_e = 1e-3 the full filter Riccati equation is regular; the structural
-    # Y = blkdiag(Y11, 0) must give the same controller response (1e-6 relative).
+    # At eps_e = 1e-3 the full filter Riccati equation is regular but ill-conditioned (its
+    # Hamiltonian has eigenvalues +-eps_e).  The structural Y = blkdiag(Y11, 0) is the
+    # exact optimum, so it must reach a closed-loop H2 norm no larger than the full solve's
+    # and nearly the same |S|.  Measured with the default weights: 0.3352464 (structural;
+    # python-control's norm agrees) vs 0.3352994 (full; SLICOT sb10hd gives the same
+    # 0.3352994), 1.6e-4 apart, hence rel 1e-3; the norm is flat at the optimum, so the
+    # full solve's |S(1 Hz)| is 6 % off (0.00772 vs 0.00726; 60 Hz: 4e-5), hence 10 %.
     cfg = vary(SynthConfig(), "weights.error.pole", 1e-3)
     _, gp, _ = prepare(cfg, "ii")
     a, _ = synthesize(gp, "h2", SynthesisSettings(filter_treatment="structural"))
     b, _ = synthesize(gp, "h2", SynthesisSettings(filter_treatment="full"))
-    f = np.logspace(-1, 3, 50)
-    ka, kb = a.controller.frequency_response(f), b.controller.frequency_response(f)
-    np.testing.assert_allclose(ka, kb, rtol=1e-6)
+    na, nb = closed_loop_norms(gp, a.scaled)[0], closed_loop_norms(gp, b.scaled)[0]
+    assert na <= nb * (1 + 1e-9) and na == pytest.approx(nb, rel=1e-3)
+    f = np.array([1.0, 60.0])
+    P = PAPER_TRANSDUCER.frequency_response(f)
+    Sa = np.abs(1 / (1 + P * a.controller.frequency_response(f)[:, 0, 0]))
+    Sb = np.abs(1 / (1 + P * b.controller.frequency_response(f)[:, 0, 0]))
+    np.testing.assert_allclose(Sa, Sb, rtol=1e-1)
 
 
 def test_full_filter_riccati_is_singular_at_paper_eps() -> None:
@@ -147,3 +159,89 @@ def test_norm_routine_matches_python_control_where_it_works() -> None:
     ref = control.ss(cl.A, cl.B, cl.C, cl.D)
     assert hinf_norm(cl)[0] == pytest.approx(control.norm(ref, "inf"), rel=1e-5)
     assert h2_norm(cl) == pytest.approx(control.norm(ref, 2), rel=1e-6)
+
+
+@pytest.fixture(scope="module")
+def designs_iii():
+    cfg = SynthConfig()
+    return {k: run_synth(cfg, k, "iii") for k in ("h2", "hinf")}
+
+
+def _python_control_loop(r):
+    import control
+
+    K = r.synthesis.controller
+    P = control.ss(*PAPER_TRANSDUCER.state_space())
+    return P, control.ss(K.A, K.B, K.C, K.D)
+
+
+@pytest.mark.parametrize("case", ["ii", "iii"])
+def test_default_designs_are_robust_and_sampleable(case, designs, designs_iii) -> None:
+    # Robustness rules for every default design (docs/weights.md, "W_n and robustness"),
+    # judged by python-control as the independent tool:
+    #   * phase margin >= 30 deg from control.margin on the loop P K built from the
+    #     controller matrices (ours must agree to 0.5 deg: grid interpolation);
+    #   * max |S| <= 6 dB on a dense grid;
+    #   * the loop with P and K ZOH-sampled at 20 kHz (the simulation's control rate,
+    #     control.sample_system) is stable, its max |S| <= 6 dB, and our own sampled
+    #     radius agrees with control's poles (1 - rho to 1e-3: both are eigenvalues of
+    #     the same 36-37 state matrix, rho ~ 1 - 2e-5 from the slow W_r mode).
+    import warnings
+
+    import control
+
+    for kind, r in (designs if case == "ii" else designs_iii).items():
+        a = r.analysis
+        P, K = _python_control_loop(r)
+        with warnings.catch_warnings():
+            # python-control warns that the -eps_e controller pole is "close to" the axis
+            warnings.simplefilter("ignore")
+            _, pm, _, wcp = control.margin(P * K)
+            dt = 1.0 / a.sample_rate
+            Pd, Kd = control.sample_system(P, dt, "zoh"), control.sample_system(K, dt, "zoh")
+            cl = control.feedback(Pd * Kd, 1)
+            rho = float(np.max(np.abs(cl.poles())))
+            f = np.logspace(-1, np.log10(0.49 * a.sample_rate), 3000)
+            Lz = (Pd * Kd)(np.exp(2j * np.pi * f * dt))
+        assert pm >= 30.0, (case, kind, pm)
+        assert a.margins["phase_margin_deg"] == pytest.approx(pm, abs=0.5)
+        assert a.max_S_db <= 6.0, (case, kind, a.max_S_db)
+        assert rho < 1.0, (case, kind, rho)
+        assert 1 - a.sampled_radius == pytest.approx(1 - rho, rel=1e-3)
+        sampled_peak_db = 20 * np.log10(np.abs(1 / (1 + Lz)).max())
+        assert sampled_peak_db <= 6.0, (case, kind, sampled_peak_db)
+        assert a.sampled_max_S_db == pytest.approx(sampled_peak_db, abs=0.2)
+        # delay margin: at least 20 control samples (PM / crossover, control's numbers)
+        assert np.radians(pm) / wcp >= 20 * dt
+
+
+def test_case_ii_shape_kept(designs) -> None:
+    # Figures 18 / 22: a strong dip at 1 Hz (|S| <~ 0.01) and below 1 at 60 Hz.
+    for kind, r in designs.items():
+        assert r.analysis.S_1hz < 0.01 and r.analysis.S_60hz < 1.0, kind
+
+
+def test_50hz_needs_error_weight_gain() -> None:
+    # The 3000 rpm variant.  r-channel pointwise optimum (same argument as the gamma
+    # bound above): min over S of |W_e S|^2 + |W_u (1 - S) / P|^2 gives
+    # |S| = 1 / (1 + |W_e P / W_u|^2), independent of the W_r gain.  With the paper's W_e
+    # that is 0.944 at 50 Hz and the synthesized H2 design must sit within 2 % of it;
+    # with gamma_e x50 (9e7) the bound is 0.0067 and the design must reach < 0.02 while
+    # keeping PM >= 30 deg, max |S| <= 6 dB and a stable 20 kHz sampled loop.
+    f = np.array([50.0])
+    P = PAPER_TRANSDUCER.frequency_response(f)
+    base = vary(SynthConfig(), "weights.reference.center", 50.0)
+    for gain, check in ((1.8e6, "bound"), (9.0e7, "robust")):
+        cfg = vary(base, "weights.error.gain", gain)
+        r = run_synth(cfg, "h2", "ii")
+        We = r.weights.W_e.freqresp(f)[0, 0, 0]
+        bound = float(1 / (1 + abs(We * P[0] / r.weights.W_u) ** 2))
+        S50 = float(np.abs(1 / (1 + P * r.synthesis.controller.frequency_response(f)[:, 0, 0]))[0])
+        a = r.analysis
+        if check == "bound":
+            assert bound == pytest.approx(0.944, abs=1e-3)
+            assert S50 == pytest.approx(bound, rel=2e-2)
+        else:
+            assert S50 < 0.02 and bound < S50
+            assert a.margins["phase_margin_deg"] >= 30 and a.max_S_db <= 6.0
+            assert a.sampled_radius < 1.0 and a.sampled_max_S_db <= 6.0

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 
 from hystctl.control.controller import Controller
 from hystctl.control.plant import GeneralizedPlant
@@ -78,6 +79,59 @@ def feedback_loop(transducer: TransducerParameters, controller: Controller) -> S
     return StateSpace(A, B, C, np.ones((1, 1)))
 
 
+def _zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order-hold discretization (exp(A dt), int_0^dt exp(A s) ds B)."""
+    n, m = B.shape
+    big = np.zeros((n + m, n + m))
+    big[:n, :n] = A * dt
+    big[:n, n:] = B * dt
+    ex = scipy.linalg.expm(big)
+    return ex[:n, :n], ex[:n, n:]
+
+
+def sampled_loop(transducer: TransducerParameters, controller: Controller, rate: float,
+                 frequency: np.ndarray) -> tuple[float, np.ndarray]:
+    """The loop with P and K both sampled by a zero-order hold at ``rate`` [Hz].
+
+    This is how the closed-loop simulation runs the controller (ZOH-sampled K,
+    plant (21) advanced exactly over each sample): x+ = Ap x + Bp u,
+    xk+ = Ak xk + Bk (r - Cp x), u = Ck xk + Dk (r - Cp x).
+
+    Returns
+    -------
+    radius : float
+        Spectral radius of the sampled loop (stable when < 1) [1].  Slow
+        continuous modes map close to 1 (the 1 Hz W_r mode at ~-0.4 1/s gives
+        1 - 2e-5 at 20 kHz), so the robustness measure is the second output.
+    S : ndarray
+        |S(e^{j 2 pi f / rate})| of the sampled loop at the grid points below
+        the Nyquist frequency (the others are NaN) [1].
+    """
+    dt = 1.0 / rate
+    Ap, Bp, Cp, _ = transducer.state_space()
+    ap, bp = _zoh(Ap, Bp, dt)
+    ak, bk = _zoh(controller.A, controller.B, dt) if controller.n_states else (
+        np.zeros((0, 0)), np.zeros((0, 1)))
+    ck, dk = controller.C, controller.D
+    top = np.hstack([ap - bp @ dk @ Cp, bp @ ck])
+    bottom = np.hstack([-bk @ Cp, ak])
+    radius = float(np.max(np.abs(np.linalg.eigvals(np.vstack([top, bottom])))))
+    f = np.asarray(frequency, dtype=float)
+    S = np.full(f.shape, np.nan)
+    below = f < 0.5 * rate
+    z = np.exp(2j * np.pi * f[below] * dt)
+
+    def resp(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> np.ndarray:
+        if a.shape[0] == 0:
+            return np.full(z.shape, complex(d[0, 0]))
+        eye = np.eye(a.shape[0])
+        return np.array([(c @ np.linalg.solve(zi * eye - a, b))[0, 0] for zi in z]) + d[0, 0]
+
+    Lz = resp(ap, bp, Cp, np.zeros((1, 1))) * resp(ak, bk, ck, dk)
+    S[below] = np.abs(1.0 / (1.0 + Lz))
+    return radius, S
+
+
 @dataclass(frozen=True, eq=False)
 class LoopAnalysis:
     """Closed-loop figures of merit.
@@ -102,6 +156,17 @@ class LoopAnalysis:
         max over 0-350 Hz of |S_d| / |P|, i.e. of |S| there, in dB [dB].
     margins : dict
         gain margin [dB], phase margin [deg] and crossover frequencies [Hz].
+    max_S_db : float
+        max |S| over the analysis grid [dB].
+    delay_margin_s : float
+        Phase margin / (2 pi x its crossover frequency): the loop delay that
+        destabilizes it [s].
+    sample_rate : float
+        Rate of the sampled-loop check [Hz] (the simulation's control rate).
+    sampled_radius : float
+        Spectral radius of the ZOH-sampled loop at ``sample_rate`` (< 1: stable) [1].
+    sampled_max_S_db : float
+        max |S| of the sampled loop below the Nyquist frequency [dB].
     frequency, S, Sd, L, sigma_T : ndarray
         Responses on the grid [Hz], [1], [m per A/m], [1], [1].
     """
@@ -117,6 +182,11 @@ class LoopAnalysis:
     Sd_max_0_350: float
     Sd_attenuation_0_350_db: float
     margins: dict
+    max_S_db: float
+    delay_margin_s: float
+    sample_rate: float
+    sampled_radius: float
+    sampled_max_S_db: float
     frequency: np.ndarray
     S: np.ndarray
     Sd: np.ndarray
@@ -125,8 +195,10 @@ class LoopAnalysis:
 
 
 def analyze(transducer: TransducerParameters, plant: GeneralizedPlant, controller: Controller,
-            K_scaled: StateSpace, frequency: np.ndarray | None = None) -> LoopAnalysis:
-    """Everything Section 4 reports about a design, from one controller."""
+            K_scaled: StateSpace, frequency: np.ndarray | None = None,
+            sample_rate: float = 20000.0) -> LoopAnalysis:
+    """Everything Section 4 reports about a design, from one controller, plus its
+    robustness: delay margin and the loop ZOH-sampled at ``sample_rate`` [Hz]."""
     f = frequency_grid() if frequency is None else np.asarray(frequency, dtype=float)
     S, Sd, L = sensitivities(transducer, controller, f)
     cl = closed_loop(plant, K_scaled)
@@ -140,6 +212,10 @@ def analyze(transducer: TransducerParameters, plant: GeneralizedPlant, controlle
     g_peak = max(float(sig.max()), grid_peak(cl, fine)[0])
     band = f <= 350.0
     Pmag = np.abs(transducer.frequency_response(f[band]))
+    m = margins(L, f)
+    delay = (np.radians(m["phase_margin_deg"]) / (2 * np.pi * m["phase_crossover_hz"])
+             if np.isfinite(m["phase_crossover_hz"]) else float("inf"))
+    radius, S_sampled = sampled_loop(transducer, controller, sample_rate, f)
     return LoopAnalysis(
         stable=bool(absc < 0), spectral_abscissa=absc,
         h2_norm=h2_norm(cl), hinf_norm=hinf, hinf_peak_hz=fpk, hinf_grid=g_peak,
@@ -147,5 +223,8 @@ def analyze(transducer: TransducerParameters, plant: GeneralizedPlant, controlle
         S_60hz=float(np.abs(sensitivities(transducer, controller, np.array([60.0]))[0][0])),
         Sd_max_0_350=float(np.abs(Sd[band]).max()),
         Sd_attenuation_0_350_db=float(20 * np.log10((np.abs(Sd[band]) / Pmag).max())),
-        margins=margins(L, f), frequency=f, S=S, Sd=Sd, L=L, sigma_T=sig,
+        margins=m, max_S_db=float(20 * np.log10(np.abs(S).max())),
+        delay_margin_s=float(delay), sample_rate=float(sample_rate),
+        sampled_radius=radius,
+        sampled_max_S_db=float(20 * np.log10(np.nanmax(S_sampled))), frequency=f, S=S, Sd=Sd, L=L, sigma_T=sig,
     )

@@ -173,9 +173,9 @@ class SensorNoiseWeight(ButterworthWeight):
     """W_n defaults; fields as :class:`ButterworthWeight`: cutoff [Hz], order [-],
     gain [m], btype [-]."""
 
-    cutoff: float = 2000.0
+    cutoff: float = 20.0
     order: int = 4
-    gain: float = 1.0e-7
+    gain: float = 3.0e-7
     btype: str = "highpass"
 
 

@@ -44,17 +44,24 @@ class AnalysisSettings:
         Highest grid frequency [Hz].
     points : int
         Number of log-spaced points (1 Hz and 60 Hz are added) [-].
+    sample_rate : float
+        Rate at which the loop is also checked ZOH-sampled (the simulation's
+        control rate, configs/simulate.yaml loop.control_rate) [Hz].
     """
 
     f_min: float = 1e-2
     f_max: float = 1e4
     points: int = 2000
+    sample_rate: float = 20000.0
 
     def __post_init__(self) -> None:
         if not (0 < self.f_min < self.f_max):
             raise ConfigError(f"analysis: need 0 < f_min < f_max, got {self.f_min}, {self.f_max}")
         if not (10 <= self.points <= 100000):
             raise ConfigError(f"analysis.points = {self.points} must be 10..100000")
+        if not (math.isfinite(self.sample_rate) and self.sample_rate > 0):
+            raise ConfigError(f"analysis.sample_rate = {self.sample_rate} must be a positive "
+                              "rate [Hz], e.g. 20000.0")
 
 
 @dataclass(frozen=True)
@@ -121,6 +128,10 @@ class SynthResult:
             "spectral_abscissa": a.spectral_abscissa,
             "controller_stable": self.synthesis.controller.is_stable(),
             "margins": a.margins,
+            "max_S_db": a.max_S_db,
+            "delay_margin_s": a.delay_margin_s,
+            "sampled": {"rate_hz": a.sample_rate, "spectral_radius": a.sampled_radius,
+                        "stable": a.sampled_radius < 1.0, "max_S_db": a.sampled_max_S_db},
             "S_1hz": a.S_1hz,
             "S_60hz": a.S_60hz,
             "Sd_max_0_350": a.Sd_max_0_350,
@@ -174,7 +185,8 @@ def run_synth(config: SynthConfig, kind: str, case: str = "ii") -> SynthResult:
     wall = time.perf_counter() - t0
     a = config.analysis
     f = frequency_grid(a.f_min, a.f_max, a.points)
-    analysis = analyze(config.transducer, plant, result.controller, result.scaled, f)
+    analysis = analyze(config.transducer, plant, result.controller, result.scaled, f,
+                       sample_rate=a.sample_rate)
     if not analysis.stable:
         raise SynthesisError(
             f"{kind} controller does not stabilize the loop (spectral abscissa "
