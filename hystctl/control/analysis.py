@@ -226,5 +226,6 @@ def analyze(transducer: TransducerParameters, plant: GeneralizedPlant, controlle
         margins=m, max_S_db=float(20 * np.log10(np.abs(S).max())),
         delay_margin_s=float(delay), sample_rate=float(sample_rate),
         sampled_radius=radius,
-        sampled_max_S_db=float(20 * np.log10(np.nanmax(S_sampled))), frequency=f, S=S, Sd=Sd, L=L, sigma_T=sig,
+        sampled_max_S_db=float(20 * np.log10(np.nanmax(S_sampled))),
+        frequency=f, S=S, Sd=Sd, L=L, sigma_T=sig,
     )
