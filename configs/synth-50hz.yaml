@@ -16,9 +16,9 @@ weights:
     ripple: 0.5           # [dB] choice: common Chebyshev default; 0.1-1 dB barely moves |S|
     gain: 5.0e-7          # [m] choice: 5 % noise-to-data (Section 4) of a 10 um reference
   sensor_noise:           # W_n: Butterworth high-pass on the broadband sensor noise n
-    cutoff: 2000.0        # [Hz] choice: above the 350 Hz disturbance band and the 1.28 kHz resonance
+    cutoff: 20.0          # [Hz] as configs/synth.yaml (engineer C2: was 2 kHz; see docs/weights.md)
     order: 4              # (paper: fourth-order)
-    gain: 1.0e-7          # [m] choice: 0.1 um broadband noise; it is D21 (A3), so nonzero
+    gain: 3.0e-7          # [m] as configs/synth.yaml (C2: was 1e-7); it is D21 (A3), so nonzero
     btype: highpass
   reference:              # W_r: Chebyshev I band-pass on the reference r
     center: 50.0          # [Hz] 3000 rpm; the only change from configs/synth.yaml
