@@ -14,8 +14,9 @@ import time
 import numpy as np
 
 from hystctl.experiments.invert import InvertConfig, run_invert
+from hystctl.inverse import Algorithm1Inverse
 from hystctl.models.hem import HomogenizedEnergyModel
-from hystctl.models.parameters import TERFENOL_D, QuadratureSettings
+from hystctl.models.parameters import TERFENOL_D, QuadratureSettings, parameter_set
 
 
 def _per_step(fn, n: int, repeats: int) -> float:
@@ -53,13 +54,27 @@ def run() -> dict:
 
     res = run_invert(InvertConfig())  # Figure 7: 32 x 32, Delta-H = 2, 1 kHz, 2 s
     s = res.summary()
+    # The same Algorithm 1 as a plain Python loop over model.step (the published algorithm
+    # written directly), on the first 200 samples of the Figure 7 signal.
+    cfg = InvertConfig()
+    inv_model = HomogenizedEnergyModel(parameter_set(cfg.material), cfg.quadrature)
+    algo = Algorithm1Inverse(inv_model, cfg.inverse.field_step)
+    head = res.target[:200]
+    st = algo.initial_state(0.0)
+    t0 = time.perf_counter()
+    for m_new in head:
+        algo._step_generic(st, float(m_new))
+    python_us = (time.perf_counter() - t0) / head.size * 1e6
+    exact_us = res.exact.seconds / res.target.size * 1e6
     return {
         "forward_step_us": fast_us,
         "forward_reference_step_us": ref_us,
         "forward_speedup_vs_reference": ref_us / fast_us,
         "forward_trajectory_step_us": traj_us,
         "inverse_speedup_vs_algorithm1": res.speedup,
-        "inverse_exact_us_per_sample": res.exact.seconds / res.target.size * 1e6,
+        "inverse_exact_us_per_sample": exact_us,
+        "inverse_algorithm1_python_us_per_sample": python_us,
+        "inverse_speedup_vs_algorithm1_python": python_us / exact_us,
         "inverse_algorithm1_us_per_sample": res.algorithm1.seconds / res.target.size * 1e6,
         "inverse_rel_error_exact": s["exact"]["max_rel_error"],
         "inverse_rel_error_algorithm1": s["algorithm1"]["max_rel_error"],
