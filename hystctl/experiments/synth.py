@@ -10,8 +10,6 @@ import math
 import time
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from hystctl.control.analysis import LoopAnalysis, analyze, frequency_grid
 from hystctl.control.assumptions import AssumptionCheck, check_assumptions, require_assumptions
 from hystctl.control.plant import (
@@ -215,12 +213,20 @@ CHOICES: tuple[tuple[str, tuple], ...] = (
     ("weights.sensor_tone.order", (2, 3, 6)),
     ("weights.sensor_tone.gain", (5e-8, 5e-7, 5e-6)),
     ("weights.reference.gain", (1e-6, 1e-5, 1e-4)),
-    ("weights.sensor_noise.gain", (1e-8, 1e-7, 1e-6)),
-    ("weights.sensor_noise.cutoff", (500.0, 2000.0, 5000.0)),
+    ("weights.sensor_noise.gain", (1e-7, 3e-7, 1e-6)),
+    ("weights.sensor_noise.cutoff", (5.0, 20.0, 30.0, 2000.0)),
     ("weights.sensor_noise.order", (2, 4)),
     ("weights.disturbance_ii.gain", (1e2, 1e3, 1e4)),
     ("weights.disturbance_ii.order", (1, 2, 4)),
     ("weights.error.pole", (1e-8, 1e-5, 1e-3)),
+)
+
+
+#: Case iii rows: the W_n choices that decide its robustness, and the W_d iii gain.
+CHOICES_III: tuple[tuple[str, tuple], ...] = (
+    ("weights.sensor_noise.cutoff", (5.0, 20.0, 30.0, 2000.0)),
+    ("weights.sensor_noise.gain", (1e-7, 3e-7, 1e-6)),
+    ("weights.disturbance_iii.gain", (1e3, 1e4)),
 )
 
 
@@ -242,8 +248,9 @@ def sensitivity_rows(config: SynthConfig | None = None, case: str = "ii",
                 a = r.analysis
                 row[kind] = {"S_1hz": a.S_1hz, "S_60hz": a.S_60hz, "gamma": r.synthesis.gamma,
                              "h2": a.h2_norm, "hinf": a.hinf_norm,
-                             "pm": a.margins["phase_margin_deg"],
-                             "maxS_db": float(20 * np.log10(np.abs(a.S).max()))}
+                             "pm": a.margins["phase_margin_deg"], "maxS_db": a.max_S_db,
+                             "sampled_db": a.sampled_max_S_db,
+                             "sampled_stable": a.sampled_radius < 1.0}
             rows.append(row)
     return rows
 
@@ -251,17 +258,23 @@ def sensitivity_rows(config: SynthConfig | None = None, case: str = "ii",
 def sensitivity_markdown(rows: list[dict]) -> str:
     """The docs/weights.md table from :func:`sensitivity_rows`."""
     head = ("| choice | value | H2 \\|S\\|(1 Hz) | H2 \\|S\\|(60 Hz) | H2 \\|\\|T\\|\\|_2 "
+            "| H2 PM deg | H2 max\\|S\\| dB "
             "| Hinf gamma | Hinf \\|S\\|(1 Hz) | Hinf \\|S\\|(60 Hz) | Hinf \\|\\|T\\|\\|_inf "
-            "| Hinf \\|\\|T\\|\\|_2 | max\\|S\\| dB (Hinf) | PM deg (Hinf) |")
-    lines = [head, "|" + " --- |" * 12]
+            "| Hinf PM deg | Hinf max\\|S\\| dB | 20 kHz ZOH max\\|S\\| dB (H2 / Hinf) |")
+    lines = [head, "|" + " --- |" * 14]
+
+    def zoh(d: dict) -> str:
+        return f"{d['sampled_db']:.2f}" if d["sampled_stable"] else "unstable"
+
     for r in rows:
         h2, hi = r["h2"], r["hinf"]
         if "error" in h2 or "error" in hi:
             msg = (h2.get("error") or hi.get("error"))[:80]
-            lines.append(f"| `{r['choice']}` | {r['value']:g} | failed: {msg} |" + " |" * 9)
+            lines.append(f"| `{r['choice']}` | {r['value']:g} | failed: {msg} |" + " |" * 11)
             continue
         lines.append(
             f"| `{r['choice']}` | {r['value']:g} | {h2['S_1hz']:.4g} | {h2['S_60hz']:.4g} | "
-            f"{h2['h2']:.4g} | {hi['gamma']:.4g} | {hi['S_1hz']:.4g} | {hi['S_60hz']:.4g} | "
-            f"{hi['hinf']:.4g} | {hi['h2']:.4g} | {hi['maxS_db']:.2f} | {hi['pm']:.1f} |")
+            f"{h2['h2']:.4g} | {h2['pm']:.1f} | {h2['maxS_db']:.2f} | {hi['gamma']:.4g} | "
+            f"{hi['S_1hz']:.4g} | {hi['S_60hz']:.4g} | {hi['hinf']:.4g} | {hi['pm']:.1f} | "
+            f"{hi['maxS_db']:.2f} | {zoh(h2)} / {zoh(hi)} |")
     return "\n".join(lines) + "\n"
