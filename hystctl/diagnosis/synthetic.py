@@ -115,7 +115,11 @@ def drives(amplitude: float, samples_per_cycle: int, dwell_field: float | None =
     """The 7 drive conditions: (name, t [s], H [A/m], frequency [Hz], waveform).
 
     Five periodic drives (major loops at 1, 4 and 16 Hz, a moderate and a biased
-    minor loop at 1 Hz) and two dwell sequences.  Each dwell file comes from
+    minor loop at 1 Hz, amplitudes :data:`MINOR_AMPLITUDE` and
+    :data:`BIASED_AMPLITUDE` around :data:`BIAS`:; smaller loops, 0.2 and 0.1, were
+    tried to probe the low-coercivity end of the density where (9) and (10)
+    differ most, but made the base fit land in poor minima) and two dwell
+    sequences.  Each dwell file comes from
     negative (positive) saturation, ramps to +-h_d and holds it for 2.5 s, where
     h_d is ``dwell_field`` (default 0.1 ``amplitude``), in the second file 1.3 h_d:
     a hold just past the steep part of the loop is where relays sit near their
