@@ -2,9 +2,13 @@
 # A 1 Hz sine of magnitude 4e5 A/m is the TARGET magnetization; it goes through
 # the inverse, the returned field through the forward model (14); d = M - target.
 material: terfenol-d          # Section 2.1 parameters (Hc_bar 300 A/m, M_R 3.7e4 A/m, ...)
+# 64 x 64 (not the 32 x 32 default): at 32 x 32 the largest single relay jump is
+# 1.27e4 A/m = 3.2 % of 4e5 A/m, a floor no inverse of the discretized model can beat
+# where a target falls inside a jump; at 64 x 64 it is 0.99 %, so the paper's "under
+# 1 %" is reachable.  Rerun with 32 here to see the 32 x 32 numbers in the README.
 quadrature:
-  coercive_points: 32         # N_i [-]
-  interaction_points: 32      # N_j [-]
+  coercive_points: 64         # N_i [-]
+  interaction_points: 64      # N_j [-]
   points_per_panel: 8         # Gauss-Legendre order per panel [-]
   truncation: 4.0             # half-width of each truncated domain [standard deviations]
 signal:

@@ -56,9 +56,10 @@ def test_shipped_config_loads() -> None:
     from hystctl.io.config import load_config
 
     cfg = load_config(InvertConfig, REPO / "configs" / "invert.yaml")
-    # Figure 7: 1 Hz, 4e5 A/m, Delta-H = 2, 32 x 32 quadrature
+    # Figure 7: 1 Hz, 4e5 A/m, Delta-H = 2; 64 x 64 quadrature so that the largest relay
+    # jump (0.99 % of 4e5 A/m) lets the paper's "under 1 %" be reached (see below).
     assert (cfg.signal.frequency, cfg.signal.amplitude, cfg.inverse.field_step) == (1.0, 4e5, 2.0)
-    assert (cfg.quadrature.coercive_points, cfg.quadrature.interaction_points) == (32, 32)
+    assert (cfg.quadrature.coercive_points, cfg.quadrature.interaction_points) == (64, 64)
 
 
 @pytest.mark.parametrize(
@@ -115,7 +116,7 @@ def test_figure7_relative_error_under_one_percent() -> None:
 
 
 def test_figure7_at_32_points_rms_under_one_percent_max_within_jump() -> None:
-    # The shipped 32 x 32 configuration: RMS d under 1 % of 4e5 A/m for both
+    # The 32 x 32 default quadrature: RMS d under 1 % of 4e5 A/m for both
     # inverses; the max is bounded by the jump (exact: by half of it).
     res = run_invert(InvertConfig(signal=TargetSignal(duration=1.25)))
     s = res.summary()
