@@ -39,10 +39,12 @@ synth:
 	$(HYST) synth --h2   configs/synth.yaml --case iii --out $(R)/synth-h2-iii.h5  --json > $(R)/synth-h2-iii.json
 	$(HYST) synth --hinf configs/synth.yaml --case iii --out $(R)/synth-hinf-iii.h5 --json > $(R)/synth-hinf-iii.json
 
-# Six closed-loop runs (Section 4), H2 and H-infinity in parallel (2 cores).  Exit 3: the
-# run went unstable (flagged in its .h5); exit 2: it could not run (e.g. a controller that
-# cannot be sampled) -- the one-line reason is kept in sim-<case>-<kind>.err and the report
-# says so.  Anything else stops make.  Then, supplementary: case iii with the case ii design.
+# Six closed-loop runs (Section 4), H2 and H-infinity in parallel (2 cores); case i uses
+# the case ii design, case iii its own.  Exit 3: the run went unstable (flagged in its .h5);
+# exit 2: it could not run (e.g. a controller that cannot be sampled at the control rate)
+# -- the one-line reason is kept in sim-<case>-<kind>.err and the report says so.  Anything
+# else stops make.  Then, supplementary: case iii driven by the case ii design, which shows
+# what the case iii weighting (W_d iii) buys.
 SIM = $(HYST) simulate
 simulate: synth
 	@pids=""; for k in h2 hinf; do ( \

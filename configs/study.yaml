@@ -7,7 +7,8 @@ speed:                      # milling-50hz: the real 3000 rpm stroke
   synth_config: configs/synth-50hz.yaml
   reference_center: 50.0    # [Hz] must equal weights.reference.center there
   variants:                 # designs compared (dotted synth keys overriding synth-50hz.yaml)
-    recentred: {}           # Section 3.2 literally: only the W_r centre moves to 50 Hz
+    recentred: {}           # Section 3.2 literally: only the W_r centre moves to 50 Hz; then
+                            # |S(50 Hz)| >= 1/(1 + |W_e P/W_u|^2) = 0.944 (the W_r gain cancels)
     recentred-we-x50:       # plus W_e's gain x50, so |W_e| at 50 Hz equals its 1 Hz value
       weights.error.gain: 9.0e7
   analysis_points: 200      # coarse loop-analysis grid: only the controllers are used
@@ -25,4 +26,4 @@ delta_h:                    # Algorithm 1 step sweep (plus the exact inverse)
 bias:                       # bias point H_0 (Section 2.3 leaves it open)
   bias_fields: [-2.0e4, -1.0e4, 0.0, 1.0e4, 2.0e4]       # [A/m]
   cases: [case-ii, case-iii]
-  case_iii_design: ii       # the case iii designs cannot be sampled at 20 kHz (see the report)
+  case_iii_design: iii      # case iii with its own design (ii: with the case ii design)

@@ -125,13 +125,17 @@ def test_controller_dimension_mismatch_is_exit_2(tmp_path: Path,
 @pytest.mark.slow
 def test_six_paper_runs_with_synthesized_controllers() -> None:
     # The Section 4 runs with the H2 and H-infinity designs of hystctl synth (configs/
-    # synth.yaml), synthesized in-process.  Paper (Figures 15, 16, 20, 21): cases i and ii
-    # stay within 2 um.  Convergence with the real controller: halving the step changes
-    # the case ii peak by < 5 %.  Case iii is only required to be stable or refused with
-    # a SimulationError (its design may not be samplable; the report states which).
+    # synth.yaml), synthesized in-process, case iii with its own design.  The bar is the
+    # paper's published outcome (Section 4, Figures 15, 16, 20, 21): cases i and ii stay
+    # within the 2 um tolerance; (Figures 19, 23): case iii, with hysteresis left
+    # uncompensated, fails it ("errors of between 6 and 7 um ... also exceed the 2 um
+    # tolerance").  Only pass / fail is asserted for case iii, plus "clearly above 2 um"
+    # (> 1.5 x the tolerance): its size depends on the bias point, scale factor and weight
+    # gains the paper does not give (README).  It must be a stable run, not a divergence.
+    # Convergence with the real controller: halving the step changes the case ii peak by
+    # < 5 % (the issue's criterion).
     import dataclasses
 
-    from hystctl.errors import SimulationError
     from hystctl.experiments.simulate import SimulateConfig, run_simulation
     from hystctl.experiments.synth import SynthConfig, run_synth
     from hystctl.io.config import load_config
@@ -147,11 +151,11 @@ def test_six_paper_runs_with_synthesized_controllers() -> None:
             cfg, loop=dataclasses.replace(cfg.loop, control_rate=40_000.0)), "case-ii", k2)
         coarse = run_simulation(cfg, "case-ii", k2)
         assert abs(coarse.metrics.max_error_um / fine.metrics.max_error_um - 1) < 0.05
-        try:
-            k3 = run_synth(synth, kind, "iii").synthesis.controller
-            run_simulation(cfg, "case-iii", k3)
-        except SimulationError as exc:
-            assert "too large for a stable sampled loop" in str(exc)
+        k3 = run_synth(synth, kind, "iii").synthesis.controller
+        res = run_simulation(cfg, "case-iii", k3)
+        assert not res.unstable, kind
+        assert not res.metrics.meets_tolerance, (kind, res.metrics.max_error_um)
+        assert res.metrics.max_error_um > 1.5 * res.metrics.tolerance_um, kind
 
 
 def test_missing_controller_is_synthesized_in_process(

@@ -138,3 +138,28 @@ def test_paper_verdicts(case: str, metrics: dict, verdict: str) -> None:
     from hystctl.experiments.report import paper_verdict
 
     assert paper_verdict(case, metrics, None).startswith(verdict)
+
+
+def test_speed_linear_numbers_match_python_control_and_a_brute_force_minimum() -> None:
+    # |S| of the study equals python-control's 1 / (1 + P K) (independent tool) to
+    # round-off; the bound 1 / (1 + |W_e P / W_u|^2) equals a brute-force minimum over a
+    # grid of complex S of |W_e S|^2 + |W_u (1 - S) / P|^2 (the r channel's cost, Section
+    # 3.2 weights: gamma_e 1.8e6, eps_e 1e-8, W_u 5e-6).  Grid step 1e-3: tolerance 2e-3.
+    import control
+
+    k = _controller()
+    f = 50.0
+    plant = control.ss(*SIM.transducer.state_space())
+    loop = control.feedback(1, plant * control.ss(k.A, k.B, k.C, k.D))
+    expected = complex(loop(2j * np.pi * f))
+    assert st.sensitivity(k, SIM, f) == pytest.approx(expected, rel=1e-9)
+    gain, pole, wu = 1.8e6, 1e-8, 5e-6
+    s = 2j * np.pi * f
+    we, p = gain / (s + pole), complex(plant(s))
+    re, im = np.meshgrid(np.linspace(0.5, 1.2, 701), np.linspace(-0.3, 0.3, 601))
+    grid = re + 1j * im
+    cost = abs(we * grid) ** 2 + abs(wu * (1 - grid) / p) ** 2
+    best = abs(grid.ravel()[np.argmin(cost)])
+    assert st.sensitivity_bound(gain, pole, wu, SIM, f) == pytest.approx(best, abs=2e-3)
+    # and the value docs/weights.md derives by hand (|W_e P / W_u| = 0.245 at 50 Hz).
+    assert st.sensitivity_bound(gain, pole, wu, SIM, f) == pytest.approx(0.944, abs=1e-3)

@@ -18,8 +18,13 @@ from hystctl.io.hdf5 import write_result
 
 
 def _speed_controllers(cfg: st.StudyConfig, kinds: tuple[str, ...]
-                       ) -> dict[tuple[str, str, str], tuple[Controller, str]]:
-    """Synthesize the 50 Hz designs in-process from ``speed.synth_config`` and its variants."""
+                       ) -> tuple[dict[tuple[str, str, str], tuple[Controller, str]],
+                                  dict[str, tuple[float, float, float]]]:
+    """Synthesize the 50 Hz designs in-process from ``speed.synth_config`` and its variants.
+
+    Returns the controllers by (variant, kind, design) and each variant's
+    (W_e gain, W_e pole, W_u) for the study's bound on |S|.
+    """
     from hystctl.experiments.synth import SynthConfig, run_synth, vary
 
     path = Path(cfg.speed.synth_config)
@@ -49,6 +54,8 @@ def _speed_controllers(cfg: st.StudyConfig, kinds: tuple[str, ...]
                 raise ConfigError(f"speed.variants.{variant}.{key}: {exc}") from None
         configs[variant] = (variant_cfg, overrides)
     out = {}
+    weights = {v: (c.weights.error.gain, c.weights.error.pole, c.weights.control)
+               for v, (c, _) in configs.items()}
     for variant, (variant_cfg, overrides) in configs.items():
         for kind in kinds:
             for design in ("ii", "iii"):
@@ -58,7 +65,7 @@ def _speed_controllers(cfg: st.StudyConfig, kinds: tuple[str, ...]
                     continue  # reported as a row with "synthesis failed"
                 out[(variant, kind, design)] = (
                     res.synthesis.controller, f"synthesized from {path} + {overrides}")
-    return out
+    return out, weights
 
 
 @app.command()
@@ -89,8 +96,8 @@ def study(
     used: dict[str, tuple[Controller, str]] = {}
     figures: list[Path] = []
     if name == "milling-50hz":
-        ctrls = _speed_controllers(cfg, ("h2", "hinf"))
-        result = st.run_speed(cfg, sim, {k: v[0] for k, v in ctrls.items()})
+        ctrls, weights = _speed_controllers(cfg, ("h2", "hinf"))
+        result = st.run_speed(cfg, sim, {k: v[0] for k, v in ctrls.items()}, weights)
         used = {f"{n}-{k}-{d}": v for (n, k, d), v in ctrls.items()}
     elif name == "mismatch":
         used["ii"] = obtain_controller(sim, kind, "ii", None)

@@ -113,7 +113,8 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
             passed = "PASS" if m["meets_tolerance"] else (
                 "UNSTABLE" if m.get("unstable") else "FAIL")
             lines.append(
-                f"| case-iii (supplementary) | {kind} | ii | {_f(m['max_error_um'])} | "
+                f"| case-iii, case ii design (supplementary) | {kind} | ii | "
+                f"{_f(m['max_error_um'])} | "
                 f"{_f(m['rms_error_um'])} | {_f(m['hold_max_error_um'])} | "
                 f"{PAPER_RESULTS[('case-iii', kind)][0]} | {passed} | "
                 f"{paper_verdict('case-iii', m, None)} | {_fig(extra.get('figures', []))} |")
@@ -121,13 +122,14 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
     if speed:
         for r in speed["rows"]:
             label = f"{r['case']} @ {speed['summary'].get('stroke_frequency_hz', 50):g} Hz"
+            design = f"{'iii' if r['case'] == 'case-iii' else 'ii'}, {r['variant']}"
             if "error" in r:
-                lines.append(f"| {label} | {r['controller']} | {r['variant']} | - | - | - | "
+                lines.append(f"| {label} | {r['controller']} | {design} | - | - | - | "
                              "(not in the paper) | - | - | - |")
                 continue
             passed = "PASS" if r["meets_tolerance"] else "FAIL"
             fig = f"study-milling-50hz-{r['variant']}-{r['case']}-{r['controller']}.png"
-            lines.append(f"| {label} | {r['controller']} | {r['variant']} | "
+            lines.append(f"| {label} | {r['controller']} | {design} | "
                          f"{_f(r['max_error_um'])} | {_f(r['rms_error_um'])} | "
                          f"{_f(r['hold_max_error_um'])} | (not in the paper) | {passed} | - | "
                          f"[r, y, e]({fig}) |")
@@ -141,12 +143,12 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
 
 def _explain_error(error: str) -> str:
     if "stable sampled loop" in error:
-        return ("The controller stabilizes the continuous loop but has almost no delay "
+        return ("The controller stabilizes the continuous loop but has too little delay "
                 "margin: sampled at the control rate (zero-order hold, about half a sample "
-                "of delay) the linear loop is already unstable (python-control's "
-                "sample_system agrees).  The paper gives no sample rate (its runs were "
-                "presumably continuous-time), so this design is not realizable at a real-time "
-                "rate; the supplementary row runs case iii with the case ii design instead.")
+                "of delay) the linear loop is unstable (python-control's sample_system "
+                "agrees).  The paper gives no sample rate, so this design is not realizable "
+                "at this real-time rate: raise loop.control_rate or give the design more "
+                "margin (synth weights), then rerun make all.")
     return "See the message; fix the input and rerun make all."
 
 
@@ -158,8 +160,14 @@ def _explain(case: str, metrics: dict[str, Any] | None) -> str:
                 "loop gain (local slope of M(H) against the scale factor) beyond the "
                 "design's margins, which the linear design cannot see.")
     if case == "case-iii":
-        return ("the size of the uncompensated-hysteresis error depends on the bias point "
-                "and the scale factor, which the paper does not give (see the bias study).")
+        return ("it fails 2 um as the paper's does, but the size of the uncompensated-"
+                "hysteresis error depends on the bias point and the scale factor, which the "
+                "paper does not give (see the bias study), and on the weight gains it does not "
+                "publish.  Beside the error at the apogee, this design's loop shows a "
+                "15-20 Hz oscillation in the hold and at reversals: its gain margin below "
+                "crossover is small (the controller is open-loop unstable and the loop needs a "
+                "minimum gain) and the flatter minor-loop slope of the rod lowers the loop "
+                "gain; the 60 Hz tone locks it at 20 Hz (README, Closed-loop milling).")
     return ("the design's tracking at 1 Hz and its 60 Hz noise rejection set this error; "
             "the paper does not publish the weight gains this design uses.")
 
@@ -217,10 +225,25 @@ def _studies(studies: dict[str, dict[str, Any]]) -> list[str]:
     speed = studies.get("milling-50hz")
     if speed:
         errs = [r for r in speed["rows"] if "error" in r]
+        sm = speed["summary"]
+        f0, ft = sm.get("stroke_frequency_hz", 50.0), sm.get("tone_frequency_hz", 60.0)
         out += ["## 3000 rpm (50 Hz stroke)", "",
-                f"{speed['summary'].get('cases_meeting_tolerance', 0)} of "
-                f"{speed['summary'].get('runs', 0)} runs meet 2 um (rows in the table above).",
-                ""]
+                f"{sm.get('cases_meeting_tolerance', 0)} of {sm.get('runs', 0)} runs meet "
+                "2 um (rows in the table above).  The linear loop explains why: the "
+                f"tracking error is about |S({f0:g} Hz)| x the 50 um stroke amplitude, and "
+                f"the weights bound |S({f0:g} Hz)| from below by 1 / (1 + |W_e P / W_u|^2) "
+                "whatever the W_r gain (the reference channel's pointwise optimum).", "",
+                f"| variant | case | controller | bound on \\|S({f0:g} Hz)\\| | "
+                f"\\|S({f0:g} Hz)\\| | \\|S({ft:g} Hz)\\| | \\|S\\| x 50 um [um] | "
+                f"{ft:g} Hz tone in y, \\|T\\| x 5 um [um] | simulated peak [um] |",
+                "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+        for r in speed["rows"]:
+            out.append(f"| {r['variant']} | {r['case']} | {r['controller']} | "
+                       f"{_f(r.get('S_bound_at_stroke'), 3)} | {_f(r.get('S_at_stroke'), 3)} | "
+                       f"{_f(r.get('S_at_tone'), 3)} | "
+                       f"{_f(r.get('linear_error_estimate_um'))} | "
+                       f"{_f(r.get('tone_in_y_um'))} | {_f(r.get('max_error_um'))} |")
+        out.append("")
         out += [f"* {r['variant']} {r['case']} / {r['controller']} not run: `{r['error']}`"
                 for r in errs]
         out.append("")

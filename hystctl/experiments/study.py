@@ -1,7 +1,8 @@
 """Studies beyond the paper (``hystctl study NAME``): one function per study, no file I/O.
 
 * ``milling-50hz``: the real 3000 rpm (50 Hz) stroke, with W_r re-centred at 50 Hz
-  (Section 3.2: "one would simply change the center point") and every case re-run;
+  (Section 3.2: "one would simply change the center point") and every case re-run, beside
+  each design's |S| at the stroke and at 60 Hz and the weights' lower bound on |S|;
 * ``mismatch``: case ii with the rod's hysteresis parameters perturbed around the
   inverse's (seeded Monte Carlo, uniform within +-spread);
 * ``delta-h``: the speed-accuracy trade of Algorithm 1's Delta-H (Section 2.2),
@@ -209,17 +210,55 @@ def _with(cfg: SimulateConfig, **sections: dict) -> SimulateConfig:
     return dataclasses.replace(cfg, **changes)
 
 
+def _response(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
+              frequency: float) -> complex:
+    """SISO frequency response C (j w I - A)^-1 B + D at ``frequency`` [Hz]."""
+    s = 2j * math.pi * frequency
+    A = np.atleast_2d(A)
+    x = np.linalg.solve(s * np.eye(A.shape[0]) - A, np.atleast_2d(B))
+    return complex((np.atleast_2d(C) @ x + np.atleast_2d(D))[0, 0])
+
+
+def sensitivity(controller: Controller, sim: SimulateConfig, frequency: float) -> complex:
+    """S = 1 / (1 + P K) of the linear loop at ``frequency`` [Hz] (P: (21)); T = 1 - S."""
+    p = _response(*sim.transducer.state_space(), frequency)
+    k = _response(controller.A, controller.B, controller.C, controller.D, frequency)
+    return complex(1.0 / (1.0 + p * k))
+
+
+def sensitivity_bound(error_gain: float, error_pole: float, control_weight: float,
+                      sim: SimulateConfig, frequency: float) -> float:
+    """Best |S| the reference channel allows: 1 / (1 + |W_e P / W_u|^2) at ``frequency``.
+
+    The pointwise minimum over S of |W_e S|^2 + |W_u (1 - S) / P|^2 (the r -> (z_e, z_u)
+    part of the cost, in which the W_r gain cancels); W_e = gain / (s + pole) [1].
+    """
+    s = 2j * math.pi * frequency
+    ratio = abs(error_gain / (s + error_pole) * _response(*sim.transducer.state_space(),
+                                                          frequency) / control_weight)
+    return float(1.0 / (1.0 + ratio**2))
+
+
 def run_speed(config: StudyConfig, sim: SimulateConfig,
-              controllers: dict[tuple[str, str, str], Controller]) -> StudyResult:
+              controllers: dict[tuple[str, str, str], Controller],
+              weights: dict[str, tuple[float, float, float]] | None = None) -> StudyResult:
     """Every case and controller kind at the 50 Hz stroke, with the 50 Hz designs.
 
     ``controllers`` maps (variant, kind, design) to the controller synthesized
-    from ``config.speed.synth_config`` with that variant's overrides.
+    from ``config.speed.synth_config`` with that variant's overrides; ``weights``
+    maps a variant to its (W_e gain [1/(m s)], W_e pole [1/s], W_u [1 per A/m]), for
+    the bound on |S| at the stroke frequency.  Each row also carries the design's
+    linear |S| at the stroke and at the 60 Hz sensor tone, the quasi-static
+    estimate |S(f)| x stroke / 2 of the tracking error, and the part of the sensor
+    tone the loop passes into y, |T(60 Hz)| x tone amplitude [um].
     """
     s = config.speed
     cfg = _with(sim, reference={"stroke_frequency": s.stroke_frequency,
                                 "milling_start": s.milling_start, "end_time": s.end_time})
+    tone = sim.noise.frequency
     rows, runs = [], {}
+    bounds = {v: sensitivity_bound(*w, sim, s.stroke_frequency)
+              for v, w in (weights or {}).items()}
     for variant in s.variants:
         for kind in ("h2", "hinf"):
             for case in CASES:
@@ -229,19 +268,29 @@ def run_speed(config: StudyConfig, sim: SimulateConfig,
                 if ctrl is None:
                     rows.append({**head, "error": "synthesis failed"})
                     continue
+                s_f = abs(sensitivity(ctrl, sim, s.stroke_frequency))
+                s_t = sensitivity(ctrl, sim, tone)
+                linear = {"S_at_stroke": s_f, "S_at_tone": abs(s_t),
+                          "S_bound_at_stroke": bounds.get(variant, math.nan),
+                          "linear_error_estimate_um": s_f * cfg.reference.stroke / 2 * 1e6,
+                          "tone_in_y_um": abs(1.0 - s_t) * sim.noise.amplitude * 1e6}
                 try:
                     res = run_simulation(cfg, case, ctrl)
                 except SimulationError as exc:
-                    rows.append({**head, "error": str(exc)})
+                    rows.append({**head, **linear, "error": str(exc)})
                     continue
-                rows.append(_row(res, **head, stroke_frequency_hz=s.stroke_frequency))
+                rows.append(_row(res, **head, stroke_frequency_hz=s.stroke_frequency,
+                                 **linear))
                 runs[f"{variant}-{case}-{kind}"] = res
     ok = [r for r in rows if "error" not in r]
-    return StudyResult("milling-50hz", rows, {
+    summary: dict = {
         "stroke_frequency_hz": s.stroke_frequency,
+        "tone_frequency_hz": tone,
         "cases_meeting_tolerance": sum(bool(r["meets_tolerance"]) for r in ok),
         "runs": len(rows),
-    }, runs)
+    }
+    summary.update({f"S_bound_{v}": b for v, b in bounds.items()})
+    return StudyResult("milling-50hz", rows, summary, runs)
 
 
 def perturbed_parameters(nominal: HEMParameters, study: MismatchStudy) -> list[dict]:
