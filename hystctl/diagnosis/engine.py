@@ -90,7 +90,10 @@ class DiagnosisSettings:
     quadrature_points : int
         Relays per density axis of the diagnosis fits (multiple of 8) [-].
     nominate_z : float
-        Fingerprint above which a cause is nominated and refitted [1].
+        Fingerprint above which a cause is nominated and refitted [1]; only a
+        refit, the held-out gates decide.
+    fingerprint_floor : float
+        A fingerprint below this after the refit counts as gone [1].
     holdout_z : float
         Required z of the paired held-out improvement [1].
     min_gain : float
@@ -119,7 +122,8 @@ class DiagnosisSettings:
     holdout: list[str] = field(default_factory=list)
     causes: list[str] = field(default_factory=lambda: list(CAUSES))
     quadrature_points: int = 64
-    nominate_z: float = 4.0
+    nominate_z: float = 3.0
+    fingerprint_floor: float = 4.0
     holdout_z: float = 3.0
     min_gain: float = 0.02
     bic_margin: float = 10.0
@@ -140,7 +144,8 @@ class DiagnosisSettings:
                 f"DiagnosisSettings.quadrature_points = {self.quadrature_points} must be a "
                 "multiple of 8, at least 8"
             )
-        for name in ("nominate_z", "holdout_z", "bic_margin", "max_nfev"):
+        for name in ("nominate_z", "fingerprint_floor", "holdout_z", "bic_margin",
+                     "max_nfev"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"DiagnosisSettings.{name} must be positive")
         if not 0 <= self.min_gain < 1:
@@ -623,7 +628,7 @@ def diagnose(
                          f"{settings.holdout_z:g} (within the noise)")
         if not cand.criterion < -settings.bic_margin:
             fails.append(f"BIC change {cand.criterion:+.1f} > -{settings.bic_margin:g}")
-        limit = max(settings.nominate_z, settings.fingerprint_fraction * fp.statistic)
+        limit = max(settings.fingerprint_floor, settings.fingerprint_fraction * fp.statistic)
         if not after.statistic < limit:
             fails.append(f"fingerprint stays ({fp.statistic:.1f} -> {after.statistic:.1f})")
         if at_bound:
@@ -656,7 +661,8 @@ def diagnose(
                 now = _fingerprint(other, c.train_signals).statistic
             except Exception:  # noqa: BLE001 - a fingerprint that fails explains nothing
                 continue
-            if now < max(settings.nominate_z, settings.fingerprint_fraction * before):
+            if now < max(settings.fingerprint_floor,
+                         settings.fingerprint_fraction * before):
                 c.explains.append(other)
         c.train_signals = None
     accepted = [c for c in candidates if c.accepted]

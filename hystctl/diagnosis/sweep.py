@@ -2,8 +2,8 @@
 
 ``python -m hystctl.diagnosis.sweep [--seeds N] [--null-seeds N] [--jobs J]
 [--samples-per-cycle S]`` generates, for every catalogued effect, data sets with
-that effect hidden (seeds 1000.., white noise) and null sets (seeds 2000..,
-alternately white and AR(1) noise, rho 0.8), diagnoses each and prints the
+that effect hidden (seeds 1000.., white noise or ``--effect-noise ar1``) and null
+sets (seeds 2000.., alternately white and AR(1) noise, rho 0.8), diagnoses each and prints the
 confusion matrix (rows: hidden effect, columns: named cause) as Markdown and
 the measured false-positive rate; ``--json`` prints one JSON object instead.
 Pure numerics plus printing; no files are written.
@@ -31,9 +31,11 @@ def null_spec(seed: int, samples_per_cycle: int = 600) -> SyntheticSpec:
                          else "white", samples_per_cycle=samples_per_cycle)
 
 
-def effect_spec(effect: str, seed: int, samples_per_cycle: int = 600) -> SyntheticSpec:
-    """The k-th set with ``effect`` hidden: seed 1000 + k, white noise [-]."""
-    return SyntheticSpec(effect=effect, seed=1000 + seed, samples_per_cycle=samples_per_cycle)
+def effect_spec(effect: str, seed: int, samples_per_cycle: int = 600,
+                noise: str = "white") -> SyntheticSpec:
+    """The k-th set with ``effect`` hidden: seed 1000 + k, white noise by default [-]."""
+    return SyntheticSpec(effect=effect, seed=1000 + seed, samples_per_cycle=samples_per_cycle,
+                         noise=noise)
 
 
 def run_one(spec: SyntheticSpec) -> dict:
@@ -45,9 +47,10 @@ def run_one(spec: SyntheticSpec) -> dict:
 
 
 def sweep(seeds: int = 3, null_seeds: int = 20, jobs: int = 2,
-          samples_per_cycle: int = 600) -> dict:
+          samples_per_cycle: int = 600, effect_noise: str = "white") -> dict:
     """Run the sweep; return the rows, the confusion matrix and the null FPR."""
-    specs = [effect_spec(e, k, samples_per_cycle) for e in CATALOGUED for k in range(seeds)]
+    specs = [effect_spec(e, k, samples_per_cycle, effect_noise)
+             for e in CATALOGUED for k in range(seeds)]
     specs += [null_spec(k, samples_per_cycle) for k in range(null_seeds)]
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=jobs) as pool:
@@ -80,9 +83,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--null-seeds", type=int, default=20, help="null seeds")
     ap.add_argument("--jobs", type=int, default=2, help="worker processes")
     ap.add_argument("--samples-per-cycle", type=int, default=600)
+    ap.add_argument("--effect-noise", default="white", choices=("white", "ar1"),
+                    help="noise of the effect sets (null sets alternate)")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     a = ap.parse_args(argv)
-    result = sweep(a.seeds, a.null_seeds, a.jobs, a.samples_per_cycle)
+    result = sweep(a.seeds, a.null_seeds, a.jobs, a.samples_per_cycle, a.effect_noise)
     if a.json:
         print(json.dumps({k: v for k, v in result.items()}))
     else:
