@@ -1,7 +1,8 @@
 # hystctl diagnose / diagnose-synth (make diagnose).  SI units.
 diagnose:
   quadrature_points: 64     # 64 x 64 relays: staircase error 0.13 % of range (16 x 16: 1.2 %)
-  nominate_z: 3.0           # refit above this; a refitted fingerprint below 4 counts as gone
+  nominate_z: 2.0           # refit above this (AR(1) fingerprints are small); below 4 after the refit counts as gone
+  nominate_z_generic: 3.0   # the same for the lognormal and offset fingerprints (any base misfit shows there)
   holdout_z: 3.0
   min_gain: 0.02            # floor only; holdout_z is the noise-floor test
   bic_margin: 10.0

@@ -21,7 +21,7 @@ from hystctl.diagnosis.engine import DiagnosisSettings, choose_holdout, diagnose
 from hystctl.diagnosis.statistics import effective_size, improvement_z
 from hystctl.diagnosis.sweep import effect_spec, null_spec
 from hystctl.diagnosis.synthetic import EFFECTS, SyntheticSpec, generate
-from hystctl.errors import DiagnosisError, FitError
+from hystctl.errors import ConfigError, DiagnosisError, FitError
 from hystctl.models.parameters import TERFENOL_D
 
 CATALOGUED = ("rate_dependence", "thermal_relaxation", "lognormal_coercivity",
@@ -108,6 +108,17 @@ def test_thermal_generator_creeps_in_holds() -> None:
     # from U(1.5, 3) * 0.05 unless the creep peaks lower
     ds = generate(SyntheticSpec(effect="thermal_relaxation", seed=5))
     assert 0.02 < ds.strength["creep_rms_over_noise"] <= 0.16
+
+
+def test_generic_fingerprints_keep_the_higher_nomination_bar() -> None:
+    # defaults measured in the README sweep: specific fingerprints nominate at t > 2
+    # (AR(1) power), the generic ones (static structure, mean residual) at t > 3; a
+    # non-positive bar is a config error naming the field
+    s = DiagnosisSettings()
+    assert s.nominate_z < s.nominate_z_generic
+    assert engine.GENERIC_FINGERPRINTS == {"lognormal_coercivity", "sensor_offset"}
+    with pytest.raises(ConfigError, match="nominate_z_generic"):
+        DiagnosisSettings(nominate_z_generic=0.0)
 
 
 def test_none_on_clean_white_noise() -> None:

@@ -15,7 +15,8 @@ Procedure (:func:`diagnose`):
    least squares of the strain on the model's M.
 4. For every catalogued cause: untestable (with the reason) if the data lack
    what it needs; else compute its fingerprint on the base residuals; a cause
-   is *nominated* when the fingerprint exceeds ``nominate_z``; each nominated
+   is *nominated* when the fingerprint exceeds ``nominate_z`` (``nominate_z_generic``
+   for the generic fingerprints); each nominated
    extension is refitted on the training files (a failed fit is recorded as
    ``failed``).
 5. A cause is accepted only when all of these hold: the held-out RMSE improves
@@ -23,7 +24,7 @@ Procedure (:func:`diagnose`):
    ``holdout_z`` standard errors above zero (n_eff-corrected: well above the
    noise floor); the BIC with effective sample size n_eff = n (1-rho)/(1+rho)
    drops by ``bic_margin``; its fingerprint on the extended residuals falls
-   below ``max(nominate_z, fingerprint_fraction * before)``; no extension
+   below ``max(fingerprint_floor, fingerprint_fraction * before)``; no extension
    parameter sits at a bound.  If any is accepted, the base is refitted from
    each accepted extension's solution; a lower base cost means the base fit was
    stuck, and the diagnosis is redone from that start (once).  Of the accepted
@@ -91,7 +92,13 @@ class DiagnosisSettings:
         Relays per density axis of the diagnosis fits (multiple of 8) [-].
     nominate_z : float
         Fingerprint above which a cause is nominated and refitted [1]; only a
-        refit, the held-out gates decide.
+        refit, the held-out gates decide.  2, not 3: under AR(1) noise (rho 0.8,
+        n_eff = n/9) a moderate effect's fingerprint is often 2-3 (README, measured).
+    nominate_z_generic : float
+        The same for the generic fingerprints (:data:`GENERIC_FINGERPRINTS`: static
+        structure, mean residual) [1].  They respond to any misfit of the base loop,
+        including a base fit stuck in a poor minimum, so they keep the bar of 3 (at
+        2 a null AR(1) set, seed 2030, was named lognormal).
     fingerprint_floor : float
         A fingerprint below this after the refit counts as gone [1].
     holdout_z : float
@@ -122,7 +129,8 @@ class DiagnosisSettings:
     holdout: list[str] = field(default_factory=list)
     causes: list[str] = field(default_factory=lambda: list(CAUSES))
     quadrature_points: int = 64
-    nominate_z: float = 3.0
+    nominate_z: float = 2.0
+    nominate_z_generic: float = 3.0
     fingerprint_floor: float = 4.0
     holdout_z: float = 3.0
     min_gain: float = 0.02
@@ -144,8 +152,8 @@ class DiagnosisSettings:
                 f"DiagnosisSettings.quadrature_points = {self.quadrature_points} must be a "
                 "multiple of 8, at least 8"
             )
-        for name in ("nominate_z", "fingerprint_floor", "holdout_z", "bic_margin",
-                     "max_nfev"):
+        for name in ("nominate_z", "nominate_z_generic", "fingerprint_floor", "holdout_z",
+                     "bic_margin", "max_nfev"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"DiagnosisSettings.{name} must be positive")
         if not 0 <= self.min_gain < 1:
@@ -574,10 +582,11 @@ def diagnose(
             candidates.append(Candidate(cause, "failed", f"fingerprint failed: {exc}"))
             continue
         cand = Candidate(cause, "rejected", "", fingerprint=fp.statistic)
-        if not fp.statistic > settings.nominate_z:
+        bar = (settings.nominate_z_generic if cause in GENERIC_FINGERPRINTS
+               else settings.nominate_z)
+        if not fp.statistic > bar:
             cand.status = "not nominated"
-            cand.reason = (f"fingerprint {fp.statistic:.1f} <= {settings.nominate_z:g}: "
-                           f"{fp.note}")
+            cand.reason = f"fingerprint {fp.statistic:.1f} <= {bar:g}: {fp.note}"
             candidates.append(cand)
             continue
         t0 = _time.perf_counter()

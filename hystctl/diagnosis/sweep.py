@@ -17,7 +17,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 
 from hystctl.diagnosis.catalogue import NONE
-from hystctl.diagnosis.engine import diagnose
+from hystctl.diagnosis.engine import DiagnosisSettings, diagnose
 from hystctl.diagnosis.synthetic import SyntheticSpec, generate
 
 CATALOGUED = ("rate_dependence", "thermal_relaxation", "lognormal_coercivity",
@@ -38,23 +38,28 @@ def effect_spec(effect: str, seed: int, samples_per_cycle: int = 600,
                          noise=noise)
 
 
-def run_one(spec: SyntheticSpec) -> dict:
-    """Generate and diagnose one set: {effect, seed, noise, cause, seconds}."""
+def run_one(spec: SyntheticSpec, settings: DiagnosisSettings | None = None) -> dict:
+    """Generate and diagnose one set: {effect, seed, noise, cause, seconds, candidates}."""
     t0 = time.perf_counter()
-    r = diagnose(generate(spec).experiments)
+    r = diagnose(generate(spec).experiments, settings)
     return {"effect": spec.effect, "seed": spec.seed, "noise": spec.noise, "cause": r.cause,
-            "seconds": time.perf_counter() - t0}
+            "seconds": time.perf_counter() - t0,
+            "candidates": [{k: c.row()[k] for k in ("cause", "status", "fingerprint",
+                                                     "fingerprint_after", "holdout_z",
+                                                     "gain", "criterion")}
+                           for c in r.candidates if c.fit is not None]}
 
 
 def sweep(seeds: int = 3, null_seeds: int = 20, jobs: int = 2,
-          samples_per_cycle: int = 600, effect_noise: str = "white") -> dict:
+          samples_per_cycle: int = 600, effect_noise: str = "white",
+          settings: DiagnosisSettings | None = None) -> dict:
     """Run the sweep; return the rows, the confusion matrix and the null FPR."""
     specs = [effect_spec(e, k, samples_per_cycle, effect_noise)
              for e in CATALOGUED for k in range(seeds)]
     specs += [null_spec(k, samples_per_cycle) for k in range(null_seeds)]
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=jobs) as pool:
-        rows = list(pool.map(run_one, specs))
+        rows = list(pool.map(run_one, specs, [settings] * len(specs)))
     matrix = {e: {c: 0 for c in COLUMNS} for e in (*CATALOGUED, NONE)}
     for r in rows:
         matrix[r["effect"]][r["cause"] if r["cause"] in COLUMNS else NONE] += 1
@@ -85,9 +90,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--samples-per-cycle", type=int, default=600)
     ap.add_argument("--effect-noise", default="white", choices=("white", "ar1"),
                     help="noise of the effect sets (null sets alternate)")
+    ap.add_argument("--nominate-z", type=float, default=None,
+                    help="override DiagnosisSettings.nominate_z")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     a = ap.parse_args(argv)
-    result = sweep(a.seeds, a.null_seeds, a.jobs, a.samples_per_cycle, a.effect_noise)
+    settings = (None if a.nominate_z is None
+                else DiagnosisSettings(nominate_z=a.nominate_z))
+    result = sweep(a.seeds, a.null_seeds, a.jobs, a.samples_per_cycle, a.effect_noise,
+                   settings)
     if a.json:
         print(json.dumps({k: v for k, v in result.items()}))
     else:
