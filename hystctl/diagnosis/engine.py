@@ -123,7 +123,9 @@ class DiagnosisSettings:
         the trust region.  The thermal refit gets at most one (each costs ~5 s) [-].
     lognormal_log_spreads : list of float
         Extra starts of the lognormal refit (besides the moment-matched one): b of
-        (10) at the fitted normal's mean coercive field [1].
+        (10) at the fitted normal's mean coercive field [1].  They span 0.3-1.1:
+        with starts only at 0.3 and 0.55, data with b = 0.75-0.82 were refitted at
+        b = 0.56 (a local minimum; fingerprint 21 -> 15) instead of 0.83 (21 -> 4.8).
     """
 
     holdout: list[str] = field(default_factory=list)
@@ -139,7 +141,8 @@ class DiagnosisSettings:
     max_nfev: int = 300
     base_starts: int = 3
     restarts: int = 3
-    lognormal_log_spreads: list[float] = field(default_factory=lambda: [0.3, 0.55])
+    lognormal_log_spreads: list[float] = field(
+        default_factory=lambda: [0.3, 0.55, 0.8, 1.1])
 
     def __post_init__(self) -> None:
         bad = [c for c in self.causes if c not in CATALOGUE]

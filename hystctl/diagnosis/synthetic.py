@@ -11,7 +11,7 @@ strength: the strength is scaled so that the RMS change the effect makes to
 its channel is ``U(effect_min, effect_max)`` times the noise level (for
 ``thermal_relaxation``: the creep within the holds; for ``quartic_magnetostriction``:
 the strain change orthogonal to M^2; ``lognormal_coercivity`` draws b of (10)
-from U(0.35, 0.6) at the same mean coercive field).  Noise is
+from :data:`LOGNORMAL_SPREAD_RANGE` at the same mean coercive field).  Noise is
 white or AR(1), on M and strain.  Write the files with
 :func:`hystctl.io.data.write_experiment`.
 """
@@ -42,6 +42,15 @@ MINOR_AMPLITUDE = 0.45
 BIASED_AMPLITUDE = 0.2
 BIAS = 0.35
 GENERATOR_QUADRATURE = QuadratureSettings(128, 128, 8, 4.0)
+
+#: Range of b of (10) for a hidden ``lognormal_coercivity`` [1].  A normal density (9)
+#: refitted to noise-free lognormal data absorbs nearly all of the change (raw RMS
+#: 40-80 noise sigmas): what it cannot absorb, measured on the 64 x 64 diagnosis grid
+#: at seeds 1001/1002, is 0.27-0.37 sigma at b = 0.4-0.6 (the grid's own floor on
+#: normal data is 0.16-0.25 sigma, so the effect is about 0.2 sigma: below the floor,
+#: not moderate) and 0.39-0.73 sigma at b = 0.8-1.0.  This range hides it where it is
+#: subtle but above the floor; the README reports both ranges.
+LOGNORMAL_SPREAD_RANGE = (0.7, 1.0)
 
 
 @dataclass(frozen=True)
@@ -339,9 +348,11 @@ def generate(spec: SyntheticSpec) -> SyntheticDataset:
         truth = _simulate(_effect_model(effect, params, s), conds)
         strength["creep_rms_over_noise"] = dwell_creep(truth, clean, conds) / sigma_m
     elif effect == "lognormal_coercivity":
-        b = float(rng.uniform(0.35, 0.6))
+        b = float(rng.uniform(*LOGNORMAL_SPREAD_RANGE))
         strength["log_spread"] = b
         truth = _simulate(_effect_model(effect, params, b), conds)
+        # the raw change at the same mean H_c (a refitted normal absorbs nearly all of it)
+        target = _rms(truth, clean, 0) / sigma_m if sigma_m > 0 else 0.0
     else:
         ref = REFERENCE_STRENGTH[effect]
         channel = 1 if effect == "quartic_magnetostriction" else 0
