@@ -51,20 +51,35 @@ def _bad(tmp_path: Path, capsys, yaml_text: str, *extra: str) -> str:
     err = capsys.readouterr().err
     assert code == 2
     assert err.count("\n") == 1 and err.startswith("hystctl: error:")
+    assert "Traceback" not in err and "internal error" not in err
     assert not out.exists() and not out.with_suffix(".png").exists()
     assert not list(tmp_path.glob("bad.h5.*"))  # no temporary left behind
     return err
 
 
 @pytest.mark.parametrize("yaml_text, pattern", [
-    ("weights: {reference: {bandwidth: -1.0}}\n", "bandwidth"),
-    ("weights: {sensor_tone: {order: 0}}\n", "order"),
+    ("weights: {reference: {bandwidth: -1.0}}\n", "weights.reference.bandwidth"),
+    ("weights: {sensor_tone: {order: 0}}\n", "weights.sensor_tone.order"),
     ("weights: {sensor_noise: {gain: 0.0}}\n", "A3"),
     ("weights: {error: {pole: 0.0}}\n", "A2"),
     ("weights: {bogus: 1}\n", "unknown key 'weights.bogus'"),
+    # Unrealizable specs that pass the sign / order checks (once exit 1 with "internal
+    # error: ValueError: balanced realization needs a stable / minimal system").
+    ("weights: {sensor_tone: {bandwidth: 1.0e-6}}\n", "weights.sensor_tone.bandwidth"),
+    ("weights: {sensor_tone: {order: 12, ripple: 50}}\n", "weights.sensor_tone.order"),
+    ("weights: {reference: {order: 12}}\n", "weights.reference.order"),
+    ("weights: {sensor_noise: {cutoff: 1.0e8}}\n", "weights.sensor_noise.cutoff"),
+    ("weights: {disturbance_ii: {cutoff: 1.0e-4, order: 12}}\n",
+     "weights.disturbance_ii.cutoff"),
 ])
 def test_bad_input(tmp_path: Path, capsys, yaml_text: str, pattern: str) -> None:
     assert pattern in _bad(tmp_path, capsys, yaml_text)
+
+
+def test_bad_input_case_iii_weight(tmp_path: Path, capsys) -> None:
+    err = _bad(tmp_path, capsys, "weights: {disturbance_iii: {cutoff: 1.0e-9}}\n",
+               "--h2", "--case", "iii")
+    assert "weights.disturbance_iii.cutoff" in err
 
 
 def test_infeasible_gamma_range(tmp_path: Path, capsys) -> None:

@@ -10,7 +10,11 @@ from hystctl.control.statespace import gramians
 from hystctl.control.weights import (
     BandPassWeight,
     ButterworthWeight,
+    DisturbanceIIIWeight,
     ErrorWeight,
+    ReferenceWeight,
+    SensorNoiseWeight,
+    SensorToneWeight,
     WeightsConfig,
     design_weights,
     realize,
@@ -86,3 +90,25 @@ def test_band_edges_and_error_weight() -> None:
 def test_bad_weight_specs(make, field) -> None:
     with pytest.raises(ConfigError, match=field):
         make()
+
+
+@pytest.mark.parametrize("spec, key", [
+    # pass the field checks, but cannot be realized in double precision (measured: the
+    # balanced realization refused them as unstable / non-minimal)
+    (SensorToneWeight(bandwidth=1e-4), "weights.sensor_tone.bandwidth"),
+    (ReferenceWeight(order=12, ripple=0.5), "weights.reference.order"),
+    (SensorToneWeight(order=12, ripple=50.0), "weights.sensor_tone.order"),
+    (DisturbanceIIIWeight(cutoff=1e-4, order=12), "weights.disturbance_iii.cutoff"),
+])
+def test_unrealizable_weight_is_config_error(spec, key) -> None:
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        realize(spec)
+
+
+def test_messages_name_config_keys() -> None:
+    with pytest.raises(ConfigError, match=r"^weights\.reference\.bandwidth = -1"):
+        ReferenceWeight(bandwidth=-1.0)
+    with pytest.raises(ConfigError, match=r"^weights\.sensor_noise\.cutoff = 1e\+08 Hz"):
+        SensorNoiseWeight(cutoff=1e8)
+    with pytest.raises(ConfigError, match=r"^weights\.control"):
+        WeightsConfig(control=-1.0)

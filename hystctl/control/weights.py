@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 import scipy.signal
@@ -30,10 +31,21 @@ import scipy.signal
 from hystctl.control.statespace import StateSpace, balanced_realization, sos_realization
 from hystctl.errors import ConfigError
 
+#: Weight corner / centre frequencies must lie in this range [Hz].  Outside it the
+#: generalized plant's modes span more decades than the double-precision Riccati
+#: solvers resolve (a 1e8 Hz high-pass makes the 1 Hz W_r poles at |Re| ~ 0.1 1/s
+#: indistinguishable from the imaginary axis relative to a 6e8 1/s spectral radius).
+FREQ_RANGE = (1.0e-6, 1.0e6)
+
+
+def _prefix(obj: object) -> str:
+    """The config key of a weight section (``weights.reference``), else its class name."""
+    return getattr(obj, "_label", None) or getattr(type(obj), "_key", "") or type(obj).__name__
+
 
 def _check(obj: object, name: str, *, positive: bool = True, allow_zero: bool = False) -> None:
     value = getattr(obj, name)
-    label = f"{getattr(obj, '_label', type(obj).__name__)}.{name}"
+    label = f"{_prefix(obj)}.{name}"
     if not (isinstance(value, (int, float)) and math.isfinite(value)):
         raise ConfigError(f"{label} = {value!r} must be a finite number")
     if positive and (value < 0 or (value == 0 and not allow_zero)):
@@ -43,9 +55,18 @@ def _check(obj: object, name: str, *, positive: bool = True, allow_zero: bool = 
 
 def _check_order(obj: object) -> None:
     order = obj.order  # type: ignore[attr-defined]
-    label = f"{getattr(obj, '_label', type(obj).__name__)}.order"
+    label = f"{_prefix(obj)}.order"
     if not isinstance(order, int) or isinstance(order, bool) or not 1 <= order <= 12:
         raise ConfigError(f"{label} = {order!r} must be an integer from 1 to 12")
+
+
+def _check_frequency(obj: object, name: str) -> None:
+    value = getattr(obj, name)
+    lo, hi = FREQ_RANGE
+    if not lo <= value <= hi:
+        raise ConfigError(
+            f"{_prefix(obj)}.{name} = {value:g} Hz is outside {lo:g} ... {hi:g} Hz, where the "
+            "synthesis is numerically meaningful; give a frequency inside that range")
 
 
 @dataclass(frozen=True)
@@ -77,6 +98,7 @@ class BandPassWeight:
             _check(self, name)
         _check(self, "gain", allow_zero=True)
         _check_order(self)
+        _check_frequency(self, "center")
 
     @property
     def edges(self) -> tuple[float, float]:
@@ -116,8 +138,10 @@ class ButterworthWeight:
         _check(self, "cutoff")
         _check(self, "gain", allow_zero=True)
         _check_order(self)
+        _check_frequency(self, "cutoff")
         if self.btype not in ("lowpass", "highpass"):
-            raise ConfigError(f"btype = {self.btype!r}; use 'lowpass' or 'highpass'")
+            raise ConfigError(f"{_prefix(self)}.btype = {self.btype!r}; use 'lowpass' or "
+                              "'highpass'")
 
     def sos(self) -> np.ndarray:
         return scipy.signal.butter(self.order, 2 * np.pi * self.cutoff, btype=self.btype,
@@ -139,6 +163,8 @@ class ErrorWeight:
     gain: float = 1.8e6
     pole: float = 1.0e-8
 
+    _key: ClassVar[str] = "weights.error"
+
     def __post_init__(self) -> None:
         _check(self, "gain")
         _check(self, "pole", allow_zero=True)
@@ -148,6 +174,8 @@ class ErrorWeight:
 class SensorToneWeight(BandPassWeight):
     """W_s with its own defaults (so a partial config section keeps them); fields as
     :class:`BandPassWeight`: center [Hz], bandwidth [Hz], order [-], ripple [dB], gain [m]."""
+
+    _key: ClassVar[str] = "weights.sensor_tone"
 
     center: float = 60.0
     bandwidth: float = 10.0
@@ -161,6 +189,8 @@ class ReferenceWeight(BandPassWeight):
     """W_r defaults; fields as :class:`BandPassWeight`: center [Hz], bandwidth [Hz],
     order [-], ripple [dB], gain [m]."""
 
+    _key: ClassVar[str] = "weights.reference"
+
     center: float = 1.0
     bandwidth: float = 1.0
     order: int = 6
@@ -173,6 +203,8 @@ class SensorNoiseWeight(ButterworthWeight):
     """W_n defaults; fields as :class:`ButterworthWeight`: cutoff [Hz], order [-],
     gain [m], btype [-]."""
 
+    _key: ClassVar[str] = "weights.sensor_noise"
+
     cutoff: float = 20.0
     order: int = 4
     gain: float = 3.0e-7
@@ -184,6 +216,8 @@ class DisturbanceIIWeight(ButterworthWeight):
     """W_d of case ii; fields as :class:`ButterworthWeight`: cutoff [Hz], order [-],
     gain [A/m], btype [-]."""
 
+    _key: ClassVar[str] = "weights.disturbance_ii"
+
     cutoff: float = 400.0
     order: int = 1
     gain: float = 1.0e3
@@ -194,6 +228,8 @@ class DisturbanceIIWeight(ButterworthWeight):
 class DisturbanceIIIWeight(ButterworthWeight):
     """W_d of case iii; fields as :class:`ButterworthWeight`: cutoff [Hz], order [-],
     gain [A/m], btype [-]."""
+
+    _key: ClassVar[str] = "weights.disturbance_iii"
 
     cutoff: float = 10.0
     order: int = 4
@@ -236,6 +272,8 @@ class WeightsConfig:
     error: ErrorWeight = field(default_factory=ErrorWeight)
     control: float = 5.0e-6
 
+    _key: ClassVar[str] = "weights"
+
     def __post_init__(self) -> None:
         for name in ("sensor_tone", "sensor_noise", "reference", "disturbance_ii",
                      "disturbance_iii"):
@@ -262,19 +300,61 @@ def realize(spec: BandPassWeight | ButterworthWeight) -> StateSpace:
     (:func:`~hystctl.control.statespace.sos_realization`) and balanced.  A
     zero ``gain`` gives the zero system with the same states (kept so the
     assumption check can name the weight).
+
+    Raises
+    ------
+    ConfigError
+        When the spec passes the field checks but the filter cannot be realized
+        in double precision (a band far narrower than its centre puts the poles
+        on the imaginary axis to rounding; a high order with a large ripple, or
+        an extreme cutoff, makes the Hankel singular values span more than 13
+        decades, i.e. not minimal numerically).  The message names the field.
     """
+    try:
+        with np.errstate(all="ignore"):
+            sys = _realize_unchecked(spec)
+    except (ValueError, np.linalg.LinAlgError, ZeroDivisionError) as exc:
+        raise ConfigError(_unrealizable(spec, str(exc))) from None
+    if not (np.all(np.isfinite(sys.A)) and np.all(np.isfinite(sys.B))
+            and np.all(np.isfinite(sys.C)) and np.all(np.isfinite(sys.D))):
+        raise ConfigError(_unrealizable(spec, "non-finite realization"))
+    return sys
+
+
+def _unrealizable(spec: BandPassWeight | ButterworthWeight, reason: str) -> str:
+    """One-line message naming the field of an unrealizable weight and the fix."""
+    key = _prefix(spec)
+    if isinstance(spec, BandPassWeight):
+        rel = spec.bandwidth / spec.center
+        if "stable" in reason or rel < 1e-3:
+            return (f"{key}.bandwidth = {spec.bandwidth:g} Hz is too narrow for center = "
+                    f"{spec.center:g} Hz (relative width {rel:.1e}): the Chebyshev poles lie on "
+                    "the imaginary axis to rounding; widen it to at least 1e-3 x center")
+        return (f"{key}.order = {spec.order} with {key}.ripple = {spec.ripple:g} dB gives a "
+                f"Chebyshev band-pass that is not minimal in double precision ({reason}); "
+                "lower the order or the ripple (e.g. order <= 8, ripple <= 3 dB)")
+    return (f"{key}.cutoff = {spec.cutoff:g} Hz with {key}.order = {spec.order} gives a "
+            f"Butterworth {spec.btype} that cannot be realized in double precision ({reason}); "
+            "move the cutoff towards 1e-3 ... 1e5 Hz or lower the order")
+
+
+def _realize_unchecked(spec: BandPassWeight | ButterworthWeight) -> StateSpace:
     sos = np.array(spec.sos(), dtype=float)
     total = 1.0
     w = np.logspace(-3, 6, 2000) * 2 * np.pi
     for row in sos:
         _, h = scipy.signal.freqs(row[:3], row[3:], worN=w)
         peak = float(np.max(np.abs(h)))
+        if not (math.isfinite(peak) and peak > 0):
+            raise ValueError("a second-order section has no finite peak gain")
         row[:3] /= peak
         total *= peak
     sys = sos_realization(sos)
     bal, _ = balanced_realization(sys)
     # normalize the pass-band peak of the whole filter to 1, then apply the gain
     peak = float(np.max(np.abs(bal.freqresp(_peak_grid(spec))[:, 0, 0])))
+    if not (math.isfinite(peak) and peak > 0):
+        raise ValueError("the realized filter has no finite pass-band peak")
     k = np.sqrt(abs(spec.gain) / peak)
     return StateSpace(bal.A, bal.B * k, bal.C * k, bal.D * (spec.gain / peak))
 
