@@ -107,22 +107,64 @@ def test_full_filter_riccati_is_singular_at_paper_eps() -> None:
         synthesize(gp, "h2", SynthesisSettings(filter_treatment="full"))
 
 
-def test_cross_check_slycot() -> None:
-    # Independent tool: SLICOT via slycot.  H2: sb10hd's controller must give the same
-    # closed-loop H2 norm (1 %).  H-infinity: sb10ad's returned gamma estimate is below
-    # the norm its own controller achieves (measured: 0.158 vs 0.236), so we compare the
-    # achieved closed-loop norm of sb10ad's controller with our gamma (1 %).
+@pytest.fixture(scope="module")
+def slycot_problem():
+    """eps_e = 1e-3 (where slycot's sb10ad / sb10fd / sb10hd run), case ii, our H2 and Hinf."""
     cfg = vary(SynthConfig(), "weights.error.pole", 1e-3)
     _, gp, _ = prepare(cfg, "ii")
+    h2, _ = synthesize(gp, "h2", cfg.synthesis)
+    hinf, _ = synthesize(gp, "hinf", cfg.synthesis)
+    return gp, h2, hinf
+
+
+def test_cross_check_slycot_h2(slycot_problem) -> None:
+    # Independent tool: SLICOT sb10hd's H2 controller must give the same closed-loop H2
+    # norm as ours (the issue's 1 % bar; measured 1.6e-4 apart, see
+    # test_structural_equals_full_filter_riccati).
+    gp, h2, _ = slycot_problem
     G = gp.system()
-    h2, h2_inf = synthesize(gp, "h2", cfg.synthesis)
     Ak, Bk, Ck, Dk, _ = slycot.sb10hd(G.n, 5, 3, 1, 1, G.A, G.B, G.C, G.D)
     ref_h2 = h2_norm(closed_loop(gp, StateSpace(Ak, Bk, Ck, Dk)))
     assert closed_loop_norms(gp, h2.scaled)[0] == pytest.approx(ref_h2, rel=1e-2)
-    hinf = synthesize(gp, "hinf", cfg.synthesis)[0]
+
+
+def test_cross_check_slycot_hinf_gamma(slycot_problem) -> None:
+    # SLICOT sb10ad (job=1: bisection, gtol 1e-4, from gamma 10) returns its optimal gamma.
+    # Measured: 0.23331 against our gamma_opt 0.23392, 0.26 % apart.  (An earlier note here
+    # and in the README said sb10ad returns 0.158; re-running this exact call gives
+    # 0.23331.)  Tolerance 1 %: the issue's bar; it is ~10x our bisection's rel_tol 1e-3
+    # plus sb10ad's gtol 1e-4, and sb10ad's estimate itself sits 0.2 % below the norm its
+    # own controller achieves (0.23383), so a tighter bar would test sb10ad's rounding.
+    gp, _, hinf = slycot_problem
+    G = gp.system()
     out = slycot.sb10ad(G.n, 5, 3, 1, 1, 10.0, G.A, G.B, G.C, G.D, job=1, gtol=1e-4)
-    ref_inf = hinf_norm(closed_loop(gp, StateSpace(*out[1:5])))[0]
-    assert hinf.gamma_opt == pytest.approx(ref_inf, rel=1e-2)
+    assert hinf.gamma_opt == pytest.approx(out[0], rel=1e-2)
+    # Our bracket is a certificate: gamma_lo was refused, so *no* controller may reach a
+    # closed-loop norm below it -- sb10ad's controller included.
+    achieved = hinf_norm(closed_loop(gp, StateSpace(*out[1:5])))[0]
+    assert hinf.gamma_lo <= achieved * (1 + 1e-6)
+
+
+def test_cross_check_slycot_sb10fd_bracket(slycot_problem) -> None:
+    # SLICOT sb10fd builds the central controller at a given gamma.  0.5 % above our
+    # gamma_opt it must succeed and its closed loop must be stable with norm <= that gamma;
+    # 0.5 % below, no controller can reach that gamma (measured: sb10fd refuses at 0.995x,
+    # "X-Riccati not solved").  sb10fd does not always detect infeasibility (at 0.99x it
+    # returns a controller reaching only 0.23383), so below the optimum we accept either
+    # a refusal or a controller that misses the gamma.  +-0.5 %: 5x our rel_tol 1e-3.
+    gp, _, hinf = slycot_problem
+    G = gp.system()
+    g_hi = 1.005 * hinf.gamma_opt
+    Ak, Bk, Ck, Dk = slycot.sb10fd(G.n, 5, 3, 1, 1, g_hi, G.A, G.B, G.C, G.D)[:4]
+    cl = closed_loop(gp, StateSpace(Ak, Bk, Ck, Dk))
+    assert np.max(np.linalg.eigvals(cl.A).real) < 0
+    assert hinf_norm(cl)[0] <= g_hi
+    g_lo = 0.995 * hinf.gamma_opt
+    try:
+        Ak, Bk, Ck, Dk = slycot.sb10fd(G.n, 5, 3, 1, 1, g_lo, G.A, G.B, G.C, G.D)[:4]
+    except slycot.exceptions.SlycotArithmeticError:
+        return
+    assert hinf_norm(closed_loop(gp, StateSpace(Ak, Bk, Ck, Dk)))[0] > g_lo
 
 
 def test_infeasible_gamma_range_is_bounded() -> None:
