@@ -30,3 +30,6 @@ quadrature:           # of (14): 64 x 64 relays (one relay jump ~ 1 % of the str
 controllers:
   results_dir: results          # synth-<kind>-<design>.h5 from make synth
   synth_config: configs/synth.yaml
+checks:               # RunChecks: stored with every result and shown in the report
+  halved_step: true           # re-run at 2 x control_rate; store the change of the peak
+  convergence_threshold: 0.05 # the issue's 5 %: above it the run is marked NOT converged

@@ -7,6 +7,7 @@ The runs with the synthesized H2 / H-infinity controllers are the slow test at t
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -74,6 +75,40 @@ def test_simulate_writes_result_figures_and_json(tmp_path: Path,
     back = read_closed_loop_result(out)  # the reader returns the same dataclass
     assert back.case == "case-ii" and back.metrics.max_error_um == summary["max_error_um"]
     np.testing.assert_array_equal(back.M, series["M"])
+    # The halved-step check is stored (JSON and HDF5) and agrees with its own numbers.
+    conv = tree["convergence"]["@attrs"]
+    assert conv["halved_step_rate"] == 40_000.0
+    assert summary["halved_step_change"] == pytest.approx(conv["relative_change"])
+    assert summary["converged"] is (conv["relative_change"] <= 0.05)
+    assert back.convergence.halved_step_max_error_um == conv["halved_step_max_error_um"]
+
+
+def test_halved_step_check_matches_an_independent_run_at_twice_the_rate(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # The stored change must be what a separate run at 40 kHz gives, and the label must
+    # follow the threshold: with a threshold below the measured change it reads NOT
+    # converged (a run labelled converged over the threshold is the bug this guards).
+    from hystctl.experiments.simulate import SimulateConfig, run_simulation
+    from hystctl.io.config import load_config
+    from hystctl.io.controller import read_controller
+
+    cfg_path = write_config(tmp_path)
+    ctrl = read_controller(write_pi(tmp_path / "synth-h2-ii.h5"))
+    assert main(["simulate", "case-ii", str(cfg_path), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    cfg = load_config(SimulateConfig, cfg_path)
+    fine = run_simulation(dataclasses.replace(
+        cfg, loop=dataclasses.replace(cfg.loop, control_rate=40_000.0)), "case-ii", ctrl)
+    expected = abs(summary["max_error_um"] - fine.metrics.max_error_um) / \
+        fine.metrics.max_error_um
+    assert summary["halved_step_change"] == pytest.approx(expected, rel=1e-12)
+    assert expected > 1e-4  # a real difference, so the threshold below can sit under it
+    strict = write_config(tmp_path, checks={"convergence_threshold": expected / 2})
+    assert main(["simulate", "case-ii", str(strict), "--json"]) == 0
+    captured = json.loads(capsys.readouterr().out)
+    assert captured["converged"] is False and captured["convergence_measured"] is True
+    assert main(["simulate", "case-ii", str(strict)]) == 0
+    assert "NOT CONVERGED" in capsys.readouterr().out
 
 
 def test_unstable_run_exits_3_and_flags_the_partial_result(

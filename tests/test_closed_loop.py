@@ -190,3 +190,19 @@ def test_bad_inputs_raise_simulation_errors() -> None:
     with pytest.raises(SimulationError, match="below twice the plant's 1276 Hz"):
         simulate("case-i", pi_controller(), PLANT, MODEL, SHORT,
                  settings=LoopSettings(control_rate=1_000.0))
+
+
+def test_step_convergence_is_never_claimed_over_the_threshold_or_unmeasured() -> None:
+    # The shipped case iii H-infinity run measured 5.66 um at 20 kHz and 6.24 um at 40 kHz
+    # (9.3 % of the finer peak): that is over the 5 % and must not read converged.
+    from hystctl.simulation.closed_loop import step_convergence
+
+    bad = step_convergence(20_000.0, 5.66, 6.24, 0.05)
+    assert bad.measured and not bad.converged
+    assert bad.relative_change == pytest.approx(abs(5.66 - 6.24) / 6.24)
+    assert bad.halved_step_rate == 40_000.0
+    good = step_convergence(20_000.0, 1.679, 1.651, 0.05)  # case ii H2: 1.7 %
+    assert good.measured and good.converged
+    for peaks in ((float("nan"), 1.0), (1.0, float("nan"))):  # an unstable run: NaN peak
+        none = step_convergence(20_000.0, *peaks)
+        assert not none.measured and not none.converged and none.note

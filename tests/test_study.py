@@ -120,6 +120,31 @@ def test_report_table_verdicts_and_missing_runs(tmp_path: Path,
     assert summary["simulations"]["case-iii/h2"]["error"].startswith("control step")
 
 
+def test_report_marks_unconverged_and_unstable_runs() -> None:
+    # A run whose measured halved-step change exceeds its threshold is never labelled
+    # converged, and an unstable run prints UNSTABLE, never a number.
+    from hystctl.experiments.report import build_report
+
+    def sim(peak, change, unstable=False):
+        return {"metrics": {"max_error_um": peak, "rms_error_um": 1.0, "hold_max_error_um": 9.9,
+                            "meets_tolerance": peak <= 2.0 and not unstable,
+                            "unstable": unstable},
+                "convergence": {"relative_change": change, "threshold": 0.05,
+                                "measured": change == change, "converged": True},
+                "figures": []}
+
+    sims = {("case-iii", "hinf"): sim(5.66, 0.093), ("case-ii", "h2"): sim(1.68, 0.017),
+            ("case-i", "h2"): sim(float("nan"), float("nan"), unstable=True)}
+    text = build_report(sims, {}, make_all_seconds=None, bench=None, config_notes={})
+    row = next(x for x in text.splitlines() if x.startswith("| case-iii | hinf |"))
+    assert "9.3 % **NOT CONVERGED**" in row and "(converged)" not in row
+    assert "FAIL (not converged)" in row
+    assert "1.7 % (converged)" in next(x for x in text.splitlines()
+                                       if x.startswith("| case-ii | h2 |"))
+    bad = next(x for x in text.splitlines() if x.startswith("| case-i | h2 |"))
+    assert "UNSTABLE" in bad and "9.90" not in bad and "not measured" in bad
+
+
 @pytest.mark.parametrize(
     "case, metrics, verdict",
     [

@@ -63,7 +63,8 @@ def _simulations(results: Path) -> dict[tuple[str, str], dict[str, Any]]:
             figures = [p.name for p in (results / f"{stem}.png",
                                         results / f"{stem}-loops.png") if p.exists()]
             sims[(case, kind)] = {"metrics": data["metrics"], "attrs": data["attrs"],
-                                  "config": data["config"], "figures": figures}
+                                  "config": data["config"], "figures": figures,
+                                  "convergence": data["convergence"]}
     return sims
 
 
@@ -95,8 +96,8 @@ def _notes(sims: dict[tuple[str, str], dict[str, Any]]) -> dict[str, str]:
         "control rate": (
             f"{loop['control_rate']:g} Hz: the controller is the ZOH-sampled synthesis "
             "result; the inverse and the forward model are stepped at that rate; the plant "
-            "(21) is advanced exactly (matrix exponential) over each sample. Halving the step "
-            "changes the peak milling error by < 5 % (tests/test_closed_loop.py)"),
+            "(21) is advanced exactly (matrix exponential) over each sample. "
+            + _convergence_note(sims)),
         "bias point": (
             f"H_0 = {loop['bias_field']:g} A/m, M_0 = "
             f"{attrs.get('bias_magnetization_A_per_m', math.nan):.3g} A/m, reached from the "
@@ -114,6 +115,26 @@ def _notes(sims: dict[tuple[str, str], dict[str, Any]]) -> dict[str, str]:
             f"{quad['coercive_points']} x {quad['interaction_points']} relays: one relay jump "
             "is ~1 % of the stroke in M, the size of the paper's Figure 7 inversion error"),
     }
+
+
+def _convergence_note(sims: dict[tuple[str, str], dict[str, Any]]) -> str:
+    """What the halved-step checks stored in the result files measured, run by run."""
+    from hystctl.experiments.report import is_converged
+
+    checked = {f"{c} / {k}": s["convergence"] for (c, k), s in sims.items()
+               if s.get("convergence")}
+    if not checked:
+        return "No result file carries a halved-step check, so convergence is not claimed"
+    bad = [f"{name} ({100 * c['relative_change']:.1f} %)" if c.get("measured") else
+           f"{name} (not measured)" for name, c in checked.items() if not is_converged(c)]
+    changes = [c["relative_change"] for c in checked.values() if c.get("measured")]
+    rate = next(iter(checked.values())).get("halved_step_rate", math.nan)
+    text = (f"Halving the step ({rate:g} Hz) changes the milling peak by "
+            f"{100 * min(changes):.1f}-{100 * max(changes):.1f} % over the {len(checked)} "
+            "checked runs" if changes else "No halved-step change could be measured")
+    if bad:
+        return text + "; NOT converged (over the threshold or unmeasured): " + ", ".join(bad)
+    return text + f"; all within {100 * next(iter(checked.values()))['threshold']:g} %"
 
 
 @app.command()
@@ -146,6 +167,8 @@ def report(
     tmp.replace(out)
     rows = {f"{c}/{k}": {key: s.get("metrics", {}).get(key) for key in
                          ("max_error_um", "rms_error_um", "meets_tolerance", "unstable")}
+            | {"halved_step_change": (s.get("convergence") or {}).get("relative_change"),
+               "converged": bool((s.get("convergence") or {}).get("converged"))}
             | ({"error": s["error"]} if "error" in s else {})
             for (c, k), s in sims.items()}
     summary = {"out": str(out), "simulations": rows, "studies": sorted(studies),

@@ -18,7 +18,7 @@ from hystctl.experiments.simulate import (
     SimulateConfig,
     check_case,
     check_kind,
-    run_simulation,
+    run_checked_simulation,
 )
 from hystctl.io.config import load_config
 from hystctl.io.hdf5 import write_result
@@ -91,7 +91,31 @@ def simulation_summary(result: Any, case: str, kind: str, source: str) -> dict[s
         "scale_factor": result.scale_factor,
         "forward_evaluations_per_sample": result.forward_evaluations / max(result.t.size, 1),
         "realtime_factor": result.realtime_factor,
+        **convergence_summary(result.convergence),
     }
+
+
+def convergence_summary(conv: Any) -> dict[str, Any]:
+    """JSON keys of the halved-step check; ``converged`` is None when it was not run."""
+    if conv is None:
+        return {"converged": None, "halved_step_change": None}
+    return {"converged": conv.converged, "convergence_measured": conv.measured,
+            "halved_step_change": conv.relative_change,
+            "halved_step_rate_hz": conv.halved_step_rate,
+            "halved_step_max_error_um": conv.halved_step_max_error_um,
+            "convergence_threshold": conv.threshold, "convergence_note": conv.note}
+
+
+def convergence_text(conv: Any) -> str:
+    """One line: the measured change and the verdict, or why it was not measured."""
+    if conv is None:
+        return "halved-step check not run (checks.halved_step: false)"
+    if not conv.measured:
+        return f"NOT MEASURED whether it converged: {conv.note}"
+    verdict = "converged" if conv.converged else "NOT CONVERGED"
+    return (f"halved step ({conv.halved_step_rate:g} Hz): peak {conv.halved_step_max_error_um:.3f}"
+            f" um, change {100 * conv.relative_change:.1f} % -> {verdict} "
+            f"(threshold {100 * conv.threshold:g} %)")
 
 
 @app.command()
@@ -122,7 +146,7 @@ def simulate(
     cfg = with_results_dir(load_config(SimulateConfig, config), controllers)
     design = DESIGN_FOR_CASE[case]
     ctrl, source = obtain_controller(cfg, kind, design, controller_file)
-    result = run_simulation(cfg, case, ctrl)
+    result = run_checked_simulation(cfg, case, ctrl)
     out = out or Path(cfg.controllers.results_dir) / f"sim-{case}-{kind}.h5"
     model = {"material": asdict(cfg.material),
              "inverse_material": asdict(cfg.inverse_material or cfg.material),
@@ -145,6 +169,7 @@ def simulate(
             f"{case} / {kind} ({design} design, {result.control_rate:g} Hz): milling peak "
             f"{m.max_error_um:.3f} um, RMS {m.rms_error_um:.3f} um, hold peak "
             f"{m.hold_max_error_um:.3f} um -> {verdict} the {m.tolerance_um:g} um tolerance",
+            f"  {convergence_text(result.convergence)}",
             f"  paper: {summary['paper']}",
             f"  wrote {written}, {fig1.name}, {fig2.name}",
         ])

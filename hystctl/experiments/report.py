@@ -43,6 +43,31 @@ def paper_verdict(case: str, metrics: dict[str, Any] | None, error: str | None,
         "partly: fails, but outside the paper's 6-7 um")
 
 
+def convergence_label(conv: dict[str, Any] | None) -> str:
+    """Report cell of the halved-step check: the measured change and its verdict.
+
+    A run is labelled converged only when the check ran, both runs were stable, and
+    the measured change is within the threshold; anything else says what it is.
+    """
+    if not conv:
+        return "not checked"
+    change = conv.get("relative_change", math.nan)
+    threshold = conv.get("threshold", 0.05)
+    if not conv.get("measured") or not math.isfinite(change):
+        return "not measured"
+    if change <= threshold:
+        return f"{100 * change:.1f} % (converged)"
+    return f"{100 * change:.1f} % **NOT CONVERGED** (> {100 * threshold:g} %)"
+
+
+def is_converged(conv: dict[str, Any] | None) -> bool:
+    """True only for a measured change within the threshold."""
+    if not conv or not conv.get("measured"):
+        return False
+    change = conv.get("relative_change", math.nan)
+    return math.isfinite(change) and change <= conv.get("threshold", 0.05)
+
+
 def _fig(links: list[str]) -> str:
     return " ".join(f"[{'H-M, H-y' if name.endswith('-loops.png') else 'r, y, e'}]({name})"
                     for name in links) or "-"
@@ -78,9 +103,13 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
         "error is the true r - y (the 60 Hz sensor noise enters through the controller, not "
         "the metric).  Tolerance 2 um.", "",
         "## Section 4: six runs (and the 3000 rpm stroke)", "",
+        "The halved-step column is the issue's convergence check, measured for each run: "
+        "the same run at twice the control rate; the relative change of the milling peak "
+        "must stay under the threshold (5 %).  A run over it is marked NOT CONVERGED and its "
+        "peak is a property of the discrete model at that rate, not a converged number.", "",
         "| case | controller | design | peak [um] | RMS [um] | hold peak [um] | "
-        "paper | pass 2 um | reproduces the paper? | figures |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "halved-step change | paper | pass 2 um | reproduces the paper? | figures |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     notes = []
     for kind in KINDS:
@@ -90,17 +119,26 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
             metrics = sim.get("metrics") if sim else None
             error = sim.get("error") if sim else None
             verdict = paper_verdict(case, metrics, error, bound)
+            conv = sim.get("convergence") if sim else None
             if metrics and not error:
-                passed = "PASS" if metrics["meets_tolerance"] else (
-                    "UNSTABLE" if metrics.get("unstable") else "FAIL")
                 lines.append(
                     f"| {case} | {kind} | {DESIGN_FOR_CASE[case]} | "
-                    f"{_f(metrics['max_error_um'])} | {_f(metrics['rms_error_um'])} | "
-                    f"{_f(metrics['hold_max_error_um'])} | {paper} | {passed} | {verdict} | "
+                    f"{_metric_cells(metrics)} | {convergence_label(conv)} | {paper} | "
+                    f"{_pass_cell(metrics, conv)} | {verdict} | "
                     f"{_fig(sim.get('figures', []))} |")
             else:
-                lines.append(f"| {case} | {kind} | {DESIGN_FOR_CASE[case]} | - | - | - | "
+                lines.append(f"| {case} | {kind} | {DESIGN_FOR_CASE[case]} | - | - | - | - | "
                              f"{paper} | - | {verdict} | - |")
+            if metrics and not error and conv and not is_converged(conv):
+                change = conv.get("relative_change", math.nan)
+                notes.append(
+                    f"* **{case} / {kind}** is NOT converged: its peak "
+                    f"{_f(metrics['max_error_um'])} um becomes "
+                    f"{_f(conv.get('halved_step_max_error_um'))} um at "
+                    f"{conv.get('halved_step_rate', math.nan):g} Hz ("
+                    + (f"{100 * change:.1f} %" if math.isfinite(change) else "not measured")
+                    + "), so its number is not a converged result and its verdict is "
+                    "provisional.")
             if error:
                 notes.append(f"* **{case} / {kind}** did not run: `{error}`. "
                              + _explain_error(error))
@@ -110,13 +148,11 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
         extra = sims.get(("case-iii", f"{kind}-ii-design"))
         if extra and extra.get("metrics"):
             m = extra["metrics"]
-            passed = "PASS" if m["meets_tolerance"] else (
-                "UNSTABLE" if m.get("unstable") else "FAIL")
+            conv = extra.get("convergence")
             lines.append(
                 f"| case-iii, case ii design (supplementary) | {kind} | ii | "
-                f"{_f(m['max_error_um'])} | "
-                f"{_f(m['rms_error_um'])} | {_f(m['hold_max_error_um'])} | "
-                f"{PAPER_RESULTS[('case-iii', kind)][0]} | {passed} | "
+                f"{_metric_cells(m)} | {convergence_label(conv)} | "
+                f"{PAPER_RESULTS[('case-iii', kind)][0]} | {_pass_cell(m, conv)} | "
                 f"{paper_verdict('case-iii', m, None)} | {_fig(extra.get('figures', []))} |")
     speed = studies.get("milling-50hz")
     if speed:
@@ -124,14 +160,12 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
             label = f"{r['case']} @ {speed['summary'].get('stroke_frequency_hz', 50):g} Hz"
             design = f"{'iii' if r['case'] == 'case-iii' else 'ii'}, {r['variant']}"
             if "error" in r:
-                lines.append(f"| {label} | {r['controller']} | {design} | - | - | - | "
+                lines.append(f"| {label} | {r['controller']} | {design} | - | - | - | - | "
                              "(not in the paper) | - | - | - |")
                 continue
-            passed = "PASS" if r["meets_tolerance"] else "FAIL"
             fig = f"study-milling-50hz-{r['variant']}-{r['case']}-{r['controller']}.png"
-            lines.append(f"| {label} | {r['controller']} | {design} | "
-                         f"{_f(r['max_error_um'])} | {_f(r['rms_error_um'])} | "
-                         f"{_f(r['hold_max_error_um'])} | (not in the paper) | {passed} | - | "
+            lines.append(f"| {label} | {r['controller']} | {design} | {_metric_cells(r)} | "
+                         f"not checked | (not in the paper) | {_pass_cell(r, None)} | - | "
                          f"[r, y, e]({fig}) |")
     lines.append("")
     if notes:
@@ -139,6 +173,22 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
     lines += _studies(studies)
     lines += _choices(config_notes, bench)
     return "\n".join(lines).rstrip() + "\n"
+
+
+def _metric_cells(m: dict[str, Any]) -> str:
+    """Peak, RMS and hold peak; an unstable run shows UNSTABLE, never a number."""
+    if m.get("unstable"):
+        return "UNSTABLE | UNSTABLE | UNSTABLE"
+    return f"{_f(m['max_error_um'])} | {_f(m['rms_error_um'])} | {_f(m['hold_max_error_um'])}"
+
+
+def _pass_cell(m: dict[str, Any], conv: dict[str, Any] | None) -> str:
+    if m.get("unstable"):
+        return "UNSTABLE"
+    verdict = "PASS" if m["meets_tolerance"] else "FAIL"
+    if conv and conv.get("measured") and not is_converged(conv):
+        verdict += " (not converged)"
+    return verdict
 
 
 def _explain_error(error: str) -> str:

@@ -9,10 +9,11 @@ design is optimized for its disturbance).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 from hystctl.control.controller import KINDS, Controller
-from hystctl.errors import SimulationError
+from hystctl.errors import ConfigError, SimulationError
 from hystctl.models.hem import HomogenizedEnergyModel
 from hystctl.models.parameters import TERFENOL_D, HEMParameters, QuadratureSettings
 from hystctl.simulation.closed_loop import (
@@ -22,6 +23,7 @@ from hystctl.simulation.closed_loop import (
     SensorNoise,
     StateSpace,
     simulate,
+    step_convergence,
 )
 from hystctl.simulation.reference import ReferenceTrajectory
 from hystctl.transducer import TransducerParameters
@@ -58,6 +60,28 @@ class ControllerSource:
 
 
 @dataclass(frozen=True)
+class RunChecks:
+    """Checks ``hystctl simulate`` runs beside each result (config section ``checks``).
+
+    Attributes
+    ----------
+    halved_step : bool
+        Re-run at twice ``loop.control_rate`` and store the change of the milling
+        peak error (the issue's convergence criterion) [-].
+    convergence_threshold : float
+        Largest relative change of the peak counted as converged; the issue's 5 % [1].
+    """
+
+    halved_step: bool = True
+    convergence_threshold: float = 0.05
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.convergence_threshold < 1.0:
+            raise ConfigError(f"checks.convergence_threshold = {self.convergence_threshold!r} "
+                              "must be in (0, 1), e.g. 0.05")
+
+
+@dataclass(frozen=True)
 class SimulateConfig:
     """Config of ``hystctl simulate``: one section per dataclass.
 
@@ -82,6 +106,8 @@ class SimulateConfig:
         Plant (21) coefficients [SI].
     controllers : ControllerSource
         Where the synthesized controllers are [-].
+    checks : RunChecks
+        The convergence check stored with each ``hystctl simulate`` result [-].
     """
 
     reference: ReferenceTrajectory = field(default_factory=ReferenceTrajectory)
@@ -93,6 +119,7 @@ class SimulateConfig:
         default_factory=lambda: QuadratureSettings(coercive_points=64, interaction_points=64))
     transducer: TransducerParameters = field(default_factory=TransducerParameters)
     controllers: ControllerSource = field(default_factory=ControllerSource)
+    checks: RunChecks = field(default_factory=RunChecks)
 
 
 def check_case(case: str) -> str:
@@ -142,3 +169,32 @@ def run_simulation(
            else HomogenizedEnergyModel(rod_params, config.quadrature))
     return simulate(case, controller, plant, rod, config.reference, config.noise, config.loop,
                     inverse_model=nominal)
+
+
+def run_checked_simulation(config: SimulateConfig, case: str,
+                           controller: Controller) -> ClosedLoopResult:
+    """:func:`run_simulation` plus the checks of ``config.checks``, attached to the result.
+
+    The halved-step run uses twice ``loop.control_rate`` and everything else
+    unchanged; if it cannot run (refused rate, unstable) the convergence is
+    recorded as not measured, never as converged.
+    """
+    result = run_simulation(config, case, controller)
+    if not config.checks.halved_step:
+        return result
+    fine_rate = 2.0 * config.loop.control_rate
+    fine_cfg = dataclasses.replace(
+        config, loop=dataclasses.replace(config.loop, control_rate=fine_rate))
+    note = ""
+    try:
+        fine = run_simulation(fine_cfg, case, controller)
+        fine_peak = fine.metrics.max_error_um
+        if fine.unstable:
+            note = f"the {fine_rate:g} Hz run went unstable"
+    except SimulationError as exc:
+        fine_peak, note = float("nan"), f"the {fine_rate:g} Hz run was refused: {exc}"
+    if result.unstable:
+        note = "the run itself went unstable"
+    conv = step_convergence(config.loop.control_rate, result.metrics.max_error_um, fine_peak,
+                            config.checks.convergence_threshold, note)
+    return dataclasses.replace(result, convergence=conv)

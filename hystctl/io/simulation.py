@@ -2,6 +2,7 @@
 
 Groups: ``series`` (t, r, y, y_measured, e, u, H, M, d, one entry per control
 sample, each with a ``unit`` attribute), ``metrics`` (attributes),
+``convergence`` (attributes of the halved-step check, when it ran),
 ``controller`` (the group of :mod:`hystctl.io.controller`), ``model`` (the rod's
 and the inverse's parameters), and root attributes ``case``, ``controller_kind``,
 ``unstable`` plus the provenance of :func:`hystctl.io.hdf5.write_result`.
@@ -50,6 +51,8 @@ def simulation_tree(result: ClosedLoopResult, controller: Controller, kind: str,
         },
         "series": series,
         "metrics": {ATTRS: asdict(result.metrics)},
+        **({"convergence": {ATTRS: asdict(result.convergence)}}
+           if result.convergence is not None else {}),
         "controller": ctrl,
         "model": {ATTRS: model},
     }
@@ -62,6 +65,7 @@ def read_simulation(path: str | Path) -> dict[str, Any]:
         "attrs": tree.get(ATTRS, {}),
         "metrics": tree.get("metrics", {}).get(ATTRS, {}),
         "series": {k: v for k, v in tree.get("series", {}).items() if k != ATTRS},
+        "convergence": tree.get("convergence", {}).get(ATTRS) or None,
         "config": tree.get("config", {}),
     }
 
@@ -95,7 +99,7 @@ def study_tree(name: str, rows: list[dict[str, Any]], summary: dict[str, Any],
 
 def read_closed_loop_result(path: str | Path) -> ClosedLoopResult:
     """Read a ``hystctl simulate`` file back into the :class:`ClosedLoopResult` it stored."""
-    from hystctl.simulation.closed_loop import MillingMetrics
+    from hystctl.simulation.closed_loop import MillingMetrics, StepConvergence
 
     data = read_simulation(path)
     attrs, series = data["attrs"], data["series"]
@@ -111,4 +115,13 @@ def read_closed_loop_result(path: str | Path) -> ClosedLoopResult:
         scale_factor=float(attrs["scale_factor"]), control_rate=float(attrs["control_rate_hz"]),
         forward_evaluations=int(attrs["forward_evaluations"]),
         wall_time=float(attrs["loop_wall_time_s"]),
+        convergence=_convergence(data["convergence"], StepConvergence),
     )
+
+
+def _convergence(attrs: dict[str, Any] | None, cls: type) -> Any:
+    if not attrs:
+        return None
+    flags = ("measured", "converged")
+    return cls(**{k: (bool(v) if k in flags else str(v) if k == "note" else float(v))
+                  for k, v in attrs.items()})

@@ -337,6 +337,59 @@ class MillingMetrics:
 
 
 @dataclass(frozen=True)
+class StepConvergence:
+    """The issue's convergence check: the same run with half the control step.
+
+    Attributes
+    ----------
+    control_rate : float
+        Rate of the run itself [Hz].
+    halved_step_rate : float
+        Twice that rate, the halved step [Hz].
+    max_error_um : float
+        Milling peak error at ``control_rate`` [um].
+    halved_step_max_error_um : float
+        Milling peak error at ``halved_step_rate``; NaN if it could not be run [um].
+    relative_change : float
+        |peak - peak_halved| / peak_halved; NaN when not measured [1].
+    threshold : float
+        Largest relative change counted as converged (the issue: 5 %) [1].
+    measured : bool
+        Both runs completed stably, so ``relative_change`` is a measurement [-].
+    converged : bool
+        ``measured`` and ``relative_change`` <= ``threshold``; never True unmeasured [-].
+    note : str
+        Why it was not measured (empty when it was) [-].
+    """
+
+    control_rate: float
+    halved_step_rate: float
+    max_error_um: float
+    halved_step_max_error_um: float
+    relative_change: float
+    threshold: float
+    measured: bool
+    converged: bool
+    note: str = ""
+
+
+def step_convergence(control_rate: float, max_error_um: float,
+                     halved_step_max_error_um: float, threshold: float = 0.05,
+                     note: str = "") -> StepConvergence:
+    """Judge convergence from the two peaks; unmeasurable (NaN) peaks are never converged."""
+    measured = (math.isfinite(max_error_um) and math.isfinite(halved_step_max_error_um)
+                and halved_step_max_error_um > 0.0)
+    change = (abs(max_error_um - halved_step_max_error_um) / halved_step_max_error_um
+              if measured else math.nan)
+    if not measured and not note:
+        note = "a run was unstable or had no milling window"
+    return StepConvergence(float(control_rate), 2.0 * float(control_rate), float(max_error_um),
+                           float(halved_step_max_error_um), float(change), float(threshold),
+                           bool(measured), bool(measured and change <= threshold),
+                           "" if measured else note)
+
+
+@dataclass(frozen=True)
 class ClosedLoopResult:
     """Time series and metrics of one closed-loop run; one entry per control sample.
 
@@ -376,6 +429,10 @@ class ClosedLoopResult:
         Forward-model evaluations made by the inverse filter [-].
     wall_time : float
         Wall-clock time of the sample loop [s].
+    extra : dict
+        Free-form additions [-].
+    convergence : StepConvergence or None
+        The halved-step check, where the orchestration ran it [-].
     """
 
     case: str
@@ -396,6 +453,7 @@ class ClosedLoopResult:
     forward_evaluations: int
     wall_time: float
     extra: dict = field(default_factory=dict)
+    convergence: StepConvergence | None = None
 
     @property
     def unstable(self) -> bool:
