@@ -401,6 +401,22 @@ def _combination(names: Sequence[str], v: np.ndarray, log: Sequence[bool]) -> st
     return " * ".join(terms)
 
 
+def positive_interval_reason(value: float, half: float) -> str | None:
+    """Why a symmetric 95 % half-width of a positive quantity means nothing, else None.
+
+    A positive quantity (every log-fitted parameter, and every product or ratio
+    of them) whose interval ``value +- half`` reaches zero or below is weakly
+    determined: the linearization behind the half-width does not hold over
+    such a range, and half of the interval is unphysical.  Every reporting
+    path (:func:`fit_model` here, :func:`hystctl.experiments.fit.run_fit` for
+    derived quantities) applies this one rule.
+    """
+    if value > 0 and not half < value:
+        return (f"weakly determined: the 95 % interval would be +-{half:.3g} around "
+                f"{value:.4g}, reaching below zero, so it is not reported")
+    return None
+
+
 def identifiability(
     jacobian: np.ndarray, parameters: Sequence[FitParameter], rcond: float = DEFAULT_RCOND
 ) -> Identifiability:
@@ -526,13 +542,11 @@ def fit_model(
                               f"{null[0].combination}"
             continue
         half = tq * math.sqrt(max(cov[k, k], 0.0)) * p.dvalue_dz(values[p.name])
-        if p.log and half >= values[p.name]:
+        why = positive_interval_reason(values[p.name], half) if p.log else None
+        if why is not None:
             confidence[p.name] = None
-            reasons[p.name] = (
-                f"weakly determined: the 95 % interval would be +-{half:.3g} around "
-                f"{values[p.name]:.3g}, reaching below zero, so it is not reported"
-            )
-            ident.notes.append(f"weakly determined: {p.name} ({reasons[p.name]})")
+            reasons[p.name] = why
+            ident.notes.append(f"{p.name}: {why}")
         else:
             confidence[p.name] = half
     curves = objective.curves(z)

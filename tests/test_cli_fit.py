@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +24,49 @@ def _bad(capsys, tmp_path: Path, argv: list[str], fragment: str) -> None:
     assert code == 2, err
     assert err.count("\n") == 1 and fragment in err, err
     assert not out.parent.exists() or not list(out.parent.iterdir())
+
+
+def _assert_intervals_meaningful(summary: dict) -> None:
+    """No reported interval of a positive quantity reaches below zero.
+
+    Every fitted HEM quantity (chi, M_irr, Hc_bar, b, b_bar, zeta, C/eta, C*M_R
+    and the paper symbols) is positive, so a +- half-width at least as large as
+    the value means nothing (hystctl.fitting.positive_interval_reason); a
+    one-sided profile interval [0, X] is a bound, reported with confidence null.
+    """
+    values = {**summary["parameters"], **summary["identifiable"]}
+    for key in ("confidence", "identifiable_confidence"):
+        for name, half in summary[key].items():
+            if half is not None:
+                assert values[name] > 0 and values[name] - half > 0, (key, name, half)
+    assert set(summary["identifiable_confidence"]) == set(summary["identifiable"])
+    assert all(h is not None for h in summary["identifiable_confidence"].values())
+    for name, iv in summary["intervals"].items():
+        if iv is None:
+            continue
+        lo, hi = iv
+        assert lo is not None and lo >= 0, (name, iv)
+        if lo == 0 or hi is None:  # one-sided: a bound, never a +-
+            assert name in summary["one_sided_bounds"], name
+            assert summary["confidence"].get(name) is None, name
+            assert name not in summary["identifiable"], name
+    for name in summary["one_sided_bounds"]:
+        assert "bound only" in summary["reasons"][name], name
+    for sym, half in summary["confidence"].items():
+        if half is None:
+            assert summary["reasons"][sym], sym
+
+
+def _assert_weak_directions_reported(summary: dict, weak_threshold: float = 1e-2) -> None:
+    """Every singular direction below fit.weak_threshold (default 1e-2) is named in notes."""
+    rel = summary["relative_singular_values"]
+    listed = sorted(d["relative_singular_value"] for d in summary["weak_directions"])
+    assert listed == pytest.approx(sorted(v for v in rel if v < weak_threshold), rel=1e-12)
+    for d in summary["weak_directions"]:
+        status = "not identifiable" if d["relative_singular_value"] < 1e-3 else \
+            "poorly determined"
+        assert d["status"] == status and d["parameters"], d
+        assert any(d["combination"] in n and status in n for n in summary["notes"]), d
 
 
 def test_default_config_recovers_terfenol(capsys, tmp_path: Path) -> None:
@@ -47,10 +91,12 @@ def test_default_config_recovers_terfenol(capsys, tmp_path: Path) -> None:
             assert abs(summary["parameters"][sym] - paper[sym]) <= half, sym
         else:
             assert summary["reasons"][sym]
+    _assert_intervals_meaningful(summary)
+    _assert_weak_directions_reported(summary)
     # Hc_bar is not held at the truth: it has a profile-likelihood interval.
     assert summary["held"] == {}
     lo, hi = summary["intervals"]["Hc_bar"]
-    assert lo <= 300.0 <= hi
+    assert lo <= 300.0 <= (math.inf if hi is None else hi)
     assert summary["parameters"]["Hc_bar"] != 300.0
     for sym in ("C", "M_R", "eta"):
         assert summary["confidence"][sym] is None and "not identifiable" in summary["reasons"][sym]
@@ -140,6 +186,26 @@ def test_default_fit_covers_truth_on_other_seeds(capsys, tmp_path: Path, seed: i
     truth = {**hem_observables(TERFENOL_D, QuadratureSettings(64, 64)),
              **hem_combinations(TERFENOL_D)}
     for name, (lo, hi) in ((k, v) for k, v in summary["intervals"].items() if v):
-        assert lo <= truth[name] <= hi, (seed, name, lo, hi)
+        assert lo <= truth[name] <= (math.inf if hi is None else hi), (seed, name, lo, hi)
+    _assert_intervals_meaningful(summary)
     for name, value in summary["identifiable"].items():
         assert abs(value / truth[name] - 1) < 0.05, (seed, name)
+
+
+def test_real_steel_fit_reports_no_interval_below_zero(capsys, tmp_path: Path,
+                                                         measured_dir: Path) -> None:
+    # configs/fit-steel.yaml (the largest M130-27S loop) is the case where the
+    # Jacobian half-widths of b, b_bar and C/eta exceeded their values (b 755 +- 790
+    # before the rule was applied to the derived quantities too): they must come
+    # back as not determined, not as identifiable with an interval through zero.
+    folder = measured_dir / "m130-27s-steel"
+    out = tmp_path / "steel.h5"
+    code = main(["fit", str(REPO / "configs" / "fit-steel.yaml"),
+                 "--data", str(folder / "loop_3_Hmax_217.csv"),
+                 "--validate", str(folder / "loop_1_Hmax_18.csv"),
+                 "--out", str(out), "--json"])
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["converged"] is True
+    _assert_intervals_meaningful(summary)
+    _assert_weak_directions_reported(summary)

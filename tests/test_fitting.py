@@ -14,6 +14,7 @@ from hystctl.fitting import (
     hem_combinations,
     hem_parametrization,
     loop_coercivity,
+    positive_interval_reason,
 )
 from hystctl.measurements import Experiment
 from hystctl.models.hem import HomogenizedEnergyModel
@@ -205,3 +206,18 @@ def test_projected_search_finds_the_shape_of_noiseless_data() -> None:
     best = vp.search(hem_shape_grid([exp], TERFENOL_D, points=(4, 8, 10)), refine=2)[0]
     assert best.values["b"] == pytest.approx(1e8, rel=0.02)
     assert best.values["b_bar"] == pytest.approx(8e8, rel=0.02)
+
+
+@pytest.mark.parametrize(("value", "half", "refused"), [
+    (755.5, 790.0, True),    # configs/fit-steel.yaml's old b: 755 +- 790 reaches -34
+    (1.0, 1.0, True),        # reaching exactly zero is refused too
+    (268.6, 1056.8, True),   # the default fit's old Hc_bar +- 1.1e3
+    (1e8, 7.8e6, False),     # a well-determined b: 8 % half-width
+    (1.0, 0.999, False),
+])
+def test_positive_interval_rule(value: float, half: float, refused: bool) -> None:
+    # A positive quantity's +- interval that reaches zero or below is never reported.
+    why = positive_interval_reason(value, half)
+    assert (why is not None) == refused
+    if refused:
+        assert "reaching below zero" in why and f"{half:.3g}" in why

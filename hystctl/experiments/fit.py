@@ -8,13 +8,22 @@ drive, predicts the validation drives and returns a :class:`FitRunResult`.
 
 Identifiability (see :func:`hystctl.fitting.hem_parametrization`): C, M_R and
 eta enter (14) only as C/eta and C*M_R, so eta is held at the config's
-reference value and (C/eta, C*M_R, Hc_bar, b, b_bar, zeta) are fitted.  The
-first fit's scaled-Jacobian SVD is then checked: a direction with relative
-singular value below ``fit.weak_threshold`` whose largest component is a
-parameter listed in ``fit.hold_if_weak`` (default Hc_bar, which next to a wide
-coercive density, Hc_bar << sqrt(b/2), only tilts a density truncated at 0 and
-trades off against b and the amplitudes) is removed by holding that parameter
-at its reference value and refitting; the note says so.
+reference value and the observables (chi, M_irr, Hc_bar, b, b_bar, zeta) are
+fitted; C/eta and C*M_R are reported.  Hc_bar, weak next to a wide coercive
+density (Hc_bar << sqrt(b/2): it only tilts a density truncated at 0 and
+trades off against b and the amplitudes), is not held but profiled
+(``fit.profile``): its interval comes from the profile likelihood, and a
+one-sided profile is reported as a bound (``confidence`` None), not as a +-.
+The final fit's scaled-Jacobian SVD is reported in the notes and in
+``weak_directions``: a direction with relative singular value below rcond
+(1e-3) is not identifiable and is dropped from the covariance, one below
+``fit.weak_threshold`` is poorly determined; each is named as a parameter
+combination with the parameters that load on it.  No symmetric interval of a
+positive quantity that reaches below zero is reported
+(:func:`hystctl.fitting.positive_interval_reason`): such a quantity gets
+``confidence`` None with the reason and is not listed as identifiable.
+``fit.hold_if_weak`` (empty by default) holds parameters at their reference
+value instead.
 """
 
 from __future__ import annotations
@@ -31,6 +40,7 @@ from hystctl.fitting import (
     HEM_OBSERVABLE_NAMES,
     HEM_SHAPE_NAMES,
     HEM_SYMBOL_FIELDS,
+    LOADING_THRESHOLD,
     RMSE,
     FitParameter,
     FitResult,
@@ -41,6 +51,7 @@ from hystctl.fitting import (
     hem_observable_parametrization,
     hem_observables,
     hem_shape_grid,
+    positive_interval_reason,
     predict,
     rmse,
 )
@@ -109,7 +120,9 @@ class FitSettings:
     bounds_factor : float
         Each parameter is bounded to [initial / f, initial * f] [1].
     weak_threshold : float
-        Kept for old configs; no longer used (weak parameters are profiled) [1].
+        Relative singular value of the final fit's scaled Jacobian below which
+        a direction is reported as poorly determined (below rcond = 1e-3 it is
+        not identifiable), in the notes and ``weak_directions`` [1].
     hold_if_weak : tuple of str
         Parameters held at their reference value (paper symbols); empty by
         default: holding a parameter at the truth is not a recovery [-].
@@ -243,14 +256,25 @@ class FitRunResult:
     seed : int or None
         Noise seed for synthetic data [-].
     intervals : dict
-        Quantity -> [lower, upper] of its 95 % interval (profile intervals are
-        asymmetric; ``confidence`` holds the larger side) or None [SI].
+        Quantity -> [lower, upper] of its 95 % interval, or None where there
+        is none; profile intervals are asymmetric (``confidence`` then holds
+        the larger side, or None where that would reach below zero), and an
+        unbounded side is None [SI].
     profiles : dict
         Profiled parameter -> :class:`Profile`.
     kappa : float
         Residual autocorrelation inflation of the variances [1].
     total_nfev : int
         Model evaluations over all refits [-].
+    one_sided : dict
+        Quantity -> {"lower": ..., "upper": ...} for a one-sided (profile)
+        interval, the missing side None; such a quantity has ``confidence``
+        None [SI].
+    weak_directions : list of dict
+        Jacobian directions with relative singular value below
+        ``fit.weak_threshold``: relative_singular_value, combination,
+        loadings, status ("not identifiable" below rcond, else "poorly
+        determined"), parameters (those loading on it) [-].
     """
 
     parameters: HEMParameters
@@ -276,6 +300,8 @@ class FitRunResult:
     profiles: dict = field(default_factory=dict)
     kappa: float = 1.0
     total_nfev: int = 0
+    one_sided: dict[str, dict[str, float | None]] = field(default_factory=dict)
+    weak_directions: list[dict] = field(default_factory=list)
 
     def summary(self) -> dict:
         """The ``--json`` summary (plain data)."""
@@ -285,6 +311,8 @@ class FitRunResult:
             "identifiable": self.identifiable,
             "identifiable_confidence": self.identifiable_confidence,
             "intervals": self.intervals,
+            "one_sided_bounds": self.one_sided,
+            "weak_directions": self.weak_directions,
             "held": self.held,
             "reasons": self.reasons,
             "fit_rmse": {k: v.as_dict() for k, v in self.fit_rmse.items()},
@@ -698,26 +726,46 @@ def run_fit(
         qp, qm = q_at(zp), q_at(zm)
         for k in q_hat:
             grads[k][j] = (qp[k] - qm[k]) / (2 * h)
-    interval: dict[str, tuple[float, float] | None] = {}
+    interval: dict[str, tuple[float | None, float | None] | None] = {}
+    one_sided: dict[str, dict[str, float | None]] = {}
     env: dict[str, float] = {}
     confidence_q: dict[str, float | None] = {}
     reasons: dict[str, str] = {}
     for k, value in q_hat.items():
         if k in profiles:
+            # A symmetric half-width is given only for a two-sided profile interval
+            # whose larger side, mirrored, stays above zero (every profiled quantity
+            # is positive): a one-sided interval is a bound, not a +-.
             pr = profiles[k]
+            confidence_q[k] = None
             if pr.lower == 0.0 and pr.upper is None:
-                confidence_q[k] = None
                 interval[k] = None
                 reasons[k] = (f"not identifiable: its profile likelihood stays within "
                               f"{pr.threshold:.3g} of the best cost over all values tried "
                               f"({pr.values.min():.4g} to {pr.values.max():.4g})")
             elif pr.upper is None:
-                confidence_q[k] = None
-                interval[k] = (pr.lower, math.inf)
-                reasons[k] = f"bounded below only: profile interval [{pr.lower:.4g}, inf)"
+                interval[k] = (pr.lower, None)
+                one_sided[k] = {"lower": pr.lower, "upper": None}
+                reasons[k] = (f"lower bound only: {k} >= {pr.lower:.4g} (95 % profile "
+                              f"interval [{pr.lower:.4g}, inf): the profile stays within the "
+                              f"threshold up to the largest value tried, "
+                              f"{pr.values.max():.4g})")
+            elif pr.lower == 0.0:
+                interval[k] = (0.0, pr.upper)
+                one_sided[k] = {"lower": None, "upper": pr.upper}
+                reasons[k] = (f"upper bound only: {k} <= {pr.upper:.4g} (95 % profile "
+                              f"interval [0, {pr.upper:.4g}]: the profile stays within the "
+                              "threshold down to 0, so no +- half-width is given)")
             else:
                 interval[k] = (pr.lower, pr.upper)
-                confidence_q[k] = max(pr.upper - value, value - pr.lower)
+                half = max(pr.upper - value, value - pr.lower)
+                why = positive_interval_reason(value, half)
+                if why is None:
+                    confidence_q[k] = half
+                else:
+                    reasons[k] = (f"asymmetric profile interval [{pr.lower:.4g}, "
+                                  f"{pr.upper:.4g}] (see intervals); its larger side as a "
+                                  f"+- half-width, {half:.3g}, would reach below zero")
             continue
         if k in best.confidence and best.confidence[k] is None:
             confidence_q[k] = None
@@ -735,6 +783,13 @@ def run_fit(
                     qv = _derived(base, quad, {**fixed, **vals, pname: v})[k]
                     env[k] = max(env.get(k, 0.0), abs(qv - value))
         half += env.get(k, 0.0)
+        why = positive_interval_reason(value, half)
+        if why is not None:
+            confidence_q[k] = None
+            interval[k] = None
+            reasons[k] = why
+            notes.append(f"{k}: {why}; it is left out of the identifiable quantities")
+            continue
         confidence_q[k] = half
         interval[k] = (value - half, value + half)
     model = best.model()
@@ -755,10 +810,42 @@ def run_fit(
                              else " (fit.hold_if_weak)"))
         else:
             conf[sym] = confidence_q.get(sym)
+    # Identifiability of the final fit, from its Jacobian's singular values.
+    ident = best.identifiability
+    rel_sv = ident.relative_singular_values
+    notes.append(
+        "Jacobian SVD at the final fit (coordinates ln p of "
+        + ", ".join(p_.name for p_ in best.parameters) + "): relative singular values "
+        + ", ".join(f"{v:.2g}" for v in rel_sv)
+        + f"; below rcond {ident.rcond:g} a direction is not identifiable (dropped from the "
+        f"covariance), below fit.weak_threshold {fs.weak_threshold:g} poorly determined"
+    )
+    weak: list[dict] = []
+    for d in best.weak_directions(max(fs.weak_threshold, ident.rcond)):
+        loaders = [n for n, v in d.loadings.items() if abs(v) > LOADING_THRESHOLD]
+        status = ("not identifiable" if d.relative_singular_value < ident.rcond
+                  else "poorly determined")
+        covered = [n for n in loaders if n in profiles]
+        weak.append({"relative_singular_value": d.relative_singular_value,
+                     "combination": d.combination, "loadings": d.loadings,
+                     "status": status, "parameters": loaders})
+        if status == "not identifiable":
+            what = (f"not identifiable (relative singular value {d.relative_singular_value:.2g}"
+                    f" < rcond {ident.rcond:g}): the data do not determine {d.combination}; "
+                    "the direction is dropped from the covariance")
+        else:
+            what = (f"poorly determined (relative singular value "
+                    f"{d.relative_singular_value:.2g} < fit.weak_threshold "
+                    f"{fs.weak_threshold:g}): {d.combination}")
+        notes.append(
+            f"direction {what}; it loads on {', '.join(loaders)}"
+            + (f"; the uncertainty along it is carried by the profile interval of "
+               f"{', '.join(covered)}" if covered else "")
+        )
     identifiable = {k: float(v) for k, v in q_hat.items()
                     if k not in fixed and k not in profiles and confidence_q.get(k) is not None}
     identifiable_conf = {k: float(confidence_q[k]) for k in identifiable}
-    intervals = {k: (None if iv is None else [float(iv[0]), float(iv[1])])
+    intervals = {k: (None if iv is None else [None if x is None else float(x) for x in iv])
                  for k, iv in interval.items() if k not in fixed}
     fit_curves = [predict(model, e) for e in fit_experiments]
     val_curves = [predict(model, e) for e in validate_experiments]
@@ -775,6 +862,7 @@ def run_fit(
         fit_rmse=_channel_rmse(fit_experiments, fit_curves, use_strain),
         validate_rmse=val_rmse, validate_rmse_each=each, truth=truth, seed=seed,
         intervals=intervals, profiles=profiles, kappa=kappa, total_nfev=nfev,
+        one_sided=one_sided, weak_directions=weak,
     )
 
 
