@@ -6,7 +6,12 @@ reference:            # Figure 1b (hystctl.simulation.reference.ReferenceTraject
   milling_start: 1.0  # [s] end of the hold
   end_time: 4.0       # [s] metrics: milling after its first period, 2-4 s
   hold_position: 5.0e-5   # [m] centre of the stroke
-  stroke: 1.0e-4          # [m] peak-to-peak; the paper's reference magnitude
+  stroke: 1.0e-4          # [m] peak-to-peak; the paper's reference magnitude.  CHOICE THAT
+                          # DECIDES PASS/FAIL: the paper's "magnitude 1e-4" with the 5e-6 m
+                          # tone as "5% noise to data" means max |r| = 1e-4 m, i.e. this
+                          # peak-to-peak reading.  Read as an amplitude (the issue's words:
+                          # stroke 2e-4, hold 1e-4) cases i/ii fail 2 um (2.7-2.9 um) and
+                          # case iii reaches 6.5/7.8 um: `hystctl study stroke` runs both.
   stroke_frequency: 1.0   # [Hz] normalized milling frequency (Section 4)
 noise:                # sensor noise s of Section 4 (SensorNoise)
   amplitude: 5.0e-6   # [m] 5 % of the reference

@@ -27,3 +27,13 @@ bias:                       # bias point H_0 (Section 2.3 leaves it open)
   bias_fields: [-2.0e4, -1.0e4, 0.0, 1.0e4, 2.0e4]       # [A/m]
   cases: [case-ii, case-iii]
   case_iii_design: iii      # case iii with its own design (ii: with the case ii design)
+stroke:                     # the reference "magnitude" 1e-4 m, read two ways (Section 4)
+  # The paper: "the magnitude of the reference trajectory is 1x10^-4, [so the 5e-6 m tone]
+  # represents a 5% noise to data ratio".  The default reading (configs/simulate.yaml) is
+  # a 1e-4 m peak-to-peak stroke, r in [0, 1e-4] m: max |r| = 1e-4 m and the tone is 5 % of
+  # it, as the paper says.  The issue's "amplitude 1e-4 m" taken literally doubles the
+  # stroke (r in [0, 2e-4] m, max |r| 2e-4 m, tone 2.5 %) and decides pass / fail: see the
+  # study table in the report.
+  readings:
+    peak-to-peak: {stroke: 1.0e-4, hold_position: 5.0e-5}   # [m] the default
+    amplitude: {stroke: 2.0e-4, hold_position: 1.0e-4}      # [m] the literal reading

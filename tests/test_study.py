@@ -79,6 +79,30 @@ def test_bias_rows_carry_the_bias_point() -> None:
     assert res.rows[0]["scale_factor"] != res.rows[1]["scale_factor"]
 
 
+def test_stroke_study_runs_both_readings_and_reports_them() -> None:
+    # The amplitude reading doubles the stroke (2e-4 m peak-to-peak about 1e-4 m), so max
+    # |r| doubles and the tone's share halves (5 % -> 2.5 %); with the same linear PI loop
+    # a larger stroke gives a larger error.  Every run carries its halved-step check.
+    from hystctl.experiments.report import build_report
+
+    k = _controller()
+    ctrls = {(kind, d): k for kind in ("h2", "hinf") for d in ("ii", "iii")}
+    res = st.run_stroke(st.StudyConfig(), SIM, ctrls)
+    assert len(res.rows) == 12 and {r["reading"] for r in res.rows} == {"peak-to-peak",
+                                                                           "amplitude"}
+    by = {(r["reading"], r["case"], r["controller"]): r for r in res.rows}
+    for case in ("case-i", "case-ii", "case-iii"):
+        p2p, amp = by[("peak-to-peak", case, "h2")], by[("amplitude", case, "h2")]
+        assert amp["max_abs_r_m"] == pytest.approx(2 * p2p["max_abs_r_m"])
+        assert p2p["noise_to_magnitude"] == pytest.approx(0.05)
+        assert amp["max_error_um"] > p2p["max_error_um"]
+        assert np.isfinite(amp["halved_step_change"])
+    text = build_report({}, {"stroke": {"rows": res.rows, "summary": res.summary}},
+                        make_all_seconds=None, bench=None, config_notes={})
+    assert "## Reading of the reference magnitude" in text
+    assert f"{res.summary['passing_amplitude']} of 6 runs pass 2 um under the amplitude" in text
+
+
 def test_study_cli_writes_table_and_figure(tmp_path: Path,
                                            capsys: pytest.CaptureFixture[str]) -> None:
     sim = write_config(tmp_path)

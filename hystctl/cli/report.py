@@ -92,7 +92,12 @@ def _notes(sims: dict[tuple[str, str], dict[str, Any]]) -> dict[str, str]:
             f"rest to {reference['ramp_start']} s, linear ramp to {reference['hold_position']} m "
             f"by {reference['ramp_end']} s, hold to {reference['milling_start']} s, then a "
             f"{reference['stroke_frequency']} Hz sine of {reference['stroke']} m peak-to-peak "
-            f"about the hold position to {reference['end_time']} s (r spans 0 to 1e-4 m)"),
+            f"about the hold position to {reference['end_time']} s (r spans 0 to "
+            f"{reference['hold_position'] + reference['stroke'] / 2:g} m). The paper's "
+            "\"magnitude of the reference trajectory is 1x10^-4\" is read as max |r|, so the "
+            "5e-6 m tone is the paper's \"5% noise to data ratio\"; read as an amplitude "
+            "(the issue's wording) the stroke doubles and the pass / fail of cases i and ii "
+            "changes: see the stroke study"),
         "control rate": (
             f"{loop['control_rate']:g} Hz: the controller is the ZOH-sampled synthesis "
             "result; the inverse and the forward model are stepped at that rate; the plant "

@@ -74,7 +74,8 @@ def study(
     config: Path | None = typer.Argument(
         None, help="YAML config (configs/study.yaml); built-in defaults if omitted."
     ),
-    controller: str = typer.Option("h2", "--controller", help="h2 or hinf (not milling-50hz)."),
+    controller: str = typer.Option(
+        "h2", "--controller", help="h2 or hinf (milling-50hz and stroke run both)."),
     out: Path | None = typer.Option(
         None, "--out", help="HDF5 result; default <results_dir>/study-<name>.h5."),
     controllers: Path | None = typer.Option(
@@ -106,6 +107,12 @@ def study(
     elif name == "delta-h":
         used["ii"] = obtain_controller(sim, kind, "ii", None)
         result = st.run_delta_h(cfg, sim, used["ii"][0])
+    elif name == "stroke":
+        for k in ("h2", "hinf"):
+            for design in ("ii", "iii"):
+                used[f"{k}-{design}"] = obtain_controller(sim, k, design, None)
+        result = st.run_stroke(cfg, sim, {tuple(label.split("-")): v[0]
+                                          for label, v in used.items()})
     else:
         used["ii"] = obtain_controller(sim, kind, "ii", None)
         if cfg.bias.case_iii_design == "iii":
@@ -131,6 +138,10 @@ def study(
     elif name == "bias":
         figures.append(figs.bias_figure(result.rows, tol, stem.with_suffix(".png"),
                                         f"{kind}: bias field H_0"))
+    elif name == "stroke":
+        figures.append(figs.stroke_figure(
+            result.rows, tol, stem.with_suffix(".png"),
+            "stroke reading: peak-to-peak 1e-4 m (default) vs amplitude 1e-4 m"))
     else:
         for label, run in result.runs.items():
             figures.append(figs.tracking_figure(

@@ -272,6 +272,7 @@ def _studies(studies: dict[str, dict[str, Any]]) -> list[str]:
                        f"{r['max_coil_field_A_per_m']:.3g} | "
                        f"{'unstable' if r['unstable'] else ''} |")
         out += ["", f"![bias]({bias['figures'][0]})" if bias.get("figures") else "", ""]
+    out += _stroke_study(studies.get("stroke"))
     speed = studies.get("milling-50hz")
     if speed:
         errs = [r for r in speed["rows"] if "error" in r]
@@ -297,6 +298,48 @@ def _studies(studies: dict[str, dict[str, Any]]) -> list[str]:
         out += [f"* {r['variant']} {r['case']} / {r['controller']} not run: `{r['error']}`"
                 for r in errs]
         out.append("")
+    return out
+
+
+def _stroke_study(study: dict[str, Any] | None) -> list[str]:
+    """The table of both stroke readings and what the choice does to pass / fail."""
+    if not study:
+        return []
+    rows = study["rows"]
+    readings = list(dict.fromkeys(r["reading"] for r in rows))
+    out = ["## Reading of the reference magnitude 1e-4 m (stroke study)", "",
+           "Section 4 says \"the magnitude of the reference trajectory is 1x10^-4\" and calls "
+           "the 5e-6 m tone \"a 5% noise to data ratio\"; the issue says \"amplitude 1e-4 m\".  "
+           "The runs above use a 1e-4 m peak-to-peak stroke (r in [0, 1e-4] m), the reading "
+           "under which the tone is 5 % of max |r|.  This table runs every case under each "
+           "reading:", "",
+           "| reading | stroke p-p [um] | max \\|r\\| [um] | tone / max \\|r\\| | case | "
+           "controller | peak [um] | RMS [um] | halved-step change | pass 2 um |",
+           "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for r in rows:
+        lead = (f"| {r['reading']} | {1e6 * r['stroke_m']:.0f} | {1e6 * r['max_abs_r_m']:.0f} | "
+                f"{100 * r['noise_to_magnitude']:.1f} % | {r['case']} | {r['controller']} |")
+        if "error" in r:
+            out.append(f"{lead} - | - | - | not run: {r['error'][:80]} |")
+            continue
+        conv = ({"relative_change": r.get("halved_step_change", math.nan),
+                 "measured": bool(r.get("convergence_measured")),
+                 "threshold": r.get("convergence_threshold", 0.05)}
+                if "halved_step_change" in r else None)
+        peak = "UNSTABLE" if r.get("unstable") else _f(r["max_error_um"])
+        rms = "UNSTABLE" if r.get("unstable") else _f(r["rms_error_um"])
+        out.append(f"{lead} {peak} | {rms} | {convergence_label(conv)} | "
+                   f"{_pass_cell(r, conv)} |")
+    counts = []
+    for name in readings:
+        sel = [r for r in rows if r["reading"] == name and "error" not in r]
+        counts.append(f"{sum(bool(r['meets_tolerance']) for r in sel)} of {len(sel)} runs pass "
+                      f"2 um under the {name} reading")
+    out += ["", "Consequence: " + "; ".join(counts) + ".  The reading therefore decides "
+            "whether cases i and ii reproduce the paper's pass; the default follows the "
+            "paper's own 5 % noise-to-data statement.", ""]
+    if study.get("figures"):
+        out += [f"![stroke]({study['figures'][0]})", ""]
     return out
 
 

@@ -7,7 +7,9 @@
   inverse's (seeded Monte Carlo, uniform within +-spread);
 * ``delta-h``: the speed-accuracy trade of Algorithm 1's Delta-H (Section 2.2),
   with the exact inverse, side by side with the inverse's cost per sample;
-* ``bias``: sensitivity of the results to the bias field H_0 (Section 2.3 leaves it open).
+* ``bias``: sensitivity of the results to the bias field H_0 (Section 2.3 leaves it open);
+* ``stroke``: every case and controller under each reading of the paper's reference
+  "magnitude" 1e-4 m (peak-to-peak, the default, or amplitude), which decides pass / fail.
 """
 
 from __future__ import annotations
@@ -21,12 +23,17 @@ import numpy as np
 
 from hystctl.control.controller import Controller
 from hystctl.errors import ConfigError, SimulationError
-from hystctl.experiments.simulate import SimulateConfig, run_simulation
+from hystctl.experiments.simulate import (
+    DESIGN_FOR_CASE,
+    SimulateConfig,
+    run_checked_simulation,
+    run_simulation,
+)
 from hystctl.models.hem import HomogenizedEnergyModel
 from hystctl.models.parameters import HEMParameters
 from hystctl.simulation.closed_loop import CASES, ClosedLoopResult, inverse_cost
 
-STUDIES = ("milling-50hz", "mismatch", "delta-h", "bias")
+STUDIES = ("milling-50hz", "mismatch", "delta-h", "bias", "stroke")
 PERTURBABLE = ("coercive_field_mean", "remanence", "reciprocal_slope", "coercive_spread",
                "interaction_spread", "density_scale")
 
@@ -153,6 +160,43 @@ class BiasStudy:
             raise ConfigError(f"bias.case_iii_design = {self.case_iii_design!r}; use ii or iii")
 
 
+def _default_readings() -> dict:
+    return {"peak-to-peak": {"stroke": 1.0e-4, "hold_position": 5.0e-5},
+            "amplitude": {"stroke": 2.0e-4, "hold_position": 1.0e-4}}
+
+
+@dataclass(frozen=True)
+class StrokeStudy:
+    """The two readings of the reference magnitude (config section ``stroke``).
+
+    Attributes
+    ----------
+    readings : dict
+        Name -> {"stroke": peak-to-peak stroke [m], "hold_position": centre of the
+        stroke [m]}.  Default: "peak-to-peak" (stroke 1e-4 m about 5e-5 m, r in
+        [0, 1e-4] m, the simulate default) and "amplitude" (the issue's "amplitude
+        1e-4 m" taken literally: stroke 2e-4 m about 1e-4 m, r in [0, 2e-4] m) [-].
+    """
+
+    readings: dict = field(default_factory=_default_readings)
+
+    def __post_init__(self) -> None:
+        if not self.readings:
+            raise ConfigError("stroke.readings must name at least one reading")
+        for name, values in self.readings.items():
+            if not isinstance(values, dict) or set(values) != {"stroke", "hold_position"}:
+                raise ConfigError(f"stroke.readings.{name} must give exactly stroke [m] and "
+                                  "hold_position [m]")
+            for key in ("stroke", "hold_position"):
+                try:
+                    ok = float(values[key]) > 0.0
+                except (TypeError, ValueError):
+                    ok = False
+                if not ok:
+                    raise ConfigError(f"stroke.readings.{name}.{key} = {values[key]!r} must be "
+                                      "a positive length [m]")
+
+
 @dataclass(frozen=True)
 class StudyConfig:
     """The ``hystctl study`` config: the simulation config it varies, one section per study.
@@ -168,6 +212,7 @@ class StudyConfig:
     mismatch: MismatchStudy = field(default_factory=MismatchStudy)
     delta_h: DeltaHStudy = field(default_factory=DeltaHStudy)
     bias: BiasStudy = field(default_factory=BiasStudy)
+    stroke: StrokeStudy = field(default_factory=StrokeStudy)
 
 
 @dataclass(frozen=True)
@@ -393,3 +438,50 @@ def run_bias(config: StudyConfig, sim: SimulateConfig,
     return StudyResult("bias", rows, {"bias_fields_A_per_m": list(s.bias_fields),
                                       "default_bias_field_A_per_m": sim.loop.bias_field},
                        runs)
+
+
+def _convergence_cols(result: ClosedLoopResult) -> dict:
+    conv = result.convergence
+    if conv is None:
+        return {}
+    return {"halved_step_change": conv.relative_change, "converged": conv.converged,
+            "convergence_measured": conv.measured, "convergence_threshold": conv.threshold}
+
+
+def run_stroke(config: StudyConfig, sim: SimulateConfig,
+               controllers: dict[tuple[str, str], Controller]) -> StudyResult:
+    """Every case and kind under each stroke reading; ``controllers``: (kind, design) -> K.
+
+    Each run carries the halved-step check, and each row the reading's largest |r|
+    and the 60 Hz tone's share of it (the paper: "a 5 % noise to data ratio").
+    """
+    rows, runs = [], {}
+    for reading, values in config.stroke.readings.items():
+        ref = {"stroke": float(values["stroke"]), "hold_position": float(values["hold_position"])}
+        cfg = _with(sim, reference=ref)
+        head = {"reading": reading, "stroke_m": ref["stroke"],
+                "hold_position_m": ref["hold_position"],
+                "max_abs_r_m": cfg.reference.magnitude,
+                "noise_to_magnitude": sim.noise.amplitude / cfg.reference.magnitude}
+        for kind in ("h2", "hinf"):
+            for case in CASES:
+                design = DESIGN_FOR_CASE[case]
+                row = {**head, "case": case, "controller": kind, "design": design}
+                ctrl = controllers.get((kind, design))
+                if ctrl is None:
+                    rows.append({**row, "error": f"no {kind} case {design} controller"})
+                    continue
+                try:
+                    res = run_checked_simulation(cfg, case, ctrl)
+                except SimulationError as exc:
+                    rows.append({**row, "error": str(exc)})
+                    continue
+                rows.append(_row(res, **row, **_convergence_cols(res)))
+                runs[f"{reading}-{case}-{kind}"] = res
+    ok = [r for r in rows if "error" not in r]
+    summary = {f"passing_{name}": sum(bool(r["meets_tolerance"]) for r in ok
+                                      if r["reading"] == name)
+               for name in config.stroke.readings}
+    summary["runs"] = len(rows)
+    summary["default_stroke_m"] = sim.reference.stroke
+    return StudyResult("stroke", rows, summary, runs)

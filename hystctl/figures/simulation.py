@@ -135,3 +135,28 @@ def bias_figure(rows: list[dict], tolerance_um: float, path: str | Path, title: 
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def stroke_figure(rows: list[dict], tolerance_um: float, path: str | Path,
+                  title: str) -> Path:
+    """Peak milling error per case and controller, one bar per stroke reading."""
+    path = Path(path)
+    readings = list(dict.fromkeys(r["reading"] for r in rows))
+    labels = list(dict.fromkeys(f"{r['case']}\n{r['controller']}" for r in rows))
+    width = 0.8 / max(len(readings), 1)
+    fig, ax = plt.subplots(figsize=(7.5, 4))
+    x = np.arange(len(labels))
+    for i, reading in enumerate(readings):
+        peaks = {f"{r['case']}\n{r['controller']}": r.get("max_error_um", np.nan)
+                 for r in rows if r["reading"] == reading}
+        ax.bar(x + (i - (len(readings) - 1) / 2) * width, [peaks.get(k, np.nan) for k in labels],
+               width, color=f"C{i}", label=reading)
+    ax.axhline(tolerance_um, color="C3", ls="--", lw=0.8, label=f"tolerance {tolerance_um:g} um")
+    ax.set_xticks(x, labels, fontsize=8)
+    ax.set_ylabel("peak milling error [um]")
+    ax.legend(fontsize=8)
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
