@@ -37,3 +37,6 @@ stroke:                     # the reference "magnitude" 1e-4 m, read two ways (S
   readings:
     peak-to-peak: {stroke: 1.0e-4, hold_position: 5.0e-5}   # [m] the default
     amplitude: {stroke: 2.0e-4, hold_position: 1.0e-4}      # [m] the literal reading
+scale_factor:               # case iii kappa about its chord slope, H_0 fixed (the bias study
+  factors: [0.8, 0.9, 1.0, 1.1, 1.2]   # moves H_0 and kappa together)  [1]
+  case: case-iii

@@ -103,6 +103,25 @@ def test_stroke_study_runs_both_readings_and_reports_them() -> None:
     assert f"{res.summary['passing_amplitude']} of 6 runs pass 2 um under the amplitude" in text
 
 
+def test_scale_factor_study_holds_the_bias_and_scales_kappa() -> None:
+    # kappa = factor x the chord slope, at the same H_0 (unlike the bias study); the
+    # factor-1 row is the plain case iii run, and a different kappa changes the error.
+    from hystctl.experiments.report import build_report
+
+    cfg = st.StudyConfig(scale_factor=st.ScaleFactorStudy(factors=(0.8, 1.0, 1.2)))
+    res = st.run_scale_factor(cfg, SIM, {"h2": _controller()})
+    kappa0 = res.summary["nominal_scale_factor"]
+    assert [r["scale_factor"] / kappa0 for r in res.rows] == pytest.approx([0.8, 1.0, 1.2])
+    plain = st.run_simulation(SIM, "case-iii", _controller())
+    assert kappa0 == pytest.approx(plain.scale_factor)
+    assert res.rows[1]["max_error_um"] == pytest.approx(plain.metrics.max_error_um)
+    peaks = [r["max_error_um"] for r in res.rows]
+    assert len({round(p, 6) for p in peaks}) == 3
+    text = build_report({}, {"scale-factor": {"rows": res.rows, "summary": res.summary}},
+                        make_all_seconds=None, bench=None, config_notes={})
+    assert "## Scale factor kappa" in text and f"{peaks[0]:.2f} um at x0.8" in text
+
+
 def test_study_cli_writes_table_and_figure(tmp_path: Path,
                                            capsys: pytest.CaptureFixture[str]) -> None:
     sim = write_config(tmp_path)

@@ -75,7 +75,8 @@ def study(
         None, help="YAML config (configs/study.yaml); built-in defaults if omitted."
     ),
     controller: str = typer.Option(
-        "h2", "--controller", help="h2 or hinf (milling-50hz and stroke run both)."),
+        "h2", "--controller", help="h2 or hinf (milling-50hz, stroke and scale-factor run "
+        "both)."),
     out: Path | None = typer.Option(
         None, "--out", help="HDF5 result; default <results_dir>/study-<name>.h5."),
     controllers: Path | None = typer.Option(
@@ -113,6 +114,12 @@ def study(
                 used[f"{k}-{design}"] = obtain_controller(sim, k, design, None)
         result = st.run_stroke(cfg, sim, {tuple(label.split("-")): v[0]
                                           for label, v in used.items()})
+    elif name == "scale-factor":
+        design = "iii" if cfg.scale_factor.case == "case-iii" else "ii"
+        for k in ("h2", "hinf"):
+            used[f"{k}-{design}"] = obtain_controller(sim, k, design, None)
+        result = st.run_scale_factor(cfg, sim, {label.split("-")[0]: v[0]
+                                                for label, v in used.items()})
     else:
         used["ii"] = obtain_controller(sim, kind, "ii", None)
         if cfg.bias.case_iii_design == "iii":
@@ -142,6 +149,10 @@ def study(
         figures.append(figs.stroke_figure(
             result.rows, tol, stem.with_suffix(".png"),
             "stroke reading: peak-to-peak 1e-4 m (default) vs amplitude 1e-4 m"))
+    elif name == "scale-factor":
+        figures.append(figs.scale_factor_figure(
+            result.rows, tol, stem.with_suffix(".png"),
+            f"{cfg.scale_factor.case}: scale factor kappa (H_0 = {sim.loop.bias_field:g} A/m)"))
     else:
         for label, run in result.runs.items():
             figures.append(figs.tracking_figure(

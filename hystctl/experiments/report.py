@@ -273,6 +273,7 @@ def _studies(studies: dict[str, dict[str, Any]]) -> list[str]:
                        f"{'unstable' if r['unstable'] else ''} |")
         out += ["", f"![bias]({bias['figures'][0]})" if bias.get("figures") else "", ""]
     out += _stroke_study(studies.get("stroke"))
+    out += _scale_factor_study(studies.get("scale-factor"))
     speed = studies.get("milling-50hz")
     if speed:
         errs = [r for r in speed["rows"] if "error" in r]
@@ -340,6 +341,49 @@ def _stroke_study(study: dict[str, Any] | None) -> list[str]:
             "paper's own 5 % noise-to-data statement.", ""]
     if study.get("figures"):
         out += [f"![stroke]({study['figures'][0]})", ""]
+    return out
+
+
+def _scale_factor_study(study: dict[str, Any] | None) -> list[str]:
+    """Table of the case iii peak against kappa, with the bias point held."""
+    if not study:
+        return []
+    sm = study["summary"]
+    out = ["## Scale factor kappa (case iii, bias point held)", "",
+           f"kappa = factor x the chord slope {_f(sm.get('nominal_scale_factor'), 3)} at "
+           f"H_0 = {sm.get('bias_field_A_per_m', 0.0):g} A/m; the bias study instead moves "
+           "H_0 and with it the chord.", "",
+           "| controller | factor | kappa | peak [um] | RMS [um] | hold peak [um] | "
+           "halved-step change | pass 2 um |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for r in study["rows"]:
+        lead = f"| {r['controller']} | {r['factor']:g} | {r['scale_factor']:.3g} |"
+        if "error" in r:
+            out.append(f"{lead} - | - | - | - | not run: {r['error'][:80]} |")
+            continue
+        conv = ({"relative_change": r.get("halved_step_change", math.nan),
+                 "measured": bool(r.get("convergence_measured")),
+                 "threshold": r.get("convergence_threshold", 0.05)}
+                if "convergence_measured" in r else None)
+        out.append(f"{lead} {_metric_cells(r)} | {convergence_label(conv)} | "
+                   f"{_pass_cell(r, conv)} |")
+    out.append("")
+    for kind in dict.fromkeys(r["controller"] for r in study["rows"]):
+        sel = [r for r in study["rows"] if r["controller"] == kind and "error" not in r]
+        ok = [r for r in sel if not r.get("unstable")]
+        unstable = [f"{r['factor']:g}" for r in sel if r.get("unstable")]
+        if ok:
+            lo, hi = min(ok, key=lambda r: r["factor"]), max(ok, key=lambda r: r["factor"])
+            line = (f"* {kind}: peak {_f(lo['max_error_um'])} um at x{lo['factor']:g} to "
+                    f"{_f(hi['max_error_um'])} um at x{hi['factor']:g}")
+        else:
+            line = f"* {kind}: no stable run"
+        if unstable:
+            line += (f"; UNSTABLE at x{', x'.join(unstable)} (a larger kappa lowers the loop "
+                     "gain H = u / kappa)")
+        out.append(line + ".")
+    out.append("")
+    if study.get("figures"):
+        out += [f"![scale factor]({study['figures'][0]})", ""]
     return out
 
 

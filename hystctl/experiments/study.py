@@ -9,7 +9,9 @@
   with the exact inverse, side by side with the inverse's cost per sample;
 * ``bias``: sensitivity of the results to the bias field H_0 (Section 2.3 leaves it open);
 * ``stroke``: every case and controller under each reading of the paper's reference
-  "magnitude" 1e-4 m (peak-to-peak, the default, or amplitude), which decides pass / fail.
+  "magnitude" 1e-4 m (peak-to-peak, the default, or amplitude), which decides pass / fail;
+* ``scale-factor``: case iii with the scale factor kappa scaled about its chord slope, the
+  bias point fixed (the bias study moves H_0 and, through the chord, kappa together).
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ from hystctl.models.hem import HomogenizedEnergyModel
 from hystctl.models.parameters import HEMParameters
 from hystctl.simulation.closed_loop import CASES, ClosedLoopResult, inverse_cost
 
-STUDIES = ("milling-50hz", "mismatch", "delta-h", "bias", "stroke")
+STUDIES = ("milling-50hz", "mismatch", "delta-h", "bias", "stroke", "scale-factor")
 PERTURBABLE = ("coercive_field_mean", "remanence", "reciprocal_slope", "coercive_spread",
                "interaction_spread", "density_scale")
 
@@ -198,6 +200,30 @@ class StrokeStudy:
 
 
 @dataclass(frozen=True)
+class ScaleFactorStudy:
+    """Scale-factor sensitivity of case iii at the default bias (config ``scale_factor``).
+
+    Attributes
+    ----------
+    factors : tuple of float
+        kappa = factor x the chord slope of the biased loop (loop.scale_factor: null),
+        or x loop.scale_factor where the simulate config fixes it [1].
+    case : str
+        Case simulated; only case iii uses kappa [-].
+    """
+
+    factors: tuple[float, ...] = (0.8, 0.9, 1.0, 1.1, 1.2)
+    case: str = "case-iii"
+
+    def __post_init__(self) -> None:
+        if not self.factors or min(self.factors) <= 0.0:
+            raise ConfigError("scale_factor.factors must be a non-empty list of positive "
+                              "multipliers, e.g. [0.8, 1.0, 1.2]")
+        if self.case not in CASES:
+            raise ConfigError(f"scale_factor.case = {self.case!r}; use one of {', '.join(CASES)}")
+
+
+@dataclass(frozen=True)
 class StudyConfig:
     """The ``hystctl study`` config: the simulation config it varies, one section per study.
 
@@ -213,6 +239,7 @@ class StudyConfig:
     delta_h: DeltaHStudy = field(default_factory=DeltaHStudy)
     bias: BiasStudy = field(default_factory=BiasStudy)
     stroke: StrokeStudy = field(default_factory=StrokeStudy)
+    scale_factor: ScaleFactorStudy = field(default_factory=ScaleFactorStudy)
 
 
 @dataclass(frozen=True)
@@ -485,3 +512,35 @@ def run_stroke(config: StudyConfig, sim: SimulateConfig,
     summary["runs"] = len(rows)
     summary["default_stroke_m"] = sim.reference.stroke
     return StudyResult("stroke", rows, summary, runs)
+
+
+def run_scale_factor(config: StudyConfig, sim: SimulateConfig,
+                     controllers: dict[str, Controller]) -> StudyResult:
+    """Case iii at kappa = factor x the nominal kappa; ``controllers``: kind -> K.
+
+    The bias point, the reference and the design stay as in ``sim``; each run
+    carries the halved-step check.
+    """
+    s = config.scale_factor
+    rows, runs = [], {}
+    nominal = {}
+    for kind, ctrl in controllers.items():
+        base = run_simulation(sim, s.case, ctrl)
+        nominal[kind] = base.scale_factor
+        for factor in s.factors:
+            kappa = float(factor) * base.scale_factor
+            cfg = _with(sim, loop={"scale_factor": kappa})
+            head = {"case": s.case, "controller": kind, "factor": float(factor),
+                    "scale_factor": kappa}
+            try:
+                res = run_checked_simulation(cfg, s.case, ctrl)
+            except SimulationError as exc:
+                rows.append({**head, "error": str(exc)})
+                continue
+            rows.append(_row(res, **head, **_convergence_cols(res)))
+            runs[f"{kind}-x{factor:g}"] = res
+    summary = {f"nominal_scale_factor_{k}": v for k, v in nominal.items()}
+    summary["nominal_scale_factor"] = next(iter(nominal.values()), math.nan)
+    summary["bias_field_A_per_m"] = sim.loop.bias_field
+    summary["factors"] = list(s.factors)
+    return StudyResult("scale-factor", rows, summary, runs)

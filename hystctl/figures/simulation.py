@@ -160,3 +160,23 @@ def stroke_figure(rows: list[dict], tolerance_um: float, path: str | Path,
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def scale_factor_figure(rows: list[dict], tolerance_um: float, path: str | Path,
+                        title: str) -> Path:
+    """Peak milling error against the scale-factor multiplier, one line per controller."""
+    path = Path(path)
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for i, kind in enumerate(dict.fromkeys(r["controller"] for r in rows)):
+        sel = [r for r in rows if r["controller"] == kind and "max_error_um" in r]
+        ax.plot([r["factor"] for r in sel], [r["max_error_um"] for r in sel], "o-",
+                color=f"C{i}", label=kind)
+    ax.axhline(tolerance_um, color="C3", ls="--", lw=0.8, label=f"tolerance {tolerance_um:g} um")
+    ax.set_xlabel("kappa / nominal kappa (chord slope)")
+    ax.set_ylabel("peak milling error [um]")
+    ax.legend(fontsize=8)
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
