@@ -69,9 +69,50 @@ def test_a3_normalization_and_report(weights_ii) -> None:
     report = {c.name: c for c in check_assumptions(gp)}
     for name in ("A2", "A3", "A4", "A5-reduced"):
         assert report[name].passed, report[name].detail
-    # the W_e mode is what makes A2 / A5 marginal: margin eps_e = 1e-8 exactly
-    assert report["A5"].margin == pytest.approx(1e-8, rel=1e-6)
+        assert report[name].enforced, name
+    # the W_e mode is what makes A2 / A5 marginal: A2 margin eps_e = 1e-8 exactly; A5 is
+    # the filter Hamiltonian's eps_e / rho(H) (rho ~ 8.1e3 1/s, the fastest W_s / P pole
+    # pair), below AXIS_TOL: the full A5 fails, is reported as such, and is not enforced
+    # because the structural treatment solves A5-reduced.
     assert report["A2"].margin == pytest.approx(1e-8, rel=1e-6)
+    rho = np.abs(np.linalg.eigvals(gp.A)).max()
+    assert report["A5"].margin == pytest.approx(1e-8 / rho, rel=2e-2)
+    assert not report["A5"].passed and not report["A5"].enforced
+    assert not report["A1"].enforced
+
+
+def test_a5_report_and_riccati_share_one_tolerance() -> None:
+    # With the full filter treatment, A5 is enforced; it must refuse exactly the eps_e for
+    # which the filter Riccati solve would refuse (same Hamiltonian, same AXIS_TOL), and
+    # pass where it succeeds.  Measured thresholds: A5 margin 3.7e-10 at eps_e = 3e-6
+    # (refused), 1.2e-9 at 1e-5 (solved); the solver's bound is 1e-9 * 8.1e3 = 8.1e-6 1/s.
+    from hystctl.control.synthesis import AXIS_TOL, SynthesisSettings, h2_synthesis
+
+    for eps in (3e-6, 1e-5):
+        cfg = vary(vary(SynthConfig(), "weights.error.pole", eps),
+                   "synthesis.filter_treatment", "full")
+        weights = design_weights(cfg.weights, "ii")
+        gp = build_generalized_plant(PAPER_TRANSDUCER, weights)
+        a5 = {c.name: c for c in check_assumptions(gp, "full")}["A5"]
+        assert a5.enforced and a5.tolerance == AXIS_TOL
+        try:
+            h2_synthesis(gp, SynthesisSettings(filter_treatment="full"))
+            solved = True
+        except SynthesisError:
+            solved = False
+        assert a5.passed == solved, (eps, a5.margin)
+        if not solved:
+            with pytest.raises(SynthesisError, match="assumption A5 fails"):
+                prepare(cfg, "ii")
+
+
+def test_case_iii_a1_reported_not_enforced() -> None:
+    # Case iii: the transducer modes are reachable from w only through the 10 Hz 4th-order
+    # W_d (gain ~4e-9 at 1.28 kHz), so A1's PBH margin is ~7e-14 (<= FAIL_TOL 1e-13).  The
+    # run goes on because A1 is not needed by (29) / (32); the report must say so.
+    _, _, checks = prepare(SynthConfig(), "iii")
+    a1 = {c.name: c for c in checks}["A1"]
+    assert not a1.passed and not a1.enforced and "not enforced" in a1.detail
 
 
 def test_violated_assumptions_are_named() -> None:

@@ -145,6 +145,33 @@ class _RiccatiFailure(Exception):
     pass
 
 
+def riccati_hamiltonian(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
+                        S: np.ndarray) -> np.ndarray:
+    """H = [[Ab, -B R^-1 B^T], [-(Q - S R^-1 S^T), -Ab^T]], Ab = A - B R^-1 S^T, of
+    A^T X + X A - (X B + S) R^-1 (B^T X + S^T) + Q = 0."""
+    Ri = np.linalg.inv(R)
+    Ab = A - B @ Ri @ S.T
+    return np.block([[Ab, -B @ Ri @ B.T], [-(Q - S @ Ri @ S.T), -Ab.T]])
+
+
+def axis_margin(eigenvalues: np.ndarray) -> float:
+    """min |Re lambda| / max(1, spectral radius) of a Hamiltonian's eigenvalues [1].
+
+    The one dom(Ric) test used everywhere: :func:`_care` refuses a Hamiltonian whose
+    margin is <= :data:`AXIS_TOL`, and the assumption report
+    (:mod:`hystctl.control.assumptions`) judges A4 / A5 by the same number and threshold.
+    """
+    ev = np.asarray(eigenvalues)
+    radius = max(float(np.abs(ev).max()), 1.0)
+    return float(np.abs(ev.real).min()) / radius
+
+
+def hamiltonian_axis_margin(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
+                            S: np.ndarray) -> float:
+    """:func:`axis_margin` of the Riccati Hamiltonian of (A, B, Q, R, S) [1]."""
+    return axis_margin(np.linalg.eigvals(riccati_hamiltonian(A, B, Q, R, S)))
+
+
 def _quasi_triangular_eigvals(T: np.ndarray) -> np.ndarray:
     """Eigenvalues of a real quasi-triangular Schur factor, from its 1x1 / 2x2 blocks."""
     n = T.shape[0]
@@ -197,13 +224,12 @@ def _care(name: str, A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
     """
     n = A.shape[0]
     Ri = np.linalg.inv(R)
-    Ab = A - B @ Ri @ S.T
-    H = np.block([[Ab, -B @ Ri @ B.T], [-(Q - S @ Ri @ S.T), -Ab.T]])
+    H = riccati_hamiltonian(A, B, Q, R, S)
     T, U, sdim = sla.schur(H, sort="lhp")
     hev = _quasi_triangular_eigvals(T)
     radius = max(float(np.abs(hev).max()), 1.0)
     axis = float(np.abs(hev.real).min())
-    if axis <= AXIS_TOL * radius:
+    if axis_margin(hev) <= AXIS_TOL:
         raise _RiccatiFailure(
             f"{name}: Hamiltonian has eigenvalues on the imaginary axis "
             f"(|Re| = {axis:.1e} <= {AXIS_TOL * radius:.1e}), not in dom(Ric)"

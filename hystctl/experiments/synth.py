@@ -136,7 +136,8 @@ class SynthResult:
             "Sd_attenuation_0_350_db": a.Sd_attenuation_0_350_db,
             "spectral_radius_XY": self.synthesis.spectral_radius,
             "riccati_condition": {r.name: r.condition for r in self.synthesis.riccati},
-            "assumptions": {c.name: {"passed": c.passed, "margin": c.margin}
+            "assumptions": {c.name: {"passed": c.passed, "margin": c.margin,
+                                     "enforced": c.enforced, "tolerance": c.tolerance}
                             for c in self.assumptions},
             "filter_treatment": self.synthesis.filter_treatment,
             "wall_s": self.wall_s,
@@ -150,7 +151,7 @@ def prepare(config: SynthConfig, case: str) -> tuple[WeightSet, GeneralizedPlant
         raise ConfigError(f"case {case!r}; use 'ii' or 'iii'")
     weights = design_weights(config.weights, case)
     plant = build_generalized_plant(config.transducer, weights)
-    checks = check_assumptions(plant)
+    checks = check_assumptions(plant, config.synthesis.filter_treatment)
     require_assumptions(checks, structural=config.synthesis.filter_treatment == "structural")
     return weights, plant, checks
 
