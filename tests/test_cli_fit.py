@@ -106,6 +106,17 @@ def test_default_config_recovers_terfenol(capsys, tmp_path: Path) -> None:
     tree = read_result(out)
     assert tree["@attrs"]["seed"] == 20240 and tree["@attrs"]["config_hash"]
     assert np.asarray(tree["fit_data"]["00"]["model_magnetization"]).size == 1500
+    # "C/eta" is one dataset (stored as C_over_eta), not a group C holding eta.
+    for group in ("identifiable", "truth"):
+        assert isinstance(tree[group]["C/eta"], float) and "C" not in tree[group], group
+    assert tree["identifiable"]["C/eta"] == summary["identifiable"]["C/eta"]
+    assert tree["@attrs"]["nfev"] == summary["nfev"]  # all refits, as in the JSON
+    for name, iv in summary["intervals"].items():
+        if iv is not None:
+            lo, hi = tree["intervals"][name]
+            assert lo == (iv[0] or 0.0) and hi == (math.inf if iv[1] is None else iv[1]), name
+    np.testing.assert_array_equal(tree["profiles"]["Hc_bar"]["values"],
+                                  summary["profiles"]["Hc_bar"]["values"])
     assert out.with_suffix(".png").exists()
 
 

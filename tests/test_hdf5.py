@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import os
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 
+import h5py
 import numpy as np
 import pytest
 
 from hystctl import __version__
 from hystctl.io.config import config_hash
-from hystctl.io.hdf5 import read_result, write_result
+from hystctl.io.hdf5 import ORIGINAL_KEY, hdf5_name, read_result, write_result
 
 
 @dataclass(frozen=True)
@@ -54,3 +57,44 @@ def test_overwrite_replaces_previous_result(tmp_path: Path) -> None:
     write_result(target, {"x": 2.0}, _Cfg(), seed=1, command="test")
     assert read_result(target)["x"] == 2.0
     assert [p.name for p in tmp_path.iterdir()] == ["out.h5"]
+
+
+def test_slash_in_a_key_is_not_a_group(tmp_path: Path) -> None:
+    # "C/eta" (the fit's identifiable combination) would otherwise be stored as
+    # group C holding eta, and read back as {"C": {"eta": ...}}.
+    tree = {"identifiable": {"C/eta": 1.8e-9, "C*M_R": 9.3e-4},
+            "truth": {"C/eta": 1.8e-9, "nested/group": {"a/b": np.arange(3)}}}
+    path = write_result(tmp_path / "r.h5", tree, _Cfg(), seed=1, command="test")
+    with h5py.File(path, "r") as f:
+        assert isinstance(f["identifiable/C_over_eta"], h5py.Dataset)
+        assert f["identifiable/C_over_eta"].attrs[ORIGINAL_KEY] == "C/eta"
+        assert "C" not in f["identifiable"] and "C*M_R" in f["identifiable"]
+        assert isinstance(f["truth/nested_over_group"], h5py.Group)
+    back = read_result(path)
+    assert back["identifiable"] == {"C/eta": 1.8e-9, "C*M_R": 9.3e-4}
+    assert back["truth"]["C/eta"] == 1.8e-9
+    np.testing.assert_array_equal(back["truth"]["nested/group"]["a/b"], np.arange(3))
+    assert "@attrs" not in back["identifiable"]  # the bookkeeping attribute is hidden
+
+
+def test_hdf5_name() -> None:
+    assert hdf5_name("C/eta") == "C_over_eta"
+    assert hdf5_name("C*M_R") == "C*M_R"
+    assert hdf5_name(".") == "_."
+
+
+def test_keys_that_collide_after_renaming_are_refused(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="both map to"):
+        write_result(tmp_path / "r.h5", {"C/eta": 1.0, "C_over_eta": 2.0}, _Cfg(), seed=1,
+                     command="test")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_result_file_is_world_readable(tmp_path: Path) -> None:
+    # mkstemp creates 0600; a result is 0644 less the umask, like any other output.
+    old = os.umask(0o022)
+    try:
+        path = write_result(tmp_path / "r.h5", {"x": 1.0}, _Cfg(), seed=1, command="test")
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o644

@@ -878,7 +878,13 @@ def _channel_rmse(experiments, curves, use_strain: bool) -> dict[str, RMSE]:
 
 
 def result_tree(result: FitRunResult) -> dict:
-    """The HDF5 tree of a fit: data, model curves, parameters, intervals, statistics."""
+    """The HDF5 tree of a fit: data, model curves, parameters, intervals, statistics.
+
+    Root attribute ``nfev`` is the model evaluations over all refits (as in the
+    JSON summary), ``nfev_final_fit`` those of the final least-squares run.
+    Names with ``/`` (``C/eta``) are stored as ``C_over_eta``
+    (:func:`hystctl.io.hdf5.hdf5_name`) and read back under the original name.
+    """
 
     def exp_group(exps, curves):
         group = {}
@@ -893,10 +899,20 @@ def result_tree(result: FitRunResult) -> dict:
         return group
 
     nulls = {sym: (-1.0 if c is None else float(c)) for sym, c in result.confidence.items()}
+    inf = math.inf
+    intervals = {k: [0.0 if iv[0] is None else iv[0], inf if iv[1] is None else iv[1]]
+                 for k, iv in result.intervals.items() if iv is not None}
+    profiles = {k: {"values": p.values, "costs": p.costs, "threshold": p.threshold,
+                    "interval": [0.0 if p.lower is None else p.lower,
+                                 inf if p.upper is None else p.upper]}
+                for k, p in result.profiles.items()}
     return {
         "@attrs": {"converged": result.fit.converged, "cost": result.fit.cost,
-                   "nfev": result.fit.nfev, "notes": result.notes,
-                   "reasons": result.reasons, "held": result.held},
+                   "nfev": result.total_nfev or result.fit.nfev,
+                   "nfev_final_fit": result.fit.nfev, "notes": result.notes,
+                   "reasons": result.reasons, "held": result.held,
+                   "one_sided_bounds": result.one_sided,
+                   "weak_directions": result.weak_directions},
         "fit_data": exp_group(result.fit_experiments, result.fit_curves),
         "validate_data": exp_group(result.validate_experiments, result.validate_curves),
         "parameters": {**{sym: v for sym, v in result.symbols.items()},
@@ -904,6 +920,10 @@ def result_tree(result: FitRunResult) -> dict:
         "confidence": {**nulls, "@attrs": {"meaning": "95 % half-width; -1 = none"}},
         "identifiable": dict(result.identifiable),
         "identifiable_confidence": dict(result.identifiable_confidence),
+        "intervals": {**intervals,
+                      "@attrs": {"meaning": "95 % interval [lower, upper]; inf = no upper "
+                                 "bound; quantities without an interval are absent"}},
+        "profiles": profiles,
         "statistics": {
             "singular_values": result.fit.singular_values,
             "relative_singular_values": result.fit.identifiability.relative_singular_values,

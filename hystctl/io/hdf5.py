@@ -4,7 +4,13 @@ Every command writes one file through :func:`write_result`.  The tree is a
 nested mapping: mappings become groups, arrays and numbers become datasets,
 and the special key ``"@attrs"`` of a mapping holds that group's attributes.
 The file is written to a temporary name beside the target and renamed only on
-success, so a failed run never leaves a half-written result.
+success, so a failed run never leaves a half-written result; the finished
+file gets mode 0644 less the umask (``mkstemp`` creates it 0600).
+
+HDF5 reads ``/`` in a name as a path separator, so a key such as ``"C/eta"``
+would become a group ``C`` holding ``eta``.  :func:`hdf5_name` writes it as
+``C_over_eta`` and keeps the original key in the item's ``ORIGINAL_KEY``
+attribute; :func:`read_result` restores it.
 """
 
 from __future__ import annotations
@@ -24,6 +30,27 @@ from hystctl import __version__
 from hystctl.io.config import config_hash, to_mapping
 
 ATTRS = "@attrs"
+
+ORIGINAL_KEY = "hystctl_original_key"
+"""Attribute holding a key that :func:`hdf5_name` had to change [-]."""
+
+
+def hdf5_name(key: str) -> str:
+    """``key`` as an HDF5 link name: ``/`` -> ``_over_`` (``"C/eta"`` -> ``"C_over_eta"``).
+
+    A name of only dots (``"."``, ``".."``) is prefixed with ``_``.
+    """
+    key = str(key)
+    name = key.replace("/", "_over_")
+    if name and set(name) == {"."}:
+        name = "_" + name
+    return name or "_"
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def provenance(config: Any, seed: int | None, command: str) -> dict[str, Any]:
@@ -57,6 +84,7 @@ def write_result(
                 f.attrs[key] = value
             f.create_dataset("config", data=json.dumps(to_mapping(config), sort_keys=True))
             _write_group(f, tree)
+        os.chmod(tmp, 0o644 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -65,23 +93,34 @@ def write_result(
 
 
 def _write_group(group: h5py.Group, tree: dict[str, Any]) -> None:
+    names: dict[str, str] = {}
     for key, value in tree.items():
         if key == ATTRS:
             for ak, av in value.items():
                 group.attrs[ak] = _attr_value(av)
             continue
+        name = hdf5_name(key)
+        if name in names:
+            raise ValueError(
+                f"HDF5 group {group.name!r}: keys {names[name]!r} and {key!r} both map to "
+                f"the name {name!r}; rename one"
+            )
+        names[name] = str(key)
         if isinstance(value, dict):
-            _write_group(group.require_group(key), value)
+            item = group.require_group(name)
+            _write_group(item, value)
         elif value is None:
             continue
         elif isinstance(value, str):
-            group.create_dataset(key, data=value)
+            item = group.create_dataset(name, data=value)
         else:
             arr = np.asarray(value)
             if arr.dtype.kind in "OU":
-                group.create_dataset(key, data=json.dumps(to_mapping(value), default=str))
+                item = group.create_dataset(name, data=json.dumps(to_mapping(value), default=str))
             else:
-                group.create_dataset(key, data=arr)
+                item = group.create_dataset(name, data=arr)
+        if name != key:
+            item.attrs[ORIGINAL_KEY] = str(key)
 
 
 def _attr_value(value: Any) -> Any:
@@ -107,9 +146,11 @@ def read_result(path: str | Path) -> dict[str, Any]:
 
 def _read_group(group: h5py.Group) -> dict[str, Any]:
     out: dict[str, Any] = {}
-    if group.attrs:
-        out[ATTRS] = {k: _decode(v) for k, v in group.attrs.items()}
-    for key, item in group.items():
+    attrs = {k: _decode(v) for k, v in group.attrs.items() if k != ORIGINAL_KEY}
+    if attrs:
+        out[ATTRS] = attrs
+    for name, item in group.items():
+        key = _decode(item.attrs.get(ORIGINAL_KEY, name))
         if isinstance(item, h5py.Group):
             out[key] = _read_group(item)
         else:
