@@ -26,7 +26,8 @@ def test_synth_hinf_writes_everything(tmp_path: Path, capsys) -> None:
     assert s["closed_loop_hinf"] <= s["gamma"]
     assert s["states"] == {"entrywise": 71, "entrywise_minimal": 32, "interconnection": 32,
                            "interconnection_minimal": 32}
-    for key in ("closed_loop_h2", "margins", "S_1hz", "S_60hz", "Sd_attenuation_0_350_db"):
+    for key in ("closed_loop_h2", "margins", "S_1hz", "S_60hz", "Sd_attenuation_0_350_db",
+                "max_Sd_over_P_0_350_db", "Sd_attenuated_below_hz", "max_Sd_0_350_db"):
         assert key in s
     assert out.with_suffix(".png").stat().st_size > 0
     tree = read_result(out)

@@ -287,3 +287,34 @@ def test_50hz_needs_error_weight_gain() -> None:
             assert S50 < 0.02 and bound < S50
             assert a.margins["phase_margin_deg"] >= 30 and a.max_S_db <= 6.0
             assert a.sampled_radius < 1.0 and a.sampled_max_S_db <= 6.0
+
+
+@pytest.mark.parametrize("case", ["ii", "iii"])
+def test_disturbance_sensitivity_against_python_control(case, designs, designs_iii) -> None:
+    # S_d = (I + P K)^-1 P (35), recomputed independently: python-control's feedback(P, K)
+    # from the stored controller matrices, evaluated on the same grid points (so the only
+    # difference is rounding: 1e-6 dB).  max |S_d| / |P| over 0-350 Hz is the number the
+    # paper calls "strong attenuation throughout [0, 350 Hz]"; here it is positive
+    # (amplification of up to a few dB just below the 60 Hz notch), and the new key says so
+    # under its right name; the old key carries the same value.
+    import warnings
+
+    import control
+
+    for _kind, r in (designs if case == "ii" else designs_iii).items():
+        a = r.analysis
+        P, K = _python_control_loop(r)
+        f = a.frequency
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            Sd = control.feedback(P, K)(2j * np.pi * f)
+        ratio = np.abs(Sd) / np.abs(P(2j * np.pi * f))
+        band = f <= 350.0
+        k = int(np.argmax(ratio[band]))
+        assert a.max_Sd_over_P_0_350_db == pytest.approx(20 * np.log10(ratio[band][k]), abs=1e-6)
+        assert a.Sd_attenuation_0_350_db == a.max_Sd_over_P_0_350_db
+        assert a.Sd_over_P_peak_hz == f[band][k]
+        assert a.max_Sd_0_350_db == pytest.approx(20 * np.log10(np.abs(Sd[band]).max()), abs=1e-6)
+        # attenuated (|S_d| < |P|) on the whole grid below the reported crossing, not above
+        below = f < a.Sd_attenuated_below_hz
+        assert np.all(ratio[below] < 1.0) and ratio[np.argmax(~below)] >= 1.0 - 1e-9

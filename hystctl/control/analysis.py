@@ -153,7 +153,19 @@ class LoopAnalysis:
     Sd_max_0_350 : float
         max |S_d| over 0-350 Hz [m per A/m].
     Sd_attenuation_0_350_db : float
-        max over 0-350 Hz of |S_d| / |P|, i.e. of |S| there, in dB [dB].
+        Old, misleading name of ``max_Sd_over_P_0_350_db`` (same value; kept for
+        readers of earlier results).  Positive means amplification, not attenuation [dB].
+    max_Sd_over_P_0_350_db : float
+        max over 0-350 Hz of |S_d| / |P| (= |S| there), in dB: > 0 means d reaches e
+        amplified relative to the open loop somewhere in the band [dB].
+    Sd_over_P_peak_hz : float
+        Where that maximum occurs [Hz].
+    Sd_attenuated_below_hz : float
+        |S_d| / |P| < 1 from the lowest grid frequency up to this frequency (its first
+        crossing of 0 dB; inf if it stays below 1 over the whole grid) [Hz].
+    max_Sd_0_350_db : float
+        max |S_d| over 0-350 Hz in dB re 1 m per A/m (the absolute scale of Figures
+        18b / 22b) [dB].
     margins : dict
         gain margin [dB], phase margin [deg] and crossover frequencies [Hz].
     max_S_db : float
@@ -181,6 +193,10 @@ class LoopAnalysis:
     S_60hz: float
     Sd_max_0_350: float
     Sd_attenuation_0_350_db: float
+    max_Sd_over_P_0_350_db: float
+    Sd_over_P_peak_hz: float
+    Sd_attenuated_below_hz: float
+    max_Sd_0_350_db: float
     margins: dict
     max_S_db: float
     delay_margin_s: float
@@ -212,6 +228,18 @@ def analyze(transducer: TransducerParameters, plant: GeneralizedPlant, controlle
     g_peak = max(float(sig.max()), grid_peak(cl, fine)[0])
     band = f <= 350.0
     Pmag = np.abs(transducer.frequency_response(f[band]))
+    ratio = np.abs(Sd[band]) / Pmag  # = |S| on the band
+    k_peak = int(np.argmax(ratio))
+    ratio_all = np.abs(Sd) / np.abs(transducer.frequency_response(f))
+    above = np.where(ratio_all >= 1.0)[0]
+    if above.size == 0:
+        f_att = float("inf")
+    elif above[0] == 0:
+        f_att = float(f[0])
+    else:  # log-linear interpolation of the first 0 dB crossing
+        i = int(above[0]) - 1
+        l0, l1 = np.log(ratio_all[i]), np.log(ratio_all[i + 1])
+        f_att = float(f[i] + (0.0 - l0) / (l1 - l0) * (f[i + 1] - f[i]))
     m = margins(L, f)
     delay = (np.radians(m["phase_margin_deg"]) / (2 * np.pi * m["phase_crossover_hz"])
              if np.isfinite(m["phase_crossover_hz"]) else float("inf"))
@@ -222,7 +250,11 @@ def analyze(transducer: TransducerParameters, plant: GeneralizedPlant, controlle
         S_1hz=float(np.abs(sensitivities(transducer, controller, np.array([1.0]))[0][0])),
         S_60hz=float(np.abs(sensitivities(transducer, controller, np.array([60.0]))[0][0])),
         Sd_max_0_350=float(np.abs(Sd[band]).max()),
-        Sd_attenuation_0_350_db=float(20 * np.log10((np.abs(Sd[band]) / Pmag).max())),
+        Sd_attenuation_0_350_db=float(20 * np.log10(ratio[k_peak])),
+        max_Sd_over_P_0_350_db=float(20 * np.log10(ratio[k_peak])),
+        Sd_over_P_peak_hz=float(f[band][k_peak]),
+        Sd_attenuated_below_hz=f_att,
+        max_Sd_0_350_db=float(20 * np.log10(np.abs(Sd[band]).max())),
         margins=m, max_S_db=float(20 * np.log10(np.abs(S).max())),
         delay_margin_s=float(delay), sample_rate=float(sample_rate),
         sampled_radius=radius,
