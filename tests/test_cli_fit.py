@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 
 from hystctl.cli import main
+from hystctl.experiments.fit import FitConfig
 from hystctl.fitting import hem_combinations, hem_observables
+from hystctl.io.config import load_config
 from hystctl.io.hdf5 import read_result
 from hystctl.models.parameters import TERFENOL_D, QuadratureSettings
 
@@ -118,6 +120,13 @@ def test_default_config_recovers_terfenol(capsys, tmp_path: Path) -> None:
     np.testing.assert_array_equal(tree["profiles"]["Hc_bar"]["values"],
                                   summary["profiles"]["Hc_bar"]["values"])
     assert out.with_suffix(".png").exists()
+
+
+def test_embedded_default_is_configs_fit_yaml() -> None:
+    # `hystctl fit` with no CONFIG runs FitConfig(); it must be the documented
+    # default, configs/fit.yaml, including its 64 x 64 fitting quadrature.
+    assert FitConfig().quadrature == QuadratureSettings(64, 64)
+    assert load_config(FitConfig, REPO / "configs" / "fit.yaml") == FitConfig()
 
 
 def test_malformed_yaml(capsys, tmp_path: Path) -> None:

@@ -189,6 +189,14 @@ class FitSettings:
             )
 
 
+FIT_QUADRATURE = QuadratureSettings(coercive_points=64, interaction_points=64)
+"""Default quadrature of ``hystctl fit`` (as configs/fit.yaml): 64 x 64 points.
+
+The relay staircase sets how rough the fit cost is: on the Figure 7 drive the
+largest relay jump is 3.2 % of 4e5 A/m at 32 x 32 and 0.99 % at 64 x 64
+(README, ``hystctl invert``)."""
+
+
 @dataclass(frozen=True)
 class FitConfig:
     """The ``hystctl fit`` config.
@@ -200,7 +208,10 @@ class FitConfig:
         initial orientation, the values a weak parameter is held at, and the
         truth of the synthetic data.
     quadrature : QuadratureSettings
-        Discretization of (14) used for fitting and for the synthetic data.
+        Discretization of (14) used for fitting and for the synthetic data;
+        :data:`FIT_QUADRATURE` (64 x 64) by default.  A section given in YAML
+        starts from :class:`QuadratureSettings`' own defaults (32 x 32) for
+        the keys it leaves out.
     synthetic : SyntheticData
         Generated data, used when ``data`` is empty.
     data : tuple of str
@@ -211,7 +222,7 @@ class FitConfig:
     """
 
     model: HEMParameters = TERFENOL_D
-    quadrature: QuadratureSettings = field(default_factory=QuadratureSettings)
+    quadrature: QuadratureSettings = field(default_factory=lambda: FIT_QUADRATURE)
     synthetic: SyntheticData = field(default_factory=SyntheticData)
     data: tuple[str, ...] = ()
     validate: tuple[str, ...] = ()
@@ -937,6 +948,6 @@ def result_tree(result: FitRunResult) -> dict:
 
 
 __all__ = [
-    "FitConfig", "FitRunResult", "FitSettings", "SyntheticData", "result_tree", "run_fit",
-    "synthetic_experiments",
+    "FIT_QUADRATURE", "FitConfig", "FitRunResult", "FitSettings", "SyntheticData",
+    "result_tree", "run_fit", "synthetic_experiments",
 ]
