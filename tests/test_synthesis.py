@@ -173,19 +173,43 @@ def test_infeasible_gamma_range_is_bounded() -> None:
         synthesize(gp, "hinf", SynthesisSettings(gamma_max=0.1))
 
 
-@settings(max_examples=4)
-@given(st.floats(0.5, 2.0), st.floats(0.5, 2.0), st.floats(0.5, 2.0))
-def test_hinf_norm_below_gamma_for_perturbed_gains(ks: float, kd: float, kn: float) -> None:
-    # Property (Theorem 2): whatever the weight gains, the synthesized closed loop
-    # satisfies ||T||_inf <= the reported gamma.
+_GAIN_FACTOR = st.floats(-0.5, 0.5).map(lambda x: 10.0 ** x)  # x0.32 ... x3.2, log-uniform
+
+
+@pytest.mark.parametrize("case", ["ii", "iii"])
+@settings(max_examples=6, derandomize=True, deadline=None, database=None)
+@given(kr=_GAIN_FACTOR, ke=_GAIN_FACTOR, ks=_GAIN_FACTOR, kd=_GAIN_FACTOR, kn=_GAIN_FACTOR)
+def test_hinf_norm_below_gamma_for_perturbed_weights(case: str, kr: float, ke: float,
+                                                     ks: float, kd: float, kn: float) -> None:
+    # Property (Theorem 2): whatever the weights -- the gains of W_r, W_e, W_s, W_d (the
+    # case's) and W_n scaled by x0.32 ... x3.2 -- the synthesized closed loop is stable and
+    # ||T||_inf <= the reported gamma, judged two independent ways:
+    #   * the Hamiltonian norm routine, an upper estimate within 2 * rel_tol = 2e-6 of the
+    #     true norm, hence gamma * (1 + 2e-6);
+    #   * a dense grid (2e4 log points over 1e-2 ... 1e4 Hz plus 201 points around the
+    #     routine's peak), a lower bound of the norm, so only rounding of the responses is
+    #     allowed: gamma * (1 + 1e-9).
+    # The controller is built 1 % (backoff) above gamma_opt, so both have room to fail
+    # only if the synthesis is wrong.  Seeded (derandomize): 6 examples per case, ~5 s.
     base = SynthConfig()
-    cfg = vary(base, "weights.sensor_tone.gain", base.weights.sensor_tone.gain * ks)
-    cfg = vary(cfg, "weights.disturbance_ii.gain", base.weights.disturbance_ii.gain * kd)
-    cfg = vary(cfg, "weights.sensor_noise.gain", base.weights.sensor_noise.gain * kn)
-    _, gp, _ = prepare(cfg, "ii")
+    w = base.weights
+    d = "disturbance_ii" if case == "ii" else "disturbance_iii"
+    cfg = vary(base, "weights.reference.gain", w.reference.gain * kr)
+    cfg = vary(cfg, "weights.error.gain", w.error.gain * ke)
+    cfg = vary(cfg, "weights.sensor_tone.gain", w.sensor_tone.gain * ks)
+    cfg = vary(cfg, f"weights.{d}.gain", getattr(w, d).gain * kd)
+    cfg = vary(cfg, "weights.sensor_noise.gain", w.sensor_noise.gain * kn)
+    _, gp, _ = prepare(cfg, case)
     r, _ = synthesize(gp, "hinf", cfg.synthesis)
-    _, hinf, _ = closed_loop_norms(gp, r.scaled)
-    assert hinf <= r.gamma
+    cl = closed_loop(gp, r.scaled)
+    assert np.max(np.linalg.eigvals(cl.A).real) < 0
+    hinf, f_peak = hinf_norm(cl)
+    assert hinf <= r.gamma * (1 + 2e-6)
+    grid = np.concatenate([np.logspace(-2, 4, 20000),
+                           np.linspace(0.98 * f_peak, 1.02 * f_peak + 1e-9, 201)])
+    peak, _ = grid_peak(cl, grid)
+    assert peak <= r.gamma * (1 + 1e-9)
+    assert peak <= hinf * (1 + 1e-9)  # the grid never beats the norm routine
 
 
 def test_norm_routine_matches_python_control_where_it_works() -> None:
