@@ -3,8 +3,10 @@
 Forward: Terfenol-D (Section 2.1), 32 x 32 quadrature, a realistic drive (a
 1 Hz, 3.7e4 A/m sine with a superposed 7.3 Hz minor-loop ripple, sampled at
 1 kHz; the field that gives M ~ 4e5 A/m).  Inverse: the Figure 7 signal (1 Hz,
-4e5 A/m target magnetization, 1 kHz, 2 s) with Delta-H = 2 A/m.  All ratios are
-measured against a reference run in the same process.
+4e5 A/m target magnetization, 1 kHz, 2 s) with Delta-H = 2 A/m, at 32 x 32 and at
+the shipped 64 x 64; both inverses are warmed up and timed as the best of
+:data:`hystctl.experiments.invert.TIMING_REPEATS` runs.  All ratios are measured
+against a reference run in the same process.
 """
 
 from __future__ import annotations
@@ -52,7 +54,10 @@ def run() -> dict:
     ref_us = _per_step(reference, field.size, 2)
     traj_us = _per_step(lambda: model.magnetization(field), field.size, 10)
 
-    res = run_invert(InvertConfig())  # Figure 7: 32 x 32, Delta-H = 2, 1 kHz, 2 s
+    # Figure 7: 32 x 32, Delta-H = 2, 1 kHz, 2 s; both inverses warmed up (numba
+    # compiled), then best of TIMING_REPEATS runs each.
+    res = run_invert(InvertConfig())
+    res64 = run_invert(InvertConfig(quadrature=QuadratureSettings(64, 64)))  # shipped config
     s = res.summary()
     # The same Algorithm 1 as a plain Python loop over model.step (the published algorithm
     # written directly), on the first 200 samples of the Figure 7 signal.
@@ -72,6 +77,7 @@ def run() -> dict:
         "forward_speedup_vs_reference": ref_us / fast_us,
         "forward_trajectory_step_us": traj_us,
         "inverse_speedup_vs_algorithm1": res.speedup,
+        "inverse_speedup_vs_algorithm1_64x64": res64.speedup,
         "inverse_exact_us_per_sample": exact_us,
         "inverse_algorithm1_python_us_per_sample": python_us,
         "inverse_speedup_vs_algorithm1_python": python_us / exact_us,

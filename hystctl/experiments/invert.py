@@ -143,7 +143,8 @@ class InverseErrors:
     error : ndarray
         d = magnetization - target [A/m].
     seconds : float
-        Wall time of the inversion of the whole signal [s].
+        Wall time of the inversion of the whole signal, best of
+        :data:`TIMING_REPEATS` warm runs [s].
     """
 
     field: np.ndarray
@@ -212,9 +213,17 @@ class InvertResult:
             "exact_error_bound_A_per_m": self.exact_error_bound,
             "field_step_A_per_m": self.field_step,
             "speedup_exact_vs_algorithm1": self.speedup,
+            "timing": f"each inverse warmed up, then best of {TIMING_REPEATS} runs",
             "evaluations_algorithm1": self.evaluations_algorithm1,
             "samples": int(self.target.size),
         }
+
+
+TIMING_REPEATS = 5
+"""Timed runs of each inverse on the whole signal; the best counts [-].
+
+Both inverses are warmed up first (a short run that compiles their numba
+kernels), then timed alike: best of ``TIMING_REPEATS``."""
 
 
 def _run(inverse, target: np.ndarray, field0: float, repeats: int) -> tuple[np.ndarray, float]:
@@ -234,10 +243,10 @@ def run_invert(config: InvertConfig) -> InvertResult:
     h0 = config.inverse.initial_field
     exact = ExactInverse(model, nearest_side=config.inverse.nearest_side)
     algorithm1 = Algorithm1Inverse(model, config.inverse.field_step)
-    exact.invert(target[:4], h0)  # compile outside the timing
     results = {}
-    for name, inverse, repeats in (("exact", exact, 5), ("algorithm1", algorithm1, 1)):
-        field_, seconds = _run(inverse, target, h0, repeats)
+    for name, inverse in (("exact", exact), ("algorithm1", algorithm1)):
+        inverse.invert(target[:4], h0)  # compile (numba) and warm up outside the timing
+        field_, seconds = _run(inverse, target, h0, TIMING_REPEATS)
         m = model.magnetization(field_, state=model.initial_state(h0))  # forward (14)
         results[name] = InverseErrors(field_, m, m - target, seconds)
     return InvertResult(
