@@ -342,3 +342,33 @@ def test_disturbance_sensitivity_against_python_control(case, designs, designs_i
         # attenuated (|S_d| < |P|) on the whole grid below the reported crossing, not above
         below = f < a.Sd_attenuated_below_hz
         assert np.all(ratio[below] < 1.0) and ratio[np.argmax(~below)] >= 1.0 - 1e-9
+
+
+@pytest.mark.parametrize("case", ["ii", "iii"])
+def test_both_gain_margins_bound_the_stable_gain_range(case, designs, designs_iii) -> None:
+    # The controllers are open-loop unstable, so the loop is stable only for a band of
+    # gains k K: both ends must be reported.  Independent check: eigenvalues of the
+    # physical loop (P, k K) just inside (stable) and just outside (unstable) each margin.
+    # 0.2 dB: the margins are interpolated on the 2000-point log grid (0.3 % steps), whose
+    # error is far below that; measured margins, e.g. case ii H2: -13.4 dB (2.5 Hz) and
+    # +40.3 dB (1.33 kHz), agree with the eigenvalue scan to its 0.1 dB step.
+    import dataclasses
+
+    from hystctl.control.analysis import feedback_loop
+
+    for kind, r in (designs if case == "ii" else designs_iii).items():
+        m = r.analysis.margins
+        lo, hi = m["gain_margin_lower_db"], m["gain_margin_upper_db"]
+        assert lo < 0 < hi and np.isfinite(lo) and np.isfinite(hi), (kind, m)
+        assert m["gain_margin_db"] in (lo, hi) and abs(m["gain_margin_db"]) == min(-lo, hi)
+        K = r.synthesis.controller
+
+        def stable(db: float, K=K) -> bool:
+            k = 10.0 ** (db / 20.0)
+            ev = np.linalg.eigvals(feedback_loop(PAPER_TRANSDUCER,
+                                                 dataclasses.replace(K, C=K.C * k, D=K.D * k)).A)
+            ev = ev[np.abs(ev) > 1e-6]  # the -eps_e W_e mode, not moved by the gain
+            return bool(ev.real.max() < 0)
+
+        assert stable(lo + 0.2) and stable(hi - 0.2) and stable(0.0), kind
+        assert not stable(lo - 0.2) and not stable(hi + 0.2), kind

@@ -86,7 +86,8 @@ def synth(
         f"{result.counts.entrywise_minimal}; "
         f"interconnection {result.counts.interconnection}\n"
         f"|S(1 Hz)| = {a.S_1hz:.4g}, |S(60 Hz)| = {a.S_60hz:.4g}, stable = {a.stable}, "
-        f"GM = {m['gain_margin_db']:.3g} dB, PM = {m['phase_margin_deg']:.3g} deg\n"
+        f"GM = {m['gain_margin_lower_db']:.3g} / +{m['gain_margin_upper_db']:.3g} dB "
+        f"(lower / upper), PM = {m['phase_margin_deg']:.3g} deg\n"
         f"wrote {path} and {png}"
     )
     emit(summary, as_json, text)

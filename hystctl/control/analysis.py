@@ -38,14 +38,21 @@ def sensitivities(transducer: TransducerParameters, controller: Controller,
 def margins(L: np.ndarray, frequency: np.ndarray) -> dict[str, float]:
     """Gain and phase margins of the loop L = P K from its response on a dense grid.
 
-    Returns gain_margin_db (smallest over the -180 deg crossings; inf if none),
-    phase_margin_deg (smallest over the |L| = 1 crossings) and their frequencies [Hz].
-    Crossings are located by linear interpolation between grid points.
+    Returns gain_margin_db (smallest in magnitude over the -180 deg crossings; inf if
+    none), phase_margin_deg (smallest over the |L| = 1 crossings) and their frequencies
+    [Hz].  Because the controllers are open-loop unstable the loop is conditionally
+    stable, with a margin on each side: gain_margin_lower_db (< 0: the gain reduction,
+    in dB, that destabilizes the loop; the negative margin closest to 0, -inf if none)
+    and gain_margin_upper_db (> 0: the gain increase that destabilizes it; inf if
+    none), each with its frequency [Hz].  gain_margin_db is the one of the two nearer
+    0 dB.  Crossings are located by linear interpolation between grid points.
     """
     mag = np.abs(L)
     ph = np.unwrap(np.angle(L))
     out = {"gain_margin_db": float("inf"), "gain_crossover_hz": float("nan"),
-           "phase_margin_deg": float("inf"), "phase_crossover_hz": float("nan")}
+           "phase_margin_deg": float("inf"), "phase_crossover_hz": float("nan"),
+           "gain_margin_lower_db": float("-inf"), "gain_margin_lower_hz": float("nan"),
+           "gain_margin_upper_db": float("inf"), "gain_margin_upper_hz": float("nan")}
     lm = np.log(mag)
     for i in np.where(np.sign(lm[:-1]) != np.sign(lm[1:]))[0]:
         t = lm[i] / (lm[i] - lm[i + 1])
@@ -63,9 +70,16 @@ def margins(L: np.ndarray, frequency: np.ndarray) -> dict[str, float]:
         t = (target - ph[i]) / (ph[i + 1] - ph[i])
         g = mag[i] * (mag[i + 1] / mag[i]) ** t
         gm = -20 * np.log10(g)
+        fc = float(frequency[i] + t * (frequency[i + 1] - frequency[i]))
         if abs(gm) < abs(out["gain_margin_db"]):
             out["gain_margin_db"] = float(gm)
-            out["gain_crossover_hz"] = float(frequency[i] + t * (frequency[i + 1] - frequency[i]))
+            out["gain_crossover_hz"] = fc
+        if gm < 0 and gm > out["gain_margin_lower_db"]:
+            out["gain_margin_lower_db"] = float(gm)
+            out["gain_margin_lower_hz"] = fc
+        if gm >= 0 and gm < out["gain_margin_upper_db"]:
+            out["gain_margin_upper_db"] = float(gm)
+            out["gain_margin_upper_hz"] = fc
     return out
 
 
@@ -167,7 +181,9 @@ class LoopAnalysis:
         max |S_d| over 0-350 Hz in dB re 1 m per A/m (the absolute scale of Figures
         18b / 22b) [dB].
     margins : dict
-        gain margin [dB], phase margin [deg] and crossover frequencies [Hz].
+        gain margins [dB] (``gain_margin_db``: the smaller in magnitude; and both sides,
+        ``gain_margin_lower_db`` < 0 and ``gain_margin_upper_db`` > 0), phase margin
+        [deg] and the crossover frequencies [Hz] (see :func:`margins`).
     max_S_db : float
         max |S| over the analysis grid [dB].
     delay_margin_s : float
