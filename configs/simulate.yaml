@@ -38,3 +38,4 @@ controllers:
 checks:               # RunChecks: stored with every result and shown in the report
   halved_step: true           # re-run at 2 x control_rate; store the change of the peak
   convergence_threshold: 0.05 # the issue's 5 %: above it the run is marked NOT converged
+  no_tone: true               # re-run with noise.amplitude 0; store its peak (diagnostics)

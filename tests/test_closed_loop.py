@@ -206,3 +206,29 @@ def test_step_convergence_is_never_claimed_over_the_threshold_or_unmeasured() ->
     for peaks in ((float("nan"), 1.0), (1.0, float("nan"))):  # an unstable run: NaN peak
         none = step_convergence(20_000.0, *peaks)
         assert not none.measured and not none.converged and none.note
+
+
+def test_error_diagnostics_find_the_planted_lines_and_quarter_peaks() -> None:
+    # A synthetic error on the default reference: 0.4 um at the 1 Hz stroke, 0.9 um at
+    # 20 Hz, 1.0 um at the 60 Hz tone, plus a 3 um bump only where r is in the upper
+    # quarter of the stroke.  The 2 s window holds whole periods of every line, so the
+    # Hann-windowed amplitudes are exact up to leakage from the bump (tolerance 0.05 um).
+    from hystctl.simulation.closed_loop import error_diagnostics
+    from hystctl.simulation.reference import ReferenceTrajectory
+
+    ref = ReferenceTrajectory()
+    t = np.arange(int(ref.end_time * 20_000) + 1) / 20_000
+    r = ref(t)
+    w = 2 * np.pi * t
+    e = 0.4e-6 * np.sin(w) + 0.9e-6 * np.sin(20 * w) + 1.0e-6 * np.sin(60 * w)
+    upper = (t >= ref.metrics_start) & (r >= ref.hold_position + ref.stroke / 4)
+    bump = np.zeros_like(t)
+    bump[np.flatnonzero(upper)[:200]] = 3.0e-6
+    dg = error_diagnostics(t, r, e + bump, ref, tone_frequency=60.0)
+    assert dg.dominant_frequency_hz == pytest.approx(20.0, abs=0.5)
+    assert dg.dominant_amplitude_um == pytest.approx(0.9, abs=0.05)
+    assert dg.stroke_amplitude_um == pytest.approx(0.4, abs=0.05)
+    assert dg.tone_amplitude_um == pytest.approx(1.0, abs=0.05)
+    assert dg.upper_quarter_max_error_um > 3.0
+    assert dg.lower_quarter_max_error_um <= 0.4 + 0.9 + 1.0 + 1e-9
+    assert dg.hold_dominant_frequency_hz == pytest.approx(20.0, abs=2.0)

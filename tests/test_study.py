@@ -188,6 +188,38 @@ def test_report_marks_unconverged_and_unstable_runs() -> None:
     assert "UNSTABLE" in bad and "9.90" not in bad and "not measured" in bad
 
 
+def test_case_iii_explanation_is_written_from_the_stored_numbers() -> None:
+    # The note quotes the run's own diagnostics and the studies; different numbers give a
+    # different text (no fixed paragraph).
+    from hystctl.experiments.report import build_report
+
+    def text_for(upper, lower, no_tone):
+        diag = {"upper_quarter_max_error_um": upper, "lower_quarter_max_error_um": lower,
+                "dominant_frequency_hz": 20.0, "dominant_amplitude_um": 0.9,
+                "stroke_amplitude_um": 0.4, "tone_amplitude_um": 1.0,
+                "hold_dominant_frequency_hz": 20.0, "hold_dominant_amplitude_um": 4.1,
+                "no_tone_max_error_um": no_tone}
+        sims = {("case-iii", "h2"): {"metrics": {
+            "max_error_um": max(upper, lower), "rms_error_um": 1.5, "hold_max_error_um": 5.5,
+            "meets_tolerance": False, "unstable": False, "tolerance_um": 2.0},
+            "diagnostics": diag, "figures": []}}
+        sf = {"rows": [{"controller": "h2", "factor": f, "scale_factor": 7.6 * f,
+                        "max_error_um": p, "meets_tolerance": False,
+                        "unstable": False} for f, p in ((0.8, 3.4),
+                                                                            (1.2, 6.4))],
+              "summary": {"nominal_scale_factor": 7.6}}
+        return build_report(sims, {"scale-factor": sf}, make_all_seconds=None, bench=None,
+                            config_notes={})
+
+    a = text_for(2.64, 4.41, 1.81)
+    assert "2.64 um in the upper quarter" in a and "4.41 um in the lower quarter" in a
+    assert "opposite of the paper's ordering" in a
+    assert "20.0 Hz at 0.90 um" in a and "mostly an oscillation" in a
+    assert "peaks at 1.81 um (within 2 um)" in a and "3.40-6.40 um" in a
+    b = text_for(4.5, 3.5, 2.5)
+    assert "as in the paper" in b and "still over 2 um" in b
+
+
 @pytest.mark.parametrize(
     "case, metrics, verdict",
     [

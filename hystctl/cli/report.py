@@ -64,7 +64,8 @@ def _simulations(results: Path) -> dict[tuple[str, str], dict[str, Any]]:
                                         results / f"{stem}-loops.png") if p.exists()]
             sims[(case, kind)] = {"metrics": data["metrics"], "attrs": data["attrs"],
                                   "config": data["config"], "figures": figures,
-                                  "convergence": data["convergence"]}
+                                  "convergence": data["convergence"],
+                                  "diagnostics": data["diagnostics"]}
     return sims
 
 

@@ -92,6 +92,7 @@ def simulation_summary(result: Any, case: str, kind: str, source: str) -> dict[s
         "forward_evaluations_per_sample": result.forward_evaluations / max(result.t.size, 1),
         "realtime_factor": result.realtime_factor,
         **convergence_summary(result.convergence),
+        **(asdict(result.diagnostics) if result.diagnostics is not None else {}),
     }
 
 
@@ -104,6 +105,16 @@ def convergence_summary(conv: Any) -> dict[str, Any]:
             "halved_step_rate_hz": conv.halved_step_rate,
             "halved_step_max_error_um": conv.halved_step_max_error_um,
             "convergence_threshold": conv.threshold, "convergence_note": conv.note}
+
+
+def diagnostics_text(dg: Any) -> str:
+    """One line: quarter-stroke peaks, dominant error line, the no-tone peak."""
+    return (f"  upper / lower quarter peak {dg.upper_quarter_max_error_um:.2f} / "
+            f"{dg.lower_quarter_max_error_um:.2f} um; dominant error "
+            f"{dg.dominant_frequency_hz:.1f} Hz ({dg.dominant_amplitude_um:.2f} um; stroke line "
+            f"{dg.stroke_amplitude_um:.2f} um, tone line {dg.tone_amplitude_um:.2f} um), hold "
+            f"{dg.hold_dominant_frequency_hz:.1f} Hz ({dg.hold_dominant_amplitude_um:.2f} um); "
+            f"without the tone {dg.no_tone_max_error_um:.2f} um")
 
 
 def convergence_text(conv: Any) -> str:
@@ -170,6 +181,7 @@ def simulate(
             f"{m.max_error_um:.3f} um, RMS {m.rms_error_um:.3f} um, hold peak "
             f"{m.hold_max_error_um:.3f} um -> {verdict} the {m.tolerance_um:g} um tolerance",
             f"  {convergence_text(result.convergence)}",
+            *([diagnostics_text(result.diagnostics)] if result.diagnostics else []),
             f"  paper: {summary['paper']}",
             f"  wrote {written}, {fig1.name}, {fig2.name}",
         ])

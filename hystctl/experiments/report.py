@@ -138,12 +138,14 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
                     f"{conv.get('halved_step_rate', math.nan):g} Hz ("
                     + (f"{100 * change:.1f} %" if math.isfinite(change) else "not measured")
                     + "), so its number is not a converged result and its verdict is "
-                    "provisional.")
+                    "provisional; " + _explain(case, metrics, sim.get("diagnostics"), studies,
+                                               kind))
             if error:
                 notes.append(f"* **{case} / {kind}** did not run: `{error}`. "
                              + _explain_error(error))
             elif verdict.startswith(("no", "partly")):
-                notes.append(f"* **{case} / {kind}**: {verdict}; " + _explain(case, metrics))
+                notes.append(f"* **{case} / {kind}**: {verdict}; " + _explain(
+                    case, metrics, sim.get("diagnostics") if sim else None, studies, kind))
     for kind in KINDS:
         extra = sims.get(("case-iii", f"{kind}-ii-design"))
         if extra and extra.get("metrics"):
@@ -179,13 +181,14 @@ def _metric_cells(m: dict[str, Any]) -> str:
     """Peak, RMS and hold peak; an unstable run shows UNSTABLE, never a number."""
     if m.get("unstable"):
         return "UNSTABLE | UNSTABLE | UNSTABLE"
-    return f"{_f(m['max_error_um'])} | {_f(m['rms_error_um'])} | {_f(m['hold_max_error_um'])}"
+    return (f"{_f(m.get('max_error_um'))} | {_f(m.get('rms_error_um'))} | "
+            f"{_f(m.get('hold_max_error_um'))}")
 
 
 def _pass_cell(m: dict[str, Any], conv: dict[str, Any] | None) -> str:
     if m.get("unstable"):
         return "UNSTABLE"
-    verdict = "PASS" if m["meets_tolerance"] else "FAIL"
+    verdict = "PASS" if m.get("meets_tolerance") else "FAIL"
     if conv and conv.get("measured") and not is_converged(conv):
         verdict += " (not converged)"
     return verdict
@@ -202,24 +205,66 @@ def _explain_error(error: str) -> str:
     return "See the message; fix the input and rerun make all."
 
 
-def _explain(case: str, metrics: dict[str, Any] | None) -> str:
+def _explain(case: str, metrics: dict[str, Any] | None, diag: dict[str, Any] | None = None,
+             studies: dict[str, dict[str, Any]] | None = None, kind: str = "") -> str:
+    """Why a run differs from the paper, written from its stored diagnostics and the studies."""
     if metrics is None:
         return "no result file."
     if metrics.get("unstable"):
-        return ("the error grew without bound: the uncompensated hysteresis changes the "
-                "loop gain (local slope of M(H) against the scale factor) beyond the "
-                "design's margins, which the linear design cannot see.")
+        return ("the error grew without bound (stopped at "
+                f"{_f(metrics.get('stopped_at'))} s); no metric is reported for it.")
+    parts = []
+    if diag:
+        u, lo = diag.get("upper_quarter_max_error_um"), diag.get("lower_quarter_max_error_um")
+        if u is not None and lo is not None and math.isfinite(u) and math.isfinite(lo):
+            order = ""
+            if case == "case-iii":
+                order = (": larger at the apogee, as in the paper" if u > lo else
+                         ": larger in the lower quarter, the opposite of the paper's ordering")
+            parts.append(f"peak {_f(u)} um in the upper quarter of the stroke (apogee) and "
+                         f"{_f(lo)} um in the lower quarter (field back towards zero){order}")
+        f, a = diag.get("dominant_frequency_hz"), diag.get("dominant_amplitude_um")
+        st, tn = diag.get("stroke_amplitude_um"), diag.get("tone_amplitude_um")
+        if f is not None and math.isfinite(f):
+            text = (f"after the first period the largest error line (the tone's left out) is "
+                    f"{f:.1f} Hz at {_f(a)} um, against {_f(st)} um at the stroke frequency "
+                    f"and {_f(tn)} um at the sensor tone")
+            if a is not None and st is not None and a > st and f > 3.0:
+                text += (", so the error is mostly an oscillation, not the stroke-synchronous "
+                         "phase delay the paper describes")
+            parts.append(text)
+        fh, ah = diag.get("hold_dominant_frequency_hz"), diag.get("hold_dominant_amplitude_um")
+        if fh is not None and math.isfinite(fh):
+            parts.append(f"in the hold the largest line is {fh:.1f} Hz at {_f(ah)} um")
+        nt = diag.get("no_tone_max_error_um")
+        if nt is not None and math.isfinite(nt):
+            tol = metrics.get("tolerance_um", 2.0)
+            parts.append(f"without the 60 Hz sensor tone the same run peaks at {_f(nt)} um ("
+                         + ("within" if nt <= tol else "still over") + f" {tol:g} um)")
     if case == "case-iii":
-        return ("it fails 2 um as the paper's does, but the size of the uncompensated-"
-                "hysteresis error depends on the bias point and the scale factor, which the "
-                "paper does not give (see the bias study), and on the weight gains it does not "
-                "publish.  Beside the error at the apogee, this design's loop shows a "
-                "15-20 Hz oscillation in the hold and at reversals: its gain margin below "
-                "crossover is small (the controller is open-loop unstable and the loop needs a "
-                "minimum gain) and the flatter minor-loop slope of the rod lowers the loop "
-                "gain; the 60 Hz tone locks it at 20 Hz (README, Closed-loop milling).")
-    return ("the design's tracking at 1 Hz and its 60 Hz noise rejection set this error; "
-            "the paper does not publish the weight gains this design uses.")
+        bias = (studies or {}).get("bias")
+        if bias:
+            peaks = [r["max_error_um"] for r in bias["rows"] if r.get("case") == "case-iii"
+                     and "error" not in r and not r.get("unstable")
+                     and math.isfinite(r.get("max_error_um", math.nan))]
+            if peaks:
+                parts.append(f"over the bias study's H_0 the case iii peak spans "
+                             f"{_f(min(peaks))}-{_f(max(peaks))} um")
+        sf = (studies or {}).get("scale-factor")
+        if sf:
+            mine = [r for r in sf["rows"] if r.get("controller") == kind] or sf["rows"]
+            ok = [r for r in mine if "error" not in r and not r.get("unstable")]
+            bad = sorted({f"x{r['factor']:g}" for r in mine if r.get("unstable")})
+            if ok:
+                parts.append(f"with kappa x{min(r['factor'] for r in ok):g}-"
+                             f"x{max(r['factor'] for r in ok):g} (bias held) it spans "
+                             f"{_f(min(r['max_error_um'] for r in ok))}-"
+                             f"{_f(max(r['max_error_um'] for r in ok))} um"
+                             + (f", unstable at {', '.join(bad)}" if bad else ""))
+        parts.append("the paper gives neither H_0 nor kappa nor its weight gains")
+    if not parts:
+        return "no diagnostics stored for this run (rerun hystctl simulate)."
+    return "; ".join(parts) + "."
 
 
 def _studies(studies: dict[str, dict[str, Any]]) -> list[str]:

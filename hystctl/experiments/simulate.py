@@ -70,10 +70,14 @@ class RunChecks:
         peak error (the issue's convergence criterion) [-].
     convergence_threshold : float
         Largest relative change of the peak counted as converged; the issue's 5 % [1].
+    no_tone : bool
+        Re-run without the sensor tone (noise.amplitude = 0) and store its milling peak,
+        which separates the tone-driven part of the error [-].
     """
 
     halved_step: bool = True
     convergence_threshold: float = 0.05
+    no_tone: bool = True
 
     def __post_init__(self) -> None:
         if not 0.0 < self.convergence_threshold < 1.0:
@@ -175,11 +179,19 @@ def run_checked_simulation(config: SimulateConfig, case: str,
                            controller: Controller) -> ClosedLoopResult:
     """:func:`run_simulation` plus the checks of ``config.checks``, attached to the result.
 
+    The no-tone run is the same run with ``noise.amplitude = 0``; its milling peak goes
+    into ``result.diagnostics.no_tone_max_error_um``.
     The halved-step run uses twice ``loop.control_rate`` and everything else
     unchanged; if it cannot run (refused rate, unstable) the convergence is
     recorded as not measured, never as converged.
     """
     result = run_simulation(config, case, controller)
+    if config.checks.no_tone and result.diagnostics is not None:
+        quiet = dataclasses.replace(
+            config, noise=dataclasses.replace(config.noise, amplitude=0.0))
+        peak = run_simulation(quiet, case, controller).metrics.max_error_um
+        result = dataclasses.replace(result, diagnostics=dataclasses.replace(
+            result.diagnostics, no_tone_max_error_um=peak))
     if not config.checks.halved_step:
         return result
     fine_rate = 2.0 * config.loop.control_rate

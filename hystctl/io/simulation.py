@@ -2,7 +2,8 @@
 
 Groups: ``series`` (t, r, y, y_measured, e, u, H, M, d, one entry per control
 sample, each with a ``unit`` attribute), ``metrics`` (attributes),
-``convergence`` (attributes of the halved-step check, when it ran),
+``convergence`` (attributes of the halved-step check, when it ran), ``diagnostics``
+(quarter-stroke peaks, dominant error frequencies, the no-tone peak),
 ``controller`` (the group of :mod:`hystctl.io.controller`), ``model`` (the rod's
 and the inverse's parameters), and root attributes ``case``, ``controller_kind``,
 ``unstable`` plus the provenance of :func:`hystctl.io.hdf5.write_result`.
@@ -53,6 +54,8 @@ def simulation_tree(result: ClosedLoopResult, controller: Controller, kind: str,
         "metrics": {ATTRS: asdict(result.metrics)},
         **({"convergence": {ATTRS: asdict(result.convergence)}}
            if result.convergence is not None else {}),
+        **({"diagnostics": {ATTRS: asdict(result.diagnostics)}}
+           if result.diagnostics is not None else {}),
         "controller": ctrl,
         "model": {ATTRS: model},
     }
@@ -66,6 +69,7 @@ def read_simulation(path: str | Path) -> dict[str, Any]:
         "metrics": tree.get("metrics", {}).get(ATTRS, {}),
         "series": {k: v for k, v in tree.get("series", {}).items() if k != ATTRS},
         "convergence": tree.get("convergence", {}).get(ATTRS) or None,
+        "diagnostics": tree.get("diagnostics", {}).get(ATTRS) or None,
         "config": tree.get("config", {}),
     }
 
@@ -99,7 +103,7 @@ def study_tree(name: str, rows: list[dict[str, Any]], summary: dict[str, Any],
 
 def read_closed_loop_result(path: str | Path) -> ClosedLoopResult:
     """Read a ``hystctl simulate`` file back into the :class:`ClosedLoopResult` it stored."""
-    from hystctl.simulation.closed_loop import MillingMetrics, StepConvergence
+    from hystctl.simulation.closed_loop import ErrorDiagnostics, MillingMetrics, StepConvergence
 
     data = read_simulation(path)
     attrs, series = data["attrs"], data["series"]
@@ -116,6 +120,8 @@ def read_closed_loop_result(path: str | Path) -> ClosedLoopResult:
         forward_evaluations=int(attrs["forward_evaluations"]),
         wall_time=float(attrs["loop_wall_time_s"]),
         convergence=_convergence(data["convergence"], StepConvergence),
+        diagnostics=(ErrorDiagnostics(**{k: float(v) for k, v in data["diagnostics"].items()})
+                     if data["diagnostics"] else None),
     )
 
 

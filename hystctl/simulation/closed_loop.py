@@ -337,6 +337,91 @@ class MillingMetrics:
 
 
 @dataclass(frozen=True)
+class ErrorDiagnostics:
+    """Where and at what frequency the tracking error sits (computed, never assumed).
+
+    Attributes
+    ----------
+    upper_quarter_max_error_um : float
+        Peak |r - y| in the metrics window where r is in the upper quarter of the
+        stroke (r >= hold + stroke / 4): the apogee, the high-drive part [um].
+    lower_quarter_max_error_um : float
+        Same where r <= hold - stroke / 4: the bottom of the stroke, where the field
+        cycles back towards zero for the default H_0 = 0 [um].
+    dominant_frequency_hz : float
+        Frequency of the largest spectral line of e (Hann window, mean removed) in
+        the metrics window, i.e. after the first milling period, leaving out lines
+        below 0.75 x the stroke frequency (unresolved) and within 2 Hz of the sensor
+        tone (reported apart) [Hz].
+    dominant_amplitude_um : float
+        Amplitude of that line [um].
+    stroke_amplitude_um : float
+        Amplitude of e's component at the stroke frequency (the stroke-synchronous,
+        phase-delay error) [um].
+    tone_amplitude_um : float
+        Amplitude of e's component at the sensor-tone frequency [um].
+    hold_dominant_frequency_hz : float
+        Largest spectral line of e during the hold, with the same exclusions [Hz].
+    hold_dominant_amplitude_um : float
+        Its amplitude [um].
+    no_tone_max_error_um : float
+        Milling peak of the same run without the sensor tone (noise.amplitude = 0);
+        NaN unless the orchestration ran it [um].
+    """
+
+    upper_quarter_max_error_um: float
+    lower_quarter_max_error_um: float
+    dominant_frequency_hz: float
+    dominant_amplitude_um: float
+    stroke_amplitude_um: float
+    tone_amplitude_um: float
+    hold_dominant_frequency_hz: float
+    hold_dominant_amplitude_um: float
+    no_tone_max_error_um: float = math.nan
+
+
+def _spectrum(e: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Single-sided amplitude spectrum of ``e`` (Hann window, coherent-gain corrected)."""
+    w = np.hanning(e.size)
+    x = np.fft.rfft((e - np.mean(e)) * w)
+    return np.fft.rfftfreq(e.size, dt), 2.0 * np.abs(x) / np.sum(w)
+
+
+def _lines(e: np.ndarray, dt: float, f_min: float, tone: float
+           ) -> tuple[float, float, float, float]:
+    """(dominant frequency, its amplitude [um], amplitude at f_min / 0.75, at the tone)."""
+    if e.size < 16 or not np.all(np.isfinite(e)):
+        return math.nan, math.nan, math.nan, math.nan
+    f, a = _spectrum(e, dt)
+    keep = (f >= f_min) & (np.abs(f - tone) > 2.0)
+    if not np.any(keep):
+        return math.nan, math.nan, math.nan, math.nan
+    i = int(np.flatnonzero(keep)[np.argmax(a[keep])])
+    at = lambda x: float(a[int(np.argmin(np.abs(f - x)))]) * 1e6  # noqa: E731
+    return float(f[i]), float(a[i]) * 1e6, at(f_min / 0.75), at(tone)
+
+
+def error_diagnostics(t: np.ndarray, r: np.ndarray, e: np.ndarray,
+                      reference: ReferenceTrajectory,
+                      tone_frequency: float = 60.0) -> ErrorDiagnostics:
+    """Quarter-stroke peaks and dominant error frequencies of one run (see ErrorDiagnostics)."""
+    masks = reference.phase_masks(t)
+    win, hold = masks["metrics"], masks["hold"]
+    dt = float(t[1] - t[0]) if t.size > 1 else math.nan
+    quarter = reference.stroke / 4.0
+
+    def peak(sel: np.ndarray) -> float:
+        return float(np.max(np.abs(e[sel]))) * 1e6 if np.any(sel) else math.nan
+
+    upper = peak(win & (r >= reference.hold_position + quarter))
+    lower = peak(win & (r <= reference.hold_position - quarter))
+    f_min = 0.75 * reference.stroke_frequency
+    f_dom, a_dom, stroke, tone = _lines(e[win], dt, f_min, tone_frequency)
+    f_hold, a_hold, _, _ = _lines(e[hold], dt, f_min, tone_frequency)
+    return ErrorDiagnostics(upper, lower, f_dom, a_dom, stroke, tone, f_hold, a_hold)
+
+
+@dataclass(frozen=True)
 class StepConvergence:
     """The issue's convergence check: the same run with half the control step.
 
@@ -433,6 +518,8 @@ class ClosedLoopResult:
         Free-form additions [-].
     convergence : StepConvergence or None
         The halved-step check, where the orchestration ran it [-].
+    diagnostics : ErrorDiagnostics or None
+        Quarter-stroke peaks and dominant error frequencies [-].
     """
 
     case: str
@@ -454,6 +541,7 @@ class ClosedLoopResult:
     wall_time: float
     extra: dict = field(default_factory=dict)
     convergence: StepConvergence | None = None
+    diagnostics: ErrorDiagnostics | None = None
 
     @property
     def unstable(self) -> bool:
@@ -631,6 +719,8 @@ def simulate(
         bias_field=float(settings.bias_field), bias_magnetization=bias_m,
         scale_factor=float(kappa), control_rate=float(settings.control_rate),
         forward_evaluations=int(evals), wall_time=wall,
+        diagnostics=(None if unstable else error_diagnostics(t[sl], r[sl], e, reference,
+                                                               noise.frequency)),
     )
 
 
