@@ -88,6 +88,22 @@ def test_infeasible_gamma_range(tmp_path: Path, capsys) -> None:
     assert "infeasible gamma range" in err
 
 
+def test_plot_failure_leaves_no_partial_result(tmp_path: Path, capsys, monkeypatch) -> None:
+    # The figure is drawn before the HDF5 is written: a plotting failure must leave
+    # neither the .h5 nor the .png (nor a temporary) behind.
+    import hystctl.figures.control as figures
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("plotting failed")
+
+    monkeypatch.setattr(figures, "plot_synthesis", broken)
+    out = tmp_path / "p.h5"
+    code = main(["synth", "--h2", "--out", str(out)])
+    capsys.readouterr()
+    assert code != 0
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_needs_exactly_one_kind(tmp_path: Path, capsys) -> None:
     err = _bad(tmp_path, capsys, "{}\n", "--h2", "--hinf")
     assert "exactly one" in err

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 from pathlib import Path
 
 import typer
@@ -73,9 +74,17 @@ def synth(
         tree["gamma_search"] = {"gamma": [g for g, _ in s.history],
                                 "feasible": [int(ok) for _, ok in s.history]}
     png = out.with_suffix(".png")
-    path = write_result(out, tree, cfg, None, f"synth --{kind} --case {case}")
-    plot_synthesis(png, f, weights, a.S, a.Sd,
-                   f"{kind.upper()} design, case {case}: gamma = {s.gamma:.4g}")
+    # Figure first, into a temporary name, then the HDF5 (itself written atomically), then
+    # the figure renamed into place: a plotting or writing failure leaves neither file.
+    png.parent.mkdir(parents=True, exist_ok=True)
+    png_tmp = png.with_name(f".{png.name}.tmp")
+    try:
+        plot_synthesis(png_tmp, f, weights, a.S, a.Sd,
+                       f"{kind.upper()} design, case {case}: gamma = {s.gamma:.4g}")
+        path = write_result(out, tree, cfg, None, f"synth --{kind} --case {case}")
+        os.replace(png_tmp, png)
+    finally:
+        png_tmp.unlink(missing_ok=True)
     summary["out"] = str(path)
     summary["figure"] = str(png)
     m = a.margins

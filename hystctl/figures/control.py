@@ -46,6 +46,6 @@ def plot_synthesis(path: str | Path, frequency: np.ndarray, weights: dict[str, n
         ax.grid(True, which="both", lw=0.3)
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, format="png")  # explicit: the CLI writes to a .tmp name
     plt.close(fig)
     return path
