@@ -13,6 +13,7 @@ from hystctl.cli import main
 from hystctl.experiments.fit import FitConfig
 from hystctl.fitting import hem_combinations, hem_observables
 from hystctl.io.config import load_config
+from hystctl.io.data import read_dataset
 from hystctl.io.hdf5 import read_result
 from hystctl.models.parameters import TERFENOL_D, QuadratureSettings
 
@@ -190,7 +191,33 @@ def test_real_ferrite_fit(capsys, tmp_path: Path, measured_dir: Path) -> None:
                  "--validate", str(folder / "loop_2_Hmax_16.csv"), "--out", str(out), "--json"])
     assert code == 0
     summary = json.loads(capsys.readouterr().out)
-    assert summary["converged"] and summary["fit_rmse"]["M"]["percent"] < 20
+    assert summary["converged"]
+    _assert_intervals_meaningful(summary)
+    # Reference predictor: the best straight line M = a H through the origin, fitted
+    # to the same largest loop (no hysteresis, no saturation).
+    exps = {e.name: e for e in read_dataset([folder])}
+    big = exps["concentric loop 4 of 4"]
+    slope = float(big.field @ big.magnetization / (big.field @ big.field))
+
+    def line_percent(e) -> float:
+        return 100 * float(np.sqrt(np.mean((slope * e.field - e.magnetization) ** 2))
+                           / np.ptp(e.magnetization))
+
+    # Fit: 0.95 % of range measured (README, configs/fit-mnzn.yaml); 2 % leaves a
+    # factor 2 for optimizer/platform differences and is still 6x below the line's
+    # 12.4 %, so a fit that missed the loop's hysteresis fails.
+    fit_pct = summary["fit_rmse"]["M"]["percent"]
+    assert fit_pct < 2.0 and fit_pct < line_percent(big) / 5, fit_pct
+    # Validation (the model misses the small loops, README: loop 1 10.9 %, loop 2
+    # 6.2 %): each predicted loop must beat the straight line (17.2 %, 19.2 %) and
+    # stay within 1.4x of the README numbers (15 %, 9 %).
+    each = summary["validate_rmse_each"]
+    assert set(each) == {"concentric loop 1 of 4", "concentric loop 2 of 4"}
+    for name, limit in (("concentric loop 1 of 4", 15.0), ("concentric loop 2 of 4", 9.0)):
+        pct = each[name]["M"]["percent"]
+        assert pct < limit and pct < line_percent(exps[name]), (name, pct)
+    # Pooled over loops 1-2 (range of both): 6.1 % measured with this command; 1.4x.
+    assert summary["validate_rmse"]["M"]["percent"] < 8.5
 
 
 @pytest.mark.slow

@@ -36,7 +36,7 @@ def _with_row(text: str, row_index: int, new_row: str) -> str:
 BAD_FILES = {
     "empty": ("", ":1: file is empty"),
     "only-whitespace": ("\n  \n", ":1: file is empty"),
-    "no-header": (HEAD, "no header row"),
+    "no-header": (HEAD, ":2: no header row"),  # the file ends at line 2, before any header
     "version": ("# hystctl-data: 2\n" + _rows(), ":1: unsupported format version"),
     "missing-H": (HEAD + _rows(cols="t,M"), ":3: missing required column 'H'"),
     "missing-M-and-B": (HEAD + _rows(cols="t,H,strain"), ":3: missing column 'M'"),
@@ -167,8 +167,39 @@ def test_real_measured_files_read(measured_dir: Path) -> None:
         for exp in exps:
             assert len(exp) == rows and exp.time is None
             assert np.all(np.isfinite(exp.magnetization))
-            # Both B and M are in the files; the reader uses M.  The file's M
-            # matches B/mu0 - H to the 7 significant digits it was written with.
             assert np.ptp(exp.magnetization) > 0
+            # Both B and M are in the files; the reader uses M.  The file's M
+            # matches B/mu0 - H to the digits it was written with: per row, within
+            # half a unit in the last written place of each of B (divided by mu0),
+            # M and H (the rounding of three decimal numbers).
+            h, b, m, bound = _hbm_with_rounding(Path(exp.source))
+            np.testing.assert_array_equal(exp.magnetization, m)
+            np.testing.assert_array_equal(exp.field, h)
+            assert np.all(np.abs(m - (b / MU0 - h)) <= bound * (1 + 1e-9)), exp.source
         amplitudes = [float(np.max(np.abs(e.field))) for e in exps]
         assert amplitudes == sorted(amplitudes)  # file names sort by amplitude
+
+
+def _last_place(token: str) -> float:
+    """The unit in the last written decimal place of a number token, e.g. 0.0934735 -> 1e-7."""
+    mantissa, _, exponent = token.strip().lower().partition("e")
+    decimals = len(mantissa.split(".")[1]) if "." in mantissa else 0
+    return 10.0 ** (int(exponent or 0) - decimals)
+
+
+def _hbm_with_rounding(path: Path):
+    """H, B, M columns of a measured file and the per-row rounding bound on M - (B/mu0 - H)."""
+    lines = [ln for ln in path.read_text().splitlines() if ln.strip() and not ln.startswith("#")]
+    cols = lines[0].split(",")
+    rows = [ln.split(",") for ln in lines[1:]]
+    ih, ib, im = (cols.index(c) for c in ("H", "B", "M"))
+    h, b, m = (np.array([float(r[i]) for r in rows]) for i in (ih, ib, im))
+    bound = np.array([0.5 * (_last_place(r[ib]) / MU0 + _last_place(r[im]) + _last_place(r[ih]))
+                      for r in rows])
+    return h, b, m, bound
+
+
+def test_last_place() -> None:
+    assert _last_place("0.0934735") == pytest.approx(1e-7)
+    assert _last_place("1188745") == 1.0
+    assert _last_place("1.5e-3") == pytest.approx(1e-4)

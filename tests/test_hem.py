@@ -15,6 +15,13 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from hystctl.models.densities import (
+    composite_gauss_legendre,
+    interaction_density,
+    lognormal_coercive_density,
+    normal_coercive_density,
+    relay_grid,
+)
 from hystctl.models.hem import HomogenizedEnergyModel
 from hystctl.models.parameters import TERFENOL_D, HEMParameters, QuadratureSettings
 
@@ -159,3 +166,77 @@ def test_affine_between_switches(model32: HomogenizedEnergyModel) -> None:
 def test_time_shape_checked(model: HomogenizedEnergyModel) -> None:
     with pytest.raises(ValueError, match="time has shape"):
         model.magnetization(np.zeros(5), time=np.zeros(4))
+
+
+# --- Quadrature and densities of (12)-(14) -------------------------------------------
+
+
+@pytest.mark.parametrize("per_panel", [2, 4, 8])
+def test_composite_gauss_legendre_is_exact_to_degree_2n_minus_1(per_panel: int) -> None:
+    # An n-point Gauss-Legendre rule integrates every polynomial of degree <= 2n - 1
+    # exactly on each panel, hence the composite rule on the whole interval; at
+    # degree 2n it is not.  1e-12: round-off of a few-dozen-term sum of O(10) values.
+    lower, upper, panels = -1.3, 2.1, 3
+    nodes, weights = composite_gauss_legendre(lower, upper, panels * per_panel, per_panel)
+    assert nodes.size == panels * per_panel and np.all(np.diff(nodes) > 0)
+    assert lower < nodes[0] and nodes[-1] < upper
+    assert weights.sum() == pytest.approx(upper - lower, rel=1e-14)
+    rng = np.random.default_rng(per_panel)
+    for degree in range(2 * per_panel):
+        coef = rng.normal(size=degree + 1)
+        p = np.polynomial.Polynomial(coef)
+        exact = p.integ()(upper) - p.integ()(lower)
+        assert weights @ p(nodes) == pytest.approx(exact, rel=1e-12, abs=1e-12), degree
+    # Degree 2n fails: P_n^2 (Legendre) vanishes at the n nodes of one panel on [-1, 1]
+    # but integrates to 2 / (2n + 1).
+    x1, w1 = composite_gauss_legendre(-1.0, 1.0, per_panel, per_panel)
+    pn2 = np.polynomial.Legendre.basis(per_panel)(x1) ** 2
+    assert abs(w1 @ pn2) < 1e-12
+    assert abs(w1 @ pn2 - 2 / (2 * per_panel + 1)) > 0.05
+
+
+def test_densities_are_equations_9_to_11() -> None:
+    # (9) exp(-(Hc - Hc_bar)^2 / b), (10) exp(-[ln(Hc/Hc_bar) / 2b]^2),
+    # (11) exp(-He^2 / b_bar): 1 at the centre, 1/e one "spread" away.
+    mean, b, b_log, b_bar = 300.0, 1e8, 0.4, 8e8
+    assert normal_coercive_density(np.array([mean]), mean, b)[0] == 1.0
+    np.testing.assert_allclose(
+        normal_coercive_density(np.array([mean - b**0.5, mean + b**0.5]), mean, b),
+        np.exp(-1.0), rtol=1e-14)
+    assert lognormal_coercive_density(np.array([mean]), mean, b_log)[0] == 1.0
+    np.testing.assert_allclose(
+        lognormal_coercive_density(mean * np.exp([-2 * b_log, 2 * b_log]), mean, b_log),
+        np.exp(-1.0), rtol=1e-14)
+    assert interaction_density(np.array([0.0]), b_bar)[0] == 1.0
+    np.testing.assert_allclose(interaction_density(np.array([-b_bar**0.5, b_bar**0.5]), b_bar),
+                               np.exp(-1.0), rtol=1e-14)
+
+
+@pytest.mark.parametrize("truncation", [2.0, 4.0])
+def test_truncation_width(truncation: float) -> None:
+    # The interaction domain is [-t sigma_e, t sigma_e], sigma_e = sqrt(b_bar/2), so
+    # the quadrature of (11) is the Gaussian integral over +-t standard deviations,
+    # sqrt(pi b_bar) erf(t / sqrt 2) (Gaussian over 8 panels of 8 points: 1e-10);
+    # the coercive domain of (9) is [max(0, Hc_bar - t sigma), Hc_bar + t sigma].
+    from math import erf, sqrt
+
+    q = QuadratureSettings(64, 64, truncation=truncation)
+    grid = relay_grid(TERFENOL_D, q)
+    sigma_e = sqrt(TERFENOL_D.interaction_spread / 2)
+    he, ve = composite_gauss_legendre(-truncation * sigma_e, truncation * sigma_e, 64, 8)
+    np.testing.assert_array_equal(grid.interaction_fields, he)
+    mass = ve @ interaction_density(he, TERFENOL_D.interaction_spread)
+    assert mass == pytest.approx(sqrt(np.pi * TERFENOL_D.interaction_spread)
+                                 * erf(truncation / sqrt(2)), rel=1e-10)
+    sigma = sqrt(TERFENOL_D.coercive_spread / 2)
+    lower = max(0.0, TERFENOL_D.coercive_field_mean - truncation * sigma)
+    upper = TERFENOL_D.coercive_field_mean + truncation * sigma
+    hc, _ = composite_gauss_legendre(lower, upper, 64, 8)
+    np.testing.assert_array_equal(grid.coercive_fields, hc)
+    assert lower < hc.min() and hc.max() < upper
+    # Lognormal (10): the rule runs in ln(Hc/Hc_bar) over +-t sqrt(2) b.
+    logn = HEMParameters(coercive_density="lognormal", coercive_log_spread=0.5)
+    hc_l = relay_grid(logn, q).coercive_fields
+    half = truncation * sqrt(2) * 0.5
+    x, _ = composite_gauss_legendre(-half, half, 64, 8)
+    np.testing.assert_allclose(hc_l, logn.coercive_field_mean * np.exp(x), rtol=1e-15)
