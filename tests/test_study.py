@@ -220,6 +220,34 @@ def test_case_iii_explanation_is_written_from_the_stored_numbers() -> None:
     assert "as in the paper" in b and "still over 2 um" in b
 
 
+def test_report_derives_counts_and_flags_from_the_data() -> None:
+    # The mismatch text counts the parameters it was given; the Delta-H table leads with
+    # the (deterministic) evaluation count and prints UNSTABLE for an unstable row; case
+    # i H2 at 1.62 um (our measured peak) is compared with the paper's ~1 um, not 2 um.
+    from hystctl.experiments.report import build_report
+
+    mm = {"rows": [], "summary": {"spread": 0.1, "draws": 3, "seed": 1, "horizon_s": 3.0,
+                                  "parameters": "remanence, density_scale",
+                                  "nominal_max_error_um": 1.7, "median_max_error_um": 2.0,
+                                  "p95_max_error_um": 2.5, "worst_max_error_um": 2.6,
+                                  "fraction_meeting_tolerance": 0.5, "unstable_draws": 0}}
+    row = {"inverse": "algorithm1", "field_step_A_per_m": 5000.0, "evaluations_per_sample": 1.0,
+           "max_error_um": float("nan"), "rms_error_um": float("nan"), "unstable": True,
+           "max_abs_d_A_per_m": float("nan"), "inverse_us_per_sample": 0.4,
+           "inverse_us_spread": 0.03, "timing_repeats": 15}
+    sims = {("case-i", "h2"): {"metrics": {"max_error_um": 1.62, "rms_error_um": 0.63,
+                                           "hold_max_error_um": 1.74, "meets_tolerance": True,
+                                           "unstable": False}, "figures": []}}
+    text = build_report(sims, {"mismatch": mm, "delta-h": {"rows": [row], "summary": {}}},
+                        make_all_seconds=None, bench=None, config_notes={})
+    assert "2 HEM parameters: remanence, density_scale" in text and "six HEM" not in text
+    dh = next(x for x in text.splitlines() if x.startswith("| algorithm1 | 5000 |"))
+    assert dh.startswith("| algorithm1 | 5000 | 1.00 | UNSTABLE |") and "median of 15" in dh
+    case_i = next(x for x in text.splitlines() if x.startswith("| case-i | h2 |"))
+    assert "partly: passes 2 um, above the paper's 1 um" in case_i
+    assert "milling peak is 1.62 um, 1.6x that" in text
+
+
 @pytest.mark.parametrize(
     "case, metrics, verdict",
     [

@@ -111,8 +111,8 @@ def _notes(sims: dict[tuple[str, str], dict[str, Any]]) -> dict[str, str]:
             "the head at y = 0 with no coil field and needs ~2e4 A/m for the hold, as the "
             "paper's Figure 16 discussion says; the bias study shows the sensitivity"),
         "inverse filter (case ii)": (
-            f"{loop['inverse']} with Delta-H = {loop['inverse_field_step']:g} A/m (about one "
-            "forward evaluation per sample: the real-time choice; see the Delta-H study)"),
+            f"{loop['inverse']} with Delta-H = {loop['inverse_field_step']:g} A/m ("
+            + _evaluations(sims) + "; see the Delta-H study)"),
         "scale factor (case iii)": (
             f"kappa = {attrs.get('scale_factor', math.nan):.3g}, the chord slope dM/dH of the "
             "biased loop between the magnetizations the reference's extremes need"
@@ -121,6 +121,22 @@ def _notes(sims: dict[tuple[str, str], dict[str, Any]]) -> dict[str, str]:
             f"{quad['coercive_points']} x {quad['interaction_points']} relays: one relay jump "
             "is ~1 % of the stroke in M, the size of the paper's Figure 7 inversion error"),
     }
+
+
+def _evaluations(sims: dict[tuple[str, str], dict[str, Any]]) -> str:
+    """Forward evaluations per sample of the case ii runs, from their own counts."""
+    per = []
+    for (case, _), s in sims.items():
+        if case != "case-ii" or "attrs" not in s:
+            continue
+        ref, loop = s["config"]["reference"], s["config"]["loop"]
+        samples = int(math.floor(ref["end_time"] * loop["control_rate"])) + 1
+        if not s["metrics"].get("unstable"):
+            per.append(float(s["attrs"]["forward_evaluations"]) / samples)
+    if not per:
+        return "forward evaluations per sample: no case ii run to count them"
+    return (f"{min(per):.2f}-{max(per):.2f}" if max(per) - min(per) > 0.005 else
+            f"{per[0]:.2f}") + " forward evaluations per sample in the case ii runs"
 
 
 def _convergence_note(sims: dict[tuple[str, str], dict[str, Any]]) -> str:

@@ -214,6 +214,11 @@ def _explain(case: str, metrics: dict[str, Any] | None, diag: dict[str, Any] | N
         return ("the error grew without bound (stopped at "
                 f"{_f(metrics.get('stopped_at'))} s); no metric is reported for it.")
     parts = []
+    if case == "case-i" and math.isfinite(metrics.get("max_error_um", math.nan)):
+        peak = metrics["max_error_um"]
+        parts.append(f"the paper's case i error is about 1 um (Fig. 15: 1 um after 2.5 s; "
+                     f"Fig. 20: within 1 um); this run's milling peak is {_f(peak)} um, "
+                     f"{peak:.1f}x that: it meets the 2 um tolerance but not the paper's ~1 um")
     if diag:
         u, lo = diag.get("upper_quarter_max_error_um"), diag.get("lower_quarter_max_error_um")
         if u is not None and lo is not None and math.isfinite(u) and math.isfinite(lo):
@@ -267,13 +272,22 @@ def _explain(case: str, metrics: dict[str, Any] | None, diag: dict[str, Any] | N
     return "; ".join(parts) + "."
 
 
+def _parameters(summary: dict[str, Any]) -> str:
+    """'N HEM parameters: a, b, ...' from the stored list; never a count it was not given."""
+    names = summary.get("parameters")
+    if not names:
+        return "which HEM parameters is not stored in this result"
+    names = [n.strip() for n in str(names).split(",") if n.strip()]
+    return f"{len(names)} HEM parameter{'s' if len(names) != 1 else ''}: {', '.join(names)}"
+
+
 def _studies(studies: dict[str, dict[str, Any]]) -> list[str]:
     out: list[str] = []
     mm = studies.get("mismatch")
     if mm:
         s = mm["summary"]
         out += ["## Model mismatch (case ii, beyond the paper)", "",
-                f"The rod's hysteresis parameters ({s.get('parameters', 'six HEM parameters')}) "
+                f"The rod's hysteresis parameters ({_parameters(s)}) "
                 f"drawn uniformly within +-{100 * s['spread']:g} % of the inverse's, "
                 f"{s['draws']} seeded draws (seed {s['seed']}), {s['horizon_s']:g} s horizon "
                 "(metrics over the second milling period, to keep it cheap).", "",
@@ -290,15 +304,25 @@ def _studies(studies: dict[str, dict[str, Any]]) -> list[str]:
                 f"Largest single-relay jump of the model: "
                 f"{dh['summary'].get('jump_bound_A_per_m', float('nan')):.0f} A/m "
                 "(the floor of any inverse's error).", "",
-                "| inverse | Delta-H [A/m] | peak [um] | RMS [um] | max abs d [A/m] | "
-                "forward evals / sample | inverse cost [us / sample] |",
-                "| --- | --- | --- | --- | --- | --- | --- |"]
+                "The cost is led by the forward-model evaluations per sample, which are "
+                "deterministic; the time is the median of repeated isolated runs of the "
+                "inverse on the run's own command signal and is indicative only (the machine "
+                "is shared; spread = max - min over the repeats).", "",
+                "| inverse | Delta-H [A/m] | forward evals / sample | peak [um] | RMS [um] | "
+                "max abs d [A/m] | stable | inverse time [us / sample], indicative |",
+                "| --- | --- | --- | --- | --- | --- | --- | --- |"]
         for r in dh["rows"]:
             step = "-" if r["inverse"] == "exact" else f"{r['field_step_A_per_m']:g}"
-            out.append(f"| {r['inverse']} | {step} | {_f(r.get('max_error_um'))} | "
-                       f"{_f(r.get('rms_error_um'))} | {_f(r.get('max_abs_d_A_per_m'), 0)} | "
-                       f"{_f(r['evaluations_per_sample'])} | "
-                       f"{_f(r['inverse_us_per_sample'], 3)} |")
+            unstable = bool(r.get("unstable"))
+            peak = "UNSTABLE" if unstable else _f(r.get("max_error_um"))
+            rms = "UNSTABLE" if unstable else _f(r.get("rms_error_um"))
+            timing = _f(r["inverse_us_per_sample"], 3)
+            if r.get("timing_repeats"):
+                timing += (f" (median of {r['timing_repeats']:.0f}, spread "
+                           f"{_f(r.get('inverse_us_spread'), 3)})")
+            out.append(f"| {r['inverse']} | {step} | {_f(r['evaluations_per_sample'])} | "
+                       f"{peak} | {rms} | {_f(r.get('max_abs_d_A_per_m'), 0)} | "
+                       f"{'UNSTABLE' if unstable else 'yes'} | {timing} |")
         out += ["", f"![delta-h]({dh['figures'][0]})" if dh.get("figures") else "", ""]
     bias = studies.get("bias")
     if bias:
@@ -311,11 +335,13 @@ def _studies(studies: dict[str, dict[str, Any]]) -> list[str]:
                 out.append(f"| {r['case']} | - | {r['bias_field_A_per_m']:g} | - | - | - | - | - "
                            f"| - | not run: {r['error'][:90]} |")
                 continue
+            bad = bool(r.get("unstable"))
             out.append(f"| {r['case']} | {r.get('design', '-')} | {r['bias_field_A_per_m']:g} | "
                        f"{r['bias_magnetization_A_per_m']:.3g} | {r['scale_factor']:.3g} | "
-                       f"{_f(r['max_error_um'])} | {_f(r['rms_error_um'])} | "
+                       f"{'UNSTABLE' if bad else _f(r['max_error_um'])} | "
+                       f"{'UNSTABLE' if bad else _f(r['rms_error_um'])} | "
                        f"{r['max_coil_field_A_per_m']:.3g} | "
-                       f"{'unstable' if r['unstable'] else ''} |")
+                       f"{'UNSTABLE' if bad else ''} |")
         out += ["", f"![bias]({bias['figures'][0]})" if bias.get("figures") else "", ""]
     out += _stroke_study(studies.get("stroke"))
     out += _scale_factor_study(studies.get("scale-factor"))

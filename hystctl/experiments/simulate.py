@@ -32,9 +32,11 @@ from hystctl.transducer import TransducerParameters
 DESIGN_FOR_CASE = {"case-i": "ii", "case-ii": "ii", "case-iii": "iii"}
 
 #: The paper's published milling-phase error per (case, controller kind): text and
-#: the upper bound in um used for the comparison, with the figure it comes from.
+#: the upper bound in um used for the comparison, with the figure it comes from.  Case i
+#: H2 is compared with the "magnitude of 1 um after 2.5 seconds" of Fig. 15, not with the
+#: 2 um tolerance it also meets.
 PAPER_RESULTS = {
-    ("case-i", "h2"): ("~1 um after 2.5 s, within 2 um (Fig. 15)", 2.0),
+    ("case-i", "h2"): ("~1 um after 2.5 s, within 2 um (Fig. 15)", 1.0),
     ("case-i", "hinf"): ("within 1 um while milling (Fig. 20)", 1.0),
     ("case-ii", "h2"): ("under 2 um (Fig. 16)", 2.0),
     ("case-ii", "hinf"): ("under 2 um (Fig. 21)", 2.0),

@@ -129,14 +129,20 @@ class DeltaHStudy:
         Delta-H values [A/m].
     include_exact : bool
         Add the exact inverse as a last row [-].
+    timing_repeats : int
+        Repeats of the isolated inverse timing; the median is reported, as an
+        indicative number beside the deterministic evaluation count [-].
     """
 
     field_steps: tuple[float, ...] = (2.0, 10.0, 50.0, 200.0, 1000.0, 5000.0)
     include_exact: bool = True
+    timing_repeats: int = 15
 
     def __post_init__(self) -> None:
         if not self.field_steps or min(self.field_steps) <= 0:
             raise ConfigError("delta_h.field_steps must be a non-empty list of positive fields")
+        if self.timing_repeats < 1:
+            raise ConfigError(f"delta_h.timing_repeats = {self.timing_repeats} must be >= 1")
 
 
 @dataclass(frozen=True)
@@ -397,6 +403,7 @@ def run_mismatch(config: StudyConfig, sim: SimulateConfig, controller: Controlle
     worst = int(np.nanargmax(peaks)) if np.any(stable) else 0
     summary = {
         "draws": s.draws, "spread": s.spread, "seed": s.seed, "case": s.case,
+        "parameters": ", ".join(s.parameters), "parameter_count": len(s.parameters),
         "horizon_s": s.end_time,
         "nominal_max_error_um": base.metrics.max_error_um,
         "median_max_error_um": float(np.median(peaks[stable])) if np.any(stable) else math.nan,
@@ -427,10 +434,12 @@ def run_delta_h(config: StudyConfig, sim: SimulateConfig,
         # Cost on the run's own command signal M_0 + u, isolated from the loop.
         targets = res.bias_magnetization + res.u[np.isfinite(res.u)]
         cost = inverse_cost(model, cfg.loop.bias_field, targets, inverse,
-                            step if inverse == "algorithm1" else 1.0)
+                            step if inverse == "algorithm1" else 1.0, s.timing_repeats)
         label = f"delta-h-{step:g}" if inverse == "algorithm1" else "exact"
         rows.append(_row(res, inverse=inverse, field_step_A_per_m=step,
                          inverse_us_per_sample=cost["us_per_sample"],
+                         inverse_us_spread=cost["us_per_sample_spread"],
+                         timing_repeats=cost["timing_repeats"],
                          evaluations_per_sample=cost["evaluations_per_sample"],
                          inverse_max_abs_error_A_per_m=cost["max_abs_error"],
                          loop_realtime_factor=res.realtime_factor))

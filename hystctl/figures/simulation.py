@@ -96,7 +96,10 @@ def mismatch_figure(rows: list[dict], tolerance_um: float, nominal_um: float,
 
 
 def delta_h_figure(rows: list[dict], path: str | Path, title: str) -> Path:
-    """Peak error and inverse cost per sample against Delta-H (exact inverse dashed)."""
+    """Peak error and forward evaluations per sample against Delta-H (exact inverse dashed).
+
+    The evaluation count is the deterministic cost; wall-clock times are in the table.
+    """
     path = Path(path)
     alg = [r for r in rows if r["inverse"] == "algorithm1"]
     exact = [r for r in rows if r["inverse"] == "exact"]
@@ -106,11 +109,11 @@ def delta_h_figure(rows: list[dict], path: str | Path, title: str) -> Path:
     ax1.set_xlabel("Delta-H [A/m]")
     ax1.set_ylabel("peak milling error [um]", color="C0")
     ax2 = ax1.twinx()
-    ax2.semilogx(steps, [r["inverse_us_per_sample"] for r in alg], "s-C1", label="cost")
-    ax2.set_ylabel("inverse cost [us / sample]", color="C1")
+    ax2.loglog(steps, [r["evaluations_per_sample"] for r in alg], "s-C1", label="cost")
+    ax2.set_ylabel("forward evaluations / sample", color="C1")
     for r in exact:
         ax1.axhline(r["max_error_um"], color="C0", ls="--", lw=0.8)
-        ax2.axhline(r["inverse_us_per_sample"], color="C1", ls="--", lw=0.8)
+        ax2.axhline(r["evaluations_per_sample"], color="C1", ls="--", lw=0.8)
     ax1.set_title(title + " (dashed: exact inverse)", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -725,7 +725,7 @@ def simulate(
 
 
 def inverse_cost(model: HomogenizedEnergyModel, bias_field: float, targets: np.ndarray,
-                 inverse: str, field_step: float, repeats: int = 3) -> dict[str, float]:
+                 inverse: str, field_step: float, repeats: int = 15) -> dict[str, float]:
     """Cost of the compiled inverse on a magnetization signal, per sample.
 
     Parameters
@@ -741,16 +741,19 @@ def inverse_cost(model: HomogenizedEnergyModel, bias_field: float, targets: np.n
     field_step : float
         Delta-H of Algorithm 1 [A/m].
     repeats : int
-        Timing repeats; the fastest is kept [-].
+        Timing repeats; the median is kept (wall-clock on a shared machine is
+        indicative only; the evaluation count is the deterministic cost) [-].
 
     Returns
     -------
     dict
-        ``us_per_sample`` [us], ``evaluations_per_sample`` [-], and
-        ``max_abs_error`` [A/m] of M(H) - target with the inverse's own model.
+        ``evaluations_per_sample`` [-] (deterministic), ``us_per_sample`` [us]
+        (median of ``repeats``), ``us_per_sample_spread`` [us] (max - min over the
+        repeats), ``timing_repeats`` [-], and ``max_abs_error`` [A/m] of M(H) -
+        target with the inverse's own model.
     """
     targets = np.ascontiguousarray(targets, dtype=float)
-    best = math.inf
+    times = []
     evals = 0
     fields = np.empty_like(targets)
     mags = np.empty_like(targets)
@@ -765,14 +768,17 @@ def inverse_cost(model: HomogenizedEnergyModel, bias_field: float, targets: np.n
                                                fields, mags, brackets)
         else:  # switched side inside a jump, as in the loop
             evals = kern.exact_inverse_trajectory(*args, False, fields, mags)
-        best = min(best, time.perf_counter() - start)
+        times.append(time.perf_counter() - start)
     st = bias_state(model, bias_field)
     realized = np.empty_like(targets)
     kern.trajectory(model._thresholds, model._perm, model._weights, st.orientation, st.cache,
                     float(bias_field), fields, model.slope, model.offset, model.jump_scale,
                     realized)
+    per = np.array(times) / targets.size * 1e6
     return {
-        "us_per_sample": best / targets.size * 1e6,
+        "us_per_sample": float(np.median(per)),
+        "us_per_sample_spread": float(per.max() - per.min()),
+        "timing_repeats": len(times),
         "evaluations_per_sample": evals / targets.size,
         "max_abs_error": float(np.max(np.abs(realized - targets))),
     }
