@@ -157,6 +157,21 @@ def test_controller_dimension_mismatch_is_exit_2(tmp_path: Path,
     assert err.count("\n") == 1 and "2 input(s)" in err
 
 
+def test_controller_file_of_another_kind_is_exit_2(tmp_path: Path,
+                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    # An H2 file run as --controller hinf would be written and reported as H-infinity.
+    cfg = write_config(tmp_path)
+    ctrl = write_pi(tmp_path / "h2.h5", kind="h2")
+    out = tmp_path / "sim.h5"
+    assert main(["simulate", "case-i", str(cfg), "--controller", "hinf", "--controller-file",
+                 str(ctrl), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "holds a h2 controller but --controller hinf" in err
+    assert not out.exists()
+    assert main(["simulate", "case-i", str(cfg), "--controller", "h2", "--controller-file",
+                 str(ctrl), "--out", str(out)]) == 0
+
+
 @pytest.mark.slow
 def test_six_paper_runs_with_synthesized_controllers() -> None:
     # The Section 4 runs with the H2 and H-infinity designs of hystctl synth (configs/

@@ -12,6 +12,7 @@ import typer
 
 from hystctl.cli.app import app, emit
 from hystctl.control.controller import Controller
+from hystctl.errors import ConfigError
 from hystctl.experiments.simulate import (
     DESIGN_FOR_CASE,
     PAPER_RESULTS,
@@ -44,13 +45,20 @@ def obtain_controller(cfg: SimulateConfig, kind: str, design: str,
                       controller_file: Path | None) -> tuple[Controller, str]:
     """Read the synthesized controller, or synthesize it when no result file exists.
 
-    Returns the controller and a description of where it came from.
+    Returns the controller and a description of where it came from.  A file whose
+    stored kind is not ``kind`` is refused (ConfigError), so a run is never mislabelled.
     """
     from hystctl.io.controller import read_controller
 
     path = controller_file or controller_path(Path(cfg.controllers.results_dir), kind, design)
     if path.exists() or controller_file is not None:
-        return read_controller(path), str(path)
+        ctrl = read_controller(path)
+        if ctrl.kind != kind:
+            option = "--controller-file" if controller_file is not None else "controllers"
+            raise ConfigError(
+                f"{path}: holds a {ctrl.kind} controller but --controller {kind} was asked "
+                f"for; pass --controller {ctrl.kind} or a {kind} file ({option})")
+        return ctrl, str(path)
     return synthesize_controller(Path(cfg.controllers.synth_config), kind, design)
 
 
