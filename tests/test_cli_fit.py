@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import stat
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from hystctl.cli import main
-from hystctl.experiments.fit import FitConfig
+from hystctl.errors import FitError
+from hystctl.experiments.fit import FitConfig, run_fit, synthetic_experiments
 from hystctl.fitting import hem_combinations, hem_observables
 from hystctl.io.config import load_config
 from hystctl.io.data import read_dataset
@@ -256,3 +259,72 @@ def test_real_steel_fit_reports_no_interval_below_zero(capsys, tmp_path: Path,
     assert summary["converged"] is True
     _assert_intervals_meaningful(summary)
     _assert_weak_directions_reported(summary)
+
+
+QUICK_YAML = """\
+quadrature: {coercive_points: 16, interaction_points: 16}
+synthetic: {samples_per_period: 200}
+fit: {profile_points: 3, search_points: 4, resolution_check: 0}
+"""
+
+
+@pytest.fixture(scope="module")
+def quick_result(tmp_path_factory):
+    """A fast converged fit (16 x 16, short drive, small searches) for the CLI's edges."""
+    cfg = tmp_path_factory.mktemp("quick") / "quick.yaml"
+    cfg.write_text(QUICK_YAML)
+    config = load_config(FitConfig, cfg)
+    exps = synthetic_experiments(config)
+    return cfg, run_fit(config, exps[:1], exps[1:], seed=config.synthetic.seed)
+
+
+def test_text_summary_prints_the_identifiable_combinations(capsys, tmp_path: Path,
+                                                           quick_result, monkeypatch) -> None:
+    cfg, result = quick_result
+    monkeypatch.setattr("hystctl.cli.fit.run_fit", lambda *a, **k: result)
+    assert main(["fit", str(cfg), "--out", str(tmp_path / "q.h5")]) == 0
+    text = capsys.readouterr().out
+    for name in ("C/eta", "C*M_R"):
+        value = result.identifiable[name]
+        half = result.identifiable_confidence[name]
+        assert f"{name:7s} = {value:.5g} +- {half:.2g}" in text, text
+    for d in result.weak_directions:
+        assert d["combination"] in text
+
+
+def test_plot_failure_leaves_no_result(capsys, tmp_path: Path, quick_result,
+                                       monkeypatch) -> None:
+    cfg, result = quick_result
+    monkeypatch.setattr("hystctl.cli.fit.run_fit", lambda *a, **k: result)
+
+    def boom(*args, **kwargs):
+        raise FitError("cannot plot")
+
+    monkeypatch.setattr("hystctl.cli.fit.plot_fit", boom)
+    _bad(capsys, tmp_path, [str(cfg)], "cannot plot")
+
+
+def test_result_failure_removes_the_new_figure(capsys, tmp_path: Path, quick_result,
+                                               monkeypatch) -> None:
+    cfg, result = quick_result
+    monkeypatch.setattr("hystctl.cli.fit.run_fit", lambda *a, **k: result)
+
+    def boom(*args, **kwargs):
+        raise FitError("cannot write")
+
+    monkeypatch.setattr("hystctl.cli.fit.write_result", boom)
+    _bad(capsys, tmp_path, [str(cfg)], "cannot write")
+
+
+def test_result_and_figure_are_world_readable(tmp_path: Path, quick_result,
+                                              monkeypatch) -> None:
+    cfg, result = quick_result
+    monkeypatch.setattr("hystctl.cli.fit.run_fit", lambda *a, **k: result)
+    old = os.umask(0o022)
+    try:
+        assert main(["fit", str(cfg), "--out", str(tmp_path / "q.h5"), "--json"]) == 0
+    finally:
+        os.umask(old)
+    for name in ("q.h5", "q.png"):
+        assert stat.S_IMODE((tmp_path / name).stat().st_mode) == 0o644, name
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["q.h5", "q.png"]

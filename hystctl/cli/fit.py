@@ -49,8 +49,14 @@ def fit(
         truth = {**hem_observables(config.model, config.quadrature),
                  **hem_combinations(config.model)}
     result = run_fit(config, fit_exps, val_exps, truth=truth, seed=seed)
-    write_result(out, result_tree(result), config, seed, "fit")
+    # The figure first: if plotting fails, no result is left behind; if the result
+    # cannot be written, the new figure is removed again (both writes are atomic).
     png = plot_fit(result, out.with_suffix(".png"))
+    try:
+        write_result(out, result_tree(result), config, seed, "fit")
+    except BaseException:
+        png.unlink(missing_ok=True)
+        raise
     summary = result.summary()
     summary["out"] = str(out)
     summary["figure"] = str(png)
@@ -59,6 +65,15 @@ def fit(
         c = result.confidence[sym]
         lines.append(f"  {sym:7s} = {value:.5g}" + (f" +- {c:.2g}" if c is not None else
                                                      f"   ({result.reasons.get(sym, '')})"))
+    combos = {k: v for k, v in result.identifiable.items() if k not in result.symbols}
+    if combos:
+        lines.append("  identifiable combinations (95 % half-width):")
+    for name, value in combos.items():
+        c = result.identifiable_confidence[name]
+        lines.append(f"  {name:7s} = {value:.5g} +- {c:.2g}")
+    for d in result.weak_directions:
+        lines.append(f"  {d['status']} direction: {d['combination']} (relative singular "
+                     f"value {d['relative_singular_value']:.2g})")
     for k, v in summary["fit_rmse"].items():
         lines.append(f"  fit RMSE {k}: {v['abs']:.4g} ({v['percent']:.2f} % of range)")
     for k, v in summary["validate_rmse"].items():

@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 
 from hystctl.cli.app import app, emit
-from hystctl.experiments.invert import InvertConfig, run_invert
+from hystctl.experiments.invert import TIMING_REPEATS, InvertConfig, run_invert
 from hystctl.io.config import load_config
 from hystctl.io.hdf5 import write_result
 
@@ -39,8 +39,13 @@ def invert(
             "magnetization": inv.magnetization,
             "error": inv.error,
         }
-    written = write_result(out, tree, cfg, seed=None, command="invert")
-    figure = plot_inverse_errors(result, written.with_suffix(".png"))
+    # The figure first: if plotting fails, no result is left behind.
+    figure = plot_inverse_errors(result, out.with_suffix(".png"))
+    try:
+        written = write_result(out, tree, cfg, seed=None, command="invert")
+    except BaseException:
+        Path(figure).unlink(missing_ok=True)
+        raise
     summary["out"] = str(written)
     summary["figure"] = str(figure)
     a, e = summary["algorithm1"], summary["exact"]
@@ -52,7 +57,8 @@ def invert(
             f"  exact:       max |d| = {e['max_abs_error_A_per_m']:.4g} A/m "
             f"({100 * e['max_rel_error']:.3g} %), RMS {e['rms_abs_error_A_per_m']:.4g} A/m",
             f"  largest relay jump {result.jump_bound:.4g} A/m; exact inverse "
-            f"{result.speedup:.0f}x faster than Algorithm 1",
+            f"{result.speedup:.3g}x faster than Algorithm 1 (both warm, best of "
+            f"{TIMING_REPEATS})",
             f"  wrote {written} and {figure}",
         ]
     )

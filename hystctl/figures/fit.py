@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import tempfile
 from pathlib import Path
 
 import matplotlib
@@ -13,7 +15,10 @@ from hystctl.experiments.fit import FitRunResult  # noqa: E402
 
 
 def plot_fit(result: FitRunResult, path: str | Path) -> Path:
-    """Write a PNG: rows M-H and strain-H; columns fit data and validation data."""
+    """Write a PNG: rows M-H and strain-H; columns fit data and validation data.
+
+    Written atomically (temporary file, then rename), mode 0644 less the umask.
+    """
     path = Path(path)
     groups = [("fit", result.fit_experiments, result.fit_curves),
               ("validation", result.validate_experiments, result.validate_curves)]
@@ -38,8 +43,25 @@ def plot_fit(result: FitRunResult, path: str | Path) -> Path:
                 ax.plot(e.field, s * 1e6, "-", lw=1.0, label=f"model {e.name}")
             ax.set(xlabel="H [A/m]", ylabel="strain [1e-6]", title=f"strain-H, {label}")
             ax.legend(fontsize=6)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    try:
+        fig.tight_layout()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        # Atomic: a temporary beside the target, renamed only once fully written.
+        fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+        os.close(fd)
+        try:
+            fig.savefig(tmp, dpi=120, format="png")
+            os.chmod(tmp, 0o644 & ~_umask())
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+    finally:
+        plt.close(fig)
     return path
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
