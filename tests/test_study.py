@@ -1,7 +1,8 @@
 """``hystctl study``: the Monte Carlo, Delta-H and bias studies on cheap settings.
 
 Cheap settings: 16 x 16 quadrature, a 5 Hz stroke over 0.6 s, and the PI controller of
-tests/test_closed_loop.py; the 50 Hz study (8 syntheses) runs in the slow test only.
+tests/test_closed_loop.py.  The 50 Hz study (8 syntheses from configs/synth-50hz.yaml)
+runs in ``test_milling_50hz_study_with_its_syntheses`` (marked slow).
 """
 
 from __future__ import annotations
@@ -291,3 +292,28 @@ def test_speed_linear_numbers_match_python_control_and_a_brute_force_minimum() -
     assert st.sensitivity_bound(gain, pole, wu, SIM, f) == pytest.approx(best, abs=2e-3)
     # and the value docs/weights.md derives by hand (|W_e P / W_u| = 0.245 at 50 Hz).
     assert st.sensitivity_bound(gain, pole, wu, SIM, f) == pytest.approx(0.944, abs=1e-3)
+
+
+@pytest.mark.slow
+def test_milling_50hz_study_with_its_syntheses(monkeypatch: pytest.MonkeyPatch) -> None:
+    # The shipped 50 Hz study: every variant x kind x case runs (no synthesis failure);
+    # each row's linear numbers are consistent: |T(60 Hz)| = |1 - S(60 Hz)| >= 0 and the
+    # quasi-static estimate |S(50 Hz)| x 50 um is within 25 % of the simulated peak for
+    # the recentred cases i and ii, where the stroke-frequency error dominates (README:
+    # 47.3 um linear vs 51.9 um simulated, 9 %; 25 % leaves room for the tone and transient).
+    from hystctl.cli.study import _speed_controllers
+    from hystctl.io.config import load_config
+
+    repo = Path(__file__).resolve().parents[1]
+    monkeypatch.chdir(repo)
+    cfg = load_config(st.StudyConfig, repo / "configs" / "study.yaml")
+    sim = load_config(SimulateConfig, repo / "configs" / "simulate.yaml")
+    ctrls, weights = _speed_controllers(cfg, ("h2", "hinf"))
+    assert len(ctrls) == 4 * len(cfg.speed.variants)
+    res = st.run_speed(cfg, sim, {k: v[0] for k, v in ctrls.items()}, weights)
+    assert len(res.rows) == 6 * len(cfg.speed.variants)
+    assert not [r for r in res.rows if "error" in r]
+    for r in res.rows:
+        if r["variant"] == "recentred" and r["case"] != "case-iii":
+            assert r["linear_error_estimate_um"] == pytest.approx(r["max_error_um"], rel=0.25)
+    assert res.summary["runs"] == len(res.rows)
