@@ -182,11 +182,12 @@ def test_six_paper_runs_with_synthesized_controllers() -> None:
     # tolerance").  Only pass / fail is asserted for case iii, plus "clearly above 2 um"
     # (> 1.5 x the tolerance): its size depends on the bias point, scale factor and weight
     # gains the paper does not give (README).  It must be a stable run, not a divergence.
-    # Convergence with the real controller: halving the step changes the case ii peak by
-    # < 5 % (the issue's criterion).
-    import dataclasses
+    # Convergence with the real controllers: every run carries its halved-step check
+    # (run_checked_simulation, as hystctl simulate does); cases i and ii must meet the
+    # issue's 5 %, and no run may be labelled converged over its threshold.
+    import math
 
-    from hystctl.experiments.simulate import SimulateConfig, run_simulation
+    from hystctl.experiments.simulate import SimulateConfig, run_checked_simulation
     from hystctl.experiments.synth import SynthConfig, run_synth
     from hystctl.io.config import load_config
 
@@ -195,15 +196,15 @@ def test_six_paper_runs_with_synthesized_controllers() -> None:
     for kind in ("h2", "hinf"):
         k2 = run_synth(synth, kind, "ii").synthesis.controller
         for case in ("case-i", "case-ii"):
-            res = run_simulation(cfg, case, k2)
+            res = run_checked_simulation(cfg, case, k2)
             assert not res.unstable and res.metrics.meets_tolerance, (kind, case)
-        fine = run_simulation(dataclasses.replace(
-            cfg, loop=dataclasses.replace(cfg.loop, control_rate=40_000.0)), "case-ii", k2)
-        coarse = run_simulation(cfg, "case-ii", k2)
-        assert abs(coarse.metrics.max_error_um / fine.metrics.max_error_um - 1) < 0.05
+            assert res.convergence.converged, (kind, case, res.convergence.relative_change)
         k3 = run_synth(synth, kind, "iii").synthesis.controller
-        res = run_simulation(cfg, "case-iii", k3)
+        res = run_checked_simulation(cfg, "case-iii", k3)
         assert not res.unstable, kind
+        conv = res.convergence
+        assert conv.measured and math.isfinite(conv.relative_change)
+        assert conv.converged == (conv.relative_change <= conv.threshold)
         assert not res.metrics.meets_tolerance, (kind, res.metrics.max_error_um)
         assert res.metrics.max_error_um > 1.5 * res.metrics.tolerance_um, kind
 
