@@ -3,10 +3,16 @@
 Problem: the default weights of configs/synth.yaml, case ii, with eps_e = 1e-3
 (slycot's sb10ad does not return a stabilizing controller at the paper's 1e-8;
 sb10hd does).  Ratios < 1 mean hystctl is faster.
+
+The machines are shared and noisy, so each comparison runs hystctl and slycot
+*interleaved* (ours, slycot, ours, slycot, ...) and reports the median time of each,
+the median of the paired ratios (the headline ``*_ratio`` key) and the spread of
+those ratios (``*_ratio_min`` / ``*_ratio_max``); ``*_runs`` says how many pairs.
 """
 
 from __future__ import annotations
 
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -21,40 +27,57 @@ from hystctl.experiments.synth import SynthConfig, prepare, synthesize, vary
 REPO = Path(__file__).resolve().parents[1]
 
 
-def _best(fn, repeat: int = 3) -> float:
-    best = float("inf")
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
+def _time(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
 
 
-def run() -> dict:
+def _paired(ours, ref, runs: int, prefix: str) -> dict:
+    """Interleaved timings of ``ours`` and ``ref``: medians and the paired-ratio spread."""
+    ours(), ref()  # warm-up (imports, first-call allocations), not timed
+    t_ours, t_ref = [], []
+    for _ in range(runs):
+        t_ours.append(_time(ours))
+        t_ref.append(_time(ref))
+    ratios = [a / b for a, b in zip(t_ours, t_ref, strict=True)]
+    return {
+        f"{prefix}_s": statistics.median(t_ours),
+        f"{prefix}_slycot_s": statistics.median(t_ref),
+        f"{prefix}_vs_slycot_ratio": statistics.median(ratios),
+        f"{prefix}_vs_slycot_ratio_min": min(ratios),
+        f"{prefix}_vs_slycot_ratio_max": max(ratios),
+        f"{prefix}_runs": runs,
+    }
+
+
+def run(runs_h2: int = 9, runs_hinf: int = 7, runs_cli: int = 3) -> dict:
     cfg = vary(SynthConfig(), "weights.error.pole", 1e-3)
     _, gp, _ = prepare(cfg, "ii")
     G = gp.system()
     n = G.n
-    t_h2 = _best(lambda: h2_synthesis(gp, cfg.synthesis), repeat=7)
-    t_h2_ref = _best(lambda: slycot.sb10hd(n, 5, 3, 1, 1, G.A, G.B, G.C, G.D), repeat=7)
+    out = _paired(lambda: h2_synthesis(gp, cfg.synthesis),
+                  lambda: slycot.sb10hd(n, 5, 3, 1, 1, G.A, G.B, G.C, G.D), runs_h2, "synth_h2")
     _, h2_inf = synthesize(gp, "h2", cfg.synthesis)
-    # hystctl: bisection from the H2 design's norm to rel_tol 1e-3, plus the controller
-    t_inf = _best(lambda: hinf_synthesis(gp, cfg.synthesis, gamma_start=h2_inf), repeat=3)
+    # hystctl: bisection from the H2 design's norm to rel_tol 1e-3, plus the controller;
     # slycot: sb10ad's own gamma iteration from the same upper bound, tolerance 1e-3
-    t_inf_ref = _best(lambda: slycot.sb10ad(n, 5, 3, 1, 1, 1.01 * h2_inf, G.A, G.B, G.C, G.D,
-                                            job=1, gtol=1e-3), repeat=3)
+    out |= _paired(lambda: hinf_synthesis(gp, cfg.synthesis, gamma_start=h2_inf),
+                   lambda: slycot.sb10ad(n, 5, 3, 1, 1, 1.01 * h2_inf, G.A, G.B, G.C, G.D,
+                                         job=1, gtol=1e-3), runs_hinf, "synth_hinf")
+    cli = []
     with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        subprocess.run([str(Path(sys.executable).parent / "hystctl"), "synth", "--hinf",
-                        str(REPO / "configs" / "synth.yaml"), "--out", f"{tmp}/s.h5", "--json"],
-                       check=True, capture_output=True)
-        t_cli = time.perf_counter() - t0
-    return {
-        "synth_h2_s": t_h2,
-        "synth_h2_slycot_s": t_h2_ref,
-        "synth_h2_vs_slycot_ratio": t_h2 / t_h2_ref,
-        "synth_hinf_s": t_inf,
-        "synth_hinf_slycot_s": t_inf_ref,
-        "synth_hinf_vs_slycot_ratio": t_inf / t_inf_ref,
-        "synth_hinf_cli_s": t_cli,
-    }
+        for _ in range(runs_cli):
+            t0 = time.perf_counter()
+            subprocess.run([str(Path(sys.executable).parent / "hystctl"), "synth", "--hinf",
+                            str(REPO / "configs" / "synth.yaml"), "--out", f"{tmp}/s.h5",
+                            "--json"], check=True, capture_output=True)
+            cli.append(time.perf_counter() - t0)
+    out["synth_hinf_cli_s"] = statistics.median(cli)
+    out["synth_hinf_cli_runs"] = runs_cli
+    return out
+
+
+if __name__ == "__main__":
+    import json
+
+    print(json.dumps(run(), indent=2))
