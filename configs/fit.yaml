@@ -34,3 +34,7 @@ fit:
   profile: [Hc_bar]
   profile_points: 7
   resolution_check: 0.75
+  # Final-fit Jacobian directions with relative singular value below this are
+  # reported as poorly determined (below 1e-3: not identifiable) in the notes
+  # and in weak_directions.
+  weak_threshold: 1.0e-2
