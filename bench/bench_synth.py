@@ -8,10 +8,17 @@ The machines are shared and noisy, so each comparison runs hystctl and slycot
 *interleaved* (ours, slycot, ours, slycot, ...) and reports the median time of each,
 the median of the paired ratios (the headline ``*_ratio`` key) and the spread of
 those ratios (``*_ratio_min`` / ``*_ratio_max``); ``*_runs`` says how many pairs.
+The comparison runs in a child process with one BLAS / OpenMP thread
+(``synth_blas_threads``): on a loaded 2-core machine a multithreaded OpenBLAS makes
+slycot's many small calls oversubscribe the cores (measured: sb10hd 0.77 s instead of
+5 ms, a meaningless ratio of 0.01), so only single-threaded ratios compare the
+algorithms.  The CLI time is measured as a user runs it (default threads).
 """
 
 from __future__ import annotations
 
+import json
+import os
 import statistics
 import subprocess
 import sys
@@ -51,7 +58,8 @@ def _paired(ours, ref, runs: int, prefix: str) -> dict:
     }
 
 
-def run(runs_h2: int = 9, runs_hinf: int = 7, runs_cli: int = 3) -> dict:
+def timings(runs_h2: int = 9, runs_hinf: int = 7) -> dict:
+    """The interleaved hystctl / slycot comparison, in this process."""
     cfg = vary(SynthConfig(), "weights.error.pole", 1e-3)
     _, gp, _ = prepare(cfg, "ii")
     G = gp.system()
@@ -64,6 +72,15 @@ def run(runs_h2: int = 9, runs_hinf: int = 7, runs_cli: int = 3) -> dict:
     out |= _paired(lambda: hinf_synthesis(gp, cfg.synthesis, gamma_start=h2_inf),
                    lambda: slycot.sb10ad(n, 5, 3, 1, 1, 1.01 * h2_inf, G.A, G.B, G.C, G.D,
                                          job=1, gtol=1e-3), runs_hinf, "synth_hinf")
+    return out
+
+
+def run(runs_cli: int = 3) -> dict:
+    env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    child = subprocess.run([sys.executable, "-m", "bench.bench_synth", "--timings"], cwd=REPO,
+                           env=env, check=True, capture_output=True, text=True)
+    out = json.loads(child.stdout)
+    out["synth_blas_threads"] = 1
     cli = []
     with tempfile.TemporaryDirectory() as tmp:
         for _ in range(runs_cli):
@@ -78,6 +95,4 @@ def run(runs_h2: int = 9, runs_hinf: int = 7, runs_cli: int = 3) -> dict:
 
 
 if __name__ == "__main__":
-    import json
-
-    print(json.dumps(run(), indent=2))
+    print(json.dumps(timings() if "--timings" in sys.argv else run(), indent=2))
