@@ -55,7 +55,8 @@ class SynthesisSettings:
     Attributes
     ----------
     gamma_min : float or None
-        Lower end of the gamma search [1]; None: gamma_max * 1e-4.
+        Lower end of the gamma search [1]; None: found by halving from gamma_max
+        (down to gamma_max * 1e-4 at most).
     gamma_max : float or None
         Upper end of the gamma search [1]; None: 1.01 * the closed-loop
         H-infinity norm reached by the H2 controller (always feasible).
@@ -172,22 +173,28 @@ def hamiltonian_axis_margin(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.n
     return axis_margin(np.linalg.eigvals(riccati_hamiltonian(A, B, Q, R, S)))
 
 
+def _blkdiag2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """blkdiag(a, b) for two 2-D arrays (scipy's block_diag costs more than the solve here)."""
+    out = np.zeros((a.shape[0] + b.shape[0], a.shape[1] + b.shape[1]))
+    out[:a.shape[0], :a.shape[1]] = a
+    out[a.shape[0]:, a.shape[1]:] = b
+    return out
+
+
 def _quasi_triangular_eigvals(T: np.ndarray) -> np.ndarray:
     """Eigenvalues of a real quasi-triangular Schur factor, from its 1x1 / 2x2 blocks."""
     n = T.shape[0]
-    out = np.empty(n, dtype=complex)
-    i = 0
-    while i < n:
-        if i + 1 < n and T[i + 1, i] != 0.0:
-            a, b, c, d = T[i, i], T[i, i + 1], T[i + 1, i], T[i + 1, i + 1]
-            m = 0.5 * (a + d)
-            disc = complex(0.25 * (a - d) ** 2 + b * c)
-            r = np.sqrt(disc)
-            out[i], out[i + 1] = m + r, m - r
-            i += 2
-        else:
-            out[i] = T[i, i]
-            i += 1
+    out = np.diag(T).astype(complex)
+    if n < 2:
+        return out
+    sub = np.diag(T, -1)
+    starts = np.flatnonzero(sub != 0.0)  # a 2x2 block starts at i where T[i+1, i] != 0
+    if starts.size:
+        a, d = T[starts, starts], T[starts + 1, starts + 1]
+        b, c = T[starts, starts + 1], T[starts + 1, starts]
+        m = 0.5 * (a + d)
+        r = np.sqrt((0.25 * (a - d) ** 2 + b * c).astype(complex))
+        out[starts], out[starts + 1] = m + r, m - r
     return out
 
 
@@ -320,7 +327,7 @@ def _filter_riccati(name: str, plant: GeneralizedPlant, treatment: str,
         Y11, info = _care(name, A.T, C2.T, B1 @ B1.T, D21 @ D21.T, B1 @ D21.T)
     else:
         Bd = np.hstack([C1.T, C2.T])
-        Rd = sla.block_diag(-gamma ** 2 * np.eye(C1.shape[0]), D21 @ D21.T)
+        Rd = _blkdiag2(-gamma ** 2 * np.eye(C1.shape[0]), D21 @ D21.T)
         Sd = np.hstack([B1 @ plant.D11.T, B1 @ D21.T])
         Y11, info = _care(name, A.T, Bd, B1 @ B1.T, Rd, Sd)
     return _embed(Y11, idx1, plant.n), info
@@ -420,7 +427,7 @@ def _hinf_at(plant: GeneralizedPlant, gamma: float, treatment: str):
     A, B1, B2, C1, D12 = plant.A, plant.B1, plant.B2, plant.C1, plant.D12
     g2 = gamma * gamma
     B = np.hstack([B1, B2])
-    R = sla.block_diag(-g2 * np.eye(B1.shape[1]), D12.T @ D12)
+    R = _blkdiag2(-g2 * np.eye(B1.shape[1]), D12.T @ D12)
     S = np.hstack([C1.T @ plant.D11, C1.T @ D12])
     X, ix = _care("Xinf", A, B, C1.T @ C1, R, S)  # (30)
     if ix.min_eig < -1e-9 * max(ix.norm, 1e-300):
@@ -491,8 +498,21 @@ def hinf_synthesis(plant: GeneralizedPlant, settings: SynthesisSettings | None =
             f"infeasible gamma range: Theorem 2 fails at synthesis.gamma_max = {hi:.6g} "
             f"({why}); raise synthesis.gamma_max or set it to null for an automatic bound"
         )
-    lo = settings.gamma_min if settings.gamma_min is not None else hi * 1e-4
-    lo_ok, _ = feasible(lo)
+    if settings.gamma_min is not None:
+        lo = settings.gamma_min
+        lo_ok, _ = feasible(lo)
+    else:
+        # Bracket from above: halve until infeasible (floor gamma_max * 1e-4, so at most
+        # 14 halvings).  The automatic gamma_max is 1.01 x the H2 design's norm, usually
+        # within a factor 2 of the optimum: one test instead of the ~4 that geometric
+        # bisection spends climbing from gamma_max * 1e-4 (~15 % of the synthesis time).
+        floor = hi * 1e-4
+        while True:
+            lo = max(0.5 * hi, floor)
+            lo_ok, _ = feasible(lo)
+            if not lo_ok or lo <= floor:
+                break
+            hi = lo
     if lo_ok:
         hi = lo  # the whole range is feasible: the optimum lies below gamma_min
     else:
