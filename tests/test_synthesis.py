@@ -148,10 +148,12 @@ def test_cross_check_slycot_hinf_gamma(slycot_problem) -> None:
 def test_cross_check_slycot_sb10fd_bracket(slycot_problem) -> None:
     # SLICOT sb10fd builds the central controller at a given gamma.  0.5 % above our
     # gamma_opt it must succeed and its closed loop must be stable with norm <= that gamma;
-    # 0.5 % below, no controller can reach that gamma (measured: sb10fd refuses at 0.995x,
-    # "X-Riccati not solved").  sb10fd does not always detect infeasibility (at 0.99x it
-    # returns a controller reaching only 0.23383), so below the optimum we accept either
-    # a refusal or a controller that misses the gamma.  +-0.5 %: 5x our rel_tol 1e-3.
+    # 0.5 % below, no controller can reach that gamma.  sb10fd does not reliably detect
+    # infeasibility near the optimum (measured: it refuses at 0.99x, "X-Riccati not
+    # solved", but at 0.995x returns a controller reaching only 0.23383 > 0.23275; with a
+    # gamma_opt 3.5e-5 higher it refused at 0.995x and accepted 0.99x), so below the
+    # optimum we accept either a refusal or a controller that misses the gamma.
+    # +-0.5 %: 5x our rel_tol 1e-3.
     gp, _, hinf = slycot_problem
     G = gp.system()
     g_hi = 1.005 * hinf.gamma_opt
