@@ -66,7 +66,7 @@ STUDY = $(HYST) study
 study: synth
 	@( $(STUDY) milling-50hz configs/study.yaml --controllers $(R) \
 	    --out $(R)/study-milling-50hz.h5 --json > $(R)/study-milling-50hz.json ) & p=$$!; \
-	for s in mismatch delta-h bias; do \
+	for s in mismatch delta-h bias stroke scale-factor; do \
 	  $(STUDY) $$s configs/study.yaml --controllers $(R) --out $(R)/study-$$s.h5 \
 	    --json > $(R)/study-$$s.json || exit 1; \
 	done; wait $$p

@@ -19,14 +19,14 @@ import pytest
 from hystctl.diagnosis import engine
 from hystctl.diagnosis.catalogue import coercive_moments, lognormal_match
 from hystctl.diagnosis.engine import DiagnosisSettings, choose_holdout, diagnose, strain_fit
-from hystctl.diagnosis.statistics import effective_size, improvement_z
+from hystctl.diagnosis.statistics import difference_noise, effective_size, improvement_z
 from hystctl.diagnosis.sweep import effect_spec, sweep
 from hystctl.diagnosis.synthetic import EFFECTS, SyntheticSpec, generate
 from hystctl.errors import ConfigError, DiagnosisError, FitError
 from hystctl.models.parameters import TERFENOL_D
 
 CATALOGUED = ("rate_dependence", "thermal_relaxation", "lognormal_coercivity",
-              "quartic_magnetostriction", "sensor_delay")
+              "quartic_magnetostriction", "sensor_delay", "sensor_offset")
 
 
 def test_effective_size_of_ar1() -> None:
@@ -122,6 +122,50 @@ def test_generic_fingerprints_keep_the_higher_nomination_bar() -> None:
         DiagnosisSettings(nominate_z_generic=0.0)
 
 
+@pytest.mark.parametrize("rho", [0.0, 0.8])
+def test_difference_noise_sees_through_a_smooth_misfit(rho: float) -> None:
+    # AR(1) noise of known sigma plus a smooth misfit 3x larger (a 1-cycle sine over
+    # 600 samples, like a moderate loop-shape error): the difference estimator must
+    # recover sigma and rho; 10 % is about 4 standard errors at n = 6000 for these rho.
+    # (A 10x misfit biases it up by 20 % at rho 0.8: hence "upper bound" in the evidence.)
+    rng = np.random.default_rng(5)
+    n, sigma = 600, 1.0
+    segs = []
+    for _ in range(10):
+        w = rng.standard_normal(n)
+        e = np.empty(n)
+        e[0] = w[0]
+        for k in range(1, n):
+            e[k] = rho * e[k - 1] + np.sqrt(1 - rho**2) * w[k]
+        segs.append(3 * sigma * np.sin(2 * np.pi * np.arange(n) / n) + sigma * e)
+    est, rho_est = difference_noise(segs)
+    assert est == pytest.approx(sigma, rel=0.10)
+    assert rho_est == pytest.approx(rho, abs=0.05)
+    # the residual-based lag-1 rule counts the misfit as correlated noise: it keeps
+    # about 10 % of the samples even where the noise is white
+    assert effective_size(segs) < 0.15 * n * 10
+
+
+def test_implausible_parameters_are_named() -> None:
+    # the physical-plausibility gate (engine.implausible): limits from its docstring;
+    # the test sets' hidden effects sit far inside them, values far outside must fail
+    es = generate(SyntheticSpec(seed=0)).experiments  # f_max = 16 Hz
+    mrange = float(np.ptp(np.concatenate([e.magnetization for e in es])))
+    assert engine.implausible("rate_dependence", {"time_constant": 1e-6}, es) == []
+    assert engine.implausible("rate_dependence", {"time_constant": 1e-2}, es)  # 2 pi f tau 1
+    assert engine.implausible("sensor_delay", {"delay": 2e-4}, es) == []
+    assert engine.implausible("sensor_delay", {"delay": -1e-4}, es)
+    assert engine.implausible("sensor_delay", {"delay": 0.01}, es)  # 0.16 of a period
+    mmax = float(np.max(np.abs(np.concatenate([e.magnetization for e in es]))))
+    g1 = 1e-15
+    assert engine.implausible("quartic_magnetostriction", {
+        "magnetoelastic_coupling": g1, "quartic_coefficient": -0.1 * g1 / mmax**2}, es) == []
+    assert engine.implausible("quartic_magnetostriction", {
+        "magnetoelastic_coupling": g1, "quartic_coefficient": 0.8 * g1 / mmax**2}, es)
+    assert engine.implausible("sensor_offset", {"offset": 0.01 * mrange}, es) == []
+    assert engine.implausible("sensor_offset", {"offset": 0.2 * mrange}, es)
+
+
 def test_none_on_clean_white_noise() -> None:
     r = diagnose(generate(SyntheticSpec(effect="none", seed=1)).experiments)
     assert r.cause == "none", [c.row() for c in r.candidates]
@@ -151,6 +195,11 @@ def test_bad_data_sets() -> None:
     mixed = [ds[0], ds[1].with_(metadata={**ds[1].metadata, "material": "steel"})]
     with pytest.raises(DiagnosisError, match="mixes materials"):
         diagnose(mixed)
+    # a file with no material line beside labelled ones cannot be shown to match
+    unlabelled = [ds[0], ds[1].with_(metadata={k: v for k, v in ds[1].metadata.items()
+                                               if k != "material"})]
+    with pytest.raises(DiagnosisError, match="no '# material:' line"):
+        diagnose(unlabelled)
     short = [e.with_(field=e.field[:12], magnetization=e.magnetization[:12], time=e.time[:12],
                      strain=e.strain[:12]) for e in ds[:3]]
     with pytest.raises(DiagnosisError, match="too short"):
@@ -170,7 +219,41 @@ def test_failed_candidate_fit_is_marked_not_dropped(monkeypatch) -> None:
     row = {c.cause: c for c in r.candidates}["sensor_delay"]
     assert row.status == "failed" and "simulated failure" in row.reason
     assert r.cause != "sensor_delay"
-    assert "failed" in r.evidence or r.cause != "none"
+    if r.cause == "none":
+        assert "failed fits: sensor_delay" in r.evidence
+
+
+@pytest.mark.parametrize("where", ["fit", "held-out simulation"])
+def test_any_candidate_error_is_marked_failed_never_crashes(monkeypatch, where) -> None:
+    # an unexpected exception type (KeyError) in the fit, or an error raised while the
+    # extended model simulates the held-out files, must mark the row failed; the run
+    # still answers, and the other candidates keep their rows
+    ds = generate(SyntheticSpec(effect="sensor_delay", seed=1)).experiments
+    if where == "fit":
+        real = engine._fit_extension
+
+        def broken(cause, *args, **kwargs):
+            if cause == "sensor_delay":
+                raise KeyError("no such parameter")
+            return real(cause, *args, **kwargs)
+
+        monkeypatch.setattr(engine, "_fit_extension", broken)
+    else:
+        real = engine._model_fit
+
+        def broken(cause, *args, **kwargs):
+            if cause == "sensor_delay":
+                raise RuntimeError("held-out file diverged")
+            return real(cause, *args, **kwargs)
+
+        monkeypatch.setattr(engine, "_model_fit", broken)
+    r = diagnose(ds)
+    rows = {c.cause: c for c in r.candidates}
+    assert rows["sensor_delay"].status == "failed"
+    assert ("no such parameter" if where == "fit" else "held-out file diverged") in (
+        rows["sensor_delay"].reason)
+    assert set(rows) == set(engine.CAUSES)
+    assert r.cause != "sensor_delay"
 
 
 # -- slow: the confusion-matrix runs (python -m hystctl.diagnosis.sweep) ---------------

@@ -63,7 +63,7 @@ from hystctl.diagnosis.catalogue import (
     lognormal_start,
     signals,
 )
-from hystctl.diagnosis.statistics import bic, effective_size, improvement_z
+from hystctl.diagnosis.statistics import bic, difference_noise, effective_size, improvement_z
 from hystctl.errors import ConfigError, DiagnosisError, FitError, HystctlError
 from hystctl.fitting import FitParameter, fit_model
 from hystctl.measurements import Experiment
@@ -223,7 +223,8 @@ class Candidate:
     holdout_rmse: float | None = None
     criterion: float | None = None  # BIC(extended) - BIC(base), effective sample size
     holdout_z: float | None = None
-    gain: float | None = None
+    gain: float | None = None  # on the channel the extension changes (see gain_channel)
+    gain_channel: str = "M and strain"
     values: dict[str, float] = field(default_factory=dict)
     fit: ModelFit | None = None
     explains: list[str] = field(default_factory=list)
@@ -246,6 +247,7 @@ class Candidate:
             "fingerprint_after": self.fingerprint_after,
             "holdout_z": self.holdout_z,
             "gain": self.gain,
+            "gain_channel": self.gain_channel,
             "explains": list(self.explains),
             "parameters": {k: v for k, v in self.values.items()
                            if k not in BASE_NAMES and k != STRAIN_NAME},
@@ -273,7 +275,17 @@ class DiagnosisResult:
         The chosen model's fit (the base fit when ``cause == "none"``).
     candidates : list of Candidate
     gain : float
-        Relative reduction of the held-out RMSE by the chosen model, in [0, 1] [1].
+        Relative reduction of the held-out RMSE (all channels, as ``base`` and
+        ``extended`` report it) by the chosen model, in [0, 1] [1].
+    noise_M : float
+        Measurement noise of M from the base residuals' sample-to-sample differences
+        (:func:`~hystctl.diagnosis.statistics.difference_noise`) [A/m].
+    noise_rho_M : float
+        Its lag-1 coefficient; at the 0.95 clip the differences are dominated by a
+        smooth misfit, and ``noise_M`` is an upper bound [1].
+    gain_channel : float
+        The chosen candidate's gain on the channel its extension changes (the one
+        the acceptance gates test; the strain alone for a quartic term) [1].
     fingerprints : dict
         Data for the fingerprint plots [various].
     settings : DiagnosisSettings
@@ -290,6 +302,9 @@ class DiagnosisResult:
     extended: ModelFit
     candidates: list[Candidate]
     gain: float
+    gain_channel: float
+    noise_M: float
+    noise_rho_M: float
     experiments: list[Experiment]
     fingerprints: dict
     settings: DiagnosisSettings
@@ -308,6 +323,11 @@ class DiagnosisResult:
                          "fit_rmse_M_A_per_m": self.extended.fit_rmse_M,
                          "holdout_rmse_M_A_per_m": self.extended.holdout_rmse_M},
             "gain": self.gain,
+            "gain_channel": self.gain_channel,
+            "noise_M_A_per_m": self.noise_M,
+            "noise_rho_M": self.noise_rho_M,
+            "extended_holdout_over_noise": (self.extended.holdout_rmse_M / self.noise_M
+                                            if self.noise_M > 0 else None),
             "holdout": self.holdout,
             "holdout_reason": self.holdout_reason,
             "evidence": self.evidence,
@@ -335,6 +355,13 @@ def check_dataset(experiments: Sequence[Experiment]) -> None:
         listing = ", ".join(f"{file_label(e)}: {e.material!r}" for e in experiments)
         raise DiagnosisError(
             f"the data set mixes materials ({listing}); diagnose one material at a time"
+        )
+    unlabelled = [file_label(e) for e in experiments if not e.material.strip()]
+    if materials and unlabelled:
+        # a file without a material line cannot be shown to be the same material
+        raise DiagnosisError(
+            f"{', '.join(unlabelled)}: no '# material:' line, but other files name "
+            f"{sorted(materials)[0]!r}; add the material line to every file (or to none)"
         )
     for e in experiments:
         if len(e) < MIN_SAMPLES_PER_FILE:
@@ -483,6 +510,46 @@ def _at_bound(p: FitParameter, value: float) -> bool:
     return min(z - lo, hi - z) < 0.01 * (hi - lo)
 
 
+def implausible(cause: str, values: dict[str, float],
+                experiments: Sequence[Experiment]) -> list[str]:
+    """Physical-plausibility checks of an extension's fitted parameters (besides bounds).
+
+    * ``rate_dependence``: the loss time constant must be a small correction at the
+      fastest drive, 2 pi f_max tau < 0.1 (else the "quasi-static" base is not);
+    * ``sensor_delay``: the lag must be under a tenth of the fastest period and
+      positive (a sensor cannot read ahead);
+    * ``quartic_magnetostriction``: |gamma_2| M_max^2 < 0.5 gamma_1, a correction to
+      the quadratic law, not a replacement;
+    * ``sensor_offset``: |offset| under 10 % of the M range.
+
+    The hidden effects of the test sets sit far inside these (2 pi f tau ~ 1e-3,
+    delay ~ 0.3 % of a period, quartic 5-10 %, offset ~ 1 % of range).  Returns the
+    reasons for failing; empty when plausible.
+    """
+    freqs = [e.frequency for e in experiments if e.frequency]
+    fmax = max(freqs) if freqs else None
+    m_all = np.concatenate([np.asarray(e.magnetization, dtype=float) for e in experiments])
+    out = []
+    if cause == "rate_dependence" and fmax:
+        x = 2.0 * math.pi * fmax * values["time_constant"]
+        if not x < 0.1:
+            out.append(f"2 pi f_max tau = {x:.2g} >= 0.1 (not a small dynamic loss)")
+    if cause == "sensor_delay":
+        d = values["delay"]
+        if d <= 0 or (fmax and not d * fmax < 0.1):
+            out.append(f"delay {d:.3g} s is not a small positive sensor lag")
+    if cause == "quartic_magnetostriction":
+        g1, g2 = values.get(STRAIN_NAME, 0.0), values["quartic_coefficient"]
+        mmax = float(np.max(np.abs(m_all)))
+        if g1 <= 0 or not abs(g2) * mmax**2 < 0.5 * g1:
+            out.append(f"|gamma_2| M_max^2 / gamma_1 = {abs(g2) * mmax**2 / max(g1, 1e-300):.2g}"
+                       " >= 0.5 (not a correction to lambda = gamma_1 M^2)")
+    if cause == "sensor_offset":
+        if not abs(values["offset"]) < 0.1 * float(np.ptp(m_all)):
+            out.append("offset over 10 % of the M range")
+    return out
+
+
 def diagnose(
     experiments: Sequence[Experiment],
     settings: DiagnosisSettings | None = None,
@@ -592,68 +659,76 @@ def diagnose(
             cand.reason = f"fingerprint {fp.statistic:.1f} <= {bar:g}: {fp.note}"
             candidates.append(cand)
             continue
-        t0 = _time.perf_counter()
         try:
-            ext_values, nfev, params = _fit_extension(
-                cause, fp, guess, base_values, base_names, train, quad, use_strain, fixed,
-                settings,
-            )
-        except (HystctlError, ValueError, ArithmeticError, ImportError,
-                NotImplementedError, RuntimeError) as exc:
-            cand.status = "failed"
-            cand.reason = f"extended fit failed: {' '.join(str(exc).split())}"
-            candidates.append(cand)
+            t0 = _time.perf_counter()
+            try:
+                ext_values, nfev, params = _fit_extension(
+                    cause, fp, guess, base_values, base_names, train, quad, use_strain, fixed,
+                    settings,
+                )
+            except Exception as exc:  # noqa: BLE001 - a failed fit is a failed candidate
+                cand.status = "failed"
+                cand.reason = f"extended fit failed: {' '.join(str(exc).split())}"
+                candidates.append(cand)
+                tick(1)
+                continue
             tick(1)
-            continue
-        tick(1)
-        fit, st, sh = _model_fit(cause, ext_values, quad, scorer, train, hold, nfev,
-                                 _time.perf_counter() - t0)
-        cand.fit = fit
-        cand.train_signals = st
-        cand.values = ext_values
-        cand.holdout_rmse = fit.holdout_rmse
-        rss1, _, _ = _training_stats(scorer, st)
-        dk = len(entry.extra) - len(entry.replaces)
-        cand.criterion = bic(rss1, n0, n_eff, len(base_names) + dk) - bic(
-            rss0, n0, n_eff, len(base_names))
-        # held-out test on the channel the extension changes (strain only for quartic)
-        ch = slice(1, 2) if cause == "quartic_magnetostriction" else slice(None)
-        b_list = [p for s in base_sh for p in scorer.scaled(s)[ch]]
-        e_list = [p for s in sh for p in scorer.scaled(s)[ch]]
-        b_parts, e_parts = np.concatenate(b_list), np.concatenate(e_list)
-        gain = 1.0 - math.sqrt(np.mean(e_parts**2) / np.mean(b_parts**2))
-        cand.gain = float(gain)
-        bounds_, k = [], 0
-        for p in e_list:
-            bounds_.append(slice(k, k + p.size))
-            k += p.size
-        cand.holdout_z = improvement_z(b_parts, e_parts, bounds_)
-        after = _fingerprint(cause, st)
-        cand.fingerprint_after = after.statistic
-        extra_params = [p for p in params if p.name not in base_names]
-        at_bound = [p.name for p in extra_params if _at_bound(p, ext_values[p.name])]
-        fails = []
-        if not gain >= settings.min_gain:
-            fails.append(f"held-out gain {gain:.1%} < {settings.min_gain:.0%}")
-        if not cand.holdout_z > settings.holdout_z:
-            fails.append(f"held-out improvement z = {cand.holdout_z:.1f} <= "
-                         f"{settings.holdout_z:g} (within the noise)")
-        if not cand.criterion < -settings.bic_margin:
-            fails.append(f"BIC change {cand.criterion:+.1f} > -{settings.bic_margin:g}")
-        limit = max(settings.fingerprint_floor, settings.fingerprint_fraction * fp.statistic)
-        if not after.statistic < limit:
-            fails.append(f"fingerprint stays ({fp.statistic:.1f} -> {after.statistic:.1f})")
-        if at_bound:
-            fails.append(f"{', '.join(at_bound)} at a bound (implausible)")
-        strength = ", ".join(f"{p.name} = {ext_values[p.name]:.3g}" for p in extra_params)
-        if fails:
-            cand.status = "rejected"
-            cand.reason = "; ".join(fails) + (f" ({strength})" if strength else "")
-        else:
-            cand.status = "accepted"
-            cand.reason = (f"held-out RMSE -{gain:.0%} (z = {cand.holdout_z:.1f}), BIC "
-                           f"{cand.criterion:+.0f}, fingerprint {fp.statistic:.1f} -> "
-                           f"{after.statistic:.1f}" + (f"; {strength}" if strength else ""))
+            fit, st, sh = _model_fit(cause, ext_values, quad, scorer, train, hold, nfev,
+                                     _time.perf_counter() - t0)
+            cand.fit = fit
+            cand.train_signals = st
+            cand.values = ext_values
+            cand.holdout_rmse = fit.holdout_rmse
+            rss1, _, _ = _training_stats(scorer, st)
+            dk = len(entry.extra) - len(entry.replaces)
+            cand.criterion = bic(rss1, n0, n_eff, len(base_names) + dk) - bic(
+                rss0, n0, n_eff, len(base_names))
+            # held-out test on the channel the extension changes (strain only for quartic)
+            ch = slice(1, 2) if cause == "quartic_magnetostriction" else slice(None)
+            if cause == "quartic_magnetostriction":
+                cand.gain_channel = "strain"
+            b_list = [p for s in base_sh for p in scorer.scaled(s)[ch]]
+            e_list = [p for s in sh for p in scorer.scaled(s)[ch]]
+            b_parts, e_parts = np.concatenate(b_list), np.concatenate(e_list)
+            gain = 1.0 - math.sqrt(np.mean(e_parts**2) / np.mean(b_parts**2))
+            cand.gain = float(gain)
+            bounds_, k = [], 0
+            for p in e_list:
+                bounds_.append(slice(k, k + p.size))
+                k += p.size
+            cand.holdout_z = improvement_z(b_parts, e_parts, bounds_)
+            after = _fingerprint(cause, st)
+            cand.fingerprint_after = after.statistic
+            extra_params = [p for p in params if p.name not in base_names]
+            at_bound = [p.name for p in extra_params if _at_bound(p, ext_values[p.name])]
+            fails = []
+            if not gain >= settings.min_gain:
+                fails.append(f"held-out gain {gain:.1%} < {settings.min_gain:.0%}")
+            if not cand.holdout_z > settings.holdout_z:
+                fails.append(f"held-out improvement z = {cand.holdout_z:.1f} <= "
+                             f"{settings.holdout_z:g} (within the noise)")
+            if not cand.criterion < -settings.bic_margin:
+                fails.append(f"BIC change {cand.criterion:+.1f} > -{settings.bic_margin:g}")
+            limit = max(settings.fingerprint_floor, settings.fingerprint_fraction * fp.statistic)
+            if not after.statistic < limit:
+                fails.append(f"fingerprint stays ({fp.statistic:.1f} -> {after.statistic:.1f})")
+            if at_bound:
+                fails.append(f"{', '.join(at_bound)} at a bound (implausible)")
+            fails.extend(implausible(cause, ext_values, experiments))
+            strength = ", ".join(f"{p.name} = {ext_values[p.name]:.3g}" for p in extra_params)
+            if fails:
+                cand.status = "rejected"
+                cand.reason = "; ".join(fails) + (f" ({strength})" if strength else "")
+            else:
+                cand.status = "accepted"
+                cand.reason = (f"held-out RMSE -{gain:.0%} (z = {cand.holdout_z:.1f}), BIC "
+                               f"{cand.criterion:+.0f}, fingerprint {fp.statistic:.1f} -> "
+                               f"{after.statistic:.1f}" + (f"; {strength}" if strength else ""))
+        except Exception as exc:  # noqa: BLE001 - one candidate never crashes the run
+            # anything after the fit (simulating the held-out files, the fingerprint,
+            # the statistics) that fails marks this candidate failed, as a failed fit does
+            cand = Candidate(cause, "failed", f"evaluation failed: {type(exc).__name__}: "
+                             f"{' '.join(str(exc).split())}", fingerprint=fp.statistic)
         candidates.append(cand)
 
     # -- 3. confusable causes: which nominated fingerprints does each extension remove?
@@ -702,13 +777,31 @@ def diagnose(
                              _extra_starts=[dict(better.values)])
             again.seconds = _time.perf_counter() - t_start
             return again
+    noise_M, noise_rho = difference_noise([r for r, _ in base_fit.residuals.values()])
+
+    def adequacy(fit: ModelFit, who: str) -> str:
+        if not noise_M > 0:
+            return ""
+        ratio = fit.holdout_rmse_M / noise_M
+        bound = noise_rho >= 0.95
+        text = (f"; {who} held-out M residual is {'at least ' if bound else ''}"
+                f"{ratio:.1f}x the noise floor "
+                f"({noise_M:.3g} A/m from sample-to-sample differences"
+                + (", an upper bound: the differences are still dominated by a smooth "
+                   "misfit" if bound else "") + ")")
+        if ratio >= 2.0:
+            text += (", so structure remains that no testable cause explains on held-out "
+                     "data" if who.startswith("the base") else ", so structure remains")
+        return text
+
     if accepted:
         # rank: most *specific* fingerprints removed, then the lowest held-out RMSE
         best = min(accepted, key=lambda c: (
             -sum(x not in GENERIC_FINGERPRINTS for x in c.explains), c.holdout_rmse))
         cause = best.cause
         extended = best.fit
-        gain = float(np.clip(best.gain, 0.0, 1.0))
+        gain = float(np.clip(1.0 - best.holdout_rmse / base_fit.holdout_rmse, 0.0, 1.0))
+        gain_channel = float(np.clip(best.gain, 0.0, 1.0))
         others = [c.cause for c in accepted if c is not best]
         evidence = (
             f"{cause} explains the discrepancy: {best.reason}"
@@ -718,12 +811,13 @@ def diagnose(
             + (f"; also accepted but removing fewer specific fingerprints or with a higher "
                f"held-out RMSE: "
                f"{', '.join(others)}" if others else "")
+            + adequacy(extended, "the extended model's")
             + "."
         )
     else:
         cause = NONE
         extended = base_fit
-        gain = 0.0
+        gain = gain_channel = 0.0
         untestable = [c.cause for c in candidates if c.status == "untestable"]
         failed = [c.cause for c in candidates if c.status == "failed"]
         evidence = (
@@ -732,6 +826,7 @@ def diagnose(
             + ("" if not untestable else
                f"; untestable here: {', '.join(untestable)} (see the table for what each needs)")
             + ("" if not failed else f"; failed fits: {', '.join(failed)}")
+            + adequacy(base_fit, "the base model's")
             + "."
         )
     for c in candidates:
@@ -742,6 +837,7 @@ def diagnose(
         cause=cause, evidence=evidence, holdout=[file_label(e) for e in hold],
         holdout_reason=hold_reason, training=[file_label(e) for e in train],
         base=base_fit, extended=extended, candidates=candidates, gain=gain,
+        gain_channel=gain_channel, noise_M=noise_M, noise_rho_M=noise_rho,
         experiments=experiments, fingerprints=fp_data, settings=settings,
         seconds=_time.perf_counter() - t_start,
     )
@@ -826,7 +922,11 @@ def strain_fit(
     for e in train:
         if e.strain is None:
             continue
-        ms.append(model.magnetization(e.field, e.time))
+        m = model.magnetization(e.field, e.time)
+        if cause == "sensor_offset":
+            # the strain follows the true magnetization, not the offset reading
+            m = m - values["offset"]
+        ms.append(m)
         ss.append(e.strain)
     if not ms:
         return {}

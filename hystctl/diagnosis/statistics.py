@@ -115,3 +115,29 @@ def improvement_z(base: np.ndarray, extended: np.ndarray,
 def bic(rss: float, n: float, n_eff: float, k: int) -> float:
     """BIC with an effective sample size: n_eff ln(RSS / n) + k ln(n_eff) [1]."""
     return float(n_eff * np.log(max(rss, 1e-300) / n) + k * np.log(n_eff))
+
+
+def difference_noise(segments: Sequence[np.ndarray]) -> tuple[float, float]:
+    """Measurement noise (sigma, rho) of residuals from their first differences.
+
+    A smooth misfit s changes little from one sample to the next, while AR(1)
+    noise e (lag-1 coefficient rho, standard deviation sigma) gives differences of
+    variance 2 sigma^2 (1 - rho) with lag-1 autocorrelation -(1 - rho) / 2.  So
+    rho = 1 + 2 corr_1(diff r) (clipped to [0, 0.95]) and
+    sigma^2 = var(diff r) / (2 (1 - rho)), pooled over the segments: the noise floor
+    without the misfit that inflates the residual itself.  On the synthetic null
+    sets it recovers sigma within about 10 % for white and AR(1) (rho 0.8) noise; a
+    smooth misfit much larger than the noise biases it upward (+20 % for a 10 sigma
+    sine over 600 samples at rho 0.8), so it is then an upper bound.
+    Returns (sigma [unit of r], rho [1]); (nan, nan) for too few samples.
+    """
+    ds = [np.diff(np.asarray(s, dtype=float)) for s in segments if np.size(s) >= 4]
+    if not ds:
+        return math.nan, math.nan
+    num = sum(float(d[1:] @ d[:-1]) for d in ds)
+    den = sum(float(d @ d) for d in ds)
+    n = sum(d.size for d in ds)
+    if den <= 0:
+        return 0.0, 0.0
+    rho = float(np.clip(1.0 + 2.0 * num / den, 0.0, 0.95))
+    return math.sqrt(den / n / (2.0 * (1.0 - rho))), rho

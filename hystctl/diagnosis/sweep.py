@@ -21,8 +21,8 @@ from hystctl.diagnosis.engine import DiagnosisSettings, diagnose
 from hystctl.diagnosis.synthetic import SyntheticSpec, generate
 
 CATALOGUED = ("rate_dependence", "thermal_relaxation", "lognormal_coercivity",
-              "quartic_magnetostriction", "sensor_delay")
-COLUMNS = CATALOGUED + ("sensor_offset", NONE)
+              "quartic_magnetostriction", "sensor_delay", "sensor_offset")
+COLUMNS = CATALOGUED + (NONE,)
 
 
 def null_spec(seed: int, samples_per_cycle: int = 600) -> SyntheticSpec:

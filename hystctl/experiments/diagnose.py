@@ -67,6 +67,8 @@ def result_tree(result: DiagnosisResult) -> dict:
     table = [c.row() for c in result.candidates]
     tree: dict = {
         "@attrs": {"cause": result.cause, "evidence": result.evidence, "gain": result.gain,
+                   "gain_channel": result.gain_channel,
+                   "noise_M_A_per_m": result.noise_M, "noise_rho_M": result.noise_rho_M,
                    "holdout": result.holdout, "holdout_reason": result.holdout_reason,
                    "training": result.training, "seconds": result.seconds},
         "base": _fit_group(result.base),
@@ -106,8 +108,9 @@ def markdown_summary(result: DiagnosisResult) -> str:
         f"| chosen ({result.cause}) | {result.extended.fit_rmse:.3%} | "
         f"{result.extended.holdout_rmse:.3%} | {result.extended.holdout_rmse_M:.4g} |",
         "",
-        f"Gain on held-out data: {result.gain:.1%}.  RMSEs in fractions of each channel's "
-        "range (M and, where measured, strain).",
+        f"Gain on held-out data: {result.gain:.1%} (all channels; "
+        f"{result.gain_channel:.1%} on the channel the extension changes).  RMSEs in "
+        "fractions of each channel's range (M and, where measured, strain).",
         "",
         "| cause | status | fingerprint (base -> extended) | held-out RMSE | dBIC (n_eff) "
         "| reason |",
