@@ -32,9 +32,19 @@ def test_diagnose_json_and_outputs(dataset: Path, tmp_path: Path, capsys) -> Non
     assert 0 <= summary["gain"] <= 1
     for row in summary["candidates"]:
         assert {"cause", "holdout_rmse", "criterion", "accepted", "status"} <= set(row)
+    assert 0 <= summary["gain_channel"] <= 1
     tree = read_result(out / "diagnose.h5")
     assert tree["@attrs"]["cause"] == "sensor_delay"
     assert "base" in tree and "extended" in tree and "config" in tree
+    # provenance, residuals of every file and the candidate table are in the result
+    assert tree["@attrs"]["hystctl_version"] and tree["@attrs"]["config_hash"]
+    assert "seed" in tree["@attrs"]
+    flat = json.dumps(tree, default=str)
+    for name in ("major_1Hz", "dwell_b", "minor_biased_1Hz"):
+        assert name in flat
+    table = tree["candidates"]["table"]
+    causes = {r["cause"] for r in (table if isinstance(table, list) else json.loads(table))}
+    assert causes == {r["cause"] for r in summary["candidates"]}
     assert (out / "summary.md").read_text().startswith("# Model discrepancy")
     assert (out / "residuals.png").stat().st_size > 0
     assert (out / "fingerprints.png").stat().st_size > 0
@@ -45,6 +55,13 @@ def test_holdout_pattern_overrides(dataset: Path, tmp_path: Path, capsys) -> Non
                  str(tmp_path / "o"), "--json"])
     assert code == 0
     assert json.loads(capsys.readouterr().out)["holdout"] == ["minor_biased_1Hz.csv"]
+
+    # the flag repeats, and a pattern with a folder matches the end of the path
+    code = main(["diagnose", str(dataset), "--holdout", f"{dataset.name}/dwell_b.csv",
+                 "--holdout", "major_4*", "--out", str(tmp_path / "o2"), "--json"])
+    assert code == 0
+    assert sorted(json.loads(capsys.readouterr().out)["holdout"]) == [
+        "dwell_b.csv", "major_4Hz.csv"]
 
 
 def _one_line_error(capsys) -> str:

@@ -24,7 +24,10 @@ from hystctl.io.hdf5 import write_result
 @app.command()
 def diagnose(
     data: list[str] = typer.Argument(..., metavar="DATA...", help="Folder or files."),
-    holdout: list[str] = typer.Option(None, "--holdout", help="Held-out file pattern(s)."),
+    holdout: list[str] = typer.Option(
+        None, "--holdout",
+        help="Held-out file glob (name, stem or path end); repeat the flag for several: "
+             "--holdout 'major_16*' --holdout dwell_b.csv."),
     out: Path = typer.Option(Path("results/diagnose"), "--out", help="Output folder."),
     config_path: Path = typer.Option(None, "--config", help="YAML config (diagnose section)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
@@ -38,9 +41,11 @@ def diagnose(
     with progress("diagnose", total=1 + len(settings.causes)) as advance:
         result = run_diagnose(experiments, settings, advance)
     out.mkdir(parents=True, exist_ok=True)
-    write_result(out / "diagnose.h5", result_tree(result), config, None, "diagnose")
+    # figures and summary first, the HDF5 result last (atomically): a failure in the
+    # figures never leaves a result that looks complete
     figures = plot_diagnosis(result, out)
     (out / "summary.md").write_text(markdown_summary(result))
+    write_result(out / "diagnose.h5", result_tree(result), config, None, "diagnose")
     summary = {**result.summary(), "out": str(out), "figures": [str(p) for p in figures]}
     text = "\n".join([
         f"cause: {result.cause}",

@@ -62,6 +62,7 @@ from hystctl.diagnosis.catalogue import (
     initial_guess,
     lognormal_start,
     signals,
+    static_structure,
 )
 from hystctl.diagnosis.statistics import bic, difference_noise, effective_size, improvement_z
 from hystctl.errors import ConfigError, DiagnosisError, FitError, HystctlError
@@ -374,8 +375,13 @@ def check_dataset(experiments: Sequence[Experiment]) -> None:
 
 
 def _matches(e: Experiment, pattern: str) -> bool:
+    # file name, stem, experiment name, or the path as given (a pattern with a folder,
+    # e.g. "run2/*.csv", matches the end of the file's path)
     names = {file_label(e), Path(file_label(e)).stem, e.name}
-    return any(fnmatch.fnmatch(n, pattern) for n in names)
+    if any(fnmatch.fnmatch(n, pattern) for n in names):
+        return True
+    src = Path(e.source).as_posix() if e.source else ""
+    return bool(src) and (fnmatch.fnmatch(src, pattern) or fnmatch.fnmatch(src, "*/" + pattern))
 
 
 def choose_holdout(
@@ -833,6 +839,13 @@ def diagnose(
         if c.status == "accepted" and c.cause != cause:
             c.status = "accepted"  # kept: accepted but not chosen (see evidence)
     fp_data = fingerprint_data(base_st + base_sh, extended, quad)
+    try:
+        # the lognormal fingerprint's own view: binned residual per branch (training)
+        centres, up, down, z = static_structure(base_st)
+        fp_data["static"] = {"H": centres, "rising": up, "falling": down, "z": z}
+    except (ValueError, ArithmeticError):
+        pass
+    fp_data["untestable"] = {c.cause: c.reason for c in candidates if c.status == "untestable"}
     return DiagnosisResult(
         cause=cause, evidence=evidence, holdout=[file_label(e) for e in hold],
         holdout_reason=hold_reason, training=[file_label(e) for e in train],

@@ -50,7 +50,7 @@ def plot_diagnosis(result: DiagnosisResult, folder: str | Path) -> list[Path]:
     plt.close(fig)
     paths.append(p)
 
-    fig, ax = plt.subplots(2, 3, figsize=(15, 8))
+    fig, ax = plt.subplots(3, 3, figsize=(15, 12))
     ax = ax.ravel()
     for name, d in files.items():
         if "dHdt" in d:
@@ -88,14 +88,44 @@ def plot_diagnosis(result: DiagnosisResult, folder: str | Path) -> list[Path]:
     ax[4].set_xlabel("M [A/m]")
     ax[4].set_ylabel("strain - lambda(M) [1]")
     ax[4].set_title("quartic_magnetostriction: strain residual vs M")
+    st = result.fingerprints.get("static")
+    if st is not None:
+        ax[5].plot(st["H"], st["rising"], "o-", ms=3, label="rising branch")
+        ax[5].plot(st["H"], st["falling"], "s-", ms=3, label="falling branch")
+        ax[5].axhline(0.0, color="k", lw=0.5)
+        ax[5].legend(fontsize=7)
+    ax[5].set_xlabel("H [A/m]")
+    ax[5].set_ylabel("binned mean M residual [A/m]")
+    ax[5].set_title("lognormal_coercivity: static structure"
+                    + (f" (z = {st['z']:.1f})" if st is not None else ""))
+    names = list(files)
+    means = [float(np.mean(files[n]["residual_M"])) for n in names]
+    ax[6].bar(np.arange(len(names)), means)
+    ax[6].axhline(0.0, color="k", lw=0.5)
+    ax[6].set_xticks(np.arange(len(names)), names, rotation=60, fontsize=6, ha="right")
+    ax[6].set_ylabel("mean M residual per file [A/m]")
+    ax[6].set_title("sensor_offset: mean residual")
+    untestable = result.fingerprints.get("untestable", {})
+    panel_cause = {0: ("rate_dependence", "sensor_delay"), 1: ("thermal_relaxation",),
+                   2: ("rate_dependence",), 3: ("sensor_delay",),
+                   4: ("quartic_magnetostriction",)}
+    for i, causes in panel_cause.items():
+        why = [f"{c}: {untestable[c]}" for c in causes if c in untestable]
+        if why and len(why) == len(causes):
+            ax[i].text(0.5, 0.5, "untestable here\n" + "\n".join(why), ha="center",
+                       va="center", transform=ax[i].transAxes, fontsize=8, wrap=True)
     rows = [c for c in result.candidates if c.fingerprint is not None]
-    ax[5].barh([c.cause for c in rows], [c.fingerprint for c in rows], label="base")
-    ax[5].barh([c.cause for c in rows],
+    ax[7].barh([c.cause for c in rows], [c.fingerprint for c in rows], label="base")
+    ax[7].barh([c.cause for c in rows],
                [c.fingerprint_after if c.fingerprint_after is not None else np.nan for c in rows],
                height=0.4, label="extended")
-    ax[5].set_xlabel("fingerprint statistic [1]")
-    ax[5].legend(fontsize=7)
-    ax[5].set_title("fingerprints, base vs refitted extension")
+    ax[7].set_xlabel("fingerprint statistic [1]")
+    ax[7].legend(fontsize=7)
+    ax[7].set_title("fingerprints, base vs refitted extension")
+    ax[8].axis("off")
+    ax[8].text(0.0, 1.0, "\n".join(f"{c.cause}: {c.status}" for c in result.candidates)
+               + f"\n\nchosen: {result.cause}", va="top", fontsize=9, family="monospace",
+               transform=ax[8].transAxes)
     fig.tight_layout()
     p = folder / "fingerprints.png"
     fig.savefig(p, dpi=110)
