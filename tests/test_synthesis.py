@@ -130,7 +130,7 @@ def test_cross_check_slycot_h2(slycot_problem) -> None:
 
 def test_cross_check_slycot_hinf_gamma(slycot_problem) -> None:
     # SLICOT sb10ad (job=1: bisection, gtol 1e-4, from gamma 10) returns its optimal gamma.
-    # Measured: 0.23331 against our gamma_opt 0.23392, 0.26 % apart.  (An earlier note here
+    # Measured: 0.23331 against our gamma_opt 0.23384, 0.23 % apart.  (An earlier note here
     # and in the README said sb10ad returns 0.158; re-running this exact call gives
     # 0.23331.)  Tolerance 1 %: the issue's bar; it is ~10x our bisection's rel_tol 1e-3
     # plus sb10ad's gtol 1e-4, and sb10ad's estimate itself sits 0.2 % below the norm its
@@ -149,10 +149,10 @@ def test_cross_check_slycot_sb10fd_bracket(slycot_problem) -> None:
     # SLICOT sb10fd builds the central controller at a given gamma.  0.5 % above our
     # gamma_opt it must succeed and its closed loop must be stable with norm <= that gamma;
     # 0.5 % below, no controller can reach that gamma.  sb10fd does not reliably detect
-    # infeasibility near the optimum (measured: it refuses at 0.99x, "X-Riccati not
-    # solved", but at 0.995x returns a controller reaching only 0.23383 > 0.23275; with a
-    # gamma_opt 3.5e-5 higher it refused at 0.995x and accepted 0.99x), so below the
-    # optimum we accept either a refusal or a controller that misses the gamma.
+    # infeasibility near the optimum (measured with gamma_opt 0.23384: it refuses at
+    # 0.99x, "X-Riccati not solved", but at 0.995x returns a controller reaching only
+    # 0.23383 > 0.23267; with gamma_opt 0.23392 it refused at 0.995x and accepted 0.99x),
+    # so below the optimum we accept either a refusal or a controller that misses it.
     # +-0.5 %: 5x our rel_tol 1e-3.
     gp, _, hinf = slycot_problem
     G = gp.system()
