@@ -177,6 +177,15 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
     return "\n".join(lines).rstrip() + "\n"
 
 
+def _row_convergence(r: dict[str, Any], present: str) -> dict[str, Any] | None:
+    """A study row's halved-step check in :func:`convergence_label`'s form (None if absent)."""
+    if present not in r:
+        return None
+    return {"relative_change": r.get("halved_step_change", math.nan),
+            "measured": bool(r.get("convergence_measured")),
+            "threshold": r.get("convergence_threshold", 0.05)}
+
+
 def _metric_cells(m: dict[str, Any]) -> str:
     """Peak, RMS and hold peak; an unstable run shows UNSTABLE, never a number."""
     if m.get("unstable"):
@@ -394,10 +403,7 @@ def _stroke_study(study: dict[str, Any] | None) -> list[str]:
         if "error" in r:
             out.append(f"{lead} - | - | - | not run: {r['error'][:80]} |")
             continue
-        conv = ({"relative_change": r.get("halved_step_change", math.nan),
-                 "measured": bool(r.get("convergence_measured")),
-                 "threshold": r.get("convergence_threshold", 0.05)}
-                if "halved_step_change" in r else None)
+        conv = _row_convergence(r, "halved_step_change")
         peak = "UNSTABLE" if r.get("unstable") else _f(r["max_error_um"])
         rms = "UNSTABLE" if r.get("unstable") else _f(r["rms_error_um"])
         out.append(f"{lead} {peak} | {rms} | {convergence_label(conv)} | "
@@ -431,10 +437,7 @@ def _scale_factor_study(study: dict[str, Any] | None) -> list[str]:
         if "error" in r:
             out.append(f"{lead} - | - | - | - | not run: {r['error'][:80]} |")
             continue
-        conv = ({"relative_change": r.get("halved_step_change", math.nan),
-                 "measured": bool(r.get("convergence_measured")),
-                 "threshold": r.get("convergence_threshold", 0.05)}
-                if "convergence_measured" in r else None)
+        conv = _row_convergence(r, "convergence_measured")
         out.append(f"{lead} {_metric_cells(r)} | {convergence_label(conv)} | "
                    f"{_pass_cell(r, conv)} |")
     out.append("")

@@ -21,6 +21,16 @@ import numpy as np  # noqa: E402
 from hystctl.simulation.closed_loop import ClosedLoopResult  # noqa: E402
 
 
+def _finish(fig, ax, title: str, path: Path) -> Path:
+    """Legend, title, layout; write the PNG and close the figure."""
+    ax.legend(fontsize=8)
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def tracking_figure(result: ClosedLoopResult, path: str | Path, title: str) -> Path:
     """Reference vs position and the tracking error; PNG at ``path``."""
     path = Path(path)
@@ -87,12 +97,7 @@ def mismatch_figure(rows: list[dict], tolerance_um: float, nominal_um: float,
     ax.axvline(nominal_um, color="k", ls=":", label=f"no mismatch {nominal_um:.2f} um")
     ax.set_xlabel("peak milling error [um]")
     ax.set_ylabel("draws")
-    ax.legend(fontsize=8)
-    ax.set_title(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _finish(fig, ax, title, path)
 
 
 def delta_h_figure(rows: list[dict], path: str | Path, title: str) -> Path:
@@ -132,12 +137,7 @@ def bias_figure(rows: list[dict], tolerance_um: float, path: str | Path, title: 
     ax.axhline(tolerance_um, color="C3", ls="--", lw=0.8)
     ax.set_xlabel("bias field H_0 [kA/m]")
     ax.set_ylabel("peak milling error [um]")
-    ax.legend(fontsize=8)
-    ax.set_title(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _finish(fig, ax, title, path)
 
 
 def stroke_figure(rows: list[dict], tolerance_um: float, path: str | Path,
@@ -157,12 +157,7 @@ def stroke_figure(rows: list[dict], tolerance_um: float, path: str | Path,
     ax.axhline(tolerance_um, color="C3", ls="--", lw=0.8, label=f"tolerance {tolerance_um:g} um")
     ax.set_xticks(x, labels, fontsize=8)
     ax.set_ylabel("peak milling error [um]")
-    ax.legend(fontsize=8)
-    ax.set_title(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _finish(fig, ax, title, path)
 
 
 def scale_factor_figure(rows: list[dict], tolerance_um: float, path: str | Path,
@@ -177,9 +172,4 @@ def scale_factor_figure(rows: list[dict], tolerance_um: float, path: str | Path,
     ax.axhline(tolerance_um, color="C3", ls="--", lw=0.8, label=f"tolerance {tolerance_um:g} um")
     ax.set_xlabel("kappa / nominal kappa (chord slope)")
     ax.set_ylabel("peak milling error [um]")
-    ax.legend(fontsize=8)
-    ax.set_title(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _finish(fig, ax, title, path)
