@@ -6,7 +6,11 @@ Forward: Terfenol-D (Section 2.1), 32 x 32 quadrature, a realistic drive (a
 4e5 A/m target magnetization, 1 kHz, 2 s) with Delta-H = 2 A/m, at 32 x 32 and at
 the shipped 64 x 64; both inverses are warmed up and timed as the best of
 :data:`hystctl.experiments.invert.TIMING_REPEATS` runs.  All ratios are measured
-against a reference run in the same process.
+against a reference run in the same process.  Three references for Algorithm 1:
+compiled on the same incremental relay kernel as the exact inverse (the hardest);
+compiled with every forward evaluation a full O(N) sum (14), as Section 2.2 costs
+it (:func:`hystctl.models._relay_kernels.algorithm1_full_sum_trajectory`); and the
+published loop in plain Python over the model's ``step``.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ import numpy as np
 
 from hystctl.experiments.invert import InvertConfig, run_invert
 from hystctl.inverse import Algorithm1Inverse
+from hystctl.models import _relay_kernels as kern
 from hystctl.models.hem import HomogenizedEnergyModel
 from hystctl.models.parameters import TERFENOL_D, QuadratureSettings, parameter_set
 
@@ -71,6 +76,8 @@ def run() -> dict:
         algo._step_generic(st, float(m_new))
     python_us = (time.perf_counter() - t0) / head.size * 1e6
     exact_us = res.exact.seconds / res.target.size * 1e6
+    full_us = _algorithm1_full_sum_us(inv_model, res.target, cfg.inverse.field_step,
+                                      algo.max_steps, res.algorithm1.field)
     return {
         "forward_step_us": fast_us,
         "forward_reference_step_us": ref_us,
@@ -82,9 +89,34 @@ def run() -> dict:
         "inverse_algorithm1_python_us_per_sample": python_us,
         "inverse_speedup_vs_algorithm1_python": python_us / exact_us,
         "inverse_algorithm1_us_per_sample": res.algorithm1.seconds / res.target.size * 1e6,
+        "inverse_algorithm1_full_sum_us_per_sample": full_us,
+        "inverse_speedup_vs_algorithm1_full_sum": full_us / exact_us,
         "inverse_rel_error_exact": s["exact"]["max_rel_error"],
         "inverse_rel_error_algorithm1": s["algorithm1"]["max_rel_error"],
         "inverse_rms_rel_error_exact": s["exact"]["rms_rel_error"],
         "inverse_rms_rel_error_algorithm1": s["algorithm1"]["rms_rel_error"],
         "inverse_jump_bound_rel": s["jump_bound_rel"],
     }
+
+
+def _algorithm1_full_sum_us(model: HomogenizedEnergyModel, target: np.ndarray,
+                            field_step: float, max_steps: int,
+                            reference_field: np.ndarray) -> float:
+    """us per sample of Algorithm 1 with full-sum (14) evaluations (best of 3, warm)."""
+    best = float("inf")
+    for _ in range(4):  # the first run compiles
+        st = model.initial_state(0.0)
+        h = np.empty_like(target)
+        m = np.empty_like(target)
+        t0 = time.perf_counter()
+        n = kern.algorithm1_full_sum_trajectory(
+            model._thresholds, model._perm, model._weights, st.orientation, st.cache,
+            st.field, model.slope, model.offset, model.jump_scale, target, field_step,
+            max_steps, h, m)
+        best = min(best, time.perf_counter() - t0)
+        if n < 0:
+            raise RuntimeError("full-sum Algorithm 1 did not reach a target")
+    # it is the same algorithm: the same fields as the incremental Algorithm 1
+    if not np.allclose(h, reference_field, rtol=0.0, atol=1e-6 * np.max(np.abs(reference_field))):
+        raise RuntimeError("full-sum Algorithm 1 disagrees with the incremental one")
+    return best / target.size * 1e6

@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 
 from hystctl.errors import ConfigError, SimulationError
 from hystctl.inverse import Algorithm1Inverse, ExactInverse
+from hystctl.models import _relay_kernels as kern
 from hystctl.models.hem import HomogenizedEnergyModel
 from hystctl.models.parameters import TERFENOL_D, QuadratureSettings
 
@@ -125,6 +126,27 @@ def test_compiled_algorithm1_matches_plain_python_loop(seed: int, field_step: fl
                                atol=1e-9)
     assert fast.last_evaluations == plain.last_evaluations
     np.testing.assert_allclose(fast.last_brackets, plain.last_brackets, rtol=0, atol=ROUNDOFF)
+
+
+@given(seed=st.integers(0, 2**31 - 1), field_step=st.sampled_from([2.0, 50.0, 500.0]))
+def test_full_sum_algorithm1_is_the_same_algorithm(seed: int, field_step: float) -> None:
+    # The bench's cost reference (every forward evaluation a full O(N) sum (14), as
+    # Section 2.2 costs it) must be the same algorithm as the incremental one: same
+    # fields and evaluation counts (tolerance: round-off of a 64-term sum, 1e-9 of the
+    # saturation scale, as in the plain-loop test above)
+    target = _targets(seed, 60, 4e5)
+    fast = Algorithm1Inverse(MODEL, field_step)
+    h_fast = fast.invert(target)
+    st_ = MODEL.initial_state(0.0)
+    h = np.empty_like(target)
+    m = np.empty_like(target)
+    n = kern.algorithm1_full_sum_trajectory(
+        MODEL._thresholds, MODEL._perm, MODEL._weights, st_.orientation, st_.cache,
+        st_.field, MODEL.slope, MODEL.offset, MODEL.jump_scale, target, field_step,
+        fast.max_steps, h, m)
+    assert n == fast.last_evaluations
+    np.testing.assert_allclose(h, h_fast, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(m, MODEL.magnetization(h), rtol=0, atol=ROUNDOFF)
 
 
 def test_algorithm1_out_of_range_raises_and_leaves_state() -> None:

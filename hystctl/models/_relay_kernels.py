@@ -286,6 +286,89 @@ def algorithm1_trajectory(
 
 
 @njit(cache=True)
+def _full_sum_at(up_of, down_of, weights, orientation, field):
+    """S of (14) at ``field`` summed over every relay from its state at the walk's start.
+
+    The walk of Algorithm 1 is monotone, so relay r is up if ``field`` >= its up
+    threshold, down if ``field`` <= its down threshold, else as it was: the
+    published cost of one forward evaluation, O(N), without the sorted thresholds.
+    """
+    s = 0.0
+    for r in range(weights.size):
+        o = orientation[r]
+        if field >= up_of[r]:
+            o = 1.0
+        elif field <= down_of[r]:
+            o = -1.0
+        s += weights[r] * o
+    return s
+
+
+@njit(cache=True)
+def algorithm1_full_sum_trajectory(
+    thresholds: np.ndarray,
+    perm: np.ndarray,
+    weights: np.ndarray,
+    orientation: np.ndarray,
+    cache: np.ndarray,
+    field_prev: float,
+    slope: float,
+    offset: float,
+    jump_scale: float,
+    targets: np.ndarray,
+    field_step: float,
+    max_steps: int,
+    out_field: np.ndarray,
+    out_magnetization: np.ndarray,
+) -> int:
+    """Algorithm 1 as published, compiled: every step evaluates (14) by a full sum.
+
+    The same walk and interpolation as :func:`algorithm1_trajectory` (so the
+    same fields to round-off), but each forward evaluation costs O(N) over all
+    relays instead of the incremental O(crossed relays): the cost model of
+    Section 2.2, used as the speed reference of the inverses.  Returns the total
+    evaluations, or -(k + 1) if sample k failed.
+    """
+    n_rel = weights.size
+    up_of = np.empty(n_rel)
+    down_of = np.empty(n_rel)
+    for k in range(n_rel):
+        up_of[perm[0, k]] = thresholds[0, k]
+        down_of[perm[1, k]] = thresholds[1, k]
+    h = field_prev
+    total = 0
+    for k in range(targets.size):
+        target = targets[k]
+        m_last = slope * h + offset + jump_scale * _full_sum_at(
+            up_of, down_of, weights, orientation, h)
+        dm = target - m_last
+        if dm == 0.0:
+            out_field[k] = h
+            out_magnetization[k] = m_last
+            continue
+        sgn = 1.0 if dm > 0.0 else -1.0
+        h_last = h
+        n = 0
+        while True:
+            h_tmp = h_last + field_step * sgn
+            m_tmp = slope * h_tmp + offset + jump_scale * _full_sum_at(
+                up_of, down_of, weights, orientation, h_tmp)
+            n += 1
+            if n > max_steps:
+                return -(k + 1)
+            if sgn * (target - m_tmp) < 0.0:
+                break
+            h_last, m_last = h_tmp, m_tmp
+        h_new = h_last + (target - m_last) * (h_tmp - h_last) / (m_tmp - m_last)
+        s_new = advance(thresholds, perm, weights, orientation, cache, h, h_new)
+        h = h_new
+        out_field[k] = h
+        out_magnetization[k] = slope * h + offset + jump_scale * s_new
+        total += n
+    return total
+
+
+@njit(cache=True)
 def exact_inverse_step(
     thresholds: np.ndarray,
     perm: np.ndarray,
