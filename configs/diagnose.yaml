@@ -7,6 +7,13 @@ diagnose:
   min_gain: 0.02            # floor only; holdout_z is the noise-floor test
   bic_margin: 10.0
   fingerprint_fraction: 0.5
+  # misfit-dominated regime (no measurable noise floor: the residual's differences have
+  # lag-1 >= misfit_rho, the clip, and the base held-out residual >= misfit_ratio x that
+  # upper-bound noise): refit every testable cause, accept on a held-out gain >= misfit_gain
+  # on every held-out file (5x the largest null-set gain, 5.3 % over 60 seeds)
+  misfit_rho: 0.95
+  misfit_ratio: 1.5
+  misfit_gain: 0.25
 synthetic:
   effect: sensor_delay      # the hidden effect of the generated set
   seed: 7

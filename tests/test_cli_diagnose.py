@@ -112,3 +112,11 @@ def test_measured_ferrite_runs_and_marks_untestable(measured_dir: Path, tmp_path
     assert status["rate_dependence"] == "untestable"
     assert status["quartic_magnetostriction"] == "untestable"
     assert s["holdout"] == ["loop_1_Hmax_8.csv"]
+    # measured outcome (README "Measured data"): 129 samples per loop and a smooth
+    # misfit, so the residual's differences give no noise floor (lag-1 at the 0.95
+    # clip): the misfit-dominated regime, every testable cause refitted; the lognormal
+    # density (10) cuts the held-out RMSE by about half (53 %), far above the 25 % bar
+    assert s["regime"] == "misfit-dominated"
+    assert status["lognormal_coercivity"] in ("accepted", "rejected")
+    assert status["sensor_offset"] in ("accepted", "rejected")
+    assert s["cause"] == "lognormal_coercivity" and s["gain"] >= 0.25

@@ -169,6 +169,8 @@ def test_implausible_parameters_are_named() -> None:
 def test_none_on_clean_white_noise() -> None:
     r = diagnose(generate(SyntheticSpec(effect="none", seed=1)).experiments)
     assert r.cause == "none", [c.row() for c in r.candidates]
+    # white noise is measurable from the differences: the noise-floor regime
+    assert r.regime == "noise floor" and r.noise_rho_M < 0.2
 
 
 def test_sensor_delay_found() -> None:

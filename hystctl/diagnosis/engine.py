@@ -127,6 +127,24 @@ class DiagnosisSettings:
         (10) at the fitted normal's mean coercive field [1].  They span 0.3-1.1:
         with starts only at 0.3 and 0.55, data with b = 0.75-0.82 were refitted at
         b = 0.56 (a local minimum; fingerprint 21 -> 15) instead of 0.83 (21 -> 4.8).
+    misfit_rho : float
+        The *misfit-dominated* regime holds when the noise's lag-1 coefficient from
+        the residual's differences (:func:`~hystctl.diagnosis.statistics.difference_noise`)
+        reaches this clip (the residual is smooth even from one sample to the next,
+        so no noise floor can be measured) [1] ...
+    misfit_ratio : float
+        ... and the base model's held-out M residual is at least this many times that
+        (upper-bound) noise estimate [1]: 1.5 means more than 55 % of its variance is
+        misfit even if the noise were as large as its upper bound.  Then every
+        n_eff-based test is void (n_eff falls to a few samples per loop), so every
+        testable cause is refitted and one is accepted on a *material* held-out gain
+        instead: ...
+    misfit_gain : float
+        ... at least this relative held-out RMSE gain, with every held-out file
+        improved, the BIC not worse, the fingerprint gate and a plausible parameter
+        [1].  0.25 is about 5x the largest held-out gain of any nominated candidate on
+        60 null sets (5.3 %).  The synthetic sets never enter this regime (their noise
+        lag-1 estimates are 0.0-0.85 over the 78 sweep sets); the measured loops do.
     """
 
     holdout: list[str] = field(default_factory=list)
@@ -144,6 +162,9 @@ class DiagnosisSettings:
     restarts: int = 3
     lognormal_log_spreads: list[float] = field(
         default_factory=lambda: [0.3, 0.55, 0.8, 1.1])
+    misfit_rho: float = 0.95
+    misfit_ratio: float = 1.5
+    misfit_gain: float = 0.25
 
     def __post_init__(self) -> None:
         bad = [c for c in self.causes if c not in CATALOGUE]
@@ -166,6 +187,11 @@ class DiagnosisSettings:
             raise ConfigError("DiagnosisSettings.restarts must be >= 0")
         if not 1 <= self.base_starts <= 3:
             raise ConfigError("DiagnosisSettings.base_starts must be 1, 2 or 3")
+        if not 0 < self.misfit_rho <= 0.95:
+            raise ConfigError("DiagnosisSettings.misfit_rho must be in (0, 0.95] (0.95 is "
+                              "the clip of the difference estimator)")
+        if not self.misfit_ratio > 1 or not 0 < self.misfit_gain < 1:
+            raise ConfigError("DiagnosisSettings: need misfit_ratio > 1 and 0 < misfit_gain < 1")
         if self.lognormal_log_spreads and min(self.lognormal_log_spreads) <= 0:
             raise ConfigError("DiagnosisSettings.lognormal_log_spreads: give positive b "
                               "values, e.g. [0.3, 0.55]")
@@ -284,6 +310,9 @@ class DiagnosisResult:
     noise_rho_M : float
         Its lag-1 coefficient; at the 0.95 clip the differences are dominated by a
         smooth misfit, and ``noise_M`` is an upper bound [1].
+    regime : str
+        ``"noise floor"`` (the gates test against the measured noise) or
+        ``"misfit-dominated"`` (see ``DiagnosisSettings.misfit_rho``) [-].
     gain_channel : float
         The chosen candidate's gain on the channel its extension changes (the one
         the acceptance gates test; the strain alone for a quartic term) [1].
@@ -306,6 +335,7 @@ class DiagnosisResult:
     gain_channel: float
     noise_M: float
     noise_rho_M: float
+    regime: str
     experiments: list[Experiment]
     fingerprints: dict
     settings: DiagnosisSettings
@@ -327,6 +357,7 @@ class DiagnosisResult:
             "gain_channel": self.gain_channel,
             "noise_M_A_per_m": self.noise_M,
             "noise_rho_M": self.noise_rho_M,
+            "regime": self.regime,
             "extended_holdout_over_noise": (self.extended.holdout_rmse_M / self.noise_M
                                             if self.noise_M > 0 else None),
             "holdout": self.holdout,
@@ -639,6 +670,10 @@ def diagnose(
     )
     rss0, n0, parts0 = _training_stats(scorer, base_st)
     n_eff = effective_size(parts0)
+    noise_M, noise_rho = difference_noise([r for r, _ in base_fit.residuals.values()])
+    misfit_regime = bool(
+        noise_rho >= settings.misfit_rho and noise_M > 0
+        and base_fit.holdout_rmse_M >= settings.misfit_ratio * noise_M)
 
     # -- 2. candidates ---------------------------------------------------------------------
     candidates: list[Candidate] = []
@@ -660,7 +695,7 @@ def diagnose(
         cand = Candidate(cause, "rejected", "", fingerprint=fp.statistic)
         bar = (settings.nominate_z_generic if cause in GENERIC_FINGERPRINTS
                else settings.nominate_z)
-        if not fp.statistic > bar:
+        if not fp.statistic > bar and not misfit_regime:
             cand.status = "not nominated"
             cand.reason = f"fingerprint {fp.statistic:.1f} <= {bar:g}: {fp.note}"
             candidates.append(cand)
@@ -708,13 +743,27 @@ def diagnose(
             extra_params = [p for p in params if p.name not in base_names]
             at_bound = [p.name for p in extra_params if _at_bound(p, ext_values[p.name])]
             fails = []
-            if not gain >= settings.min_gain:
-                fails.append(f"held-out gain {gain:.1%} < {settings.min_gain:.0%}")
-            if not cand.holdout_z > settings.holdout_z:
-                fails.append(f"held-out improvement z = {cand.holdout_z:.1f} <= "
-                             f"{settings.holdout_z:g} (within the noise)")
-            if not cand.criterion < -settings.bic_margin:
-                fails.append(f"BIC change {cand.criterion:+.1f} > -{settings.bic_margin:g}")
+            if misfit_regime:
+                # no measurable noise floor: a material gain on every held-out file
+                worse = [file_label(a.experiment) for a, b in zip(base_sh, sh, strict=True)
+                         if sum(float(x @ x) for x in scorer.scaled(b)[ch])
+                         >= sum(float(x @ x) for x in scorer.scaled(a)[ch])]
+                if not gain >= settings.misfit_gain:
+                    fails.append(f"held-out gain {gain:.1%} < {settings.misfit_gain:.0%} "
+                                 "(misfit-dominated: a material gain is needed)")
+                if worse:
+                    fails.append(f"held-out {', '.join(worse)} not improved")
+                if not cand.criterion < 0:
+                    fails.append(f"BIC change {cand.criterion:+.1f} >= 0")
+            else:
+                if not gain >= settings.min_gain:
+                    fails.append(f"held-out gain {gain:.1%} < {settings.min_gain:.0%}")
+                if not cand.holdout_z > settings.holdout_z:
+                    fails.append(f"held-out improvement z = {cand.holdout_z:.1f} <= "
+                                 f"{settings.holdout_z:g} (within the noise)")
+                if not cand.criterion < -settings.bic_margin:
+                    fails.append(f"BIC change {cand.criterion:+.1f} > "
+                                 f"-{settings.bic_margin:g}")
             limit = max(settings.fingerprint_floor, settings.fingerprint_fraction * fp.statistic)
             if not after.statistic < limit:
                 fails.append(f"fingerprint stays ({fp.statistic:.1f} -> {after.statistic:.1f})")
@@ -783,8 +832,6 @@ def diagnose(
                              _extra_starts=[dict(better.values)])
             again.seconds = _time.perf_counter() - t_start
             return again
-    noise_M, noise_rho = difference_noise([r for r, _ in base_fit.residuals.values()])
-
     def adequacy(fit: ModelFit, who: str) -> str:
         if not noise_M > 0:
             return ""
@@ -818,6 +865,9 @@ def diagnose(
                f"held-out RMSE: "
                f"{', '.join(others)}" if others else "")
             + adequacy(extended, "the extended model's")
+            + (f"; accepted in the misfit-dominated regime (no measurable noise floor: a "
+               f"held-out gain >= {settings.misfit_gain:.0%} on every held-out file replaced "
+               "the noise-floor z and BIC margin)" if misfit_regime else "")
             + "."
         )
     else:
@@ -833,6 +883,9 @@ def diagnose(
                f"; untestable here: {', '.join(untestable)} (see the table for what each needs)")
             + ("" if not failed else f"; failed fits: {', '.join(failed)}")
             + adequacy(base_fit, "the base model's")
+            + (f"; misfit-dominated (no measurable noise floor): every testable cause was "
+               f"refitted and none gained {settings.misfit_gain:.0%} on every held-out file"
+               if misfit_regime else "")
             + "."
         )
     for c in candidates:
@@ -851,6 +904,7 @@ def diagnose(
         holdout_reason=hold_reason, training=[file_label(e) for e in train],
         base=base_fit, extended=extended, candidates=candidates, gain=gain,
         gain_channel=gain_channel, noise_M=noise_M, noise_rho_M=noise_rho,
+        regime="misfit-dominated" if misfit_regime else "noise floor",
         experiments=experiments, fingerprints=fp_data, settings=settings,
         seconds=_time.perf_counter() - t_start,
     )

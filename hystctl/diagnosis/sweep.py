@@ -43,7 +43,8 @@ def run_one(spec: SyntheticSpec, settings: DiagnosisSettings | None = None) -> d
     t0 = time.perf_counter()
     r = diagnose(generate(spec).experiments, settings)
     return {"effect": spec.effect, "seed": spec.seed, "noise": spec.noise, "cause": r.cause,
-            "seconds": time.perf_counter() - t0,
+            "seconds": time.perf_counter() - t0, "regime": r.regime,
+            "noise_rho_M": r.noise_rho_M,
             "candidates": [{k: c.row()[k] for k in ("cause", "status", "fingerprint",
                                                      "fingerprint_after", "holdout_z",
                                                      "gain", "criterion")}

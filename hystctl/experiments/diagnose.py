@@ -67,7 +67,7 @@ def result_tree(result: DiagnosisResult) -> dict:
     table = [c.row() for c in result.candidates]
     tree: dict = {
         "@attrs": {"cause": result.cause, "evidence": result.evidence, "gain": result.gain,
-                   "gain_channel": result.gain_channel,
+                   "gain_channel": result.gain_channel, "regime": result.regime,
                    "noise_M_A_per_m": result.noise_M, "noise_rho_M": result.noise_rho_M,
                    "holdout": result.holdout, "holdout_reason": result.holdout_reason,
                    "training": result.training, "seconds": result.seconds},
