@@ -317,3 +317,19 @@ def test_milling_50hz_study_with_its_syntheses(monkeypatch: pytest.MonkeyPatch) 
         if r["variant"] == "recentred" and r["case"] != "case-iii":
             assert r["linear_error_estimate_um"] == pytest.approx(r["max_error_um"], rel=0.25)
     assert res.summary["runs"] == len(res.rows)
+
+
+def test_report_has_the_diagnosis_section() -> None:
+    from hystctl.experiments.report import build_report
+
+    # one row per `hystctl diagnose --json` summary, with its cause, regime and gain
+    d = {"cause": "lognormal_coercivity", "regime": "misfit-dominated", "gain": 0.534,
+         "base": {"holdout_rmse": 0.0277}, "extended": {"holdout_rmse": 0.0129},
+         "holdout": ["loop_1_Hmax_8.csv"], "evidence": "lognormal_coercivity explains it."}
+    text = build_report({}, {}, make_all_seconds=None, bench=None, config_notes={},
+                        diagnoses={"diagnose-mnzn": d})
+    assert "## Model discrepancy" in text
+    assert ("| diagnose-mnzn | `lognormal_coercivity` | misfit-dominated | 2.77% -> 1.29% | "
+            "53% | loop_1_Hmax_8.csv |") in text
+    assert "Model discrepancy" not in build_report({}, {}, make_all_seconds=None, bench=None,
+                                                   config_notes={})

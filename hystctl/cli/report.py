@@ -180,8 +180,13 @@ def report(
             elapsed = None
     bench_path = results_dir / "bench.json"
     bench = json.loads(bench_path.read_text()) if bench_path.exists() else None
+    diagnoses = {}
+    for path in sorted(results_dir.glob("diagnose*.json")):
+        d = json.loads(path.read_text())
+        if isinstance(d, dict) and "cause" in d and "evidence" in d:  # not diagnose-synth's
+            diagnoses[path.stem] = d
     text = build_report(sims, studies, make_all_seconds=elapsed, bench=bench,
-                        config_notes=_notes(sims))
+                        config_notes=_notes(sims), diagnoses=diagnoses)
     out = out or results_dir / "report.md"
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(".md.tmp")

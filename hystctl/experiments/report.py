@@ -76,7 +76,8 @@ def _fig(links: list[str]) -> str:
 def build_report(sims: dict[tuple[str, str], dict[str, Any]],
                  studies: dict[str, dict[str, Any]],
                  *, make_all_seconds: float | None, bench: dict[str, Any] | None,
-                 config_notes: dict[str, Any]) -> str:
+                 config_notes: dict[str, Any],
+                 diagnoses: dict[str, dict[str, Any]] | None = None) -> str:
     """Markdown of the reproduction report.
 
     Parameters
@@ -92,6 +93,8 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
         ``results/bench.json`` if present.
     config_notes : dict
         The choices to state: control rate, bias, Delta-H, quadrature, scale factor.
+    diagnoses : dict or None
+        Data-set label -> the ``hystctl diagnose --json`` summary.
     """
     lines = ["# hystctl reproduction report: Smith & Nealis, Section 4", ""]
     if make_all_seconds is not None:
@@ -173,8 +176,26 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
     if notes:
         lines += ["### Where the paper is not reproduced, and why", ""] + notes + [""]
     lines += _studies(studies)
+    lines += _diagnoses(diagnoses or {})
     lines += _choices(config_notes, bench)
     return "\n".join(lines).rstrip() + "\n"
+
+
+def _diagnoses(diagnoses: dict[str, dict[str, Any]]) -> list[str]:
+    """The model-discrepancy section: one row per ``hystctl diagnose`` run."""
+    if not diagnoses:
+        return []
+    out = ["## Model discrepancy (`hystctl diagnose`)", "",
+           "| data set | cause | regime | held-out RMSE, base -> extended | gain | held out |",
+           "| --- | --- | --- | --- | --- | --- |"]
+    for name, d in diagnoses.items():
+        out.append(f"| {name} | `{d['cause']}` | {d.get('regime', '-')} | "
+                   f"{d['base']['holdout_rmse']:.2%} -> {d['extended']['holdout_rmse']:.2%} | "
+                   f"{d['gain']:.0%} | {', '.join(d['holdout'])} |")
+    out.append("")
+    out += [f"* **{name}**: {d['evidence']}" for name, d in diagnoses.items()]
+    out.append("")
+    return out
 
 
 def _row_convergence(r: dict[str, Any], present: str) -> dict[str, Any] | None:
