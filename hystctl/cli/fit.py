@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import tempfile
 from dataclasses import replace
 from pathlib import Path
@@ -49,14 +50,18 @@ def fit(
         truth = {**hem_observables(config.model, config.quadrature),
                  **hem_combinations(config.model)}
     result = run_fit(config, fit_exps, val_exps, truth=truth, seed=seed)
-    # The figure first: if plotting fails, no result is left behind; if the result
-    # cannot be written, the new figure is removed again (both writes are atomic).
-    png = plot_fit(result, out.with_suffix(".png"))
+    # The figure first, to a temporary name; then the result (atomic); then the figure
+    # renamed into place: a plotting or writing failure leaves neither file, and never
+    # an old result beside a new figure.
+    png = out.with_suffix(".png")
+    png.parent.mkdir(parents=True, exist_ok=True)
+    png_tmp = png.with_name(f".{png.name}.tmp")
     try:
+        plot_fit(result, png_tmp)
         write_result(out, result_tree(result), config, seed, "fit")
-    except BaseException:
-        png.unlink(missing_ok=True)
-        raise
+        os.replace(png_tmp, png)
+    finally:
+        png_tmp.unlink(missing_ok=True)
     summary = result.summary()
     summary["out"] = str(out)
     summary["figure"] = str(png)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import typer
@@ -39,13 +40,17 @@ def invert(
             "magnetization": inv.magnetization,
             "error": inv.error,
         }
-    # The figure first: if plotting fails, no result is left behind.
-    figure = plot_inverse_errors(result, out.with_suffix(".png"))
+    # The figure first, to a temporary name; then the result (atomic); then the figure
+    # renamed into place: a plotting or writing failure leaves neither file.
+    figure = out.with_suffix(".png")
+    figure.parent.mkdir(parents=True, exist_ok=True)
+    fig_tmp = figure.with_name(f".{figure.name}.tmp")
     try:
+        plot_inverse_errors(result, fig_tmp)
         written = write_result(out, tree, cfg, seed=None, command="invert")
-    except BaseException:
-        Path(figure).unlink(missing_ok=True)
-        raise
+        os.replace(fig_tmp, figure)
+    finally:
+        fig_tmp.unlink(missing_ok=True)
     summary["out"] = str(written)
     summary["figure"] = str(figure)
     a, e = summary["algorithm1"], summary["exact"]

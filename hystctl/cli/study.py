@@ -128,7 +128,9 @@ def study(
             except HystctlError:
                 pass  # the case iii rows say so
         result = st.run_bias(cfg, sim, {k: v[0] for k, v in used.items()})
-    tree = study_tree(name, result.rows, {**result.summary, "controller_kind": kind}, used)
+    # the stroke and scale-factor studies run both controllers whatever --controller says
+    kinds = "h2+hinf" if name in ("stroke", "scale-factor") else kind
+    tree = study_tree(name, result.rows, {**result.summary, "controller_kind": kinds}, used)
     written = write_result(out, tree, {"study": cfg, "simulate": sim},
                            seed=cfg.mismatch.seed if name == "mismatch" else None,
                            command=f"study {name}")

@@ -171,9 +171,13 @@ def check_assumptions(plant: GeneralizedPlant, filter_treatment: str = "structur
         f"fails <= {AXIS_TOL:.0e}); modal PBH form on A - B2 D12^T C1: {pbh4:.2e}",
         tolerance=AXIS_TOL))
     Abar = A - B1 @ D21.T @ C2
-    structural = filter_treatment == "structural"
+    from hystctl.control.synthesis import _filter_split  # (synthesis imports this module)
+
+    # the split synthesis really uses: it falls back to the full filter equation when
+    # the plant lacks the structure, and then the full A5 is the one enforced
+    _, split2 = _filter_split(plant, filter_treatment)
     idx2 = np.array(plant.filter_states, dtype=int)
-    has_reduced = structural and idx2.size > 0
+    has_reduced = split2.size > 0
     pbh5 = _axis_margin(Abar, B1 @ P21)
     m5 = hamiltonian_axis_margin(A.T, C2.T, B1 @ B1.T, D21 @ D21.T, B1 @ D21.T)
     detail5 = ("filter Hamiltonian of (28): min |Re l| / max(1, rho) (the Riccati solver's "

@@ -56,7 +56,8 @@ class SynthesisSettings:
     ----------
     gamma_min : float or None
         Lower end of the gamma search [1]; None: found by stepping down from
-        gamma_max (factors 0.8, 0.8^2, 0.8^4, ...; floor gamma_max * 1e-4).
+        gamma_max (0.8, 0.8^3, 0.8^7, 0.8^15, ... of it: each step squares the factor
+        below the last feasible value; floor gamma_max * 1e-4).
     gamma_max : float or None
         Upper end of the gamma search [1]; None: 1.01 * the closed-loop
         H-infinity norm reached by the H2 controller (always feasible).
@@ -503,9 +504,10 @@ def hinf_synthesis(plant: GeneralizedPlant, settings: SynthesisSettings | None =
         lo_ok, _ = feasible(lo)
     else:
         # Bracket from above with an expanding step: try gamma_max * 0.8, then 0.8^2,
-        # 0.8^4, ... below the last feasible value (floor gamma_max * 1e-4, so at most 6
-        # steps).  The automatic gamma_max is 1.01 x the H2 design's norm, usually within
-        # 25 % of the optimum, so one test gives a bracket of ratio 1.25 (8 bisection
+        # 0.8^4, ... below the last feasible value, i.e. 0.8, 0.8^3, 0.8^7, 0.8^15 of
+        # gamma_max (floor gamma_max * 1e-4, so at most 6 steps).  The automatic
+        # gamma_max is 1.01 x the H2 design's norm, usually within 25 % of the optimum,
+        # so one test gives a bracket of ratio 1.25 (8 bisection
         # steps to rel_tol 1e-3) instead of the ~4 + 13 that geometric bisection spends
         # from gamma_max * 1e-4 (measured on the default plant: 16 -> 10 tests).
         floor = hi * 1e-4

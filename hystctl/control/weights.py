@@ -326,10 +326,11 @@ def _unrealizable(spec: BandPassWeight | ButterworthWeight, reason: str) -> str:
     key = _prefix(spec)
     if isinstance(spec, BandPassWeight):
         rel = spec.bandwidth / spec.center
-        if "stable" in reason or rel < 1e-3:
+        # measured (docs/weights.md): widths >= 1.7e-4 x centre realize, <= 1.7e-5 do not
+        if rel < 1.7e-4:
             return (f"{key}.bandwidth = {spec.bandwidth:g} Hz is too narrow for center = "
                     f"{spec.center:g} Hz (relative width {rel:.1e}): the Chebyshev poles lie on "
-                    "the imaginary axis to rounding; widen it to at least 1e-3 x center")
+                    "the imaginary axis to rounding; widen it to at least 2e-4 x center")
         return (f"{key}.order = {spec.order} with {key}.ripple = {spec.ripple:g} dB gives a "
                 f"Chebyshev band-pass that is not minimal in double precision ({reason}); "
                 "lower the order or the ripple (e.g. order <= 8, ripple <= 3 dB)")

@@ -122,7 +122,8 @@ class FitSettings:
     weak_threshold : float
         Relative singular value of the final fit's scaled Jacobian below which
         a direction is reported as poorly determined (below rcond = 1e-3 it is
-        not identifiable), in the notes and ``weak_directions`` [1].
+        not identifiable, so the effective threshold is max(this, rcond)), in the
+        notes and ``weak_directions`` [1].
     hold_if_weak : tuple of str
         Parameters held at their reference value (paper symbols); empty by
         default: holding a parameter at the truth is not a recovery [-].
@@ -283,7 +284,7 @@ class FitRunResult:
         None [SI].
     weak_directions : list of dict
         Jacobian directions with relative singular value below
-        ``fit.weak_threshold``: relative_singular_value, combination,
+        max(``fit.weak_threshold``, rcond): relative_singular_value, combination,
         loadings, status ("not identifiable" below rcond, else "poorly
         determined"), parameters (those loading on it) [-].
     """

@@ -198,6 +198,15 @@ def _diagnoses(diagnoses: dict[str, dict[str, Any]]) -> list[str]:
     return out
 
 
+def _unstable(r: dict[str, Any]) -> bool:
+    """A row's unstable flag; a row read back from HDF5 holds NaN where it had no value
+    (e.g. a run that failed), which is not "unstable" (NaN is truthy in Python)."""
+    if "error" in r:
+        return False
+    v = r.get("unstable")
+    return bool(v) and not (isinstance(v, float) and math.isnan(v))
+
+
 def _row_convergence(r: dict[str, Any], present: str) -> dict[str, Any] | None:
     """A study row's halved-step check in :func:`convergence_label`'s form (None if absent)."""
     if present not in r:
@@ -280,7 +289,7 @@ def _explain(case: str, metrics: dict[str, Any] | None, diag: dict[str, Any] | N
         bias = (studies or {}).get("bias")
         if bias:
             peaks = [r["max_error_um"] for r in bias["rows"] if r.get("case") == "case-iii"
-                     and "error" not in r and not r.get("unstable")
+                     and "error" not in r and not _unstable(r)
                      and math.isfinite(r.get("max_error_um", math.nan))]
             if peaks:
                 parts.append(f"over the bias study's H_0 the case iii peak spans "
@@ -288,8 +297,8 @@ def _explain(case: str, metrics: dict[str, Any] | None, diag: dict[str, Any] | N
         sf = (studies or {}).get("scale-factor")
         if sf:
             mine = [r for r in sf["rows"] if r.get("controller") == kind] or sf["rows"]
-            ok = [r for r in mine if "error" not in r and not r.get("unstable")]
-            bad = sorted({f"x{r['factor']:g}" for r in mine if r.get("unstable")})
+            ok = [r for r in mine if "error" not in r and not _unstable(r)]
+            bad = sorted({f"x{r['factor']:g}" for r in mine if _unstable(r)})
             if ok:
                 parts.append(f"with kappa x{min(r['factor'] for r in ok):g}-"
                              f"x{max(r['factor'] for r in ok):g} (bias held) it spans "
@@ -343,7 +352,7 @@ def _studies(studies: dict[str, dict[str, Any]]) -> list[str]:
                 "| --- | --- | --- | --- | --- | --- | --- | --- |"]
         for r in dh["rows"]:
             step = "-" if r["inverse"] == "exact" else f"{r['field_step_A_per_m']:g}"
-            unstable = bool(r.get("unstable"))
+            unstable = _unstable(r)
             peak = "UNSTABLE" if unstable else _f(r.get("max_error_um"))
             rms = "UNSTABLE" if unstable else _f(r.get("rms_error_um"))
             timing = _f(r["inverse_us_per_sample"], 3)
@@ -365,7 +374,7 @@ def _studies(studies: dict[str, dict[str, Any]]) -> list[str]:
                 out.append(f"| {r['case']} | - | {r['bias_field_A_per_m']:g} | - | - | - | - | - "
                            f"| - | not run: {r['error'][:90]} |")
                 continue
-            bad = bool(r.get("unstable"))
+            bad = _unstable(r)
             out.append(f"| {r['case']} | {r.get('design', '-')} | {r['bias_field_A_per_m']:g} | "
                        f"{r['bias_magnetization_A_per_m']:.3g} | {r['scale_factor']:.3g} | "
                        f"{'UNSTABLE' if bad else _f(r['max_error_um'])} | "
@@ -412,7 +421,7 @@ def _stroke_study(study: dict[str, Any] | None) -> list[str]:
     out = ["## Reading of the reference magnitude 1e-4 m (stroke study)", "",
            "Section 4 says \"the magnitude of the reference trajectory is 1x10^-4\" and calls "
            "the 5e-6 m tone \"a 5% noise to data ratio\"; the issue says \"amplitude 1e-4 m\".  "
-           "The runs above use a 1e-4 m peak-to-peak stroke (r in [0, 1e-4] m), the reading "
+           f"The runs above use a {_stroke_text(study)} stroke, the reading "
            "under which the tone is 5 % of max |r|.  This table runs every case under each "
            "reading:", "",
            "| reading | stroke p-p [um] | max \\|r\\| [um] | tone / max \\|r\\| | case | "
@@ -425,8 +434,8 @@ def _stroke_study(study: dict[str, Any] | None) -> list[str]:
             out.append(f"{lead} - | - | - | not run: {r['error'][:80]} |")
             continue
         conv = _row_convergence(r, "halved_step_change")
-        peak = "UNSTABLE" if r.get("unstable") else _f(r["max_error_um"])
-        rms = "UNSTABLE" if r.get("unstable") else _f(r["rms_error_um"])
+        peak = "UNSTABLE" if _unstable(r) else _f(r["max_error_um"])
+        rms = "UNSTABLE" if _unstable(r) else _f(r["rms_error_um"])
         out.append(f"{lead} {peak} | {rms} | {convergence_label(conv)} | "
                    f"{_pass_cell(r, conv)} |")
     counts = []
@@ -440,6 +449,12 @@ def _stroke_study(study: dict[str, Any] | None) -> list[str]:
     if study.get("figures"):
         out += [f"![stroke]({study['figures'][0]})", ""]
     return out
+
+
+def _stroke_text(study: dict[str, Any]) -> str:
+    """The default stroke of the runs, from the study summary (e.g. "1e-04 m peak-to-peak")."""
+    d = study.get("summary", {}).get("default_stroke_m")
+    return f"{d:g} m peak-to-peak (r in [0, {d:g}] m)" if d else "peak-to-peak"
 
 
 def _scale_factor_study(study: dict[str, Any] | None) -> list[str]:
@@ -464,8 +479,8 @@ def _scale_factor_study(study: dict[str, Any] | None) -> list[str]:
     out.append("")
     for kind in dict.fromkeys(r["controller"] for r in study["rows"]):
         sel = [r for r in study["rows"] if r["controller"] == kind and "error" not in r]
-        ok = [r for r in sel if not r.get("unstable")]
-        unstable = [f"{r['factor']:g}" for r in sel if r.get("unstable")]
+        ok = [r for r in sel if not _unstable(r)]
+        unstable = [f"{r['factor']:g}" for r in sel if _unstable(r)]
         if ok:
             lo, hi = min(ok, key=lambda r: r["factor"]), max(ok, key=lambda r: r["factor"])
             line = (f"* {kind}: peak {_f(lo['max_error_um'])} um at x{lo['factor']:g} to "

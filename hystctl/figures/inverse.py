@@ -34,6 +34,6 @@ def plot_inverse_errors(result: InvertResult, path: str | Path) -> Path:
     ax_b.set_title("(b) relative disturbance")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, format="png")
     plt.close(fig)
     return path
