@@ -62,6 +62,11 @@ def test_holdout_pattern_overrides(dataset: Path, tmp_path: Path, capsys) -> Non
     assert code == 0
     assert sorted(json.loads(capsys.readouterr().out)["holdout"]) == [
         "dwell_b.csv", "major_4Hz.csv"]
+    # a plain glob never matches a folder name: the folder of these files is "syn0"
+    # or similar, so "syn*" matches no file name and is refused
+    assert main(["diagnose", str(dataset), "--holdout", "syn*", "--out",
+                 str(tmp_path / "o3")]) == 2
+    assert "matches no file" in capsys.readouterr().err
 
 
 def _one_line_error(capsys) -> str:

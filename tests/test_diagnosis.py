@@ -166,6 +166,52 @@ def test_implausible_parameters_are_named() -> None:
     assert engine.implausible("sensor_offset", {"offset": 0.2 * mrange}, es)
 
 
+def test_generic_bar_is_applied_by_the_engine(monkeypatch) -> None:
+    # a generic fingerprint (sensor_offset) at 2.5 is above nominate_z (2) but not
+    # above nominate_z_generic (3): the engine must leave it "not nominated"
+    real = engine._fingerprint
+
+    def fake(cause, sig):
+        fp = real(cause, sig)
+        if cause == "sensor_offset":
+            return engine.Fingerprint(2.5, fp.estimate, fp.note)
+        return fp
+
+    monkeypatch.setattr(engine, "_fingerprint", fake)
+    r = diagnose(generate(SyntheticSpec(effect="none", seed=1)).experiments)
+    row = {c.cause: c for c in r.candidates}["sensor_offset"]
+    assert row.status == "not nominated" and "<= 3" in row.reason
+
+
+def test_fingerprint_gone_rule() -> None:
+    # above the floor (4) it need only fall under the floor or halve; under the floor
+    # it must halve (else a fingerprint of 3 that does not move would count as gone)
+    s = DiagnosisSettings()
+    assert engine.fingerprint_gone(10.0, 4.9, s) and not engine.fingerprint_gone(10.0, 5.1, s)
+    assert engine.fingerprint_gone(6.0, 3.9, s) and not engine.fingerprint_gone(6.0, 4.1, s)
+    assert not engine.fingerprint_gone(3.0, 2.9, s) and engine.fingerprint_gone(3.0, 1.4, s)
+    assert not engine.fingerprint_gone(-3.9, -3.1, s)  # a negative statistic is no signal
+
+
+def test_misfit_regime_refits_every_testable_cause_and_needs_a_material_gain(
+        monkeypatch) -> None:
+    # force the regime on a clean null set (as if its noise could not be measured):
+    # every testable cause is refitted, none gains 25 % on held-out data, answer none
+    monkeypatch.setattr(engine, "difference_noise", lambda segs: (1e-6, 0.95))
+    r = diagnose(generate(SyntheticSpec(effect="none", seed=1)).experiments)
+    assert r.regime == "misfit-dominated"
+    assert r.cause == "none"
+    testable = [c for c in r.candidates if c.status not in ("untestable", "not tested")]
+    assert testable and all(c.status in ("rejected", "failed") for c in testable)
+    assert any("misfit-dominated" in c.reason for c in testable if c.status == "rejected")
+    with pytest.raises(ConfigError, match="misfit_rho"):
+        DiagnosisSettings(misfit_rho=0.99)
+    with pytest.raises(ConfigError, match="misfit_ratio"):
+        DiagnosisSettings(misfit_ratio=1.0)
+    with pytest.raises(ConfigError, match="misfit_gain"):
+        DiagnosisSettings(misfit_gain=0.0)
+
+
 def test_none_on_clean_white_noise() -> None:
     r = diagnose(generate(SyntheticSpec(effect="none", seed=1)).experiments)
     assert r.cause == "none", [c.row() for c in r.candidates]

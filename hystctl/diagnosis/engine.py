@@ -23,9 +23,13 @@ Procedure (:func:`diagnose`):
    by at least ``min_gain`` and the paired improvement of squared residuals is
    ``holdout_z`` standard errors above zero (n_eff-corrected: well above the
    noise floor); the BIC with effective sample size n_eff = n (1-rho)/(1+rho)
-   drops by ``bic_margin``; its fingerprint on the extended residuals falls
-   below ``max(fingerprint_floor, fingerprint_fraction * before)``; no extension
-   parameter sits at a bound.  If any is accepted, the base is refitted from
+   drops by ``bic_margin``; its fingerprint on the extended residuals is gone
+   (:func:`fingerprint_gone`: below half, or below ``fingerprint_floor`` when it
+   started above it); the fitted parameter is physically plausible (not at a
+   bound, :func:`implausible`).  Data whose noise cannot be measured (the
+   *misfit-dominated* regime, ``DiagnosisSettings.misfit_rho``) refit every
+   testable cause and replace the z and BIC-margin gates by a material held-out
+   gain on every held-out file.  If any is accepted, the base is refitted from
    each accepted extension's solution; a lower base cost means the base fit was
    stuck, and the diagnosis is redone from that start (once).  Of the accepted
    causes the one removing the most *specific* nominated fingerprints wins (so
@@ -44,7 +48,7 @@ import math
 import time as _time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 
 import numpy as np
 
@@ -86,7 +90,8 @@ class DiagnosisSettings:
     ----------
     holdout : list of str
         Glob patterns of held-out files (matched against file name, stem and
-        experiment name); empty for the default rule [-].
+        experiment name; a pattern with a '/' against the end of the file's path,
+        part by part); empty for the default rule [-].
     causes : list of str
         Causes to test, from the catalogue [-].
     quadrature_points : int
@@ -111,8 +116,9 @@ class DiagnosisSettings:
     bic_margin : float
         Required BIC drop (effective sample size) on the training files [1].
     fingerprint_fraction : float
-        The fingerprint must fall below this fraction of its base value
-        (or below ``nominate_z``) once the extension is fitted [1].
+        The fingerprint must fall below this fraction of its base value (or below
+        ``fingerprint_floor`` when it started above it; :func:`fingerprint_gone`)
+        once the extension is fitted [1].
     max_nfev : int
         Evaluation budget of each least-squares fit [-].
     base_starts : int
@@ -251,7 +257,7 @@ class Candidate:
     criterion: float | None = None  # BIC(extended) - BIC(base), effective sample size
     holdout_z: float | None = None
     gain: float | None = None  # on the channel the extension changes (see gain_channel)
-    gain_channel: str = "M and strain"
+    gain_on: str = "M"
     values: dict[str, float] = field(default_factory=dict)
     fit: ModelFit | None = None
     explains: list[str] = field(default_factory=list)
@@ -274,7 +280,7 @@ class Candidate:
             "fingerprint_after": self.fingerprint_after,
             "holdout_z": self.holdout_z,
             "gain": self.gain,
-            "gain_channel": self.gain_channel,
+            "gain_on": self.gain_on,
             "explains": list(self.explains),
             "parameters": {k: v for k, v in self.values.items()
                            if k not in BASE_NAMES and k != STRAIN_NAME},
@@ -411,8 +417,10 @@ def _matches(e: Experiment, pattern: str) -> bool:
     names = {file_label(e), Path(file_label(e)).stem, e.name}
     if any(fnmatch.fnmatch(n, pattern) for n in names):
         return True
-    src = Path(e.source).as_posix() if e.source else ""
-    return bool(src) and (fnmatch.fnmatch(src, pattern) or fnmatch.fnmatch(src, "*/" + pattern))
+    if "/" not in pattern or not e.source:
+        return False
+    # PurePath.match compares from the right, part by part ('*' never crosses a '/')
+    return PurePosixPath(Path(e.source).as_posix()).match(pattern)
 
 
 def choose_holdout(
@@ -547,6 +555,20 @@ def _at_bound(p: FitParameter, value: float) -> bool:
     return min(z - lo, hi - z) < 0.01 * (hi - lo)
 
 
+def fingerprint_gone(before: float, after: float, settings: DiagnosisSettings) -> bool:
+    """Has a refit removed a fingerprint?  ``after`` below half of ``before`` [1] ...
+
+    ... or below ``fingerprint_floor`` when ``before`` was at or above that floor
+    (a large fingerprint need only fall under the floor).  A fingerprint that was
+    already under the floor must still halve: below it, "under the floor" would
+    hold without any change.
+    """
+    half = settings.fingerprint_fraction * before
+    if before >= settings.fingerprint_floor:
+        return after < max(settings.fingerprint_floor, half)
+    return before > 0 and after < half
+
+
 def implausible(cause: str, values: dict[str, float],
                 experiments: Sequence[Experiment]) -> list[str]:
     """Physical-plausibility checks of an extension's fitted parameters (besides bounds).
@@ -670,7 +692,8 @@ def diagnose(
     )
     rss0, n0, parts0 = _training_stats(scorer, base_st)
     n_eff = effective_size(parts0)
-    noise_M, noise_rho = difference_noise([r for r, _ in base_fit.residuals.values()])
+    # the noise floor from the training files only: held-out data never steer the regime
+    noise_M, noise_rho = difference_noise([sg.residual for sg in base_st])
     misfit_regime = bool(
         noise_rho >= settings.misfit_rho and noise_M > 0
         and base_fit.holdout_rmse_M >= settings.misfit_ratio * noise_M)
@@ -709,7 +732,8 @@ def diagnose(
                 )
             except Exception as exc:  # noqa: BLE001 - a failed fit is a failed candidate
                 cand.status = "failed"
-                cand.reason = f"extended fit failed: {' '.join(str(exc).split())}"
+                cand.reason = (f"extended fit failed: {type(exc).__name__}: "
+                               f"{' '.join(str(exc).split())}")
                 candidates.append(cand)
                 tick(1)
                 continue
@@ -727,7 +751,9 @@ def diagnose(
             # held-out test on the channel the extension changes (strain only for quartic)
             ch = slice(1, 2) if cause == "quartic_magnetostriction" else slice(None)
             if cause == "quartic_magnetostriction":
-                cand.gain_channel = "strain"
+                cand.gain_on = "strain"
+            elif use_strain:
+                cand.gain_on = "M and strain"
             b_list = [p for s in base_sh for p in scorer.scaled(s)[ch]]
             e_list = [p for s in sh for p in scorer.scaled(s)[ch]]
             b_parts, e_parts = np.concatenate(b_list), np.concatenate(e_list)
@@ -764,9 +790,14 @@ def diagnose(
                 if not cand.criterion < -settings.bic_margin:
                     fails.append(f"BIC change {cand.criterion:+.1f} > "
                                  f"-{settings.bic_margin:g}")
-            limit = max(settings.fingerprint_floor, settings.fingerprint_fraction * fp.statistic)
-            if not after.statistic < limit:
+            nominated_alone = fp.statistic > bar
+            if nominated_alone and not fingerprint_gone(fp.statistic, after.statistic, settings):
                 fails.append(f"fingerprint stays ({fp.statistic:.1f} -> {after.statistic:.1f})")
+            elif not nominated_alone and not after.statistic < max(fp.statistic, bar):
+                # refitted only because of the misfit-dominated regime: its fingerprint
+                # was never raised, so it must not rise past the nomination bar
+                fails.append(f"fingerprint rises ({fp.statistic:.1f} -> "
+                             f"{after.statistic:.1f})")
             if at_bound:
                 fails.append(f"{', '.join(at_bound)} at a bound (implausible)")
             fails.extend(implausible(cause, ext_values, experiments))
@@ -794,7 +825,10 @@ def diagnose(
     # (any loop-shape misfit shows there, and any better loop removes them), so they
     # do not count; ties go to the lowest held-out RMSE.
     nominated = {c.cause: c.fingerprint for c in candidates
-                 if c.fingerprint is not None and c.status not in ("not nominated", "failed")}
+                 if c.fingerprint is not None and c.status not in ("not nominated", "failed")
+                 and c.fingerprint > (settings.nominate_z_generic
+                                      if c.cause in GENERIC_FINGERPRINTS
+                                      else settings.nominate_z)}
     for c in candidates:
         if c.train_signals is None:
             continue
@@ -803,8 +837,7 @@ def diagnose(
                 now = _fingerprint(other, c.train_signals).statistic
             except Exception:  # noqa: BLE001 - a fingerprint that fails explains nothing
                 continue
-            if now < max(settings.fingerprint_floor,
-                         settings.fingerprint_fraction * before):
+            if fingerprint_gone(before, now, settings):
                 c.explains.append(other)
         c.train_signals = None
     accepted = [c for c in candidates if c.accepted]
@@ -853,7 +886,8 @@ def diagnose(
             -sum(x not in GENERIC_FINGERPRINTS for x in c.explains), c.holdout_rmse))
         cause = best.cause
         extended = best.fit
-        gain = float(np.clip(1.0 - best.holdout_rmse / base_fit.holdout_rmse, 0.0, 1.0))
+        gain = (float(np.clip(1.0 - best.holdout_rmse / base_fit.holdout_rmse, 0.0, 1.0))
+                if base_fit.holdout_rmse > 0 else 0.0)
         gain_channel = float(np.clip(best.gain, 0.0, 1.0))
         others = [c.cause for c in accepted if c is not best]
         evidence = (
