@@ -254,15 +254,20 @@ def test_bad_data_sets() -> None:
         diagnose(short)
 
 
-def test_failed_candidate_fit_is_marked_not_dropped(monkeypatch) -> None:
-    real = engine._fit_extension
+def _fail_for_delay(monkeypatch, function: str, exc: Exception) -> None:
+    """Make engine.<function> raise ``exc`` for the sensor_delay candidate only."""
+    real = getattr(engine, function)
 
     def broken(cause, *args, **kwargs):
         if cause == "sensor_delay":
-            raise FitError("simulated failure")
+            raise exc
         return real(cause, *args, **kwargs)
 
-    monkeypatch.setattr(engine, "_fit_extension", broken)
+    monkeypatch.setattr(engine, function, broken)
+
+
+def test_failed_candidate_fit_is_marked_not_dropped(monkeypatch) -> None:
+    _fail_for_delay(monkeypatch, "_fit_extension", FitError("simulated failure"))
     r = diagnose(generate(SyntheticSpec(effect="sensor_delay", seed=1)).experiments)
     row = {c.cause: c for c in r.candidates}["sensor_delay"]
     assert row.status == "failed" and "simulated failure" in row.reason
@@ -278,23 +283,9 @@ def test_any_candidate_error_is_marked_failed_never_crashes(monkeypatch, where) 
     # still answers, and the other candidates keep their rows
     ds = generate(SyntheticSpec(effect="sensor_delay", seed=1)).experiments
     if where == "fit":
-        real = engine._fit_extension
-
-        def broken(cause, *args, **kwargs):
-            if cause == "sensor_delay":
-                raise KeyError("no such parameter")
-            return real(cause, *args, **kwargs)
-
-        monkeypatch.setattr(engine, "_fit_extension", broken)
+        _fail_for_delay(monkeypatch, "_fit_extension", KeyError("no such parameter"))
     else:
-        real = engine._model_fit
-
-        def broken(cause, *args, **kwargs):
-            if cause == "sensor_delay":
-                raise RuntimeError("held-out file diverged")
-            return real(cause, *args, **kwargs)
-
-        monkeypatch.setattr(engine, "_model_fit", broken)
+        _fail_for_delay(monkeypatch, "_model_fit", RuntimeError("held-out file diverged"))
     r = diagnose(ds)
     rows = {c.cause: c for c in r.candidates}
     assert rows["sensor_delay"].status == "failed"

@@ -68,7 +68,13 @@ from hystctl.diagnosis.catalogue import (
     signals,
     static_structure,
 )
-from hystctl.diagnosis.statistics import bic, difference_noise, effective_size, improvement_z
+from hystctl.diagnosis.statistics import (
+    DIFFERENCE_RHO_CLIP,
+    bic,
+    difference_noise,
+    effective_size,
+    improvement_z,
+)
 from hystctl.errors import ConfigError, DiagnosisError, FitError, HystctlError
 from hystctl.fitting import FitParameter, fit_model
 from hystctl.measurements import Experiment
@@ -193,14 +199,19 @@ class DiagnosisSettings:
             raise ConfigError("DiagnosisSettings.restarts must be >= 0")
         if not 1 <= self.base_starts <= 3:
             raise ConfigError("DiagnosisSettings.base_starts must be 1, 2 or 3")
-        if not 0 < self.misfit_rho <= 0.95:
-            raise ConfigError("DiagnosisSettings.misfit_rho must be in (0, 0.95] (0.95 is "
-                              "the clip of the difference estimator)")
+        if not 0 < self.misfit_rho <= DIFFERENCE_RHO_CLIP:
+            raise ConfigError(f"DiagnosisSettings.misfit_rho must be in "
+                              f"(0, {DIFFERENCE_RHO_CLIP:g}] ({DIFFERENCE_RHO_CLIP:g} is the "
+                              "clip of the difference estimator)")
         if not self.misfit_ratio > 1 or not 0 < self.misfit_gain < 1:
             raise ConfigError("DiagnosisSettings: need misfit_ratio > 1 and 0 < misfit_gain < 1")
         if self.lognormal_log_spreads and min(self.lognormal_log_spreads) <= 0:
             raise ConfigError("DiagnosisSettings.lognormal_log_spreads: give positive b "
                               "values, e.g. [0.3, 0.55]")
+
+    def nomination_bar(self, cause: str) -> float:
+        """Fingerprint above which ``cause`` is nominated (generic ones: the higher bar) [1]."""
+        return self.nominate_z_generic if cause in GENERIC_FINGERPRINTS else self.nominate_z
         if not 0 < self.fingerprint_fraction <= 1:
             raise ConfigError("DiagnosisSettings.fingerprint_fraction must be in (0, 1]")
 
@@ -716,8 +727,7 @@ def diagnose(
             candidates.append(Candidate(cause, "failed", f"fingerprint failed: {exc}"))
             continue
         cand = Candidate(cause, "rejected", "", fingerprint=fp.statistic)
-        bar = (settings.nominate_z_generic if cause in GENERIC_FINGERPRINTS
-               else settings.nominate_z)
+        bar = settings.nomination_bar(cause)
         if not fp.statistic > bar and not misfit_regime:
             cand.status = "not nominated"
             cand.reason = f"fingerprint {fp.statistic:.1f} <= {bar:g}: {fp.note}"
@@ -749,9 +759,9 @@ def diagnose(
             cand.criterion = bic(rss1, n0, n_eff, len(base_names) + dk) - bic(
                 rss0, n0, n_eff, len(base_names))
             # held-out test on the channel the extension changes (strain only for quartic)
-            ch = slice(1, 2) if cause == "quartic_magnetostriction" else slice(None)
+            ch = slice(None)
             if cause == "quartic_magnetostriction":
-                cand.gain_on = "strain"
+                ch, cand.gain_on = slice(1, 2), "strain"
             elif use_strain:
                 cand.gain_on = "M and strain"
             b_list = [p for s in base_sh for p in scorer.scaled(s)[ch]]
@@ -826,9 +836,7 @@ def diagnose(
     # do not count; ties go to the lowest held-out RMSE.
     nominated = {c.cause: c.fingerprint for c in candidates
                  if c.fingerprint is not None and c.status not in ("not nominated", "failed")
-                 and c.fingerprint > (settings.nominate_z_generic
-                                      if c.cause in GENERIC_FINGERPRINTS
-                                      else settings.nominate_z)}
+                 and c.fingerprint > settings.nomination_bar(c.cause)}
     for c in candidates:
         if c.train_signals is None:
             continue
@@ -869,7 +877,7 @@ def diagnose(
         if not noise_M > 0:
             return ""
         ratio = fit.holdout_rmse_M / noise_M
-        bound = noise_rho >= 0.95
+        bound = noise_rho >= DIFFERENCE_RHO_CLIP
         text = (f"; {who} held-out M residual is {'at least ' if bound else ''}"
                 f"{ratio:.1f}x the noise floor "
                 f"({noise_M:.3g} A/m from sample-to-sample differences"
@@ -922,9 +930,6 @@ def diagnose(
                if misfit_regime else "")
             + "."
         )
-    for c in candidates:
-        if c.status == "accepted" and c.cause != cause:
-            c.status = "accepted"  # kept: accepted but not chosen (see evidence)
     fp_data = fingerprint_data(base_st + base_sh, extended, quad)
     try:
         # the lognormal fingerprint's own view: binned residual per branch (training)

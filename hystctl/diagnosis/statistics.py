@@ -117,13 +117,18 @@ def bic(rss: float, n: float, n_eff: float, k: int) -> float:
     return float(n_eff * np.log(max(rss, 1e-300) / n) + k * np.log(n_eff))
 
 
+#: Upper clip of the noise lag-1 estimate of :func:`difference_noise` [1]; an estimate
+#: at the clip means the differences are dominated by a smooth misfit.
+DIFFERENCE_RHO_CLIP = 0.95
+
+
 def difference_noise(segments: Sequence[np.ndarray]) -> tuple[float, float]:
     """Measurement noise (sigma, rho) of residuals from their first differences.
 
     A smooth misfit s changes little from one sample to the next, while AR(1)
     noise e (lag-1 coefficient rho, standard deviation sigma) gives differences of
     variance 2 sigma^2 (1 - rho) with lag-1 autocorrelation -(1 - rho) / 2.  So
-    rho = 1 + 2 corr_1(diff r) (clipped to [0, 0.95]) and
+    rho = 1 + 2 corr_1(diff r) (clipped to [0, :data:`DIFFERENCE_RHO_CLIP`]) and
     sigma^2 = var(diff r) / (2 (1 - rho)), pooled over the segments: the noise floor
     without the misfit that inflates the residual itself.  On the synthetic null
     sets it recovers sigma within about 10 % for white and AR(1) (rho 0.8) noise; a
@@ -139,5 +144,5 @@ def difference_noise(segments: Sequence[np.ndarray]) -> tuple[float, float]:
     n = sum(d.size for d in ds)
     if den <= 0:
         return 0.0, 0.0
-    rho = float(np.clip(1.0 + 2.0 * num / den, 0.0, 0.95))
+    rho = float(np.clip(1.0 + 2.0 * num / den, 0.0, DIFFERENCE_RHO_CLIP))
     return math.sqrt(den / n / (2.0 * (1.0 - rho))), rho

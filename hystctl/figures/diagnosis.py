@@ -98,7 +98,6 @@ def plot_diagnosis(result: DiagnosisResult, folder: str | Path) -> list[Path]:
     ax[5].set_ylabel("binned mean M residual [A/m]")
     ax[5].set_title("lognormal_coercivity: static structure"
                     + (f" (z = {st['z']:.1f})" if st is not None else ""))
-    names = list(files)
     means = [float(np.mean(files[n]["residual_M"])) for n in names]
     ax[6].bar(np.arange(len(names)), means)
     ax[6].axhline(0.0, color="k", lw=0.5)

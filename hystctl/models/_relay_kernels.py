@@ -339,8 +339,8 @@ def algorithm1_full_sum_trajectory(
     total = 0
     for k in range(targets.size):
         target = targets[k]
-        m_last = slope * h + offset + jump_scale * _full_sum_at(
-            up_of, down_of, weights, orientation, h)
+        # at the walk's start every relay is as stored: (14) is the plain sum
+        m_last = slope * h + offset + jump_scale * irreversible_sum(weights, orientation)
         dm = target - m_last
         if dm == 0.0:
             out_field[k] = h
