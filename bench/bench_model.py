@@ -21,7 +21,6 @@ import numpy as np
 
 from hystctl.experiments.invert import InvertConfig, run_invert
 from hystctl.inverse import Algorithm1Inverse
-from hystctl.models import _relay_kernels as kern
 from hystctl.models.hem import HomogenizedEnergyModel
 from hystctl.models.parameters import TERFENOL_D, QuadratureSettings, parameter_set
 
@@ -76,8 +75,7 @@ def run() -> dict:
         algo._step_generic(st, float(m_new))
     python_us = (time.perf_counter() - t0) / head.size * 1e6
     exact_us = res.exact.seconds / res.target.size * 1e6
-    full_us = _algorithm1_full_sum_us(inv_model, res.target, cfg.inverse.field_step,
-                                      algo.max_steps, res.algorithm1.field)
+    full_us = _algorithm1_full_sum_us(algo, res.target, res.algorithm1.field)
     return {
         "forward_step_us": fast_us,
         "forward_reference_step_us": ref_us,
@@ -99,23 +97,14 @@ def run() -> dict:
     }
 
 
-def _algorithm1_full_sum_us(model: HomogenizedEnergyModel, target: np.ndarray,
-                            field_step: float, max_steps: int,
+def _algorithm1_full_sum_us(algo: Algorithm1Inverse, target: np.ndarray,
                             reference_field: np.ndarray) -> float:
     """us per sample of Algorithm 1 with full-sum (14) evaluations (best of 3, warm)."""
     best = float("inf")
     for _ in range(4):  # the first run compiles
-        st = model.initial_state(0.0)
-        h = np.empty_like(target)
-        m = np.empty_like(target)
         t0 = time.perf_counter()
-        n = kern.algorithm1_full_sum_trajectory(
-            model._thresholds, model._perm, model._weights, st.orientation, st.cache,
-            st.field, model.slope, model.offset, model.jump_scale, target, field_step,
-            max_steps, h, m)
+        h = algo.invert_full_sum(target)
         best = min(best, time.perf_counter() - t0)
-        if n < 0:
-            raise RuntimeError("full-sum Algorithm 1 did not reach a target")
     # it is the same algorithm: the same fields as the incremental Algorithm 1
     if not np.allclose(h, reference_field, rtol=0.0, atol=1e-6 * np.max(np.abs(reference_field))):
         raise RuntimeError("full-sum Algorithm 1 disagrees with the incremental one")

@@ -219,6 +219,34 @@ class Algorithm1Inverse:
         return out
 
 
+    def invert_full_sum(self, target_M: np.ndarray, field0: float = 0.0) -> np.ndarray:
+        """:meth:`invert` with every forward evaluation a full O(N) sum (14).
+
+        The published cost model of Algorithm 1 (each step evaluates (14) over all
+        relays), compiled: the same fields as :meth:`invert` to round-off, used as the
+        speed reference of the inverses (``make bench``).  Sets ``last_evaluations``
+        and ``last_errors``.
+        """
+        if not isinstance(self.model, HomogenizedEnergyModel):
+            raise TypeError("invert_full_sum needs a HomogenizedEnergyModel")
+        target = _as_signal(target_M)
+        m = self.model
+        st: RelayState = self.initial_state(field0).model_state
+        out = np.empty_like(target)
+        mag = np.empty_like(target)
+        total = kern.algorithm1_full_sum_trajectory(
+            m._thresholds, m._perm, m._weights, st.orientation, st.cache, st.field,
+            m.slope, m.offset, m.jump_scale, target, self.field_step, self.max_steps,
+            out, mag,
+        )
+        if total < 0:
+            k = -total - 1
+            raise self._not_reached(float(target[k]), float(out[k - 1]) if k else field0)
+        self.last_evaluations = total
+        self.last_errors = mag - target
+        return out
+
+
 class ExactInverse:
     """Exact inverse of the discretized model (14), walking sorted relay thresholds.
 

@@ -13,8 +13,8 @@ import pytest
 
 from hystctl.cli import main
 from hystctl.errors import FitError
-from hystctl.experiments.fit import FitConfig, run_fit, synthetic_experiments
-from hystctl.fitting import hem_combinations, hem_observables
+from hystctl.experiments.fit import FitConfig, FitSettings, run_fit, synthetic_experiments
+from hystctl.fitting import DEFAULT_RCOND, hem_combinations, hem_observables
 from hystctl.io.config import load_config
 from hystctl.io.data import read_dataset
 from hystctl.io.hdf5 import read_result
@@ -63,14 +63,16 @@ def _assert_intervals_meaningful(summary: dict) -> None:
             assert summary["reasons"][sym], sym
 
 
-def _assert_weak_directions_reported(summary: dict, weak_threshold: float = 1e-2) -> None:
-    """Every singular direction below fit.weak_threshold (default 1e-2) is named in notes."""
+def _assert_weak_directions_reported(summary: dict) -> None:
+    """Every singular direction below fit.weak_threshold is named in the notes; below
+    the fit's rcond (hystctl.fitting.DEFAULT_RCOND) it is "not identifiable"."""
+    weak_threshold = FitSettings().weak_threshold
     rel = summary["relative_singular_values"]
     listed = sorted(d["relative_singular_value"] for d in summary["weak_directions"])
     assert listed == pytest.approx(sorted(v for v in rel if v < weak_threshold), rel=1e-12)
     for d in summary["weak_directions"]:
-        status = "not identifiable" if d["relative_singular_value"] < 1e-3 else \
-            "poorly determined"
+        status = ("not identifiable" if d["relative_singular_value"] < DEFAULT_RCOND
+                  else "poorly determined")
         assert d["status"] == status and d["parameters"], d
         assert any(d["combination"] in n and status in n for n in summary["notes"]), d
 
@@ -120,7 +122,7 @@ def test_default_config_recovers_terfenol(capsys, tmp_path: Path) -> None:
     for name, iv in summary["intervals"].items():
         if iv is not None:
             lo, hi = tree["intervals"][name]
-            assert lo == (iv[0] or 0.0) and hi == (math.inf if iv[1] is None else iv[1]), name
+            assert lo == iv[0] and hi == (math.inf if iv[1] is None else iv[1]), name
     np.testing.assert_array_equal(tree["profiles"]["Hc_bar"]["values"],
                                   summary["profiles"]["Hc_bar"]["values"])
     assert out.with_suffix(".png").exists()
@@ -292,28 +294,18 @@ def test_text_summary_prints_the_identifiable_combinations(capsys, tmp_path: Pat
         assert d["combination"] in text
 
 
-def test_plot_failure_leaves_no_result(capsys, tmp_path: Path, quick_result,
-                                       monkeypatch) -> None:
+@pytest.mark.parametrize(("target", "message"), [("plot_fit", "cannot plot"),
+                                               ("write_result", "cannot write")])
+def test_a_plot_or_write_failure_leaves_no_new_file(capsys, tmp_path: Path, quick_result,
+                                                    monkeypatch, target, message) -> None:
     cfg, result = quick_result
     monkeypatch.setattr("hystctl.cli.fit.run_fit", lambda *a, **k: result)
 
     def boom(*args, **kwargs):
-        raise FitError("cannot plot")
+        raise FitError(message)
 
-    monkeypatch.setattr("hystctl.cli.fit.plot_fit", boom)
-    _bad(capsys, tmp_path, [str(cfg)], "cannot plot")
-
-
-def test_result_failure_removes_the_new_figure(capsys, tmp_path: Path, quick_result,
-                                               monkeypatch) -> None:
-    cfg, result = quick_result
-    monkeypatch.setattr("hystctl.cli.fit.run_fit", lambda *a, **k: result)
-
-    def boom(*args, **kwargs):
-        raise FitError("cannot write")
-
-    monkeypatch.setattr("hystctl.cli.fit.write_result", boom)
-    _bad(capsys, tmp_path, [str(cfg)], "cannot write")
+    monkeypatch.setattr(f"hystctl.cli.fit.{target}", boom)
+    _bad(capsys, tmp_path, [str(cfg)], message)
 
 
 def test_result_and_figure_are_world_readable(tmp_path: Path, quick_result,

@@ -223,7 +223,8 @@ def test_truncation_width(truncation: float) -> None:
     q = QuadratureSettings(64, 64, truncation=truncation)
     grid = relay_grid(TERFENOL_D, q)
     sigma_e = sqrt(TERFENOL_D.interaction_spread / 2)
-    he, ve = composite_gauss_legendre(-truncation * sigma_e, truncation * sigma_e, 64, 8)
+    he, ve = composite_gauss_legendre(-truncation * sigma_e, truncation * sigma_e, 64,
+                                     q.points_per_panel)
     np.testing.assert_array_equal(grid.interaction_fields, he)
     mass = ve @ interaction_density(he, TERFENOL_D.interaction_spread)
     assert mass == pytest.approx(sqrt(np.pi * TERFENOL_D.interaction_spread)
@@ -231,12 +232,12 @@ def test_truncation_width(truncation: float) -> None:
     sigma = sqrt(TERFENOL_D.coercive_spread / 2)
     lower = max(0.0, TERFENOL_D.coercive_field_mean - truncation * sigma)
     upper = TERFENOL_D.coercive_field_mean + truncation * sigma
-    hc, _ = composite_gauss_legendre(lower, upper, 64, 8)
+    hc, _ = composite_gauss_legendre(lower, upper, 64, q.points_per_panel)
     np.testing.assert_array_equal(grid.coercive_fields, hc)
     assert lower < hc.min() and hc.max() < upper
     # Lognormal (10): the rule runs in ln(Hc/Hc_bar) over +-t sqrt(2) b.
     logn = HEMParameters(coercive_density="lognormal", coercive_log_spread=0.5)
     hc_l = relay_grid(logn, q).coercive_fields
     half = truncation * sqrt(2) * 0.5
-    x, _ = composite_gauss_legendre(-half, half, 64, 8)
+    x, _ = composite_gauss_legendre(-half, half, 64, q.points_per_panel)
     np.testing.assert_allclose(hc_l, logn.coercive_field_mean * np.exp(x), rtol=1e-15)

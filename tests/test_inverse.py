@@ -17,7 +17,6 @@ from hypothesis import strategies as st
 
 from hystctl.errors import ConfigError, SimulationError
 from hystctl.inverse import Algorithm1Inverse, ExactInverse
-from hystctl.models import _relay_kernels as kern
 from hystctl.models.hem import HomogenizedEnergyModel
 from hystctl.models.parameters import TERFENOL_D, QuadratureSettings
 
@@ -137,14 +136,10 @@ def test_full_sum_algorithm1_is_the_same_algorithm(seed: int, field_step: float)
     target = _targets(seed, 60, 4e5)
     fast = Algorithm1Inverse(MODEL, field_step)
     h_fast = fast.invert(target)
-    st_ = MODEL.initial_state(0.0)
-    h = np.empty_like(target)
-    m = np.empty_like(target)
-    n = kern.algorithm1_full_sum_trajectory(
-        MODEL._thresholds, MODEL._perm, MODEL._weights, st_.orientation, st_.cache,
-        st_.field, MODEL.slope, MODEL.offset, MODEL.jump_scale, target, field_step,
-        fast.max_steps, h, m)
-    assert n == fast.last_evaluations
+    full = Algorithm1Inverse(MODEL, field_step)
+    h = full.invert_full_sum(target)
+    m = full.last_errors + target
+    assert full.last_evaluations == fast.last_evaluations
     np.testing.assert_allclose(h, h_fast, rtol=1e-12, atol=1e-9)
     np.testing.assert_allclose(m, MODEL.magnetization(h), rtol=0, atol=ROUNDOFF)
 

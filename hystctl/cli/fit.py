@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import tempfile
 from dataclasses import replace
 from pathlib import Path
@@ -15,6 +14,7 @@ from hystctl.figures.fit import plot_fit
 from hystctl.fitting import hem_combinations, hem_observables
 from hystctl.io.config import load_config
 from hystctl.io.data import read_dataset, write_experiment
+from hystctl.io.files import with_figure
 from hystctl.io.hdf5 import write_result
 
 
@@ -50,18 +50,9 @@ def fit(
         truth = {**hem_observables(config.model, config.quadrature),
                  **hem_combinations(config.model)}
     result = run_fit(config, fit_exps, val_exps, truth=truth, seed=seed)
-    # The figure first, to a temporary name; then the result (atomic); then the figure
-    # renamed into place: a plotting or writing failure leaves neither file, and never
-    # an old result beside a new figure.
-    png = out.with_suffix(".png")
-    png.parent.mkdir(parents=True, exist_ok=True)
-    png_tmp = png.with_name(f".{png.name}.tmp")
-    try:
-        plot_fit(result, png_tmp)
-        write_result(out, result_tree(result), config, seed, "fit")
-        os.replace(png_tmp, png)
-    finally:
-        png_tmp.unlink(missing_ok=True)
+    # a plotting or writing failure leaves neither new file
+    _, png = with_figure(out, lambda p: plot_fit(result, p),
+                         lambda: write_result(out, result_tree(result), config, seed, "fit"))
     summary = result.summary()
     summary["out"] = str(out)
     summary["figure"] = str(png)

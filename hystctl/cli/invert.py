@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import typer
@@ -10,6 +9,7 @@ import typer
 from hystctl.cli.app import app, emit
 from hystctl.experiments.invert import TIMING_REPEATS, InvertConfig, run_invert
 from hystctl.io.config import load_config
+from hystctl.io.files import with_figure
 from hystctl.io.hdf5 import write_result
 
 
@@ -40,17 +40,10 @@ def invert(
             "magnetization": inv.magnetization,
             "error": inv.error,
         }
-    # The figure first, to a temporary name; then the result (atomic); then the figure
-    # renamed into place: a plotting or writing failure leaves neither file.
-    figure = out.with_suffix(".png")
-    figure.parent.mkdir(parents=True, exist_ok=True)
-    fig_tmp = figure.with_name(f".{figure.name}.tmp")
-    try:
-        plot_inverse_errors(result, fig_tmp)
-        written = write_result(out, tree, cfg, seed=None, command="invert")
-        os.replace(fig_tmp, figure)
-    finally:
-        fig_tmp.unlink(missing_ok=True)
+    # a plotting or writing failure leaves neither new file
+    written, figure = with_figure(
+        out, lambda p: plot_inverse_errors(result, p),
+        lambda: write_result(out, tree, cfg, seed=None, command="invert"))
     summary["out"] = str(written)
     summary["figure"] = str(figure)
     a, e = summary["algorithm1"], summary["exact"]

@@ -223,7 +223,7 @@ class FitConfig:
     """
 
     model: HEMParameters = TERFENOL_D
-    quadrature: QuadratureSettings = field(default_factory=lambda: FIT_QUADRATURE)
+    quadrature: QuadratureSettings = FIT_QUADRATURE
     synthetic: SyntheticData = field(default_factory=SyntheticData)
     data: tuple[str, ...] = ()
     validate: tuple[str, ...] = ()
@@ -315,6 +315,11 @@ class FitRunResult:
     one_sided: dict[str, dict[str, float | None]] = field(default_factory=dict)
     weak_directions: list[dict] = field(default_factory=list)
 
+    @property
+    def nfev(self) -> int:
+        """Model evaluations over all refits (the final fit's alone if not counted) [-]."""
+        return self.total_nfev or self.fit.nfev
+
     def summary(self) -> dict:
         """The ``--json`` summary (plain data)."""
         return {
@@ -336,7 +341,7 @@ class FitRunResult:
             },
             "converged": self.fit.converged,
             "cost": self.fit.cost,
-            "nfev": self.total_nfev or self.fit.nfev,
+            "nfev": self.nfev,
             "kappa": self.kappa,
             "profiles": {k: {"values": p.values.tolist(), "costs": p.costs.tolist(),
                              "threshold": p.threshold, "interval": [p.lower, p.upper]}
@@ -738,7 +743,7 @@ def run_fit(
         qp, qm = q_at(zp), q_at(zm)
         for k in q_hat:
             grads[k][j] = (qp[k] - qm[k]) / (2 * h)
-    interval: dict[str, tuple[float | None, float | None] | None] = {}
+    interval: dict[str, tuple[float, float | None] | None] = {}
     one_sided: dict[str, dict[str, float | None]] = {}
     env: dict[str, float] = {}
     confidence_q: dict[str, float | None] = {}
@@ -912,15 +917,14 @@ def result_tree(result: FitRunResult) -> dict:
 
     nulls = {sym: (-1.0 if c is None else float(c)) for sym, c in result.confidence.items()}
     inf = math.inf
-    intervals = {k: [0.0 if iv[0] is None else iv[0], inf if iv[1] is None else iv[1]]
+    intervals = {k: [iv[0], inf if iv[1] is None else iv[1]]
                  for k, iv in result.intervals.items() if iv is not None}
     profiles = {k: {"values": p.values, "costs": p.costs, "threshold": p.threshold,
-                    "interval": [0.0 if p.lower is None else p.lower,
-                                 inf if p.upper is None else p.upper]}
+                    "interval": [p.lower, inf if p.upper is None else p.upper]}
                 for k, p in result.profiles.items()}
     return {
         "@attrs": {"converged": result.fit.converged, "cost": result.fit.cost,
-                   "nfev": result.total_nfev or result.fit.nfev,
+                   "nfev": result.nfev,
                    "nfev_final_fit": result.fit.nfev, "notes": result.notes,
                    "reasons": result.reasons, "held": result.held,
                    "one_sided_bounds": result.one_sided,

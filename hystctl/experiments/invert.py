@@ -226,10 +226,10 @@ Both inverses are warmed up first (a short run that compiles their numba
 kernels), then timed alike: best of ``TIMING_REPEATS``."""
 
 
-def _run(inverse, target: np.ndarray, field0: float, repeats: int) -> tuple[np.ndarray, float]:
+def _run(inverse, target: np.ndarray, field0: float) -> tuple[np.ndarray, float]:
     best = math.inf
     out = np.empty(0)
-    for _ in range(repeats):
+    for _ in range(TIMING_REPEATS):
         t0 = time.perf_counter()
         out = inverse.invert(target, field0)
         best = min(best, time.perf_counter() - t0)
@@ -246,7 +246,7 @@ def run_invert(config: InvertConfig) -> InvertResult:
     results = {}
     for name, inverse in (("exact", exact), ("algorithm1", algorithm1)):
         inverse.invert(target[:4], h0)  # compile (numba) and warm up outside the timing
-        field_, seconds = _run(inverse, target, h0, TIMING_REPEATS)
+        field_, seconds = _run(inverse, target, h0)
         m = model.magnetization(field_, state=model.initial_state(h0))  # forward (14)
         results[name] = InverseErrors(field_, m, m - target, seconds)
     return InvertResult(

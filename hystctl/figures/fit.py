@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import matplotlib
@@ -15,9 +13,9 @@ from hystctl.experiments.fit import FitRunResult  # noqa: E402
 
 
 def plot_fit(result: FitRunResult, path: str | Path) -> Path:
-    """Write a PNG: rows M-H and strain-H; columns fit data and validation data.
+    """Write a PNG at ``path``: rows M-H and strain-H; columns fit and validation data.
 
-    Written atomically (temporary file, then rename), mode 0644 less the umask.
+    The caller writes it atomically (:func:`hystctl.io.files.with_figure`).
     """
     path = Path(path)
     groups = [("fit", result.fit_experiments, result.fit_curves),
@@ -46,22 +44,7 @@ def plot_fit(result: FitRunResult, path: str | Path) -> Path:
     try:
         fig.tight_layout()
         path.parent.mkdir(parents=True, exist_ok=True)
-        # Atomic: a temporary beside the target, renamed only once fully written.
-        fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-        os.close(fd)
-        try:
-            fig.savefig(tmp, dpi=120, format="png")
-            os.chmod(tmp, 0o644 & ~_umask())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        fig.savefig(path, dpi=120, format="png")
     finally:
         plt.close(fig)
     return path
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask

@@ -43,15 +43,14 @@ from __future__ import annotations
 import csv
 import io
 import math
-import os
 import re
-import tempfile
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from hystctl.errors import DataFormatError
+from hystctl.io.files import atomic_path
 from hystctl.measurements import MU0, Experiment
 
 FORMAT_VERSION = "1"
@@ -327,13 +326,6 @@ def write_experiment(path: str | Path, experiment: Experiment) -> Path:
     """
     path = Path(path)
     text = format_experiment(experiment)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
     return path

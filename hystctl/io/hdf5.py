@@ -17,9 +17,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
-import os
 import platform
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +26,7 @@ import numpy as np
 
 from hystctl import __version__
 from hystctl.io.config import config_hash, to_mapping
+from hystctl.io.files import atomic_path
 
 ATTRS = "@attrs"
 
@@ -45,12 +44,6 @@ def hdf5_name(key: str) -> str:
     if name and set(name) == {"."}:
         name = "_" + name
     return name or "_"
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 def provenance(config: Any, seed: int | None, command: str) -> dict[str, Any]:
@@ -75,20 +68,11 @@ def write_result(
 ) -> Path:
     """Write ``tree`` with ``/config`` (JSON) and provenance attributes, atomically."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        with h5py.File(tmp, "w") as f:
-            for key, value in provenance(config, seed, command).items():
-                f.attrs[key] = value
-            f.create_dataset("config", data=json.dumps(to_mapping(config), sort_keys=True))
-            _write_group(f, tree)
-        os.chmod(tmp, 0o644 & ~_umask())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+        for key, value in provenance(config, seed, command).items():
+            f.attrs[key] = value
+        f.create_dataset("config", data=json.dumps(to_mapping(config), sort_keys=True))
+        _write_group(f, tree)
     return path
 
 
