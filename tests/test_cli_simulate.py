@@ -204,7 +204,12 @@ def test_six_paper_runs_with_synthesized_controllers() -> None:
         assert not res.unstable, kind
         conv = res.convergence
         assert conv.measured and math.isfinite(conv.relative_change)
-        assert conv.converged == (conv.relative_change <= conv.threshold)
+        # the verdict against the change of the run's own peak (its metrics) to the
+        # stored twice-the-rate peak, not against the stored change
+        peak, fine = res.metrics.max_error_um, conv.halved_step_max_error_um
+        assert conv.max_error_um == peak and fine > 0.0
+        assert math.isclose(conv.relative_change, abs(peak - fine) / fine, rel_tol=1e-12)
+        assert conv.converged == (abs(peak - fine) / fine <= conv.threshold)
         assert not res.metrics.meets_tolerance, (kind, res.metrics.max_error_um)
         assert res.metrics.max_error_um > 1.5 * res.metrics.tolerance_um, kind
 

@@ -13,7 +13,7 @@ import typer
 
 from hystctl.cli.app import app, emit
 from hystctl.errors import DataFormatError
-from hystctl.experiments.report import KINDS, build_report
+from hystctl.experiments.report import KINDS, build_report, is_converged
 from hystctl.experiments.study import STUDIES
 from hystctl.io.hdf5 import ATTRS, read_result
 from hystctl.io.simulation import read_simulation
@@ -64,6 +64,7 @@ def _simulations(results: Path) -> dict[tuple[str, str], dict[str, Any]]:
                                         results / f"{stem}-loops.png") if p.exists()]
             sims[(case, kind)] = {"metrics": data["metrics"], "attrs": data["attrs"],
                                   "config": data["config"], "figures": figures,
+                                  "samples": data["series"]["t"].size,
                                   "convergence": data["convergence"],
                                   "diagnostics": data["diagnostics"]}
     return sims
@@ -129,10 +130,8 @@ def _evaluations(sims: dict[tuple[str, str], dict[str, Any]]) -> str:
     for (case, _), s in sims.items():
         if case != "case-ii" or "attrs" not in s:
             continue
-        ref, loop = s["config"]["reference"], s["config"]["loop"]
-        samples = int(math.floor(ref["end_time"] * loop["control_rate"])) + 1
         if not s["metrics"].get("unstable"):
-            per.append(float(s["attrs"]["forward_evaluations"]) / samples)
+            per.append(float(s["attrs"]["forward_evaluations"]) / s["samples"])
     if not per:
         return "forward evaluations per sample: no case ii run to count them"
     return (f"{min(per):.2f}-{max(per):.2f}" if max(per) - min(per) > 0.005 else
@@ -141,8 +140,6 @@ def _evaluations(sims: dict[tuple[str, str], dict[str, Any]]) -> str:
 
 def _convergence_note(sims: dict[tuple[str, str], dict[str, Any]]) -> str:
     """What the halved-step checks stored in the result files measured, run by run."""
-    from hystctl.experiments.report import is_converged
-
     checked = {f"{c} / {k}": s["convergence"] for (c, k), s in sims.items()
                if s.get("convergence")}
     if not checked:
@@ -195,7 +192,7 @@ def report(
     rows = {f"{c}/{k}": {key: s.get("metrics", {}).get(key) for key in
                          ("max_error_um", "rms_error_um", "meets_tolerance", "unstable")}
             | {"halved_step_change": (s.get("convergence") or {}).get("relative_change"),
-               "converged": bool((s.get("convergence") or {}).get("converged"))}
+               "converged": is_converged(s.get("convergence"))}
             | ({"error": s["error"]} if "error" in s else {})
             for (c, k), s in sims.items()}
     summary = {"out": str(out), "simulations": rows, "studies": sorted(studies),

@@ -19,6 +19,7 @@ from hystctl.experiments.simulate import (
     SimulateConfig,
     check_case,
     check_kind,
+    convergence_columns,
     run_checked_simulation,
 )
 from hystctl.io.config import load_config
@@ -106,13 +107,7 @@ def simulation_summary(result: Any, case: str, kind: str, source: str) -> dict[s
 
 def convergence_summary(conv: Any) -> dict[str, Any]:
     """JSON keys of the halved-step check; ``converged`` is None when it was not run."""
-    if conv is None:
-        return {"converged": None, "halved_step_change": None}
-    return {"converged": conv.converged, "convergence_measured": conv.measured,
-            "halved_step_change": conv.relative_change,
-            "halved_step_rate_hz": conv.halved_step_rate,
-            "halved_step_max_error_um": conv.halved_step_max_error_um,
-            "convergence_threshold": conv.threshold, "convergence_note": conv.note}
+    return convergence_columns(conv) or {"converged": None, "halved_step_change": None}
 
 
 def diagnostics_text(dg: Any) -> str:

@@ -12,7 +12,7 @@ from hystctl.cli.simulate import obtain_controller, with_results_dir
 from hystctl.control.controller import Controller
 from hystctl.errors import ConfigError, HystctlError, SimulationError
 from hystctl.experiments import study as st
-from hystctl.experiments.simulate import SimulateConfig, check_kind
+from hystctl.experiments.simulate import DESIGN_FOR_CASE, SimulateConfig, check_kind
 from hystctl.io.config import load_config
 from hystctl.io.hdf5 import write_result
 
@@ -109,17 +109,15 @@ def study(
         used["ii"] = obtain_controller(sim, kind, "ii", None)
         result = st.run_delta_h(cfg, sim, used["ii"][0])
     elif name == "stroke":
-        for k in ("h2", "hinf"):
-            for design in ("ii", "iii"):
-                used[f"{k}-{design}"] = obtain_controller(sim, k, design, None)
-        result = st.run_stroke(cfg, sim, {tuple(label.split("-")): v[0]
-                                          for label, v in used.items()})
+        pairs = {(k, design): obtain_controller(sim, k, design, None)
+                 for k in ("h2", "hinf") for design in ("ii", "iii")}
+        used = {f"{k}-{design}": v for (k, design), v in pairs.items()}
+        result = st.run_stroke(cfg, sim, {pair: v[0] for pair, v in pairs.items()})
     elif name == "scale-factor":
-        design = "iii" if cfg.scale_factor.case == "case-iii" else "ii"
-        for k in ("h2", "hinf"):
-            used[f"{k}-{design}"] = obtain_controller(sim, k, design, None)
-        result = st.run_scale_factor(cfg, sim, {label.split("-")[0]: v[0]
-                                                for label, v in used.items()})
+        design = DESIGN_FOR_CASE[cfg.scale_factor.case]
+        by_kind = {k: obtain_controller(sim, k, design, None) for k in ("h2", "hinf")}
+        used = {f"{k}-{design}": v for k, v in by_kind.items()}
+        result = st.run_scale_factor(cfg, sim, {k: v[0] for k, v in by_kind.items()})
     else:
         used["ii"] = obtain_controller(sim, kind, "ii", None)
         if cfg.bias.case_iii_design == "iii":

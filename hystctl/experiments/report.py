@@ -55,7 +55,7 @@ def convergence_label(conv: dict[str, Any] | None) -> str:
     threshold = conv.get("threshold", 0.05)
     if not conv.get("measured") or not math.isfinite(change):
         return "not measured"
-    if change <= threshold:
+    if is_converged(conv):
         return f"{100 * change:.1f} % (converged)"
     return f"{100 * change:.1f} % **NOT CONVERGED** (> {100 * threshold:g} %)"
 
@@ -132,20 +132,22 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
             else:
                 lines.append(f"| {case} | {kind} | {DESIGN_FOR_CASE[case]} | - | - | - | - | "
                              f"{paper} | - | {verdict} | - |")
-            if metrics and not error and conv and not is_converged(conv):
+            if error:
+                notes.append(f"* **{case} / {kind}** did not run: `{error}`. "
+                             + _explain_error(error))
+            elif metrics and conv and not is_converged(conv):
+                # one note, one explanation: the verdict (if not a yes) goes into it
                 change = conv.get("relative_change", math.nan)
+                shown = f" ({verdict})" if verdict.startswith(("no", "partly")) else ""
                 notes.append(
                     f"* **{case} / {kind}** is NOT converged: its peak "
                     f"{_f(metrics['max_error_um'])} um becomes "
                     f"{_f(conv.get('halved_step_max_error_um'))} um at "
                     f"{conv.get('halved_step_rate', math.nan):g} Hz ("
                     + (f"{100 * change:.1f} %" if math.isfinite(change) else "not measured")
-                    + "), so its number is not a converged result and its verdict is "
+                    + f"), so its number is not a converged result and its verdict{shown} is "
                     "provisional; " + _explain(case, metrics, sim.get("diagnostics"), studies,
                                                kind))
-            if error:
-                notes.append(f"* **{case} / {kind}** did not run: `{error}`. "
-                             + _explain_error(error))
             elif verdict.startswith(("no", "partly")):
                 notes.append(f"* **{case} / {kind}**: {verdict}; " + _explain(
                     case, metrics, sim.get("diagnostics") if sim else None, studies, kind))
@@ -207,9 +209,9 @@ def _unstable(r: dict[str, Any]) -> bool:
     return bool(v) and not (isinstance(v, float) and math.isnan(v))
 
 
-def _row_convergence(r: dict[str, Any], present: str) -> dict[str, Any] | None:
+def _row_convergence(r: dict[str, Any]) -> dict[str, Any] | None:
     """A study row's halved-step check in :func:`convergence_label`'s form (None if absent)."""
-    if present not in r:
+    if "halved_step_change" not in r:
         return None
     return {"relative_change": r.get("halved_step_change", math.nan),
             "measured": bool(r.get("convergence_measured")),
@@ -433,7 +435,7 @@ def _stroke_study(study: dict[str, Any] | None) -> list[str]:
         if "error" in r:
             out.append(f"{lead} - | - | - | not run: {r['error'][:80]} |")
             continue
-        conv = _row_convergence(r, "halved_step_change")
+        conv = _row_convergence(r)
         peak = "UNSTABLE" if _unstable(r) else _f(r["max_error_um"])
         rms = "UNSTABLE" if _unstable(r) else _f(r["rms_error_um"])
         out.append(f"{lead} {peak} | {rms} | {convergence_label(conv)} | "
@@ -473,7 +475,7 @@ def _scale_factor_study(study: dict[str, Any] | None) -> list[str]:
         if "error" in r:
             out.append(f"{lead} - | - | - | - | not run: {r['error'][:80]} |")
             continue
-        conv = _row_convergence(r, "convergence_measured")
+        conv = _row_convergence(r)
         out.append(f"{lead} {_metric_cells(r)} | {convergence_label(conv)} | "
                    f"{_pass_cell(r, conv)} |")
     out.append("")

@@ -22,6 +22,8 @@ from hystctl.simulation.closed_loop import (
     LoopSettings,
     SensorNoise,
     StateSpace,
+    StepConvergence,
+    loop_scale_factor,
     simulate,
     step_convergence,
 )
@@ -167,14 +169,40 @@ def run_simulation(
         or the nominal ``config.material``.
     """
     check_case(case)
-    plant = StateSpace(*config.transducer.state_space())
-    nominal = HomogenizedEnergyModel(config.inverse_material or config.material,
-                                     config.quadrature)
+    plant, nominal = _plant_and_inverse_model(config)
     rod_params = material or config.material
     rod = (nominal if rod_params == (config.inverse_material or config.material)
            else HomogenizedEnergyModel(rod_params, config.quadrature))
     return simulate(case, controller, plant, rod, config.reference, config.noise, config.loop,
                     inverse_model=nominal)
+
+
+def _plant_and_inverse_model(config: SimulateConfig
+                             ) -> tuple[StateSpace, HomogenizedEnergyModel]:
+    """The transducer (21) and the nominal model the inverse and kappa are built from."""
+    return (StateSpace(*config.transducer.state_space()),
+            HomogenizedEnergyModel(config.inverse_material or config.material,
+                                   config.quadrature))
+
+
+def nominal_scale_factor(config: SimulateConfig) -> float:
+    """kappa [1] every run of ``config`` uses, whatever its case and controller.
+
+    The ``scale_factor`` of :func:`run_simulation`'s result, without running the loop.
+    """
+    plant, nominal = _plant_and_inverse_model(config)
+    return loop_scale_factor(plant, nominal, config.reference, config.loop)
+
+
+def convergence_columns(conv: StepConvergence | None) -> dict[str, object]:
+    """Flat keys of a halved-step check (empty when it was not run)."""
+    if conv is None:
+        return {}
+    return {"converged": conv.converged, "convergence_measured": conv.measured,
+            "halved_step_change": conv.relative_change,
+            "halved_step_rate_hz": conv.halved_step_rate,
+            "halved_step_max_error_um": conv.halved_step_max_error_um,
+            "convergence_threshold": conv.threshold, "convergence_note": conv.note}
 
 
 def run_checked_simulation(config: SimulateConfig, case: str,

@@ -28,6 +28,8 @@ from hystctl.errors import ConfigError, SimulationError
 from hystctl.experiments.simulate import (
     DESIGN_FOR_CASE,
     SimulateConfig,
+    convergence_columns,
+    nominal_scale_factor,
     run_checked_simulation,
     run_simulation,
 )
@@ -476,12 +478,19 @@ def run_bias(config: StudyConfig, sim: SimulateConfig,
                        runs)
 
 
+#: The halved-step columns of the stroke and scale-factor study rows.
+_CONVERGENCE_COLS = ("halved_step_change", "converged", "convergence_measured",
+                     "convergence_threshold")
+
+
 def _convergence_cols(result: ClosedLoopResult) -> dict:
-    conv = result.convergence
-    if conv is None:
-        return {}
-    return {"halved_step_change": conv.relative_change, "converged": conv.converged,
-            "convergence_measured": conv.measured, "convergence_threshold": conv.threshold}
+    cols = convergence_columns(result.convergence)
+    return {k: cols[k] for k in _CONVERGENCE_COLS} if cols else {}
+
+
+def _without_no_tone(sim: SimulateConfig) -> SimulateConfig:
+    """``sim`` with the no-tone re-run off: no study row reads its peak."""
+    return _with(sim, checks={"no_tone": False})
 
 
 def run_stroke(config: StudyConfig, sim: SimulateConfig,
@@ -494,7 +503,7 @@ def run_stroke(config: StudyConfig, sim: SimulateConfig,
     rows, runs = [], {}
     for reading, values in config.stroke.readings.items():
         ref = {"stroke": float(values["stroke"]), "hold_position": float(values["hold_position"])}
-        cfg = _with(sim, reference=ref)
+        cfg = _with(_without_no_tone(sim), reference=ref)
         head = {"reading": reading, "stroke_m": ref["stroke"],
                 "hold_position_m": ref["hold_position"],
                 "max_abs_r_m": cfg.reference.magnitude,
@@ -532,13 +541,14 @@ def run_scale_factor(config: StudyConfig, sim: SimulateConfig,
     """
     s = config.scale_factor
     rows, runs = [], {}
-    nominal = {}
+    # kappa depends on the model, the bias point and the reference only: one for all kinds
+    base_kappa = nominal_scale_factor(sim) if controllers else math.nan
+    nominal = {kind: base_kappa for kind in controllers}
+    quiet = _without_no_tone(sim)
     for kind, ctrl in controllers.items():
-        base = run_simulation(sim, s.case, ctrl)
-        nominal[kind] = base.scale_factor
         for factor in s.factors:
-            kappa = float(factor) * base.scale_factor
-            cfg = _with(sim, loop={"scale_factor": kappa})
+            kappa = float(factor) * base_kappa
+            cfg = _with(quiet, loop={"scale_factor": kappa})
             head = {"case": s.case, "controller": kind, "factor": float(factor),
                     "scale_factor": kappa}
             try:

@@ -20,7 +20,7 @@ import numpy as np
 from hystctl.control.controller import Controller
 from hystctl.io.controller import controller_tree
 from hystctl.io.hdf5 import ATTRS, read_result
-from hystctl.simulation.closed_loop import ClosedLoopResult
+from hystctl.simulation.closed_loop import ClosedLoopResult, StepConvergence
 
 SERIES_UNITS = {
     "t": "s", "r": "m", "y": "m", "y_measured": "m", "e": "m", "u": "A/m", "H": "A/m",
@@ -103,7 +103,7 @@ def study_tree(name: str, rows: list[dict[str, Any]], summary: dict[str, Any],
 
 def read_closed_loop_result(path: str | Path) -> ClosedLoopResult:
     """Read a ``hystctl simulate`` file back into the :class:`ClosedLoopResult` it stored."""
-    from hystctl.simulation.closed_loop import ErrorDiagnostics, MillingMetrics, StepConvergence
+    from hystctl.simulation.closed_loop import ErrorDiagnostics, MillingMetrics
 
     data = read_simulation(path)
     attrs, series = data["attrs"], data["series"]
@@ -119,15 +119,16 @@ def read_closed_loop_result(path: str | Path) -> ClosedLoopResult:
         scale_factor=float(attrs["scale_factor"]), control_rate=float(attrs["control_rate_hz"]),
         forward_evaluations=int(attrs["forward_evaluations"]),
         wall_time=float(attrs["loop_wall_time_s"]),
-        convergence=_convergence(data["convergence"], StepConvergence),
+        convergence=_convergence(data["convergence"]),
         diagnostics=(ErrorDiagnostics(**{k: float(v) for k, v in data["diagnostics"].items()})
                      if data["diagnostics"] else None),
     )
 
 
-def _convergence(attrs: dict[str, Any] | None, cls: type) -> Any:
+def _convergence(attrs: dict[str, Any] | None) -> StepConvergence | None:
+    """The stored halved-step check (None if the file has none)."""
     if not attrs:
         return None
     flags = ("measured", "converged")
-    return cls(**{k: (bool(v) if k in flags else str(v) if k == "note" else float(v))
-                  for k, v in attrs.items()})
+    return StepConvergence(**{k: (bool(v) if k in flags else str(v) if k == "note"
+                                  else float(v)) for k, v in attrs.items()})

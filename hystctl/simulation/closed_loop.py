@@ -673,8 +673,8 @@ def simulate(
     dt = 1.0 / settings.control_rate
     check_sampled_stability(plant, ctrl, dt)
 
-    n = int(math.floor(reference.end_time * settings.control_rate)) + 1
-    t = np.arange(n) * dt
+    t = _sample_times(reference, settings.control_rate)
+    n = t.size
     r = reference(t)
     meas_noise = noise(t)
     ap, bp = zoh(plant, dt)
@@ -686,12 +686,7 @@ def simulate(
     inv_state = bias_state(inverse_model, settings.bias_field)
     bias_m = _magnetization(plant_arrays, plant_state)
     bias_m_nominal = _magnetization(inv_arrays, inv_state)
-    gain = float((-plant.C @ np.linalg.solve(plant.A, plant.B))[0, 0])  # static y / v
-    r_lo, r_hi = float(r.min()), float(r.max())
-    if settings.scale_factor is not None:
-        kappa = settings.scale_factor
-    else:
-        kappa = chord_scale_factor(inverse_model, settings.bias_field, r_lo / gain, r_hi / gain)
+    kappa = loop_scale_factor(plant, inverse_model, reference, settings, r)
 
     out = [np.full(n, np.nan) for _ in range(5)]
     start = time.perf_counter()
@@ -724,8 +719,33 @@ def simulate(
     )
 
 
+def _sample_times(reference: ReferenceTrajectory, control_rate: float) -> np.ndarray:
+    """The loop's sample times [s]: one per control sample from 0 to ``end_time``."""
+    n = int(math.floor(reference.end_time * control_rate)) + 1
+    return np.arange(n) * (1.0 / control_rate)
+
+
+def loop_scale_factor(plant: StateSpace, inverse_model: HomogenizedEnergyModel,
+                      reference: ReferenceTrajectory, settings: LoopSettings,
+                      r: np.ndarray | None = None) -> float:
+    """kappa [1] the loop runs with: ``settings.scale_factor``, or else the chord slope of
+    the biased loop between the magnetizations the sampled reference's extremes need.
+
+    It depends only on the inverse's model, the bias field and the reference (sampled
+    at ``settings.control_rate``; ``r`` passes those samples if already at hand), not
+    on the case or the controller.
+    """
+    if settings.scale_factor is not None:
+        return float(settings.scale_factor)
+    if r is None:
+        r = reference(_sample_times(reference, settings.control_rate))
+    gain = float((-plant.C @ np.linalg.solve(plant.A, plant.B))[0, 0])  # static y / v
+    r_lo, r_hi = float(r.min()), float(r.max())
+    return chord_scale_factor(inverse_model, settings.bias_field, r_lo / gain, r_hi / gain)
+
+
 def inverse_cost(model: HomogenizedEnergyModel, bias_field: float, targets: np.ndarray,
-                 inverse: str, field_step: float, repeats: int = 15) -> dict[str, float]:
+                 inverse: str, field_step: float, repeats: int) -> dict[str, float]:
     """Cost of the compiled inverse on a magnetization signal, per sample.
 
     Parameters
