@@ -43,7 +43,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from hystctl.control.controller import Controller
-from hystctl.control.plant import GeneralizedPlant
+from hystctl.control.plant import GeneralizedPlant, _blkdiag
 from hystctl.control.statespace import StateSpace, h2_norm, hinf_norm
 from hystctl.errors import ConfigError, SynthesisError
 
@@ -172,14 +172,6 @@ def hamiltonian_axis_margin(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.n
                             S: np.ndarray) -> float:
     """:func:`axis_margin` of the Riccati Hamiltonian of (A, B, Q, R, S) [1]."""
     return axis_margin(np.linalg.eigvals(riccati_hamiltonian(A, B, Q, R, S)))
-
-
-def _blkdiag2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """blkdiag(a, b) for two 2-D arrays (scipy's block_diag costs more than the solve here)."""
-    out = np.zeros((a.shape[0] + b.shape[0], a.shape[1] + b.shape[1]))
-    out[:a.shape[0], :a.shape[1]] = a
-    out[a.shape[0]:, a.shape[1]:] = b
-    return out
 
 
 def _quasi_triangular_eigvals(T: np.ndarray) -> np.ndarray:
@@ -328,7 +320,7 @@ def _filter_riccati(name: str, plant: GeneralizedPlant, treatment: str,
         Y11, info = _care(name, A.T, C2.T, B1 @ B1.T, D21 @ D21.T, B1 @ D21.T)
     else:
         Bd = np.hstack([C1.T, C2.T])
-        Rd = _blkdiag2(-gamma ** 2 * np.eye(C1.shape[0]), D21 @ D21.T)
+        Rd = _blkdiag(-gamma ** 2 * np.eye(C1.shape[0]), D21 @ D21.T)
         Sd = np.hstack([B1 @ plant.D11.T, B1 @ D21.T])
         Y11, info = _care(name, A.T, Bd, B1 @ B1.T, Rd, Sd)
     return _embed(Y11, idx1, plant.n), info
@@ -428,7 +420,7 @@ def _hinf_at(plant: GeneralizedPlant, gamma: float, treatment: str):
     A, B1, B2, C1, D12 = plant.A, plant.B1, plant.B2, plant.C1, plant.D12
     g2 = gamma * gamma
     B = np.hstack([B1, B2])
-    R = _blkdiag2(-g2 * np.eye(B1.shape[1]), D12.T @ D12)
+    R = _blkdiag(-g2 * np.eye(B1.shape[1]), D12.T @ D12)
     S = np.hstack([C1.T @ plant.D11, C1.T @ D12])
     X, ix = _care("Xinf", A, B, C1.T @ C1, R, S)  # (30)
     if ix.min_eig < -1e-9 * max(ix.norm, 1e-300):
