@@ -35,6 +35,11 @@ def sensitivities(transducer: TransducerParameters, controller: Controller,
     return S, S * P, L  # (35)
 
 
+def _zero_crossing(y0: float, y1: float) -> float:
+    """Fraction t in [0, 1] of the step from y0 to y1 where the linear interpolant is 0."""
+    return y0 / (y0 - y1)
+
+
 def margins(L: np.ndarray, frequency: np.ndarray) -> dict[str, float]:
     """Gain and phase margins of the loop L = P K from its response on a dense grid.
 
@@ -55,7 +60,7 @@ def margins(L: np.ndarray, frequency: np.ndarray) -> dict[str, float]:
            "gain_margin_upper_db": float("inf"), "gain_margin_upper_hz": float("nan")}
     lm = np.log(mag)
     for i in np.where(np.sign(lm[:-1]) != np.sign(lm[1:]))[0]:
-        t = lm[i] / (lm[i] - lm[i + 1])
+        t = _zero_crossing(lm[i], lm[i + 1])
         phase = ph[i] + t * (ph[i + 1] - ph[i])
         pm = (np.degrees(phase) + 180.0) % 360.0
         pm = pm - 360.0 if pm > 180.0 else pm
@@ -243,10 +248,9 @@ def analyze(transducer: TransducerParameters, plant: GeneralizedPlant, controlle
     fine = np.linspace(max(fpk * 0.98, 0.0), fpk * 1.02 + 1e-9, 201)
     g_peak = max(float(sig.max()), grid_peak(cl, fine)[0])
     band = f <= 350.0
-    Pmag = np.abs(transducer.frequency_response(f[band]))
-    ratio = np.abs(Sd[band]) / Pmag  # = |S| on the band
+    ratio_all = np.abs(S)  # |S_d| / |P| = |S|, since S_d = S P (35)
+    ratio = ratio_all[band]
     k_peak = int(np.argmax(ratio))
-    ratio_all = np.abs(Sd) / np.abs(transducer.frequency_response(f))
     above = np.where(ratio_all >= 1.0)[0]
     if above.size == 0:
         f_att = float("inf")
@@ -254,8 +258,8 @@ def analyze(transducer: TransducerParameters, plant: GeneralizedPlant, controlle
         f_att = float(f[0])
     else:  # log-linear interpolation of the first 0 dB crossing
         i = int(above[0]) - 1
-        l0, l1 = np.log(ratio_all[i]), np.log(ratio_all[i + 1])
-        f_att = float(f[i] + (0.0 - l0) / (l1 - l0) * (f[i + 1] - f[i]))
+        t = _zero_crossing(np.log(ratio_all[i]), np.log(ratio_all[i + 1]))
+        f_att = float(f[i] + t * (f[i + 1] - f[i]))
     m = margins(L, f)
     delay = (np.radians(m["phase_margin_deg"]) / (2 * np.pi * m["phase_crossover_hz"])
              if np.isfinite(m["phase_crossover_hz"]) else float("inf"))
