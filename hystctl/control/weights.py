@@ -40,7 +40,7 @@ FREQ_RANGE = (1.0e-6, 1.0e6)
 
 def _prefix(obj: object) -> str:
     """The config key of a weight section (``weights.reference``), else its class name."""
-    return getattr(obj, "_label", None) or getattr(type(obj), "_key", "") or type(obj).__name__
+    return getattr(type(obj), "_key", "") or type(obj).__name__
 
 
 def _check(obj: object, name: str, *, positive: bool = True, allow_zero: bool = False) -> None:
@@ -237,11 +237,6 @@ class DisturbanceIIIWeight(ButterworthWeight):
     btype: str = "lowpass"
 
 
-def _label(obj: object, name: str) -> object:
-    object.__setattr__(obj, "_label", name)
-    return obj
-
-
 @dataclass(frozen=True)
 class WeightsConfig:
     """All weights of Section 3.2 (one config section ``weights``).
@@ -275,9 +270,6 @@ class WeightsConfig:
     _key: ClassVar[str] = "weights"
 
     def __post_init__(self) -> None:
-        for name in ("sensor_tone", "sensor_noise", "reference", "disturbance_ii",
-                     "disturbance_iii"):
-            _label(getattr(self, name), f"weights.{name}")
         _check(self, "control", allow_zero=True)
         if self.sensor_noise.btype != "highpass":
             raise ConfigError("weights.sensor_noise.btype must be 'highpass' (W_n, Section 3.2)")
