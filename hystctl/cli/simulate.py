@@ -71,7 +71,7 @@ def synthesize_controller(synth_config: Path, kind: str, design: str) -> tuple[C
     from hystctl.experiments.synth import SynthConfig, run_synth
 
     path = synth_config if synth_config.exists() else None
-    result = run_synth(load_config(SynthConfig, path), kind, design)
+    result = run_synth(load_config(SynthConfig, path), kind, design, source=path)
     where = str(synth_config) if path else "built-in synth defaults"
     return result.synthesis.controller, f"synthesized in-process ({kind}, case {design}, {where})"
 

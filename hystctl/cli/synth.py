@@ -39,13 +39,7 @@ def synth(
     kind = "h2" if h2 else "hinf"
     cfg = load_config(SynthConfig, config)
     out = out or Path(f"results/synth-{kind}-{case}.h5")
-    try:
-        result = run_synth(cfg, kind, case)
-    except ConfigError as exc:  # e.g. a weight that passes the field checks but cannot be
-        # realized: name the file too, as the loader does for field errors
-        if config is None:
-            raise
-        raise ConfigError(f"{config}: {exc}") from None
+    result = run_synth(cfg, kind, case, source=config)
     summary = result.summary()
     a, s, gp = result.analysis, result.synthesis, result.plant
     f = a.frequency

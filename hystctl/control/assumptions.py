@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hystctl.control.plant import GeneralizedPlant
-from hystctl.control.synthesis import AXIS_TOL, hamiltonian_axis_margin
+from hystctl.control.synthesis import AXIS_TOL, _filter_split, hamiltonian_axis_margin
 from hystctl.errors import SynthesisError
 
 #: A PBH / rank margin (A1, A2, A3) below this counts as a violation (rank decisions at
@@ -96,18 +96,6 @@ def _axis_margin(Abar: np.ndarray, Bbar: np.ndarray, transpose: bool = False) ->
     return float(worst)
 
 
-def _rank_margin(M: np.ndarray, rank: int) -> float:
-    s = np.linalg.svd(M, compute_uv=False)
-    return float(s[rank - 1] / max(s[0], 1e-300)) if rank <= s.size else 0.0
-
-
-def _omega_grid(A: np.ndarray) -> np.ndarray:
-    lam = np.linalg.eigvals(A)
-    w = np.concatenate([[0.0], np.abs(lam.imag), np.abs(lam),
-                        np.logspace(-3, 6, 200) * 2 * np.pi])
-    return np.unique(w)
-
-
 def check_assumptions(plant: GeneralizedPlant, filter_treatment: str = "structural"
                       ) -> list[AssumptionCheck]:
     """A1-A5 of Section 3.1.1 for the scaled plant (A3 after normalization).
@@ -171,8 +159,6 @@ def check_assumptions(plant: GeneralizedPlant, filter_treatment: str = "structur
         f"fails <= {AXIS_TOL:.0e}); modal PBH form on A - B2 D12^T C1: {pbh4:.2e}",
         tolerance=AXIS_TOL))
     Abar = A - B1 @ D21.T @ C2
-    from hystctl.control.synthesis import _filter_split  # (synthesis imports this module)
-
     # the split synthesis really uses: it falls back to the full filter equation when
     # the plant lacks the structure, and then the full A5 is the one enforced
     _, split2 = _filter_split(plant, filter_treatment)
@@ -200,19 +186,15 @@ def check_assumptions(plant: GeneralizedPlant, filter_treatment: str = "structur
     return out
 
 
-def require_assumptions(checks: list[AssumptionCheck], structural: bool = True) -> None:
+def require_assumptions(checks: list[AssumptionCheck]) -> None:
     """Raise a one-line :class:`SynthesisError` naming the first violated *enforced* check.
 
     A1 is reported but never enforced: the Riccati solutions need only A2-A5, and
     in case iii the transducer modes are reachable from w only through the
     10 Hz fourth-order W_d, whose gain at the 1.28 kHz resonance is ~4e-9, so
     A1's margin is ~1e-13 although the problem is perfectly regular.  Which A5
-    is enforced was decided by :func:`check_assumptions`; ``structural=False``
-    enforces the full-plant A5 (and not A5-reduced) regardless.
+    is enforced was decided by :func:`check_assumptions` (from the filter treatment).
     """
     for c in checks:
-        enforced = c.enforced
-        if not structural and c.name in ("A5", "A5-reduced"):
-            enforced = c.name == "A5"
-        if enforced and not c.passed:
+        if c.enforced and not c.passed:
             raise SynthesisError(f"assumption {c.name} fails (margin {c.margin:.2e}): {c.detail}")

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import time
 from dataclasses import dataclass, field
 
@@ -156,7 +157,7 @@ def prepare(config: SynthConfig, case: str) -> tuple[WeightSet, GeneralizedPlant
     weights = design_weights(config.weights, case)
     plant = build_generalized_plant(config.transducer, weights)
     checks = check_assumptions(plant, config.synthesis.filter_treatment)
-    require_assumptions(checks, structural=config.synthesis.filter_treatment == "structural")
+    require_assumptions(checks)
     return weights, plant, checks
 
 
@@ -172,15 +173,32 @@ def synthesize(plant: GeneralizedPlant, kind: str, settings: SynthesisSettings
     return hinf_synthesis(plant, settings, gamma_start=h2_inf), h2_inf
 
 
-def run_synth(config: SynthConfig, kind: str, case: str = "ii") -> SynthResult:
+def run_synth(config: SynthConfig, kind: str, case: str = "ii",
+              source: str | os.PathLike[str] | None = None) -> SynthResult:
     """One ``hystctl synth`` run (Section 3): design, synthesize, verify, analyze.
+
+    ``source`` is the config file ``config`` was loaded from (None: built-in defaults);
+    a :class:`ConfigError` raised during the run (e.g. a weight that passes the field
+    checks but cannot be realized) then names the file too, as the loader does for
+    field errors.
 
     Raises
     ------
+    ConfigError
+        On a weight or setting the synthesis cannot use.
     SynthesisError
         On a violated assumption, an infeasible gamma range, or a closed loop
         that fails verification (unstable, or ||T||_inf > gamma).
     """
+    try:
+        return _run_synth(config, kind, case)
+    except ConfigError as exc:
+        if source is None:
+            raise
+        raise ConfigError(f"{source}: {exc}") from None
+
+
+def _run_synth(config: SynthConfig, kind: str, case: str) -> SynthResult:
     weights, plant, checks = prepare(config, case)
     counts = state_counts(config.transducer, weights, plant)
     t0 = time.perf_counter()
