@@ -75,6 +75,9 @@ def test_a3_normalization_and_report(weights_ii) -> None:
     # pair), below AXIS_TOL: the full A5 fails, is reported as such, and is not enforced
     # because the structural treatment solves A5-reduced.
     assert report["A2"].margin == pytest.approx(1e-8, rel=1e-6)
+    # rel=2e-2: the margin divides by rho(H) of the filter Hamiltonian, this check by
+    # rho(A); measured rho(H) = 8.114e3 vs rho(A) = 8.016e3 1/s (min |Re l(H)| = 1e-8
+    # exactly), so the margin 1.232e-12 lies 1.2 % below 1e-8 / rho(A) = 1.248e-12.
     rho = np.abs(np.linalg.eigvals(gp.A)).max()
     assert report["A5"].margin == pytest.approx(1e-8 / rho, rel=2e-2)
     assert not report["A5"].passed and not report["A5"].enforced
