@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import os
 from pathlib import Path
 
 import typer
@@ -13,6 +12,7 @@ from hystctl.errors import ConfigError
 from hystctl.experiments.synth import SynthConfig, run_synth
 from hystctl.io.config import load_config
 from hystctl.io.controller import controller_tree
+from hystctl.io.files import with_figure
 from hystctl.io.hdf5 import write_result
 
 
@@ -67,18 +67,12 @@ def synth(
     if s.history:
         tree["gamma_search"] = {"gamma": [g for g, _ in s.history],
                                 "feasible": [int(ok) for _, ok in s.history]}
-    png = out.with_suffix(".png")
-    # Figure first, into a temporary name, then the HDF5 (itself written atomically), then
-    # the figure renamed into place: a plotting or writing failure leaves neither file.
-    png.parent.mkdir(parents=True, exist_ok=True)
-    png_tmp = png.with_name(f".{png.name}.tmp")
-    try:
-        plot_synthesis(png_tmp, f, weights, a.S, a.Sd,
-                       f"{kind.upper()} design, case {case}: gamma = {s.gamma:.4g}")
-        path = write_result(out, tree, cfg, None, f"synth --{kind} --case {case}")
-        os.replace(png_tmp, png)
-    finally:
-        png_tmp.unlink(missing_ok=True)
+    # a plotting or writing failure leaves neither new file
+    path, png = with_figure(
+        out, lambda p: plot_synthesis(p, f, weights, a.S, a.Sd,
+                                      f"{kind.upper()} design, case {case}: "
+                                      f"gamma = {s.gamma:.4g}"),
+        lambda: write_result(out, tree, cfg, None, f"synth --{kind} --case {case}"))
     summary["out"] = str(path)
     summary["figure"] = str(png)
     m = a.margins
