@@ -66,6 +66,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy import optimize, stats
 
+from hystctl.canonical import canonical_sign
 from hystctl.errors import ConfigError, FitError, HystctlError
 from hystctl.measurements import Experiment
 from hystctl.models.base import HysteresisModel
@@ -428,7 +429,7 @@ def identifiability(
     notes = []
     for k in np.flatnonzero(rel < rcond):
         v = vt[k]
-        v = v * np.sign(v[np.argmax(np.abs(v))])
+        v = canonical_sign(v)  # sign rule of hystctl.canonical: no round-off ties
         combo = _combination(names, v, [p.log for p in parameters])
         nulls.append(NullDirection(float(rel[k]), dict(zip(names, map(float, v), strict=True)),
                                    combo))
