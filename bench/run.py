@@ -17,15 +17,24 @@ import time
 from pathlib import Path
 
 import bench
+from hystctl.runtime import numerics_provenance, pinned_threads, requested_threads
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--out", default="results/bench.json")
     parser.add_argument("--only", nargs="*", help="module names to run, e.g. bench_model")
+    parser.add_argument("--threads", default=None,
+                        help="BLAS/OpenMP threads (default HYSTCTL_THREADS or 1)")
     args = parser.parse_args(argv)
+    with pinned_threads(requested_threads(args.threads)):
+        return _run_all(args)
+
+
+def _run_all(args: argparse.Namespace) -> int:
     results: dict = {
-        "machine": {"python": platform.python_version(), "platform": platform.platform()},
+        "machine": {"python": platform.python_version(), "platform": platform.platform(),
+                    **numerics_provenance()},
     }
     names = sorted(
         m.name for m in pkgutil.iter_modules(bench.__path__) if m.name.startswith("bench_")

@@ -15,8 +15,8 @@ import pytest
 PKG = Path(__file__).resolve().parents[1] / "hystctl"
 EDGE_LIBRARIES = {"typer", "h5py", "yaml", "matplotlib", "rich", "click"}
 EDGE_MODULES = {"hystctl.io", "hystctl.figures", "hystctl.cli", "hystctl.experiments"}
-NUMERIC = ["models", "canonical.py", "inverse.py", "fitting.py", "transducer.py", "control",
-           "simulation", "diagnosis"]
+NUMERIC = ["models", "canonical.py", "runtime.py", "inverse.py", "fitting.py", "transducer.py",
+           "control", "simulation", "diagnosis"]
 
 
 def _modules(entry: str) -> list[Path]:

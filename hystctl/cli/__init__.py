@@ -3,6 +3,8 @@
 :func:`main` is the console-script entry point.  Any
 :class:`~hystctl.errors.HystctlError` becomes one line on stderr and exit code 2;
 ``--debug`` (anywhere on the command line) shows the traceback instead.
+``--threads N`` (anywhere; default ``HYSTCTL_THREADS`` or 1) pins every BLAS and
+OpenMP pool for the whole command (:mod:`hystctl.runtime`).
 """
 
 from __future__ import annotations
@@ -16,8 +18,24 @@ from typer.exceptions import Abort, Exit, TyperException
 from hystctl.cli import commands
 from hystctl.cli.app import app
 from hystctl.errors import HystctlError
+from hystctl.runtime import pinned_threads, requested_threads
 
 __all__ = ["app", "main"]
+
+
+def _threads_option(args: list[str]) -> tuple[list[str], str | None]:
+    """``args`` without ``--threads N`` / ``--threads=N``, and the value given (or None)."""
+    rest: list[str] = []
+    value: str | None = None
+    it = iter(args)
+    for a in it:
+        if a == "--threads":
+            value = next(it, "")
+        elif a.startswith("--threads="):
+            value = a.split("=", 1)[1]
+        else:
+            rest.append(a)
+    return rest, value
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -26,9 +44,11 @@ def main(argv: list[str] | None = None) -> int:
     debug = "--debug" in args
     args = [a for a in args if a != "--debug"]
     try:
+        args, threads = _threads_option(args)
         commands.load(args)
         command = typer.main.get_command(app)
-        result = command.main(args=args, prog_name="hystctl", standalone_mode=False)
+        with pinned_threads(requested_threads(threads)):
+            result = command.main(args=args, prog_name="hystctl", standalone_mode=False)
         code = int(result) if isinstance(result, int) else 0
     except HystctlError as exc:
         if debug:

@@ -24,7 +24,8 @@ app = typer.Typer(
         "Batch experiment runner for hysteretic smart-material actuators: fit the "
         "homogenized energy model, build inverse compensators, synthesize H2 / "
         "H-infinity controllers, simulate the milling loop, diagnose model discrepancy. "
-        "Add --debug anywhere to see tracebacks."
+        "Add --debug anywhere to see tracebacks, and --threads N to give BLAS N threads "
+        "(default: HYSTCTL_THREADS or 1, so results do not depend on the machine's cores)."
     ),
 )
 

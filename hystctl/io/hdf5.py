@@ -27,6 +27,7 @@ import numpy as np
 from hystctl import __version__
 from hystctl.io.config import config_hash, to_mapping
 from hystctl.io.files import atomic_path
+from hystctl.runtime import numerics_provenance
 
 ATTRS = "@attrs"
 
@@ -47,15 +48,15 @@ def hdf5_name(key: str) -> str:
 
 
 def provenance(config: Any, seed: int | None, command: str) -> dict[str, Any]:
-    """Provenance attributes: package version, config hash, seed, command, time."""
-    return {
+    """Provenance attributes: package version, config hash, seed, command, time, and
+    the arithmetic it ran on (threads, BLAS, numpy / scipy; :mod:`hystctl.runtime`)."""
+    return {**numerics_provenance(),
         "hystctl_version": __version__,
         "config_hash": config_hash(config),
         "seed": -1 if seed is None else int(seed),
         "command": command,
         "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "python": platform.python_version(),
-        "numpy": np.__version__,
     }
 
 

@@ -1,0 +1,105 @@
+"""Pinned numerics: BLAS/OpenMP thread counts and what the run's arithmetic ran on.
+
+Different thread counts split a BLAS reduction differently, so the last digits of a
+result depend on them; oversubscribed threads on a loaded machine also make a small
+dense solve many times slower.  Every ``hystctl`` command therefore runs inside
+:func:`pinned_threads` (one thread unless ``--threads`` or ``HYSTCTL_THREADS`` says
+otherwise), and every result stores :func:`numerics_provenance`: the thread count,
+each BLAS library's vendor, kernel and version, and the numpy / scipy versions.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+import scipy
+import scipy.linalg  # noqa: F401  (loads scipy's own BLAS, so the limit reaches it too)
+from threadpoolctl import threadpool_info, threadpool_limits
+
+from hystctl.errors import ConfigError
+
+THREADS_ENV = "HYSTCTL_THREADS"
+"""Environment variable holding the default thread count of every command [-]."""
+
+DEFAULT_THREADS = 1
+"""Threads per BLAS/OpenMP pool when neither ``--threads`` nor the variable is set [-]."""
+
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+"""Set for the duration of :func:`pinned_threads`, so worker processes inherit the count."""
+
+_pinned: int | None = None
+
+
+def requested_threads(value: str | int | None = None) -> int:
+    """The thread count from ``value``, else ``HYSTCTL_THREADS``, else 1.
+
+    Raises a one-line :class:`ConfigError` naming the source for anything but a
+    positive integer.
+    """
+    source = "--threads"
+    if value is None:
+        value, source = os.environ.get(THREADS_ENV), THREADS_ENV
+    if value is None or value == "":
+        return DEFAULT_THREADS
+    try:
+        n = int(str(value).strip())
+    except ValueError:
+        n = 0
+    if n < 1 or n > 4096:
+        text = str(value)[:40]
+        raise ConfigError(f"{source} = {text!r} must be a positive integer number of "
+                          "threads, e.g. 1 (the default) or the number of cores")
+    return n
+
+
+@contextlib.contextmanager
+def pinned_threads(threads: int = DEFAULT_THREADS) -> Iterator[int]:
+    """Limit every BLAS and OpenMP pool to ``threads`` for the duration of the block.
+
+    The loaded pools are limited through threadpoolctl; the environment variables of
+    :data:`THREAD_VARIABLES` are set too (and restored afterwards), so that processes
+    started inside the block (batch workers) start with the same count.
+    """
+    global _pinned
+    previous = _pinned
+    saved = {k: os.environ.get(k) for k in THREAD_VARIABLES}
+    os.environ.update({k: str(int(threads)) for k in THREAD_VARIABLES})
+    try:
+        with threadpool_limits(limits=int(threads)):
+            _pinned = int(threads)
+            yield int(threads)
+    finally:
+        _pinned = previous
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def numerics_provenance() -> dict[str, Any]:
+    """Flat attributes describing the arithmetic: threads, BLAS libraries, versions.
+
+    ``threads_requested`` is the pinned count (-1 when the code runs outside
+    :func:`pinned_threads`, e.g. as a library); ``blas`` lists each loaded BLAS as
+    ``vendor version kernel threads`` in load order.
+    """
+    blas = [f"{p.get('internal_api', '?')} {p.get('version', '?')} "
+            f"{p.get('architecture', '?')} threads={p.get('num_threads', '?')}"
+            for p in threadpool_info() if p.get("user_api") == "blas"]
+    openmp = [int(p.get("num_threads", -1)) for p in threadpool_info()
+              if p.get("user_api") == "openmp"]
+    return {
+        "threads_requested": -1 if _pinned is None else _pinned,
+        "blas": "; ".join(blas) or "none found",
+        "blas_threads": max((int(p.get("num_threads", -1)) for p in threadpool_info()
+                             if p.get("user_api") == "blas"), default=-1),
+        "openmp_threads": max(openmp, default=-1),
+        "openblas_coretype": os.environ.get("OPENBLAS_CORETYPE", ""),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+    }
