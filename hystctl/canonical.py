@@ -11,8 +11,14 @@ realization) or a decision, hystctl fixes it by one rule, written here once:
   magnitude are common (a null direction such as (1, 1, -1)/sqrt(3)), so the
   rule never asks *which* component is largest; it only asks whether a
   component clears a threshold far above round-off.
+* **phase**: a complex singular pair (u, v) is turned by the unit factor that
+  makes the same first significant component of v real and positive
+  (``hystctl.control.statespace``); for real pairs that is the sign rule.
 * **order**: a sort is stable over its keys, and ties are broken by the
-  original index (:func:`stable_order`).
+  original index (:func:`stable_order`); modes of a realization are ordered by
+  real part, then imaginary part.
+* **states**: each state of a balanced realization gets the sign that makes its
+  row of B (then its column of C) follow the sign rule.
 """
 
 from __future__ import annotations

@@ -62,3 +62,30 @@ def test_identifiability_reports_a_tied_null_direction_with_the_documented_sign(
         (null,) = identifiability(sign * rows, pars).null_directions
         np.testing.assert_allclose([null.loadings[n] for n in ("C", "eta", "M_R")],
                                    np.array([1, 1, -1]) / np.sqrt(3), atol=1e-9)
+
+
+def test_realizations_do_not_depend_on_the_input_basis() -> None:
+    # The minimal and balanced realizations of one transfer function, given in two
+    # orthogonally related bases, must come out as the same matrices: every arbitrary
+    # sign, phase and order inside them is fixed by the canonical rules.  Tolerances:
+    # round-off of the eigen / Lyapunov solves on a 6-state system with condition ~1e2
+    # (measured 3e-14 minimal, 8e-8 on balanced A, whose Gramian square roots amplify it).
+    from hystctl.control.statespace import (
+        StateSpace,
+        balanced_realization,
+        minimal_realization,
+    )
+
+    rng = np.random.default_rng(3)
+    n = 6
+    A = rng.normal(size=(n, n)) - 4 * np.eye(n)
+    B, C = rng.normal(size=(n, 1)), rng.normal(size=(1, n))
+    Q = np.linalg.qr(rng.normal(size=(n, n)))[0]
+    one = StateSpace(A, B, C, np.zeros((1, 1)))
+    two = StateSpace(Q.T @ A @ Q, Q.T @ B, C @ Q, np.zeros((1, 1)))
+    m1, m2 = minimal_realization(one), minimal_realization(two)
+    for x, y in ((m1.A, m2.A), (m1.B, m2.B), (m1.C, m2.C)):
+        np.testing.assert_allclose(x, y, atol=1e-12)
+    (b1, _), (b2, _) = balanced_realization(one), balanced_realization(two)
+    for x, y in ((b1.A, b2.A), (b1.B, b2.B), (b1.C, b2.C)):
+        np.testing.assert_allclose(x, y, atol=1e-6)

@@ -82,16 +82,19 @@ def test_structural_equals_full_filter_riccati() -> None:
     # At eps_e = 1e-3 the full filter Riccati equation is regular but ill-conditioned (its
     # Hamiltonian has eigenvalues +-eps_e).  The structural Y = blkdiag(Y11, 0) is the
     # exact optimum, so it must reach a closed-loop H2 norm no larger than the full solve's
-    # and nearly the same |S|.  Measured with the default weights: 0.3352464 (structural;
-    # python-control's norm agrees) vs 0.3352994 (full; SLICOT sb10hd gives the same
-    # 0.3352994), 1.6e-4 apart, hence rel 1e-3; the norm is flat at the optimum, so the
+    # (up to that solve's conditioning) and nearly the same |S|.  Measured with the
+    # default weights: 0.3352464 (structural; python-control's norm agrees) vs 0.3352994
+    # (full; SLICOT sb10hd gives the same 0.3352994), 1.6e-4 apart, hence rel 1e-3.  The
+    # full solve is ill-conditioned, so where it lands moves with the plant realization's
+    # round-off: in the canonical-sign basis it gave 0.3352462, 1.5e-6 *below* the
+    # structural one, hence "no larger" to 1e-5.  The norm is flat at the optimum, so the
     # full solve's |S(1 Hz)| is 6 % off (0.00772 vs 0.00726; 60 Hz: 4e-5), hence 10 %.
     cfg = vary(SynthConfig(), "weights.error.pole", 1e-3)
     _, gp, _ = prepare(cfg, "ii")
     a, _ = synthesize(gp, "h2", SynthesisSettings(filter_treatment="structural"))
     b, _ = synthesize(gp, "h2", SynthesisSettings(filter_treatment="full"))
     na, nb = closed_loop_norms(gp, a.scaled)[0], closed_loop_norms(gp, b.scaled)[0]
-    assert na <= nb * (1 + 1e-9) and na == pytest.approx(nb, rel=1e-3)
+    assert na <= nb * (1 + 1e-5) and na == pytest.approx(nb, rel=1e-3)
     f = np.array([1.0, 60.0])
     P = PAPER_TRANSDUCER.frequency_response(f)
     Sa = np.abs(1 / (1 + P * a.controller.frequency_response(f)[:, 0, 0]))

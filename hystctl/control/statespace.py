@@ -15,6 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
+from hystctl.canonical import SIGN_FRACTION, canonical_sign
+
 
 @dataclass(frozen=True, eq=False)
 class StateSpace:
@@ -168,7 +170,13 @@ def balanced_realization(sys: StateSpace) -> tuple[StateSpace, np.ndarray]:
     si = 1.0 / np.sqrt(s)
     T = Lc @ Vt.T * si
     Ti = (si[:, None] * U.T) @ Lo.T
-    return sys.transform(T, Ti), s
+    # Each balanced state's sign is arbitrary: fix it by the rule of hystctl.canonical on
+    # that state's row of B and column of C together.
+    Bb, Cb = Ti @ sys.B, sys.C @ T
+    rows = [np.concatenate([Bb[k], Cb[:, k]]) for k in range(T.shape[1])]
+    flip = np.array([not np.array_equal(canonical_sign(v), v) for v in rows], dtype=bool)
+    sign = np.where(flip, -1.0, 1.0)
+    return sys.transform(T * sign, sign[:, None] * Ti), s
 
 
 def _orth_krylov(A: np.ndarray, B: np.ndarray, tol: float) -> np.ndarray:
@@ -225,6 +233,25 @@ def _clusters(lam: np.ndarray, tol: float) -> list[np.ndarray]:
     return [np.array(g) for g in groups]
 
 
+def _canonical_phase(U: np.ndarray, Vh: np.ndarray, r: int) -> tuple[np.ndarray, np.ndarray]:
+    """SVD factors with each of the first ``r`` pairs given one canonical phase.
+
+    A singular pair (u_k, v_k) is defined only up to a unit factor e^(i phi) on u_k and
+    its conjugate on v_k.  The first component of v_k whose magnitude is at least
+    :data:`hystctl.canonical.SIGN_FRACTION` of its largest is made real and positive
+    (for real factors this is the sign rule of :mod:`hystctl.canonical`).
+    """
+    U, Vh = U.copy(), Vh.copy()
+    for k in range(r):
+        v = Vh[k]
+        mag = np.abs(v)
+        j = int(np.flatnonzero(mag >= SIGN_FRACTION * mag.max())[0])
+        phase = v[j] / mag[j]
+        Vh[k] = v * np.conj(phase)
+        U[:, k] = U[:, k] * phase
+    return U, Vh
+
+
 def minimal_realization(sys: StateSpace, tol: float = 1e-8,
                         cluster_tol: float = 1e-7) -> StateSpace:
     """Minimal realization by residues (Gilbert's method), scale-free per mode.
@@ -246,7 +273,11 @@ def minimal_realization(sys: StateSpace, tol: float = 1e-8,
     Bm = np.linalg.solve(V, sys.B.astype(complex))
     Cm = sys.C @ V
     blocks_A, blocks_B, blocks_C = [], [], []
-    for g in _clusters(lam, cluster_tol):
+    clusters = _clusters(lam, cluster_tol)
+    # Canonical order (hystctl.canonical): by real part, then imaginary part, stably.
+    means = np.array([lam[g].mean() for g in clusters])
+    for k in np.lexsort((means.imag, means.real)) if clusters else []:
+        g = clusters[k]
         mu = lam[g].mean()
         if mu.imag < -1e-12 * max(1.0, abs(mu)):
             continue  # the conjugate cluster carries it
@@ -259,6 +290,7 @@ def minimal_realization(sys: StateSpace, tol: float = 1e-8,
         r = int(np.sum(S > tol * scale))
         if r == 0:
             continue
+        U, Vh = _canonical_phase(U, Vh, r)
         sq = np.sqrt(S[:r])
         Cr = U[:, :r] * sq
         Br = sq[:, None] * Vh[:r]
