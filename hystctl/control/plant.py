@@ -33,9 +33,6 @@ from hystctl.control.weights import WeightSet
 from hystctl.errors import SynthesisError
 from hystctl.transducer import TransducerParameters
 
-INPUTS = ("r", "d", "n", "s")
-OUTPUTS = ("e_hat", "u_hat")
-
 
 @dataclass(frozen=True, eq=False)
 class GeneralizedPlant:

@@ -10,7 +10,7 @@ doi:10.1063/1.1524312).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 from hystctl.errors import ConfigError
 
@@ -193,7 +193,3 @@ def parameter_set(name: str) -> HEMParameters:
             f"unknown parameter set {name!r}; known sets: {', '.join(PARAMETER_SETS)}"
         ) from None
 
-
-def field_names(cls: type) -> tuple[str, ...]:
-    """Names of a dataclass's fields, in order."""
-    return tuple(f.name for f in fields(cls))
