@@ -93,3 +93,9 @@ bench:
 
 clean:
 	rm -rf $(R)/*.h5 $(R)/*.png $(R)/*.json $(R)/report.md
+
+# docs/config.md: the config reference, generated from the config dataclasses' docstrings
+# (tests/test_config_reference.py fails when it is stale).
+.PHONY: docs
+docs:
+	$(BIN)/python -m hystctl.io.config_reference > docs/config.md

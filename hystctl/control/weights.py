@@ -172,8 +172,22 @@ class ErrorWeight:
 
 @dataclass(frozen=True)
 class SensorToneWeight(BandPassWeight):
-    """W_s with its own defaults (so a partial config section keeps them); fields as
-    :class:`BandPassWeight`: center [Hz], bandwidth [Hz], order [-], ripple [dB], gain [m]."""
+    """W_s on the 60 Hz sensor tone s, with its own defaults (so a partial config section
+    keeps them).
+
+    Attributes
+    ----------
+    center : float
+        Geometric centre frequency sqrt(f1 f2) of the pass band [Hz].
+    bandwidth : float
+        Pass-band width f2 - f1 [Hz].
+    order : int
+        Prototype order N of ``cheby1``; the filter has 2N states [-].
+    ripple : float
+        Pass-band ripple of ``cheby1`` [dB].
+    gain : float
+        Pass-band peak gain: metres of sensor tone per unit s [m].
+    """
 
     _key: ClassVar[str] = "weights.sensor_tone"
 
@@ -186,8 +200,21 @@ class SensorToneWeight(BandPassWeight):
 
 @dataclass(frozen=True)
 class ReferenceWeight(BandPassWeight):
-    """W_r defaults; fields as :class:`BandPassWeight`: center [Hz], bandwidth [Hz],
-    order [-], ripple [dB], gain [m]."""
+    """W_r on the reference r, with its own defaults.
+
+    Attributes
+    ----------
+    center : float
+        Geometric centre frequency sqrt(f1 f2) of the pass band (50 Hz for 3000 rpm) [Hz].
+    bandwidth : float
+        Pass-band width f2 - f1 [Hz].
+    order : int
+        Prototype order N of ``cheby1``; the filter has 2N states [-].
+    ripple : float
+        Pass-band ripple of ``cheby1`` [dB].
+    gain : float
+        Pass-band peak gain: metres of reference per unit r [m].
+    """
 
     _key: ClassVar[str] = "weights.reference"
 
@@ -200,8 +227,19 @@ class ReferenceWeight(BandPassWeight):
 
 @dataclass(frozen=True)
 class SensorNoiseWeight(ButterworthWeight):
-    """W_n defaults; fields as :class:`ButterworthWeight`: cutoff [Hz], order [-],
-    gain [m], btype [-]."""
+    """W_n on the broadband sensor noise n, with its own defaults.
+
+    Attributes
+    ----------
+    cutoff : float
+        -3 dB frequency [Hz].
+    order : int
+        Order N of ``butter`` (N states) [-].
+    gain : float
+        Pass-band gain: metres of noise per unit n; nonzero, since it is D21 (A3) [m].
+    btype : str
+        ``"highpass"`` (the only value W_n accepts) [-].
+    """
 
     _key: ClassVar[str] = "weights.sensor_noise"
 
@@ -213,8 +251,19 @@ class SensorNoiseWeight(ButterworthWeight):
 
 @dataclass(frozen=True)
 class DisturbanceIIWeight(ButterworthWeight):
-    """W_d of case ii; fields as :class:`ButterworthWeight`: cutoff [Hz], order [-],
-    gain [A/m], btype [-]."""
+    """W_d of case ii (inversion error), with its own defaults.
+
+    Attributes
+    ----------
+    cutoff : float
+        -3 dB frequency [Hz].
+    order : int
+        Order N of ``butter`` (N states) [-].
+    gain : float
+        Pass-band gain: field of disturbance per unit d [A/m].
+    btype : str
+        ``"lowpass"`` (the only value W_d accepts) [-].
+    """
 
     _key: ClassVar[str] = "weights.disturbance_ii"
 
@@ -226,8 +275,19 @@ class DisturbanceIIWeight(ButterworthWeight):
 
 @dataclass(frozen=True)
 class DisturbanceIIIWeight(ButterworthWeight):
-    """W_d of case iii; fields as :class:`ButterworthWeight`: cutoff [Hz], order [-],
-    gain [A/m], btype [-]."""
+    """W_d of case iii (uncompensated hysteresis), with its own defaults.
+
+    Attributes
+    ----------
+    cutoff : float
+        -3 dB frequency [Hz].
+    order : int
+        Order N of ``butter`` (N states) [-].
+    gain : float
+        Pass-band gain: field of disturbance per unit d [A/m].
+    btype : str
+        ``"lowpass"`` (the only value W_d accepts) [-].
+    """
 
     _key: ClassVar[str] = "weights.disturbance_iii"
 

@@ -104,13 +104,13 @@ class DiagnosisSettings:
         Relays per density axis of the diagnosis fits (multiple of 8) [-].
     nominate_z : float
         Fingerprint above which a cause is nominated and refitted [1]; only a
-        refit, the held-out gates decide.  2, not 3: under AR(1) noise (rho 0.8,
-        n_eff = n/9) a moderate effect's fingerprint is often 2-3 (README, measured).
+        refit, the held-out gates decide.  Below 3 because correlated (AR(1)) noise
+        shrinks n_eff and with it a moderate effect's fingerprint (docs/diagnosis.md).
     nominate_z_generic : float
         The same for the generic fingerprints (:data:`GENERIC_FINGERPRINTS`: static
         structure, mean residual) [1].  They respond to any misfit of the base loop,
-        including a base fit stuck in a poor minimum, so they keep the bar of 3 (at
-        2 a null AR(1) set, seed 2030, was named lognormal).
+        including a base fit stuck in a poor minimum, so they keep a higher bar
+        (docs/diagnosis.md).
     fingerprint_floor : float
         A fingerprint below this after the refit counts as gone [1].
     holdout_z : float
@@ -133,12 +133,12 @@ class DiagnosisSettings:
         Most restarts of the best fit from its own solution (base and every
         extension alike), while each lowers the cost by more than 0.1 %.  The relay
         staircase makes least squares stop early on flat steps; a restart resets
-        the trust region.  The thermal refit gets at most one (each costs ~5 s) [-].
+        the trust region.  The thermal refit, the most expensive, gets at most one [-].
     lognormal_log_spreads : list of float
         Extra starts of the lognormal refit (besides the moment-matched one): b of
-        (10) at the fitted normal's mean coercive field [1].  They span 0.3-1.1:
-        with starts only at 0.3 and 0.55, data with b = 0.75-0.82 were refitted at
-        b = 0.56 (a local minimum; fingerprint 21 -> 15) instead of 0.83 (21 -> 4.8).
+        (10) at the fitted normal's mean coercive field [1].  They span 0.3-1.1 so
+        that wide lognormal densities are not refitted in a local minimum at a small
+        b (docs/diagnosis.md).
     misfit_rho : float
         The *misfit-dominated* regime holds when the noise's lag-1 coefficient from
         the residual's differences (:func:`~hystctl.diagnosis.statistics.difference_noise`)
@@ -154,9 +154,8 @@ class DiagnosisSettings:
     misfit_gain : float
         ... at least this relative held-out RMSE gain, with every held-out file
         improved, the BIC not worse, the fingerprint gate and a plausible parameter
-        [1].  0.25 is about 5x the largest held-out gain of any nominated candidate on
-        60 null sets (5.3 %).  The synthetic sets never enter this regime (their noise
-        lag-1 estimates are 0.0-0.85 over the 78 sweep sets); the measured loops do.
+        [1].  The default is several times the largest held-out gain of any nominated
+        candidate on the null sets of the sweep (docs/diagnosis.md).
     """
 
     holdout: list[str] = field(default_factory=list)

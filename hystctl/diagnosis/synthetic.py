@@ -77,6 +77,8 @@ class SyntheticSpec:
         Major-loop field amplitude [A/m].
     samples_per_cycle : int
         Samples per drive period of the periodic files [-].
+    material : str
+        Material label written into every generated file's header [-].
     """
 
     effect: str = NONE

@@ -239,6 +239,18 @@ class StudyConfig:
     ----------
     simulate_config : str
         The ``hystctl simulate`` config every study starts from [-].
+    speed : SpeedStudy
+        ``milling-50hz``: the 3000 rpm stroke and its re-centred designs [-].
+    mismatch : MismatchStudy
+        ``mismatch``: Monte Carlo of the rod's parameters about the inverse's [-].
+    delta_h : DeltaHStudy
+        ``delta-h``: Algorithm 1's field step against accuracy and cost [-].
+    bias : BiasStudy
+        ``bias``: the bias point H_0 [-].
+    stroke : StrokeStudy
+        ``stroke``: the two readings of the reference magnitude [-].
+    scale_factor : ScaleFactorStudy
+        ``scale-factor``: case iii's kappa about its chord slope [-].
     """
 
     simulate_config: str = "configs/simulate.yaml"

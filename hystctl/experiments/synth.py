@@ -65,7 +65,19 @@ class AnalysisSettings:
 
 @dataclass(frozen=True)
 class SynthConfig:
-    """The whole ``hystctl synth`` config (configs/synth.yaml)."""
+    """The whole ``hystctl synth`` config (configs/synth.yaml).
+
+    Attributes
+    ----------
+    transducer : TransducerParameters
+        Coefficients of the plant (21) [SI].
+    weights : WeightsConfig
+        The weights of Section 3.2 [SI].
+    synthesis : SynthesisSettings
+        Gamma search and the treatment of the W_e filter state [-].
+    analysis : AnalysisSettings
+        Frequency grid of the loop analysis and the sampled-loop check [-].
+    """
 
     transducer: TransducerParameters = field(default_factory=TransducerParameters)
     weights: WeightsConfig = field(default_factory=WeightsConfig)
