@@ -266,7 +266,9 @@ def render() -> str:
     """The whole docs/config.md page."""
     lines = [HEADER]
     for command, cls, shipped in COMMANDS:
-        lines += [f"## `{command}` ({cls.__name__}, e.g. `{shipped}`)", "", _summary(cls), ""]
+        lines += [f"## `{command}`", "",
+                  f"{_summary(cls)}  Class `{cls.__module__}.{cls.__name__}`; the shipped "
+                  f"config is `{shipped}`.", ""]
         for path, klass, rows, description in sections(cls):
             if not rows:
                 if path:
