@@ -8,6 +8,8 @@ usual (``ConfigError`` is a ``ValueError``).
 
 from __future__ import annotations
 
+import reprlib
+
 
 class HystctlError(Exception):
     """Base class of all errors hystctl reports to a user."""
@@ -35,3 +37,45 @@ class SimulationError(HystctlError, RuntimeError):
 
 class DiagnosisError(HystctlError, ValueError):
     """A data set cannot be diagnosed as given."""
+
+
+class OutputPathError(HystctlError, ValueError):
+    """An output path cannot be written (a folder, a file as parent, no permission)."""
+
+
+#: Longest repr of a rejected value that a message quotes [characters].
+VALUE_REPR_LIMIT = 60
+
+#: Longest message the CLI prints [characters].
+MESSAGE_LIMIT = 1000
+
+
+def _short_repr() -> reprlib.Repr:
+    r = reprlib.Repr()
+    r.maxlevel, r.maxdict, r.maxlist, r.maxtuple, r.maxset = 2, 3, 4, 4, 4
+    r.maxstring = r.maxother = r.maxlong = VALUE_REPR_LIMIT
+    return r
+
+
+_REPR = _short_repr()
+
+
+def value_repr(value: object) -> str:
+    """A short repr of ``value`` for an error message: nesting, lists and strings are
+    truncated (``reprlib``), so a rejected value that aliases into a huge structure (a
+    YAML alias bomb) costs no time or memory to quote."""
+    try:
+        text = _REPR.repr(value)
+    except Exception:  # noqa: BLE001 - e.g. an integer too long to print
+        text = f"<{type(value).__name__}>"
+    if len(text) > VALUE_REPR_LIMIT:
+        text = text[: VALUE_REPR_LIMIT - 3] + "..."
+    return text
+
+
+def one_line(message: object) -> str:
+    """``message`` on one line (whitespace collapsed), at most :data:`MESSAGE_LIMIT` long."""
+    text = " ".join(str(message).split())
+    if len(text) > MESSAGE_LIMIT:
+        text = text[: MESSAGE_LIMIT - 3] + "..."
+    return text

@@ -15,7 +15,7 @@ from typer.exceptions import Abort, Exit, TyperException
 
 from hystctl.cli import commands
 from hystctl.cli.app import app
-from hystctl.errors import HystctlError
+from hystctl.errors import HystctlError, one_line
 
 __all__ = ["app", "main"]
 
@@ -33,8 +33,7 @@ def main(argv: list[str] | None = None) -> int:
     except HystctlError as exc:
         if debug:
             traceback.print_exc()
-        message = " ".join(str(exc).split())
-        sys.stderr.write(f"hystctl: error: {message}\n")
+        sys.stderr.write(f"hystctl: error: {one_line(exc)}\n")
         code = 2
     except Exit as exc:
         code = exc.exit_code
@@ -54,7 +53,8 @@ def main(argv: list[str] | None = None) -> int:
             traceback.print_exc()
         else:
             sys.stderr.write(
-                f"hystctl: internal error: {type(exc).__name__}: {exc} (rerun with --debug)\n"
+                f"hystctl: internal error: {type(exc).__name__}: {one_line(exc)} "
+                "(rerun with --debug)\n"
             )
         code = 1
     if argv is None:

@@ -7,17 +7,89 @@ function, write the result, print a summary (or ``--json``), exit.
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import math
 import os
 import sys
+import warnings
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import typer
 
-app = typer.Typer(
+from hystctl.errors import ConfigError, HystctlError, value_repr
+
+
+class _App(typer.Typer):
+    """``typer.Typer`` whose commands run under :func:`numerics_warnings`."""
+
+    def command(self, *args: Any, **kwargs: Any) -> Callable[[Callable], Callable]:
+        register = super().command(*args, **kwargs)
+
+        def decorator(func: Callable) -> Callable:
+            @functools.wraps(func)
+            def run(**params: Any) -> Any:
+                with numerics_warnings(params):
+                    return func(**params)
+
+            register(run)
+            return func
+
+        return decorator
+
+
+def _inputs(params: dict[str, Any]) -> list[str]:
+    """The files and folders a command was given (its Path and list arguments, not --out)."""
+    named: list[str] = []
+    for key, value in params.items():
+        if key == "out" or value is None:
+            continue
+        values = value if isinstance(value, (list, tuple)) else [value]
+        named += [str(v) for v in values if isinstance(v, Path) or (
+            isinstance(value, (list, tuple)) and isinstance(v, str))]
+    return named
+
+
+@contextlib.contextmanager
+def numerics_warnings(params: dict[str, Any]) -> Iterator[None]:
+    """Run a command, holding back the warnings its numerics raise.
+
+    When the command fails with a one-line error (or with an internal error after a
+    warning, which means a value drove the numerics out of range), the warnings are
+    dropped and the one line names them and the command's input files.  When it
+    succeeds, they are re-issued unchanged, so the usual warning filters apply.
+    """
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            yield
+        except HystctlError as exc:
+            if not caught:
+                raise
+            raise type(exc)(f"{exc} (after {_warned(caught)}; check the values in "
+                            f"{', '.join(_inputs(params)) or 'the built-in config'})") from None
+        except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+            if not caught:
+                raise
+            raise ConfigError(
+                f"{', '.join(_inputs(params)) or 'built-in config'}: a value is out of range "
+                f"for the numerics ({_warned(caught)}, then {type(exc).__name__}); check the "
+                "magnitudes and units of the config and data") from None
+    for w in caught:
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+
+
+def _warned(caught: list[warnings.WarningMessage]) -> str:
+    first = caught[0]
+    where = Path(first.filename).stem
+    return (f"{len(caught)} numerical warning(s), first {first.category.__name__}: "
+            f"{value_repr(str(first.message))} in {where}")
+
+
+app = _App(
     add_completion=False,
     no_args_is_help=True,
     help=(

@@ -15,9 +15,10 @@ from hystctl.experiments.diagnose import (
     result_tree,
     run_diagnose,
 )
-from hystctl.figures.diagnosis import plot_diagnosis
+from hystctl.figures.diagnosis import FIGURES, plot_diagnosis
 from hystctl.io.config import load_config
 from hystctl.io.data import read_dataset, write_experiment
+from hystctl.io.files import check_output_folder, staged
 from hystctl.io.hdf5 import write_result
 
 
@@ -33,6 +34,7 @@ def diagnose(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
 ) -> None:
     """Fit the base model, test each catalogued cause on held-out files, report."""
+    check_output_folder(out, ("diagnose.h5", "summary.md", *FIGURES))
     config = load_config(DiagnoseConfig, config_path)
     settings = config.diagnose
     if holdout:
@@ -40,12 +42,13 @@ def diagnose(
     experiments = read_dataset(list(data))
     with progress("diagnose", total=1 + len(settings.causes)) as advance:
         result = run_diagnose(experiments, settings, advance)
-    out.mkdir(parents=True, exist_ok=True)
-    # figures and summary first, the HDF5 result last (atomically): a failure in the
-    # figures never leaves a result that looks complete
-    figures = plot_diagnosis(result, out)
-    (out / "summary.md").write_text(markdown_summary(result))
-    write_result(out / "diagnose.h5", result_tree(result), config, None, "diagnose")
+    # figures and summary to temporaries, then the HDF5 result, then the rest renamed
+    # into place: a failure anywhere leaves no new file, a kill no partial one
+    figures = [out / name for name in FIGURES]
+    with staged(*figures, out / "summary.md") as (residuals, fingerprints, md):
+        plot_diagnosis(result, residuals, fingerprints)
+        md.write_text(markdown_summary(result), encoding="utf-8")
+        write_result(out / "diagnose.h5", result_tree(result), config, None, "diagnose")
     summary = {**result.summary(), "out": str(out), "figures": [str(p) for p in figures]}
     text = "\n".join([
         f"cause: {result.cause}",
@@ -69,13 +72,13 @@ def diagnose_synth(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
 ) -> None:
     """Generate a 7-file synthetic data set with one hidden effect (for diagnose)."""
+    check_output_folder(out, option="OUT")
     config = load_config(DiagnoseConfig, config_path)
     spec = config.synthetic
     changes = {k: v for k, v in (("effect", effect), ("seed", seed), ("noise", noise))
                if v is not None}
     spec = replace(spec, **changes)
     ds = generate(spec)
-    out.mkdir(parents=True, exist_ok=True)
     paths = [str(write_experiment(out / f"{e.name}.csv", e)) for e in ds.experiments]
     summary = {"effect": ds.effect, "strength": ds.strength, "files": paths, "seed": spec.seed}
     emit(summary, as_json, f"wrote {len(paths)} files to {out} (hidden: {ds.effect})")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import tempfile
 from dataclasses import replace
 from pathlib import Path
 
@@ -13,8 +12,13 @@ from hystctl.experiments.fit import FitConfig, result_tree, run_fit, synthetic_e
 from hystctl.figures.fit import plot_fit
 from hystctl.fitting import hem_combinations, hem_observables
 from hystctl.io.config import load_config
-from hystctl.io.data import read_dataset, write_experiment
-from hystctl.io.files import with_figure
+from hystctl.io.data import (
+    check_one_material,
+    format_experiment,
+    parse_experiment,
+    read_dataset,
+)
+from hystctl.io.files import check_output, with_figure
 from hystctl.io.hdf5 import write_result
 
 
@@ -27,6 +31,7 @@ def fit(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
 ) -> None:
     """Fit (14) by least squares; report intervals, identifiability and RMSE."""
+    check_output(out, out.with_suffix(".png"))
     config = load_config(FitConfig, config_path)
     if data:
         config = replace(config, data=tuple(data))
@@ -37,18 +42,17 @@ def fit(
         fit_exps = read_dataset(list(config.data))
         val_exps = read_dataset(list(config.validate)) if config.validate else []
     else:
-        # Synthetic data take the same path as measured data: written, then read.
-        generated = synthetic_experiments(config)
-        with tempfile.TemporaryDirectory() as tmp:
-            paths = [write_experiment(Path(tmp) / f"{k:02d}_{e.name}.csv", e)
-                     for k, e in enumerate(generated)]
-            read = read_dataset(paths)
+        # Synthetic data take the same path as measured data: formatted as a data file,
+        # then parsed; the source is a stable name, not a (deleted) temporary file.
+        read = [parse_experiment(format_experiment(e), source=f"synthetic/{k:02d}_{e.name}.csv",
+                                 name=e.name) for k, e in enumerate(synthetic_experiments(config))]
         fit_exps, val_exps = read[:1], read[1:]
         if config.validate:
             val_exps += read_dataset(list(config.validate))
         seed = config.synthetic.seed
         truth = {**hem_observables(config.model, config.quadrature),
                  **hem_combinations(config.model)}
+    check_one_material([*fit_exps, *val_exps])
     result = run_fit(config, fit_exps, val_exps, truth=truth, seed=seed)
     # a plotting or writing failure leaves neither new file
     _, png = with_figure(out, lambda p: plot_fit(result, p),

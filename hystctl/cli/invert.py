@@ -9,7 +9,7 @@ import typer
 from hystctl.cli.app import app, emit
 from hystctl.experiments.invert import TIMING_REPEATS, InvertConfig, run_invert
 from hystctl.io.config import load_config
-from hystctl.io.files import with_figure
+from hystctl.io.files import check_output, with_figure
 from hystctl.io.hdf5 import write_result
 
 
@@ -24,6 +24,7 @@ def invert(
     """Target sine magnetization -> inverse -> forward model: error d of both inverses."""
     from hystctl.figures.inverse import plot_inverse_errors
 
+    check_output(out, out.with_suffix(".png"))
     cfg = load_config(InvertConfig, config)
     result = run_invert(cfg)
     summary = result.summary()

@@ -15,6 +15,7 @@ from hystctl.cli.app import app, emit
 from hystctl.errors import DataFormatError
 from hystctl.experiments.report import KINDS, build_report, is_converged
 from hystctl.experiments.study import STUDIES
+from hystctl.io.files import check_output, write_text_atomic
 from hystctl.io.hdf5 import ATTRS, read_result
 from hystctl.io.simulation import read_simulation
 from hystctl.simulation.closed_loop import CASES
@@ -166,6 +167,7 @@ def report(
     """Write the reproduction report: Section 4 table beside the paper, the studies."""
     if not results_dir.is_dir():
         raise DataFormatError(f"{results_dir}: no such results folder; run make all first")
+    check_output(out or results_dir / "report.md")
     sims = _simulations(results_dir)
     studies = _studies(results_dir)
     stamp = results_dir / "make-all.start"
@@ -184,11 +186,7 @@ def report(
             diagnoses[path.stem] = d
     text = build_report(sims, studies, make_all_seconds=elapsed, bench=bench,
                         config_notes=_notes(sims), diagnoses=diagnoses)
-    out = out or results_dir / "report.md"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(".md.tmp")
-    tmp.write_text(text)
-    tmp.replace(out)
+    out = write_text_atomic(out or results_dir / "report.md", text)
     rows = {f"{c}/{k}": {key: s.get("metrics", {}).get(key) for key in
                          ("max_error_um", "rms_error_um", "meets_tolerance", "unstable")}
             | {"halved_step_change": (s.get("convergence") or {}).get("relative_change"),

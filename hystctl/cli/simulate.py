@@ -23,6 +23,7 @@ from hystctl.experiments.simulate import (
     run_checked_simulation,
 )
 from hystctl.io.config import load_config
+from hystctl.io.files import check_output
 from hystctl.io.hdf5 import write_result
 
 #: Exit code of a run that went unstable (its partial result is still written).
@@ -159,9 +160,10 @@ def simulate(
     kind = check_kind(controller)
     cfg = with_results_dir(load_config(SimulateConfig, config), controllers)
     design = DESIGN_FOR_CASE[case]
+    out = out or Path(cfg.controllers.results_dir) / f"sim-{case}-{kind}.h5"
+    check_output(out, out.with_suffix(".png"), out.with_name(out.stem + "-loops.png"))
     ctrl, source = obtain_controller(cfg, kind, design, controller_file)
     result = run_checked_simulation(cfg, case, ctrl)
-    out = out or Path(cfg.controllers.results_dir) / f"sim-{case}-{kind}.h5"
     model = {"material": asdict(cfg.material),
              "inverse_material": asdict(cfg.inverse_material or cfg.material),
              "quadrature": asdict(cfg.quadrature), "transducer": asdict(cfg.transducer)}

@@ -14,6 +14,7 @@ from hystctl.errors import ConfigError, HystctlError, SimulationError
 from hystctl.experiments import study as st
 from hystctl.experiments.simulate import DESIGN_FOR_CASE, SimulateConfig, check_kind
 from hystctl.io.config import load_config
+from hystctl.io.files import check_output
 from hystctl.io.hdf5 import write_result
 
 
@@ -95,6 +96,7 @@ def study(
     sim = with_results_dir(load_config(SimulateConfig, Path(cfg.simulate_config)), controllers)
     results_dir = Path(sim.controllers.results_dir)
     out = out or results_dir / f"study-{name}.h5"
+    check_output(out, out.with_suffix(".png"))
     used: dict[str, tuple[Controller, str]] = {}
     figures: list[Path] = []
     if name == "milling-50hz":

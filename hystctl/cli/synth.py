@@ -12,7 +12,7 @@ from hystctl.errors import ConfigError
 from hystctl.experiments.synth import SynthConfig, run_synth
 from hystctl.io.config import load_config
 from hystctl.io.controller import controller_tree
-from hystctl.io.files import with_figure
+from hystctl.io.files import check_output, with_figure
 from hystctl.io.hdf5 import write_result
 
 
@@ -37,8 +37,9 @@ def synth(
     if case not in ("ii", "iii"):
         raise ConfigError(f"--case {case!r}; use ii or iii")
     kind = "h2" if h2 else "hinf"
-    cfg = load_config(SynthConfig, config)
     out = out or Path(f"results/synth-{kind}-{case}.h5")
+    check_output(out, out.with_suffix(".png"))
+    cfg = load_config(SynthConfig, config)
     result = run_synth(cfg, kind, case, source=config)
     summary = result.summary()
     a, s, gp = result.analysis, result.synthesis, result.plant

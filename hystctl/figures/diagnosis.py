@@ -11,12 +11,16 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from hystctl.diagnosis.engine import DiagnosisResult  # noqa: E402
+from hystctl.figures import save_png  # noqa: E402
+
+#: File names of the figures in a diagnose output folder.
+FIGURES = ("residuals.png", "fingerprints.png")
 
 
-def plot_diagnosis(result: DiagnosisResult, folder: str | Path) -> list[Path]:
-    """Write residuals.png (vs time, vs H, per loop) and fingerprints.png; return the paths."""
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
+def plot_diagnosis(result: DiagnosisResult, residuals: str | Path,
+                   fingerprints: str | Path) -> list[Path]:
+    """Write the residuals figure (vs time, vs H, per loop) at ``residuals`` and the
+    fingerprints figure at ``fingerprints``; return the two paths."""
     files = result.fingerprints["files"]
     paths = []
 
@@ -45,9 +49,8 @@ def plot_diagnosis(result: DiagnosisResult, folder: str | Path) -> list[Path]:
     axes[2].legend(fontsize=7)
     fig.suptitle(f"Residuals of the base model; cause: {result.cause}")
     fig.tight_layout()
-    p = folder / "residuals.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
+    p = Path(residuals)
+    save_png(fig, p, dpi=110)
     paths.append(p)
 
     fig, ax = plt.subplots(3, 3, figsize=(15, 12))
@@ -126,8 +129,7 @@ def plot_diagnosis(result: DiagnosisResult, folder: str | Path) -> list[Path]:
                + f"\n\nchosen: {result.cause}", va="top", fontsize=9, family="monospace",
                transform=ax[8].transAxes)
     fig.tight_layout()
-    p = folder / "fingerprints.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
+    p = Path(fingerprints)
+    save_png(fig, p, dpi=110)
     paths.append(p)
     return paths

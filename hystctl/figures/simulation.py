@@ -18,6 +18,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from hystctl.figures import save_png  # noqa: E402
 from hystctl.simulation.closed_loop import ClosedLoopResult  # noqa: E402
 
 
@@ -26,8 +27,7 @@ def _finish(fig, ax, title: str, path: Path) -> Path:
     ax.legend(fontsize=8)
     ax.set_title(title, fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_png(fig, path, dpi=110)
     return path
 
 
@@ -54,8 +54,7 @@ def tracking_figure(result: ClosedLoopResult, path: str | Path, title: str) -> P
         f"rms {result.metrics.rms_error_um:.2f} um")
     ax2.set_title(flag, fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_png(fig, path, dpi=110)
     return path
 
 
@@ -81,8 +80,7 @@ def loops_figure(result: ClosedLoopResult, path: str | Path, title: str) -> Path
     ax2.set_title("(b) H-y", fontsize=9)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_png(fig, path, dpi=110)
     return path
 
 
@@ -121,8 +119,7 @@ def delta_h_figure(rows: list[dict], path: str | Path, title: str) -> Path:
         ax2.axhline(r["evaluations_per_sample"], color="C1", ls="--", lw=0.8)
     ax1.set_title(title + " (dashed: exact inverse)", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_png(fig, path, dpi=110)
     return path
 
 

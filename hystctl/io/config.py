@@ -20,27 +20,102 @@ from typing import Any, TypeVar
 
 import yaml
 
-from hystctl.errors import ConfigError
+from hystctl.errors import ConfigError, value_repr
+from hystctl.io.files import read_text_file
+from hystctl.io.limits import CONFIG_MAX_BYTES, check_resources
 
 T = TypeVar("T")
 
 
-def load_yaml(path: str | Path) -> dict[str, Any]:
-    """Read a YAML mapping; one-line errors for a missing or malformed file."""
-    path = Path(path)
+#: Deepest nesting of a YAML document [levels] (the shipped configs use 4).
+MAX_DEPTH = 64
+
+#: Most nodes a YAML document may hold once its aliases are expanded [-].
+MAX_NODES = 100_000
+
+#: Largest magnitude of a number in a config [SI units]: far above any physical value
+#: here (the largest shipped is 8e8), and low enough that squares and sums over many
+#: samples stay finite.
+MAX_MAGNITUDE = 1e30
+
+
+class _BoundedLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses deep nesting, recursive aliases and alias
+    expansions (a "billion laughs" document) beyond :data:`MAX_NODES` nodes."""
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self._depth = 0
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        self._depth += 1
+        try:
+            if self._depth > MAX_DEPTH:
+                raise yaml.YAMLError(f"line {self.peek_event().start_mark.line + 1}: nesting "
+                                     f"deeper than {MAX_DEPTH} levels")
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def get_single_node(self) -> Any:
+        node = super().get_single_node()
+        if node is not None:
+            _expanded_size(node, {}, set())
+        return node
+
+
+def _expanded_size(node: Any, sizes: dict[int, int], active: set[int]) -> int:
+    """Nodes under ``node`` with aliases expanded (memoized: linear in the document)."""
+    key = id(node)
+    if key in sizes:
+        return sizes[key]
+    if key in active:
+        raise yaml.YAMLError(f"line {node.start_mark.line + 1}: recursive alias")
+    active.add(key)
+    size = 1
+    if isinstance(node, yaml.SequenceNode):
+        size += sum(_expanded_size(v, sizes, active) for v in node.value)
+    elif isinstance(node, yaml.MappingNode):
+        size += sum(_expanded_size(k, sizes, active) + _expanded_size(v, sizes, active)
+                    for k, v in node.value)
+    active.discard(key)
+    if size > MAX_NODES:
+        raise yaml.YAMLError(f"line {node.start_mark.line + 1}: aliases expand to more than "
+                             f"{MAX_NODES} values (an alias bomb?); write the values out")
+    sizes[key] = size
+    return size
+
+
+def _parse_yaml(text: str, path: Path) -> Any:
+    loader = _BoundedLoader(text)
     try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: config file not found; check the path") from None
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read config ({exc.strerror})") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
+        return loader.get_single_data()
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark
         where = f" line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or "invalid YAML"
+        problem = exc.problem or "invalid YAML"
         raise ConfigError(f"{path}:{where}: malformed YAML ({problem}); fix the syntax") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: malformed YAML ({exc}); fix the file") from None
+    except RecursionError:
+        raise ConfigError(f"{path}: YAML nested too deeply; flatten the file") from None
+    except (ValueError, TypeError, OverflowError) as exc:
+        # a scalar PyYAML cannot build (a date such as 2024-13-01, a 5000-digit integer)
+        raise ConfigError(f"{path}: a value cannot be read ({value_repr(str(exc))}); fix "
+                          "it") from None
+    finally:
+        loader.dispose()
+
+
+def load_yaml(path: str | Path) -> dict[str, Any]:
+    """Read a YAML mapping; one-line errors for a missing, binary or malformed file.
+
+    The file must be UTF-8 text (:func:`hystctl.io.files.read_text_file`); the YAML is
+    parsed by a bounded safe loader (no deep nesting, no alias explosion).
+    """
+    path = Path(path)
+    text = read_text_file(path, "config file", ConfigError, CONFIG_MAX_BYTES)
+    data = _parse_yaml(text, path)
     if data is None:
         return {}
     if not isinstance(data, dict):
@@ -54,7 +129,9 @@ def load_config(cls: type[T], path: str | Path | None) -> T:
     """Build ``cls`` from the YAML file at ``path``; defaults when ``path`` is None."""
     if path is None:
         return cls()
-    return from_mapping(cls, load_yaml(path), source=str(path))
+    config = from_mapping(cls, load_yaml(path), source=str(path))
+    check_resources(config, str(path))
+    return config
 
 
 def from_mapping(cls: type[T], mapping: Any, source: str = "<config>", prefix: str = "") -> T:
@@ -107,39 +184,50 @@ def _coerce(tp: Any, value: Any, source: str, key: str) -> Any:
     if origin is typing.Literal:
         if value not in args:
             raise ConfigError(
-                f"{source}: key '{key}' = {value!r}; use one of {', '.join(map(repr, args))}"
+                f"{source}: key '{key}' = {value_repr(value)}; use one of "
+                f"{', '.join(map(repr, args))}"
             )
         return value
     if origin in (tuple, list):
         if not isinstance(value, (list, tuple)):
-            raise ConfigError(f"{source}: key '{key}' must be a list, got {value!r}")
+            raise ConfigError(f"{source}: key '{key}' must be a list, got {value_repr(value)}")
         inner = args[0] if args else Any
         items = [_coerce(inner, v, source, f"{key}[{i}]") for i, v in enumerate(value)]
         return tuple(items) if origin is tuple else items
     if origin is dict:
         if not isinstance(value, dict):
-            raise ConfigError(f"{source}: key '{key}' must be a mapping, got {value!r}")
+            raise ConfigError(f"{source}: key '{key}' must be a mapping, got {value_repr(value)}")
         return dict(value)
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             value = _parse_float(value, source, key)
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:
+            value = math.inf
         if math.isnan(value):
             raise ConfigError(f"{source}: key '{key}' is NaN; give a number")
+        if abs(value) > MAX_MAGNITUDE:
+            raise ConfigError(f"{source}: key '{key}' = {value:g} is out of range; give a "
+                              f"number of magnitude at most {MAX_MAGNITUDE:g} (SI units)")
         return value
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            if isinstance(value, float) and value.is_integer():
+            if isinstance(value, float) and value.is_integer() and abs(value) <= MAX_MAGNITUDE:
                 return int(value)
-            raise ConfigError(f"{source}: key '{key}' must be an integer, got {value!r}")
+            raise ConfigError(f"{source}: key '{key}' must be an integer, got {value_repr(value)}")
+        if abs(value) > MAX_MAGNITUDE:
+            raise ConfigError(f"{source}: key '{key}' = {value_repr(value)} is out of range; "
+                              f"give an integer of magnitude at most {MAX_MAGNITUDE:g}")
         return value
     if tp is bool:
         if not isinstance(value, bool):
-            raise ConfigError(f"{source}: key '{key}' must be true or false, got {value!r}")
+            raise ConfigError(
+                f"{source}: key '{key}' must be true or false, got {value_repr(value)}")
         return value
     if tp is str:
         if not isinstance(value, str):
-            raise ConfigError(f"{source}: key '{key}' must be a string, got {value!r}")
+            raise ConfigError(f"{source}: key '{key}' must be a string, got {value_repr(value)}")
         return value
     return value
 
@@ -151,7 +239,7 @@ def _parse_float(value: Any, source: str, key: str) -> float:
             return float(value)
         except ValueError:
             pass
-    raise ConfigError(f"{source}: key '{key}' must be a number, got {value!r}")
+    raise ConfigError(f"{source}: key '{key}' must be a number, got {value_repr(value)}")
 
 
 def to_mapping(obj: Any) -> Any:

@@ -6,6 +6,7 @@ input u [A/m] (the magnetization command of (21)).
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -13,8 +14,15 @@ import h5py
 import numpy as np
 
 from hystctl.control.controller import Controller
-from hystctl.errors import DataFormatError, HystctlError
-from hystctl.io.hdf5 import ATTRS
+from hystctl.errors import DataFormatError, HystctlError, value_repr
+from hystctl.io.hdf5 import (
+    ATTRS,
+    MAX_READ_ITEMS,
+    checked_attrs,
+    checked_value,
+    hard_items,
+    open_hdf5,
+)
 
 GROUP = "controller"
 
@@ -45,6 +53,18 @@ def write_controller(group: h5py.Group, controller: Controller) -> None:
         group.create_dataset(name, data=tree[name])
 
 
+def _matrix(items: dict[str, Any], name: str) -> np.ndarray:
+    """Dataset ``name`` of the controller group as a real float matrix (<= 2-D)."""
+    if name not in items or not isinstance(items[name], h5py.Dataset):
+        raise DataFormatError(f"group '{GROUP}' lacks dataset '{name}'")
+    ds = items[name]
+    if ds.dtype.kind not in "fiu" or ds.ndim > 2:
+        raise DataFormatError(f"controller matrix {name} must be a real number array of at "
+                              f"most 2 dimensions, got {ds.dtype} of shape {ds.shape}")
+    arr = np.asarray(checked_value(ds), dtype=float)
+    return arr.reshape(arr.shape + (1,) * (2 - arr.ndim)) if arr.ndim < 2 else arr
+
+
 def read_controller(path: str | Path, n_inputs: int = 1, n_outputs: int = 1) -> Controller:
     """Read the ``controller`` group of an HDF5 result into a :class:`Controller`.
 
@@ -61,30 +81,24 @@ def read_controller(path: str | Path, n_inputs: int = 1, n_outputs: int = 1) -> 
         One line naming the file and what is missing or mis-sized.
     """
     path = Path(path)
-    try:
-        f = h5py.File(path, "r")
-    except FileNotFoundError:
-        raise DataFormatError(f"{path}: file not found; run 'hystctl synth' first") from None
-    except OSError as exc:
-        raise DataFormatError(f"{path}: not a readable HDF5 file ({exc})") from None
-    with f:
-        if GROUP not in f or not isinstance(f[GROUP], h5py.Group):
-            raise DataFormatError(
-                f"{path}: no group '{GROUP}'; give a result written by 'hystctl synth'"
-            )
-        g = f[GROUP]
-        mats = {}
-        for name in ("A", "B", "C", "D"):
-            if name not in g:
-                raise DataFormatError(f"{path}: group '{GROUP}' lacks dataset '{name}'")
-            arr = np.asarray(g[name][()], dtype=float)
-            mats[name] = arr.reshape(arr.shape + (1,) * (2 - arr.ndim)) if arr.ndim < 2 else arr
+    with open_hdf5(path, "give a result written by 'hystctl synth'") as f:
+        g = dict(hard_items(f)).get(GROUP)
+        if not isinstance(g, h5py.Group):
+            raise DataFormatError(f"no group '{GROUP}'; give a result written by 'hystctl synth'")
+        names = dict(hard_items(g))
+        mats = {name: _matrix(names, name) for name in ("A", "B", "C", "D")}
+        attrs = checked_attrs(g, [MAX_READ_ITEMS])
         for attr in ("kind", "gamma"):
-            if attr not in g.attrs:
-                raise DataFormatError(f"{path}: group '{GROUP}' lacks attribute '{attr}'")
-        kind = g.attrs["kind"]
-        kind = kind.decode() if isinstance(kind, bytes) else str(kind)
-        gamma = float(g.attrs["gamma"])
+            if attr not in attrs:
+                raise DataFormatError(f"group '{GROUP}' lacks attribute '{attr}'")
+        kind, gamma = attrs["kind"], attrs["gamma"]
+    if not isinstance(kind, str):
+        raise DataFormatError(f"{path}: controller attribute 'kind' is not a string "
+                              f"({value_repr(kind)}); use h2 or hinf")
+    if isinstance(gamma, bool) or not isinstance(gamma, (int, float)) \
+            or not math.isfinite(gamma):
+        raise DataFormatError(f"{path}: controller attribute 'gamma' must be a finite real "
+                              f"number, got {value_repr(gamma)}")
     A, B, C, D = mats["A"], mats["B"], mats["C"], mats["D"]
     n = A.shape[0]
     if A.shape != (n, n) or B.shape[0] != n or C.shape[1] != n:

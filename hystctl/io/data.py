@@ -34,23 +34,30 @@ one line ``file:line: problem; fix``): empty file, unsupported format version
 (``# hystctl-data`` other than ``1``; a file without that line is read as
 version 1), no header, unknown or duplicated column, unknown unit suffix,
 missing ``H`` or both ``M`` and ``B`` missing, wrong number of cells in a row,
-non-numeric cell, NaN or inf, time not strictly increasing, fewer than
-:data:`MIN_ROWS` rows.  Unknown metadata keys are kept.  Blank lines are skipped.
+non-numeric cell (plain decimal notation only: no ``1_000``, hex or non-ASCII digits),
+NaN or inf, time not strictly increasing, fewer than :data:`MIN_ROWS` rows, a constant
+``H``.  Only regular UTF-8 text files are read (:func:`hystctl.io.files.read_text_file`),
+a data set names one material, and symlink loops are reported as such.  Unknown
+metadata keys are kept.  Blank lines are skipped.
 """
 
 from __future__ import annotations
 
 import csv
+import errno
 import io
 import math
+import os
 import re
+import stat
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
 
-from hystctl.errors import DataFormatError
-from hystctl.io.files import atomic_path
+from hystctl.errors import DataFormatError, value_repr
+from hystctl.io.files import atomic_path, read_text_file
+from hystctl.io.limits import file_limit
 from hystctl.measurements import MU0, Experiment
 
 FORMAT_VERSION = "1"
@@ -72,6 +79,8 @@ COLUMNS: dict[str, tuple[str, str | None]] = {
 }
 _UNIT_ALIASES = {"strain": {"1", "-", ""}}
 _WRITE_ORDER = ("t", "H", "M", "strain", "y", "I", "T")
+_DECIMAL = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+_NONFINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
 _SUFFIX = re.compile(r"^(?P<sym>[A-Za-z]+)\s*(?:\[(?P<br>[^\]]*)\]|\((?P<pa>[^)]*)\)|_(?P<us>.+))$")
 
 
@@ -104,6 +113,22 @@ def _column_symbol(name: str, path: str | Path, line: int) -> str:
     )
 
 
+def _number(cell: str, sym: str, source: str, line: int) -> float:
+    """A cell as a finite float: plain decimal notation only (no ``1_000``, no hex, no
+    non-ASCII digits, all of which Python's ``float`` accepts)."""
+    if not _DECIMAL.fullmatch(cell):
+        if _NONFINITE.fullmatch(cell):
+            raise _fail(source, line, f"column '{sym}' is {value_repr(cell)} (NaN or inf); "
+                        "give a finite number or remove the row")
+        raise _fail(source, line, f"column '{sym}' is not a number ({value_repr(cell)}); "
+                    "fix or remove the row (plain decimals such as -1.5e3)")
+    value = float(cell)
+    if not math.isfinite(value):
+        raise _fail(source, line, f"column '{sym}' = {value_repr(cell)} overflows a float; "
+                    "give a finite number in SI units")
+    return value
+
+
 def read_experiment(path: str | Path) -> Experiment:
     """Read and validate one data file.
 
@@ -125,14 +150,7 @@ def read_experiment(path: str | Path) -> Experiment:
         On any rule of the format, naming the file and the line.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise _fail(path, None, "data file not found; check the path") from None
-    except UnicodeDecodeError:
-        raise _fail(path, None, "not a UTF-8 text file; export the data as CSV") from None
-    except OSError as exc:
-        raise _fail(path, None, f"cannot read data file ({exc.strerror})") from None
+    text = read_text_file(path, "data file", DataFormatError, file_limit())
     return parse_experiment(text, source=str(path), name=path.stem)
 
 
@@ -195,16 +213,7 @@ def parse_experiment(text: str, source: str = "<data>", name: str = "data") -> E
                         f"'{','.join(header)}' has {ncol}; fix or remove the row")
         values = []
         for sym, cell in zip(symbols, cells, strict=True):
-            cell = cell.strip()
-            try:
-                value = float(cell)
-            except ValueError:
-                raise _fail(source, number, f"column '{sym}' is not a number ({cell!r}); "
-                            "fix or remove the row") from None
-            if not math.isfinite(value):
-                raise _fail(source, number, f"column '{sym}' is {cell!r} (NaN or inf); "
-                            "give a finite number or remove the row")
-            values.append(value)
+            values.append(_number(cell.strip(), sym, source, number))
         rows.append(values)
         row_lines.append(number)
     if len(rows) < MIN_ROWS:
@@ -223,6 +232,9 @@ def parse_experiment(text: str, source: str = "<data>", name: str = "data") -> E
                         f"(previous row t = {before!r} s); time must be strictly increasing: "
                         "fix or remove the row")
     field = columns["H"]
+    if float(np.ptp(field)) == 0.0:
+        raise _fail(source, header_line, f"column 'H' is constant ({float(field[0])!r} A/m "
+                    "on every row); a hysteresis measurement needs a varying applied field")
     magnetization = columns["M"] if "M" in columns else columns["B"] / MU0 - field
     return Experiment(
         name=metadata.get("experiment") or name,
@@ -238,20 +250,62 @@ def parse_experiment(text: str, source: str = "<data>", name: str = "data") -> E
     )
 
 
+def _kind(p: Path) -> str:
+    """'dir', 'file', 'loop', 'broken' (dangling symlink) or 'missing' for ``p``."""
+    try:
+        st = os.stat(p)
+    except FileNotFoundError:
+        return "broken" if os.path.islink(p) else "missing"
+    except NotADirectoryError:
+        return "missing"
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            return "loop"
+        raise _fail(p, None, f"cannot read ({exc.strerror})") from None
+    return "dir" if stat.S_ISDIR(st.st_mode) else "file"
+
+
 def _expand(paths: Iterable[str | Path]) -> list[Path]:
     files: list[Path] = []
-    for p in paths:
-        p = Path(p)
-        if p.is_dir():
-            found = sorted(q for q in p.glob("*.csv") if q.is_file())
+    for p in map(Path, paths):
+        kind = _kind(p)
+        if kind == "dir":
+            found = sorted(p.glob("*.csv"))
+            for q in found:
+                where = _kind(q)
+                if where in ("loop", "broken"):
+                    what = "a symlink loop" if where == "loop" else "a broken symlink"
+                    raise _fail(q, None, f"is {what}; fix or remove the link")
+            found = [q for q in found if _kind(q) == "file"]
             if not found:
                 raise _fail(p, None, "folder holds no *.csv data files; check the path")
             files.extend(found)
-        elif p.exists():
+        elif kind == "file":
             files.append(p)
+        elif kind == "loop":
+            raise _fail(p, None, "is a symlink loop; fix the link or give the file")
+        elif kind == "broken":
+            raise _fail(p, None, "is a broken symlink (its target does not exist); fix it")
         else:
             raise _fail(p, None, "data file or folder not found; check the path")
     return files
+
+
+def check_one_material(experiments: Sequence[Experiment]) -> None:
+    """A data set holds one material (``docs/data-format.md``): the ``# material:`` lines
+    must agree, and be on every file or on none; else DataFormatError."""
+    materials = {e.material.strip().lower() for e in experiments if e.material.strip()}
+    if len(materials) > 1:
+        listing = ", ".join(f"{Path(e.source).name or e.name}: {value_repr(e.material)}"
+                            for e in experiments)
+        raise DataFormatError(f"the data set mixes materials ({listing}); a data set is one "
+                              "material: give one material at a time")
+    unlabelled = [Path(e.source).name or e.name for e in experiments if not e.material.strip()]
+    if materials and unlabelled:
+        raise DataFormatError(
+            f"{', '.join(unlabelled)}: no '# material:' line, but other files name "
+            f"{value_repr(sorted(materials)[0])}; add the material line to every file (or "
+            "to none)")
 
 
 def read_dataset(paths: str | Path | Sequence[str | Path]) -> list[Experiment]:
@@ -266,14 +320,17 @@ def read_dataset(paths: str | Path | Sequence[str | Path]) -> list[Experiment]:
     Raises
     ------
     DataFormatError
-        If a path does not exist, a folder is empty, or a file is invalid.
+        If a path does not exist or is a symlink loop, a folder is empty or holds a
+        broken link, a file is invalid, or the files name different materials.
     """
     if isinstance(paths, (str, Path)):
         paths = [paths]
     files = _expand(paths)
     if not files:
         raise DataFormatError("no data files given; pass a file or a folder of *.csv files")
-    return [read_experiment(f) for f in files]
+    experiments = [read_experiment(f) for f in files]
+    check_one_material(experiments)
+    return experiments
 
 
 def _format(value: float) -> str:

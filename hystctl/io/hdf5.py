@@ -1,4 +1,5 @@
-"""HDF5 results: nested data plus the config and provenance, written atomically.
+"""HDF5 results: nested data plus the config and provenance, written atomically,
+and read back under one reader policy.
 
 Every command writes one file through :func:`write_result`.  The tree is a
 nested mapping: mappings become groups, arrays and numbers become datasets,
@@ -11,6 +12,11 @@ HDF5 reads ``/`` in a name as a path separator, so a key such as ``"C/eta"``
 would become a group ``C`` holding ``eta``.  :func:`hdf5_name` writes it as
 ``C_over_eta`` and keeps the original key in the item's ``ORIGINAL_KEY``
 attribute; :func:`read_result` restores it.
+
+Reading (:func:`open_hdf5`, :func:`checked_value`, :func:`read_result`): a file is
+read only from itself.  External and soft links, external storage, virtual datasets,
+object references, plugin filters and oversized items are refused, nesting and item
+counts are bounded, and any failure is one ``DataFormatError`` line naming the file.
 """
 
 from __future__ import annotations
@@ -18,6 +24,8 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import platform
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -25,8 +33,10 @@ import h5py
 import numpy as np
 
 from hystctl import __version__
+from hystctl.errors import DataFormatError, HystctlError, value_repr
 from hystctl.io.config import config_hash, to_mapping
-from hystctl.io.files import atomic_path
+from hystctl.io.files import atomic_path, check_input_file
+from hystctl.io.limits import file_limit
 
 ATTRS = "@attrs"
 
@@ -115,30 +125,141 @@ def _attr_value(value: Any) -> Any:
     return value
 
 
+# --- read side: one policy for every HDF5 file hystctl reads ----------------------
+#: Deepest group nesting read [levels] (results nest 4 deep; deeper means a link cycle).
+MAX_READ_DEPTH = 32
+
+#: Most groups, datasets and attributes read from one file [-].
+MAX_READ_ITEMS = 200_000
+
+#: HDF5 filters that are built in (deflate, shuffle, fletcher32, szip, n-bit,
+#: scale-offset) or registered by h5py (lzf): no plugin is ever loaded to read a file.
+SAFE_FILTERS = frozenset({1, 2, 3, 4, 5, 6, 32000})
+
+_HINT = "give a file written by hystctl"
+
+
+@contextmanager
+def open_hdf5(path: str | Path, hint: str = _HINT) -> Iterator[h5py.File]:
+    """Open a user-named HDF5 file for reading under the reader policy.
+
+    The file must be a regular file under :func:`hystctl.io.limits.file_limit`.  Any
+    failure while the block reads it -- a damaged file, a refused item (see
+    :func:`checked_value`), an undecodable string -- becomes one
+    :class:`~hystctl.errors.DataFormatError` line naming the file and ``hint``.
+    """
+    path = Path(path)
+    check_input_file(path, "HDF5 file", DataFormatError, file_limit(), hint)
+    try:
+        f = h5py.File(path, "r")
+    except (OSError, ValueError, RuntimeError) as exc:
+        raise DataFormatError(f"{path}: not a readable HDF5 file "
+                              f"({value_repr(str(exc))}); {hint}") from None
+    try:
+        with f:
+            yield f
+    except HystctlError as exc:
+        raise DataFormatError(f"{path}: {exc}") from None
+    except (OSError, KeyError, RuntimeError, ValueError, TypeError, AttributeError,
+            IndexError, OverflowError, RecursionError) as exc:
+        raise DataFormatError(f"{path}: damaged or unexpected HDF5 content "
+                              f"({type(exc).__name__}: {value_repr(str(exc))}); {hint}") from None
+
+
+def _check_dtype(dtype: np.dtype, where: str) -> None:
+    if h5py.check_dtype(ref=dtype) is not None:
+        raise DataFormatError(f"{where}: holds object references, which are not read")
+    if dtype.names is not None or dtype.kind == "V":
+        raise DataFormatError(f"{where}: compound or opaque data type {dtype}, which is not "
+                              "read")
+    if dtype.kind == "O" and h5py.check_string_dtype(dtype) is None:
+        raise DataFormatError(f"{where}: variable-length non-string data, which is not read")
+
+
+def checked_value(item: h5py.Dataset) -> Any:
+    """The value of dataset ``item`` after the reader policy's checks.
+
+    Refused: virtual datasets, external storage (the data would come from another
+    file), filters that need a plugin, object references, compound, opaque and
+    non-string variable-length types, and a size over the input-file limit.
+    """
+    where = f"dataset {item.name!r}"
+    if item.is_virtual:
+        raise DataFormatError(f"{where}: is a virtual dataset (data in other files)")
+    if item.external:
+        raise DataFormatError(f"{where}: uses external storage (data in another file)")
+    plist = item.id.get_create_plist()
+    for k in range(plist.get_nfilters()):
+        code = plist.get_filter(k)[0]
+        if code not in SAFE_FILTERS:
+            raise DataFormatError(f"{where}: compressed with HDF5 filter {code}, which needs "
+                                  "a plugin")
+    _check_dtype(item.dtype, where)
+    if float(item.size) * item.dtype.itemsize > file_limit():
+        raise DataFormatError(f"{where}: shape {item.shape} is over the input size limit")
+    return _decode(item[()])
+
+
+def checked_attrs(obj: h5py.HLObject, budget: list[int]) -> dict[str, Any]:
+    """The attributes of ``obj``, decoded, refusing references and non-string objects;
+    each counts against ``budget[0]`` (items left to read)."""
+    out = {}
+    for name in obj.attrs:
+        budget[0] -= 1
+        aid = obj.attrs.get_id(name)
+        where = f"attribute {name!r} of {obj.name!r}"
+        _check_dtype(aid.dtype, where)
+        if float(aid.get_storage_size()) > file_limit():
+            raise DataFormatError(f"{where}: over the input size limit")
+        out[_decode(name)] = _decode(obj.attrs[name])
+    return out
+
+
+def hard_items(group: h5py.Group) -> Iterator[tuple[str, h5py.HLObject]]:
+    """(name, item) of each link of ``group``; external, soft and user links refused."""
+    for name in group:
+        link = group.get(name, getlink=True)
+        if not isinstance(link, h5py.HardLink):
+            kind = "an external link" if isinstance(link, h5py.ExternalLink) else "a soft link"
+            raise DataFormatError(f"{group.name.rstrip('/')}/{name} is {kind}, which is not "
+                                  "followed")
+        yield name, group[name]
+
+
 def read_result(path: str | Path) -> dict[str, Any]:
     """Read a result written by :func:`write_result` back into a nested mapping.
 
     Root attributes (provenance) are under ``"@attrs"``; ``"config"`` is decoded
-    from JSON.
+    from JSON.  The file is read under the reader policy (:func:`open_hdf5`): no
+    link, storage or reference reaches outside it.
     """
-    with h5py.File(path, "r") as f:
-        tree = _read_group(f)
-    if "config" in tree and isinstance(tree["config"], str):
-        tree["config"] = json.loads(tree["config"])
+    with open_hdf5(path) as f:
+        tree = _read_group(f, 0, [MAX_READ_ITEMS])
+        if "config" in tree and isinstance(tree["config"], str):
+            tree["config"] = json.loads(tree["config"])
     return tree
 
 
-def _read_group(group: h5py.Group) -> dict[str, Any]:
+def _read_group(group: h5py.Group, depth: int, budget: list[int]) -> dict[str, Any]:
+    if depth > MAX_READ_DEPTH:
+        raise DataFormatError(f"group {group.name!r}: nested deeper than {MAX_READ_DEPTH} "
+                              "levels (a link cycle?)")
     out: dict[str, Any] = {}
-    attrs = {k: _decode(v) for k, v in group.attrs.items() if k != ORIGINAL_KEY}
+    attrs = {k: v for k, v in checked_attrs(group, budget).items() if k != ORIGINAL_KEY}
     if attrs:
         out[ATTRS] = attrs
-    for name, item in group.items():
-        key = _decode(item.attrs.get(ORIGINAL_KEY, name))
+    for name, item in hard_items(group):
+        budget[0] -= 1
+        if budget[0] < 0:
+            raise DataFormatError(f"more than {MAX_READ_ITEMS} items; not a hystctl result")
+        original = checked_attrs(item, budget).get(ORIGINAL_KEY, name)
+        key = original if isinstance(original, str) else str(name)
         if isinstance(item, h5py.Group):
-            out[key] = _read_group(item)
+            out[key] = _read_group(item, depth + 1, budget)
+        elif isinstance(item, h5py.Dataset):
+            out[key] = checked_value(item)
         else:
-            out[key] = _decode(item[()])
+            raise DataFormatError(f"{item.name!r}: a named data type, not a dataset")
     return out
 
 
