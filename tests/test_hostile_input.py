@@ -13,6 +13,7 @@ import os
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import h5py
@@ -362,8 +363,9 @@ def test_6_constant_field_names_the_file(tmp_path: Path, capsys, no_numerics) ->
     assert empty(out.parent)
 
 
+@pytest.mark.parametrize("action", ["always", "error"])
 def test_6_numerical_warnings_become_one_line_naming_the_inputs(
-        tmp_path: Path, capsys, monkeypatch: pytest.MonkeyPatch) -> None:
+        tmp_path: Path, capsys, monkeypatch: pytest.MonkeyPatch, action: str) -> None:
     import hystctl.cli.fit as cli
 
     def overflowing(*args, **kwargs):
@@ -373,8 +375,11 @@ def test_6_numerical_warnings_become_one_line_naming_the_inputs(
     monkeypatch.setattr(cli, "run_fit", overflowing)
     data = _csv(tmp_path / "a.csv")
     out = tmp_path / "out" / "fit.h5"
-    err = one_line_exit_2(capsys, ["fit", "--data", str(data), "--out", str(out)])
+    with warnings.catch_warnings():
+        warnings.simplefilter(action)  # shown (recorded) or raised, as python -W would
+        err = one_line_exit_2(capsys, ["fit", "--data", str(data), "--out", str(out)])
     assert "overflow" in err and str(data) in err
+    assert ("remanence = inf" in err) == (action == "always")
     assert empty(out.parent)
 
 

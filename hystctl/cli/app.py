@@ -59,13 +59,19 @@ def numerics_warnings(params: dict[str, Any]) -> Iterator[None]:
 
     When the command fails with a one-line error (or with an internal error after a
     warning, which means a value drove the numerics out of range), the warnings are
-    dropped and the one line names them and the command's input files.  When it
-    succeeds, they are re-issued unchanged, so the usual warning filters apply.
+    dropped and the one line names them and the command's input files.  A warning that
+    a filter turns into an exception (``python -W error``, the test suite) becomes such
+    a line too.  When the command succeeds, the warnings it recorded (the filters in
+    force decide which: a repeated one is recorded once) are re-issued unchanged.
     """
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
+    with warnings.catch_warnings(record=True) as caught:  # the filters in force still apply
         try:
             yield
+        except Warning as exc:  # a warning that a filter (python -W error) turned into an error
+            raise ConfigError(
+                f"{', '.join(_inputs(params)) or 'built-in config'}: a value is out of range "
+                f"for the numerics ({type(exc).__name__}: {value_repr(str(exc))}); check the "
+                "magnitudes and units of the config and data") from None
         except HystctlError as exc:
             if not caught:
                 raise

@@ -87,8 +87,9 @@ def _expanded_size(node: Any, sizes: dict[int, int], active: set[int]) -> int:
 
 
 def _parse_yaml(text: str, path: Path) -> Any:
-    loader = _BoundedLoader(text)
+    loader = None
     try:
+        loader = _BoundedLoader(text)  # its reader refuses control characters at once
         return loader.get_single_data()
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark
@@ -104,7 +105,8 @@ def _parse_yaml(text: str, path: Path) -> Any:
         raise ConfigError(f"{path}: a value cannot be read ({value_repr(str(exc))}); fix "
                           "it") from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
 
 
 def load_yaml(path: str | Path) -> dict[str, Any]:

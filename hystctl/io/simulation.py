@@ -11,13 +11,14 @@ and the inverse's parameters), and root attributes ``case``, ``controller_kind``
 
 from __future__ import annotations
 
-from dataclasses import asdict
+from dataclasses import MISSING, asdict, fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from hystctl.control.controller import Controller
+from hystctl.errors import DataFormatError, value_repr
 from hystctl.io.controller import controller_tree
 from hystctl.io.hdf5 import ATTRS, read_result
 from hystctl.simulation.closed_loop import ClosedLoopResult, StepConvergence
@@ -61,9 +62,55 @@ def simulation_tree(result: ClosedLoopResult, controller: Controller, kind: str,
     }
 
 
+#: Root attributes of a simulation result and the Python types they must have.
+_ROOT_ATTRS = {"case": str, "controller_kind": str, "bias_field_A_per_m": float,
+               "bias_magnetization_A_per_m": float, "scale_factor": float,
+               "control_rate_hz": float, "forward_evaluations": float,
+               "loop_wall_time_s": float}
+
+
+def _number(value: Any) -> bool:
+    return isinstance(value, (int, float, np.number)) and not isinstance(value, str)
+
+
+def _check_simulation(tree: dict[str, Any]) -> None:
+    """Refuse (DataFormatError) a tree that lacks what a simulation result holds."""
+    attrs = tree.get(ATTRS, {})
+    for name, kind in _ROOT_ATTRS.items():
+        value = attrs.get(name)
+        if not (isinstance(value, str) if kind is str else _number(value)):
+            raise DataFormatError(f"root attribute {name!r} is missing or not a "
+                                  f"{kind.__name__} ({value_repr(value)})")
+    series = tree.get("series")
+    if not isinstance(series, dict):
+        raise DataFormatError("no group 'series'")
+    lengths = set()
+    for name in SERIES_UNITS:
+        arr = series.get(name)
+        if not isinstance(arr, np.ndarray) or arr.ndim != 1 or arr.dtype.kind not in "fiu":
+            raise DataFormatError(f"series {name!r} is missing or not a 1-D real array")
+        lengths.add(arr.size)
+    if len(lengths) != 1:
+        raise DataFormatError(f"the series have different lengths {sorted(lengths)}")
+    for group in ("metrics", "convergence", "diagnostics"):
+        if group in tree and not isinstance(tree[group], dict):
+            raise DataFormatError(f"{group!r} is not a group")
+    if not isinstance(tree.get("config", {}), dict):
+        raise DataFormatError("'config' is not a JSON mapping")
+
+
 def read_simulation(path: str | Path) -> dict[str, Any]:
-    """Read a simulation result: root attrs, ``metrics`` (dict), ``series`` (arrays)."""
+    """Read a simulation result: root attrs, ``metrics`` (dict), ``series`` (arrays).
+
+    The file is read under the reader policy of :func:`hystctl.io.hdf5.read_result`,
+    and its layout checked: a file that is not a ``hystctl simulate`` result raises
+    one :class:`~hystctl.errors.DataFormatError` line naming it.
+    """
     tree = read_result(path)
+    try:
+        _check_simulation(tree)
+    except DataFormatError as exc:
+        raise DataFormatError(f"{path}: not a hystctl simulate result: {exc}") from None
     return {
         "attrs": tree.get(ATTRS, {}),
         "metrics": tree.get("metrics", {}).get(ATTRS, {}),
@@ -72,6 +119,61 @@ def read_simulation(path: str | Path) -> dict[str, Any]:
         "diagnostics": tree.get("diagnostics", {}).get(ATTRS) or None,
         "config": tree.get("config", {}),
     }
+
+
+def _fields(cls: type, attrs: dict[str, Any] | None, path: Any, group: str,
+            convert: Any) -> dict[str, Any]:
+    """The attributes of ``group`` that ``cls`` takes, converted; DataFormatError naming
+    ``path`` if one it needs is missing or of the wrong type."""
+    attrs = attrs or {}
+    out = {}
+    for f in fields(cls):
+        if f.name not in attrs:
+            if f.default is MISSING and f.default_factory is MISSING:
+                raise DataFormatError(f"{path}: '{group}' lacks attribute {f.name!r}; not a "
+                                      "hystctl simulate result")
+            continue
+        try:
+            out[f.name] = convert(f.name, attrs[f.name])
+        except (TypeError, ValueError):
+            raise DataFormatError(f"{path}: '{group}' attribute {f.name!r} = "
+                                  f"{value_repr(attrs[f.name])} has the wrong type") from None
+    return out
+
+
+def read_closed_loop_result(path: str | Path) -> ClosedLoopResult:
+    """Read a ``hystctl simulate`` file back into the :class:`ClosedLoopResult` it stored."""
+    from hystctl.simulation.closed_loop import ErrorDiagnostics, MillingMetrics
+
+    data = read_simulation(path)
+    attrs, series = data["attrs"], data["series"]
+    metrics = MillingMetrics(**_fields(
+        MillingMetrics, data["metrics"], path, "metrics",
+        lambda k, v: bool(v) if k in ("meets_tolerance", "unstable") else float(v)))
+    return ClosedLoopResult(
+        case=str(attrs["case"]), t=series["t"], r=series["r"], y=series["y"],
+        y_measured=series["y_measured"], e=series["e"], u=series["u"], H=series["H"],
+        M=series["M"], d=series["d"], metrics=metrics,
+        bias_field=float(attrs["bias_field_A_per_m"]),
+        bias_magnetization=float(attrs["bias_magnetization_A_per_m"]),
+        scale_factor=float(attrs["scale_factor"]), control_rate=float(attrs["control_rate_hz"]),
+        forward_evaluations=int(attrs["forward_evaluations"]),
+        wall_time=float(attrs["loop_wall_time_s"]),
+        convergence=_convergence(data["convergence"], path),
+        diagnostics=(ErrorDiagnostics(**_fields(ErrorDiagnostics, data["diagnostics"], path,
+                                                "diagnostics", lambda k, v: float(v)))
+                     if data["diagnostics"] else None),
+    )
+
+
+def _convergence(attrs: dict[str, Any] | None, path: Any) -> StepConvergence | None:
+    """The stored halved-step check (None if the file has none)."""
+    if not attrs:
+        return None
+    flags = ("measured", "converged")
+    return StepConvergence(**_fields(
+        StepConvergence, attrs, path, "convergence",
+        lambda k, v: bool(v) if k in flags else str(v) if k == "note" else float(v)))
 
 
 def rows_tree(rows: list[dict[str, Any]]) -> dict[str, Any]:
@@ -99,36 +201,3 @@ def study_tree(name: str, rows: list[dict[str, Any]], summary: dict[str, Any],
         group[ATTRS]["source"] = source
         tree["controllers"][label] = group
     return tree
-
-
-def read_closed_loop_result(path: str | Path) -> ClosedLoopResult:
-    """Read a ``hystctl simulate`` file back into the :class:`ClosedLoopResult` it stored."""
-    from hystctl.simulation.closed_loop import ErrorDiagnostics, MillingMetrics
-
-    data = read_simulation(path)
-    attrs, series = data["attrs"], data["series"]
-    m = data["metrics"]
-    metrics = MillingMetrics(**{k: (bool(v) if k in ("meets_tolerance", "unstable") else
-                                    float(v)) for k, v in m.items()})
-    return ClosedLoopResult(
-        case=str(attrs["case"]), t=series["t"], r=series["r"], y=series["y"],
-        y_measured=series["y_measured"], e=series["e"], u=series["u"], H=series["H"],
-        M=series["M"], d=series["d"], metrics=metrics,
-        bias_field=float(attrs["bias_field_A_per_m"]),
-        bias_magnetization=float(attrs["bias_magnetization_A_per_m"]),
-        scale_factor=float(attrs["scale_factor"]), control_rate=float(attrs["control_rate_hz"]),
-        forward_evaluations=int(attrs["forward_evaluations"]),
-        wall_time=float(attrs["loop_wall_time_s"]),
-        convergence=_convergence(data["convergence"]),
-        diagnostics=(ErrorDiagnostics(**{k: float(v) for k, v in data["diagnostics"].items()})
-                     if data["diagnostics"] else None),
-    )
-
-
-def _convergence(attrs: dict[str, Any] | None) -> StepConvergence | None:
-    """The stored halved-step check (None if the file has none)."""
-    if not attrs:
-        return None
-    flags = ("measured", "converged")
-    return StepConvergence(**{k: (bool(v) if k in flags else str(v) if k == "note"
-                                  else float(v)) for k, v in attrs.items()})

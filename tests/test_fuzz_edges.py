@@ -1,0 +1,276 @@
+"""Fuzz the edges (issue 9): every input either loads or fails with one line and exit 2.
+
+Targets: the YAML config loader (through ``fit``, ``invert``, ``simulate`` and ``synth``),
+the data-file reader (through ``fit --data``), the controller reader (through
+``simulate --controller-file``) and the simulation-result reader.  Inputs: random
+mutations (byte flips, insertions, deletions, truncation) of the shipped / valid
+files, random bytes, deep nesting, huge numbers, and HDF5 controllers whose matrices
+and attributes have random types and shapes.
+
+Each input runs through :func:`hystctl.cli.main` in-process with stderr captured.
+The computation after loading is replaced by ``typer.Exit(0)``: exit 0 means the
+input loaded.  Anything but exit 0, or exit 2 with one line and no traceback, fails;
+so does any file under the output path.
+
+Budget: hypothesis runs derandomized (the ``hystctl`` profile of conftest.py) with
+the ``max_examples`` below; each example takes milliseconds, and the whole module
+about 15 s on one core of the 2-core test machine (``make test`` runs it).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import shutil
+import tempfile
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+import typer
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from hystctl.cli import main
+from hystctl.errors import DataFormatError
+from hystctl.io.simulation import read_closed_loop_result
+from tests.test_cli_simulate import write_config, write_pi
+
+REPO = Path(__file__).resolve().parents[1]
+FUZZ = settings(max_examples=60, deadline=None,
+                suppress_health_check=[HealthCheck.function_scoped_fixture,
+                                       HealthCheck.too_slow])
+
+#: command -> (its shipped config, the module whose computation is replaced, names)
+LOADERS = {
+    "fit": ("fit.yaml", "hystctl.cli.fit", ("synthetic_experiments", "run_fit")),
+    "invert": ("invert.yaml", "hystctl.cli.invert", ("run_invert",)),
+    "simulate": ("simulate.yaml", "hystctl.cli.simulate", ("obtain_controller",)),
+    "synth": ("synth.yaml", "hystctl.cli.synth", ("run_synth",)),
+}
+
+
+def _loaded(*args, **kwargs):
+    raise typer.Exit(0)
+
+
+@pytest.fixture
+def stop_after_loading(monkeypatch: pytest.MonkeyPatch) -> None:
+    import importlib
+
+    for _, module, names in LOADERS.values():
+        for name in names:
+            monkeypatch.setattr(importlib.import_module(module), name, _loaded)
+    monkeypatch.setattr("hystctl.cli.simulate.run_checked_simulation", _loaded)
+
+
+def check_run(argv: list[str], out: Path) -> int:
+    """Run ``hystctl argv``: exit 0, or exit 2 with one line; nothing under ``out``."""
+    err, std = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(std):
+        code = main(argv)
+    text = err.getvalue()
+    assert code in (0, 2), (code, text)
+    if code == 2:
+        assert text.count("\n") == 1 and text.startswith("hystctl: error: "), text
+        assert len(text) <= 1100
+    else:
+        assert text == "", text
+    assert "Traceback" not in text
+    assert not out.exists() or not any(p.is_file() for p in out.rglob("*")), argv
+    return code
+
+
+def mutate(data: bytes, edits: list[tuple[int, str, int]], cut: int | None) -> bytes:
+    """``data`` with byte ``edits`` (position, flip|insert|delete|set, byte) and cut."""
+    buf = bytearray(data)
+    for pos, op, byte in edits:
+        if not buf:
+            break
+        pos %= len(buf)
+        if op == "flip":
+            buf[pos] ^= 1 << (byte % 8)
+        elif op == "insert":
+            buf.insert(pos, byte)
+        elif op == "delete":
+            del buf[pos]
+        else:
+            buf[pos] = byte
+    if cut is not None:
+        buf = buf[: cut % (len(buf) + 1)]
+    return bytes(buf)
+
+
+EDITS = st.lists(st.tuples(st.integers(0, 10**6), st.sampled_from(
+    ["flip", "insert", "delete", "set"]), st.integers(0, 255)), max_size=6)
+CUT = st.none() | st.integers(0, 10**6)
+HUGE = st.sampled_from(["1e999", "-1e999", "1e308", "9" * 5000, ".nan", ".inf", "-.inf",
+                        "0x7fffffffffffffff", "1_000", "1e-400", "!!binary AAAA",
+                        "2024-13-45", "*undefined", "&a [*a]", "{", "'"])
+
+
+class Scratch:
+    """A fresh folder per example (hypothesis reuses the test's fixtures)."""
+
+    def __enter__(self) -> Path:
+        self.path = Path(tempfile.mkdtemp(prefix="hystctl-fuzz-"))
+        return self.path
+
+    def __exit__(self, *exc) -> None:
+        shutil.rmtree(self.path, ignore_errors=True)
+
+
+def _argv(command: str, cfg: Path, out: Path) -> list[str]:
+    head = {"synth": ["synth", "--h2"], "simulate": ["simulate", "case-ii"]}.get(
+        command, [command])
+    return [*head, str(cfg), "--out", str(out / "r.h5")]
+
+
+# --- the YAML config loader --------------------------------------------------------------
+@FUZZ
+@given(command=st.sampled_from(sorted(LOADERS)), edits=EDITS, cut=CUT)
+def test_mutated_shipped_configs(stop_after_loading, command: str, edits, cut) -> None:
+    text = (REPO / "configs" / LOADERS[command][0]).read_bytes()
+    with Scratch() as tmp:
+        cfg = tmp / "c.yaml"
+        cfg.write_bytes(mutate(text, edits, cut))
+        check_run(_argv(command, cfg, tmp / "out"), tmp / "out")
+
+
+@FUZZ
+@given(command=st.sampled_from(sorted(LOADERS)), line=st.integers(0, 200), value=HUGE)
+def test_shipped_configs_with_hostile_values(stop_after_loading, command: str, line: int,
+                                             value: str) -> None:
+    lines = (REPO / "configs" / LOADERS[command][0]).read_text().splitlines()
+    keyed = [i for i, s in enumerate(lines) if ":" in s and not s.lstrip().startswith("#")]
+    i = keyed[line % len(keyed)]
+    key = lines[i].split(":", 1)[0]
+    lines[i] = f"{key}: {value}"
+    with Scratch() as tmp:
+        cfg = tmp / "c.yaml"
+        cfg.write_text("\n".join(lines) + "\n")
+        check_run(_argv(command, cfg, tmp / "out"), tmp / "out")
+
+
+@FUZZ
+@given(data=st.binary(max_size=400) | st.builds(
+    lambda depth, kind: "model:\n  remanence: " + ("[" * depth + "]" * depth if kind else
+                                                   "{a: " * depth + "1" + "}" * depth),
+    st.integers(1, 3000), st.booleans()).map(str.encode))
+def test_random_bytes_and_deep_nesting_as_config(stop_after_loading, data: bytes) -> None:
+    with Scratch() as tmp:
+        cfg = tmp / "c.yaml"
+        cfg.write_bytes(data)
+        check_run(_argv("fit", cfg, tmp / "out"), tmp / "out")
+
+
+# --- the data-file reader ----------------------------------------------------------------
+def _valid_csv() -> bytes:
+    h = np.linspace(-8e4, 8e4, 24)
+    rows = "".join(f"{i * 0.01!r},{x!r},{np.tanh(x / 3e4) * 1e5!r},{1e-9 * x!r}\n"
+                   for i, x in enumerate(h))
+    return f"# hystctl-data: 1\n# material: test\nt,H,M,strain\n{rows}".encode()
+
+
+CELL = st.one_of(st.floats(allow_nan=True, allow_infinity=True).map(repr),
+                 st.text(max_size=12), HUGE, st.just("1" * 400))
+
+
+@FUZZ
+@given(edits=EDITS, cut=CUT, row=st.integers(0, 30), col=st.integers(0, 3), cell=CELL,
+       raw=st.binary(max_size=200), which=st.integers(0, 2))
+def test_data_file_reader(stop_after_loading, edits, cut, row: int, col: int, cell: str,
+                          raw: bytes, which: int) -> None:
+    base = _valid_csv()
+    if which == 0:
+        data = mutate(base, edits, cut)
+    elif which == 1:
+        lines = base.decode().splitlines()
+        k = 3 + row % (len(lines) - 3)
+        cells = lines[k].split(",")
+        cells[col] = cell
+        lines[k] = ",".join(cells)
+        data = ("\n".join(lines) + "\n").encode("utf-8", "surrogatepass")
+    else:
+        data = raw
+    with Scratch() as tmp:
+        f = tmp / "d.csv"
+        f.write_bytes(data)
+        check_run(["fit", "--data", str(f), "--out", str(tmp / "out" / "fit.h5")],
+                  tmp / "out")
+
+
+# --- the controller reader ---------------------------------------------------------------
+def _run_controller(path: Path, tmp: Path) -> int:
+    cfg = write_config(tmp)
+    return check_run(["simulate", "case-ii", str(cfg), "--controller-file", str(path),
+                      "--out", str(tmp / "out" / "sim.h5")], tmp / "out")
+
+
+@FUZZ
+@given(edits=EDITS, cut=CUT)
+def test_mutated_controller_bytes(stop_after_loading, edits, cut) -> None:
+    with Scratch() as tmp:
+        good = write_pi(tmp / "good.h5").read_bytes()
+        bad = tmp / "ctrl.h5"
+        bad.write_bytes(mutate(good, edits, cut))
+        _run_controller(bad, tmp)
+
+
+MATRIX = hnp.arrays(
+    dtype=st.sampled_from([np.float64, np.float32, np.int32, np.bool_, np.complex128,
+                           np.dtype("S4")]),
+    shape=hnp.array_shapes(min_dims=0, max_dims=3, min_side=0, max_side=3))
+ATTR = st.one_of(st.floats(allow_nan=True), st.integers(-2**63, 2**63 - 1), st.text(max_size=8),
+                 st.binary(max_size=8), st.booleans(),
+                 st.lists(st.floats(allow_nan=False), max_size=3))
+
+
+@FUZZ
+@given(mats=st.dictionaries(st.sampled_from("ABCD"), MATRIX, max_size=4),
+       attrs=st.dictionaries(st.sampled_from(["kind", "gamma"]), ATTR, max_size=2),
+       drop=st.lists(st.sampled_from(["A", "B", "C", "D", "kind", "gamma"]), max_size=2))
+def test_controller_of_random_types_and_shapes(stop_after_loading, mats, attrs, drop) -> None:
+    with Scratch() as tmp:
+        path = write_pi(tmp / "ctrl.h5")
+        with h5py.File(path, "a") as f:
+            g = f["controller"]
+            for name, value in mats.items():
+                del g[name]
+                g[name] = value
+            for name, value in attrs.items():
+                g.attrs[name] = value
+            for name in drop:
+                if name in g:
+                    del g[name]
+                elif name in g.attrs:
+                    del g.attrs[name]
+        _run_controller(path, tmp)
+
+
+# --- the simulation-result reader --------------------------------------------------------
+@pytest.fixture(scope="module")
+def simulation_file(tmp_path_factory) -> bytes:
+    tmp = tmp_path_factory.mktemp("sim")
+    write_pi(tmp / "synth-h2-ii.h5")
+    cfg = write_config(tmp, checks={"halved_step": False, "no_tone": False})
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert main(["simulate", "case-ii", str(cfg), "--out", str(tmp / "sim.h5")]) == 0
+    return (tmp / "sim.h5").read_bytes()
+
+
+@settings(FUZZ, max_examples=40)
+@given(edits=EDITS, cut=CUT)
+def test_mutated_simulation_results(simulation_file: bytes, edits, cut) -> None:
+    with Scratch() as tmp:
+        path = tmp / "sim.h5"
+        path.write_bytes(mutate(simulation_file, edits, cut))
+        try:
+            result = read_closed_loop_result(path)
+        except DataFormatError as exc:
+            message = str(exc)
+            assert message.startswith(str(path)) and "\n" not in message.strip()
+        else:
+            assert result.t.shape == result.y.shape
