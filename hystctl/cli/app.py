@@ -41,7 +41,7 @@ class _App(typer.Typer):
         return decorator
 
 
-def _inputs(params: dict[str, Any]) -> list[str]:
+def _inputs(params: dict[str, Any]) -> str:
     """The files and folders a command was given (its Path and list arguments, not --out)."""
     named: list[str] = []
     for key, value in params.items():
@@ -50,7 +50,12 @@ def _inputs(params: dict[str, Any]) -> list[str]:
         values = value if isinstance(value, (list, tuple)) else [value]
         named += [str(v) for v in values if isinstance(v, Path) or (
             isinstance(value, (list, tuple)) and isinstance(v, str))]
-    return named
+    return ", ".join(named) or "the built-in config"
+
+
+def _out_of_range(params: dict[str, Any], what: str) -> ConfigError:
+    return ConfigError(f"{_inputs(params)}: a value is out of range for the numerics ({what}); "
+                       "check the magnitudes and units of the config and data")
 
 
 @contextlib.contextmanager
@@ -68,22 +73,18 @@ def numerics_warnings(params: dict[str, Any]) -> Iterator[None]:
         try:
             yield
         except Warning as exc:  # a warning that a filter (python -W error) turned into an error
-            raise ConfigError(
-                f"{', '.join(_inputs(params)) or 'built-in config'}: a value is out of range "
-                f"for the numerics ({type(exc).__name__}: {value_repr(str(exc))}); check the "
-                "magnitudes and units of the config and data") from None
+            raise _out_of_range(params, f"{type(exc).__name__}: {value_repr(str(exc))}") \
+                from None
         except HystctlError as exc:
             if not caught:
                 raise
             raise type(exc)(f"{exc} (after {_warned(caught)}; check the values in "
-                            f"{', '.join(_inputs(params)) or 'the built-in config'})") from None
+                            f"{_inputs(params)})") from None
         except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
             if not caught:
                 raise
-            raise ConfigError(
-                f"{', '.join(_inputs(params)) or 'built-in config'}: a value is out of range "
-                f"for the numerics ({_warned(caught)}, then {type(exc).__name__}); check the "
-                "magnitudes and units of the config and data") from None
+            raise _out_of_range(params, f"{_warned(caught)}, then {type(exc).__name__}") \
+                from None
     for w in caught:
         warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
 
