@@ -30,7 +30,8 @@ T = TypeVar("T")
 #: Deepest nesting of a YAML document [levels] (the shipped configs use 4).
 MAX_DEPTH = 64
 
-#: Most nodes a YAML document may hold once its aliases are expanded [-].
+#: Most nodes a YAML document may hold once its aliases are expanded [-]; a scalar
+#: counts one node per 100 characters, so expanded text stays under about 10 MB.
 MAX_NODES = 100_000
 
 #: Largest magnitude of a number in a config [SI units]: far above any physical value
@@ -65,14 +66,15 @@ class _BoundedLoader(yaml.SafeLoader):
 
 
 def _expanded_size(node: Any, sizes: dict[int, int], active: set[int]) -> int:
-    """Nodes under ``node`` with aliases expanded (memoized: linear in the document)."""
+    """Nodes under ``node`` with aliases expanded, long scalars counted by length
+    (memoized: linear in the document)."""
     key = id(node)
     if key in sizes:
         return sizes[key]
     if key in active:
         raise yaml.YAMLError(f"line {node.start_mark.line + 1}: recursive alias")
     active.add(key)
-    size = 1
+    size = 1 + (len(node.value) // 100 if isinstance(node, yaml.ScalarNode) else 0)
     if isinstance(node, yaml.SequenceNode):
         size += sum(_expanded_size(v, sizes, active) for v in node.value)
     elif isinstance(node, yaml.MappingNode):
