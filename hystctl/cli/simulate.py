@@ -102,7 +102,43 @@ def simulation_summary(result: Any, case: str, kind: str, source: str) -> dict[s
         "realtime_factor": result.realtime_factor,
         **convergence_summary(result.convergence),
         **(asdict(result.diagnostics) if result.diagnostics is not None else {}),
+        **settled_summary(result.settled),
+        **(result.ensemble.summary() if result.ensemble is not None else
+           {"ensemble_max_error_um": None, "ensemble_verdict": None}),
+        "verdict": result.verdict,
     }
+
+
+def settled_summary(settled: Any) -> dict[str, Any]:
+    """JSON keys of the settled (periodic steady-state) metric; None when not run."""
+    if settled is None:
+        return {"settled_max_error_um": None, "settled_rms_error_um": None, "settled": None}
+    return {"settled_max_error_um": settled.max_error_um,
+            "settled_rms_error_um": settled.rms_error_um, "settled": settled.settled,
+            "settled_periods": settled.periods, "settle_max_periods": settled.max_periods,
+            "settle_tolerance": settled.tolerance,
+            "settled_meets_tolerance": settled.meets_tolerance}
+
+
+def settled_text(settled: Any) -> str:
+    """One line: the periodic steady-state peak, or why there is none."""
+    if settled is None:
+        return "settled metric not run (checks.settled: false)"
+    state = (f"settled after {settled.periods} milling periods" if settled.settled else
+             f"NOT settled in {settled.max_periods} periods (last period shown)")
+    return (f"settled (periodic steady state): peak {settled.max_error_um:.3f} um, RMS "
+            f"{settled.rms_error_um:.3f} um; {state}, tolerance {100 * settled.tolerance:g} %")
+
+
+def ensemble_text(ens: Any) -> str:
+    """One line: the ensemble's median and range and its verdict."""
+    st = ens.stats()
+    rates = ", ".join(f"{r:g}" for r in sorted({float(x) for x in ens.control_rate}))
+    return (f"ensemble ({st['n']} members: tone phase x initial-state round-off "
+            f"{ens.relative_perturbation:g}, at {rates} Hz): peak median {st['median']:.3f} um, "
+            f"range {st['min']:.3f}-{st['max']:.3f} um, {int(ens.meets_tolerance.sum())} of "
+            f"{st['n']} within tolerance -> verdict {ens.verdict}"
+            + (f" ({ens.note})" if ens.note else ""))
 
 
 def convergence_summary(conv: Any) -> dict[str, Any]:
@@ -178,12 +214,17 @@ def simulate(
         text = (f"{case} / {kind}: UNSTABLE, stopped at t = {m.stopped_at:.4g} s; partial "
                 f"series in {written}")
     else:
-        verdict = "meets" if m.meets_tolerance else "FAILS"
+        verdict = {"pass": "meets", "fail": "FAILS"}.get(
+            result.verdict, f"verdict {result.verdict.upper()} against")
         text = "\n".join([
             f"{case} / {kind} ({design} design, {result.control_rate:g} Hz): milling peak "
             f"{m.max_error_um:.3f} um, RMS {m.rms_error_um:.3f} um, hold peak "
-            f"{m.hold_max_error_um:.3f} um -> {verdict} the {m.tolerance_um:g} um tolerance",
+            f"{m.hold_max_error_um:.3f} um"
+            + (" (member 0 of the ensemble below)" if result.ensemble is not None else "")
+            + f" -> {verdict} the {m.tolerance_um:g} um tolerance",
             f"  {convergence_text(result.convergence)}",
+            f"  {settled_text(result.settled)}",
+            *([f"  {ensemble_text(result.ensemble)}"] if result.ensemble is not None else []),
             *([diagnostics_text(result.diagnostics)] if result.diagnostics else []),
             f"  paper: {summary['paper']}",
             f"  wrote {written}, {fig1.name}, {fig2.name}",

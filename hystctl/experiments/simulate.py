@@ -12,6 +12,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from hystctl.control.controller import KINDS, Controller
 from hystctl.errors import ConfigError, SimulationError
 from hystctl.models.hem import HomogenizedEnergyModel
@@ -27,8 +29,13 @@ from hystctl.simulation.closed_loop import (
     simulate,
     step_convergence,
 )
+from hystctl.simulation.ensemble import Ensemble, member_setups
 from hystctl.simulation.reference import ReferenceTrajectory
+from hystctl.simulation.settled import SettledMetrics, settle
 from hystctl.transducer import TransducerParameters
+
+#: When ``hystctl simulate`` runs the ensemble (``checks.ensemble``).
+ENSEMBLE_MODES = ("auto", "always", "never")
 
 #: The synthesis design ("ii" or "iii" weights) each simulation case uses.
 DESIGN_FOR_CASE = {"case-i": "ii", "case-ii": "ii", "case-iii": "iii"}
@@ -77,16 +84,60 @@ class RunChecks:
     no_tone : bool
         Re-run without the sensor tone (noise.amplitude = 0) and store its milling peak,
         which separates the tone-driven part of the error [-].
+    settled : bool
+        Also run the milling phase to its periodic steady state and store the settled
+        peak and RMS beside the windowed ones (:mod:`hystctl.simulation.settled`); with
+        ``no_tone`` the no-tone run is settled too [-].
+    settle_tolerance : float
+        Relative spread (max - min) / max of the per-period peaks, from the settled
+        period to the cap, counted as settled [1].
+    settle_window : int
+        Fewest milling periods that settled tail must span (>= 2) [-].
+    settle_max_periods : int
+        Cap on the milling periods of the long run [-].
+    ensemble : str
+        ``auto``: run the ensemble (:mod:`hystctl.simulation.ensemble`) when the
+        halved-step check does not show the run converged; ``always``; ``never`` [-].
+    ensemble_members : int
+        Members per control rate, each run at the control rate and at twice it; the
+        issue asks for at least 16 [-].
+    ensemble_perturbation : float
+        Relative size eps of the members' initial-state perturbation, round-off
+        level [1].
     """
 
     halved_step: bool = True
     convergence_threshold: float = 0.05
     no_tone: bool = True
+    settled: bool = True
+    settle_tolerance: float = 0.01
+    settle_window: int = 5
+    settle_max_periods: int = 30
+    ensemble: str = "auto"
+    ensemble_members: int = 16
+    ensemble_perturbation: float = 1.0e-12
 
     def __post_init__(self) -> None:
         if not 0.0 < self.convergence_threshold < 1.0:
             raise ConfigError(f"checks.convergence_threshold = {self.convergence_threshold!r} "
                               "must be in (0, 1), e.g. 0.05")
+        if not 0.0 < self.settle_tolerance < 1.0:
+            raise ConfigError(f"checks.settle_tolerance = {self.settle_tolerance!r} must be "
+                              "in (0, 1), e.g. 0.01")
+        if not 2 <= self.settle_window < self.settle_max_periods:
+            raise ConfigError(f"checks.settle_window = {self.settle_window!r} must be >= 2 "
+                              f"and below checks.settle_max_periods = "
+                              f"{self.settle_max_periods!r}, e.g. 5 and 30")
+        if self.ensemble not in ENSEMBLE_MODES:
+            raise ConfigError(f"checks.ensemble = {self.ensemble!r}; use one of "
+                              f"{', '.join(ENSEMBLE_MODES)}")
+        if self.ensemble_members < 2:
+            raise ConfigError(f"checks.ensemble_members = {self.ensemble_members!r} must be "
+                              ">= 2 (the issue asks for at least 16)")
+        if not 0.0 <= self.ensemble_perturbation < 1e-6:
+            raise ConfigError(f"checks.ensemble_perturbation = {self.ensemble_perturbation!r}"
+                              " must be a round-off-level relative size in [0, 1e-6), "
+                              "e.g. 1e-12")
 
 
 @dataclass(frozen=True)
@@ -152,6 +203,7 @@ def run_simulation(
     controller: Controller,
     *,
     material: HEMParameters | None = None,
+    initial_state: np.ndarray | None = None,
 ) -> ClosedLoopResult:
     """Run the milling loop for ``case`` with ``controller``.
 
@@ -167,6 +219,8 @@ def run_simulation(
         Overrides ``config.material`` for the rod (the Monte Carlo of
         ``hystctl study`` perturbs it); the inverse keeps ``config.inverse_material``
         or the nominal ``config.material``.
+    initial_state : ndarray, optional
+        Plant state (y [m], y' [m/s]) at t = 0; default at rest.
     """
     check_case(case)
     plant, nominal = _plant_and_inverse_model(config)
@@ -174,7 +228,7 @@ def run_simulation(
     rod = (nominal if rod_params == (config.inverse_material or config.material)
            else HomogenizedEnergyModel(rod_params, config.quadrature))
     return simulate(case, controller, plant, rod, config.reference, config.noise, config.loop,
-                    inverse_model=nominal)
+                    inverse_model=nominal, initial_state=initial_state)
 
 
 def _plant_and_inverse_model(config: SimulateConfig
@@ -213,23 +267,47 @@ def run_checked_simulation(config: SimulateConfig, case: str,
     into ``result.diagnostics.no_tone_max_error_um``.
     The halved-step run uses twice ``loop.control_rate`` and everything else
     unchanged; if it cannot run (refused rate, unstable) the convergence is
-    recorded as not measured, never as converged.
+    recorded as not measured, never as converged.  The settled run extends the
+    milling phase to ``checks.settle_max_periods`` periods.  The ensemble runs when
+    ``checks.ensemble`` is ``always``, or ``auto`` and the run is stable but not
+    shown converged.
     """
+    checks = config.checks
     result = run_simulation(config, case, controller)
-    if config.checks.no_tone and result.diagnostics is not None:
-        quiet = dataclasses.replace(
-            config, noise=dataclasses.replace(config.noise, amplitude=0.0))
-        peak = run_simulation(quiet, case, controller).metrics.max_error_um
+    if checks.no_tone and result.diagnostics is not None:
+        peak = run_simulation(_quiet(config), case, controller).metrics.max_error_um
         result = dataclasses.replace(result, diagnostics=dataclasses.replace(
             result.diagnostics, no_tone_max_error_um=peak))
-    if not config.checks.halved_step:
-        return result
+    if checks.halved_step:
+        result = dataclasses.replace(result, convergence=_halved_step(config, case, controller,
+                                                                      result))
+    if checks.settled and not result.unstable:
+        result = dataclasses.replace(result, settled=run_settled(config, case, controller))
+        if checks.no_tone and result.diagnostics is not None:
+            quiet = run_settled(_quiet(config), case, controller)
+            result = dataclasses.replace(result, diagnostics=dataclasses.replace(
+                result.diagnostics, no_tone_settled_max_error_um=quiet.max_error_um))
+    converged = result.convergence is not None and result.convergence.converged
+    if checks.ensemble == "always" or (checks.ensemble == "auto" and not converged
+                                       and not result.unstable):
+        rates = (config.loop.control_rate, 2.0 * config.loop.control_rate)
+        result = dataclasses.replace(result, ensemble=run_ensemble(config, case, controller,
+                                                                   rates))
+    return result
+
+
+def _quiet(config: SimulateConfig) -> SimulateConfig:
+    """``config`` without the sensor tone (noise.amplitude = 0)."""
+    return dataclasses.replace(config, noise=dataclasses.replace(config.noise, amplitude=0.0))
+
+
+def _halved_step(config: SimulateConfig, case: str, controller: Controller,
+                 result: ClosedLoopResult) -> StepConvergence:
+    """The halved-step check of ``result``: the same run at twice the control rate."""
     fine_rate = 2.0 * config.loop.control_rate
-    fine_cfg = dataclasses.replace(
-        config, loop=dataclasses.replace(config.loop, control_rate=fine_rate))
     note = ""
     try:
-        fine = run_simulation(fine_cfg, case, controller)
+        fine = run_simulation(_at_rate(config, fine_rate), case, controller)
         fine_peak = fine.metrics.max_error_um
         if fine.unstable:
             note = f"the {fine_rate:g} Hz run went unstable"
@@ -237,6 +315,66 @@ def run_checked_simulation(config: SimulateConfig, case: str,
         fine_peak, note = float("nan"), f"the {fine_rate:g} Hz run was refused: {exc}"
     if result.unstable:
         note = "the run itself went unstable"
-    conv = step_convergence(config.loop.control_rate, result.metrics.max_error_um, fine_peak,
+    return step_convergence(config.loop.control_rate, result.metrics.max_error_um, fine_peak,
                             config.checks.convergence_threshold, note)
-    return dataclasses.replace(result, convergence=conv)
+
+
+def _at_rate(config: SimulateConfig, rate: float) -> SimulateConfig:
+    return dataclasses.replace(config, loop=dataclasses.replace(config.loop,
+                                                                control_rate=float(rate)))
+
+
+def run_settled(config: SimulateConfig, case: str, controller: Controller) -> SettledMetrics:
+    """The run with its milling phase extended to ``checks.settle_max_periods`` periods,
+    judged by :func:`hystctl.simulation.settled.settle`.
+
+    One long run is the same as extending the milling phase period by period (the
+    loop is causal and the reference periodic); ``periods`` says where it settled.
+    """
+    c, ref = config.checks, config.reference
+    end = ref.milling_start + c.settle_max_periods * ref.period
+    long = run_simulation(dataclasses.replace(
+        config, reference=dataclasses.replace(ref, end_time=end)), case, controller)
+    return settle(long.t, long.e, ref, tolerance=c.settle_tolerance, window=c.settle_window,
+                  max_periods=c.settle_max_periods, milling_tolerance_um=long.metrics.tolerance_um,
+                  unstable=long.unstable)
+
+
+def run_ensemble(config: SimulateConfig, case: str, controller: Controller,
+                 rates: tuple[float, ...]) -> Ensemble:
+    """Members over tone phase and initial-state round-off, at each of ``rates``.
+
+    A rate the loop refuses (SimulationError) is skipped and named in ``note``, which
+    leaves the verdict undetermined.
+    """
+    c = config.checks
+    plant = StateSpace(*config.transducer.state_space())
+    omega_n = float(np.max(np.abs(np.linalg.eigvals(plant.A))))
+    setups = member_setups(c.ensemble_members, config.noise.phase, c.ensemble_perturbation,
+                           config.noise.seed, config.reference.magnitude, omega_n)
+    cols: dict[str, list] = {k: [] for k in ("control_rate", "member", "tone_phase",
+                                             "initial_y", "initial_velocity", "max_error_um",
+                                             "rms_error_um", "meets_tolerance", "unstable")}
+    notes = []
+    for rate in rates:
+        try:
+            runs = [(s, run_simulation(dataclasses.replace(
+                _at_rate(config, rate), noise=dataclasses.replace(
+                    config.noise, phase=s.tone_phase)), case, controller,
+                initial_state=s.initial_state)) for s in setups]
+        except SimulationError as exc:
+            notes.append(f"the {rate:g} Hz members were refused: {exc}")
+            continue
+        for s, res in runs:
+            m = res.metrics
+            for key, value in (("control_rate", rate), ("member", s.index),
+                               ("tone_phase", s.tone_phase), ("initial_y", s.initial_state[0]),
+                               ("initial_velocity", s.initial_state[1]),
+                               ("max_error_um", m.max_error_um), ("rms_error_um", m.rms_error_um),
+                               ("meets_tolerance", m.meets_tolerance), ("unstable", m.unstable)):
+                cols[key].append(value)
+    types = {"meets_tolerance": bool, "unstable": bool, "member": np.int64}
+    arrays = {k: np.array(v, dtype=types.get(k, float)) for k, v in cols.items()}
+    return Ensemble(**arrays, tolerance_um=config.loop.tolerance * 1e6,
+                    relative_perturbation=c.ensemble_perturbation, seed=int(config.noise.seed),
+                    note="; ".join(notes))

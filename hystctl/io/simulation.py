@@ -3,7 +3,10 @@
 Groups: ``series`` (t, r, y, y_measured, e, u, H, M, d, one entry per control
 sample, each with a ``unit`` attribute), ``metrics`` (attributes),
 ``convergence`` (attributes of the halved-step check, when it ran), ``diagnostics``
-(quarter-stroke peaks, dominant error frequencies, the no-tone peak),
+(quarter-stroke peaks, dominant error frequencies, the no-tone peak), ``settled``
+(the periodic steady-state metric, attributes, and the per-period peaks),
+``ensemble`` (one dataset per member column, the verdict and statistics as
+attributes; only where the ensemble ran),
 ``controller`` (the group of :mod:`hystctl.io.controller`), ``model`` (the rod's
 and the inverse's parameters), and root attributes ``case``, ``controller_kind``,
 ``unstable`` plus the provenance of :func:`hystctl.io.hdf5.write_result`.
@@ -21,6 +24,8 @@ from hystctl.control.controller import Controller
 from hystctl.io.controller import controller_tree
 from hystctl.io.hdf5 import ATTRS, read_result
 from hystctl.simulation.closed_loop import ClosedLoopResult, StepConvergence
+from hystctl.simulation.ensemble import Ensemble
+from hystctl.simulation.settled import SettledMetrics
 
 SERIES_UNITS = {
     "t": "s", "r": "m", "y": "m", "y_measured": "m", "e": "m", "u": "A/m", "H": "A/m",
@@ -49,6 +54,7 @@ def simulation_tree(result: ClosedLoopResult, controller: Controller, kind: str,
             "control_rate_hz": result.control_rate,
             "forward_evaluations": result.forward_evaluations,
             "loop_wall_time_s": result.wall_time,
+            "verdict": result.verdict,
         },
         "series": series,
         "metrics": {ATTRS: asdict(result.metrics)},
@@ -56,9 +62,54 @@ def simulation_tree(result: ClosedLoopResult, controller: Controller, kind: str,
            if result.convergence is not None else {}),
         **({"diagnostics": {ATTRS: asdict(result.diagnostics)}}
            if result.diagnostics is not None else {}),
+        **({"settled": {ATTRS: result.settled.scalars(),
+                        "period_max_error_um": result.settled.period_max_error_um}}
+           if result.settled is not None else {}),
+        **({"ensemble": ensemble_tree(result.ensemble)} if result.ensemble is not None else {}),
         "controller": ctrl,
         "model": {ATTRS: model},
     }
+
+
+#: The per-member arrays of an ensemble group, with their units.
+ENSEMBLE_UNITS = {"control_rate": "Hz", "member": "-", "tone_phase": "rad", "initial_y": "m",
+                  "initial_velocity": "m/s", "max_error_um": "um", "rms_error_um": "um",
+                  "meets_tolerance": "-", "unstable": "-"}
+
+
+def ensemble_tree(ens: Ensemble) -> dict[str, Any]:
+    """The ``ensemble`` group: one dataset per member column, settings and verdict as attrs."""
+    st = ens.stats()
+    attrs = {"units": ENSEMBLE_UNITS, "tolerance_um": ens.tolerance_um,
+             "relative_perturbation": ens.relative_perturbation, "seed": ens.seed,
+             "note": ens.note, "verdict": ens.verdict,
+             **{f"{k}_max_error_um" if k in ("median", "min", "max") else k: v
+                for k, v in st.items()}}
+    return {ATTRS: attrs, **{k: getattr(ens, k) for k in ENSEMBLE_UNITS}}
+
+
+def read_ensemble(group: dict[str, Any] | None) -> Ensemble | None:
+    """The :class:`Ensemble` stored by :func:`ensemble_tree` (None if the file has none)."""
+    if not group:
+        return None
+    attrs = group.get(ATTRS, {})
+    cols = {k: np.asarray(group[k]) for k in ENSEMBLE_UNITS}
+    for flag in ("meets_tolerance", "unstable"):
+        cols[flag] = cols[flag].astype(bool)
+    return Ensemble(**cols, tolerance_um=float(attrs["tolerance_um"]),
+                    relative_perturbation=float(attrs["relative_perturbation"]),
+                    seed=int(attrs["seed"]), note=str(attrs.get("note", "")))
+
+
+def read_settled(group: dict[str, Any] | None) -> SettledMetrics | None:
+    """The :class:`SettledMetrics` stored in the ``settled`` group (None if absent)."""
+    if not group:
+        return None
+    a = group.get(ATTRS, {})
+    return SettledMetrics(float(a["max_error_um"]), float(a["rms_error_um"]), bool(a["settled"]),
+                          int(a["periods"]), int(a["max_periods"]), float(a["tolerance"]),
+                          int(a["window"]), bool(a["meets_tolerance"]),
+                          np.asarray(group["period_max_error_um"], dtype=float))
 
 
 def read_simulation(path: str | Path) -> dict[str, Any]:
@@ -70,6 +121,8 @@ def read_simulation(path: str | Path) -> dict[str, Any]:
         "series": {k: v for k, v in tree.get("series", {}).items() if k != ATTRS},
         "convergence": tree.get("convergence", {}).get(ATTRS) or None,
         "diagnostics": tree.get("diagnostics", {}).get(ATTRS) or None,
+        "settled": read_settled(tree.get("settled")),
+        "ensemble": read_ensemble(tree.get("ensemble")),
         "config": tree.get("config", {}),
     }
 
@@ -122,6 +175,7 @@ def read_closed_loop_result(path: str | Path) -> ClosedLoopResult:
         convergence=_convergence(data["convergence"]),
         diagnostics=(ErrorDiagnostics(**{k: float(v) for k, v in data["diagnostics"].items()})
                      if data["diagnostics"] else None),
+        settled=data["settled"], ensemble=data["ensemble"],
     )
 
 

@@ -54,7 +54,9 @@ from hystctl.errors import ConfigError, SimulationError
 from hystctl.models import _relay_kernels as kern
 from hystctl.models.hem import HomogenizedEnergyModel, RelayState
 from hystctl.simulation import kernels
+from hystctl.simulation.ensemble import UNDETERMINED, UNSTABLE, Ensemble, single_verdict
 from hystctl.simulation.reference import ReferenceTrajectory
+from hystctl.simulation.settled import SettledMetrics
 
 CASES = ("case-i", "case-ii", "case-iii")
 _CASE_CODE = {"case-i": 0, "case-ii": 1, "case-iii": 2}
@@ -367,6 +369,9 @@ class ErrorDiagnostics:
     no_tone_max_error_um : float
         Milling peak of the same run without the sensor tone (noise.amplitude = 0);
         NaN unless the orchestration ran it [um].
+    no_tone_settled_max_error_um : float
+        Settled (periodic steady-state) peak of that no-tone run
+        (:mod:`hystctl.simulation.settled`); NaN unless the orchestration ran it [um].
     """
 
     upper_quarter_max_error_um: float
@@ -378,6 +383,7 @@ class ErrorDiagnostics:
     hold_dominant_frequency_hz: float
     hold_dominant_amplitude_um: float
     no_tone_max_error_um: float = math.nan
+    no_tone_settled_max_error_um: float = math.nan
 
 
 def _spectrum(e: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -520,6 +526,12 @@ class ClosedLoopResult:
         The halved-step check, where the orchestration ran it [-].
     diagnostics : ErrorDiagnostics or None
         Quarter-stroke peaks and dominant error frequencies [-].
+    settled : SettledMetrics or None
+        Peak and RMS at the periodic steady state, where the orchestration ran the
+        long run (:mod:`hystctl.simulation.settled`) [-].
+    ensemble : Ensemble or None
+        The ensemble over tone phase, initial-state round-off and control rate, where
+        the orchestration ran it (:mod:`hystctl.simulation.ensemble`) [-].
     """
 
     case: str
@@ -542,10 +554,29 @@ class ClosedLoopResult:
     extra: dict = field(default_factory=dict)
     convergence: StepConvergence | None = None
     diagnostics: ErrorDiagnostics | None = None
+    settled: SettledMetrics | None = None
+    ensemble: Ensemble | None = None
 
     @property
     def unstable(self) -> bool:
         return self.metrics.unstable
+
+    @property
+    def verdict(self) -> str:
+        """Pass / fail against the tolerance, stated only where it is a result.
+
+        The ensemble's verdict where one was run; else ``unstable`` for a diverged
+        run, ``undetermined`` for a run whose halved-step check did not show it
+        converged (one member of a non-converged run is not a result), and
+        ``pass`` / ``fail`` from the windowed peak otherwise.
+        """
+        if self.ensemble is not None:
+            return self.ensemble.verdict
+        if self.unstable:
+            return UNSTABLE
+        if self.convergence is not None and not self.convergence.converged:
+            return UNDETERMINED
+        return single_verdict(self.metrics.meets_tolerance, False)
 
     @property
     def realtime_factor(self) -> float:
@@ -629,6 +660,7 @@ def simulate(
     settings: LoopSettings | None = None,
     *,
     inverse_model: HomogenizedEnergyModel | None = None,
+    initial_state: np.ndarray | None = None,
 ) -> ClosedLoopResult:
     """Simulate the milling loop of Section 4 for one disturbance case.
 
@@ -647,6 +679,9 @@ def simulate(
     inverse_model : HomogenizedEnergyModel, optional
         Model the inverse filter and the scale factor are built from; defaults
         to ``model`` (no mismatch).
+    initial_state : ndarray, optional
+        Plant state (y [m], y' [m/s]) at t = 0; default at rest (zero).  The
+        ensembles of :func:`ensemble_members` perturb it at round-off level.
 
     Returns
     -------
@@ -696,7 +731,7 @@ def simulate(
         inv_arrays, inv_state.orientation, inv_state.cache,
         float(settings.bias_field), bias_m, bias_m_nominal,
         float(settings.inverse_field_step), 0 if settings.inverse == "algorithm1" else 1,
-        float(kappa), float(settings.divergence_limit), *out,
+        float(kappa), float(settings.divergence_limit), _initial_state(initial_state), *out,
     )
     wall = time.perf_counter() - start
     # The inverse aims at the nominal M_0 + u; the plant input is M - M_0 about the
@@ -717,6 +752,16 @@ def simulate(
         diagnostics=(None if unstable else error_diagnostics(t[sl], r[sl], e, reference,
                                                                noise.frequency)),
     )
+
+
+def _initial_state(x: np.ndarray | None) -> np.ndarray:
+    """The plant's initial state as the kernel takes it: a finite float 2-vector."""
+    if x is None:
+        return np.zeros(2)
+    x = np.ascontiguousarray(x, dtype=float).reshape(-1)
+    if x.shape != (2,) or not np.all(np.isfinite(x)):
+        raise SimulationError(f"initial_state must be a finite (y, y') pair, got {x!r}")
+    return x
 
 
 def _sample_times(reference: ReferenceTrajectory, control_rate: float) -> np.ndarray:

@@ -32,8 +32,12 @@ def closed_loop(case, r, noise, ac, bc, cc, dc, ap, bp, cp,
                 plant, plant_orient, plant_cache,
                 inv, inv_orient, inv_cache,
                 bias_field, bias_m, inv_bias_m, field_step, inverse_mode, scale, limit,
-                out_y, out_u, out_h, out_m, out_d):
+                x_init, out_y, out_u, out_h, out_m, out_d):
     """Run the sampled milling loop; return (samples done, unstable, forward evaluations).
+
+    The plant starts at ``x_init`` = (y, y') (zero: at rest; the ensembles of
+    :mod:`hystctl.simulation.closed_loop` perturb it at round-off level), the
+    controller at rest.
 
     Per sample k (Section 4, Figure 10): y_k = C_p x_k; e_k = r_k - (y_k + noise_k);
     u_k = C_c xc_k + D_c e_k, xc_{k+1} = A_c xc_k + B_c e_k; the actuator maps u_k
@@ -46,8 +50,8 @@ def closed_loop(case, r, noise, ac, bc, cc, dc, ap, bp, cp,
     act = np.ascontiguousarray(ac.T)
     xc = np.zeros(nc)
     xc_new = np.zeros(nc)
-    x0 = 0.0
-    x1 = 0.0
+    x0 = x_init[0]
+    x1 = x_init[1]
     h_plant = bias_field  # field of the plant's relay state
     h_inv = bias_field  # field of the inverse's relay state
     evals = 0
