@@ -39,3 +39,10 @@ checks:               # RunChecks: stored with every result and shown in the rep
   halved_step: true           # re-run at 2 x control_rate; store the change of the peak
   convergence_threshold: 0.05 # the issue's 5 %: above it the run is marked NOT converged
   no_tone: true               # re-run with noise.amplitude 0; store its peak (diagnostics)
+  settled: true               # also run to the periodic steady state: settled peak / RMS
+  settle_tolerance: 0.03      # settled: per-period peaks agree within 3 % to the cap
+  settle_window: 10           #   over at least 10 periods (relay jitter ~1-2 %)
+  settle_max_periods: 40      #   cap on the milling periods of the long run
+  ensemble: auto              # auto: ensemble when not converged; always; never
+  ensemble_members: 16        # per rate, at control_rate and 2 x control_rate (32 runs)
+  ensemble_perturbation: 1.0e-12  # relative initial-state round-off of the members

@@ -66,7 +66,12 @@ def _simulations(results: Path) -> dict[tuple[str, str], dict[str, Any]]:
                                   "config": data["config"], "figures": figures,
                                   "samples": data["series"]["t"].size,
                                   "convergence": data["convergence"],
-                                  "diagnostics": data["diagnostics"]}
+                                  "diagnostics": data["diagnostics"],
+                                  "settled": (data["settled"].scalars()
+                                              if data["settled"] is not None else None),
+                                  "ensemble": (data["ensemble"].summary()
+                                               if data["ensemble"] is not None else None),
+                                  "verdict": data["attrs"].get("verdict")}
     return sims
 
 
@@ -192,7 +197,11 @@ def report(
     rows = {f"{c}/{k}": {key: s.get("metrics", {}).get(key) for key in
                          ("max_error_um", "rms_error_um", "meets_tolerance", "unstable")}
             | {"halved_step_change": (s.get("convergence") or {}).get("relative_change"),
-               "converged": is_converged(s.get("convergence"))}
+               "converged": is_converged(s.get("convergence")), "verdict": s.get("verdict"),
+               "settled_max_error_um": (s.get("settled") or {}).get("max_error_um"),
+               "settled_rms_error_um": (s.get("settled") or {}).get("rms_error_um"),
+               "settled": (s.get("settled") or {}).get("settled"),
+               "ensemble_max_error_um": (s.get("ensemble") or {}).get("ensemble_max_error_um")}
             | ({"error": s["error"]} if "error" in s else {})
             for (c, k), s in sims.items()}
     summary = {"out": str(out), "simulations": rows, "studies": sorted(studies),

@@ -11,6 +11,7 @@ from typing import Any
 
 from hystctl.experiments.simulate import DESIGN_FOR_CASE, PAPER_RESULTS
 from hystctl.simulation.closed_loop import CASES
+from hystctl.simulation.ensemble import FAIL, PASS
 
 KINDS = ("h2", "hinf")
 
@@ -22,16 +23,30 @@ def _f(value: Any, digits: int = 2) -> str:
 
 
 def paper_verdict(case: str, metrics: dict[str, Any] | None, error: str | None,
-                  paper_bound_um: float = 2.0) -> str:
-    """Does this run reproduce the paper's qualitative outcome? One short phrase."""
+                  paper_bound_um: float = 2.0, ensemble: dict[str, Any] | None = None,
+                  settled: dict[str, Any] | None = None) -> str:
+    """Does this run reproduce the paper's qualitative outcome? One short phrase.
+
+    Pass / fail is the verdict column's (the ensemble's where one ran); the size is
+    compared with the paper's number on the settled peak where the run settled (the
+    paper's figures show the settled loop, see the report text), else on the
+    windowed peak (the ensemble median where one ran).
+    """
     if error:
         return "no: not run (see below)"
     if metrics is None:
         return "no: missing"
     if metrics.get("unstable"):
         return "no: unstable"
-    peak = metrics["max_error_um"]
-    passes = bool(metrics["meets_tolerance"])
+    if ensemble:
+        verdict = ensemble.get("ensemble_verdict")
+        if verdict not in (PASS, FAIL):
+            return "undetermined: the ensemble straddles the tolerance"
+        passes, peak = verdict == PASS, ensemble["ensemble_max_error_um"]["median"]
+    else:
+        passes, peak = bool(metrics["meets_tolerance"]), metrics["max_error_um"]
+    if settled and settled.get("settled"):
+        peak = settled["max_error_um"]
     if case in ("case-i", "case-ii"):
         if not passes:
             return "no: fails where the paper passes"
@@ -108,79 +123,226 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
         "## Section 4: six runs (and the 3000 rpm stroke)", "",
         "The halved-step column is the issue's convergence check, measured for each run: "
         "the same run at twice the control rate; the relative change of the milling peak "
-        "must stay under the threshold (5 %).  A run over it is marked NOT CONVERGED and its "
-        "peak is a property of the discrete model at that rate, not a converged number.", "",
-        "| case | controller | design | peak [um] | RMS [um] | hold peak [um] | "
-        "halved-step change | paper | pass 2 um | reproduces the paper? | figures |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "must stay under the threshold (5 %).  A run over it is marked NOT CONVERGED: one "
+        "run is then one sample of a marginal oscillation, not a result, so it is run as an "
+        "ensemble (tone phase x initial-state round-off x the control rate and twice it) "
+        "and its cells quote the ensemble: **median**, min-max and the member count n.  "
+        "Its pass / fail is stated only when every member agrees; otherwise it is "
+        "UNDETERMINED.  The settled columns are the periodic steady state (see below the "
+        "table); the pass 2 um column stays on the windowed peak.", "",
+        "| case | controller | design | peak [um] | settled peak [um] | RMS [um] | "
+        "settled RMS [um] | hold peak [um] | halved-step change | paper | pass 2 um | "
+        "pass 2 um, settled | reproduces the paper? | figures |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
-    notes = []
-    for kind in KINDS:
-        for case in CASES:
-            sim = sims.get((case, kind))
-            paper, bound = PAPER_RESULTS[(case, kind)]
-            metrics = sim.get("metrics") if sim else None
-            error = sim.get("error") if sim else None
-            verdict = paper_verdict(case, metrics, error, bound)
-            conv = sim.get("convergence") if sim else None
-            if metrics and not error:
-                lines.append(
-                    f"| {case} | {kind} | {DESIGN_FOR_CASE[case]} | "
-                    f"{_metric_cells(metrics)} | {convergence_label(conv)} | {paper} | "
-                    f"{_pass_cell(metrics, conv)} | {verdict} | "
-                    f"{_fig(sim.get('figures', []))} |")
-            else:
-                lines.append(f"| {case} | {kind} | {DESIGN_FOR_CASE[case]} | - | - | - | - | "
-                             f"{paper} | - | {verdict} | - |")
-            if error:
-                notes.append(f"* **{case} / {kind}** did not run: `{error}`. "
-                             + _explain_error(error))
-            elif metrics and conv and not is_converged(conv):
-                # one note, one explanation: the verdict (if not a yes) goes into it
-                change = conv.get("relative_change", math.nan)
-                shown = f" ({verdict})" if verdict.startswith(("no", "partly")) else ""
-                notes.append(
-                    f"* **{case} / {kind}** is NOT converged: its peak "
-                    f"{_f(metrics['max_error_um'])} um becomes "
-                    f"{_f(conv.get('halved_step_max_error_um'))} um at "
-                    f"{conv.get('halved_step_rate', math.nan):g} Hz ("
-                    + (f"{100 * change:.1f} %" if math.isfinite(change) else "not measured")
-                    + f"), so its number is not a converged result and its verdict{shown} is "
-                    "provisional; " + _explain(case, metrics, sim.get("diagnostics"), studies,
-                                               kind))
-            elif verdict.startswith(("no", "partly")):
-                notes.append(f"* **{case} / {kind}**: {verdict}; " + _explain(
-                    case, metrics, sim.get("diagnostics") if sim else None, studies, kind))
-    for kind in KINDS:
-        extra = sims.get(("case-iii", f"{kind}-ii-design"))
-        if extra and extra.get("metrics"):
-            m = extra["metrics"]
-            conv = extra.get("convergence")
-            lines.append(
-                f"| case-iii, case ii design (supplementary) | {kind} | ii | "
-                f"{_metric_cells(m)} | {convergence_label(conv)} | "
-                f"{PAPER_RESULTS[('case-iii', kind)][0]} | {_pass_cell(m, conv)} | "
-                f"{paper_verdict('case-iii', m, None)} | {_fig(extra.get('figures', []))} |")
-    speed = studies.get("milling-50hz")
-    if speed:
-        for r in speed["rows"]:
-            label = f"{r['case']} @ {speed['summary'].get('stroke_frequency_hz', 50):g} Hz"
-            design = f"{'iii' if r['case'] == 'case-iii' else 'ii'}, {r['variant']}"
-            if "error" in r:
-                lines.append(f"| {label} | {r['controller']} | {design} | - | - | - | - | "
-                             "(not in the paper) | - | - | - |")
-                continue
-            fig = f"study-milling-50hz-{r['variant']}-{r['case']}-{r['controller']}.png"
-            lines.append(f"| {label} | {r['controller']} | {design} | {_metric_cells(r)} | "
-                         f"not checked | (not in the paper) | {_pass_cell(r, None)} | - | "
-                         f"[r, y, e]({fig}) |")
+    rows, notes = _section4_rows(sims, studies)
+    lines += rows
     lines.append("")
+    lines += _settled_section(sims)
     if notes:
         lines += ["### Where the paper is not reproduced, and why", ""] + notes + [""]
     lines += _studies(studies)
     lines += _diagnoses(diagnoses or {})
     lines += _choices(config_notes, bench)
     return "\n".join(lines).rstrip() + "\n"
+
+
+def _section4_rows(sims: dict[tuple[str, str], dict[str, Any]],
+                   studies: dict[str, dict[str, Any]]) -> tuple[list[str], list[str]]:
+    """The rows of the Section 4 table and the notes on the runs that need one."""
+    lines, notes = [], []
+    for kind in KINDS:
+        for case in CASES:
+            sim = sims.get((case, kind)) or {}
+            paper, bound = PAPER_RESULTS[(case, kind)]
+            metrics, error = sim.get("metrics"), sim.get("error")
+            verdict = paper_verdict(case, metrics, error, bound, sim.get("ensemble"),
+                                    sim.get("settled"))
+            if metrics and not error:
+                lines.append(_sim_row(case, kind, DESIGN_FOR_CASE[case], sim, paper, verdict))
+            else:
+                lines.append(f"| {case} | {kind} | {DESIGN_FOR_CASE[case]} | - | - | - | - | "
+                             f"- | - | {paper} | - | - | {verdict} | - |")
+            note = _sim_note(case, kind, sim, verdict, studies)
+            if note:
+                notes.append(note)
+    for kind in KINDS:
+        extra = sims.get(("case-iii", f"{kind}-ii-design"))
+        if extra and extra.get("metrics"):
+            verdict = paper_verdict("case-iii", extra["metrics"], None, 7.0,
+                                    extra.get("ensemble"), extra.get("settled"))
+            lines.append(_sim_row("case-iii, case ii design (supplementary)", kind, "ii", extra,
+                                  PAPER_RESULTS[("case-iii", kind)][0], verdict))
+    speed = studies.get("milling-50hz")
+    for r in (speed or {}).get("rows", []):
+        label = f"{r['case']} @ {speed['summary'].get('stroke_frequency_hz', 50):g} Hz"
+        design = f"{'iii' if r['case'] == 'case-iii' else 'ii'}, {r['variant']}"
+        if "error" in r:
+            lines.append(f"| {label} | {r['controller']} | {design} | - | - | - | - | - | - | "
+                         "(not in the paper) | - | - | - | - |")
+            continue
+        fig = f"study-milling-50hz-{r['variant']}-{r['case']}-{r['controller']}.png"
+        lines.append(f"| {label} | {r['controller']} | {design} | {_f(r.get('max_error_um'))} "
+                     f"| - | {_f(r.get('rms_error_um'))} | - | {_f(r.get('hold_max_error_um'))} "
+                     f"| not checked | (not in the paper) | {_pass_cell(r, None)} | - | - | "
+                     f"[r, y, e]({fig}) |")
+    return lines, notes
+
+
+def _sim_row(label: str, kind: str, design: str, sim: dict[str, Any], paper: str,
+             verdict: str) -> str:
+    """One row of the Section 4 table (windowed / ensemble and settled cells)."""
+    m, conv, ens, st = (sim["metrics"], sim.get("convergence"), sim.get("ensemble"),
+                        sim.get("settled"))
+    if m.get("unstable"):
+        cells = " | ".join(["UNSTABLE"] * 5)
+    else:
+        peak, rms, hold = (_ensemble_cell(ens, k) if ens else _f(m.get(f"{k}_error_um"))
+                           for k in ("max", "rms", "hold_max"))
+        cells = f"{peak} | {_settled_cell(st, 'max')} | {rms} | {_settled_cell(st, 'rms')} | {hold}"
+    return (f"| {label} | {kind} | {design} | {cells} | {convergence_label(conv)} | {paper} | "
+            f"{_pass_cell(m, conv, ens)} | {_settled_pass_cell(m, st)} | {verdict} | "
+            f"{_fig(sim.get('figures', []))} |")
+
+
+def _ensemble_cell(ens: dict[str, Any], key: str) -> str:
+    """'**median** min-max (n = N)' of one ensemble column, e.g. key ``max`` (the peak)."""
+    st = ens.get(f"ensemble_{key}_error_um") or {}
+    if not st:
+        return "-"
+    return (f"**{_f(st.get('median'))}** {_f(st.get('min'))}-{_f(st.get('max'))} "
+            f"(n = {st.get('n', 0)})")
+
+
+def _settled_cell(st: dict[str, Any] | None, key: str) -> str:
+    if not st:
+        return "-"
+    value = _f(st.get(f"{key}_error_um"))
+    return value if st.get("settled") else f"not settled ({value})"
+
+
+def _settled_pass_cell(m: dict[str, Any], st: dict[str, Any] | None) -> str:
+    if m.get("unstable"):
+        return "UNSTABLE"
+    if not st:
+        return "-"
+    if not st.get("settled"):
+        return "- (not settled)"
+    return "PASS" if st.get("meets_tolerance") else "FAIL"
+
+
+def _sim_note(case: str, kind: str, sim: dict[str, Any], verdict: str,
+              studies: dict[str, dict[str, Any]]) -> str:
+    """The note on a run that did not run, is not converged, or does not reproduce."""
+    metrics, error, conv = sim.get("metrics"), sim.get("error"), sim.get("convergence")
+    if error:
+        return f"* **{case} / {kind}** did not run: `{error}`. " + _explain_error(error)
+    why = _explain(case, metrics, sim.get("diagnostics"), studies, kind, sim.get("settled"))
+    if metrics and conv and not is_converged(conv):
+        # one note, one explanation: the verdict (if not a yes) goes into it
+        change = conv.get("relative_change", math.nan)
+        shown = f" ({verdict})" if verdict.startswith(("no", "partly", "undetermined")) else ""
+        return (f"* **{case} / {kind}** is NOT converged: one run peaks at "
+                f"{_f(metrics['max_error_um'])} um and at "
+                f"{_f(conv.get('halved_step_max_error_um'))} um at "
+                f"{conv.get('halved_step_rate', math.nan):g} Hz ("
+                + (f"{100 * change:.1f} %" if math.isfinite(change) else "not measured")
+                + "), so a single peak is not a result; " + _ensemble_text(sim.get("ensemble"))
+                + f"{shown}; " + why)
+    if verdict.startswith(("no", "partly", "undetermined")):
+        return f"* **{case} / {kind}**: {verdict}; " + why
+    return ""
+
+
+def _ensemble_text(ens: dict[str, Any] | None) -> str:
+    """What the ensemble of a non-converged run gave, or that there is none."""
+    if not ens:
+        return "no ensemble was run (checks.ensemble: never), so no verdict is given"
+    st = ens["ensemble_max_error_um"]
+    rates = " and ".join(f"{float(r):g}" for r in (ens.get("ensemble_by_rate") or {}))
+    n_pass = ens.get("ensemble_members_passing", 0)
+    verdict = ens.get("ensemble_verdict")
+    said = {PASS: f"all {st['n']} pass, so the case passes",
+            FAIL: f"none of the {st['n']} passes, so the case fails"}.get(
+        verdict, f"{n_pass} of {st['n']} pass, so the verdict is UNDETERMINED")
+    return (f"over an ensemble of {st['n']} members (the sensor-tone phase over a full turn, "
+            f"initial-state round-off {ens.get('ensemble_relative_perturbation', math.nan):g}"
+            f" relative, at {rates} Hz) the peak has median {_f(st['median'])} um and spans "
+            f"{_f(st['min'])}-{_f(st['max'])} um: {said}"
+            + (f" ({ens['ensemble_note']})" if ens.get("ensemble_note") else ""))
+
+
+def _settled_section(sims: dict[tuple[str, str], dict[str, Any]]) -> list[str]:
+    """Windowed against settled: what each is, which the paper's figures show, the verdicts."""
+    runs = {(c, k): s for (c, k), s in sims.items() if s.get("settled") and s.get("metrics")
+            and not s["metrics"].get("unstable")}
+    if not runs:
+        return []
+    st0 = next(iter(runs.values()))["settled"]
+    out = ["### Windowed and settled error", "",
+           "The peak column is the windowed metric: the milling phase after its first period "
+           "up to the end of the run (2-4 s).  The slowest closed-loop poles (the 1 Hz W_r "
+           "mode) decay over seconds, so that window still holds part of the start-up "
+           "transient.  The settled columns are the periodic steady state: the milling phase "
+           f"is extended period by period (up to {st0.get('max_periods')} periods) until the "
+           f"per-period peaks agree within {100 * st0.get('tolerance', math.nan):g} % from "
+           f"there to the cap, over at least {st0.get('window')} periods; the settled peak is "
+           "the largest over that tail (the relays and the inverse's field step leave a "
+           "period-to-period jitter of a few per cent).", ""]
+    for (c, k), s in sorted(runs.items()):
+        st = s["settled"]
+        nt = (s.get("diagnostics") or {}).get("no_tone_settled_max_error_um")
+        out.append(f"* {c} / {k}: windowed {_f(s['metrics']['max_error_um'])} um, "
+                   + (f"settled {_f(st['max_error_um'])} um after {st['periods']} periods"
+                      if st["settled"] else f"NOT settled in {st['max_periods']} periods "
+                      f"(last {st['window']} periods peak at {_f(st['max_error_um'])} um)")
+                   + (f"; without the sensor tone settled {_f(nt)} um"
+                      if nt is not None and math.isfinite(nt) else ""))
+    out += ["", _which_metric(runs), "", _verdict_agreement(runs), ""]
+    return out
+
+
+def _which_metric(runs: dict[tuple[str, str], dict[str, Any]]) -> str:
+    """Which metric the paper's case i figures (about 1 um, Fig. 15 / 20) correspond to."""
+    close = []
+    for kind in KINDS:
+        s = runs.get(("case-i", kind))
+        if not s or not s["settled"].get("settled"):
+            continue
+        w, st = s["metrics"]["max_error_um"], s["settled"]["max_error_um"]
+        bound = PAPER_RESULTS[("case-i", kind)][1]
+        close.append((kind, w, st, abs(st - bound) < abs(w - bound)))
+    if not close:
+        return "No settled case i run, so the report cannot say which metric the paper shows."
+    cells = "; ".join(f"{k}: settled {_f(st)} um, windowed {_f(w)} um" for k, w, st, _ in close)
+    if all(c[3] for c in close):
+        return ("**The paper's figures correspond to the settled metric.**  Its case i error "
+                "is about 1 um (Fig. 15: \"a magnitude of 1 um after 2.5 seconds\"; Fig. 20: "
+                f"within 1 um), and the settled case i peak is the one near it ({cells}); the "
+                "windowed peak is larger because the window still holds the start-up "
+                "transient, which the paper's figures show decaying.  The reproduces-the-paper "
+                "column therefore compares the paper's number with the settled peak.")
+    return (f"The settled case i peak is not closer to the paper's ~1 um than the windowed one "
+            f"({cells}), so this report does not say the paper's figures show the settled "
+            "loop; the reproduces-the-paper column uses the settled peak all the same.")
+
+
+def _verdict_agreement(runs: dict[tuple[str, str], dict[str, Any]]) -> str:
+    """Whether the windowed verdict and the settled one agree, and why the former stays."""
+    differ = [f"{c} / {k}" for (c, k), s in sorted(runs.items())
+              if s["settled"].get("settled")
+              and bool(s["metrics"].get("meets_tolerance")) != bool(s["settled"].get(
+                  "meets_tolerance")) and not s.get("ensemble")]
+    settled = [1 for s in runs.values() if s["settled"].get("settled")]
+    text = ("The pass 2 um column stays on the windowed peak (the ensemble's where one ran): "
+            "a milling head must hold the tolerance from the first milling period on, not "
+            "only after the loop has settled, so the windowed peak is the stricter and the "
+            "issue's definition; the settled pass column is beside it, not in its place.  ")
+    if differ:
+        return text + ("They differ for " + ", ".join(differ) + ": there the run passes only "
+                       "once settled.")
+    return text + (f"On the {len(settled)} settled runs the two verdicts agree, so the choice "
+                   "changes no conclusion here.")
 
 
 def _diagnoses(diagnoses: dict[str, dict[str, Any]]) -> list[str]:
@@ -219,20 +381,36 @@ def _row_convergence(r: dict[str, Any]) -> dict[str, Any] | None:
 
 
 def _metric_cells(m: dict[str, Any]) -> str:
-    """Peak, RMS and hold peak; an unstable run shows UNSTABLE, never a number."""
+    """Peak, RMS and hold peak; an unstable run shows UNSTABLE, never a number; a row with
+    an ensemble quotes the ensemble's median and range."""
     if m.get("unstable"):
         return "UNSTABLE | UNSTABLE | UNSTABLE"
+    if m.get("ensemble_n"):
+        return " | ".join(_ensemble_cell({f"ensemble_{k}_error_um": {
+            "median": m.get(f"ensemble_{k}_median_um"), "min": m.get(f"ensemble_{k}_min_um"),
+            "max": m.get(f"ensemble_{k}_max_um"), "n": int(m["ensemble_n"])}}, k)
+            for k in ("max", "rms", "hold_max"))
     return (f"{_f(m.get('max_error_um'))} | {_f(m.get('rms_error_um'))} | "
             f"{_f(m.get('hold_max_error_um'))}")
 
 
-def _pass_cell(m: dict[str, Any], conv: dict[str, Any] | None) -> str:
-    if m.get("unstable"):
+def _pass_cell(m: dict[str, Any], conv: dict[str, Any] | None,
+               ensemble: dict[str, Any] | None = None) -> str:
+    """PASS / FAIL of one run; the ensemble's verdict where one ran; UNDETERMINED for a
+    run that is not converged and has no (agreeing) ensemble."""
+    if _unstable(m):
         return "UNSTABLE"
-    verdict = "PASS" if m.get("meets_tolerance") else "FAIL"
+    if ensemble:
+        st = ensemble["ensemble_max_error_um"]
+        return (f"{str(ensemble.get('ensemble_verdict')).upper()} (ensemble: "
+                f"{ensemble.get('ensemble_members_passing', 0)} of {st['n']} pass)")
+    if m.get("ensemble_n"):  # a study row with its ensemble's columns
+        n, ok = int(m["ensemble_n"]), int(m.get("ensemble_passing", 0))
+        verdict = "PASS" if ok == n else "FAIL" if ok == 0 else "UNDETERMINED"
+        return f"{verdict} (ensemble: {ok} of {n} pass)"
     if conv and conv.get("measured") and not is_converged(conv):
-        verdict += " (not converged)"
-    return verdict
+        return "UNDETERMINED (not converged, no ensemble)"
+    return "PASS" if m.get("meets_tolerance") else "FAIL"
 
 
 def _explain_error(error: str) -> str:
@@ -247,7 +425,8 @@ def _explain_error(error: str) -> str:
 
 
 def _explain(case: str, metrics: dict[str, Any] | None, diag: dict[str, Any] | None = None,
-             studies: dict[str, dict[str, Any]] | None = None, kind: str = "") -> str:
+             studies: dict[str, dict[str, Any]] | None = None, kind: str = "",
+             settled: dict[str, Any] | None = None) -> str:
     """Why a run differs from the paper, written from its stored diagnostics and the studies."""
     if metrics is None:
         return "no result file."
@@ -257,9 +436,13 @@ def _explain(case: str, metrics: dict[str, Any] | None, diag: dict[str, Any] | N
     parts = []
     if case == "case-i" and math.isfinite(metrics.get("max_error_um", math.nan)):
         peak = metrics["max_error_um"]
-        parts.append(f"the paper's case i error is about 1 um (Fig. 15: 1 um after 2.5 s; "
-                     f"Fig. 20: within 1 um); this run's milling peak is {_f(peak)} um, "
-                     f"{peak:.1f}x that: it meets the 2 um tolerance but not the paper's ~1 um")
+        text = (f"the paper's case i error is about 1 um (Fig. 15: 1 um after 2.5 s; "
+                f"Fig. 20: within 1 um); this run's milling peak is {_f(peak)} um, "
+                f"{peak:.1f}x that: it meets the 2 um tolerance but not the paper's ~1 um")
+        if settled and settled.get("settled"):
+            text += (f" in the 2-4 s window, which still holds the start-up transient; "
+                     f"settled it peaks at {_f(settled['max_error_um'])} um")
+        parts.append(text)
     if diag:
         u, lo = diag.get("upper_quarter_max_error_um"), diag.get("lower_quarter_max_error_um")
         if u is not None and lo is not None and math.isfinite(u) and math.isfinite(lo):

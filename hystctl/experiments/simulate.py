@@ -110,9 +110,9 @@ class RunChecks:
     convergence_threshold: float = 0.05
     no_tone: bool = True
     settled: bool = True
-    settle_tolerance: float = 0.01
-    settle_window: int = 5
-    settle_max_periods: int = 30
+    settle_tolerance: float = 0.03
+    settle_window: int = 10
+    settle_max_periods: int = 40
     ensemble: str = "auto"
     ensemble_members: int = 16
     ensemble_perturbation: float = 1.0e-12
@@ -123,11 +123,11 @@ class RunChecks:
                               "must be in (0, 1), e.g. 0.05")
         if not 0.0 < self.settle_tolerance < 1.0:
             raise ConfigError(f"checks.settle_tolerance = {self.settle_tolerance!r} must be "
-                              "in (0, 1), e.g. 0.01")
+                              "in (0, 1), e.g. 0.03")
         if not 2 <= self.settle_window < self.settle_max_periods:
             raise ConfigError(f"checks.settle_window = {self.settle_window!r} must be >= 2 "
                               f"and below checks.settle_max_periods = "
-                              f"{self.settle_max_periods!r}, e.g. 5 and 30")
+                              f"{self.settle_max_periods!r}, e.g. 10 and 40")
         if self.ensemble not in ENSEMBLE_MODES:
             raise ConfigError(f"checks.ensemble = {self.ensemble!r}; use one of "
                               f"{', '.join(ENSEMBLE_MODES)}")
@@ -354,7 +354,8 @@ def run_ensemble(config: SimulateConfig, case: str, controller: Controller,
                            config.noise.seed, config.reference.magnitude, omega_n)
     cols: dict[str, list] = {k: [] for k in ("control_rate", "member", "tone_phase",
                                              "initial_y", "initial_velocity", "max_error_um",
-                                             "rms_error_um", "meets_tolerance", "unstable")}
+                                             "rms_error_um", "hold_max_error_um",
+                                             "meets_tolerance", "unstable")}
     notes = []
     for rate in rates:
         try:
@@ -371,6 +372,7 @@ def run_ensemble(config: SimulateConfig, case: str, controller: Controller,
                                ("tone_phase", s.tone_phase), ("initial_y", s.initial_state[0]),
                                ("initial_velocity", s.initial_state[1]),
                                ("max_error_um", m.max_error_um), ("rms_error_um", m.rms_error_um),
+                               ("hold_max_error_um", m.hold_max_error_um),
                                ("meets_tolerance", m.meets_tolerance), ("unstable", m.unstable)):
                 cols[key].append(value)
     types = {"meets_tolerance": bool, "unstable": bool, "member": np.int64}

@@ -74,7 +74,7 @@ def simulation_tree(result: ClosedLoopResult, controller: Controller, kind: str,
 #: The per-member arrays of an ensemble group, with their units.
 ENSEMBLE_UNITS = {"control_rate": "Hz", "member": "-", "tone_phase": "rad", "initial_y": "m",
                   "initial_velocity": "m/s", "max_error_um": "um", "rms_error_um": "um",
-                  "meets_tolerance": "-", "unstable": "-"}
+                  "hold_max_error_um": "um", "meets_tolerance": "-", "unstable": "-"}
 
 
 def ensemble_tree(ens: Ensemble) -> dict[str, Any]:

@@ -101,6 +101,8 @@ class Ensemble:
         Milling peak (windowed metric); NaN for an unstable member [um].
     rms_error_um : ndarray
         Milling RMS [um].
+    hold_max_error_um : ndarray
+        Peak |r - y| during the hold [um].
     meets_tolerance : ndarray
         Stable and within the tolerance [-].
     unstable : ndarray
@@ -122,6 +124,7 @@ class Ensemble:
     initial_velocity: np.ndarray
     max_error_um: np.ndarray
     rms_error_um: np.ndarray
+    hold_max_error_um: np.ndarray
     meets_tolerance: np.ndarray
     unstable: np.ndarray
     tolerance_um: float
@@ -134,10 +137,15 @@ class Ensemble:
         """Number of members run, over all rates [-]."""
         return int(self.max_error_um.size)
 
-    def stats(self, rate: float | None = None) -> dict[str, float | int]:
-        """Median, min, max of the stable members' peaks [um], n, and the unstable count."""
+    def stats(self, rate: float | None = None, column: str = "max_error_um"
+              ) -> dict[str, float | int]:
+        """Median, min, max of the stable members' ``column`` [um], n, unstable count.
+
+        ``column``: ``max_error_um`` (the peak, default), ``rms_error_um`` or
+        ``hold_max_error_um``; over all rates unless ``rate`` is given.
+        """
         sel = np.ones(self.n, bool) if rate is None else self.control_rate == rate
-        peaks = self.max_error_um[sel]
+        peaks = getattr(self, column)[sel]
         ok = peaks[np.isfinite(peaks)]
         if ok.size == 0:
             return {"median": math.nan, "min": math.nan, "max": math.nan,
@@ -163,6 +171,8 @@ class Ensemble:
         """JSON form: ``ensemble_max_error_um`` {median, min, max, n}, per rate, verdict."""
         rates = sorted({float(r) for r in self.control_rate})
         return {"ensemble_max_error_um": self.stats(),
+                "ensemble_rms_error_um": self.stats(column="rms_error_um"),
+                "ensemble_hold_max_error_um": self.stats(column="hold_max_error_um"),
                 "ensemble_by_rate": {f"{r:g}": self.stats(r) for r in rates},
                 "ensemble_verdict": self.verdict,
                 "ensemble_members_passing": int(np.sum(self.meets_tolerance)),

@@ -15,11 +15,14 @@ up to a cap of N periods.  The run counts as settled when the peaks from some
 period k to the cap all agree within ``tolerance`` (max - min <= tolerance x
 max) and that settled tail is at least ``window`` periods long; ``periods`` is
 the first such k, so it says how long the milling phase had to be extended.
-The settled peak and RMS are those of the last period.  Requiring the whole
-tail to agree, not one pair or a short run of periods, keeps an intermittent
-(chaotic, tone-locked) oscillation whose peaks happen to repeat for a few
-periods from being called settled.  A run that never does (or too small a cap)
-is reported as not settled, with the peak of its last period.
+The relays of (14) and the inverse's field step make the steady state periodic
+only up to a jitter of a few per cent from period to period, so the settled
+peak is the largest over the settled tail and the RMS is over that tail.
+Requiring the whole tail to agree, not one pair or a short run of periods,
+keeps an intermittent (chaotic, tone-locked) oscillation whose peaks happen to
+repeat for a few periods from being called settled.  A run that never does (or
+too small a cap) is reported as not settled, with the peak and RMS of its last
+``window`` periods.
 """
 
 from __future__ import annotations
@@ -39,10 +42,10 @@ class SettledMetrics:
     Attributes
     ----------
     max_error_um : float
-        Peak |r - y| over the settled period (the last period simulated if not
+        Peak |r - y| over the settled tail (the last ``window`` periods if not
         settled); NaN for an unstable run [um].
     rms_error_um : float
-        RMS of r - y over the same period [um].
+        RMS of r - y over the same periods [um].
     settled : bool
         The per-period peaks agree within ``tolerance`` from period ``periods`` to the
         cap, over at least ``window`` periods [-].
@@ -123,15 +126,18 @@ def settle(t: np.ndarray, e: np.ndarray, reference: ReferenceTrajectory, *,
         return SettledMetrics(math.nan, math.nan, False, int(peaks.size), int(max_periods),
                               float(tolerance), int(window), False, peaks)
     # the first period holds the hold-to-stroke switch: never part of the steady state
-    first = None
+    first = peaks.size - 1
     lo = hi = peaks[-1]
-    for k in range(peaks.size - 1, 0, -1):  # grow the tail backwards from the cap
+    for k in range(peaks.size - 2, 0, -1):  # grow the tail backwards from the cap
         lo, hi = min(lo, peaks[k]), max(hi, peaks[k])
         if hi - lo > tolerance * hi:
             break
         first = k
-    settled = first is not None and peaks.size - first >= window
-    return SettledMetrics(float(peaks[-1]), float(rms[-1]), bool(settled),
+    settled = peaks.size - first >= window
+    tail = slice(first if settled else max(peaks.size - window, 0), peaks.size)
+    peak = float(np.max(peaks[tail]))
+    tail_rms = float(np.sqrt(np.mean(rms[tail] ** 2)))  # equal-length periods
+    return SettledMetrics(peak, tail_rms, bool(settled),
                           int(first + 1) if settled else int(peaks.size), int(max_periods),
                           float(tolerance), int(window),
-                          bool(settled and peaks[-1] <= milling_tolerance_um), peaks)
+                          bool(settled and peak <= milling_tolerance_um), peaks)
