@@ -4,14 +4,16 @@ The compiled loop (controller + inverse filter + forward model + exact plant upd
 one numba function) is compared with a plain Python loop over the same sampled system
 built from the public objects (hystctl.inverse.Algorithm1Inverse, the model's compiled
 step, numpy matrix products for the controller and the plant), in this process.
-The controller is the synthesized H2 case ii design when results/synth-h2-ii.h5 exists,
-else a PI stand-in (its state count is reported).
+The controller is always the synthesized H2 case ii design: read from
+results/synth-h2-ii.h5 where ``make synth`` wrote it, else synthesized here with the
+orchestration ``hystctl synth`` runs (configs/synth.yaml).  The output names which
+controller was timed (kind, design, states, source); there is no stand-in, so a
+real-time factor is never reported for anything but the real design.
 """
 
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -22,16 +24,11 @@ from hystctl.simulation.closed_loop import StateSpace, zoh
 
 
 def _controller():
-    path = Path("results/synth-h2-ii.h5")
-    if path.exists():
-        from hystctl.io.controller import read_controller
+    """(controller, source): the H2 case ii design from results/ (the default
+    ``controllers.results_dir``), or synthesized now from configs/synth.yaml."""
+    from hystctl.cli.simulate import obtain_controller
 
-        return read_controller(path), "synth-h2-ii"
-    from hystctl.control.controller import Controller
-
-    ki = 3e12
-    return Controller(A=np.zeros((1, 1)), B=np.ones((1, 1)), C=[[ki]],
-                      D=[[ki / (2 * np.pi * 100)]], kind="h2", gamma=1.0), "pi-stand-in"
+    return obtain_controller(SimulateConfig(), "h2", "ii", None)
 
 
 def _python_loop(cfg: SimulateConfig, ctrl, seconds: float) -> float:
@@ -65,9 +62,11 @@ def _python_loop(cfg: SimulateConfig, ctrl, seconds: float) -> float:
 
 def run() -> dict:
     cfg = SimulateConfig()
-    ctrl, name = _controller()
+    ctrl, source = _controller()
     run_simulation(cfg, "case-ii", ctrl)  # compile / load the numba cache
-    out: dict = {"controller": name, "controller_states": int(ctrl.A.shape[0]),
+    out: dict = {"controller": f"{ctrl.kind}-ii", "controller_kind": ctrl.kind,
+                 "controller_design": "ii", "controller_source": source,
+                 "controller_states": int(ctrl.A.shape[0]),
                  "control_rate_hz": cfg.loop.control_rate,
                  "inverse_field_step_A_per_m": cfg.loop.inverse_field_step}
     for case in ("case-i", "case-ii", "case-iii"):

@@ -406,8 +406,7 @@ def _pass_cell(m: dict[str, Any], conv: dict[str, Any] | None,
                 f"{ensemble.get('ensemble_members_passing', 0)} of {st['n']} pass)")
     if m.get("ensemble_n"):  # a study row with its ensemble's columns
         n, ok = int(m["ensemble_n"]), int(m.get("ensemble_passing", 0))
-        verdict = "PASS" if ok == n else "FAIL" if ok == 0 else "UNDETERMINED"
-        return f"{verdict} (ensemble: {ok} of {n} pass)"
+        return f"{_row_verdict(m).upper()} (ensemble: {ok} of {n} pass)"
     if conv and conv.get("measured") and not is_converged(conv):
         return "UNDETERMINED (not converged, no ensemble)"
     return "PASS" if m.get("meets_tolerance") else "FAIL"
@@ -610,30 +609,60 @@ def _stroke_study(study: dict[str, Any] | None) -> list[str]:
            "under which the tone is 5 % of max |r|.  This table runs every case under each "
            "reading:", "",
            "| reading | stroke p-p [um] | max \\|r\\| [um] | tone / max \\|r\\| | case | "
-           "controller | peak [um] | RMS [um] | halved-step change | pass 2 um |",
-           "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+           "controller | peak [um] | settled peak [um] | RMS [um] | halved-step change | "
+           "pass 2 um |",
+           "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in rows:
         lead = (f"| {r['reading']} | {1e6 * r['stroke_m']:.0f} | {1e6 * r['max_abs_r_m']:.0f} | "
                 f"{100 * r['noise_to_magnitude']:.1f} % | {r['case']} | {r['controller']} |")
         if "error" in r:
-            out.append(f"{lead} - | - | - | not run: {r['error'][:80]} |")
+            out.append(f"{lead} - | - | - | - | not run: {r['error'][:80]} |")
             continue
         conv = _row_convergence(r)
-        peak = "UNSTABLE" if _unstable(r) else _f(r["max_error_um"])
-        rms = "UNSTABLE" if _unstable(r) else _f(r["rms_error_um"])
-        out.append(f"{lead} {peak} | {rms} | {convergence_label(conv)} | "
+        peak, _, rms, _, _ = _row_cells(r).split(" | ")
+        out.append(f"{lead} {peak} | {_row_settled(r)} | {rms} | {convergence_label(conv)} | "
                    f"{_pass_cell(r, conv)} |")
     counts = []
     for name in readings:
         sel = [r for r in rows if r["reading"] == name and "error" not in r]
-        counts.append(f"{sum(bool(r['meets_tolerance']) for r in sel)} of {len(sel)} runs pass "
-                      f"2 um under the {name} reading")
+        undecided = sum(_row_verdict(r) == "undetermined" for r in sel)
+        counts.append(f"{sum(_row_verdict(r) == 'pass' for r in sel)} of {len(sel)} runs pass "
+                      f"2 um under the {name} reading"
+                      + (f" ({undecided} undetermined)" if undecided else ""))
     out += ["", "Consequence: " + "; ".join(counts) + ".  The reading therefore decides "
             "whether cases i and ii reproduce the paper's pass; the default follows the "
             "paper's own 5 % noise-to-data statement.", ""]
     if study.get("figures"):
         out += [f"![stroke]({study['figures'][0]})", ""]
     return out
+
+
+def _row_cells(r: dict[str, Any]) -> str:
+    """Peak | settled | RMS | settled RMS | hold of a study row (ensemble where it ran)."""
+    if _unstable(r):
+        return " | ".join(["UNSTABLE"] * 5)
+    peak, rms, hold = _metric_cells(r).split(" | ")
+    return f"{peak} | {_row_settled(r)} | {rms} | - | {hold}"
+
+
+def _row_settled(r: dict[str, Any]) -> str:
+    """The settled-peak cell of a study row ('-' where the settled run was not made)."""
+    if "settled_max_error_um" not in r:
+        return "-"
+    return _settled_cell({"max_error_um": r["settled_max_error_um"],
+                          "settled": bool(r.get("settled"))}, "max")
+
+
+def _row_verdict(r: dict[str, Any]) -> str:
+    """A study row's verdict; rows written before verdicts were stored: from the flags."""
+    if r.get("verdict"):
+        return str(r["verdict"])
+    return "unstable" if _unstable(r) else "pass" if r.get("meets_tolerance") else "fail"
+
+
+def _row_peak(r: dict[str, Any]) -> float:
+    """A study row's peak for a summary line: the ensemble median where one ran."""
+    return r.get("ensemble_max_median_um") if r.get("ensemble_n") else r.get("max_error_um")
 
 
 def _stroke_text(study: dict[str, Any]) -> str:
@@ -651,15 +680,17 @@ def _scale_factor_study(study: dict[str, Any] | None) -> list[str]:
            f"kappa = factor x the chord slope {_f(sm.get('nominal_scale_factor'), 3)} at "
            f"H_0 = {sm.get('bias_field_A_per_m', 0.0):g} A/m; the bias study instead moves "
            "H_0 and with it the chord.", "",
-           "| controller | factor | kappa | peak [um] | RMS [um] | hold peak [um] | "
-           "halved-step change | pass 2 um |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+           "| controller | factor | kappa | peak [um] | settled peak [um] | RMS [um] | "
+           "hold peak [um] | halved-step change | pass 2 um |",
+           "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in study["rows"]:
         lead = f"| {r['controller']} | {r['factor']:g} | {r['scale_factor']:.3g} |"
         if "error" in r:
-            out.append(f"{lead} - | - | - | - | not run: {r['error'][:80]} |")
+            out.append(f"{lead} - | - | - | - | - | not run: {r['error'][:80]} |")
             continue
         conv = _row_convergence(r)
-        out.append(f"{lead} {_metric_cells(r)} | {convergence_label(conv)} | "
+        peak, settled, rms, _, hold = _row_cells(r).split(" | ")
+        out.append(f"{lead} {peak} | {settled} | {rms} | {hold} | {convergence_label(conv)} | "
                    f"{_pass_cell(r, conv)} |")
     out.append("")
     for kind in dict.fromkeys(r["controller"] for r in study["rows"]):
@@ -668,8 +699,10 @@ def _scale_factor_study(study: dict[str, Any] | None) -> list[str]:
         unstable = [f"{r['factor']:g}" for r in sel if _unstable(r)]
         if ok:
             lo, hi = min(ok, key=lambda r: r["factor"]), max(ok, key=lambda r: r["factor"])
-            line = (f"* {kind}: peak {_f(lo['max_error_um'])} um at x{lo['factor']:g} to "
-                    f"{_f(hi['max_error_um'])} um at x{hi['factor']:g}")
+            line = (f"* {kind}: peak {_f(_row_peak(lo))} um at x{lo['factor']:g} to "
+                    f"{_f(_row_peak(hi))} um at x{hi['factor']:g}"
+                    + (" (ensemble medians where a run is not converged)"
+                       if any(r.get("ensemble_n") for r in ok) else ""))
         else:
             line = f"* {kind}: no stable run"
         if unstable:
@@ -688,7 +721,15 @@ def _choices(notes: dict[str, Any], bench: dict[str, Any] | None) -> list[str]:
     if bench:
         rt = bench.get("case_ii_realtime_factor")
         us = bench.get("case_ii_us_per_sample")
-        if rt is not None and us is not None:
+        states = bench.get("controller_states")
+        real = bench.get("controller_kind") in ("h2", "hinf") and states
+        if rt is not None and us is not None and real:
             out.append(f"* **speed** (make bench): case ii loop {us:.2f} us per sample, "
-                       f"{rt:.0f}x faster than real time at the control rate.")
+                       f"{rt:.0f}x faster than real time at the control rate, with the "
+                       f"{bench['controller_kind']} case ii design ({states:.0f} states, "
+                       f"{bench.get('controller_source', 'source not recorded')}).")
+        elif rt is not None:
+            out.append("* **speed**: results/bench.json does not say it timed a synthesized "
+                       "controller (an older bench with a stand-in?), so no real-time factor "
+                       "is quoted; rerun make bench.")
     return out + [""]

@@ -36,6 +36,7 @@ from hystctl.experiments.simulate import (
 from hystctl.models.hem import HomogenizedEnergyModel
 from hystctl.models.parameters import HEMParameters
 from hystctl.simulation.closed_loop import CASES, ClosedLoopResult, inverse_cost
+from hystctl.simulation.ensemble import PASS, UNDETERMINED
 
 STUDIES = ("milling-50hz", "mismatch", "delta-h", "bias", "stroke", "scale-factor")
 PERTURBABLE = ("coercive_field_mean", "remanence", "reciprocal_slope", "coercive_spread",
@@ -273,13 +274,27 @@ class StudyResult:
 
 
 def _row(result: ClosedLoopResult, **extra: object) -> dict:
+    """One study row: the run's metrics, its verdict, and its settled and ensemble columns
+    where those checks ran (``ensemble_<col>_<median|min|max>_um``, ``ensemble_n``)."""
     m = result.metrics
     row = dict(extra)
     row.update({
         "max_error_um": m.max_error_um, "rms_error_um": m.rms_error_um,
         "hold_max_error_um": m.hold_max_error_um, "meets_tolerance": m.meets_tolerance,
         "unstable": m.unstable, "stopped_at_s": m.stopped_at, "max_abs_d_A_per_m": m.max_abs_d,
+        "verdict": result.verdict,
     })
+    if result.settled is not None:
+        row.update({"settled_max_error_um": result.settled.max_error_um,
+                    "settled_rms_error_um": result.settled.rms_error_um,
+                    "settled": result.settled.settled,
+                    "settled_meets_tolerance": result.settled.meets_tolerance})
+    ens = result.ensemble
+    if ens is not None:
+        row.update({"ensemble_n": ens.n, "ensemble_passing": int(np.sum(ens.meets_tolerance))})
+        for col in ("max", "rms", "hold_max"):
+            st = ens.stats(column=f"{col}_error_um")
+            row.update({f"ensemble_{col}_{k}_um": st[k] for k in ("median", "min", "max")})
     return row
 
 
@@ -489,7 +504,12 @@ def _convergence_cols(result: ClosedLoopResult) -> dict:
 
 
 def _without_no_tone(sim: SimulateConfig) -> SimulateConfig:
-    """``sim`` with the no-tone re-run off: no study row reads its peak."""
+    """``sim`` with the no-tone re-run off: no study row reads its peak.
+
+    The halved-step check, the settled run and the ensemble (for a run that is not
+    converged) stay as ``sim.checks`` sets them, so no row states a one-member verdict
+    for a non-converged run.
+    """
     return _with(sim, checks={"no_tone": False})
 
 
@@ -524,9 +544,11 @@ def run_stroke(config: StudyConfig, sim: SimulateConfig,
                 rows.append(_row(res, **row, **_convergence_cols(res)))
                 runs[f"{reading}-{case}-{kind}"] = res
     ok = [r for r in rows if "error" not in r]
-    summary = {f"passing_{name}": sum(bool(r["meets_tolerance"]) for r in ok
-                                      if r["reading"] == name)
+    summary = {f"passing_{name}": sum(r["verdict"] == PASS for r in ok if r["reading"] == name)
                for name in config.stroke.readings}
+    summary.update({f"undetermined_{name}": sum(r["verdict"] == UNDETERMINED for r in ok
+                                                if r["reading"] == name)
+                    for name in config.stroke.readings})
     summary["runs"] = len(rows)
     summary["default_stroke_m"] = sim.reference.stroke
     return StudyResult("stroke", rows, summary, runs)
