@@ -210,8 +210,15 @@ def test_six_paper_runs_with_synthesized_controllers() -> None:
         assert conv.max_error_um == peak and fine > 0.0
         assert math.isclose(conv.relative_change, abs(peak - fine) / fine, rel_tol=1e-12)
         assert conv.converged == (abs(peak - fine) / fine <= conv.threshold)
-        assert not res.metrics.meets_tolerance, (kind, res.metrics.max_error_um)
-        assert res.metrics.max_error_um > 1.5 * res.metrics.tolerance_um, kind
+        # the verdict: the run's own where converged, else its ensemble's (all members
+        # must agree); either way case iii fails, clearly above the tolerance
+        assert res.verdict == "fail", (kind, res.metrics.max_error_um)
+        if conv.converged:
+            assert res.ensemble is None and not res.metrics.meets_tolerance
+            assert res.metrics.max_error_um > 1.5 * res.metrics.tolerance_um, kind
+        else:
+            assert res.ensemble.n >= 32 and not np.any(res.ensemble.meets_tolerance)
+            assert res.ensemble.stats()["median"] > 1.5 * res.metrics.tolerance_um, kind
 
 
 def test_missing_controller_is_synthesized_in_process(

@@ -182,7 +182,7 @@ def test_report_marks_unconverged_and_unstable_runs() -> None:
     text = build_report(sims, {}, make_all_seconds=None, bench=None, config_notes={})
     row = next(x for x in text.splitlines() if x.startswith("| case-iii | hinf |"))
     assert "9.3 % **NOT CONVERGED**" in row and "(converged)" not in row
-    assert "FAIL (not converged)" in row
+    assert "UNDETERMINED (not converged, no ensemble)" in row  # one member is no verdict
     assert "1.7 % (converged)" in next(x for x in text.splitlines()
                                        if x.startswith("| case-ii | h2 |"))
     bad = next(x for x in text.splitlines() if x.startswith("| case-i | h2 |"))

@@ -259,8 +259,8 @@ def convergence_columns(conv: StepConvergence | None) -> dict[str, object]:
             "convergence_threshold": conv.threshold, "convergence_note": conv.note}
 
 
-def run_checked_simulation(config: SimulateConfig, case: str,
-                           controller: Controller) -> ClosedLoopResult:
+def run_checked_simulation(config: SimulateConfig, case: str, controller: Controller,
+                           initial_state: np.ndarray | None = None) -> ClosedLoopResult:
     """:func:`run_simulation` plus the checks of ``config.checks``, attached to the result.
 
     The no-tone run is the same run with ``noise.amplitude = 0``; its milling peak goes
@@ -270,21 +270,25 @@ def run_checked_simulation(config: SimulateConfig, case: str,
     recorded as not measured, never as converged.  The settled run extends the
     milling phase to ``checks.settle_max_periods`` periods.  The ensemble runs when
     ``checks.ensemble`` is ``always``, or ``auto`` and the run is stable but not
-    shown converged.
+    shown converged.  ``initial_state`` (plant (y, y') at t = 0, default at rest) is
+    used by the run and its halved-step, no-tone and settled re-runs; the ensemble's
+    members have their own.
     """
     checks = config.checks
-    result = run_simulation(config, case, controller)
+    x0 = initial_state
+    result = run_simulation(config, case, controller, initial_state=x0)
     if checks.no_tone and result.diagnostics is not None:
-        peak = run_simulation(_quiet(config), case, controller).metrics.max_error_um
+        peak = run_simulation(_quiet(config), case, controller,
+                              initial_state=x0).metrics.max_error_um
         result = dataclasses.replace(result, diagnostics=dataclasses.replace(
             result.diagnostics, no_tone_max_error_um=peak))
     if checks.halved_step:
         result = dataclasses.replace(result, convergence=_halved_step(config, case, controller,
-                                                                      result))
+                                                                      result, x0))
     if checks.settled and not result.unstable:
-        result = dataclasses.replace(result, settled=run_settled(config, case, controller))
+        result = dataclasses.replace(result, settled=run_settled(config, case, controller, x0))
         if checks.no_tone and result.diagnostics is not None:
-            quiet = run_settled(_quiet(config), case, controller)
+            quiet = run_settled(_quiet(config), case, controller, x0)
             result = dataclasses.replace(result, diagnostics=dataclasses.replace(
                 result.diagnostics, no_tone_settled_max_error_um=quiet.max_error_um))
     converged = result.convergence is not None and result.convergence.converged
@@ -302,12 +306,14 @@ def _quiet(config: SimulateConfig) -> SimulateConfig:
 
 
 def _halved_step(config: SimulateConfig, case: str, controller: Controller,
-                 result: ClosedLoopResult) -> StepConvergence:
+                 result: ClosedLoopResult, initial_state: np.ndarray | None = None
+                 ) -> StepConvergence:
     """The halved-step check of ``result``: the same run at twice the control rate."""
     fine_rate = 2.0 * config.loop.control_rate
     note = ""
     try:
-        fine = run_simulation(_at_rate(config, fine_rate), case, controller)
+        fine = run_simulation(_at_rate(config, fine_rate), case, controller,
+                              initial_state=initial_state)
         fine_peak = fine.metrics.max_error_um
         if fine.unstable:
             note = f"the {fine_rate:g} Hz run went unstable"
@@ -324,7 +330,8 @@ def _at_rate(config: SimulateConfig, rate: float) -> SimulateConfig:
                                                                 control_rate=float(rate)))
 
 
-def run_settled(config: SimulateConfig, case: str, controller: Controller) -> SettledMetrics:
+def run_settled(config: SimulateConfig, case: str, controller: Controller,
+                initial_state: np.ndarray | None = None) -> SettledMetrics:
     """The run with its milling phase extended to ``checks.settle_max_periods`` periods,
     judged by :func:`hystctl.simulation.settled.settle`.
 
@@ -334,7 +341,8 @@ def run_settled(config: SimulateConfig, case: str, controller: Controller) -> Se
     c, ref = config.checks, config.reference
     end = ref.milling_start + c.settle_max_periods * ref.period
     long = run_simulation(dataclasses.replace(
-        config, reference=dataclasses.replace(ref, end_time=end)), case, controller)
+        config, reference=dataclasses.replace(ref, end_time=end)), case, controller,
+        initial_state=initial_state)
     return settle(long.t, long.e, ref, tolerance=c.settle_tolerance, window=c.settle_window,
                   max_periods=c.settle_max_periods, milling_tolerance_um=long.metrics.tolerance_um,
                   unstable=long.unstable)
