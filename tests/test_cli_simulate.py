@@ -25,6 +25,8 @@ SHORT = {
     "reference": {"ramp_start": 0.02, "ramp_end": 0.12, "milling_start": 0.2, "end_time": 0.6,
                   "stroke_frequency": 5.0},
     "quadrature": {"coercive_points": 16, "interaction_points": 16},
+    # small ensembles and a short settling cap keep the checked runs cheap here
+    "checks": {"ensemble_members": 4, "settle_max_periods": 12, "settle_window": 4},
 }
 
 

@@ -17,7 +17,7 @@ import yaml
 
 from hystctl.cli import main
 from hystctl.experiments import study as st
-from hystctl.experiments.simulate import SimulateConfig
+from hystctl.experiments.simulate import RunChecks, SimulateConfig
 from hystctl.io.hdf5 import read_result
 from hystctl.models.parameters import TERFENOL_D, QuadratureSettings
 from hystctl.simulation.reference import ReferenceTrajectory
@@ -28,6 +28,7 @@ SIM = dataclasses.replace(
     SimulateConfig(),
     reference=ReferenceTrajectory(**SHORT["reference"]),
     quadrature=QuadratureSettings(coercive_points=16, interaction_points=16),
+    checks=RunChecks(ensemble_members=4, settle_max_periods=12, settle_window=4),
 )
 
 
@@ -120,7 +121,9 @@ def test_scale_factor_study_holds_the_bias_and_scales_kappa() -> None:
     assert len({round(p, 6) for p in peaks}) == 3
     text = build_report({}, {"scale-factor": {"rows": res.rows, "summary": res.summary}},
                         make_all_seconds=None, bench=None, config_notes={})
-    assert "## Scale factor kappa" in text and f"{peaks[0]:.2f} um at x0.8" in text
+    first = res.rows[0]  # the summary line quotes the ensemble median of a non-converged run
+    quoted = first["ensemble_max_median_um"] if "ensemble_n" in first else peaks[0]
+    assert "## Scale factor kappa" in text and f"{quoted:.2f} um at x0.8" in text
 
 
 def test_study_cli_writes_table_and_figure(tmp_path: Path,

@@ -385,7 +385,7 @@ def _metric_cells(m: dict[str, Any]) -> str:
     an ensemble quotes the ensemble's median and range."""
     if m.get("unstable"):
         return "UNSTABLE | UNSTABLE | UNSTABLE"
-    if m.get("ensemble_n"):
+    if _has_ensemble(m):
         return " | ".join(_ensemble_cell({f"ensemble_{k}_error_um": {
             "median": m.get(f"ensemble_{k}_median_um"), "min": m.get(f"ensemble_{k}_min_um"),
             "max": m.get(f"ensemble_{k}_max_um"), "n": int(m["ensemble_n"])}}, k)
@@ -404,7 +404,7 @@ def _pass_cell(m: dict[str, Any], conv: dict[str, Any] | None,
         st = ensemble["ensemble_max_error_um"]
         return (f"{str(ensemble.get('ensemble_verdict')).upper()} (ensemble: "
                 f"{ensemble.get('ensemble_members_passing', 0)} of {st['n']} pass)")
-    if m.get("ensemble_n"):  # a study row with its ensemble's columns
+    if _has_ensemble(m):  # a study row with its ensemble's columns
         n, ok = int(m["ensemble_n"]), int(m.get("ensemble_passing", 0))
         return f"{_row_verdict(m).upper()} (ensemble: {ok} of {n} pass)"
     if conv and conv.get("measured") and not is_converged(conv):
@@ -629,9 +629,22 @@ def _stroke_study(study: dict[str, Any] | None) -> list[str]:
         counts.append(f"{sum(_row_verdict(r) == 'pass' for r in sel)} of {len(sel)} runs pass "
                       f"2 um under the {name} reading"
                       + (f" ({undecided} undetermined)" if undecided else ""))
+    settled, differs = [], False
+    for name in readings:
+        sel = [r for r in rows if r["reading"] == name and "error" not in r
+               and _row_settled(r) != "-"]
+        if sel:
+            ok = sum(_flag(r.get("settled_meets_tolerance")) for r in sel)
+            settled.append(f"{ok} of {len(sel)} under the {name} reading")
+            differs |= ok != sum(_row_verdict(r) == "pass" for r in sel)
     out += ["", "Consequence: " + "; ".join(counts) + ".  The reading therefore decides "
-            "whether cases i and ii reproduce the paper's pass; the default follows the "
-            "paper's own 5 % noise-to-data statement.", ""]
+            "whether cases i and ii reproduce the paper's pass (on the windowed peak, the "
+            "verdict column); the default follows the paper's own 5 % noise-to-data "
+            "statement."
+            + (("  Once settled (periodic steady state), the settled peak passes 2 um in "
+                + "; ".join(settled) + (": where the two differ, the start-up transient in "
+                                        "the window is what fails the windowed verdict."
+                                        if differs else ".")) if settled else ""), ""]
     if study.get("figures"):
         out += [f"![stroke]({study['figures'][0]})", ""]
     return out
@@ -645,9 +658,22 @@ def _row_cells(r: dict[str, Any]) -> str:
     return f"{peak} | {_row_settled(r)} | {rms} | - | {hold}"
 
 
+def _flag(v: Any) -> bool:
+    """A boolean column of a row: True, or 1.0 as read back from HDF5 (NaN is not)."""
+    return v is True or (isinstance(v, (int, float)) and v == 1.0)
+
+
+def _has_ensemble(r: dict[str, Any]) -> bool:
+    """A study row with ensemble columns (rows read back from HDF5 hold NaN where a row
+    had no value, and NaN is truthy)."""
+    n = r.get("ensemble_n")
+    return isinstance(n, (int, float)) and math.isfinite(n) and n > 0
+
+
 def _row_settled(r: dict[str, Any]) -> str:
     """The settled-peak cell of a study row ('-' where the settled run was not made)."""
-    if "settled_max_error_um" not in r:
+    flag = r.get("settled")
+    if flag is None or (isinstance(flag, float) and math.isnan(flag)):
         return "-"
     return _settled_cell({"max_error_um": r["settled_max_error_um"],
                           "settled": bool(r.get("settled"))}, "max")
@@ -662,7 +688,7 @@ def _row_verdict(r: dict[str, Any]) -> str:
 
 def _row_peak(r: dict[str, Any]) -> float:
     """A study row's peak for a summary line: the ensemble median where one ran."""
-    return r.get("ensemble_max_median_um") if r.get("ensemble_n") else r.get("max_error_um")
+    return r.get("ensemble_max_median_um") if _has_ensemble(r) else r.get("max_error_um")
 
 
 def _stroke_text(study: dict[str, Any]) -> str:
@@ -702,7 +728,7 @@ def _scale_factor_study(study: dict[str, Any] | None) -> list[str]:
             line = (f"* {kind}: peak {_f(_row_peak(lo))} um at x{lo['factor']:g} to "
                     f"{_f(_row_peak(hi))} um at x{hi['factor']:g}"
                     + (" (ensemble medians where a run is not converged)"
-                       if any(r.get("ensemble_n") for r in ok) else ""))
+                       if any(_has_ensemble(r) for r in ok) else ""))
         else:
             line = f"* {kind}: no stable run"
         if unstable:
