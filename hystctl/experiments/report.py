@@ -182,10 +182,13 @@ def _section4_rows(sims: dict[tuple[str, str], dict[str, Any]],
                          "(not in the paper) | - | - | - | - |")
             continue
         fig = f"study-milling-50hz-{r['variant']}-{r['case']}-{r['controller']}.png"
-        lines.append(f"| {label} | {r['controller']} | {design} | {_f(r.get('max_error_um'))} "
-                     f"| - | {_f(r.get('rms_error_um'))} | - | {_f(r.get('hold_max_error_um'))} "
-                     f"| not checked | (not in the paper) | {_pass_cell(r, None)} | - | - | "
-                     f"[r, y, e]({fig}) |")
+        conv = _row_convergence(r)
+        settled_pass = ("-" if _row_settled(r) == "-" else "- (not settled)"
+                        if not _flag(r.get("settled")) else
+                        "PASS" if _flag(r.get("settled_meets_tolerance")) else "FAIL")
+        lines.append(f"| {label} | {r['controller']} | {design} | {_row_cells(r)} | "
+                     f"{convergence_label(conv)} | (not in the paper) | {_pass_cell(r, conv)} "
+                     f"| {settled_pass} | - | [r, y, e]({fig}) |")
     return lines, notes
 
 
@@ -575,7 +578,10 @@ def _studies(studies: dict[str, dict[str, Any]]) -> list[str]:
         f0, ft = sm.get("stroke_frequency_hz", 50.0), sm.get("tone_frequency_hz", 60.0)
         out += ["## 3000 rpm (50 Hz stroke)", "",
                 f"{sm.get('cases_meeting_tolerance', 0)} of {sm.get('runs', 0)} runs meet "
-                "2 um (rows in the table above).  The linear loop explains why: the "
+                "2 um (rows in the table above"
+                + (f"; {sm['cases_undetermined']:.0f} undetermined: not converged, and their "
+                   "ensembles disagree" if sm.get("cases_undetermined") else "")
+                + ").  The linear loop explains why: the "
                 f"tracking error is about |S({f0:g} Hz)| x the 50 um stroke amplitude, and "
                 f"the weights bound |S({f0:g} Hz)| from below by 1 / (1 + |W_e P / W_u|^2) "
                 "whatever the W_r gain (the reference channel's pointwise optimum).", "",
@@ -655,7 +661,10 @@ def _row_cells(r: dict[str, Any]) -> str:
     if _unstable(r):
         return " | ".join(["UNSTABLE"] * 5)
     peak, rms, hold = _metric_cells(r).split(" | ")
-    return f"{peak} | {_row_settled(r)} | {rms} | - | {hold}"
+    settled_rms = (_settled_cell({"rms_error_um": r.get("settled_rms_error_um"),
+                                  "settled": _flag(r.get("settled"))}, "rms")
+                   if _row_settled(r) != "-" else "-")
+    return f"{peak} | {_row_settled(r)} | {rms} | {settled_rms} | {hold}"
 
 
 def _flag(v: Any) -> bool:
@@ -675,8 +684,8 @@ def _row_settled(r: dict[str, Any]) -> str:
     flag = r.get("settled")
     if flag is None or (isinstance(flag, float) and math.isnan(flag)):
         return "-"
-    return _settled_cell({"max_error_um": r["settled_max_error_um"],
-                          "settled": bool(r.get("settled"))}, "max")
+    return _settled_cell({"max_error_um": r.get("settled_max_error_um"),
+                          "settled": _flag(r.get("settled"))}, "max")
 
 
 def _row_verdict(r: dict[str, Any]) -> str:

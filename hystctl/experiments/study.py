@@ -339,6 +339,9 @@ def run_speed(config: StudyConfig, sim: SimulateConfig,
               weights: dict[str, tuple[float, float, float]] | None = None) -> StudyResult:
     """Every case and controller kind at the 50 Hz stroke, with the 50 Hz designs.
 
+    Each run carries the checks of ``sim.checks`` but the no-tone re-run (halved
+    step, settled metric, and the ensemble of a run that is not converged).
+
     ``controllers`` maps (variant, kind, design) to the controller synthesized
     from ``config.speed.synth_config`` with that variant's overrides; ``weights``
     maps a variant to its (W_e gain [1/(m s)], W_e pole [1/s], W_u [1 per A/m]), for
@@ -370,18 +373,19 @@ def run_speed(config: StudyConfig, sim: SimulateConfig,
                           "linear_error_estimate_um": s_f * cfg.reference.stroke / 2 * 1e6,
                           "tone_in_y_um": abs(1.0 - s_t) * sim.noise.amplitude * 1e6}
                 try:
-                    res = run_simulation(cfg, case, ctrl)
+                    res = run_checked_simulation(_without_no_tone(cfg), case, ctrl)
                 except SimulationError as exc:
                     rows.append({**head, **linear, "error": str(exc)})
                     continue
                 rows.append(_row(res, **head, stroke_frequency_hz=s.stroke_frequency,
-                                 **linear))
+                                 **linear, **_convergence_cols(res)))
                 runs[f"{variant}-{case}-{kind}"] = res
     ok = [r for r in rows if "error" not in r]
     summary: dict = {
         "stroke_frequency_hz": s.stroke_frequency,
         "tone_frequency_hz": tone,
-        "cases_meeting_tolerance": sum(bool(r["meets_tolerance"]) for r in ok),
+        "cases_meeting_tolerance": sum(r["verdict"] == PASS for r in ok),
+        "cases_undetermined": sum(r["verdict"] == UNDETERMINED for r in ok),
         "runs": len(rows),
     }
     summary.update({f"S_bound_{v}": b for v, b in bounds.items()})
