@@ -319,12 +319,14 @@ def _which_metric(runs: dict[tuple[str, str], dict[str, Any]]) -> str:
         return "No settled case i run, so the report cannot say which metric the paper shows."
     cells = "; ".join(f"{k}: settled {_f(st)} um, windowed {_f(w)} um" for k, w, st, _ in close)
     if all(c[3] for c in close):
-        return ("**The paper's figures correspond to the settled metric.**  Its case i error "
-                "is about 1 um (Fig. 15: \"a magnitude of 1 um after 2.5 seconds\"; Fig. 20: "
-                f"within 1 um), and the settled case i peak is the one near it ({cells}); the "
-                "windowed peak is larger because the window still holds the start-up "
-                "transient, which the paper's figures show decaying.  The reproduces-the-paper "
-                "column therefore compares the paper's number with the settled peak.")
+        return ("**The paper's figures correspond to the settled metric.**  Fig. 15 shows "
+                "'a slight spike when the milling commences' and then 'a magnitude of 1 um "
+                "after 2.5 seconds' (Fig. 20: within 1 um while milling): the number the "
+                "paper quotes is the error once the start-up has died away, and the settled "
+                f"case i peak is the one near it ({cells}).  The windowed peak is larger "
+                "because the 2-4 s window still holds this loop's decaying start-up transient.  "
+                "The reproduces-the-paper column therefore compares the paper's number with the "
+                "settled peak.")
     return (f"The settled case i peak is not closer to the paper's ~1 um than the windowed one "
             f"({cells}), so this report does not say the paper's figures show the settled "
             "loop; the reproduces-the-paper column uses the settled peak all the same.")
@@ -475,11 +477,12 @@ def _explain(case: str, metrics: dict[str, Any] | None, diag: dict[str, Any] | N
     if case == "case-iii":
         bias = (studies or {}).get("bias")
         if bias:
-            peaks = [r["max_error_um"] for r in bias["rows"] if r.get("case") == "case-iii"
+            peaks = [_row_peak(r) for r in bias["rows"] if r.get("case") == "case-iii"
                      and "error" not in r and not _unstable(r)
                      and math.isfinite(r.get("max_error_um", math.nan))]
             if peaks:
-                parts.append(f"over the bias study's H_0 the case iii peak spans "
+                parts.append(f"over the bias study's H_0 the case iii peak (ensemble median "
+                             "where not converged) spans "
                              f"{_f(min(peaks))}-{_f(max(peaks))} um")
         sf = (studies or {}).get("scale-factor")
         if sf:
@@ -489,8 +492,10 @@ def _explain(case: str, metrics: dict[str, Any] | None, diag: dict[str, Any] | N
             if ok:
                 parts.append(f"with kappa x{min(r['factor'] for r in ok):g}-"
                              f"x{max(r['factor'] for r in ok):g} (bias held) it spans "
-                             f"{_f(min(r['max_error_um'] for r in ok))}-"
-                             f"{_f(max(r['max_error_um'] for r in ok))} um"
+                             f"{_f(min(_row_peak(r) for r in ok))}-"
+                             f"{_f(max(_row_peak(r) for r in ok))} um"
+                             + (" (ensemble medians where not converged)"
+                                if any(_has_ensemble(r) for r in ok) else "")
                              + (f", unstable at {', '.join(bad)}" if bad else ""))
         parts.append("the paper gives neither H_0 nor kappa nor its weight gains")
     if not parts:
@@ -554,18 +559,18 @@ def _studies(studies: dict[str, dict[str, Any]]) -> list[str]:
     if bias:
         out += ["## Bias point H_0 (Section 2.3 leaves it open)", "",
                 "| case | design | H_0 [A/m] | M_0 [A/m] | scale factor | peak [um] | RMS [um] | "
-                "max coil field [A/m] | note |",
-                "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+                "halved-step change | max coil field [A/m] | note |",
+                "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
         for r in bias["rows"]:
             if "error" in r:
                 out.append(f"| {r['case']} | - | {r['bias_field_A_per_m']:g} | - | - | - | - | - "
                            f"| - | not run: {r['error'][:90]} |")
                 continue
             bad = _unstable(r)
+            peak, rms, _ = _metric_cells(r).split(" | ")
             out.append(f"| {r['case']} | {r.get('design', '-')} | {r['bias_field_A_per_m']:g} | "
                        f"{r['bias_magnetization_A_per_m']:.3g} | {r['scale_factor']:.3g} | "
-                       f"{'UNSTABLE' if bad else _f(r['max_error_um'])} | "
-                       f"{'UNSTABLE' if bad else _f(r['rms_error_um'])} | "
+                       f"{peak} | {rms} | {convergence_label(_row_convergence(r))} | "
                        f"{r['max_coil_field_A_per_m']:.3g} | "
                        f"{'UNSTABLE' if bad else ''} |")
         out += ["", f"![bias]({bias['figures'][0]})" if bias.get("figures") else "", ""]

@@ -339,8 +339,9 @@ def run_speed(config: StudyConfig, sim: SimulateConfig,
               weights: dict[str, tuple[float, float, float]] | None = None) -> StudyResult:
     """Every case and controller kind at the 50 Hz stroke, with the 50 Hz designs.
 
-    Each run carries the checks of ``sim.checks`` but the no-tone re-run (halved
-    step, settled metric, and the ensemble of a run that is not converged).
+    Each run carries the halved-step check of ``sim.checks`` and, where it is not
+    converged, the ensemble; not the no-tone re-run nor the settled metric (whose
+    cap counts stroke periods, too short a time at 50 Hz).
 
     ``controllers`` maps (variant, kind, design) to the controller synthesized
     from ``config.speed.synth_config`` with that variant's overrides; ``weights``
@@ -354,6 +355,9 @@ def run_speed(config: StudyConfig, sim: SimulateConfig,
     cfg = _with(sim, reference={"stroke_frequency": s.stroke_frequency,
                                 "milling_start": s.milling_start, "end_time": s.end_time})
     tone = sim.noise.frequency
+    # the settling cap counts stroke periods, 0.8 s at 50 Hz: shorter than the slow
+    # closed-loop modes, so no settled metric here
+    checked = _with(cfg, checks={"no_tone": False, "settled": False})
     rows, runs = [], {}
     bounds = {v: sensitivity_bound(*w, sim, s.stroke_frequency)
               for v, w in (weights or {}).items()}
@@ -373,7 +377,7 @@ def run_speed(config: StudyConfig, sim: SimulateConfig,
                           "linear_error_estimate_um": s_f * cfg.reference.stroke / 2 * 1e6,
                           "tone_in_y_um": abs(1.0 - s_t) * sim.noise.amplitude * 1e6}
                 try:
-                    res = run_checked_simulation(_without_no_tone(cfg), case, ctrl)
+                    res = run_checked_simulation(checked, case, ctrl)
                 except SimulationError as exc:
                     rows.append({**head, **linear, "error": str(exc)})
                     continue
@@ -471,7 +475,11 @@ def run_delta_h(config: StudyConfig, sim: SimulateConfig,
 
 def run_bias(config: StudyConfig, sim: SimulateConfig,
              controllers: dict[str, Controller]) -> StudyResult:
-    """Cases at each bias field H_0; ``controllers`` maps the design ('ii', 'iii') to K."""
+    """Cases at each bias field H_0; ``controllers`` maps the design ('ii', 'iii') to K.
+
+    Each run carries the halved-step check and, where it is not converged, the
+    ensemble (no no-tone re-run, no settled metric).
+    """
     s = config.bias
     rows, runs = [], {}
     for h0 in s.bias_fields:
@@ -483,14 +491,17 @@ def run_bias(config: StudyConfig, sim: SimulateConfig,
                              "error": f"no case {design} controller"})
                 continue
             try:
-                res = run_simulation(cfg, case, controllers[design])
+                res = run_checked_simulation(_with(cfg, checks={"no_tone": False,
+                                                                "settled": False}),
+                                             case, controllers[design])
             except SimulationError as exc:
                 rows.append({"case": case, "bias_field_A_per_m": float(h0), "error": str(exc)})
                 continue
             rows.append(_row(res, case=case, design=design, bias_field_A_per_m=float(h0),
                              bias_magnetization_A_per_m=res.bias_magnetization,
                              scale_factor=res.scale_factor,
-                             max_coil_field_A_per_m=float(np.nanmax(np.abs(res.H)))))
+                             max_coil_field_A_per_m=float(np.nanmax(np.abs(res.H))),
+                             **_convergence_cols(res)))
             runs[f"{case}-H0-{h0:g}"] = res
     return StudyResult("bias", rows, {"bias_fields_A_per_m": list(s.bias_fields),
                                       "default_bias_field_A_per_m": sim.loop.bias_field},
