@@ -38,6 +38,7 @@ controllers:
 checks:               # RunChecks: stored with every result and shown in the report
   halved_step: true           # re-run at 2 x control_rate; store the change of the peak
   convergence_threshold: 0.05 # the issue's 5 %: above it the run is marked NOT converged
+  convergence_probes: 3       # and 3 round-off probes per rate must agree within it too
   no_tone: true               # re-run with noise.amplitude 0; store its peak (diagnostics)
   settled: true               # also run to the periodic steady state: settled peak / RMS
   settle_tolerance: 0.03      # settled: per-period peaks agree within 3 % to the cap

@@ -19,6 +19,7 @@ from hystctl.cli import main
 from hystctl.errors import ConfigError
 from hystctl.experiments.simulate import RunChecks, run_checked_simulation, run_ensemble
 from hystctl.io.simulation import read_closed_loop_result
+from hystctl.simulation.closed_loop import roundoff_spread, step_convergence
 from hystctl.simulation.ensemble import Ensemble, member_setups
 from hystctl.simulation.reference import ReferenceTrajectory
 from hystctl.simulation.settled import period_peaks, settle
@@ -125,8 +126,22 @@ def test_ensemble_runs_every_member_at_each_rate_and_member_zero_is_the_run() ->
     assert len(set(np.round(ens.max_error_um, 9))) > 1  # the tone phase moves the peak
 
 
+def test_round_off_probes_decide_convergence_beside_the_halved_step() -> None:
+    # Two step sizes that agree by chance (0.8 %, as case iii H-infinity did under
+    # OPENBLAS_CORETYPE=Prescott) are not converged when round-off moves the peak by 50 %.
+    assert roundoff_spread(5.0, [5.0, 5.1]) == pytest.approx(0.02)
+    assert roundoff_spread(5.0, [5.0, float("nan")]) == math.inf  # an unstable probe
+    assert math.isnan(roundoff_spread(5.0, []))
+    chance = step_convergence(2e4, 5.46, 5.42, 0.05, roundoff_change=0.5, probes=3)
+    assert chance.measured and chance.relative_change < 0.05 and not chance.converged
+    steady = step_convergence(2e4, 4.41, 4.42, 0.05, roundoff_change=0.013, probes=3)
+    assert steady.converged
+    assert step_convergence(2e4, 4.41, 4.42, 0.05).converged  # no probes: the step alone
+
+
 def test_checks_are_validated_by_name() -> None:
-    for bad, key in (({"ensemble": "sometimes"}, "checks.ensemble"),
+    for bad, key in (({"convergence_probes": -1}, "checks.convergence_probes"),
+                     ({"ensemble": "sometimes"}, "checks.ensemble"),
                      ({"ensemble_members": 1}, "checks.ensemble_members"),
                      ({"settle_window": 50}, "checks.settle_window"),
                      ({"ensemble_perturbation": 0.1}, "checks.ensemble_perturbation")):

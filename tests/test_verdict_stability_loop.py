@@ -1,9 +1,10 @@
 """Verdict stability of the closed loop: a case's pass / fail must not flip under round-off.
 
-The decision re-run here is the one ``hystctl simulate`` states: ``result.verdict``
-(the run's own pass / fail where its halved-step check shows it converged, the
-ensemble's otherwise, "undetermined" when the ensemble disagrees) and, in the full
-form, the settled verdict (pass / fail of the settled peak, or "not settled").
+The decision re-run here is what ``hystctl simulate`` states: ``result.verdict``
+(the run's own pass / fail where its convergence check shows it converged, the
+ensemble's otherwise, "undetermined" when the ensemble disagrees), whether the run
+is converged (which decides whether one peak is reported as a result) and, in the
+full form, the settled verdict (pass / fail of the settled peak, or "not settled").
 It is re-run with
 
 * (a) the model parameters (transducer (21) and the rod's HEM parameters) scaled by
@@ -61,12 +62,12 @@ def controller(kind: str, design: str):
     return _CONTROLLERS[(kind, design)]
 
 
-def decision(res) -> tuple[str, str]:
-    """(verdict, settled verdict) of one checked run."""
+def decision(res) -> tuple[str, bool, str]:
+    """(verdict, converged, settled verdict) of one checked run."""
     st = res.settled
     settled = ("-" if st is None else "not settled" if not st.settled else
                "pass" if st.meets_tolerance else "fail")
-    return res.verdict, settled
+    return res.verdict, bool(res.convergence.converged), settled
 
 
 def perturbed_parameters(cfg: SimulateConfig) -> SimulateConfig:
@@ -83,7 +84,7 @@ def perturbed_state(cfg: SimulateConfig) -> np.ndarray:
 
 
 def cli_decision(tmp_path: Path, cfg: SimulateConfig, case: str, kind: str,
-                 env: dict[str, str]) -> tuple[str, str]:
+                 env: dict[str, str]) -> tuple[str, bool, str]:
     """The decision ``hystctl simulate --json`` states in a fresh process with ``env``."""
     ctrl_file = tmp_path / f"synth-{kind}-{DESIGN_FOR_CASE[case]}.h5"
     write_result(ctrl_file, {"controller": controller_tree(controller(
@@ -101,7 +102,7 @@ def cli_decision(tmp_path: Path, cfg: SimulateConfig, case: str, kind: str,
     out = json.loads(proc.stdout)
     settled = ("-" if out.get("settled") is None else "not settled" if not out["settled"]
                else "pass" if out["settled_meets_tolerance"] else "fail")
-    return out["verdict"], settled
+    return out["verdict"], bool(out["converged"]), settled
 
 
 def check_stable(tmp_path: Path, cfg: SimulateConfig, case: str, kind: str) -> None:

@@ -163,8 +163,10 @@ def convergence_text(conv: Any) -> str:
     if not conv.measured:
         return f"NOT MEASURED whether it converged: {conv.note}"
     verdict = "converged" if conv.converged else "NOT CONVERGED"
+    probes = (f", round-off probes ({conv.probes} per rate) move it by up to "
+              f"{100 * conv.roundoff_change:.1f} %" if conv.probes else "")
     return (f"halved step ({conv.halved_step_rate:g} Hz): peak {conv.halved_step_max_error_um:.3f}"
-            f" um, change {100 * conv.relative_change:.1f} % -> {verdict} "
+            f" um, change {100 * conv.relative_change:.1f} %{probes} -> {verdict} "
             f"(threshold {100 * conv.threshold:g} %)")
 
 

@@ -59,10 +59,11 @@ def paper_verdict(case: str, metrics: dict[str, Any] | None, error: str | None,
 
 
 def convergence_label(conv: dict[str, Any] | None) -> str:
-    """Report cell of the halved-step check: the measured change and its verdict.
+    """Report cell of the convergence check: the measured changes and the verdict.
 
     A run is labelled converged only when the check ran, both runs were stable, and
-    the measured change is within the threshold; anything else says what it is.
+    the halved-step change and (where probes ran) the round-off probes' change are
+    within the threshold; anything else says what it is.
     """
     if not conv:
         return "not checked"
@@ -70,17 +71,31 @@ def convergence_label(conv: dict[str, Any] | None) -> str:
     threshold = conv.get("threshold", 0.05)
     if not conv.get("measured") or not math.isfinite(change):
         return "not measured"
+    ro = _roundoff(conv)
+    probes = f", round-off {100 * ro:.1f} %" if ro is not None else ""
     if is_converged(conv):
-        return f"{100 * change:.1f} % (converged)"
-    return f"{100 * change:.1f} % **NOT CONVERGED** (> {100 * threshold:g} %)"
+        return f"{100 * change:.1f} %{probes} (converged)"
+    return f"{100 * change:.1f} %{probes} **NOT CONVERGED** (> {100 * threshold:g} %)"
+
+
+def _roundoff(conv: dict[str, Any]) -> float | None:
+    """The probes' round-off change of a check, None where no probes ran."""
+    probes = conv.get("probes") or 0
+    if not (isinstance(probes, (int, float)) and math.isfinite(probes) and probes > 0):
+        return None
+    ro = conv.get("roundoff_change", math.nan)
+    return math.inf if ro is None or math.isnan(ro) else float(ro)
 
 
 def is_converged(conv: dict[str, Any] | None) -> bool:
-    """True only for a measured change within the threshold."""
+    """True only for measured changes (halved step, round-off probes) within the threshold."""
     if not conv or not conv.get("measured"):
         return False
     change = conv.get("relative_change", math.nan)
-    return math.isfinite(change) and change <= conv.get("threshold", 0.05)
+    threshold = conv.get("threshold", 0.05)
+    ro = _roundoff(conv)
+    return (math.isfinite(change) and change <= threshold
+            and (ro is None or ro <= threshold))
 
 
 def _fig(links: list[str]) -> str:
@@ -381,8 +396,10 @@ def _row_convergence(r: dict[str, Any]) -> dict[str, Any] | None:
     if "halved_step_change" not in r:
         return None
     return {"relative_change": r.get("halved_step_change", math.nan),
-            "measured": bool(r.get("convergence_measured")),
-            "threshold": r.get("convergence_threshold", 0.05)}
+            "measured": _flag(r.get("convergence_measured")),
+            "threshold": r.get("convergence_threshold", 0.05),
+            "roundoff_change": r.get("roundoff_change", math.nan),
+            "probes": r.get("convergence_probes", 0)}
 
 
 def _metric_cells(m: dict[str, Any]) -> str:

@@ -10,6 +10,7 @@ design is optimized for its disturbance).
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -26,10 +27,11 @@ from hystctl.simulation.closed_loop import (
     StateSpace,
     StepConvergence,
     loop_scale_factor,
+    roundoff_spread,
     simulate,
     step_convergence,
 )
-from hystctl.simulation.ensemble import Ensemble, member_setups
+from hystctl.simulation.ensemble import Ensemble, MemberSetup, member_setups
 from hystctl.simulation.reference import ReferenceTrajectory
 from hystctl.simulation.settled import SettledMetrics, settle
 from hystctl.transducer import TransducerParameters
@@ -81,6 +83,11 @@ class RunChecks:
         peak error (the issue's convergence criterion) [-].
     convergence_threshold : float
         Largest relative change of the peak counted as converged; the issue's 5 % [1].
+    convergence_probes : int
+        Round-off probes per rate of the halved-step check: the run and its halved-step
+        run again from round-off-perturbed initial states (``ensemble_perturbation``);
+        converged also needs their peaks within the threshold of the unperturbed ones, so
+        a chaotic run whose two steps agree by chance is not called converged (0: off) [-].
     no_tone : bool
         Re-run without the sensor tone (noise.amplitude = 0) and store its milling peak,
         which separates the tone-driven part of the error [-].
@@ -108,6 +115,7 @@ class RunChecks:
 
     halved_step: bool = True
     convergence_threshold: float = 0.05
+    convergence_probes: int = 3
     no_tone: bool = True
     settled: bool = True
     settle_tolerance: float = 0.03
@@ -128,6 +136,9 @@ class RunChecks:
             raise ConfigError(f"checks.settle_window = {self.settle_window!r} must be >= 2 "
                               f"and below checks.settle_max_periods = "
                               f"{self.settle_max_periods!r}, e.g. 10 and 40")
+        if self.convergence_probes < 0:
+            raise ConfigError(f"checks.convergence_probes = {self.convergence_probes!r} must "
+                              "be >= 0 (0: off), e.g. 3")
         if self.ensemble not in ENSEMBLE_MODES:
             raise ConfigError(f"checks.ensemble = {self.ensemble!r}; use one of "
                               f"{', '.join(ENSEMBLE_MODES)}")
@@ -254,6 +265,7 @@ def convergence_columns(conv: StepConvergence | None) -> dict[str, object]:
         return {}
     return {"converged": conv.converged, "convergence_measured": conv.measured,
             "halved_step_change": conv.relative_change,
+            "roundoff_change": conv.roundoff_change, "convergence_probes": conv.probes,
             "halved_step_rate_hz": conv.halved_step_rate,
             "halved_step_max_error_um": conv.halved_step_max_error_um,
             "convergence_threshold": conv.threshold, "convergence_note": conv.note}
@@ -321,8 +333,33 @@ def _halved_step(config: SimulateConfig, case: str, controller: Controller,
         fine_peak, note = float("nan"), f"the {fine_rate:g} Hz run was refused: {exc}"
     if result.unstable:
         note = "the run itself went unstable"
+    spread, probes = math.nan, config.checks.convergence_probes
+    if probes and not note:
+        spread = max(roundoff_spread(peak, _probe_peaks(_at_rate(config, rate), case,
+                                                         controller, probes))
+                     for rate, peak in ((config.loop.control_rate, result.metrics.max_error_um),
+                                        (fine_rate, fine_peak)))
     return step_convergence(config.loop.control_rate, result.metrics.max_error_um, fine_peak,
-                            config.checks.convergence_threshold, note)
+                            config.checks.convergence_threshold, note, spread,
+                            probes if not note else 0)
+
+
+def _member_setups(config: SimulateConfig, n: int) -> list[MemberSetup]:
+    """The ensemble's member setups for ``config`` (:func:`member_setups`)."""
+    c = config.checks
+    plant = StateSpace(*config.transducer.state_space())
+    omega_n = float(np.max(np.abs(np.linalg.eigvals(plant.A))))
+    return member_setups(n, config.noise.phase, c.ensemble_perturbation, config.noise.seed,
+                         config.reference.magnitude, omega_n)
+
+
+def _probe_peaks(config: SimulateConfig, case: str, controller: Controller,
+                 probes: int) -> list[float]:
+    """Milling peaks from the ensemble members' 1..probes initial states, with the
+    run's own tone phase (NaN for a probe that went unstable)."""
+    setups = _member_setups(config, probes + 1)[1:]
+    return [run_simulation(config, case, controller, initial_state=s.initial_state
+                           ).metrics.max_error_um for s in setups]
 
 
 def _at_rate(config: SimulateConfig, rate: float) -> SimulateConfig:
@@ -356,10 +393,7 @@ def run_ensemble(config: SimulateConfig, case: str, controller: Controller,
     leaves the verdict undetermined.
     """
     c = config.checks
-    plant = StateSpace(*config.transducer.state_space())
-    omega_n = float(np.max(np.abs(np.linalg.eigvals(plant.A))))
-    setups = member_setups(c.ensemble_members, config.noise.phase, c.ensemble_perturbation,
-                           config.noise.seed, config.reference.magnitude, omega_n)
+    setups = _member_setups(config, c.ensemble_members)
     cols: dict[str, list] = {k: [] for k in ("control_rate", "member", "tone_phase",
                                              "initial_y", "initial_velocity", "max_error_um",
                                              "rms_error_um", "hold_max_error_um",

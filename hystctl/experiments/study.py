@@ -510,7 +510,7 @@ def run_bias(config: StudyConfig, sim: SimulateConfig,
 
 #: The halved-step columns of the stroke and scale-factor study rows.
 _CONVERGENCE_COLS = ("halved_step_change", "converged", "convergence_measured",
-                     "convergence_threshold")
+                     "convergence_threshold", "roundoff_change", "convergence_probes")
 
 
 def _convergence_cols(result: ClosedLoopResult) -> dict:

@@ -185,4 +185,5 @@ def _convergence(attrs: dict[str, Any] | None) -> StepConvergence | None:
         return None
     flags = ("measured", "converged")
     return StepConvergence(**{k: (bool(v) if k in flags else str(v) if k == "note"
-                                  else float(v)) for k, v in attrs.items()})
+                                  else int(v) if k == "probes" else float(v))
+                              for k, v in attrs.items()})

@@ -429,7 +429,13 @@ def error_diagnostics(t: np.ndarray, r: np.ndarray, e: np.ndarray,
 
 @dataclass(frozen=True)
 class StepConvergence:
-    """The issue's convergence check: the same run with half the control step.
+    """The issue's convergence check: the same run with half the control step, and the
+    same run from round-off-perturbed initial states at both steps.
+
+    A peak that moves with the step is not converged; neither is one that moves under
+    round-off (a chaotic, tone-locked oscillation), whose two step sizes can agree by
+    chance: on another BLAS kernel the pair can land within the threshold.  The probes
+    catch that, so the judgement does not depend on the machine.
 
     Attributes
     ----------
@@ -448,9 +454,16 @@ class StepConvergence:
     measured : bool
         Both runs completed stably, so ``relative_change`` is a measurement [-].
     converged : bool
-        ``measured`` and ``relative_change`` <= ``threshold``; never True unmeasured [-].
+        ``measured``, ``relative_change`` <= ``threshold`` and, where probes ran,
+        ``roundoff_change`` <= ``threshold``; never True unmeasured [-].
     note : str
         Why it was not measured (empty when it was) [-].
+    roundoff_change : float
+        Largest |p - p_0| / p_0 over the round-off probes, p_0 the unperturbed peak at
+        the probe's rate; inf if a probe went unstable, NaN when none ran [1].
+    probes : int
+        Round-off probes per rate (initial state perturbed at round-off level, as the
+        ensemble's members 1..probes, with the run's own tone phase) [-].
     """
 
     control_rate: float
@@ -462,22 +475,37 @@ class StepConvergence:
     measured: bool
     converged: bool
     note: str = ""
+    roundoff_change: float = math.nan
+    probes: int = 0
+
+
+def roundoff_spread(peak: float, probe_peaks: list[float]) -> float:
+    """Largest |p - peak| / peak over ``probe_peaks`` [1]; inf if a probe is not finite
+    (unstable) or ``peak`` is not positive; NaN for no probes."""
+    if not probe_peaks:
+        return math.nan
+    if not (math.isfinite(peak) and peak > 0.0) or not all(map(math.isfinite, probe_peaks)):
+        return math.inf
+    return max(abs(p - peak) / peak for p in probe_peaks)
 
 
 def step_convergence(control_rate: float, max_error_um: float,
                      halved_step_max_error_um: float, threshold: float = 0.05,
-                     note: str = "") -> StepConvergence:
-    """Judge convergence from the two peaks; unmeasurable (NaN) peaks are never converged."""
+                     note: str = "", roundoff_change: float = math.nan,
+                     probes: int = 0) -> StepConvergence:
+    """Judge convergence from the two peaks and the probes' spread (``roundoff_change``,
+    from :func:`roundoff_spread`); unmeasurable (NaN) peaks are never converged."""
     measured = (math.isfinite(max_error_um) and math.isfinite(halved_step_max_error_um)
                 and halved_step_max_error_um > 0.0)
     change = (abs(max_error_um - halved_step_max_error_um) / halved_step_max_error_um
               if measured else math.nan)
     if not measured and not note:
         note = "a run was unstable or had no milling window"
+    robust = probes == 0 or (not math.isnan(roundoff_change) and roundoff_change <= threshold)
     return StepConvergence(float(control_rate), 2.0 * float(control_rate), float(max_error_um),
                            float(halved_step_max_error_um), float(change), float(threshold),
-                           bool(measured), bool(measured and change <= threshold),
-                           "" if measured else note)
+                           bool(measured), bool(measured and change <= threshold and robust),
+                           "" if measured else note, float(roundoff_change), int(probes))
 
 
 @dataclass(frozen=True)
