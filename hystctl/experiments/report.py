@@ -11,6 +11,7 @@ from typing import Any
 
 from hystctl.experiments.simulate import DESIGN_FOR_CASE, PAPER_RESULTS
 from hystctl.simulation.closed_loop import CASES
+from hystctl.simulation.ensemble import FAIL, PASS
 
 KINDS = ("h2", "hinf")
 
@@ -22,16 +23,30 @@ def _f(value: Any, digits: int = 2) -> str:
 
 
 def paper_verdict(case: str, metrics: dict[str, Any] | None, error: str | None,
-                  paper_bound_um: float = 2.0) -> str:
-    """Does this run reproduce the paper's qualitative outcome? One short phrase."""
+                  paper_bound_um: float = 2.0, ensemble: dict[str, Any] | None = None,
+                  settled: dict[str, Any] | None = None) -> str:
+    """Does this run reproduce the paper's qualitative outcome? One short phrase.
+
+    Pass / fail is the verdict column's (the ensemble's where one ran); the size is
+    compared with the paper's number on the settled peak where the run settled (the
+    paper's figures show the settled loop, see the report text), else on the
+    windowed peak (the ensemble median where one ran).
+    """
     if error:
         return "no: not run (see below)"
     if metrics is None:
         return "no: missing"
     if metrics.get("unstable"):
         return "no: unstable"
-    peak = metrics["max_error_um"]
-    passes = bool(metrics["meets_tolerance"])
+    if ensemble:
+        verdict = ensemble.get("ensemble_verdict")
+        if verdict not in (PASS, FAIL):
+            return "undetermined: the ensemble straddles the tolerance"
+        passes, peak = verdict == PASS, ensemble["ensemble_max_error_um"]["median"]
+    else:
+        passes, peak = bool(metrics["meets_tolerance"]), metrics["max_error_um"]
+    if settled and settled.get("settled"):
+        peak = settled["max_error_um"]
     if case in ("case-i", "case-ii"):
         if not passes:
             return "no: fails where the paper passes"
@@ -44,10 +59,11 @@ def paper_verdict(case: str, metrics: dict[str, Any] | None, error: str | None,
 
 
 def convergence_label(conv: dict[str, Any] | None) -> str:
-    """Report cell of the halved-step check: the measured change and its verdict.
+    """Report cell of the convergence check: the measured changes and the verdict.
 
     A run is labelled converged only when the check ran, both runs were stable, and
-    the measured change is within the threshold; anything else says what it is.
+    the halved-step change and (where probes ran) the round-off probes' change are
+    within the threshold; anything else says what it is.
     """
     if not conv:
         return "not checked"
@@ -55,17 +71,31 @@ def convergence_label(conv: dict[str, Any] | None) -> str:
     threshold = conv.get("threshold", 0.05)
     if not conv.get("measured") or not math.isfinite(change):
         return "not measured"
+    ro = _roundoff(conv)
+    probes = f", round-off {100 * ro:.1f} %" if ro is not None else ""
     if is_converged(conv):
-        return f"{100 * change:.1f} % (converged)"
-    return f"{100 * change:.1f} % **NOT CONVERGED** (> {100 * threshold:g} %)"
+        return f"{100 * change:.1f} %{probes} (converged)"
+    return f"{100 * change:.1f} %{probes} **NOT CONVERGED** (> {100 * threshold:g} %)"
+
+
+def _roundoff(conv: dict[str, Any]) -> float | None:
+    """The probes' round-off change of a check, None where no probes ran."""
+    probes = conv.get("probes") or 0
+    if not (isinstance(probes, (int, float)) and math.isfinite(probes) and probes > 0):
+        return None
+    ro = conv.get("roundoff_change", math.nan)
+    return math.inf if ro is None or math.isnan(ro) else float(ro)
 
 
 def is_converged(conv: dict[str, Any] | None) -> bool:
-    """True only for a measured change within the threshold."""
+    """True only for measured changes (halved step, round-off probes) within the threshold."""
     if not conv or not conv.get("measured"):
         return False
     change = conv.get("relative_change", math.nan)
-    return math.isfinite(change) and change <= conv.get("threshold", 0.05)
+    threshold = conv.get("threshold", 0.05)
+    ro = _roundoff(conv)
+    return (math.isfinite(change) and change <= threshold
+            and (ro is None or ro <= threshold))
 
 
 def _fig(links: list[str]) -> str:
@@ -108,79 +138,231 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
         "## Section 4: six runs (and the 3000 rpm stroke)", "",
         "The halved-step column is the issue's convergence check, measured for each run: "
         "the same run at twice the control rate; the relative change of the milling peak "
-        "must stay under the threshold (5 %).  A run over it is marked NOT CONVERGED and its "
-        "peak is a property of the discrete model at that rate, not a converged number.", "",
-        "| case | controller | design | peak [um] | RMS [um] | hold peak [um] | "
-        "halved-step change | paper | pass 2 um | reproduces the paper? | figures |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "must stay under the threshold (5 %).  A run over it is marked NOT CONVERGED: one "
+        "run is then one sample of a marginal oscillation, not a result, so it is run as an "
+        "ensemble (tone phase x initial-state round-off x the control rate and twice it) "
+        "and its cells quote the ensemble: **median**, min-max and the member count n.  "
+        "Its pass / fail is stated only when every member agrees; otherwise it is "
+        "UNDETERMINED.  The settled columns are the periodic steady state (see below the "
+        "table); the pass 2 um column stays on the windowed peak.", "",
+        "| case | controller | design | peak [um] | settled peak [um] | RMS [um] | "
+        "settled RMS [um] | hold peak [um] | halved-step change | paper | pass 2 um | "
+        "pass 2 um, settled | reproduces the paper? | figures |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
-    notes = []
-    for kind in KINDS:
-        for case in CASES:
-            sim = sims.get((case, kind))
-            paper, bound = PAPER_RESULTS[(case, kind)]
-            metrics = sim.get("metrics") if sim else None
-            error = sim.get("error") if sim else None
-            verdict = paper_verdict(case, metrics, error, bound)
-            conv = sim.get("convergence") if sim else None
-            if metrics and not error:
-                lines.append(
-                    f"| {case} | {kind} | {DESIGN_FOR_CASE[case]} | "
-                    f"{_metric_cells(metrics)} | {convergence_label(conv)} | {paper} | "
-                    f"{_pass_cell(metrics, conv)} | {verdict} | "
-                    f"{_fig(sim.get('figures', []))} |")
-            else:
-                lines.append(f"| {case} | {kind} | {DESIGN_FOR_CASE[case]} | - | - | - | - | "
-                             f"{paper} | - | {verdict} | - |")
-            if error:
-                notes.append(f"* **{case} / {kind}** did not run: `{error}`. "
-                             + _explain_error(error))
-            elif metrics and conv and not is_converged(conv):
-                # one note, one explanation: the verdict (if not a yes) goes into it
-                change = conv.get("relative_change", math.nan)
-                shown = f" ({verdict})" if verdict.startswith(("no", "partly")) else ""
-                notes.append(
-                    f"* **{case} / {kind}** is NOT converged: its peak "
-                    f"{_f(metrics['max_error_um'])} um becomes "
-                    f"{_f(conv.get('halved_step_max_error_um'))} um at "
-                    f"{conv.get('halved_step_rate', math.nan):g} Hz ("
-                    + (f"{100 * change:.1f} %" if math.isfinite(change) else "not measured")
-                    + f"), so its number is not a converged result and its verdict{shown} is "
-                    "provisional; " + _explain(case, metrics, sim.get("diagnostics"), studies,
-                                               kind))
-            elif verdict.startswith(("no", "partly")):
-                notes.append(f"* **{case} / {kind}**: {verdict}; " + _explain(
-                    case, metrics, sim.get("diagnostics") if sim else None, studies, kind))
-    for kind in KINDS:
-        extra = sims.get(("case-iii", f"{kind}-ii-design"))
-        if extra and extra.get("metrics"):
-            m = extra["metrics"]
-            conv = extra.get("convergence")
-            lines.append(
-                f"| case-iii, case ii design (supplementary) | {kind} | ii | "
-                f"{_metric_cells(m)} | {convergence_label(conv)} | "
-                f"{PAPER_RESULTS[('case-iii', kind)][0]} | {_pass_cell(m, conv)} | "
-                f"{paper_verdict('case-iii', m, None)} | {_fig(extra.get('figures', []))} |")
-    speed = studies.get("milling-50hz")
-    if speed:
-        for r in speed["rows"]:
-            label = f"{r['case']} @ {speed['summary'].get('stroke_frequency_hz', 50):g} Hz"
-            design = f"{'iii' if r['case'] == 'case-iii' else 'ii'}, {r['variant']}"
-            if "error" in r:
-                lines.append(f"| {label} | {r['controller']} | {design} | - | - | - | - | "
-                             "(not in the paper) | - | - | - |")
-                continue
-            fig = f"study-milling-50hz-{r['variant']}-{r['case']}-{r['controller']}.png"
-            lines.append(f"| {label} | {r['controller']} | {design} | {_metric_cells(r)} | "
-                         f"not checked | (not in the paper) | {_pass_cell(r, None)} | - | "
-                         f"[r, y, e]({fig}) |")
+    rows, notes = _section4_rows(sims, studies)
+    lines += rows
     lines.append("")
+    lines += _settled_section(sims)
     if notes:
         lines += ["### Where the paper is not reproduced, and why", ""] + notes + [""]
     lines += _studies(studies)
     lines += _diagnoses(diagnoses or {})
     lines += _choices(config_notes, bench)
     return "\n".join(lines).rstrip() + "\n"
+
+
+def _section4_rows(sims: dict[tuple[str, str], dict[str, Any]],
+                   studies: dict[str, dict[str, Any]]) -> tuple[list[str], list[str]]:
+    """The rows of the Section 4 table and the notes on the runs that need one."""
+    lines, notes = [], []
+    for kind in KINDS:
+        for case in CASES:
+            sim = sims.get((case, kind)) or {}
+            paper, bound = PAPER_RESULTS[(case, kind)]
+            metrics, error = sim.get("metrics"), sim.get("error")
+            verdict = paper_verdict(case, metrics, error, bound, sim.get("ensemble"),
+                                    sim.get("settled"))
+            if metrics and not error:
+                lines.append(_sim_row(case, kind, DESIGN_FOR_CASE[case], sim, paper, verdict))
+            else:
+                lines.append(f"| {case} | {kind} | {DESIGN_FOR_CASE[case]} | - | - | - | - | "
+                             f"- | - | {paper} | - | - | {verdict} | - |")
+            note = _sim_note(case, kind, sim, verdict, studies)
+            if note:
+                notes.append(note)
+    for kind in KINDS:
+        extra = sims.get(("case-iii", f"{kind}-ii-design"))
+        if extra and extra.get("metrics"):
+            verdict = paper_verdict("case-iii", extra["metrics"], None, 7.0,
+                                    extra.get("ensemble"), extra.get("settled"))
+            lines.append(_sim_row("case-iii, case ii design (supplementary)", kind, "ii", extra,
+                                  PAPER_RESULTS[("case-iii", kind)][0], verdict))
+    speed = studies.get("milling-50hz")
+    for r in (speed or {}).get("rows", []):
+        label = f"{r['case']} @ {speed['summary'].get('stroke_frequency_hz', 50):g} Hz"
+        design = f"{'iii' if r['case'] == 'case-iii' else 'ii'}, {r['variant']}"
+        if "error" in r:
+            lines.append(f"| {label} | {r['controller']} | {design} | - | - | - | - | - | - | "
+                         "(not in the paper) | - | - | - | - |")
+            continue
+        fig = f"study-milling-50hz-{r['variant']}-{r['case']}-{r['controller']}.png"
+        conv = _row_convergence(r)
+        settled_pass = ("-" if _row_settled(r) == "-" else "- (not settled)"
+                        if not _flag(r.get("settled")) else
+                        "PASS" if _flag(r.get("settled_meets_tolerance")) else "FAIL")
+        lines.append(f"| {label} | {r['controller']} | {design} | {_row_cells(r)} | "
+                     f"{convergence_label(conv)} | (not in the paper) | {_pass_cell(r, conv)} "
+                     f"| {settled_pass} | - | [r, y, e]({fig}) |")
+    return lines, notes
+
+
+def _sim_row(label: str, kind: str, design: str, sim: dict[str, Any], paper: str,
+             verdict: str) -> str:
+    """One row of the Section 4 table (windowed / ensemble and settled cells)."""
+    m, conv, ens, st = (sim["metrics"], sim.get("convergence"), sim.get("ensemble"),
+                        sim.get("settled"))
+    if m.get("unstable"):
+        cells = " | ".join(["UNSTABLE"] * 5)
+    else:
+        peak, rms, hold = (_ensemble_cell(ens, k) if ens else _f(m.get(f"{k}_error_um"))
+                           for k in ("max", "rms", "hold_max"))
+        cells = f"{peak} | {_settled_cell(st, 'max')} | {rms} | {_settled_cell(st, 'rms')} | {hold}"
+    return (f"| {label} | {kind} | {design} | {cells} | {convergence_label(conv)} | {paper} | "
+            f"{_pass_cell(m, conv, ens)} | {_settled_pass_cell(m, st)} | {verdict} | "
+            f"{_fig(sim.get('figures', []))} |")
+
+
+def _ensemble_cell(ens: dict[str, Any], key: str) -> str:
+    """'**median** min-max (n = N)' of one ensemble column, e.g. key ``max`` (the peak)."""
+    st = ens.get(f"ensemble_{key}_error_um") or {}
+    if not st:
+        return "-"
+    return (f"**{_f(st.get('median'))}** {_f(st.get('min'))}-{_f(st.get('max'))} "
+            f"(n = {st.get('n', 0)})")
+
+
+def _settled_cell(st: dict[str, Any] | None, key: str) -> str:
+    if not st:
+        return "-"
+    value = _f(st.get(f"{key}_error_um"))
+    return value if st.get("settled") else f"not settled ({value})"
+
+
+def _settled_pass_cell(m: dict[str, Any], st: dict[str, Any] | None) -> str:
+    if m.get("unstable"):
+        return "UNSTABLE"
+    if not st:
+        return "-"
+    if not st.get("settled"):
+        return "- (not settled)"
+    return "PASS" if st.get("meets_tolerance") else "FAIL"
+
+
+def _sim_note(case: str, kind: str, sim: dict[str, Any], verdict: str,
+              studies: dict[str, dict[str, Any]]) -> str:
+    """The note on a run that did not run, is not converged, or does not reproduce."""
+    metrics, error, conv = sim.get("metrics"), sim.get("error"), sim.get("convergence")
+    if error:
+        return f"* **{case} / {kind}** did not run: `{error}`. " + _explain_error(error)
+    why = _explain(case, metrics, sim.get("diagnostics"), studies, kind, sim.get("settled"))
+    if metrics and conv and not is_converged(conv):
+        # one note, one explanation: the verdict (if not a yes) goes into it
+        change = conv.get("relative_change", math.nan)
+        shown = f" ({verdict})" if verdict.startswith(("no", "partly", "undetermined")) else ""
+        return (f"* **{case} / {kind}** is NOT converged: one run peaks at "
+                f"{_f(metrics['max_error_um'])} um and at "
+                f"{_f(conv.get('halved_step_max_error_um'))} um at "
+                f"{conv.get('halved_step_rate', math.nan):g} Hz ("
+                + (f"{100 * change:.1f} %" if math.isfinite(change) else "not measured")
+                + "), so a single peak is not a result; " + _ensemble_text(sim.get("ensemble"))
+                + f"{shown}; " + why)
+    if verdict.startswith(("no", "partly", "undetermined")):
+        return f"* **{case} / {kind}**: {verdict}; " + why
+    return ""
+
+
+def _ensemble_text(ens: dict[str, Any] | None) -> str:
+    """What the ensemble of a non-converged run gave, or that there is none."""
+    if not ens:
+        return "no ensemble was run (checks.ensemble: never), so no verdict is given"
+    st = ens["ensemble_max_error_um"]
+    rates = " and ".join(f"{float(r):g}" for r in (ens.get("ensemble_by_rate") or {}))
+    n_pass = ens.get("ensemble_members_passing", 0)
+    verdict = ens.get("ensemble_verdict")
+    said = {PASS: f"all {st['n']} pass, so the case passes",
+            FAIL: f"none of the {st['n']} passes, so the case fails"}.get(
+        verdict, f"{n_pass} of {st['n']} pass, so the verdict is UNDETERMINED")
+    return (f"over an ensemble of {st['n']} members (the sensor-tone phase over a full turn, "
+            f"initial-state round-off {ens.get('ensemble_relative_perturbation', math.nan):g}"
+            f" relative, at {rates} Hz) the peak has median {_f(st['median'])} um and spans "
+            f"{_f(st['min'])}-{_f(st['max'])} um: {said}"
+            + (f" ({ens['ensemble_note']})" if ens.get("ensemble_note") else ""))
+
+
+def _settled_section(sims: dict[tuple[str, str], dict[str, Any]]) -> list[str]:
+    """Windowed against settled: what each is, which the paper's figures show, the verdicts."""
+    runs = {(c, k): s for (c, k), s in sims.items() if s.get("settled") and s.get("metrics")
+            and not s["metrics"].get("unstable")}
+    if not runs:
+        return []
+    st0 = next(iter(runs.values()))["settled"]
+    out = ["### Windowed and settled error", "",
+           "The peak column is the windowed metric: the milling phase after its first period "
+           "up to the end of the run (2-4 s).  The slowest closed-loop poles (the 1 Hz W_r "
+           "mode) decay over seconds, so that window still holds part of the start-up "
+           "transient.  The settled columns are the periodic steady state: the milling phase "
+           f"is extended period by period (up to {st0.get('max_periods')} periods) until the "
+           f"per-period peaks agree within {100 * st0.get('tolerance', math.nan):g} % from "
+           f"there to the cap, over at least {st0.get('window')} periods; the settled peak is "
+           "the largest over that tail (the relays and the inverse's field step leave a "
+           "period-to-period jitter of a few per cent).", ""]
+    for (c, k), s in sorted(runs.items()):
+        st = s["settled"]
+        nt = (s.get("diagnostics") or {}).get("no_tone_settled_max_error_um")
+        out.append(f"* {c} / {k}: windowed {_f(s['metrics']['max_error_um'])} um, "
+                   + (f"settled {_f(st['max_error_um'])} um after {st['periods']} periods"
+                      if st["settled"] else f"NOT settled in {st['max_periods']} periods "
+                      f"(last {st['window']} periods peak at {_f(st['max_error_um'])} um)")
+                   + (f"; without the sensor tone settled {_f(nt)} um"
+                      if nt is not None and math.isfinite(nt) else ""))
+    out += ["", _which_metric(runs), "", _verdict_agreement(runs), ""]
+    return out
+
+
+def _which_metric(runs: dict[tuple[str, str], dict[str, Any]]) -> str:
+    """Which metric the paper's case i figures (about 1 um, Fig. 15 / 20) correspond to."""
+    close = []
+    for kind in KINDS:
+        s = runs.get(("case-i", kind))
+        if not s or not s["settled"].get("settled"):
+            continue
+        w, st = s["metrics"]["max_error_um"], s["settled"]["max_error_um"]
+        bound = PAPER_RESULTS[("case-i", kind)][1]
+        close.append((kind, w, st, abs(st - bound) < abs(w - bound)))
+    if not close:
+        return "No settled case i run, so the report cannot say which metric the paper shows."
+    cells = "; ".join(f"{k}: settled {_f(st)} um, windowed {_f(w)} um" for k, w, st, _ in close)
+    if all(c[3] for c in close):
+        return ("**The paper's figures correspond to the settled metric.**  Fig. 15 shows "
+                "'a slight spike when the milling commences' and then 'a magnitude of 1 um "
+                "after 2.5 seconds' (Fig. 20: within 1 um while milling): the number the "
+                "paper quotes is the error once the start-up has died away, and the settled "
+                f"case i peak is the one near it ({cells}).  The windowed peak is larger "
+                "because the 2-4 s window still holds this loop's decaying start-up transient.  "
+                "The reproduces-the-paper column therefore compares the paper's number with the "
+                "settled peak.")
+    return (f"The settled case i peak is not closer to the paper's ~1 um than the windowed one "
+            f"({cells}), so this report does not say the paper's figures show the settled "
+            "loop; the reproduces-the-paper column uses the settled peak all the same.")
+
+
+def _verdict_agreement(runs: dict[tuple[str, str], dict[str, Any]]) -> str:
+    """Whether the windowed verdict and the settled one agree, and why the former stays."""
+    differ = [f"{c} / {k}" for (c, k), s in sorted(runs.items())
+              if s["settled"].get("settled")
+              and bool(s["metrics"].get("meets_tolerance")) != bool(s["settled"].get(
+                  "meets_tolerance")) and not s.get("ensemble")]
+    settled = [1 for s in runs.values() if s["settled"].get("settled")]
+    text = ("The pass 2 um column stays on the windowed peak (the ensemble's where one ran): "
+            "a milling head must hold the tolerance from the first milling period on, not "
+            "only after the loop has settled, so the windowed peak is the stricter and the "
+            "issue's definition; the settled pass column is beside it, not in its place.  ")
+    if differ:
+        return text + ("They differ for " + ", ".join(differ) + ": there the run passes only "
+                       "once settled.")
+    return text + (f"On the {len(settled)} settled runs the two verdicts agree, so the choice "
+                   "changes no conclusion here.")
 
 
 def _diagnoses(diagnoses: dict[str, dict[str, Any]]) -> list[str]:
@@ -214,25 +396,42 @@ def _row_convergence(r: dict[str, Any]) -> dict[str, Any] | None:
     if "halved_step_change" not in r:
         return None
     return {"relative_change": r.get("halved_step_change", math.nan),
-            "measured": bool(r.get("convergence_measured")),
-            "threshold": r.get("convergence_threshold", 0.05)}
+            "measured": _flag(r.get("convergence_measured")),
+            "threshold": r.get("convergence_threshold", 0.05),
+            "roundoff_change": r.get("roundoff_change", math.nan),
+            "probes": r.get("convergence_probes", 0)}
 
 
 def _metric_cells(m: dict[str, Any]) -> str:
-    """Peak, RMS and hold peak; an unstable run shows UNSTABLE, never a number."""
+    """Peak, RMS and hold peak; an unstable run shows UNSTABLE, never a number; a row with
+    an ensemble quotes the ensemble's median and range."""
     if m.get("unstable"):
         return "UNSTABLE | UNSTABLE | UNSTABLE"
+    if _has_ensemble(m):
+        return " | ".join(_ensemble_cell({f"ensemble_{k}_error_um": {
+            "median": m.get(f"ensemble_{k}_median_um"), "min": m.get(f"ensemble_{k}_min_um"),
+            "max": m.get(f"ensemble_{k}_max_um"), "n": int(m["ensemble_n"])}}, k)
+            for k in ("max", "rms", "hold_max"))
     return (f"{_f(m.get('max_error_um'))} | {_f(m.get('rms_error_um'))} | "
             f"{_f(m.get('hold_max_error_um'))}")
 
 
-def _pass_cell(m: dict[str, Any], conv: dict[str, Any] | None) -> str:
-    if m.get("unstable"):
+def _pass_cell(m: dict[str, Any], conv: dict[str, Any] | None,
+               ensemble: dict[str, Any] | None = None) -> str:
+    """PASS / FAIL of one run; the ensemble's verdict where one ran; UNDETERMINED for a
+    run that is not converged and has no (agreeing) ensemble."""
+    if _unstable(m):
         return "UNSTABLE"
-    verdict = "PASS" if m.get("meets_tolerance") else "FAIL"
+    if ensemble:
+        st = ensemble["ensemble_max_error_um"]
+        return (f"{str(ensemble.get('ensemble_verdict')).upper()} (ensemble: "
+                f"{ensemble.get('ensemble_members_passing', 0)} of {st['n']} pass)")
+    if _has_ensemble(m):  # a study row with its ensemble's columns
+        n, ok = int(m["ensemble_n"]), int(m.get("ensemble_passing", 0))
+        return f"{_row_verdict(m).upper()} (ensemble: {ok} of {n} pass)"
     if conv and conv.get("measured") and not is_converged(conv):
-        verdict += " (not converged)"
-    return verdict
+        return "UNDETERMINED (not converged, no ensemble)"
+    return "PASS" if m.get("meets_tolerance") else "FAIL"
 
 
 def _explain_error(error: str) -> str:
@@ -247,7 +446,8 @@ def _explain_error(error: str) -> str:
 
 
 def _explain(case: str, metrics: dict[str, Any] | None, diag: dict[str, Any] | None = None,
-             studies: dict[str, dict[str, Any]] | None = None, kind: str = "") -> str:
+             studies: dict[str, dict[str, Any]] | None = None, kind: str = "",
+             settled: dict[str, Any] | None = None) -> str:
     """Why a run differs from the paper, written from its stored diagnostics and the studies."""
     if metrics is None:
         return "no result file."
@@ -257,9 +457,13 @@ def _explain(case: str, metrics: dict[str, Any] | None, diag: dict[str, Any] | N
     parts = []
     if case == "case-i" and math.isfinite(metrics.get("max_error_um", math.nan)):
         peak = metrics["max_error_um"]
-        parts.append(f"the paper's case i error is about 1 um (Fig. 15: 1 um after 2.5 s; "
-                     f"Fig. 20: within 1 um); this run's milling peak is {_f(peak)} um, "
-                     f"{peak:.1f}x that: it meets the 2 um tolerance but not the paper's ~1 um")
+        text = (f"the paper's case i error is about 1 um (Fig. 15: 1 um after 2.5 s; "
+                f"Fig. 20: within 1 um); this run's milling peak is {_f(peak)} um, "
+                f"{peak:.1f}x that: it meets the 2 um tolerance but not the paper's ~1 um")
+        if settled and settled.get("settled"):
+            text += (f" in the 2-4 s window, which still holds the start-up transient; "
+                     f"settled it peaks at {_f(settled['max_error_um'])} um")
+        parts.append(text)
     if diag:
         u, lo = diag.get("upper_quarter_max_error_um"), diag.get("lower_quarter_max_error_um")
         if u is not None and lo is not None and math.isfinite(u) and math.isfinite(lo):
@@ -290,11 +494,12 @@ def _explain(case: str, metrics: dict[str, Any] | None, diag: dict[str, Any] | N
     if case == "case-iii":
         bias = (studies or {}).get("bias")
         if bias:
-            peaks = [r["max_error_um"] for r in bias["rows"] if r.get("case") == "case-iii"
+            peaks = [_row_peak(r) for r in bias["rows"] if r.get("case") == "case-iii"
                      and "error" not in r and not _unstable(r)
                      and math.isfinite(r.get("max_error_um", math.nan))]
             if peaks:
-                parts.append(f"over the bias study's H_0 the case iii peak spans "
+                parts.append(f"over the bias study's H_0 the case iii peak (ensemble median "
+                             "where not converged) spans "
                              f"{_f(min(peaks))}-{_f(max(peaks))} um")
         sf = (studies or {}).get("scale-factor")
         if sf:
@@ -304,8 +509,10 @@ def _explain(case: str, metrics: dict[str, Any] | None, diag: dict[str, Any] | N
             if ok:
                 parts.append(f"with kappa x{min(r['factor'] for r in ok):g}-"
                              f"x{max(r['factor'] for r in ok):g} (bias held) it spans "
-                             f"{_f(min(r['max_error_um'] for r in ok))}-"
-                             f"{_f(max(r['max_error_um'] for r in ok))} um"
+                             f"{_f(min(_row_peak(r) for r in ok))}-"
+                             f"{_f(max(_row_peak(r) for r in ok))} um"
+                             + (" (ensemble medians where not converged)"
+                                if any(_has_ensemble(r) for r in ok) else "")
                              + (f", unstable at {', '.join(bad)}" if bad else ""))
         parts.append("the paper gives neither H_0 nor kappa nor its weight gains")
     if not parts:
@@ -369,18 +576,18 @@ def _studies(studies: dict[str, dict[str, Any]]) -> list[str]:
     if bias:
         out += ["## Bias point H_0 (Section 2.3 leaves it open)", "",
                 "| case | design | H_0 [A/m] | M_0 [A/m] | scale factor | peak [um] | RMS [um] | "
-                "max coil field [A/m] | note |",
-                "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+                "halved-step change | max coil field [A/m] | note |",
+                "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
         for r in bias["rows"]:
             if "error" in r:
                 out.append(f"| {r['case']} | - | {r['bias_field_A_per_m']:g} | - | - | - | - | - "
                            f"| - | not run: {r['error'][:90]} |")
                 continue
             bad = _unstable(r)
+            peak, rms, _ = _metric_cells(r).split(" | ")
             out.append(f"| {r['case']} | {r.get('design', '-')} | {r['bias_field_A_per_m']:g} | "
                        f"{r['bias_magnetization_A_per_m']:.3g} | {r['scale_factor']:.3g} | "
-                       f"{'UNSTABLE' if bad else _f(r['max_error_um'])} | "
-                       f"{'UNSTABLE' if bad else _f(r['rms_error_um'])} | "
+                       f"{peak} | {rms} | {convergence_label(_row_convergence(r))} | "
                        f"{r['max_coil_field_A_per_m']:.3g} | "
                        f"{'UNSTABLE' if bad else ''} |")
         out += ["", f"![bias]({bias['figures'][0]})" if bias.get("figures") else "", ""]
@@ -393,7 +600,10 @@ def _studies(studies: dict[str, dict[str, Any]]) -> list[str]:
         f0, ft = sm.get("stroke_frequency_hz", 50.0), sm.get("tone_frequency_hz", 60.0)
         out += ["## 3000 rpm (50 Hz stroke)", "",
                 f"{sm.get('cases_meeting_tolerance', 0)} of {sm.get('runs', 0)} runs meet "
-                "2 um (rows in the table above).  The linear loop explains why: the "
+                "2 um (rows in the table above"
+                + (f"; {sm['cases_undetermined']:.0f} undetermined: not converged, and their "
+                   "ensembles disagree" if sm.get("cases_undetermined") else "")
+                + ").  The linear loop explains why: the "
                 f"tracking error is about |S({f0:g} Hz)| x the 50 um stroke amplitude, and "
                 f"the weights bound |S({f0:g} Hz)| from below by 1 / (1 + |W_e P / W_u|^2) "
                 "whatever the W_r gain (the reference channel's pointwise optimum).", "",
@@ -427,30 +637,89 @@ def _stroke_study(study: dict[str, Any] | None) -> list[str]:
            "under which the tone is 5 % of max |r|.  This table runs every case under each "
            "reading:", "",
            "| reading | stroke p-p [um] | max \\|r\\| [um] | tone / max \\|r\\| | case | "
-           "controller | peak [um] | RMS [um] | halved-step change | pass 2 um |",
-           "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+           "controller | peak [um] | settled peak [um] | RMS [um] | halved-step change | "
+           "pass 2 um |",
+           "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in rows:
         lead = (f"| {r['reading']} | {1e6 * r['stroke_m']:.0f} | {1e6 * r['max_abs_r_m']:.0f} | "
                 f"{100 * r['noise_to_magnitude']:.1f} % | {r['case']} | {r['controller']} |")
         if "error" in r:
-            out.append(f"{lead} - | - | - | not run: {r['error'][:80]} |")
+            out.append(f"{lead} - | - | - | - | not run: {r['error'][:80]} |")
             continue
         conv = _row_convergence(r)
-        peak = "UNSTABLE" if _unstable(r) else _f(r["max_error_um"])
-        rms = "UNSTABLE" if _unstable(r) else _f(r["rms_error_um"])
-        out.append(f"{lead} {peak} | {rms} | {convergence_label(conv)} | "
+        peak, _, rms, _, _ = _row_cells(r).split(" | ")
+        out.append(f"{lead} {peak} | {_row_settled(r)} | {rms} | {convergence_label(conv)} | "
                    f"{_pass_cell(r, conv)} |")
     counts = []
     for name in readings:
         sel = [r for r in rows if r["reading"] == name and "error" not in r]
-        counts.append(f"{sum(bool(r['meets_tolerance']) for r in sel)} of {len(sel)} runs pass "
-                      f"2 um under the {name} reading")
+        undecided = sum(_row_verdict(r) == "undetermined" for r in sel)
+        counts.append(f"{sum(_row_verdict(r) == 'pass' for r in sel)} of {len(sel)} runs pass "
+                      f"2 um under the {name} reading"
+                      + (f" ({undecided} undetermined)" if undecided else ""))
+    settled, differs = [], False
+    for name in readings:
+        sel = [r for r in rows if r["reading"] == name and "error" not in r
+               and _row_settled(r) != "-"]
+        if sel:
+            ok = sum(_flag(r.get("settled_meets_tolerance")) for r in sel)
+            settled.append(f"{ok} of {len(sel)} under the {name} reading")
+            differs |= ok != sum(_row_verdict(r) == "pass" for r in sel)
     out += ["", "Consequence: " + "; ".join(counts) + ".  The reading therefore decides "
-            "whether cases i and ii reproduce the paper's pass; the default follows the "
-            "paper's own 5 % noise-to-data statement.", ""]
+            "whether cases i and ii reproduce the paper's pass (on the windowed peak, the "
+            "verdict column); the default follows the paper's own 5 % noise-to-data "
+            "statement."
+            + (("  Once settled (periodic steady state), the settled peak passes 2 um in "
+                + "; ".join(settled) + (": where the two differ, the start-up transient in "
+                                        "the window is what fails the windowed verdict."
+                                        if differs else ".")) if settled else ""), ""]
     if study.get("figures"):
         out += [f"![stroke]({study['figures'][0]})", ""]
     return out
+
+
+def _row_cells(r: dict[str, Any]) -> str:
+    """Peak | settled | RMS | settled RMS | hold of a study row (ensemble where it ran)."""
+    if _unstable(r):
+        return " | ".join(["UNSTABLE"] * 5)
+    peak, rms, hold = _metric_cells(r).split(" | ")
+    settled_rms = (_settled_cell({"rms_error_um": r.get("settled_rms_error_um"),
+                                  "settled": _flag(r.get("settled"))}, "rms")
+                   if _row_settled(r) != "-" else "-")
+    return f"{peak} | {_row_settled(r)} | {rms} | {settled_rms} | {hold}"
+
+
+def _flag(v: Any) -> bool:
+    """A boolean column of a row: True, or 1.0 as read back from HDF5 (NaN is not)."""
+    return v is True or (isinstance(v, (int, float)) and v == 1.0)
+
+
+def _has_ensemble(r: dict[str, Any]) -> bool:
+    """A study row with ensemble columns (rows read back from HDF5 hold NaN where a row
+    had no value, and NaN is truthy)."""
+    n = r.get("ensemble_n")
+    return isinstance(n, (int, float)) and math.isfinite(n) and n > 0
+
+
+def _row_settled(r: dict[str, Any]) -> str:
+    """The settled-peak cell of a study row ('-' where the settled run was not made)."""
+    flag = r.get("settled")
+    if flag is None or (isinstance(flag, float) and math.isnan(flag)):
+        return "-"
+    return _settled_cell({"max_error_um": r.get("settled_max_error_um"),
+                          "settled": _flag(r.get("settled"))}, "max")
+
+
+def _row_verdict(r: dict[str, Any]) -> str:
+    """A study row's verdict; rows written before verdicts were stored: from the flags."""
+    if r.get("verdict"):
+        return str(r["verdict"])
+    return "unstable" if _unstable(r) else "pass" if r.get("meets_tolerance") else "fail"
+
+
+def _row_peak(r: dict[str, Any]) -> float:
+    """A study row's peak for a summary line: the ensemble median where one ran."""
+    return r.get("ensemble_max_median_um") if _has_ensemble(r) else r.get("max_error_um")
 
 
 def _stroke_text(study: dict[str, Any]) -> str:
@@ -468,15 +737,17 @@ def _scale_factor_study(study: dict[str, Any] | None) -> list[str]:
            f"kappa = factor x the chord slope {_f(sm.get('nominal_scale_factor'), 3)} at "
            f"H_0 = {sm.get('bias_field_A_per_m', 0.0):g} A/m; the bias study instead moves "
            "H_0 and with it the chord.", "",
-           "| controller | factor | kappa | peak [um] | RMS [um] | hold peak [um] | "
-           "halved-step change | pass 2 um |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+           "| controller | factor | kappa | peak [um] | settled peak [um] | RMS [um] | "
+           "hold peak [um] | halved-step change | pass 2 um |",
+           "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in study["rows"]:
         lead = f"| {r['controller']} | {r['factor']:g} | {r['scale_factor']:.3g} |"
         if "error" in r:
-            out.append(f"{lead} - | - | - | - | not run: {r['error'][:80]} |")
+            out.append(f"{lead} - | - | - | - | - | not run: {r['error'][:80]} |")
             continue
         conv = _row_convergence(r)
-        out.append(f"{lead} {_metric_cells(r)} | {convergence_label(conv)} | "
+        peak, settled, rms, _, hold = _row_cells(r).split(" | ")
+        out.append(f"{lead} {peak} | {settled} | {rms} | {hold} | {convergence_label(conv)} | "
                    f"{_pass_cell(r, conv)} |")
     out.append("")
     for kind in dict.fromkeys(r["controller"] for r in study["rows"]):
@@ -485,8 +756,10 @@ def _scale_factor_study(study: dict[str, Any] | None) -> list[str]:
         unstable = [f"{r['factor']:g}" for r in sel if _unstable(r)]
         if ok:
             lo, hi = min(ok, key=lambda r: r["factor"]), max(ok, key=lambda r: r["factor"])
-            line = (f"* {kind}: peak {_f(lo['max_error_um'])} um at x{lo['factor']:g} to "
-                    f"{_f(hi['max_error_um'])} um at x{hi['factor']:g}")
+            line = (f"* {kind}: peak {_f(_row_peak(lo))} um at x{lo['factor']:g} to "
+                    f"{_f(_row_peak(hi))} um at x{hi['factor']:g}"
+                    + (" (ensemble medians where a run is not converged)"
+                       if any(_has_ensemble(r) for r in ok) else ""))
         else:
             line = f"* {kind}: no stable run"
         if unstable:
@@ -505,7 +778,15 @@ def _choices(notes: dict[str, Any], bench: dict[str, Any] | None) -> list[str]:
     if bench:
         rt = bench.get("case_ii_realtime_factor")
         us = bench.get("case_ii_us_per_sample")
-        if rt is not None and us is not None:
+        states = bench.get("controller_states")
+        real = bench.get("controller_kind") in ("h2", "hinf") and states
+        if rt is not None and us is not None and real:
             out.append(f"* **speed** (make bench): case ii loop {us:.2f} us per sample, "
-                       f"{rt:.0f}x faster than real time at the control rate.")
+                       f"{rt:.0f}x faster than real time at the control rate, with the "
+                       f"{bench['controller_kind']} case ii design ({states:.0f} states, "
+                       f"{bench.get('controller_source', 'source not recorded')}).")
+        elif rt is not None:
+            out.append("* **speed**: results/bench.json does not say it timed a synthesized "
+                       "controller (an older bench with a stand-in?), so no real-time factor "
+                       "is quoted; rerun make bench.")
     return out + [""]

@@ -36,6 +36,7 @@ from hystctl.experiments.simulate import (
 from hystctl.models.hem import HomogenizedEnergyModel
 from hystctl.models.parameters import HEMParameters
 from hystctl.simulation.closed_loop import CASES, ClosedLoopResult, inverse_cost
+from hystctl.simulation.ensemble import PASS, UNDETERMINED
 
 STUDIES = ("milling-50hz", "mismatch", "delta-h", "bias", "stroke", "scale-factor")
 PERTURBABLE = ("coercive_field_mean", "remanence", "reciprocal_slope", "coercive_spread",
@@ -285,13 +286,27 @@ class StudyResult:
 
 
 def _row(result: ClosedLoopResult, **extra: object) -> dict:
+    """One study row: the run's metrics, its verdict, and its settled and ensemble columns
+    where those checks ran (``ensemble_<col>_<median|min|max>_um``, ``ensemble_n``)."""
     m = result.metrics
     row = dict(extra)
     row.update({
         "max_error_um": m.max_error_um, "rms_error_um": m.rms_error_um,
         "hold_max_error_um": m.hold_max_error_um, "meets_tolerance": m.meets_tolerance,
         "unstable": m.unstable, "stopped_at_s": m.stopped_at, "max_abs_d_A_per_m": m.max_abs_d,
+        "verdict": result.verdict,
     })
+    if result.settled is not None:
+        row.update({"settled_max_error_um": result.settled.max_error_um,
+                    "settled_rms_error_um": result.settled.rms_error_um,
+                    "settled": result.settled.settled,
+                    "settled_meets_tolerance": result.settled.meets_tolerance})
+    ens = result.ensemble
+    if ens is not None:
+        row.update({"ensemble_n": ens.n, "ensemble_passing": int(np.sum(ens.meets_tolerance))})
+        for col in ("max", "rms", "hold_max"):
+            st = ens.stats(column=f"{col}_error_um")
+            row.update({f"ensemble_{col}_{k}_um": st[k] for k in ("median", "min", "max")})
     return row
 
 
@@ -336,6 +351,10 @@ def run_speed(config: StudyConfig, sim: SimulateConfig,
               weights: dict[str, tuple[float, float, float]] | None = None) -> StudyResult:
     """Every case and controller kind at the 50 Hz stroke, with the 50 Hz designs.
 
+    Each run carries the halved-step check of ``sim.checks`` and, where it is not
+    converged, the ensemble; not the no-tone re-run nor the settled metric (whose
+    cap counts stroke periods, too short a time at 50 Hz).
+
     ``controllers`` maps (variant, kind, design) to the controller synthesized
     from ``config.speed.synth_config`` with that variant's overrides; ``weights``
     maps a variant to its (W_e gain [1/(m s)], W_e pole [1/s], W_u [1 per A/m]), for
@@ -348,6 +367,9 @@ def run_speed(config: StudyConfig, sim: SimulateConfig,
     cfg = _with(sim, reference={"stroke_frequency": s.stroke_frequency,
                                 "milling_start": s.milling_start, "end_time": s.end_time})
     tone = sim.noise.frequency
+    # the settling cap counts stroke periods, 0.8 s at 50 Hz: shorter than the slow
+    # closed-loop modes, so no settled metric here
+    checked = _with(cfg, checks={"no_tone": False, "settled": False})
     rows, runs = [], {}
     bounds = {v: sensitivity_bound(*w, sim, s.stroke_frequency)
               for v, w in (weights or {}).items()}
@@ -367,18 +389,19 @@ def run_speed(config: StudyConfig, sim: SimulateConfig,
                           "linear_error_estimate_um": s_f * cfg.reference.stroke / 2 * 1e6,
                           "tone_in_y_um": abs(1.0 - s_t) * sim.noise.amplitude * 1e6}
                 try:
-                    res = run_simulation(cfg, case, ctrl)
+                    res = run_checked_simulation(checked, case, ctrl)
                 except SimulationError as exc:
                     rows.append({**head, **linear, "error": str(exc)})
                     continue
                 rows.append(_row(res, **head, stroke_frequency_hz=s.stroke_frequency,
-                                 **linear))
+                                 **linear, **_convergence_cols(res)))
                 runs[f"{variant}-{case}-{kind}"] = res
     ok = [r for r in rows if "error" not in r]
     summary: dict = {
         "stroke_frequency_hz": s.stroke_frequency,
         "tone_frequency_hz": tone,
-        "cases_meeting_tolerance": sum(bool(r["meets_tolerance"]) for r in ok),
+        "cases_meeting_tolerance": sum(r["verdict"] == PASS for r in ok),
+        "cases_undetermined": sum(r["verdict"] == UNDETERMINED for r in ok),
         "runs": len(rows),
     }
     summary.update({f"S_bound_{v}": b for v, b in bounds.items()})
@@ -464,7 +487,11 @@ def run_delta_h(config: StudyConfig, sim: SimulateConfig,
 
 def run_bias(config: StudyConfig, sim: SimulateConfig,
              controllers: dict[str, Controller]) -> StudyResult:
-    """Cases at each bias field H_0; ``controllers`` maps the design ('ii', 'iii') to K."""
+    """Cases at each bias field H_0; ``controllers`` maps the design ('ii', 'iii') to K.
+
+    Each run carries the halved-step check and, where it is not converged, the
+    ensemble (no no-tone re-run, no settled metric).
+    """
     s = config.bias
     rows, runs = [], {}
     for h0 in s.bias_fields:
@@ -476,14 +503,17 @@ def run_bias(config: StudyConfig, sim: SimulateConfig,
                              "error": f"no case {design} controller"})
                 continue
             try:
-                res = run_simulation(cfg, case, controllers[design])
+                res = run_checked_simulation(_with(cfg, checks={"no_tone": False,
+                                                                "settled": False}),
+                                             case, controllers[design])
             except SimulationError as exc:
                 rows.append({"case": case, "bias_field_A_per_m": float(h0), "error": str(exc)})
                 continue
             rows.append(_row(res, case=case, design=design, bias_field_A_per_m=float(h0),
                              bias_magnetization_A_per_m=res.bias_magnetization,
                              scale_factor=res.scale_factor,
-                             max_coil_field_A_per_m=float(np.nanmax(np.abs(res.H)))))
+                             max_coil_field_A_per_m=float(np.nanmax(np.abs(res.H))),
+                             **_convergence_cols(res)))
             runs[f"{case}-H0-{h0:g}"] = res
     return StudyResult("bias", rows, {"bias_fields_A_per_m": list(s.bias_fields),
                                       "default_bias_field_A_per_m": sim.loop.bias_field},
@@ -492,7 +522,7 @@ def run_bias(config: StudyConfig, sim: SimulateConfig,
 
 #: The halved-step columns of the stroke and scale-factor study rows.
 _CONVERGENCE_COLS = ("halved_step_change", "converged", "convergence_measured",
-                     "convergence_threshold")
+                     "convergence_threshold", "roundoff_change", "convergence_probes")
 
 
 def _convergence_cols(result: ClosedLoopResult) -> dict:
@@ -501,7 +531,12 @@ def _convergence_cols(result: ClosedLoopResult) -> dict:
 
 
 def _without_no_tone(sim: SimulateConfig) -> SimulateConfig:
-    """``sim`` with the no-tone re-run off: no study row reads its peak."""
+    """``sim`` with the no-tone re-run off: no study row reads its peak.
+
+    The halved-step check, the settled run and the ensemble (for a run that is not
+    converged) stay as ``sim.checks`` sets them, so no row states a one-member verdict
+    for a non-converged run.
+    """
     return _with(sim, checks={"no_tone": False})
 
 
@@ -536,9 +571,11 @@ def run_stroke(config: StudyConfig, sim: SimulateConfig,
                 rows.append(_row(res, **row, **_convergence_cols(res)))
                 runs[f"{reading}-{case}-{kind}"] = res
     ok = [r for r in rows if "error" not in r]
-    summary = {f"passing_{name}": sum(bool(r["meets_tolerance"]) for r in ok
-                                      if r["reading"] == name)
+    summary = {f"passing_{name}": sum(r["verdict"] == PASS for r in ok if r["reading"] == name)
                for name in config.stroke.readings}
+    summary.update({f"undetermined_{name}": sum(r["verdict"] == UNDETERMINED for r in ok
+                                                if r["reading"] == name)
+                    for name in config.stroke.readings})
     summary["runs"] = len(rows)
     summary["default_stroke_m"] = sim.reference.stroke
     return StudyResult("stroke", rows, summary, runs)
