@@ -1021,7 +1021,7 @@ class HEMVariableProjection:
                          interaction_spread=float(shape["b_bar"]),
                          **{self._spread_field: float(shape["b"])})
         model = HomogenizedEnergyModel(params, self.quadrature)
-        total = float(model._weights.sum())
+        total = float(model.relays.weights.sum())
         self.nfev += 1
         out = []
         for e in self.experiments:

@@ -136,7 +136,7 @@ class Algorithm1Inverse:
         st: RelayState = state.model_state
         m_new = float(target_magnetization)
         h_new, m_at, n, bracket = kern.algorithm1_step(
-            m._thresholds, m._perm, m._weights, st.orientation, st.cache, st.field,
+            *m.relays.kernel_args, st.orientation, st.cache, st.field,
             m.slope, m.offset, m.jump_scale, m_new, self.field_step, self.max_steps,
         )
         if n < 0:
@@ -200,7 +200,7 @@ class Algorithm1Inverse:
             st: RelayState = state.model_state
             mag = np.empty_like(target)
             total = kern.algorithm1_trajectory(
-                m._thresholds, m._perm, m._weights, st.orientation, st.cache, st.field,
+                *m.relays.kernel_args, st.orientation, st.cache, st.field,
                 m.slope, m.offset, m.jump_scale, target, self.field_step, self.max_steps,
                 out, mag, brackets,
             )
@@ -235,7 +235,7 @@ class Algorithm1Inverse:
         out = np.empty_like(target)
         mag = np.empty_like(target)
         total = kern.algorithm1_full_sum_trajectory(
-            m._thresholds, m._perm, m._weights, st.orientation, st.cache, st.field,
+            *m.relays.kernel_args, st.orientation, st.cache, st.field,
             m.slope, m.offset, m.jump_scale, target, self.field_step, self.max_steps,
             out, mag,
         )
@@ -299,7 +299,7 @@ class ExactInverse:
         m = self.model
         st: RelayState = state.model_state
         h, m_at, _ = kern.exact_inverse_step(
-            m._thresholds, m._perm, m._weights, st.orientation, st.cache, st.field,
+            *m.relays.kernel_args, st.orientation, st.cache, st.field,
             m.slope, m.offset, m.jump_scale, float(target_magnetization), self.nearest_side,
         )
         st.field = h
@@ -316,7 +316,7 @@ class ExactInverse:
         out = np.empty_like(target)
         mag = np.empty_like(target)
         kern.exact_inverse_trajectory(
-            m._thresholds, m._perm, m._weights, st.orientation, st.cache, st.field,
+            *m.relays.kernel_args, st.orientation, st.cache, st.field,
             m.slope, m.offset, m.jump_scale, target, self.nearest_side, out, mag,
         )
         self.last_errors = mag - target

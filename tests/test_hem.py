@@ -163,6 +163,21 @@ def test_affine_between_switches(model32: HomogenizedEnergyModel) -> None:
     )
 
 
+def test_relay_arrays_are_the_grid_flattened_and_sorted(model: HomogenizedEnergyModel) -> None:
+    # The public surface the inverse, loop, fit and extensions read: exact
+    # reorderings of the grid, so equality is exact.
+    r = model.relays
+    assert np.array_equal(r.up, model.grid.up_thresholds.ravel())
+    assert np.array_equal(r.down, model.grid.down_thresholds.ravel())
+    assert np.array_equal(r.weights, model.grid.weights.ravel())
+    assert np.array_equal(r.sorted_thresholds[0], r.up[r.order[0]])
+    assert np.array_equal(r.sorted_thresholds[1], r.down[r.order[1]])
+    assert np.all(np.diff(r.sorted_thresholds, axis=1) >= 0.0)
+    assert r.order.dtype == np.int64 and r.sorted_thresholds.flags.c_contiguous
+    expected = (r.sorted_thresholds, r.order, r.weights)
+    assert all(a is b for a, b in zip(r.kernel_args, expected, strict=True))
+
+
 def test_time_shape_checked(model: HomogenizedEnergyModel) -> None:
     with pytest.raises(ValueError, match="time has shape"):
         model.magnetization(np.zeros(5), time=np.zeros(4))

@@ -24,7 +24,7 @@ SMALL = QuadratureSettings(coercive_points=8, interaction_points=8, points_per_p
 MODEL = HomogenizedEnergyModel(TERFENOL_D, SMALL)
 SCALE = MODEL.saturation_irreversible
 ROUNDOFF = 1e-9 * SCALE
-THRESHOLDS = np.concatenate([MODEL._up, MODEL._down])
+THRESHOLDS = np.concatenate([MODEL.relays.up, MODEL.relays.down])
 
 
 def _reference_forward(model: HomogenizedEnergyModel, field: np.ndarray, field0: float = 0.0):
@@ -66,7 +66,7 @@ def test_exact_inverse_round_trip(seed: int, amplitude: float, nearest: bool) ->
 
 def test_jump_bound_is_largest_relay_jump() -> None:
     # A relay flip moves M by 2 C M_R (eta/eta') w_ij (14); the bound is the largest.
-    expected = 2 * TERFENOL_D.density_scale * TERFENOL_D.remanence * MODEL._weights.max()
+    expected = 2 * TERFENOL_D.density_scale * TERFENOL_D.remanence * MODEL.relays.weights.max()
     assert ExactInverse(MODEL).jump_bound == pytest.approx(expected, rel=1e-12)
 
 

@@ -178,7 +178,7 @@ def relay_sweep(
     dts = _time_steps(field.size, time)
     orient = np.ascontiguousarray(st.orientation, dtype=float)
     m, h_last = _sweep_kernel(
-        field, dts, model._up, model._down, model._weights, orient,
+        field, dts, model.relays.up, model.relays.down, model.relays.weights, orient,
         float(model.slope), float(model.offset), float(model.jump_scale),
         float(time_constant), float(st.field),
     )
@@ -253,8 +253,8 @@ class RateDependentHEM(_Wrapper):
         dts = np.array([dt], dtype=float)
         orient = state.relay.orientation
         m, h_last = _sweep_kernel(
-            np.array([float(field)]), dts, self.inner._up, self.inner._down,
-            self.inner._weights, orient, float(self.inner.slope), float(self.inner.offset),
+            np.array([float(field)]), dts, self.inner.relays.up, self.inner.relays.down,
+            self.inner.relays.weights, orient, float(self.inner.slope), float(self.inner.offset),
             float(self.inner.jump_scale), self.time_constant, float(state.relay.field),
         )
         state.relay.field = float(h_last)

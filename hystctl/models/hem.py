@@ -34,6 +34,56 @@ from hystctl.models.densities import RelayGrid, relay_grid
 from hystctl.models.parameters import HEMParameters, QuadratureSettings
 
 
+@dataclass(frozen=True)
+class RelayArrays:
+    """The relay population of (14) as flat arrays: the model's public numeric surface.
+
+    Relays are numbered row-major over (coercive i, interaction j), N = N_i N_j.
+    The compiled kernels take ``sorted_thresholds``, ``order`` and ``weights``
+    (see :attr:`kernel_args`).  The arrays are shared, not copied: treat them
+    as read-only.
+
+    Attributes
+    ----------
+    up : ndarray, shape (N,)
+        Applied field at which each relay switches up, H_c - H_e [A/m].
+    down : ndarray, shape (N,)
+        Applied field at which each relay switches down, -H_c - H_e [A/m].
+    weights : ndarray, shape (N,)
+        Relay weights w_ij of (14), density times quadrature weight [A^2/m^2].
+    sorted_thresholds : ndarray, shape (2, N)
+        Row 0: ``up`` sorted ascending; row 1: ``down`` sorted ascending [A/m].
+    order : ndarray, shape (2, N), int64
+        Relay index of each sorted threshold (stable sort, so relays sharing a
+        threshold keep a deterministic order) [1].
+    """
+
+    up: np.ndarray
+    down: np.ndarray
+    weights: np.ndarray
+    sorted_thresholds: np.ndarray
+    order: np.ndarray
+
+    @property
+    def kernel_args(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(sorted_thresholds, order, weights): the leading arguments of every relay kernel."""
+        return self.sorted_thresholds, self.order, self.weights
+
+
+def _relay_arrays(grid: RelayGrid) -> RelayArrays:
+    """Flatten ``grid`` and sort its thresholds for the fast step."""
+    weights = np.ascontiguousarray(grid.weights.ravel(), dtype=float)
+    up = grid.up_thresholds.ravel()
+    down = grid.down_thresholds.ravel()
+    up_perm = np.argsort(up, kind="stable")
+    down_perm = np.argsort(down, kind="stable")
+    return RelayArrays(
+        up=up, down=down, weights=weights,
+        sorted_thresholds=np.ascontiguousarray(np.vstack([up[up_perm], down[down_perm]])),
+        order=np.ascontiguousarray(np.vstack([up_perm, down_perm]).astype(np.int64)),
+    )
+
+
 def _unknown_cache() -> np.ndarray:
     return np.array([np.nan, 0.0])
 
@@ -99,10 +149,8 @@ class HomogenizedEnergyModel(HysteresisModel):
         self.quadrature = quadrature or QuadratureSettings()
         self.grid: RelayGrid = relay_grid(params, self.quadrature)
         eta_eff = params.effective_reciprocal_slope
-        w = np.ascontiguousarray(self.grid.weights.ravel(), dtype=float)
-        self._weights = w
-        self._up = self.grid.up_thresholds.ravel()
-        self._down = self.grid.down_thresholds.ravel()
+        self._relays = _relay_arrays(self.grid)
+        w = self._relays.weights
         # (14): M = slope * H + offset + jump_scale * sum(w * Delta)
         self.slope = params.density_scale * w.sum() / eta_eff
         he = np.broadcast_to(self.grid.interaction_fields[None, :], self.grid.weights.shape)
@@ -110,14 +158,11 @@ class HomogenizedEnergyModel(HysteresisModel):
         self.jump_scale = (
             params.density_scale * params.remanence * params.reciprocal_slope / eta_eff
         )
-        # Sorted thresholds and their permutations for the fast step (stable sort:
-        # deterministic order of relays sharing a threshold).
-        up_perm = np.argsort(self._up, kind="stable")
-        down_perm = np.argsort(self._down, kind="stable")
-        self._thresholds = np.ascontiguousarray(
-            np.vstack([self._up[up_perm], self._down[down_perm]])
-        )
-        self._perm = np.ascontiguousarray(np.vstack([up_perm, down_perm]).astype(np.int64))
+
+    @property
+    def relays(self) -> RelayArrays:
+        """The relay population as flat, sorted arrays (read-only; see :class:`RelayArrays`)."""
+        return self._relays
 
     # -- state ---------------------------------------------------------------------
     def initial_state(self, field: float = 0.0) -> RelayState:
@@ -133,16 +178,17 @@ class HomogenizedEnergyModel(HysteresisModel):
             orient = np.ones(n_c * n_e)
         else:
             orient = -np.ones(n_c * n_e)
-        orient[field >= self._up] = 1.0
-        orient[field <= self._down] = -1.0
-        cache = np.array([kern.irreversible_sum(self._weights, orient), 0.0])
+        r = self._relays
+        orient[field >= r.up] = 1.0
+        orient[field <= r.down] = -1.0
+        cache = np.array([kern.irreversible_sum(r.weights, orient), 0.0])
         return RelayState(orient, float(field), cache)
 
     # -- steps ----------------------------------------------------------------------
     def step_reference(self, state: RelayState, field: float) -> float:
         """Plain vectorized step over every relay (the reference implementation)."""
-        state.orientation[field >= self._up] = 1.0
-        state.orientation[field <= self._down] = -1.0
+        state.orientation[field >= self._relays.up] = 1.0
+        state.orientation[field <= self._relays.down] = -1.0
         state.field = float(field)
         state.invalidate()
         return self.output(state)
@@ -155,8 +201,7 @@ class HomogenizedEnergyModel(HysteresisModel):
         every state made by :meth:`initial_state` and the steps.
         """
         s = kern.advance(
-            self._thresholds, self._perm, self._weights, state.orientation, state.cache,
-            state.field, field,
+            *self._relays.kernel_args, state.orientation, state.cache, state.field, field,
         )
         state.field = field
         return self.slope * field + self.offset + self.jump_scale * s
@@ -186,14 +231,14 @@ class HomogenizedEnergyModel(HysteresisModel):
         st = self.initial_state(float(field[0])) if state is None else state.copy()
         out = np.empty_like(field)
         kern.trajectory(
-            self._thresholds, self._perm, self._weights, st.orientation, st.cache,
-            float(st.field), field, self.slope, self.offset, self.jump_scale, out,
+            *self._relays.kernel_args, st.orientation, st.cache, float(st.field), field,
+            self.slope, self.offset, self.jump_scale, out,
         )
         return out
 
     def output(self, state: RelayState) -> float:
         """M [A/m] of (14) for the current relay state and field (full sum, no cache)."""
-        irreversible = float(self._weights @ state.orientation)
+        irreversible = float(self._relays.weights @ state.orientation)
         return self.slope * state.field + self.offset + self.jump_scale * irreversible
 
     # -- observables ----------------------------------------------------------------
@@ -208,12 +253,12 @@ class HomogenizedEnergyModel(HysteresisModel):
     @property
     def saturation_irreversible(self) -> float:
         """Irreversible magnetization with every relay up, C M_R sum(w) eta/eta' [A/m]."""
-        return self.jump_scale * float(self._weights.sum())
+        return self.jump_scale * float(self._relays.weights.sum())
 
     @property
     def max_jump(self) -> float:
         """Largest jump of M at one relay switch, 2 jump_scale max(w_ij) [A/m]."""
-        return 2.0 * abs(self.jump_scale) * float(self._weights.max())
+        return 2.0 * abs(self.jump_scale) * float(self._relays.weights.max())
 
     def parameters_dict(self) -> dict:
         return {"params": asdict(self.params), "quadrature": asdict(self.quadrature)}

@@ -171,7 +171,7 @@ class ThermalHEM(HysteresisModel):
         n_c, n_e = self.grid.weights.shape
         self._hc = np.ascontiguousarray(np.repeat(self.grid.coercive_fields, n_e))
         self._he = np.ascontiguousarray(np.tile(self.grid.interaction_fields, n_c))
-        self._weights = self.base._weights
+        self._weights = self.base.relays.weights
 
     def initial_state(self, field: float = 0.0) -> ThermalState:
         """Populations of the relay model's initial state xi (8): x_+ = (Delta + 1) / 2."""

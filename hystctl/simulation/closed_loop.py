@@ -267,7 +267,7 @@ def relay_arrays(model: HomogenizedEnergyModel) -> tuple:
     :mod:`hystctl.models._relay_kernels`) and the affine map M = slope H +
     offset + jump_scale sum(w Delta).
     """
-    return (model._thresholds, model._perm, model._weights, float(model.slope),
+    return (*model.relays.kernel_args, float(model.slope),
             float(model.offset), float(model.jump_scale))
 
 
@@ -275,7 +275,7 @@ def bias_state(model: HomogenizedEnergyModel, bias_field: float) -> RelayState:
     """Relay state at H_0, reached on the initial curve from H = 0 (field = H_0)."""
     state = model.initial_state(0.0)
     model.step_reference(state, bias_field)
-    state.cache[0] = float(model._weights @ state.orientation)
+    state.cache[0] = float(model.relays.weights @ state.orientation)
     state.cache[1] = 0.0
     return state
 
@@ -294,7 +294,7 @@ def chord_scale_factor(model: HomogenizedEnergyModel, bias_field: float, v_min: 
     h = state.field
     for target in (m0 + v_max, m0 + v_min, m0 + v_max, m0 + v_min):
         h, _, _ = kern.exact_inverse_step(
-            model._thresholds, model._perm, model._weights, state.orientation, state.cache, h,
+            *model.relays.kernel_args, state.orientation, state.cache, h,
             model.slope, model.offset, model.jump_scale, target, False)
         fields.append(h)
     h_hi, h_lo = fields[2], fields[3]
@@ -853,7 +853,7 @@ def inverse_cost(model: HomogenizedEnergyModel, bias_field: float, targets: np.n
     brackets = np.empty_like(targets)
     for _ in range(max(1, repeats)):
         st = bias_state(model, bias_field)
-        args = (model._thresholds, model._perm, model._weights, st.orientation, st.cache,
+        args = (*model.relays.kernel_args, st.orientation, st.cache,
                 float(bias_field), model.slope, model.offset, model.jump_scale, targets)
         start = time.perf_counter()
         if inverse == "algorithm1":
@@ -864,7 +864,7 @@ def inverse_cost(model: HomogenizedEnergyModel, bias_field: float, targets: np.n
         times.append(time.perf_counter() - start)
     st = bias_state(model, bias_field)
     realized = np.empty_like(targets)
-    kern.trajectory(model._thresholds, model._perm, model._weights, st.orientation, st.cache,
+    kern.trajectory(*model.relays.kernel_args, st.orientation, st.cache,
                     float(bias_field), fields, model.slope, model.offset, model.jump_scale,
                     realized)
     per = np.array(times) / targets.size * 1e6
