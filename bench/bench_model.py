@@ -9,7 +9,7 @@ the shipped 64 x 64; both inverses are warmed up and timed as the best of
 against a reference run in the same process.  Three references for Algorithm 1:
 compiled on the same incremental relay kernel as the exact inverse (the hardest);
 compiled with every forward evaluation a full O(N) sum (14), as Section 2.2 costs
-it (:func:`hystctl.models._relay_kernels.algorithm1_full_sum_trajectory`); and the
+it (:func:`hystctl.models.relay_kernels.algorithm1_full_sum_trajectory`); and the
 published loop in plain Python over the model's ``step``.
 """
 

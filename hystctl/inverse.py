@@ -21,7 +21,7 @@ Two inverses share one interface (``initial_state``, ``step``, ``invert``):
   nearer the target (the threshold itself, relay switched, or the float just
   below it, relay not yet switched), which halves the bound.
 
-The compiled kernels are those of :mod:`hystctl.models._relay_kernels`, the
+The compiled kernels are those of :mod:`hystctl.models.relay_kernels`, the
 one implementation of the relay physics.  Both keep the forward model's relay
 state consistent: the state they are given is advanced to the returned field
 exactly as the forward model would advance it, so running the forward model on
@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from hystctl.errors import ConfigError, SimulationError
-from hystctl.models import _relay_kernels as kern
+from hystctl.models import relay_kernels as kern
 from hystctl.models.hem import HomogenizedEnergyModel, RelayState
 
 
@@ -126,7 +126,7 @@ class Algorithm1Inverse:
         """Field H_new [A/m] for M_new = ``target_magnetization`` [A/m] (Algorithm 1).
 
         Advances ``state`` to H_new.  Compiled
-        (:func:`hystctl.models._relay_kernels.algorithm1_step`) for the
+        (:func:`hystctl.models.relay_kernels.algorithm1_step`) for the
         homogenized energy model; a plain Python loop over ``model.step`` for
         any other model.
         """

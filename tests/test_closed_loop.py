@@ -14,7 +14,7 @@ from scipy.integrate import solve_ivp
 
 from hystctl.errors import SimulationError
 from hystctl.inverse import Algorithm1Inverse, ExactInverse
-from hystctl.models import _relay_kernels as kern
+from hystctl.models import relay_kernels as kern
 from hystctl.models.hem import HomogenizedEnergyModel
 from hystctl.models.parameters import TERFENOL_D, QuadratureSettings
 from hystctl.simulation import kernels

@@ -7,6 +7,7 @@ function, write the result, print a summary (or ``--json``), exit.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 import json
 import math
@@ -15,12 +16,16 @@ import sys
 import warnings
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import typer
 
 from hystctl.errors import ConfigError, HystctlError, value_repr
+
+if TYPE_CHECKING:
+    from hystctl.control.controller import Controller
+    from hystctl.experiments.simulate import SimulateConfig
 
 
 class _App(typer.Typer):
@@ -152,3 +157,52 @@ def progress(description: str, total: int) -> Iterator[Callable[[int], None]]:
     with Progress(transient=True) as bar:
         task = bar.add_task(description, total=total)
         yield lambda n=1: bar.advance(task, n)
+
+
+# -- controllers, shared by ``simulate`` and ``study`` -----------------------------------
+def controller_path(results_dir: Path, kind: str, design: str) -> Path:
+    """Where ``make synth`` writes the controller of ``kind`` for the ``design`` weights."""
+    return Path(results_dir) / f"synth-{kind}-{design}.h5"
+
+
+def with_results_dir(cfg: SimulateConfig, folder: Path | None) -> SimulateConfig:
+    """``cfg`` with ``controllers.results_dir`` replaced by ``folder`` (if given)."""
+    if folder is None:
+        return cfg
+    return dataclasses.replace(
+        cfg, controllers=dataclasses.replace(cfg.controllers, results_dir=str(folder)))
+
+
+def obtain_controller(cfg: SimulateConfig, kind: str, design: str,
+                      controller_file: Path | None) -> tuple[Controller, str]:
+    """Read the synthesized controller, or synthesize it when no result file exists.
+
+    Returns the controller and a description of where it came from.  A file whose
+    stored kind is not ``kind`` is refused (ConfigError), so a run is never mislabelled.
+    """
+    from hystctl.io.controller import read_controller
+
+    path = controller_file or controller_path(Path(cfg.controllers.results_dir), kind, design)
+    if path.exists() or controller_file is not None:
+        ctrl = read_controller(path)
+        if ctrl.kind != kind:
+            option = "--controller-file" if controller_file is not None else "controllers"
+            raise ConfigError(
+                f"{path}: holds a {ctrl.kind} controller but --controller {kind} was asked "
+                f"for; pass --controller {ctrl.kind} or a {kind} file ({option})")
+        return ctrl, str(path)
+    return synthesize_controller(Path(cfg.controllers.synth_config), kind, design)
+
+
+def synthesize_controller(synth_config: Path, kind: str, design: str) -> tuple[Controller, str]:
+    """Run the synthesis orchestration (``hystctl synth``) for ``kind`` and ``design``.
+
+    Uses ``synth_config`` when it exists, else the synthesis defaults.
+    """
+    from hystctl.experiments.synth import SynthConfig, run_synth
+    from hystctl.io.config import load_config
+
+    path = synth_config if synth_config.exists() else None
+    result = run_synth(load_config(SynthConfig, path), kind, design, source=path)
+    where = str(synth_config) if path else "built-in synth defaults"
+    return result.synthesis.controller, f"synthesized in-process ({kind}, case {design}, {where})"

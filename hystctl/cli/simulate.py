@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import sys
 from dataclasses import asdict
 from pathlib import Path
@@ -10,9 +9,7 @@ from typing import Any
 
 import typer
 
-from hystctl.cli.app import app, emit
-from hystctl.control.controller import Controller
-from hystctl.errors import ConfigError
+from hystctl.cli.app import app, emit, obtain_controller, with_results_dir
 from hystctl.experiments.simulate import (
     DESIGN_FOR_CASE,
     PAPER_RESULTS,
@@ -28,53 +25,6 @@ from hystctl.io.hdf5 import write_result
 
 #: Exit code of a run that went unstable (its partial result is still written).
 EXIT_UNSTABLE = 3
-
-
-def controller_path(results_dir: Path, kind: str, design: str) -> Path:
-    """Where ``make synth`` writes the controller of ``kind`` for the ``design`` weights."""
-    return Path(results_dir) / f"synth-{kind}-{design}.h5"
-
-
-def with_results_dir(cfg: SimulateConfig, folder: Path | None) -> SimulateConfig:
-    """``cfg`` with ``controllers.results_dir`` replaced by ``folder`` (if given)."""
-    if folder is None:
-        return cfg
-    return dataclasses.replace(
-        cfg, controllers=dataclasses.replace(cfg.controllers, results_dir=str(folder)))
-
-
-def obtain_controller(cfg: SimulateConfig, kind: str, design: str,
-                      controller_file: Path | None) -> tuple[Controller, str]:
-    """Read the synthesized controller, or synthesize it when no result file exists.
-
-    Returns the controller and a description of where it came from.  A file whose
-    stored kind is not ``kind`` is refused (ConfigError), so a run is never mislabelled.
-    """
-    from hystctl.io.controller import read_controller
-
-    path = controller_file or controller_path(Path(cfg.controllers.results_dir), kind, design)
-    if path.exists() or controller_file is not None:
-        ctrl = read_controller(path)
-        if ctrl.kind != kind:
-            option = "--controller-file" if controller_file is not None else "controllers"
-            raise ConfigError(
-                f"{path}: holds a {ctrl.kind} controller but --controller {kind} was asked "
-                f"for; pass --controller {ctrl.kind} or a {kind} file ({option})")
-        return ctrl, str(path)
-    return synthesize_controller(Path(cfg.controllers.synth_config), kind, design)
-
-
-def synthesize_controller(synth_config: Path, kind: str, design: str) -> tuple[Controller, str]:
-    """Run the synthesis orchestration (``hystctl synth``) for ``kind`` and ``design``.
-
-    Uses ``synth_config`` when it exists, else the synthesis defaults.
-    """
-    from hystctl.experiments.synth import SynthConfig, run_synth
-
-    path = synth_config if synth_config.exists() else None
-    result = run_synth(load_config(SynthConfig, path), kind, design, source=path)
-    where = str(synth_config) if path else "built-in synth defaults"
-    return result.synthesis.controller, f"synthesized in-process ({kind}, case {design}, {where})"
 
 
 def simulation_summary(result: Any, case: str, kind: str, source: str) -> dict[str, Any]:

@@ -7,8 +7,7 @@ from typing import Any
 
 import typer
 
-from hystctl.cli.app import app, emit, progress
-from hystctl.cli.simulate import obtain_controller, with_results_dir
+from hystctl.cli.app import app, emit, obtain_controller, progress, with_results_dir
 from hystctl.control.controller import Controller
 from hystctl.errors import ConfigError, HystctlError, SimulationError
 from hystctl.experiments import study as st

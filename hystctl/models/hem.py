@@ -14,7 +14,7 @@ step and the exact inverse exploit.
 Two implementations of a step share one state:
 
 * :meth:`HomogenizedEnergyModel.step` (the default): compiled
-  (:mod:`._relay_kernels`), visits only the relays whose thresholds the field
+  (:mod:`.relay_kernels`), visits only the relays whose thresholds the field
   crossed, found in the sorted threshold arrays, and keeps the irreversible sum
   sum(w Delta) incrementally;
 * :meth:`HomogenizedEnergyModel.step_reference`: the plain vectorized rule over
@@ -28,7 +28,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from hystctl.models import _relay_kernels as kern
+from hystctl.models import relay_kernels as kern
 from hystctl.models.base import HysteresisModel
 from hystctl.models.densities import RelayGrid, relay_grid
 from hystctl.models.parameters import HEMParameters, QuadratureSettings

@@ -51,7 +51,7 @@ import numpy as np
 import scipy.linalg
 
 from hystctl.errors import ConfigError, SimulationError
-from hystctl.models import _relay_kernels as kern
+from hystctl.models import relay_kernels as kern
 from hystctl.models.hem import HomogenizedEnergyModel, RelayState
 from hystctl.simulation import kernels
 from hystctl.simulation.ensemble import UNDETERMINED, UNSTABLE, Ensemble, single_verdict
@@ -264,7 +264,7 @@ def relay_arrays(model: HomogenizedEnergyModel) -> tuple:
 
     ``(thresholds, perm, weights, slope, offset, jump_scale)``: the model's own
     sorted thresholds, permutations and weights (see
-    :mod:`hystctl.models._relay_kernels`) and the affine map M = slope H +
+    :mod:`hystctl.models.relay_kernels`) and the affine map M = slope H +
     offset + jump_scale sum(w Delta).
     """
     return (*model.relays.kernel_args, float(model.slope),

@@ -4,7 +4,7 @@ The closed-loop engine in :mod:`hystctl.simulation.closed_loop` runs every
 sample of the milling simulation inside one numba function, so that the
 controller, the inverse filter, the forward model and the exact plant update
 cost well under a microsecond per sample.  The relay physics is not written
-here: the loop calls the shared kernels of :mod:`hystctl.models._relay_kernels`
+here: the loop calls the shared kernels of :mod:`hystctl.models.relay_kernels`
 (the model's own step, Algorithm 1 and the exact inverse), so the closed loop,
 :class:`~hystctl.models.hem.HomogenizedEnergyModel` and :mod:`hystctl.inverse`
 run one implementation.
@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from hystctl.models import _relay_kernels as kern
+from hystctl.models import relay_kernels as kern
 
 #: |u| beyond this [A/m] (100x the saturation scale of Terfenol-D) means the loop diverged;
 #: it also bounds the work of one Algorithm 1 call.
