@@ -172,8 +172,9 @@ class LoopAnalysis:
     Sd_max_0_350 : float
         max |S_d| over 0-350 Hz [m per A/m].
     Sd_attenuation_0_350_db : float
-        Old, misleading name of ``max_Sd_over_P_0_350_db`` (same value; kept for
-        readers of earlier results).  Positive means amplification, not attenuation [dB].
+        Deprecated alias of ``max_Sd_over_P_0_350_db`` (same value), kept for
+        readers of earlier results; read the new name.  The old name is
+        misleading: positive means amplification, not attenuation [dB].
     max_Sd_over_P_0_350_db : float
         max over 0-350 Hz of |S_d| / |P| (= |S| there), in dB: > 0 means d reaches e
         amplified relative to the open loop somewhere in the band [dB].

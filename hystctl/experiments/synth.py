@@ -146,7 +146,7 @@ class SynthResult:
             "S_1hz": a.S_1hz,
             "S_60hz": a.S_60hz,
             "Sd_max_0_350": a.Sd_max_0_350,
-            "Sd_attenuation_0_350_db": a.Sd_attenuation_0_350_db,  # old name, same value
+            "Sd_attenuation_0_350_db": a.Sd_attenuation_0_350_db,  # deprecated alias
             "max_Sd_over_P_0_350_db": a.max_Sd_over_P_0_350_db,
             "Sd_over_P_peak_hz": a.Sd_over_P_peak_hz,
             "Sd_attenuated_below_hz": a.Sd_attenuated_below_hz,

@@ -164,10 +164,6 @@ def from_mapping(cls: type[T], mapping: Any, source: str = "<config>", prefix: s
         raise ConfigError(f"{source}: in '{where}': {exc}") from None
 
 
-def _type_name(tp: Any) -> str:
-    return getattr(tp, "__name__", str(tp))
-
-
 def _coerce(tp: Any, value: Any, source: str, key: str) -> Any:
     origin = typing.get_origin(tp)
     args = typing.get_args(tp)

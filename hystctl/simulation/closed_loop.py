@@ -212,26 +212,6 @@ class StateSpace:
             )
 
 
-def transducer_plant(damping: float, stiffness: float, gain: float) -> StateSpace:
-    """State space of (21): y'' + c y' + k y = varsigma v, x = (y, y').
-
-    Parameters
-    ----------
-    damping : float
-        c-hat [1/s].
-    stiffness : float
-        k [1/s^2].
-    gain : float
-        varsigma-hat [m s^-2 per A/m].
-    """
-    return StateSpace(
-        np.array([[0.0, 1.0], [-stiffness, -damping]]),
-        np.array([[0.0], [gain]]),
-        np.array([[1.0, 0.0]]),
-        np.zeros((1, 1)),
-    )
-
-
 def zoh(system: StateSpace, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact discretization for a zero-order-held input: (exp(A dt), int_0^dt exp(A s) ds B)."""
     n, m = system.B.shape
