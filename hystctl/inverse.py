@@ -21,7 +21,7 @@ Two inverses share one interface (``initial_state``, ``step``, ``invert``):
   nearer the target (the threshold itself, relay switched, or the float just
   below it, relay not yet switched), which halves the bound.
 
-The compiled kernels are those of :mod:`hystctl.models._relay_kernels`, the
+The compiled kernels are those of :mod:`hystctl.models.relay_kernels`, the
 one implementation of the relay physics.  Both keep the forward model's relay
 state consistent: the state they are given is advanced to the returned field
 exactly as the forward model would advance it, so running the forward model on
@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from hystctl.errors import ConfigError, SimulationError
-from hystctl.models import _relay_kernels as kern
+from hystctl.models import relay_kernels as kern
 from hystctl.models.hem import HomogenizedEnergyModel, RelayState
 
 
@@ -126,7 +126,7 @@ class Algorithm1Inverse:
         """Field H_new [A/m] for M_new = ``target_magnetization`` [A/m] (Algorithm 1).
 
         Advances ``state`` to H_new.  Compiled
-        (:func:`hystctl.models._relay_kernels.algorithm1_step`) for the
+        (:func:`hystctl.models.relay_kernels.algorithm1_step`) for the
         homogenized energy model; a plain Python loop over ``model.step`` for
         any other model.
         """
@@ -136,7 +136,7 @@ class Algorithm1Inverse:
         st: RelayState = state.model_state
         m_new = float(target_magnetization)
         h_new, m_at, n, bracket = kern.algorithm1_step(
-            m._thresholds, m._perm, m._weights, st.orientation, st.cache, st.field,
+            *m.relays.kernel_args, st.orientation, st.cache, st.field,
             m.slope, m.offset, m.jump_scale, m_new, self.field_step, self.max_steps,
         )
         if n < 0:
@@ -200,7 +200,7 @@ class Algorithm1Inverse:
             st: RelayState = state.model_state
             mag = np.empty_like(target)
             total = kern.algorithm1_trajectory(
-                m._thresholds, m._perm, m._weights, st.orientation, st.cache, st.field,
+                *m.relays.kernel_args, st.orientation, st.cache, st.field,
                 m.slope, m.offset, m.jump_scale, target, self.field_step, self.max_steps,
                 out, mag, brackets,
             )
@@ -235,7 +235,7 @@ class Algorithm1Inverse:
         out = np.empty_like(target)
         mag = np.empty_like(target)
         total = kern.algorithm1_full_sum_trajectory(
-            m._thresholds, m._perm, m._weights, st.orientation, st.cache, st.field,
+            *m.relays.kernel_args, st.orientation, st.cache, st.field,
             m.slope, m.offset, m.jump_scale, target, self.field_step, self.max_steps,
             out, mag,
         )
@@ -299,7 +299,7 @@ class ExactInverse:
         m = self.model
         st: RelayState = state.model_state
         h, m_at, _ = kern.exact_inverse_step(
-            m._thresholds, m._perm, m._weights, st.orientation, st.cache, st.field,
+            *m.relays.kernel_args, st.orientation, st.cache, st.field,
             m.slope, m.offset, m.jump_scale, float(target_magnetization), self.nearest_side,
         )
         st.field = h
@@ -316,7 +316,7 @@ class ExactInverse:
         out = np.empty_like(target)
         mag = np.empty_like(target)
         kern.exact_inverse_trajectory(
-            m._thresholds, m._perm, m._weights, st.orientation, st.cache, st.field,
+            *m.relays.kernel_args, st.orientation, st.cache, st.field,
             m.slope, m.offset, m.jump_scale, target, self.nearest_side, out, mag,
         )
         self.last_errors = mag - target
