@@ -10,6 +10,8 @@ name                           physics                                          
 =============================  ===============================================  ==============
 ``rate_dependence``            effective field H - tau dM/dt (eddy currents,    tau [s]
                                dynamic loss); the loop widens with frequency
+``excess_loss``                H - g sgn(dM/dt)|dM/dt|^(1/2) (excess loss)       g (see class)
+``dynamic_loss``               both dynamic terms together                      tau and g
 ``sensor_delay``               the observed output lags the true one by tau_d   tau_d [s]
 ``quartic_magnetostriction``   lambda = gamma_1 M^2 + gamma_2 M^4                gamma_2 [m^4/A^4]
 ``lognormal_coercivity``       coercive density (10) instead of (9)             b of (10) [1]
@@ -20,14 +22,16 @@ name                           physics                                          
 The relay sweep
 ---------------
 :func:`relay_sweep` advances the relay population of (14) along a whole field
-history in one compiled loop.  With ``time_constant`` tau > 0 it solves, at each
-sample, the implicit effective-field equation
+history in one compiled loop.  With ``time_constant`` tau > 0 or
+``excess_coefficient`` g > 0 it solves, at each sample, the implicit
+effective-field equation (x_k = (M(h_k) - M_{k-1}) / dt_k)
 
-    h_k = H_k - tau (M(h_k) - M_{k-1}) / dt_k,
+    h_k = H_k - tau x_k - g sgn(x_k) |x_k|^(1/2),
 
 exactly: M(h) is affine between relay switching thresholds (see
 :mod:`hystctl.models.hem`), so the root is found by walking the thresholds the
-step crosses in order and solving one linear equation per segment.  Where the
+step crosses in order and solving one linear (g = 0) or quadratic-in-|x|^(1/2)
+equation per segment.  Where the
 root falls on a jump the relay switches and h stays at its threshold (error at
 most one relay's jump).  With tau = 0 it is the quasi-static step of (8).
 """
@@ -48,6 +52,8 @@ from hystctl.models.parameters import HEMParameters, QuadratureSettings
 
 __all__ = [
     "EXTENSIONS",
+    "DynamicLossHEM",
+    "ExcessLossHEM",
     "QuarticMagnetostriction",
     "RateDependentHEM",
     "SensorDelay",
@@ -60,13 +66,44 @@ __all__ = [
 
 
 @numba.njit(cache=True)
-def _sweep_kernel(field, dts, up, down, weights, orient, slope, offset, jump, tau, h0):
+def _segment_root(target, base, m_prev, slope, dt, a, tau, g):
+    """Effective field h on one affine segment M = slope h + base of the sweep.
+
+    Solves h = target - tau x - g sgn(x)|x|^(1/2) with x = (slope h + base - m_prev)/dt.
+    With g = 0 that is linear (a = tau/dt); otherwise, with u = |x|^(1/2), the
+    quadratic (dt + slope tau) u^2 + slope g u = |slope target + base - m_prev|,
+    whose positive root is taken in the cancellation-free form.
+    """
+    if g == 0.0:
+        return (target - a * (base - m_prev)) / (1.0 + a * slope)
+    rhs = slope * target + base - m_prev
+    p = dt + slope * tau
+    q = slope * g
+    mag = abs(rhs)
+    u = 2.0 * mag / (q + math.sqrt(q * q + 4.0 * p * mag)) if mag > 0.0 else 0.0
+    return target - math.copysign(tau * u * u + g * u, rhs)
+
+
+@numba.njit(cache=True)
+def _segment_residual(h, target, offset, js, m_prev, slope, dt, a, tau, g):
+    """h + D(dM/dt) - target at h on the segment M = slope h + offset + js: >= 0 where
+    the root lies below h."""
+    if g == 0.0:
+        return h + a * (slope * h + offset + js - m_prev) - target
+    x = (slope * h + offset + js - m_prev) / dt
+    return h + tau * x + math.copysign(g * math.sqrt(abs(x)), x) - target
+
+
+@numba.njit(cache=True)
+def _sweep_kernel(field, dts, up, down, weights, orient, slope, offset, jump, tau, g, h0):
     """Compiled relay sweep; ``orient`` is advanced in place.  Returns (M, h_last).
 
     Invariant (from (8)): after a step to effective field h every relay with
     up threshold <= h is up and every relay with down threshold >= h is down, so
     a step from h_prev to h can only switch relays whose threshold lies between
-    them.  Thresholds are sorted once; each step visits only that range.
+    them.  Thresholds are sorted once; each step visits only that range.  The
+    dynamic field D(x) = tau x + g sgn(x)|x|^(1/2) of x = dM/dt is increasing in
+    x, so the root of each segment is unique (:func:`_segment_root`).
     """
     n = field.size
     nr = up.size
@@ -83,6 +120,7 @@ def _sweep_kernel(field, dts, up, down, weights, orient, slope, offset, jump, ta
     for k in range(n):
         target = field[k]
         dt = dts[k]
+        dyn = dt > 0.0 and (tau > 0.0 or g > 0.0)
         a = tau / dt if (tau > 0.0 and dt > 0.0) else 0.0
         if target >= h_prev:
             lo = np.searchsorted(ups, h_prev, side="left")
@@ -94,22 +132,22 @@ def _sweep_kernel(field, dts, up, down, weights, orient, slope, offset, jump, ta
                 if orient[r] > 0.0:
                     continue
                 thr = ups[c]
-                if a > 0.0:
-                    hs = (target - a * (offset + jump * s - m_prev)) / (1.0 + a * slope)
+                if dyn:
+                    hs = _segment_root(target, offset + jump * s, m_prev, slope, dt, a, tau, g)
                     if hs < thr:
                         h = hs
                         found = True
                         break
                 orient[r] = 1.0
                 s += 2.0 * weights[r]
-                if a > 0.0:
-                    g = thr + a * (slope * thr + offset + jump * s - m_prev) - target
-                    if g >= 0.0:
+                if dyn:
+                    if _segment_residual(thr, target, offset, jump * s, m_prev, slope,
+                                         dt, a, tau, g) >= 0.0:
                         h = thr  # the root sits on this relay's jump
                         found = True
                         break
-            if a > 0.0 and not found:
-                h = (target - a * (offset + jump * s - m_prev)) / (1.0 + a * slope)
+            if dyn and not found:
+                h = _segment_root(target, offset + jump * s, m_prev, slope, dt, a, tau, g)
         else:
             lo = np.searchsorted(dns, target, side="left")
             hi = np.searchsorted(dns, h_prev, side="right")
@@ -120,22 +158,22 @@ def _sweep_kernel(field, dts, up, down, weights, orient, slope, offset, jump, ta
                 if orient[r] < 0.0:
                     continue
                 thr = dns[c]
-                if a > 0.0:
-                    hs = (target - a * (offset + jump * s - m_prev)) / (1.0 + a * slope)
+                if dyn:
+                    hs = _segment_root(target, offset + jump * s, m_prev, slope, dt, a, tau, g)
                     if hs > thr:
                         h = hs
                         found = True
                         break
                 orient[r] = -1.0
                 s -= 2.0 * weights[r]
-                if a > 0.0:
-                    g = thr + a * (slope * thr + offset + jump * s - m_prev) - target
-                    if g <= 0.0:
+                if dyn:
+                    if _segment_residual(thr, target, offset, jump * s, m_prev, slope,
+                                         dt, a, tau, g) <= 0.0:
                         h = thr
                         found = True
                         break
-            if a > 0.0 and not found:
-                h = (target - a * (offset + jump * s - m_prev)) / (1.0 + a * slope)
+            if dyn and not found:
+                h = _segment_root(target, offset + jump * s, m_prev, slope, dt, a, tau, g)
         m = slope * h + offset + jump * s
         out[k] = m
         h_prev = h
@@ -149,8 +187,11 @@ def relay_sweep(
     time: np.ndarray | None = None,
     state: RelayState | None = None,
     time_constant: float = 0.0,
+    excess_coefficient: float = 0.0,
 ) -> tuple[np.ndarray, RelayState]:
-    """M [A/m] of (14) along ``field`` [A/m], optionally with H_eff = H - tau dM/dt.
+    """M [A/m] of (14) along ``field`` [A/m], optionally with a dynamic effective field.
+
+    H_eff = H - tau dM/dt - g sgn(dM/dt) |dM/dt|^(1/2) (classical and excess loss).
 
     Parameters
     ----------
@@ -165,6 +206,8 @@ def relay_sweep(
         ``field`` is taken as the previous effective field.
     time_constant : float
         tau of H - tau dM/dt [s]; 0 gives the quasi-static model (8).
+    excess_coefficient : float
+        g of the excess term [A^(1/2) s^(1/2) m^(-1/2)], i.e. [(A/m) / (A/(m s))^(1/2)].
 
     Returns
     -------
@@ -180,7 +223,7 @@ def relay_sweep(
     m, h_last = _sweep_kernel(
         field, dts, model._up, model._down, model._weights, orient,
         float(model.slope), float(model.offset), float(model.jump_scale),
-        float(time_constant), float(st.field),
+        float(time_constant), float(excess_coefficient), float(st.field),
     )
     out = RelayState(orient, float(h_last))
     out.invalidate()
@@ -218,13 +261,23 @@ class RateState:
         return RateState(self.relay.copy(), float(self.magnetization))
 
 
-class RateDependentHEM(_Wrapper):
-    """Rate-dependent HEM: the relays see H_eff = H - tau dM/dt (dynamic loss).
+def _nonnegative(name: str, value: float, unit: str) -> float:
+    if not (math.isfinite(value) and value >= 0.0):
+        raise ValueError(f"{name} = {value!r} must be finite and >= 0 [{unit}]")
+    return float(value)
 
-    A lumped eddy-current / dynamic-loss model: the field that drives the
-    relay population lags the applied one in proportion to the magnetization
-    rate, so the loop widens with drive frequency (to first order the loop is
-    shifted in field by tau chi^2 dH/dt, chi = dM/dH).  tau = 0 is the base model.
+
+class DynamicLossHEM(_Wrapper):
+    """HEM with Bertotti's dynamic field: the relays see H - H_cl - H_exc.
+
+    H_cl = tau dM/dt is the classical (eddy-current) field and
+    H_exc = g sgn(dM/dt) |dM/dt|^(1/2) the excess (domain-wall) field
+    (Bertotti, doi:10.1109/20.43994).  Along one field path at frequency f,
+    dM/dt scales with f, so to first order the energy per cycle grows as
+    W_hyst + W_cl f + W_exc f^(1/2), with W_cl = mu0 tau oint (dM/dphi)^2 dphi
+    and W_exc = mu0 g oint |dM/dphi|^(3/2) dphi over the cycle phase phi in [0, 1].
+    Both zero is the base model.  :class:`RateDependentHEM` (classical only)
+    and :class:`ExcessLossHEM` (excess only) are the one-term members.
 
     Parameters
     ----------
@@ -232,15 +285,18 @@ class RateDependentHEM(_Wrapper):
         The quasi-static model whose relays are driven by H_eff.
     time_constant : float
         tau [s] (>= 0).
+    excess_coefficient : float
+        g [(A/m) (A/(m s))^(-1/2)] (>= 0).
     """
 
-    name = "rate_dependence"
+    name = "dynamic_loss"
 
-    def __init__(self, base: HomogenizedEnergyModel, time_constant: float) -> None:
-        if not (math.isfinite(time_constant) and time_constant >= 0.0):
-            raise ValueError(f"time_constant = {time_constant!r} must be finite and >= 0 [s]")
+    def __init__(self, base: HomogenizedEnergyModel, time_constant: float = 0.0,
+                 excess_coefficient: float = 0.0) -> None:
         self.inner = base
-        self.time_constant = float(time_constant)
+        self.time_constant = _nonnegative("time_constant", time_constant, "s")
+        self.excess_coefficient = _nonnegative("excess_coefficient", excess_coefficient,
+                                               "(A/m) (A/(m s))^(-1/2)")
 
     def initial_state(self, field: float = 0.0) -> RateState:
         relay = self.inner.initial_state(field)
@@ -255,7 +311,8 @@ class RateDependentHEM(_Wrapper):
         m, h_last = _sweep_kernel(
             np.array([float(field)]), dts, self.inner._up, self.inner._down,
             self.inner._weights, orient, float(self.inner.slope), float(self.inner.offset),
-            float(self.inner.jump_scale), self.time_constant, float(state.relay.field),
+            float(self.inner.jump_scale), self.time_constant, self.excess_coefficient,
+            float(state.relay.field),
         )
         state.relay.field = float(h_last)
         state.relay.invalidate()
@@ -266,11 +323,61 @@ class RateDependentHEM(_Wrapper):
         self, field: np.ndarray, time: np.ndarray | None = None, state: Any | None = None
     ) -> np.ndarray:
         relay = None if state is None else state.relay
-        m, _ = relay_sweep(self.inner, field, time, relay, self.time_constant)
+        m, _ = relay_sweep(self.inner, field, time, relay, self.time_constant,
+                           self.excess_coefficient)
         return m
 
     def extension_parameters(self) -> dict[str, float]:
+        return {"time_constant": self.time_constant,
+                "excess_coefficient": self.excess_coefficient}
+
+
+class RateDependentHEM(DynamicLossHEM):
+    """Rate-dependent HEM: the relays see H_eff = H - tau dM/dt (classical dynamic loss).
+
+    A lumped eddy-current / dynamic-loss model: the field that drives the
+    relay population lags the applied one in proportion to the magnetization
+    rate, so the loop widens with drive frequency (to first order the loop is
+    shifted in field by tau chi^2 dH/dt, chi = dM/dH, and its area grows as
+    W_cl f).  tau = 0 is the base model.
+
+    Parameters
+    ----------
+    base : HomogenizedEnergyModel
+        The quasi-static model whose relays are driven by H_eff.
+    time_constant : float
+        tau [s] (>= 0).
+    """
+
+    name = "rate_dependence"
+
+    def __init__(self, base: HomogenizedEnergyModel, time_constant: float) -> None:
+        super().__init__(base, time_constant, 0.0)
+
+    def extension_parameters(self) -> dict[str, float]:
         return {"time_constant": self.time_constant}
+
+
+class ExcessLossHEM(DynamicLossHEM):
+    """HEM with the excess-loss field only: H_eff = H - g sgn(dM/dt) |dM/dt|^(1/2).
+
+    The loop area grows as W_exc f^(1/2) (see :class:`DynamicLossHEM`).  g = 0
+    is the base model.
+
+    Parameters
+    ----------
+    base : HomogenizedEnergyModel
+    excess_coefficient : float
+        g [(A/m) (A/(m s))^(-1/2)] (>= 0).
+    """
+
+    name = "excess_loss"
+
+    def __init__(self, base: HomogenizedEnergyModel, excess_coefficient: float) -> None:
+        super().__init__(base, 0.0, excess_coefficient)
+
+    def extension_parameters(self) -> dict[str, float]:
+        return {"excess_coefficient": self.excess_coefficient}
 
 
 @dataclass
@@ -453,6 +560,8 @@ def thermal_relaxation(
 #: Extension name -> what it wraps or configures (for results and docs).
 EXTENSIONS: dict[str, str] = {
     "rate_dependence": "RateDependentHEM(base, time_constant)",
+    "excess_loss": "ExcessLossHEM(base, excess_coefficient)",
+    "dynamic_loss": "DynamicLossHEM(base, time_constant, excess_coefficient)",
     "sensor_delay": "SensorDelay(model, delay)",
     "quartic_magnetostriction": "QuarticMagnetostriction(model, quartic_coefficient)",
     "lognormal_coercivity": "lognormal_coercivity(params, quadrature, log_spread)",

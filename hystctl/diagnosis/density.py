@@ -1,0 +1,278 @@
+"""Fit the nonparametric static density of :mod:`hystctl.models.nonparametric` to loops.
+
+For a fixed field history every relay's orientation is known, so the model
+
+    M = chi H + M_0 + sum_r W_r Delta_r
+
+is linear in (W >= 0, chi >= 0, M_0).  :func:`fit_density` solves
+
+    min sum_loops || (A x - M) / range(M) ||^2 + lambda s || L W ||^2,   W, chi >= 0,
+
+by non-negative least squares on the stacked system (scipy.optimize.nnls; the
+free offset, where fitted, as the difference of two non-negative columns), with
+L the second differences of W along H_c (each H_e row) and along H_e (each H_c
+column) of the grid.  lambda is chosen by leave-one-loop-out cross-validation
+on a log grid: each loop is held out in turn, and the lambda with the smallest
+mean held-out RMSE (as % of each loop's own M range) wins; on a tie the larger,
+smoother lambda.  Every loop is a fold, the smallest and largest included:
+with three or four loops a single interior fold picks lambda by chance, and
+the extrapolating folds are what rule out a rough density.  The grid is scaled by
+s = trace(A^T A) / trace(L^T L) (of the scaled relay columns) so the same relative
+grid suits every data set.  range(M) is each loop's own range (``weighting="loop"``,
+the default: every loop counts alike, as in the held-out error) or the pooled one.
+
+History.  Measured concentric loops are recorded in their cyclic steady state
+(the sample was cycled before recording).  With ``history="cyclic"`` each
+loop is run once before its recorded pass, so the relay states at its first
+sample are those of the steady state; ``"as_recorded"`` starts from the
+initial orientation at the first sample (the synthetic drives); ``"auto"``
+picks cyclic for a record that starts and ends at its field maximum or minimum.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import optimize
+
+from hystctl.measurements import Experiment
+from hystctl.models.nonparametric import (
+    NonparametricRelayModel,
+    RelayWeights,
+    data_grid,
+    relay_states,
+)
+
+HISTORIES = ("auto", "cyclic", "as_recorded")
+PENALTY_GRID = tuple(float(x) for x in np.geomspace(1e-4, 1e3, 15))
+
+
+@dataclass(frozen=True)
+class DensitySettings:
+    """How :func:`fit_density` discretizes and regularizes.
+
+    Attributes
+    ----------
+    coercive_points, interaction_points : int
+        Grid of :func:`~hystctl.models.nonparametric.data_grid` before the
+        triangle cut [-].
+    field_scale : float or None
+        H_0 of the asinh spacing [A/m]; None: a quarter of the smallest loop's
+        field amplitude.
+    penalties : tuple of float
+        Relative smoothness penalties tried by cross-validation [1].
+    fit_offset : bool
+        Fit a constant M_0 (else M_0 = 0) [-].
+    history : str
+        ``"auto"``, ``"cyclic"`` or ``"as_recorded"`` (module docstring) [-].
+    initial_orientation : str
+        Relay state before the first input [-].
+    weighting : str
+        ``"loop"``: each loop's residual in units of its own M range (every loop
+        counts alike, as in the held-out error); ``"pooled"``: all in units of the
+        pooled range (large loops dominate, as in :func:`hystctl.fitting.fit_model`) [-].
+    """
+
+    coercive_points: int = 16
+    interaction_points: int = 33
+    field_scale: float | None = None
+    penalties: tuple[float, ...] = PENALTY_GRID
+    fit_offset: bool = False
+    history: str = "auto"
+    initial_orientation: str = "demagnetized"
+    weighting: str = "loop"
+
+    def __post_init__(self) -> None:
+        if self.weighting not in ("loop", "pooled"):
+            raise ValueError(f"DensitySettings.weighting = {self.weighting!r}; use loop or pooled")
+        if self.history not in HISTORIES:
+            raise ValueError(f"DensitySettings.history = {self.history!r}; use one of "
+                             f"{', '.join(HISTORIES)}")
+        if not self.penalties or min(self.penalties) <= 0:
+            raise ValueError("DensitySettings.penalties must be positive numbers [1]")
+        if self.coercive_points < 3 or self.interaction_points < 3:
+            raise ValueError("DensitySettings needs at least 3 points on each axis")
+
+
+@dataclass(frozen=True)
+class DensityFit:
+    """Result of :func:`fit_density`.
+
+    Attributes
+    ----------
+    weights : RelayWeights
+        The fitted relay population [SI].
+    penalty : float
+        The chosen relative penalty lambda [1].
+    penalties : tuple of float
+        The penalties tried [1].
+    cv_error : ndarray, shape (len(penalties), folds)
+        Held-out RMSE of each fold at each penalty, % of that loop's M range [%].
+    folds : tuple of str
+        Names of the held-out loops [-].
+    fit_error : dict
+        Training RMSE per loop at the chosen penalty, % of the loop's M range [%].
+    cyclic : tuple of bool
+        Whether each loop was run in its cyclic steady state [-].
+    """
+
+    weights: RelayWeights
+    penalty: float
+    penalties: tuple[float, ...]
+    cv_error: np.ndarray
+    folds: tuple[str, ...]
+    fit_error: dict[str, float]
+    cyclic: tuple[bool, ...]
+
+    @property
+    def heldout_error(self) -> dict[str, float]:
+        """Held-out RMSE of each fold at the chosen penalty [% of the loop's M range]."""
+        k = self.penalties.index(self.penalty)
+        return dict(zip(self.folds, self.cv_error[k].tolist(), strict=True))
+
+    def model(self) -> NonparametricRelayModel:
+        return NonparametricRelayModel(self.weights)
+
+
+def is_closed_loop(experiment: Experiment, tolerance: float = 0.01) -> bool:
+    """True where the record starts and ends at its field maximum (or minimum)."""
+    h = np.asarray(experiment.field, dtype=float)
+    span = float(np.ptp(h))
+    if span <= 0 or abs(h[-1] - h[0]) > tolerance * span:
+        return False
+    return bool(h[0] >= h.max() - tolerance * span or h[0] <= h.min() + tolerance * span)
+
+
+def _cyclic(experiment: Experiment, history: str) -> bool:
+    return history == "cyclic" or (history == "auto" and is_closed_loop(experiment))
+
+
+def loop_states(weights: RelayWeights, experiment: Experiment, cyclic: bool) -> np.ndarray:
+    """Relay orientations along ``experiment`` (after one warm-up pass if ``cyclic``)."""
+    h = np.asarray(experiment.field, dtype=float)
+    if not cyclic:
+        return relay_states(weights, h)
+    return relay_states(weights, np.concatenate([h, h]))[h.size:]
+
+
+def predict_loop(weights: RelayWeights, experiment: Experiment, cyclic: bool) -> np.ndarray:
+    """M [A/m] of the relay population along ``experiment`` (compiled model)."""
+    model = NonparametricRelayModel(weights)
+    h = np.asarray(experiment.field, dtype=float)
+    state = model.state_after(h) if cyclic else None
+    return model.magnetization(h, None, state)
+
+
+def smoothness_operator(coercive: np.ndarray, interaction: np.ndarray) -> np.ndarray:
+    """Second differences of the weights along each grid axis, shape (rows, R) [1]."""
+    hc = np.unique(coercive)
+    he = np.unique(interaction)
+    index = {(float(c), float(e)): r for r, (c, e) in enumerate(zip(coercive, interaction,
+                                                                  strict=True))}
+    rows = []
+    for i in range(len(hc)):
+        for j in range(len(he)):
+            for di, dj in ((1, 0), (0, 1)):
+                keys = [(i - di, j - dj), (i, j), (i + di, j + dj)]
+                if all(0 <= a < len(hc) and 0 <= b < len(he) for a, b in keys):
+                    rs = [index.get((float(hc[a]), float(he[b]))) for a, b in keys]
+                    if None not in rs:
+                        row = np.zeros(len(coercive))
+                        row[rs] = (1.0, -2.0, 1.0)
+                        rows.append(row)
+    return np.array(rows).reshape(-1, len(coercive))
+
+
+def _design(grid: RelayWeights, experiments, cyclic, fit_offset: bool) -> list[np.ndarray]:
+    out = []
+    for e, cyc in zip(experiments, cyclic, strict=True):
+        cols = [loop_states(grid, e, cyc), np.asarray(e.field, float)[:, None]]
+        if fit_offset:
+            n = len(e)
+            cols.append(np.column_stack([np.ones(n), -np.ones(n)]))
+        out.append(np.hstack(cols))
+    return out
+
+
+def _solve(a: np.ndarray, y: np.ndarray, lap: np.ndarray, lam: float) -> np.ndarray:
+    """NNLS of the stacked system [A; sqrt(lam) [L 0]] x = [y; 0]."""
+    pen = np.zeros((lap.shape[0], a.shape[1]))
+    pen[:, :lap.shape[1]] = math.sqrt(lam) * lap
+    x, _ = optimize.nnls(np.vstack([a, pen]), np.concatenate([y, np.zeros(lap.shape[0])]),
+                         maxiter=50 * a.shape[1])
+    return x
+
+
+def _weights(grid: RelayWeights, x: np.ndarray, fit_offset: bool) -> RelayWeights:
+    r = grid.coercive_fields.size
+    offset = x[r + 1] - x[r + 2] if fit_offset else 0.0
+    return RelayWeights(grid.coercive_fields, grid.interaction_fields, x[:r].copy(),
+                        float(x[r]), float(offset), grid.initial_orientation)
+
+
+def _rmse_percent(model_m: np.ndarray, data_m: np.ndarray) -> float:
+    span = float(np.ptp(data_m))
+    return 100.0 * float(np.sqrt(np.mean((model_m - data_m) ** 2))) / span
+
+
+def _grid(experiments: Sequence[Experiment], settings: DensitySettings) -> RelayWeights:
+    amps = [0.5 * float(np.ptp(e.field)) + abs(float(np.mean([np.max(e.field),
+                                                                np.min(e.field)])))
+            for e in experiments]
+    field_max = max(float(np.max(np.abs(e.field))) for e in experiments)
+    scale = settings.field_scale or 0.25 * min(amps)
+    hc, he = data_grid(field_max, scale, settings.coercive_points, settings.interaction_points)
+    return RelayWeights(hc, he, np.zeros(hc.size), 0.0, 0.0, settings.initial_orientation)
+
+
+def fit_density(experiments: Sequence[Experiment],
+                settings: DensitySettings | None = None) -> DensityFit:
+    """Fit relay weights, chi (and M_0) to ``experiments``, lambda by cross-validation."""
+    settings = settings or DensitySettings()
+    exps = list(experiments)
+    if len(exps) < 2:
+        raise ValueError("fit_density needs two or more loops (one is held out at a time)")
+    grid = _grid(exps, settings)
+    cyclic = tuple(_cyclic(e, settings.history) for e in exps)
+    span = float(np.ptp(np.concatenate([e.magnetization for e in exps])))
+    scales = [span if settings.weighting == "pooled" else float(np.ptp(e.magnetization))
+              for e in exps]
+    design = [d / sc for d, sc in zip(_design(grid, exps, cyclic, settings.fit_offset),
+                                      scales, strict=True)]
+    ys = [np.asarray(e.magnetization, float) / sc for e, sc in zip(exps, scales, strict=True)]
+    lap = smoothness_operator(grid.coercive_fields, grid.interaction_fields)
+    a_all = np.vstack(design)
+    r = grid.coercive_fields.size
+    scale = float(np.sum(a_all[:, :r] ** 2)) / max(float(np.sum(lap**2)), 1e-300)
+    folds = list(range(len(exps)))
+    cv = np.empty((len(settings.penalties), len(folds)))
+    for i, rel in enumerate(settings.penalties):
+        for j, k in enumerate(folds):
+            keep = [q for q in range(len(exps)) if q != k]
+            x = _solve(np.vstack([design[q] for q in keep]),
+                       np.concatenate([ys[q] for q in keep]), lap, rel * scale)
+            cv[i, j] = _rmse_percent(design[k] @ x * scales[k], exps[k].magnetization)
+    mean = cv.mean(axis=1)
+    best = int(np.flatnonzero(mean <= mean.min() * (1.0 + 1e-9))[-1])
+    lam = settings.penalties[best]
+    x = _solve(a_all, np.concatenate(ys), lap, lam * scale)
+    fitted = _weights(grid, x, settings.fit_offset)
+    fit_error = {e.name: _rmse_percent(d @ x * sc, e.magnetization)
+                 for e, d, sc in zip(exps, design, scales, strict=True)}
+    return DensityFit(fitted, lam, tuple(settings.penalties), cv,
+                      tuple(exps[k].name for k in folds), fit_error, cyclic)
+
+
+def heldout_error(train: Sequence[Experiment], test: Experiment,
+                  settings: DensitySettings | None = None) -> tuple[DensityFit, float]:
+    """Fit on ``train`` (lambda by their own cross-validation), predict ``test``.
+
+    Returns the fit and the RMSE of the prediction, % of ``test``'s own M range [%].
+    """
+    settings = settings or DensitySettings()
+    fit = fit_density(train, settings)
+    m = predict_loop(fit.weights, test, _cyclic(test, settings.history))
+    return fit, _rmse_percent(m, test.magnetization)
