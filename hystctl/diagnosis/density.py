@@ -228,42 +228,58 @@ def _grid(experiments: Sequence[Experiment], settings: DensitySettings) -> Relay
     return RelayWeights(hc, he, np.zeros(hc.size), 0.0, 0.0, settings.initial_orientation)
 
 
-def fit_density(experiments: Sequence[Experiment],
-                settings: DensitySettings | None = None) -> DensityFit:
-    """Fit relay weights, chi (and M_0) to ``experiments``, lambda by cross-validation."""
+def _relays(exps, settings, grid) -> RelayWeights:
+    if grid is None:
+        return _grid(exps, settings)
+    hc, he = (np.asarray(g, dtype=float).ravel() for g in grid)
+    return RelayWeights(hc, he, np.zeros(hc.size), 0.0, 0.0, settings.initial_orientation)
+
+
+def _cross_validate(design, ys, scales, exps, lap, penalties, scale) -> np.ndarray:
+    """Held-out RMSE [% of the loop's range] of each loop (column) at each penalty (row)."""
+    cv = np.empty((len(penalties), len(exps)))
+    for i, rel in enumerate(penalties):
+        for k in range(len(exps)):
+            keep = [q for q in range(len(exps)) if q != k]
+            x = _solve(np.vstack([design[q] for q in keep]),
+                       np.concatenate([ys[q] for q in keep]), lap, rel * scale)
+            cv[i, k] = _rmse_percent(design[k] @ x * scales[k], exps[k].magnetization)
+    return cv
+
+
+def fit_density(experiments: Sequence[Experiment], settings: DensitySettings | None = None,
+                grid: tuple[np.ndarray, np.ndarray] | None = None) -> DensityFit:
+    """Fit relay weights, chi (and M_0) to ``experiments``, lambda by cross-validation.
+
+    ``grid`` gives the relays' (H_c, H_e) [A/m] instead of :func:`data_grid`'s
+    (e.g. the HEM's own quadrature nodes); the smoothness operator then works
+    on its distinct H_c and H_e values as grid axes.
+    """
     settings = settings or DensitySettings()
     exps = list(experiments)
     if len(exps) < 2:
         raise ValueError("fit_density needs two or more loops (one is held out at a time)")
-    grid = _grid(exps, settings)
+    relays = _relays(exps, settings, grid)
     cyclic = tuple(_cyclic(e, settings.history) for e in exps)
     span = float(np.ptp(np.concatenate([e.magnetization for e in exps])))
     scales = [span if settings.weighting == "pooled" else float(np.ptp(e.magnetization))
               for e in exps]
-    design = [d / sc for d, sc in zip(_design(grid, exps, cyclic, settings.fit_offset),
+    design = [d / sc for d, sc in zip(_design(relays, exps, cyclic, settings.fit_offset),
                                       scales, strict=True)]
     ys = [np.asarray(e.magnetization, float) / sc for e, sc in zip(exps, scales, strict=True)]
-    lap = smoothness_operator(grid.coercive_fields, grid.interaction_fields)
+    lap = smoothness_operator(relays.coercive_fields, relays.interaction_fields)
     a_all = np.vstack(design)
-    r = grid.coercive_fields.size
+    r = relays.coercive_fields.size
     scale = float(np.sum(a_all[:, :r] ** 2)) / max(float(np.sum(lap**2)), 1e-300)
-    folds = list(range(len(exps)))
-    cv = np.empty((len(settings.penalties), len(folds)))
-    for i, rel in enumerate(settings.penalties):
-        for j, k in enumerate(folds):
-            keep = [q for q in range(len(exps)) if q != k]
-            x = _solve(np.vstack([design[q] for q in keep]),
-                       np.concatenate([ys[q] for q in keep]), lap, rel * scale)
-            cv[i, j] = _rmse_percent(design[k] @ x * scales[k], exps[k].magnetization)
+    cv = _cross_validate(design, ys, scales, exps, lap, settings.penalties, scale)
     mean = cv.mean(axis=1)
     best = int(np.flatnonzero(mean <= mean.min() * (1.0 + 1e-9))[-1])
     lam = settings.penalties[best]
     x = _solve(a_all, np.concatenate(ys), lap, lam * scale)
-    fitted = _weights(grid, x, settings.fit_offset)
     fit_error = {e.name: _rmse_percent(d @ x * sc, e.magnetization)
                  for e, d, sc in zip(exps, design, scales, strict=True)}
-    return DensityFit(fitted, lam, tuple(settings.penalties), cv,
-                      tuple(exps[k].name for k in folds), fit_error, cyclic)
+    return DensityFit(_weights(relays, x, settings.fit_offset), lam, tuple(settings.penalties),
+                      cv, tuple(e.name for e in exps), fit_error, cyclic)
 
 
 def heldout_error(train: Sequence[Experiment], test: Experiment,

@@ -1,0 +1,6 @@
+"""Data generators independent of the homogenized energy model the diagnosis fits.
+
+* :mod:`.jiles_atherton` -- Jiles-Atherton hysteresis with Bertotti's dynamic
+  field, sensor effects, creep in holds and a two-phase (non-normal) pinning
+  distribution, at material scales over several decades.
+"""

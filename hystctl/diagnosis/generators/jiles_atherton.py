@@ -1,0 +1,556 @@
+"""A second, independent data generator: Jiles-Atherton hysteresis with Bertotti dynamics.
+
+The diagnosis fits the homogenized energy model (14); data made by that same
+model cannot show how it fares on a different hysteresis family.  This module
+makes the same 7-file data sets as :mod:`hystctl.diagnosis.synthetic` from a
+Jiles-Atherton (JA) model instead (Jiles & Atherton, doi:10.1016/0304-8853(86)90066-1),
+with a counterpart of every catalogued cause.
+
+The model
+---------
+Quasi-static JA in the field H_s that the material sees, effective field
+H_e = H_s + alpha M, anhysteretic M_an = M_s L(H_e / a), L(x) = coth x - 1/x, and
+
+    M = (1 - c) M_irr + c M_an,     dM_irr/dH_e = (M_an - M_irr) / (delta k),
+
+delta = sign(dH_s/dt), with dM_irr/dH_e = 0 where (M_an - M_irr) delta < 0 (the
+usual fix against negative susceptibility).  Hence
+dM/dH_s = X / (1 - alpha X) with X = (1 - c) dM_irr/dH_e + c dM_an/dH_e.
+
+Bertotti's dynamic field (doi:10.1109/20.43994): the applied field is
+H = H_s + k_cl dM/dt + k_exc sgn(dM/dt) |dM/dt|^(1/2).  Each sample solves the
+implicit step for Delta M: M + Delta M = M_static(H_s -> H - D(Delta M / dt)),
+D the dynamic field, by bisection (the left side rises and the right side
+falls with Delta M, so the root is unique), with M_static the JA equation
+integrated in H_s by fourth-order Runge-Kutta in substeps of at most
+min(a, k) / 20.  The dynamic part is thus backward Euler in time (first order;
+the test against scipy's solve_ivp checks that order), the static part exact to
+the RK4 tolerance.
+
+Creep in holds: while the applied field is held, M relaxes toward the
+anhysteretic equilibrium M_eq (the fixed point M = M_an(H + alpha M)) as
+M - M_eq proportional to (1 + tau / t_0)^(-nu), tau the time since the hold
+began: for small nu a drift linear in ln(1 + tau / t_0), as thermal after-effect
+is (Street & Woolley, doi:10.1088/0370-1298/62/9/308).
+
+Causes (``effect``) and their counterparts here: ``rate_dependence`` -- k_cl
+and k_exc (a random mix of both); ``sensor_delay`` -- the sensor reports
+M(t - tau_d); ``sensor_offset`` -- M + offset; ``thermal_relaxation`` -- the
+creep exponent nu; ``quartic_magnetostriction`` -- lambda = gamma_1 M^2 +
+gamma_2 M^4 (the strain channel); ``lognormal_coercivity`` (density shape) --
+a second JA phase with several times the pinning k, i.e. a bimodal, non-normal
+coercive spread.  ``none``: one phase, none of the above.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numba
+import numpy as np
+from scipy import signal
+
+from hystctl.diagnosis.catalogue import CAUSES, NONE
+from hystctl.diagnosis.synthetic import drives, dwell_creep, steepest_field
+from hystctl.measurements import Experiment
+from hystctl.models.base import HysteresisModel, _time_steps
+from hystctl.models.extensions import QuarticMagnetostriction, SensorDelay, SensorOffset
+
+EFFECTS = (NONE,) + CAUSES
+
+
+@dataclass(frozen=True)
+class JAParameters:
+    """One Jiles-Atherton phase with Bertotti dynamics and creep.
+
+    Attributes
+    ----------
+    saturation : float
+        M_s [A/m].
+    shape : float
+        a of the Langevin anhysteretic [A/m].
+    coupling : float
+        alpha, the mean-field (interdomain) coupling [1].
+    pinning : float
+        k, the pinning field [A/m].
+    reversibility : float
+        c, the reversible fraction [1] (0 <= c < 1).
+    classical : float
+        k_cl of the classical field k_cl dM/dt [s].
+    excess : float
+        k_exc of the excess field k_exc sgn(dM/dt)|dM/dt|^(1/2) [(A/m) (A/(m s))^(-1/2)].
+    creep_exponent : float
+        nu of the relaxation in holds [1].
+    creep_time : float
+        t_0 of the relaxation in holds [s].
+    magnetostriction : float
+        gamma_1 of lambda = gamma_1 M^2 [m^2/A^2].
+    """
+
+    saturation: float = 1.0e6
+    shape: float = 1.0e3
+    coupling: float = 1.0e-4
+    pinning: float = 1.0e3
+    reversibility: float = 0.1
+    classical: float = 0.0
+    excess: float = 0.0
+    creep_exponent: float = 0.0
+    creep_time: float = 1.0e-2
+    magnetostriction: float = 1.0e-15
+
+    def __post_init__(self) -> None:
+        for name in ("saturation", "shape", "pinning", "creep_time", "magnetostriction"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                raise ValueError(f"JAParameters.{name} = {getattr(self, name)!r} must be > 0")
+        for name in ("coupling", "classical", "excess", "creep_exponent"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+                raise ValueError(f"JAParameters.{name} = {getattr(self, name)!r} must be >= 0")
+        if not 0.0 <= self.reversibility < 1.0:
+            raise ValueError("JAParameters.reversibility must be in [0, 1)")
+
+    def vector(self) -> np.ndarray:
+        return np.array([self.saturation, self.shape, self.coupling, self.pinning,
+                         self.reversibility, self.classical, self.excess,
+                         self.creep_exponent, self.creep_time])
+
+
+# -----------------------------------------------------------------------------------
+# Compiled kernels
+# -----------------------------------------------------------------------------------
+
+@numba.njit(cache=True)
+def _langevin(x):
+    """L(x) and L'(x), by series where |x| is small (cancellation)."""
+    if abs(x) < 1e-4:
+        return x / 3.0 - x**3 / 45.0, 1.0 / 3.0 - x * x / 15.0
+    if abs(x) > 350.0:
+        return math.copysign(1.0, x) - 1.0 / x, 1.0 / (x * x)
+    s = math.sinh(x)
+    return 1.0 / math.tanh(x) - 1.0 / x, 1.0 / (x * x) - 1.0 / (s * s)
+
+
+@numba.njit(cache=True)
+def susceptibility(m, hs, delta, p):
+    """dM/dH_s of the quasi-static JA equation at (M, H_s), direction ``delta`` [1]."""
+    ms, a, alpha, k, c = p[0], p[1], p[2], p[3], p[4]
+    lang, dlang = _langevin((hs + alpha * m) / a)
+    man = ms * lang
+    mirr = (m - c * man) / (1.0 - c)
+    diff = man - mirr
+    dirr = diff / (delta * k) if diff * delta > 0.0 else 0.0
+    x = (1.0 - c) * dirr + c * ms * dlang / a
+    den = 1.0 - alpha * x
+    return x / max(den, 0.05)
+
+
+@numba.njit(cache=True)
+def _static(m, hs0, hs1, p):
+    """M after the quasi-static JA equation is integrated from H_s0 to H_s1 (RK4)."""
+    span = hs1 - hs0
+    if span == 0.0:
+        return m
+    delta = 1.0 if span > 0.0 else -1.0
+    n = int(math.ceil(abs(span) / (min(p[1], p[3]) / 20.0)))
+    h = span / n
+    x = hs0
+    for _ in range(n):
+        k1 = susceptibility(m, x, delta, p)
+        k2 = susceptibility(m + 0.5 * h * k1, x + 0.5 * h, delta, p)
+        k3 = susceptibility(m + 0.5 * h * k2, x + 0.5 * h, delta, p)
+        k4 = susceptibility(m + h * k3, x + h, delta, p)
+        m += h * (k1 + 2.0 * k2 + 2.0 * k3 + k4) / 6.0
+        x += h
+    return m
+
+
+@numba.njit(cache=True)
+def _dynamic_field(rate, p):
+    """Bertotti's dynamic field k_cl x + k_exc sgn(x)|x|^(1/2) at x = dM/dt [A/m]."""
+    return p[5] * rate + p[6] * math.copysign(math.sqrt(abs(rate)), rate)
+
+
+@numba.njit(cache=True)
+def _dynamic_step(m, hs, target, dt, p):
+    """(M, H_s) after one sample: the implicit Bertotti step, solved by bisection."""
+    f0 = _static(m, hs, target, p) - m
+    if f0 == 0.0:
+        return m, target
+    lo, hi = (0.0, f0) if f0 > 0.0 else (f0, 0.0)
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid == lo or mid == hi:
+            break
+        g = _static(m, hs, target - _dynamic_field(mid / dt, p), p) - m - mid
+        if (g > 0.0) == (f0 > 0.0):
+            lo, hi = (mid, hi) if f0 > 0.0 else (lo, mid)
+        else:
+            lo, hi = (lo, mid) if f0 > 0.0 else (mid, hi)
+    dm = 0.5 * (lo + hi)
+    return m + dm, target - _dynamic_field(dm / dt, p)
+
+
+@numba.njit(cache=True)
+def _equilibrium(h, m, p):
+    """The anhysteretic fixed point M = M_an(H + alpha M) near ``m`` [A/m]."""
+    for _ in range(200):
+        lang, _ = _langevin((h + p[2] * m) / p[1])
+        new = p[0] * lang
+        if abs(new - m) <= 1e-13 * p[0]:
+            return new
+        m = new
+    return m
+
+
+@numba.njit(cache=True)
+def trajectory(fields, dts, state, p, out):
+    """M along ``fields`` [A/m]; ``state`` = [M, H_s, H, time in hold (-1: none)], in place."""
+    dynamic = p[5] > 0.0 or p[6] > 0.0
+    for k in range(fields.size):
+        target = fields[k]
+        dt = dts[k]
+        m, hs, h_prev, held = state[0], state[1], state[2], state[3]
+        if dynamic and dt > 0.0:
+            m, hs = _dynamic_step(m, hs, target, dt, p)
+        else:
+            m, hs = _static(m, hs, target, p), target
+        if p[7] > 0.0 and dt > 0.0 and target == h_prev:
+            if held < 0.0:
+                held = 0.0
+            eq = _equilibrium(target, m, p)
+            ratio = (1.0 + (held + dt) / p[8]) / (1.0 + held / p[8])
+            m = eq + (m - eq) * ratio ** (-p[7])
+            held += dt
+        else:
+            held = -1.0
+        state[0], state[1], state[2], state[3] = m, hs, target, held
+        out[k] = m
+
+
+# -----------------------------------------------------------------------------------
+# The model
+# -----------------------------------------------------------------------------------
+
+@dataclass
+class JAState:
+    """Per phase: [M, H_s, last applied H, time in the current hold or -1] [SI]."""
+
+    phases: np.ndarray
+
+    def copy(self) -> JAState:
+        return JAState(self.phases.copy())
+
+
+class JilesAthertonModel(HysteresisModel):
+    """Volume fractions of JA phases driven by one applied field; M is their sum.
+
+    Each phase runs its own JA equation, Bertotti field and creep (phases are
+    independent, as grains of two kinds in parallel).  Starts demagnetized
+    (M = 0 at H = 0) and follows the initial curve to the first field.
+
+    Parameters
+    ----------
+    phases : sequence of JAParameters
+    fractions : sequence of float or None
+        Volume fractions [1] (default equal; they need not sum to 1).
+    """
+
+    name = "jiles_atherton"
+
+    def __init__(self, phases, fractions=None) -> None:
+        self.phases = tuple(phases)
+        self.fractions = np.asarray(fractions if fractions is not None else
+                                    [1.0 / len(self.phases)] * len(self.phases), dtype=float)
+        if self.fractions.shape != (len(self.phases),) or np.any(self.fractions < 0):
+            raise ValueError("one non-negative fraction per phase")
+        self._p = [np.ascontiguousarray(ph.vector()) for ph in self.phases]
+        self._gamma = float(np.sum(self.fractions * [ph.magnetostriction
+                                                     for ph in self.phases]))
+
+    def initial_state(self, field: float = 0.0) -> JAState:
+        st = JAState(np.array([[0.0, 0.0, 0.0, -1.0] for _ in self.phases]))
+        if field != 0.0:
+            self._run(np.array([float(field)]), np.zeros(1), st)
+        return st
+
+    def _run(self, field: np.ndarray, dts: np.ndarray, state: JAState) -> np.ndarray:
+        total = np.zeros(field.size)
+        out = np.empty(field.size)
+        for k, p in enumerate(self._p):
+            row = np.ascontiguousarray(state.phases[k])
+            trajectory(field, dts, row, p, out)
+            state.phases[k] = row
+            total += self.fractions[k] * out
+        return total
+
+    def step(self, state: JAState, field: float, dt: float = 0.0) -> float:
+        return float(self._run(np.array([float(field)]), np.array([float(dt)]), state)[0])
+
+    def magnetization(self, field: np.ndarray, time: np.ndarray | None = None,
+                      state: JAState | None = None) -> np.ndarray:
+        field = np.ascontiguousarray(field, dtype=float)
+        st = self.initial_state(float(field[0])) if state is None else state.copy()
+        return self._run(field, _time_steps(field.size, time), st)
+
+    def strain(self, magnetization: np.ndarray) -> np.ndarray:
+        """lambda = gamma_1 M^2 [1], gamma_1 the fraction-weighted magnetostriction."""
+        return self._gamma * np.asarray(magnetization, dtype=float) ** 2
+
+
+# -----------------------------------------------------------------------------------
+# Data sets
+# -----------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class JASpec:
+    """What to generate (the fields mirror :class:`~hystctl.diagnosis.synthetic.SyntheticSpec`).
+
+    Attributes
+    ----------
+    effect : str
+        ``"none"`` or a catalogue cause [-].
+    seed : int
+        Random seed (material, strength, noise) [-].
+    noise : str
+        ``"white"`` or ``"ar1"`` [-].
+    noise_level : float
+        Noise standard deviation as a fraction of each channel's range [1].
+    ar_coefficient : float
+        Lag-1 coefficient of AR(1) noise [1].
+    effect_min, effect_max : float
+        Range of the effect's RMS size in noise standard deviations [1].
+    coercive_range : tuple of float
+        Range of the pinning field k, drawn log-uniformly [A/m].
+    saturation_range : tuple of float
+        Range of M_s, drawn log-uniformly [A/m].
+    samples_per_cycle : int
+        Samples per drive period [-].
+    """
+
+    effect: str = NONE
+    seed: int = 0
+    noise: str = "white"
+    noise_level: float = 0.003
+    ar_coefficient: float = 0.8
+    effect_min: float = 1.5
+    effect_max: float = 3.0
+    coercive_range: tuple[float, float] = (10.0, 1.0e4)
+    saturation_range: tuple[float, float] = (3.0e4, 3.0e6)
+    samples_per_cycle: int = 600
+    material: str = "Jiles-Atherton (synthetic)"
+
+    def __post_init__(self) -> None:
+        if self.effect not in EFFECTS:
+            raise ValueError(f"JASpec.effect = {self.effect!r}; use one of {', '.join(EFFECTS)}")
+        if self.noise not in ("white", "ar1"):
+            raise ValueError(f"JASpec.noise = {self.noise!r}; use white or ar1")
+        if not 0 <= self.noise_level < 0.2 or not 0 <= self.ar_coefficient < 1:
+            raise ValueError("JASpec: need 0 <= noise_level < 0.2 and 0 <= ar_coefficient < 1")
+        if not 0 < self.effect_min <= self.effect_max:
+            raise ValueError("JASpec: need 0 < effect_min <= effect_max")
+        for lo, hi in (self.coercive_range, self.saturation_range):
+            if not 0 < lo <= hi:
+                raise ValueError("JASpec: ranges need 0 < low <= high")
+
+
+@dataclass(frozen=True)
+class JADataset:
+    """Generated experiments and the truth behind them (as SyntheticDataset).
+
+    Attributes
+    ----------
+    experiments : list of Experiment
+    effect : str
+    strength : dict
+        What was hidden and how strongly [SI; ``*_over_noise`` in noise sigmas].
+    params : JAParameters
+        The (first) phase's parameters, dynamics and creep included [SI].
+    amplitude : float
+        Major-loop field amplitude [A/m].
+    spec : JASpec
+    """
+
+    experiments: list[Experiment]
+    effect: str
+    strength: dict[str, float]
+    params: JAParameters
+    amplitude: float
+    spec: JASpec
+    metadata: dict[str, str] = field(default_factory=dict)
+
+
+def random_material(rng: np.random.Generator, spec: JASpec) -> tuple[JAParameters, float]:
+    """A JA phase at a log-uniform material scale and its major-loop amplitude [A/m].
+
+    k and M_s are drawn log-uniformly from the spec's ranges; a = k U(0.5, 2),
+    c = U(0.05, 0.3), alpha = U(0.1, 0.5) k / (2 M_s) (keeps 1 - alpha X well
+    above 0), and the amplitude 6 a + 2 k takes M to about 0.8 M_s.
+    """
+    def loguniform(lo, hi):
+        return float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
+
+    k = loguniform(*spec.coercive_range)
+    ms = loguniform(*spec.saturation_range)
+    a = k * float(rng.uniform(0.5, 2.0))
+    params = JAParameters(saturation=ms, shape=a, pinning=k,
+                          coupling=float(rng.uniform(0.1, 0.5)) * k / (2.0 * ms),
+                          reversibility=float(rng.uniform(0.05, 0.3)),
+                          magnetostriction=float(rng.uniform(1e-5, 1e-3)) / ms**2)
+    return params, 6.0 * a + 2.0 * k
+
+
+def _noise(rng: np.random.Generator, n: int, sigma: float, kind: str, rho: float) -> np.ndarray:
+    """White or stationary AR(1) noise of standard deviation ``sigma`` (lfilter)."""
+    w = rng.standard_normal(n)
+    if kind == "white" or rho == 0.0:
+        return sigma * w
+    w[1:] *= math.sqrt(1.0 - rho * rho)
+    return sigma * signal.lfilter([1.0], [1.0, -rho], w)
+
+
+def _simulate(model: HysteresisModel, conds) -> list[tuple[np.ndarray, np.ndarray]]:
+    out = []
+    for _, t, h, _, _ in conds:
+        m = model.magnetization(h, t)
+        out.append((m, np.asarray(model.strain(m))))
+    return out
+
+
+def effect_model(effect: str, params: JAParameters, strength: dict[str, float]
+                 ) -> HysteresisModel:
+    """The generator's model with ``effect`` at ``strength`` (keys as in JADataset)."""
+    if effect == "rate_dependence":
+        params = replace(params, classical=strength["classical"], excess=strength["excess"])
+    if effect == "thermal_relaxation":
+        params = replace(params, creep_exponent=strength["creep_exponent"])
+    if effect == "lognormal_coercivity":
+        second = replace(params, pinning=params.pinning * strength["pinning_ratio"])
+        frac = strength["second_fraction"]
+        return JilesAthertonModel((params, second), (1.0 - frac, frac))
+    model: HysteresisModel = JilesAthertonModel((params,), (1.0,))
+    if effect == "sensor_delay":
+        return SensorDelay(model, strength["delay"])
+    if effect == "sensor_offset":
+        return SensorOffset(model, strength["offset"])
+    if effect == "quartic_magnetostriction":
+        return QuarticMagnetostriction(model, strength["quartic_coefficient"])
+    return model
+
+
+def _rms_change(effect, truth, clean, conds) -> float:
+    if effect == "thermal_relaxation":
+        return dwell_creep(truth, clean, conds)
+    channel = 1 if effect == "quartic_magnetostriction" else 0
+    d = np.concatenate([a[channel] - b[channel] for a, b in zip(truth, clean, strict=True)])
+    if channel:
+        x = np.concatenate([c[0] for c in clean]) ** 2  # the part gamma_1 cannot absorb
+        d = d - x * (float(x @ d) / float(x @ x))
+    return float(np.sqrt(np.mean(d**2)))
+
+
+def _reference(effect, params, clean, conds, rng, sigma_m) -> dict[str, float]:
+    """Starting strength of ``effect`` (scaled to the target afterwards)."""
+    if effect == "rate_dependence":
+        rate = max(float(np.max(np.abs(np.diff(m) / np.diff(t))))
+                   for (m, _), (_, t, _, f, _) in zip(clean, conds, strict=True) if f > 0)
+        mix = float(rng.uniform(0.0, 1.0))
+        return {"classical": mix * 0.1 * params.pinning / rate,
+                "excess": (1.0 - mix) * 0.1 * params.pinning / math.sqrt(rate)}
+    if effect == "sensor_delay":
+        return {"delay": 2.0e-3 / max(c[3] for c in conds)}
+    if effect == "sensor_offset":
+        return {"offset": sigma_m * (1.0 if rng.uniform() < 0.5 else -1.0)}
+    if effect == "thermal_relaxation":
+        return {"creep_exponent": 0.01}
+    mmax = float(np.max(np.abs(np.concatenate([c[0] for c in clean]))))
+    return {"quartic_coefficient": -params.magnetostriction / mmax**2}
+
+
+def _calibrate(effect, params, clean, conds, target, rng, sigma_m, sigma_s):
+    """Strength whose RMS change (:func:`_rms_change`) is ``target`` noise sigmas."""
+    if effect == "lognormal_coercivity":
+        s = {"pinning_ratio": float(rng.uniform(3.0, 6.0)),
+             "second_fraction": float(rng.uniform(0.3, 0.5))}
+        truth = _simulate(effect_model(effect, params, s), conds)
+        return s, truth, _rms_change("none", truth, clean, conds) / sigma_m
+    s = _reference(effect, params, clean, conds, rng, sigma_m)
+    sigma = sigma_s if effect == "quartic_magnetostriction" else sigma_m
+    for _ in range(5):
+        truth = _simulate(effect_model(effect, params, s), conds)
+        rms = _rms_change(effect, truth, clean, conds)
+        if rms <= 0:
+            break
+        ratio = target * sigma / rms
+        if abs(ratio - 1.0) < 0.02:
+            break
+        s = {key: v * ratio for key, v in s.items()}
+    truth = _simulate(effect_model(effect, params, s), conds)
+    return s, truth, _rms_change(effect, truth, clean, conds) / sigma
+
+
+def generate(spec: JASpec) -> JADataset:
+    """A 7-file JA data set with ``spec.effect`` hidden (module docstring)."""
+    rng = np.random.default_rng(spec.seed)
+    params, amplitude = random_material(rng, spec)
+    base = effect_model(NONE, params, {})
+    conds = drives(amplitude, spec.samples_per_cycle, 1.1 * steepest_field(base, amplitude))
+    clean = _simulate(base, conds)
+    sigma_m = spec.noise_level * float(np.ptp(np.concatenate([c[0] for c in clean])))
+    sigma_s = spec.noise_level * float(np.ptp(np.concatenate([c[1] for c in clean])))
+    target = float(rng.uniform(spec.effect_min, spec.effect_max))
+    strength: dict[str, float] = {}
+    truth = clean
+    if spec.effect != NONE:
+        strength, truth, size = _calibrate(spec.effect, params, clean, conds, target, rng,
+                                           max(sigma_m, 1e-300), max(sigma_s, 1e-300))
+        strength = {**strength, "effect_rms_over_noise": size}
+    experiments = []
+    for (name, t, h, f, wave), (m, lam) in zip(conds, truth, strict=True):
+        meta = {"hystctl-data": "1", "material": spec.material, "experiment": name,
+                "frequency_Hz": f"{f:g}", "amplitude_A_per_m": f"{float(np.max(np.abs(h))):.6g}",
+                "waveform": wave, "generator": "jiles-atherton"}
+        experiments.append(Experiment(
+            name=name, field=h, time=t, metadata=meta, source=f"{name}.csv",
+            magnetization=m + _noise(rng, m.size, sigma_m, spec.noise, spec.ar_coefficient),
+            strain=lam + _noise(rng, m.size, sigma_s, spec.noise, spec.ar_coefficient)))
+    truth_params = effect_params(spec.effect, params, strength)
+    return JADataset(experiments, spec.effect, strength, truth_params, amplitude, spec)
+
+
+def effect_params(effect: str, params: JAParameters, strength: dict[str, float]
+                  ) -> JAParameters:
+    """The first phase's parameters with the hidden dynamics or creep filled in."""
+    if effect == "rate_dependence":
+        return replace(params, classical=strength["classical"], excess=strength["excess"])
+    if effect == "thermal_relaxation":
+        return replace(params, creep_exponent=strength["creep_exponent"])
+    return params
+
+
+def bertotti_coefficients(params: JAParameters, field: np.ndarray, time: np.ndarray,
+                          frequency: float) -> tuple[float, float]:
+    """First-order W_cl [J/(m^3 Hz)] and W_exc [J/(m^3 Hz^(1/2))] of one quasi-static cycle.
+
+    Along a cycle of phase phi = f t, dM/dt = f dM/dphi, so the dynamic field
+    adds mu0 k_cl f oint (dM/dphi)^2 dphi + mu0 k_exc f^(1/2) oint |dM/dphi|^(3/2) dphi
+    to the energy per cycle; the integrals are taken on the quasi-static loop
+    (``field`` over exactly one period from a top, sampled at ``time``).
+    """
+    from hystctl.measurements import MU0
+
+    static = JilesAthertonModel((replace(params, classical=0.0, excess=0.0,
+                                         creep_exponent=0.0),), (1.0,))
+    settled = static_state_after(static, field, static.initial_state(float(field[0])))
+    m = static.magnetization(field, None, settled)  # the second cycle: on the loop
+    phi = (np.asarray(time) - time[0]) * frequency
+    dm_dphi = np.diff(m) / np.diff(phi)
+    dphi = np.diff(phi)
+    return (MU0 * params.classical * float(np.sum(dm_dphi**2 * dphi)),
+            MU0 * params.excess * float(np.sum(np.abs(dm_dphi) ** 1.5 * dphi)))
+
+
+def static_state_after(model: JilesAthertonModel, field: np.ndarray, state: JAState) -> JAState:
+    """The state after running ``field`` [A/m] quasi-statically from ``state`` (a copy)."""
+    st = state.copy()
+    model._run(np.ascontiguousarray(field, dtype=float), np.zeros(len(field)), st)
+    return st
