@@ -133,13 +133,15 @@ def closed_cycles(field: np.ndarray, tolerance: float = 0.01) -> list[tuple[int,
 
     A cycle runs from one top turning point of H to the next, the tops being
     local maxima (end points included) within ``tolerance`` of the field
-    range below max H, with a bottom within ``tolerance`` above min H between them.
+    range below max H, with a bottom between them within ``tolerance`` above
+    the lowest field after the first top (so a biased drive's initial ramp from
+    0 does not count).
     """
     h = np.asarray(field, dtype=float)
     span = float(np.ptp(h))
     if h.size < 3 or span <= 0:
         return []
-    top, bottom = float(h.max()) - tolerance * span, float(h.min()) + tolerance * span
+    top = float(h.max()) - tolerance * span
     d = np.sign(np.diff(h))
     nz = np.flatnonzero(d)
     peaks = [int(nz[0])] if d[nz[0]] < 0 else []  # the history starts at a top
@@ -149,6 +151,9 @@ def closed_cycles(field: np.ndarray, tolerance: float = 0.01) -> list[tuple[int,
     if d[nz[-1]] > 0:
         peaks.append(h.size - 1)
     peaks = [p for p in peaks if h[p] >= top]
+    if not peaks:
+        return []
+    bottom = float(h[peaks[0]:].min()) + tolerance * span  # after any initial ramp
     return [(a, b) for a, b in zip(peaks[:-1], peaks[1:], strict=True)
             if float(h[a:b + 1].min()) <= bottom]
 
@@ -159,11 +164,13 @@ def _branch_value(x: np.ndarray, y: np.ndarray, level: float) -> float:
     if x.size < 2:
         return math.nan
     idx = np.argsort(np.abs(x - level), kind="stable")[:min(k, x.size)]
-    xs, ys = x[idx], y[idx]
-    if np.ptp(xs) <= 0:
+    dx = x[idx] - level
+    ys = y[idx]
+    sxx = float(dx @ dx) - float(dx.sum()) ** 2 / dx.size
+    if sxx <= 0:
         return float(np.mean(ys))
-    slope, intercept = np.polyfit(xs, ys, 1)
-    return float(intercept + slope * level)
+    slope = (float(dx @ ys) - float(dx.sum()) * float(ys.sum()) / dx.size) / sxx
+    return float(ys.mean() - slope * dx.mean())  # the line's value at dx = 0
 
 
 def _cycle_metrics(h: np.ndarray, m: np.ndarray) -> np.ndarray:
@@ -471,9 +478,13 @@ class HoldDrift:
 
 
 def holds(field: np.ndarray, min_samples: int = 10) -> list[tuple[int, int]]:
-    """Index ranges [start, stop] (inclusive) where the field stays exactly constant."""
+    """Index ranges [start, stop] (inclusive) where the field stays constant.
+
+    Constant to 1e-12 of the field range: a drive computed as h0 + (h1 - h0) k / n
+    can step by an ulp within a hold.
+    """
     h = np.asarray(field, dtype=float)
-    same = np.concatenate(([False], np.diff(h) == 0))
+    same = np.concatenate(([False], np.abs(np.diff(h)) <= 1e-12 * float(np.ptp(h))))
     out, k = [], 1
     while k < h.size:
         if same[k]:

@@ -27,7 +27,8 @@ min(a, k) / 20.  The dynamic part is thus backward Euler in time (first order;
 the test against scipy's solve_ivp checks that order), the static part exact to
 the RK4 tolerance.
 
-Creep in holds: while the applied field is held, M relaxes toward the
+Creep in holds: while the applied field is held (unchanged to 1e-12 relative:
+:func:`~hystctl.diagnosis.synthetic.drives` can step by an ulp), M relaxes toward the
 anhysteretic equilibrium M_eq (the fixed point M = M_an(H + alpha M)) as
 M - M_eq proportional to (1 + tau / t_0)^(-nu), tau the time since the hold
 began: for small nu a drift linear in ln(1 + tau / t_0), as thermal after-effect
@@ -214,7 +215,8 @@ def trajectory(fields, dts, state, p, out):
             m, hs = _dynamic_step(m, hs, target, dt, p)
         else:
             m, hs = _static(m, hs, target, p), target
-        if p[7] > 0.0 and dt > 0.0 and target == h_prev:
+        # a hold: the field unchanged to round-off (drives can step by an ulp)
+        if p[7] > 0.0 and dt > 0.0 and abs(target - h_prev) <= 1e-12 * (abs(target) + p[1]):
             if held < 0.0:
                 held = 0.0
             eq = _equilibrium(target, m, p)
