@@ -12,7 +12,8 @@ by non-negative least squares on the stacked system (scipy.optimize.nnls; the
 free offset, where fitted, as the difference of two non-negative columns), with
 L the second differences of W along H_c (each H_e row) and along H_e (each H_c
 column) of the grid.  lambda is chosen by leave-one-loop-out cross-validation
-on a log grid: each loop is held out in turn, and the lambda with the smallest
+on a log grid (decades, then the half-decades beside the best): each loop is
+held out in turn, and the lambda with the smallest
 mean held-out RMSE (as % of each loop's own M range) wins; on a tie the larger,
 smoother lambda.  Every loop is a fold, the smallest and largest included:
 with three or four loops a single interior fold picks lambda by chance, and
@@ -47,7 +48,7 @@ from hystctl.models.nonparametric import (
 )
 
 HISTORIES = ("auto", "cyclic", "as_recorded")
-PENALTY_GRID = tuple(float(x) for x in np.geomspace(1e-4, 1e3, 15))
+PENALTY_GRID = tuple(10.0**k for k in range(-4, 4))
 
 
 @dataclass(frozen=True)
@@ -64,6 +65,9 @@ class DensitySettings:
         field amplitude.
     penalties : tuple of float
         Relative smoothness penalties tried by cross-validation [1].
+    refine : bool
+        Also try the geometric midpoints between the best penalty and its
+        neighbours (half-decade steps on the default decade grid) [-].
     fit_offset : bool
         Fit a constant M_0 (else M_0 = 0) [-].
     history : str
@@ -80,6 +84,7 @@ class DensitySettings:
     interaction_points: int = 33
     field_scale: float | None = None
     penalties: tuple[float, ...] = PENALTY_GRID
+    refine: bool = True
     fit_offset: bool = False
     history: str = "auto"
     initial_orientation: str = "demagnetized"
@@ -247,6 +252,12 @@ def _cross_validate(design, ys, scales, exps, lap, penalties, scale) -> np.ndarr
     return cv
 
 
+def _best(cv: np.ndarray) -> int:
+    """Row of the smallest mean held-out error; ties (to 1e-9) go to the larger penalty."""
+    mean = cv.mean(axis=1)
+    return int(np.flatnonzero(mean <= mean.min() * (1.0 + 1e-9))[-1])
+
+
 def fit_density(experiments: Sequence[Experiment], settings: DensitySettings | None = None,
                 grid: tuple[np.ndarray, np.ndarray] | None = None) -> DensityFit:
     """Fit relay weights, chi (and M_0) to ``experiments``, lambda by cross-validation.
@@ -271,14 +282,19 @@ def fit_density(experiments: Sequence[Experiment], settings: DensitySettings | N
     a_all = np.vstack(design)
     r = relays.coercive_fields.size
     scale = float(np.sum(a_all[:, :r] ** 2)) / max(float(np.sum(lap**2)), 1e-300)
-    cv = _cross_validate(design, ys, scales, exps, lap, settings.penalties, scale)
-    mean = cv.mean(axis=1)
-    best = int(np.flatnonzero(mean <= mean.min() * (1.0 + 1e-9))[-1])
-    lam = settings.penalties[best]
+    pens = sorted(settings.penalties)
+    cv = _cross_validate(design, ys, scales, exps, lap, pens, scale)
+    if settings.refine and len(pens) > 1:
+        k = _best(cv)
+        extra = [math.sqrt(pens[j] * pens[k]) for j in (k - 1, k + 1) if 0 <= j < len(pens)]
+        cv = np.vstack([cv, _cross_validate(design, ys, scales, exps, lap, extra, scale)])
+        order = np.argsort(pens + extra, kind="stable")
+        pens, cv = [(pens + extra)[i] for i in order], cv[order]
+    lam = pens[_best(cv)]
     x = _solve(a_all, np.concatenate(ys), lap, lam * scale)
     fit_error = {e.name: _rmse_percent(d @ x * sc, e.magnetization)
                  for e, d, sc in zip(exps, design, scales, strict=True)}
-    return DensityFit(_weights(relays, x, settings.fit_offset), lam, tuple(settings.penalties),
+    return DensityFit(_weights(relays, x, settings.fit_offset), lam, tuple(pens),
                       cv, tuple(e.name for e in exps), fit_error, cyclic)
 
 
