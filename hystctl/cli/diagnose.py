@@ -8,7 +8,9 @@ from pathlib import Path
 import typer
 
 from hystctl.cli.app import app, emit, progress
+from hystctl.diagnosis.generators import jiles_atherton as ja
 from hystctl.diagnosis.synthetic import generate
+from hystctl.errors import ConfigError
 from hystctl.experiments.diagnose import (
     DiagnoseConfig,
     markdown_summary,
@@ -66,6 +68,8 @@ def diagnose_synth(
     seed: int = typer.Option(None, "--seed", help="Random seed."),
     noise: str = typer.Option(None, "--noise", help="white or ar1."),
     config_path: Path = typer.Option(None, "--config", help="YAML config (synthetic section)."),
+    generator: str = typer.Option("hem", "--generator",
+                                  help="hem (the model diagnose fits) or ja (Jiles-Atherton)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
 ) -> None:
     """Generate a 7-file synthetic data set with one hidden effect (for diagnose)."""
@@ -74,8 +78,11 @@ def diagnose_synth(
     changes = {k: v for k, v in (("effect", effect), ("seed", seed), ("noise", noise))
                if v is not None}
     spec = replace(spec, **changes)
-    ds = generate(spec)
+    if generator not in ("hem", "ja"):
+        raise ConfigError(f"--generator {generator!r}: use hem or ja")
+    ds = generate(spec) if generator == "hem" else ja.generate(ja.spec_from_synthetic(spec))
     out.mkdir(parents=True, exist_ok=True)
     paths = [str(write_experiment(out / f"{e.name}.csv", e)) for e in ds.experiments]
-    summary = {"effect": ds.effect, "strength": ds.strength, "files": paths, "seed": spec.seed}
+    summary = {"effect": ds.effect, "strength": ds.strength, "files": paths, "seed": spec.seed,
+               "generator": generator}
     emit(summary, as_json, f"wrote {len(paths)} files to {out} (hidden: {ds.effect})")

@@ -556,3 +556,15 @@ def static_state_after(model: JilesAthertonModel, field: np.ndarray, state: JASt
     st = state.copy()
     model._run(np.ascontiguousarray(field, dtype=float), np.zeros(len(field)), st)
     return st
+
+
+def spec_from_synthetic(spec) -> JASpec:
+    """The JA spec with a SyntheticSpec's effect, seed, noise and effect range.
+
+    The HEM spec's material fields (parameter spread, amplitude) have no JA
+    meaning: the material scale is drawn from JASpec's ranges instead.
+    """
+    return JASpec(effect=spec.effect, seed=spec.seed, noise=spec.noise,
+                  noise_level=spec.noise_level, ar_coefficient=spec.ar_coefficient,
+                  effect_min=spec.effect_min, effect_max=spec.effect_max,
+                  samples_per_cycle=spec.samples_per_cycle)
