@@ -421,10 +421,7 @@ def _simulate(model: HysteresisModel, conds) -> list[tuple[np.ndarray, np.ndarra
 def effect_model(effect: str, params: JAParameters, strength: dict[str, float]
                  ) -> HysteresisModel:
     """The generator's model with ``effect`` at ``strength`` (keys as in JADataset)."""
-    if effect == "rate_dependence":
-        params = replace(params, classical=strength["classical"], excess=strength["excess"])
-    if effect == "thermal_relaxation":
-        params = replace(params, creep_exponent=strength["creep_exponent"])
+    params = effect_params(effect, params, strength)
     if effect == "lognormal_coercivity":
         second = replace(params, pinning=params.pinning * strength["pinning_ratio"])
         frac = strength["second_fraction"]
