@@ -160,3 +160,27 @@ def test_rayleigh_fit_on_the_ferrite_small_loops(measured_dir):
     assert not fit.loss_exponent.contains(3.0)
     assert fit.rayleigh_constant.upper < 0.0
     assert not fit.consistent
+
+
+@pytest.mark.parametrize("effect, expected", [
+    ("sensor_delay", "sensor_delay"),
+    ("rate_dependence", "rate_dependence"),
+    ("none", "none"),
+])
+def test_lag_discrimination_tells_delay_from_dynamic_loss(effect, expected):
+    # JA sets, 1 Hz against 16 Hz major loop, white noise.  Measured at seeds 1-4:
+    # delay log ratios -13 to -18, dynamic +13 to +20, nulls |.| < 1.2 with no
+    # lag needed; with AR(1) noise two of four dynamic sets stay 'undecided' and
+    # nothing is confused.
+    ds = ja.generate(ja.JASpec(effect=effect, seed=2))
+    result = ev.lag_discrimination(ds.experiments[0], ds.experiments[2])
+    assert result.preferred == expected
+    if effect == "sensor_delay":
+        # (f_fast - f_slow) tau_d fitted: the hidden delay to within 20 %
+        assert result.delay == pytest.approx(ds.strength["delay"], rel=0.2)
+
+
+def test_lag_discrimination_needs_two_rates():
+    loops = _loops(PARAMS, seed=2)
+    with pytest.raises(ValueError, match="the second faster"):
+        ev.lag_discrimination(loops[2], loops[0])
