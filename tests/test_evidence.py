@@ -184,3 +184,27 @@ def test_lag_discrimination_needs_two_rates():
     loops = _loops(PARAMS, seed=2)
     with pytest.raises(ValueError, match="the second faster"):
         ev.lag_discrimination(loops[2], loops[0])
+
+
+@pytest.mark.slow
+def test_lag_discrimination_never_confuses_delay_and_dynamic_loss():
+    # Both generators, seeds 1-6, white and AR(1) noise: a delay is never called
+    # dynamic loss or the reverse, and a null never needs a lag.  ('undecided'
+    # is allowed: it nominates both, and the refits decide.)
+    from hystctl.diagnosis.synthetic import SyntheticSpec, generate
+
+    wrong = {"sensor_delay": {"rate_dependence", "none"},
+             "rate_dependence": {"sensor_delay", "none"},
+             "none": {"sensor_delay", "rate_dependence", "undecided"}}
+    bad = []
+    for effect, forbidden in wrong.items():
+        for seed in range(1, 7):
+            for noise in ("white", "ar1"):
+                sets = [ja.generate(ja.JASpec(effect=effect, seed=seed, noise=noise))]
+                if noise == "white" and seed <= 2:
+                    sets.append(generate(SyntheticSpec(effect=effect, seed=seed)))
+                for ds in sets:
+                    r = ev.lag_discrimination(ds.experiments[0], ds.experiments[2])
+                    if r.preferred in forbidden:
+                        bad.append((effect, seed, noise, type(ds).__name__, r.preferred))
+    assert bad == []
