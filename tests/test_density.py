@@ -75,6 +75,7 @@ def test_recovers_a_known_weight_pattern_from_hem_data():
         h = _forcs(amp, mids[k::3])
         exps.append(Experiment(f"forc{k}", h, hem.magnetization(h)))
     fit = fit_density(exps, DensitySettings(penalties=(1e-12, 1e-11), history="as_recorded",
+                                            max_samples=10**6,
                                             initial_orientation="positive"),
                       grid=(truth.coercive_fields, truth.interaction_fields))
     scale = float(np.max(truth.weights))

@@ -78,6 +78,10 @@ class DensitySettings:
         ``"loop"``: each loop's residual in units of its own M range (every loop
         counts alike, as in the held-out error); ``"pooled"``: all in units of the
         pooled range (large loops dominate, as in :func:`hystctl.fitting.fit_model`) [-].
+    max_samples : int
+        Samples per loop in the least-squares rows (every k-th; the relay states
+        are still run along the whole history, and the reported fit errors use
+        every sample) [-].
     """
 
     coercive_points: int = 16
@@ -89,6 +93,7 @@ class DensitySettings:
     history: str = "auto"
     initial_orientation: str = "demagnetized"
     weighting: str = "loop"
+    max_samples: int = 500
 
     def __post_init__(self) -> None:
         if self.weighting not in ("loop", "pooled"):
@@ -98,6 +103,8 @@ class DensitySettings:
                              f"{', '.join(HISTORIES)}")
         if not self.penalties or min(self.penalties) <= 0:
             raise ValueError("DensitySettings.penalties must be positive numbers [1]")
+        if self.max_samples < 10:
+            raise ValueError("DensitySettings.max_samples must be >= 10")
         if self.coercive_points < 3 or self.interaction_points < 3:
             raise ValueError("DensitySettings needs at least 3 points on each axis")
 
@@ -240,15 +247,15 @@ def _relays(exps, settings, grid) -> RelayWeights:
     return RelayWeights(hc, he, np.zeros(hc.size), 0.0, 0.0, settings.initial_orientation)
 
 
-def _cross_validate(design, ys, scales, exps, lap, penalties, scale) -> np.ndarray:
+def _cross_validate(design, ys, lap, penalties, scale) -> np.ndarray:
     """Held-out RMSE [% of the loop's range] of each loop (column) at each penalty (row)."""
-    cv = np.empty((len(penalties), len(exps)))
+    cv = np.empty((len(penalties), len(ys)))
     for i, rel in enumerate(penalties):
-        for k in range(len(exps)):
-            keep = [q for q in range(len(exps)) if q != k]
+        for k in range(len(ys)):
+            keep = [q for q in range(len(ys)) if q != k]
             x = _solve(np.vstack([design[q] for q in keep]),
                        np.concatenate([ys[q] for q in keep]), lap, rel * scale)
-            cv[i, k] = _rmse_percent(design[k] @ x * scales[k], exps[k].magnetization)
+            cv[i, k] = _rmse_percent(design[k] @ x, ys[k])
     return cv
 
 
@@ -275,26 +282,29 @@ def fit_density(experiments: Sequence[Experiment], settings: DensitySettings | N
     span = float(np.ptp(np.concatenate([e.magnetization for e in exps])))
     scales = [span if settings.weighting == "pooled" else float(np.ptp(e.magnetization))
               for e in exps]
-    design = [d / sc for d, sc in zip(_design(relays, exps, cyclic, settings.fit_offset),
-                                      scales, strict=True)]
-    ys = [np.asarray(e.magnetization, float) / sc for e, sc in zip(exps, scales, strict=True)]
+    rows = [slice(None, None, max(1, -(-len(e) // settings.max_samples))) for e in exps]
+    design = [d[rw] / sc for d, rw, sc in zip(_design(relays, exps, cyclic, settings.fit_offset),
+                                              rows, scales, strict=True)]
+    ys = [np.asarray(e.magnetization, float)[rw] / sc
+          for e, rw, sc in zip(exps, rows, scales, strict=True)]
     lap = smoothness_operator(relays.coercive_fields, relays.interaction_fields)
     a_all = np.vstack(design)
     r = relays.coercive_fields.size
     scale = float(np.sum(a_all[:, :r] ** 2)) / max(float(np.sum(lap**2)), 1e-300)
     pens = sorted(settings.penalties)
-    cv = _cross_validate(design, ys, scales, exps, lap, pens, scale)
+    cv = _cross_validate(design, ys, lap, pens, scale)
     if settings.refine and len(pens) > 1:
         k = _best(cv)
         extra = [math.sqrt(pens[j] * pens[k]) for j in (k - 1, k + 1) if 0 <= j < len(pens)]
-        cv = np.vstack([cv, _cross_validate(design, ys, scales, exps, lap, extra, scale)])
+        cv = np.vstack([cv, _cross_validate(design, ys, lap, extra, scale)])
         order = np.argsort(pens + extra, kind="stable")
         pens, cv = [(pens + extra)[i] for i in order], cv[order]
     lam = pens[_best(cv)]
     x = _solve(a_all, np.concatenate(ys), lap, lam * scale)
-    fit_error = {e.name: _rmse_percent(d @ x * sc, e.magnetization)
-                 for e, d, sc in zip(exps, design, scales, strict=True)}
-    return DensityFit(_weights(relays, x, settings.fit_offset), lam, tuple(pens),
+    weights = _weights(relays, x, settings.fit_offset)
+    fit_error = {e.name: _rmse_percent(predict_loop(weights, e, c), e.magnetization)
+                 for e, c in zip(exps, cyclic, strict=True)}
+    return DensityFit(weights, lam, tuple(pens),
                       cv, tuple(e.name for e in exps), fit_error, cyclic)
 
 
