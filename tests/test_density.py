@@ -166,3 +166,15 @@ def test_every_inside_loop_is_predicted_within_3_percent(measured_dir, name, hel
     train = [e for k, e in enumerate(loops) if k != held]
     fit, err = heldout_error(train, loops[held])
     assert err < 3.0, f"{name} loop {held + 1}: {err:.2f} % (measured {measured} %)"
+
+
+@pytest.mark.slow
+def test_penalty_choice_survives_round_off(measured_dir):
+    # the house rule: data perturbed at 1e-12 must not move the CV choice
+    loops = _measured(measured_dir, "mnzn-ferrite")
+    rng = np.random.default_rng(0)
+    shaken = [e.with_(magnetization=e.magnetization * (1 + 1e-12 * rng.standard_normal(len(e))))
+              for e in loops]
+    a, b = fit_density(loops), fit_density(shaken)
+    assert a.penalty == b.penalty
+    np.testing.assert_allclose(list(a.fit_error.values()), list(b.fit_error.values()), rtol=1e-6)

@@ -208,3 +208,14 @@ def test_lag_discrimination_never_confuses_delay_and_dynamic_loss():
                     if r.preferred in forbidden:
                         bad.append((effect, seed, noise, type(ds).__name__, r.preferred))
     assert bad == []
+
+
+def test_lag_verdict_survives_round_off():
+    ds = ja.generate(ja.JASpec(effect="sensor_delay", seed=2))
+    rng = np.random.default_rng(0)
+    slow, fast = (e.with_(magnetization=e.magnetization * (1 + 1e-12 * rng.standard_normal(len(e))))
+                  for e in (ds.experiments[0], ds.experiments[2]))
+    a = ev.lag_discrimination(ds.experiments[0], ds.experiments[2])
+    b = ev.lag_discrimination(slow, fast)
+    assert a.preferred == b.preferred
+    assert b.log_evidence == pytest.approx(a.log_evidence, rel=1e-6)
