@@ -219,3 +219,39 @@ def test_lag_verdict_survives_round_off():
     b = ev.lag_discrimination(slow, fast)
     assert a.preferred == b.preferred
     assert b.log_evidence == pytest.approx(a.log_evidence, rel=1e-6)
+
+
+@pytest.mark.parametrize("effect", ["none", "rate_dependence", "sensor_delay",
+                                    "thermal_relaxation", "sensor_offset"])
+def test_collect_hints_at_the_hidden_cause(effect):
+    # JA 7-file sets (seed 1, white noise): the model-free evidence alone names the
+    # four causes it can see, and nothing for a null
+    ds = ja.generate(ja.JASpec(effect=effect, seed=1))
+    summary = ev.collect(ds.experiments)
+    assert summary.hinted == (() if effect == "none" else (effect,))
+    assert len(summary.rate_groups) == 1 and len(summary.rate_groups[0].loops) == 3
+    assert len(summary.holds) == 4 and len(summary.loops) == 5
+
+
+@pytest.mark.slow
+def test_collect_never_hints_a_wrong_cause():
+    # seeds 1-6, white and AR(1): a hint is the hidden cause or, where the lag
+    # test is undecided, the other lag cause; nulls and the causes model-free
+    # evidence cannot see (quartic strain, density shape) hint nothing.
+    allowed = {"rate_dependence": {"rate_dependence", "sensor_delay"},
+               "sensor_delay": {"sensor_delay", "rate_dependence"},
+               "thermal_relaxation": {"thermal_relaxation"},
+               "sensor_offset": {"sensor_offset"}}
+    bad, missed = [], []
+    for effect in ("none", "rate_dependence", "sensor_delay", "thermal_relaxation",
+                   "sensor_offset", "quartic_magnetostriction", "lognormal_coercivity"):
+        for seed in range(1, 7):
+            for noise in ("white", "ar1"):
+                ds = ja.generate(ja.JASpec(effect=effect, seed=seed, noise=noise))
+                hinted = set(ev.collect(ds.experiments).hinted)
+                if hinted - allowed.get(effect, set()):
+                    bad.append((effect, seed, noise, sorted(hinted)))
+                if effect in allowed and effect not in hinted:
+                    missed.append((effect, seed, noise))
+    assert bad == []
+    assert len(missed) <= 2, missed

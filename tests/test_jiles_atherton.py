@@ -185,7 +185,7 @@ def test_each_effect_is_hidden_at_the_drawn_size(effect):
 
 def test_two_phase_pinning_is_a_different_loop():
     ds = ja.generate(ja.JASpec(effect="lognormal_coercivity", seed=4))
-    assert 3.0 <= ds.strength["pinning_ratio"] <= 6.0
+    assert 1.0 / 6.0 <= ds.strength["pinning_ratio"] <= 1.0 / 3.0
     assert ds.strength["effect_rms_over_noise"] > 3.0  # a change of loop shape, not subtle
 
 

@@ -23,17 +23,23 @@ constant during a hold.  So, directly from the data:
 
 Intervals
 ---------
-Per loop: a moving-block bootstrap over the noise.  The residual of M about a
+Per loop: a parametric bootstrap over the noise.  The residual of M about a
 Savitzky-Golay smoothing along the samples (window about 1/30 of a cycle,
-quadratic) is resampled in blocks as long as its integrated autocorrelation
-time (so AR(1) noise keeps its correlation), added back to the smoothing and
-the metrics recomputed; the interval is the 2.5-97.5 % percentile range of
-:data:`BOOTSTRAP_REPLICATES` replicates from a fixed seed.  The smoothing's own
-bias at sharp corners goes into the residual, which makes the intervals
-conservative, never optimistic.  Fits across loops (loss separation, Rayleigh):
-a parametric bootstrap that redraws each loop's value from a normal with that
-loop's bootstrap standard error (widened by sqrt(chi^2 / dof) where the fit has
-residual degrees of freedom and misfits them), refitted with the same
+quadratic: short enough to follow the loop) is taken as filtered AR(1) noise;
+its variance and lag-1 autocorrelation, corrected for what the smoothing
+removes (:func:`noise_model`), give the noise's sigma and rho.  Replicates add
+fresh AR(1) noise to the smoothing and recompute the metrics; the interval is
+the 2.5-97.5 % percentile range of :data:`BOOTSTRAP_REPLICATES` replicates from
+a fixed seed, re-centred on the estimate from the data.  (Resampling the
+residual itself would miss the slow part of correlated noise that the
+smoothing absorbs, and give intervals several times too narrow for AR(1)
+noise.)  The smoothing's own bias at sharp corners goes into the residual,
+which makes the intervals conservative, never optimistic.
+
+Fits across loops (loss separation, Rayleigh): a parametric bootstrap that
+redraws each loop's value from a normal with that loop's bootstrap standard
+error (widened by sqrt(chi^2 / dof) where the fit has residual degrees of
+freedom and misfits them), refitted with the same
 constraints.  Holds: ordinary least squares in ln t with the variance widened
 by the residuals' integrated autocorrelation time.
 """
@@ -192,20 +198,60 @@ def _all_cycles(h: np.ndarray, m: np.ndarray, cycles) -> np.ndarray:
     return np.mean([_cycle_metrics(h[a:b + 1], m[a:b + 1]) for a, b in cycles], axis=0)
 
 
+SMOOTHING_ORDER = 2
+"""Polynomial order of the Savitzky-Golay smoothing behind the noise residual [-]."""
+
+
+def _window(samples_per_cycle: int, n: int) -> int:
+    """Odd smoothing window of about 1/30 cycle (>= 5, <= n) [-]."""
+    window = max(5, (samples_per_cycle // 30) | 1)
+    return min(window, n - (1 - n % 2))
+
+
 def noise_residual(magnetization: np.ndarray, samples_per_cycle: int) -> np.ndarray:
     """M minus its Savitzky-Golay smoothing (window ~ 1/30 cycle, quadratic) [A/m]."""
     m = np.asarray(magnetization, dtype=float)
-    window = max(5, (samples_per_cycle // 30) | 1)
-    window = min(window, m.size - (1 - m.size % 2))
+    window = _window(samples_per_cycle, m.size)
     if window < 5:
         return np.zeros_like(m)
-    return m - signal.savgol_filter(m, window, 2, mode="interp")
+    return m - signal.savgol_filter(m, window, SMOOTHING_ORDER, mode="interp")
 
 
-def _block_resample(r: np.ndarray, block: int, rng: np.random.Generator) -> np.ndarray:
-    starts = rng.integers(0, r.size - block + 1, size=-(-r.size // block))
-    idx = (starts[:, None] + np.arange(block)[None, :]).ravel()[:r.size]
-    return r[idx]
+def ar1_noise(rng: np.random.Generator, n: int, sigma: float, rho: float) -> np.ndarray:
+    """Stationary AR(1) noise of standard deviation ``sigma`` and lag-1 coefficient ``rho``."""
+    w = rng.standard_normal(n)
+    if rho == 0.0:
+        return sigma * w
+    w[1:] *= math.sqrt(1.0 - rho * rho)
+    return sigma * signal.lfilter([1.0], [1.0, -rho], w)
+
+
+def noise_model(residual: np.ndarray, window: int) -> tuple[float, float]:
+    """(sigma [A/m], rho [1]) of AR(1) noise that leaves ``residual`` after the smoothing.
+
+    The residual is the noise passed through k = delta - (Savitzky-Golay kernel),
+    whose autocovariance is gamma_r(l) = sum_d a(d) sigma^2 rho^|l - d| with
+    a = k (*) k.  A short window removes the slow part of correlated noise, so
+    the residual's own spread and correlation understate it; matching the
+    residual's lag-1 autocorrelation to gamma_r(1) / gamma_r(0) gives rho, and
+    its variance over gamma_r(0) / sigma^2 gives sigma.
+    """
+    k = -signal.savgol_coeffs(window, SMOOTHING_ORDER)
+    k[window // 2] += 1.0
+    a = np.correlate(k, k, mode="full")
+    d = np.arange(-(window - 1), window)
+    rhos = np.linspace(0.0, 0.98, 99)
+    g0 = np.array([np.sum(a * r ** np.abs(d)) for r in rhos])
+    g1 = np.array([np.sum(a * r ** np.abs(1 - d)) for r in rhos])
+    inner = residual[window:-window] if residual.size > 4 * window else residual
+    inner = inner - inner.mean()
+    var = float(inner @ inner) / max(inner.size, 1)
+    if var <= 0:
+        return 0.0, 0.0
+    r1 = float(inner[:-1] @ inner[1:]) / (var * max(inner.size - 1, 1))
+    curve = np.maximum.accumulate(g1 / g0)
+    rho = float(np.interp(r1, curve, rhos))
+    return math.sqrt(var / float(np.interp(rho, rhos, g0))), rho
 
 
 def loop_metrics(experiment: Experiment, seed: int = 0,
@@ -223,9 +269,9 @@ def loop_metrics(experiment: Experiment, seed: int = 0,
     value = _all_cycles(h, m, cycles)
     resid = noise_residual(m, per_cycle)
     smooth = m - resid
-    block = max(1, int(math.ceil(autocorrelation_factor([resid]))))
+    sigma, rho = noise_model(resid, _window(per_cycle, m.size))
     rng = np.random.default_rng(seed)
-    reps = np.array([_all_cycles(h, smooth + _block_resample(resid, block, rng), cycles)
+    reps = np.array([_all_cycles(h, smooth + ar1_noise(rng, m.size, sigma, rho), cycles)
                      for _ in range(replicates)])
     q = 100.0 * np.array([0.5 - LEVEL / 2, 0.5 + LEVEL / 2])
     lo, hi = np.percentile(reps, q, axis=0)
@@ -236,8 +282,8 @@ def loop_metrics(experiment: Experiment, seed: int = 0,
     amp = 0.5 * float(np.mean([np.ptp(h[a:b + 1]) for a, b in cycles]))
     return LoopMetrics(
         experiment.name, experiment.frequency, amp, *est, cycles=len(cycles),
-        interval_method=f"moving-block bootstrap of the noise residual (block {block}, "
-                        f"{replicates} replicates, seed {seed})")
+        interval_method=f"parametric AR(1) bootstrap of the noise (sigma {sigma:.4g} A/m, "
+                        f"rho {rho:.3f}; {replicates} replicates, seed {seed})")
 
 
 # -----------------------------------------------------------------------------------
@@ -669,3 +715,133 @@ def lag_discrimination(slow: Experiment, fast: Experiment) -> LagDiscrimination:
     return LagDiscrimination(float(f_slow), float(f_fast), tau,
                              math.sqrt(rss_delay / mf.size), c_best, p_best,
                              math.sqrt(rss_dyn / mf.size), log_ev, log_lag, preferred)
+
+
+# -----------------------------------------------------------------------------------
+# All of it for one data set
+# -----------------------------------------------------------------------------------
+
+HINT_THRESHOLD = 5.0
+"""Score above which a cause is hinted (z-scores and log likelihood ratios alike) [1]."""
+
+
+@dataclass(frozen=True)
+class RateGroup:
+    """Loops along the same field path at different frequencies.
+
+    Attributes
+    ----------
+    loops : tuple of LoopMetrics
+        By increasing frequency [-].
+    contrast : RateContrast
+    separation : LossSeparation or None
+        With three or more frequencies [-].
+    lag : LagDiscrimination
+        Lowest against highest frequency [-].
+    """
+
+    loops: tuple[LoopMetrics, ...]
+    contrast: RateContrast
+    separation: LossSeparation | None
+    lag: LagDiscrimination
+
+
+@dataclass(frozen=True)
+class EvidenceSummary:
+    """The model-free evidence of a data set and the causes it hints at.
+
+    Attributes
+    ----------
+    loops : tuple of LoopMetrics
+        Every periodic experiment with a complete cycle [-].
+    rate_groups : tuple of RateGroup
+        Same field path, two or more frequencies [-].
+    holds : tuple of HoldDrift
+        Every hold of every timed experiment [-].
+    centre : Estimate or None
+        Inverse-variance mean of the centres of the symmetric loops [A/m].
+    scores : dict
+        Cause -> score [1]: ``rate_dependence`` / ``sensor_delay``: the largest
+        rate-contrast z of a group whose lag test does not point to the other
+        cause; ``thermal_relaxation``: the largest |slope / standard error| of a
+        hold; ``sensor_offset``: |centre| / its standard error.
+    """
+
+    loops: tuple[LoopMetrics, ...]
+    rate_groups: tuple[RateGroup, ...]
+    holds: tuple[HoldDrift, ...]
+    centre: Estimate | None
+    scores: dict[str, float]
+
+    @property
+    def hinted(self) -> tuple[str, ...]:
+        """Causes whose score exceeds :data:`HINT_THRESHOLD`, highest first."""
+        ranked = sorted(self.scores.items(), key=lambda kv: (-kv[1], kv[0]))
+        return tuple(c for c, s in ranked if s > HINT_THRESHOLD)
+
+
+def same_path_groups(experiments: Sequence[Experiment], tolerance: float = 0.01
+                     ) -> list[list[int]]:
+    """Indices of periodic experiments sharing amplitude, bias and waveform (2+ rates)."""
+    keys = []
+    for k, e in enumerate(experiments):
+        f = e.frequency
+        if not f or f <= 0 or e.time is None or not closed_cycles(e.field):
+            continue
+        h = np.asarray(e.field, float)
+        keys.append((k, 0.5 * float(np.ptp(h)), 0.5 * float(h.max() + h.min()),
+                     e.metadata.get("waveform", ""), f))
+    groups: list[list[int]] = []
+    for k, amp, bias, wave, _ in keys:
+        for g in groups:
+            _, amp0, bias0, wave0, _ = next(x for x in keys if x[0] == g[0])
+            if wave == wave0 and abs(amp - amp0) <= tolerance * amp0 \
+                    and abs(bias - bias0) <= tolerance * amp0:
+                g.append(k)
+                break
+        else:
+            groups.append([k])
+    freq = {k: f for k, *_, f in keys}
+    return [sorted(g, key=lambda k: freq[k]) for g in groups if len({freq[k] for k in g}) > 1]
+
+
+def _centre(loops: Sequence[LoopMetrics], experiments: Sequence[Experiment]) -> Estimate | None:
+    sym = [lp for lp, e in zip(loops, experiments, strict=True)
+           if abs(float(np.max(e.field) + np.min(e.field))) <= 0.01 * float(np.ptp(e.field))]
+    if not sym:
+        return None
+    se = np.array([max(lp.centre.standard_error, 1e-300) for lp in sym])
+    w = 1.0 / se**2
+    value = float(np.sum(w * [lp.centre.value for lp in sym]) / np.sum(w))
+    half = stats.norm.ppf(0.5 + LEVEL / 2) / math.sqrt(float(np.sum(w)))
+    return Estimate(value, value - half, value + half)
+
+
+def collect(experiments: Sequence[Experiment], seed: int = 0) -> EvidenceSummary:
+    """:class:`EvidenceSummary` of a data set (every test the data allow)."""
+    exps = list(experiments)
+    periodic = [k for k, e in enumerate(exps) if closed_cycles(e.field)]
+    metrics = {k: loop_metrics(exps[k], seed=seed) for k in periodic}
+    groups = []
+    for g in same_path_groups(exps):
+        loops = tuple(metrics[k] for k in g)
+        sep = loss_separation(loops, seed=seed) if len(loops) >= 3 else None
+        groups.append(RateGroup(loops, rate_contrast(loops), sep,
+                                lag_discrimination(exps[g[0]], exps[g[-1]])))
+    holds = tuple(d for e in exps if e.time is not None for d in hold_drift(e))
+    centre = _centre([metrics[k] for k in periodic], [exps[k] for k in periodic])
+    scores = {"rate_dependence": 0.0, "sensor_delay": 0.0, "thermal_relaxation": 0.0,
+              "sensor_offset": 0.0}
+    for grp in groups:
+        z = grp.contrast.z_score
+        if grp.lag.preferred in ("rate_dependence", "undecided"):
+            scores["rate_dependence"] = max(scores["rate_dependence"], z)
+        if grp.lag.preferred in ("sensor_delay", "undecided"):
+            scores["sensor_delay"] = max(scores["sensor_delay"], z)
+    if holds:
+        scores["thermal_relaxation"] = max(abs(d.slope.value) / max(d.slope.standard_error,
+                                                                    1e-300) for d in holds)
+    if centre is not None:
+        scores["sensor_offset"] = abs(centre.value) / max(centre.standard_error, 1e-300)
+    return EvidenceSummary(tuple(metrics[k] for k in periodic), tuple(groups), holds, centre,
+                           scores)

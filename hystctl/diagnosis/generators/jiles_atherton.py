@@ -39,8 +39,11 @@ and k_exc (a random mix of both); ``sensor_delay`` -- the sensor reports
 M(t - tau_d); ``sensor_offset`` -- M + offset; ``thermal_relaxation`` -- the
 creep exponent nu; ``quartic_magnetostriction`` -- lambda = gamma_1 M^2 +
 gamma_2 M^4 (the strain channel); ``lognormal_coercivity`` (density shape) --
-a second JA phase with several times the pinning k, i.e. a bimodal, non-normal
-coercive spread.  ``none``: one phase, none of the above.
+a second, softer JA phase (1/6 to 1/3 of the pinning k, 30-50 % of the volume),
+i.e. a bimodal, non-normal coercive spread; softer, so that the drive that
+saturates the first phase saturates both and the loops stay symmetric (a harder,
+unsaturated phase leaves them off-centre after one cycle).  ``none``: one
+phase, none of the above.
 """
 
 from __future__ import annotations
@@ -50,9 +53,9 @@ from dataclasses import dataclass, field, replace
 
 import numba
 import numpy as np
-from scipy import signal
 
 from hystctl.diagnosis.catalogue import CAUSES, NONE
+from hystctl.diagnosis.evidence import ar1_noise
 from hystctl.diagnosis.synthetic import drives, dwell_creep, steepest_field
 from hystctl.measurements import Experiment
 from hystctl.models.base import HysteresisModel, _time_steps
@@ -402,12 +405,8 @@ def random_material(rng: np.random.Generator, spec: JASpec) -> tuple[JAParameter
 
 
 def _noise(rng: np.random.Generator, n: int, sigma: float, kind: str, rho: float) -> np.ndarray:
-    """White or stationary AR(1) noise of standard deviation ``sigma`` (lfilter)."""
-    w = rng.standard_normal(n)
-    if kind == "white" or rho == 0.0:
-        return sigma * w
-    w[1:] *= math.sqrt(1.0 - rho * rho)
-    return sigma * signal.lfilter([1.0], [1.0, -rho], w)
+    """White or stationary AR(1) noise of standard deviation ``sigma``."""
+    return ar1_noise(rng, n, sigma, 0.0 if kind == "white" else rho)
 
 
 def _simulate(model: HysteresisModel, conds) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -459,8 +458,6 @@ def _reference(effect, params, clean, conds, rng, sigma_m) -> dict[str, float]:
         return {"delay": 2.0e-3 / max(c[3] for c in conds)}
     if effect == "sensor_offset":
         return {"offset": sigma_m * (1.0 if rng.uniform() < 0.5 else -1.0)}
-    if effect == "thermal_relaxation":
-        return {"creep_exponent": 0.01}
     mmax = float(np.max(np.abs(np.concatenate([c[0] for c in clean]))))
     return {"quartic_coefficient": -params.magnetostriction / mmax**2}
 
@@ -468,10 +465,12 @@ def _reference(effect, params, clean, conds, rng, sigma_m) -> dict[str, float]:
 def _calibrate(effect, params, clean, conds, target, rng, sigma_m, sigma_s):
     """Strength whose RMS change (:func:`_rms_change`) is ``target`` noise sigmas."""
     if effect == "lognormal_coercivity":
-        s = {"pinning_ratio": float(rng.uniform(3.0, 6.0)),
+        s = {"pinning_ratio": float(rng.uniform(1.0 / 6.0, 1.0 / 3.0)),
              "second_fraction": float(rng.uniform(0.3, 0.5))}
         truth = _simulate(effect_model(effect, params, s), conds)
         return s, truth, _rms_change("none", truth, clean, conds) / sigma_m
+    if effect == "thermal_relaxation":
+        return _calibrate_creep(params, clean, conds, target * sigma_m, sigma_m)
     s = _reference(effect, params, clean, conds, rng, sigma_m)
     sigma = sigma_s if effect == "quartic_magnetostriction" else sigma_m
     for _ in range(5):
@@ -485,6 +484,35 @@ def _calibrate(effect, params, clean, conds, target, rng, sigma_m, sigma_s):
         s = {key: v * ratio for key, v in s.items()}
     truth = _simulate(effect_model(effect, params, s), conds)
     return s, truth, _rms_change(effect, truth, clean, conds) / sigma
+
+
+def _calibrate_creep(params, clean, conds, target: float, sigma_m: float):
+    """Creep exponent whose in-hold creep (:func:`dwell_creep`) is ``target`` [A/m].
+
+    The creep is not monotonic in nu: a large nu relaxes M to equilibrium within
+    the first samples of a hold, after which the hold is flat again.  So nu is
+    scanned on a log grid 1e-4 - 3 and the target found by bisection on the
+    rising side of the peak (the peak itself where it falls short).
+    """
+    def creep(nu):
+        s = {"creep_exponent": float(nu)}
+        truth = _simulate(effect_model("thermal_relaxation", params, s), conds)
+        return dwell_creep(truth, clean, conds), s, truth
+
+    grid = np.geomspace(1e-4, 3.0, 10)
+    runs = [creep(nu) for nu in grid]
+    peak = int(np.argmax([r[0] for r in runs]))
+    below = [k for k in range(peak) if runs[k][0] < target]
+    if runs[peak][0] <= target or not below:
+        best = runs[peak] if runs[peak][0] <= target else runs[0]
+    else:
+        lo, hi = math.log(grid[below[-1]]), math.log(grid[below[-1] + 1])
+        for _ in range(8):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if creep(math.exp(mid))[0] < target else (lo, mid)
+        best = creep(math.exp(0.5 * (lo + hi)))
+    value, s, truth = best
+    return s, truth, value / sigma_m
 
 
 def generate(spec: JASpec) -> JADataset:
