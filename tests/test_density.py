@@ -178,3 +178,18 @@ def test_penalty_choice_survives_round_off(measured_dir):
     a, b = fit_density(loops), fit_density(shaken)
     assert a.penalty == b.penalty
     np.testing.assert_allclose(list(a.fit_error.values()), list(b.fit_error.values()), rtol=1e-6)
+
+
+def test_dynamic_loss_wraps_the_relay_population_like_the_hem():
+    from hystctl.models.extensions import DynamicLossHEM
+
+    hem = HomogenizedEnergyModel(TERFENOL_D, QuadratureSettings(16, 16, 8, 4.0))
+    relays = NonparametricRelayModel(_hem_as_relays(hem))
+    t = np.arange(1201) / (600 * 8.0)
+    h = 1.0e5 * np.sin(2 * np.pi * 8.0 * t)
+    for tau, g in ((3e-7, 0.0), (0.0, 1.5e-3), (2e-7, 1e-3)):
+        np.testing.assert_allclose(DynamicLossHEM(relays, tau, g).magnetization(h, t),
+                                   DynamicLossHEM(hem, tau, g).magnetization(h, t),
+                                   rtol=0, atol=1e-8 * 8e5)
+    with pytest.raises(NotImplementedError, match="no strain model"):
+        relays.strain(np.ones(3))

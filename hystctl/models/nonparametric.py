@@ -53,6 +53,8 @@ class RelayWeights:
         M_0 [A/m].
     initial_orientation : str
         Relay state before the first input, as in HEMParameters [-].
+    magnetoelastic_coupling : float or None
+        zeta of the strain zeta M^2 [m^2/A^2]; None: no strain model.
     """
 
     coercive_fields: np.ndarray
@@ -61,6 +63,7 @@ class RelayWeights:
     susceptibility: float = 0.0
     offset: float = 0.0
     initial_orientation: str = "demagnetized"
+    magnetoelastic_coupling: float | None = None
 
     def __post_init__(self) -> None:
         n = np.shape(self.coercive_fields)
@@ -143,7 +146,11 @@ class NonparametricRelayModel(HysteresisModel):
 
     The step runs the same compiled relay kernels as the homogenized energy
     model (:mod:`hystctl.models._relay_kernels`), with slope chi, offset M_0 and
-    jump scale 1.  No strain model: the measured loops it is fitted to have none.
+    jump scale 1.  It exposes the same relay arrays and affine map as
+    :class:`~hystctl.models.hem.HomogenizedEnergyModel` (``_up``, ``_down``,
+    ``_weights``, ``slope``, ``offset``, ``jump_scale``, :meth:`output`), so the
+    dynamic-loss extensions of :mod:`hystctl.models.extensions` wrap it as they
+    wrap the HEM.  Strain zeta M^2 where ``magnetoelastic_coupling`` is given.
 
     Parameters
     ----------
@@ -156,6 +163,12 @@ class NonparametricRelayModel(HysteresisModel):
         self.weights = weights
         self._w = np.ascontiguousarray(weights.weights, dtype=float)
         up, down = weights.up_thresholds, weights.down_thresholds
+        self._weights = self._w
+        self._up = np.ascontiguousarray(up, dtype=float)
+        self._down = np.ascontiguousarray(down, dtype=float)
+        self.slope = float(weights.susceptibility)
+        self.offset = float(weights.offset)
+        self.jump_scale = 1.0
         up_perm = np.argsort(up, kind="stable")
         down_perm = np.argsort(down, kind="stable")
         self._thresholds = np.ascontiguousarray(np.vstack([up[up_perm], down[down_perm]]))
@@ -165,6 +178,17 @@ class NonparametricRelayModel(HysteresisModel):
         orient = initial_orientation(self.weights, field)
         return RelayState(orient, float(field),
                           np.array([kern.irreversible_sum(self._w, orient), 0.0]))
+
+    def output(self, state: RelayState) -> float:
+        """M [A/m] for the current relay state and field (full sum, no cache)."""
+        return self.slope * state.field + self.offset + float(self._w @ state.orientation)
+
+    def strain(self, magnetization: np.ndarray) -> np.ndarray:
+        """zeta M^2 [1] where a coupling is given."""
+        zeta = self.weights.magnetoelastic_coupling
+        if zeta is None:
+            raise NotImplementedError("this relay population has no strain model")
+        return zeta * np.asarray(magnetization, dtype=float) ** 2
 
     def state_after(self, history: np.ndarray) -> RelayState:
         """State at the end of a field ``history`` [A/m] (e.g. one cycle run before a loop)."""
