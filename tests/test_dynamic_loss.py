@@ -83,16 +83,22 @@ def test_evidence_separation_names_the_term(kind):
     # the other at 0
     model = RateDependentHEM(BASE, 1e-6) if kind == "classical" else ExcessLossHEM(BASE, 5e-3)
     rng = np.random.default_rng(7)
-    loops = []
+    exps = []
     for f in (0.0625, *FREQUENCIES):
         t, h = _drive(f)
         m = model.magnetization(h, t)
         m = m + 5e-5 * np.ptp(m) * rng.standard_normal(m.size)
-        loops.append(ev.loop_metrics(Experiment(f"{f:g}", h, m, time=t,
-                                                metadata={"frequency_Hz": f"{f:g}"})))
+        exps.append(Experiment(f"{f:g}", h, m, time=t, metadata={"frequency_Hz": f"{f:g}"}))
+    loops = [ev.loop_metrics(e) for e in exps]
     sep = ev.loss_separation(loops)
     present, absent = (sep.classical, sep.excess) if kind == "classical" else \
         (sep.excess, sep.classical)
     assert present.lower > 0.0
     assert absent.lower == 0.0
     assert sep.hysteresis.contains(_area(BASE, 1.0))
+    # the separation mapped back onto the model's coefficient (a refit's start):
+    # measured 0.94e-6 for tau = 1e-6 s and 5.11e-3 for g = 5e-3; 15 % allowed
+    i_cl, i_exc = ev.bertotti_integrals(exps[0])
+    estimate = sep.classical.value / i_cl if kind == "classical" else sep.excess.value / i_exc
+    truth = model.time_constant if kind == "classical" else model.excess_coefficient
+    assert estimate == pytest.approx(truth, rel=0.15)

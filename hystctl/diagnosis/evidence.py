@@ -845,3 +845,29 @@ def collect(experiments: Sequence[Experiment], seed: int = 0) -> EvidenceSummary
         scores["sensor_offset"] = abs(centre.value) / max(centre.standard_error, 1e-300)
     return EvidenceSummary(tuple(metrics[k] for k in periodic), tuple(groups), holds, centre,
                            scores)
+
+
+def bertotti_integrals(experiment: Experiment) -> tuple[float, float]:
+    """The loop integrals that turn loss-separation coefficients into field coefficients.
+
+    Over one cycle of phase phi = f t (the last complete one, M smoothed as in
+    :func:`noise_residual`), a dynamic field k_cl dM/dt + k_exc sgn(dM/dt)
+    |dM/dt|^(1/2) adds k_cl f I_cl + k_exc f^(1/2) I_exc to the energy per
+    cycle to first order.  So the coefficients of :func:`loss_separation` map
+    onto a model's as k_cl = W_cl / I_cl and k_exc = W_exc / I_exc: starting
+    values for :class:`~hystctl.models.extensions.DynamicLossHEM`'s tau and g.
+
+    Returns
+    -------
+    I_cl : float
+        mu0 oint (dM/dphi)^2 dphi [J/m^3] (W_cl / I_cl is k_cl in [s]).
+    I_exc : float
+        mu0 oint |dM/dphi|^(3/2) dphi [J/m^3 (A/m)^(-1/2)] (W_exc / I_exc is k_exc
+        in [(A/m) (A/(m s))^(-1/2)]).
+    """
+    t, _, m = _one_cycle(experiment)
+    m = m - noise_residual(m, m.size)
+    phi = (t - t[0]) * float(experiment.frequency)
+    rate = np.diff(m) / np.diff(phi)
+    dphi = np.diff(phi)
+    return MU0 * float(np.sum(rate**2 * dphi)), MU0 * float(np.sum(np.abs(rate) ** 1.5 * dphi))

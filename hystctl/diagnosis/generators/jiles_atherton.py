@@ -55,7 +55,7 @@ import numba
 import numpy as np
 
 from hystctl.diagnosis.catalogue import CAUSES, NONE
-from hystctl.diagnosis.evidence import ar1_noise
+from hystctl.diagnosis.evidence import ar1_noise, bertotti_integrals
 from hystctl.diagnosis.synthetic import drives, dwell_creep, steepest_field
 from hystctl.measurements import Experiment
 from hystctl.models.base import HysteresisModel, _time_steps
@@ -559,21 +559,19 @@ def bertotti_coefficients(params: JAParameters, field: np.ndarray, time: np.ndar
     """First-order W_cl [J/(m^3 Hz)] and W_exc [J/(m^3 Hz^(1/2))] of one quasi-static cycle.
 
     Along a cycle of phase phi = f t, dM/dt = f dM/dphi, so the dynamic field
-    adds mu0 k_cl f oint (dM/dphi)^2 dphi + mu0 k_exc f^(1/2) oint |dM/dphi|^(3/2) dphi
-    to the energy per cycle; the integrals are taken on the quasi-static loop
-    (``field`` over exactly one period from a top, sampled at ``time``).
+    adds k_cl f I_cl + k_exc f^(1/2) I_exc to the energy per cycle, with the
+    integrals of :func:`hystctl.diagnosis.evidence.bertotti_integrals` taken on
+    the quasi-static loop (``field`` over exactly one period from a top,
+    sampled at ``time``; the loop's second pass, after one to settle).
     """
-    from hystctl.measurements import MU0
-
     static = JilesAthertonModel((replace(params, classical=0.0, excess=0.0,
                                          creep_exponent=0.0),), (1.0,))
     settled = static_state_after(static, field, static.initial_state(float(field[0])))
-    m = static.magnetization(field, None, settled)  # the second cycle: on the loop
-    phi = (np.asarray(time) - time[0]) * frequency
-    dm_dphi = np.diff(m) / np.diff(phi)
-    dphi = np.diff(phi)
-    return (MU0 * params.classical * float(np.sum(dm_dphi**2 * dphi)),
-            MU0 * params.excess * float(np.sum(np.abs(dm_dphi) ** 1.5 * dphi)))
+    m = static.magnetization(field, None, settled)
+    loop = Experiment("quasi-static", np.asarray(field, float), m, time=np.asarray(time, float),
+                      metadata={"frequency_Hz": f"{frequency!r}"})
+    i_cl, i_exc = bertotti_integrals(loop)
+    return params.classical * i_cl, params.excess * i_exc
 
 
 def static_state_after(model: JilesAthertonModel, field: np.ndarray, state: JAState) -> JAState:
