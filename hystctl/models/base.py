@@ -63,7 +63,7 @@ class HysteresisModel(ABC):
         """
         field = np.asarray(field, dtype=float)
         st = self.initial_state(float(field[0])) if state is None else state.copy()
-        dts = _time_steps(field.size, time)
+        dts = time_steps(field.size, time)
         out = np.empty_like(field)
         for k in range(field.size):
             out[k] = self.step(st, float(field[k]), float(dts[k]))
@@ -74,7 +74,7 @@ class HysteresisModel(ABC):
         return {}
 
 
-def _time_steps(n: int, time: np.ndarray | None) -> np.ndarray:
+def time_steps(n: int, time: np.ndarray | None) -> np.ndarray:
     """dt before each sample: 0 for the first sample and for quasi-static data [s]."""
     if time is None:
         return np.zeros(n)

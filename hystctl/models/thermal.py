@@ -51,7 +51,7 @@ import numpy as np
 from numba import njit
 
 from hystctl.errors import ConfigError
-from hystctl.models.base import HysteresisModel, _time_steps
+from hystctl.models.base import HysteresisModel, time_steps
 from hystctl.models.hem import HomogenizedEnergyModel
 from hystctl.models.parameters import HEMParameters, QuadratureSettings
 
@@ -201,7 +201,7 @@ class ThermalHEM(HysteresisModel):
         field = np.ascontiguousarray(field, dtype=float)
         if field.size == 0:
             return np.empty(0)
-        dts = np.ascontiguousarray(_time_steps(field.size, time))
+        dts = np.ascontiguousarray(time_steps(field.size, time))
         if np.any(dts < 0):
             raise ValueError("time must be non-decreasing")
         st = self.initial_state(float(field[0])) if state is None else state.copy()
