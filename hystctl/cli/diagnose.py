@@ -85,7 +85,6 @@ def diagnose_synth(
     if generator not in ("hem", "ja"):
         raise ConfigError(f"--generator {generator!r}: use hem or ja")
     ds = generate(spec) if generator == "hem" else ja.generate(ja.spec_from_synthetic(spec))
-    out.mkdir(parents=True, exist_ok=True)
     paths = [str(write_experiment(out / f"{e.name}.csv", e)) for e in ds.experiments]
     summary = {"effect": ds.effect, "strength": ds.strength, "files": paths, "seed": spec.seed,
                "generator": generator}
