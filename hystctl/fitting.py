@@ -32,12 +32,28 @@ smooth part of the response (the weights) and misses the switching part, or
 hits a jump and returns a spike.  The default step therefore moves thresholds
 by a few field samples: ``diff_step = clip(3 * max|dH| / max|H|, 1e-3, 5e-2)``,
 the relative threshold shift that spans about three sample spacings, in z
-units (scipy uses ``diff_step * max(1, |z|)``; z is centred on the initial
-value so that is ``diff_step`` near the start).  The Jacobian for the
+units, used as the absolute forward-difference step of every Jacobian of the
+fit (:class:`_Shifted`).  The Jacobian for the
 confidence intervals is recomputed at the solution by central differences with
 step ``max(diff_step, COVARIANCE_STEP)`` (0.1), which averages over many relay
 jumps; with a small step the jump noise inflates J^T J and the intervals come
 out too narrow.
+
+Evaluation lattice (machine-independent fits)
+---------------------------------------------
+On a relay staircase the trust-region path is chaotic: a round-off-level change
+anywhere (data perturbed by 1e-12, the BLAS kernel or thread count inside the
+step's SVD, the order of the residual rows) moves an iterate by ~1e-12, which
+sooner or later moves a threshold across a field sample; from there the paths
+part and the fit stops somewhere else along a flat valley (docs/verdict-stability.md
+gives measured spreads).  So the model is evaluated only on a lattice: the iterate, relative to the
+start, is rounded to a multiple of ``lattice`` (default ``diff_step / 64``, far
+below the step that resolves relay jumps) before each evaluation, and the
+solution is the rounded point.  Two paths that differ by round-off then evaluate
+bit-identical parameters, see identical residuals (up to the perturbation of the
+data itself) and stay together; they part only if an iterate falls within
+round-off of a rounding boundary (odds ~ round-off / lattice, about 1e-6 per
+coordinate and iteration).
 
 Confidence and identifiability
 ------------------------------
@@ -380,6 +396,55 @@ class _Objective:
         return r
 
 
+def _lattice(q: float, lower: np.ndarray, upper: np.ndarray) -> Callable:
+    """Rounding of a shifted iterate to the evaluation lattice of spacing ``q``, in bounds."""
+    if not q > 0:
+        return lambda u: np.asarray(u, dtype=float)
+    return lambda u: np.clip(np.round(np.asarray(u, dtype=float) / q) * q, lower, upper)
+
+
+class _Shifted:
+    """The objective in shifted, lattice-rounded coordinates u, and its Jacobian.
+
+    The Jacobian is a forward difference with the absolute step ``step`` in every
+    coordinate (backward where the bound is nearer than the step), taken at the
+    rounded point; scipy's own "2-point" rule scales a given ``diff_step`` by
+    ``|u|``, which is 0 at the start, where it falls back to a 1.5e-8 step that
+    sees no relay switch.  The last evaluation is reused when scipy asks for the
+    Jacobian where it just evaluated.
+    """
+
+    def __init__(self, objective, snap, shift, lower, upper, step) -> None:
+        self.objective, self.snap, self.shift = objective, snap, shift
+        self.lower, self.upper, self.step = lower, upper, step
+        self._last: tuple[bytes, np.ndarray] | None = None
+
+    def _at(self, v: np.ndarray) -> np.ndarray:
+        key = v.tobytes()
+        if self._last is None or self._last[0] != key:
+            self._last = (key, self.objective(v + self.shift))
+        return self._last[1]
+
+    def __call__(self, u: np.ndarray) -> np.ndarray:
+        return self._at(self.snap(u))
+
+    def jacobian(self, u: np.ndarray) -> np.ndarray:
+        v = self.snap(u)
+        f0 = self._at(v)
+        cols = []
+        for k in range(v.size):
+            h = self.step if v[k] + self.step <= self.upper[k] else -self.step
+            vp = v.copy()
+            vp[k] = v[k] + h
+            vp = self.snap(vp)
+            dv = vp[k] - v[k]
+            if dv == 0:
+                cols.append(np.zeros_like(f0))
+                continue
+            cols.append((self.objective(vp + self.shift) - f0) / dv)
+        return np.column_stack(cols)
+
+
 def _central_jacobian(fun, z: np.ndarray, lower, upper, step: float) -> np.ndarray:
     cols = []
     for k in range(z.size):
@@ -454,6 +519,7 @@ def fit_model(
     ftol: float = 1e-8,
     xtol: float = 1e-8,
     gtol: float = 1e-8,
+    lattice: float | None = None,
 ) -> FitResult:
     """Fit ``build(values)`` to ``experiments`` by bounded least squares.
 
@@ -480,6 +546,10 @@ def fit_model(
         Relative singular value below which a direction is not identifiable.
     ftol, xtol, gtol : float
         scipy ``least_squares`` tolerances.
+    lattice : float or None
+        Spacing in z units of the evaluation lattice (see the module doc,
+        "Evaluation lattice"); None for ``diff_step / 64``, 0 to evaluate the
+        model at scipy's iterates as they are [1].
 
     Returns
     -------
@@ -511,10 +581,12 @@ def fit_model(
     hi = np.array([p.to_z(p.upper) for p in parameters])
     # Centre z on the start so scipy's step diff_step * max(1, |z|) is diff_step there.
     shift = z0.copy()
-    shifted = lambda u: objective(u + shift)  # noqa: E731
+    q = step / 64.0 if lattice is None else float(lattice)
+    snap = _lattice(q, lo - shift, hi - shift)
+    shifted = _Shifted(objective, snap, shift, lo - shift, hi - shift, step)
     sol = optimize.least_squares(
-        shifted, z0 - shift, bounds=(lo - shift, hi - shift), method="trf", jac="2-point",
-        diff_step=step, x_scale=1.0, max_nfev=max_nfev, ftol=ftol, xtol=xtol, gtol=gtol,
+        shifted, z0 - shift, bounds=(lo - shift, hi - shift), method="trf",
+        jac=shifted.jacobian, x_scale=1.0, max_nfev=max_nfev, ftol=ftol, xtol=xtol, gtol=gtol,
     )
     if sol.status <= 0:
         raise FitError(
@@ -522,7 +594,7 @@ def fit_model(
             f"{sol.cost:.6g}, scipy: {sol.message}); raise max_nfev, improve the initial "
             "values or fix poorly determined parameters"
         )
-    z = sol.x + shift
+    z = snap(sol.x) + shift
     jac = _central_jacobian(objective, z, lo, hi, max(step, COVARIANCE_STEP))
     r = objective(z)
     ident = identifiability(jac, parameters, rcond)

@@ -126,6 +126,24 @@ class Bounds:
     log: bool = True
 
 
+#: Field excursions within this relative distance of the largest count as a tie [1].
+EXCURSION_TIE = 1e-6
+
+
+def widest_file(experiments: Sequence[Experiment]) -> Experiment:
+    """The file with the largest field excursion, ties broken without round-off.
+
+    Files whose peak-to-peak field is within :data:`EXCURSION_TIE` of the largest
+    tie (the synthetic major loops and dwells share one amplitude; round-off in a
+    file decides nothing); of those the periodic one with the lowest drive
+    frequency (the most quasi-static loop) wins, then the first in the given order.
+    """
+    ptp = [float(np.ptp(x.field)) for x in experiments]
+    top = max(ptp)
+    tied = [x for x, p in zip(experiments, ptp, strict=True) if p >= (1 - EXCURSION_TIE) * top]
+    return min(tied, key=lambda x: (0, x.frequency) if x.frequency else (1, 0.0))
+
+
 def initial_guess(experiments: Sequence[Experiment]) -> dict[str, Bounds]:
     """Data-driven starting values and bounds for the base model (any material, any scale).
 
@@ -136,7 +154,7 @@ def initial_guess(experiments: Sequence[Experiment]) -> dict[str, Bounds]:
     distribution (a normal CDF rising by 2 M_irr has slope 2 M_irr / (sqrt(2 pi)
     sigma)), split evenly between coercive and interaction widths.
     """
-    e = max(experiments, key=lambda x: float(np.ptp(x.field)))
+    e = widest_file(experiments)
     h, m = e.field, e.magnetization
     hmax = float(np.max(np.abs(h)))
     mmax = float(np.max(np.abs(m)))

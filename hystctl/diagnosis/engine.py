@@ -87,6 +87,9 @@ MIN_SAMPLES_PER_FILE = 20
 GENERIC_FINGERPRINTS = frozenset({"lognormal_coercivity", "sensor_offset"})
 MIN_TRAINING_SAMPLES = 200
 
+#: Relative cost difference below which two fits tie (:func:`lower_cost`) [1].
+COST_TIE = 1e-9
+
 
 @dataclass(frozen=True)
 class DiagnosisSettings:
@@ -422,6 +425,16 @@ def check_dataset(experiments: Sequence[Experiment]) -> None:
             raise DiagnosisError(f"{file_label(e)}: the field H is constant; nothing to fit")
 
 
+def canonical_order(experiments: Sequence[Experiment]) -> list[Experiment]:
+    """The files sorted by name (then source path, experiment name) [-].
+
+    Every sum over files, the concatenated residual vector of each fit and each
+    tie-break then see one order whatever order the files were given in, so the
+    order of the command line or of ``generate`` cannot change a verdict.
+    """
+    return sorted(experiments, key=lambda e: (file_label(e), e.source or "", e.name))
+
+
 def _matches(e: Experiment, pattern: str) -> bool:
     # file name, stem, experiment name, or the path as given (a pattern with a folder,
     # e.g. "run2/*.csv", matches the end of the file's path)
@@ -650,7 +663,7 @@ def diagnose(
     t_start = _time.perf_counter()
     settings = settings or DiagnosisSettings()
     tick = progress or (lambda n=1: None)
-    experiments = list(experiments)
+    experiments = canonical_order(experiments)
     check_dataset(experiments)
     hold_idx, hold_reason = choose_holdout(experiments, settings.holdout)
     hold = [experiments[i] for i in hold_idx]
@@ -687,7 +700,7 @@ def diagnose(
         except HystctlError as exc:
             errors.append(str(exc))
             continue
-        if base_res is None or res.cost < base_res.cost:
+        if base_res is None or lower_cost(res, base_res):
             base_res = res
     tick(1)
     if base_res is None:
@@ -738,7 +751,7 @@ def diagnose(
             try:
                 ext_values, nfev, params = _fit_extension(
                     cause, fp, guess, base_values, base_names, train, quad, use_strain, fixed,
-                    settings,
+                    settings, base_fit_cost=base_res.cost,
                 )
             except Exception as exc:  # noqa: BLE001 - a failed fit is a failed candidate
                 cand.status = "failed"
@@ -866,7 +879,7 @@ def diagnose(
             except HystctlError:
                 continue
             if res.cost < base_res.cost * (1.0 - 1e-3) and (
-                    better is None or res.cost < better.cost):
+                    better is None or lower_cost(res, better)):
                 better = res
         if better is not None:
             again = diagnose(experiments, settings, progress,
@@ -986,6 +999,16 @@ def base_coordinates(cause: str, values: dict[str, float]) -> dict[str, float]:
     return v
 
 
+def lower_cost(new, old) -> bool:
+    """Is fit ``new`` (a FitResult or a cost) better than ``old``?  Only by more than :data:`COST_TIE` (relative).
+
+    Costs that agree to round-off are a tie, and a tie keeps the earlier fit, so
+    which start wins never depends on the last digits of a sum.
+    """
+    a, b = (getattr(x, "cost", x) for x in (new, old))
+    return a < b * (1.0 - COST_TIE)
+
+
 def restarted_fit(build, res, train: Sequence[Experiment], restarts: int, max_nfev: int,
                   fixed: dict[str, float]):
     """Restart a least-squares fit from its own solution while that lowers the cost.
@@ -1005,7 +1028,7 @@ def restarted_fit(build, res, train: Sequence[Experiment], restarts: int, max_nf
             break
         total += new.nfev
         improved = new.cost < res.cost * (1.0 - 1e-3)
-        if new.cost < res.cost:
+        if lower_cost(new, res):
             res = new
         if not improved:
             break
@@ -1052,10 +1075,35 @@ def strain_fit(
     return out
 
 
+def _best_of_starts(cause, starts, local_guess, names, train, quad, fixed, settings):
+    """Fit ``cause`` from each start: (best FitResult or None, its parameters, errors)."""
+    best, best_params, errors = None, None, []
+    for st in starts:
+        params = _fit_parameters(local_guess, st, names)
+        try:
+            res = fit_model(
+                lambda v: build_model(cause, v, quad), params, train, use_strain=False,
+                max_nfev=settings.max_nfev, fixed={**fixed, STRAIN_NAME: 1e-15},
+            )
+        except HystctlError as exc:
+            errors.append(str(exc))
+            continue
+        if best is None or lower_cost(res, best):
+            best, best_params = res, params
+    return best, best_params, errors
+
+
 def _fit_extension(
     cause, fp, guess, base_values, base_names, train, quad, use_strain, fixed, settings,
+    base_fit_cost=math.inf,
 ):
-    """Refit one extension on the training files: (values, nfev, fitted parameters)."""
+    """Refit one extension on the training files: (values, nfev, fitted parameters).
+
+    An extension that nests the base model (every one but the lognormal density,
+    which replaces the normal one) is refitted from the base solution with its
+    extra parameters off when its own starts end no better than the base fit's
+    cost ``base_fit_cost``: the refit is then never worse than the base.
+    """
     entry = CATALOGUE[cause]
     start = dict(base_values)
     local_guess = dict(guess)
@@ -1088,19 +1136,20 @@ def _fit_extension(
             start[name] = scan_start(train, base_values, b, quad)
             extra_names = extra_names + [name]
     names = m_names + extra_names
-    best, best_params, errors = None, None, []
-    for st in starts:
-        params = _fit_parameters(local_guess, st, names)
-        try:
-            res = fit_model(
-                lambda v: build_model(cause, v, quad), params, train, use_strain=False,
-                max_nfev=settings.max_nfev, fixed={**fixed, STRAIN_NAME: 1e-15},
-            )
-        except HystctlError as exc:
-            errors.append(str(exc))
-            continue
-        if best is None or res.cost < best.cost:
-            best, best_params = res, params
+    best, best_params, errors = _best_of_starts(cause, starts, local_guess, names, train,
+                                                quad, fixed, settings)
+    if not entry.replaces and (best is None or not lower_cost(best, base_fit_cost)):
+        # never worse than the base: the extension nests the base model at its extra
+        # parameters' "off" value, so refit from there (base solution mapped in)
+        nested = dict(base_values)
+        for name in extra_names:
+            b = local_guess[name]
+            nested[name] = 0.0 if not b.log and b.lower < 0.0 < b.upper else b.lower
+        more, more_params, more_errors = _best_of_starts(
+            cause, [nested], local_guess, names, train, quad, fixed, settings)
+        errors += more_errors
+        if more is not None and (best is None or lower_cost(more, best)):
+            best, best_params = more, more_params
     if best is None:
         raise FitError(errors[0])
     best = restarted_fit(lambda v: build_model(cause, v, quad), best, train,
