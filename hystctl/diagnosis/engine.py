@@ -1000,7 +1000,8 @@ def base_coordinates(cause: str, values: dict[str, float]) -> dict[str, float]:
 
 
 def lower_cost(new, old) -> bool:
-    """Is fit ``new`` (a FitResult or a cost) better than ``old``?  Only by more than :data:`COST_TIE` (relative).
+    """Is fit ``new`` (a FitResult or a cost) better than ``old``, by more than
+    :data:`COST_TIE` (relative)?
 
     Costs that agree to round-off are a tie, and a tie keeps the earlier fit, so
     which start wins never depends on the last digits of a sum.

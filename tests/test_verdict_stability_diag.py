@@ -1,0 +1,225 @@
+"""Verdict stability of ``diagnose`` and of the fit's identifiability calls (issue 8).
+
+A verdict -- the diagnosed cause with every candidate's status, and a fit's
+non-identifiable directions, weak directions and which parameters get an interval --
+must not change under round-off-level changes of its input or of the arithmetic:
+
+(a) every data channel (t, H, M, strain) times 1 + 1e-12 N(0, 1) (seeded);
+(b) the files given in reverse order;
+(c) another BLAS thread count (threadpoolctl);
+(d) another OpenBLAS kernel: a subprocess with ``OPENBLAS_CORETYPE=Prescott`` set
+    before numpy loads, running the CLI with ``--json`` on the written files
+    (the subprocess checks that its OpenBLAS runs another kernel than the test's, so
+    the variant cannot pass without switching).
+
+Fast (``make test``, about 15 s on 2 cores): the sensor-delay set (seed 1, about
+3 s a diagnosis) under (a)-(d), and a 16 x 16 HEM fit with a null direction under
+(a)-(d).  Slow (``make test-slow``): (a) and (b) over every effect set of the
+diagnosis sweep (6 effects x seeds 1000-1002) and the first 4 null seeds, and (c)
+and (d) over seed 1000 of each effect and the bench's thermal set (seed 1); about
+6 min of CPU, 3 min wall with ``-n 2``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from threadpoolctl import threadpool_info, threadpool_limits
+
+from hystctl.diagnosis.engine import diagnose
+from hystctl.diagnosis.sweep import CATALOGUED, effect_spec, null_spec
+from hystctl.diagnosis.synthetic import SyntheticSpec, generate
+from hystctl.fitting import FitParameter, fit_model
+from hystctl.io.data import write_experiment
+from hystctl.measurements import Experiment
+from hystctl.models.hem import HomogenizedEnergyModel
+from hystctl.models.parameters import TERFENOL_D, QuadratureSettings
+
+REPO = Path(__file__).resolve().parents[1]
+RELATIVE_NOISE = 1e-12
+KERNEL = "Prescott"
+
+
+# -- the perturbations ---------------------------------------------------------------------
+def perturbed(experiments: list[Experiment], seed: int = 0) -> list[Experiment]:
+    """Every channel times 1 + 1e-12 N(0, 1): round-off-level noise on the data."""
+    rng = np.random.default_rng(seed)
+
+    def jitter(x):
+        return None if x is None else x * (1.0 + RELATIVE_NOISE * rng.standard_normal(x.size))
+
+    return [e.with_(field=jitter(e.field), magnetization=jitter(e.magnetization),
+                    time=jitter(e.time), strain=jitter(e.strain)) for e in experiments]
+
+
+def other_thread_count() -> int:
+    """A BLAS thread count different from the one numpy's BLAS uses now."""
+    now = max((p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"),
+              default=1)
+    return 1 if now > 1 else 2
+
+
+def in_subprocess(args: list[str], env: dict[str, str]) -> str:
+    """Run ``python -c ...`` (args[0]) in a fresh interpreter with ``env`` added; stdout."""
+    full = {**os.environ, **env}
+    out = subprocess.run([sys.executable, *args], cwd=REPO, env=full, capture_output=True,
+                         text=True, timeout=300, check=False)
+    assert out.returncode == 0, out.stderr[-2000:]
+    return out.stdout
+
+
+def default_kernels() -> list[str]:
+    """The OpenBLAS kernels (``architecture``) this process runs."""
+    import scipy.linalg  # noqa: F401  (loads scipy's BLAS too, if it has its own)
+
+    return sorted({p.get("architecture") for p in threadpool_info()
+                   if p.get("internal_api") == "openblas"})
+
+
+def kernel_check() -> str:
+    """Python code that fails unless every OpenBLAS of the subprocess runs another kernel.
+
+    ``OPENBLAS_CORETYPE=Prescott`` selects the oldest x86-64 kernel the library was
+    built with (``Katmai`` in numpy's wheels): SSE only, other blocking and sums.
+    """
+    return ("from threadpoolctl import threadpool_info; import numpy, scipy.linalg; "
+            "arch = sorted({p.get('architecture') for p in threadpool_info() "
+            "if p.get('internal_api') == 'openblas'}); "
+            f"assert arch and not set(arch) & set({default_kernels()!r}), arch; ")
+
+
+# -- diagnosis -----------------------------------------------------------------------------
+def diagnosis_verdict(result) -> dict:
+    """The decision: the cause and every candidate's status."""
+    return {"cause": result.cause,
+            "status": {c.cause: c.status for c in result.candidates}}
+
+
+def json_verdict(summary: dict) -> dict:
+    return {"cause": summary["cause"],
+            "status": {row["cause"]: row["status"] for row in summary["candidates"]}}
+
+
+def cli_verdict(experiments: list[Experiment], folder: Path) -> dict:
+    """``hystctl diagnose FOLDER --json`` under the other OpenBLAS kernel."""
+    data = folder / "data"
+    data.mkdir()
+    for e in experiments:
+        write_experiment(data / f"{e.name}.csv", e)
+    code = (kernel_check() + "import sys; from hystctl.cli import main; "
+            f"sys.exit(main(['diagnose', {str(data)!r}, '--out', {str(folder / 'out')!r}, "
+            "'--json']))")
+    return json_verdict(json.loads(in_subprocess(["-c", code], {"OPENBLAS_CORETYPE": KERNEL})))
+
+
+def check_diagnosis(spec: SyntheticSpec, variants: tuple[str, ...], tmp_path: Path,
+                    expected: str | None = None) -> None:
+    experiments = generate(spec).experiments
+    base = diagnosis_verdict(diagnose(experiments))
+    if expected is not None:
+        assert base["cause"] == expected, base
+    for variant in variants:
+        if variant == "perturbed":
+            got = diagnosis_verdict(diagnose(perturbed(experiments)))
+        elif variant == "reversed":
+            got = diagnosis_verdict(diagnose(experiments[::-1]))
+        elif variant == "threads":
+            with threadpool_limits(limits=other_thread_count(), user_api="blas"):
+                got = diagnosis_verdict(diagnose(experiments))
+        else:
+            got = cli_verdict(experiments, tmp_path / variant)
+        assert got == base, (variant, base, got)
+
+
+def test_delay_diagnosis_is_stable(tmp_path: Path) -> None:
+    check_diagnosis(SyntheticSpec(effect="sensor_delay", seed=1),
+                    ("perturbed", "reversed", "threads", "kernel"), tmp_path, "sensor_delay")
+
+
+# -- fit: identifiable / not identifiable --------------------------------------------------
+Q16 = QuadratureSettings(16, 16)
+
+
+def fit_loops(seed: int = 3) -> list[Experiment]:
+    """Two noisy 16 x 16 HEM loops (amplitudes 8e4 and 3e4 A/m, 0.5 % noise)."""
+    rng = np.random.default_rng(seed)
+    model = HomogenizedEnergyModel(TERFENOL_D, Q16)
+    out = []
+    for amp, name in ((8e4, "major"), (3e4, "minor")):
+        t = np.arange(600) / 480.0
+        h = amp * np.sin(2 * np.pi * t)
+        m = model.magnetization(h)
+        m = m + 0.005 * np.ptp(m) * rng.standard_normal(m.size)
+        out.append(Experiment(name=name, field=h, magnetization=m, time=t))
+    return out
+
+
+def _build(v: dict[str, float]) -> HomogenizedEnergyModel:
+    return HomogenizedEnergyModel(replace(
+        TERFENOL_D, density_scale=v["C"], reciprocal_slope=v["eta"], remanence=v["M_R"],
+        coercive_field_mean=v["Hc_bar"], coercive_spread=v["b"]), Q16)
+
+
+FIT_PARAMETERS = [FitParameter("C", 2.6e-8, 1e-9, 1e-6), FitParameter("eta", 13.0, 1.0, 100.0),
+                  FitParameter("M_R", 3.5e4, 1e3, 1e6),
+                  FitParameter("Hc_bar", 250.0, 10.0, 1e4),
+                  FitParameter("b", 8e7, 1e6, 1e10)]
+
+
+def fit_verdict(experiments: list[Experiment]) -> dict:
+    """Null directions, weak directions (1e-2) by their loading parameters, and intervals."""
+    res = fit_model(_build, FIT_PARAMETERS, experiments, use_strain=False)
+
+    def loading(directions):
+        return sorted(sorted(k for k, v in d.loadings.items() if abs(v) > 0.1)
+                      for d in directions)
+
+    return {"null": loading(res.identifiability.null_directions),
+            "weak": loading(res.weak_directions(1e-2)),
+            "interval": sorted(k for k, v in res.confidence.items() if v is not None)}
+
+
+def test_fit_identifiability_is_stable() -> None:
+    loops = fit_loops()
+    base = fit_verdict(loops)
+    # C, eta, M_R enter only through C/eta and C M_R: one null direction, no intervals
+    assert base["null"] == [["C", "M_R", "eta"]], base
+    assert not {"C", "eta", "M_R"} & set(base["interval"])
+    assert fit_verdict(perturbed(loops)) == base
+    assert fit_verdict(loops[::-1]) == base
+    with threadpool_limits(limits=other_thread_count(), user_api="blas"):
+        assert fit_verdict(loops) == base
+    code = (kernel_check() + "import json; from tests.test_verdict_stability_diag import "
+            "fit_loops, fit_verdict; print(json.dumps(fit_verdict(fit_loops())))")
+    assert json.loads(in_subprocess(["-c", code], {"OPENBLAS_CORETYPE": KERNEL})) == base
+
+
+# -- slow: the diagnosis sweep sets --------------------------------------------------------
+SWEEP = [(e, k) for e in CATALOGUED for k in range(3)]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("effect", "seed"), SWEEP)
+def test_sweep_diagnosis_is_stable(effect: str, seed: int, tmp_path: Path) -> None:
+    variants = ("perturbed", "reversed") + (("threads", "kernel") if seed == 0 else ())
+    check_diagnosis(effect_spec(effect, seed), variants, tmp_path, effect)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", range(4))
+def test_null_diagnosis_is_stable(seed: int, tmp_path: Path) -> None:
+    check_diagnosis(null_spec(seed), ("perturbed", "reversed"), tmp_path, "none")
+
+
+@pytest.mark.slow
+def test_bench_thermal_set_is_stable(tmp_path: Path) -> None:
+    # the bench's set (seed 1): once named three ways (in-process, from files, README)
+    check_diagnosis(SyntheticSpec(effect="thermal_relaxation", seed=1),
+                    ("perturbed", "reversed", "threads", "kernel"), tmp_path)
