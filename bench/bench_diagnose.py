@@ -2,15 +2,21 @@
 
 Two sets: sensor_delay hidden (a fast refit) and thermal_relaxation hidden (the
 slowest candidate: the thermal kernel (5)-(6) is evaluated for all relays each
-sample).  Ratios are against one forward evaluation of the base model.
+sample).  Ratios are against one forward evaluation of the base model.  The
+thermal set is diagnosed twice: in-process, and written to CSV files, read back
+(in the sorted order ``hystctl diagnose DIR`` reads them) and diagnosed again;
+``diagnose_thermal_same_from_files`` says whether both name the same cause.
 """
 
 from __future__ import annotations
 
+import tempfile
 import time
+from pathlib import Path
 
 from hystctl.diagnosis.engine import diagnose
 from hystctl.diagnosis.synthetic import SyntheticSpec, generate
+from hystctl.io.data import read_dataset, write_experiment
 from hystctl.models.extensions import quasi_static
 from hystctl.models.parameters import TERFENOL_D, QuadratureSettings
 
@@ -31,10 +37,16 @@ def run() -> dict:
     t0 = time.perf_counter()
     rt = diagnose(th.experiments)
     wall_t = time.perf_counter() - t0
+    with tempfile.TemporaryDirectory() as tmp:
+        for e in th.experiments:
+            write_experiment(Path(tmp) / f"{e.name}.csv", e)
+        from_files = diagnose(read_dataset(tmp)).cause
     return {"diagnose_samples": n, "diagnose_files": len(ds.experiments),
             "diagnose_seconds": wall, "diagnose_under_2_minutes": wall < 120.0,
             "diagnose_over_one_forward_evaluation": wall / max(ref, 1e-9),
             "diagnose_cause_found": r.cause,
             "diagnose_thermal_seconds": wall_t,
             "diagnose_thermal_under_2_minutes": wall_t < 120.0,
-            "diagnose_thermal_cause_found": rt.cause}
+            "diagnose_thermal_cause_found": rt.cause,
+            "diagnose_thermal_cause_from_files": from_files,
+            "diagnose_thermal_same_from_files": from_files == rt.cause}

@@ -45,15 +45,17 @@ On a relay staircase the trust-region path is chaotic: a round-off-level change
 anywhere (data perturbed by 1e-12, the BLAS kernel or thread count inside the
 step's SVD, the order of the residual rows) moves an iterate by ~1e-12, which
 sooner or later moves a threshold across a field sample; from there the paths
-part and the fit stops somewhere else along a flat valley (docs/verdict-stability.md
-gives measured spreads).  So the model is evaluated only on a lattice: the iterate, relative to the
-start, is rounded to a multiple of ``lattice`` (default ``diff_step / 64``, far
-below the step that resolves relay jumps) before each evaluation, and the
-solution is the rounded point.  Two paths that differ by round-off then evaluate
-bit-identical parameters, see identical residuals (up to the perturbation of the
-data itself) and stay together; they part only if an iterate falls within
-round-off of a rounding boundary (odds ~ round-off / lattice, about 1e-6 per
-coordinate and iteration).
+part and the fit stops somewhere else along a flat valley, at a cost a few per
+cent away, enough to flip a diagnosis.  So the model is evaluated only on a
+lattice: the iterate, relative to the start, is rounded to a multiple of
+``lattice`` (default ``diff_step / 64``, far below the step that resolves relay
+jumps) before each evaluation, and the solution is the rounded point (a fit is
+therefore precise to that spacing, a relative 1e-5 to 8e-4 of each parameter).
+Two paths that differ by round-off then evaluate bit-identical parameters, see
+identical residuals (up to the perturbation of the data itself) and stay
+together; they part only if an iterate falls within their difference of a
+rounding boundary (a 1e-12 change of the data moves the iterates by 1e-10 to
+1e-9, about 1e-6 of the spacing, per coordinate and evaluation).
 
 Confidence and identifiability
 ------------------------------

@@ -5,10 +5,10 @@ noise level, 0.3 % of range; thermal creep 0.075-0.15x; lognormal b in
 U(0.7, 1.0), ``synthetic.LOGNORMAL_SPREAD_RANGE``) with base parameters varied 10 %
 around the paper's Terfenol-D set (Section 2.1).  Fast tests: the statistics, the
 generator, the holdout rule, a clean set, a delay set, bad input, a failing candidate fit.
-Slow tests
-(``make test-slow``): every catalogued effect over 3 seeds and the false-positive
-rate over 20 null seeds (half AR(1)), the same runs as ``python -m
-hystctl.diagnosis.sweep``.
+Slow test
+(``make test-slow``): the false-positive rate over 20 null seeds (half AR(1)), as
+``python -m hystctl.diagnosis.sweep`` runs them; every catalogued effect over 3 seeds
+is named in tests/test_verdict_stability_diag.py, with its stability variants.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from hystctl.diagnosis import engine
 from hystctl.diagnosis.catalogue import coercive_moments, lognormal_match
 from hystctl.diagnosis.engine import DiagnosisSettings, choose_holdout, diagnose, strain_fit
 from hystctl.diagnosis.statistics import difference_noise, effective_size, improvement_z
-from hystctl.diagnosis.sweep import effect_spec, sweep
+from hystctl.diagnosis.sweep import sweep
 from hystctl.diagnosis.synthetic import EFFECTS, SyntheticSpec, generate
 from hystctl.errors import ConfigError, DiagnosisError, FitError
 from hystctl.models.parameters import TERFENOL_D
@@ -296,20 +296,13 @@ def test_any_candidate_error_is_marked_failed_never_crashes(monkeypatch, where) 
 
 
 # -- slow: the confusion-matrix runs (python -m hystctl.diagnosis.sweep) ---------------
-# Every catalogued effect at 3 seeds (1000-1002), white noise.  The lognormal b is drawn
-# from U(0.7, 1.0): at U(0.35, 0.6) what a refitted normal cannot absorb is about 0.2
-# noise sigmas, below the 64 x 64 grid's own floor, and 2 of 3 seeds were missed
+# Every catalogued effect at 3 seeds (1000-1002), white noise, is diagnosed in
+# tests/test_verdict_stability_diag.py (test_each_catalogued_effect_is_named_stably):
+# each set must be named, and named again with the data perturbed by 1e-12, the files
+# reversed, another BLAS thread count and another OpenBLAS kernel.  The lognormal b is
+# drawn from U(0.7, 1.0): at U(0.35, 0.6) what a refitted normal cannot absorb is about
+# 0.2 noise sigmas, below the 64 x 64 grid's own floor, and 2 of 3 seeds were missed
 # (synthetic.LOGNORMAL_SPREAD_RANGE, README "Model discrepancy").
-EFFECT_SEEDS = [(e, k) for e in CATALOGUED for k in range(3)]
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize(("effect", "seed"), EFFECT_SEEDS)
-def test_each_catalogued_effect_is_named(effect: str, seed: int) -> None:
-    # 3 seeds per effect, each a fresh parameter set, strength and noise draw
-    r = diagnose(generate(effect_spec(effect, seed)).experiments)
-    assert r.cause == effect, [c.row() for c in r.candidates]
-    assert 0 < r.gain <= 1
 
 
 @pytest.mark.slow

@@ -39,6 +39,18 @@ Procedure (:func:`diagnose`):
 Residuals are compared in the fit's scaled units: M residuals divided by the
 data set's M range and strain residuals by its strain range (each channel
 weighs the same).
+
+Verdicts do not depend on the machine (tests/test_verdict_stability_diag.py):
+the files are sorted by name first (:func:`canonical_order`), so the order they
+are given in changes no sum and no tie-break; every fit runs on the evaluation
+lattice of :func:`hystctl.fitting.fit_model`, so round-off (a 1e-12 change of the
+data, another BLAS kernel or thread count) does not steer the relay-staircase fit
+elsewhere; fits from several starts tie unless their costs differ by more than
+:data:`COST_TIE` (:func:`lower_cost`; the earlier start keeps a tie); the largest
+field excursion is chosen with a tolerance (:func:`~hystctl.diagnosis.catalogue.widest_file`);
+and an extension that nests the base model is refitted from the base solution when
+its own starts end no better than the base (:func:`_fit_extension`), so a
+refit is never worse than the model it extends.
 """
 
 from __future__ import annotations
