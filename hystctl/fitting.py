@@ -47,11 +47,12 @@ step's SVD, the order of the residual rows) moves an iterate by ~1e-12, which
 sooner or later moves a threshold across a field sample; from there the paths
 part and the fit stops somewhere else along a flat valley, at a cost a few per
 cent away, enough to flip a diagnosis.  So the model is evaluated only on a
-lattice: the iterate, relative to the start, is rounded to a multiple of
-``lattice`` (default ``diff_step / 64``, far below the step that resolves relay
-jumps) before each evaluation, and the solution is the rounded point (a fit is
-therefore precise to that spacing, a relative 1e-5 to 8e-4 of each parameter).
-Two paths that differ by round-off then evaluate bit-identical parameters, see
+lattice in z: multiples of ``q``, the power of two at or below ``diff_step / 64``
+(:func:`lattice_spacing`; far below the step that resolves relay jumps, and the
+same for data that differ by round-off), within the bounds; the difference
+step is a multiple of ``q`` too, and the solution is a lattice point (a fit is
+therefore precise to ``q``, a relative 1e-5 to 8e-4 of each parameter).  Two
+paths that differ by round-off then evaluate bit-identical parameters, see
 identical residuals (up to the perturbation of the data itself) and stay
 together; they part only if an iterate falls within their difference of a
 rounding boundary (a 1e-12 change of the data moves the iterates by 1e-10 to
@@ -398,52 +399,61 @@ class _Objective:
         return r
 
 
-def _lattice(q: float, lower: np.ndarray, upper: np.ndarray) -> Callable:
-    """Rounding of a shifted iterate to the evaluation lattice of spacing ``q``, in bounds."""
-    if not q > 0:
-        return lambda u: np.asarray(u, dtype=float)
-    return lambda u: np.clip(np.round(np.asarray(u, dtype=float) / q) * q, lower, upper)
+def lattice_spacing(step: float) -> float:
+    """Spacing of the evaluation lattice for a finite-difference step [1].
+
+    The power of two at or below ``step / 64``: it is computed from the data (the
+    step is), so a round-off change of the data must not change it, and a power
+    of two changes only where ``step / 64`` crosses one.
+    """
+    return float(2.0 ** math.floor(math.log2(step / 64.0)))
 
 
 class _Shifted:
-    """The objective in shifted, lattice-rounded coordinates u, and its Jacobian.
+    """The objective in shifted coordinates u = z - shift, evaluated on the lattice.
 
-    The Jacobian is a forward difference with the absolute step ``step`` in every
-    coordinate (backward where the bound is nearer than the step), taken at the
-    rounded point; scipy's own "2-point" rule scales a given ``diff_step`` by
-    ``|u|``, which is 0 at the start, where it falls back to a 1.5e-8 step that
-    sees no relay switch.  The last evaluation is reused when scipy asks for the
-    Jacobian where it just evaluated.
+    A point is rounded to the lattice in absolute z (multiples of ``q``, within the
+    bounds), so it does not depend on the start's last digits.  The Jacobian is a
+    forward difference with a step ``h`` that is itself a multiple of ``q`` (within
+    ``q / 2`` of the requested step; backward where the bound is nearer) in every
+    coordinate: scipy's own "2-point" rule scales a given ``diff_step`` by ``|u|``,
+    which is 0 at the start, where it falls back to a 1.5e-8 step that sees no relay
+    switch.  The last evaluation is reused when scipy asks for the Jacobian there.
+    ``q = 0`` evaluates the points as they are.
     """
 
-    def __init__(self, objective, snap, shift, lower, upper, step) -> None:
-        self.objective, self.snap, self.shift = objective, snap, shift
-        self.lower, self.upper, self.step = lower, upper, step
+    def __init__(self, objective, shift, lower, upper, step: float, q: float) -> None:
+        self.objective, self.shift, self.lower, self.upper = objective, shift, lower, upper
+        self.q = q
+        self.step = float(np.round(step / q) * q) if q > 0 else step
         self._last: tuple[bytes, np.ndarray] | None = None
 
-    def _at(self, v: np.ndarray) -> np.ndarray:
-        key = v.tobytes()
+    def snap(self, u: np.ndarray) -> np.ndarray:
+        """The lattice point (absolute z) nearest to u + shift, in the bounds."""
+        z = np.asarray(u, dtype=float) + self.shift
+        if self.q > 0:
+            z = np.round(z / self.q) * self.q
+        return np.clip(z, self.lower, self.upper)
+
+    def _at(self, z: np.ndarray) -> np.ndarray:
+        key = z.tobytes()
         if self._last is None or self._last[0] != key:
-            self._last = (key, self.objective(v + self.shift))
+            self._last = (key, self.objective(z))
         return self._last[1]
 
     def __call__(self, u: np.ndarray) -> np.ndarray:
         return self._at(self.snap(u))
 
     def jacobian(self, u: np.ndarray) -> np.ndarray:
-        v = self.snap(u)
-        f0 = self._at(v)
+        z = self.snap(u)
+        f0 = self._at(z)
         cols = []
-        for k in range(v.size):
-            h = self.step if v[k] + self.step <= self.upper[k] else -self.step
-            vp = v.copy()
-            vp[k] = v[k] + h
-            vp = self.snap(vp)
-            dv = vp[k] - v[k]
-            if dv == 0:
-                cols.append(np.zeros_like(f0))
-                continue
-            cols.append((self.objective(vp + self.shift) - f0) / dv)
+        for k in range(z.size):
+            h = self.step if z[k] + self.step <= self.upper[k] else -self.step
+            zp = z.copy()
+            zp[k] = np.clip(z[k] + h, self.lower[k], self.upper[k])
+            dz = zp[k] - z[k]
+            cols.append(np.zeros_like(f0) if dz == 0 else (self.objective(zp) - f0) / dz)
         return np.column_stack(cols)
 
 
@@ -550,8 +560,9 @@ def fit_model(
         scipy ``least_squares`` tolerances.
     lattice : float or None
         Spacing in z units of the evaluation lattice (see the module doc,
-        "Evaluation lattice"); None for ``diff_step / 64``, 0 to evaluate the
-        model at scipy's iterates as they are [1].
+        "Evaluation lattice"); None for :func:`lattice_spacing` (the power of two
+        at or below ``diff_step / 64``), 0 to evaluate the model at scipy's
+        iterates as they are [1].
 
     Returns
     -------
@@ -583,9 +594,8 @@ def fit_model(
     hi = np.array([p.to_z(p.upper) for p in parameters])
     # Centre z on the start so scipy's step diff_step * max(1, |z|) is diff_step there.
     shift = z0.copy()
-    q = step / 64.0 if lattice is None else float(lattice)
-    snap = _lattice(q, lo - shift, hi - shift)
-    shifted = _Shifted(objective, snap, shift, lo - shift, hi - shift, step)
+    q = lattice_spacing(step) if lattice is None else float(lattice)
+    shifted = _Shifted(objective, shift, lo, hi, step, q)
     sol = optimize.least_squares(
         shifted, z0 - shift, bounds=(lo - shift, hi - shift), method="trf",
         jac=shifted.jacobian, x_scale=1.0, max_nfev=max_nfev, ftol=ftol, xtol=xtol, gtol=gtol,
@@ -596,7 +606,7 @@ def fit_model(
             f"{sol.cost:.6g}, scipy: {sol.message}); raise max_nfev, improve the initial "
             "values or fix poorly determined parameters"
         )
-    z = snap(sol.x) + shift
+    z = shifted.snap(sol.x)
     jac = _central_jacobian(objective, z, lo, hi, max(step, COVARIANCE_STEP))
     r = objective(z)
     ident = identifiability(jac, parameters, rcond)

@@ -63,7 +63,7 @@ def test_full_fit_finds_the_c_eta_mr_null_direction() -> None:
     # evaluation lattice: every ln p is a multiple of diff_step / 64 from its start
     # (fitting, "Evaluation lattice"), so a combination of two is within one spacing.
     v = res.values
-    spacing = res.diff_step / 64
+    spacing = res.diff_step / 64  # the lattice spacing is at most this
     assert v["C"] / v["eta"] == pytest.approx(TERFENOL_D.density_scale / 14.0, rel=spacing)
     assert v["C"] * v["M_R"] == pytest.approx(TERFENOL_D.density_scale * 3.7e4, rel=spacing)
 

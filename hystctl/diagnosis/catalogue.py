@@ -126,6 +126,18 @@ class Bounds:
     log: bool = True
 
 
+#: A field step below this fraction of max|H| is a held field [1].  Every test of
+#: "is H moving" uses it, never an exact zero: round-off in a file (or noise on a
+#: held field) must not move a sample between held and moving.
+HELD_FIELD = 1e-6
+
+
+def held(h: np.ndarray) -> np.ndarray:
+    """Samples where the field is held: |central difference| <= HELD_FIELD max|H| [-]."""
+    h = np.asarray(h, dtype=float)
+    return np.abs(np.gradient(h)) <= HELD_FIELD * max(float(np.max(np.abs(h))), 1e-300)
+
+
 #: Field excursions within this relative distance of the largest count as a tie [1].
 EXCURSION_TIE = 1e-6
 
@@ -177,7 +189,8 @@ def initial_guess(experiments: Sequence[Experiment]) -> dict[str, Bounds]:
     chi_hi = max(chi_hi, 1e-3 * mmax / hmax)
     m_irr = max(mmax - chi_hi * hmax, 0.2 * mmax)
     dh = np.diff(h)
-    crossings = np.flatnonzero((np.sign(m[:-1]) != np.sign(m[1:])) & (dh != 0))
+    crossings = np.flatnonzero((np.sign(m[:-1]) != np.sign(m[1:]))
+                               & (np.abs(dh) > HELD_FIELD * hmax))
     hc = float(np.median(np.abs(h[crossings]))) if crossings.size else 0.1 * hmax
     hc = float(np.clip(hc, 0.01 * hmax, 0.8 * hmax))
     big = np.abs(dh) > 1e-3 * hmax
@@ -242,7 +255,7 @@ class Signals:
         dhdt = np.gradient(h, t)
         dm = np.gradient(self.m_model)
         dh = np.gradient(h)
-        small = np.abs(dh) < 1e-6 * max(float(np.max(np.abs(h))), 1e-300)
+        small = held(h)
         chi = np.where(small, 0.0, dm / np.where(small, 1.0, dh))
         chi = np.clip(chi, 0.0, None)
         return dmdt, chi, dhdt
@@ -265,16 +278,16 @@ def signals(model: HysteresisModel, experiments: Sequence[Experiment]) -> list[S
 
 
 def dwell_segments(e: Experiment, min_samples: int = 20) -> list[tuple[int, int]]:
-    """Index ranges [i0, i1) where the field is held (|dH| < 1e-6 max|H|) [-]."""
+    """Index ranges [i0, i1) where the field is held (|dH| <= HELD_FIELD max|H|) [-]."""
     h = e.field
-    held = np.abs(np.diff(h)) <= 1e-6 * max(float(np.max(np.abs(h))), 1e-300)
+    hold = np.abs(np.diff(h)) <= HELD_FIELD * max(float(np.max(np.abs(h))), 1e-300)
     out = []
     k = 0
-    n = held.size
+    n = hold.size
     while k < n:
-        if held[k]:
+        if hold[k]:
             j = k
-            while j < n and held[j]:
+            while j < n and hold[j]:
                 j += 1
             if j - k + 1 >= min_samples:
                 out.append((k, j + 1))
@@ -321,7 +334,7 @@ def _dynamic_regression(sig: Sequence[Signals]) -> tuple[np.ndarray, np.ndarray]
         if rates is None:
             continue
         dmdt, chi, dhdt = rates
-        moving = np.abs(dhdt) > 0
+        moving = ~held(s.experiment.field)
         if np.count_nonzero(moving) < 10:
             continue
         x = np.column_stack([-chi * dmdt, -dmdt, chi * np.sign(dhdt)])[moving]
@@ -439,9 +452,10 @@ def static_structure(sig: Sequence[Signals], bins: int = 16):
     r = np.concatenate([s.residual for s in chosen])
     h = np.concatenate([s.experiment.field for s in chosen])
     dh = np.concatenate([np.gradient(s.experiment.field) for s in chosen])
+    still = np.concatenate([held(s.experiment.field) for s in chosen])
     n = r.size
     within = 0.0
-    for b, sel_dir in enumerate((dh > 0, dh < 0)):
+    for b, sel_dir in enumerate(((dh > 0) & ~still, (dh < 0) & ~still)):
         idx = np.clip(np.digitize(h, edges) - 1, 0, bins - 1)
         for k in range(bins):
             sel = sel_dir & (idx == k)
