@@ -432,11 +432,31 @@ def _slow(sig: Sequence[Signals]) -> list[Signals]:
             and 0 < s.experiment.frequency <= fmin * 1.0001]
 
 
+def _bin_weights(h: np.ndarray, hmax: float, bins: int) -> np.ndarray:
+    """Linear (cloud-in-cell) bin weights of each field sample, shape (n, bins) [1].
+
+    A sample between two bin centres is shared between them in proportion to its
+    distance, so every binned sum is continuous in H: a sample that sits within
+    round-off of a bin edge (a sine sampled at a rational phase lands exactly on
+    H_max / 2) cannot jump from one bin to the next when its last digit changes.
+    """
+    pos = np.clip((h + hmax) / (2.0 * hmax) * bins - 0.5, 0.0, bins - 1.0)
+    lo = np.minimum(np.floor(pos).astype(int), bins - 2) if bins > 1 else np.zeros(h.size, int)
+    frac = pos - lo
+    w = np.zeros((h.size, bins))
+    rows = np.arange(h.size)
+    w[rows, lo] = 1.0 - frac
+    if bins > 1:
+        w[rows, lo + 1] += frac
+    return w
+
+
 def static_structure(sig: Sequence[Signals], bins: int = 16):
     """Binned mean residual against H per branch, from the slowest drives.
 
-    Returns (bin centres [A/m], mean on rising branch, mean on falling branch [A/m],
-    z statistic [1]).
+    Bins take each sample with linear weights (:func:`_bin_weights`), so the
+    statistic is continuous in the data.  Returns (bin centres [A/m], mean on
+    rising branch, mean on falling branch [A/m], z statistic [1]).
     """
     chosen = _slow(sig)
     hmax = max(float(np.max(np.abs(s.experiment.field))) for s in chosen)
@@ -455,15 +475,18 @@ def static_structure(sig: Sequence[Signals], bins: int = 16):
     still = np.concatenate([held(s.experiment.field) for s in chosen])
     n = r.size
     within = 0.0
+    weights = _bin_weights(h, hmax, bins)
     for b, sel_dir in enumerate(((dh > 0) & ~still, (dh < 0) & ~still)):
-        idx = np.clip(np.digitize(h, edges) - 1, 0, bins - 1)
         for k in range(bins):
-            sel = sel_dir & (idx == k)
-            if np.count_nonzero(sel) >= 3:
-                mu = float(np.mean(r[sel]))
+            w = np.where(sel_dir, weights[:, k], 0.0)
+            total = float(w.sum())
+            if total >= 3.0:
+                mu = float(w @ r) / total
                 means[b, k] = mu
-                total_ss += np.count_nonzero(sel) * mu**2
-                within += float(np.sum((r[sel] - mu) ** 2))
+                # the weighted mean's variance is sigma^2 sum(w^2) / sum(w)^2: scale by
+                # the effective count sum(w)^2 / sum(w^2) so each bin adds chi2(1)
+                total_ss += total**2 / float(w @ w) * mu**2
+                within += float(w @ (r - mu) ** 2)
                 dof += 1
     if dof == 0 or within <= 0:
         return centres, means[0], means[1], 0.0
