@@ -51,7 +51,11 @@ lattice in z: multiples of ``q``, the power of two at or below ``diff_step / 64`
 (:func:`lattice_spacing`; far below the step that resolves relay jumps, and the
 same for data that differ by round-off), within the bounds; the difference
 step is a multiple of ``q`` too, and the solution is a lattice point (a fit is
-therefore precise to ``q``, a relative 1e-5 to 8e-4 of each parameter).  Two
+therefore precise to ``q``, a relative 1e-5 to 8e-4 of each parameter).
+The lattice is opt-in (``lattice=None``): diagnosis, whose verdicts compare fits
+of relay models, uses it; a smooth fit to precise data keeps full precision
+(with 0.5 % noise on 600 samples a linear coefficient's 95 % interval is about
+4e-4 wide, as wide as the lattice, which would spoil its coverage).  Two
 paths that differ by round-off then evaluate bit-identical parameters, see
 identical residuals (up to the perturbation of the data itself) and stay
 together; they part only if an iterate falls within their difference of a
@@ -531,7 +535,7 @@ def fit_model(
     ftol: float = 1e-8,
     xtol: float = 1e-8,
     gtol: float = 1e-8,
-    lattice: float | None = None,
+    lattice: float | None = 0.0,
 ) -> FitResult:
     """Fit ``build(values)`` to ``experiments`` by bounded least squares.
 
@@ -561,8 +565,8 @@ def fit_model(
     lattice : float or None
         Spacing in z units of the evaluation lattice (see the module doc,
         "Evaluation lattice"); None for :func:`lattice_spacing` (the power of two
-        at or below ``diff_step / 64``), 0 to evaluate the model at scipy's
-        iterates as they are [1].
+        at or below ``diff_step / 64``), 0 (the default) to evaluate the model at
+        scipy's iterates as they are [1].
 
     Returns
     -------

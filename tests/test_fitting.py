@@ -59,13 +59,10 @@ def test_full_fit_finds_the_c_eta_mr_null_direction() -> None:
     np.testing.assert_allclose([loads["C"], loads["eta"], loads["M_R"]],
                                np.array([1, 1, -1]) / np.sqrt(3), atol=1e-3)
     assert all(res.confidence[n] is None for n in ("C", "eta", "M_R"))
-    # The identifiable combinations are recovered from noise-free data to the fit's
-    # evaluation lattice: every ln p is a multiple of diff_step / 64 from its start
-    # (fitting, "Evaluation lattice"), so a combination of two is within one spacing.
+    # The identifiable combinations are recovered exactly from noise-free data.
     v = res.values
-    spacing = res.diff_step / 64  # the lattice spacing is at most this
-    assert v["C"] / v["eta"] == pytest.approx(TERFENOL_D.density_scale / 14.0, rel=spacing)
-    assert v["C"] * v["M_R"] == pytest.approx(TERFENOL_D.density_scale * 3.7e4, rel=spacing)
+    assert v["C"] / v["eta"] == pytest.approx(TERFENOL_D.density_scale / 14.0, rel=1e-6)
+    assert v["C"] * v["M_R"] == pytest.approx(TERFENOL_D.density_scale * 3.7e4, rel=1e-6)
 
 
 def test_hem_parametrization_reproduces_the_model() -> None:

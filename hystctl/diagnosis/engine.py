@@ -707,7 +707,7 @@ def diagnose(
         try:
             res = fit_model(
                 lambda v: build_model(NONE, v, quad), _fit_parameters(guess, start, m_names),
-                train, use_strain=False, max_nfev=settings.max_nfev, fixed=fixed,
+                train, use_strain=False, max_nfev=settings.max_nfev, fixed=fixed, lattice=None,
             )
         except HystctlError as exc:
             errors.append(str(exc))
@@ -884,7 +884,7 @@ def diagnose(
             try:
                 res = fit_model(
                     lambda v: build_model(NONE, v, quad), _fit_parameters(guess, st, m_names),
-                    train, use_strain=False, max_nfev=settings.max_nfev, fixed=fixed,
+                    train, use_strain=False, max_nfev=settings.max_nfev, fixed=fixed, lattice=None,
                 )
                 res = restarted_fit(lambda v: build_model(NONE, v, quad), res, train,
                                     settings.restarts, settings.max_nfev, fixed)
@@ -1036,7 +1036,7 @@ def restarted_fit(build, res, train: Sequence[Experiment], restarts: int, max_nf
             params.append(replace(p, initial=x))
         try:
             new = fit_model(build, params, train, use_strain=False, max_nfev=max_nfev,
-                            fixed=fixed)
+                            fixed=fixed, lattice=None)
         except HystctlError:
             break
         total += new.nfev
@@ -1096,7 +1096,7 @@ def _best_of_starts(cause, starts, local_guess, names, train, quad, fixed, setti
         try:
             res = fit_model(
                 lambda v: build_model(cause, v, quad), params, train, use_strain=False,
-                max_nfev=settings.max_nfev, fixed={**fixed, STRAIN_NAME: 1e-15},
+                max_nfev=settings.max_nfev, fixed={**fixed, STRAIN_NAME: 1e-15}, lattice=None,
             )
         except HystctlError as exc:
             errors.append(str(exc))
