@@ -32,12 +32,35 @@ smooth part of the response (the weights) and misses the switching part, or
 hits a jump and returns a spike.  The default step therefore moves thresholds
 by a few field samples: ``diff_step = clip(3 * max|dH| / max|H|, 1e-3, 5e-2)``,
 the relative threshold shift that spans about three sample spacings, in z
-units (scipy uses ``diff_step * max(1, |z|)``; z is centred on the initial
-value so that is ``diff_step`` near the start).  The Jacobian for the
+units, used as the absolute forward-difference step of every Jacobian of the
+fit (:class:`_Shifted`).  The Jacobian for the
 confidence intervals is recomputed at the solution by central differences with
 step ``max(diff_step, COVARIANCE_STEP)`` (0.1), which averages over many relay
 jumps; with a small step the jump noise inflates J^T J and the intervals come
 out too narrow.
+
+Evaluation lattice (machine-independent fits)
+---------------------------------------------
+On a relay staircase the trust-region path is chaotic: a round-off-level change
+anywhere (data perturbed by 1e-12, the BLAS kernel or thread count inside the
+step's SVD, the order of the residual rows) moves an iterate by ~1e-12, which
+sooner or later moves a threshold across a field sample; from there the paths
+part and the fit stops somewhere else along a flat valley, at a cost a few per
+cent away, enough to flip a diagnosis.  So the model is evaluated only on a
+lattice in z: multiples of ``q``, the power of two at or below ``diff_step / 64``
+(:func:`lattice_spacing`; far below the step that resolves relay jumps, and the
+same for data that differ by round-off), within the bounds; the difference
+step is a multiple of ``q`` too, and the solution is a lattice point (a fit is
+therefore precise to ``q``, a relative 1e-5 to 8e-4 of each parameter).
+The lattice is opt-in (``lattice=None``): diagnosis, whose verdicts compare fits
+of relay models, uses it; a smooth fit to precise data keeps full precision
+(with 0.5 % noise on 600 samples a linear coefficient's 95 % interval is about
+4e-4 wide, as wide as the lattice, which would spoil its coverage).  Two
+paths that differ by round-off then evaluate bit-identical parameters, see
+identical residuals (up to the perturbation of the data itself) and stay
+together; they part only if an iterate falls within their difference of a
+rounding boundary (a 1e-12 change of the data moves the iterates by 1e-10 to
+1e-9, about 1e-6 of the spacing, per coordinate and evaluation).
 
 Confidence and identifiability
 ------------------------------
@@ -380,6 +403,64 @@ class _Objective:
         return r
 
 
+def lattice_spacing(step: float) -> float:
+    """Spacing of the evaluation lattice for a finite-difference step [1].
+
+    The power of two at or below ``step / 64``: it is computed from the data (the
+    step is), so a round-off change of the data must not change it, and a power
+    of two changes only where ``step / 64`` crosses one.
+    """
+    return float(2.0 ** math.floor(math.log2(step / 64.0)))
+
+
+class _Shifted:
+    """The objective in shifted coordinates u = z - shift, evaluated on the lattice.
+
+    A point is rounded to the lattice in absolute z (multiples of ``q``, within the
+    bounds), so it does not depend on the start's last digits.  The Jacobian is a
+    forward difference with a step ``h`` that is itself a multiple of ``q`` (within
+    ``q / 2`` of the requested step; backward where the bound is nearer) in every
+    coordinate: scipy's own "2-point" rule scales a given ``diff_step`` by ``|u|``,
+    which is 0 at the start, where it falls back to a 1.5e-8 step that sees no relay
+    switch.  The last evaluation is reused when scipy asks for the Jacobian there.
+    ``q = 0`` evaluates the points as they are.
+    """
+
+    def __init__(self, objective, shift, lower, upper, step: float, q: float) -> None:
+        self.objective, self.shift, self.lower, self.upper = objective, shift, lower, upper
+        self.q = q
+        self.step = float(np.round(step / q) * q) if q > 0 else step
+        self._last: tuple[bytes, np.ndarray] | None = None
+
+    def snap(self, u: np.ndarray) -> np.ndarray:
+        """The lattice point (absolute z) nearest to u + shift, in the bounds."""
+        z = np.asarray(u, dtype=float) + self.shift
+        if self.q > 0:
+            z = np.round(z / self.q) * self.q
+        return np.clip(z, self.lower, self.upper)
+
+    def _at(self, z: np.ndarray) -> np.ndarray:
+        key = z.tobytes()
+        if self._last is None or self._last[0] != key:
+            self._last = (key, self.objective(z))
+        return self._last[1]
+
+    def __call__(self, u: np.ndarray) -> np.ndarray:
+        return self._at(self.snap(u))
+
+    def jacobian(self, u: np.ndarray) -> np.ndarray:
+        z = self.snap(u)
+        f0 = self._at(z)
+        cols = []
+        for k in range(z.size):
+            h = self.step if z[k] + self.step <= self.upper[k] else -self.step
+            zp = z.copy()
+            zp[k] = np.clip(z[k] + h, self.lower[k], self.upper[k])
+            dz = zp[k] - z[k]
+            cols.append(np.zeros_like(f0) if dz == 0 else (self.objective(zp) - f0) / dz)
+        return np.column_stack(cols)
+
+
 def _central_jacobian(fun, z: np.ndarray, lower, upper, step: float) -> np.ndarray:
     cols = []
     for k in range(z.size):
@@ -454,6 +535,7 @@ def fit_model(
     ftol: float = 1e-8,
     xtol: float = 1e-8,
     gtol: float = 1e-8,
+    lattice: float | None = 0.0,
 ) -> FitResult:
     """Fit ``build(values)`` to ``experiments`` by bounded least squares.
 
@@ -480,6 +562,11 @@ def fit_model(
         Relative singular value below which a direction is not identifiable.
     ftol, xtol, gtol : float
         scipy ``least_squares`` tolerances.
+    lattice : float or None
+        Spacing in z units of the evaluation lattice (see the module doc,
+        "Evaluation lattice"); None for :func:`lattice_spacing` (the power of two
+        at or below ``diff_step / 64``), 0 (the default) to evaluate the model at
+        scipy's iterates as they are [1].
 
     Returns
     -------
@@ -511,10 +598,11 @@ def fit_model(
     hi = np.array([p.to_z(p.upper) for p in parameters])
     # Centre z on the start so scipy's step diff_step * max(1, |z|) is diff_step there.
     shift = z0.copy()
-    shifted = lambda u: objective(u + shift)  # noqa: E731
+    q = lattice_spacing(step) if lattice is None else float(lattice)
+    shifted = _Shifted(objective, shift, lo, hi, step, q)
     sol = optimize.least_squares(
-        shifted, z0 - shift, bounds=(lo - shift, hi - shift), method="trf", jac="2-point",
-        diff_step=step, x_scale=1.0, max_nfev=max_nfev, ftol=ftol, xtol=xtol, gtol=gtol,
+        shifted, z0 - shift, bounds=(lo - shift, hi - shift), method="trf",
+        jac=shifted.jacobian, x_scale=1.0, max_nfev=max_nfev, ftol=ftol, xtol=xtol, gtol=gtol,
     )
     if sol.status <= 0:
         raise FitError(
@@ -522,7 +610,7 @@ def fit_model(
             f"{sol.cost:.6g}, scipy: {sol.message}); raise max_nfev, improve the initial "
             "values or fix poorly determined parameters"
         )
-    z = sol.x + shift
+    z = shifted.snap(sol.x)
     jac = _central_jacobian(objective, z, lo, hi, max(step, COVARIANCE_STEP))
     r = objective(z)
     ident = identifiability(jac, parameters, rcond)

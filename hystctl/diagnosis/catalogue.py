@@ -126,6 +126,36 @@ class Bounds:
     log: bool = True
 
 
+#: A field step below this fraction of max|H| is a held field [1].  Every test of
+#: "is H moving" uses it, never an exact zero: round-off in a file (or noise on a
+#: held field) must not move a sample between held and moving.
+HELD_FIELD = 1e-6
+
+
+def held(h: np.ndarray) -> np.ndarray:
+    """Samples where the field is held: |central difference| <= HELD_FIELD max|H| [-]."""
+    h = np.asarray(h, dtype=float)
+    return np.abs(np.gradient(h)) <= HELD_FIELD * max(float(np.max(np.abs(h))), 1e-300)
+
+
+#: Field excursions within this relative distance of the largest count as a tie [1].
+EXCURSION_TIE = 1e-6
+
+
+def widest_file(experiments: Sequence[Experiment]) -> Experiment:
+    """The file with the largest field excursion, ties broken without round-off.
+
+    Files whose peak-to-peak field is within :data:`EXCURSION_TIE` of the largest
+    tie (the synthetic major loops and dwells share one amplitude; round-off in a
+    file decides nothing); of those the periodic one with the lowest drive
+    frequency (the most quasi-static loop) wins, then the first in the given order.
+    """
+    ptp = [float(np.ptp(x.field)) for x in experiments]
+    top = max(ptp)
+    tied = [x for x, p in zip(experiments, ptp, strict=True) if p >= (1 - EXCURSION_TIE) * top]
+    return min(tied, key=lambda x: (0, x.frequency) if x.frequency else (1, 0.0))
+
+
 def initial_guess(experiments: Sequence[Experiment]) -> dict[str, Bounds]:
     """Data-driven starting values and bounds for the base model (any material, any scale).
 
@@ -136,7 +166,7 @@ def initial_guess(experiments: Sequence[Experiment]) -> dict[str, Bounds]:
     distribution (a normal CDF rising by 2 M_irr has slope 2 M_irr / (sqrt(2 pi)
     sigma)), split evenly between coercive and interaction widths.
     """
-    e = max(experiments, key=lambda x: float(np.ptp(x.field)))
+    e = widest_file(experiments)
     h, m = e.field, e.magnetization
     hmax = float(np.max(np.abs(h)))
     mmax = float(np.max(np.abs(m)))
@@ -159,7 +189,8 @@ def initial_guess(experiments: Sequence[Experiment]) -> dict[str, Bounds]:
     chi_hi = max(chi_hi, 1e-3 * mmax / hmax)
     m_irr = max(mmax - chi_hi * hmax, 0.2 * mmax)
     dh = np.diff(h)
-    crossings = np.flatnonzero((np.sign(m[:-1]) != np.sign(m[1:])) & (dh != 0))
+    crossings = np.flatnonzero((np.sign(m[:-1]) != np.sign(m[1:]))
+                               & (np.abs(dh) > HELD_FIELD * hmax))
     hc = float(np.median(np.abs(h[crossings]))) if crossings.size else 0.1 * hmax
     hc = float(np.clip(hc, 0.01 * hmax, 0.8 * hmax))
     big = np.abs(dh) > 1e-3 * hmax
@@ -224,7 +255,7 @@ class Signals:
         dhdt = np.gradient(h, t)
         dm = np.gradient(self.m_model)
         dh = np.gradient(h)
-        small = np.abs(dh) < 1e-6 * max(float(np.max(np.abs(h))), 1e-300)
+        small = held(h)
         chi = np.where(small, 0.0, dm / np.where(small, 1.0, dh))
         chi = np.clip(chi, 0.0, None)
         return dmdt, chi, dhdt
@@ -247,16 +278,16 @@ def signals(model: HysteresisModel, experiments: Sequence[Experiment]) -> list[S
 
 
 def dwell_segments(e: Experiment, min_samples: int = 20) -> list[tuple[int, int]]:
-    """Index ranges [i0, i1) where the field is held (|dH| < 1e-6 max|H|) [-]."""
+    """Index ranges [i0, i1) where the field is held (|dH| <= HELD_FIELD max|H|) [-]."""
     h = e.field
-    held = np.abs(np.diff(h)) <= 1e-6 * max(float(np.max(np.abs(h))), 1e-300)
+    hold = np.abs(np.diff(h)) <= HELD_FIELD * max(float(np.max(np.abs(h))), 1e-300)
     out = []
     k = 0
-    n = held.size
+    n = hold.size
     while k < n:
-        if held[k]:
+        if hold[k]:
             j = k
-            while j < n and held[j]:
+            while j < n and hold[j]:
                 j += 1
             if j - k + 1 >= min_samples:
                 out.append((k, j + 1))
@@ -303,7 +334,7 @@ def _dynamic_regression(sig: Sequence[Signals]) -> tuple[np.ndarray, np.ndarray]
         if rates is None:
             continue
         dmdt, chi, dhdt = rates
-        moving = np.abs(dhdt) > 0
+        moving = ~held(s.experiment.field)
         if np.count_nonzero(moving) < 10:
             continue
         x = np.column_stack([-chi * dmdt, -dmdt, chi * np.sign(dhdt)])[moving]
@@ -401,11 +432,31 @@ def _slow(sig: Sequence[Signals]) -> list[Signals]:
             and 0 < s.experiment.frequency <= fmin * 1.0001]
 
 
+def _bin_weights(h: np.ndarray, hmax: float, bins: int) -> np.ndarray:
+    """Linear (cloud-in-cell) bin weights of each field sample, shape (n, bins) [1].
+
+    A sample between two bin centres is shared between them in proportion to its
+    distance, so every binned sum is continuous in H: a sample that sits within
+    round-off of a bin edge (a sine sampled at a rational phase lands exactly on
+    H_max / 2) cannot jump from one bin to the next when its last digit changes.
+    """
+    pos = np.clip((h + hmax) / (2.0 * hmax) * bins - 0.5, 0.0, bins - 1.0)
+    lo = np.minimum(np.floor(pos).astype(int), bins - 2) if bins > 1 else np.zeros(h.size, int)
+    frac = pos - lo
+    w = np.zeros((h.size, bins))
+    rows = np.arange(h.size)
+    w[rows, lo] = 1.0 - frac
+    if bins > 1:
+        w[rows, lo + 1] += frac
+    return w
+
+
 def static_structure(sig: Sequence[Signals], bins: int = 16):
     """Binned mean residual against H per branch, from the slowest drives.
 
-    Returns (bin centres [A/m], mean on rising branch, mean on falling branch [A/m],
-    z statistic [1]).
+    Bins take each sample with linear weights (:func:`_bin_weights`), so the
+    statistic is continuous in the data.  Returns (bin centres [A/m], mean on
+    rising branch, mean on falling branch [A/m], z statistic [1]).
     """
     chosen = _slow(sig)
     hmax = max(float(np.max(np.abs(s.experiment.field))) for s in chosen)
@@ -421,17 +472,21 @@ def static_structure(sig: Sequence[Signals], bins: int = 16):
     r = np.concatenate([s.residual for s in chosen])
     h = np.concatenate([s.experiment.field for s in chosen])
     dh = np.concatenate([np.gradient(s.experiment.field) for s in chosen])
+    still = np.concatenate([held(s.experiment.field) for s in chosen])
     n = r.size
     within = 0.0
-    for b, sel_dir in enumerate((dh > 0, dh < 0)):
-        idx = np.clip(np.digitize(h, edges) - 1, 0, bins - 1)
+    weights = _bin_weights(h, hmax, bins)
+    for b, sel_dir in enumerate(((dh > 0) & ~still, (dh < 0) & ~still)):
         for k in range(bins):
-            sel = sel_dir & (idx == k)
-            if np.count_nonzero(sel) >= 3:
-                mu = float(np.mean(r[sel]))
+            w = np.where(sel_dir, weights[:, k], 0.0)
+            total = float(w.sum())
+            if total >= 3.0:
+                mu = float(w @ r) / total
                 means[b, k] = mu
-                total_ss += np.count_nonzero(sel) * mu**2
-                within += float(np.sum((r[sel] - mu) ** 2))
+                # the weighted mean's variance is sigma^2 sum(w^2) / sum(w)^2: scale by
+                # the effective count sum(w)^2 / sum(w^2) so each bin adds chi2(1)
+                total_ss += total**2 / float(w @ w) * mu**2
+                within += float(w @ (r - mu) ** 2)
                 dof += 1
     if dof == 0 or within <= 0:
         return centres, means[0], means[1], 0.0
