@@ -43,10 +43,11 @@ from hystctl.io.data import write_experiment
 from hystctl.measurements import Experiment
 from hystctl.models.hem import HomogenizedEnergyModel
 from hystctl.models.parameters import TERFENOL_D, QuadratureSettings
+from tests.kernels import other_kernel_env
 
 REPO = Path(__file__).resolve().parents[1]
 RELATIVE_NOISE = 1e-12
-KERNEL = "Prescott"
+
 
 
 # -- the perturbations ---------------------------------------------------------------------
@@ -68,9 +69,10 @@ def other_thread_count() -> int:
     return 1 if now > 1 else 2
 
 
-def in_subprocess(args: list[str], env: dict[str, str]) -> str:
-    """Run ``python -c ...`` (args[0]) in a fresh interpreter with ``env`` added; stdout."""
-    full = {**os.environ, **env}
+def in_subprocess(args: list[str], env: dict[str, str | None]) -> str:
+    """Run ``python -c ...`` (args[0]) in a fresh interpreter with ``env`` added (a None
+    value removes the variable); stdout."""
+    full = {k: v for k, v in {**os.environ, **env}.items() if v is not None}
     out = subprocess.run([sys.executable, *args], cwd=REPO, env=full, capture_output=True,
                          text=True, timeout=300, check=False)
     assert out.returncode == 0, out.stderr[-2000:]
@@ -118,7 +120,7 @@ def cli_verdict(experiments: list[Experiment], folder: Path) -> dict:
     code = (kernel_check() + "import sys; from hystctl.cli import main; "
             f"sys.exit(main(['diagnose', {str(data)!r}, '--out', {str(folder / 'out')!r}, "
             "'--json']))")
-    return json_verdict(json.loads(in_subprocess(["-c", code], {"OPENBLAS_CORETYPE": KERNEL})))
+    return json_verdict(json.loads(in_subprocess(["-c", code], other_kernel_env())))
 
 
 def check_diagnosis(spec: SyntheticSpec, variants: tuple[str, ...], tmp_path: Path,
@@ -202,7 +204,7 @@ def test_fit_identifiability_is_stable() -> None:
         assert fit_verdict(loops) == base
     code = (kernel_check() + "import json; from tests.test_verdict_stability_diag import "
             "fit_loops, fit_verdict; print(json.dumps(fit_verdict(fit_loops())))")
-    assert json.loads(in_subprocess(["-c", code], {"OPENBLAS_CORETYPE": KERNEL})) == base
+    assert json.loads(in_subprocess(["-c", code], other_kernel_env())) == base
 
 
 def fit_command_verdict(summary: dict) -> dict:
@@ -240,7 +242,7 @@ def test_fit_command_verdict_is_stable(tmp_path: Path) -> None:
     code = (kernel_check() + "import sys; from hystctl.cli import main; "
             f"sys.exit(main(['fit', 'configs/fit.yaml', '--out', {str(tmp_path / 'f.h5')!r}, "
             "'--json']))")
-    got = json.loads(in_subprocess(["-c", code], {"OPENBLAS_CORETYPE": KERNEL}))
+    got = json.loads(in_subprocess(["-c", code], other_kernel_env()))
     assert fit_command_verdict(got) == base
 
 

@@ -38,6 +38,7 @@ from hystctl.experiments.study import PERTURBABLE
 from hystctl.io.config import to_mapping
 from hystctl.io.controller import controller_tree
 from hystctl.io.hdf5 import write_result
+from tests.kernels import other_kernel_env
 
 threadpoolctl = pytest.importorskip("threadpoolctl")  # a hystctl dependency (BLAS pinning)
 
@@ -84,8 +85,9 @@ def perturbed_state(cfg: SimulateConfig) -> np.ndarray:
 
 
 def cli_decision(tmp_path: Path, cfg: SimulateConfig, case: str, kind: str,
-                 env: dict[str, str]) -> tuple[str, bool, str]:
-    """The decision ``hystctl simulate --json`` states in a fresh process with ``env``."""
+                 env: dict[str, str | None]) -> tuple[str, bool, str]:
+    """The decision ``hystctl simulate --json`` states in a fresh process with ``env``
+    added (a None value removes the variable)."""
     ctrl_file = tmp_path / f"synth-{kind}-{DESIGN_FOR_CASE[case]}.h5"
     write_result(ctrl_file, {"controller": controller_tree(controller(
         kind, DESIGN_FOR_CASE[case]))}, {"test": "verdict stability"}, None, "test")
@@ -97,7 +99,8 @@ def cli_decision(tmp_path: Path, cfg: SimulateConfig, case: str, kind: str,
     proc = subprocess.run(
         [sys.executable, "-c", code, "simulate", case, str(cfg_file), "--controller", kind,
          "--out", str(tmp_path / "sim.h5"), "--json"],
-        env={**os.environ, **env}, capture_output=True, text=True, cwd=REPO, timeout=600)
+        env={k: v for k, v in {**os.environ, **env}.items() if v is not None},
+        capture_output=True, text=True, cwd=REPO, timeout=600)
     assert proc.returncode in (0, 3), proc.stderr
     out = json.loads(proc.stdout)
     settled = ("-" if out.get("settled") is None else "not settled" if not out["settled"]
@@ -116,8 +119,8 @@ def check_stable(tmp_path: Path, cfg: SimulateConfig, case: str, kind: str) -> N
                    cfg, case, k, initial_state=perturbed_state(cfg)))}
     with threadpoolctl.threadpool_limits(limits=2):
         got["2 BLAS threads"] = decision(run_checked_simulation(cfg, case, k))
-    got["OPENBLAS_CORETYPE=Prescott (CLI)"] = cli_decision(
-        tmp_path, cfg, case, kind, {"OPENBLAS_CORETYPE": "Prescott"})
+    got["another OpenBLAS kernel (CLI)"] = cli_decision(
+        tmp_path, cfg, case, kind, other_kernel_env())
     flips = {name: d for name, d in got.items() if d != base}
     assert not flips, f"{case} / {kind}: base {base}, flipped under {flips}"
 
