@@ -315,3 +315,11 @@ def test_null_false_positive_rate() -> None:
     assert result["null_runs"] == 20
     assert result["false_positive_rate"] <= 0.05, [
         (r["seed"], r["noise"], r["cause"]) for r in result["rows"] if r["cause"] != "none"]
+
+
+@pytest.mark.parametrize("value", [0.0, -0.5, 1.5])
+def test_fingerprint_fraction_is_validated(value: float) -> None:
+    # The check used to sit after a return in nomination_bar and never ran.
+    with pytest.raises(ConfigError, match="fingerprint_fraction"):
+        DiagnosisSettings(fingerprint_fraction=value)
+    assert DiagnosisSettings(fingerprint_fraction=1.0).fingerprint_fraction == 1.0

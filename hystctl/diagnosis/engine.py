@@ -222,12 +222,13 @@ class DiagnosisSettings:
         if self.lognormal_log_spreads and min(self.lognormal_log_spreads) <= 0:
             raise ConfigError("DiagnosisSettings.lognormal_log_spreads: give positive b "
                               "values, e.g. [0.3, 0.55]")
+        if not 0 < self.fingerprint_fraction <= 1:
+            raise ConfigError(f"DiagnosisSettings.fingerprint_fraction = "
+                              f"{self.fingerprint_fraction!r} must be in (0, 1], e.g. 0.5")
 
     def nomination_bar(self, cause: str) -> float:
         """Fingerprint above which ``cause`` is nominated (generic ones: the higher bar) [1]."""
         return self.nominate_z_generic if cause in GENERIC_FINGERPRINTS else self.nominate_z
-        if not 0 < self.fingerprint_fraction <= 1:
-            raise ConfigError("DiagnosisSettings.fingerprint_fraction must be in (0, 1]")
 
     @property
     def quadrature(self) -> QuadratureSettings:
