@@ -88,16 +88,16 @@ def numerics_provenance() -> dict[str, Any]:
     :func:`pinned_threads`, e.g. as a library); ``blas`` lists each loaded BLAS as
     ``vendor version kernel threads`` in load order.
     """
+    pools = threadpool_info()
+    blas_pools = [p for p in pools if p.get("user_api") == "blas"]
     blas = [f"{p.get('internal_api', '?')} {p.get('version', '?')} "
             f"{p.get('architecture', '?')} threads={p.get('num_threads', '?')}"
-            for p in threadpool_info() if p.get("user_api") == "blas"]
-    openmp = [int(p.get("num_threads", -1)) for p in threadpool_info()
-              if p.get("user_api") == "openmp"]
+            for p in blas_pools]
+    openmp = [int(p.get("num_threads", -1)) for p in pools if p.get("user_api") == "openmp"]
     return {
         "threads_requested": -1 if _pinned is None else _pinned,
         "blas": "; ".join(blas) or "none found",
-        "blas_threads": max((int(p.get("num_threads", -1)) for p in threadpool_info()
-                             if p.get("user_api") == "blas"), default=-1),
+        "blas_threads": max((int(p.get("num_threads", -1)) for p in blas_pools), default=-1),
         "openmp_threads": max(openmp, default=-1),
         "openblas_coretype": os.environ.get("OPENBLAS_CORETYPE", ""),
         "numpy": np.__version__,
