@@ -291,7 +291,7 @@ def test_any_candidate_error_is_marked_failed_never_crashes(monkeypatch, where) 
     assert rows["sensor_delay"].status == "failed"
     assert ("no such parameter" if where == "fit" else "held-out file diverged") in (
         rows["sensor_delay"].reason)
-    assert set(rows) == set(engine.CAUSES)
+    assert set(rows) == set(engine.CANDIDATES)
     assert r.cause != "sensor_delay"
 
 

@@ -225,9 +225,10 @@ def test_3_figures_are_renamed_only_after_the_result(tmp_path: Path, capsys,
     monkeypatch.setattr(cli, "write_result", write)
     monkeypatch.setattr(cli, "emit", lambda *a, **k: None)
     monkeypatch.setattr(_Stub, "summary", lambda self: {}, raising=False)
-    for name in ("cause", "evidence", "holdout", "holdout_reason", "candidates"):
-        monkeypatch.setattr(_Stub, name, [] if name in ("holdout", "candidates") else "",
-                            raising=False)
+    for name in ("cause", "evidence", "holdout", "holdout_reason", "candidates", "also",
+                 "static_base"):
+        monkeypatch.setattr(_Stub, name, [] if name in ("holdout", "candidates", "also")
+                            else "", raising=False)
 
     class _Fit:
         holdout_rmse = 0.0

@@ -14,6 +14,7 @@ from hystctl.errors import ConfigError
 from hystctl.experiments.diagnose import (
     DiagnoseConfig,
     markdown_summary,
+    progress_total,
     result_tree,
     run_diagnose,
 )
@@ -42,7 +43,7 @@ def diagnose(
     if holdout:
         settings = replace(settings, holdout=list(holdout))
     experiments = read_dataset(list(data))
-    with progress("diagnose", total=1 + len(settings.causes)) as advance:
+    with progress("diagnose", total=progress_total(settings)) as advance:
         result = run_diagnose(experiments, settings, advance)
     # figures and summary to temporaries, then the HDF5 result, then the rest renamed
     # into place: a failure anywhere leaves no new file, a kill no partial one
@@ -53,12 +54,16 @@ def diagnose(
         write_result(out / "diagnose.h5", result_tree(result), config, None, "diagnose")
     summary = {**result.summary(), "out": str(out), "figures": [str(p) for p in figures]}
     text = "\n".join([
-        f"cause: {result.cause}",
+        f"cause: {result.cause}"
+        + (f" (also: {', '.join(a.cause for a in result.also if a.accepted)})"
+           if any(a.accepted for a in result.also) else "")
+        + f"; static base: {result.static_base}",
         result.evidence,
         f"held out: {', '.join(result.holdout)} ({result.holdout_reason})",
         f"held-out RMSE base {result.base.holdout_rmse:.3%} -> extended "
         f"{result.extended.holdout_rmse:.3%} (gain {result.gain:.1%})",
-        *[f"  {c.cause:26s} {c.status:14s} {c.reason}" for c in result.candidates],
+        *[f"  {c.cause:26s} {c.static_base[:5]:6s} {c.status:14s} {c.reason}"
+          for c in result.candidates],
         f"wrote {out}/diagnose.h5, summary.md, {', '.join(p.name for p in figures)}",
     ])
     emit(summary, as_json, text)

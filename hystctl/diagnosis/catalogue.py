@@ -42,8 +42,8 @@ from hystctl.measurements import Experiment
 from hystctl.models.base import HysteresisModel
 from hystctl.models.densities import relay_grid
 from hystctl.models.extensions import (
+    DynamicLossHEM,
     QuarticMagnetostriction,
-    RateDependentHEM,
     SensorDelay,
     SensorOffset,
     quasi_static,
@@ -61,6 +61,12 @@ CAUSES = (
 """Catalogued causes, in table order; ``none`` is the answer when none is accepted."""
 
 NONE = "none"
+
+#: The general static density (nonparametric relay weights): a candidate besides the
+#: catalogued causes, of which ``lognormal_coercivity`` is the parametric special case.
+DENSITY_SHAPE = "density_shape"
+CANDIDATES = CAUSES + (DENSITY_SHAPE,)
+"""Every candidate the engine tests: the catalogue plus the general density."""
 
 #: Quadrature of the diagnosis fits: 64 x 64 relays.  The compiled sweep visits only
 #: the relays a step switches, so the cost is nearly independent of the grid, and the
@@ -586,6 +592,12 @@ def _always(all_e, train) -> str | None:
     return None
 
 
+def _needs_two_training(all_e, train) -> str | None:
+    if len(train) < 2:
+        return "needs two or more training files (the penalty is chosen by leaving one out)"
+    return None
+
+
 def _min_dt(es) -> float:
     return min(float(np.min(np.diff(e.time))) for e in es if e.time is not None)
 
@@ -596,6 +608,28 @@ def _tau_bounds(es, base, fp) -> Bounds:
     lo, hi = 1e-7 * dt, 1e3 * dt
     init = fp.estimate if fp.estimate and lo < fp.estimate < hi else 1e-4 * dt
     return Bounds(init, lo, hi)
+
+
+def max_rate(es) -> float:
+    """Largest |dM/dt| of the timed data [A/(m s)] (moving samples only)."""
+    out = 0.0
+    for e in es:
+        if e.time is None:
+            continue
+        dt = np.diff(e.time)
+        ok = dt > 0
+        if np.any(ok):
+            out = max(out, float(np.percentile(np.abs(np.diff(e.magnetization)[ok] / dt[ok]),
+                                               99)))
+    return out or 1.0
+
+
+def _excess_bounds(es, base, fp) -> Bounds:
+    # excess-loss coefficient g: the dynamic field g |dM/dt|^(1/2) at the data's own
+    # largest rate from 1e-7 to 0.5 of the field amplitude (a correction, not the loop)
+    hmax = max(float(np.max(np.abs(e.field))) for e in es)
+    hi = 0.5 * hmax / math.sqrt(max_rate(es))
+    return Bounds(1e-3 * hi, 1e-7 * hi, hi)
 
 
 def _delay_bounds(es, base, fp) -> Bounds:
@@ -670,7 +704,8 @@ CATALOGUE: dict[str, Cause] = {
     "rate_dependence": Cause(
         "rate_dependence", "time stamps and drives at two or more frequencies",
         "residual against chi dM/dt (loop widening ~ tau chi^2 dH/dt)",
-        "RateDependentHEM: relays driven by H - tau dM/dt",
+        "DynamicLossHEM: relays driven by H - tau dM/dt - g sgn(dM/dt)|dM/dt|^(1/2) "
+        "(classical, excess or both: RATE_FAMILY)",
         (ExtraParameter("time_constant", "s", _tau_bounds),),
         fingerprint_rate, _needs_frequencies,
     ),
@@ -709,35 +744,99 @@ CATALOGUE: dict[str, Cause] = {
         (ExtraParameter("offset", "A/m", _offset_bounds),),
         fingerprint_offset, _always,
     ),
+    DENSITY_SHAPE: Cause(
+        DENSITY_SHAPE, "two or more training files",
+        "static residual structure against H on the slowest loops",
+        "nonparametric relay weights on a coercive/interaction grid (NNLS, smoothness by "
+        "cross-validation)",
+        (),
+        fingerprint_lognormal, _needs_two_training, replaces=BASE_NAMES,
+    ),
 }
 
 
+#: The rate-dependence family (Bertotti's dynamic field, doi:10.1109/20.43994): the
+#: extra parameters each member fits.  ``classical``: H - tau dM/dt (eddy currents);
+#: ``excess``: H - g sgn(dM/dt) |dM/dt|^(1/2) (domain-wall dynamics); ``both``.
+RATE_FAMILY: dict[str, tuple[ExtraParameter, ...]] = {
+    "classical": (ExtraParameter("time_constant", "s", _tau_bounds),),
+    "excess": (ExtraParameter("excess_coefficient", "(A/m) (A/(m s))^(-1/2)",
+                              _excess_bounds),),
+}
+RATE_FAMILY["both"] = RATE_FAMILY["classical"] + RATE_FAMILY["excess"]
+
+#: Causes that change the static (rate-independent) loop: at most one per model.
+STATIC_CAUSES = ("lognormal_coercivity", DENSITY_SHAPE)
+#: Causes that change the relay dynamics: at most one per model.
+DYNAMIC_CAUSES = ("rate_dependence", "thermal_relaxation")
+
+
+def parts(cause: str) -> tuple[str, ...]:
+    """The causes of a composed name, e.g. ``"rate_dependence+sensor_delay"`` [-]."""
+    return () if cause == NONE else tuple(cause.split("+"))
+
+
+def combine(*causes: str) -> str:
+    """The composed name of several causes, in catalogue order [-]."""
+    order = {c: k for k, c in enumerate(CANDIDATES)}
+    names = sorted({p for c in causes for p in parts(c)}, key=lambda c: order.get(c, 99))
+    return "+".join(names) or NONE
+
+
+def combinable(*causes: str) -> bool:
+    """Can one model hold all these causes?  At most one static change (a density) and
+    one dynamic change (rate or thermal); the thermal kernel needs the parametric
+    densities, so it does not combine with the nonparametric density."""
+    ps = {p for c in causes for p in parts(c)}
+    return (len(ps & set(STATIC_CAUSES)) <= 1 and len(ps & set(DYNAMIC_CAUSES)) <= 1
+            and not {"thermal_relaxation", DENSITY_SHAPE} <= ps)
+
+
 def build_model(
-    cause: str, values: dict[str, float], quadrature: QuadratureSettings = DIAGNOSIS_QUADRATURE
+    cause: str, values: dict[str, float], quadrature: QuadratureSettings = DIAGNOSIS_QUADRATURE,
+    static: HysteresisModel | None = None,
 ) -> HysteresisModel:
-    """The base model (``cause == "none"``) or a cause's extension at ``values``."""
-    if cause == "lognormal_coercivity":
-        v = dict(values)
-        v.setdefault("coercive_width", 1.0)
-        params = hem_parameters(v, "lognormal", values["log_spread"], quadrature)
-        return quasi_static(params, quadrature)
-    params = hem_parameters(values, "normal", 0.5, quadrature)
-    base = quasi_static(params, quadrature)
-    if cause == NONE:
-        return base
-    if cause == "rate_dependence":
-        return RateDependentHEM(base, values["time_constant"])
-    if cause == "sensor_delay":
-        return SensorDelay(base, values["delay"])
-    if cause == "quartic_magnetostriction":
-        return QuarticMagnetostriction(base, values["quartic_coefficient"])
-    if cause == "sensor_offset":
-        return SensorOffset(base, values["offset"])
-    if cause == "thermal_relaxation":
+    """The base model (``cause == "none"``) or a (composed) cause's extension at ``values``.
+
+    ``static`` is the relay model to extend instead of the HEM built from ``values``
+    (the nonparametric density of :mod:`hystctl.models.nonparametric`, for causes
+    tested on that static base); ``density_shape`` needs it.  Composed causes
+    (:func:`combine`) stack: the static density, then the dynamics (rate or
+    thermal), then the strain law, the sensor delay and the sensor offset.
+    """
+    ps = set(parts(cause))
+    unknown = ps - set(CANDIDATES)
+    if unknown:
+        raise KeyError(f"unknown cause {sorted(unknown)[0]!r}; known: {', '.join(CANDIDATES)}")
+    if not combinable(cause):
+        raise ValueError(f"{cause}: these causes do not combine in one model")
+    if static is None and DENSITY_SHAPE in ps:
+        raise ValueError("density_shape needs the fitted nonparametric relay model (static=)")
+    params = None
+    if static is not None:
+        model = static
+    else:
+        if "lognormal_coercivity" in ps:
+            v = dict(values)
+            v.setdefault("coercive_width", 1.0)
+            params = hem_parameters(v, "lognormal", values["log_spread"], quadrature)
+        else:
+            params = hem_parameters(values, "normal", 0.5, quadrature)
+        model = quasi_static(params, quadrature)
+    if "thermal_relaxation" in ps:
         from hystctl.diagnosis.thermal import build_thermal
 
-        return build_thermal(params, quadrature, values)
-    raise KeyError(f"unknown cause {cause!r}; known: {', '.join(CAUSES)}")
+        model = build_thermal(params, quadrature, values)
+    elif "rate_dependence" in ps:
+        model = DynamicLossHEM(model, values.get("time_constant", 0.0),
+                               values.get("excess_coefficient", 0.0))
+    if "quartic_magnetostriction" in ps:
+        model = QuarticMagnetostriction(model, values["quartic_coefficient"])
+    if "sensor_delay" in ps:
+        model = SensorDelay(model, values["delay"])
+    if "sensor_offset" in ps:
+        model = SensorOffset(model, values["offset"])
+    return model
 
 
 def lognormal_start(base: dict[str, float], log_spread: float | None = None) -> dict[str, float]:

@@ -129,6 +129,8 @@ class DensityFit:
         Training RMSE per loop at the chosen penalty, % of the loop's M range [%].
     cyclic : tuple of bool
         Whether each loop was run in its cyclic steady state [-].
+    effective_dof : float
+        Effective degrees of freedom of the penalized fit (:func:`effective_dof`) [-].
     """
 
     weights: RelayWeights
@@ -138,6 +140,7 @@ class DensityFit:
     folds: tuple[str, ...]
     fit_error: dict[str, float]
     cyclic: tuple[bool, ...]
+    effective_dof: float = math.nan
 
     @property
     def heldout_error(self) -> dict[str, float]:
@@ -216,6 +219,28 @@ def _solve(a: np.ndarray, y: np.ndarray, lap: np.ndarray, lam: float) -> np.ndar
     x, _ = optimize.nnls(np.vstack([a, pen]), np.concatenate([y, np.zeros(lap.shape[0])]),
                          maxiter=50 * a.shape[1])
     return x
+
+
+def effective_dof(a: np.ndarray, lap: np.ndarray, lam: float, x: np.ndarray) -> float:
+    """Effective degrees of freedom of the penalized NNLS solution ``x`` [-].
+
+    On the active set (the columns NNLS left free, x > 0) the solution is the
+    ridge-like least squares (A'A + lam P'P)^-1 A'y, so its degrees of freedom are
+    trace((A'A + lam P'P)^-1 A'A) (Hastie & Tibshirani, Generalized Additive Models,
+    1990, sec. 3.5): what an information criterion charges for the fit, far fewer
+    than the active relays when the smoothness penalty binds.
+    """
+    act = np.flatnonzero(x > 0)
+    if act.size == 0:
+        return 0.0
+    aa = a[:, act]
+    pen = np.zeros((lap.shape[0], a.shape[1]))
+    pen[:, :lap.shape[1]] = lap
+    pp = pen[:, act]
+    gram = aa.T @ aa
+    return float(np.trace(np.linalg.solve(gram + lam * (pp.T @ pp)
+                                          + 1e-12 * np.trace(gram) / act.size
+                                          * np.eye(act.size), gram)))
 
 
 def _weights(grid: RelayWeights, x: np.ndarray, fit_offset: bool) -> RelayWeights:
@@ -301,11 +326,12 @@ def fit_density(experiments: Sequence[Experiment], settings: DensitySettings | N
         pens, cv = [(pens + extra)[i] for i in order], cv[order]
     lam = pens[_best(cv)]
     x = _solve(a_all, np.concatenate(ys), lap, lam * scale)
+    edf = effective_dof(a_all, lap, lam * scale, x)
     weights = _weights(relays, x, settings.fit_offset)
     fit_error = {e.name: _rmse_percent(predict_loop(weights, e, c), e.magnetization)
                  for e, c in zip(exps, cyclic, strict=True)}
     return DensityFit(weights, lam, tuple(pens),
-                      cv, tuple(e.name for e in exps), fit_error, cyclic)
+                      cv, tuple(e.name for e in exps), fit_error, cyclic, edf)
 
 
 def heldout_error(train: Sequence[Experiment], test: Experiment,

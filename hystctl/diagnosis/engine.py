@@ -64,22 +64,33 @@ from pathlib import Path, PurePosixPath
 
 import numpy as np
 
+from hystctl.diagnosis import evidence
 from hystctl.diagnosis.catalogue import (
     BASE_NAMES,
+    CANDIDATES,
     CATALOGUE,
     CAUSES,
+    DENSITY_SHAPE,
     NONE,
+    RATE_FAMILY,
+    STATIC_CAUSES,
     STRAIN_NAME,
     Bounds,
     Fingerprint,
     Signals,
     build_model,
+    combinable,
+    combine,
     dwell_segments,
     initial_guess,
     lognormal_start,
+    max_rate,
+    parts,
     signals,
     static_structure,
 )
+from hystctl.diagnosis.density import DensitySettings, fit_density
+from hystctl.diagnosis.evidence import EvidenceSummary
 from hystctl.diagnosis.statistics import (
     DIFFERENCE_RHO_CLIP,
     bic,
@@ -90,6 +101,8 @@ from hystctl.diagnosis.statistics import (
 from hystctl.errors import ConfigError, DiagnosisError, FitError, HystctlError
 from hystctl.fitting import FitParameter, fit_model
 from hystctl.measurements import Experiment
+from hystctl.models.base import HysteresisModel
+from hystctl.models.nonparametric import NonparametricRelayModel
 from hystctl.models.parameters import QuadratureSettings
 
 MIN_SAMPLES_PER_FILE = 20
@@ -101,6 +114,9 @@ MIN_TRAINING_SAMPLES = 200
 
 #: Relative cost difference below which two fits tie (:func:`lower_cost`) [1].
 COST_TIE = 1e-9
+
+#: Fixed while the M parameters are fitted; the strain coefficient comes after.
+_M_FIXED = {STRAIN_NAME: 1e-15}
 
 
 @dataclass(frozen=True)
@@ -174,7 +190,7 @@ class DiagnosisSettings:
     """
 
     holdout: list[str] = field(default_factory=list)
-    causes: list[str] = field(default_factory=lambda: list(CAUSES))
+    causes: list[str] = field(default_factory=lambda: list(CANDIDATES))
     quadrature_points: int = 64
     nominate_z: float = 2.0
     nominate_z_generic: float = 3.0
@@ -196,7 +212,8 @@ class DiagnosisSettings:
         bad = [c for c in self.causes if c not in CATALOGUE]
         if bad:
             raise ConfigError(
-                f"DiagnosisSettings.causes: unknown cause(s) {bad}; use some of {', '.join(CAUSES)}"
+                f"DiagnosisSettings.causes: unknown cause(s) {bad}; use some of "
+                f"{', '.join(CANDIDATES)}"
             )
         if self.quadrature_points < 8 or self.quadrature_points % 8:
             raise ConfigError(
@@ -270,9 +287,70 @@ class ModelFit:
     seconds: float
 
 
+@dataclass(frozen=True)
+class Gate:
+    """One named acceptance test of a candidate and its outcome.
+
+    Attributes
+    ----------
+    name : str
+        ``holdout_gain``, ``holdout_z``, ``bic``, ``every_holdout_improved``,
+        ``fingerprint``, ``plausible``, ``loop_area`` or ``lag`` [-].
+    passed : bool
+    detail : str
+        The numbers behind it, in words [-].
+    """
+
+    name: str
+    passed: bool
+    detail: str
+
+
+@dataclass(frozen=True)
+class AlsoCause:
+    """A further cause tested on top of the primary one (``DiagnosisResult.also``).
+
+    Attributes
+    ----------
+    cause : str
+    accepted : bool
+        It still improves the held-out files on top of the model so far [-].
+    detail : str
+    gain : float or None
+        Its held-out RMSE gain on top of the model so far [1].
+    holdout_z : float or None
+        The paired z of that gain [1].
+    values : dict
+        Its fitted extra parameters [SI].
+    """
+
+    cause: str
+    accepted: bool
+    detail: str
+    gain: float | None = None
+    holdout_z: float | None = None
+    values: dict[str, float] = field(default_factory=dict)
+
+    def row(self) -> dict:
+        return {"cause": self.cause, "accepted": self.accepted, "detail": self.detail,
+                "gain": self.gain, "holdout_z": self.holdout_z, "parameters": dict(self.values)}
+
+
+@dataclass(frozen=True)
+class _Fitted:
+    """What a candidate's refit returns."""
+
+    values: dict[str, float]
+    nfev: int
+    params: list
+    variant: str = ""
+    k_extra: int = 0
+    static: HysteresisModel | None = None
+
+
 @dataclass
 class Candidate:
-    """One row of the candidate table."""
+    """One row of the candidate table (the gate results are an immutable tuple)."""
 
     cause: str
     status: str  # accepted | rejected | failed | untestable | not nominated
@@ -288,6 +366,14 @@ class Candidate:
     fit: ModelFit | None = None
     explains: list[str] = field(default_factory=list)
     train_signals: list | None = field(default=None, repr=False)
+    static_base: str = "parametric"
+    nominated_by: str = ""
+    variant: str = ""
+    gates: tuple[Gate, ...] = ()
+    k_extra: int = 0
+    params: list = field(default_factory=list, repr=False)
+    sh: list | None = field(default=None, repr=False)
+    static_model: HysteresisModel | None = field(default=None, repr=False)
 
     @property
     def accepted(self) -> bool:
@@ -310,6 +396,10 @@ class Candidate:
             "explains": list(self.explains),
             "parameters": {k: v for k, v in self.values.items()
                            if k not in BASE_NAMES and k != STRAIN_NAME},
+            "static_base": self.static_base,
+            "nominated_by": self.nominated_by,
+            "variant": self.variant,
+            "gates": {g.name: {"passed": g.passed, "detail": g.detail} for g in self.gates},
         }
 
 
@@ -353,6 +443,17 @@ class DiagnosisResult:
     settings : DiagnosisSettings
     seconds : float
         Wall time [s].
+    also : list of AlsoCause
+        Further accepted causes, each fitted on top of the primary one, with its own
+        held-out gain (the static base first where the primary was tested on the
+        nonparametric density) [-].
+    static_base : str
+        ``"parametric"`` (normal densities (9), (11)) or ``"nonparametric"`` (the
+        general relay density: ``cause`` or ``also`` names ``density_shape``) [-].
+    model_free : EvidenceSummary or None
+        The model-free evidence (:mod:`hystctl.diagnosis.evidence`) [-].
+    model_free_note : str
+        Why it is missing, if it is [-].
     """
 
     cause: str
@@ -372,11 +473,19 @@ class DiagnosisResult:
     fingerprints: dict
     settings: DiagnosisSettings
     seconds: float
+    also: list[AlsoCause] = field(default_factory=list)
+    static_base: str = "parametric"
+    model_free: EvidenceSummary | None = None
+    model_free_note: str = ""
 
     def summary(self) -> dict:
         """The ``--json`` object."""
         return {
             "cause": self.cause,
+            "also": [a.row() for a in self.also],
+            "static_base": self.static_base,
+            "model_free_evidence": (self.model_free.as_dict() if self.model_free is not None
+                                    else {"note": self.model_free_note}),
             "candidates": [c.row() for c in self.candidates],
             "base": {"fit_rmse": self.base.fit_rmse, "holdout_rmse": self.base.holdout_rmse,
                      "fit_rmse_M_A_per_m": self.base.fit_rmse_M,
@@ -559,8 +668,9 @@ def _fit_parameters(
 def _model_fit(
     cause: str, values: dict[str, float], quad: QuadratureSettings, scorer: _Scorer,
     train: Sequence[Experiment], hold: Sequence[Experiment], nfev: int, seconds: float,
+    static: HysteresisModel | None = None,
 ) -> tuple[ModelFit, list[Signals], list[Signals]]:
-    model = build_model(cause, values, quad)
+    model = build_model(cause, values, quad, static=static)
     st = signals(model, train)
     sh = signals(model, hold)
     fr, fm = scorer.rmse(st)
@@ -610,7 +720,9 @@ def implausible(cause: str, values: dict[str, float],
     """Physical-plausibility checks of an extension's fitted parameters (besides bounds).
 
     * ``rate_dependence``: the loss time constant must be a small correction at the
-      fastest drive, 2 pi f_max tau < 0.1 (else the "quasi-static" base is not);
+      fastest drive, 2 pi f_max tau < 0.1 (else the "quasi-static" base is not), and
+      the excess field g |dM/dt|^(1/2) at the data's largest rate under half the field
+      amplitude;
     * ``sensor_delay``: the lag must be under a tenth of the fastest period and
       positive (a sensor cannot read ahead);
     * ``quartic_magnetostriction``: |gamma_2| M_max^2 < 0.5 gamma_1, a correction to
@@ -625,24 +737,929 @@ def implausible(cause: str, values: dict[str, float],
     fmax = max(freqs) if freqs else None
     m_all = np.concatenate([np.asarray(e.magnetization, dtype=float) for e in experiments])
     out = []
-    if cause == "rate_dependence" and fmax:
-        x = 2.0 * math.pi * fmax * values["time_constant"]
+    ps = parts(cause)
+    if "rate_dependence" in ps and fmax:
+        x = 2.0 * math.pi * fmax * values.get("time_constant", 0.0)
         if not x < 0.1:
             out.append(f"2 pi f_max tau = {x:.2g} >= 0.1 (not a small dynamic loss)")
-    if cause == "sensor_delay":
+    if "rate_dependence" in ps and values.get("excess_coefficient", 0.0) > 0:
+        h_exc = values["excess_coefficient"] * math.sqrt(max_rate(experiments))
+        hmax = max(float(np.max(np.abs(e.field))) for e in experiments)
+        if not h_exc < 0.5 * hmax:
+            out.append(f"excess field {h_exc:.3g} A/m at the largest dM/dt is not a small "
+                       f"correction to the field amplitude {hmax:.3g} A/m")
+    if "sensor_delay" in ps:
         d = values["delay"]
         if d <= 0 or (fmax and not d * fmax < 0.1):
             out.append(f"delay {d:.3g} s is not a small positive sensor lag")
-    if cause == "quartic_magnetostriction":
+    if "quartic_magnetostriction" in ps:
         g1, g2 = values.get(STRAIN_NAME, 0.0), values["quartic_coefficient"]
         mmax = float(np.max(np.abs(m_all)))
         if g1 <= 0 or not abs(g2) * mmax**2 < 0.5 * g1:
             out.append(f"|gamma_2| M_max^2 / gamma_1 = {abs(g2) * mmax**2 / max(g1, 1e-300):.2g}"
                        " >= 0.5 (not a correction to lambda = gamma_1 M^2)")
-    if cause == "sensor_offset":
+    if "sensor_offset" in ps:
         if not abs(values["offset"]) < 0.1 * float(np.ptp(m_all)):
             out.append("offset over 10 % of the M range")
     return out
+
+
+@dataclass(frozen=True)
+class _Setup:
+    """What every stage needs: the files, the split, the scorer and the starting values."""
+
+    experiments: list[Experiment]
+    train: list[Experiment]
+    hold: list[Experiment]
+    hold_reason: str
+    scorer: _Scorer
+    guess: dict[str, Bounds]
+    use_strain: bool
+    base_names: list[str]
+    quad: QuadratureSettings
+    settings: DiagnosisSettings
+
+
+@dataclass(frozen=True)
+class _Base:
+    """A fitted static base (parametric HEM or nonparametric density) and its statistics."""
+
+    label: str  # "parametric" | "nonparametric"
+    values: dict[str, float]
+    fit: ModelFit
+    st: list[Signals]
+    sh: list[Signals]
+    rss: float
+    n: int
+    n_eff: float
+    k: int
+    cost: float
+    noise_M: float
+    noise_rho: float
+    misfit: bool
+    static: HysteresisModel | None = None  # the relay model extended (nonparametric only)
+    res: object = None  # the parametric FitResult
+
+
+_MAX_NESTED_DIAGNOSES = 1
+
+
+def _prepare(experiments: Sequence[Experiment], settings: DiagnosisSettings) -> _Setup:
+    """Stage 0: canonical order, data checks, the held-out split and starting values."""
+    experiments = canonical_order(experiments)
+    check_dataset(experiments)
+    hold_idx, hold_reason = choose_holdout(experiments, settings.holdout)
+    hold = [experiments[i] for i in hold_idx]
+    train = [e for i, e in enumerate(experiments) if i not in hold_idx]
+    n_train = sum(len(e) for e in train)
+    if n_train < MIN_TRAINING_SAMPLES:
+        raise DiagnosisError(
+            f"the training files hold {n_train} samples, too few to fit the base model; "
+            f"give at least {MIN_TRAINING_SAMPLES}"
+        )
+    use_strain = all(e.strain is not None for e in experiments)
+    return _Setup(experiments, train, hold, hold_reason, _Scorer(experiments),
+                  initial_guess(train), use_strain,
+                  list(BASE_NAMES) + ([STRAIN_NAME] if use_strain else []),
+                  settings.quadrature, settings)
+
+
+def _regime(setup: _Setup, fit: ModelFit, st: Sequence[Signals]) -> tuple[float, float, bool]:
+    """(noise_M, rho, misfit-dominated?) from the training residuals of a base fit."""
+    s = setup.settings
+    noise_M, noise_rho = difference_noise([sg.residual for sg in st])
+    misfit = bool(noise_rho >= s.misfit_rho and noise_M > 0
+                  and fit.holdout_rmse_M >= s.misfit_ratio * noise_M)
+    return noise_M, noise_rho, misfit
+
+
+def fit_base(setup: _Setup, extra_starts: Sequence[dict[str, float]] = (),
+             tick: Callable[[int], None] = lambda n=1: None) -> _Base:
+    """Stage 1: the quasi-static HEM (normal densities) on the training files.
+
+    The M-H loop does not depend on the strain coefficients, so the M parameters
+    are fitted on M alone and lambda = zeta M^2 is then a linear least-squares fit
+    of the strain on the model's M.  A joint fit would let a strain misfit (e.g. a
+    quartic term) bend the M parameters, and the bent loop would then show as
+    M-H structure (a false lognormal fingerprint).
+    """
+    s, quad, train = setup.settings, setup.quad, setup.train
+    t0 = _time.perf_counter()
+    best, errors = None, []
+    for start in [*base_starts(setup.guess)[: s.base_starts], *extra_starts]:
+        try:
+            res = fit_model(
+                lambda v: build_model(NONE, v, quad),
+                _fit_parameters(setup.guess, start, list(BASE_NAMES)), train,
+                use_strain=False, max_nfev=s.max_nfev, fixed=_M_FIXED, lattice=None,
+            )
+        except HystctlError as exc:
+            errors.append(str(exc))
+            continue
+        if best is None or lower_cost(res, best):
+            best = res
+    tick(1)
+    if best is None:
+        raise FitError(f"the base model could not be fitted from any start: {errors[0]}")
+    best = restarted_fit(lambda v: build_model(NONE, v, quad), best, train, s.restarts,
+                         s.max_nfev, _M_FIXED)
+    values = {**best.fixed, **best.values}
+    if setup.use_strain:
+        values.update(strain_fit(NONE, values, train, quad))
+    fit, st, sh = _model_fit(NONE, values, quad, setup.scorer, train, setup.hold, best.nfev,
+                             _time.perf_counter() - t0)
+    rss, n, parts = _training_stats(setup.scorer, st)
+    noise_M, noise_rho, misfit = _regime(setup, fit, st)
+    return _Base("parametric", values, fit, st, sh, rss, n, effective_size(parts),
+                 len(setup.base_names), best.cost, noise_M, noise_rho, misfit, None, best)
+
+
+def collect_evidence(setup: _Setup) -> tuple[EvidenceSummary | None, str]:
+    """Stage 2: model-free evidence on every file (:func:`hystctl.diagnosis.evidence.collect`).
+
+    Returns the summary (None where it cannot be computed) and a note.  Evidence
+    uses the data alone, so the held-out files take part: it nominates causes, and
+    the gates still judge every refit on held-out data.
+    """
+    try:
+        ev = evidence.collect(setup.experiments)
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+        return None, f"model-free evidence could not be computed: {' '.join(str(exc).split())}"
+    return ev, ""
+
+
+def _rate_group_of(ev: EvidenceSummary | None, name: str):
+    """The rate group holding loop ``name`` and its slowest loop, or (None, None)."""
+    if ev is None:
+        return None, None
+    for g in ev.rate_groups:
+        names = [lp.name for lp in g.loops]
+        if name in names:
+            return g, g.loops[0]
+    return None, None
+
+
+def _lag_preference(ev: EvidenceSummary | None) -> str | None:
+    """What the lag test of the widest-contrast rate group prefers (or None)."""
+    if ev is None or not ev.rate_groups:
+        return None
+    g = max(ev.rate_groups, key=lambda g: g.contrast.z_score)
+    return g.lag.preferred
+
+
+def _evidence_starts(ev: EvidenceSummary | None, train: Sequence[Experiment]
+                     ) -> list[dict[str, float]]:
+    """Dynamic-loss starts from the loss separation of the training loops [SI].
+
+    W_cl / I_cl and W_exc / I_exc (:func:`~hystctl.diagnosis.evidence.bertotti_integrals`
+    of the fastest training loop) map Bertotti's energies onto tau and g; the lag
+    test's coefficient gives a second start.
+    """
+    if ev is None:
+        return []
+    names = {e.name: e for e in train}
+    out = []
+    for g in ev.rate_groups:
+        loops = [lp for lp in g.loops if lp.name in names]
+        if len(loops) < 2:
+            continue
+        fast = names[loops[-1].name]
+        start = {}
+        try:
+            integrals = dict(zip(("classical", "excess"), evidence.bertotti_integrals(fast),
+                                 strict=True))
+            for term, name in (("classical", "time_constant"),
+                               ("excess", "excess_coefficient")):
+                sep = evidence.loss_separation(loops, terms=("hysteresis", term))
+                w = getattr(sep, term)
+                if w is not None and w.value > 0 and integrals[term] > 0:
+                    start[name] = w.value / integrals[term]
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+            pass
+        if start:
+            out.append(start)
+        c = g.lag.dynamic_coefficient
+        if c > 0:
+            out.append({"time_constant" if g.lag.dynamic_exponent == 1.0
+                        else "excess_coefficient": c})
+    return out
+
+
+def _channel(cause: str, setup: _Setup) -> tuple[slice, str]:
+    """The channel an extension changes (strain only for a quartic term) and its label."""
+    if "quartic_magnetostriction" in parts(cause) and len(parts(cause)) == 1:
+        return slice(1, 2), "strain"
+    return slice(None), "M and strain" if setup.use_strain else "M"
+
+
+def _heldout_stats(setup: _Setup, ref_sh, sh, ch: slice) -> tuple[float, float, list[str]]:
+    """(gain, paired z, held-out files not improved) of ``sh`` against ``ref_sh``."""
+    sc = setup.scorer
+    b_list = [p for s in ref_sh for p in sc.scaled(s)[ch]]
+    e_list = [p for s in sh for p in sc.scaled(s)[ch]]
+    b_parts, e_parts = np.concatenate(b_list), np.concatenate(e_list)
+    gain = 1.0 - math.sqrt(np.mean(e_parts**2) / np.mean(b_parts**2))
+    bounds_, k = [], 0
+    for p in e_list:
+        bounds_.append(slice(k, k + p.size))
+        k += p.size
+    worse = [file_label(a.experiment) for a, b in zip(ref_sh, sh, strict=True)
+             if sum(float(x @ x) for x in sc.scaled(b)[ch])
+             >= sum(float(x @ x) for x in sc.scaled(a)[ch])]
+    return float(gain), improvement_z(b_parts, e_parts, bounds_), worse
+
+
+def _growth(fit: ModelFit, e: Experiment, slow: Experiment) -> float:
+    """The model's relative growth of the energy per cycle from ``slow`` to ``e`` [1]."""
+    return (evidence.cycle_energy(e.field, fit.model_M[file_label(e)])
+            / evidence.cycle_energy(slow.field, fit.model_M[file_label(slow)]) - 1.0)
+
+
+def loop_area_gate(setup: _Setup, ev: EvidenceSummary | None, fit: ModelFit) -> Gate | None:
+    """Does the model reproduce the held-out frequency's loop-area growth?
+
+    For each held-out loop in a group of loops along one field path at several
+    frequencies, the model's relative growth of the energy per cycle from the
+    group's slowest loop, W_model(f) / W_model(f_slow) - 1, must lie inside the
+    data's 95 % interval of the same growth (model-free, :mod:`~hystctl.diagnosis.evidence`),
+    widened by the model's own relative error of that growth on the training loops
+    of the group (its model-form error where it was fitted, carried to the held-out
+    rate in proportion).  The relative growth, not the absolute area, so that a static
+    misfit of the loop's area (the same factor at every rate) is not held against a
+    rate model.  None when no held-out loop has a slower partner.
+    """
+    if ev is None:
+        return None
+    details, ok = [], True
+    by_name = {e.name: e for e in setup.experiments}
+    held = {e.name for e in setup.hold}
+    for e in setup.hold:
+        g, slow = _rate_group_of(ev, e.name)
+        if g is None or slow.name == e.name or not slow.energy_per_cycle.value > 0:
+            continue
+        w_s = slow.energy_per_cycle.value
+        se = by_name[slow.name]
+        try:
+            train_err = [abs(_growth(fit, by_name[lp.name], se) / rel - 1.0)
+                         for lp in g.loops[1:] if lp.name not in held
+                         and abs(rel := lp.energy_per_cycle.value / w_s - 1.0) > 0]
+            growth = _growth(fit, e, se)
+        except (KeyError, ValueError, ZeroDivisionError):
+            continue
+        loop = next(lp for lp in g.loops if lp.name == e.name)
+        d = evidence.difference_estimate(slow.energy_per_cycle, loop.energy_per_cycle)
+        value, half = d.value / w_s, 0.5 * (d.upper - d.lower) / w_s
+        r = max(train_err, default=0.0)
+        tol = half + r * abs(value)
+        inside = abs(growth - value) <= tol
+        ok = ok and inside
+        details.append(f"loop-area growth of {file_label(e)} from {slow.frequency:g} Hz: "
+                       f"model {growth:+.1%}, data {value:+.1%} +- {tol:.1%} (95 % interval "
+                       f"+- {half:.1%}, widened by the model's {r:.0%} error on the training "
+                       "rates)" + ("" if inside else " -- outside"))
+    if not details:
+        return None
+    return Gate("loop_area", ok, "; ".join(details))
+
+
+def _nomination(cause: str, fp: Fingerprint, base: _Base, ev: EvidenceSummary | None,
+                settings: DiagnosisSettings) -> str:
+    """Why ``cause`` is refitted: "fingerprint", "evidence", "misfit" or "" (it is not)."""
+    if fp.statistic > settings.nomination_bar(cause):
+        return "fingerprint"
+    if ev is not None and cause in ev.hinted:
+        return "evidence"
+    return "misfit" if base.misfit else ""
+
+
+def _extra_names(cause: str, values: dict[str, float], base: _Base) -> list[str]:
+    return [k for k in values if k not in base.values and k not in BASE_NAMES]
+
+
+def _gates(cause: str, cand: Candidate, setup: _Setup, base: _Base,
+           ev: EvidenceSummary | None, fp: Fingerprint, by: str) -> list[Gate]:
+    """The named acceptance gates of one refitted candidate (module docstring, step 6)."""
+    s = setup.settings
+    ch, cand.gain_on = _channel(cause, setup)
+    gain, z, worse = _heldout_stats(setup, base.sh, cand.sh, ch)
+    cand.gain, cand.holdout_z = gain, z
+    rss1, _, _ = _training_stats(setup.scorer, cand.train_signals)
+    k1 = base.k + cand.k_extra
+    cand.criterion = (bic(rss1, base.n, base.n_eff, k1)
+                      - bic(base.rss, base.n, base.n_eff, base.k))
+    gates = []
+    area = loop_area_gate(setup, ev, cand.fit) if "rate_dependence" in parts(cause) else None
+    backed = by == "evidence" or (ev is not None and cause in ev.hinted)
+    backed = backed and (area is None or area.passed)
+    if base.misfit:
+        need = s.min_gain if backed else s.misfit_gain
+        gates.append(Gate("holdout_gain", gain >= need,
+                          f"held-out gain {gain:.1%} "
+                          + (">=" if gain >= need else "<") + f" {need:.0%}"
+                          + ("" if backed else " (misfit-dominated: a material gain is needed)")
+                          + (" (misfit-dominated; the model-free evidence backs it)"
+                             if backed else "")))
+        gates.append(Gate("every_holdout_improved", not worse,
+                          f"held-out {', '.join(worse)} not improved" if worse
+                          else "every held-out file improved"))
+        gates.append(Gate("bic", cand.criterion < 0, f"BIC change {cand.criterion:+.1f}"
+                          + (" >= 0" if not cand.criterion < 0 else "")))
+    else:
+        gates.append(Gate("holdout_gain", gain >= s.min_gain,
+                          f"held-out gain {gain:.1%}"
+                          + (f" < {s.min_gain:.0%}" if not gain >= s.min_gain else "")))
+        gates.append(Gate("holdout_z", z > s.holdout_z,
+                          f"held-out improvement z = {z:.1f}" +
+                          (f" <= {s.holdout_z:g} (within the noise)" if not z > s.holdout_z
+                           else "")))
+        gates.append(Gate("bic", cand.criterion < -s.bic_margin,
+                          f"BIC change {cand.criterion:+.1f}"
+                          + (f" > -{s.bic_margin:g}" if not cand.criterion < -s.bic_margin
+                             else "")))
+    gates.append(_fingerprint_gate(cause, cand, base, fp, by, s))
+    at_bound = [p.name for p in cand.params if p.name not in setup.base_names
+                and p.name in cand.values and _at_bound(p, cand.values[p.name])]
+    bad = [f"{', '.join(at_bound)} at a bound (implausible)"] if at_bound else []
+    bad += implausible(cause, cand.values, setup.experiments)
+    gates.append(Gate("plausible", not bad, "; ".join(bad) or "plausible"))
+    if area is not None:
+        gates.append(area)
+    lag = _lag_preference(ev)
+    other = {"rate_dependence": "sensor_delay", "sensor_delay": "rate_dependence"}.get(cause)
+    if other and lag is not None:
+        gates.append(Gate("lag", lag != other,
+                          f"the model-free lag test prefers {lag}"))
+    return gates
+
+
+def _fingerprint_gate(cause: str, cand: Candidate, base: _Base, fp: Fingerprint, by: str,
+                      s: DiagnosisSettings) -> Gate:
+    """A fingerprint that nominated the cause must be gone after the refit; one that did
+    not (refitted on evidence or in the misfit regime) must not rise past its bar.  A
+    composed cause is judged part by part on its parts' own fingerprints."""
+    details, ok = [], True
+    for p in parts(cause):
+        before = fp if p == cause else _fingerprint(p, base.st)
+        after = _fingerprint(p, cand.train_signals)
+        if p == cause:
+            cand.fingerprint_after = after.statistic
+        bar = s.nomination_bar(p)
+        raised = by == "fingerprint" if p == cause else before.statistic > bar
+        if raised:
+            good = fingerprint_gone(before.statistic, after.statistic, s)
+        else:
+            good = after.statistic < max(before.statistic, bar)
+        ok = ok and good
+        details.append(("" if p == cause else f"{p} ") + f"fingerprint {before.statistic:.1f} "
+                       f"-> {after.statistic:.1f}"
+                       + ("" if good else " (stays)" if raised else " (rises)"))
+    return Gate("fingerprint", ok, "; ".join(details))
+
+
+def _strength(cand: Candidate, base: _Base) -> str:
+    return ", ".join(f"{k} = {cand.values[k]:.3g}" for k in _extra_names(cand.cause, cand.values,
+                                                                       base))
+
+
+def _evaluate(cause: str, setup: _Setup, base: _Base, ev: EvidenceSummary | None,
+              tick: Callable[[int], None]) -> Candidate:
+    """Stage 3: one candidate against ``base``: fingerprint, nomination, refit, gates."""
+    s = setup.settings
+    entry = CATALOGUE[cause]
+    why = entry.testable(setup.experiments, setup.train)
+    if why:
+        return Candidate(cause, "untestable", why, static_base=base.label)
+    if cause not in s.causes:
+        return Candidate(cause, "not tested", "excluded by the settings",
+                         static_base=base.label)
+    try:
+        fp = _fingerprint(cause, base.st)
+    except Exception as exc:  # noqa: BLE001 - a fingerprint that cannot be computed fails
+        return Candidate(cause, "failed", f"fingerprint failed: {exc}", static_base=base.label)
+    cand = Candidate(cause, "rejected", "", fingerprint=fp.statistic, static_base=base.label)
+    by = _nomination(cause, fp, base, ev, s)
+    if not by:
+        cand.status = "not nominated"
+        cand.reason = f"fingerprint {fp.statistic:.1f} <= {s.nomination_bar(cause):g}: {fp.note}"
+        return cand
+    cand.nominated_by = by
+    try:
+        t0 = _time.perf_counter()
+        try:
+            fitted = _fit_extension(cause, fp, setup, base, ev)
+        except Exception as exc:  # noqa: BLE001 - a failed fit is a failed candidate
+            cand.status = "failed"
+            cand.reason = (f"extended fit failed: {type(exc).__name__}: "
+                           f"{' '.join(str(exc).split())}")
+            tick(1)
+            return cand
+        tick(1)
+        cand.values, nfev, cand.params = fitted.values, fitted.nfev, fitted.params
+        cand.variant, cand.k_extra, cand.static_model = (fitted.variant, fitted.k_extra,
+                                                          fitted.static)
+        cand.fit, cand.train_signals, cand.sh = _model_fit(
+            cause, cand.values, setup.quad, setup.scorer, setup.train, setup.hold, nfev,
+            _time.perf_counter() - t0, static=fitted.static if fitted.static is not None
+            else base.static)
+        cand.holdout_rmse = cand.fit.holdout_rmse
+        cand.gates = tuple(_gates(cause, cand, setup, base, ev, fp, by))
+        strength = _strength(cand, base)
+        fails = [g.detail for g in cand.gates if not g.passed]
+        variant = f" [{cand.variant}]" if cand.variant else ""
+        if fails:
+            cand.status = "rejected"
+            cand.reason = "; ".join(fails) + (f" ({strength}{variant})" if strength else "")
+        else:
+            cand.status = "accepted"
+            cand.reason = (f"held-out RMSE -{cand.gain:.0%} (z = {cand.holdout_z:.1f}), BIC "
+                           f"{cand.criterion:+.0f}, fingerprint {fp.statistic:.1f} -> "
+                           f"{cand.fingerprint_after:.1f}"
+                           + (f"; {strength}{variant}" if strength else "")
+                           + "".join(f"; {g.detail}" for g in cand.gates
+                                     if g.name in ("loop_area", "lag")))
+    except Exception as exc:  # noqa: BLE001 - one candidate never crashes the run
+        # anything after the fit (simulating the held-out files, the fingerprint,
+        # the statistics) that fails marks this candidate failed, as a failed fit does
+        cand = Candidate(cause, "failed", f"evaluation failed: {type(exc).__name__}: "
+                         f"{' '.join(str(exc).split())}", fingerprint=fp.statistic,
+                         static_base=base.label)
+    return cand
+
+
+#: Pairs of causes that fit the same lag and are refitted together when both are
+#: nominated: a sensor delay on top of a dynamic loss (and the model-free lag test
+#: cannot pick one when both are present).
+PAIRS = (("rate_dependence", "sensor_delay"),)
+
+
+def _evaluate_pair(first: Candidate, second: Candidate, setup: _Setup, base: _Base,
+                   ev: EvidenceSummary | None, tick: Callable[[int], None]) -> Candidate | None:
+    """Both causes of a pair in one model, from the two single refits' solutions.
+
+    Only when both were refitted (nominated) and the combination is not already
+    explained by one of them alone (both accepted alone is left to ``also``).  The
+    combined candidate passes the same gates (the loop-area gate for its rate part,
+    each part's own fingerprint); the lag gate does not apply (both lags are in).
+    """
+    if first.fit is None or second.fit is None or (first.accepted and second.accepted):
+        return None
+    cause = combine(first.cause, second.cause)
+    extra = RATE_FAMILY[first.variant or "classical"] + CATALOGUE[second.cause].extra
+    start = {**first.values, **{k: v for k, v in second.values.items()
+                                if k not in BASE_NAMES and k != STRAIN_NAME}}
+    cand = Candidate(cause, "rejected", "", static_base=base.label,
+                     nominated_by=f"{first.cause} and {second.cause} both refitted")
+    try:
+        t0 = _time.perf_counter()
+        fitted = _fit_one(cause, Fingerprint(0.0, None, ""), setup, base, extra,
+                          start_values=start)
+        tick(0)
+        cand.values, cand.params, cand.k_extra = fitted.values, fitted.params, fitted.k_extra
+        cand.variant = first.variant
+        cand.fit, cand.train_signals, cand.sh = _model_fit(
+            cause, cand.values, setup.quad, setup.scorer, setup.train, setup.hold,
+            fitted.nfev, _time.perf_counter() - t0, static=base.static)
+        cand.holdout_rmse = cand.fit.holdout_rmse
+        cand.gates = tuple(g for g in _gates(cause, cand, setup, base, ev,
+                                             Fingerprint(0.0, None, ""), "evidence")
+                           if g.name != "lag")
+    except Exception as exc:  # noqa: BLE001 - a failed pair is a failed candidate
+        return Candidate(cause, "failed", f"combined fit failed: {type(exc).__name__}: "
+                         f"{' '.join(str(exc).split())}", static_base=base.label)
+    fails = [g.detail for g in cand.gates if not g.passed]
+    strength = _strength(cand, base)
+    cand.status = "rejected" if fails else "accepted"
+    cand.reason = ("; ".join(fails) + f" ({strength})" if fails else
+                   f"held-out RMSE -{cand.gain:.0%} (z = {cand.holdout_z:.1f}), BIC "
+                   f"{cand.criterion:+.0f}; {strength}"
+                   + "".join(f"; {g.detail}" for g in cand.gates if g.name == "loop_area"))
+    return cand
+
+
+def _pair_candidates(candidates: Sequence[Candidate], setup: _Setup, base: _Base,
+                     ev: EvidenceSummary | None, tick) -> list[Candidate]:
+    rows = {c.cause: c for c in candidates}
+    out = []
+    for a, b in PAIRS:
+        if a in rows and b in rows and combinable(a, b):
+            pair = _evaluate_pair(rows[a], rows[b], setup, base, ev, tick)
+            if pair is not None:
+                out.append(pair)
+    return out
+
+
+def _split_pair(pair: Candidate, candidates: Sequence[Candidate], setup: _Setup
+                ) -> tuple[str, AlsoCause]:
+    """The primary cause of an accepted pair and the other as an ``also`` entry.
+
+    The primary is the part whose addition on top of the other gains more on the
+    held-out files; the other's entry carries its own held-out gain on top of the
+    primary alone.
+    """
+    rows = {c.cause: c for c in candidates}
+    a, b = parts(pair.cause)
+    ch, _ = _channel(pair.cause, setup)
+    gain_b_on_a, z_b_on_a, _ = _heldout_stats(setup, rows[a].sh, pair.sh, ch)
+    gain_a_on_b, z_a_on_b, _ = _heldout_stats(setup, rows[b].sh, pair.sh, ch)
+    if gain_a_on_b >= gain_b_on_a:
+        primary, other, gain, z = a, b, gain_b_on_a, z_b_on_a
+    else:
+        primary, other, gain, z = b, a, gain_a_on_b, z_a_on_b
+    extras = {k: pair.values[k] for k in rows[other].values
+              if k not in BASE_NAMES and k != STRAIN_NAME and k in pair.values}
+    return primary, AlsoCause(other, True, f"fitted together with {primary}: held-out gain "
+                              f"on top of {primary} alone {gain:.1%} (z = {z:.1f})", gain, z,
+                              extras)
+
+
+def _mark_explains(candidates: Sequence[Candidate], settings: DiagnosisSettings) -> None:
+    """Stage 4: which nominated fingerprints does each refit remove?
+
+    A cause that leaves another nominated specific fingerprint standing (rate
+    dependence leaves the dwell creep of thermal relaxation; a lognormal density
+    leaves a strain-M^4 residual and a dM/dt lag) explains less than one that
+    removes both.  The static-structure and mean-residual fingerprints are generic
+    (any loop-shape misfit shows there, and any better loop removes them), so they
+    do not count in the ranking.
+    """
+    nominated = {c.cause: c.fingerprint for c in candidates
+                 if c.fingerprint is not None and c.status not in ("not nominated", "failed")
+                 and c.fingerprint > settings.nomination_bar(c.cause)
+                 and c.static_base == "parametric" and c.cause in CAUSES}
+    for c in candidates:
+        if c.train_signals is None:
+            continue
+        for other, before in nominated.items():
+            try:
+                now = _fingerprint(other, c.train_signals).statistic
+            except Exception:  # noqa: BLE001 - a fingerprint that fails explains nothing
+                continue
+            if fingerprint_gone(before, now, settings):
+                c.explains.append(other)
+
+
+def _backed(c: Candidate, ev: EvidenceSummary | None) -> bool:
+    """Is an accepted candidate backed by the model-free evidence (hinted, gates passed)?"""
+    return bool(ev is not None and any(p in ev.hinted for p in parts(c.cause))
+                and all(g.passed for g in c.gates if g.name in ("loop_area", "lag")))
+
+
+def _rank_key(c: Candidate, ev: EvidenceSummary | None):
+    return (not _backed(c, ev), -sum(x not in GENERIC_FINGERPRINTS for x in c.explains),
+            c.holdout_rmse)
+
+
+def rank(candidates: Sequence[Candidate], np_rows: Sequence[Candidate],
+         ev: EvidenceSummary | None) -> Candidate | None:
+    """Stage 5: the primary cause among the accepted candidates, or None.
+
+    A cause accepted on the nonparametric static base (``np_rows``) beats one
+    accepted only against the parametric base: it explains what remains once the
+    static loop itself is right.  Within each set: backed by the model-free evidence
+    first, then the most *specific* fingerprints removed (so thermal relaxation,
+    which removes the dwell creep, beats rate dependence, which cannot), then the
+    lowest held-out RMSE.  The general density yields to its parametric special
+    case (the lognormal) when both are accepted: fewer parameters, same physics.
+    """
+    acc_np = [c for c in np_rows if c.accepted]
+    if acc_np:
+        return min(acc_np, key=lambda c: _rank_key(c, ev))
+    acc = [c for c in candidates if c.accepted]
+    if any(c.cause == "lognormal_coercivity" for c in acc):
+        acc = [c for c in acc if c.cause != DENSITY_SHAPE]
+    return min(acc, key=lambda c: _rank_key(c, ev)) if acc else None
+
+
+def _add_on_top(setup: _Setup, current: Candidate, other: Candidate, base: _Base,
+                static: HysteresisModel | None) -> tuple[AlsoCause, Candidate | None]:
+    """Fit ``other``'s extra parameters on top of ``current`` and test the held-out gain."""
+    s = setup.settings
+    combined = combine(current.cause, other.cause)
+    extras = [p for p in other.params if p.name not in setup.base_names
+              and p.name in other.values and p.name not in current.values]
+    if not extras:
+        return AlsoCause(other.cause, False, "nothing to add on top"), None
+    fixed = {**current.values, STRAIN_NAME: 1e-15}
+    params = [replace(p, initial=float(np.clip(other.values[p.name], p.lower, p.upper)))
+              for p in extras]
+    res = fit_model(lambda v: build_model(combined, v, setup.quad, static=static), params,
+                    setup.train, use_strain=False, max_nfev=s.max_nfev, fixed=fixed,
+                    lattice=None)
+    values = {**current.values, **res.values}
+    if setup.use_strain:
+        values.update(strain_fit(combined, values, setup.train, setup.quad, static=static))
+    fit, st, sh = _model_fit(combined, values, setup.quad, setup.scorer, setup.train,
+                             setup.hold, res.nfev, 0.0, static=static)
+    ch, _ = _channel(other.cause, setup)
+    gain, z, worse = _heldout_stats(setup, current.sh, sh, ch)
+    ok = gain >= s.min_gain and (not worse if base.misfit else z > s.holdout_z)
+    detail = (f"held-out gain on top of {current.cause}: {gain:.1%} (z = {z:.1f})"
+              + ("" if ok else "; not enough"))
+    also = AlsoCause(other.cause, ok, detail, gain, z,
+                     {p.name: values[p.name] for p in extras})
+    if not ok:
+        return also, None
+    nxt = Candidate(combined, "accepted", detail, holdout_rmse=fit.holdout_rmse,
+                    values=values, fit=fit, params=list(current.params) + params,
+                    gain=current.gain, holdout_z=current.holdout_z)
+    nxt.sh = sh
+    return also, nxt
+
+
+def also_causes(setup: _Setup, best: Candidate, pool: Sequence[Candidate], base: _Base,
+                ev: EvidenceSummary | None) -> tuple[list[AlsoCause], Candidate]:
+    """Stage 6: further accepted causes, each added on top of the primary in rank order.
+
+    Where both a sensor delay and a dynamic loss (or an offset) are present, each is
+    accepted alone; here each further one is fitted on top of the model so far and
+    kept only when it still improves the held-out files (as the primary's gates,
+    against the model so far).  Returns the entries and the final combined candidate.
+    """
+    out, current = [], best
+    static = best.static_model if best.cause == DENSITY_SHAPE else base.static
+    for c in sorted((c for c in pool if c.accepted and c is not best and c.cause != best.cause),
+                    key=lambda c: _rank_key(c, ev)):
+        if c.cause in STATIC_CAUSES and parts(current.cause) and any(
+                p in STATIC_CAUSES for p in parts(current.cause)):
+            continue  # an alternative density, not an addition
+        if not combinable(current.cause, c.cause) or c.cause in STATIC_CAUSES:
+            out.append(AlsoCause(c.cause, False, f"does not combine with {current.cause} "
+                                 "in one model"))
+            continue
+        try:
+            entry, nxt = _add_on_top(setup, current, c, base, static)
+        except Exception as exc:  # noqa: BLE001 - a failed combination adds nothing
+            entry, nxt = AlsoCause(c.cause, False, f"combined fit failed: "
+                                   f"{' '.join(str(exc).split())}"), None
+        out.append(entry)
+        if nxt is not None:
+            current = nxt
+    return out, current
+
+
+def _fit_density_shape(setup: _Setup) -> _Fitted:
+    """The general static density: relay weights by NNLS, smoothness by cross-validation.
+
+    Histories as recorded (the engine runs every model from its initial state along each
+    file) and residuals in units of the pooled M range, as every other fit here.
+    """
+    dfit = fit_density(setup.train, DensitySettings(history="as_recorded", weighting="pooled"))
+    weights = dfit.weights
+    values: dict[str, float] = {}
+    if setup.use_strain:
+        model = NonparametricRelayModel(weights)
+        m = np.concatenate([model.magnetization(e.field, e.time) for e in setup.train])
+        y = np.concatenate([e.strain for e in setup.train])
+        zeta = float(abs(np.sum(y * m**2) / max(float(np.sum(m**4)), 1e-300))) or 1e-15
+        weights = replace(weights, magnetoelastic_coupling=zeta)
+        values[STRAIN_NAME] = zeta
+    active = int(np.count_nonzero(weights.weights > 0))
+    # charged at its effective degrees of freedom (the smoothness penalty binds: far
+    # fewer than the active relays), which replace the base's five M parameters
+    edf = int(math.ceil(dfit.effective_dof))
+    return _Fitted(values, len(dfit.penalties) * len(dfit.folds), [],
+                   f"{active} active relays, {dfit.effective_dof:.1f} effective degrees of "
+                   f"freedom, penalty {dfit.penalty:.3g}",
+                   edf - len(BASE_NAMES), NonparametricRelayModel(weights))
+
+
+def _as_base(setup: _Setup, dens: Candidate) -> _Base:
+    """The accepted general density as the static base of the further tests."""
+    rss, n, parts_ = _training_stats(setup.scorer, dens.train_signals)
+    noise_M, noise_rho, misfit = _regime(setup, dens.fit, dens.train_signals)
+    k = len(setup.base_names) + dens.k_extra
+    return _Base("nonparametric", dict(dens.values), dens.fit, dens.train_signals, dens.sh,
+                 rss, n, effective_size(parts_), k, math.nan, noise_M, noise_rho, misfit,
+                 dens.static_model)
+
+
+def _fit_extension(cause: str, fp: Fingerprint, setup: _Setup, base: _Base,
+                   ev: EvidenceSummary | None) -> _Fitted:
+    """Refit one candidate on the training files (every member of the rate family).
+
+    The rate family (classical, excess, both: :data:`~hystctl.diagnosis.catalogue.RATE_FAMILY`)
+    is fitted member by member, from the catalogue's start, the loss-separation starts
+    of the model-free evidence and the base solution with the dynamic field off; the
+    member with the lowest training BIC wins (ties: the simpler, in family order).
+    """
+    if cause == DENSITY_SHAPE:
+        return _fit_density_shape(setup)
+    if cause != "rate_dependence":
+        return _fit_one(cause, fp, setup, base, CATALOGUE[cause].extra)
+    fits, errors = [], []
+    starts = _evidence_starts(ev, setup.train)
+    for variant, extra in RATE_FAMILY.items():
+        try:
+            fits.append((variant, _fit_one(cause, fp, setup, base, extra, starts)))
+        except HystctlError as exc:
+            errors.append(str(exc))
+    if not fits:
+        raise FitError(errors[0])
+    scored = []
+    for k, (variant, f) in enumerate(fits):
+        st = signals(build_model(cause, f.values, setup.quad, static=base.static), setup.train)
+        rss = _training_stats(setup.scorer, st)[0]
+        scored.append((bic(rss, base.n, base.n_eff, base.k + f.k_extra), k, variant, f))
+    crit, _, variant, best = min(scored, key=lambda x: (x[0], x[1]))
+    ties = [x for x in scored if x[0] <= crit + COST_TIE * abs(crit)]
+    _, _, variant, best = min(ties, key=lambda x: x[1])
+    return replace(best, variant=variant, nfev=sum(f.nfev for _, f in fits))
+
+
+def _fit_one(cause: str, fp: Fingerprint, setup: _Setup, base: _Base, extra,
+             more_starts: Sequence[dict[str, float]] = (),
+             start_values: dict[str, float] | None = None) -> _Fitted:
+    """Refit one extension with extra parameters ``extra``: (values, nfev, parameters).
+
+    On the parametric base the M parameters are refitted with the extra ones; on the
+    nonparametric base the relay weights stay and only the extra ones are fitted.  An
+    extension that nests its base (every one but the lognormal density, which replaces
+    the normal one) is also refitted from the base solution with its extra parameters
+    off whenever its own starts end no better than the base (always on the
+    nonparametric base): the refit is never worse than the base.
+    """
+    s, quad, train = setup.settings, setup.quad, setup.train
+    replaces = {r for p in parts(cause) for r in CATALOGUE[p].replaces}
+    static = base.static
+    start = dict(base.values)
+    local_guess = dict(setup.guess)
+    for x in extra:
+        local_guess[x.name] = x.bounds(train, base.values, fp)
+        start[x.name] = local_guess[x.name].initial
+    if start_values:
+        start.update({k: v for k, v in start_values.items() if k in start})
+    extra_names = [x.name for x in extra]
+    m_names = [] if static is not None else [n for n in BASE_NAMES if n not in replaces]
+    if cause == "quartic_magnetostriction":
+        # only the strain relation changes: the M parameters stay those of the base fit
+        # and gamma_1, gamma_2 are a linear least-squares fit
+        values = dict(base.values)
+        values.update(strain_fit(cause, base.values, train, quad, static=static))
+        return _Fitted(values, 1, _fit_parameters(local_guess, start, extra_names),
+                       k_extra=len(extra))
+    starts = [start]
+    for more in more_starts:
+        st = dict(start)
+        st.update({k: v for k, v in more.items() if k in extra_names and v > 0})
+        if st != start:
+            starts.append(st)
+    if cause == "lognormal_coercivity":
+        # data-driven starts: the lognormal (10) with the fitted normal's mean and
+        # variance, and with the same mean at fixed b values (multi-start)
+        starts = []
+        for b in [None, *s.lognormal_log_spreads]:
+            st = dict(start)
+            st.update(lognormal_start(base.values, b))
+            starts.append(st)
+    if cause == "thermal_relaxation":
+        from hystctl.diagnosis.thermal import scan_start, thermal_parameters
+
+        for name, b in thermal_parameters(train, base.values).items():
+            local_guess[name] = b
+            start[name] = scan_start(train, base.values, b, quad)
+            extra_names = extra_names + [name]
+    names = m_names + extra_names
+    fixed = {**_M_FIXED, **({k: v for k, v in base.values.items() if k != STRAIN_NAME}
+                            if static is not None else {})}
+    best, best_params, errors = _best_of_starts(cause, starts, local_guess, names, train,
+                                                quad, fixed, s, static)
+    if not replaces and (static is not None or best is None
+                               or not lower_cost(best, base.cost)):
+        # never worse than the base: the extension nests the base model at its extra
+        # parameters' "off" value, so refit from there (base solution mapped in)
+        nested = dict(base.values)
+        for name in extra_names:
+            b = local_guess[name]
+            nested[name] = 0.0 if not b.log and b.lower < 0.0 < b.upper else b.lower
+        more, more_params, more_errors = _best_of_starts(
+            cause, [nested], local_guess, names, train, quad, fixed, s, static)
+        errors += more_errors
+        if more is not None and (best is None or lower_cost(more, best)):
+            best, best_params = more, more_params
+    if best is None:
+        raise FitError(errors[0])
+    best = restarted_fit(lambda v: build_model(cause, v, quad, static=static), best, train,
+                         min(s.restarts, 1) if cause == "thermal_relaxation" else s.restarts,
+                         s.max_nfev, fixed)
+    values = {**best.fixed, **best.values}
+    if setup.use_strain:
+        values.update(strain_fit(cause, values, train, quad, static=static))
+    elif STRAIN_NAME in base.values:
+        values[STRAIN_NAME] = base.values[STRAIN_NAME]
+    return _Fitted(values, best.nfev, best_params,
+                   k_extra=len(extra_names) - len(replaces))
+
+
+def _best_of_starts(cause, starts, local_guess, names, train, quad, fixed, settings,
+                    static=None):
+    """Fit ``cause`` from each start: (best FitResult or None, its parameters, errors)."""
+    best, best_params, errors = None, None, []
+    for st in starts:
+        params = _fit_parameters(local_guess, st, names)
+        try:
+            res = fit_model(
+                lambda v: build_model(cause, v, quad, static=static), params, train,
+                use_strain=False, max_nfev=settings.max_nfev, fixed=fixed, lattice=None,
+            )
+        except HystctlError as exc:
+            errors.append(str(exc))
+            continue
+        if best is None or lower_cost(res, best):
+            best, best_params = res, params
+    return best, best_params, errors
+
+
+def _stuck_base(setup: _Setup, base: _Base, accepted: Sequence[Candidate]):
+    """Was the base fit stuck?  Refit the base from each accepted parametric extension's
+    solution mapped back to the base coordinates; return a start with a lower base cost
+    (by more than 0.1 %), or None."""
+    s, quad = setup.settings, setup.quad
+    better = None
+    for c in accepted:
+        if c.static_base != "parametric" or c.cause not in CAUSES:
+            continue
+        try:
+            res = fit_model(
+                lambda v: build_model(NONE, v, quad),
+                _fit_parameters(setup.guess, base_coordinates(c.cause, c.values),
+                                list(BASE_NAMES)),
+                setup.train, use_strain=False, max_nfev=s.max_nfev, fixed=_M_FIXED,
+                lattice=None)
+            res = restarted_fit(lambda v: build_model(NONE, v, quad), res, setup.train,
+                                s.restarts, s.max_nfev, _M_FIXED)
+        except HystctlError:
+            continue
+        if res.cost < base.cost * (1.0 - 1e-3) and (better is None or lower_cost(res, better)):
+            better = res
+    return None if better is None else dict(better.values)
+
+
+def _adequacy(fit: ModelFit, who: str, noise_M: float, noise_rho: float) -> str:
+    if not noise_M > 0:
+        return ""
+    ratio = fit.holdout_rmse_M / noise_M
+    bound = noise_rho >= DIFFERENCE_RHO_CLIP
+    text = (f"; {who} held-out M residual is {'at least ' if bound else ''}"
+            f"{ratio:.1f}x the noise floor "
+            f"({noise_M:.3g} A/m from sample-to-sample differences"
+            + (", an upper bound: the differences are still dominated by a smooth "
+               "misfit" if bound else "") + ")")
+    if ratio >= 2.0:
+        text += (", so structure remains that no testable cause explains on held-out "
+                 "data" if who.startswith("the base") else ", so structure remains")
+    return text
+
+
+def explain(best: Candidate | None, accepted: Sequence[Candidate], also: Sequence[AlsoCause],
+            candidates: Sequence[Candidate], base: _Base, extended: ModelFit,
+            ev: EvidenceSummary | None, settings: DiagnosisSettings) -> str:
+    """Stage 7: the one-paragraph evidence a person reads."""
+    hints = (f"; the model-free evidence hints {', '.join(ev.hinted)}" if ev is not None
+             and ev.hinted else "")
+    if best is not None:
+        others = [c.cause for c in accepted if c is not best and c.cause not in
+                  {a.cause for a in also if a.accepted}]
+        on_np = best.static_base == "nonparametric"
+        return (
+            f"{best.cause} explains the discrepancy: {best.reason}"
+            + (" (tested on the nonparametric static density, which itself improved on the "
+               "parametric base)" if on_np else "")
+            + (f"; its fit also removes the fingerprints of "
+               f"{', '.join(x for x in best.explains if x != best.cause)}"
+               if len(best.explains) > 1 else "")
+            + "".join(f"; also {a.cause}: {a.detail}" for a in also if a.accepted)
+            + (f"; also accepted alone but not adding on top or ranked lower: "
+               f"{', '.join(dict.fromkeys(others))}" if others else "")
+            + hints
+            + _adequacy(extended, "the extended model's", base.noise_M, base.noise_rho)
+            + (f"; accepted in the misfit-dominated regime (no measurable noise floor: a "
+               f"held-out gain >= {settings.misfit_gain:.0%} on every held-out file, or the "
+               "model-free evidence and a smaller gain, replaced the noise-floor z and BIC "
+               "margin)" if base.misfit else "")
+            + "."
+        )
+    untestable = [c.cause for c in candidates if c.status == "untestable"]
+    failed = [c.cause for c in candidates if c.status == "failed"]
+    return (
+        f"No extension earns its keep: the base model's held-out RMSE is "
+        f"{base.fit.holdout_rmse:.2%} of range"
+        + ("" if not untestable else
+           f"; untestable here: {', '.join(dict.fromkeys(untestable))} (see the table for "
+           "what each needs)")
+        + ("" if not failed else f"; failed fits: {', '.join(dict.fromkeys(failed))}")
+        + hints
+        + _adequacy(base.fit, "the base model's", base.noise_M, base.noise_rho)
+        + (f"; misfit-dominated (no measurable noise floor): every testable cause was "
+           f"refitted and none gained {settings.misfit_gain:.0%} on every held-out file"
+           if base.misfit else "")
+        + "."
+    )
+
+
+#: Causes tested again on the nonparametric static base once it is accepted (the
+#: thermal kernel needs the parametric densities; the densities are the base itself).
+ON_NONPARAMETRIC = ("rate_dependence", "quartic_magnetostriction", "sensor_delay",
+                    "sensor_offset")
 
 
 def diagnose(
@@ -651,7 +1668,7 @@ def diagnose(
     progress: Callable[[int], None] | None = None,
     _extra_starts: Sequence[dict[str, float]] = (),
 ) -> DiagnosisResult:
-    """Fit the base model, test every catalogued cause, choose one or ``none``.
+    """Fit the base model, collect the evidence, test every candidate, choose one or ``none``.
 
     Parameters
     ----------
@@ -675,302 +1692,74 @@ def diagnose(
     t_start = _time.perf_counter()
     settings = settings or DiagnosisSettings()
     tick = progress or (lambda n=1: None)
-    experiments = canonical_order(experiments)
-    check_dataset(experiments)
-    hold_idx, hold_reason = choose_holdout(experiments, settings.holdout)
-    hold = [experiments[i] for i in hold_idx]
-    train = [e for i, e in enumerate(experiments) if i not in hold_idx]
-    n_train = sum(len(e) for e in train)
-    if n_train < MIN_TRAINING_SAMPLES:
-        raise DiagnosisError(
-            f"the training files hold {n_train} samples, too few to fit the base model; "
-            f"give at least {MIN_TRAINING_SAMPLES}"
-        )
-    quad = settings.quadrature
-    scorer = _Scorer(experiments)
-    use_strain = all(e.strain is not None for e in experiments)
-    guess = initial_guess(train)
-    base_names = list(BASE_NAMES) + ([STRAIN_NAME] if use_strain else [])
-    m_names = list(BASE_NAMES)
-    fixed = {STRAIN_NAME: 1e-15}  # placeholder while M is fitted; zeta comes after
-
-    # -- 1. base fit ---------------------------------------------------------------------
-    # The M-H loop does not depend on the strain coefficients, so the M parameters
-    # are fitted on M alone and lambda = zeta M^2 is then a linear least-squares fit
-    # of the strain on the model's M.  A joint fit would let a strain misfit (e.g. a
-    # quartic term) bend the M parameters, and the bent loop would then show as
-    # M-H structure (a false lognormal fingerprint).
-    t0 = _time.perf_counter()
-    base_res = None
-    errors = []
-    for start in [*base_starts(guess)[: settings.base_starts], *_extra_starts]:
-        try:
-            res = fit_model(
-                lambda v: build_model(NONE, v, quad), _fit_parameters(guess, start, m_names),
-                train, use_strain=False, max_nfev=settings.max_nfev, fixed=fixed, lattice=None,
-            )
-        except HystctlError as exc:
-            errors.append(str(exc))
-            continue
-        if base_res is None or lower_cost(res, base_res):
-            base_res = res
-    tick(1)
-    if base_res is None:
-        raise FitError(f"the base model could not be fitted from any start: {errors[0]}")
-    base_res = restarted_fit(lambda v: build_model(NONE, v, quad), base_res, train,
-                             settings.restarts, settings.max_nfev, fixed)
-    base_values = {**base_res.fixed, **base_res.values}
-    if use_strain:
-        base_values.update(strain_fit(NONE, base_values, train, quad))
-    base_fit, base_st, base_sh = _model_fit(
-        NONE, base_values, quad, scorer, train, hold, base_res.nfev,
-        _time.perf_counter() - t0,
-    )
-    rss0, n0, parts0 = _training_stats(scorer, base_st)
-    n_eff = effective_size(parts0)
-    # the noise floor from the training files only: held-out data never steer the regime
-    noise_M, noise_rho = difference_noise([sg.residual for sg in base_st])
-    misfit_regime = bool(
-        noise_rho >= settings.misfit_rho and noise_M > 0
-        and base_fit.holdout_rmse_M >= settings.misfit_ratio * noise_M)
-
-    # -- 2. candidates ---------------------------------------------------------------------
-    candidates: list[Candidate] = []
-    fp_data: dict = {}
-    for cause in CAUSES:
-        entry = CATALOGUE[cause]
-        why = entry.testable(experiments, train)
-        if why:
-            candidates.append(Candidate(cause, "untestable", why))
-            continue
-        if cause not in settings.causes:
-            candidates.append(Candidate(cause, "not tested", "excluded by the settings"))
-            continue
-        try:
-            fp = _fingerprint(cause, base_st)
-        except Exception as exc:  # a fingerprint that cannot be computed is a failed test
-            candidates.append(Candidate(cause, "failed", f"fingerprint failed: {exc}"))
-            continue
-        cand = Candidate(cause, "rejected", "", fingerprint=fp.statistic)
-        bar = settings.nomination_bar(cause)
-        if not fp.statistic > bar and not misfit_regime:
-            cand.status = "not nominated"
-            cand.reason = f"fingerprint {fp.statistic:.1f} <= {bar:g}: {fp.note}"
-            candidates.append(cand)
-            continue
-        try:
-            t0 = _time.perf_counter()
-            try:
-                ext_values, nfev, params = _fit_extension(
-                    cause, fp, guess, base_values, base_names, train, quad, use_strain, fixed,
-                    settings, base_fit_cost=base_res.cost,
-                )
-            except Exception as exc:  # noqa: BLE001 - a failed fit is a failed candidate
-                cand.status = "failed"
-                cand.reason = (f"extended fit failed: {type(exc).__name__}: "
-                               f"{' '.join(str(exc).split())}")
-                candidates.append(cand)
-                tick(1)
-                continue
-            tick(1)
-            fit, st, sh = _model_fit(cause, ext_values, quad, scorer, train, hold, nfev,
-                                     _time.perf_counter() - t0)
-            cand.fit = fit
-            cand.train_signals = st
-            cand.values = ext_values
-            cand.holdout_rmse = fit.holdout_rmse
-            rss1, _, _ = _training_stats(scorer, st)
-            dk = len(entry.extra) - len(entry.replaces)
-            cand.criterion = bic(rss1, n0, n_eff, len(base_names) + dk) - bic(
-                rss0, n0, n_eff, len(base_names))
-            # held-out test on the channel the extension changes (strain only for quartic)
-            ch = slice(None)
-            if cause == "quartic_magnetostriction":
-                ch, cand.gain_on = slice(1, 2), "strain"
-            elif use_strain:
-                cand.gain_on = "M and strain"
-            b_list = [p for s in base_sh for p in scorer.scaled(s)[ch]]
-            e_list = [p for s in sh for p in scorer.scaled(s)[ch]]
-            b_parts, e_parts = np.concatenate(b_list), np.concatenate(e_list)
-            gain = 1.0 - math.sqrt(np.mean(e_parts**2) / np.mean(b_parts**2))
-            cand.gain = float(gain)
-            bounds_, k = [], 0
-            for p in e_list:
-                bounds_.append(slice(k, k + p.size))
-                k += p.size
-            cand.holdout_z = improvement_z(b_parts, e_parts, bounds_)
-            after = _fingerprint(cause, st)
-            cand.fingerprint_after = after.statistic
-            extra_params = [p for p in params if p.name not in base_names]
-            at_bound = [p.name for p in extra_params if _at_bound(p, ext_values[p.name])]
-            fails = []
-            if misfit_regime:
-                # no measurable noise floor: a material gain on every held-out file
-                worse = [file_label(a.experiment) for a, b in zip(base_sh, sh, strict=True)
-                         if sum(float(x @ x) for x in scorer.scaled(b)[ch])
-                         >= sum(float(x @ x) for x in scorer.scaled(a)[ch])]
-                if not gain >= settings.misfit_gain:
-                    fails.append(f"held-out gain {gain:.1%} < {settings.misfit_gain:.0%} "
-                                 "(misfit-dominated: a material gain is needed)")
-                if worse:
-                    fails.append(f"held-out {', '.join(worse)} not improved")
-                if not cand.criterion < 0:
-                    fails.append(f"BIC change {cand.criterion:+.1f} >= 0")
-            else:
-                if not gain >= settings.min_gain:
-                    fails.append(f"held-out gain {gain:.1%} < {settings.min_gain:.0%}")
-                if not cand.holdout_z > settings.holdout_z:
-                    fails.append(f"held-out improvement z = {cand.holdout_z:.1f} <= "
-                                 f"{settings.holdout_z:g} (within the noise)")
-                if not cand.criterion < -settings.bic_margin:
-                    fails.append(f"BIC change {cand.criterion:+.1f} > "
-                                 f"-{settings.bic_margin:g}")
-            nominated_alone = fp.statistic > bar
-            if nominated_alone and not fingerprint_gone(fp.statistic, after.statistic, settings):
-                fails.append(f"fingerprint stays ({fp.statistic:.1f} -> {after.statistic:.1f})")
-            elif not nominated_alone and not after.statistic < max(fp.statistic, bar):
-                # refitted only because of the misfit-dominated regime: its fingerprint
-                # was never raised, so it must not rise past the nomination bar
-                fails.append(f"fingerprint rises ({fp.statistic:.1f} -> "
-                             f"{after.statistic:.1f})")
-            if at_bound:
-                fails.append(f"{', '.join(at_bound)} at a bound (implausible)")
-            fails.extend(implausible(cause, ext_values, experiments))
-            strength = ", ".join(f"{p.name} = {ext_values[p.name]:.3g}" for p in extra_params)
-            if fails:
-                cand.status = "rejected"
-                cand.reason = "; ".join(fails) + (f" ({strength})" if strength else "")
-            else:
-                cand.status = "accepted"
-                cand.reason = (f"held-out RMSE -{gain:.0%} (z = {cand.holdout_z:.1f}), BIC "
-                               f"{cand.criterion:+.0f}, fingerprint {fp.statistic:.1f} -> "
-                               f"{after.statistic:.1f}" + (f"; {strength}" if strength else ""))
-        except Exception as exc:  # noqa: BLE001 - one candidate never crashes the run
-            # anything after the fit (simulating the held-out files, the fingerprint,
-            # the statistics) that fails marks this candidate failed, as a failed fit does
-            cand = Candidate(cause, "failed", f"evaluation failed: {type(exc).__name__}: "
-                             f"{' '.join(str(exc).split())}", fingerprint=fp.statistic)
-        candidates.append(cand)
-
-    # -- 3. confusable causes: which nominated fingerprints does each extension remove?
-    # A cause that leaves another nominated specific fingerprint standing (rate
-    # dependence leaves the dwell creep of thermal relaxation; a lognormal density
-    # leaves a strain-M^4 residual and a dM/dt lag) explains less than one that
-    # removes both.  The static-structure and mean-residual fingerprints are generic
-    # (any loop-shape misfit shows there, and any better loop removes them), so they
-    # do not count; ties go to the lowest held-out RMSE.
-    nominated = {c.cause: c.fingerprint for c in candidates
-                 if c.fingerprint is not None and c.status not in ("not nominated", "failed")
-                 and c.fingerprint > settings.nomination_bar(c.cause)}
-    for c in candidates:
-        if c.train_signals is None:
-            continue
-        for other, before in nominated.items():
-            try:
-                now = _fingerprint(other, c.train_signals).statistic
-            except Exception:  # noqa: BLE001 - a fingerprint that fails explains nothing
-                continue
-            if fingerprint_gone(before, now, settings):
-                c.explains.append(other)
-        c.train_signals = None
+    setup = _prepare(experiments, settings)
+    base = fit_base(setup, _extra_starts, tick)
+    ev, ev_note = collect_evidence(setup)
+    candidates = [_evaluate(c, setup, base, ev, tick) for c in CANDIDATES]
+    candidates += _pair_candidates(candidates, setup, base, ev, tick)
+    _mark_explains(candidates, settings)
     accepted = [c for c in candidates if c.accepted]
     if accepted and not _extra_starts:
-        # Was the base fit stuck?  Refit the base from each accepted extension's
-        # solution mapped back to the base coordinates; if that finds a lower base
-        # cost, the comparison was unfair to the base: redo the diagnosis with it.
-        back = [base_coordinates(c.cause, c.values) for c in accepted]
-        better = None
-        for st in back:
-            try:
-                res = fit_model(
-                    lambda v: build_model(NONE, v, quad), _fit_parameters(guess, st, m_names),
-                    train, use_strain=False, max_nfev=settings.max_nfev, fixed=fixed, lattice=None,
-                )
-                res = restarted_fit(lambda v: build_model(NONE, v, quad), res, train,
-                                    settings.restarts, settings.max_nfev, fixed)
-            except HystctlError:
-                continue
-            if res.cost < base_res.cost * (1.0 - 1e-3) and (
-                    better is None or lower_cost(res, better)):
-                better = res
-        if better is not None:
-            again = diagnose(experiments, settings, progress,
-                             _extra_starts=[dict(better.values)])
+        start = _stuck_base(setup, base, accepted)
+        if start is not None:
+            # the comparison was unfair to the base: redo the diagnosis from that start
+            again = diagnose(experiments, settings, progress, _extra_starts=[start])
             again.seconds = _time.perf_counter() - t_start
             return again
-    def adequacy(fit: ModelFit, who: str) -> str:
-        if not noise_M > 0:
-            return ""
-        ratio = fit.holdout_rmse_M / noise_M
-        bound = noise_rho >= DIFFERENCE_RHO_CLIP
-        text = (f"; {who} held-out M residual is {'at least ' if bound else ''}"
-                f"{ratio:.1f}x the noise floor "
-                f"({noise_M:.3g} A/m from sample-to-sample differences"
-                + (", an upper bound: the differences are still dominated by a smooth "
-                   "misfit" if bound else "") + ")")
-        if ratio >= 2.0:
-            text += (", so structure remains that no testable cause explains on held-out "
-                     "data" if who.startswith("the base") else ", so structure remains")
-        return text
-
-    if accepted:
-        # rank: most *specific* fingerprints removed, then the lowest held-out RMSE
-        best = min(accepted, key=lambda c: (
-            -sum(x not in GENERIC_FINGERPRINTS for x in c.explains), c.holdout_rmse))
-        cause = best.cause
+    dens = next((c for c in candidates if c.cause == DENSITY_SHAPE and c.accepted), None)
+    np_base = _as_base(setup, dens) if dens is not None else None
+    np_rows = ([_evaluate(c, setup, np_base, ev, tick) for c in ON_NONPARAMETRIC]
+               if np_base is not None else [])
+    np_rows += _pair_candidates(np_rows, setup, np_base, ev, tick) if np_base else []
+    best = rank(candidates, np_rows, ev)
+    also: list[AlsoCause] = []
+    extended = base.fit
+    cause = best.cause if best is not None else NONE
+    if best is not None and len(parts(best.cause)) > 1:
+        # an accepted pair: the primary part is the cause, the other is in also
+        pool = np_rows if best.static_base == "nonparametric" else candidates
+        cause, entry = _split_pair(best, pool, setup)
+        if best.static_base == "nonparametric":
+            also.append(AlsoCause(DENSITY_SHAPE, True, f"the static base: {dens.reason}",
+                                  dens.gain, dens.holdout_z))
+        also.append(entry)
         extended = best.fit
-        gain = (float(np.clip(1.0 - best.holdout_rmse / base_fit.holdout_rmse, 0.0, 1.0))
-                if base_fit.holdout_rmse > 0 else 0.0)
-        gain_channel = float(np.clip(best.gain, 0.0, 1.0))
-        others = [c.cause for c in accepted if c is not best]
-        evidence = (
-            f"{cause} explains the discrepancy: {best.reason}"
-            + (f"; its fit also removes the fingerprints of "
-               f"{', '.join(x for x in best.explains if x != cause)}"
-               if len(best.explains) > 1 else "")
-            + (f"; also accepted but removing fewer specific fingerprints or with a higher "
-               f"held-out RMSE: "
-               f"{', '.join(others)}" if others else "")
-            + adequacy(extended, "the extended model's")
-            + (f"; accepted in the misfit-dominated regime (no measurable noise floor: a "
-               f"held-out gain >= {settings.misfit_gain:.0%} on every held-out file replaced "
-               "the noise-floor z and BIC margin)" if misfit_regime else "")
-            + "."
-        )
-    else:
-        cause = NONE
-        extended = base_fit
-        gain = gain_channel = 0.0
-        untestable = [c.cause for c in candidates if c.status == "untestable"]
-        failed = [c.cause for c in candidates if c.status == "failed"]
-        evidence = (
-            f"No extension earns its keep: the base model's held-out RMSE is "
-            f"{base_fit.holdout_rmse:.2%} of range"
-            + ("" if not untestable else
-               f"; untestable here: {', '.join(untestable)} (see the table for what each needs)")
-            + ("" if not failed else f"; failed fits: {', '.join(failed)}")
-            + adequacy(base_fit, "the base model's")
-            + (f"; misfit-dominated (no measurable noise floor): every testable cause was "
-               f"refitted and none gained {settings.misfit_gain:.0%} on every held-out file"
-               if misfit_regime else "")
-            + "."
-        )
-    fp_data = fingerprint_data(base_st + base_sh, extended, quad)
+    elif best is not None:
+        on_np = best.static_base == "nonparametric"
+        if on_np:
+            also.append(AlsoCause(DENSITY_SHAPE, True, f"the static base: {dens.reason}",
+                                  dens.gain, dens.holdout_z))
+        pool = np_rows if on_np else candidates
+        more, final = also_causes(setup, best, pool, np_base if on_np else base, ev)
+        also += more
+        extended = final.fit
+    for c in candidates + np_rows:
+        c.train_signals = None
+    gain = (float(np.clip(1.0 - extended.holdout_rmse / base.fit.holdout_rmse, 0.0, 1.0))
+            if best is not None and base.fit.holdout_rmse > 0 else 0.0)
+    gain_channel = float(np.clip(best.gain, 0.0, 1.0)) if best is not None else 0.0
+    text = explain(best, accepted + [c for c in np_rows if c.accepted], also,
+                   candidates + np_rows, base, extended, ev, settings)
+    fp_data = fingerprint_data(base.st + base.sh, extended, setup.quad)
     try:
         # the lognormal fingerprint's own view: binned residual per branch (training)
-        centres, up, down, z = static_structure(base_st)
+        centres, up, down, z = static_structure(base.st)
         fp_data["static"] = {"H": centres, "rising": up, "falling": down, "z": z}
     except (ValueError, ArithmeticError):
         pass
     fp_data["untestable"] = {c.cause: c.reason for c in candidates if c.status == "untestable"}
     return DiagnosisResult(
-        cause=cause, evidence=evidence, holdout=[file_label(e) for e in hold],
-        holdout_reason=hold_reason, training=[file_label(e) for e in train],
-        base=base_fit, extended=extended, candidates=candidates, gain=gain,
-        gain_channel=gain_channel, noise_M=noise_M, noise_rho_M=noise_rho,
-        regime="misfit-dominated" if misfit_regime else "noise floor",
-        experiments=experiments, fingerprints=fp_data, settings=settings,
-        seconds=_time.perf_counter() - t_start,
+        cause=cause, evidence=text,
+        holdout=[file_label(e) for e in setup.hold], holdout_reason=setup.hold_reason,
+        training=[file_label(e) for e in setup.train], base=base.fit, extended=extended,
+        candidates=candidates + np_rows, gain=gain, gain_channel=gain_channel,
+        noise_M=base.noise_M, noise_rho_M=base.noise_rho,
+        regime="misfit-dominated" if base.misfit else "noise floor",
+        experiments=setup.experiments, fingerprints=fp_data, settings=settings,
+        seconds=_time.perf_counter() - t_start, also=also,
+        static_base="nonparametric" if best is not None and best.static_base ==
+        "nonparametric" or (best is not None and best.cause == DENSITY_SHAPE) else "parametric",
+        model_free=ev, model_free_note=ev_note,
     )
 
 
@@ -1050,22 +1839,23 @@ def restarted_fit(build, res, train: Sequence[Experiment], restarts: int, max_nf
 
 def strain_fit(
     cause: str, values: dict[str, float], train: Sequence[Experiment],
-    quad: QuadratureSettings,
+    quad: QuadratureSettings, static: HysteresisModel | None = None,
 ) -> dict[str, float]:
     """Linear least squares of the strain on the model's M: zeta (and gamma_2 for quartic).
 
     lambda = zeta M^2 (+ gamma_2 M^4) is linear in its coefficients once M is
     given, so these need no iterative fit [1, m^4/A^4].
     """
+    quartic = "quartic_magnetostriction" in parts(cause)
     model = build_model(cause, {**values, STRAIN_NAME: values.get(STRAIN_NAME, 1e-15),
-                                **({"quartic_coefficient": 0.0}
-                                   if cause == "quartic_magnetostriction" else {})}, quad)
+                                **({"quartic_coefficient": 0.0} if quartic else {})}, quad,
+                        static=static)
     ms, ss = [], []
     for e in train:
         if e.strain is None:
             continue
         m = model.magnetization(e.field, e.time)
-        if cause == "sensor_offset":
+        if "sensor_offset" in parts(cause):
             # the strain follows the true magnetization, not the offset reading
             m = m - values["offset"]
         ms.append(m)
@@ -1074,105 +1864,18 @@ def strain_fit(
         return {}
     m = np.concatenate(ms)
     y = np.concatenate(ss)
-    cols = [m**2] + ([m**4] if cause == "quartic_magnetostriction" else [])
+    cols = [m**2] + ([m**4] if quartic else [])
     a = np.column_stack(cols)
     scale = np.sqrt(np.sum(a**2, axis=0))
     scale[scale == 0] = 1.0
     coef = np.linalg.lstsq(a / scale, y, rcond=None)[0] / scale
     out = {STRAIN_NAME: float(abs(coef[0])) or 1e-15}
-    if cause == "quartic_magnetostriction":
+    if quartic:
         if coef[0] <= 0:
             raise FitError("the strain fit gives zeta <= 0 with a quartic term; the strain "
                            "is not a magnetostriction lambda = gamma_1 M^2 + gamma_2 M^4")
         out["quartic_coefficient"] = float(coef[1])
     return out
-
-
-def _best_of_starts(cause, starts, local_guess, names, train, quad, fixed, settings):
-    """Fit ``cause`` from each start: (best FitResult or None, its parameters, errors)."""
-    best, best_params, errors = None, None, []
-    for st in starts:
-        params = _fit_parameters(local_guess, st, names)
-        try:
-            res = fit_model(
-                lambda v: build_model(cause, v, quad), params, train, use_strain=False,
-                max_nfev=settings.max_nfev, fixed={**fixed, STRAIN_NAME: 1e-15}, lattice=None,
-            )
-        except HystctlError as exc:
-            errors.append(str(exc))
-            continue
-        if best is None or lower_cost(res, best):
-            best, best_params = res, params
-    return best, best_params, errors
-
-
-def _fit_extension(
-    cause, fp, guess, base_values, base_names, train, quad, use_strain, fixed, settings,
-    base_fit_cost=math.inf,
-):
-    """Refit one extension on the training files: (values, nfev, fitted parameters).
-
-    An extension that nests the base model (every one but the lognormal density,
-    which replaces the normal one) is refitted from the base solution with its
-    extra parameters off when its own starts end no better than the base fit's
-    cost ``base_fit_cost``: the refit is then never worse than the base.
-    """
-    entry = CATALOGUE[cause]
-    start = dict(base_values)
-    local_guess = dict(guess)
-    for extra in entry.extra:
-        local_guess[extra.name] = extra.bounds(train, base_values, fp)
-        start[extra.name] = local_guess[extra.name].initial
-    m_names = [n for n in BASE_NAMES if n not in entry.replaces]
-    extra_names = [x.name for x in entry.extra]
-    if cause == "quartic_magnetostriction":
-        # only the strain relation changes: the M parameters stay those of the base fit
-        # and gamma_1, gamma_2 are a linear least-squares fit
-        values = dict(base_values)
-        values.update(strain_fit(cause, base_values, train, quad))
-        params = _fit_parameters(local_guess, start, extra_names)
-        return values, 1, params
-    starts = [start]
-    if cause == "lognormal_coercivity":
-        # data-driven starts: the lognormal (10) with the fitted normal's mean and
-        # variance, and with the same mean at fixed b values (multi-start)
-        starts = []
-        for b in [None, *settings.lognormal_log_spreads]:
-            st = dict(start)
-            st.update(lognormal_start(base_values, b))
-            starts.append(st)
-    if cause == "thermal_relaxation":
-        from hystctl.diagnosis.thermal import scan_start, thermal_parameters
-
-        for name, b in thermal_parameters(train, base_values).items():
-            local_guess[name] = b
-            start[name] = scan_start(train, base_values, b, quad)
-            extra_names = extra_names + [name]
-    names = m_names + extra_names
-    best, best_params, errors = _best_of_starts(cause, starts, local_guess, names, train,
-                                                quad, fixed, settings)
-    if not entry.replaces and (best is None or not lower_cost(best, base_fit_cost)):
-        # never worse than the base: the extension nests the base model at its extra
-        # parameters' "off" value, so refit from there (base solution mapped in)
-        nested = dict(base_values)
-        for name in extra_names:
-            b = local_guess[name]
-            nested[name] = 0.0 if not b.log and b.lower < 0.0 < b.upper else b.lower
-        more, more_params, more_errors = _best_of_starts(
-            cause, [nested], local_guess, names, train, quad, fixed, settings)
-        errors += more_errors
-        if more is not None and (best is None or lower_cost(more, best)):
-            best, best_params = more, more_params
-    if best is None:
-        raise FitError(errors[0])
-    best = restarted_fit(lambda v: build_model(cause, v, quad), best, train,
-                         min(settings.restarts, 1) if cause == "thermal_relaxation"
-                         else settings.restarts, settings.max_nfev,
-                         {**fixed, STRAIN_NAME: 1e-15})
-    values = {**best.fixed, **best.values}
-    if use_strain:
-        values.update(strain_fit(cause, values, train, quad))
-    return values, best.nfev, best_params
 
 
 def fingerprint_data(sigs: Sequence[Signals], extended: ModelFit, quad) -> dict:
@@ -1212,6 +1915,11 @@ def fingerprint_data(sigs: Sequence[Signals], extended: ModelFit, quad) -> dict:
         if ext_m is not None:
             d["loop_area_extended"] = loop_area(e.field, ext_m)
             d["residual_M_extended"] = e.magnetization - ext_m
+        if evidence.closed_cycles(e.field):
+            # energy per cycle on the complete cycles, as the model-free evidence measures it
+            d["energy_model"] = evidence.cycle_energy(e.field, s.m_model)
+            if ext_m is not None:
+                d["energy_extended"] = evidence.cycle_energy(e.field, ext_m)
         out["files"][file_label(e)] = d
     return out
 

@@ -198,6 +198,19 @@ def _all_cycles(h: np.ndarray, m: np.ndarray, cycles) -> np.ndarray:
     return np.mean([_cycle_metrics(h[a:b + 1], m[a:b + 1]) for a, b in cycles], axis=0)
 
 
+def cycle_energy(field: np.ndarray, magnetization: np.ndarray) -> float:
+    """W = -mu0 oint M dH averaged over the complete cycles of ``field`` [J/m^3].
+
+    The same measure as :attr:`LoopMetrics.energy_per_cycle`, for a model's
+    prediction along a measured field history (no interval: no noise).
+    """
+    h = np.asarray(field, float)
+    cycles = closed_cycles(h)
+    if not cycles:
+        raise ValueError("no complete field cycle to measure a loop on")
+    return float(_all_cycles(h, np.asarray(magnetization, float), cycles)[0])
+
+
 SMOOTHING_ORDER = 2
 """Polynomial order of the Savitzky-Golay smoothing behind the noise residual [-]."""
 
@@ -419,7 +432,7 @@ class RateContrast:
     z_score: float
 
 
-def _difference(a: Estimate, b: Estimate) -> Estimate:
+def difference_estimate(a: Estimate, b: Estimate) -> Estimate:
     """b - a with the standard errors added in quadrature (independent loops)."""
     d = b.value - a.value
     half = stats.norm.ppf(0.5 + LEVEL / 2) * math.hypot(a.standard_error, b.standard_error)
@@ -432,11 +445,12 @@ def rate_contrast(loops: Sequence[LoopMetrics]) -> RateContrast:
     if len(ranked) < 2 or ranked[0].frequency == ranked[-1].frequency:
         raise ValueError("a rate contrast needs loops at two or more drive frequencies")
     lo, hi = ranked[0], ranked[-1]
-    growth = _difference(lo.energy_per_cycle, hi.energy_per_cycle)
+    growth = difference_estimate(lo.energy_per_cycle, hi.energy_per_cycle)
     se = max(growth.standard_error, 1e-300)
     return RateContrast(float(lo.frequency), float(hi.frequency), growth,
                         hi.energy_per_cycle.value / lo.energy_per_cycle.value - 1.0,
-                        _difference(lo.coercive_field, hi.coercive_field), growth.value / se)
+                        difference_estimate(lo.coercive_field, hi.coercive_field),
+                        growth.value / se)
 
 
 @dataclass(frozen=True)
@@ -778,6 +792,41 @@ class EvidenceSummary:
         """Causes whose score exceeds :data:`HINT_THRESHOLD`, highest first."""
         ranked = sorted(self.scores.items(), key=lambda kv: (-kv[1], kv[0]))
         return tuple(c for c, s in ranked if s > HINT_THRESHOLD)
+
+    def as_dict(self) -> dict:
+        """A JSON-ready view: per loop, per rate group (growth, separation, lag), holds."""
+        def est(x):
+            return None if x is None else x.as_dict()
+
+        loops = [{"name": lp.name, "frequency_Hz": lp.frequency,
+                  "field_amplitude_A_per_m": lp.field_amplitude,
+                  "energy_per_cycle_J_per_m3": est(lp.energy_per_cycle),
+                  "coercive_field_A_per_m": est(lp.coercive_field),
+                  "remanence_A_per_m": est(lp.remanence), "centre_A_per_m": est(lp.centre),
+                  "cycles": lp.cycles} for lp in self.loops]
+        groups = []
+        for g in self.rate_groups:
+            c, sep, lag = g.contrast, g.separation, g.lag
+            groups.append({
+                "loops": [lp.name for lp in g.loops],
+                "frequencies_Hz": [lp.frequency for lp in g.loops],
+                "energy_growth_J_per_m3": est(c.energy_growth),
+                "relative_growth": c.relative_growth,
+                "coercive_growth_A_per_m": est(c.coercive_growth), "growth_z": c.z_score,
+                "loss_separation": None if sep is None else {
+                    "hysteresis_J_per_m3": est(sep.hysteresis),
+                    "classical_J_per_m3_Hz": est(sep.classical),
+                    "excess_J_per_m3_Hz_half": est(sep.excess), "chi2": sep.chi2,
+                    "dof": sep.dof},
+                "lag": {"preferred": lag.preferred, "log_evidence": lag.log_evidence,
+                        "lag_evidence": lag.lag_evidence, "delay_s": lag.delay,
+                        "dynamic_exponent": lag.dynamic_exponent,
+                        "dynamic_coefficient": lag.dynamic_coefficient},
+            })
+        holds = [{"slope_A_per_m_per_efold": est(d.slope)} for d in self.holds]
+        return {"loops": loops, "rate_groups": groups, "holds": holds,
+                "centre_A_per_m": est(self.centre), "scores": dict(self.scores),
+                "hinted": list(self.hinted), "hint_threshold": HINT_THRESHOLD}
 
 
 def same_path_groups(experiments: Sequence[Experiment], tolerance: float = 0.01

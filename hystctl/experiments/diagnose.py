@@ -6,12 +6,18 @@ the Markdown summary that :func:`result_tree` and :func:`markdown_summary` retur
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from hystctl.diagnosis.engine import DiagnosisResult, DiagnosisSettings, diagnose
+from hystctl.diagnosis.engine import (
+    ON_NONPARAMETRIC,
+    DiagnosisResult,
+    DiagnosisSettings,
+    diagnose,
+)
 from hystctl.diagnosis.synthetic import SyntheticSpec
 from hystctl.measurements import Experiment
 
@@ -39,6 +45,12 @@ def run_diagnose(
 ) -> DiagnosisResult:
     """Diagnose ``experiments`` (see :func:`hystctl.diagnosis.engine.diagnose`)."""
     return diagnose(experiments, settings, progress)
+
+
+def progress_total(settings: DiagnosisSettings) -> int:
+    """Fits a diagnosis may report to its progress bar: the base, every candidate and the
+    candidates tested again on the nonparametric static base [-]."""
+    return 1 + len(settings.causes) + len(ON_NONPARAMETRIC)
 
 
 def _fit_group(fit) -> dict:
@@ -70,16 +82,22 @@ def result_tree(result: DiagnosisResult) -> dict:
                    "gain_channel": result.gain_channel, "regime": result.regime,
                    "noise_M_A_per_m": result.noise_M, "noise_rho_M": result.noise_rho_M,
                    "holdout": result.holdout, "holdout_reason": result.holdout_reason,
-                   "training": result.training, "seconds": result.seconds},
+                   "training": result.training, "seconds": result.seconds,
+                   "also": [a.cause for a in result.also if a.accepted],
+                   "static_base": result.static_base,
+                   "model_free_evidence_json": json.dumps(
+                       result.summary()["model_free_evidence"], default=finite)},
         "base": _fit_group(result.base),
         "extended": _fit_group(result.extended),
         "candidates": {"table": table},
+        "also": {"table": [a.row() for a in result.also]},
         "candidate_fits": {},
         "data": {},
     }
     for c in result.candidates:
         if c.fit is not None:
-            tree["candidate_fits"][c.cause] = _fit_group(c.fit)
+            key = c.cause if c.static_base == "parametric" else f"{c.cause}@{c.static_base}"
+            tree["candidate_fits"][key] = _fit_group(c.fit)
     for e in result.experiments:
         g = {"H": e.field, "M": e.magnetization}
         if e.time is not None:
@@ -96,8 +114,14 @@ def markdown_summary(result: DiagnosisResult) -> str:
     lines = [
         "# Model discrepancy diagnosis",
         "",
-        f"**Cause: `{result.cause}`**. {result.evidence}",
+        f"**Cause: `{result.cause}`**"
+        + (f" (also: {', '.join(f'`{a.cause}`' for a in result.also if a.accepted)})"
+           if any(a.accepted for a in result.also) else "")
+        + f". {result.evidence}",
         "",
+        f"Static base: {result.static_base}.",
+        "",
+        *evidence_lines(result),
         f"Held out: {', '.join(result.holdout)} ({result.holdout_reason}).",
         f"Training: {', '.join(result.training)}.",
         "",
@@ -112,9 +136,9 @@ def markdown_summary(result: DiagnosisResult) -> str:
         f"{result.gain_channel:.1%} on the channel the extension changes).  RMSEs in "
         "fractions of each channel's range (M and, where measured, strain).",
         "",
-        "| cause | status | fingerprint (base -> extended) | held-out RMSE | dBIC (n_eff) "
-        "| reason |",
-        "| --- | --- | --- | --- | --- | --- |",
+        "| cause | static base | status | fingerprint (base -> extended) | held-out RMSE "
+        "| dBIC (n_eff) | reason |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
     ]
     for c in result.candidates:
         fp = "" if c.fingerprint is None else f"{c.fingerprint:.1f}"
@@ -122,9 +146,52 @@ def markdown_summary(result: DiagnosisResult) -> str:
             fp += f" -> {c.fingerprint_after:.1f}"
         hr = "" if c.holdout_rmse is None else f"{c.holdout_rmse:.3%}"
         cr = "" if c.criterion is None else f"{c.criterion:+.0f}"
-        lines.append(f"| {c.cause} | {c.status} | {fp} | {hr} | {cr} | {c.reason} |")
+        lines.append(f"| {c.cause} | {c.static_base} | {c.status} | {fp} | {hr} | {cr} "
+                     f"| {c.reason} |")
     lines.append("")
     return "\n".join(lines)
+
+
+def _interval(e: dict | None, scale: float = 1.0, digits: int = 4) -> str:
+    if not e:
+        return "-"
+    return (f"{e['value'] * scale:.{digits}g} [{e['lower'] * scale:.{digits}g}, "
+            f"{e['upper'] * scale:.{digits}g}]")
+
+
+def evidence_lines(result: DiagnosisResult) -> list[str]:
+    """The model-free evidence as Markdown: loops per rate group, loss separation, lag."""
+    ev = result.summary()["model_free_evidence"]
+    if "loops" not in ev:
+        return [f"Model-free evidence: {ev.get('note', 'none')}.", ""]
+    out = ["## Model-free evidence", "",
+           f"Hinted (score > {ev['hint_threshold']:g}): "
+           + (", ".join(f"`{c}`" for c in ev["hinted"]) or "nothing")
+           + "; scores " + ", ".join(f"{k} {v:.1f}" for k, v in ev["scores"].items()) + ".",
+           ""]
+    loops = {lp["name"]: lp for lp in ev["loops"]}
+    for g in ev["rate_groups"]:
+        out += ["| loop | f [Hz] | energy per cycle [J/m^3] (95 %) | coercive field [A/m] |",
+                "| --- | --- | --- | --- |"]
+        for name in g["loops"]:
+            lp = loops[name]
+            out.append(f"| {name} | {lp['frequency_Hz']:g} | "
+                       f"{_interval(lp['energy_per_cycle_J_per_m3'])} | "
+                       f"{_interval(lp['coercive_field_A_per_m'])} |")
+        sep = g["loss_separation"]
+        out += ["", f"Growth {g['relative_growth']:+.1%} (z = {g['growth_z']:.1f}); lag test: "
+                f"{g['lag']['preferred']} (log evidence dynamic vs delay "
+                f"{g['lag']['log_evidence']:+.1f})"
+                + ("" if sep is None else
+                   f"; Bertotti separation W_hyst {_interval(sep['hysteresis_J_per_m3'])}, "
+                   f"W_cl {_interval(sep['classical_J_per_m3_Hz'])} per Hz, "
+                   f"W_exc {_interval(sep['excess_J_per_m3_Hz_half'])} per Hz^0.5")
+                + ".", ""]
+    if ev["holds"]:
+        out += [f"Holds: {len(ev['holds'])}, drift slopes "
+                + ", ".join(_interval(h["slope_A_per_m_per_efold"], digits=3)
+                            for h in ev["holds"]) + " A/m per e-fold of time.", ""]
+    return out
 
 
 def finite(x: float | None) -> float | None:

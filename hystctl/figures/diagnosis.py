@@ -10,11 +10,43 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from hystctl.diagnosis.engine import DiagnosisResult  # noqa: E402
+from hystctl.diagnosis.engine import DiagnosisResult, file_label  # noqa: E402
 from hystctl.figures import save_png  # noqa: E402
 
 #: File names of the figures in a diagnose output folder.
 FIGURES = ("residuals.png", "fingerprints.png")
+
+
+def _energy_panel(ax, result: DiagnosisResult) -> None:
+    """Energy per cycle against frequency: the data with their model-free 95 % intervals,
+    the base and the extended model, one line per group of loops along one field path."""
+    files = result.fingerprints["files"]
+    ev = result.model_free
+    groups = [[lp.name for lp in g.loops] for g in ev.rate_groups] if ev is not None else []
+    loops = {lp.name: lp for lp in ev.loops} if ev is not None else {}
+    by_name = {e.name: file_label(e) for e in result.experiments}
+    for k, names in enumerate(groups):
+        f = [loops[n].frequency for n in names]
+        w = [loops[n].energy_per_cycle for n in names]
+        ax.errorbar(f, [x.value for x in w],
+                    yerr=[[x.value - x.lower for x in w], [x.upper - x.value for x in w]],
+                    fmt="o", capsize=3, color=f"C{k}", label="data (95 %)" if k == 0 else None)
+        d = [files.get(by_name.get(n, ""), {}) for n in names]
+        if all("energy_model" in x for x in d):
+            ax.plot(f, [x["energy_model"] for x in d], "s--", color=f"C{k}", alpha=0.6,
+                    label="base" if k == 0 else None)
+        if all("energy_extended" in x for x in d):
+            ax.plot(f, [x["energy_extended"] for x in d], "^-", color=f"C{k}",
+                    label=f"extended ({result.cause})" if k == 0 else None)
+    if groups:
+        ax.set_xscale("log")
+        ax.legend(fontsize=7)
+    else:
+        ax.text(0.5, 0.5, "no loops along one field path at two or more frequencies",
+                ha="center", va="center", transform=ax.transAxes, fontsize=8)
+    ax.set_xlabel("drive frequency [Hz]")
+    ax.set_ylabel("energy per cycle -mu0 oint M dH [J/m^3]")
+    ax.set_title("rate_dependence: loop energy vs frequency (model-free intervals)")
 
 
 def plot_diagnosis(result: DiagnosisResult, residuals: str | Path,
@@ -72,19 +104,7 @@ def plot_diagnosis(result: DiagnosisResult, residuals: str | Path,
     ax[1].set_xlabel("time in dwell [s]")
     ax[1].set_ylabel("M residual drift [A/m]")
     ax[1].set_title("thermal_relaxation: dwell drift vs log time")
-    fr = [(d["frequency"], d["loop_area_data"], d["loop_area_model"],
-           d.get("loop_area_extended", np.nan)) for d in files.values()
-          if d.get("frequency", 0) and d["frequency"] > 0]
-    if fr:
-        fr = np.array(sorted(fr))
-        ax[2].plot(fr[:, 0], fr[:, 1], "o", label="data")
-        ax[2].plot(fr[:, 0], fr[:, 2], "s", label="base")
-        ax[2].plot(fr[:, 0], fr[:, 3], "^", label="extended")
-        ax[2].set_xscale("log")
-        ax[2].legend(fontsize=7)
-    ax[2].set_xlabel("drive frequency [Hz]")
-    ax[2].set_ylabel("|sum M dH| [A^2/m^2]")
-    ax[2].set_title("loop area vs frequency")
+    _energy_panel(ax[2], result)
     ax[3].set_xlabel("lag [s]")
     ax[3].set_ylabel("corr(residual, dH/dt)")
     ax[3].set_title("sensor_delay: residual-input cross-correlation")
@@ -117,17 +137,21 @@ def plot_diagnosis(result: DiagnosisResult, residuals: str | Path,
             ax[i].text(0.5, 0.5, "untestable here\n" + "\n".join(why), ha="center",
                        va="center", transform=ax[i].transAxes, fontsize=8, wrap=True)
     rows = [c for c in result.candidates if c.fingerprint is not None]
-    ax[7].barh([c.cause for c in rows], [c.fingerprint for c in rows], label="base")
-    ax[7].barh([c.cause for c in rows],
+    labels = [c.cause + ("" if c.static_base == "parametric" else " (np)") for c in rows]
+    ax[7].barh(labels, [c.fingerprint for c in rows], label="base")
+    ax[7].barh(labels,
                [c.fingerprint_after if c.fingerprint_after is not None else np.nan for c in rows],
                height=0.4, label="extended")
     ax[7].set_xlabel("fingerprint statistic [1]")
     ax[7].legend(fontsize=7)
     ax[7].set_title("fingerprints, base vs refitted extension")
     ax[8].axis("off")
-    ax[8].text(0.0, 1.0, "\n".join(f"{c.cause}: {c.status}" for c in result.candidates)
-               + f"\n\nchosen: {result.cause}", va="top", fontsize=9, family="monospace",
-               transform=ax[8].transAxes)
+    also = [a.cause for a in result.also if a.accepted]
+    ax[8].text(0.0, 1.0, "\n".join(f"{c.cause}{'' if c.static_base == 'parametric' else ' (np)'}"
+                                   f": {c.status}" for c in result.candidates)
+               + f"\n\nchosen: {result.cause}" + (f"\nalso: {', '.join(also)}" if also else "")
+               + f"\nstatic base: {result.static_base}", va="top", fontsize=9,
+               family="monospace", transform=ax[8].transAxes)
     fig.tight_layout()
     p = Path(fingerprints)
     save_png(fig, p, dpi=110)
