@@ -35,7 +35,8 @@ from __future__ import annotations
 import math
 import time as _time
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
+from dataclasses import field as dataclass_field
 
 import numpy as np
 
@@ -74,7 +75,7 @@ AMPLITUDE_TIE = 1e-6
 PREFERENCE_MARGIN = 0.1
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class LoopValidation:
     """One quasi-static loop: training fit and leave-one-loop-out prediction.
 
@@ -92,6 +93,8 @@ class LoopValidation:
         RMSE of M of the fit to all loops, % of this loop's M range [%].
     parametric_heldout, nonparametric_heldout : float
         RMSE of M of the prediction of this loop by the fit to the others [%].
+    field, magnetization : ndarray
+        The loop's data: H [A/m] and M [A/m].
     parametric_prediction, nonparametric_prediction : ndarray
         The held-out predictions of M along this loop [A/m].
     """
@@ -103,15 +106,17 @@ class LoopValidation:
     nonparametric_fit: float
     parametric_heldout: float
     nonparametric_heldout: float
-    parametric_prediction: np.ndarray = field(repr=False)
-    nonparametric_prediction: np.ndarray = field(repr=False)
+    field: np.ndarray = dataclass_field(repr=False)
+    magnetization: np.ndarray = dataclass_field(repr=False)
+    parametric_prediction: np.ndarray = dataclass_field(repr=False)
+    nonparametric_prediction: np.ndarray = dataclass_field(repr=False)
 
     def heldout(self, base: str) -> float:
         """Held-out error of ``base`` (``"parametric"`` or ``"nonparametric"``) [%]."""
         return self.parametric_heldout if base == PARAMETRIC else self.nonparametric_heldout
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class StaticValidation:
     """Result of :func:`static_validation`.
 
@@ -135,7 +140,7 @@ class StaticValidation:
     excluded: tuple[tuple[str, str], ...]
     selection: str
     parametric_values: dict[str, float]
-    density: DensityFit = field(repr=False)
+    density: DensityFit = dataclass_field(repr=False)
     seconds: float
 
     @property
@@ -186,27 +191,29 @@ def quasi_static_loops(experiments: Sequence[Experiment]
 
     Returns (loops, [(name, why left out)], a one-line description of the selection).
     """
-    out, excluded = [], []
+    loops, excluded = [], []
     for e in sorted(experiments, key=lambda x: x.name):
         if dwell_segments(e):
             excluded.append((e.name, "holds the field (creep and relaxation are not static)"))
         else:
-            out.append(e)
-    untimed = [e for e in out if e.time is None]
-    if untimed:
-        excluded += [(e.name, "timed file in a set with untimed (quasi-static) loops")
-                     for e in out if e.time is not None]
-        return untimed, excluded, "untimed loops"
-    freqs = [e.frequency for e in out if e.frequency is not None and e.frequency > 0]
-    if not freqs:
-        return [], excluded + [(e.name, "timed without a drive frequency") for e in out], \
-            "no quasi-static loops"
-    low = min(freqs)
-    keep = [e for e in out if e.frequency is not None and math.isclose(e.frequency, low,
-                                                                        rel_tol=1e-9)]
-    excluded += [(e.name, f"drive frequency {e.frequency} Hz is above the lowest, {low:g} Hz")
-                 for e in out if e not in keep]
-    return keep, excluded, f"periodic loops at the lowest drive frequency, {low:g} Hz"
+            loops.append(e)
+    if any(e.time is None for e in loops):
+        excluded += [(e.name, "timed, in a set with untimed (quasi-static) loops")
+                     for e in loops if e.time is not None]
+        return [e for e in loops if e.time is None], excluded, "untimed loops"
+    freqs = [e.frequency for e in loops if e.frequency is not None and e.frequency > 0]
+    low = min(freqs) if freqs else math.inf
+    keep = []
+    for e in loops:
+        if e.frequency is not None and math.isclose(e.frequency, low, rel_tol=1e-9):
+            keep.append(e)
+        elif e.frequency is None or e.frequency <= 0:
+            excluded.append((e.name, "timed, without a drive frequency (frequency_Hz)"))
+        else:
+            excluded.append((e.name, f"driven at {e.frequency:g} Hz, above the lowest "
+                                     f"frequency {low:g} Hz"))
+    return keep, excluded, (f"periodic loops at the lowest drive frequency, {low:g} Hz"
+                            if freqs else "no untimed or periodic loops")
 
 
 def distinct_amplitudes(loops: Sequence[Experiment]) -> list[float]:
@@ -359,6 +366,6 @@ def static_validation(
             loop_rmse(_predict_parametric(par_all, held), held.magnetization),
             den_all.fit_error[held.name],
             loop_rmse(m_par, held.magnetization), loop_rmse(m_den, held.magnetization),
-            m_par, m_den))
+            held.field, held.magnetization, m_par, m_den))
     return StaticValidation(tuple(rows), tuple(excluded), selection, par_all.all_values,
                             den_all, _time.perf_counter() - t0)
