@@ -185,3 +185,35 @@ def test_hem_data_prefer_the_parametric_base():
     r = static_validation(generate(SyntheticSpec(seed=1)).experiments)
     assert r.better_base == PARAMETRIC
     assert r.max_inside(PARAMETRIC) < 1.0
+
+
+def test_figure_shows_every_held_out_loop(tmp_path):
+    from matplotlib.image import imread
+
+    from hystctl.figures.static import plot_static_validation
+
+    r = static_validation(_hem_loops([2.5e4, 5e4, 1e5]), SMALL_QUAD, SMALL_DENSITY)
+    path = plot_static_validation(r, tmp_path / "static.png")
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    height, width = imread(path).shape[:2]
+    assert width > 3 * height  # one panel per loop and the bar chart, side by side
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["static.png"]
+
+
+@pytest.mark.slow
+def test_measured_verdict_survives_round_off(measured_validation):
+    # the house rule: M perturbed at 1e-12 (relative) must not move the inside flags, the
+    # chosen penalty or the preferred base, and the errors only at round-off level
+    from hystctl.io.data import read_dataset
+    from tests.conftest import MEASURED
+
+    rng = np.random.default_rng(0)
+    shaken = [e.with_(magnetization=e.magnetization * (1 + 1e-12 * rng.standard_normal(len(e))))
+              for e in read_dataset(MEASURED / "m130-27s-steel")]
+    a, b = measured_validation("m130-27s-steel"), static_validation(shaken)
+    assert a.better_base == b.better_base and a.density.penalty == b.density.penalty
+    for x, y in zip(a.loops, b.loops, strict=True):
+        assert x.inside == y.inside
+        for key in ("parametric_fit", "nonparametric_fit", "parametric_heldout",
+                    "nonparametric_heldout"):
+            assert getattr(x, key) == pytest.approx(getattr(y, key), rel=1e-4), key
