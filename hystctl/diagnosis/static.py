@@ -9,7 +9,8 @@ loops,
   interaction densities (:func:`hystctl.diagnosis.catalogue.build_model` with
   cause ``"none"``), by :func:`hystctl.fitting.fit_model` from a few starts
   scaled from the data (:func:`parametric_starts`), the best refitted from its
-  own solution while that still lowers the cost; and
+  own solution while that still lowers the cost (residuals in units of the
+  pooled M range, as in every hystctl fit, so large loops weigh most); and
 * the nonparametric base: free relay weights on the data's grid by NNLS with a
   smoothness penalty (:func:`hystctl.diagnosis.density.fit_density`); its
   penalty is chosen by cross-validation among the *training* loops only, so
