@@ -172,10 +172,10 @@ class _Stub:
 def _stub_diagnose(monkeypatch: pytest.MonkeyPatch, fail: bool) -> None:
     import hystctl.cli.diagnose as cli
 
-    def plot(result, residuals, fingerprints):
-        Path(residuals).write_bytes(b"\x89PNG new")
-        Path(fingerprints).write_bytes(b"\x89PNG new")
-        return [Path(residuals), Path(fingerprints)]
+    def plot(result, *paths):
+        for path in paths:
+            Path(path).write_bytes(b"\x89PNG new")
+        return [Path(path) for path in paths]
 
     def write(path, *args, **kwargs):
         if fail:
@@ -239,7 +239,7 @@ def test_3_figures_are_renamed_only_after_the_result(tmp_path: Path, capsys,
     assert main(["diagnose", str(data), "--out", str(out)]) == 0
     assert seen["final names present"] == []  # nothing under a final name before the result
     assert sorted(p.name for p in out.iterdir()) == [
-        "diagnose.h5", "fingerprints.png", "residuals.png", "summary.md"]
+        "diagnose.h5", "fingerprints.png", "residuals.png", "static.png", "summary.md"]
 
 
 # --- 4: bad output paths are refused before any computation -----------------------------

@@ -48,8 +48,8 @@ def diagnose(
     # figures and summary to temporaries, then the HDF5 result, then the rest renamed
     # into place: a failure anywhere leaves no new file, a kill no partial one
     figures = [out / name for name in FIGURES]
-    with staged(*figures, out / "summary.md") as (residuals, fingerprints, md):
-        plot_diagnosis(result, residuals, fingerprints)
+    with staged(*figures, out / "summary.md") as (residuals, fingerprints, static, md):
+        plot_diagnosis(result, residuals, fingerprints, static)
         md.write_text(markdown_summary(result), encoding="utf-8")
         write_result(out / "diagnose.h5", result_tree(result), config, None, "diagnose")
     summary = {**result.summary(), "out": str(out), "figures": [str(p) for p in figures]}

@@ -91,6 +91,7 @@ from hystctl.diagnosis.catalogue import (
 )
 from hystctl.diagnosis.density import DensitySettings, fit_density
 from hystctl.diagnosis.evidence import EvidenceSummary
+from hystctl.diagnosis.static import StaticValidation, static_validation
 from hystctl.diagnosis.statistics import (
     DIFFERENCE_RHO_CLIP,
     bic,
@@ -346,6 +347,7 @@ class _Fitted:
     variant: str = ""
     k_extra: int = 0
     static: HysteresisModel | None = None
+    cost: float = math.nan
 
 
 @dataclass
@@ -454,6 +456,11 @@ class DiagnosisResult:
         The model-free evidence (:mod:`hystctl.diagnosis.evidence`) [-].
     model_free_note : str
         Why it is missing, if it is [-].
+    static_validation : StaticValidation or None
+        Leave-one-loop-out errors of the parametric and the nonparametric static base
+        on the quasi-static loops of every file (:mod:`hystctl.diagnosis.static`) [-].
+    static_validation_note : str
+        Why it is missing, if it is [-].
     """
 
     cause: str
@@ -477,6 +484,8 @@ class DiagnosisResult:
     static_base: str = "parametric"
     model_free: EvidenceSummary | None = None
     model_free_note: str = ""
+    static_validation: StaticValidation | None = None
+    static_validation_note: str = ""
 
     def summary(self) -> dict:
         """The ``--json`` object."""
@@ -486,6 +495,9 @@ class DiagnosisResult:
             "static_base": self.static_base,
             "model_free_evidence": (self.model_free.as_dict() if self.model_free is not None
                                     else {"note": self.model_free_note}),
+            "static_validation": (self.static_validation.summary()
+                                  if self.static_validation is not None
+                                  else {"note": self.static_validation_note}),
             "candidates": [c.row() for c in self.candidates],
             "base": {"fit_rmse": self.base.fit_rmse, "holdout_rmse": self.base.holdout_rmse,
                      "fit_rmse_M_A_per_m": self.base.fit_rmse_M,
@@ -778,6 +790,7 @@ class _Setup:
     base_names: list[str]
     quad: QuadratureSettings
     settings: DiagnosisSettings
+    static_backed: bool = False  # the training loops' static validation prefers the density
 
 
 @dataclass(frozen=True)
@@ -872,6 +885,17 @@ def fit_base(setup: _Setup, extra_starts: Sequence[dict[str, float]] = (),
     noise_M, noise_rho, misfit = _regime(setup, fit, st)
     return _Base("parametric", values, fit, st, sh, rss, n, effective_size(parts),
                  len(setup.base_names), best.cost, noise_M, noise_rho, misfit, None, best)
+
+
+def validate_static(experiments: Sequence[Experiment], quad: QuadratureSettings,
+                    max_nfev: int) -> tuple[StaticValidation | None, str]:
+    """Leave-one-loop-out validation of the two static bases on the quasi-static loops
+    (:func:`hystctl.diagnosis.static.static_validation`); None and why where the data
+    hold fewer than three such loops."""
+    try:
+        return static_validation(experiments, quad, max_nfev=max_nfev), ""
+    except (DiagnosisError, FitError, ValueError) as exc:
+        return None, " ".join(str(exc).split())
 
 
 def collect_evidence(setup: _Setup) -> tuple[EvidenceSummary | None, str]:
@@ -1051,6 +1075,8 @@ def _gates(cause: str, cand: Candidate, setup: _Setup, base: _Base,
     area = loop_area_gate(setup, ev, cand.fit) if "rate_dependence" in parts(cause) else None
     backed = by == "evidence" or (ev is not None and cause in ev.hinted)
     backed = backed and (area is None or area.passed)
+    if cause == DENSITY_SHAPE:
+        backed = setup.static_backed
     if base.misfit:
         need = s.min_gain if backed else s.misfit_gain
         gates.append(Gate("holdout_gain", gain >= need,
@@ -1058,7 +1084,10 @@ def _gates(cause: str, cand: Candidate, setup: _Setup, base: _Base,
                           + (">=" if gain >= need else "<") + f" {need:.0%}"
                           + ("" if backed else " (misfit-dominated: a material gain is needed)")
                           + (" (misfit-dominated; the model-free evidence backs it)"
-                             if backed else "")))
+                             if backed and cause != DENSITY_SHAPE else "")
+                          + (" (misfit-dominated; the leave-one-loop-out static validation "
+                             "of the training loops backs it)"
+                             if backed and cause == DENSITY_SHAPE else "")))
         gates.append(Gate("every_holdout_improved", not worse,
                           f"held-out {', '.join(worse)} not improved" if worse
                           else "every held-out file improved"))
@@ -1205,15 +1234,19 @@ def _evaluate_pair(first: Candidate, second: Candidate, setup: _Setup, base: _Ba
         return None
     cause = combine(first.cause, second.cause)
     extra = RATE_FAMILY[first.variant or "classical"] + CATALOGUE[second.cause].extra
-    start = {**first.values, **{k: v for k, v in second.values.items()
-                                if k not in BASE_NAMES and k != STRAIN_NAME}}
+    own = [{k: v for k, v in c.values.items() if k not in BASE_NAMES and k != STRAIN_NAME}
+           for c in (first, second)]
+    # two starts: the first refit with the second's extra parameter added, and the second
+    # refit with half the first's (each single refit absorbs part of the other's lag)
+    starts = [{**first.values, **own[1]},
+              {**second.values, **{k: 0.5 * v for k, v in own[0].items()}}]
     cand = Candidate(cause, "rejected", "", static_base=base.label,
                      nominated_by=f"{first.cause} and {second.cause} both refitted")
     try:
         t0 = _time.perf_counter()
-        fitted = _fit_one(cause, Fingerprint(0.0, None, ""), setup, base, extra,
-                          start_values=start)
-        tick(0)
+        fits = [_fit_one(cause, Fingerprint(0.0, None, ""), setup, base, extra,
+                         start_values=st) for st in starts]
+        fitted = fits[0] if not lower_cost(fits[1].cost, fits[0].cost) else fits[1]
         cand.values, cand.params, cand.k_extra = fitted.values, fitted.params, fitted.k_extra
         cand.variant = first.variant
         cand.fit, cand.train_signals, cand.sh = _model_fit(
@@ -1547,7 +1580,7 @@ def _fit_one(cause: str, fp: Fingerprint, setup: _Setup, base: _Base, extra,
     elif STRAIN_NAME in base.values:
         values[STRAIN_NAME] = base.values[STRAIN_NAME]
     return _Fitted(values, best.nfev, best_params,
-                   k_extra=len(extra_names) - len(replaces))
+                   k_extra=len(extra_names) - len(replaces), cost=best.cost)
 
 
 def _best_of_starts(cause, starts, local_guess, names, train, quad, fixed, settings,
@@ -1695,6 +1728,13 @@ def diagnose(
     setup = _prepare(experiments, settings)
     base = fit_base(setup, _extra_starts, tick)
     ev, ev_note = collect_evidence(setup)
+    # the static bases compared on loops they were not fitted to: on the training files
+    # for the decision (held-out files steer nothing), on every file for the report
+    train_check, _ = validate_static(setup.train, setup.quad, settings.max_nfev)
+    setup = replace(setup, static_backed=train_check is not None
+                    and train_check.better_base == "nonparametric")
+    report_check, report_note = validate_static(setup.experiments, setup.quad,
+                                                settings.max_nfev)
     candidates = [_evaluate(c, setup, base, ev, tick) for c in CANDIDATES]
     candidates += _pair_candidates(candidates, setup, base, ev, tick)
     _mark_explains(candidates, settings)
@@ -1759,7 +1799,8 @@ def diagnose(
         seconds=_time.perf_counter() - t_start, also=also,
         static_base="nonparametric" if best is not None and best.static_base ==
         "nonparametric" or (best is not None and best.cause == DENSITY_SHAPE) else "parametric",
-        model_free=ev, model_free_note=ev_note,
+        model_free=ev, model_free_note=ev_note, static_validation=report_check,
+        static_validation_note=report_note,
     )
 
 

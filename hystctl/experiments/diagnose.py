@@ -86,7 +86,9 @@ def result_tree(result: DiagnosisResult) -> dict:
                    "also": [a.cause for a in result.also if a.accepted],
                    "static_base": result.static_base,
                    "model_free_evidence_json": json.dumps(
-                       result.summary()["model_free_evidence"], default=finite)},
+                       result.summary()["model_free_evidence"], default=finite),
+                   "static_validation_json": json.dumps(
+                       result.summary()["static_validation"], default=finite)},
         "base": _fit_group(result.base),
         "extended": _fit_group(result.extended),
         "candidates": {"table": table},
@@ -122,6 +124,7 @@ def markdown_summary(result: DiagnosisResult) -> str:
         f"Static base: {result.static_base}.",
         "",
         *evidence_lines(result),
+        *static_lines(result),
         f"Held out: {', '.join(result.holdout)} ({result.holdout_reason}).",
         f"Training: {', '.join(result.training)}.",
         "",
@@ -191,6 +194,27 @@ def evidence_lines(result: DiagnosisResult) -> list[str]:
         out += [f"Holds: {len(ev['holds'])}, drift slopes "
                 + ", ".join(_interval(h["slope_A_per_m_per_efold"], digits=3)
                             for h in ev["holds"]) + " A/m per e-fold of time.", ""]
+    return out
+
+
+def static_lines(result: DiagnosisResult) -> list[str]:
+    """The static-base validation as Markdown: leave-one-loop-out errors of both bases."""
+    v = result.static_validation
+    if v is None:
+        return [f"Static-base validation: {result.static_validation_note}.", ""]
+    out = ["## Static base: parametric HEM against the nonparametric density", "",
+           f"{v.selection}.  RMSE of M in % of each loop's own range; held out: fitted "
+           "on the other loops.", "",
+           "| loop | amplitude [A/m] | held out | parametric fit | nonparametric fit "
+           "| parametric held-out | nonparametric held-out |",
+           "| --- | --- | --- | --- | --- | --- | --- |"]
+    for r in v.loops:
+        out.append(f"| {r.name} | {r.amplitude:.4g} | "
+                   f"{'inside' if r.inside else 'extrapolated'} | {r.parametric_fit:.2f} | "
+                   f"{r.nonparametric_fit:.2f} | {r.parametric_heldout:.2f} | "
+                   f"{r.nonparametric_heldout:.2f} |")
+    out += ["", f"Better static base on the loops inside the fitted range: {v.better_base}.",
+            ""]
     return out
 
 

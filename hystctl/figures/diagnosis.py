@@ -12,9 +12,10 @@ import numpy as np  # noqa: E402
 
 from hystctl.diagnosis.engine import DiagnosisResult, file_label  # noqa: E402
 from hystctl.figures import save_png  # noqa: E402
+from hystctl.figures.static import plot_static_validation  # noqa: E402
 
 #: File names of the figures in a diagnose output folder.
-FIGURES = ("residuals.png", "fingerprints.png")
+FIGURES = ("residuals.png", "fingerprints.png", "static.png")
 
 
 def _energy_panel(ax, result: DiagnosisResult) -> None:
@@ -50,9 +51,10 @@ def _energy_panel(ax, result: DiagnosisResult) -> None:
 
 
 def plot_diagnosis(result: DiagnosisResult, residuals: str | Path,
-                   fingerprints: str | Path) -> list[Path]:
-    """Write the residuals figure (vs time, vs H, per loop) at ``residuals`` and the
-    fingerprints figure at ``fingerprints``; return the two paths."""
+                   fingerprints: str | Path, static: str | Path | None = None) -> list[Path]:
+    """Write the residuals figure (vs time, vs H, per loop) at ``residuals``, the
+    fingerprints figure at ``fingerprints`` and, with ``static``, the static-base
+    validation there (a note where the data do not allow one); return the paths."""
     files = result.fingerprints["files"]
     paths = []
 
@@ -156,4 +158,16 @@ def plot_diagnosis(result: DiagnosisResult, residuals: str | Path,
     p = Path(fingerprints)
     save_png(fig, p, dpi=110)
     paths.append(p)
+    if static is not None:
+        paths.append(_static_figure(result, Path(static)))
     return paths
+
+
+def _static_figure(result: DiagnosisResult, path: Path) -> Path:
+    if result.static_validation is not None:
+        return plot_static_validation(result.static_validation, path)
+    fig, ax = plt.subplots(figsize=(6, 2))
+    ax.axis("off")
+    ax.text(0.5, 0.5, "no static-base validation:\n" + result.static_validation_note,
+            ha="center", va="center", wrap=True, fontsize=8, transform=ax.transAxes)
+    return save_png(fig, path, dpi=110)

@@ -1,0 +1,132 @@
+"""The staged diagnosis (issue 10): composed models, the model-free evidence stage,
+named gates, the rate-dependence family, the general density and ``also``.
+
+Reference values: the composed models are checked against the wrapped models built
+by hand (identical arithmetic, so to round-off); the effective degrees of freedom
+against their two limits (no penalty: the active columns; a large penalty: the
+penalty's null space); the verdicts on generated sets against the hidden effect
+(the sweep's own scoring).  Data made by another model than the one fitted: the
+Jiles-Atherton sets (hystctl.diagnosis.generators.jiles_atherton).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hystctl.diagnosis import catalogue, engine
+from hystctl.diagnosis.catalogue import (
+    DENSITY_SHAPE,
+    build_model,
+    combinable,
+    combine,
+    parts,
+)
+from hystctl.diagnosis.density import effective_dof
+from hystctl.diagnosis.engine import diagnose
+from hystctl.diagnosis.generators.jiles_atherton import JASpec
+from hystctl.diagnosis.generators.jiles_atherton import generate as ja_generate
+from hystctl.diagnosis.synthetic import SyntheticSpec, generate
+from hystctl.models.extensions import DynamicLossHEM, SensorDelay, SensorOffset
+
+BASE = {"coercive_field_mean": 300.0, "coercive_width": 2000.0, "interaction_width": 2000.0,
+        "irreversible_magnetization": 6e5, "reversible_susceptibility": 10.0}
+
+
+def test_composed_names_and_rules() -> None:
+    assert combine("sensor_delay", "rate_dependence") == "rate_dependence+sensor_delay"
+    assert parts("rate_dependence+sensor_delay") == ("rate_dependence", "sensor_delay")
+    assert parts("none") == ()
+    assert combinable("rate_dependence", "sensor_delay", "sensor_offset")
+    assert not combinable("rate_dependence", "thermal_relaxation")
+    assert not combinable("lognormal_coercivity", DENSITY_SHAPE)
+    assert not combinable("thermal_relaxation", DENSITY_SHAPE)
+    with pytest.raises(KeyError, match="unknown cause"):
+        build_model("rate_dependence+eddy", BASE)
+    with pytest.raises(ValueError, match="do not combine"):
+        build_model("rate_dependence+thermal_relaxation", BASE)
+    with pytest.raises(ValueError, match="static="):
+        build_model(DENSITY_SHAPE, BASE)
+
+
+def test_composed_model_equals_the_hand_built_stack() -> None:
+    values = {**BASE, "time_constant": 2e-5, "excess_coefficient": 5e-3, "delay": 3e-4,
+              "offset": 1e3}
+    t = np.linspace(0.0, 1.0, 800)
+    h = 8e3 * np.sin(2 * np.pi * 2.0 * t)
+    got = build_model("rate_dependence+sensor_delay+sensor_offset", values).magnetization(h, t)
+    inner = build_model("none", BASE)
+    hand = SensorOffset(SensorDelay(DynamicLossHEM(inner, 2e-5, 5e-3), 3e-4), 1e3)
+    np.testing.assert_allclose(got, hand.magnetization(h, t), rtol=0, atol=1e-9)
+
+
+def test_effective_dof_limits() -> None:
+    rng = np.random.default_rng(3)
+    a = rng.standard_normal((200, 12))
+    lap = np.diff(np.eye(10), 2, axis=0)  # second differences of the first 10 columns
+    x = np.ones(12)
+    # no penalty: every active column is a degree of freedom
+    assert effective_dof(a, lap, 0.0, x) == pytest.approx(12.0, rel=1e-9)
+    # a binding penalty leaves the null space of the second differences (a line: 2)
+    # plus the two unpenalized columns
+    assert effective_dof(a, lap, 1e12, x) == pytest.approx(4.0, abs=1e-3)
+    # inactive columns (x = 0) cost nothing
+    x[:5] = 0.0
+    assert effective_dof(a, lap, 0.0, x) == pytest.approx(7.0, rel=1e-9)
+
+
+@pytest.fixture(scope="module")
+def null_result():
+    return diagnose(generate(SyntheticSpec(effect="none", seed=1)).experiments)
+
+
+def test_summary_carries_evidence_gates_and_static_validation(null_result) -> None:
+    s = null_result.summary()
+    ev = s["model_free_evidence"]
+    assert {"loops", "rate_groups", "holds", "scores", "hinted"} <= set(ev)
+    group = ev["rate_groups"][0]
+    assert group["frequencies_Hz"] == sorted(group["frequencies_Hz"])
+    assert group["lag"]["preferred"] in ("none", "rate_dependence", "sensor_delay",
+                                         "undecided")
+    assert s["static_base"] == "parametric" and s["also"] == []
+    refitted = [r for r in s["candidates"] if r["gates"]]
+    assert refitted and all({"holdout_gain", "bic", "fingerprint", "plausible"}
+                            <= set(r["gates"]) for r in refitted)
+    # every rejected row names at least one failed gate, every accepted none
+    for r in refitted:
+        failed = [g for g, v in r["gates"].items() if not v["passed"]]
+        assert bool(failed) == (r["status"] == "rejected"), r
+    v = s["static_validation"]
+    assert "loops" in v and v["better_base"] in ("parametric", "nonparametric")
+
+
+def test_rate_family_names_rate_dependence_with_the_loop_area_gate() -> None:
+    r = diagnose(generate(SyntheticSpec(effect="rate_dependence", seed=1000)).experiments)
+    assert r.cause == "rate_dependence", r.evidence
+    row = next(c for c in r.candidates if c.cause == "rate_dependence" and c.accepted)
+    assert row.variant in catalogue.RATE_FAMILY
+    gates = {g.name: g for g in row.gates}
+    assert gates["loop_area"].passed and "major_16Hz" in gates["loop_area"].detail
+    assert gates["lag"].passed
+
+
+def test_jiles_atherton_static_loop_is_a_density_shape() -> None:
+    # a Jiles-Atherton loop is no normal-density HEM loop: the general density must win
+    # on held-out files, and become the static base of the further tests
+    r = diagnose(ja_generate(JASpec(effect="none", seed=1)).experiments)
+    assert r.cause == DENSITY_SHAPE, r.evidence
+    assert r.static_base == "nonparametric"
+    dens = next(c for c in r.candidates if c.cause == DENSITY_SHAPE)
+    assert dens.gain > 0.25 and "effective degrees of freedom" in dens.variant
+    assert any(c.static_base == "nonparametric" for c in r.candidates)
+
+
+def test_misfit_regime_density_needs_its_static_backing(monkeypatch) -> None:
+    # the backing is the training loops' leave-one-loop-out validation; on HEM data it
+    # prefers the parametric base, so a misfit-dominated set needs the full material gain
+    monkeypatch.setattr(engine, "difference_noise", lambda segs: (1e-6, 0.95))
+    r = diagnose(generate(SyntheticSpec(effect="none", seed=1)).experiments)
+    assert r.regime == "misfit-dominated" and r.cause == "none"
+    dens = next(c for c in r.candidates if c.cause == DENSITY_SHAPE)
+    gate = {g.name: g for g in dens.gates}["holdout_gain"]
+    assert "25%" in gate.detail and "static validation" not in gate.detail
