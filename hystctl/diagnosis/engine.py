@@ -790,7 +790,17 @@ class _Setup:
     base_names: list[str]
     quad: QuadratureSettings
     settings: DiagnosisSettings
-    static_backed: bool = False  # the training loops' static validation prefers the density
+    #: the training loops' static validation: None where it is impossible (fewer than
+    #: three quasi-static loops), else the StaticValidation
+    static_check: StaticValidation | None = None
+    #: the validation on every file prefers the nonparametric density (a nomination)
+    static_hint: bool = False
+
+    @property
+    def static_backed(self) -> bool:
+        """The training loops' leave-one-loop-out validation prefers the density."""
+        return self.static_check is not None and self.static_check.better_base == \
+            "nonparametric"
 
 
 @dataclass(frozen=True)
@@ -1047,12 +1057,16 @@ def loop_area_gate(setup: _Setup, ev: EvidenceSummary | None, fit: ModelFit) -> 
 
 
 def _nomination(cause: str, fp: Fingerprint, base: _Base, ev: EvidenceSummary | None,
-                settings: DiagnosisSettings) -> str:
-    """Why ``cause`` is refitted: "fingerprint", "evidence", "misfit" or "" (it is not)."""
+                settings: DiagnosisSettings, static_hint: bool = False) -> str:
+    """Why ``cause`` is refitted: "fingerprint", "evidence", "static validation" (the
+    general density, when the leave-one-loop-out validation on every file prefers it),
+    "misfit" or "" (it is not)."""
     if fp.statistic > settings.nomination_bar(cause):
         return "fingerprint"
     if ev is not None and cause in ev.hinted:
         return "evidence"
+    if cause == DENSITY_SHAPE and static_hint:
+        return "static validation"
     return "misfit" if base.misfit else ""
 
 
@@ -1105,6 +1119,16 @@ def _gates(cause: str, cand: Candidate, setup: _Setup, base: _Base,
                           f"BIC change {cand.criterion:+.1f}"
                           + (f" > -{s.bic_margin:g}" if not cand.criterion < -s.bic_margin
                              else "")))
+    if cause == DENSITY_SHAPE and setup.static_check is not None:
+        # a penalized nonparametric fit has no clean parameter count: its information
+        # criterion is the cross-validation itself (the training loops, leave one out)
+        v = setup.static_check
+        gates = [g for g in gates if g.name != "bic"]
+        gates.append(Gate("static_validation", setup.static_backed,
+                          "training loops left out in turn, median inside-range error "
+                          f"parametric {v.median_inside('parametric'):.2f} %, nonparametric "
+                          f"{v.median_inside('nonparametric'):.2f} % of each loop's range"
+                          + ("" if setup.static_backed else " (not better by 10 %)")))
     gates.append(_fingerprint_gate(cause, cand, base, fp, by, s))
     at_bound = [p.name for p in cand.params if p.name not in setup.base_names
                 and p.name in cand.values and _at_bound(p, cand.values[p.name])]
@@ -1166,7 +1190,7 @@ def _evaluate(cause: str, setup: _Setup, base: _Base, ev: EvidenceSummary | None
     except Exception as exc:  # noqa: BLE001 - a fingerprint that cannot be computed fails
         return Candidate(cause, "failed", f"fingerprint failed: {exc}", static_base=base.label)
     cand = Candidate(cause, "rejected", "", fingerprint=fp.statistic, static_base=base.label)
-    by = _nomination(cause, fp, base, ev, s)
+    by = _nomination(cause, fp, base, ev, s, setup.static_hint)
     if not by:
         cand.status = "not nominated"
         cand.reason = f"fingerprint {fp.statistic:.1f} <= {s.nomination_bar(cause):g}: {fp.note}"
@@ -1731,10 +1755,10 @@ def diagnose(
     # the static bases compared on loops they were not fitted to: on the training files
     # for the decision (held-out files steer nothing), on every file for the report
     train_check, _ = validate_static(setup.train, setup.quad, settings.max_nfev)
-    setup = replace(setup, static_backed=train_check is not None
-                    and train_check.better_base == "nonparametric")
     report_check, report_note = validate_static(setup.experiments, setup.quad,
                                                 settings.max_nfev)
+    setup = replace(setup, static_check=train_check, static_hint=report_check is not None
+                    and report_check.better_base == "nonparametric")
     candidates = [_evaluate(c, setup, base, ev, tick) for c in CANDIDATES]
     candidates += _pair_candidates(candidates, setup, base, ev, tick)
     _mark_explains(candidates, settings)

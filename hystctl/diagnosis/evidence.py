@@ -779,6 +779,9 @@ class EvidenceSummary:
         rate-contrast z of a group whose lag test does not point to the other
         cause; ``thermal_relaxation``: the largest |slope / standard error| of a
         hold; ``sensor_offset``: |centre| / its standard error.
+    rayleigh : RayleighFit or None
+        The amplitude law of the symmetric loops at the lowest frequency (or untimed),
+        where two or more amplitudes differ (:func:`rayleigh_fit`) [-].
     """
 
     loops: tuple[LoopMetrics, ...]
@@ -786,6 +789,7 @@ class EvidenceSummary:
     holds: tuple[HoldDrift, ...]
     centre: Estimate | None
     scores: dict[str, float]
+    rayleigh: RayleighFit | None = None
 
     @property
     def hinted(self) -> tuple[str, ...]:
@@ -824,7 +828,14 @@ class EvidenceSummary:
                         "dynamic_coefficient": lag.dynamic_coefficient},
             })
         holds = [{"slope_A_per_m_per_efold": est(d.slope)} for d in self.holds]
-        return {"loops": loops, "rate_groups": groups, "holds": holds,
+        ray = self.rayleigh
+        rayleigh = None if ray is None else {
+            "amplitudes_A_per_m": list(ray.amplitudes),
+            "initial_susceptibility": est(ray.initial_susceptibility),
+            "rayleigh_constant_m_per_A": est(ray.rayleigh_constant),
+            "loss_constant_m_per_A": est(ray.loss_constant),
+            "loss_exponent": est(ray.loss_exponent), "rayleigh_region": ray.consistent}
+        return {"loops": loops, "rate_groups": groups, "holds": holds, "rayleigh": rayleigh,
                 "centre_A_per_m": est(self.centre), "scores": dict(self.scores),
                 "hinted": list(self.hinted), "hint_threshold": HINT_THRESHOLD}
 
@@ -893,7 +904,25 @@ def collect(experiments: Sequence[Experiment], seed: int = 0) -> EvidenceSummary
     if centre is not None:
         scores["sensor_offset"] = abs(centre.value) / max(centre.standard_error, 1e-300)
     return EvidenceSummary(tuple(metrics[k] for k in periodic), tuple(groups), holds, centre,
-                           scores)
+                           scores, _amplitude_law([metrics[k] for k in periodic],
+                                                  [exps[k] for k in periodic], seed))
+
+
+def _amplitude_law(loops: Sequence[LoopMetrics], experiments: Sequence[Experiment],
+                   seed: int) -> RayleighFit | None:
+    """The Rayleigh fit over the symmetric loops at the lowest drive frequency (or
+    untimed), where two or more amplitudes differ; None otherwise."""
+    sym = [(lp, e) for lp, e in zip(loops, experiments, strict=True)
+           if abs(float(np.max(e.field) + np.min(e.field))) <= 0.01 * float(np.ptp(e.field))]
+    freqs = [lp.frequency for lp, _ in sym if lp.frequency]
+    slow = min(freqs) if freqs else None
+    chosen = [lp for lp, _ in sym if lp.frequency == slow or lp.frequency is None]
+    if len({round(lp.field_amplitude, 9) for lp in chosen}) < 2:
+        return None
+    try:
+        return rayleigh_fit(chosen, seed=seed)
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+        return None
 
 
 def bertotti_integrals(experiment: Experiment) -> tuple[float, float]:

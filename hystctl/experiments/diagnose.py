@@ -190,6 +190,13 @@ def evidence_lines(result: DiagnosisResult) -> list[str]:
                    f"W_cl {_interval(sep['classical_J_per_m3_Hz'])} per Hz, "
                    f"W_exc {_interval(sep['excess_J_per_m3_Hz_half'])} per Hz^0.5")
                 + ".", ""]
+    ray = ev.get("rayleigh")
+    if ray:
+        out += [f"Amplitude law over {len(ray['amplitudes_A_per_m'])} loops: W ~ H_max^n with "
+                f"n = {_interval(ray['loss_exponent'], digits=3)} (3 in the Rayleigh region); "
+                f"nu {_interval(ray['rayleigh_constant_m_per_A'], digits=3)} m/A from the "
+                f"susceptibility, {_interval(ray['loss_constant_m_per_A'], digits=3)} from the "
+                f"loss: {'a' if ray['rayleigh_region'] else 'not a'} Rayleigh region.", ""]
     if ev["holds"]:
         out += [f"Holds: {len(ev['holds'])}, drift slopes "
                 + ", ".join(_interval(h["slope_A_per_m_per_efold"], digits=3)
