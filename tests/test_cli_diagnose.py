@@ -113,10 +113,19 @@ def test_measured_ferrite_runs_and_marks_untestable(measured_dir: Path, tmp_path
                  "--json"])
     assert code == 0
     s = json.loads(capsys.readouterr().out)
-    status = {r["cause"]: r["status"] for r in s["candidates"]}
+    status = {r["cause"]: r["status"] for r in s["candidates"]
+              if r["static_base"] == "parametric"}
     assert status["rate_dependence"] == "untestable"
     assert status["quartic_magnetostriction"] == "untestable"
     assert s["holdout"] == ["loop_1_Hmax_8.csv"]
+    # the static bases left one loop out in turn (docs/static-validation.md): the
+    # nonparametric density predicts the two inside-range loops within 3 % of their range
+    # (measured 2.52 and 1.31 %), the parametric HEM does not (5.27, 2.93 %)
+    v = s["static_validation"]
+    assert v["better_base"] == "nonparametric"
+    assert v["max_inside"]["nonparametric"] < 3.0 < v["max_inside"]["parametric"]
+    assert status["density_shape"] == "accepted"  # backed by that validation
+    assert s["model_free_evidence"]["rayleigh"] is not None
     # measured outcome (README "Measured data"): 129 samples per loop and a smooth
     # misfit, so the residual's differences give no noise floor (lag-1 at the 0.95
     # clip): the misfit-dominated regime, every testable cause refitted; the lognormal
