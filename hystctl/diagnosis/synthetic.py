@@ -12,7 +12,9 @@ its channel is ``U(effect_min, effect_max)`` times the noise level (for
 ``thermal_relaxation``: the creep within the holds; for ``quartic_magnetostriction``:
 the strain change orthogonal to M^2; ``lognormal_coercivity`` draws b of (10)
 from :data:`LOGNORMAL_SPREAD_RANGE` at the same mean coercive field).  Noise is
-white or AR(1), on M and strain.  Write the files with
+white or AR(1), on M and strain.  ``field_scale`` and ``magnetization_scale``
+make the same material at another scale (:func:`scaled_parameters`: every field
+and the drive times one factor, M times another, the strain unchanged).  Write the files with
 :func:`hystctl.io.data.write_experiment`.
 """
 
@@ -79,6 +81,15 @@ class SyntheticSpec:
         Samples per drive period of the periodic files [-].
     material : str
         Material label written into every generated file's header [-].
+    field_scale : float
+        Factor on every field of the material and the drive: mean coercive field,
+        coercive and interaction widths, the major-loop amplitude (hence the dwell
+        field) [1].  With ``magnetization_scale`` it makes a material at another
+        scale from the same Terfenol-D-like shape (:func:`scaled_parameters`).
+    magnetization_scale : float
+        Factor on the magnetization (M_R, so M_s and the reversible part) [1]; the
+        magnetostriction coupling is divided by its square, so the strain stays
+        that of Terfenol-D.
     """
 
     effect: str = NONE
@@ -92,6 +103,8 @@ class SyntheticSpec:
     amplitude: float = 1.0e5
     samples_per_cycle: int = 600
     material: str = "Terfenol-D (synthetic)"
+    field_scale: float = 1.0
+    magnetization_scale: float = 1.0
 
     def __post_init__(self) -> None:
         from hystctl.errors import ConfigError
@@ -107,6 +120,11 @@ class SyntheticSpec:
             raise ConfigError("SyntheticSpec.ar_coefficient must be in [0, 1)")
         if not 0 < self.effect_min <= self.effect_max:
             raise ConfigError("SyntheticSpec: need 0 < effect_min <= effect_max")
+        for name in ("field_scale", "magnetization_scale"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ConfigError(f"SyntheticSpec.{name} = {value!r} must be a positive "
+                                  "number, e.g. 0.03 or 30")
 
 
 @dataclass(frozen=True)
@@ -212,6 +230,30 @@ def varied_parameters(rng: np.random.Generator, spread: float) -> HEMParameters:
     })
 
 
+def scaled_parameters(params: HEMParameters, field_scale: float,
+                      magnetization_scale: float) -> HEMParameters:
+    """The same material with every field times ``field_scale`` and M times
+    ``magnetization_scale``: M'(H) = magnetization_scale M(H / field_scale).
+
+    In (14) the unnormalized densities (9), (11) integrate to a weight sum that
+    grows as field_scale^2, and a relay adds (H + H_I) / eta + M_R.  So the mean
+    coercive field scales by f, b and b-bar by f^2, C by 1/f^2, M_R by m and
+    eta by f / m (the reversible slope by m / f); zeta by 1/m^2 keeps the strain
+    zeta M^2 the same.  A lognormal b of (10) is dimensionless and unchanged.
+    """
+    f, m = float(field_scale), float(magnetization_scale)
+    return replace(
+        params,
+        coercive_field_mean=params.coercive_field_mean * f,
+        coercive_spread=params.coercive_spread * f**2,
+        interaction_spread=params.interaction_spread * f**2,
+        density_scale=params.density_scale / f**2,
+        remanence=params.remanence * m,
+        reciprocal_slope=params.reciprocal_slope * f / m,
+        magnetoelastic_coupling=params.magnetoelastic_coupling / m**2,
+    )
+
+
 def _noise(rng, n, sigma, kind, rho) -> np.ndarray:
     w = rng.standard_normal(n)
     if kind == "white" or rho == 0:
@@ -255,12 +297,14 @@ def _lognormal_params(params: HEMParameters, log_spread: float) -> HEMParameters
                    coercive_field_mean=lognormal_for_mean(mean, log_spread))
 
 
-def _thermal_strength(params: HEMParameters, conds, clean, target: float) -> float:
+def _thermal_strength(params: HEMParameters, conds, clean, target: float,
+                      field_scale: float = 1.0) -> float:
     """kT/V scale whose creep in the holds has RMS ``target`` [A/m] (see :func:`dwell_creep`).
 
     Creep is not monotonic in kT/V: too cold and no relay crosses its barrier
     within a hold, too hot and every relay is at equilibrium within one sample.
-    So a log grid of creep widths 30 A/m - 30 kA/m is scanned (on the dwell files
+    So a log grid of creep widths 30 A/m - 30 kA/m (times ``field_scale``: the
+    barriers (H_c + h)^2 / (2 eta) scale with the fields) is scanned (on the dwell files
     only) and the target is found by bisection on the cold side of the peak; if
     the peak is below the target, the peak is used.
     """
@@ -276,7 +320,7 @@ def _thermal_strength(params: HEMParameters, conds, clean, target: float) -> flo
         return dwell_creep(_simulate(_effect_model("thermal_relaxation", params, x, q),
                                      dconds), dclean, dconds)
 
-    grid = (np.geomspace(30.0, 3.0e4, 13) / 300.0) ** 2
+    grid = (np.geomspace(30.0 * field_scale, 3.0e4 * field_scale, 13) / 300.0) ** 2
     values = [creep(x) for x in grid]
     peak = int(np.argmax(values))
     if values[peak] <= target:
@@ -328,8 +372,9 @@ def _rms(a, b, channel, project_on=None):
 def generate(spec: SyntheticSpec) -> SyntheticDataset:
     """Generate a data set with ``spec.effect`` hidden (see the module docstring)."""
     rng = np.random.default_rng(spec.seed)
-    params = varied_parameters(rng, spec.parameter_spread)
-    amplitude = spec.amplitude * float(np.exp(0.05 * rng.standard_normal()))
+    params = scaled_parameters(varied_parameters(rng, spec.parameter_spread),
+                               spec.field_scale, spec.magnetization_scale)
+    amplitude = spec.amplitude * spec.field_scale * float(np.exp(0.05 * rng.standard_normal()))
     base_model = _effect_model(NONE, params, 0.0)
     dwell_field = 1.1 * steepest_field(base_model, amplitude)
     conds = drives(amplitude, spec.samples_per_cycle, dwell_field)
@@ -345,7 +390,8 @@ def generate(spec: SyntheticSpec) -> SyntheticDataset:
     elif effect == "thermal_relaxation":
         # creep in a hold is physically small (kT ln(t / tau) grows slowly): its RMS is
         # drawn as U(effect_min, effect_max) * THERMAL_CREEP_SCALE times the noise
-        s = _thermal_strength(params, conds, clean, target * THERMAL_CREEP_SCALE * sigma_m)
+        s = _thermal_strength(params, conds, clean, target * THERMAL_CREEP_SCALE * sigma_m,
+                              spec.field_scale)
         strength["strength"] = s
         truth = _simulate(_effect_model(effect, params, s), conds)
         strength["creep_rms_over_noise"] = dwell_creep(truth, clean, conds) / sigma_m
@@ -357,6 +403,9 @@ def generate(spec: SyntheticSpec) -> SyntheticDataset:
         target = _rms(truth, clean, 0) / sigma_m if sigma_m > 0 else 0.0
     else:
         ref = REFERENCE_STRENGTH[effect]
+        if effect == "rate_dependence":
+            # tau dM/dt is a field: the same loop widening needs tau times H / M scale
+            ref = ref * spec.field_scale / spec.magnetization_scale
         channel = 1 if effect == "quartic_magnetostriction" else 0
         sigma = sigma_s if channel else sigma_m
         if effect == "quartic_magnetostriction":
