@@ -590,11 +590,23 @@ def _min_dt(es) -> float:
     return min(float(np.min(np.diff(e.time))) for e in es if e.time is not None)
 
 
+def tau_unit(es: Sequence[Experiment]) -> float:
+    """The data's own unit of the loss time constant tau of H - tau dM/dt [s].
+
+    tau dM/dt is a field, so tau scales as time x field / magnetization: one
+    sample step times range(H) / range(M).  Bounds in this unit are the same
+    for every material scale (a Terfenol-D set's unit is about dt / 8).
+    """
+    h_range = max(float(np.ptp(e.field)) for e in es)
+    m_range = max(float(np.ptp(e.magnetization)) for e in es)
+    return _min_dt(es) * h_range / max(m_range, 1e-300)
+
+
 def _tau_bounds(es, base, fp) -> Bounds:
-    # loop-widening time constant: from ~1e-6 of a sample step to many sample steps
-    dt = _min_dt(es)
-    lo, hi = 1e-7 * dt, 1e3 * dt
-    init = fp.estimate if fp.estimate and lo < fp.estimate < hi else 1e-4 * dt
+    # loop-widening time constant: from ~1e-6 of the data's unit to many of them
+    unit = tau_unit(es)
+    lo, hi = 1e-6 * unit, 1e4 * unit
+    init = fp.estimate if fp.estimate and lo < fp.estimate < hi else 1e-3 * unit
     return Bounds(init, lo, hi)
 
 
@@ -758,3 +770,56 @@ def lognormal_start(base: dict[str, float], log_spread: float | None = None) -> 
     v["coercive_field_mean"] = hbar
     v["log_spread"] = float(np.clip(b, 0.03, 1.5))
     return v
+
+
+def lognormal_starts(base: dict[str, float], train: Sequence[Experiment],
+                     spreads: Sequence[float]) -> list[dict[str, float]]:
+    """Starts of the lognormal refit, every one scaled by the data (issue 10, item 5).
+
+    First the base solution mapped into the lognormal coordinates of (10)
+    (:func:`lognormal_start`: the fitted normal's coercive mean and variance),
+    then the same mean at each b of ``spreads``; then *global* starts from the
+    data alone (:func:`initial_guess` on ``train``: the loop's own coercive field,
+    width, irreversible magnetization and high-field slope), one per b, with the
+    density's median exp(ln H_c-bar + 2 b^2) at the loop's coercive field.  The
+    base-mapped starts come first, so a tie keeps them (``lower_cost``).  No start
+    depends on a material default: fields come from the data's H, magnetizations
+    from its M.
+    """
+    starts = [lognormal_start(base, b) for b in (None, *spreads)]
+    guess = initial_guess(train)
+    hc = guess["coercive_field_mean"].initial
+    data = {n: guess[n].initial for n in BASE_NAMES if n != "coercive_width"}
+    for b in spreads:
+        b = float(np.clip(b, 0.03, 1.5))
+        starts.append({**data, "coercive_field_mean": hc * math.exp(-2.0 * b * b),
+                       "log_spread": b})
+    out: list[dict[str, float]] = []
+    for st in starts:
+        if st not in out:
+            out.append(st)
+    return out
+
+
+#: A refit whose training cost exceeds the base's by more than this (relative)
+#: failed: it could not reach what its own start (the base solution mapped in)
+#: nearly achieves [1].  Far above round-off of the cost (1e-9, COST_TIE) and far
+#: below the changes a cause makes (a fingerprint of 2 noise sigmas is percents).
+REFIT_TOLERANCE = 1e-3
+
+
+def refit_failure(cost: float, base_cost: float) -> str | None:
+    """The reason a refit is an optimizer failure, or None (issue 10, item 5).
+
+    Every extension's starts include the base solution mapped into it, so its
+    training cost ``cost`` can come out above the base's ``base_cost`` only when
+    the optimizer stopped in a worse minimum (or the mapping is not exact, as
+    for the lognormal density, and no start got closer).  That says nothing
+    about the cause: it is reported as a failed fit, never as evidence [-].
+    """
+    if not (math.isfinite(cost) and cost <= base_cost * (1.0 + REFIT_TOLERANCE)):
+        return (f"optimizer failure: the refit's training cost {cost:.6g} exceeds the base "
+                f"model's {base_cost:.6g} (by {cost / max(base_cost, 1e-300) - 1.0:+.2%}) "
+                "although its "
+                "starts include the base solution; no evidence either way")
+    return None

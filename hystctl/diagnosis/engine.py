@@ -76,7 +76,8 @@ from hystctl.diagnosis.catalogue import (
     build_model,
     dwell_segments,
     initial_guess,
-    lognormal_start,
+    lognormal_starts,
+    refit_failure,
     signals,
     static_structure,
 )
@@ -780,6 +781,10 @@ def diagnose(
             cand.values = ext_values
             cand.holdout_rmse = fit.holdout_rmse
             rss1, _, _ = _training_stats(scorer, st)
+            if failure := refit_failure(rss1, rss0):
+                cand.status, cand.reason, cand.train_signals = "failed", failure, None
+                candidates.append(cand)
+                continue
             dk = len(entry.extra) - len(entry.replaces)
             cand.criterion = bic(rss1, n0, n_eff, len(base_names) + dk) - bic(
                 rss0, n0, n_eff, len(base_names))
@@ -1134,13 +1139,9 @@ def _fit_extension(
         return values, 1, params
     starts = [start]
     if cause == "lognormal_coercivity":
-        # data-driven starts: the lognormal (10) with the fitted normal's mean and
-        # variance, and with the same mean at fixed b values (multi-start)
-        starts = []
-        for b in [None, *settings.lognormal_log_spreads]:
-            st = dict(start)
-            st.update(lognormal_start(base_values, b))
-            starts.append(st)
+        # the base solution mapped into (10), then global starts from the data
+        starts = [{**start, **st} for st in
+                  lognormal_starts(base_values, train, settings.lognormal_log_spreads)]
     if cause == "thermal_relaxation":
         from hystctl.diagnosis.thermal import scan_start, thermal_parameters
 
