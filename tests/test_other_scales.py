@@ -86,3 +86,134 @@ def test_scaled_sets_are_the_default_sets_rescaled(effect, f, m) -> None:
 def test_bad_scale_is_rejected_by_name(name, value) -> None:
     with pytest.raises(ConfigError, match=name):
         SyntheticSpec(**{name: value})
+
+
+# --------------------------------------------------------------------------------------
+# Starts and bounds that scale with the data (issue 10, item 5)
+# --------------------------------------------------------------------------------------
+def _rescaled(values: dict[str, float], f: float, m: float) -> dict[str, float]:
+    unit = {"coercive_field_mean": f, "coercive_width": f, "interaction_width": f,
+            "irreversible_magnetization": m, "reversible_susceptibility": m / f,
+            "log_spread": 1.0}
+    return {k: v * unit[k] for k, v in values.items() if k in unit}
+
+
+@pytest.mark.parametrize(("f", "m"), SCALES)
+def test_lognormal_starts_scale_with_the_data(f, m) -> None:
+    from hystctl.diagnosis.catalogue import BASE_NAMES, initial_guess, lognormal_starts
+
+    spreads = [0.3, 0.55, 0.8, 1.1]
+    a = generate(SyntheticSpec(effect="lognormal_coercivity", seed=1001)).experiments
+    b = generate(SyntheticSpec(effect="lognormal_coercivity", seed=1001, field_scale=f,
+                               magnetization_scale=m)).experiments
+    base_a = {n: initial_guess(a)[n].initial for n in BASE_NAMES}
+    base_b = _rescaled(base_a, f, m)
+    starts_a = lognormal_starts(base_a, a, spreads)
+    starts_b = lognormal_starts(base_b, b, spreads)
+    # the base mapped into (10) first (moment matching), then a fixed-b start per spread,
+    # then one global start per spread from the data alone
+    assert len(starts_a) == len(starts_b) == 1 + 2 * len(spreads)
+    for sa, sb in zip(starts_a, starts_b, strict=True):
+        assert set(sa) == set(sb)
+        expected = _rescaled(sa, f, m)
+        for k in expected:
+            # rel 1e-6: the coercive moments are sums over a 256-point grid of
+            # rescaled abscissas (round-off); a start tied to a material default
+            # would be off by the factor f or m itself
+            assert sb[k] == pytest.approx(expected[k], rel=1e-6), k
+
+
+@pytest.mark.parametrize(("f", "m"), SCALES)
+def test_time_constant_bounds_scale_with_the_data(f, m) -> None:
+    from hystctl.diagnosis.catalogue import CATALOGUE, Fingerprint
+
+    a = generate(SyntheticSpec(seed=1001)).experiments
+    b = generate(SyntheticSpec(seed=1001, field_scale=f, magnetization_scale=m)).experiments
+    no_estimate = Fingerprint(0.0, None, "")
+    bounds = CATALOGUE["rate_dependence"].extra[0].bounds
+    ba, bb = bounds(a, {}, no_estimate), bounds(b, {}, no_estimate)
+    # tau dM/dt is a field, so tau scales as f / m (rel 1e-9: ranges of rescaled data)
+    for x, y in ((ba.initial, bb.initial), (ba.lower, bb.lower), (ba.upper, bb.upper)):
+        assert y == pytest.approx(x * f / m, rel=1e-9)
+
+
+def test_refit_failure_only_when_worse_than_the_base() -> None:
+    from hystctl.diagnosis.catalogue import REFIT_TOLERANCE, refit_failure
+
+    assert refit_failure(0.9, 1.0) is None
+    assert refit_failure(1.0, 1.0) is None
+    assert refit_failure(1.0 + 0.5 * REFIT_TOLERANCE, 1.0) is None
+    reason = refit_failure(1.05, 1.0)
+    assert reason is not None and "optimizer failure" in reason and "+5.00%" in reason
+    assert refit_failure(float("nan"), 1.0) is not None
+
+
+def test_a_refit_worse_than_the_base_is_a_failed_fit_not_evidence(monkeypatch) -> None:
+    # Force the lognormal refit away from its optimum (b = 1.5 is far from the data's
+    # 0.75): its training cost then exceeds the base's, which must read as a failed
+    # fit (no BIC, no gate results), and the verdict must not use it.
+    from hystctl.diagnosis import engine
+
+    real = engine._fit_extension
+
+    def spoiled(cause, *args, **kwargs):
+        values, nfev, params = real(cause, *args, **kwargs)
+        if cause == "lognormal_coercivity":
+            values = {**values, "log_spread": 1.5}
+        return values, nfev, params
+
+    monkeypatch.setattr(engine, "_fit_extension", spoiled)
+    r = engine.diagnose(generate(SyntheticSpec(effect="lognormal_coercivity",
+                                               seed=1001)).experiments)
+    c = next(c for c in r.candidates if c.cause == "lognormal_coercivity")
+    assert c.status == "failed"
+    assert "optimizer failure" in c.reason and "exceeds the base" in c.reason
+    assert c.criterion is None and c.holdout_z is None
+    assert r.cause != "lognormal_coercivity"
+    if r.cause == "none":
+        assert "lognormal_coercivity" in r.evidence.partition("failed fits:")[2]
+
+
+# --------------------------------------------------------------------------------------
+# Named causes and nulls at other scales (slow: one diagnosis each)
+# --------------------------------------------------------------------------------------
+@pytest.mark.slow
+@pytest.mark.parametrize(("f", "m"), SCALES)
+@pytest.mark.parametrize("effect", ["lognormal_coercivity", "sensor_delay", "rate_dependence"])
+def test_cause_is_named_at_other_scales(effect, f, m) -> None:
+    from hystctl.diagnosis.engine import diagnose
+
+    r = diagnose(generate(SyntheticSpec(effect=effect, seed=1001, field_scale=f,
+                                        magnetization_scale=m)).experiments)
+    assert r.cause == effect, r.evidence
+    if effect == "lognormal_coercivity":
+        c = next(c for c in r.candidates if c.cause == effect)
+        assert c.criterion < 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("f", "m"), SCALES)
+@pytest.mark.parametrize(("seed", "noise"), [(2000, "ar1"), (2001, "white")])
+def test_null_sets_give_none_at_other_scales(seed, noise, f, m) -> None:
+    from hystctl.diagnosis.engine import diagnose
+
+    r = diagnose(generate(SyntheticSpec(seed=seed, noise=noise, field_scale=f,
+                                        magnetization_scale=m)).experiments)
+    assert r.cause == "none", r.evidence
+
+
+@pytest.mark.slow
+def test_rate_dependence_at_a_hard_strong_scale_is_not_taken_for_a_delay() -> None:
+    # Seed 1001 at field x30, M x5: with tau bounds in units of the sample step alone
+    # (not dt range(H) / range(M)) the rate refit was poorer and sensor_delay won the
+    # ranking; its lognormal refit ended above the base's training cost (BIC +1121),
+    # which is now a failed fit, not a rejection with a rising fingerprint.
+    from hystctl.diagnosis.engine import diagnose
+
+    r = diagnose(generate(SyntheticSpec(effect="rate_dependence", seed=1001, field_scale=30.0,
+                                        magnetization_scale=5.0)).experiments)
+    assert r.cause == "rate_dependence", r.evidence
+    c = next(c for c in r.candidates if c.cause == "lognormal_coercivity")
+    assert c.status in ("failed", "rejected", "not nominated")
+    if c.status == "rejected":
+        assert c.criterion is not None and c.criterion < 0  # never a refit worse than base
