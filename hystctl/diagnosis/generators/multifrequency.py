@@ -15,9 +15,9 @@ Each file: the field ramps from 0 to +H_max, runs one settling cycle, then
 Effects: ``rate_dependence`` (k_cl and k_exc, a random mix, scaled until the
 area of the highest-frequency loop exceeds the lowest's by a fraction drawn from
 ``area_growth``; where excess loss alone peaks below it, the mix moves toward
-the classical term, up to three times), ``sensor_delay`` (M read tau_d late, its RMS change drawn from
-``effect_min..effect_max`` noise sigmas as in the other generators) and
-``none`` (the static loop at every frequency: no growth).
+the classical term, up to three times), ``sensor_delay`` (M read tau_d late,
+its RMS change drawn from ``effect_min..effect_max`` noise sigmas as in the
+other generators) and ``none`` (the static loop at every frequency: no growth).
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ from hystctl.diagnosis.catalogue import NONE
 from hystctl.diagnosis.evidence import ar1_noise
 from hystctl.diagnosis.generators.jiles_atherton import (
     JAParameters,
+    JASpec,
     JilesAthertonModel,
     random_material,
 )
@@ -230,8 +231,6 @@ def _calibrate_delay(model: HysteresisModel, drives, clean, target: float):
 
 def generate(spec: MultiFrequencySpec) -> MultiFrequencyDataset:
     """Three triangle-field loops at 100-200 Hz with ``spec.effect`` (module docstring)."""
-    from hystctl.diagnosis.generators.jiles_atherton import JASpec
-
     rng = np.random.default_rng(spec.seed)
     params, amplitude = random_material(rng, JASpec(coercive_range=spec.coercive_range,
                                                     saturation_range=spec.saturation_range))
