@@ -100,7 +100,13 @@ def _rescaled(values: dict[str, float], f: float, m: float) -> dict[str, float]:
 
 @pytest.mark.parametrize(("f", "m"), SCALES)
 def test_lognormal_starts_scale_with_the_data(f, m) -> None:
-    from hystctl.diagnosis.catalogue import BASE_NAMES, initial_guess, lognormal_starts
+    from hystctl.diagnosis.catalogue import (
+        BASE_NAMES,
+        global_lognormal_starts,
+        initial_guess,
+        lognormal_start,
+        lognormal_starts,
+    )
 
     spreads = [0.3, 0.55, 0.8, 1.1]
     a = generate(SyntheticSpec(effect="lognormal_coercivity", seed=1001)).experiments
@@ -108,12 +114,14 @@ def test_lognormal_starts_scale_with_the_data(f, m) -> None:
                                magnetization_scale=m)).experiments
     base_a = {n: initial_guess(a)[n].initial for n in BASE_NAMES}
     base_b = _rescaled(base_a, f, m)
-    starts_a = lognormal_starts(base_a, a, spreads)
-    starts_b = lognormal_starts(base_b, b, spreads)
-    # the base mapped into (10) first (moment matching), then a fixed-b start per spread,
-    # then one global start per spread from the data alone
-    assert len(starts_a) == len(starts_b) == 1 + 2 * len(spreads)
-    for sa, sb in zip(starts_a, starts_b, strict=True):
+    mapped_a, mapped_b = lognormal_starts(base_a, spreads), lognormal_starts(base_b, spreads)
+    # the base mapped into (10) first (moment matching), then one fixed-b start per spread
+    assert mapped_a[0] == lognormal_start(base_a)
+    assert len(mapped_a) == len(mapped_b) == 1 + len(spreads)
+    global_a, global_b = global_lognormal_starts(a, spreads), global_lognormal_starts(b, spreads)
+    assert len(global_a) == len(global_b) == len(spreads)
+    assert [s["log_spread"] for s in global_a] == spreads
+    for sa, sb in zip(mapped_a + global_a, mapped_b + global_b, strict=True):
         assert set(sa) == set(sb)
         expected = _rescaled(sa, f, m)
         for k in expected:

@@ -772,30 +772,38 @@ def lognormal_start(base: dict[str, float], log_spread: float | None = None) -> 
     return v
 
 
-def lognormal_starts(base: dict[str, float], train: Sequence[Experiment],
-                     spreads: Sequence[float]) -> list[dict[str, float]]:
-    """Starts of the lognormal refit, every one scaled by the data (issue 10, item 5).
+def lognormal_starts(base: dict[str, float], spreads: Sequence[float]) -> list[dict[str, float]]:
+    """Starts of the lognormal refit: the base solution mapped into (10) (issue 10, item 5).
 
-    First the base solution mapped into the lognormal coordinates of (10)
-    (:func:`lognormal_start`: the fitted normal's coercive mean and variance),
-    then the same mean at each b of ``spreads``; then *global* starts from the
-    data alone (:func:`initial_guess` on ``train``: the loop's own coercive field,
-    width, irreversible magnetization and high-field slope), one per b, with the
-    density's median exp(ln H_c-bar + 2 b^2) at the loop's coercive field.  The
-    base-mapped starts come first, so a tie keeps them (``lower_cost``).  No start
-    depends on a material default: fields come from the data's H, magnetizations
-    from its M.
+    First :func:`lognormal_start` with the fitted normal's coercive mean and
+    variance (moment matching), then the same mean at each b of ``spreads``.
+    The mapping is not exact (a truncated normal is no lognormal), so these can
+    all end above the base's training cost; then :func:`global_lognormal_starts`.
     """
-    starts = [lognormal_start(base, b) for b in (None, *spreads)]
+    out: list[dict[str, float]] = []
+    for b in (None, *spreads):
+        st = lognormal_start(base, b)
+        if st not in out:
+            out.append(st)
+    return out
+
+
+def global_lognormal_starts(train: Sequence[Experiment],
+                            spreads: Sequence[float]) -> list[dict[str, float]]:
+    """Starts of the lognormal refit from the data alone, one per b of ``spreads``.
+
+    :func:`initial_guess` on ``train`` gives the loop's own coercive field,
+    interaction width, irreversible magnetization and high-field slope (fields
+    from the data's H, magnetizations from its M, never a material default); the
+    density's median exp(ln H_c-bar + 2 b^2) is put at the loop's coercive field.
+    """
     guess = initial_guess(train)
     hc = guess["coercive_field_mean"].initial
     data = {n: guess[n].initial for n in BASE_NAMES if n != "coercive_width"}
+    out: list[dict[str, float]] = []
     for b in spreads:
         b = float(np.clip(b, 0.03, 1.5))
-        starts.append({**data, "coercive_field_mean": hc * math.exp(-2.0 * b * b),
-                       "log_spread": b})
-    out: list[dict[str, float]] = []
-    for st in starts:
+        st = {**data, "coercive_field_mean": hc * math.exp(-2.0 * b * b), "log_spread": b}
         if st not in out:
             out.append(st)
     return out

@@ -75,6 +75,7 @@ from hystctl.diagnosis.catalogue import (
     Signals,
     build_model,
     dwell_segments,
+    global_lognormal_starts,
     initial_guess,
     lognormal_starts,
     refit_failure,
@@ -1139,9 +1140,9 @@ def _fit_extension(
         return values, 1, params
     starts = [start]
     if cause == "lognormal_coercivity":
-        # the base solution mapped into (10), then global starts from the data
+        # the base solution mapped into (10) (moment matching, then fixed b values)
         starts = [{**start, **st} for st in
-                  lognormal_starts(base_values, train, settings.lognormal_log_spreads)]
+                  lognormal_starts(base_values, settings.lognormal_log_spreads)]
     if cause == "thermal_relaxation":
         from hystctl.diagnosis.thermal import scan_start, thermal_parameters
 
@@ -1161,6 +1162,15 @@ def _fit_extension(
             nested[name] = 0.0 if not b.log and b.lower < 0.0 < b.upper else b.lower
         more, more_params, more_errors = _best_of_starts(
             cause, [nested], local_guess, names, train, quad, fixed, settings)
+        errors += more_errors
+        if more is not None and (best is None or lower_cost(more, best)):
+            best, best_params = more, more_params
+    if entry.replaces and (best is None or not lower_cost(best, base_fit_cost)):
+        # the mapped starts ended above the base: global starts from the data
+        more, more_params, more_errors = _best_of_starts(
+            cause, [{**start, **st} for st in
+                    global_lognormal_starts(train, settings.lognormal_log_spreads)],
+            local_guess, names, train, quad, fixed, settings)
         errors += more_errors
         if more is not None and (best is None or lower_cost(more, best)):
             best, best_params = more, more_params
