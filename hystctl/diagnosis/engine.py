@@ -82,10 +82,12 @@ from hystctl.diagnosis.catalogue import (
     combinable,
     combine,
     dwell_segments,
+    global_lognormal_starts,
     initial_guess,
-    lognormal_start,
+    lognormal_starts,
     max_rate,
     parts,
+    refit_failure,
     signals,
     static_structure,
 )
@@ -170,7 +172,9 @@ class DiagnosisSettings:
         Extra starts of the lognormal refit (besides the moment-matched one): b of
         (10) at the fitted normal's mean coercive field [1].  They span 0.3-1.1 so
         that wide lognormal densities are not refitted in a local minimum at a small
-        b (docs/diagnosis.md).
+        b (docs/diagnosis.md).  The same b values make the global fallback starts
+        from the data alone (:func:`~hystctl.diagnosis.catalogue.global_lognormal_starts`)
+        when the mapped starts end above the base's cost.
     misfit_rho : float
         The *misfit-dominated* regime holds when the noise's lag-1 coefficient from
         the residual's differences (:func:`~hystctl.diagnosis.statistics.difference_noise`)
@@ -1215,6 +1219,12 @@ def _evaluate(cause: str, setup: _Setup, base: _Base, ev: EvidenceSummary | None
             _time.perf_counter() - t0, static=fitted.static if fitted.static is not None
             else base.static)
         cand.holdout_rmse = cand.fit.holdout_rmse
+        failure = refit_failure(_training_stats(setup.scorer, cand.train_signals)[0], base.rss)
+        if failure:
+            # worse than the model it started from on its own training data: the
+            # optimizer failed, which is no evidence against the cause
+            cand.status, cand.reason, cand.train_signals = "failed", failure, None
+            return cand
         cand.gates = tuple(_gates(cause, cand, setup, base, ev, fp, by))
         strength = _strength(cand, base)
         fails = [g.detail for g in cand.gates if not g.passed]
@@ -1561,13 +1571,10 @@ def _fit_one(cause: str, fp: Fingerprint, setup: _Setup, base: _Base, extra,
         if st != start:
             starts.append(st)
     if cause == "lognormal_coercivity":
-        # data-driven starts: the lognormal (10) with the fitted normal's mean and
-        # variance, and with the same mean at fixed b values (multi-start)
-        starts = []
-        for b in [None, *s.lognormal_log_spreads]:
-            st = dict(start)
-            st.update(lognormal_start(base.values, b))
-            starts.append(st)
+        # the base solution mapped into (10): the fitted normal's mean and variance, and
+        # the same mean at fixed b values (multi-start)
+        starts = [{**start, **st} for st in lognormal_starts(base.values,
+                                                             s.lognormal_log_spreads)]
     if cause == "thermal_relaxation":
         from hystctl.diagnosis.thermal import scan_start, thermal_parameters
 
@@ -1590,6 +1597,16 @@ def _fit_one(cause: str, fp: Fingerprint, setup: _Setup, base: _Base, extra,
             nested[name] = 0.0 if not b.log and b.lower < 0.0 < b.upper else b.lower
         more, more_params, more_errors = _best_of_starts(
             cause, [nested], local_guess, names, train, quad, fixed, s, static)
+        errors += more_errors
+        if more is not None and (best is None or lower_cost(more, best)):
+            best, best_params = more, more_params
+    if replaces and static is None and cause == "lognormal_coercivity" and (
+            best is None or not lower_cost(best, base.cost)):
+        # the mapping from the fitted normal is not exact (a normal truncated at H_c = 0
+        # has no lognormal twin): fall back on global starts from the data alone
+        more, more_params, more_errors = _best_of_starts(
+            cause, [{**start, **st} for st in global_lognormal_starts(
+                train, s.lognormal_log_spreads)], local_guess, names, train, quad, fixed, s)
         errors += more_errors
         if more is not None and (best is None or lower_cost(more, best)):
             best, best_params = more, more_params
