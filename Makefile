@@ -6,7 +6,7 @@ HYST    := $(BIN)/hystctl
 R       := results
 SHARED  ?= ../shared
 
-.PHONY: setup test test-slow lint all fit invert synth simulate study diagnose report bench clean
+.PHONY: setup test test-slow lint all fit invert synth simulate study diagnose diagnose-sweep report bench clean
 
 setup:
 	$(PY) -m venv $(VENV)
@@ -79,13 +79,19 @@ diagnose:
 	  $(HYST) diagnose $(SHARED)/data/measured/m130-27s-steel --config configs/diagnose.yaml --out $(R)/diagnose-m130 --json > $(R)/diagnose-m130.json; \
 	fi
 
+# Confusion matrix and null false-positive rate of diagnose, for the HEM and the
+# Jiles-Atherton generator (6 seeds per effect, 40 null seeds each).
+diagnose-sweep:
+	$(HYST) diagnose-sweep --generator both --seeds 6 --null-seeds 40 --jobs 2 \
+	  --config configs/diagnose.yaml --out $(R)/diagnose-sweep.h5 --json > $(R)/diagnose-sweep.json
+
 report:
 	$(HYST) report $(R) --out $(R)/report.md --json > $(R)/report.json
 
 all:
 	@mkdir -p $(R)
 	@start=$$(date +%s); echo $$start > $(R)/make-all.start; \
-	$(MAKE) --no-print-directory fit invert synth simulate study diagnose report test-slow && \
+	$(MAKE) --no-print-directory fit invert synth simulate study diagnose diagnose-sweep report test-slow && \
 	echo "make all: finished in $$(( $$(date +%s) - start )) s"
 
 bench:

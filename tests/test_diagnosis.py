@@ -7,7 +7,7 @@ around the paper's Terfenol-D set (Section 2.1).  Fast tests: the statistics, th
 generator, the holdout rule, a clean set, a delay set, bad input, a failing candidate fit.
 Slow test
 (``make test-slow``): the false-positive rate over 20 null seeds (half AR(1)), as
-``python -m hystctl.diagnosis.sweep`` runs them; every catalogued effect over 3 seeds
+``hystctl diagnose-sweep`` runs them; every catalogued effect over 3 seeds
 is named in tests/test_verdict_stability_diag.py, with its stability variants.
 """
 
@@ -295,7 +295,7 @@ def test_any_candidate_error_is_marked_failed_never_crashes(monkeypatch, where) 
     assert r.cause != "sensor_delay"
 
 
-# -- slow: the confusion-matrix runs (python -m hystctl.diagnosis.sweep) ---------------
+# -- slow: the confusion-matrix runs (hystctl diagnose-sweep) ---------------
 # Every catalogued effect at 3 seeds (1000-1002), white noise, is diagnosed in
 # tests/test_verdict_stability_diag.py (test_each_catalogued_effect_is_named_stably):
 # each set must be named, and named again with the data perturbed by 1e-12, the files
@@ -311,10 +311,9 @@ def test_null_false_positive_rate() -> None:
     # in one sweep so the rate is judged on all 20 together: the issue's bar is a
     # false-positive rate of 5 % or less, i.e. at most 1 of 20.  The README's sweep runs
     # 60 null seeds; these are its first 20.
-    result = sweep(seeds=0, null_seeds=20, jobs=2)
-    assert result["null_runs"] == 20
-    assert result["false_positive_rate"] <= 0.05, [
-        (r["seed"], r["noise"], r["cause"]) for r in result["rows"] if r["cause"] != "none"]
+    result = sweep(generators=("hem",), seeds=0, null_seeds=20, jobs=2).generators["hem"]
+    assert result.null_runs == 20
+    assert result.false_positive_rate <= 0.05, result.matrix["none"]
 
 
 @pytest.mark.parametrize("value", [0.0, -0.5, 1.5])

@@ -247,8 +247,8 @@ def test_fit_command_verdict_is_stable(tmp_path: Path) -> None:
 
 
 # -- slow: the diagnosis sweep sets --------------------------------------------------------
-# Every catalogued effect at seeds 1000-1002 (white noise), as ``python -m
-# hystctl.diagnosis.sweep`` runs them: each must be named, and named again under the
+# Every catalogued effect at seeds 1000-1002 (white noise), as ``hystctl
+# diagnose-sweep --generator hem`` runs them: each must be named, and named again under the
 # variants.  Two sets are known, reproducible misses: the thermal refit at seeds 1000
 # and 1001 lowers the hold-drift fingerprint (creep against log time) but leaves it
 # above the floor of 4 (the 64 x 64 thermal kernel creeps through the few relays near

@@ -21,6 +21,7 @@ COMMAND_MODULES: dict[str, str] = {
     "report": "report",
     "diagnose": "diagnose",
     "diagnose-synth": "diagnose",
+    "diagnose-sweep": "sweep",
 }
 
 

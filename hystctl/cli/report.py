@@ -15,6 +15,7 @@ from hystctl.cli.app import app, emit
 from hystctl.errors import DataFormatError
 from hystctl.experiments.report import KINDS, build_report, is_converged
 from hystctl.experiments.study import STUDIES
+from hystctl.experiments.sweep import summary_from_tree
 from hystctl.io.files import check_output, write_text_atomic
 from hystctl.io.hdf5 import ATTRS, read_result
 from hystctl.io.simulation import read_simulation
@@ -87,6 +88,17 @@ def _studies(results: Path) -> dict[str, dict[str, Any]]:
         out[name] = {"rows": _rows(tree["rows"]), "summary": summary,
                      "figures": [p.name for p in sorted(results.glob(f"study-{name}*.png"))]}
     return out
+
+
+def _sweep(path: Path) -> dict[str, Any] | None:
+    """The diagnosis sweep's result (None when ``make diagnose-sweep`` has not run)."""
+    if not path.exists():
+        return None
+    try:
+        return summary_from_tree(_read(path))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise DataFormatError(f"{path}: not a diagnose-sweep result ({type(exc).__name__}: "
+                              f"{exc}); rerun make diagnose-sweep") from None
 
 
 def _notes(sims: dict[tuple[str, str], dict[str, Any]]) -> dict[str, str]:
@@ -190,7 +202,8 @@ def report(
         if isinstance(d, dict) and "cause" in d and "evidence" in d:  # not diagnose-synth's
             diagnoses[path.stem] = d
     text = build_report(sims, studies, make_all_seconds=elapsed, bench=bench,
-                        config_notes=_notes(sims), diagnoses=diagnoses)
+                        config_notes=_notes(sims), diagnoses=diagnoses,
+                        sweep=_sweep(results_dir / "diagnose-sweep.h5"))
     out = write_text_atomic(out or results_dir / "report.md", text)
     rows = {f"{c}/{k}": {key: s.get("metrics", {}).get(key) for key in
                          ("max_error_um", "rms_error_um", "meets_tolerance", "unstable")}

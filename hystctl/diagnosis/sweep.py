@@ -1,113 +1,436 @@
-"""Confusion matrix and null false-positive rate of ``diagnose`` on generated data sets.
+"""Confusion matrix and null false-positive rate of ``diagnose``, per data generator.
 
-``python -m hystctl.diagnosis.sweep [--seeds N] [--null-seeds N] [--jobs J]
-[--samples-per-cycle S]`` generates, for every catalogued effect, data sets with
-that effect hidden (seeds 1000.., white noise or ``--effect-noise ar1``) and null
-sets (seeds 2000.., alternately white and AR(1) noise, rho 0.8), diagnoses each and prints the
-confusion matrix (rows: hidden effect, columns: named cause) as Markdown and
-the measured false-positive rate; ``--json`` prints one JSON object instead.
-Pure numerics plus printing; no files are written.
+For each generator -- ``hem`` (:mod:`hystctl.diagnosis.synthetic`, the model the
+diagnosis fits) and ``ja`` (:mod:`hystctl.diagnosis.generators.jiles_atherton`, a
+different hysteresis family whose spec draws material scales over two decades) --
+the sweep generates data sets with each catalogued effect hidden (seeds 1000..,
+white noise unless ``effect_noise`` says ``ar1``) and null sets (seeds 2000..,
+alternately AR(1) (even k) and white noise (odd k)), diagnoses each, and scores
+the named cause against :data:`ACCEPTED`.  Rows come back in the order the specs
+were made (generator, effect, seed; then the nulls), whatever ``jobs`` is, and every
+worker process runs with one BLAS thread (:func:`hystctl.runtime.pinned_threads`), so
+the verdicts do not depend on how the work was split.
+
+The criteria are the issue's, judged per generator: every effect named in at
+least 5 of 6 seeds (:data:`NAMED_FRACTION` of the seeds run), no effect confused
+with another catalogued cause, and at most :data:`FALSE_POSITIVE_LIMIT` of the null
+sets named.  Each criterion also says whether the sweep was as large as the issue
+asks (:data:`FULL_SEEDS`, :data:`FULL_NULL_SEEDS`), so a small run does not pass
+for a full one.  ``hystctl diagnose-sweep`` runs this and writes the result.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
+import contextlib
+import math
 import time
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
 
+from hystctl.diagnosis import catalogue
 from hystctl.diagnosis.catalogue import NONE
 from hystctl.diagnosis.engine import DiagnosisSettings, diagnose
+from hystctl.diagnosis.generators import jiles_atherton as ja
 from hystctl.diagnosis.synthetic import SyntheticSpec, generate
+from hystctl.errors import ConfigError
+from hystctl.runtime import numerics_provenance, pinned_threads
 
+#: The effects the generators hide, one row of the confusion matrix each (plus ``none``).
 CATALOGUED = ("rate_dependence", "thermal_relaxation", "lognormal_coercivity",
               "quartic_magnetostriction", "sensor_delay", "sensor_offset")
-COLUMNS = CATALOGUED + (NONE,)
+
+#: Named causes that count as correct for a hidden effect.  The lognormal density is
+#: the parametric special case of the nonparametric ``density_shape``, so naming the
+#: general form for it is right; every other effect must be named as itself.
+ACCEPTED: dict[str, tuple[str, ...]] = {
+    **{effect: (effect,) for effect in CATALOGUED},
+    "lognormal_coercivity": ("lognormal_coercivity", "density_shape"),
+    NONE: (NONE,),
+}
+
+GENERATORS = ("hem", "ja")
+"""``hem``: the homogenized energy model diagnose fits; ``ja``: Jiles-Atherton [-]."""
+
+NAMED_FRACTION = 5 / 6
+"""Fraction of an effect's seeds that must name it (the issue: 5 of 6) [1]."""
+
+FALSE_POSITIVE_LIMIT = 0.05
+"""Largest acceptable fraction of null sets with a cause named [1]."""
+
+FULL_SEEDS = 6
+"""Seeds per effect the issue's criterion asks for [-]."""
+
+FULL_NULL_SEEDS = 40
+"""Null seeds the issue's criterion asks for [-]."""
+
+EFFECT_SEED0, NULL_SEED0 = 1000, 2000
+CANDIDATE_KEYS = ("cause", "status", "fingerprint", "fingerprint_after", "holdout_z", "gain",
+                  "criterion")
 
 
-def null_spec(seed: int, samples_per_cycle: int = 600) -> SyntheticSpec:
+@dataclass(frozen=True)
+class SweepSettings:
+    """What ``hystctl diagnose-sweep`` runs.
+
+    Attributes
+    ----------
+    generators : tuple of str
+        Data generators, each of :data:`GENERATORS` [-].
+    effects : tuple of str
+        Hidden effects to run, each of :data:`CATALOGUED` (default all) [-].
+    seeds : int
+        Seeds per catalogued effect (1000, 1001, ...) [-].
+    null_seeds : int
+        Null sets (seeds 2000, 2001, ...; AR(1) noise for even k, white for odd) [-].
+    jobs : int
+        Worker processes (1: in this process) [-].
+    samples_per_cycle : int
+        Samples per drive period of every generated set [-].
+    effect_noise : str
+        Noise of the effect sets, ``white`` or ``ar1`` [-].
+    """
+
+    generators: tuple[str, ...] = GENERATORS
+    effects: tuple[str, ...] = CATALOGUED
+    seeds: int = FULL_SEEDS
+    null_seeds: int = FULL_NULL_SEEDS
+    jobs: int = 2
+    samples_per_cycle: int = 600
+    effect_noise: str = "white"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "generators", tuple(self.generators))
+        object.__setattr__(self, "effects", tuple(self.effects))
+        bad = [e for e in self.effects if e not in CATALOGUED]
+        if bad or not self.effects or len(set(self.effects)) != len(self.effects):
+            raise ConfigError(f"--effect {', '.join(map(repr, bad)) or '(none or repeated)'}: "
+                              f"use each of {', '.join(CATALOGUED)} at most once")
+        unknown = [g for g in self.generators if g not in GENERATORS]
+        if unknown or not self.generators:
+            raise ConfigError(f"--generator {', '.join(map(repr, unknown)) or '(none)'}: "
+                              "use hem, ja or both")
+        if len(set(self.generators)) != len(self.generators):
+            raise ConfigError("--generator: name each generator once")
+        for name, low in (("seeds", 0), ("null_seeds", 0), ("jobs", 1),
+                          ("samples_per_cycle", 40)):
+            if getattr(self, name) < low:
+                raise ConfigError(f"--{name.replace('_', '-')} {getattr(self, name)}: must be "
+                                  f">= {low}")
+        if self.seeds == 0 and self.null_seeds == 0:
+            raise ConfigError("--seeds 0 and --null-seeds 0: nothing to run; give at least "
+                              "one effect seed or one null seed")
+        if self.effect_noise not in ("white", "ar1"):
+            raise ConfigError(f"--effect-noise {self.effect_noise!r}: use white or ar1")
+
+    def runs(self) -> int:
+        """Data sets the sweep diagnoses [-]."""
+        return len(self.generators) * (len(self.effects) * self.seeds + self.null_seeds)
+
+
+def null_spec(seed: int, samples_per_cycle: int = 600, generator: str = "hem"):
     """The k-th null set: seed 2000 + k, AR(1) noise for even k, white for odd [-]."""
-    return SyntheticSpec(effect=NONE, seed=2000 + seed, noise="ar1" if seed % 2 == 0
-                         else "white", samples_per_cycle=samples_per_cycle)
+    return _spec(generator, NONE, NULL_SEED0 + seed, "ar1" if seed % 2 == 0 else "white",
+                 samples_per_cycle)
 
 
 def effect_spec(effect: str, seed: int, samples_per_cycle: int = 600,
-                noise: str = "white") -> SyntheticSpec:
+                noise: str = "white", generator: str = "hem"):
     """The k-th set with ``effect`` hidden: seed 1000 + k, white noise by default [-]."""
-    return SyntheticSpec(effect=effect, seed=1000 + seed, samples_per_cycle=samples_per_cycle,
-                         noise=noise)
+    return _spec(generator, effect, EFFECT_SEED0 + seed, noise, samples_per_cycle)
 
 
-def run_one(spec: SyntheticSpec, settings: DiagnosisSettings | None = None) -> dict:
-    """Generate and diagnose one set: {effect, seed, noise, cause, seconds, candidates}."""
+def _spec(generator: str, effect: str, seed: int, noise: str, samples_per_cycle: int):
+    kind = SyntheticSpec if generator == "hem" else ja.JASpec
+    return kind(effect=effect, seed=seed, noise=noise, samples_per_cycle=samples_per_cycle)
+
+
+def specs(settings: SweepSettings) -> list[tuple[str, object]]:
+    """(generator, spec) of every set, in row order."""
+    out = []
+    for g in settings.generators:
+        out += [(g, effect_spec(e, k, settings.samples_per_cycle, settings.effect_noise, g))
+                for e in settings.effects for k in range(settings.seeds)]
+        out += [(g, null_spec(k, settings.samples_per_cycle, g))
+                for k in range(settings.null_seeds)]
+    return out
+
+
+def is_correct(effect: str, cause: str) -> bool:
+    """Whether naming ``cause`` for hidden ``effect`` is right (:data:`ACCEPTED`)."""
+    return cause in ACCEPTED.get(effect, (effect,))
+
+
+def is_confusion(effect: str, cause: str) -> bool:
+    """A hidden effect named as another catalogued cause (a miss, ``none``, is not one)."""
+    return effect != NONE and cause != NONE and not is_correct(effect, cause)
+
+
+def run_one(job: tuple[str, object], settings: DiagnosisSettings | None = None) -> dict:
+    """Generate and diagnose one set; the row of the sweep table."""
+    generator, spec = job
     t0 = time.perf_counter()
-    r = diagnose(generate(spec).experiments, settings)
-    return {"effect": spec.effect, "seed": spec.seed, "noise": spec.noise, "cause": r.cause,
-            "seconds": time.perf_counter() - t0, "regime": r.regime,
-            "noise_rho_M": r.noise_rho_M,
-            "candidates": [{k: c.row()[k] for k in ("cause", "status", "fingerprint",
-                                                     "fingerprint_after", "holdout_z",
-                                                     "gain", "criterion")}
+    data = generate(spec) if generator == "hem" else ja.generate(spec)
+    r = diagnose(data.experiments, settings)
+    also = [str(c) for c in (getattr(r, "also", None) or ())]
+    return {"generator": generator, "effect": spec.effect, "seed": spec.seed,
+            "noise": spec.noise, "cause": r.cause, "also": also,
+            "correct": is_correct(spec.effect, r.cause),
+            "confusion": is_confusion(spec.effect, r.cause),
+            "seconds": time.perf_counter() - t0, "regime": getattr(r, "regime", ""),
+            "noise_rho_M": getattr(r, "noise_rho_M", math.nan),
+            "blas_threads": numerics_provenance()["blas_threads"],
+            "candidates": [{k: c.row().get(k) for k in CANDIDATE_KEYS}
                            for c in r.candidates if c.fit is not None]}
 
 
-def sweep(seeds: int = 3, null_seeds: int = 20, jobs: int = 2,
-          samples_per_cycle: int = 600, effect_noise: str = "white",
-          settings: DiagnosisSettings | None = None) -> dict:
-    """Run the sweep; return the rows, the confusion matrix and the null FPR."""
-    specs = [effect_spec(e, k, samples_per_cycle, effect_noise)
-             for e in CATALOGUED for k in range(seeds)]
-    specs += [null_spec(k, samples_per_cycle) for k in range(null_seeds)]
+def _pin_worker() -> None:
+    """Worker initializer: one BLAS / OpenMP thread for the worker's whole life."""
+    global _worker_pin
+    _worker_pin = pinned_threads(1)
+    _worker_pin.__enter__()
+
+
+_worker_pin: contextlib.AbstractContextManager | None = None
+
+
+def _rows(jobs: list[tuple[str, object]], workers: int,
+          settings: DiagnosisSettings | None) -> Iterator[dict]:
+    """Diagnose every job; rows in job order, one BLAS thread per worker."""
+    if workers == 1:
+        with pinned_threads(1):
+            yield from (run_one(j, settings) for j in jobs)
+        return
+    with ProcessPoolExecutor(max_workers=workers, initializer=_pin_worker) as pool:
+        yield from pool.map(run_one, jobs, [settings] * len(jobs))
+
+
+@dataclass(frozen=True)
+class Criterion:
+    """One of the issue's acceptance criteria, judged on one generator's rows.
+
+    Attributes
+    ----------
+    name : str
+        ``named``, ``no_confusion`` or ``false_positives`` [-].
+    passed : bool
+        Whether the rows meet it [-].
+    full_size : bool
+        Whether the sweep was as large as the issue asks for this criterion [-].
+    detail : str
+        What was counted, in words [-].
+    """
+
+    name: str
+    passed: bool
+    full_size: bool
+    detail: str
+
+
+@dataclass(frozen=True)
+class GeneratorSweep:
+    """The scored rows of one generator.
+
+    Attributes
+    ----------
+    generator : str
+        ``hem`` or ``ja`` [-].
+    effects : tuple of str
+        Matrix rows: hidden effects, then ``none`` [-].
+    columns : tuple of str
+        Matrix columns: the catalogue's causes, any other cause named, then ``none`` [-].
+    matrix : dict
+        Hidden effect -> named cause -> count [-].
+    hits : dict
+        Hidden effect -> sets scored correct (:data:`ACCEPTED`) [-].
+    runs : dict
+        Hidden effect -> sets run [-].
+    confusions : tuple of dict
+        Rows whose hidden effect was named as another catalogued cause [-].
+    null_runs : int
+        Null sets run [-].
+    false_positives : int
+        Null sets with a cause named [-].
+    false_positive_rate : float
+        ``false_positives / null_runs`` (NaN without null sets) [1].
+    criteria : tuple of Criterion
+    seconds : float
+        Summed diagnosis time of the generator's rows [s].
+    """
+
+    generator: str
+    effects: tuple[str, ...]
+    columns: tuple[str, ...]
+    matrix: dict[str, dict[str, int]]
+    hits: dict[str, int]
+    runs: dict[str, int]
+    confusions: tuple[dict, ...]
+    null_runs: int
+    false_positives: int
+    false_positive_rate: float
+    criteria: tuple[Criterion, ...]
+    seconds: float
+
+    def summary(self) -> dict:
+        """JSON-ready fields (criteria as name -> {passed, full_size, detail})."""
+        return {"generator": self.generator, "effects": list(self.effects),
+                "columns": list(self.columns), "matrix": self.matrix, "hits": self.hits,
+                "runs": self.runs, "confusions": list(self.confusions),
+                "null_runs": self.null_runs, "false_positives": self.false_positives,
+                "false_positive_rate": self.false_positive_rate,
+                "criteria": {c.name: {"passed": c.passed, "full_size": c.full_size,
+                                      "detail": c.detail} for c in self.criteria},
+                "seconds": self.seconds}
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """Outcome of :func:`sweep`.
+
+    Attributes
+    ----------
+    settings : SweepSettings
+    rows : tuple of dict
+        One per data set, in spec order (:func:`specs`) [various].
+    generators : dict
+        Generator -> :class:`GeneratorSweep` [-].
+    seconds : float
+        Wall time of the sweep [s].
+    """
+
+    settings: SweepSettings
+    rows: tuple[dict, ...]
+    generators: dict[str, GeneratorSweep]
+    seconds: float
+
+    @property
+    def passed(self) -> bool:
+        """Every criterion of every generator met [-]."""
+        return all(c.passed for g in self.generators.values() for c in g.criteria)
+
+    def summary(self) -> dict:
+        """The JSON summary: settings, per-generator results, overall pass [-]."""
+        s = self.settings
+        return {"settings": {"generators": list(s.generators), "effects": list(s.effects),
+                             "seeds": s.seeds,
+                             "null_seeds": s.null_seeds, "jobs": s.jobs,
+                             "samples_per_cycle": s.samples_per_cycle,
+                             "effect_noise": s.effect_noise},
+                "runs": len(self.rows), "passed": self.passed, "seconds": self.seconds,
+                "generators": {g: r.summary() for g, r in self.generators.items()}}
+
+
+def columns_for(rows: Sequence[dict]) -> tuple[str, ...]:
+    """The catalogue's causes, any other cause the rows name (sorted), then ``none``."""
+    known = tuple(c for c in catalogue.CAUSES if c != NONE)
+    extra = sorted({r["cause"] for r in rows} - set(known) - {NONE})
+    return (*known, *extra, NONE)
+
+
+def score(generator: str, rows: Sequence[dict], seeds: int, null_seeds: int,
+          all_effects: bool = True) -> GeneratorSweep:
+    """Confusion matrix, hits, confusions, false positives and criteria of ``rows``."""
+    mine = [r for r in rows if r["generator"] == generator]
+    effects = tuple(e for e in CATALOGUED if any(r["effect"] == e for r in mine)) + (NONE,)
+    columns = columns_for(mine)
+    matrix = {e: {c: 0 for c in columns} for e in effects}
+    for r in mine:
+        matrix[r["effect"]][r["cause"]] += 1
+    runs = {e: sum(matrix[e].values()) for e in effects}
+    hits = {e: sum(n for c, n in matrix[e].items() if is_correct(e, c)) for e in effects}
+    confusions = tuple({k: r[k] for k in ("effect", "seed", "noise", "cause")}
+                       for r in mine if is_confusion(r["effect"], r["cause"]))
+    nulls = runs[NONE]
+    fp = nulls - hits[NONE]
+    rate = fp / nulls if nulls else math.nan
+    crit = criteria(effects, hits, runs, confusions, fp, nulls, seeds if all_effects else 0,
+                    null_seeds)
+    return GeneratorSweep(generator, effects, columns, matrix, hits, runs, confusions, nulls,
+                          fp, rate, crit, float(sum(r["seconds"] for r in mine)))
+
+
+def criteria(effects, hits, runs, confusions, fp, nulls, seeds, null_seeds
+             ) -> tuple[Criterion, ...]:
+    """The issue's three criteria (module docstring).
+
+    ``seeds`` is the effect seeds per effect, 0 when not every catalogued effect ran
+    (then the effect criteria are judged on what ran but are not full size).
+    """
+    hidden = [e for e in effects if e != NONE]
+    per_effect = max(runs[e] for e in hidden) if hidden else 0
+    need = math.ceil(NAMED_FRACTION * per_effect - 1e-9)
+    short = [f"{e} {hits[e]}/{runs[e]}" for e in hidden if hits[e] < need]
+    named = Criterion(
+        "named", bool(hidden) and not short, seeds >= FULL_SEEDS,
+        (f"every effect named in >= {need} of {per_effect} seeds" if hidden and not short else
+         "no effect sets run" if not hidden else f"named too rarely: {', '.join(short)}"))
+    confused = Criterion(
+        "no_confusion", bool(hidden) and not confusions, seeds >= FULL_SEEDS,
+        "no effect sets run" if not hidden else
+        "; ".join(f"{c['effect']} seed {c['seed']} named {c['cause']}" for c in confusions)
+        or "no effect named as another cause")
+    limit = math.floor(FALSE_POSITIVE_LIMIT * nulls + 1e-9)
+    false_pos = Criterion(
+        "false_positives", nulls > 0 and fp <= limit, null_seeds >= FULL_NULL_SEEDS,
+        f"{fp}/{nulls} null sets named a cause (at most {limit} allowed)" if nulls
+        else "no null sets run")
+    return named, confused, false_pos
+
+
+def sweep(generators: Sequence[str] = GENERATORS, seeds: int = FULL_SEEDS,
+          null_seeds: int = FULL_NULL_SEEDS, jobs: int = 2, samples_per_cycle: int = 600,
+          effect_noise: str = "white", settings: DiagnosisSettings | None = None,
+          progress: Callable[[int], None] | None = None,
+          effects: Sequence[str] = CATALOGUED) -> SweepResult:
+    """Run the sweep (module docstring); ``progress(1)`` after each diagnosed set."""
+    config = SweepSettings(tuple(generators), tuple(effects), seeds, null_seeds, jobs,
+                           samples_per_cycle, effect_noise)
+    return run_sweep(config, settings, progress)
+
+
+def run_sweep(config: SweepSettings, settings: DiagnosisSettings | None = None,
+              progress: Callable[[int], None] | None = None) -> SweepResult:
+    """:func:`sweep` from a :class:`SweepSettings`."""
     t0 = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        rows = list(pool.map(run_one, specs, [settings] * len(specs)))
-    matrix = {e: {c: 0 for c in COLUMNS} for e in (*CATALOGUED, NONE)}
-    for r in rows:
-        matrix[r["effect"]][r["cause"] if r["cause"] in COLUMNS else NONE] += 1
-    nulls = [r for r in rows if r["effect"] == NONE]
-    fp = sum(r["cause"] != NONE for r in nulls)
-    return {"rows": rows, "matrix": matrix, "null_runs": len(nulls), "false_positives": fp,
-            "false_positive_rate": fp / max(len(nulls), 1),
-            "seconds": time.perf_counter() - t0}
+    rows = []
+    for row in _rows(specs(config), config.jobs, settings):
+        rows.append(row)
+        if progress is not None:
+            progress(1)
+    every = set(config.effects) == set(CATALOGUED)
+    scored = {g: score(g, rows, config.seeds, config.null_seeds, every)
+              for g in config.generators}
+    return SweepResult(config, tuple(rows), scored, time.perf_counter() - t0)
 
 
-def markdown(result: dict) -> str:
-    """The confusion matrix as a Markdown table (rows hidden, columns named)."""
-    head = "| hidden \\ named | " + " | ".join(f"`{c}`" for c in COLUMNS) + " |"
-    lines = [head, "|" + " --- |" * (len(COLUMNS) + 1)]
-    for e, row in result["matrix"].items():
-        lines.append(f"| `{e}` | " + " | ".join(str(row[c]) for c in COLUMNS) + " |")
-    lines.append("")
-    lines.append(f"Null false-positive rate: {result['false_positives']}/{result['null_runs']}"
-                 f" = {result['false_positive_rate']:.1%}; wall time {result['seconds']:.0f} s.")
+CRITERIA = ("named", "no_confusion", "false_positives")
+"""The criteria's names, in the order they are reported [-]."""
+
+
+def _criterion_order(name: str) -> int:
+    return CRITERIA.index(name) if name in CRITERIA else len(CRITERIA)
+
+
+def markdown(summary: dict) -> str:
+    """Both confusion matrices and the criteria verdicts, from :meth:`SweepResult.summary`."""
+    lines = []
+    for g, r in summary["generators"].items():
+        cols = r["columns"]
+        lines += [f"**Generator `{g}`** (rows: hidden effect; columns: named cause; "
+                  "correct: hits / runs)", "",
+                  "| hidden \\ named | " + " | ".join(f"`{c}`" for c in cols) + " | correct |",
+                  "|" + " --- |" * (len(cols) + 2)]
+        for e in r["effects"]:
+            cells = " | ".join(str(r["matrix"][e].get(c, 0)) for c in cols)
+            lines.append(f"| `{e}` | {cells} | {r['hits'][e]}/{r['runs'][e]} |")
+        rate = r["false_positive_rate"]
+        rate_text = "-" if rate is None or rate != rate else f"{rate:.1%}"
+        lines += ["", f"Null false positives: {r['false_positives']}/{r['null_runs']} "
+                  f"({rate_text}); summed diagnosis time {r['seconds']:.0f} s.", ""]
+        for name in sorted(r["criteria"], key=_criterion_order):
+            c = r["criteria"][name]
+            verdict = "pass" if c["passed"] else "FAIL"
+            size = "" if c["full_size"] else " (smaller sweep than the issue asks)"
+            lines.append(f"* {name}: **{verdict}**{size} -- {c['detail']}")
+        lines.append("")
     return "\n".join(lines)
-
-
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, default=3, help="seeds per catalogued effect")
-    ap.add_argument("--null-seeds", type=int, default=20, help="null seeds")
-    ap.add_argument("--jobs", type=int, default=2, help="worker processes")
-    ap.add_argument("--samples-per-cycle", type=int, default=600)
-    ap.add_argument("--effect-noise", default="white", choices=("white", "ar1"),
-                    help="noise of the effect sets (null sets alternate)")
-    ap.add_argument("--nominate-z", type=float, default=None,
-                    help="override DiagnosisSettings.nominate_z")
-    ap.add_argument("--json", action="store_true", help="print one JSON object")
-    a = ap.parse_args(argv)
-    settings = (None if a.nominate_z is None
-                else DiagnosisSettings(nominate_z=a.nominate_z))
-    result = sweep(a.seeds, a.null_seeds, a.jobs, a.samples_per_cycle, a.effect_noise,
-                   settings)
-    if a.json:
-        print(json.dumps({k: v for k, v in result.items()}))
-    else:
-        for r in result["rows"]:
-            print(f"{r['effect']:26s} seed {r['seed']:5d} {r['noise']:5s} -> {r['cause']:26s} "
-                  f"{r['seconds']:.1f} s")
-        print(markdown(result))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

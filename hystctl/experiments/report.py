@@ -107,7 +107,8 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
                  studies: dict[str, dict[str, Any]],
                  *, make_all_seconds: float | None, bench: dict[str, Any] | None,
                  config_notes: dict[str, Any],
-                 diagnoses: dict[str, dict[str, Any]] | None = None) -> str:
+                 diagnoses: dict[str, dict[str, Any]] | None = None,
+                 sweep: dict[str, Any] | None = None) -> str:
     """Markdown of the reproduction report.
 
     Parameters
@@ -125,6 +126,9 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
         The choices to state: control rate, bias, Delta-H, quadrature, scale factor.
     diagnoses : dict or None
         Data-set label -> the ``hystctl diagnose --json`` summary.
+    sweep : dict or None
+        The ``hystctl diagnose-sweep`` result
+        (:func:`hystctl.experiments.sweep.summary_from_tree` of its file).
     """
     lines = ["# hystctl reproduction report: Smith & Nealis, Section 4", ""]
     if make_all_seconds is not None:
@@ -158,6 +162,7 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
         lines += ["### Where the paper is not reproduced, and why", ""] + notes + [""]
     lines += _studies(studies)
     lines += _diagnoses(diagnoses or {})
+    lines += _sweep(sweep)
     lines += _choices(config_notes, bench)
     return "\n".join(lines).rstrip() + "\n"
 
@@ -380,6 +385,24 @@ def _diagnoses(diagnoses: dict[str, dict[str, Any]]) -> list[str]:
     out += [f"* **{name}**: {d['evidence']}" for name, d in diagnoses.items()]
     out.append("")
     return out
+
+
+def _sweep(sweep: dict[str, Any] | None) -> list[str]:
+    """The diagnosis sweep section: each generator's confusion matrix and criteria."""
+    if not sweep or not sweep.get("generators"):
+        return []
+    from hystctl.diagnosis.sweep import markdown as sweep_markdown  # numba: only when needed
+
+    s = sweep.get("settings", {})
+    head = ["## Diagnosis sweep (`hystctl diagnose-sweep`)", "",
+            f"{s.get('seeds')} seeds per hidden effect (1000..) and {s.get('null_seeds')} "
+            "null sets (2000.., AR(1) and white noise alternating), diagnosed for each "
+            "generator: `hem` is the model the diagnosis fits, `ja` a Jiles-Atherton model "
+            "with Bertotti dynamics at material scales over two decades.  A hidden "
+            "`lognormal_coercivity` also counts as named when `density_shape` is named.  "
+            f"Overall: **{'all criteria met' if sweep.get('passed') else 'criteria NOT all met'}"
+            "**.", ""]
+    return head + sweep_markdown(sweep).splitlines() + [""]
 
 
 def _unstable(r: dict[str, Any]) -> bool:

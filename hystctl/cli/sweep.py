@@ -1,0 +1,68 @@
+"""``hystctl diagnose-sweep``: confusion matrix and null false-positive rate, per generator."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from hystctl.cli.app import app, emit, progress
+from hystctl.diagnosis.sweep import CATALOGUED, EFFECT_SEED0, GENERATORS, SweepSettings
+from hystctl.errors import ConfigError
+from hystctl.experiments.diagnose import DiagnoseConfig
+from hystctl.experiments.sweep import SweepConfig, markdown, result_tree, run
+from hystctl.io.config import load_config
+from hystctl.io.files import check_output
+from hystctl.io.hdf5 import write_result
+from hystctl.io.simulation import rows_tree
+
+
+def _generators(value: str) -> tuple[str, ...]:
+    if value == "both":
+        return GENERATORS
+    if value not in GENERATORS:
+        raise ConfigError(f"--generator {value!r}: use hem, ja or both")
+    return (value,)
+
+
+@app.command("diagnose-sweep")
+def diagnose_sweep(
+    generator: str = typer.Option("both", "--generator",
+                                  help="hem (the model diagnose fits), ja (Jiles-Atherton) "
+                                       "or both."),
+    effect: list[str] = typer.Option(None, "--effect",
+                                     help="Hidden effect to run (repeat the flag for several; "
+                                          "default: every catalogued effect)."),
+    seeds: int = typer.Option(6, "--seeds", help="Seeds per catalogued effect (1000..)."),
+    null_seeds: int = typer.Option(40, "--null-seeds",
+                                   help="Null sets (2000..; AR(1) and white noise alternate)."),
+    jobs: int = typer.Option(2, "--jobs", help="Worker processes (one BLAS thread each)."),
+    samples_per_cycle: int = typer.Option(600, "--samples-per-cycle",
+                                          help="Samples per drive period."),
+    effect_noise: str = typer.Option("white", "--effect-noise",
+                                     help="Noise of the effect sets: white or ar1."),
+    config_path: Path = typer.Option(None, "--config",
+                                     help="YAML config; its diagnose section is used."),
+    out: Path = typer.Option(Path("results/diagnose-sweep.h5"), "--out",
+                             help="HDF5 result path."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
+) -> None:
+    """Diagnose generated sets with each effect hidden and null sets; score per generator."""
+    check_output(out)
+    settings = SweepSettings(generators=_generators(generator),
+                             effects=tuple(effect) if effect else CATALOGUED, seeds=seeds,
+                             null_seeds=null_seeds, jobs=jobs,
+                             samples_per_cycle=samples_per_cycle, effect_noise=effect_noise)
+    config = SweepConfig(settings, load_config(DiagnoseConfig, config_path).diagnose)
+    with progress("diagnose-sweep", total=settings.runs()) as advance:
+        result = run(config, advance)
+    tree = result_tree(result)
+    tree["rows"] = rows_tree(tree["rows"])
+    write_result(out, tree, config, EFFECT_SEED0, "diagnose-sweep")
+    summary = {**result.summary(), "out": str(out),
+               "rows": [{k: v for k, v in r.items() if k != "candidates"}
+                        for r in result.rows]}
+    verdict = "all criteria met" if result.passed else "criteria NOT all met"
+    text = (markdown(result.summary()) + f"\n{len(result.rows)} sets in "
+            f"{result.seconds:.0f} s; {verdict}; wrote {out}")
+    emit(summary, as_json, text)
