@@ -1,0 +1,249 @@
+"""The diagnosis sweep (``hystctl diagnose-sweep``): scoring, bookkeeping, CLI, report.
+
+Fast tests score hand-made rows (no diagnosis), check the spec order and seeds, and run
+tiny real sweeps: one effect (``sensor_offset``, about 1 s per set) and one null set
+per generator.  Which cause a tiny sweep names is not asserted (that is what the
+sweep measures); that the rows, matrices, file and report agree with each other is.
+The slow test runs every effect at one seed and 4 null seeds for both generators.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from contextlib import redirect_stdout
+from pathlib import Path
+
+import pytest
+
+from hystctl.cli import main
+from hystctl.diagnosis import sweep as sw
+from hystctl.diagnosis.catalogue import NONE
+from hystctl.diagnosis.generators.jiles_atherton import JASpec
+from hystctl.diagnosis.synthetic import SyntheticSpec
+from hystctl.errors import ConfigError
+from hystctl.experiments.report import build_report
+from hystctl.experiments.sweep import summary_from_tree
+from hystctl.io.hdf5 import read_result, write_result
+
+
+def _row(generator: str, effect: str, cause: str, seed: int = 0) -> dict:
+    return {"generator": generator, "effect": effect, "seed": seed, "noise": "white",
+            "cause": cause, "seconds": 1.0}
+
+
+def _full(generator: str, misses: dict[str, int], fps: int, confuse: str | None = None):
+    """Rows of a full-size sweep: each effect 6 seeds, ``misses[e]`` of them named none."""
+    rows = []
+    for e in sw.CATALOGUED:
+        for k in range(sw.FULL_SEEDS):
+            cause = NONE if k < misses.get(e, 0) else e
+            rows.append(_row(generator, e, cause, 1000 + k))
+    if confuse is not None:
+        rows[-1] = _row(generator, sw.CATALOGUED[-1], confuse, 1005)
+    rows += [_row(generator, NONE, "sensor_delay" if k < fps else NONE, 2000 + k)
+             for k in range(sw.FULL_NULL_SEEDS)]
+    return rows
+
+
+def _verdicts(g: sw.GeneratorSweep) -> dict[str, bool]:
+    return {c.name: c.passed for c in g.criteria}
+
+
+# -- scoring ------------------------------------------------------------------------------
+def test_scoring_map() -> None:
+    assert set(sw.ACCEPTED) == {*sw.CATALOGUED, NONE}
+    assert sw.is_correct("lognormal_coercivity", "density_shape")
+    assert sw.is_correct("lognormal_coercivity", "lognormal_coercivity")
+    assert not sw.is_correct("rate_dependence", "density_shape")
+    assert not sw.is_correct("rate_dependence", "sensor_delay")
+    assert not sw.is_correct(NONE, "density_shape")
+    # a miss is not a confusion, a null false positive is not one either
+    assert not sw.is_confusion("sensor_delay", NONE)
+    assert not sw.is_confusion(NONE, "sensor_delay")
+    assert sw.is_confusion("rate_dependence", "sensor_delay")
+    assert not sw.is_confusion("lognormal_coercivity", "density_shape")
+
+
+def test_matrix_bookkeeping_and_generators_kept_apart() -> None:
+    rows = [_row("hem", "sensor_delay", "sensor_delay"), _row("hem", "sensor_delay", NONE),
+            _row("ja", "sensor_delay", "rate_dependence"),
+            _row("ja", "lognormal_coercivity", "density_shape"),
+            _row("hem", NONE, NONE), _row("ja", NONE, "sensor_offset"), _row("ja", NONE, NONE)]
+    hem, ja = (sw.score(g, rows, 2, 2) for g in ("hem", "ja"))
+    assert hem.effects == ("sensor_delay", NONE)
+    assert ja.effects == ("lognormal_coercivity", "sensor_delay", NONE)
+    assert hem.matrix["sensor_delay"]["sensor_delay"] == 1
+    assert hem.matrix["sensor_delay"][NONE] == 1
+    assert hem.hits == {"sensor_delay": 1, NONE: 1} and hem.confusions == ()
+    assert (hem.null_runs, hem.false_positives, hem.false_positive_rate) == (1, 0, 0.0)
+    # a cause outside the catalogue gets its own column, before none
+    assert ja.columns[-2:] == ("density_shape", NONE)
+    assert ja.hits["lognormal_coercivity"] == 1
+    assert ja.confusions == ({"effect": "sensor_delay", "seed": 0, "noise": "white",
+                              "cause": "rate_dependence"},)
+    assert (ja.null_runs, ja.false_positives, ja.false_positive_rate) == (2, 1, 0.5)
+    for g in (hem, ja):
+        assert sum(sum(r.values()) for r in g.matrix.values()) == sum(g.runs.values())
+        assert g.seconds == sum(1.0 for r in rows if r["generator"] == g.generator)
+
+
+@pytest.mark.parametrize(("misses", "fps", "confuse", "expected"), [
+    ({"sensor_delay": 1}, 2, None, (True, True, True)),       # 5 of 6, 2 of 40: passes
+    ({"sensor_delay": 2}, 2, None, (False, True, True)),      # 4 of 6
+    ({}, 3, None, (True, True, False)),                       # 3 of 40 > 5 %
+    ({}, 0, "rate_dependence", (True, False, True)),          # one confusion, still 5 of 6
+])
+def test_criteria_thresholds(misses, fps, confuse, expected) -> None:
+    g = sw.score("ja", _full("ja", misses, fps, confuse), sw.FULL_SEEDS, sw.FULL_NULL_SEEDS)
+    v = _verdicts(g)
+    assert (v["named"], v["no_confusion"], v["false_positives"]) == expected
+    assert all(c.full_size for c in g.criteria)
+
+
+def test_small_sweep_is_not_full_size() -> None:
+    rows = [_row("hem", e, e) for e in sw.CATALOGUED] + [_row("hem", NONE, NONE)]
+    g = sw.score("hem", rows, 1, 1)
+    assert all(_verdicts(g).values())
+    assert not any(c.full_size for c in g.criteria)
+    assert "smaller sweep" in sw.markdown({"generators": {"hem": g.summary()}})
+    # no null sets: the false-positive criterion cannot pass
+    g = sw.score("hem", rows[:-1], 1, 0)
+    assert not _verdicts(g)["false_positives"] and g.false_positive_rate != 0.0
+
+
+def test_specs_order_seeds_and_noise() -> None:
+    config = sw.SweepSettings(generators=("hem", "ja"), effects=("sensor_delay", "sensor_offset"),
+                              seeds=2, null_seeds=3, effect_noise="ar1")
+    jobs = sw.specs(config)
+    assert len(jobs) == config.runs() == 2 * (2 * 2 + 3)
+    assert [g for g, _ in jobs] == ["hem"] * 7 + ["ja"] * 7
+    hem = [s for g, s in jobs if g == "hem"]
+    assert all(isinstance(s, SyntheticSpec) for s in hem)
+    assert all(isinstance(s, JASpec) for g, s in jobs if g == "ja")
+    assert [(s.effect, s.seed, s.noise) for s in hem] == [
+        ("sensor_delay", 1000, "ar1"), ("sensor_delay", 1001, "ar1"),
+        ("sensor_offset", 1000, "ar1"), ("sensor_offset", 1001, "ar1"),
+        (NONE, 2000, "ar1"), (NONE, 2001, "white"), (NONE, 2002, "ar1")]
+
+
+@pytest.mark.parametrize(("kwargs", "match"), [
+    ({"generators": ("hem", "xx")}, "--generator 'xx'"),
+    ({"generators": ()}, "--generator"),
+    ({"generators": ("ja", "ja")}, "each generator once"),
+    ({"effects": ("density",)}, "--effect 'density'"),
+    ({"seeds": 0, "null_seeds": 0}, "nothing to run"),
+    ({"seeds": -1}, "--seeds -1"),
+    ({"jobs": 0}, "--jobs 0"),
+    ({"effect_noise": "pink"}, "--effect-noise 'pink'"),
+])
+def test_bad_settings(kwargs, match) -> None:
+    with pytest.raises(ConfigError, match=match):
+        sw.SweepSettings(**kwargs)
+
+
+# -- real tiny sweeps -----------------------------------------------------------------
+TINY = ["--generator", "both", "--effect", "sensor_offset", "--seeds", "1", "--null-seeds", "1"]
+
+
+@pytest.fixture(scope="module")
+def tiny_cli(tmp_path_factory) -> tuple[int, dict, Path]:
+    """``diagnose-sweep`` over both generators, one effect and one null set, 2 workers."""
+    folder = tmp_path_factory.mktemp("sweep")
+    buf = io.StringIO()
+    with redirect_stdout(buf):
+        code = main(["diagnose-sweep", *TINY, "--jobs", "2", "--out",
+                     str(folder / "diagnose-sweep.h5"), "--json"])
+    return code, json.loads(buf.getvalue()), folder
+
+
+def test_cli_json_and_result_file(tiny_cli) -> None:
+    code, summary, folder = tiny_cli
+    assert code == 0
+    assert set(summary["generators"]) == {"hem", "ja"} and summary["runs"] == 4
+    assert [(r["generator"], r["effect"], r["seed"]) for r in summary["rows"]] == [
+        ("hem", "sensor_offset", 1000), ("hem", NONE, 2000),
+        ("ja", "sensor_offset", 1000), ("ja", NONE, 2000)]
+    # workers run with one BLAS thread
+    assert {r["blas_threads"] for r in summary["rows"]} == {1}
+    for g, s in summary["generators"].items():
+        mine = [r for r in summary["rows"] if r["generator"] == g]
+        assert s["effects"] == ["sensor_offset", NONE]
+        for r in mine:
+            assert s["matrix"][r["effect"]][r["cause"]] == 1
+            assert r["correct"] == sw.is_correct(r["effect"], r["cause"])
+        assert s["false_positives"] == sum(r["cause"] != NONE for r in mine
+                                           if r["effect"] == NONE)
+    tree = read_result(folder / "diagnose-sweep.h5")
+    attrs = tree["@attrs"]
+    assert attrs["command"] == "diagnose-sweep" and attrs["hystctl_version"]
+    assert attrs["seed"] == 1000 and attrs["config_hash"]
+    assert tree["config"]["sweep"]["effects"] == ["sensor_offset"]
+    assert "nominate_z" in tree["config"]["diagnose"]
+    table = tree["rows"]
+    assert table["@attrs"]["rows"] == 4
+    assert [c.decode() for c in table["cause"]] == [r["cause"] for r in summary["rows"]]
+    assert all(json.loads(c) is not None for c in table["candidates"])
+    # the file's matrices and verdicts are the command's
+    back = summary_from_tree(tree)
+    for g, s in summary["generators"].items():
+        for key in ("effects", "columns", "matrix", "hits", "runs", "null_runs",
+                    "false_positives", "criteria", "confusions"):
+            assert back["generators"][g][key] == s[key], (g, key)
+
+
+def test_in_process_sweep_gives_the_same_rows(tiny_cli) -> None:
+    # jobs=1 (in this process) and 2 workers: same rows in the same order, same causes
+    _, summary, _ = tiny_cli
+    result = sw.sweep(generators=("hem", "ja"), effects=("sensor_offset",), seeds=1,
+                      null_seeds=1, jobs=1)
+    assert [(r["generator"], r["effect"], r["seed"], r["cause"]) for r in result.rows] == [
+        (r["generator"], r["effect"], r["seed"], r["cause"]) for r in summary["rows"]]
+
+
+def test_report_renders_the_sweep(tiny_cli, tmp_path: Path, capsys) -> None:
+    _, summary, folder = tiny_cli
+    assert main(["report", str(folder), "--out", str(tmp_path / "r.md"), "--json"]) == 0
+    capsys.readouterr()
+    text = (tmp_path / "r.md").read_text()
+    assert "## Diagnosis sweep (`hystctl diagnose-sweep`)" in text
+    for g in ("hem", "ja"):
+        assert f"**Generator `{g}`**" in text
+    assert "| `sensor_offset` |" in text and "* false_positives: **" in text
+    # absent file: no section
+    bare = build_report({}, {}, make_all_seconds=None, bench=None, config_notes={})
+    assert "Diagnosis sweep" not in bare
+
+
+@pytest.mark.parametrize(("args", "match"), [
+    (["--seeds", "0", "--null-seeds", "0"], "nothing to run"),
+    (["--generator", "preisach"], "--generator 'preisach'"),
+    (["--effect", "eddy"], "--effect 'eddy'"),
+    (["--effect-noise", "pink"], "--effect-noise"),
+])
+def test_cli_bad_input_exit_2(args, match, tmp_path: Path, capsys) -> None:
+    out = tmp_path / "s.h5"
+    assert main(["diagnose-sweep", *args, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert match in err and err.count("\n") == 1 and "Traceback" not in err
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_report_refuses_a_foreign_file(tmp_path: Path, capsys) -> None:
+    write_result(tmp_path / "diagnose-sweep.h5", {"generators": {"hem": {"x": 1}}},
+                 sw.SweepSettings(), None, "other")
+    assert main(["report", str(tmp_path), "--out", str(tmp_path / "r.md")]) == 2
+    assert "not a diagnose-sweep result" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_moderate_sweep_both_generators() -> None:
+    # every effect at seed 1000 and null seeds 2000-2003 per generator: the bookkeeping
+    # holds at this size, and no hidden effect is named as another catalogued cause
+    # (the issue's "no cause confused with another", which a miss does not break)
+    result = sw.sweep(generators=("hem", "ja"), seeds=1, null_seeds=4, jobs=2)
+    assert len(result.rows) == 2 * (len(sw.CATALOGUED) + 4)
+    for name, g in result.generators.items():
+        assert g.runs == {**{e: 1 for e in sw.CATALOGUED}, NONE: 4}
+        assert sum(sum(r.values()) for r in g.matrix.values()) == 10
+        assert g.confusions == (), (name, g.confusions)
