@@ -247,3 +247,22 @@ def test_moderate_sweep_both_generators() -> None:
         assert g.runs == {**{e: 1 for e in sw.CATALOGUED}, NONE: 4}
         assert sum(sum(r.values()) for r in g.matrix.values()) == 10
         assert g.confusions == (), (name, g.confusions)
+
+
+@pytest.mark.parametrize("problem", ["out is a folder", "parent is a file", "bad config key"])
+def test_cli_bad_output_or_config_before_computation(problem: str, tmp_path: Path,
+                                                     capsys) -> None:
+    out, extra, fragment = tmp_path / "s.h5", [], None
+    if problem == "out is a folder":
+        out.mkdir()
+        fragment = "is a folder"
+    elif problem == "parent is a file":
+        (tmp_path / "blocker").write_text("x")
+        out, fragment = tmp_path / "blocker" / "s.h5", "is a file, not a folder"
+    else:
+        (tmp_path / "c.yaml").write_text("diagnose:\n  nominate_zz: 2.0\n")
+        extra, fragment = ["--config", str(tmp_path / "c.yaml")], "nominate_zz"
+    assert main(["diagnose-sweep", *TINY, "--out", str(out), *extra]) == 2
+    err = capsys.readouterr().err
+    assert fragment in err and err.count("\n") == 1
+    assert not (tmp_path / "s.h5").is_file()

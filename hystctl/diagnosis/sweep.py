@@ -181,7 +181,10 @@ def run_one(job: tuple[str, object], settings: DiagnosisSettings | None = None) 
             "noise_rho_M": getattr(r, "noise_rho_M", math.nan),
             "blas_threads": numerics_provenance()["blas_threads"],
             "candidates": [{k: c.row().get(k) for k in CANDIDATE_KEYS}
-                           for c in r.candidates if c.fit is not None]}
+                           for c in r.candidates if getattr(c, "fit", None) is not None]}
+
+
+_worker_pin: contextlib.AbstractContextManager | None = None
 
 
 def _pin_worker() -> None:
@@ -189,9 +192,6 @@ def _pin_worker() -> None:
     global _worker_pin
     _worker_pin = pinned_threads(1)
     _worker_pin.__enter__()
-
-
-_worker_pin: contextlib.AbstractContextManager | None = None
 
 
 def _rows(jobs: list[tuple[str, object]], workers: int,
