@@ -204,7 +204,9 @@ def test_in_process_sweep_gives_the_same_rows(tiny_cli) -> None:
 def test_report_renders_the_sweep(tiny_cli, tmp_path: Path, capsys) -> None:
     _, summary, folder = tiny_cli
     assert main(["report", str(folder), "--out", str(tmp_path / "r.md"), "--json"]) == 0
-    capsys.readouterr()
+    verdicts = json.loads(capsys.readouterr().out)["diagnose_sweep"]
+    assert verdicts == {g: {n: c["passed"] for n, c in s["criteria"].items()}
+                        for g, s in summary["generators"].items()}
     text = (tmp_path / "r.md").read_text()
     assert "## Diagnosis sweep (`hystctl diagnose-sweep`)" in text
     for g in ("hem", "ja"):

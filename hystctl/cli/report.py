@@ -201,9 +201,9 @@ def report(
         d = json.loads(path.read_text())
         if isinstance(d, dict) and "cause" in d and "evidence" in d:  # not diagnose-synth's
             diagnoses[path.stem] = d
+    sweep = _sweep(results_dir / "diagnose-sweep.h5")
     text = build_report(sims, studies, make_all_seconds=elapsed, bench=bench,
-                        config_notes=_notes(sims), diagnoses=diagnoses,
-                        sweep=_sweep(results_dir / "diagnose-sweep.h5"))
+                        config_notes=_notes(sims), diagnoses=diagnoses, sweep=sweep)
     out = write_text_atomic(out or results_dir / "report.md", text)
     rows = {f"{c}/{k}": {key: s.get("metrics", {}).get(key) for key in
                          ("max_error_um", "rms_error_um", "meets_tolerance", "unstable")}
@@ -216,5 +216,8 @@ def report(
             | ({"error": s["error"]} if "error" in s else {})
             for (c, k), s in sims.items()}
     summary = {"out": str(out), "simulations": rows, "studies": sorted(studies),
-               "make_all_seconds": elapsed}
+               "make_all_seconds": elapsed,
+               "diagnose_sweep": None if sweep is None else {
+                   g: {name: c["passed"] for name, c in r["criteria"].items()}
+                   for g, r in sweep["generators"].items()}}
     emit(summary, as_json, f"wrote {out} ({len(sims)} simulations, {len(studies)} studies)")
