@@ -1,9 +1,10 @@
 """The diagnosis sweep (``hystctl diagnose-sweep``): scoring, bookkeeping, CLI, report.
 
 Fast tests score hand-made rows (no diagnosis), check the spec order and seeds, and run
-tiny real sweeps: one effect (``sensor_offset``, about 1 s per set) and one null set
-per generator.  Which cause a tiny sweep names is not asserted (that is what the
-sweep measures); that the rows, matrices, file and report agree with each other is.
+one tiny real sweep through the CLI (one effect, ``sensor_offset``, and one null set
+per generator: 4 diagnoses) plus one set again in this process.  Which cause a tiny
+sweep names is not asserted (that is what the sweep measures); that the rows, matrices,
+file and report agree with each other is.
 The slow test runs every effect at one seed and 4 null seeds for both generators.
 """
 
@@ -192,13 +193,18 @@ def test_cli_json_and_result_file(tiny_cli) -> None:
             assert back["generators"][g][key] == s[key], (g, key)
 
 
-def test_in_process_sweep_gives_the_same_rows(tiny_cli) -> None:
-    # jobs=1 (in this process) and 2 workers: same rows in the same order, same causes
-    _, summary, _ = tiny_cli
-    result = sw.sweep(generators=("hem", "ja"), effects=("sensor_offset",), seeds=1,
-                      null_seeds=1, jobs=1)
-    assert [(r["generator"], r["effect"], r["seed"], r["cause"]) for r in result.rows] == [
-        (r["generator"], r["effect"], r["seed"], r["cause"]) for r in summary["rows"]]
+def test_in_process_row_is_the_workers_row(tiny_cli) -> None:
+    # the JA null set diagnosed in this process (one BLAS thread) and in a worker: the
+    # same verdict and the same candidates (one set only: a diagnosis costs seconds)
+    _, summary, folder = tiny_cli
+    config = sw.SweepSettings(generators=("ja",), effects=("sensor_offset",), seeds=0,
+                              null_seeds=1, jobs=1)
+    (row,) = sw.run_sweep(config).rows
+    worker = summary["rows"][-1]
+    stored = json.loads(read_result(folder / "diagnose-sweep.h5")["rows"]["candidates"][-1])
+    assert (row["generator"], row["effect"], row["seed"]) == ("ja", NONE, 2000)
+    assert (row["cause"], row["also"]) == (worker["cause"], worker["also"])
+    assert [c["cause"] for c in row["candidates"]] == [c["cause"] for c in stored]
 
 
 def test_report_renders_the_sweep(tiny_cli, tmp_path: Path, capsys) -> None:
