@@ -2,10 +2,11 @@
 
 Fast tests score hand-made rows (no diagnosis), check the spec order and seeds, and run
 one tiny real sweep through the CLI (one effect, ``sensor_offset``, and one null set
-per generator: 4 diagnoses) plus one set again in this process.  Which cause a tiny
+per generator: 4 diagnoses).  Which cause a tiny
 sweep names is not asserted (that is what the sweep measures); that the rows, matrices,
 file and report agree with each other is.
-The slow test runs every effect at one seed and 4 null seeds for both generators.
+Slow: one of those sets again in this process, and every effect at one seed plus 4 null
+seeds for both generators.
 """
 
 from __future__ import annotations
@@ -193,9 +194,10 @@ def test_cli_json_and_result_file(tiny_cli) -> None:
             assert back["generators"][g][key] == s[key], (g, key)
 
 
+@pytest.mark.slow
 def test_in_process_row_is_the_workers_row(tiny_cli) -> None:
     # the JA null set diagnosed in this process (one BLAS thread) and in a worker: the
-    # same verdict and the same candidates (one set only: a diagnosis costs seconds)
+    # same verdict and the same candidates (slow: a diagnosis costs 10-30 s of CPU)
     _, summary, folder = tiny_cli
     config = sw.SweepSettings(generators=("ja",), effects=("sensor_offset",), seeds=0,
                               null_seeds=1, jobs=1)
