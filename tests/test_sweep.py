@@ -1,10 +1,9 @@
 """The diagnosis sweep (``hystctl diagnose-sweep``): scoring, bookkeeping, CLI, report.
 
 Fast tests score hand-made rows (no diagnosis), check the spec order and seeds, and run
-one tiny real sweep through the CLI (one effect, ``sensor_offset``, and one null set
-per generator: 4 diagnoses).  Which cause a tiny
-sweep names is not asserted (that is what the sweep measures); that the rows, matrices,
-file and report agree with each other is.
+one tiny real sweep through the CLI (one effect, ``sensor_offset``, and one null set per
+generator: 4 diagnoses).  Which cause a tiny sweep names is not asserted (that is what
+the sweep measures); that the rows, matrices, file and report agree with each other is.
 Slow: one of those sets again in this process, and every effect at one seed plus 4 null
 seeds for both generators.
 """
