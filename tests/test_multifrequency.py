@@ -81,9 +81,10 @@ def test_bad_spec_is_rejected_by_name() -> None:
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason=(
-    "issue 10 items 1-3: today's engine names sensor_delay or none on JA + Bertotti "
-    "multi-frequency loops (measured: never rate_dependence); flip when the dynamic-loss "
-    "rate family and the multi-frequency evidence land"))
+    "issue 10 items 1-3, open: the model-free evidence hints rate_dependence and the lag "
+    "test rejects the delay, but the HEM + dynamic-loss refit predicts about half the "
+    "held-out loop-area growth (e.g. +18 % for +32 % +- 13 %), so the loop-area gate "
+    "rejects it and the answer is none (was sensor_delay)"))
 def test_dynamic_loss_is_named_rate_dependence_at_soft_magnetic_scales() -> None:
     from hystctl.diagnosis.engine import diagnose
 
