@@ -11,6 +11,8 @@ nulls at two other scales.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -165,10 +167,10 @@ def test_a_refit_worse_than_the_base_is_a_failed_fit_not_evidence(monkeypatch) -
     real = engine._fit_extension
 
     def spoiled(cause, *args, **kwargs):
-        values, nfev, params = real(cause, *args, **kwargs)
+        fitted = real(cause, *args, **kwargs)
         if cause == "lognormal_coercivity":
-            values = {**values, "log_spread": 1.5}
-        return values, nfev, params
+            fitted = replace(fitted, values={**fitted.values, "log_spread": 1.5})
+        return fitted
 
     monkeypatch.setattr(engine, "_fit_extension", spoiled)
     r = engine.diagnose(generate(SyntheticSpec(effect="lognormal_coercivity",

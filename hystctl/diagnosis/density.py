@@ -212,8 +212,22 @@ def _design(grid: RelayWeights, experiments, cyclic, fit_offset: bool) -> list[n
     return out
 
 
+def compress(a: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(R, Q'y) of the thin QR factorization A = QR, where A has more rows than columns.
+
+    ||A x - y||^2 = ||R x - Q'y||^2 + ||y - Q Q'y||^2, the last term free of x, so every
+    least-squares problem in A (penalized, non-negative) has the same minimizer in the
+    square (R, Q'y): NNLS then works on as many rows as columns instead of every sample.
+    """
+    if a.shape[0] <= a.shape[1]:
+        return a, y
+    q, r = np.linalg.qr(a, mode="reduced")
+    return r, q.T @ y
+
+
 def _solve(a: np.ndarray, y: np.ndarray, lap: np.ndarray, lam: float) -> np.ndarray:
-    """NNLS of the stacked system [A; sqrt(lam) [L 0]] x = [y; 0]."""
+    """NNLS of the stacked system [A; sqrt(lam) [L 0]] x = [y; 0] (A compressed first)."""
+    a, y = compress(a, y)
     pen = np.zeros((lap.shape[0], a.shape[1]))
     pen[:, :lap.shape[1]] = math.sqrt(lam) * lap
     x, _ = optimize.nnls(np.vstack([a, pen]), np.concatenate([y, np.zeros(lap.shape[0])]),
@@ -275,11 +289,14 @@ def _relays(exps, settings, grid) -> RelayWeights:
 def _cross_validate(design, ys, lap, penalties, scale) -> np.ndarray:
     """Held-out RMSE [% of the loop's range] of each loop (column) at each penalty (row)."""
     cv = np.empty((len(penalties), len(ys)))
-    for i, rel in enumerate(penalties):
-        for k in range(len(ys)):
-            keep = [q for q in range(len(ys)) if q != k]
-            x = _solve(np.vstack([design[q] for q in keep]),
-                       np.concatenate([ys[q] for q in keep]), lap, rel * scale)
+    # each loop's rows compressed once (:func:`compress`): a fold stacks the others'
+    folds = [compress(d, y) for d, y in zip(design, ys, strict=True)]
+    for k in range(len(ys)):
+        keep = [q for q in range(len(ys)) if q != k]
+        a, y = compress(np.vstack([folds[q][0] for q in keep]),
+                        np.concatenate([folds[q][1] for q in keep]))
+        for i, rel in enumerate(penalties):
+            x = _solve(a, y, lap, rel * scale)
             cv[i, k] = _rmse_percent(design[k] @ x, ys[k])
     return cv
 

@@ -799,6 +799,8 @@ class _Setup:
     static_check: StaticValidation | None = None
     #: the validation on every file prefers the nonparametric density (a nomination)
     static_hint: bool = False
+    #: results that do not depend on the parametric base, kept for a redo
+    cache: dict = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def static_backed(self) -> bool:
@@ -1091,7 +1093,7 @@ def _gates(cause: str, cand: Candidate, setup: _Setup, base: _Base,
                       - bic(base.rss, base.n, base.n_eff, base.k))
     gates = []
     area = loop_area_gate(setup, ev, cand.fit) if "rate_dependence" in parts(cause) else None
-    backed = by == "evidence" or (ev is not None and cause in ev.hinted)
+    backed = by == "evidence" or (ev is not None and any(p in ev.hinted for p in parts(cause)))
     backed = backed and (area is None or area.passed)
     if cause == DENSITY_SHAPE:
         backed = setup.static_backed
@@ -1219,7 +1221,9 @@ def _evaluate(cause: str, setup: _Setup, base: _Base, ev: EvidenceSummary | None
             _time.perf_counter() - t0, static=fitted.static if fitted.static is not None
             else base.static)
         cand.holdout_rmse = cand.fit.holdout_rmse
-        failure = refit_failure(_training_stats(setup.scorer, cand.train_signals)[0], base.rss)
+        # (the general density is an alternative to the base, not started from it)
+        failure = None if cause == DENSITY_SHAPE else refit_failure(
+            _training_stats(setup.scorer, cand.train_signals)[0], base.rss)
         if failure:
             # worse than the model it started from on its own training data: the
             # optimizer failed, which is no evidence against the cause
@@ -1288,7 +1292,7 @@ def _evaluate_pair(first: Candidate, second: Candidate, setup: _Setup, base: _Ba
             fitted.nfev, _time.perf_counter() - t0, static=base.static)
         cand.holdout_rmse = cand.fit.holdout_rmse
         cand.gates = tuple(g for g in _gates(cause, cand, setup, base, ev,
-                                             Fingerprint(0.0, None, ""), "evidence")
+                                             Fingerprint(0.0, None, ""), "pair")
                            if g.name != "lag")
     except Exception as exc:  # noqa: BLE001 - a failed pair is a failed candidate
         return Candidate(cause, "failed", f"combined fit failed: {type(exc).__name__}: "
@@ -1510,7 +1514,9 @@ def _fit_extension(cause: str, fp: Fingerprint, setup: _Setup, base: _Base,
     member with the lowest training BIC wins (ties: the simpler, in family order).
     """
     if cause == DENSITY_SHAPE:
-        return _fit_density_shape(setup)
+        if DENSITY_SHAPE not in setup.cache:
+            setup.cache[DENSITY_SHAPE] = _fit_density_shape(setup)
+        return setup.cache[DENSITY_SHAPE]
     if cause != "rate_dependence":
         return _fit_one(cause, fp, setup, base, CATALOGUE[cause].extra)
     fits, errors = [], []
@@ -1741,6 +1747,7 @@ def diagnose(
     settings: DiagnosisSettings | None = None,
     progress: Callable[[int], None] | None = None,
     _extra_starts: Sequence[dict[str, float]] = (),
+    _cache: dict | None = None,
 ) -> DiagnosisResult:
     """Fit the base model, collect the evidence, test every candidate, choose one or ``none``.
 
@@ -1771,11 +1778,15 @@ def diagnose(
     ev, ev_note = collect_evidence(setup)
     # the static bases compared on loops they were not fitted to: on the training files
     # for the decision (held-out files steer nothing), on every file for the report
-    train_check, _ = validate_static(setup.train, setup.quad, settings.max_nfev)
-    report_check, report_note = validate_static(setup.experiments, setup.quad,
-                                                settings.max_nfev)
+    # what does not depend on the parametric base is computed once, also for a redo
+    cache = {} if _cache is None else _cache
+    if "static" not in cache:
+        cache["static"] = (validate_static(setup.train, setup.quad, settings.max_nfev),
+                           validate_static(setup.experiments, setup.quad, settings.max_nfev))
+    (train_check, _), (report_check, report_note) = cache["static"]
     setup = replace(setup, static_check=train_check, static_hint=report_check is not None
                     and report_check.better_base == "nonparametric")
+    setup = replace(setup, cache=cache)
     candidates = [_evaluate(c, setup, base, ev, tick) for c in CANDIDATES]
     candidates += _pair_candidates(candidates, setup, base, ev, tick)
     _mark_explains(candidates, settings)
@@ -1784,7 +1795,8 @@ def diagnose(
         start = _stuck_base(setup, base, accepted)
         if start is not None:
             # the comparison was unfair to the base: redo the diagnosis from that start
-            again = diagnose(experiments, settings, progress, _extra_starts=[start])
+            again = diagnose(experiments, settings, progress, _extra_starts=[start],
+                             _cache=cache)
             again.seconds = _time.perf_counter() - t_start
             return again
     dens = next((c for c in candidates if c.cause == DENSITY_SHAPE and c.accepted), None)
