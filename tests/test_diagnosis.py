@@ -166,6 +166,7 @@ def test_implausible_parameters_are_named() -> None:
     assert engine.implausible("sensor_offset", {"offset": 0.2 * mrange}, es)
 
 
+@pytest.mark.slow  # a whole diagnosis (about 25 s); the bar itself is a settings method
 def test_generic_bar_is_applied_by_the_engine(monkeypatch) -> None:
     # a generic fingerprint (sensor_offset) at 2.5 is above nominate_z (2) but not
     # above nominate_z_generic (3): the engine must leave it "not nominated"
@@ -193,6 +194,7 @@ def test_fingerprint_gone_rule() -> None:
     assert not engine.fingerprint_gone(-3.9, -3.1, s)  # a negative statistic is no signal
 
 
+@pytest.mark.slow  # fast form: tests/test_diagnosis_stages.py (the same forced regime)
 def test_misfit_regime_refits_every_testable_cause_and_needs_a_material_gain(
         monkeypatch) -> None:
     # force the regime on a clean null set (as if its noise could not be measured):
@@ -212,6 +214,7 @@ def test_misfit_regime_refits_every_testable_cause_and_needs_a_material_gain(
         DiagnosisSettings(misfit_gain=0.0)
 
 
+@pytest.mark.slow  # fast form: the null fixture of tests/test_diagnosis_stages.py
 def test_none_on_clean_white_noise() -> None:
     r = diagnose(generate(SyntheticSpec(effect="none", seed=1)).experiments)
     assert r.cause == "none", [c.row() for c in r.candidates]
@@ -276,6 +279,7 @@ def test_failed_candidate_fit_is_marked_not_dropped(monkeypatch) -> None:
         assert "failed fits: sensor_delay" in r.evidence
 
 
+@pytest.mark.slow  # two whole diagnoses; test_failed_candidate_fit_is_marked_not_dropped is fast
 @pytest.mark.parametrize("where", ["fit", "held-out simulation"])
 def test_any_candidate_error_is_marked_failed_never_crashes(monkeypatch, where) -> None:
     # an unexpected exception type (KeyError) in the fit, or an error raised while the

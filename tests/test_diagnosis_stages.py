@@ -81,6 +81,10 @@ def null_result():
 
 
 def test_summary_carries_evidence_gates_and_static_validation(null_result) -> None:
+    # white noise is measurable from the differences: the noise-floor regime, and a
+    # clean HEM set is named none
+    assert null_result.cause == "none", null_result.evidence
+    assert null_result.regime == "noise floor" and null_result.noise_rho_M < 0.2
     s = null_result.summary()
     ev = s["model_free_evidence"]
     assert {"loops", "rate_groups", "holds", "scores", "hinted"} <= set(ev)
@@ -127,6 +131,10 @@ def test_misfit_regime_density_needs_its_static_backing(monkeypatch) -> None:
     monkeypatch.setattr(engine, "difference_noise", lambda segs: (1e-6, 0.95))
     r = diagnose(generate(SyntheticSpec(effect="none", seed=1)).experiments)
     assert r.regime == "misfit-dominated" and r.cause == "none"
+    # every testable cause is refitted and none gains 25 % on held-out data
+    testable = [c for c in r.candidates if c.status not in ("untestable", "not tested")]
+    assert testable and all(c.status in ("rejected", "failed") for c in testable)
+    assert any("misfit-dominated" in c.reason for c in testable if c.status == "rejected")
     dens = next(c for c in r.candidates if c.cause == DENSITY_SHAPE)
     gate = {g.name: g for g in dens.gates}["holdout_gain"]
     assert "25%" in gate.detail and "static validation" not in gate.detail
