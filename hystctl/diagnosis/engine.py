@@ -300,7 +300,8 @@ class Gate:
     ----------
     name : str
         ``holdout_gain``, ``holdout_z``, ``bic``, ``every_holdout_improved``,
-        ``fingerprint``, ``plausible``, ``loop_area`` or ``lag`` [-].
+        ``fingerprint``, ``plausible``, ``loop_area``, ``lag`` or (the general density,
+        instead of ``bic``) ``static_validation`` [-].
     passed : bool
     detail : str
         The numbers behind it, in words [-].
