@@ -1778,8 +1778,8 @@ def diagnose(
     base = fit_base(setup, _extra_starts, tick)
     ev, ev_note = collect_evidence(setup)
     # the static bases compared on loops they were not fitted to: on the training files
-    # for the decision (held-out files steer nothing), on every file for the report
-    # what does not depend on the parametric base is computed once, also for a redo
+    # for the decision (held-out files steer nothing), on every file for the report;
+    # like the density fit, computed once and kept for a redo (no parametric base in it)
     cache = {} if _cache is None else _cache
     if "static" not in cache:
         cache["static"] = (validate_static(setup.train, setup.quad, settings.max_nfev),
@@ -1809,20 +1809,16 @@ def diagnose(
     also: list[AlsoCause] = []
     extended = base.fit
     cause = best.cause if best is not None else NONE
+    on_np = best is not None and best.static_base == "nonparametric"
+    if on_np:
+        also.append(AlsoCause(DENSITY_SHAPE, True, f"the static base: {dens.reason}",
+                              dens.gain, dens.holdout_z))
     if best is not None and len(parts(best.cause)) > 1:
         # an accepted pair: the primary part is the cause, the other is in also
-        pool = np_rows if best.static_base == "nonparametric" else candidates
-        cause, entry = _split_pair(best, pool, setup)
-        if best.static_base == "nonparametric":
-            also.append(AlsoCause(DENSITY_SHAPE, True, f"the static base: {dens.reason}",
-                                  dens.gain, dens.holdout_z))
+        cause, entry = _split_pair(best, np_rows if on_np else candidates, setup)
         also.append(entry)
         extended = best.fit
     elif best is not None:
-        on_np = best.static_base == "nonparametric"
-        if on_np:
-            also.append(AlsoCause(DENSITY_SHAPE, True, f"the static base: {dens.reason}",
-                                  dens.gain, dens.holdout_z))
         pool = np_rows if on_np else candidates
         more, final = also_causes(setup, best, pool, np_base if on_np else base, ev)
         also += more
@@ -1851,8 +1847,7 @@ def diagnose(
         regime="misfit-dominated" if base.misfit else "noise floor",
         experiments=setup.experiments, fingerprints=fp_data, settings=settings,
         seconds=_time.perf_counter() - t_start, also=also,
-        static_base="nonparametric" if best is not None and best.static_base ==
-        "nonparametric" or (best is not None and best.cause == DENSITY_SHAPE) else "parametric",
+        static_base="nonparametric" if on_np or cause == DENSITY_SHAPE else "parametric",
         model_free=ev, model_free_note=ev_note, static_validation=report_check,
         static_validation_note=report_note,
     )
