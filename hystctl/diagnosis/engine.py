@@ -1077,7 +1077,8 @@ def _nomination(cause: str, fp: Fingerprint, base: _Base, ev: EvidenceSummary | 
     return "misfit" if base.misfit else ""
 
 
-def _extra_names(cause: str, values: dict[str, float], base: _Base) -> list[str]:
+def _extra_names(values: dict[str, float], base: _Base) -> list[str]:
+    """The fitted values a candidate adds to its base [-]."""
     return [k for k in values if k not in base.values and k not in BASE_NAMES]
 
 
@@ -1177,8 +1178,7 @@ def _fingerprint_gate(cause: str, cand: Candidate, base: _Base, fp: Fingerprint,
 
 
 def _strength(cand: Candidate, base: _Base) -> str:
-    return ", ".join(f"{k} = {cand.values[k]:.3g}" for k in _extra_names(cand.cause, cand.values,
-                                                                       base))
+    return ", ".join(f"{k} = {cand.values[k]:.3g}" for k in _extra_names(cand.values, base))
 
 
 def _evaluate(cause: str, setup: _Setup, base: _Base, ev: EvidenceSummary | None,

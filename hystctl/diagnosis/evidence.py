@@ -865,9 +865,13 @@ def same_path_groups(experiments: Sequence[Experiment], tolerance: float = 0.01
     return [sorted(g, key=lambda k: freq[k]) for g in groups if len({freq[k] for k in g}) > 1]
 
 
+def _symmetric(e: Experiment) -> bool:
+    """A loop centred on H = 0 (its field extremes cancel to 1 % of the span)."""
+    return abs(float(np.max(e.field) + np.min(e.field))) <= 0.01 * float(np.ptp(e.field))
+
+
 def _centre(loops: Sequence[LoopMetrics], experiments: Sequence[Experiment]) -> Estimate | None:
-    sym = [lp for lp, e in zip(loops, experiments, strict=True)
-           if abs(float(np.max(e.field) + np.min(e.field))) <= 0.01 * float(np.ptp(e.field))]
+    sym = [lp for lp, e in zip(loops, experiments, strict=True) if _symmetric(e)]
     if not sym:
         return None
     se = np.array([max(lp.centre.standard_error, 1e-300) for lp in sym])
@@ -912,8 +916,7 @@ def _amplitude_law(loops: Sequence[LoopMetrics], experiments: Sequence[Experimen
                    seed: int) -> RayleighFit | None:
     """The Rayleigh fit over the symmetric loops at the lowest drive frequency (or
     untimed), where two or more amplitudes differ; None otherwise."""
-    sym = [(lp, e) for lp, e in zip(loops, experiments, strict=True)
-           if abs(float(np.max(e.field) + np.min(e.field))) <= 0.01 * float(np.ptp(e.field))]
+    sym = [(lp, e) for lp, e in zip(loops, experiments, strict=True) if _symmetric(e)]
     freqs = [lp.frequency for lp, _ in sym if lp.frequency]
     slow = min(freqs) if freqs else None
     chosen = [lp for lp, _ in sym if lp.frequency == slow or lp.frequency is None]
