@@ -51,14 +51,19 @@ def test_diagnose_json_and_outputs(dataset: Path, tmp_path: Path, capsys) -> Non
 
 
 def test_holdout_pattern_overrides(dataset: Path, tmp_path: Path, capsys) -> None:
+    # plumbing of --holdout only: one cause, 16 x 16 relays (a config a user could write
+    # to try patterns fast; the static validation is skipped without density_shape)
+    cfg = tmp_path / "quick.yaml"
+    cfg.write_text("diagnose:\n  quadrature_points: 16\n  causes: [sensor_delay]\n")
+    quick = ["--config", str(cfg)]
     code = main(["diagnose", str(dataset), "--holdout", "minor_biased*", "--out",
-                 str(tmp_path / "o"), "--json"])
+                 str(tmp_path / "o"), "--json", *quick])
     assert code == 0
     assert json.loads(capsys.readouterr().out)["holdout"] == ["minor_biased_1Hz.csv"]
 
     # the flag repeats, and a pattern with a folder matches the end of the path
     code = main(["diagnose", str(dataset), "--holdout", f"{dataset.name}/dwell_b.csv",
-                 "--holdout", "major_4*", "--out", str(tmp_path / "o2"), "--json"])
+                 "--holdout", "major_4*", "--out", str(tmp_path / "o2"), "--json", *quick])
     assert code == 0
     assert sorted(json.loads(capsys.readouterr().out)["holdout"]) == [
         "dwell_b.csv", "major_4Hz.csv"]

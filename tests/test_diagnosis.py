@@ -222,6 +222,7 @@ def test_none_on_clean_white_noise() -> None:
     assert r.regime == "noise floor" and r.noise_rho_M < 0.2
 
 
+@pytest.mark.slow  # the fast form: tests/test_verdict_stability_diag.py, the same set
 def test_sensor_delay_found() -> None:
     r = diagnose(generate(SyntheticSpec(effect="sensor_delay", seed=1)).experiments)
     assert r.cause == "sensor_delay", [c.row() for c in r.candidates]
@@ -271,7 +272,10 @@ def _fail_for_delay(monkeypatch, function: str, exc: Exception) -> None:
 
 def test_failed_candidate_fit_is_marked_not_dropped(monkeypatch) -> None:
     _fail_for_delay(monkeypatch, "_fit_extension", FitError("simulated failure"))
-    r = diagnose(generate(SyntheticSpec(effect="sensor_delay", seed=1)).experiments)
+    # two causes tested (the failure path does not depend on the rest; no static
+    # validation without density_shape): a third of a whole diagnosis
+    r = diagnose(generate(SyntheticSpec(effect="sensor_delay", seed=1)).experiments,
+                 DiagnosisSettings(causes=["sensor_delay", "rate_dependence"]))
     row = {c.cause: c for c in r.candidates}["sensor_delay"]
     assert row.status == "failed" and "simulated failure" in row.reason
     assert r.cause != "sensor_delay"

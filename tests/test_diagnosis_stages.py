@@ -23,7 +23,7 @@ from hystctl.diagnosis.catalogue import (
     parts,
 )
 from hystctl.diagnosis.density import effective_dof
-from hystctl.diagnosis.engine import diagnose
+from hystctl.diagnosis.engine import DiagnosisSettings, diagnose
 from hystctl.diagnosis.generators.jiles_atherton import JASpec
 from hystctl.diagnosis.generators.jiles_atherton import generate as ja_generate
 from hystctl.diagnosis.synthetic import SyntheticSpec, generate
@@ -105,7 +105,10 @@ def test_summary_carries_evidence_gates_and_static_validation(null_result) -> No
 
 
 def test_rate_family_names_rate_dependence_with_the_loop_area_gate() -> None:
-    r = diagnose(generate(SyntheticSpec(effect="rate_dependence", seed=1000)).experiments)
+    # the rate family and the cause it must be told from (the whole catalogue: make all's
+    # sweep); no static validation without density_shape
+    r = diagnose(generate(SyntheticSpec(effect="rate_dependence", seed=1000)).experiments,
+                 DiagnosisSettings(causes=["rate_dependence", "sensor_delay"]))
     assert r.cause == "rate_dependence", r.evidence
     row = next(c for c in r.candidates if c.cause == "rate_dependence" and c.accepted)
     assert row.variant in catalogue.RATE_FAMILY
@@ -125,11 +128,14 @@ def test_jiles_atherton_static_loop_is_a_density_shape() -> None:
     assert any(c.static_base == "nonparametric" for c in r.candidates)
 
 
+@pytest.mark.slow  # the static validation of a whole diagnosis (30 s)
 def test_misfit_regime_density_needs_its_static_backing(monkeypatch) -> None:
     # the backing is the training loops' leave-one-loop-out validation; on HEM data it
     # prefers the parametric base, so a misfit-dominated set needs the full material gain
     monkeypatch.setattr(engine, "difference_noise", lambda segs: (1e-6, 0.95))
-    r = diagnose(generate(SyntheticSpec(effect="none", seed=1)).experiments)
+    # the density and two causes (the slow form in tests/test_diagnosis.py tests all)
+    settings = DiagnosisSettings(causes=[DENSITY_SHAPE, "rate_dependence", "sensor_delay"])
+    r = diagnose(generate(SyntheticSpec(effect="none", seed=1)).experiments, settings)
     assert r.regime == "misfit-dominated" and r.cause == "none"
     # every testable cause is refitted and none gains 25 % on held-out data
     testable = [c for c in r.candidates if c.status not in ("untestable", "not tested")]

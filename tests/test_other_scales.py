@@ -173,8 +173,10 @@ def test_a_refit_worse_than_the_base_is_a_failed_fit_not_evidence(monkeypatch) -
         return fitted
 
     monkeypatch.setattr(engine, "_fit_extension", spoiled)
+    # the one cause this is about (no static validation without density_shape)
     r = engine.diagnose(generate(SyntheticSpec(effect="lognormal_coercivity",
-                                               seed=1001)).experiments)
+                                               seed=1001)).experiments,
+                        engine.DiagnosisSettings(causes=["lognormal_coercivity"]))
     c = next(c for c in r.candidates if c.cause == "lognormal_coercivity")
     assert c.status == "failed"
     assert "optimizer failure" in c.reason and "exceeds the base" in c.reason

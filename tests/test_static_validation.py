@@ -112,7 +112,8 @@ def measured_validation():
     # least 2.0x below the parametric on every inside loop, so 1.5x leaves room for
     # round-off and BLAS differences while still failing if the two came close.
     ("mnzn-ferrite", [False, True, True, False]),
-    ("m130-27s-steel", [False, True, False]),
+    # the steel in make test-slow (40 s: the budget of make test); the ferrite stays fast
+    pytest.param("m130-27s-steel", [False, True, False], marks=pytest.mark.slow),
 ])
 def test_measured_inside_loops_are_predicted_within_3_percent(measured_validation, name, inside):
     r = measured_validation(name)
@@ -125,7 +126,8 @@ def test_measured_inside_loops_are_predicted_within_3_percent(measured_validatio
     assert r.max_inside(NONPARAMETRIC) < 3.0 < r.max_inside(PARAMETRIC)
 
 
-@pytest.mark.parametrize("name", ["mnzn-ferrite", "m130-27s-steel"])
+@pytest.mark.parametrize("name", ["mnzn-ferrite",
+                                  pytest.param("m130-27s-steel", marks=pytest.mark.slow)])
 def test_measured_training_fit_of_the_nonparametric_base(measured_validation, name):
     # measured: nonparametric 1.33 / 1.08 / 0.71 / 0.75 % (ferrite), 1.03 / 1.14 / 0.90 %
     # (steel); parametric 8.15 / 3.29 / 1.81 / 1.95 % and 2.58 / 2.87 / 3.04 %.  2 % is
@@ -148,6 +150,7 @@ def _ja(seed: int, coercive: float, saturation: float):
     return static_validation(generate(spec).experiments)
 
 
+@pytest.mark.slow  # fast JA coverage: tests/test_diagnosis_stages.py (density_shape on JA)
 def test_jiles_atherton_soft_material_inside_loop_is_predicted():
     # A Jiles-Atherton set (no relays, no HEM) at a soft-magnetic scale, pinning
     # k = 10 A/m and M_s = 3e4 A/m (the Terfenol-D sets: kA/m and 8e5 A/m).  Measured:

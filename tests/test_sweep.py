@@ -20,6 +20,7 @@ import pytest
 from hystctl.cli import main
 from hystctl.diagnosis import sweep as sw
 from hystctl.diagnosis.catalogue import NONE
+from hystctl.diagnosis.engine import DiagnosisSettings
 from hystctl.diagnosis.generators.jiles_atherton import JASpec
 from hystctl.diagnosis.synthetic import SyntheticSpec
 from hystctl.errors import ConfigError
@@ -144,6 +145,8 @@ def test_bad_settings(kwargs, match) -> None:
 
 
 # -- real tiny sweeps -----------------------------------------------------------------
+QUICK = DiagnosisSettings(quadrature_points=16, causes=["sensor_offset"])
+"""The settings of ``tiny_cli``'s config file."""
 TINY = ["--generator", "both", "--effect", "sensor_offset", "--seeds", "1", "--null-seeds", "1"]
 
 
@@ -151,9 +154,15 @@ TINY = ["--generator", "both", "--effect", "sensor_offset", "--seeds", "1", "--n
 def tiny_cli(tmp_path_factory) -> tuple[int, dict, Path]:
     """``diagnose-sweep`` over both generators, one effect and one null set, 2 workers."""
     folder = tmp_path_factory.mktemp("sweep")
+    # the command's plumbing, not its verdicts (tests/test_diagnosis*.py and make all
+    # judge those): 16 x 16 relays and the one cause hidden, which skips the static
+    # validation (only density_shape uses it)
+    cfg = folder / "quick.yaml"
+    cfg.write_text("diagnose:\n  quadrature_points: 16\n  causes: [sensor_offset]\n")
+    assert DiagnosisSettings(quadrature_points=16, causes=["sensor_offset"]) == QUICK
     buf = io.StringIO()
     with redirect_stdout(buf):
-        code = main(["diagnose-sweep", *TINY, "--jobs", "2", "--out",
+        code = main(["diagnose-sweep", *TINY, "--jobs", "2", "--config", str(cfg), "--out",
                      str(folder / "diagnose-sweep.h5"), "--json"])
     return code, json.loads(buf.getvalue()), folder
 
@@ -200,7 +209,7 @@ def test_in_process_row_is_the_workers_row(tiny_cli) -> None:
     _, summary, folder = tiny_cli
     config = sw.SweepSettings(generators=("ja",), effects=("sensor_offset",), seeds=0,
                               null_seeds=1, jobs=1)
-    (row,) = sw.run_sweep(config).rows
+    (row,) = sw.run_sweep(config, QUICK).rows
     worker = summary["rows"][-1]
     stored = json.loads(read_result(folder / "diagnose-sweep.h5")["rows"]["candidates"][-1])
     assert (row["generator"], row["effect"], row["seed"]) == ("ja", NONE, 2000)

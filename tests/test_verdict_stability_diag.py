@@ -12,12 +12,13 @@ must not change under round-off-level changes of its input or of the arithmetic:
     (the subprocess checks that its OpenBLAS runs another kernel than the test's, so
     the variant cannot pass without switching).
 
-Fast (``make test``; about 25 s of CPU, 35 s wall on a loaded 2-core machine): the
-sensor-delay set (seed 1) under (a)-(d), and a 16 x 16 HEM fit with a null
-direction under (a)-(d).  Slow (``make test-slow``): (a) and (b) over every effect
-set of the diagnosis sweep (6 effects x seeds 1000-1002) and the first 4 null seeds,
-(c) and (d) over seed 1000 of each effect and the bench's thermal set (seed 1), and
-the ``configs/fit.yaml`` fit command under (a), (c), (d); with
+Fast (``make test``; about 60 s of CPU: two diagnoses): the sensor-delay set
+(seed 1) under (d), and a 16 x 16 HEM fit with a null direction under (a)-(d).
+Slow (``make test-slow``): the sensor-delay set under (a)-(c); (a)
+and (b) over every effect set of the diagnosis sweep (6 effects x seeds 1000-1002)
+and the first 4 null seeds, (c) and (d) over seed 1000 of each effect and the
+bench's thermal set (seed 1), and the ``configs/fit.yaml`` fit command under (a),
+(c), (d); with
 tests/test_diagnosis.py's null sweep, 13 min wall with ``-n 2`` on a machine loaded
 by other jobs (load average about 7).
 """
@@ -145,8 +146,18 @@ def check_diagnosis(spec: SyntheticSpec, variants: tuple[str, ...], tmp_path: Pa
 
 
 def test_delay_diagnosis_is_stable(tmp_path: Path) -> None:
+    # fast form: another OpenBLAS kernel, as another machine would run it (a diagnosis
+    # costs about 30 s); round-off, file order and the thread count run in the slow
+    # form below, and over every sweep set there
+    check_diagnosis(SyntheticSpec(effect="sensor_delay", seed=1), ("kernel",), tmp_path,
+                    "sensor_delay")
+
+
+@pytest.mark.slow
+def test_delay_diagnosis_is_stable_under_round_off_file_order_and_threads(
+        tmp_path: Path) -> None:
     check_diagnosis(SyntheticSpec(effect="sensor_delay", seed=1),
-                    ("perturbed", "reversed", "threads", "kernel"), tmp_path, "sensor_delay")
+                    ("perturbed", "reversed", "threads"), tmp_path, "sensor_delay")
 
 
 # -- fit: identifiable / not identifiable --------------------------------------------------

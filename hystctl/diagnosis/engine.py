@@ -133,7 +133,8 @@ class DiagnosisSettings:
         experiment name; a pattern with a '/' against the end of the file's path,
         part by part); empty for the default rule [-].
     causes : list of str
-        Causes to test, from the catalogue [-].
+        Causes to test, from the catalogue [-]; without ``density_shape`` the
+        leave-one-loop-out static validation (half of a diagnosis's time) is skipped.
     quadrature_points : int
         Relays per density axis of the diagnosis fits (multiple of 8) [-].
     nominate_z : float
@@ -1449,7 +1450,8 @@ def also_causes(setup: _Setup, best: Candidate, pool: Sequence[Candidate], base:
     """
     out, current = [], best
     static = best.static_model if best.cause == DENSITY_SHAPE else base.static
-    for c in sorted((c for c in pool if c.accepted and c is not best and c.cause != best.cause),
+    for c in sorted((c for c in pool if c.accepted and c is not best and c.cause != best.cause
+                     and len(parts(c.cause)) == 1),  # a pair's parts are tested alone
                     key=lambda c: _rank_key(c, ev)):
         if c.cause in STATIC_CAUSES and parts(current.cause) and any(
                 p in STATIC_CAUSES for p in parts(current.cause)):
@@ -1781,6 +1783,10 @@ def diagnose(
     # for the decision (held-out files steer nothing), on every file for the report;
     # like the density fit, computed once and kept for a redo (no parametric base in it)
     cache = {} if _cache is None else _cache
+    if "static" not in cache and DENSITY_SHAPE not in settings.causes:
+        # only the density_shape candidate uses it: not asked for, not computed
+        skipped = (None, f"not run ({DENSITY_SHAPE} is not among the causes tested)")
+        cache["static"] = (skipped, skipped)
     if "static" not in cache:
         cache["static"] = (validate_static(setup.train, setup.quad, settings.max_nfev),
                            validate_static(setup.experiments, setup.quad, settings.max_nfev))

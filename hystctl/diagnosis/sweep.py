@@ -172,7 +172,7 @@ def run_one(job: tuple[str, object], settings: DiagnosisSettings | None = None) 
     t0 = time.perf_counter()
     data = generate(spec) if generator == "hem" else ja.generate(spec)
     r = diagnose(data.experiments, settings)
-    also = [str(c) for c in (getattr(r, "also", None) or ())]
+    also = [c.cause for c in r.also if c.accepted]  # the accepted further causes, by name
     return {"generator": generator, "effect": spec.effect, "seed": spec.seed,
             "noise": spec.noise, "cause": r.cause, "also": also,
             "correct": is_correct(spec.effect, r.cause),
