@@ -48,6 +48,7 @@ from hystctl.models.extensions import (
     SensorOffset,
     quasi_static,
 )
+from hystctl.models.nonparametric import NonparametricRelayModel
 from hystctl.models.parameters import HEMParameters, QuadratureSettings
 
 CAUSES = (
@@ -826,7 +827,11 @@ def build_model(
         raise ValueError("density_shape needs the fitted nonparametric relay model (static=)")
     params = None
     if static is not None:
-        model = static
+        # the strain law's zeta is the values' (a refit's strain fit sets it), not the
+        # one the relay model was built with
+        model = (static.with_coupling(values[STRAIN_NAME])
+                 if STRAIN_NAME in values and isinstance(static, NonparametricRelayModel)
+                 else static)
     else:
         if "lognormal_coercivity" in ps:
             v = dict(values)

@@ -704,6 +704,25 @@ def _model_fit(
     return ModelFit(cause, dict(values), fr, hr, fm, hm, res, mm, nfev, seconds), st, sh
 
 
+def _refit_costs(cause: str, scorer: _Scorer, sigs: Sequence[Signals],
+                 base_sigs: Sequence[Signals]) -> tuple[float, float]:
+    """The training cost a refit minimized, for it and for its base (issue 10, item 5).
+
+    Every refit fits the M parameters on M alone (then the strain law by linear least
+    squares on the fitted M), so its cost is the scaled M residual's sum of squares;
+    the quartic strain law keeps M and refits only the strain, so it is judged on both
+    channels.  The combined cost of an M refit can rise a little with the strain
+    channel, which its optimizer never saw: no failure.
+    """
+    if "quartic_magnetostriction" in parts(cause):
+        return _training_stats(scorer, sigs)[0], _training_stats(scorer, base_sigs)[0]
+
+    def m_cost(ss):
+        return float(sum(np.sum((s.residual / scorer.m_range) ** 2) for s in ss))
+
+    return m_cost(sigs), m_cost(base_sigs)
+
+
 def _training_stats(scorer: _Scorer, sigs: Sequence[Signals]) -> tuple[float, int, list]:
     parts = [p for s in sigs for p in scorer.scaled(s)]
     allr = np.concatenate(parts)
@@ -1225,7 +1244,7 @@ def _evaluate(cause: str, setup: _Setup, base: _Base, ev: EvidenceSummary | None
         cand.holdout_rmse = cand.fit.holdout_rmse
         # (the general density is an alternative to the base, not started from it)
         failure = None if cause == DENSITY_SHAPE else refit_failure(
-            _training_stats(setup.scorer, cand.train_signals)[0], base.rss)
+            *_refit_costs(cause, setup.scorer, cand.train_signals, base.st))
         if failure:
             # worse than the model it started from on its own training data: the
             # optimizer failed, which is no evidence against the cause

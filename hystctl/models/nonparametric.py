@@ -24,7 +24,7 @@ along a history at once (vectorized), the reference the compiled model step of
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -182,6 +182,10 @@ class NonparametricRelayModel(HysteresisModel):
     def output(self, state: RelayState) -> float:
         """M [A/m] for the current relay state and field (full sum, no cache)."""
         return self.slope * state.field + self.offset + float(self._w @ state.orientation)
+
+    def with_coupling(self, zeta: float) -> NonparametricRelayModel:
+        """The same relays with the strain law lambda = ``zeta`` M^2 [1/(A/m)^2]."""
+        return NonparametricRelayModel(replace(self.weights, magnetoelastic_coupling=zeta))
 
     def strain(self, magnetization: np.ndarray) -> np.ndarray:
         """zeta M^2 [1] where a coupling is given."""
