@@ -144,3 +144,52 @@ def test_misfit_regime_density_needs_its_static_backing(monkeypatch) -> None:
     dens = next(c for c in r.candidates if c.cause == DENSITY_SHAPE)
     gate = {g.name: g for g in dens.gates}["holdout_gain"]
     assert "25%" in gate.detail and "static validation" not in gate.detail
+
+
+# -- refits on the nonparametric base: the strain law and the cost they are judged on ------
+def _relays(coupling: float):
+    from hystctl.models.nonparametric import NonparametricRelayModel, RelayWeights
+
+    hc = np.array([200.0, 400.0, 800.0])
+    w = RelayWeights(hc, np.zeros(3), np.array([1e4, 2e4, 1e4]), 5.0, 0.0,
+                     magnetoelastic_coupling=coupling)
+    return NonparametricRelayModel(w)
+
+
+def test_a_refit_on_the_density_uses_its_own_strain_coupling() -> None:
+    # A quartic refit on the nonparametric base fits zeta and gamma_2 together; the
+    # composed model must use that zeta, not the one the density was built with (it
+    # kept the old one, and the JA quartic refit's training cost came out 9x the
+    # base's).  Reference: lambda = zeta M^2 + gamma_2 M^4 by hand, to round-off.
+    static = _relays(1e-12)
+    h = 1e3 * np.sin(np.linspace(0.0, 4.0 * np.pi, 200))
+    m = static.magnetization(h)
+    values = {catalogue.STRAIN_NAME: 3e-12, "quartic_coefficient": 2e-22}
+    model = build_model("quartic_magnetostriction", values, static=static)
+    np.testing.assert_allclose(model.strain(m), 3e-12 * m**2 + 2e-22 * m**4, rtol=1e-12)
+    np.testing.assert_array_equal(model.magnetization(h), m)  # M untouched
+    # the base itself keeps its coupling where the values carry none
+    np.testing.assert_allclose(build_model("sensor_delay", {"delay": 0.0}, static=static)
+                               .strain(m), 1e-12 * m**2, rtol=1e-12)
+
+
+def test_refit_failure_is_judged_on_the_cost_the_refit_minimized() -> None:
+    # An M refit (the strain law then by linear least squares) can lower the M cost and
+    # raise the strain's a little: not an optimizer failure.  The quartic strain law
+    # keeps M: judged on both channels.
+    from hystctl.diagnosis.catalogue import Signals
+    from hystctl.measurements import Experiment
+
+    t = np.arange(50.0)
+    e = Experiment(name="a", field=np.sin(t), magnetization=np.cos(t), time=t,
+                   strain=np.cos(t) ** 2)
+    scorer = engine._Scorer([e])
+
+    def sig(dm: float, ds: float) -> Signals:
+        return Signals(e, e.magnetization + dm, e.strain + ds, None)
+
+    base, refit = [sig(0.02, 0.0)], [sig(0.01, 0.05)]  # M better, strain worse
+    m_new, m_old = engine._refit_costs("sensor_offset", scorer, refit, base)
+    assert m_new < m_old and catalogue.refit_failure(m_new, m_old) is None
+    both_new, both_old = engine._refit_costs("quartic_magnetostriction", scorer, refit, base)
+    assert both_new > both_old and catalogue.refit_failure(both_new, both_old) is not None
