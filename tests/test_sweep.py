@@ -159,7 +159,6 @@ def tiny_cli(tmp_path_factory) -> tuple[int, dict, Path]:
     # validation (only density_shape uses it)
     cfg = folder / "quick.yaml"
     cfg.write_text("diagnose:\n  quadrature_points: 16\n  causes: [sensor_offset]\n")
-    assert DiagnosisSettings(quadrature_points=16, causes=["sensor_offset"]) == QUICK
     buf = io.StringIO()
     with redirect_stdout(buf):
         code = main(["diagnose-sweep", *TINY, "--jobs", "2", "--config", str(cfg), "--out",

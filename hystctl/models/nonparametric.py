@@ -184,7 +184,7 @@ class NonparametricRelayModel(HysteresisModel):
         return self.slope * state.field + self.offset + float(self._w @ state.orientation)
 
     def with_coupling(self, zeta: float) -> NonparametricRelayModel:
-        """The same relays with the strain law lambda = ``zeta`` M^2 [1/(A/m)^2]."""
+        """The same relays with the strain law lambda = ``zeta`` M^2 (``zeta`` [m^2/A^2])."""
         return NonparametricRelayModel(replace(self.weights, magnetoelastic_coupling=zeta))
 
     def strain(self, magnetization: np.ndarray) -> np.ndarray:
