@@ -718,7 +718,7 @@ def _refit_costs(cause: str, scorer: _Scorer, sigs: Sequence[Signals],
         return _training_stats(scorer, sigs)[0], _training_stats(scorer, base_sigs)[0]
 
     def m_cost(ss):
-        return float(sum(np.sum((s.residual / scorer.m_range) ** 2) for s in ss))
+        return float(sum(np.sum(scorer.scaled(s)[0] ** 2) for s in ss))  # the M part
 
     return m_cost(sigs), m_cost(base_sigs)
 
