@@ -1006,18 +1006,38 @@ def _evidence_starts(ev: EvidenceSummary | None, train: Sequence[Experiment]
     return out
 
 
-def _channel(cause: str, setup: _Setup) -> tuple[slice, str]:
-    """The channel an extension changes (strain only for a quartic term) and its label."""
+#: The held-out channel of a strain law alone: the law evaluated at the measured M.
+STRAIN_LAW = "strain law at the measured M"
+
+
+def _channel(cause: str, setup: _Setup) -> tuple[slice | str, str]:
+    """The channel an extension changes and its label.
+
+    A quartic term changes the strain law lambda(M) only.  Its held-out test
+    evaluates the law at the measured M (the same M for the base and the
+    extension, so a paired comparison): at the model's M the strain residual also
+    carries the static loop's M misfit, which on a misfitting base (a
+    Jiles-Atherton loop, a measured one) hides a better law.
+    """
     if "quartic_magnetostriction" in parts(cause) and len(parts(cause)) == 1:
-        return slice(1, 2), "strain"
+        return STRAIN_LAW, STRAIN_LAW
     return slice(None), "M and strain" if setup.use_strain else "M"
 
 
-def _heldout_stats(setup: _Setup, ref_sh, sh, ch: slice) -> tuple[float, float, list[str]]:
+def _held_parts(sc: _Scorer, s: Signals, ch: slice | str) -> list[np.ndarray]:
+    if ch != STRAIN_LAW:
+        return sc.scaled(s)[ch]
+    e = s.experiment
+    if e.strain is None or s.strain_at_data is None or sc.s_range <= 0:
+        return []
+    return [(e.strain - s.strain_at_data) / sc.s_range]
+
+
+def _heldout_stats(setup: _Setup, ref_sh, sh, ch) -> tuple[float, float, list[str]]:
     """(gain, paired z, held-out files not improved) of ``sh`` against ``ref_sh``."""
     sc = setup.scorer
-    b_list = [p for s in ref_sh for p in sc.scaled(s)[ch]]
-    e_list = [p for s in sh for p in sc.scaled(s)[ch]]
+    b_list = [p for s in ref_sh for p in _held_parts(sc, s, ch)]
+    e_list = [p for s in sh for p in _held_parts(sc, s, ch)]
     b_parts, e_parts = np.concatenate(b_list), np.concatenate(e_list)
     gain = 1.0 - math.sqrt(np.mean(e_parts**2) / np.mean(b_parts**2))
     bounds_, k = [], 0
@@ -1025,8 +1045,8 @@ def _heldout_stats(setup: _Setup, ref_sh, sh, ch: slice) -> tuple[float, float, 
         bounds_.append(slice(k, k + p.size))
         k += p.size
     worse = [file_label(a.experiment) for a, b in zip(ref_sh, sh, strict=True)
-             if sum(float(x @ x) for x in sc.scaled(b)[ch])
-             >= sum(float(x @ x) for x in sc.scaled(a)[ch])]
+             if sum(float(x @ x) for x in _held_parts(sc, b, ch))
+             >= sum(float(x @ x) for x in _held_parts(sc, a, ch))]
     return float(gain), improvement_z(b_parts, e_parts, bounds_), worse
 
 
