@@ -193,3 +193,29 @@ def test_refit_failure_is_judged_on_the_cost_the_refit_minimized() -> None:
     assert m_new < m_old and catalogue.refit_failure(m_new, m_old) is None
     both_new, both_old = engine._refit_costs("quartic_magnetostriction", scorer, refit, base)
     assert both_new > both_old and catalogue.refit_failure(both_new, both_old) is not None
+
+
+def test_quartic_held_out_test_scores_the_strain_law_at_the_measured_m() -> None:
+    # A strain law alone is judged at the measured M (the same M for base and extension):
+    # at the model's M its residual also carries the static M misfit, which on a
+    # misfitting base hid a better law (JA quartic seed 1004: held-out gain 0.6 % at the
+    # model's M, 17 % at the measured M).  Exact by construction: the right law leaves
+    # a zero residual at the measured M, whatever the M misfit.
+    from hystctl.diagnosis.catalogue import Signals
+    from hystctl.measurements import Experiment
+
+    t = np.arange(80.0)
+    m = 1e5 * np.sin(0.1 * t)
+    e = Experiment(name="a", field=m / 10, magnetization=m, time=t, strain=2e-15 * m**2)
+    scorer = engine._Scorer([e])
+    m_model = 1.1 * m  # a static misfit of 10 %
+    right = Signals(e, m_model, 2e-15 * m_model**2, 2e-15 * m**2)
+    wrong = Signals(e, m_model, 1.5e-15 * m_model**2, 1.5e-15 * m**2)
+    ch, label = engine._channel("quartic_magnetostriction", None)
+    assert ch == label == engine.STRAIN_LAW
+    np.testing.assert_array_equal(engine._held_parts(scorer, right, ch)[0], 0.0)
+    assert np.max(np.abs(engine._held_parts(scorer, wrong, ch)[0])) > 0.1
+    # at the model's M (the old channel) the right law is not even exact
+    assert np.max(np.abs(scorer.scaled(right)[1])) > 0.1
+    # every other cause keeps the scaled M (and strain) residuals
+    assert engine._channel("sensor_offset", type("S", (), {"use_strain": True}))[0] == slice(None)
