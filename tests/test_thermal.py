@@ -127,3 +127,43 @@ def test_bad_parameters() -> None:
         model.step(model.initial_state(), 1.0, -1.0)
     with pytest.raises(ValueError, match="non-decreasing"):
         model.magnetization(np.zeros(3), np.array([0.0, 1.0, 0.5]))
+
+
+def _reference_trajectory(model: ThermalHEM, field: np.ndarray, time: np.ndarray):
+    """(6) integrated exactly per step for every relay, no relay skipped (numpy)."""
+    eta, kt, tau = model._args()
+    hc, he, w = model._hc, model._he, model._weights
+    x = model.initial_state(float(field[0])).x_plus.copy()
+    dts = np.diff(time, prepend=time[0])
+    out = np.empty(field.size)
+    for k, (hk, dt) in enumerate(zip(field, dts, strict=True)):
+        h = hk + he
+        b_plus, b_minus = (hc + h) ** 2 / (2 * eta), (hc - h) ** 2 / (2 * eta)
+        if dt > 0:
+            with np.errstate(over="ignore", under="ignore"):
+                rate_dt = (np.exp(np.log(dt / tau) - np.minimum(b_plus, b_minus) / kt)
+                           * (1 + np.exp(-np.abs(b_plus - b_minus) / kt)))
+                x_eq = 1 / (1 + np.exp(-2 * hc * h / (eta * kt)))
+                inside = np.abs(h) < hc
+                x = np.where(inside, x_eq + (x - x_eq) * np.exp(-rate_dt), x)
+        x = np.where(h >= hc, 1.0, np.where(h <= -hc, 0.0, x))
+        out[k] = model.slope * hk + model.offset + model.jump_scale * float(w @ (2 * x - 1))
+    return out
+
+
+@pytest.mark.parametrize("kt", [2e3, 5e4, 5e5])
+def test_frozen_relays_skipped_change_nothing(kt: float) -> None:
+    # The compiled kernel skips relays whose relaxation over a step is below
+    # exp(FROZEN_EXPONENT) of their distance to equilibrium (the round-off of a fraction
+    # in [0, 1]).  Reference: every relay updated by the exact solution of (6), in numpy.
+    # Ramps, a long hold and a reversal, cold to hot; 1e-12 of the M range allows the
+    # order of the sum, nothing more.
+    model = ThermalHEM(TERFENOL_D, Q16, ThermalParameters(kt, 1e-9))
+    field = np.concatenate([np.linspace(0, 9e3, 120), np.full(80, 9e3),
+                            np.linspace(9e3, -4e3, 150), np.full(60, -4e3)])
+    time = np.concatenate([np.linspace(0, 1e-2, 120), 1e-2 + np.logspace(-4, 2, 80),
+                           100.01 + np.linspace(0, 1e-2, 150),
+                           100.02 + np.logspace(-4, 3, 60)])
+    m = model.magnetization(field, time)
+    ref = _reference_trajectory(model, field, time)
+    np.testing.assert_allclose(m, ref, rtol=0, atol=1e-12 * np.ptp(ref))

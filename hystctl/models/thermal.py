@@ -101,11 +101,21 @@ class ThermalState:
         return ThermalState(self.x_plus.copy(), float(self.field))
 
 
+FROZEN_EXPONENT = -40.0
+"""Below this ln((p_{+-} + p_{-+}) dt) a relay is frozen over the step: its population
+moves by less than exp(-40) = 4e-18 of its distance to equilibrium, under the
+round-off of a fraction in [0, 1], so the exponentials are skipped [1]."""
+
+
 @njit(cache=True)
 def _relax(hc, he, weights, x, field, dt, eta, kt, tau):
     """Advance every population to ``field`` [A/m] over ``dt`` [s]; return sum w (2x - 1)."""
     s = 0.0
     log_dt_tau = math.log(dt / tau) if dt > 0.0 else -math.inf
+    # a relay whose nearer barrier (c - |h|)^2 / (2 eta) exceeds kT (ln(dt/tau) - FROZEN)
+    # is frozen: compare the distance c - |h| with the frozen distance, no exponentials
+    reach = log_dt_tau - FROZEN_EXPONENT
+    frozen = math.sqrt(2.0 * eta * kt * reach) if reach > 0.0 else -1.0
     for r in range(x.size):
         h = field + he[r]
         c = hc[r]
@@ -113,13 +123,13 @@ def _relax(hc, he, weights, x, field, dt, eta, kt, tau):
             x[r] = 1.0
         elif h <= -c:  # the positive well is gone
             x[r] = 0.0
-        elif dt > 0.0:
+        elif dt > 0.0 and c - abs(h) < frozen:
             b_plus = (c + h) * (c + h) / (2.0 * eta)  # barrier + -> -
             b_minus = (c - h) * (c - h) / (2.0 * eta)  # barrier - -> +
             # (p_{+-} + p_{-+}) dt in log form: no underflow for long holds
             b_low = min(b_plus, b_minus)
             exponent = log_dt_tau - b_low / kt
-            if exponent > -745.0:
+            if exponent > FROZEN_EXPONENT:
                 rate_dt = math.exp(exponent) * (1.0 + math.exp(-abs(b_plus - b_minus) / kt))
                 x_eq = 1.0 / (1.0 + math.exp(-2.0 * c * h / (eta * kt)))
                 x[r] = x_eq + (x[r] - x_eq) * math.exp(-rate_dt)
