@@ -90,6 +90,21 @@ def test_matrix_bookkeeping_and_generators_kept_apart() -> None:
         assert g.seconds == sum(1.0 for r in rows if r["generator"] == g.generator)
 
 
+def test_nulls_beyond_the_static_form_are_counted_beside_the_strict_count() -> None:
+    # A JA null named density_shape is a finding about the static form (a JA loop is no
+    # normal-density HEM loop); the strict count keeps it, the second count does not.
+    # Anything else named, as the cause or in also, counts in both.
+    rows = [_row("ja", NONE, "density_shape"), _row("ja", NONE, "density_shape"),
+            {**_row("ja", NONE, "density_shape"), "also": ["sensor_delay"]},
+            _row("ja", NONE, "sensor_offset"), _row("ja", NONE, NONE)]
+    g = sw.score("ja", rows, 0, 5)
+    assert (g.false_positives, g.beyond_static_form) == (4, 2)
+    assert g.summary()["false_positives_beyond_static_form"] == 2
+    assert "static form (a cause other than `density_shape`): 2" in sw.markdown(
+        {"generators": {"ja": g.summary()}})
+    assert not _verdicts(g)["false_positives"]  # the criterion stays the strict one
+
+
 @pytest.mark.parametrize(("misses", "fps", "confuse", "expected"), [
     ({"sensor_delay": 1}, 2, None, (True, True, True)),       # 5 of 6, 2 of 40: passes
     ({"sensor_delay": 2}, 2, None, (False, True, True)),      # 4 of 6

@@ -29,7 +29,7 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 from hystctl.diagnosis import catalogue
-from hystctl.diagnosis.catalogue import NONE
+from hystctl.diagnosis.catalogue import DENSITY_SHAPE, NONE
 from hystctl.diagnosis.engine import DiagnosisSettings, diagnose
 from hystctl.diagnosis.generators import jiles_atherton as ja
 from hystctl.diagnosis.synthetic import SyntheticSpec, generate
@@ -253,6 +253,10 @@ class GeneratorSweep:
         Null sets with a cause named [-].
     false_positive_rate : float
         ``false_positives / null_runs`` (NaN without null sets) [1].
+    beyond_static_form : int
+        Null sets with a cause named other than ``density_shape`` (as the cause or in
+        ``also``): what is left when findings about the static form alone are set
+        aside.  Reported beside the strict count; the criterion counts every cause [-].
     criteria : tuple of Criterion
     seconds : float
         Summed diagnosis time of the generator's rows [s].
@@ -270,6 +274,7 @@ class GeneratorSweep:
     false_positive_rate: float
     criteria: tuple[Criterion, ...]
     seconds: float
+    beyond_static_form: int = 0
 
     def summary(self) -> dict:
         """JSON-ready fields (criteria as name -> {passed, full_size, detail})."""
@@ -278,6 +283,7 @@ class GeneratorSweep:
                 "runs": self.runs, "confusions": list(self.confusions),
                 "null_runs": self.null_runs, "false_positives": self.false_positives,
                 "false_positive_rate": self.false_positive_rate,
+                "false_positives_beyond_static_form": self.beyond_static_form,
                 "criteria": {c.name: {"passed": c.passed, "full_size": c.full_size,
                                       "detail": c.detail} for c in self.criteria},
                 "seconds": self.seconds}
@@ -345,8 +351,10 @@ def score(generator: str, rows: Sequence[dict], seeds: int, null_seeds: int,
     rate = fp / nulls if nulls else math.nan
     crit = criteria(effects, hits, runs, confusions, fp, nulls, seeds if all_effects else 0,
                     null_seeds)
+    beyond = sum(1 for r in mine if r["effect"] == NONE
+                 and {r["cause"], *r.get("also", ())} - {NONE, DENSITY_SHAPE})
     return GeneratorSweep(generator, effects, columns, matrix, hits, runs, confusions, nulls,
-                          fp, rate, crit, float(sum(r["seconds"] for r in mine)))
+                          fp, rate, crit, float(sum(r["seconds"] for r in mine)), beyond)
 
 
 def criteria(effects, hits, runs, confusions, fp, nulls, seeds, null_seeds
@@ -426,7 +434,10 @@ def markdown(summary: dict) -> str:
         rate = r["false_positive_rate"]
         rate_text = "-" if rate is None or rate != rate else f"{rate:.1%}"
         lines += ["", f"Null false positives: {r['false_positives']}/{r['null_runs']} "
-                  f"({rate_text}); summed diagnosis time {r['seconds']:.0f} s.", ""]
+                  f"({rate_text}); of them naming more than the static form "
+                  f"(a cause other than `density_shape`): "
+                  f"{r.get('false_positives_beyond_static_form', 0)}; summed diagnosis time "
+                  f"{r['seconds']:.0f} s.", ""]
         for name in sorted(r["criteria"], key=_criterion_order):
             c = r["criteria"][name]
             verdict = "pass" if c["passed"] else "FAIL"
