@@ -1850,6 +1850,8 @@ def diagnose(
     np_rows = ([_evaluate(c, setup, np_base, ev, tick) for c in ON_NONPARAMETRIC]
                if np_base is not None else [])
     np_rows += _pair_candidates(np_rows, setup, np_base, ev, tick) if np_base else []
+    if dens is None:
+        dens, np_base, np_rows = _provisional_density(candidates, setup, ev, tick)
     best = rank(candidates, np_rows, ev)
     also: list[AlsoCause] = []
     extended = base.fit
@@ -1896,6 +1898,55 @@ def diagnose(
         model_free=ev, model_free_note=ev_note, static_validation=report_check,
         static_validation_note=report_note,
     )
+
+
+def _provisional_density(candidates: Sequence[Candidate], setup: _Setup,
+                         ev: EvidenceSummary | None, tick: Callable[[int], None]):
+    """The general density as a base when its fingerprint alone failed, confirmed by a
+    cause that takes that fingerprint: (density, its base, the rows on it) or Nones.
+
+    The rows on it are returned either way (all rejected when unconfirmed).
+
+    A sensor or dynamic effect leaves loop-shape structure that no static density can
+    remove, so on a base that misfits the static loop (a Jiles-Atherton loop, a
+    measured one) the density passes every gate but its static fingerprint, and the
+    effect cannot be seen on the parametric base for that misfit.  The density is
+    then kept as a provisional base; a cause accepted on it confirms it only if the
+    density's static fingerprint, computed on the combined model's residuals, is
+    gone by the same rule (``fingerprint_gone``) against its value on the parametric
+    base.  Unconfirmed, nothing of it is used.
+    """
+    d = next((c for c in candidates if c.cause == DENSITY_SHAPE and c.status == "rejected"
+              and c.gates and [g.name for g in c.gates if not g.passed] == ["fingerprint"]),
+             None)
+    if d is None or d.train_signals is None:
+        return None, None, []
+    prov = _as_base(setup, d)
+    rows = [_evaluate(c, setup, prov, ev, tick) for c in ON_NONPARAMETRIC]
+    rows += _pair_candidates(rows, setup, prov, ev, tick)
+    confirming = []
+    for r in rows:
+        if not r.accepted or r.train_signals is None:
+            continue
+        after = _fingerprint(DENSITY_SHAPE, r.train_signals).statistic
+        if fingerprint_gone(d.fingerprint, after, setup.settings) or _backed(r, ev):
+            confirming.append((r, after))
+        else:
+            r.status = "rejected"
+            r.reason += (f"; on a provisional density base: it neither takes the "
+                         f"density's static fingerprint ({d.fingerprint:.1f} -> "
+                         f"{after:.1f}) nor has the model-free evidence's backing")
+    if not confirming:
+        return None, None, rows  # reported, all rejected: the density stays rejected
+    r, after = min(confirming, key=lambda x: (not _backed(x[0], ev), x[1]))
+    how = ("the model-free evidence backs it" if _backed(r, ev) else
+           f"it takes the density's static fingerprint ({d.fingerprint:.1f} -> {after:.1f})")
+    d.status = "accepted"
+    d.gates = tuple(Gate("fingerprint", True, f"{g.detail}, left to {r.cause} on this base "
+                         f"({how})") if g.name == "fingerprint" else g for g in d.gates)
+    d.reason = (f"held-out RMSE -{d.gain:.0%}; the static base of {r.cause} ({how}); "
+                f"alone its fingerprint stays ({d.fingerprint:.1f} -> {d.fingerprint_after:.1f})")
+    return d, prov, rows
 
 
 def base_starts(guess: dict[str, Bounds]) -> list[dict[str, float]]:
