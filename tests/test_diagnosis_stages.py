@@ -219,3 +219,56 @@ def test_quartic_held_out_test_scores_the_strain_law_at_the_measured_m() -> None
     assert np.max(np.abs(scorer.scaled(right)[1])) > 0.1
     # every other cause keeps the scaled M (and strain) residuals
     assert engine._channel("sensor_offset", type("S", (), {"use_strain": True}))[0] == slice(None)
+
+
+def _provisional_case(monkeypatch, delay_backed: bool, fingerprint_on_combined: float):
+    """A density rejected on its fingerprint alone, and a delay accepted on it (stubs)."""
+    from hystctl.diagnosis.engine import Candidate, Gate
+
+    dens = Candidate(DENSITY_SHAPE, "rejected", "fingerprint 21.1 -> 10.6 (stays)",
+                     fingerprint=21.1, fingerprint_after=10.6, gain=0.47,
+                     train_signals=["density"],
+                     gates=(Gate("holdout_gain", True, "g"), Gate("fingerprint", False, "f")))
+    delay = Candidate("sensor_delay", "accepted", "held-out RMSE -23%", train_signals=["x"],
+                      static_base="nonparametric", gates=(Gate("lag", True, "lag"),))
+    monkeypatch.setattr(engine, "_as_base", lambda setup, d: "provisional base")
+    monkeypatch.setattr(engine, "_evaluate", lambda c, setup, base, ev, tick:
+                        delay if c == "sensor_delay" else Candidate(c, "not nominated", ""))
+    monkeypatch.setattr(engine, "_pair_candidates", lambda *a: [])
+    monkeypatch.setattr(engine, "_fingerprint", lambda cause, sigs:
+                        type("F", (), {"statistic": fingerprint_on_combined})())
+    ev = type("E", (), {"hinted": ("sensor_delay",) if delay_backed else ()})()
+    setup = type("S", (), {"settings": DiagnosisSettings()})()
+    return dens, delay, engine._provisional_density([dens], setup, ev, lambda n=1: None)
+
+
+def test_provisional_density_base_needs_a_confirming_cause(monkeypatch) -> None:
+    # The general density fails only its static fingerprint (a JA loop with a sensor
+    # delay: the delay's loop widening stays in it).  Kept as the base when a cause
+    # accepted on it is backed by the model-free evidence (the lag test) ...
+    dens, delay, (d, base, rows) = _provisional_case(monkeypatch, True, 30.0)
+    assert d is dens and dens.accepted and base == "provisional base" and delay in rows
+    assert all(g.passed for g in dens.gates) and "sensor_delay" in dens.reason
+    # ... or takes the density's fingerprint (below half of 21.1, fingerprint_gone) ...
+    dens, delay, (d, base, rows) = _provisional_case(monkeypatch, False, 10.0)
+    assert d is dens and dens.accepted and delay.accepted
+    # ... and never otherwise: the density stays rejected, the rows on it are reported
+    # rejected, so nothing is named from an unconfirmed base
+    dens, delay, (d, base, rows) = _provisional_case(monkeypatch, False, 11.0)
+    assert d is None and base is None and not dens.accepted
+    assert delay in rows and delay.status == "rejected" and "provisional" in delay.reason
+
+
+@pytest.mark.slow  # a whole diagnosis of a JA set (40 s)
+def test_delay_on_a_jiles_atherton_loop_is_found_on_the_provisional_density() -> None:
+    # JA sensor-delay seed 1004 (the sweep's set): the density alone keeps its static
+    # fingerprint (21.1 -> 10.6, half is 10.55), the delay on the parametric base keeps
+    # its own (4.9 -> 4.3); on the density the delay gains 23 % held out (z = 24) and the
+    # model-free lag test prefers a delay.  Was `none`.
+    from hystctl.diagnosis import sweep
+
+    r = diagnose(ja_generate(sweep.effect_spec("sensor_delay", 4, generator="ja"))
+                 .experiments)
+    assert r.cause == "sensor_delay", r.evidence
+    assert r.static_base == "nonparametric"
+    assert [a.cause for a in r.also if a.accepted] == [DENSITY_SHAPE]
