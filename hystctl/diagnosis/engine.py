@@ -1902,19 +1902,20 @@ def diagnose(
 
 def _provisional_density(candidates: Sequence[Candidate], setup: _Setup,
                          ev: EvidenceSummary | None, tick: Callable[[int], None]):
-    """The general density as a base when its fingerprint alone failed, confirmed by a
-    cause that takes that fingerprint: (density, its base, the rows on it) or Nones.
-
-    The rows on it are returned either way (all rejected when unconfirmed).
+    """The general density as a base when its fingerprint gate alone failed, if a cause
+    accepted on it confirms it: (density, its base, the rows on it).
 
     A sensor or dynamic effect leaves loop-shape structure that no static density can
     remove, so on a base that misfits the static loop (a Jiles-Atherton loop, a
     measured one) the density passes every gate but its static fingerprint, and the
     effect cannot be seen on the parametric base for that misfit.  The density is
-    then kept as a provisional base; a cause accepted on it confirms it only if the
-    density's static fingerprint, computed on the combined model's residuals, is
-    gone by the same rule (``fingerprint_gone``) against its value on the parametric
-    base.  Unconfirmed, nothing of it is used.
+    then kept as a provisional base, and the causes of :data:`ON_NONPARAMETRIC` are
+    tested on it.  One accepted there confirms it if the model-free evidence backs
+    that cause (:func:`_backed`: hinted, its loop-area and lag gates passed), or if
+    the density's static fingerprint, computed on the combined model's residuals, is
+    gone by the rule of :func:`fingerprint_gone` against its value on the parametric
+    base.  Unconfirmed, the density stays rejected and the rows on it are returned
+    rejected (reported, never named): (None, None, rows).
     """
     d = next((c for c in candidates if c.cause == DENSITY_SHAPE and c.status == "rejected"
               and c.gates and [g.name for g in c.gates if not g.passed] == ["fingerprint"]),
