@@ -82,6 +82,13 @@ class DensitySettings:
         Samples per loop in the least-squares rows (every k-th; the relay states
         are still run along the whole history, and the reported fit errors use
         every sample) [-].
+    symmetric : bool
+        Tie the weights of the relays at (H_c, H_e) and (H_c, -H_e): the Preisach
+        symmetry mu(alpha, beta) = mu(-beta, -alpha) of a material without a bias
+        field, which the normal interaction density (11) has too.  A free density can
+        carry a constant M offset in relays that switch only at the largest fields
+        (JA offset seed 1000: 683 A/m of a hidden 4774 A/m is left to the offset);
+        a symmetric one cannot [-].
     """
 
     coercive_points: int = 16
@@ -94,6 +101,7 @@ class DensitySettings:
     initial_orientation: str = "demagnetized"
     weighting: str = "loop"
     max_samples: int = 500
+    symmetric: bool = False
 
     def __post_init__(self) -> None:
         if self.weighting not in ("loop", "pooled"):
@@ -279,6 +287,30 @@ def _grid(experiments: Sequence[Experiment], settings: DensitySettings) -> Relay
     return RelayWeights(hc, he, np.zeros(hc.size), 0.0, 0.0, settings.initial_orientation)
 
 
+def mirror_expansion(coercive: np.ndarray, interaction: np.ndarray) -> np.ndarray:
+    """E (R x G) with W = E w: relay pairs (H_c, H_e), (H_c, -H_e) share one weight [1].
+
+    Each column has ones at a relay and its mirror image (one one for a relay on
+    H_e = 0, or without a mirror on the grid; positions matched to 1e-7 of the
+    grid's field scale).
+    """
+    hc, he = np.asarray(coercive, float), np.asarray(interaction, float)
+    tol = 1e-7 * float(np.max(np.abs(he), initial=0.0) + np.max(hc, initial=0.0))
+    groups, seen = [], set()
+    for i in range(hc.size):
+        if i in seen:
+            continue
+        d = np.abs(hc - hc[i]) + np.abs(he + he[i])
+        j = int(np.argmin(d))
+        g = [i] if d[j] > tol or j == i or j in seen else [i, j]
+        seen.update(g)
+        groups.append(g)
+    expand = np.zeros((hc.size, len(groups)))
+    for k, g in enumerate(groups):
+        expand[g, k] = 1.0
+    return expand
+
+
 def _relays(exps, settings, grid) -> RelayWeights:
     if grid is None:
         return _grid(exps, settings)
@@ -330,8 +362,15 @@ def fit_density(experiments: Sequence[Experiment], settings: DensitySettings | N
     ys = [np.asarray(e.magnetization, float)[rw] / sc
           for e, rw, sc in zip(exps, rows, scales, strict=True)]
     lap = smoothness_operator(relays.coercive_fields, relays.interaction_fields)
+    r_full = relays.coercive_fields.size
+    expand = None
+    if settings.symmetric:
+        # solve for one weight per mirror pair: columns summed, the penalty on W = E w
+        expand = mirror_expansion(relays.coercive_fields, relays.interaction_fields)
+        design = [np.hstack([d[:, :r_full] @ expand, d[:, r_full:]]) for d in design]
+        lap = lap @ expand
     a_all = np.vstack(design)
-    r = relays.coercive_fields.size
+    r = r_full if expand is None else expand.shape[1]
     scale = float(np.sum(a_all[:, :r] ** 2)) / max(float(np.sum(lap**2)), 1e-300)
     pens = sorted(settings.penalties)
     cv = _cross_validate(design, ys, lap, pens, scale)
@@ -344,6 +383,8 @@ def fit_density(experiments: Sequence[Experiment], settings: DensitySettings | N
     lam = pens[_best(cv)]
     x = _solve(a_all, np.concatenate(ys), lap, lam * scale)
     edf = effective_dof(a_all, lap, lam * scale, x)
+    if expand is not None:
+        x = np.concatenate([expand @ x[:r], x[r:]])
     weights = _weights(relays, x, settings.fit_offset)
     fit_error = {e.name: _rmse_percent(predict_loop(weights, e, c), e.magnetization)
                  for e, c in zip(exps, cyclic, strict=True)}

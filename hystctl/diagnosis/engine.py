@@ -193,6 +193,12 @@ class DiagnosisSettings:
         improved, the BIC not worse, the fingerprint gate and a plausible parameter
         [1].  The default is several times the largest held-out gain of any nominated
         candidate on the null sets of the sweep (docs/diagnosis.md).
+    symmetric_density : bool
+        Tie the general density's weights at (H_c, H_e) and (H_c, -H_e), the Preisach
+        symmetry of a material without a bias field (``DensitySettings.symmetric``),
+        in the ``density_shape`` candidate and the static validation.  Off by default
+        until a full sweep and the slow tests have been run with it on; with it on, a
+        free density can no longer carry a sensor offset (docs/diagnosis.md) [-].
     """
 
     holdout: list[str] = field(default_factory=list)
@@ -213,6 +219,7 @@ class DiagnosisSettings:
     misfit_rho: float = 0.95
     misfit_ratio: float = 1.5
     misfit_gain: float = 0.25
+    symmetric_density: bool = False
 
     def __post_init__(self) -> None:
         bad = [c for c in self.causes if c not in CATALOGUE]
@@ -925,12 +932,14 @@ def fit_base(setup: _Setup, extra_starts: Sequence[dict[str, float]] = (),
 
 
 def validate_static(experiments: Sequence[Experiment], quad: QuadratureSettings,
-                    max_nfev: int) -> tuple[StaticValidation | None, str]:
+                    max_nfev: int, symmetric: bool = False
+                    ) -> tuple[StaticValidation | None, str]:
     """Leave-one-loop-out validation of the two static bases on the quasi-static loops
     (:func:`hystctl.diagnosis.static.static_validation`); None and why where the data
-    hold fewer than three such loops."""
+    hold fewer than three such loops.  ``symmetric``: the density's mirror symmetry."""
+    dens = DensitySettings(symmetric=True) if symmetric else None
     try:
-        return static_validation(experiments, quad, max_nfev=max_nfev), ""
+        return static_validation(experiments, quad, dens, max_nfev=max_nfev), ""
     except (DiagnosisError, FitError, ValueError) as exc:
         return None, " ".join(str(exc).split())
 
@@ -1516,7 +1525,9 @@ def _fit_density_shape(setup: _Setup) -> _Fitted:
     Histories as recorded (the engine runs every model from its initial state along each
     file) and residuals in units of the pooled M range, as every other fit here.
     """
-    dfit = fit_density(setup.train, DensitySettings(history="as_recorded", weighting="pooled"))
+    dfit = fit_density(setup.train, DensitySettings(
+        history="as_recorded", weighting="pooled",
+        symmetric=setup.settings.symmetric_density))
     weights = dfit.weights
     values: dict[str, float] = {}
     if setup.use_strain:
@@ -1827,8 +1838,10 @@ def diagnose(
         skipped = (None, f"not run ({DENSITY_SHAPE} is not among the causes tested)")
         cache["static"] = (skipped, skipped)
     if "static" not in cache:
-        cache["static"] = (validate_static(setup.train, setup.quad, settings.max_nfev),
-                           validate_static(setup.experiments, setup.quad, settings.max_nfev))
+        sym = settings.symmetric_density
+        cache["static"] = (validate_static(setup.train, setup.quad, settings.max_nfev, sym),
+                           validate_static(setup.experiments, setup.quad, settings.max_nfev,
+                                           sym))
     (train_check, _), (report_check, report_note) = cache["static"]
     setup = replace(setup, static_check=train_check, static_hint=report_check is not None
                     and report_check.better_base == "nonparametric")
