@@ -9,6 +9,7 @@ from hystctl.diagnosis.density import (
     DensitySettings,
     fit_density,
     heldout_error,
+    predict_loop,
     smoothness_operator,
 )
 from hystctl.measurements import Experiment
@@ -193,3 +194,40 @@ def test_dynamic_loss_wraps_the_relay_population_like_the_hem():
                                    rtol=0, atol=1e-8 * 8e5)
     with pytest.raises(NotImplementedError, match="no strain model"):
         relays.strain(np.ones(3))
+
+
+def test_mirror_expansion_pairs_each_relay_with_its_image():
+    from hystctl.diagnosis.density import mirror_expansion
+
+    hc, he = data_grid(1.0e4, 1.0e3, 8, 17)
+    e = mirror_expansion(hc, he)
+    assert np.all(e.sum(axis=0) >= 1) and np.all(e.sum(axis=1) == 1)  # a partition
+    for col in e.T:
+        idx = np.flatnonzero(col)
+        assert len(set(np.round(hc[idx], 6))) == 1
+        np.testing.assert_allclose(he[idx], -he[idx][::-1], atol=1e-6)
+    # only the H_e = 0 relays stand alone
+    alone = [int(np.flatnonzero(c)[0]) for c in e.T if c.sum() == 1]
+    np.testing.assert_allclose(he[alone], 0.0, atol=1e-6)
+
+
+def test_a_symmetric_density_leaves_a_constant_offset_in_the_residual():
+    # Symmetric major loops (whole cycles of a symmetric drive) of a symmetric density
+    # plus a constant sensor offset c.  A density with tied mirror weights gives loops
+    # point-symmetric about the origin, whose mean over whole cycles is zero, so the
+    # least-squares fit leaves c in the mean residual (to the noise: 0.3 % of range
+    # over ~2,000 samples gives ~1e-4 of range; 10 % of c allows the penalty's bias).
+    # Its weights are tied exactly.
+    hem = HomogenizedEnergyModel(TERFENOL_D, QuadratureSettings(64, 64, 8, 4.0))
+    exps = _concentric(hem, (1.5e4, 3e4, 6e4, 1.2e5), 0.003, 4)
+    c = 0.02 * float(np.ptp(np.concatenate([x.magnetization for x in exps])))
+    shifted = [Experiment(x.name, x.field, x.magnetization + c) for x in exps]
+    fit = fit_density(shifted, DensitySettings(symmetric=True))
+    w = fit.weights
+    mirror = {(round(a, 3), round(b, 3)): v for a, b, v in
+              zip(w.coercive_fields, w.interaction_fields, w.weights, strict=True)}
+    for a, b, v in zip(w.coercive_fields, w.interaction_fields, w.weights, strict=True):
+        assert mirror[(round(a, 3), round(-b, 3))] == v
+    r = np.concatenate([x.magnetization - predict_loop(w, x, cyc)
+                        for x, cyc in zip(shifted, fit.cyclic, strict=True)])
+    assert abs(float(np.mean(r)) - c) < 0.1 * c

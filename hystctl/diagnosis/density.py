@@ -88,7 +88,9 @@ class DensitySettings:
         field, which the normal interaction density (11) has too.  A free density can
         carry a constant M offset in relays that switch only at the largest fields
         (JA offset seed 1000: 683 A/m of a hidden 4774 A/m is left to the offset);
-        a symmetric one cannot [-].
+        a symmetric one cannot.  The data grid then has an even number of H_e nodes
+        (``interaction_points`` + 1 when odd): a relay on H_e = 0 is its own mirror and,
+        unswitched, keeps the demagnetized +1, a constant [-].
     """
 
     coercive_points: int = 16
@@ -283,7 +285,12 @@ def _grid(experiments: Sequence[Experiment], settings: DensitySettings) -> Relay
             for e in experiments]
     field_max = max(float(np.max(np.abs(e.field))) for e in experiments)
     scale = settings.field_scale or 0.25 * min(amps)
-    hc, he = data_grid(field_max, scale, settings.coercive_points, settings.interaction_points)
+    n_e = settings.interaction_points
+    if settings.symmetric and n_e % 2:
+        # no relay on H_e = 0: it is its own mirror image, and in the demagnetized state
+        # (+1 for H_e >= 0) an unswitched one is a constant that can carry an M offset
+        n_e += 1
+    hc, he = data_grid(field_max, scale, settings.coercive_points, n_e)
     return RelayWeights(hc, he, np.zeros(hc.size), 0.0, 0.0, settings.initial_orientation)
 
 
