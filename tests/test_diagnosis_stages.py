@@ -272,3 +272,18 @@ def test_delay_on_a_jiles_atherton_loop_is_found_on_the_provisional_density() ->
     assert r.cause == "sensor_delay", r.evidence
     assert r.static_base == "nonparametric"
     assert [a.cause for a in r.also if a.accepted] == [DENSITY_SHAPE]
+
+
+@pytest.mark.slow  # a whole diagnosis of a JA set (40 s)
+def test_offset_on_a_jiles_atherton_loop_needs_the_symmetric_density() -> None:
+    # JA sensor-offset seed 1000 (the sweep's set, offset -4774 A/m): the free density
+    # carries most of the offset in relays that switch only at the largest fields (the
+    # offset refit on it finds -683 A/m and gains 0.2 % held out), so the answer is
+    # none; with the mirror-symmetric density the offset is left to the offset refit.
+    from hystctl.diagnosis import sweep
+
+    data = ja_generate(sweep.effect_spec("sensor_offset", 0, generator="ja"))
+    r = diagnose(data.experiments, DiagnosisSettings(symmetric_density=True))
+    assert r.cause == "sensor_offset", r.evidence
+    row = next(c for c in r.candidates if c.cause == "sensor_offset" and c.accepted)
+    assert row.values["offset"] == pytest.approx(data.strength["offset"], rel=0.3)
