@@ -86,9 +86,8 @@ class DensitySettings:
         Tie the weights of the relays at (H_c, H_e) and (H_c, -H_e): the Preisach
         symmetry mu(alpha, beta) = mu(-beta, -alpha) of a material without a bias
         field, which the normal interaction density (11) has too.  A free density can
-        carry a constant M offset in relays that switch only at the largest fields
-        (JA offset seed 1000: 683 A/m of a hidden 4774 A/m is left to the offset);
-        a symmetric one cannot.  The data grid then has an even number of H_e nodes
+        carry a constant M offset in relays that switch only at the largest fields; a
+        symmetric one cannot.  The data grid then has an even number of H_e nodes
         (``interaction_points`` + 1 when odd): a relay on H_e = 0 is its own mirror and,
         unswitched, keeps the demagnetized +1, a constant [-].
     """

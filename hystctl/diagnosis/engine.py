@@ -196,9 +196,9 @@ class DiagnosisSettings:
     symmetric_density : bool
         Tie the general density's weights at (H_c, H_e) and (H_c, -H_e), the Preisach
         symmetry of a material without a bias field (``DensitySettings.symmetric``),
-        in the ``density_shape`` candidate and the static validation.  Off by default
-        until a full sweep and the slow tests have been run with it on; with it on, a
-        free density can no longer carry a sensor offset (docs/diagnosis.md) [-].
+        in the ``density_shape`` candidate and the static validation: the density can
+        then no longer carry a sensor offset.  Off by default: in the sweep it finds
+        offsets on Jiles-Atherton loops but loses other sets (docs/diagnosis.md) [-].
     """
 
     holdout: list[str] = field(default_factory=list)
