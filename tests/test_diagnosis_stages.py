@@ -286,4 +286,6 @@ def test_offset_on_a_jiles_atherton_loop_needs_the_symmetric_density() -> None:
     r = diagnose(data.experiments, DiagnosisSettings(symmetric_density=True))
     assert r.cause == "sensor_offset", r.evidence
     row = next(c for c in r.candidates if c.cause == "sensor_offset" and c.accepted)
+    # the refit ends 22 % short (-3702 A/m, the same under OPENBLAS_CORETYPE=Prescott
+    # and data perturbed by 1e-12): the density's relays keep the rest; 30 % allows it
     assert row.values["offset"] == pytest.approx(data.strength["offset"], rel=0.3)

@@ -937,9 +937,9 @@ def validate_static(experiments: Sequence[Experiment], quad: QuadratureSettings,
     """Leave-one-loop-out validation of the two static bases on the quasi-static loops
     (:func:`hystctl.diagnosis.static.static_validation`); None and why where the data
     hold fewer than three such loops.  ``symmetric``: the density's mirror symmetry."""
-    dens = DensitySettings(symmetric=True) if symmetric else None
     try:
-        return static_validation(experiments, quad, dens, max_nfev=max_nfev), ""
+        return static_validation(experiments, quad, DensitySettings(symmetric=symmetric),
+                                 max_nfev=max_nfev), ""
     except (DiagnosisError, FitError, ValueError) as exc:
         return None, " ".join(str(exc).split())
 
@@ -1860,9 +1860,7 @@ def diagnose(
             return again
     dens = next((c for c in candidates if c.cause == DENSITY_SHAPE and c.accepted), None)
     np_base = _as_base(setup, dens) if dens is not None else None
-    np_rows = ([_evaluate(c, setup, np_base, ev, tick) for c in ON_NONPARAMETRIC]
-               if np_base is not None else [])
-    np_rows += _pair_candidates(np_rows, setup, np_base, ev, tick) if np_base else []
+    np_rows = _rows_on(np_base, setup, ev, tick) if np_base is not None else []
     if dens is None:
         dens, np_base, np_rows = _provisional_density(candidates, setup, ev, tick)
     best = rank(candidates, np_rows, ev)
@@ -1913,6 +1911,13 @@ def diagnose(
     )
 
 
+def _rows_on(base: _Base, setup: _Setup, ev: EvidenceSummary | None,
+             tick: Callable[[int], None]) -> list[Candidate]:
+    """The causes of :data:`ON_NONPARAMETRIC` and their pairs, evaluated on ``base``."""
+    rows = [_evaluate(c, setup, base, ev, tick) for c in ON_NONPARAMETRIC]
+    return rows + _pair_candidates(rows, setup, base, ev, tick)
+
+
 def _provisional_density(candidates: Sequence[Candidate], setup: _Setup,
                          ev: EvidenceSummary | None, tick: Callable[[int], None]):
     """The general density as a base when its fingerprint gate alone failed, if a cause
@@ -1936,13 +1941,13 @@ def _provisional_density(candidates: Sequence[Candidate], setup: _Setup,
     if d is None or d.train_signals is None:
         return None, None, []
     prov = _as_base(setup, d)
-    rows = [_evaluate(c, setup, prov, ev, tick) for c in ON_NONPARAMETRIC]
-    rows += _pair_candidates(rows, setup, prov, ev, tick)
+    rows = _rows_on(prov, setup, ev, tick)
     confirming = []
     for r in rows:
-        if not r.accepted or r.train_signals is None:
+        if not r.accepted:
             continue
-        after = _fingerprint(DENSITY_SHAPE, r.train_signals).statistic
+        after = (_fingerprint(DENSITY_SHAPE, r.train_signals).statistic
+                 if r.train_signals is not None else math.inf)
         if fingerprint_gone(d.fingerprint, after, setup.settings) or _backed(r, ev):
             confirming.append((r, after))
         else:
