@@ -35,9 +35,6 @@ NUMERIC = ["models", "canonical.py", "runtime.py", "inverse.py", "fitting.py", "
 #: Modules of cli/ that are not commands: the package, the shared app object, the registry.
 CLI_SHARED = {"hystctl.cli", "hystctl.cli.app", "hystctl.cli.commands"}
 
-# Known violations inside hystctl/diagnosis/, listed so that the tests fail on
-# any new one.  To be removed when the diagnosis refactor (issue 11) lands.
-KNOWN_CYCLES = {frozenset({"hystctl.diagnosis.catalogue", "hystctl.diagnosis.thermal"})}
 
 
 def _module_name(path: Path) -> str:
@@ -220,12 +217,7 @@ def _cycles(graph: dict[str, set[str]]) -> list[frozenset[str]]:
 
 def test_no_import_cycles() -> None:
     cycles = _cycles(_graph())
-    assert [sorted(c) for c in cycles if c not in KNOWN_CYCLES] == []
-
-
-def test_known_cycles_are_still_there() -> None:
-    # An allow-list entry that no longer matches must be deleted, not kept.
-    assert KNOWN_CYCLES <= set(_cycles(_graph()))
+    assert [sorted(c) for c in cycles] == []
 
 
 # -- private attributes --------------------------------------------------------------------

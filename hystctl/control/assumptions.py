@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hystctl.control.plant import GeneralizedPlant
-from hystctl.control.synthesis import AXIS_TOL, _filter_split, hamiltonian_axis_margin
+from hystctl.control.synthesis import AXIS_TOL, filter_split, hamiltonian_axis_margin
 from hystctl.errors import SynthesisError
 
 #: A PBH / rank margin (A1, A2, A3) below this counts as a violation (rank decisions at
@@ -161,7 +161,7 @@ def check_assumptions(plant: GeneralizedPlant, filter_treatment: str = "structur
     Abar = A - B1 @ D21.T @ C2
     # the split synthesis really uses: it falls back to the full filter equation when
     # the plant lacks the structure, and then the full A5 is the one enforced
-    _, split2 = _filter_split(plant, filter_treatment)
+    _, split2 = filter_split(plant, filter_treatment)
     idx2 = np.array(plant.filter_states, dtype=int)
     has_reduced = split2.size > 0
     pbh5 = _axis_margin(Abar, B1 @ P21)

@@ -27,6 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg as sla
 
 from hystctl.control.statespace import StateSpace, minimal_realization, series
 from hystctl.control.weights import WeightSet
@@ -97,18 +98,6 @@ class GeneralizedPlant:
         return StateSpace(self.A, B, C, D)
 
 
-def _blkdiag(*mats: np.ndarray) -> np.ndarray:
-    rows = sum(m.shape[0] for m in mats)
-    cols = sum(m.shape[1] for m in mats)
-    out = np.zeros((rows, cols))
-    i = j = 0
-    for m in mats:
-        out[i:i + m.shape[0], j:j + m.shape[1]] = m
-        i += m.shape[0]
-        j += m.shape[1]
-    return out
-
-
 def plant_system(transducer: TransducerParameters) -> StateSpace:
     """P of (21) as a :class:`StateSpace` (M [A/m] -> y [m])."""
     return StateSpace(*transducer.state_space())
@@ -124,7 +113,7 @@ def physical_interconnection(transducer: TransducerParameters,
     labels = tuple(lbl for lbl, b in zip(("P", "W_r", "W_d", "W_n", "W_s", "W_e"), blocks,
                                          strict=True)
                    for _ in range(b.n))
-    A = _blkdiag(*(b.A for b in blocks))
+    A = sla.block_diag(*(b.A for b in blocks))
     n = A.shape[0]
     off = np.cumsum([0] + [b.n for b in blocks])
     sl = {name: slice(off[i], off[i + 1])
@@ -216,7 +205,7 @@ def entrywise_realization(transducer: TransducerParameters, weights: WeightSet,
         entries.append((0, j, series(Gj, We), sg))  # row e_hat: W_e * (.)
         entries.append((2, j, Gj, sg))  # row e
     blocks = [e[2] for e in entries]
-    A = _blkdiag(*(b.A for b in blocks))
+    A = sla.block_diag(*(b.A for b in blocks))
     n = A.shape[0]
     B = np.zeros((n, 5))
     C = np.zeros((3, n))

@@ -43,7 +43,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from hystctl.control.controller import Controller
-from hystctl.control.plant import GeneralizedPlant, _blkdiag
+from hystctl.control.plant import GeneralizedPlant
 from hystctl.control.statespace import StateSpace, h2_norm, hinf_norm
 from hystctl.errors import ConfigError, SynthesisError
 
@@ -281,7 +281,7 @@ def _care(name: str, A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
     return X, info
 
 
-def _filter_split(plant: GeneralizedPlant, treatment: str) -> tuple[np.ndarray, np.ndarray]:
+def filter_split(plant: GeneralizedPlant, treatment: str) -> tuple[np.ndarray, np.ndarray]:
     """Indices (kept, filter) for the structural Y; filter empty when not applicable."""
     n = plant.n
     idx2 = np.array(plant.filter_states if treatment == "structural" else (), dtype=int)
@@ -310,7 +310,7 @@ def _embed(Y11: np.ndarray, idx1: np.ndarray, n: int) -> np.ndarray:
 
 def _filter_riccati(name: str, plant: GeneralizedPlant, treatment: str,
                     gamma: float | None) -> tuple[np.ndarray, RiccatiInfo]:
-    idx1, _ = _filter_split(plant, treatment)
+    idx1, _ = filter_split(plant, treatment)
     A = plant.A[np.ix_(idx1, idx1)]
     B1 = plant.B1[idx1]
     C2 = plant.C2[:, idx1]
@@ -320,7 +320,7 @@ def _filter_riccati(name: str, plant: GeneralizedPlant, treatment: str,
         Y11, info = _care(name, A.T, C2.T, B1 @ B1.T, D21 @ D21.T, B1 @ D21.T)
     else:
         Bd = np.hstack([C1.T, C2.T])
-        Rd = _blkdiag(-gamma ** 2 * np.eye(C1.shape[0]), D21 @ D21.T)
+        Rd = sla.block_diag(-gamma ** 2 * np.eye(C1.shape[0]), D21 @ D21.T)
         Sd = np.hstack([B1 @ plant.D11.T, B1 @ D21.T])
         Y11, info = _care(name, A.T, Bd, B1 @ B1.T, Rd, Sd)
     return _embed(Y11, idx1, plant.n), info
@@ -420,7 +420,7 @@ def _hinf_at(plant: GeneralizedPlant, gamma: float, treatment: str):
     A, B1, B2, C1, D12 = plant.A, plant.B1, plant.B2, plant.C1, plant.D12
     g2 = gamma * gamma
     B = np.hstack([B1, B2])
-    R = _blkdiag(-g2 * np.eye(B1.shape[1]), D12.T @ D12)
+    R = sla.block_diag(-g2 * np.eye(B1.shape[1]), D12.T @ D12)
     S = np.hstack([C1.T @ plant.D11, C1.T @ D12])
     X, ix = _care("Xinf", A, B, C1.T @ C1, R, S)  # (30)
     if ix.min_eig < -1e-9 * max(ix.norm, 1e-300):

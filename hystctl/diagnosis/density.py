@@ -170,7 +170,8 @@ def is_closed_loop(experiment: Experiment, tolerance: float = 0.01) -> bool:
     return bool(h[0] >= h.max() - tolerance * span or h[0] <= h.min() + tolerance * span)
 
 
-def _cyclic(experiment: Experiment, history: str) -> bool:
+def is_cyclic(experiment: Experiment, history: str) -> bool:
+    """Whether ``experiment`` is simulated as a periodic steady state (``history``)."""
     return history == "cyclic" or (history == "auto" and is_closed_loop(experiment))
 
 
@@ -273,7 +274,8 @@ def _weights(grid: RelayWeights, x: np.ndarray, fit_offset: bool) -> RelayWeight
                         float(x[r]), float(offset), grid.initial_orientation)
 
 
-def _rmse_percent(model_m: np.ndarray, data_m: np.ndarray) -> float:
+def rmse_percent(model_m: np.ndarray, data_m: np.ndarray) -> float:
+    """RMS of model - data as a percentage of the data's range [%]."""
     span = float(np.ptp(data_m))
     return 100.0 * float(np.sqrt(np.mean((model_m - data_m) ** 2))) / span
 
@@ -335,7 +337,7 @@ def _cross_validate(design, ys, lap, penalties, scale) -> np.ndarray:
                         np.concatenate([folds[q][1] for q in keep]))
         for i, rel in enumerate(penalties):
             x = _solve(a, y, lap, rel * scale)
-            cv[i, k] = _rmse_percent(design[k] @ x, ys[k])
+            cv[i, k] = rmse_percent(design[k] @ x, ys[k])
     return cv
 
 
@@ -358,7 +360,7 @@ def fit_density(experiments: Sequence[Experiment], settings: DensitySettings | N
     if len(exps) < 2:
         raise ValueError("fit_density needs two or more loops (one is held out at a time)")
     relays = _relays(exps, settings, grid)
-    cyclic = tuple(_cyclic(e, settings.history) for e in exps)
+    cyclic = tuple(is_cyclic(e, settings.history) for e in exps)
     span = float(np.ptp(np.concatenate([e.magnetization for e in exps])))
     scales = [span if settings.weighting == "pooled" else float(np.ptp(e.magnetization))
               for e in exps]
@@ -392,7 +394,7 @@ def fit_density(experiments: Sequence[Experiment], settings: DensitySettings | N
     if expand is not None:
         x = np.concatenate([expand @ x[:r], x[r:]])
     weights = _weights(relays, x, settings.fit_offset)
-    fit_error = {e.name: _rmse_percent(predict_loop(weights, e, c), e.magnetization)
+    fit_error = {e.name: rmse_percent(predict_loop(weights, e, c), e.magnetization)
                  for e, c in zip(exps, cyclic, strict=True)}
     return DensityFit(weights, lam, tuple(pens),
                       cv, tuple(e.name for e in exps), fit_error, cyclic, edf)
@@ -406,5 +408,5 @@ def heldout_error(train: Sequence[Experiment], test: Experiment,
     """
     settings = settings or DensitySettings()
     fit = fit_density(train, settings)
-    m = predict_loop(fit.weights, test, _cyclic(test, settings.history))
-    return fit, _rmse_percent(m, test.magnetization)
+    m = predict_loop(fit.weights, test, is_cyclic(test, settings.history))
+    return fit, rmse_percent(m, test.magnetization)

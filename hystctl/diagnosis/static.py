@@ -54,10 +54,10 @@ from hystctl.diagnosis.density import (
     DensityFit,
     DensitySettings,
     fit_density,
+    is_cyclic,
     predict_loop,
+    rmse_percent,
 )
-from hystctl.diagnosis.density import _cyclic as density_cyclic
-from hystctl.diagnosis.density import _rmse_percent as loop_rmse
 from hystctl.errors import DiagnosisError, FitError, HystctlError
 from hystctl.fitting import FitParameter, FitResult, fit_model, predict
 from hystctl.measurements import Experiment
@@ -314,7 +314,7 @@ def _predict_parametric(fit: FitResult, loop: Experiment) -> np.ndarray:
 
 
 def _predict_density(fit: DensityFit, loop: Experiment, settings: DensitySettings) -> np.ndarray:
-    return predict_loop(fit.weights, loop, density_cyclic(loop, settings.history))
+    return predict_loop(fit.weights, loop, is_cyclic(loop, settings.history))
 
 
 def static_validation(
@@ -364,9 +364,9 @@ def static_validation(
         m_den = _predict_density(fit_density(train, settings), held, settings)
         rows.append(LoopValidation(
             held.name, amplitude(held), is_inside(held, train),
-            loop_rmse(_predict_parametric(par_all, held), held.magnetization),
+            rmse_percent(_predict_parametric(par_all, held), held.magnetization),
             den_all.fit_error[held.name],
-            loop_rmse(m_par, held.magnetization), loop_rmse(m_den, held.magnetization),
+            rmse_percent(m_par, held.magnetization), rmse_percent(m_den, held.magnetization),
             held.field, held.magnetization, m_par, m_den))
     return StaticValidation(tuple(rows), tuple(excluded), selection, par_all.all_values,
                             den_all, _time.perf_counter() - t0)

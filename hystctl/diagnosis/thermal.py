@@ -14,7 +14,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from hystctl.diagnosis.catalogue import Bounds
+from hystctl.diagnosis.coordinates import Bounds, dwell_segments, hem_parameters
 from hystctl.measurements import Experiment
 from hystctl.models.base import HysteresisModel
 from hystctl.models.parameters import HEMParameters, QuadratureSettings
@@ -67,8 +67,6 @@ def scan_start(train: Sequence[Experiment], base: dict[str, float], bounds: Boun
     Creep is not monotonic in kT/V (too cold: no relay crosses; too hot: all at
     equilibrium within a sample), so a local fit from a fixed start can stall [A^2/m^2].
     """
-    from hystctl.diagnosis.catalogue import dwell_segments, hem_parameters
-
     dwell = [e for e in train if e.time is not None and dwell_segments(e)]
     if not dwell:
         return bounds.initial
