@@ -17,10 +17,11 @@ import time
 
 import numpy as np
 
+from hystctl.control.plant import plant_system
+from hystctl.control.statespace import zoh
 from hystctl.experiments.simulate import SimulateConfig, run_simulation
 from hystctl.inverse import Algorithm1Inverse
 from hystctl.models.hem import HomogenizedEnergyModel
-from hystctl.simulation.closed_loop import StateSpace, zoh
 
 
 def _controller():
@@ -35,9 +36,9 @@ def _python_loop(cfg: SimulateConfig, ctrl, seconds: float) -> float:
     """Wall time per sample [s] of the plain loop (case ii)."""
     rate = cfg.loop.control_rate
     dt = 1.0 / rate
-    plant = StateSpace(*cfg.transducer.state_space())
+    plant = plant_system(cfg.transducer)
     ap, bp = zoh(plant, dt)
-    ac, bc = zoh(StateSpace(ctrl.A, ctrl.B, ctrl.C, ctrl.D), dt)
+    ac, bc = zoh(ctrl.system, dt)
     model = HomogenizedEnergyModel(cfg.material, cfg.quadrature)
     inv = Algorithm1Inverse(model, cfg.loop.inverse_field_step)
     ist = inv.initial_state(0.0)

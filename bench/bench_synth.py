@@ -63,7 +63,7 @@ def timings(runs_h2: int = 9, runs_hinf: int = 7) -> dict:
     cfg = vary(SynthConfig(), "weights.error.pole", 1e-3)
     _, gp, _ = prepare(cfg, "ii")
     G = gp.system()
-    n = G.n
+    n = G.nstates
     out = _paired(lambda: h2_synthesis(gp, cfg.synthesis),
                   lambda: slycot.sb10hd(n, 5, 3, 1, 1, G.A, G.B, G.C, G.D), runs_h2, "synth_h2")
     _, h2_inf = synthesize(gp, "h2", cfg.synthesis)

@@ -71,9 +71,9 @@ def test_realizations_do_not_depend_on_the_input_basis() -> None:
     # round-off of the eigen / Lyapunov solves on a 6-state system with condition ~1e2
     # (measured 3e-14 minimal, 8e-8 on balanced A, whose Gramian square roots amplify it).
     from hystctl.control.statespace import (
-        StateSpace,
         balanced_realization,
         minimal_realization,
+        ss,
     )
 
     rng = np.random.default_rng(3)
@@ -81,8 +81,8 @@ def test_realizations_do_not_depend_on_the_input_basis() -> None:
     A = rng.normal(size=(n, n)) - 4 * np.eye(n)
     B, C = rng.normal(size=(n, 1)), rng.normal(size=(1, n))
     Q = np.linalg.qr(rng.normal(size=(n, n)))[0]
-    one = StateSpace(A, B, C, np.zeros((1, 1)))
-    two = StateSpace(Q.T @ A @ Q, Q.T @ B, C @ Q, np.zeros((1, 1)))
+    one = ss(A, B, C, np.zeros((1, 1)))
+    two = ss(Q.T @ A @ Q, Q.T @ B, C @ Q, np.zeros((1, 1)))
     m1, m2 = minimal_realization(one), minimal_realization(two)
     for x, y in ((m1.A, m2.A), (m1.B, m2.B), (m1.C, m2.C)):
         np.testing.assert_allclose(x, y, atol=1e-12)

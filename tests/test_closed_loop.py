@@ -12,6 +12,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from hystctl.control.plant import plant_system
+from hystctl.control.statespace import zoh
 from hystctl.errors import SimulationError
 from hystctl.inverse import Algorithm1Inverse, ExactInverse
 from hystctl.models import relay_kernels as kern
@@ -21,16 +23,14 @@ from hystctl.simulation import kernels
 from hystctl.simulation.closed_loop import (
     LoopSettings,
     SensorNoise,
-    StateSpace,
     bias_state,
     relay_arrays,
     simulate,
-    zoh,
 )
 from hystctl.simulation.reference import ReferenceTrajectory
 from hystctl.transducer import PAPER_TRANSDUCER
 
-PLANT = StateSpace(*PAPER_TRANSDUCER.state_space())
+PLANT = plant_system(PAPER_TRANSDUCER)
 QUAD = QuadratureSettings(coercive_points=16, interaction_points=16)
 MODEL = HomogenizedEnergyModel(TERFENOL_D, QUAD)
 # A short reference (5 Hz stroke) keeps each run to ~0.6 s of simulated time.
@@ -38,10 +38,10 @@ SHORT = ReferenceTrajectory(ramp_start=0.02, ramp_end=0.12, milling_start=0.2, e
                             stroke_frequency=5.0)
 
 
-def pi_controller(ki: float = 3e12, corner_hz: float = 100.0) -> StateSpace:
+def pi_controller(ki: float = 3e12, corner_hz: float = 100.0) -> control.StateSpace:
     """u = (kp + ki/s) e; |K P| = 1 near 100 Hz with the plant's DC gain 2.14e-10 m/(A/m)."""
     kp = ki / (2 * np.pi * corner_hz)
-    return StateSpace(np.zeros((1, 1)), np.ones((1, 1)), np.array([[ki]]), np.array([[kp]]))
+    return control.ss(np.zeros((1, 1)), np.ones((1, 1)), np.array([[ki]]), np.array([[kp]]))
 
 
 def test_relay_kernel_matches_vectorized_reference() -> None:
@@ -168,7 +168,7 @@ def test_halving_the_step_changes_peak_error_by_under_5_percent(case, quadrature
 def test_unstable_run_stops_early_and_is_flagged() -> None:
     # Positive feedback (negated PI gains) diverges within a few ms.
     bad = pi_controller()
-    bad = StateSpace(bad.A, bad.B, -bad.C, -bad.D)
+    bad = control.ss(bad.A, bad.B, -bad.C, -bad.D)
     res = simulate("case-iii", bad, PLANT, MODEL, SHORT, SensorNoise(), LoopSettings())
     assert res.unstable and res.metrics.unstable
     assert res.t[-1] < SHORT.end_time / 2
@@ -179,9 +179,12 @@ def test_unstable_run_stops_early_and_is_flagged() -> None:
 def test_bad_inputs_raise_simulation_errors() -> None:
     with pytest.raises(SimulationError, match="unknown case"):
         simulate("case-iv", pi_controller(), PLANT, MODEL, SHORT)
-    two_in = StateSpace(np.zeros((1, 1)), np.ones((1, 2)), np.ones((1, 1)), np.zeros((1, 2)))
+    two_in = control.ss(np.zeros((1, 1)), np.ones((1, 2)), np.ones((1, 1)), np.zeros((1, 2)))
     with pytest.raises(SimulationError, match="2 inputs; expected 1"):
         simulate("case-i", two_in, PLANT, MODEL, SHORT)
+    sampled = control.sample_system(pi_controller(), 1e-4, "zoh")
+    with pytest.raises(SimulationError, match="discrete-time system"):
+        simulate("case-i", sampled, PLANT, MODEL, SHORT)
     # 2.6 kHz resolves the 1.28 kHz resonance (Nyquist) but the sampled PI loop is unstable
     # there (spectral radius 1.15, from check_sampled_stability); 1 kHz does not resolve it.
     with pytest.raises(SimulationError, match="too large for a stable sampled loop"):

@@ -12,7 +12,7 @@ from hystctl.control.plant import (
     physical_interconnection,
     state_counts,
 )
-from hystctl.control.statespace import minimal_realization
+from hystctl.control.statespace import freqresp_of, minimal_realization
 from hystctl.control.weights import WeightsConfig, design_weights
 from hystctl.errors import SynthesisError
 from hystctl.experiments.synth import SynthConfig, prepare, vary
@@ -28,7 +28,7 @@ def test_interconnection_equals_transfer_matrix(weights_ii) -> None:
     # Reference: (22) entry by entry from the individual frequency responses.
     # Same rational functions evaluated two ways, so 1e-9 relative per entry.
     f = np.logspace(-1, 4, 60)
-    w = {n: s.freqresp(f)[:, 0, 0] for n, s in weights_ii.items()}
+    w = {n: freqresp_of(s, f)[:, 0, 0] for n, s in weights_ii.items()}
     P = PAPER_TRANSDUCER.frequency_response(f)
     We, Wr, Wd, Wn, Ws = w["W_e"], w["W_r"], w["W_d"], w["W_n"], w["W_s"]
     ref = np.zeros((f.size, 3, 5), complex)
@@ -36,7 +36,7 @@ def test_interconnection_equals_transfer_matrix(weights_ii) -> None:
     ref[:, 1, 4] = weights_ii.W_u
     ref[:, 2] = np.stack([Wr, -P * Wd, -Wn, -Ws, -P], axis=1)
     G, _ = physical_interconnection(PAPER_TRANSDUCER, weights_ii)
-    got = G.freqresp(f)
+    got = freqresp_of(G, f)
     for i in range(3):
         for j in range(5):
             scale = max(np.abs(ref[:, i, j]).max(), 1e-300)
@@ -56,7 +56,7 @@ def test_state_counts(case, before, after) -> None:
     ew = entrywise_realization(PAPER_TRANSDUCER, ws, gp.u_scale, gp.e_scale)
     mr = minimal_realization(ew)
     f = np.logspace(-1, 4, 40)
-    a, b = gp.system().freqresp(f), mr.freqresp(f)
+    a, b = freqresp_of(gp.system(), f), freqresp_of(mr, f)
     assert np.abs(a - b).max() <= 1e-6 * np.abs(a).max()
 
 

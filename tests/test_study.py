@@ -36,7 +36,7 @@ def _controller():
     k = pi_controller()
     from hystctl.control.controller import Controller
 
-    return Controller(A=k.A, B=k.B, C=k.C, D=k.D, kind="h2", gamma=1.0)
+    return Controller.from_matrices(A=k.A, B=k.B, C=k.C, D=k.D, kind="h2", gamma=1.0)
 
 
 def test_mismatch_draws_are_seeded_and_within_the_spread() -> None:

@@ -8,7 +8,7 @@ import slycot
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hystctl.control.statespace import StateSpace, grid_peak, h2_norm, hinf_norm
+from hystctl.control.statespace import freqresp_of, grid_peak, h2_norm, hinf_norm, ss
 from hystctl.control.synthesis import SynthesisSettings, closed_loop, closed_loop_norms
 from hystctl.errors import SynthesisError
 from hystctl.experiments.synth import SynthConfig, prepare, run_synth, synthesize, vary
@@ -52,9 +52,9 @@ def test_hinf_gamma_against_frequencywise_bound(designs) -> None:
     # K S = (1 - S) / P).  The bisection (rel_tol 1e-3) must land just above it.
     r = designs["hinf"]
     f = np.linspace(0.55, 0.75, 4001)
-    a = np.abs(r.weights.W_e.freqresp(f)[:, 0, 0]) ** 2
+    a = np.abs(freqresp_of(r.weights.W_e, f)[:, 0, 0]) ** 2
     c = (r.weights.W_u / np.abs(PAPER_TRANSDUCER.frequency_response(f))) ** 2
-    bound = (np.abs(r.weights.W_r.freqresp(f)[:, 0, 0]) * np.sqrt(a * c / (a + c))).max()
+    bound = (np.abs(freqresp_of(r.weights.W_r, f)[:, 0, 0]) * np.sqrt(a * c / (a + c))).max()
     assert bound <= r.synthesis.gamma_opt <= bound * (1 + 2e-3)
 
 
@@ -126,8 +126,8 @@ def test_cross_check_slycot_h2(slycot_problem) -> None:
     # test_structural_equals_full_filter_riccati).
     gp, h2, _ = slycot_problem
     G = gp.system()
-    Ak, Bk, Ck, Dk, _ = slycot.sb10hd(G.n, 5, 3, 1, 1, G.A, G.B, G.C, G.D)
-    ref_h2 = h2_norm(closed_loop(gp, StateSpace(Ak, Bk, Ck, Dk)))
+    Ak, Bk, Ck, Dk, _ = slycot.sb10hd(G.nstates, 5, 3, 1, 1, G.A, G.B, G.C, G.D)
+    ref_h2 = h2_norm(closed_loop(gp, ss(Ak, Bk, Ck, Dk)))
     assert closed_loop_norms(gp, h2.scaled)[0] == pytest.approx(ref_h2, rel=1e-2)
 
 
@@ -140,11 +140,11 @@ def test_cross_check_slycot_hinf_gamma(slycot_problem) -> None:
     # own controller achieves (0.23383), so a tighter bar would test sb10ad's rounding.
     gp, _, hinf = slycot_problem
     G = gp.system()
-    out = slycot.sb10ad(G.n, 5, 3, 1, 1, 10.0, G.A, G.B, G.C, G.D, job=1, gtol=1e-4)
+    out = slycot.sb10ad(G.nstates, 5, 3, 1, 1, 10.0, G.A, G.B, G.C, G.D, job=1, gtol=1e-4)
     assert hinf.gamma_opt == pytest.approx(out[0], rel=1e-2)
     # Our bracket is a certificate: gamma_lo was refused, so *no* controller may reach a
     # closed-loop norm below it -- sb10ad's controller included.
-    achieved = hinf_norm(closed_loop(gp, StateSpace(*out[1:5])))[0]
+    achieved = hinf_norm(closed_loop(gp, ss(*out[1:5])))[0]
     assert hinf.gamma_lo <= achieved * (1 + 1e-6)
 
 
@@ -160,16 +160,16 @@ def test_cross_check_slycot_sb10fd_bracket(slycot_problem) -> None:
     gp, _, hinf = slycot_problem
     G = gp.system()
     g_hi = 1.005 * hinf.gamma_opt
-    Ak, Bk, Ck, Dk = slycot.sb10fd(G.n, 5, 3, 1, 1, g_hi, G.A, G.B, G.C, G.D)[:4]
-    cl = closed_loop(gp, StateSpace(Ak, Bk, Ck, Dk))
+    Ak, Bk, Ck, Dk = slycot.sb10fd(G.nstates, 5, 3, 1, 1, g_hi, G.A, G.B, G.C, G.D)[:4]
+    cl = closed_loop(gp, ss(Ak, Bk, Ck, Dk))
     assert np.max(np.linalg.eigvals(cl.A).real) < 0
     assert hinf_norm(cl)[0] <= g_hi
     g_lo = 0.995 * hinf.gamma_opt
     try:
-        Ak, Bk, Ck, Dk = slycot.sb10fd(G.n, 5, 3, 1, 1, g_lo, G.A, G.B, G.C, G.D)[:4]
+        Ak, Bk, Ck, Dk = slycot.sb10fd(G.nstates, 5, 3, 1, 1, g_lo, G.A, G.B, G.C, G.D)[:4]
     except slycot.exceptions.SlycotArithmeticError:
         return
-    assert hinf_norm(closed_loop(gp, StateSpace(Ak, Bk, Ck, Dk)))[0] > g_lo
+    assert hinf_norm(closed_loop(gp, ss(Ak, Bk, Ck, Dk)))[0] > g_lo
 
 
 def test_infeasible_gamma_range_is_bounded() -> None:
@@ -305,7 +305,7 @@ def test_50hz_needs_error_weight_gain() -> None:
     for gain, check in ((1.8e6, "bound"), (9.0e7, "robust")):
         cfg = vary(base, "weights.error.gain", gain)
         r = run_synth(cfg, "h2", "ii")
-        We = r.weights.W_e.freqresp(f)[0, 0, 0]
+        We = freqresp_of(r.weights.W_e, f)[0, 0, 0]
         bound = float(1 / (1 + abs(We * P[0] / r.weights.W_u) ** 2))
         S50 = float(np.abs(1 / (1 + P * r.synthesis.controller.frequency_response(f)[:, 0, 0]))[0])
         a = r.analysis
@@ -359,7 +359,7 @@ def test_both_gain_margins_bound_the_stable_gain_range(case, designs, designs_ii
     # +40.3 dB (1.33 kHz), agree with the eigenvalue scan to its 0.1 dB step.
     import dataclasses
 
-    from hystctl.control.analysis import feedback_loop
+    from hystctl.control.analysis import physical_loop
 
     for kind, r in (designs if case == "ii" else designs_iii).items():
         m = r.analysis.margins
@@ -370,8 +370,8 @@ def test_both_gain_margins_bound_the_stable_gain_range(case, designs, designs_ii
 
         def stable(db: float, K=K) -> bool:
             k = 10.0 ** (db / 20.0)
-            ev = np.linalg.eigvals(feedback_loop(PAPER_TRANSDUCER,
-                                                 dataclasses.replace(K, C=K.C * k, D=K.D * k)).A)
+            ev = np.linalg.eigvals(physical_loop(PAPER_TRANSDUCER,
+                                                 dataclasses.replace(K, system=k * K.system)).A)
             ev = ev[np.abs(ev) > 1e-6]  # the -eps_e W_e mode, not moved by the gain
             return bool(ev.real.max() < 0)
 

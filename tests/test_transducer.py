@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import control
 import h5py
 import numpy as np
 import pytest
 import scipy.signal
 
+from hystctl.control.analysis import physical_loop
 from hystctl.control.controller import Controller
+from hystctl.control.plant import plant_system
+from hystctl.control.statespace import zoh
 from hystctl.errors import ConfigError, DataFormatError, SynthesisError
 from hystctl.io.controller import controller_tree, read_controller, write_controller
 from hystctl.io.hdf5 import write_result
@@ -49,7 +53,7 @@ def test_bad_parameters_rejected(field: str, value: float) -> None:
 
 
 def _controller() -> Controller:
-    return Controller(
+    return Controller.from_matrices(
         A=np.array([[-1.0, 0.0], [1.0, -2.0]]),
         B=np.array([[1.0], [0.0]]),
         C=np.array([[0.0, 3.0]]),
@@ -96,8 +100,34 @@ def test_read_controller_missing_group(tmp_path) -> None:
 
 def test_controller_validation() -> None:
     with pytest.raises(SynthesisError, match="kind"):
-        Controller(A=np.zeros((1, 1)), B=np.zeros((1, 1)), C=np.zeros((1, 1)),
-                   D=np.zeros((1, 1)), kind="lqg", gamma=1.0)
+        Controller.from_matrices(A=np.zeros((1, 1)), B=np.zeros((1, 1)), C=np.zeros((1, 1)),
+                                 D=np.zeros((1, 1)), kind="lqg", gamma=1.0)
     with pytest.raises(SynthesisError, match="rows"):
-        Controller(A=np.zeros((2, 2)), B=np.zeros((1, 1)), C=np.zeros((1, 2)),
-                   D=np.zeros((1, 1)), kind="h2", gamma=1.0)
+        Controller.from_matrices(A=np.zeros((2, 2)), B=np.zeros((1, 1)), C=np.zeros((1, 2)),
+                                 D=np.zeros((1, 1)), kind="h2", gamma=1.0)
+    with pytest.raises(SynthesisError, match="continuous-time"):
+        Controller(control.ss([[-1.0]], [[1.0]], [[1.0]], [[0.0]], 1e-3), "h2", 1.0)
+    with pytest.raises(SynthesisError, match="control.StateSpace"):
+        Controller((np.zeros((1, 1)),) * 4, "h2", 1.0)
+
+
+def test_read_controller_gives_a_python_control_system(tmp_path) -> None:
+    # The controller that synth writes and simulate reads is python-control's StateSpace,
+    # so a user's own python-control calls take it as it is.  References: python-control
+    # itself (feedback, sample_system, frequency_response) against our routines; the
+    # loop poles and the responses agree to rounding (1e-12 relative).
+    k = _controller()
+    path = write_result(tmp_path / "k.h5", {"controller": controller_tree(k)}, {}, None, "test")
+    back = read_controller(path)
+    assert isinstance(back.system, control.StateSpace) and back.system.isctime()
+    f = np.array([0.1, 1.0, 10.0])
+    ours = back.frequency_response(f)[:, 0, 0]
+    np.testing.assert_allclose(control.frequency_response(back.system, 2 * np.pi * f).complex,
+                               ours, rtol=1e-12)
+    plant = plant_system(PAPER_TRANSDUCER)
+    loop = control.feedback(plant * back.system, 1)
+    np.testing.assert_allclose(np.sort_complex(loop.poles()),
+                               np.sort_complex(np.linalg.eigvals(physical_loop(
+                                   PAPER_TRANSDUCER, back).A)), rtol=1e-9)
+    sampled = control.sample_system(back.system, 1e-4, "zoh")
+    np.testing.assert_array_equal(sampled.A, zoh(back.system, 1e-4)[0])

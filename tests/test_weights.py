@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from hystctl.control.statespace import gramians
+from hystctl.control.statespace import freqresp_of, gramians
 from hystctl.control.weights import (
     BandPassWeight,
     ButterworthWeight,
@@ -47,12 +47,12 @@ def test_realization_matches_zpk_design(spec) -> None:
     # 1e-7 relative: both are exact evaluations, the balanced cascade adds rounding.
     f = np.logspace(-2, 4, 400)
     sys = realize(spec)
-    ours = sys.freqresp(f)[:, 0, 0]
+    ours = freqresp_of(sys, f)[:, 0, 0]
     ref = _zpk_response(spec, f)
     scale = ours[np.argmax(np.abs(ref))] / ref[np.argmax(np.abs(ref))]
     np.testing.assert_allclose(ours, scale * ref, rtol=1e-7, atol=1e-9 * np.abs(ours).max())
     states = 2 * spec.order if isinstance(spec, BandPassWeight) else spec.order
-    assert sys.n == states
+    assert sys.nstates == states
     # peak = gain (band-pass: pass band; high-pass: at high f; low-pass: at DC); 1 %
     # because the 400-point log grid can straddle a narrow Chebyshev ripple peak.
     assert np.abs(ours).max() == pytest.approx(spec.gain, rel=1e-2)
@@ -71,10 +71,10 @@ def test_band_edges_and_error_weight() -> None:
     assert f2 - f1 == pytest.approx(10.0) and np.sqrt(f1 * f2) == pytest.approx(60.0)
     ws = design_weights(WeightsConfig(), "ii")
     # W_e(0) = gamma_e / eps_e = 1.8e14 exactly (paper's W_e), D = 0 (Section 3.1)
-    assert ws.W_e.freqresp([0.0])[0, 0, 0].real == pytest.approx(1.8e6 / 1e-8, rel=1e-12)
+    assert freqresp_of(ws.W_e, [0.0])[0, 0, 0].real == pytest.approx(1.8e6 / 1e-8, rel=1e-12)
     assert ws.W_e.D[0, 0] == 0.0
     assert ws.W_n.D[0, 0] == pytest.approx(WeightsConfig().sensor_noise.gain, rel=1e-9)
-    assert design_weights(WeightsConfig(), "iii").W_d.n == 4
+    assert design_weights(WeightsConfig(), "iii").W_d.nstates == 4
 
 
 @pytest.mark.parametrize("make, field", [

@@ -8,6 +8,7 @@ from pathlib import Path
 import typer
 
 from hystctl.cli.app import app, emit
+from hystctl.control.statespace import freqresp_of
 from hystctl.errors import ConfigError
 from hystctl.experiments.synth import SynthConfig, run_synth
 from hystctl.io.config import load_config
@@ -44,7 +45,7 @@ def synth(
     summary = result.summary()
     a, s, gp = result.analysis, result.synthesis, result.plant
     f = a.frequency
-    weights = {name: w.freqresp(f)[:, 0, 0] for name, w in result.weights.items()}
+    weights = {name: freqresp_of(w, f)[:, 0, 0] for name, w in result.weights.items()}
     tree = {
         "@attrs": {"kind": kind, "case": case, "gamma": s.gamma},
         "controller": controller_tree(s.controller),

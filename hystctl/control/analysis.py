@@ -10,11 +10,19 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from hystctl.control.controller import Controller
-from hystctl.control.plant import GeneralizedPlant
-from hystctl.control.statespace import StateSpace, grid_peak, h2_norm, hinf_norm
+from hystctl.control.plant import GeneralizedPlant, plant_system
+from hystctl.control.statespace import (
+    StateSpace,
+    feedback_loop,
+    freqresp_of,
+    grid_peak,
+    h2_norm,
+    hinf_norm,
+    sampled_feedback_loop,
+    transfer_at,
+)
 from hystctl.control.synthesis import closed_loop
 from hystctl.transducer import TransducerParameters
 
@@ -88,24 +96,9 @@ def margins(L: np.ndarray, frequency: np.ndarray) -> dict[str, float]:
     return out
 
 
-def feedback_loop(transducer: TransducerParameters, controller: Controller) -> StateSpace:
+def physical_loop(transducer: TransducerParameters, controller: Controller) -> StateSpace:
     """The physical loop (P, K) with u = K e, e = r - y: r -> e (S) as a state-space model."""
-    Ap, Bp, Cp, _ = transducer.state_space()
-    Ak, Bk, Ck = controller.A, controller.B, controller.C
-    A = np.block([[Ap, Bp @ Ck], [-Bk @ Cp, Ak]])
-    B = np.vstack([np.zeros((Ap.shape[0], 1)), Bk])
-    C = np.hstack([-Cp, np.zeros((1, Ak.shape[0]))])
-    return StateSpace(A, B, C, np.ones((1, 1)))
-
-
-def _zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact zero-order-hold discretization (exp(A dt), int_0^dt exp(A s) ds B)."""
-    n, m = B.shape
-    big = np.zeros((n + m, n + m))
-    big[:n, :n] = A * dt
-    big[:n, n:] = B * dt
-    ex = scipy.linalg.expm(big)
-    return ex[:n, :n], ex[:n, n:]
+    return feedback_loop(plant_system(transducer), controller.system)
 
 
 def sampled_loop(transducer: TransducerParameters, controller: Controller, rate: float,
@@ -127,26 +120,17 @@ def sampled_loop(transducer: TransducerParameters, controller: Controller, rate:
         the Nyquist frequency (the others are NaN) [1].
     """
     dt = 1.0 / rate
-    Ap, Bp, Cp, _ = transducer.state_space()
-    ap, bp = _zoh(Ap, Bp, dt)
-    ak, bk = _zoh(controller.A, controller.B, dt) if controller.n_states else (
-        np.zeros((0, 0)), np.zeros((0, 1)))
-    ck, dk = controller.C, controller.D
-    top = np.hstack([ap - bp @ dk @ Cp, bp @ ck])
-    bottom = np.hstack([-bk @ Cp, ak])
-    radius = float(np.max(np.abs(np.linalg.eigvals(np.vstack([top, bottom])))))
+    plant = plant_system(transducer)
+    loop, (ap, bp), (ak, bk, ck, dk) = sampled_feedback_loop(plant, controller.system, dt)
+    Cp = plant.C
+    radius = float(np.max(np.abs(np.linalg.eigvals(loop))))
     f = np.asarray(frequency, dtype=float)
     S = np.full(f.shape, np.nan)
     below = f < 0.5 * rate
     z = np.exp(2j * np.pi * f[below] * dt)
 
-    def resp(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> np.ndarray:
-        if a.shape[0] == 0:
-            return np.full(z.shape, complex(d[0, 0]))
-        eye = np.eye(a.shape[0])
-        return np.array([(c @ np.linalg.solve(zi * eye - a, b))[0, 0] for zi in z]) + d[0, 0]
-
-    Lz = resp(ap, bp, Cp, np.zeros((1, 1))) * resp(ak, bk, ck, dk)
+    Lz = (transfer_at(ap, bp, Cp, np.zeros((1, 1)), z)[:, 0, 0]
+          * transfer_at(ak, bk, ck, dk, z)[:, 0, 0])
     S[below] = np.abs(1.0 / (1.0 + Lz))
     return radius, S
 
@@ -241,10 +225,10 @@ def analyze(transducer: TransducerParameters, plant: GeneralizedPlant, controlle
     S, Sd, L = sensitivities(transducer, controller, f)
     cl = closed_loop(plant, K_scaled)
     ev = np.linalg.eigvals(cl.A)
-    loop = feedback_loop(transducer, controller)
+    loop = physical_loop(transducer, controller)
     ev_loop = np.linalg.eigvals(loop.A)
     absc = float(max(ev.real.max(), ev_loop.real.max()))
-    sig = np.linalg.svd(cl.freqresp(f), compute_uv=False)[:, 0]
+    sig = np.linalg.svd(freqresp_of(cl, f), compute_uv=False)[:, 0]
     hinf, fpk = hinf_norm(cl)
     fine = np.linspace(max(fpk * 0.98, 0.0), fpk * 1.02 + 1e-9, 201)
     g_peak = max(float(sig.max()), grid_peak(cl, fine)[0])

@@ -1,4 +1,4 @@
-"""The synthesized controller as plain state-space data.
+"""The synthesized controller: a python-control state-space system and its design data.
 
 A :class:`Controller` maps the tracking error e = r - y [m] to the plant input
 u [A/m] (the magnetization command of the transducer (21)):
@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hystctl.control.statespace import StateSpace, freqresp_of, ss
 from hystctl.errors import SynthesisError
 
 KINDS = ("h2", "hinf")
@@ -23,18 +24,19 @@ KINDS = ("h2", "hinf")
 
 @dataclass(frozen=True, eq=False)
 class Controller:
-    """A linear controller K: e [m] -> u [A/m], in physical units.
+    """A linear controller K: e [m] -> u [A/m], in physical units, with its design data.
+
+    ``system`` is a python-control ``StateSpace`` (pass it to ``control.bode_plot``,
+    ``control.feedback`` or ``control.sample_system``); ``kind`` and ``gamma`` are
+    the metadata of the design beside it.  Build one from matrices with
+    :meth:`from_matrices`.
 
     Attributes
     ----------
-    A : ndarray, shape (n, n)
-        State matrix [1/s].
-    B : ndarray, shape (n, 1)
-        Input matrix [state units per m per s].
-    C : ndarray, shape (1, n)
-        Output matrix [A/m per state unit].
-    D : ndarray, shape (1, 1)
-        Feed-through [A/m per m]; zero for the controllers (29) and (32).
+    system : control.StateSpace
+        K with A [1/s], B [state units per m per s], C [A/m per state unit] and
+        D [A/m per m] (zero for the controllers (29) and (32)); a static gain has
+        no states.
     kind : str
         ``"h2"`` (Theorem 1, controller (29)) or ``"hinf"`` (Theorem 2, controller (32)) [-].
     gamma : float
@@ -42,30 +44,41 @@ class Controller:
         optimal closed-loop H2 norm ||T_zw||_2 [1, weighted signals].
     """
 
-    A: np.ndarray
-    B: np.ndarray
-    C: np.ndarray
-    D: np.ndarray
+    system: StateSpace
     kind: str
     gamma: float
 
     def __post_init__(self) -> None:
-        mats = {}
+        sys = self.system
+        if not isinstance(sys, StateSpace):
+            raise SynthesisError(f"controller system must be a control.StateSpace, got "
+                                 f"{type(sys).__name__}")
+        if not sys.isctime():
+            raise SynthesisError("controller system must be continuous-time (dt = 0)")
         for name in ("A", "B", "C", "D"):
-            arr = np.atleast_2d(np.asarray(getattr(self, name), dtype=float))
+            if not np.all(np.isfinite(getattr(sys, name))):
+                raise SynthesisError(f"controller matrix {name} has non-finite entries")
+        if self.kind not in KINDS:
+            raise SynthesisError(f"controller kind {self.kind!r}; use one of {', '.join(KINDS)}")
+        object.__setattr__(self, "gamma", float(self.gamma))
+        if math.isnan(self.gamma):
+            raise SynthesisError("controller gamma is NaN")
+
+    @classmethod
+    def from_matrices(cls, A, B, C, D, kind: str, gamma: float) -> Controller:
+        """Controller from its matrices (units as in :attr:`system`); checks their shapes."""
+        mats = {}
+        for name, value in (("A", A), ("B", B), ("C", C), ("D", D)):
+            arr = np.atleast_2d(np.asarray(value, dtype=float))
             if arr.ndim != 2:
                 raise SynthesisError(f"controller matrix {name} must be 2-D, got {arr.ndim}-D")
             if not np.all(np.isfinite(arr)):
                 raise SynthesisError(f"controller matrix {name} has non-finite entries")
-            arr.setflags(write=False)
-            object.__setattr__(self, name, arr)
             mats[name] = arr
         A, B, C, D = mats["A"], mats["B"], mats["C"], mats["D"]
-        n = A.shape[0]
+        n = A.shape[0] if A.size else 0
         if n == 0:  # a static gain is stored as 0x0, 0x1, 1x0 matrices
-            object.__setattr__(self, "A", np.zeros((0, 0)))
-            object.__setattr__(self, "B", np.zeros((0, D.shape[1])))
-            object.__setattr__(self, "C", np.zeros((D.shape[0], 0)))
+            A, B, C = np.zeros((0, 0)), np.zeros((0, D.shape[1])), np.zeros((D.shape[0], 0))
         else:
             if A.shape != (n, n):
                 raise SynthesisError(f"controller A must be square, got shape {A.shape}")
@@ -78,26 +91,42 @@ class Controller:
                 raise SynthesisError(
                     f"controller D has shape {D.shape}; expected {(C.shape[0], B.shape[1])}"
                 )
-        if self.kind not in KINDS:
-            raise SynthesisError(f"controller kind {self.kind!r}; use one of {', '.join(KINDS)}")
-        object.__setattr__(self, "gamma", float(self.gamma))
-        if math.isnan(self.gamma):
-            raise SynthesisError("controller gamma is NaN")
+        return cls(ss(A, B, C, D), kind, gamma)
+
+    @property
+    def A(self) -> np.ndarray:
+        """State matrix [1/s]."""
+        return self.system.A
+
+    @property
+    def B(self) -> np.ndarray:
+        """Input matrix [state units per m per s]."""
+        return self.system.B
+
+    @property
+    def C(self) -> np.ndarray:
+        """Output matrix [A/m per state unit]."""
+        return self.system.C
+
+    @property
+    def D(self) -> np.ndarray:
+        """Feed-through [A/m per m]."""
+        return self.system.D
 
     @property
     def n_states(self) -> int:
         """Number of controller states [-]."""
-        return int(self.A.shape[0])
+        return int(self.system.nstates)
 
     @property
     def n_inputs(self) -> int:
         """Number of inputs (1: the error e) [-]."""
-        return int(self.D.shape[1])
+        return int(self.system.ninputs)
 
     @property
     def n_outputs(self) -> int:
         """Number of outputs (1: the plant input u) [-]."""
-        return int(self.D.shape[0])
+        return int(self.system.noutputs)
 
     def frequency_response(self, frequency: np.ndarray) -> np.ndarray:
         """Complex gain K(j 2 pi f) [A/m per m], shape (len(f), n_out, n_in).
@@ -107,18 +136,7 @@ class Controller:
         frequency : ndarray
             Frequencies [Hz].
         """
-        f = np.atleast_1d(np.asarray(frequency, dtype=float))
-        out = np.empty((f.size, self.n_outputs, self.n_inputs), dtype=complex)
-        if not self.n_states:
-            out[:] = self.D
-            return out
-        eye = np.eye(self.n_states)
-        for start in range(0, f.size, 256):
-            s = 2j * np.pi * f[start:start + 256]
-            M = s[:, None, None] * eye - self.A
-            X = np.linalg.solve(M, np.broadcast_to(self.B, (s.size,) + self.B.shape))
-            out[start:start + 256] = self.C @ X + self.D
-        return out
+        return freqresp_of(self.system, frequency)
 
     def is_stable(self) -> bool:
         """True when every eigenvalue of A has a negative real part."""

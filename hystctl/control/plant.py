@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-from hystctl.control.statespace import StateSpace, minimal_realization, series
+from hystctl.control.statespace import StateSpace, minimal_realization, series, ss
 from hystctl.control.weights import WeightSet
 from hystctl.errors import SynthesisError
 from hystctl.transducer import TransducerParameters
@@ -87,7 +87,7 @@ class GeneralizedPlant:
 
     def system(self) -> StateSpace:
         """G as one system: inputs (r, d, n, s, u_s), outputs (e_hat, u_hat, e_s)."""
-        return StateSpace(self.A, self.B, self.C, self.D)
+        return ss(self.A, self.B, self.C, self.D)
 
     def physical_system(self) -> StateSpace:
         """G in physical signals: inputs (r, d, n, s, u [A/m]), outputs (e_hat, u_hat, e [m])."""
@@ -95,12 +95,12 @@ class GeneralizedPlant:
         C = np.vstack([self.C1, self.C2 * self.e_scale])
         D = np.block([[self.D11, self.D12 / self.u_scale],
                       [self.D21 * self.e_scale, self.D22 * self.e_scale / self.u_scale]])
-        return StateSpace(self.A, B, C, D)
+        return ss(self.A, B, C, D)
 
 
 def plant_system(transducer: TransducerParameters) -> StateSpace:
     """P of (21) as a :class:`StateSpace` (M [A/m] -> y [m])."""
-    return StateSpace(*transducer.state_space())
+    return ss(*transducer.state_space())
 
 
 def physical_interconnection(transducer: TransducerParameters,
@@ -112,10 +112,10 @@ def physical_interconnection(transducer: TransducerParameters,
     blocks = [P, Wr, Wd, Wn, Ws, We]
     labels = tuple(lbl for lbl, b in zip(("P", "W_r", "W_d", "W_n", "W_s", "W_e"), blocks,
                                          strict=True)
-                   for _ in range(b.n))
+                   for _ in range(b.nstates))
     A = sla.block_diag(*(b.A for b in blocks))
     n = A.shape[0]
-    off = np.cumsum([0] + [b.n for b in blocks])
+    off = np.cumsum([0] + [b.nstates for b in blocks])
     sl = {name: slice(off[i], off[i + 1])
           for i, name in enumerate(("P", "W_r", "W_d", "W_n", "W_s", "W_e"))}
     B = np.zeros((n, 5))
@@ -138,12 +138,12 @@ def physical_interconnection(transducer: TransducerParameters,
     B[sl["W_e"], :] += We.B @ De
     C = np.zeros((3, n))
     D = np.zeros((3, 5))
-    C[0] = (We.C @ np.eye(We.n, n, int(off[5])))[0] + (We.D @ Ce)[0]
+    C[0] = (We.C @ np.eye(We.nstates, n, int(off[5])))[0] + (We.D @ Ce)[0]
     D[0] = (We.D @ De)[0]
     D[1, 4] = weights.W_u
     C[2] = Ce[0]
     D[2] = De[0]
-    return StateSpace(A, B, C, D), labels
+    return ss(A, B, C, D), labels
 
 
 def build_generalized_plant(transducer: TransducerParameters,
@@ -212,17 +212,17 @@ def entrywise_realization(transducer: TransducerParameters, weights: WeightSet,
     D = np.zeros((3, 5))
     i = 0
     for row, col, sysij, sg in entries:
-        B[i:i + sysij.n, col] = sysij.B[:, 0]
-        C[row, i:i + sysij.n] = sg * sysij.C[0]
+        B[i:i + sysij.nstates, col] = sysij.B[:, 0]
+        C[row, i:i + sysij.nstates] = sg * sysij.C[0]
         D[row, col] += sg * sysij.D[0, 0]
-        i += sysij.n
+        i += sysij.nstates
     D[1, 4] = weights.W_u
     # scaling: u = u_scale * u_s, e = e_scale * e_s
     B[:, 4] *= u_scale
     D[:, 4] *= u_scale
     C[2] /= e_scale
     D[2] /= e_scale
-    return StateSpace(A, B, C, D)
+    return ss(A, B, C, D)
 
 
 @dataclass(frozen=True)
@@ -253,4 +253,4 @@ def state_counts(transducer: TransducerParameters, weights: WeightSet,
     ew = entrywise_realization(transducer, weights, plant.u_scale, plant.e_scale)
     ew_min = minimal_realization(ew, tol)
     ic_min = minimal_realization(plant.system(), tol)
-    return StateCounts(ew.n, ew_min.n, plant.n, ic_min.n)
+    return StateCounts(ew.nstates, ew_min.nstates, plant.n, ic_min.nstates)

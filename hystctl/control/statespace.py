@@ -10,85 +10,81 @@ infinite (python-control's ``norm`` treats it as lying on the imaginary axis).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
+import control
 import numpy as np
 import scipy.linalg as sla
 
 from hystctl.canonical import SIGN_FRACTION, canonical_sign
 
+StateSpace = control.StateSpace
+"""The one linear-system type of hystctl: python-control's (continuous time here).
 
-@dataclass(frozen=True, eq=False)
-class StateSpace:
-    """A continuous-time LTI system x' = A x + B u, y = C x + D u (units by context)."""
+Controllers, plants, weights and the generalized plant are all of this type, so
+a user can hand any of them to ``control.bode_plot``, ``control.feedback`` or
+``control.sample_system``.  The numerics of Section 3 below work on its A, B, C,
+D arrays.
+"""
 
-    A: np.ndarray
-    B: np.ndarray
-    C: np.ndarray
-    D: np.ndarray
 
-    def __post_init__(self) -> None:
-        A = np.atleast_2d(np.asarray(self.A, dtype=float))
-        D = np.atleast_2d(np.asarray(self.D, dtype=float))
-        n = A.shape[0] if A.size else 0
-        A = A.reshape(n, n)
-        B = np.asarray(self.B, dtype=float).reshape(n, D.shape[1])
-        C = np.asarray(self.C, dtype=float).reshape(D.shape[0], n)
-        for name, arr in (("A", A), ("B", B), ("C", C), ("D", D)):
-            object.__setattr__(self, name, arr)
+def ss(A, B, C, D) -> StateSpace:
+    """A :data:`StateSpace` from array-likes; a system without states is allowed.
 
-    @property
-    def n(self) -> int:
-        """Number of states."""
-        return int(self.A.shape[0])
+    ``A`` may be empty (a static gain D): B and C are then reshaped to (0, m)
+    and (p, 0) (units by context).
+    """
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    D = np.atleast_2d(np.asarray(D, dtype=float))
+    n = A.shape[0] if A.size else 0
+    A = A.reshape(n, n)
+    B = np.asarray(B, dtype=float).reshape(n, D.shape[1])
+    C = np.asarray(C, dtype=float).reshape(D.shape[0], n)
+    return control.StateSpace(A, B, C, D)
 
-    @property
-    def n_inputs(self) -> int:
-        return int(self.D.shape[1])
 
-    @property
-    def n_outputs(self) -> int:
-        return int(self.D.shape[0])
+def similarity(sys: StateSpace, T: np.ndarray, Ti: np.ndarray) -> StateSpace:
+    """The similarity transform x = T z of ``sys`` (``Ti`` is the inverse of ``T``)."""
+    return ss(Ti @ sys.A @ T, Ti @ sys.B, sys.C @ T, sys.D)
 
-    def poles(self) -> np.ndarray:
-        return np.linalg.eigvals(self.A) if self.n else np.zeros(0, complex)
 
-    def freqresp(self, frequency: np.ndarray) -> np.ndarray:
-        """Complex gain at ``frequency`` [Hz]; shape (len(f), n_outputs, n_inputs)."""
-        return freqresp(self.A, self.B, self.C, self.D, frequency)
-
-    def transform(self, T: np.ndarray, Ti: np.ndarray) -> StateSpace:
-        """Similarity transform x = T z (``Ti`` is the inverse of ``T``)."""
-        return StateSpace(Ti @ self.A @ T, Ti @ self.B, self.C @ T, self.D)
+def freqresp_of(sys: StateSpace, frequency: np.ndarray) -> np.ndarray:
+    """Complex gain of ``sys`` at ``frequency`` [Hz]; shape (len(f), outputs, inputs)."""
+    return freqresp(sys.A, sys.B, sys.C, sys.D, frequency)
 
 
 def freqresp(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
              frequency: np.ndarray) -> np.ndarray:
-    """C (j w I - A)^-1 B + D at w = 2 pi f [Hz]; shape (len(f), outputs, inputs).
+    """C (j w I - A)^-1 B + D at w = 2 pi f [Hz]; shape (len(f), outputs, inputs)."""
+    f = np.atleast_1d(np.asarray(frequency, dtype=float))
+    return transfer_at(A, B, C, D, 2j * np.pi * f)
 
-    Modal evaluation (one eigendecomposition, then O(n) per frequency) when the
+
+def transfer_at(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
+                points: np.ndarray) -> np.ndarray:
+    """C (p I - A)^-1 B + D at complex ``points`` p; shape (len(p), outputs, inputs).
+
+    p = j 2 pi f for a continuous system, p = exp(j 2 pi f dt) for a sampled one.
+    Modal evaluation (one eigendecomposition, then O(n) per point) when the
     eigenvector matrix is well conditioned; otherwise batched solves on the
     Hessenberg form.
     """
-    f = np.atleast_1d(np.asarray(frequency, dtype=float))
+    w = np.atleast_1d(np.asarray(points, dtype=complex))
     n = A.shape[0]
-    out = np.empty((f.size, D.shape[0], D.shape[1]), dtype=complex)
+    out = np.empty((w.size, D.shape[0], D.shape[1]), dtype=complex)
     if n == 0:
         out[:] = D
         return out
-    w = 2j * np.pi * f
     lam, V = np.linalg.eig(A)
     if np.linalg.cond(V) < 1e8:
         Cm = C @ V
         Bm = np.linalg.solve(V, B)
-        for start in range(0, f.size, 512):
+        for start in range(0, w.size, 512):
             g = 1.0 / (w[start:start + 512, None] - lam[None, :])
             out[start:start + 512] = np.einsum("on,fn,ni->foi", Cm, g, Bm) + D
         return out
     H, Q = sla.hessenberg(A, calc_q=True)
     Bh, Ch = Q.T @ B, C @ Q
     eye = np.eye(n)
-    for start in range(0, f.size, 256):
+    for start in range(0, w.size, 256):
         ws = w[start:start + 256]
         M = ws[:, None, None] * eye - H
         X = np.linalg.solve(M, np.broadcast_to(Bh, (ws.size,) + Bh.shape))
@@ -97,12 +93,11 @@ def freqresp(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
 
 
 def series(first: StateSpace, second: StateSpace) -> StateSpace:
-    """The cascade ``second * first`` (first's output drives second's input)."""
-    A = np.block([[first.A, np.zeros((first.n, second.n))],
-                  [second.B @ first.C, second.A]])
-    B = np.vstack([first.B, second.B @ first.D])
-    C = np.hstack([second.D @ first.C, second.C])
-    return StateSpace(A, B, C, second.D @ first.D)
+    """The cascade ``second * first`` (first's output drives second's input).
+
+    python-control's ``series``: states of ``first``, then of ``second``.
+    """
+    return control.series(first, second)
 
 
 def sos_realization(sos: np.ndarray) -> StateSpace:
@@ -125,14 +120,14 @@ def sos_realization(sos: np.ndarray) -> StateSpace:
             p = a2 / a1
             d = b1 / a1
             c = b2 / a1 - d * p
-            sec = StateSpace([[-p]], [[1.0]], [[c]], [[d]])
+            sec = ss([[-p]], [[1.0]], [[c]], [[d]])
         else:
             b0, b1, b2, a1, a2 = b0 / a0, b1 / a0, b2 / a0, a1 / a0, a2 / a0
             w0 = np.sqrt(a2)
             A = np.array([[0.0, w0], [-w0, -a1]])
             # x1 / u = w0 / den, x2 / u = s / den
             C = np.array([[(b2 - b0 * a2) / w0, b1 - b0 * a1]])
-            sec = StateSpace(A, [[0.0], [1.0]], C, [[b0]])
+            sec = ss(A, [[0.0], [1.0]], C, [[b0]])
         system = sec if system is None else series(system, sec)
     assert system is not None
     return system
@@ -158,9 +153,9 @@ def balanced_realization(sys: StateSpace) -> tuple[StateSpace, np.ndarray]:
     Returns the balanced system (equal, diagonal Gramians) and the Hankel
     singular values.  Raises ``ValueError`` for an unstable or non-minimal input.
     """
-    if sys.n == 0:
+    if sys.nstates == 0:
         return sys, np.zeros(0)
-    if np.max(sys.poles().real) >= 0:
+    if np.max(np.linalg.eigvals(sys.A).real) >= 0:
         raise ValueError("balanced realization needs a stable system")
     Wc, Wo = gramians(sys)
     Lc, Lo = _psd_sqrt_factor(Wc), _psd_sqrt_factor(Wo)
@@ -176,7 +171,7 @@ def balanced_realization(sys: StateSpace) -> tuple[StateSpace, np.ndarray]:
     rows = [np.concatenate([Bb[k], Cb[:, k]]) for k in range(T.shape[1])]
     flip = np.array([not np.array_equal(canonical_sign(v), v) for v in rows], dtype=bool)
     sign = np.where(flip, -1.0, 1.0)
-    return sys.transform(T * sign, sign[:, None] * Ti), s
+    return similarity(sys, T * sign, sign[:, None] * Ti), s
 
 
 def _orth_krylov(A: np.ndarray, B: np.ndarray, tol: float) -> np.ndarray:
@@ -209,14 +204,14 @@ def staircase_minimal(sys: StateSpace, tol: float = 1e-9) -> StateSpace:
     directions and this *keeps* duplicate modes or *deletes* real slow ones;
     it is kept as a fallback for defective A and for comparison.
     """
-    if sys.n == 0:
+    if sys.nstates == 0:
         return sys
     Q = _orth_krylov(sys.A, sys.B, tol)
-    red = StateSpace(Q.T @ sys.A @ Q, Q.T @ sys.B, sys.C @ Q, sys.D)
-    if red.n == 0:
+    red = ss(Q.T @ sys.A @ Q, Q.T @ sys.B, sys.C @ Q, sys.D)
+    if red.nstates == 0:
         return red
     Qo = _orth_krylov(red.A.T, red.C.T, tol)
-    return StateSpace(Qo.T @ red.A @ Qo, Qo.T @ red.B, red.C @ Qo, red.D)
+    return ss(Qo.T @ red.A @ Qo, Qo.T @ red.B, red.C @ Qo, red.D)
 
 
 def _clusters(lam: np.ndarray, tol: float) -> list[np.ndarray]:
@@ -265,7 +260,7 @@ def minimal_realization(sys: StateSpace, tol: float = 1e-8,
     with 2x2 blocks for complex pairs.  Falls back to
     :func:`staircase_minimal` when A is defective (ill-conditioned eigenvectors).
     """
-    if sys.n == 0:
+    if sys.nstates == 0:
         return sys
     lam, V = np.linalg.eig(sys.A)
     if np.linalg.cond(V) > 1e10:
@@ -305,11 +300,11 @@ def minimal_realization(sys: StateSpace, tol: float = 1e-8,
             blocks_B.append(np.vstack([Br.real, Br.imag]))
             blocks_C.append(np.hstack([2 * Cr.real, -2 * Cr.imag]))
     if not blocks_A:
-        return StateSpace(np.zeros((0, 0)), np.zeros((0, sys.n_inputs)),
-                          np.zeros((sys.n_outputs, 0)), sys.D)
+        return ss(np.zeros((0, 0)), np.zeros((0, sys.ninputs)),
+                          np.zeros((sys.noutputs, 0)), sys.D)
     from scipy.linalg import block_diag
 
-    return StateSpace(block_diag(*blocks_A), np.vstack(blocks_B), np.hstack(blocks_C), sys.D)
+    return ss(block_diag(*blocks_A), np.vstack(blocks_B), np.hstack(blocks_C), sys.D)
 
 
 def deflate_slow_modes(sys: StateSpace, rate: float = 1e-5,
@@ -325,8 +320,8 @@ def deflate_slow_modes(sys: StateSpace, rate: float = 1e-5,
     """
     removed = 0
     cur = sys
-    for _ in range(sys.n):
-        if cur.n == 0:
+    for _ in range(sys.nstates):
+        if cur.nstates == 0:
             break
         lam, vl, vr = sla.eig(cur.A, left=True, right=True)
         slow = np.where(np.abs(lam.real) < rate * np.maximum(1.0, np.abs(lam)))[0]
@@ -343,12 +338,12 @@ def deflate_slow_modes(sys: StateSpace, rate: float = 1e-5,
             if np.linalg.norm(w @ cur.B) < pbh_tol * bn:
                 # uncontrollable: w^T x stays 0; keep the complement of w
                 Q = sla.null_space(w[None, :])
-                cur = StateSpace(Q.T @ cur.A @ Q, Q.T @ cur.B, cur.C @ Q, cur.D)
+                cur = ss(Q.T @ cur.A @ Q, Q.T @ cur.B, cur.C @ Q, cur.D)
             elif np.linalg.norm(cur.C @ v) < pbh_tol * cn:
                 # unobservable: span(v) is invariant and invisible; quotient it out
                 Q = sla.null_space(v[None, :])
-                P = np.linalg.solve(np.hstack([v[:, None], Q]), np.eye(cur.n))[1:]
-                cur = StateSpace(P @ cur.A @ Q, P @ cur.B, cur.C @ Q, cur.D)
+                P = np.linalg.solve(np.hstack([v[:, None], Q]), np.eye(cur.nstates))[1:]
+                cur = ss(P @ cur.A @ Q, P @ cur.B, cur.C @ Q, cur.D)
             else:
                 continue
             removed += 1
@@ -362,11 +357,11 @@ def deflate_slow_modes(sys: StateSpace, rate: float = 1e-5,
 def h2_norm(sys: StateSpace) -> float:
     """H2 norm (25) of a stable, strictly proper system (slow invisible modes deflated)."""
     red, _ = deflate_slow_modes(sys)
-    if red.n == 0:
+    if red.nstates == 0:
         return 0.0 if not np.any(red.D) else float("inf")
     if np.any(np.abs(red.D) > 0):
         return float("inf")
-    if np.max(red.poles().real) >= 0:
+    if np.max(np.linalg.eigvals(red.A).real) >= 0:
         return float("inf")
     lam, V = np.linalg.eig(red.A)
     if np.linalg.cond(V) < 1e8:
@@ -391,7 +386,7 @@ def hinf_norm(sys: StateSpace, rel_tol: float = 1e-6,
     """
     red, _ = deflate_slow_modes(sys)
     A, B, C, D = red.A, red.B, red.C, red.D
-    if red.n == 0:
+    if red.nstates == 0:
         return float(np.linalg.norm(D, 2)), 0.0
     lam = np.linalg.eigvals(A)
     if np.max(lam.real) >= 0:
@@ -428,7 +423,89 @@ def hinf_norm(sys: StateSpace, rel_tol: float = 1e-6,
 
 def grid_peak(sys: StateSpace, frequency: np.ndarray) -> tuple[float, float]:
     """Largest singular value over a frequency grid [Hz] and where it occurs."""
-    resp = sys.freqresp(frequency)
+    resp = freqresp_of(sys, frequency)
     s = np.linalg.svd(resp, compute_uv=False)[:, 0]
     k = int(np.argmax(s))
     return float(s[k]), float(np.asarray(frequency)[k])
+
+
+# --------------------------------------------------------------------------------------
+# The feedback loop (P, K) with u = K e, e = r - y: the one interconnection and the one
+# discretization that the analysis and the closed-loop simulation share
+# --------------------------------------------------------------------------------------
+def as_statespace(system, what: str, error: type[Exception]) -> StateSpace:
+    """``system`` (a python-control or scipy system, or an (A, B, C, D) tuple) checked.
+
+    Raises ``error`` with one line naming ``what`` when the shapes disagree or an
+    entry is not finite.
+    """
+    try:
+        if hasattr(system, "A"):
+            mats = (system.A, system.B, system.C, system.D)
+        else:
+            mats = tuple(system)
+        a, b, c, d = (np.atleast_2d(np.asarray(m, dtype=float)) for m in mats)
+    except (TypeError, ValueError) as exc:
+        raise error(f"{what}: not a state-space system ({exc})") from None
+    if getattr(system, "dt", 0) not in (0, None):
+        raise error(f"{what}: a discrete-time system (dt = {system.dt}); give the "
+                    "continuous-time one")
+    n = a.shape[0] if a.size else 0
+    if n == 0:
+        a, b, c = np.zeros((0, 0)), np.zeros((0, d.shape[1])), np.zeros((d.shape[0], 0))
+    if a.shape != (n, n) or b.shape[0] != n or c.shape[1] != n:
+        raise error(f"{what}: inconsistent state-space shapes A {a.shape}, B {b.shape}, "
+                    f"C {c.shape}")
+    if d.shape != (c.shape[0], b.shape[1]):
+        raise error(f"{what}: D has shape {d.shape}; expected ({c.shape[0]}, {b.shape[1]})")
+    if not all(np.all(np.isfinite(m)) for m in (a, b, c, d)):
+        raise error(f"{what}: state-space matrices contain NaN or inf")
+    return ss(a, b, c, d)
+
+
+def zoh(sys: StateSpace, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order-hold discretization (exp(A dt), int_0^dt exp(A s) ds B) at step dt [s].
+
+    python-control's ``sample_system`` (scipy's ``cont2discrete``: one matrix
+    exponential of [[A, B], [0, 0]] dt).
+    """
+    if sys.nstates == 0:
+        return np.zeros((0, 0)), np.zeros((0, sys.ninputs))
+    d = control.sample_system(sys, dt, "zoh")
+    return d.A, d.B
+
+
+def feedback_loop(plant: StateSpace, controller: StateSpace) -> StateSpace:
+    """The loop u = K e, e = r - y, y = P u: the sensitivity S, r -> e, continuous time.
+
+    States (plant, controller); P strictly proper (D_P = 0) as (21) is.
+    """
+    Ap, Bp, Cp = plant.A, plant.B, plant.C
+    Ak, Bk, Ck, Dk = controller.A, controller.B, controller.C, controller.D
+    A = np.block([[Ap - Bp @ Dk @ Cp, Bp @ Ck], [-Bk @ Cp, Ak]])
+    B = np.vstack([Bp @ Dk, Bk])
+    C = np.hstack([-Cp, np.zeros((Cp.shape[0], Ak.shape[0]))])
+    return ss(A, B, C, np.eye(Cp.shape[0]))
+
+
+def sampled_feedback_loop(plant: StateSpace, controller: StateSpace, dt: float
+                 ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray], tuple[np.ndarray, ...]]:
+    """The loop with P and K both ZOH-sampled at step ``dt`` [s], as the simulation runs it.
+
+    x+ = Ap x + Bp u, xk+ = Ak xk + Bk (r - Cp x), u = Ck xk + Dk (r - Cp x).
+
+    Returns
+    -------
+    A_loop : ndarray
+        State matrix of the sampled loop, states (plant, controller) [1].
+    plant_d : tuple
+        (Ap, Bp) of the sampled plant.
+    controller_d : tuple
+        (Ak, Bk, Ck, Dk) of the sampled controller.
+    """
+    ap, bp = zoh(plant, dt)
+    ak, bk = zoh(controller, dt)
+    cp, ck, dk = plant.C, controller.C, controller.D
+    top = np.hstack([ap - bp @ dk @ cp, bp @ ck])
+    bottom = np.hstack([-bk @ cp, ak])
+    return np.vstack([top, bottom]), (ap, bp), (ak, bk, ck, dk)

@@ -44,7 +44,7 @@ import scipy.linalg as sla
 
 from hystctl.control.controller import Controller
 from hystctl.control.plant import GeneralizedPlant
-from hystctl.control.statespace import StateSpace, h2_norm, hinf_norm
+from hystctl.control.statespace import StateSpace, h2_norm, hinf_norm, ss
 from hystctl.errors import ConfigError, SynthesisError
 
 
@@ -369,8 +369,8 @@ class SynthesisResult:
 
 def _physical(plant: GeneralizedPlant, Ak: np.ndarray, Bk: np.ndarray, Ck: np.ndarray,
               kind: str, gamma: float) -> tuple[Controller, StateSpace]:
-    scaled = StateSpace(Ak, Bk, Ck, np.zeros((Ck.shape[0], Bk.shape[1])))
-    ctrl = Controller(A=Ak, B=Bk / plant.e_scale, C=Ck * plant.u_scale,
+    scaled = ss(Ak, Bk, Ck, np.zeros((Ck.shape[0], Bk.shape[1])))
+    ctrl = Controller.from_matrices(A=Ak, B=Bk / plant.e_scale, C=Ck * plant.u_scale,
                       D=np.zeros((Ck.shape[0], Bk.shape[1])), kind=kind, gamma=gamma)
     return ctrl, scaled
 
@@ -530,14 +530,11 @@ def hinf_synthesis(plant: GeneralizedPlant, settings: SynthesisSettings | None =
 
 
 def closed_loop(plant: GeneralizedPlant, K: StateSpace) -> StateSpace:
-    """Lower LFT F_l(G, K): w = (r, d, n, s) -> z = (e_hat, u_hat), scaled K (D22 = 0)."""
-    A, B1, B2, C1, C2 = plant.A, plant.B1, plant.B2, plant.C1, plant.C2
-    Dk = K.D
-    Acl = np.block([[A + B2 @ Dk @ C2, B2 @ K.C], [K.B @ C2, K.A]])
-    Bcl = np.vstack([B1 + B2 @ Dk @ plant.D21, K.B @ plant.D21])
-    Ccl = np.hstack([C1 + plant.D12 @ Dk @ C2, plant.D12 @ K.C])
-    Dcl = plant.D11 + plant.D12 @ Dk @ plant.D21
-    return StateSpace(Acl, Bcl, Ccl, Dcl)
+    """Lower LFT F_l(G, K): w = (r, d, n, s) -> z = (e_hat, u_hat), scaled K (D22 = 0).
+
+    python-control's ``StateSpace.lft``; states (G, K).
+    """
+    return plant.system().lft(K, plant.B2.shape[1], plant.C2.shape[0])
 
 
 def closed_loop_norms(plant: GeneralizedPlant, K: StateSpace) -> tuple[float, float, float]:

@@ -28,7 +28,13 @@ from typing import ClassVar
 import numpy as np
 import scipy.signal
 
-from hystctl.control.statespace import StateSpace, balanced_realization, sos_realization
+from hystctl.control.statespace import (
+    StateSpace,
+    balanced_realization,
+    freqresp_of,
+    sos_realization,
+    ss,
+)
 from hystctl.errors import ConfigError
 
 #: Weight corner / centre frequencies must lie in this range [Hz].  Outside it the
@@ -405,11 +411,11 @@ def _realize_unchecked(spec: BandPassWeight | ButterworthWeight) -> StateSpace:
     sys = sos_realization(sos)
     bal, _ = balanced_realization(sys)
     # normalize the pass-band peak of the whole filter to 1, then apply the gain
-    peak = float(np.max(np.abs(bal.freqresp(_peak_grid(spec))[:, 0, 0])))
+    peak = float(np.max(np.abs(freqresp_of(bal, _peak_grid(spec))[:, 0, 0])))
     if not (math.isfinite(peak) and peak > 0):
         raise ValueError("the realized filter has no finite pass-band peak")
     k = np.sqrt(abs(spec.gain) / peak)
-    return StateSpace(bal.A, bal.B * k, bal.C * k, bal.D * (spec.gain / peak))
+    return ss(bal.A, bal.B * k, bal.C * k, bal.D * (spec.gain / peak))
 
 
 def _peak_grid(spec: BandPassWeight | ButterworthWeight) -> np.ndarray:
@@ -422,7 +428,7 @@ def _peak_grid(spec: BandPassWeight | ButterworthWeight) -> np.ndarray:
 def realize_error_weight(spec: ErrorWeight) -> StateSpace:
     """W_e = gamma_e / (s + eps_e): one state, balanced (b = c = sqrt(gamma_e)), D = 0."""
     b = math.sqrt(spec.gain)
-    return StateSpace([[-spec.pole]], [[b]], [[b]], [[0.0]])
+    return ss([[-spec.pole]], [[b]], [[b]], [[0.0]])
 
 
 @dataclass(frozen=True, eq=False)

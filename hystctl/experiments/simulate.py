@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hystctl.control.controller import KINDS, Controller
+from hystctl.control.plant import plant_system
+from hystctl.control.statespace import StateSpace
 from hystctl.errors import ConfigError, SimulationError
 from hystctl.models.hem import HomogenizedEnergyModel
 from hystctl.models.parameters import TERFENOL_D, HEMParameters, QuadratureSettings
@@ -24,7 +26,6 @@ from hystctl.simulation.closed_loop import (
     ClosedLoopResult,
     LoopSettings,
     SensorNoise,
-    StateSpace,
     StepConvergence,
     loop_scale_factor,
     roundoff_spread,
@@ -238,14 +239,14 @@ def run_simulation(
     rod_params = material or config.material
     rod = (nominal if rod_params == (config.inverse_material or config.material)
            else HomogenizedEnergyModel(rod_params, config.quadrature))
-    return simulate(case, controller, plant, rod, config.reference, config.noise, config.loop,
-                    inverse_model=nominal, initial_state=initial_state)
+    return simulate(case, controller.system, plant, rod, config.reference, config.noise,
+                    config.loop, inverse_model=nominal, initial_state=initial_state)
 
 
 def _plant_and_inverse_model(config: SimulateConfig
                              ) -> tuple[StateSpace, HomogenizedEnergyModel]:
     """The transducer (21) and the nominal model the inverse and kappa are built from."""
-    return (StateSpace(*config.transducer.state_space()),
+    return (plant_system(config.transducer),
             HomogenizedEnergyModel(config.inverse_material or config.material,
                                    config.quadrature))
 
@@ -347,7 +348,7 @@ def _halved_step(config: SimulateConfig, case: str, controller: Controller,
 def _member_setups(config: SimulateConfig, n: int) -> list[MemberSetup]:
     """The ensemble's member setups for ``config`` (:func:`member_setups`)."""
     c = config.checks
-    plant = StateSpace(*config.transducer.state_space())
+    plant = plant_system(config.transducer)
     omega_n = float(np.max(np.abs(np.linalg.eigvals(plant.A))))
     return member_setups(n, config.noise.phase, c.ensemble_perturbation, config.noise.seed,
                          config.reference.magnitude, omega_n)

@@ -112,6 +112,6 @@ def read_controller(path: str | Path, n_inputs: int = 1, n_outputs: int = 1) -> 
             f"(D {D.shape}); expected {n_inputs} input (e [m]) and {n_outputs} output (u [A/m])"
         )
     try:
-        return Controller(A=A, B=B, C=C, D=D, kind=kind, gamma=gamma)
+        return Controller.from_matrices(A=A, B=B, C=C, D=D, kind=kind, gamma=gamma)
     except HystctlError as exc:
         raise DataFormatError(f"{path}: {exc}") from None

@@ -50,6 +50,13 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
+from hystctl.control.statespace import (
+    StateSpace,
+    as_statespace,
+    feedback_loop,
+    sampled_feedback_loop,
+    zoh,
+)
 from hystctl.errors import ConfigError, SimulationError
 from hystctl.models import relay_kernels as kern
 from hystctl.models.hem import HomogenizedEnergyModel, RelayState
@@ -161,65 +168,12 @@ class LoopSettings:
             )
 
 
-@dataclass(frozen=True)
-class StateSpace:
-    """A continuous-time linear system dx/dt = A x + B w, z = C x + D w (SI units).
-
-    Attributes
-    ----------
-    A, B, C, D : ndarray
-        State-space matrices; for the controller w = e [m] and z = u [A/m], for
-        the plant (21) w = v [A/m] and z = y [m].
-    """
-
-    A: np.ndarray
-    B: np.ndarray
-    C: np.ndarray
-    D: np.ndarray
-
-    @classmethod
-    def from_any(cls, system: Any, what: str) -> StateSpace:
-        """Build from an object with A, B, C, D (python-control, scipy) or a 4-tuple."""
-        try:
-            if hasattr(system, "A"):
-                mats = (system.A, system.B, system.C, system.D)
-            else:
-                mats = tuple(system)
-            a, b, c, d = (np.atleast_2d(np.asarray(m, dtype=float)) for m in mats)
-        except (TypeError, ValueError) as exc:
-            raise SimulationError(f"{what}: not a state-space system ({exc})") from None
-        n = a.shape[0]
-        if a.shape != (n, n) or b.shape[0] != n or c.shape[1] != n:
-            raise SimulationError(
-                f"{what}: inconsistent state-space shapes A {a.shape}, B {b.shape}, C {c.shape}"
-            )
-        if d.shape != (c.shape[0], b.shape[1]):
-            raise SimulationError(f"{what}: D has shape {d.shape}; expected "
-                                  f"({c.shape[0]}, {b.shape[1]})")
-        if not all(np.all(np.isfinite(m)) for m in (a, b, c, d)):
-            raise SimulationError(f"{what}: state-space matrices contain NaN or inf")
-        return cls(a, b, c, d)
-
-    def require_siso(self, what: str, input_name: str, output_name: str) -> None:
-        """Raise SimulationError unless the system has one input and one output."""
-        if self.B.shape[1] != 1:
-            raise SimulationError(
-                f"{what} has {self.B.shape[1]} inputs; expected 1 ({input_name})"
-            )
-        if self.C.shape[0] != 1:
-            raise SimulationError(
-                f"{what} has {self.C.shape[0]} outputs; expected 1 ({output_name})"
-            )
-
-
-def zoh(system: StateSpace, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact discretization for a zero-order-held input: (exp(A dt), int_0^dt exp(A s) ds B)."""
-    n, m = system.B.shape
-    big = np.zeros((n + m, n + m))
-    big[:n, :n] = system.A * dt
-    big[:n, n:] = system.B * dt
-    ex = scipy.linalg.expm(big)
-    return ex[:n, :n], ex[:n, n:]
+def _require_siso(system: StateSpace, what: str, input_name: str, output_name: str) -> None:
+    """SimulationError unless ``system`` has one input and one output."""
+    if system.ninputs != 1:
+        raise SimulationError(f"{what} has {system.ninputs} inputs; expected 1 ({input_name})")
+    if system.noutputs != 1:
+        raise SimulationError(f"{what} has {system.noutputs} outputs; expected 1 ({output_name})")
 
 
 def schur_controller(controller: StateSpace, dt: float
@@ -642,20 +596,14 @@ def check_sampled_stability(plant: StateSpace, controller: StateSpace, dt: float
 
 
 def _continuous_stable(plant: StateSpace, controller: StateSpace) -> bool:
-    acl = np.block([[plant.A - plant.B @ controller.D @ plant.C, plant.B @ controller.C],
-                    [-controller.B @ plant.C, controller.A]])
+    acl = feedback_loop(plant, controller).A
     return float(np.max(np.linalg.eigvals(acl).real)) < 0.0
 
 
 def _sampled_radius(plant: StateSpace, controller: StateSpace, dt: float) -> float:
     """Spectral radius of the sampled linear loop (case i) at step ``dt``."""
-    ap, bp = zoh(plant, dt)
-    ac, bc = zoh(controller, dt)
-    cp, cc, dc = plant.C, controller.C, controller.D
-    # x+ = Ap x + Bp u, u = Cc xc + Dc (r - Cp x), xc+ = Ac xc + Bc (r - Cp x)
-    top = np.hstack([ap - bp @ dc @ cp, bp @ cc])
-    bottom = np.hstack([-bc @ cp, ac])
-    return float(np.max(np.abs(np.linalg.eigvals(np.vstack([top, bottom])))))
+    loop = sampled_feedback_loop(plant, controller, dt)[0]
+    return float(np.max(np.abs(np.linalg.eigvals(loop))))
 
 
 def simulate(
@@ -702,10 +650,10 @@ def simulate(
     reference = reference or ReferenceTrajectory()
     noise = noise or SensorNoise()
     settings = settings or LoopSettings()
-    ctrl = StateSpace.from_any(controller, "controller")
-    ctrl.require_siso("controller", "tracking error e [m]", "u [A/m]")
-    plant = StateSpace.from_any(plant, "plant")
-    plant.require_siso("plant", "v [A/m]", "y [m]")
+    ctrl = as_statespace(controller, "controller", SimulationError)
+    _require_siso(ctrl, "controller", "tracking error e [m]", "u [A/m]")
+    plant = as_statespace(plant, "plant", SimulationError)
+    _require_siso(plant, "plant", "v [A/m]", "y [m]")
     if plant.A.shape != (2, 2):
         raise SimulationError(f"plant has {plant.A.shape[0]} states; (21) has 2")
     if not isinstance(model, HomogenizedEnergyModel):
