@@ -30,7 +30,7 @@ import pytest
 PKG = Path(__file__).resolve().parents[1] / "hystctl"
 EDGE_LIBRARIES = {"typer", "h5py", "yaml", "matplotlib", "rich", "click"}
 EDGE_MODULES = {"hystctl.io", "hystctl.figures", "hystctl.cli", "hystctl.experiments"}
-NUMERIC = ["models", "canonical.py", "runtime.py", "inverse.py", "fitting.py", "transducer.py",
+NUMERIC = ["models", "canonical.py", "runtime.py", "inverse.py", "fitting", "transducer.py",
            "control", "simulation", "diagnosis"]
 #: Modules of cli/ that are not commands: the package, the shared app object, the registry.
 CLI_SHARED = {"hystctl.cli", "hystctl.cli.app", "hystctl.cli.commands"}

@@ -1,0 +1,645 @@
+"""Generic bounded least squares of any hysteresis model to M-H and strain-H data.
+
+:class:`FitParameter`, :func:`fit_model`, :class:`FitResult` and :func:`predict`
+work for every :class:`~hystctl.models.base.HysteresisModel` built by a factory
+``build(values) -> model``; diagnosis reuses them for the extended models, and
+:mod:`hystctl.fitting.hem` gives the factories of (14).
+
+Residuals and scaling
+---------------------
+For each experiment the model is run along the measured field history (with
+the measured sample times, so rate-dependent models get their ``dt``).  The
+magnetization residual is ``(M_model - M_data) / range(M)`` and, where strain
+is measured and used, the strain residual is
+``strain_weight * (lambda_model - lambda_data) / range(lambda)``, ranges taken
+over all fit data; both channels are then dimensionless and of equal weight.
+
+Coordinates
+-----------
+``least_squares`` works in coordinates z: ``z = ln p`` for a ``log=True``
+parameter and ``z = p / s`` (``s = |initial|``, or the bound width if the
+initial value is 0) otherwise.  Both make a unit step in z a relative change
+of the parameter, so one finite-difference step suits all.
+
+Finite differences for relay models
+-----------------------------------
+A discretized relay model (14) is piecewise constant in its switching
+thresholds: moving a threshold changes M only when the threshold crosses a
+sampled field value.  A tiny step (scipy's default ~1.5e-8) then sees only the
+smooth part of the response (the weights) and misses the switching part, or
+hits a jump and returns a spike.  The default step therefore moves thresholds
+by a few field samples: ``diff_step = clip(3 * max|dH| / max|H|, 1e-3, 5e-2)``,
+the relative threshold shift that spans about three sample spacings, in z
+units, used as the absolute forward-difference step of every Jacobian of the
+fit (:class:`_Shifted`).  The Jacobian for the
+confidence intervals is recomputed at the solution by central differences with
+step ``max(diff_step, COVARIANCE_STEP)`` (0.1), which averages over many relay
+jumps; with a small step the jump noise inflates J^T J and the intervals come
+out too narrow.
+
+Evaluation lattice (machine-independent fits)
+---------------------------------------------
+On a relay staircase the trust-region path is chaotic: a round-off-level change
+anywhere (data perturbed by 1e-12, the BLAS kernel or thread count inside the
+step's SVD, the order of the residual rows) moves an iterate by ~1e-12, which
+sooner or later moves a threshold across a field sample; from there the paths
+part and the fit stops somewhere else along a flat valley, at a cost a few per
+cent away, enough to flip a diagnosis.  So the model is evaluated only on a
+lattice in z: multiples of ``q``, the power of two at or below ``diff_step / 64``
+(:func:`lattice_spacing`; far below the step that resolves relay jumps, and the
+same for data that differ by round-off), within the bounds; the difference
+step is a multiple of ``q`` too, and the solution is a lattice point (a fit is
+therefore precise to ``q``, a relative 1e-5 to 8e-4 of each parameter).
+The lattice is opt-in (``lattice=None``): diagnosis, whose verdicts compare fits
+of relay models, uses it; a smooth fit to precise data keeps full precision
+(with 0.5 % noise on 600 samples a linear coefficient's 95 % interval is about
+4e-4 wide, as wide as the lattice, which would spoil its coverage).  Two
+paths that differ by round-off then evaluate bit-identical parameters, see
+identical residuals (up to the perturbation of the data itself) and stay
+together; they part only if an iterate falls within their difference of a
+rounding boundary (a 1e-12 change of the data moves the iterates by 1e-10 to
+1e-9, about 1e-6 of the spacing, per coordinate and evaluation).
+
+Confidence and identifiability
+------------------------------
+With the Jacobian J of the scaled residuals in z and s^2 = 2 cost / (m - r)
+(m residuals, r = numerical rank), cov_z = s^2 (J^T J)^+; the 95 % half-width
+of a parameter is ``t_{0.975, m-r} * sqrt(cov_z) * |dp/dz|`` (delta method:
+``dp/dz = p`` for log parameters).  The SVD of J gives the singular values;
+a direction whose singular value relative to the largest is below
+``rcond`` (default 1e-3: the data constrain it a thousand times less than the
+best-determined one, so an O(1) relative change along it changes the cost by
+less than 1e-6 of what the same change does along the best direction) is
+reported as not identifiable, named as the parameter combination
+``prod p_i^{v_i}`` along the right singular vector v, and every parameter that
+loads on it (|v_i| > 0.1) gets ``confidence = None`` with the reason.  A
+parameter whose delta-method interval would reach zero or beyond (half-width
+>= value for a positive parameter) is weakly determined: the symmetric
+interval means nothing, so it is reported as None with that reason too.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import optimize
+
+from hystctl.canonical import canonical_sign
+from hystctl.errors import ConfigError, FitError, HystctlError
+from hystctl.fitting.intervals import (
+    degrees_of_freedom,
+    positive_interval_reason,
+    residual_variance,
+    t_quantile,
+)
+from hystctl.measurements import Experiment
+from hystctl.models.base import HysteresisModel
+
+Build = Callable[[dict[str, float]], HysteresisModel]
+
+
+DEFAULT_RCOND = 1e-3
+"""Relative singular value below which a direction is called not identifiable [1]."""
+
+COVARIANCE_STEP = 0.1
+"""Smallest central-difference step (z units) of the Jacobian behind the intervals [1].
+
+A relay model's residuals carry a staircase of relay jumps; a step of 10 %
+averages over many of them, where a small one makes J^T J too large (the jump
+noise adds to it) and the intervals too narrow."""
+
+LOADING_THRESHOLD = 0.1
+"""|component| of a null direction above which a parameter is said to load on it [1]."""
+
+
+@dataclass(frozen=True)
+class FitParameter:
+    """One fitted parameter.
+
+    Attributes
+    ----------
+    name : str
+        Name passed to the model factory [-].
+    initial : float
+        Starting value [unit of the parameter].
+    lower, upper : float
+        Bounds, ``lower < initial < upper`` [unit of the parameter].
+    log : bool
+        Fit ln(p) (requires ``lower > 0``): for positive scale parameters [-].
+    """
+
+    name: str
+    initial: float
+    lower: float
+    upper: float
+    log: bool = True
+
+    def __post_init__(self) -> None:
+        for attr in ("initial", "lower", "upper"):
+            if not math.isfinite(getattr(self, attr)):
+                raise ConfigError(f"FitParameter {self.name!r}: {attr} must be finite")
+        if not self.lower < self.upper:
+            raise ConfigError(
+                f"FitParameter {self.name!r}: lower = {self.lower!r} must be below "
+                f"upper = {self.upper!r}"
+            )
+        if not self.lower <= self.initial <= self.upper:
+            raise ConfigError(
+                f"FitParameter {self.name!r}: initial = {self.initial!r} is outside "
+                f"[{self.lower!r}, {self.upper!r}]; widen the bounds or move the initial value"
+            )
+        if self.log and self.lower <= 0:
+            raise ConfigError(
+                f"FitParameter {self.name!r}: a log parameter needs lower > 0, got "
+                f"{self.lower!r}; use log=False or a positive bound"
+            )
+
+    # -- coordinates ---------------------------------------------------------------
+    @property
+    def _scale(self) -> float:
+        return abs(self.initial) if self.initial != 0 else (self.upper - self.lower)
+
+    def to_z(self, value: float) -> float:
+        """Fitted coordinate of a parameter value [1]."""
+        return math.log(value) if self.log else value / self._scale
+
+    def from_z(self, z: float) -> float:
+        """Parameter value of a fitted coordinate [unit of the parameter]."""
+        return math.exp(z) if self.log else z * self._scale
+
+    def dvalue_dz(self, value: float) -> float:
+        """dp/dz at ``value`` (delta method) [unit of the parameter]."""
+        return value if self.log else self._scale
+
+
+@dataclass(frozen=True)
+class NullDirection:
+    """A direction of parameter space the data do not determine.
+
+    Attributes
+    ----------
+    relative_singular_value : float
+        Its singular value over the largest one [1].
+    loadings : dict
+        Parameter name -> component of the unit right singular vector [1].
+    combination : str
+        ``prod p_i^{v_i}`` normalized to the largest exponent 1, e.g.
+        ``"C^1 * eta^1 * M_R^-1"``: moving along it leaves the fit unchanged [-].
+    """
+
+    relative_singular_value: float
+    loadings: dict[str, float]
+    combination: str
+
+
+@dataclass(frozen=True)
+class Identifiability:
+    """SVD of the scaled Jacobian and what it says.
+
+    Attributes
+    ----------
+    singular_values : ndarray
+        Singular values of J in the fitted coordinates, decreasing [1].
+    relative_singular_values : ndarray
+        Singular values over the largest [1].
+    rcond : float
+        Threshold on the relative singular value [1].
+    null_directions : list of NullDirection
+        Directions below ``rcond``.
+    notes : list of str
+        Human-readable findings (one sentence each) [-].
+    """
+
+    singular_values: np.ndarray
+    relative_singular_values: np.ndarray
+    rcond: float
+    null_directions: list[NullDirection]
+    notes: list[str]
+
+
+@dataclass(frozen=True)
+class RMSE:
+    """Root-mean-square error of a channel [unit of the channel] and in % of the data range."""
+
+    absolute: float
+    percent: float
+
+    def as_dict(self) -> dict[str, float]:
+        return {"abs": self.absolute, "percent": self.percent}
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """A converged least-squares fit.
+
+    Attributes
+    ----------
+    values : dict
+        Fitted parameter name -> value [unit of the parameter].
+    fixed : dict
+        Parameters held fixed and passed to ``build`` [unit of the parameter].
+    confidence : dict
+        Name -> half-width of the 95 % interval, or None (see ``reasons``).
+    reasons : dict
+        Name -> why its confidence is None [-].
+    singular_values : ndarray
+        Singular values of the scaled Jacobian [1].
+    identifiability : Identifiability
+    covariance : ndarray
+        Covariance of the fitted coordinates z [1].
+    cost : float
+        Final 0.5 * sum of squared scaled residuals [1].
+    converged : bool
+        Always True for a returned result (an unconverged fit raises) [-].
+    nfev : int
+        Model evaluations, Jacobian ones included [-].
+    status : int
+        scipy ``least_squares`` status [-].
+    message : str
+        scipy's termination message [-].
+    residuals : list of ndarray
+        Per experiment, M_model - M_data [A/m].
+    strain_residuals : list of ndarray or None
+        Per experiment, strain_model - strain_data, None where not fitted [1].
+    rmse : dict
+        ``"M"`` (and ``"strain"`` where fitted) -> :class:`RMSE` over all fit data.
+    diff_step : float
+        Finite-difference step used, in z units [1].
+    jacobian : ndarray
+        Central-difference Jacobian of the scaled residuals in z at the solution [1].
+    parameters : tuple of FitParameter
+        The fitted parameters, in Jacobian column order.
+    """
+
+    values: dict[str, float]
+    fixed: dict[str, float]
+    confidence: dict[str, float | None]
+    reasons: dict[str, str]
+    singular_values: np.ndarray
+    identifiability: Identifiability
+    covariance: np.ndarray
+    cost: float
+    converged: bool
+    nfev: int
+    status: int
+    message: str
+    residuals: list[np.ndarray]
+    strain_residuals: list[np.ndarray | None]
+    rmse: dict[str, RMSE]
+    diff_step: float
+    jacobian: np.ndarray = field(repr=False, compare=False)
+    parameters: tuple[FitParameter, ...] = field(repr=False, compare=False)
+    build: Build = field(repr=False, compare=False)
+
+    def weak_directions(self, threshold: float) -> list[NullDirection]:
+        """Directions with relative singular value below ``threshold`` (a looser rcond)."""
+        return identifiability(self.jacobian, self.parameters, threshold).null_directions
+
+    @property
+    def all_values(self) -> dict[str, float]:
+        """Fitted and fixed values together, as passed to ``build``."""
+        return {**self.fixed, **self.values}
+
+    def model(self) -> HysteresisModel:
+        """The fitted model (a fresh instance)."""
+        return self.build(self.all_values)
+
+    def predict(self, experiment: Experiment) -> tuple[np.ndarray, np.ndarray | None]:
+        """The fitted model's M [A/m] and strain [1] along ``experiment``."""
+        return predict(self.model(), experiment)
+
+
+def predict(
+    model: HysteresisModel, experiment: Experiment
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Run ``model`` along ``experiment``'s field and time.
+
+    Returns
+    -------
+    M : ndarray
+        Magnetization [A/m].
+    strain : ndarray or None
+        Magnetostriction [1], None where the model has no strain model.
+    """
+    m = model.magnetization(experiment.field, experiment.time)
+    try:
+        strain = model.strain(m)
+    except NotImplementedError:
+        strain = None
+    return m, strain
+
+
+def rmse(model_values: Sequence[np.ndarray], data: Sequence[np.ndarray]) -> RMSE:
+    """RMSE of pooled samples [unit] and as % of the pooled data range (max - min)."""
+    res = np.concatenate([np.asarray(a) - np.asarray(b) for a, b in zip(model_values, data,
+                                                                          strict=True)])
+    pooled = np.concatenate([np.asarray(b) for b in data])
+    value = float(np.sqrt(np.mean(res**2)))
+    span = float(np.ptp(pooled))
+    return RMSE(value, 100.0 * value / span if span > 0 else math.inf)
+
+
+def default_diff_step(experiments: Sequence[Experiment]) -> float:
+    """Relative finite-difference step that shifts relay thresholds ~3 field samples [1]."""
+    dh = max(float(np.max(np.abs(np.diff(e.field)))) for e in experiments)
+    hmax = max(float(np.max(np.abs(e.field))) for e in experiments)
+    if hmax <= 0:
+        return 1e-3
+    return float(np.clip(3.0 * dh / hmax, 1e-3, 5e-2))
+
+
+class _Objective:
+    """Scaled residual vector of a parameter vector z; counts evaluations."""
+
+    def __init__(self, build, parameters, fixed, experiments, use_strain, strain_weight):
+        self.build = build
+        self.parameters = list(parameters)
+        self.fixed = dict(fixed)
+        self.experiments = list(experiments)
+        self.m_range = float(np.ptp(np.concatenate([e.magnetization for e in experiments])))
+        if self.m_range <= 0:
+            raise FitError("the fit data's magnetization is constant; nothing to fit")
+        strains = [e.strain for e in experiments if e.strain is not None]
+        self.use_strain = bool(use_strain and strains)
+        self.s_range = float(np.ptp(np.concatenate(strains))) if self.use_strain else 0.0
+        if self.use_strain and self.s_range <= 0:
+            self.use_strain = False
+        self.strain_weight = 1.0 if strain_weight is None else float(strain_weight)
+        self.nfev = 0
+
+    def values(self, z: np.ndarray) -> dict[str, float]:
+        return {p.name: p.from_z(float(zi)) for p, zi in zip(self.parameters, z, strict=True)}
+
+    def curves(self, z: np.ndarray):
+        values = self.values(z)
+        try:
+            model = self.build({**self.fixed, **values})
+        except (HystctlError, ValueError) as exc:
+            raise FitError(f"the model cannot be built at {values}: {exc}") from None
+        out = []
+        for e in self.experiments:
+            m, strain = predict(model, e)
+            if not self.use_strain or e.strain is None:
+                strain = None
+            elif strain is None:
+                raise FitError(
+                    f"{type(model).__name__} has no strain model but the data have strain; "
+                    "fit with use_strain = false"
+                )
+            out.append((m, strain))
+        return out
+
+    def __call__(self, z: np.ndarray) -> np.ndarray:
+        self.nfev += 1
+        parts = []
+        for e, (m, strain) in zip(self.experiments, self.curves(z), strict=True):
+            parts.append((m - e.magnetization) / self.m_range)
+            if self.use_strain and strain is not None and e.strain is not None:
+                parts.append(self.strain_weight * (strain - e.strain) / self.s_range)
+        r = np.concatenate(parts)
+        if not np.all(np.isfinite(r)):
+            raise FitError(f"the model gives NaN or inf at {self.values(z)}; tighten the bounds")
+        return r
+
+
+def lattice_spacing(step: float) -> float:
+    """Spacing of the evaluation lattice for a finite-difference step [1].
+
+    The power of two at or below ``step / 64``: it is computed from the data (the
+    step is), so a round-off change of the data must not change it, and a power
+    of two changes only where ``step / 64`` crosses one.
+    """
+    return float(2.0 ** math.floor(math.log2(step / 64.0)))
+
+
+class _Shifted:
+    """The objective in shifted coordinates u = z - shift, evaluated on the lattice.
+
+    A point is rounded to the lattice in absolute z (multiples of ``q``, within the
+    bounds), so it does not depend on the start's last digits.  The Jacobian is a
+    forward difference with a step ``h`` that is itself a multiple of ``q`` (within
+    ``q / 2`` of the requested step; backward where the bound is nearer) in every
+    coordinate: scipy's own "2-point" rule scales a given ``diff_step`` by ``|u|``,
+    which is 0 at the start, where it falls back to a 1.5e-8 step that sees no relay
+    switch.  The last evaluation is reused when scipy asks for the Jacobian there.
+    ``q = 0`` evaluates the points as they are.
+    """
+
+    def __init__(self, objective, shift, lower, upper, step: float, q: float) -> None:
+        self.objective, self.shift, self.lower, self.upper = objective, shift, lower, upper
+        self.q = q
+        self.step = float(np.round(step / q) * q) if q > 0 else step
+        self._last: tuple[bytes, np.ndarray] | None = None
+
+    def snap(self, u: np.ndarray) -> np.ndarray:
+        """The lattice point (absolute z) nearest to u + shift, in the bounds."""
+        z = np.asarray(u, dtype=float) + self.shift
+        if self.q > 0:
+            z = np.round(z / self.q) * self.q
+        return np.clip(z, self.lower, self.upper)
+
+    def _at(self, z: np.ndarray) -> np.ndarray:
+        key = z.tobytes()
+        if self._last is None or self._last[0] != key:
+            self._last = (key, self.objective(z))
+        return self._last[1]
+
+    def __call__(self, u: np.ndarray) -> np.ndarray:
+        return self._at(self.snap(u))
+
+    def jacobian(self, u: np.ndarray) -> np.ndarray:
+        z = self.snap(u)
+        f0 = self._at(z)
+        cols = []
+        for k in range(z.size):
+            h = self.step if z[k] + self.step <= self.upper[k] else -self.step
+            zp = z.copy()
+            zp[k] = np.clip(z[k] + h, self.lower[k], self.upper[k])
+            dz = zp[k] - z[k]
+            cols.append(np.zeros_like(f0) if dz == 0 else (self.objective(zp) - f0) / dz)
+        return np.column_stack(cols)
+
+
+def _central_jacobian(fun, z: np.ndarray, lower, upper, step: float) -> np.ndarray:
+    cols = []
+    for k in range(z.size):
+        h = step  # z is ln p or p/|p0|: the same relative step for every parameter
+        zp, zm = z.copy(), z.copy()
+        zp[k] = min(z[k] + h, upper[k])
+        zm[k] = max(z[k] - h, lower[k])
+        cols.append((fun(zp) - fun(zm)) / (zp[k] - zm[k]))
+    return np.column_stack(cols)
+
+
+def _combination(names: Sequence[str], v: np.ndarray, log: Sequence[bool]) -> str:
+    big = float(np.max(np.abs(v)))
+    terms = []
+    for name, vi, lg in zip(names, v, log, strict=True):
+        if abs(vi) <= LOADING_THRESHOLD * big:
+            continue
+        e = vi / big
+        terms.append(f"{name}^{e:.2g}" if lg else f"{e:+.2g}*{name}")
+    return " * ".join(terms)
+
+
+def identifiability(
+    jacobian: np.ndarray, parameters: Sequence[FitParameter], rcond: float = DEFAULT_RCOND
+) -> Identifiability:
+    """SVD of a Jacobian in fitted coordinates, and its non-identifiable directions."""
+    names = [p.name for p in parameters]
+    _, s, vt = np.linalg.svd(jacobian, full_matrices=False)
+    rel = s / s[0] if s.size and s[0] > 0 else np.zeros_like(s)
+    nulls = []
+    notes = []
+    for k in np.flatnonzero(rel < rcond):
+        v = vt[k]
+        v = canonical_sign(v)  # sign rule of hystctl.canonical: no round-off ties
+        combo = _combination(names, v, [p.log for p in parameters])
+        nulls.append(NullDirection(float(rel[k]), dict(zip(names, map(float, v), strict=True)),
+                                   combo))
+        notes.append(
+            f"not identifiable: the data do not determine {combo} (relative singular value "
+            f"{rel[k]:.1e} < {rcond:g}); fix one of its parameters or fit a combination"
+        )
+    return Identifiability(s, rel, rcond, nulls, notes)
+
+
+def fit_model(
+    build: Build,
+    parameters: Sequence[FitParameter],
+    experiments: Sequence[Experiment],
+    *,
+    use_strain: bool = True,
+    strain_weight: float | None = None,
+    max_nfev: int = 100,
+    fixed: Mapping[str, float] | None = None,
+    diff_step: float | None = None,
+    rcond: float = DEFAULT_RCOND,
+    ftol: float = 1e-8,
+    xtol: float = 1e-8,
+    gtol: float = 1e-8,
+    lattice: float | None = 0.0,
+) -> FitResult:
+    """Fit ``build(values)`` to ``experiments`` by bounded least squares.
+
+    Parameters
+    ----------
+    build : callable
+        ``build({name: value}) -> HysteresisModel``; receives fitted and fixed values.
+    parameters : sequence of FitParameter
+        Parameters to fit, with initial values and bounds.
+    experiments : sequence of Experiment
+        Fit data: field, magnetization, optional time and strain.
+    use_strain : bool
+        Fit strain-H data too where the experiments have it.
+    strain_weight : float or None
+        Weight of the scaled strain residuals relative to the scaled M ones (1 if None).
+    max_nfev : int
+        Most residual evaluations scipy may spend (excluding its Jacobian
+        evaluations); reaching it is a failure.
+    fixed : mapping or None
+        Values held fixed, passed to ``build`` with the fitted ones.
+    diff_step : float or None
+        Finite-difference step in z units; None for :func:`default_diff_step`.
+    rcond : float
+        Relative singular value below which a direction is not identifiable.
+    ftol, xtol, gtol : float
+        scipy ``least_squares`` tolerances.
+    lattice : float or None
+        Spacing in z units of the evaluation lattice (see the module doc,
+        "Evaluation lattice"); None for :func:`lattice_spacing` (the power of two
+        at or below ``diff_step / 64``), 0 (the default) to evaluate the model at
+        scipy's iterates as they are [1].
+
+    Returns
+    -------
+    FitResult
+
+    Raises
+    ------
+    FitError
+        If the fit does not converge (scipy status <= 0, e.g. ``max_nfev``
+        reached), with the final cost; or if the model cannot be evaluated.
+    """
+    parameters = list(parameters)
+    experiments = list(experiments)
+    if not parameters:
+        raise FitError("no parameters to fit; list at least one")
+    if not experiments:
+        raise FitError("no fit data; give at least one experiment")
+    names = [p.name for p in parameters]
+    if len(set(names)) != len(names):
+        raise FitError(f"parameter names repeat: {names}")
+    fixed = dict(fixed or {})
+    clash = set(fixed) & set(names)
+    if clash:
+        raise FitError(f"parameters {sorted(clash)} are both fitted and fixed; choose one")
+    objective = _Objective(build, parameters, fixed, experiments, use_strain, strain_weight)
+    step = default_diff_step(experiments) if diff_step is None else float(diff_step)
+    z0 = np.array([p.to_z(p.initial) for p in parameters])
+    lo = np.array([p.to_z(p.lower) for p in parameters])
+    hi = np.array([p.to_z(p.upper) for p in parameters])
+    # Centre z on the start so scipy's step diff_step * max(1, |z|) is diff_step there.
+    shift = z0.copy()
+    q = lattice_spacing(step) if lattice is None else float(lattice)
+    shifted = _Shifted(objective, shift, lo, hi, step, q)
+    sol = optimize.least_squares(
+        shifted, z0 - shift, bounds=(lo - shift, hi - shift), method="trf",
+        jac=shifted.jacobian, x_scale=1.0, max_nfev=max_nfev, ftol=ftol, xtol=xtol, gtol=gtol,
+    )
+    if sol.status <= 0:
+        raise FitError(
+            f"least squares did not converge after {sol.nfev} evaluations (final cost "
+            f"{sol.cost:.6g}, scipy: {sol.message}); raise max_nfev, improve the initial "
+            "values or fix poorly determined parameters"
+        )
+    z = shifted.snap(sol.x)
+    jac = _central_jacobian(objective, z, lo, hi, max(step, COVARIANCE_STEP))
+    r = objective(z)
+    ident = identifiability(jac, parameters, rcond)
+    m = r.size
+    rank = int(np.sum(ident.relative_singular_values >= rcond))
+    dof = degrees_of_freedom(m, rank)
+    s2 = residual_variance(float(r @ r), dof)
+    cov = s2 * np.linalg.pinv(jac.T @ jac, rcond=rcond**2, hermitian=True)
+    tq = t_quantile(dof)
+    values = objective.values(z)
+    confidence: dict[str, float | None] = {}
+    reasons: dict[str, str] = {}
+    for k, p in enumerate(parameters):
+        null = [d for d in ident.null_directions if abs(d.loadings[p.name]) > LOADING_THRESHOLD]
+        if null:
+            confidence[p.name] = None
+            reasons[p.name] = f"not identifiable: it enters the undetermined combination " \
+                              f"{null[0].combination}"
+            continue
+        half = tq * math.sqrt(max(cov[k, k], 0.0)) * p.dvalue_dz(values[p.name])
+        why = positive_interval_reason(values[p.name], half) if p.log else None
+        if why is not None:
+            confidence[p.name] = None
+            reasons[p.name] = why
+            ident.notes.append(f"{p.name}: {why}")
+        else:
+            confidence[p.name] = half
+    curves = objective.curves(z)
+    residuals = [mm - e.magnetization for e, (mm, _) in zip(experiments, curves, strict=True)]
+    strain_res: list[np.ndarray | None] = [
+        (s - e.strain) if (objective.use_strain and s is not None and e.strain is not None)
+        else None
+        for e, (_, s) in zip(experiments, curves, strict=True)
+    ]
+    errors = {"M": rmse([c[0] for c in curves], [e.magnetization for e in experiments])}
+    pairs = [(s, e.strain) for e, (_, s) in zip(experiments, curves, strict=True)
+             if objective.use_strain and s is not None and e.strain is not None]
+    if pairs:
+        errors["strain"] = rmse([a for a, _ in pairs], [b for _, b in pairs])
+    return FitResult(
+        values=values, fixed=fixed, confidence=confidence, reasons=reasons,
+        singular_values=ident.singular_values, identifiability=ident, covariance=cov,
+        cost=float(sol.cost), converged=True, nfev=objective.nfev, status=int(sol.status),
+        message=str(sol.message), residuals=residuals, strain_residuals=strain_res,
+        rmse=errors, diff_step=step, jacobian=jac, parameters=tuple(parameters), build=build,
+    )
