@@ -295,7 +295,7 @@ def test_text_summary_prints_the_identifiable_combinations(capsys, tmp_path: Pat
 
 
 @pytest.mark.parametrize(("target", "message"), [("plot_fit", "cannot plot"),
-                                               ("write_result", "cannot write")])
+                                               ("fit_result.write", "cannot write")])
 def test_a_plot_or_write_failure_leaves_no_new_file(capsys, tmp_path: Path, quick_result,
                                                     monkeypatch, target, message) -> None:
     cfg, result = quick_result

@@ -35,7 +35,7 @@ from hypothesis.extra import numpy as hnp
 
 from hystctl.cli import main
 from hystctl.errors import DataFormatError
-from hystctl.io.simulation import read_closed_loop_result
+from hystctl.io.results.simulate import read_closed_loop_result
 from tests.test_cli_simulate import write_config, write_pi
 
 REPO = Path(__file__).resolve().parents[1]

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from hystctl import __version__
+from hystctl.errors import DataFormatError
 from hystctl.io.config import config_hash
 from hystctl.io.hdf5 import ORIGINAL_KEY, hdf5_name, read_result, write_result
 
@@ -98,3 +99,26 @@ def test_result_file_is_world_readable(tmp_path: Path) -> None:
     finally:
         os.umask(old)
     assert stat.S_IMODE(path.stat().st_mode) == 0o644
+
+
+# -- the result schemas (hystctl/io/results/) --------------------------------------------
+@pytest.mark.parametrize("name, command", [
+    ("fit", "fit"), ("invert", "invert"), ("synth", "synth"), ("diagnose", "diagnose"),
+    ("study", "study"), ("sweep", "diagnose-sweep")])
+def test_result_readers_refuse_a_file_of_another_command(tmp_path: Path, name: str,
+                                                         command: str) -> None:
+    # Each schema's reader checks the provenance attribute 'command' that write_result
+    # stores: a file another command wrote is one line naming the file and the fix.
+    import importlib
+
+    module = importlib.import_module(f"hystctl.io.results.{name}")
+    foreign = write_result(tmp_path / "x.h5", {"rows": {"a": np.zeros(2)}}, {}, None,
+                           "simulate case-ii")
+    with pytest.raises(DataFormatError) as info:
+        module.read(foreign)
+    message = str(info.value)
+    assert "\n" not in message and str(foreign) in message
+    assert f"not a {command} result" in message and f"'hystctl {command}'" in message
+    own = write_result(tmp_path / "y.h5", {"@attrs": {"k": 1.0}}, {}, None, f"{command} x")
+    if name not in ("study", "sweep"):  # those also need their tables
+        assert module.read(own)["@attrs"]["k"] == 1.0

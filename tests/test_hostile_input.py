@@ -186,8 +186,7 @@ def _stub_diagnose(monkeypatch: pytest.MonkeyPatch, fail: bool) -> None:
     monkeypatch.setattr(cli, "run_diagnose", lambda *a, **k: _Stub())
     monkeypatch.setattr(cli, "plot_diagnosis", plot)
     monkeypatch.setattr(cli, "markdown_summary", lambda r: "# new summary\n")
-    monkeypatch.setattr(cli, "result_tree", lambda r: {})
-    monkeypatch.setattr(cli, "write_result", write)
+    monkeypatch.setattr(cli.diagnose_result, "write", write)
 
 
 def test_3_failed_diagnose_leaves_no_new_figures(tmp_path: Path, capsys,
@@ -222,7 +221,7 @@ def test_3_figures_are_renamed_only_after_the_result(tmp_path: Path, capsys,
         Path(path).write_bytes(b"new result")
         return Path(path)
 
-    monkeypatch.setattr(cli, "write_result", write)
+    monkeypatch.setattr(cli.diagnose_result, "write", write)
     monkeypatch.setattr(cli, "emit", lambda *a, **k: None)
     monkeypatch.setattr(_Stub, "summary", lambda self: {}, raising=False)
     for name in ("cause", "evidence", "holdout", "holdout_reason", "candidates", "also",

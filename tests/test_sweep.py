@@ -25,8 +25,8 @@ from hystctl.diagnosis.generators.jiles_atherton import JASpec
 from hystctl.diagnosis.synthetic import SyntheticSpec
 from hystctl.errors import ConfigError
 from hystctl.experiments.report import build_report
-from hystctl.experiments.sweep import summary_from_tree
 from hystctl.io.hdf5 import read_result, write_result
+from hystctl.io.results import sweep as sweep_result
 
 
 def _row(generator: str, effect: str, cause: str, seed: int = 0) -> dict:
@@ -209,7 +209,7 @@ def test_cli_json_and_result_file(tiny_cli) -> None:
     assert [c.decode() for c in table["cause"]] == [r["cause"] for r in summary["rows"]]
     assert all(json.loads(c) is not None for c in table["candidates"])
     # the file's matrices and verdicts are the command's
-    back = summary_from_tree(tree)
+    back = sweep_result.read(folder / "diagnose-sweep.h5")
     for g, s in summary["generators"].items():
         for key in ("effects", "columns", "matrix", "hits", "runs", "null_runs",
                     "false_positives", "criteria", "confusions"):

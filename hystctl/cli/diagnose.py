@@ -15,14 +15,13 @@ from hystctl.experiments.diagnose import (
     DiagnoseConfig,
     markdown_summary,
     progress_total,
-    result_tree,
     run_diagnose,
 )
 from hystctl.figures.diagnosis import FIGURES, plot_diagnosis
 from hystctl.io.config import load_config
 from hystctl.io.data import read_dataset, write_experiment
 from hystctl.io.files import check_output_folder, staged
-from hystctl.io.hdf5 import write_result
+from hystctl.io.results import diagnose as diagnose_result
 
 
 @app.command()
@@ -51,7 +50,7 @@ def diagnose(
     with staged(*figures, out / "summary.md") as (residuals, fingerprints, static, md):
         plot_diagnosis(result, residuals, fingerprints, static)
         md.write_text(markdown_summary(result), encoding="utf-8")
-        write_result(out / "diagnose.h5", result_tree(result), config, None, "diagnose")
+        diagnose_result.write(out / "diagnose.h5", result, config)
     summary = {**result.summary(), "out": str(out), "figures": [str(p) for p in figures]}
     text = "\n".join([
         f"cause: {result.cause}"

@@ -8,7 +8,7 @@ from pathlib import Path
 import typer
 
 from hystctl.cli.app import app, emit
-from hystctl.experiments.fit import FitConfig, result_tree, run_fit, synthetic_experiments
+from hystctl.experiments.fit import FitConfig, run_fit, synthetic_experiments
 from hystctl.figures.fit import plot_fit
 from hystctl.fitting import hem_combinations, hem_observables
 from hystctl.io.config import load_config
@@ -19,7 +19,7 @@ from hystctl.io.data import (
     read_dataset,
 )
 from hystctl.io.files import check_output, with_figure
-from hystctl.io.hdf5 import write_result
+from hystctl.io.results import fit as fit_result
 
 
 @app.command()
@@ -56,7 +56,7 @@ def fit(
     result = run_fit(config, fit_exps, val_exps, truth=truth, seed=seed)
     # a plotting or writing failure leaves neither new file
     _, png = with_figure(out, lambda p: plot_fit(result, p),
-                         lambda: write_result(out, result_tree(result), config, seed, "fit"))
+                         lambda: fit_result.write(out, result, config, seed))
     summary = result.summary()
     summary["out"] = str(out)
     summary["figure"] = str(png)

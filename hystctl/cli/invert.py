@@ -10,7 +10,7 @@ from hystctl.cli.app import app, emit
 from hystctl.experiments.invert import TIMING_REPEATS, InvertConfig, run_invert
 from hystctl.io.config import load_config
 from hystctl.io.files import check_output, with_figure
-from hystctl.io.hdf5 import write_result
+from hystctl.io.results import invert as invert_result
 
 
 @app.command()
@@ -28,23 +28,10 @@ def invert(
     cfg = load_config(InvertConfig, config)
     result = run_invert(cfg)
     summary = result.summary()
-    tree = {
-        "@attrs": {k: v for k, v in summary.items() if not isinstance(v, dict)},
-        "time": result.time,
-        "target_magnetization": result.target,
-    }
-    for name in ("algorithm1", "exact"):
-        inv = getattr(result, name)
-        tree[name] = {
-            "@attrs": summary[name],
-            "field": inv.field,
-            "magnetization": inv.magnetization,
-            "error": inv.error,
-        }
     # a plotting or writing failure leaves neither new file
     written, figure = with_figure(
         out, lambda p: plot_inverse_errors(result, p),
-        lambda: write_result(out, tree, cfg, seed=None, command="invert"))
+        lambda: invert_result.write(out, result, cfg))
     summary["out"] = str(written)
     summary["figure"] = str(figure)
     a, e = summary["algorithm1"], summary["exact"]

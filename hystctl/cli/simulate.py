@@ -21,7 +21,7 @@ from hystctl.experiments.simulate import (
 )
 from hystctl.io.config import load_config
 from hystctl.io.files import check_output
-from hystctl.io.hdf5 import write_result
+from hystctl.io.results import simulate as simulate_result
 
 #: Exit code of a run that went unstable (its partial result is still written).
 EXIT_UNSTABLE = 3
@@ -142,7 +142,6 @@ def simulate(
 ) -> None:
     """Simulate the milling loop: plant (21) + homogenized energy model + controller."""
     from hystctl.figures.simulation import loops_figure, tracking_figure
-    from hystctl.io.simulation import simulation_tree
 
     check_case(case)
     kind = check_kind(controller)
@@ -152,11 +151,7 @@ def simulate(
     check_output(out, out.with_suffix(".png"), out.with_name(out.stem + "-loops.png"))
     ctrl, source = obtain_controller(cfg, kind, design, controller_file)
     result = run_checked_simulation(cfg, case, ctrl)
-    model = {"material": asdict(cfg.material),
-             "inverse_material": asdict(cfg.inverse_material or cfg.material),
-             "quadrature": asdict(cfg.quadrature), "transducer": asdict(cfg.transducer)}
-    tree = simulation_tree(result, ctrl, kind, source, model)
-    written = write_result(out, tree, cfg, seed=cfg.noise.seed, command=f"simulate {case}")
+    written = simulate_result.write(out, result, ctrl, kind, source, cfg)
     title = (f"{case}, {kind.upper()} controller ({design} design)" if controller_file is None
              else f"{case}, {kind.upper()} controller from {controller_file.name}")
     fig1 = tracking_figure(result, written.with_suffix(".png"), title)

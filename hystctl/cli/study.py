@@ -14,7 +14,7 @@ from hystctl.experiments import study as st
 from hystctl.experiments.simulate import DESIGN_FOR_CASE, SimulateConfig, check_kind
 from hystctl.io.config import load_config
 from hystctl.io.files import check_output
-from hystctl.io.hdf5 import write_result
+from hystctl.io.results import study as study_result
 
 
 def _speed_controllers(cfg: st.StudyConfig, kinds: tuple[str, ...]
@@ -86,7 +86,6 @@ def study(
 ) -> None:
     """Run one study beyond the paper; writes an HDF5 table, a figure and a summary."""
     from hystctl.figures import simulation as figs
-    from hystctl.io.simulation import study_tree
 
     if name not in st.STUDIES:
         raise SimulationError(f"unknown study {name!r}; use one of {', '.join(st.STUDIES)}")
@@ -129,10 +128,10 @@ def study(
         result = st.run_bias(cfg, sim, {k: v[0] for k, v in used.items()})
     # the stroke and scale-factor studies run both controllers whatever --controller says
     kinds = "h2+hinf" if name in ("stroke", "scale-factor") else kind
-    tree = study_tree(name, result.rows, {**result.summary, "controller_kind": kinds}, used)
-    written = write_result(out, tree, {"study": cfg, "simulate": sim},
-                           seed=cfg.mismatch.seed if name == "mismatch" else None,
-                           command=f"study {name}")
+    written = study_result.write(out, name, result.rows,
+                                 {**result.summary, "controller_kind": kinds}, used,
+                                 {"study": cfg, "simulate": sim},
+                                 seed=cfg.mismatch.seed if name == "mismatch" else None)
     stem = written.with_suffix("")
     tol = sim.loop.tolerance * 1e6
     if name == "mismatch":

@@ -7,14 +7,13 @@ from pathlib import Path
 import typer
 
 from hystctl.cli.app import app, emit, progress
-from hystctl.diagnosis.sweep import CATALOGUED, EFFECT_SEED0, GENERATORS, SweepSettings
+from hystctl.diagnosis.sweep import CATALOGUED, GENERATORS, SweepSettings
 from hystctl.errors import ConfigError
 from hystctl.experiments.diagnose import DiagnoseConfig
-from hystctl.experiments.sweep import SweepConfig, markdown, result_tree, run
+from hystctl.experiments.sweep import SweepConfig, markdown, run
 from hystctl.io.config import load_config
 from hystctl.io.files import check_output
-from hystctl.io.hdf5 import write_result
-from hystctl.io.simulation import rows_tree
+from hystctl.io.results import sweep as sweep_result
 
 
 def _generators(value: str) -> tuple[str, ...]:
@@ -56,9 +55,7 @@ def diagnose_sweep(
     config = SweepConfig(settings, load_config(DiagnoseConfig, config_path).diagnose)
     with progress("diagnose-sweep", total=settings.runs()) as advance:
         result = run(config, advance)
-    tree = result_tree(result)
-    tree["rows"] = rows_tree(tree["rows"])
-    write_result(out, tree, config, EFFECT_SEED0, "diagnose-sweep")
+    sweep_result.write(out, result, config)
     summary = {**result.summary(), "out": str(out),
                "rows": [{k: v for k, v in r.items() if k != "candidates"}
                         for r in result.rows]}

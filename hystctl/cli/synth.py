@@ -2,19 +2,16 @@
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import typer
 
 from hystctl.cli.app import app, emit
-from hystctl.control.statespace import freqresp_of
 from hystctl.errors import ConfigError
 from hystctl.experiments.synth import SynthConfig, run_synth
 from hystctl.io.config import load_config
-from hystctl.io.controller import controller_tree
 from hystctl.io.files import check_output, with_figure
-from hystctl.io.hdf5 import write_result
+from hystctl.io.results import synth as synth_result
 
 
 @app.command()
@@ -43,38 +40,15 @@ def synth(
     cfg = load_config(SynthConfig, config)
     result = run_synth(cfg, kind, case, source=config)
     summary = result.summary()
-    a, s, gp = result.analysis, result.synthesis, result.plant
+    a, s = result.analysis, result.synthesis
     f = a.frequency
-    weights = {name: freqresp_of(w, f)[:, 0, 0] for name, w in result.weights.items()}
-    tree = {
-        "@attrs": {"kind": kind, "case": case, "gamma": s.gamma},
-        "controller": controller_tree(s.controller),
-        "plant": {
-            "@attrs": {"u_scale": gp.u_scale, "e_scale": gp.e_scale,
-                       "inputs": "r, d, n, s, u_s", "outputs": "e_hat, u_hat, e_s",
-                       "state_labels": list(gp.state_labels)},
-            "A": gp.A, "B1": gp.B1, "B2": gp.B2, "C1": gp.C1, "C2": gp.C2,
-            "D11": gp.D11, "D12": gp.D12, "D21": gp.D21, "D22": gp.D22,
-        },
-        "state_counts": {"@attrs": dataclasses.asdict(result.counts)},
-        "frequency_response": {
-            "frequency": f, "S": a.S, "Sd": a.Sd, "loop": a.L, "sigma_T": a.sigma_T,
-            **{f"weight_{k}": v for k, v in weights.items()},
-        },
-        "assumptions": {c.name: {"@attrs": dataclasses.asdict(c)} for c in result.assumptions},
-        "riccati": {r.name: {"@attrs": dataclasses.asdict(r)} for r in s.riccati},
-        "summary": {"@attrs": {k: v for k, v in summary.items()
-                               if not isinstance(v, dict)} | {"margins": a.margins}},
-    }
-    if s.history:
-        tree["gamma_search"] = {"gamma": [g for g, _ in s.history],
-                                "feasible": [int(ok) for _, ok in s.history]}
+    weights = result.weight_responses()
     # a plotting or writing failure leaves neither new file
     path, png = with_figure(
         out, lambda p: plot_synthesis(p, f, weights, a.S, a.Sd,
                                       f"{kind.upper()} design, case {case}: "
                                       f"gamma = {s.gamma:.4g}"),
-        lambda: write_result(out, tree, cfg, None, f"synth --{kind} --case {case}"))
+        lambda: synth_result.write(out, result, cfg))
     summary["out"] = str(path)
     summary["figure"] = str(png)
     m = a.margins

@@ -1,12 +1,11 @@
 """One ``hystctl diagnose`` run: diagnose a data set, and package the result as data.
 
-No file I/O: the CLI reads the files and writes the HDF5 tree, the figures and
-the Markdown summary that :func:`result_tree` and :func:`markdown_summary` return.
+No file I/O: the CLI reads the files and writes the figures, the Markdown summary
+of :func:`markdown_summary` and the HDF5 result (:mod:`hystctl.io.results.diagnose`).
 """
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -51,64 +50,6 @@ def progress_total(settings: DiagnosisSettings) -> int:
     """Fits a diagnosis may report to its progress bar: the base, every candidate and the
     candidates tested again on the nonparametric static base [-]."""
     return 1 + len(settings.causes) + len(ON_NONPARAMETRIC)
-
-
-def _fit_group(fit) -> dict:
-    out = {
-        "@attrs": {"cause": fit.cause, "fit_rmse": fit.fit_rmse,
-                   "holdout_rmse": fit.holdout_rmse, "fit_rmse_M_A_per_m": fit.fit_rmse_M,
-                   "holdout_rmse_M_A_per_m": fit.holdout_rmse_M, "nfev": fit.nfev,
-                   "seconds": fit.seconds},
-        "values": {"@attrs": dict(fit.values)},
-        "residuals": {},
-    }
-    for name, (rm, rs) in fit.residuals.items():
-        g = {"M": rm}
-        if rs is not None:
-            g["strain"] = rs
-        out["residuals"][_key(name)] = g
-    return out
-
-
-def _key(name: str) -> str:
-    return name.replace("/", "_")
-
-
-def result_tree(result: DiagnosisResult) -> dict:
-    """The HDF5 tree: summary attributes, base and extended fits, residuals, table."""
-    table = [c.row() for c in result.candidates]
-    tree: dict = {
-        "@attrs": {"cause": result.cause, "evidence": result.evidence, "gain": result.gain,
-                   "gain_channel": result.gain_channel, "regime": result.regime,
-                   "noise_M_A_per_m": result.noise_M, "noise_rho_M": result.noise_rho_M,
-                   "holdout": result.holdout, "holdout_reason": result.holdout_reason,
-                   "training": result.training, "seconds": result.seconds,
-                   "also": [a.cause for a in result.also if a.accepted],
-                   "static_base": result.static_base,
-                   "model_free_evidence_json": json.dumps(
-                       result.summary()["model_free_evidence"], default=finite),
-                   "static_validation_json": json.dumps(
-                       result.summary()["static_validation"], default=finite)},
-        "base": _fit_group(result.base),
-        "extended": _fit_group(result.extended),
-        "candidates": {"table": table},
-        "also": {"table": [a.row() for a in result.also]},
-        "candidate_fits": {},
-        "data": {},
-    }
-    for c in result.candidates:
-        if c.fit is not None:
-            key = c.cause if c.static_base == "parametric" else f"{c.cause}@{c.static_base}"
-            tree["candidate_fits"][key] = _fit_group(c.fit)
-    for e in result.experiments:
-        g = {"H": e.field, "M": e.magnetization}
-        if e.time is not None:
-            g["t"] = e.time
-        if e.strain is not None:
-            g["strain"] = e.strain
-        g["@attrs"] = {"source": e.source, "material": e.material}
-        tree["data"][_key(e.name)] = g
-    return tree
 
 
 def markdown_summary(result: DiagnosisResult) -> str:

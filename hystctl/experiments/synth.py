@@ -11,6 +11,8 @@ import os
 import time
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from hystctl.control.analysis import LoopAnalysis, analyze, frequency_grid
 from hystctl.control.assumptions import AssumptionCheck, check_assumptions, require_assumptions
 from hystctl.control.plant import (
@@ -19,6 +21,7 @@ from hystctl.control.plant import (
     build_generalized_plant,
     state_counts,
 )
+from hystctl.control.statespace import freqresp_of
 from hystctl.control.synthesis import (
     SynthesisResult,
     SynthesisSettings,
@@ -121,6 +124,11 @@ class SynthResult:
     analysis: LoopAnalysis
     h2_reference_hinf: float
     wall_s: float
+
+    def weight_responses(self) -> dict[str, np.ndarray]:
+        """Each weight's complex gain on the analysis grid (``analysis.frequency``) [its unit]."""
+        f = self.analysis.frequency
+        return {name: freqresp_of(w, f)[:, 0, 0] for name, w in self.weights.items()}
 
     def summary(self) -> dict:
         """The ``--json`` summary."""

@@ -1,4 +1,4 @@
-"""HDF5 layout of a ``hystctl simulate`` result.
+"""HDF5 layout of a ``hystctl simulate`` result: :func:`tree` / :func:`write`, :func:`read`.
 
 Groups: ``series`` (t, r, y, y_measured, e, u, H, M, d, one entry per control
 sample, each with a ``unit`` attribute), ``metrics`` (attributes),
@@ -22,8 +22,9 @@ import numpy as np
 
 from hystctl.control.controller import Controller
 from hystctl.errors import DataFormatError, value_repr
+from hystctl.experiments.simulate import SimulateConfig
 from hystctl.io.controller import controller_tree
-from hystctl.io.hdf5 import ATTRS, read_result
+from hystctl.io.hdf5 import ATTRS, read_result, write_result
 from hystctl.simulation.closed_loop import ClosedLoopResult, StepConvergence
 from hystctl.simulation.ensemble import Ensemble
 from hystctl.simulation.settled import SettledMetrics
@@ -34,8 +35,8 @@ SERIES_UNITS = {
 }
 
 
-def simulation_tree(result: ClosedLoopResult, controller: Controller, kind: str,
-                    controller_source: str, model: dict[str, Any]) -> dict[str, Any]:
+def tree(result: ClosedLoopResult, controller: Controller, kind: str,
+         controller_source: str, model: dict[str, Any]) -> dict[str, Any]:
     """The result tree for :func:`hystctl.io.hdf5.write_result`."""
     series: dict[str, Any] = {ATTRS: {"note": "one entry per control sample; H is NaN in "
                                               "case i (no field: linear input relation)"}}
@@ -150,7 +151,7 @@ def read_settled(group: dict[str, Any] | None) -> SettledMetrics | None:
                           np.asarray(group["period_max_error_um"], dtype=float))
 
 
-def read_simulation(path: str | Path) -> dict[str, Any]:
+def read(path: str | Path) -> dict[str, Any]:
     """Read a simulation result: root attrs, ``metrics`` (dict), ``series`` (arrays).
 
     The file is read under the reader policy of :func:`hystctl.io.hdf5.read_result`,
@@ -204,7 +205,7 @@ def read_closed_loop_result(path: str | Path) -> ClosedLoopResult:
     """Read a ``hystctl simulate`` file back into the :class:`ClosedLoopResult` it stored."""
     from hystctl.simulation.closed_loop import ErrorDiagnostics, MillingMetrics
 
-    data = read_simulation(path)
+    data = read(path)
     attrs, series = data["attrs"], data["series"]
     metrics = MillingMetrics(**_fields(
         MillingMetrics, data["metrics"], path, "metrics",
@@ -237,28 +238,17 @@ def _convergence(attrs: dict[str, Any] | None, path: Any) -> StepConvergence | N
                       else int(v) if k == "probes" else float(v))))
 
 
-def rows_tree(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """A list of row dicts as one dataset per column (NaN / "" where a row lacks it)."""
-    columns: list[str] = []
-    for row in rows:
-        columns.extend(k for k in row if k not in columns)
-    out: dict[str, Any] = {ATTRS: {"columns": columns, "rows": len(rows)}}
-    for col in columns:
-        values = [row.get(col) for row in rows]
-        if all(isinstance(v, (bool, int, float)) or v is None for v in values):
-            out[col] = np.array([np.nan if v is None else float(v) for v in values])
-        else:
-            out[col] = np.array(["" if v is None else str(v) for v in values], dtype="S")
-    return out
+def model_attrs(config: SimulateConfig) -> dict[str, Any]:
+    """The ``model`` group's attributes: the rod's and the inverse's materials, quadrature,
+    transducer (SI)."""
+    return {"material": asdict(config.material),
+            "inverse_material": asdict(config.inverse_material or config.material),
+            "quadrature": asdict(config.quadrature), "transducer": asdict(config.transducer)}
 
 
-def study_tree(name: str, rows: list[dict[str, Any]], summary: dict[str, Any],
-               controllers: dict[str, tuple[Controller, str]]) -> dict[str, Any]:
-    """The result tree of one ``hystctl study`` run."""
-    tree: dict[str, Any] = {ATTRS: {"study": name, **{k: v for k, v in summary.items()}},
-                            "rows": rows_tree(rows), "controllers": {}}
-    for label, (ctrl, source) in controllers.items():
-        group = controller_tree(ctrl)
-        group[ATTRS]["source"] = source
-        tree["controllers"][label] = group
-    return tree
+def write(path: str | Path, result: ClosedLoopResult, controller: Controller, kind: str,
+          controller_source: str, config: SimulateConfig) -> Path:
+    """Write the result file atomically (:func:`hystctl.io.hdf5.write_result`)."""
+    return write_result(path, tree(result, controller, kind, controller_source,
+                                   model_attrs(config)), config,
+                        seed=config.noise.seed, command=f"simulate {result.case}")

@@ -1,0 +1,44 @@
+"""HDF5 layout of a ``hystctl invert`` result: :func:`tree` / :func:`write`, :func:`read`.
+
+Root attributes: the scalar summary; ``time`` and ``target_magnetization``; one
+group per inverse (``algorithm1``, ``exact``) with its field, magnetization and
+error d, and its summary as attributes.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from hystctl.experiments.invert import InvertResult
+from hystctl.io.hdf5 import write_result
+from hystctl.io.results.common import read_tree
+
+
+def tree(result: InvertResult) -> dict[str, Any]:
+    """The result tree for :func:`hystctl.io.hdf5.write_result`."""
+    summary = result.summary()
+    out: dict[str, Any] = {
+        "@attrs": {k: v for k, v in summary.items() if not isinstance(v, dict)},
+        "time": result.time,
+        "target_magnetization": result.target,
+    }
+    for name in ("algorithm1", "exact"):
+        inv = getattr(result, name)
+        out[name] = {
+            "@attrs": summary[name],
+            "field": inv.field,
+            "magnetization": inv.magnetization,
+            "error": inv.error,
+        }
+    return out
+
+
+def write(path: str | Path, result: InvertResult, config: Any) -> Path:
+    """Write the result file atomically (:func:`hystctl.io.hdf5.write_result`)."""
+    return write_result(path, tree(result), config, seed=None, command="invert")
+
+
+def read(path: str | Path) -> dict[str, Any]:
+    """The tree of an invert result."""
+    return read_tree(path, "invert")
