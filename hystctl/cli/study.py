@@ -68,35 +68,10 @@ def _speed_controllers(cfg: st.StudyConfig, kinds: tuple[str, ...]
     return out, weights
 
 
-@app.command()
-def study(
-    name: str = typer.Argument(..., help=f"One of: {', '.join(st.STUDIES)}."),
-    config: Path | None = typer.Argument(
-        None, help="YAML config (configs/study.yaml); built-in defaults if omitted."
-    ),
-    controller: str = typer.Option(
-        "h2", "--controller", help="h2 or hinf (milling-50hz, stroke and scale-factor run "
-        "both)."),
-    out: Path | None = typer.Option(
-        None, "--out", help="HDF5 result; default <results_dir>/study-<name>.h5."),
-    controllers: Path | None = typer.Option(
-        None, "--controllers", help="Folder of synth-<kind>-<design>.h5 (overrides the "
-        "simulate config's controllers.results_dir)."),
-    as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
-) -> None:
-    """Run one study beyond the paper; writes an HDF5 table, a figure and a summary."""
-    from hystctl.figures import simulation as figs
-
-    if name not in st.STUDIES:
-        raise SimulationError(f"unknown study {name!r}; use one of {', '.join(st.STUDIES)}")
-    kind = check_kind(controller)
-    cfg = load_config(st.StudyConfig, config)
-    sim = with_results_dir(load_config(SimulateConfig, Path(cfg.simulate_config)), controllers)
-    results_dir = Path(sim.controllers.results_dir)
-    out = out or results_dir / f"study-{name}.h5"
-    check_output(out, out.with_suffix(".png"))
+def _run(name: str, cfg: st.StudyConfig, sim: SimulateConfig, kind: str
+         ) -> tuple[st.StudyResult, dict[str, tuple[Controller, str]]]:
+    """Run study ``name`` with the controllers it needs; (result, controllers used)."""
     used: dict[str, tuple[Controller, str]] = {}
-    figures: list[Path] = []
     if name == "milling-50hz":
         ctrls, weights = _speed_controllers(cfg, ("h2", "hinf"))
         result = st.run_speed(cfg, sim, {k: v[0] for k, v in ctrls.items()}, weights)
@@ -126,12 +101,15 @@ def study(
             except HystctlError:
                 pass  # the case iii rows say so
         result = st.run_bias(cfg, sim, {k: v[0] for k, v in used.items()})
-    # the stroke and scale-factor studies run both controllers whatever --controller says
-    kinds = "h2+hinf" if name in ("stroke", "scale-factor") else kind
-    written = study_result.write(out, name, result.rows,
-                                 {**result.summary, "controller_kind": kinds}, used,
-                                 {"study": cfg, "simulate": sim},
-                                 seed=cfg.mismatch.seed if name == "mismatch" else None)
+    return result, used
+
+
+def _figures(name: str, result: st.StudyResult, cfg: st.StudyConfig, sim: SimulateConfig,
+             kind: str, written: Path) -> list[Path]:
+    """The study's figures beside its result file."""
+    from hystctl.figures import simulation as figs
+
+    figures: list[Path] = []
     stem = written.with_suffix("")
     tol = sim.loop.tolerance * 1e6
     if name == "mismatch":
@@ -159,6 +137,42 @@ def study(
                 run, written.with_name(f"{written.stem}-{label}.png"),
                 f"{label} at {cfg.speed.stroke_frequency:g} Hz (W_r at "
                 f"{cfg.speed.reference_center:g} Hz)"))
+    return figures
+
+
+@app.command()
+def study(
+    name: str = typer.Argument(..., help=f"One of: {', '.join(st.STUDIES)}."),
+    config: Path | None = typer.Argument(
+        None, help="YAML config (configs/study.yaml); built-in defaults if omitted."
+    ),
+    controller: str = typer.Option(
+        "h2", "--controller", help="h2 or hinf (milling-50hz, stroke and scale-factor run "
+        "both)."),
+    out: Path | None = typer.Option(
+        None, "--out", help="HDF5 result; default <results_dir>/study-<name>.h5."),
+    controllers: Path | None = typer.Option(
+        None, "--controllers", help="Folder of synth-<kind>-<design>.h5 (overrides the "
+        "simulate config's controllers.results_dir)."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
+) -> None:
+    """Run one study beyond the paper; writes an HDF5 table, a figure and a summary."""
+    if name not in st.STUDIES:
+        raise SimulationError(f"unknown study {name!r}; use one of {', '.join(st.STUDIES)}")
+    kind = check_kind(controller)
+    cfg = load_config(st.StudyConfig, config)
+    sim = with_results_dir(load_config(SimulateConfig, Path(cfg.simulate_config)), controllers)
+    results_dir = Path(sim.controllers.results_dir)
+    out = out or results_dir / f"study-{name}.h5"
+    check_output(out, out.with_suffix(".png"))
+    result, used = _run(name, cfg, sim, kind)
+    # the stroke and scale-factor studies run both controllers whatever --controller says
+    kinds = "h2+hinf" if name in ("stroke", "scale-factor") else kind
+    written = study_result.write(out, name, result.rows,
+                                 {**result.summary, "controller_kind": kinds}, used,
+                                 {"study": cfg, "simulate": sim},
+                                 seed=cfg.mismatch.seed if name == "mismatch" else None)
+    figures = _figures(name, result, cfg, sim, kind, written)
     summary: dict[str, Any] = {"study": name, "controller": kind, **result.summary,
                                "rows": result.rows, "out": str(written),
                                "figures": [str(f) for f in figures]}

@@ -1592,6 +1592,34 @@ def _fit_extension(cause: str, fp: Fingerprint, setup: _Setup, base: _Base,
     return replace(best, variant=variant, nfev=sum(f.nfev for _, f in fits))
 
 
+def _starts(cause: str, start: dict[str, float], more_starts: Sequence[dict[str, float]],
+            extra_names: list[str], base_values: dict[str, float],
+            log_spreads: Sequence[float]) -> list[dict[str, float]]:
+    """The starts of a refit: ``start`` (the same object, so a later change to it counts)
+    and each of ``more_starts`` that differs from it in a positive extra parameter; for
+    the lognormal density the base solution mapped into (10): the fitted normal's mean
+    and variance, and the same mean at fixed b values (multi-start)."""
+    if cause == "lognormal_coercivity":
+        return [{**start, **st} for st in lognormal_starts(base_values, log_spreads)]
+    starts = [start]
+    for more in more_starts:
+        st = dict(start)
+        st.update({k: v for k, v in more.items() if k in extra_names and v > 0})
+        if st != start:
+            starts.append(st)
+    return starts
+
+
+def _better_of(best, best_params, errors: list[str], other):
+    """(best, its parameters) of the incumbent and ``other`` (a :func:`_best_of_starts`
+    triple, whose errors are appended to ``errors``)."""
+    more, more_params, more_errors = other
+    errors += more_errors
+    if more is not None and (best is None or lower_cost(more, best)):
+        return more, more_params
+    return best, best_params
+
+
 def _fit_one(cause: str, fp: Fingerprint, setup: _Setup, base: _Base, extra,
              more_starts: Sequence[dict[str, float]] = (),
              start_values: dict[str, float] | None = None) -> _Fitted:
@@ -1623,17 +1651,8 @@ def _fit_one(cause: str, fp: Fingerprint, setup: _Setup, base: _Base, extra,
         values.update(strain_fit(cause, base.values, train, quad, static=static))
         return _Fitted(values, 1, _fit_parameters(local_guess, start, extra_names),
                        k_extra=len(extra))
-    starts = [start]
-    for more in more_starts:
-        st = dict(start)
-        st.update({k: v for k, v in more.items() if k in extra_names and v > 0})
-        if st != start:
-            starts.append(st)
-    if cause == "lognormal_coercivity":
-        # the base solution mapped into (10): the fitted normal's mean and variance, and
-        # the same mean at fixed b values (multi-start)
-        starts = [{**start, **st} for st in lognormal_starts(base.values,
-                                                             s.lognormal_log_spreads)]
+    starts = _starts(cause, start, more_starts, extra_names, base.values,
+                     s.lognormal_log_spreads)
     if cause == "thermal_relaxation":
         from hystctl.diagnosis.thermal import scan_start, thermal_parameters
 
@@ -1647,28 +1666,22 @@ def _fit_one(cause: str, fp: Fingerprint, setup: _Setup, base: _Base, extra,
     best, best_params, errors = _best_of_starts(cause, starts, local_guess, names, train,
                                                 quad, fixed, s, static)
     if not replaces and (static is not None or best is None
-                               or not lower_cost(best, base.cost)):
+                         or not lower_cost(best, base.cost)):
         # never worse than the base: the extension nests the base model at its extra
         # parameters' "off" value, so refit from there (base solution mapped in)
         nested = dict(base.values)
         for name in extra_names:
             b = local_guess[name]
             nested[name] = 0.0 if not b.log and b.lower < 0.0 < b.upper else b.lower
-        more, more_params, more_errors = _best_of_starts(
-            cause, [nested], local_guess, names, train, quad, fixed, s, static)
-        errors += more_errors
-        if more is not None and (best is None or lower_cost(more, best)):
-            best, best_params = more, more_params
+        best, best_params = _better_of(best, best_params, errors, _best_of_starts(
+            cause, [nested], local_guess, names, train, quad, fixed, s, static))
     if replaces and static is None and cause == "lognormal_coercivity" and (
             best is None or not lower_cost(best, base.cost)):
         # the mapping from the fitted normal is not exact (a normal truncated at H_c = 0
         # has no lognormal twin): fall back on global starts from the data alone
-        more, more_params, more_errors = _best_of_starts(
+        best, best_params = _better_of(best, best_params, errors, _best_of_starts(
             cause, [{**start, **st} for st in global_lognormal_starts(
-                train, s.lognormal_log_spreads)], local_guess, names, train, quad, fixed, s)
-        errors += more_errors
-        if more is not None and (best is None or lower_cost(more, best)):
-            best, best_params = more, more_params
+                train, s.lognormal_log_spreads)], local_guess, names, train, quad, fixed, s))
     if best is None:
         raise FitError(errors[0])
     best = restarted_fit(lambda v: build_model(cause, v, quad, static=static), best, train,
@@ -1795,6 +1808,42 @@ ON_NONPARAMETRIC = ("rate_dependence", "quartic_magnetostriction", "sensor_delay
                     "sensor_offset")
 
 
+def _with_static_checks(setup: _Setup, settings: DiagnosisSettings, cache: dict):
+    """``setup`` with the static validation, and (report check, its note).
+
+    The static bases are compared on loops they were not fitted to: on the training
+    files for the decision (held-out files steer nothing), on every file for the
+    report.  Computed once and kept in ``cache`` for a redo (no parametric base in it);
+    only the density_shape candidate uses it, so it is not computed when that is not
+    asked for.
+    """
+    if "static" not in cache and DENSITY_SHAPE not in settings.causes:
+        skipped = (None, f"not run ({DENSITY_SHAPE} is not among the causes tested)")
+        cache["static"] = (skipped, skipped)
+    if "static" not in cache:
+        sym = settings.symmetric_density
+        cache["static"] = (validate_static(setup.train, setup.quad, settings.max_nfev, sym),
+                           validate_static(setup.experiments, setup.quad, settings.max_nfev,
+                                           sym))
+    (train_check, _), (report_check, report_note) = cache["static"]
+    setup = replace(setup, static_check=train_check, static_hint=report_check is not None
+                    and report_check.better_base == "nonparametric")
+    return replace(setup, cache=cache), report_check, report_note
+
+
+def _figure_data(base: _Base, extended, candidates: list, quad) -> dict:
+    """What the figures show: per-file signals, the static structure, the untestable."""
+    fp_data = fingerprint_data(base.st + base.sh, extended, quad)
+    try:
+        # the lognormal fingerprint's own view: binned residual per branch (training)
+        centres, up, down, z = static_structure(base.st)
+        fp_data["static"] = {"H": centres, "rising": up, "falling": down, "z": z}
+    except (ValueError, ArithmeticError):
+        pass
+    fp_data["untestable"] = {c.cause: c.reason for c in candidates if c.status == "untestable"}
+    return fp_data
+
+
 def diagnose(
     experiments: Sequence[Experiment],
     settings: DiagnosisSettings | None = None,
@@ -1829,23 +1878,8 @@ def diagnose(
     setup = _prepare(experiments, settings)
     base = fit_base(setup, _extra_starts, tick)
     ev, ev_note = collect_evidence(setup)
-    # the static bases compared on loops they were not fitted to: on the training files
-    # for the decision (held-out files steer nothing), on every file for the report;
-    # like the density fit, computed once and kept for a redo (no parametric base in it)
     cache = {} if _cache is None else _cache
-    if "static" not in cache and DENSITY_SHAPE not in settings.causes:
-        # only the density_shape candidate uses it: not asked for, not computed
-        skipped = (None, f"not run ({DENSITY_SHAPE} is not among the causes tested)")
-        cache["static"] = (skipped, skipped)
-    if "static" not in cache:
-        sym = settings.symmetric_density
-        cache["static"] = (validate_static(setup.train, setup.quad, settings.max_nfev, sym),
-                           validate_static(setup.experiments, setup.quad, settings.max_nfev,
-                                           sym))
-    (train_check, _), (report_check, report_note) = cache["static"]
-    setup = replace(setup, static_check=train_check, static_hint=report_check is not None
-                    and report_check.better_base == "nonparametric")
-    setup = replace(setup, cache=cache)
+    setup, report_check, report_note = _with_static_checks(setup, settings, cache)
     candidates = [_evaluate(c, setup, base, ev, tick) for c in CANDIDATES]
     candidates += _pair_candidates(candidates, setup, base, ev, tick)
     _mark_explains(candidates, settings)
@@ -1888,14 +1922,7 @@ def diagnose(
     gain_channel = float(np.clip(best.gain, 0.0, 1.0)) if best is not None else 0.0
     text = explain(best, accepted + [c for c in np_rows if c.accepted], also,
                    candidates + np_rows, base, extended, ev, settings)
-    fp_data = fingerprint_data(base.st + base.sh, extended, setup.quad)
-    try:
-        # the lognormal fingerprint's own view: binned residual per branch (training)
-        centres, up, down, z = static_structure(base.st)
-        fp_data["static"] = {"H": centres, "rising": up, "falling": down, "z": z}
-    except (ValueError, ArithmeticError):
-        pass
-    fp_data["untestable"] = {c.cause: c.reason for c in candidates if c.status == "untestable"}
+    fp_data = _figure_data(base, extended, candidates, setup.quad)
     return DiagnosisResult(
         cause=cause, evidence=text,
         holdout=[file_label(e) for e in setup.hold], holdout_reason=setup.hold_reason,

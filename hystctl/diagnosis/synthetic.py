@@ -369,6 +369,50 @@ def _rms(a, b, channel, project_on=None):
     return float(np.sqrt(np.mean(d**2)))
 
 
+def _scaled_effect(effect: str, params, conds, clean, target: float, sigma_m: float,
+                   sigma_s: float, spec: SyntheticSpec, rng: np.random.Generator,
+                   strength: dict[str, float]):
+    """The truth with a rate, delay, quartic or offset effect whose RMS change is
+    ``target`` times the noise; its strength goes into ``strength``."""
+    ref = REFERENCE_STRENGTH[effect]
+    if effect == "rate_dependence":
+        # tau dM/dt is a field: the same loop widening needs tau times H / M scale
+        ref = ref * spec.field_scale / spec.magnetization_scale
+    channel = 1 if effect == "quartic_magnetostriction" else 0
+    sigma = sigma_s if channel else sigma_m
+    if effect == "quartic_magnetostriction":
+        mmax = float(np.max(np.abs(np.concatenate([c[0] for c in clean]))))
+        ref = ref * params.magnetoelastic_coupling / mmax**2
+    if effect == "sensor_offset":
+        ref = ref * sigma_m * (1 if rng.uniform() < 0.5 else -1)
+    s = ref
+    for _ in range(4):  # scale the strength until the RMS change hits the target
+        trial = _simulate(_effect_model(effect, params, s), conds)
+        proj = (np.concatenate([c[0] for c in clean]) ** 2
+                if effect == "quartic_magnetostriction" else None)
+        if effect == "thermal_relaxation":
+            # thermal activation also softens every loop, which a refit of the
+            # base model largely absorbs; its own signature is creep in a hold,
+            # so that is what is scaled to the target
+            rms = dwell_creep(trial, clean, conds)
+        else:
+            rms = _rms(trial, clean, channel, proj)
+        if rms <= 0:
+            break
+        ratio = target * sigma / rms
+        s = s * (ratio**2 if effect == "thermal_relaxation" else ratio)
+    truth = _simulate(_effect_model(effect, params, s), conds)
+    if effect == "quartic_magnetostriction":
+        mmax = float(np.max(np.abs(np.concatenate([c[0] for c in clean]))))
+        # gamma_2 M^4 / (gamma_1 M^2) at the largest |M| of the data set [1]
+        strength["quartic_over_quadratic_at_Mmax"] = (
+            s * mmax**2 / params.magnetoelastic_coupling)
+    strength[{"rate_dependence": "time_constant", "sensor_delay": "delay",
+              "quartic_magnetostriction": "quartic_coefficient",
+              "sensor_offset": "offset", "thermal_relaxation": "strength"}[effect]] = s
+    return truth
+
+
 def generate(spec: SyntheticSpec) -> SyntheticDataset:
     """Generate a data set with ``spec.effect`` hidden (see the module docstring)."""
     rng = np.random.default_rng(spec.seed)
@@ -402,42 +446,8 @@ def generate(spec: SyntheticSpec) -> SyntheticDataset:
         # the raw change at the same mean H_c (a refitted normal absorbs nearly all of it)
         target = _rms(truth, clean, 0) / sigma_m if sigma_m > 0 else 0.0
     else:
-        ref = REFERENCE_STRENGTH[effect]
-        if effect == "rate_dependence":
-            # tau dM/dt is a field: the same loop widening needs tau times H / M scale
-            ref = ref * spec.field_scale / spec.magnetization_scale
-        channel = 1 if effect == "quartic_magnetostriction" else 0
-        sigma = sigma_s if channel else sigma_m
-        if effect == "quartic_magnetostriction":
-            mmax = float(np.max(np.abs(np.concatenate([c[0] for c in clean]))))
-            ref = ref * params.magnetoelastic_coupling / mmax**2
-        if effect == "sensor_offset":
-            ref = ref * sigma_m * (1 if rng.uniform() < 0.5 else -1)
-        s = ref
-        for _ in range(4):  # scale the strength until the RMS change hits the target
-            trial = _simulate(_effect_model(effect, params, s), conds)
-            proj = (np.concatenate([c[0] for c in clean]) ** 2
-                    if effect == "quartic_magnetostriction" else None)
-            if effect == "thermal_relaxation":
-                # thermal activation also softens every loop, which a refit of the
-                # base model largely absorbs; its own signature is creep in a hold,
-                # so that is what is scaled to the target
-                rms = dwell_creep(trial, clean, conds)
-            else:
-                rms = _rms(trial, clean, channel, proj)
-            if rms <= 0:
-                break
-            ratio = target * sigma / rms
-            s = s * (ratio**2 if effect == "thermal_relaxation" else ratio)
-        truth = _simulate(_effect_model(effect, params, s), conds)
-        if effect == "quartic_magnetostriction":
-            mmax = float(np.max(np.abs(np.concatenate([c[0] for c in clean]))))
-            # gamma_2 M^4 / (gamma_1 M^2) at the largest |M| of the data set [1]
-            strength["quartic_over_quadratic_at_Mmax"] = (
-                s * mmax**2 / params.magnetoelastic_coupling)
-        strength[{"rate_dependence": "time_constant", "sensor_delay": "delay",
-                  "quartic_magnetostriction": "quartic_coefficient",
-                  "sensor_offset": "offset", "thermal_relaxation": "strength"}[effect]] = s
+        truth = _scaled_effect(effect, params, conds, clean, target, sigma_m, sigma_s,
+                               spec, rng, strength)
     strength["effect_rms_over_noise"] = target
     experiments = []
     for (name, t, h, f, wave), (m, lam) in zip(conds, truth, strict=True):

@@ -468,6 +468,66 @@ def _explain_error(error: str) -> str:
     return "See the message; fix the input and rerun make all."
 
 
+def _diagnostics_parts(case: str, metrics: dict[str, Any], diag: dict[str, Any]) -> list[str]:
+    """Where the error sits, from the run's stored diagnostics."""
+    parts = []
+    u, lo = diag.get("upper_quarter_max_error_um"), diag.get("lower_quarter_max_error_um")
+    if u is not None and lo is not None and math.isfinite(u) and math.isfinite(lo):
+        order = ""
+        if case == "case-iii":
+            order = (": larger at the apogee, as in the paper" if u > lo else
+                     ": larger in the lower quarter, the opposite of the paper's ordering")
+        parts.append(f"peak {_f(u)} um in the upper quarter of the stroke (apogee) and "
+                     f"{_f(lo)} um in the lower quarter (field back towards zero){order}")
+    f, a = diag.get("dominant_frequency_hz"), diag.get("dominant_amplitude_um")
+    st, tn = diag.get("stroke_amplitude_um"), diag.get("tone_amplitude_um")
+    if f is not None and math.isfinite(f):
+        text = (f"after the first period the largest error line (the tone's left out) is "
+                f"{f:.1f} Hz at {_f(a)} um, against {_f(st)} um at the stroke frequency "
+                f"and {_f(tn)} um at the sensor tone")
+        if a is not None and st is not None and a > st and f > 3.0:
+            text += (", so the error is mostly an oscillation, not the stroke-synchronous "
+                     "phase delay the paper describes")
+        parts.append(text)
+    fh, ah = diag.get("hold_dominant_frequency_hz"), diag.get("hold_dominant_amplitude_um")
+    if fh is not None and math.isfinite(fh):
+        parts.append(f"in the hold the largest line is {fh:.1f} Hz at {_f(ah)} um")
+    nt = diag.get("no_tone_max_error_um")
+    if nt is not None and math.isfinite(nt):
+        tol = metrics.get("tolerance_um", 2.0)
+        parts.append(f"without the 60 Hz sensor tone the same run peaks at {_f(nt)} um ("
+                     + ("within" if nt <= tol else "still over") + f" {tol:g} um)")
+    return parts
+
+
+def _case_iii_parts(studies: dict[str, dict[str, Any]] | None, kind: str) -> list[str]:
+    """How the case iii peak moves over the bias and scale-factor studies."""
+    parts = []
+    bias = (studies or {}).get("bias")
+    if bias:
+        peaks = [_row_peak(r) for r in bias["rows"] if r.get("case") == "case-iii"
+                 and "error" not in r and not _unstable(r)
+                 and math.isfinite(r.get("max_error_um", math.nan))]
+        if peaks:
+            parts.append(f"over the bias study's H_0 the case iii peak (ensemble median "
+                         "where not converged) spans "
+                         f"{_f(min(peaks))}-{_f(max(peaks))} um")
+    sf = (studies or {}).get("scale-factor")
+    if sf:
+        mine = [r for r in sf["rows"] if r.get("controller") == kind] or sf["rows"]
+        ok = [r for r in mine if "error" not in r and not _unstable(r)]
+        bad = sorted({f"x{r['factor']:g}" for r in mine if _unstable(r)})
+        if ok:
+            parts.append(f"with kappa x{min(r['factor'] for r in ok):g}-"
+                         f"x{max(r['factor'] for r in ok):g} (bias held) it spans "
+                         f"{_f(min(_row_peak(r) for r in ok))}-"
+                         f"{_f(max(_row_peak(r) for r in ok))} um"
+                         + (" (ensemble medians where not converged)"
+                            if any(_has_ensemble(r) for r in ok) else "")
+                         + (f", unstable at {', '.join(bad)}" if bad else ""))
+    return parts
+
+
 def _explain(case: str, metrics: dict[str, Any] | None, diag: dict[str, Any] | None = None,
              studies: dict[str, dict[str, Any]] | None = None, kind: str = "",
              settled: dict[str, Any] | None = None) -> str:
@@ -488,55 +548,9 @@ def _explain(case: str, metrics: dict[str, Any] | None, diag: dict[str, Any] | N
                      f"settled it peaks at {_f(settled['max_error_um'])} um")
         parts.append(text)
     if diag:
-        u, lo = diag.get("upper_quarter_max_error_um"), diag.get("lower_quarter_max_error_um")
-        if u is not None and lo is not None and math.isfinite(u) and math.isfinite(lo):
-            order = ""
-            if case == "case-iii":
-                order = (": larger at the apogee, as in the paper" if u > lo else
-                         ": larger in the lower quarter, the opposite of the paper's ordering")
-            parts.append(f"peak {_f(u)} um in the upper quarter of the stroke (apogee) and "
-                         f"{_f(lo)} um in the lower quarter (field back towards zero){order}")
-        f, a = diag.get("dominant_frequency_hz"), diag.get("dominant_amplitude_um")
-        st, tn = diag.get("stroke_amplitude_um"), diag.get("tone_amplitude_um")
-        if f is not None and math.isfinite(f):
-            text = (f"after the first period the largest error line (the tone's left out) is "
-                    f"{f:.1f} Hz at {_f(a)} um, against {_f(st)} um at the stroke frequency "
-                    f"and {_f(tn)} um at the sensor tone")
-            if a is not None and st is not None and a > st and f > 3.0:
-                text += (", so the error is mostly an oscillation, not the stroke-synchronous "
-                         "phase delay the paper describes")
-            parts.append(text)
-        fh, ah = diag.get("hold_dominant_frequency_hz"), diag.get("hold_dominant_amplitude_um")
-        if fh is not None and math.isfinite(fh):
-            parts.append(f"in the hold the largest line is {fh:.1f} Hz at {_f(ah)} um")
-        nt = diag.get("no_tone_max_error_um")
-        if nt is not None and math.isfinite(nt):
-            tol = metrics.get("tolerance_um", 2.0)
-            parts.append(f"without the 60 Hz sensor tone the same run peaks at {_f(nt)} um ("
-                         + ("within" if nt <= tol else "still over") + f" {tol:g} um)")
+        parts += _diagnostics_parts(case, metrics, diag)
     if case == "case-iii":
-        bias = (studies or {}).get("bias")
-        if bias:
-            peaks = [_row_peak(r) for r in bias["rows"] if r.get("case") == "case-iii"
-                     and "error" not in r and not _unstable(r)
-                     and math.isfinite(r.get("max_error_um", math.nan))]
-            if peaks:
-                parts.append(f"over the bias study's H_0 the case iii peak (ensemble median "
-                             "where not converged) spans "
-                             f"{_f(min(peaks))}-{_f(max(peaks))} um")
-        sf = (studies or {}).get("scale-factor")
-        if sf:
-            mine = [r for r in sf["rows"] if r.get("controller") == kind] or sf["rows"]
-            ok = [r for r in mine if "error" not in r and not _unstable(r)]
-            bad = sorted({f"x{r['factor']:g}" for r in mine if _unstable(r)})
-            if ok:
-                parts.append(f"with kappa x{min(r['factor'] for r in ok):g}-"
-                             f"x{max(r['factor'] for r in ok):g} (bias held) it spans "
-                             f"{_f(min(_row_peak(r) for r in ok))}-"
-                             f"{_f(max(_row_peak(r) for r in ok))} um"
-                             + (" (ensemble medians where not converged)"
-                                if any(_has_ensemble(r) for r in ok) else "")
-                             + (f", unstable at {', '.join(bad)}" if bad else ""))
+        parts += _case_iii_parts(studies, kind)
         parts.append("the paper gives neither H_0 nor kappa nor its weight gains")
     if not parts:
         return "no diagnostics stored for this run (rerun hystctl simulate)."

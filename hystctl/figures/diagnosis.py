@@ -55,9 +55,16 @@ def plot_diagnosis(result: DiagnosisResult, residuals: str | Path,
     """Write the residuals figure (vs time, vs H, per loop) at ``residuals``, the
     fingerprints figure at ``fingerprints`` and, with ``static``, the static-base
     validation there (a note where the data do not allow one); return the paths."""
-    files = result.fingerprints["files"]
-    paths = []
+    paths = [_residuals_figure(result, Path(residuals)),
+             _fingerprints_figure(result, Path(fingerprints))]
+    if static is not None:
+        paths.append(_static_figure(result, Path(static)))
+    return paths
 
+
+def _residuals_figure(result: DiagnosisResult, path: Path) -> Path:
+    """Residuals of the base model vs time, vs H, and their RMS per loop."""
+    files = result.fingerprints["files"]
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
     offset = 0.0
     for name, d in files.items():
@@ -83,12 +90,12 @@ def plot_diagnosis(result: DiagnosisResult, residuals: str | Path,
     axes[2].legend(fontsize=7)
     fig.suptitle(f"Residuals of the base model; cause: {result.cause}")
     fig.tight_layout()
-    p = Path(residuals)
-    save_png(fig, p, dpi=110)
-    paths.append(p)
+    save_png(fig, path, dpi=110)
+    return path
 
-    fig, ax = plt.subplots(3, 3, figsize=(15, 12))
-    ax = ax.ravel()
+
+def _signal_panels(ax, files: dict) -> None:
+    """Panels 0, 1, 3, 4: residual vs dH/dt, dwell drift, cross-correlation, strain at M."""
     for name, d in files.items():
         if "dHdt" in d:
             ax[0].plot(d["dHdt"], d["residual_M"], ".", ms=1, label=name)
@@ -106,13 +113,17 @@ def plot_diagnosis(result: DiagnosisResult, residuals: str | Path,
     ax[1].set_xlabel("time in dwell [s]")
     ax[1].set_ylabel("M residual drift [A/m]")
     ax[1].set_title("thermal_relaxation: dwell drift vs log time")
-    _energy_panel(ax[2], result)
     ax[3].set_xlabel("lag [s]")
     ax[3].set_ylabel("corr(residual, dH/dt)")
     ax[3].set_title("sensor_delay: residual-input cross-correlation")
     ax[4].set_xlabel("M [A/m]")
     ax[4].set_ylabel("strain - lambda(M) [1]")
     ax[4].set_title("quartic_magnetostriction: strain residual vs M")
+
+
+def _static_panels(ax, result: DiagnosisResult, names: list[str]) -> None:
+    """Panels 5 and 6: the binned static structure and the mean residual per file."""
+    files = result.fingerprints["files"]
     st = result.fingerprints.get("static")
     if st is not None:
         ax[5].plot(st["H"], st["rising"], "o-", ms=3, label="rising branch")
@@ -129,15 +140,10 @@ def plot_diagnosis(result: DiagnosisResult, residuals: str | Path,
     ax[6].set_xticks(np.arange(len(names)), names, rotation=60, fontsize=6, ha="right")
     ax[6].set_ylabel("mean M residual per file [A/m]")
     ax[6].set_title("sensor_offset: mean residual")
-    untestable = result.fingerprints.get("untestable", {})
-    panel_cause = {0: ("rate_dependence", "sensor_delay"), 1: ("thermal_relaxation",),
-                   2: ("rate_dependence",), 3: ("sensor_delay",),
-                   4: ("quartic_magnetostriction",)}
-    for i, causes in panel_cause.items():
-        why = [f"{c}: {untestable[c]}" for c in causes if c in untestable]
-        if why and len(why) == len(causes):
-            ax[i].text(0.5, 0.5, "untestable here\n" + "\n".join(why), ha="center",
-                       va="center", transform=ax[i].transAxes, fontsize=8, wrap=True)
+
+
+def _verdict_panels(ax, result: DiagnosisResult) -> None:
+    """Panels 7 and 8: fingerprints before and after each refit, and every status."""
     rows = [c for c in result.candidates if c.fingerprint is not None]
     labels = [c.cause + ("" if c.static_base == "parametric" else " (np)") for c in rows]
     ax[7].barh(labels, [c.fingerprint for c in rows], label="base")
@@ -154,13 +160,29 @@ def plot_diagnosis(result: DiagnosisResult, residuals: str | Path,
                + f"\n\nchosen: {result.cause}" + (f"\nalso: {', '.join(also)}" if also else "")
                + f"\nstatic base: {result.static_base}", va="top", fontsize=9,
                family="monospace", transform=ax[8].transAxes)
+
+
+def _fingerprints_figure(result: DiagnosisResult, path: Path) -> Path:
+    """One panel per fingerprint (a note where the data leave it untestable), and the verdict."""
+    files = result.fingerprints["files"]
+    fig, ax = plt.subplots(3, 3, figsize=(15, 12))
+    ax = ax.ravel()
+    _signal_panels(ax, files)
+    _energy_panel(ax[2], result)
+    _static_panels(ax, result, list(files))
+    untestable = result.fingerprints.get("untestable", {})
+    panel_cause = {0: ("rate_dependence", "sensor_delay"), 1: ("thermal_relaxation",),
+                   2: ("rate_dependence",), 3: ("sensor_delay",),
+                   4: ("quartic_magnetostriction",)}
+    for i, causes in panel_cause.items():
+        why = [f"{c}: {untestable[c]}" for c in causes if c in untestable]
+        if why and len(why) == len(causes):
+            ax[i].text(0.5, 0.5, "untestable here\n" + "\n".join(why), ha="center",
+                       va="center", transform=ax[i].transAxes, fontsize=8, wrap=True)
+    _verdict_panels(ax, result)
     fig.tight_layout()
-    p = Path(fingerprints)
-    save_png(fig, p, dpi=110)
-    paths.append(p)
-    if static is not None:
-        paths.append(_static_figure(result, Path(static)))
-    return paths
+    save_png(fig, path, dpi=110)
+    return path
 
 
 def _static_figure(result: DiagnosisResult, path: Path) -> Path:

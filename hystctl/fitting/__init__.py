@@ -5,7 +5,7 @@
   (:func:`fit_model`, :class:`FitResult`, :func:`predict`); diagnosis reuses it
   for the extended models.
 * :mod:`~hystctl.fitting.hem`: the homogenized energy model (14) in its
-  identifiable coordinates, and its initial guess.
+  identifiable coordinates.
 * :mod:`~hystctl.fitting.projection`: variable projection (exact amplitudes for a
   density shape) and the global shape search.
 * :mod:`~hystctl.fitting.intervals`: degrees of freedom, residual variance,
@@ -21,7 +21,6 @@ from hystctl.fitting.hem import (
     HEM_SYMBOL_FIELDS,
     hem_combinations,
     hem_density_sum,
-    hem_initial_guess,
     hem_observable_parameters,
     hem_observable_parametrization,
     hem_observables,
@@ -54,12 +53,12 @@ from hystctl.fitting.projection import (
 )
 
 __all__ = [
-    "COVARIANCE_STEP", "DEFAULT_RCOND", "HEM_AMPLITUDE_NAMES", "HEM_FIT_NAMES",
-    "HEM_OBSERVABLE_NAMES", "HEM_SHAPE_NAMES", "HEM_SYMBOL_FIELDS", "LOADING_THRESHOLD",
-    "RMSE", "FitParameter", "FitResult", "HEMVariableProjection", "Identifiability",
-    "NullDirection", "ProjectedFit", "autocorrelation_factor", "default_diff_step",
-    "fit_model", "hem_combinations", "hem_density_sum", "hem_initial_guess",
-    "hem_observable_parameters", "hem_observable_parametrization", "hem_observables",
-    "hem_parametrization", "hem_shape_grid", "identifiability", "lattice_spacing",
-    "loop_coercivity", "positive_interval_reason", "predict", "rmse",
+    "COVARIANCE_STEP", "DEFAULT_RCOND", "FitParameter", "FitResult",
+    "HEMVariableProjection", "HEM_AMPLITUDE_NAMES", "HEM_FIT_NAMES", "HEM_OBSERVABLE_NAMES",
+    "HEM_SHAPE_NAMES", "HEM_SYMBOL_FIELDS", "Identifiability", "LOADING_THRESHOLD",
+    "NullDirection", "ProjectedFit", "RMSE", "autocorrelation_factor", "default_diff_step",
+    "fit_model", "hem_combinations", "hem_density_sum", "hem_observable_parameters",
+    "hem_observable_parametrization", "hem_observables", "hem_parametrization",
+    "hem_shape_grid", "identifiability", "lattice_spacing", "loop_coercivity",
+    "positive_interval_reason", "predict", "rmse"
 ]

@@ -1,4 +1,4 @@
-"""The homogenized energy model (14) as a fit: identifiable parametrizations, initial guess.
+"""The homogenized energy model (14) as a fit: its identifiable parametrizations.
 
 Two coordinate sets: the combinations (C/eta, C*M_R, ...) of :func:`hem_parametrization`
 and the physical observables (chi, M_irr, ...) of :func:`hem_observable_parametrization`,
@@ -7,15 +7,12 @@ which decorrelate the amplitudes from the density widths.
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from dataclasses import replace
 
 import numpy as np
-from scipy import optimize
 
 from hystctl.errors import ConfigError, FitError
-from hystctl.fitting.least_squares import default_diff_step
 from hystctl.measurements import Experiment
 from hystctl.models.base import HysteresisModel
 from hystctl.models.densities import relay_grid
@@ -26,7 +23,7 @@ Build = Callable[[dict[str, float]], HysteresisModel]
 
 
 # -----------------------------------------------------------------------------------
-# The homogenized energy model (14): identifiable parametrization and initial guess
+# The homogenized energy model (14): identifiable parametrization
 # -----------------------------------------------------------------------------------
 
 #: Fitted coordinates of the HEM, in the paper's symbols.
@@ -137,111 +134,6 @@ def loop_coercivity(experiment: Experiment) -> float:
         )
     frac = m[k] / (m[k] - m[k + 1])
     return float(np.mean(np.abs(h[k] + frac * (h[k + 1] - h[k]))))
-
-
-_GRID_COERCIVE = tuple(0.1 * 2.0 ** (k / 2) for k in range(12))
-_GRID_INTERACTION = tuple(0.1 * 2.0 ** (k / 2) for k in range(15))
-
-
-def hem_initial_guess(
-    experiments: Sequence[Experiment],
-    base: HEMParameters,
-    quadrature: QuadratureSettings | None = None,
-    max_samples: int = 600,
-    refine: int = 4,
-    fixed_mean: float | None = None,
-) -> dict[str, float]:
-    """Data-driven starting values of :data:`HEM_FIT_NAMES`.
-
-    The density parameters set the relay thresholds; given them, M is linear in
-    the amplitudes C/eta and C*M_R (see :func:`hem_parametrization`).  So the
-    starting point is a coarse search over (Hc_bar, sqrt(b/2), sqrt(b_bar/2)) on
-    a grid scaled by the loop's coercive field H_coer (zero crossings of M):
-    Hc_bar / H_coer in {0.05, 0.3, 1}, the spreads' standard deviations over
-    H_coer from 0.1 to 6 and from 0.1 to 16 in steps of sqrt(2) (the cost
-    valley in the spreads is narrow: a factor-3 grid misses it).  For the
-    lognormal density the coercive axis is its dimensionless spread, 0.1 to 6.
-    For each candidate the relay history is run once and the two amplitudes follow by linear least
-    squares (variable projection).  The cost has several valleys, so the
-    ``refine`` best grid points are refined by least squares in this projected
-    three-parameter problem, and the lowest wins.  zeta comes from the strain by
-    linear least squares on M^2, or from ``base`` without strain data.  Uses the
-    experiment with the largest field amplitude, subsampled to at most
-    ``max_samples`` samples.  With
-    ``fixed_mean`` the mean coercive field Hc_bar is held at that value [A/m].
-    """
-    exp = max(experiments, key=lambda e: float(np.max(np.abs(e.field))))
-    stride = max(1, int(math.ceil(len(exp) / max_samples)))
-    h = exp.field[::stride]
-    m = exp.magnetization[::stride]
-    time = exp.time[::stride] if exp.time is not None else None
-    hcoer = loop_coercivity(exp)
-    lognormal = base.coercive_density == "lognormal"
-    spread_field = "coercive_log_spread" if lognormal else "coercive_spread"
-
-    def trial_params(theta: np.ndarray) -> HEMParameters:
-        values = np.exp(theta)
-        if mean_fixed is not None:
-            values = np.concatenate(([mean_fixed], values))
-        mean, spread, inter = values
-        return replace(base, coercive_field_mean=float(mean), interaction_spread=float(inter),
-                       kernel_strain=0.0, **{spread_field: float(spread)})
-
-    def projection(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        trial = trial_params(theta)
-        model = HomogenizedEnergyModel(trial, quadrature)
-        mm = model.magnetization(h, time)
-        reversible = model.slope * h + model.offset
-        basis = np.column_stack([
-            reversible / (trial.density_scale / trial.reciprocal_slope),
-            (mm - reversible) / (trial.density_scale * trial.remanence),
-        ])
-        coef, *_ = np.linalg.lstsq(basis, m, rcond=None)
-        return (basis @ coef - m) / span, coef
-
-    span = float(np.ptp(m)) or 1.0
-    candidates = []
-    mean_fixed = None if fixed_mean is None else float(fixed_mean)
-    means = (0.05, 0.3, 1.0) if mean_fixed is None else (None,)
-    for r_mean in means:
-        for r_c in _GRID_COERCIVE:
-            for r_e in _GRID_INTERACTION:
-                spread = r_c if lognormal else 2.0 * (r_c * hcoer) ** 2
-                theta = np.log([spread, 2.0 * (r_e * hcoer) ** 2])
-                if r_mean is not None:
-                    theta = np.concatenate(([math.log(r_mean * hcoer)], theta))
-                res, coef = projection(theta)
-                if np.all(coef > 0):
-                    candidates.append((float(res @ res), theta))
-    if not candidates:
-        raise FitError(
-            f"{exp.source or exp.name}: no starting point with positive slope and jump "
-            "amplitude fits this loop; check the data's sign convention"
-        )
-    # The cost has several valleys; refine the best few grid points in the
-    # projected (3-parameter) problem and keep the lowest.
-    candidates.sort(key=lambda c: c[0])
-    best = None
-    for _, theta in candidates[:refine]:
-        sol = optimize.least_squares(lambda th: projection(th)[0], theta,
-                                     diff_step=default_diff_step([exp]), max_nfev=100)
-        res, coef = projection(sol.x)
-        if np.all(coef > 0) and (best is None or res @ res < best[0]):
-            best = (float(res @ res), sol.x, coef)
-    if best is None:
-        best = (candidates[0][0], candidates[0][1], projection(candidates[0][1])[1])
-    _, theta, (a, c) = best
-    trial = trial_params(theta)
-    guess = hem_combinations(trial)
-    guess["C/eta"], guess["C*M_R"] = float(a), float(c)
-    strains = [(e.magnetization, e.strain) for e in experiments if e.strain is not None]
-    if strains:
-        m2 = np.concatenate([mm**2 for mm, _ in strains])
-        lam = np.concatenate([s for _, s in strains])
-        zeta = float(m2 @ lam / (m2 @ m2))
-        if zeta > 0:
-            guess["zeta"] = zeta
-    return guess
 
 
 # -----------------------------------------------------------------------------------

@@ -507,6 +507,49 @@ def identifiability(
     return Identifiability(s, rel, rcond, nulls, notes)
 
 
+def _parameter_confidence(parameters: Sequence[FitParameter], values: dict[str, float],
+                          ident: Identifiability, cov: np.ndarray, tq: float
+                          ) -> tuple[dict[str, float | None], dict[str, str]]:
+    """Each parameter's 95 % half-width, or None with the reason (null direction, or an
+    interval of a positive parameter that reaches zero); the latter noted in ``ident``."""
+    confidence: dict[str, float | None] = {}
+    reasons: dict[str, str] = {}
+    for k, p in enumerate(parameters):
+        null = [d for d in ident.null_directions if abs(d.loadings[p.name]) > LOADING_THRESHOLD]
+        if null:
+            confidence[p.name] = None
+            reasons[p.name] = f"not identifiable: it enters the undetermined combination " \
+                              f"{null[0].combination}"
+            continue
+        half = tq * math.sqrt(max(cov[k, k], 0.0)) * p.dvalue_dz(values[p.name])
+        why = positive_interval_reason(values[p.name], half) if p.log else None
+        if why is not None:
+            confidence[p.name] = None
+            reasons[p.name] = why
+            ident.notes.append(f"{p.name}: {why}")
+        else:
+            confidence[p.name] = half
+    return confidence, reasons
+
+
+def _residual_curves(objective: _Objective, z: np.ndarray, experiments: Sequence[Experiment]
+                     ) -> tuple[list[np.ndarray], list[np.ndarray | None], dict[str, RMSE]]:
+    """(M residuals, strain residuals or None, RMSE per channel) at the solution ``z``."""
+    curves = objective.curves(z)
+    residuals = [mm - e.magnetization for e, (mm, _) in zip(experiments, curves, strict=True)]
+    strain_res: list[np.ndarray | None] = [
+        (s - e.strain) if (objective.use_strain and s is not None and e.strain is not None)
+        else None
+        for e, (_, s) in zip(experiments, curves, strict=True)
+    ]
+    errors = {"M": rmse([c[0] for c in curves], [e.magnetization for e in experiments])}
+    pairs = [(s, e.strain) for e, (_, s) in zip(experiments, curves, strict=True)
+             if objective.use_strain and s is not None and e.strain is not None]
+    if pairs:
+        errors["strain"] = rmse([a for a, _ in pairs], [b for _, b in pairs])
+    return residuals, strain_res, errors
+
+
 def fit_model(
     build: Build,
     parameters: Sequence[FitParameter],
@@ -607,35 +650,8 @@ def fit_model(
     cov = s2 * np.linalg.pinv(jac.T @ jac, rcond=rcond**2, hermitian=True)
     tq = t_quantile(dof)
     values = objective.values(z)
-    confidence: dict[str, float | None] = {}
-    reasons: dict[str, str] = {}
-    for k, p in enumerate(parameters):
-        null = [d for d in ident.null_directions if abs(d.loadings[p.name]) > LOADING_THRESHOLD]
-        if null:
-            confidence[p.name] = None
-            reasons[p.name] = f"not identifiable: it enters the undetermined combination " \
-                              f"{null[0].combination}"
-            continue
-        half = tq * math.sqrt(max(cov[k, k], 0.0)) * p.dvalue_dz(values[p.name])
-        why = positive_interval_reason(values[p.name], half) if p.log else None
-        if why is not None:
-            confidence[p.name] = None
-            reasons[p.name] = why
-            ident.notes.append(f"{p.name}: {why}")
-        else:
-            confidence[p.name] = half
-    curves = objective.curves(z)
-    residuals = [mm - e.magnetization for e, (mm, _) in zip(experiments, curves, strict=True)]
-    strain_res: list[np.ndarray | None] = [
-        (s - e.strain) if (objective.use_strain and s is not None and e.strain is not None)
-        else None
-        for e, (_, s) in zip(experiments, curves, strict=True)
-    ]
-    errors = {"M": rmse([c[0] for c in curves], [e.magnetization for e in experiments])}
-    pairs = [(s, e.strain) for e, (_, s) in zip(experiments, curves, strict=True)
-             if objective.use_strain and s is not None and e.strain is not None]
-    if pairs:
-        errors["strain"] = rmse([a for a, _ in pairs], [b for _, b in pairs])
+    confidence, reasons = _parameter_confidence(parameters, values, ident, cov, tq)
+    residuals, strain_res, errors = _residual_curves(objective, z, experiments)
     return FitResult(
         values=values, fixed=fixed, confidence=confidence, reasons=reasons,
         singular_values=ident.singular_values, identifiability=ident, covariance=cov,

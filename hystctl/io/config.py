@@ -165,23 +165,14 @@ def from_mapping(cls: type[T], mapping: Any, source: str = "<config>", prefix: s
 
 
 def _coerce(tp: Any, value: Any, source: str, key: str) -> Any:
+    """``value`` of config key ``key`` as type ``tp``; one ConfigError line if it is not one."""
     origin = typing.get_origin(tp)
-    args = typing.get_args(tp)
     if dataclasses.is_dataclass(tp):
         return from_mapping(tp, value, source, prefix=key + ".")
     if origin in (typing.Union, types.UnionType):
-        if value is None and type(None) in args:
-            return None
-        errors = []
-        for arg in args:
-            if arg is type(None):
-                continue
-            try:
-                return _coerce(arg, value, source, key)
-            except ConfigError as exc:
-                errors.append(str(exc))
-        raise ConfigError(errors[0] if errors else f"{source}: key '{key}' has a bad value")
+        return _coerce_union(typing.get_args(tp), value, source, key)
     if origin is typing.Literal:
+        args = typing.get_args(tp)
         if value not in args:
             raise ConfigError(
                 f"{source}: key '{key}' = {value_repr(value)}; use one of "
@@ -191,6 +182,7 @@ def _coerce(tp: Any, value: Any, source: str, key: str) -> Any:
     if origin in (tuple, list):
         if not isinstance(value, (list, tuple)):
             raise ConfigError(f"{source}: key '{key}' must be a list, got {value_repr(value)}")
+        args = typing.get_args(tp)
         inner = args[0] if args else Any
         items = [_coerce(inner, v, source, f"{key}[{i}]") for i, v in enumerate(value)]
         return tuple(items) if origin is tuple else items
@@ -198,38 +190,66 @@ def _coerce(tp: Any, value: Any, source: str, key: str) -> Any:
         if not isinstance(value, dict):
             raise ConfigError(f"{source}: key '{key}' must be a mapping, got {value_repr(value)}")
         return dict(value)
-    if tp is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            value = _parse_float(value, source, key)
+    scalar = _SCALARS.get(tp)
+    return value if scalar is None else scalar(value, source, key)
+
+
+def _coerce_union(args: tuple, value: Any, source: str, key: str) -> Any:
+    """The first member type of a union (``X | None``) that takes ``value``."""
+    if value is None and type(None) in args:
+        return None
+    errors = []
+    for arg in args:
+        if arg is type(None):
+            continue
         try:
-            value = float(value)
-        except OverflowError:
-            value = math.inf
-        if math.isnan(value):
-            raise ConfigError(f"{source}: key '{key}' is NaN; give a number")
-        if abs(value) > MAX_MAGNITUDE:
-            raise ConfigError(f"{source}: key '{key}' = {value:g} is out of range; give a "
-                              f"number of magnitude at most {MAX_MAGNITUDE:g} (SI units)")
-        return value
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            if isinstance(value, float) and value.is_integer() and abs(value) <= MAX_MAGNITUDE:
-                return int(value)
-            raise ConfigError(f"{source}: key '{key}' must be an integer, got {value_repr(value)}")
-        if abs(value) > MAX_MAGNITUDE:
-            raise ConfigError(f"{source}: key '{key}' = {value_repr(value)} is out of range; "
-                              f"give an integer of magnitude at most {MAX_MAGNITUDE:g}")
-        return value
-    if tp is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(
-                f"{source}: key '{key}' must be true or false, got {value_repr(value)}")
-        return value
-    if tp is str:
-        if not isinstance(value, str):
-            raise ConfigError(f"{source}: key '{key}' must be a string, got {value_repr(value)}")
-        return value
+            return _coerce(arg, value, source, key)
+        except ConfigError as exc:
+            errors.append(str(exc))
+    raise ConfigError(errors[0] if errors else f"{source}: key '{key}' has a bad value")
+
+
+def _coerce_float(value: Any, source: str, key: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        value = _parse_float(value, source, key)
+    try:
+        value = float(value)
+    except OverflowError:
+        value = math.inf
+    if math.isnan(value):
+        raise ConfigError(f"{source}: key '{key}' is NaN; give a number")
+    if abs(value) > MAX_MAGNITUDE:
+        raise ConfigError(f"{source}: key '{key}' = {value:g} is out of range; give a "
+                          f"number of magnitude at most {MAX_MAGNITUDE:g} (SI units)")
     return value
+
+
+def _coerce_int(value: Any, source: str, key: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        if isinstance(value, float) and value.is_integer() and abs(value) <= MAX_MAGNITUDE:
+            return int(value)
+        raise ConfigError(f"{source}: key '{key}' must be an integer, got {value_repr(value)}")
+    if abs(value) > MAX_MAGNITUDE:
+        raise ConfigError(f"{source}: key '{key}' = {value_repr(value)} is out of range; "
+                          f"give an integer of magnitude at most {MAX_MAGNITUDE:g}")
+    return value
+
+
+def _coerce_bool(value: Any, source: str, key: str) -> bool:
+    if not isinstance(value, bool):
+        raise ConfigError(
+            f"{source}: key '{key}' must be true or false, got {value_repr(value)}")
+    return value
+
+
+def _coerce_str(value: Any, source: str, key: str) -> str:
+    if not isinstance(value, str):
+        raise ConfigError(f"{source}: key '{key}' must be a string, got {value_repr(value)}")
+    return value
+
+
+#: The scalar field types and their checks; any other annotation passes the value through.
+_SCALARS = {float: _coerce_float, int: _coerce_int, bool: _coerce_bool, str: _coerce_str}
 
 
 def _parse_float(value: Any, source: str, key: str) -> float:

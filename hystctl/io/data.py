@@ -160,6 +160,31 @@ def parse_experiment(text: str, source: str = "<data>", name: str = "data") -> E
         raise _fail(source, 1, "file is empty; expected '# key: value' metadata, a header "
                     "row and at least 10 data rows")
     lines = text.splitlines()
+    metadata, header_line = _metadata(lines, source)
+    header = [c.strip() for c in next(csv.reader([lines[header_line - 1]]))]
+    symbols = _header_symbols(header, source, header_line)
+    rows, row_lines = _rows(lines, header_line, header, symbols, source)
+    data = np.asarray(rows, dtype=float)
+    columns = {sym: data[:, k].copy() for k, sym in enumerate(symbols)}
+    _check_columns(columns, row_lines, source, header_line)
+    field = columns["H"]
+    magnetization = columns["M"] if "M" in columns else columns["B"] / MU0 - field
+    return Experiment(
+        name=metadata.get("experiment") or name,
+        field=field,
+        magnetization=magnetization,
+        time=columns.get("t"),
+        strain=columns.get("strain"),
+        displacement=columns.get("y"),
+        current=columns.get("I"),
+        temperature=columns.get("T"),
+        metadata=metadata,
+        source=source,
+    )
+
+
+def _metadata(lines: list[str], source: str) -> tuple[dict[str, str], int]:
+    """The '# key: value' metadata and the header row's line number (format version checked)."""
     metadata: dict[str, str] = {}
     header_line = None
     for number, raw in enumerate(lines, start=1):
@@ -185,8 +210,11 @@ def parse_experiment(text: str, source: str = "<data>", name: str = "data") -> E
                     f"this hystctl reads version {FORMAT_VERSION}")
     if header_line is None:
         raise _fail(source, len(lines), "no header row; add a header such as 't,H,M,strain'")
+    return metadata, header_line
 
-    header = [c.strip() for c in next(csv.reader([lines[header_line - 1]]))]
+
+def _header_symbols(header: list[str], source: str, header_line: int) -> list[str]:
+    """The column symbols of the header row; H and M (or B) are required, none twice."""
     symbols: list[str] = []
     for cell in header:
         sym = _column_symbol(cell, source, header_line)
@@ -199,7 +227,12 @@ def parse_experiment(text: str, source: str = "<data>", name: str = "data") -> E
     if "M" not in symbols and "B" not in symbols:
         raise _fail(source, header_line, "missing column 'M' (magnetization [A/m]) or 'B' "
                     "(flux density [T]); the format needs one of them")
+    return symbols
 
+
+def _rows(lines: list[str], header_line: int, header: list[str], symbols: list[str],
+          source: str) -> tuple[list[list[float]], list[int]]:
+    """The data rows as numbers, and each row's line number (at least MIN_ROWS rows)."""
     rows: list[list[float]] = []
     row_lines: list[int] = []
     ncol = len(symbols)
@@ -219,9 +252,12 @@ def parse_experiment(text: str, source: str = "<data>", name: str = "data") -> E
     if len(rows) < MIN_ROWS:
         raise _fail(source, header_line, f"only {len(rows)} data rows; a file needs at least "
                     f"{MIN_ROWS}")
+    return rows, row_lines
 
-    data = np.asarray(rows, dtype=float)
-    columns = {sym: data[:, k].copy() for k, sym in enumerate(symbols)}
+
+def _check_columns(columns: dict[str, np.ndarray], row_lines: list[int], source: str,
+                   header_line: int) -> None:
+    """Time strictly increasing; the applied field not constant."""
     if "t" in columns:
         dt = np.diff(columns["t"])
         bad = np.flatnonzero(dt <= 0)
@@ -235,19 +271,6 @@ def parse_experiment(text: str, source: str = "<data>", name: str = "data") -> E
     if float(np.ptp(field)) == 0.0:
         raise _fail(source, header_line, f"column 'H' is constant ({float(field[0])!r} A/m "
                     "on every row); a hysteresis measurement needs a varying applied field")
-    magnetization = columns["M"] if "M" in columns else columns["B"] / MU0 - field
-    return Experiment(
-        name=metadata.get("experiment") or name,
-        field=field,
-        magnetization=magnetization,
-        time=columns.get("t"),
-        strain=columns.get("strain"),
-        displacement=columns.get("y"),
-        current=columns.get("I"),
-        temperature=columns.get("T"),
-        metadata=metadata,
-        source=source,
-    )
 
 
 def _kind(p: Path) -> str:

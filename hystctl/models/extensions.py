@@ -94,8 +94,14 @@ def _segment_residual(h, target, offset, js, m_prev, slope, dt, a, tau, g):
     return h + tau * x + math.copysign(g * math.sqrt(abs(x)), x) - target
 
 
+# Exempt from the size rules (C901, PLR0915): one compiled loop over the samples, whose
+# bracket and secant steps update the relay orientations in place; split into helpers,
+# that state and the bracket would pass through every call of the hot loop.  Checked
+# against the quasi-static model at zero coefficients and against the step-by-step
+# path (tests/test_dynamic_loss.py).
 @numba.njit(cache=True)
-def _sweep_kernel(field, dts, up, down, weights, orient, slope, offset, jump, tau, g, h0):
+def _sweep_kernel(field, dts, up, down, weights, orient, slope, offset, jump,  # noqa: C901, PLR0915
+                  tau, g, h0):
     """Compiled relay sweep; ``orient`` is advanced in place.  Returns (M, h_last).
 
     Invariant (from (8)): after a step to effective field h every relay with

@@ -368,8 +368,13 @@ def algorithm1_full_sum_trajectory(
     return total
 
 
+# Exempt from the size rules (C901, PLR0915): the exact inverse's bracket search and its
+# threshold-by-threshold walk are one compiled loop over the relay state, updated in
+# place; split into helpers, that state would pass through every call of the hot loop.
+# Checked by round trips through the forward model and against invert()
+# (tests/test_inverse.py).
 @njit(cache=True)
-def exact_inverse_step(
+def exact_inverse_step(  # noqa: C901, PLR0915
     thresholds: np.ndarray,
     perm: np.ndarray,
     weights: np.ndarray,
