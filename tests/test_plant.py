@@ -125,3 +125,19 @@ def test_violated_assumptions_are_named() -> None:
         prepare(vary(SynthConfig(), "weights.control", 0.0), "ii")
     with pytest.raises(SynthesisError, match="A2.*error.pole"):
         prepare(vary(SynthConfig(), "weights.error.pole", 0.0), "ii")
+
+
+def test_minimal_realization_of_a_defective_system() -> None:
+    # A Jordan block (defective A: no residues) plus a mode C sees but B cannot reach:
+    # the fallback (python-control's minreal, slycot TB01PD) keeps the 2 states of the
+    # Jordan block.  Reference: the transfer function 1 / (s + 1)^2, by hand; agreement
+    # to rounding (1e-12 relative).
+    import control
+
+    A = np.array([[-1.0, 1.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -3.0]])
+    sys = control.ss(A, [[0.0], [1.0], [0.0]], [[1.0, 0.0, 1.0]], [[0.0]])
+    red = minimal_realization(sys)
+    assert red.nstates == 2
+    f = np.array([0.1, 1.0, 10.0])
+    s = 2j * np.pi * f
+    np.testing.assert_allclose(freqresp_of(red, f)[:, 0, 0], 1.0 / (s + 1.0) ** 2, rtol=1e-12)

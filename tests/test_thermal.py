@@ -94,9 +94,10 @@ def test_creep_direction_and_equilibrium() -> None:
     m_before = model.step(state, 3e3, 0.0)
     m_after = model.step(state, 3e3, 1e30)
     assert m_after > m_before
-    h = 3e3 + model._he
-    inside = np.abs(h) < model._hc
-    x_eq = 1.0 / (1.0 + np.exp(-2.0 * model._hc * h / (TERFENOL_D.reciprocal_slope * 5e5)))
+    h = 3e3 + model.relay_interaction_fields
+    inside = np.abs(h) < model.relay_coercive_fields
+    hc = model.relay_coercive_fields
+    x_eq = 1.0 / (1.0 + np.exp(-2.0 * hc * h / (TERFENOL_D.reciprocal_slope * 5e5)))
     np.testing.assert_allclose(state.x_plus[inside], x_eq[inside], rtol=0, atol=1e-12)
 
 
@@ -131,8 +132,8 @@ def test_bad_parameters() -> None:
 
 def _reference_trajectory(model: ThermalHEM, field: np.ndarray, time: np.ndarray):
     """(6) integrated exactly per step for every relay, no relay skipped (numpy)."""
-    eta, kt, tau = model._args()
-    hc, he, w = model._hc, model._he, model._weights
+    eta, kt, tau = model.switching_constants()
+    hc, he, w = model.relay_coercive_fields, model.relay_interaction_fields, model.relay_weights
     x = model.initial_state(float(field[0])).x_plus.copy()
     dts = np.diff(time, prepend=time[0])
     out = np.empty(field.size)

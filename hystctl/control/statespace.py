@@ -174,46 +174,6 @@ def balanced_realization(sys: StateSpace) -> tuple[StateSpace, np.ndarray]:
     return similarity(sys, T * sign, sign[:, None] * Ti), s
 
 
-def _orth_krylov(A: np.ndarray, B: np.ndarray, tol: float) -> np.ndarray:
-    """Orthonormal basis of the reachable subspace of (A, B) (block Arnoldi, SVD ranks)."""
-    n = A.shape[0]
-    scale = max(np.linalg.norm(A, 2), 1e-300)
-    Q = np.zeros((n, 0))
-    V = B / max(np.linalg.norm(B, 2), 1e-300)
-    thresh = tol
-    while Q.shape[1] < n:
-        for _ in range(2):  # re-orthogonalize
-            V = V - Q @ (Q.T @ V)
-        if V.size == 0:
-            break
-        U, s, _ = np.linalg.svd(V, full_matrices=False)
-        r = int(np.sum(s > thresh))
-        if r == 0:
-            break
-        Qn = U[:, :r]
-        Q = np.hstack([Q, Qn])
-        V = A @ Qn / scale
-    return Q
-
-
-def staircase_minimal(sys: StateSpace, tol: float = 1e-9) -> StateSpace:
-    """Remove uncontrollable, then unobservable states (orthogonal Krylov staircase).
-
-    ``tol`` is relative to the 2-norms of A and B (or C).  When the modes span
-    many decades (here 1e-8 ... 2e4 rad/s) the Krylov sequence loses the slow
-    directions and this *keeps* duplicate modes or *deletes* real slow ones;
-    it is kept as a fallback for defective A and for comparison.
-    """
-    if sys.nstates == 0:
-        return sys
-    Q = _orth_krylov(sys.A, sys.B, tol)
-    red = ss(Q.T @ sys.A @ Q, Q.T @ sys.B, sys.C @ Q, sys.D)
-    if red.nstates == 0:
-        return red
-    Qo = _orth_krylov(red.A.T, red.C.T, tol)
-    return ss(Qo.T @ red.A @ Qo, Qo.T @ red.B, red.C @ Qo, red.D)
-
-
 def _clusters(lam: np.ndarray, tol: float) -> list[np.ndarray]:
     order = np.argsort(lam.real + 1e-3 * lam.imag)
     groups: list[list[int]] = []
@@ -258,13 +218,14 @@ def minimal_realization(sys: StateSpace, tol: float = 1e-8,
     ||C_c|| ||B_c||, so a slow or small mode is never confused with a missing
     one (the failure of a global relative tolerance).  The result is real,
     with 2x2 blocks for complex pairs.  Falls back to
-    :func:`staircase_minimal` when A is defective (ill-conditioned eigenvectors).
+    python-control's ``minreal`` (slycot's staircase, TB01PD) when A is defective
+    (ill-conditioned eigenvectors), where residues are not defined.
     """
     if sys.nstates == 0:
         return sys
     lam, V = np.linalg.eig(sys.A)
     if np.linalg.cond(V) > 1e10:
-        return staircase_minimal(sys, tol)
+        return control.minreal(sys, tol, verbose=False)
     Bm = np.linalg.solve(V, sys.B.astype(complex))
     Cm = sys.C @ V
     blocks_A, blocks_B, blocks_C = [], [], []

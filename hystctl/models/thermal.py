@@ -155,6 +155,13 @@ class ThermalHEM(HysteresisModel):
         Discretization of the densities.
     thermal : ThermalParameters
         kT/V and the attempt time.
+
+    Attributes
+    ----------
+    relay_coercive_fields, relay_interaction_fields : ndarray
+        H_c and H_I of every relay, flattened in the order of ``relay_weights`` [A/m].
+    relay_weights : ndarray
+        The quadrature weights of (14), one per relay [1].
     """
 
     name = "thermal_relaxation"
@@ -179,16 +186,22 @@ class ThermalHEM(HysteresisModel):
             self.base.slope, self.base.offset, self.base.jump_scale,
         )
         n_c, n_e = self.grid.weights.shape
-        self._hc = np.ascontiguousarray(np.repeat(self.grid.coercive_fields, n_e))
-        self._he = np.ascontiguousarray(np.tile(self.grid.interaction_fields, n_c))
-        self._weights = self.base.relays.weights
+        self.relay_coercive_fields = np.ascontiguousarray(
+            np.repeat(self.grid.coercive_fields, n_e))
+        self.relay_interaction_fields = np.ascontiguousarray(
+            np.tile(self.grid.interaction_fields, n_c))
+        self.relay_weights = self.base.relays.weights
+
+    def _relays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.relay_coercive_fields, self.relay_interaction_fields, self.relay_weights
 
     def initial_state(self, field: float = 0.0) -> ThermalState:
         """Populations of the relay model's initial state xi (8): x_+ = (Delta + 1) / 2."""
         relays = self.base.initial_state(field)
         return ThermalState(0.5 * (relays.orientation + 1.0), float(field))
 
-    def _args(self):
+    def switching_constants(self) -> tuple[float, float, float]:
+        """(eta [1], kT/V [A^2/m^2], tau [s]): the constants of the switching rates (6)."""
         p = self.params
         return p.reciprocal_slope, self.thermal.thermal_energy_density, self.thermal.attempt_time
 
@@ -196,8 +209,8 @@ class ThermalHEM(HysteresisModel):
         """Advance to ``field`` [A/m], relaxing over ``dt`` [s]; return M [A/m]."""
         if dt < 0:
             raise ValueError(f"dt = {dt} s must be >= 0 (time must not decrease)")
-        s = _relax(self._hc, self._he, self._weights, state.x_plus, float(field), float(dt),
-                   *self._args())
+        s = _relax(*self._relays(), state.x_plus, float(field), float(dt),
+                   *self.switching_constants())
         state.field = float(field)
         return self.slope * state.field + self.offset + self.jump_scale * s
 
@@ -216,7 +229,7 @@ class ThermalHEM(HysteresisModel):
             raise ValueError("time must be non-decreasing")
         st = self.initial_state(float(field[0])) if state is None else state.copy()
         out = np.empty_like(field)
-        _trajectory(self._hc, self._he, self._weights, st.x_plus, field, dts, *self._args(),
+        _trajectory(*self._relays(), st.x_plus, field, dts, *self.switching_constants(),
                     self.slope, self.offset, self.jump_scale, out)
         return out
 
