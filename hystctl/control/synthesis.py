@@ -501,7 +501,7 @@ def hinf_synthesis(plant: GeneralizedPlant, settings: SynthesisSettings | None =
         # gamma_max is 1.01 x the H2 design's norm, usually within 25 % of the optimum,
         # so one test gives a bracket of ratio 1.25 (8 bisection
         # steps to rel_tol 1e-3) instead of the ~4 + 13 that geometric bisection spends
-        # from gamma_max * 1e-4 (measured on the default plant: 16 -> 10 tests).
+        # from gamma_max * 1e-4.
         floor = hi * 1e-4
         factor = 0.8
         while True:

@@ -46,12 +46,10 @@ BIAS = 0.35
 GENERATOR_QUADRATURE = QuadratureSettings(128, 128, 8, 4.0)
 
 #: Range of b of (10) for a hidden ``lognormal_coercivity`` [1].  A normal density (9)
-#: refitted to noise-free lognormal data absorbs nearly all of the change (raw RMS
-#: 40-80 noise sigmas): what it cannot absorb, measured on the 64 x 64 diagnosis grid
-#: at seeds 1001/1002, is 0.27-0.37 sigma at b = 0.4-0.6 (the grid's own floor on
-#: normal data is 0.16-0.25 sigma, so the effect is about 0.2 sigma: below the floor,
-#: not moderate) and 0.39-0.73 sigma at b = 0.8-1.0.  This range hides it where it is
-#: subtle but above the floor; the README reports both ranges.
+#: refitted to lognormal data absorbs nearly all of the change; for b below about 0.7
+#: what it cannot absorb is below the 64 x 64 diagnosis grid's own staircase floor on
+#: normal data, so no diagnosis could see it.  This range hides the effect where it is
+#: subtle but above that floor (the measured margins: docs/diagnosis.md).
 LOGNORMAL_SPREAD_RANGE = (0.7, 1.0)
 
 

@@ -351,6 +351,25 @@ def default_diff_step(experiments: Sequence[Experiment]) -> float:
     return float(np.clip(3.0 * dh / hmax, 1e-3, 5e-2))
 
 
+def residual_scales(experiments: Sequence[Experiment], use_strain: bool,
+                    strain_weight: float | None) -> tuple[float, bool, float, float]:
+    """(range of M [A/m], whether strain is fitted, range of strain [1], its weight [1]).
+
+    The residual scaling of every fit (module doc, "Residuals and scaling"): ranges over
+    all fit data; strain is fitted only where asked for, present and not constant.
+    """
+    m_range = float(np.ptp(np.concatenate([np.asarray(e.magnetization, float)
+                                           for e in experiments])))
+    if m_range <= 0:
+        raise FitError("the fit data's magnetization is constant; nothing to fit")
+    strains = [e.strain for e in experiments if e.strain is not None]
+    fitted = bool(use_strain and strains)
+    s_range = float(np.ptp(np.concatenate(strains))) if fitted else 0.0
+    if fitted and s_range <= 0:
+        fitted = False
+    return m_range, fitted, s_range, 1.0 if strain_weight is None else float(strain_weight)
+
+
 class _Objective:
     """Scaled residual vector of a parameter vector z; counts evaluations."""
 
@@ -359,15 +378,8 @@ class _Objective:
         self.parameters = list(parameters)
         self.fixed = dict(fixed)
         self.experiments = list(experiments)
-        self.m_range = float(np.ptp(np.concatenate([e.magnetization for e in experiments])))
-        if self.m_range <= 0:
-            raise FitError("the fit data's magnetization is constant; nothing to fit")
-        strains = [e.strain for e in experiments if e.strain is not None]
-        self.use_strain = bool(use_strain and strains)
-        self.s_range = float(np.ptp(np.concatenate(strains))) if self.use_strain else 0.0
-        if self.use_strain and self.s_range <= 0:
-            self.use_strain = False
-        self.strain_weight = 1.0 if strain_weight is None else float(strain_weight)
+        self.m_range, self.use_strain, self.s_range, self.strain_weight = residual_scales(
+            self.experiments, use_strain, strain_weight)
         self.nfev = 0
 
     def values(self, z: np.ndarray) -> dict[str, float]:

@@ -11,6 +11,7 @@ from scipy import optimize
 
 from hystctl.errors import ConfigError, FitError
 from hystctl.fitting.hem import loop_coercivity
+from hystctl.fitting.least_squares import residual_scales
 from hystctl.measurements import Experiment
 from hystctl.models.base import HysteresisModel
 from hystctl.models.hem import HomogenizedEnergyModel
@@ -97,15 +98,8 @@ class HEMVariableProjection:
         self.experiments = list(experiments)
         self.fixed = {k: float(v) for k, v in (fixed or {}).items() if k in HEM_AMPLITUDE_NAMES}
         self.m_data = [np.asarray(e.magnetization, float) for e in self.experiments]
-        self.m_range = float(np.ptp(np.concatenate(self.m_data)))
-        if self.m_range <= 0:
-            raise FitError("the fit data's magnetization is constant; nothing to fit")
-        strains = [e.strain for e in self.experiments if e.strain is not None]
-        self.use_strain = bool(use_strain and strains)
-        self.s_range = float(np.ptp(np.concatenate(strains))) if self.use_strain else 0.0
-        if self.use_strain and self.s_range <= 0:
-            self.use_strain = False
-        self.strain_weight = 1.0 if strain_weight is None else float(strain_weight)
+        self.m_range, self.use_strain, self.s_range, self.strain_weight = residual_scales(
+            self.experiments, use_strain, strain_weight)
         self.nfev = 0
         self._spread_field = ("coercive_log_spread" if base.coercive_density == "lognormal"
                               else "coercive_spread")

@@ -237,9 +237,21 @@ def relay_sweep(
 
 
 class _Wrapper(HysteresisModel):
-    """Shared plumbing: delegate strain and parameters to the wrapped model."""
+    """Shared plumbing: delegate the state, the response, strain and parameters to the
+    wrapped model; an extension overrides what it changes."""
 
     inner: HysteresisModel
+
+    def initial_state(self, field: float = 0.0) -> Any:
+        return self.inner.initial_state(field)
+
+    def step(self, state: Any, field: float, dt: float = 0.0) -> float:
+        return self.inner.step(state, field, dt)
+
+    def magnetization(
+        self, field: np.ndarray, time: np.ndarray | None = None, state: Any | None = None
+    ) -> np.ndarray:
+        return self.inner.magnetization(field, time, state)
 
     def strain(self, magnetization: np.ndarray) -> np.ndarray:
         return self.inner.strain(magnetization)
@@ -473,17 +485,6 @@ class QuarticMagnetostriction(_Wrapper):
         self.inner = inner
         self.quartic_coefficient = float(quartic_coefficient)
 
-    def initial_state(self, field: float = 0.0) -> Any:
-        return self.inner.initial_state(field)
-
-    def step(self, state: Any, field: float, dt: float = 0.0) -> float:
-        return self.inner.step(state, field, dt)
-
-    def magnetization(
-        self, field: np.ndarray, time: np.ndarray | None = None, state: Any | None = None
-    ) -> np.ndarray:
-        return self.inner.magnetization(field, time, state)
-
     def strain(self, magnetization: np.ndarray) -> np.ndarray:
         m = np.asarray(magnetization, dtype=float)
         return self.inner.strain(m) + self.quartic_coefficient * m**4
@@ -510,9 +511,6 @@ class SensorOffset(_Wrapper):
             raise ValueError("offset must be finite [A/m]")
         self.inner = inner
         self.offset = float(offset)
-
-    def initial_state(self, field: float = 0.0) -> Any:
-        return self.inner.initial_state(field)
 
     def step(self, state: Any, field: float, dt: float = 0.0) -> float:
         return self.inner.step(state, field, dt) + self.offset
