@@ -22,6 +22,7 @@ import numpy as np
 import typer
 
 from hystctl.errors import ConfigError, HystctlError, value_repr
+from hystctl.io.results.fit import FittedModel, read_model
 
 if TYPE_CHECKING:
     from hystctl.control.controller import Controller
@@ -206,3 +207,13 @@ def synthesize_controller(synth_config: Path, kind: str, design: str) -> tuple[C
     result = run_synth(load_config(SynthConfig, path), kind, design, source=path)
     where = str(synth_config) if path else "built-in synth defaults"
     return result.synthesis.controller, f"synthesized in-process ({kind}, case {design}, {where})"
+
+
+#: ``--model PATH`` of the commands that take a material.
+MODEL_HELP = ("A 'hystctl fit' result whose fitted model replaces the config's material; "
+              "the result records the file and its SHA-256.")
+
+
+def fitted_model(path: Path | None) -> FittedModel | None:
+    """The fitted model of ``--model PATH`` (None without the option); one line if bad."""
+    return None if path is None else read_model(path)

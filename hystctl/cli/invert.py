@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
 from pathlib import Path
 
 import typer
 
-from hystctl.cli.app import app, emit
+from hystctl.cli.app import MODEL_HELP, app, emit, fitted_model
 from hystctl.experiments.invert import TIMING_REPEATS, InvertConfig, run_invert
 from hystctl.io.config import load_config
 from hystctl.io.files import check_output, with_figure
@@ -19,6 +21,7 @@ def invert(
         None, help="YAML config (configs/invert.yaml); built-in defaults if omitted."
     ),
     out: Path = typer.Option(Path("results/invert.h5"), "--out", help="HDF5 result file."),
+    model: Path | None = typer.Option(None, "--model", help=MODEL_HELP),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
 ) -> None:
     """Target sine magnetization -> inverse -> forward model: error d of both inverses."""
@@ -26,12 +29,16 @@ def invert(
 
     check_output(out, out.with_suffix(".png"))
     cfg = load_config(InvertConfig, config)
-    result = run_invert(cfg)
+    fitted = fitted_model(model)
+    result = run_invert(cfg, None if fitted is None else fitted.params)
     summary = result.summary()
+    attrs = {} if fitted is None else {
+        **fitted.provenance(), "material_json": json.dumps(dataclasses.asdict(fitted.params))}
+    summary.update(attrs)
     # a plotting or writing failure leaves neither new file
     written, figure = with_figure(
         out, lambda p: plot_inverse_errors(result, p),
-        lambda: invert_result.write(out, result, cfg))
+        lambda: invert_result.write(out, result, cfg, attrs))
     summary["out"] = str(written)
     summary["figure"] = str(figure)
     a, e = summary["algorithm1"], summary["exact"]

@@ -3,13 +3,20 @@
 from __future__ import annotations
 
 import sys
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
 import typer
 
-from hystctl.cli.app import app, emit, obtain_controller, with_results_dir
+from hystctl.cli.app import (
+    MODEL_HELP,
+    app,
+    emit,
+    fitted_model,
+    obtain_controller,
+    with_results_dir,
+)
 from hystctl.experiments.simulate import (
     DESIGN_FOR_CASE,
     PAPER_RESULTS,
@@ -138,6 +145,7 @@ def simulate(
     out: Path | None = typer.Option(
         None, "--out", help="HDF5 result; default <results_dir>/sim-<case>-<kind>.h5."
     ),
+    model: Path | None = typer.Option(None, "--model", help=MODEL_HELP),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
 ) -> None:
     """Simulate the milling loop: plant (21) + homogenized energy model + controller."""
@@ -146,18 +154,22 @@ def simulate(
     check_case(case)
     kind = check_kind(controller)
     cfg = with_results_dir(load_config(SimulateConfig, config), controllers)
+    fitted = fitted_model(model)
+    if fitted is not None:  # the rod; the inverse too unless the config names its own
+        cfg = replace(cfg, material=fitted.params)
+    attrs = {} if fitted is None else fitted.provenance()
     design = DESIGN_FOR_CASE[case]
     out = out or Path(cfg.controllers.results_dir) / f"sim-{case}-{kind}.h5"
     check_output(out, out.with_suffix(".png"), out.with_name(out.stem + "-loops.png"))
     ctrl, source = obtain_controller(cfg, kind, design, controller_file)
     result = run_checked_simulation(cfg, case, ctrl)
-    written = simulate_result.write(out, result, ctrl, kind, source, cfg)
+    written = simulate_result.write(out, result, ctrl, kind, source, cfg, attrs)
     title = (f"{case}, {kind.upper()} controller ({design} design)" if controller_file is None
              else f"{case}, {kind.upper()} controller from {controller_file.name}")
     fig1 = tracking_figure(result, written.with_suffix(".png"), title)
     fig2 = loops_figure(result, written.with_name(written.stem + "-loops.png"), title)
     summary = simulation_summary(result, case, kind, source)
-    summary.update({"out": str(written), "figures": [str(fig1), str(fig2)]})
+    summary.update({"out": str(written), "figures": [str(fig1), str(fig2)], **attrs})
     m = result.metrics
     if m.unstable:
         text = (f"{case} / {kind}: UNSTABLE, stopped at t = {m.stopped_at:.4g} s; partial "

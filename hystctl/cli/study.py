@@ -2,12 +2,21 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any
 
 import typer
 
-from hystctl.cli.app import app, emit, obtain_controller, progress, with_results_dir
+from hystctl.cli.app import (
+    MODEL_HELP,
+    app,
+    emit,
+    fitted_model,
+    obtain_controller,
+    progress,
+    with_results_dir,
+)
 from hystctl.control.controller import Controller
 from hystctl.errors import ConfigError, HystctlError, SimulationError
 from hystctl.experiments import study as st
@@ -154,6 +163,7 @@ def study(
     controllers: Path | None = typer.Option(
         None, "--controllers", help="Folder of synth-<kind>-<design>.h5 (overrides the "
         "simulate config's controllers.results_dir)."),
+    model: Path | None = typer.Option(None, "--model", help=MODEL_HELP),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
 ) -> None:
     """Run one study beyond the paper; writes an HDF5 table, a figure and a summary."""
@@ -162,6 +172,10 @@ def study(
     kind = check_kind(controller)
     cfg = load_config(st.StudyConfig, config)
     sim = with_results_dir(load_config(SimulateConfig, Path(cfg.simulate_config)), controllers)
+    fitted = fitted_model(model)
+    if fitted is not None:  # the rod; the inverse too unless the config names its own
+        sim = dataclasses.replace(sim, material=fitted.params)
+    attrs = {} if fitted is None else fitted.provenance()
     results_dir = Path(sim.controllers.results_dir)
     out = out or results_dir / f"study-{name}.h5"
     check_output(out, out.with_suffix(".png"))
@@ -171,11 +185,12 @@ def study(
     written = study_result.write(out, name, result.rows,
                                  {**result.summary, "controller_kind": kinds}, used,
                                  {"study": cfg, "simulate": sim},
-                                 seed=cfg.mismatch.seed if name == "mismatch" else None)
+                                 seed=cfg.mismatch.seed if name == "mismatch" else None,
+                                 attrs=attrs)
     figures = _figures(name, result, cfg, sim, kind, written)
     summary: dict[str, Any] = {"study": name, "controller": kind, **result.summary,
                                "rows": result.rows, "out": str(written),
-                               "figures": [str(f) for f in figures]}
+                               "figures": [str(f) for f in figures], **attrs}
     emit(summary, as_json, _text(name, result, written))
 
 

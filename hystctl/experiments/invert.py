@@ -21,7 +21,7 @@ import numpy as np
 from hystctl.errors import ConfigError
 from hystctl.inverse import Algorithm1Inverse, ExactInverse
 from hystctl.models.hem import HomogenizedEnergyModel
-from hystctl.models.parameters import QuadratureSettings, parameter_set
+from hystctl.models.parameters import HEMParameters, QuadratureSettings, parameter_set
 
 
 def _positive(obj: object, *names: str) -> None:
@@ -236,9 +236,13 @@ def _run(inverse, target: np.ndarray, field0: float) -> tuple[np.ndarray, float]
     return out, best
 
 
-def run_invert(config: InvertConfig) -> InvertResult:
-    """Run the Figure 7 experiment: target -> inverse -> forward model (14) -> d."""
-    model = HomogenizedEnergyModel(parameter_set(config.material), config.quadrature)
+def run_invert(config: InvertConfig, material: HEMParameters | None = None) -> InvertResult:
+    """Run the Figure 7 experiment: target -> inverse -> forward model (14) -> d.
+
+    ``material`` (e.g. a fitted model) replaces the named set ``config.material``.
+    """
+    params = parameter_set(config.material) if material is None else material
+    model = HomogenizedEnergyModel(params, config.quadrature)
     target = config.signal.magnetization()
     h0 = config.inverse.initial_field
     exact = ExactInverse(model, nearest_side=config.inverse.nearest_side)

@@ -1,14 +1,28 @@
-"""HDF5 layout of a ``hystctl fit`` result: :func:`tree` / :func:`write`, :func:`read`."""
+"""HDF5 layout of a ``hystctl fit`` result: :func:`tree` / :func:`write`, :func:`read`.
+
+Besides the data, curves, parameters (paper symbols), intervals and statistics, the
+group ``model`` holds the fitted :class:`~hystctl.models.parameters.HEMParameters`
+field by field [SI], and the config its quadrature, so that :func:`read_model` gives
+back the fitted model itself: ``hystctl invert``, ``simulate`` and ``study`` take it
+with ``--model PATH``.
+"""
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import math
 from pathlib import Path
 from typing import Any
 
+from hystctl.errors import ConfigError, DataFormatError
 from hystctl.experiments.fit import FitRunResult
-from hystctl.io.hdf5 import write_result
+from hystctl.io.config import from_mapping
+from hystctl.io.hdf5 import ATTRS, write_result
 from hystctl.io.results.common import read_tree
+from hystctl.models.parameters import HEMParameters, QuadratureSettings
+
+MODEL_GROUP = "model"
 
 
 def tree(result: FitRunResult) -> dict:
@@ -50,6 +64,7 @@ def tree(result: FitRunResult) -> dict:
         "validate_data": exp_group(result.validate_experiments, result.validate_curves),
         "parameters": {**{sym: v for sym, v in result.symbols.items()},
                        "@attrs": {"units": "SI; see HEMParameters"}},
+        MODEL_GROUP: {"@attrs": dataclasses.asdict(result.parameters)},
         "confidence": {**nulls, "@attrs": {"meaning": "95 % half-width; -1 = none"}},
         "identifiable": dict(result.identifiable),
         "identifiable_confidence": dict(result.identifiable_confidence),
@@ -77,3 +92,59 @@ def write(path: str | Path, result: FitRunResult, config: Any, seed: int | None)
 def read(path: str | Path) -> dict[str, Any]:
     """The tree of a fit result (``parameters``, ``intervals``, ``profiles``, ...)."""
     return read_tree(path, "fit")
+
+
+@dataclasses.dataclass(frozen=True)
+class FittedModel:
+    """A fitted material as a command takes it, and where it came from.
+
+    Attributes
+    ----------
+    params : HEMParameters
+        The fitted parameters [SI].
+    quadrature : QuadratureSettings
+        The quadrature the fit used.
+    source : str
+        The fit result file [-].
+    sha256 : str
+        SHA-256 of that file's bytes, recorded by every result that used it [-].
+    """
+
+    params: HEMParameters
+    quadrature: QuadratureSettings
+    source: str
+    sha256: str
+
+    def provenance(self) -> dict[str, str]:
+        """Root attributes of a result that used this model."""
+        return {"model_source": self.source, "model_sha256": self.sha256}
+
+
+def read_model(path: str | Path) -> FittedModel:
+    """The fitted model of a ``hystctl fit`` result; one line naming the file otherwise.
+
+    Raises
+    ------
+    DataFormatError
+        Not a fit result, no ``model`` group (a file written before the fitted
+        parameters were stored: rerun ``hystctl fit``), or parameters that do not
+        make a valid model.
+    """
+    path = Path(path)
+    tree = read_tree(path, "fit")
+    group = tree.get(MODEL_GROUP)
+    if not isinstance(group, dict) or not isinstance(group.get(ATTRS), dict):
+        raise DataFormatError(f"{path}: no group '{MODEL_GROUP}' with the fitted parameters; "
+                              "rerun 'hystctl fit' to write it")
+    config = tree.get("config")
+    quad = config.get("quadrature") if isinstance(config, dict) else None
+    if not isinstance(quad, dict):
+        raise DataFormatError(f"{path}: its config has no 'quadrature' section; rerun "
+                              "'hystctl fit'")
+    try:
+        params = from_mapping(HEMParameters, dict(group[ATTRS]), str(path), f"{MODEL_GROUP}.")
+        quadrature = from_mapping(QuadratureSettings, quad, str(path), "config.quadrature.")
+    except ConfigError as exc:
+        raise DataFormatError(f"{exc}; rerun 'hystctl fit'") from None
+    return FittedModel(params, quadrature, str(path),
+                       hashlib.sha256(path.read_bytes()).hexdigest())

@@ -34,9 +34,13 @@ def tree(result: InvertResult) -> dict[str, Any]:
     return out
 
 
-def write(path: str | Path, result: InvertResult, config: Any) -> Path:
-    """Write the result file atomically (:func:`hystctl.io.hdf5.write_result`)."""
-    return write_result(path, tree(result), config, seed=None, command="invert")
+def write(path: str | Path, result: InvertResult, config: Any,
+          attrs: dict[str, Any] | None = None) -> Path:
+    """Write the result file atomically (:func:`hystctl.io.hdf5.write_result`); ``attrs``
+    are added to the root attributes (the ``--model`` provenance)."""
+    out = tree(result)
+    out["@attrs"].update(attrs or {})
+    return write_result(path, out, config, seed=None, command="invert")
 
 
 def read(path: str | Path) -> dict[str, Any]:

@@ -247,8 +247,11 @@ def model_attrs(config: SimulateConfig) -> dict[str, Any]:
 
 
 def write(path: str | Path, result: ClosedLoopResult, controller: Controller, kind: str,
-          controller_source: str, config: SimulateConfig) -> Path:
-    """Write the result file atomically (:func:`hystctl.io.hdf5.write_result`)."""
-    return write_result(path, tree(result, controller, kind, controller_source,
-                                   model_attrs(config)), config,
-                        seed=config.noise.seed, command=f"simulate {result.case}")
+          controller_source: str, config: SimulateConfig,
+          attrs: dict[str, Any] | None = None) -> Path:
+    """Write the result file atomically (:func:`hystctl.io.hdf5.write_result`); ``attrs``
+    are added to the root attributes (the ``--model`` provenance)."""
+    out = tree(result, controller, kind, controller_source, model_attrs(config))
+    out[ATTRS].update(attrs or {})
+    return write_result(path, out, config, seed=config.noise.seed,
+                        command=f"simulate {result.case}")

@@ -31,11 +31,13 @@ def tree(name: str, rows: list[dict[str, Any]], summary: dict[str, Any],
 
 
 def write(path: str | Path, name: str, rows: list[dict[str, Any]], summary: dict[str, Any],
-          controllers: dict[str, tuple[Controller, str]], config: Any, seed: int | None
-          ) -> Path:
-    """Write the result file atomically (:func:`hystctl.io.hdf5.write_result`)."""
-    return write_result(path, tree(name, rows, summary, controllers), config, seed=seed,
-                        command=f"study {name}")
+          controllers: dict[str, tuple[Controller, str]], config: Any, seed: int | None,
+          attrs: dict[str, Any] | None = None) -> Path:
+    """Write the result file atomically (:func:`hystctl.io.hdf5.write_result`); ``attrs``
+    are added to the root attributes (the ``--model`` provenance)."""
+    out = tree(name, rows, summary, controllers)
+    out[ATTRS].update(attrs or {})
+    return write_result(path, out, config, seed=seed, command=f"study {name}")
 
 
 def read(path: str | Path) -> dict[str, Any]:
