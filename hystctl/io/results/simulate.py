@@ -9,7 +9,8 @@ sample, each with a ``unit`` attribute), ``metrics`` (attributes),
 attributes; only where the ensemble ran),
 ``controller`` (the group of :mod:`hystctl.io.controller`), ``model`` (the rod's
 and the inverse's parameters), and root attributes ``case``, ``controller_kind``,
-``unstable`` plus the provenance of :func:`hystctl.io.hdf5.write_result`.
+``unstable`` plus the provenance of :func:`hystctl.io.hdf5.write_result` (and, for a
+run with ``--model``, ``model_source`` and ``model_sha256``).
 """
 
 from __future__ import annotations

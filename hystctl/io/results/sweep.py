@@ -27,14 +27,14 @@ def tree(result: SweepResult) -> dict[str, Any]:
     ``rows`` holds :func:`~hystctl.experiments.sweep.row_table`'s records as a table.
     """
     s = result.summary()
-    tree: dict[str, Any] = {
+    out: dict[str, Any] = {
         "@attrs": {**s["settings"], "runs": s["runs"], "passed": s["passed"],
                    "seconds": s["seconds"], "effect_seed0": EFFECT_SEED0,
                    "null_seed0": NULL_SEED0},
         "generators": {}, "rows": rows_tree(row_table(result))}
     for g, r in s["generators"].items():
         effects, columns = r["effects"], r["columns"]
-        tree["generators"][g] = {
+        out["generators"][g] = {
             "@attrs": {"effects": effects, "columns": columns, "null_runs": r["null_runs"],
                        "false_positives": r["false_positives"],
                        "false_positive_rate": r["false_positive_rate"],
@@ -45,7 +45,7 @@ def tree(result: SweepResult) -> dict[str, Any]:
             "runs": np.array([r["runs"][e] for e in effects], dtype=np.int64),
             "criteria": {name: {"@attrs": dict(c)} for name, c in r["criteria"].items()},
         }
-    return tree
+    return out
 
 
 def _listed(value: Any) -> list:
