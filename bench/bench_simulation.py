@@ -27,7 +27,7 @@ from hystctl.models.hem import HomogenizedEnergyModel
 def _controller():
     """(controller, source): the H2 case ii design from results/ (the default
     ``controllers.results_dir``), or synthesized now from configs/synth.yaml."""
-    from hystctl.cli.simulate import obtain_controller
+    from hystctl.cli.app import obtain_controller
 
     return obtain_controller(SimulateConfig(), "h2", "ii", None)
 
