@@ -118,3 +118,28 @@ def test_bad_model_files_are_one_line_exit_2(fitted, tmp_path: Path, capsys,
                                        "--out", str(tmp_path / "out.h5")])
         assert needle in err and str(path) in err, err
         assert not (tmp_path / "out.h5").exists()
+
+
+def test_plant_and_inverse_models_may_differ(fitted, tmp_path: Path, capsys) -> None:
+    # --inverse-model: the rod stays the config's (Terfenol-D), the inverse filter is
+    # built from the fit; each file is recorded under its own keys.
+    path, result = fitted
+    cfg = write_config(tmp_path)
+    write_pi(tmp_path / "synth-h2-ii.h5")
+    code = main(["simulate", "case-ii", str(cfg), "--inverse-model", str(path), "--json"])
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["inverse_model_source"] == str(path) and "model_source" not in summary
+    tree = read_result(tmp_path / "sim-case-ii-h2.h5")
+    assert tree["@attrs"]["inverse_model_sha256"] == summary["inverse_model_sha256"]
+    assert tree["config"]["inverse_material"]["remanence"] == result.parameters.remanence
+    assert tree["config"]["material"]["remanence"] != result.parameters.remanence
+
+
+def test_bad_inverse_model_is_one_line_exit_2(tmp_path: Path, capsys) -> None:
+    from tests.test_hostile_input import one_line_exit_2
+
+    foreign = write_result(tmp_path / "inv.h5", {"x": {"a": [1.0]}}, {}, None, "invert")
+    err = one_line_exit_2(capsys, ["simulate", "case-ii", str(write_config(tmp_path)),
+                                   "--inverse-model", str(foreign)])
+    assert "not a fit result (written by 'invert')" in err

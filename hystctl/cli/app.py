@@ -214,6 +214,31 @@ MODEL_HELP = ("A 'hystctl fit' result whose fitted model replaces the config's m
               "the result records the file and its SHA-256.")
 
 
+#: ``--inverse-model PATH`` of the closed-loop commands.
+INVERSE_MODEL_HELP = ("A 'hystctl fit' result the inverse filter (and kappa) is built from, "
+                      "instead of the rod's model: plant and inverse differ on purpose.")
+
+
 def fitted_model(path: Path | None) -> FittedModel | None:
     """The fitted model of ``--model PATH`` (None without the option); one line if bad."""
     return None if path is None else read_model(path)
+
+
+def with_models(cfg: SimulateConfig, model: Path | None, inverse_model: Path | None
+                ) -> tuple[SimulateConfig, dict[str, str]]:
+    """``cfg`` with the rod from ``--model`` and the inverse from ``--inverse-model``.
+
+    Without ``--inverse-model`` the inverse is the config's ``inverse_material``, or
+    the rod's model.  Returns the provenance attributes of the files used
+    (``model_*`` and ``inverse_model_*``).
+    """
+    attrs: dict[str, str] = {}
+    rod = fitted_model(model)
+    if rod is not None:
+        cfg = dataclasses.replace(cfg, material=rod.params)
+        attrs.update(rod.provenance())
+    inverse = fitted_model(inverse_model)
+    if inverse is not None:
+        cfg = dataclasses.replace(cfg, inverse_material=inverse.params)
+        attrs.update({f"inverse_{k}": v for k, v in inverse.provenance().items()})
+    return cfg, attrs

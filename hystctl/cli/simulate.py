@@ -3,18 +3,19 @@
 from __future__ import annotations
 
 import sys
-from dataclasses import asdict, replace
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 import typer
 
 from hystctl.cli.app import (
+    INVERSE_MODEL_HELP,
     MODEL_HELP,
     app,
     emit,
-    fitted_model,
     obtain_controller,
+    with_models,
     with_results_dir,
 )
 from hystctl.experiments.simulate import (
@@ -146,6 +147,8 @@ def simulate(
         None, "--out", help="HDF5 result; default <results_dir>/sim-<case>-<kind>.h5."
     ),
     model: Path | None = typer.Option(None, "--model", help=MODEL_HELP),
+    inverse_model: Path | None = typer.Option(None, "--inverse-model",
+                                              help=INVERSE_MODEL_HELP),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
 ) -> None:
     """Simulate the milling loop: plant (21) + homogenized energy model + controller."""
@@ -154,10 +157,7 @@ def simulate(
     check_case(case)
     kind = check_kind(controller)
     cfg = with_results_dir(load_config(SimulateConfig, config), controllers)
-    fitted = fitted_model(model)
-    if fitted is not None:  # the rod; the inverse too unless the config names its own
-        cfg = replace(cfg, material=fitted.params)
-    attrs = {} if fitted is None else fitted.provenance()
+    cfg, attrs = with_models(cfg, model, inverse_model)
     design = DESIGN_FOR_CASE[case]
     out = out or Path(cfg.controllers.results_dir) / f"sim-{case}-{kind}.h5"
     check_output(out, out.with_suffix(".png"), out.with_name(out.stem + "-loops.png"))

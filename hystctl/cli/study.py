@@ -2,19 +2,19 @@
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 from typing import Any
 
 import typer
 
 from hystctl.cli.app import (
+    INVERSE_MODEL_HELP,
     MODEL_HELP,
     app,
     emit,
-    fitted_model,
     obtain_controller,
     progress,
+    with_models,
     with_results_dir,
 )
 from hystctl.control.controller import Controller
@@ -164,6 +164,8 @@ def study(
         None, "--controllers", help="Folder of synth-<kind>-<design>.h5 (overrides the "
         "simulate config's controllers.results_dir)."),
     model: Path | None = typer.Option(None, "--model", help=MODEL_HELP),
+    inverse_model: Path | None = typer.Option(None, "--inverse-model",
+                                              help=INVERSE_MODEL_HELP),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
 ) -> None:
     """Run one study beyond the paper; writes an HDF5 table, a figure and a summary."""
@@ -172,10 +174,7 @@ def study(
     kind = check_kind(controller)
     cfg = load_config(st.StudyConfig, config)
     sim = with_results_dir(load_config(SimulateConfig, Path(cfg.simulate_config)), controllers)
-    fitted = fitted_model(model)
-    if fitted is not None:  # the rod; the inverse too unless the config names its own
-        sim = dataclasses.replace(sim, material=fitted.params)
-    attrs = {} if fitted is None else fitted.provenance()
+    sim, attrs = with_models(sim, model, inverse_model)
     results_dir = Path(sim.controllers.results_dir)
     out = out or results_dir / f"study-{name}.h5"
     check_output(out, out.with_suffix(".png"))
