@@ -67,16 +67,20 @@ def test_invert_with_a_fitted_model_records_its_source(fitted, tmp_path: Path,
     assert json.loads(attrs["material_json"])["remanence"] == result.parameters.remanence
 
 
+def _simulate(tmp_path: Path, capsys, case: str, design: str, *options: str):
+    """(JSON summary, result tree) of ``hystctl simulate`` on the short config with a PI."""
+    cfg = write_config(tmp_path)
+    write_pi(tmp_path / f"synth-h2-{design}.h5")
+    assert main(["simulate", case, str(cfg), *options, "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    return summary, read_result(tmp_path / f"sim-{case}-h2.h5")
+
+
 def test_simulate_with_a_fitted_model_runs_the_fitted_rod(fitted, tmp_path: Path,
                                                           capsys) -> None:
     path, result = fitted
-    cfg = write_config(tmp_path)
-    write_pi(tmp_path / "synth-h2-iii.h5")
-    code = main(["simulate", "case-iii", str(cfg), "--model", str(path), "--json"])
-    assert code == 0
-    summary = json.loads(capsys.readouterr().out)
+    summary, tree = _simulate(tmp_path, capsys, "case-iii", "iii", "--model", str(path))
     assert summary["model_source"] == str(path)
-    tree = read_result(tmp_path / "sim-case-iii-h2.h5")
     assert tree["@attrs"]["model_sha256"] == summary["model_sha256"]
     stored = tree["config"]["material"]
     assert stored["remanence"] == result.parameters.remanence  # the rod is the fitted one
@@ -124,13 +128,8 @@ def test_plant_and_inverse_models_may_differ(fitted, tmp_path: Path, capsys) -> 
     # --inverse-model: the rod stays the config's (Terfenol-D), the inverse filter is
     # built from the fit; each file is recorded under its own keys.
     path, result = fitted
-    cfg = write_config(tmp_path)
-    write_pi(tmp_path / "synth-h2-ii.h5")
-    code = main(["simulate", "case-ii", str(cfg), "--inverse-model", str(path), "--json"])
-    assert code == 0
-    summary = json.loads(capsys.readouterr().out)
+    summary, tree = _simulate(tmp_path, capsys, "case-ii", "ii", "--inverse-model", str(path))
     assert summary["inverse_model_source"] == str(path) and "model_source" not in summary
-    tree = read_result(tmp_path / "sim-case-ii-h2.h5")
     assert tree["@attrs"]["inverse_model_sha256"] == summary["inverse_model_sha256"]
     assert tree["config"]["inverse_material"]["remanence"] == result.parameters.remanence
     assert tree["config"]["material"]["remanence"] != result.parameters.remanence

@@ -72,9 +72,7 @@ class Controller:
             arr = np.atleast_2d(np.asarray(value, dtype=float))
             if arr.ndim != 2:
                 raise SynthesisError(f"controller matrix {name} must be 2-D, got {arr.ndim}-D")
-            if not np.all(np.isfinite(arr)):
-                raise SynthesisError(f"controller matrix {name} has non-finite entries")
-            mats[name] = arr
+            mats[name] = arr  # finiteness: __post_init__
         A, B, C, D = mats["A"], mats["B"], mats["C"], mats["D"]
         n = A.shape[0] if A.size else 0
         if n == 0:  # a static gain is stored as 0x0, 0x1, 1x0 matrices

@@ -262,10 +262,8 @@ def minimal_realization(sys: StateSpace, tol: float = 1e-8,
             blocks_C.append(np.hstack([2 * Cr.real, -2 * Cr.imag]))
     if not blocks_A:
         return ss(np.zeros((0, 0)), np.zeros((0, sys.ninputs)),
-                          np.zeros((sys.noutputs, 0)), sys.D)
-    from scipy.linalg import block_diag
-
-    return ss(block_diag(*blocks_A), np.vstack(blocks_B), np.hstack(blocks_C), sys.D)
+                  np.zeros((sys.noutputs, 0)), sys.D)
+    return ss(sla.block_diag(*blocks_A), np.vstack(blocks_B), np.hstack(blocks_C), sys.D)
 
 
 def deflate_slow_modes(sys: StateSpace, rate: float = 1e-5,
@@ -449,8 +447,9 @@ def feedback_loop(plant: StateSpace, controller: StateSpace) -> StateSpace:
     return ss(A, B, C, np.eye(Cp.shape[0]))
 
 
-def sampled_feedback_loop(plant: StateSpace, controller: StateSpace, dt: float
-                 ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray], tuple[np.ndarray, ...]]:
+def sampled_feedback_loop(
+    plant: StateSpace, controller: StateSpace, dt: float
+) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray], tuple[np.ndarray, ...]]:
     """The loop with P and K both ZOH-sampled at step ``dt`` [s], as the simulation runs it.
 
     x+ = Ap x + Bp u, xk+ = Ak xk + Bk (r - Cp x), u = Ck xk + Dk (r - Cp x).

@@ -371,7 +371,8 @@ def _physical(plant: GeneralizedPlant, Ak: np.ndarray, Bk: np.ndarray, Ck: np.nd
               kind: str, gamma: float) -> tuple[Controller, StateSpace]:
     scaled = ss(Ak, Bk, Ck, np.zeros((Ck.shape[0], Bk.shape[1])))
     ctrl = Controller.from_matrices(A=Ak, B=Bk / plant.e_scale, C=Ck * plant.u_scale,
-                      D=np.zeros((Ck.shape[0], Bk.shape[1])), kind=kind, gamma=gamma)
+                                    D=np.zeros((Ck.shape[0], Bk.shape[1])), kind=kind,
+                                    gamma=gamma)
     return ctrl, scaled
 
 

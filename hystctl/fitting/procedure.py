@@ -374,8 +374,8 @@ class _Procedure:
             points[pname] = pts
         return best, points
 
-    def residual_statistics(self, best: FitResult) -> tuple[int, float]:
-        """(degrees of freedom, kappa) of the final fit's residuals."""
+    def residual_statistics(self, best: FitResult) -> tuple[int, float, float]:
+        """(degrees of freedom, residual variance s^2, kappa) of the final fit's residuals."""
         m = sum(r.size for r in best.residuals) + sum(
             r.size for r in best.strain_residuals if r is not None)
         ident = best.identifiability
@@ -389,8 +389,7 @@ class _Procedure:
             f"integrated autocorrelation kappa = {kappa:.3g} inflates every interval by "
             "sqrt(kappa)"
         )
-        self.s2 = s2
-        return dof, kappa
+        return dof, s2, kappa
 
     def optimization_noise(self, first: FitResult, best: FitResult,
                            points: dict[str, list[ProfilePoint]], threshold: float) -> float:
@@ -656,8 +655,8 @@ def fit_hem(base: HEMParameters, quadrature: QuadratureSettings, settings: FitSe
     first = proc.fit_at(start.values, proc.names, {})
     proc.nfev = first.nfev + proc.vp.nfev
     best, points = proc.profile_all(first, sweep)
-    dof, kappa = proc.residual_statistics(best)
-    threshold = 0.5 * proc.s2 * kappa * chi2_quantile()
+    dof, s2, kappa = proc.residual_statistics(best)
+    threshold = 0.5 * s2 * kappa * chi2_quantile()
     stall = proc.optimization_noise(first, best, points, threshold)
     scale = (threshold + stall) / chi2_quantile()
     profiles = proc.build_profiles(best, points, threshold + stall, scale)
