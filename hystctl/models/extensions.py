@@ -46,12 +46,19 @@ from typing import Any
 import numba
 import numpy as np
 
+from hystctl.errors import ConfigError
 from hystctl.models.base import HysteresisModel, time_steps
 from hystctl.models.hem import HomogenizedEnergyModel, RelayState
 from hystctl.models.parameters import HEMParameters, QuadratureSettings
+from hystctl.models.relay_kernels import (
+    dynamic_advance,
+    dynamic_residual,
+    dynamic_segment_root,
+)
 
 __all__ = [
     "EXTENSIONS",
+    "DynamicLoss",
     "DynamicLossHEM",
     "ExcessLossHEM",
     "QuarticMagnetostriction",
@@ -63,35 +70,6 @@ __all__ = [
     "relay_sweep",
     "thermal_relaxation",
 ]
-
-
-@numba.njit(cache=True)
-def _segment_root(target, base, m_prev, slope, dt, a, tau, g):
-    """Effective field h on one affine segment M = slope h + base of the sweep.
-
-    Solves h = target - tau x - g sgn(x)|x|^(1/2) with x = (slope h + base - m_prev)/dt.
-    With g = 0 that is linear (a = tau/dt); otherwise, with u = |x|^(1/2), the
-    quadratic (dt + slope tau) u^2 + slope g u = |slope target + base - m_prev|,
-    whose positive root is taken in the cancellation-free form.
-    """
-    if g == 0.0:
-        return (target - a * (base - m_prev)) / (1.0 + a * slope)
-    rhs = slope * target + base - m_prev
-    p = dt + slope * tau
-    q = slope * g
-    mag = abs(rhs)
-    u = 2.0 * mag / (q + math.sqrt(q * q + 4.0 * p * mag)) if mag > 0.0 else 0.0
-    return target - math.copysign(tau * u * u + g * u, rhs)
-
-
-@numba.njit(cache=True)
-def _segment_residual(h, target, offset, js, m_prev, slope, dt, a, tau, g):
-    """h + D(dM/dt) - target at h on the segment M = slope h + offset + js: >= 0 where
-    the root lies below h."""
-    if g == 0.0:
-        return h + a * (slope * h + offset + js - m_prev) - target
-    x = (slope * h + offset + js - m_prev) / dt
-    return h + tau * x + math.copysign(g * math.sqrt(abs(x)), x) - target
 
 
 # Exempt from the size rules (C901, PLR0915): one compiled loop over the samples, whose
@@ -139,7 +117,8 @@ def _sweep_kernel(field, dts, up, down, weights, orient, slope, offset, jump,  #
                     continue
                 thr = ups[c]
                 if dyn:
-                    hs = _segment_root(target, offset + jump * s, m_prev, slope, dt, a, tau, g)
+                    hs = dynamic_segment_root(target, offset + jump * s, m_prev, slope, dt, a,
+                                              tau, g)
                     if hs < thr:
                         h = hs
                         found = True
@@ -147,13 +126,13 @@ def _sweep_kernel(field, dts, up, down, weights, orient, slope, offset, jump,  #
                 orient[r] = 1.0
                 s += 2.0 * weights[r]
                 if dyn:
-                    if _segment_residual(thr, target, offset, jump * s, m_prev, slope,
+                    if dynamic_residual(thr, target, offset, jump * s, m_prev, slope,
                                          dt, a, tau, g) >= 0.0:
                         h = thr  # the root sits on this relay's jump
                         found = True
                         break
             if dyn and not found:
-                h = _segment_root(target, offset + jump * s, m_prev, slope, dt, a, tau, g)
+                h = dynamic_segment_root(target, offset + jump * s, m_prev, slope, dt, a, tau, g)
         else:
             lo = np.searchsorted(dns, target, side="left")
             hi = np.searchsorted(dns, h_prev, side="right")
@@ -165,7 +144,8 @@ def _sweep_kernel(field, dts, up, down, weights, orient, slope, offset, jump,  #
                     continue
                 thr = dns[c]
                 if dyn:
-                    hs = _segment_root(target, offset + jump * s, m_prev, slope, dt, a, tau, g)
+                    hs = dynamic_segment_root(target, offset + jump * s, m_prev, slope, dt, a,
+                                              tau, g)
                     if hs > thr:
                         h = hs
                         found = True
@@ -173,13 +153,13 @@ def _sweep_kernel(field, dts, up, down, weights, orient, slope, offset, jump,  #
                 orient[r] = -1.0
                 s -= 2.0 * weights[r]
                 if dyn:
-                    if _segment_residual(thr, target, offset, jump * s, m_prev, slope,
+                    if dynamic_residual(thr, target, offset, jump * s, m_prev, slope,
                                          dt, a, tau, g) <= 0.0:
                         h = thr
                         found = True
                         break
             if dyn and not found:
-                h = _segment_root(target, offset + jump * s, m_prev, slope, dt, a, tau, g)
+                h = dynamic_segment_root(target, offset + jump * s, m_prev, slope, dt, a, tau, g)
         m = slope * h + offset + jump * s
         out[k] = m
         h_prev = h
@@ -324,18 +304,18 @@ class DynamicLossHEM(_Wrapper):
         return self._one(state, field, dt)[0]
 
     def _one(self, state: RateState, field: float, dt: float) -> tuple[float, RelayState]:
-        dts = np.array([dt], dtype=float)
-        orient = state.relay.orientation
-        m, h_last = _sweep_kernel(
-            np.array([float(field)]), dts, self.inner.relays.up, self.inner.relays.down,
-            self.inner.relays.weights, orient, float(self.inner.slope), float(self.inner.offset),
-            float(self.inner.jump_scale), self.time_constant, self.excess_coefficient,
-            float(state.relay.field),
+        # One compiled step (relay_kernels.dynamic_advance): the same root as the relay
+        # sweep, visiting only the thresholds between the last effective field and H.
+        inner, relay = self.inner, state.relay
+        h, m = dynamic_advance(
+            *inner.relays.kernel_args, relay.orientation, relay.cache, float(relay.field),
+            float(state.magnetization), float(inner.slope), float(inner.offset),
+            float(inner.jump_scale), float(field), float(dt), self.time_constant,
+            self.excess_coefficient,
         )
-        state.relay.field = float(h_last)
-        state.relay.invalidate()
-        state.magnetization = float(m[0])
-        return float(m[0]), state.relay
+        relay.field = float(h)
+        state.magnetization = float(m)
+        return float(m), relay
 
     def magnetization(
         self, field: np.ndarray, time: np.ndarray | None = None, state: Any | None = None
@@ -348,6 +328,45 @@ class DynamicLossHEM(_Wrapper):
     def extension_parameters(self) -> dict[str, float]:
         return {"time_constant": self.time_constant,
                 "excess_coefficient": self.excess_coefficient}
+
+
+@dataclass(frozen=True)
+class DynamicLoss:
+    """Bertotti's dynamic field of a rod (config sections ``dynamic_loss`` and
+    ``inverse_dynamic_loss``): the strengths of :class:`DynamicLossHEM`.
+
+    Both zero (the default) is the quasi-static model of the paper.  A
+    ``hystctl diagnose`` result whose cause is ``rate_dependence`` gives them
+    (``material: {from: ...}`` or ``--model``).
+
+    Attributes
+    ----------
+    time_constant : float
+        tau of the classical field H_cl = tau dM/dt (eddy currents) [s].
+    excess_coefficient : float
+        g of the excess field H_exc = g sgn(dM/dt) |dM/dt|^(1/2) (domain walls)
+        [(A/m) (A/(m s))^(-1/2)].
+    """
+
+    time_constant: float = 0.0
+    excess_coefficient: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("time_constant", "excess_coefficient"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ConfigError(f"dynamic_loss.{name} = {value!r} must be a finite number "
+                                  ">= 0 (0: no dynamic field), e.g. 3e-5")
+
+    @property
+    def active(self) -> bool:
+        """Does the rod have a dynamic field at all? [-]"""
+        return self.time_constant > 0.0 or self.excess_coefficient > 0.0
+
+    def wrap(self, base: HomogenizedEnergyModel) -> HysteresisModel:
+        """``base`` inside this dynamic field (``base`` itself when both are zero)."""
+        return (DynamicLossHEM(base, self.time_constant, self.excess_coefficient)
+                if self.active else base)
 
 
 class RateDependentHEM(DynamicLossHEM):

@@ -59,6 +59,7 @@ from hystctl.control.statespace import (
 )
 from hystctl.errors import ConfigError, SimulationError
 from hystctl.models import relay_kernels as kern
+from hystctl.models.extensions import DynamicLossHEM
 from hystctl.models.hem import HomogenizedEnergyModel, RelayState
 from hystctl.simulation import kernels
 from hystctl.simulation.ensemble import UNDETERMINED, UNSTABLE, Ensemble, single_verdict
@@ -628,13 +629,16 @@ def simulate(
         Continuous-time controller K, input e [m], output u [A/m].
     plant : StateSpace
         Transducer model (21), input v = M - M_0 [A/m], output y [m].
-    model : HomogenizedEnergyModel
-        The rod's hysteresis model (14) (the "real" material).
+    model : HomogenizedEnergyModel or DynamicLossHEM
+        The rod's hysteresis model (14) (the "real" material), quasi-static or with
+        Bertotti's dynamic field (rate dependence).
     reference, noise, settings
         Reference trajectory, sensor noise and loop settings; defaults as in Section 4.
-    inverse_model : HomogenizedEnergyModel, optional
+    inverse_model : HomogenizedEnergyModel or DynamicLossHEM, optional
         Model the inverse filter and the scale factor are built from; defaults
-        to ``model`` (no mismatch).
+        to ``model`` (no mismatch).  With a dynamic field the inverse adds the
+        field its own model needs for the rate it asks for; kappa is the
+        quasi-static chord of its static part.
     initial_state : ndarray, optional
         Plant state (y [m], y' [m/s]) at t = 0; default at rest (zero).  The
         ensembles of :func:`ensemble_members` perturb it at round-off level.
@@ -656,11 +660,9 @@ def simulate(
     _require_siso(plant, "plant", "v [A/m]", "y [m]")
     if plant.A.shape != (2, 2):
         raise SimulationError(f"plant has {plant.A.shape[0]} states; (21) has 2")
-    if not isinstance(model, HomogenizedEnergyModel):
-        raise SimulationError(
-            f"the compiled loop needs a HomogenizedEnergyModel, got {type(model).__name__}"
-        )
     inverse_model = inverse_model or model
+    rod, plant_tau, plant_g = loop_model(model, "rod")
+    nominal, inv_tau, inv_g = loop_model(inverse_model, "inverse")
     dt = 1.0 / settings.control_rate
     check_sampled_stability(plant, ctrl, dt)
 
@@ -671,13 +673,14 @@ def simulate(
     ap, bp = zoh(plant, dt)
     ac, bc, cc = schur_controller(ctrl, dt)
 
-    plant_arrays = relay_arrays(model)
-    inv_arrays = relay_arrays(inverse_model)
-    plant_state = bias_state(model, settings.bias_field)
-    inv_state = bias_state(inverse_model, settings.bias_field)
+    plant_arrays = relay_arrays(rod)
+    inv_arrays = relay_arrays(nominal)
+    plant_state = bias_state(rod, settings.bias_field)
+    inv_state = bias_state(nominal, settings.bias_field)
     bias_m = _magnetization(plant_arrays, plant_state)
     bias_m_nominal = _magnetization(inv_arrays, inv_state)
-    kappa = loop_scale_factor(plant, inverse_model, reference, settings, r)
+    kappa = loop_scale_factor(plant, nominal, reference, settings, r)
+    dynamics = np.array([dt, plant_tau, plant_g, inv_tau, inv_g])
 
     out = [np.full(n, np.nan) for _ in range(5)]
     start = time.perf_counter()
@@ -687,7 +690,8 @@ def simulate(
         inv_arrays, inv_state.orientation, inv_state.cache,
         float(settings.bias_field), bias_m, bias_m_nominal,
         float(settings.inverse_field_step), 0 if settings.inverse == "algorithm1" else 1,
-        float(kappa), float(settings.divergence_limit), _initial_state(initial_state), *out,
+        float(kappa), float(settings.divergence_limit), dynamics, _initial_state(initial_state),
+        *out,
     )
     wall = time.perf_counter() - start
     # The inverse aims at the nominal M_0 + u; the plant input is M - M_0 about the
@@ -707,6 +711,23 @@ def simulate(
         forward_evaluations=int(evals), wall_time=wall,
         diagnostics=(None if unstable else error_diagnostics(t[sl], r[sl], e, reference,
                                                                noise.frequency)),
+    )
+
+
+def loop_model(model: Any, role: str) -> tuple[HomogenizedEnergyModel, float, float]:
+    """(static HEM, tau [s], g) of a model the compiled loop can run as ``role``.
+
+    The loop runs the relay model (14), alone or inside Bertotti's dynamic field
+    (:class:`~hystctl.models.extensions.DynamicLossHEM`); anything else (a thermal
+    kernel, a sensor artefact) is refused in one line.
+    """
+    if isinstance(model, HomogenizedEnergyModel):
+        return model, 0.0, 0.0
+    if isinstance(model, DynamicLossHEM):
+        return model.inner, model.time_constant, model.excess_coefficient
+    raise SimulationError(
+        f"the closed loop runs the homogenized energy model, quasi-static or with rate "
+        f"dependence; the {role} model is a {type(model).__name__}"
     )
 
 

@@ -27,12 +27,15 @@ NO_STEP_LIMIT = 2**62
 # (thresholds, perm, weights, slope, offset, jump_scale)
 
 
+# Exempt from the statement limit (PLR0915): the per-sample body of the milling loop, whose
+# controller, inverse, rod and plant states live in locals across samples; split into
+# helpers, they would be passed (and returned) through every call of the hot loop.
 @njit(cache=True)
-def closed_loop(case, r, noise, ac, bc, cc, dc, ap, bp, cp,
+def closed_loop(case, r, noise, ac, bc, cc, dc, ap, bp, cp,  # noqa: PLR0915
                 plant, plant_orient, plant_cache,
                 inv, inv_orient, inv_cache,
                 bias_field, bias_m, inv_bias_m, field_step, inverse_mode, scale, limit,
-                x_init, out_y, out_u, out_h, out_m, out_d):
+                dynamics, x_init, out_y, out_u, out_h, out_m, out_d):
     """Run the sampled milling loop; return (samples done, unstable, forward evaluations).
 
     The plant starts at ``x_init`` = (y, y') (zero: at rest; the ensembles of
@@ -44,6 +47,14 @@ def closed_loop(case, r, noise, ac, bc, cc, dc, ap, bp, cp,
     to the plant input v_k (case 0: v = u; case 1: inverse filter then forward
     model; case 2: H = u / scale then forward model; v = M - M_0); the plant
     (21) is advanced exactly over the sample with v held: x_{k+1} = A_p x_k + B_p v_k.
+
+    ``dynamics`` = (dt, tau_plant, g_plant, tau_inverse, g_inverse): Bertotti's dynamic
+    field of the rod and of the inverse's model (all zero: the quasi-static loop,
+    unchanged).  The rod's relays then see h = H - D(dM/dt)
+    (:func:`~hystctl.models.relay_kernels.dynamic_advance`); the inverse finds the
+    effective field h of the target with Algorithm 1 (or the exact inverse) and
+    applies H = h + D of the step it asks for, so that its own model reaches the
+    target exactly as in the quasi-static case.
     """
     n = r.size
     nc = ac.shape[0]
@@ -52,9 +63,14 @@ def closed_loop(case, r, noise, ac, bc, cc, dc, ap, bp, cp,
     xc_new = np.zeros(nc)
     x0 = x_init[0]
     x1 = x_init[1]
-    h_plant = bias_field  # field of the plant's relay state
+    h_plant = bias_field  # field of the plant's relay state (its effective field)
     h_inv = bias_field  # field of the inverse's relay state
     evals = 0
+    dt = dynamics[0]
+    plant_dynamic = dynamics[1] > 0.0 or dynamics[2] > 0.0
+    inv_dynamic = dynamics[3] > 0.0 or dynamics[4] > 0.0
+    m_plant = bias_m  # the rod's M after the last step (the dynamic field's M_prev)
+    m_inv = inv_bias_m
     for k in range(n):
         y = cp[0, 0] * x0 + cp[0, 1] * x1
         out_y[k] = y
@@ -83,21 +99,30 @@ def closed_loop(case, r, noise, ac, bc, cc, dc, ap, bp, cp,
         else:
             if case == 1:
                 if inverse_mode == 0:
-                    h_tot, _, ne, _ = kern.algorithm1_step(
+                    h_tot, m_new, ne, _ = kern.algorithm1_step(
                         inv[0], inv[1], inv[2], inv_orient, inv_cache, h_inv,
                         inv[3], inv[4], inv[5], inv_bias_m + u, field_step, NO_STEP_LIMIT)
                 else:  # switched side inside a jump
-                    h_tot, _, ne = kern.exact_inverse_step(
+                    h_tot, m_new, ne = kern.exact_inverse_step(
                         inv[0], inv[1], inv[2], inv_orient, inv_cache, h_inv,
                         inv[3], inv[4], inv[5], inv_bias_m + u, False)
                 h_inv = h_tot
                 evals += ne
+                if inv_dynamic:
+                    h_tot += kern.dynamic_field(m_new, m_inv, dt, dynamics[3], dynamics[4])
+                    m_inv = m_new
             else:
                 h_tot = bias_field + u / scale
-            s = kern.advance(plant[0], plant[1], plant[2], plant_orient, plant_cache,
-                             h_plant, h_tot)
-            h_plant = h_tot
-            m_total = plant[3] * h_tot + plant[4] + plant[5] * s
+            if plant_dynamic:
+                h_plant, m_total = kern.dynamic_advance(
+                    plant[0], plant[1], plant[2], plant_orient, plant_cache, h_plant, m_plant,
+                    plant[3], plant[4], plant[5], h_tot, dt, dynamics[1], dynamics[2])
+                m_plant = m_total
+            else:
+                s = kern.advance(plant[0], plant[1], plant[2], plant_orient, plant_cache,
+                                 h_plant, h_tot)
+                h_plant = h_tot
+                m_total = plant[3] * h_tot + plant[4] + plant[5] * s
             h_coil = h_tot - bias_field
             v = m_total - bias_m
         out_u[k] = u
