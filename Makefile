@@ -6,7 +6,7 @@ HYST    := $(BIN)/hystctl
 R       := results
 SHARED  ?= ../shared
 
-.PHONY: setup test test-slow lint all fit invert synth simulate study diagnose diagnose-sweep report bench clean
+.PHONY: setup test test-slow lint all fit invert synth simulate study diagnose diagnose-sweep e2e report bench clean
 
 setup:
 	$(PY) -m venv $(VENV)
@@ -85,20 +85,42 @@ diagnose-sweep:
 	$(HYST) diagnose-sweep --generator both --seeds 6 --null-seeds 40 --jobs 2 \
 	  --config configs/diagnose.yaml --out $(R)/diagnose-sweep.h5 --json > $(R)/diagnose-sweep.json
 
+# End to end on one generated rod with a known effect (rate dependence), in the
+# measured-data format: fit its slow major loop, diagnose every file, simulate case ii
+# with the fitted model, then the closed-loop cost of the diagnosed extension (study
+# discrepancy, 1 Hz and 50 Hz).  Beside it, the round trip of make fit's own synthetic
+# fit against the set that generated it.
+E2E = $(R)/e2e
+e2e: synth fit
+	$(HYST) diagnose-synth $(E2E)-data --config configs/diagnose-e2e.yaml --json > $(E2E)-data.json
+	$(HYST) fit configs/fit.yaml --data $(E2E)-data/major_1Hz.csv \
+	  --validate $(E2E)-data/minor_moderate_1Hz.csv --out $(E2E)-fit.h5 --json > $(E2E)-fit.json
+	$(HYST) diagnose $(E2E)-data --config configs/diagnose-e2e.yaml --out $(E2E)-diagnose \
+	  --json > $(E2E)-diagnose.json
+	for k in h2 hinf; do \
+	  $(SIM) case-ii configs/simulate.yaml --controller $$k --controllers $(R) \
+	    --model $(E2E)-fit.h5 --out $(E2E)-sim-case-ii-$$k.h5 --json \
+	    > $(E2E)-sim-case-ii-$$k.json || exit 1; \
+	done
+	$(STUDY) discrepancy $(E2E)-diagnose/diagnose.h5 configs/study.yaml --controllers $(R) \
+	  --out $(R)/study-discrepancy.h5 --json > $(R)/study-discrepancy.json
+	$(STUDY) round-trip $(R)/fit.h5 configs/study.yaml --controllers $(R) \
+	  --out $(R)/study-round-trip.h5 --json > $(R)/study-round-trip.json
+
 report:
 	$(HYST) report $(R) --out $(R)/report.md --json > $(R)/report.json
 
 all:
 	@mkdir -p $(R)
 	@start=$$(date +%s); echo $$start > $(R)/make-all.start; \
-	$(MAKE) --no-print-directory fit invert synth simulate study diagnose diagnose-sweep report test-slow && \
+	$(MAKE) --no-print-directory fit invert synth simulate study diagnose diagnose-sweep e2e report test-slow && \
 	echo "make all: finished in $$(( $$(date +%s) - start )) s"
 
 bench:
 	$(BIN)/python -m bench.run --out $(R)/bench.json
 
 clean:
-	rm -rf $(R)/*.h5 $(R)/*.png $(R)/*.json $(R)/report.md
+	rm -rf $(R)/*.h5 $(R)/*.png $(R)/*.json $(R)/report.md $(R)/e2e-data $(R)/e2e-diagnose
 
 # docs/config.md: the config reference, generated from the config dataclasses' docstrings
 # (tests/test_config_reference.py fails when it is stale).

@@ -40,3 +40,13 @@ stroke:                     # the reference "magnitude" 1e-4 m, read two ways (S
 scale_factor:               # case iii kappa about its chord slope, H_0 fixed (the bias study
   factors: [0.8, 0.9, 1.0, 1.1, 1.2]   # moves H_0 and kappa together)  [1]
   case: case-iii
+discrepancy:                # hystctl study discrepancy DIAGNOSE_RESULT: the closed-loop cost of a
+  cases: [case-i, case-ii, case-iii]   # diagnosed extension, three ways (rod / inverse model)
+  variant: recentred-we-x50 # the speed.variants design run at 50 Hz (the 1 Hz runs: hystctl synth's)
+  high_frequency: auto      # 50 Hz stroke too when the extension is rate dependent
+  min_difference: 1.0e-8    # [m] smallest extra peak error counted (0.5 % of the tolerance)
+  probes: 3                 # round-off probes per run; an extra error must exceed 2x their spread
+round_trip:                 # hystctl study round-trip FIT_RESULT: fitted model vs the generating set
+  cases: [case-ii, case-iii]
+  quantities: [chi, M_irr, Hc_bar, b, b_bar]   # 95 % intervals propagated, one at a time
+

@@ -107,7 +107,7 @@ def test_bad_model_files_are_one_line_exit_2(fitted, tmp_path: Path, capsys,
     foreign = write_result(tmp_path / "synth.h5", {"x": {"a": [1.0, 2.0]}}, {}, None,
                            "synth --h2 --case ii")
     cases = [
-        (foreign, "not a fit result (written by 'synth --h2 --case ii')"),
+        (foreign, "not a model (written by 'synth --h2 --case ii')"),
         (_fit_without_model_group(fitted, tmp_path), "no group 'model'"),
         (tmp_path / "missing.h5", "missing.h5"),
     ]
@@ -141,4 +141,4 @@ def test_bad_inverse_model_is_one_line_exit_2(tmp_path: Path, capsys) -> None:
     foreign = write_result(tmp_path / "inv.h5", {"x": {"a": [1.0]}}, {}, None, "invert")
     err = one_line_exit_2(capsys, ["simulate", "case-ii", str(write_config(tmp_path)),
                                    "--inverse-model", str(foreign)])
-    assert "not a fit result (written by 'invert')" in err
+    assert "not a model (written by 'invert')" in err

@@ -22,7 +22,7 @@ import numpy as np
 import typer
 
 from hystctl.errors import ConfigError, HystctlError, value_repr
-from hystctl.io.results.fit import FittedModel, read_model
+from hystctl.io.results.models import LoadedModel, read_model
 
 if TYPE_CHECKING:
     from hystctl.control.controller import Controller
@@ -209,36 +209,45 @@ def synthesize_controller(synth_config: Path, kind: str, design: str) -> tuple[C
     return result.synthesis.controller, f"synthesized in-process ({kind}, case {design}, {where})"
 
 
-#: ``--model PATH`` of the commands that take a material.
-MODEL_HELP = ("A 'hystctl fit' result whose fitted model replaces the config's material; "
-              "the result records the file and its SHA-256.")
+#: ``--model REF`` of the commands that take a material.
+MODEL_HELP = ("The rod's model: a 'hystctl fit' result, a 'hystctl diagnose' result "
+              "(PATH: the accepted model, PATH#base: the base fit) or a named set "
+              "(terfenol-d); replaces the config's material and dynamic_loss.  The result "
+              "records the file and its SHA-256.")
 
 
-#: ``--inverse-model PATH`` of the closed-loop commands.
-INVERSE_MODEL_HELP = ("A 'hystctl fit' result the inverse filter (and kappa) is built from, "
-                      "instead of the rod's model: plant and inverse differ on purpose.")
+#: ``--inverse-model REF`` of the closed-loop commands.
+INVERSE_MODEL_HELP = ("The model the inverse filter (and kappa) is built from, as for "
+                      "--model, instead of the rod's: plant and inverse differ on purpose.")
 
 
-def fitted_model(path: Path | None) -> FittedModel | None:
-    """The fitted model of ``--model PATH`` (None without the option); one line if bad."""
-    return None if path is None else read_model(path)
+def fitted_model(reference: Path | None, command: str) -> LoadedModel | None:
+    """The model of ``--model REF`` (None without the option); one line if bad."""
+    return None if reference is None else read_model(reference, command)
 
 
-def with_models(cfg: SimulateConfig, model: Path | None, inverse_model: Path | None
+def with_models(cfg: SimulateConfig, model: Path | None, inverse_model: Path | None,
+                references: dict[str, LoadedModel] | None = None, command: str = "simulate"
                 ) -> tuple[SimulateConfig, dict[str, str]]:
     """``cfg`` with the rod from ``--model`` and the inverse from ``--inverse-model``.
 
-    Without ``--inverse-model`` the inverse is the config's ``inverse_material``, or
-    the rod's model.  Returns the provenance attributes of the files used
-    (``model_*`` and ``inverse_model_*``).
+    ``references`` are the models the config itself named (``material: {from: ...}``,
+    already in ``cfg``); an option replaces the config's model.  Without an inverse
+    model the inverse is the config's ``inverse_material``, or the rod's model.
+    Returns the provenance attributes of every model file used (``model_*`` and
+    ``inverse_model_*``).
     """
-    attrs: dict[str, str] = {}
-    rod = fitted_model(model)
+    used = dict(references or {})
+    rod = fitted_model(model, command)
     if rod is not None:
-        cfg = dataclasses.replace(cfg, material=rod.params)
-        attrs.update(rod.provenance())
-    inverse = fitted_model(inverse_model)
+        cfg = dataclasses.replace(cfg, material=rod.params, dynamic_loss=rod.dynamic_loss)
+        used["material"] = rod
+    inverse = fitted_model(inverse_model, command)
     if inverse is not None:
-        cfg = dataclasses.replace(cfg, inverse_material=inverse.params)
-        attrs.update({f"inverse_{k}": v for k, v in inverse.provenance().items()})
+        cfg = dataclasses.replace(cfg, inverse_material=inverse.params,
+                                  inverse_dynamic_loss=inverse.dynamic_loss)
+        used["inverse_material"] = inverse
+    attrs: dict[str, str] = {}
+    for section, loaded in used.items():
+        attrs.update(loaded.provenance("model" if section == "material" else "inverse_model"))
     return cfg, attrs

@@ -10,9 +10,9 @@ import typer
 
 from hystctl.cli.app import MODEL_HELP, app, emit, fitted_model
 from hystctl.experiments.invert import TIMING_REPEATS, InvertConfig, run_invert
-from hystctl.io.config import load_config
 from hystctl.io.files import check_output, with_figure
 from hystctl.io.results import invert as invert_result
+from hystctl.io.results.models import load_config_with_models
 
 
 @app.command()
@@ -21,15 +21,16 @@ def invert(
         None, help="YAML config (configs/invert.yaml); built-in defaults if omitted."
     ),
     out: Path = typer.Option(Path("results/invert.h5"), "--out", help="HDF5 result file."),
-    model: Path | None = typer.Option(None, "--model", help=MODEL_HELP),
+    model: Path | None = typer.Option(None, "--model", "--plant-model",
+                                      help=MODEL_HELP),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
 ) -> None:
     """Target sine magnetization -> inverse -> forward model: error d of both inverses."""
     from hystctl.figures.inverse import plot_inverse_errors
 
     check_output(out, out.with_suffix(".png"))
-    cfg = load_config(InvertConfig, config)
-    fitted = fitted_model(model)
+    cfg, references = load_config_with_models(InvertConfig, config, "invert")
+    fitted = fitted_model(model, "invert") or references.get("material")
     result = run_invert(cfg, None if fitted is None else fitted.params)
     summary = result.summary()
     attrs = {} if fitted is None else {

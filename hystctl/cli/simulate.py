@@ -27,9 +27,9 @@ from hystctl.experiments.simulate import (
     convergence_columns,
     run_checked_simulation,
 )
-from hystctl.io.config import load_config
 from hystctl.io.files import check_output
 from hystctl.io.results import simulate as simulate_result
+from hystctl.io.results.models import load_config_with_models
 
 #: Exit code of a run that went unstable (its partial result is still written).
 EXIT_UNSTABLE = 3
@@ -146,7 +146,8 @@ def simulate(
     out: Path | None = typer.Option(
         None, "--out", help="HDF5 result; default <results_dir>/sim-<case>-<kind>.h5."
     ),
-    model: Path | None = typer.Option(None, "--model", help=MODEL_HELP),
+    model: Path | None = typer.Option(None, "--model", "--plant-model",
+                                      help=MODEL_HELP),
     inverse_model: Path | None = typer.Option(None, "--inverse-model",
                                               help=INVERSE_MODEL_HELP),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
@@ -156,8 +157,9 @@ def simulate(
 
     check_case(case)
     kind = check_kind(controller)
-    cfg = with_results_dir(load_config(SimulateConfig, config), controllers)
-    cfg, attrs = with_models(cfg, model, inverse_model)
+    cfg, references = load_config_with_models(SimulateConfig, config, "simulate")
+    cfg, attrs = with_models(with_results_dir(cfg, controllers), model, inverse_model,
+                             references)
     design = DESIGN_FOR_CASE[case]
     out = out or Path(cfg.controllers.results_dir) / f"sim-{case}-{kind}.h5"
     check_output(out, out.with_suffix(".png"), out.with_name(out.stem + "-loops.png"))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from pathlib import Path
 from typing import Any
 
@@ -21,9 +23,15 @@ from hystctl.control.controller import Controller
 from hystctl.errors import ConfigError, HystctlError, SimulationError
 from hystctl.experiments import study as st
 from hystctl.experiments.simulate import DESIGN_FOR_CASE, SimulateConfig, check_kind
-from hystctl.io.config import load_config
+from hystctl.io.config import from_mapping, load_config
 from hystctl.io.files import check_output
+from hystctl.io.results import fit as fit_result
 from hystctl.io.results import study as study_result
+from hystctl.io.results.models import load_config_with_models, read_model
+from hystctl.models.parameters import HEMParameters
+
+#: Studies whose first argument is a result file, and the command that writes it.
+RESULT_STUDIES = {"discrepancy": "diagnose", "round-trip": "fit"}
 
 
 def _speed_controllers(cfg: st.StudyConfig, kinds: tuple[str, ...]
@@ -113,6 +121,77 @@ def _run(name: str, cfg: st.StudyConfig, sim: SimulateConfig, kind: str
     return result, used
 
 
+def _run_discrepancy(cfg: st.StudyConfig, sim: SimulateConfig, diagnosis: Path
+                     ) -> tuple[st.StudyResult, dict[str, tuple[Controller, str]],
+                                dict[str, str]]:
+    """``study discrepancy``: the diagnose result's base and extended models in the loop.
+
+    The 1 Hz runs use the controllers of ``hystctl synth`` (as ``simulate`` finds them);
+    the 50 Hz runs the ``discrepancy.variant`` designs of the ``speed`` section.
+    Returns the result, the controllers used and the provenance of both models.
+    """
+    base = read_model(f"{diagnosis}#base", "study discrepancy")
+    extended = read_model(f"{diagnosis}#extended", "study discrepancy")
+    if base.kind != "diagnose":
+        raise ConfigError(f"{diagnosis}: study discrepancy needs a 'hystctl diagnose' result")
+    models = {"base": (base.params, base.dynamic_loss),
+              "extended": (extended.params, extended.dynamic_loss)}
+    freqs = st.discrepancy_frequencies(cfg, sim, extended.dynamic_loss)
+    used: dict[str, tuple[Controller, str]] = {}
+    controllers: dict[tuple[float, str, str], Controller] = {}
+    designs = sorted({DESIGN_FOR_CASE[c] for c in cfg.discrepancy.cases})
+    for kind in ("h2", "hinf"):
+        for design in designs:
+            pair = obtain_controller(sim, kind, design, None)
+            used[f"{kind}-{design}"] = pair
+            controllers[(freqs[0], kind, design)] = pair[0]
+    if len(freqs) > 1:
+        variant = cfg.discrepancy.variant
+        if variant not in cfg.speed.variants:
+            raise ConfigError(f"discrepancy.variant = {variant!r} is not a speed.variants name; "
+                              f"use one of {', '.join(cfg.speed.variants)}")
+        only = dataclasses.replace(cfg, speed=dataclasses.replace(
+            cfg.speed, variants={variant: cfg.speed.variants[variant]}))
+        fast, _ = _speed_controllers(only, ("h2", "hinf"))
+        for (_, kind, design), pair in fast.items():
+            used[f"{freqs[1]:g}hz-{kind}-{design}"] = pair
+            controllers[(freqs[1], kind, design)] = pair[0]
+    result = st.run_discrepancy(cfg, sim, models, controllers, extended.cause)
+    return result, used, {**base.provenance("base_model"),
+                          **extended.provenance("extended_model")}
+
+
+def _run_round_trip(cfg: st.StudyConfig, sim: SimulateConfig, fit: Path
+                    ) -> tuple[st.StudyResult, dict[str, tuple[Controller, str]],
+                               dict[str, str]]:
+    """``study round-trip``: a fit of generated data against the set that made them.
+
+    The known set is the fit config's ``model`` section, which ``hystctl fit``
+    generates its data from when no ``--data`` is given; a fit of other data is
+    refused (there is no truth to compare with).
+    """
+    tree = fit_result.read(fit)
+    sources = [g.get("@attrs", {}).get("source", "") for g in tree.get("fit_data", {}).values()
+               if isinstance(g, dict)]
+    if not sources or not all(str(src).startswith("synthetic") for src in sources):
+        raise ConfigError(f"{fit}: its fit data are not generated ({sources[:1]}); study "
+                          "round-trip needs a 'hystctl fit' of its own synthetic data")
+    fitted = fit_result.read_model(fit)
+    try:
+        truth = from_mapping(HEMParameters, tree["config"]["model"], str(fit), "config.model.")
+    except (KeyError, TypeError):
+        raise ConfigError(f"{fit}: no config.model section (the generating set)") from None
+    intervals = {k: (float(v[0]), float(v[1])) for k, v in tree.get("intervals", {}).items()
+                 if k != "@attrs" and len(v) == 2 and all(math.isfinite(x) for x in v)}
+    used: dict[str, tuple[Controller, str]] = {}
+    for kind in ("h2", "hinf"):
+        for design in sorted({DESIGN_FOR_CASE[c] for c in cfg.round_trip.cases}):
+            used[f"{kind}-{design}"] = obtain_controller(sim, kind, design, None)
+    result = st.run_round_trip(cfg, sim, fitted.params, fitted.quadrature, intervals, truth,
+                               {tuple(k.split("-")): v[0] for k, v in used.items()})
+    return result, used, fitted.provenance()
+
+
 def _figures(name: str, result: st.StudyResult, cfg: st.StudyConfig, sim: SimulateConfig,
              kind: str, written: Path) -> list[Path]:
     """The study's figures beside its result file."""
@@ -140,6 +219,14 @@ def _figures(name: str, result: st.StudyResult, cfg: st.StudyConfig, sim: Simula
         figures.append(figs.scale_factor_figure(
             result.rows, tol, stem.with_suffix(".png"),
             f"{cfg.scale_factor.case}: scale factor kappa (H_0 = {sim.loop.bias_field:g} A/m)"))
+    elif name == "round-trip":
+        figures.append(figs.round_trip_figure(
+            result.summary["groups"], stem.with_suffix(".png"),
+            "fitted model vs the generating set: peak error with the fit's 95 % band"))
+    elif name == "discrepancy":
+        figures.append(figs.discrepancy_figure(
+            result.summary["groups"], tol, stem.with_suffix(".png"),
+            f"closed-loop cost of {result.summary['cause']} (rod: extended model)"))
     else:
         for label, run in result.runs.items():
             figures.append(figs.tracking_figure(
@@ -153,8 +240,11 @@ def _figures(name: str, result: st.StudyResult, cfg: st.StudyConfig, sim: Simula
 def study(
     name: str = typer.Argument(..., help=f"One of: {', '.join(st.STUDIES)}."),
     config: Path | None = typer.Argument(
-        None, help="YAML config (configs/study.yaml); built-in defaults if omitted."
+        None, help="YAML config (configs/study.yaml); built-in defaults if omitted.  For "
+        "'discrepancy': the 'hystctl diagnose' result, then the config."
     ),
+    discrepancy_config: Path | None = typer.Argument(
+        None, metavar="[CONFIG]", help="'discrepancy' only: the study config."),
     controller: str = typer.Option(
         "h2", "--controller", help="h2 or hinf (milling-50hz, stroke and scale-factor run "
         "both)."),
@@ -163,7 +253,8 @@ def study(
     controllers: Path | None = typer.Option(
         None, "--controllers", help="Folder of synth-<kind>-<design>.h5 (overrides the "
         "simulate config's controllers.results_dir)."),
-    model: Path | None = typer.Option(None, "--model", help=MODEL_HELP),
+    model: Path | None = typer.Option(None, "--model", "--plant-model",
+                                      help=MODEL_HELP),
     inverse_model: Path | None = typer.Option(None, "--inverse-model",
                                               help=INVERSE_MODEL_HELP),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
@@ -172,29 +263,65 @@ def study(
     if name not in st.STUDIES:
         raise SimulationError(f"unknown study {name!r}; use one of {', '.join(st.STUDIES)}")
     kind = check_kind(controller)
+    source = None
+    if name in RESULT_STUDIES:
+        if config is None:
+            what = RESULT_STUDIES[name]
+            raise ConfigError(f"study {name} needs a 'hystctl {what}' result: hystctl study "
+                              f"{name} {what.upper()}_RESULT [CONFIG]")
+        source, config = config, discrepancy_config
+    elif discrepancy_config is not None:
+        raise ConfigError(f"study {name} takes one CONFIG, got {config} and "
+                          f"{discrepancy_config}")
     cfg = load_config(st.StudyConfig, config)
-    sim = with_results_dir(load_config(SimulateConfig, Path(cfg.simulate_config)), controllers)
-    sim, attrs = with_models(sim, model, inverse_model)
+    sim, references = load_config_with_models(SimulateConfig, Path(cfg.simulate_config),
+                                              "study")
+    sim, attrs = with_models(with_results_dir(sim, controllers), model, inverse_model,
+                             references, "study")
     results_dir = Path(sim.controllers.results_dir)
     out = out or results_dir / f"study-{name}.h5"
     check_output(out, out.with_suffix(".png"))
-    result, used = _run(name, cfg, sim, kind)
-    # the stroke and scale-factor studies run both controllers whatever --controller says
-    kinds = "h2+hinf" if name in ("stroke", "scale-factor") else kind
+    if source is not None:
+        run = _run_discrepancy if name == "discrepancy" else _run_round_trip
+        result, used, model_attrs = run(cfg, sim, source)
+        attrs.update(model_attrs)
+    else:
+        result, used = _run(name, cfg, sim, kind)
+    # these studies run both controllers whatever --controller says
+    kinds = "h2+hinf" if name in ("stroke", "scale-factor", *RESULT_STUDIES) else kind
     written = study_result.write(out, name, result.rows,
                                  {**result.summary, "controller_kind": kinds}, used,
                                  {"study": cfg, "simulate": sim},
                                  seed=cfg.mismatch.seed if name == "mismatch" else None,
                                  attrs=attrs)
     figures = _figures(name, result, cfg, sim, kind, written)
-    summary: dict[str, Any] = {"study": name, "controller": kind, **result.summary,
+    summary: dict[str, Any] = {"study": name, "controller": kinds, **result.summary,
                                "rows": result.rows, "out": str(written),
                                "figures": [str(f) for f in figures], **attrs}
+    if name in RESULT_STUDIES:
+        summary["runs"] = [r for r in result.rows if "error" not in r]
     emit(summary, as_json, _text(name, result, written))
 
 
 def _text(name: str, result: st.StudyResult, written: Path) -> str:
     lines = [f"study {name}: {len(result.rows)} runs -> {written}"]
+    if name == "round-trip":
+        for g in result.summary["groups"]:
+            lines.append(
+                f"  {g['case']} {g['controller']}: fit {g['fit_max_error_um']:.3f} um, truth "
+                f"{g['truth_max_error_um']:.3f} um, +-{g['uncertainty_um']:.3f} um (95 %): "
+                f"{'consistent' if g['consistent'] else 'OUTSIDE the band'}")
+        return "\n".join(lines)
+    if name == "discrepancy":
+        rec = result.summary["recovered"]
+        lines.append(f"  cause {result.summary['cause']}; recovered "
+                     f"{'n/a' if rec is None else f'{100 * rec:.0f} %'} of the extra peak error")
+        for g in result.summary["groups"]:
+            lines.append(
+                f"  {g['stroke_frequency_hz']:g} Hz {g['case']} {g['controller']}: trusting "
+                f"{g['trusting_max_error_um']:.3f} um, after {g['after_max_error_um']:.3f} um, "
+                f"promised {g['promised_max_error_um']:.3f} um")
+        return "\n".join(lines)
     for key, value in result.summary.items():
         lines.append(f"  {key}: {value:.4g}" if isinstance(value, float) else f"  {key}: {value}")
     return "\n".join(lines)

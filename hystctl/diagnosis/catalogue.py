@@ -719,6 +719,17 @@ def combinable(*causes: str) -> bool:
             and not {"thermal_relaxation", DENSITY_SHAPE} <= ps)
 
 
+def static_parameters(cause: str, values: dict[str, float],
+                      quadrature: QuadratureSettings = DIAGNOSIS_QUADRATURE) -> HEMParameters:
+    """The parametric static base of a (composed) cause at ``values``: the normal
+    coercive density (9), or the lognormal (10) where ``lognormal_coercivity`` is a part."""
+    if "lognormal_coercivity" in parts(cause):
+        v = dict(values)
+        v.setdefault("coercive_width", 1.0)
+        return hem_parameters(v, "lognormal", values["log_spread"], quadrature)
+    return hem_parameters(values, "normal", 0.5, quadrature)
+
+
 def build_model(
     cause: str, values: dict[str, float], quadrature: QuadratureSettings = DIAGNOSIS_QUADRATURE,
     static: HysteresisModel | None = None,
@@ -747,12 +758,7 @@ def build_model(
                  if STRAIN_NAME in values and isinstance(static, NonparametricRelayModel)
                  else static)
     else:
-        if "lognormal_coercivity" in ps:
-            v = dict(values)
-            v.setdefault("coercive_width", 1.0)
-            params = hem_parameters(v, "lognormal", values["log_spread"], quadrature)
-        else:
-            params = hem_parameters(values, "normal", 0.5, quadrature)
+        params = static_parameters(cause, values, quadrature)
         model = quasi_static(params, quadrature)
     if "thermal_relaxation" in ps:
         from hystctl.diagnosis.thermal import build_thermal

@@ -6,6 +6,7 @@ returns the markdown text; it reads and writes nothing itself.
 
 from __future__ import annotations
 
+import json
 import math
 from typing import Any
 
@@ -630,6 +631,8 @@ def _studies(studies: dict[str, dict[str, Any]]) -> list[str]:
         out += ["", f"![bias]({bias['figures'][0]})" if bias.get("figures") else "", ""]
     out += _stroke_study(studies.get("stroke"))
     out += _scale_factor_study(studies.get("scale-factor"))
+    out += _discrepancy_study(studies.get("discrepancy"))
+    out += _round_trip_study(studies.get("round-trip"))
     speed = studies.get("milling-50hz")
     if speed:
         errs = [r for r in speed["rows"] if "error" in r]
@@ -658,6 +661,69 @@ def _studies(studies: dict[str, dict[str, Any]]) -> list[str]:
         out += [f"* {r['variant']} {r['case']} / {r['controller']} not run: `{r['error']}`"
                 for r in errs]
         out.append("")
+    return out
+
+
+def _groups(summary: dict[str, Any]) -> list[dict[str, Any]]:
+    """A study's ``groups`` (stored as JSON text among the HDF5 attributes)."""
+    groups = summary.get("groups", [])
+    return json.loads(groups) if isinstance(groups, str) else list(groups)
+
+
+def _pct(value: Any) -> str:
+    """A fraction as a percentage; n/a where none was formed (None, stored as 'null')."""
+    return "n/a" if value is None or value == "null" else f"{100 * float(value):.0f} %"
+
+
+def _discrepancy_study(study: dict[str, Any] | None) -> list[str]:
+    """``study discrepancy``: the three ways per (stroke frequency, case, controller)."""
+    if not study:
+        return []
+    sm = study["summary"]
+    rec, rec_all = sm.get("recovered"), sm.get("recovered_all_cases")
+    out = ["## Closed-loop cost of a diagnosed discrepancy (make e2e)", "",
+           f"The diagnosis of the generated rod ({sm.get('extended_model_source', '?')}) accepted "
+           f"`{sm.get('cause')}` (tau = {float(sm.get('extended_time_constant_s', 0)):.3g} s).  "
+           "Peak milling error with the extended model as the rod and the base model's "
+           "inverse (trusting the base model), with the extended model as both, and with the "
+           "base model as both (what it promises); plain runs, 3 round-off probes each.  "
+           f"The extension recovers {_pct(rec)} of the extra peak error over the case ii "
+           f"groups ({_pct(rec_all)} over every case).  {sm.get('note', '')}.", "",
+           "| stroke [Hz] | case | controller | trusting base [um] | after extension [um] | "
+           "base promise [um] | extra [um] | removed [um] | round-off spread [um] | "
+           "recovered |",
+           "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for g in _groups(sm):
+        out.append(f"| {g['stroke_frequency_hz']:g} | {g['case']} | {g['controller']} | "
+                   f"{_f(g['trusting_max_error_um'], 3)} | {_f(g['after_max_error_um'], 3)} | "
+                   f"{_f(g['promised_max_error_um'], 3)} | {_f(g['extra_um'], 3)} | "
+                   f"{_f(g['removed_um'], 3)} | {_f(g['roundoff_spread_um'], 3)} | "
+                   f"{_pct(g['recovered']) if g['measurable'] else 'not measurable'} |")
+    out += ["", f"![discrepancy]({study['figures'][0]})" if study.get("figures") else "", ""]
+    return out
+
+
+def _round_trip_study(study: dict[str, Any] | None) -> list[str]:
+    """``study round-trip``: the fitted model against the generating set."""
+    if not study:
+        return []
+    sm = study["summary"]
+    out = ["## Round trip: fitted model against the generating set", "",
+           f"`make fit`'s fit of its own synthetic data ({sm.get('model_source', '?')}) and "
+           "the set that generated it, each as rod and inverse.  The fit's 95 % intervals "
+           "are propagated one quantity at a time (each moved to both interval ends; "
+           "band = root sum of squares of the peak changes, worst case = their sum).  "
+           f"{sm.get('consistent_groups')} of {sm.get('groups_total')} groups have the "
+           "generating set's peak within the fitted model's band.", "",
+           "| case | controller | fitted model [um] | generating set [um] | difference [um] | "
+           "95 % band [um] | worst case [um] | consistent |",
+           "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for g in _groups(sm):
+        out.append(f"| {g['case']} | {g['controller']} | {_f(g['fit_max_error_um'], 3)} | "
+                   f"{_f(g['truth_max_error_um'], 3)} | {_f(g['difference_um'], 3)} | "
+                   f"+-{_f(g['uncertainty_um'], 3)} | {_f(g['worst_case_um'], 3)} | "
+                   f"{'yes' if g['consistent'] else 'NO'} |")
+    out += ["", f"![round trip]({study['figures'][0]})" if study.get("figures") else "", ""]
     return out
 
 

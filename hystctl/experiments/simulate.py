@@ -19,6 +19,7 @@ from hystctl.control.controller import KINDS, Controller
 from hystctl.control.plant import plant_system
 from hystctl.control.statespace import StateSpace
 from hystctl.errors import ConfigError, SimulationError
+from hystctl.models.extensions import DynamicLoss
 from hystctl.models.hem import HomogenizedEnergyModel
 from hystctl.models.parameters import TERFENOL_D, HEMParameters, QuadratureSettings
 from hystctl.simulation.closed_loop import (
@@ -169,6 +170,11 @@ class SimulateConfig:
     inverse_material : HEMParameters or None
         Parameters the inverse filter and scale factor are built from; None: the
         rod's own (no model mismatch) [SI].
+    dynamic_loss : DynamicLoss
+        The rod's dynamic field (rate dependence); zero: the quasi-static rod of
+        the paper [SI].
+    inverse_dynamic_loss : DynamicLoss or None
+        The dynamic field the inverse filter compensates; None: the rod's own [SI].
     quadrature : QuadratureSettings
         Quadrature of (14); 64 x 64 relays, so that one relay's jump (~4e3 A/m,
         1 % of the 4e5 A/m stroke in M) is below the inversion error the paper's
@@ -186,6 +192,8 @@ class SimulateConfig:
     loop: LoopSettings = field(default_factory=LoopSettings)
     material: HEMParameters = TERFENOL_D
     inverse_material: HEMParameters | None = None
+    dynamic_loss: DynamicLoss = field(default_factory=DynamicLoss)
+    inverse_dynamic_loss: DynamicLoss | None = None
     quadrature: QuadratureSettings = field(
         default_factory=lambda: QuadratureSettings(coercive_points=64, interaction_points=64))
     transducer: TransducerParameters = field(default_factory=TransducerParameters)
@@ -239,8 +247,10 @@ def run_simulation(
     rod_params = material or config.material
     rod = (nominal if rod_params == (config.inverse_material or config.material)
            else HomogenizedEnergyModel(rod_params, config.quadrature))
-    return simulate(case, controller.system, plant, rod, config.reference, config.noise,
-                    config.loop, inverse_model=nominal, initial_state=initial_state)
+    inverse_dynamics = config.inverse_dynamic_loss or config.dynamic_loss
+    return simulate(case, controller.system, plant, config.dynamic_loss.wrap(rod),
+                    config.reference, config.noise, config.loop,
+                    inverse_model=inverse_dynamics.wrap(nominal), initial_state=initial_state)
 
 
 def _plant_and_inverse_model(config: SimulateConfig
@@ -336,7 +346,7 @@ def _halved_step(config: SimulateConfig, case: str, controller: Controller,
         note = "the run itself went unstable"
     spread, probes = math.nan, config.checks.convergence_probes
     if probes and not note:
-        spread = max(roundoff_spread(peak, _probe_peaks(_at_rate(config, rate), case,
+        spread = max(roundoff_spread(peak, probe_peaks(_at_rate(config, rate), case,
                                                          controller, probes))
                      for rate, peak in ((config.loop.control_rate, result.metrics.max_error_um),
                                         (fine_rate, fine_peak)))
@@ -354,7 +364,7 @@ def _member_setups(config: SimulateConfig, n: int) -> list[MemberSetup]:
                          config.reference.magnitude, omega_n)
 
 
-def _probe_peaks(config: SimulateConfig, case: str, controller: Controller,
+def probe_peaks(config: SimulateConfig, case: str, controller: Controller,
                  probes: int) -> list[float]:
     """Milling peaks from the ensemble members' 1..probes initial states, with the
     run's own tone phase (NaN for a probe that went unstable)."""

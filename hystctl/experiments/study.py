@@ -11,7 +11,13 @@
 * ``stroke``: every case and controller under each reading of the paper's reference
   "magnitude" 1e-4 m (peak-to-peak, the default, or amplitude), which decides pass / fail;
 * ``scale-factor``: case iii with the scale factor kappa scaled about its chord slope, the
-  bias point fixed (the bias study moves H_0 and, through the chord, kappa together).
+  bias point fixed (the bias study moves H_0 and, through the chord, kappa together);
+* ``discrepancy``: the closed-loop consequence of a diagnosed extension: every case with
+  the extended model as the rod and the base model's inverse (what trusting the base model
+  gives), the extended model as both, and the base model as both (what it promises); at
+  the 1 Hz stroke and, where the extension is rate dependent, at the 50 Hz stroke;
+* ``round-trip``: a fitted model against the parameter set its data were generated from,
+  with the fit's 95 % intervals propagated to the closed-loop peak error.
 """
 
 from __future__ import annotations
@@ -30,15 +36,19 @@ from hystctl.experiments.simulate import (
     SimulateConfig,
     convergence_columns,
     nominal_scale_factor,
+    probe_peaks,
     run_checked_simulation,
     run_simulation,
 )
+from hystctl.fitting.hem import hem_observable_parameters, hem_observables
+from hystctl.models.extensions import DynamicLoss
 from hystctl.models.hem import HomogenizedEnergyModel
-from hystctl.models.parameters import HEMParameters
+from hystctl.models.parameters import HEMParameters, QuadratureSettings
 from hystctl.simulation.closed_loop import CASES, ClosedLoopResult, inverse_cost
 from hystctl.simulation.ensemble import PASS, UNDETERMINED
 
-STUDIES = ("milling-50hz", "mismatch", "delta-h", "bias", "stroke", "scale-factor")
+STUDIES = ("milling-50hz", "mismatch", "delta-h", "bias", "stroke", "scale-factor",
+           "discrepancy", "round-trip")
 PERTURBABLE = ("coercive_field_mean", "remanence", "reciprocal_slope", "coercive_spread",
                "interaction_spread", "density_scale")
 
@@ -233,6 +243,79 @@ class ScaleFactorStudy:
 
 
 @dataclass(frozen=True)
+class DiscrepancyStudy:
+    """What a diagnosed extension changes in the closed loop (config section ``discrepancy``).
+
+    Attributes
+    ----------
+    cases : tuple of str
+        Cases run; case i never touches the material (v = u), so it shows no
+        discrepancy by construction, and case iii has no inverse to correct [-].
+    variant : str
+        The ``speed.variants`` design run at the 50 Hz stroke (the 1 Hz runs use the
+        controllers of ``hystctl synth``) [-].
+    high_frequency : str
+        ``auto``: run the 50 Hz stroke (the ``speed`` section's reference) when the
+        extension is rate dependent; ``always``; ``never`` [-].
+    min_difference : float
+        Smallest extra peak error counted as a measurable discrepancy; below it the
+        recovered fraction is not formed (10 nm, 0.5 % of the 2 um tolerance) [m].
+    probes : int
+        Round-off probes per run (the halved-step check's probes: the same run from
+        round-off-perturbed initial states); an extra peak error also has to exceed
+        twice the largest spread of the peaks over them to count [-].
+    """
+
+    cases: tuple[str, ...] = CASES
+    variant: str = "recentred-we-x50"
+    high_frequency: str = "auto"
+    min_difference: float = 1.0e-8
+    probes: int = 3
+
+    def __post_init__(self) -> None:
+        unknown = [c for c in self.cases if c not in CASES]
+        if not self.cases or unknown:
+            raise ConfigError(f"discrepancy.cases = {list(self.cases)!r}; use some of "
+                              f"{', '.join(CASES)}")
+        if self.high_frequency not in ("auto", "always", "never"):
+            raise ConfigError(f"discrepancy.high_frequency = {self.high_frequency!r}; use "
+                              "auto, always or never")
+        if not (math.isfinite(self.min_difference) and self.min_difference > 0):
+            raise ConfigError(f"discrepancy.min_difference = {self.min_difference!r} must be "
+                              "a positive length [m], e.g. 1e-8")
+        if self.probes < 0:
+            raise ConfigError(f"discrepancy.probes = {self.probes!r} must be >= 0, e.g. 3")
+
+
+@dataclass(frozen=True)
+class RoundTripStudy:
+    """A fit of generated data against the known set (config section ``round_trip``).
+
+    Attributes
+    ----------
+    cases : tuple of str
+        Cases run; case i never touches the material (v = u) [-].
+    quantities : tuple of str
+        Fitted observables whose 95 % intervals are propagated (those without an
+        interval in the fit result are skipped and named) [-].
+    """
+
+    cases: tuple[str, ...] = ("case-ii", "case-iii")
+    quantities: tuple[str, ...] = ("chi", "M_irr", "Hc_bar", "b", "b_bar")
+
+    def __post_init__(self) -> None:
+        unknown = [c for c in self.cases if c not in CASES]
+        if not self.cases or unknown:
+            raise ConfigError(f"round_trip.cases = {list(self.cases)!r}; use some of "
+                              f"{', '.join(CASES)}")
+        known = ("chi", "M_irr", "Hc_bar", "b", "b_bar", "zeta")
+        bad = [q for q in self.quantities if q not in known]
+        if bad:
+            raise ConfigError(f"round_trip.quantities: unknown {bad[0]!r}; use some of "
+                              f"{', '.join(known)}")
+
+
+@dataclass(frozen=True)
 class StudyConfig:
     """The ``hystctl study`` config: the simulation config it varies, one section per study.
 
@@ -252,6 +335,10 @@ class StudyConfig:
         ``stroke``: the two readings of the reference magnitude [-].
     scale_factor : ScaleFactorStudy
         ``scale-factor``: case iii's kappa about its chord slope [-].
+    discrepancy : DiscrepancyStudy
+        ``discrepancy``: the closed-loop cost of a diagnosed extension [-].
+    round_trip : RoundTripStudy
+        ``round-trip``: a fitted model against the set its data came from [-].
     """
 
     simulate_config: str = "configs/simulate.yaml"
@@ -261,6 +348,8 @@ class StudyConfig:
     bias: BiasStudy = field(default_factory=BiasStudy)
     stroke: StrokeStudy = field(default_factory=StrokeStudy)
     scale_factor: ScaleFactorStudy = field(default_factory=ScaleFactorStudy)
+    discrepancy: DiscrepancyStudy = field(default_factory=DiscrepancyStudy)
+    round_trip: RoundTripStudy = field(default_factory=RoundTripStudy)
 
 
 @dataclass(frozen=True)
@@ -612,3 +701,182 @@ def run_scale_factor(config: StudyConfig, sim: SimulateConfig,
     summary["bias_field_A_per_m"] = sim.loop.bias_field
     summary["factors"] = list(s.factors)
     return StudyResult("scale-factor", rows, summary, runs)
+
+
+#: The three ways of ``discrepancy``: (rod model, inverse model) and what each stands for.
+DISCREPANCY_WAYS = (
+    ("extended", "base", "trusting the base model"),
+    ("extended", "extended", "after the extension"),
+    ("base", "base", "what the base model promises"),
+)
+
+
+def discrepancy_frequencies(config: StudyConfig, sim: SimulateConfig,
+                            extended: DynamicLoss) -> list[float]:
+    """Stroke frequencies [Hz] the discrepancy study runs: the config's, and the 50 Hz
+    stroke where asked or (``auto``) where the extension is rate dependent."""
+    d = config.discrepancy
+    high = d.high_frequency == "always" or (d.high_frequency == "auto" and extended.active)
+    freqs = [sim.reference.stroke_frequency]
+    if high and config.speed.stroke_frequency != freqs[0]:
+        freqs.append(config.speed.stroke_frequency)
+    return freqs
+
+
+def run_discrepancy(config: StudyConfig, sim: SimulateConfig,
+                    models: dict[str, tuple[HEMParameters, DynamicLoss]],
+                    controllers: dict[tuple[float, str, str], Controller],
+                    cause: str) -> StudyResult:
+    """The milling cases three ways (:data:`DISCREPANCY_WAYS`), for H2 and H-infinity.
+
+    ``models`` maps ``base`` and ``extended`` to (static parameters, dynamic field);
+    ``controllers`` maps (stroke frequency, kind, design) to the controller run there.
+    Each run is one plain simulation of ``sim`` (no halved-step or ensemble checks: the
+    three ways differ only in the models, so they share every numerical error).  Per
+    (frequency, case, controller) group: ``extra_um`` = peak(trusting) - peak(promised),
+    the error the discrepancy causes; ``removed_um`` = peak(trusting) - peak(after), the
+    part the extension removes; ``recovered`` = removed / extra where the extra is at
+    least ``min_difference``.  The summary's ``recovered`` is total removed over total
+    extra of those groups (None when no group has a measurable discrepancy).
+    """
+    d = config.discrepancy
+    speed = config.speed
+    rows: list[dict] = []
+    runs: dict[str, ClosedLoopResult] = {}
+    groups: list[dict] = []
+    for freq in discrepancy_frequencies(config, sim, models["extended"][1]):
+        cfg = sim if freq == sim.reference.stroke_frequency else _with(
+            sim, reference={"stroke_frequency": freq, "milling_start": speed.milling_start,
+                            "end_time": speed.end_time})
+        for kind in ("h2", "hinf"):
+            for case in d.cases:
+                ctrl = controllers.get((freq, kind, DESIGN_FOR_CASE[case]))
+                head = {"stroke_frequency_hz": freq, "case": case, "controller": kind}
+                if ctrl is None:
+                    rows.append({**head, "error": "no controller (synthesis failed)"})
+                    continue
+                peaks = {}
+                for plant, inverse, meaning in DISCREPANCY_WAYS:
+                    way = dataclasses.replace(
+                        cfg, material=models[plant][0], dynamic_loss=models[plant][1],
+                        inverse_material=models[inverse][0],
+                        inverse_dynamic_loss=models[inverse][1])
+                    try:
+                        res = run_simulation(way, case, ctrl)
+                    except SimulationError as exc:
+                        rows.append({**head, "plant": plant, "inverse": inverse,
+                                     "error": str(exc)})
+                        continue
+                    probe = probe_peaks(way, case, ctrl, d.probes) if d.probes else []
+                    spread = (float(np.ptp([res.metrics.max_error_um, *probe]))
+                              if probe else 0.0)
+                    rows.append(_row(res, **head, plant=plant, inverse=inverse,
+                                     meaning=meaning, roundoff_spread_um=spread))
+                    peaks[(plant, inverse)] = (res.metrics.max_error_um, spread)
+                    runs[f"{freq:g}Hz-{case}-{kind}-{plant}-{inverse}"] = res
+                if len(peaks) == len(DISCREPANCY_WAYS):
+                    groups.append(_discrepancy_group(head, peaks, d.min_difference * 1e6))
+    summary = {
+        "cause": cause,
+        "extended_time_constant_s": models["extended"][1].time_constant,
+        "extended_excess_coefficient": models["extended"][1].excess_coefficient,
+        "recovered": _recovered([g for g in groups if g["inverse_in_loop"]]),
+        "recovered_all_cases": _recovered(groups),
+        "measurable_groups": sum(g["measurable"] for g in groups),
+        "max_extra_um": max((g["extra_um"] for g in groups), default=math.nan),
+        "groups": groups,
+        "runs_total": len(rows),
+        "note": ("recovered: over the case ii groups, where the inverse filter the "
+                 "extension rebuilds is in the loop; case i (v = u) never sees the material, "
+                 "and case iii's linear scale factor is the same quasi-static chord for "
+                 "either model, so its extra error is the rod's own and "
+                 "recovered_all_cases includes it"),
+    }
+    return StudyResult("discrepancy", rows, summary, runs)
+
+
+def _recovered(groups: list[dict]) -> float | None:
+    """Total removed over total extra peak error of the measurable ``groups`` [1]."""
+    measurable = [g for g in groups if g["measurable"]]
+    extra = sum(g["extra_um"] for g in measurable)
+    return sum(g["removed_um"] for g in measurable) / extra if measurable else None
+
+
+def _discrepancy_group(head: dict, peaks: dict, floor_um: float) -> dict:
+    """One (frequency, case, controller) group of the discrepancy study [um]."""
+    trust, after, promise = (peaks[(p, i)][0] for p, i, _ in DISCREPANCY_WAYS)
+    spread = max(peaks[k][1] for k in peaks)
+    extra, removed = trust - promise, trust - after
+    threshold = max(floor_um, 2.0 * spread)
+    return {**head, "trusting_max_error_um": trust, "after_max_error_um": after,
+            "promised_max_error_um": promise, "extra_um": extra, "removed_um": removed,
+            "roundoff_spread_um": spread, "measurable": bool(extra >= threshold),
+            "recovered": removed / extra if extra >= threshold else None,
+            "inverse_in_loop": head["case"] == "case-ii"}
+
+
+def run_round_trip(config: StudyConfig, sim: SimulateConfig, fitted: HEMParameters,
+                   fit_quadrature: QuadratureSettings, intervals: dict[str, tuple[float, float]],
+                   truth: HEMParameters, controllers: dict[tuple[str, str], Controller]
+                   ) -> StudyResult:
+    """The loop with the fitted model and with the known set, and the fit's uncertainty.
+
+    Propagation: each quantity q of ``round_trip.quantities`` is moved, alone, to
+    both ends of its 95 % interval (the others at the estimate; the fitted model's
+    parameters rebuilt by :func:`hem_observable_parameters` in the fit's quadrature,
+    so the loop sees the model the fit would have reported there), and
+    Delta_q = max |peak(end) - peak(fit)| (an end at the bound 0 is taken at 1e-6 of
+    the estimate).  ``uncertainty_um`` = sqrt(sum Delta_q^2)
+    is the linearized 95 % half-width of the peak (independent quantities: the fit's
+    observable coordinates are chosen to be nearly uncorrelated); ``worst_case_um`` =
+    sum Delta_q bounds it whatever the correlations.  A group is ``consistent`` when
+    |peak(fit) - peak(truth)| <= uncertainty_um.  The rod and the inverse are the
+    same model in every run (no mismatch), as a user who fits their own rod has it.
+    """
+    rt = config.round_trip
+    estimate = hem_observables(fitted, fit_quadrature)
+    movable = [q for q in rt.quantities if q in intervals]
+    rows: list[dict] = []
+    groups: list[dict] = []
+
+    def peak(params: HEMParameters, ctrl: Controller, head: dict, **labels: str) -> float:
+        way = dataclasses.replace(sim, material=params, inverse_material=None)
+        res = run_simulation(way, str(head["case"]), ctrl)
+        rows.append(_row(res, **head, **labels))
+        return res.metrics.max_error_um
+
+    for kind in ("h2", "hinf"):
+        for case in rt.cases:
+            ctrl = controllers[(kind, DESIGN_FOR_CASE[case])]
+            head = {"case": case, "controller": kind}
+            p_truth = peak(truth, ctrl, head, model="truth", quantity="", end="")
+            p_fit = peak(fitted, ctrl, head, model="fit", quantity="", end="")
+            deltas = {}
+            for q in movable:
+                ends = []
+                for end, value in zip(("lower", "upper"), intervals[q], strict=True):
+                    # an interval that reaches the physical bound 0 (every observable is
+                    # positive) is evaluated just inside it
+                    value = float(value) if value > 0 else 1e-6 * estimate[q]
+                    moved = hem_observable_parameters(fitted, {**estimate, q: value},
+                                                      fit_quadrature)
+                    ends.append(peak(moved, ctrl, head, model="fit-interval-end", quantity=q,
+                                     end=end))
+                deltas[q] = max(abs(e - p_fit) for e in ends)
+            unc = math.sqrt(sum(d * d for d in deltas.values()))
+            diff = p_fit - p_truth
+            groups.append({**head, "truth_max_error_um": p_truth, "fit_max_error_um": p_fit,
+                           "difference_um": diff, "uncertainty_um": unc,
+                           "worst_case_um": sum(deltas.values()),
+                           "consistent": bool(abs(diff) <= unc),
+                           **{f"delta_{q}_um": d for q, d in deltas.items()}})
+    summary = {
+        "consistent_groups": sum(g["consistent"] for g in groups),
+        "groups_total": len(groups),
+        "max_abs_difference_um": max(abs(g["difference_um"]) for g in groups),
+        "propagated": movable,
+        "not_propagated": [q for q in rt.quantities if q not in intervals],
+        "groups": groups,
+        "runs_total": len(rows),
+    }
+    return StudyResult("round-trip", rows, summary, {})

@@ -170,3 +170,50 @@ def scale_factor_figure(rows: list[dict], tolerance_um: float, path: str | Path,
     ax.set_xlabel("kappa / nominal kappa (chord slope)")
     ax.set_ylabel("peak milling error [um]")
     return _finish(fig, ax, title, path)
+
+
+def discrepancy_figure(groups: list[dict], tolerance_um: float, path: str | Path,
+                       title: str) -> Path:
+    """Peak milling error three ways per (stroke frequency, case, controller) group.
+
+    One panel per stroke frequency (the 50 Hz peaks are an order above the 1 Hz ones):
+    bars for the extended rod with the base inverse (trusting the base model), with
+    its own inverse (after the extension), and the base model as both (promised).
+    """
+    path = Path(path)
+    freqs = list(dict.fromkeys(g["stroke_frequency_hz"] for g in groups)) or [1.0]
+    fig, axes = plt.subplots(1, len(freqs), figsize=(6 * len(freqs), 4), squeeze=False)
+    ways = (("trusting_max_error_um", "extended rod, base inverse"),
+            ("after_max_error_um", "extended rod and inverse"),
+            ("promised_max_error_um", "base rod and inverse"))
+    for ax, freq in zip(axes[0], freqs, strict=True):
+        sel = [g for g in groups if g["stroke_frequency_hz"] == freq]
+        x = np.arange(len(sel))
+        for i, (key, label) in enumerate(ways):
+            ax.bar(x + (i - 1) * 0.27, [g[key] for g in sel], 0.27, color=f"C{i}", label=label)
+        ax.set_xticks(x, [f"{g['case']}\n{g['controller']}" for g in sel], fontsize=8)
+        ax.axhline(tolerance_um, color="C3", ls="--", lw=0.8,
+                   label=f"tolerance {tolerance_um:g} um")
+        ax.set_ylabel("peak milling error [um]")
+        ax.set_title(f"{freq:g} Hz stroke", fontsize=9)
+        ax.legend(fontsize=7)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    save_png(fig, path, dpi=110)
+    return path
+
+
+def round_trip_figure(groups: list[dict], path: str | Path, title: str) -> Path:
+    """Peak milling error with the fitted model (and its propagated 95 % band) beside
+    the generating set's, per (case, controller)."""
+    path = Path(path)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    x = np.arange(len(groups))
+    ax.errorbar(x - 0.1, [g["fit_max_error_um"] for g in groups],
+                yerr=[g["uncertainty_um"] for g in groups], fmt="o", color="C0", capsize=4,
+                label="fitted model (95 % band)")
+    ax.plot(x + 0.1, [g["truth_max_error_um"] for g in groups], "s", color="C3",
+            label="generating set")
+    ax.set_xticks(x, [f"{g['case']}\n{g['controller']}" for g in groups], fontsize=8)
+    ax.set_ylabel("peak milling error [um]")
+    return _finish(fig, ax, title, path)
