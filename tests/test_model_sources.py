@@ -199,7 +199,7 @@ def test_study_discrepancy_runs_three_ways_and_reports_the_recovered_part(
     study.write_text(yaml.safe_dump({"simulate_config": str(sim),
                                      "discrepancy": {"high_frequency": "never",
                                                      "probes": 1}}))
-    out = tmp_path / "disc.h5"
+    out = tmp_path / "study-discrepancy.h5"
     assert main(["study", "discrepancy", str(path), str(study), "--out", str(out),
                  "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
@@ -215,12 +215,24 @@ def test_study_discrepancy_runs_three_ways_and_reports_the_recovered_part(
     # case i never touches the material: all three ways are the same run
     assert len({v for k, v in by.items() if k[0] == "case-i" and k[1] == "h2"}) == 1
     assert 0.5 < summary["recovered"] <= 1.5
+    # the compensation removes the dynamic field whole: after = the extended fit's static
+    # part as rod and inverse, to round-off (what is left against the base promise is the
+    # static refit)
+    for g in summary["groups"]:
+        if g["case"] == "case-ii":
+            assert abs(g["dynamic_residual_um"]) < 1e-9
+            assert g["static_refit_um"] == pytest.approx(
+                g["after_max_error_um"] - g["promised_max_error_um"], abs=1e-9)
     assert summary["cause"] == "rate_dependence"
     assert summary["extended_model_source"] == f"{path}#extended"
     assert Path(summary["figures"][0]).stat().st_size > 0
     tree = read_result(out)
     assert tree["@attrs"]["study"] == "discrepancy"
     assert tree["@attrs"]["base_model_sha256"] == summary["base_model_sha256"]
+    assert main(["report", str(tmp_path), "--out", str(tmp_path / "report.md")]) == 0
+    report = (tmp_path / "report.md").read_text()
+    assert "## Closed-loop cost of a diagnosed discrepancy" in report
+    assert "rate_dependence" in report and "left by the compensation" in report
 
 
 def test_study_discrepancy_needs_a_diagnose_result(tmp_path: Path, capsys) -> None:
@@ -258,7 +270,7 @@ def test_study_round_trip_propagates_the_fit_uncertainty(quick_fit, tmp_path: Pa
     study = tmp_path / "study.yaml"
     study.write_text(yaml.safe_dump({"simulate_config": str(write_config(tmp_path)),
                                      "round_trip": {"cases": ["case-ii"]}}))
-    out = tmp_path / "rt.h5"
+    out = tmp_path / "study-round-trip.h5"
     assert main(["study", "round-trip", str(path), str(study), "--out", str(out),
                  "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
@@ -270,6 +282,10 @@ def test_study_round_trip_propagates_the_fit_uncertainty(quick_fit, tmp_path: Pa
     # 2 controllers x (truth, fit, 5 quantities x 2 ends)
     assert len(summary["runs"]) == len(read_result(out)["rows"]["case"]) == 2 * 12
     assert summary["model_sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
+    capsys.readouterr()
+    assert main(["report", str(tmp_path), "--out", str(tmp_path / "report.md")]) == 0
+    assert "## Round trip: fitted model against the generating set" in (
+        tmp_path / "report.md").read_text()
 
 
 def test_study_round_trip_needs_a_fit_of_generated_data(tmp_path: Path, capsys) -> None:

@@ -28,6 +28,7 @@ from hystctl.io.files import check_output
 from hystctl.io.results import fit as fit_result
 from hystctl.io.results import study as study_result
 from hystctl.io.results.models import load_config_with_models, read_model
+from hystctl.models.extensions import DynamicLoss
 from hystctl.models.parameters import HEMParameters
 
 #: Studies whose first argument is a result file, and the command that writes it.
@@ -136,6 +137,8 @@ def _run_discrepancy(cfg: st.StudyConfig, sim: SimulateConfig, diagnosis: Path
         raise ConfigError(f"{diagnosis}: study discrepancy needs a 'hystctl diagnose' result")
     models = {"base": (base.params, base.dynamic_loss),
               "extended": (extended.params, extended.dynamic_loss)}
+    if extended.dynamic_loss.active:
+        models["extended-static"] = (extended.params, DynamicLoss())
     freqs = st.discrepancy_frequencies(cfg, sim, extended.dynamic_loss)
     used: dict[str, tuple[Controller, str]] = {}
     controllers: dict[tuple[float, str, str], Controller] = {}
@@ -298,8 +301,9 @@ def study(
     summary: dict[str, Any] = {"study": name, "controller": kinds, **result.summary,
                                "rows": result.rows, "out": str(written),
                                "figures": [str(f) for f in figures], **attrs}
-    if name in RESULT_STUDIES:
-        summary["runs"] = [r for r in result.rows if "error" not in r]
+    if name in RESULT_STUDIES:  # the runs of the study's ways (not the static-part check)
+        summary["runs"] = [r for r in result.rows
+                           if "error" not in r and r.get("plant") != "extended-static"]
     emit(summary, as_json, _text(name, result, written))
 
 

@@ -689,16 +689,21 @@ def _discrepancy_study(study: dict[str, Any] | None) -> list[str]:
            "base model as both (what it promises); plain runs, 3 round-off probes each.  "
            f"The extension recovers {_pct(rec)} of the extra peak error over the case ii "
            f"groups ({_pct(rec_all)} over every case).  {sm.get('note', '')}.", "",
+           "after - promise splits into the static refit (the extended fit's static part "
+           "as rod and inverse, against the base) and what the compensation leaves (after "
+           "against that static part).", "",
            "| stroke [Hz] | case | controller | trusting base [um] | after extension [um] | "
            "base promise [um] | extra [um] | removed [um] | round-off spread [um] | "
-           "recovered |",
-           "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+           "recovered | static refit [um] | left by the compensation [um] |",
+           "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for g in _groups(sm):
         out.append(f"| {g['stroke_frequency_hz']:g} | {g['case']} | {g['controller']} | "
                    f"{_f(g['trusting_max_error_um'], 3)} | {_f(g['after_max_error_um'], 3)} | "
                    f"{_f(g['promised_max_error_um'], 3)} | {_f(g['extra_um'], 3)} | "
                    f"{_f(g['removed_um'], 3)} | {_f(g['roundoff_spread_um'], 3)} | "
-                   f"{_pct(g['recovered']) if g['measurable'] else 'not measurable'} |")
+                   f"{_pct(g['recovered']) if g['measurable'] else 'not measurable'} | "
+                   f"{_f(g.get('static_refit_um'), 3)} | "
+                   f"{_f(g.get('dynamic_residual_um'), 3)} |")
     out += ["", f"![discrepancy]({study['figures'][0]})" if study.get("figures") else "", ""]
     return out
 

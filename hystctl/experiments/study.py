@@ -729,7 +729,11 @@ def run_discrepancy(config: StudyConfig, sim: SimulateConfig,
                     cause: str) -> StudyResult:
     """The milling cases three ways (:data:`DISCREPANCY_WAYS`), for H2 and H-infinity.
 
-    ``models`` maps ``base`` and ``extended`` to (static parameters, dynamic field);
+    ``models`` maps ``base`` and ``extended`` (and, optionally, ``extended-static``:
+    the extended fit without its dynamic field, run as rod and inverse to split
+    peak(after) - peak(promised) into the static refit and what the compensation
+    leaves, ``static_refit_um`` and ``dynamic_residual_um``) to (static parameters,
+    dynamic field);
     ``controllers`` maps (stroke frequency, kind, design) to the controller run there.
     Each run is one plain simulation of ``sim`` (no halved-step or ensemble checks: the
     three ways differ only in the models, so they share every numerical error).  Per
@@ -775,7 +779,11 @@ def run_discrepancy(config: StudyConfig, sim: SimulateConfig,
                     peaks[(plant, inverse)] = (res.metrics.max_error_um, spread)
                     runs[f"{freq:g}Hz-{case}-{kind}-{plant}-{inverse}"] = res
                 if len(peaks) == len(DISCREPANCY_WAYS):
-                    groups.append(_discrepancy_group(head, peaks, d.min_difference * 1e6))
+                    group = _discrepancy_group(head, peaks, d.min_difference * 1e6)
+                    if "extended-static" in models:
+                        group.update(_static_part(cfg, case, ctrl, models["extended-static"],
+                                                  group, head, rows))
+                    groups.append(group)
     summary = {
         "cause": cause,
         "extended_time_constant_s": models["extended"][1].time_constant,
@@ -793,6 +801,29 @@ def run_discrepancy(config: StudyConfig, sim: SimulateConfig,
                  "recovered_all_cases includes it"),
     }
     return StudyResult("discrepancy", rows, summary, runs)
+
+
+def _static_part(cfg: SimulateConfig, case: str, ctrl: Controller,
+                 model: tuple[HEMParameters, DynamicLoss], group: dict, head: dict,
+                 rows: list[dict]) -> dict:
+    """The extended fit's static part as rod and inverse: what is left of
+    peak(after) - peak(promised) once the dynamic field is out of the picture is the
+    static refit (the extended fit moves the static parameters too), not the
+    compensation [um]."""
+    way = dataclasses.replace(cfg, material=model[0], dynamic_loss=model[1],
+                              inverse_material=model[0], inverse_dynamic_loss=model[1])
+    try:
+        res = run_simulation(way, case, ctrl)
+    except SimulationError as exc:
+        rows.append({**head, "plant": "extended-static", "inverse": "extended-static",
+                     "error": str(exc)})
+        return {}
+    rows.append(_row(res, **head, plant="extended-static", inverse="extended-static",
+                     meaning="the extended fit without its dynamic field"))
+    peak = res.metrics.max_error_um
+    return {"extended_static_max_error_um": peak,
+            "dynamic_residual_um": group["after_max_error_um"] - peak,
+            "static_refit_um": peak - group["promised_max_error_um"]}
 
 
 def _recovered(groups: list[dict]) -> float | None:
