@@ -6,7 +6,7 @@ HYST    := $(BIN)/hystctl
 R       := results
 SHARED  ?= ../shared
 
-.PHONY: setup test test-slow lint all fit invert synth simulate study diagnose diagnose-sweep e2e report bench clean
+.PHONY: setup test test-slow lint all fit invert synth simulate study diagnose diagnose-sweep e2e milling-50hz report bench clean
 
 setup:
 	$(PY) -m venv $(VENV)
@@ -107,20 +107,38 @@ e2e: synth fit
 	$(STUDY) round-trip $(R)/fit.h5 configs/study.yaml --controllers $(R) \
 	  --out $(R)/study-round-trip.h5 --json > $(R)/study-round-trip.json
 
+# The real task, 3000 rpm (a 50 Hz stroke), with the feedforward structure: the paper's
+# feedback designs (configs/synth.yaml) plus the model-based feedforward of the known
+# reference; every case for H2 and H-infinity, then the +-10 % mismatch study of the
+# H2 design (the better nominal case ii).  Results in $(R)/feedforward.
+FF = $(R)/feedforward
+milling-50hz:
+	@mkdir -p $(FF)
+	for k in h2 hinf; do for c in ii iii; do \
+	  $(HYST) synth --$$k configs/synth.yaml --case $$c --structure feedforward \
+	    --out $(FF)/synth-$$k-$$c.h5 --json > $(FF)/synth-$$k-$$c.json || exit 1; \
+	done; done
+	for k in h2 hinf; do for c in case-i case-ii case-iii; do \
+	  $(SIM) $$c configs/simulate-50hz.yaml --controller $$k --controllers $(FF) \
+	    --out $(FF)/sim50-$$c-$$k.h5 --json > $(FF)/sim50-$$c-$$k.json || [ $$? -eq 3 ] || exit 1; \
+	done; done
+	$(STUDY) mismatch configs/study-50hz.yaml --controller h2 --controllers $(FF) \
+	  --out $(FF)/study-mismatch.h5 --json > $(FF)/study-mismatch.json
+
 report:
 	$(HYST) report $(R) --out $(R)/report.md --json > $(R)/report.json
 
 all:
 	@mkdir -p $(R)
 	@start=$$(date +%s); echo $$start > $(R)/make-all.start; \
-	$(MAKE) --no-print-directory fit invert synth simulate study diagnose diagnose-sweep e2e report test-slow && \
+	$(MAKE) --no-print-directory fit invert synth simulate study diagnose diagnose-sweep e2e milling-50hz report test-slow && \
 	echo "make all: finished in $$(( $$(date +%s) - start )) s"
 
 bench:
 	$(BIN)/python -m bench.run --out $(R)/bench.json
 
 clean:
-	rm -rf $(R)/*.h5 $(R)/*.png $(R)/*.json $(R)/report.md $(R)/e2e-data $(R)/e2e-diagnose
+	rm -rf $(R)/*.h5 $(R)/*.png $(R)/*.json $(R)/report.md $(R)/e2e-data $(R)/e2e-diagnose $(R)/feedforward
 
 # docs/config.md: the config reference, generated from the config dataclasses' docstrings
 # (tests/test_config_reference.py fails when it is stale).

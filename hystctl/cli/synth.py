@@ -7,6 +7,7 @@ from pathlib import Path
 import typer
 
 from hystctl.cli.app import app, emit
+from hystctl.control.controller import STRUCTURES
 from hystctl.errors import ConfigError
 from hystctl.experiments.synth import SynthConfig, run_synth
 from hystctl.io.config import load_config
@@ -22,6 +23,11 @@ def synth(
     h2: bool = typer.Option(False, "--h2", help="H2 design (Theorem 1, controller (29))."),
     hinf: bool = typer.Option(False, "--hinf", help="H-infinity design (Theorem 2, (32))."),
     case: str = typer.Option("ii", "--case", help="Disturbance weight W_d: ii or iii."),
+    structure: str = typer.Option(
+        "1dof", "--structure", help="1dof (K sees e = r - y, the paper's) or feedforward "
+        "(the same feedback plus the model-based feedforward of the known reference through "
+        "the inverse of (21), with 1.5 samples of preview); 2dof (a synthesized two-input "
+        "design) is not built yet."),
     out: Path | None = typer.Option(
         None, "--out", help="HDF5 result [default results/synth-<kind>-<case>.h5]."
     ),
@@ -34,11 +40,16 @@ def synth(
         raise ConfigError("give exactly one of --h2 or --hinf")
     if case not in ("ii", "iii"):
         raise ConfigError(f"--case {case!r}; use ii or iii")
+    if structure == "2dof":
+        raise ConfigError("--structure 2dof (a synthesized two-input design) is not built "
+                          "yet; use --structure feedforward or 1dof")
+    if structure not in STRUCTURES:
+        raise ConfigError(f"--structure {structure!r}; use one of {', '.join(STRUCTURES)}")
     kind = "h2" if h2 else "hinf"
     out = out or Path(f"results/synth-{kind}-{case}.h5")
     check_output(out, out.with_suffix(".png"))
     cfg = load_config(SynthConfig, config)
-    result = run_synth(cfg, kind, case, source=config)
+    result = run_synth(cfg, kind, case, source=config, structure=structure)
     summary = result.summary()
     a, s = result.analysis, result.synthesis
     f = a.frequency
@@ -61,6 +72,8 @@ def synth(
         f"|S(1 Hz)| = {a.S_1hz:.4g}, |S(60 Hz)| = {a.S_60hz:.4g}, stable = {a.stable}, "
         f"GM = {m['gain_margin_lower_db']:.3g} / +{m['gain_margin_upper_db']:.3g} dB "
         f"(lower / upper), PM = {m['phase_margin_deg']:.3g} deg\n"
-        f"wrote {path} and {png}"
+        + (f"structure {structure}: the feedforward is outside the loop, so the checks above "
+           "are the whole loop's\n" if structure != "1dof" else "")
+        + f"wrote {path} and {png}"
     )
     emit(summary, as_json, text)

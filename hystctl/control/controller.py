@@ -16,10 +16,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hystctl.control.feedforward import PlantInverseFeedforward
 from hystctl.control.statespace import StateSpace, freqresp_of, ss
 from hystctl.errors import SynthesisError
 
 KINDS = ("h2", "hinf")
+
+#: Controller structures: ``1dof`` (K sees only e = r - y, the paper's) and
+#: ``feedforward`` (the same feedback plus the model-based feedforward of the known
+#: reference, :mod:`hystctl.control.feedforward`).
+STRUCTURES = ("1dof", "feedforward")
+
+#: What each structure reads, in the order its inputs are stored.
+STRUCTURE_INPUTS = {
+    "1dof": ("e = r - y_measured [m]",),
+    "feedforward": ("e = r - y_measured [m]", "r, read 1.5 control samples ahead [m]"),
+}
 
 
 @dataclass(frozen=True, eq=False)
@@ -42,11 +54,17 @@ class Controller:
     gamma : float
         For ``"hinf"`` the bound gamma with ||T_zw||_inf < gamma; for ``"h2"`` the
         optimal closed-loop H2 norm ||T_zw||_2 [1, weighted signals].
+    structure : str
+        One of :data:`STRUCTURES`; ``system`` is always the feedback part e -> u [-].
+    feedforward : PlantInverseFeedforward or None
+        The feedforward of a ``feedforward`` controller (None otherwise) [-].
     """
 
     system: StateSpace
     kind: str
     gamma: float
+    structure: str = "1dof"
+    feedforward: PlantInverseFeedforward | None = None
 
     def __post_init__(self) -> None:
         sys = self.system
@@ -63,9 +81,21 @@ class Controller:
         object.__setattr__(self, "gamma", float(self.gamma))
         if math.isnan(self.gamma):
             raise SynthesisError("controller gamma is NaN")
+        if self.structure not in STRUCTURES:
+            raise SynthesisError(f"controller structure {self.structure!r}; use one of "
+                                 f"{', '.join(STRUCTURES)}")
+        if (self.feedforward is not None) != (self.structure == "feedforward"):
+            raise SynthesisError("a feedforward controller needs its feedforward, and only "
+                                 "it has one")
+
+    @property
+    def inputs(self) -> tuple[str, ...]:
+        """The signals the controller reads (:data:`STRUCTURE_INPUTS`) [-]."""
+        return STRUCTURE_INPUTS[self.structure]
 
     @classmethod
-    def from_matrices(cls, A, B, C, D, kind: str, gamma: float) -> Controller:
+    def from_matrices(cls, A, B, C, D, kind: str, gamma: float, structure: str = "1dof",
+                      feedforward: PlantInverseFeedforward | None = None) -> Controller:
         """Controller from its matrices (units as in :attr:`system`); checks their shapes."""
         mats = {}
         for name, value in (("A", A), ("B", B), ("C", C), ("D", D)):
@@ -89,7 +119,7 @@ class Controller:
                 raise SynthesisError(
                     f"controller D has shape {D.shape}; expected {(C.shape[0], B.shape[1])}"
                 )
-        return cls(ss(A, B, C, D), kind, gamma)
+        return cls(ss(A, B, C, D), kind, gamma, structure, feedforward)
 
     @property
     def A(self) -> np.ndarray:

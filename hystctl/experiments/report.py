@@ -109,7 +109,9 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
                  *, make_all_seconds: float | None, bench: dict[str, Any] | None,
                  config_notes: dict[str, Any],
                  diagnoses: dict[str, dict[str, Any]] | None = None,
-                 sweep: dict[str, Any] | None = None) -> str:
+                 sweep: dict[str, Any] | None = None,
+                 feedforward: dict[tuple[str, str], dict[str, Any]] | None = None,
+                 feedforward_studies: dict[str, dict[str, Any]] | None = None) -> str:
     """Markdown of the reproduction report.
 
     Parameters
@@ -130,6 +132,9 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
     sweep : dict or None
         The ``hystctl diagnose-sweep`` result
         (:func:`hystctl.io.results.sweep.read` of its file).
+    feedforward, feedforward_studies : dict or None
+        The 50 Hz runs (as ``sims``) and studies of the feedforward structure
+        (``results/feedforward``, make milling-50hz).
     """
     lines = ["# hystctl reproduction report: Smith & Nealis, Section 4", ""]
     if make_all_seconds is not None:
@@ -156,8 +161,9 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     rows, notes = _section4_rows(sims, studies)
-    lines += rows
+    lines += rows + _feedforward_rows(feedforward or {})
     lines.append("")
+    lines += _feedforward_notes(feedforward or {}, feedforward_studies or {})
     lines += _settled_section(sims)
     if notes:
         lines += ["### Where the paper is not reproduced, and why", ""] + notes + [""]
@@ -211,6 +217,58 @@ def _section4_rows(sims: dict[tuple[str, str], dict[str, Any]],
                      f"{convergence_label(conv)} | (not in the paper) | {_pass_cell(r, conv)} "
                      f"| {settled_pass} | - | [r, y, e]({fig}) |")
     return lines, notes
+
+
+def _feedforward_rows(runs: dict[tuple[str, str], dict[str, Any]]) -> list[str]:
+    """Rows of the 50 Hz runs with the feedforward structure (make milling-50hz)."""
+    lines = []
+    for kind in KINDS:
+        for case in CASES:
+            sim = runs.get((case, kind))
+            if not sim:
+                continue
+            label = f"{case} @ 50 Hz"
+            design = f"{DESIGN_FOR_CASE[case]}, feedforward"
+            if sim.get("error") or not sim.get("metrics"):
+                lines.append(f"| {label} | {kind} | {design} | - | - | - | - | - | - | "
+                             f"(not in the paper) | - | - | not run: {sim.get('error')} | - |")
+                continue
+            sim = {**sim, "figures": [f"feedforward/{f}" for f in sim.get("figures", [])]}
+            lines.append(_sim_row(label, kind, design, sim, "(not in the paper)", "-"))
+    return lines
+
+
+def _feedforward_notes(runs: dict[tuple[str, str], dict[str, Any]],
+                       studies: dict[str, dict[str, Any]]) -> list[str]:
+    """What the feedforward rows show, and the 50 Hz mismatch study."""
+    if not runs:
+        return []
+    out = ["### 3000 rpm with the feedforward structure", "",
+           "The `feedforward` rows (make milling-50hz, `configs/simulate-50hz.yaml`) run the "
+           "paper's feedback designs (`configs/synth.yaml`) with the model-based feedforward "
+           "of the known reference through the inverse of (21) (u_ff = P^-1 r, read 1.5 "
+           "control samples ahead), added to the command before the inverse filter.  The "
+           "feedback then only corrects the remainder, so tracking the 50 Hz stroke no longer "
+           "needs |S(50 Hz)| small and the 60 Hz tone stays out (the 1-DOF rows above).  The "
+           "feedforward is outside the loop: the loop checks of `synth` (stability, "
+           "||T||_inf <= gamma, margins, the 20 kHz sampled loop) are those of the 1 Hz "
+           "designs.  Case iii sends the same feedforward through the linear scale factor, "
+           "which leaves the hysteresis uncompensated.  The runs use 256 x 256 relays: at "
+           "50 Hz the relay jumps of 64 x 64 make the case ii peak depend on the control "
+           "rate (halved-step change 16 % for H2).", ""]
+    mm = studies.get("mismatch")
+    if mm:
+        s = mm["summary"]
+        out += [f"Model mismatch at 50 Hz (case ii, {s.get('controller_kind', 'h2')} with the "
+                f"feedforward, rod parameters +-{100 * float(s['spread']):g} %, "
+                f"{s['draws']} draws): nominal {_f(s['nominal_max_error_um'])} um, median "
+                f"{_f(s['median_max_error_um'])} um, 95th percentile "
+                f"{_f(s['p95_max_error_um'])} um, worst {_f(s['worst_max_error_um'])} um; "
+                f"**{100 * float(s['fraction_meeting_tolerance']):.0f} %** of the draws meet "
+                "2 um.  The inverse is built from the nominal rod, so a mismatched rod leaves "
+                "an inversion error d at the stroke's harmonics, which the feedback, designed "
+                "for 1 Hz and kept off the 60 Hz tone, barely rejects at 50 Hz.", ""]
+    return out
 
 
 def _sim_row(label: str, kind: str, design: str, sim: dict[str, Any], paper: str,

@@ -10,6 +10,7 @@ design is optimized for its disturbance).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -234,7 +235,8 @@ def run_simulation(
     case : str
         ``case-i``, ``case-ii`` or ``case-iii``.
     controller : Controller
-        K: e [m] -> u [A/m] from ``hystctl synth``.
+        K: e [m] -> u [A/m] from ``hystctl synth``, and its feedforward of the
+        reference where its structure has one.
     material : HEMParameters, optional
         Overrides ``config.material`` for the rod (the Monte Carlo of
         ``hystctl study`` perturbs it); the inverse keeps ``config.inverse_material``
@@ -248,9 +250,12 @@ def run_simulation(
     rod = (nominal if rod_params == (config.inverse_material or config.material)
            else HomogenizedEnergyModel(rod_params, config.quadrature))
     inverse_dynamics = config.inverse_dynamic_loss or config.dynamic_loss
+    ff = controller.feedforward
     return simulate(case, controller.system, plant, config.dynamic_loss.wrap(rod),
                     config.reference, config.noise, config.loop,
-                    inverse_model=inverse_dynamics.wrap(nominal), initial_state=initial_state)
+                    inverse_model=inverse_dynamics.wrap(nominal), initial_state=initial_state,
+                    feedforward=None if ff is None else functools.partial(ff.signal,
+                                                                          config.reference))
 
 
 def _plant_and_inverse_model(config: SimulateConfig

@@ -15,6 +15,8 @@ import numpy as np
 
 from hystctl.control.analysis import LoopAnalysis, analyze, frequency_grid
 from hystctl.control.assumptions import AssumptionCheck, check_assumptions, require_assumptions
+from hystctl.control.controller import STRUCTURES
+from hystctl.control.feedforward import PlantInverseFeedforward
 from hystctl.control.plant import (
     GeneralizedPlant,
     StateCounts,
@@ -143,6 +145,8 @@ class SynthResult:
             "closed_loop_hinf_grid": a.hinf_grid,
             "states": dataclasses.asdict(self.counts),
             "controller_states": self.synthesis.controller.n_states,
+            "structure": self.synthesis.controller.structure,
+            "inputs": list(self.synthesis.controller.inputs),
             "stable": a.stable,
             "spectral_abscissa": a.spectral_abscissa,
             "controller_stable": self.synthesis.controller.is_stable(),
@@ -194,8 +198,14 @@ def synthesize(plant: GeneralizedPlant, kind: str, settings: SynthesisSettings
 
 
 def run_synth(config: SynthConfig, kind: str, case: str = "ii",
-              source: str | os.PathLike[str] | None = None) -> SynthResult:
+              source: str | os.PathLike[str] | None = None,
+              structure: str = "1dof") -> SynthResult:
     """One ``hystctl synth`` run (Section 3): design, synthesize, verify, analyze.
+
+    ``structure`` (:data:`~hystctl.control.controller.STRUCTURES`): ``1dof`` is the
+    paper's; ``feedforward`` adds the model-based feedforward of the reference through
+    the inverse of the config's transducer (21) (:mod:`hystctl.control.feedforward`)
+    to the same feedback, whose loop (and so every check) it does not change.
 
     ``source`` is the config file ``config`` was loaded from (None: built-in defaults);
     a :class:`ConfigError` raised during the run (e.g. a weight that passes the field
@@ -210,12 +220,21 @@ def run_synth(config: SynthConfig, kind: str, case: str = "ii",
         On a violated assumption, an infeasible gamma range, or a closed loop
         that fails verification (unstable, or ||T||_inf > gamma).
     """
+    if structure not in STRUCTURES:
+        raise ConfigError(f"unknown structure {structure!r}; use --structure "
+                          f"{' or '.join(STRUCTURES)}")
     try:
-        return _run_synth(config, kind, case)
+        result = _run_synth(config, kind, case)
     except ConfigError as exc:
         if source is None:
             raise
         raise ConfigError(f"{source}: {exc}") from None
+    if structure == "1dof":
+        return result
+    ctrl = dataclasses.replace(result.synthesis.controller, structure=structure,
+                               feedforward=PlantInverseFeedforward.of(config.transducer))
+    return dataclasses.replace(result, synthesis=dataclasses.replace(result.synthesis,
+                                                                     controller=ctrl))
 
 
 def _run_synth(config: SynthConfig, kind: str, case: str) -> SynthResult:

@@ -1,7 +1,10 @@
-"""HDF5 group ``controller``: datasets A, B, C, D and attributes kind, gamma.
+"""HDF5 group ``controller``: datasets A, B, C, D and attributes kind, gamma, structure.
 
-The controller's input is the tracking error e [m] and its output the plant
-input u [A/m] (the magnetization command of (21)).
+A, B, C, D are the feedback part: input the tracking error e [m], output the plant
+input u [A/m] (the magnetization command of (21)).  ``structure`` (absent in files
+written before it existed: ``1dof``) and ``inputs`` say what the controller reads; a
+``feedforward`` controller has the subgroup ``feedforward`` with the coefficients of
+(21) its plant inverse uses (:mod:`hystctl.control.feedforward`).
 """
 
 from __future__ import annotations
@@ -13,7 +16,8 @@ from typing import Any
 import h5py
 import numpy as np
 
-from hystctl.control.controller import Controller
+from hystctl.control.controller import STRUCTURES, Controller
+from hystctl.control.feedforward import PlantInverseFeedforward
 from hystctl.errors import DataFormatError, HystctlError, value_repr
 from hystctl.io.hdf5 import (
     ATTRS,
@@ -25,14 +29,17 @@ from hystctl.io.hdf5 import (
 )
 
 GROUP = "controller"
+FEEDFORWARD = "feedforward"
 
 
 def controller_tree(controller: Controller) -> dict[str, Any]:
     """The ``controller`` group as a tree for :func:`hystctl.io.hdf5.write_result`."""
-    return {
+    tree: dict[str, Any] = {
         ATTRS: {
             "kind": controller.kind,
             "gamma": float(controller.gamma),
+            "structure": controller.structure,
+            "inputs": list(controller.inputs),
             "input": "tracking error e = r - y [m]",
             "output": "plant input u = magnetization M [A/m]",
             "n_states": controller.n_states,
@@ -42,6 +49,12 @@ def controller_tree(controller: Controller) -> dict[str, Any]:
         "C": np.asarray(controller.C),
         "D": np.asarray(controller.D),
     }
+    ff = controller.feedforward
+    if ff is not None:
+        tree[FEEDFORWARD] = {ATTRS: {"kind": "plant-inverse", "gain": ff.gain,
+                                     "damping": ff.damping, "stiffness": ff.stiffness,
+                                     "preview_samples": ff.preview_samples}}
+    return tree
 
 
 def write_controller(group: h5py.Group, controller: Controller) -> None:
@@ -51,6 +64,10 @@ def write_controller(group: h5py.Group, controller: Controller) -> None:
         group.attrs[key] = value
     for name in ("A", "B", "C", "D"):
         group.create_dataset(name, data=tree[name])
+    if FEEDFORWARD in tree:
+        sub = group.create_group(FEEDFORWARD)
+        for key, value in tree[FEEDFORWARD][ATTRS].items():
+            sub.attrs[key] = value
 
 
 def _matrix(items: dict[str, Any], name: str) -> np.ndarray:
@@ -92,6 +109,10 @@ def read_controller(path: str | Path, n_inputs: int = 1, n_outputs: int = 1) -> 
             if attr not in attrs:
                 raise DataFormatError(f"group '{GROUP}' lacks attribute '{attr}'")
         kind, gamma = attrs["kind"], attrs["gamma"]
+        structure = attrs.get("structure", "1dof")
+        sub = names.get(FEEDFORWARD)
+        ff_attrs = (checked_attrs(sub, [MAX_READ_ITEMS]) if isinstance(sub, h5py.Group)
+                    else None)
     if not isinstance(kind, str):
         raise DataFormatError(f"{path}: controller attribute 'kind' is not a string "
                               f"({value_repr(kind)}); use h2 or hinf")
@@ -99,6 +120,13 @@ def read_controller(path: str | Path, n_inputs: int = 1, n_outputs: int = 1) -> 
             or not math.isfinite(gamma):
         raise DataFormatError(f"{path}: controller attribute 'gamma' must be a finite real "
                               f"number, got {value_repr(gamma)}")
+    if structure == "2dof":
+        raise DataFormatError(f"{path}: a two-input (2dof) controller; this code runs "
+                              f"one-input controllers ({', '.join(STRUCTURES)})")
+    if structure not in STRUCTURES:
+        raise DataFormatError(f"{path}: controller structure {value_repr(structure)} is "
+                              f"unknown; use one of {', '.join(STRUCTURES)}")
+    feedforward = _feedforward(path, structure, ff_attrs)
     A, B, C, D = mats["A"], mats["B"], mats["C"], mats["D"]
     n = A.shape[0]
     if A.shape != (n, n) or B.shape[0] != n or C.shape[1] != n:
@@ -112,6 +140,25 @@ def read_controller(path: str | Path, n_inputs: int = 1, n_outputs: int = 1) -> 
             f"(D {D.shape}); expected {n_inputs} input (e [m]) and {n_outputs} output (u [A/m])"
         )
     try:
-        return Controller.from_matrices(A=A, B=B, C=C, D=D, kind=kind, gamma=gamma)
+        return Controller.from_matrices(A=A, B=B, C=C, D=D, kind=kind, gamma=gamma,
+                                        structure=structure, feedforward=feedforward)
+    except HystctlError as exc:
+        raise DataFormatError(f"{path}: {exc}") from None
+
+
+def _feedforward(path: Path, structure: str, attrs: dict[str, Any] | None
+                 ) -> PlantInverseFeedforward | None:
+    """The feedforward of a ``feedforward`` controller file (None for ``1dof``)."""
+    if structure != "feedforward":
+        return None
+    if attrs is None:
+        raise DataFormatError(f"{path}: a feedforward controller without its group "
+                              f"'{GROUP}/{FEEDFORWARD}'; rewrite it with 'hystctl synth "
+                              "--structure feedforward'")
+    try:
+        return PlantInverseFeedforward(*(attrs[k] for k in ("gain", "damping", "stiffness")))
+    except KeyError as exc:
+        raise DataFormatError(f"{path}: group '{GROUP}/{FEEDFORWARD}' lacks attribute "
+                              f"{exc}") from None
     except HystctlError as exc:
         raise DataFormatError(f"{path}: {exc}") from None

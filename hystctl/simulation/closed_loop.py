@@ -618,6 +618,7 @@ def simulate(
     *,
     inverse_model: HomogenizedEnergyModel | None = None,
     initial_state: np.ndarray | None = None,
+    feedforward: Any = None,
 ) -> ClosedLoopResult:
     """Simulate the milling loop of Section 4 for one disturbance case.
 
@@ -642,6 +643,10 @@ def simulate(
     initial_state : ndarray, optional
         Plant state (y [m], y' [m/s]) at t = 0; default at rest (zero).  The
         ensembles of :func:`ensemble_members` perturb it at round-off level.
+    feedforward : callable, optional
+        ``feedforward(t, dt)`` -> u_ff [A/m] at the sample times ``t`` [s] of step
+        ``dt`` [s], added to the controller's command (the structure ``feedforward``,
+        :mod:`hystctl.control.feedforward`); default none.
 
     Returns
     -------
@@ -681,6 +686,8 @@ def simulate(
     bias_m_nominal = _magnetization(inv_arrays, inv_state)
     kappa = loop_scale_factor(plant, nominal, reference, settings, r)
     dynamics = np.array([dt, plant_tau, plant_g, inv_tau, inv_g])
+    uff = (np.zeros(n) if feedforward is None
+           else np.ascontiguousarray(feedforward(t, dt), dtype=float))
 
     out = [np.full(n, np.nan) for _ in range(5)]
     start = time.perf_counter()
@@ -690,8 +697,8 @@ def simulate(
         inv_arrays, inv_state.orientation, inv_state.cache,
         float(settings.bias_field), bias_m, bias_m_nominal,
         float(settings.inverse_field_step), 0 if settings.inverse == "algorithm1" else 1,
-        float(kappa), float(settings.divergence_limit), dynamics, _initial_state(initial_state),
-        *out,
+        float(kappa), float(settings.divergence_limit), dynamics, uff,
+        _initial_state(initial_state), *out,
     )
     wall = time.perf_counter() - start
     # The inverse aims at the nominal M_0 + u; the plant input is M - M_0 about the

@@ -35,7 +35,7 @@ def closed_loop(case, r, noise, ac, bc, cc, dc, ap, bp, cp,  # noqa: PLR0915
                 plant, plant_orient, plant_cache,
                 inv, inv_orient, inv_cache,
                 bias_field, bias_m, inv_bias_m, field_step, inverse_mode, scale, limit,
-                dynamics, x_init, out_y, out_u, out_h, out_m, out_d):
+                dynamics, uff, x_init, out_y, out_u, out_h, out_m, out_d):
     """Run the sampled milling loop; return (samples done, unstable, forward evaluations).
 
     The plant starts at ``x_init`` = (y, y') (zero: at rest; the ensembles of
@@ -80,6 +80,7 @@ def closed_loop(case, r, noise, ac, bc, cc, dc, ap, bp, cp,  # noqa: PLR0915
         u = dc[0, 0] * err
         for i in range(nc):
             u += cc[0, i] * xc[i]
+        u += uff[k]
         # ac is upper quasi-triangular (real Schur form): skip the zero lower part; the
         # column-wise update has independent accumulators (vectorizes).
         for i in range(nc):

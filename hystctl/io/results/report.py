@@ -4,7 +4,8 @@
 :mod:`hystctl.io.results.simulate`, or the one-line ``.err`` of a run that could not
 run), the studies (:mod:`hystctl.io.results.study`), the diagnosis sweep
 (:mod:`hystctl.io.results.sweep`), the diagnoses' and the bench's JSON summaries and
-the ``make all`` start stamp.
+the ``make all`` start stamp, and the 50 Hz runs and studies of the feedforward
+structure in ``results/feedforward`` (make milling-50hz).
 """
 
 from __future__ import annotations
@@ -34,6 +35,8 @@ class ResultsFolder:
     diagnoses: dict[str, dict[str, Any]]
     bench: dict[str, Any] | None
     make_all_seconds: float | None
+    feedforward: dict[tuple[str, str], dict[str, Any]] | None = None
+    feedforward_studies: dict[str, dict[str, Any]] | None = None
 
 
 def _guarded(path: Path, read):
@@ -44,12 +47,14 @@ def _guarded(path: Path, read):
             from None
 
 
-def _simulations(results: Path) -> dict[tuple[str, str], dict[str, Any]]:
+def _simulations(results: Path, prefix: str = "sim") -> dict[tuple[str, str], dict[str, Any]]:
+    """The ``<prefix>-<case>-<kind>`` runs of ``results``: ``sim`` (make simulate) or
+    ``sim50`` (make milling-50hz, in ``results/feedforward``)."""
     sims: dict[tuple[str, str], dict[str, Any]] = {}
     pairs = [(c, k) for c in CASES for k in KINDS] + [("case-iii", f"{k}-ii-design")
                                                       for k in KINDS]
     for case, kind in pairs:
-        stem = f"sim-{case}-{kind}"
+        stem = f"{prefix}-{case}-{kind}"
         h5, err = results / f"{stem}.h5", results / f"{stem}.err"
         if err.exists() and err.read_text().strip():
             sims[(case, kind)] = {"error": err.read_text().strip().splitlines()[-1]
@@ -108,5 +113,8 @@ def collect(results: Path) -> ResultsFolder:
         d = json.loads(path.read_text())
         if isinstance(d, dict) and "cause" in d and "evidence" in d:  # not diagnose-synth's
             diagnoses[path.stem] = d
+    fast = results / "feedforward"
     return ResultsFolder(_simulations(results), _studies(results),
-                         _sweep(results / "diagnose-sweep.h5"), diagnoses, bench, elapsed)
+                         _sweep(results / "diagnose-sweep.h5"), diagnoses, bench, elapsed,
+                         _simulations(fast, "sim50") if fast.is_dir() else None,
+                         _studies(fast) if fast.is_dir() else None)

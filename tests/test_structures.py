@@ -1,0 +1,163 @@
+"""Controller structures (issue 13): ``1dof`` and ``feedforward`` (plant-inverse feedforward
+of the known reference through the inverse filter, plus the same feedback).
+
+References: the exact ZOH plant (scipy's matrix exponential, independent of the
+loop's kernel) for the feedforward alone, and python-control's sampled closed loop
+built from the controller file alone for the whole linear loop (case i).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import control
+import numpy as np
+import pytest
+import scipy.linalg
+
+from hystctl.cli import main
+from hystctl.control.controller import Controller
+from hystctl.control.feedforward import PlantInverseFeedforward
+from hystctl.control.plant import plant_system
+from hystctl.io.controller import controller_tree, read_controller
+from hystctl.io.hdf5 import write_result
+from hystctl.simulation.closed_loop import SensorNoise, simulate
+from hystctl.simulation.reference import ReferenceTrajectory
+from hystctl.transducer import PAPER_TRANSDUCER
+from tests.test_cli_simulate import write_config
+from tests.test_closed_loop import MODEL, PLANT, pi_controller
+from tests.test_hostile_input import one_line_exit_2
+
+FF = PlantInverseFeedforward.of(PAPER_TRANSDUCER)
+#: The 3000 rpm stroke, shortened: 0.1 s hold, 10 milling periods.
+FAST = ReferenceTrajectory(ramp_start=0.01, ramp_end=0.05, milling_start=0.1, end_time=0.3,
+                           stroke_frequency=50.0)
+DT = 1.0 / 20_000.0
+
+
+def _pi_feedforward(kind: str = "h2") -> Controller:
+    pi = pi_controller()
+    return Controller.from_matrices(pi.A, pi.B, pi.C, pi.D, kind, 1.0,
+                                    structure="feedforward", feedforward=FF)
+
+
+def test_the_feedforward_alone_makes_the_nominal_plant_follow_the_stroke() -> None:
+    # Reference: (21) advanced exactly over each sample with u_ff held (ZOH by the
+    # matrix exponential).  Over the milling phase the open-loop plant follows the
+    # 50 Hz stroke to well below the tolerance: 1e-3 of its 1e-4 m span here (the
+    # remainder is the central differences' O(dt^2) and the half-sample alignment).
+    t = np.arange(int(FAST.end_time / DT) + 1) * DT
+    u = FF.signal(FAST, t, DT)
+    A, B, C = PLANT.A, PLANT.B, PLANT.C
+    M = scipy.linalg.expm(np.block([[A, B], [np.zeros((1, 3))]]) * DT)
+    ad, bd = M[:2, :2], M[:2, 2:]
+    x, y = np.zeros((2, 1)), np.empty(t.size)
+    for k in range(t.size):
+        y[k] = (C @ x)[0, 0]
+        x = ad @ x + bd * u[k]
+    milling = t >= FAST.milling_start + FAST.period
+    assert np.max(np.abs(y[milling] - FAST(t[milling]))) < 1e-3 * FAST.stroke
+
+
+def test_feedforward_loop_matches_python_control_built_from_the_file(tmp_path: Path) -> None:
+    # The controller file alone: K's matrices sampled by python-control (ZOH), the plant
+    # (21) sampled the same way, the loop closed with control.feedback, driven by r, the
+    # sensor tone and the file's feedforward; against the compiled loop's case i.
+    path = tmp_path / "ff.h5"
+    write_result(path, {"controller": controller_tree(_pi_feedforward())}, {}, None, "test")
+    ctrl = read_controller(path)
+    assert ctrl.structure == "feedforward" and ctrl.feedforward == FF
+    noise = SensorNoise()
+    res = simulate("case-i", ctrl.system, PLANT, MODEL, FAST, noise,
+                   feedforward=lambda t, dt: ctrl.feedforward.signal(FAST, t, dt))
+    kd = control.sample_system(ctrl.system, DT, method="zoh")
+    pd = control.sample_system(plant_system(PAPER_TRANSDUCER), DT, method="zoh")
+    k = control.ss(kd.A, kd.B, kd.C, kd.D, DT, inputs="e", outputs="u_fb", name="K")
+    p = control.ss(pd.A, pd.B, pd.C, pd.D, DT, inputs="v", outputs="y", name="P")
+    # e = (r - s) - y, v = u_fb + u_ff: inputs (r - s, u_ff) -> y
+    loop = control.interconnect(
+        [k, p, control.summing_junction(["r_s", "-y"], "e", dt=DT),
+         control.summing_junction(["u_fb", "u_ff"], "v", dt=DT)],
+        inplist=["r_s", "u_ff"], outlist=["y"])
+    t = res.t
+    forced = control.forced_response(loop, T=t, U=np.vstack([FAST(t) - noise(t),
+                                                             ctrl.feedforward.signal(FAST, t,
+                                                                                     DT)]))
+    np.testing.assert_allclose(np.ravel(forced.outputs), res.y, rtol=0,
+                               atol=1e-9 * FAST.stroke)
+
+
+def test_feedforward_takes_the_stroke_off_the_feedback() -> None:
+    # Same PI feedback, case i, 50 Hz stroke: without the feedforward the error is the
+    # feedback's |S(50 Hz)| times the stroke; with it, only the tone's part remains.
+    fb = simulate("case-i", pi_controller(), PLANT, MODEL, FAST)
+    ctrl = _pi_feedforward()
+    ff = simulate("case-i", ctrl.system, PLANT, MODEL, FAST,
+                  feedforward=lambda t, dt: FF.signal(FAST, t, dt))
+    assert fb.metrics.max_error_um > 10.0
+    assert ff.metrics.max_error_um < 0.2 * fb.metrics.max_error_um
+
+
+def test_controller_files_say_their_structure(tmp_path: Path) -> None:
+    one = tmp_path / "one.h5"
+    pi = pi_controller()
+    write_result(one, {"controller": controller_tree(
+        Controller.from_matrices(pi.A, pi.B, pi.C, pi.D, "h2", 1.0))}, {}, None, "test")
+    assert read_controller(one).structure == "1dof"
+    assert read_controller(one).inputs == ("e = r - y_measured [m]",)
+    # a file written before the structure existed reads as 1dof
+    old = tmp_path / "old.h5"
+    tree = controller_tree(Controller.from_matrices(pi.A, pi.B, pi.C, pi.D, "h2", 1.0))
+    for key in ("structure", "inputs"):
+        del tree["@attrs"][key]
+    write_result(old, {"controller": tree}, {}, None, "test")
+    assert read_controller(old).structure == "1dof"
+
+
+def _bad_structure(tmp_path: Path, name: str, structure: str, drop_group: bool = False,
+                   inputs: int = 1) -> Path:
+    ctrl = _pi_feedforward()
+    tree = controller_tree(ctrl)
+    tree["@attrs"]["structure"] = structure
+    if drop_group:
+        del tree["feedforward"]
+    if inputs == 2:
+        tree["B"] = np.hstack([tree["B"], tree["B"]])
+        tree["D"] = np.hstack([tree["D"], -tree["D"]])
+    path = tmp_path / name
+    write_result(path, {"controller": tree}, {}, None, "test")
+    return path
+
+
+def test_bad_structures_are_one_line_exit_2(tmp_path: Path, capsys) -> None:
+    cfg = write_config(tmp_path)
+    cases = [
+        (_bad_structure(tmp_path, "two.h5", "2dof", inputs=2), "two-input (2dof) controller"),
+        (_bad_structure(tmp_path, "odd.h5", "3dof"), "structure '3dof' is unknown"),
+        (_bad_structure(tmp_path, "bare.h5", "feedforward", drop_group=True),
+         "without its group 'controller/feedforward'"),
+        (_bad_structure(tmp_path, "wide.h5", "1dof", inputs=2), "expected 1 input"),
+    ]
+    for path, needle in cases:
+        err = one_line_exit_2(capsys, ["simulate", "case-ii", str(cfg), "--controller-file",
+                                       str(path), "--out", str(tmp_path / "o.h5")])
+        assert needle in err and str(path) in err, err
+    for value, needle in (("bogus", "--structure 'bogus'"), ("2dof", "not built yet")):
+        err = one_line_exit_2(capsys, ["synth", "--h2", "--structure", value,
+                                       "--out", str(tmp_path / "s.h5")])
+        assert needle in err
+
+
+@pytest.mark.slow
+def test_synth_writes_a_feedforward_controller_that_simulate_runs_at_50hz(
+        tmp_path: Path, capsys) -> None:
+    out = tmp_path / "synth-h2-ii.h5"
+    assert main(["synth", "--h2", "configs/synth.yaml", "--structure", "feedforward",
+                 "--out", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["structure"] == "feedforward" and len(summary["inputs"]) == 2
+    assert main(["simulate", "case-i", "configs/simulate-50hz.yaml", "--controllers",
+                 str(tmp_path), "--out", str(tmp_path / "sim.h5"), "--json"]) == 0
+    sim = json.loads(capsys.readouterr().out)
+    assert sim["meets_tolerance"] and sim["converged"]
