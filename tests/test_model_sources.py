@@ -324,3 +324,27 @@ def test_a_real_diagnosis_drives_the_discrepancy_study(tmp_path: Path, capsys) -
     summary = json.loads(capsys.readouterr().out)
     assert summary["cause"] == "rate_dependence"
     assert summary["recovered"] is not None and summary["recovered"] > 0.5
+
+
+def test_study_discrepancy_leaves_a_sensor_artefact_out_of_the_rod(tmp_path: Path,
+                                                                   capsys) -> None:
+    # A sensor delay describes the B-H measurement: the extended rod is the rest of the
+    # fit (its static part), and the summary says what was left out.  A cause the loop
+    # cannot run at all (thermal) is one line.
+    for kind in ("h2", "hinf"):
+        for design in ("ii", "iii"):
+            write_pi(tmp_path / f"synth-{kind}-{design}.h5", kind)
+    study = tmp_path / "study.yaml"
+    study.write_text(yaml.safe_dump({"simulate_config": str(write_config(tmp_path)),
+                                     "discrepancy": {"probes": 0,
+                                                     "cases": ["case-ii"]}}))
+    delay = diagnose_file(tmp_path / "delay.h5", "sensor_delay", {"delay": 1e-4})
+    assert main(["study", "discrepancy", str(delay), str(study), "--out",
+                 str(tmp_path / "d.h5"), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["dropped_from_rod"] == ["sensor_delay"]
+    assert summary["extended_model_dropped"] == "sensor_delay"
+    thermal = diagnose_file(tmp_path / "thermal.h5", "thermal_relaxation",
+                            {"thermal_energy_density": 1.0})
+    err = one_line_exit_2(capsys, ["study", "discrepancy", str(thermal), str(study)])
+    assert "thermal" in err and "needs an extension the closed loop can run" in err

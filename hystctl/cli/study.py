@@ -132,7 +132,8 @@ def _run_discrepancy(cfg: st.StudyConfig, sim: SimulateConfig, diagnosis: Path
     Returns the result, the controllers used and the provenance of both models.
     """
     base = read_model(f"{diagnosis}#base", "study discrepancy")
-    extended = read_model(f"{diagnosis}#extended", "study discrepancy")
+    # a sensor delay or offset is not in the rod: the extended rod is the rest of the fit
+    extended = read_model(f"{diagnosis}#extended", "study discrepancy", drop_sensor=True)
     if base.kind != "diagnose":
         raise ConfigError(f"{diagnosis}: study discrepancy needs a 'hystctl diagnose' result")
     models = {"base": (base.params, base.dynamic_loss),
@@ -159,7 +160,8 @@ def _run_discrepancy(cfg: st.StudyConfig, sim: SimulateConfig, diagnosis: Path
         for (_, kind, design), pair in fast.items():
             used[f"{freqs[1]:g}hz-{kind}-{design}"] = pair
             controllers[(freqs[1], kind, design)] = pair[0]
-    result = st.run_discrepancy(cfg, sim, models, controllers, extended.cause)
+    result = st.run_discrepancy(cfg, sim, models, controllers, extended.cause,
+                                extended.dropped)
     return result, used, {**base.provenance("base_model"),
                           **extended.provenance("extended_model")}
 

@@ -726,7 +726,7 @@ def discrepancy_frequencies(config: StudyConfig, sim: SimulateConfig,
 def run_discrepancy(config: StudyConfig, sim: SimulateConfig,
                     models: dict[str, tuple[HEMParameters, DynamicLoss]],
                     controllers: dict[tuple[float, str, str], Controller],
-                    cause: str) -> StudyResult:
+                    cause: str, dropped: tuple[str, ...] = ()) -> StudyResult:
     """The milling cases three ways (:data:`DISCREPANCY_WAYS`), for H2 and H-infinity.
 
     ``models`` maps ``base`` and ``extended`` (and, optionally, ``extended-static``:
@@ -742,6 +742,8 @@ def run_discrepancy(config: StudyConfig, sim: SimulateConfig,
     part the extension removes; ``recovered`` = removed / extra where the extra is at
     least ``min_difference``.  The summary's ``recovered`` is total removed over total
     extra of those groups (None when no group has a measurable discrepancy).
+    ``dropped`` names the parts of ``cause`` the extended rod leaves out (a sensor delay
+    or offset: the loop has no B-H sensor).
     """
     d = config.discrepancy
     speed = config.speed
@@ -786,6 +788,7 @@ def run_discrepancy(config: StudyConfig, sim: SimulateConfig,
                     groups.append(group)
     summary = {
         "cause": cause,
+        "dropped_from_rod": list(dropped),
         "extended_time_constant_s": models["extended"][1].time_constant,
         "extended_excess_coefficient": models["extended"][1].excess_coefficient,
         "recovered": _recovered([g for g in groups if g["inverse_in_loop"]]),

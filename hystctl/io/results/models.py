@@ -42,6 +42,9 @@ T = TypeVar("T")
 #: The parts of a diagnose result a reference may name after ``#``.
 PARTS = ("extended", "base")
 
+#: Causes that describe the B-H measurement, not the rod.
+SENSOR_CAUSES = ("sensor_delay", "sensor_offset")
+
 #: Why a command cannot use a cause, for the causes no command runs.
 _UNUSABLE = {
     "sensor_delay": "a sensor delay describes the B-H measurement, not the rod",
@@ -80,11 +83,15 @@ class LoadedModel:
     kind: str
     source: str
     sha256: str
+    dropped: tuple[str, ...] = ()
 
     def provenance(self, prefix: str = "model") -> dict[str, str]:
         """Root attributes of a result that used this model (``model_*`` by default)."""
-        return {f"{prefix}_source": self.source, f"{prefix}_sha256": self.sha256,
-                f"{prefix}_kind": self.kind, f"{prefix}_cause": self.cause}
+        out = {f"{prefix}_source": self.source, f"{prefix}_sha256": self.sha256,
+               f"{prefix}_kind": self.kind, f"{prefix}_cause": self.cause}
+        if self.dropped:
+            out[f"{prefix}_dropped"] = ",".join(self.dropped)
+        return out
 
 
 def split_reference(reference: str | Path) -> tuple[Path, str | None]:
@@ -99,7 +106,7 @@ def split_reference(reference: str | Path) -> tuple[Path, str | None]:
     return Path(path), part
 
 
-def read_model(reference: str | Path, command: str) -> LoadedModel:
+def read_model(reference: str | Path, command: str, drop_sensor: bool = False) -> LoadedModel:
     """The model ``reference`` names, checked for ``command`` (:func:`check_usable`).
 
     Raises
@@ -108,6 +115,10 @@ def read_model(reference: str | Path, command: str) -> LoadedModel:
         One line naming the reference: an unknown set or part, a missing file, a file
         of another command, a newer file version, a missing group, or a model the
         command cannot use.
+
+    ``drop_sensor`` keeps a diagnosis whose cause includes a sensor delay or offset and
+    drops those parts (they describe the B-H measurement, which the closed loop does
+    not have), recording them in ``dropped``; otherwise they are refused.
     """
     path, part = split_reference(reference)
     if part is None and not path.exists() and str(path).lower() in PARAMETER_SETS:
@@ -127,6 +138,9 @@ def read_model(reference: str | Path, command: str) -> LoadedModel:
         model = LoadedModel(fitted.params, DynamicLoss(), NONE, "fit", str(path), digest)
     elif written_by == "diagnose":
         model = _diagnosis_model(tree, path, part or "extended", digest)
+        if drop_sensor:
+            gone = tuple(p for p in parts(model.cause) if p in SENSOR_CAUSES)
+            model = dataclasses.replace(model, dropped=gone)
     else:
         raise DataFormatError(f"{path}: not a model (written by {command_attr!r});"
                               " give a 'hystctl fit' or 'hystctl diagnose' result, or a named "
@@ -177,10 +191,12 @@ def _diagnosis_model(tree: dict, path: Path, part: str, digest: str) -> LoadedMo
 def check_usable(model: LoadedModel, command: str) -> LoadedModel:
     """``model`` if ``command`` can run it; one line naming the cause and the way out."""
     base = model.source.rpartition("#")[0] or model.source
+    way_out = (f"use {base}#base, the diagnosis' base model" if command != "study discrepancy"
+               else "the study needs an extension the closed loop can run")
     for p in parts(model.cause):
-        if p in _UNUSABLE:
+        if p in _UNUSABLE and p not in model.dropped:
             raise ConfigError(f"{model.source}: 'hystctl {command}' cannot use the cause {p} "
-                              f"({_UNUSABLE[p]}); use {base}#base, the diagnosis' base model")
+                              f"({_UNUSABLE[p]}); {way_out}")
     if command == "invert" and model.dynamic_loss.active:
         raise ConfigError(f"{model.source}: 'hystctl invert' inverts the quasi-static model and "
                           "cannot use rate dependence; use it in 'hystctl simulate' or "
