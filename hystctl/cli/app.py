@@ -10,7 +10,6 @@ import contextlib
 import dataclasses
 import functools
 import json
-import math
 import os
 import sys
 import warnings
@@ -22,6 +21,7 @@ import numpy as np
 import typer
 
 from hystctl.errors import ConfigError, HystctlError, value_repr
+from hystctl.io.files import jsonable
 from hystctl.io.results.models import LoadedModel, read_model
 
 if TYPE_CHECKING:
@@ -120,24 +120,10 @@ def _root() -> None:
     """hystctl: hysteretic actuator experiments from YAML configs."""
 
 
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, np.generic):
-        return _jsonable(obj.item())
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None if math.isnan(obj) else ("inf" if obj > 0 else "-inf")
-    return obj
-
-
 def emit(summary: dict[str, Any], as_json: bool, text: str) -> None:
     """Print one JSON object (``--json``) or the human-readable ``text`` to stdout."""
     if as_json:
-        sys.stdout.write(json.dumps(_jsonable(summary), indent=2, sort_keys=False) + "\n")
+        sys.stdout.write(json.dumps(jsonable(summary), indent=2, sort_keys=False) + "\n")
     else:
         sys.stdout.write(text.rstrip() + "\n")
 

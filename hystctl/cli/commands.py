@@ -22,6 +22,7 @@ COMMAND_MODULES: dict[str, str] = {
     "diagnose": "diagnose",
     "diagnose-synth": "diagnose",
     "diagnose-sweep": "sweep",
+    "sweep": "batch",
 }
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import sys
-from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -20,12 +19,11 @@ from hystctl.cli.app import (
 )
 from hystctl.experiments.simulate import (
     DESIGN_FOR_CASE,
-    PAPER_RESULTS,
     SimulateConfig,
     check_case,
     check_kind,
-    convergence_columns,
     run_checked_simulation,
+    simulation_summary,
 )
 from hystctl.io.files import check_output
 from hystctl.io.results import simulate as simulate_result
@@ -33,50 +31,6 @@ from hystctl.io.results.models import load_config_with_models
 
 #: Exit code of a run that went unstable (its partial result is still written).
 EXIT_UNSTABLE = 3
-
-
-def simulation_summary(result: Any, case: str, kind: str, source: str) -> dict[str, Any]:
-    """The JSON summary: metrics with the names the issue fixes, plus context."""
-    m = result.metrics
-    paper_text, paper_bound = PAPER_RESULTS[(case, kind)]
-    return {
-        "case": case,
-        "controller": kind,
-        "controller_source": source,
-        "max_error_um": m.max_error_um,
-        "rms_error_um": m.rms_error_um,
-        "meets_tolerance": m.meets_tolerance,
-        "hold_max_error_um": m.hold_max_error_um,
-        "tolerance_um": m.tolerance_um,
-        "unstable": m.unstable,
-        "stopped_at_s": m.stopped_at,
-        "max_abs_d_A_per_m": m.max_abs_d,
-        "paper": paper_text,
-        "paper_bound_um": paper_bound,
-        "control_rate_hz": result.control_rate,
-        "bias_field_A_per_m": result.bias_field,
-        "bias_magnetization_A_per_m": result.bias_magnetization,
-        "scale_factor": result.scale_factor,
-        "forward_evaluations_per_sample": result.forward_evaluations / max(result.t.size, 1),
-        "realtime_factor": result.realtime_factor,
-        **convergence_summary(result.convergence),
-        **(asdict(result.diagnostics) if result.diagnostics is not None else {}),
-        **settled_summary(result.settled),
-        **(result.ensemble.summary() if result.ensemble is not None else
-           {"ensemble_max_error_um": None, "ensemble_verdict": None}),
-        "verdict": result.verdict,
-    }
-
-
-def settled_summary(settled: Any) -> dict[str, Any]:
-    """JSON keys of the settled (periodic steady-state) metric; None when not run."""
-    if settled is None:
-        return {"settled_max_error_um": None, "settled_rms_error_um": None, "settled": None}
-    return {"settled_max_error_um": settled.max_error_um,
-            "settled_rms_error_um": settled.rms_error_um, "settled": settled.settled,
-            "settled_periods": settled.periods, "settle_max_periods": settled.max_periods,
-            "settle_tolerance": settled.tolerance,
-            "settled_meets_tolerance": settled.meets_tolerance}
 
 
 def settled_text(settled: Any) -> str:
@@ -98,11 +52,6 @@ def ensemble_text(ens: Any) -> str:
             f"range {st['min']:.3f}-{st['max']:.3f} um, {int(ens.meets_tolerance.sum())} of "
             f"{st['n']} within tolerance -> verdict {ens.verdict}"
             + (f" ({ens.note})" if ens.note else ""))
-
-
-def convergence_summary(conv: Any) -> dict[str, Any]:
-    """JSON keys of the halved-step check; ``converged`` is None when it was not run."""
-    return convergence_columns(conv) or {"converged": None, "halved_step_change": None}
 
 
 def diagnostics_text(dg: Any) -> str:

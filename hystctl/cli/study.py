@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +24,7 @@ from hystctl.control.controller import Controller
 from hystctl.errors import ConfigError, HystctlError, SimulationError
 from hystctl.experiments import study as st
 from hystctl.experiments.simulate import DESIGN_FOR_CASE, SimulateConfig, check_kind
+from hystctl.io.batch import Store, simulate_runner
 from hystctl.io.config import from_mapping, load_config
 from hystctl.io.files import check_output
 from hystctl.io.results import fit as fit_result
@@ -86,9 +88,14 @@ def _speed_controllers(cfg: st.StudyConfig, kinds: tuple[str, ...]
     return out, weights
 
 
-def _run(name: str, cfg: st.StudyConfig, sim: SimulateConfig, kind: str
+def _run(name: str, cfg: st.StudyConfig, sim: SimulateConfig, kind: str,
+         engine: tuple[int, str | None] | None = None
          ) -> tuple[st.StudyResult, dict[str, tuple[Controller, str]]]:
-    """Run study ``name`` with the controllers it needs; (result, controllers used)."""
+    """Run study ``name`` with the controllers it needs; (result, controllers used).
+
+    ``engine`` = (workers, scheduler) sends the mismatch draws through the run engine
+    (:mod:`hystctl.io.batch`); None runs them here, one after another.
+    """
     used: dict[str, tuple[Controller, str]] = {}
     if name == "milling-50hz":
         ctrls, weights = _speed_controllers(cfg, ("h2", "hinf"))
@@ -97,7 +104,11 @@ def _run(name: str, cfg: st.StudyConfig, sim: SimulateConfig, kind: str
     elif name == "mismatch":
         used["ii"] = obtain_controller(sim, kind, "ii", None)
         with progress("mismatch Monte Carlo", cfg.mismatch.draws) as advance:
-            result = st.run_mismatch(cfg, sim, used["ii"][0], advance)
+            runner = None if engine is None else simulate_runner(
+                Store(Path(sim.controllers.results_dir) / "store"), workers=engine[0],
+                scheduler=engine[1], numba_cache=str(Path(sim.controllers.results_dir)
+                                                     / "numba-cache"), progress=advance)
+            result = st.run_mismatch(cfg, sim, used["ii"][0], advance, runner)
     elif name == "delta-h":
         used["ii"] = obtain_controller(sim, kind, "ii", None)
         result = st.run_delta_h(cfg, sim, used["ii"][0])
@@ -262,6 +273,12 @@ def study(
                                       help=MODEL_HELP),
     inverse_model: Path | None = typer.Option(None, "--inverse-model",
                                               help=INVERSE_MODEL_HELP),
+    workers: int | None = typer.Option(
+        None, "--workers", help="mismatch: run the draws on N local worker processes "
+        "through the run engine (content-addressed in <results_dir>/store)."),
+    scheduler: str | None = typer.Option(
+        None, "--scheduler", help="mismatch: run the draws on this Dask distributed "
+        "scheduler (default $HYSTCTL_SCHEDULER)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
 ) -> None:
     """Run one study beyond the paper; writes an HDF5 table, a figure and a summary."""
@@ -291,7 +308,11 @@ def study(
         result, used, model_attrs = run(cfg, sim, source)
         attrs.update(model_attrs)
     else:
-        result, used = _run(name, cfg, sim, kind)
+        scheduler = scheduler or os.environ.get("HYSTCTL_SCHEDULER") or None
+        if workers is not None and workers < 1:
+            raise ConfigError("--workers must be >= 1")
+        engine = (workers or 1, scheduler) if (workers or scheduler) else None
+        result, used = _run(name, cfg, sim, kind, engine)
     # these studies run both controllers whatever --controller says
     kinds = "h2+hinf" if name in ("stroke", "scale-factor", *RESULT_STUDIES) else kind
     written = study_result.write(out, name, result.rows,

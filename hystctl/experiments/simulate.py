@@ -12,7 +12,8 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -438,3 +439,54 @@ def run_ensemble(config: SimulateConfig, case: str, controller: Controller,
     return Ensemble(**arrays, tolerance_um=config.loop.tolerance * 1e6,
                     relative_perturbation=c.ensemble_perturbation, seed=int(config.noise.seed),
                     note="; ".join(notes))
+
+
+#: -- the JSON summary of one run (hystctl simulate --json, and each run of a sweep) --
+def simulation_summary(result: ClosedLoopResult, case: str, kind: str, source: str
+                       ) -> dict[str, Any]:
+    """The JSON summary: metrics with the names the issue fixes, plus context."""
+    m = result.metrics
+    paper_text, paper_bound = PAPER_RESULTS[(case, kind)]
+    return {
+        "case": case,
+        "controller": kind,
+        "controller_source": source,
+        "max_error_um": m.max_error_um,
+        "rms_error_um": m.rms_error_um,
+        "meets_tolerance": m.meets_tolerance,
+        "hold_max_error_um": m.hold_max_error_um,
+        "tolerance_um": m.tolerance_um,
+        "unstable": m.unstable,
+        "stopped_at_s": m.stopped_at,
+        "max_abs_d_A_per_m": m.max_abs_d,
+        "paper": paper_text,
+        "paper_bound_um": paper_bound,
+        "control_rate_hz": result.control_rate,
+        "bias_field_A_per_m": result.bias_field,
+        "bias_magnetization_A_per_m": result.bias_magnetization,
+        "scale_factor": result.scale_factor,
+        "forward_evaluations_per_sample": result.forward_evaluations / max(result.t.size, 1),
+        "realtime_factor": result.realtime_factor,
+        **convergence_summary(result.convergence),
+        **(asdict(result.diagnostics) if result.diagnostics is not None else {}),
+        **settled_summary(result.settled),
+        **(result.ensemble.summary() if result.ensemble is not None else
+           {"ensemble_max_error_um": None, "ensemble_verdict": None}),
+        "verdict": result.verdict,
+    }
+
+
+def convergence_summary(conv: Any) -> dict[str, Any]:
+    """JSON keys of the halved-step check; ``converged`` is None when it was not run."""
+    return convergence_columns(conv) or {"converged": None, "halved_step_change": None}
+
+
+def settled_summary(settled: Any) -> dict[str, Any]:
+    """JSON keys of the settled (periodic steady-state) metric; None when not run."""
+    if settled is None:
+        return {"settled_max_error_um": None, "settled_rms_error_um": None, "settled": None}
+    return {"settled_max_error_um": settled.max_error_um,
+            "settled_rms_error_um": settled.rms_error_um, "settled": settled.settled,
+            "settled_periods": settled.periods, "settle_max_periods": settled.max_periods,
+            "settle_tolerance": settled.tolerance,
+            "settled_meets_tolerance": settled.meets_tolerance}

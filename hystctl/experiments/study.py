@@ -508,22 +508,53 @@ def perturbed_parameters(nominal: HEMParameters, study: MismatchStudy) -> list[d
     return draws
 
 
+#: Runs a list of simulate configs (one case, one controller) and returns each run's
+#: JSON summary (:func:`hystctl.experiments.simulate.simulation_summary`), in order;
+#: the CLI hands the run engine (:mod:`hystctl.io.batch`) in as one.
+Runner = Callable[[list[SimulateConfig], str, Controller], list[dict]]
+
+#: The metric columns of a study row (:func:`_row`), as a run's summary names them.
+ROW_METRICS = ("max_error_um", "rms_error_um", "hold_max_error_um", "meets_tolerance",
+               "unstable", "stopped_at_s", "max_abs_d_A_per_m", "verdict")
+FAILED_ROW = {"meets_tolerance": False, "unstable": False, "verdict": "failed"}
+
+
 def run_mismatch(config: StudyConfig, sim: SimulateConfig, controller: Controller,
-                 advance: Callable[[int], None] | None = None) -> StudyResult:
-    """Case ii with the rod perturbed and the inverse nominal; the peak-error distribution."""
+                 advance: Callable[[int], None] | None = None,
+                 runner: Runner | None = None) -> StudyResult:
+    """Case ii with the rod perturbed and the inverse nominal; the peak-error distribution.
+
+    The draws run one after another here, or through ``runner`` (local worker processes
+    or a Dask cluster, with content-addressed results); the rows are the same.
+    """
     s = config.mismatch
     cfg = _with(sim, reference={"end_time": s.end_time})
     nominal = cfg.inverse_material or cfg.material
     rows, runs = [], {}
     base = run_simulation(cfg, s.case, controller)
     runs["nominal"] = base
-    for i, values in enumerate(perturbed_parameters(nominal, s)):
-        rod = dataclasses.replace(nominal, **values)
-        res = run_simulation(cfg, s.case, controller, material=rod)
-        rows.append(_row(res, draw=i, **{f"factor_{k}": v / getattr(nominal, k)
-                                         for k, v in values.items()}))
-        if advance:
-            advance(1)
+    draws = perturbed_parameters(nominal, s)
+    factors = [{f"factor_{k}": v / getattr(nominal, k) for k, v in values.items()}
+               for values in draws]
+    if runner is None:
+        for i, values in enumerate(draws):
+            res = run_simulation(cfg, s.case, controller,
+                                 material=dataclasses.replace(nominal, **values))
+            rows.append(_row(res, draw=i, **factors[i]))
+            if advance:
+                advance(1)
+    else:
+        plain = _with(cfg, checks={"halved_step": False, "no_tone": False,
+                                   "settled": False, "ensemble": "never"})
+        configs = [dataclasses.replace(plain, material=dataclasses.replace(nominal, **values),
+                                       inverse_material=nominal) for values in draws]
+        for i, summary in enumerate(runner(configs, s.case, controller)):
+            # a draw whose run failed counts as not meeting the tolerance, with its error
+            row = {"draw": i, **factors[i],
+                   **{k: summary.get(k, FAILED_ROW.get(k, math.nan)) for k in ROW_METRICS}}
+            if "error" in summary:
+                row["error"] = summary["error"]
+            rows.append(row)
     peaks = np.array([r["max_error_um"] for r in rows], dtype=float)
     stable = np.isfinite(peaks)
     worst = int(np.nanargmax(peaks)) if np.any(stable) else 0

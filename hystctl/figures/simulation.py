@@ -217,3 +217,21 @@ def round_trip_figure(groups: list[dict], path: str | Path, title: str) -> Path:
     ax.set_xticks(x, [f"{g['case']}\n{g['controller']}" for g in groups], fontsize=8)
     ax.set_ylabel("peak milling error [um]")
     return _finish(fig, ax, title, path)
+
+
+def sweep_figure(metrics: dict[str, list[tuple[float, float]]], key: str, path: str | Path,
+                 title: str) -> Path:
+    """Each metric of a sweep against one varied key (one panel per metric)."""
+    path = Path(path)
+    names = [m for m, pts in metrics.items() if pts] or list(metrics)[:1]
+    fig, axes = plt.subplots(1, len(names), figsize=(4.5 * len(names), 3.6), squeeze=False)
+    for ax, name in zip(axes[0], names, strict=True):
+        pts = sorted(metrics.get(name, []))
+        if pts:
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", ms=4)
+        ax.set_xlabel(key)
+        ax.set_ylabel(name)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    save_png(fig, path, dpi=110)
+    return path

@@ -1,0 +1,234 @@
+"""``hystctl sweep COMMAND ...``: the Cartesian product of config values times seeds.
+
+Every run goes through the one run engine (:mod:`hystctl.io.batch`): content-addressed
+records under ``<out>/store``, local worker processes (``--workers``) or a Dask
+distributed cluster (``--scheduler`` or ``HYSTCTL_SCHEDULER``).
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import typer
+
+from hystctl.cli.app import app, emit, obtain_controller, progress
+from hystctl.errors import ConfigError, HystctlError
+from hystctl.io.batch import BATCHABLE, DONE, Store, Task, controller_record, run_batch
+from hystctl.io.config import from_mapping, load_config, to_mapping
+from hystctl.io.files import check_output
+from hystctl.io.hdf5 import write_result
+from hystctl.io.results.table import rows_tree
+
+#: Exit code of a sweep in which some runs failed (their errors are in the table).
+EXIT_FAILED_RUNS = 4
+
+#: The metrics each command's figure plots against every varied key.
+HEADLINE = {"simulate": ("max_error_um", "rms_error_um"),
+            "synth": ("gamma", "closed_loop_hinf", "S_1hz")}
+
+
+def parse_value(text: str) -> Any:
+    """A --vary value: int, float, true/false, null, else the text itself."""
+    low = text.strip().lower()
+    if low in ("null", "none"):
+        return None
+    if low in ("true", "false"):
+        return low == "true"
+    for cast in (int, float):
+        try:
+            return cast(text)
+        except ValueError:
+            pass
+    return text.strip()
+
+
+def parse_vary(items: list[str]) -> dict[str, list[Any]]:
+    """``KEY=V1,V2`` options as {dotted key: [values]}; one line if malformed."""
+    out: dict[str, list[Any]] = {}
+    for item in items:
+        key, sep, values = item.partition("=")
+        if not sep or not key.strip() or not values.strip():
+            raise ConfigError(f"--vary {item!r}: give KEY=V1,V2,... e.g. "
+                              "--vary loop.bias_field=0,1e4")
+        if key in out:
+            raise ConfigError(f"--vary {key} is given twice; list all its values once")
+        out[key.strip()] = [parse_value(v) for v in values.split(",")]
+    return out
+
+
+def _set(mapping: dict, key: str, value: Any, source: str) -> None:
+    """Set the dotted ``key`` of a nested config mapping (it must exist)."""
+    node = mapping
+    parts = key.split(".")
+    for part in parts[:-1]:
+        if not isinstance(node.get(part), dict):
+            raise ConfigError(f"{source}: --vary {key}: no section {part!r}; give a dotted "
+                              "key of the config, e.g. loop.bias_field")
+        node = node[part]
+    if parts[-1] not in node:
+        raise ConfigError(f"{source}: --vary {key}: unknown key {parts[-1]!r}; valid keys "
+                          f"there are: {', '.join(sorted(node))}")
+    node[parts[-1]] = value
+
+
+def _config_class(command: str) -> type:
+    if command == "simulate":
+        from hystctl.experiments.simulate import SimulateConfig
+
+        return SimulateConfig
+    from hystctl.experiments.synth import SynthConfig
+
+    return SynthConfig
+
+
+def build_tasks(command: str, choices: dict[str, str], base: dict[str, Any], source: str,
+                vary: dict[str, list[Any]], seeds: int,
+                controller: dict | None) -> list[Task]:
+    """One task per combination of the varied values and each seed; every config is
+    checked here, so a bad value is one line before any run starts."""
+    cls = _config_class(command)
+    keys = list(vary)
+    tasks = []
+    for combo in itertools.product(*(vary[k] for k in keys)):
+        for seed in range(seeds):
+            mapping = copy.deepcopy(base)
+            for key, value in zip(keys, combo, strict=True):
+                _set(mapping, key, value, source)
+            if command == "simulate":
+                mapping["noise"]["seed"] = seed
+            label = ", ".join(f"{k}={v}" for k, v in zip(keys, combo, strict=True))
+            try:
+                from_mapping(cls, copy.deepcopy(mapping), f"{source} ({label or 'base'})")
+            except ConfigError:
+                raise
+            except HystctlError as exc:
+                raise ConfigError(f"{source} ({label}): {exc}") from None
+            tasks.append(Task(command, dict(choices), mapping, seed,
+                              dict(zip(keys, combo, strict=True)), controller))
+    return tasks
+
+
+def _choices(command: str, target: list[str], controller: str, case: str
+             ) -> tuple[dict[str, str], Path | None]:
+    """The command's choices and its config path from the positional arguments."""
+    from hystctl.experiments.simulate import check_case, check_kind
+
+    kind = check_kind(controller)
+    if command == "simulate":
+        if not target or len(target) > 2:
+            raise ConfigError("sweep simulate takes CASE [CONFIG], e.g. hystctl sweep simulate "
+                              "case-ii configs/simulate.yaml --vary loop.bias_field=0,1e4")
+        return {"case": check_case(target[0]), "kind": kind}, (
+            Path(target[1]) if len(target) == 2 else None)
+    if len(target) > 1:
+        raise ConfigError("sweep synth takes [CONFIG] (the kind and case are --controller and "
+                          "--case)")
+    if case not in ("ii", "iii"):
+        raise ConfigError(f"--case {case!r}; use ii or iii")
+    return {"kind": kind, "case": case}, (Path(target[0]) if target else None)
+
+
+@app.command()
+def sweep(
+    command: str = typer.Argument(..., help=f"One of: {', '.join(BATCHABLE)}."),
+    target: list[str] = typer.Argument(
+        None, help="simulate: CASE [CONFIG]; synth: [CONFIG]."),
+    vary: list[str] = typer.Option(None, "--vary", help="KEY=V1,V2,...: a dotted config key "
+                                   "and its values (repeat for a Cartesian product)."),
+    seeds: int = typer.Option(1, "--seeds", help="Seeds per combination (0..N-1)."),
+    workers: int = typer.Option(1, "--workers", help="Local worker processes."),
+    scheduler: str | None = typer.Option(
+        None, "--scheduler", help="Dask distributed scheduler address (default: "
+        "$HYSTCTL_SCHEDULER; unset: local workers)."),
+    controller: str = typer.Option("h2", "--controller", help="h2 or hinf."),
+    case: str = typer.Option("ii", "--case", help="synth: the disturbance weight, ii or iii."),
+    out: Path | None = typer.Option(None, "--out", help="Output folder (default "
+                                    "results/sweep-<command>): sweep.h5, figures, store/."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
+) -> None:
+    """Run COMMAND over the Cartesian product of --vary values times --seeds."""
+    if command not in BATCHABLE:
+        raise ConfigError(f"sweep: command {command!r} is not batchable; use one of "
+                          f"{', '.join(BATCHABLE)}")
+    if seeds < 1 or workers < 1:
+        raise ConfigError("--seeds and --workers must be >= 1")
+    choices, config = _choices(command, list(target or []), controller, case)
+    scheduler = scheduler or os.environ.get("HYSTCTL_SCHEDULER") or None
+    out = out or Path(f"results/sweep-{command}")
+    check_output(out / "sweep.h5")
+    cls = _config_class(command)
+    base_cfg = load_config(cls, config)
+    source = str(config) if config else "<defaults>"
+    record = None
+    if command == "simulate":
+        from hystctl.experiments.simulate import DESIGN_FOR_CASE
+
+        ctrl, _ = obtain_controller(base_cfg, choices["kind"], DESIGN_FOR_CASE[choices["case"]],
+                                    None)
+        record = controller_record(ctrl)
+    tasks = build_tasks(command, choices, to_mapping(base_cfg), source, parse_vary(vary or []),
+                        seeds, record)
+    with progress(f"sweep {command}", len(tasks)) as advance:
+        outcome = run_batch(tasks, Store(out / "store"), workers=workers, scheduler=scheduler,
+                            numba_cache=str(out / "numba-cache"), progress=advance)
+    runs = [_run_row(t, r) for t, r in zip(tasks, outcome.records, strict=True)]
+    written = _write(out, command, choices, runs, {"vary": vary or [], "seeds": seeds,
+                                                   "base": to_mapping(base_cfg)})
+    figures = _figures(out, command, runs, list(parse_vary(vary or [])))
+    summary = {"command": command, **choices, "runs": runs, "failed": outcome.failed,
+               "computed": outcome.computed, "reused": outcome.reused, "out": str(written),
+               "figures": [str(f) for f in figures],
+               "executor": f"dask {scheduler}" if scheduler else f"{workers} local worker(s)"}
+    emit(summary, as_json, f"sweep {command}: {len(runs)} runs ({outcome.computed} computed, "
+         f"{outcome.reused} reused, {outcome.failed} failed) -> {written}")
+    if outcome.failed:
+        raise typer.Exit(EXIT_FAILED_RUNS)
+
+
+def _run_row(task: Task, record: dict[str, Any]) -> dict[str, Any]:
+    """One run of the JSON and of the table: varied values, seed, status, summary keys."""
+    row: dict[str, Any] = {**task.values, "seed": task.seed, "status": record["status"],
+                           "key": task.key}
+    if record["status"] == DONE:
+        row.update(record["summary"])
+    else:
+        row["error"] = record.get("error", "")
+    return row
+
+
+def _scalar_rows(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    return [{k: v for k, v in r.items() if v is None or isinstance(v, (bool, int, float, str))}
+            for r in runs]
+
+
+def _write(out: Path, command: str, choices: dict[str, str], runs: list[dict[str, Any]],
+           config: dict[str, Any]) -> Path:
+    """``<out>/sweep.h5``: one table row per run (varied values, seed, metrics, status)."""
+    tree = {"@attrs": {"sweep_command": command, **choices, "runs": len(runs),
+                       "failed": sum(r["status"] != DONE for r in runs)},
+            "rows": rows_tree(_scalar_rows(runs))}
+    return write_result(out / "sweep.h5", tree, config, None, f"sweep {command}")
+
+
+def _figures(out: Path, command: str, runs: list[dict[str, Any]], keys: list[str]) -> list[Path]:
+    """One PNG per varied key: each headline metric against it (seeds as points)."""
+    from hystctl.figures.simulation import sweep_figure
+
+    figures = []
+    for key in keys:
+        points = [(r[key], {m: r.get(m) for m in HEADLINE[command]}) for r in runs
+                  if r["status"] == DONE and isinstance(r.get(key), (int, float))
+                  and not isinstance(r.get(key), bool)]
+        if not points:
+            continue
+        metrics = {m: [(x, v[m]) for x, v in points
+                       if isinstance(v[m], (int, float)) and math.isfinite(v[m])]
+                   for m in HEADLINE[command]}
+        figures.append(sweep_figure(metrics, key, out / f"sweep-{key.replace('.', '_')}.png",
+                                    f"sweep {command}: metrics against {key}"))
+    return figures

@@ -1,0 +1,347 @@
+"""The run engine of every batch: pure runs of (command, config, seed), content-addressed.
+
+A :class:`Task` is one run: a batchable command (``simulate`` or ``synth``), its
+positional choices (the case, the controller kind), its full config as a plain mapping,
+the seed, and for ``simulate`` the controller's matrices.  :func:`execute` is a pure
+function of the task: it rebuilds the config dataclass, runs the orchestration, and
+returns the command's own JSON summary (what ``hystctl <command> --json`` prints).
+
+Content-addressed results.  Each task's key is the SHA-256 of its canonical JSON (the
+command, the choices, the config, the seed, the controller and the package version).
+:class:`Store` keeps one JSON record per key (``<dir>/<key[:2]>/<key>.json``, written
+to a temporary file and renamed), so a repeated or resumed batch skips every run whose
+record exists, parses and holds the same key with ``status: done``; a batch killed
+halfway and started again computes only what is missing and ends with the same table.
+A run that raises is recorded with its error (``status: failed``) and the batch goes
+on; a failed run is tried again by the next batch.
+
+Executors.  :func:`run_batch` submits the runs to local worker processes
+(``workers``; 1 runs them in this process) or, with ``scheduler``, to a Dask distributed
+cluster (``distributed.Client(scheduler)``).  Each worker process pins BLAS to one
+thread (threadpoolctl) and gets its own numba cache directory before the numerics are
+imported.  Progress is reported per completed future.  The records are the same
+whichever executor ran them: every run is a pure function of its task.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import hashlib
+import json
+import multiprocessing
+import os
+import shutil
+import tempfile
+import traceback
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hystctl import __version__
+from hystctl.io.files import jsonable
+
+#: Commands a batch can run, and the positional choices each takes.
+BATCHABLE = {"simulate": ("case", "kind"), "synth": ("kind", "case")}
+
+DONE, FAILED = "done", "failed"
+
+#: Summary keys that measure the machine, not the run (wall-clock ratios): the only
+#: values two executors may disagree on.
+TIMING_KEYS = frozenset({"realtime_factor", "seconds", "wall_s"})
+
+
+def results_of(summary: dict[str, Any]) -> dict[str, Any]:
+    """``summary`` without :data:`TIMING_KEYS`: what must be the same on every executor."""
+    return {k: v for k, v in summary.items() if k not in TIMING_KEYS}
+
+
+@dataclass(frozen=True)
+class Task:
+    """One run of a batch.
+
+    Attributes
+    ----------
+    command : str
+        A key of :data:`BATCHABLE` [-].
+    choices : dict
+        The command's positional choices (``case``, ``kind``) [-].
+    config : dict
+        The command's full config as a plain mapping (SI) [-].
+    seed : int
+        The run's seed (``simulate``: ``noise.seed``) [-].
+    values : dict
+        The varied config values this run has (dotted key -> value), for the table [-].
+    controller : dict or None
+        ``simulate``: the controller's matrices and design data [-].
+    """
+
+    command: str
+    choices: dict
+    config: dict
+    seed: int
+    values: dict = field(default_factory=dict)
+    controller: dict | None = None
+
+    def identity(self) -> dict[str, Any]:
+        """What the run's result depends on (the varied values are part of ``config``)."""
+        return {"command": self.command, "choices": self.choices, "config": self.config,
+                "seed": self.seed, "controller": self.controller, "version": __version__}
+
+    @property
+    def key(self) -> str:
+        """SHA-256 of the canonical JSON of :meth:`identity` [-]."""
+        text = json.dumps(self.identity(), sort_keys=True, default=_json_default)
+        return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"not JSON-serializable: {type(value).__name__}")
+
+
+def controller_record(controller: Any) -> dict[str, Any]:
+    """A :class:`~hystctl.control.controller.Controller` as plain data (for a task)."""
+    ff = controller.feedforward
+    return {"A": np.asarray(controller.A).tolist(), "B": np.asarray(controller.B).tolist(),
+            "C": np.asarray(controller.C).tolist(), "D": np.asarray(controller.D).tolist(),
+            "kind": controller.kind, "gamma": float(controller.gamma),
+            "structure": controller.structure,
+            "feedforward": None if ff is None else [ff.gain, ff.damping, ff.stiffness]}
+
+
+def _controller(record: dict[str, Any]) -> Any:
+    from hystctl.control.controller import Controller
+    from hystctl.control.feedforward import PlantInverseFeedforward
+
+    ff = record.get("feedforward")
+    return Controller.from_matrices(
+        record["A"], record["B"], record["C"], record["D"], record["kind"], record["gamma"],
+        structure=record.get("structure", "1dof"),
+        feedforward=None if ff is None else PlantInverseFeedforward(*ff))
+
+
+def execute(task: Task) -> dict[str, Any]:
+    """Run ``task`` and return the command's JSON summary (a pure function of the task)."""
+    from hystctl.io.config import from_mapping
+
+    if task.command == "simulate":
+        from hystctl.experiments.simulate import (
+            SimulateConfig,
+            run_checked_simulation,
+            simulation_summary,
+        )
+
+        cfg = from_mapping(SimulateConfig, task.config, "<sweep task>")
+        ctrl = _controller(task.controller or {})
+        result = run_checked_simulation(cfg, task.choices["case"], ctrl)
+        return simulation_summary(result, task.choices["case"], task.choices["kind"],
+                                  "sweep task")
+    if task.command == "synth":
+        from hystctl.experiments.synth import SynthConfig, run_synth
+
+        cfg = from_mapping(SynthConfig, task.config, "<sweep task>")
+        return run_synth(cfg, task.choices["kind"], task.choices["case"]).summary()
+    raise ValueError(f"command {task.command!r} is not batchable; use one of "
+                     f"{', '.join(BATCHABLE)}")
+
+
+def run_one(task: Task) -> dict[str, Any]:
+    """The record of one run: its key, status, summary or error (never raises)."""
+    try:
+        summary = jsonable(execute(task))
+        return {"key": task.key, "status": DONE, "summary": summary, "error": ""}
+    except Exception as exc:  # noqa: BLE001 - a failed run is recorded, the batch goes on
+        line = f"{type(exc).__name__}: {exc}".splitlines()[0]
+        return {"key": task.key, "status": FAILED, "summary": {}, "error": line,
+                "traceback": traceback.format_exc(limit=4)}
+
+
+class Store:
+    """One JSON record per task key under ``root``, written atomically."""
+
+    def __init__(self, root: str | Path) -> None:
+        self.root = Path(root)
+
+    def path(self, key: str) -> Path:
+        return self.root / key[:2] / f"{key}.json"
+
+    def done(self, key: str) -> dict[str, Any] | None:
+        """The record of ``key`` if it exists, parses, holds ``key`` and is done."""
+        path = self.path(key)
+        try:
+            record = json.loads(path.read_text())
+        except (OSError, ValueError):
+            return None
+        if not isinstance(record, dict) or record.get("key") != key or \
+                record.get("status") != DONE:
+            return None
+        return record
+
+    def put(self, task: Task, record: dict[str, Any]) -> None:
+        path = self.path(task.key)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        full = {**record, "task": {"command": task.command, "choices": task.choices,
+                                   "seed": task.seed, "values": task.values}}
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".json")
+        try:
+            with os.fdopen(fd, "w") as fh:
+                json.dump(full, fh, sort_keys=True, default=_json_default)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+
+
+def init_worker(cache_root: str | None = None, counter: Any = None) -> None:
+    """Pin BLAS to one thread and give this worker its own numba cache directory.
+
+    The directory is ``<cache_root>/worker-<n>``, n the worker's slot (the pool's
+    counter, or the Dask worker's name), so a later batch on the same machine finds
+    its compiled kernels again; None keeps numba's default (shared) cache.
+    """
+    if cache_root:
+        slot: Any = os.getpid()
+        if counter is not None:
+            with counter.get_lock():
+                slot = counter.value
+                counter.value += 1
+        else:
+            try:
+                from distributed import get_worker
+
+                slot = get_worker().name
+            except (ImportError, ValueError):
+                pass
+        cache = Path(cache_root) / f"worker-{slot}"
+        cache.mkdir(parents=True, exist_ok=True)
+        seed_numba_cache(cache)
+        os.environ["NUMBA_CACHE_DIR"] = str(cache)
+    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[name] = "1"
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
+
+
+def seed_numba_cache(cache: Path) -> int:
+    """Copy the package's compiled kernels (``__pycache__/*.nbi|*.nbc``) into ``cache``
+    where numba looks for them under ``NUMBA_CACHE_DIR``, so a worker's own cache
+    starts warm; returns the files copied.
+
+    numba keys a user cache directory by the source folder (``<name>_<sha1 of its
+    path>``, ``numba.core.caching``) and each index by a hash of the source file, so a
+    copy is used only while the source is the one it was compiled from.
+    """
+    package = Path(__file__).resolve().parents[1]
+    copied = 0
+    for pycache in package.rglob("__pycache__"):
+        files = [f for f in pycache.iterdir() if f.suffix in (".nbi", ".nbc")]
+        if not files:
+            continue
+        source = str(pycache.parent)
+        target = cache / f"{pycache.parent.name}_{hashlib.sha1(source.encode()).hexdigest()}"
+        target.mkdir(parents=True, exist_ok=True)
+        for f in files:
+            dest = target / f.name
+            if not dest.exists():
+                shutil.copy2(f, dest)
+                copied += 1
+    return copied
+
+
+@dataclass
+class BatchOutcome:
+    """What a batch did: the records in task order, and how many it computed."""
+
+    records: list[dict[str, Any]]
+    computed: int
+    reused: int
+
+    @property
+    def failed(self) -> int:
+        return sum(r["status"] != DONE for r in self.records)
+
+
+def run_batch(tasks: list[Task], store: Store, *, workers: int = 1,
+              scheduler: str | None = None, numba_cache: str | None = None,
+              progress: Callable[[int], None] | None = None) -> BatchOutcome:
+    """Run every task whose record is missing; return all records in task order.
+
+    ``workers`` local processes (1: in this process), or the Dask distributed cluster
+    at ``scheduler``.  Each record is stored as soon as its run completes, so a batch
+    killed halfway keeps what it finished.
+    """
+    advance = progress or (lambda n: None)
+    records: dict[int, dict[str, Any]] = {}
+    todo: list[int] = []
+    for i, task in enumerate(tasks):
+        record = store.done(task.key)
+        if record is not None:
+            records[i] = record
+            advance(1)
+        else:
+            todo.append(i)
+    for i, record in _execute(tasks, todo, workers, scheduler, numba_cache):
+        store.put(tasks[i], record)
+        records[i] = record
+        advance(1)
+    return BatchOutcome([records[i] for i in range(len(tasks))], len(todo),
+                        len(tasks) - len(todo))
+
+
+def _execute(tasks: list[Task], todo: list[int], workers: int, scheduler: str | None,
+             numba_cache: str | None) -> Iterable[tuple[int, dict[str, Any]]]:
+    """(index, record) of each task in ``todo``, in completion order."""
+    if not todo:
+        return
+    if scheduler:
+        yield from _on_dask(tasks, todo, scheduler, numba_cache)
+    elif workers <= 1:
+        for i in todo:
+            yield i, run_one(tasks[i])
+    else:
+        ctx = multiprocessing.get_context("spawn")
+        counter = ctx.Value("i", 0)
+        with cf.ProcessPoolExecutor(workers, mp_context=ctx, initializer=init_worker,
+                                    initargs=(numba_cache, counter)) as pool:
+            futures = {pool.submit(run_one, tasks[i]): i for i in todo}
+            for fut in cf.as_completed(futures):
+                yield futures[fut], fut.result()
+
+
+def _on_dask(tasks: list[Task], todo: list[int], scheduler: str,
+             numba_cache: str | None) -> Iterable[tuple[int, dict[str, Any]]]:
+    from distributed import Client, as_completed
+
+    with Client(scheduler, timeout="30s") as client:
+        client.run(init_worker, numba_cache)
+        futures = {client.submit(run_one, tasks[i], key=f"hystctl-{tasks[i].key}",
+                                 pure=False): i for i in todo}
+        for fut in as_completed(list(futures)):
+            yield futures[fut], fut.result()
+
+
+def simulate_runner(store: Store, *, workers: int = 1, scheduler: str | None = None,
+                    numba_cache: str | None = None,
+                    progress: Callable[[int], None] | None = None
+                    ) -> Callable[[list, str, Any], list[dict[str, Any]]]:
+    """A runner for the studies (:data:`hystctl.experiments.study.Runner`): simulate
+    configs of one case and controller through :func:`run_batch`; a failed run's entry
+    is ``{"error": ...}``."""
+    def run(configs: list, case: str, controller: Any) -> list[dict[str, Any]]:
+        from hystctl.io.config import to_mapping
+
+        record = controller_record(controller)
+        tasks = [Task("simulate", {"case": case, "kind": controller.kind}, to_mapping(c),
+                      int(c.noise.seed), {"run": i}, record) for i, c in enumerate(configs)]
+        outcome = run_batch(tasks, store, workers=workers, scheduler=scheduler,
+                            numba_cache=numba_cache, progress=progress)
+        return [r["summary"] if r["status"] == DONE else {"error": r.get("error", "")}
+                for r in outcome.records]
+    return run

@@ -1,0 +1,213 @@
+"""The run engine (hystctl.io.batch) and ``hystctl sweep`` (issue 14).
+
+Runs here are the short closed loop of tests/test_cli_simulate (5 Hz stroke, 16 x 16
+relays, a PI controller file) with every check off, so each takes a fraction of a
+second; the engine is what is under test.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from hystctl.cli import main
+from hystctl.io.batch import DONE, FAILED, Store, Task, results_of, run_batch
+from hystctl.io.hdf5 import read_result
+from hystctl.io.results.table import read_rows
+from tests.test_cli_simulate import write_config, write_pi
+from tests.test_hostile_input import one_line_exit_2
+
+QUICK = {"checks": {"halved_step": False, "no_tone": False, "settled": False,
+                    "ensemble": "never"}}
+
+
+def _setup(tmp_path: Path) -> Path:
+    """A short simulate config whose controllers folder holds a PI as the H2 design."""
+    write_pi(tmp_path / "synth-h2-ii.h5")
+    return write_config(tmp_path, **QUICK)
+
+
+def _sweep(config: Path, out: Path, *extra: str) -> list[str]:
+    return ["sweep", "simulate", "case-ii", str(config), "--vary",
+            "loop.bias_field=0,10000", "--seeds", "2", "--out", str(out), "--json", *extra]
+
+
+def _tasks(tmp_path: Path) -> list[Task]:
+    """The tasks of the sweep above, built the way the command builds them."""
+    from hystctl.cli.batch import build_tasks
+    from hystctl.experiments.simulate import SimulateConfig
+    from hystctl.io.batch import controller_record
+    from hystctl.io.config import load_config, to_mapping
+    from hystctl.io.controller import read_controller
+
+    config = _setup(tmp_path)
+    base = to_mapping(load_config(SimulateConfig, config))
+    ctrl = controller_record(read_controller(tmp_path / "synth-h2-ii.h5"))
+    return build_tasks("simulate", {"case": "case-ii", "kind": "h2"}, base, str(config),
+                       {"loop.bias_field": [0.0, 1.0e4]}, 2, ctrl)
+
+
+def test_task_keys_follow_what_the_run_depends_on(tmp_path: Path) -> None:
+    tasks = _tasks(tmp_path)
+    keys = {t.key for t in tasks}
+    assert len(keys) == len(tasks) == 4  # every (value, seed) is its own run
+    again = _tasks(tmp_path)
+    assert [t.key for t in again] == [t.key for t in tasks]  # deterministic
+    moved = Task(tasks[0].command, tasks[0].choices, {**tasks[0].config, "noise": {
+        **tasks[0].config["noise"], "amplitude": 1e-6}}, tasks[0].seed, {},
+        tasks[0].controller)
+    assert moved.key != tasks[0].key
+
+
+def test_a_dask_cluster_gives_the_records_local_processes_give(tmp_path: Path) -> None:
+    # A real dask.distributed LocalCluster with two worker processes against two local
+    # worker processes: the records (every summary value) are bit-identical.
+    from distributed import LocalCluster
+
+    tasks = _tasks(tmp_path)
+    local = run_batch(tasks, Store(tmp_path / "local"), workers=2)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster:
+        remote = run_batch(tasks, Store(tmp_path / "dask"),
+                           scheduler=cluster.scheduler_address)
+    assert local.computed == remote.computed == 4
+    assert all(r["status"] == DONE for r in local.records)
+    # every value but the wall-clock ratio (TIMING_KEYS), compared as exact JSON text
+    assert json.dumps([results_of(r["summary"]) for r in local.records], sort_keys=True) == \
+        json.dumps([results_of(r["summary"]) for r in remote.records], sort_keys=True)
+
+
+def test_sweep_through_the_scheduler_option(tmp_path: Path, capsys) -> None:
+    from distributed import LocalCluster
+
+    config = _setup(tmp_path)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster:
+        assert main(_sweep(config, tmp_path / "d", "--scheduler",
+                           cluster.scheduler_address)) == 0
+    remote = json.loads(capsys.readouterr().out)
+    assert main(_sweep(config, tmp_path / "l", "--workers", "2")) == 0
+    local = json.loads(capsys.readouterr().out)
+    assert remote["executor"].startswith("dask") and local["executor"] == "2 local worker(s)"
+    assert [results_of(r) for r in remote["runs"]] == [results_of(r) for r in local["runs"]]
+    assert remote["failed"] == 0
+    for run in remote["runs"]:
+        assert {"loop.bias_field", "seed", "status", "max_error_um"} <= set(run)
+    rows = read_rows(read_result(tmp_path / "d" / "sweep.h5")["rows"])
+    assert [r["max_error_um"] for r in rows] == [r["max_error_um"] for r in remote["runs"]]
+    assert (tmp_path / "d" / "sweep-loop_bias_field.png").stat().st_size > 0
+
+
+def test_a_killed_batch_resumes_with_only_the_missing_runs(tmp_path: Path) -> None:
+    # SIGKILL a real `hystctl sweep` once some records are stored; the rerun computes
+    # only the missing runs and its table equals an uninterrupted run's.
+    config = _setup(tmp_path)
+    argv = [str(Path(sys.executable).parent / "hystctl"), "sweep", "simulate", "case-ii",
+            str(config),
+            "--vary", "loop.bias_field=0,5000,10000,15000,20000,25000", "--seeds", "2",
+            "--json"]
+    killed = tmp_path / "killed"
+    proc = subprocess.Popen([*argv, "--out", str(killed)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, env={**os.environ, "CI": "1"})
+    store = killed / "store"
+    deadline = time.time() + 120
+    while (time.time() < deadline and proc.poll() is None
+           and len(list(store.rglob("*.json"))) < 3):
+        time.sleep(0.05)
+    assert proc.poll() is None, "the sweep ended before it could be killed"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    kept = len(list(store.rglob("*.json")))
+    assert 3 <= kept < 12
+    rerun = subprocess.run([*argv, "--out", str(killed)], capture_output=True, text=True,
+                           check=True)
+    resumed = json.loads(rerun.stdout)
+    assert resumed["computed"] == 12 - kept and resumed["reused"] == kept
+    whole = subprocess.run([*argv, "--out", str(tmp_path / "whole")], capture_output=True,
+                           text=True, check=True)
+    assert [results_of(r) for r in json.loads(whole.stdout)["runs"]] == \
+        [results_of(r) for r in resumed["runs"]]
+
+
+def test_failed_runs_are_recorded_and_the_exit_code_says_so(tmp_path: Path, capsys) -> None:
+    # 300 Hz: the sampled loop is unstable, which simulate refuses; the other run goes on.
+    config = _setup(tmp_path)
+    code = main(["sweep", "simulate", "case-ii", str(config), "--vary",
+                 "loop.control_rate=20000,300", "--out", str(tmp_path / "o"), "--json"])
+    summary = json.loads(capsys.readouterr().out)
+    assert code == 4 and summary["failed"] == 1
+    bad = [r for r in summary["runs"] if r["status"] == FAILED]
+    assert len(bad) == 1 and bad[0]["loop.control_rate"] == 300
+    assert "SimulationError" in bad[0]["error"]
+    rows = read_rows(read_result(tmp_path / "o" / "sweep.h5")["rows"])
+    assert [r["status"] for r in rows] == [DONE, FAILED]
+
+
+def test_bad_sweep_input_is_one_line_exit_2(tmp_path: Path, capsys) -> None:
+    config = _setup(tmp_path)
+    cases = [
+        (["sweep", "fit", str(config)], "not batchable"),
+        (["sweep", "simulate", "case-ii", str(config), "--vary", "loop.bias_field"],
+         "give KEY=V1,V2"),
+        (["sweep", "simulate", "case-ii", str(config), "--vary", "loop.bias_fild=0,1"],
+         "unknown key 'bias_fild'"),
+        (["sweep", "simulate", "case-ii", str(config), "--vary", "loop.control_rate=abc"],
+         "loop.control_rate"),
+        (["sweep", "simulate", "case-ii", str(config), "--vary", "nosuch.key=1"],
+         "no section 'nosuch'"),
+        (["sweep", "simulate", "case-ii", str(config), "--seeds", "0"], "--seeds"),
+    ]
+    for argv, needle in cases:
+        err = one_line_exit_2(capsys, [*argv, "--out", str(tmp_path / "bad")])
+        assert needle in err, err
+    assert not (tmp_path / "bad" / "sweep.h5").exists()
+
+
+def test_sweep_runs_synth_too(tmp_path: Path, capsys) -> None:
+    cfg = tmp_path / "synth.yaml"
+    cfg.write_text(yaml.safe_dump({"analysis": {"points": 200}}))
+    assert main(["sweep", "synth", str(cfg), "--vary", "weights.control=5e-6,1e-5",
+                 "--out", str(tmp_path / "s"), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    gammas = [r["gamma"] for r in summary["runs"]]
+    assert len(gammas) == 2 and gammas[0] != gammas[1]
+
+
+@pytest.mark.parametrize("text,value", [("1e4", 1.0e4), ("3", 3), ("null", None),
+                                        ("true", True), ("algorithm1", "algorithm1")])
+def test_vary_values_are_parsed_as_numbers_where_they_are(text, value) -> None:
+    from hystctl.cli.batch import parse_value
+
+    assert parse_value(text) == value
+
+
+def test_the_mismatch_study_gives_the_same_rows_through_the_engine(tmp_path: Path,
+                                                                  capsys) -> None:
+    # Serial in the process against 2 local workers of the run engine: the same draws,
+    # the same metrics; a repeated study reuses every stored run.
+    sim = _setup(tmp_path)
+    study = tmp_path / "study.yaml"
+    study.write_text(yaml.safe_dump({"simulate_config": str(sim),
+                                     "mismatch": {"draws": 4, "end_time": 0.6}}))
+
+    def rows(*extra: str) -> list[dict]:
+        out = tmp_path / f"mm{len(extra)}.h5"
+        assert main(["study", "mismatch", str(study), "--out", str(out), "--json",
+                     *extra]) == 0
+        return json.loads(capsys.readouterr().out)["rows"]
+
+    serial = rows()
+    engine = rows("--workers", "2")
+    assert [results_of(r) for r in engine] == [results_of(r) for r in serial]
+    store = tmp_path / "store"
+    assert len(list(store.rglob("*.json"))) == 4
+    again = rows("--workers", "1", "--scheduler", "")
+    assert again == engine
