@@ -6,7 +6,7 @@ HYST    := $(BIN)/hystctl
 R       := results
 SHARED  ?= ../shared
 
-.PHONY: setup test test-slow lint all fit invert synth simulate study diagnose diagnose-sweep e2e milling-50hz report bench clean
+.PHONY: setup test test-slow lint all fit invert synth simulate study diagnose diagnose-sweep e2e milling-50hz robust report bench clean
 
 setup:
 	$(PY) -m venv $(VENV)
@@ -125,20 +125,37 @@ milling-50hz:
 	$(STUDY) mismatch configs/study-50hz.yaml --controller h2 --controllers $(FF) \
 	  --out $(FF)/study-mismatch.h5 --json > $(FF)/study-mismatch.json
 
+# The mismatch-robust design: the seeded weight search (100 candidates x 200 draws, both
+# controllers, through the run engine on 2 workers; results content-addressed in
+# $(R)/store, so a rerun reuses them), then the shipped tuned weights
+# (configs/synth-robust.yaml) synthesized and judged over 200 draws for each controller.
+RB = $(R)/robust
+robust:
+	$(STUDY) robust configs/study.yaml --controllers $(R) --workers 2 \
+	  --out $(R)/study-robust.h5 --json > $(R)/study-robust.json
+	@mkdir -p $(RB)
+	for k in h2 hinf; do \
+	  $(HYST) synth --$$k configs/synth-robust.yaml --structure feedforward \
+	    --out $(RB)/synth-$$k-ii.h5 --json > $(RB)/synth-$$k-ii.json || exit 1; \
+	  $(STUDY) mismatch configs/study-robust.yaml --controller $$k --controllers $(RB) \
+	    --workers 2 --out $(RB)/study-mismatch-$$k.h5 --json > $(RB)/study-mismatch-$$k.json \
+	    || exit 1; \
+	done
+
 report:
 	$(HYST) report $(R) --out $(R)/report.md --json > $(R)/report.json
 
 all:
 	@mkdir -p $(R)
 	@start=$$(date +%s); echo $$start > $(R)/make-all.start; \
-	$(MAKE) --no-print-directory fit invert synth simulate study diagnose diagnose-sweep e2e milling-50hz report test-slow && \
+	$(MAKE) --no-print-directory fit invert synth simulate study diagnose diagnose-sweep e2e milling-50hz robust report test-slow && \
 	echo "make all: finished in $$(( $$(date +%s) - start )) s"
 
 bench:
 	$(BIN)/python -m bench.run --out $(R)/bench.json
 
 clean:
-	rm -rf $(R)/*.h5 $(R)/*.png $(R)/*.json $(R)/report.md $(R)/e2e-data $(R)/e2e-diagnose $(R)/feedforward
+	rm -rf $(R)/*.h5 $(R)/*.png $(R)/*.json $(R)/report.md $(R)/e2e-data $(R)/e2e-diagnose $(R)/feedforward $(R)/robust $(R)/store
 
 # docs/config.md: the config reference, generated from the config dataclasses' docstrings
 # (tests/test_config_reference.py fails when it is stale).

@@ -50,3 +50,14 @@ round_trip:                 # hystctl study round-trip FIT_RESULT: fitted model 
   cases: [case-ii, case-iii]
   quantities: [chi, M_irr, Hc_bar, b, b_bar]   # 95 % intervals propagated, one at a time
 
+robust:                     # hystctl study robust: the mismatch-robust weight search (make robust)
+  synth_config: configs/synth.yaml
+  structure: feedforward    # the feedback corrects only the remainder; 1dof: 2 % of draws meet 2 um
+  candidates: 100           # candidate 0: synth.yaml as it is; then seeded log-uniform draws of
+  draws: 200                # the ranges below; each judged over 200 case ii mismatch draws
+  seed: 31
+  ranges:                   # the weights the paper leaves open (docs/weights.md)
+    weights.sensor_tone.gain: [5.0e-7, 5.0e-5]      # [m] W_s: the 60 Hz tone kept out of y
+    weights.error.gain: [5.0e5, 5.0e6]              # [1/(m s)] W_e: low-frequency rejection
+    weights.sensor_noise.gain: [1.0e-7, 1.0e-6]     # [m] W_n (A3's D21)
+    weights.disturbance_ii.gain: [1.0e2, 1.0e4]     # [A/m] W_d ii: the inversion error

@@ -211,3 +211,37 @@ def test_the_mismatch_study_gives_the_same_rows_through_the_engine(tmp_path: Pat
     assert len(list(store.rglob("*.json"))) == 4
     again = rows("--workers", "1", "--scheduler", "")
     assert again == engine
+
+
+def test_the_robust_search_runs_its_designs_through_the_engine(tmp_path: Path,
+                                                               capsys) -> None:
+    # Two candidates (the config itself, one seeded draw) x two kinds, three mismatch
+    # draws each, on the short loop: every design is a content-addressed engine task, so
+    # the repeated search computes nothing.
+    sim = _setup(tmp_path)
+    synth = tmp_path / "synth.yaml"
+    synth.write_text(yaml.safe_dump({"analysis": {"points": 200}}))
+    study = tmp_path / "study.yaml"
+    study.write_text(yaml.safe_dump({
+        "simulate_config": str(sim), "mismatch": {"end_time": 0.6},
+        "robust": {"synth_config": str(synth), "candidates": 2, "draws": 3,
+                   "ranges": {"weights.sensor_tone.gain": ["1.0e-6", "1.0e-5"]}}}))
+    argv = ["study", "robust", str(study), "--out", str(tmp_path / "study-robust.h5"),
+            "--json"]
+    assert main(argv) == 0
+    first = json.loads(capsys.readouterr().out)
+    rows = first["rows"]
+    assert [(r["candidate"], r["controller"]) for r in rows] == [
+        (0, "h2"), (0, "hinf"), (1, "h2"), (1, "hinf")]
+    assert "weights.sensor_tone.gain" not in rows[0]
+    assert 1e-6 <= rows[2]["weights.sensor_tone.gain"] <= 1e-5
+    for r in rows:
+        assert r["draws"] == 3 and 0.0 <= r["fraction_meeting_tolerance"] <= 1.0
+    assert first["baseline_fraction_h2"] == rows[0]["fraction_meeting_tolerance"]
+    designs = list((tmp_path / "store").rglob("*.json"))
+    assert len(designs) == 4
+    assert main(argv) == 0
+    assert json.loads(capsys.readouterr().out)["rows"] == rows
+    assert len(list((tmp_path / "store").rglob("*.json"))) == 4
+    assert main(["report", str(tmp_path), "--out", str(tmp_path / "report.md")]) == 0
+    assert "## A mismatch-robust design" in (tmp_path / "report.md").read_text()

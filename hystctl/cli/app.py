@@ -22,11 +22,11 @@ import typer
 
 from hystctl.errors import ConfigError, HystctlError, value_repr
 from hystctl.io.files import jsonable
-from hystctl.io.results.models import LoadedModel, read_model
 
 if TYPE_CHECKING:
     from hystctl.control.controller import Controller
     from hystctl.experiments.simulate import SimulateConfig
+    from hystctl.io.results.models import LoadedModel
 
 
 class _App(typer.Typer):
@@ -209,7 +209,11 @@ INVERSE_MODEL_HELP = ("The model the inverse filter (and kappa) is built from, a
 
 def fitted_model(reference: Path | None, command: str) -> LoadedModel | None:
     """The model of ``--model REF`` (None without the option); one line if bad."""
-    return None if reference is None else read_model(reference, command)
+    if reference is None:
+        return None
+    from hystctl.io.results.models import read_model  # the diagnosis catalogue: ~1 s
+
+    return read_model(reference, command)
 
 
 def with_models(cfg: SimulateConfig, model: Path | None, inverse_model: Path | None,

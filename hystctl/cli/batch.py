@@ -18,11 +18,14 @@ import typer
 
 from hystctl.cli.app import app, emit, obtain_controller, progress
 from hystctl.errors import ConfigError, HystctlError
-from hystctl.io.batch import BATCHABLE, DONE, Store, Task, controller_record, run_batch
+from hystctl.io.batch import DONE, Store, Task, controller_record, run_batch
 from hystctl.io.config import from_mapping, load_config, to_mapping
 from hystctl.io.files import check_output
 from hystctl.io.hdf5 import write_result
 from hystctl.io.results.table import rows_tree
+
+#: The batchable commands a sweep varies (``design`` is study robust's own task).
+SWEEPABLE = ("simulate", "synth")
 
 #: Exit code of a sweep in which some runs failed (their errors are in the table).
 EXIT_FAILED_RUNS = 4
@@ -135,7 +138,7 @@ def _choices(command: str, target: list[str], controller: str, case: str
 
 @app.command()
 def sweep(
-    command: str = typer.Argument(..., help=f"One of: {', '.join(BATCHABLE)}."),
+    command: str = typer.Argument(..., help=f"One of: {', '.join(SWEEPABLE)}."),
     target: list[str] = typer.Argument(
         None, help="simulate: CASE [CONFIG]; synth: [CONFIG]."),
     vary: list[str] = typer.Option(None, "--vary", help="KEY=V1,V2,...: a dotted config key "
@@ -152,9 +155,9 @@ def sweep(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
 ) -> None:
     """Run COMMAND over the Cartesian product of --vary values times --seeds."""
-    if command not in BATCHABLE:
+    if command not in SWEEPABLE:
         raise ConfigError(f"sweep: command {command!r} is not batchable; use one of "
-                          f"{', '.join(BATCHABLE)}")
+                          f"{', '.join(SWEEPABLE)}")
     if seeds < 1 or workers < 1:
         raise ConfigError("--seeds and --workers must be >= 1")
     choices, config = _choices(command, list(target or []), controller, case)

@@ -30,7 +30,8 @@ def report(
     text = build_report(sims, studies, make_all_seconds=elapsed, bench=folder.bench,
                         config_notes=config_notes(sims), diagnoses=folder.diagnoses,
                         sweep=sweep, feedforward=folder.feedforward,
-                        feedforward_studies=folder.feedforward_studies)
+                        feedforward_studies=folder.feedforward_studies,
+                        robust_mismatch=folder.robust_mismatch)
     out = write_text_atomic(out or results_dir / "report.md", text)
     rows = {f"{c}/{k}": {key: s.get("metrics", {}).get(key) for key in
                          ("max_error_um", "rms_error_um", "meets_tolerance", "unstable")}

@@ -24,7 +24,7 @@ from hystctl.control.controller import Controller
 from hystctl.errors import ConfigError, HystctlError, SimulationError
 from hystctl.experiments import study as st
 from hystctl.experiments.simulate import DESIGN_FOR_CASE, SimulateConfig, check_kind
-from hystctl.io.batch import Store, simulate_runner
+from hystctl.io.batch import Store, design_runner, simulate_runner
 from hystctl.io.config import from_mapping, load_config
 from hystctl.io.files import check_output
 from hystctl.io.results import fit as fit_result
@@ -109,6 +109,19 @@ def _run(name: str, cfg: st.StudyConfig, sim: SimulateConfig, kind: str,
                 scheduler=engine[1], numba_cache=str(Path(sim.controllers.results_dir)
                                                      / "numba-cache"), progress=advance)
             result = st.run_mismatch(cfg, sim, used["ii"][0], advance, runner)
+    elif name == "robust":
+        from hystctl.experiments.synth import SynthConfig, vary
+
+        workers, scheduler = engine or (1, None)
+        with progress("robust weight search", 2 * cfg.robust.candidates) as advance:
+            runner = design_runner(
+                Store(Path(sim.controllers.results_dir) / "store"), workers=workers,
+                scheduler=scheduler,
+                numba_cache=str(Path(sim.controllers.results_dir) / "numba-cache"),
+                progress=advance)
+            result = st.run_robust(cfg, sim, load_config(SynthConfig,
+                                                         Path(cfg.robust.synth_config)),
+                                   vary, runner)
     elif name == "delta-h":
         used["ii"] = obtain_controller(sim, kind, "ii", None)
         result = st.run_delta_h(cfg, sim, used["ii"][0])
@@ -235,6 +248,11 @@ def _figures(name: str, result: st.StudyResult, cfg: st.StudyConfig, sim: Simula
         figures.append(figs.scale_factor_figure(
             result.rows, tol, stem.with_suffix(".png"),
             f"{cfg.scale_factor.case}: scale factor kappa (H_0 = {sim.loop.bias_field:g} A/m)"))
+    elif name == "robust":
+        figures.append(figs.robust_figure(
+            result.rows, stem.with_suffix(".png"),
+            f"{cfg.robust.candidates} weight candidates ({cfg.robust.structure}): mismatch "
+            f"draws within {tol:g} um against the nominal case ii peak"))
     elif name == "round-trip":
         figures.append(figs.round_trip_figure(
             result.summary["groups"], stem.with_suffix(".png"),
@@ -274,11 +292,11 @@ def study(
     inverse_model: Path | None = typer.Option(None, "--inverse-model",
                                               help=INVERSE_MODEL_HELP),
     workers: int | None = typer.Option(
-        None, "--workers", help="mismatch: run the draws on N local worker processes "
-        "through the run engine (content-addressed in <results_dir>/store)."),
+        None, "--workers", help="mismatch, robust: run the draws on N local worker "
+        "processes through the run engine (content-addressed in <results_dir>/store)."),
     scheduler: str | None = typer.Option(
-        None, "--scheduler", help="mismatch: run the draws on this Dask distributed "
-        "scheduler (default $HYSTCTL_SCHEDULER)."),
+        None, "--scheduler", help="mismatch, robust: run the draws on this Dask "
+        "distributed scheduler (default $HYSTCTL_SCHEDULER)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
 ) -> None:
     """Run one study beyond the paper; writes an HDF5 table, a figure and a summary."""
@@ -314,7 +332,8 @@ def study(
         engine = (workers or 1, scheduler) if (workers or scheduler) else None
         result, used = _run(name, cfg, sim, kind, engine)
     # these studies run both controllers whatever --controller says
-    kinds = "h2+hinf" if name in ("stroke", "scale-factor", *RESULT_STUDIES) else kind
+    kinds = ("h2+hinf" if name in ("stroke", "scale-factor", "robust", *RESULT_STUDIES)
+             else kind)
     written = study_result.write(out, name, result.rows,
                                  {**result.summary, "controller_kind": kinds}, used,
                                  {"study": cfg, "simulate": sim},

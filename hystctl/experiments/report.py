@@ -111,7 +111,8 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
                  diagnoses: dict[str, dict[str, Any]] | None = None,
                  sweep: dict[str, Any] | None = None,
                  feedforward: dict[tuple[str, str], dict[str, Any]] | None = None,
-                 feedforward_studies: dict[str, dict[str, Any]] | None = None) -> str:
+                 feedforward_studies: dict[str, dict[str, Any]] | None = None,
+                 robust_mismatch: dict[str, dict[str, Any]] | None = None) -> str:
     """Markdown of the reproduction report.
 
     Parameters
@@ -135,6 +136,9 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
     feedforward, feedforward_studies : dict or None
         The 50 Hz runs (as ``sims``) and studies of the feedforward structure
         (``results/feedforward``, make milling-50hz).
+    robust_mismatch : dict or None
+        Controller kind -> the summary of the tuned design's mismatch study
+        (``results/robust``, make robust).
     """
     lines = ["# hystctl reproduction report: Smith & Nealis, Section 4", ""]
     if make_all_seconds is not None:
@@ -168,6 +172,7 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
     if notes:
         lines += ["### Where the paper is not reproduced, and why", ""] + notes + [""]
     lines += _studies(studies)
+    lines += _robust(studies.get("robust"), studies.get("mismatch"), robust_mismatch or {})
     lines += _diagnoses(diagnoses or {})
     lines += _sweep(sweep)
     lines += _choices(config_notes, bench)
@@ -217,6 +222,50 @@ def _section4_rows(sims: dict[tuple[str, str], dict[str, Any]],
                      f"{convergence_label(conv)} | (not in the paper) | {_pass_cell(r, conv)} "
                      f"| {settled_pass} | - | [r, y, e]({fig}) |")
     return lines, notes
+
+
+def _robust(search: dict[str, Any] | None, paper: dict[str, Any] | None,
+            tuned: dict[str, dict[str, Any]]) -> list[str]:
+    """``study robust`` and the tuned design's mismatch study beside the paper's weights."""
+    if not search and not tuned:
+        return []
+    out = ["## A mismatch-robust design (make robust)", ""]
+    if search:
+        sm = search["summary"]
+        best = sm.get("best")
+        out += [f"`study robust`: {sm['candidates']} weight candidates (candidate 0: "
+                f"`configs/synth.yaml` as it is; the others log-uniform draws of "
+                f"{sm.get('varied')}), structure `{sm.get('structure')}`, each controller "
+                f"judged over {sm['draws']} +-10 % mismatch draws in case ii.  "
+                f"{sm.get('admissible_candidates')} candidates meet the nominal case i "
+                "(<= 1 um) and case ii (<= 2 um) for both controllers"
+                + ("" if best in (None, "null") else
+                   f"; the best by the smaller of the two fractions is candidate {best} "
+                   f"(H2 {_pct(sm.get('best_fraction_h2'))}, H-infinity "
+                   f"{_pct(sm.get('best_fraction_hinf'))} of the draws within 2 um; the "
+                   f"config's own weights {_pct(sm.get('baseline_fraction_h2'))} / "
+                   f"{_pct(sm.get('baseline_fraction_hinf'))})") + ".  The figure shows the "
+                "trade-off of every candidate: the fraction against the nominal case ii "
+                "peak.", "",
+                f"![robust]({search['figures'][0]})" if search.get("figures") else "", ""]
+    if tuned or paper:
+        out += ["| design | controller | draws | nominal case ii [um] | median [um] | "
+                "95th percentile [um] | worst [um] | fraction within 2 um |",
+                "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+        if paper:
+            s = paper["summary"]
+            out.append(f"| paper's weights, 1dof | {s.get('controller_kind', 'h2')} | "
+                       f"{s['draws']} | {_f(s['nominal_max_error_um'])} | "
+                       f"{_f(s['median_max_error_um'])} | {_f(s['p95_max_error_um'])} | "
+                       f"{_f(s['worst_max_error_um'])} | "
+                       f"{_pct(s['fraction_meeting_tolerance'])} |")
+        for kind, s in tuned.items():
+            out.append(f"| configs/synth-robust.yaml, feedforward | {kind} | {s['draws']} | "
+                       f"{_f(s['nominal_max_error_um'])} | {_f(s['median_max_error_um'])} | "
+                       f"{_f(s['p95_max_error_um'])} | {_f(s['worst_max_error_um'])} | "
+                       f"{_pct(s['fraction_meeting_tolerance'])} |")
+        out.append("")
+    return out
 
 
 def _feedforward_rows(runs: dict[tuple[str, str], dict[str, Any]]) -> list[str]:

@@ -17,7 +17,9 @@
   gives), the extended model as both, and the base model as both (what it promises); at
   the 1 Hz stroke and, where the extension is rate dependent, at the 50 Hz stroke;
 * ``round-trip``: a fitted model against the parameter set its data were generated from,
-  with the fit's 95 % intervals propagated to the closed-loop peak error.
+  with the fit's 95 % intervals propagated to the closed-loop peak error;
+* ``robust``: a seeded search over the weights the paper leaves open, each candidate
+  judged by the fraction of +-10 % mismatch draws that meet 2 um in case ii.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -48,7 +51,7 @@ from hystctl.simulation.closed_loop import CASES, ClosedLoopResult, inverse_cost
 from hystctl.simulation.ensemble import PASS, UNDETERMINED
 
 STUDIES = ("milling-50hz", "mismatch", "delta-h", "bias", "stroke", "scale-factor",
-           "discrepancy", "round-trip")
+           "discrepancy", "round-trip", "robust")
 PERTURBABLE = ("coercive_field_mean", "remanence", "reciprocal_slope", "coercive_spread",
                "interaction_spread", "density_scale")
 
@@ -315,6 +318,71 @@ class RoundTripStudy:
                               f"{', '.join(known)}")
 
 
+def _numbers(bounds: Any) -> Any:
+    """[lower, upper] with numbers written as text (YAML 1.1 reads 5.0e5 as a string)
+    read as floats; anything else is left for the check to refuse."""
+    if not isinstance(bounds, (list, tuple)):
+        return bounds
+    out = []
+    for b in bounds:
+        try:
+            out.append(float(b) if isinstance(b, str) else b)
+        except ValueError:
+            out.append(b)
+    return out
+
+
+@dataclass(frozen=True)
+class RobustStudy:
+    """The mismatch-robust weight search (config section ``robust``).
+
+    Candidate 0 is ``synth_config`` as it is; the others draw each weight of ``ranges``
+    log-uniformly between its bounds (seeded).  Every candidate is synthesized for H2
+    and H-infinity with ``structure``, run nominally in cases i and ii, and in case ii
+    over ``draws`` mismatch draws of the ``mismatch`` section (its spread, parameters,
+    seed and horizon).
+
+    Attributes
+    ----------
+    synth_config : str
+        The synthesis config the candidates vary [-].
+    structure : str
+        Controller structure of every candidate (``1dof`` or ``feedforward``) [-].
+    candidates : int
+        Number of candidates, the config itself included [-].
+    draws : int
+        Mismatch draws per candidate and controller [-].
+    seed : int
+        Seed of the candidate draws [-].
+    ranges : dict
+        Dotted synth key -> [lower, upper] of its log-uniform draw [unit of the key].
+    """
+
+    synth_config: str = "configs/synth.yaml"
+    structure: str = "feedforward"
+    candidates: int = 100
+    draws: int = 200
+    seed: int = 31
+    ranges: dict = field(default_factory=lambda: {
+        "weights.sensor_tone.gain": [5.0e-7, 5.0e-5],
+        "weights.error.gain": [5.0e5, 5.0e6],
+        "weights.sensor_noise.gain": [1.0e-7, 1.0e-6],
+        "weights.disturbance_ii.gain": [1.0e2, 1.0e4],
+    })
+
+    def __post_init__(self) -> None:
+        if self.candidates < 1 or self.draws < 1:
+            raise ConfigError("robust.candidates and robust.draws must be >= 1, e.g. 100 "
+                              "and 200")
+        object.__setattr__(self, "ranges", {k: _numbers(v) for k, v in self.ranges.items()})
+        for key, bounds in self.ranges.items():
+            if not (isinstance(bounds, (list, tuple)) and len(bounds) == 2
+                    and all(isinstance(b, (int, float)) and b > 0 for b in bounds)
+                    and bounds[0] <= bounds[1]):
+                raise ConfigError(f"robust.ranges.{key} = {bounds!r}: give [lower, upper], "
+                                  "both positive, lower <= upper")
+
+
 @dataclass(frozen=True)
 class StudyConfig:
     """The ``hystctl study`` config: the simulation config it varies, one section per study.
@@ -339,6 +407,8 @@ class StudyConfig:
         ``discrepancy``: the closed-loop cost of a diagnosed extension [-].
     round_trip : RoundTripStudy
         ``round-trip``: a fitted model against the set its data came from [-].
+    robust : RobustStudy
+        ``robust``: the mismatch-robust weight search [-].
     """
 
     simulate_config: str = "configs/simulate.yaml"
@@ -350,6 +420,7 @@ class StudyConfig:
     scale_factor: ScaleFactorStudy = field(default_factory=ScaleFactorStudy)
     discrepancy: DiscrepancyStudy = field(default_factory=DiscrepancyStudy)
     round_trip: RoundTripStudy = field(default_factory=RoundTripStudy)
+    robust: RobustStudy = field(default_factory=RobustStudy)
 
 
 @dataclass(frozen=True)
@@ -945,3 +1016,98 @@ def run_round_trip(config: StudyConfig, sim: SimulateConfig, fitted: HEMParamete
         "runs_total": len(rows),
     }
     return StudyResult("round-trip", rows, summary, {})
+
+
+def robust_candidates(study: RobustStudy) -> list[dict[str, float]]:
+    """The candidates' varied weights: {} (the config itself), then seeded log-uniform
+    draws of every key of ``study.ranges``."""
+    rng = np.random.default_rng(study.seed)
+    out: list[dict[str, float]] = [{}]
+    for _ in range(study.candidates - 1):
+        out.append({k: float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
+                    for k, (lo, hi) in study.ranges.items()})
+    return out
+
+
+#: Runs ``study robust``'s designs: a list of (synth config, kind), the structure, the
+#: study and simulate configs -> each design's :func:`design_summary` (or ``{"error"}``),
+#: in order; the CLI hands the run engine (:mod:`hystctl.io.batch`) in as one.
+DesignRunner = Callable[[list, str, "StudyConfig", SimulateConfig], list[dict]]
+
+
+def design_summary(config: StudyConfig, sim: SimulateConfig, controller: Controller
+                   ) -> dict:
+    """One design of ``study robust``: its nominal case i and ii peaks and its mismatch
+    distribution over ``config.mismatch`` (draws and all) [um, 1]."""
+    nominal = {case: run_simulation(sim, case, controller).metrics.max_error_um
+               for case in ("case-i", "case-ii")}
+    s = run_mismatch(config, sim, controller).summary
+    return {"nominal_case_i_um": nominal["case-i"], "nominal_case_ii_um": nominal["case-ii"],
+            "fraction_meeting_tolerance": s["fraction_meeting_tolerance"],
+            "median_max_error_um": s["median_max_error_um"],
+            "p95_max_error_um": s["p95_max_error_um"],
+            "worst_max_error_um": s["worst_max_error_um"], "draws": s["draws"]}
+
+
+def run_robust(config: StudyConfig, sim: SimulateConfig, synth_config: Any,
+               vary_key: Callable[[Any, str, float], Any], runner: DesignRunner
+               ) -> StudyResult:
+    """The weight search: per candidate and controller kind, the nominal case i and ii
+    peaks and the fraction of mismatch draws within the tolerance.
+
+    ``synth_config`` is the base synthesis config and ``vary_key(config, key, value)``
+    sets one dotted key of it; ``runner`` runs the designs (a failed synthesis comes
+    back as ``{"error": ...}`` and its row says so).  A candidate is ``admissible``
+    when its nominal case i peak is at most 1 um (the paper's "about 1 um") and case ii
+    is within the tolerance, for both kinds.  The summary names the admissible
+    candidate with the largest smaller-of-the-two fractions (``best``).
+    """
+    r = config.robust
+    mm = dataclasses.replace(config, mismatch=dataclasses.replace(config.mismatch,
+                                                                  draws=r.draws))
+    tol = sim.loop.tolerance * 1e6
+    candidates = robust_candidates(r)
+    designs, heads = [], []
+    for i, values in enumerate(candidates):
+        synth = synth_config
+        for key, value in values.items():
+            synth = vary_key(synth, key, value)
+        for kind in ("h2", "hinf"):
+            designs.append((synth, kind))
+            heads.append({"candidate": i, "controller": kind, **values})
+    rows: list[dict] = []
+    by_candidate: dict[int, dict[str, dict]] = {}
+    for head, summary in zip(heads, runner(designs, r.structure, mm, sim), strict=True):
+        if "error" in summary:
+            rows.append({**head, "error": str(summary["error"])[:200]})
+            continue
+        row = {**head, **summary}
+        rows.append(row)
+        by_candidate.setdefault(head["candidate"], {})[head["controller"]] = row
+    scored = []
+    for i, kinds in by_candidate.items():
+        if len(kinds) < 2:
+            continue
+        ok = all(k["nominal_case_i_um"] <= 1.0 and k["nominal_case_ii_um"] <= tol
+                 for k in kinds.values())
+        scored.append((ok, min(k["fraction_meeting_tolerance"] for k in kinds.values()), i))
+    admissible = [x for x in scored if x[0]]
+    best = max(admissible, key=lambda x: (x[1], -x[2]), default=None)
+    summary: dict[str, Any] = {
+        "candidates": r.candidates, "draws": r.draws, "structure": r.structure,
+        "seed": r.seed, "varied": ", ".join(r.ranges),
+        "admissible_candidates": len(admissible),
+        "best": None if best is None else best[2],
+        "best_fraction_min": None if best is None else best[1],
+        "baseline_fraction_h2": by_candidate.get(0, {}).get("h2", {}).get(
+            "fraction_meeting_tolerance"),
+        "baseline_fraction_hinf": by_candidate.get(0, {}).get("hinf", {}).get(
+            "fraction_meeting_tolerance"),
+    }
+    if best is not None:
+        for kind, row in by_candidate[best[2]].items():
+            summary[f"best_fraction_{kind}"] = row["fraction_meeting_tolerance"]
+            summary[f"best_nominal_case_i_{kind}_um"] = row["nominal_case_i_um"]
+            summary[f"best_nominal_case_ii_{kind}_um"] = row["nominal_case_ii_um"]
+        summary["best_weights"] = dict(candidates[best[2]])
+    return StudyResult("robust", rows, summary, {})

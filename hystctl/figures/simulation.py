@@ -235,3 +235,24 @@ def sweep_figure(metrics: dict[str, list[tuple[float, float]]], key: str, path: 
     fig.tight_layout()
     save_png(fig, path, dpi=110)
     return path
+
+
+def robust_figure(rows: list[dict], path: str | Path, title: str) -> Path:
+    """Each candidate's fraction of mismatch draws within tolerance against its nominal
+    case ii peak, per controller kind."""
+    path = Path(path)
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for i, kind in enumerate(("h2", "hinf")):
+        sel = [r for r in rows if r.get("controller") == kind and "error" not in r]
+        ax.plot([r["nominal_case_ii_um"] for r in sel],
+                [r["fraction_meeting_tolerance"] for r in sel], "o", ms=4, alpha=0.7,
+                color=f"C{i}", label=kind)
+        base = [r for r in sel if r.get("candidate") == 0]
+        if base:
+            ax.plot(base[0]["nominal_case_ii_um"], base[0]["fraction_meeting_tolerance"], "*",
+                    ms=14, color=f"C{i}", markeredgecolor="k",
+                    label=f"{kind}: the config's own weights")
+    ax.axhline(0.95, color="C3", ls="--", lw=0.8, label="95 % target")
+    ax.set_xlabel("nominal case ii peak [um]")
+    ax.set_ylabel("fraction of mismatch draws within tolerance")
+    return _finish(fig, ax, title, path)

@@ -43,8 +43,12 @@ import numpy as np
 from hystctl import __version__
 from hystctl.io.files import jsonable
 
-#: Commands a batch can run, and the positional choices each takes.
-BATCHABLE = {"simulate": ("case", "kind"), "synth": ("kind", "case")}
+#: Commands a batch can run, and the positional choices each takes.  ``design`` is one
+#: candidate of ``study robust``: synthesize from a synth config, run cases i and ii
+#: nominally and the mismatch draws of a study config (its config maps ``synth``,
+#: ``simulate`` and ``mismatch`` to their mappings).
+BATCHABLE = {"simulate": ("case", "kind"), "synth": ("kind", "case"),
+             "design": ("kind", "structure")}
 
 DONE, FAILED = "done", "failed"
 
@@ -147,6 +151,18 @@ def execute(task: Task) -> dict[str, Any]:
 
         cfg = from_mapping(SynthConfig, task.config, "<sweep task>")
         return run_synth(cfg, task.choices["kind"], task.choices["case"]).summary()
+    if task.command == "design":
+        from hystctl.experiments.simulate import SimulateConfig
+        from hystctl.experiments.study import StudyConfig, design_summary
+        from hystctl.experiments.synth import SynthConfig, run_synth
+
+        synth = from_mapping(SynthConfig, task.config["synth"], "<design task>")
+        ctrl = run_synth(synth, task.choices["kind"], "ii",
+                         structure=task.choices["structure"]).synthesis.controller
+        study = from_mapping(StudyConfig, {"mismatch": task.config["mismatch"]},
+                             "<design task>")
+        return design_summary(study, from_mapping(SimulateConfig, task.config["simulate"],
+                                                  "<design task>"), ctrl)
     raise ValueError(f"command {task.command!r} is not batchable; use one of "
                      f"{', '.join(BATCHABLE)}")
 
@@ -340,6 +356,27 @@ def simulate_runner(store: Store, *, workers: int = 1, scheduler: str | None = N
         record = controller_record(controller)
         tasks = [Task("simulate", {"case": case, "kind": controller.kind}, to_mapping(c),
                       int(c.noise.seed), {"run": i}, record) for i, c in enumerate(configs)]
+        outcome = run_batch(tasks, store, workers=workers, scheduler=scheduler,
+                            numba_cache=numba_cache, progress=progress)
+        return [r["summary"] if r["status"] == DONE else {"error": r.get("error", "")}
+                for r in outcome.records]
+    return run
+
+
+def design_runner(store: Store, *, workers: int = 1, scheduler: str | None = None,
+                  numba_cache: str | None = None,
+                  progress: Callable[[int], None] | None = None) -> Callable[..., list[dict]]:
+    """A runner for ``study robust`` (:data:`hystctl.experiments.study.DesignRunner`):
+    one ``design`` task per (candidate synth config, kind), all in one batch."""
+    def run(designs: list[tuple[Any, str]], structure: str, study: Any, sim: Any
+            ) -> list[dict[str, Any]]:
+        from hystctl.io.config import to_mapping
+
+        # only what a design's result depends on: the mismatch draws, the loop, the synth
+        config = {"mismatch": to_mapping(study.mismatch), "simulate": to_mapping(sim)}
+        tasks = [Task("design", {"kind": kind, "structure": structure},
+                      {**config, "synth": to_mapping(synth)}, 0, {"design": i})
+                 for i, (synth, kind) in enumerate(designs)]
         outcome = run_batch(tasks, store, workers=workers, scheduler=scheduler,
                             numba_cache=numba_cache, progress=progress)
         return [r["summary"] if r["status"] == DONE else {"error": r.get("error", "")}

@@ -43,7 +43,8 @@ def closed_loop(case, r, noise, ac, bc, cc, dc, ap, bp, cp,  # noqa: PLR0915
     controller at rest.
 
     Per sample k (Section 4, Figure 10): y_k = C_p x_k; e_k = r_k - (y_k + noise_k);
-    u_k = C_c xc_k + D_c e_k, xc_{k+1} = A_c xc_k + B_c e_k; the actuator maps u_k
+    u_k = C_c xc_k + D_c e_k + uff_k (the feedforward of the reference, zero for the
+    paper's 1-DOF loop), xc_{k+1} = A_c xc_k + B_c e_k; the actuator maps u_k
     to the plant input v_k (case 0: v = u; case 1: inverse filter then forward
     model; case 2: H = u / scale then forward model; v = M - M_0); the plant
     (21) is advanced exactly over the sample with v held: x_{k+1} = A_p x_k + B_p v_k.

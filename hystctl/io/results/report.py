@@ -5,7 +5,8 @@
 run), the studies (:mod:`hystctl.io.results.study`), the diagnosis sweep
 (:mod:`hystctl.io.results.sweep`), the diagnoses' and the bench's JSON summaries and
 the ``make all`` start stamp, and the 50 Hz runs and studies of the feedforward
-structure in ``results/feedforward`` (make milling-50hz).
+structure in ``results/feedforward`` (make milling-50hz), and the tuned design's
+mismatch studies in ``results/robust`` (make robust).
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ class ResultsFolder:
     make_all_seconds: float | None
     feedforward: dict[tuple[str, str], dict[str, Any]] | None = None
     feedforward_studies: dict[str, dict[str, Any]] | None = None
+    robust_mismatch: dict[str, dict[str, Any]] | None = None
 
 
 def _guarded(path: Path, read):
@@ -114,7 +116,12 @@ def collect(results: Path) -> ResultsFolder:
         if isinstance(d, dict) and "cause" in d and "evidence" in d:  # not diagnose-synth's
             diagnoses[path.stem] = d
     fast = results / "feedforward"
+    robust = {}
+    for kind in KINDS:
+        path = results / "robust" / f"study-mismatch-{kind}.h5"
+        if path.exists():
+            robust[kind] = _guarded(path, study_result.read)["summary"]
     return ResultsFolder(_simulations(results), _studies(results),
                          _sweep(results / "diagnose-sweep.h5"), diagnoses, bench, elapsed,
                          _simulations(fast, "sim50") if fast.is_dir() else None,
-                         _studies(fast) if fast.is_dir() else None)
+                         _studies(fast) if fast.is_dir() else None, robust or None)
