@@ -85,7 +85,10 @@ def test_a_dask_cluster_gives_the_records_local_processes_give(tmp_path: Path) -
         json.dumps([results_of(r["summary"]) for r in remote.records], sort_keys=True)
 
 
+@pytest.mark.slow
 def test_sweep_through_the_scheduler_option(tmp_path: Path, capsys) -> None:
+    # The CLI path of the test above (slow: a second cluster start and numba cache seeding
+    # per worker), with the figure and the table.
     from distributed import LocalCluster
 
     config = _setup(tmp_path)
