@@ -109,9 +109,11 @@ def test_sweep_through_the_scheduler_option(tmp_path: Path, capsys) -> None:
     assert (tmp_path / "d" / "sweep-loop_bias_field.png").stat().st_size > 0
 
 
+@pytest.mark.slow
 def test_a_killed_batch_resumes_with_only_the_missing_runs(tmp_path: Path) -> None:
     # SIGKILL a real `hystctl sweep` once some records are stored; the rerun computes
-    # only the missing runs and its table equals an uninterrupted run's.
+    # only the missing runs and its table equals an uninterrupted run's.  Slow: three
+    # CLI processes, each compiling the loop's kernels in a fresh clone.
     config = _setup(tmp_path)
     argv = [str(Path(sys.executable).parent / "hystctl"), "sweep", "simulate", "case-ii",
             str(config),
@@ -194,8 +196,9 @@ def test_vary_values_are_parsed_as_numbers_where_they_are(text, value) -> None:
 
 def test_the_mismatch_study_gives_the_same_rows_through_the_engine(tmp_path: Path,
                                                                   capsys) -> None:
-    # Serial in the process against 2 local workers of the run engine: the same draws,
-    # the same metrics; a repeated study reuses every stored run.
+    # Serial in the process against the run engine (in the process too: worker
+    # processes are the LocalCluster test's subject): the same draws, the same metrics;
+    # a repeated study reuses every stored run.
     sim = _setup(tmp_path)
     study = tmp_path / "study.yaml"
     study.write_text(yaml.safe_dump({"simulate_config": str(sim),
@@ -208,7 +211,7 @@ def test_the_mismatch_study_gives_the_same_rows_through_the_engine(tmp_path: Pat
         return json.loads(capsys.readouterr().out)["rows"]
 
     serial = rows()
-    engine = rows("--workers", "2")
+    engine = rows("--workers", "1")
     assert [results_of(r) for r in engine] == [results_of(r) for r in serial]
     store = tmp_path / "store"
     assert len(list(store.rglob("*.json"))) == 4
@@ -248,3 +251,26 @@ def test_the_robust_search_runs_its_designs_through_the_engine(tmp_path: Path,
     assert len(list((tmp_path / "store").rglob("*.json"))) == 4
     assert main(["report", str(tmp_path), "--out", str(tmp_path / "report.md")]) == 0
     assert "## A mismatch-robust design" in (tmp_path / "report.md").read_text()
+
+
+def test_an_interrupted_batch_resumes_with_only_the_missing_runs(tmp_path: Path) -> None:
+    # The in-process form of the SIGKILL test (which runs with the slow tests): the batch
+    # is interrupted after its second stored run; the next batch computes only the two
+    # missing ones and ends with the records of an uninterrupted batch.
+    tasks = _tasks(tmp_path)
+    store = Store(tmp_path / "store")
+    done = []
+
+    def stop_after_two(n: int) -> None:
+        done.append(n)
+        if len(done) == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_batch(tasks, store, progress=stop_after_two)
+    assert len(list((tmp_path / "store").rglob("*.json"))) == 2
+    resumed = run_batch(tasks, store)
+    assert (resumed.computed, resumed.reused) == (2, 2)
+    whole = run_batch(tasks, Store(tmp_path / "whole"))
+    assert [results_of(r["summary"]) for r in resumed.records] == \
+        [results_of(r["summary"]) for r in whole.records]
