@@ -159,7 +159,7 @@ def test_failed_runs_are_recorded_and_the_exit_code_says_so(tmp_path: Path, caps
 def test_bad_sweep_input_is_one_line_exit_2(tmp_path: Path, capsys) -> None:
     config = _setup(tmp_path)
     cases = [
-        (["sweep", "fit", str(config)], "not batchable"),
+        (["sweep", "diagnose", str(config)], "not batchable"),
         (["sweep", "simulate", "case-ii", str(config), "--vary", "loop.bias_field"],
          "give KEY=V1,V2"),
         (["sweep", "simulate", "case-ii", str(config), "--vary", "loop.bias_fild=0,1"],
@@ -274,3 +274,30 @@ def test_an_interrupted_batch_resumes_with_only_the_missing_runs(tmp_path: Path)
     whole = run_batch(tasks, Store(tmp_path / "whole"))
     assert [results_of(r["summary"]) for r in resumed.records] == \
         [results_of(r["summary"]) for r in whole.records]
+
+
+def test_sweep_fit_keys_its_runs_by_the_data_files_too(tmp_path: Path, capsys) -> None:
+    # A fit of a data file: the task's key holds the file's SHA-256, so editing the file
+    # makes a new run while the unchanged file reuses the stored one.
+    from hystctl.experiments.fit import FitConfig, synthetic_experiments
+    from hystctl.io.config import from_mapping
+    from hystctl.io.data import write_experiment
+    from tests.test_model_reference import QUICK_FIT
+
+    quick = yaml.safe_load(QUICK_FIT)
+    exps = synthetic_experiments(from_mapping(FitConfig, quick))
+    data = tmp_path / "loop.csv"
+    write_experiment(data, exps[0])
+    cfg = tmp_path / "fit.yaml"
+    cfg.write_text(yaml.safe_dump({**quick, "data": [str(data)]}))
+    argv = ["sweep", "fit", str(cfg), "--vary", "fit.strain_weight=0.5",
+            "--out", str(tmp_path / "o"), "--json"]
+    assert main(argv) == 0
+    first = json.loads(capsys.readouterr().out)
+    assert first["computed"] == 1 and first["failed"] == 0
+    assert first["runs"][0]["converged"] and first["runs"][0]["fit.strain_weight"] == 0.5
+    assert main(argv) == 0
+    assert json.loads(capsys.readouterr().out)["reused"] == 1
+    write_experiment(data, exps[1])  # other data under the same name: a new run
+    assert main(argv) == 0
+    assert json.loads(capsys.readouterr().out)["computed"] == 1

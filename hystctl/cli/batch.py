@@ -18,21 +18,21 @@ import typer
 
 from hystctl.cli.app import app, emit, obtain_controller, progress
 from hystctl.errors import ConfigError, HystctlError
-from hystctl.io.batch import DONE, Store, Task, controller_record, run_batch
+from hystctl.io.batch import DONE, Store, Task, controller_record, file_hashes, run_batch
 from hystctl.io.config import from_mapping, load_config, to_mapping
 from hystctl.io.files import check_output
 from hystctl.io.hdf5 import write_result
 from hystctl.io.results.table import rows_tree
 
 #: The batchable commands a sweep varies (``design`` is study robust's own task).
-SWEEPABLE = ("simulate", "synth")
+SWEEPABLE = ("simulate", "synth", "fit")
 
 #: Exit code of a sweep in which some runs failed (their errors are in the table).
 EXIT_FAILED_RUNS = 4
 
 #: The metrics each command's figure plots against every varied key.
 HEADLINE = {"simulate": ("max_error_um", "rms_error_um"),
-            "synth": ("gamma", "closed_loop_hinf", "S_1hz")}
+            "synth": ("gamma", "closed_loop_hinf", "S_1hz"), "fit": ("cost", "nfev")}
 
 
 def parse_value(text: str) -> Any:
@@ -84,6 +84,10 @@ def _config_class(command: str) -> type:
         from hystctl.experiments.simulate import SimulateConfig
 
         return SimulateConfig
+    if command == "fit":
+        from hystctl.experiments.fit import FitConfig
+
+        return FitConfig
     from hystctl.experiments.synth import SynthConfig
 
     return SynthConfig
@@ -104,6 +108,8 @@ def build_tasks(command: str, choices: dict[str, str], base: dict[str, Any], sou
                 _set(mapping, key, value, source)
             if command == "simulate":
                 mapping["noise"]["seed"] = seed
+            elif command == "fit" and not mapping.get("data"):
+                mapping["synthetic"]["seed"] = seed  # a new noise draw of the synthetic set
             label = ", ".join(f"{k}={v}" for k, v in zip(keys, combo, strict=True))
             try:
                 from_mapping(cls, copy.deepcopy(mapping), f"{source} ({label or 'base'})")
@@ -111,8 +117,11 @@ def build_tasks(command: str, choices: dict[str, str], base: dict[str, Any], sou
                 raise
             except HystctlError as exc:
                 raise ConfigError(f"{source} ({label}): {exc}") from None
+            inputs = (file_hashes([*(mapping.get("data") or ()), *(mapping.get("validate")
+                                                                     or ())])
+                      if command == "fit" else {})
             tasks.append(Task(command, dict(choices), mapping, seed,
-                              dict(zip(keys, combo, strict=True)), controller))
+                              dict(zip(keys, combo, strict=True)), controller, inputs))
     return tasks
 
 
@@ -128,6 +137,11 @@ def _choices(command: str, target: list[str], controller: str, case: str
                               "case-ii configs/simulate.yaml --vary loop.bias_field=0,1e4")
         return {"case": check_case(target[0]), "kind": kind}, (
             Path(target[1]) if len(target) == 2 else None)
+    if command == "fit":
+        if len(target) > 1:
+            raise ConfigError("sweep fit takes [CONFIG] (its data are the config's data and "
+                              "validate keys, or its synthetic set)")
+        return {}, (Path(target[0]) if target else None)
     if len(target) > 1:
         raise ConfigError("sweep synth takes [CONFIG] (the kind and case are --controller and "
                           "--case)")
@@ -140,7 +154,7 @@ def _choices(command: str, target: list[str], controller: str, case: str
 def sweep(
     command: str = typer.Argument(..., help=f"One of: {', '.join(SWEEPABLE)}."),
     target: list[str] = typer.Argument(
-        None, help="simulate: CASE [CONFIG]; synth: [CONFIG]."),
+        None, help="simulate: CASE [CONFIG]; synth: [CONFIG]; fit: [CONFIG]."),
     vary: list[str] = typer.Option(None, "--vary", help="KEY=V1,V2,...: a dotted config key "
                                    "and its values (repeat for a Cartesian product)."),
     seeds: int = typer.Option(1, "--seeds", help="Seeds per combination (0..N-1)."),

@@ -8,16 +8,10 @@ from pathlib import Path
 import typer
 
 from hystctl.cli.app import app, emit
-from hystctl.experiments.fit import FitConfig, run_fit, synthetic_experiments
+from hystctl.experiments.fit import FitConfig, run_fit
 from hystctl.figures.fit import plot_fit
-from hystctl.fitting import hem_combinations, hem_observables
 from hystctl.io.config import load_config
-from hystctl.io.data import (
-    check_one_material,
-    format_experiment,
-    parse_experiment,
-    read_dataset,
-)
+from hystctl.io.data import fit_inputs
 from hystctl.io.files import check_output, with_figure
 from hystctl.io.results import fit as fit_result
 
@@ -37,22 +31,7 @@ def fit(
         config = replace(config, data=tuple(data))
     if validate:
         config = replace(config, validate=tuple(validate))
-    seed = truth = None
-    if config.data:
-        fit_exps = read_dataset(list(config.data))
-        val_exps = read_dataset(list(config.validate)) if config.validate else []
-    else:
-        # Synthetic data take the same path as measured data: formatted as a data file,
-        # then parsed; the source is a stable name, not a (deleted) temporary file.
-        read = [parse_experiment(format_experiment(e), source=f"synthetic/{k:02d}_{e.name}.csv",
-                                 name=e.name) for k, e in enumerate(synthetic_experiments(config))]
-        fit_exps, val_exps = read[:1], read[1:]
-        if config.validate:
-            val_exps += read_dataset(list(config.validate))
-        seed = config.synthetic.seed
-        truth = {**hem_observables(config.model, config.quadrature),
-                 **hem_combinations(config.model)}
-    check_one_material([*fit_exps, *val_exps])
+    fit_exps, val_exps, truth, seed = fit_inputs(config)
     result = run_fit(config, fit_exps, val_exps, truth=truth, seed=seed)
     # a plotting or writing failure leaves neither new file
     _, png = with_figure(out, lambda p: plot_fit(result, p),

@@ -1,6 +1,6 @@
 """The run engine of every batch: pure runs of (command, config, seed), content-addressed.
 
-A :class:`Task` is one run: a batchable command (``simulate`` or ``synth``), its
+A :class:`Task` is one run: a batchable command (``simulate``, ``synth`` or ``fit``), its
 positional choices (the case, the controller kind), its full config as a plain mapping,
 the seed, and for ``simulate`` the controller's matrices.  :func:`execute` is a pure
 function of the task: it rebuilds the config dataclass, runs the orchestration, and
@@ -47,7 +47,7 @@ from hystctl.io.files import jsonable
 #: candidate of ``study robust``: synthesize from a synth config, run cases i and ii
 #: nominally and the mismatch draws of a study config (its config maps ``synth``,
 #: ``simulate`` and ``mismatch`` to their mappings).
-BATCHABLE = {"simulate": ("case", "kind"), "synth": ("kind", "case"),
+BATCHABLE = {"simulate": ("case", "kind"), "synth": ("kind", "case"), "fit": (),
              "design": ("kind", "structure")}
 
 DONE, FAILED = "done", "failed"
@@ -80,6 +80,9 @@ class Task:
         The varied config values this run has (dotted key -> value), for the table [-].
     controller : dict or None
         ``simulate``: the controller's matrices and design data [-].
+    inputs : dict
+        ``fit``: each data file it reads -> the SHA-256 of its bytes, so a changed file
+        is a new run [-].
     """
 
     command: str
@@ -88,11 +91,14 @@ class Task:
     seed: int
     values: dict = field(default_factory=dict)
     controller: dict | None = None
+    inputs: dict = field(default_factory=dict)
 
     def identity(self) -> dict[str, Any]:
-        """What the run's result depends on (the varied values are part of ``config``)."""
+        """What the run's result depends on (the varied values are part of ``config``;
+        ``inputs`` are the SHA-256 of the data files a ``fit`` reads)."""
         return {"command": self.command, "choices": self.choices, "config": self.config,
-                "seed": self.seed, "controller": self.controller, "version": __version__}
+                "seed": self.seed, "controller": self.controller, "inputs": self.inputs,
+                "version": __version__}
 
     @property
     def key(self) -> str:
@@ -151,6 +157,13 @@ def execute(task: Task) -> dict[str, Any]:
 
         cfg = from_mapping(SynthConfig, task.config, "<sweep task>")
         return run_synth(cfg, task.choices["kind"], task.choices["case"]).summary()
+    if task.command == "fit":
+        from hystctl.experiments.fit import FitConfig, run_fit
+        from hystctl.io.data import fit_inputs
+
+        cfg = from_mapping(FitConfig, task.config, "<sweep task>")
+        fit_exps, val_exps, truth, seed = fit_inputs(cfg)
+        return run_fit(cfg, fit_exps, val_exps, truth=truth, seed=seed).summary()
     if task.command == "design":
         from hystctl.experiments.simulate import SimulateConfig
         from hystctl.experiments.study import StudyConfig, design_summary
@@ -382,3 +395,17 @@ def design_runner(store: Store, *, workers: int = 1, scheduler: str | None = Non
         return [r["summary"] if r["status"] == DONE else {"error": r.get("error", "")}
                 for r in outcome.records]
     return run
+
+
+def file_hashes(paths: Iterable[str | Path]) -> dict[str, str]:
+    """SHA-256 of every file under ``paths`` (files or folders), by path [-]."""
+    out: dict[str, str] = {}
+    for p in paths:
+        path = Path(p)
+        files = sorted(f for f in path.rglob("*") if f.is_file()) if path.is_dir() else [path]
+        for f in files:
+            try:
+                out[str(f)] = hashlib.sha256(f.read_bytes()).hexdigest()
+            except OSError:
+                out[str(f)] = "missing"
+    return out

@@ -52,6 +52,7 @@ import re
 import stat
 from collections.abc import Iterable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -409,3 +410,31 @@ def write_experiment(path: str | Path, experiment: Experiment) -> Path:
     with atomic_path(path) as tmp:
         tmp.write_text(text, encoding="utf-8")
     return path
+
+
+def fit_inputs(config: Any) -> tuple[list[Experiment], list[Experiment], dict | None, int | None]:
+    """What ``hystctl fit`` fits: (fit experiments, validation experiments, truth, seed).
+
+    The config's ``data`` / ``validate`` files or folders; without ``data``, the synthetic
+    set of its ``model`` (formatted as a data file, then parsed, so it takes the same path
+    as measured data; the source is a stable name), with the generating set's
+    observables as the truth and its seed.  The experiments must be of one material.
+    """
+    from hystctl.experiments.fit import synthetic_experiments
+    from hystctl.fitting import hem_combinations, hem_observables
+
+    seed = truth = None
+    if config.data:
+        fit_exps = read_dataset(list(config.data))
+        val_exps = read_dataset(list(config.validate)) if config.validate else []
+    else:
+        read = [parse_experiment(format_experiment(e), source=f"synthetic/{k:02d}_{e.name}.csv",
+                                 name=e.name) for k, e in enumerate(synthetic_experiments(config))]
+        fit_exps, val_exps = read[:1], read[1:]
+        if config.validate:
+            val_exps += read_dataset(list(config.validate))
+        seed = config.synthetic.seed
+        truth = {**hem_observables(config.model, config.quadrature),
+                 **hem_combinations(config.model)}
+    check_one_material([*fit_exps, *val_exps])
+    return fit_exps, val_exps, truth, seed
