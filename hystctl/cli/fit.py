@@ -8,7 +8,7 @@ from pathlib import Path
 import typer
 
 from hystctl.cli.app import app, emit
-from hystctl.experiments.fit import FitConfig, run_fit
+from hystctl.experiments.fit import FitConfig, run_fit, synthetic_experiments
 from hystctl.figures.fit import plot_fit
 from hystctl.io.config import load_config
 from hystctl.io.data import fit_inputs
@@ -31,7 +31,7 @@ def fit(
         config = replace(config, data=tuple(data))
     if validate:
         config = replace(config, validate=tuple(validate))
-    fit_exps, val_exps, truth, seed = fit_inputs(config)
+    fit_exps, val_exps, truth, seed = fit_inputs(config, synthetic_experiments)
     result = run_fit(config, fit_exps, val_exps, truth=truth, seed=seed)
     # a plotting or writing failure leaves neither new file
     _, png = with_figure(out, lambda p: plot_fit(result, p),

@@ -412,16 +412,22 @@ def write_experiment(path: str | Path, experiment: Experiment) -> Path:
     return path
 
 
-def fit_inputs(config: Any) -> tuple[list[Experiment], list[Experiment], dict | None, int | None]:
+def fit_inputs(config: Any, synthetic: Any = None
+               ) -> tuple[list[Experiment], list[Experiment], dict | None, int | None]:
     """What ``hystctl fit`` fits: (fit experiments, validation experiments, truth, seed).
 
     The config's ``data`` / ``validate`` files or folders; without ``data``, the synthetic
     set of its ``model`` (formatted as a data file, then parsed, so it takes the same path
     as measured data; the source is a stable name), with the generating set's
     observables as the truth and its seed.  The experiments must be of one material.
+    ``synthetic`` is the generator (default
+    :func:`hystctl.experiments.fit.synthetic_experiments`; the CLI passes its own
+    reference, which the hostile-input tests replace).
     """
     from hystctl.experiments.fit import synthetic_experiments
     from hystctl.fitting import hem_combinations, hem_observables
+
+    synthetic = synthetic or synthetic_experiments
 
     seed = truth = None
     if config.data:
@@ -429,7 +435,7 @@ def fit_inputs(config: Any) -> tuple[list[Experiment], list[Experiment], dict | 
         val_exps = read_dataset(list(config.validate)) if config.validate else []
     else:
         read = [parse_experiment(format_experiment(e), source=f"synthetic/{k:02d}_{e.name}.csv",
-                                 name=e.name) for k, e in enumerate(synthetic_experiments(config))]
+                                 name=e.name) for k, e in enumerate(synthetic(config))]
         fit_exps, val_exps = read[:1], read[1:]
         if config.validate:
             val_exps += read_dataset(list(config.validate))
