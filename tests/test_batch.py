@@ -276,6 +276,7 @@ def test_an_interrupted_batch_resumes_with_only_the_missing_runs(tmp_path: Path)
         [results_of(r["summary"]) for r in whole.records]
 
 
+@pytest.mark.slow
 def test_sweep_fit_keys_its_runs_by_the_data_files_too(tmp_path: Path, capsys) -> None:
     # A fit of a data file: the task's key holds the file's SHA-256, so editing the file
     # makes a new run while the unchanged file reuses the stored one.
