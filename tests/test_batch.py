@@ -67,6 +67,7 @@ def test_task_keys_follow_what_the_run_depends_on(tmp_path: Path) -> None:
     assert moved.key != tasks[0].key
 
 
+@pytest.mark.slow
 def test_a_dask_cluster_gives_the_records_local_processes_give(tmp_path: Path) -> None:
     # A real dask.distributed LocalCluster with two worker processes against two local
     # worker processes: the records (every summary value) are bit-identical.
@@ -219,6 +220,7 @@ def test_the_mismatch_study_gives_the_same_rows_through_the_engine(tmp_path: Pat
     assert again == engine
 
 
+@pytest.mark.slow
 def test_the_robust_search_runs_its_designs_through_the_engine(tmp_path: Path,
                                                                capsys) -> None:
     # Two candidates (the config itself, one seeded draw) x two kinds, three mismatch

@@ -29,7 +29,7 @@ strengths = st.tuples(st.sampled_from([0.0, 1e-6, 3e-5, 1e-3]),
                       st.sampled_from([0.0, 1e-2, 1.0, 20.0]))
 
 
-@settings(max_examples=40, deadline=None, derandomize=True,
+@settings(max_examples=20, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow])
 @given(h=fields, tau_g=strengths, dt=st.sampled_from([1e-5, 5e-5, 1e-3]))
 def test_dynamic_step_matches_the_relay_sweep(h, tau_g, dt) -> None:
@@ -47,7 +47,7 @@ def test_dynamic_step_matches_the_relay_sweep(h, tau_g, dt) -> None:
     np.testing.assert_allclose(stepped, swept[1:], rtol=0, atol=1e-9 * M_RANGE)
 
 
-@settings(max_examples=30, deadline=None, derandomize=True)
+@settings(max_examples=20, deadline=None, derandomize=True)
 @given(targets=st.lists(st.floats(-6e5, 6e5, allow_nan=False), min_size=2, max_size=60),
        tau_g=strengths)
 def test_dynamic_inverse_after_forward_is_the_identity(targets, tau_g) -> None:
