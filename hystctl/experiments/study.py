@@ -42,6 +42,7 @@ from hystctl.experiments.simulate import (
     probe_peaks,
     run_checked_simulation,
     run_simulation,
+    simulation_summary,
 )
 from hystctl.fitting.hem import hem_observable_parameters, hem_observables
 from hystctl.models.extensions import DynamicLoss
@@ -590,13 +591,27 @@ ROW_METRICS = ("max_error_um", "rms_error_um", "hold_max_error_um", "meets_toler
 FAILED_ROW = {"meets_tolerance": False, "unstable": False, "verdict": "failed"}
 
 
+def in_process_runner(advance: Callable[[int], None] | None = None) -> Runner:
+    """The :data:`Runner` that runs the configs here, one after another."""
+    def run(configs: list[SimulateConfig], case: str, controller: Controller) -> list[dict]:
+        out = []
+        for cfg in configs:
+            res = run_simulation(cfg, case, controller)
+            out.append(simulation_summary(res, case, controller.kind, "in process"))
+            if advance:
+                advance(1)
+        return out
+    return run
+
+
 def run_mismatch(config: StudyConfig, sim: SimulateConfig, controller: Controller,
                  advance: Callable[[int], None] | None = None,
                  runner: Runner | None = None) -> StudyResult:
     """Case ii with the rod perturbed and the inverse nominal; the peak-error distribution.
 
-    The draws run one after another here, or through ``runner`` (local worker processes
-    or a Dask cluster, with content-addressed results); the rows are the same.
+    The draws run here, one after another (:func:`in_process_runner`), or through
+    ``runner`` (local worker processes or a Dask cluster, with content-addressed
+    results); the rows are the same.
     """
     s = config.mismatch
     cfg = _with(sim, reference={"end_time": s.end_time})
@@ -605,27 +620,18 @@ def run_mismatch(config: StudyConfig, sim: SimulateConfig, controller: Controlle
     base = run_simulation(cfg, s.case, controller)
     runs["nominal"] = base
     draws = perturbed_parameters(nominal, s)
-    factors = [{f"factor_{k}": v / getattr(nominal, k) for k, v in values.items()}
-               for values in draws]
-    if runner is None:
-        for i, values in enumerate(draws):
-            res = run_simulation(cfg, s.case, controller,
-                                 material=dataclasses.replace(nominal, **values))
-            rows.append(_row(res, draw=i, **factors[i]))
-            if advance:
-                advance(1)
-    else:
-        plain = _with(cfg, checks={"halved_step": False, "no_tone": False,
-                                   "settled": False, "ensemble": "never"})
-        configs = [dataclasses.replace(plain, material=dataclasses.replace(nominal, **values),
-                                       inverse_material=nominal) for values in draws]
-        for i, summary in enumerate(runner(configs, s.case, controller)):
-            # a draw whose run failed counts as not meeting the tolerance, with its error
-            row = {"draw": i, **factors[i],
-                   **{k: summary.get(k, FAILED_ROW.get(k, math.nan)) for k in ROW_METRICS}}
-            if "error" in summary:
-                row["error"] = summary["error"]
-            rows.append(row)
+    plain = _with(cfg, checks={"halved_step": False, "no_tone": False, "settled": False,
+                               "ensemble": "never"})
+    configs = [dataclasses.replace(plain, material=dataclasses.replace(nominal, **values),
+                                   inverse_material=nominal) for values in draws]
+    summaries = (runner or in_process_runner(advance))(configs, s.case, controller)
+    for i, (values, summary) in enumerate(zip(draws, summaries, strict=True)):
+        # a draw whose run failed counts as not meeting the tolerance, with its error
+        row = {"draw": i, **{f"factor_{k}": v / getattr(nominal, k) for k, v in values.items()},
+               **{k: summary.get(k, FAILED_ROW.get(k, math.nan)) for k in ROW_METRICS}}
+        if "error" in summary:
+            row["error"] = summary["error"]
+        rows.append(row)
     peaks = np.array([r["max_error_um"] for r in rows], dtype=float)
     stable = np.isfinite(peaks)
     worst = int(np.nanargmax(peaks)) if np.any(stable) else 0
