@@ -22,6 +22,7 @@ from hystctl.cli import main
 from hystctl.io.batch import DONE, FAILED, Store, Task, results_of, run_batch
 from hystctl.io.hdf5 import read_result
 from hystctl.io.results.table import read_rows
+from hystctl.plaindata import jsonable
 from tests.test_cli_simulate import write_config, write_pi
 from tests.test_hostile_input import one_line_exit_2
 
@@ -74,12 +75,14 @@ def test_a_dask_cluster_gives_the_records_local_processes_give(tmp_path: Path) -
     from distributed import LocalCluster
 
     tasks = _tasks(tmp_path)
+    tasks.append(tasks[0])  # the same run asked for twice is run once, on either executor
     local = run_batch(tasks, Store(tmp_path / "local"), workers=2)
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                       dashboard_address=None) as cluster:
         remote = run_batch(tasks, Store(tmp_path / "dask"),
                            scheduler=cluster.scheduler_address)
     assert local.computed == remote.computed == 4
+    assert local.records[4] == local.records[0] and remote.records[4] == remote.records[0]
     assert all(r["status"] == DONE for r in local.records)
     # every value but the wall-clock ratio (TIMING_KEYS), compared as exact JSON text
     assert json.dumps([results_of(r["summary"]) for r in local.records], sort_keys=True) == \
@@ -160,7 +163,9 @@ def test_failed_runs_are_recorded_and_the_exit_code_says_so(tmp_path: Path, caps
 def test_bad_sweep_input_is_one_line_exit_2(tmp_path: Path, capsys) -> None:
     config = _setup(tmp_path)
     cases = [
-        (["sweep", "diagnose", str(config)], "not batchable"),
+        (["sweep", "invert", str(config)], "not batchable"),
+        (["sweep", "diagnose", "--generator", "xx"], "--generator 'xx'"),
+        (["sweep", "diagnose", "--data", str(tmp_path / "missing.csv")], "missing.csv"),
         (["sweep", "simulate", "case-ii", str(config), "--vary", "loop.bias_field"],
          "give KEY=V1,V2"),
         (["sweep", "simulate", "case-ii", str(config), "--vary", "loop.bias_fild=0,1"],
@@ -197,9 +202,15 @@ def test_vary_values_are_parsed_as_numbers_where_they_are(text, value) -> None:
 
 def test_the_mismatch_study_gives_the_same_rows_through_the_engine(tmp_path: Path,
                                                                   capsys) -> None:
-    # Serial in the process against the run engine (in the process too: worker
-    # processes are the LocalCluster test's subject): the same draws, the same metrics;
-    # a repeated study reuses every stored run.
+    # The study's own in-process runner against the CLI, whose runs go through the run
+    # engine (in the process too: worker processes are the LocalCluster test's subject):
+    # the same draws, the same metrics; a repeated study reuses every stored run (the
+    # nominal one and the 4 draws).
+    from hystctl.experiments import study as st
+    from hystctl.experiments.simulate import SimulateConfig
+    from hystctl.io.config import load_config
+    from hystctl.io.controller import read_controller
+
     sim = _setup(tmp_path)
     study = tmp_path / "study.yaml"
     study.write_text(yaml.safe_dump({"simulate_config": str(sim),
@@ -211,11 +222,13 @@ def test_the_mismatch_study_gives_the_same_rows_through_the_engine(tmp_path: Pat
                      *extra]) == 0
         return json.loads(capsys.readouterr().out)["rows"]
 
-    serial = rows()
     engine = rows("--workers", "1")
-    assert [results_of(r) for r in engine] == [results_of(r) for r in serial]
+    serial = st.run_mismatch(load_config(st.StudyConfig, study),
+                             load_config(SimulateConfig, sim),
+                             read_controller(tmp_path / "synth-h2-ii.h5")).rows
+    assert [results_of(r) for r in engine] == [results_of(jsonable(r)) for r in serial]
     store = tmp_path / "store"
-    assert len(list(store.rglob("*.json"))) == 4
+    assert len(list(store.rglob("*.json"))) == 5
     again = rows("--workers", "1", "--scheduler", "")
     assert again == engine
 
@@ -304,3 +317,92 @@ def test_sweep_fit_keys_its_runs_by_the_data_files_too(tmp_path: Path, capsys) -
     write_experiment(data, exps[1])  # other data under the same name: a new run
     assert main(argv) == 0
     assert json.loads(capsys.readouterr().out)["computed"] == 1
+
+
+def test_sweep_runs_diagnose_on_generated_sets(tmp_path: Path, capsys) -> None:
+    # One generated set (sensor delay hidden, 200 samples a period, seed 0) diagnosed
+    # through the engine: the row names the cause and scores it against what was hidden,
+    # the table has the row, and the repeated sweep computes nothing.
+    cfg = tmp_path / "diagnose.yaml"
+    cfg.write_text(yaml.safe_dump({"synthetic": {"samples_per_cycle": 200}}))
+    argv = ["sweep", "diagnose", str(cfg), "--vary", "synthetic.effect=sensor_delay",
+            "--out", str(tmp_path / "d"), "--json"]
+    assert main(argv) == 0
+    summary = json.loads(capsys.readouterr().out)
+    (run,) = summary["runs"]
+    assert run["synthetic.effect"] == run["hidden_effect"] == "sensor_delay"
+    assert run["cause"] == "sensor_delay" and run["correct"] and not run["confusion"]
+    assert run["sweep_row"]["seed"] == 0 and summary["failed"] == 0
+    rows = read_rows(read_result(tmp_path / "d" / "sweep.h5")["rows"])
+    assert rows[0]["cause"] == "sensor_delay"
+    assert main(argv) == 0
+    again = json.loads(capsys.readouterr().out)
+    assert again["computed"] == 0 and again["reused"] == 1
+
+
+@pytest.mark.slow
+def test_the_diagnosis_sweep_gives_the_same_rows_through_the_engine(tmp_path: Path) -> None:
+    # The diagnosis sweep's sets diagnosed here, one after another, and on two worker
+    # processes of the run engine: the same rows but the wall-clock seconds (a HEM and a
+    # Jiles-Atherton set with a sensor delay, and a null set of each, 200 samples a period).
+    from hystctl.diagnosis import sweep as sw
+    from hystctl.io.batch import diagnosis_runner
+
+    settings = sw.SweepSettings(effects=("sensor_delay",), seeds=1, null_seeds=1,
+                                samples_per_cycle=200)
+    here = sw.run_sweep(settings)
+    engine = sw.run_sweep(settings, runner=diagnosis_runner(Store(tmp_path / "store"),
+                                                            workers=2))
+
+    def plain(rows):
+        return [jsonable({k: v for k, v in r.items() if k != "seconds"}) for r in rows]
+
+    assert plain(engine.rows) == plain(here.rows)
+    assert [r["cause"] for r in here.rows] == ["sensor_delay", "none"] * 2
+
+
+def test_every_study_gives_the_same_rows_through_the_engine(tmp_path: Path) -> None:
+    # The stroke, scale-factor and Delta-H studies (cheap loop of tests/test_study.py) run
+    # here and as run-engine tasks: the same rows but the inverse's wall-clock cost; the
+    # repeated study computes nothing.
+    from hystctl.experiments import study as st
+    from hystctl.io.batch import simulate_runner
+    from tests.test_study import SIM, _controller
+
+    ctrl = _controller()
+    counted: list[int] = []
+    runner = simulate_runner(Store(tmp_path / "store"), progress=counted.append)
+    cfg = st.StudyConfig(scale_factor=st.ScaleFactorStudy(factors=(0.9, 1.1)),
+                         delta_h=st.DeltaHStudy(field_steps=(800.0,), timing_repeats=1))
+    pairs = {(k, d): ctrl for k in ("h2", "hinf") for d in ("ii", "iii")}
+    timing = {"inverse_us_per_sample", "inverse_us_spread", "loop_realtime_factor"}
+
+    def plain(rows):
+        return [jsonable({k: v for k, v in r.items() if k not in timing}) for r in rows]
+
+    for run in (lambda r: st.run_stroke(cfg, SIM, pairs, r),
+                lambda r: st.run_scale_factor(cfg, SIM, {"h2": ctrl}, r),
+                lambda r: st.run_delta_h(cfg, SIM, ctrl, r)):
+        assert plain(run(runner).rows) == plain(run(None).rows)
+    records = sorted((tmp_path / "store").rglob("*.json"))
+    # one PI stands for both kinds: the stroke's h2 and hinf runs are the same task
+    assert len(records) == 2 * 3 + 2 + 2
+    stamps = [p.stat().st_mtime_ns for p in records]
+    first = len(counted)
+    st.run_stroke(cfg, SIM, pairs, runner)
+    assert len(counted) == first + 12  # progress counts the reused runs too
+    assert [p.stat().st_mtime_ns for p in records] == stamps  # none was written again
+
+
+def test_a_tracking_trace_survives_plain_json(tmp_path: Path) -> None:
+    # The 50 Hz study's figures are drawn from the traces its engine runs return.
+    import numpy as np
+
+    from hystctl.simulation.closed_loop import TrackingTrace
+
+    t = np.linspace(0.0, 1.0, 11)
+    trace = TrackingTrace(t, t, t * 0.5, np.where(t > 0.9, np.nan, t * 0.5), 2.0, 1.5, 0.5,
+                          False)
+    back = TrackingTrace.from_dict(json.loads(json.dumps(jsonable(trace.as_dict()))))
+    np.testing.assert_array_equal(back.e, trace.e)
+    assert back.max_error_um == 1.5 and back.unstable is False

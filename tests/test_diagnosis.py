@@ -314,12 +314,16 @@ def test_any_candidate_error_is_marked_failed_never_crashes(monkeypatch, where) 
 
 
 @pytest.mark.slow
-def test_null_false_positive_rate() -> None:
+def test_null_false_positive_rate(tmp_path) -> None:
     # 20 null seeds (2000-2019), alternately AR(1) (rho 0.8) and white noise, diagnosed
     # in one sweep so the rate is judged on all 20 together: the bar is a
     # false-positive rate of 5 % or less, i.e. at most 1 of 20.  The README's sweep runs
     # 60 null seeds; these are its first 20.
-    result = sweep(generators=("hem",), seeds=0, null_seeds=20, jobs=2).generators["hem"]
+    from hystctl.io.batch import Store, diagnosis_runner
+
+    runner = diagnosis_runner(Store(tmp_path / "store"), workers=2)
+    result = sweep(generators=("hem",), seeds=0, null_seeds=20, jobs=2,
+                   runner=runner).generators["hem"]
     assert result.null_runs == 20
     assert result.false_positive_rate <= 0.05, result.matrix["none"]
 

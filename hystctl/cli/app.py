@@ -21,7 +21,7 @@ import numpy as np
 import typer
 
 from hystctl.errors import ConfigError, HystctlError, value_repr
-from hystctl.io.files import jsonable
+from hystctl.plaindata import jsonable
 
 if TYPE_CHECKING:
     from hystctl.control.controller import Controller

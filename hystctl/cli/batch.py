@@ -25,20 +25,22 @@ from hystctl.io.hdf5 import write_result
 from hystctl.io.results.table import rows_tree
 
 #: The batchable commands a sweep varies (``design`` is study robust's own task).
-SWEEPABLE = ("simulate", "synth", "fit")
+SWEEPABLE = ("simulate", "synth", "fit", "diagnose")
 
 #: Exit code of a sweep in which some runs failed (their errors are in the table).
 EXIT_FAILED_RUNS = 4
 
 #: The metrics each command's figure plots against every varied key.
 HEADLINE = {"simulate": ("max_error_um", "rms_error_um"),
-            "synth": ("gamma", "closed_loop_hinf", "S_1hz"), "fit": ("cost", "nfev")}
+            "synth": ("gamma", "closed_loop_hinf", "S_1hz"), "fit": ("cost", "nfev"),
+            "diagnose": ("gain", "extended_holdout_rmse")}
 
 
 def parse_value(text: str) -> Any:
-    """A --vary value: int, float, true/false, null, else the text itself."""
+    """A --vary value: int, float, true/false, null (YAML's; ``none`` stays a string,
+    the name of the hidden effect ``none``), else the text itself."""
     low = text.strip().lower()
-    if low in ("null", "none"):
+    if low in ("null", "~"):
         return None
     if low in ("true", "false"):
         return low == "true"
@@ -88,6 +90,10 @@ def _config_class(command: str) -> type:
         from hystctl.experiments.fit import FitConfig
 
         return FitConfig
+    if command == "diagnose":
+        from hystctl.experiments.diagnose import DiagnoseConfig
+
+        return DiagnoseConfig
     from hystctl.experiments.synth import SynthConfig
 
     return SynthConfig
@@ -110,6 +116,8 @@ def build_tasks(command: str, choices: dict[str, str], base: dict[str, Any], sou
                 mapping["noise"]["seed"] = seed
             elif command == "fit" and not mapping.get("data"):
                 mapping["synthetic"]["seed"] = seed  # a new noise draw of the synthetic set
+            elif command == "diagnose" and not choices.get("data"):
+                mapping["synthetic"]["seed"] = seed  # a new draw of the generated set
             label = ", ".join(f"{k}={v}" for k, v in zip(keys, combo, strict=True))
             try:
                 from_mapping(cls, copy.deepcopy(mapping), f"{source} ({label or 'base'})")
@@ -119,17 +127,33 @@ def build_tasks(command: str, choices: dict[str, str], base: dict[str, Any], sou
                 raise ConfigError(f"{source} ({label}): {exc}") from None
             inputs = (file_hashes([*(mapping.get("data") or ()), *(mapping.get("validate")
                                                                      or ())])
-                      if command == "fit" else {})
+                      if command == "fit" else
+                      file_hashes(choices.get("data") or ()) if command == "diagnose" else {})
             tasks.append(Task(command, dict(choices), mapping, seed,
                               dict(zip(keys, combo, strict=True)), controller, inputs))
     return tasks
 
 
-def _choices(command: str, target: list[str], controller: str, case: str
-             ) -> tuple[dict[str, str], Path | None]:
+def _choices(command: str, target: list[str], controller: str, case: str,
+             data: list[str] | None = None, generator: str = "hem"
+             ) -> tuple[dict[str, Any], Path | None]:
     """The command's choices and its config path from the positional arguments."""
     from hystctl.experiments.simulate import check_case, check_kind
 
+    if command == "diagnose":
+        if len(target) > 1:
+            raise ConfigError("sweep diagnose takes [CONFIG] (its data are --data PATH ..., "
+                              "else the set the config's synthetic section generates)")
+        if generator not in ("hem", "ja"):
+            raise ConfigError(f"--generator {generator!r}: use hem or ja")
+        if data:
+            from hystctl.io.data import read_dataset
+
+            read_dataset(list(data))  # a bad file is one line before any run starts
+            choices: dict[str, Any] = {"data": [str(p) for p in data]}
+        else:
+            choices = {"generator": generator}
+        return choices, (Path(target[0]) if target else None)
     kind = check_kind(controller)
     if command == "simulate":
         if not target or len(target) > 2:
@@ -154,7 +178,7 @@ def _choices(command: str, target: list[str], controller: str, case: str
 def sweep(
     command: str = typer.Argument(..., help=f"One of: {', '.join(SWEEPABLE)}."),
     target: list[str] = typer.Argument(
-        None, help="simulate: CASE [CONFIG]; synth: [CONFIG]; fit: [CONFIG]."),
+        None, help="simulate: CASE [CONFIG]; synth, fit, diagnose: [CONFIG]."),
     vary: list[str] = typer.Option(None, "--vary", help="KEY=V1,V2,...: a dotted config key "
                                    "and its values (repeat for a Cartesian product)."),
     seeds: int = typer.Option(1, "--seeds", help="Seeds per combination (0..N-1)."),
@@ -164,6 +188,11 @@ def sweep(
         "$HYSTCTL_SCHEDULER; unset: local workers)."),
     controller: str = typer.Option("h2", "--controller", help="h2 or hinf."),
     case: str = typer.Option("ii", "--case", help="synth: the disturbance weight, ii or iii."),
+    data: list[str] = typer.Option(None, "--data", help="diagnose: a measured data file or "
+                                   "folder (repeat for several); default: the config's "
+                                   "synthetic set, one draw per seed."),
+    generator: str = typer.Option("hem", "--generator", help="diagnose without --data: hem "
+                                  "or ja (Jiles-Atherton) generates the set."),
     out: Path | None = typer.Option(None, "--out", help="Output folder (default "
                                     "results/sweep-<command>): sweep.h5, figures, store/."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
@@ -174,7 +203,7 @@ def sweep(
                           f"{', '.join(SWEEPABLE)}")
     if seeds < 1 or workers < 1:
         raise ConfigError("--seeds and --workers must be >= 1")
-    choices, config = _choices(command, list(target or []), controller, case)
+    choices, config = _choices(command, list(target or []), controller, case, data, generator)
     scheduler = scheduler or os.environ.get("HYSTCTL_SCHEDULER") or None
     out = out or Path(f"results/sweep-{command}")
     check_output(out / "sweep.h5")

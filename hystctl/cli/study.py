@@ -88,53 +88,66 @@ def _speed_controllers(cfg: st.StudyConfig, kinds: tuple[str, ...]
     return out, weights
 
 
+def study_runner(sim: SimulateConfig, engine: tuple[int, str | None], label: str
+                 ) -> st.Runner:
+    """The run engine as a study's :data:`~hystctl.experiments.study.Runner`: records
+    content-addressed in ``<results_dir>/store``, ``engine`` = (local workers, Dask
+    scheduler or None), a progress bar over the study's runs."""
+    workers, scheduler = engine
+    results_dir = Path(sim.controllers.results_dir)
+
+    def run(runs: list[st.StudyRun]) -> list[dict]:
+        with progress(f"{label}: {len(runs)} runs", len(runs)) as advance:
+            return simulate_runner(Store(results_dir / "store"), workers=workers,
+                                   scheduler=scheduler,
+                                   numba_cache=str(results_dir / "numba-cache"),
+                                   progress=advance)(runs)
+    return run
+
+
 def _run(name: str, cfg: st.StudyConfig, sim: SimulateConfig, kind: str,
-         engine: tuple[int, str | None] | None = None
+         engine: tuple[int, str | None] = (1, None)
          ) -> tuple[st.StudyResult, dict[str, tuple[Controller, str]]]:
     """Run study ``name`` with the controllers it needs; (result, controllers used).
 
-    ``engine`` = (workers, scheduler) sends the mismatch draws through the run engine
-    (:mod:`hystctl.io.batch`); None runs them here, one after another.
+    Every closed-loop run goes through the run engine (:mod:`hystctl.io.batch`):
+    ``engine`` = (workers, scheduler); 1 worker runs them in this process.
     """
     used: dict[str, tuple[Controller, str]] = {}
+    runner = study_runner(sim, engine, f"study {name}")
     if name == "milling-50hz":
         ctrls, weights = _speed_controllers(cfg, ("h2", "hinf"))
-        result = st.run_speed(cfg, sim, {k: v[0] for k, v in ctrls.items()}, weights)
+        result = st.run_speed(cfg, sim, {k: v[0] for k, v in ctrls.items()}, weights, runner)
         used = {f"{n}-{k}-{d}": v for (n, k, d), v in ctrls.items()}
     elif name == "mismatch":
         used["ii"] = obtain_controller(sim, kind, "ii", None)
-        with progress("mismatch Monte Carlo", cfg.mismatch.draws) as advance:
-            runner = None if engine is None else simulate_runner(
-                Store(Path(sim.controllers.results_dir) / "store"), workers=engine[0],
-                scheduler=engine[1], numba_cache=str(Path(sim.controllers.results_dir)
-                                                     / "numba-cache"), progress=advance)
-            result = st.run_mismatch(cfg, sim, used["ii"][0], advance, runner)
+        result = st.run_mismatch(cfg, sim, used["ii"][0], runner=runner)
     elif name == "robust":
         from hystctl.experiments.synth import SynthConfig, vary
 
-        workers, scheduler = engine or (1, None)
+        workers, scheduler = engine
         with progress("robust weight search", 2 * cfg.robust.candidates) as advance:
-            runner = design_runner(
+            designs = design_runner(
                 Store(Path(sim.controllers.results_dir) / "store"), workers=workers,
                 scheduler=scheduler,
                 numba_cache=str(Path(sim.controllers.results_dir) / "numba-cache"),
                 progress=advance)
             result = st.run_robust(cfg, sim, load_config(SynthConfig,
                                                          Path(cfg.robust.synth_config)),
-                                   vary, runner)
+                                   vary, designs)
     elif name == "delta-h":
         used["ii"] = obtain_controller(sim, kind, "ii", None)
-        result = st.run_delta_h(cfg, sim, used["ii"][0])
+        result = st.run_delta_h(cfg, sim, used["ii"][0], runner)
     elif name == "stroke":
         pairs = {(k, design): obtain_controller(sim, k, design, None)
                  for k in ("h2", "hinf") for design in ("ii", "iii")}
         used = {f"{k}-{design}": v for (k, design), v in pairs.items()}
-        result = st.run_stroke(cfg, sim, {pair: v[0] for pair, v in pairs.items()})
+        result = st.run_stroke(cfg, sim, {pair: v[0] for pair, v in pairs.items()}, runner)
     elif name == "scale-factor":
         design = DESIGN_FOR_CASE[cfg.scale_factor.case]
         by_kind = {k: obtain_controller(sim, k, design, None) for k in ("h2", "hinf")}
         used = {f"{k}-{design}": v for k, v in by_kind.items()}
-        result = st.run_scale_factor(cfg, sim, {k: v[0] for k, v in by_kind.items()})
+        result = st.run_scale_factor(cfg, sim, {k: v[0] for k, v in by_kind.items()}, runner)
     else:
         used["ii"] = obtain_controller(sim, kind, "ii", None)
         if cfg.bias.case_iii_design == "iii":
@@ -142,7 +155,7 @@ def _run(name: str, cfg: st.StudyConfig, sim: SimulateConfig, kind: str,
                 used["iii"] = obtain_controller(sim, kind, "iii", None)
             except HystctlError:
                 pass  # the case iii rows say so
-        result = st.run_bias(cfg, sim, {k: v[0] for k, v in used.items()})
+        result = st.run_bias(cfg, sim, {k: v[0] for k, v in used.items()}, runner)
     return result, used
 
 
@@ -190,7 +203,8 @@ def _run_discrepancy(cfg: st.StudyConfig, sim: SimulateConfig, diagnosis: Path
                           **extended.provenance("extended_model")}
 
 
-def _run_round_trip(cfg: st.StudyConfig, sim: SimulateConfig, fit: Path
+def _run_round_trip(cfg: st.StudyConfig, sim: SimulateConfig, fit: Path,
+                    engine: tuple[int, str | None] = (1, None)
                     ) -> tuple[st.StudyResult, dict[str, tuple[Controller, str]],
                                dict[str, str]]:
     """``study round-trip``: a fit of generated data against the set that made them.
@@ -217,7 +231,8 @@ def _run_round_trip(cfg: st.StudyConfig, sim: SimulateConfig, fit: Path
         for design in sorted({DESIGN_FOR_CASE[c] for c in cfg.round_trip.cases}):
             used[f"{kind}-{design}"] = obtain_controller(sim, kind, design, None)
     result = st.run_round_trip(cfg, sim, fitted.params, fitted.quadrature, intervals, truth,
-                               {tuple(k.split("-")): v[0] for k, v in used.items()})
+                               {tuple(k.split("-")): v[0] for k, v in used.items()},
+                               study_runner(sim, engine, "study round-trip"))
     return result, used, fitted.provenance()
 
 
@@ -291,12 +306,13 @@ def study(
                                       help=MODEL_HELP),
     inverse_model: Path | None = typer.Option(None, "--inverse-model",
                                               help=INVERSE_MODEL_HELP),
-    workers: int | None = typer.Option(
-        None, "--workers", help="mismatch, robust: run the draws on N local worker "
-        "processes through the run engine (content-addressed in <results_dir>/store)."),
+    workers: int = typer.Option(
+        1, "--workers", help="Run the study's closed-loop runs on N local worker processes "
+        "(1: in this process); every run is content-addressed in <results_dir>/store "
+        "(discrepancy runs here)."),
     scheduler: str | None = typer.Option(
-        None, "--scheduler", help="mismatch, robust: run the draws on this Dask "
-        "distributed scheduler (default $HYSTCTL_SCHEDULER)."),
+        None, "--scheduler", help="Run them on this Dask distributed scheduler (default "
+        "$HYSTCTL_SCHEDULER)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
 ) -> None:
     """Run one study beyond the paper; writes an HDF5 table, a figure and a summary."""
@@ -321,15 +337,17 @@ def study(
     results_dir = Path(sim.controllers.results_dir)
     out = out or results_dir / f"study-{name}.h5"
     check_output(out, out.with_suffix(".png"))
-    if source is not None:
-        run = _run_discrepancy if name == "discrepancy" else _run_round_trip
-        result, used, model_attrs = run(cfg, sim, source)
+    scheduler = scheduler or os.environ.get("HYSTCTL_SCHEDULER") or None
+    if workers < 1:
+        raise ConfigError(f"--workers {workers}: must be >= 1")
+    engine = (workers, scheduler)
+    if name == "discrepancy":
+        result, used, model_attrs = _run_discrepancy(cfg, sim, source)
+        attrs.update(model_attrs)
+    elif name == "round-trip":
+        result, used, model_attrs = _run_round_trip(cfg, sim, source, engine)
         attrs.update(model_attrs)
     else:
-        scheduler = scheduler or os.environ.get("HYSTCTL_SCHEDULER") or None
-        if workers is not None and workers < 1:
-            raise ConfigError("--workers must be >= 1")
-        engine = (workers or 1, scheduler) if (workers or scheduler) else None
         result, used = _run(name, cfg, sim, kind, engine)
     # these studies run both controllers whatever --controller says
     kinds = ("h2+hinf" if name in ("stroke", "scale-factor", "robust", *RESULT_STUDIES)

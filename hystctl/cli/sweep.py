@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import typer
@@ -11,6 +12,7 @@ from hystctl.diagnosis.sweep import CATALOGUED, GENERATORS, SweepSettings
 from hystctl.errors import ConfigError
 from hystctl.experiments.diagnose import DiagnoseConfig
 from hystctl.experiments.sweep import SweepConfig, markdown, run
+from hystctl.io.batch import Store, diagnosis_runner
 from hystctl.io.config import load_config
 from hystctl.io.files import check_output
 from hystctl.io.results import sweep as sweep_result
@@ -35,7 +37,12 @@ def diagnose_sweep(
     seeds: int = typer.Option(6, "--seeds", help="Seeds per catalogued effect (1000..)."),
     null_seeds: int = typer.Option(40, "--null-seeds",
                                    help="Null sets (2000..; AR(1) and white noise alternate)."),
-    jobs: int = typer.Option(2, "--jobs", help="Worker processes (one BLAS thread each)."),
+    jobs: int = typer.Option(2, "--jobs", "--workers",
+                             help="Local worker processes (one BLAS thread each; 1: in this "
+                                  "process)."),
+    scheduler: str | None = typer.Option(
+        None, "--scheduler", help="Dask distributed scheduler address (default "
+        "$HYSTCTL_SCHEDULER; unset: local workers)."),
     samples_per_cycle: int = typer.Option(600, "--samples-per-cycle",
                                           help="Samples per drive period."),
     effect_noise: str = typer.Option("white", "--effect-noise",
@@ -53,8 +60,12 @@ def diagnose_sweep(
                              null_seeds=null_seeds, jobs=jobs,
                              samples_per_cycle=samples_per_cycle, effect_noise=effect_noise)
     config = SweepConfig(settings, load_config(DiagnoseConfig, config_path).diagnose)
+    scheduler = scheduler or os.environ.get("HYSTCTL_SCHEDULER") or None
+    # every set is a content-addressed run of the run engine, beside the result
+    runner = diagnosis_runner(Store(out.parent / "store"), workers=jobs, scheduler=scheduler,
+                              numba_cache=str(out.parent / "numba-cache"))
     with progress("diagnose-sweep", total=settings.runs()) as advance:
-        result = run(config, advance)
+        result = run(config, advance, runner)
     sweep_result.write(out, result, config)
     summary = {**result.summary(), "out": str(out),
                "rows": [{k: v for k, v in r.items() if k != "candidates"}

@@ -7,9 +7,10 @@ the sweep generates data sets with each catalogued effect hidden (seeds 1000..,
 white noise unless ``effect_noise`` says ``ar1``) and null sets (seeds 2000..,
 alternately AR(1) (even k) and white noise (odd k)), diagnoses each, and scores
 the named cause against :data:`ACCEPTED`.  Rows come back in the order the specs
-were made (generator, effect, seed; then the nulls), whatever ``jobs`` is, and every
-worker process runs with one BLAS thread (:func:`hystctl.runtime.pinned_threads`), so
-the verdicts do not depend on how the work was split.
+were made (generator, effect, seed; then the nulls), whichever runner diagnosed them
+(here, or ``hystctl diagnose-sweep``'s run engine: local worker processes or a Dask
+cluster), and every set is diagnosed with one BLAS thread, so the verdicts do not depend
+on how the work was split.
 
 The criteria are the issue's, judged per generator: every effect named in at
 least 5 of 6 seeds (:data:`NAMED_FRACTION` of the seeds run), no effect confused
@@ -21,11 +22,9 @@ for a full one.  ``hystctl diagnose-sweep`` runs this and writes the result.
 
 from __future__ import annotations
 
-import contextlib
 import math
 import time
-from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from hystctl.diagnosis import catalogue
@@ -84,7 +83,8 @@ class SweepSettings:
     null_seeds : int
         Null sets (seeds 2000, 2001, ...; AR(1) noise for even k, white for odd) [-].
     jobs : int
-        Worker processes (1: in this process) [-].
+        Worker processes of the run engine ``hystctl diagnose-sweep`` uses (1: in
+        this process) [-].
     samples_per_cycle : int
         Samples per drive period of every generated set [-].
     effect_noise : str
@@ -141,8 +141,29 @@ def effect_spec(effect: str, seed: int, samples_per_cycle: int = 600,
 
 
 def _spec(generator: str, effect: str, seed: int, noise: str, samples_per_cycle: int):
-    kind = SyntheticSpec if generator == "hem" else ja.JASpec
-    return kind(effect=effect, seed=seed, noise=noise, samples_per_cycle=samples_per_cycle)
+    spec = SyntheticSpec(effect=effect, seed=seed, noise=noise,
+                         samples_per_cycle=samples_per_cycle)
+    return spec if generator == "hem" else ja.spec_from_synthetic(spec)
+
+
+def dataset(generator: str, spec: SyntheticSpec):
+    """The data set of ``spec`` made by ``generator`` (``hem``, or ``ja`` through
+    :func:`~hystctl.diagnosis.generators.jiles_atherton.spec_from_synthetic`)."""
+    if generator not in GENERATORS:
+        raise ConfigError(f"generator {generator!r}: use hem or ja")
+    return generate(spec) if generator == "hem" else ja.generate(ja.spec_from_synthetic(spec))
+
+
+def synthetic_spec(spec) -> SyntheticSpec:
+    """The :class:`SyntheticSpec` a sweep's spec (HEM or Jiles-Atherton) is made from:
+    the sweep's JA specs are :func:`~hystctl.diagnosis.generators.jiles_atherton.\
+spec_from_synthetic` of it, so one config section names either [-]."""
+    if isinstance(spec, SyntheticSpec):
+        return spec
+    return SyntheticSpec(effect=spec.effect, seed=spec.seed, noise=spec.noise,
+                         noise_level=spec.noise_level, ar_coefficient=spec.ar_coefficient,
+                         effect_min=spec.effect_min, effect_max=spec.effect_max,
+                         samples_per_cycle=spec.samples_per_cycle)
 
 
 def specs(settings: SweepSettings) -> list[tuple[str, object]]:
@@ -166,43 +187,46 @@ def is_confusion(effect: str, cause: str) -> bool:
     return effect != NONE and cause != NONE and not is_correct(effect, cause)
 
 
+def sweep_row(generator: str, spec, result, seconds: float) -> dict:
+    """The row of the sweep table of one diagnosed set: what was hidden, what was named,
+    whether it is right (:data:`ACCEPTED`), the candidates' verdicts."""
+    also = [c.cause for c in result.also if c.accepted]  # the accepted further causes
+    return {"generator": generator, "effect": spec.effect, "seed": spec.seed,
+            "noise": spec.noise, "cause": result.cause, "also": also,
+            "correct": is_correct(spec.effect, result.cause),
+            "confusion": is_confusion(spec.effect, result.cause),
+            "seconds": seconds, "regime": getattr(result, "regime", ""),
+            "noise_rho_M": getattr(result, "noise_rho_M", math.nan),
+            "blas_threads": numerics_provenance()["blas_threads"],
+            "candidates": [{k: c.row().get(k) for k in CANDIDATE_KEYS}
+                           for c in result.candidates if getattr(c, "fit", None) is not None]}
+
+
 def run_one(job: tuple[str, object], settings: DiagnosisSettings | None = None) -> dict:
     """Generate and diagnose one set; the row of the sweep table."""
     generator, spec = job
     t0 = time.perf_counter()
-    data = generate(spec) if generator == "hem" else ja.generate(spec)
-    r = diagnose(data.experiments, settings)
-    also = [c.cause for c in r.also if c.accepted]  # the accepted further causes, by name
-    return {"generator": generator, "effect": spec.effect, "seed": spec.seed,
-            "noise": spec.noise, "cause": r.cause, "also": also,
-            "correct": is_correct(spec.effect, r.cause),
-            "confusion": is_confusion(spec.effect, r.cause),
-            "seconds": time.perf_counter() - t0, "regime": getattr(r, "regime", ""),
-            "noise_rho_M": getattr(r, "noise_rho_M", math.nan),
-            "blas_threads": numerics_provenance()["blas_threads"],
-            "candidates": [{k: c.row().get(k) for k in CANDIDATE_KEYS}
-                           for c in r.candidates if getattr(c, "fit", None) is not None]}
+    r = diagnose(dataset(generator, synthetic_spec(spec)).experiments, settings)
+    return sweep_row(generator, spec, r, time.perf_counter() - t0)
 
 
-_worker_pin: contextlib.AbstractContextManager | None = None
+#: Diagnoses the (generator, spec) jobs and returns their rows (:func:`sweep_row`) in
+#: job order, calling ``progress(1)`` as each completes; ``hystctl diagnose-sweep``
+#: hands in the run engine (:mod:`hystctl.io.batch`).
+Runner = Callable[[list[tuple[str, object]], DiagnosisSettings | None,
+                   Callable[[int], None] | None], list[dict]]
 
 
-def _pin_worker() -> None:
-    """Worker initializer: one BLAS / OpenMP thread for the worker's whole life."""
-    global _worker_pin
-    _worker_pin = pinned_threads(1)
-    _worker_pin.__enter__()
-
-
-def _rows(jobs: list[tuple[str, object]], workers: int,
-          settings: DiagnosisSettings | None) -> Iterator[dict]:
-    """Diagnose every job; rows in job order, one BLAS thread per worker."""
-    if workers == 1:
-        with pinned_threads(1):
-            yield from (run_one(j, settings) for j in jobs)
-        return
-    with ProcessPoolExecutor(max_workers=workers, initializer=_pin_worker) as pool:
-        yield from pool.map(run_one, jobs, [settings] * len(jobs))
+def in_process(jobs: list[tuple[str, object]], settings: DiagnosisSettings | None,
+               progress: Callable[[int], None] | None = None) -> list[dict]:
+    """The :data:`Runner` that diagnoses the jobs here, with one BLAS thread."""
+    rows = []
+    with pinned_threads(1):
+        for job in jobs:
+            rows.append(run_one(job, settings))
+            if progress is not None:
+                progress(1)
+    return rows
 
 
 @dataclass(frozen=True)
@@ -389,22 +413,20 @@ def sweep(generators: Sequence[str] = GENERATORS, seeds: int = FULL_SEEDS,
           null_seeds: int = FULL_NULL_SEEDS, jobs: int = 2, samples_per_cycle: int = 600,
           effect_noise: str = "white", settings: DiagnosisSettings | None = None,
           progress: Callable[[int], None] | None = None,
-          effects: Sequence[str] = CATALOGUED) -> SweepResult:
+          effects: Sequence[str] = CATALOGUED, runner: Runner | None = None) -> SweepResult:
     """Run the sweep (module docstring); ``progress(1)`` after each diagnosed set."""
     config = SweepSettings(tuple(generators), tuple(effects), seeds, null_seeds, jobs,
                            samples_per_cycle, effect_noise)
-    return run_sweep(config, settings, progress)
+    return run_sweep(config, settings, progress, runner)
 
 
 def run_sweep(config: SweepSettings, settings: DiagnosisSettings | None = None,
-              progress: Callable[[int], None] | None = None) -> SweepResult:
-    """:func:`sweep` from a :class:`SweepSettings`."""
+              progress: Callable[[int], None] | None = None,
+              runner: Runner | None = None) -> SweepResult:
+    """:func:`sweep` from a :class:`SweepSettings`; the sets are diagnosed by ``runner``
+    (default: here, one after another; ``config.jobs`` is the run engine's workers)."""
     t0 = time.perf_counter()
-    rows = []
-    for row in _rows(specs(config), config.jobs, settings):
-        rows.append(row)
-        if progress is not None:
-            progress(1)
+    rows = list((runner or in_process)(specs(config), settings, progress))
     every = set(config.effects) == set(CATALOGUED)
     scored = {g: score(g, rows, config.seeds, config.null_seeds, every)
               for g in config.generators}

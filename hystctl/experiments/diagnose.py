@@ -6,6 +6,7 @@ of :func:`markdown_summary` and the HDF5 result (:mod:`hystctl.io.results.diagno
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -17,6 +18,7 @@ from hystctl.diagnosis.engine import (
     DiagnosisSettings,
     diagnose,
 )
+from hystctl.diagnosis.sweep import dataset, sweep_row
 from hystctl.diagnosis.synthetic import SyntheticSpec
 from hystctl.measurements import Experiment
 
@@ -44,6 +46,31 @@ def run_diagnose(
 ) -> DiagnosisResult:
     """Diagnose ``experiments`` (see :func:`hystctl.diagnosis.engine.diagnose`)."""
     return diagnose(experiments, settings, progress)
+
+
+def diagnose_summary(config: DiagnoseConfig, generator: str = "hem",
+                     experiments: Sequence[Experiment] | None = None) -> dict:
+    """One diagnosis as plain data (a run of ``hystctl sweep diagnose``).
+
+    ``experiments`` are the measured files; None diagnoses the set ``config.synthetic``
+    generates (``generator``: ``hem`` or ``ja``), and the summary also says what was
+    hidden (``hidden_effect``), whether the named cause is right (``correct``,
+    ``confusion``) and carries the diagnosis sweep's row (``sweep_row``).
+    """
+    t0 = time.perf_counter()
+    spec = None
+    if experiments is None:
+        spec = config.synthetic
+        experiments = dataset(generator, spec).experiments
+    result = diagnose(experiments, config.diagnose)
+    out = {**result.summary(), "generator": generator if spec is not None else "measured",
+           "extended_holdout_rmse": result.extended.holdout_rmse,
+           "base_holdout_rmse": result.base.holdout_rmse}
+    if spec is not None:
+        row = sweep_row(generator, spec, result, time.perf_counter() - t0)
+        out.update({"hidden_effect": spec.effect, "correct": row["correct"],
+                    "confusion": row["confusion"], "sweep_row": row})
+    return out
 
 
 def progress_total(settings: DiagnosisSettings) -> int:

@@ -465,6 +465,8 @@ def simulation_summary(result: ClosedLoopResult, case: str, kind: str, source: s
         "bias_field_A_per_m": result.bias_field,
         "bias_magnetization_A_per_m": result.bias_magnetization,
         "scale_factor": result.scale_factor,
+        "max_coil_field_A_per_m": (float(np.nanmax(np.abs(result.H)))
+                                   if np.any(np.isfinite(result.H)) else math.nan),
         "forward_evaluations_per_sample": result.forward_evaluations / max(result.t.size, 1),
         "realtime_factor": result.realtime_factor,
         **convergence_summary(result.convergence),

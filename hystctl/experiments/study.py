@@ -37,7 +37,6 @@ from hystctl.errors import ConfigError, SimulationError
 from hystctl.experiments.simulate import (
     DESIGN_FOR_CASE,
     SimulateConfig,
-    convergence_columns,
     nominal_scale_factor,
     probe_peaks,
     run_checked_simulation,
@@ -48,7 +47,8 @@ from hystctl.fitting.hem import hem_observable_parameters, hem_observables
 from hystctl.models.extensions import DynamicLoss
 from hystctl.models.hem import HomogenizedEnergyModel
 from hystctl.models.parameters import HEMParameters, QuadratureSettings
-from hystctl.simulation.closed_loop import CASES, ClosedLoopResult, inverse_cost
+from hystctl.plaindata import jsonable
+from hystctl.simulation.closed_loop import CASES, ClosedLoopResult, TrackingTrace, inverse_cost
 from hystctl.simulation.ensemble import PASS, UNDETERMINED
 
 STUDIES = ("milling-50hz", "mismatch", "delta-h", "bias", "stroke", "scale-factor",
@@ -437,7 +437,7 @@ class StudyResult:
     summary : dict
         Headline numbers (e.g. median and 95th percentile of the peak error) [-].
     runs : dict
-        Representative ClosedLoopResults for figures, keyed by a label [-].
+        Representative runs for figures (ClosedLoopResult or TrackingTrace), by label [-].
     """
 
     name: str
@@ -446,27 +446,20 @@ class StudyResult:
     runs: dict = field(default_factory=dict)
 
 
-def _row(result: ClosedLoopResult, **extra: object) -> dict:
-    """One study row: the run's metrics, its verdict, and its settled and ensemble columns
-    where those checks ran (``ensemble_<col>_<median|min|max>_um``, ``ensemble_n``)."""
-    m = result.metrics
+def _row(summary: dict, **extra: object) -> dict:
+    """One study row from a run's summary (:func:`execute_run`): the run's metrics, its
+    verdict, and its settled and ensemble columns where those checks ran
+    (``ensemble_<col>_<median|min|max>_um``, ``ensemble_n``)."""
     row = dict(extra)
-    row.update({
-        "max_error_um": m.max_error_um, "rms_error_um": m.rms_error_um,
-        "hold_max_error_um": m.hold_max_error_um, "meets_tolerance": m.meets_tolerance,
-        "unstable": m.unstable, "stopped_at_s": m.stopped_at, "max_abs_d_A_per_m": m.max_abs_d,
-        "verdict": result.verdict,
-    })
-    if result.settled is not None:
-        row.update({"settled_max_error_um": result.settled.max_error_um,
-                    "settled_rms_error_um": result.settled.rms_error_um,
-                    "settled": result.settled.settled,
-                    "settled_meets_tolerance": result.settled.meets_tolerance})
-    ens = result.ensemble
-    if ens is not None:
-        row.update({"ensemble_n": ens.n, "ensemble_passing": int(np.sum(ens.meets_tolerance))})
+    row.update({k: summary.get(k) for k in ROW_METRICS})
+    if summary.get("settled") is not None:
+        row.update({k: summary.get(k) for k in ("settled_max_error_um", "settled_rms_error_um",
+                                                "settled", "settled_meets_tolerance")})
+    if summary.get("ensemble_verdict") is not None:
+        row.update({"ensemble_n": summary["ensemble_max_error_um"]["n"],
+                    "ensemble_passing": summary["ensemble_members_passing"]})
         for col in ("max", "rms", "hold_max"):
-            st = ens.stats(column=f"{col}_error_um")
+            st = summary[f"ensemble_{col}_error_um"]
             row.update({f"ensemble_{col}_{k}_um": st[k] for k in ("median", "min", "max")})
     return row
 
@@ -509,7 +502,8 @@ def sensitivity_bound(error_gain: float, error_pole: float, control_weight: floa
 
 def run_speed(config: StudyConfig, sim: SimulateConfig,
               controllers: dict[tuple[str, str, str], Controller],
-              weights: dict[str, tuple[float, float, float]] | None = None) -> StudyResult:
+              weights: dict[str, tuple[float, float, float]] | None = None,
+              runner: Runner | None = None) -> StudyResult:
     """Every case and controller kind at the 50 Hz stroke, with the 50 Hz designs.
 
     Each run carries the halved-step check of ``sim.checks`` and, where it is not
@@ -531,7 +525,7 @@ def run_speed(config: StudyConfig, sim: SimulateConfig,
     # the settling cap counts stroke periods, 0.8 s at 50 Hz: shorter than the slow
     # closed-loop modes, so no settled metric here
     checked = _with(cfg, checks={"no_tone": False, "settled": False})
-    rows, runs = [], {}
+    rows, jobs = [], []
     bounds = {v: sensitivity_bound(*w, sim, s.stroke_frequency)
               for v, w in (weights or {}).items()}
     for variant in s.variants:
@@ -545,18 +539,24 @@ def run_speed(config: StudyConfig, sim: SimulateConfig,
                     continue
                 s_f = abs(sensitivity(ctrl, sim, s.stroke_frequency))
                 s_t = sensitivity(ctrl, sim, tone)
-                linear = {"S_at_stroke": s_f, "S_at_tone": abs(s_t),
-                          "S_bound_at_stroke": bounds.get(variant, math.nan),
-                          "linear_error_estimate_um": s_f * cfg.reference.stroke / 2 * 1e6,
-                          "tone_in_y_um": abs(1.0 - s_t) * sim.noise.amplitude * 1e6}
-                try:
-                    res = run_checked_simulation(checked, case, ctrl)
-                except SimulationError as exc:
-                    rows.append({**head, **linear, "error": str(exc)})
-                    continue
-                rows.append(_row(res, **head, stroke_frequency_hz=s.stroke_frequency,
-                                 **linear, **_convergence_cols(res)))
-                runs[f"{variant}-{case}-{kind}"] = res
+                head.update({"stroke_frequency_hz": s.stroke_frequency,
+                             "S_at_stroke": s_f, "S_at_tone": abs(s_t),
+                             "S_bound_at_stroke": bounds.get(variant, math.nan),
+                             "linear_error_estimate_um": s_f * cfg.reference.stroke / 2 * 1e6,
+                             "tone_in_y_um": abs(1.0 - s_t) * sim.noise.amplitude * 1e6})
+                jobs.append((head, StudyRun(checked, case, ctrl, trace=True)))
+    outs = (runner or in_process_runner())([j for _, j in jobs])
+    runs = {}
+    for (head, _), out in zip(jobs, outs, strict=True):
+        if "error" in out:
+            rows.append({**head, "error": out["error"]})
+            continue
+        rows.append(_row(out, **head, **_convergence(out)))
+        runs[f"{head['variant']}-{head['case']}-{head['controller']}"] = (
+            TrackingTrace.from_dict(out["trace"]))
+    order = {(v, k, c): i for i, (v, k, c) in enumerate(
+        (v, k, c) for v in s.variants for k in ("h2", "hinf") for c in CASES)}
+    rows.sort(key=lambda r: order[(r["variant"], r["controller"], r["case"])])
     ok = [r for r in rows if "error" not in r]
     summary: dict = {
         "stroke_frequency_hz": s.stroke_frequency,
@@ -580,10 +580,42 @@ def perturbed_parameters(nominal: HEMParameters, study: MismatchStudy) -> list[d
     return draws
 
 
-#: Runs a list of simulate configs (one case, one controller) and returns each run's
-#: JSON summary (:func:`hystctl.experiments.simulate.simulation_summary`), in order;
-#: the CLI hands the run engine (:mod:`hystctl.io.batch`) in as one.
-Runner = Callable[[list[SimulateConfig], str, Controller], list[dict]]
+@dataclass(frozen=True)
+class StudyRun:
+    """One closed-loop run of a study: a pure function of its fields (and the seed in
+    ``config.noise``), so the run engine may compute it on any worker.
+
+    Attributes
+    ----------
+    config : SimulateConfig
+        The run's config; its ``checks`` section says which checks run with it [-].
+    case : str
+        Disturbance case [-].
+    controller : Controller
+        The controller [-].
+    trace : bool
+        Also return the run's :class:`TrackingTrace` (at most :data:`TRACE_POINTS`
+        samples), for a tracking figure [-].
+    inverse_cost : tuple or None
+        ``delta-h``: (inverse, Delta-H [A/m], timing repeats); also measure the inverse's
+        cost per sample on the run's own command signal M_0 + u [-].
+    """
+
+    config: SimulateConfig
+    case: str
+    controller: Controller
+    trace: bool = False
+    inverse_cost: tuple[str, float, int] | None = None
+
+
+#: Samples a run's tracking trace keeps for its figure (every k-th sample) [-].
+TRACE_POINTS = 6000
+
+#: Runs a study's runs and returns each run's summary (:func:`execute_run`, as plain
+#: JSON data), in order; a run that raised comes back as ``{"error": "Type: message"}``.
+#: :func:`in_process_runner` runs them here; the CLI hands in the run engine
+#: (:mod:`hystctl.io.batch`: local worker processes or a Dask cluster).
+Runner = Callable[[list[StudyRun]], list[dict]]
 
 #: The metric columns of a study row (:func:`_row`), as a run's summary names them.
 ROW_METRICS = ("max_error_um", "rms_error_um", "hold_max_error_um", "meets_tolerance",
@@ -591,17 +623,53 @@ ROW_METRICS = ("max_error_um", "rms_error_um", "hold_max_error_um", "meets_toler
 FAILED_ROW = {"meets_tolerance": False, "unstable": False, "verdict": "failed"}
 
 
+def execute_run(run: StudyRun, source: str = "study run") -> dict:
+    """The JSON summary of one study run (``hystctl simulate --json``'s keys, plus the
+    ``trace`` and the ``inverse_*`` cost where asked), as plain data."""
+    cfg = run.config
+    res = run_checked_simulation(cfg, run.case, run.controller)
+    out = simulation_summary(res, run.case, run.controller.kind, source)
+    if run.trace:
+        out["trace"] = TrackingTrace.of(res, TRACE_POINTS).as_dict()
+    if run.inverse_cost is not None:
+        inverse, step, repeats = run.inverse_cost
+        model = HomogenizedEnergyModel(cfg.inverse_material or cfg.material, cfg.quadrature)
+        targets = res.bias_magnetization + res.u[np.isfinite(res.u)]
+        cost = inverse_cost(model, cfg.loop.bias_field, targets, inverse,
+                            step if inverse == "algorithm1" else 1.0, repeats)
+        out.update({"inverse_us_per_sample": cost["us_per_sample"],
+                    "inverse_us_spread": cost["us_per_sample_spread"],
+                    "timing_repeats": cost["timing_repeats"],
+                    "evaluations_per_sample": cost["evaluations_per_sample"],
+                    "inverse_max_abs_error_A_per_m": cost["max_abs_error"]})
+    return jsonable(out)
+
+
 def in_process_runner(advance: Callable[[int], None] | None = None) -> Runner:
-    """The :data:`Runner` that runs the configs here, one after another."""
-    def run(configs: list[SimulateConfig], case: str, controller: Controller) -> list[dict]:
+    """The :data:`Runner` that runs the study's runs here, one after another; a run that
+    raises a :class:`SimulationError` is recorded, as the run engine records it."""
+    def run(runs: list[StudyRun]) -> list[dict]:
         out = []
-        for cfg in configs:
-            res = run_simulation(cfg, case, controller)
-            out.append(simulation_summary(res, case, controller.kind, "in process"))
+        for job in runs:
+            try:
+                out.append(execute_run(job))
+            except SimulationError as exc:
+                out.append({"error": f"{type(exc).__name__}: {exc}".splitlines()[0]})
             if advance:
                 advance(1)
         return out
     return run
+
+
+def _unchecked(cfg: SimulateConfig) -> SimulateConfig:
+    """``cfg`` with every check off: the plain run of :func:`run_simulation`."""
+    return _with(cfg, checks={"halved_step": False, "no_tone": False, "settled": False,
+                              "ensemble": "never"})
+
+
+def _num(value: Any) -> float:
+    """A summary number (plain JSON: NaN is null) as a float [-]."""
+    return math.nan if value is None else float(value)
 
 
 def run_mismatch(config: StudyConfig, sim: SimulateConfig, controller: Controller,
@@ -609,112 +677,133 @@ def run_mismatch(config: StudyConfig, sim: SimulateConfig, controller: Controlle
                  runner: Runner | None = None) -> StudyResult:
     """Case ii with the rod perturbed and the inverse nominal; the peak-error distribution.
 
-    The draws run here, one after another (:func:`in_process_runner`), or through
-    ``runner`` (local worker processes or a Dask cluster, with content-addressed
-    results); the rows are the same.
+    The nominal run and the draws run here, one after another (:func:`in_process_runner`),
+    or through ``runner`` (local worker processes or a Dask cluster, with
+    content-addressed results); the rows are the same.
     """
     s = config.mismatch
-    cfg = _with(sim, reference={"end_time": s.end_time})
-    nominal = cfg.inverse_material or cfg.material
-    rows, runs = [], {}
-    base = run_simulation(cfg, s.case, controller)
-    runs["nominal"] = base
+    plain = _unchecked(_with(sim, reference={"end_time": s.end_time}))
+    nominal = plain.inverse_material or plain.material
     draws = perturbed_parameters(nominal, s)
-    plain = _with(cfg, checks={"halved_step": False, "no_tone": False, "settled": False,
-                               "ensemble": "never"})
-    configs = [dataclasses.replace(plain, material=dataclasses.replace(nominal, **values),
-                                   inverse_material=nominal) for values in draws]
-    summaries = (runner or in_process_runner(advance))(configs, s.case, controller)
+    runs = [StudyRun(plain, s.case, controller)] + [
+        StudyRun(dataclasses.replace(plain, material=dataclasses.replace(nominal, **values),
+                                     inverse_material=nominal), s.case, controller)
+        for values in draws]
+    base, *summaries = (runner or in_process_runner(advance))(runs)
+    if "error" in base:
+        raise SimulationError(f"mismatch: the nominal run failed: {base['error']}")
+    rows = []
     for i, (values, summary) in enumerate(zip(draws, summaries, strict=True)):
         # a draw whose run failed counts as not meeting the tolerance, with its error
         row = {"draw": i, **{f"factor_{k}": v / getattr(nominal, k) for k, v in values.items()},
-               **{k: summary.get(k, FAILED_ROW.get(k, math.nan)) for k in ROW_METRICS}}
+               **{k: summary.get(k, FAILED_ROW.get(k)) for k in ROW_METRICS}}
         if "error" in summary:
             row["error"] = summary["error"]
         rows.append(row)
-    peaks = np.array([r["max_error_um"] for r in rows], dtype=float)
+    peaks = np.array([_num(r["max_error_um"]) for r in rows])
     stable = np.isfinite(peaks)
     worst = int(np.nanargmax(peaks)) if np.any(stable) else 0
     summary = {
         "draws": s.draws, "spread": s.spread, "seed": s.seed, "case": s.case,
         "parameters": ", ".join(s.parameters), "parameter_count": len(s.parameters),
         "horizon_s": s.end_time,
-        "nominal_max_error_um": base.metrics.max_error_um,
+        "nominal_max_error_um": _num(base["max_error_um"]),
         "median_max_error_um": float(np.median(peaks[stable])) if np.any(stable) else math.nan,
         "p95_max_error_um": float(np.percentile(peaks[stable], 95)) if np.any(stable)
         else math.nan,
         "worst_max_error_um": float(peaks[worst]) if np.any(stable) else math.nan,
-        "fraction_meeting_tolerance": float(np.mean([r["meets_tolerance"] for r in rows])),
+        "fraction_meeting_tolerance": float(np.mean([bool(r["meets_tolerance"])
+                                                     for r in rows])),
         "unstable_draws": int(np.sum(~stable)),
     }
-    return StudyResult("mismatch", rows, summary, runs)
+    return StudyResult("mismatch", rows, summary)
 
 
-def run_delta_h(config: StudyConfig, sim: SimulateConfig,
-                controller: Controller) -> StudyResult:
-    """Peak tracking error of case ii and the inverse's cost per sample, per Delta-H."""
+def _checked_rows(runner: Runner, jobs: list[tuple[dict, StudyRun]],
+                  extra: Callable[[dict], dict] | None = None) -> list[dict]:
+    """One row per (head, run): the head, then the run's metrics (:func:`_row`) and its
+    halved-step columns and ``extra(summary)``, or the head and the run's error."""
+    rows = []
+    for (head, _), summary in zip(jobs, runner([job for _, job in jobs]), strict=True):
+        if "error" in summary:
+            rows.append({**head, "error": summary["error"]})
+            continue
+        rows.append(_row(summary, **head, **(extra(summary) if extra else {}),
+                         **_convergence(summary)))
+    return rows
+
+
+def run_delta_h(config: StudyConfig, sim: SimulateConfig, controller: Controller,
+                runner: Runner | None = None) -> StudyResult:
+    """Peak tracking error of case ii and the inverse's cost per sample, per Delta-H.
+
+    The cost is measured by the run itself (on a run-engine worker, with its one BLAS
+    thread), on the run's own command signal M_0 + u.
+    """
     s = config.delta_h
-    cfg = sim
+    cfg = _unchecked(sim)
     model = HomogenizedEnergyModel(cfg.inverse_material or cfg.material, cfg.quadrature)
     variants = [("algorithm1", step) for step in s.field_steps]
     if s.include_exact:
         variants.append(("exact", float("nan")))
-    rows, runs = [], {}
+    jobs = []
     for inverse, step in variants:
         loop = {"inverse": inverse}
         if inverse == "algorithm1":
             loop["inverse_field_step"] = float(step)
-        res = run_simulation(_with(cfg, loop=loop), "case-ii", controller)
-        # Cost on the run's own command signal M_0 + u, isolated from the loop.
-        targets = res.bias_magnetization + res.u[np.isfinite(res.u)]
-        cost = inverse_cost(model, cfg.loop.bias_field, targets, inverse,
-                            step if inverse == "algorithm1" else 1.0, s.timing_repeats)
-        label = f"delta-h-{step:g}" if inverse == "algorithm1" else "exact"
-        rows.append(_row(res, inverse=inverse, field_step_A_per_m=step,
-                         inverse_us_per_sample=cost["us_per_sample"],
-                         inverse_us_spread=cost["us_per_sample_spread"],
-                         timing_repeats=cost["timing_repeats"],
-                         evaluations_per_sample=cost["evaluations_per_sample"],
-                         inverse_max_abs_error_A_per_m=cost["max_abs_error"],
-                         loop_realtime_factor=res.realtime_factor))
-        runs[label] = res
+        jobs.append(({"inverse": inverse, "field_step_A_per_m": step},
+                     StudyRun(_with(cfg, loop=loop), "case-ii", controller,
+                              inverse_cost=(inverse, float(step), s.timing_repeats))))
+    rows = []
+    for (head, _), out in zip(jobs, (runner or in_process_runner())([j for _, j in jobs]),
+                              strict=True):
+        if "error" in out:
+            raise SimulationError(f"delta-h {head}: {out['error']}")
+        rows.append(_row(out, **head, inverse_us_per_sample=out["inverse_us_per_sample"],
+                         inverse_us_spread=out["inverse_us_spread"],
+                         timing_repeats=out["timing_repeats"],
+                         evaluations_per_sample=out["evaluations_per_sample"],
+                         inverse_max_abs_error_A_per_m=out["inverse_max_abs_error_A_per_m"],
+                         loop_realtime_factor=out["realtime_factor"]))
     return StudyResult("delta-h", rows, {"control_rate_hz": cfg.loop.control_rate,
-                                         "jump_bound_A_per_m": model.max_jump}, runs)
+                                         "jump_bound_A_per_m": model.max_jump})
 
 
-def run_bias(config: StudyConfig, sim: SimulateConfig,
-             controllers: dict[str, Controller]) -> StudyResult:
+def run_bias(config: StudyConfig, sim: SimulateConfig, controllers: dict[str, Controller],
+             runner: Runner | None = None) -> StudyResult:
     """Cases at each bias field H_0; ``controllers`` maps the design ('ii', 'iii') to K.
 
     Each run carries the halved-step check and, where it is not converged, the
     ensemble (no no-tone re-run, no settled metric).
     """
     s = config.bias
-    rows, runs = [], {}
+    rows, jobs = [], []
     for h0 in s.bias_fields:
-        cfg = _with(sim, loop={"bias_field": float(h0)})
+        cfg = _with(sim, loop={"bias_field": float(h0)}, checks={"no_tone": False,
+                                                                  "settled": False})
         for case in s.cases:
             design = s.case_iii_design if case == "case-iii" else "ii"
+            head = {"case": case, "bias_field_A_per_m": float(h0)}
             if design not in controllers:
-                rows.append({"case": case, "bias_field_A_per_m": float(h0),
-                             "error": f"no case {design} controller"})
+                rows.append({**head, "error": f"no case {design} controller"})
                 continue
-            try:
-                res = run_checked_simulation(_with(cfg, checks={"no_tone": False,
-                                                                "settled": False}),
-                                             case, controllers[design])
-            except SimulationError as exc:
-                rows.append({"case": case, "bias_field_A_per_m": float(h0), "error": str(exc)})
-                continue
-            rows.append(_row(res, case=case, design=design, bias_field_A_per_m=float(h0),
-                             bias_magnetization_A_per_m=res.bias_magnetization,
-                             scale_factor=res.scale_factor,
-                             max_coil_field_A_per_m=float(np.nanmax(np.abs(res.H))),
-                             **_convergence_cols(res)))
-            runs[f"{case}-H0-{h0:g}"] = res
-    return StudyResult("bias", rows, {"bias_fields_A_per_m": list(s.bias_fields),
-                                      "default_bias_field_A_per_m": sim.loop.bias_field},
-                       runs)
+            jobs.append(({"case": case, "design": design, "bias_field_A_per_m": float(h0)},
+                         StudyRun(cfg, case, controllers[design])))
+    rows += _checked_rows(runner or in_process_runner(), jobs, lambda out: {
+        "bias_magnetization_A_per_m": out["bias_magnetization_A_per_m"],
+        "scale_factor": out["scale_factor"],
+        "max_coil_field_A_per_m": out["max_coil_field_A_per_m"]})
+    return StudyResult("bias", _in_order(rows, s.bias_fields, s.cases),
+                       {"bias_fields_A_per_m": list(s.bias_fields),
+                        "default_bias_field_A_per_m": sim.loop.bias_field})
+
+
+def _in_order(rows: list[dict], fields: tuple[float, ...], cases: tuple[str, ...]
+              ) -> list[dict]:
+    """The bias rows in (H_0, case) order, as the study runs them."""
+    order = {(float(h), c): i for i, (h, c) in
+             enumerate((h, c) for h in fields for c in cases)}
+    return sorted(rows, key=lambda r: order[(r["bias_field_A_per_m"], r["case"])])
 
 
 #: The halved-step columns of the stroke and scale-factor study rows.
@@ -722,9 +811,17 @@ _CONVERGENCE_COLS = ("halved_step_change", "converged", "convergence_measured",
                      "convergence_threshold", "roundoff_change", "convergence_probes")
 
 
-def _convergence_cols(result: ClosedLoopResult) -> dict:
-    cols = convergence_columns(result.convergence)
-    return {k: cols[k] for k in _CONVERGENCE_COLS} if cols else {}
+def _result_row(result: ClosedLoopResult, kind: str, **extra: object) -> dict:
+    """:func:`_row` of a run made here (the discrepancy study's ways and probes)."""
+    return _row(jsonable(simulation_summary(result, result.case, kind, "in process")),
+                **extra)
+
+
+def _convergence(summary: dict) -> dict:
+    """The halved-step columns of a run's summary, where the check ran."""
+    if summary.get("converged") is None:
+        return {}
+    return {k: summary.get(k) for k in _CONVERGENCE_COLS}
 
 
 def _without_no_tone(sim: SimulateConfig) -> SimulateConfig:
@@ -738,13 +835,14 @@ def _without_no_tone(sim: SimulateConfig) -> SimulateConfig:
 
 
 def run_stroke(config: StudyConfig, sim: SimulateConfig,
-               controllers: dict[tuple[str, str], Controller]) -> StudyResult:
+               controllers: dict[tuple[str, str], Controller],
+               runner: Runner | None = None) -> StudyResult:
     """Every case and kind under each stroke reading; ``controllers``: (kind, design) -> K.
 
     Each run carries the halved-step check, and each row the reading's largest |r|
     and the 60 Hz tone's share of it (the paper: "a 5 % noise to data ratio").
     """
-    rows, runs = [], {}
+    rows, jobs = [], []
     for reading, values in config.stroke.readings.items():
         ref = {"stroke": float(values["stroke"]), "hold_position": float(values["hold_position"])}
         cfg = _with(_without_no_tone(sim), reference=ref)
@@ -760,13 +858,11 @@ def run_stroke(config: StudyConfig, sim: SimulateConfig,
                 if ctrl is None:
                     rows.append({**row, "error": f"no {kind} case {design} controller"})
                     continue
-                try:
-                    res = run_checked_simulation(cfg, case, ctrl)
-                except SimulationError as exc:
-                    rows.append({**row, "error": str(exc)})
-                    continue
-                rows.append(_row(res, **row, **_convergence_cols(res)))
-                runs[f"{reading}-{case}-{kind}"] = res
+                jobs.append((row, StudyRun(cfg, case, ctrl)))
+    rows += _checked_rows(runner or in_process_runner(), jobs)
+    order = {(r, k, c): i for i, (r, k, c) in enumerate(
+        (r, k, c) for r in config.stroke.readings for k in ("h2", "hinf") for c in CASES)}
+    rows.sort(key=lambda r: order[(r["reading"], r["controller"], r["case"])])
     ok = [r for r in rows if "error" not in r]
     summary = {f"passing_{name}": sum(r["verdict"] == PASS for r in ok if r["reading"] == name)
                for name in config.stroke.readings}
@@ -775,40 +871,35 @@ def run_stroke(config: StudyConfig, sim: SimulateConfig,
                     for name in config.stroke.readings})
     summary["runs"] = len(rows)
     summary["default_stroke_m"] = sim.reference.stroke
-    return StudyResult("stroke", rows, summary, runs)
+    return StudyResult("stroke", rows, summary)
 
 
 def run_scale_factor(config: StudyConfig, sim: SimulateConfig,
-                     controllers: dict[str, Controller]) -> StudyResult:
+                     controllers: dict[str, Controller],
+                     runner: Runner | None = None) -> StudyResult:
     """Case iii at kappa = factor x the nominal kappa; ``controllers``: kind -> K.
 
     The bias point, the reference and the design stay as in ``sim``; each run
     carries the halved-step check.
     """
     s = config.scale_factor
-    rows, runs = [], {}
     # kappa depends on the model, the bias point and the reference only: one for all kinds
     base_kappa = nominal_scale_factor(sim) if controllers else math.nan
     nominal = {kind: base_kappa for kind in controllers}
     quiet = _without_no_tone(sim)
+    jobs = []
     for kind, ctrl in controllers.items():
         for factor in s.factors:
             kappa = float(factor) * base_kappa
-            cfg = _with(quiet, loop={"scale_factor": kappa})
-            head = {"case": s.case, "controller": kind, "factor": float(factor),
-                    "scale_factor": kappa}
-            try:
-                res = run_checked_simulation(cfg, s.case, ctrl)
-            except SimulationError as exc:
-                rows.append({**head, "error": str(exc)})
-                continue
-            rows.append(_row(res, **head, **_convergence_cols(res)))
-            runs[f"{kind}-x{factor:g}"] = res
+            jobs.append(({"case": s.case, "controller": kind, "factor": float(factor),
+                          "scale_factor": kappa},
+                         StudyRun(_with(quiet, loop={"scale_factor": kappa}), s.case, ctrl)))
+    rows = _checked_rows(runner or in_process_runner(), jobs)
     summary = {f"nominal_scale_factor_{k}": v for k, v in nominal.items()}
     summary["nominal_scale_factor"] = next(iter(nominal.values()), math.nan)
     summary["bias_field_A_per_m"] = sim.loop.bias_field
     summary["factors"] = list(s.factors)
-    return StudyResult("scale-factor", rows, summary, runs)
+    return StudyResult("scale-factor", rows, summary)
 
 
 #: The three ways of ``discrepancy``: (rod model, inverse model) and what each stands for.
@@ -884,8 +975,8 @@ def run_discrepancy(config: StudyConfig, sim: SimulateConfig,
                     probe = probe_peaks(way, case, ctrl, d.probes) if d.probes else []
                     spread = (float(np.ptp([res.metrics.max_error_um, *probe]))
                               if probe else 0.0)
-                    rows.append(_row(res, **head, plant=plant, inverse=inverse,
-                                     meaning=meaning, roundoff_spread_um=spread))
+                    rows.append(_result_row(res, kind, **head, plant=plant, inverse=inverse,
+                                            meaning=meaning, roundoff_spread_um=spread))
                     peaks[(plant, inverse)] = (res.metrics.max_error_um, spread)
                     runs[f"{freq:g}Hz-{case}-{kind}-{plant}-{inverse}"] = res
                 if len(peaks) == len(DISCREPANCY_WAYS):
@@ -929,8 +1020,9 @@ def _static_part(cfg: SimulateConfig, case: str, ctrl: Controller,
         rows.append({**head, "plant": "extended-static", "inverse": "extended-static",
                      "error": str(exc)})
         return {}
-    rows.append(_row(res, **head, plant="extended-static", inverse="extended-static",
-                     meaning="the extended fit without its dynamic field"))
+    rows.append(_result_row(res, ctrl.kind, **head, plant="extended-static",
+                            inverse="extended-static",
+                            meaning="the extended fit without its dynamic field"))
     peak = res.metrics.max_error_um
     return {"extended_static_max_error_um": peak,
             "dynamic_residual_um": group["after_max_error_um"] - peak,
@@ -959,8 +1051,8 @@ def _discrepancy_group(head: dict, peaks: dict, floor_um: float) -> dict:
 
 def run_round_trip(config: StudyConfig, sim: SimulateConfig, fitted: HEMParameters,
                    fit_quadrature: QuadratureSettings, intervals: dict[str, tuple[float, float]],
-                   truth: HEMParameters, controllers: dict[tuple[str, str], Controller]
-                   ) -> StudyResult:
+                   truth: HEMParameters, controllers: dict[tuple[str, str], Controller],
+                   runner: Runner | None = None) -> StudyResult:
     """The loop with the fitted model and with the known set, and the fit's uncertainty.
 
     Propagation: each quantity q of ``round_trip.quantities`` is moved, alone, to
@@ -978,40 +1070,49 @@ def run_round_trip(config: StudyConfig, sim: SimulateConfig, fitted: HEMParamete
     rt = config.round_trip
     estimate = hem_observables(fitted, fit_quadrature)
     movable = [q for q in rt.quantities if q in intervals]
-    rows: list[dict] = []
-    groups: list[dict] = []
+    jobs: list[tuple[dict, StudyRun]] = []
 
-    def peak(params: HEMParameters, ctrl: Controller, head: dict, **labels: str) -> float:
-        way = dataclasses.replace(sim, material=params, inverse_material=None)
-        res = run_simulation(way, str(head["case"]), ctrl)
-        rows.append(_row(res, **head, **labels))
-        return res.metrics.max_error_um
+    def job(params: HEMParameters, ctrl: Controller, head: dict, **labels: str) -> int:
+        way = _unchecked(dataclasses.replace(sim, material=params, inverse_material=None))
+        jobs.append(({**head, **labels}, StudyRun(way, str(head["case"]), ctrl)))
+        return len(jobs) - 1
 
+    plan = []  # (head, truth run, fit run, {q: (lower run, upper run)})
     for kind in ("h2", "hinf"):
         for case in rt.cases:
             ctrl = controllers[(kind, DESIGN_FOR_CASE[case])]
             head = {"case": case, "controller": kind}
-            p_truth = peak(truth, ctrl, head, model="truth", quantity="", end="")
-            p_fit = peak(fitted, ctrl, head, model="fit", quantity="", end="")
-            deltas = {}
+            i_truth = job(truth, ctrl, head, model="truth", quantity="", end="")
+            i_fit = job(fitted, ctrl, head, model="fit", quantity="", end="")
+            ends: dict[str, list[int]] = {}
             for q in movable:
-                ends = []
                 for end, value in zip(("lower", "upper"), intervals[q], strict=True):
                     # an interval that reaches the physical bound 0 (every observable is
                     # positive) is evaluated just inside it
                     value = float(value) if value > 0 else 1e-6 * estimate[q]
                     moved = hem_observable_parameters(fitted, {**estimate, q: value},
                                                       fit_quadrature)
-                    ends.append(peak(moved, ctrl, head, model="fit-interval-end", quantity=q,
-                                     end=end))
-                deltas[q] = max(abs(e - p_fit) for e in ends)
-            unc = math.sqrt(sum(d * d for d in deltas.values()))
-            diff = p_fit - p_truth
-            groups.append({**head, "truth_max_error_um": p_truth, "fit_max_error_um": p_fit,
-                           "difference_um": diff, "uncertainty_um": unc,
-                           "worst_case_um": sum(deltas.values()),
-                           "consistent": bool(abs(diff) <= unc),
-                           **{f"delta_{q}_um": d for q, d in deltas.items()}})
+                    ends.setdefault(q, []).append(job(moved, ctrl, head,
+                                                      model="fit-interval-end", quantity=q,
+                                                      end=end))
+            plan.append((head, i_truth, i_fit, ends))
+    outs = (runner or in_process_runner())([j for _, j in jobs])
+    for (head, _), out in zip(jobs, outs, strict=True):
+        if "error" in out:
+            raise SimulationError(f"round-trip {head}: {out['error']}")
+    rows = [_row(out, **head) for (head, _), out in zip(jobs, outs, strict=True)]
+    groups: list[dict] = []
+    for head, i_truth, i_fit, ends in plan:
+        p_truth, p_fit = _num(outs[i_truth]["max_error_um"]), _num(outs[i_fit]["max_error_um"])
+        deltas = {q: max(abs(_num(outs[i]["max_error_um"]) - p_fit) for i in idx)
+                  for q, idx in ends.items()}
+        unc = math.sqrt(sum(d * d for d in deltas.values()))
+        diff = p_fit - p_truth
+        groups.append({**head, "truth_max_error_um": p_truth, "fit_max_error_um": p_fit,
+                       "difference_um": diff, "uncertainty_um": unc,
+                       "worst_case_um": sum(deltas.values()),
+                       "consistent": bool(abs(diff) <= unc),
+                       **{f"delta_{q}_um": d for q, d in deltas.items()}})
     summary = {
         "consistent_groups": sum(g["consistent"] for g in groups),
         "groups_total": len(groups),
@@ -1021,7 +1122,7 @@ def run_round_trip(config: StudyConfig, sim: SimulateConfig, fitted: HEMParamete
         "groups": groups,
         "runs_total": len(rows),
     }
-    return StudyResult("round-trip", rows, summary, {})
+    return StudyResult("round-trip", rows, summary)
 
 
 def robust_candidates(study: RobustStudy) -> list[dict[str, float]]:

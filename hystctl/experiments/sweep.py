@@ -13,6 +13,7 @@ from typing import Any
 
 from hystctl.diagnosis.engine import DiagnosisSettings
 from hystctl.diagnosis.sweep import (
+    Runner,
     SweepResult,
     SweepSettings,
     markdown,
@@ -39,9 +40,11 @@ class SweepConfig:
     diagnose: DiagnosisSettings = field(default_factory=DiagnosisSettings)
 
 
-def run(config: SweepConfig, progress: Callable[[int], None] | None = None) -> SweepResult:
-    """Run the sweep of ``config`` (:func:`hystctl.diagnosis.sweep.run_sweep`)."""
-    return run_sweep(config.sweep, config.diagnose, progress)
+def run(config: SweepConfig, progress: Callable[[int], None] | None = None,
+        runner: Runner | None = None) -> SweepResult:
+    """Run the sweep of ``config`` (:func:`hystctl.diagnosis.sweep.run_sweep`); the sets
+    are diagnosed by ``runner`` (default: in this process)."""
+    return run_sweep(config.sweep, config.diagnose, progress, runner)
 
 
 def row_table(result: SweepResult) -> list[dict[str, Any]]:

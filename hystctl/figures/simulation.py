@@ -19,7 +19,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from hystctl.figures import save_png  # noqa: E402
-from hystctl.simulation.closed_loop import ClosedLoopResult  # noqa: E402
+from hystctl.simulation.closed_loop import ClosedLoopResult, TrackingTrace  # noqa: E402
 
 
 def _finish(fig, ax, title: str, path: Path) -> Path:
@@ -31,9 +31,12 @@ def _finish(fig, ax, title: str, path: Path) -> Path:
     return path
 
 
-def tracking_figure(result: ClosedLoopResult, path: str | Path, title: str) -> Path:
+def tracking_figure(result: ClosedLoopResult | TrackingTrace, path: str | Path,
+                    title: str) -> Path:
     """Reference vs position and the tracking error; PNG at ``path``."""
     path = Path(path)
+    if not isinstance(result, TrackingTrace):
+        result = TrackingTrace.of(result)
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     ax1.plot(result.t, result.r * 1e6, "k--", lw=1.0, label="reference r")
     ax1.plot(result.t, result.y * 1e6, "C0", lw=0.8, label="position y")
@@ -41,7 +44,7 @@ def tracking_figure(result: ClosedLoopResult, path: str | Path, title: str) -> P
     ax1.legend(loc="upper left", fontsize=8)
     ax1.set_title(title, fontsize=10)
     ax2.plot(result.t, result.e * 1e6, "C3", lw=0.6)
-    tol = result.metrics.tolerance_um
+    tol = result.tolerance_um
     ax2.axhline(tol, color="0.5", ls=":", lw=0.8)
     ax2.axhline(-tol, color="0.5", ls=":", lw=0.8)
     if np.any(np.isfinite(result.e)):
@@ -49,9 +52,8 @@ def tracking_figure(result: ClosedLoopResult, path: str | Path, title: str) -> P
         ax2.set_ylim(-lim, lim)
     ax2.set_ylabel("error e = r - y [um]")
     ax2.set_xlabel("time [s]")
-    flag = "UNSTABLE (stopped early)" if result.metrics.unstable else (
-        f"milling peak {result.metrics.max_error_um:.2f} um, "
-        f"rms {result.metrics.rms_error_um:.2f} um")
+    flag = "UNSTABLE (stopped early)" if result.unstable else (
+        f"milling peak {result.max_error_um:.2f} um, rms {result.rms_error_um:.2f} um")
     ax2.set_title(flag, fontsize=9)
     fig.tight_layout()
     save_png(fig, path, dpi=110)

@@ -7,7 +7,8 @@ function of the task: it rebuilds the config dataclass, runs the orchestration, 
 returns the command's own JSON summary (what ``hystctl <command> --json`` prints).
 
 Content-addressed results.  Each task's key is the SHA-256 of its canonical JSON (the
-command, the choices, the config, the seed, the controller and the package version).
+command, the choices, the config, the seed, the controller, the package version and the
+digest of the package's source, :func:`package_digest`).
 :class:`Store` keeps one JSON record per key (``<dir>/<key[:2]>/<key>.json``, written
 to a temporary file and renamed), so a repeated or resumed batch skips every run whose
 record exists, parses and holds the same key with ``status: done``; a batch killed
@@ -26,6 +27,7 @@ whichever executor ran them: every run is a pure function of its task.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import functools
 import hashlib
 import json
 import multiprocessing
@@ -41,20 +43,21 @@ from typing import Any
 import numpy as np
 
 from hystctl import __version__
-from hystctl.io.files import jsonable
+from hystctl.plaindata import jsonable
 
 #: Commands a batch can run, and the positional choices each takes.  ``design`` is one
 #: candidate of ``study robust``: synthesize from a synth config, run cases i and ii
 #: nominally and the mismatch draws of a study config (its config maps ``synth``,
 #: ``simulate`` and ``mismatch`` to their mappings).
 BATCHABLE = {"simulate": ("case", "kind"), "synth": ("kind", "case"), "fit": (),
-             "design": ("kind", "structure")}
+             "diagnose": ("generator",), "design": ("kind", "structure")}
 
 DONE, FAILED = "done", "failed"
 
 #: Summary keys that measure the machine, not the run (wall-clock ratios): the only
 #: values two executors may disagree on.
-TIMING_KEYS = frozenset({"realtime_factor", "seconds", "wall_s"})
+TIMING_KEYS = frozenset({"realtime_factor", "seconds", "wall_s", "inverse_us_per_sample",
+                         "inverse_us_spread"})
 
 
 def results_of(summary: dict[str, Any]) -> dict[str, Any]:
@@ -98,13 +101,28 @@ class Task:
         ``inputs`` are the SHA-256 of the data files a ``fit`` reads)."""
         return {"command": self.command, "choices": self.choices, "config": self.config,
                 "seed": self.seed, "controller": self.controller, "inputs": self.inputs,
-                "version": __version__}
+                "version": __version__, "source": package_digest()}
 
     @property
     def key(self) -> str:
         """SHA-256 of the canonical JSON of :meth:`identity` [-]."""
         text = json.dumps(self.identity(), sort_keys=True, default=_json_default)
         return hashlib.sha256(text.encode()).hexdigest()
+
+
+@functools.lru_cache(maxsize=1)
+def package_digest() -> str:
+    """SHA-256 of the package's own source (every ``hystctl/**/*.py``, by relative path).
+
+    Part of every task key beside the version, so a record computed by other code (an
+    edited checkout at the same version) is never reused [-].
+    """
+    package = Path(__file__).resolve().parents[1]
+    digest = hashlib.sha256()
+    for path in sorted(package.rglob("*.py")):
+        digest.update(path.relative_to(package).as_posix().encode() + b"\0")
+        digest.update(path.read_bytes() + b"\0")
+    return digest.hexdigest()
 
 
 def _json_default(value: Any) -> Any:
@@ -141,17 +159,15 @@ def execute(task: Task) -> dict[str, Any]:
     from hystctl.io.config import from_mapping
 
     if task.command == "simulate":
-        from hystctl.experiments.simulate import (
-            SimulateConfig,
-            run_checked_simulation,
-            simulation_summary,
-        )
+        from hystctl.experiments.simulate import SimulateConfig
+        from hystctl.experiments.study import StudyRun, execute_run
 
-        cfg = from_mapping(SimulateConfig, task.config, "<sweep task>")
-        ctrl = _controller(task.controller or {})
-        result = run_checked_simulation(cfg, task.choices["case"], ctrl)
-        return simulation_summary(result, task.choices["case"], task.choices["kind"],
-                                  "sweep task")
+        cost = task.choices.get("inverse_cost")
+        run = StudyRun(from_mapping(SimulateConfig, task.config, "<sweep task>"),
+                       task.choices["case"], _controller(task.controller or {}),
+                       trace=bool(task.choices.get("trace", False)),
+                       inverse_cost=None if cost is None else tuple(cost))
+        return execute_run(run, "sweep task")
     if task.command == "synth":
         from hystctl.experiments.synth import SynthConfig, run_synth
 
@@ -164,6 +180,14 @@ def execute(task: Task) -> dict[str, Any]:
         cfg = from_mapping(FitConfig, task.config, "<sweep task>")
         fit_exps, val_exps, truth, seed = fit_inputs(cfg)
         return run_fit(cfg, fit_exps, val_exps, truth=truth, seed=seed).summary()
+    if task.command == "diagnose":
+        from hystctl.experiments.diagnose import DiagnoseConfig, diagnose_summary
+        from hystctl.io.data import read_dataset
+
+        cfg = from_mapping(DiagnoseConfig, task.config, "<sweep task>")
+        data = task.choices.get("data")
+        return diagnose_summary(cfg, task.choices.get("generator", "hem"),
+                                read_dataset(list(data)) if data else None)
     if task.command == "design":
         from hystctl.experiments.simulate import SimulateConfig
         from hystctl.experiments.study import StudyConfig, design_summary
@@ -302,6 +326,8 @@ def run_batch(tasks: list[Task], store: Store, *, workers: int = 1,
               progress: Callable[[int], None] | None = None) -> BatchOutcome:
     """Run every task whose record is missing; return all records in task order.
 
+    Tasks with the same key (the same run asked for twice) are run once.
+
     ``workers`` local processes (1: in this process), or the Dask distributed cluster
     at ``scheduler``.  Each record is stored as soon as its run completes, so a batch
     killed halfway keeps what it finished.
@@ -309,17 +335,22 @@ def run_batch(tasks: list[Task], store: Store, *, workers: int = 1,
     advance = progress or (lambda n: None)
     records: dict[int, dict[str, Any]] = {}
     todo: list[int] = []
+    same: dict[str, list[int]] = {}  # key -> the tasks it stands for (one run each key)
     for i, task in enumerate(tasks):
         record = store.done(task.key)
         if record is not None:
             records[i] = record
             advance(1)
+        elif task.key in same:
+            same[task.key].append(i)
         else:
+            same[task.key] = [i]
             todo.append(i)
     for i, record in _execute(tasks, todo, workers, scheduler, numba_cache):
         store.put(tasks[i], record)
-        records[i] = record
-        advance(1)
+        for j in same[tasks[i].key]:
+            records[j] = record
+        advance(len(same[tasks[i].key]))
     return BatchOutcome([records[i] for i in range(len(tasks))], len(todo),
                         len(tasks) - len(todo))
 
@@ -332,8 +363,11 @@ def _execute(tasks: list[Task], todo: list[int], workers: int, scheduler: str | 
     if scheduler:
         yield from _on_dask(tasks, todo, scheduler, numba_cache)
     elif workers <= 1:
-        for i in todo:
-            yield i, run_one(tasks[i])
+        from hystctl.runtime import pinned_threads
+
+        with pinned_threads(1):  # one BLAS thread, as on every worker
+            for i in todo:
+                yield i, run_one(tasks[i])
     else:
         ctx = multiprocessing.get_context("spawn")
         counter = ctx.Value("i", 0)
@@ -356,19 +390,27 @@ def _on_dask(tasks: list[Task], todo: list[int], scheduler: str,
             yield futures[fut], fut.result()
 
 
+def study_task(run: Any, index: int = 0) -> Task:
+    """The ``simulate`` task of a study run (:class:`hystctl.experiments.study.StudyRun`)."""
+    from hystctl.io.config import to_mapping
+
+    choices: dict[str, Any] = {"case": run.case, "kind": run.controller.kind}
+    if run.trace:
+        choices["trace"] = True
+    if run.inverse_cost is not None:
+        choices["inverse_cost"] = list(run.inverse_cost)
+    return Task("simulate", choices, to_mapping(run.config), int(run.config.noise.seed),
+                {"run": index}, controller_record(run.controller))
+
+
 def simulate_runner(store: Store, *, workers: int = 1, scheduler: str | None = None,
                     numba_cache: str | None = None,
                     progress: Callable[[int], None] | None = None
-                    ) -> Callable[[list, str, Any], list[dict[str, Any]]]:
-    """A runner for the studies (:data:`hystctl.experiments.study.Runner`): simulate
-    configs of one case and controller through :func:`run_batch`; a failed run's entry
-    is ``{"error": ...}``."""
-    def run(configs: list, case: str, controller: Any) -> list[dict[str, Any]]:
-        from hystctl.io.config import to_mapping
-
-        record = controller_record(controller)
-        tasks = [Task("simulate", {"case": case, "kind": controller.kind}, to_mapping(c),
-                      int(c.noise.seed), {"run": i}, record) for i, c in enumerate(configs)]
+                    ) -> Callable[[list], list[dict[str, Any]]]:
+    """A runner for the studies (:data:`hystctl.experiments.study.Runner`): every run of
+    a study through :func:`run_batch`; a failed run's entry is ``{"error": ...}``."""
+    def run(runs: list) -> list[dict[str, Any]]:
+        tasks = [study_task(r, i) for i, r in enumerate(runs)]
         outcome = run_batch(tasks, store, workers=workers, scheduler=scheduler,
                             numba_cache=numba_cache, progress=progress)
         return [r["summary"] if r["status"] == DONE else {"error": r.get("error", "")}
@@ -394,6 +436,43 @@ def design_runner(store: Store, *, workers: int = 1, scheduler: str | None = Non
                             numba_cache=numba_cache, progress=progress)
         return [r["summary"] if r["status"] == DONE else {"error": r.get("error", "")}
                 for r in outcome.records]
+    return run
+
+
+def diagnosis_task(job: tuple[str, Any], settings: Any) -> Task:
+    """The ``diagnose`` task of one set of the diagnosis sweep: (generator, spec)."""
+    from hystctl.diagnosis.engine import DiagnosisSettings
+    from hystctl.diagnosis.sweep import synthetic_spec
+    from hystctl.io.config import to_mapping
+
+    generator, spec = job
+    config = {"diagnose": to_mapping(settings or DiagnosisSettings()),
+              "synthetic": to_mapping(synthetic_spec(spec))}
+    return Task("diagnose", {"generator": generator}, config, int(spec.seed),
+                {"generator": generator, "effect": spec.effect, "seed": int(spec.seed)})
+
+
+def diagnosis_runner(store: Store, *, workers: int = 1, scheduler: str | None = None,
+                     numba_cache: str | None = None) -> Callable[..., list[dict]]:
+    """A runner for the diagnosis sweep (:data:`hystctl.diagnosis.sweep.Runner`): one
+    ``diagnose`` task per generated set; a set whose diagnosis failed is a row with
+    cause ``failed`` and its error (never counted correct)."""
+    def run(jobs: list, settings: Any, progress: Callable[[int], None] | None = None
+            ) -> list[dict]:
+        tasks = [diagnosis_task(job, settings) for job in jobs]
+        outcome = run_batch(tasks, store, workers=workers, scheduler=scheduler,
+                            numba_cache=numba_cache, progress=progress)
+        rows = []
+        for (generator, spec), record in zip(jobs, outcome.records, strict=True):
+            if record["status"] == DONE:
+                rows.append(record["summary"]["sweep_row"])
+            else:
+                rows.append({"generator": generator, "effect": spec.effect, "seed": spec.seed,
+                             "noise": spec.noise, "cause": FAILED, "also": [],
+                             "correct": False, "confusion": False, "seconds": 0.0,
+                             "regime": "", "noise_rho_M": None, "blas_threads": None,
+                             "candidates": [], "error": record.get("error", "")})
+        return rows
     return run
 
 

@@ -28,7 +28,6 @@ UTF-8 text without NUL bytes; symlink loops are named as such.
 from __future__ import annotations
 
 import errno
-import math
 import os
 import re
 import secrets
@@ -36,9 +35,6 @@ import stat
 from collections.abc import Callable, Iterator
 from contextlib import ExitStack, contextmanager
 from pathlib import Path
-from typing import Any
-
-import numpy as np
 
 from hystctl.errors import HystctlError, OutputPathError
 
@@ -335,19 +331,3 @@ def read_text_file(path: str | Path, what: str, error: type[HystctlError],
         line = text.count("\n", 0, nul) + 1
         raise error(f"{path}:{line}: NUL byte: a binary file, not a {what}; give the text file")
     return text
-
-
-def jsonable(obj: Any) -> Any:
-    """``obj`` as plain JSON data: numpy arrays and scalars as Python, NaN as null and
-    infinities as the strings "inf" / "-inf" (JSON has neither)."""
-    if isinstance(obj, dict):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return jsonable(obj.tolist())
-    if isinstance(obj, np.generic):
-        return jsonable(obj.item())
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None if math.isnan(obj) else ("inf" if obj > 0 else "-inf")
-    return obj

@@ -548,6 +548,60 @@ class ClosedLoopResult:
         return simulated / self.wall_time if self.wall_time > 0 else math.inf
 
 
+@dataclass(frozen=True)
+class TrackingTrace:
+    """What a tracking figure draws of a run: r, y and e over time, and the peak.
+
+    A run of the run engine returns this (as plain data, :meth:`as_dict`) instead of
+    its whole :class:`ClosedLoopResult`, thinned to at most ``points`` samples by a
+    fixed stride; the metrics are the run's own, from every sample.
+
+    Attributes
+    ----------
+    t, r, y, e : ndarray
+        Sample times [s], reference [m], position [m], error r - y [m].
+    tolerance_um, max_error_um, rms_error_um : float
+        The tolerance and the run's milling peak and RMS error [um].
+    unstable : bool
+        Whether the run diverged (stopped early) [-].
+    """
+
+    t: np.ndarray
+    r: np.ndarray
+    y: np.ndarray
+    e: np.ndarray
+    tolerance_um: float
+    max_error_um: float
+    rms_error_um: float
+    unstable: bool
+
+    @classmethod
+    def of(cls, result: ClosedLoopResult, points: int | None = None) -> TrackingTrace:
+        """The trace of ``result``, every ``ceil(n / points)``-th sample (None: all)."""
+        step = 1 if not points else max(1, math.ceil(result.t.size / points))
+        m = result.metrics
+        return cls(result.t[::step], result.r[::step], result.y[::step], result.e[::step],
+                   m.tolerance_um, m.max_error_um, m.rms_error_um, bool(m.unstable))
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"t": self.t, "r": self.r, "y": self.y, "e": self.e,
+                "tolerance_um": self.tolerance_um, "max_error_um": self.max_error_um,
+                "rms_error_um": self.rms_error_um, "unstable": self.unstable}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TrackingTrace:
+        """Inverse of :meth:`as_dict` (null samples, JSON's NaN, read back as NaN)."""
+        def arr(v: Any) -> np.ndarray:
+            return np.array([math.nan if x is None else x for x in v], dtype=float)
+
+        def num(v: Any) -> float:
+            return math.nan if v is None else float(v)
+
+        return cls(arr(data["t"]), arr(data["r"]), arr(data["y"]), arr(data["e"]),
+                   num(data["tolerance_um"]), num(data["max_error_um"]),
+                   num(data["rms_error_um"]), bool(data["unstable"]))
+
+
 def milling_metrics(t: np.ndarray, e: np.ndarray, d: np.ndarray,
                     reference: ReferenceTrajectory, tolerance: float, unstable: bool,
                     stopped_at: float) -> MillingMetrics:
