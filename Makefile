@@ -112,6 +112,9 @@ e2e: synth fit
 # reference; every case for H2 and H-infinity, then the +-10 % mismatch study of the
 # H2 design (the better nominal case ii).  Results in $(R)/feedforward.
 FF = $(R)/feedforward
+# ... and the synthesized 2-DOF structure (configs/synth-2dof-50hz.yaml, W_d ii and iii
+# designs as for 1-DOF), in $(R)/2dof.
+TD = $(R)/2dof
 milling-50hz:
 	@mkdir -p $(FF)
 	for k in h2 hinf; do for c in ii iii; do \
@@ -124,6 +127,19 @@ milling-50hz:
 	done; done
 	$(STUDY) mismatch configs/study-50hz.yaml --controller h2 --controllers $(FF) \
 	  --out $(FF)/study-mismatch.h5 --json > $(FF)/study-mismatch.json
+	@mkdir -p $(TD)
+	for k in h2 hinf; do \
+	  for c in ii iii; do \
+	    $(HYST) synth --$$k configs/synth-2dof-50hz.yaml --case $$c --structure 2dof \
+	      --out $(TD)/synth-$$k-$$c.h5 --json > $(TD)/synth-$$k-$$c.json || exit 1; \
+	  done; \
+	  for c in case-i case-ii case-iii; do \
+	    $(SIM) $$c configs/simulate-50hz.yaml --controller $$k --controllers $(TD) \
+	      --out $(TD)/sim50-$$c-$$k.h5 --json > $(TD)/sim50-$$c-$$k.json || [ $$? -eq 3 ] || exit 1; \
+	  done; \
+	done
+	$(STUDY) mismatch configs/study-50hz.yaml --controller h2 --controllers $(TD) \
+	  --out $(TD)/study-mismatch.h5 --json > $(TD)/study-mismatch.json
 
 # The mismatch-robust design: the seeded weight search (100 candidates x 200 draws, both
 # controllers, through the run engine on 2 workers; results content-addressed in

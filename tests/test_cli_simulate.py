@@ -43,9 +43,12 @@ def write_config(tmp_path: Path, **overrides: dict) -> Path:
 def write_pi(path: Path, kind: str = "h2", sign: float = 1.0, inputs: int = 1) -> Path:
     ki = 3e12
     kp = ki / (2 * np.pi * 100.0)
-    c = Controller.from_matrices(A=np.zeros((1, 1)), B=np.ones((1, inputs)), C=[[sign * ki]],
-                   D=sign * kp * np.ones((1, inputs)), kind=kind, gamma=1.0)
-    write_result(path, {"controller": controller_tree(c)}, {"test": "pi"}, None, "test")
+    c = Controller.from_matrices(A=np.zeros((1, 1)), B=np.ones((1, 1)), C=[[sign * ki]],
+                   D=sign * kp * np.ones((1, 1)), kind=kind, gamma=1.0)
+    tree = controller_tree(c)
+    if inputs != 1:  # a file no Controller writes: more inputs than its structure reads
+        tree["B"], tree["D"] = np.ones((1, inputs)), sign * kp * np.ones((1, inputs))
+    write_result(path, {"controller": tree}, {"test": "pi"}, None, "test")
     return path
 
 

@@ -1,5 +1,6 @@
-"""Controller structures (issue 13): ``1dof`` and ``feedforward`` (plant-inverse feedforward
-of the known reference through the inverse filter, plus the same feedback).
+"""Controller structures (issue 13): ``1dof``, ``feedforward`` (plant-inverse feedforward
+of the known reference through the inverse filter, plus the same feedback) and ``2dof``
+(a synthesized two-input K on r and y_measured).
 
 References: the exact ZOH plant (scipy's matrix exponential, independent of the
 loop's kernel) for the feedforward alone, and python-control's sampled closed loop
@@ -133,17 +134,18 @@ def _bad_structure(tmp_path: Path, name: str, structure: str, drop_group: bool =
 def test_bad_structures_are_one_line_exit_2(tmp_path: Path, capsys) -> None:
     cfg = write_config(tmp_path)
     cases = [
-        (_bad_structure(tmp_path, "two.h5", "2dof", inputs=2), "two-input (2dof) controller"),
+        (_bad_structure(tmp_path, "narrow.h5", "2dof"), "expected 2 inputs (r, y_measured"),
         (_bad_structure(tmp_path, "odd.h5", "3dof"), "structure '3dof' is unknown"),
         (_bad_structure(tmp_path, "bare.h5", "feedforward", drop_group=True),
          "without its group 'controller/feedforward'"),
-        (_bad_structure(tmp_path, "wide.h5", "1dof", inputs=2), "expected 1 input"),
+        (_bad_structure(tmp_path, "wide.h5", "1dof", inputs=2),
+         "a two-input K needs structure 2dof"),
     ]
     for path, needle in cases:
         err = one_line_exit_2(capsys, ["simulate", "case-ii", str(cfg), "--controller-file",
                                        str(path), "--out", str(tmp_path / "o.h5")])
         assert needle in err and str(path) in err, err
-    for value, needle in (("bogus", "--structure 'bogus'"), ("2dof", "not built yet")):
+    for value, needle in (("bogus", "--structure 'bogus'"),):
         err = one_line_exit_2(capsys, ["synth", "--h2", "--structure", value,
                                        "--out", str(tmp_path / "s.h5")])
         assert needle in err
@@ -157,6 +159,99 @@ def test_synth_writes_a_feedforward_controller_that_simulate_runs_at_50hz(
                  "--out", str(out), "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["structure"] == "feedforward" and len(summary["inputs"]) == 2
+    assert main(["simulate", "case-i", "configs/simulate-50hz.yaml", "--controllers",
+                 str(tmp_path), "--out", str(tmp_path / "sim.h5"), "--json"]) == 0
+    sim = json.loads(capsys.readouterr().out)
+    assert sim["meets_tolerance"] and sim["converged"]
+
+
+def _pi_2dof() -> Controller:
+    # a two-input K built on the PI: its feedback part -K_y is the PI, its reference part
+    # K_r + K_y = (A, B / 2, C, 0.3 D + 1e5) a filter of its own
+    pi = pi_controller()
+    B = np.hstack([1.5 * pi.B, -pi.B])
+    D = np.hstack([1.3 * pi.D + 1.0e5, -pi.D])
+    return Controller.from_joint(pi.A, B, pi.C, D, "hinf", 2.0)
+
+
+def test_a_2dof_file_holds_the_two_input_k_and_splits_it_exactly(tmp_path: Path) -> None:
+    path = tmp_path / "two.h5"
+    ctrl = _pi_2dof()
+    write_result(path, {"controller": controller_tree(ctrl)}, {}, None, "test")
+    back = read_controller(path)
+    assert back.structure == "2dof" and back.inputs == ("r [m]", "y_measured [m]")
+    for a, b in zip(back.joint(), ctrl.joint(), strict=True):
+        np.testing.assert_array_equal(a, b)
+    # u = K_fb (r - y) + K_f r is u = K_r r + K_y y at every frequency
+    f = np.array([1.0, 50.0, 60.0, 1e3])
+    joint = control.ss(*back.joint())
+    kj = np.array([joint(2j * np.pi * x) for x in f])[:, 0, :]
+    kfb = np.array([back.system(2j * np.pi * x) for x in f]).reshape(-1)
+    kf = np.array([back.reference(2j * np.pi * x) for x in f]).reshape(-1)
+    np.testing.assert_allclose(kj[:, 0], kfb + kf, rtol=1e-12)
+    np.testing.assert_allclose(kj[:, 1], -kfb, rtol=1e-12)
+
+
+def test_2dof_loop_matches_python_control_built_from_the_file(tmp_path: Path) -> None:
+    # The file's two-input K split by hand (python-control: the feedback part on
+    # e = r - y_measured, the reference part on r read one sample ahead, both ZOH), the
+    # plant sampled the same way, closed with control.interconnect; against the compiled
+    # loop's case i with the tone.
+    path = tmp_path / "two.h5"
+    write_result(path, {"controller": controller_tree(_pi_2dof())}, {}, None, "test")
+    ctrl = read_controller(path)
+    A, B, C, D = ctrl.joint()
+    noise = SensorNoise()
+    res = simulate("case-i", ctrl.system, PLANT, MODEL, FAST, noise,
+                   feedforward=lambda t, dt: ctrl.reference_signal(FAST, t, dt))
+    fb = control.sample_system(control.ss(A, -B[:, 1:], C, -D[:, 1:]), DT, method="zoh")
+    rf = control.sample_system(control.ss(A, B[:, :1] + B[:, 1:], C, D[:, :1] + D[:, 1:]),
+                               DT, method="zoh")
+    pd = control.sample_system(plant_system(PAPER_TRANSDUCER), DT, method="zoh")
+    k = control.ss(fb.A, fb.B, fb.C, fb.D, DT, inputs="e", outputs="u_fb", name="K")
+    kr = control.ss(rf.A, rf.B, rf.C, rf.D, DT, inputs="r_next", outputs="u_f", name="Kf")
+    p = control.ss(pd.A, pd.B, pd.C, pd.D, DT, inputs="v", outputs="y", name="P")
+    loop = control.interconnect(
+        [k, kr, p, control.summing_junction(["r_s", "-y"], "e", dt=DT),
+         control.summing_junction(["u_fb", "u_f"], "v", dt=DT)],
+        inplist=["r_s", "r_next"], outlist=["y"])
+    t = res.t
+    forced = control.forced_response(loop, T=t, U=np.vstack([FAST(t) - noise(t),
+                                                             FAST(t + DT)]))
+    np.testing.assert_allclose(np.ravel(forced.outputs), res.y, rtol=0,
+                               atol=1e-9 * FAST.stroke)
+
+
+@pytest.mark.slow
+def test_synthesized_2dof_designs_are_checked_like_the_1dof_ones(tmp_path: Path,
+                                                                 capsys) -> None:
+    # configs/synth-2dof-50hz.yaml, both kinds: the file's K closes a stable loop with
+    # the plant (python-control, from the file alone); the H-infinity design's weighted
+    # closed loop, rebuilt from the file's K and the config, has ||T||_inf <= gamma
+    # (python-control's norm; 1e-6 relative for the norm's own tolerance); and the
+    # 50 Hz case i run meets 2 um, converged.
+    from hystctl.control.twodof import build_two_dof_plant
+    from hystctl.control.weights import design_weights
+    from hystctl.experiments.synth import SynthConfig
+    from hystctl.io.config import load_config
+
+    cfg = load_config(SynthConfig, Path("configs/synth-2dof-50hz.yaml"))
+    plant = build_two_dof_plant(cfg.transducer, design_weights(cfg.weights, "ii"),
+                                cfg.two_dof).physical_system()
+    for kind in ("h2", "hinf"):
+        out = tmp_path / f"synth-{kind}-ii.h5"
+        assert main(["synth", f"--{kind}", "configs/synth-2dof-50hz.yaml", "--structure",
+                     "2dof", "--out", str(out), "--json"]) == 0
+        summary = json.loads(capsys.readouterr().out)
+        assert summary["structure"] == "2dof" and len(summary["inputs"]) == 2
+        ctrl = read_controller(out)
+        loop = control.feedback(control.ss(*ctrl.joint())[0, 1] * -1,
+                                plant_system(PAPER_TRANSDUCER), sign=-1)
+        assert np.max(np.linalg.eigvals(loop.A).real) < 0
+        cl = plant.lft(control.ss(*ctrl.joint()), 1, 2)
+        assert np.max(np.linalg.eigvals(cl.A).real) < 0
+        if kind == "hinf":
+            assert control.norm(cl, p="inf") <= ctrl.gamma * (1 + 1e-6)
     assert main(["simulate", "case-i", "configs/simulate-50hz.yaml", "--controllers",
                  str(tmp_path), "--out", str(tmp_path / "sim.h5"), "--json"]) == 0
     sim = json.loads(capsys.readouterr().out)

@@ -167,6 +167,23 @@ def test_report_table_verdicts_and_missing_runs(tmp_path: Path,
     assert summary["simulations"]["case-iii/h2"]["error"].startswith("control step")
 
 
+def test_report_has_one_50hz_row_per_structure(tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    # A run in results/2dof (make milling-50hz's folder for the 2-DOF structure) is a row
+    # of the Section 4 table labelled with its structure, beside the section explaining it.
+    sim = write_config(tmp_path)
+    write_pi(tmp_path / "synth-h2-ii.h5")
+    (tmp_path / "2dof").mkdir()
+    assert main(["simulate", "case-ii", str(sim), "--out",
+                 str(tmp_path / "2dof" / "sim50-case-ii-h2.h5"), "--json"]) == 0
+    capsys.readouterr()
+    assert main(["report", str(tmp_path), "--json"]) == 0
+    text = (tmp_path / "report.md").read_text()
+    row = next(line for line in text.splitlines() if line.startswith("| case-ii @ 50 Hz |"))
+    assert "| h2 | ii, 2dof |" in row and "2dof/sim50-case-ii-h2.png" in row
+    assert "### 3000 rpm with the synthesized 2-DOF structure" in text
+
+
 def test_report_marks_unconverged_and_unstable_runs() -> None:
     # A run whose measured halved-step change exceeds its threshold is never labelled
     # converged, and an unstable run prints UNSTABLE, never a number.

@@ -31,7 +31,8 @@ def report(
                         config_notes=config_notes(sims), diagnoses=folder.diagnoses,
                         sweep=sweep, feedforward=folder.feedforward,
                         feedforward_studies=folder.feedforward_studies,
-                        robust_mismatch=folder.robust_mismatch)
+                        robust_mismatch=folder.robust_mismatch, two_dof=folder.two_dof,
+                        two_dof_studies=folder.two_dof_studies)
     out = write_text_atomic(out or results_dir / "report.md", text)
     rows = {f"{c}/{k}": {key: s.get("metrics", {}).get(key) for key in
                          ("max_error_um", "rms_error_um", "meets_tolerance", "unstable")}

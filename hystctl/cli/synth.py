@@ -26,8 +26,8 @@ def synth(
     structure: str = typer.Option(
         "1dof", "--structure", help="1dof (K sees e = r - y, the paper's) or feedforward "
         "(the same feedback plus the model-based feedforward of the known reference through "
-        "the inverse of (21), with 1.5 samples of preview); 2dof (a synthesized two-input "
-        "design) is not built yet."),
+        "the inverse of (21), with 1.5 samples of preview) or 2dof (a synthesized two-input "
+        "K on r and y_measured, the config's two_dof weights)."),
     out: Path | None = typer.Option(
         None, "--out", help="HDF5 result [default results/synth-<kind>-<case>.h5]."
     ),
@@ -40,9 +40,6 @@ def synth(
         raise ConfigError("give exactly one of --h2 or --hinf")
     if case not in ("ii", "iii"):
         raise ConfigError(f"--case {case!r}; use ii or iii")
-    if structure == "2dof":
-        raise ConfigError("--structure 2dof (a synthesized two-input design) is not built "
-                          "yet; use --structure feedforward or 1dof")
     if structure not in STRUCTURES:
         raise ConfigError(f"--structure {structure!r}; use one of {', '.join(STRUCTURES)}")
     kind = "h2" if h2 else "hinf"
@@ -73,7 +70,9 @@ def synth(
         f"GM = {m['gain_margin_lower_db']:.3g} / +{m['gain_margin_upper_db']:.3g} dB "
         f"(lower / upper), PM = {m['phase_margin_deg']:.3g} deg\n"
         + (f"structure {structure}: the feedforward is outside the loop, so the checks above "
-           "are the whole loop's\n" if structure != "1dof" else "")
+           "are the whole loop's\n" if structure == "feedforward" else "")
+        + ("structure 2dof: margins and |S| are the feedback loop's (K_y); gamma and "
+           "||T|| are the two-input design's\n" if structure == "2dof" else "")
         + f"wrote {path} and {png}"
     )
     emit(summary, as_json, text)

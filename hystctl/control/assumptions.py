@@ -96,6 +96,12 @@ def _axis_margin(Abar: np.ndarray, Bbar: np.ndarray, transpose: bool = False) ->
     return float(worst)
 
 
+def _scales(value) -> str:
+    """The measurement scale(s): one number, or one per measurement (2-DOF)."""
+    arr = np.atleast_1d(np.asarray(value, dtype=float))
+    return f"{arr[0]:.4g}" if arr.size == 1 else "(" + ", ".join(f"{v:.4g}" for v in arr) + ")"
+
+
 def check_assumptions(plant: GeneralizedPlant, filter_treatment: str = "structural"
                       ) -> list[AssumptionCheck]:
     """A1-A5 of Section 3.1.1 for the scaled plant (A3 after normalization).
@@ -143,7 +149,8 @@ def check_assumptions(plant: GeneralizedPlant, filter_treatment: str = "structur
     m3 = float(min(s12.min(), s21.min()))
     out.append(AssumptionCheck(
         "A3", ok3, m3,
-        f"after scaling u = {plant.u_scale:.4g} u_s [A/m] and e = {plant.e_scale:.4g} e_s [m]: "
+        f"after scaling u = {plant.u_scale:.4g} u_s [A/m] and e = "
+        f"{_scales(plant.e_scale)} e_s [m]: "
         f"D12^T D12 = I, D21 D21^T = I (D21 = {np.round(D21, 12).tolist()}; the remaining "
         "sign/permutation of w is unitary and leaves every norm unchanged)"))
     # A4 <=> no eigenvalue of A - B2 D12^T C1 on the axis unobservable from D12_perp^T C1

@@ -22,15 +22,17 @@ from hystctl.errors import SynthesisError
 
 KINDS = ("h2", "hinf")
 
-#: Controller structures: ``1dof`` (K sees only e = r - y, the paper's) and
+#: Controller structures: ``1dof`` (K sees only e = r - y, the paper's),
 #: ``feedforward`` (the same feedback plus the model-based feedforward of the known
-#: reference, :mod:`hystctl.control.feedforward`).
-STRUCTURES = ("1dof", "feedforward")
+#: reference, :mod:`hystctl.control.feedforward`) and ``2dof`` (a synthesized
+#: two-input K: u = K_r r + K_y y_measured, :mod:`hystctl.control.twodof`).
+STRUCTURES = ("1dof", "feedforward", "2dof")
 
 #: What each structure reads, in the order its inputs are stored.
 STRUCTURE_INPUTS = {
     "1dof": ("e = r - y_measured [m]",),
     "feedforward": ("e = r - y_measured [m]", "r, read 1.5 control samples ahead [m]"),
+    "2dof": ("r [m]", "y_measured [m]"),
 }
 
 
@@ -58,6 +60,11 @@ class Controller:
         One of :data:`STRUCTURES`; ``system`` is always the feedback part e -> u [-].
     feedforward : PlantInverseFeedforward or None
         The feedforward of a ``feedforward`` controller (None otherwise) [-].
+    reference : control.StateSpace or None
+        ``2dof``: the part of K that reads the reference alone, K_f = K_r + K_y: r [m]
+        -> u [A/m], with the same A and C as ``system``, so u = K_fb e + K_f r is the
+        synthesized u = K_r r + K_y y_measured exactly (e = r - y_measured,
+        K_fb = -K_y); None otherwise [-].
     """
 
     system: StateSpace
@@ -65,6 +72,7 @@ class Controller:
     gamma: float
     structure: str = "1dof"
     feedforward: PlantInverseFeedforward | None = None
+    reference: StateSpace | None = None
 
     def __post_init__(self) -> None:
         sys = self.system
@@ -87,6 +95,65 @@ class Controller:
         if (self.feedforward is not None) != (self.structure == "feedforward"):
             raise SynthesisError("a feedforward controller needs its feedforward, and only "
                                  "it has one")
+        if sys.ninputs != 1 or sys.noutputs != 1:
+            raise SynthesisError(
+                f"controller has {sys.ninputs} inputs and {sys.noutputs} outputs, but its "
+                f"structure {self.structure!r} reads one input (e) and drives u: a "
+                "two-input file needs structure 2dof (hystctl synth --structure 2dof)")
+        ref = self.reference
+        if (ref is not None) != (self.structure == "2dof"):
+            raise SynthesisError("a 2dof controller needs its reference part, and only it "
+                                 "has one")
+        if ref is not None and (ref.ninputs != 1 or ref.A.shape != sys.A.shape
+                                or not np.array_equal(ref.A, sys.A)
+                                or not np.array_equal(ref.C, sys.C)):
+            raise SynthesisError("a 2dof controller's reference part must be one-input and "
+                                 "share A and C with its feedback part")
+
+    @classmethod
+    def from_joint(cls, A, B, C, D, kind: str, gamma: float) -> Controller:
+        """A ``2dof`` controller from its synthesized two-input realization:
+        u = C x + D (r, y_measured), x' = A x + B (r, y_measured)."""
+        B = np.atleast_2d(np.asarray(B, dtype=float))
+        D = np.atleast_2d(np.asarray(D, dtype=float))
+        if B.shape[1] != 2 or D.shape != (1, 2):
+            raise SynthesisError(f"a 2dof controller has 2 inputs (r, y_measured); got B "
+                                 f"{B.shape} and D {D.shape}")
+        feedback = cls.from_matrices(A, -B[:, 1:], C, -D[:, 1:], kind, gamma)
+        ref = ss(feedback.A, B[:, :1] + B[:, 1:], feedback.C, D[:, :1] + D[:, 1:])
+        return cls(feedback.system, kind, gamma, "2dof", None, ref)
+
+    def joint(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(A, B, C, D) of K on its stored inputs: (e) for ``1dof`` and ``feedforward``,
+        (r, y_measured) for ``2dof`` (inverse of :meth:`from_joint`)."""
+        if self.reference is None:
+            return self.A, self.B, self.C, self.D
+        ref = self.reference
+        return (self.A, np.hstack([ref.B + self.B, -self.B]), self.C,
+                np.hstack([ref.D + self.D, -self.D]))
+
+    def reference_signal(self, reference, t: np.ndarray, dt: float) -> np.ndarray:
+        """``2dof``: K_f's command u_f [A/m] at the sample times ``t`` [s] of step ``dt``.
+
+        The filter is ZOH-sampled as the loop samples the feedback part, and it reads the
+        known reference one sample ahead, r(t_k + dt): a ZOH-sampled filter of a held r
+        lags r by dt/2 and the held u_f lags the plant by another dt/2, which at the
+        50 Hz stroke is most of the error (the peak changes 77 % with the step halved
+        without the preview, 0.4 % with it).  u_fb + u_f is the two-input K run in the
+        loop, K_y on y_measured and K_r on r (one sample of preview)."""
+        from hystctl.control.statespace import zoh
+
+        if self.reference is None:
+            raise SynthesisError(f"a {self.structure} controller has no reference part")
+        r = np.asarray(reference(np.asarray(t, dtype=float) + dt), dtype=float)
+        ad, bd = zoh(self.reference, dt)
+        c, d = self.reference.C, self.reference.D
+        x = np.zeros(ad.shape[0])
+        out = np.empty_like(r)
+        for k, rk in enumerate(r):
+            out[k] = (c @ x)[0] + d[0, 0] * rk
+            x = ad @ x + bd[:, 0] * rk
+        return out
 
     @property
     def inputs(self) -> tuple[str, ...]:

@@ -46,8 +46,9 @@ class GeneralizedPlant:
         Partitioned realization (23) in scaled signals [1].
     u_scale : float
         u [A/m] = u_scale * u_s [A/m per unit].
-    e_scale : float
-        e [m] = e_scale * e_s [m per unit].
+    e_scale : float or ndarray
+        e [m] = e_scale * e_s [m per unit]; the 2-DOF plant has one per measurement
+        (r, y_measured) [m per unit].
     state_labels : tuple of str
         Which block each state belongs to ("P", "W_r", ...) [-].
     filter_states : tuple of int
@@ -65,7 +66,7 @@ class GeneralizedPlant:
     D21: np.ndarray
     D22: np.ndarray
     u_scale: float
-    e_scale: float
+    e_scale: float | np.ndarray
     state_labels: tuple[str, ...]
     filter_states: tuple[int, ...]
 
@@ -92,9 +93,10 @@ class GeneralizedPlant:
     def physical_system(self) -> StateSpace:
         """G in physical signals: inputs (r, d, n, s, u [A/m]), outputs (e_hat, u_hat, e [m])."""
         B = np.hstack([self.B1, self.B2 / self.u_scale])
-        C = np.vstack([self.C1, self.C2 * self.e_scale])
+        rows = np.reshape(np.asarray(self.e_scale, dtype=float), (-1, 1))  # per measurement
+        C = np.vstack([self.C1, self.C2 * rows])
         D = np.block([[self.D11, self.D12 / self.u_scale],
-                      [self.D21 * self.e_scale, self.D22 * self.e_scale / self.u_scale]])
+                      [self.D21 * rows, self.D22 * rows / self.u_scale]])
         return ss(self.A, B, C, D)
 
 
@@ -249,7 +251,14 @@ class StateCounts:
 
 def state_counts(transducer: TransducerParameters, weights: WeightSet,
                  plant: GeneralizedPlant, tol: float = 1e-9) -> StateCounts:
-    """Realize (22) both ways and count states before and after minimal realization."""
+    """Realize (22) both ways and count states before and after minimal realization.
+
+    A plant with two measurements (the 2-DOF plant) is not (22): its entrywise counts
+    are those of its own interconnection.
+    """
+    if np.size(plant.e_scale) != 1:
+        ic = minimal_realization(plant.system(), tol).nstates
+        return StateCounts(plant.n, ic, plant.n, ic)
     ew = entrywise_realization(transducer, weights, plant.u_scale, plant.e_scale)
     ew_min = minimal_realization(ew, tol)
     ic_min = minimal_realization(plant.system(), tol)

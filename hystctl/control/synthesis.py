@@ -370,8 +370,11 @@ class SynthesisResult:
 def _physical(plant: GeneralizedPlant, Ak: np.ndarray, Bk: np.ndarray, Ck: np.ndarray,
               kind: str, gamma: float) -> tuple[Controller, StateSpace]:
     scaled = ss(Ak, Bk, Ck, np.zeros((Ck.shape[0], Bk.shape[1])))
-    ctrl = Controller.from_matrices(A=Ak, B=Bk / plant.e_scale, C=Ck * plant.u_scale,
-                                    D=np.zeros((Ck.shape[0], Bk.shape[1])), kind=kind,
+    # e_scale: one scale per measurement (an array for the two of the 2-DOF plant)
+    B, D = Bk / plant.e_scale, np.zeros((Ck.shape[0], Bk.shape[1]))
+    if Bk.shape[1] == 2:  # the 2-DOF plant measures (r, y_measured)
+        return Controller.from_joint(Ak, B, Ck * plant.u_scale, D, kind, gamma), scaled
+    ctrl = Controller.from_matrices(A=Ak, B=B, C=Ck * plant.u_scale, D=D, kind=kind,
                                     gamma=gamma)
     return ctrl, scaled
 

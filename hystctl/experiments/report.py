@@ -112,7 +112,9 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
                  sweep: dict[str, Any] | None = None,
                  feedforward: dict[tuple[str, str], dict[str, Any]] | None = None,
                  feedforward_studies: dict[str, dict[str, Any]] | None = None,
-                 robust_mismatch: dict[str, dict[str, Any]] | None = None) -> str:
+                 robust_mismatch: dict[str, dict[str, Any]] | None = None,
+                 two_dof: dict[tuple[str, str], dict[str, Any]] | None = None,
+                 two_dof_studies: dict[str, dict[str, Any]] | None = None) -> str:
     """Markdown of the reproduction report.
 
     Parameters
@@ -165,9 +167,11 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     rows, notes = _section4_rows(sims, studies)
-    lines += rows + _feedforward_rows(feedforward or {})
+    lines += (rows + _feedforward_rows(feedforward or {})
+              + _feedforward_rows(two_dof or {}, "2dof"))
     lines.append("")
     lines += _feedforward_notes(feedforward or {}, feedforward_studies or {})
+    lines += _two_dof_notes(two_dof or {}, two_dof_studies or {})
     lines += _settled_section(sims)
     if notes:
         lines += ["### Where the paper is not reproduced, and why", ""] + notes + [""]
@@ -268,8 +272,10 @@ def _robust(search: dict[str, Any] | None, paper: dict[str, Any] | None,
     return out
 
 
-def _feedforward_rows(runs: dict[tuple[str, str], dict[str, Any]]) -> list[str]:
-    """Rows of the 50 Hz runs with the feedforward structure (make milling-50hz)."""
+def _feedforward_rows(runs: dict[tuple[str, str], dict[str, Any]],
+                      structure: str = "feedforward") -> list[str]:
+    """Rows of the 50 Hz runs with the feedforward or 2dof structure (make milling-50hz,
+    in ``results/<structure>``)."""
     lines = []
     for kind in KINDS:
         for case in CASES:
@@ -277,12 +283,12 @@ def _feedforward_rows(runs: dict[tuple[str, str], dict[str, Any]]) -> list[str]:
             if not sim:
                 continue
             label = f"{case} @ 50 Hz"
-            design = f"{DESIGN_FOR_CASE[case]}, feedforward"
+            design = f"{DESIGN_FOR_CASE[case]}, {structure}"
             if sim.get("error") or not sim.get("metrics"):
                 lines.append(f"| {label} | {kind} | {design} | - | - | - | - | - | - | "
                              f"(not in the paper) | - | - | not run: {sim.get('error')} | - |")
                 continue
-            sim = {**sim, "figures": [f"feedforward/{f}" for f in sim.get("figures", [])]}
+            sim = {**sim, "figures": [f"{structure}/{f}" for f in sim.get("figures", [])]}
             lines.append(_sim_row(label, kind, design, sim, "(not in the paper)", "-"))
     return lines
 
@@ -317,6 +323,36 @@ def _feedforward_notes(runs: dict[tuple[str, str], dict[str, Any]],
                 "2 um.  The inverse is built from the nominal rod, so a mismatched rod leaves "
                 "an inversion error d at the stroke's harmonics, which the feedback, designed "
                 "for 1 Hz and kept off the 60 Hz tone, barely rejects at 50 Hz.", ""]
+    return out
+
+
+def _two_dof_notes(runs: dict[tuple[str, str], dict[str, Any]],
+                   studies: dict[str, dict[str, Any]]) -> list[str]:
+    """What the 2dof rows show, and their 50 Hz mismatch study."""
+    if not runs:
+        return []
+    out = ["### 3000 rpm with the synthesized 2-DOF structure", "",
+           "The `2dof` rows (make milling-50hz, `configs/synth-2dof-50hz.yaml`) run a "
+           "two-input K (u = K_r r + K_y y_measured) synthesized by the same Theorems 1 and 2 "
+           "on the 2-DOF generalized plant (`hystctl.control.twodof`): W_e weighs the true "
+           "error r - y, the 60 Hz tone enters only the measurement (W_s scaled to the 5 um "
+           "tone, so the feedback notches it), W_r plus a slow hold weight W_h shape r.  The "
+           "loop runs K's feedback part on e and its reference part on r read one control "
+           "sample ahead (the ZOH staircase and hold).  `synth` checks the feedback loop "
+           "(stability, margins, 20 kHz sampled loop) and ||T||_inf <= gamma of the two-input "
+           "design.  Case iii sends the command through the linear scale factor: the "
+           "hysteresis, about 10x the inversion error, is then an input disturbance at the "
+           "stroke frequency that the feedback, kept off the 60 Hz tone, does not reject.", ""]
+    mm = studies.get("mismatch")
+    if mm:
+        s = mm["summary"]
+        out += [f"Model mismatch at 50 Hz (case ii, {s.get('controller_kind', 'h2')}, 2dof, "
+                f"rod parameters +-{100 * float(s['spread']):g} %, {s['draws']} draws): "
+                f"nominal {_f(s['nominal_max_error_um'])} um, median "
+                f"{_f(s['median_max_error_um'])} um, 95th percentile "
+                f"{_f(s['p95_max_error_um'])} um, worst {_f(s['worst_max_error_um'])} um; "
+                f"**{100 * float(s['fraction_meeting_tolerance']):.0f} %** of the draws meet "
+                "2 um.", ""]
     return out
 
 

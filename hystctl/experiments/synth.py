@@ -31,6 +31,7 @@ from hystctl.control.synthesis import (
     h2_synthesis,
     hinf_synthesis,
 )
+from hystctl.control.twodof import TwoDofWeights, build_two_dof_plant
 from hystctl.control.weights import WeightsConfig, WeightSet, design_weights
 from hystctl.errors import ConfigError, SynthesisError
 from hystctl.transducer import TransducerParameters
@@ -82,12 +83,15 @@ class SynthConfig:
         Gamma search and the treatment of the W_e filter state [-].
     analysis : AnalysisSettings
         Frequency grid of the loop analysis and the sampled-loop check [-].
+    two_dof : TwoDofWeights
+        The weights of ``--structure 2dof`` that differ from ``weights`` [SI].
     """
 
     transducer: TransducerParameters = field(default_factory=TransducerParameters)
     weights: WeightsConfig = field(default_factory=WeightsConfig)
     synthesis: SynthesisSettings = field(default_factory=SynthesisSettings)
     analysis: AnalysisSettings = field(default_factory=AnalysisSettings)
+    two_dof: TwoDofWeights = field(default_factory=TwoDofWeights)
 
 
 @dataclass(frozen=True, eq=False)
@@ -173,12 +177,21 @@ class SynthResult:
         }
 
 
-def prepare(config: SynthConfig, case: str) -> tuple[WeightSet, GeneralizedPlant,
-                                                     list[AssumptionCheck]]:
-    """Weights, scaled plant and the assumption report; raises on a violated assumption."""
+def prepare(config: SynthConfig, case: str, structure: str = "1dof"
+            ) -> tuple[WeightSet, GeneralizedPlant, list[AssumptionCheck]]:
+    """Weights, scaled plant and the assumption report; raises on a violated assumption.
+
+    ``2dof``: the two-measurement plant of :mod:`hystctl.control.twodof`, whose W_e
+    state is not the structural filter state, so the full filter equation is checked.
+    """
     if case not in ("ii", "iii"):
         raise ConfigError(f"case {case!r}; use 'ii' or 'iii'")
     weights = design_weights(config.weights, case)
+    if structure == "2dof":
+        plant = build_two_dof_plant(config.transducer, weights, config.two_dof)
+        checks = check_assumptions(plant, "full")
+        require_assumptions(checks)
+        return weights, plant, checks
     plant = build_generalized_plant(config.transducer, weights)
     checks = check_assumptions(plant, config.synthesis.filter_treatment)
     require_assumptions(checks)
@@ -224,12 +237,12 @@ def run_synth(config: SynthConfig, kind: str, case: str = "ii",
         raise ConfigError(f"unknown structure {structure!r}; use --structure "
                           f"{' or '.join(STRUCTURES)}")
     try:
-        result = _run_synth(config, kind, case)
+        result = _run_synth(config, kind, case, structure)
     except ConfigError as exc:
         if source is None:
             raise
         raise ConfigError(f"{source}: {exc}") from None
-    if structure == "1dof":
+    if structure in ("1dof", "2dof"):
         return result
     ctrl = dataclasses.replace(result.synthesis.controller, structure=structure,
                                feedforward=PlantInverseFeedforward.of(config.transducer))
@@ -237,11 +250,15 @@ def run_synth(config: SynthConfig, kind: str, case: str = "ii",
                                                                      controller=ctrl))
 
 
-def _run_synth(config: SynthConfig, kind: str, case: str) -> SynthResult:
-    weights, plant, checks = prepare(config, case)
+def _run_synth(config: SynthConfig, kind: str, case: str, structure: str = "1dof"
+               ) -> SynthResult:
+    weights, plant, checks = prepare(config, case, structure)
     counts = state_counts(config.transducer, weights, plant)
+    settings = config.synthesis
+    if structure == "2dof":  # the W_e state is not the structural filter state here
+        settings = dataclasses.replace(settings, filter_treatment="full")
     t0 = time.perf_counter()
-    result, h2_inf = synthesize(plant, kind, config.synthesis)
+    result, h2_inf = synthesize(plant, kind, settings)
     wall = time.perf_counter() - t0
     a = config.analysis
     f = frequency_grid(a.f_min, a.f_max, a.points)

@@ -136,8 +136,9 @@ def _json_default(value: Any) -> Any:
 def controller_record(controller: Any) -> dict[str, Any]:
     """A :class:`~hystctl.control.controller.Controller` as plain data (for a task)."""
     ff = controller.feedforward
-    return {"A": np.asarray(controller.A).tolist(), "B": np.asarray(controller.B).tolist(),
-            "C": np.asarray(controller.C).tolist(), "D": np.asarray(controller.D).tolist(),
+    A, B, C, D = controller.joint()  # 2dof: the two-input K
+    return {"A": np.asarray(A).tolist(), "B": np.asarray(B).tolist(),
+            "C": np.asarray(C).tolist(), "D": np.asarray(D).tolist(),
             "kind": controller.kind, "gamma": float(controller.gamma),
             "structure": controller.structure,
             "feedforward": None if ff is None else [ff.gain, ff.damping, ff.stiffness]}
@@ -148,6 +149,9 @@ def _controller(record: dict[str, Any]) -> Any:
     from hystctl.control.feedforward import PlantInverseFeedforward
 
     ff = record.get("feedforward")
+    if record.get("structure") == "2dof":
+        return Controller.from_joint(record["A"], record["B"], record["C"], record["D"],
+                                     record["kind"], record["gamma"])
     return Controller.from_matrices(
         record["A"], record["B"], record["C"], record["D"], record["kind"], record["gamma"],
         structure=record.get("structure", "1dof"),

@@ -1,5 +1,8 @@
 """HDF5 group ``controller``: datasets A, B, C, D and attributes kind, gamma, structure.
 
+A ``2dof`` controller stores its synthesized two-input K (B and D with two columns, the
+attribute ``inputs`` = r, y_measured); :meth:`Controller.from_joint` splits it on reading.
+
 A, B, C, D are the feedback part: input the tracking error e [m], output the plant
 input u [A/m] (the magnetization command of (21)).  ``structure`` (absent in files
 written before it existed: ``1dof``) and ``inputs`` say what the controller reads; a
@@ -34,20 +37,22 @@ FEEDFORWARD = "feedforward"
 
 def controller_tree(controller: Controller) -> dict[str, Any]:
     """The ``controller`` group as a tree for :func:`hystctl.io.hdf5.write_result`."""
+    A, B, C, D = controller.joint()  # 2dof: the synthesized K on (r, y_measured)
     tree: dict[str, Any] = {
         ATTRS: {
             "kind": controller.kind,
             "gamma": float(controller.gamma),
             "structure": controller.structure,
             "inputs": list(controller.inputs),
-            "input": "tracking error e = r - y [m]",
+            "input": ("reference r [m] and measured position y_measured [m]"
+                      if controller.structure == "2dof" else "tracking error e = r - y [m]"),
             "output": "plant input u = magnetization M [A/m]",
             "n_states": controller.n_states,
         },
-        "A": np.asarray(controller.A),
-        "B": np.asarray(controller.B),
-        "C": np.asarray(controller.C),
-        "D": np.asarray(controller.D),
+        "A": np.asarray(A),
+        "B": np.asarray(B),
+        "C": np.asarray(C),
+        "D": np.asarray(D),
     }
     ff = controller.feedforward
     if ff is not None:
@@ -120,9 +125,6 @@ def read_controller(path: str | Path, n_inputs: int = 1, n_outputs: int = 1) -> 
             or not math.isfinite(gamma):
         raise DataFormatError(f"{path}: controller attribute 'gamma' must be a finite real "
                               f"number, got {value_repr(gamma)}")
-    if structure == "2dof":
-        raise DataFormatError(f"{path}: a two-input (2dof) controller; this code runs "
-                              f"one-input controllers ({', '.join(STRUCTURES)})")
     if structure not in STRUCTURES:
         raise DataFormatError(f"{path}: controller structure {value_repr(structure)} is "
                               f"unknown; use one of {', '.join(STRUCTURES)}")
@@ -134,12 +136,18 @@ def read_controller(path: str | Path, n_inputs: int = 1, n_outputs: int = 1) -> 
             f"{path}: controller matrices are inconsistent (A {A.shape}, B {B.shape}, "
             f"C {C.shape}); rewrite the file with 'hystctl synth'"
         )
+    if structure == "2dof":
+        n_inputs = 2  # the synthesized K reads (r, y_measured)
     if B.shape[1] != n_inputs or C.shape[0] != n_outputs or D.shape != (n_outputs, n_inputs):
+        what = ("2 inputs (r, y_measured [m])" if structure == "2dof"
+                else f"{n_inputs} input (e [m]) for structure {structure}")
         raise DataFormatError(
             f"{path}: controller has {B.shape[1]} input(s) and {C.shape[0]} output(s) "
-            f"(D {D.shape}); expected {n_inputs} input (e [m]) and {n_outputs} output (u [A/m])"
-        )
+            f"(D {D.shape}); expected {what} and {n_outputs} output (u [A/m])"
+            + ("; a two-input K needs structure 2dof" if B.shape[1] == 2 else ""))
     try:
+        if structure == "2dof":
+            return Controller.from_joint(A, B, C, D, kind, gamma)
         return Controller.from_matrices(A=A, B=B, C=C, D=D, kind=kind, gamma=gamma,
                                         structure=structure, feedforward=feedforward)
     except HystctlError as exc:

@@ -39,6 +39,8 @@ class ResultsFolder:
     feedforward: dict[tuple[str, str], dict[str, Any]] | None = None
     feedforward_studies: dict[str, dict[str, Any]] | None = None
     robust_mismatch: dict[str, dict[str, Any]] | None = None
+    two_dof: dict[tuple[str, str], dict[str, Any]] | None = None
+    two_dof_studies: dict[str, dict[str, Any]] | None = None
 
 
 def _guarded(path: Path, read):
@@ -116,6 +118,7 @@ def collect(results: Path) -> ResultsFolder:
         if isinstance(d, dict) and "cause" in d and "evidence" in d:  # not diagnose-synth's
             diagnoses[path.stem] = d
     fast = results / "feedforward"
+    two = results / "2dof"
     robust = {}
     for kind in KINDS:
         path = results / "robust" / f"study-mismatch-{kind}.h5"
@@ -124,4 +127,6 @@ def collect(results: Path) -> ResultsFolder:
     return ResultsFolder(_simulations(results), _studies(results),
                          _sweep(results / "diagnose-sweep.h5"), diagnoses, bench, elapsed,
                          _simulations(fast, "sim50") if fast.is_dir() else None,
-                         _studies(fast) if fast.is_dir() else None, robust or None)
+                         _studies(fast) if fast.is_dir() else None, robust or None,
+                         _simulations(two, "sim50") if two.is_dir() else None,
+                         _studies(two) if two.is_dir() else None)
