@@ -50,7 +50,7 @@ analysis:
   f_max: 10000.0          # [Hz]
   points: 2000
 two_dof:                  # the 2-DOF generalized plant (docs/simulation.md, 2-DOF)
-  error_gain: 9.0e7       # W_e = gain / (s + pole) on r - y (the true y, not y_measured) [1/(m s)]
+  error_gain: 6.0e7       # W_e = gain / (s + pole) on r - y (the true y, not y_measured) [1/(m s)]
   error_pole: 1.0         # [1/s] W_e is driven by the plant here, so not the 1e-8 of (22): A5
   tone_gain: 5.0e-6       # [m] W_s scaled to the tone the loop must reject (Section 4: 5 um)
   reference_noise: 1.0e-8 # [m] epsilon_r on the measured r: D21 full row rank (A3)

@@ -256,3 +256,23 @@ def test_synthesized_2dof_designs_are_checked_like_the_1dof_ones(tmp_path: Path,
                  str(tmp_path), "--out", str(tmp_path / "sim.h5"), "--json"]) == 0
     sim = json.loads(capsys.readouterr().out)
     assert sim["meets_tolerance"] and sim["converged"]
+
+
+def test_a_riccati_reordering_failure_is_a_synthesis_error_or_a_design() -> None:
+    # With W_e's pole at 0.1 rad/s LAPACK's ordered Schur form of the 2-DOF Hamiltonian
+    # fails to sort ("leading eigenvalues do not satisfy sort condition", measured
+    # 2026-12-17); the solver then takes the stable subspace from the matrix sign
+    # function, so the run ends in a design or a one-line SynthesisError, never in
+    # LAPACK's exception.
+    from hystctl.errors import SynthesisError
+    from hystctl.experiments.synth import SynthConfig, run_synth, vary
+    from hystctl.io.config import load_config
+
+    cfg = vary(load_config(SynthConfig, Path("configs/synth-2dof-50hz.yaml")),
+               "two_dof.error_pole", 0.1)
+    try:
+        result = run_synth(vary(cfg, "analysis.points", 200), "hinf", "ii", structure="2dof")
+    except SynthesisError as exc:
+        assert "\n" not in str(exc)
+    else:
+        assert result.analysis.stable

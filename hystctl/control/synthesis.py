@@ -225,8 +225,15 @@ def _care(name: str, A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
     n = A.shape[0]
     Ri = np.linalg.inv(R)
     H = riccati_hamiltonian(A, B, Q, R, S)
-    T, U, sdim = sla.schur(H, sort="lhp")
-    hev = _quasi_triangular_eigvals(T)
+    try:
+        T, U, sdim = sla.schur(H, sort="lhp")
+        hev = _quasi_triangular_eigvals(T)
+    except np.linalg.LinAlgError:
+        # LAPACK could not reorder (round-off moved an eigenvalue across the axis while
+        # sorting, "leading eigenvalues do not satisfy sort condition"): the matrix sign
+        # function below gives the stable subspace without a reordering
+        U, sdim = np.zeros_like(H), -1
+        hev = np.linalg.eigvals(H)
     radius = max(float(np.abs(hev).max()), 1.0)
     axis = float(np.abs(hev.real).min())
     if axis_margin(hev) <= AXIS_TOL:

@@ -79,7 +79,7 @@ class TwoDofWeights:
         W_h = hold_gain / (s / (2 pi hold_cutoff) + 1) [Hz].
     """
 
-    error_gain: float = 9.0e7
+    error_gain: float = 6.0e7
     error_pole: float = 1.0
     tone_gain: float = 5.0e-6
     reference_noise: float = 1.0e-8

@@ -314,13 +314,8 @@ def _feedforward_notes(runs: dict[tuple[str, str], dict[str, Any]],
     mm = studies.get("mismatch")
     if mm:
         s = mm["summary"]
-        out += [f"Model mismatch at 50 Hz (case ii, {s.get('controller_kind', 'h2')} with the "
-                f"feedforward, rod parameters +-{100 * float(s['spread']):g} %, "
-                f"{s['draws']} draws): nominal {_f(s['nominal_max_error_um'])} um, median "
-                f"{_f(s['median_max_error_um'])} um, 95th percentile "
-                f"{_f(s['p95_max_error_um'])} um, worst {_f(s['worst_max_error_um'])} um; "
-                f"**{100 * float(s['fraction_meeting_tolerance']):.0f} %** of the draws meet "
-                "2 um.  The inverse is built from the nominal rod, so a mismatched rod leaves "
+        out += [_mismatch_50hz(s, "with the feedforward") + "  The inverse is built from "
+                "the nominal rod, so a mismatched rod leaves "
                 "an inversion error d at the stroke's harmonics, which the feedback, designed "
                 "for 1 Hz and kept off the 60 Hz tone, barely rejects at 50 Hz.", ""]
     return out
@@ -346,14 +341,18 @@ def _two_dof_notes(runs: dict[tuple[str, str], dict[str, Any]],
     mm = studies.get("mismatch")
     if mm:
         s = mm["summary"]
-        out += [f"Model mismatch at 50 Hz (case ii, {s.get('controller_kind', 'h2')}, 2dof, "
-                f"rod parameters +-{100 * float(s['spread']):g} %, {s['draws']} draws): "
-                f"nominal {_f(s['nominal_max_error_um'])} um, median "
-                f"{_f(s['median_max_error_um'])} um, 95th percentile "
-                f"{_f(s['p95_max_error_um'])} um, worst {_f(s['worst_max_error_um'])} um; "
-                f"**{100 * float(s['fraction_meeting_tolerance']):.0f} %** of the draws meet "
-                "2 um.", ""]
+        out += [_mismatch_50hz(s, "2dof"), ""]
     return out
+
+
+def _mismatch_50hz(s: dict[str, Any], structure: str) -> str:
+    """The sentence on a 50 Hz mismatch study's summary ``s``."""
+    return (f"Model mismatch at 50 Hz (case ii, {s.get('controller_kind', 'h2')} "
+            f"{structure}, rod parameters +-{100 * float(s['spread']):g} %, {s['draws']} "
+            f"draws): nominal {_f(s['nominal_max_error_um'])} um, median "
+            f"{_f(s['median_max_error_um'])} um, 95th percentile "
+            f"{_f(s['p95_max_error_um'])} um, worst {_f(s['worst_max_error_um'])} um; "
+            f"**{100 * float(s['fraction_meeting_tolerance']):.0f} %** of the draws meet 2 um.")
 
 
 def _sim_row(label: str, kind: str, design: str, sim: dict[str, Any], paper: str,
