@@ -193,33 +193,47 @@ def test_a_2dof_file_holds_the_two_input_k_and_splits_it_exactly(tmp_path: Path)
 
 
 def test_2dof_loop_matches_python_control_built_from_the_file(tmp_path: Path) -> None:
-    # The file's two-input K split by hand (python-control: the feedback part on
-    # e = r - y_measured, the reference part on r read one sample ahead, both ZOH), the
-    # plant sampled the same way, closed with control.interconnect; against the compiled
-    # loop's case i with the tone.
+    # The file's two-input K rewritten by hand on the inputs (e, r one sample ahead)
+    # (python-control: one ZOH-sampled system, e = r - y_measured), the plant sampled the
+    # same way, closed with control.interconnect; against the compiled loop's case i with
+    # the tone.  The PI's integrator is the shared state both inputs drive.
     path = tmp_path / "two.h5"
     write_result(path, {"controller": controller_tree(_pi_2dof())}, {}, None, "test")
     ctrl = read_controller(path)
     A, B, C, D = ctrl.joint()
     noise = SensorNoise()
     res = simulate("case-i", ctrl.system, PLANT, MODEL, FAST, noise,
-                   feedforward=lambda t, dt: ctrl.reference_signal(FAST, t, dt))
-    fb = control.sample_system(control.ss(A, -B[:, 1:], C, -D[:, 1:]), DT, method="zoh")
-    rf = control.sample_system(control.ss(A, B[:, :1] + B[:, 1:], C, D[:, :1] + D[:, 1:]),
+                   reference_part=ctrl.reference)
+    # u = K_r r + K_y y = -K_y (r - y) + (K_r + K_y) r: inputs (e, r)
+    kd = control.sample_system(control.ss(A, np.hstack([-B[:, 1:], B[:, :1] + B[:, 1:]]), C,
+                                          np.hstack([-D[:, 1:], D[:, :1] + D[:, 1:]])),
                                DT, method="zoh")
     pd = control.sample_system(plant_system(PAPER_TRANSDUCER), DT, method="zoh")
-    k = control.ss(fb.A, fb.B, fb.C, fb.D, DT, inputs="e", outputs="u_fb", name="K")
-    kr = control.ss(rf.A, rf.B, rf.C, rf.D, DT, inputs="r_next", outputs="u_f", name="Kf")
-    p = control.ss(pd.A, pd.B, pd.C, pd.D, DT, inputs="v", outputs="y", name="P")
+    k = control.ss(kd.A, kd.B, kd.C, kd.D, DT, inputs=["e", "r_next"], outputs="u",
+                   name="K")
+    p = control.ss(pd.A, pd.B, pd.C, pd.D, DT, inputs="u", outputs="y", name="P")
     loop = control.interconnect(
-        [k, kr, p, control.summing_junction(["r_s", "-y"], "e", dt=DT),
-         control.summing_junction(["u_fb", "u_f"], "v", dt=DT)],
+        [k, p, control.summing_junction(["r_s", "-y"], "e", dt=DT)],
         inplist=["r_s", "r_next"], outlist=["y"])
     t = res.t
     forced = control.forced_response(loop, T=t, U=np.vstack([FAST(t) - noise(t),
                                                              FAST(t + DT)]))
     np.testing.assert_allclose(np.ravel(forced.outputs), res.y, rtol=0,
                                atol=1e-9 * FAST.stroke)
+
+
+def test_an_open_loop_unstable_2dof_k_runs_on_one_state() -> None:
+    # K with an unstable mode (the PI's integrator moved to +5 1/s) is stabilized by the
+    # loop through its shared state: its part on r alone, run as a separate filter, would
+    # diverge.  The loop with the feedback part alone and the same K on one state agree
+    # in stability: both stable.
+    pi = pi_controller()
+    A = pi.A + 5.0
+    ctrl = Controller.from_joint(A, np.hstack([1.5 * pi.B, -pi.B]), pi.C,
+                                 np.hstack([1.3 * pi.D + 1.0e5, -pi.D]), "h2", 1.0)
+    assert np.max(np.linalg.eigvals(ctrl.A).real) > 0
+    res = simulate("case-i", ctrl.system, PLANT, MODEL, FAST, reference_part=ctrl.reference)
+    assert not res.metrics.unstable
 
 
 @pytest.mark.slow

@@ -62,9 +62,11 @@ class Controller:
         The feedforward of a ``feedforward`` controller (None otherwise) [-].
     reference : control.StateSpace or None
         ``2dof``: the part of K that reads the reference alone, K_f = K_r + K_y: r [m]
-        -> u [A/m], with the same A and C as ``system``, so u = K_fb e + K_f r is the
-        synthesized u = K_r r + K_y y_measured exactly (e = r - y_measured,
-        K_fb = -K_y); None otherwise [-].
+        -> u [A/m], with the same A and C as ``system``, so u = K_fb e + K_f r on one
+        state (x' = A x + B e + B_f r) is the synthesized u = K_r r + K_y y_measured
+        exactly (e = r - y_measured, K_fb = -K_y); the loop reads its r one control
+        sample ahead (:func:`hystctl.simulation.closed_loop.simulate`); None
+        otherwise [-].
     """
 
     system: StateSpace
@@ -131,29 +133,6 @@ class Controller:
         ref = self.reference
         return (self.A, np.hstack([ref.B + self.B, -self.B]), self.C,
                 np.hstack([ref.D + self.D, -self.D]))
-
-    def reference_signal(self, reference, t: np.ndarray, dt: float) -> np.ndarray:
-        """``2dof``: K_f's command u_f [A/m] at the sample times ``t`` [s] of step ``dt``.
-
-        The filter is ZOH-sampled as the loop samples the feedback part, and it reads the
-        known reference one sample ahead, r(t_k + dt): a ZOH-sampled filter of a held r
-        lags r by dt/2 and the held u_f lags the plant by another dt/2, which at the
-        50 Hz stroke is most of the error (the peak changes 77 % with the step halved
-        without the preview, 0.4 % with it).  u_fb + u_f is the two-input K run in the
-        loop, K_y on y_measured and K_r on r (one sample of preview)."""
-        from hystctl.control.statespace import zoh
-
-        if self.reference is None:
-            raise SynthesisError(f"a {self.structure} controller has no reference part")
-        r = np.asarray(reference(np.asarray(t, dtype=float) + dt), dtype=float)
-        ad, bd = zoh(self.reference, dt)
-        c, d = self.reference.C, self.reference.D
-        x = np.zeros(ad.shape[0])
-        out = np.empty_like(r)
-        for k, rk in enumerate(r):
-            out[k] = (c @ x)[0] + d[0, 0] * rk
-            x = ad @ x + bd[:, 0] * rk
-        return out
 
     @property
     def inputs(self) -> tuple[str, ...]:

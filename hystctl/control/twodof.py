@@ -77,6 +77,14 @@ class TwoDofWeights:
         stroke is centred on): r = W_r r_bar + W_h r_h [m].
     hold_cutoff : float
         W_h = hold_gain / (s / (2 pi hold_cutoff) + 1) [Hz].
+    stroke_disturbance_gain : float
+        Peak of W_ds, a resonant weight on an input disturbance at the stroke frequency
+        (the inversion error of a mismatched rod is periodic with the stroke): an
+        internal model of it in K; 0 leaves it out [A/m].
+    stroke_frequency : float
+        W_ds centre [Hz].
+    stroke_disturbance_damping : float
+        W_ds = gain 2 zeta w s / (s^2 + 2 zeta w s + w^2), zeta this [1].
     """
 
     error_gain: float = 6.0e7
@@ -86,18 +94,26 @@ class TwoDofWeights:
     control: float = 5.0e-6
     hold_gain: float = 5.0e-5
     hold_cutoff: float = 1.0
+    stroke_disturbance_gain: float = 0.0
+    stroke_frequency: float = 50.0
+    stroke_disturbance_damping: float = 0.01
 
     def __post_init__(self) -> None:
         for name in ("error_gain", "error_pole", "tone_gain", "reference_noise", "control",
-                     "hold_gain", "hold_cutoff"):
+                     "hold_gain", "hold_cutoff", "stroke_frequency",
+                     "stroke_disturbance_damping"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"two_dof.{name} = {value!r} must be a positive finite "
                                   "number")
+        g = self.stroke_disturbance_gain
+        if not (isinstance(g, (int, float)) and math.isfinite(g) and g >= 0):
+            raise ConfigError(f"two_dof.stroke_disturbance_gain = {g!r} must be >= 0 "
+                              "(0: no stroke disturbance weight)")
 
 
 #: What the 2-DOF plant's exogenous inputs are, in order.
-INPUTS = ("r_bar", "d", "n", "s", "n_r", "r_h")
+INPUTS = ("r_bar", "d", "n", "s", "n_r", "r_h", "d_s")
 
 
 def build_two_dof_plant(transducer: TransducerParameters, weights: WeightSet,
@@ -106,26 +122,22 @@ def build_two_dof_plant(transducer: TransducerParameters, weights: WeightSet,
     W_s, W_e.  ``weights`` are the 1-DOF set of the case (W_r, W_d, W_n and the shape
     of W_s are used; W_e, W_u and the W_s gain come from ``two_dof``)."""
     P = plant_system(transducer)
-    Ws = weights.W_s
-    scale = two_dof.tone_gain / _peak_gain(Ws)
-    Ws = ss(Ws.A, Ws.B, Ws.C * scale, Ws.D * scale)
-    We = ss(np.array([[-two_dof.error_pole]]), np.array([[1.0]]),
-            np.array([[two_dof.error_gain]]), np.zeros((1, 1)))
-    wh = 2.0 * np.pi * two_dof.hold_cutoff
-    Wh = ss(np.array([[-wh]]), np.array([[wh]]), np.array([[two_dof.hold_gain]]),
-            np.zeros((1, 1)))
-    blocks = (("P", P), ("W_r", weights.W_r), ("W_h", Wh), ("W_d", weights.W_d),
-              ("W_n", weights.W_n), ("W_s", Ws), ("W_e", We))
+    blocks = _blocks(P, weights, two_dof)
+    Ws, We, Wh = (dict(blocks)[name] for name in ("W_s", "W_e", "W_h"))
     A = sla.block_diag(*(b.A for _, b in blocks))
     n = A.shape[0]
     off = np.cumsum([0] + [b.nstates for _, b in blocks])
     sl = {name: slice(off[i], off[i + 1]) for i, (name, _) in enumerate(blocks)}
     nw = len(INPUTS)
     B1, B2 = np.zeros((n, nw)), np.zeros((n, 1))
-    for col, name in ((0, "W_r"), (1, "W_d"), (2, "W_n"), (3, "W_s"), (5, "W_h")):
-        B1[sl[name], col] = dict(blocks)[name].B[:, 0]
+    for col, name in ((0, "W_r"), (1, "W_d"), (2, "W_n"), (3, "W_s"), (5, "W_h"),
+                      (6, "W_ds")):
+        if name in sl:
+            B1[sl[name], col] = dict(blocks)[name].B[:, 0]
     Wd = weights.W_d
-    A[sl["P"], sl["W_d"]] = P.B @ Wd.C  # P is driven by u + W_d d
+    A[sl["P"], sl["W_d"]] = P.B @ Wd.C  # P is driven by u + W_d d (+ W_ds d_s)
+    if "W_ds" in sl:
+        A[sl["P"], sl["W_ds"]] = P.B @ dict(blocks)["W_ds"].C
     B1[sl["P"], 1] = (P.B @ Wd.D)[:, 0]
     B2[sl["P"], 0] = P.B[:, 0]
     Cr = np.zeros((1, n))
@@ -162,6 +174,28 @@ def build_two_dof_plant(transducer: TransducerParameters, weights: WeightSet,
         D11=np.zeros((2, nw)), D12=D12 * u_scale, D21=D21 / rows[:, None],
         D22=np.zeros((2, 1)), u_scale=u_scale, e_scale=rows, state_labels=labels,
         filter_states=())
+
+
+def _blocks(P, weights: WeightSet, two_dof: TwoDofWeights) -> tuple:
+    """(name, system) of every block of the 2-DOF plant, in state order."""
+    Ws = weights.W_s
+    scale = two_dof.tone_gain / _peak_gain(Ws)
+    Ws = ss(Ws.A, Ws.B, Ws.C * scale, Ws.D * scale)
+    We = ss(np.array([[-two_dof.error_pole]]), np.array([[1.0]]),
+            np.array([[two_dof.error_gain]]), np.zeros((1, 1)))
+    wh = 2.0 * np.pi * two_dof.hold_cutoff
+    Wh = ss(np.array([[-wh]]), np.array([[wh]]), np.array([[two_dof.hold_gain]]),
+            np.zeros((1, 1)))
+    blocks = (("P", P), ("W_r", weights.W_r), ("W_h", Wh), ("W_d", weights.W_d),
+              ("W_n", weights.W_n), ("W_s", Ws), ("W_e", We))
+    if two_dof.stroke_disturbance_gain > 0:
+        w0 = 2.0 * np.pi * two_dof.stroke_frequency
+        zw = 2.0 * two_dof.stroke_disturbance_damping * w0
+        blocks += (("W_ds", ss(np.array([[0.0, 1.0], [-w0 * w0, -zw]]),
+                               np.array([[0.0], [1.0]]),
+                               np.array([[0.0, two_dof.stroke_disturbance_gain * zw]]),
+                               np.zeros((1, 1)))),)
+    return blocks
 
 
 def _peak_gain(W) -> float:

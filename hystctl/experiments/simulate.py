@@ -252,15 +252,14 @@ def run_simulation(
            else HomogenizedEnergyModel(rod_params, config.quadrature))
     inverse_dynamics = config.inverse_dynamic_loss or config.dynamic_loss
     ff = controller.feedforward
-    # the reference's part of the command: the plant-inverse feedforward, or the 2dof
-    # controller's filter of r (its feedback part runs in the loop on e)
-    signal = (ff.signal if ff is not None else
-              controller.reference_signal if controller.reference is not None else None)
+    # the feedforward structure's plant inverse of r; a 2dof controller's part on r
+    # runs in the loop on the same state as its feedback part
     return simulate(case, controller.system, plant, config.dynamic_loss.wrap(rod),
                     config.reference, config.noise, config.loop,
                     inverse_model=inverse_dynamics.wrap(nominal), initial_state=initial_state,
-                    feedforward=None if signal is None else functools.partial(
-                        signal, config.reference))
+                    feedforward=None if ff is None else functools.partial(ff.signal,
+                                                                          config.reference),
+                    reference_part=controller.reference)
 
 
 def _plant_and_inverse_model(config: SimulateConfig

@@ -55,6 +55,7 @@ from hystctl.control.statespace import (
     as_statespace,
     feedback_loop,
     sampled_feedback_loop,
+    ss,
     zoh,
 )
 from hystctl.errors import ConfigError, SimulationError
@@ -661,6 +662,25 @@ def _sampled_radius(plant: StateSpace, controller: StateSpace, dt: float) -> flo
     return float(np.max(np.abs(np.linalg.eigvals(loop))))
 
 
+def _sampled_controller(ctrl: StateSpace, reference_part: Any, reference: Any,
+                        t: np.ndarray, dt: float) -> tuple:
+    """The kernel's controller arrays: (A_c, B_c, C_c) in Schur form and, for a 2-DOF
+    controller, its reference column B_r, feed-through D_r and r one sample ahead
+    (empty otherwise), all on the one shared state."""
+    if reference_part is None:
+        ac, bc, cc = schur_controller(ctrl, dt)
+        return ac, bc, cc, np.zeros(0), 0.0, np.zeros(0)
+    ref = as_statespace(reference_part, "reference part", SimulationError)
+    if ref.ninputs != 1 or not np.array_equal(ref.A, ctrl.A) \
+            or not np.array_equal(ref.C, ctrl.C):
+        raise SimulationError("the reference part of a 2-DOF controller must be one-input "
+                              "and share A and C with its feedback part")
+    joint = ss(ctrl.A, np.hstack([ctrl.B, ref.B]), ctrl.C, np.hstack([ctrl.D, ref.D]))
+    ac, bc2, cc = schur_controller(joint, dt)
+    return (ac, np.ascontiguousarray(bc2[:, :1]), cc, np.ascontiguousarray(bc2[:, 1]),
+            float(ref.D[0, 0]), np.ascontiguousarray(reference(t + dt), dtype=float))
+
+
 def simulate(
     case: str,
     controller: Any,
@@ -673,6 +693,7 @@ def simulate(
     inverse_model: HomogenizedEnergyModel | None = None,
     initial_state: np.ndarray | None = None,
     feedforward: Any = None,
+    reference_part: StateSpace | None = None,
 ) -> ClosedLoopResult:
     """Simulate the milling loop of Section 4 for one disturbance case.
 
@@ -701,6 +722,13 @@ def simulate(
         ``feedforward(t, dt)`` -> u_ff [A/m] at the sample times ``t`` [s] of step
         ``dt`` [s], added to the controller's command (the structure ``feedforward``,
         :mod:`hystctl.control.feedforward`); default none.
+    reference_part : StateSpace, optional
+        A 2-DOF controller's part on the reference (same A and C as ``controller``, one
+        input): the loop runs the two-input K, x' = A x + B e + B_r r, u = C x + D e +
+        D_r r, on one state, ZOH-sampled, with r read one control sample ahead (the ZOH
+        staircase of r and the hold of u are a sample of lag at the stroke frequency).
+        One shared state, so an open-loop unstable K is stabilized by the loop as
+        designed.
 
     Returns
     -------
@@ -730,7 +758,8 @@ def simulate(
     r = reference(t)
     meas_noise = noise(t)
     ap, bp = zoh(plant, dt)
-    ac, bc, cc = schur_controller(ctrl, dt)
+    ac, bc, cc, bref, dref, rnext = _sampled_controller(ctrl, reference_part, reference, t,
+                                                        dt)
 
     plant_arrays = relay_arrays(rod)
     inv_arrays = relay_arrays(nominal)
@@ -751,7 +780,7 @@ def simulate(
         inv_arrays, inv_state.orientation, inv_state.cache,
         float(settings.bias_field), bias_m, bias_m_nominal,
         float(settings.inverse_field_step), 0 if settings.inverse == "algorithm1" else 1,
-        float(kappa), float(settings.divergence_limit), dynamics, uff,
+        float(kappa), float(settings.divergence_limit), dynamics, uff, bref, dref, rnext,
         _initial_state(initial_state), *out,
     )
     wall = time.perf_counter() - start

@@ -27,15 +27,16 @@ NO_STEP_LIMIT = 2**62
 # (thresholds, perm, weights, slope, offset, jump_scale)
 
 
-# Exempt from the statement limit (PLR0915): the per-sample body of the milling loop, whose
-# controller, inverse, rod and plant states live in locals across samples; split into
-# helpers, they would be passed (and returned) through every call of the hot loop.
+# Exempt from the statement and complexity limits (PLR0915, C901): the per-sample body of
+# the milling loop, whose controller, inverse, rod and plant states live in locals across
+# samples; split into helpers, they would be passed (and returned) through every call of
+# the hot loop.
 @njit(cache=True)
-def closed_loop(case, r, noise, ac, bc, cc, dc, ap, bp, cp,  # noqa: PLR0915
+def closed_loop(case, r, noise, ac, bc, cc, dc, ap, bp, cp,  # noqa: PLR0915, C901
                 plant, plant_orient, plant_cache,
                 inv, inv_orient, inv_cache,
                 bias_field, bias_m, inv_bias_m, field_step, inverse_mode, scale, limit,
-                dynamics, uff, x_init, out_y, out_u, out_h, out_m, out_d):
+                dynamics, uff, bref, dref, rnext, x_init, out_y, out_u, out_h, out_m, out_d):
     """Run the sampled milling loop; return (samples done, unstable, forward evaluations).
 
     The plant starts at ``x_init`` = (y, y') (zero: at rest; the ensembles of
@@ -44,7 +45,9 @@ def closed_loop(case, r, noise, ac, bc, cc, dc, ap, bp, cp,  # noqa: PLR0915
 
     Per sample k (Section 4, Figure 10): y_k = C_p x_k; e_k = r_k - (y_k + noise_k);
     u_k = C_c xc_k + D_c e_k + uff_k (the feedforward of the reference, zero for the
-    paper's 1-DOF loop), xc_{k+1} = A_c xc_k + B_c e_k; the actuator maps u_k
+    paper's 1-DOF loop), xc_{k+1} = A_c xc_k + B_c e_k; a 2-DOF controller's second
+    input, the reference one sample ahead ``rnext``, adds D_r rnext_k to u_k and
+    B_r rnext_k to xc_{k+1} (``bref``, ``dref``; empty ``bref``: none); the actuator maps u_k
     to the plant input v_k (case 0: v = u; case 1: inverse filter then forward
     model; case 2: H = u / scale then forward model; v = M - M_0); the plant
     (21) is advanced exactly over the sample with v held: x_{k+1} = A_p x_k + B_p v_k.
@@ -59,6 +62,7 @@ def closed_loop(case, r, noise, ac, bc, cc, dc, ap, bp, cp,  # noqa: PLR0915
     """
     n = r.size
     nc = ac.shape[0]
+    has_ref = rnext.size > 0  # a 2-DOF controller: bref has nc entries
     act = np.ascontiguousarray(ac.T)
     xc = np.zeros(nc)
     xc_new = np.zeros(nc)
@@ -82,10 +86,15 @@ def closed_loop(case, r, noise, ac, bc, cc, dc, ap, bp, cp,  # noqa: PLR0915
         for i in range(nc):
             u += cc[0, i] * xc[i]
         u += uff[k]
+        if has_ref:
+            u += dref * rnext[k]
         # ac is upper quasi-triangular (real Schur form): skip the zero lower part; the
         # column-wise update has independent accumulators (vectorizes).
         for i in range(nc):
             xc_new[i] = bc[i, 0] * err
+        if has_ref:
+            for i in range(nc):
+                xc_new[i] += bref[i] * rnext[k]
         for j in range(nc):
             xj = xc[j]
             for i in range(min(j + 2, nc)):
