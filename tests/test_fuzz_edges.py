@@ -223,10 +223,11 @@ MATRIX = hnp.arrays(
     dtype=st.sampled_from([np.float64, np.float32, np.int32, np.bool_, np.complex128,
                            np.dtype("S4")]),
     shape=hnp.array_shapes(min_dims=0, max_dims=3, min_side=0, max_side=3))
-#: h5py cannot write a str attribute with a NUL in it (a VLEN string), so no text has one
+#: h5py cannot write a str or bytes attribute with a NUL in it (a VLEN string), so no
+#: text or bytes value has one
 ATTR = st.one_of(st.floats(allow_nan=True), st.integers(-2**63, 2**63 - 1),
                  st.text(st.characters(blacklist_characters="\x00"), max_size=8),
-                 st.binary(max_size=8), st.booleans(),
+                 st.binary(max_size=8).filter(lambda b: b"\x00" not in b), st.booleans(),
                  st.lists(st.floats(allow_nan=False), max_size=3))
 
 

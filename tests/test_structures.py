@@ -290,3 +290,40 @@ def test_a_riccati_reordering_failure_is_a_synthesis_error_or_a_design() -> None
         assert "\n" not in str(exc)
     else:
         assert result.analysis.stable
+
+
+@pytest.mark.parametrize("section,needle", [
+    ({"error_gain": -1.0}, "two_dof.error_gain = -1.0 must be a positive"),
+    ({"stroke_harmonics": 0}, "two_dof.stroke_harmonics = 0 must be an integer"),
+    ({"stroke_disturbance_gain": -5.0}, "two_dof.stroke_disturbance_gain = -5.0 must be >= 0"),
+    ({"tone_gian": 1e-6}, "tone_gian"),
+])
+def test_bad_two_dof_weights_are_one_line_exit_2(tmp_path: Path, capsys, section,
+                                                 needle) -> None:
+    import yaml
+
+    cfg = tmp_path / "s.yaml"
+    cfg.write_text(yaml.safe_dump({"two_dof": section}))
+    err = one_line_exit_2(capsys, ["synth", "--h2", str(cfg), "--structure", "2dof",
+                                   "--out", str(tmp_path / "s.h5")])
+    assert needle in err and str(cfg) in err, err
+    assert not (tmp_path / "s.h5").exists()
+
+
+def test_the_stroke_disturbance_weight_puts_gain_at_the_stroke() -> None:
+    # W_ds (a resonance at 50 Hz on the plant input) is an internal model of the periodic
+    # inversion error: the feedback's |S(50 Hz)| drops from about 1 (the shipped design,
+    # which notches the 60 Hz tone) to below 0.1.
+    from hystctl.control.analysis import sensitivities
+    from hystctl.experiments.synth import SynthConfig, run_synth, vary
+    from hystctl.io.config import load_config
+
+    cfg = vary(load_config(SynthConfig, Path("configs/synth-2dof-50hz.yaml")),
+               "analysis.points", 200)
+    f = np.array([50.0])
+    plain = run_synth(cfg, "h2", "ii", structure="2dof").synthesis.controller
+    im = vary(vary(cfg, "two_dof.stroke_disturbance_gain", 1e5),
+              "two_dof.stroke_disturbance_damping", 0.002)
+    ctrl = run_synth(im, "h2", "ii", structure="2dof").synthesis.controller
+    assert abs(sensitivities(cfg.transducer, plain, f)[0][0]) > 0.9
+    assert abs(sensitivities(cfg.transducer, ctrl, f)[0][0]) < 0.1

@@ -36,8 +36,12 @@ Choices (config section ``two_dof``, :class:`TwoDofWeights`):
 The plant is scaled as (23) (u = u_scale u_s, each measurement by the norm of its row
 of D21, so D21 D21^T = I), and every other part of the machinery (the assumption
 report, Theorems 1 and 2, the gamma bisection, the verification) is the 1-DOF one.
-The controller splits exactly into a feedback part on e = r - y_measured and a filter
-of the known reference (:meth:`~hystctl.control.controller.Controller.from_joint`).
+The controller splits exactly into a feedback part on e = r - y_measured and a part on
+the known reference with the same A and C
+(:meth:`~hystctl.control.controller.Controller.from_joint`); the loop runs both on one
+state and reads r one control sample ahead (:func:`hystctl.simulation.closed_loop.simulate`).
+An optional resonant weight W_ds on an input disturbance at the stroke frequency (off by
+default) puts an internal model of the periodic inversion error into K.
 """
 
 from __future__ import annotations
@@ -85,6 +89,10 @@ class TwoDofWeights:
         W_ds centre [Hz].
     stroke_disturbance_damping : float
         W_ds = gain 2 zeta w s / (s^2 + 2 zeta w s + w^2), zeta this [1].
+    stroke_harmonics : int
+        W_ds has one such resonance at each of the first this many harmonics of the
+        stroke frequency, in parallel (the inversion error of a periodic stroke is
+        periodic) [-].
     """
 
     error_gain: float = 6.0e7
@@ -97,6 +105,7 @@ class TwoDofWeights:
     stroke_disturbance_gain: float = 0.0
     stroke_frequency: float = 50.0
     stroke_disturbance_damping: float = 0.01
+    stroke_harmonics: int = 1
 
     def __post_init__(self) -> None:
         for name in ("error_gain", "error_pole", "tone_gain", "reference_noise", "control",
@@ -106,6 +115,9 @@ class TwoDofWeights:
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"two_dof.{name} = {value!r} must be a positive finite "
                                   "number")
+        if not (isinstance(self.stroke_harmonics, int) and 1 <= self.stroke_harmonics <= 8):
+            raise ConfigError(f"two_dof.stroke_harmonics = {self.stroke_harmonics!r} must be "
+                              "an integer from 1 to 8")
         g = self.stroke_disturbance_gain
         if not (isinstance(g, (int, float)) and math.isfinite(g) and g >= 0):
             raise ConfigError(f"two_dof.stroke_disturbance_gain = {g!r} must be >= 0 "
@@ -189,12 +201,16 @@ def _blocks(P, weights: WeightSet, two_dof: TwoDofWeights) -> tuple:
     blocks = (("P", P), ("W_r", weights.W_r), ("W_h", Wh), ("W_d", weights.W_d),
               ("W_n", weights.W_n), ("W_s", Ws), ("W_e", We))
     if two_dof.stroke_disturbance_gain > 0:
-        w0 = 2.0 * np.pi * two_dof.stroke_frequency
-        zw = 2.0 * two_dof.stroke_disturbance_damping * w0
-        blocks += (("W_ds", ss(np.array([[0.0, 1.0], [-w0 * w0, -zw]]),
-                               np.array([[0.0], [1.0]]),
-                               np.array([[0.0, two_dof.stroke_disturbance_gain * zw]]),
-                               np.zeros((1, 1)))),)
+        sections = []
+        for k in range(1, two_dof.stroke_harmonics + 1):
+            w0 = 2.0 * np.pi * two_dof.stroke_frequency * k
+            zw = 2.0 * two_dof.stroke_disturbance_damping * w0
+            sections.append((np.array([[0.0, 1.0], [-w0 * w0, -zw]]),
+                             np.array([[0.0], [1.0]]),
+                             np.array([[0.0, two_dof.stroke_disturbance_gain * zw]])))
+        blocks += (("W_ds", ss(sla.block_diag(*(a for a, _, _ in sections)),
+                               np.vstack([b for _, b, _ in sections]),
+                               np.hstack([c for _, _, c in sections]), np.zeros((1, 1)))),)
     return blocks
 
 
