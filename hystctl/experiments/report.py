@@ -332,7 +332,7 @@ def _two_dof_notes(runs: dict[tuple[str, str], dict[str, Any]],
            "on the 2-DOF generalized plant (`hystctl.control.twodof`): W_e weighs the true "
            "error r - y, the 60 Hz tone enters only the measurement (W_s scaled to the 5 um "
            "tone, so the feedback notches it), W_r plus a slow hold weight W_h shape r.  The "
-           "loop runs K's feedback part on e and its reference part on r read one control "
+           "loop runs K on one state: its feedback part on e, its part on r read one control "
            "sample ahead (the ZOH staircase and hold).  `synth` checks the feedback loop "
            "(stability, margins, 20 kHz sampled loop) and ||T||_inf <= gamma of the two-input "
            "design.  Case iii sends the command through the linear scale factor: the "
