@@ -244,13 +244,13 @@ def test_synthesized_2dof_designs_are_checked_like_the_1dof_ones(tmp_path: Path,
     # closed loop, rebuilt from the file's K and the config, has ||T||_inf <= gamma
     # (python-control's norm; 1e-6 relative for the norm's own tolerance); and the
     # 50 Hz case i run meets 2 um, converged.
-    from hystctl.control.twodof import build_two_dof_plant
-    from hystctl.control.weights import design_weights
+    from hystctl.control.twodof import build_two_dof_plant, design_two_dof_weights
     from hystctl.experiments.synth import SynthConfig
     from hystctl.io.config import load_config
 
     cfg = load_config(SynthConfig, Path("configs/synth-2dof-50hz.yaml"))
-    plant = build_two_dof_plant(cfg.transducer, design_weights(cfg.weights, "ii"),
+    plant = build_two_dof_plant(cfg.transducer,
+                                design_two_dof_weights(cfg.weights, cfg.two_dof, "ii"),
                                 cfg.two_dof).physical_system()
     for kind in ("h2", "hinf"):
         out = tmp_path / f"synth-{kind}-ii.h5"
@@ -313,7 +313,9 @@ def test_bad_two_dof_weights_are_one_line_exit_2(tmp_path: Path, capsys, section
 def test_the_stroke_disturbance_weight_puts_gain_at_the_stroke() -> None:
     # W_ds (a resonance at 50 Hz on the plant input) is an internal model of the periodic
     # inversion error: the feedback's |S(50 Hz)| drops from about 1 (the shipped design,
-    # which notches the 60 Hz tone) to below 0.1.
+    # which notches the 60 Hz tone) to below 0.1.  Measured 2026-12-17 (docs/simulation.md):
+    # 0.96 and 0.04; the bounds 0.9 and 0.1 leave room for round-off in the synthesis and
+    # fail if the weight stops acting (|S| near 1) or the notch wins.
     from hystctl.control.analysis import sensitivities
     from hystctl.experiments.synth import SynthConfig, run_synth, vary
     from hystctl.io.config import load_config

@@ -46,6 +46,7 @@ default) puts an internal model of the periodic inversion error into K.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -54,7 +55,7 @@ import scipy.linalg as sla
 
 from hystctl.control.plant import GeneralizedPlant, plant_system
 from hystctl.control.statespace import ss
-from hystctl.control.weights import WeightSet
+from hystctl.control.weights import WeightsConfig, WeightSet, design_weights
 from hystctl.errors import ConfigError, SynthesisError
 from hystctl.transducer import TransducerParameters
 
@@ -128,11 +129,20 @@ class TwoDofWeights:
 INPUTS = ("r_bar", "d", "n", "s", "n_r", "r_h", "d_s")
 
 
+def design_two_dof_weights(config: WeightsConfig, two_dof: TwoDofWeights, case: str
+                           ) -> WeightSet:
+    """The 1-DOF weights of ``case`` with W_s realized at the 2-DOF tone gain
+    (``two_dof.tone_gain``: :func:`~hystctl.control.weights.realize` normalizes the
+    band-pass peak to it); W_e and W_u of the set are not used by the 2-DOF plant."""
+    tone = dataclasses.replace(config.sensor_tone, gain=two_dof.tone_gain)
+    return design_weights(dataclasses.replace(config, sensor_tone=tone), case)
+
+
 def build_two_dof_plant(transducer: TransducerParameters, weights: WeightSet,
                         two_dof: TwoDofWeights) -> GeneralizedPlant:
-    """The scaled 2-DOF generalized plant (module docstring); states P, W_r, W_d, W_n,
-    W_s, W_e.  ``weights`` are the 1-DOF set of the case (W_r, W_d, W_n and the shape
-    of W_s are used; W_e, W_u and the W_s gain come from ``two_dof``)."""
+    """The scaled 2-DOF generalized plant (module docstring); states P, W_r, W_h, W_d,
+    W_n, W_s, W_e (and W_ds).  ``weights``: :func:`design_two_dof_weights` (W_r, W_d,
+    W_n and W_s are used; W_e and W_u come from ``two_dof``)."""
     P = plant_system(transducer)
     blocks = _blocks(P, weights, two_dof)
     Ws, We, Wh = (dict(blocks)[name] for name in ("W_s", "W_e", "W_h"))
@@ -190,16 +200,13 @@ def build_two_dof_plant(transducer: TransducerParameters, weights: WeightSet,
 
 def _blocks(P, weights: WeightSet, two_dof: TwoDofWeights) -> tuple:
     """(name, system) of every block of the 2-DOF plant, in state order."""
-    Ws = weights.W_s
-    scale = two_dof.tone_gain / _peak_gain(Ws)
-    Ws = ss(Ws.A, Ws.B, Ws.C * scale, Ws.D * scale)
     We = ss(np.array([[-two_dof.error_pole]]), np.array([[1.0]]),
             np.array([[two_dof.error_gain]]), np.zeros((1, 1)))
     wh = 2.0 * np.pi * two_dof.hold_cutoff
     Wh = ss(np.array([[-wh]]), np.array([[wh]]), np.array([[two_dof.hold_gain]]),
             np.zeros((1, 1)))
     blocks = (("P", P), ("W_r", weights.W_r), ("W_h", Wh), ("W_d", weights.W_d),
-              ("W_n", weights.W_n), ("W_s", Ws), ("W_e", We))
+              ("W_n", weights.W_n), ("W_s", weights.W_s), ("W_e", We))
     if two_dof.stroke_disturbance_gain > 0:
         sections = []
         for k in range(1, two_dof.stroke_harmonics + 1):
@@ -212,14 +219,3 @@ def _blocks(P, weights: WeightSet, two_dof: TwoDofWeights) -> tuple:
                                np.vstack([b for _, b, _ in sections]),
                                np.hstack([c for _, _, c in sections]), np.zeros((1, 1)))),)
     return blocks
-
-
-def _peak_gain(W) -> float:
-    """max |W(j 2 pi f)| of a SISO weight on a log grid about its poles [1]."""
-    poles = np.abs(np.linalg.eigvals(W.A)) if W.nstates else np.array([1.0])
-    f = np.logspace(np.log10(max(poles.min(), 1e-6) / (2 * np.pi) / 10),
-                    np.log10(poles.max() / (2 * np.pi) * 10), 4000)
-    s = 2j * np.pi * f
-    resp = np.array([(W.C @ np.linalg.solve(x * np.eye(W.nstates) - W.A, W.B) + W.D)[0, 0]
-                     for x in s])
-    return float(np.abs(resp).max())

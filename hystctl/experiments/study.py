@@ -525,7 +525,7 @@ def run_speed(config: StudyConfig, sim: SimulateConfig,
     # the settling cap counts stroke periods, 0.8 s at 50 Hz: shorter than the slow
     # closed-loop modes, so no settled metric here
     checked = _with(cfg, checks={"no_tone": False, "settled": False})
-    rows, jobs = [], []
+    jobs: list[tuple[dict, StudyRun | None]] = []
     bounds = {v: sensitivity_bound(*w, sim, s.stroke_frequency)
               for v, w in (weights or {}).items()}
     for variant in s.variants:
@@ -535,7 +535,7 @@ def run_speed(config: StudyConfig, sim: SimulateConfig,
                 ctrl = controllers.get((variant, kind, design))
                 head = {"variant": variant, "case": case, "controller": kind}
                 if ctrl is None:
-                    rows.append({**head, "error": "synthesis failed"})
+                    jobs.append(({**head, "error": "synthesis failed"}, None))
                     continue
                 s_f = abs(sensitivity(ctrl, sim, s.stroke_frequency))
                 s_t = sensitivity(ctrl, sim, tone)
@@ -545,18 +545,11 @@ def run_speed(config: StudyConfig, sim: SimulateConfig,
                              "linear_error_estimate_um": s_f * cfg.reference.stroke / 2 * 1e6,
                              "tone_in_y_um": abs(1.0 - s_t) * sim.noise.amplitude * 1e6})
                 jobs.append((head, StudyRun(checked, case, ctrl, trace=True)))
-    outs = (runner or in_process_runner())([j for _, j in jobs])
-    runs = {}
-    for (head, _), out in zip(jobs, outs, strict=True):
-        if "error" in out:
-            rows.append({**head, "error": out["error"]})
-            continue
-        rows.append(_row(out, **head, **_convergence(out)))
-        runs[f"{head['variant']}-{head['case']}-{head['controller']}"] = (
-            TrackingTrace.from_dict(out["trace"]))
-    order = {(v, k, c): i for i, (v, k, c) in enumerate(
-        (v, k, c) for v in s.variants for k in ("h2", "hinf") for c in CASES)}
-    rows.sort(key=lambda r: order[(r["variant"], r["controller"], r["case"])])
+    done = _run_in_order(runner or in_process_runner(), jobs)
+    rows = _rows_of(done)
+    runs = {f"{head['variant']}-{head['case']}-{head['controller']}":
+            TrackingTrace.from_dict(out["trace"])
+            for head, out in done if out is not None and "error" not in out}
     ok = [r for r in rows if "error" not in r]
     summary: dict = {
         "stroke_frequency_hz": s.stroke_frequency,
@@ -719,17 +712,35 @@ def run_mismatch(config: StudyConfig, sim: SimulateConfig, controller: Controlle
     return StudyResult("mismatch", rows, summary)
 
 
-def _checked_rows(runner: Runner, jobs: list[tuple[dict, StudyRun]],
+def _run_in_order(runner: Runner, entries: list[tuple[dict, StudyRun | None]]
+                  ) -> list[tuple[dict, dict | None]]:
+    """(head, summary) per entry, in entry order: every run goes to ``runner`` in one
+    batch; an entry without a run (its head is already the row, e.g. a missing
+    controller) has summary None."""
+    summaries = iter(runner([job for _, job in entries if job is not None]))
+    return [(head, None if job is None else next(summaries)) for head, job in entries]
+
+
+def _checked_rows(runner: Runner, entries: list[tuple[dict, StudyRun | None]],
                   extra: Callable[[dict], dict] | None = None) -> list[dict]:
-    """One row per (head, run): the head, then the run's metrics (:func:`_row`) and its
-    halved-step columns and ``extra(summary)``, or the head and the run's error."""
+    """:func:`_rows_of` the entries run by ``runner`` (:func:`_run_in_order`)."""
+    return _rows_of(_run_in_order(runner, entries), extra)
+
+
+def _rows_of(done: list[tuple[dict, dict | None]],
+             extra: Callable[[dict], dict] | None = None) -> list[dict]:
+    """One row per (head, summary), in order: the head, then the run's metrics
+    (:func:`_row`), its halved-step columns and ``extra(summary)``; or the head and the
+    run's error; or the head alone for an entry without a run."""
     rows = []
-    for (head, _), summary in zip(jobs, runner([job for _, job in jobs]), strict=True):
-        if "error" in summary:
+    for head, summary in done:
+        if summary is None:
+            rows.append(head)
+        elif "error" in summary:
             rows.append({**head, "error": summary["error"]})
-            continue
-        rows.append(_row(summary, **head, **(extra(summary) if extra else {}),
-                         **_convergence(summary)))
+        else:
+            rows.append(_row(summary, **head, **(extra(summary) if extra else {}),
+                             **_convergence(summary)))
     return rows
 
 
@@ -777,7 +788,7 @@ def run_bias(config: StudyConfig, sim: SimulateConfig, controllers: dict[str, Co
     ensemble (no no-tone re-run, no settled metric).
     """
     s = config.bias
-    rows, jobs = [], []
+    jobs: list[tuple[dict, StudyRun | None]] = []
     for h0 in s.bias_fields:
         cfg = _with(sim, loop={"bias_field": float(h0)}, checks={"no_tone": False,
                                                                   "settled": False})
@@ -785,25 +796,16 @@ def run_bias(config: StudyConfig, sim: SimulateConfig, controllers: dict[str, Co
             design = s.case_iii_design if case == "case-iii" else "ii"
             head = {"case": case, "bias_field_A_per_m": float(h0)}
             if design not in controllers:
-                rows.append({**head, "error": f"no case {design} controller"})
+                jobs.append(({**head, "error": f"no case {design} controller"}, None))
                 continue
             jobs.append(({"case": case, "design": design, "bias_field_A_per_m": float(h0)},
                          StudyRun(cfg, case, controllers[design])))
-    rows += _checked_rows(runner or in_process_runner(), jobs, lambda out: {
+    rows = _checked_rows(runner or in_process_runner(), jobs, lambda out: {
         "bias_magnetization_A_per_m": out["bias_magnetization_A_per_m"],
         "scale_factor": out["scale_factor"],
         "max_coil_field_A_per_m": out["max_coil_field_A_per_m"]})
-    return StudyResult("bias", _in_order(rows, s.bias_fields, s.cases),
-                       {"bias_fields_A_per_m": list(s.bias_fields),
-                        "default_bias_field_A_per_m": sim.loop.bias_field})
-
-
-def _in_order(rows: list[dict], fields: tuple[float, ...], cases: tuple[str, ...]
-              ) -> list[dict]:
-    """The bias rows in (H_0, case) order, as the study runs them."""
-    order = {(float(h), c): i for i, (h, c) in
-             enumerate((h, c) for h in fields for c in cases)}
-    return sorted(rows, key=lambda r: order[(r["bias_field_A_per_m"], r["case"])])
+    return StudyResult("bias", rows, {"bias_fields_A_per_m": list(s.bias_fields),
+                                      "default_bias_field_A_per_m": sim.loop.bias_field})
 
 
 #: The halved-step columns of the stroke and scale-factor study rows.
@@ -842,7 +844,7 @@ def run_stroke(config: StudyConfig, sim: SimulateConfig,
     Each run carries the halved-step check, and each row the reading's largest |r|
     and the 60 Hz tone's share of it (the paper: "a 5 % noise to data ratio").
     """
-    rows, jobs = [], []
+    jobs: list[tuple[dict, StudyRun | None]] = []
     for reading, values in config.stroke.readings.items():
         ref = {"stroke": float(values["stroke"]), "hold_position": float(values["hold_position"])}
         cfg = _with(_without_no_tone(sim), reference=ref)
@@ -856,13 +858,11 @@ def run_stroke(config: StudyConfig, sim: SimulateConfig,
                 row = {**head, "case": case, "controller": kind, "design": design}
                 ctrl = controllers.get((kind, design))
                 if ctrl is None:
-                    rows.append({**row, "error": f"no {kind} case {design} controller"})
+                    jobs.append(({**row, "error": f"no {kind} case {design} controller"},
+                                 None))
                     continue
                 jobs.append((row, StudyRun(cfg, case, ctrl)))
-    rows += _checked_rows(runner or in_process_runner(), jobs)
-    order = {(r, k, c): i for i, (r, k, c) in enumerate(
-        (r, k, c) for r in config.stroke.readings for k in ("h2", "hinf") for c in CASES)}
-    rows.sort(key=lambda r: order[(r["reading"], r["controller"], r["case"])])
+    rows = _checked_rows(runner or in_process_runner(), jobs)
     ok = [r for r in rows if "error" not in r]
     summary = {f"passing_{name}": sum(r["verdict"] == PASS for r in ok if r["reading"] == name)
                for name in config.stroke.readings}

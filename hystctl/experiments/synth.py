@@ -31,7 +31,11 @@ from hystctl.control.synthesis import (
     h2_synthesis,
     hinf_synthesis,
 )
-from hystctl.control.twodof import TwoDofWeights, build_two_dof_plant
+from hystctl.control.twodof import (
+    TwoDofWeights,
+    build_two_dof_plant,
+    design_two_dof_weights,
+)
 from hystctl.control.weights import WeightsConfig, WeightSet, design_weights
 from hystctl.errors import ConfigError, SynthesisError
 from hystctl.transducer import TransducerParameters
@@ -186,12 +190,13 @@ def prepare(config: SynthConfig, case: str, structure: str = "1dof"
     """
     if case not in ("ii", "iii"):
         raise ConfigError(f"case {case!r}; use 'ii' or 'iii'")
-    weights = design_weights(config.weights, case)
     if structure == "2dof":
+        weights = design_two_dof_weights(config.weights, config.two_dof, case)
         plant = build_two_dof_plant(config.transducer, weights, config.two_dof)
         checks = check_assumptions(plant, "full")
         require_assumptions(checks)
         return weights, plant, checks
+    weights = design_weights(config.weights, case)
     plant = build_generalized_plant(config.transducer, weights)
     checks = check_assumptions(plant, config.synthesis.filter_treatment)
     require_assumptions(checks)

@@ -394,6 +394,12 @@ def _on_dask(tasks: list[Task], todo: list[int], scheduler: str,
             yield futures[fut], fut.result()
 
 
+def summaries(outcome: BatchOutcome) -> list[dict[str, Any]]:
+    """Each record's summary in task order; a failed run's is ``{"error": ...}``."""
+    return [r["summary"] if r["status"] == DONE else {"error": r.get("error", "")}
+            for r in outcome.records]
+
+
 def study_task(run: Any, index: int = 0) -> Task:
     """The ``simulate`` task of a study run (:class:`hystctl.experiments.study.StudyRun`)."""
     from hystctl.io.config import to_mapping
@@ -417,8 +423,7 @@ def simulate_runner(store: Store, *, workers: int = 1, scheduler: str | None = N
         tasks = [study_task(r, i) for i, r in enumerate(runs)]
         outcome = run_batch(tasks, store, workers=workers, scheduler=scheduler,
                             numba_cache=numba_cache, progress=progress)
-        return [r["summary"] if r["status"] == DONE else {"error": r.get("error", "")}
-                for r in outcome.records]
+        return summaries(outcome)
     return run
 
 
@@ -438,8 +443,7 @@ def design_runner(store: Store, *, workers: int = 1, scheduler: str | None = Non
                  for i, (synth, kind) in enumerate(designs)]
         outcome = run_batch(tasks, store, workers=workers, scheduler=scheduler,
                             numba_cache=numba_cache, progress=progress)
-        return [r["summary"] if r["status"] == DONE else {"error": r.get("error", "")}
-                for r in outcome.records]
+        return summaries(outcome)
     return run
 
 
