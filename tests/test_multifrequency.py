@@ -4,9 +4,9 @@ Soft-magnetic triangle-field loops at three frequencies in 100-200 Hz from the
 Jiles-Atherton model with Bertotti's dynamic field: a hysteresis family the
 diagnosis does not fit.  Fast tests: the generator's files and its loop-area
 growth.  Slow: ``diagnose`` must name ``rate_dependence`` on such sets at several
-soft-magnetic scales; today's engine names ``sensor_delay`` or ``none`` (the
-issue's finding), so that test is an expected failure until the rate family and
-the model-free multi-frequency evidence of issue 10 (items 1-3) land.
+soft-magnetic scales (the issue's bar: 5 of 6) and ``none`` on their nulls.  Where
+the parametric HEM cannot carry the dynamic loss, the rate family is refitted on a
+density fitted together with it (:mod:`hystctl.diagnosis.dynamic_density`).
 """
 
 from __future__ import annotations
@@ -80,11 +80,6 @@ def test_bad_spec_is_rejected_by_name() -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
-    "issue 10 items 1-3, open: the model-free evidence hints rate_dependence and the lag "
-    "test rejects the delay, but the HEM + dynamic-loss refit predicts about half the "
-    "held-out loop-area growth (e.g. +18 % for +32 % +- 13 %), so the loop-area gate "
-    "rejects it and the answer is none (was sensor_delay)"))
 def test_dynamic_loss_is_named_rate_dependence_at_soft_magnetic_scales() -> None:
     from hystctl.diagnosis.engine import diagnose
 
@@ -94,7 +89,9 @@ def test_dynamic_loss_is_named_rate_dependence_at_soft_magnetic_scales() -> None
             ds = generate(_spec(scale, effect="rate_dependence", seed=seed))
             named[(scale, seed)] = diagnose(ds.experiments).cause
     hits = sum(c == "rate_dependence" for c in named.values())
-    assert hits >= 5, named  # the issue's bar: at least 5 of 6 seeds
+    # the issue's bar: at least 5 of 6 seeds (2026-12-17: 5, the sixth, hard_steel seed 5,
+    # named sensor_delay with rate_dependence in also)
+    assert hits >= 5, named
     for scale in SOFT_SCALES:  # and no dynamic loss where there is none
         ds = generate(_spec(scale, effect="none", seed=7))
         assert diagnose(ds.experiments).cause == "none", scale

@@ -235,7 +235,7 @@ def compress(a: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return r, q.T @ y
 
 
-def _solve(a: np.ndarray, y: np.ndarray, lap: np.ndarray, lam: float) -> np.ndarray:
+def solve(a: np.ndarray, y: np.ndarray, lap: np.ndarray, lam: float) -> np.ndarray:
     """NNLS of the stacked system [A; sqrt(lam) [L 0]] x = [y; 0] (A compressed first)."""
     a, y = compress(a, y)
     pen = np.zeros((lap.shape[0], a.shape[1]))
@@ -280,18 +280,30 @@ def rmse_percent(model_m: np.ndarray, data_m: np.ndarray) -> float:
     return 100.0 * float(np.sqrt(np.mean((model_m - data_m) ** 2))) / span
 
 
-def _grid(experiments: Sequence[Experiment], settings: DensitySettings) -> RelayWeights:
+def grid_range(experiments: Sequence[Experiment], settings: DensitySettings
+               ) -> tuple[float, float]:
+    """(H_max, H_0) of the data grid: the largest |H| and the asinh scale [A/m]."""
     amps = [0.5 * float(np.ptp(e.field)) + abs(float(np.mean([np.max(e.field),
                                                                 np.min(e.field)])))
             for e in experiments]
     field_max = max(float(np.max(np.abs(e.field))) for e in experiments)
-    scale = settings.field_scale or 0.25 * min(amps)
+    return field_max, settings.field_scale or 0.25 * min(amps)
+
+
+def interaction_nodes(settings: DensitySettings) -> int:
+    """H_e nodes of the data grid before the triangle cut [-]."""
     n_e = settings.interaction_points
     if settings.symmetric and n_e % 2:
-        # no relay on H_e = 0: it is its own mirror image, and in the demagnetized state
+        # no relay on H_e = 0: it is its own mirror and, in the demagnetized state
         # (+1 for H_e >= 0) an unswitched one is a constant that can carry an M offset
         n_e += 1
-    hc, he = data_grid(field_max, scale, settings.coercive_points, n_e)
+    return n_e
+
+
+def data_cells(experiments: Sequence[Experiment], settings: DensitySettings) -> RelayWeights:
+    """The relays of :func:`fit_density`'s data grid for ``experiments`` (zero weights)."""
+    field_max, scale = grid_range(experiments, settings)
+    hc, he = data_grid(field_max, scale, settings.coercive_points, interaction_nodes(settings))
     return RelayWeights(hc, he, np.zeros(hc.size), 0.0, 0.0, settings.initial_orientation)
 
 
@@ -321,12 +333,12 @@ def mirror_expansion(coercive: np.ndarray, interaction: np.ndarray) -> np.ndarra
 
 def _relays(exps, settings, grid) -> RelayWeights:
     if grid is None:
-        return _grid(exps, settings)
+        return data_cells(exps, settings)
     hc, he = (np.asarray(g, dtype=float).ravel() for g in grid)
     return RelayWeights(hc, he, np.zeros(hc.size), 0.0, 0.0, settings.initial_orientation)
 
 
-def _cross_validate(design, ys, lap, penalties, scale) -> np.ndarray:
+def cross_validate(design, ys, lap, penalties, scale) -> np.ndarray:
     """Held-out RMSE [% of the loop's range] of each loop (column) at each penalty (row)."""
     cv = np.empty((len(penalties), len(ys)))
     # each loop's rows compressed once (:func:`compress`): a fold stacks the others'
@@ -336,12 +348,12 @@ def _cross_validate(design, ys, lap, penalties, scale) -> np.ndarray:
         a, y = compress(np.vstack([folds[q][0] for q in keep]),
                         np.concatenate([folds[q][1] for q in keep]))
         for i, rel in enumerate(penalties):
-            x = _solve(a, y, lap, rel * scale)
+            x = solve(a, y, lap, rel * scale)
             cv[i, k] = rmse_percent(design[k] @ x, ys[k])
     return cv
 
 
-def _best(cv: np.ndarray) -> int:
+def best_penalty(cv: np.ndarray) -> int:
     """Row of the smallest mean held-out error; ties (to 1e-9) go to the larger penalty."""
     mean = cv.mean(axis=1)
     return int(np.flatnonzero(mean <= mean.min() * (1.0 + 1e-9))[-1])
@@ -381,15 +393,15 @@ def fit_density(experiments: Sequence[Experiment], settings: DensitySettings | N
     r = r_full if expand is None else expand.shape[1]
     scale = float(np.sum(a_all[:, :r] ** 2)) / max(float(np.sum(lap**2)), 1e-300)
     pens = sorted(settings.penalties)
-    cv = _cross_validate(design, ys, lap, pens, scale)
+    cv = cross_validate(design, ys, lap, pens, scale)
     if settings.refine and len(pens) > 1:
-        k = _best(cv)
+        k = best_penalty(cv)
         extra = [math.sqrt(pens[j] * pens[k]) for j in (k - 1, k + 1) if 0 <= j < len(pens)]
-        cv = np.vstack([cv, _cross_validate(design, ys, lap, extra, scale)])
+        cv = np.vstack([cv, cross_validate(design, ys, lap, extra, scale)])
         order = np.argsort(pens + extra, kind="stable")
         pens, cv = [(pens + extra)[i] for i in order], cv[order]
-    lam = pens[_best(cv)]
-    x = _solve(a_all, np.concatenate(ys), lap, lam * scale)
+    lam = pens[best_penalty(cv)]
+    x = solve(a_all, np.concatenate(ys), lap, lam * scale)
     edf = effective_dof(a_all, lap, lam * scale, x)
     if expand is not None:
         x = np.concatenate([expand @ x[:r], x[r:]])

@@ -92,6 +92,7 @@ from hystctl.diagnosis.catalogue import (
     static_structure,
 )
 from hystctl.diagnosis.density import DensitySettings, fit_density
+from hystctl.diagnosis.dynamic_density import VARIANTS, DynamicDensityFitter
 from hystctl.diagnosis.evidence import EvidenceSummary
 from hystctl.diagnosis.static import StaticValidation, static_validation
 from hystctl.diagnosis.statistics import (
@@ -856,6 +857,9 @@ class _Base:
     misfit: bool
     static: HysteresisModel | None = None  # the relay model extended (nonparametric only)
     res: object = None  # the parametric FitResult
+    #: the joint density + dynamic-loss fitter of a base built by :func:`_dynamic_density_rows`
+    #: (its rate-dependence refit fits the weights with the dynamics)
+    dynamic: DynamicDensityFitter | None = None
 
 
 _MAX_NESTED_DIAGNOSES = 1
@@ -1065,6 +1069,13 @@ def _growth(fit: ModelFit, e: Experiment, slow: Experiment) -> float:
             / evidence.cycle_energy(slow.field, fit.model_M[file_label(slow)]) - 1.0)
 
 
+def _relative_half_width(slow, loop) -> float:
+    """Half-width of the 95 % interval of a training loop's energy growth from ``slow``,
+    relative to that growth [1] (0 where the growth is 0)."""
+    d = evidence.difference_estimate(slow.energy_per_cycle, loop.energy_per_cycle)
+    return 0.5 * (d.upper - d.lower) / abs(d.value) if d.value else 0.0
+
+
 def loop_area_gate(setup: _Setup, ev: EvidenceSummary | None, fit: ModelFit) -> Gate | None:
     """Does the model reproduce the held-out frequency's loop-area growth?
 
@@ -1074,7 +1085,9 @@ def loop_area_gate(setup: _Setup, ev: EvidenceSummary | None, fit: ModelFit) -> 
     data's 95 % interval of the same growth (model-free, :mod:`~hystctl.diagnosis.evidence`),
     widened by the model's own relative error of that growth on the training loops
     of the group (its model-form error where it was fitted, carried to the held-out
-    rate in proportion).  The relative growth, not the absolute area, so that a static
+    rate in proportion) and by the relative half-width of the training growths' own
+    intervals (the fit could not know the growth it extrapolates from better than
+    that).  The relative growth, not the absolute area, so that a static
     misfit of the loop's area (the same factor at every rate) is not held against a
     rate model.  None when no held-out loop has a slower partner.
     """
@@ -1089,10 +1102,11 @@ def loop_area_gate(setup: _Setup, ev: EvidenceSummary | None, fit: ModelFit) -> 
             continue
         w_s = slow.energy_per_cycle.value
         se = by_name[slow.name]
+        train = [lp for lp in g.loops[1:] if lp.name not in held]
         try:
             train_err = [abs(_growth(fit, by_name[lp.name], se) / rel - 1.0)
-                         for lp in g.loops[1:] if lp.name not in held
-                         and abs(rel := lp.energy_per_cycle.value / w_s - 1.0) > 0]
+                         for lp in train
+                         if abs(rel := lp.energy_per_cycle.value / w_s - 1.0) > 0]
             growth = _growth(fit, e, se)
         except (KeyError, ValueError, ZeroDivisionError):
             continue
@@ -1100,13 +1114,15 @@ def loop_area_gate(setup: _Setup, ev: EvidenceSummary | None, fit: ModelFit) -> 
         d = evidence.difference_estimate(slow.energy_per_cycle, loop.energy_per_cycle)
         value, half = d.value / w_s, 0.5 * (d.upper - d.lower) / w_s
         r = max(train_err, default=0.0)
-        tol = half + r * abs(value)
+        u = max((_relative_half_width(slow, lp) for lp in train), default=0.0)
+        tol = half + (r + u) * abs(value)
         inside = abs(growth - value) <= tol
         ok = ok and inside
         details.append(f"loop-area growth of {file_label(e)} from {slow.frequency:g} Hz: "
                        f"model {growth:+.1%}, data {value:+.1%} +- {tol:.1%} (95 % interval "
                        f"+- {half:.1%}, widened by the model's {r:.0%} error on the training "
-                       "rates)" + ("" if inside else " -- outside"))
+                       f"rates and the {u:.1%} relative interval of the training growth it "
+                       "was fitted to)" + ("" if inside else " -- outside"))
     if not details:
         return None
     return Gate("loop_area", ok, "; ".join(details))
@@ -1231,8 +1247,11 @@ def _strength(cand: Candidate, base: _Base) -> str:
 
 
 def _evaluate(cause: str, setup: _Setup, base: _Base, ev: EvidenceSummary | None,
-              tick: Callable[[int], None]) -> Candidate:
-    """Stage 3: one candidate against ``base``: fingerprint, nomination, refit, gates."""
+              tick: Callable[[int], None], nominated: str = "") -> Candidate:
+    """Stage 3: one candidate against ``base``: fingerprint, nomination, refit, gates.
+
+    ``nominated`` names the nomination where the caller made it (the row exists for
+    that reason alone); else :func:`_nomination` decides."""
     s = setup.settings
     entry = CATALOGUE[cause]
     why = entry.testable(setup.experiments, setup.train)
@@ -1246,7 +1265,7 @@ def _evaluate(cause: str, setup: _Setup, base: _Base, ev: EvidenceSummary | None
     except Exception as exc:  # noqa: BLE001 - a fingerprint that cannot be computed fails
         return Candidate(cause, "failed", f"fingerprint failed: {exc}", static_base=base.label)
     cand = Candidate(cause, "rejected", "", fingerprint=fp.statistic, static_base=base.label)
-    by = _nomination(cause, fp, base, ev, s, setup.static_hint)
+    by = nominated or _nomination(cause, fp, base, ev, s, setup.static_hint)
     if not by:
         cand.status = "not nominated"
         cand.reason = f"fingerprint {fp.statistic:.1f} <= {s.nomination_bar(cause):g}: {fp.note}"
@@ -1497,7 +1516,7 @@ def also_causes(setup: _Setup, best: Candidate, pool: Sequence[Candidate], base:
     against the model so far).  Returns the entries and the final combined candidate.
     """
     out, current = [], best
-    static = best.static_model if best.cause == DENSITY_SHAPE else base.static
+    static = best.static_model if best.static_model is not None else base.static
     for c in sorted((c for c in pool if c.accepted and c is not best and c.cause != best.cause
                      and len(parts(c.cause)) == 1),  # a pair's parts are tested alone
                     key=lambda c: _rank_key(c, ev)):
@@ -1557,6 +1576,97 @@ def _as_base(setup: _Setup, dens: Candidate) -> _Base:
                  dens.static_model)
 
 
+def _profile_bounds(fp: Fingerprint, setup: _Setup, base: _Base,
+                    starts: Sequence[dict[str, float]]) -> dict[str, tuple[float, float]]:
+    """Bounds of tau and g for the joint density fit: the catalogue's, narrowed to two
+    decades either side of the model-free starts where there are any [SI]."""
+    out = {}
+    for x in RATE_FAMILY["both"]:
+        b = x.bounds(setup.train, base.values, fp)
+        lo, hi = b.lower, b.upper
+        vals = [st[x.name] for st in starts if st.get(x.name, 0.0) > 0]
+        if vals:
+            lo, hi = max(lo, min(vals) / 100.0), min(hi, max(vals) * 100.0)
+        out[x.name] = (lo, hi) if lo < hi else (b.lower, b.upper)
+    return out
+
+
+def _fit_dynamic_density(fp: Fingerprint, setup: _Setup, base: _Base,
+                         ev: EvidenceSummary | None) -> _Fitted:
+    """The rate family on the density of ``base``, the weights refitted with the dynamics
+    (:mod:`hystctl.diagnosis.dynamic_density`): classical, excess, then both from the
+    better of the two; the member with the lowest training BIC wins, as on the HEM."""
+    fitter = base.dynamic
+    starts = _evidence_starts(ev, setup.train)
+    bounds = _profile_bounds(fp, setup, base, starts)
+    fits = {}
+    for variant in ("classical", "excess"):
+        fits[variant] = fitter.fit(variant, starts, bounds)
+    one = min(fits.values(), key=lambda f: f.cost)
+    fits["both"] = fitter.fit("both", [*starts, {
+        "time_constant": max(one.time_constant, bounds["time_constant"][0]),
+        "excess_coefficient": max(one.excess_coefficient, bounds["excess_coefficient"][0])}],
+        bounds)
+    both = [FitParameter(n, float(np.clip(getattr(fits["both"], n), *bounds[n])), *bounds[n],
+                         log=True) for n in VARIANTS["both"]]
+    if any(_at_bound(p, p.initial) for p in both):
+        del fits["both"]  # one term off at its bound: a single member, less well optimized
+    scored = []
+    for k, (variant, f) in enumerate(fits.items()):
+        st = signals(f.model(), setup.train)
+        rss = _training_stats(setup.scorer, st)[0]
+        scored.append((bic(rss, base.n, base.n_eff, base.k + len(VARIANTS[variant])), k,
+                       variant, f))
+    crit = min(x[0] for x in scored)
+    _, _, variant, best = min((x for x in scored if x[0] <= crit + COST_TIE * abs(crit)),
+                              key=lambda x: x[1])
+    names = VARIANTS[variant]
+    values = {n: getattr(best, n) for n in names}
+    params = [FitParameter(n, float(np.clip(values[n], *bounds[n])), *bounds[n], log=True)
+              for n in names]
+    return _Fitted(values, fitter.evaluations, params, f"{variant}, density refitted",
+                   len(names), best.static, best.cost)
+
+
+def _dynamic_density_rows(candidates: Sequence[Candidate], setup: _Setup,
+                          ev: EvidenceSummary | None, tick: Callable[[int], None]
+                          ) -> tuple[_Base | None, list[Candidate]]:
+    """Rate dependence on a density fitted with the dynamics, where the HEM cannot carry it.
+
+    Where the model-free evidence hints a dynamic loss (the loop grows with frequency
+    along one field path) but the refit on the parametric HEM is not accepted, the HEM's
+    static misfit may have taken the dynamic terms (issue 10's blind soft-magnetic
+    sets: half the growth predicted).  The static base is then the nonparametric
+    density on the training files (:class:`~hystctl.diagnosis.dynamic_density.
+    DynamicDensityFitter`, tau = g = 0), and ``rate_dependence`` is tested against it
+    with every gate, its refit fitting the weights together with tau and g.  Returns
+    (that base, [the row]), or (None, []) where the case does not arise.
+    """
+    rate = next((c for c in candidates if c.cause == "rate_dependence"), None)
+    if (rate is None or rate.status not in ("rejected", "failed") or ev is None
+            or "rate_dependence" not in ev.hinted):
+        return None, []
+    starts = _evidence_starts(ev, setup.train)
+    t0 = _time.perf_counter()
+    try:
+        fitter = DynamicDensityFitter(setup.train, starts[0] if starts else {})
+        static = fitter.static()
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+        return None, [Candidate("rate_dependence", "failed", "the density for the dynamic "
+                                f"refit could not be fitted: {' '.join(str(exc).split())}",
+                                static_base="nonparametric")]
+    fit, st, sh = _model_fit(NONE, {}, setup.quad, setup.scorer, setup.train, setup.hold,
+                             fitter.evaluations, _time.perf_counter() - t0,
+                             static=static.static)
+    rss, n, parts_ = _training_stats(setup.scorer, st)
+    noise_M, noise_rho, misfit = _regime(setup, fit, st)
+    k = int(math.ceil(static.effective_dof))
+    dbase = _Base("nonparametric", {}, fit, st, sh, rss, n, effective_size(parts_), k,
+                  static.cost, noise_M, noise_rho, misfit, static.static, dynamic=fitter)
+    tick(1)
+    return dbase, [_evaluate("rate_dependence", setup, dbase, ev, tick, nominated="evidence")]
+
+
 def _fit_extension(cause: str, fp: Fingerprint, setup: _Setup, base: _Base,
                    ev: EvidenceSummary | None) -> _Fitted:
     """Refit one candidate on the training files (every member of the rate family).
@@ -1572,6 +1682,8 @@ def _fit_extension(cause: str, fp: Fingerprint, setup: _Setup, base: _Base,
         return setup.cache[DENSITY_SHAPE]
     if cause != "rate_dependence":
         return _fit_one(cause, fp, setup, base, CATALOGUE[cause].extra)
+    if base.dynamic is not None:
+        return _fit_dynamic_density(fp, setup, base, ev)
     fits, errors = [], []
     starts = _evidence_starts(ev, setup.train)
     for variant, extra in RATE_FAMILY.items():
@@ -1897,12 +2009,17 @@ def diagnose(
     np_rows = _rows_on(np_base, setup, ev, tick) if np_base is not None else []
     if dens is None:
         dens, np_base, np_rows = _provisional_density(candidates, setup, ev, tick)
+    if not any(c.accepted for c in np_rows):
+        dyn_base, dyn_rows = _dynamic_density_rows(candidates, setup, ev, tick)
+        np_rows = np_rows + dyn_rows
+        if any(c.accepted for c in dyn_rows):
+            np_base = dyn_base
     best = rank(candidates, np_rows, ev)
     also: list[AlsoCause] = []
     extended = base.fit
     cause = best.cause if best is not None else NONE
     on_np = best is not None and best.static_base == "nonparametric"
-    if on_np:
+    if on_np and np_base is not None and np_base.dynamic is None:
         also.append(AlsoCause(DENSITY_SHAPE, True, f"the static base: {dens.reason}",
                               dens.gain, dens.holdout_z))
     if best is not None and len(parts(best.cause)) > 1:

@@ -1,0 +1,305 @@
+"""Dynamic loss on a nonparametric relay density, the weights and the dynamics fitted together.
+
+Why this exists (issue 10, items 2 and 4).  On loops that the parametric HEM (normal
+densities) cannot fit, a Jiles-Atherton or a measured soft-magnetic loop, a refit of
+the dynamic field on that HEM spends tau and g on the static misfit: on the
+100-200 Hz blind sets it predicted about half of the held-out loop-area growth.  The
+nonparametric density of :mod:`hystctl.diagnosis.density` fits such a static loop,
+but its relays are coarse (16 x 33 cells), and the dynamic step of
+:func:`hystctl.models.relay_kernels.dynamic_advance` switches all relays at one
+threshold at once (its error is at most one relay's jump).  On a coarse grid one
+jump is a large part of M, so the lag of those jumps, the dynamic loss itself, is
+lost: with the density fitted at the generator's own tau the loop grew 12 % where
+the data grew 27 %.  Here each cell's weight is spread evenly over ``sub x sub``
+relays inside the cell (the density is constant on a cell, as the penalty assumes):
+as many unknowns, jumps ``sub**2`` times smaller.
+
+The fit.  For fixed (tau, g) the relays see
+H_eff = H - tau dM/dt - g sgn(dM/dt) |dM/dt|^(1/2); with dM/dt taken from the
+smoothed data (:func:`smoothed_rate`), M is linear in the weights, which are then a
+non-negative least-squares fit with the second-difference penalty of
+:func:`hystctl.diagnosis.density.fit_density`.  The penalty is chosen once, by
+leave-one-loop-out cross-validation at the start values, and then held, so that the
+profile below is a smooth function.  (tau, g) minimize the *forward* training
+residual: the model run on the applied field with its own dM/dt, as every model of
+the diagnosis is scored.  One member of the rate family at a time: ``classical``
+(tau), ``excess`` (g) or ``both``; bounded minimization in log coordinates.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy import optimize, signal
+
+from hystctl.diagnosis import density as dens
+from hystctl.measurements import Experiment
+from hystctl.models.extensions import DynamicLossHEM
+from hystctl.models.nonparametric import NonparametricRelayModel, RelayWeights, relay_states
+
+#: The dynamic parameters of each member of the rate family [-].
+VARIANTS: dict[str, tuple[str, ...]] = {
+    "classical": ("time_constant",),
+    "excess": ("excess_coefficient",),
+    "both": ("time_constant", "excess_coefficient"),
+}
+#: Relays per cell along each axis: 4 x 4 made the jumps small enough that the density
+#: at the generator's tau and g reproduced the blind set's growth (26.4 % for 27.0 %)
+#: where one relay per cell gave 12 % (module docstring) [-].
+SUB_RELAYS = 4
+#: Relative tolerance of the profile's optimum in each dynamic parameter: the
+#: parameters' own intervals on such data are some 10 % wide [1].
+PROFILE_RTOL = 0.02
+#: Most forward evaluations per member of the rate family [-].
+MAX_EVALUATIONS = 40
+
+
+@dataclass(frozen=True)
+class SmearedGrid:
+    """The data grid of :func:`density.fit_density` with each cell spread over sub-relays.
+
+    Attributes
+    ----------
+    cells : RelayWeights
+        The cells' centres (the density's grid; zero weights) [A/m].
+    coercive_fields, interaction_fields : ndarray, shape (F,)
+        (H_c, H_e) of the sub-relays [A/m].
+    expand : ndarray, shape (F, R)
+        Sub-relay weight = expand @ cell weight: each column spreads its cell's
+        weight evenly over the sub-relays kept in the cell [1].
+    """
+
+    cells: RelayWeights
+    coercive_fields: np.ndarray
+    interaction_fields: np.ndarray
+    expand: np.ndarray
+
+    def relays(self, cell_weights: np.ndarray, susceptibility: float) -> RelayWeights:
+        """The sub-relay population of ``cell_weights`` [A/m] and chi [1]."""
+        return RelayWeights(self.coercive_fields, self.interaction_fields,
+                            self.expand @ np.asarray(cell_weights, dtype=float),
+                            float(susceptibility), 0.0, self.cells.initial_orientation)
+
+
+def smeared_grid(experiments: Sequence[Experiment], settings: dens.DensitySettings,
+                 sub: int = SUB_RELAYS) -> SmearedGrid:
+    """The cells of :func:`density.fit_density`'s grid for ``experiments``, ``sub`` x ``sub``
+    sub-relays each, placed at the cell's sub-centres in the grid's asinh coordinates;
+    sub-relays outside the switchable triangle H_c + |H_e| <= H_max are dropped."""
+    if sub < 1:
+        raise ValueError("sub must be >= 1")
+    cells = dens.data_cells(experiments, settings)
+    field_max, field_scale = dens.grid_range(experiments, settings)
+    top = math.asinh(field_max / field_scale)
+    du_c = top / settings.coercive_points
+    du_e = 2.0 * top / (dens.interaction_nodes(settings) - 1)
+    u_c = np.arcsinh(cells.coercive_fields / field_scale)
+    u_e = np.arcsinh(cells.interaction_fields / field_scale)
+    frac = (np.arange(sub) + 0.5) / sub - 0.5
+    a, b = np.meshgrid(frac, frac, indexing="ij")
+    hc = field_scale * np.sinh(u_c[:, None] + du_c * a.ravel()[None, :])
+    he = field_scale * np.sinh(u_e[:, None] + du_e * b.ravel()[None, :])
+    keep = (hc > 0) & (hc + np.abs(he) <= field_max * (1.0 + 1e-9))
+    cell = np.broadcast_to(np.arange(u_c.size)[:, None], hc.shape)[keep]
+    count = np.bincount(cell, minlength=u_c.size)
+    expand = np.zeros((cell.size, u_c.size))
+    expand[np.arange(cell.size), cell] = 1.0 / count[cell]
+    return SmearedGrid(cells, hc[keep], he[keep], expand)
+
+
+def smoothed_rate(e: Experiment) -> np.ndarray:
+    """dM/dt of the data [A/(m s)]: a cubic Savitzky-Golay fit over about 1 % of the
+    record (at least 7 samples), periodic where the record is a closed loop; the rate
+    of the smoothed M, so the noise does not bias the dynamic field."""
+    m = np.asarray(e.magnetization, dtype=float)
+    t = np.asarray(e.time, dtype=float)
+    window = max(7, (m.size // 100) | 1)
+    if m.size <= window:
+        return np.gradient(m, t)
+    mode = "wrap" if dens.is_closed_loop(e) else "interp"
+    return np.gradient(signal.savgol_filter(m, window, 3, mode=mode), t)
+
+
+def effective_field(e: Experiment, rate: np.ndarray, tau: float, g: float) -> np.ndarray:
+    """H_eff = H - tau dM/dt - g sgn(dM/dt) |dM/dt|^(1/2) along ``e`` [A/m]."""
+    return (np.asarray(e.field, dtype=float) - tau * rate
+            - g * np.sign(rate) * np.sqrt(np.abs(rate)))
+
+
+@dataclass(frozen=True)
+class DynamicDensity:
+    """A fitted density with its dynamic field.
+
+    Attributes
+    ----------
+    relays : RelayWeights
+        The sub-relay population [A/m].
+    time_constant : float
+        tau [s].
+    excess_coefficient : float
+        g [(A/m) (A/(m s))^(-1/2)].
+    penalty : float
+        Relative smoothness penalty (held through the profile) [1].
+    effective_dof : float
+        Effective degrees of freedom of the weights [-].
+    cost : float
+        Forward training cost: sum of squared residuals over the pooled M range [1].
+    evaluations : int
+        Forward evaluations spent [-].
+    """
+
+    relays: RelayWeights
+    time_constant: float
+    excess_coefficient: float
+    penalty: float
+    effective_dof: float
+    cost: float
+    evaluations: int
+
+    @property
+    def static(self) -> NonparametricRelayModel:
+        """The rate-independent relay model [-]."""
+        return NonparametricRelayModel(self.relays)
+
+    def model(self) -> DynamicLossHEM:
+        """The relays inside the dynamic field (tau = g = 0: the static model's loops)."""
+        return DynamicLossHEM(self.static, self.time_constant, self.excess_coefficient)
+
+
+class _Profile:
+    """Weights by NNLS at given (tau, g); the forward training cost of the result."""
+
+    def __init__(self, train: Sequence[Experiment], grid: SmearedGrid) -> None:
+        self.train = list(train)
+        self.grid = grid
+        self.rates = [smoothed_rate(e) for e in self.train]
+        self.span = float(np.ptp(np.concatenate([e.magnetization for e in self.train])))
+        self.lap = dens.smoothness_operator(grid.cells.coercive_fields,
+                                            grid.cells.interaction_fields)
+        self.ys = [np.asarray(e.magnetization, dtype=float) / self.span for e in self.train]
+        self.penalty: float | None = None
+        self.evaluations = 0
+
+    def _design(self, tau: float, g: float) -> list[np.ndarray]:
+        fine = self.grid.relays(np.zeros(self.grid.expand.shape[1]), 0.0)
+        out = []
+        for e, r in zip(self.train, self.rates, strict=True):
+            h = effective_field(e, r, tau, g)
+            states = relay_states(fine, h) @ self.grid.expand
+            out.append(np.hstack([states, h[:, None]]) / self.span)
+        return out
+
+    def weights(self, tau: float, g: float) -> tuple[np.ndarray, float, float]:
+        """(cell weights and chi, penalty, effective dof) at (tau, g)."""
+        design = self._design(tau, g)
+        a = np.vstack(design)
+        n_cells = self.grid.expand.shape[1]
+        scale = float(np.sum(a[:, :n_cells] ** 2)) / max(float(np.sum(self.lap**2)), 1e-300)
+        if self.penalty is None:
+            pens = sorted(dens.PENALTY_GRID)
+            cv = dens.cross_validate(design, self.ys, self.lap, pens, scale)
+            self.penalty = pens[dens.best_penalty(cv)]
+        lam = self.penalty * scale
+        x = dens.solve(a, np.concatenate(self.ys), self.lap, lam)
+        return x, self.penalty, dens.effective_dof(a, self.lap, lam, x)
+
+    def fit(self, tau: float, g: float) -> DynamicDensity:
+        x, pen, edf = self.weights(tau, g)
+        n_cells = self.grid.expand.shape[1]
+        relays = self.grid.relays(x[:n_cells], float(x[n_cells]))
+        model = DynamicLossHEM(NonparametricRelayModel(relays), tau, g)
+        cost = 0.0
+        for e in self.train:
+            r = (model.magnetization(e.field, e.time) - e.magnetization) / self.span
+            cost += float(r @ r)
+        self.evaluations += 1
+        return DynamicDensity(relays, tau, g, pen, edf, cost, self.evaluations)
+
+
+class DynamicDensityFitter:
+    """The density and the members of the rate family, fitted to one set of training files.
+
+    The smoothness penalty is chosen once, by leave-one-loop-out cross-validation of the
+    weights at ``penalty_at`` (the dynamics' start values), and held for the static
+    density and every member, so that they differ in the dynamics alone.
+
+    Parameters
+    ----------
+    train : sequence of Experiment
+        Timed training files.
+    penalty_at : mapping
+        (tau, g) where the penalty is chosen [SI]; a missing one is 0.
+    settings : DensitySettings or None
+        Grid and penalties; default: histories as recorded, residuals in the pooled M
+        range, as every fit of the diagnosis.
+    sub : int
+        Sub-relays per cell along each axis [-].
+    """
+
+    def __init__(self, train: Sequence[Experiment], penalty_at: Mapping[str, float],
+                 settings: dens.DensitySettings | None = None, sub: int = SUB_RELAYS) -> None:
+        settings = settings or dens.DensitySettings(history="as_recorded", weighting="pooled")
+        self.profile = _Profile(train, smeared_grid(train, settings, sub))
+        self.profile.fit(float(penalty_at.get("time_constant", 0.0)),
+                         float(penalty_at.get("excess_coefficient", 0.0)))
+
+    @property
+    def evaluations(self) -> int:
+        """Forward evaluations so far [-]."""
+        return self.profile.evaluations
+
+    def at(self, time_constant: float, excess_coefficient: float) -> DynamicDensity:
+        """The weights refitted at fixed tau [s] and g [(A/m) (A/(m s))^(-1/2)]."""
+        return self.profile.fit(float(time_constant), float(excess_coefficient))
+
+    def static(self) -> DynamicDensity:
+        """The density at tau = g = 0 (the static base of the members) [-]."""
+        return self.at(0.0, 0.0)
+
+    def fit(self, variant: str, starts: Sequence[Mapping[str, float]],
+            bounds: Mapping[str, tuple[float, float]]) -> DynamicDensity:
+        """The member ``variant`` (:data:`VARIANTS`) at its lowest forward training cost.
+
+        ``starts`` are start values [SI] (those missing one of the variant's parameters
+        are skipped; none: the middle of the bounds in log); ``bounds`` the (lower,
+        upper) of each parameter, both > 0 [SI].  One parameter: bounded Brent
+        minimization of log(p); two: bounded Nelder-Mead from the best start.
+        """
+        if variant not in VARIANTS:
+            raise ValueError(f"variant {variant!r}; use one of {', '.join(VARIANTS)}")
+        names = VARIANTS[variant]
+        lo = np.array([math.log(bounds[n][0]) for n in names])
+        hi = np.array([math.log(bounds[n][1]) for n in names])
+        if not np.all(lo < hi):
+            raise ValueError(f"bounds of {variant}: need 0 < lower < upper")
+        zs = [np.clip([math.log(st[n]) for n in names], lo, hi) for st in starts
+              if all(st.get(n, 0.0) > 0 for n in names)] or [0.5 * (lo + hi)]
+        fits: dict[bytes, DynamicDensity] = {}
+
+        def at(z) -> DynamicDensity:
+            z = np.clip(np.asarray(z, dtype=float), lo, hi)
+            key = z.tobytes()
+            if key not in fits:
+                v = dict(zip(names, np.exp(z), strict=True))
+                fits[key] = self.profile.fit(v.get("time_constant", 0.0),
+                                             v.get("excess_coefficient", 0.0))
+            return fits[key]
+
+        tol = math.log1p(PROFILE_RTOL)
+        if len(names) == 1:
+            res = optimize.minimize_scalar(lambda u: at([u]).cost, bounds=(lo[0], hi[0]),
+                                           method="bounded",
+                                           options={"xatol": tol, "maxiter": MAX_EVALUATIONS})
+            found = at([res.x])
+        else:
+            z0 = min(zs, key=lambda z: at(z).cost)
+            res = optimize.minimize(lambda z: at(z).cost, z0, method="Nelder-Mead",
+                                    bounds=list(zip(lo, hi, strict=True)),
+                                    options={"xatol": tol, "fatol": 0.0,
+                                             "maxfev": MAX_EVALUATIONS})
+            found = at(res.x)
+        best = min([found, *(at(z) for z in zs)], key=lambda f: f.cost)
+        return replace(best, evaluations=self.profile.evaluations)

@@ -1,0 +1,133 @@
+"""The joint density + dynamic-loss fit (hystctl.diagnosis.dynamic_density).
+
+Data: the issue-10 blind generator (Jiles-Atherton + Bertotti dynamic field,
+:mod:`hystctl.diagnosis.generators.multifrequency`), a hysteresis family the
+diagnosis does not fit, at a silicon-steel scale.  The references are the data's own
+loop areas (model-free) and the generator's noise level, never a value of our fit.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hystctl.diagnosis import density as dens
+from hystctl.diagnosis.dynamic_density import (
+    DynamicDensityFitter,
+    effective_field,
+    smeared_grid,
+    smoothed_rate,
+)
+from hystctl.diagnosis.evidence import cycle_energy
+from hystctl.diagnosis.generators.multifrequency import MultiFrequencySpec, generate
+
+SETTINGS = dens.DensitySettings(history="as_recorded", weighting="pooled")
+
+
+@pytest.fixture(scope="module")
+def steel():
+    """Three loops at 100-200 Hz, silicon-steel scale (pinning 40-60 A/m, M_s 1.2-1.6e6)."""
+    ds = generate(MultiFrequencySpec(effect="rate_dependence", seed=2,
+                                     coercive_range=(40.0, 60.0),
+                                     saturation_range=(1.2e6, 1.6e6)))
+    exps = sorted(ds.experiments, key=lambda e: e.frequency)
+    return ds, exps[:2], exps[2]
+
+
+def test_one_sub_relay_per_cell_is_the_density_grid(steel) -> None:
+    _, train, _ = steel
+    g = smeared_grid(train, SETTINGS, sub=1)
+    cells = dens.data_cells(train, SETTINGS)
+    # the same positions, through asinh and back (round-off only)
+    np.testing.assert_allclose(g.coercive_fields, cells.coercive_fields, rtol=1e-12)
+    np.testing.assert_allclose(g.interaction_fields, cells.interaction_fields, rtol=1e-12,
+                               atol=1e-12 * float(np.max(np.abs(cells.interaction_fields))))
+    np.testing.assert_array_equal(g.expand, np.eye(cells.coercive_fields.size))
+
+
+def test_sub_relays_conserve_each_cells_weight_and_can_switch(steel) -> None:
+    _, train, _ = steel
+    g = smeared_grid(train, SETTINGS, sub=4)
+    np.testing.assert_allclose(g.expand.sum(axis=0), 1.0, rtol=1e-12)  # no weight lost
+    assert np.all((g.expand > 0).sum(axis=1) == 1)  # each sub-relay in one cell
+    h_max = max(float(np.max(np.abs(e.field))) for e in train)
+    assert np.all(g.coercive_fields > 0)
+    assert np.all(g.coercive_fields + np.abs(g.interaction_fields) <= h_max * (1 + 1e-9))
+    assert g.coercive_fields.size > 8 * g.expand.shape[1]  # most of the 16 are kept
+
+
+def test_smoothed_rate_follows_the_true_rate_through_the_noise() -> None:
+    """A closed loop M = M_s sin(2 pi f t) with 0.3 % noise (the generator's level): the
+    raw rate's error is about half the signal; the smoothed one has under a third of the
+    raw error and no bias: its regression on the exact 2 pi f M_s cos(2 pi f t) has slope
+    1 within 2 % (the Savitzky-Golay bias at 11 of the 500 samples a cycle is about
+    0.5 %; the noise's share of the slope about 1 %)."""
+    from hystctl.measurements import Experiment
+
+    f, n = 150.0, 1000
+    t = np.arange(n + 1) / (500 * f)
+    m_s = 1e6
+    m = m_s * np.sin(2 * np.pi * f * t) + np.random.default_rng(0).normal(0, 0.003 * 2 * m_s,
+                                                                         n + 1)
+    h = 100.0 * np.cos(2 * np.pi * f * t)  # starts and ends at its maximum: a closed loop
+    e = Experiment(name="sine.csv", field=h, magnetization=m, time=t)
+    exact = 2 * np.pi * f * m_s * np.cos(2 * np.pi * f * t)
+    scale = float(np.sqrt(np.mean(exact**2)))
+    raw = float(np.sqrt(np.mean((np.gradient(m, t) - exact) ** 2))) / scale
+    smooth = float(np.sqrt(np.mean((smoothed_rate(e) - exact) ** 2))) / scale
+    r = smoothed_rate(e)
+    assert smooth < raw / 3
+    assert float(r @ exact / (exact @ exact)) == pytest.approx(1.0, abs=0.02)
+    np.testing.assert_allclose(effective_field(e, exact, 1e-8, 0.0), h - 1e-8 * exact)
+
+
+@pytest.mark.slow
+def test_density_with_dynamics_predicts_the_held_out_loop_area(steel) -> None:
+    """The blind case of issue 10: fitted at the two lower frequencies, the classical
+    member must predict the growth of the loop area to the highest frequency within the
+    data's own growth x (1 +- 15 %), and its held-out RMSE must come down to the noise
+    (the generator's 0.3 % of the range; 2x allows for the model-form error)."""
+    ds, train, held = steel
+    fitter = DynamicDensityFitter(train, {"time_constant": 1e-8})
+    static = fitter.static()
+    fit = fitter.fit("classical", [{"time_constant": 1e-8}],
+                     {"time_constant": (1e-10, 1e-6)})
+    assert fit.cost < static.cost
+    w = lambda m, e: cycle_energy(e.field, m)  # noqa: E731
+    data = w(held.magnetization, held) / w(train[0].magnetization, train[0]) - 1.0
+    model = fit.model()
+    grown = (w(model.magnetization(held.field, held.time), held)
+             / w(model.magnetization(train[0].field, train[0].time), train[0]) - 1.0)
+    assert grown == pytest.approx(data, rel=0.15), (grown, data)
+    span = float(np.ptp(np.concatenate([e.magnetization for e in (*train, held)])))
+    rmse = float(np.sqrt(np.mean((model.magnetization(held.field, held.time)
+                                  - held.magnetization) ** 2))) / span
+    assert rmse < 2 * 0.003
+    # the static density misses the dynamic loss: several times the noise on that loop
+    s_rmse = float(np.sqrt(np.mean((static.model().magnetization(held.field, held.time)
+                                    - held.magnetization) ** 2))) / span
+    assert s_rmse > 3 * rmse
+
+
+@pytest.mark.slow
+def test_coarse_relays_lose_the_dynamic_loss(steel) -> None:
+    """Why the cells are spread (module docstring): at the same tau, one relay per cell
+    grows the loop by much less than 4 x 4 sub-relays do."""
+    _, train, held = steel
+    grown = {}
+    for sub in (1, 4):
+        fitter = DynamicDensityFitter(train, {"time_constant": 2e-8}, sub=sub)
+        model = fitter.at(2e-8, 0.0).model()
+        grown[sub] = (cycle_energy(held.field, model.magnetization(held.field, held.time))
+                      / cycle_energy(train[0].field, model.magnetization(train[0].field,
+                                                                         train[0].time)) - 1)
+    assert grown[1] < 0.75 * grown[4], grown
+
+
+def test_bad_variant_and_bounds_are_refused(steel) -> None:
+    _, train, _ = steel
+    fitter = DynamicDensityFitter(train[:2], {})
+    with pytest.raises(ValueError, match="variant"):
+        fitter.fit("quadratic", [], {})
+    with pytest.raises(ValueError, match="lower < upper"):
+        fitter.fit("classical", [], {"time_constant": (1e-6, 1e-8)})
