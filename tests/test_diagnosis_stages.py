@@ -289,3 +289,90 @@ def test_offset_on_a_jiles_atherton_loop_needs_the_symmetric_density() -> None:
     # the refit ends 22 % short (-3702 A/m, the same under OPENBLAS_CORETYPE=Prescott
     # and data perturbed by 1e-12): the density's relays keep the rest; 30 % allows it
     assert row.values["offset"] == pytest.approx(data.strength["offset"], rel=0.3)
+
+
+@pytest.mark.slow  # a whole diagnosis of a JA set with the joint thermal refit (90 s)
+def test_creep_on_a_jiles_atherton_loop_is_found_on_a_density_refitted_with_it() -> None:
+    # JA thermal seed 1000 (the sweep's set; creep toward the anhysteretic in the holds,
+    # a model the diagnosis does not fit): the ThermalHEM refit is rejected; on a density
+    # refitted with kT/V the creep is accepted (on the CLI's 7-file set of the same seed:
+    # held-out -13 %, z = 6.4, fingerprint 67.6 -> 29.9).  Was `none`.
+    from hystctl.diagnosis import sweep
+
+    r = diagnose(ja_generate(sweep.effect_spec("thermal_relaxation", 0, generator="ja"))
+                 .experiments)
+    assert r.cause == "thermal_relaxation", r.evidence
+    assert r.static_base == "nonparametric"
+    row = next(c for c in r.candidates if c.cause == "thermal_relaxation" and c.accepted)
+    assert "density refitted" in row.variant
+
+
+@pytest.mark.slow  # a whole diagnosis of a HEM set (35 s)
+def test_creep_that_softens_the_loop_is_not_read_as_a_lognormal_density() -> None:
+    # HEM thermal seed 1004 (the sweep's set): the lognormal refit gains 3 % held out
+    # (z = 3.4) but keeps the hold drift (thermal fingerprint 11.4); it was named
+    # lognormal_coercivity, a confusion.  The hold_drift gate rejects it, and the creep
+    # is found on the density refitted with kT/V (the sweep of 2026-12-17).
+    from hystctl.diagnosis import sweep
+
+    r = diagnose(generate(sweep.effect_spec("thermal_relaxation", 4)).experiments)
+    assert r.cause == "thermal_relaxation", r.evidence
+    row = next(c for c in r.candidates if c.cause == "lognormal_coercivity")
+    assert "hold_drift" in [g.name for g in row.gates if not g.passed]
+
+
+def _row(cause: str, status: str, fingerprint: float | None = None, explains=()):
+    c = engine.Candidate(cause, status, "alone: fine", fingerprint=fingerprint)
+    c.explains = list(explains)
+    return c
+
+
+def test_a_static_cause_is_not_named_while_a_hold_drift_stays() -> None:
+    """A rate-independent density cannot drift at a held field: with the hold-drift
+    fingerprint at or above the floor (4.0) and not removed by its refit, an accepted
+    lognormal or general density is rejected by the ``hold_drift`` gate; where the refit
+    removes it (``explains``), or the drift is under the floor, it stays accepted.
+    (The case: HEM thermal seed 1004, creep 11.4, read as lognormal before.)"""
+    s = DiagnosisSettings()
+    rows = [_row("thermal_relaxation", "rejected", 11.4), _row("lognormal_coercivity",
+            "accepted"), _row(DENSITY_SHAPE, "accepted", explains=["thermal_relaxation"]),
+            _row("sensor_delay", "accepted")]
+    engine._static_leaves_drift(rows, s)  # noqa: SLF001 - the stage itself
+    assert [r.status for r in rows] == ["rejected", "rejected", "accepted", "accepted"]
+    assert rows[1].gates[-1].name == "hold_drift" and "11.4" in rows[1].reason
+    weak = [_row("thermal_relaxation", "rejected", 3.9), _row("lognormal_coercivity",
+            "accepted")]
+    engine._static_leaves_drift(weak, s)  # noqa: SLF001
+    assert weak[1].accepted
+    untested = [_row("thermal_relaxation", "untestable", None),
+                _row("lognormal_coercivity", "accepted")]
+    engine._static_leaves_drift(untested, s)  # noqa: SLF001
+    assert untested[1].accepted
+
+
+def test_the_joint_density_refits_run_only_where_the_hem_cannot(monkeypatch) -> None:
+    """``_joint_density_rows`` runs for a cause the evidence hints (a dynamic loss, a
+    creep) whose HEM row is rejected or failed, never where that row is accepted,
+    untestable or not hinted (each costs 20-90 s)."""
+    class Ev:
+        hinted = ("rate_dependence", "thermal_relaxation")
+        rate_groups = ()
+
+    def boom(*a, **k):
+        raise AssertionError("must not fit")
+
+    monkeypatch.setattr(engine, "DynamicDensityFitter", boom)
+    monkeypatch.setattr(engine, "ThermalDensityFitter", boom)
+    for cause in engine.JOINT_DENSITY:
+        for status, ev in (("accepted", Ev()), ("untestable", Ev()), ("not nominated", Ev()),
+                           ("rejected", None)):
+            got = engine._joint_density_rows(  # noqa: SLF001
+                [_row(cause, status)], None, ev, lambda n=1: None)
+            assert got == []
+        with pytest.raises(AssertionError, match="must not fit"):
+            engine._joint_density_rows(  # noqa: SLF001
+                [_row(cause, "rejected")], _Train(), Ev(), lambda n=1: None)
+
+
+class _Train:
+    train = ()

@@ -131,3 +131,69 @@ def test_bad_variant_and_bounds_are_refused(steel) -> None:
         fitter.fit("quadratic", [], {})
     with pytest.raises(ValueError, match="lower < upper"):
         fitter.fit("classical", [], {"time_constant": (1e-6, 1e-8)})
+
+
+# --------------------------------------------------------------------------------------
+# thermal relaxation on free relays (hystctl.models.thermal.ThermalRelays)
+# --------------------------------------------------------------------------------------
+def _hold_history():
+    """A major loop of the paper's Terfenol-D, then a 2 s hold near the steep part [A/m], [s]."""
+    t = np.linspace(0.0, 1.0, 400)
+    h = 8e4 * np.sin(2 * np.pi * t)
+    th = 1.0 + np.geomspace(1e-4, 2.0, 200)
+    return np.concatenate([h, np.full(200, 1.5e4)]), np.concatenate([t, th])
+
+
+def test_thermal_relays_equal_thermal_hem_on_its_own_relays() -> None:
+    """The free-weight kernel against ThermalHEM (an independent assembly of the same (6)):
+    the HEM's relays, its slope, offset and jump scale as weights, and eta kT/V for
+    kT/V (the rates depend on the product only, module docstring), to round-off."""
+    from hystctl.models.nonparametric import RelayWeights
+    from hystctl.models.parameters import HEMParameters, QuadratureSettings
+    from hystctl.models.thermal import ThermalHEM, ThermalParameters, ThermalRelays
+
+    params = HEMParameters()
+    hem = ThermalHEM(params, QuadratureSettings(16, 16, 8, 4.0), ThermalParameters(2e3, 1e-9))
+    w = RelayWeights(hem.relay_coercive_fields, hem.relay_interaction_fields,
+                     hem.jump_scale * hem.relay_weights, hem.slope, hem.offset, "demagnetized")
+    free = ThermalRelays(w, ThermalParameters(params.reciprocal_slope * 2e3, 1e-9))
+    h, t = _hold_history()
+    ref = hem.magnetization(h, t)
+    np.testing.assert_allclose(free.magnetization(h, t), ref, rtol=0,
+                               atol=1e-10 * float(np.ptp(ref)))
+    assert abs(ref[-1] - ref[400]) > 1e-4 * float(np.ptp(ref))  # it does creep in the hold
+
+
+def test_population_design_is_the_thermal_model_linear_in_the_weights() -> None:
+    """For fixed kT/V, M = chi H + sum_j W_j column_j exactly: the design's columns times
+    random weights equal the compiled model run with those weights (the reason the
+    weights are a linear fit at each kT/V)."""
+    from hystctl.models.base import time_steps
+    from hystctl.models.nonparametric import RelayWeights, initial_orientation
+    from hystctl.models.thermal import ThermalParameters, ThermalRelays, population_design
+
+    rng = np.random.default_rng(3)
+    cells = RelayWeights(np.geomspace(2e2, 3e4, 12), rng.uniform(-3e4, 3e4, 12), np.zeros(12),
+                         0.0, 0.0, "demagnetized")
+    sub = np.repeat(np.arange(12), 3)
+    fine = RelayWeights(cells.coercive_fields[sub] * rng.uniform(0.9, 1.1, 36),
+                        cells.interaction_fields[sub], np.zeros(36), 0.0, 0.0, "demagnetized")
+    share = np.full(36, 1.0 / 3.0)
+    h, t = _hold_history()
+    x0 = 0.5 * (initial_orientation(fine, float(h[0])) + 1.0)
+    cols = np.zeros((h.size, 12))
+    population_design(fine.coercive_fields, fine.interaction_fields, sub, share, x0, h,
+                      np.ascontiguousarray(time_steps(h.size, t)), 1.0, 5e5, 1e-9, cols)
+    weights, chi = rng.uniform(0, 1e4, 12), 3.0
+    model = ThermalRelays(RelayWeights(fine.coercive_fields, fine.interaction_fields,
+                                       weights[sub] / 3.0, chi, 0.0, "demagnetized"),
+                          ThermalParameters(5e5, 1e-9))
+    np.testing.assert_allclose(cols @ weights + chi * h, model.magnetization(h, t),
+                               rtol=0, atol=1e-9 * float(np.sum(weights)))
+
+
+def test_aggregate_is_the_product_with_expand(steel) -> None:
+    _, train, _ = steel
+    g = smeared_grid(train, SETTINGS, sub=4)
+    states = np.random.default_rng(1).choice([-1.0, 1.0], size=(50, g.expand.shape[0]))
+    np.testing.assert_allclose(g.aggregate(states), states @ g.expand, rtol=0, atol=1e-12)

@@ -763,7 +763,8 @@ def build_model(
     if "thermal_relaxation" in ps:
         from hystctl.diagnosis.thermal import build_thermal
 
-        model = build_thermal(params, quadrature, values)
+        model = build_thermal(params, quadrature, values,
+                              model if isinstance(model, NonparametricRelayModel) else None)
     elif "rate_dependence" in ps:
         model = DynamicLossHEM(model, values.get("time_constant", 0.0),
                                values.get("excess_coefficient", 0.0))

@@ -36,9 +36,17 @@ import numpy as np
 from scipy import optimize, signal
 
 from hystctl.diagnosis import density as dens
+from hystctl.diagnosis.thermal import ATTEMPT_TIME
 from hystctl.measurements import Experiment
+from hystctl.models.base import HysteresisModel, time_steps
 from hystctl.models.extensions import DynamicLossHEM
-from hystctl.models.nonparametric import NonparametricRelayModel, RelayWeights, relay_states
+from hystctl.models.nonparametric import (
+    NonparametricRelayModel,
+    RelayWeights,
+    initial_orientation,
+)
+from hystctl.models.relay_kernels import cell_states
+from hystctl.models.thermal import ThermalParameters, ThermalRelays, population_design
 
 #: The dynamic parameters of each member of the rate family [-].
 VARIANTS: dict[str, tuple[str, ...]] = {
@@ -76,6 +84,30 @@ class SmearedGrid:
     coercive_fields: np.ndarray
     interaction_fields: np.ndarray
     expand: np.ndarray
+
+    def columns(self, field: np.ndarray) -> np.ndarray:
+        """Each cell's share-weighted sum of its relays' orientations along ``field``
+        [A/m], shape (n, R), from the initial orientation at ``field[0]`` [1]."""
+        h = np.ascontiguousarray(field, dtype=float)
+        fine = self.relays(np.zeros(self.expand.shape[1]), 0.0)
+        cell = np.argmax(self.expand, axis=1)
+        out = np.zeros((h.size, self.expand.shape[1]))
+        cell_states(np.ascontiguousarray(fine.up_thresholds, dtype=float),
+                    np.ascontiguousarray(fine.down_thresholds, dtype=float), cell,
+                    np.ascontiguousarray(self.expand[np.arange(cell.size), cell]),
+                    initial_orientation(fine, float(h[0])), h, out)
+        return out
+
+    def aggregate(self, states: np.ndarray) -> np.ndarray:
+        """``states @ expand`` for sub-relay columns (n, F): each cell's share-weighted sum,
+        by one pass over the sub-relays (they are stored cell by cell) instead of a dense
+        product with ``expand`` (n F R operations) [1]."""
+        cell = np.argmax(self.expand, axis=1)
+        share = self.expand[np.arange(cell.size), cell]
+        starts = np.flatnonzero(np.r_[True, cell[1:] != cell[:-1]])
+        out = np.zeros((states.shape[0], self.expand.shape[1]))
+        out[:, cell[starts]] = np.add.reduceat(states * share, starts, axis=1)
+        return out
 
     def relays(self, cell_weights: np.ndarray, susceptibility: float) -> RelayWeights:
         """The sub-relay population of ``cell_weights`` [A/m] and chi [1]."""
@@ -183,18 +215,18 @@ class _Profile:
         self.penalty: float | None = None
         self.evaluations = 0
 
-    def _design(self, tau: float, g: float) -> list[np.ndarray]:
-        fine = self.grid.relays(np.zeros(self.grid.expand.shape[1]), 0.0)
+    def _design(self, *p: float) -> list[np.ndarray]:
+        tau, g = p
         out = []
         for e, r in zip(self.train, self.rates, strict=True):
             h = effective_field(e, r, tau, g)
-            states = relay_states(fine, h) @ self.grid.expand
+            states = self.grid.columns(h)
             out.append(np.hstack([states, h[:, None]]) / self.span)
         return out
 
-    def weights(self, tau: float, g: float) -> tuple[np.ndarray, float, float]:
-        """(cell weights and chi, penalty, effective dof) at (tau, g)."""
-        design = self._design(tau, g)
+    def weights(self, *p: float) -> tuple[np.ndarray, float, float]:
+        """(cell weights and chi, penalty, effective dof) at the dynamics ``p``."""
+        design = self._design(*p)
         a = np.vstack(design)
         n_cells = self.grid.expand.shape[1]
         scale = float(np.sum(a[:, :n_cells] ** 2)) / max(float(np.sum(self.lap**2)), 1e-300)
@@ -206,16 +238,24 @@ class _Profile:
         x = dens.solve(a, np.concatenate(self.ys), self.lap, lam)
         return x, self.penalty, dens.effective_dof(a, self.lap, lam, x)
 
-    def fit(self, tau: float, g: float) -> DynamicDensity:
-        x, pen, edf = self.weights(tau, g)
+    def _fitted(self, p: tuple[float, ...]) -> tuple[RelayWeights, float, float, float]:
+        """(relays, penalty, effective dof, forward training cost) at the dynamics ``p``."""
+        x, pen, edf = self.weights(*p)
         n_cells = self.grid.expand.shape[1]
         relays = self.grid.relays(x[:n_cells], float(x[n_cells]))
-        model = DynamicLossHEM(NonparametricRelayModel(relays), tau, g)
+        model = self._forward(relays, p)
         cost = 0.0
         for e in self.train:
             r = (model.magnetization(e.field, e.time) - e.magnetization) / self.span
             cost += float(r @ r)
         self.evaluations += 1
+        return relays, pen, edf, cost
+
+    def _forward(self, relays: RelayWeights, p: tuple[float, ...]):
+        return DynamicLossHEM(NonparametricRelayModel(relays), *p)
+
+    def fit(self, tau: float, g: float) -> DynamicDensity:
+        relays, pen, edf, cost = self._fitted((tau, g))
         return DynamicDensity(relays, tau, g, pen, edf, cost, self.evaluations)
 
 
@@ -302,4 +342,132 @@ class DynamicDensityFitter:
                                              "maxfev": MAX_EVALUATIONS})
             found = at(res.x)
         best = min([found, *(at(z) for z in zs)], key=lambda f: f.cost)
+        return replace(best, evaluations=self.profile.evaluations)
+
+
+# --------------------------------------------------------------------------------------
+# Thermal relaxation on the density: the same profile, kT/V for (tau, g)
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ThermalDensity:
+    """A fitted density with the thermally activated kernel (5)-(6).
+
+    Attributes
+    ----------
+    relays : RelayWeights
+        The sub-relay population [A/m].
+    thermal_energy_density : float
+        eta kT/V with eta = 1 (:class:`~hystctl.models.thermal.ThermalRelays`) [A^2/m^2].
+    penalty, effective_dof, cost, evaluations
+        As :class:`DynamicDensity`.
+    """
+
+    relays: RelayWeights
+    thermal_energy_density: float
+    penalty: float
+    effective_dof: float
+    cost: float
+    evaluations: int
+
+    @property
+    def static(self) -> NonparametricRelayModel:
+        """The rate-independent relay model [-]."""
+        return NonparametricRelayModel(self.relays)
+
+    def model(self) -> HysteresisModel:
+        """The relays with the thermal kernel (kT/V = 0: the static relays)."""
+        if self.thermal_energy_density <= 0:
+            return self.static
+        return ThermalRelays(self.relays, ThermalParameters(self.thermal_energy_density,
+                                                            ATTEMPT_TIME))
+
+
+class _ThermalProfile(_Profile):
+    """For fixed kT/V the populations x_r(t) depend on the field history alone, so M is
+    linear in the weights *exactly* (no rate taken from the data): the columns are the
+    cells' mean 2 x_r - 1 (:func:`~hystctl.models.thermal.population_design`)."""
+
+    def __init__(self, train: Sequence[Experiment], grid: SmearedGrid) -> None:
+        super().__init__(train, grid)
+        self.cell = np.ascontiguousarray(np.argmax(grid.expand, axis=1))
+        self.share = np.ascontiguousarray(grid.expand[np.arange(self.cell.size), self.cell])
+        self.fine = grid.relays(np.zeros(grid.expand.shape[1]), 0.0)
+        self.dts = [np.ascontiguousarray(time_steps(len(e), e.time)) for e in self.train]
+
+    def _design(self, *p: float) -> list[np.ndarray]:
+        (kt,) = p
+        out = []
+        for e, dts in zip(self.train, self.dts, strict=True):
+            h = np.ascontiguousarray(e.field, dtype=float)
+            if kt <= 0:
+                cols = self.grid.columns(h)
+            else:
+                x = 0.5 * (initial_orientation(self.fine, float(h[0])) + 1.0)
+                cols = np.zeros((h.size, self.grid.expand.shape[1]))
+                population_design(self.fine.coercive_fields, self.fine.interaction_fields,
+                                  self.cell, self.share, x, h, dts, 1.0, kt, ATTEMPT_TIME,
+                                  cols)
+            out.append(np.hstack([cols, h[:, None]]) / self.span)
+        return out
+
+    def _forward(self, relays: RelayWeights, p: tuple[float, ...]):
+        return ThermalDensity(relays, p[0], 0.0, 0.0, 0.0, 0).model()
+
+    def fit(self, kt: float) -> ThermalDensity:  # type: ignore[override]
+        relays, pen, edf, cost = self._fitted((kt,))
+        return ThermalDensity(relays, kt, pen, edf, cost, self.evaluations)
+
+
+class ThermalDensityFitter:
+    """The density and kT/V of the thermal kernel, fitted to one set of training files.
+
+    The penalty is chosen once, by leave-one-loop-out cross-validation of the static
+    density (kT/V = 0), and held.  kT/V: the best of a log grid over the bounds (the
+    creep is not monotonic in kT/V: too cold, nothing crosses a barrier; too hot, all
+    is at equilibrium within a sample), then bounded Brent in log(kT/V) between that
+    point's neighbours.
+
+    Parameters
+    ----------
+    train : sequence of Experiment
+        Timed training files (with holds, for the creep to be seen).
+    settings : DensitySettings or None
+        As :class:`DynamicDensityFitter`.
+    sub : int
+        Sub-relays per cell along each axis [-].
+    """
+
+    def __init__(self, train: Sequence[Experiment],
+                 settings: dens.DensitySettings | None = None, sub: int = SUB_RELAYS) -> None:
+        settings = settings or dens.DensitySettings(history="as_recorded", weighting="pooled")
+        self.profile = _ThermalProfile(train, smeared_grid(train, settings, sub))
+        self._static = self.profile.fit(0.0)
+
+    @property
+    def evaluations(self) -> int:
+        """Forward evaluations so far [-]."""
+        return self.profile.evaluations
+
+    def static(self) -> ThermalDensity:
+        """The density at kT/V = 0 (the static base) [-]."""
+        return self._static
+
+    def at(self, thermal_energy_density: float) -> ThermalDensity:
+        """The weights refitted at fixed eta kT/V [A^2/m^2]."""
+        return self.profile.fit(float(thermal_energy_density))
+
+    def fit(self, bounds: tuple[float, float], points: int = 9) -> ThermalDensity:
+        """kT/V in ``bounds`` (both > 0) [A^2/m^2] at its lowest forward training cost."""
+        lo, hi = (math.log(b) for b in bounds)
+        if not lo < hi:
+            raise ValueError("thermal bounds: need 0 < lower < upper")
+        grid = np.linspace(lo, hi, points)
+        fits = {float(u): self.at(math.exp(u)) for u in grid}
+        k = int(np.argmin([fits[float(u)].cost for u in grid]))
+        a, b = grid[max(k - 1, 0)], grid[min(k + 1, points - 1)]
+        res = optimize.minimize_scalar(lambda u: self.at(math.exp(u)).cost, bounds=(a, b),
+                                       method="bounded",
+                                       options={"xatol": math.log1p(PROFILE_RTOL),
+                                                "maxiter": MAX_EVALUATIONS})
+        best = min([self.at(math.exp(res.x)), *fits.values()], key=lambda f: f.cost)
         return replace(best, evaluations=self.profile.evaluations)

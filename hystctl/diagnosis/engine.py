@@ -92,7 +92,11 @@ from hystctl.diagnosis.catalogue import (
     static_structure,
 )
 from hystctl.diagnosis.density import DensitySettings, fit_density
-from hystctl.diagnosis.dynamic_density import VARIANTS, DynamicDensityFitter
+from hystctl.diagnosis.dynamic_density import (
+    VARIANTS,
+    DynamicDensityFitter,
+    ThermalDensityFitter,
+)
 from hystctl.diagnosis.evidence import EvidenceSummary
 from hystctl.diagnosis.static import StaticValidation, static_validation
 from hystctl.diagnosis.statistics import (
@@ -857,9 +861,9 @@ class _Base:
     misfit: bool
     static: HysteresisModel | None = None  # the relay model extended (nonparametric only)
     res: object = None  # the parametric FitResult
-    #: the joint density + dynamic-loss fitter of a base built by :func:`_dynamic_density_rows`
-    #: (its rate-dependence refit fits the weights with the dynamics)
-    dynamic: DynamicDensityFitter | None = None
+    #: the joint density fitter of a base built by :func:`_joint_density_rows` (its
+    #: rate-dependence or thermal refit fits the weights with the dynamics)
+    dynamic: DynamicDensityFitter | ThermalDensityFitter | None = None
 
 
 _MAX_NESTED_DIAGNOSES = 1
@@ -1438,6 +1442,35 @@ def _mark_explains(candidates: Sequence[Candidate], settings: DiagnosisSettings)
                 c.explains.append(other)
 
 
+#: Fingerprints that only a time-dependent model can remove: the drift at a held field.
+HOLD_DRIFT = "thermal_relaxation"
+
+
+def _static_leaves_drift(candidates: Sequence[Candidate], settings: DiagnosisSettings) -> None:
+    """Stage 4b: a static cause is not the answer while a hold drift stays unexplained.
+
+    A rate-independent density (``lognormal_coercivity``, ``density_shape``) cannot
+    move M while the field is held, so where the hold-drift fingerprint is at or above
+    ``fingerprint_floor`` on the base and is not gone after the static refit
+    (:func:`_mark_explains`), the static cause may fit the loops better but it is not
+    what the data show: the accepted row is rejected with a ``hold_drift`` gate.  (A
+    thermal set whose creep also softens the loop otherwise reads as a lognormal one.)
+    """
+    drift = next((c for c in candidates if c.cause == HOLD_DRIFT
+                  and c.status not in ("not nominated", "failed", "untestable", "not tested")
+                  and c.static_base == "parametric" and c.fingerprint is not None), None)
+    if drift is None or not drift.fingerprint >= settings.fingerprint_floor:
+        return
+    for c in candidates:
+        if c.accepted and c.cause in STATIC_CAUSES and HOLD_DRIFT not in c.explains:
+            gate = Gate("hold_drift", False,
+                        f"the hold drift ({HOLD_DRIFT} fingerprint {drift.fingerprint:.1f}) "
+                        "stays: a static density cannot drift at a held field")
+            c.gates = (*c.gates, gate)
+            c.status = "rejected"
+            c.reason = f"{gate.detail}; alone: {c.reason}"
+
+
 def _backed(c: Candidate, ev: EvidenceSummary | None) -> bool:
     """Is an accepted candidate backed by the model-free evidence (hinted, gates passed)?"""
     return bool(ev is not None and any(p in ev.hinted for p in parts(c.cause))
@@ -1628,43 +1661,72 @@ def _fit_dynamic_density(fp: Fingerprint, setup: _Setup, base: _Base,
                    len(names), best.static, best.cost)
 
 
-def _dynamic_density_rows(candidates: Sequence[Candidate], setup: _Setup,
-                          ev: EvidenceSummary | None, tick: Callable[[int], None]
-                          ) -> tuple[_Base | None, list[Candidate]]:
-    """Rate dependence on a density fitted with the dynamics, where the HEM cannot carry it.
+def _fit_thermal_density(setup: _Setup, base: _Base) -> _Fitted:
+    """kT/V on the density of ``base``, the weights refitted with it
+    (:class:`~hystctl.diagnosis.dynamic_density.ThermalDensityFitter`)."""
+    from hystctl.diagnosis.thermal import NAME, thermal_parameters
+
+    fitter = base.dynamic
+    b = thermal_parameters(setup.train, {}, base.static)[NAME]
+    best = fitter.fit((b.lower, b.upper))
+    kt = float(np.clip(best.thermal_energy_density, b.lower, b.upper))
+    return _Fitted({NAME: kt}, fitter.evaluations,
+                   [FitParameter(NAME, kt, b.lower, b.upper, log=True)], "density refitted",
+                   1, best.static, best.cost)
+
+
+#: Causes refitted together with the density where the parametric HEM cannot carry them
+#: (:func:`_joint_density_rows`).
+JOINT_DENSITY = ("rate_dependence", "thermal_relaxation")
+
+
+def _joint_density_rows(candidates: Sequence[Candidate], setup: _Setup,
+                        ev: EvidenceSummary | None, tick: Callable[[int], None]
+                        ) -> list[tuple[_Base, Candidate]]:
+    """Rate dependence or thermal relaxation on a density fitted with it, where the HEM
+    cannot carry the effect.
 
     Where the model-free evidence hints a dynamic loss (the loop grows with frequency
-    along one field path) but the refit on the parametric HEM is not accepted, the HEM's
-    static misfit may have taken the dynamic terms (issue 10's blind soft-magnetic
-    sets: half the growth predicted).  The static base is then the nonparametric
-    density on the training files (:class:`~hystctl.diagnosis.dynamic_density.
-    DynamicDensityFitter`, tau = g = 0), and ``rate_dependence`` is tested against it
-    with every gate, its refit fitting the weights together with tau and g.  Returns
-    (that base, [the row]), or (None, []) where the case does not arise.
+    along one field path) or a creep (M drifts in the holds) but the refit on the
+    parametric HEM is not accepted, the HEM's static misfit may have taken the effect's
+    parameters (issue 10's blind soft-magnetic sets: half the growth predicted; the
+    Jiles-Atherton creep sets: the creep fingerprint barely down).  The static base is
+    then the nonparametric density on the training files (the effect off), and the
+    cause is tested against it with every gate, its refit fitting the weights together
+    with its own parameters (:mod:`hystctl.diagnosis.dynamic_density`).  Returns (base,
+    row) pairs, none where the case does not arise.
     """
-    rate = next((c for c in candidates if c.cause == "rate_dependence"), None)
-    if (rate is None or rate.status not in ("rejected", "failed") or ev is None
-            or "rate_dependence" not in ev.hinted):
-        return None, []
-    starts = _evidence_starts(ev, setup.train)
-    t0 = _time.perf_counter()
-    try:
-        fitter = DynamicDensityFitter(setup.train, starts[0] if starts else {})
-        static = fitter.static()
-    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-        return None, [Candidate("rate_dependence", "failed", "the density for the dynamic "
-                                f"refit could not be fitted: {' '.join(str(exc).split())}",
-                                static_base="nonparametric")]
-    fit, st, sh = _model_fit(NONE, {}, setup.quad, setup.scorer, setup.train, setup.hold,
-                             fitter.evaluations, _time.perf_counter() - t0,
-                             static=static.static)
-    rss, n, parts_ = _training_stats(setup.scorer, st)
-    noise_M, noise_rho, misfit = _regime(setup, fit, st)
-    k = int(math.ceil(static.effective_dof))
-    dbase = _Base("nonparametric", {}, fit, st, sh, rss, n, effective_size(parts_), k,
-                  static.cost, noise_M, noise_rho, misfit, static.static, dynamic=fitter)
-    tick(1)
-    return dbase, [_evaluate("rate_dependence", setup, dbase, ev, tick, nominated="evidence")]
+    out = []
+    if ev is None:
+        return out
+    for cause in JOINT_DENSITY:
+        row = next((c for c in candidates if c.cause == cause), None)
+        if row is None or row.status not in ("rejected", "failed") or cause not in ev.hinted:
+            continue
+        t0 = _time.perf_counter()
+        try:
+            if cause == "rate_dependence":
+                starts = _evidence_starts(ev, setup.train)
+                fitter = DynamicDensityFitter(setup.train, starts[0] if starts else {})
+            else:
+                fitter = ThermalDensityFitter(setup.train)
+            static = fitter.static()
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            out.append((None, Candidate(cause, "failed", "the density for the joint refit "
+                                        f"could not be fitted: {' '.join(str(exc).split())}",
+                                        static_base="nonparametric")))
+            continue
+        fit, st, sh = _model_fit(NONE, {}, setup.quad, setup.scorer, setup.train,
+                                 setup.hold, fitter.evaluations, _time.perf_counter() - t0,
+                                 static=static.static)
+        rss, n, parts_ = _training_stats(setup.scorer, st)
+        noise_M, noise_rho, misfit = _regime(setup, fit, st)
+        k = int(math.ceil(static.effective_dof))
+        dbase = _Base("nonparametric", {}, fit, st, sh, rss, n, effective_size(parts_), k,
+                      static.cost, noise_M, noise_rho, misfit, static.static, dynamic=fitter)
+        tick(1)
+        out.append((dbase, _evaluate(cause, setup, dbase, ev, tick, nominated="evidence")))
+    return out
 
 
 def _fit_extension(cause: str, fp: Fingerprint, setup: _Setup, base: _Base,
@@ -1680,9 +1742,11 @@ def _fit_extension(cause: str, fp: Fingerprint, setup: _Setup, base: _Base,
         if DENSITY_SHAPE not in setup.cache:
             setup.cache[DENSITY_SHAPE] = _fit_density_shape(setup)
         return setup.cache[DENSITY_SHAPE]
+    if cause == "thermal_relaxation" and isinstance(base.dynamic, ThermalDensityFitter):
+        return _fit_thermal_density(setup, base)
     if cause != "rate_dependence":
         return _fit_one(cause, fp, setup, base, CATALOGUE[cause].extra)
-    if base.dynamic is not None:
+    if isinstance(base.dynamic, DynamicDensityFitter):
         return _fit_dynamic_density(fp, setup, base, ev)
     fits, errors = [], []
     starts = _evidence_starts(ev, setup.train)
@@ -1768,9 +1832,10 @@ def _fit_one(cause: str, fp: Fingerprint, setup: _Setup, base: _Base, extra,
     if cause == "thermal_relaxation":
         from hystctl.diagnosis.thermal import scan_start, thermal_parameters
 
-        for name, b in thermal_parameters(train, base.values).items():
+        density = static if isinstance(static, NonparametricRelayModel) else None
+        for name, b in thermal_parameters(train, base.values, density).items():
             local_guess[name] = b
-            start[name] = scan_start(train, base.values, b, quad)
+            start[name] = scan_start(train, base.values, b, quad, static=density)
             extra_names = extra_names + [name]
     names = m_names + extra_names
     fixed = {**_M_FIXED, **({k: v for k, v in base.values.items() if k != STRAIN_NAME}
@@ -1880,8 +1945,11 @@ def explain(best: Candidate | None, accepted: Sequence[Candidate], also: Sequenc
         on_np = best.static_base == "nonparametric"
         return (
             f"{best.cause} explains the discrepancy: {best.reason}"
-            + (" (tested on the nonparametric static density, which itself improved on the "
-               "parametric base)" if on_np else "")
+            + ((" (tested on the nonparametric static density, which itself improved on "
+                "the parametric base)" if "density refitted" not in best.variant else
+                " (tested on a nonparametric static density, its weights refitted with "
+                f"{best.cause}'s parameters: the parametric base could not carry them)")
+               if on_np else "")
             + (f"; its fit also removes the fingerprints of "
                f"{', '.join(x for x in best.explains if x != best.cause)}"
                if len(best.explains) > 1 else "")
@@ -1995,6 +2063,7 @@ def diagnose(
     candidates = [_evaluate(c, setup, base, ev, tick) for c in CANDIDATES]
     candidates += _pair_candidates(candidates, setup, base, ev, tick)
     _mark_explains(candidates, settings)
+    _static_leaves_drift(candidates, settings)
     accepted = [c for c in candidates if c.accepted]
     if accepted and not _extra_starts:
         start = _stuck_base(setup, base, accepted)
@@ -2009,12 +2078,11 @@ def diagnose(
     np_rows = _rows_on(np_base, setup, ev, tick) if np_base is not None else []
     if dens is None:
         dens, np_base, np_rows = _provisional_density(candidates, setup, ev, tick)
-    if not any(c.accepted for c in np_rows):
-        dyn_base, dyn_rows = _dynamic_density_rows(candidates, setup, ev, tick)
-        np_rows = np_rows + dyn_rows
-        if any(c.accepted for c in dyn_rows):
-            np_base = dyn_base
+    joint = [] if any(c.accepted for c in np_rows) else _joint_density_rows(
+        candidates, setup, ev, tick)
+    np_rows = np_rows + [row for _, row in joint]
     best = rank(candidates, np_rows, ev)
+    np_base = next((b for b, row in joint if row is best), np_base)
     also: list[AlsoCause] = []
     extended = base.fit
     cause = best.cause if best is not None else NONE
@@ -2080,8 +2148,8 @@ def _provisional_density(candidates: Sequence[Candidate], setup: _Setup,
     rejected (reported, never named): (None, None, rows).
     """
     d = next((c for c in candidates if c.cause == DENSITY_SHAPE and c.status == "rejected"
-              and c.gates and [g.name for g in c.gates if not g.passed] == ["fingerprint"]),
-             None)
+              and c.gates and {g.name for g in c.gates if not g.passed} in (
+                  {"fingerprint"}, {"hold_drift"}, {"fingerprint", "hold_drift"})), None)
     if d is None or d.train_signals is None:
         return None, None, []
     prov = _as_base(setup, d)
@@ -2105,8 +2173,9 @@ def _provisional_density(candidates: Sequence[Candidate], setup: _Setup,
     how = ("the model-free evidence backs it" if _backed(r, ev) else
            f"it takes the density's static fingerprint ({d.fingerprint:.1f} -> {after:.1f})")
     d.status = "accepted"
-    d.gates = tuple(Gate("fingerprint", True, f"{g.detail}, left to {r.cause} on this base "
-                         f"({how})") if g.name == "fingerprint" else g for g in d.gates)
+    d.gates = tuple(Gate(g.name, True, f"{g.detail}, left to {r.cause} on this base "
+                         f"({how})") if g.name in ("fingerprint", "hold_drift") else g
+                    for g in d.gates)
     d.reason = (f"held-out RMSE -{d.gain:.0%}; the static base of {r.cause} ({how}); "
                 f"alone its fingerprint stays ({d.fingerprint:.1f} -> {d.fingerprint_after:.1f})")
     return d, prov, rows

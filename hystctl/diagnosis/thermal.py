@@ -17,8 +17,9 @@ import numpy as np
 from hystctl.diagnosis.coordinates import Bounds, dwell_segments, hem_parameters
 from hystctl.measurements import Experiment
 from hystctl.models.base import HysteresisModel
+from hystctl.models.nonparametric import NonparametricRelayModel
 from hystctl.models.parameters import HEMParameters, QuadratureSettings
-from hystctl.models.thermal import ThermalHEM, ThermalParameters
+from hystctl.models.thermal import ThermalHEM, ThermalParameters, ThermalRelays
 
 ATTEMPT_TIME = 1e-9
 """Fixed attempt time tau of the switching likelihoods [s]."""
@@ -36,16 +37,23 @@ def kt_for_width(width: float, eta: float, seconds: float = 1.0) -> float:
     return width**2 / (2.0 * eta * math.log(seconds / ATTEMPT_TIME))
 
 
-def build_thermal(params: HEMParameters, quadrature: QuadratureSettings,
-                  values: dict[str, float]) -> HysteresisModel:
-    """ThermalHEM at the fitted kT/V."""
-    return ThermalHEM(params, quadrature, ThermalParameters(values[NAME], ATTEMPT_TIME))
+def build_thermal(params: HEMParameters | None, quadrature: QuadratureSettings,
+                  values: dict[str, float],
+                  static: NonparametricRelayModel | None = None) -> HysteresisModel:
+    """ThermalHEM at the fitted kT/V; on a nonparametric density (``static``) its relays
+    with the same kernel (:class:`~hystctl.models.thermal.ThermalRelays`, eta kT/V)."""
+    thermal = ThermalParameters(values[NAME], ATTEMPT_TIME)
+    if static is not None:
+        return ThermalRelays(static.weights, thermal)
+    return ThermalHEM(params, quadrature, thermal)
 
 
-def thermal_parameters(train: Sequence[Experiment], base: dict[str, float]) -> dict[str, Bounds]:
-    """Bounds of kT/V: creep widths from 1e-4 to 0.2 of max|H| [A^2/m^2]."""
+def thermal_parameters(train: Sequence[Experiment], base: dict[str, float],
+                       static: NonparametricRelayModel | None = None) -> dict[str, Bounds]:
+    """Bounds of kT/V: creep widths from 1e-4 to 0.2 of max|H| [A^2/m^2] (on a density,
+    ``static``, of eta kT/V with eta = 1)."""
     hmax = max(float(np.max(np.abs(e.field))) for e in train)
-    eta = 1.0 / base["reversible_susceptibility"]
+    eta = 1.0 if static is not None else 1.0 / base["reversible_susceptibility"]
     lo, hi = kt_for_width(1e-4 * hmax, eta), kt_for_width(0.2 * hmax, eta)
     return {NAME: Bounds(kt_for_width(5e-3 * hmax, eta), lo, hi)}
 
@@ -58,7 +66,8 @@ def synthetic_thermal(params: HEMParameters, quadrature: QuadratureSettings,
 
 
 def scan_start(train: Sequence[Experiment], base: dict[str, float], bounds: Bounds,
-               quadrature: QuadratureSettings, points: int = 9) -> float:
+               quadrature: QuadratureSettings, points: int = 9,
+               static: NonparametricRelayModel | None = None) -> float:
     """Starting kT/V: the value on a log grid whose creep best matches the dwell data.
 
     On the training files with a hold only, each grid value's ThermalHEM (at the
@@ -70,10 +79,10 @@ def scan_start(train: Sequence[Experiment], base: dict[str, float], bounds: Boun
     dwell = [e for e in train if e.time is not None and dwell_segments(e)]
     if not dwell:
         return bounds.initial
-    params = hem_parameters(base, "normal", 0.5, quadrature)
+    params = None if static is not None else hem_parameters(base, "normal", 0.5, quadrature)
     best, best_cost = bounds.initial, math.inf
     for kt in np.geomspace(bounds.lower, bounds.upper, points):
-        model = build_thermal(params, quadrature, {NAME: float(kt)})
+        model = build_thermal(params, quadrature, {NAME: float(kt)}, static)
         cost = 0.0
         for e in dwell:
             r = e.magnetization - model.magnetization(e.field, e.time)

@@ -619,3 +619,23 @@ def dynamic_advance(  # noqa: PLR0913
     if flips:
         s = _commit(weights, orientation, cache, s, flips)
     return h, slope * h + offset + jump_scale * s
+
+
+@njit(cache=True)
+def cell_states(up, down, cell, share, orientation, fields, out):  # noqa: PLR0913
+    """Relay orientations along ``fields``, summed into cells: ``out[k, cell[r]] +=
+    share[r] * orientation_r(k)`` (the columns of a relay population with one weight per
+    cell, its relays' shares ``share``); ``orientation`` is the initial state, advanced.
+
+    The same switching rule as :func:`hystctl.models.nonparametric.relay_states` (up at
+    H >= up threshold, down at H <= down threshold, else unchanged), in one pass of n R
+    steps instead of its (n, R) cumulative maxima.
+    """
+    for k in range(fields.size):
+        h = fields[k]
+        for r in range(orientation.size):
+            if h >= up[r]:
+                orientation[r] = 1.0
+            elif h <= down[r]:
+                orientation[r] = -1.0
+            out[k, cell[r]] += share[r] * orientation[r]

@@ -53,6 +53,7 @@ from numba import njit
 from hystctl.errors import ConfigError
 from hystctl.models.base import HysteresisModel, time_steps
 from hystctl.models.hem import HomogenizedEnergyModel
+from hystctl.models.nonparametric import RelayWeights, initial_orientation
 from hystctl.models.parameters import HEMParameters, QuadratureSettings
 
 
@@ -239,3 +240,92 @@ class ThermalHEM(HysteresisModel):
 
     def parameters_dict(self) -> dict:
         return {**self.base.parameters_dict(), "thermal": asdict(self.thermal)}
+
+
+class ThermalRelays(HysteresisModel):
+    """Free relay weights (:class:`~hystctl.models.nonparametric.RelayWeights`) with the
+    thermally activated kernel (5)-(6): M = chi H + M_0 + sum_r W_r (2 x_r - 1).
+
+    The populations of :class:`ThermalHEM` on the relays of a nonparametric density.
+    The rates and x_eq of (6) depend on eta and kT/V only through their product (the
+    barriers (H_c +- h)^2 / (2 eta) always appear over kT/V), so here eta = 1 and
+    ``thermal.thermal_energy_density`` is eta kT/V [A^2/m^2].  As kT/V -> 0 the model is
+    :class:`~hystctl.models.nonparametric.NonparametricRelayModel` of the same weights.
+
+    Parameters
+    ----------
+    weights : RelayWeights
+    thermal : ThermalParameters
+    """
+
+    name = "thermal_relaxation"
+
+    def __init__(self, weights: RelayWeights, thermal: ThermalParameters) -> None:
+        self.weights = weights
+        self.thermal = thermal
+        self._hc = np.ascontiguousarray(weights.coercive_fields, dtype=float)
+        self._he = np.ascontiguousarray(weights.interaction_fields, dtype=float)
+        self._w = np.ascontiguousarray(weights.weights, dtype=float)
+        self.slope, self.offset, self.jump_scale = (float(weights.susceptibility),
+                                                    float(weights.offset), 1.0)
+
+    def switching_constants(self) -> tuple[float, float, float]:
+        """(eta = 1, eta kT/V [A^2/m^2], tau [s]) of the switching rates (6)."""
+        return 1.0, self.thermal.thermal_energy_density, self.thermal.attempt_time
+
+    def initial_state(self, field: float = 0.0) -> ThermalState:
+        """Populations of the relay model's initial state (8): x_+ = (Delta + 1) / 2."""
+        return ThermalState(0.5 * (initial_orientation(self.weights, field) + 1.0),
+                            float(field))
+
+    def step(self, state: ThermalState, field: float, dt: float = 0.0) -> float:
+        """Advance to ``field`` [A/m], relaxing over ``dt`` [s]; return M [A/m]."""
+        if dt < 0:
+            raise ValueError(f"dt = {dt} s must be >= 0 (time must not decrease)")
+        s = _relax(self._hc, self._he, self._w, state.x_plus, float(field), float(dt),
+                   *self.switching_constants())
+        state.field = float(field)
+        return self.slope * state.field + self.offset + s
+
+    def magnetization(self, field: np.ndarray, time: np.ndarray | None = None,
+                      state: ThermalState | None = None) -> np.ndarray:
+        """M [A/m] along ``field`` [A/m] at ``time`` [s], in one compiled loop."""
+        field = np.ascontiguousarray(field, dtype=float)
+        if field.size == 0:
+            return np.empty(0)
+        dts = np.ascontiguousarray(time_steps(field.size, time))
+        if np.any(dts < 0):
+            raise ValueError("time must be non-decreasing")
+        st = self.initial_state(float(field[0])) if state is None else state.copy()
+        out = np.empty_like(field)
+        _trajectory(self._hc, self._he, self._w, st.x_plus, field, dts,
+                    *self.switching_constants(), self.slope, self.offset, 1.0, out)
+        return out
+
+    def strain(self, magnetization: np.ndarray) -> np.ndarray:
+        """zeta M^2 [1] where the weights give a coupling."""
+        zeta = self.weights.magnetoelastic_coupling
+        if zeta is None:
+            raise NotImplementedError("this relay population has no strain model")
+        return zeta * np.asarray(magnetization, dtype=float) ** 2
+
+    def parameters_dict(self) -> dict:
+        return {"relays": int(self._w.size), "susceptibility": self.slope,
+                "offset": self.offset, "thermal": asdict(self.thermal)}
+
+
+@njit(cache=True)
+def population_design(hc, he, cell, share, x, fields, dts, eta, kt, tau, out):
+    """The columns of M that multiply each cell's weight, along a history [1].
+
+    For fixed kT/V the populations x_r(t) of (6) depend on the field history alone, so
+    M = chi H + M_0 + sum_r W_r (2 x_r - 1) is linear in the weights: ``out[k, j]``
+    accumulates ``share[r] (2 x_r(t_k) - 1)`` over the relays r of cell ``cell[r] = j``
+    (a cell's weight spread over its relays in the shares ``share``).  ``x`` holds the
+    initial populations and is advanced.
+    """
+    zero = np.zeros(x.size)
+    for k in range(fields.size):
+        _relax(hc, he, zero, x, fields[k], dts[k], eta, kt, tau)
+        for r in range(x.size):
+            out[k, cell[r]] += share[r] * (2.0 * x[r] - 1.0)
