@@ -260,14 +260,10 @@ def test_fit_command_verdict_is_stable(tmp_path: Path) -> None:
 # -- slow: the diagnosis sweep sets --------------------------------------------------------
 # Every catalogued effect at seeds 1000-1002 (white noise), as ``hystctl
 # diagnose-sweep --generator hem`` runs them: each must be named, and named again under the
-# variants.  Two sets are known, reproducible misses: the thermal refit at seeds 1000
-# and 1001 lowers the hold-drift fingerprint (creep against log time) but leaves it
-# above the floor of 4 (the 64 x 64 thermal kernel creeps through the few relays near
-# their thresholds and follows the creep only in part), so the "fingerprint gone" gate
-# rejects it; they must stay misses ("none", never another cause) until the thermal
-# refit improves.
+# variants.  (Thermal seeds 1000 and 1001 were known misses until the creep was also
+# refitted on the density with kT/V, docs/diagnosis.md; they are named since.)
 SWEEP = [(e, k) for e in CATALOGUED for k in range(3)]
-KNOWN_MISSES = {("thermal_relaxation", 0): "none", ("thermal_relaxation", 1): "none"}
+KNOWN_MISSES: dict[tuple[str, int], str] = {}
 
 
 @pytest.mark.slow

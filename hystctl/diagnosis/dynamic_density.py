@@ -1,4 +1,5 @@
-"""Dynamic loss on a nonparametric relay density, the weights and the dynamics fitted together.
+"""Dynamic loss and thermal creep on a nonparametric relay density, its weights refitted
+with them (:class:`DynamicDensityFitter`, :class:`ThermalDensityFitter`).
 
 Why this exists (issue 10, items 2 and 4).  On loops that the parametric HEM (normal
 densities) cannot fit, a Jiles-Atherton or a measured soft-magnetic loop, a refit of
@@ -24,6 +25,12 @@ profile below is a smooth function.  (tau, g) minimize the *forward* training
 residual: the model run on the applied field with its own dM/dt, as every model of
 the diagnosis is scored.  One member of the rate family at a time: ``classical``
 (tau), ``excess`` (g) or ``both``; bounded minimization in log coordinates.
+
+Thermal creep (:class:`ThermalDensityFitter`): the kernel (5)-(6) on the same
+sub-relays (:class:`~hystctl.models.thermal.ThermalRelays`).  At fixed kT/V the
+populations depend on the field history alone, so M is exactly linear in the weights
+(:func:`~hystctl.models.thermal.population_design`); kT/V minimizes the forward
+training cost, as (tau, g) above.
 """
 
 from __future__ import annotations
