@@ -85,8 +85,10 @@ def test_smoothed_rate_follows_the_true_rate_through_the_noise() -> None:
 def test_density_with_dynamics_predicts_the_held_out_loop_area(steel) -> None:
     """The blind case of issue 10: fitted at the two lower frequencies, the classical
     member must predict the growth of the loop area to the highest frequency within the
-    data's own growth x (1 +- 15 %), and its held-out RMSE must come down to the noise
-    (the generator's 0.3 % of the range; 2x allows for the model-form error)."""
+    data's own growth x (1 +- 15 %: the engine's loop-area gate on this set allowed
+    3.7 points of 27, 14 %, measured 2026-12-17; the fit gave +26.8 % for +27.0 %), and
+    its held-out RMSE must come down to the noise (the generator's 0.3 % of the range;
+    2x allows for the model-form error)."""
     ds, train, held = steel
     fitter = DynamicDensityFitter(train, {"time_constant": 1e-8})
     static = fitter.static()
@@ -103,7 +105,8 @@ def test_density_with_dynamics_predicts_the_held_out_loop_area(steel) -> None:
     rmse = float(np.sqrt(np.mean((model.magnetization(held.field, held.time)
                                   - held.magnetization) ** 2))) / span
     assert rmse < 2 * 0.003
-    # the static density misses the dynamic loss: several times the noise on that loop
+    # the static density misses the dynamic loss: measured 1.82 % against 0.32 % for the
+    # refit (2026-12-17), 5.7x; 3x leaves room for another machine's optimum
     s_rmse = float(np.sqrt(np.mean((static.model().magnetization(held.field, held.time)
                                     - held.magnetization) ** 2))) / span
     assert s_rmse > 3 * rmse
@@ -112,7 +115,8 @@ def test_density_with_dynamics_predicts_the_held_out_loop_area(steel) -> None:
 @pytest.mark.slow
 def test_coarse_relays_lose_the_dynamic_loss(steel) -> None:
     """Why the cells are spread (module docstring): at the same tau, one relay per cell
-    grows the loop by much less than 4 x 4 sub-relays do."""
+    grows the loop by much less than 4 x 4 sub-relays do (measured +12 % against +22 %,
+    a ratio of 0.55; the bound 0.75 is the claim "much less" with that margin)."""
     _, train, held = steel
     grown = {}
     for sub in (1, 4):
@@ -192,8 +196,15 @@ def test_population_design_is_the_thermal_model_linear_in_the_weights() -> None:
                                rtol=0, atol=1e-9 * float(np.sum(weights)))
 
 
-def test_aggregate_is_the_product_with_expand(steel) -> None:
+def test_cell_columns_are_the_sub_relay_states_times_expand(steel) -> None:
+    """The compiled pass (relay_kernels.cell_states) against the vectorized reference:
+    relay_states of every sub-relay times the dense spreading matrix, to round-off."""
+    from hystctl.models.nonparametric import relay_states
+
     _, train, _ = steel
     g = smeared_grid(train, SETTINGS, sub=4)
-    states = np.random.default_rng(1).choice([-1.0, 1.0], size=(50, g.expand.shape[0]))
-    np.testing.assert_allclose(g.aggregate(states), states @ g.expand, rtol=0, atol=1e-12)
+    h = np.asarray(train[0].field, dtype=float)
+    ref = relay_states(g.relays(np.zeros(g.n_cells), 0.0), h) @ g.expand
+    np.testing.assert_allclose(g.columns(h), ref, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(g.relays(np.arange(g.n_cells, dtype=float), 0.0).weights,
+                               g.expand @ np.arange(g.n_cells, dtype=float), rtol=1e-15)

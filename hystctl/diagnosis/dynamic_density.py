@@ -81,45 +81,48 @@ class SmearedGrid:
     cells : RelayWeights
         The cells' centres (the density's grid; zero weights) [A/m].
     coercive_fields, interaction_fields : ndarray, shape (F,)
-        (H_c, H_e) of the sub-relays [A/m].
-    expand : ndarray, shape (F, R)
-        Sub-relay weight = expand @ cell weight: each column spreads its cell's
-        weight evenly over the sub-relays kept in the cell [1].
+        (H_c, H_e) of the sub-relays, stored cell by cell [A/m].
+    cell : ndarray of int, shape (F,)
+        The cell of each sub-relay [-].
+    share : ndarray, shape (F,)
+        The part of its cell's weight each sub-relay carries: 1 / (sub-relays kept in
+        the cell) [1].
     """
 
     cells: RelayWeights
     coercive_fields: np.ndarray
     interaction_fields: np.ndarray
-    expand: np.ndarray
+    cell: np.ndarray
+    share: np.ndarray
+
+    @property
+    def n_cells(self) -> int:
+        """Cells, i.e. unknown weights [-]."""
+        return int(self.cells.coercive_fields.size)
+
+    @property
+    def expand(self) -> np.ndarray:
+        """E (F x R) with sub-relay weights = E @ cell weights [1] (dense; for reference)."""
+        out = np.zeros((self.cell.size, self.n_cells))
+        out[np.arange(self.cell.size), self.cell] = self.share
+        return out
 
     def columns(self, field: np.ndarray) -> np.ndarray:
         """Each cell's share-weighted sum of its relays' orientations along ``field``
-        [A/m], shape (n, R), from the initial orientation at ``field[0]`` [1]."""
+        [A/m], shape (n, R), from the initial orientation at ``field[0]``: the product
+        of the sub-relay states with :attr:`expand`, in one compiled pass [1]."""
         h = np.ascontiguousarray(field, dtype=float)
-        fine = self.relays(np.zeros(self.expand.shape[1]), 0.0)
-        cell = np.argmax(self.expand, axis=1)
-        out = np.zeros((h.size, self.expand.shape[1]))
+        fine = self.relays(np.zeros(self.n_cells), 0.0)
+        out = np.zeros((h.size, self.n_cells))
         cell_states(np.ascontiguousarray(fine.up_thresholds, dtype=float),
-                    np.ascontiguousarray(fine.down_thresholds, dtype=float), cell,
-                    np.ascontiguousarray(self.expand[np.arange(cell.size), cell]),
-                    initial_orientation(fine, float(h[0])), h, out)
-        return out
-
-    def aggregate(self, states: np.ndarray) -> np.ndarray:
-        """``states @ expand`` for sub-relay columns (n, F): each cell's share-weighted sum,
-        by one pass over the sub-relays (they are stored cell by cell) instead of a dense
-        product with ``expand`` (n F R operations) [1]."""
-        cell = np.argmax(self.expand, axis=1)
-        share = self.expand[np.arange(cell.size), cell]
-        starts = np.flatnonzero(np.r_[True, cell[1:] != cell[:-1]])
-        out = np.zeros((states.shape[0], self.expand.shape[1]))
-        out[:, cell[starts]] = np.add.reduceat(states * share, starts, axis=1)
+                    np.ascontiguousarray(fine.down_thresholds, dtype=float), self.cell,
+                    self.share, initial_orientation(fine, float(h[0])), h, out)
         return out
 
     def relays(self, cell_weights: np.ndarray, susceptibility: float) -> RelayWeights:
         """The sub-relay population of ``cell_weights`` [A/m] and chi [1]."""
         return RelayWeights(self.coercive_fields, self.interaction_fields,
-                            self.expand @ np.asarray(cell_weights, dtype=float),
+                            self.share * np.asarray(cell_weights, dtype=float)[self.cell],
                             float(susceptibility), 0.0, self.cells.initial_orientation)
 
 
@@ -144,9 +147,8 @@ def smeared_grid(experiments: Sequence[Experiment], settings: dens.DensitySettin
     keep = (hc > 0) & (hc + np.abs(he) <= field_max * (1.0 + 1e-9))
     cell = np.broadcast_to(np.arange(u_c.size)[:, None], hc.shape)[keep]
     count = np.bincount(cell, minlength=u_c.size)
-    expand = np.zeros((cell.size, u_c.size))
-    expand[np.arange(cell.size), cell] = 1.0 / count[cell]
-    return SmearedGrid(cells, hc[keep], he[keep], expand)
+    return SmearedGrid(cells, hc[keep], he[keep], np.ascontiguousarray(cell),
+                       np.ascontiguousarray(1.0 / count[cell]))
 
 
 def smoothed_rate(e: Experiment) -> np.ndarray:
@@ -168,8 +170,19 @@ def effective_field(e: Experiment, rate: np.ndarray, tau: float, g: float) -> np
             - g * np.sign(rate) * np.sqrt(np.abs(rate)))
 
 
+class _OnRelays:
+    """What a fitted density record derives from its ``relays``."""
+
+    relays: RelayWeights
+
+    @property
+    def static(self) -> NonparametricRelayModel:
+        """The rate-independent relay model [-]."""
+        return NonparametricRelayModel(self.relays)
+
+
 @dataclass(frozen=True)
-class DynamicDensity:
+class DynamicDensity(_OnRelays):
     """A fitted density with its dynamic field.
 
     Attributes
@@ -197,11 +210,6 @@ class DynamicDensity:
     effective_dof: float
     cost: float
     evaluations: int
-
-    @property
-    def static(self) -> NonparametricRelayModel:
-        """The rate-independent relay model [-]."""
-        return NonparametricRelayModel(self.relays)
 
     def model(self) -> DynamicLossHEM:
         """The relays inside the dynamic field (tau = g = 0: the static model's loops)."""
@@ -235,7 +243,7 @@ class _Profile:
         """(cell weights and chi, penalty, effective dof) at the dynamics ``p``."""
         design = self._design(*p)
         a = np.vstack(design)
-        n_cells = self.grid.expand.shape[1]
+        n_cells = self.grid.n_cells
         scale = float(np.sum(a[:, :n_cells] ** 2)) / max(float(np.sum(self.lap**2)), 1e-300)
         if self.penalty is None:
             pens = sorted(dens.PENALTY_GRID)
@@ -245,25 +253,27 @@ class _Profile:
         x = dens.solve(a, np.concatenate(self.ys), self.lap, lam)
         return x, self.penalty, dens.effective_dof(a, self.lap, lam, x)
 
-    def _fitted(self, p: tuple[float, ...]) -> tuple[RelayWeights, float, float, float]:
-        """(relays, penalty, effective dof, forward training cost) at the dynamics ``p``."""
+    def _record(self, relays: RelayWeights, p: tuple[float, ...], penalty: float,
+                effective_dof: float) -> DynamicDensity:
+        tau, g = p
+        return DynamicDensity(relays=relays, time_constant=tau, excess_coefficient=g,
+                              penalty=penalty, effective_dof=effective_dof, cost=math.nan,
+                              evaluations=0)
+
+    def fit(self, *p: float):
+        """The record of the weights refitted at the dynamics ``p``, with its forward
+        training cost (the record's own model run on the applied field)."""
         x, pen, edf = self.weights(*p)
-        n_cells = self.grid.expand.shape[1]
-        relays = self.grid.relays(x[:n_cells], float(x[n_cells]))
-        model = self._forward(relays, p)
+        n_cells = self.grid.n_cells
+        rec = self._record(self.grid.relays(x[:n_cells], float(x[n_cells])), tuple(p), pen,
+                           edf)
+        model = rec.model()
         cost = 0.0
         for e in self.train:
             r = (model.magnetization(e.field, e.time) - e.magnetization) / self.span
             cost += float(r @ r)
         self.evaluations += 1
-        return relays, pen, edf, cost
-
-    def _forward(self, relays: RelayWeights, p: tuple[float, ...]):
-        return DynamicLossHEM(NonparametricRelayModel(relays), *p)
-
-    def fit(self, tau: float, g: float) -> DynamicDensity:
-        relays, pen, edf, cost = self._fitted((tau, g))
-        return DynamicDensity(relays, tau, g, pen, edf, cost, self.evaluations)
+        return replace(rec, cost=cost, evaluations=self.evaluations)
 
 
 class DynamicDensityFitter:
@@ -356,7 +366,7 @@ class DynamicDensityFitter:
 # Thermal relaxation on the density: the same profile, kT/V for (tau, g)
 # --------------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class ThermalDensity:
+class ThermalDensity(_OnRelays):
     """A fitted density with the thermally activated kernel (5)-(6).
 
     Attributes
@@ -376,11 +386,6 @@ class ThermalDensity:
     cost: float
     evaluations: int
 
-    @property
-    def static(self) -> NonparametricRelayModel:
-        """The rate-independent relay model [-]."""
-        return NonparametricRelayModel(self.relays)
-
     def model(self) -> HysteresisModel:
         """The relays with the thermal kernel (kT/V = 0: the static relays)."""
         if self.thermal_energy_density <= 0:
@@ -396,9 +401,7 @@ class _ThermalProfile(_Profile):
 
     def __init__(self, train: Sequence[Experiment], grid: SmearedGrid) -> None:
         super().__init__(train, grid)
-        self.cell = np.ascontiguousarray(np.argmax(grid.expand, axis=1))
-        self.share = np.ascontiguousarray(grid.expand[np.arange(self.cell.size), self.cell])
-        self.fine = grid.relays(np.zeros(grid.expand.shape[1]), 0.0)
+        self.fine = grid.relays(np.zeros(grid.n_cells), 0.0)
         self.dts = [np.ascontiguousarray(time_steps(len(e), e.time)) for e in self.train]
 
     def _design(self, *p: float) -> list[np.ndarray]:
@@ -410,19 +413,17 @@ class _ThermalProfile(_Profile):
                 cols = self.grid.columns(h)
             else:
                 x = 0.5 * (initial_orientation(self.fine, float(h[0])) + 1.0)
-                cols = np.zeros((h.size, self.grid.expand.shape[1]))
+                cols = np.zeros((h.size, self.grid.n_cells))
                 population_design(self.fine.coercive_fields, self.fine.interaction_fields,
-                                  self.cell, self.share, x, h, dts, 1.0, kt, ATTEMPT_TIME,
-                                  cols)
+                                  self.grid.cell, self.grid.share, x, h, dts, 1.0, kt,
+                                  ATTEMPT_TIME, cols)
             out.append(np.hstack([cols, h[:, None]]) / self.span)
         return out
 
-    def _forward(self, relays: RelayWeights, p: tuple[float, ...]):
-        return ThermalDensity(relays, p[0], 0.0, 0.0, 0.0, 0).model()
-
-    def fit(self, kt: float) -> ThermalDensity:  # type: ignore[override]
-        relays, pen, edf, cost = self._fitted((kt,))
-        return ThermalDensity(relays, kt, pen, edf, cost, self.evaluations)
+    def _record(self, relays: RelayWeights, p: tuple[float, ...], penalty: float,
+                effective_dof: float) -> ThermalDensity:  # type: ignore[override]
+        return ThermalDensity(relays=relays, thermal_energy_density=p[0], penalty=penalty,
+                              effective_dof=effective_dof, cost=math.nan, evaluations=0)
 
 
 class ThermalDensityFitter:
@@ -468,13 +469,19 @@ class ThermalDensityFitter:
         lo, hi = (math.log(b) for b in bounds)
         if not lo < hi:
             raise ValueError("thermal bounds: need 0 < lower < upper")
+        fits: dict[float, ThermalDensity] = {}
+
+        def at(u: float) -> ThermalDensity:  # each log(kT/V) fitted once
+            u = float(u)
+            if u not in fits:
+                fits[u] = self.at(math.exp(u))
+            return fits[u]
+
         grid = np.linspace(lo, hi, points)
-        fits = {float(u): self.at(math.exp(u)) for u in grid}
-        k = int(np.argmin([fits[float(u)].cost for u in grid]))
+        k = int(np.argmin([at(u).cost for u in grid]))
         a, b = grid[max(k - 1, 0)], grid[min(k + 1, points - 1)]
-        res = optimize.minimize_scalar(lambda u: self.at(math.exp(u)).cost, bounds=(a, b),
-                                       method="bounded",
+        res = optimize.minimize_scalar(lambda u: at(u).cost, bounds=(a, b), method="bounded",
                                        options={"xatol": math.log1p(PROFILE_RTOL),
                                                 "maxiter": MAX_EVALUATIONS})
-        best = min([self.at(math.exp(res.x)), *fits.values()], key=lambda f: f.cost)
+        best = min([at(res.x), *(at(u) for u in grid)], key=lambda f: f.cost)
         return replace(best, evaluations=self.profile.evaluations)

@@ -145,7 +145,54 @@ def _trajectory(hc, he, weights, x, fields, dts, eta, kt, tau, slope, offset, ju
         out[k] = slope * fields[k] + offset + jump * s
 
 
-class ThermalHEM(HysteresisModel):
+class _Populations(HysteresisModel):
+    """The stepping of the two-state populations (6) shared by :class:`ThermalHEM` and
+    :class:`ThermalRelays`: M = slope H + offset + jump_scale sum_r w_r (2 x_r - 1).
+
+    A subclass gives ``slope``, ``offset``, ``jump_scale``, :meth:`_relays` (H_c, H_e
+    and w of every relay), :meth:`switching_constants` and :meth:`initial_state`.
+    """
+
+    slope: float
+    offset: float
+    jump_scale: float
+
+    def _relays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def switching_constants(self) -> tuple[float, float, float]:
+        raise NotImplementedError
+
+    def step(self, state: ThermalState, field: float, dt: float = 0.0) -> float:
+        """Advance to ``field`` [A/m], relaxing over ``dt`` [s]; return M [A/m]."""
+        if dt < 0:
+            raise ValueError(f"dt = {dt} s must be >= 0 (time must not decrease)")
+        s = _relax(*self._relays(), state.x_plus, float(field), float(dt),
+                   *self.switching_constants())
+        state.field = float(field)
+        return self.slope * state.field + self.offset + self.jump_scale * s
+
+    def magnetization(
+        self,
+        field: np.ndarray,
+        time: np.ndarray | None = None,
+        state: ThermalState | None = None,
+    ) -> np.ndarray:
+        """M [A/m] along ``field`` [A/m] at ``time`` [s], in one compiled loop."""
+        field = np.ascontiguousarray(field, dtype=float)
+        if field.size == 0:
+            return np.empty(0)
+        dts = np.ascontiguousarray(time_steps(field.size, time))
+        if np.any(dts < 0):
+            raise ValueError("time must be non-decreasing")
+        st = self.initial_state(float(field[0])) if state is None else state.copy()
+        out = np.empty_like(field)
+        _trajectory(*self._relays(), st.x_plus, field, dts, *self.switching_constants(),
+                    self.slope, self.offset, self.jump_scale, out)
+        return out
+
+
+class ThermalHEM(_Populations):
     """Homogenized energy model (14) with the thermally activated kernel (5)-(6).
 
     Parameters
@@ -206,34 +253,6 @@ class ThermalHEM(HysteresisModel):
         p = self.params
         return p.reciprocal_slope, self.thermal.thermal_energy_density, self.thermal.attempt_time
 
-    def step(self, state: ThermalState, field: float, dt: float = 0.0) -> float:
-        """Advance to ``field`` [A/m], relaxing over ``dt`` [s]; return M [A/m]."""
-        if dt < 0:
-            raise ValueError(f"dt = {dt} s must be >= 0 (time must not decrease)")
-        s = _relax(*self._relays(), state.x_plus, float(field), float(dt),
-                   *self.switching_constants())
-        state.field = float(field)
-        return self.slope * state.field + self.offset + self.jump_scale * s
-
-    def magnetization(
-        self,
-        field: np.ndarray,
-        time: np.ndarray | None = None,
-        state: ThermalState | None = None,
-    ) -> np.ndarray:
-        """M [A/m] along ``field`` [A/m] at ``time`` [s], in one compiled loop."""
-        field = np.ascontiguousarray(field, dtype=float)
-        if field.size == 0:
-            return np.empty(0)
-        dts = np.ascontiguousarray(time_steps(field.size, time))
-        if np.any(dts < 0):
-            raise ValueError("time must be non-decreasing")
-        st = self.initial_state(float(field[0])) if state is None else state.copy()
-        out = np.empty_like(field)
-        _trajectory(*self._relays(), st.x_plus, field, dts, *self.switching_constants(),
-                    self.slope, self.offset, self.jump_scale, out)
-        return out
-
     def strain(self, magnetization: np.ndarray) -> np.ndarray:
         """Magnetostriction lambda = zeta M^2 [1], as for the relay model."""
         return self.base.strain(magnetization)
@@ -242,7 +261,7 @@ class ThermalHEM(HysteresisModel):
         return {**self.base.parameters_dict(), "thermal": asdict(self.thermal)}
 
 
-class ThermalRelays(HysteresisModel):
+class ThermalRelays(_Populations):
     """Free relay weights (:class:`~hystctl.models.nonparametric.RelayWeights`) with the
     thermally activated kernel (5)-(6): M = chi H + M_0 + sum_r W_r (2 x_r - 1).
 
@@ -269,6 +288,9 @@ class ThermalRelays(HysteresisModel):
         self.slope, self.offset, self.jump_scale = (float(weights.susceptibility),
                                                     float(weights.offset), 1.0)
 
+    def _relays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self._hc, self._he, self._w
+
     def switching_constants(self) -> tuple[float, float, float]:
         """(eta = 1, eta kT/V [A^2/m^2], tau [s]) of the switching rates (6)."""
         return 1.0, self.thermal.thermal_energy_density, self.thermal.attempt_time
@@ -277,30 +299,6 @@ class ThermalRelays(HysteresisModel):
         """Populations of the relay model's initial state (8): x_+ = (Delta + 1) / 2."""
         return ThermalState(0.5 * (initial_orientation(self.weights, field) + 1.0),
                             float(field))
-
-    def step(self, state: ThermalState, field: float, dt: float = 0.0) -> float:
-        """Advance to ``field`` [A/m], relaxing over ``dt`` [s]; return M [A/m]."""
-        if dt < 0:
-            raise ValueError(f"dt = {dt} s must be >= 0 (time must not decrease)")
-        s = _relax(self._hc, self._he, self._w, state.x_plus, float(field), float(dt),
-                   *self.switching_constants())
-        state.field = float(field)
-        return self.slope * state.field + self.offset + s
-
-    def magnetization(self, field: np.ndarray, time: np.ndarray | None = None,
-                      state: ThermalState | None = None) -> np.ndarray:
-        """M [A/m] along ``field`` [A/m] at ``time`` [s], in one compiled loop."""
-        field = np.ascontiguousarray(field, dtype=float)
-        if field.size == 0:
-            return np.empty(0)
-        dts = np.ascontiguousarray(time_steps(field.size, time))
-        if np.any(dts < 0):
-            raise ValueError("time must be non-decreasing")
-        st = self.initial_state(float(field[0])) if state is None else state.copy()
-        out = np.empty_like(field)
-        _trajectory(self._hc, self._he, self._w, st.x_plus, field, dts,
-                    *self.switching_constants(), self.slope, self.offset, 1.0, out)
-        return out
 
     def strain(self, magnetization: np.ndarray) -> np.ndarray:
         """zeta M^2 [1] where the weights give a coupling."""
