@@ -307,6 +307,40 @@ def test_creep_on_a_jiles_atherton_loop_is_found_on_a_density_refitted_with_it()
     assert "density refitted" in row.variant
 
 
+@pytest.mark.slow  # a whole diagnosis of a JA set with the joint thermal refit (45 s)
+def test_creep_far_toward_the_anhysteretic_is_found_below_the_wider_bound() -> None:
+    # JA thermal seed 1001: on the density refitted with kT/V the creep ended at the old
+    # upper bound (a creep width of 0.2 max|H|) and was rejected as implausible; below
+    # the density's bound of 1.0 max|H| it is accepted (the sweep of 2026-12-18:
+    # held-out -44 %, z = 15.6).
+    from hystctl.diagnosis import sweep
+    from hystctl.diagnosis.thermal import DENSITY_WIDTH, HEM_WIDTH
+
+    assert (HEM_WIDTH, DENSITY_WIDTH) == (0.2, 1.0)
+    r = diagnose(ja_generate(sweep.effect_spec("thermal_relaxation", 1, generator="ja"))
+                 .experiments)
+    assert r.cause == "thermal_relaxation", r.evidence
+    row = next(c for c in r.candidates if c.cause == "thermal_relaxation" and c.accepted)
+    assert "density refitted" in row.variant
+
+
+@pytest.mark.slow  # a whole diagnosis of a JA set with the joint offset refit (20 s)
+def test_offset_on_a_jiles_atherton_loop_is_found_on_a_density_refitted_with_it() -> None:
+    # JA offset seed 1000 (-4774 A/m): on the HEM the offset is found (-4840) but the
+    # held-out loops are no better for the JA misfit (-2.7 %); on the density fitted
+    # alone an offset on top finds -683.  Fitted with the density it is -4832 A/m,
+    # held-out -8 % (z = 7.0): accepted.  Was `none`.  10 %: the fitter's own test.
+    from hystctl.diagnosis import sweep
+
+    data = ja_generate(sweep.effect_spec("sensor_offset", 0, generator="ja"))
+    r = diagnose(data.experiments)
+    assert r.cause == "sensor_offset", r.evidence
+    assert r.static_base == "nonparametric"
+    row = next(c for c in r.candidates if c.cause == "sensor_offset" and c.accepted)
+    assert "density refitted" in row.variant
+    assert row.values["offset"] == pytest.approx(data.strength["offset"], rel=0.1)
+
+
 @pytest.mark.slow  # a whole diagnosis of a HEM set (35 s)
 def test_creep_that_softens_the_loop_is_not_read_as_a_lognormal_density() -> None:
     # HEM thermal seed 1004 (the sweep's set): the lognormal refit gains 3 % held out
@@ -352,17 +386,19 @@ def test_a_static_cause_is_not_named_while_a_hold_drift_stays() -> None:
 
 def test_the_joint_density_refits_run_only_where_the_hem_cannot(monkeypatch) -> None:
     """``_joint_density_rows`` runs for a cause the evidence hints (a dynamic loss, a
-    creep) whose HEM row is rejected or failed, never where that row is accepted,
-    untestable or not hinted (each costs 20-90 s)."""
+    creep, an offset) whose HEM row is rejected or failed, never where that row is
+    accepted, untestable or not hinted (each costs 5-90 s)."""
     class Ev:
-        hinted = ("rate_dependence", "thermal_relaxation")
+        hinted = ("rate_dependence", "thermal_relaxation", "sensor_offset")
         rate_groups = ()
 
     def boom(*a, **k):
         raise AssertionError("must not fit")
 
+    assert set(engine.JOINT_DENSITY) == set(Ev.hinted)
     monkeypatch.setattr(engine, "DynamicDensityFitter", boom)
     monkeypatch.setattr(engine, "ThermalDensityFitter", boom)
+    monkeypatch.setattr(engine, "OffsetDensityFitter", boom)
     for cause in engine.JOINT_DENSITY:
         for status, ev in (("accepted", Ev()), ("untestable", Ev()), ("not nominated", Ev()),
                            ("rejected", None)):
@@ -376,3 +412,4 @@ def test_the_joint_density_refits_run_only_where_the_hem_cannot(monkeypatch) -> 
 
 class _Train:
     train = ()
+    settings = DiagnosisSettings()

@@ -208,3 +208,37 @@ def test_cell_columns_are_the_sub_relay_states_times_expand(steel) -> None:
     np.testing.assert_allclose(g.columns(h), ref, rtol=0, atol=1e-12)
     np.testing.assert_allclose(g.relays(np.arange(g.n_cells, dtype=float), 0.0).weights,
                                g.expand @ np.arange(g.n_cells, dtype=float), rtol=1e-15)
+
+
+def test_offset_fitted_with_the_density_is_the_hidden_one() -> None:
+    """A sensor offset on a Jiles-Atherton loop (the sweep's offset seed 1003: -1012 A/m,
+    2 noise sigmas of RMS change, a hysteresis family the diagnosis does not fit).
+
+    Fitted alone, the density bends to carry most of it: an offset fitted on top (the
+    mean residual) finds 128 A/m of it (measured).  Fitted together (one NNLS: a
+    relay density is point-symmetric at the tips of a saturating loop, a constant is
+    not) it is found to 2.4 % (measured -1036 A/m); 10 % allows for the noise
+    (sigma 512 A/m over 20,000 samples) and the JA loop the relays approximate.  The
+    joint fit nests the static one, so its training cost is not higher.
+    """
+    from hystctl.diagnosis import sweep
+    from hystctl.diagnosis.dynamic_density import OffsetDensityFitter
+    from hystctl.diagnosis.generators.jiles_atherton import generate as ja_generate
+    from hystctl.models.extensions import SensorOffset
+
+    ds = ja_generate(sweep.effect_spec("sensor_offset", 3, generator="ja"))
+    # the diagnosis's training files (its default held-out patterns: not these three)
+    train = [e for e in ds.experiments
+             if e.name not in ("major_16Hz", "minor_moderate_1Hz", "dwell_b")]
+    fitter = OffsetDensityFitter(train, SETTINGS)
+    static, joint = fitter.static(), fitter.fit()
+    hidden = ds.strength["offset"]
+    assert joint.offset == pytest.approx(hidden, rel=0.1)
+    m = static.model()
+    on_top = float(np.mean(np.concatenate([e.magnetization - m.magnetization(e.field, e.time)
+                                           for e in train])))
+    assert abs(on_top) < 0.3 * abs(hidden)
+    assert static.offset == 0.0 and static.relays.offset == 0.0
+    assert joint.relays.offset == 0.0 and isinstance(joint.model(), SensorOffset)
+    assert joint.cost <= static.cost
+    assert joint.penalty == static.penalty

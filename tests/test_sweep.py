@@ -67,6 +67,23 @@ def test_scoring_map() -> None:
     assert not sw.is_confusion("lognormal_coercivity", "density_shape")
 
 
+def test_static_form_of_a_foreign_family_is_no_false_positive() -> None:
+    # A Jiles-Atherton loop is no normal-density HEM loop, so on JA data density_shape
+    # is true of every set (sweep.FOREIGN_STATIC): right on a null, no confusion on an
+    # effect set, and the effect counts as named when it is in also.  On HEM data, whose
+    # static form is the model's own, it stays a false positive.
+    assert sw.FOREIGN_STATIC == {"ja"}
+    assert sw.is_correct(NONE, "density_shape", "ja")
+    assert not sw.is_correct(NONE, "density_shape", "hem")
+    assert not sw.is_correct(NONE, "density_shape", "ja", ["sensor_delay"])
+    assert not sw.is_correct("sensor_offset", "density_shape", "ja")
+    assert sw.is_correct("sensor_offset", "density_shape", "ja", ["sensor_offset"])
+    assert not sw.is_correct("sensor_offset", "density_shape", "hem", ["sensor_offset"])
+    assert not sw.is_confusion("sensor_offset", "density_shape", "ja")
+    assert sw.is_confusion("sensor_offset", "density_shape", "hem")
+    assert sw.is_confusion("sensor_offset", "sensor_delay", "ja")
+
+
 def test_matrix_bookkeeping_and_generators_kept_apart() -> None:
     rows = [_row("hem", "sensor_delay", "sensor_delay"), _row("hem", "sensor_delay", NONE),
             _row("ja", "sensor_delay", "rate_dependence"),
@@ -90,19 +107,27 @@ def test_matrix_bookkeeping_and_generators_kept_apart() -> None:
         assert g.seconds == sum(1.0 for r in rows if r["generator"] == g.generator)
 
 
-def test_nulls_beyond_the_static_form_are_counted_beside_the_strict_count() -> None:
-    # A JA null named density_shape is a finding about the static form (a JA loop is no
-    # normal-density HEM loop); the strict count keeps it, the second count does not.
-    # Anything else named, as the cause or in also, counts in both.
+def test_nulls_naming_the_static_form_are_counted_beside_the_criterion() -> None:
+    # JA nulls naming density_shape alone are right (test above) and counted apart;
+    # anything else named, as the cause or in also, is a false positive.  The same
+    # rows made by the HEM: every named null is a false positive.
     rows = [_row("ja", NONE, "density_shape"), _row("ja", NONE, "density_shape"),
             {**_row("ja", NONE, "density_shape"), "also": ["sensor_delay"]},
             _row("ja", NONE, "sensor_offset"), _row("ja", NONE, NONE)]
     g = sw.score("ja", rows, 0, 5)
-    assert (g.false_positives, g.beyond_static_form) == (4, 2)
-    assert g.summary()["false_positives_beyond_static_form"] == 2
-    assert "static form (a cause other than `density_shape`): 2" in sw.markdown(
-        {"generators": {"ja": g.summary()}})
-    assert not _verdicts(g)["false_positives"]  # the criterion stays the strict one
+    assert (g.false_positives, g.static_form_nulls) == (2, 2)
+    assert g.hits[NONE] == 3 and g.summary()["static_form_nulls"] == 2
+    text = sw.markdown({"generators": {"ja": g.summary()}})
+    assert "besides them, 2 named only `density_shape`" in text
+    assert "2 more named only `density_shape`" in {c.name: c.detail for c in g.criteria}[
+        "false_positives"]
+    assert not _verdicts(g)["false_positives"]  # 2 of 5 is more than 5 %
+    h = sw.score("hem", [{**r, "generator": "hem"} for r in rows], 0, 5)
+    assert (h.false_positives, h.static_form_nulls, h.hits[NONE]) == (4, 2, 1)
+    # 40 JA nulls all naming the static form alone pass the criterion
+    full = sw.score("ja", [_row("ja", NONE, "density_shape", 2000 + k)
+                           for k in range(sw.FULL_NULL_SEEDS)], 0, sw.FULL_NULL_SEEDS)
+    assert _verdicts(full)["false_positives"] and full.false_positives == 0
 
 
 @pytest.mark.parametrize(("misses", "fps", "confuse", "expected"), [
@@ -195,8 +220,8 @@ def test_cli_json_and_result_file(tiny_cli) -> None:
         assert s["effects"] == ["sensor_offset", NONE]
         for r in mine:
             assert s["matrix"][r["effect"]][r["cause"]] == 1
-            assert r["correct"] == sw.is_correct(r["effect"], r["cause"])
-        assert s["false_positives"] == sum(r["cause"] != NONE for r in mine
+            assert r["correct"] == sw.is_correct(r["effect"], r["cause"], g, r["also"])
+        assert s["false_positives"] == sum(not r["correct"] for r in mine
                                            if r["effect"] == NONE)
     tree = read_result(folder / "diagnose-sweep.h5")
     attrs = tree["@attrs"]
@@ -212,7 +237,7 @@ def test_cli_json_and_result_file(tiny_cli) -> None:
     back = sweep_result.read(folder / "diagnose-sweep.h5")
     for g, s in summary["generators"].items():
         for key in ("effects", "columns", "matrix", "hits", "runs", "null_runs",
-                    "false_positives", "criteria", "confusions"):
+                    "false_positives", "static_form_nulls", "criteria", "confusions"):
             assert back["generators"][g][key] == s[key], (g, key)
 
 

@@ -1,5 +1,6 @@
-"""Dynamic loss and thermal creep on a nonparametric relay density, its weights refitted
-with them (:class:`DynamicDensityFitter`, :class:`ThermalDensityFitter`).
+"""Dynamic loss, thermal creep and a sensor offset on a nonparametric relay density, its
+weights refitted with them (:class:`DynamicDensityFitter`, :class:`ThermalDensityFitter`,
+:class:`OffsetDensityFitter`).
 
 Why this exists (issue 10, items 2 and 4).  On loops that the parametric HEM (normal
 densities) cannot fit, a Jiles-Atherton or a measured soft-magnetic loop, a refit of
@@ -31,6 +32,9 @@ sub-relays (:class:`~hystctl.models.thermal.ThermalRelays`).  At fixed kT/V the
 populations depend on the field history alone, so M is exactly linear in the weights
 (:func:`~hystctl.models.thermal.population_design`); kT/V minimizes the forward
 training cost, as (tau, g) above.
+
+A sensor offset (:class:`OffsetDensityFitter`): M + offset is linear in the weights
+and the offset together; the two are one NNLS fit.
 """
 
 from __future__ import annotations
@@ -46,7 +50,7 @@ from hystctl.diagnosis import density as dens
 from hystctl.diagnosis.thermal import ATTEMPT_TIME
 from hystctl.measurements import Experiment
 from hystctl.models.base import HysteresisModel, time_steps
-from hystctl.models.extensions import DynamicLossHEM
+from hystctl.models.extensions import DynamicLossHEM, SensorOffset
 from hystctl.models.nonparametric import (
     NonparametricRelayModel,
     RelayWeights,
@@ -464,8 +468,10 @@ class ThermalDensityFitter:
         """The weights refitted at fixed eta kT/V [A^2/m^2]."""
         return self.profile.fit(float(thermal_energy_density))
 
-    def fit(self, bounds: tuple[float, float], points: int = 9) -> ThermalDensity:
-        """kT/V in ``bounds`` (both > 0) [A^2/m^2] at its lowest forward training cost."""
+    def fit(self, bounds: tuple[float, float], points: int = 11) -> ThermalDensity:
+        """kT/V in ``bounds`` (both > 0) [A^2/m^2] at its lowest forward training cost
+        (``points``: the log grid; 11 over the default bounds' factor 1e8 of kT/V, a
+        factor 6.3 apart)."""
         lo, hi = (math.log(b) for b in bounds)
         if not lo < hi:
             raise ValueError("thermal bounds: need 0 < lower < upper")
@@ -485,3 +491,78 @@ class ThermalDensityFitter:
                                                 "maxiter": MAX_EVALUATIONS})
         best = min([at(res.x), *(at(u) for u in grid)], key=lambda f: f.cost)
         return replace(best, evaluations=self.profile.evaluations)
+
+
+@dataclass(frozen=True)
+class OffsetDensity(_OnRelays):
+    """A fitted density with a constant offset of the measured M.
+
+    Attributes
+    ----------
+    relays : RelayWeights
+        The relay population, its own M_0 zero [A/m].
+    offset : float
+        The constant added to the model's M [A/m].
+    penalty, effective_dof, cost, evaluations
+        As :class:`DynamicDensity`.
+    """
+
+    relays: RelayWeights
+    offset: float
+    penalty: float
+    effective_dof: float
+    cost: float
+    evaluations: int
+
+    def model(self) -> HysteresisModel:
+        """The relays seen through the offset sensor (offset 0: the static relays)."""
+        return SensorOffset(self.static, self.offset) if self.offset else self.static
+
+
+class OffsetDensityFitter:
+    """The density and a constant M offset fitted together, to one set of training files.
+
+    A density fitted alone bends to carry part of an offset (on the Jiles-Atherton
+    offset set 1000 it left -683 of the hidden -4774 A/m to an offset fitted on top of
+    it); fitted together, a relay density cannot: at the tips of a saturating loop every
+    relay is up (down), so its M is point-symmetric there, M(H_max) = -M(-H_max), which a
+    constant breaks.  The model is exactly linear in (weights, chi, offset): the offset
+    is a pair of non-negative columns +1 and -1 of the NNLS (``fit_offset`` of
+    :func:`~hystctl.diagnosis.density.fit_density`).  The penalty is the static fit's,
+    chosen by its cross-validation, and held, so that the two differ by the offset only.
+
+    Parameters
+    ----------
+    train : sequence of Experiment
+        Training files.
+    settings : DensitySettings or None
+        As :class:`DynamicDensityFitter` (``fit_offset`` is set here) [-].
+    """
+
+    def __init__(self, train: Sequence[Experiment],
+                 settings: dens.DensitySettings | None = None) -> None:
+        self.train = list(train)
+        self.settings = settings or dens.DensitySettings(history="as_recorded",
+                                                         weighting="pooled")
+        self.span = float(np.ptp(np.concatenate([e.magnetization for e in self.train])))
+        self.evaluations = 0
+        self._static = self._record(dens.fit_density(
+            self.train, replace(self.settings, fit_offset=False)))
+
+    def _record(self, fit: dens.DensityFit) -> OffsetDensity:
+        self.evaluations += len(fit.penalties) * len(fit.folds) + 1
+        relays = replace(fit.weights, offset=0.0)
+        model = SensorOffset(NonparametricRelayModel(relays), fit.weights.offset)
+        cost = sum(float(np.sum(((model.magnetization(e.field, e.time) - e.magnetization)
+                                 / self.span) ** 2)) for e in self.train)
+        return OffsetDensity(relays, float(fit.weights.offset), fit.penalty,
+                             fit.effective_dof, cost, self.evaluations)
+
+    def static(self) -> OffsetDensity:
+        """The density without the offset (the static base) [-]."""
+        return self._static
+
+    def fit(self) -> OffsetDensity:
+        """The weights and the offset together, at the static fit's penalty [-]."""
+        return self._record(dens.fit_density(self.train, replace(
+            self.settings, fit_offset=True, penalties=(self._static.penalty,), refine=False)))

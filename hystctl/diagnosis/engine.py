@@ -95,6 +95,7 @@ from hystctl.diagnosis.density import DensitySettings, fit_density
 from hystctl.diagnosis.dynamic_density import (
     VARIANTS,
     DynamicDensityFitter,
+    OffsetDensityFitter,
     ThermalDensityFitter,
 )
 from hystctl.diagnosis.evidence import EvidenceSummary
@@ -1675,22 +1676,37 @@ def _fit_thermal_density(setup: _Setup, base: _Base) -> _Fitted:
                    1, best.static, best.cost)
 
 
+def _fit_offset_density(setup: _Setup, base: _Base, fp: Fingerprint) -> _Fitted:
+    """The offset on the density of ``base``, the weights refitted with it
+    (:class:`~hystctl.diagnosis.dynamic_density.OffsetDensityFitter`), in the
+    catalogue's bounds."""
+    fitter = base.dynamic
+    b = CATALOGUE["sensor_offset"].extra[0].bounds(setup.train, base.values, fp)
+    best = fitter.fit()
+    offset = float(np.clip(best.offset, b.lower, b.upper))
+    return _Fitted({"offset": offset}, fitter.evaluations,
+                   [FitParameter("offset", offset, b.lower, b.upper, log=False)],
+                   "density refitted", 1, best.static, best.cost)
+
+
 #: Causes refitted together with the density where the parametric HEM cannot carry them
 #: (:func:`_joint_density_rows`).
-JOINT_DENSITY = ("rate_dependence", "thermal_relaxation")
+JOINT_DENSITY = ("rate_dependence", "thermal_relaxation", "sensor_offset")
 
 
 def _joint_density_rows(candidates: Sequence[Candidate], setup: _Setup,
                         ev: EvidenceSummary | None, tick: Callable[[int], None]
                         ) -> list[tuple[_Base, Candidate]]:
-    """Rate dependence or thermal relaxation on a density fitted with it, where the HEM
-    cannot carry the effect.
+    """Rate dependence, thermal relaxation or a sensor offset on a density fitted with
+    it, where the HEM cannot carry the effect.
 
     Where the model-free evidence hints a dynamic loss (the loop grows with frequency
-    along one field path) or a creep (M drifts in the holds) but the refit on the
-    parametric HEM is not accepted, the HEM's static misfit may have taken the effect's
-    parameters (issue 10's blind soft-magnetic sets: half the growth predicted; the
-    Jiles-Atherton creep sets: the creep fingerprint barely down).  The static base is
+    along one field path), a creep (M drifts in the holds) or an offset (the symmetric
+    loops' centre is off zero) but the refit on the parametric HEM is not accepted, the
+    HEM's static misfit may have hidden the effect or taken its parameters (issue 10's
+    blind soft-magnetic sets: half the growth predicted; the Jiles-Atherton creep sets:
+    the creep fingerprint barely down; its offset sets: the offset found, but the
+    held-out loops no better for the misfit).  The static base is
     then the nonparametric density on the training files (the effect off), and the
     cause is tested against it with every gate, its refit fitting the weights together
     with its own parameters (:mod:`hystctl.diagnosis.dynamic_density`).  Returns (base,
@@ -1708,6 +1724,10 @@ def _joint_density_rows(candidates: Sequence[Candidate], setup: _Setup,
             if cause == "rate_dependence":
                 starts = _evidence_starts(ev, setup.train)
                 fitter = DynamicDensityFitter(setup.train, starts[0] if starts else {})
+            elif cause == "sensor_offset":
+                fitter = OffsetDensityFitter(setup.train, DensitySettings(
+                    history="as_recorded", weighting="pooled",
+                    symmetric=setup.settings.symmetric_density))
             else:
                 fitter = ThermalDensityFitter(setup.train)
             static = fitter.static()
@@ -1744,6 +1764,8 @@ def _fit_extension(cause: str, fp: Fingerprint, setup: _Setup, base: _Base,
         return setup.cache[DENSITY_SHAPE]
     if cause == "thermal_relaxation" and isinstance(base.dynamic, ThermalDensityFitter):
         return _fit_thermal_density(setup, base)
+    if cause == "sensor_offset" and isinstance(base.dynamic, OffsetDensityFitter):
+        return _fit_offset_density(setup, base, fp)
     if cause != "rate_dependence":
         return _fit_one(cause, fp, setup, base, CATALOGUE[cause].extra)
     if isinstance(base.dynamic, DynamicDensityFitter):

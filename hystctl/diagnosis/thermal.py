@@ -48,13 +48,28 @@ def build_thermal(params: HEMParameters | None, quadrature: QuadratureSettings,
     return ThermalHEM(params, quadrature, thermal)
 
 
+#: Widest creep of the HEM refit, as a fraction of max|H| [1].
+HEM_WIDTH = 0.2
+
+#: Widest creep of the density refit, as a fraction of max|H|: all of the driven range
+#: within a second, beyond which no hysteresis is left on the data's time scale [1].
+DENSITY_WIDTH = 1.0
+
+
 def thermal_parameters(train: Sequence[Experiment], base: dict[str, float],
                        static: NonparametricRelayModel | None = None) -> dict[str, Bounds]:
-    """Bounds of kT/V: creep widths from 1e-4 to 0.2 of max|H| [A^2/m^2] (on a density,
-    ``static``, of eta kT/V with eta = 1)."""
+    """Bounds of kT/V: creep widths from 1e-4 to :data:`HEM_WIDTH` of max|H| [A^2/m^2]; on
+    a density (``static``), of eta kT/V with eta = 1, up to :data:`DENSITY_WIDTH`.
+
+    The density's weights are refitted with kT/V, so its coercive fields can grow as the
+    creep widens (the HEM's normal density cannot follow): the Jiles-Atherton creep sets,
+    whose M relaxes far toward the anhysteretic in a hold, ended at 0.2 (seeds 1001 and
+    1004) and are found below 1.0.
+    """
     hmax = max(float(np.max(np.abs(e.field))) for e in train)
     eta = 1.0 if static is not None else 1.0 / base["reversible_susceptibility"]
-    lo, hi = kt_for_width(1e-4 * hmax, eta), kt_for_width(0.2 * hmax, eta)
+    widest = DENSITY_WIDTH if static is not None else HEM_WIDTH
+    lo, hi = kt_for_width(1e-4 * hmax, eta), kt_for_width(widest * hmax, eta)
     return {NAME: Bounds(kt_for_width(5e-3 * hmax, eta), lo, hi)}
 
 
