@@ -17,8 +17,9 @@ Fast (``make test``; about 60 s of CPU: two diagnoses): the sensor-delay set
 Slow (``make test-slow``): the sensor-delay set under (a)-(c); (a)
 and (b) over every effect set of the diagnosis sweep (6 effects x seeds 1000-1002)
 and the first 4 null seeds, (c) and (d) over seed 1000 of each effect and the
-bench's thermal set (seed 1), and the ``configs/fit.yaml`` fit command under (a),
-(c), (d); with
+bench's thermal set (seed 1), (a) and (b) over five Jiles-Atherton sets found on a
+density refitted with the cause (and (d) over two of them), and the
+``configs/fit.yaml`` fit command under (a), (c), (d); with
 tests/test_diagnosis.py's null sweep, 13 min wall with ``-n 2`` on a machine loaded
 by other jobs (load average about 7).
 """
@@ -37,8 +38,8 @@ import pytest
 from threadpoolctl import threadpool_info, threadpool_limits
 
 from hystctl.diagnosis.engine import diagnose
-from hystctl.diagnosis.sweep import CATALOGUED, effect_spec, null_spec
-from hystctl.diagnosis.synthetic import SyntheticSpec, generate
+from hystctl.diagnosis.sweep import CATALOGUED, dataset, effect_spec, null_spec
+from hystctl.diagnosis.synthetic import SyntheticSpec
 from hystctl.fitting import FitParameter, fit_model
 from hystctl.io.data import write_experiment
 from hystctl.measurements import Experiment
@@ -125,8 +126,8 @@ def cli_verdict(experiments: list[Experiment], folder: Path) -> dict:
 
 
 def check_diagnosis(spec: SyntheticSpec, variants: tuple[str, ...], tmp_path: Path,
-                    expected: str | None = None) -> None:
-    experiments = generate(spec).experiments
+                    expected: str | None = None, generator: str = "hem") -> None:
+    experiments = dataset(generator, spec).experiments
     result = diagnose(experiments)
     base = diagnosis_verdict(result)
     if expected is not None:
@@ -272,6 +273,23 @@ def test_each_catalogued_effect_is_named_stably(effect: str, seed: int, tmp_path
     variants = ("perturbed", "reversed") + (("threads", "kernel") if seed == 0 else ())
     check_diagnosis(effect_spec(effect, seed), variants, tmp_path,
                     KNOWN_MISSES.get((effect, seed), effect))
+
+
+# The Jiles-Atherton sets first named through the density refitted with the cause (the
+# sweep of 2026-12-18): thermal 1001 and 1004 (below the wider kT/V bound), offset 1000,
+# 1003 and 1005 (the offset fitted with the density); the first of each also under the
+# other OpenBLAS kernel.
+JA_JOINT = [("thermal_relaxation", 1), ("thermal_relaxation", 4), ("sensor_offset", 0),
+            ("sensor_offset", 3), ("sensor_offset", 5)]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("effect", "seed"), JA_JOINT)
+def test_jiles_atherton_sets_found_on_a_refitted_density_are_stable(
+        effect: str, seed: int, tmp_path: Path) -> None:
+    first = (effect, seed) in (("thermal_relaxation", 1), ("sensor_offset", 0))
+    check_diagnosis(effect_spec(effect, seed), ("perturbed", "reversed")
+                    + (("kernel",) if first else ()), tmp_path, effect, generator="ja")
 
 
 @pytest.mark.slow
