@@ -34,10 +34,10 @@ invert:
 	$(HYST) invert configs/invert.yaml --out $(R)/invert.h5 --json > $(R)/invert.json
 
 synth:
-	$(HYST) synth --h2   configs/synth.yaml --case ii  --out $(R)/synth-h2-ii.h5   --json > $(R)/synth-h2-ii.json
-	$(HYST) synth --hinf configs/synth.yaml --case ii  --out $(R)/synth-hinf-ii.h5 --json > $(R)/synth-hinf-ii.json
-	$(HYST) synth --h2   configs/synth.yaml --case iii --out $(R)/synth-h2-iii.h5  --json > $(R)/synth-h2-iii.json
-	$(HYST) synth --hinf configs/synth.yaml --case iii --out $(R)/synth-hinf-iii.h5 --json > $(R)/synth-hinf-iii.json
+	$(HYST) synth --h2   configs/synth.yaml --case case-ii  --out $(R)/synth-h2-ii.h5   --json > $(R)/synth-h2-ii.json
+	$(HYST) synth --hinf configs/synth.yaml --case case-ii  --out $(R)/synth-hinf-ii.h5 --json > $(R)/synth-hinf-ii.json
+	$(HYST) synth --h2   configs/synth.yaml --case case-iii --out $(R)/synth-h2-iii.h5  --json > $(R)/synth-h2-iii.json
+	$(HYST) synth --hinf configs/synth.yaml --case case-iii --out $(R)/synth-hinf-iii.h5 --json > $(R)/synth-hinf-iii.json
 
 # Six closed-loop runs (Section 4), H2 and H-infinity in parallel (2 cores); case i uses
 # the case ii design, case iii its own.  Exit 3: the run went unstable (flagged in its .h5);
@@ -72,18 +72,18 @@ study: synth
 	done; wait $$p
 
 diagnose:
-	$(HYST) diagnose-synth $(R)/diagnose-data --config configs/diagnose.yaml --json > $(R)/diagnose-data.json
-	$(HYST) diagnose $(R)/diagnose-data --config configs/diagnose.yaml --out $(R)/diagnose --json > $(R)/diagnose.json
+	$(HYST) diagnose-synth $(R)/diagnose-data configs/diagnose.yaml --json > $(R)/diagnose-data.json
+	$(HYST) diagnose $(R)/diagnose-data configs/diagnose.yaml --out $(R)/diagnose --json > $(R)/diagnose.json
 	@if [ -d $(SHARED)/data/measured ]; then \
-	  $(HYST) diagnose $(SHARED)/data/measured/mnzn-ferrite --config configs/diagnose.yaml --out $(R)/diagnose-mnzn --json > $(R)/diagnose-mnzn.json && \
-	  $(HYST) diagnose $(SHARED)/data/measured/m130-27s-steel --config configs/diagnose.yaml --out $(R)/diagnose-m130 --json > $(R)/diagnose-m130.json; \
+	  $(HYST) diagnose $(SHARED)/data/measured/mnzn-ferrite configs/diagnose.yaml --out $(R)/diagnose-mnzn --json > $(R)/diagnose-mnzn.json && \
+	  $(HYST) diagnose $(SHARED)/data/measured/m130-27s-steel configs/diagnose.yaml --out $(R)/diagnose-m130 --json > $(R)/diagnose-m130.json; \
 	fi
 
 # Confusion matrix and null false-positive rate of diagnose, for the HEM and the
 # Jiles-Atherton generator (6 seeds per effect, 40 null seeds each).
 diagnose-sweep:
 	$(HYST) diagnose-sweep --generator both --seeds 6 --null-seeds 40 --jobs 2 \
-	  --config configs/diagnose.yaml --out $(R)/diagnose-sweep.h5 --json > $(R)/diagnose-sweep.json
+	  configs/diagnose.yaml --out $(R)/diagnose-sweep.h5 --json > $(R)/diagnose-sweep.json
 
 # End to end on one generated rod with a known effect (rate dependence), in the
 # measured-data format: fit its slow major loop, diagnose every file, simulate case ii
@@ -92,10 +92,10 @@ diagnose-sweep:
 # fit against the set that generated it.
 E2E = $(R)/e2e
 e2e: synth fit
-	$(HYST) diagnose-synth $(E2E)-data --config configs/diagnose-e2e.yaml --json > $(E2E)-data.json
+	$(HYST) diagnose-synth $(E2E)-data configs/diagnose-e2e.yaml --json > $(E2E)-data.json
 	$(HYST) fit configs/fit.yaml --data $(E2E)-data/major_1Hz.csv \
 	  --validate $(E2E)-data/minor_moderate_1Hz.csv --out $(E2E)-fit.h5 --json > $(E2E)-fit.json
-	$(HYST) diagnose $(E2E)-data --config configs/diagnose-e2e.yaml --out $(E2E)-diagnose \
+	$(HYST) diagnose $(E2E)-data configs/diagnose-e2e.yaml --out $(E2E)-diagnose \
 	  --json > $(E2E)-diagnose.json
 	for k in h2 hinf; do \
 	  $(SIM) case-ii configs/simulate.yaml --controller $$k --controllers $(R) \
@@ -118,7 +118,7 @@ TD = $(R)/2dof
 milling-50hz:
 	@mkdir -p $(FF)
 	for k in h2 hinf; do for c in ii iii; do \
-	  $(HYST) synth --$$k configs/synth.yaml --case $$c --structure feedforward \
+	  $(HYST) synth --$$k configs/synth.yaml --case case-$$c --structure feedforward \
 	    --out $(FF)/synth-$$k-$$c.h5 --json > $(FF)/synth-$$k-$$c.json || exit 1; \
 	done; done
 	for k in h2 hinf; do for c in case-i case-ii case-iii; do \
@@ -130,7 +130,7 @@ milling-50hz:
 	@mkdir -p $(TD)
 	for k in h2 hinf; do \
 	  for c in ii iii; do \
-	    $(HYST) synth --$$k configs/synth-2dof-50hz.yaml --case $$c --structure 2dof \
+	    $(HYST) synth --$$k configs/synth-2dof-50hz.yaml --case case-$$c --structure 2dof \
 	      --out $(TD)/synth-$$k-$$c.h5 --json > $(TD)/synth-$$k-$$c.json || exit 1; \
 	  done; \
 	  for c in case-i case-ii case-iii; do \
@@ -150,7 +150,7 @@ RC = $(R)/repetitive
 repetitive-50hz:
 	@mkdir -p $(RC)
 	for k in h2 hinf; do for c in ii iii; do \
-	  $(HYST) synth --$$k configs/synth-repetitive-50hz.yaml --case $$c \
+	  $(HYST) synth --$$k configs/synth-repetitive-50hz.yaml --case case-$$c \
 	    --out $(RC)/synth-$$k-$$c.h5 --json > $(RC)/synth-$$k-$$c.json || exit 1; \
 	done; done
 	for k in h2 hinf; do for c in case-ii case-iii; do \
@@ -171,7 +171,7 @@ RC1 = $(R)/repetitive-1hz
 repetitive-1hz:
 	@mkdir -p $(RC1)
 	for k in h2 hinf; do \
-	  $(HYST) synth --$$k configs/synth-repetitive-1hz.yaml --case ii \
+	  $(HYST) synth --$$k configs/synth-repetitive-1hz.yaml --case case-ii \
 	    --out $(RC1)/synth-$$k-ii.h5 --json > $(RC1)/synth-$$k-ii.json || exit 1; \
 	  $(STUDY) mismatch configs/study-repetitive-1hz.yaml --controller $$k --controllers $(RC1) \
 	    --workers 2 --out $(RC1)/study-mismatch-ii-$$k.h5 --json > $(RC1)/study-mismatch-ii-$$k.json || exit 1; \

@@ -1,7 +1,7 @@
 # hystctl synth at the real task, 3000 rpm (a 50 Hz stroke), with the whole controller in
 # the config: the synthesized 2-DOF feedback of configs/synth-2dof-50hz.yaml (its weights,
 # unchanged, below) plus a plug-in repetitive part (hystctl.control.repetitive) whose
-# internal model repeats the 20 ms stroke.  `hystctl synth --h2|--hinf THIS --case ii|iii`
+# internal model repeats the 20 ms stroke.  `hystctl synth --h2|--hinf THIS --case case-ii|case-iii`
 # writes both; the stability check |Q (1 - L T)| < 1 runs at synth time and refuses a
 # design that violates it.  --structure only overrides controller.structure.
 controller:

@@ -15,11 +15,6 @@ import os
 from collections.abc import Iterator
 from typing import Any
 
-import numpy as np
-import scipy
-import scipy.linalg  # noqa: F401  (loads scipy's own BLAS, so the limit reaches it too)
-from threadpoolctl import threadpool_info, threadpool_limits
-
 from hystctl.errors import ConfigError
 
 THREADS_ENV = "HYSTCTL_THREADS"
@@ -64,6 +59,9 @@ def pinned_threads(threads: int = DEFAULT_THREADS) -> Iterator[int]:
     :data:`THREAD_VARIABLES` are set too (and restored afterwards), so that processes
     started inside the block (batch workers) start with the same count.
     """
+    import scipy.linalg  # noqa: F401  (loads scipy's own BLAS, so the limit reaches it too)
+    from threadpoolctl import threadpool_limits
+
     global _pinned
     previous = _pinned
     saved = {k: os.environ.get(k) for k in THREAD_VARIABLES}
@@ -88,6 +86,10 @@ def numerics_provenance() -> dict[str, Any]:
     :func:`pinned_threads`, e.g. as a library); ``blas`` lists each loaded BLAS as
     ``vendor version kernel threads``, sorted (the load order varies).
     """
+    import numpy as np
+    import scipy
+    from threadpoolctl import threadpool_info
+
     pools = threadpool_info()
     blas_pools = [p for p in pools if p.get("user_api") == "blas"]
     blas = sorted(f"{p.get('internal_api', '?')} {p.get('version', '?')} "

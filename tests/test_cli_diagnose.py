@@ -55,7 +55,7 @@ def test_holdout_pattern_overrides(dataset: Path, tmp_path: Path, capsys) -> Non
     # to try patterns fast; the static validation is skipped without density_shape)
     cfg = tmp_path / "quick.yaml"
     cfg.write_text("diagnose:\n  quadrature_points: 16\n  causes: [sensor_delay]\n")
-    quick = ["--config", str(cfg)]
+    quick = [str(cfg)]  # the config, after the data
     code = main(["diagnose", str(dataset), "--holdout", "minor_biased*", "--out",
                  str(tmp_path / "o"), "--json", *quick])
     assert code == 0

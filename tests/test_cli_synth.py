@@ -18,7 +18,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 def test_synth_hinf_writes_everything(tmp_path: Path, capsys) -> None:
     out = tmp_path / "r" / "synth-hinf-ii.h5"
-    code = main(["synth", "--hinf", str(REPO / "configs" / "synth.yaml"), "--case", "ii",
+    code = main(["synth", "--hinf", str(REPO / "configs" / "synth.yaml"), "--case", "case-ii",
                  "--out", str(out), "--json"])
     assert code == 0
     s = json.loads(capsys.readouterr().out)
@@ -79,7 +79,7 @@ def test_bad_input(tmp_path: Path, capsys, yaml_text: str, pattern: str) -> None
 
 def test_bad_input_case_iii_weight(tmp_path: Path, capsys) -> None:
     err = _bad(tmp_path, capsys, "weights: {disturbance_iii: {cutoff: 1.0e-9}}\n",
-               "--h2", "--case", "iii")
+               "--h2", "--case", "case-iii")
     assert "weights.disturbance_iii.cutoff" in err
 
 

@@ -148,9 +148,9 @@ def test_4_diagnose_quadrature(tmp_path: Path, capsys, no_numerics) -> None:
     cfg = _yaml(tmp_path, {"diagnose": {"quadrature_points": 1_000_000}})
     data = tmp_path / "data"
     data.mkdir()
-    refused(capsys, ["diagnose", str(data), "--config", str(cfg), "--out",
+    refused(capsys, ["diagnose", str(data), str(cfg), "--out",
                      str(tmp_path / "out")], "diagnose.quadrature_points", str(cfg))
-    refused(capsys, ["diagnose-synth", str(tmp_path / "gen"), "--config", str(cfg)],
+    refused(capsys, ["diagnose-synth", str(tmp_path / "gen"), str(cfg)],
             "diagnose.quadrature_points")
 
 

@@ -311,7 +311,7 @@ def test_5_binary_config(tmp_path: Path, capsys, no_numerics, command: str,
     argv = {"fit": ["fit", str(cfg)], "invert": ["invert", str(cfg)],
             "synth": ["synth", "--h2", str(cfg)], "simulate": ["simulate", "case-ii", str(cfg)],
             "study": ["study", "delta-h", str(cfg)],
-            "diagnose": ["diagnose", str(tmp_path), "--config", str(cfg)]}[command]
+            "diagnose": ["diagnose", str(tmp_path), str(cfg)]}[command]
     err = one_line_exit_2(capsys, [*argv, "--out", str(out)])
     assert str(cfg) in err and fragment in err
     assert empty(out.parent)

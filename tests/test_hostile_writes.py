@@ -256,7 +256,7 @@ def test_full_disk_in_a_staged_set_names_the_output(
     monkeypatch.setattr(Path, "write_text", full_disk)
     data, quick = synth_data
     out = tmp_path / "out"
-    err = one_line_exit_2(capsys, ["diagnose", str(data), "--config", str(quick), "--out",
+    err = one_line_exit_2(capsys, ["diagnose", str(data), str(quick), "--out",
                                    str(out)])
     assert err.startswith(f"hystctl: error: cannot write {out}"), err
     assert "No space left on device" in err and TMP_MARK not in err, err
@@ -284,7 +284,7 @@ def test_file_size_limit_is_one_line_exit_2_and_leaves_no_file(
         argv, finals = _sim_argv(refs.cfg_a, out / "sim.h5"), [out / n for n in OUTPUTS]
     elif command == "diagnose":
         data, quick = synth_data
-        argv = ["diagnose", data, "--config", quick, "--out", out]
+        argv = ["diagnose", data, quick, "--out", out]
         finals = [out / n for n in ("diagnose.h5", "summary.md", *FIGURES)]
     else:
         out.mkdir()

@@ -201,7 +201,7 @@ def tiny_cli(tmp_path_factory) -> tuple[int, dict, Path]:
     cfg.write_text("diagnose:\n  quadrature_points: 16\n  causes: [sensor_offset]\n")
     buf = io.StringIO()
     with redirect_stdout(buf):
-        code = main(["diagnose-sweep", *TINY, "--jobs", "2", "--config", str(cfg), "--out",
+        code = main(["diagnose-sweep", str(cfg), *TINY, "--jobs", "2", "--out",
                      str(folder / "diagnose-sweep.h5"), "--json"])
     return code, json.loads(buf.getvalue()), folder
 
@@ -318,7 +318,7 @@ def test_cli_bad_output_or_config_before_computation(problem: str, tmp_path: Pat
         out, fragment = tmp_path / "blocker" / "s.h5", "is a file, not a folder"
     else:
         (tmp_path / "c.yaml").write_text("diagnose:\n  nominate_zz: 2.0\n")
-        extra, fragment = ["--config", str(tmp_path / "c.yaml")], "nominate_zz"
+        extra, fragment = [str(tmp_path / "c.yaml")], "nominate_zz"
     assert main(["diagnose-sweep", *TINY, "--out", str(out), *extra]) == 2
     err = capsys.readouterr().err
     assert fragment in err and err.count("\n") == 1

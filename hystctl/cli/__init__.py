@@ -4,7 +4,9 @@
 :class:`~hystctl.errors.HystctlError` becomes one line on stderr and exit code 2;
 ``--debug`` (anywhere on the command line) shows the traceback instead.
 ``--threads N`` (anywhere; default ``HYSTCTL_THREADS`` or 1) pins every BLAS and
-OpenMP pool for the whole command (:mod:`hystctl.runtime`).
+OpenMP pool for the whole command (:mod:`hystctl.runtime`).  ``--help`` and
+``--version`` import no numerics: each command module defers what it runs
+(:func:`hystctl.cli.app.deferred`), and the threads are pinned when a command starts.
 """
 
 from __future__ import annotations
@@ -19,9 +21,9 @@ import typer
 from typer.exceptions import Abort, Exit, TyperException
 
 from hystctl.cli import commands
-from hystctl.cli.app import app
+from hystctl.cli.app import THREADS, app
 from hystctl.errors import ConfigError, HystctlError, Stopped, one_line
-from hystctl.runtime import pinned_threads, requested_threads
+from hystctl.runtime import requested_threads
 
 __all__ = ["app", "main"]
 
@@ -54,6 +56,18 @@ def _process_policy() -> None:
     os.umask(os.umask(0o022) | 0o022)
 
 
+def _run(args: list[str], threads: str | None) -> int:
+    """The command's exit code; the threads it asked for are pinned when it starts."""
+    pinned = THREADS.set(requested_threads(threads))
+    try:
+        commands.load(args)
+        command = typer.main.get_command(app)
+        result = command.main(args=args, prog_name="hystctl", standalone_mode=False)
+    finally:
+        THREADS.reset(pinned)
+    return int(result) if isinstance(result, int) else 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; return (and, as a console script, exit with) the exit code."""
     args = list(sys.argv[1:] if argv is None else argv)
@@ -61,12 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     args = [a for a in args if a != "--debug"]
     _process_policy()
     try:
-        args, threads = _threads_option(args)
-        commands.load(args)
-        command = typer.main.get_command(app)
-        with pinned_threads(requested_threads(threads)):
-            result = command.main(args=args, prog_name="hystctl", standalone_mode=False)
-        code = int(result) if isinstance(result, int) else 0
+        code = _run(*_threads_option(args))
     except HystctlError as exc:
         if debug:
             traceback.print_exc()

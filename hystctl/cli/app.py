@@ -7,8 +7,10 @@ function, write the result, print a summary (or ``--json``), exit.
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import dataclasses
 import functools
+import importlib
 import json
 import os
 import sys
@@ -17,11 +19,12 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
 import typer
+from typer.core import TyperArgument, TyperCommand
 
+from hystctl import __version__
 from hystctl.errors import ConfigError, HystctlError, value_repr
-from hystctl.plaindata import jsonable
+from hystctl.runtime import pinned_threads, requested_threads
 
 if TYPE_CHECKING:
     from hystctl.control.controller import Controller
@@ -29,16 +32,75 @@ if TYPE_CHECKING:
     from hystctl.io.results.models import LoadedModel
 
 
+#: The BLAS/OpenMP thread count of this invocation (``--threads``, set by
+#: :func:`hystctl.cli.main`); None: ``HYSTCTL_THREADS`` or 1.
+THREADS: contextvars.ContextVar[int | None] = contextvars.ContextVar("hystctl_threads",
+                                                                    default=None)
+
+#: The options every command takes anywhere on its command line, and the exit codes:
+#: the epilog of ``hystctl --help`` (:data:`COMMAND_EPILOG`: of every command's).
+GLOBAL_HELP = (
+    "Global options, anywhere on the command line: --debug (the traceback of an error), "
+    "--threads N (BLAS/OpenMP threads for the whole command; default HYSTCTL_THREADS or 1). "
+    "Every command takes --json (one JSON summary on stdout); hystctl --version prints the "
+    "version.\n\n"
+    "Exit codes: 0 success; 2 bad input or a run that cannot be done (one line on stderr); "
+    "3 simulate: the closed loop went unstable (its result is written, flagged); "
+    "4 sweep: some runs failed (each recorded with its error); 128+N stopped by signal N "
+    "(130: Ctrl-C, 143: SIGTERM); 1 an internal error (rerun with --debug)."
+)
+
+#: The short form of :data:`GLOBAL_HELP`, under every command's ``--help``.
+COMMAND_EPILOG = (
+    "Anywhere on the command line: --debug (the traceback of an error), --threads N "
+    "(BLAS/OpenMP threads; default HYSTCTL_THREADS or 1).  Exit codes: 0 success, 2 bad "
+    "input, 3 the loop went unstable (simulate), 4 some runs failed (sweep), 128+N stopped "
+    "by signal N; hystctl --help says more."
+)
+
+
+def usage_name(argument: TyperArgument) -> str:
+    """An argument on the usage line: ``CASE`` (required), ``[CONFIG]`` (optional),
+    ``DATA...`` (several); a metavar already in brackets, or of several words
+    (``DATA... [CONFIG]``), is kept as it is."""
+    name = argument.metavar or argument.name.upper()
+    if not argument.required and not name.startswith("["):
+        name = f"[{name}]"
+    if argument.nargs != 1 and "..." not in name and " " not in name:
+        name += "..."
+    return name
+
+
+class Command(TyperCommand):
+    """A command whose usage line reads ``hystctl simulate [OPTIONS] CASE [CONFIG]``."""
+
+    def collect_usage_pieces(self, ctx: Any) -> list[str]:
+        pieces = [self.options_metavar] if self.options_metavar else []
+        for param in self.get_params(ctx):
+            if isinstance(param, TyperArgument):
+                pieces += [] if param.hidden else [usage_name(param)]
+            else:
+                pieces += param.get_usage_pieces(ctx)
+        return pieces
+
+
 class _App(typer.Typer):
-    """``typer.Typer`` whose commands run under :func:`numerics_warnings`."""
+    """``typer.Typer`` whose commands run with pinned threads (:mod:`hystctl.runtime`)
+    and under :func:`numerics_warnings`, with :class:`Command`'s usage line and the
+    global options in their help."""
 
     def command(self, *args: Any, **kwargs: Any) -> Callable[[Callable], Callable]:
+        kwargs.setdefault("cls", Command)
+        kwargs.setdefault("epilog", COMMAND_EPILOG)
         register = super().command(*args, **kwargs)
 
         def decorator(func: Callable) -> Callable:
             @functools.wraps(func)
             def run(**params: Any) -> Any:
-                with numerics_warnings(params):
+                # pinned here, not around the parsing: a --help loads no BLAS
+                threads = THREADS.get()
+                with pinned_threads(requested_threads() if threads is None else threads), \
+                        numerics_warnings(params):
                     return func(**params)
 
             register(run)
@@ -86,7 +148,7 @@ def numerics_warnings(params: dict[str, Any]) -> Iterator[None]:
                 raise
             raise type(exc)(f"{exc} (after {_warned(caught)}; check the values in "
                             f"{_inputs(params)})") from None
-        except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+        except (ArithmeticError, ValueError) as exc:  # numpy's LinAlgError is a ValueError
             if not caught:
                 raise
             raise _out_of_range(params, f"{_warned(caught)}, then {type(exc).__name__}") \
@@ -109,19 +171,120 @@ app = _App(
         "Batch experiment runner for hysteretic smart-material actuators: fit the "
         "homogenized energy model, build inverse compensators, synthesize H2 / "
         "H-infinity controllers, simulate the milling loop, diagnose model discrepancy. "
-        "Add --debug anywhere to see tracebacks, and --threads N to give BLAS N threads "
-        "(default: HYSTCTL_THREADS or 1, so results do not depend on the machine's cores)."
+        "Every command reads a YAML config, given as its last argument [CONFIG] (built-in "
+        "defaults if omitted); cases are spelled case-i, case-ii, case-iii."
     ),
+    epilog=GLOBAL_HELP,
 )
 
 
+def _print_version(value: bool) -> None:
+    if value:
+        sys.stdout.write(f"hystctl {__version__}\n")
+        raise typer.Exit(0)
+
+
 @app.callback()
-def _root() -> None:
+def _root(
+    version: bool = typer.Option(False, "--version", is_eager=True, callback=_print_version,
+                                 help="Print the package version and exit."),
+) -> None:
     """hystctl: hysteretic actuator experiments from YAML configs."""
+
+
+def deferred(module: str, name: str | None = None) -> Any:
+    """``module`` (or its function ``name``), imported when first used.
+
+    A command module is imported for every ``--help``; what it runs (the numerics,
+    HDF5, figures) is imported only when the command runs.  The stand-in of a function
+    looks the function up at each call, and the stand-in of a module reads and sets
+    the module's own attributes, so a test may replace either.
+    """
+    if name is None:
+        return _DeferredModule(module)
+
+    def call(*args: Any, **kwargs: Any) -> Any:
+        return getattr(importlib.import_module(module), name)(*args, **kwargs)
+
+    call.__name__ = call.__qualname__ = name
+    call.__doc__ = f"``{module}.{name}``, imported on the first call."
+    return call
+
+
+class _DeferredModule:
+    """A module imported on its first attribute read or write (:func:`deferred`); its
+    ``__dict__`` is the module's, so that it reads and writes as the module itself."""
+
+    __slots__ = ("_module_name",)
+
+    def __init__(self, name: str) -> None:
+        object.__setattr__(self, "_module_name", name)
+
+    @property
+    def __dict__(self) -> dict[str, Any]:  # type: ignore[override]
+        return importlib.import_module(self._module_name).__dict__
+
+    def __getattr__(self, attr: str) -> Any:
+        return getattr(importlib.import_module(self._module_name), attr)
+
+    def __setattr__(self, attr: str, value: Any) -> None:
+        setattr(importlib.import_module(self._module_name), attr, value)
+
+    def __delattr__(self, attr: str) -> None:
+        delattr(importlib.import_module(self._module_name), attr)
+
+
+def deprecated(old: str, new: str) -> None:
+    """One line on stderr: ``old`` still works but is spelled ``new`` now."""
+    sys.stderr.write(f"hystctl: note: {old} is deprecated; write {new}\n")
+
+
+#: The roman numeral of each case of Section 4, as the old ``synth --case`` spelled it.
+_BARE_CASES = ("i", "ii", "iii")
+
+
+def case_name(value: str, where: str) -> str:
+    """The one spelling of a Section 4 case: ``case-i``, ``case-ii`` or ``case-iii``.
+
+    The bare numeral (``ii``, which ``synth --case`` took) is accepted with a one-line
+    deprecation note; anything else is returned unchanged for the caller to check.
+    """
+    if value in _BARE_CASES:
+        deprecated(f"{where} {value}", f"{where} case-{value}")
+        return f"case-{value}"
+    return value
+
+
+def design_of_case(value: str, where: str = "--case") -> str:
+    """The weights ``synth`` designs for ``--case``: ``ii`` (case-ii) or ``iii``
+    (case-iii); case-i runs the case-ii design (Section 4), so it has none of its own."""
+    case = case_name(value, where)
+    if case not in ("case-ii", "case-iii"):
+        raise ConfigError(f"{where} {value!r}: use case-ii or case-iii (case-i runs the "
+                          "case-ii design)")
+    return case.removeprefix("case-")
+
+
+#: The old ``--config FILE`` of the diagnose commands (hidden): still read, with a note.
+OLD_CONFIG_HELP = "Deprecated: give the config as the last argument."
+
+
+def config_argument(positional: Path | None, option: Path | None, usage: str) -> Path | None:
+    """The config of a command that also took the old ``--config FILE``: the positional
+    one, or the option's with a deprecation note; both at once is refused."""
+    if option is None:
+        return positional
+    if positional is not None:
+        raise ConfigError(f"two configs: {positional} and --config {option}; give one, as "
+                          f"the last argument: {usage}")
+    deprecated(f"--config {option}", f"the config as the last argument: {usage}")
+    return option
 
 
 def emit(summary: dict[str, Any], as_json: bool, text: str) -> None:
     """Print one JSON object (``--json``) or the human-readable ``text`` to stdout."""
+    from hystctl.plaindata import jsonable
+
     if as_json:
         sys.stdout.write(json.dumps(jsonable(summary), indent=2, sort_keys=False) + "\n")
     else:

@@ -12,18 +12,24 @@ import itertools
 import math
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import typer
 
-from hystctl.cli.app import app, emit, obtain_controller, progress, scheduler_address
+from hystctl.cli.app import (
+    app,
+    case_name,
+    design_of_case,
+    emit,
+    obtain_controller,
+    progress,
+    scheduler_address,
+)
 from hystctl.errors import ConfigError, HystctlError
-from hystctl.io.batch import DONE, Store, Task, controller_record, file_hashes, run_batch
-from hystctl.io.config import from_mapping, load_config, to_mapping
-from hystctl.io.data import data_files
 from hystctl.io.files import check_output
-from hystctl.io.hdf5 import write_result
-from hystctl.io.results.table import rows_tree
+
+if TYPE_CHECKING:
+    from hystctl.io.batch import Task
 
 #: The batchable commands a sweep varies (``design`` is study robust's own task).
 SWEEPABLE = ("simulate", "synth", "fit", "diagnose")
@@ -129,6 +135,9 @@ def build_tasks(command: str, choices: dict[str, str], base: dict[str, Any], sou
     ``--vary`` gives it values itself (then each value is one run, and ``--seeds`` over
     1 is refused: both would set it).  Runs that take no seed are made once.
     """
+    from hystctl.io.batch import Task, file_hashes
+    from hystctl.io.config import from_mapping
+    from hystctl.io.data import data_files
     from hystctl.io.limits import check_batch_runs, check_resources
 
     cls = _config_class(command)
@@ -170,7 +179,8 @@ def _fit_inputs(mapping: dict[str, Any], checked: dict[tuple, list[Path]]) -> di
     """The SHA-256 of every data file a fit task reads (its ``data`` and ``validate``),
     each data set read and checked once before any run (a bad file, or a folder link
     that leaves the folder, is one line), and only its checked files hashed."""
-    from hystctl.io.data import read_dataset
+    from hystctl.io.batch import file_hashes
+    from hystctl.io.data import data_files, read_dataset
 
     out: dict[str, str] = {}
     for key in ("data", "validate"):
@@ -210,7 +220,7 @@ def _choices(command: str, target: list[str], controller: str, case: str,
         if not target or len(target) > 2:
             raise ConfigError("sweep simulate takes CASE [CONFIG], e.g. hystctl sweep simulate "
                               "case-ii configs/simulate.yaml --vary loop.bias_field=0,1e4")
-        return {"case": check_case(target[0]), "kind": kind}, (
+        return {"case": check_case(case_name(target[0], "sweep simulate")), "kind": kind}, (
             Path(target[1]) if len(target) == 2 else None)
     if command == "fit":
         if len(target) > 1:
@@ -220,16 +230,17 @@ def _choices(command: str, target: list[str], controller: str, case: str,
     if len(target) > 1:
         raise ConfigError("sweep synth takes [CONFIG] (the kind and case are --controller and "
                           "--case)")
-    if case not in ("ii", "iii"):
-        raise ConfigError(f"--case {case!r}; use ii or iii")
-    return {"kind": kind, "case": case}, (Path(target[0]) if target else None)
+    return {"kind": kind, "case": design_of_case(case)}, (Path(target[0]) if target else None)
 
 
 @app.command()
 def sweep(
-    command: str = typer.Argument(..., help=f"One of: {', '.join(SWEEPABLE)}."),
+    command: str = typer.Argument(..., metavar="COMMAND",
+                                  help=f"One of: {', '.join(SWEEPABLE)}."),
     target: list[str] = typer.Argument(
-        None, help="simulate: CASE [CONFIG]; synth, fit, diagnose: [CONFIG]."),
+        None, metavar="[CASE] [CONFIG]",
+        help="simulate: CASE (case-i, case-ii or case-iii), then the YAML config; synth, "
+        "fit, diagnose: the YAML config.  Built-in defaults if the config is omitted."),
     vary: list[str] = typer.Option(None, "--vary", help="KEY=V1,V2,...: a dotted config key "
                                    "and its values (repeat for a Cartesian product)."),
     seeds: int = typer.Option(1, "--seeds", help="Seeds per combination (0..N-1)."),
@@ -238,7 +249,8 @@ def sweep(
         None, "--scheduler", help="Dask distributed scheduler address (default: "
         "$HYSTCTL_SCHEDULER; unset: local workers)."),
     controller: str = typer.Option("h2", "--controller", help="h2 or hinf."),
-    case: str = typer.Option("ii", "--case", help="synth: the disturbance weight, ii or iii."),
+    case: str = typer.Option("case-ii", "--case", help="synth: the case whose disturbance "
+                             "weight is designed for, case-ii or case-iii."),
     data: list[str] = typer.Option(None, "--data", help="diagnose: a measured data file or "
                                    "folder (repeat for several); default: the config's "
                                    "synthetic set, one draw per seed."),
@@ -249,6 +261,9 @@ def sweep(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
 ) -> None:
     """Run COMMAND over the Cartesian product of --vary values times --seeds."""
+    from hystctl.io.batch import Store, controller_record, run_batch
+    from hystctl.io.config import load_config, to_mapping
+
     if command not in SWEEPABLE:
         raise ConfigError(f"sweep: command {command!r} is not batchable; use one of "
                           f"{', '.join(SWEEPABLE)}")
@@ -297,6 +312,8 @@ def sweep(
 
 def _run_row(task: Task, record: dict[str, Any]) -> dict[str, Any]:
     """One run of the JSON and of the table: varied values, seed, status, summary keys."""
+    from hystctl.io.batch import DONE
+
     row: dict[str, Any] = {**task.values, "seed": task.seed, "status": record["status"],
                            "key": task.key}
     if record["status"] == DONE:
@@ -314,6 +331,10 @@ def _scalar_rows(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
 def _write(out: Path, command: str, choices: dict[str, str], runs: list[dict[str, Any]],
            config: dict[str, Any]) -> Path:
     """``<out>/sweep.h5``: one table row per run (varied values, seed, metrics, status)."""
+    from hystctl.io.batch import DONE
+    from hystctl.io.hdf5 import write_result
+    from hystctl.io.results.table import rows_tree
+
     tree = {"@attrs": {"sweep_command": command, **choices, "runs": len(runs),
                        "failed": sum(r["status"] != DONE for r in runs)},
             "rows": rows_tree(_scalar_rows(runs))}
@@ -323,6 +344,7 @@ def _write(out: Path, command: str, choices: dict[str, str], runs: list[dict[str
 def _figures(out: Path, command: str, runs: list[dict[str, Any]], keys: list[str]) -> list[Path]:
     """One PNG per varied key: each headline metric against it (seeds as points)."""
     from hystctl.figures.simulation import sweep_figure
+    from hystctl.io.batch import DONE
 
     figures = []
     for key in keys:

@@ -1,8 +1,9 @@
 """Which module defines each command; modules are imported on demand.
 
-Importing every command pulls in scipy.stats, matplotlib and the numba kernels
-(about 2 s on this machine), so :func:`load` imports only the module of the
-command being run, and all of them for ``--help`` or an unknown name.
+:func:`load` imports only the module of the command being run, and all of them
+for ``--help`` or an unknown name.  A command module imports no numerics, HDF5 or
+plotting at import (:func:`hystctl.cli.app.deferred`, imports inside the command),
+so that every ``--help`` answers at once (``tests/test_cli_convention.py``).
 """
 
 from __future__ import annotations
@@ -32,6 +33,6 @@ def load(args: Sequence[str] = ()) -> None:
     if name in COMMAND_MODULES:
         modules = [COMMAND_MODULES[name]]
     else:
-        modules = sorted(set(COMMAND_MODULES.values()))
+        modules = list(dict.fromkeys(COMMAND_MODULES.values()))  # --help lists them so
     for module in modules:
         importlib.import_module(f"hystctl.cli.{module}")

@@ -7,24 +7,30 @@ from pathlib import Path
 
 import typer
 
-from hystctl.cli.app import app, emit
-from hystctl.experiments.fit import FitConfig, run_fit, synthetic_experiments
-from hystctl.figures.fit import plot_fit
-from hystctl.io.config import load_config
-from hystctl.io.data import fit_inputs
+from hystctl.cli.app import app, deferred, emit
 from hystctl.io.files import check_output, with_figure
-from hystctl.io.results import fit as fit_result
+
+run_fit = deferred("hystctl.experiments.fit", "run_fit")
+synthetic_experiments = deferred("hystctl.experiments.fit", "synthetic_experiments")
+plot_fit = deferred("hystctl.figures.fit", "plot_fit")
+fit_result = deferred("hystctl.io.results.fit")
 
 
 @app.command()
 def fit(
-    config_path: Path = typer.Argument(None, metavar="[CONFIG]", help="YAML config."),
+    config_path: Path = typer.Argument(
+        None, metavar="CONFIG",
+        help="YAML config (configs/fit.yaml); built-in defaults if omitted."),
     data: list[str] = typer.Option(None, "--data", help="Fit data file or folder."),
     validate: list[str] = typer.Option(None, "--validate", help="Validation file or folder."),
     out: Path = typer.Option(Path("results/fit.h5"), "--out", help="HDF5 result path."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
 ) -> None:
     """Fit (14) by least squares; report intervals, identifiability and RMSE."""
+    from hystctl.experiments.fit import FitConfig
+    from hystctl.io.config import load_config
+    from hystctl.io.data import fit_inputs
+
     check_output(out, out.with_suffix(".png"))
     config = load_config(FitConfig, config_path)
     if data:

@@ -8,12 +8,13 @@ import typer
 
 from hystctl import __version__
 from hystctl.cli.app import app, emit
-from hystctl.models.parameters import PARAMETER_SETS
 
 
 @app.command()
 def info(as_json: bool = typer.Option(False, "--json", help="Print one JSON summary.")) -> None:
     """Show the package version and the named material parameter sets."""
+    from hystctl.models.parameters import PARAMETER_SETS
+
     sets = {
         name: {"parameters": asdict(p), "citation": cite}
         for name, (p, cite) in PARAMETER_SETS.items()

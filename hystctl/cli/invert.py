@@ -8,17 +8,18 @@ from pathlib import Path
 
 import typer
 
-from hystctl.cli.app import MODEL_HELP, app, emit, fitted_model
-from hystctl.experiments.invert import TIMING_REPEATS, InvertConfig, run_invert
+from hystctl.cli.app import MODEL_HELP, app, deferred, emit, fitted_model
 from hystctl.io.files import check_output, with_figure
-from hystctl.io.results import invert as invert_result
-from hystctl.io.results.models import load_config_with_models
+
+run_invert = deferred("hystctl.experiments.invert", "run_invert")
+invert_result = deferred("hystctl.io.results.invert")
 
 
 @app.command()
 def invert(
     config: Path | None = typer.Argument(
-        None, help="YAML config (configs/invert.yaml); built-in defaults if omitted."
+        None, metavar="CONFIG",
+        help="YAML config (configs/invert.yaml); built-in defaults if omitted."
     ),
     out: Path = typer.Option(Path("results/invert.h5"), "--out", help="HDF5 result file."),
     model: Path | None = typer.Option(None, "--model", "--plant-model",
@@ -26,7 +27,9 @@ def invert(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
 ) -> None:
     """Target sine magnetization -> inverse -> forward model: error d of both inverses."""
+    from hystctl.experiments.invert import TIMING_REPEATS, InvertConfig
     from hystctl.figures.inverse import plot_inverse_errors
+    from hystctl.io.results.models import load_config_with_models
 
     check_output(out, out.with_suffix(".png"))
     cfg, references = load_config_with_models(InvertConfig, config, "invert")

@@ -6,21 +6,25 @@ from pathlib import Path
 
 import typer
 
-from hystctl.cli.app import app, emit
+from hystctl.cli.app import app, deferred, emit
 from hystctl.errors import DataFormatError
-from hystctl.experiments.report import build_report, config_notes, is_converged
 from hystctl.io.files import check_output, write_text_atomic
-from hystctl.io.results.report import collect
+
+build_report = deferred("hystctl.experiments.report", "build_report")
 
 
 @app.command()
 def report(
-    results_dir: Path = typer.Argument(Path("results"), help="Folder of result files."),
+    results_dir: Path = typer.Argument(Path("results"), metavar="RESULTS_DIR",
+                                       help="Folder of result files (default results)."),
     out: Path | None = typer.Option(None, "--out", help="Markdown file; default "
                                     "<results_dir>/report.md."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
 ) -> None:
     """Write the reproduction report: Section 4 table beside the paper, the studies."""
+    from hystctl.experiments.report import config_notes, is_converged
+    from hystctl.io.results.report import collect
+
     if not results_dir.is_dir():
         raise DataFormatError(f"{results_dir}: no such results folder; run make all first")
     check_output(out or results_dir / "report.md")

@@ -12,22 +12,17 @@ from hystctl.cli.app import (
     INVERSE_MODEL_HELP,
     MODEL_HELP,
     app,
+    case_name,
+    deferred,
     emit,
     obtain_controller,
     with_models,
     with_results_dir,
 )
-from hystctl.experiments.simulate import (
-    DESIGN_FOR_CASE,
-    SimulateConfig,
-    check_case,
-    check_kind,
-    run_checked_simulation,
-    simulation_summary,
-)
 from hystctl.io.files import check_output, staged
-from hystctl.io.results import simulate as simulate_result
-from hystctl.io.results.models import load_config_with_models
+
+run_checked_simulation = deferred("hystctl.experiments.simulate", "run_checked_simulation")
+simulate_result = deferred("hystctl.io.results.simulate")
 
 #: Exit code of a run that went unstable (its partial result is still written).
 EXIT_UNSTABLE = 3
@@ -90,9 +85,11 @@ def convergence_text(conv: Any) -> str:
 
 @app.command()
 def simulate(
-    case: str = typer.Argument(..., help="case-i | case-ii | case-iii (Section 4)."),
+    case: str = typer.Argument(..., metavar="CASE",
+                               help="case-i, case-ii or case-iii (Section 4)."),
     config: Path | None = typer.Argument(
-        None, help="YAML config (configs/simulate.yaml); built-in defaults if omitted."
+        None, metavar="CONFIG",
+        help="YAML config (configs/simulate.yaml); built-in defaults if omitted."
     ),
     controller: str = typer.Option("h2", "--controller", help="h2 or hinf."),
     controller_file: Path | None = typer.Option(
@@ -112,9 +109,17 @@ def simulate(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
 ) -> None:
     """Simulate the milling loop: plant (21) + homogenized energy model + controller."""
+    from hystctl.experiments.simulate import (
+        DESIGN_FOR_CASE,
+        SimulateConfig,
+        check_case,
+        check_kind,
+        simulation_summary,
+    )
     from hystctl.figures.simulation import learning_figure, loops_figure, tracking_figure
+    from hystctl.io.results.models import load_config_with_models
 
-    check_case(case)
+    case = check_case(case_name(case, "simulate"))
     kind = check_kind(controller)
     cfg, references = load_config_with_models(SimulateConfig, config, "simulate")
     cfg, attrs = with_models(with_results_dir(cfg, controllers), model, inverse_model,

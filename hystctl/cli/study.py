@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import typer
 
@@ -13,6 +13,7 @@ from hystctl.cli.app import (
     INVERSE_MODEL_HELP,
     MODEL_HELP,
     app,
+    deferred,
     emit,
     obtain_controller,
     progress,
@@ -20,18 +21,16 @@ from hystctl.cli.app import (
     with_models,
     with_results_dir,
 )
-from hystctl.control.controller import Controller
 from hystctl.errors import ConfigError, HystctlError, SimulationError
-from hystctl.experiments import study as st
-from hystctl.experiments.simulate import DESIGN_FOR_CASE, SimulateConfig, check_kind
-from hystctl.io.batch import Store, design_runner, simulate_runner
-from hystctl.io.config import from_mapping, load_config
+from hystctl.experiments.names import STUDIES
 from hystctl.io.files import check_output, staged
-from hystctl.io.results import fit as fit_result
-from hystctl.io.results import study as study_result
-from hystctl.io.results.models import load_config_with_models, read_model
-from hystctl.models.extensions import DynamicLoss
-from hystctl.models.parameters import HEMParameters
+
+if TYPE_CHECKING:
+    from hystctl.control.controller import Controller
+    from hystctl.experiments.simulate import SimulateConfig
+
+st = deferred("hystctl.experiments.study")
+study_result = deferred("hystctl.io.results.study")
 
 #: Studies whose first argument is a result file, and the command that writes it.
 RESULT_STUDIES = {"discrepancy": "diagnose", "round-trip": "fit"}
@@ -46,6 +45,7 @@ def _speed_controllers(cfg: st.StudyConfig, kinds: tuple[str, ...]
     (W_e gain, W_e pole, W_u) for the study's bound on |S|.
     """
     from hystctl.experiments.synth import SynthConfig, run_synth, vary
+    from hystctl.io.config import load_config
 
     path = Path(cfg.speed.synth_config)
     synth_cfg = vary(load_config(SynthConfig, path), "analysis.points",
@@ -93,6 +93,8 @@ def study_runner(sim: SimulateConfig, engine: tuple[int, str | None], label: str
     """The run engine as a study's :data:`~hystctl.experiments.study.Runner`: records
     content-addressed in ``<results_dir>/store``, ``engine`` = (local workers, Dask
     scheduler or None), a progress bar over the study's runs."""
+    from hystctl.io.batch import Store, simulate_runner
+
     workers, scheduler = engine
     results_dir = Path(sim.controllers.results_dir)
 
@@ -113,6 +115,8 @@ def _run(name: str, cfg: st.StudyConfig, sim: SimulateConfig, kind: str,
     Every closed-loop run goes through the run engine (:mod:`hystctl.io.batch`):
     ``engine`` = (workers, scheduler); 1 worker runs them in this process.
     """
+    from hystctl.experiments.simulate import DESIGN_FOR_CASE
+
     used: dict[str, tuple[Controller, str]] = {}
     runner = study_runner(sim, engine, f"study {name}")
     if name == "milling-50hz":
@@ -124,6 +128,8 @@ def _run(name: str, cfg: st.StudyConfig, sim: SimulateConfig, kind: str,
         result = st.run_mismatch(cfg, sim, used["ii"][0], runner=runner)
     elif name == "robust":
         from hystctl.experiments.synth import SynthConfig, vary
+        from hystctl.io.batch import Store, design_runner
+        from hystctl.io.config import load_config
 
         workers, scheduler = engine
         with progress("robust weight search", 2 * cfg.robust.candidates) as advance:
@@ -168,6 +174,10 @@ def _run_discrepancy(cfg: st.StudyConfig, sim: SimulateConfig, diagnosis: Path
     the 50 Hz runs the ``discrepancy.variant`` designs of the ``speed`` section.
     Returns the result, the controllers used and the provenance of both models.
     """
+    from hystctl.experiments.simulate import DESIGN_FOR_CASE
+    from hystctl.io.results.models import read_model
+    from hystctl.models.extensions import DynamicLoss
+
     base = read_model(f"{diagnosis}#base", "study discrepancy")
     # a sensor delay or offset is not in the rod: the extended rod is the rest of the fit
     extended = read_model(f"{diagnosis}#extended", "study discrepancy", drop_sensor=True)
@@ -213,6 +223,11 @@ def _run_round_trip(cfg: st.StudyConfig, sim: SimulateConfig, fit: Path,
     generates its data from when no ``--data`` is given; a fit of other data is
     refused (there is no truth to compare with).
     """
+    from hystctl.experiments.simulate import DESIGN_FOR_CASE
+    from hystctl.io.config import from_mapping
+    from hystctl.io.results import fit as fit_result
+    from hystctl.models.parameters import HEMParameters
+
     tree = fit_result.read(fit)
     sources = [g.get("@attrs", {}).get("source", "") for g in tree.get("fit_data", {}).values()
                if isinstance(g, dict)]
@@ -296,13 +311,15 @@ def _figure_paths(name: str, result: st.StudyResult, out: Path) -> list[Path]:
 
 @app.command()
 def study(
-    name: str = typer.Argument(..., help=f"One of: {', '.join(st.STUDIES)}."),
+    name: str = typer.Argument(..., metavar="NAME", help=f"One of: {', '.join(STUDIES)}."),
     config: Path | None = typer.Argument(
-        None, help="YAML config (configs/study.yaml); built-in defaults if omitted.  For "
-        "'discrepancy': the 'hystctl diagnose' result, then the config."
+        None, metavar="RESULT", help="discrepancy: the 'hystctl diagnose' result; "
+        "round-trip: the 'hystctl fit' result.  The other studies take no RESULT: their "
+        "CONFIG comes right after NAME."
     ),
     discrepancy_config: Path | None = typer.Argument(
-        None, metavar="[CONFIG]", help="'discrepancy' only: the study config."),
+        None, metavar="CONFIG", help="YAML config (configs/study.yaml); built-in defaults "
+        "if omitted."),
     controller: str = typer.Option(
         "h2", "--controller", help="h2 or hinf (milling-50hz, stroke and scale-factor run "
         "both)."),
@@ -325,8 +342,12 @@ def study(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
 ) -> None:
     """Run one study beyond the paper; writes an HDF5 table, a figure and a summary."""
-    if name not in st.STUDIES:
-        raise SimulationError(f"unknown study {name!r}; use one of {', '.join(st.STUDIES)}")
+    from hystctl.experiments.simulate import SimulateConfig, check_kind
+    from hystctl.io.config import load_config
+    from hystctl.io.results.models import load_config_with_models
+
+    if name not in STUDIES:
+        raise SimulationError(f"unknown study {name!r}; use one of {', '.join(STUDIES)}")
     kind = check_kind(controller)
     source = None
     if name in RESULT_STUDIES:

@@ -6,19 +6,22 @@ from pathlib import Path
 
 import typer
 
-from hystctl.cli.app import app, emit, progress, scheduler_address
-from hystctl.diagnosis.sweep import BOTH, CATALOGUED, GENERATORS, SweepSettings
+from hystctl.cli.app import (
+    OLD_CONFIG_HELP,
+    app,
+    config_argument,
+    emit,
+    progress,
+    scheduler_address,
+)
 from hystctl.errors import ConfigError
-from hystctl.experiments.diagnose import DiagnoseConfig
-from hystctl.experiments.sweep import SweepConfig, markdown, run
-from hystctl.io.batch import Store, diagnosis_runner
-from hystctl.io.config import load_config
 from hystctl.io.files import check_output
-from hystctl.io.results import sweep as sweep_result
 
 
 def _generators(value: str) -> tuple[str, ...]:
     """``both``: hem and ja (as before bw existed); ``all``: every generator."""
+    from hystctl.diagnosis.sweep import BOTH, GENERATORS
+
     if value in ("both", "all"):
         return BOTH if value == "both" else GENERATORS
     if value not in GENERATORS:
@@ -28,6 +31,9 @@ def _generators(value: str) -> tuple[str, ...]:
 
 @app.command("diagnose-sweep")
 def diagnose_sweep(
+    config: Path | None = typer.Argument(
+        None, metavar="CONFIG", help="YAML config (configs/diagnose.yaml); its diagnose "
+        "section is used; built-in defaults if omitted."),
     generator: str = typer.Option("both", "--generator",
                                   help="hem (the model diagnose fits), ja (Jiles-Atherton), "
                                        "bw (Bouc-Wen), both (hem and ja) or all."),
@@ -47,15 +53,22 @@ def diagnose_sweep(
                                           help="Samples per drive period."),
     effect_noise: str = typer.Option("white", "--effect-noise",
                                      help="Noise of the effect sets: white or ar1."),
-    config_path: Path = typer.Option(None, "--config",
-                                     help="YAML config; its diagnose section is used."),
+    config_option: Path | None = typer.Option(None, "--config", hidden=True,
+                                              help=OLD_CONFIG_HELP),
     out: Path = typer.Option(Path("results/diagnose-sweep.h5"), "--out",
                              help="HDF5 result path."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
 ) -> None:
     """Diagnose generated sets with each effect hidden and null sets; score per generator."""
+    from hystctl.diagnosis.sweep import CATALOGUED, SweepSettings
+    from hystctl.experiments.diagnose import DiagnoseConfig
+    from hystctl.experiments.sweep import SweepConfig, markdown, run
+    from hystctl.io.batch import Store, diagnosis_runner
+    from hystctl.io.config import load_config
     from hystctl.io.limits import MAX_SAMPLES_PER_CYCLE, check_batch_runs, check_count
+    from hystctl.io.results import sweep as sweep_result
 
+    config_path = config_argument(config, config_option, "hystctl diagnose-sweep CONFIG")
     check_output(out)
     check_count(samples_per_cycle, MAX_SAMPLES_PER_CYCLE, "--samples-per-cycle",
                 "samples per drive period", "diagnose-sweep", "give fewer, e.g. 600")

@@ -6,13 +6,12 @@ from pathlib import Path
 
 import typer
 
-from hystctl.cli.app import app, emit
-from hystctl.control.controller import STRUCTURES
+from hystctl.cli.app import app, deferred, design_of_case, emit
 from hystctl.errors import ConfigError
-from hystctl.experiments.synth import SynthConfig, run_synth
-from hystctl.io.config import load_config
 from hystctl.io.files import check_output, with_figure
-from hystctl.io.results import synth as synth_result
+
+run_synth = deferred("hystctl.experiments.synth", "run_synth")
+synth_result = deferred("hystctl.io.results.synth")
 
 
 def repetitive_text(check: object, rc: object) -> str:
@@ -30,11 +29,14 @@ def repetitive_text(check: object, rc: object) -> str:
 @app.command()
 def synth(
     config: Path | None = typer.Argument(
-        None, help="YAML config (configs/synth.yaml); built-in defaults if omitted."
+        None, metavar="CONFIG",
+        help="YAML config (configs/synth.yaml); built-in defaults if omitted."
     ),
     h2: bool = typer.Option(False, "--h2", help="H2 design (Theorem 1, controller (29))."),
     hinf: bool = typer.Option(False, "--hinf", help="H-infinity design (Theorem 2, (32))."),
-    case: str = typer.Option("ii", "--case", help="Disturbance weight W_d: ii or iii."),
+    case: str = typer.Option(
+        "case-ii", "--case", help="The case whose disturbance weight W_d is designed for: "
+        "case-ii or case-iii (case-i runs the case-ii design)."),
     structure: str | None = typer.Option(
         None, "--structure", help="Overrides the config's controller.structure (default "
         "1dof): 1dof (K sees e = r - y, the paper's) or feedforward "
@@ -42,17 +44,19 @@ def synth(
         "the inverse of (21), with 1.5 samples of preview) or 2dof (a synthesized two-input "
         "K on r and y_measured, the config's two_dof weights)."),
     out: Path | None = typer.Option(
-        None, "--out", help="HDF5 result [default results/synth-<kind>-<case>.h5]."
+        None, "--out", help="HDF5 result [default results/synth-<kind>-<ii|iii>.h5]."
     ),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
 ) -> None:
     """Design the weights, build G, check A1-A5, synthesize and verify one controller."""
+    from hystctl.control.controller import STRUCTURES
+    from hystctl.experiments.synth import SynthConfig
     from hystctl.figures.control import plot_synthesis
+    from hystctl.io.config import load_config
 
     if h2 == hinf:
         raise ConfigError("give exactly one of --h2 or --hinf")
-    if case not in ("ii", "iii"):
-        raise ConfigError(f"--case {case!r}; use ii or iii")
+    case = design_of_case(case)  # the design: ii or iii
     if structure is not None and structure not in STRUCTURES:
         raise ConfigError(f"--structure {structure!r}; use one of {', '.join(STRUCTURES)}")
     kind = "h2" if h2 else "hinf"

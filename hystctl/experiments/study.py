@@ -34,6 +34,7 @@ import numpy as np
 
 from hystctl.control.controller import Controller
 from hystctl.errors import ConfigError, SimulationError
+from hystctl.experiments.names import STUDIES  # noqa: F401  (re-exported: st.STUDIES)
 from hystctl.experiments.simulate import (
     DESIGN_FOR_CASE,
     SimulateConfig,
@@ -51,8 +52,6 @@ from hystctl.plaindata import jsonable
 from hystctl.simulation.closed_loop import CASES, ClosedLoopResult, TrackingTrace, inverse_cost
 from hystctl.simulation.ensemble import PASS, UNDETERMINED
 
-STUDIES = ("milling-50hz", "mismatch", "delta-h", "bias", "stroke", "scale-factor",
-           "discrepancy", "round-trip", "robust")
 PERTURBABLE = ("coercive_field_mean", "remanence", "reciprocal_slope", "coercive_spread",
                "interaction_spread", "density_scale")
 

@@ -32,7 +32,7 @@ class SweepConfig:
     sweep : SweepSettings
         Generators, seeds, jobs (from the command's options).
     diagnose : DiagnosisSettings
-        The diagnosis settings every set is diagnosed with (``--config``'s
+        The diagnosis settings every set is diagnosed with (the CONFIG's
         ``diagnose`` section, else the defaults).
     """
 
