@@ -85,7 +85,8 @@ def test_good_file_reads(tmp_path: Path) -> None:
 def test_unit_suffix_with_si_unit_is_accepted(tmp_path: Path) -> None:
     # The column's own SI unit as a suffix is documented as accepted.
     path = tmp_path / "si.csv"
-    path.write_text(HEAD + _rows(cols="t[s],H[A/m],B (T),strain[1]"))
+    rows = "".join(f"{k}.0,{100.0 * (k - 6)},{0.01 * (k - 6)},1e-4\n" for k in range(12))
+    path.write_text(HEAD + "t[s],H[A/m],B (T),strain[1]\n" + rows)  # |B| <= 0.06 T
     exp = read_experiment(path)
     assert exp.strain is not None and exp.time is not None
 

@@ -296,10 +296,17 @@ def test_4_the_cell_1e308_is_refused(tmp_path: Path, capsys) -> None:
     assert "column 'M' = 1e+308 A/m" in err and "|M| <= 1e+08 A/m" in err
 
 
-def test_4_cells_at_the_bounds_are_read(tmp_path: Path) -> None:
+def test_4_cells_at_the_bounds_are_read(tmp_path: Path, capsys) -> None:
+    # within the bounds; B and M at theirs are refused by the physics checks instead
+    # (no material reaches 1e4 T or 1e8 A/m: a unit error, named with the likely unit)
     for column, bound in MAX_MAGNITUDE.items():
-        if column != "t":  # t must increase: a bound value mid-file would not
-            path = _with_cell(tmp_path / f"{column}.csv", column, repr(-bound))
+        if column == "t":  # t must increase: a bound value mid-file would not
+            continue
+        path = _with_cell(tmp_path / f"{column}.csv", column, repr(-bound))
+        if column in ("B", "M"):
+            err = refused(capsys, tmp_path, path, f"{path}:9:", "diagnose")
+            assert f"column '{column}' reaches" in err and "beyond the physical" not in err
+        else:
             assert len(read_dataset(path)) == 1
 
 
