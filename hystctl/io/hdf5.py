@@ -8,6 +8,14 @@ The file is written to a temporary name beside the target and renamed only on
 success, so a failed run never leaves a half-written result; the finished
 file gets mode 0644 less the umask (``mkstemp`` creates it 0600).
 
+Units and dimensions, for netCDF readers (xarray with ``engine="h5netcdf"``): the key
+``"@units"`` of a mapping ({name: unit}) gives each of its datasets a ``units``
+attribute, and ``"@scale"`` names the dataset (e.g. ``"t"``) that becomes an HDF5
+dimension scale attached to the first dimension of every dataset of the group of the
+same length, so ``xarray.open_dataset(path, group="series", engine="h5netcdf")`` finds
+``t`` as the dimension and coordinate of the time series.  The reader never follows
+the scale's bookkeeping attributes (:data:`DIMENSION_SCALE_ATTRS`).
+
 HDF5 reads ``/`` in a name as a path separator, so a key such as ``"C/eta"``
 would become a group ``C`` holding ``eta``.  :func:`hdf5_name` writes it as
 ``C_over_eta`` and keeps the original key in the item's ``ORIGINAL_KEY``
@@ -40,6 +48,17 @@ from hystctl.io.limits import file_limit
 from hystctl.runtime import numerics_provenance
 
 ATTRS = "@attrs"
+
+UNITS = "@units"
+"""Key of a tree mapping: {dataset name: unit}, each written as the dataset's ``units``
+attribute."""
+
+SCALE = "@scale"
+"""Key of a tree mapping: the name of its dataset that is the group's dimension scale."""
+
+DIMENSION_SCALE_ATTRS = frozenset({"DIMENSION_LIST", "REFERENCE_LIST"})
+"""The attributes HDF5 dimension scales keep (object references between a scale and
+the datasets it labels): written by h5py, skipped unread by :func:`checked_attrs`."""
 
 ORIGINAL_KEY = "hystctl_original_key"
 """Attribute holding a key that :func:`hdf5_name` had to change [-]."""
@@ -105,6 +124,8 @@ def _write_group(group: h5py.Group, tree: dict[str, Any]) -> None:
             for ak, av in value.items():
                 group.attrs[ak] = _attr_value(av)
             continue
+        if key in (UNITS, SCALE):
+            continue
         name = hdf5_name(key)
         if name in names:
             raise ValueError(
@@ -127,6 +148,22 @@ def _write_group(group: h5py.Group, tree: dict[str, Any]) -> None:
                 item = group.create_dataset(name, data=arr)
         if name != key:
             item.attrs[ORIGINAL_KEY] = str(key)
+    for key, unit in tree.get(UNITS, {}).items():
+        if hdf5_name(key) in group:
+            group[hdf5_name(key)].attrs["units"] = str(unit)
+    if tree.get(SCALE) is not None:
+        _attach_scale(group, hdf5_name(tree[SCALE]))
+
+
+def _attach_scale(group: h5py.Group, name: str) -> None:
+    """Make dataset ``name`` the dimension scale of ``group``: attached to dimension 0 of
+    every other dataset whose first dimension has its length."""
+    scale = group[name]
+    scale.make_scale(name)
+    for item in group.values():
+        if (isinstance(item, h5py.Dataset) and item.name != scale.name and item.ndim >= 1
+                and item.shape[0] == scale.shape[0]):
+            item.dims[0].attach_scale(scale)
 
 
 def _attr_value(value: Any) -> Any:
@@ -269,10 +306,13 @@ def checked_value(item: h5py.Dataset) -> Any:
 
 
 def checked_attrs(obj: h5py.HLObject, budget: list[int]) -> dict[str, Any]:
-    """The attributes of ``obj``, decoded, refusing references and non-string objects;
-    each counts against ``budget[0]`` (items left to read)."""
+    """The attributes of ``obj``, decoded, refusing references and non-string objects
+    (the dimension-scale attributes :data:`DIMENSION_SCALE_ATTRS` are skipped, never
+    decoded); each counts against ``budget[0]`` (items left to read)."""
     out = {}
     for name in obj.attrs:
+        if name in DIMENSION_SCALE_ATTRS:
+            continue  # references between a scale and its datasets: never followed
         budget[0] -= 1
         aid = obj.attrs.get_id(name)
         where = f"attribute {name!r} of {obj.name!r}"

@@ -1,7 +1,8 @@
 """HDF5 layout of a ``hystctl simulate`` result: :func:`tree` / :func:`write`, :func:`read`.
 
 Groups: ``series`` (t, r, y, y_measured, e, u, H, M, d, one entry per control
-sample, each with a ``unit`` attribute), ``metrics`` (attributes),
+sample, each with a ``units`` attribute, ``t`` their dimension scale; the group's
+``units`` attribute holds them all as JSON), ``metrics`` (attributes),
 ``convergence`` (attributes of the halved-step check, when it ran), ``diagnostics``
 (quarter-stroke peaks, dominant error frequencies, the no-tone peak), ``settled``
 (the periodic steady-state metric, attributes, and the per-period peaks),
@@ -25,7 +26,7 @@ from hystctl.control.controller import Controller
 from hystctl.errors import DataFormatError, value_repr
 from hystctl.experiments.simulate import SimulateConfig
 from hystctl.io.controller import controller_tree
-from hystctl.io.hdf5 import ATTRS, read_result, write_result
+from hystctl.io.hdf5 import ATTRS, SCALE, UNITS, read_result, write_result
 from hystctl.simulation.closed_loop import ClosedLoopResult, StepConvergence
 from hystctl.simulation.ensemble import Ensemble
 from hystctl.simulation.settled import SettledMetrics
@@ -41,7 +42,8 @@ def tree(result: ClosedLoopResult, controller: Controller, kind: str,
     """The result tree for :func:`hystctl.io.hdf5.write_result`."""
     series: dict[str, Any] = {ATTRS: {"note": "one entry per control sample; H is NaN in "
                                               "case i (no field: linear input relation)"}}
-    series[ATTRS]["units"] = SERIES_UNITS
+    series[ATTRS]["units"] = SERIES_UNITS  # JSON, as before the per-dataset units
+    series[UNITS], series[SCALE] = SERIES_UNITS, "t"
     for name in SERIES_UNITS:
         series[name] = getattr(result, name)
     ctrl = controller_tree(controller)
@@ -129,7 +131,7 @@ def ensemble_tree(ens: Ensemble) -> dict[str, Any]:
              "note": ens.note, "verdict": ens.verdict,
              **{f"{k}_max_error_um" if k in ("median", "min", "max") else k: v
                 for k, v in st.items()}}
-    return {ATTRS: attrs, **{k: getattr(ens, k) for k in ENSEMBLE_UNITS}}
+    return {ATTRS: attrs, UNITS: ENSEMBLE_UNITS, **{k: getattr(ens, k) for k in ENSEMBLE_UNITS}}
 
 
 def read_ensemble(group: dict[str, Any] | None) -> Ensemble | None:
