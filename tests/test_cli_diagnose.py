@@ -129,13 +129,20 @@ def test_measured_ferrite_runs_and_marks_untestable(measured_dir: Path, tmp_path
     v = s["static_validation"]
     assert v["better_base"] == "nonparametric"
     assert v["max_inside"]["nonparametric"] < 3.0 < v["max_inside"]["parametric"]
-    assert status["density_shape"] == "accepted"  # backed by that validation
+    # ... but every file held out in turn (the decision rule) includes the largest,
+    # extrapolated loop, which the density predicts worse: measured gain -8.7 %
+    # (interval -31 % to +18 %), so it does not clear; the lognormal density does
+    verdicts = {v["cause"]: v for v in s["verdicts"] if v["static_base"] == "parametric"}
+    assert status["density_shape"] == "rejected"
+    assert "does not clear" in verdicts["density_shape"]["why"]
     assert s["model_free_evidence"]["rayleigh"] is not None
     # measured outcome (README "Measured data"): 129 samples per loop and a smooth
     # misfit, so the residual's differences give no noise floor (lag-1 at the 0.95
     # clip): the misfit-dominated regime, every testable cause refitted; the lognormal
-    # density (10) cuts the held-out RMSE by about half (53 %), far above the 25 % bar
+    # density (10) cuts the held-out RMSE by about half: 48 % over every file held out in
+    # turn (90 % interval 45-51 %), 53 % on the default held-out loop
     assert s["regime"] == "misfit-dominated"
     assert status["lognormal_coercivity"] in ("accepted", "rejected")
     assert status["sensor_offset"] in ("accepted", "rejected")
-    assert s["cause"] == "lognormal_coercivity" and s["gain"] >= 0.25
+    assert s["cause"] == "lognormal_coercivity" and s["gain"] >= 0.4
+    assert verdicts["lognormal_coercivity"]["interval"][0] > 0.4

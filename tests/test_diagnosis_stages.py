@@ -27,7 +27,9 @@ from hystctl.diagnosis.engine import DiagnosisSettings, diagnose
 from hystctl.diagnosis.generators.jiles_atherton import JASpec
 from hystctl.diagnosis.generators.jiles_atherton import generate as ja_generate
 from hystctl.diagnosis.stages import base as base_stage
-from hystctl.diagnosis.stages import decide, density_bases, prepare
+from hystctl.diagnosis.stages import decide, density_bases, judging, prepare
+from hystctl.diagnosis.stages.folds import BLOCKS, FoldScores
+from hystctl.diagnosis.stages.rule import ALPHA, STRICTER
 from hystctl.diagnosis.synthetic import SyntheticSpec, generate
 from hystctl.models.extensions import DynamicLossHEM, SensorDelay, SensorOffset
 
@@ -357,33 +359,52 @@ def test_creep_that_softens_the_loop_is_not_read_as_a_lognormal_density() -> Non
     assert "hold_drift" in [g.name for g in row.gates if not g.passed]
 
 
-def _row(cause: str, status: str, fingerprint: float | None = None, explains=()):
+def _row(cause: str, status: str, fingerprint: float | None = None, explains=(),
+         gain: float | None = None):
     c = engine.Candidate(cause, status, "alone: fine", fingerprint=fingerprint)
     c.explains = list(explains)
+    if gain is not None:
+        # a judged row: the same noisy reference blocks, the candidate's a factor lower
+        rng = np.random.default_rng(1)
+        ref = FoldScores(("a.csv", "b.csv", "c.csv"), rng.chisquare(8, size=(3, BLOCKS)),
+                         "m")
+        c.folds = FoldScores(ref.labels, ref.blocks * (1 - gain) ** 2
+                             * rng.uniform(0.8, 1.2, size=ref.blocks.shape), "m")
+        judging.judge_row(c, _Setup(), ref, "the parametric base")
     return c
 
 
-def test_a_static_cause_is_not_named_while_a_hold_drift_stays() -> None:
+class _Setup:
+    settings = DiagnosisSettings()
+
+
+def test_a_hold_drift_a_static_cause_leaves_is_contrary_evidence() -> None:
     """A rate-independent density cannot drift at a held field: with the hold-drift
-    fingerprint at or above the floor (4.0) and not removed by its refit, an accepted
-    lognormal or general density is rejected by the ``hold_drift`` gate; where the refit
-    removes it (``explains``), or the drift is under the floor, it stays accepted.
-    (The case: HEM thermal seed 1004, creep 11.4, read as lognormal before.)"""
-    s = DiagnosisSettings()
-    rows = [_row("thermal_relaxation", "rejected", 11.4), _row("lognormal_coercivity",
-            "accepted"), _row(DENSITY_SHAPE, "accepted", explains=["thermal_relaxation"]),
-            _row("sensor_delay", "accepted")]
-    decide.static_leaves_drift(rows, s)
-    assert [r.status for r in rows] == ["rejected", "rejected", "accepted", "accepted"]
+    fingerprint at or above the floor (4.0) and not removed by its refit, a lognormal or
+    general density gets a failed ``hold_drift`` gate, one more piece of contrary
+    evidence (the rule's quantile three times further out), not a veto: a 60 % gain still
+    clears.  Where the refit removes the drift (``explains``), or the drift is under the
+    floor, nothing is added.  (The case: HEM thermal seed 1004, creep 11.4, read as
+    lognormal before.)"""
+    rows = [_row("thermal_relaxation", "rejected", 11.4),
+            _row("lognormal_coercivity", "", gain=0.6),
+            _row(DENSITY_SHAPE, "", explains=["thermal_relaxation"], gain=0.6),
+            _row("sensor_delay", "", gain=0.6)]
+    before = rows[1].judgement.bound
+    decide.static_leaves_drift(rows, _Setup())
     assert rows[1].gates[-1].name == "hold_drift" and "11.4" in rows[1].reason
-    weak = [_row("thermal_relaxation", "rejected", 3.9), _row("lognormal_coercivity",
-            "accepted")]
-    decide.static_leaves_drift(weak, s)
-    assert weak[1].accepted
+    assert rows[1].judgement.contrary == ("hold_drift",)
+    assert rows[1].judgement.level == pytest.approx(ALPHA / STRICTER)
+    assert rows[1].judgement.bound < before and rows[1].accepted
+    assert not rows[2].gates and not rows[3].gates
+    weak = [_row("thermal_relaxation", "rejected", 3.9),
+            _row("lognormal_coercivity", "", gain=0.6)]
+    decide.static_leaves_drift(weak, _Setup())
+    assert not weak[1].gates
     untested = [_row("thermal_relaxation", "untestable", None),
-                _row("lognormal_coercivity", "accepted")]
-    decide.static_leaves_drift(untested, s)
-    assert untested[1].accepted
+                _row("lognormal_coercivity", "", gain=0.6)]
+    decide.static_leaves_drift(untested, _Setup())
+    assert not untested[1].gates
 
 
 def test_the_joint_density_refits_run_only_where_the_hem_cannot(monkeypatch) -> None:

@@ -235,6 +235,7 @@ def test_3_figures_are_renamed_only_after_the_result(tmp_path: Path, capsys,
     monkeypatch.setattr(_Stub, "base", _Fit, raising=False)
     monkeypatch.setattr(_Stub, "extended", _Fit, raising=False)
     monkeypatch.setattr(_Stub, "gain", 0.0, raising=False)
+    monkeypatch.setattr(_Stub, "gain_split", 0.0, raising=False)
     assert main(["diagnose", str(data), "--out", str(out)]) == 0
     assert seen["final names present"] == []  # nothing under a final name before the result
     assert sorted(p.name for p in out.iterdir()) == [

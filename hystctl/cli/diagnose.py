@@ -84,7 +84,8 @@ def diagnose(
         result.evidence,
         f"held out: {', '.join(result.holdout)} ({result.holdout_reason})",
         f"held-out RMSE base {result.base.holdout_rmse:.3%} -> extended "
-        f"{result.extended.holdout_rmse:.3%} (gain {result.gain:.1%})",
+        f"{result.extended.holdout_rmse:.3%} (gain {result.gain_split:.1%}; over every "
+        f"file held out in turn {result.gain:.1%})",
         *[f"  {c.cause:26s} {c.static_base[:5]:6s} {c.status:14s} {c.reason}"
           for c in result.candidates],
         f"wrote {out}/diagnose.h5, summary.md, {', '.join(p.name for p in figures)}",

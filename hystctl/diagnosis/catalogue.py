@@ -461,6 +461,18 @@ class Cause:
         Parameters the extension adds [-].
     replaces : tuple of str
         Base parameters it replaces (e.g. the lognormal spread replaces the width) [-].
+    extend : callable or None
+        A registered cause's model: ``extend(model, values)`` wraps the model built so far
+        with the effect at ``values`` (its extra parameters) [-].  The built-in causes are
+        built by :func:`build_model` itself.
+    plausible : callable or None
+        ``plausible(values, experiments)``: its physical-plausibility complaints (empty
+        when plausible), contrary evidence for the rule [-].
+    inject : callable or None
+        ``inject(experiment, values)``: the experiment with the effect put in (the
+        generator hook of :func:`hystctl.diagnosis.synthetic.generate`) [-].
+    truth : callable or None
+        ``truth(rng, experiments)``: the effect's values for a generated set [SI].
     """
 
     name: str
@@ -471,6 +483,10 @@ class Cause:
     fingerprint: Callable[[Sequence[Signals]], Fingerprint]
     testable: Callable[[Sequence[Experiment], Sequence[Experiment]], str | None]
     replaces: tuple[str, ...] = ()
+    extend: Callable[[HysteresisModel, dict[str, float]], HysteresisModel] | None = None
+    plausible: Callable[[dict[str, float], Sequence[Experiment]], list[str]] | None = None
+    inject: Callable[[Experiment, dict[str, float]], Experiment] | None = None
+    truth: Callable[[np.random.Generator, Sequence[Experiment]], dict[str, float]] | None = None
 
 
 def _needs_time(all_e, train) -> str | None:
@@ -682,6 +698,49 @@ CATALOGUE: dict[str, Cause] = {
 }
 
 
+BUILT_IN = tuple(CATALOGUE)
+"""The causes :func:`build_model` builds itself; any other is a registered plugin [-]."""
+
+
+def register(cause: Cause) -> None:
+    """Add a cause to the catalogue: the engine tests it beside the built-in ones.
+
+    The cause brings its own extra parameters and bounds, fingerprint, testability,
+    model (``extend``), plausibility checks and generator hook (``inject``, ``truth``);
+    the pipeline needs no change.  Raises ValueError for a name already taken, a name
+    with ``+`` (the composition mark) or a cause without ``extend``.
+    """
+    if cause.name in CATALOGUE or "+" in cause.name or cause.name == NONE:
+        raise ValueError(f"cause {cause.name!r}: the name is taken or not allowed")
+    if cause.extend is None:
+        raise ValueError(f"cause {cause.name!r}: a registered cause needs extend(model, "
+                         "values)")
+    CATALOGUE[cause.name] = cause
+
+
+def unregister(name: str) -> None:
+    """Remove a registered cause (a built-in one stays) [-]."""
+    if name in BUILT_IN:
+        raise ValueError(f"{name!r} is built in")
+    CATALOGUE.pop(name, None)
+
+
+def candidates() -> tuple[str, ...]:
+    """Every candidate the engine tests: the built-in ones, then the registered [-]."""
+    return tuple(CATALOGUE)
+
+
+def plugin_complaints(cause: str, values: dict[str, float],
+                      experiments: Sequence[Experiment]) -> list[str]:
+    """The registered parts' own plausibility complaints [-]."""
+    out: list[str] = []
+    for p in parts(cause):
+        entry = CATALOGUE.get(p)
+        if entry is not None and p not in BUILT_IN and entry.plausible is not None:
+            out += entry.plausible(values, experiments)
+    return out
+
+
 #: The rate-dependence family (Bertotti's dynamic field, doi:10.1109/20.43994): the
 #: extra parameters each member fits.  ``classical``: H - tau dM/dt (eddy currents);
 #: ``excess``: H - g sgn(dM/dt) |dM/dt|^(1/2) (domain-wall dynamics); ``both``.
@@ -705,7 +764,7 @@ def parts(cause: str) -> tuple[str, ...]:
 
 def combine(*causes: str) -> str:
     """The composed name of several causes, in catalogue order [-]."""
-    order = {c: k for k, c in enumerate(CANDIDATES)}
+    order = {c: k for k, c in enumerate(CATALOGUE)}
     names = sorted({p for c in causes for p in parts(c)}, key=lambda c: order.get(c, 99))
     return "+".join(names) or NONE
 
@@ -743,9 +802,9 @@ def build_model(
     thermal), then the strain law, the sensor delay and the sensor offset.
     """
     ps = set(parts(cause))
-    unknown = ps - set(CANDIDATES)
+    unknown = ps - set(CATALOGUE)
     if unknown:
-        raise KeyError(f"unknown cause {sorted(unknown)[0]!r}; known: {', '.join(CANDIDATES)}")
+        raise KeyError(f"unknown cause {sorted(unknown)[0]!r}; known: {', '.join(CATALOGUE)}")
     if not combinable(cause):
         raise ValueError(f"{cause}: these causes do not combine in one model")
     if static is None and DENSITY_SHAPE in ps:
@@ -774,6 +833,9 @@ def build_model(
         model = SensorDelay(model, values["delay"])
     if "sensor_offset" in ps:
         model = SensorOffset(model, values["offset"])
+    for p in parts(cause):
+        if p not in BUILT_IN:
+            model = CATALOGUE[p].extend(model, values)
     return model
 
 

@@ -359,18 +359,10 @@ def best_penalty(cv: np.ndarray) -> int:
     return int(np.flatnonzero(mean <= mean.min() * (1.0 + 1e-9))[-1])
 
 
-def fit_density(experiments: Sequence[Experiment], settings: DensitySettings | None = None,
-                grid: tuple[np.ndarray, np.ndarray] | None = None) -> DensityFit:
-    """Fit relay weights, chi (and M_0) to ``experiments``, lambda by cross-validation.
-
-    ``grid`` gives the relays' (H_c, H_e) [A/m] instead of :func:`data_grid`'s
-    (e.g. the HEM's own quadrature nodes); the smoothness operator then works
-    on its distinct H_c and H_e values as grid axes.
-    """
-    settings = settings or DensitySettings()
-    exps = list(experiments)
-    if len(exps) < 2:
-        raise ValueError("fit_density needs two or more loops (one is held out at a time)")
+def _system(exps: Sequence[Experiment], settings: DensitySettings, grid):
+    """The least-squares system of :func:`fit_density`: (relays, cyclic flags, each loop's
+    scaled design rows and data, the smoothness operator, the mirror expansion or None,
+    the penalty scale)."""
     relays = _relays(exps, settings, grid)
     cyclic = tuple(is_cyclic(e, settings.history) for e in exps)
     span = float(np.ptp(np.concatenate([e.magnetization for e in exps])))
@@ -389,9 +381,53 @@ def fit_density(experiments: Sequence[Experiment], settings: DensitySettings | N
         expand = mirror_expansion(relays.coercive_fields, relays.interaction_fields)
         design = [np.hstack([d[:, :r_full] @ expand, d[:, r_full:]]) for d in design]
         lap = lap @ expand
+    r = r_full if expand is None else expand.shape[1]
+    a_all = np.vstack(design)
+    scale = float(np.sum(a_all[:, :r] ** 2)) / max(float(np.sum(lap**2)), 1e-300)
+    return relays, cyclic, design, ys, lap, expand, scale
+
+
+def leave_one_out(experiments: Sequence[Experiment], settings: DensitySettings,
+                  penalty: float) -> list[np.ndarray]:
+    """M [A/m] of each loop predicted by the density fitted on the others at ``penalty``.
+
+    The system of :func:`fit_density` on every loop (the grid and the penalty scale of
+    all loops), each loop's rows compressed once; each fold stacks the others' and is
+    solved by the same non-negative least squares.
+    """
+    exps = list(experiments)
+    if len(exps) < 2:
+        raise ValueError("leave_one_out needs two or more loops")
+    relays, cyclic, design, ys, lap, expand, scale = _system(exps, settings, None)
+    folds = [compress(d, y) for d, y in zip(design, ys, strict=True)]
+    out = []
+    for k, e in enumerate(exps):
+        keep = [q for q in range(len(exps)) if q != k]
+        x = solve(np.vstack([folds[q][0] for q in keep]),
+                  np.concatenate([folds[q][1] for q in keep]), lap, penalty * scale)
+        if expand is not None:
+            r = expand.shape[1]
+            x = np.concatenate([expand @ x[:r], x[r:]])
+        out.append(predict_loop(_weights(relays, x, settings.fit_offset), e, cyclic[k]))
+    return out
+
+
+def fit_density(experiments: Sequence[Experiment], settings: DensitySettings | None = None,
+                grid: tuple[np.ndarray, np.ndarray] | None = None) -> DensityFit:
+    """Fit relay weights, chi (and M_0) to ``experiments``, lambda by cross-validation.
+
+    ``grid`` gives the relays' (H_c, H_e) [A/m] instead of :func:`data_grid`'s
+    (e.g. the HEM's own quadrature nodes); the smoothness operator then works
+    on its distinct H_c and H_e values as grid axes.
+    """
+    settings = settings or DensitySettings()
+    exps = list(experiments)
+    if len(exps) < 2:
+        raise ValueError("fit_density needs two or more loops (one is held out at a time)")
+    relays, cyclic, design, ys, lap, expand, scale = _system(exps, settings, grid)
+    r_full = relays.coercive_fields.size
     a_all = np.vstack(design)
     r = r_full if expand is None else expand.shape[1]
-    scale = float(np.sum(a_all[:, :r] ** 2)) / max(float(np.sum(lap**2)), 1e-300)
     pens = sorted(settings.penalties)
     cv = cross_validate(design, ys, lap, pens, scale)
     if settings.refine and len(pens) > 1:

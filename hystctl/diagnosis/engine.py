@@ -55,7 +55,8 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from hystctl.diagnosis.catalogue import CANDIDATES, DENSITY_SHAPE, NONE, Fingerprint, parts
+from hystctl.diagnosis.catalogue import CANDIDATES, DENSITY_SHAPE, Fingerprint
+from hystctl.diagnosis.catalogue import candidates as catalogue_candidates
 from hystctl.diagnosis.stages.base import (
     COST_TIE,
     base_coordinates,
@@ -70,9 +71,10 @@ from hystctl.diagnosis.stages.candidates import PAIRS, evaluate, pair_candidates
 from hystctl.diagnosis.stages.decide import (
     HOLD_DRIFT,
     also_causes,
+    chain_gain,
+    forward_steps,
     mark_explains,
     rank,
-    split_pair,
     static_leaves_drift,
 )
 from hystctl.diagnosis.stages.density_bases import (
@@ -182,10 +184,10 @@ def diagnose(
     ev, ev_note = collect_evidence(setup)
     cache = {} if _cache is None else _cache
     setup, report_check, report_note = with_static_checks(setup, settings, cache)
-    candidates = [evaluate(c, setup, base, ev, tick) for c in CANDIDATES]
+    candidates = [evaluate(c, setup, base, ev, tick) for c in catalogue_candidates()]
     candidates += pair_candidates(candidates, setup, base, ev, tick)
     mark_explains(candidates, settings)
-    static_leaves_drift(candidates, settings)
+    static_leaves_drift(candidates, setup)
     accepted = [c for c in candidates if c.accepted]
     if accepted and not _extra_starts:
         start = stuck_base(setup, base, accepted)
@@ -203,30 +205,19 @@ def diagnose(
     joint = [] if any(c.accepted for c in np_rows) else joint_density_rows(
         candidates, setup, ev, tick)
     np_rows = np_rows + [row for _, row in joint]
-    best = rank(candidates, np_rows, ev)
+    best = rank(candidates, np_rows, dens)
     np_base = next((b for b, row in joint if row is best), np_base)
-    also: list[AlsoCause] = []
-    extended = base.fit
-    cause = best.cause if best is not None else NONE
     on_np = best is not None and best.static_base == "nonparametric"
-    if on_np and np_base is not None and np_base.dynamic is None:
-        also.append(AlsoCause(DENSITY_SHAPE, True, f"the static base: {dens.reason}",
-                              dens.gain, dens.holdout_z))
-    if best is not None and len(parts(best.cause)) > 1:
-        # an accepted pair: the primary part is the cause, the other is in also
-        cause, entry = split_pair(best, np_rows if on_np else candidates, setup)
-        also.append(entry)
-        extended = best.fit
-    elif best is not None:
-        pool = np_rows if on_np else candidates
-        more, final = also_causes(setup, best, pool, np_base if on_np else base, ev)
-        also += more
-        extended = final.fit
+    cause, also, extended = forward_steps(best, candidates, np_rows, setup, base, np_base,
+                                          dens, ev)
     for c in candidates + np_rows:
         c.train_signals = None
-    gain = (float(np.clip(1.0 - extended.holdout_rmse / base.fit.holdout_rmse, 0.0, 1.0))
-            if best is not None and base.fit.holdout_rmse > 0 else 0.0)
-    gain_channel = float(np.clip(best.gain, 0.0, 1.0)) if best is not None else 0.0
+    gain_split = (float(np.clip(1.0 - extended.holdout_rmse / base.fit.holdout_rmse, 0.0,
+                                1.0)) if best is not None and base.fit.holdout_rmse > 0
+                  else 0.0)
+    gain = chain_gain(best, also, dens)
+    gain_channel = (float(np.clip(best.judgement.gain, 0.0, 1.0))
+                    if best is not None and best.judgement is not None else 0.0)
     text = explain(best, accepted + [c for c in np_rows if c.accepted], also,
                    candidates + np_rows, base, extended, ev, settings)
     fp_data = figure_data(base, extended, candidates, setup.quad)
@@ -235,6 +226,7 @@ def diagnose(
         holdout=[file_label(e) for e in setup.hold], holdout_reason=setup.hold_reason,
         training=[file_label(e) for e in setup.train], base=base.fit, extended=extended,
         candidates=candidates + np_rows, gain=gain, gain_channel=gain_channel,
+        gain_split=gain_split,
         noise_M=base.noise_M, noise_rho_M=base.noise_rho,
         regime="misfit-dominated" if base.misfit else "noise floor",
         experiments=setup.experiments, fingerprints=fp_data, settings=settings,

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from hystctl.diagnosis.catalogue import CAUSES, NONE
+from hystctl.diagnosis.catalogue import CATALOGUE, CAUSES, NONE, Cause
 from hystctl.diagnosis.generators.conditions import LabConditions, conditions_rng, record
 from hystctl.measurements import Experiment
 from hystctl.models.base import HysteresisModel
@@ -129,9 +129,10 @@ class SyntheticSpec:
         except ValueError as exc:
             raise ConfigError(f"SyntheticSpec.{exc}") from None
 
-        if self.effect not in EFFECTS:
+        if self.effect not in EFFECTS and injectable(self.effect) is None:
             raise ConfigError(f"SyntheticSpec.effect = {self.effect!r}; use one of "
-                              f"{', '.join(EFFECTS)}")
+                              f"{', '.join(EFFECTS)} or a registered cause with an inject "
+                              "hook")
         if self.noise not in ("white", "ar1"):
             raise ConfigError(f"SyntheticSpec.noise = {self.noise!r}; use white or ar1")
         if not 0 <= self.noise_level < 0.2:
@@ -433,8 +434,29 @@ def _scaled_effect(effect: str, params, conds, clean, target: float, sigma_m: fl
     return truth
 
 
+def injectable(effect: str) -> Cause | None:
+    """The registered cause named ``effect`` that brings a generator hook, or None."""
+    entry = CATALOGUE.get(effect)
+    return entry if effect not in EFFECTS and entry is not None and \
+        entry.inject is not None else None
+
+
+def _registered(spec: SyntheticSpec, entry: Cause) -> SyntheticDataset:
+    """A registered cause's set: the null set of the spec, recorded with its lab
+    conditions, then the cause's ``inject`` hook on each file at its ``truth`` values
+    (drawn from the spec's seed): the effect of a sensor or of the data path [SI]."""
+    null = generate(replace(spec, effect=NONE))
+    rng = np.random.default_rng([spec.seed, 1])
+    values = entry.truth(rng, null.experiments) if entry.truth is not None else {}
+    return SyntheticDataset([entry.inject(e, values) for e in null.experiments], spec.effect,
+                            dict(values), null.params, spec)
+
+
 def generate(spec: SyntheticSpec) -> SyntheticDataset:
     """Generate a data set with ``spec.effect`` hidden (see the module docstring)."""
+    entry = injectable(spec.effect)
+    if entry is not None:
+        return _registered(spec, entry)
     rng = np.random.default_rng(spec.seed)
     params = scaled_parameters(varied_parameters(rng, spec.parameter_spread),
                                spec.field_scale, spec.magnetization_scale)

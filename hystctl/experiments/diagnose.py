@@ -92,6 +92,7 @@ def markdown_summary(result: DiagnosisResult) -> str:
         "",
         f"Static base: {result.static_base}.",
         "",
+        *rule_lines(result),
         *evidence_lines(result),
         *static_lines(result),
         f"Held out: {', '.join(result.holdout)} ({result.holdout_reason}).",
@@ -104,8 +105,9 @@ def markdown_summary(result: DiagnosisResult) -> str:
         f"| chosen ({result.cause}) | {result.extended.fit_rmse:.3%} | "
         f"{result.extended.holdout_rmse:.3%} | {result.extended.holdout_rmse_M:.4g} |",
         "",
-        f"Gain on held-out data: {result.gain:.1%} (all channels; "
-        f"{result.gain_channel:.1%} on the channel the extension changes).  RMSEs in "
+        f"Gain on held-out data: {result.gain:.1%} over every file, each held out in turn "
+        f"({result.gain_channel:.1%} for the primary cause on the channel it changes); "
+        f"{result.gain_split:.1%} on the held-out files above, all channels.  RMSEs in "
         "fractions of each channel's range (M and, where measured, strain).",
         "",
         "| cause | static base | status | fingerprint (base -> extended) | held-out RMSE "
@@ -122,6 +124,37 @@ def markdown_summary(result: DiagnosisResult) -> str:
                      f"| {c.reason} |")
     lines.append("")
     return "\n".join(lines)
+
+
+def rule_lines(result: DiagnosisResult) -> list[str]:
+    """Every candidate against the decision rule, and each one's gain file by file."""
+    rows = result.verdicts()
+    out = ["## Every candidate against the decision rule", "",
+           "Each model is refitted without each file in turn and predicts it; the gain is "
+           "the held-out RMSE reduction over every file against the model it extends, its "
+           "interval a block bootstrap.  A candidate clears the rule with a gain of at "
+           f"least {result.settings.min_gain:.0%} whose lower bootstrap quantile (5 %, "
+           "three times smaller for each piece of contrary evidence) is above zero.", "",
+           "| cause | static base | against | held-out gain (90 % interval) | quantile "
+           "tested | contrary evidence | why |",
+           "| --- | --- | --- | --- | --- | --- | --- |"]
+    for r in rows:
+        gain = ("-" if r["gain"] is None else
+                f"{r['gain']:+.1%} ({r['interval'][0]:+.1%} to {r['interval'][1]:+.1%})")
+        tested = "-" if r["bound"] is None else f"{r['level']:.2g}: {r['bound']:+.1%}"
+        out.append(f"| {r['cause']} | {r['static_base']} | {r['against'] or '-'} | {gain} "
+                   f"| {tested} | {', '.join(r['contrary']) or '-'} | {r['why']} |")
+    judged = [r for r in rows if r["per_file"]]
+    if judged:
+        files = list(judged[0]["per_file"])
+        out += ["", "Held-out gain file by file (each file predicted by the model refitted "
+                "without it):", "",
+                "| cause | static base | " + " | ".join(files) + " |",
+                "| --- | --- |" + " --- |" * len(files)]
+        out += [f"| {r['cause']} | {r['static_base']} | "
+                + " | ".join(f"{r['per_file'].get(f, float('nan')):+.1%}" for f in files) + " |"
+                for r in judged]
+    return [*out, ""]
 
 
 def _interval(e: dict | None, scale: float = 1.0, digits: int = 4) -> str:

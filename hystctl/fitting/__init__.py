@@ -43,6 +43,7 @@ from hystctl.fitting.least_squares import (
     lattice_spacing,
     predict,
     rmse,
+    settle,
 )
 from hystctl.fitting.projection import (
     HEM_AMPLITUDE_NAMES,
@@ -57,6 +58,7 @@ __all__ = [
     "HEMVariableProjection", "HEM_AMPLITUDE_NAMES", "HEM_FIT_NAMES", "HEM_OBSERVABLE_NAMES",
     "HEM_SHAPE_NAMES", "HEM_SYMBOL_FIELDS", "Identifiability", "LOADING_THRESHOLD",
     "NullDirection", "ProjectedFit", "RMSE", "autocorrelation_factor", "default_diff_step",
+    "settle",
     "fit_model", "hem_combinations", "hem_density_sum", "hem_observable_parameters",
     "hem_observable_parametrization", "hem_observables", "hem_parametrization",
     "hem_shape_grid", "identifiability", "lattice_spacing", "loop_coercivity",

@@ -671,3 +671,50 @@ def fit_model(
         message=str(sol.message), residuals=residuals, strain_residuals=strain_res,
         rmse=errors, diff_step=step, jacobian=jac, parameters=tuple(parameters), build=build,
     )
+
+
+def settle(
+    build: Build,
+    parameters: Sequence[FitParameter],
+    experiments: Sequence[Experiment],
+    *,
+    max_nfev: int,
+    fixed: Mapping[str, float] | None = None,
+    use_strain: bool = False,
+) -> dict[str, float]:
+    """A few trust-region steps of :func:`fit_model`'s least squares from ``parameters``'
+    initial values: the values reached within ``max_nfev`` evaluations [unit of each].
+
+    For a refit that starts at the solution on nearly the same data (a leave-one-file-out
+    fold) and need only settle: no failure on the budget, no covariance, the same
+    objective, scaling, finite-difference step and evaluation lattice as
+    ``fit_model(..., lattice=None)``.  Raises FitError where the model cannot be
+    evaluated.
+
+    Examples
+    --------
+    >>> from hystctl.fitting import FitParameter
+    >>> from hystctl.measurements import Experiment
+    >>> import numpy as np
+    >>> class Line:
+    ...     def __init__(self, v): self.v = v
+    ...     def magnetization(self, h, t=None): return self.v["a"] * np.asarray(h)
+    ...     def strain(self, m): raise NotImplementedError
+    >>> h = np.linspace(-1.0, 1.0, 50)
+    >>> e = Experiment("line", h, 3.0 * h)
+    >>> v = settle(Line, [FitParameter("a", 1.0, 0.1, 10.0)], [e], max_nfev=20)
+    >>> round(v["a"], 3)
+    3.0
+    """
+    parameters = list(parameters)
+    objective = _Objective(build, parameters, dict(fixed or {}), list(experiments),
+                           use_strain, None)
+    step = default_diff_step(experiments)
+    z0 = np.array([p.to_z(p.initial) for p in parameters])
+    lo = np.array([p.to_z(p.lower) for p in parameters])
+    hi = np.array([p.to_z(p.upper) for p in parameters])
+    shifted = _Shifted(objective, z0.copy(), lo, hi, step, lattice_spacing(step))
+    sol = optimize.least_squares(shifted, np.zeros_like(z0), bounds=(lo - z0, hi - z0),
+                                 method="trf", jac=shifted.jacobian, x_scale=1.0,
+                                 max_nfev=max_nfev)
+    return objective.values(shifted.snap(sol.x))

@@ -31,6 +31,7 @@ from hystctl.diagnosis.catalogue import (
 from hystctl.diagnosis.evidence import EvidenceSummary
 from hystctl.diagnosis.stages.base import Base, lower_cost
 from hystctl.diagnosis.stages.gates import candidate_gates, fingerprint
+from hystctl.diagnosis.stages.judging import fit_and_judge
 from hystctl.diagnosis.stages.prepare import Setup, model_fit, refit_costs
 from hystctl.diagnosis.stages.refits import fit_extension, fit_one
 from hystctl.diagnosis.stages.results import Candidate
@@ -99,6 +100,7 @@ def evaluate(cause: str, setup: Setup, base: Base, ev: EvidenceSummary | None,
         cand.values, nfev, cand.params = fitted.values, fitted.nfev, fitted.params
         cand.variant, cand.k_extra, cand.static_model = (fitted.variant, fitted.k_extra,
                                                           fitted.static)
+        cand.penalty = fitted.penalty
         cand.fit, cand.train_signals, cand.sh = model_fit(
             cause, cand.values, setup.quad, setup.scorer, setup.train, setup.hold, nfev,
             _time.perf_counter() - t0, static=fitted.static if fitted.static is not None
@@ -113,20 +115,11 @@ def evaluate(cause: str, setup: Setup, base: Base, ev: EvidenceSummary | None,
             cand.status, cand.reason, cand.train_signals = "failed", failure, None
             return cand
         cand.gates = tuple(candidate_gates(cause, cand, setup, base, ev, fp, by))
+        fit_and_judge(cand, setup, base)
         strength = _strength(cand, base)
-        fails = [g.detail for g in cand.gates if not g.passed]
         variant = f" [{cand.variant}]" if cand.variant else ""
-        if fails:
-            cand.status = "rejected"
-            cand.reason = "; ".join(fails) + (f" ({strength}{variant})" if strength else "")
-        else:
-            cand.status = "accepted"
-            cand.reason = (f"held-out RMSE -{cand.gain:.0%} (z = {cand.holdout_z:.1f}), BIC "
-                           f"{cand.criterion:+.0f}, fingerprint {fp.statistic:.1f} -> "
-                           f"{cand.fingerprint_after:.1f}"
-                           + (f"; {strength}{variant}" if strength else "")
-                           + "".join(f"; {g.detail}" for g in cand.gates
-                                     if g.name in ("loop_area", "lag")))
+        if strength:
+            cand.reason += f" ({strength}{variant})"
     except Exception as exc:  # noqa: BLE001 - one candidate never crashes the run
         # anything after the fit (simulating the held-out files, the fingerprint,
         # the statistics) that fails marks this candidate failed, as a failed fit does
@@ -180,13 +173,12 @@ def _evaluate_pair(first: Candidate, second: Candidate, setup: Setup, base: Base
     except Exception as exc:  # noqa: BLE001 - a failed pair is a failed candidate
         return Candidate(cause, "failed", f"combined fit failed: {type(exc).__name__}: "
                          f"{' '.join(str(exc).split())}", static_base=base.label)
-    fails = [g.detail for g in cand.gates if not g.passed]
-    strength = _strength(cand, base)
-    cand.status = "rejected" if fails else "accepted"
-    cand.reason = ("; ".join(fails) + f" ({strength})" if fails else
-                   f"held-out RMSE -{cand.gain:.0%} (z = {cand.holdout_z:.1f}), BIC "
-                   f"{cand.criterion:+.0f}; {strength}"
-                   + "".join(f"; {g.detail}" for g in cand.gates if g.name == "loop_area"))
+    try:
+        fit_and_judge(cand, setup, base)
+    except Exception as exc:  # noqa: BLE001 - a pair whose folds fail is a failed candidate
+        return Candidate(cause, "failed", f"held-out refits failed: {type(exc).__name__}: "
+                         f"{' '.join(str(exc).split())}", static_base=base.label)
+    cand.reason += f" ({_strength(cand, base)})"
     return cand
 
 

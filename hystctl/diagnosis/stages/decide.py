@@ -1,14 +1,15 @@
 """Stages 4-6: deciding among the evaluated candidates.
 
 * :func:`mark_explains` -- which nominated fingerprints each refit removes;
-* :func:`static_leaves_drift` -- a static cause accepted while the hold drift
-  (:data:`HOLD_DRIFT`) stays is rejected (``hold_drift`` gate);
-* :func:`backed` -- accepted and backed by the model-free evidence;
-* :func:`rank` -- the primary cause: rows on the nonparametric base first, then backed,
-  most specific fingerprints removed, lowest held-out RMSE;
-* :func:`split_pair` -- the primary part of an accepted pair, the other as ``also``;
-* :func:`also_causes` -- further accepted causes, each fitted on top of the model so
-  far and kept when it still improves the held-out files.
+* :func:`static_leaves_drift` -- a static cause that leaves the hold drift
+  (:data:`HOLD_DRIFT`) gets a failed ``hold_drift`` gate, contrary evidence for the rule;
+* :func:`backed` -- accepted and backed by the model-free evidence (reported);
+* :func:`rank` -- the forward selection's first step (:mod:`~.stages.rule`): the row
+  that clears the rule with the largest held-out gain against the parametric base;
+* :func:`forward_steps` -- the next steps: a pair containing the primary
+  (:func:`pair_step`), or further single causes each fitted on top of the model so far
+  (:func:`also_causes`), kept while each clears the rule against the model so far;
+  :func:`split_pair` where only a pair cleared.
 
 Inputs: the candidate rows (changed in place by the first two), the setup, the base,
 the evidence; outputs: the chosen row, the ``also`` entries, the final model.
@@ -16,6 +17,7 @@ the evidence; outputs: the chosen row, the ``also`` entries, the final model.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import replace
 
@@ -25,6 +27,7 @@ from hystctl.diagnosis.catalogue import (
     BASE_NAMES,
     CAUSES,
     DENSITY_SHAPE,
+    NONE,
     STATIC_CAUSES,
     STRAIN_NAME,
     build_model,
@@ -35,9 +38,11 @@ from hystctl.diagnosis.catalogue import (
 from hystctl.diagnosis.evidence import EvidenceSummary
 from hystctl.diagnosis.stages.base import Base, strain_fit
 from hystctl.diagnosis.stages.gates import fingerprint, fingerprint_gone
+from hystctl.diagnosis.stages.judging import candidate_folds, judge_row
 from hystctl.diagnosis.stages.prepare import Setup, channel, heldout_stats, model_fit
-from hystctl.diagnosis.stages.results import AlsoCause, Candidate, Gate
-from hystctl.diagnosis.stages.settings import GENERIC_FINGERPRINTS, DiagnosisSettings
+from hystctl.diagnosis.stages.results import AlsoCause, Candidate, Gate, ModelFit
+from hystctl.diagnosis.stages.rule import contrary_evidence
+from hystctl.diagnosis.stages.settings import DiagnosisSettings
 from hystctl.fitting import fit_model
 from hystctl.models.base import HysteresisModel
 
@@ -72,29 +77,33 @@ def mark_explains(candidates: Sequence[Candidate], settings: DiagnosisSettings) 
 HOLD_DRIFT = "thermal_relaxation"
 
 
-def static_leaves_drift(candidates: Sequence[Candidate], settings: DiagnosisSettings) -> None:
-    """Stage 4b: a static cause is not the answer while a hold drift stays unexplained.
+def rejudge(c: Candidate, setup: Setup) -> None:
+    """The rule again for a row whose gates changed (same folds, same reference)."""
+    judge_row(c, setup, c.reference, c.judgement.reference)
+
+
+def static_leaves_drift(candidates: Sequence[Candidate], setup: Setup) -> None:
+    """Stage 4b: a hold drift a static cause leaves is evidence against it.
 
     A rate-independent density (``lognormal_coercivity``, ``density_shape``) cannot
     move M while the field is held, so where the hold-drift fingerprint is at or above
     ``fingerprint_floor`` on the base and is not gone after the static refit
-    (:func:`mark_explains`), the static cause may fit the loops better but it is not
-    what the data show: the accepted row is rejected with a ``hold_drift`` gate.  (A
-    thermal set whose creep also softens the loop otherwise reads as a lognormal one.)
+    (:func:`mark_explains`), the static row gets a failed ``hold_drift`` gate: one more
+    piece of contrary evidence for the rule (:func:`rejudge`), no veto.
     """
     drift = next((c for c in candidates if c.cause == HOLD_DRIFT
                   and c.status not in ("not nominated", "failed", "untestable", "not tested")
                   and c.static_base == "parametric" and c.fingerprint is not None), None)
-    if drift is None or not drift.fingerprint >= settings.fingerprint_floor:
+    if drift is None or not drift.fingerprint >= setup.settings.fingerprint_floor:
         return
     for c in candidates:
-        if c.accepted and c.cause in STATIC_CAUSES and HOLD_DRIFT not in c.explains:
+        if (c.judgement is not None and c.cause in STATIC_CAUSES
+                and HOLD_DRIFT not in c.explains):
             gate = Gate("hold_drift", False,
                         f"the hold drift ({HOLD_DRIFT} fingerprint {drift.fingerprint:.1f}) "
                         "stays: a static density cannot drift at a held field")
             c.gates = (*c.gates, gate)
-            c.status = "rejected"
-            c.reason = f"{gate.detail}; alone: {c.reason}"
+            rejudge(c, setup)
 
 
 def backed(c: Candidate, ev: EvidenceSummary | None) -> bool:
@@ -103,30 +112,60 @@ def backed(c: Candidate, ev: EvidenceSummary | None) -> bool:
                 and all(g.passed for g in c.gates if g.name in ("loop_area", "lag")))
 
 
-def _rank_key(c: Candidate, ev: EvidenceSummary | None):
-    return (not backed(c, ev), -sum(x not in GENERIC_FINGERPRINTS for x in c.explains),
-            c.holdout_rmse)
+def gain_vs_base(c: Candidate, dens: Candidate | None) -> float:
+    """A row's held-out gain against the parametric base [1].
+
+    A row on the relay density is judged against the density; its gain against the
+    parametric base composes the two held-out RMSE ratios (the rule's gain is one minus
+    such a ratio, and ratios multiply): ``1 - (1 - G_row)(1 - G_density)``.
+    """
+    g = c.judgement.gain if c.judgement is not None else -math.inf
+    if c.static_base == "parametric" or dens is None or dens.judgement is None:
+        return g
+    return 1.0 - (1.0 - g) * (1.0 - dens.judgement.gain)
 
 
 def rank(candidates: Sequence[Candidate], np_rows: Sequence[Candidate],
-         ev: EvidenceSummary | None) -> Candidate | None:
-    """Stage 5: the primary cause among the accepted candidates, or None.
+         dens: Candidate | None = None) -> Candidate | None:
+    """Stage 5, the first step of the forward selection: the primary cause, or None.
 
-    A cause accepted on the nonparametric static base (``np_rows``) beats one
-    accepted only against the parametric base: it explains what remains once the
-    static loop itself is right.  Within each set: backed by the model-free evidence
-    first, then the most *specific* fingerprints removed (so thermal relaxation,
-    which removes the dwell creep, beats rate dependence, which cannot), then the
-    lowest held-out RMSE.  The general density yields to its parametric special
-    case (the lognormal) when both are accepted: fewer parameters, same physics.
+    Among the rows that clear the rule (accepted), the one with the largest held-out gain
+    against the parametric base (:func:`gain_vs_base`): single causes first (a pair is
+    the second step, :func:`pair_step`); a row on a relay density counts with the
+    density's own gain composed in.  Ties go to fewer extra parameters, then to the
+    catalogue's order.
     """
-    acc_np = [c for c in np_rows if c.accepted]
-    if acc_np:
-        return min(acc_np, key=lambda c: _rank_key(c, ev))
-    acc = [c for c in candidates if c.accepted]
-    if any(c.cause == "lognormal_coercivity" for c in acc):
-        acc = [c for c in acc if c.cause != DENSITY_SHAPE]
-    return min(acc, key=lambda c: _rank_key(c, ev)) if acc else None
+    singles = [c for c in candidates if c.accepted and len(parts(c.cause)) == 1]
+    if dens is not None and dens.judgement is not None:
+        singles += [c for c in np_rows if c.accepted]
+    pool = singles or [c for c in candidates if c.accepted]
+    if not pool:
+        return None
+    order = {id(c): k for k, c in enumerate(pool)}
+    return max(pool, key=lambda c: (round(gain_vs_base(c, dens), 12), -c.k_extra,
+                                    -order[id(c)]))
+
+
+def pair_step(best: Candidate, candidates: Sequence[Candidate], setup: Setup
+              ) -> tuple[AlsoCause, Candidate] | None:
+    """The forward selection's second step through a pair row: the pair that contains
+    ``best`` judged against ``best`` itself (the other part's contrary evidence
+    counts); None where there is no such pair."""
+    for pair in candidates:
+        ps = parts(pair.cause)
+        if len(ps) != 2 or best.cause not in ps or pair.folds is None or best.folds is None:
+            continue
+        other = ps[1] if ps[0] == best.cause else ps[0]
+        rows = {c.cause: c for c in candidates}
+        extra = contrary_evidence(rows[other].gates) if other in rows else ()
+        probe = Candidate(pair.cause, "rejected", "", gates=(), folds=pair.folds)
+        j = judge_row(probe, setup, best.folds, best.cause, extra)
+        extras = {k: pair.values[k] for k in pair.values
+                  if k not in BASE_NAMES and k != STRAIN_NAME and k not in best.values}
+        entry = AlsoCause(other, j.cleared, f"fitted together with {best.cause}: {j.line()}",
+                          j.gain, None, extras)
+        return entry, pair
+    return None
 
 
 def _add_on_top(setup: Setup, current: Candidate, other: Candidate, base: Base,
@@ -149,18 +188,18 @@ def _add_on_top(setup: Setup, current: Candidate, other: Candidate, base: Base,
         values.update(strain_fit(combined, values, setup.train, setup.quad, static=static))
     fit, st, sh = model_fit(combined, values, setup.quad, setup.scorer, setup.train,
                              setup.hold, res.nfev, 0.0, static=static)
-    ch, _ = channel(other.cause, setup)
-    gain, z, worse = heldout_stats(setup, current.sh, sh, ch)
-    ok = gain >= s.min_gain and (not worse if base.misfit else z > s.holdout_z)
-    detail = (f"held-out gain on top of {current.cause}: {gain:.1%} (z = {z:.1f})"
-              + ("" if ok else "; not enough"))
-    also = AlsoCause(other.cause, ok, detail, gain, z,
+    nxt = Candidate(combined, "rejected", "", holdout_rmse=fit.holdout_rmse, values=values,
+                    fit=fit, params=list(current.params) + params, gain=current.gain,
+                    holdout_z=current.holdout_z, static_model=static)
+    nxt.folds = candidate_folds(nxt, setup, base)
+    j = judge_row(nxt, setup, current.folds, current.cause, contrary_evidence(other.gates))
+    ok = j.cleared
+    detail = f"on top of {current.cause}: {j.line()}"
+    also = AlsoCause(other.cause, ok, detail, j.gain, None,
                      {p.name: values[p.name] for p in extras})
     if not ok:
         return also, None
-    nxt = Candidate(combined, "accepted", detail, holdout_rmse=fit.holdout_rmse,
-                    values=values, fit=fit, params=list(current.params) + params,
-                    gain=current.gain, holdout_z=current.holdout_z)
+    nxt.status, nxt.reason = "accepted", detail
     nxt.sh = sh
     return also, nxt
 
@@ -178,10 +217,12 @@ def also_causes(setup: Setup, best: Candidate, pool: Sequence[Candidate], base: 
     static = best.static_model if best.static_model is not None else base.static
     for c in sorted((c for c in pool if c.accepted and c is not best and c.cause != best.cause
                      and len(parts(c.cause)) == 1),  # a pair's parts are tested alone
-                    key=lambda c: _rank_key(c, ev)):
+                    key=lambda c: -(c.judgement.gain if c.judgement is not None else 0.0)):
         if c.cause in STATIC_CAUSES and parts(current.cause) and any(
                 p in STATIC_CAUSES for p in parts(current.cause)):
             continue  # an alternative density, not an addition
+        if current.folds is None:
+            break
         if not combinable(current.cause, c.cause) or c.cause in STATIC_CAUSES:
             out.append(AlsoCause(c.cause, False, f"does not combine with {current.cause} "
                                  "in one model"))
@@ -219,3 +260,47 @@ def split_pair(pair: Candidate, candidates: Sequence[Candidate], setup: Setup
     return primary, AlsoCause(other, True, f"fitted together with {primary}: held-out gain "
                               f"on top of {primary} alone {gain:.1%} (z = {z:.1f})", gain, z,
                               extras)
+
+
+def forward_steps(best: Candidate | None, candidates: Sequence[Candidate],
+                  np_rows: Sequence[Candidate], setup: Setup, base: Base, np_base: Base | None,
+                  dens: Candidate | None, ev: EvidenceSummary | None
+                  ) -> tuple[str, list[AlsoCause], ModelFit]:
+    """Stage 6, the forward selection after the primary: (cause, also, final fit).
+
+    A row on the relay density names the density in ``also`` first.  Where only a pair
+    cleared, its primary part is the cause and the other is in ``also``
+    (:func:`split_pair`); else the pair containing the primary is the second step
+    (:func:`pair_step`), and where it does not clear, further single causes are added
+    on top one at a time (:func:`also_causes`).
+    """
+    if best is None:
+        return NONE, [], base.fit
+    also: list[AlsoCause] = []
+    on_np = best.static_base == "nonparametric"
+    if on_np and np_base is not None and np_base.dynamic is None and dens is not None:
+        also.append(AlsoCause(DENSITY_SHAPE, True, f"the static base: {dens.reason}",
+                              dens.judgement.gain if dens.judgement else dens.gain, None))
+    if len(parts(best.cause)) > 1:
+        cause, entry = split_pair(best, np_rows if on_np else candidates, setup)
+        return cause, [*also, entry], best.fit
+    step = None if on_np else pair_step(best, candidates, setup)
+    if step is not None and step[0].accepted:
+        return best.cause, [*also, step[0]], step[1].fit
+    more, final = also_causes(setup, best, np_rows if on_np else candidates,
+                              np_base if on_np else base, ev)
+    return best.cause, also + ([step[0]] if step is not None else []) + more, final.fit
+
+
+def chain_gain(best: Candidate | None, also: Sequence[AlsoCause],
+               dens: Candidate | None) -> float:
+    """The held-out gain over every file of the final model against the parametric base,
+    in [0, 1]: the primary's (:func:`gain_vs_base`) and each accepted addition's gain on
+    top of the model before it, composed (the ratios multiply) [1]."""
+    if best is None or best.judgement is None:
+        return 0.0
+    ratio = 1.0 - gain_vs_base(best, dens)
+    for a in also:
+        if a.accepted and a.cause != DENSITY_SHAPE and a.gain is not None:
+            ratio *= 1.0 - a.gain
+    return float(np.clip(1.0 - ratio, 0.0, 1.0))

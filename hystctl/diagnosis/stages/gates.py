@@ -28,6 +28,7 @@ from hystctl.diagnosis.catalogue import (
     Signals,
     max_rate,
     parts,
+    plugin_complaints,
 )
 from hystctl.diagnosis.evidence import EvidenceSummary
 from hystctl.diagnosis.stages.base import Base
@@ -114,6 +115,7 @@ def implausible(cause: str, values: dict[str, float],
     if "sensor_offset" in ps:
         if not abs(values["offset"]) < 0.1 * float(np.ptp(m_all)):
             out.append("offset over 10 % of the M range")
+    out += plugin_complaints(cause, values, experiments)
     return out
 
 

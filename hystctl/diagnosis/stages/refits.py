@@ -72,6 +72,7 @@ class _Fitted:
     k_extra: int = 0
     static: HysteresisModel | None = None
     cost: float = math.nan
+    penalty: float | None = None
 
 
 def evidence_starts(ev: EvidenceSummary | None, train: Sequence[Experiment]
@@ -302,7 +303,8 @@ def _fit_density_shape(setup: Setup) -> _Fitted:
     return _Fitted(values, len(dfit.penalties) * len(dfit.folds), [],
                    f"{active} active relays, {dfit.effective_dof:.1f} effective degrees of "
                    f"freedom, penalty {dfit.penalty:.3g}",
-                   edf - len(BASE_NAMES), NonparametricRelayModel(weights))
+                   edf - len(BASE_NAMES), NonparametricRelayModel(weights),
+                   penalty=dfit.penalty)
 
 
 def _profile_bounds(fp: Fingerprint, setup: Setup, base: Base,

@@ -1,5 +1,8 @@
 """The records a diagnosis passes between its stages and returns.
 
+* :class:`FoldScores` -- one model's leave-one-file-out residuals (:mod:`~.stages.folds`);
+* :class:`Judgement` -- a candidate against its reference under the decision rule
+  (:mod:`~.stages.rule`);
 * :class:`ModelFit` -- a fitted model: values, training and held-out RMSEs, residuals;
 * :class:`Gate` -- one named acceptance test and its outcome;
 * :class:`Candidate` -- one row of the candidate table (status, reason, statistics,
@@ -11,6 +14,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -21,6 +25,116 @@ from hystctl.diagnosis.stages.settings import DiagnosisSettings
 from hystctl.diagnosis.static import StaticValidation
 from hystctl.measurements import Experiment
 from hystctl.models.base import HysteresisModel
+
+
+@dataclass(frozen=True)
+class FoldScores:
+    """One model's held-out residuals, file by file.
+
+    Attributes
+    ----------
+    labels : tuple of str
+        The files, in canonical order [-].
+    blocks : ndarray, shape (files, BLOCKS)
+        Sum of squared scaled residuals of each block of each held-out file [1].
+    method : str
+        How each file's prediction was made, in words [-].
+    """
+
+    labels: tuple[str, ...]
+    blocks: np.ndarray
+    method: str
+
+    @property
+    def sse(self) -> np.ndarray:
+        """Sum of squared held-out residuals of each file [1]."""
+        return self.blocks.sum(axis=1)
+
+
+@dataclass(frozen=True)
+class Judgement:
+    """A candidate against its reference under the rule.
+
+    Attributes
+    ----------
+    reference : str
+        What it was compared with, in words [-].
+    gain : float
+        Held-out gain G over every file, pooled [1].
+    low, high : float
+        The central 90 % bootstrap interval of G [1].
+    bound : float
+        The bootstrap quantile the rule tests against zero, at tail ``level`` [1].
+    level : float
+        Its tail probability, ``ALPHA / STRICTER**len(contrary)`` [1].
+    min_gain : float
+        What ``gain`` must reach [1].
+    contrary : tuple of str
+        The contrary evidence (failed gates of :data:`CONTRARY`) [-].
+    per_file : dict
+        File -> its own held-out gain [1].
+    method : str
+        How the held-out predictions were made [-].
+    rests_on : str
+        The file whose removal from the evaluation lowers the gain most ("" with one
+        file) [-].
+    without : float
+        The gain over the other files [1].
+    without_bound : float
+        Its bootstrap quantile at ``level`` [1].
+    """
+
+    reference: str
+    gain: float
+    low: float
+    high: float
+    bound: float
+    level: float
+    min_gain: float
+    contrary: tuple[str, ...]
+    per_file: dict[str, float]
+    method: str
+    rests_on: str = ""
+    without: float = math.nan
+    without_bound: float = math.nan
+
+    @property
+    def one_file(self) -> bool:
+        """The gain rests on one file: without it, it would not clear [-]."""
+        return bool(self.rests_on) and not (self.without >= self.min_gain
+                                            and self.without_bound > 0.0)
+
+    @property
+    def cleared(self) -> bool:
+        """The candidate clears the rule [-]."""
+        return bool(self.gain >= self.min_gain and self.bound > 0.0 and not self.one_file)
+
+    def line(self) -> str:
+        """One line: the gain, its interval, and where it stands against the rule."""
+        against = (f"; contrary evidence: {', '.join(self.contrary)}" if self.contrary
+                   else "")
+        if self.cleared:
+            verdict = "clears the rule"
+        elif self.gain < self.min_gain:
+            verdict = f"does not clear the rule: gain under {self.min_gain:.0%}"
+        elif not self.bound > 0.0:
+            verdict = "does not clear the rule: not distinguishable from no gain"
+        else:
+            verdict = (f"does not clear the rule: the gain rests on {self.rests_on} "
+                       f"(over the other files {self.without:+.1%}, its quantile "
+                       f"{self.without_bound:+.1%})")
+        return (f"held-out gain over every file {self.gain:+.1%} (90 % interval "
+                f"{self.low:+.1%} to {self.high:+.1%}) against {self.reference}; "
+                f"{verdict} (its {self.level:.2g} quantile {self.bound:+.1%}{against})")
+
+    def row(self) -> dict:
+        """The JSON row."""
+        return {"reference": self.reference, "gain": self.gain, "interval": [self.low,
+                self.high], "bound": self.bound, "level": self.level,
+                "min_gain": self.min_gain, "contrary": list(self.contrary),
+                "cleared": self.cleared, "per_file": dict(self.per_file),
+                "method": self.method, "rests_on": self.rests_on,
+                "without": self.without, "without_bound": self.without_bound}
 
 
 @dataclass
@@ -133,6 +247,14 @@ class Candidate:
     params: list = field(default_factory=list, repr=False)
     sh: list | None = field(default=None, repr=False)
     static_model: HysteresisModel | None = field(default=None, repr=False)
+    #: the decision rule's verdict against its reference (:mod:`~.stages.rule`)
+    judgement: Judgement | None = None
+    #: its leave-one-file-out scores (:mod:`~.stages.folds`)
+    folds: FoldScores | None = field(default=None, repr=False)
+    #: the reference's scores it was judged against
+    reference: FoldScores | None = field(default=None, repr=False)
+    #: the density's smoothness penalty (``density_shape``) [1]
+    penalty: float | None = None
 
     @property
     def accepted(self) -> bool:
@@ -159,6 +281,7 @@ class Candidate:
             "nominated_by": self.nominated_by,
             "variant": self.variant,
             "gates": {g.name: {"passed": g.passed, "detail": g.detail} for g in self.gates},
+            "rule": self.judgement.row() if self.judgement is not None else None,
         }
 
 
@@ -183,8 +306,12 @@ class DiagnosisResult:
         The chosen model's fit (the base fit when ``cause == "none"``).
     candidates : list of Candidate
     gain : float
-        Relative reduction of the held-out RMSE (all channels, as ``base`` and
-        ``extended`` report it) by the chosen model, in [0, 1] [1].
+        Relative reduction of the held-out RMSE by the chosen model (the primary cause
+        and its accepted ``also`` causes) against the parametric base, every file held
+        out in turn (the decision rule's gain, composed over its steps), in [0, 1] [1].
+    gain_split : float
+        The same on the default held-out files alone (``holdout``), all channels, as
+        ``base`` and ``extended`` report it [1].
     noise_M : float
         Measurement noise of M from the base residuals' sample-to-sample differences
         (:func:`~hystctl.diagnosis.statistics.difference_noise`) [A/m].
@@ -195,8 +322,8 @@ class DiagnosisResult:
         ``"noise floor"`` (the gates test against the measured noise) or
         ``"misfit-dominated"`` (see ``DiagnosisSettings.misfit_rho``) [-].
     gain_channel : float
-        The chosen candidate's gain on the channel its extension changes (the one
-        the acceptance gates test; the strain alone for a quartic term) [1].
+        The primary cause's rule gain on the channel its extension changes (the strain
+        law at the measured M for a quartic term; M otherwise) [1].
     fingerprints : dict
         Data for the fingerprint plots [various].
     settings : DiagnosisSettings
@@ -243,11 +370,18 @@ class DiagnosisResult:
     model_free_note: str = ""
     static_validation: StaticValidation | None = None
     static_validation_note: str = ""
+    gain_split: float = 0.0
+
+    def verdicts(self) -> list[dict]:
+        """Every candidate against the rule: cause, base, gain, interval, contrary
+        evidence, per-file gains and, in one line, why it won or lost [-]."""
+        return [verdict(c, self) for c in self.candidates]
 
     def summary(self) -> dict:
         """The ``--json`` object."""
         return {
             "cause": self.cause,
+            "verdicts": self.verdicts(),
             "also": [a.row() for a in self.also],
             "static_base": self.static_base,
             "model_free_evidence": (self.model_free.as_dict() if self.model_free is not None
@@ -265,6 +399,7 @@ class DiagnosisResult:
                          "holdout_rmse_M_A_per_m": self.extended.holdout_rmse_M},
             "gain": self.gain,
             "gain_channel": self.gain_channel,
+            "gain_split": self.gain_split,
             "noise_M_A_per_m": self.noise_M,
             "noise_rho_M": self.noise_rho_M,
             "regime": self.regime,
@@ -276,3 +411,32 @@ class DiagnosisResult:
             "rmse_units": "fraction of the data set's range of each channel (M, strain)",
             "seconds": self.seconds,
         }
+
+
+def _why(c: Candidate, result: DiagnosisResult) -> str:
+    """One line: why ``c`` is, or is not, the verdict."""
+    j = c.judgement
+    named = {result.cause, *(a.cause for a in result.also if a.accepted)}
+    if j is None:
+        return f"{c.status}: {c.reason}"
+    if c.cause == result.cause or (c.cause in named and c.accepted):
+        return "the verdict: cleared the rule with the largest gain" if \
+            c.cause == result.cause else "named in also: cleared the rule on top of the cause"
+    if not j.cleared:
+        return j.line().split("; ", 1)[1] if "; " in j.line() else j.line()
+    chosen = next((x for x in result.candidates if x.cause == result.cause
+                   and x.judgement is not None), None)
+    if chosen is not None and chosen is not c:
+        return (f"cleared the rule, but {result.cause} predicts the held-out files better "
+                f"(gain {chosen.judgement.gain:+.1%} against {chosen.judgement.reference})")
+    return "cleared the rule, but added nothing on top of the cause"
+
+
+def verdict(c: Candidate, result: DiagnosisResult) -> dict:
+    """The rule's row of one candidate (:meth:`DiagnosisResult.verdicts`)."""
+    j = c.judgement
+    return {"cause": c.cause, "static_base": c.static_base, "status": c.status,
+            "against": j.reference if j else None, "gain": j.gain if j else None,
+            "interval": [j.low, j.high] if j else None, "level": j.level if j else None,
+            "bound": j.bound if j else None, "contrary": list(j.contrary) if j else [],
+            "per_file": dict(j.per_file) if j else {}, "why": _why(c, result)}

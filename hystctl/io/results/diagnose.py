@@ -43,7 +43,8 @@ def tree(result: DiagnosisResult) -> dict:
     table = [c.row() for c in result.candidates]
     tree: dict = {
         "@attrs": {"cause": result.cause, "evidence": result.evidence, "gain": result.gain,
-                   "gain_channel": result.gain_channel, "regime": result.regime,
+                   "gain_channel": result.gain_channel, "gain_split": result.gain_split,
+                   "regime": result.regime,
                    "noise_M_A_per_m": result.noise_M, "noise_rho_M": result.noise_rho_M,
                    "holdout": result.holdout, "holdout_reason": result.holdout_reason,
                    "training": result.training, "seconds": result.seconds,
@@ -56,6 +57,7 @@ def tree(result: DiagnosisResult) -> dict:
         "base": _fit_group(result.base),
         "extended": _fit_group(result.extended),
         "candidates": {"table": table},
+        "verdicts": {"table": result.verdicts()},
         "also": {"table": [a.row() for a in result.also]},
         "candidate_fits": {},
         "data": {},

@@ -1,0 +1,116 @@
+"""The decision rule: one test, the same for every cause and every base.
+
+A candidate model is compared with its reference (the model it extends: the parametric
+base, the relay density it is fitted on, or the model chosen so far) on files neither
+was fitted to: every file is held out in turn (:mod:`~.stages.folds`).
+
+1. The held-out gain ``G = 1 - sqrt(SSE(candidate) / SSE(reference))``, the sums of
+   squared held-out residuals over every file (the held-out RMSE over all held-out
+   samples, as a person would compute it), and each file's own gain beside it.
+2. Its uncertainty by a block bootstrap of the held-out residuals (:data:`DRAWS` draws,
+   seed :data:`SEED`): the :data:`~.stages.folds.BLOCKS` contiguous blocks of each file
+   resampled with replacement, within the file, the candidate's and the reference's
+   blocks drawn together (a paired test; the blocks keep the noise's correlation).  Every
+   file is in every draw: an effect that shows in some files only (creep in the dwells,
+   a loss at the fastest drive) is seen wherever it is.  A prediction a file's own
+   refit supports badly (one training frequency on its field path) is a worse and more
+   scattered held-out residual, so a wider interval: support enters through the
+   refits, not through a constant.
+3. The candidate clears the rule when its gain is material, ``G >= min_gain`` (0.02 by
+   default), and real: the ``ALPHA / STRICTER**n`` quantile of the bootstrap gains is
+   above zero, ``n`` being the pieces of contrary evidence (:data:`CONTRARY`: a
+   fingerprint the refit leaves standing, a fitted parameter at a bound or physically
+   implausible, the model-free loop-area or lag test against it, a hold drift a static
+   density cannot make).  Each makes the test three times stricter (one-sided 95 %, then
+   98.3 %, 99.4 %, ...); none vetoes: a gain far outside the bootstrap's spread clears
+   any of them.
+4. No single file decides: the rule must also hold over the other files with any one
+   file left out of the evaluation (the file whose removal lowers the gain most,
+   ``rests_on``).  A constant offset that fits one foreign-family minor loop, and
+   worsens the rest, fails here; creep seen in two dwells, or a loss at two drive
+   frequencies, does not.
+5. Forward selection (:mod:`~.stages.decide`): the primary cause is the one of largest
+   ``G`` among those that clear against the base; a further cause is added while its
+   model clears against the model so far.
+6. ``none``: no candidate clears.
+
+No constant here is per cause.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from hystctl.diagnosis.stages.results import FoldScores, Judgement
+
+ALPHA = 0.05
+"""Tail probability of the bootstrap lower bound without contrary evidence [1]."""
+
+STRICTER = 3.0
+"""Factor by which each piece of contrary evidence lowers that tail probability: a
+likelihood ratio of 3 against the candidate, "substantial" on Jeffreys' scale of
+evidence (a fingerprint halved instead of gone, one parameter near its bound are soft
+signs, not proofs) [1]."""
+
+DRAWS = 4000
+"""Bootstrap draws [-]."""
+
+SEED = 20260425
+"""Seed of the bootstrap's generator (PCG64): the same draws on every machine [-]."""
+
+CONTRARY = ("fingerprint", "plausible", "loop_area", "lag", "hold_drift")
+"""Gates whose failure is contrary evidence (the held-out statistics of the old gates,
+``holdout_gain``, ``holdout_z``, ``bic``, ``every_holdout_improved`` and
+``static_validation``, are replaced by the rule and only reported) [-]."""
+
+_TINY = 1e-300
+
+
+def _draws(files: int, blocks: int) -> np.ndarray:
+    rng = np.random.Generator(np.random.PCG64(SEED))
+    return rng.integers(0, blocks, size=(DRAWS, files, blocks))
+
+
+def _gain(c, r):
+    """1 - sqrt(c / r) from sums of squares [1]."""
+    return 1.0 - np.sqrt(np.maximum(c, _TINY) / np.maximum(r, _TINY))
+
+
+def judge(candidate: FoldScores, reference: FoldScores, contrary: Sequence[str],
+          min_gain: float, against: str) -> Judgement:
+    """The rule (module docstring) for ``candidate`` against ``reference``."""
+    if candidate.labels != reference.labels:
+        raise ValueError(f"held-out files differ: {candidate.labels} vs {reference.labels}")
+    c, r = candidate.blocks, reference.blocks
+    files, blocks = c.shape
+    gain = float(_gain(c.sum(), r.sum()))
+    bi = _draws(files, blocks)
+    rows = np.arange(files)[None, :, None]
+    cb, rb = c[rows, bi].sum(axis=2), r[rows, bi].sum(axis=2)  # (draws, files)
+    boot = _gain(cb.sum(axis=1), rb.sum(axis=1))
+    level = ALPHA / STRICTER ** len(contrary)
+    rests_on, without, without_bound = "", math.nan, math.nan
+    if files > 1:
+        # no single file decides: the gain over the other files, for the file whose
+        # removal lowers it most
+        drop = _gain(c.sum() - c.sum(axis=1), r.sum() - r.sum(axis=1))
+        k = int(np.argmin(drop))
+        rests_on, without = candidate.labels[k], float(drop[k])
+        without_bound = float(np.quantile(_gain(cb.sum(axis=1) - cb[:, k],
+                                                rb.sum(axis=1) - rb[:, k]), level))
+    per = _gain(c.sum(axis=1), r.sum(axis=1))
+    method = (candidate.method if candidate.method == reference.method
+              else f"{candidate.method}; reference {reference.method}")
+    return Judgement(against, gain, float(np.quantile(boot, 0.05)),
+                     float(np.quantile(boot, 0.95)), float(np.quantile(boot, level)), level,
+                     float(min_gain), tuple(contrary),
+                     dict(zip(candidate.labels, per.tolist(), strict=True)), method,
+                     rests_on, without, without_bound)
+
+
+def contrary_evidence(gates) -> tuple[str, ...]:
+    """The failed gates that are contrary evidence (:data:`CONTRARY`) [-]."""
+    return tuple(g.name for g in gates if g.name in CONTRARY and not g.passed)

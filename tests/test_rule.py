@@ -1,0 +1,150 @@
+"""The decision rule of ``diagnose`` (hystctl/diagnosis/stages/rule.py) and its
+leave-one-file-out scores (stages/folds.py).
+
+The rule's numbers are checked against what its definition gives on constructed block
+sums (no model involved), and the fold refits against closed-form leave-one-out least
+squares (numpy's lstsq), an independent computation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hystctl.diagnosis.stages import folds
+from hystctl.diagnosis.stages.folds import BLOCKS, FoldScores
+from hystctl.diagnosis.stages.prepare import Scorer
+from hystctl.diagnosis.stages.rule import ALPHA, STRICTER, judge
+from hystctl.fitting import FitParameter
+from hystctl.measurements import Experiment
+
+
+def _scores(per_file_blocks, method="m") -> FoldScores:
+    b = np.asarray(per_file_blocks, dtype=float)
+    return FoldScores(tuple(f"f{k}.csv" for k in range(b.shape[0])), b, method)
+
+
+def _noisy(files: int, scale: np.ndarray, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return scale[:, None] * rng.chisquare(50, size=(files, BLOCKS)) / 50.0
+
+
+def test_no_change_never_clears() -> None:
+    ref = _scores(_noisy(5, np.ones(5), 1))
+    j = judge(ref, ref, (), 0.02, "the base")
+    assert j.gain == pytest.approx(0.0, abs=1e-15)
+    assert not j.cleared
+    assert "gain under 2%" in j.line()
+
+
+def test_gain_is_the_pooled_heldout_rmse_ratio() -> None:
+    # definition: G = 1 - sqrt(sum SSE_c / sum SSE_r); per file 1 - sqrt(SSE_c,k / SSE_r,k)
+    r = _noisy(4, np.array([1.0, 2.0, 3.0, 4.0]), 2)
+    c = r * np.array([0.25, 1.0, 1.0, 0.64])[:, None]
+    j = judge(_scores(c), _scores(r), (), 0.02, "b")
+    assert j.gain == pytest.approx(1 - np.sqrt(c.sum() / r.sum()), rel=1e-12)
+    assert j.per_file["f0.csv"] == pytest.approx(0.5, rel=1e-12)
+    assert j.per_file["f3.csv"] == pytest.approx(0.2, rel=1e-12)
+
+
+def test_overwhelming_gain_clears_whatever_the_contrary_evidence() -> None:
+    # a 90 % gain in every block: every bootstrap draw is far above zero, so three
+    # contrary pieces (tail 5e-5) do not stop it: evidence lowers confidence, never vetoes
+    r = _noisy(4, np.ones(4), 3)
+    j = judge(_scores(0.01 * r), _scores(r), ("fingerprint", "plausible", "loop_area"),
+              0.02, "b")
+    assert j.level == pytest.approx(ALPHA / STRICTER**3)
+    assert j.cleared
+
+
+def test_gain_in_some_files_only_counts_where_it_is() -> None:
+    # creep is visible in the two dwell files only; the five loops are unchanged: every
+    # file is in every draw, so the pooled gain is seen (file resampling would drop the
+    # dwells from 9 % of the draws)
+    r = _noisy(7, np.ones(7), 4)
+    c = r.copy()
+    c[:2] *= 0.5
+    j = judge(_scores(c), _scores(r), (), 0.02, "b")
+    assert j.gain == pytest.approx(1 - np.sqrt(c.sum() / r.sum()), rel=1e-12)
+    assert j.gain > 0.05 and j.cleared
+
+
+def test_contrary_evidence_makes_the_test_stricter() -> None:
+    # a small, noisy gain: a lower quantile with three contrary pieces (same draws)
+    rng = np.random.default_rng(5)
+    r = rng.chisquare(4, size=(3, BLOCKS))
+    c = r * (1 - 0.08 + 0.1 * rng.standard_normal(r.shape)).clip(0.5, 1.5)
+    plain = judge(_scores(c), _scores(r), (), 0.02, "b")
+    strict = judge(_scores(c), _scores(r), ("fingerprint", "lag", "plausible"), 0.02, "b")
+    assert strict.bound < plain.bound
+    assert plain.gain == strict.gain
+
+
+def test_interval_widens_when_the_files_disagree() -> None:
+    # the same pooled gain, once spread over every block, once carried by scattered
+    # blocks: the second interval is wider
+    r = np.ones((4, BLOCKS))
+    even = judge(_scores(0.81 * r), _scores(r), (), 0.02, "b")
+    c = r.copy()
+    c[:, ::4] = 0.81 * 4 - 3 * 1.0  # a quarter of the blocks carry the whole change
+    c = np.maximum(c, 1e-6)
+    uneven = judge(_scores(c), _scores(r), (), 0.02, "b")
+    assert uneven.high - uneven.low > even.high - even.low
+
+
+def test_same_draws_on_every_call() -> None:
+    r = _noisy(3, np.ones(3), 6)
+    c = 0.9 * _noisy(3, np.ones(3), 7)
+    a, b = judge(_scores(c), _scores(r), (), 0.02, "b"), judge(_scores(c), _scores(r), (),
+                                                                0.02, "b")
+    assert a == b
+
+
+def test_files_must_match() -> None:
+    r = _scores(np.ones((2, BLOCKS)))
+    other = FoldScores(("a.csv", "b.csv"), np.ones((2, BLOCKS)), "m")
+    with pytest.raises(ValueError, match="held-out files differ"):
+        judge(other, r, (), 0.02, "b")
+
+
+class _Line:
+    """M = a H + b M_s: linear in (a, b), so its refit has a closed form."""
+
+    def __init__(self, v):
+        self.a, self.b = v["a"], v["b"]
+
+    def magnetization(self, field, time=None):
+        return self.a * np.asarray(field) + self.b * 1e3
+
+    def strain(self, m):
+        raise NotImplementedError
+
+
+@pytest.mark.parametrize("log", [False, True])
+def test_parametric_folds_equal_closed_form_leave_one_out(log: bool) -> None:
+    # reference: numpy lstsq on the other files for each held-out file (an independent
+    # solver).  Tolerance 1 %: the fold's refit evaluates the model on the fit's lattice
+    # (parameters rounded to 2^-11 of their coordinate here), and a held-out sum, not
+    # being minimized, moves to first order with that rounding: 0.2 % on the file with
+    # a 300 A/m offset, with 3 steps and with 30 alike (measured)
+    rng = np.random.default_rng(8)
+    exps = []
+    for k, n in enumerate((120, 90, 150)):
+        h = np.linspace(-1000.0, 1000.0, n) * (1 + 0.3 * k)
+        m = 2.0 * h + 500.0 + 40.0 * rng.standard_normal(n) + 300.0 * (k == 2)
+        exps.append(Experiment(f"f{k}", h, m, source=f"f{k}.csv"))
+    scorer = Scorer(exps)
+    params = [FitParameter("a", 2.0, 0.1, 10.0, log), FitParameter("b", 0.5, 0.01, 5.0, log)]
+    rel = 1e-2
+    # the folds start at the fit on every file, as in a diagnosis
+    full = np.linalg.lstsq(np.vstack([np.column_stack([x.field, np.full(len(x), 1e3)])
+                                      for x in exps]),
+                           np.concatenate([x.magnetization for x in exps]), rcond=None)[0]
+    got = folds.parametric(_Line, params, {"a": full[0], "b": full[1]}, exps, scorer)
+    for k, e in enumerate(exps):
+        others = [x for q, x in enumerate(exps) if q != k]
+        a = np.vstack([np.column_stack([x.field, np.full(len(x), 1e3)]) for x in others])
+        y = np.concatenate([x.magnetization for x in others])
+        coef = np.linalg.lstsq(a, y, rcond=None)[0]
+        res = (e.magnetization - (coef[0] * e.field + coef[1] * 1e3)) / scorer.m_range
+        assert got.sse[k] == pytest.approx(float(res @ res), rel=rel)
