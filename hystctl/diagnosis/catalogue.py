@@ -5,30 +5,18 @@ the data without which it cannot be tested, a *fingerprint* statistic computed
 from a model's residuals (a z-like number: large when the effect is present and
 unexplained), and how to build the extended model with its extra parameters.
 
-Fingerprints (r = data - model, hat-quantities from the model):
-
-* ``rate_dependence`` -- joint regression of r_M on -chi dM/dt (rate: the
-  relays see H - tau dM/dt, so r ~ -tau chi dM/dt with chi = dM/dH), -dM/dt
-  (delay) and chi sign(dH/dt) (a static widening the base fit may have
-  absorbed); statistic: t of the first coefficient.  Needs time stamps and two
-  or more drive frequencies.
-* ``sensor_delay`` -- same regression, t of the -dM/dt coefficient: a pure time
-  shift has the same lag in time everywhere on the loop, a rate effect a lag
-  tau chi that is large only where the loop is steep.  Needs time stamps.
-* ``thermal_relaxation`` -- drift during dwells (field held) against log time,
-  signed by the direction of the last field change, skipping the first 3 samples
-  of each dwell (fast transients of rate or delay); t of the slope.  Needs time
-  stamps and a dwell.
-* ``quartic_magnetostriction`` -- strain residual against M, taken at the
-  measured M (strain - lambda(M_data)), regressed on M^2 and M^4; |t| of M^4.
-  Only the strain-M relation: a density change moves the M-H loop, not this.
-  Needs strain.
-* ``lognormal_coercivity`` -- the static, rate-independent part of r_M: binned
-  means of r_M against H on each branch, from the slowest drives only; an
-  F-like z of the bin means against the within-bin scatter (n_eff-corrected).
-* ``sensor_offset`` -- the mean of r_M over all data, t with n_eff.
+Here: the records (:class:`Cause`, :class:`ExtraParameter`), the testability
+checks and bounds, the registry (:data:`CATALOGUE`, :func:`register`,
+:func:`unregister`, :func:`candidates`, :func:`plugin_complaints`), the
+composition of causes, :func:`build_model` and :func:`refit_failure`.  Moved
+out, and re-exported here (``__all__``): the signals of a model prediction, the
+:class:`~hystctl.diagnosis.fingerprints.Fingerprint` record and every cause's
+fingerprint (:mod:`hystctl.diagnosis.fingerprints`, where each is described);
+the coercive moments and the lognormal starts (:mod:`hystctl.diagnosis.lognormal`);
+the base model's first guess (:mod:`hystctl.diagnosis.guess`).  The base
+coordinates and :class:`~hystctl.diagnosis.coordinates.Bounds` are those of
+:mod:`hystctl.diagnosis.coordinates`.
 """
-
 from __future__ import annotations
 
 import math
@@ -40,17 +28,38 @@ import numpy as np
 from hystctl.diagnosis.coordinates import (
     BASE_NAMES,
     DIAGNOSIS_QUADRATURE,
-    HELD_FIELD,
     STRAIN_NAME,
     Bounds,
     dwell_segments,
-    held,
     hem_parameters,
 )
-from hystctl.diagnosis.statistics import effective_size, regression_t
+from hystctl.diagnosis.fingerprints import (
+    Fingerprint,
+    Signals,
+    drive_frequencies,
+    dwell_drift,
+    fingerprint_delay,
+    fingerprint_lognormal,
+    fingerprint_offset,
+    fingerprint_quartic,
+    fingerprint_rate,
+    fingerprint_thermal,
+    signals,
+    static_structure,
+)
+from hystctl.diagnosis.guess import EXCURSION_TIE, initial_guess, widest_file
+from hystctl.diagnosis.lognormal import (
+    _base_moments,
+    coercive_moments,
+    global_lognormal_starts,
+    lognormal_for_mean,
+    lognormal_match,
+    lognormal_start,
+    lognormal_starts,
+    params_truncation,
+)
 from hystctl.measurements import Experiment
 from hystctl.models.base import HysteresisModel
-from hystctl.models.densities import relay_grid
 from hystctl.models.extensions import (
     DynamicLossHEM,
     QuarticMagnetostriction,
@@ -60,6 +69,27 @@ from hystctl.models.extensions import (
 )
 from hystctl.models.nonparametric import NonparametricRelayModel
 from hystctl.models.parameters import HEMParameters, QuadratureSettings
+
+__all__ = [
+    # defined here
+    "BUILT_IN", "CANDIDATES", "CATALOGUE", "CAUSES", "DENSITY_SHAPE", "DYNAMIC_CAUSES", "NONE",
+    "RATE_FAMILY", "REFIT_TOLERANCE", "STATIC_CAUSES", "Cause", "ExtraParameter",
+    "build_model", "candidates", "combinable", "combine", "max_rate", "parts",
+    "plugin_complaints", "refit_failure", "register", "static_parameters", "tau_unit",
+    "unregister",
+    # hystctl.diagnosis.coordinates
+    "BASE_NAMES", "DIAGNOSIS_QUADRATURE", "STRAIN_NAME", "Bounds", "dwell_segments",
+    "hem_parameters",
+    # hystctl.diagnosis.fingerprints
+    "Fingerprint", "Signals", "drive_frequencies", "dwell_drift", "fingerprint_delay",
+    "fingerprint_lognormal", "fingerprint_offset", "fingerprint_quartic", "fingerprint_rate",
+    "fingerprint_thermal", "signals", "static_structure",
+    # hystctl.diagnosis.guess
+    "EXCURSION_TIE", "initial_guess", "widest_file",
+    # hystctl.diagnosis.lognormal
+    "coercive_moments", "global_lognormal_starts", "lognormal_for_mean", "lognormal_match",
+    "lognormal_start", "lognormal_starts", "params_truncation",
+]
 
 CAUSES = (
     "rate_dependence",
@@ -78,357 +108,6 @@ NONE = "none"
 DENSITY_SHAPE = "density_shape"
 CANDIDATES = CAUSES + (DENSITY_SHAPE,)
 """Every candidate the engine tests: the catalogue plus the general density."""
-
-#: Field excursions within this relative distance of the largest count as a tie [1].
-EXCURSION_TIE = 1e-6
-
-
-def widest_file(experiments: Sequence[Experiment]) -> Experiment:
-    """The file with the largest field excursion, ties broken without round-off.
-
-    Files whose peak-to-peak field is within :data:`EXCURSION_TIE` of the largest
-    tie (the synthetic major loops and dwells share one amplitude; round-off in a
-    file decides nothing); of those the periodic one with the lowest drive
-    frequency (the most quasi-static loop) wins, then the first in the given order.
-    """
-    ptp = [float(np.ptp(x.field)) for x in experiments]
-    top = max(ptp)
-    tied = [x for x, p in zip(experiments, ptp, strict=True) if p >= (1 - EXCURSION_TIE) * top]
-    return min(tied, key=lambda x: (0, x.frequency) if x.frequency else (1, 0.0))
-
-
-def initial_guess(experiments: Sequence[Experiment]) -> dict[str, Bounds]:
-    """Data-driven starting values and bounds for the base model (any material, any scale).
-
-    From the file with the largest field excursion: high-field slope (top 15 %
-    of |H|) for the reversible susceptibility, M_max minus the reversible part
-    for the irreversible magnetization, the |H| at sign changes of M for the
-    coercive field, and the steepest slope for the width of the switching-field
-    distribution (a normal CDF rising by 2 M_irr has slope 2 M_irr / (sqrt(2 pi)
-    sigma)), split evenly between coercive and interaction widths.
-    """
-    e = widest_file(experiments)
-    h, m = e.field, e.magnetization
-    hmax = float(np.max(np.abs(h)))
-    mmax = float(np.max(np.abs(m)))
-    top = np.abs(h) > 0.85 * hmax
-    chi_hi = 0.0
-    if np.count_nonzero(top) >= 3 and np.ptp(h[top]) > 0:
-        hs, ms = h[top], m[top]
-        sign = np.sign(hs)
-        chi_hi = float(np.polyfit(hs, ms - 0 * sign, 1)[0]) if np.ptp(sign) == 0 else float(
-            np.sum((hs - hs.mean()) * (ms - ms.mean())) / np.sum((hs - hs.mean()) ** 2)
-        )
-        # with both tips present the pooled slope mixes them; use each tip's own slope
-        slopes = []
-        for sg in (-1.0, 1.0):
-            sel = sign == sg
-            if np.count_nonzero(sel) >= 3 and np.ptp(hs[sel]) > 0:
-                slopes.append(float(np.polyfit(hs[sel], ms[sel], 1)[0]))
-        if slopes:
-            chi_hi = float(np.median(slopes))
-    chi_hi = max(chi_hi, 1e-3 * mmax / hmax)
-    m_irr = max(mmax - chi_hi * hmax, 0.2 * mmax)
-    dh = np.diff(h)
-    crossings = np.flatnonzero((np.sign(m[:-1]) != np.sign(m[1:]))
-                               & (np.abs(dh) > HELD_FIELD * hmax))
-    hc = float(np.median(np.abs(h[crossings]))) if crossings.size else 0.1 * hmax
-    hc = float(np.clip(hc, 0.01 * hmax, 0.8 * hmax))
-    big = np.abs(dh) > 1e-3 * hmax
-    dm = np.diff(m)
-    chi = np.abs(dm[big] / dh[big]) if np.any(big) else np.array([mmax / hmax])
-    chi_max = float(np.percentile(chi, 95)) if chi.size else mmax / hmax
-    sigma = 2.0 * m_irr / (math.sqrt(2 * math.pi) * max(chi_max, chi_hi * 2))
-    sigma = float(np.clip(sigma, 0.02 * hmax, hmax))
-    width = sigma / math.sqrt(2.0)
-    guess = {
-        "coercive_field_mean": Bounds(hc, 1e-3 * hmax, 2.0 * hmax),
-        "coercive_width": Bounds(width, 2e-3 * hmax, 3.0 * hmax),
-        "interaction_width": Bounds(width, 2e-3 * hmax, 3.0 * hmax),
-        "irreversible_magnetization": Bounds(m_irr, 0.02 * m_irr, 50.0 * m_irr),
-        "reversible_susceptibility": Bounds(0.7 * chi_hi, 1e-4 * chi_hi, 100.0 * chi_hi),
-    }
-    strains = [(x.magnetization, x.strain) for x in experiments if x.strain is not None]
-    if strains:
-        mm = np.concatenate([a for a, _ in strains])
-        ss = np.concatenate([b for _, b in strains])
-        zeta = float(np.sum(ss * mm**2) / max(np.sum(mm**4), 1e-300))
-        zeta = abs(zeta) if zeta != 0 else 1e-15
-        guess[STRAIN_NAME] = Bounds(zeta, zeta / 100.0, zeta * 100.0)
-    return guess
-
-
-# --------------------------------------------------------------------------------------
-# Derived signals of a model prediction, shared by the fingerprints
-# --------------------------------------------------------------------------------------
-@dataclass
-class Signals:
-    """Per experiment: data, model prediction and derived rates.
-
-    Attributes
-    ----------
-    experiment : Experiment
-    m_model : ndarray
-        Model magnetization [A/m].
-    strain_model : ndarray or None
-        Model strain at the model's M [1].
-    strain_at_data : ndarray or None
-        Model strain relation evaluated at the measured M [1].
-    """
-
-    experiment: Experiment
-    m_model: np.ndarray
-    strain_model: np.ndarray | None
-    strain_at_data: np.ndarray | None
-
-    @property
-    def residual(self) -> np.ndarray:
-        """r_M = M_data - M_model [A/m]."""
-        return self.experiment.magnetization - self.m_model
-
-    def rates(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        """(dM_model/dt [A/m/s], chi = dM/dH [1], dH/dt [A/m/s]) or None without time."""
-        t = self.experiment.time
-        if t is None:
-            return None
-        h = self.experiment.field
-        dmdt = np.gradient(self.m_model, t)
-        dhdt = np.gradient(h, t)
-        dm = np.gradient(self.m_model)
-        dh = np.gradient(h)
-        small = held(h)
-        chi = np.where(small, 0.0, dm / np.where(small, 1.0, dh))
-        chi = np.clip(chi, 0.0, None)
-        return dmdt, chi, dhdt
-
-
-def signals(model: HysteresisModel, experiments: Sequence[Experiment]) -> list[Signals]:
-    """Run ``model`` along every experiment."""
-    out = []
-    for e in experiments:
-        m = model.magnetization(e.field, e.time)
-        s_model = s_data = None
-        if e.strain is not None:
-            try:
-                s_model = model.strain(m)
-                s_data = model.strain(e.magnetization)
-            except NotImplementedError:
-                pass
-        out.append(Signals(e, m, s_model, s_data))
-    return out
-
-
-def drive_frequencies(experiments: Sequence[Experiment]) -> list[float]:
-    """Distinct positive drive frequencies of the timed experiments [Hz]."""
-    fs = {round(e.frequency, 9) for e in experiments
-          if e.time is not None and e.frequency is not None and e.frequency > 0}
-    return sorted(fs)
-
-
-# --------------------------------------------------------------------------------------
-# Fingerprints
-# --------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class Fingerprint:
-    """A fingerprint statistic and what it estimates.
-
-    Attributes
-    ----------
-    statistic : float
-        z-like statistic; large when the effect is present and unexplained [1].
-    estimate : float or None
-        Rough strength of the effect it implies (starting value of the fit)
-        [unit of the extension parameter].
-    note : str
-        One-line reading of the statistic [-].
-    """
-
-    statistic: float
-    estimate: float | None
-    note: str
-
-
-def _dynamic_regression(sig: Sequence[Signals]) -> tuple[np.ndarray, np.ndarray] | None:
-    ys, xs = [], []
-    for s in sig:
-        rates = s.rates()
-        if rates is None:
-            continue
-        dmdt, chi, dhdt = rates
-        moving = ~held(s.experiment.field)
-        if np.count_nonzero(moving) < 10:
-            continue
-        x = np.column_stack([-chi * dmdt, -dmdt, chi * np.sign(dhdt)])[moving]
-        ys.append(s.residual[moving])
-        xs.append(x)
-    if not ys:
-        return None
-    return regression_t(ys, xs)
-
-
-def fingerprint_rate(sig: Sequence[Signals]) -> Fingerprint:
-    reg = _dynamic_regression(sig)
-    if reg is None:
-        return Fingerprint(0.0, None, "no timed data")
-    coef, t = reg
-    return Fingerprint(float(t[0]), float(max(coef[0], 0.0)) or None,
-                       f"residual ~ -tau chi dM/dt: tau ~ {coef[0]:.3g} s, t = {t[0]:.1f}")
-
-
-def fingerprint_delay(sig: Sequence[Signals]) -> Fingerprint:
-    reg = _dynamic_regression(sig)
-    if reg is None:
-        return Fingerprint(0.0, None, "no timed data")
-    coef, t = reg
-    return Fingerprint(float(t[1]), float(max(coef[1], 0.0)) or None,
-                       f"residual ~ -tau_d dM/dt: tau_d ~ {coef[1]:.3g} s, t = {t[1]:.1f}")
-
-
-def dwell_drift(sig: Sequence[Signals]) -> list[tuple[np.ndarray, np.ndarray, float]]:
-    """Per dwell: (time since the dwell began [s], residual [A/m], direction +-1)."""
-    out = []
-    for s in sig:
-        e = s.experiment
-        if e.time is None:
-            continue
-        for i0, i1 in dwell_segments(e):
-            before = e.field[max(i0 - 5, 0)]
-            direction = float(np.sign(e.field[i0] - before)) or 1.0
-            tt = e.time[i0:i1] - e.time[i0] + (e.time[i0] - e.time[max(i0 - 1, 0)])
-            out.append((tt, s.residual[i0:i1], direction))
-    return out
-
-
-def fingerprint_thermal(sig: Sequence[Signals]) -> Fingerprint:
-    ys, xs = [], []
-    for tt, r, d in dwell_drift(sig):
-        # skip the first samples only: rate and delay transients last tau chi and
-        # tau_d, far below one sample of a hold, and the early hold carries most of a
-        # log-time creep
-        skip = 3
-        if tt.size - skip < 8:
-            continue
-        ys.append(r[skip:])
-        xs.append((d * np.log(tt[skip:]))[:, None])
-    if not ys:
-        return Fingerprint(0.0, None, "no dwell")
-    coef, t = regression_t(ys, xs)
-    return Fingerprint(float(t[0]), None,
-                       f"dwell drift {coef[0]:.3g} A/m per e-fold of time, t = {t[0]:.1f}")
-
-
-def fingerprint_quartic(sig: Sequence[Signals]) -> Fingerprint:
-    ys, xs = [], []
-    scale = max(max(float(np.max(np.abs(s.experiment.magnetization))) for s in sig), 1e-300)
-    for s in sig:
-        e = s.experiment
-        if e.strain is None or s.strain_model is None:
-            continue
-        # regress on the (noise-free) model M: measured M would bias the M^4 term
-        # (errors in variables); the M misfit enters through lambda'(M) r_M, a nuisance
-        mn = s.m_model / scale
-        lam = s.strain_model
-        slope = 2.0 * lam / np.where(s.m_model == 0, 1.0, s.m_model)
-        ys.append(e.strain - lam)
-        xs.append(np.column_stack([mn**2, mn**4, slope * s.residual]))
-    if not ys:
-        return Fingerprint(0.0, None, "no strain")
-    coef, t = regression_t(ys, xs)
-    gamma2 = float(coef[1]) / scale**4
-    return Fingerprint(float(abs(t[1])), gamma2,
-                       f"strain residual ~ M^4: gamma_2 ~ {gamma2:.3g} m^4/A^4, t = {t[1]:.1f}")
-
-
-def _slow(sig: Sequence[Signals]) -> list[Signals]:
-    """Experiments at the slowest periodic drive (or untimed ones): rate effects smallest."""
-    untimed = [s for s in sig if s.experiment.time is None]
-    if untimed:
-        return untimed
-    fs = [s.experiment.frequency for s in sig
-          if s.experiment.frequency is not None and s.experiment.frequency > 0]
-    if not fs:
-        return list(sig)
-    fmin = min(fs)
-    return [s for s in sig if s.experiment.frequency is not None
-            and 0 < s.experiment.frequency <= fmin * 1.0001]
-
-
-def _bin_weights(h: np.ndarray, hmax: float, bins: int) -> np.ndarray:
-    """Linear (cloud-in-cell) bin weights of each field sample, shape (n, bins) [1].
-
-    A sample between two bin centres is shared between them in proportion to its
-    distance, so every binned sum is continuous in H: a sample that sits within
-    round-off of a bin edge (a sine sampled at a rational phase lands exactly on
-    H_max / 2) cannot jump from one bin to the next when its last digit changes.
-    """
-    pos = np.clip((h + hmax) / (2.0 * hmax) * bins - 0.5, 0.0, bins - 1.0)
-    lo = np.minimum(np.floor(pos).astype(int), bins - 2) if bins > 1 else np.zeros(h.size, int)
-    frac = pos - lo
-    w = np.zeros((h.size, bins))
-    rows = np.arange(h.size)
-    w[rows, lo] = 1.0 - frac
-    if bins > 1:
-        w[rows, lo + 1] += frac
-    return w
-
-
-def static_structure(sig: Sequence[Signals], bins: int = 16):
-    """Binned mean residual against H per branch, from the slowest drives.
-
-    Bins take each sample with linear weights (:func:`_bin_weights`), so the
-    statistic is continuous in the data.  Returns (bin centres [A/m], mean on
-    rising branch, mean on falling branch [A/m], z statistic [1]).
-    """
-    chosen = _slow(sig)
-    hmax = max(float(np.max(np.abs(s.experiment.field))) for s in chosen)
-    edges = np.linspace(-hmax, hmax, bins + 1)
-    centres = 0.5 * (edges[1:] + edges[:-1])
-    means = np.full((2, bins), np.nan)
-    total_ss = 0.0
-    dof = 0
-    resid_all = []
-    for s in chosen:
-        resid_all.append(s.residual - np.mean(s.residual))
-    n_eff = effective_size(resid_all)
-    r = np.concatenate([s.residual for s in chosen])
-    h = np.concatenate([s.experiment.field for s in chosen])
-    dh = np.concatenate([np.gradient(s.experiment.field) for s in chosen])
-    still = np.concatenate([held(s.experiment.field) for s in chosen])
-    n = r.size
-    within = 0.0
-    weights = _bin_weights(h, hmax, bins)
-    for b, sel_dir in enumerate(((dh > 0) & ~still, (dh < 0) & ~still)):
-        for k in range(bins):
-            w = np.where(sel_dir, weights[:, k], 0.0)
-            total = float(w.sum())
-            if total >= 3.0:
-                mu = float(w @ r) / total
-                means[b, k] = mu
-                # the weighted mean's variance is sigma^2 sum(w^2) / sum(w)^2: scale by
-                # the effective count sum(w)^2 / sum(w^2) so each bin adds chi2(1)
-                total_ss += total**2 / float(w @ w) * mu**2
-                within += float(w @ (r - mu) ** 2)
-                dof += 1
-    if dof == 0 or within <= 0:
-        return centres, means[0], means[1], 0.0
-    s2 = within / max(n - dof, 1)
-    # the bin means' sum of squares, in units of their n_eff-inflated variance
-    chi2 = total_ss / (s2 * n / n_eff)
-    z = (chi2 - dof) / math.sqrt(2.0 * dof)
-    return centres, means[0], means[1], float(z)
-
-
-def fingerprint_lognormal(sig: Sequence[Signals]) -> Fingerprint:
-    _, _, _, z = static_structure(sig)
-    return Fingerprint(z, None, f"static residual structure against H, z = {z:.1f}")
-
-
-def fingerprint_offset(sig: Sequence[Signals]) -> Fingerprint:
-    ys = [s.residual for s in sig]
-    xs = [np.ones((y.size, 1)) for y in ys]
-    coef, t = regression_t(ys, xs, per_segment_intercept=False)
-    return Fingerprint(float(abs(t[0])), float(coef[0]),
-                       f"mean residual {coef[0]:.3g} A/m, t = {t[0]:.1f}")
 
 
 # --------------------------------------------------------------------------------------
@@ -588,47 +267,6 @@ def _quartic_bounds(es, base, fp) -> Bounds:
     span = 5.0 * zeta / mmax**2
     init = fp.estimate if fp.estimate is not None and abs(fp.estimate) < span else 0.0
     return Bounds(init, -span, span, log=False)
-
-
-def coercive_moments(params: HEMParameters, n: int = 256) -> tuple[float, float]:
-    """Mean [A/m] and variance [A^2/m^2] of the coercive-field marginal of (14).
-
-    Taken from the truncated, discretized density that the relay grid uses.
-    """
-    grid = relay_grid(params, QuadratureSettings(n, 8, 8, params_truncation(params)))
-    w = grid.weights.sum(axis=1)
-    hc = grid.coercive_fields
-    mean = float(np.sum(w * hc) / np.sum(w))
-    return mean, float(np.sum(w * (hc - mean) ** 2) / np.sum(w))
-
-
-def params_truncation(params: HEMParameters) -> float:
-    """Truncation (in standard deviations) of the diagnosis grids [1]."""
-    return DIAGNOSIS_QUADRATURE.truncation
-
-
-def lognormal_for_mean(mean: float, log_spread: float) -> float:
-    """Parameter H_c-bar of (10) whose density has mean coercive field ``mean`` [A/m].
-
-    Density (10), exp(-(ln(H_c / H_c-bar) / (2 b))^2) in dH_c, is a lognormal
-    with ln H_c ~ N(ln H_c-bar + s^2, s^2), s^2 = 2 b^2; its mean is
-    H_c-bar exp(1.5 s^2).
-    """
-    return mean * math.exp(-3.0 * log_spread**2)
-
-
-def lognormal_match(mean: float, var: float) -> tuple[float, float]:
-    """(H_c-bar [A/m], b [1]) of (10) with the given coercive mean and variance.
-
-    Moment matching: s^2 = ln(1 + var / mean^2), b = s / sqrt(2).
-    """
-    s2 = math.log1p(var / mean**2)
-    b = math.sqrt(s2 / 2.0)
-    return lognormal_for_mean(mean, b), b
-
-
-def _base_moments(base: dict[str, float]) -> tuple[float, float]:
-    return coercive_moments(hem_parameters(base, "normal", 0.5, DIAGNOSIS_QUADRATURE))
 
 
 def _lognormal_bounds(es, base, fp) -> Bounds:
@@ -837,63 +475,6 @@ def build_model(
         if p not in BUILT_IN:
             model = CATALOGUE[p].extend(model, values)
     return model
-
-
-def lognormal_start(base: dict[str, float], log_spread: float | None = None) -> dict[str, float]:
-    """Base values mapped to the lognormal coordinates of (10), keeping the mean H_c.
-
-    The lognormal density gets the mean coercive field of the fitted normal (9)
-    and, with ``log_spread`` None, its variance too (moment matching); else the
-    given b.  A normal fitted to lognormal data is narrower than the lognormal
-    (it fits the steep part), so a moment-matched start alone can sit far from
-    the data's b: the engine also starts from fixed b values.
-    """
-    mean, var = _base_moments(base)
-    hbar, b = lognormal_match(mean, var)
-    if log_spread is not None:
-        b = float(log_spread)
-        hbar = lognormal_for_mean(mean, b)
-    v = {k: x for k, x in base.items() if k != "coercive_width"}
-    v["coercive_field_mean"] = hbar
-    v["log_spread"] = float(np.clip(b, 0.03, 1.5))
-    return v
-
-
-def lognormal_starts(base: dict[str, float], spreads: Sequence[float]) -> list[dict[str, float]]:
-    """Starts of the lognormal refit: the base solution mapped into (10) (issue 10, item 5).
-
-    First :func:`lognormal_start` with the fitted normal's coercive mean and
-    variance (moment matching), then the same mean at each b of ``spreads``.
-    The mapping is not exact (a truncated normal is no lognormal), so these can
-    all end above the base's training cost; then :func:`global_lognormal_starts`.
-    """
-    out: list[dict[str, float]] = []
-    for b in (None, *spreads):
-        st = lognormal_start(base, b)
-        if st not in out:
-            out.append(st)
-    return out
-
-
-def global_lognormal_starts(train: Sequence[Experiment],
-                            spreads: Sequence[float]) -> list[dict[str, float]]:
-    """Starts of the lognormal refit from the data alone, one per b of ``spreads``.
-
-    :func:`initial_guess` on ``train`` gives the loop's own coercive field,
-    interaction width, irreversible magnetization and high-field slope (fields
-    from the data's H, magnetizations from its M, never a material default); the
-    density's median exp(ln H_c-bar + 2 b^2) is put at the loop's coercive field.
-    """
-    guess = initial_guess(train)
-    hc = guess["coercive_field_mean"].initial
-    data = {n: guess[n].initial for n in BASE_NAMES if n != "coercive_width"}
-    out: list[dict[str, float]] = []
-    for b in spreads:
-        b = float(np.clip(b, 0.03, 1.5))
-        st = {**data, "coercive_field_mean": hc * math.exp(-2.0 * b * b), "log_spread": b}
-        if st not in out:
-            out.append(st)
-    return out
 
 
 #: A refit whose training cost exceeds the base's by more than this (relative)

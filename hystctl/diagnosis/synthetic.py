@@ -311,7 +311,7 @@ def _effect_model(effect: str, params: HEMParameters, strength: float,
 
 def _lognormal_params(params: HEMParameters, log_spread: float) -> HEMParameters:
     # the same mean coercive field as the (truncated) normal density (9)
-    from hystctl.diagnosis.catalogue import coercive_moments, lognormal_for_mean
+    from hystctl.diagnosis.lognormal import coercive_moments, lognormal_for_mean
 
     mean, _ = coercive_moments(params)
     return replace(params, coercive_density="lognormal", coercive_log_spread=log_spread,

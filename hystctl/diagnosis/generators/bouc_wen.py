@@ -53,9 +53,9 @@ import numba
 import numpy as np
 
 from hystctl.diagnosis.catalogue import NONE
-from hystctl.diagnosis.evidence import ar1_noise
 from hystctl.diagnosis.generators.conditions import conditions_rng, record
 from hystctl.diagnosis.generators.spec import ForeignSpec
+from hystctl.diagnosis.loops import ar1_noise
 from hystctl.diagnosis.synthetic import drives, dwell_creep
 from hystctl.measurements import Experiment
 

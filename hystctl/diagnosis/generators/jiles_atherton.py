@@ -55,9 +55,10 @@ import numba
 import numpy as np
 
 from hystctl.diagnosis.catalogue import NONE
-from hystctl.diagnosis.evidence import ar1_noise, bertotti_integrals
 from hystctl.diagnosis.generators.conditions import conditions_rng, record
 from hystctl.diagnosis.generators.spec import ForeignSpec
+from hystctl.diagnosis.lag import bertotti_integrals
+from hystctl.diagnosis.loops import ar1_noise
 from hystctl.diagnosis.synthetic import drives, dwell_creep, steepest_field
 from hystctl.measurements import Experiment
 from hystctl.models.base import HysteresisModel, time_steps
@@ -524,7 +525,7 @@ def bertotti_coefficients(params: JAParameters, field: np.ndarray, time: np.ndar
 
     Along a cycle of phase phi = f t, dM/dt = f dM/dphi, so the dynamic field
     adds k_cl f I_cl + k_exc f^(1/2) I_exc to the energy per cycle, with the
-    integrals of :func:`hystctl.diagnosis.evidence.bertotti_integrals` taken on
+    integrals of :func:`hystctl.diagnosis.lag.bertotti_integrals` taken on
     the quasi-static loop (``field`` over exactly one period from a top,
     sampled at ``time``; the loop's second pass, after one to settle).
     """

@@ -28,13 +28,13 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from hystctl.diagnosis.catalogue import NONE
-from hystctl.diagnosis.evidence import ar1_noise
 from hystctl.diagnosis.generators.jiles_atherton import (
     JAParameters,
     JASpec,
     JilesAthertonModel,
     random_material,
 )
+from hystctl.diagnosis.loops import ar1_noise
 from hystctl.measurements import Experiment
 from hystctl.models.base import HysteresisModel
 from hystctl.models.extensions import SensorDelay

@@ -1,0 +1,99 @@
+"""Model-free drift of M during holds: :func:`holds` and :func:`hold_drift`.
+
+A quasi-static model is constant while the field is held; the drift of M
+against log time during each hold (:class:`HoldDrift`) is the model-free
+evidence of thermal relaxation.  Its interval: ordinary least squares in ln t
+with the variance widened by the residuals' integrated autocorrelation time.
+Part of the model-free evidence (:mod:`hystctl.diagnosis.evidence`, which
+re-exports these names).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import stats
+
+from hystctl.diagnosis.coordinates import exact_record, hold_runs
+from hystctl.diagnosis.loops import LEVEL, Estimate
+from hystctl.fitting import autocorrelation_factor
+from hystctl.measurements import Experiment
+
+
+@dataclass(frozen=True)
+class HoldDrift:
+    """Drift of M during one hold, M = M_0 + s ln(1 + (t - t_0) / dt).
+
+    Attributes
+    ----------
+    field : float
+        Held field [A/m].
+    start_time : float
+        t_0, the first held sample [s].
+    duration : float
+        Length of the hold [s].
+    slope : Estimate
+        s, the change of M per e-fold of the time since the hold began [A/m].
+    total_change : float
+        Fitted change of M over the hold [A/m].
+    """
+
+    field: float
+    start_time: float
+    duration: float
+    slope: Estimate
+    total_change: float
+
+
+def holds(field: np.ndarray, min_samples: int = 10) -> list[tuple[int, int]]:
+    """Index ranges [start, stop] (inclusive) where the field stays constant.
+
+    Constant to 1e-12 of the field range: a drive computed as h0 + (h1 - h0) k / n
+    can step by an ulp within a hold.  A record with noise on its field channel has no
+    constant samples (nor a quantized one); its holds are the noise-aware ones of
+    :func:`hystctl.diagnosis.coordinates.hold_runs`.
+    """
+    h = np.asarray(field, dtype=float)
+    if not exact_record(h):
+        return [(a, b - 1) for a, b in hold_runs(h, min_samples)]
+    same = np.concatenate(([False], np.abs(np.diff(h)) <= 1e-12 * float(np.ptp(h))))
+    out, k = [], 1
+    while k < h.size:
+        if same[k]:
+            j = k
+            while j + 1 < h.size and same[j + 1]:
+                j += 1
+            if j - k + 2 >= min_samples:
+                out.append((k - 1, j))
+            k = j + 1
+        else:
+            k += 1
+    return out
+
+
+def hold_drift(experiment: Experiment, skip: int = 3) -> list[HoldDrift]:
+    """:class:`HoldDrift` of each hold of a timed experiment (first ``skip`` samples dropped)."""
+    if experiment.time is None:
+        raise ValueError(f"{experiment.source or experiment.name}: holds need a time column")
+    t, m = np.asarray(experiment.time, float), np.asarray(experiment.magnetization, float)
+    out = []
+    for a, b in holds(experiment.field):
+        ts, ms = t[a + skip:b + 1], m[a + skip:b + 1]
+        if ts.size < 5:
+            continue
+        dt = float(np.median(np.diff(t[a:b + 1])))
+        x = np.log1p((ts - t[a]) / dt)
+        design = np.column_stack([np.ones_like(x), x])
+        coef, *_ = np.linalg.lstsq(design, ms, rcond=None)
+        resid = ms - design @ coef
+        dof = ts.size - 2
+        s2 = float(resid @ resid) / dof * autocorrelation_factor([resid])
+        cov = s2 * np.linalg.inv(design.T @ design)
+        half = stats.t.ppf(0.5 + LEVEL / 2, dof) * math.sqrt(cov[1, 1])
+        slope = float(coef[1])
+        out.append(HoldDrift(float(experiment.field[a]), float(t[a]), float(t[b] - t[a]),
+                             Estimate(slope, slope - half, slope + half),
+                             slope * float(x[-1] - x[0])))
+    return out
