@@ -205,7 +205,11 @@ def diagnose(
     joint = [] if any(c.accepted for c in np_rows) else joint_density_rows(
         candidates, setup, ev, tick)
     np_rows = np_rows + [row for _, row in joint]
-    best = rank(candidates, np_rows, dens)
+    # the density alone against the parametric base, accepted or not: the factor that
+    # composes a row on a density into a gain against the parametric base
+    density_row = dens or next((c for c in candidates if c.cause == DENSITY_SHAPE
+                                and c.judgement is not None), None)
+    best = rank(candidates, np_rows, density_row)
     np_base = next((b for b, row in joint if row is best), np_base)
     on_np = best is not None and best.static_base == "nonparametric"
     cause, also, extended = forward_steps(best, candidates, np_rows, setup, base, np_base,
@@ -215,7 +219,7 @@ def diagnose(
     gain_split = (float(np.clip(1.0 - extended.holdout_rmse / base.fit.holdout_rmse, 0.0,
                                 1.0)) if best is not None and base.fit.holdout_rmse > 0
                   else 0.0)
-    gain = chain_gain(best, also, dens)
+    gain = chain_gain(best, also, density_row)
     gain_channel = (float(np.clip(best.judgement.gain, 0.0, 1.0))
                     if best is not None and best.judgement is not None else 0.0)
     text = explain(best, accepted + [c for c in np_rows if c.accepted], also,

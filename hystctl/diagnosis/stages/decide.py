@@ -117,7 +117,10 @@ def gain_vs_base(c: Candidate, dens: Candidate | None) -> float:
 
     A row on the relay density is judged against the density; its gain against the
     parametric base composes the two held-out RMSE ratios (the rule's gain is one minus
-    such a ratio, and ratios multiply): ``1 - (1 - G_row)(1 - G_density)``.
+    such a ratio, and ratios multiply): ``1 - (1 - G_row)(1 - G_density)``, with
+    ``G_density`` the general density's own gain against the base, whether it cleared or
+    not (an approximation: the row's folds keep the density's weights, the density's own
+    folds refit them).
     """
     g = c.judgement.gain if c.judgement is not None else -math.inf
     if c.static_base == "parametric" or dens is None or dens.judgement is None:

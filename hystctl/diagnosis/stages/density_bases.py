@@ -21,7 +21,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from hystctl.diagnosis.catalogue import DENSITY_SHAPE, NONE
+from hystctl.diagnosis.catalogue import DENSITY_SHAPE, NONE, combinable
 from hystctl.diagnosis.density import DensitySettings
 from hystctl.diagnosis.dynamic_density import (
     DynamicDensityFitter,
@@ -132,15 +132,24 @@ def joint_density_rows(candidates: Sequence[Candidate], setup: Setup,
     held-out loops no better for the misfit).  The static base is
     then the nonparametric density on the training files (the effect off), and the
     cause is tested against it with every gate, its refit fitting the weights together
-    with its own parameters (:mod:`hystctl.diagnosis.dynamic_density`).  Returns (base,
-    row) pairs, none where the case does not arise.
+    with its own parameters (:mod:`hystctl.diagnosis.dynamic_density`).  Also where the
+    HEM row cleared the rule but cannot be combined with a density that cleared too (a
+    creep on a Jiles-Atherton loop).  Returns (base, row) pairs, none where the case does
+    not arise.
     """
     out = []
     if ev is None:
         return out
+    density = next((c for c in candidates if c.cause == DENSITY_SHAPE and c.accepted), None)
     for cause in JOINT_DENSITY:
         row = next((c for c in candidates if c.cause == cause), None)
-        if row is None or row.status not in ("rejected", "failed") or cause not in ev.hinted:
+        # also where the HEM row cleared but cannot be put on top of a density that
+        # cleared too (the thermal kernel needs the parametric densities): only the joint
+        # refit can hold both
+        blocked = (row is not None and row.accepted and density is not None
+                   and not combinable(cause, DENSITY_SHAPE))
+        if row is None or (row.status not in ("rejected", "failed") and not blocked) or \
+                cause not in ev.hinted:
             continue
         t0 = _time.perf_counter()
         try:
