@@ -72,8 +72,8 @@ def _simulate(tmp_path: Path, capsys, case: str, design: str, *options: str):
     cfg = write_config(tmp_path)
     write_pi(tmp_path / f"synth-h2-{design}.h5")
     assert main(["simulate", case, str(cfg), *options, "--json"]) == 0
-    summary = json.loads(capsys.readouterr().out)
-    return summary, read_result(tmp_path / f"sim-{case}-h2.h5")
+    summary = json.loads(capsys.readouterr().out)  # a run of a model file has its own name
+    return summary, read_result(summary["out"])
 
 
 def test_simulate_with_a_fitted_model_runs_the_fitted_rod(fitted, tmp_path: Path,

@@ -115,7 +115,8 @@ def test_bad_references_are_one_line_exit_2(tmp_path: Path, capsys) -> None:
 def _simulate(tmp_path: Path, capsys, config: Path, *options: str) -> tuple[dict, dict]:
     write_pi(tmp_path / "synth-h2-ii.h5")
     assert main(["simulate", "case-ii", str(config), *options, "--json"]) == 0
-    return json.loads(capsys.readouterr().out), read_result(tmp_path / "sim-case-ii-h2.h5")
+    summary = json.loads(capsys.readouterr().out)  # a run of a model file has its own name
+    return summary, read_result(summary["out"])
 
 
 def test_a_config_may_name_its_models(tmp_path: Path, capsys) -> None:

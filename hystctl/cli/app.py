@@ -243,6 +243,11 @@ def deprecated(old: str, new: str) -> None:
 _BARE_CASES = ("i", "ii", "iii")
 
 
+def warn(line: str) -> None:
+    """One line on stderr: what a run that was still done should not be trusted for."""
+    sys.stderr.write(f"hystctl: warning: {line}\n")
+
+
 def case_name(value: str, where: str) -> str:
     """The one spelling of a Section 4 case: ``case-i``, ``case-ii`` or ``case-iii``.
 
@@ -357,6 +362,18 @@ def obtain_controller(cfg: SimulateConfig, kind: str, design: str,
     return synthesize_controller(Path(cfg.controllers.synth_config), kind, design)
 
 
+def controller_design(controller_file: Path | None, default: str) -> str:
+    """The W_d design (``ii`` or ``iii``) of ``--controller-file``, as its synth result
+    records it (root attribute ``case``); ``default`` without the option, or for a file
+    that does not say."""
+    if controller_file is None:
+        return default
+    from hystctl.io.hdf5 import ATTRS, read_attrs
+
+    design = read_attrs(controller_file)[ATTRS].get("case")
+    return design if design in ("ii", "iii") else default
+
+
 def synthesize_controller(synth_config: Path, kind: str, design: str) -> tuple[Controller, str]:
     """Run the synthesis orchestration (``hystctl synth``) for ``kind`` and ``design``.
 
@@ -392,16 +409,15 @@ def fitted_model(reference: Path | None, command: str) -> LoadedModel | None:
     return read_model(reference, command)
 
 
-def with_models(cfg: SimulateConfig, model: Path | None, inverse_model: Path | None,
-                references: dict[str, LoadedModel] | None = None, command: str = "simulate"
-                ) -> tuple[SimulateConfig, dict[str, str]]:
-    """``cfg`` with the rod from ``--model`` and the inverse from ``--inverse-model``.
+def resolve_models(cfg: SimulateConfig, model: Path | None, inverse_model: Path | None,
+                   references: dict[str, LoadedModel] | None = None,
+                   command: str = "simulate") -> tuple[SimulateConfig, dict[str, LoadedModel]]:
+    """``cfg`` with the rod from ``--model`` and the inverse from ``--inverse-model``, and
+    every model file used, by config section (``material``, ``inverse_material``).
 
     ``references`` are the models the config itself named (``material: {from: ...}``,
     already in ``cfg``); an option replaces the config's model.  Without an inverse
     model the inverse is the config's ``inverse_material``, or the rod's model.
-    Returns the provenance attributes of every model file used (``model_*`` and
-    ``inverse_model_*``).
     """
     used = dict(references or {})
     rod = fitted_model(model, command)
@@ -413,7 +429,22 @@ def with_models(cfg: SimulateConfig, model: Path | None, inverse_model: Path | N
         cfg = dataclasses.replace(cfg, inverse_material=inverse.params,
                                   inverse_dynamic_loss=inverse.dynamic_loss)
         used["inverse_material"] = inverse
+    return cfg, used
+
+
+def model_provenance(used: dict[str, LoadedModel]) -> dict[str, str]:
+    """The provenance attributes of the models :func:`resolve_models` used (``model_*``
+    and ``inverse_model_*``)."""
     attrs: dict[str, str] = {}
     for section, loaded in used.items():
         attrs.update(loaded.provenance("model" if section == "material" else "inverse_model"))
-    return cfg, attrs
+    return attrs
+
+
+def with_models(cfg: SimulateConfig, model: Path | None, inverse_model: Path | None,
+                references: dict[str, LoadedModel] | None = None, command: str = "simulate"
+                ) -> tuple[SimulateConfig, dict[str, str]]:
+    """:func:`resolve_models`, with the provenance attributes of every model file used
+    (:func:`model_provenance`) instead of the models."""
+    cfg, used = resolve_models(cfg, model, inverse_model, references, command)
+    return cfg, model_provenance(used)

@@ -21,19 +21,26 @@ def invert(
         None, metavar="CONFIG",
         help="YAML config (configs/invert.yaml); built-in defaults if omitted."
     ),
-    out: Path = typer.Option(Path("results/invert.h5"), "--out", help="HDF5 result file."),
+    out: Path | None = typer.Option(
+        None, "--out", help="HDF5 result file [default results/invert.h5; with a model file "
+        "results/invert-<its name>.h5]."),
     model: Path | None = typer.Option(None, "--model", "--plant-model",
                                       help=MODEL_HELP),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
 ) -> None:
     """Target sine magnetization -> inverse -> forward model: error d of both inverses."""
     from hystctl.experiments.invert import TIMING_REPEATS, InvertConfig
+    from hystctl.experiments.names import model_tag
     from hystctl.figures.inverse import plot_inverse_errors
     from hystctl.io.results.models import load_config_with_models
 
-    check_output(out, out.with_suffix(".png"))
+    if out is not None:
+        check_output(out, out.with_suffix(".png"))
     cfg, references = load_config_with_models(InvertConfig, config, "invert")
     fitted = fitted_model(model, "invert") or references.get("material")
+    out = out or Path("results") / (
+        "invert.h5" if fitted is None else f"invert-{model_tag(fitted.source)}.h5")
+    check_output(out, out.with_suffix(".png"))
     result = run_invert(cfg, None if fitted is None else fitted.params)
     summary = result.summary()
     attrs = {} if fitted is None else {

@@ -13,15 +13,19 @@ from hystctl.cli.app import (
     MODEL_HELP,
     app,
     case_name,
+    controller_design,
     deferred,
     emit,
+    model_provenance,
     obtain_controller,
-    with_models,
+    resolve_models,
+    warn,
     with_results_dir,
 )
 from hystctl.io.files import check_output, staged
 
 run_checked_simulation = deferred("hystctl.experiments.simulate", "run_checked_simulation")
+physics_warnings = deferred("hystctl.experiments.physics", "physics_warnings")
 simulate_result = deferred("hystctl.io.results.simulate")
 
 #: Exit code of a run that went unstable (its partial result is still written).
@@ -83,6 +87,12 @@ def convergence_text(conv: Any) -> str:
             f"(threshold {100 * conv.threshold:g} %)")
 
 
+def _outputs(out: Path) -> tuple[Path, Path, Path, Path]:
+    """The result and its tracking, loops and learning figures."""
+    return (out, out.with_suffix(".png"), out.with_name(out.stem + "-loops.png"),
+            out.with_name(out.stem + "-learning.png"))
+
+
 @app.command()
 def simulate(
     case: str = typer.Argument(..., metavar="CASE",
@@ -100,7 +110,9 @@ def simulate(
         None, "--controllers", help="Folder of synth-<kind>-<design>.h5 and default outputs "
         "(overrides controllers.results_dir of the config)."),
     out: Path | None = typer.Option(
-        None, "--out", help="HDF5 result; default <results_dir>/sim-<case>-<kind>.h5."
+        None, "--out", help="HDF5 result; default <results_dir>/sim-<case>-<kind>.h5, "
+        "with what makes the run differ from the paper's appended: the structure and the "
+        "model files, e.g. sim-case-ii-h2-rod-fit.h5 for --model results/rod-fit.h5."
     ),
     model: Path | None = typer.Option(None, "--model", "--plant-model",
                                       help=MODEL_HELP),
@@ -109,6 +121,7 @@ def simulate(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
 ) -> None:
     """Simulate the milling loop: plant (21) + homogenized energy model + controller."""
+    from hystctl.experiments.names import run_tag
     from hystctl.experiments.simulate import (
         DESIGN_FOR_CASE,
         SimulateConfig,
@@ -122,19 +135,27 @@ def simulate(
     case = check_case(case_name(case, "simulate"))
     kind = check_kind(controller)
     cfg, references = load_config_with_models(SimulateConfig, config, "simulate")
-    cfg, attrs = with_models(with_results_dir(cfg, controllers), model, inverse_model,
-                             references)
-    design = DESIGN_FOR_CASE[case]
-    out = out or Path(cfg.controllers.results_dir) / f"sim-{case}-{kind}.h5"
-    check_output(out, out.with_suffix(".png"), out.with_name(out.stem + "-loops.png"),
-                 out.with_name(out.stem + "-learning.png"))
-    ctrl, source = obtain_controller(cfg, kind, design, controller_file)
+    cfg, used = resolve_models(with_results_dir(cfg, controllers), model, inverse_model,
+                               references)
+    attrs = model_provenance(used)
+    if out is not None:  # a bad --out is refused before any work
+        check_output(*_outputs(out))
+    ctrl, source = obtain_controller(cfg, kind, DESIGN_FOR_CASE[case], controller_file)
+    design = controller_design(controller_file, DESIGN_FOR_CASE[case])
+    structure = ctrl.structure + ("-repetitive" if ctrl.repetitive is not None else "")
+    # a run of another model or structure never takes the paper's run's name
+    out = out or Path(cfg.controllers.results_dir) / (
+        f"sim-{case}-{kind}{run_tag(attrs, ctrl.structure, ctrl.repetitive is not None)}.h5")
+    check_output(*_outputs(out))
     result = run_checked_simulation(cfg, case, ctrl)
+    warnings = physics_warnings(case, {"rod" if section == "material" else "inverse": m.data
+                                       for section, m in used.items() if m.data is not None},
+                                result.H, result.M)
+    attrs |= {"design": design, "structure": structure, "warnings": warnings}
     title = (f"{case}, {kind.upper()} controller ({design} design)" if controller_file is None
              else f"{case}, {kind.upper()} controller from {controller_file.name}")
-    written, fig1, fig2 = out, out.with_suffix(".png"), out.with_name(out.stem + "-loops.png")
-    figures = [fig1, fig2] + ([out.with_name(out.stem + "-learning.png")]
-                              if result.learning is not None else [])
+    written, fig1, fig2, *figures = _outputs(out)
+    figures = [fig1, fig2] + (figures if result.learning is not None else [])
     # the result and its figures become visible as one set (the result last)
     with staged(written, *figures) as (tmp_result, tmp_tracking, tmp_loops, *tmp_learning):
         simulate_result.write(tmp_result, result, ctrl, kind, source, cfg, attrs)
@@ -163,10 +184,14 @@ def simulate(
               if result.learning is not None else []),
             *([f"  {ensemble_text(result.ensemble)}"] if result.ensemble is not None else []),
             *([diagnostics_text(result.diagnostics)] if result.diagnostics else []),
-            f"  paper: {summary['paper']}",
+            f"  paper: {summary['paper']}"
+            + (" (the paper's Terfenol-D rod, not this model)" if "model_source" in attrs
+               else ""),
             f"  wrote {written}, {fig1.name}, {fig2.name}",
         ])
     emit(summary, as_json, text)
+    for line in warnings:
+        warn(line)
     if m.unstable:
         sys.stderr.write(
             f"hystctl: error: {case} / {kind} went unstable at t = {m.stopped_at:.4g} s "

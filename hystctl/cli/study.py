@@ -22,7 +22,7 @@ from hystctl.cli.app import (
     with_results_dir,
 )
 from hystctl.errors import ConfigError, HystctlError, SimulationError
-from hystctl.experiments.names import STUDIES
+from hystctl.experiments.names import STUDIES, run_tag
 from hystctl.io.files import check_output, staged
 
 if TYPE_CHECKING:
@@ -324,7 +324,8 @@ def study(
         "h2", "--controller", help="h2 or hinf (milling-50hz, stroke and scale-factor run "
         "both)."),
     out: Path | None = typer.Option(
-        None, "--out", help="HDF5 result; default <results_dir>/study-<name>.h5."),
+        None, "--out", help="HDF5 result; default <results_dir>/study-<name>.h5 (with "
+        "-<model> appended for --model or --inverse-model)."),
     controllers: Path | None = typer.Option(
         None, "--controllers", help="Folder of synth-<kind>-<design>.h5 (overrides the "
         "simulate config's controllers.results_dir)."),
@@ -365,7 +366,7 @@ def study(
     sim, attrs = with_models(with_results_dir(sim, controllers), model, inverse_model,
                              references, "study")
     results_dir = Path(sim.controllers.results_dir)
-    out = out or results_dir / f"study-{name}.h5"
+    out = out or results_dir / f"study-{name}{run_tag(attrs)}.h5"  # never the paper's
     check_output(out, out.with_suffix(".png"))
     scheduler = scheduler_address(scheduler)
     if workers < 1:

@@ -44,12 +44,15 @@ def synth(
         "the inverse of (21), with 1.5 samples of preview) or 2dof (a synthesized two-input "
         "K on r and y_measured, the config's two_dof weights)."),
     out: Path | None = typer.Option(
-        None, "--out", help="HDF5 result [default results/synth-<kind>-<ii|iii>.h5]."
+        None, "--out", help="HDF5 result [default results/synth-<kind>-<ii|iii>.h5; "
+        "another structure in a folder of its name, e.g. results/feedforward/ or "
+        "results/2dof-repetitive/, for simulate --controllers]."
     ),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
 ) -> None:
     """Design the weights, build G, check A1-A5, synthesize and verify one controller."""
     from hystctl.control.controller import STRUCTURES
+    from hystctl.experiments.names import structure_tag
     from hystctl.experiments.synth import SynthConfig
     from hystctl.figures.control import plot_synthesis
     from hystctl.io.config import load_config
@@ -60,10 +63,13 @@ def synth(
     if structure is not None and structure not in STRUCTURES:
         raise ConfigError(f"--structure {structure!r}; use one of {', '.join(STRUCTURES)}")
     kind = "h2" if h2 else "hinf"
-    out = out or Path(f"results/synth-{kind}-{case}.h5")
-    check_output(out, out.with_suffix(".png"))
     cfg = load_config(SynthConfig, config)
     structure = structure or cfg.controller.structure
+    # another structure gets a folder of its own, where simulate --controllers finds it,
+    # so it never replaces the paper's controller
+    tag = structure_tag(structure, cfg.repetitive.enabled)
+    out = out or Path("results", *([tag] if tag else []), f"synth-{kind}-{case}.h5")
+    check_output(out, out.with_suffix(".png"))
     result = run_synth(cfg, kind, case, source=config, structure=structure)
     summary = result.summary()
     a, s = result.analysis, result.synthesis

@@ -216,7 +216,20 @@ class InvertResult:
             "timing": f"each inverse warmed up, then best of {TIMING_REPEATS} runs",
             "evaluations_algorithm1": self.evaluations_algorithm1,
             "samples": int(self.target.size),
+            "paper_max_rel_error": PAPER_RELATIVE_ERROR,
+            "verdict": self.verdict,
         }
+
+    @property
+    def verdict(self) -> str:
+        """``pass`` where Algorithm 1's largest relative error d / amplitude is under the
+        paper's 1 % (Figure 7), else ``fail``."""
+        return "pass" if self.algorithm1.summary(self.amplitude)["max_rel_error"] < \
+            PAPER_RELATIVE_ERROR else "fail"
+
+
+#: Figure 7: "relative errors under 1%" of Algorithm 1 with Delta-H = 2 [1].
+PAPER_RELATIVE_ERROR = 0.01
 
 
 TIMING_REPEATS = 5

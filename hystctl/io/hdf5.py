@@ -348,6 +348,33 @@ def read_result(path: str | Path) -> dict[str, Any]:
     return tree
 
 
+def stored_list(value: Any) -> list[str]:
+    """An attribute written from a list (JSON text, :func:`_attr_value`) as a list of
+    strings; a plain string is a list of one; anything else (absent) an empty list."""
+    if isinstance(value, str):
+        try:
+            value = json.loads(value)
+        except ValueError:
+            return [value]
+    return [str(v) for v in value] if isinstance(value, (list, tuple)) else []
+
+
+def read_attrs(path: str | Path, groups: tuple[str, ...] = ()) -> dict[str, Any]:
+    """The root attributes (provenance) of a result, under the reader policy of
+    :func:`open_hdf5`, without reading any dataset; with ``groups``, also those groups'
+    attributes, in the shape :func:`read_result` gives (``tree[ATTRS]``,
+    ``tree[group][ATTRS]``; a group the file lacks is left out)."""
+    budget = [MAX_READ_ITEMS]
+    with open_hdf5(path) as f:
+        tree: dict[str, Any] = {ATTRS: {k: v for k, v in checked_attrs(f, budget).items()
+                                        if k != ORIGINAL_KEY}}
+        for name in groups:
+            link = f.get(name, getlink=True)
+            if isinstance(link, h5py.HardLink) and isinstance(f[name], h5py.Group):
+                tree[name] = {ATTRS: checked_attrs(f[name], budget)}
+    return tree
+
+
 def _read_group(group: h5py.Group, depth: int, budget: list[int]) -> dict[str, Any]:
     if depth > MAX_READ_DEPTH:
         raise DataFormatError(f"group {group.name!r}: nested deeper than {MAX_READ_DEPTH} "

@@ -26,9 +26,12 @@ import typing
 from pathlib import Path
 from typing import Any, TypeVar
 
+import numpy as np
+
 from hystctl.diagnosis.catalogue import NONE, parts, static_parameters
 from hystctl.diagnosis.coordinates import DIAGNOSIS_QUADRATURE
 from hystctl.errors import ConfigError, DataFormatError, HystctlError, value_repr
+from hystctl.experiments.physics import FittedData
 from hystctl.io.config import from_mapping, load_yaml
 from hystctl.io.hdf5 import ATTRS, check_version, read_result
 from hystctl.io.limits import check_resources
@@ -74,6 +77,11 @@ class LoadedModel:
         The reference as given (a set name, or the file with its ``#part``) [-].
     sha256 : str
         SHA-256 of the file's bytes ("" for a named set) [-].
+    dropped : tuple of str
+        Sensor parts of the cause left out (``drop_sensor``) [-].
+    data : FittedData or None
+        The range of the data the model was fitted to, and whether it had strain; None
+        for a named set [-].
     """
 
     params: HEMParameters
@@ -83,6 +91,7 @@ class LoadedModel:
     source: str
     sha256: str
     dropped: tuple[str, ...] = ()
+    data: FittedData | None = None
 
     def provenance(self, prefix: str = "model") -> dict[str, str]:
         """Root attributes of a result that used this model (``model_*`` by default)."""
@@ -134,9 +143,13 @@ def read_model(reference: str | Path, command: str, drop_sensor: bool = False) -
         if part is not None:
             raise ConfigError(f"{reference}: a fit result holds one model; drop '#{part}'")
         fitted = fit_result.model_from_tree(tree, path, digest)
-        model = LoadedModel(fitted.params, DynamicLoss(), NONE, "fit", str(path), digest)
+        model = LoadedModel(fitted.params, DynamicLoss(), NONE, "fit", str(path), digest,
+                            data=fitted_data(tree.get("fit_data"), ("field", "magnetization"),
+                                             str(path), fitted.params))
     elif written_by == "diagnose":
         model = _diagnosis_model(tree, path, part or "extended", digest)
+        model = dataclasses.replace(model, data=fitted_data(
+            tree.get("data"), ("H", "M"), model.source, model.params))
         if drop_sensor:
             gone = tuple(p for p in parts(model.cause) if p in SENSOR_CAUSES)
             model = dataclasses.replace(model, dropped=gone)
@@ -145,6 +158,29 @@ def read_model(reference: str | Path, command: str, drop_sensor: bool = False) -
                               " give a 'hystctl fit' or 'hystctl diagnose' result, or a named "
                               f"set ({', '.join(PARAMETER_SETS)})")
     return check_usable(model, command)
+
+
+def fitted_data(groups: Any, keys: tuple[str, str], source: str,
+                params: HEMParameters) -> FittedData | None:
+    """The range of the data groups of a fit (``fit_data``: ``field``, ``magnetization``)
+    or diagnose result (``data``: ``H``, ``M``), and whether any has ``strain``; None
+    where the file holds no data group."""
+    if not isinstance(groups, dict):
+        return None
+    peaks, strain = [[], []], False
+    for group in groups.values():
+        if not isinstance(group, dict):
+            continue
+        for peak, key in zip(peaks, keys, strict=True):
+            values = np.abs(np.asarray(group.get(key, []), dtype=float)).ravel()
+            values = values[np.isfinite(values)]
+            if values.size:
+                peak.append(float(values.max()))
+        strain |= group.get("strain") is not None
+    if not peaks[0] and not peaks[1]:
+        return None
+    return FittedData(source, max(peaks[0], default=math.nan),
+                      max(peaks[1], default=math.nan), strain, params.magnetoelastic_coupling)
 
 
 def _check_version(path: Path, version: Any) -> None:

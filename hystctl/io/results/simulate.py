@@ -11,7 +11,11 @@ attributes; only where the ensemble ran),
 ``controller`` (the group of :mod:`hystctl.io.controller`), ``model`` (the rod's
 and the inverse's parameters), and root attributes ``case``, ``controller_kind``,
 ``unstable`` plus the provenance of :func:`hystctl.io.hdf5.write_result` (and, for a
-run with ``--model``, ``model_source`` and ``model_sha256``).
+run with ``--model``, ``model_source`` and ``model_sha256``); written by ``hystctl
+simulate`` also ``design`` (the W_d design of the controller, ``ii`` or ``iii``),
+``structure`` (``1dof``, ``feedforward``, ``2dof``, with ``-repetitive`` where the
+controller has a repetitive part) and ``warnings`` (a JSON list of the physics checks'
+lines, :mod:`hystctl.experiments.physics`).
 """
 
 from __future__ import annotations
@@ -26,7 +30,7 @@ from hystctl.control.controller import Controller
 from hystctl.errors import DataFormatError, value_repr
 from hystctl.experiments.simulate import SimulateConfig
 from hystctl.io.controller import controller_tree
-from hystctl.io.hdf5 import ATTRS, SCALE, UNITS, read_result, write_result
+from hystctl.io.hdf5 import ATTRS, SCALE, UNITS, read_result, stored_list, write_result
 from hystctl.simulation.closed_loop import ClosedLoopResult, StepConvergence
 from hystctl.simulation.ensemble import Ensemble
 from hystctl.simulation.settled import SettledMetrics
@@ -186,7 +190,22 @@ def read(path: str | Path) -> dict[str, Any]:
         "ensemble": ensemble,
         "learning": tree.get("learning", {}).get(ATTRS) or None,
         "config": tree.get("config", {}),
+        # a JSON list of lines; absent in files written before the physics checks
+        "warnings": stored_list(tree.get(ATTRS, {}).get("warnings")),
+        "structure": stored_structure(tree),
     }
+
+
+def stored_structure(tree: dict[str, Any]) -> str:
+    """The run's controller structure: the root attribute ``structure``, or in files
+    written before it, the ``controller`` group's (``1dof`` where it has none), with
+    ``-repetitive`` where the group holds a repetitive part."""
+    written = tree.get(ATTRS, {}).get("structure")
+    if isinstance(written, str) and written:
+        return written
+    ctrl = tree.get("controller") if isinstance(tree.get("controller"), dict) else {}
+    structure = str(ctrl.get(ATTRS, {}).get("structure") or "1dof")
+    return structure + ("-repetitive" if "repetitive" in ctrl else "")
 
 
 def _fields(cls: type, attrs: dict[str, Any] | None, path: Any, group: str,
