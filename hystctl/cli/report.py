@@ -37,7 +37,8 @@ def report(
                         feedforward_studies=folder.feedforward_studies,
                         robust_mismatch=folder.robust_mismatch, two_dof=folder.two_dof,
                         two_dof_studies=folder.two_dof_studies,
-                        repetitive=folder.repetitive)
+                        repetitive=folder.repetitive, runs=folder.runs,
+                        inverses=folder.inverses)
     out = write_text_atomic(out or results_dir / "report.md", text)
     rows = {f"{c}/{k}": {key: s.get("metrics", {}).get(key) for key in
                          ("max_error_um", "rms_error_um", "meets_tolerance", "unstable")}
@@ -47,11 +48,18 @@ def report(
                "settled_rms_error_um": (s.get("settled") or {}).get("rms_error_um"),
                "settled": (s.get("settled") or {}).get("settled"),
                "ensemble_max_error_um": (s.get("ensemble") or {}).get("ensemble_max_error_um")}
-            | ({"error": s["error"]} if "error" in s else {})
+            | ({"error": s["error"]} if "error" in s else {"file": s["label"].path})
             for (c, k), s in sims.items()}
-    summary = {"out": str(out), "simulations": rows, "studies": sorted(studies),
+    runs = [{"file": r["label"].path, "case": r["label"].case, "controller": r["label"].kind,
+             "design": r["label"].design, "structure": r["label"].structure,
+             "model": r["label"].model.strip("`"), "inverse_model": r["label"].inverse.strip("`"),
+             "stroke_frequency_hz": r["label"].stroke_hz, "paper_run": r["label"].paper,
+             "max_error_um": r["metrics"].get("max_error_um"), "verdict": r.get("verdict"),
+             "converged": is_converged(r.get("convergence")), "warnings": r["warnings"]}
+            for r in folder.runs]
+    summary = {"out": str(out), "simulations": rows, "runs": runs, "studies": sorted(studies),
                "make_all_seconds": elapsed,
                "diagnose_sweep": None if sweep is None else {
                    g: {name: c["passed"] for name, c in r["criteria"].items()}
                    for g, r in sweep["generators"].items()}}
-    emit(summary, as_json, f"wrote {out} ({len(sims)} simulations, {len(studies)} studies)")
+    emit(summary, as_json, f"wrote {out} ({len(runs)} simulations, {len(studies)} studies)")

@@ -10,93 +10,23 @@ import json
 import math
 from typing import Any
 
+from hystctl.experiments.answer import answer_section
 from hystctl.experiments.simulate import DESIGN_FOR_CASE, PAPER_RESULTS
+from hystctl.experiments.verdicts import (  # noqa: F401  (re-exported for the CLI)
+    KINDS,
+    convergence_cause,
+    convergence_label,
+    is_converged,
+    paper_verdict,
+)
 from hystctl.simulation.closed_loop import CASES
 from hystctl.simulation.ensemble import FAIL, PASS
-
-KINDS = ("h2", "hinf")
 
 
 def _f(value: Any, digits: int = 2) -> str:
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return "-"
     return f"{value:.{digits}f}"
-
-
-def paper_verdict(case: str, metrics: dict[str, Any] | None, error: str | None,
-                  paper_bound_um: float = 2.0, ensemble: dict[str, Any] | None = None,
-                  settled: dict[str, Any] | None = None) -> str:
-    """Does this run reproduce the paper's qualitative outcome? One short phrase.
-
-    Pass / fail is the verdict column's (the ensemble's where one ran); the size is
-    compared with the paper's number on the settled peak where the run settled (the
-    paper's figures show the settled loop, see the report text), else on the
-    windowed peak (the ensemble median where one ran).
-    """
-    if error:
-        return "no: not run (see below)"
-    if metrics is None:
-        return "no: missing"
-    if metrics.get("unstable"):
-        return "no: unstable"
-    if ensemble:
-        verdict = ensemble.get("ensemble_verdict")
-        if verdict not in (PASS, FAIL):
-            return "undetermined: the ensemble straddles the tolerance"
-        passes, peak = verdict == PASS, ensemble["ensemble_max_error_um"]["median"]
-    else:
-        passes, peak = bool(metrics["meets_tolerance"]), metrics["max_error_um"]
-    if settled and settled.get("settled"):
-        peak = settled["max_error_um"]
-    if case in ("case-i", "case-ii"):
-        if not passes:
-            return "no: fails where the paper passes"
-        return "yes (passes)" if peak <= paper_bound_um else (
-            f"partly: passes 2 um, above the paper's {paper_bound_um:g} um")
-    if passes:
-        return "no: passes where the paper fails"
-    return "yes (fails, in the paper's 6-7 um range)" if 5.0 <= peak <= 8.0 else (
-        "partly: fails, but outside the paper's 6-7 um")
-
-
-def convergence_label(conv: dict[str, Any] | None) -> str:
-    """Report cell of the convergence check: the measured changes and the verdict.
-
-    A run is labelled converged only when the check ran, both runs were stable, and
-    the halved-step change and (where probes ran) the round-off probes' change are
-    within the threshold; anything else says what it is.
-    """
-    if not conv:
-        return "not checked"
-    change = conv.get("relative_change", math.nan)
-    threshold = conv.get("threshold", 0.05)
-    if not conv.get("measured") or not math.isfinite(change):
-        return "not measured"
-    ro = _roundoff(conv)
-    probes = f", round-off {100 * ro:.1f} %" if ro is not None else ""
-    if is_converged(conv):
-        return f"{100 * change:.1f} %{probes} (converged)"
-    return f"{100 * change:.1f} %{probes} **NOT CONVERGED** (> {100 * threshold:g} %)"
-
-
-def _roundoff(conv: dict[str, Any]) -> float | None:
-    """The probes' round-off change of a check, None where no probes ran."""
-    probes = conv.get("probes") or 0
-    if not (isinstance(probes, (int, float)) and math.isfinite(probes) and probes > 0):
-        return None
-    ro = conv.get("roundoff_change", math.nan)
-    return math.inf if ro is None or math.isnan(ro) else float(ro)
-
-
-def is_converged(conv: dict[str, Any] | None) -> bool:
-    """True only for measured changes (halved step, round-off probes) within the threshold."""
-    if not conv or not conv.get("measured"):
-        return False
-    change = conv.get("relative_change", math.nan)
-    threshold = conv.get("threshold", 0.05)
-    ro = _roundoff(conv)
-    return (math.isfinite(change) and change <= threshold
-            and (ro is None or ro <= threshold))
 
 
 def _fig(links: list[str]) -> str:
@@ -115,8 +45,11 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
                  robust_mismatch: dict[str, dict[str, Any]] | None = None,
                  two_dof: dict[tuple[str, str], dict[str, Any]] | None = None,
                  two_dof_studies: dict[str, dict[str, Any]] | None = None,
-                 repetitive: dict[str, Any] | None = None) -> str:
-    """Markdown of the reproduction report.
+                 repetitive: dict[str, Any] | None = None,
+                 runs: tuple[dict[str, Any], ...] = (),
+                 inverses: tuple[dict[str, Any], ...] = ()) -> str:
+    """Markdown of the reproduction report: first the answer (the paper's claims beside
+    ours, :func:`~hystctl.experiments.answer.answer_section`), then the details.
 
     Parameters
     ----------
@@ -142,8 +75,15 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
     robust_mismatch : dict or None
         Controller kind -> the summary of the tuned design's mismatch study
         (``results/robust``, make robust).
+    runs : tuple of dict
+        Every simulation in the folder, each as in ``sims`` with its ``label``
+        (:class:`~hystctl.experiments.runs.RunLabel`) and ``warnings``.
+    inverses : tuple of dict
+        Every ``hystctl invert`` result: ``path``, ``attrs``, ``algorithm1``,
+        ``material``.
     """
     lines = ["# hystctl reproduction report: Smith & Nealis, Section 4", ""]
+    lines += answer_section(sims, runs, inverses, diagnoses)
     if make_all_seconds is not None:
         lines += [f"`make all` had run for **{make_all_seconds:.0f} s** when this report was "
                   "written (everything but the slow tests that follow it; the final total is "
@@ -155,7 +95,10 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
         "## Section 4: six runs (and the 3000 rpm stroke)", "",
         "The halved-step column is the convergence check, measured for each run: "
         "the same run at twice the control rate; the relative change of the milling peak "
-        "must stay under the threshold (5 %).  A run over it is marked NOT CONVERGED: one "
+        "must stay under the threshold (5 %), and so must the spread of the peak over the "
+        "round-off probes (the run and its halved-step run from initial states perturbed "
+        "at 1e-12), where they ran.  A run over either is marked NOT CONVERGED, with the "
+        "change that is over it: one "
         "run is then one sample of a marginal oscillation, not a result, so it is run as an "
         "ensemble (tone phase x initial-state round-off x the control rate and twice it) "
         "and its cells quote the ensemble: **median**, min-max and the member count n.  "
@@ -196,7 +139,7 @@ def _section4_rows(sims: dict[tuple[str, str], dict[str, Any]],
             paper, bound = PAPER_RESULTS[(case, kind)]
             metrics, error = sim.get("metrics"), sim.get("error")
             verdict = paper_verdict(case, metrics, error, bound, sim.get("ensemble"),
-                                    sim.get("settled"))
+                                    sim.get("settled"), sim.get("verdict"))
             if metrics and not error:
                 lines.append(_sim_row(case, kind, DESIGN_FOR_CASE[case], sim, paper, verdict))
             else:
@@ -209,7 +152,8 @@ def _section4_rows(sims: dict[tuple[str, str], dict[str, Any]],
         extra = sims.get(("case-iii", f"{kind}-ii-design"))
         if extra and extra.get("metrics"):
             verdict = paper_verdict("case-iii", extra["metrics"], None, 7.0,
-                                    extra.get("ensemble"), extra.get("settled"))
+                                    extra.get("ensemble"), extra.get("settled"),
+                                    extra.get("verdict"))
             lines.append(_sim_row("case-iii, case ii design (supplementary)", kind, "ii", extra,
                                   PAPER_RESULTS[("case-iii", kind)][0], verdict))
     speed = studies.get("milling-50hz")
@@ -464,15 +408,12 @@ def _sim_note(case: str, kind: str, sim: dict[str, Any], verdict: str,
     why = _explain(case, metrics, sim.get("diagnostics"), studies, kind, sim.get("settled"))
     if metrics and conv and not is_converged(conv):
         # one note, one explanation: the verdict (if not a yes) goes into it
-        change = conv.get("relative_change", math.nan)
         shown = f" ({verdict})" if verdict.startswith(("no", "partly", "undetermined")) else ""
-        return (f"* **{case} / {kind}** is NOT converged: one run peaks at "
-                f"{_f(metrics['max_error_um'])} um and at "
-                f"{_f(conv.get('halved_step_max_error_um'))} um at "
-                f"{conv.get('halved_step_rate', math.nan):g} Hz ("
-                + (f"{100 * change:.1f} %" if math.isfinite(change) else "not measured")
-                + "), so a single peak is not a result; " + _ensemble_text(sim.get("ensemble"))
-                + f"{shown}; " + why)
+        return (f"* **{case} / {kind}** is NOT converged ({convergence_cause(conv)}): one run "
+                f"peaks at {_f(metrics['max_error_um'])} um, the same run at "
+                f"{conv.get('halved_step_rate', math.nan):g} Hz at "
+                f"{_f(conv.get('halved_step_max_error_um'))} um, so a single peak is not a "
+                "result; " + _ensemble_text(sim.get("ensemble")) + f"{shown}; " + why)
     if verdict.startswith(("no", "partly", "undetermined")):
         return f"* **{case} / {kind}**: {verdict}; " + why
     return ""
@@ -563,7 +504,7 @@ def _verdict_agreement(runs: dict[tuple[str, str], dict[str, Any]]) -> str:
     text = ("The pass 2 um column stays on the windowed peak (the ensemble's where one ran): "
             "a milling head must hold the tolerance from the first milling period on, not "
             "only after the loop has settled, so the windowed peak is the stricter and the "
-            "issue's definition; the settled pass column is beside it, not in its place.  ")
+            "one this report judges by; the settled pass column is beside it, not in its place.  ")
     if differ:
         return text + ("They differ for " + ", ".join(differ) + ": there the run passes only "
                        "once settled.")
@@ -579,11 +520,13 @@ def _diagnoses(diagnoses: dict[str, dict[str, Any]]) -> list[str]:
            "| data set | cause | regime | held-out RMSE, base -> extended | gain | held out |",
            "| --- | --- | --- | --- | --- | --- |"]
     for name, d in diagnoses.items():
-        out.append(f"| {name} | `{d['cause']}` | {d.get('regime', '-')} | "
-                   f"{d['base']['holdout_rmse']:.2%} -> {d['extended']['holdout_rmse']:.2%} | "
-                   f"{d['gain']:.0%} | {', '.join(d['holdout'])} |")
+        base, ext = ((d.get(k) or {}).get("holdout_rmse") for k in ("base", "extended"))
+        out.append(f"| {name} | `{d.get('cause')}` | {d.get('regime') or '-'} | "
+                   f"{_pct2(base)} -> {_pct2(ext)} | "
+                   f"{_pct2(d.get('gain'), 0)} | {', '.join(d.get('holdout') or []) or '-'} |")
     out.append("")
-    out += [f"* **{name}**: {d['evidence']}" for name, d in diagnoses.items()]
+    out += [f"* **{name}**: {d['evidence']}" for name, d in diagnoses.items()
+            if d.get("evidence")]
     out.append("")
     return out
 
@@ -871,6 +814,11 @@ def _groups(summary: dict[str, Any]) -> list[dict[str, Any]]:
     return json.loads(groups) if isinstance(groups, str) else list(groups)
 
 
+def _pct2(value: Any, digits: int = 2) -> str:
+    """A fraction as a percentage (``53.41%``); '-' where it is not a number."""
+    return f"{value:.{digits}%}" if isinstance(value, (int, float)) else "-"
+
+
 def _pct(value: Any) -> str:
     """A fraction as a percentage; n/a where none was formed (None, stored as 'null')."""
     return "n/a" if value is None or value == "null" else f"{100 * float(value):.0f} %"
@@ -883,7 +831,7 @@ def _discrepancy_study(study: dict[str, Any] | None) -> list[str]:
     sm = study["summary"]
     rec, rec_all = sm.get("recovered"), sm.get("recovered_all_cases")
     out = ["## Closed-loop cost of a diagnosed discrepancy (make e2e)", "",
-           f"The diagnosis of the generated rod ({sm.get('extended_model_source', '?')}) accepted "
+           f"The diagnosis `{sm.get('extended_model_source', '?')}` accepted "
            f"`{sm.get('cause')}` (tau = {float(sm.get('extended_time_constant_s', 0)):.3g} s).  "
            "Peak milling error with the extended model as the rod and the base model's "
            "inverse (trusting the base model), with the extended model as both, and with the "
@@ -915,8 +863,8 @@ def _round_trip_study(study: dict[str, Any] | None) -> list[str]:
         return []
     sm = study["summary"]
     out = ["## Round trip: fitted model against the generating set", "",
-           f"`make fit`'s fit of its own synthetic data ({sm.get('model_source', '?')}) and "
-           "the set that generated it, each as rod and inverse.  The fit's 95 % intervals "
+           f"The fit `{sm.get('model_source', '?')}` and the set that generated its data, "
+           "each as rod and inverse.  The fit's 95 % intervals "
            "are propagated one quantity at a time (each moved to both interval ends; "
            "band = root sum of squares of the peak changes, worst case = their sum).  "
            f"{sm.get('consistent_groups')} of {sm.get('groups_total')} groups have the "
@@ -1164,8 +1112,8 @@ def _convergence_note(sims: dict[tuple[str, str], dict[str, Any]]) -> str:
                if s.get("convergence")}
     if not checked:
         return "No result file carries a halved-step check, so convergence is not claimed"
-    bad = [f"{name} ({100 * c['relative_change']:.1f} %)" if c.get("measured") else
-           f"{name} (not measured)" for name, c in checked.items() if not is_converged(c)]
+    bad = [f"{name} ({convergence_cause(c)})" for name, c in checked.items()
+           if not is_converged(c)]
     changes = [c["relative_change"] for c in checked.values() if c.get("measured")]
     rate = next(iter(checked.values())).get("halved_step_rate", math.nan)
     text = (f"Halving the step ({rate:g} Hz) changes the milling peak by "

@@ -110,8 +110,8 @@ class RunChecks:
         ``auto``: run the ensemble (:mod:`hystctl.simulation.ensemble`) when the
         halved-step check does not show the run converged; ``always``; ``never`` [-].
     ensemble_members : int
-        Members per control rate, each run at the control rate and at twice it; the
-        issue asks for at least 16 [-].
+        Members per control rate, each run at the control rate and at twice it; 16 or
+        more resolve the spread [-].
     ensemble_perturbation : float
         Relative size eps of the members' initial-state perturbation, round-off
         level [1].
