@@ -1,8 +1,10 @@
-"""Speed of ``diagnose`` on a generated 7-file, ~9,500-sample data set (target < 120 s).
+"""Speed of ``diagnose`` on a generated 7-file, ~9,500-sample data set (aim: 60 s).
 
 Two sets: sensor_delay hidden (a fast refit) and thermal_relaxation hidden (the
 slowest candidate: the thermal kernel (5)-(6) is evaluated for all relays each
-sample).  Ratios are against one forward evaluation of the base model.  The
+sample; the slowest kind of sweep set, whose seconds are reported as
+``diagnose_slowest_set_seconds``).  Both include every file held out in turn (the
+decision rule).  Ratios are against one forward evaluation of the base model.  The
 thermal set is diagnosed twice: in-process, and written to CSV files, read back
 (in the sorted order ``hystctl diagnose DIR`` reads them) and diagnosed again;
 ``diagnose_thermal_same_from_files`` says whether both name the same cause.
@@ -47,6 +49,9 @@ def run() -> dict:
             "diagnose_cause_found": r.cause,
             "diagnose_thermal_seconds": wall_t,
             "diagnose_thermal_under_2_minutes": wall_t < 120.0,
+            "diagnose_thermal_over_one_forward_evaluation": wall_t / max(ref, 1e-9),
+            "diagnose_slowest_set_seconds": max(wall, wall_t),
+            "diagnose_slowest_set_under_60_s": max(wall, wall_t) < 60.0,
             "diagnose_thermal_cause_found": rt.cause,
             "diagnose_thermal_cause_from_files": from_files,
             "diagnose_thermal_same_from_files": from_files == rt.cause}

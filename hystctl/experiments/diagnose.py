@@ -19,7 +19,7 @@ from hystctl.diagnosis.engine import (
     diagnose,
 )
 from hystctl.diagnosis.sweep import dataset, sweep_row
-from hystctl.diagnosis.synthetic import SyntheticSpec
+from hystctl.diagnosis.synthetic import SyntheticDataset, SyntheticSpec
 from hystctl.measurements import Experiment
 
 
@@ -33,6 +33,13 @@ class DiagnoseConfig:
         Selection thresholds, holdout patterns, quadrature.
     synthetic : SyntheticSpec
         What ``diagnose-synth`` generates.
+
+    Examples
+    --------
+    >>> from hystctl import DiagnoseConfig
+    >>> config = DiagnoseConfig()
+    >>> config.diagnose.quadrature_points, config.diagnose.causes[:2]
+    (64, ['rate_dependence', 'thermal_relaxation'])
     """
 
     diagnose: DiagnosisSettings = field(default_factory=DiagnosisSettings)
@@ -44,8 +51,72 @@ def run_diagnose(
     settings: DiagnosisSettings,
     progress: Callable[[int], None] | None = None,
 ) -> DiagnosisResult:
-    """Diagnose ``experiments`` (see :func:`hystctl.diagnosis.engine.diagnose`)."""
+    """Diagnose ``experiments`` (see :func:`hystctl.diagnosis.engine.diagnose`).
+
+    What ``hystctl diagnose`` computes: fit the base model, collect the model-free
+    evidence, test each catalogued cause on held-out files and name the primary
+    cause (or ``none``).
+
+    Parameters
+    ----------
+    experiments : sequence of Experiment
+        One material under several drive conditions (two or more files; measured
+        ones from :func:`hystctl.io.data.read_dataset`).
+    settings : DiagnosisSettings
+        Causes, holdout patterns, thresholds and the quadrature (config section
+        ``diagnose``).
+    progress : callable, optional
+        Called with 1 after each fit (a progress bar).
+
+    Returns
+    -------
+    DiagnosisResult
+        ``cause``, the evidence, every candidate's verdict, the base and the
+        extended fits.
+
+    Examples
+    --------
+    A generated set with a hidden sensor offset, diagnosed with that one cause
+    listed and 16 x 16 relays to keep it quick:
+
+    >>> from dataclasses import replace
+    >>> from hystctl import DiagnoseConfig, run_diagnose, synthetic_dataset
+    >>> config = DiagnoseConfig()
+    >>> data = synthetic_dataset(replace(config.synthetic, effect="sensor_offset", seed=1))
+    >>> settings = replace(config.diagnose, quadrature_points=16, causes=["sensor_offset"])
+    >>> result = run_diagnose(data.experiments, settings)
+    >>> result.cause
+    'sensor_offset'
+    """
     return diagnose(experiments, settings, progress)
+
+
+def synthetic_dataset(spec: SyntheticSpec, generator: str = "hem") -> SyntheticDataset:
+    """The data set of ``hystctl diagnose-synth``: 7 files with one hidden effect.
+
+    Parameters
+    ----------
+    spec : SyntheticSpec
+        The effect, seed and noise (config section ``synthetic``).
+    generator : str
+        ``hem`` (the model ``diagnose`` fits), ``ja`` (Jiles-Atherton) or ``bw``
+        (Bouc-Wen) [-].
+
+    Returns
+    -------
+    SyntheticDataset
+        ``experiments`` (the files), the hidden ``effect`` and its ``strength``.
+
+    Examples
+    --------
+    >>> from dataclasses import replace
+    >>> from hystctl import DiagnoseConfig, synthetic_dataset
+    >>> spec = replace(DiagnoseConfig().synthetic, effect="rate_dependence", seed=3)
+    >>> data = synthetic_dataset(spec)
+    >>> data.effect, [e.name for e in data.experiments][:3]
+    ('rate_dependence', ['major_1Hz', 'major_4Hz', 'major_16Hz'])
+    """
+    return dataset(generator, spec)
 
 
 def diagnose_summary(config: DiagnoseConfig, generator: str = "hem",
@@ -134,7 +205,9 @@ def rule_lines(result: DiagnosisResult) -> list[str]:
            "the held-out RMSE reduction over every file against the model it extends, its "
            "interval a block bootstrap.  A candidate clears the rule with a gain of at "
            f"least {result.settings.min_gain:.0%} whose lower bootstrap quantile (5 %, "
-           "three times smaller for each piece of contrary evidence) is above zero.", "",
+           "three times smaller for each piece of contrary evidence, three times larger "
+           "where the model-free evidence hints the cause) is above zero, also without "
+           "the one file the gain rests on most.", "",
            "| cause | static base | against | held-out gain (90 % interval) | quantile "
            "tested | contrary evidence | why |",
            "| --- | --- | --- | --- | --- | --- | --- |"]

@@ -31,7 +31,7 @@ from hystctl.diagnosis.catalogue import (
 from hystctl.diagnosis.evidence import EvidenceSummary
 from hystctl.diagnosis.stages.base import Base, lower_cost
 from hystctl.diagnosis.stages.gates import candidate_gates, fingerprint
-from hystctl.diagnosis.stages.judging import fit_and_judge
+from hystctl.diagnosis.stages.judging import fit_and_judge, model_free_support
 from hystctl.diagnosis.stages.prepare import Setup, model_fit, refit_costs
 from hystctl.diagnosis.stages.refits import fit_extension, fit_one
 from hystctl.diagnosis.stages.results import Candidate
@@ -115,6 +115,7 @@ def evaluate(cause: str, setup: Setup, base: Base, ev: EvidenceSummary | None,
             cand.status, cand.reason, cand.train_signals = "failed", failure, None
             return cand
         cand.gates = tuple(candidate_gates(cause, cand, setup, base, ev, fp, by))
+        cand.support = model_free_support(cause, ev)
         fit_and_judge(cand, setup, base)
         strength = _strength(cand, base)
         variant = f" [{cand.variant}]" if cand.variant else ""
@@ -174,6 +175,7 @@ def _evaluate_pair(first: Candidate, second: Candidate, setup: Setup, base: Base
         return Candidate(cause, "failed", f"combined fit failed: {type(exc).__name__}: "
                          f"{' '.join(str(exc).split())}", static_base=base.label)
     try:
+        cand.support = model_free_support(cause, ev)
         fit_and_judge(cand, setup, base)
     except Exception as exc:  # noqa: BLE001 - a pair whose folds fail is a failed candidate
         return Candidate(cause, "failed", f"held-out refits failed: {type(exc).__name__}: "

@@ -161,7 +161,8 @@ def pair_step(best: Candidate, candidates: Sequence[Candidate], setup: Setup
         other = ps[1] if ps[0] == best.cause else ps[0]
         rows = {c.cause: c for c in candidates}
         extra = contrary_evidence(rows[other].gates) if other in rows else ()
-        probe = Candidate(pair.cause, "rejected", "", gates=(), folds=pair.folds)
+        probe = Candidate(pair.cause, "rejected", "", gates=(), folds=pair.folds,
+                          support=rows[other].support if other in rows else ())
         j = judge_row(probe, setup, best.folds, best.cause, extra)
         extras = {k: pair.values[k] for k in pair.values
                   if k not in BASE_NAMES and k != STRAIN_NAME and k not in best.values}
@@ -195,6 +196,7 @@ def _add_on_top(setup: Setup, current: Candidate, other: Candidate, base: Base,
                     fit=fit, params=list(current.params) + params, gain=current.gain,
                     holdout_z=current.holdout_z, static_model=static)
     nxt.folds = candidate_folds(nxt, setup, base)
+    nxt.support = other.support
     j = judge_row(nxt, setup, current.folds, current.cause, contrary_evidence(other.gates))
     ok = j.cleared
     detail = f"on top of {current.cause}: {j.line()}"

@@ -21,7 +21,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from hystctl.diagnosis.catalogue import DENSITY_SHAPE, NONE, combinable
+from hystctl.diagnosis.catalogue import DENSITY_SHAPE, NONE
 from hystctl.diagnosis.density import DensitySettings
 from hystctl.diagnosis.dynamic_density import (
     DynamicDensityFitter,
@@ -133,9 +133,9 @@ def joint_density_rows(candidates: Sequence[Candidate], setup: Setup,
     then the nonparametric density on the training files (the effect off), and the
     cause is tested against it with every gate, its refit fitting the weights together
     with its own parameters (:mod:`hystctl.diagnosis.dynamic_density`).  Also where the
-    HEM row cleared the rule but cannot be combined with a density that cleared too (a
-    creep on a Jiles-Atherton loop).  Returns (base, row) pairs, none where the case does
-    not arise.
+    HEM row cleared the rule and so did the density, but no row on the density's fixed
+    weights (a creep on a Jiles-Atherton loop; an offset the free weights absorb).
+    Returns (base, row) pairs, none where the case does not arise.
     """
     out = []
     if ev is None:
@@ -143,11 +143,12 @@ def joint_density_rows(candidates: Sequence[Candidate], setup: Setup,
     density = next((c for c in candidates if c.cause == DENSITY_SHAPE and c.accepted), None)
     for cause in JOINT_DENSITY:
         row = next((c for c in candidates if c.cause == cause), None)
-        # also where the HEM row cleared but cannot be put on top of a density that
-        # cleared too (the thermal kernel needs the parametric densities): only the joint
-        # refit can hold both
-        blocked = (row is not None and row.accepted and density is not None
-                   and not combinable(cause, DENSITY_SHAPE))
+        # also where the HEM row cleared, the density cleared too, and no row on the
+        # density's fixed weights did (this runs only then): the cause cannot be put on
+        # top of that density (the thermal kernel needs the parametric densities) or the
+        # free weights absorbed it (an M offset in relays that switch only at the largest
+        # fields); only the joint refit can hold both
+        blocked = row is not None and row.accepted and density is not None
         if row is None or (row.status not in ("rejected", "failed") and not blocked) or \
                 cause not in ev.hinted:
             continue

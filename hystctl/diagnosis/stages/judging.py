@@ -77,7 +77,8 @@ def judge_row(cand: Candidate, setup: Setup, reference: FoldScores, against: str
     """The rule for a fitted row against ``reference``; sets its judgement, status and
     reason (the rule's line, then the contrary evidence's details)."""
     contrary = contrary_evidence(cand.gates) + extra_contrary
-    j = judge(cand.folds, reference, contrary, setup.settings.min_gain, against)
+    j = judge(cand.folds, reference, contrary, setup.settings.min_gain, against,
+              cand.support)
     cand.judgement, cand.reference = j, reference
     cand.status = "accepted" if j.cleared else "rejected"
     details = [g.detail for g in cand.gates if g.name in contrary and not g.passed]
@@ -90,6 +91,13 @@ def fit_and_judge(cand: Candidate, setup: Setup, base: Base) -> None:
     ch, _ = channel(cand.cause, setup)
     cand.folds = candidate_folds(cand, setup, base)
     judge_row(cand, setup, reference_folds(setup, base, ch), label(base))
+
+
+def model_free_support(cause: str, ev) -> tuple[str, ...]:
+    """Supporting evidence for the rule: the model-free evidence hints a part of the
+    cause (:attr:`~hystctl.diagnosis.evidence.EvidenceSummary.hinted`) [-]."""
+    return ("model-free evidence",) if ev is not None and any(
+        p in ev.hinted for p in parts(cause)) else ()
 
 
 def single(cause: str) -> bool:

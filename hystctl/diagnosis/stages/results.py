@@ -82,6 +82,8 @@ class Judgement:
         The gain over the other files [1].
     without_bound : float
         Its bootstrap quantile at ``level`` [1].
+    support : tuple of str
+        The supporting evidence (the model-free evidence hints the cause) [-].
     """
 
     reference: str
@@ -97,12 +99,12 @@ class Judgement:
     rests_on: str = ""
     without: float = math.nan
     without_bound: float = math.nan
+    support: tuple[str, ...] = ()
 
     @property
     def one_file(self) -> bool:
-        """The gain rests on one file: without it, it would not clear [-]."""
-        return bool(self.rests_on) and not (self.without >= self.min_gain
-                                            and self.without_bound > 0.0)
+        """The gain rests on one file: without it, no gain is distinguishable [-]."""
+        return bool(self.rests_on) and not self.without_bound > 0.0
 
     @property
     def cleared(self) -> bool:
@@ -112,7 +114,8 @@ class Judgement:
     def line(self) -> str:
         """One line: the gain, its interval, and where it stands against the rule."""
         against = (f"; contrary evidence: {', '.join(self.contrary)}" if self.contrary
-                   else "")
+                   else "") + (f"; supporting evidence: {', '.join(self.support)}"
+                               if self.support else "")
         if self.cleared:
             verdict = "clears the rule"
         elif self.gain < self.min_gain:
@@ -134,6 +137,7 @@ class Judgement:
                 "min_gain": self.min_gain, "contrary": list(self.contrary),
                 "cleared": self.cleared, "per_file": dict(self.per_file),
                 "method": self.method, "rests_on": self.rests_on,
+                "support": list(self.support),
                 "without": self.without, "without_bound": self.without_bound}
 
 
@@ -255,6 +259,8 @@ class Candidate:
     reference: FoldScores | None = field(default=None, repr=False)
     #: the density's smoothness penalty (``density_shape``) [1]
     penalty: float | None = None
+    #: supporting evidence for the rule (the model-free evidence hints the cause)
+    support: tuple[str, ...] = ()
 
     @property
     def accepted(self) -> bool:

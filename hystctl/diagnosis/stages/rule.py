@@ -23,12 +23,15 @@ was fitted to: every file is held out in turn (:mod:`~.stages.folds`).
    implausible, the model-free loop-area or lag test against it, a hold drift a static
    density cannot make).  Each makes the test three times stricter (one-sided 95 %, then
    98.3 %, 99.4 %, ...); none vetoes: a gain far outside the bootstrap's spread clears
-   any of them.
-4. No single file decides: the rule must also hold over the other files with any one
-   file left out of the evaluation (the file whose removal lowers the gain most,
-   ``rests_on``).  A constant offset that fits one foreign-family minor loop, and
-   worsens the rest, fails here; creep seen in two dwells, or a loss at two drive
-   frequencies, does not.
+   any of them.  Supporting evidence counts the same way, the other way: where the
+   model-free evidence (no model involved: loop growth with frequency, hold drift, the
+   loops' centre, the lag test) hints the cause, the tail is three times larger (85 %).
+4. No single file decides: with any one file left out of the evaluation (the file
+   whose removal lowers the gain most, ``rests_on``), the gain over the other files must
+   still be distinguishable from none (its quantile at the same tail above zero; being
+   material is judged on every file).  A constant M offset that fits one Bouc-Wen minor
+   loop and worsens the other six files fails here (measured: +11.8 % with it, +0.3 %
+   without); creep seen in two dwells, or a loss at two drive frequencies, does not.
 5. Forward selection (:mod:`~.stages.decide`): the primary cause is the one of largest
    ``G`` among those that clear against the base; a further cause is added while its
    model clears against the model so far.
@@ -61,6 +64,9 @@ DRAWS = 4000
 SEED = 20260425
 """Seed of the bootstrap's generator (PCG64): the same draws on every machine [-]."""
 
+MAX_LEVEL = 0.25
+"""The largest tail probability supporting evidence can bring the test to [1]."""
+
 CONTRARY = ("fingerprint", "plausible", "loop_area", "lag", "hold_drift")
 """Gates whose failure is contrary evidence (the held-out statistics of the old gates,
 ``holdout_gain``, ``holdout_z``, ``bic``, ``every_holdout_improved`` and
@@ -80,7 +86,7 @@ def _gain(c, r):
 
 
 def judge(candidate: FoldScores, reference: FoldScores, contrary: Sequence[str],
-          min_gain: float, against: str) -> Judgement:
+          min_gain: float, against: str, support: Sequence[str] = ()) -> Judgement:
     """The rule (module docstring) for ``candidate`` against ``reference``."""
     if candidate.labels != reference.labels:
         raise ValueError(f"held-out files differ: {candidate.labels} vs {reference.labels}")
@@ -91,7 +97,7 @@ def judge(candidate: FoldScores, reference: FoldScores, contrary: Sequence[str],
     rows = np.arange(files)[None, :, None]
     cb, rb = c[rows, bi].sum(axis=2), r[rows, bi].sum(axis=2)  # (draws, files)
     boot = _gain(cb.sum(axis=1), rb.sum(axis=1))
-    level = ALPHA / STRICTER ** len(contrary)
+    level = min(ALPHA * STRICTER ** (len(support) - len(contrary)), MAX_LEVEL)
     rests_on, without, without_bound = "", math.nan, math.nan
     if files > 1:
         # no single file decides: the gain over the other files, for the file whose
@@ -108,7 +114,7 @@ def judge(candidate: FoldScores, reference: FoldScores, contrary: Sequence[str],
                      float(np.quantile(boot, 0.95)), float(np.quantile(boot, level)), level,
                      float(min_gain), tuple(contrary),
                      dict(zip(candidate.labels, per.tolist(), strict=True)), method,
-                     rests_on, without, without_bound)
+                     rests_on, without, without_bound, tuple(support))
 
 
 def contrary_evidence(gates) -> tuple[str, ...]:
