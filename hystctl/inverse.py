@@ -91,6 +91,23 @@ class Algorithm1Inverse:
     M_prev is the forward model's magnetization at H_prev (not the previous
     target), so the search starts where the model is.  For dM = 0 the published
     loop would never terminate (sgn(0) = 0); H_prev is returned.
+
+    Examples
+    --------
+    The field that drives the model (14) along a target magnetization, and the
+    inversion error d of Figure 7 (about 1 % of the target with 64 x 64 relays and
+    Delta-H = 50 A/m):
+
+    >>> import numpy as np
+    >>> from hystctl import TERFENOL_D, Algorithm1Inverse, HomogenizedEnergyModel
+    >>> from hystctl import QuadratureSettings
+    >>> model = HomogenizedEnergyModel(TERFENOL_D, QuadratureSettings(64, 64))
+    >>> target = 2e5 * np.sin(np.linspace(0.0, 2.0 * np.pi, 101))  # M [A/m]
+    >>> inverse = Algorithm1Inverse(model, field_step=50.0)
+    >>> field = inverse.invert(target)  # H [A/m]
+    >>> d = model.magnetization(field, state=model.initial_state(0.0)) - target
+    >>> bool(np.max(np.abs(d)) < 0.02 * 2e5)
+    True
     """
 
     def __init__(
@@ -273,6 +290,21 @@ class ExactInverse:
         Realized error M(H) - M_target of the last :meth:`step` [A/m].
     last_errors : ndarray
         Realized errors of the last :meth:`invert` [A/m].
+
+    Examples
+    --------
+    The error is bounded by half the largest relay jump, whatever the target:
+
+    >>> import numpy as np
+    >>> from hystctl import TERFENOL_D, ExactInverse, HomogenizedEnergyModel
+    >>> from hystctl import QuadratureSettings
+    >>> model = HomogenizedEnergyModel(TERFENOL_D, QuadratureSettings(64, 64))
+    >>> inverse = ExactInverse(model)
+    >>> field = inverse.invert(2e5 * np.sin(np.linspace(0.0, 2.0 * np.pi, 101)))
+    >>> bool(np.max(np.abs(inverse.last_errors)) <= inverse.error_bound)
+    True
+    >>> print(f"bound {inverse.error_bound:.3g} A/m")
+    bound 1.99e+03 A/m
     """
 
     def __init__(self, model: HomogenizedEnergyModel, nearest_side: bool = True) -> None:

@@ -42,6 +42,15 @@ class Experiment:
         ``# key: value`` metadata lines, values as strings [-].
     source : str
         File the experiment was read from, or ``""`` [-].
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hystctl import Experiment
+    >>> H = np.linspace(-1e5, 1e5, 5)  # [A/m]
+    >>> ramp = Experiment("ramp", H, 4e5 * np.tanh(H / 3e4), metadata={"frequency_Hz": "1"})
+    >>> len(ramp), ramp.frequency
+    (5, 1.0)
     """
 
     name: str

@@ -57,7 +57,26 @@ def pinned_threads(threads: int = DEFAULT_THREADS) -> Iterator[int]:
 
     The loaded pools are limited through threadpoolctl; the environment variables of
     :data:`THREAD_VARIABLES` are set too (and restored afterwards), so that processes
-    started inside the block (batch workers) start with the same count.
+    started inside the block (batch workers) start with the same count.  Every command
+    runs inside it (one thread unless ``--threads N`` or ``HYSTCTL_THREADS``).
+
+    Parameters
+    ----------
+    threads : int
+        Threads of every pool inside the block [-].
+
+    Yields
+    ------
+    int
+        ``threads``.
+
+    Examples
+    --------
+    >>> from hystctl import SynthConfig, pinned_threads, run_synth
+    >>> with pinned_threads(1):  # as `hystctl synth` runs
+    ...     result = run_synth(SynthConfig(), "h2", "ii")
+    >>> result.analysis.stable
+    True
     """
     import scipy.linalg  # noqa: F401  (loads scipy's own BLAS, so the limit reaches it too)
     from threadpoolctl import threadpool_limits

@@ -29,6 +29,15 @@ class TransducerParameters:
         :math:`\\hat k`, stiffness per unit mass [1/s^2].
     gain : float
         :math:`\\hat\\varsigma`, magnetization-to-acceleration gain [m s^-2 per A/m].
+
+    Examples
+    --------
+    >>> import math
+    >>> from hystctl import TransducerParameters
+    >>> rod = TransducerParameters()  # the paper's fit, Section 2.3
+    >>> hz = rod.natural_frequency / (2.0 * math.pi)
+    >>> print(f"{hz:.0f} Hz, damping ratio {rod.damping_ratio:.2f}")
+    1276 Hz, damping ratio 0.49
     """
 
     damping: float = 7.8899e3

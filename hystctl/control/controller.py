@@ -71,6 +71,22 @@ class Controller:
     repetitive : RepetitiveController or None
         A plug-in repetitive part added to the feedback structure
         (:mod:`hystctl.control.repetitive`); None: none [-].
+
+    Examples
+    --------
+    A PI controller (integral gain 3e12, its zero at 100 Hz) around the transducer
+    (21), closed with python-control:
+
+    >>> import math
+    >>> import control
+    >>> from hystctl import Controller, TransducerParameters
+    >>> ki = 3e12
+    >>> K = Controller.from_matrices(A=[[0.0]], B=[[1.0]], C=[[ki]],
+    ...                              D=[[ki / (2.0 * math.pi * 100.0)]], kind="h2", gamma=1.0)
+    >>> plant = control.ss(*TransducerParameters().state_space())  # M [A/m] -> y [m]
+    >>> loop = control.feedback(plant * K.system, 1)
+    >>> bool(all(loop.poles().real < 0)), round(float(control.dcgain(loop)), 9)
+    (True, 1.0)
     """
 
     system: StateSpace

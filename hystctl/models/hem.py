@@ -136,6 +136,21 @@ class HomogenizedEnergyModel(HysteresisModel):
         C sum(w H_e) / eta' [A/m].
     jump_scale : float
         C M_R eta / eta'; a flip of relay (i, j) moves M by 2 jump_scale w_ij [m^2/A].
+
+    Examples
+    --------
+    A major loop from the demagnetized state: on the way down, the relays that
+    switched keep M at H = 0 (the remanence), and the strain follows M^2.
+
+    >>> import numpy as np
+    >>> from hystctl import TERFENOL_D, HomogenizedEnergyModel, QuadratureSettings
+    >>> model = HomogenizedEnergyModel(TERFENOL_D, QuadratureSettings(16, 16))
+    >>> field = 8e4 * np.sin(np.linspace(0.0, 2.5 * np.pi, 201))  # [A/m], from H = 0
+    >>> M = model.magnetization(field)  # [A/m]
+    >>> print(f"peak {M[40] / 1e3:.0f} kA/m, remanence {M[80] / 1e3:.0f} kA/m")
+    peak 494 kA/m, remanence 97 kA/m
+    >>> print(f"strain at the peak {model.strain(M[40]):.2g}")
+    strain at the peak 0.0011
     """
 
     name = "hem"

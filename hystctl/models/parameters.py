@@ -60,6 +60,17 @@ class HEMParameters:
         Relay state :math:`\\xi` before the first input: ``"demagnetized"``
         (AC-demagnetized, relays oriented along the sign of their interaction
         field), ``"positive"`` or ``"negative"`` [-].
+
+    Examples
+    --------
+    >>> from hystctl import HEMParameters
+    >>> soft = HEMParameters(coercive_field_mean=150.0)  # the rest as Section 2.1
+    >>> soft.coercive_field_mean, soft.reciprocal_slope
+    (150.0, 14.0)
+    >>> HEMParameters(coercive_density="cauchy")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    hystctl.errors.ConfigError: HEMParameters.coercive_density = 'cauchy'; use one of normal, ...
     """
 
     coercive_field_mean: float = 300.0
@@ -130,6 +141,13 @@ class QuadratureSettings:
     truncation : float
         Half-width of each truncated domain in standard deviations of its
         density (for (9) and (11) the standard deviation is sqrt(b/2)) [1].
+
+    Examples
+    --------
+    >>> from hystctl import QuadratureSettings
+    >>> quick = QuadratureSettings(coercive_points=16, interaction_points=16)
+    >>> quick.points_per_panel, quick.truncation
+    (8, 4.0)
     """
 
     coercive_points: int = 32
@@ -185,7 +203,34 @@ PAPER_SYMBOLS: dict[str, str] = {
 
 
 def parameter_set(name: str) -> HEMParameters:
-    """Return a named parameter set, e.g. ``parameter_set("terfenol-d")``."""
+    """Return a named parameter set, e.g. ``parameter_set("terfenol-d")``.
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`PARAMETER_SETS`, in any case [-].
+
+    Returns
+    -------
+    HEMParameters
+        The set, as its citation in :data:`PARAMETER_SETS` gives it [SI].
+
+    Raises
+    ------
+    ConfigError
+        For an unknown name, listing the known ones.
+
+    Examples
+    --------
+    >>> from hystctl import parameter_set
+    >>> params = parameter_set("Terfenol-D")  # Section 2.1
+    >>> params.coercive_field_mean, params.remanence
+    (300.0, 37000.0)
+    >>> parameter_set("galfenol")
+    Traceback (most recent call last):
+    ...
+    hystctl.errors.ConfigError: unknown parameter set 'galfenol'; known sets: terfenol-d
+    """
     try:
         return PARAMETER_SETS[name.lower()][0]
     except KeyError:
