@@ -38,7 +38,7 @@ NUMERICS = {
     "hystctl.cli.synth": ("run_synth",),
     "hystctl.cli.simulate": ("run_checked_simulation", "obtain_controller"),
     "hystctl.cli.study": ("obtain_controller", "_speed_controllers"),
-    "hystctl.cli.diagnose": ("run_diagnose", "dataset"),
+    "hystctl.cli.diagnose": ("run_diagnose", "synthetic_dataset"),
     "hystctl.cli.report": ("build_report",),
 }
 

@@ -11,7 +11,7 @@ from hystctl.cli.app import OLD_CONFIG_HELP, app, config_argument, deferred, emi
 from hystctl.errors import ConfigError
 from hystctl.io.files import check_output_folder, staged
 
-dataset = deferred("hystctl.diagnosis.sweep", "dataset")
+synthetic_dataset = deferred("hystctl.experiments.diagnose", "synthetic_dataset")
 run_diagnose = deferred("hystctl.experiments.diagnose", "run_diagnose")
 markdown_summary = deferred("hystctl.experiments.diagnose", "markdown_summary")
 plot_diagnosis = deferred("hystctl.figures.diagnosis", "plot_diagnosis")
@@ -120,7 +120,7 @@ def diagnose_synth(
     changes = {k: v for k, v in (("effect", effect), ("seed", seed), ("noise", noise))
                if v is not None}
     spec = replace(spec, **changes)
-    ds = dataset(generator, spec)  # a generator not in sweep.GENERATORS: one line
+    ds = synthetic_dataset(spec, generator)  # a generator not in sweep.GENERATORS: one line
     paths = [str(write_experiment(out / f"{e.name}.csv", e)) for e in ds.experiments]
     summary = {"effect": ds.effect, "strength": ds.strength, "files": paths, "seed": spec.seed,
                "generator": generator}

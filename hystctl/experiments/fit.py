@@ -116,6 +116,13 @@ class FitConfig:
     validate : tuple of str
         Validation data files or folders [-].
     fit : FitSettings
+
+    Examples
+    --------
+    >>> from hystctl import FitConfig
+    >>> config = FitConfig()  # configs/fit.yaml: synthetic data, 64 x 64 relays
+    >>> config.data, config.synthetic.amplitudes, config.quadrature.coercive_points
+    ((), (80000.0, 30000.0), 64)
     """
 
     model: HEMParameters = TERFENOL_D
@@ -261,6 +268,24 @@ def synthetic_experiments(config: FitConfig) -> list[Experiment]:
     Hc - He have a standard deviation sqrt(b/2 + b_bar/2) ~ 2.1e4 A/m, so 8e4 is
     ~3.8 of them: high drive), 3e4 A/m (~1.4) is a moderate drive whose loop
     switches only part of the relays, as in Figure 6.
+
+    Parameters
+    ----------
+    config : FitConfig
+        ``config.synthetic`` the drives and the noise, ``config.model`` and
+        ``config.quadrature`` the model (14) that generates them.
+
+    Returns
+    -------
+    list of Experiment
+        One per amplitude, the first the high drive, with M and strain.
+
+    Examples
+    --------
+    >>> from hystctl import FitConfig, synthetic_experiments
+    >>> high, moderate = synthetic_experiments(FitConfig())  # what `hystctl fit` fits
+    >>> high.name, len(high), moderate.metadata["amplitude_A_per_m"]
+    ('synthetic_high_80000', 1500, '30000')
     """
     s = config.synthetic
     rng = np.random.default_rng(s.seed)
@@ -301,12 +326,50 @@ def run_fit(
 
     The fit and its intervals are :func:`hystctl.fitting.procedure.fit_hem` (the
     procedure is stated there and, step by step, in the result's notes); this
-    function adds the model curves and the RMSE of both data sets.
+    function adds the model curves and the RMSE of both data sets.  It is what
+    ``hystctl fit`` computes between reading the data and writing the result.
+
+    Parameters
+    ----------
+    config : FitConfig
+        The reference parameters, the quadrature and the fit settings.
+    fit_experiments : list of Experiment
+        The data fitted (:func:`synthetic_experiments`, or measured files read by
+        :func:`hystctl.io.data.read_dataset`).
+    validate_experiments : list of Experiment, optional
+        Data predicted with the fitted model, not fitted.
+    truth : dict, optional
+        The generating parameters by paper symbol, for synthetic data [SI].
+    seed : int, optional
+        The seed of the synthetic data, recorded in the result [-].
+
+    Returns
+    -------
+    FitRunResult
+        Parameters, intervals, identifiability, curves and RMSE.
 
     Raises
     ------
     FitError
         If a least-squares run does not converge (with its final cost).
+
+    Examples
+    --------
+    Fit the default config's synthetic high drive and predict its moderate drive; a
+    coarse quadrature and a short search keep it quick:
+
+    >>> from dataclasses import replace
+    >>> from hystctl import FitConfig, QuadratureSettings, run_fit, synthetic_experiments
+    >>> config = FitConfig(quadrature=QuadratureSettings(16, 16))
+    >>> config = replace(config, synthetic=replace(config.synthetic, samples_per_period=100),
+    ...                  fit=replace(config.fit, profile=(), search_points=4,
+    ...                              resolution_check=0))
+    >>> high, moderate = synthetic_experiments(config)
+    >>> result = run_fit(config, [high], [moderate])
+    >>> print(f"M_R = {result.symbols['M_R']:.2g} A/m (generated with 3.7e4)")
+    M_R = 3.7e+04 A/m (generated with 3.7e4)
+    >>> print(f"validation RMSE {result.validate_rmse['M'].percent:.1f} % of the range")
+    validation RMSE 0.5 % of the range
     """
     validate_experiments = list(validate_experiments or [])
     if not fit_experiments:

@@ -119,6 +119,13 @@ class InvertConfig:
         The target magnetization.
     inverse : InverseSettings
         Settings of the inverses.
+
+    Examples
+    --------
+    >>> from hystctl import InvertConfig
+    >>> config = InvertConfig()
+    >>> config.material, config.signal.amplitude, config.inverse.field_step  # [A/m]
+    ('terfenol-d', 400000.0, 2.0)
     """
 
     material: str = "terfenol-d"
@@ -252,7 +259,31 @@ def _run(inverse, target: np.ndarray, field0: float) -> tuple[np.ndarray, float]
 def run_invert(config: InvertConfig, material: HEMParameters | None = None) -> InvertResult:
     """Run the Figure 7 experiment: target -> inverse -> forward model (14) -> d.
 
-    ``material`` (e.g. a fitted model) replaces the named set ``config.material``.
+    What ``hystctl invert`` computes: both inverses (Algorithm 1 and the exact one)
+    of the target magnetization, each timed (best of :data:`TIMING_REPEATS` warm runs),
+    and the forward model driven by their fields.
+
+    Parameters
+    ----------
+    config : InvertConfig
+        The material, quadrature, target signal and inverse settings.
+    material : HEMParameters, optional
+        Replaces the named set ``config.material`` (e.g. a fitted model) [SI].
+
+    Returns
+    -------
+    InvertResult
+        Fields, magnetizations and errors d of both inverses; ``verdict`` against
+        Figure 7's 1 %.
+
+    Examples
+    --------
+    >>> from hystctl import InvertConfig, QuadratureSettings, run_invert
+    >>> result = run_invert(InvertConfig(quadrature=QuadratureSettings(64, 64)))
+    >>> result.verdict  # Algorithm 1 within Figure 7's 1 % of the target
+    'pass'
+    >>> bool(abs(result.exact.error).max() <= result.exact_error_bound)
+    True
     """
     params = parameter_set(config.material) if material is None else material
     model = HomogenizedEnergyModel(params, config.quadrature)

@@ -187,6 +187,17 @@ class SimulateConfig:
         Where the synthesized controllers are [-].
     checks : RunChecks
         The convergence check stored with each ``hystctl simulate`` result [-].
+
+    Examples
+    --------
+    >>> from dataclasses import replace
+    >>> from hystctl import SimulateConfig
+    >>> config = SimulateConfig()  # the values of configs/simulate.yaml
+    >>> config.loop.control_rate, config.quadrature.coercive_points
+    (20000.0, 64)
+    >>> exact = replace(config, loop=replace(config.loop, inverse="exact"))
+    >>> exact.loop.inverse, exact.loop.inverse_field_step
+    ('exact', 50.0)
     """
 
     reference: ReferenceTrajectory = field(default_factory=ReferenceTrajectory)
@@ -244,6 +255,24 @@ def run_simulation(
         or the nominal ``config.material``.
     initial_state : ndarray, optional
         Plant state (y [m], y' [m/s]) at t = 0; default at rest.
+
+    Returns
+    -------
+    ClosedLoopResult
+        The series r, y, e, u, H, M, d and the milling ``metrics``; without the
+        checks of :func:`run_checked_simulation`.
+
+    Examples
+    --------
+    Case ii with the paper's H2 design, everything from the defaults (those of
+    ``configs/simulate.yaml`` and ``configs/synth.yaml``):
+
+    >>> from hystctl import SimulateConfig, SynthConfig, run_simulation, run_synth
+    >>> controller = run_synth(SynthConfig(), "h2", "ii").synthesis.controller
+    >>> result = run_simulation(SimulateConfig(), "case-ii", controller)
+    >>> m = result.metrics
+    >>> print(f"milling peak {m.max_error_um:.1f} um, within 2 um: {m.meets_tolerance}")
+    milling peak 1.7 um, within 2 um: True
     """
     check_case(case)
     plant, nominal = _plant_and_inverse_model(config)
@@ -304,7 +333,40 @@ def run_checked_simulation(config: SimulateConfig, case: str, controller: Contro
     ``checks.ensemble`` is ``always``, or ``auto`` and the run is stable but not
     shown converged.  ``initial_state`` (plant (y, y') at t = 0, default at rest) is
     used by the run and its halved-step, no-tone and settled re-runs; the ensemble's
-    members have their own.
+    members have their own.  This is what ``hystctl simulate`` computes and stores.
+
+    Parameters
+    ----------
+    config : SimulateConfig
+        All settings, ``config.checks`` the checks.
+    case : str
+        ``case-i``, ``case-ii`` or ``case-iii``.
+    controller : Controller
+        K from :func:`hystctl.experiments.synth.run_synth` or
+        :func:`hystctl.io.controller.read_controller`.
+    initial_state : ndarray, optional
+        Plant state (y [m], y' [m/s]) at t = 0; default at rest.
+
+    Returns
+    -------
+    ClosedLoopResult
+        The run, with ``convergence``, ``diagnostics``, ``settled`` and ``ensemble``
+        filled in as the checks ran.
+
+    Examples
+    --------
+    Case ii and its halved-step check (the settled run left out to keep it short):
+
+    >>> from dataclasses import replace
+    >>> from hystctl import SimulateConfig, SynthConfig, run_checked_simulation, run_synth
+    >>> controller = run_synth(SynthConfig(), "h2", "ii").synthesis.controller
+    >>> config = SimulateConfig()
+    >>> config = replace(config, checks=replace(config.checks, settled=False))
+    >>> result = run_checked_simulation(config, "case-ii", controller)
+    >>> conv = result.convergence
+    >>> print(f"{conv.halved_step_rate:g} Hz: change {100 * conv.relative_change:.0f} %, "
+    ...       f"converged: {conv.converged}")
+    40000 Hz: change 1 %, converged: True
     """
     checks = config.checks
     x0 = initial_state

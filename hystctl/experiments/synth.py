@@ -118,6 +118,13 @@ class SynthConfig:
     repetitive : RepetitiveSettings
         The plug-in repetitive part added to that structure, and its check
         (:mod:`hystctl.control.repetitive`) [-].
+
+    Examples
+    --------
+    >>> from hystctl import SynthConfig
+    >>> config = SynthConfig()  # the values of configs/synth.yaml
+    >>> config.weights.sensor_tone.center, config.weights.error.gain  # [Hz], gamma_e
+    (60.0, 1800000.0)
     """
 
     transducer: TransducerParameters = field(default_factory=TransducerParameters)
@@ -276,6 +283,26 @@ def run_synth(config: SynthConfig, kind: str, case: str = "ii",
     checks but cannot be realized) then names the file too, as the loader does for
     field errors.
 
+    Parameters
+    ----------
+    config : SynthConfig
+        Transducer (21), weights, synthesis and analysis settings.
+    kind : str
+        ``"h2"`` (Theorem 1) or ``"hinf"`` (Theorem 2) [-].
+    case : str
+        The W_d designed for: ``"ii"`` (inversion error) or ``"iii"`` (uncompensated
+        hysteresis); case i runs the case ii design [-].
+    source : path, optional
+        The config's file, named in errors.
+    structure : str, optional
+        ``1dof``, ``feedforward`` or ``2dof``; None: ``config.controller.structure``.
+
+    Returns
+    -------
+    SynthResult
+        ``synthesis.controller`` is the :class:`~hystctl.control.controller.Controller`
+        K: e [m] -> u [A/m]; ``analysis`` its loop (S, margins, norms).
+
     Raises
     ------
     ConfigError
@@ -283,6 +310,19 @@ def run_synth(config: SynthConfig, kind: str, case: str = "ii",
     SynthesisError
         On a violated assumption, an infeasible gamma range, or a closed loop
         that fails verification (unstable, or ||T||_inf > gamma).
+
+    Examples
+    --------
+    The H2 controller of case ii from the defaults (those of ``configs/synth.yaml``),
+    as ``hystctl synth --h2 --case case-ii`` makes it:
+
+    >>> from hystctl import SynthConfig, run_synth
+    >>> result = run_synth(SynthConfig(), "h2", "ii")
+    >>> K = result.synthesis.controller  # K.system: a python-control StateSpace
+    >>> K.kind, K.system.nstates, result.analysis.stable
+    ('h2', 32, True)
+    >>> print(f"|S(1 Hz)| = {result.analysis.S_1hz:.2g}")
+    |S(1 Hz)| = 0.0073
     """
     structure = structure or config.controller.structure
     if structure not in STRUCTURES:
