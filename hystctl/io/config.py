@@ -146,7 +146,42 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
 
 
 def load_config(cls: type[T], path: str | Path | None) -> T:
-    """Build ``cls`` from the YAML file at ``path``; defaults when ``path`` is None."""
+    """Build ``cls`` from the YAML file at ``path``; defaults when ``path`` is None.
+
+    Parameters
+    ----------
+    cls : type
+        A command's config dataclass (:class:`~hystctl.experiments.simulate.SimulateConfig`,
+        ...): one YAML section per field, in SI units.
+    path : str, Path or None
+        The YAML file; keys it leaves out keep their defaults.
+
+    Returns
+    -------
+    cls
+        The config, checked against the bounds on work and memory.
+
+    Raises
+    ------
+    ConfigError
+        One line naming the file and the key: an unknown key, a wrong type, an
+        unphysical value, or more work or memory than the bounds allow.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> from hystctl import SimulateConfig, load_config
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "simulate.yaml"
+    >>> _ = path.write_text("loop: {inverse: exact}")
+    >>> config = load_config(SimulateConfig, path)
+    >>> config.loop.inverse, config.loop.control_rate  # the key given, a default
+    ('exact', 20000.0)
+    >>> _ = path.write_text("loop: {control_rat: 1000}")
+    >>> load_config(SimulateConfig, path)  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    hystctl.errors.ConfigError: ...simulate.yaml: unknown key 'loop.control_rat'; ...
+    """
     if path is None:
         return cls()
     config = from_mapping(cls, load_yaml(path), source=str(path))

@@ -114,10 +114,29 @@ def read_controller(path: str | Path, n_inputs: int = 1, n_outputs: int = 1) -> 
     n_inputs, n_outputs : int
         Expected sizes (1 and 1: e [m] in, u [A/m] out); a mismatch raises.
 
+    Returns
+    -------
+    Controller
+        K with its kind, gamma, structure and any feedforward or repetitive part.
+
     Raises
     ------
     DataFormatError
         One line naming the file and what is missing or mis-sized.
+
+    Examples
+    --------
+    The controller a synth result holds, as it was synthesized:
+
+    >>> import pathlib, tempfile
+    >>> import numpy as np
+    >>> from hystctl import SynthConfig, read_controller, run_synth
+    >>> from hystctl.io.results import synth as synth_result
+    >>> result = run_synth(SynthConfig(), "h2", "ii")
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "synth-h2-ii.h5"
+    >>> K = read_controller(synth_result.write(path, result, SynthConfig()))
+    >>> K.kind, bool(np.array_equal(K.system.A, result.synthesis.controller.system.A))
+    ('h2', True)
     """
     path = Path(path)
     with open_hdf5(path, "give a result written by 'hystctl synth'") as f:

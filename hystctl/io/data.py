@@ -283,6 +283,18 @@ def read_experiment(path: str | Path) -> Experiment:
     ------
     DataFormatError
         On any rule of the format, naming the file and the line.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> from hystctl import read_experiment
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "ramp.csv"
+    >>> lines = ["# hystctl-data: 1", "# material: ferrite", "t,H,M"]
+    >>> lines += [f"{k / 10},{20.0 * k},{5e3 * k}" for k in range(12)]  # t [s], H, M [A/m]
+    >>> _ = path.write_text("\\n".join(lines) + "\\n")
+    >>> ramp = read_experiment(path)
+    >>> ramp.name, ramp.material, len(ramp), float(ramp.magnetization[-1])
+    ('ramp', 'ferrite', 12, 55000.0)
     """
     path = Path(path)
     limit = min(MAX_DATA_BYTES, file_limit())
@@ -693,11 +705,32 @@ def read_dataset(paths: str | Path | Sequence[str | Path]) -> list[Experiment]:
         Files and/or folders, in the order given; each folder contributes its
         ``*.csv`` files in sorted order.
 
+    Returns
+    -------
+    list of Experiment
+        One per file, in that order.
+
     Raises
     ------
     DataFormatError
         If a path does not exist or is a symlink loop, a folder is empty or holds a
         broken link, a file is invalid, or the files name different materials.
+
+    Examples
+    --------
+    A folder of two loops, written in the data format and read back in name order:
+
+    >>> import pathlib, tempfile
+    >>> import numpy as np
+    >>> from hystctl import Experiment, read_dataset
+    >>> from hystctl.io.data import write_experiment
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> for name, amplitude in (("minor", 3e4), ("major", 1e5)):
+    ...     H = amplitude * np.sin(np.linspace(0.0, 2.0 * np.pi, 41))  # [A/m]
+    ...     _ = write_experiment(folder / f"{name}.csv",
+    ...                          Experiment(name, H, 4e5 * np.tanh(H / 3e4)))
+    >>> [(e.name, len(e)) for e in read_dataset(folder)]
+    [('major', 41), ('minor', 41)]
     """
     if isinstance(paths, (str, Path)):
         paths = [paths]

@@ -83,5 +83,29 @@ def write(path: str | Path, result: DiagnosisResult, config: Any) -> Path:
 
 
 def read(path: str | Path) -> dict[str, Any]:
-    """The tree of a diagnose result."""
+    """The tree of ``diagnose.h5`` in a ``hystctl diagnose`` output folder.
+
+    A file another command wrote is refused in one line (DataFormatError).
+
+    Returns
+    -------
+    dict
+        The cause, evidence, candidates, base and extended fits; the model it
+        accepted: :func:`hystctl.io.results.models.read_model`.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> from dataclasses import replace
+    >>> from hystctl import DiagnoseConfig, read_diagnosis, run_diagnose, synthetic_dataset
+    >>> from hystctl.io.results import diagnose as diagnose_result
+    >>> config = DiagnoseConfig()
+    >>> config = replace(config, diagnose=replace(config.diagnose, quadrature_points=16,
+    ...                                           causes=["sensor_offset"]))
+    >>> files = synthetic_dataset(replace(config.synthetic, effect="none", seed=2)).experiments
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "diagnose.h5"
+    >>> _ = diagnose_result.write(path, run_diagnose(files, config.diagnose), config)
+    >>> read_diagnosis(path)["@attrs"]["cause"]
+    'none'
+    """
     return read_tree(path, "diagnose")

@@ -90,7 +90,37 @@ def write(path: str | Path, result: FitRunResult, config: Any, seed: int | None)
 
 
 def read(path: str | Path) -> dict[str, Any]:
-    """The tree of a fit result (``parameters``, ``intervals``, ``profiles``, ...)."""
+    """The tree of a fit result (``parameters``, ``intervals``, ``profiles``, ...).
+
+    ``path`` is a file ``hystctl fit`` wrote; another is refused in one line
+    (DataFormatError).
+
+    Returns
+    -------
+    dict
+        Groups as dicts, datasets as arrays, attributes under ``"@attrs"``; the fitted
+        model itself: :func:`hystctl.io.results.models.read_model`.
+
+    Examples
+    --------
+    A quick fit written as ``hystctl fit`` writes it, and read back:
+
+    >>> import pathlib, tempfile
+    >>> from dataclasses import replace
+    >>> from hystctl import FitConfig, QuadratureSettings, read_fit, run_fit
+    >>> from hystctl import synthetic_experiments
+    >>> from hystctl.io.results import fit as fit_result
+    >>> config = FitConfig(quadrature=QuadratureSettings(16, 16))
+    >>> quick = replace(config.fit, profile=(), search_points=4, resolution_check=0)
+    >>> config = replace(config, fit=quick,
+    ...                  synthetic=replace(config.synthetic, samples_per_period=100))
+    >>> data = synthetic_experiments(config)
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> path = fit_result.write(folder / "fit.h5", run_fit(config, data[:1]), config, None)
+    >>> tree = read_fit(path)
+    >>> tree["@attrs"]["command"], round(float(tree["model"]["@attrs"]["remanence"]), -3)
+    ('fit', 37000.0)
+    """
     return read_tree(path, "fit")
 
 

@@ -44,5 +44,27 @@ def write(path: str | Path, result: InvertResult, config: Any,
 
 
 def read(path: str | Path) -> dict[str, Any]:
-    """The tree of an invert result."""
+    """The tree of the ``hystctl invert`` result at ``path``.
+
+    A file another command wrote is refused in one line (DataFormatError).
+
+    Returns
+    -------
+    dict
+        ``time``, ``target_magnetization`` and one group per inverse (``algorithm1``,
+        ``exact``: ``field``, ``magnetization``, ``error``), the summary under
+        ``"@attrs"``.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> from hystctl import InvertConfig, read_invert, run_invert
+    >>> from hystctl.io.results import invert as invert_result
+    >>> result = run_invert(InvertConfig())  # written as `hystctl invert` writes it:
+    >>> path = invert_result.write(pathlib.Path(tempfile.mkdtemp()) / "invert.h5", result,
+    ...                            InvertConfig())
+    >>> tree = read_invert(path)
+    >>> tree["@attrs"]["samples"], tree["exact"]["error"].shape
+    (2001, (2001,))
+    """
     return read_tree(path, "invert")

@@ -127,6 +127,35 @@ def read_model(reference: str | Path, command: str, drop_sensor: bool = False) -
     ``drop_sensor`` keeps a diagnosis whose cause includes a sensor delay or offset and
     drops those parts (they describe the B-H measurement, which the closed loop does
     not have), recording them in ``dropped``; otherwise they are refused.
+
+    Parameters
+    ----------
+    reference : str or Path
+        A named set (``terfenol-d``), a ``hystctl fit`` result, or a ``hystctl
+        diagnose`` result (``PATH``: the accepted model, ``PATH#base``: its base fit).
+    command : str
+        The command that will use it (``simulate``, ``invert``, ``study``): what it
+        can use is checked [-].
+    drop_sensor : bool
+        See above [-].
+
+    Returns
+    -------
+    LoadedModel
+        ``params`` (and ``dynamic_loss``) to put in a config's ``material``, and the
+        provenance a result records.
+
+    Examples
+    --------
+    What ``--model terfenol-d`` reads; a fit or diagnose result is read the same way:
+
+    >>> from dataclasses import replace
+    >>> from hystctl import SimulateConfig, read_model
+    >>> model = read_model("terfenol-d", "simulate")
+    >>> model.kind, model.params.coercive_field_mean
+    ('named', 300.0)
+    >>> config = replace(SimulateConfig(), material=model.params,
+    ...                  dynamic_loss=model.dynamic_loss)  # as simulate --model does
     """
     path, part = split_reference(reference)
     if part is None and not path.exists() and str(path).lower() in PARAMETER_SETS:

@@ -168,6 +168,37 @@ def read(path: str | Path) -> dict[str, Any]:
     The file is read under the reader policy of :func:`hystctl.io.hdf5.read_result`,
     and its layout checked: a file that is not a ``hystctl simulate`` result raises
     one :class:`~hystctl.errors.DataFormatError` line naming it.
+
+    Parameters
+    ----------
+    path : str or Path
+        A file ``hystctl simulate`` wrote.
+
+    Returns
+    -------
+    dict
+        ``attrs`` (case, controller, provenance), ``metrics``, ``series`` (``t``, ``r``,
+        ``y``, ``e``, ``u``, ``H``, ``M``, ``d`` ...), the checks (``convergence``,
+        ``diagnostics``, ``settled``, ``ensemble``), ``config`` and ``warnings``.  The
+        same as a :class:`~hystctl.simulation.closed_loop.ClosedLoopResult`:
+        :func:`read_closed_loop_result`.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> from hystctl import SimulateConfig, SynthConfig, read_simulation, run_simulation
+    >>> from hystctl import run_synth
+    >>> from hystctl.io.results import simulate as simulate_result
+    >>> K = run_synth(SynthConfig(), "h2", "ii").synthesis.controller
+    >>> config = SimulateConfig()
+    >>> result = run_simulation(config, "case-ii", K)
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "sim-case-ii-h2.h5"
+    >>> _ = simulate_result.write(path, result, K, "h2", "synthesized here", config)
+    >>> data = read_simulation(path)
+    >>> data["attrs"]["case"], data["metrics"]["max_error_um"] == result.metrics.max_error_um
+    ('case-ii', True)
+    >>> data["series"]["e"].shape  # 4 s at 20 kHz
+    (80001,)
     """
     tree = read_result(path)
     try:
@@ -229,7 +260,35 @@ def _fields(cls: type, attrs: dict[str, Any] | None, path: Any, group: str,
 
 
 def read_closed_loop_result(path: str | Path) -> ClosedLoopResult:
-    """Read a ``hystctl simulate`` file back into the :class:`ClosedLoopResult` it stored."""
+    """Read a ``hystctl simulate`` file back into the :class:`ClosedLoopResult` it stored.
+
+    ``path`` is the file; one that is not a simulate result is refused in one line.
+
+    Returns
+    -------
+    ClosedLoopResult
+        The series, metrics and checks the run stored (a learning transient is in
+        :func:`read`'s ``learning``).
+
+    Examples
+    --------
+    A PI controller's case i run, written and read back as the same data:
+
+    >>> import math, pathlib, tempfile
+    >>> import numpy as np
+    >>> from hystctl import Controller, SimulateConfig, read_closed_loop_result
+    >>> from hystctl import run_simulation
+    >>> from hystctl.io.results import simulate as simulate_result
+    >>> ki = 3e12
+    >>> pi = Controller.from_matrices(A=[[0.0]], B=[[1.0]], C=[[ki]],
+    ...                               D=[[ki / (2.0 * math.pi * 100.0)]], kind="h2", gamma=1.0)
+    >>> config = SimulateConfig()
+    >>> run = run_simulation(config, "case-i", pi)
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "sim-case-i-pi.h5"
+    >>> back = read_closed_loop_result(simulate_result.write(path, run, pi, "h2", "PI", config))
+    >>> back.case, back.metrics == run.metrics, bool(np.array_equal(back.M, run.M))
+    ('case-i', True, True)
+    """
     from hystctl.simulation.closed_loop import ErrorDiagnostics, MillingMetrics
 
     data = read(path)

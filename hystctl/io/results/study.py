@@ -41,7 +41,36 @@ def write(path: str | Path, name: str, rows: list[dict[str, Any]], summary: dict
 
 
 def read(path: str | Path) -> dict[str, Any]:
-    """``{"rows": [...], "summary": {...}}`` of a study result; one line if it is not one."""
+    """``{"rows": [...], "summary": {...}}`` of a study result; one line if it is not one.
+
+    Parameters
+    ----------
+    path : str or Path
+        A file ``hystctl study NAME`` wrote.
+
+    Returns
+    -------
+    dict
+        ``rows``: one dict per run of the study (its varied values and peaks);
+        ``summary``: the study's summary and provenance.
+
+    Raises
+    ------
+    DataFormatError
+        One line naming the file if it is not a study result or its table is malformed.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> from hystctl import SimulateConfig, read_study
+    >>> from hystctl.io.results import study as study_result
+    >>> rows = [{"bias_field": 0.0, "max_error_um": 1.7}, {"bias_field": 1e4, "max_error_um": 1.9}]
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "study-bias.h5"
+    >>> _ = study_result.write(path, "bias", rows, {"runs": 2}, {}, SimulateConfig(), None)
+    >>> study = read_study(path)
+    >>> study["rows"][1], study["summary"]["study"]
+    ({'bias_field': 10000.0, 'max_error_um': 1.9}, 'bias')
+    """
     tree = read_tree(path, "study")
     if "rows" not in tree or not isinstance(tree["rows"], dict):
         raise DataFormatError(f"{path}: no group 'rows'; not a hystctl study result")

@@ -62,5 +62,25 @@ def read(path: str | Path) -> dict[str, Any]:
 
     Its controller, as python-control's ``StateSpace`` with kind and gamma:
     :func:`hystctl.io.controller.read_controller`.
+
+    A file another command wrote is refused in one line (DataFormatError).
+
+    Returns
+    -------
+    dict
+        ``controller``, ``plant``, ``frequency_response``, ``assumptions``, ...;
+        ``kind``, ``case`` and ``gamma`` under ``"@attrs"``.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> from hystctl import SynthConfig, read_synth, run_synth
+    >>> from hystctl.io.results import synth as synth_result
+    >>> config = SynthConfig()
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "synth-hinf-ii.h5"
+    >>> _ = synth_result.write(path, run_synth(config, "hinf", "ii"), config)
+    >>> attrs = read_synth(path)["@attrs"]
+    >>> attrs["kind"], attrs["case"], bool(attrs["gamma"] > 0)
+    ('hinf', 'ii', True)
     """
     return read_tree(path, "synth")
