@@ -106,7 +106,7 @@ def measured_validation():
 
 
 @pytest.mark.parametrize("name, inside", [
-    # measured 2026-12-17 (docs/real-data-building-blocks.md): nonparametric held-out
+    # measured 2026-12-17 (CHANGELOG.md, real-data building blocks): nonparametric held-out
     # 2.52 / 1.31 % (ferrite loops 2, 3) and 1.90 % (steel loop 2); parametric 5.27 / 2.93 %
     # and 7.12 %.  3 % is issue 10's target itself; the nonparametric error is at
     # least 2.0x below the parametric on every inside loop, so 1.5x leaves room for

@@ -433,7 +433,7 @@ def sensitivity_rows(config: SynthConfig | None = None, case: str = "ii",
 
 
 def sensitivity_markdown(rows: list[dict]) -> str:
-    """The docs/weights.md table from :func:`sensitivity_rows`."""
+    """The sensitivity table (docs/weights.md prints it) from :func:`sensitivity_rows`."""
     head = ("| choice | value | H2 \\|S\\|(1 Hz) | H2 \\|S\\|(60 Hz) | H2 \\|\\|T\\|\\|_2 "
             "| H2 PM deg | H2 max\\|S\\| dB "
             "| Hinf gamma | Hinf \\|S\\|(1 Hz) | Hinf \\|S\\|(60 Hz) | Hinf \\|\\|T\\|\\|_inf "
