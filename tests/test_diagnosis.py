@@ -207,7 +207,8 @@ def test_misfit_regime_refits_every_testable_cause_and_needs_a_material_gain(
     assert r.cause == "none"
     testable = [c for c in r.candidates if c.status not in ("untestable", "not tested")]
     assert testable and all(c.status in ("rejected", "failed") for c in testable)
-    assert any("misfit-dominated" in c.reason for c in testable if c.status == "rejected")
+    # the decision rule, not the regime, rejects them: none clears over every file
+    assert all(not c.judgement.cleared for c in testable if c.judgement is not None)
     with pytest.raises(ConfigError, match="misfit_rho"):
         DiagnosisSettings(misfit_rho=0.99)
     with pytest.raises(ConfigError, match="misfit_ratio"):

@@ -132,8 +132,9 @@ def rank(candidates: Sequence[Candidate], np_rows: Sequence[Candidate],
          dens: Candidate | None = None) -> Candidate | None:
     """Stage 5, the first step of the forward selection: the primary cause, or None.
 
-    Among the rows that clear the rule (accepted), the one with the largest held-out gain
-    against the parametric base (:func:`gain_vs_base`): single causes first (a pair is
+    Among the rows that clear the rule (accepted), the one with the largest credible
+    held-out gain against the parametric base (:func:`credible_gain`, the rule's
+    evidence-adjusted lower quantile): single causes first (a pair is
     the second step, :func:`pair_step`); a row on a relay density counts with the
     density's own gain composed in.  Ties go to fewer extra parameters, then to the
     catalogue's order.
@@ -145,8 +146,23 @@ def rank(candidates: Sequence[Candidate], np_rows: Sequence[Candidate],
     if not pool:
         return None
     order = {id(c): k for k, c in enumerate(pool)}
-    return max(pool, key=lambda c: (round(gain_vs_base(c, dens), 12), -c.k_extra,
+    return max(pool, key=lambda c: (round(credible_gain(c, dens), 12), -c.k_extra,
                                     -order[id(c)]))
+
+
+def credible_gain(c: Candidate, dens: Candidate | None) -> float:
+    """The gain a row can claim against the parametric base at the rule's confidence: its
+    bootstrap quantile at the evidence-adjusted tail (:attr:`Judgement.bound`), composed
+    with the density's gain for a row on a density [1].  Contrary evidence (the lag test
+    preferring the other of a delay and a dynamic loss, a fingerprint left standing)
+    lowers it, supporting evidence raises it: the evidence decides between candidates as
+    it decides each one."""
+    if c.judgement is None:
+        return -math.inf
+    b = c.judgement.bound
+    if c.static_base == "parametric" or dens is None or dens.judgement is None:
+        return b
+    return 1.0 - (1.0 - b) * (1.0 - dens.judgement.gain)
 
 
 def pair_step(best: Candidate, candidates: Sequence[Candidate], setup: Setup
