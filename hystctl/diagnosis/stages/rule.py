@@ -33,8 +33,9 @@ was fitted to: every file is held out in turn (:mod:`~.stages.folds`).
    loop and worsens the other six files fails here (measured: +11.8 % with it, +0.3 %
    without); creep seen in two dwells, or a loss at two drive frequencies, does not.
 5. Forward selection (:mod:`~.stages.decide`): the primary cause is the one of largest
-   ``G`` among those that clear against the base; a further cause is added while its
-   model clears against the model so far.
+   credible gain (the quantile of 3, the evidence-adjusted lower bound) among those that
+   clear against the base; a further cause is added while its model clears against the
+   model so far.
 6. ``none``: no candidate clears.
 
 No constant here is per cause.
