@@ -98,8 +98,3 @@ def model_free_support(cause: str, ev) -> tuple[str, ...]:
     cause (:attr:`~hystctl.diagnosis.evidence.EvidenceSummary.hinted`) [-]."""
     return ("model-free evidence",) if ev is not None and any(
         p in ev.hinted for p in parts(cause)) else ()
-
-
-def single(cause: str) -> bool:
-    """One cause, not a pair [-]."""
-    return len(parts(cause)) == 1
