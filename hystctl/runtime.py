@@ -28,6 +28,51 @@ THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"
 
 _pinned: int | None = None
 
+MAX_EVALUATION_THREADS = 8
+"""Most threads :func:`evaluation_threads` gives by default [-]."""
+
+_evaluations: int | None = None
+
+
+def evaluation_threads() -> int:
+    """Threads that evaluate independent model runs at once (a finite-difference
+    Jacobian's columns) [-].
+
+    The runs are independent and each is computed by one thread from the same inputs,
+    so the results are the same, digit for digit, for any count; only the wall time
+    changes.  The cores this process may use (at most :data:`MAX_EVALUATION_THREADS`),
+    or the count of an enclosing :func:`evaluations_limited` (1 in every worker of a
+    batch or sweep, whose processes already fill the cores).
+    """
+    if _evaluations is not None:
+        return _evaluations
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    return max(1, min(cores, MAX_EVALUATION_THREADS))
+
+
+@contextlib.contextmanager
+def evaluations_limited(threads: int = 1) -> Iterator[int]:
+    """Evaluate model runs on at most ``threads`` threads inside the block
+    (:func:`evaluation_threads`).
+
+    Examples
+    --------
+    >>> from hystctl.runtime import evaluation_threads, evaluations_limited
+    >>> with evaluations_limited(1):
+    ...     evaluation_threads()
+    1
+    """
+    global _evaluations
+    previous = _evaluations
+    _evaluations = max(1, int(threads))
+    try:
+        yield _evaluations
+    finally:
+        _evaluations = previous
+
 
 def requested_threads(value: str | int | None = None) -> int:
     """The thread count from ``value``, else ``HYSTCTL_THREADS``, else 1.

@@ -221,3 +221,29 @@ def test_positive_interval_rule(value: float, half: float, refused: bool) -> Non
     assert (why is not None) == refused
     if refused:
         assert "reaching below zero" in why and f"{half:.3g}" in why
+
+
+def test_a_fit_is_the_same_digit_for_digit_on_one_thread_and_on_four() -> None:
+    # The Jacobian's columns (and the covariance's central differences) are independent
+    # model runs evaluated on hystctl.runtime.evaluation_threads threads; each run is
+    # computed by one thread from the same inputs, so the fit must not change in any
+    # digit with the thread count (exact equality: there is no tolerance to give).
+    from hystctl.runtime import evaluation_threads, evaluations_limited
+
+    exp = _loop()
+    noisy = exp.with_(magnetization=exp.magnetization + 50.0 * np.sin(7.0 * exp.field / 8e4))
+    build = hem_parametrization(TERFENOL_D, Q16)
+    start = hem_combinations(TERFENOL_D)
+    pars = [FitParameter(k, 1.2 * start[k], 0.1 * start[k], 10.0 * start[k])
+            for k in ("Hc_bar", "b")]
+    fixed = {k: v for k, v in start.items() if k not in ("Hc_bar", "b")}
+    runs = []
+    for threads in (1, 4):
+        with evaluations_limited(threads):
+            assert evaluation_threads() == threads
+            runs.append(fit_model(build, pars, [noisy], fixed=fixed, use_strain=False,
+                                  lattice=None))
+    one, four = runs
+    assert one.values == four.values and one.nfev == four.nfev
+    np.testing.assert_array_equal(one.jacobian, four.jacobian)
+    np.testing.assert_array_equal(one.covariance, four.covariance)

@@ -82,6 +82,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -97,6 +98,7 @@ from hystctl.fitting.intervals import (
 )
 from hystctl.measurements import Experiment
 from hystctl.models.base import HysteresisModel
+from hystctl.runtime import evaluation_threads
 
 Build = Callable[[dict[str, float]], HysteresisModel]
 
@@ -406,6 +408,22 @@ class _Objective:
 
     def __call__(self, z: np.ndarray) -> np.ndarray:
         self.nfev += 1
+        return self.residual(z)
+
+    def at_all(self, points: Sequence[np.ndarray]) -> list[np.ndarray]:
+        """The residual vectors at every point of ``points``, evaluated on
+        :func:`~hystctl.runtime.evaluation_threads` threads (the points are independent
+        and each is computed as :meth:`residual` computes it alone, so the result does
+        not depend on the thread count)."""
+        threads = min(evaluation_threads(), len(points))
+        self.nfev += len(points)
+        if threads <= 1:
+            return [self.residual(z) for z in points]
+        with ThreadPoolExecutor(threads) as pool:
+            return list(pool.map(self.residual, points))
+
+    def residual(self, z: np.ndarray) -> np.ndarray:
+        """The scaled residual vector at ``z`` (not counted)."""
         parts = []
         for e, (m, strain) in zip(self.experiments, self.curves(z), strict=True):
             parts.append((m - e.magnetization) / self.m_range)
@@ -465,25 +483,31 @@ class _Shifted:
     def jacobian(self, u: np.ndarray) -> np.ndarray:
         z = self.snap(u)
         f0 = self._at(z)
-        cols = []
+        shifted, steps = [], []
         for k in range(z.size):
             h = self.step if z[k] + self.step <= self.upper[k] else -self.step
             zp = z.copy()
             zp[k] = np.clip(z[k] + h, self.lower[k], self.upper[k])
-            dz = zp[k] - z[k]
-            cols.append(np.zeros_like(f0) if dz == 0 else (self.objective(zp) - f0) / dz)
-        return np.column_stack(cols)
+            steps.append(zp[k] - z[k])
+            if steps[-1] != 0:
+                shifted.append(zp)
+        values = iter(self.objective.at_all(shifted))
+        return np.column_stack([np.zeros_like(f0) if dz == 0 else (next(values) - f0) / dz
+                                for dz in steps])
 
 
-def _central_jacobian(fun, z: np.ndarray, lower, upper, step: float) -> np.ndarray:
-    cols = []
+def _central_jacobian(objective: _Objective, z: np.ndarray, lower, upper,
+                      step: float) -> np.ndarray:
+    points = []
     for k in range(z.size):
         h = step  # z is ln p or p/|p0|: the same relative step for every parameter
         zp, zm = z.copy(), z.copy()
         zp[k] = min(z[k] + h, upper[k])
         zm[k] = max(z[k] - h, lower[k])
-        cols.append((fun(zp) - fun(zm)) / (zp[k] - zm[k]))
-    return np.column_stack(cols)
+        points += [zp, zm]
+    f = objective.at_all(points)
+    return np.column_stack([(f[2 * k] - f[2 * k + 1]) / (points[2 * k][k] - points[2 * k + 1][k])
+                            for k in range(z.size)])
 
 
 def _combination(names: Sequence[str], v: np.ndarray, log: Sequence[bool]) -> str:

@@ -77,7 +77,7 @@ __all__ = [
 # that state and the bracket would pass through every call of the hot loop.  Checked
 # against the quasi-static model at zero coefficients and against the step-by-step
 # path (tests/test_dynamic_loss.py).
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _sweep_kernel(field, dts, up, down, weights, orient, slope, offset, jump,  # noqa: C901, PLR0915
                   tau, g, h0):
     """Compiled relay sweep; ``orient`` is advanced in place.  Returns (M, h_last).

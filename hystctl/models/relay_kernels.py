@@ -44,7 +44,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def irreversible_sum(weights: np.ndarray, orientation: np.ndarray) -> float:
     """Exact (one-pass) S = sum w_ij Delta_ij of (14) [A^2/m^2]."""
     s = 0.0
@@ -53,7 +53,7 @@ def irreversible_sum(weights: np.ndarray, orientation: np.ndarray) -> float:
     return s
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _first_greater(a: np.ndarray, x: float) -> int:
     """Index of the first element of sorted ``a`` greater than ``x`` (searchsorted right)."""
     lo = 0
@@ -67,7 +67,7 @@ def _first_greater(a: np.ndarray, x: float) -> int:
     return lo
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _first_not_less(a: np.ndarray, x: float) -> int:
     """Index of the first element of sorted ``a`` not less than ``x`` (searchsorted left).
 
@@ -76,7 +76,7 @@ def _first_not_less(a: np.ndarray, x: float) -> int:
     return _first_greater(a, np.nextafter(x, -np.inf))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _current_sum(weights: np.ndarray, orientation: np.ndarray, cache: np.ndarray) -> float:
     s = cache[0]
     if s != s:  # NaN: unknown, recompute
@@ -86,7 +86,7 @@ def _current_sum(weights: np.ndarray, orientation: np.ndarray, cache: np.ndarray
     return s
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _commit(
     weights: np.ndarray, orientation: np.ndarray, cache: np.ndarray, s: float, flips: int
 ) -> float:
@@ -100,7 +100,7 @@ def _commit(
     return s
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _rise(thresholds, perm, weights, orientation, k, field, s, commit):
     """Relays of sorted up thresholds k, k+1, ... <= ``field`` go up (8).
 
@@ -121,7 +121,7 @@ def _rise(thresholds, perm, weights, orientation, k, field, s, commit):
     return s, flips, k
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _fall(thresholds, perm, weights, orientation, k, field, s, commit):
     """Relays of sorted down thresholds k, k-1, ... >= ``field`` go down (8).
 
@@ -140,7 +140,7 @@ def _fall(thresholds, perm, weights, orientation, k, field, s, commit):
     return s, flips, k
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def advance(
     thresholds: np.ndarray,
     perm: np.ndarray,
@@ -164,7 +164,7 @@ def advance(
     return _commit(weights, orientation, cache, s, flips)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def trajectory(
     thresholds: np.ndarray,
     perm: np.ndarray,
@@ -187,7 +187,7 @@ def trajectory(
         h_prev = h
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def algorithm1_step(
     thresholds: np.ndarray,
     perm: np.ndarray,
@@ -248,7 +248,7 @@ def algorithm1_step(
     return h_new, slope * h_new + offset + jump_scale * s_new, n, abs(m_tmp - m_last)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def algorithm1_trajectory(
     thresholds: np.ndarray,
     perm: np.ndarray,
@@ -287,7 +287,7 @@ def algorithm1_trajectory(
     return total
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _full_sum_at(up_of, down_of, weights, orientation, field):
     """S of (14) at ``field`` summed over every relay from its state at the walk's start.
 
@@ -306,7 +306,7 @@ def _full_sum_at(up_of, down_of, weights, orientation, field):
     return s
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def algorithm1_full_sum_trajectory(
     thresholds: np.ndarray,
     perm: np.ndarray,
@@ -375,7 +375,7 @@ def algorithm1_full_sum_trajectory(
 # place; split into helpers, that state would pass through every call of the hot loop.
 # Checked by round trips through the forward model and against invert()
 # (tests/test_inverse.py).
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def exact_inverse_step(  # noqa: C901, PLR0915
     thresholds: np.ndarray,
     perm: np.ndarray,
@@ -478,7 +478,7 @@ def exact_inverse_step(  # noqa: C901, PLR0915
     return h, slope * h + offset + jump_scale * s, crossed
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def exact_inverse_trajectory(
     thresholds: np.ndarray,
     perm: np.ndarray,
@@ -515,7 +515,7 @@ def exact_inverse_trajectory(
 # root h is unique and lies between the previous effective field and H.
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def dynamic_segment_root(target, base, m_prev, slope, dt, a, tau, g):
     """Effective field h on one affine segment M = slope h + base of the sweep.
 
@@ -534,7 +534,7 @@ def dynamic_segment_root(target, base, m_prev, slope, dt, a, tau, g):
     return target - math.copysign(tau * u * u + g * u, rhs)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def dynamic_residual(h, target, offset, js, m_prev, slope, dt, a, tau, g):
     """h + D(dM/dt) - target at h on the segment M = slope h + offset + js: >= 0 where
     the root lies below h."""
@@ -544,14 +544,14 @@ def dynamic_residual(h, target, offset, js, m_prev, slope, dt, a, tau, g):
     return h + tau * x + math.copysign(g * math.sqrt(abs(x)), x) - target
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def dynamic_field(m_new: float, m_prev: float, dt: float, tau: float, g: float) -> float:
     """D(x) [A/m] of the step from ``m_prev`` to ``m_new`` [A/m] over ``dt`` [s]."""
     x = (m_new - m_prev) / dt
     return tau * x + math.copysign(g * math.sqrt(abs(x)), x)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def dynamic_advance(  # noqa: PLR0913
     thresholds: np.ndarray,
     perm: np.ndarray,
@@ -621,7 +621,7 @@ def dynamic_advance(  # noqa: PLR0913
     return h, slope * h + offset + jump_scale * s
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def cell_states(up, down, cell, share, orientation, fields, out):  # noqa: PLR0913
     """Relay orientations along ``fields``, summed into cells: ``out[k, cell[r]] +=
     share[r] * orientation_r(k)`` (the columns of a relay population with one weight per

@@ -108,7 +108,7 @@ moves by less than exp(-40) = 4e-18 of its distance to equilibrium, under the
 round-off of a fraction in [0, 1], so the exponentials are skipped [1]."""
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _relax(hc, he, weights, x, field, dt, eta, kt, tau):
     """Advance every population to ``field`` [A/m] over ``dt`` [s]; return sum w (2x - 1)."""
     s = 0.0
@@ -138,7 +138,7 @@ def _relax(hc, he, weights, x, field, dt, eta, kt, tau):
     return s
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _trajectory(hc, he, weights, x, fields, dts, eta, kt, tau, slope, offset, jump, out):
     for k in range(fields.size):
         s = _relax(hc, he, weights, x, fields[k], dts[k], eta, kt, tau)
@@ -312,7 +312,7 @@ class ThermalRelays(_Populations):
                 "offset": self.offset, "thermal": asdict(self.thermal)}
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def population_design(hc, he, cell, share, x, fields, dts, eta, kt, tau, out):
     """The columns of M that multiply each cell's weight, along a history [1].
 
