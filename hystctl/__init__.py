@@ -63,8 +63,8 @@ _API: dict[str, str] = {
     "DiagnosisSettings": "hystctl.diagnosis.engine",
     # measured data
     "Experiment": "hystctl.measurements",
-    "read_experiment": "hystctl.io.data",
-    "read_dataset": "hystctl.io.data",
+    "read_experiment": "hystctl.io.data.datafile",
+    "read_dataset": "hystctl.io.data.dataset",
     # one run of each experiment (what each command computes)
     "synthetic_experiments": "hystctl.experiments.fit",
     "run_fit": "hystctl.experiments.fit",

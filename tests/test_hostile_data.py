@@ -19,7 +19,6 @@ from pathlib import Path
 import pytest
 
 from hystctl.errors import DataFormatError
-from hystctl.io import data as data_module
 from hystctl.io.data import (
     MAX_DATA_BYTES,
     MAX_DATA_FILES,
@@ -31,6 +30,7 @@ from hystctl.io.data import (
     line_count,
     read_dataset,
 )
+from hystctl.io.data import datafile as data_module  # the parser (its rows are patched)
 from tests.test_hostile_input import _csv, empty, one_line_exit_2
 
 REPO = Path(__file__).resolve().parents[1]
