@@ -50,7 +50,7 @@ from hystctl.errors import ConfigError
 from hystctl.models.base import HysteresisModel, time_steps
 from hystctl.models.hem import HomogenizedEnergyModel, RelayState
 from hystctl.models.parameters import HEMParameters, QuadratureSettings
-from hystctl.models.relay_kernels import (
+from hystctl.models.relay_kernels.dynamic import (
     dynamic_advance,
     dynamic_residual,
     dynamic_segment_root,
