@@ -157,3 +157,27 @@ def _row_verdict(r: dict[str, Any]) -> str:
 def _row_peak(r: dict[str, Any]) -> float:
     """A study row's peak for a summary line: the ensemble median where one ran."""
     return r.get("ensemble_max_median_um") if _has_ensemble(r) else r.get("max_error_um")
+
+
+def _finite(value: Any) -> bool:
+    """Whether a stored value is a finite number (None where it was not stored)."""
+    return value is not None and math.isfinite(value)
+
+
+def _figure(study: dict[str, Any], alt: str) -> str:
+    """The markdown image of a study's first figure ('' where it has none)."""
+    return f"![{alt}]({study['figures'][0]})" if study.get("figures") else ""
+
+
+def _if_ensemble(rows: list[dict[str, Any]], note: str) -> str:
+    """``note`` where any of the study rows quotes an ensemble, else ''."""
+    return note if any(_has_ensemble(r) for r in rows) else ""
+
+
+def _row_settled_pass(r: dict[str, Any]) -> str:
+    """The settled pass / fail cell of a study row ('-' where the settled run was not made)."""
+    if _row_settled(r) == "-":
+        return "-"
+    if not _flag(r.get("settled")):
+        return "- (not settled)"
+    return "PASS" if _flag(r.get("settled_meets_tolerance")) else "FAIL"

@@ -11,13 +11,13 @@ from hystctl.experiments.report.cells import (
     _ensemble_cell,
     _f,
     _fig,
-    _flag,
-    _has_ensemble,
+    _finite,
+    _if_ensemble,
     _pass_cell,
     _row_cells,
     _row_convergence,
     _row_peak,
-    _row_settled,
+    _row_settled_pass,
     _settled_cell,
     _settled_pass_cell,
     _unstable,
@@ -53,6 +53,12 @@ def _section4_rows(sims: dict[tuple[str, str], dict[str, Any]],
             note = _sim_note(case, kind, sim, verdict, studies)
             if note:
                 notes.append(note)
+    return lines + _supplementary_rows(sims) + _speed_rows(studies.get("milling-50hz")), notes
+
+
+def _supplementary_rows(sims: dict[tuple[str, str], dict[str, Any]]) -> list[str]:
+    """The rows of case iii driven by the case ii design, where they ran."""
+    lines = []
     for kind in KINDS:
         extra = sims.get(("case-iii", f"{kind}-ii-design"))
         if extra and extra.get("metrics"):
@@ -61,7 +67,12 @@ def _section4_rows(sims: dict[tuple[str, str], dict[str, Any]],
                                     extra.get("verdict"))
             lines.append(_sim_row("case-iii, case ii design (supplementary)", kind, "ii", extra,
                                   PAPER_RESULTS[("case-iii", kind)][0], verdict))
-    speed = studies.get("milling-50hz")
+    return lines
+
+
+def _speed_rows(speed: dict[str, Any] | None) -> list[str]:
+    """The rows of the 3000 rpm study (``study milling-50hz``), one per run."""
+    lines = []
     for r in (speed or {}).get("rows", []):
         label = f"{r['case']} @ {speed['summary'].get('stroke_frequency_hz', 50):g} Hz"
         design = f"{'iii' if r['case'] == 'case-iii' else 'ii'}, {r['variant']}"
@@ -71,13 +82,10 @@ def _section4_rows(sims: dict[tuple[str, str], dict[str, Any]],
             continue
         fig = f"study-milling-50hz-{r['variant']}-{r['case']}-{r['controller']}.png"
         conv = _row_convergence(r)
-        settled_pass = ("-" if _row_settled(r) == "-" else "- (not settled)"
-                        if not _flag(r.get("settled")) else
-                        "PASS" if _flag(r.get("settled_meets_tolerance")) else "FAIL")
         lines.append(f"| {label} | {r['controller']} | {design} | {_row_cells(r)} | "
                      f"{convergence_label(conv)} | (not in the paper) | {_pass_cell(r, conv)} "
-                     f"| {settled_pass} | - | [r, y, e]({fig}) |")
-    return lines, notes
+                     f"| {_row_settled_pass(r)} | - | [r, y, e]({fig}) |")
+    return lines
 
 
 def _sim_row(label: str, kind: str, design: str, sim: dict[str, Any], paper: str,
@@ -222,62 +230,91 @@ def _explain_error(error: str) -> str:
 
 def _diagnostics_parts(case: str, metrics: dict[str, Any], diag: dict[str, Any]) -> list[str]:
     """Where the error sits, from the run's stored diagnostics."""
-    parts = []
+    parts = [_quarters_part(case, diag), _spectrum_part(diag), _hold_part(diag),
+             _no_tone_part(metrics, diag)]
+    return [p for p in parts if p]
+
+
+def _quarters_part(case: str, diag: dict[str, Any]) -> str:
+    """The peak in the upper and the lower quarter of the stroke ('' where not stored)."""
     u, lo = diag.get("upper_quarter_max_error_um"), diag.get("lower_quarter_max_error_um")
-    if u is not None and lo is not None and math.isfinite(u) and math.isfinite(lo):
-        order = ""
-        if case == "case-iii":
-            order = (": larger at the apogee, as in the paper" if u > lo else
-                     ": larger in the lower quarter, the opposite of the paper's ordering")
-        parts.append(f"peak {_f(u)} um in the upper quarter of the stroke (apogee) and "
-                     f"{_f(lo)} um in the lower quarter (field back towards zero){order}")
+    if not (_finite(u) and _finite(lo)):
+        return ""
+    order = ""
+    if case == "case-iii":
+        order = (": larger at the apogee, as in the paper" if u > lo else
+                 ": larger in the lower quarter, the opposite of the paper's ordering")
+    return (f"peak {_f(u)} um in the upper quarter of the stroke (apogee) and "
+            f"{_f(lo)} um in the lower quarter (field back towards zero){order}")
+
+
+def _spectrum_part(diag: dict[str, Any]) -> str:
+    """The largest error line after the first period against the stroke and the tone."""
     f, a = diag.get("dominant_frequency_hz"), diag.get("dominant_amplitude_um")
     st, tn = diag.get("stroke_amplitude_um"), diag.get("tone_amplitude_um")
-    if f is not None and math.isfinite(f):
-        text = (f"after the first period the largest error line (the tone's left out) is "
-                f"{f:.1f} Hz at {_f(a)} um, against {_f(st)} um at the stroke frequency "
-                f"and {_f(tn)} um at the sensor tone")
-        if a is not None and st is not None and a > st and f > 3.0:
-            text += (", so the error is mostly an oscillation, not the stroke-synchronous "
-                     "phase delay the paper describes")
-        parts.append(text)
+    if not _finite(f):
+        return ""
+    text = (f"after the first period the largest error line (the tone's left out) is "
+            f"{f:.1f} Hz at {_f(a)} um, against {_f(st)} um at the stroke frequency "
+            f"and {_f(tn)} um at the sensor tone")
+    if a is not None and st is not None and a > st and f > 3.0:
+        text += (", so the error is mostly an oscillation, not the stroke-synchronous "
+                 "phase delay the paper describes")
+    return text
+
+
+def _hold_part(diag: dict[str, Any]) -> str:
+    """The largest error line in the hold ('' where not stored)."""
     fh, ah = diag.get("hold_dominant_frequency_hz"), diag.get("hold_dominant_amplitude_um")
-    if fh is not None and math.isfinite(fh):
-        parts.append(f"in the hold the largest line is {fh:.1f} Hz at {_f(ah)} um")
+    return f"in the hold the largest line is {fh:.1f} Hz at {_f(ah)} um" if _finite(fh) else ""
+
+
+def _no_tone_part(metrics: dict[str, Any], diag: dict[str, Any]) -> str:
+    """The same run's peak without the 60 Hz sensor tone ('' where not stored)."""
     nt = diag.get("no_tone_max_error_um")
-    if nt is not None and math.isfinite(nt):
-        tol = metrics.get("tolerance_um", 2.0)
-        parts.append(f"without the 60 Hz sensor tone the same run peaks at {_f(nt)} um ("
-                     + ("within" if nt <= tol else "still over") + f" {tol:g} um)")
-    return parts
+    if not _finite(nt):
+        return ""
+    tol = metrics.get("tolerance_um", 2.0)
+    return (f"without the 60 Hz sensor tone the same run peaks at {_f(nt)} um ("
+            + ("within" if nt <= tol else "still over") + f" {tol:g} um)")
 
 
 def _case_iii_parts(studies: dict[str, dict[str, Any]] | None, kind: str) -> list[str]:
     """How the case iii peak moves over the bias and scale-factor studies."""
-    parts = []
-    bias = (studies or {}).get("bias")
-    if bias:
-        peaks = [_row_peak(r) for r in bias["rows"] if r.get("case") == "case-iii"
-                 and "error" not in r and not _unstable(r)
-                 and math.isfinite(r.get("max_error_um", math.nan))]
-        if peaks:
-            parts.append(f"over the bias study's H_0 the case iii peak (ensemble median "
-                         "where not converged) spans "
-                         f"{_f(min(peaks))}-{_f(max(peaks))} um")
-    sf = (studies or {}).get("scale-factor")
-    if sf:
-        mine = [r for r in sf["rows"] if r.get("controller") == kind] or sf["rows"]
-        ok = [r for r in mine if "error" not in r and not _unstable(r)]
-        bad = sorted({f"x{r['factor']:g}" for r in mine if _unstable(r)})
-        if ok:
-            parts.append(f"with kappa x{min(r['factor'] for r in ok):g}-"
-                         f"x{max(r['factor'] for r in ok):g} (bias held) it spans "
-                         f"{_f(min(_row_peak(r) for r in ok))}-"
-                         f"{_f(max(_row_peak(r) for r in ok))} um"
-                         + (" (ensemble medians where not converged)"
-                            if any(_has_ensemble(r) for r in ok) else "")
-                         + (f", unstable at {', '.join(bad)}" if bad else ""))
-    return parts
+    studies = studies or {}
+    parts = [_bias_span(studies.get("bias")), _kappa_span(studies.get("scale-factor"), kind)]
+    return [p for p in parts if p]
+
+
+def _bias_span(bias: dict[str, Any] | None) -> str:
+    """The span of the case iii peak over the bias study's H_0 ('' where none ran)."""
+    if not bias:
+        return ""
+    peaks = [_row_peak(r) for r in bias["rows"] if r.get("case") == "case-iii"
+             and "error" not in r and not _unstable(r)
+             and math.isfinite(r.get("max_error_um", math.nan))]
+    if not peaks:
+        return ""
+    return (f"over the bias study's H_0 the case iii peak (ensemble median "
+            "where not converged) spans "
+            f"{_f(min(peaks))}-{_f(max(peaks))} um")
+
+
+def _kappa_span(study: dict[str, Any] | None, kind: str) -> str:
+    """The span of the case iii peak over the scale-factor study's kappa, from the rows
+    of controller ``kind`` (all rows where it has none); '' where no stable run."""
+    if not study:
+        return ""
+    mine = [r for r in study["rows"] if r.get("controller") == kind] or study["rows"]
+    ok = [r for r in mine if "error" not in r and not _unstable(r)]
+    bad = sorted({f"x{r['factor']:g}" for r in mine if _unstable(r)})
+    if not ok:
+        return ""
+    factors, peaks = [r["factor"] for r in ok], [_row_peak(r) for r in ok]
+    return (f"with kappa x{min(factors):g}-x{max(factors):g} (bias held) it spans "
+            f"{_f(min(peaks))}-{_f(max(peaks))} um"
+            + _if_ensemble(ok, " (ensemble medians where not converged)")
+            + (f", unstable at {', '.join(bad)}" if bad else ""))
 
 
 def _explain(case: str, metrics: dict[str, Any] | None, diag: dict[str, Any] | None = None,
