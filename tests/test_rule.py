@@ -148,3 +148,31 @@ def test_parametric_folds_equal_closed_form_leave_one_out(log: bool) -> None:
         coef = np.linalg.lstsq(a, y, rcond=None)[0]
         res = (e.magnetization - (coef[0] * e.field + coef[1] * 1e3)) / scorer.m_range
         assert got.sse[k] == pytest.approx(float(res @ res), rel=rel)
+
+
+def test_effect_is_the_improvement_in_noise_sigmas_on_its_best_file() -> None:
+    # The definition on constructed sums: file 1's 1200 samples have a noise floor of
+    # 1200 sigma^2; a candidate that removes 4 sigma^2 per sample there (an effect of
+    # 2 sigma RMS) and less elsewhere has effect sqrt(4) = 2, to round-off.
+    noise = np.array([1200.0, 1200.0, 1200.0])
+    ref = FoldScores(("a.csv", "b.csv", "c.csv"), np.full((3, BLOCKS), 6000.0 / BLOCKS),
+                     "m", noise)
+    removed = np.array([1200.0, 4 * 1200.0, 0.0])
+    cand = FoldScores(ref.labels, ref.blocks - removed[:, None] / BLOCKS, "m")
+    assert judge(cand, ref, (), 0.02, "the base").effect == pytest.approx(2.0, rel=1e-12)
+    # no noise estimate: not reported
+    bare = FoldScores(ref.labels, ref.blocks, "m")
+    assert np.isnan(judge(cand, bare, (), 0.02, "the base").effect)
+
+
+def test_a_white_noise_residual_has_its_own_noise_floor() -> None:
+    # folds.noise_floor is n sigma^2 from the residual's differences (the robust
+    # estimate of hystctl.diagnosis.statistics.difference_noise): for 4000 samples of
+    # unit white noise the MAD-based sigma has a relative standard error of about
+    # 1.65 / sqrt(2 * 4000) = 2 %, so within 8 % of n, plus a smooth misfit 30 times
+    # the noise that it must not see (it moves the estimate by a few %).
+    rng = np.random.default_rng(7)
+    e = rng.standard_normal(4000)
+    smooth = 30.0 * np.sin(np.linspace(0.0, 6.0 * np.pi, 4000))
+    assert folds.noise_floor(e) == pytest.approx(4000.0, rel=0.08)
+    assert folds.noise_floor(e + smooth) == pytest.approx(4000.0, rel=0.08)

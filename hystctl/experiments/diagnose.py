@@ -207,16 +207,18 @@ def rule_lines(result: DiagnosisResult) -> list[str]:
            f"least {result.settings.min_gain:.0%} whose lower bootstrap quantile (5 %, "
            "three times smaller for each piece of contrary evidence, three times larger "
            "where the model-free evidence hints the cause) is above zero, also without "
-           "the one file the gain rests on most.", "",
+           "the one file the gain rests on most.  Beside it, the improvement's size in "
+           "noise sigmas on its best file (reported, not part of the rule).", "",
            "| cause | static base | against | held-out gain (90 % interval) | quantile "
-           "tested | contrary evidence | why |",
-           "| --- | --- | --- | --- | --- | --- | --- |"]
+           "tested | size (noise sigmas) | contrary evidence | why |",
+           "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in rows:
         gain = ("-" if r["gain"] is None else
                 f"{r['gain']:+.1%} ({r['interval'][0]:+.1%} to {r['interval'][1]:+.1%})")
         tested = "-" if r["bound"] is None else f"{r['level']:.2g}: {r['bound']:+.1%}"
+        size = "-" if r.get("effect_sigmas") is None else f"{r['effect_sigmas']:.2f}"
         out.append(f"| {r['cause']} | {r['static_base']} | {r['against'] or '-'} | {gain} "
-                   f"| {tested} | {', '.join(r['contrary']) or '-'} | {r['why']} |")
+                   f"| {tested} | {size} | {', '.join(r['contrary']) or '-'} | {r['why']} |")
     judged = [r for r in rows if r["per_file"]]
     if judged:
         files = list(judged[0]["per_file"])

@@ -27,6 +27,7 @@ range), the channel each model's parameters were fitted to.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import replace
 
@@ -36,6 +37,7 @@ from hystctl.diagnosis.catalogue import STRAIN_NAME
 from hystctl.diagnosis.density import DensitySettings, leave_one_out
 from hystctl.diagnosis.stages.prepare import Scorer, file_label
 from hystctl.diagnosis.stages.results import FoldScores
+from hystctl.diagnosis.statistics import difference_noise
 from hystctl.fitting import FitParameter, settle
 from hystctl.measurements import Experiment
 from hystctl.models.base import HysteresisModel
@@ -55,10 +57,18 @@ def block_sums(residual: np.ndarray) -> np.ndarray:
     return np.array([float(b @ b) for b in np.array_split(r, BLOCKS)])
 
 
+def noise_floor(residual: np.ndarray) -> float:
+    """The sum of squares measurement noise alone leaves in ``residual``: its samples
+    times the square of its difference-based noise sigma [1]."""
+    sigma, _ = difference_noise([np.asarray(residual, dtype=float)])
+    return float(np.size(residual) * sigma**2) if math.isfinite(sigma) else math.nan
+
+
 def _scores(experiments: Sequence[Experiment], residuals: Sequence[np.ndarray],
             method: str) -> FoldScores:
     return FoldScores(tuple(file_label(e) for e in experiments),
-                      np.array([block_sums(r) for r in residuals]), method)
+                      np.array([block_sums(r) for r in residuals]), method,
+                      np.array([noise_floor(r) for r in residuals]))
 
 
 def _m_residual(model: HysteresisModel, e: Experiment, scorer: Scorer) -> np.ndarray:

@@ -39,11 +39,17 @@ class FoldScores:
         Sum of squared scaled residuals of each block of each held-out file [1].
     method : str
         How each file's prediction was made, in words [-].
+    noise : ndarray or None, shape (files,)
+        The sum of squares measurement noise alone would leave in each file: its samples
+        times the square of the noise sigma of its held-out residual, from the
+        residual's differences (:func:`~hystctl.diagnosis.statistics.difference_noise`,
+        which a smooth misfit and steep switching do not inflate) [1].
     """
 
     labels: tuple[str, ...]
     blocks: np.ndarray
     method: str
+    noise: np.ndarray | None = None
 
     @property
     def sse(self) -> np.ndarray:
@@ -84,6 +90,14 @@ class Judgement:
         Its bootstrap quantile at ``level`` [1].
     support : tuple of str
         The supporting evidence (the model-free evidence hints the cause) [-].
+    effect : float
+        The size of the improvement in noise sigmas, reported beside the gain (not part
+        of the rule): on the file where it is largest, the root of the held-out sum of
+        squares the candidate removes per sample over the reference's noise variance
+        (``nan`` without a noise estimate).  A gain on a base that misfits by far more
+        than the noise can be a large effect in sigmas and a small share of the misfit;
+        measured on the sweep's sets it does not separate the effects from the foreign
+        nulls' slivers (docs/diagnosis.md) [1].
     """
 
     reference: str
@@ -100,6 +114,7 @@ class Judgement:
     without: float = math.nan
     without_bound: float = math.nan
     support: tuple[str, ...] = ()
+    effect: float = math.nan
 
     @property
     def one_file(self) -> bool:
@@ -138,7 +153,8 @@ class Judgement:
                 "cleared": self.cleared, "per_file": dict(self.per_file),
                 "method": self.method, "rests_on": self.rests_on,
                 "support": list(self.support),
-                "without": self.without, "without_bound": self.without_bound}
+                "without": self.without, "without_bound": self.without_bound,
+                "effect": self.effect}
 
 
 @dataclass
@@ -445,4 +461,5 @@ def verdict(c: Candidate, result: DiagnosisResult) -> dict:
             "against": j.reference if j else None, "gain": j.gain if j else None,
             "interval": [j.low, j.high] if j else None, "level": j.level if j else None,
             "bound": j.bound if j else None, "contrary": list(j.contrary) if j else [],
-            "per_file": dict(j.per_file) if j else {}, "why": _why(c, result)}
+            "per_file": dict(j.per_file) if j else {},
+            "effect_sigmas": j.effect if j else None, "why": _why(c, result)}

@@ -109,13 +109,17 @@ def judge(candidate: FoldScores, reference: FoldScores, contrary: Sequence[str],
         without_bound = float(np.quantile(_gain(cb.sum(axis=1) - cb[:, k],
                                                 rb.sum(axis=1) - rb[:, k]), level))
     per = _gain(c.sum(axis=1), r.sum(axis=1))
+    effect = math.nan  # the improvement in noise sigmas, on its best file (reported)
+    if reference.noise is not None and np.all(reference.noise > 0):
+        effect = float(np.sqrt(np.max(np.maximum(r.sum(axis=1) - c.sum(axis=1), 0.0)
+                                      / reference.noise)))
     method = (candidate.method if candidate.method == reference.method
               else f"{candidate.method}; reference {reference.method}")
     return Judgement(against, gain, float(np.quantile(boot, 0.05)),
                      float(np.quantile(boot, 0.95)), float(np.quantile(boot, level)), level,
                      float(min_gain), tuple(contrary),
                      dict(zip(candidate.labels, per.tolist(), strict=True)), method,
-                     rests_on, without, without_bound, tuple(support))
+                     rests_on, without, without_bound, tuple(support), effect)
 
 
 def contrary_evidence(gates) -> tuple[str, ...]:
