@@ -55,7 +55,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from hystctl.diagnosis.catalogue import CANDIDATES, DENSITY_SHAPE, Fingerprint
+from hystctl.diagnosis.catalogue import CANDIDATES, Fingerprint, is_general_density
 from hystctl.diagnosis.catalogue import candidates as catalogue_candidates
 from hystctl.diagnosis.stages.base import (
     COST_TIE,
@@ -197,7 +197,7 @@ def diagnose(
                              _cache=cache)
             again.seconds = _time.perf_counter() - t_start
             return again
-    dens = next((c for c in candidates if c.cause == DENSITY_SHAPE and c.accepted), None)
+    dens = next((c for c in candidates if is_general_density(c.cause) and c.accepted), None)
     np_base = as_base(setup, dens) if dens is not None else None
     np_rows = rows_on(np_base, setup, ev, tick) if np_base is not None else []
     if dens is None:
@@ -207,7 +207,7 @@ def diagnose(
     np_rows = np_rows + [row for _, row in joint]
     # the density alone against the parametric base, accepted or not: the factor that
     # composes a row on a density into a gain against the parametric base
-    density_row = dens or next((c for c in candidates if c.cause == DENSITY_SHAPE
+    density_row = dens or next((c for c in candidates if is_general_density(c.cause)
                                 and c.judgement is not None), None)
     best = rank(candidates, np_rows, density_row)
     np_base = next((b for b, row in joint if row is best), np_base)
@@ -235,7 +235,7 @@ def diagnose(
         regime="misfit-dominated" if base.misfit else "noise floor",
         experiments=setup.experiments, fingerprints=fp_data, settings=settings,
         seconds=_time.perf_counter() - t_start, also=also,
-        static_base="nonparametric" if on_np or cause == DENSITY_SHAPE else "parametric",
+        static_base="nonparametric" if on_np or is_general_density(cause) else "parametric",
         model_free=ev, model_free_note=ev_note, static_validation=report_check,
         static_validation_note=report_note,
     )

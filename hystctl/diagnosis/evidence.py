@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
+from hystctl.diagnosis.catalogue import CATALOGUE
 from hystctl.diagnosis.drift import HoldDrift, hold_drift, holds
 from hystctl.diagnosis.lag import (
     STRONG_EVIDENCE,
@@ -244,19 +245,9 @@ def collect(experiments: Sequence[Experiment], seed: int = 0) -> EvidenceSummary
                                 lag_discrimination(exps[g[0]], exps[g[-1]])))
     holds = tuple(d for e in exps if e.time is not None for d in hold_drift(e))
     centre = _centre([metrics[k] for k in periodic], [exps[k] for k in periodic])
-    scores = {"rate_dependence": 0.0, "sensor_delay": 0.0, "thermal_relaxation": 0.0,
-              "sensor_offset": 0.0}
-    for grp in groups:
-        z = grp.contrast.z_score
-        if grp.lag.preferred in ("rate_dependence", "undecided"):
-            scores["rate_dependence"] = max(scores["rate_dependence"], z)
-        if grp.lag.preferred in ("sensor_delay", "undecided"):
-            scores["sensor_delay"] = max(scores["sensor_delay"], z)
-    if holds:
-        scores["thermal_relaxation"] = max(abs(d.slope.value) / max(d.slope.standard_error,
-                                                                    1e-300) for d in holds)
-    if centre is not None:
-        scores["sensor_offset"] = abs(centre.value) / max(centre.standard_error, 1e-300)
+    # each cause's own score (its record's ``evidence``, in its module), catalogue order
+    scores = {c.name: c.evidence(tuple(groups), holds, centre)
+              for c in CATALOGUE.values() if c.evidence is not None}
     return EvidenceSummary(tuple(metrics[k] for k in periodic), tuple(groups), holds, centre,
                            scores, _amplitude_law([metrics[k] for k in periodic],
                                                   [exps[k] for k in periodic], seed))

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import optimize
 
+from hystctl.diagnosis.catalogue import by_lag
 from hystctl.diagnosis.loops import closed_cycles, noise_residual
 from hystctl.fitting import autocorrelation_factor
 from hystctl.measurements import MU0, Experiment
@@ -60,8 +61,10 @@ class LagDiscrimination:
         the better of the two [1].
     preferred : str
         ``"none"`` (lag_evidence below :data:`STRONG_EVIDENCE`: the loops agree
-        without a lag), else ``"rate_dependence"`` (log_evidence > STRONG_EVIDENCE),
-        ``"sensor_delay"`` (< -STRONG_EVIDENCE) or ``"undecided"`` [-].
+        without a lag), else the cause of the ``dynamic`` lag signature (its record's
+        ``lag``: ``rate_dependence``) where log_evidence > STRONG_EVIDENCE, that of the
+        ``delay`` signature (``sensor_delay``) where it is < -STRONG_EVIDENCE, or
+        ``"undecided"`` [-].
     """
 
     slow_frequency: float
@@ -157,8 +160,8 @@ def lag_discrimination(slow: Experiment, fast: Experiment) -> LagDiscrimination:
     log_ev = log_ratio(rss_delay, rss_dyn)
     log_lag = log_ratio(rss(delayed(0.0)), min(rss_delay, rss_dyn))
     preferred = ("none" if log_lag < STRONG_EVIDENCE else
-                 "rate_dependence" if log_ev > STRONG_EVIDENCE else
-                 "sensor_delay" if log_ev < -STRONG_EVIDENCE else "undecided")
+                 by_lag("dynamic") if log_ev > STRONG_EVIDENCE else
+                 by_lag("delay") if log_ev < -STRONG_EVIDENCE else "undecided")
     return LagDiscrimination(float(f_slow), float(f_fast), tau,
                              math.sqrt(rss_delay / mf.size), c_best, p_best,
                              math.sqrt(rss_dyn / mf.size), log_ev, log_lag, preferred)

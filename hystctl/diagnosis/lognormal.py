@@ -60,7 +60,8 @@ def lognormal_match(mean: float, var: float) -> tuple[float, float]:
     return lognormal_for_mean(mean, b), b
 
 
-def _base_moments(base: dict[str, float]) -> tuple[float, float]:
+def base_moments(base: dict[str, float]) -> tuple[float, float]:
+    """Mean and variance of the coercive field of the base's normal density (9)."""
     return coercive_moments(hem_parameters(base, "normal", 0.5, DIAGNOSIS_QUADRATURE))
 
 
@@ -73,7 +74,7 @@ def lognormal_start(base: dict[str, float], log_spread: float | None = None) -> 
     (it fits the steep part), so a moment-matched start alone can sit far from
     the data's b: the engine also starts from fixed b values.
     """
-    mean, var = _base_moments(base)
+    mean, var = base_moments(base)
     hbar, b = lognormal_match(mean, var)
     if log_spread is not None:
         b = float(log_spread)

@@ -23,13 +23,17 @@ import numpy as np
 
 from hystctl.diagnosis.catalogue import (
     BASE_NAMES,
+    CATALOGUE,
     CAUSES,
     NONE,
     STRAIN_NAME,
     Bounds,
     Signals,
     build_model,
+    changes_strain_law,
+    entry,
     parts,
+    with_capability,
 )
 from hystctl.diagnosis.dynamic_density import DynamicDensityFitter, ThermalDensityFitter
 from hystctl.diagnosis.stages.prepare import Setup, model_fit, training_stats
@@ -203,7 +207,7 @@ def strain_fit(
     lambda = zeta M^2 (+ gamma_2 M^4) is linear in its coefficients once M is
     given, so these need no iterative fit [1, m^4/A^4].
     """
-    quartic = "quartic_magnetostriction" in parts(cause)
+    quartic = changes_strain_law(cause)
     model = build_model(cause, {**values, STRAIN_NAME: values.get(STRAIN_NAME, 1e-15),
                                 **({"quartic_coefficient": 0.0} if quartic else {})}, quad,
                         static=static)
@@ -212,9 +216,9 @@ def strain_fit(
         if e.strain is None:
             continue
         m = model.magnetization(e.field, e.time)
-        if "sensor_offset" in parts(cause):
-            # the strain follows the true magnetization, not the offset reading
-            m = m - values["offset"]
+        for p in with_capability("strain_of_true_m", parts(cause)):
+            # the strain follows the true magnetization, not the sensor's reading
+            m = m - values[CATALOGUE[p].extra[0].name]
         ms.append(m)
         ss.append(e.strain)
     if not ms:
@@ -241,16 +245,10 @@ def base_coordinates(cause: str, values: dict[str, float]) -> dict[str, float]:
     Extra parameters are dropped; a lognormal density (10) becomes the normal (9)
     with its mean and standard deviation.
     """
-    v = {k: x for k, x in values.items() if k in BASE_NAMES}
-    if cause == "lognormal_coercivity":
-        from hystctl.diagnosis.catalogue import coercive_moments, hem_parameters
-
-        p = hem_parameters({**values, "coercive_width": 1.0}, "lognormal",
-                           values["log_spread"])
-        mean, var = coercive_moments(p)
-        v["coercive_field_mean"] = mean
-        v["coercive_width"] = math.sqrt(var)
-    return v
+    own = entry(cause)
+    if own is not None and own.to_base is not None:
+        return own.to_base(values)
+    return {k: x for k, x in values.items() if k in BASE_NAMES}
 
 
 def stuck_base(setup: Setup, base: Base, accepted: Sequence[Candidate]):

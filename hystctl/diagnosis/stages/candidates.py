@@ -20,12 +20,13 @@ from collections.abc import Callable, Sequence
 from hystctl.diagnosis.catalogue import (
     BASE_NAMES,
     CATALOGUE,
-    DENSITY_SHAPE,
-    RATE_FAMILY,
     STRAIN_NAME,
     Fingerprint,
     combinable,
     combine,
+    extra_of,
+    is_general_density,
+    paired,
     refit_failure,
 )
 from hystctl.diagnosis.evidence import EvidenceSummary
@@ -47,7 +48,7 @@ def _nomination(cause: str, fp: Fingerprint, base: Base, ev: EvidenceSummary | N
         return "fingerprint"
     if ev is not None and cause in ev.hinted:
         return "evidence"
-    if cause == DENSITY_SHAPE and static_hint:
+    if is_general_density(cause) and static_hint:
         return "static validation"
     return "misfit" if base.misfit else ""
 
@@ -107,7 +108,7 @@ def evaluate(cause: str, setup: Setup, base: Base, ev: EvidenceSummary | None,
             else base.static)
         cand.holdout_rmse = cand.fit.holdout_rmse
         # (the general density is an alternative to the base, not started from it)
-        failure = None if cause == DENSITY_SHAPE else refit_failure(
+        failure = None if is_general_density(cause) else refit_failure(
             *refit_costs(cause, setup.scorer, cand.train_signals, base.st))
         if failure:
             # worse than the model it started from on its own training data: the
@@ -130,10 +131,17 @@ def evaluate(cause: str, setup: Setup, base: Base, ev: EvidenceSummary | None,
     return cand
 
 
-#: Pairs of causes that fit the same lag and are refitted together when both are
-#: nominated: a sensor delay on top of a dynamic loss (and the model-free lag test
-#: cannot pick one when both are present).
-PAIRS = (("rate_dependence", "sensor_delay"),)
+def pairs() -> tuple[tuple[str, str], ...]:
+    """Pairs of causes that fit the same lag and are refitted together when both are
+    nominated (each record's ``pair``; in catalogue order): a sensor delay on top of a
+    dynamic loss (and the model-free lag test cannot pick one when both are present)."""
+    order = list(CATALOGUE)
+    return tuple((a, b) for a in order if (b := paired(a)) in CATALOGUE
+                 and order.index(a) < order.index(b))
+
+
+#: The built-in pairs (:func:`pairs`).
+PAIRS = pairs()
 
 
 def _evaluate_pair(first: Candidate, second: Candidate, setup: Setup, base: Base,
@@ -148,7 +156,7 @@ def _evaluate_pair(first: Candidate, second: Candidate, setup: Setup, base: Base
     if first.fit is None or second.fit is None or (first.accepted and second.accepted):
         return None
     cause = combine(first.cause, second.cause)
-    extra = RATE_FAMILY[first.variant or "classical"] + CATALOGUE[second.cause].extra
+    extra = extra_of(first.cause, first.variant) + extra_of(second.cause, second.variant)
     own = [{k: v for k, v in c.values.items() if k not in BASE_NAMES and k != STRAIN_NAME}
            for c in (first, second)]
     # two starts: the first refit with the second's extra parameter added, and the second
@@ -188,7 +196,7 @@ def pair_candidates(candidates: Sequence[Candidate], setup: Setup, base: Base,
                      ev: EvidenceSummary | None, tick) -> list[Candidate]:
     rows = {c.cause: c for c in candidates}
     out = []
-    for a, b in PAIRS:
+    for a, b in pairs():
         if a in rows and b in rows and combinable(a, b):
             pair = _evaluate_pair(rows[a], rows[b], setup, base, ev, tick)
             if pair is not None:

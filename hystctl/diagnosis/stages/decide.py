@@ -33,7 +33,9 @@ from hystctl.diagnosis.catalogue import (
     build_model,
     combinable,
     combine,
+    is_general_density,
     parts,
+    with_capability,
 )
 from hystctl.diagnosis.evidence import EvidenceSummary
 from hystctl.diagnosis.stages.base import Base, strain_fit
@@ -74,7 +76,7 @@ def mark_explains(candidates: Sequence[Candidate], settings: DiagnosisSettings) 
 
 
 #: Fingerprints that only a time-dependent model can remove: the drift at a held field.
-HOLD_DRIFT = "thermal_relaxation"
+HOLD_DRIFT = with_capability("hold_drift")[0]
 
 
 def rejudge(c: Candidate, setup: Setup) -> None:
@@ -322,6 +324,6 @@ def chain_gain(best: Candidate | None, also: Sequence[AlsoCause],
         return 0.0
     ratio = 1.0 - gain_vs_base(best, dens)
     for a in also:
-        if a.accepted and a.cause != DENSITY_SHAPE and a.gain is not None:
+        if a.accepted and not is_general_density(a.cause) and a.gain is not None:
             ratio *= 1.0 - a.gain
     return float(np.clip(1.0 - ratio, 0.0, 1.0))

@@ -21,7 +21,13 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from hystctl.diagnosis.catalogue import DENSITY_SHAPE, NONE
+from hystctl.diagnosis.catalogue import (
+    CATALOGUE,
+    DENSITY_SHAPE,
+    NONE,
+    is_general_density,
+    with_capability,
+)
 from hystctl.diagnosis.density import DensitySettings
 from hystctl.diagnosis.dynamic_density import (
     DynamicDensityFitter,
@@ -38,10 +44,10 @@ from hystctl.diagnosis.stages.refits import evidence_starts
 from hystctl.diagnosis.stages.results import Candidate, Gate
 from hystctl.diagnosis.statistics import effective_size
 
-#: Causes tested again on the nonparametric static base once it is accepted (the
-#: thermal kernel needs the parametric densities; the densities are the base itself).
-ON_NONPARAMETRIC = ("rate_dependence", "quartic_magnetostriction", "sensor_delay",
-                    "sensor_offset")
+#: Causes tested again on the nonparametric static base once it is accepted (each
+#: record's ``on_nonparametric``: not the thermal kernel, which needs the parametric
+#: densities, nor the densities, which are the base itself).
+ON_NONPARAMETRIC = with_capability("on_nonparametric")
 
 
 def as_base(setup: Setup, dens: Candidate) -> Base:
@@ -78,7 +84,7 @@ def provisional_density(candidates: Sequence[Candidate], setup: Setup,
     base.  Unconfirmed, the density stays rejected and the rows on it are returned
     rejected (reported, never named): (None, None, rows).
     """
-    d = next((c for c in candidates if c.cause == DENSITY_SHAPE and c.status == "rejected"
+    d = next((c for c in candidates if is_general_density(c.cause) and c.status == "rejected"
               and c.gates and {g.name for g in c.gates if not g.passed} in (
                   {"fingerprint"}, {"hold_drift"}, {"fingerprint", "hold_drift"})), None)
     if d is None or d.train_signals is None:
@@ -113,8 +119,27 @@ def provisional_density(candidates: Sequence[Candidate], setup: Setup,
 
 
 #: Causes refitted together with the density where the parametric HEM cannot carry them
-#: (:func:`joint_density_rows`).
-JOINT_DENSITY = ("rate_dependence", "thermal_relaxation", "sensor_offset")
+#: (:func:`joint_density_rows`; each record's ``joint_density`` names its fitter).
+JOINT_DENSITY = with_capability("joint_density")
+
+
+def _dynamic_fitter(setup: Setup, ev: EvidenceSummary) -> DynamicDensityFitter:
+    starts = evidence_starts(ev, setup.train)
+    return DynamicDensityFitter(setup.train, starts[0] if starts else {})
+
+
+def _offset_fitter(setup: Setup, ev: EvidenceSummary) -> OffsetDensityFitter:
+    return OffsetDensityFitter(setup.train, DensitySettings(
+        history="as_recorded", weighting="pooled",
+        symmetric=setup.settings.symmetric_density))
+
+
+#: The joint density fitter of each kind (a record's ``joint_density``).
+FITTERS: dict[str, Callable] = {
+    "dynamic": _dynamic_fitter,
+    "offset": _offset_fitter,
+    "thermal": lambda setup, ev: ThermalDensityFitter(setup.train),
+}
 
 
 def joint_density_rows(candidates: Sequence[Candidate], setup: Setup,
@@ -140,7 +165,7 @@ def joint_density_rows(candidates: Sequence[Candidate], setup: Setup,
     out = []
     if ev is None:
         return out
-    density = next((c for c in candidates if c.cause == DENSITY_SHAPE and c.accepted), None)
+    density = next((c for c in candidates if is_general_density(c.cause) and c.accepted), None)
     for cause in JOINT_DENSITY:
         row = next((c for c in candidates if c.cause == cause), None)
         # also where the HEM row cleared, the density cleared too, and no row on the
@@ -154,15 +179,7 @@ def joint_density_rows(candidates: Sequence[Candidate], setup: Setup,
             continue
         t0 = _time.perf_counter()
         try:
-            if cause == "rate_dependence":
-                starts = evidence_starts(ev, setup.train)
-                fitter = DynamicDensityFitter(setup.train, starts[0] if starts else {})
-            elif cause == "sensor_offset":
-                fitter = OffsetDensityFitter(setup.train, DensitySettings(
-                    history="as_recorded", weighting="pooled",
-                    symmetric=setup.settings.symmetric_density))
-            else:
-                fitter = ThermalDensityFitter(setup.train)
+            fitter = FITTERS[CATALOGUE[cause].joint_density](setup, ev)
             static = fitter.static()
         except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
             out.append((None, Candidate(cause, "failed", "the density for the joint refit "

@@ -14,21 +14,18 @@ model-free lag test).  :func:`fingerprint` is a cause's fingerprint on some sign
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
-
-import numpy as np
 
 from hystctl.diagnosis import evidence
 from hystctl.diagnosis.catalogue import (
     CATALOGUE,
-    DENSITY_SHAPE,
-    STRAIN_NAME,
     Fingerprint,
     Signals,
-    max_rate,
+    complaints,
+    has_part,
+    is_general_density,
+    paired,
     parts,
-    plugin_complaints,
 )
 from hystctl.diagnosis.evidence import EvidenceSummary
 from hystctl.diagnosis.stages.base import Base
@@ -71,7 +68,9 @@ def fingerprint_gone(before: float, after: float, settings: DiagnosisSettings) -
 
 def implausible(cause: str, values: dict[str, float],
                 experiments: Sequence[Experiment]) -> list[str]:
-    """Physical-plausibility checks of an extension's fitted parameters (besides bounds).
+    """Physical-plausibility checks of an extension's fitted parameters (besides bounds):
+    each part's own (its record's ``plausible``, in its module), part by part.  The
+    built-in ones:
 
     * ``rate_dependence``: the loss time constant must be a small correction at the
       fastest drive, 2 pi f_max tau < 0.1 (else the "quasi-static" base is not), and
@@ -87,36 +86,7 @@ def implausible(cause: str, values: dict[str, float],
     delay ~ 0.3 % of a period, quartic 5-10 %, offset ~ 1 % of range).  Returns the
     reasons for failing; empty when plausible.
     """
-    freqs = [e.frequency for e in experiments if e.frequency]
-    fmax = max(freqs) if freqs else None
-    m_all = np.concatenate([np.asarray(e.magnetization, dtype=float) for e in experiments])
-    out = []
-    ps = parts(cause)
-    if "rate_dependence" in ps and fmax:
-        x = 2.0 * math.pi * fmax * values.get("time_constant", 0.0)
-        if not x < 0.1:
-            out.append(f"2 pi f_max tau = {x:.2g} >= 0.1 (not a small dynamic loss)")
-    if "rate_dependence" in ps and values.get("excess_coefficient", 0.0) > 0:
-        h_exc = values["excess_coefficient"] * math.sqrt(max_rate(experiments))
-        hmax = max(float(np.max(np.abs(e.field))) for e in experiments)
-        if not h_exc < 0.5 * hmax:
-            out.append(f"excess field {h_exc:.3g} A/m at the largest dM/dt is not a small "
-                       f"correction to the field amplitude {hmax:.3g} A/m")
-    if "sensor_delay" in ps:
-        d = values["delay"]
-        if d <= 0 or (fmax and not d * fmax < 0.1):
-            out.append(f"delay {d:.3g} s is not a small positive sensor lag")
-    if "quartic_magnetostriction" in ps:
-        g1, g2 = values.get(STRAIN_NAME, 0.0), values["quartic_coefficient"]
-        mmax = float(np.max(np.abs(m_all)))
-        if g1 <= 0 or not abs(g2) * mmax**2 < 0.5 * g1:
-            out.append(f"|gamma_2| M_max^2 / gamma_1 = {abs(g2) * mmax**2 / max(g1, 1e-300):.2g}"
-                       " >= 0.5 (not a correction to lambda = gamma_1 M^2)")
-    if "sensor_offset" in ps:
-        if not abs(values["offset"]) < 0.1 * float(np.ptp(m_all)):
-            out.append("offset over 10 % of the M range")
-    out += plugin_complaints(cause, values, experiments)
-    return out
+    return complaints(cause, values, experiments)
 
 
 def _rate_group_of(ev: EvidenceSummary | None, name: str):
@@ -215,10 +185,10 @@ def candidate_gates(cause: str, cand: Candidate, setup: Setup, base: Base,
     cand.criterion = (bic(rss1, base.n, base.n_eff, k1)
                       - bic(base.rss, base.n, base.n_eff, base.k))
     gates = []
-    area = loop_area_gate(setup, ev, cand.fit) if "rate_dependence" in parts(cause) else None
+    area = loop_area_gate(setup, ev, cand.fit) if has_part(cause, "family") else None
     backed = by == "evidence" or (ev is not None and any(p in ev.hinted for p in parts(cause)))
     backed = backed and (area is None or area.passed)
-    if cause == DENSITY_SHAPE:
+    if is_general_density(cause):
         backed = setup.static_backed
     if base.misfit:
         need = s.min_gain if backed else s.misfit_gain
@@ -227,10 +197,10 @@ def candidate_gates(cause: str, cand: Candidate, setup: Setup, base: Base,
                           + (">=" if gain >= need else "<") + f" {need:.0%}"
                           + ("" if backed else " (misfit-dominated: a material gain is needed)")
                           + (" (misfit-dominated; the model-free evidence backs it)"
-                             if backed and cause != DENSITY_SHAPE else "")
+                             if backed and not is_general_density(cause) else "")
                           + (" (misfit-dominated; the leave-one-loop-out static validation "
                              "of the training loops backs it)"
-                             if backed and cause == DENSITY_SHAPE else "")))
+                             if backed and is_general_density(cause) else "")))
         gates.append(Gate("every_holdout_improved", not worse,
                           f"held-out {', '.join(worse)} not improved" if worse
                           else "every held-out file improved"))
@@ -248,7 +218,7 @@ def candidate_gates(cause: str, cand: Candidate, setup: Setup, base: Base,
                           f"BIC change {cand.criterion:+.1f}"
                           + (f" > -{s.bic_margin:g}" if not cand.criterion < -s.bic_margin
                              else "")))
-    if cause == DENSITY_SHAPE and setup.static_check is not None:
+    if is_general_density(cause) and setup.static_check is not None:
         # a penalized nonparametric fit has no clean parameter count: its information
         # criterion is the cross-validation itself (the training loops, leave one out)
         v = setup.static_check
@@ -267,7 +237,7 @@ def candidate_gates(cause: str, cand: Candidate, setup: Setup, base: Base,
     if area is not None:
         gates.append(area)
     lag = _lag_preference(ev)
-    other = {"rate_dependence": "sensor_delay", "sensor_delay": "rate_dependence"}.get(cause)
+    other = paired(cause)  # the other cause of its lag
     if other and lag is not None:
         gates.append(Gate("lag", lag != other,
                           f"the model-free lag test prefers {lag}"))

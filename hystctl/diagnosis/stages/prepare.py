@@ -36,10 +36,11 @@ from hystctl.diagnosis.catalogue import (
     Bounds,
     Signals,
     build_model,
+    changes_strain_law,
     dwell_segments,
     initial_guess,
-    parts,
     signals,
+    strain_only,
 )
 from hystctl.diagnosis.coordinates import clamped_holds
 from hystctl.diagnosis.density import DensitySettings
@@ -229,7 +230,7 @@ def refit_costs(cause: str, scorer: Scorer, sigs: Sequence[Signals],
     channels.  The combined cost of an M refit can rise a little with the strain
     channel, which its optimizer never saw: no failure.
     """
-    if "quartic_magnetostriction" in parts(cause):
+    if changes_strain_law(cause):
         return training_stats(scorer, sigs)[0], training_stats(scorer, base_sigs)[0]
 
     def m_cost(ss):
@@ -257,7 +258,7 @@ def channel(cause: str, setup: Setup) -> tuple[slice | str, str]:
     carries the static loop's M misfit, which on a misfitting base (a
     Jiles-Atherton loop, a measured one) hides a better law.
     """
-    if "quartic_magnetostriction" in parts(cause) and len(parts(cause)) == 1:
+    if strain_only(cause):
         return STRAIN_LAW, STRAIN_LAW
     return slice(None), "M and strain" if setup.use_strain else "M"
 

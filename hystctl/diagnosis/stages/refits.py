@@ -1,15 +1,23 @@
 """Refitting one candidate on the training files (stage 3, the fit).
 
-:func:`fit_extension` dispatches by cause and base: the general density
-(``density_shape``: relay weights by NNLS with cross-validated smoothness, cached in
+:func:`fit_extension` dispatches by the cause's record (its ``fit``, ``joint_density``
+and ``family``) and the base: the general density
+(``fit == "density"``: relay weights by NNLS with cross-validated smoothness, cached in
 the setup); a cause on a density fitted jointly with it (rate family, kT/V, offset:
 :mod:`hystctl.diagnosis.dynamic_density`); the rate family on the HEM member by member
 (lowest training BIC wins; starts from :func:`evidence_starts`, the model-free loss
 separation); every other cause by :func:`fit_one`: the base values plus the extra
 parameters' starts (multi-start for the lognormal density and thermal scan starts),
 the base solution with the extra parameters off where the extension nests the base,
-global lognormal starts as a fallback, then restarts.  Output: what a refit returns
-(values, evaluations, parameters, variant, extra parameter count, static model, cost).
+global lognormal starts as a fallback, then restarts.
+
+The retry, the same for every cause: a refit whose own starts end no better than the
+base's training cost is retried from the base solution with its extra parameters off
+(every cause that nests the base) and from the cause's ``retry_starts`` (where it has
+them); the best of all is kept.  Only a refit still worse than the base after that is
+an optimizer failure (:func:`~hystctl.diagnosis.catalogue.refit_failure`).  Output: what
+a refit returns (values, evaluations, parameters, variant, extra parameter count, static
+model, cost).
 """
 
 from __future__ import annotations
@@ -24,13 +32,11 @@ from hystctl.diagnosis import evidence
 from hystctl.diagnosis.catalogue import (
     BASE_NAMES,
     CATALOGUE,
-    DENSITY_SHAPE,
     RATE_FAMILY,
     STRAIN_NAME,
     Fingerprint,
     build_model,
-    global_lognormal_starts,
-    lognormal_starts,
+    entry,
     parts,
     signals,
 )
@@ -122,21 +128,19 @@ def fit_extension(cause: str, fp: Fingerprint, setup: Setup, base: Base,
     of the model-free evidence and the base solution with the dynamic field off; the
     member with the lowest training BIC wins (ties: the simpler, in family order).
     """
-    if cause == DENSITY_SHAPE:
-        if DENSITY_SHAPE not in setup.cache:
-            setup.cache[DENSITY_SHAPE] = _fit_density_shape(setup)
-        return setup.cache[DENSITY_SHAPE]
-    if cause == "thermal_relaxation" and isinstance(base.dynamic, ThermalDensityFitter):
-        return _fit_thermal_density(setup, base)
-    if cause == "sensor_offset" and isinstance(base.dynamic, OffsetDensityFitter):
-        return _fit_offset_density(setup, base, fp)
-    if cause != "rate_dependence":
-        return fit_one(cause, fp, setup, base, CATALOGUE[cause].extra)
-    if isinstance(base.dynamic, DynamicDensityFitter):
-        return _fit_dynamic_density(fp, setup, base, ev)
+    record = CATALOGUE[cause]
+    if record.fit == "density":
+        if cause not in setup.cache:
+            setup.cache[cause] = _fit_density_shape(setup)
+        return setup.cache[cause]
+    joint = JOINT_FITS.get(record.joint_density)
+    if joint is not None and isinstance(base.dynamic, joint[0]):
+        return joint[1](cause, fp, setup, base, ev)
+    if not record.family:
+        return fit_one(cause, fp, setup, base, record.extra)
     fits, errors = [], []
     starts = evidence_starts(ev, setup.train)
-    for variant, extra in RATE_FAMILY.items():
+    for variant, extra in record.family.items():
         try:
             fits.append((variant, fit_one(cause, fp, setup, base, extra, starts)))
         except HystctlError as exc:
@@ -159,10 +163,12 @@ def _starts(cause: str, start: dict[str, float], more_starts: Sequence[dict[str,
             log_spreads: Sequence[float]) -> list[dict[str, float]]:
     """The starts of a refit: ``start`` (the same object, so a later change to it counts)
     and each of ``more_starts`` that differs from it in a positive extra parameter; for
-    the lognormal density the base solution mapped into (10): the fitted normal's mean
-    and variance, and the same mean at fixed b values (multi-start)."""
-    if cause == "lognormal_coercivity":
-        return [{**start, **st} for st in lognormal_starts(base_values, log_spreads)]
+    a cause with its own ``starts`` (the lognormal density: the base solution mapped into
+    (10), the fitted normal's mean and variance, and the same mean at fixed b values, a
+    multi-start) those instead."""
+    own = entry(cause)
+    if own is not None and own.starts is not None:
+        return [{**start, **st} for st in own.starts(base_values, log_spreads)]
     starts = [start]
     for more in more_starts:
         st = dict(start)
@@ -195,6 +201,7 @@ def fit_one(cause: str, fp: Fingerprint, setup: Setup, base: Base, extra,
     nonparametric base): the refit is never worse than the base.
     """
     s, quad, train = setup.settings, setup.quad, setup.train
+    own = entry(cause)  # None for a composed cause
     replaces = {r for p in parts(cause) for r in CATALOGUE[p].replaces}
     static = base.static
     start = dict(base.values)
@@ -206,7 +213,7 @@ def fit_one(cause: str, fp: Fingerprint, setup: Setup, base: Base, extra,
         start.update({k: v for k, v in start_values.items() if k in start})
     extra_names = [x.name for x in extra]
     m_names = [] if static is not None else [n for n in BASE_NAMES if n not in replaces]
-    if cause == "quartic_magnetostriction":
+    if own is not None and own.fit == "linear":
         # only the strain relation changes: the M parameters stay those of the base fit
         # and gamma_1, gamma_2 are a linear least-squares fit
         values = dict(base.values)
@@ -215,13 +222,13 @@ def fit_one(cause: str, fp: Fingerprint, setup: Setup, base: Base, extra,
                        k_extra=len(extra))
     starts = _starts(cause, start, more_starts, extra_names, base.values,
                      s.lognormal_log_spreads)
-    if cause == "thermal_relaxation":
-        from hystctl.diagnosis.thermal import scan_start, thermal_parameters
-
+    if own is not None and own.scan is not None:
+        # more extra parameters, with scanned starts (kT/V of the thermal kernel); set
+        # in ``start`` itself, the first of ``starts``
         density = static if isinstance(static, NonparametricRelayModel) else None
-        for name, b in thermal_parameters(train, base.values, density).items():
+        for name, (b, value) in own.scan(train, base.values, density, quad).items():
             local_guess[name] = b
-            start[name] = scan_start(train, base.values, b, quad, static=density)
+            start[name] = value
             extra_names = extra_names + [name]
     names = m_names + extra_names
     fixed = {**M_FIXED, **({k: v for k, v in base.values.items() if k != STRAIN_NAME}
@@ -238,17 +245,19 @@ def fit_one(cause: str, fp: Fingerprint, setup: Setup, base: Base, extra,
             nested[name] = 0.0 if not b.log and b.lower < 0.0 < b.upper else b.lower
         best, best_params = _better_of(best, best_params, errors, _best_of_starts(
             cause, [nested], local_guess, names, train, quad, fixed, s, static))
-    if replaces and static is None and cause == "lognormal_coercivity" and (
+    if replaces and static is None and own is not None and own.retry_starts is not None and (
             best is None or not lower_cost(best, base.cost)):
-        # the mapping from the fitted normal is not exact (a normal truncated at H_c = 0
-        # has no lognormal twin): fall back on global starts from the data alone
+        # the cause's own retry (the lognormal density: the mapping from the fitted
+        # normal is not exact, a normal truncated at H_c = 0 has no lognormal twin): its
+        # starts from the data alone
         best, best_params = _better_of(best, best_params, errors, _best_of_starts(
-            cause, [{**start, **st} for st in global_lognormal_starts(
+            cause, [{**start, **st} for st in own.retry_starts(
                 train, s.lognormal_log_spreads)], local_guess, names, train, quad, fixed, s))
     if best is None:
         raise FitError(errors[0])
     best = restarted_fit(lambda v: build_model(cause, v, quad, static=static), best, train,
-                         min(s.restarts, 1) if cause == "thermal_relaxation" else s.restarts,
+                         s.restarts if own is None or own.max_restarts is None
+                         else min(s.restarts, own.max_restarts),
                          s.max_nfev, fixed)
     values = {**best.fixed, **best.values}
     if setup.use_strain:
@@ -322,7 +331,7 @@ def _profile_bounds(fp: Fingerprint, setup: Setup, base: Base,
     return out
 
 
-def _fit_dynamic_density(fp: Fingerprint, setup: Setup, base: Base,
+def _fit_dynamic_density(cause: str, fp: Fingerprint, setup: Setup, base: Base,
                          ev: EvidenceSummary | None) -> _Fitted:
     """The rate family on the density of ``base``, the weights refitted with the dynamics
     (:mod:`hystctl.diagnosis.dynamic_density`): classical, excess, then both from the
@@ -359,7 +368,8 @@ def _fit_dynamic_density(fp: Fingerprint, setup: Setup, base: Base,
                    len(names), best.static, best.cost)
 
 
-def _fit_thermal_density(setup: Setup, base: Base) -> _Fitted:
+def _fit_thermal_density(cause: str, fp: Fingerprint, setup: Setup, base: Base,
+                         ev: EvidenceSummary | None) -> _Fitted:
     """kT/V on the density of ``base``, the weights refitted with it
     (:class:`~hystctl.diagnosis.dynamic_density.ThermalDensityFitter`)."""
     from hystctl.diagnosis.thermal import NAME, thermal_parameters
@@ -373,14 +383,22 @@ def _fit_thermal_density(setup: Setup, base: Base) -> _Fitted:
                    1, best.static, best.cost)
 
 
-def _fit_offset_density(setup: Setup, base: Base, fp: Fingerprint) -> _Fitted:
+def _fit_offset_density(cause: str, fp: Fingerprint, setup: Setup, base: Base,
+                        ev: EvidenceSummary | None) -> _Fitted:
     """The offset on the density of ``base``, the weights refitted with it
     (:class:`~hystctl.diagnosis.dynamic_density.OffsetDensityFitter`), in the
     catalogue's bounds."""
     fitter = base.dynamic
-    b = CATALOGUE["sensor_offset"].extra[0].bounds(setup.train, base.values, fp)
+    b = CATALOGUE[cause].extra[0].bounds(setup.train, base.values, fp)
     best = fitter.fit()
     offset = float(np.clip(best.offset, b.lower, b.upper))
     return _Fitted({"offset": offset}, fitter.evaluations,
                    [FitParameter("offset", offset, b.lower, b.upper, log=False)],
                    "density refitted", 1, best.static, best.cost)
+
+
+#: The joint density refits (:attr:`~hystctl.diagnosis.causes.base.Cause.joint_density`):
+#: the fitter of the base it runs on, and the refit.
+JOINT_FITS = {"dynamic": (DynamicDensityFitter, _fit_dynamic_density),
+              "thermal": (ThermalDensityFitter, _fit_thermal_density),
+              "offset": (OffsetDensityFitter, _fit_offset_density)}

@@ -19,7 +19,7 @@ from hystctl.models.parameters import QuadratureSettings
 
 #: Fingerprints that any better-fitting loop reduces; they nominate a cause but do
 #: not tell confusable causes apart.
-GENERIC_FINGERPRINTS = frozenset({"lognormal_coercivity", "sensor_offset"})
+GENERIC_FINGERPRINTS = frozenset(c.name for c in CATALOGUE.values() if c.generic_fingerprint)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,228 @@
+"""The record every cause fills in (:class:`Cause`), its extra parameters and the shared
+testability checks and data units its bounds are drawn in.
+
+A cause is one module of :mod:`hystctl.diagnosis.causes` (or a plugin registered with
+:func:`hystctl.diagnosis.catalogue.register`).  Besides its parameters, bounds,
+fingerprint and testability, a :class:`Cause` states the capabilities the pipeline asks
+about instead of comparing names: the channel it changes, whether it changes the static
+density or the relay dynamics, the bases it is tested on, the cause it pairs with, its
+model-free evidence score, its plausibility checks, its refit policy and its step in the
+model (see the attributes).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from hystctl.diagnosis.coordinates import Bounds, dwell_segments
+from hystctl.diagnosis.fingerprints import Fingerprint, Signals, drive_frequencies
+from hystctl.measurements import Experiment
+from hystctl.models.base import HysteresisModel
+
+#: The strain channel: a cause acting on it changes only the strain law lambda(M).
+STRAIN = "strain"
+#: The magnetization channel (every cause but a strain law).
+MAGNETIZATION = "magnetization"
+
+
+@dataclass(frozen=True)
+class ExtraParameter:
+    """An extension parameter: name, unit and bounds relative to the data."""
+
+    name: str
+    unit: str
+    bounds: Callable[[Sequence[Experiment], dict[str, float], Fingerprint], Bounds]
+
+
+@dataclass(frozen=True)
+class Cause:
+    """One catalogue entry.
+
+    Attributes
+    ----------
+    name : str
+        Cause name, e.g. ``"rate_dependence"`` [-].
+    needs : str
+        The data it needs, in words [-].
+    fingerprint_name : str
+        What the fingerprint statistic is [-].
+    extension : str
+        The model extension [-].
+    extra : tuple of ExtraParameter
+        Parameters the extension adds [-].
+    replaces : tuple of str
+        Base parameters it replaces (e.g. the lognormal spread replaces the width) [-].
+    extend : callable or None
+        A registered cause's model: ``extend(model, values)`` wraps the model built so far
+        with the effect at ``values`` (its extra parameters) [-].  The built-in causes
+        bring ``step`` instead.
+    plausible : callable or None
+        ``plausible(values, experiments)``: its physical-plausibility complaints (empty
+        when plausible), contrary evidence for the rule [-].
+    inject : callable or None
+        ``inject(experiment, values)``: the experiment with the effect put in (the
+        generator hook of :func:`hystctl.diagnosis.synthetic.generate`) [-].
+    truth : callable or None
+        ``truth(rng, experiments)``: the effect's values for a generated set [SI].
+    channel : str
+        The channel it changes: :data:`MAGNETIZATION` or :data:`STRAIN` (a strain law:
+        the M parameters stay, the law is a linear fit and is judged at the measured
+        M) [-].
+    kind : str
+        ``"static"`` (a static density), ``"dynamic"`` (the relay dynamics) or ``""``;
+        one model holds at most one of each [-].
+    parametric_only : bool
+        Needs the parametric densities (the thermal kernel): it combines with no
+        nonparametric density and is not tested on one's fixed weights [-].
+    general_density : bool
+        The general (nonparametric) density itself: a static base, not an extension [-].
+    on_nonparametric : bool
+        Tested again on the accepted general density's fixed weights [-].
+    joint_density : str
+        The joint density refit it joins where the HEM cannot carry it (``"dynamic"``,
+        ``"thermal"``, ``"offset"``: :mod:`hystctl.diagnosis.dynamic_density`), or ``""``.
+    pair : str
+        The cause refitted together with it when both are nominated (one lag, two
+        explanations), or ``""`` [-].
+    lag : str
+        Its signature in the model-free lag test (``"dynamic"``: the lag grows with the
+        rate; ``"delay"``: a constant time lag), or ``""`` [-].
+    hold_drift : bool
+        Its fingerprint is the drift at a held field, which only a time-dependent
+        model removes [-].
+    generic_fingerprint : bool
+        Its fingerprint is generic (static structure, a mean residual): it keeps the
+        higher nomination bar [-].
+    evidence : callable or None
+        ``evidence(groups, holds, centre)``: its model-free evidence score (z-like) from
+        the rate groups, hold drifts and loop centre of
+        :func:`hystctl.diagnosis.evidence.collect` [1].
+    family : mapping or None
+        Members fitted one by one, each with its own extra parameters (the rate family:
+        classical, excess, both); the lowest training BIC wins [-].
+    fit : str
+        Its refit: ``"iterative"`` (the M parameters with the extra ones), ``"linear"``
+        (a strain law by linear least squares on the base's M) or ``"density"`` (relay
+        weights by NNLS) [-].
+    starts : callable or None
+        ``starts(base_values, log_spreads)``: its own starts instead of the base's
+        solution with the extra parameters at their bounds' starts [SI].
+    retry_starts : callable or None
+        ``retry_starts(train, log_spreads)``: more starts, tried when the refit ends no
+        better than the base (see :func:`hystctl.diagnosis.catalogue.refit_failure`)
+        [SI].
+    scan : callable or None
+        ``scan(train, base_values, density, quadrature)``: more extra parameters with
+        their bounds and scanned starts ({name: (Bounds, start)}) [SI].
+    max_restarts : int or None
+        A cap on the restarts after the best start (an expensive model) [-].
+    to_base : callable or None
+        ``to_base(values)``: its fitted values mapped to the base's coordinates (a density
+        that replaces the base's) [SI].
+    static_density : callable or None
+        ``static_density(values, quadrature)``: the parametric HEM parameters of its
+        static density [SI].
+    step : callable or None
+        ``step(model, values, params, quadrature)``: the built-in model with the effect
+        added to ``model`` (``params``: the parametric static base, or None) [-].
+    order : int
+        Where ``step`` acts when causes compose: density, dynamics, strain law, sensor
+        delay, sensor offset [-].
+    strain_of_true_m : bool
+        The strain follows the true magnetization, not the reading (a sensor's effect
+        on M only) [-].
+    """
+
+    name: str
+    needs: str
+    fingerprint_name: str
+    extension: str
+    extra: tuple[ExtraParameter, ...]
+    fingerprint: Callable[[Sequence[Signals]], Fingerprint]
+    testable: Callable[[Sequence[Experiment], Sequence[Experiment]], str | None]
+    replaces: tuple[str, ...] = ()
+    extend: Callable[[HysteresisModel, dict[str, float]], HysteresisModel] | None = None
+    plausible: Callable[[dict[str, float], Sequence[Experiment]], list[str]] | None = None
+    inject: Callable[[Experiment, dict[str, float]], Experiment] | None = None
+    truth: Callable[[np.random.Generator, Sequence[Experiment]], dict[str, float]] | None = None
+    channel: str = MAGNETIZATION
+    kind: str = ""
+    parametric_only: bool = False
+    general_density: bool = False
+    on_nonparametric: bool = False
+    joint_density: str = ""
+    pair: str = ""
+    lag: str = ""
+    hold_drift: bool = False
+    generic_fingerprint: bool = False
+    evidence: Callable[..., float] | None = None
+    family: Mapping[str, tuple[ExtraParameter, ...]] | None = None
+    fit: str = "iterative"
+    starts: Callable[..., list[dict[str, float]]] | None = None
+    retry_starts: Callable[..., list[dict[str, float]]] | None = None
+    scan: Callable[..., dict] | None = None
+    max_restarts: int | None = None
+    to_base: Callable[[dict[str, float]], dict[str, float]] | None = None
+    static_density: Callable[..., object] | None = None
+    step: Callable[..., HysteresisModel] | None = None
+    order: int = 0
+    strain_of_true_m: bool = False
+
+
+def needs_time(all_e, train) -> str | None:
+    if not all(e.time is not None for e in all_e):
+        return "needs time stamps (a t column) in every file"
+    return None
+
+
+def needs_frequencies(all_e, train) -> str | None:
+    msg = needs_time(all_e, train)
+    if msg:
+        return msg
+    if len(drive_frequencies(all_e)) < 2:
+        return "needs periodic drives at two or more frequencies (frequency_Hz metadata)"
+    return None
+
+
+def needs_dwell(all_e, train) -> str | None:
+    msg = needs_time(all_e, train)
+    if msg:
+        return msg
+    if not any(dwell_segments(e) for e in train):
+        return "needs a dwell (field held for 20 or more samples) in the training files"
+    return None
+
+
+def needs_strain(all_e, train) -> str | None:
+    if not all(e.strain is not None for e in all_e):
+        return "needs strain in every file"
+    return None
+
+
+def always(all_e, train) -> str | None:
+    return None
+
+
+def needs_two_training(all_e, train) -> str | None:
+    if len(train) < 2:
+        return "needs two or more training files (the penalty is chosen by leaving one out)"
+    return None
+
+
+def min_dt(es) -> float:
+    """The shortest sample step of the timed files [s]."""
+    return min(float(np.min(np.diff(e.time))) for e in es if e.time is not None)
+
+
+def fastest_frequency(experiments: Sequence[Experiment]) -> float | None:
+    """The largest drive frequency of the files, or None (untimed) [Hz]."""
+    freqs = [e.frequency for e in experiments if e.frequency]
+    return max(freqs) if freqs else None
+
+
+def all_magnetization(experiments: Sequence[Experiment]) -> np.ndarray:
+    """Every file's M, concatenated [A/m]."""
+    return np.concatenate([np.asarray(e.magnetization, dtype=float) for e in experiments])
