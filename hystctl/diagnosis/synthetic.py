@@ -25,7 +25,14 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from hystctl.diagnosis.catalogue import CATALOGUE, CAUSES, NONE, Cause
+from hystctl.diagnosis.catalogue import (
+    CATALOGUE,
+    CAUSES,
+    NONE,
+    Cause,
+    is_compound,
+    parts,
+)
 from hystctl.diagnosis.generators.conditions import LabConditions, conditions_rng, record
 from hystctl.measurements import Experiment
 from hystctl.models.base import HysteresisModel
@@ -129,7 +136,8 @@ class SyntheticSpec:
         except ValueError as exc:
             raise ConfigError(f"SyntheticSpec.{exc}") from None
 
-        if self.effect not in EFFECTS and injectable(self.effect) is None:
+        if self.effect not in EFFECTS and injectable(self.effect) is None and \
+                not is_compound(self.effect):
             raise ConfigError(f"SyntheticSpec.effect = {self.effect!r}; use one of "
                               f"{', '.join(EFFECTS)} or a registered cause with an inject "
                               "hook")
@@ -428,10 +436,30 @@ def _scaled_effect(effect: str, params, conds, clean, target: float, sigma_m: fl
         # gamma_2 M^4 / (gamma_1 M^2) at the largest |M| of the data set [1]
         strength["quartic_over_quadratic_at_Mmax"] = (
             s * mmax**2 / params.magnetoelastic_coupling)
-    strength[{"rate_dependence": "time_constant", "sensor_delay": "delay",
-              "quartic_magnetostriction": "quartic_coefficient",
-              "sensor_offset": "offset", "thermal_relaxation": "strength"}[effect]] = s
+    strength[STRENGTH_KEY[effect]] = s
     return truth
+
+
+def compound_model(strengths: dict[str, float], params: HEMParameters,
+                   q: QuadratureSettings = GENERATOR_QUADRATURE) -> HysteresisModel:
+    """The generator's model with every effect of ``strengths`` ({cause: strength}, as
+    :func:`_effect_model` takes each) at once: the static density, then the dynamics,
+    then the strain law, the sensor delay and the sensor offset (as the diagnosis
+    stacks them); one effect alone gives :func:`_effect_model`'s model."""
+    static = (_lognormal_params(params, strengths["lognormal_coercivity"])
+              if "lognormal_coercivity" in strengths else params)
+    if "thermal_relaxation" in strengths:
+        from hystctl.diagnosis.thermal import synthetic_thermal
+
+        model = synthetic_thermal(static, q, strengths["thermal_relaxation"])
+    else:
+        model = quasi_static(static, q)
+    for name, wrap in (("rate_dependence", RateDependentHEM),
+                       ("quartic_magnetostriction", QuarticMagnetostriction),
+                       ("sensor_delay", SensorDelay), ("sensor_offset", SensorOffset)):
+        if name in strengths:
+            model = wrap(model, strengths[name])
+    return model
 
 
 def injectable(effect: str) -> Cause | None:
@@ -450,6 +478,42 @@ def _registered(spec: SyntheticSpec, entry: Cause) -> SyntheticDataset:
     values = entry.truth(rng, null.experiments) if entry.truth is not None else {}
     return SyntheticDataset([entry.inject(e, values) for e in null.experiments], spec.effect,
                             dict(values), null.params, spec)
+
+
+def _copy(rng: np.random.Generator) -> np.random.Generator:
+    """A generator at the same point of the same stream."""
+    twin = np.random.default_rng()
+    twin.bit_generator.state = rng.bit_generator.state
+    return twin
+
+
+def _single(effect, params, conds, clean, target, sigma_m, sigma_s, spec, rng, strength):
+    """One effect's truth, its strength (as :func:`_effect_model` takes it) and its
+    size in noise sigmas; its recorded values go into ``strength``."""
+    if effect == "thermal_relaxation":
+        # creep in a hold is physically small (kT ln(t / tau) grows slowly): its RMS is
+        # drawn as U(effect_min, effect_max) * THERMAL_CREEP_SCALE times the noise
+        s = _thermal_strength(params, conds, clean, target * THERMAL_CREEP_SCALE * sigma_m,
+                              spec.field_scale)
+        strength["strength"] = s
+        truth = _simulate(_effect_model(effect, params, s), conds)
+        strength["creep_rms_over_noise"] = dwell_creep(truth, clean, conds) / sigma_m
+        return truth, s, target
+    if effect == "lognormal_coercivity":
+        b = float(rng.uniform(*LOGNORMAL_SPREAD_RANGE))
+        strength["log_spread"] = b
+        truth = _simulate(_effect_model(effect, params, b), conds)
+        # the raw change at the same mean H_c (a refitted normal absorbs nearly all of it)
+        return truth, b, _rms(truth, clean, 0) / sigma_m if sigma_m > 0 else 0.0
+    truth = _scaled_effect(effect, params, conds, clean, target, sigma_m, sigma_s,
+                           spec, rng, strength)
+    return truth, strength[STRENGTH_KEY[effect]], target
+
+
+#: The key of each scaled effect's strength in :attr:`SyntheticDataset.strength`.
+STRENGTH_KEY = {"rate_dependence": "time_constant", "sensor_delay": "delay",
+                "quartic_magnetostriction": "quartic_coefficient",
+                "sensor_offset": "offset", "thermal_relaxation": "strength"}
 
 
 def generate(spec: SyntheticSpec) -> SyntheticDataset:
@@ -473,23 +537,19 @@ def generate(spec: SyntheticSpec) -> SyntheticDataset:
     effect = spec.effect
     if effect == NONE:
         truth = clean
-    elif effect == "thermal_relaxation":
-        # creep in a hold is physically small (kT ln(t / tau) grows slowly): its RMS is
-        # drawn as U(effect_min, effect_max) * THERMAL_CREEP_SCALE times the noise
-        s = _thermal_strength(params, conds, clean, target * THERMAL_CREEP_SCALE * sigma_m,
-                              spec.field_scale)
-        strength["strength"] = s
-        truth = _simulate(_effect_model(effect, params, s), conds)
-        strength["creep_rms_over_noise"] = dwell_creep(truth, clean, conds) / sigma_m
-    elif effect == "lognormal_coercivity":
-        b = float(rng.uniform(*LOGNORMAL_SPREAD_RANGE))
-        strength["log_spread"] = b
-        truth = _simulate(_effect_model(effect, params, b), conds)
-        # the raw change at the same mean H_c (a refitted normal absorbs nearly all of it)
-        target = _rms(truth, clean, 0) / sigma_m if sigma_m > 0 else 0.0
+    elif is_compound(effect):
+        # each effect at its own seeded strength, as the single effect would be (its
+        # draws from a copy of the stream at this point), then all of them at once
+        values = {}
+        for p in parts(effect):
+            own: dict[str, float] = {}
+            _, values[p], _ = _single(p, params, conds, clean, target, sigma_m, sigma_s,
+                                      spec, _copy(rng), own)
+            strength.update(own)
+        truth = _simulate(compound_model(values, params), conds)
     else:
-        truth = _scaled_effect(effect, params, conds, clean, target, sigma_m, sigma_s,
-                               spec, rng, strength)
+        truth, _, target = _single(effect, params, conds, clean, target, sigma_m, sigma_s,
+                                   spec, rng, strength)
     strength["effect_rms_over_noise"] = target
     experiments = []
     lab = conditions_rng(spec.seed)

@@ -52,7 +52,7 @@ from functools import partial
 import numba
 import numpy as np
 
-from hystctl.diagnosis.catalogue import NONE
+from hystctl.diagnosis.catalogue import NONE, parts
 from hystctl.diagnosis.generators.conditions import conditions_rng, record
 from hystctl.diagnosis.generators.spec import ForeignSpec
 from hystctl.diagnosis.loops import ar1_noise
@@ -492,6 +492,41 @@ HOOKS: dict[str, Hook] = {
 }
 
 
+#: The effects that change the record after the phases (in this order).
+RECORD_EFFECTS = ("sensor_delay", "quartic_magnetostriction", "sensor_offset")
+
+
+def compound_truth(ctx: Context, effects, s: dict) -> list:
+    """The truth with every one of ``effects`` at ``s`` at once: the phases with their
+    dynamics, creep and second phase, then the sensor delay, the strain law and the
+    sensor offset on that record."""
+    names = {f.name for f in fields(BWParameters)}
+    main = replace(ctx.params, **{k: v for k, v in s.items() if k in names})
+    phases, fractions = (main,), (1.0,)
+    if "lognormal_coercivity" in effects:
+        f = s["second_fraction"]
+        phases = (main, replace(main, pinning=main.pinning * s["pinning_ratio"]))
+        fractions = (1.0 - f, f)
+    truth = _channels(replace(ctx, params=main), phases, fractions)
+    for effect in RECORD_EFFECTS:
+        if effect in effects:
+            truth = HOOKS[effect].truth(replace(ctx, clean=truth), s)
+    return truth
+
+
+def compound(ctx: Context, effects) -> tuple[dict, list, float]:
+    """Every one of ``effects`` at its own seeded strength, as the single effect would be
+    (its draws from a copy of the stream), then all of them at once; the size is the
+    drawn target."""
+    strength: dict[str, float] = {}
+    for effect in effects:
+        twin = np.random.default_rng()
+        twin.bit_generator.state = ctx.rng.bit_generator.state
+        hook = HOOKS[effect]
+        strength.update(hook.calibrate(hook, replace(ctx, rng=twin))[0])
+    return strength, compound_truth(ctx, effects, strength), ctx.target
+
+
 def context(params: BWParameters, conds) -> Context:
     """The hooks' context of ``params`` driven by ``conds`` (as :func:`drives` makes),
     with the clean response; the noise sigmas and the target are left at 1 and 0."""
@@ -513,7 +548,10 @@ def generate(spec: BWSpec) -> BWDataset:
                   target=target, rng=rng)
     strength: dict[str, float] = {}
     truth = ctx.clean
-    if spec.effect != NONE:
+    if "+" in spec.effect:
+        strength, truth, size = compound(ctx, parts(spec.effect))
+        strength = {**strength, "effect_rms_over_noise": size, "target_over_noise": target}
+    elif spec.effect != NONE:
         hook = HOOKS[spec.effect]
         strength, truth, size = hook.calibrate(hook, ctx)
         strength = {**strength, "effect_rms_over_noise": size, "target_over_noise": target}

@@ -54,7 +54,7 @@ from dataclasses import dataclass, field, replace
 import numba
 import numpy as np
 
-from hystctl.diagnosis.catalogue import NONE
+from hystctl.diagnosis.catalogue import NONE, parts
 from hystctl.diagnosis.generators.conditions import conditions_rng, record
 from hystctl.diagnosis.generators.spec import ForeignSpec
 from hystctl.diagnosis.lag import bertotti_integrals
@@ -394,6 +394,41 @@ def effect_model(effect: str, params: JAParameters, strength: dict[str, float]
     return model
 
 
+def compound_model(effects, params: JAParameters, strength: dict[str, float]
+                   ) -> HysteresisModel:
+    """The generator's model with every one of ``effects`` at ``strength`` at once (keys
+    as in JADataset): the phases' dynamics and creep, the second phase, then the strain
+    law, the sensor delay and the sensor offset (as the diagnosis stacks them)."""
+    for effect in effects:
+        params = effect_params(effect, params, strength)
+    if "lognormal_coercivity" in effects:
+        second = replace(params, pinning=params.pinning * strength["pinning_ratio"])
+        frac = strength["second_fraction"]
+        model: HysteresisModel = JilesAthertonModel((params, second), (1.0 - frac, frac))
+    else:
+        model = JilesAthertonModel((params,), (1.0,))
+    if "quartic_magnetostriction" in effects:
+        model = QuarticMagnetostriction(model, strength["quartic_coefficient"])
+    if "sensor_delay" in effects:
+        model = SensorDelay(model, strength["delay"])
+    if "sensor_offset" in effects:
+        model = SensorOffset(model, strength["offset"])
+    return model
+
+
+def _compound(effects, params, clean, conds, target, rng, sigma_m, sigma_s):
+    """Every one of ``effects`` at its own seeded strength, as the single effect would be
+    (its draws from a copy of the stream), then all of them at once."""
+    strength: dict[str, float] = {}
+    for effect in effects:
+        twin = np.random.default_rng()
+        twin.bit_generator.state = rng.bit_generator.state
+        strength.update(_calibrate(effect, params, clean, conds, target, twin, sigma_m,
+                                   sigma_s)[0])
+    truth = _simulate(compound_model(effects, params, strength), conds)
+    return strength, truth, target
+
+
 def _rms_change(effect, truth, clean, conds) -> float:
     if effect == "thermal_relaxation":
         return dwell_creep(truth, clean, conds)
@@ -486,7 +521,11 @@ def generate(spec: JASpec) -> JADataset:
     target = float(rng.uniform(spec.effect_min, spec.effect_max))
     strength: dict[str, float] = {}
     truth = clean
-    if spec.effect != NONE:
+    if "+" in spec.effect:
+        strength, truth, size = _compound(parts(spec.effect), params, clean, conds, target,
+                                          rng, max(sigma_m, 1e-300), max(sigma_s, 1e-300))
+        strength = {**strength, "effect_rms_over_noise": size}
+    elif spec.effect != NONE:
         strength, truth, size = _calibrate(spec.effect, params, clean, conds, target, rng,
                                            max(sigma_m, 1e-300), max(sigma_s, 1e-300))
         strength = {**strength, "effect_rms_over_noise": size}
@@ -505,7 +544,9 @@ def generate(spec: JASpec) -> JADataset:
         experiments.append(Experiment(name=name, field=h, time=t, metadata=meta,
                                       source=f"{name}.csv", magnetization=m_obs,
                                       strain=s_obs))
-    truth_params = effect_params(spec.effect, params, strength)
+    truth_params = params
+    for effect in parts(spec.effect):
+        truth_params = effect_params(effect, truth_params, strength)
     return JADataset(experiments, spec.effect, strength, truth_params, amplitude, spec)
 
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from hystctl.diagnosis.catalogue import CAUSES, NONE
+from hystctl.diagnosis.catalogue import CAUSES, NONE, is_compound
 from hystctl.diagnosis.generators.conditions import LabConditions
 
 #: What a generator can hide: nothing, or one catalogued cause [-].
@@ -20,7 +20,8 @@ class ForeignSpec:
     Attributes
     ----------
     effect : str
-        ``"none"`` or a catalogue cause [-].
+        ``"none"``, a catalogue cause or several joined as
+        :func:`~hystctl.diagnosis.catalogue.combine` joins them (``"a+b"``) [-].
     seed : int
         Random seed (material, strength, noise) [-].
     noise : str
@@ -59,7 +60,7 @@ class ForeignSpec:
 
     def __post_init__(self) -> None:
         name = type(self).__name__
-        if self.effect not in EFFECTS:
+        if self.effect not in EFFECTS and not is_compound(self.effect):
             raise ValueError(f"{name}.effect = {self.effect!r}; use one of {', '.join(EFFECTS)}")
         if self.noise not in ("white", "ar1"):
             raise ValueError(f"{name}.noise = {self.noise!r}; use white or ar1")
