@@ -29,7 +29,7 @@ THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"
 _pinned: int | None = None
 
 MAX_EVALUATION_THREADS = 8
-"""Most threads :func:`evaluation_threads` gives by default [-]."""
+"""Most threads :func:`evaluation_threads` gives [-]."""
 
 _evaluations: int | None = None
 
@@ -40,17 +40,21 @@ def evaluation_threads() -> int:
 
     The runs are independent and each is computed by one thread from the same inputs,
     so the results are the same, digit for digit, for any count; only the wall time
-    changes.  The cores this process may use (at most :data:`MAX_EVALUATION_THREADS`),
-    or the count of an enclosing :func:`evaluations_limited` (1 in every worker of a
-    batch or sweep, whose processes already fill the cores).
+    changes.  The count of an enclosing :func:`evaluations_limited`, else that of
+    :func:`pinned_threads` (``--threads N``, ``HYSTCTL_THREADS``; at most the cores this
+    process may use and :data:`MAX_EVALUATION_THREADS`), else 1: as for BLAS, a
+    command uses one core unless told otherwise, so parallel workers (a batch, a sweep,
+    pytest-xdist) never oversubscribe the machine.
     """
     if _evaluations is not None:
         return _evaluations
+    if _pinned is None:
+        return 1
     try:
         cores = len(os.sched_getaffinity(0))
     except AttributeError:  # not on Linux
         cores = os.cpu_count() or 1
-    return max(1, min(cores, MAX_EVALUATION_THREADS))
+    return max(1, min(_pinned, cores, MAX_EVALUATION_THREADS))
 
 
 @contextlib.contextmanager

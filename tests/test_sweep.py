@@ -323,3 +323,32 @@ def test_cli_bad_output_or_config_before_computation(problem: str, tmp_path: Pat
     err = capsys.readouterr().err
     assert fragment in err and err.count("\n") == 1
     assert not (tmp_path / "s.h5").is_file()
+
+
+def test_a_compound_set_is_named_when_both_its_causes_are() -> None:
+    # The compound criterion: both causes named (the primary and `also`, or the
+    # pair's own row); one of them alone is a miss, not a confusion; a third cause that
+    # is neither is a confusion.
+    pair = "rate_dependence+sensor_delay"
+    assert pair in sw.COMPOUNDS and set(sw.HIDDEN) == {*sw.CATALOGUED, *sw.COMPOUNDS}
+    assert sw.is_correct(pair, "rate_dependence", "hem", ["sensor_delay"])
+    assert sw.is_correct(pair, "sensor_delay", "hem", ["rate_dependence"])
+    assert sw.is_correct(pair, pair, "hem")
+    assert sw.is_correct(pair, "density_shape", "ja", ["rate_dependence", "sensor_delay"])
+    assert not sw.is_correct(pair, "rate_dependence", "hem")
+    assert not sw.is_confusion(pair, "rate_dependence", "hem")
+    assert sw.is_confusion(pair, "sensor_offset", "hem")
+    assert not sw.is_confusion(pair, NONE, "hem")
+
+
+def test_a_compound_needs_both_causes_in_four_of_six_seeds() -> None:
+    rows = _full("hem", {}, 0)
+    for effect, named in ((sw.COMPOUNDS[0], 4), (sw.COMPOUNDS[1], 3)):
+        causes = effect.split("+")
+        rows += [{**_row("hem", effect, causes[0], 1000 + k),
+                  "also": [causes[1]] if k < named else []} for k in range(sw.FULL_SEEDS)]
+    g = sw.score("hem", rows, sw.FULL_SEEDS, sw.FULL_NULL_SEEDS)
+    assert g.hits[sw.COMPOUNDS[0]] == 4 and g.hits[sw.COMPOUNDS[1]] == 3
+    named = next(c for c in g.criteria if c.name == "named")
+    assert not named.passed and f"{sw.COMPOUNDS[1]} 3/6" in named.detail
+    assert sw.COMPOUNDS[0] not in named.detail

@@ -41,7 +41,9 @@ THREADS: contextvars.ContextVar[int | None] = contextvars.ContextVar("hystctl_th
 #: the epilog of ``hystctl --help`` (:data:`COMMAND_EPILOG`: of every command's).
 GLOBAL_HELP = (
     "Global options, anywhere on the command line: --debug (the traceback of an error), "
-    "--threads N (BLAS/OpenMP threads for the whole command; default HYSTCTL_THREADS or 1). "
+    "--threads N (BLAS/OpenMP threads for the whole command, and the threads a fit spreads "
+    "its independent model runs over: the same digits, less wall time; default "
+    "HYSTCTL_THREADS or 1). "
     "Every command takes --json (one JSON summary on stdout); hystctl --version prints the "
     "version.\n\n"
     "Exit codes: 0 success; 2 bad input or a run that cannot be done (one line on stderr); "

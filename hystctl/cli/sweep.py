@@ -39,7 +39,9 @@ def diagnose_sweep(
                                        "bw (Bouc-Wen), both (hem and ja) or all."),
     effect: list[str] = typer.Option(None, "--effect",
                                      help="Hidden effect to run (repeat the flag for several; "
-                                          "default: every catalogued effect)."),
+                                          "default: every catalogued effect and the "
+                                          "compounds rate_dependence+sensor_delay and "
+                                          "rate_dependence+sensor_offset)."),
     seeds: int = typer.Option(6, "--seeds", help="Seeds per catalogued effect (1000..)."),
     null_seeds: int = typer.Option(40, "--null-seeds",
                                    help="Null sets (2000..; AR(1) and white noise alternate)."),
@@ -60,7 +62,7 @@ def diagnose_sweep(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
 ) -> None:
     """Diagnose generated sets with each effect hidden and null sets; score per generator."""
-    from hystctl.diagnosis.sweep import CATALOGUED, SweepSettings
+    from hystctl.diagnosis.sweep import HIDDEN, SweepSettings
     from hystctl.experiments.diagnose import DiagnoseConfig
     from hystctl.experiments.sweep import SweepConfig, markdown, run
     from hystctl.io.batch import Store, diagnosis_runner
@@ -73,7 +75,7 @@ def diagnose_sweep(
     check_count(samples_per_cycle, MAX_SAMPLES_PER_CYCLE, "--samples-per-cycle",
                 "samples per drive period", "diagnose-sweep", "give fewer, e.g. 600")
     settings = SweepSettings(generators=_generators(generator),
-                             effects=tuple(effect) if effect else CATALOGUED, seeds=seeds,
+                             effects=tuple(effect) if effect else HIDDEN, seeds=seeds,
                              null_seeds=null_seeds, jobs=jobs,
                              samples_per_cycle=samples_per_cycle, effect_noise=effect_noise)
     check_batch_runs(settings.runs(), "diagnose-sweep", "--seeds / --null-seeds")

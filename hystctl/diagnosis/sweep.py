@@ -43,6 +43,14 @@ from hystctl.runtime import numerics_provenance, pinned_threads
 CATALOGUED = ("rate_dependence", "thermal_relaxation", "lognormal_coercivity",
               "quartic_magnetostriction", "sensor_delay", "sensor_offset")
 
+#: Compound effects the sweep hides (two causes at once, each at the strength its own
+#: set would have from the same seed): a delay on a dynamic loss, whose lags the
+#: model-free test cannot tell apart, and an offset on a dynamic loss.
+COMPOUNDS = ("rate_dependence+sensor_delay", "rate_dependence+sensor_offset")
+
+#: Every hidden effect a sweep can run: the catalogued ones, then the compounds.
+HIDDEN = CATALOGUED + COMPOUNDS
+
 #: Named causes that count as correct for a hidden effect.  The lognormal density is
 #: the parametric special case of the nonparametric ``density_shape``, so naming the
 #: general form for it is right; every other effect must be named as itself.
@@ -83,6 +91,9 @@ FOREIGN_STATIC = frozenset({"ja", "bw"})
 NAMED_FRACTION = 5 / 6
 """Fraction of an effect's seeds that must name it (5 of 6) [1]."""
 
+COMPOUND_FRACTION = 4 / 6
+"""Fraction of a compound effect's seeds that must name both its causes (4 of 6) [1]."""
+
 FALSE_POSITIVE_LIMIT = 0.05
 """Largest acceptable fraction of null sets with a cause named [1]."""
 
@@ -106,7 +117,8 @@ class SweepSettings:
     generators : tuple of str
         Data generators, each of :data:`GENERATORS` [-].
     effects : tuple of str
-        Hidden effects to run, each of :data:`CATALOGUED` (default all) [-].
+        Hidden effects to run, each of :data:`HIDDEN` (default all: every catalogued
+        effect and the :data:`COMPOUNDS`) [-].
     seeds : int
         Seeds per catalogued effect (1000, 1001, ...) [-].
     null_seeds : int
@@ -121,7 +133,7 @@ class SweepSettings:
     """
 
     generators: tuple[str, ...] = BOTH
-    effects: tuple[str, ...] = CATALOGUED
+    effects: tuple[str, ...] = HIDDEN
     seeds: int = FULL_SEEDS
     null_seeds: int = FULL_NULL_SEEDS
     jobs: int = 2
@@ -131,10 +143,10 @@ class SweepSettings:
     def __post_init__(self) -> None:
         object.__setattr__(self, "generators", tuple(self.generators))
         object.__setattr__(self, "effects", tuple(self.effects))
-        bad = [e for e in self.effects if e not in CATALOGUED]
+        bad = [e for e in self.effects if e not in HIDDEN]
         if bad or not self.effects or len(set(self.effects)) != len(self.effects):
             raise ConfigError(f"--effect {', '.join(map(repr, bad)) or '(none or repeated)'}: "
-                              f"use each of {', '.join(CATALOGUED)} at most once")
+                              f"use each of {', '.join(HIDDEN)} at most once")
         unknown = [g for g in self.generators if g not in GENERATORS]
         if unknown or not self.generators:
             raise ConfigError(f"--generator {', '.join(map(repr, unknown)) or '(none)'}: "
@@ -221,6 +233,9 @@ def is_correct(effect: str, cause: str, generator: str = "hem",
                also: Sequence[str] = ()) -> bool:
     """Whether naming ``cause`` (and ``also``) for hidden ``effect`` in data made by
     ``generator`` is right (:data:`ACCEPTED`, :data:`FOREIGN_STATIC`)."""
+    if catalogue.is_compound(effect):
+        named = set(catalogue.parts(cause)) | {p for a in also for p in catalogue.parts(a)}
+        return all(bool(named & set(ACCEPTED.get(p, (p,)))) for p in catalogue.parts(effect))
     if cause in ACCEPTED.get(effect, (effect,)):
         return True
     if generator not in FOREIGN_STATIC or cause != DENSITY_SHAPE:
@@ -233,6 +248,9 @@ def is_confusion(effect: str, cause: str, generator: str = "hem") -> bool:
     nor is the static form of a :data:`FOREIGN_STATIC` generator)."""
     if generator in FOREIGN_STATIC and cause == DENSITY_SHAPE:
         return False
+    if catalogue.is_compound(effect):  # a confusion names none of its causes
+        hidden = {a for p in catalogue.parts(effect) for a in ACCEPTED.get(p, (p,))}
+        return cause != NONE and not set(catalogue.parts(cause)) & hidden
     return effect != NONE and cause != NONE and not is_correct(effect, cause)
 
 
@@ -410,7 +428,7 @@ def score(generator: str, rows: Sequence[dict], seeds: int, null_seeds: int,
           all_effects: bool = True) -> GeneratorSweep:
     """Confusion matrix, hits, confusions, false positives and criteria of ``rows``."""
     mine = [r for r in rows if r["generator"] == generator]
-    effects = tuple(e for e in CATALOGUED if any(r["effect"] == e for r in mine)) + (NONE,)
+    effects = tuple(e for e in HIDDEN if any(r["effect"] == e for r in mine)) + (NONE,)
     columns = columns_for(mine)
     matrix = {e: {c: 0 for c in columns} for e in effects}
     for r in mine:
@@ -444,10 +462,15 @@ def criteria(effects, hits, runs, confusions, fp, nulls, seeds, null_seeds,
     hidden = [e for e in effects if e != NONE]
     per_effect = max(runs[e] for e in hidden) if hidden else 0
     need = math.ceil(NAMED_FRACTION * per_effect - 1e-9)
-    short = [f"{e} {hits[e]}/{runs[e]}" for e in hidden if hits[e] < need]
+    both = math.ceil(COMPOUND_FRACTION * per_effect - 1e-9)
+    short = [f"{e} {hits[e]}/{runs[e]}" for e in hidden
+             if hits[e] < (both if catalogue.is_compound(e) else need)]
+    pairs = f"; each compound with both causes in >= {both}" if any(
+        catalogue.is_compound(e) for e in hidden) else ""
     named = Criterion(
         "named", bool(hidden) and not short, seeds >= FULL_SEEDS,
-        (f"every effect named in >= {need} of {per_effect} seeds" if hidden and not short else
+        (f"every effect named in >= {need} of {per_effect} seeds{pairs}"
+         if hidden and not short else
          "no effect sets run" if not hidden else f"named too rarely: {', '.join(short)}"))
     confused = Criterion(
         "no_confusion", bool(hidden) and not confusions, seeds >= FULL_SEEDS,
@@ -481,7 +504,7 @@ def run_sweep(config: SweepSettings, settings: DiagnosisSettings | None = None,
     (default: here, one after another; ``config.jobs`` is the run engine's workers)."""
     t0 = time.perf_counter()
     rows = list((runner or in_process)(specs(config), settings, progress))
-    every = set(config.effects) == set(CATALOGUED)
+    every = set(config.effects) >= set(CATALOGUED)
     scored = {g: score(g, rows, config.seeds, config.null_seeds, every)
               for g in config.generators}
     return SweepResult(config, tuple(rows), scored, time.perf_counter() - t0)
