@@ -97,11 +97,23 @@ class RepetitiveSettings:
         complementary sensitivity at gain g (the sensor tone is not amplified by 1/|T|
         where the loop rejects it); ``inverse``: fitted to g / T, the approximate
         inverse (fastest learning, but its |L| = g / |T| passes sensor noise where |T|
-        is small); ``lead``: L = g z^p, a gain and a phase lead [-].
+        is small); ``preview_inverse``: the regularized inverse
+        g T* / (|T|^2 + inverse_floor^2) of the nominal loop, a Hann-windowed
+        non-causal FIR taken from a dense frequency grid by an inverse FFT (the period's
+        preview; Tomizuka's zero-phase inverse), so L T ~ g at every harmonic where
+        |T| >> inverse_floor, up to the Q cut-off, and ~0 within ``learning_guard`` of
+        the notch; ``lead``: L = g z^p, a gain and a phase lead [-].
     learning_taps : int
         Half-width of the fitted FIR [samples] (its taps span -it..+it around the
         period delay; with Q's half-width, under half a period, so the update reads
         only the past).
+    inverse_floor : float
+        ``preview_inverse``: the regularization of 1 / T: below this |T| the learning
+        is slowed (L T = g |T|^2 / (|T|^2 + floor^2)) rather than |L| raised [1].
+    learning_guard : float
+        ``preview_inverse``: half-width of the band about ``notch_frequency`` that is
+        not learned (its floor is 1), where the loop is shaped to reject the tone and
+        its phase turns faster than the FIR resolves; 0: none [Hz].
     lead_samples : int or None
         ``lead``: the phase lead p [samples]; None chooses the lead with the largest
         margin of the stability condition.
@@ -138,6 +150,8 @@ class RepetitiveSettings:
     learning_gain: float = 0.5
     learning_filter: str = "adjoint"
     learning_taps: int = 100
+    inverse_floor: float = 0.01
+    learning_guard: float = 0.0
     lead_samples: int | None = None
     notch_frequency: float | None = 60.0
     notch_width: float = 5.0
@@ -165,15 +179,7 @@ class RepetitiveSettings:
         if not 0 < self.learning_gain < 2:
             raise ConfigError(f"repetitive.learning_gain = {self.learning_gain!r} must be in "
                               "(0, 2), e.g. 0.5")
-        if self.learning_filter not in LEARNING_FILTERS:
-            raise ConfigError(f"repetitive.learning_filter = {self.learning_filter!r}: use "
-                              f"one of {', '.join(LEARNING_FILTERS)}")
-        if not 1 <= self.learning_taps < round(n) // 2:
-            raise ConfigError(f"repetitive.learning_taps = {self.learning_taps!r} must be in "
-                              f"[1, {round(n) // 2}) (half a period)")
-        if self.lead_samples is not None and not 0 <= self.lead_samples < round(n) // 2:
-            raise ConfigError(f"repetitive.lead_samples = {self.lead_samples!r} must be in "
-                              f"[0, {round(n) // 2}) or null (chosen by the check)")
+        self._check_learning(round(n))
         if self.notch_frequency is not None and not (
                 0 < self.notch_frequency < self.control_rate / 2
                 and 0 < self.notch_width < self.notch_frequency):
@@ -194,6 +200,21 @@ class RepetitiveSettings:
                               ": give [low, high] with 0 < low <= high, e.g. [0.9, 1.1]")
         if self.judge_after_periods < 0:
             raise ConfigError("repetitive.judge_after_periods must be >= 0")
+
+    def _check_learning(self, n: int) -> None:
+        """The learning filter's keys, for ``n`` samples per period."""
+        if self.learning_filter not in LEARNING_FILTERS:
+            raise ConfigError(f"repetitive.learning_filter = {self.learning_filter!r}: use "
+                              f"one of {', '.join(LEARNING_FILTERS)}")
+        if not 1 <= self.learning_taps < n // 2:
+            raise ConfigError(f"repetitive.learning_taps = {self.learning_taps!r} must be in "
+                              f"[1, {n // 2}) (half a period)")
+        if not self.inverse_floor > 0 or not self.learning_guard >= 0:
+            raise ConfigError(f"repetitive.inverse_floor = {self.inverse_floor!r} must be > 0 "
+                              f"and learning_guard = {self.learning_guard!r} >= 0 [Hz]")
+        if self.lead_samples is not None and not 0 <= self.lead_samples < n // 2:
+            raise ConfigError(f"repetitive.lead_samples = {self.lead_samples!r} must be in "
+                              f"[0, {n // 2}) or null (chosen by the check)")
 
     @property
     def samples_per_period(self) -> int:
@@ -228,6 +249,37 @@ def notch(frequency: float, width: float, rate: float) -> np.ndarray:
     alpha = math.sin(w0) * width / (2.0 * frequency)
     c = -2.0 * math.cos(w0)
     return np.array([1.0, c, 1.0, c, 1.0 - alpha]) / (1.0 + alpha)
+
+
+#: Most elements of one block of a direct FIR evaluation (bounds its memory) [-].
+_BLOCK = 1 << 21
+
+
+def fir_response(taps: np.ndarray, first_lag: int, frequency: np.ndarray, rate: float
+                 ) -> np.ndarray:
+    """sum_i taps_i e^{j w (first_lag + i)} at ``frequency`` [Hz], w = 2 pi f / rate [1].
+
+    Exact on any grid.  On the grid 0, rate / n, ..., rate / 2 of an even n (that of
+    ``numpy.fft.rfftfreq(n, 1 / rate)`` or ``linspace(0, rate / 2, n / 2 + 1)``) it is
+    one FFT of the taps wrapped modulo n (e^{j w lag} has period n in lag there);
+    elsewhere a direct sum in blocks.
+    """
+    taps = np.asarray(taps, dtype=float).ravel()
+    f = np.asarray(frequency, dtype=float)
+    lags = int(first_lag) + np.arange(taps.size)
+    if f.ndim == 1 and f.size >= 2 and f[0] == 0.0:
+        n = 2 * (f.size - 1)
+        if np.allclose(f, np.arange(f.size) * rate / n, rtol=0.0, atol=1e-9 * rate):
+            wrapped = np.zeros(n)
+            np.add.at(wrapped, lags % n, taps)
+            return np.conj(np.fft.rfft(wrapped))
+    flat = f.ravel()
+    out = np.empty(flat.size, dtype=complex)
+    step = max(1, _BLOCK // max(1, taps.size))
+    for a in range(0, flat.size, step):
+        w = 2.0 * np.pi * flat[a:a + step, None] / rate
+        out[a:a + step] = (taps[None, :] * np.exp(1j * w * lags[None, :])).sum(axis=1)
+    return out.reshape(f.shape)
 
 
 def biquad_response(coefficients: np.ndarray, frequency: np.ndarray, rate: float
@@ -315,17 +367,13 @@ class RepetitiveController:
 
     def q_response(self, frequency: np.ndarray) -> np.ndarray:
         """Q(e^{j w}) at ``frequency`` [Hz] (real: zero phase) [1]."""
-        m = (self.q.size - 1) // 2
-        j = np.arange(-m, m + 1)
-        w = 2.0 * np.pi * np.asarray(frequency, dtype=float)[:, None] / self.rate
-        return (self.q[None, :] * np.cos(w * j[None, :])).sum(axis=1)
+        m = (np.asarray(self.q).size - 1) // 2
+        return fir_response(self.q, -m, frequency, self.rate).real
 
     def learning(self, frequency: np.ndarray) -> np.ndarray:
         """The learning path at ``frequency`` [Hz]: the notch times L(e^{j w}) =
         sum_i l_i e^{j w (s + i)} [1]."""
-        lags = self.l_start + np.arange(np.asarray(self.l).size)
-        w = 2.0 * np.pi * np.asarray(frequency, dtype=float)[:, None] / self.rate
-        fir = (np.asarray(self.l)[None, :] * np.exp(1j * w * lags[None, :])).sum(axis=1)
+        fir = fir_response(self.l, self.l_start, frequency, self.rate)
         return fir * biquad_response(self.notch, frequency, self.rate)
 
     def condition(self, frequency: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -364,5 +412,5 @@ class RepetitiveController:
 
 
 #: The learning filters of :class:`RepetitiveSettings` [-].
-LEARNING_FILTERS = ("adjoint", "phase", "inverse", "lead")
+LEARNING_FILTERS = ("adjoint", "phase", "inverse", "preview_inverse", "lead")
 

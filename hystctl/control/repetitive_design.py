@@ -44,6 +44,33 @@ def fir_fit(target: np.ndarray, frequency: np.ndarray, rate: float, half_width: 
     return taps
 
 
+def preview_inverse(target_loop: np.ndarray, frequency: np.ndarray, gain: float,
+                    floor: float | np.ndarray, cutoff: float, half_width: int) -> np.ndarray:
+    """Taps l_-M..l_M (lags -M..M after the period delay) of the windowed, non-causal
+    FIR of the regularized inverse g T* / (|T|^2 + floor^2) of ``target_loop`` [1].
+
+    ``target_loop`` is the loop as the learning sees it at ``frequency``, the uniform
+    grid ``numpy.fft.rfftfreq(size, 1 / rate)`` of an even ``size``.  The target is
+    tapered to zero from ``cutoff`` to twice it (a raised cosine), its impulse
+    response is taken by an inverse FFT and kept on the lags -M..M under a Hann
+    window.  Where |T| >> floor, L T ~ g; where the loop rejects (|T| << floor, the
+    tone's notch), L T = g |T|^2 / floor^2 ~ 0 instead of a large |L| (Tomizuka's
+    zero-phase inverse, regularized; doi:10.1115/1.3143737).  ``floor`` is a number or
+    one per frequency [1].
+    """
+    f = np.asarray(frequency, dtype=float)
+    size = 2 * (f.size - 1)
+    t = np.asarray(target_loop, dtype=complex)
+    target = gain * np.conj(t) / (np.abs(t) ** 2 + floor ** 2)
+    x = np.clip((f - cutoff) / cutoff, 0.0, 1.0)
+    target = target * 0.5 * (1.0 + np.cos(np.pi * x))
+    # H(w) = sum_n h_n e^{-j w n}; L(w) = sum_lag l_lag e^{+j w lag}: l_lag = h_{-lag}
+    h = np.fft.irfft(target, size)
+    lags = np.arange(-half_width, half_width + 1)
+    window = 0.5 + 0.5 * np.cos(np.pi * lags / (half_width + 1))
+    return h[(-lags) % size] * window
+
+
 def loop_complementary(plant: StateSpace, feedback: StateSpace, rate: float,
                        frequency: np.ndarray, actuator_gain: float = 1.0,
                        reference: StateSpace | None = None) -> np.ndarray:
@@ -103,6 +130,15 @@ def perturbed_plants(plant: StateSpace, spread: float) -> list[StateSpace]:
 #: Frequency points of the stability check between 0 and Nyquist [-].
 CHECK_POINTS = 4000
 
+#: Check points per cycle of an FIR's fastest ripple (:func:`check_grid`): the grid's
+#: spacing is 1/16 of the filters' frequency resolution [-].
+CHECK_DENSITY = 16
+
+#: The refinement of the check's largest values (:func:`_refined_worst`): grid values
+#: per loop refined, and the refinement factor [-].
+REFINE_PEAKS = 8
+REFINE = 16
+
 #: Frequency of the sensor tone whose repetitive-loop factor is reported [Hz].
 TONE_FREQUENCY = 60.0
 
@@ -158,12 +194,42 @@ def _loops(plant: StateSpace, feedback: StateSpace, settings: RepetitiveSettings
 def _worst(rc: RepetitiveController, frequency: np.ndarray, loops: list[np.ndarray]
            ) -> tuple[float, float]:
     worst, where = -1.0, 0.0
+    q, lrn = rc.q_response(frequency), rc.learning(frequency)  # once for every loop
     for t in loops:
-        c = rc.condition(frequency, t)
+        c = np.abs(q * (1.0 - lrn * t))
         k = int(np.argmax(c))
         if c[k] > worst:
             worst, where = float(c[k]), float(frequency[k])
     return worst, where
+
+
+def check_grid(rate: float, span: int) -> np.ndarray:
+    """The check's frequencies [Hz]: 0 to Nyquist, at least :data:`CHECK_POINTS`, and
+    :data:`CHECK_DENSITY` points per cycle of the fastest ripple an FIR of ``span``
+    lags can have (its response is a trigonometric polynomial of degree ``span``)."""
+    return np.linspace(0.0, rate / 2.0, max(CHECK_POINTS, CHECK_DENSITY * int(span) // 2 + 1))
+
+
+def _refined_worst(rc: RepetitiveController, frequency: np.ndarray, loops: list[np.ndarray],
+                   plant: StateSpace, feedback: StateSpace, settings: RepetitiveSettings,
+                   reference: StateSpace | None) -> tuple[float, float]:
+    """The worst case of the condition over ``loops`` (evaluated at ``frequency``),
+    re-evaluated on a grid :data:`REFINE` times finer across the two cells either side
+    of each loop's largest grid values, so the reported maximum is the continuous one
+    (to the grid's interpolation error over 1/REFINE of a cell) [1], and where [Hz]."""
+    worst, where = _worst(rc, frequency, loops)
+    step = float(frequency[1] - frequency[0])
+    centres = set()
+    q, lrn = rc.q_response(frequency), rc.learning(frequency)
+    for t in loops:
+        c = np.abs(q * (1.0 - lrn * t))
+        centres.update(int(k) for k in np.argsort(c)[-REFINE_PEAKS:])
+    fine = np.unique(np.concatenate([np.linspace(max(0.0, f0 - 2 * step),
+                                                 min(frequency[-1], f0 + 2 * step),
+                                                 4 * REFINE + 1)
+                                     for f0 in frequency[sorted(centres)]]))
+    w_fine, at_fine = _worst(rc, fine, _loops(plant, feedback, settings, fine, reference))
+    return (w_fine, at_fine) if w_fine > worst else (worst, where)
 
 
 def _learning_taps(settings: RepetitiveSettings, plant: StateSpace, feedback: StateSpace,
@@ -174,6 +240,17 @@ def _learning_taps(settings: RepetitiveSettings, plant: StateSpace, feedback: St
     if settings.learning_filter == "lead":
         return np.array([settings.learning_gain]), int(lead)
     rate, cut = settings.control_rate, settings.q_cutoff
+    if settings.learning_filter == "preview_inverse":
+        size = 2 ** int(math.ceil(math.log2(16 * (2 * settings.learning_taps + 1))))
+        grid = np.fft.rfftfreq(size, 1.0 / rate)
+        t = (loop_complementary(plant, feedback, rate, grid, 1.0, reference)
+             * biquad_response(notch_taps, grid, rate))
+        floor = np.full(grid.shape, settings.inverse_floor)
+        if settings.notch_frequency is not None and settings.learning_guard > 0:
+            # not learned where the loop is shaped to reject the tone (its phase turns)
+            floor[np.abs(grid - settings.notch_frequency) < settings.learning_guard] = 1.0
+        return preview_inverse(t, grid, settings.learning_gain, floor, cut,
+                               settings.learning_taps), -settings.learning_taps
     fit = np.linspace(0.0, cut, max(8, int(cut // 2.5)))
     t = (loop_complementary(plant, feedback, rate, fit, 1.0, reference)
          * biquad_response(notch_taps, fit, rate))
@@ -219,9 +296,9 @@ def design(settings: RepetitiveSettings, plant: StateSpace, feedback: StateSpace
     path = reference if to_reference else None
     taps_n = (notch(settings.notch_frequency, settings.notch_width, rate)
               if settings.notch_frequency is not None else np.zeros(0))
-    frequency = np.linspace(0.0, rate / 2.0, CHECK_POINTS)
-    loops = _loops(plant, feedback, settings, frequency, path)
     m = (q.size - 1) // 2
+    frequency = check_grid(rate, 2 * m + 2 * settings.learning_taps + 2)
+    loops = _loops(plant, feedback, settings, frequency, path)
     if settings.learning_filter == "lead" and settings.lead_samples is None:
         leads: Any = range(0, max(1, min(n - m - 1, n // 2)))
     else:
@@ -233,9 +310,11 @@ def design(settings: RepetitiveSettings, plant: StateSpace, feedback: StateSpace
         worst, where = _worst(rc, frequency, loops)
         if best is None or worst < best[0] - 1e-12:
             best = (worst, rc, where)
-    worst, rc, where = best
-    rc = RepetitiveController(n, rate, q, rc.l, rc.l_start, worst, settings.margin,
+    _, rc, _ = best
+    rc = RepetitiveController(n, rate, q, rc.l, rc.l_start, math.nan, settings.margin,
                               settings.judge_after_periods, taps_n, to_reference, settings)
+    worst, where = _refined_worst(rc, frequency, loops, plant, feedback, settings, path)
+    rc = dataclasses.replace(rc, worst_case=worst)
     nominal = float(np.max(rc.condition(frequency, loops[0])))
     check = _check(rc, plant, feedback, reference, settings, worst, nominal, where, len(loops))
     if not worst <= 1.0 - settings.margin:
