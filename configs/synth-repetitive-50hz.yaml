@@ -15,10 +15,13 @@ repetitive:               # RepetitiveSettings; choices: docs/simulation.md, rep
   q_cutoff: 500.0         # [Hz] learn the first 10 harmonics; the loop is least known above
                           # (1000 Hz: case ii as well, but case iii H2 diverges slowly)
   q_gain: 0.99            # Q's DC gain: the margin where L T ~ 0 (the tone's notch)
-  learning_gain: 0.5      # g: each period keeps about 1 - g of what repeats
+  learning_gain: 0.4      # g: each period keeps about 1 - g |T_r| of what repeats.  0.5 with
+                          # 150 taps failed the exact check next to the notch (1.004 /
+                          # 1.013 at 59.5 Hz, H2 / H-inf; the old 2.5 Hz grid stepped over it)
   learning_filter: phase  # L = g e^(-j arg T_r) (FIR fit): L T = g |T_r| >= 0, each period
-                          # keeps 0.56-0.72 of what repeats at 50-150 Hz (adjoint: 0.85-0.9)
-  learning_taps: 150      # [samples] half-width of that FIR
+                          # keeps 0.64-0.82 of what repeats at 50-150 Hz (adjoint: 0.85-0.9)
+  learning_taps: 199      # [samples] half-width of that FIR, the longest under half a period:
+                          # it follows T_r's phase next to the notch best (checked 0.995 / 0.997)
   notch_frequency: 60.0   # [Hz] the sensor tone is not periodic in 20 ms: not learned
   notch_width: 5.0        # [Hz]
   inject: auto            # 2dof: the correction goes to K's reference input

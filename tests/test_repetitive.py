@@ -90,6 +90,7 @@ def test_synth_refuses_a_violating_design_in_one_line(tmp_path: Path, capsys) ->
 @pytest.mark.parametrize(("key", "value", "word"), [
     ("stroke_frequency", 47.0, "whole number"), ("q_cutoff", 20000.0, "Nyquist"),
     ("learning_gain", 0.0, "(0, 2)"), ("learning_filter", "magic", "adjoint"),
+    ("inverse_floor", 0.0, "> 0"), ("learning_guard", -1.0, ">= 0"),
     ("actuator_gain_range", [1.2, 0.8], "low <= high"), ("inject", "side", "reference")])
 def test_bad_repetitive_settings_are_refused_by_name(key: str, value, word: str) -> None:
     with pytest.raises(ConfigError, match=f"repetitive.*{key}|{word}"):
@@ -121,8 +122,9 @@ def test_the_learning_converges_as_the_condition_says(design_h2) -> None:
     t = loop_complementary(plant_system(cfg.transducer), ctrl.system, rc.rate, f, 1.0,
                            ctrl.reference)
     per_period = np.abs(1.0 - rc.learning(f) * t)
-    assert np.all(per_period < 0.8)  # phase filter, g = 0.5: 0.56-0.72 at design time
-    assert np.all(rc.error_factor(f, t) < 0.1)  # steady state: over 90 % learned
+    assert np.all(per_period < 0.85)  # phase filter, g = 0.4: 0.64-0.82 at design time
+    # steady state: (1 - q) / |1 - q (1 - L T)|, q = 0.99: 0.03-0.07, over 90 % learned
+    assert np.all(rc.error_factor(f, t) < 0.1)
 
 
 def test_learning_metrics_count_the_periods_to_settle() -> None:
@@ -165,3 +167,90 @@ def test_simulate_reports_the_learning_transient(tmp_path: Path, capsys, design_
     assert max(peaks[-5:]) < peaks[0]  # it learned
     assert (tmp_path / "sim-learning.png").exists()
     assert out["max_error_um"] == pytest.approx(max(peaks[5:]), rel=1e-9)
+
+
+def test_fir_response_is_the_direct_sum() -> None:
+    # the FFT path (a grid 0..Nyquist of an even n) and the blocked direct sum both
+    # equal sum_i l_i e^{j w (s + i)}; round-off only (taps of unit size, 301 of them)
+    from hystctl.control.repetitive import fir_response
+
+    taps = np.random.default_rng(26).normal(size=301)
+    lags = -150 + np.arange(taps.size)
+    for f in (np.linspace(0.0, 10000.0, 4000), np.array([1.0, 59.4, 60.0, 123.4])):
+        direct = (taps[None, :] * np.exp(2j * np.pi * f[:, None] / 20000.0
+                                         * lags[None, :])).sum(axis=1)
+        assert np.max(np.abs(fir_response(taps, -150, f, 20000.0) - direct)) < 1e-9
+
+
+def test_the_check_sees_the_narrow_violation_next_to_the_notch(design_h2) -> None:
+    # The setting before the check was made exact (learning gain 0.5, +-150 taps): next
+    # to the 60 Hz notch the notch turns L T's phase past 90 degrees over about 1 Hz,
+    # between the 2.5 Hz points of the old 4000-point grid (which reported 0.988; the
+    # condition is 1.004 at 59.5 Hz).  The check refines its largest values and refuses
+    # it; a 1 mHz direct evaluation over 55-65 Hz (the independent reference) agrees
+    # with what it reports.
+    cfg, result = design_h2
+    ctrl = result.synthesis.controller
+    plant = plant_system(cfg.transducer)
+    settings = dataclasses.replace(cfg.repetitive, learning_gain=0.5, learning_taps=150)
+    with pytest.raises(SynthesisError, match=r"= 1\.00\d at (59|60) Hz"):
+        design(settings, plant, ctrl.system, ctrl.reference)
+    rc, _ = design(dataclasses.replace(settings, margin=0.0, q_gain=0.9), plant,
+                   ctrl.system, ctrl.reference)
+    f = np.linspace(55.0, 65.0, 10001)
+    from hystctl.control.repetitive_design import _loops
+
+    fine = max(float(np.max(rc.condition(f, t)))
+               for t in _loops(plant, ctrl.system, settings, f, ctrl.reference))
+    assert rc.worst_case == pytest.approx(fine, abs=1e-3)
+
+
+# The preview inverse on the 1 Hz robust feedforward loop (configs/synth-repetitive-1hz.yaml):
+# Q cut-off 100 Hz, g = 0.5, floor 0.01, +-4000 taps (0.2 s of the 1 s period), no
+# learning within 12 Hz of the tone, the design measured in CHANGELOG.md.
+PREVIEW = {"learning_filter": "preview_inverse", "q_cutoff": 100.0, "learning_gain": 0.5,
+           "inverse_floor": 0.01, "learning_taps": 4000, "learning_guard": 12.0}
+
+
+@pytest.fixture(scope="module")
+def loop_1hz():
+    cfg = load_config(SynthConfig, REPO / "configs" / "synth-repetitive-1hz.yaml")
+    off = dataclasses.replace(cfg, repetitive=dataclasses.replace(cfg.repetitive,
+                                                                  enabled=False))
+    ctrl = run_synth(off, "h2", "ii").synthesis.controller
+    return cfg, plant_system(cfg.transducer), ctrl
+
+
+def test_the_preview_inverse_inverts_the_nominal_loop(loop_1hz) -> None:
+    from hystctl.control.repetitive import biquad_response
+
+    cfg, plant, ctrl = loop_1hz
+    settings = dataclasses.replace(cfg.repetitive, **PREVIEW)
+    rc, check = design(settings, plant, ctrl.system, ctrl.reference)
+    assert check.worst_case <= 1.0 - settings.margin and rc.l.size == 8001
+    assert check.tone_gain == pytest.approx(check.tone_gain_feedback, rel=1e-3)
+    # at the harmonics below the Q cut-off, L T is the regularized target
+    # g |T|^2 / (|T|^2 + floor^2) (~ g where |T| >> floor).  The Hann-windowed FIR
+    # smooths it over its main lobe, 2 rate / (2 M + 1) = 5 Hz: within 5 Hz of the guard
+    # band's edges (43-48, 72-77 Hz) and below T's 5 Hz peak, where its phase turns,
+    # it is off by up to 0.25 (measured 0.13 at 1-4 Hz, 0.17 / 0.24 at the edges).
+    # Elsewhere 0.02: the measured largest deviation is 0.012.
+    f = np.arange(1.0, 101.0)
+    t = loop_complementary(plant, ctrl.system, rc.rate, f)
+    tn = t * biquad_response(rc.notch, f, rc.rate)
+    target = 0.5 * np.abs(tn) ** 2 / (np.abs(tn) ** 2 + 0.01 ** 2)
+    kept = (f >= 5.0) & (np.abs(f - 60.0) >= 12.0 + 5.0)
+    assert np.max(np.abs(rc.learning(f) * t - target)[kept]) < 0.02
+    assert np.max(np.abs(1.0 - rc.learning(f) * t)[kept]) < 0.5 + 0.02
+    # the first harmonics are learned too, a little slower
+    assert np.max(np.abs(1.0 - rc.learning(f) * t)[f < 5.0]) < 0.6
+
+
+def test_the_check_refuses_a_gain_too_high_for_the_preview_inverse(loop_1hz) -> None:
+    # L T ~ g on the nominal loop, but the perturbed loops' T differs from the nominal
+    # by up to 1.8 x in magnitude: g = 1.9 makes |1 - L T| ~ 1.9 there (measured 1.94
+    # at 43 Hz); g = 0.5 passes (test above)
+    cfg, plant, ctrl = loop_1hz
+    settings = dataclasses.replace(cfg.repetitive, **{**PREVIEW, "learning_gain": 1.9})
+    with pytest.raises(SynthesisError, match=r"max \|Q \(1 - L T\)\| = 1\.\d+ at \d+ Hz"):
+        design(settings, plant, ctrl.system, ctrl.reference)
