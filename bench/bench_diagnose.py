@@ -7,7 +7,10 @@ sample; the slowest kind of sweep set, whose seconds are reported as
 decision rule).  Ratios are against one forward evaluation of the base model.  The
 thermal set is diagnosed twice: in-process, and written to CSV files, read back
 (in the sorted order ``hystctl diagnose DIR`` reads them) and diagnosed again;
-``diagnose_thermal_same_from_files`` says whether both name the same cause.
+``diagnose_thermal_same_from_files`` says whether both name the same cause.  The
+thermal set is also diagnosed with its model runs on two threads (``--threads 2``,
+:func:`hystctl.runtime.evaluation_threads`): ``diagnose_thermal_2_threads_seconds``,
+the ratio to one thread, and whether the verdicts agree to the last digit.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from hystctl.diagnosis.synthetic import SyntheticSpec, generate
 from hystctl.io.data import read_dataset, write_experiment
 from hystctl.models.extensions import quasi_static
 from hystctl.models.parameters import TERFENOL_D, QuadratureSettings
+from hystctl.runtime import evaluations_limited
 
 
 def run() -> dict:
@@ -37,8 +41,13 @@ def run() -> dict:
     wall = time.perf_counter() - t0
     th = generate(SyntheticSpec(effect="thermal_relaxation", seed=1))
     t0 = time.perf_counter()
-    rt = diagnose(th.experiments)
+    with evaluations_limited(1):
+        rt = diagnose(th.experiments)
     wall_t = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    with evaluations_limited(2):
+        rt2 = diagnose(th.experiments)
+    wall_t2 = time.perf_counter() - t0
     with tempfile.TemporaryDirectory() as tmp:
         for e in th.experiments:
             write_experiment(Path(tmp) / f"{e.name}.csv", e)
@@ -50,7 +59,11 @@ def run() -> dict:
             "diagnose_thermal_seconds": wall_t,
             "diagnose_thermal_under_2_minutes": wall_t < 120.0,
             "diagnose_thermal_over_one_forward_evaluation": wall_t / max(ref, 1e-9),
+            "diagnose_thermal_2_threads_seconds": wall_t2,
+            "diagnose_thermal_2_threads_over_1_thread": wall_t2 / max(wall_t, 1e-9),
+            "diagnose_thermal_2_threads_same_verdicts": rt2.verdicts() == rt.verdicts(),
             "diagnose_slowest_set_seconds": max(wall, wall_t),
+            "diagnose_slowest_set_2_threads_seconds": max(wall, wall_t2),
             "diagnose_slowest_set_under_60_s": max(wall, wall_t) < 60.0,
             "diagnose_thermal_cause_found": rt.cause,
             "diagnose_thermal_cause_from_files": from_files,
