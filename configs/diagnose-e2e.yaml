@@ -14,7 +14,7 @@ diagnose:
   misfit_rho: 0.95
   misfit_ratio: 1.5
   misfit_gain: 0.25
-  symmetric_density: false
+  symmetric_density: true
 synthetic:
   effect: rate_dependence   # eddy-current field tau dM/dt: the effect whose cost scales with the stroke rate
   seed: 7

@@ -14,7 +14,7 @@ diagnose:
   misfit_rho: 0.95
   misfit_ratio: 1.5
   misfit_gain: 0.25
-  symmetric_density: false  # tie the general density's (H_c, H_e) and (H_c, -H_e) weights; opt-in (docs/diagnosis.md)
+  symmetric_density: true  # tie the general density's (H_c, H_e) and (H_c, -H_e) weights (docs/diagnosis.md)
 synthetic:
   effect: sensor_delay      # the hidden effect of the generated set
   seed: 7

@@ -279,6 +279,19 @@ def test_delay_on_a_jiles_atherton_loop_is_found_on_the_provisional_density() ->
     assert [a.cause for a in r.also if a.accepted] == [DENSITY_SHAPE]
 
 
+@pytest.mark.slow  # a whole diagnosis of a compound HEM set (30 s)
+def test_a_delay_on_a_dynamic_loss_is_named_with_it() -> None:
+    # The sweep's compound set rate_dependence+sensor_delay, seed 1000: each single refit
+    # clears alone (+76.1 % and +76.0 % against the base, measured), each absorbing the
+    # other's lag; the pair refitted together (+80.1 %) clears against the primary, so
+    # both are named.  Before the pair was refitted where both cleared alone, the delay
+    # on top of the rate model held at its own fit did not clear (3 of 3 seeds missed).
+    spec = SyntheticSpec(effect="rate_dependence+sensor_delay", seed=1000)
+    r = diagnose(generate(spec).experiments)
+    named = {r.cause} | {a.cause for a in r.also if a.accepted}
+    assert {"rate_dependence", "sensor_delay"} <= named, r.evidence
+
+
 @pytest.mark.slow  # a whole diagnosis of a JA set (40 s)
 def test_offset_on_a_jiles_atherton_loop_needs_the_symmetric_density() -> None:
     # JA sensor-offset seed 1000 (the sweep's set, offset -4774 A/m): the free density

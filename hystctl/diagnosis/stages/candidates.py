@@ -148,12 +148,16 @@ def _evaluate_pair(first: Candidate, second: Candidate, setup: Setup, base: Base
                    ev: EvidenceSummary | None, tick: Callable[[int], None]) -> Candidate | None:
     """Both causes of a pair in one model, from the two single refits' solutions.
 
-    Only when both were refitted (nominated) and the combination is not already
-    explained by one of them alone (both accepted alone is left to ``also``).  The
-    combined candidate passes the same gates (the loop-area gate for its rate part,
-    each part's own fingerprint); the lag gate does not apply (both lags are in).
+    Whenever both were refitted (nominated): the joint refit is the forward selection's
+    second step (:func:`~.stages.decide.pair_step`), judged against the primary alone.
+    Both lags are alike, so each single refit absorbs part of the other's, and adding
+    one on top of the other with the first held at its own fit cannot undo that; where
+    both cleared alone (a delay on a dynamic loss measured both at +76 % against the
+    base) only the joint refit can show the second.  The combined candidate passes the
+    same gates (the loop-area gate for its rate part, each part's own fingerprint); the
+    lag gate does not apply (both lags are in).
     """
-    if first.fit is None or second.fit is None or (first.accepted and second.accepted):
+    if first.fit is None or second.fit is None:
         return None
     cause = combine(first.cause, second.cause)
     extra = extra_of(first.cause, first.variant) + extra_of(second.cause, second.variant)

@@ -97,8 +97,10 @@ class DiagnosisSettings:
         Tie the general density's weights at (H_c, H_e) and (H_c, -H_e), the Preisach
         symmetry of a material without a bias field (``DensitySettings.symmetric``),
         in the ``density_shape`` candidate and the static validation: the density can
-        then no longer carry a sensor offset.  Off by default: in the sweep it finds
-        offsets on Jiles-Atherton loops but loses other sets (docs/diagnosis.md) [-].
+        then no longer carry a sensor offset.  On by default since 2026-12-24: with the
+        held-out rule, the free density's relays that switch only at the largest fields
+        carried the offset of JA and Bouc-Wen offset sets and of a HEM dynamic loss with
+        an offset; tied, the offset is the offset cause's (docs/diagnosis.md) [-].
     """
 
     holdout: list[str] = field(default_factory=list)
@@ -119,7 +121,7 @@ class DiagnosisSettings:
     misfit_rho: float = 0.95
     misfit_ratio: float = 1.5
     misfit_gain: float = 0.25
-    symmetric_density: bool = False
+    symmetric_density: bool = True
 
     def __post_init__(self) -> None:
         bad = [c for c in self.causes if c not in CATALOGUE]
