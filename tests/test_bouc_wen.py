@@ -294,7 +294,8 @@ def test_the_sweep_knows_the_generator() -> None:
     # convert to and from the SyntheticSpec that config files carry, conditions included.
     assert sw.GENERATORS == ("hem", "ja", "bw") and "bw" in sw.FOREIGN_STATIC
     assert sw.SweepSettings().generators == sw.BOTH == ("hem", "ja")
-    assert sw.SweepSettings(generators=("bw",)).runs() == 6 * 6 + 40
+    # six seeds of each catalogued effect and of both compounds, and 40 nulls
+    assert sw.SweepSettings(generators=("bw",)).runs() == (6 + 2) * 6 + 40
     spec = sw.effect_spec("sensor_delay", 0, generator="bw")
     assert isinstance(spec, bw.BWSpec) and spec.seed == 1000
     lab = replace(spec, conditions=LabConditions(0.001, 3e-5, 0.01))
