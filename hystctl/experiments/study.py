@@ -74,7 +74,8 @@ class SpeedStudy:
         W_r centre the synthesis config must have; checked, so the two cannot drift [Hz].
     variants : dict
         Named designs: each maps dotted synthesis-config keys to the values that
-        replace those of ``synth_config`` ({} = the config as is) [-].
+        replace those of ``synth_config`` ({} = the config as is); the default is
+        configs/study.yaml's pair, and holds ``discrepancy.variant``'s default [-].
     analysis_points : int
         Frequency points of the synthesis' loop analysis; only the controller is
         used here, so a coarse grid saves time [-].
@@ -85,7 +86,8 @@ class SpeedStudy:
     end_time: float = 1.5
     synth_config: str = "configs/synth-50hz.yaml"
     reference_center: float = 50.0
-    variants: dict = field(default_factory=lambda: {"recentred": {}})
+    variants: dict = field(default_factory=lambda: {
+        "recentred": {}, "recentred-we-x50": {"weights.error.gain": 9.0e7}})
     analysis_points: int = 200
 
     def __post_init__(self) -> None:
