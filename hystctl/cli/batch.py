@@ -42,6 +42,16 @@ HEADLINE = {"simulate": ("max_error_um", "rms_error_um"),
             "synth": ("gamma", "closed_loop_hinf", "S_1hz"), "fit": ("cost", "nfev"),
             "diagnose": ("gain", "extended_holdout_rmse")}
 
+#: The axis label of each headline metric, with its unit.
+METRIC_LABELS = {
+    "max_error_um": "milling peak |r - y| [um]", "rms_error_um": "milling RMS error [um]",
+    "gamma": "gamma, weighted closed-loop norm [-]",
+    "closed_loop_hinf": "weighted closed-loop H-inf norm [-]", "S_1hz": "|S(1 Hz)| [1]",
+    "cost": "fit cost, 0.5 sum of scaled residuals^2 [1]", "nfev": "model evaluations [-]",
+    "gain": "held-out gain of the extension [1]",
+    "extended_holdout_rmse": "extended held-out RMSE, fraction of range [1]",
+}
+
 
 def parse_value(text: str) -> Any:
     """A --vary value: int, float, true/false, null (YAML's; ``none`` stays a string,
@@ -345,6 +355,7 @@ def _figures(out: Path, command: str, runs: list[dict[str, Any]], keys: list[str
     """One PNG per varied key: each headline metric against it (seeds as points)."""
     from hystctl.figures.simulation import sweep_figure
     from hystctl.io.batch import DONE
+    from hystctl.io.config_reference import key_unit
 
     figures = []
     for key in keys:
@@ -356,6 +367,10 @@ def _figures(out: Path, command: str, runs: list[dict[str, Any]], keys: list[str
         metrics = {m: [(x, v[m]) for x, v in points
                        if isinstance(v[m], (int, float)) and math.isfinite(v[m])]
                    for m in HEADLINE[command]}
-        figures.append(sweep_figure(metrics, key, out / f"sweep-{key.replace('.', '_')}.png",
-                                    f"sweep {command}: metrics against {key}"))
+        unit = key_unit(_config_class(command), key)
+        label = f"{key} [{unit}]" if unit else f"{key} (no unit documented)"
+        figures.append(sweep_figure(
+            metrics, label, out / f"sweep-{key.replace('.', '_')}.png",
+            f"sweep {command}: metrics against {key}, {len(points)} runs",
+            {m: METRIC_LABELS.get(m, m) for m in metrics}))
     return figures

@@ -217,6 +217,16 @@ def sections(cls: type, instance: Any = None, path: str = "", description: str =
                             f"{path}.{name}" if path else name, text)
 
 
+def key_unit(cls: type, key: str) -> str | None:
+    """The [unit] a config class's docstrings give the dotted ``key`` (``loop.bias_field``
+    -> ``A/m``), or None for a key they do not document."""
+    section, _, leaf = key.rpartition(".")
+    for path, _, rows, _ in sections(cls):
+        if path == section:
+            return next((r.unit for r in rows if r.key == leaf), None)
+    return None
+
+
 def missing_units(configs: tuple[type, ...] | None = None) -> list[str]:
     """``Class.field`` of every config field whose docstring gives no [unit]."""
     configs = tuple(cls for _, cls, _ in COMMANDS) if configs is None else configs
