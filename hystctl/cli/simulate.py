@@ -129,7 +129,12 @@ def simulate(
         check_kind,
         simulation_summary,
     )
-    from hystctl.figures.simulation import learning_figure, loops_figure, tracking_figure
+    from hystctl.figures.simulation import (
+        learning_figure,
+        loops_figure,
+        metric_window,
+        tracking_figure,
+    )
     from hystctl.io.results.models import load_config_with_models
 
     case = check_case(case_name(case, "simulate"))
@@ -152,14 +157,16 @@ def simulate(
                                        for section, m in used.items() if m.data is not None},
                                 result.H, result.M)
     attrs |= {"design": design, "structure": structure, "warnings": warnings}
-    title = (f"{case}, {kind.upper()} controller ({design} design)" if controller_file is None
-             else f"{case}, {kind.upper()} controller from {controller_file.name}")
+    stroke = f", {cfg.reference.stroke_frequency:g} Hz stroke"
+    title = (f"{case}, {kind.upper()} controller ({design} design){stroke}"
+             if controller_file is None
+             else f"{case}, {kind.upper()} controller from {controller_file.name}{stroke}")
     written, fig1, fig2, *figures = _outputs(out)
     figures = [fig1, fig2] + (figures if result.learning is not None else [])
     # the result and its figures become visible as one set (the result last)
     with staged(written, *figures) as (tmp_result, tmp_tracking, tmp_loops, *tmp_learning):
         simulate_result.write(tmp_result, result, ctrl, kind, source, cfg, attrs)
-        tracking_figure(result, tmp_tracking, title)
+        tracking_figure(result, tmp_tracking, title, metric_window(result, cfg.reference))
         loops_figure(result, tmp_loops, title)
         for tmp in tmp_learning:
             learning_figure(result, tmp, title)

@@ -260,44 +260,53 @@ def _figures(name: str, result: st.StudyResult, cfg: st.StudyConfig, sim: Simula
     figures: list[Path] = []
     png = paths[0] if paths else Path()
     tol = sim.loop.tolerance * 1e6
+    ref = sim.reference
+    # what every figure's peak is: |r - y| over the milling phase after its first period
+    over = f"\npeak |r - y| over {figs.window_text((ref.metrics_start, ref.end_time))}"
     if name == "mismatch":
+        window = (ref.metrics_start, min(cfg.mismatch.end_time, ref.end_time))
         figures.append(figs.mismatch_figure(
             result.rows, tol, result.summary["nominal_max_error_um"],
             png, f"case ii, {kind}: rod parameters +-"
-            f"{100 * cfg.mismatch.spread:g} %, {cfg.mismatch.draws} draws"))
+            f"{100 * cfg.mismatch.spread:g} %, {cfg.mismatch.draws} draws"
+            f"\npeak |r - y| over {figs.window_text(window)}"))
     elif name == "delta-h":
         figures.append(figs.delta_h_figure(result.rows, png,
-                                           f"case ii, {kind}: Algorithm 1 Delta-H"))
+                                           f"case ii, {kind}: Algorithm 1 Delta-H{over}"))
     elif name == "bias":
         figures.append(figs.bias_figure(result.rows, tol, png,
-                                        f"{kind}: bias field H_0"))
+                                        f"{kind}: bias field H_0{over}"))
     elif name == "stroke":
         figures.append(figs.stroke_figure(
             result.rows, tol, png,
-            "stroke reading: peak-to-peak 1e-4 m (default) vs amplitude 1e-4 m"))
+            f"stroke reading: peak-to-peak 1e-4 m (default) vs amplitude 1e-4 m{over}"))
     elif name == "scale-factor":
         figures.append(figs.scale_factor_figure(
             result.rows, tol, png,
-            f"{cfg.scale_factor.case}: scale factor kappa (H_0 = {sim.loop.bias_field:g} A/m)"))
+            f"{cfg.scale_factor.case}: scale factor kappa (H_0 = {sim.loop.bias_field:g} A/m)"
+            f"{over}"))
     elif name == "robust":
         figures.append(figs.robust_figure(
             result.rows, png,
             f"{cfg.robust.candidates} weight candidates ({cfg.robust.structure}): mismatch "
-            f"draws within {tol:g} um against the nominal case ii peak"))
+            f"draws within {tol:g} um against the nominal case ii peak{over}"))
     elif name == "round-trip":
         figures.append(figs.round_trip_figure(
             result.summary["groups"], png,
-            "fitted model vs the generating set: peak error with the fit's 95 % band"))
+            f"fitted model vs the generating set: peak error with the fit's 95 % band{over}"))
     elif name == "discrepancy":
         figures.append(figs.discrepancy_figure(
             result.summary["groups"], tol, png,
-            f"closed-loop cost of {result.summary['cause']} (rod: extended model)"))
+            f"closed-loop cost of {result.summary['cause']} (rod: extended model)\npeak "
+            "|r - y| over each stroke's milling phase after its first period"))
     else:
+        sp = cfg.speed
+        window = (sp.milling_start + 1.0 / sp.stroke_frequency, sp.end_time)
         for (label, run), path in zip(result.runs.items(), paths, strict=True):
             figures.append(figs.tracking_figure(
                 run, path,
-                f"{label} at {cfg.speed.stroke_frequency:g} Hz (W_r at "
-                f"{cfg.speed.reference_center:g} Hz)"))
+                f"{label}, {sp.stroke_frequency:g} Hz stroke (W_r at "
+                f"{sp.reference_center:g} Hz)", window))
     return figures
 
 

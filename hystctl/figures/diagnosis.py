@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import matplotlib
@@ -18,36 +19,50 @@ from hystctl.figures.static import plot_static_validation  # noqa: E402
 FIGURES = ("residuals.png", "fingerprints.png", "static.png")
 
 
+def _scale(arrays, unit: str = "A/m") -> tuple[float, str]:
+    """(factor, unit) that keeps an axis's numbers short: kilo from 1e4, mega from 1e7."""
+    peak = max((float(np.nanmax(np.abs(a))) for a in arrays
+                if np.size(a) and np.any(np.isfinite(a))), default=0.0)
+    for limit, factor, prefix in ((1e7, 1e-6, "M"), (1e4, 1e-3, "k")):
+        if peak >= limit:
+            return factor, prefix + unit
+    return 1.0, unit
+
+
+def _has_energy(result: DiagnosisResult) -> bool:
+    ev = result.model_free
+    return ev is not None and bool(ev.rate_groups)
+
+
 def _energy_panel(ax, result: DiagnosisResult) -> None:
     """Energy per cycle against frequency: the data with their model-free 95 % intervals,
     the base and the extended model, one line per group of loops along one field path."""
     files = result.fingerprints["files"]
     ev = result.model_free
-    groups = [[lp.name for lp in g.loops] for g in ev.rate_groups] if ev is not None else []
-    loops = {lp.name: lp for lp in ev.loops} if ev is not None else {}
+    groups = [[lp.name for lp in g.loops] for g in ev.rate_groups]
+    loops = {lp.name: lp for lp in ev.loops}
     by_name = {e.name: file_label(e) for e in result.experiments}
+    fy, uy = _scale([[loops[n].energy_per_cycle.upper for n in g] for g in groups], "J/m^3")
     for k, names in enumerate(groups):
         f = [loops[n].frequency for n in names]
         w = [loops[n].energy_per_cycle for n in names]
-        ax.errorbar(f, [x.value for x in w],
-                    yerr=[[x.value - x.lower for x in w], [x.upper - x.value for x in w]],
+        ax.errorbar(f, [x.value * fy for x in w],
+                    yerr=[[(x.value - x.lower) * fy for x in w],
+                          [(x.upper - x.value) * fy for x in w]],
                     fmt="o", capsize=3, color=f"C{k}", label="data (95 %)" if k == 0 else None)
         d = [files.get(by_name.get(n, ""), {}) for n in names]
         if all("energy_model" in x for x in d):
-            ax.plot(f, [x["energy_model"] for x in d], "s--", color=f"C{k}", alpha=0.6,
+            ax.plot(f, [x["energy_model"] * fy for x in d], "s--", color=f"C{k}", alpha=0.6,
                     label="base" if k == 0 else None)
         if all("energy_extended" in x for x in d):
-            ax.plot(f, [x["energy_extended"] for x in d], "^-", color=f"C{k}",
+            ax.plot(f, [x["energy_extended"] * fy for x in d], "^-", color=f"C{k}",
                     label=f"extended ({result.cause})" if k == 0 else None)
-    if groups:
-        ax.set_xscale("log")
-        ax.legend(fontsize=7)
-    else:
-        ax.text(0.5, 0.5, "no loops along one field path at two or more frequencies",
-                ha="center", va="center", transform=ax.transAxes, fontsize=8)
+    ax.set_xscale("log")
+    ax.legend(fontsize=7)
     ax.set_xlabel("drive frequency [Hz]")
-    ax.set_ylabel("energy per cycle -mu0 oint M dH [J/m^3]")
-    ax.set_title("rate_dependence: loop energy vs frequency (model-free intervals)")
+    ax.set_ylabel(f"energy per cycle -mu0 oint M dH [{uy}]")
+    ax.set_title("rate_dependence: loop energy vs frequency\n"
+                 "(data: model-free 95 % intervals)")
 
 
 def plot_diagnosis(result: DiagnosisResult, residuals: str | Path,
@@ -62,124 +77,210 @@ def plot_diagnosis(result: DiagnosisResult, residuals: str | Path,
     return paths
 
 
+def _rms(values: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(values ** 2)))
+
+
 def _residuals_figure(result: DiagnosisResult, path: Path) -> Path:
-    """Residuals of the base model vs time, vs H, and their RMS per loop."""
+    """Residuals of the base model vs time (or sample index, where a file has no time
+    column), vs H, and their RMS per loop."""
     files = result.fingerprints["files"]
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    timed = all("t" in d for d in files.values())
+    fr, ur = _scale([d["residual_M"] for d in files.values()])
+    fh, uh = _scale([d["H"] for d in files.values()])
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.6))
     offset = 0.0
     for name, d in files.items():
-        x = d["t"] + offset if "t" in d else np.arange(d["H"].size) + offset
-        axes[0].plot(x, d["residual_M"], lw=0.6, label=name)
-        offset = float(x[-1]) if "t" in d else float(x[-1]) + 1
-        axes[1].plot(d["H"], d["residual_M"], lw=0.6)
-    axes[0].set_xlabel("time, files concatenated [s] (sample index without time)")
-    axes[0].set_ylabel("M residual, data - base [A/m]")
+        x = (d["t"] if timed else np.arange(d["H"].size, dtype=float)) + offset
+        axes[0].plot(x, d["residual_M"] * fr, lw=0.6, label=name)
+        offset = float(x[-1]) + (0.0 if timed else 1.0)
+        axes[1].plot(d["H"] * fh, d["residual_M"] * fr, lw=0.6)
+    axes[0].set_xlabel("time, files one after another [s]" if timed
+                       else "sample, files one after another [-]")
+    axes[0].set_ylabel(f"M residual, data - base [{ur}]")
+    axes[0].set_title("residual along the data", fontsize=9)
     axes[0].legend(fontsize=6)
-    axes[1].set_xlabel("H [A/m]")
-    axes[1].set_ylabel("M residual [A/m]")
+    axes[1].set_xlabel(f"H [{uh}]")
+    axes[1].set_ylabel(f"M residual, data - base [{ur}]")
+    axes[1].set_title("residual against the field", fontsize=9)
     names = list(files)
-    rms_b = [float(np.sqrt(np.mean(files[n]["residual_M"] ** 2))) for n in names]
-    rms_e = [float(np.sqrt(np.mean(files[n].get("residual_M_extended",
-                                                  files[n]["residual_M"]) ** 2))) for n in names]
+    rms_b = [_rms(files[n]["residual_M"]) * fr for n in names]
+    rms_e = [_rms(files[n].get("residual_M_extended", files[n]["residual_M"])) * fr
+             for n in names]
     xs = np.arange(len(names))
     axes[2].bar(xs - 0.2, rms_b, 0.4, label="base")
     axes[2].bar(xs + 0.2, rms_e, 0.4, label=f"extended ({result.cause})")
     axes[2].set_xticks(xs, [n + (" (held out)" if n in result.holdout else "") for n in names],
                        rotation=60, fontsize=6, ha="right")
-    axes[2].set_ylabel("RMS M residual per loop [A/m]")
+    axes[2].set_xlabel("data file")
+    axes[2].set_ylabel(f"RMS M residual per file [{ur}]")
+    axes[2].set_title("RMS residual per file, base vs extended", fontsize=9)
     axes[2].legend(fontsize=7)
-    fig.suptitle(f"Residuals of the base model; cause: {result.cause}")
+    fig.suptitle(f"Residuals of the base model over every file; cause: {result.cause}")
     fig.tight_layout()
     save_png(fig, path, dpi=110)
     return path
 
 
-def _signal_panels(ax, files: dict) -> None:
-    """Panels 0, 1, 3, 4: residual vs dH/dt, dwell drift, cross-correlation, strain at M."""
+def _rate_panel(ax, files: dict) -> None:
+    fx, ux = _scale([d["dHdt"] for d in files.values() if "dHdt" in d], "A/(m s)")
+    fy, uy = _scale([d["residual_M"] for d in files.values()])
     for name, d in files.items():
         if "dHdt" in d:
-            ax[0].plot(d["dHdt"], d["residual_M"], ".", ms=1, label=name)
+            ax.plot(d["dHdt"] * fx, d["residual_M"] * fy, ".", ms=1, label=name)
+    ax.set_xlabel(f"dH/dt [{ux}]")
+    ax.set_ylabel(f"M residual [{uy}]")
+    ax.set_title("rate_dependence / sensor_delay:\nresidual vs dH/dt")
+
+
+def _dwell_panel(ax, files: dict) -> None:
+    fy, uy = _scale([d["residual_M"] for d in files.values() if "dwells" in d])
+    for d in files.values():
+        for i0, i1 in d.get("dwells", ()):
+            tt = d["t"][i0:i1] - d["t"][i0] + (d["t"][i0] - d["t"][max(i0 - 1, 0)])
+            ax.semilogx(tt, (d["residual_M"][i0:i1] - d["residual_M"][i0]) * fy, lw=0.8)
+    ax.set_xlabel("time in dwell [s]")
+    ax.set_ylabel(f"M residual drift [{uy}]")
+    ax.set_title("thermal_relaxation: dwell drift vs log time")
+
+
+def _xcorr_panel(ax, files: dict) -> None:
+    for name, d in files.items():
         if "xcorr" in d:
-            ax[3].plot(d["xcorr_lag_s"], d["xcorr"], lw=0.8, label=name)
-        if "dwells" in d:
-            for i0, i1 in d["dwells"]:
-                tt = d["t"][i0:i1] - d["t"][i0] + (d["t"][i0] - d["t"][max(i0 - 1, 0)])
-                ax[1].semilogx(tt, d["residual_M"][i0:i1] - d["residual_M"][i0], lw=0.8)
+            ax.plot(d["xcorr_lag_s"] * 1e3, d["xcorr"], lw=0.8, label=name)
+    ax.axvline(0.0, color="k", lw=0.5)
+    ax.set_xlabel("lag [ms]")
+    ax.set_ylabel("corr(residual, dH/dt) [1]")
+    ax.set_title("sensor_delay: residual-input cross-correlation")
+
+
+def _strain_panel(ax, files: dict) -> None:
+    fx, ux = _scale([d["M"] for d in files.values() if "M" in d])
+    for d in files.values():
         if "strain_residual_at_M" in d:
-            ax[4].plot(d["M"], d["strain_residual_at_M"], ".", ms=1)
-    ax[0].set_xlabel("dH/dt [A/m/s]")
-    ax[0].set_ylabel("M residual [A/m]")
-    ax[0].set_title("rate_dependence / sensor_delay: residual vs dH/dt")
-    ax[1].set_xlabel("time in dwell [s]")
-    ax[1].set_ylabel("M residual drift [A/m]")
-    ax[1].set_title("thermal_relaxation: dwell drift vs log time")
-    ax[3].set_xlabel("lag [s]")
-    ax[3].set_ylabel("corr(residual, dH/dt)")
-    ax[3].set_title("sensor_delay: residual-input cross-correlation")
-    ax[4].set_xlabel("M [A/m]")
-    ax[4].set_ylabel("strain - lambda(M) [1]")
-    ax[4].set_title("quartic_magnetostriction: strain residual vs M")
+            ax.plot(d["M"] * fx, d["strain_residual_at_M"] * 1e6, ".", ms=1)
+    ax.set_xlabel(f"M [{ux}]")
+    ax.set_ylabel("strain - lambda(M) [1e-6]")
+    ax.set_title("quartic_magnetostriction: strain residual vs M")
 
 
-def _static_panels(ax, result: DiagnosisResult, names: list[str]) -> None:
-    """Panels 5 and 6: the binned static structure and the mean residual per file."""
-    files = result.fingerprints["files"]
-    st = result.fingerprints.get("static")
-    if st is not None:
-        ax[5].plot(st["H"], st["rising"], "o-", ms=3, label="rising branch")
-        ax[5].plot(st["H"], st["falling"], "s-", ms=3, label="falling branch")
-        ax[5].axhline(0.0, color="k", lw=0.5)
-        ax[5].legend(fontsize=7)
-    ax[5].set_xlabel("H [A/m]")
-    ax[5].set_ylabel("binned mean M residual [A/m]")
-    ax[5].set_title("lognormal_coercivity: static structure"
-                    + (f" (z = {st['z']:.1f})" if st is not None else ""))
+def _structure_panel(ax, result: DiagnosisResult) -> None:
+    """The binned static structure of the training residual, per branch."""
+    st = result.fingerprints["static"]
+    fx, ux = _scale([st["H"]])
+    fy, uy = _scale([st["rising"], st["falling"]])
+    ax.plot(st["H"] * fx, st["rising"] * fy, "o-", ms=3, label="rising branch")
+    ax.plot(st["H"] * fx, st["falling"] * fy, "s-", ms=3, label="falling branch")
+    ax.axhline(0.0, color="k", lw=0.5)
+    ax.legend(fontsize=7)
+    ax.set_xlabel(f"H [{ux}]")
+    ax.set_ylabel(f"binned mean M residual [{uy}]")
+    ax.set_title(f"lognormal_coercivity: static structure (z = {st['z']:.1f})")
+
+
+def _offset_panel(ax, files: dict) -> None:
+    names = list(files)
     means = [float(np.mean(files[n]["residual_M"])) for n in names]
-    ax[6].bar(np.arange(len(names)), means)
-    ax[6].axhline(0.0, color="k", lw=0.5)
-    ax[6].set_xticks(np.arange(len(names)), names, rotation=60, fontsize=6, ha="right")
-    ax[6].set_ylabel("mean M residual per file [A/m]")
-    ax[6].set_title("sensor_offset: mean residual")
+    ax.bar(np.arange(len(names)), means)
+    ax.axhline(0.0, color="k", lw=0.5)
+    ax.set_xticks(np.arange(len(names)), names, rotation=60, fontsize=6, ha="right")
+    ax.set_xlabel("data file")
+    ax.set_ylabel("mean M residual per file [A/m]")
+    ax.set_title("sensor_offset: mean residual per file")
 
 
-def _verdict_panels(ax, result: DiagnosisResult) -> None:
-    """Panels 7 and 8: fingerprints before and after each refit, and every status."""
+def _statistic_panel(ax, result: DiagnosisResult) -> None:
+    """The fingerprint statistic of each cause before and after its refit."""
     rows = [c for c in result.candidates if c.fingerprint is not None]
     labels = [c.cause + ("" if c.static_base == "parametric" else " (np)") for c in rows]
-    ax[7].barh(labels, [c.fingerprint for c in rows], label="base")
-    ax[7].barh(labels,
-               [c.fingerprint_after if c.fingerprint_after is not None else np.nan for c in rows],
-               height=0.4, label="extended")
-    ax[7].set_xlabel("fingerprint statistic [1]")
-    ax[7].legend(fontsize=7)
-    ax[7].set_title("fingerprints, base vs refitted extension")
-    ax[8].axis("off")
+    ax.barh(labels, [c.fingerprint for c in rows], label="base")
+    ax.barh(labels,
+            [c.fingerprint_after if c.fingerprint_after is not None else np.nan for c in rows],
+            height=0.4, label="extended")
+    ax.set_xlabel("fingerprint statistic [1]")
+    ax.set_ylabel("cause")
+    ax.legend(fontsize=7)
+    ax.set_title("fingerprints, base vs refitted extension")
+
+
+def _verdict_panel(ax, result: DiagnosisResult, left_out: list[tuple[str, str]]) -> None:
+    """Every cause's status, the choice and the panels the data leave out (grouped by
+    the reason), as text."""
+    ax.axis("off")
     also = [a.cause for a in result.also if a.accepted]
-    ax[8].text(0.0, 1.0, "\n".join(f"{c.cause}{'' if c.static_base == 'parametric' else ' (np)'}"
-                                   f": {c.status}" for c in result.candidates)
-               + f"\n\nchosen: {result.cause}" + (f"\nalso: {', '.join(also)}" if also else "")
-               + f"\nstatic base: {result.static_base}", va="top", fontsize=9,
-               family="monospace", transform=ax[8].transAxes)
+    lines = [f"{c.cause}{'' if c.static_base == 'parametric' else ' (np)'}: {c.status}"
+             for c in result.candidates]
+    lines += ["", f"chosen: {result.cause}"] + ([f"also: {', '.join(also)}"] if also else [])
+    lines.append(f"static base: {result.static_base}")
+    reasons: dict[str, list[str]] = {}
+    for title, why in left_out:
+        reasons.setdefault(why, []).append(title)
+    if reasons:
+        lines += ["", "not drawn, nothing to draw in these data:"]
+    for why, titles in reasons.items():
+        lines += textwrap.wrap(f"{', '.join(titles)}: {why}", 58, initial_indent="- ",
+                               subsequent_indent="  ")
+    ax.text(0.0, 1.0, "\n".join(lines), va="top", fontsize=7.5, family="monospace",
+            transform=ax.transAxes)
+    ax.set_title("verdict")
+
+
+def _why(untestable: dict, causes: tuple[str, ...], otherwise: str) -> str:
+    """Why a fingerprint panel is not drawn: its causes' untestable reason, else ours."""
+    why = list(dict.fromkeys(untestable[c] for c in causes if c in untestable))
+    return "; ".join(why) if why else otherwise
+
+
+def fingerprint_panels(result: DiagnosisResult) -> tuple[list, list[tuple[str, str]]]:
+    """The panels of the fingerprints figure that have something to draw, as
+    (title, draw(ax)) pairs, and (title, why) for each one left out."""
+    files = result.fingerprints["files"]
+    untestable = result.fingerprints.get("untestable", {})
+    has = {k: any(k in d for d in files.values())
+           for k in ("dHdt", "dwells", "xcorr", "strain_residual_at_M")}
+    specs = [
+        ("residual vs dH/dt", has["dHdt"], lambda ax: _rate_panel(ax, files),
+         _why(untestable, ("rate_dependence", "sensor_delay"), "no time column")),
+        ("dwell drift", has["dwells"], lambda ax: _dwell_panel(ax, files),
+         _why(untestable, ("thermal_relaxation",), "no dwell (a held field) in the data")),
+        ("loop energy vs frequency", _has_energy(result),
+         lambda ax: _energy_panel(ax, result),
+         _why(untestable, ("rate_dependence",),
+              "no loops along one field path at two or more frequencies")),
+        ("residual-input cross-correlation", has["xcorr"], lambda ax: _xcorr_panel(ax, files),
+         _why(untestable, ("sensor_delay",), "no time column")),
+        ("strain residual vs M", has["strain_residual_at_M"],
+         lambda ax: _strain_panel(ax, files),
+         _why(untestable, ("quartic_magnetostriction",), "no strain column")),
+        ("static structure", result.fingerprints.get("static") is not None,
+         lambda ax: _structure_panel(ax, result),
+         _why(untestable, ("lognormal_coercivity",), "too few samples per field bin")),
+        ("mean residual per file", bool(files), lambda ax: _offset_panel(ax, files),
+         "no files"),
+        ("fingerprint statistics", any(c.fingerprint is not None for c in result.candidates),
+         lambda ax: _statistic_panel(ax, result), "no fingerprint computed"),
+    ]
+    drawn = [(title, draw) for title, ok, draw, _ in specs if ok]
+    left_out = [(title, why) for title, ok, _, why in specs if not ok]
+    return drawn, left_out
 
 
 def _fingerprints_figure(result: DiagnosisResult, path: Path) -> Path:
-    """One panel per fingerprint (a note where the data leave it untestable), and the verdict."""
-    files = result.fingerprints["files"]
-    fig, ax = plt.subplots(3, 3, figsize=(15, 12))
+    """One panel per fingerprint the data allow, and the verdict; the fingerprints the
+    data leave out are named in the verdict panel with the reason (no empty panels)."""
+    drawn, left_out = fingerprint_panels(result)
+    n = len(drawn) + 1
+    cols = min(3, n)
+    rows = -(-n // cols)
+    fig, ax = plt.subplots(rows, cols, figsize=(5 * cols, 4 * rows), squeeze=False)
     ax = ax.ravel()
-    _signal_panels(ax, files)
-    _energy_panel(ax[2], result)
-    _static_panels(ax, result, list(files))
-    untestable = result.fingerprints.get("untestable", {})
-    panel_cause = {0: ("rate_dependence", "sensor_delay"), 1: ("thermal_relaxation",),
-                   2: ("rate_dependence",), 3: ("sensor_delay",),
-                   4: ("quartic_magnetostriction",)}
-    for i, causes in panel_cause.items():
-        why = [f"{c}: {untestable[c]}" for c in causes if c in untestable]
-        if why and len(why) == len(causes):
-            ax[i].text(0.5, 0.5, "untestable here\n" + "\n".join(why), ha="center",
-                       va="center", transform=ax[i].transAxes, fontsize=8, wrap=True)
-    _verdict_panels(ax, result)
+    for a, (_, draw) in zip(ax, drawn, strict=False):
+        draw(a)
+    _verdict_panel(ax[len(drawn)], result, left_out)
+    for a in ax[n:]:
+        fig.delaxes(a)
+    fig.suptitle(f"Fingerprints of each catalogued cause in the base model's residual "
+                 f"(all {len(result.fingerprints['files'])} files); cause: {result.cause}")
     fig.tight_layout()
     save_png(fig, path, dpi=110)
     return path

@@ -20,6 +20,7 @@ import numpy as np  # noqa: E402
 
 from hystctl.figures import save_png  # noqa: E402
 from hystctl.simulation.closed_loop import ClosedLoopResult, TrackingTrace  # noqa: E402
+from hystctl.simulation.reference import ReferenceTrajectory  # noqa: E402
 
 
 def _finish(fig, ax, title: str, path: Path) -> Path:
@@ -31,9 +32,40 @@ def _finish(fig, ax, title: str, path: Path) -> Path:
     return path
 
 
+def metric_window(result: ClosedLoopResult, reference: ReferenceTrajectory
+                  ) -> tuple[float, float]:
+    """Where ``result``'s milling metrics were measured [s]: from the end of the first
+    stroke period (a repetitive part: its judged periods) to the run's end."""
+    start = (result.learning.judged_from if result.learning is not None
+             else reference.metrics_start)
+    return float(start), float(min(reference.end_time, result.metrics.stopped_at))
+
+
+def window_text(window: tuple[float, float]) -> str:
+    """``t = 2-4 s``: a metric's window [s] as the titles give it."""
+    return f"t = {window[0]:.3g}-{window[1]:.3g} s"
+
+
+def tracking_title(result: ClosedLoopResult | TrackingTrace,
+                   window: tuple[float, float] | None) -> str:
+    """What the error panel measures: the milling peak and RMS and their window."""
+    if not isinstance(result, TrackingTrace):
+        result = TrackingTrace.of(result, points=2)
+    if result.unstable:
+        return "UNSTABLE (stopped early): no milling peak"
+    where = f" over {window_text(window)} (shaded)" if window is not None else ""
+    return (f"milling peak |r - y| {result.max_error_um:.2f} um, "
+            f"RMS {result.rms_error_um:.2f} um{where}")
+
+
 def tracking_figure(result: ClosedLoopResult | TrackingTrace, path: str | Path,
-                    title: str) -> Path:
-    """Reference vs position and the tracking error; PNG at ``path``."""
+                    title: str, window: tuple[float, float] | None = None) -> Path:
+    """Reference vs position and the tracking error; PNG at ``path``.
+
+    ``window`` [s] is where the milling peak and RMS are measured (the milling phase
+    after its first period, or a repetitive part's judged periods): shaded in both
+    panels and named in the error panel's title, with the labelled tolerance band.
+    """
     path = Path(path)
     if not isinstance(result, TrackingTrace):
         result = TrackingTrace.of(result)
@@ -41,20 +73,25 @@ def tracking_figure(result: ClosedLoopResult | TrackingTrace, path: str | Path,
     ax1.plot(result.t, result.r * 1e6, "k--", lw=1.0, label="reference r")
     ax1.plot(result.t, result.y * 1e6, "C0", lw=0.8, label="position y")
     ax1.set_ylabel("position [um]")
-    ax1.legend(loc="upper left", fontsize=8)
     ax1.set_title(title, fontsize=10)
-    ax2.plot(result.t, result.e * 1e6, "C3", lw=0.6)
+    ax2.plot(result.t, result.e * 1e6, "C3", lw=0.6, label="error r - y")
     tol = result.tolerance_um
-    ax2.axhline(tol, color="0.5", ls=":", lw=0.8)
-    ax2.axhline(-tol, color="0.5", ls=":", lw=0.8)
+    ax2.axhspan(-tol, tol, color="0.5", alpha=0.12, lw=0,
+                label=f"tolerance band +-{tol:g} um")
+    for sign in (1, -1):
+        ax2.axhline(sign * tol, color="0.5", ls=":", lw=0.8)
+    if window is not None:
+        for ax in (ax1, ax2):
+            ax.axvspan(*window, color="C2", alpha=0.08, lw=0,
+                       label=f"metric window {window_text(window)}")
     if np.any(np.isfinite(result.e)):
         lim = max(3 * tol, min(float(np.nanmax(np.abs(result.e))) * 1e6 * 1.1, 50 * tol))
         ax2.set_ylim(-lim, lim)
+    ax1.legend(loc="upper left", fontsize=8)
+    ax2.legend(loc="lower left", fontsize=7, ncol=3)
     ax2.set_ylabel("error e = r - y [um]")
     ax2.set_xlabel("time [s]")
-    flag = "UNSTABLE (stopped early)" if result.unstable else (
-        f"milling peak {result.max_error_um:.2f} um, rms {result.rms_error_um:.2f} um")
-    ax2.set_title(flag, fontsize=9)
+    ax2.set_title(tracking_title(result, window), fontsize=9)
     fig.tight_layout()
     save_png(fig, path, dpi=110)
     return path
@@ -247,17 +284,23 @@ def round_trip_figure(groups: list[dict], path: str | Path, title: str) -> Path:
 
 
 def sweep_figure(metrics: dict[str, list[tuple[float, float]]], key: str, path: str | Path,
-                 title: str) -> Path:
-    """Each metric of a sweep against one varied key (one panel per metric)."""
+                 title: str, labels: dict[str, str] | None = None) -> Path:
+    """Each metric of a sweep against one varied key (one panel per metric, a panel only
+    for a metric with points).  ``key`` is the x axis label (the key and its unit),
+    ``labels`` each metric's y axis label (its name by default)."""
     path = Path(path)
+    labels = labels or {}
     names = [m for m, pts in metrics.items() if pts] or list(metrics)[:1]
     fig, axes = plt.subplots(1, len(names), figsize=(4.5 * len(names), 3.6), squeeze=False)
     for ax, name in zip(axes[0], names, strict=True):
         pts = sorted(metrics.get(name, []))
         if pts:
             ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", ms=4)
+        else:
+            ax.text(0.5, 0.5, f"no finite {name} in any run", ha="center", va="center",
+                    transform=ax.transAxes, fontsize=8)
         ax.set_xlabel(key)
-        ax.set_ylabel(name)
+        ax.set_ylabel(labels.get(name, name))
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     save_png(fig, path, dpi=110)
