@@ -5,8 +5,12 @@ BIN     := $(VENV)/bin
 HYST    := $(BIN)/hystctl
 R       := results
 SHARED  ?= ../shared
+# What simulate, the studies and e2e synthesize or fit first; make studies runs synth and
+# fit once, then its targets with these empty.
+SYNTH_DEP ?= synth
+FIT_DEP   ?= fit
 
-.PHONY: setup test test-slow lint all fit invert synth simulate study diagnose diagnose-sweep e2e milling-50hz repetitive-50hz repetitive-1hz robust report bench clean
+.PHONY: setup test test-slow lint all studies fit invert synth simulate study study-extra diagnose diagnose-measured diagnose-sweep e2e milling-50hz repetitive-50hz repetitive-1hz robust report bench clean
 
 setup:
 	$(PY) -m venv $(VENV)
@@ -22,22 +26,28 @@ test: lint
 test-slow:
 	$(BIN)/python -m pytest -q -m slow -n 2
 
-# --- make all: every result and figure from configs/ (each target owns its lines) ---
+# --- make all: the paper's results, the quick studies, the report (docs/make.md) ---
+# --- make studies: the long studies and the slow tests (each target owns its lines) ---
+# The synthetic fit beside the two measured fits (2 cores).
 fit:
-	$(HYST) fit configs/fit.yaml --out $(R)/fit.h5 --json > $(R)/fit.json
+	@( $(HYST) fit configs/fit.yaml --out $(R)/fit.h5 --json > $(R)/fit.json ) & p=$$!; \
 	if [ -d $(SHARED)/data/measured ]; then \
 	  $(HYST) fit configs/fit-mnzn.yaml --out $(R)/fit-mnzn.h5 --json > $(R)/fit-mnzn.json && \
-	  $(HYST) fit configs/fit-steel.yaml --out $(R)/fit-steel.h5 --json > $(R)/fit-steel.json; \
-	fi
+	  $(HYST) fit configs/fit-steel.yaml --out $(R)/fit-steel.h5 --json > $(R)/fit-steel.json \
+	  || exit 1; \
+	fi; wait $$p
 
 invert:
 	$(HYST) invert configs/invert.yaml --out $(R)/invert.h5 --json > $(R)/invert.json
 
+# The four designs, H2 and H-infinity in parallel (2 cores).
 synth:
-	$(HYST) synth --h2   configs/synth.yaml --case case-ii  --out $(R)/synth-h2-ii.h5   --json > $(R)/synth-h2-ii.json
-	$(HYST) synth --hinf configs/synth.yaml --case case-ii  --out $(R)/synth-hinf-ii.h5 --json > $(R)/synth-hinf-ii.json
-	$(HYST) synth --h2   configs/synth.yaml --case case-iii --out $(R)/synth-h2-iii.h5  --json > $(R)/synth-h2-iii.json
-	$(HYST) synth --hinf configs/synth.yaml --case case-iii --out $(R)/synth-hinf-iii.h5 --json > $(R)/synth-hinf-iii.json
+	@pids=""; for k in h2 hinf; do ( \
+	  for c in ii iii; do \
+	    $(HYST) synth --$$k configs/synth.yaml --case case-$$c --out $(R)/synth-$$k-$$c.h5 \
+	      --json > $(R)/synth-$$k-$$c.json || exit 1; \
+	  done ) & pids="$$pids $$!"; done; \
+	for p in $$pids; do wait $$p || exit 1; done
 
 # Six closed-loop runs (Section 4), H2 and H-infinity in parallel (2 cores); case i uses
 # the case ii design, case iii its own.  Exit 3: the run went unstable (flagged in its .h5);
@@ -46,7 +56,7 @@ synth:
 # else stops make.  Then, supplementary: case iii driven by the case ii design, which shows
 # what the case iii weighting (W_d iii) buys.
 SIM = $(HYST) simulate
-simulate: synth
+simulate: $(SYNTH_DEP)
 	@pids=""; for k in h2 hinf; do ( \
 	  for c in case-i case-ii case-iii; do \
 	    s=$(R)/sim-$$c-$$k; rc=0; \
@@ -61,22 +71,35 @@ simulate: synth
 	for p in $$pids; do wait $$p || exit 1; done
 
 # Studies beyond the paper (hystctl study); each writes study-<name>.h5/.json/.png.
-# The 50 Hz study (8 syntheses) runs beside the other three.
+# make all's quick ones: the 50 Hz study (8 syntheses) beside mismatch, delta-h and bias;
+# study-extra (make studies): the stroke readings and the scale factor.
 STUDY = $(HYST) study
-study: synth
+study: $(SYNTH_DEP)
 	@( $(STUDY) milling-50hz configs/study.yaml --controllers $(R) \
 	    --out $(R)/study-milling-50hz.h5 --json > $(R)/study-milling-50hz.json ) & p=$$!; \
-	for s in mismatch delta-h bias stroke scale-factor; do \
+	for s in mismatch delta-h bias; do \
 	  $(STUDY) $$s configs/study.yaml --controllers $(R) --out $(R)/study-$$s.h5 \
 	    --json > $(R)/study-$$s.json || exit 1; \
 	done; wait $$p
 
+study-extra: $(SYNTH_DEP)
+	@pids=""; for s in stroke scale-factor; do \
+	  ( $(STUDY) $$s configs/study.yaml --controllers $(R) --out $(R)/study-$$s.h5 \
+	    --json > $(R)/study-$$s.json ) & pids="$$pids $$!"; done; \
+	for p in $$pids; do wait $$p || exit 1; done
+
+# The generated set with a hidden effect (make all); the measured loops, when
+# $(SHARED)/data/measured exists, the two materials in parallel (make studies).
 diagnose:
 	$(HYST) diagnose-synth $(R)/diagnose-data configs/diagnose.yaml --json > $(R)/diagnose-data.json
 	$(HYST) diagnose $(R)/diagnose-data configs/diagnose.yaml --out $(R)/diagnose --json > $(R)/diagnose.json
+
+diagnose-measured:
 	@if [ -d $(SHARED)/data/measured ]; then \
-	  $(HYST) diagnose $(SHARED)/data/measured/mnzn-ferrite configs/diagnose.yaml --out $(R)/diagnose-mnzn --json > $(R)/diagnose-mnzn.json && \
-	  $(HYST) diagnose $(SHARED)/data/measured/m130-27s-steel configs/diagnose.yaml --out $(R)/diagnose-m130 --json > $(R)/diagnose-m130.json; \
+	  ( $(HYST) diagnose $(SHARED)/data/measured/mnzn-ferrite configs/diagnose.yaml \
+	      --out $(R)/diagnose-mnzn --json > $(R)/diagnose-mnzn.json ) & p=$$!; \
+	  $(HYST) diagnose $(SHARED)/data/measured/m130-27s-steel configs/diagnose.yaml \
+	    --out $(R)/diagnose-m130 --json > $(R)/diagnose-m130.json || exit 1; wait $$p; \
 	fi
 
 # Confusion matrix and null false-positive rate of diagnose, for the HEM and the
@@ -91,7 +114,7 @@ diagnose-sweep:
 # discrepancy, 1 Hz and 50 Hz).  Beside it, the round trip of make fit's own synthetic
 # fit against the set that generated it.
 E2E = $(R)/e2e
-e2e: synth fit
+e2e: $(SYNTH_DEP) $(FIT_DEP)
 	$(HYST) diagnose-synth $(E2E)-data configs/diagnose-e2e.yaml --json > $(E2E)-data.json
 	$(HYST) fit configs/fit.yaml --data $(E2E)-data/major_1Hz.csv \
 	  --validate $(E2E)-data/minor_moderate_1Hz.csv --out $(E2E)-fit.h5 --json > $(E2E)-fit.json
@@ -197,11 +220,23 @@ robust:
 report:
 	$(HYST) report $(R) --out $(R)/report.md --json > $(R)/report.json
 
+# make all: the paper's results (fit, Figure 7, the four designs, the six Section 4
+# runs), the quick studies and the generated-set diagnosis, then the report; minutes
+# (docs/make.md).  make studies: everything else, hours; then the report again, whole.
 all:
 	@mkdir -p $(R)
 	@start=$$(date +%s); echo $$start > $(R)/make-all.start; \
-	$(MAKE) --no-print-directory fit invert synth simulate study diagnose diagnose-sweep e2e milling-50hz repetitive-50hz repetitive-1hz robust report test-slow && \
+	$(MAKE) --no-print-directory fit invert synth simulate study diagnose report && \
 	echo "make all: finished in $$(( $$(date +%s) - start )) s"
+
+studies:
+	@mkdir -p $(R); rm -f $(R)/make-all.start
+	@start=$$(date +%s); \
+	for t in "fit synth" study-extra diagnose-measured e2e milling-50hz repetitive-50hz \
+	    repetitive-1hz robust diagnose-sweep test-slow report; do \
+	  s=$$(date +%s); $(MAKE) --no-print-directory $$t SYNTH_DEP= FIT_DEP= || exit 1; \
+	  echo "make studies: $$t took $$(( $$(date +%s) - s )) s"; \
+	done; echo "make studies: finished in $$(( $$(date +%s) - start )) s"
 
 bench:
 	$(BIN)/python -m bench.run --out $(R)/bench.json

@@ -97,8 +97,9 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
     lines += answer_section(sims, runs, inverses, diagnoses)
     if make_all_seconds is not None:
         lines += [f"`make all` had run for **{make_all_seconds:.0f} s** when this report was "
-                  "written (everything but the slow tests that follow it; the final total is "
-                  "printed by make).", ""]
+                  "written (the paper's runs, the quick studies and the generated-set "
+                  "diagnosis; the long studies and the slow tests are `make studies`, "
+                  "docs/make.md).", ""]
     lines += [
         "Milling-phase metrics are over the stroke after its first period; the tracking "
         "error is the true r - y (the 60 Hz sensor noise enters through the controller, not "
