@@ -189,3 +189,15 @@ def test_the_fingerprints_figure_draws_no_empty_panel(saved, tmp_path: Path) -> 
     assert saved[-1].axes[0].get_xlabel() == "sample, files one after another [-]"
     _residuals_figure(_diagnosis(timed=True), tmp_path / "res-t.png")
     assert saved[-1].axes[0].get_xlabel() == "time, files one after another [s]"
+
+
+def test_an_ensemble_run_says_the_figure_shows_one_member() -> None:
+    """The case iii H-inf run of make all: member 0's peak was 4.95 um in the title while
+    the verdict is its 32-member ensemble's (median 7.82 um, 4.45-12.89 um)."""
+    from hystctl.cli.simulate import ensemble_note
+
+    ens = SimpleNamespace(stats=lambda: {"n": 32, "median": 7.82, "min": 4.45, "max": 12.89},
+                          verdict="fail")
+    assert ensemble_note(ens) == ("\nshown: member 0 of 32; the ensemble's peak: median "
+                                  "7.82 um (4.45-12.89 um) -> fail")
+    assert ensemble_note(None) == ""

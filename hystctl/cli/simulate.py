@@ -53,6 +53,16 @@ def ensemble_text(ens: Any) -> str:
             + (f" ({ens.note})" if ens.note else ""))
 
 
+def ensemble_note(ens: Any) -> str:
+    """A second title line where an ensemble ran: the figure shows member 0, the verdict
+    is the ensemble's (its median and range)."""
+    if ens is None:
+        return ""
+    st = ens.stats()
+    return (f"\nshown: member 0 of {st['n']}; the ensemble's peak: median "
+            f"{st['median']:.2f} um ({st['min']:.2f}-{st['max']:.2f} um) -> {ens.verdict}")
+
+
 def diagnostics_text(dg: Any) -> str:
     """One line: quarter-stroke peaks, dominant error line, the no-tone peak."""
     return (f"  upper / lower quarter peak {dg.upper_quarter_max_error_um:.2f} / "
@@ -166,7 +176,8 @@ def simulate(
     # the result and its figures become visible as one set (the result last)
     with staged(written, *figures) as (tmp_result, tmp_tracking, tmp_loops, *tmp_learning):
         simulate_result.write(tmp_result, result, ctrl, kind, source, cfg, attrs)
-        tracking_figure(result, tmp_tracking, title, metric_window(result, cfg.reference))
+        tracking_figure(result, tmp_tracking, title + ensemble_note(result.ensemble),
+                        metric_window(result, cfg.reference))
         loops_figure(result, tmp_loops, title)
         for tmp in tmp_learning:
             learning_figure(result, tmp, title)
