@@ -269,8 +269,9 @@ Unknown keys, wrong types and unphysical values are refused with one line naming
 the file, the key and the fix (exit code 2).  A key left out keeps its default;
 a section left out keeps the command's default for that section, and a section
 given in part starts from its class's own defaults (where the two differ, the
-table shows both).  The committed `configs/*.yaml` are the configs `make all`
-runs, with a comment on every choice.
+table shows both).  The committed `configs/*.yaml` are the configs `make all` and
+`make studies` run, with a comment on every choice; the built-in defaults equal them
+but for the keys `tests/test_defaults.py` names.
 """
 
 

@@ -46,7 +46,7 @@ def config_notes(sims: dict[tuple[str, str], dict[str, Any]]) -> dict[str, str]:
             "\"magnitude of the reference trajectory is 1x10^-4\" is read as max |r|, so the "
             "5e-6 m tone is the paper's \"5% noise to data ratio\"; read as an amplitude "
             "(the amplitude reading) the stroke doubles and the pass / fail of cases i and ii "
-            "changes: see the stroke study"),
+            "changes: see the stroke study (make studies)"),
         "control rate": (
             f"{loop['control_rate']:g} Hz: the controller is the ZOH-sampled synthesis "
             "result; the inverse and the forward model are stepped at that rate; the plant "
