@@ -173,7 +173,7 @@ def _diagnosis(timed: bool) -> SimpleNamespace:
 
 
 def test_the_fingerprints_figure_draws_no_empty_panel(saved, tmp_path: Path) -> None:
-    from hystctl.figures.diagnosis import _fingerprints_figure, _residuals_figure
+    from hystctl.figures.diagnosis import _fingerprints_figure
 
     result = _diagnosis(timed=False)
     _fingerprints_figure(result, tmp_path / "fp.png")
@@ -185,7 +185,13 @@ def test_the_fingerprints_figure_draws_no_empty_panel(saved, tmp_path: Path) -> 
     text = " ".join(fig.axes[-1].texts[0].get_text().split())
     assert "needs time stamps (a t column) in every file" in text  # the untestable reason
     assert "strain residual vs M: no strain column" in text
-    _residuals_figure(result, tmp_path / "res.png")
+
+
+def test_the_residual_axis_says_time_or_sample(saved, tmp_path: Path) -> None:
+    """Untimed files (the measured ferrite's) by sample index, in [-]; timed ones in s."""
+    from hystctl.figures.diagnosis import _residuals_figure
+
+    _residuals_figure(_diagnosis(timed=False), tmp_path / "res.png")
     assert saved[-1].axes[0].get_xlabel() == "sample, files one after another [-]"
     _residuals_figure(_diagnosis(timed=True), tmp_path / "res-t.png")
     assert saved[-1].axes[0].get_xlabel() == "time, files one after another [s]"
