@@ -113,7 +113,7 @@ def test_every_command_runs_without_its_config(tmp_path: Path,
                                                monkeypatch: pytest.MonkeyPatch) -> None:
     """Each command whose help says 'built-in defaults if omitted', run with no config
     (in the repository root, where the defaults' configs/ paths point; every output
-    in tmp_path).  About 2 minutes on 2 cores."""
+    in tmp_path).  212 s on 2 shared cores at load average 8-9 (2026-12-24)."""
     monkeypatch.chdir(REPO)
     t = tmp_path
     _json(capsys, ["invert", "--out", str(t / "invert.h5")])
