@@ -21,7 +21,7 @@ from matplotlib.figure import Figure  # noqa: E402
 from hystctl.simulation.closed_loop import TrackingTrace  # noqa: E402
 
 #: Axis labels of categorical axes (their ticks are names, not numbers: no unit).
-CATEGORICAL = ("data file", "cause")
+CATEGORICAL = ("data file", "cause", "case and controller")
 
 
 def _empty(ax) -> bool:
@@ -43,12 +43,12 @@ def check_figure(fig: Figure) -> None:
         if not ax.axison:
             assert ax.texts, "a panel without axes holds text"
             continue
-        for label, ticks in ((ax.get_xlabel(), ax.get_xticklabels()),
-                             (ax.get_ylabel(), ax.get_yticklabels())):
+        for axis in (ax.xaxis, ax.yaxis):
+            label, ticks = axis.get_label_text(), axis.get_ticklabels()
             assert "without time" not in label
-            if label in CATEGORICAL or not any(t.get_visible() and t.get_text()
-                                               for t in ticks):
-                continue  # names as ticks, or an axis shared with the panel below
+            if label in CATEGORICAL or not axis.get_visible() or not any(
+                    t.get_visible() and t.get_text() for t in ticks):
+                continue  # names as ticks, or an axis shared with another panel
             assert "[" in label and "]" in label, f"no unit in axis label {label!r}"
         assert not _overlap(ax.get_xticklabels()), f"x tick labels overlap in {ax.get_title()}"
 
@@ -207,3 +207,44 @@ def test_an_ensemble_run_says_the_figure_shows_one_member() -> None:
     assert ensemble_note(ens) == ("\nshown: member 0 of 32; the ensemble's peak: median "
                                   "7.82 um (4.45-12.89 um) -> fail")
     assert ensemble_note(None) == ""
+
+
+def _study_figures() -> list[tuple[str, object]]:
+    """(name, draw(path)) of every study figure, on two or three made-up rows each."""
+    from hystctl.figures import simulation as f
+
+    def row(**kw):
+        return {"max_error_um": 1.5, **kw}
+
+    g = {"case": "case-ii", "controller": "h2", "stroke_frequency_hz": 1.0,
+         "trusting_max_error_um": 2.0, "after_max_error_um": 1.6,
+         "promised_max_error_um": 1.5, "fit_max_error_um": 1.6, "uncertainty_um": 0.1,
+         "truth_max_error_um": 1.5}
+    return [
+        ("mismatch", lambda p: f.mismatch_figure([row(), row(max_error_um=2.5)], 2.0, 1.7,
+                                                 p, "t")),
+        ("delta-h", lambda p: f.delta_h_figure(
+            [row(inverse="algorithm1", field_step_A_per_m=s, evaluations_per_sample=9.0 / s)
+             for s in (2.0, 50.0)] + [row(inverse="exact", evaluations_per_sample=1.0)],
+            p, "t")),
+        ("bias", lambda p: f.bias_figure([row(case="case-ii", bias_field_A_per_m=h)
+                                          for h in (0.0, 1e4)], 2.0, p, "t")),
+        ("stroke", lambda p: f.stroke_figure([row(case="case-ii", controller="h2",
+                                                  reading=r) for r in ("a", "b")],
+                                             2.0, p, "t")),
+        ("scale-factor", lambda p: f.scale_factor_figure(
+            [row(controller="h2", factor=x) for x in (0.9, 1.1)], 2.0, p, "t")),
+        ("robust", lambda p: f.robust_figure(
+            [{"controller": "h2", "candidate": k, "nominal_case_ii_um": 1.0 + k,
+              "fraction_meeting_tolerance": 0.5} for k in (0, 1)], p, "t")),
+        ("discrepancy", lambda p: f.discrepancy_figure([g], 2.0, p, "t")),
+        ("round-trip", lambda p: f.round_trip_figure([g], p, "t")),
+    ]
+
+
+@pytest.mark.parametrize("index", range(8), ids=[n for n, _ in _study_figures()])
+def test_every_study_figure_has_its_units(saved, tmp_path: Path, index: int) -> None:
+    """check_figure on each study figure: no empty panel, a unit on every numeric axis."""
+    name, draw = _study_figures()[index]
+    draw(tmp_path / f"{name}.png")
+    assert len(saved) == 1

@@ -158,7 +158,7 @@ def mismatch_figure(rows: list[dict], tolerance_um: float, nominal_um: float,
     ax.axvline(tolerance_um, color="C3", ls="--", label=f"tolerance {tolerance_um:g} um")
     ax.axvline(nominal_um, color="k", ls=":", label=f"no mismatch {nominal_um:.2f} um")
     ax.set_xlabel("peak milling error [um]")
-    ax.set_ylabel("draws")
+    ax.set_ylabel("mismatch draws [-]")
     return _finish(fig, ax, title, path)
 
 
@@ -177,7 +177,7 @@ def delta_h_figure(rows: list[dict], path: str | Path, title: str) -> Path:
     ax1.set_ylabel("peak milling error [um]", color="C0")
     ax2 = ax1.twinx()
     ax2.loglog(steps, [r["evaluations_per_sample"] for r in alg], "s-C1", label="cost")
-    ax2.set_ylabel("forward evaluations / sample", color="C1")
+    ax2.set_ylabel("forward evaluations per sample [-]", color="C1")
     for r in exact:
         ax1.axhline(r["max_error_um"], color="C0", ls="--", lw=0.8)
         ax2.axhline(r["evaluations_per_sample"], color="C1", ls="--", lw=0.8)
@@ -217,6 +217,7 @@ def stroke_figure(rows: list[dict], tolerance_um: float, path: str | Path,
                width, color=f"C{i}", label=reading)
     ax.axhline(tolerance_um, color="C3", ls="--", lw=0.8, label=f"tolerance {tolerance_um:g} um")
     ax.set_xticks(x, labels, fontsize=8)
+    ax.set_xlabel("case and controller")
     ax.set_ylabel("peak milling error [um]")
     return _finish(fig, ax, title, path)
 
@@ -231,7 +232,7 @@ def scale_factor_figure(rows: list[dict], tolerance_um: float, path: str | Path,
         ax.plot([r["factor"] for r in sel], [r["max_error_um"] for r in sel], "o-",
                 color=f"C{i}", label=kind)
     ax.axhline(tolerance_um, color="C3", ls="--", lw=0.8, label=f"tolerance {tolerance_um:g} um")
-    ax.set_xlabel("kappa / nominal kappa (chord slope)")
+    ax.set_xlabel("kappa / nominal kappa (chord slope) [1]")
     ax.set_ylabel("peak milling error [um]")
     return _finish(fig, ax, title, path)
 
@@ -256,6 +257,7 @@ def discrepancy_figure(groups: list[dict], tolerance_um: float, path: str | Path
         for i, (key, label) in enumerate(ways):
             ax.bar(x + (i - 1) * 0.27, [g[key] for g in sel], 0.27, color=f"C{i}", label=label)
         ax.set_xticks(x, [f"{g['case']}\n{g['controller']}" for g in sel], fontsize=8)
+        ax.set_xlabel("case and controller")
         ax.axhline(tolerance_um, color="C3", ls="--", lw=0.8,
                    label=f"tolerance {tolerance_um:g} um")
         ax.set_ylabel("peak milling error [um]")
@@ -279,6 +281,7 @@ def round_trip_figure(groups: list[dict], path: str | Path, title: str) -> Path:
     ax.plot(x + 0.1, [g["truth_max_error_um"] for g in groups], "s", color="C3",
             label="generating set")
     ax.set_xticks(x, [f"{g['case']}\n{g['controller']}" for g in groups], fontsize=8)
+    ax.set_xlabel("case and controller")
     ax.set_ylabel("peak milling error [um]")
     return _finish(fig, ax, title, path)
 
@@ -324,5 +327,5 @@ def robust_figure(rows: list[dict], path: str | Path, title: str) -> Path:
                     label=f"{kind}: the config's own weights")
     ax.axhline(0.95, color="C3", ls="--", lw=0.8, label="95 % target")
     ax.set_xlabel("nominal case ii peak [um]")
-    ax.set_ylabel("fraction of mismatch draws within tolerance")
+    ax.set_ylabel("fraction of mismatch draws within tolerance [1]")
     return _finish(fig, ax, title, path)
