@@ -9,6 +9,8 @@ from hystctl.diagnosis.density import (
     DensitySettings,
     fit_density,
     heldout_error,
+    leave_one_out,
+    leave_one_out_chosen,
     predict_loop,
     smoothness_operator,
 )
@@ -116,6 +118,23 @@ def test_cross_validation_picks_a_finite_penalty_and_weights_stay_non_negative()
     assert max(fit.fit_error.values()) < 2.0  # % of each loop's range
     inside = fit.heldout_error
     assert inside["A=30000"] < 3.0 and inside["A=60000"] < 3.0
+
+
+def test_each_fold_is_scored_at_a_penalty_its_own_file_did_not_choose():
+    # leave_one_out_chosen: fold k's penalty minimizes the mean held-out error of the
+    # *other* folds; its prediction is then leave_one_out's at that penalty (the same
+    # system, an independent call), and the choice needs no training split
+    hem = HomogenizedEnergyModel(TERFENOL_D, QuadratureSettings(32, 32, 8, 4.0))
+    exps = _concentric(hem, (2e4, 5e4, 1.2e5), 0.003, 5)
+    settings = DensitySettings(penalties=(1e-3, 1e-1, 1e1), refine=False,
+                               history="as_recorded", weighting="pooled")
+    m, chosen = leave_one_out_chosen(exps, settings)
+    assert len(m) == 3 and set(chosen) <= set(settings.penalties)
+    for k, p in enumerate(chosen):
+        ref = leave_one_out(exps, settings, p)[k]
+        np.testing.assert_allclose(m[k], ref, rtol=0, atol=1e-9 * np.ptp(ref))
+    with pytest.raises(ValueError, match="three or more"):
+        leave_one_out_chosen(exps[:2], settings)
 
 
 def test_smoothness_operator_annihilates_linear_weights():

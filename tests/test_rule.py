@@ -69,6 +69,28 @@ def test_gain_in_some_files_only_counts_where_it_is() -> None:
     assert j.gain > 0.05 and j.cleared
 
 
+def test_a_gain_may_rest_on_one_file_only_where_the_cause_is_confined() -> None:
+    # one file carries the whole gain (a creep seen in one hold, a density shape in the
+    # smallest loop, or a spurious offset fitted to one loop): without that file nothing
+    # is left, so it fails "no single file decides" -- unless the cause's physics
+    # confines it to that file (its shows_in); then the check looks at the others
+    r = _noisy(7, np.ones(7), 9)
+    c = r.copy()
+    c[6] *= 0.1
+    plain = judge(_scores(c), _scores(r), (), 0.02, "b")
+    assert plain.rests_on == "f6.csv" and plain.one_file and not plain.cleared
+    confined = judge(_scores(c), _scores(r), (), 0.02, "b", confined=("f6.csv",))
+    assert confined.rests_on != "f6.csv" and not confined.one_file and confined.cleared
+    assert confined.confined == ("f6.csv",)
+    # nor with contrary evidence: a gain on one file is believed only where nothing
+    # speaks against it
+    against = judge(_scores(c), _scores(r), ("fingerprint",), 0.02, "b", confined=("f6.csv",))
+    assert against.rests_on == "f6.csv" and not against.cleared and against.confined == ()
+    # confinement to another file does not let it through
+    other = judge(_scores(c), _scores(r), (), 0.02, "b", confined=("f0.csv",))
+    assert other.rests_on == "f6.csv" and not other.cleared
+
+
 def test_contrary_evidence_makes_the_test_stricter() -> None:
     # a small, noisy gain: a lower quantile with three contrary pieces (same draws)
     rng = np.random.default_rng(5)

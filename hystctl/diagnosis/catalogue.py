@@ -227,6 +227,13 @@ def parts(cause: str) -> tuple[str, ...]:
     return () if cause == NONE else tuple(cause.split("+"))
 
 
+def confined_to(cause: str, experiments: Sequence[Experiment]) -> tuple[bool, ...]:
+    """For each experiment: is it one of the files the physics of ``cause`` (any of its
+    parts) confines its effect to (:attr:`~hystctl.diagnosis.causes.base.Cause.shows_in`)?"""
+    tests = [c.shows_in for p in parts(cause) if (c := entry(p)) is not None and c.shows_in]
+    return tuple(any(t(e, experiments) for t in tests) for e in experiments)
+
+
 def combine(*causes: str) -> str:
     """The composed name of several causes, in catalogue order [-]."""
     order = {c: k for k, c in enumerate(CATALOGUE)}

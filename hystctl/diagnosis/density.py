@@ -412,6 +412,44 @@ def leave_one_out(experiments: Sequence[Experiment], settings: DensitySettings,
     return out
 
 
+def leave_one_out_chosen(experiments: Sequence[Experiment], settings: DensitySettings
+                         ) -> tuple[list[np.ndarray], list[float]]:
+    """M [A/m] of each loop predicted by the density fitted on the others, each fold's
+    penalty chosen without the loop it predicts.
+
+    Every fold ``k`` is solved at every penalty of ``settings.penalties`` (the system of
+    :func:`leave_one_out`: the grid and the penalty scale of all loops).  Fold ``k``'s
+    penalty is the one whose mean held-out error over the *other* folds is smallest
+    (:func:`best_penalty` on those columns), so a loop's own held-out error never chooses
+    the penalty it is scored at, and no choice of training files enters.  Returns the
+    predictions and each fold's penalty [1].
+    """
+    exps = list(experiments)
+    if len(exps) < 3:
+        raise ValueError("leave_one_out_chosen needs three or more loops")
+    relays, cyclic, design, ys, lap, expand, scale = _system(exps, settings, None)
+    pens = sorted(settings.penalties)
+    comp = [compress(d, y) for d, y in zip(design, ys, strict=True)]
+    xs, cv = [], np.empty((len(pens), len(exps)))
+    for k in range(len(exps)):
+        keep = [q for q in range(len(exps)) if q != k]
+        a, y = compress(np.vstack([comp[q][0] for q in keep]),
+                        np.concatenate([comp[q][1] for q in keep]))
+        xk = [solve(a, y, lap, rel * scale) for rel in pens]
+        cv[:, k] = [rmse_percent(design[k] @ x, ys[k]) for x in xk]
+        xs.append(xk)
+    out, chosen = [], []
+    for k, e in enumerate(exps):
+        i = best_penalty(np.delete(cv, k, axis=1))
+        x = xs[k][i]
+        if expand is not None:
+            r = expand.shape[1]
+            x = np.concatenate([expand @ x[:r], x[r:]])
+        out.append(predict_loop(_weights(relays, x, settings.fit_offset), e, cyclic[k]))
+        chosen.append(pens[i])
+    return out, chosen
+
+
 def fit_density(experiments: Sequence[Experiment], settings: DensitySettings | None = None,
                 grid: tuple[np.ndarray, np.ndarray] | None = None) -> DensityFit:
     """Fit relay weights, chi (and M_0) to ``experiments``, lambda by cross-validation.

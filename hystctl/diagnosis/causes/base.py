@@ -134,6 +134,12 @@ class Cause:
     strain_of_true_m : bool
         The strain follows the true magnetization, not the reading (a sensor's effect
         on M only) [-].
+    shows_in : callable or None
+        ``shows_in(experiment, experiments)``: is ``experiment`` one of the files its
+        physics confines the effect to (creep: the holds, where a static model predicts
+        no change; a coercivity distribution's shape: the minor loops, where a density
+        fitted to the large loops is carried over)?  The rule lets such a cause's gain
+        rest on one of those files (``None``: on no single file) [-].
     """
 
     name: str
@@ -170,6 +176,25 @@ class Cause:
     step: Callable[..., HysteresisModel] | None = None
     order: int = 0
     strain_of_true_m: bool = False
+    shows_in: Callable[[Experiment, Sequence[Experiment]], bool] | None = None
+
+
+MINOR_LOOP = 0.9
+"""A file whose field span is under this fraction of the widest file's is a minor loop
+(the sweep's minor loops span 27-45 % of the major loop's; a noisy field channel widens a
+span by a few per cent) [1]."""
+
+
+def in_holds(e: Experiment, experiments: Sequence[Experiment]) -> bool:
+    """``e`` holds its field somewhere (:func:`~hystctl.diagnosis.coordinates.dwell_segments`)."""
+    return e.time is not None and bool(dwell_segments(e))
+
+
+def in_minor_loops(e: Experiment, experiments: Sequence[Experiment]) -> bool:
+    """``e`` is a minor loop: its field spans under :data:`MINOR_LOOP` of the widest
+    file's."""
+    widest = max(float(np.ptp(x.field)) for x in experiments)
+    return float(np.ptp(e.field)) < MINOR_LOOP * widest
 
 
 def needs_time(all_e, train) -> str | None:

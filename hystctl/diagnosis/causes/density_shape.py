@@ -9,7 +9,7 @@ itself.
 
 from __future__ import annotations
 
-from hystctl.diagnosis.causes.base import Cause, needs_two_training
+from hystctl.diagnosis.causes.base import Cause, in_minor_loops, needs_two_training
 from hystctl.diagnosis.coordinates import BASE_NAMES
 from hystctl.diagnosis.fingerprints import fingerprint_lognormal
 
@@ -22,5 +22,5 @@ CAUSE = Cause(
     "cross-validation)",
     (),
     fingerprint_lognormal, needs_two_training, replaces=BASE_NAMES,
-    kind="static", general_density=True, fit="density",
+    kind="static", general_density=True, fit="density", shows_in=in_minor_loops,
 )

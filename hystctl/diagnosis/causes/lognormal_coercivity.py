@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from hystctl.diagnosis.causes.base import Cause, ExtraParameter, always
+from hystctl.diagnosis.causes.base import Cause, ExtraParameter, always, in_minor_loops
 from hystctl.diagnosis.coordinates import BASE_NAMES, DIAGNOSIS_QUADRATURE, Bounds, hem_parameters
 from hystctl.diagnosis.fingerprints import fingerprint_lognormal
 from hystctl.diagnosis.lognormal import (
@@ -66,5 +66,5 @@ CAUSE = Cause(
     (ExtraParameter("log_spread", "1", lognormal_bounds),),
     fingerprint_lognormal, always, replaces=("coercive_width",),
     kind="static", generic_fingerprint=True, starts=starts, retry_starts=retry_starts,
-    to_base=to_base, static_density=static_density,
+    to_base=to_base, static_density=static_density, shows_in=in_minor_loops,
 )

@@ -8,7 +8,7 @@ the parametric densities (it combines with no nonparametric density).
 
 from __future__ import annotations
 
-from hystctl.diagnosis.causes.base import Cause, needs_dwell
+from hystctl.diagnosis.causes.base import Cause, in_holds, needs_dwell
 from hystctl.diagnosis.fingerprints import fingerprint_thermal
 from hystctl.diagnosis.thermal import build_thermal, scan_start, thermal_parameters
 from hystctl.models.nonparametric import NonparametricRelayModel
@@ -41,5 +41,5 @@ CAUSE = Cause(
     (),
     fingerprint_thermal, needs_dwell,
     kind="dynamic", parametric_only=True, joint_density="thermal", hold_drift=True,
-    evidence=evidence, scan=scan, max_restarts=1, step=step, order=1,
+    evidence=evidence, scan=scan, max_restarts=1, step=step, order=1, shows_in=in_holds,
 )

@@ -34,7 +34,7 @@ from dataclasses import replace
 import numpy as np
 
 from hystctl.diagnosis.catalogue import STRAIN_NAME
-from hystctl.diagnosis.density import DensitySettings, leave_one_out
+from hystctl.diagnosis.density import DensitySettings, leave_one_out, leave_one_out_chosen
 from hystctl.diagnosis.stages.prepare import Scorer, file_label
 from hystctl.diagnosis.stages.results import FoldScores
 from hystctl.diagnosis.statistics import difference_noise
@@ -109,14 +109,26 @@ def parametric(build: Callable[[dict[str, float]], HysteresisModel],
 
 def density(experiments: Sequence[Experiment], penalty: float, symmetric: bool,
             scorer: Scorer) -> FoldScores:
-    """Leave-one-file-out M residuals of the relay density, refitted at ``penalty``
-    (:func:`~hystctl.diagnosis.density.leave_one_out`)."""
+    """Leave-one-file-out M residuals of the relay density refitted without each file.
+
+    With three or more files each fold's penalty is chosen by the other folds' held-out
+    errors over the whole penalty grid
+    (:func:`~hystctl.diagnosis.density.leave_one_out_chosen`): the score then depends on
+    no choice of training files.  With two, at ``penalty``
+    (:func:`~hystctl.diagnosis.density.leave_one_out`).
+    """
     exps = list(experiments)
     settings = DensitySettings(history="as_recorded", weighting="pooled",
-                               symmetric=symmetric, penalties=(penalty,), refine=False)
-    m = leave_one_out(exps, settings, penalty)
+                               symmetric=symmetric, refine=False)
+    if len(exps) >= 3:
+        m, chosen = leave_one_out_chosen(exps, settings)
+        how = ("relay density refitted without the file (its penalty chosen by the other "
+               f"files' held-out errors: {', '.join(f'{p:g}' for p in chosen)})")
+    else:
+        m = leave_one_out(exps, replace(settings, penalties=(penalty,)), penalty)
+        how = "relay density refitted without the file"
     held = [(e.magnetization - mk) / scorer.m_range for e, mk in zip(exps, m, strict=True)]
-    return _scores(exps, held, "relay density refitted without the file")
+    return _scores(exps, held, how)
 
 
 STRAIN_POWERS = {STRAIN_NAME: 2, "quartic_coefficient": 4}

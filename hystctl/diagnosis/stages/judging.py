@@ -13,11 +13,11 @@ from __future__ import annotations
 
 import math
 
-from hystctl.diagnosis.catalogue import DENSITY_SHAPE, NONE, build_model, parts
+from hystctl.diagnosis.catalogue import DENSITY_SHAPE, NONE, build_model, confined_to, parts
 from hystctl.diagnosis.stages import folds
 from hystctl.diagnosis.stages.base import Base
 from hystctl.diagnosis.stages.folds import FoldScores
-from hystctl.diagnosis.stages.prepare import STRAIN_LAW, Setup, channel
+from hystctl.diagnosis.stages.prepare import STRAIN_LAW, Setup, channel, file_label
 from hystctl.diagnosis.stages.results import Candidate
 from hystctl.diagnosis.stages.rule import Judgement, contrary_evidence, judge
 
@@ -77,8 +77,10 @@ def judge_row(cand: Candidate, setup: Setup, reference: FoldScores, against: str
     """The rule for a fitted row against ``reference``; sets its judgement, status and
     reason (the rule's line, then the contrary evidence's details)."""
     contrary = contrary_evidence(cand.gates) + extra_contrary
+    confined = tuple(file_label(e) for e, c in zip(
+        setup.experiments, confined_to(cand.cause, setup.experiments), strict=True) if c)
     j = judge(cand.folds, reference, contrary, setup.settings.min_gain, against,
-              cand.support)
+              cand.support, confined)
     cand.judgement, cand.reference = j, reference
     cand.status = "accepted" if j.cleared else "rejected"
     details = [g.detail for g in cand.gates if g.name in contrary and not g.passed]

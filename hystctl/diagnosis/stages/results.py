@@ -98,6 +98,10 @@ class Judgement:
         than the noise can be a large effect in sigmas and a small share of the misfit;
         measured on the sweep's sets it does not separate the effects from the foreign
         nulls' slivers (docs/diagnosis.md) [1].
+    confined : tuple of str
+        The files the cause's physics confines its effect to (its ``shows_in``: the
+        holds of creep, the minor loops of a density's shape); the gain may rest on one
+        of them [-].
     """
 
     reference: str
@@ -115,6 +119,7 @@ class Judgement:
     without_bound: float = math.nan
     support: tuple[str, ...] = ()
     effect: float = math.nan
+    confined: tuple[str, ...] = ()
 
     @property
     def one_file(self) -> bool:
@@ -154,7 +159,7 @@ class Judgement:
                 "method": self.method, "rests_on": self.rests_on,
                 "support": list(self.support),
                 "without": self.without, "without_bound": self.without_bound,
-                "effect": self.effect}
+                "effect": self.effect, "confined": list(self.confined)}
 
 
 @dataclass

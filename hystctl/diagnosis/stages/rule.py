@@ -32,6 +32,13 @@ was fitted to: every file is held out in turn (:mod:`~.stages.folds`).
    material is judged on every file).  A constant M offset that fits one Bouc-Wen minor
    loop and worsens the other six files fails here (measured: +11.8 % with it, +0.3 %
    without); creep seen in two dwells, or a loss at two drive frequencies, does not.
+   A cause whose physics confines it to some files (its ``shows_in``: creep to the
+   holds, where a static model predicts no change; a coercivity distribution's shape to
+   the minor loops, where a density fitted to the large loops is carried over) may rest
+   on one of those, unless there is contrary evidence (a gain on one file is weak
+   evidence, believed only where nothing speaks against it): the file left out is then
+   the most influential of the others.  A constant offset or a delay acts on every
+   file, so it may rest on none.
 5. Forward selection (:mod:`~.stages.decide`): the primary cause is the one of largest
    credible gain (the quantile of 3, the evidence-adjusted lower bound) among those that
    clear against the base; a further cause is added while its model clears against the
@@ -87,8 +94,14 @@ def _gain(c, r):
 
 
 def judge(candidate: FoldScores, reference: FoldScores, contrary: Sequence[str],
-          min_gain: float, against: str, support: Sequence[str] = ()) -> Judgement:
-    """The rule (module docstring) for ``candidate`` against ``reference``."""
+          min_gain: float, against: str, support: Sequence[str] = (),
+          confined: Sequence[str] = ()) -> Judgement:
+    """The rule (module docstring) for ``candidate`` against ``reference``.
+
+    ``confined``: the files the cause's physics confines its effect to (its
+    ``shows_in``); the gain may rest on one of them, not on any other single file,
+    when there is no contrary evidence.
+    """
     if candidate.labels != reference.labels:
         raise ValueError(f"held-out files differ: {candidate.labels} vs {reference.labels}")
     c, r = candidate.blocks, reference.blocks
@@ -100,11 +113,15 @@ def judge(candidate: FoldScores, reference: FoldScores, contrary: Sequence[str],
     boot = _gain(cb.sum(axis=1), rb.sum(axis=1))
     level = min(ALPHA * STRICTER ** (len(support) - len(contrary)), MAX_LEVEL)
     rests_on, without, without_bound = "", math.nan, math.nan
-    if files > 1:
+    # a gain on one file is weak evidence: believed for a confined cause only where
+    # nothing speaks against it
+    confined = tuple(confined) if not contrary else ()
+    free = [k for k, name in enumerate(candidate.labels) if name not in set(confined)]
+    if files > 1 and free:
         # no single file decides: the gain over the other files, for the file whose
-        # removal lowers it most
+        # removal lowers it most (among the files the cause is not confined to)
         drop = _gain(c.sum() - c.sum(axis=1), r.sum() - r.sum(axis=1))
-        k = int(np.argmin(drop))
+        k = min(free, key=lambda q: (float(drop[q]), q))
         rests_on, without = candidate.labels[k], float(drop[k])
         without_bound = float(np.quantile(_gain(cb.sum(axis=1) - cb[:, k],
                                                 rb.sum(axis=1) - rb[:, k]), level))
@@ -119,7 +136,8 @@ def judge(candidate: FoldScores, reference: FoldScores, contrary: Sequence[str],
                      float(np.quantile(boot, 0.95)), float(np.quantile(boot, level)), level,
                      float(min_gain), tuple(contrary),
                      dict(zip(candidate.labels, per.tolist(), strict=True)), method,
-                     rests_on, without, without_bound, tuple(support), effect)
+                     rests_on, without, without_bound, tuple(support), effect,
+                     tuple(confined))
 
 
 def contrary_evidence(gates) -> tuple[str, ...]:
