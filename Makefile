@@ -213,4 +213,4 @@ clean:
 # (tests/test_config_reference.py fails when it is stale).
 .PHONY: docs
 docs:
-	$(BIN)/python -m hystctl.io.config_reference > docs/config.md
+	$(BIN)/python -m hystctl.config_reference > docs/config.md

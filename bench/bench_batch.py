@@ -1,4 +1,4 @@
-"""Batch throughput of the run engine (hystctl.io.batch): 1 against 2 local workers.
+"""Batch throughput of the run engine (hystctl.runs): 1 against 2 local workers.
 
 The same sweep (the Section 4 case ii loop, 4 s at 1 Hz, 64 x 64 relays, with the
 halved-step and no-tone re-runs: three closed loops per run; 24 runs over the bias
@@ -22,8 +22,8 @@ from pathlib import Path
 from hystctl.cli.batch import build_tasks
 from hystctl.control.controller import Controller
 from hystctl.experiments.simulate import SimulateConfig
-from hystctl.io.batch import Store, controller_record, run_batch
 from hystctl.io.config import from_mapping, to_mapping
+from hystctl.runs import Store, controller_record, run_batch
 
 RUN = {"checks": {"halved_step": True, "convergence_probes": 0, "no_tone": True,
                   "settled": False, "ensemble": "never"}}

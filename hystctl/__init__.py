@@ -75,15 +75,15 @@ _API: dict[str, str] = {
     "run_diagnose": "hystctl.experiments.diagnose",
     "synthetic_dataset": "hystctl.experiments.diagnose",
     # result readers
-    "read_model": "hystctl.io.results.models",
-    "read_fit": "hystctl.io.results.fit:read",
-    "read_invert": "hystctl.io.results.invert:read",
-    "read_synth": "hystctl.io.results.synth:read",
+    "read_model": "hystctl.results.models",
+    "read_fit": "hystctl.results.fit:read",
+    "read_invert": "hystctl.results.invert:read",
+    "read_synth": "hystctl.results.synth:read",
     "read_controller": "hystctl.io.controller",
-    "read_simulation": "hystctl.io.results.simulate:read",
-    "read_closed_loop_result": "hystctl.io.results.simulate",
-    "read_study": "hystctl.io.results.study:read",
-    "read_diagnosis": "hystctl.io.results.diagnose:read",
+    "read_simulation": "hystctl.results.simulate:read",
+    "read_closed_loop_result": "hystctl.results.simulate",
+    "read_study": "hystctl.results.study:read",
+    "read_diagnosis": "hystctl.results.diagnose:read",
     # BLAS / OpenMP threads, as a command pins them (--threads N)
     "pinned_threads": "hystctl.runtime",
 }

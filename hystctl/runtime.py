@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import contextlib
 import os
-from collections.abc import Iterator
-from typing import Any
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any, Protocol
 
 from hystctl.errors import ConfigError
 
@@ -173,3 +173,53 @@ def numerics_provenance() -> dict[str, Any]:
         "numpy": np.__version__,
         "scipy": scipy.__version__,
     }
+
+
+# -- the run contract: one Runner type and one failure policy ----------------------------
+class Job(Protocol):
+    """One pure run: a picklable value whose :meth:`execute` returns plain JSON data.
+
+    A study run (:class:`hystctl.experiments.study.StudyRun`), a design of ``study
+    robust`` (:class:`hystctl.experiments.study.DesignRun`) and a set of the diagnosis
+    sweep (:class:`hystctl.diagnosis.sweep.SweepSet`) are jobs.
+    """
+
+    def execute(self) -> dict[str, Any]: ...
+
+
+#: Runs jobs and returns one plain-data summary per job, in job order; a job that raised
+#: comes back as ``{"error": "Type: message"}`` (:func:`failure`), never as an exception.
+#: :func:`in_process` runs them here; the run engine (:mod:`hystctl.runs`) runs the same
+#: jobs on local worker processes or a Dask cluster, content-addressed, with the same
+#: summaries.  The one runner type of every study, the weight search and the sweep.
+Runner = Callable[[Sequence[Job]], list[dict]]
+
+
+def failure(exc: BaseException) -> str:
+    """The one-line record of a failed run: ``"Type: first line of the message"``."""
+    return f"{type(exc).__name__}: {exc}".splitlines()[0]
+
+
+def guarded(job: Job) -> dict[str, Any]:
+    """``job.execute()``, or ``{"error": ...}`` if it raised an :class:`Exception`: the one
+    failure policy (a failed run is recorded and the batch goes on; an interrupt or a
+    stop signal is not an ``Exception`` and still stops it)."""
+    try:
+        return job.execute()
+    except Exception as exc:  # noqa: BLE001 - a failed run is recorded, the batch goes on
+        return {"error": failure(exc)}
+
+
+def in_process(progress: Callable[[int], None] | None = None, threads: int | None = None
+               ) -> Runner:
+    """The :data:`Runner` that runs the jobs here, one after another (:func:`guarded`),
+    calling ``progress(1)`` after each; with ``threads``, inside :func:`pinned_threads`."""
+    def run(jobs: Sequence[Job]) -> list[dict]:
+        out = []
+        with pinned_threads(threads) if threads else contextlib.nullcontext():
+            for job in jobs:
+                out.append(guarded(job))
+                if progress is not None:
+                    progress(1)
+        return out
+    return run

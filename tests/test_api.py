@@ -56,7 +56,7 @@ def test_every_name_resolves_and_is_listed_by_dir() -> None:
     for name in hystctl.__all__:
         assert getattr(hystctl, name) is not None
     assert set(hystctl.__all__) <= set(dir(hystctl))
-    assert hystctl.read_simulation.__module__ == "hystctl.io.results.simulate"
+    assert hystctl.read_simulation.__module__ == "hystctl.results.simulate"
 
 
 def test_an_unknown_name_says_where_the_api_is() -> None:

@@ -1,4 +1,4 @@
-"""The run engine (hystctl.io.batch) and ``hystctl sweep`` (issue 14).
+"""The run engine (hystctl.runs) and ``hystctl sweep`` (issue 14).
 
 Runs here are the short closed loop of tests/test_cli_simulate (5 Hz stroke, 16 x 16
 relays, a PI controller file) with every check off, so each takes a fraction of a
@@ -19,10 +19,10 @@ import pytest
 import yaml
 
 from hystctl.cli import main
-from hystctl.io.batch import DONE, FAILED, Store, Task, results_of, run_batch
 from hystctl.io.hdf5 import read_result
-from hystctl.io.results.table import read_rows
 from hystctl.plaindata import jsonable
+from hystctl.results.table import read_rows
+from hystctl.runs import DONE, FAILED, Store, Task, results_of, run_batch
 from tests.test_cli_simulate import write_config, write_pi
 from tests.test_hostile_input import one_line_exit_2
 
@@ -45,9 +45,9 @@ def _tasks(tmp_path: Path) -> list[Task]:
     """The tasks of the sweep above, built the way the command builds them."""
     from hystctl.cli.batch import build_tasks
     from hystctl.experiments.simulate import SimulateConfig
-    from hystctl.io.batch import controller_record
     from hystctl.io.config import load_config, to_mapping
     from hystctl.io.controller import read_controller
+    from hystctl.runs import controller_record
 
     config = _setup(tmp_path)
     base = to_mapping(load_config(SimulateConfig, config))
@@ -346,7 +346,7 @@ def test_the_diagnosis_sweep_gives_the_same_rows_through_the_engine(tmp_path: Pa
     # processes of the run engine: the same rows but the wall-clock seconds (a HEM and a
     # Jiles-Atherton set with a sensor delay, and a null set of each, 200 samples a period).
     from hystctl.diagnosis import sweep as sw
-    from hystctl.io.batch import diagnosis_runner
+    from hystctl.runs import diagnosis_runner
 
     settings = sw.SweepSettings(effects=("sensor_delay",), seeds=1, null_seeds=1,
                                 samples_per_cycle=200)
@@ -366,7 +366,7 @@ def test_every_study_gives_the_same_rows_through_the_engine(tmp_path: Path) -> N
     # here and as run-engine tasks: the same rows but the inverse's wall-clock cost; the
     # repeated study computes nothing.
     from hystctl.experiments import study as st
-    from hystctl.io.batch import simulate_runner
+    from hystctl.runs import simulate_runner
     from tests.test_study import SIM, _controller
 
     ctrl = _controller()

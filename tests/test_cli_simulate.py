@@ -19,7 +19,7 @@ from hystctl.cli import main
 from hystctl.control.controller import Controller
 from hystctl.io.controller import controller_tree
 from hystctl.io.hdf5 import read_result, write_result
-from hystctl.io.results.simulate import read_closed_loop_result
+from hystctl.results.simulate import read_closed_loop_result
 
 SHORT = {
     "reference": {"ramp_start": 0.02, "ramp_end": 0.12, "milling_start": 0.2, "end_time": 0.6,

@@ -1,6 +1,6 @@
 """docs/config.md is generated from the config dataclasses and must not rot.
 
-The page is the output of ``python -m hystctl.io.config_reference`` (``make docs``);
+The page is the output of ``python -m hystctl.config_reference`` (``make docs``);
 these tests fail when it is stale, when a config field's docstring gives no
 [unit], or when a key of a shipped config is missing from the reference.
 """
@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from hystctl.io.config_reference import COMMANDS, missing_units, render, sections, unit_of
+from hystctl.config_reference import COMMANDS, missing_units, render, sections, unit_of
 
 ROOT = Path(__file__).resolve().parents[1]
 

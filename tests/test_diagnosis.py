@@ -323,7 +323,7 @@ def test_null_false_positive_rate(tmp_path) -> None:
     # in one sweep so the rate is judged on all 20 together: the bar is a
     # false-positive rate of 5 % or less, i.e. at most 1 of 20.  The README's sweep runs
     # 60 null seeds; these are its first 20.
-    from hystctl.io.batch import Store, diagnosis_runner
+    from hystctl.runs import Store, diagnosis_runner
 
     runner = diagnosis_runner(Store(tmp_path / "store"), workers=2)
     result = sweep(generators=("hem",), seeds=0, null_seeds=20, jobs=2,

@@ -3,7 +3,7 @@
 Targets: the YAML config loader (through ``fit``, ``invert``, ``simulate`` and ``synth``),
 the data-file reader (through ``fit --data``), the controller reader (through
 ``simulate --controller-file``), the simulation-result reader, the run store's records
-(:class:`hystctl.io.batch.Store`) and the ``model`` group of fit and diagnose results
+(:class:`hystctl.runs.Store`) and the ``model`` group of fit and diagnose results
 (through ``simulate --model``).  Inputs: random
 mutations (byte flips, insertions, deletions, truncation) of the shipped / valid
 files, random bytes, deep nesting, huge numbers, and HDF5 controllers whose matrices
@@ -37,7 +37,7 @@ from hypothesis.extra import numpy as hnp
 
 from hystctl.cli import main
 from hystctl.errors import DataFormatError
-from hystctl.io.results.simulate import read_closed_loop_result
+from hystctl.results.simulate import read_closed_loop_result
 from tests.test_cli_simulate import write_config, write_pi
 
 REPO = Path(__file__).resolve().parents[1]
@@ -283,7 +283,7 @@ def test_mutated_simulation_results(simulation_file: bytes, edits, cut) -> None:
 
 # --- the run store's records -------------------------------------------------------------
 def _valid_record(key: str) -> dict:
-    from hystctl.io.batch import record_digest
+    from hystctl.runs import record_digest
 
     record = {"key": key, "status": "done", "error": "",
               "summary": {"max_error_um": 1.25, "rows": [1, 2.5, None], "case": "case-ii"},
@@ -306,7 +306,7 @@ def test_mutated_store_records(edits, cut) -> None:
     # (its digest): anything else is missing, noted once, and never an exception.
     import json
 
-    from hystctl.io.batch import Store
+    from hystctl.runs import Store
 
     key = "ab" + "1" * 62
     original = _valid_record(key)
@@ -327,7 +327,7 @@ def test_mutated_store_records(edits, cut) -> None:
 def test_store_records_of_random_shape(field: str, value, redigest: bool) -> None:
     import json
 
-    from hystctl.io.batch import Store, record_digest
+    from hystctl.runs import Store, record_digest
 
     key = "cd" + "2" * 62
     record = _valid_record(key)

@@ -101,7 +101,7 @@ def test_result_file_is_world_readable(tmp_path: Path) -> None:
     assert stat.S_IMODE(path.stat().st_mode) == 0o644
 
 
-# -- the result schemas (hystctl/io/results/) --------------------------------------------
+# -- the result schemas (hystctl/results/) --------------------------------------------
 @pytest.mark.parametrize("name, command", [
     ("fit", "fit"), ("invert", "invert"), ("synth", "synth"), ("diagnose", "diagnose"),
     ("study", "study"), ("sweep", "diagnose-sweep")])
@@ -111,7 +111,7 @@ def test_result_readers_refuse_a_file_of_another_command(tmp_path: Path, name: s
     # stores: a file another command wrote is one line naming the file and the fix.
     import importlib
 
-    module = importlib.import_module(f"hystctl.io.results.{name}")
+    module = importlib.import_module(f"hystctl.results.{name}")
     foreign = write_result(tmp_path / "x.h5", {"rows": {"a": np.zeros(2)}}, {}, None,
                            "simulate case-ii")
     with pytest.raises(DataFormatError) as info:

@@ -14,7 +14,7 @@ import pytest
 
 from hystctl.cli import main
 from hystctl.io.hdf5 import ATTRS, SCALE, UNITS, read_result, write_result
-from hystctl.io.results.simulate import SERIES_UNITS, read_closed_loop_result
+from hystctl.results.simulate import SERIES_UNITS, read_closed_loop_result
 from tests.test_cli_simulate import write_config, write_pi
 
 xr = pytest.importorskip("xarray")

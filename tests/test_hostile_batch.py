@@ -21,8 +21,8 @@ from pathlib import Path
 import pytest
 
 from hystctl.cli import main
-from hystctl.io.batch import RECORD_MAX_BYTES, Store, record_digest
-from hystctl.io.batch import results_of as without_timings
+from hystctl.runs import RECORD_MAX_BYTES, Store, record_digest
+from hystctl.runs import results_of as without_timings
 from tests.test_batch import _setup
 from tests.test_hostile_input import one_line_exit_2
 
@@ -267,7 +267,7 @@ def test_threads_without_a_value_is_refused(capsys) -> None:
 
 
 def test_the_worker_count_is_capped_by_the_cores(tmp_path: Path, capsys) -> None:
-    from hystctl.io.batch import available_cores, capped_workers
+    from hystctl.runs import available_cores, capped_workers
 
     notes: list[str] = []
     assert capped_workers(100000, notes.append) == available_cores()

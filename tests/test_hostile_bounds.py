@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from hystctl.config_reference import COMMANDS, constants, unit_of
 from hystctl.errors import ConfigError
 from hystctl.experiments.diagnose import DiagnoseConfig
 from hystctl.experiments.fit import FitConfig
@@ -28,7 +29,6 @@ from hystctl.experiments.simulate import SimulateConfig
 from hystctl.experiments.study import StudyConfig
 from hystctl.io import limits
 from hystctl.io.config import from_mapping, load_config
-from hystctl.io.config_reference import COMMANDS, constants, unit_of
 from tests.test_cli_simulate import write_config
 from tests.test_hostile_input import NUMERICS, one_line_exit_2
 

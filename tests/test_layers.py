@@ -1,9 +1,18 @@
 """The layering rules, checked on the import statements of every module.
 
 * Pure numerics (models, inverse, fitting, transducer, control, simulation,
-  diagnosis, canonical, runtime) never import edge libraries or edge modules.
-  Orchestration (experiments) may import numerics but no edge library either.
-  Edges (io, figures, cli) may import anything.
+  diagnosis, canonical, runtime) never import edge libraries, the run engine or edge
+  modules.  ``runtime`` holds the run contract they share with the engine: the one
+  ``Runner`` type, the one failure policy and the in-process runner.
+* Orchestration (experiments) may import numerics but no edge library, no edge module
+  and not the run engine: its studies and the diagnosis sweep hand their jobs to a
+  ``Runner``, and the CLI hands in the engine.
+* The run engine (``hystctl.runs``) sits above orchestration: it may import numerics,
+  experiments and the file edges of io (config, data, files), never figures or cli.
+* The file edges (io) read and write files for every layer and import no layer above
+  numerics: not experiments (whose result types the result files of ``hystctl.results``
+  read and write), not the run engine, not figures or cli.
+* The other edges (results, figures, cli) may import anything.
 * No module imports an underscore name (a private module, package or object)
   from another package; "package" is the directory, so
   ``hystctl/models/hem.py`` could import a ``hystctl.models._kernels`` and
@@ -29,7 +38,8 @@ import pytest
 
 PKG = Path(__file__).resolve().parents[1] / "hystctl"
 EDGE_LIBRARIES = {"typer", "h5py", "yaml", "matplotlib", "rich", "click"}
-EDGE_MODULES = {"hystctl.io", "hystctl.figures", "hystctl.cli", "hystctl.experiments"}
+EDGE_MODULES = {"hystctl.io", "hystctl.figures", "hystctl.cli", "hystctl.experiments",
+                "hystctl.runs", "hystctl.results"}
 NUMERIC = ["models", "canonical.py", "runtime.py", "inverse.py", "fitting", "transducer.py",
            "control", "simulation", "diagnosis"]
 #: Modules of cli/ that are not commands: the package, the shared app object, the registry.
@@ -103,7 +113,26 @@ def test_numerics_import_no_edges(path: Path) -> None:
 
 @pytest.mark.parametrize("path", _modules("experiments"), ids=_ids)
 def test_orchestration_imports_no_edge_libraries(path: Path) -> None:
-    assert _violations(_imports(path), {"hystctl.io", "hystctl.figures", "hystctl.cli"}) == []
+    assert _violations(_imports(path), {"hystctl.io", "hystctl.figures", "hystctl.cli",
+                                        "hystctl.runs", "hystctl.results"}) == []
+
+
+def _forbidden(names: list[tuple[str, int]], modules: set[str]) -> list[str]:
+    return [name for name, _ in names
+            if any(name == m or name.startswith(m + ".") for m in modules)]
+
+
+@pytest.mark.parametrize("path", _modules("runs"), ids=_ids)
+def test_run_engine_imports_no_figures_or_cli(path: Path) -> None:
+    assert _forbidden(_imports(path), {"hystctl.figures", "hystctl.cli",
+                                       "hystctl.results"}) == []
+
+
+@pytest.mark.parametrize("path", _modules("io"), ids=_ids)
+def test_file_edges_import_no_layer_above_numerics(path: Path) -> None:
+    assert _forbidden(_imports(path), {"hystctl.experiments", "hystctl.runs",
+                                       "hystctl.results", "hystctl.figures",
+                                       "hystctl.cli"}) == []
 
 
 # -- private names -----------------------------------------------------------------------
@@ -240,6 +269,11 @@ def test_no_private_attribute_reads(path: Path) -> None:
 
 
 # -- the checkers themselves must be able to fail -------------------------------------------
+def test_io_check_detects_a_violation() -> None:
+    names = list(_imported("from hystctl.experiments.fit import run_fit\n", "hystctl.io"))
+    assert _forbidden(names, {"hystctl.experiments"}) == ["hystctl.experiments.fit.run_fit"]
+
+
 def test_layer_check_detects_a_violation() -> None:
     names = list(_imported("import h5py\nfrom hystctl.cli import app\n", "hystctl.models"))
     assert set(_violations(names, EDGE_MODULES)) == {"h5py", "hystctl.cli.app"}

@@ -1,7 +1,7 @@
 """``--model PATH``: a fit result's model drives invert, simulate and study (issue 12, item 1).
 
 The fit result stores the fitted HEMParameters field by field (group ``model``);
-:func:`hystctl.io.results.fit.read_model` gives them back, and every result that
+:func:`hystctl.results.fit.read_model` gives them back, and every result that
 used them records the file and its SHA-256.
 """
 
@@ -19,7 +19,7 @@ from hystctl.cli import main
 from hystctl.experiments.fit import FitConfig, run_fit, synthetic_experiments
 from hystctl.io.config import load_config
 from hystctl.io.hdf5 import read_result, write_result
-from hystctl.io.results import fit as fit_result
+from hystctl.results import fit as fit_result
 from tests.test_cli_invert import SMALL_YAML
 from tests.test_cli_simulate import write_config, write_pi
 

@@ -1,10 +1,10 @@
 """Model references beyond a fit result (issue 12): diagnose results, named sets, configs.
 
-``hystctl.io.results.models.read_model`` loads the base or extended model of a
+``hystctl.results.models.read_model`` loads the base or extended model of a
 ``hystctl diagnose`` result (``PATH``, ``PATH#extended``, ``PATH#base``) or a named
 set; ``material: {from: REF}`` in a config does the same; ``hystctl study
 discrepancy`` runs the loop with both models of a diagnosis.  The diagnose files here
-are written with the layout of :mod:`hystctl.io.results.diagnose` (groups ``base`` and
+are written with the layout of :mod:`hystctl.results.diagnose` (groups ``base`` and
 ``extended``, each with its ``cause`` and its fitted ``values``); the values are those
 a real diagnosis of a rate-dependent synthetic set fitted (``make e2e``).  The real
 diagnose -> discrepancy path is the slow test at the end.
@@ -24,8 +24,8 @@ from hystctl.diagnosis.catalogue import static_parameters
 from hystctl.diagnosis.coordinates import DIAGNOSIS_QUADRATURE
 from hystctl.errors import ConfigError
 from hystctl.io.hdf5 import read_result, write_result
-from hystctl.io.results.models import read_model
 from hystctl.models.parameters import TERFENOL_D
+from hystctl.results.models import read_model
 from tests.test_cli_simulate import write_config, write_pi
 from tests.test_hostile_input import one_line_exit_2
 from tests.test_model_reference import QUICK_FIT

@@ -98,7 +98,7 @@ def test_bad_repetitive_settings_are_refused_by_name(key: str, value, word: str)
 
 
 def test_the_controller_file_keeps_the_repetitive_part(design_h2, tmp_path: Path) -> None:
-    from hystctl.io.results import synth as synth_result
+    from hystctl.results import synth as synth_result
 
     cfg, result = design_h2
     path = synth_result.write(tmp_path / "synth.h5", result, cfg)
@@ -142,7 +142,7 @@ def test_learning_metrics_count_the_periods_to_settle() -> None:
 def test_simulate_reports_the_learning_transient(tmp_path: Path, capsys, design_h2) -> None:
     # The real 50 Hz loop at 16 x 16 relays and 1.2 s (10 judged periods after 10 of
     # learning; the shipped config learns 20 and judges 30 at 256 x 256).
-    from hystctl.io.results import synth as synth_result
+    from hystctl.results import synth as synth_result
 
     cfg, result = design_h2
     rc = dataclasses.replace(result.synthesis.controller.repetitive, judge_after_periods=5)

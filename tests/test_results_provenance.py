@@ -10,7 +10,7 @@
 
 The runs are the cheapest simulate of tests/test_cli_simulate.py (0.6 s of loop, a PI
 controller, 16 x 16 relays); the model files are minimal fit results written with the
-layout of :mod:`hystctl.io.results.fit` (the ``model`` group, the config's quadrature and
+layout of :mod:`hystctl.results.fit` (the ``model`` group, the config's quadrature and
 the ``fit_data`` groups the checks read), so their data range is known exactly.
 """
 

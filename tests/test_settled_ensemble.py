@@ -18,7 +18,7 @@ import pytest
 from hystctl.cli import main
 from hystctl.errors import ConfigError
 from hystctl.experiments.simulate import RunChecks, run_checked_simulation, run_ensemble
-from hystctl.io.results.simulate import read_closed_loop_result
+from hystctl.results.simulate import read_closed_loop_result
 from hystctl.simulation.closed_loop import roundoff_spread, step_convergence
 from hystctl.simulation.ensemble import Ensemble, member_setups
 from hystctl.simulation.reference import ReferenceTrajectory

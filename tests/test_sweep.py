@@ -26,7 +26,7 @@ from hystctl.diagnosis.synthetic import SyntheticSpec
 from hystctl.errors import ConfigError
 from hystctl.experiments.report import build_report
 from hystctl.io.hdf5 import read_result, write_result
-from hystctl.io.results import sweep as sweep_result
+from hystctl.results import sweep as sweep_result
 
 
 def _row(generator: str, effect: str, cause: str, seed: int = 0) -> dict:

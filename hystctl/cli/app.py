@@ -29,7 +29,7 @@ from hystctl.runtime import pinned_threads, requested_threads
 if TYPE_CHECKING:
     from hystctl.control.controller import Controller
     from hystctl.experiments.simulate import SimulateConfig
-    from hystctl.io.results.models import LoadedModel
+    from hystctl.results.models import LoadedModel
 
 
 #: The BLAS/OpenMP thread count of this invocation (``--threads``, set by
@@ -406,7 +406,7 @@ def fitted_model(reference: Path | None, command: str) -> LoadedModel | None:
     """The model of ``--model REF`` (None without the option); one line if bad."""
     if reference is None:
         return None
-    from hystctl.io.results.models import read_model  # the diagnosis catalogue: ~1 s
+    from hystctl.results.models import read_model  # the diagnosis catalogue: ~1 s
 
     return read_model(reference, command)
 

@@ -1,6 +1,6 @@
 """``hystctl sweep COMMAND ...``: the Cartesian product of config values times seeds.
 
-Every run goes through the one run engine (:mod:`hystctl.io.batch`): content-addressed
+Every run goes through the one run engine (:mod:`hystctl.runs`): content-addressed
 records under ``<out>/store``, local worker processes (``--workers``) or a Dask
 distributed cluster (``--scheduler`` or ``HYSTCTL_SCHEDULER``).
 """
@@ -29,7 +29,7 @@ from hystctl.errors import ConfigError, HystctlError
 from hystctl.io.files import check_output
 
 if TYPE_CHECKING:
-    from hystctl.io.batch import Task
+    from hystctl.runs import Task
 
 #: The batchable commands a sweep varies (``design`` is study robust's own task).
 SWEEPABLE = ("simulate", "synth", "fit", "diagnose")
@@ -135,10 +135,10 @@ def build_tasks(command: str, choices: dict[str, str], base: dict[str, Any], sou
     ``--vary`` gives it values itself (then each value is one run, and ``--seeds`` over
     1 is refused: both would set it).  Runs that take no seed are made once.
     """
-    from hystctl.io.batch import Task, file_hashes
     from hystctl.io.config import from_mapping
     from hystctl.io.data import data_files
     from hystctl.io.limits import check_batch_runs, check_resources
+    from hystctl.runs import Task, file_hashes
 
     cls = _config_class(command)
     keys = list(vary)
@@ -179,8 +179,8 @@ def _fit_inputs(mapping: dict[str, Any], checked: dict[tuple, list[Path]]) -> di
     """The SHA-256 of every data file a fit task reads (its ``data`` and ``validate``),
     each data set read and checked once before any run (a bad file, or a folder link
     that leaves the folder, is one line), and only its checked files hashed."""
-    from hystctl.io.batch import file_hashes
     from hystctl.io.data import data_files, read_dataset
+    from hystctl.runs import file_hashes
 
     out: dict[str, str] = {}
     for key in ("data", "validate"):
@@ -261,8 +261,8 @@ def sweep(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
 ) -> None:
     """Run COMMAND over the Cartesian product of --vary values times --seeds."""
-    from hystctl.io.batch import Store, controller_record, run_batch
     from hystctl.io.config import load_config, to_mapping
+    from hystctl.runs import Store, controller_record, run_batch
 
     if command not in SWEEPABLE:
         raise ConfigError(f"sweep: command {command!r} is not batchable; use one of "
@@ -312,7 +312,7 @@ def sweep(
 
 def _run_row(task: Task, record: dict[str, Any]) -> dict[str, Any]:
     """One run of the JSON and of the table: varied values, seed, status, summary keys."""
-    from hystctl.io.batch import DONE
+    from hystctl.runs import DONE
 
     row: dict[str, Any] = {**task.values, "seed": task.seed, "status": record["status"],
                            "key": task.key}
@@ -331,9 +331,9 @@ def _scalar_rows(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
 def _write(out: Path, command: str, choices: dict[str, str], runs: list[dict[str, Any]],
            config: dict[str, Any]) -> Path:
     """``<out>/sweep.h5``: one table row per run (varied values, seed, metrics, status)."""
-    from hystctl.io.batch import DONE
     from hystctl.io.hdf5 import write_result
     from hystctl.io.results.table import rows_tree
+    from hystctl.runs import DONE
 
     tree = {"@attrs": {"sweep_command": command, **choices, "runs": len(runs),
                        "failed": sum(r["status"] != DONE for r in runs)},
@@ -344,7 +344,7 @@ def _write(out: Path, command: str, choices: dict[str, str], runs: list[dict[str
 def _figures(out: Path, command: str, runs: list[dict[str, Any]], keys: list[str]) -> list[Path]:
     """One PNG per varied key: each headline metric against it (seeds as points)."""
     from hystctl.figures.simulation import sweep_figure
-    from hystctl.io.batch import DONE
+    from hystctl.runs import DONE
 
     figures = []
     for key in keys:

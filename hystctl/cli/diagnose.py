@@ -15,7 +15,7 @@ synthetic_dataset = deferred("hystctl.experiments.diagnose", "synthetic_dataset"
 run_diagnose = deferred("hystctl.experiments.diagnose", "run_diagnose")
 markdown_summary = deferred("hystctl.experiments.diagnose", "markdown_summary")
 plot_diagnosis = deferred("hystctl.figures.diagnosis", "plot_diagnosis")
-diagnose_result = deferred("hystctl.io.results.diagnose")
+diagnose_result = deferred("hystctl.results.diagnose")
 
 #: A ``diagnose`` argument with one of these endings is its config, not a data file.
 CONFIG_SUFFIXES = (".yaml", ".yml")

@@ -13,7 +13,7 @@ from hystctl.io.files import check_output, with_figure
 run_fit = deferred("hystctl.experiments.fit", "run_fit")
 synthetic_experiments = deferred("hystctl.experiments.fit", "synthetic_experiments")
 plot_fit = deferred("hystctl.figures.fit", "plot_fit")
-fit_result = deferred("hystctl.io.results.fit")
+fit_result = deferred("hystctl.results.fit")
 
 
 @app.command()

@@ -12,7 +12,7 @@ from hystctl.cli.app import MODEL_HELP, app, deferred, emit, fitted_model
 from hystctl.io.files import check_output, with_figure
 
 run_invert = deferred("hystctl.experiments.invert", "run_invert")
-invert_result = deferred("hystctl.io.results.invert")
+invert_result = deferred("hystctl.results.invert")
 
 
 @app.command()
@@ -32,7 +32,7 @@ def invert(
     from hystctl.experiments.invert import TIMING_REPEATS, InvertConfig
     from hystctl.experiments.names import model_tag
     from hystctl.figures.inverse import plot_inverse_errors
-    from hystctl.io.results.models import load_config_with_models
+    from hystctl.results.models import load_config_with_models
 
     if out is not None:
         check_output(out, out.with_suffix(".png"))

@@ -23,7 +23,7 @@ def report(
 ) -> None:
     """Write the reproduction report: Section 4 table beside the paper, the studies."""
     from hystctl.experiments.report import config_notes, is_converged
-    from hystctl.io.results.report import collect
+    from hystctl.results.report import collect
 
     if not results_dir.is_dir():
         raise DataFormatError(f"{results_dir}: no such results folder; run make all first")

@@ -26,7 +26,7 @@ from hystctl.io.files import check_output, staged
 
 run_checked_simulation = deferred("hystctl.experiments.simulate", "run_checked_simulation")
 physics_warnings = deferred("hystctl.experiments.physics", "physics_warnings")
-simulate_result = deferred("hystctl.io.results.simulate")
+simulate_result = deferred("hystctl.results.simulate")
 
 #: Exit code of a run that went unstable (its partial result is still written).
 EXIT_UNSTABLE = 3
@@ -130,7 +130,7 @@ def simulate(
         simulation_summary,
     )
     from hystctl.figures.simulation import learning_figure, loops_figure, tracking_figure
-    from hystctl.io.results.models import load_config_with_models
+    from hystctl.results.models import load_config_with_models
 
     case = check_case(case_name(case, "simulate"))
     kind = check_kind(controller)

@@ -30,7 +30,7 @@ if TYPE_CHECKING:
     from hystctl.experiments.simulate import SimulateConfig
 
 st = deferred("hystctl.experiments.study")
-study_result = deferred("hystctl.io.results.study")
+study_result = deferred("hystctl.results.study")
 
 #: Studies whose first argument is a result file, and the command that writes it.
 RESULT_STUDIES = {"discrepancy": "diagnose", "round-trip": "fit"}
@@ -93,7 +93,7 @@ def study_runner(sim: SimulateConfig, engine: tuple[int, str | None], label: str
     """The run engine as a study's :data:`~hystctl.experiments.study.Runner`: records
     content-addressed in ``<results_dir>/store``, ``engine`` = (local workers, Dask
     scheduler or None), a progress bar over the study's runs."""
-    from hystctl.io.batch import Store, simulate_runner
+    from hystctl.runs import Store, simulate_runner
 
     workers, scheduler = engine
     results_dir = Path(sim.controllers.results_dir)
@@ -112,7 +112,7 @@ def _run(name: str, cfg: st.StudyConfig, sim: SimulateConfig, kind: str,
          ) -> tuple[st.StudyResult, dict[str, tuple[Controller, str]]]:
     """Run study ``name`` with the controllers it needs; (result, controllers used).
 
-    Every closed-loop run goes through the run engine (:mod:`hystctl.io.batch`):
+    Every closed-loop run goes through the run engine (:mod:`hystctl.runs`):
     ``engine`` = (workers, scheduler); 1 worker runs them in this process.
     """
     from hystctl.experiments.simulate import DESIGN_FOR_CASE
@@ -128,8 +128,8 @@ def _run(name: str, cfg: st.StudyConfig, sim: SimulateConfig, kind: str,
         result = st.run_mismatch(cfg, sim, used["ii"][0], runner=runner)
     elif name == "robust":
         from hystctl.experiments.synth import SynthConfig, vary
-        from hystctl.io.batch import Store, design_runner
         from hystctl.io.config import load_config
+        from hystctl.runs import Store, design_runner
 
         workers, scheduler = engine
         with progress("robust weight search", 2 * cfg.robust.candidates) as advance:
@@ -175,8 +175,8 @@ def _run_discrepancy(cfg: st.StudyConfig, sim: SimulateConfig, diagnosis: Path
     Returns the result, the controllers used and the provenance of both models.
     """
     from hystctl.experiments.simulate import DESIGN_FOR_CASE
-    from hystctl.io.results.models import read_model
     from hystctl.models.extensions import DynamicLoss
+    from hystctl.results.models import read_model
 
     base = read_model(f"{diagnosis}#base", "study discrepancy")
     # a sensor delay or offset is not in the rod: the extended rod is the rest of the fit
@@ -225,8 +225,8 @@ def _run_round_trip(cfg: st.StudyConfig, sim: SimulateConfig, fit: Path,
     """
     from hystctl.experiments.simulate import DESIGN_FOR_CASE
     from hystctl.io.config import from_mapping
-    from hystctl.io.results import fit as fit_result
     from hystctl.models.parameters import HEMParameters
+    from hystctl.results import fit as fit_result
 
     tree = fit_result.read(fit)
     sources = [g.get("@attrs", {}).get("source", "") for g in tree.get("fit_data", {}).values()
@@ -345,7 +345,7 @@ def study(
     """Run one study beyond the paper; writes an HDF5 table, a figure and a summary."""
     from hystctl.experiments.simulate import SimulateConfig, check_kind
     from hystctl.io.config import load_config
-    from hystctl.io.results.models import load_config_with_models
+    from hystctl.results.models import load_config_with_models
 
     if name not in STUDIES:
         raise SimulationError(f"unknown study {name!r}; use one of {', '.join(STUDIES)}")

@@ -65,10 +65,10 @@ def diagnose_sweep(
     from hystctl.diagnosis.sweep import HIDDEN, SweepSettings
     from hystctl.experiments.diagnose import DiagnoseConfig
     from hystctl.experiments.sweep import SweepConfig, markdown, run
-    from hystctl.io.batch import Store, diagnosis_runner
     from hystctl.io.config import load_config
     from hystctl.io.limits import MAX_SAMPLES_PER_CYCLE, check_batch_runs, check_count
-    from hystctl.io.results import sweep as sweep_result
+    from hystctl.results import sweep as sweep_result
+    from hystctl.runs import Store, engine_runner
 
     config_path = config_argument(config, config_option, "hystctl diagnose-sweep CONFIG")
     check_output(out)
@@ -82,7 +82,7 @@ def diagnose_sweep(
     config = SweepConfig(settings, load_config(DiagnoseConfig, config_path).diagnose)
     scheduler = scheduler_address(scheduler)
     # every set is a content-addressed run of the run engine, beside the result
-    runner = diagnosis_runner(Store(out.parent / "store"), workers=jobs, scheduler=scheduler,
+    runner = engine_runner(Store(out.parent / "store"), workers=jobs, scheduler=scheduler,
                               numba_cache=str(out.parent / "numba-cache"))
     with progress("diagnose-sweep", total=settings.runs()) as advance:
         result = run(config, advance, runner)

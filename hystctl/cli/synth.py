@@ -11,7 +11,7 @@ from hystctl.errors import ConfigError
 from hystctl.io.files import check_output, with_figure
 
 run_synth = deferred("hystctl.experiments.synth", "run_synth")
-synth_result = deferred("hystctl.io.results.synth")
+synth_result = deferred("hystctl.results.synth")
 
 
 def repetitive_text(check: object, rc: object) -> str:

@@ -30,6 +30,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+from hystctl import runtime
 from hystctl.diagnosis import catalogue
 from hystctl.diagnosis.catalogue import DENSITY_SHAPE, NONE
 from hystctl.diagnosis.engine import DiagnosisSettings, diagnose
@@ -37,7 +38,7 @@ from hystctl.diagnosis.generators import bouc_wen as bw
 from hystctl.diagnosis.generators import jiles_atherton as ja
 from hystctl.diagnosis.synthetic import SyntheticSpec, generate
 from hystctl.errors import ConfigError
-from hystctl.runtime import numerics_provenance, pinned_threads
+from hystctl.runtime import Runner, numerics_provenance
 
 #: The effects the generators hide, one row of the confusion matrix each (plus ``none``).
 CATALOGUED = ("rate_dependence", "thermal_relaxation", "lognormal_coercivity",
@@ -104,6 +105,8 @@ FULL_NULL_SEEDS = 40
 """Null seeds the criterion asks for [-]."""
 
 EFFECT_SEED0, NULL_SEED0 = 1000, 2000
+#: The cause of a set whose diagnosis raised (:func:`failed_row`; never counted correct).
+FAILED = "failed"
 CANDIDATE_KEYS = ("cause", "status", "fingerprint", "fingerprint_after", "holdout_z", "gain",
                   "criterion")
 
@@ -195,6 +198,16 @@ def check_generator(generator: str) -> str:
     return generator
 
 
+def generator_set(value: str) -> tuple[str, ...]:
+    """The generators a sweep's ``--generator`` names: one of :data:`GENERATORS`,
+    ``both`` (:data:`BOTH`, hem and ja, as before bw existed) or ``all``."""
+    if value in ("both", "all"):
+        return BOTH if value == "both" else GENERATORS
+    if value not in GENERATORS:
+        raise ConfigError(f"--generator {value!r}: use {', '.join(GENERATORS)}, both or all")
+    return (value,)
+
+
 def dataset(generator: str, spec: SyntheticSpec):
     """The data set of ``spec`` made by ``generator`` (``hem``; ``ja`` or ``bw`` through
     their ``spec_from_synthetic``)."""
@@ -277,23 +290,42 @@ def run_one(job: tuple[str, object], settings: DiagnosisSettings | None = None) 
     return sweep_row(generator, spec, r, time.perf_counter() - t0)
 
 
-#: Diagnoses the (generator, spec) jobs and returns their rows (:func:`sweep_row`) in
-#: job order, calling ``progress(1)`` as each completes; ``hystctl diagnose-sweep``
-#: hands in the run engine (:mod:`hystctl.io.batch`).
-Runner = Callable[[list[tuple[str, object]], DiagnosisSettings | None,
-                   Callable[[int], None] | None], list[dict]]
+@dataclass(frozen=True)
+class SweepSet:
+    """One set of the sweep, a :class:`~hystctl.runtime.Job`: generate it and diagnose it
+    (:func:`run_one`); its summary is the set's row (:func:`sweep_row`).
+
+    Attributes
+    ----------
+    generator : str
+        One of :data:`GENERATORS` [-].
+    spec : SyntheticSpec or generator spec
+        The set (:func:`effect_spec`, :func:`null_spec`) [-].
+    settings : DiagnosisSettings or None
+        The diagnosis settings (None: the defaults) [-].
+    """
+
+    generator: str
+    spec: object
+    settings: DiagnosisSettings | None = None
+
+    def execute(self) -> dict:
+        return run_one((self.generator, self.spec), self.settings)
 
 
-def in_process(jobs: list[tuple[str, object]], settings: DiagnosisSettings | None,
-               progress: Callable[[int], None] | None = None) -> list[dict]:
-    """The :data:`Runner` that diagnoses the jobs here, with one BLAS thread."""
-    rows = []
-    with pinned_threads(1):
-        for job in jobs:
-            rows.append(run_one(job, settings))
-            if progress is not None:
-                progress(1)
-    return rows
+def failed_row(job: SweepSet, error: str) -> dict:
+    """The row of a set whose diagnosis raised: cause ``failed`` and its error (never
+    counted correct)."""
+    spec = job.spec
+    return {"generator": job.generator, "effect": spec.effect, "seed": spec.seed,
+            "noise": spec.noise, "cause": FAILED, "also": [], "correct": False,
+            "confusion": False, "seconds": 0.0, "regime": "", "noise_rho_M": None,
+            "blas_threads": None, "candidates": [], "error": error}
+
+
+def in_process(progress: Callable[[int], None] | None = None) -> Runner:
+    """The :data:`~hystctl.runtime.Runner` that diagnoses the sets here, one BLAS thread."""
+    return runtime.in_process(progress, threads=1)
 
 
 @dataclass(frozen=True)
@@ -501,9 +533,12 @@ def run_sweep(config: SweepSettings, settings: DiagnosisSettings | None = None,
               progress: Callable[[int], None] | None = None,
               runner: Runner | None = None) -> SweepResult:
     """:func:`sweep` from a :class:`SweepSettings`; the sets are diagnosed by ``runner``
-    (default: here, one after another; ``config.jobs`` is the run engine's workers)."""
+    (:class:`SweepSet` jobs; default: here, one after another; ``config.jobs`` is the
+    run engine's workers); a set whose diagnosis raised is its :func:`failed_row`."""
     t0 = time.perf_counter()
-    rows = list((runner or in_process)(specs(config), settings, progress))
+    jobs = [SweepSet(g, spec, settings) for g, spec in specs(config)]
+    rows = [failed_row(job, out["error"]) if "error" in out else out
+            for job, out in zip(jobs, (runner or in_process(progress))(jobs), strict=True)]
     every = set(config.effects) >= set(CATALOGUED)
     scored = {g: score(g, rows, config.seeds, config.null_seeds, every)
               for g in config.generators}

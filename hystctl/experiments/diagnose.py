@@ -1,7 +1,7 @@
 """One ``hystctl diagnose`` run: diagnose a data set, and package the result as data.
 
 No file I/O: the CLI reads the files and writes the figures, the Markdown summary
-of :func:`markdown_summary` and the HDF5 result (:mod:`hystctl.io.results.diagnose`).
+of :func:`markdown_summary` and the HDF5 result (:mod:`hystctl.results.diagnose`).
 """
 
 from __future__ import annotations

@@ -131,7 +131,7 @@ def model_name(source: Any, stored: Any, paper: dict[str, Any]) -> str:
 def run_label(path: str, attrs: dict[str, Any], config: dict[str, Any],
               structure: str) -> RunLabel:
     """The :class:`RunLabel` of a simulate result: its root ``attrs``, stored ``config``
-    and controller ``structure`` (as :func:`hystctl.io.results.simulate.read` gives)."""
+    and controller ``structure`` (as :func:`hystctl.results.simulate.read` gives)."""
     paper = asdict(TERFENOL_D)
     case, kind = str(attrs.get("case", "?")), str(attrs.get("controller_kind", "?"))
     material = config.get("material")

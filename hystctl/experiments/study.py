@@ -49,6 +49,7 @@ from hystctl.models.extensions import DynamicLoss
 from hystctl.models.hem import HomogenizedEnergyModel
 from hystctl.models.parameters import HEMParameters, QuadratureSettings
 from hystctl.plaindata import jsonable
+from hystctl.runtime import Runner, in_process
 from hystctl.simulation.closed_loop import CASES, ClosedLoopResult, TrackingTrace, inverse_cost
 from hystctl.simulation.ensemble import PASS, UNDETERMINED
 
@@ -599,15 +600,17 @@ class StudyRun:
     trace: bool = False
     inverse_cost: tuple[str, float, int] | None = None
 
+    def execute(self) -> dict:
+        """:func:`execute_run` of this run (a :class:`~hystctl.runtime.Job`)."""
+        return execute_run(self)
+
 
 #: Samples a run's tracking trace keeps for its figure (every k-th sample) [-].
 TRACE_POINTS = 6000
 
-#: Runs a study's runs and returns each run's summary (:func:`execute_run`, as plain
-#: JSON data), in order; a run that raised comes back as ``{"error": "Type: message"}``.
+#: A study's runs go to a :data:`hystctl.runtime.Runner` (each :class:`StudyRun` is a job):
 #: :func:`in_process_runner` runs them here; the CLI hands in the run engine
-#: (:mod:`hystctl.io.batch`: local worker processes or a Dask cluster).
-Runner = Callable[[list[StudyRun]], list[dict]]
+#: (:mod:`hystctl.runs`: local worker processes or a Dask cluster).
 
 #: The metric columns of a study row (:func:`_row`), as a run's summary names them.
 ROW_METRICS = ("max_error_um", "rms_error_um", "hold_max_error_um", "meets_tolerance",
@@ -638,19 +641,10 @@ def execute_run(run: StudyRun, source: str = "study run") -> dict:
 
 
 def in_process_runner(advance: Callable[[int], None] | None = None) -> Runner:
-    """The :data:`Runner` that runs the study's runs here, one after another; a run that
-    raises a :class:`SimulationError` is recorded, as the run engine records it."""
-    def run(runs: list[StudyRun]) -> list[dict]:
-        out = []
-        for job in runs:
-            try:
-                out.append(execute_run(job))
-            except SimulationError as exc:
-                out.append({"error": f"{type(exc).__name__}: {exc}".splitlines()[0]})
-            if advance:
-                advance(1)
-        return out
-    return run
+    """The :data:`~hystctl.runtime.Runner` that runs the study's runs here, one after
+    another; a run that raises is recorded (:func:`hystctl.runtime.guarded`), as the run
+    engine records it."""
+    return in_process(advance)
 
 
 def _unchecked(cfg: SimulateConfig) -> SimulateConfig:
@@ -1135,10 +1129,6 @@ def robust_candidates(study: RobustStudy) -> list[dict[str, float]]:
     return out
 
 
-#: Runs ``study robust``'s designs: a list of (synth config, kind), the structure, the
-#: study and simulate configs -> each design's :func:`design_summary` (or ``{"error"}``),
-#: in order; the CLI hands the run engine (:mod:`hystctl.io.batch`) in as one.
-DesignRunner = Callable[[list, str, "StudyConfig", SimulateConfig], list[dict]]
 
 
 def design_summary(config: StudyConfig, sim: SimulateConfig, controller: Controller
@@ -1155,15 +1145,49 @@ def design_summary(config: StudyConfig, sim: SimulateConfig, controller: Control
             "worst_max_error_um": s["worst_max_error_um"], "draws": s["draws"]}
 
 
+@dataclass(frozen=True)
+class DesignRun:
+    """One design of ``study robust``, a :class:`~hystctl.runtime.Job`: synthesize from
+    ``synth`` (case ii's weighting, ``structure``), then :func:`design_summary`.
+
+    Attributes
+    ----------
+    synth : SynthConfig
+        The candidate's synthesis config [-].
+    kind : str
+        Controller kind [-].
+    structure : str
+        Controller structure [-].
+    study : StudyConfig
+        Its ``mismatch`` section holds the draws [-].
+    sim : SimulateConfig
+        The loop [-].
+    """
+
+    synth: Any
+    kind: str
+    structure: str
+    study: StudyConfig
+    sim: SimulateConfig
+
+    def execute(self) -> dict:
+        from hystctl.experiments.synth import run_synth
+
+        ctrl = run_synth(self.synth, self.kind, "ii",
+                         structure=self.structure).synthesis.controller
+        return design_summary(self.study, self.sim, ctrl)
+
+
 def run_robust(config: StudyConfig, sim: SimulateConfig, synth_config: Any,
-               vary_key: Callable[[Any, str, float], Any], runner: DesignRunner
+               vary_key: Callable[[Any, str, float], Any], runner: Runner | None = None
                ) -> StudyResult:
     """The weight search: per candidate and controller kind, the nominal case i and ii
     peaks and the fraction of mismatch draws within the tolerance.
 
     ``synth_config`` is the base synthesis config and ``vary_key(config, key, value)``
-    sets one dotted key of it; ``runner`` runs the designs (a failed synthesis comes
-    back as ``{"error": ...}`` and its row says so).  A candidate is ``admissible``
+    sets one dotted key of it; ``runner`` runs the designs (:class:`DesignRun` jobs;
+    default here, one after another; a failed synthesis comes back as ``{"error": ...}``
+    and its row says so).  A candidate is ``admissible``
     when its nominal case i peak is at most 1 um (the paper's "about 1 um") and case ii
     is within the tolerance, for both kinds.  The summary names the admissible
     candidate with the largest smaller-of-the-two fractions (``best``).
@@ -1179,11 +1203,12 @@ def run_robust(config: StudyConfig, sim: SimulateConfig, synth_config: Any,
         for key, value in values.items():
             synth = vary_key(synth, key, value)
         for kind in ("h2", "hinf"):
-            designs.append((synth, kind))
+            designs.append(DesignRun(synth, kind, r.structure, mm, sim))
             heads.append({"candidate": i, "controller": kind, **values})
     rows: list[dict] = []
     by_candidate: dict[int, dict[str, dict]] = {}
-    for head, summary in zip(heads, runner(designs, r.structure, mm, sim), strict=True):
+    for head, summary in zip(heads, (runner or in_process())(designs),
+                             strict=True):
         if "error" in summary:
             rows.append({**head, "error": str(summary["error"])[:200]})
             continue

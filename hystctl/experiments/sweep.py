@@ -1,6 +1,6 @@
 """One ``hystctl diagnose-sweep`` run: the diagnosis sweep, and its result as data.
 
-No file I/O: :mod:`hystctl.io.results.sweep` writes the HDF5 result and reads it
+No file I/O: :mod:`hystctl.results.sweep` writes the HDF5 result and reads it
 back for the report.
 """
 

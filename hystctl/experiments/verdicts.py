@@ -1,7 +1,7 @@
 """What a run's stored numbers say: reproduced or not, converged or not, and why.
 
 Plain functions of what the result files hold (the metrics, the ensemble, the settled
-metric and the halved-step check as :mod:`hystctl.io.results.simulate` reads them), so
+metric and the halved-step check as :mod:`hystctl.results.simulate` reads them), so
 the report's first table and its details say the same thing about each run.
 """
 

@@ -131,7 +131,7 @@ def read_controller(path: str | Path, n_inputs: int = 1, n_outputs: int = 1) -> 
     >>> import pathlib, tempfile
     >>> import numpy as np
     >>> from hystctl import SynthConfig, read_controller, run_synth
-    >>> from hystctl.io.results import synth as synth_result
+    >>> from hystctl.results import synth as synth_result
     >>> result = run_synth(SynthConfig(), "h2", "ii")
     >>> path = pathlib.Path(tempfile.mkdtemp()) / "synth-h2-ii.h5"
     >>> K = read_controller(synth_result.write(path, result, SynthConfig()))

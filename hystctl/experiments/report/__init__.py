@@ -32,7 +32,7 @@ from hystctl.experiments.verdicts import (
 )
 
 #: The report's public names; the verdict helpers are re-exported for the CLI
-#: (``hystctl report``) and for :mod:`hystctl.io.results.report`.
+#: (``hystctl report``) and for :mod:`hystctl.results.report`.
 __all__ = [
     "KINDS",
     "build_report",
@@ -79,7 +79,7 @@ def build_report(sims: dict[tuple[str, str], dict[str, Any]],
         Data-set label -> the ``hystctl diagnose --json`` summary.
     sweep : dict or None
         The ``hystctl diagnose-sweep`` result
-        (:func:`hystctl.io.results.sweep.read` of its file).
+        (:func:`hystctl.results.sweep.read` of its file).
     feedforward, feedforward_studies : dict or None
         The 50 Hz runs (as ``sims``) and studies of the feedforward structure
         (``results/feedforward``, make milling-50hz).

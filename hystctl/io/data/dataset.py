@@ -216,14 +216,15 @@ def fit_inputs(config: Any, synthetic: Any = None
     set of its ``model`` (formatted as a data file, then parsed, so it takes the same path
     as measured data; the source is a stable name), with the generating set's
     observables as the truth and its seed.  The experiments must be of one material.
-    ``synthetic`` is the generator (default
-    :func:`hystctl.experiments.fit.synthetic_experiments`; the CLI passes its own
-    reference, which the hostile-input tests replace).
+    ``synthetic(config)`` makes the synthetic set
+    (:func:`hystctl.experiments.fit.synthetic_experiments`, which the caller hands in:
+    the file edges import no orchestration).
     """
-    from hystctl.experiments.fit import synthetic_experiments
     from hystctl.fitting import hem_combinations, hem_observables
 
-    synthetic = synthetic or synthetic_experiments
+    if synthetic is None and not config.data:
+        raise TypeError("fit_inputs: a config without data needs its synthetic generator "
+                        "(hystctl.experiments.fit.synthetic_experiments)")
 
     seed = truth = None
     if config.data:

@@ -188,7 +188,7 @@ def read(path: str | Path) -> dict[str, Any]:
     >>> import pathlib, tempfile
     >>> from hystctl import SimulateConfig, SynthConfig, read_simulation, run_simulation
     >>> from hystctl import run_synth
-    >>> from hystctl.io.results import simulate as simulate_result
+    >>> from hystctl.results import simulate as simulate_result
     >>> K = run_synth(SynthConfig(), "h2", "ii").synthesis.controller
     >>> config = SimulateConfig()
     >>> result = run_simulation(config, "case-ii", K)
@@ -278,7 +278,7 @@ def read_closed_loop_result(path: str | Path) -> ClosedLoopResult:
     >>> import numpy as np
     >>> from hystctl import Controller, SimulateConfig, read_closed_loop_result
     >>> from hystctl import run_simulation
-    >>> from hystctl.io.results import simulate as simulate_result
+    >>> from hystctl.results import simulate as simulate_result
     >>> ki = 3e12
     >>> pi = Controller.from_matrices(A=[[0.0]], B=[[1.0]], C=[[ki]],
     ...                               D=[[ki / (2.0 * math.pi * 100.0)]], kind="h2", gamma=1.0)

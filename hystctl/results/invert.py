@@ -12,7 +12,7 @@ from typing import Any
 
 from hystctl.experiments.invert import InvertResult
 from hystctl.io.hdf5 import write_result
-from hystctl.io.results.common import read_tree
+from hystctl.results.common import read_tree
 
 
 def tree(result: InvertResult) -> dict[str, Any]:
@@ -59,7 +59,7 @@ def read(path: str | Path) -> dict[str, Any]:
     --------
     >>> import pathlib, tempfile
     >>> from hystctl import InvertConfig, read_invert, run_invert
-    >>> from hystctl.io.results import invert as invert_result
+    >>> from hystctl.results import invert as invert_result
     >>> result = run_invert(InvertConfig())  # written as `hystctl invert` writes it:
     >>> path = invert_result.write(pathlib.Path(tempfile.mkdtemp()) / "invert.h5", result,
     ...                            InvertConfig())

@@ -14,9 +14,9 @@ from pathlib import Path
 from typing import Any
 
 from hystctl.errors import OutputPathError
-from hystctl.io.batch.task import DONE, Task, _json_default
 from hystctl.io.files import atomic_path, make_dirs
 from hystctl.plaindata import jsonable
+from hystctl.runs.task import DONE, Task, _json_default
 
 #: Largest store record read [bytes]: a run's summary is a few kB (a diagnosis row with
 #: its candidates some tens of kB), so 16 MiB is far above any real record and bounds

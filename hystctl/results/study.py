@@ -1,7 +1,7 @@
 """HDF5 layout of a ``hystctl study`` result: :func:`tree` / :func:`write`, :func:`read`.
 
 Root attributes: ``study`` and the study's summary; ``rows``: the row table
-(:mod:`hystctl.io.results.table`); ``controllers``: one ``controller`` group
+(:mod:`hystctl.results.table`); ``controllers``: one ``controller`` group
 (:mod:`hystctl.io.controller`) per controller the study used, with its source.
 """
 
@@ -14,8 +14,8 @@ from hystctl.control.controller import Controller
 from hystctl.errors import DataFormatError
 from hystctl.io.controller import controller_tree
 from hystctl.io.hdf5 import ATTRS, write_result
-from hystctl.io.results.common import read_tree
-from hystctl.io.results.table import read_rows, rows_tree
+from hystctl.results.common import read_tree
+from hystctl.results.table import read_rows, rows_tree
 
 
 def tree(name: str, rows: list[dict[str, Any]], summary: dict[str, Any],
@@ -63,7 +63,7 @@ def read(path: str | Path) -> dict[str, Any]:
     --------
     >>> import pathlib, tempfile
     >>> from hystctl import SimulateConfig, read_study
-    >>> from hystctl.io.results import study as study_result
+    >>> from hystctl.results import study as study_result
     >>> rows = [{"bias_field": 0.0, "max_error_um": 1.7}, {"bias_field": 1e4, "max_error_um": 1.9}]
     >>> path = pathlib.Path(tempfile.mkdtemp()) / "study-bias.h5"
     >>> _ = study_result.write(path, "bias", rows, {"runs": 2}, {}, SimulateConfig(), None)

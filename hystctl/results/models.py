@@ -35,9 +35,9 @@ from hystctl.experiments.physics import FittedData
 from hystctl.io.config import from_mapping, load_yaml
 from hystctl.io.hdf5 import ATTRS, check_version, read_result
 from hystctl.io.limits import check_resources
-from hystctl.io.results import fit as fit_result
 from hystctl.models.extensions import DynamicLoss
 from hystctl.models.parameters import PARAMETER_SETS, HEMParameters, parameter_set
+from hystctl.results import fit as fit_result
 
 T = TypeVar("T")
 

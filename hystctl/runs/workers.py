@@ -17,8 +17,8 @@ from pathlib import Path
 from typing import Any
 
 from hystctl.errors import OutputPathError, Stopped
-from hystctl.io.batch.store import _note_to_stderr
 from hystctl.io.files import atomic_path, make_dirs
+from hystctl.runs.store import _note_to_stderr
 
 
 def init_worker(cache_root: str | None = None, counter: Any = None,
@@ -64,7 +64,7 @@ def seed_numba_cache(cache: Path) -> int:
     path>``, ``numba.core.caching``) and each index by a hash of the source file, so a
     copy is used only while the source is the one it was compiled from.
     """
-    package = Path(__file__).resolve().parents[2]  # hystctl/ (this is hystctl/io/batch/)
+    package = Path(__file__).resolve().parents[1]  # hystctl/ (this is hystctl/runs/)
     copied = 0
     for pycache in package.rglob("__pycache__"):
         files = [f for f in pycache.iterdir() if f.suffix in (".nbi", ".nbc")]

@@ -17,7 +17,7 @@ from typing import Any
 from hystctl.experiments.synth import SynthResult
 from hystctl.io.controller import controller_tree
 from hystctl.io.hdf5 import write_result
-from hystctl.io.results.common import read_tree
+from hystctl.results.common import read_tree
 
 
 def tree(result: SynthResult) -> dict[str, Any]:
@@ -75,7 +75,7 @@ def read(path: str | Path) -> dict[str, Any]:
     --------
     >>> import pathlib, tempfile
     >>> from hystctl import SynthConfig, read_synth, run_synth
-    >>> from hystctl.io.results import synth as synth_result
+    >>> from hystctl.results import synth as synth_result
     >>> config = SynthConfig()
     >>> path = pathlib.Path(tempfile.mkdtemp()) / "synth-hinf-ii.h5"
     >>> _ = synth_result.write(path, run_synth(config, "hinf", "ii"), config)

@@ -19,8 +19,8 @@ from hystctl.errors import ConfigError, DataFormatError
 from hystctl.experiments.fit import FitRunResult
 from hystctl.io.config import from_mapping
 from hystctl.io.hdf5 import ATTRS, write_result
-from hystctl.io.results.common import read_tree
 from hystctl.models.parameters import HEMParameters, QuadratureSettings
+from hystctl.results.common import read_tree
 
 MODEL_GROUP = "model"
 
@@ -99,7 +99,7 @@ def read(path: str | Path) -> dict[str, Any]:
     -------
     dict
         Groups as dicts, datasets as arrays, attributes under ``"@attrs"``; the fitted
-        model itself: :func:`hystctl.io.results.models.read_model`.
+        model itself: :func:`hystctl.results.models.read_model`.
 
     Examples
     --------
@@ -109,7 +109,7 @@ def read(path: str | Path) -> dict[str, Any]:
     >>> from dataclasses import replace
     >>> from hystctl import FitConfig, QuadratureSettings, read_fit, run_fit
     >>> from hystctl import synthetic_experiments
-    >>> from hystctl.io.results import fit as fit_result
+    >>> from hystctl.results import fit as fit_result
     >>> config = FitConfig(quadrature=QuadratureSettings(16, 16))
     >>> quick = replace(config.fit, profile=(), search_points=4, resolution_check=0)
     >>> config = replace(config, fit=quick,

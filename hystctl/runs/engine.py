@@ -11,9 +11,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from hystctl.errors import BatchError
-from hystctl.io.batch.store import Store
-from hystctl.io.batch.task import DONE, Task, run_one
-from hystctl.io.batch.workers import _end_workers, capped_workers, init_worker, stop_on_signals
+from hystctl.runs.store import Store
+from hystctl.runs.task import DONE, Task, run_one
+from hystctl.runs.workers import _end_workers, capped_workers, init_worker, stop_on_signals
 
 
 @dataclass

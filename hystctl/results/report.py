@@ -2,12 +2,12 @@
 
 :func:`collect` reads every result file in the folder tree (but the run engine's
 ``store``) by the command its provenance names: each simulation (its ``.h5`` through
-:mod:`hystctl.io.results.simulate`, labelled by :func:`hystctl.experiments.runs.run_label`
+:mod:`hystctl.results.simulate`, labelled by :func:`hystctl.experiments.runs.run_label`
 from its stored config, model files, structure, design, case and controller kind, or the
 one-line ``.err`` of a run that could not run), each inversion and each diagnosis; the
 paper's six runs are the simulations whose provenance says they are.  Beside them: the
-studies (:mod:`hystctl.io.results.study`), the diagnosis sweep
-(:mod:`hystctl.io.results.sweep`), the bench's JSON summary and the ``make all`` start
+studies (:mod:`hystctl.results.study`), the diagnosis sweep
+(:mod:`hystctl.results.sweep`), the bench's JSON summary and the ``make all`` start
 stamp, the 50 Hz runs and studies of ``results/feedforward`` and ``results/2dof`` (make
 milling-50hz), the repetitive runs, and the tuned design's mismatch studies in
 ``results/robust`` (make robust).
@@ -26,10 +26,10 @@ from hystctl.experiments.report import KINDS
 from hystctl.experiments.runs import run_label
 from hystctl.experiments.study import STUDIES
 from hystctl.io.hdf5 import ATTRS, read_attrs, stored_list
-from hystctl.io.results import invert as invert_result
-from hystctl.io.results import simulate as simulate_result
-from hystctl.io.results import study as study_result
-from hystctl.io.results import sweep as sweep_result
+from hystctl.results import invert as invert_result
+from hystctl.results import simulate as simulate_result
+from hystctl.results import study as study_result
+from hystctl.results import sweep as sweep_result
 from hystctl.simulation.closed_loop import CASES
 
 

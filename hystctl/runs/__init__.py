@@ -1,5 +1,15 @@
 """The run engine of every batch: pure runs of (command, config, seed), content-addressed.
 
+Layer: orchestration above :mod:`hystctl.experiments` (it runs the experiments' jobs)
+and beside the file edges of :mod:`hystctl.io` (config, data, files); numerics and
+experiments never import it (``tests/test_layers.py``).  What they share with it is the
+run contract of :mod:`hystctl.runtime`: the one :data:`~hystctl.runtime.Runner` type,
+the one failure policy (:func:`~hystctl.runtime.guarded`: a run that raises an
+``Exception`` is recorded as ``{"error": "Type: message"}`` and the batch goes on) and
+the in-process runner (:func:`~hystctl.runtime.in_process`).  :func:`engine_runner` is
+the same contract on the engine: the study runs, the weight search's designs and the
+diagnosis sweep's sets all run through it, and give the same summaries.
+
 A :class:`Task` is one run: a batchable command (``simulate``, ``synth`` or ``fit``), its
 positional choices (the case, the controller kind), its full config as a plain mapping,
 the seed, and for ``simulate`` the controller's matrices.  :func:`execute` is a pure
@@ -32,17 +42,19 @@ handed); every name of ``__all__`` is importable from here.
 
 from __future__ import annotations
 
-from hystctl.io.batch.engine import BatchOutcome, run_batch
-from hystctl.io.batch.runners import (
+from hystctl.runs.engine import BatchOutcome, run_batch
+from hystctl.runs.runners import (
     design_runner,
+    design_task,
     diagnosis_runner,
     diagnosis_task,
+    engine_runner,
     simulate_runner,
     study_task,
     summaries,
 )
-from hystctl.io.batch.store import RECORD_MAX_BYTES, RECORD_SHAPE, Store, record_digest
-from hystctl.io.batch.task import (
+from hystctl.runs.store import RECORD_MAX_BYTES, RECORD_SHAPE, Store, record_digest
+from hystctl.runs.task import (
     BATCHABLE,
     DONE,
     FAILED,
@@ -55,7 +67,7 @@ from hystctl.io.batch.task import (
     results_of,
     run_one,
 )
-from hystctl.io.batch.workers import (
+from hystctl.runs.workers import (
     STOP_SIGNALS,
     available_cores,
     capped_workers,
@@ -64,14 +76,17 @@ from hystctl.io.batch.workers import (
     seed_numba_cache,
     stop_on_signals,
 )
+from hystctl.runtime import Job, Runner, failure, guarded, in_process
 
 __all__ = [
     "BATCHABLE",
     "BatchOutcome",
     "DONE",
     "FAILED",
+    "Job",
     "RECORD_MAX_BYTES",
     "RECORD_SHAPE",
+    "Runner",
     "STOP_SIGNALS",
     "Store",
     "TIMING_KEYS",
@@ -80,11 +95,16 @@ __all__ = [
     "capped_workers",
     "controller_record",
     "design_runner",
+    "design_task",
     "diagnosis_runner",
     "diagnosis_task",
     "die_with_parent",
+    "engine_runner",
     "execute",
+    "failure",
     "file_hashes",
+    "guarded",
+    "in_process",
     "init_worker",
     "package_digest",
     "record_digest",

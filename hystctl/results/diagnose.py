@@ -14,7 +14,7 @@ from typing import Any
 
 from hystctl.experiments.diagnose import DiagnosisResult, finite
 from hystctl.io.hdf5 import write_result
-from hystctl.io.results.common import read_tree
+from hystctl.results.common import read_tree
 
 
 def _fit_group(fit) -> dict:
@@ -91,14 +91,14 @@ def read(path: str | Path) -> dict[str, Any]:
     -------
     dict
         The cause, evidence, candidates, base and extended fits; the model it
-        accepted: :func:`hystctl.io.results.models.read_model`.
+        accepted: :func:`hystctl.results.models.read_model`.
 
     Examples
     --------
     >>> import pathlib, tempfile
     >>> from dataclasses import replace
     >>> from hystctl import DiagnoseConfig, read_diagnosis, run_diagnose, synthetic_dataset
-    >>> from hystctl.io.results import diagnose as diagnose_result
+    >>> from hystctl.results import diagnose as diagnose_result
     >>> config = DiagnoseConfig()
     >>> config = replace(config, diagnose=replace(config.diagnose, quadrature_points=16,
     ...                                           causes=["sensor_offset"]))

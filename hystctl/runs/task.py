@@ -17,6 +17,7 @@ import numpy as np
 
 from hystctl import __version__
 from hystctl.plaindata import jsonable
+from hystctl.runtime import failure
 
 #: Commands a batch can run, and the positional choices each takes.  ``design`` is one
 #: candidate of ``study robust``: synthesize from a synth config, run cases i and ii
@@ -92,7 +93,7 @@ def package_digest() -> str:
     Part of every task key beside the version, so a record computed by other code (an
     edited checkout at the same version) is never reused [-].
     """
-    package = Path(__file__).resolve().parents[2]  # hystctl/ (this is hystctl/io/batch/)
+    package = Path(__file__).resolve().parents[1]  # hystctl/ (this is hystctl/runs/)
     digest = hashlib.sha256()
     for path in sorted(package.rglob("*.py")):
         digest.update(path.relative_to(package).as_posix().encode() + b"\0")
@@ -160,11 +161,11 @@ def execute(task: Task) -> dict[str, Any]:
         cfg = from_mapping(SynthConfig, task.config, "<sweep task>")
         return run_synth(cfg, task.choices["kind"], task.choices["case"]).summary()
     if task.command == "fit":
-        from hystctl.experiments.fit import FitConfig, run_fit
+        from hystctl.experiments.fit import FitConfig, run_fit, synthetic_experiments
         from hystctl.io.data.dataset import fit_inputs
 
         cfg = from_mapping(FitConfig, task.config, "<sweep task>")
-        fit_exps, val_exps, truth, seed = fit_inputs(cfg)
+        fit_exps, val_exps, truth, seed = fit_inputs(cfg, synthetic_experiments)
         return run_fit(cfg, fit_exps, val_exps, truth=truth, seed=seed).summary()
     if task.command == "diagnose":
         from hystctl.experiments.diagnose import DiagnoseConfig, diagnose_summary
@@ -176,28 +177,27 @@ def execute(task: Task) -> dict[str, Any]:
                                 read_dataset(list(data)) if data else None)
     if task.command == "design":
         from hystctl.experiments.simulate import SimulateConfig
-        from hystctl.experiments.study import StudyConfig, design_summary
-        from hystctl.experiments.synth import SynthConfig, run_synth
+        from hystctl.experiments.study import DesignRun, StudyConfig
+        from hystctl.experiments.synth import SynthConfig
 
-        synth = from_mapping(SynthConfig, task.config["synth"], "<design task>")
-        ctrl = run_synth(synth, task.choices["kind"], "ii",
-                         structure=task.choices["structure"]).synthesis.controller
         study = from_mapping(StudyConfig, {"mismatch": task.config["mismatch"]},
                              "<design task>")
-        return design_summary(study, from_mapping(SimulateConfig, task.config["simulate"],
-                                                  "<design task>"), ctrl)
+        return DesignRun(from_mapping(SynthConfig, task.config["synth"], "<design task>"),
+                         task.choices["kind"], task.choices["structure"], study,
+                         from_mapping(SimulateConfig, task.config["simulate"],
+                                      "<design task>")).execute()
     raise ValueError(f"command {task.command!r} is not batchable; use one of "
                      f"{', '.join(BATCHABLE)}")
 
 
 def run_one(task: Task) -> dict[str, Any]:
-    """The record of one run: its key, status, summary or error (never raises)."""
+    """The record of one run: its key, status, summary or error (never raises; the
+    failure policy of :func:`hystctl.runtime.guarded`)."""
     try:
         summary = jsonable(execute(task))
         return {"key": task.key, "status": DONE, "summary": summary, "error": ""}
     except Exception as exc:  # noqa: BLE001 - a failed run is recorded, the batch goes on
-        line = f"{type(exc).__name__}: {exc}".splitlines()[0]
-        return {"key": task.key, "status": FAILED, "summary": {}, "error": line,
+        return {"key": task.key, "status": FAILED, "summary": {}, "error": failure(exc),
                 "traceback": traceback.format_exc(limit=4)}
 
 

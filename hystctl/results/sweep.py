@@ -2,7 +2,7 @@
 
 Root attributes: the settings and the verdict; ``generators``: per generator the
 confusion matrix, hits, runs and criteria; ``rows``: one row per diagnosed set
-(:mod:`hystctl.io.results.table`).
+(:mod:`hystctl.results.table`).
 """
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ from hystctl.diagnosis.sweep import EFFECT_SEED0, NULL_SEED0, SweepResult
 from hystctl.errors import DataFormatError
 from hystctl.experiments.sweep import row_table
 from hystctl.io.hdf5 import write_result
-from hystctl.io.results.common import read_tree
-from hystctl.io.results.table import rows_tree
+from hystctl.results.common import read_tree
+from hystctl.results.table import rows_tree
 
 
 def tree(result: SweepResult) -> dict[str, Any]:
