@@ -304,9 +304,8 @@ def test_the_sweep_knows_the_generator() -> None:
     assert sw.is_correct(NONE, "density_shape", "bw")
     ds = sw.dataset("bw", sw.synthetic_spec(spec))
     assert ds.experiments[0].metadata["generator"] == "bouc-wen"
-    from hystctl.cli.sweep import _generators
-
-    assert _generators("all") == sw.GENERATORS and _generators("both") == ("hem", "ja")
+    assert sw.generator_set("all") == sw.GENERATORS
+    assert sw.generator_set("both") == ("hem", "ja")
 
 
 def test_cli_writes_a_readable_bw_set(tmp_path: Path, capsys) -> None:

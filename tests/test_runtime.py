@@ -59,3 +59,30 @@ def test_a_bad_threads_option_exits_2_with_one_line(capsys) -> None:
     assert main(["info", "--threads", "zero"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--threads" in err[0]
+
+
+class _Raises:
+    def execute(self) -> dict:
+        raise ValueError("no\nsecond line")
+
+
+class _Gives:
+    def execute(self) -> dict:
+        return {"x": 1}
+
+
+def test_one_failure_policy_for_every_runner() -> None:
+    from hystctl.runs import Task, run_one
+    from hystctl.runtime import failure, in_process
+
+    counted: list[int] = []
+    assert in_process(counted.append)([_Gives(), _Raises()]) == [
+        {"x": 1}, {"error": "ValueError: no"}]
+    assert counted == [1, 1]
+    # the engine records the same line for a run that raises
+    record = run_one(Task("no-such-command", {}, {}, 0))
+    assert record["status"] == "failed"
+    try:
+        raise ValueError("command 'no-such-command' is not batchable")
+    except ValueError as exc:
+        assert record["error"].startswith(failure(exc))

@@ -352,3 +352,30 @@ def test_a_compound_needs_both_causes_in_four_of_six_seeds() -> None:
     named = next(c for c in g.criteria if c.name == "named")
     assert not named.passed and f"{sw.COMPOUNDS[1]} 3/6" in named.detail
     assert sw.COMPOUNDS[0] not in named.detail
+
+
+def test_sweep_diagnosis_is_the_preset_of_diagnose_sweep(tiny_cli, capsys) -> None:
+    # the preset writes <out>/diagnose-sweep.h5 with the store beside it: the same runs
+    # (reused from tiny_cli's store) give the same rows and matrices
+    _, summary, folder = tiny_cli
+    capsys.readouterr()
+    assert main(["sweep", "diagnosis", str(folder / "quick.yaml"), *TINY, "--workers", "1",
+                 "--out", str(folder), "--json"]) == 0
+    preset = json.loads(capsys.readouterr().out)
+
+    def untimed(rows: list[dict]) -> list[dict]:
+        return [{k: v for k, v in r.items() if k != "seconds"} for r in rows]
+
+    assert untimed(preset["rows"]) == untimed(summary["rows"])
+    for g, s in summary["generators"].items():
+        assert {k: v for k, v in preset["generators"][g].items() if k != "seconds"} == \
+            {k: v for k, v in s.items() if k != "seconds"}
+    assert main(["sweep", "diagnosis", "--vary", "seed=1,2", "--out", str(folder)]) == 2
+
+
+def test_a_set_that_raises_is_a_failed_row() -> None:
+    spec = sw.null_spec(0)
+    job = sw.SweepSet("hem", spec)
+    row = sw.failed_row(job, "ValueError: no")
+    assert (row["cause"], row["correct"], row["error"]) == (sw.FAILED, False, "ValueError: no")
+    assert (row["effect"], row["seed"]) == (spec.effect, spec.seed)

@@ -1,5 +1,9 @@
 """``hystctl sweep COMMAND ...``: the Cartesian product of config values times seeds.
 
+``hystctl sweep diagnosis`` is a preset: the diagnosis sweep (confusion matrix and null
+false-positive rate of ``diagnose`` per generator, :mod:`hystctl.diagnosis.sweep`) with
+its own defaults; ``hystctl diagnose-sweep`` is its old name, kept as an alias.
+
 Every run goes through the one run engine (:mod:`hystctl.runs`): content-addressed
 records under ``<out>/store``, local worker processes (``--workers``) or a Dask
 distributed cluster (``--scheduler`` or ``HYSTCTL_SCHEDULER``).
@@ -17,8 +21,10 @@ from typing import TYPE_CHECKING, Any
 import typer
 
 from hystctl.cli.app import (
+    OLD_CONFIG_HELP,
     app,
     case_name,
+    config_argument,
     design_of_case,
     emit,
     obtain_controller,
@@ -33,6 +39,13 @@ if TYPE_CHECKING:
 
 #: The batchable commands a sweep varies (``design`` is study robust's own task).
 SWEEPABLE = ("simulate", "synth", "fit", "diagnose")
+
+#: The preset of ``hystctl sweep``: the diagnosis sweep (``hystctl diagnose-sweep``).
+DIAGNOSIS = "diagnosis"
+
+#: The preset's defaults where the option is not given: seeds per effect, workers,
+#: generators.
+DIAGNOSIS_DEFAULTS = {"seeds": 6, "workers": 2, "generator": "both"}
 
 #: Exit code of a sweep in which some runs failed (their errors are in the table).
 EXIT_FAILED_RUNS = 4
@@ -236,15 +249,18 @@ def _choices(command: str, target: list[str], controller: str, case: str,
 @app.command()
 def sweep(
     command: str = typer.Argument(..., metavar="COMMAND",
-                                  help=f"One of: {', '.join(SWEEPABLE)}."),
+                                  help=f"One of: {', '.join(SWEEPABLE)}; or the preset "
+                                  f"{DIAGNOSIS} (the diagnosis sweep, see diagnose-sweep)."),
     target: list[str] = typer.Argument(
         None, metavar="[CASE] [CONFIG]",
         help="simulate: CASE (case-i, case-ii or case-iii), then the YAML config; synth, "
         "fit, diagnose: the YAML config.  Built-in defaults if the config is omitted."),
     vary: list[str] = typer.Option(None, "--vary", help="KEY=V1,V2,...: a dotted config key "
                                    "and its values (repeat for a Cartesian product)."),
-    seeds: int = typer.Option(1, "--seeds", help="Seeds per combination (0..N-1)."),
-    workers: int = typer.Option(1, "--workers", help="Local worker processes."),
+    seeds: int | None = typer.Option(None, "--seeds", help="Seeds per combination (0..N-1; "
+                                     "default 1); diagnosis: seeds per effect (default 6)."),
+    workers: int | None = typer.Option(None, "--workers", help="Local worker processes "
+                                       "(default 1; diagnosis: 2)."),
     scheduler: str | None = typer.Option(
         None, "--scheduler", help="Dask distributed scheduler address (default: "
         "$HYSTCTL_SCHEDULER; unset: local workers)."),
@@ -254,13 +270,43 @@ def sweep(
     data: list[str] = typer.Option(None, "--data", help="diagnose: a measured data file or "
                                    "folder (repeat for several); default: the config's "
                                    "synthetic set, one draw per seed."),
-    generator: str = typer.Option("hem", "--generator", help="diagnose without --data: hem, "
-                                  "ja (Jiles-Atherton) or bw (Bouc-Wen) generates the set."),
+    generator: str | None = typer.Option(
+        None, "--generator", help="diagnose without --data: hem (default), ja "
+        "(Jiles-Atherton) or bw (Bouc-Wen) generates the set; diagnosis: also both "
+        "(hem and ja, the default) or all."),
+    effect: list[str] = typer.Option(None, "--effect", help="diagnosis: a hidden effect to "
+                                     "run (repeat; default every effect and compound)."),
+    null_seeds: int = typer.Option(40, "--null-seeds", help="diagnosis: null sets."),
+    samples_per_cycle: int = typer.Option(600, "--samples-per-cycle",
+                                          help="diagnosis: samples per drive period."),
+    effect_noise: str = typer.Option("white", "--effect-noise",
+                                     help="diagnosis: noise of the effect sets, white or ar1."),
     out: Path | None = typer.Option(None, "--out", help="Output folder (default "
                                     "results/sweep-<command>): sweep.h5, figures, store/."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
 ) -> None:
     """Run COMMAND over the Cartesian product of --vary values times --seeds."""
+    if command == DIAGNOSIS:
+        given = {"seeds": seeds, "workers": workers, "generator": generator}
+        opts = {k: DIAGNOSIS_DEFAULTS[k] if v is None else v for k, v in given.items()}
+        if len(target or []) > 1 or vary:
+            raise ConfigError("sweep diagnosis takes [CONFIG] and no --vary")
+        diagnosis_sweep(Path(target[0]) if target else None, opts["generator"], effect,
+                        opts["seeds"], null_seeds, opts["workers"], scheduler,
+                        samples_per_cycle, effect_noise,
+                        (out or Path(f"results/sweep-{DIAGNOSIS}")) / "diagnose-sweep.h5",
+                        as_json)
+        return
+    seeds, workers = (1 if seeds is None else seeds), (1 if workers is None else workers)
+    _command_sweep(command, list(target or []), vary or [], seeds, workers, scheduler,
+                   controller, case, data, generator or "hem", out, as_json)
+
+
+def _command_sweep(command: str, target: list[str], vary: list[str], seeds: int,
+                   workers: int, scheduler: str | None, controller: str, case: str,
+                   data: list[str] | None, generator: str, out: Path | None,
+                   as_json: bool) -> None:
+    """``hystctl sweep COMMAND``: every run of the product through the run engine."""
     from hystctl.io.config import load_config, to_mapping
     from hystctl.runs import Store, controller_record, run_batch
 
@@ -271,9 +317,9 @@ def sweep(
         raise ConfigError("--seeds and --workers must be >= 1")
     from hystctl.io.limits import check_batch_runs
 
-    varied = parse_vary(vary or [])
+    varied = parse_vary(vary)
     check_batch_runs(math.prod(len(v) for v in varied.values()) * float(seeds), "sweep")
-    choices, config = _choices(command, list(target or []), controller, case, data, generator)
+    choices, config = _choices(command, target, controller, case, data, generator)
     scheduler = scheduler_address(scheduler)
     out = out or Path(f"results/sweep-{command}")
     check_output(out / "sweep.h5")
@@ -297,7 +343,7 @@ def sweep(
         outcome = run_batch(tasks, Store(out / "store"), workers=workers, scheduler=scheduler,
                             numba_cache=str(out / "numba-cache"), progress=advance)
     runs = [_run_row(t, r) for t, r in zip(tasks, outcome.records, strict=True)]
-    written = _write(out, command, choices, runs, {"vary": vary or [], "seeds": seeds,
+    written = _write(out, command, choices, runs, {"vary": vary, "seeds": seeds,
                                                    "base": base})
     figures = _figures(out, command, runs, list(varied))
     summary = {"command": command, **choices, "runs": runs, "failed": outcome.failed,
@@ -332,7 +378,7 @@ def _write(out: Path, command: str, choices: dict[str, str], runs: list[dict[str
            config: dict[str, Any]) -> Path:
     """``<out>/sweep.h5``: one table row per run (varied values, seed, metrics, status)."""
     from hystctl.io.hdf5 import write_result
-    from hystctl.io.results.table import rows_tree
+    from hystctl.results.table import rows_tree
     from hystctl.runs import DONE
 
     tree = {"@attrs": {"sweep_command": command, **choices, "runs": len(runs),
@@ -359,3 +405,82 @@ def _figures(out: Path, command: str, runs: list[dict[str, Any]], keys: list[str
         figures.append(sweep_figure(metrics, key, out / f"sweep-{key.replace('.', '_')}.png",
                                     f"sweep {command}: metrics against {key}"))
     return figures
+
+
+@app.command("diagnose-sweep")
+def diagnose_sweep(
+    config: Path | None = typer.Argument(
+        None, metavar="CONFIG", help="YAML config (configs/diagnose.yaml); its diagnose "
+        "section is used; built-in defaults if omitted."),
+    generator: str = typer.Option("both", "--generator",
+                                  help="hem (the model diagnose fits), ja (Jiles-Atherton), "
+                                       "bw (Bouc-Wen), both (hem and ja) or all."),
+    effect: list[str] = typer.Option(None, "--effect",
+                                     help="Hidden effect to run (repeat the flag for several; "
+                                          "default: every catalogued effect and the "
+                                          "compounds rate_dependence+sensor_delay and "
+                                          "rate_dependence+sensor_offset)."),
+    seeds: int = typer.Option(6, "--seeds", help="Seeds per catalogued effect (1000..)."),
+    null_seeds: int = typer.Option(40, "--null-seeds",
+                                   help="Null sets (2000..; AR(1) and white noise alternate)."),
+    jobs: int = typer.Option(2, "--jobs", "--workers",
+                             help="Local worker processes (one BLAS thread each; 1: in this "
+                                  "process)."),
+    scheduler: str | None = typer.Option(
+        None, "--scheduler", help="Dask distributed scheduler address (default "
+        "$HYSTCTL_SCHEDULER; unset: local workers)."),
+    samples_per_cycle: int = typer.Option(600, "--samples-per-cycle",
+                                          help="Samples per drive period."),
+    effect_noise: str = typer.Option("white", "--effect-noise",
+                                     help="Noise of the effect sets: white or ar1."),
+    config_option: Path | None = typer.Option(None, "--config", hidden=True,
+                                              help=OLD_CONFIG_HELP),
+    out: Path = typer.Option(Path("results/diagnose-sweep.h5"), "--out",
+                             help="HDF5 result path."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
+) -> None:
+    """Diagnose generated sets with each effect hidden and null sets; score per generator.
+
+    The old name of ``hystctl sweep diagnosis`` (here OUT is the HDF5 file)."""
+    diagnosis_sweep(config_argument(config, config_option, "hystctl diagnose-sweep CONFIG"),
+                    generator, effect, seeds, null_seeds, jobs, scheduler, samples_per_cycle,
+                    effect_noise, out, as_json)
+
+
+def diagnosis_sweep(config_path: Path | None, generator: str, effect: list[str] | None,
+                    seeds: int, null_seeds: int, jobs: int, scheduler: str | None,
+                    samples_per_cycle: int, effect_noise: str, out: Path,
+                    as_json: bool) -> None:
+    """The preset: every generated set a content-addressed run of the run engine (its
+    store beside ``out``), scored per generator; the result written to ``out``."""
+    from hystctl.diagnosis.sweep import HIDDEN, SweepSettings, generator_set
+    from hystctl.experiments.diagnose import DiagnoseConfig
+    from hystctl.experiments.sweep import SweepConfig, markdown, run
+    from hystctl.io.config import load_config
+    from hystctl.io.limits import MAX_SAMPLES_PER_CYCLE, check_batch_runs, check_count
+    from hystctl.results import sweep as sweep_result
+    from hystctl.runs import Store, engine_runner
+
+    check_output(out)
+    check_count(samples_per_cycle, MAX_SAMPLES_PER_CYCLE, "--samples-per-cycle",
+                "samples per drive period", "diagnose-sweep", "give fewer, e.g. 600")
+    settings = SweepSettings(generators=generator_set(generator),
+                             effects=tuple(effect) if effect else HIDDEN, seeds=seeds,
+                             null_seeds=null_seeds, jobs=jobs,
+                             samples_per_cycle=samples_per_cycle, effect_noise=effect_noise)
+    check_batch_runs(settings.runs(), "diagnose-sweep", "--seeds / --null-seeds")
+    config = SweepConfig(settings, load_config(DiagnoseConfig, config_path).diagnose)
+    scheduler = scheduler_address(scheduler)
+    # every set is a content-addressed run of the run engine, beside the result
+    runner = engine_runner(Store(out.parent / "store"), workers=jobs, scheduler=scheduler,
+                              numba_cache=str(out.parent / "numba-cache"))
+    with progress("diagnose-sweep", total=settings.runs()) as advance:
+        result = run(config, advance, runner)
+    sweep_result.write(out, result, config)
+    summary = {**result.summary(), "out": str(out),
+               "rows": [{k: v for k, v in r.items() if k != "candidates"}
+                        for r in result.rows]}
+    verdict = "all criteria met" if result.passed else "criteria NOT all met"
+    text = (markdown(result.summary()) + f"\n{len(result.rows)} sets in "
+            f"{result.seconds:.0f} s; {verdict}; wrote {out}")
+    emit(summary, as_json, text)

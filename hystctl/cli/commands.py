@@ -22,7 +22,7 @@ COMMAND_MODULES: dict[str, str] = {
     "report": "report",
     "diagnose": "diagnose",
     "diagnose-synth": "diagnose",
-    "diagnose-sweep": "sweep",
+    "diagnose-sweep": "batch",
     "sweep": "batch",
 }
 
