@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 from hystctl.cli import main
-from hystctl.runs import RECORD_MAX_BYTES, Store, record_digest
+from hystctl.runs import RECORD_MAX_BYTES, START_METHOD_ENV, Store, record_digest
 from hystctl.runs import results_of as without_timings
 from tests.test_batch import _setup
 from tests.test_hostile_input import one_line_exit_2
@@ -187,6 +187,21 @@ def _children(pid: int) -> set[int]:
     return found
 
 
+def _workers(pid: int) -> set[int]:
+    """The pool's worker processes of ``pid``: spawned (a ``multiprocessing`` command
+    line) or forked (a copy of the parent's command line)."""
+    parent = Path(f"/proc/{pid}/cmdline").read_bytes()
+    found = set()
+    for c in _children(pid):
+        try:
+            line = Path(f"/proc/{c}/cmdline").read_bytes()
+        except OSError:
+            continue
+        if b"multiprocessing" in line or line == parent:
+            found.add(c)
+    return found
+
+
 def _alive(pid: int) -> bool:
     try:
         state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
@@ -207,8 +222,7 @@ def test_killing_the_sweep_parent_ends_its_workers(tmp_path: Path, sig: int) -> 
         workers: set[int] = set()
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and len(workers) < 2:
-            workers = {c for c in _children(proc.pid)
-                       if b"multiprocessing" in Path(f"/proc/{c}/cmdline").read_bytes()}
+            workers = _workers(proc.pid)
             time.sleep(0.05)
         assert len(workers) >= 2, "the workers never started"
         time.sleep(1.0)  # let them take up runs
@@ -234,16 +248,20 @@ def test_killing_the_sweep_parent_ends_its_workers(tmp_path: Path, sig: int) -> 
 
 
 # --- 6. modes under any umask -------------------------------------------------------------
-def test_nothing_created_is_group_or_world_writable_under_umask_000(tmp_path: Path) -> None:
+@pytest.mark.parametrize("method", ["fork", "spawn"])
+def test_nothing_created_is_group_or_world_writable_under_umask_000(tmp_path: Path,
+                                                                     method: str) -> None:
+    # spawned workers also make their numba cache folders (forked ones use the parent's)
     config = _setup(tmp_path)
     out = tmp_path / "umask"
     proc = subprocess.run([sys.executable, "-c", CLI, *_sweep(config, out, "0,10000",
                                                                "--workers", "2")],
                           cwd=REPO, capture_output=True, preexec_fn=lambda: os.umask(0),
-                          timeout=300)
+                          timeout=300, env={**os.environ, START_METHOD_ENV: method})
     assert proc.returncode == 0, proc.stderr.decode()
     made = [out, *out.rglob("*")]
-    assert len(made) > 5 and any("numba-cache" in str(p) for p in made)
+    assert len(made) > 5
+    assert any("numba-cache" in str(p) for p in made) == (method == "spawn")
     for path in made:
         mode = stat.S_IMODE(os.lstat(path).st_mode)
         assert mode & 0o022 == 0, (path, oct(mode))

@@ -68,12 +68,14 @@ from hystctl.runs.task import (
     run_one,
 )
 from hystctl.runs.workers import (
+    START_METHOD_ENV,
     STOP_SIGNALS,
     available_cores,
     capped_workers,
     die_with_parent,
     init_worker,
     seed_numba_cache,
+    start_method,
     stop_on_signals,
 )
 from hystctl.runtime import Job, Runner, failure, guarded, in_process
@@ -87,6 +89,7 @@ __all__ = [
     "RECORD_MAX_BYTES",
     "RECORD_SHAPE",
     "Runner",
+    "START_METHOD_ENV",
     "STOP_SIGNALS",
     "Store",
     "TIMING_KEYS",
@@ -113,6 +116,7 @@ __all__ = [
     "run_one",
     "seed_numba_cache",
     "simulate_runner",
+    "start_method",
     "stop_on_signals",
     "study_task",
     "summaries",

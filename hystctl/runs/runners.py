@@ -4,7 +4,7 @@ run as one content-addressed batch (:func:`run_batch`)."""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 from hystctl.runs.engine import BatchOutcome, run_batch
@@ -95,11 +95,18 @@ def engine_runner(store: Store, *, workers: int = 1, scheduler: str | None = Non
     cluster at ``scheduler``); each job's summary as :func:`hystctl.runtime.in_process`
     gives it, a failed run's ``{"error": ...}``."""
     def run(jobs: Sequence[Job]) -> list[dict[str, Any]]:
-        pairs = [_task_and_reader(job, i) for i, job in enumerate(jobs)]
-        outcome = run_batch([task for task, _ in pairs], store, workers=workers,
-                            scheduler=scheduler, numba_cache=numba_cache, progress=progress)
+        readers: list[Callable[[dict], dict]] = []
+
+        def tasks() -> Iterator[Task]:  # made as the engine submits them
+            for i, job in enumerate(jobs):
+                task, read = _task_and_reader(job, i)
+                readers.append(read)
+                yield task
+
+        outcome = run_batch(tasks(), store, workers=workers, scheduler=scheduler,
+                            numba_cache=numba_cache, progress=progress)
         return [out if "error" in out else read(out)
-                for (_, read), out in zip(pairs, summaries(outcome), strict=True)]
+                for read, out in zip(readers, summaries(outcome), strict=True)]
     return run
 
 

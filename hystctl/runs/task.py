@@ -79,9 +79,10 @@ class Task:
                 "seed": self.seed, "controller": self.controller, "inputs": self.inputs,
                 "version": __version__, "source": package_digest()}
 
-    @property
+    @functools.cached_property
     def key(self) -> str:
-        """SHA-256 of the canonical JSON of :meth:`identity` [-]."""
+        """SHA-256 of the canonical JSON of :meth:`identity` [-]; computed once per task
+        (it travels with the task to the worker)."""
         text = json.dumps(self.identity(), sort_keys=True, default=_json_default)
         return hashlib.sha256(text.encode()).hexdigest()
 

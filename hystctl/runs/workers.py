@@ -16,21 +16,46 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-from hystctl.errors import OutputPathError, Stopped
+from hystctl.errors import ConfigError, OutputPathError, Stopped
 from hystctl.io.files import atomic_path, make_dirs
 from hystctl.runs.store import _note_to_stderr
 
+#: Environment variable naming how local workers start: ``fork`` or ``spawn``.
+START_METHOD_ENV = "HYSTCTL_START_METHOD"
+
+
+def start_method() -> str:
+    """How local worker processes start [-]: ``fork`` where the platform has it (a copy
+    of this process: its imports and loaded kernels come with it, so a worker starts in
+    milliseconds), else ``spawn`` (a fresh interpreter that imports the numerics again,
+    seconds a worker); ``HYSTCTL_START_METHOD`` chooses."""
+    methods = multiprocessing.get_all_start_methods()
+    chosen = os.environ.get(START_METHOD_ENV, "").strip() or (
+        "fork" if "fork" in methods else "spawn")
+    if chosen not in ("fork", "spawn") or chosen not in methods:
+        raise ConfigError(f"{START_METHOD_ENV}={chosen!r}: use "
+                          f"{' or '.join(m for m in ('fork', 'spawn') if m in methods)}")
+    return chosen
+
 
 def init_worker(cache_root: str | None = None, counter: Any = None,
-                parent: int | None = None) -> None:
+                parent: int | None = None, forked: bool = False) -> None:
     """Pin BLAS to one thread and give this worker its own numba cache directory; with
     ``parent`` (a local pool's process id), the worker dies with that process.
 
     The directory is ``<cache_root>/worker-<n>``, n the worker's slot (the pool's
     counter, or the Dask worker's name), so a later batch on the same machine finds
-    its compiled kernels again; None keeps numba's default (shared) cache.
+    its compiled kernels again; None keeps numba's default (shared) cache.  A
+    ``forked`` worker has its parent's numba (its caches already located, its loaded
+    kernels in memory) and its parent's signal handlers, which it sets back to the
+    defaults a spawned worker has.
     """
     die_with_parent(parent)
+    if forked:
+        for sig in STOP_SIGNALS:
+            signal.signal(sig, signal.SIG_DFL)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        cache_root = None
     if cache_root:
         slot: Any = os.getpid()
         if counter is not None:
