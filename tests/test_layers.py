@@ -1,9 +1,11 @@
 """The layering rules, checked on the import statements of every module.
 
 * Pure numerics (models, inverse, fitting, transducer, control, simulation,
-  diagnosis, canonical, runtime) never import edge libraries, the run engine or edge
-  modules.  ``runtime`` holds the run contract they share with the engine: the one
-  ``Runner`` type, the one failure policy and the in-process runner.
+  diagnosis, canonical, runtime, names) never import edge libraries, the run engine or
+  edge modules.  ``runtime`` holds the run contract they share with the engine: the one
+  ``Runner`` type, the one failure policy and the in-process runner; ``names`` the
+  names every layer shares (kinds, structures, cases, designs, generators) and their
+  checks.
 * Orchestration (experiments) may import numerics but no edge library, no edge module
   and not the run engine: its studies and the diagnosis sweep hand their jobs to a
   ``Runner``, and the CLI hands in the engine.
@@ -40,8 +42,8 @@ PKG = Path(__file__).resolve().parents[1] / "hystctl"
 EDGE_LIBRARIES = {"typer", "h5py", "yaml", "matplotlib", "rich", "click"}
 EDGE_MODULES = {"hystctl.io", "hystctl.figures", "hystctl.cli", "hystctl.experiments",
                 "hystctl.runs", "hystctl.results"}
-NUMERIC = ["models", "canonical.py", "runtime.py", "inverse.py", "fitting", "transducer.py",
-           "control", "simulation", "diagnosis"]
+NUMERIC = ["models", "canonical.py", "runtime.py", "names.py", "inverse.py", "fitting",
+           "transducer.py", "control", "simulation", "diagnosis"]
 #: Modules of cli/ that are not commands: the package, the shared app object, the registry.
 CLI_SHARED = {"hystctl.cli", "hystctl.cli.app", "hystctl.cli.commands"}
 

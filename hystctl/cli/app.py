@@ -361,7 +361,8 @@ def obtain_controller(cfg: SimulateConfig, kind: str, design: str,
                 f"{path}: holds a {ctrl.kind} controller but --controller {kind} was asked "
                 f"for; pass --controller {ctrl.kind} or a {kind} file ({option})")
         return ctrl, str(path)
-    return synthesize_controller(Path(cfg.controllers.synth_config), kind, design)
+    return synthesize_controller(Path(cfg.controllers.synth_config), kind, design,
+                                 cfg.loop.control_rate)
 
 
 def controller_design(controller_file: Path | None, default: str) -> str:
@@ -376,16 +377,25 @@ def controller_design(controller_file: Path | None, default: str) -> str:
     return design if design in ("ii", "iii") else default
 
 
-def synthesize_controller(synth_config: Path, kind: str, design: str) -> tuple[Controller, str]:
+def synthesize_controller(synth_config: Path, kind: str, design: str,
+                          control_rate: float | None = None) -> tuple[Controller, str]:
     """Run the synthesis orchestration (``hystctl synth``) for ``kind`` and ``design``.
 
-    Uses ``synth_config`` when it exists, else the synthesis defaults.
+    Uses ``synth_config`` when it exists, else the synthesis defaults; with
+    ``control_rate`` (the loop's), the design is checked sampled at that rate
+    (``analysis.sample_rate``).
     """
+    import dataclasses
+
     from hystctl.experiments.synth import SynthConfig, run_synth
     from hystctl.io.config import load_config
 
     path = synth_config if synth_config.exists() else None
-    result = run_synth(load_config(SynthConfig, path), kind, design, source=path)
+    config = load_config(SynthConfig, path)
+    if control_rate is not None:
+        config = dataclasses.replace(config, analysis=dataclasses.replace(
+            config.analysis, sample_rate=float(control_rate)))
+    result = run_synth(config, kind, design, source=path)
     where = str(synth_config) if path else "built-in synth defaults"
     return result.synthesis.controller, f"synthesized in-process ({kind}, case {design}, {where})"
 

@@ -24,6 +24,7 @@ from hystctl.cli.app import (
 from hystctl.errors import ConfigError, HystctlError, SimulationError
 from hystctl.experiments.names import STUDIES, run_tag
 from hystctl.io.files import check_output, staged
+from hystctl.names import DESIGNS, KINDS
 
 if TYPE_CHECKING:
     from hystctl.control.controller import Controller
@@ -78,7 +79,7 @@ def _speed_controllers(cfg: st.StudyConfig, kinds: tuple[str, ...]
                for v, (c, _) in configs.items()}
     for variant, (variant_cfg, overrides) in configs.items():
         for kind in kinds:
-            for design in ("ii", "iii"):
+            for design in DESIGNS:
                 try:
                     res = run_synth(variant_cfg, kind, design)
                 except HystctlError:
@@ -120,7 +121,7 @@ def _run(name: str, cfg: st.StudyConfig, sim: SimulateConfig, kind: str,
     used: dict[str, tuple[Controller, str]] = {}
     runner = study_runner(sim, engine, f"study {name}")
     if name == "milling-50hz":
-        ctrls, weights = _speed_controllers(cfg, ("h2", "hinf"))
+        ctrls, weights = _speed_controllers(cfg, KINDS)
         result = st.run_speed(cfg, sim, {k: v[0] for k, v in ctrls.items()}, weights, runner)
         used = {f"{n}-{k}-{d}": v for (n, k, d), v in ctrls.items()}
     elif name == "mismatch":
@@ -146,12 +147,12 @@ def _run(name: str, cfg: st.StudyConfig, sim: SimulateConfig, kind: str,
         result = st.run_delta_h(cfg, sim, used["ii"][0], runner)
     elif name == "stroke":
         pairs = {(k, design): obtain_controller(sim, k, design, None)
-                 for k in ("h2", "hinf") for design in ("ii", "iii")}
+                 for k in KINDS for design in DESIGNS}
         used = {f"{k}-{design}": v for (k, design), v in pairs.items()}
         result = st.run_stroke(cfg, sim, {pair: v[0] for pair, v in pairs.items()}, runner)
     elif name == "scale-factor":
         design = DESIGN_FOR_CASE[cfg.scale_factor.case]
-        by_kind = {k: obtain_controller(sim, k, design, None) for k in ("h2", "hinf")}
+        by_kind = {k: obtain_controller(sim, k, design, None) for k in KINDS}
         used = {f"{k}-{design}": v for k, v in by_kind.items()}
         result = st.run_scale_factor(cfg, sim, {k: v[0] for k, v in by_kind.items()}, runner)
     else:
@@ -191,7 +192,7 @@ def _run_discrepancy(cfg: st.StudyConfig, sim: SimulateConfig, diagnosis: Path
     used: dict[str, tuple[Controller, str]] = {}
     controllers: dict[tuple[float, str, str], Controller] = {}
     designs = sorted({DESIGN_FOR_CASE[c] for c in cfg.discrepancy.cases})
-    for kind in ("h2", "hinf"):
+    for kind in KINDS:
         for design in designs:
             pair = obtain_controller(sim, kind, design, None)
             used[f"{kind}-{design}"] = pair
@@ -203,7 +204,7 @@ def _run_discrepancy(cfg: st.StudyConfig, sim: SimulateConfig, diagnosis: Path
                               f"use one of {', '.join(cfg.speed.variants)}")
         only = dataclasses.replace(cfg, speed=dataclasses.replace(
             cfg.speed, variants={variant: cfg.speed.variants[variant]}))
-        fast, _ = _speed_controllers(only, ("h2", "hinf"))
+        fast, _ = _speed_controllers(only, KINDS)
         for (_, kind, design), pair in fast.items():
             used[f"{freqs[1]:g}hz-{kind}-{design}"] = pair
             controllers[(freqs[1], kind, design)] = pair[0]
@@ -242,7 +243,7 @@ def _run_round_trip(cfg: st.StudyConfig, sim: SimulateConfig, fit: Path,
     intervals = {k: (float(v[0]), float(v[1])) for k, v in tree.get("intervals", {}).items()
                  if k != "@attrs" and len(v) == 2 and all(math.isfinite(x) for x in v)}
     used: dict[str, tuple[Controller, str]] = {}
-    for kind in ("h2", "hinf"):
+    for kind in KINDS:
         for design in sorted({DESIGN_FOR_CASE[c] for c in cfg.round_trip.cases}):
             used[f"{kind}-{design}"] = obtain_controller(sim, kind, design, None)
     result = st.run_round_trip(cfg, sim, fitted.params, fitted.quadrature, intervals, truth,

@@ -39,8 +39,33 @@ def sensitivities(transducer: TransducerParameters, controller: Controller,
     P = transducer.frequency_response(frequency)
     K = controller.frequency_response(frequency)[:, 0, 0]
     L = P * K
-    S = 1.0 / (1.0 + L)  # (34)
+    S = loop_sensitivity(L)
     return S, S * P, L  # (35)
+
+
+def loop_sensitivity(L: np.ndarray | complex) -> np.ndarray | complex:
+    """S = 1 / (1 + L) of the loop gain L = P K (34) [1]; T = 1 - S."""
+    return 1.0 / (1.0 + L)
+
+
+def response_at(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
+                frequency: float) -> complex:
+    """SISO frequency response C (j w I - A)^-1 B + D at one ``frequency`` [Hz], by a
+    direct solve (exact to the solve's round-off, also where the modal evaluation of
+    the grid is not)."""
+    s = 2j * np.pi * frequency
+    A = np.atleast_2d(A)
+    x = np.linalg.solve(s * np.eye(A.shape[0]) - A, np.atleast_2d(B))
+    return complex((np.atleast_2d(C) @ x + np.atleast_2d(D))[0, 0])
+
+
+def sensitivity(transducer: TransducerParameters, controller: Controller,
+                frequency: float) -> complex:
+    """S = 1 / (1 + P K) (:func:`loop_sensitivity`) of the linear loop at one
+    ``frequency`` [Hz], P (21) and K by :func:`response_at`; T = 1 - S [1]."""
+    p = response_at(*transducer.state_space(), frequency)
+    k = response_at(controller.A, controller.B, controller.C, controller.D, frequency)
+    return complex(loop_sensitivity(p * k))
 
 
 def _zero_crossing(y0: float, y1: float) -> float:

@@ -20,14 +20,11 @@ from hystctl.control.feedforward import PlantInverseFeedforward
 from hystctl.control.repetitive import RepetitiveController
 from hystctl.control.statespace import StateSpace, freqresp_of, ss
 from hystctl.errors import SynthesisError
+from hystctl.names import KINDS, STRUCTURES, check_kind
 
-KINDS = ("h2", "hinf")
+__all__ = ["KINDS", "STRUCTURES", "STRUCTURE_INPUTS", "Controller", "check_kind"]
 
-#: Controller structures: ``1dof`` (K sees only e = r - y, the paper's),
-#: ``feedforward`` (the same feedback plus the model-based feedforward of the known
-#: reference, :mod:`hystctl.control.feedforward`) and ``2dof`` (a synthesized
-#: two-input K: u = K_r r + K_y y_measured, :mod:`hystctl.control.twodof`).
-STRUCTURES = ("1dof", "feedforward", "2dof")
+# KINDS, STRUCTURES (defined in hystctl.names) and the one kind check, re-exported here.
 
 #: What each structure reads, in the order its inputs are stored.
 STRUCTURE_INPUTS = {
@@ -107,8 +104,7 @@ class Controller:
         for name in ("A", "B", "C", "D"):
             if not np.all(np.isfinite(getattr(sys, name))):
                 raise SynthesisError(f"controller matrix {name} has non-finite entries")
-        if self.kind not in KINDS:
-            raise SynthesisError(f"controller kind {self.kind!r}; use one of {', '.join(KINDS)}")
+        check_kind(self.kind)
         object.__setattr__(self, "gamma", float(self.gamma))
         if math.isnan(self.gamma):
             raise SynthesisError("controller gamma is NaN")

@@ -36,6 +36,7 @@ from hystctl.control.statespace import (
     ss,
 )
 from hystctl.errors import ConfigError
+from hystctl.names import DESIGNS
 
 #: Weight corner / centre frequencies must lie in this range [Hz].  Outside it the
 #: generalized plant's modes span more decades than the double-precision Riccati
@@ -345,7 +346,7 @@ class WeightsConfig:
 
     def disturbance(self, case: str) -> ButterworthWeight:
         """W_d of case ``"ii"`` or ``"iii"``."""
-        if case not in ("ii", "iii"):
+        if case not in DESIGNS:
             raise ConfigError(f"case {case!r}; use 'ii' or 'iii'")
         return self.disturbance_ii if case == "ii" else self.disturbance_iii
 

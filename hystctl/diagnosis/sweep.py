@@ -38,6 +38,7 @@ from hystctl.diagnosis.generators import bouc_wen as bw
 from hystctl.diagnosis.generators import jiles_atherton as ja
 from hystctl.diagnosis.synthetic import SyntheticSpec, generate
 from hystctl.errors import ConfigError
+from hystctl.names import BOTH_GENERATORS, GENERATORS, check_generator
 from hystctl.runtime import Runner, numerics_provenance
 
 #: The effects the generators hide, one row of the confusion matrix each (plus ``none``).
@@ -61,12 +62,9 @@ ACCEPTED: dict[str, tuple[str, ...]] = {
     NONE: (NONE,),
 }
 
-GENERATORS = ("hem", "ja", "bw")
-"""``hem``: the homogenized energy model diagnose fits; ``ja``: Jiles-Atherton; ``bw``:
-Bouc-Wen [-]."""
-
-BOTH = ("hem", "ja")
-"""What ``--generator both`` names (and the sweep runs by default), as before ``bw`` [-]."""
+#: The generators (``hem``, ``ja``, ``bw``) and ``--generator both``
+#: (:data:`hystctl.names.GENERATORS`, :data:`hystctl.names.BOTH_GENERATORS`).
+BOTH = BOTH_GENERATORS
 
 #: Each generator's spec from a :class:`SyntheticSpec`, and its data set from one.
 FROM_SYNTHETIC: dict[str, Callable] = {"hem": lambda spec: spec,
@@ -188,14 +186,6 @@ def _spec(generator: str, effect: str, seed: int, noise: str, samples_per_cycle:
     spec = SyntheticSpec(effect=effect, seed=seed, noise=noise,
                          samples_per_cycle=samples_per_cycle)
     return FROM_SYNTHETIC[check_generator(generator)](spec)
-
-
-def check_generator(generator: str) -> str:
-    """``generator`` if it is one of :data:`GENERATORS`, else a ConfigError [-]."""
-    if generator not in GENERATORS:
-        raise ConfigError(f"--generator {generator!r}: use {', '.join(GENERATORS[:-1])} or "
-                          f"{GENERATORS[-1]}")
-    return generator
 
 
 def generator_set(value: str) -> tuple[str, ...]:

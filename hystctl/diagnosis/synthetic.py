@@ -33,7 +33,13 @@ from hystctl.diagnosis.catalogue import (
     is_compound,
     parts,
 )
-from hystctl.diagnosis.generators.conditions import LabConditions, conditions_rng, record
+from hystctl.diagnosis.generators.conditions import (
+    LabConditions,
+    channel_noise,
+    conditions_rng,
+    record,
+    simulate,
+)
 from hystctl.measurements import Experiment
 from hystctl.models.base import HysteresisModel
 from hystctl.models.extensions import (
@@ -283,18 +289,6 @@ def scaled_parameters(params: HEMParameters, field_scale: float,
     )
 
 
-def _noise(rng, n, sigma, kind, rho) -> np.ndarray:
-    w = rng.standard_normal(n)
-    if kind == "white" or rho == 0:
-        return sigma * w
-    e = np.empty(n)
-    e[0] = w[0]
-    c = math.sqrt(1.0 - rho * rho)
-    for k in range(1, n):
-        e[k] = rho * e[k - 1] + c * w[k]
-    return sigma * e
-
-
 def _effect_model(effect: str, params: HEMParameters, strength: float,
                   q: QuadratureSettings = GENERATOR_QUADRATURE) -> HysteresisModel:
     if effect == "lognormal_coercivity":
@@ -343,10 +337,10 @@ def _thermal_strength(params: HEMParameters, conds, clean, target: float,
 
     # the search runs on a 64 x 64 grid (4x cheaper; creep within 10 % of 128 x 128)
     q = QuadratureSettings(64, 64, 8, 4.0)
-    dclean = _simulate(_effect_model(NONE, params, 0.0, q), dconds)
+    dclean = simulate(_effect_model(NONE, params, 0.0, q), dconds)
 
     def creep(x: float) -> float:
-        return dwell_creep(_simulate(_effect_model("thermal_relaxation", params, x, q),
+        return dwell_creep(simulate(_effect_model("thermal_relaxation", params, x, q),
                                      dconds), dclean, dconds)
 
     grid = (np.geomspace(30.0 * field_scale, 3.0e4 * field_scale, 13) / 300.0) ** 2
@@ -381,14 +375,6 @@ REFERENCE_STRENGTH = {
 }
 
 
-def _simulate(model: HysteresisModel, conds) -> list[tuple[np.ndarray, np.ndarray]]:
-    out = []
-    for _, t, h, _, _ in conds:
-        m = model.magnetization(h, t)
-        out.append((m, np.asarray(model.strain(m))))
-    return out
-
-
 def _rms(a, b, channel, project_on=None):
     d = np.concatenate([x[channel] - y[channel] for x, y in zip(a, b, strict=True)])
     if project_on is not None:
@@ -416,7 +402,7 @@ def _scaled_effect(effect: str, params, conds, clean, target: float, sigma_m: fl
         ref = ref * sigma_m * (1 if rng.uniform() < 0.5 else -1)
     s = ref
     for _ in range(4):  # scale the strength until the RMS change hits the target
-        trial = _simulate(_effect_model(effect, params, s), conds)
+        trial = simulate(_effect_model(effect, params, s), conds)
         proj = (np.concatenate([c[0] for c in clean]) ** 2
                 if effect == "quartic_magnetostriction" else None)
         if effect == "thermal_relaxation":
@@ -430,7 +416,7 @@ def _scaled_effect(effect: str, params, conds, clean, target: float, sigma_m: fl
             break
         ratio = target * sigma / rms
         s = s * (ratio**2 if effect == "thermal_relaxation" else ratio)
-    truth = _simulate(_effect_model(effect, params, s), conds)
+    truth = simulate(_effect_model(effect, params, s), conds)
     if effect == "quartic_magnetostriction":
         mmax = float(np.max(np.abs(np.concatenate([c[0] for c in clean]))))
         # gamma_2 M^4 / (gamma_1 M^2) at the largest |M| of the data set [1]
@@ -496,13 +482,13 @@ def _single(effect, params, conds, clean, target, sigma_m, sigma_s, spec, rng, s
         s = _thermal_strength(params, conds, clean, target * THERMAL_CREEP_SCALE * sigma_m,
                               spec.field_scale)
         strength["strength"] = s
-        truth = _simulate(_effect_model(effect, params, s), conds)
+        truth = simulate(_effect_model(effect, params, s), conds)
         strength["creep_rms_over_noise"] = dwell_creep(truth, clean, conds) / sigma_m
         return truth, s, target
     if effect == "lognormal_coercivity":
         b = float(rng.uniform(*LOGNORMAL_SPREAD_RANGE))
         strength["log_spread"] = b
-        truth = _simulate(_effect_model(effect, params, b), conds)
+        truth = simulate(_effect_model(effect, params, b), conds)
         # the raw change at the same mean H_c (a refitted normal absorbs nearly all of it)
         return truth, b, _rms(truth, clean, 0) / sigma_m if sigma_m > 0 else 0.0
     truth = _scaled_effect(effect, params, conds, clean, target, sigma_m, sigma_s,
@@ -528,7 +514,7 @@ def generate(spec: SyntheticSpec) -> SyntheticDataset:
     base_model = _effect_model(NONE, params, 0.0)
     dwell_field = 1.1 * steepest_field(base_model, amplitude)
     conds = drives(amplitude, spec.samples_per_cycle, dwell_field)
-    clean = _simulate(base_model, conds)
+    clean = simulate(base_model, conds)
     m_range = float(np.ptp(np.concatenate([c[0] for c in clean])))
     s_range = float(np.ptp(np.concatenate([c[1] for c in clean])))
     sigma_m, sigma_s = spec.noise_level * m_range, spec.noise_level * s_range
@@ -546,7 +532,7 @@ def generate(spec: SyntheticSpec) -> SyntheticDataset:
             _, values[p], _ = _single(p, params, conds, clean, target, sigma_m, sigma_s,
                                       spec, _copy(rng), own)
             strength.update(own)
-        truth = _simulate(compound_model(values, params), conds)
+        truth = simulate(compound_model(values, params), conds)
     else:
         truth, _, target = _single(effect, params, conds, clean, target, sigma_m, sigma_s,
                                    spec, rng, strength)
@@ -555,8 +541,8 @@ def generate(spec: SyntheticSpec) -> SyntheticDataset:
     lab = conditions_rng(spec.seed)
     ranges = (float(np.ptp(np.concatenate([c[2] for c in conds]))), m_range, s_range)
     for (name, t, h, f, wave), (m, lam) in zip(conds, truth, strict=True):
-        m_obs = m + _noise(rng, m.size, sigma_m, spec.noise, spec.ar_coefficient)
-        s_obs = lam + _noise(rng, m.size, sigma_s, spec.noise, spec.ar_coefficient)
+        m_obs = m + channel_noise(rng, m.size, sigma_m, spec.noise, spec.ar_coefficient)
+        s_obs = lam + channel_noise(rng, m.size, sigma_s, spec.noise, spec.ar_coefficient)
         h, m_obs, s_obs = record(h, m_obs, s_obs, spec.conditions, lab, ranges)
         meta = {
             "hystctl-data": "1", "material": spec.material, "experiment": name,

@@ -20,6 +20,7 @@ from typing import Any
 from hystctl.experiments.names import PAPER_STRUCTURE
 from hystctl.experiments.simulate import DESIGN_FOR_CASE
 from hystctl.models.parameters import TERFENOL_D
+from hystctl.names import DESIGNS
 
 #: How the report names the paper's material model.
 PAPER_MODEL = "the paper's Terfenol-D set (Section 2.1)"
@@ -112,7 +113,7 @@ def _design(attrs: dict[str, Any], path: str, case: str) -> str:
     """The stored design; in files written before it, from the Makefile's name
     (``...-ii-design.h5``) or the case's own."""
     design = attrs.get("design")
-    if design in ("ii", "iii"):
+    if design in DESIGNS:
         return str(design)
     stem = PurePath(path).stem
     for d in ("iii", "ii"):

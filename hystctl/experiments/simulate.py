@@ -17,7 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from hystctl.control.controller import KINDS, Controller
+from hystctl import names
+from hystctl.control.controller import Controller
 from hystctl.control.plant import plant_system
 from hystctl.control.statespace import StateSpace
 from hystctl.errors import ConfigError, SimulationError
@@ -25,7 +26,6 @@ from hystctl.models.extensions import DynamicLoss
 from hystctl.models.hem import HomogenizedEnergyModel
 from hystctl.models.parameters import TERFENOL_D, HEMParameters, QuadratureSettings
 from hystctl.simulation.closed_loop import (
-    CASES,
     ClosedLoopResult,
     LoopSettings,
     SensorNoise,
@@ -44,7 +44,7 @@ from hystctl.transducer import TransducerParameters
 ENSEMBLE_MODES = ("auto", "always", "never")
 
 #: The synthesis design ("ii" or "iii" weights) each simulation case uses.
-DESIGN_FOR_CASE = {"case-i": "ii", "case-ii": "ii", "case-iii": "iii"}
+DESIGN_FOR_CASE = names.DESIGN_FOR_CASE
 
 #: The paper's published milling-phase error per (case, controller kind): text and
 #: the upper bound in um used for the comparison, with the figure it comes from.  Case i
@@ -215,19 +215,15 @@ class SimulateConfig:
 
 
 def check_case(case: str) -> str:
-    """Return ``case`` or raise a one-line SimulationError naming the valid cases."""
-    if case not in CASES:
-        raise SimulationError(f"unknown case {case!r}; use one of {', '.join(CASES)}")
-    return case
+    """Return ``case`` or raise a one-line SimulationError naming the valid cases
+    (:func:`hystctl.names.check_case`)."""
+    return names.check_case(case)
 
 
 def check_kind(kind: str) -> str:
-    """Return the controller ``kind`` or raise a one-line SimulationError."""
-    if kind not in KINDS:
-        raise SimulationError(
-            f"unknown controller kind {kind!r}; use --controller {' or '.join(KINDS)}"
-        )
-    return kind
+    """Return the controller ``kind`` or raise a one-line SimulationError
+    (:func:`hystctl.control.controller.check_kind`)."""
+    return names.check_kind(kind, SimulationError)
 
 
 def run_simulation(

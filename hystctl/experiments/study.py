@@ -32,7 +32,9 @@ from typing import Any
 
 import numpy as np
 
-from hystctl.control.controller import Controller
+from hystctl.control.analysis import response_at
+from hystctl.control.analysis import sensitivity as loop_sensitivity
+from hystctl.control.controller import KINDS, Controller
 from hystctl.errors import ConfigError, SimulationError
 from hystctl.experiments.names import STUDIES  # noqa: F401  (re-exported: st.STUDIES)
 from hystctl.experiments.simulate import (
@@ -48,6 +50,7 @@ from hystctl.fitting.hem import hem_observable_parameters, hem_observables
 from hystctl.models.extensions import DynamicLoss
 from hystctl.models.hem import HomogenizedEnergyModel
 from hystctl.models.parameters import HEMParameters, QuadratureSettings
+from hystctl.names import DESIGNS
 from hystctl.plaindata import jsonable
 from hystctl.runtime import Runner, in_process
 from hystctl.simulation.closed_loop import CASES, ClosedLoopResult, TrackingTrace, inverse_cost
@@ -181,7 +184,7 @@ class BiasStudy:
     case_iii_design: str = "iii"
 
     def __post_init__(self) -> None:
-        if self.case_iii_design not in ("ii", "iii"):
+        if self.case_iii_design not in DESIGNS:
             raise ConfigError(f"bias.case_iii_design = {self.case_iii_design!r}; use ii or iii")
 
 
@@ -471,20 +474,10 @@ def _with(cfg: SimulateConfig, **sections: dict) -> SimulateConfig:
     return dataclasses.replace(cfg, **changes)
 
 
-def _response(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
-              frequency: float) -> complex:
-    """SISO frequency response C (j w I - A)^-1 B + D at ``frequency`` [Hz]."""
-    s = 2j * math.pi * frequency
-    A = np.atleast_2d(A)
-    x = np.linalg.solve(s * np.eye(A.shape[0]) - A, np.atleast_2d(B))
-    return complex((np.atleast_2d(C) @ x + np.atleast_2d(D))[0, 0])
-
-
 def sensitivity(controller: Controller, sim: SimulateConfig, frequency: float) -> complex:
-    """S = 1 / (1 + P K) of the linear loop at ``frequency`` [Hz] (P: (21)); T = 1 - S."""
-    p = _response(*sim.transducer.state_space(), frequency)
-    k = _response(controller.A, controller.B, controller.C, controller.D, frequency)
-    return complex(1.0 / (1.0 + p * k))
+    """S = 1 / (1 + P K) of ``sim``'s linear loop at ``frequency`` [Hz]
+    (:func:`hystctl.control.analysis.sensitivity`); T = 1 - S."""
+    return loop_sensitivity(sim.transducer, controller, frequency)
 
 
 def sensitivity_bound(error_gain: float, error_pole: float, control_weight: float,
@@ -495,8 +488,8 @@ def sensitivity_bound(error_gain: float, error_pole: float, control_weight: floa
     part of the cost, in which the W_r gain cancels); W_e = gain / (s + pole) [1].
     """
     s = 2j * math.pi * frequency
-    ratio = abs(error_gain / (s + error_pole) * _response(*sim.transducer.state_space(),
-                                                          frequency) / control_weight)
+    ratio = abs(error_gain / (s + error_pole) * response_at(*sim.transducer.state_space(),
+                                                            frequency) / control_weight)
     return float(1.0 / (1.0 + ratio**2))
 
 
@@ -529,7 +522,7 @@ def run_speed(config: StudyConfig, sim: SimulateConfig,
     bounds = {v: sensitivity_bound(*w, sim, s.stroke_frequency)
               for v, w in (weights or {}).items()}
     for variant in s.variants:
-        for kind in ("h2", "hinf"):
+        for kind in KINDS:
             for case in CASES:
                 design = "iii" if case == "case-iii" else "ii"
                 ctrl = controllers.get((variant, kind, design))
@@ -845,7 +838,7 @@ def run_stroke(config: StudyConfig, sim: SimulateConfig,
                 "hold_position_m": ref["hold_position"],
                 "max_abs_r_m": cfg.reference.magnitude,
                 "noise_to_magnitude": sim.noise.amplitude / cfg.reference.magnitude}
-        for kind in ("h2", "hinf"):
+        for kind in KINDS:
             for case in CASES:
                 design = DESIGN_FOR_CASE[case]
                 row = {**head, "case": case, "controller": kind, "design": design}
@@ -946,7 +939,7 @@ def run_discrepancy(config: StudyConfig, sim: SimulateConfig,
         cfg = sim if freq == sim.reference.stroke_frequency else _with(
             sim, reference={"stroke_frequency": freq, "milling_start": speed.milling_start,
                             "end_time": speed.end_time})
-        for kind in ("h2", "hinf"):
+        for kind in KINDS:
             for case in d.cases:
                 ctrl = controllers.get((freq, kind, DESIGN_FOR_CASE[case]))
                 head = {"stroke_frequency_hz": freq, "case": case, "controller": kind}
@@ -1071,7 +1064,7 @@ def run_round_trip(config: StudyConfig, sim: SimulateConfig, fitted: HEMParamete
         return len(jobs) - 1
 
     plan = []  # (head, truth run, fit run, {q: (lower run, upper run)})
-    for kind in ("h2", "hinf"):
+    for kind in KINDS:
         for case in rt.cases:
             ctrl = controllers[(kind, DESIGN_FOR_CASE[case])]
             head = {"case": case, "controller": kind}
@@ -1202,7 +1195,7 @@ def run_robust(config: StudyConfig, sim: SimulateConfig, synth_config: Any,
         synth = synth_config
         for key, value in values.items():
             synth = vary_key(synth, key, value)
-        for kind in ("h2", "hinf"):
+        for kind in KINDS:
             designs.append(DesignRun(synth, kind, r.structure, mm, sim))
             heads.append({"candidate": i, "controller": kind, **values})
     rows: list[dict] = []

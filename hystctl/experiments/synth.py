@@ -15,7 +15,7 @@ import numpy as np
 
 from hystctl.control.analysis import LoopAnalysis, analyze, frequency_grid
 from hystctl.control.assumptions import AssumptionCheck, check_assumptions, require_assumptions
-from hystctl.control.controller import STRUCTURES
+from hystctl.control.controller import KINDS, STRUCTURES, check_kind
 from hystctl.control.feedforward import PlantInverseFeedforward
 from hystctl.control.plant import (
     GeneralizedPlant,
@@ -42,6 +42,8 @@ from hystctl.control.twodof import (
 )
 from hystctl.control.weights import WeightsConfig, WeightSet, design_weights
 from hystctl.errors import ConfigError, SynthesisError
+from hystctl.names import DESIGNS
+from hystctl.simulation.closed_loop import CONTROL_RATE
 from hystctl.transducer import TransducerParameters
 
 
@@ -58,14 +60,16 @@ class AnalysisSettings:
     points : int
         Number of log-spaced points (1 Hz and 60 Hz are added) [-].
     sample_rate : float
-        Rate at which the loop is also checked ZOH-sampled (the simulation's
-        control rate, configs/simulate.yaml loop.control_rate) [Hz].
+        Rate at which the loop is also checked ZOH-sampled: the loop's control rate
+        (default :data:`~hystctl.simulation.closed_loop.CONTROL_RATE`, the default of
+        ``loop.control_rate``; a controller synthesized for a simulation in-process is
+        checked at that simulation's ``loop.control_rate``) [Hz].
     """
 
     f_min: float = 1e-2
     f_max: float = 1e4
     points: int = 2000
-    sample_rate: float = 20000.0
+    sample_rate: float = CONTROL_RATE
 
     def __post_init__(self) -> None:
         if not (0 < self.f_min < self.f_max):
@@ -240,7 +244,7 @@ def prepare(config: SynthConfig, case: str, structure: str = "1dof"
     ``2dof``: the two-measurement plant of :mod:`hystctl.control.twodof`, whose W_e
     state is not the structural filter state, so the full filter equation is checked.
     """
-    if case not in ("ii", "iii"):
+    if case not in DESIGNS:
         raise ConfigError(f"case {case!r}; use 'ii' or 'iii'")
     if structure == "2dof":
         weights = design_two_dof_weights(config.weights, config.two_dof, case)
@@ -258,8 +262,7 @@ def prepare(config: SynthConfig, case: str, structure: str = "1dof"
 def synthesize(plant: GeneralizedPlant, kind: str, settings: SynthesisSettings
                ) -> tuple[SynthesisResult, float]:
     """The controller of ``kind`` and the H2 design's closed-loop H-infinity norm."""
-    if kind not in ("h2", "hinf"):
-        raise ConfigError(f"kind {kind!r}; use 'h2' or 'hinf'")
+    check_kind(kind, ConfigError)
     h2 = h2_synthesis(plant, settings)
     _, h2_inf, _ = closed_loop_norms(plant, h2.scaled)
     if kind == "h2":
@@ -416,7 +419,7 @@ def sensitivity_rows(config: SynthConfig | None = None, case: str = "ii",
         for value in values:
             cfg = vary(config, path, value)
             row: dict = {"choice": path, "value": value}
-            for kind in ("h2", "hinf"):
+            for kind in KINDS:
                 try:
                     r = run_synth(cfg, kind, case)
                 except SynthesisError as exc:

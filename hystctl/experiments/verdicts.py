@@ -10,9 +10,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from hystctl.names import KINDS  # noqa: F401  (re-exported: the report's KINDS)
 from hystctl.simulation.ensemble import FAIL, PASS
-
-KINDS = ("h2", "hinf")
 
 #: A run's stored verdicts that are no pass / fail (:attr:`ClosedLoopResult.verdict`).
 UNDETERMINED, UNSTABLE = "undetermined", "unstable"

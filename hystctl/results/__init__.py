@@ -1,5 +1,8 @@
 """One home per result schema: ``hystctl/results/<command>.py``.
 
+An edge above the orchestration (it reads and writes :mod:`hystctl.experiments`'
+result types) built on the file edges of :mod:`hystctl.io`; it was ``hystctl.io.results``.
+
 Each module owns one HDF5 tree: ``tree(...)`` builds it from the experiment's
 result, ``write(path, ...)`` writes it atomically with the config and provenance
 (:func:`hystctl.io.hdf5.write_result`), and ``read(path)`` reads it back, refusing

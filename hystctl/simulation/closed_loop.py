@@ -63,13 +63,18 @@ from hystctl.errors import ConfigError, SimulationError
 from hystctl.models import relay_kernels as kern
 from hystctl.models.extensions import DynamicLossHEM
 from hystctl.models.hem import HomogenizedEnergyModel, RelayState
+from hystctl.names import CASES, check_case  # noqa: F401  (CASES re-exported)
 from hystctl.simulation import kernels
 from hystctl.simulation.ensemble import UNDETERMINED, UNSTABLE, Ensemble, single_verdict
 from hystctl.simulation.learning import LearningMetrics, judged_start, learning_metrics
 from hystctl.simulation.reference import ReferenceTrajectory
 from hystctl.simulation.settled import SettledMetrics
 
-CASES = ("case-i", "case-ii", "case-iii")
+#: The loop's default control rate [Hz] (``loop.control_rate``): the controller, the
+#: inverse and the forward model run at it, and a synthesis checks its design sampled
+#: at it (``analysis.sample_rate`` of :mod:`hystctl.experiments.synth`).
+CONTROL_RATE = 20_000.0
+
 _CASE_CODE = {"case-i": 0, "case-ii": 1, "case-iii": 2}
 INVERSES = ("algorithm1", "exact")
 
@@ -140,7 +145,7 @@ class LoopSettings:
         |r - y| above which the run is declared unstable and stopped [m].
     """
 
-    control_rate: float = 20_000.0
+    control_rate: float = CONTROL_RATE
     bias_field: float = 0.0
     inverse: str = "algorithm1"
     inverse_field_step: float = 50.0
@@ -749,8 +754,7 @@ def simulate(
         With ``metrics.unstable`` set (and the series truncated) if the error
         grew past ``settings.divergence_limit``.
     """
-    if case not in CASES:
-        raise SimulationError(f"unknown case {case!r}; use one of {', '.join(CASES)}")
+    check_case(case)
     reference = reference or ReferenceTrajectory()
     noise = noise or SensorNoise()
     settings = settings or LoopSettings()

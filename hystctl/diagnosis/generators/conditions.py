@@ -25,6 +25,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hystctl.diagnosis.loops import ar1_noise
+from hystctl.models.base import HysteresisModel
+
 #: The sub-stream of the generator's seed that the conditions draw from [-].
 CONDITIONS_STREAM = 7_001
 
@@ -98,3 +101,21 @@ def record(field: np.ndarray, magnetization: np.ndarray, strain: np.ndarray | No
     m = _quantized(m, q * m_range)
     s = None if strain is None else _quantized(np.asarray(strain, dtype=float), q * s_range)
     return h, m, s
+
+
+def simulate(model: HysteresisModel, conds) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(M [A/m], strain [1]) of ``model`` along each condition's field and time: the
+    clean record every generator computes before noise and lab conditions."""
+    out = []
+    for _, t, h, _, _ in conds:
+        m = model.magnetization(h, t)
+        out.append((m, np.asarray(model.strain(m))))
+    return out
+
+
+def channel_noise(rng: np.random.Generator, n: int, sigma: float, kind: str,
+                  rho: float) -> np.ndarray:
+    """The noise of a magnetization or strain channel: white (``kind`` ``"white"``) or
+    stationary AR(1) with lag-1 coefficient ``rho`` (:func:`~hystctl.diagnosis.loops.ar1_noise`,
+    the one coloured-noise generator), standard deviation ``sigma``."""
+    return ar1_noise(rng, n, sigma, 0.0 if kind == "white" else rho)
