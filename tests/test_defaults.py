@@ -1,7 +1,7 @@
 """Every command runs without a config where its help says the config is optional.
 
 Two layers.  The fast tests check the built-in defaults themselves: each config class
-(the ``COMMANDS`` of :mod:`hystctl.io.config_reference`, the classes ``--help`` names)
+(the ``COMMANDS`` of :mod:`hystctl.config_reference`, the classes ``--help`` names)
 builds with no arguments, every config file a default names exists, a default that
 names another section's entry finds it there, and each default equals the shipped
 ``configs/*.yaml`` but for the few keys listed in :data:`SHIPPED_DIFFERS` -- so every
@@ -21,8 +21,8 @@ from typing import Any
 import pytest
 
 from hystctl.cli import main
+from hystctl.config_reference import COMMANDS
 from hystctl.io.config import load_config, to_mapping
-from hystctl.io.config_reference import COMMANDS
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -112,7 +112,7 @@ def test_an_unstable_run_says_so_instead_of_a_peak(saved, tmp_path: Path) -> Non
 
 def test_the_sweep_axes_carry_the_config_units(saved, tmp_path: Path) -> None:
     from hystctl.cli.batch import _figures
-    from hystctl.io.batch import DONE
+    from hystctl.runs import DONE
 
     runs = [{"status": DONE, "loop.bias_field": h, "max_error_um": 1.0 + h * 1e-4,
              "rms_error_um": 0.5} for h in (0.0, 1e4, 2e4)]

@@ -24,13 +24,14 @@ from hystctl.cli.app import (
 from hystctl.errors import ConfigError, HystctlError, SimulationError
 from hystctl.experiments.names import STUDIES, run_tag
 from hystctl.io.files import check_output, staged
+from hystctl.names import DESIGNS, KINDS
 
 if TYPE_CHECKING:
     from hystctl.control.controller import Controller
     from hystctl.experiments.simulate import SimulateConfig
 
 st = deferred("hystctl.experiments.study")
-study_result = deferred("hystctl.io.results.study")
+study_result = deferred("hystctl.results.study")
 
 #: Studies whose first argument is a result file, and the command that writes it.
 RESULT_STUDIES = {"discrepancy": "diagnose", "round-trip": "fit"}
@@ -78,7 +79,7 @@ def _speed_controllers(cfg: st.StudyConfig, kinds: tuple[str, ...]
                for v, (c, _) in configs.items()}
     for variant, (variant_cfg, overrides) in configs.items():
         for kind in kinds:
-            for design in ("ii", "iii"):
+            for design in DESIGNS:
                 try:
                     res = run_synth(variant_cfg, kind, design)
                 except HystctlError:
@@ -93,7 +94,7 @@ def study_runner(sim: SimulateConfig, engine: tuple[int, str | None], label: str
     """The run engine as a study's :data:`~hystctl.experiments.study.Runner`: records
     content-addressed in ``<results_dir>/store``, ``engine`` = (local workers, Dask
     scheduler or None), a progress bar over the study's runs."""
-    from hystctl.io.batch import Store, simulate_runner
+    from hystctl.runs import Store, simulate_runner
 
     workers, scheduler = engine
     results_dir = Path(sim.controllers.results_dir)
@@ -112,7 +113,7 @@ def _run(name: str, cfg: st.StudyConfig, sim: SimulateConfig, kind: str,
          ) -> tuple[st.StudyResult, dict[str, tuple[Controller, str]]]:
     """Run study ``name`` with the controllers it needs; (result, controllers used).
 
-    Every closed-loop run goes through the run engine (:mod:`hystctl.io.batch`):
+    Every closed-loop run goes through the run engine (:mod:`hystctl.runs`):
     ``engine`` = (workers, scheduler); 1 worker runs them in this process.
     """
     from hystctl.experiments.simulate import DESIGN_FOR_CASE
@@ -120,7 +121,7 @@ def _run(name: str, cfg: st.StudyConfig, sim: SimulateConfig, kind: str,
     used: dict[str, tuple[Controller, str]] = {}
     runner = study_runner(sim, engine, f"study {name}")
     if name == "milling-50hz":
-        ctrls, weights = _speed_controllers(cfg, ("h2", "hinf"))
+        ctrls, weights = _speed_controllers(cfg, KINDS)
         result = st.run_speed(cfg, sim, {k: v[0] for k, v in ctrls.items()}, weights, runner)
         used = {f"{n}-{k}-{d}": v for (n, k, d), v in ctrls.items()}
     elif name == "mismatch":
@@ -128,8 +129,8 @@ def _run(name: str, cfg: st.StudyConfig, sim: SimulateConfig, kind: str,
         result = st.run_mismatch(cfg, sim, used["ii"][0], runner=runner)
     elif name == "robust":
         from hystctl.experiments.synth import SynthConfig, vary
-        from hystctl.io.batch import Store, design_runner
         from hystctl.io.config import load_config
+        from hystctl.runs import Store, design_runner
 
         workers, scheduler = engine
         with progress("robust weight search", 2 * cfg.robust.candidates) as advance:
@@ -146,12 +147,12 @@ def _run(name: str, cfg: st.StudyConfig, sim: SimulateConfig, kind: str,
         result = st.run_delta_h(cfg, sim, used["ii"][0], runner)
     elif name == "stroke":
         pairs = {(k, design): obtain_controller(sim, k, design, None)
-                 for k in ("h2", "hinf") for design in ("ii", "iii")}
+                 for k in KINDS for design in DESIGNS}
         used = {f"{k}-{design}": v for (k, design), v in pairs.items()}
         result = st.run_stroke(cfg, sim, {pair: v[0] for pair, v in pairs.items()}, runner)
     elif name == "scale-factor":
         design = DESIGN_FOR_CASE[cfg.scale_factor.case]
-        by_kind = {k: obtain_controller(sim, k, design, None) for k in ("h2", "hinf")}
+        by_kind = {k: obtain_controller(sim, k, design, None) for k in KINDS}
         used = {f"{k}-{design}": v for k, v in by_kind.items()}
         result = st.run_scale_factor(cfg, sim, {k: v[0] for k, v in by_kind.items()}, runner)
     else:
@@ -175,8 +176,8 @@ def _run_discrepancy(cfg: st.StudyConfig, sim: SimulateConfig, diagnosis: Path
     Returns the result, the controllers used and the provenance of both models.
     """
     from hystctl.experiments.simulate import DESIGN_FOR_CASE
-    from hystctl.io.results.models import read_model
     from hystctl.models.extensions import DynamicLoss
+    from hystctl.results.models import read_model
 
     base = read_model(f"{diagnosis}#base", "study discrepancy")
     # a sensor delay or offset is not in the rod: the extended rod is the rest of the fit
@@ -191,7 +192,7 @@ def _run_discrepancy(cfg: st.StudyConfig, sim: SimulateConfig, diagnosis: Path
     used: dict[str, tuple[Controller, str]] = {}
     controllers: dict[tuple[float, str, str], Controller] = {}
     designs = sorted({DESIGN_FOR_CASE[c] for c in cfg.discrepancy.cases})
-    for kind in ("h2", "hinf"):
+    for kind in KINDS:
         for design in designs:
             pair = obtain_controller(sim, kind, design, None)
             used[f"{kind}-{design}"] = pair
@@ -203,7 +204,7 @@ def _run_discrepancy(cfg: st.StudyConfig, sim: SimulateConfig, diagnosis: Path
                               f"use one of {', '.join(cfg.speed.variants)}")
         only = dataclasses.replace(cfg, speed=dataclasses.replace(
             cfg.speed, variants={variant: cfg.speed.variants[variant]}))
-        fast, _ = _speed_controllers(only, ("h2", "hinf"))
+        fast, _ = _speed_controllers(only, KINDS)
         for (_, kind, design), pair in fast.items():
             used[f"{freqs[1]:g}hz-{kind}-{design}"] = pair
             controllers[(freqs[1], kind, design)] = pair[0]
@@ -225,8 +226,8 @@ def _run_round_trip(cfg: st.StudyConfig, sim: SimulateConfig, fit: Path,
     """
     from hystctl.experiments.simulate import DESIGN_FOR_CASE
     from hystctl.io.config import from_mapping
-    from hystctl.io.results import fit as fit_result
     from hystctl.models.parameters import HEMParameters
+    from hystctl.results import fit as fit_result
 
     tree = fit_result.read(fit)
     sources = [g.get("@attrs", {}).get("source", "") for g in tree.get("fit_data", {}).values()
@@ -242,7 +243,7 @@ def _run_round_trip(cfg: st.StudyConfig, sim: SimulateConfig, fit: Path,
     intervals = {k: (float(v[0]), float(v[1])) for k, v in tree.get("intervals", {}).items()
                  if k != "@attrs" and len(v) == 2 and all(math.isfinite(x) for x in v)}
     used: dict[str, tuple[Controller, str]] = {}
-    for kind in ("h2", "hinf"):
+    for kind in KINDS:
         for design in sorted({DESIGN_FOR_CASE[c] for c in cfg.round_trip.cases}):
             used[f"{kind}-{design}"] = obtain_controller(sim, kind, design, None)
     result = st.run_round_trip(cfg, sim, fitted.params, fitted.quadrature, intervals, truth,
@@ -354,7 +355,7 @@ def study(
     """Run one study beyond the paper; writes an HDF5 table, a figure and a summary."""
     from hystctl.experiments.simulate import SimulateConfig, check_kind
     from hystctl.io.config import load_config
-    from hystctl.io.results.models import load_config_with_models
+    from hystctl.results.models import load_config_with_models
 
     if name not in STUDIES:
         raise SimulationError(f"unknown study {name!r}; use one of {', '.join(STUDIES)}")

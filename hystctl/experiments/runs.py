@@ -20,6 +20,7 @@ from typing import Any
 from hystctl.experiments.names import PAPER_STRUCTURE
 from hystctl.experiments.simulate import DESIGN_FOR_CASE
 from hystctl.models.parameters import TERFENOL_D
+from hystctl.names import DESIGNS
 
 #: How the report names the paper's material model.
 PAPER_MODEL = "the paper's Terfenol-D set (Section 2.1)"
@@ -112,7 +113,7 @@ def _design(attrs: dict[str, Any], path: str, case: str) -> str:
     """The stored design; in files written before it, from the Makefile's name
     (``...-ii-design.h5``) or the case's own."""
     design = attrs.get("design")
-    if design in ("ii", "iii"):
+    if design in DESIGNS:
         return str(design)
     stem = PurePath(path).stem
     for d in ("iii", "ii"):
@@ -131,7 +132,7 @@ def model_name(source: Any, stored: Any, paper: dict[str, Any]) -> str:
 def run_label(path: str, attrs: dict[str, Any], config: dict[str, Any],
               structure: str) -> RunLabel:
     """The :class:`RunLabel` of a simulate result: its root ``attrs``, stored ``config``
-    and controller ``structure`` (as :func:`hystctl.io.results.simulate.read` gives)."""
+    and controller ``structure`` (as :func:`hystctl.results.simulate.read` gives)."""
     paper = asdict(TERFENOL_D)
     case, kind = str(attrs.get("case", "?")), str(attrs.get("controller_kind", "?"))
     material = config.get("material")

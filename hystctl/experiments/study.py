@@ -32,7 +32,9 @@ from typing import Any
 
 import numpy as np
 
-from hystctl.control.controller import Controller
+from hystctl.control.analysis import response_at
+from hystctl.control.analysis import sensitivity as loop_sensitivity
+from hystctl.control.controller import KINDS, Controller
 from hystctl.errors import ConfigError, SimulationError
 from hystctl.experiments.names import STUDIES  # noqa: F401  (re-exported: st.STUDIES)
 from hystctl.experiments.simulate import (
@@ -48,7 +50,9 @@ from hystctl.fitting.hem import hem_observable_parameters, hem_observables
 from hystctl.models.extensions import DynamicLoss
 from hystctl.models.hem import HomogenizedEnergyModel
 from hystctl.models.parameters import HEMParameters, QuadratureSettings
+from hystctl.names import DESIGNS
 from hystctl.plaindata import jsonable
+from hystctl.runtime import Runner, in_process
 from hystctl.simulation.closed_loop import CASES, ClosedLoopResult, TrackingTrace, inverse_cost
 from hystctl.simulation.ensemble import PASS, UNDETERMINED
 
@@ -182,7 +186,7 @@ class BiasStudy:
     case_iii_design: str = "iii"
 
     def __post_init__(self) -> None:
-        if self.case_iii_design not in ("ii", "iii"):
+        if self.case_iii_design not in DESIGNS:
             raise ConfigError(f"bias.case_iii_design = {self.case_iii_design!r}; use ii or iii")
 
 
@@ -472,20 +476,10 @@ def _with(cfg: SimulateConfig, **sections: dict) -> SimulateConfig:
     return dataclasses.replace(cfg, **changes)
 
 
-def _response(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
-              frequency: float) -> complex:
-    """SISO frequency response C (j w I - A)^-1 B + D at ``frequency`` [Hz]."""
-    s = 2j * math.pi * frequency
-    A = np.atleast_2d(A)
-    x = np.linalg.solve(s * np.eye(A.shape[0]) - A, np.atleast_2d(B))
-    return complex((np.atleast_2d(C) @ x + np.atleast_2d(D))[0, 0])
-
-
 def sensitivity(controller: Controller, sim: SimulateConfig, frequency: float) -> complex:
-    """S = 1 / (1 + P K) of the linear loop at ``frequency`` [Hz] (P: (21)); T = 1 - S."""
-    p = _response(*sim.transducer.state_space(), frequency)
-    k = _response(controller.A, controller.B, controller.C, controller.D, frequency)
-    return complex(1.0 / (1.0 + p * k))
+    """S = 1 / (1 + P K) of ``sim``'s linear loop at ``frequency`` [Hz]
+    (:func:`hystctl.control.analysis.sensitivity`); T = 1 - S."""
+    return loop_sensitivity(sim.transducer, controller, frequency)
 
 
 def sensitivity_bound(error_gain: float, error_pole: float, control_weight: float,
@@ -496,8 +490,8 @@ def sensitivity_bound(error_gain: float, error_pole: float, control_weight: floa
     part of the cost, in which the W_r gain cancels); W_e = gain / (s + pole) [1].
     """
     s = 2j * math.pi * frequency
-    ratio = abs(error_gain / (s + error_pole) * _response(*sim.transducer.state_space(),
-                                                          frequency) / control_weight)
+    ratio = abs(error_gain / (s + error_pole) * response_at(*sim.transducer.state_space(),
+                                                            frequency) / control_weight)
     return float(1.0 / (1.0 + ratio**2))
 
 
@@ -530,7 +524,7 @@ def run_speed(config: StudyConfig, sim: SimulateConfig,
     bounds = {v: sensitivity_bound(*w, sim, s.stroke_frequency)
               for v, w in (weights or {}).items()}
     for variant in s.variants:
-        for kind in ("h2", "hinf"):
+        for kind in KINDS:
             for case in CASES:
                 design = "iii" if case == "case-iii" else "ii"
                 ctrl = controllers.get((variant, kind, design))
@@ -601,15 +595,17 @@ class StudyRun:
     trace: bool = False
     inverse_cost: tuple[str, float, int] | None = None
 
+    def execute(self) -> dict:
+        """:func:`execute_run` of this run (a :class:`~hystctl.runtime.Job`)."""
+        return execute_run(self)
+
 
 #: Samples a run's tracking trace keeps for its figure (every k-th sample) [-].
 TRACE_POINTS = 6000
 
-#: Runs a study's runs and returns each run's summary (:func:`execute_run`, as plain
-#: JSON data), in order; a run that raised comes back as ``{"error": "Type: message"}``.
+#: A study's runs go to a :data:`hystctl.runtime.Runner` (each :class:`StudyRun` is a job):
 #: :func:`in_process_runner` runs them here; the CLI hands in the run engine
-#: (:mod:`hystctl.io.batch`: local worker processes or a Dask cluster).
-Runner = Callable[[list[StudyRun]], list[dict]]
+#: (:mod:`hystctl.runs`: local worker processes or a Dask cluster).
 
 #: The metric columns of a study row (:func:`_row`), as a run's summary names them.
 ROW_METRICS = ("max_error_um", "rms_error_um", "hold_max_error_um", "meets_tolerance",
@@ -640,19 +636,10 @@ def execute_run(run: StudyRun, source: str = "study run") -> dict:
 
 
 def in_process_runner(advance: Callable[[int], None] | None = None) -> Runner:
-    """The :data:`Runner` that runs the study's runs here, one after another; a run that
-    raises a :class:`SimulationError` is recorded, as the run engine records it."""
-    def run(runs: list[StudyRun]) -> list[dict]:
-        out = []
-        for job in runs:
-            try:
-                out.append(execute_run(job))
-            except SimulationError as exc:
-                out.append({"error": f"{type(exc).__name__}: {exc}".splitlines()[0]})
-            if advance:
-                advance(1)
-        return out
-    return run
+    """The :data:`~hystctl.runtime.Runner` that runs the study's runs here, one after
+    another; a run that raises is recorded (:func:`hystctl.runtime.guarded`), as the run
+    engine records it."""
+    return in_process(advance)
 
 
 def _unchecked(cfg: SimulateConfig) -> SimulateConfig:
@@ -853,7 +840,7 @@ def run_stroke(config: StudyConfig, sim: SimulateConfig,
                 "hold_position_m": ref["hold_position"],
                 "max_abs_r_m": cfg.reference.magnitude,
                 "noise_to_magnitude": sim.noise.amplitude / cfg.reference.magnitude}
-        for kind in ("h2", "hinf"):
+        for kind in KINDS:
             for case in CASES:
                 design = DESIGN_FOR_CASE[case]
                 row = {**head, "case": case, "controller": kind, "design": design}
@@ -954,7 +941,7 @@ def run_discrepancy(config: StudyConfig, sim: SimulateConfig,
         cfg = sim if freq == sim.reference.stroke_frequency else _with(
             sim, reference={"stroke_frequency": freq, "milling_start": speed.milling_start,
                             "end_time": speed.end_time})
-        for kind in ("h2", "hinf"):
+        for kind in KINDS:
             for case in d.cases:
                 ctrl = controllers.get((freq, kind, DESIGN_FOR_CASE[case]))
                 head = {"stroke_frequency_hz": freq, "case": case, "controller": kind}
@@ -1079,7 +1066,7 @@ def run_round_trip(config: StudyConfig, sim: SimulateConfig, fitted: HEMParamete
         return len(jobs) - 1
 
     plan = []  # (head, truth run, fit run, {q: (lower run, upper run)})
-    for kind in ("h2", "hinf"):
+    for kind in KINDS:
         for case in rt.cases:
             ctrl = controllers[(kind, DESIGN_FOR_CASE[case])]
             head = {"case": case, "controller": kind}
@@ -1137,10 +1124,6 @@ def robust_candidates(study: RobustStudy) -> list[dict[str, float]]:
     return out
 
 
-#: Runs ``study robust``'s designs: a list of (synth config, kind), the structure, the
-#: study and simulate configs -> each design's :func:`design_summary` (or ``{"error"}``),
-#: in order; the CLI hands the run engine (:mod:`hystctl.io.batch`) in as one.
-DesignRunner = Callable[[list, str, "StudyConfig", SimulateConfig], list[dict]]
 
 
 def design_summary(config: StudyConfig, sim: SimulateConfig, controller: Controller
@@ -1157,15 +1140,49 @@ def design_summary(config: StudyConfig, sim: SimulateConfig, controller: Control
             "worst_max_error_um": s["worst_max_error_um"], "draws": s["draws"]}
 
 
+@dataclass(frozen=True)
+class DesignRun:
+    """One design of ``study robust``, a :class:`~hystctl.runtime.Job`: synthesize from
+    ``synth`` (case ii's weighting, ``structure``), then :func:`design_summary`.
+
+    Attributes
+    ----------
+    synth : SynthConfig
+        The candidate's synthesis config [-].
+    kind : str
+        Controller kind [-].
+    structure : str
+        Controller structure [-].
+    study : StudyConfig
+        Its ``mismatch`` section holds the draws [-].
+    sim : SimulateConfig
+        The loop [-].
+    """
+
+    synth: Any
+    kind: str
+    structure: str
+    study: StudyConfig
+    sim: SimulateConfig
+
+    def execute(self) -> dict:
+        from hystctl.experiments.synth import run_synth
+
+        ctrl = run_synth(self.synth, self.kind, "ii",
+                         structure=self.structure).synthesis.controller
+        return design_summary(self.study, self.sim, ctrl)
+
+
 def run_robust(config: StudyConfig, sim: SimulateConfig, synth_config: Any,
-               vary_key: Callable[[Any, str, float], Any], runner: DesignRunner
+               vary_key: Callable[[Any, str, float], Any], runner: Runner | None = None
                ) -> StudyResult:
     """The weight search: per candidate and controller kind, the nominal case i and ii
     peaks and the fraction of mismatch draws within the tolerance.
 
     ``synth_config`` is the base synthesis config and ``vary_key(config, key, value)``
-    sets one dotted key of it; ``runner`` runs the designs (a failed synthesis comes
-    back as ``{"error": ...}`` and its row says so).  A candidate is ``admissible``
+    sets one dotted key of it; ``runner`` runs the designs (:class:`DesignRun` jobs;
+    default here, one after another; a failed synthesis comes back as ``{"error": ...}``
+    and its row says so).  A candidate is ``admissible``
     when its nominal case i peak is at most 1 um (the paper's "about 1 um") and case ii
     is within the tolerance, for both kinds.  The summary names the admissible
     candidate with the largest smaller-of-the-two fractions (``best``).
@@ -1180,12 +1197,13 @@ def run_robust(config: StudyConfig, sim: SimulateConfig, synth_config: Any,
         synth = synth_config
         for key, value in values.items():
             synth = vary_key(synth, key, value)
-        for kind in ("h2", "hinf"):
-            designs.append((synth, kind))
+        for kind in KINDS:
+            designs.append(DesignRun(synth, kind, r.structure, mm, sim))
             heads.append({"candidate": i, "controller": kind, **values})
     rows: list[dict] = []
     by_candidate: dict[int, dict[str, dict]] = {}
-    for head, summary in zip(heads, runner(designs, r.structure, mm, sim), strict=True):
+    for head, summary in zip(heads, (runner or in_process())(designs),
+                             strict=True):
         if "error" in summary:
             rows.append({**head, "error": str(summary["error"])[:200]})
             continue

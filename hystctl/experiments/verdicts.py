@@ -1,7 +1,7 @@
 """What a run's stored numbers say: reproduced or not, converged or not, and why.
 
 Plain functions of what the result files hold (the metrics, the ensemble, the settled
-metric and the halved-step check as :mod:`hystctl.io.results.simulate` reads them), so
+metric and the halved-step check as :mod:`hystctl.results.simulate` reads them), so
 the report's first table and its details say the same thing about each run.
 """
 
@@ -10,9 +10,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from hystctl.names import KINDS  # noqa: F401  (re-exported: the report's KINDS)
 from hystctl.simulation.ensemble import FAIL, PASS
-
-KINDS = ("h2", "hinf")
 
 #: A run's stored verdicts that are no pass / fail (:attr:`ClosedLoopResult.verdict`).
 UNDETERMINED, UNSTABLE = "undetermined", "unstable"

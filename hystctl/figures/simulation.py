@@ -19,6 +19,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from hystctl.figures import save_png  # noqa: E402
+from hystctl.names import KINDS  # noqa: E402
 from hystctl.simulation.closed_loop import ClosedLoopResult, TrackingTrace  # noqa: E402
 from hystctl.simulation.reference import ReferenceTrajectory  # noqa: E402
 
@@ -315,7 +316,7 @@ def robust_figure(rows: list[dict], path: str | Path, title: str) -> Path:
     case ii peak, per controller kind."""
     path = Path(path)
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    for i, kind in enumerate(("h2", "hinf")):
+    for i, kind in enumerate(KINDS):
         sel = [r for r in rows if r.get("controller") == kind and "error" not in r]
         ax.plot([r["nominal_case_ii_um"] for r in sel],
                 [r["fraction_meeting_tolerance"] for r in sel], "o", ms=4, alpha=0.7,

@@ -7,6 +7,7 @@ import math
 from typing import Any
 
 from hystctl.experiments.verdicts import convergence_cause, is_converged
+from hystctl.names import KINDS
 
 
 def _choices(notes: dict[str, Any], bench: dict[str, Any] | None) -> list[str]:
@@ -16,7 +17,7 @@ def _choices(notes: dict[str, Any], bench: dict[str, Any] | None) -> list[str]:
         rt = bench.get("case_ii_realtime_factor")
         us = bench.get("case_ii_us_per_sample")
         states = bench.get("controller_states")
-        real = bench.get("controller_kind") in ("h2", "hinf") and states
+        real = bench.get("controller_kind") in KINDS and states
         if rt is not None and us is not None and real:
             out.append(f"* **speed** (make bench): case ii loop {us:.2f} us per sample, "
                        f"{rt:.0f}x faster than real time at the control rate, with the "
