@@ -82,6 +82,7 @@ def test_a_gain_may_rest_on_one_file_only_where_the_cause_is_confined() -> None:
     confined = judge(_scores(c), _scores(r), (), 0.02, "b", confined=("f6.csv",))
     assert confined.rests_on != "f6.csv" and not confined.one_file and confined.cleared
     assert confined.confined == ("f6.csv",)
+    assert "may rest on f6.csv" in confined.line()
     # nor with contrary evidence: a gain on one file is believed only where nothing
     # speaks against it
     against = judge(_scores(c), _scores(r), ("fingerprint",), 0.02, "b", confined=("f6.csv",))

@@ -137,7 +137,9 @@ class Judgement:
                    else "") + (f"; supporting evidence: {', '.join(self.support)}"
                                if self.support else "")
         if self.cleared:
-            verdict = "clears the rule"
+            verdict = "clears the rule" + (
+                f" (its gain may rest on {', '.join(self.confined)}: its physics confines "
+                "it there)" if self.confined else "")
         elif self.gain < self.min_gain:
             verdict = f"does not clear the rule: gain under {self.min_gain:.0%}"
         elif not self.bound > 0.0:
