@@ -166,15 +166,25 @@ repetitive-50hz:
 
 # The paper's 1 Hz stroke with the repetitive part on the mismatch-robust feedforward
 # design (configs/synth-repetitive-1hz.yaml): case ii for both kinds and the 200-draw
-# mismatch study.  Results in $(R)/repetitive-1hz.
+# mismatch study, each with and without the repetitive part (the same design from
+# configs/synth-robust.yaml, in $(RC1)/off; files *-off, sim1off-*), on the same loop
+# (configs/simulate-repetitive-1hz.yaml).  Results in $(R)/repetitive-1hz.
 RC1 = $(R)/repetitive-1hz
 repetitive-1hz:
-	@mkdir -p $(RC1)
+	@mkdir -p $(RC1)/off
 	for k in h2 hinf; do \
 	  $(HYST) synth --$$k configs/synth-repetitive-1hz.yaml --case case-ii \
 	    --out $(RC1)/synth-$$k-ii.h5 --json > $(RC1)/synth-$$k-ii.json || exit 1; \
+	  $(HYST) synth --$$k configs/synth-robust.yaml --case case-ii \
+	    --out $(RC1)/off/synth-$$k-ii.h5 --json > $(RC1)/off/synth-$$k-ii.json || exit 1; \
+	  for d in "$(RC1) sim1" "$(RC1)/off sim1off"; do set -- $$d; \
+	    $(SIM) case-ii configs/simulate-repetitive-1hz.yaml --controller $$k --controllers $$1 \
+	      --out $(RC1)/$$2-case-ii-$$k.h5 --json > $(RC1)/$$2-case-ii-$$k.json || [ $$? -eq 3 ] || exit 1; \
+	  done; \
 	  $(STUDY) mismatch configs/study-repetitive-1hz.yaml --controller $$k --controllers $(RC1) \
 	    --workers 2 --out $(RC1)/study-mismatch-ii-$$k.h5 --json > $(RC1)/study-mismatch-ii-$$k.json || exit 1; \
+	  $(STUDY) mismatch configs/study-repetitive-1hz.yaml --controller $$k --controllers $(RC1)/off \
+	    --workers 2 --out $(RC1)/study-mismatch-ii-$$k-off.h5 --json > $(RC1)/study-mismatch-ii-$$k-off.json || exit 1; \
 	done
 
 # The mismatch-robust design: the seeded weight search (100 candidates x 200 draws, both

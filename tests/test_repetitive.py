@@ -254,3 +254,38 @@ def test_the_check_refuses_a_gain_too_high_for_the_preview_inverse(loop_1hz) -> 
     settings = dataclasses.replace(cfg.repetitive, **{**PREVIEW, "learning_gain": 1.9})
     with pytest.raises(SynthesisError, match=r"max \|Q \(1 - L T\)\| = 1\.\d+ at \d+ Hz"):
         design(settings, plant, ctrl.system, ctrl.reference)
+
+
+def test_the_report_has_a_row_per_structure_with_and_without_the_repetitive_part() -> None:
+    # The records are made up (the report only formats them): each structure's row says
+    # whether it has the repetitive part, its judged and settled peaks, the periods to
+    # settle (only with the part: a loop without it does not learn) and the mismatch
+    # fraction; the 1 Hz rows also give the 95th percentile and the seed.
+    from hystctl.experiments.report import repetitive_section
+
+    conv = {"measured": True, "relative_change": 0.01, "threshold": 0.05}
+
+    def sim(peak: float, settle: int | None) -> dict:
+        return {"metrics": {"max_error_um": peak}, "settled": {"max_error_um": peak * 0.9},
+                "convergence": conv,
+                "learning": None if settle is None else {"periods_to_settle": settle}}
+
+    def study(frac: float, p95: float) -> dict:
+        return {"fraction_meeting_tolerance": frac, "p95_max_error_um": p95, "seed": 20240}
+
+    rep = {"sims": {("case-ii", "h2"): sim(0.27, 2)},
+           "mismatch": {("50 Hz", "ii", "h2"): study(1.0, 1.03),
+                        ("1 Hz", "ii", "h2"): study(1.0, 0.61)},
+           "mismatch_off": {("1 Hz", "ii", "h2"): study(0.99, 0.95)},
+           "sims_1hz": {("case-ii", "h2"): sim(0.21, 1)},
+           "sims_1hz_off": {("case-ii", "h2"): sim(0.33, None)}}
+    two_dof = {("case-ii", "h2"): sim(1.9, None)}
+    lines = repetitive_section(rep, two_dof, {"mismatch": {"summary": study(0.18, 5.0)}}, {})
+    rows = [line for line in lines if line.startswith("| 2dof") or line.startswith("| feed")]
+    assert rows == [
+        "| 2dof, 50 Hz | no | case-ii | h2 | 1.90 | 1.71 | - | yes | 18 % |",
+        "| 2dof, 50 Hz | yes | case-ii | h2 | 0.27 | 0.24 | 2 | yes | 100 % |",
+        "| feedforward (robust), 1 Hz | no | case-ii | h2 | 0.33 | 0.30 | - | yes | "
+        "99 % (95th percentile 0.95 um, seed 20240) |",
+        "| feedforward (robust), 1 Hz | yes | case-ii | h2 | 0.21 | 0.19 | 1 | yes | "
+        "100 % (95th percentile 0.61 um, seed 20240) |"]

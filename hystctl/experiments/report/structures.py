@@ -115,11 +115,12 @@ def repetitive_section(rep: dict[str, Any] | None,
                 out.append(_rep_row("2dof", "yes", case, kind, sim,
                                     mm.get(("50 Hz", case[5:], kind), {})))
     for kind in KINDS:
-        s = mm.get(("1 Hz", "ii", kind))
-        if s:
-            out.append(f"| feedforward (robust), 1 Hz | yes | case-ii | {kind} | - | - | - | - | "
-                       f"{_pct(s['fraction_meeting_tolerance'])} (95th percentile "
-                       f"{_f(s['p95_max_error_um'])} um) |")
+        for with_rc, sims, studies in (("no", "sims_1hz_off", "mismatch_off"),
+                                       ("yes", "sims_1hz", "mismatch")):
+            sim = rep.get(sims, {}).get(("case-ii", kind))
+            s = rep.get(studies, {}).get(("1 Hz", "ii", kind))
+            if s or (sim and sim.get("metrics")):
+                out.append(_rep_row_1hz(with_rc, kind, sim, s))
     ff = ff_studies.get("mismatch", {}).get("summary")
     if ff:
         out.append(f"| feedforward, 50 Hz | no | case-ii | h2 | - | - | - | - | "
@@ -128,16 +129,29 @@ def repetitive_section(rep: dict[str, Any] | None,
 
 
 def _rep_row(structure: str, with_rc: str, case: str, kind: str, sim: dict[str, Any],
-             study: dict[str, Any]) -> str:
+             study: dict[str, Any], rate: str = "50 Hz", frac: str | None = None) -> str:
     m, st, conv = sim["metrics"], sim.get("settled") or {}, sim.get("convergence") or {}
     learning = sim.get("learning") or {}
     settle = learning.get("periods_to_settle")
     settle_text = "-" if not learning else ("never" if settle in (None, -1) else str(settle))
-    frac = (_pct(study["fraction_meeting_tolerance"]) if study.get("fraction_meeting_tolerance")
-            is not None else "-")
-    return (f"| {structure}, 50 Hz | {with_rc} | {case} | {kind} | {_f(m.get('max_error_um'))} | "
-            f"{_f(st.get('max_error_um'))} | {settle_text} | "
+    if frac is None:
+        frac = (_pct(study["fraction_meeting_tolerance"])
+                if study.get("fraction_meeting_tolerance") is not None else "-")
+    return (f"| {structure}, {rate} | {with_rc} | {case} | {kind} | "
+            f"{_f(m.get('max_error_um'))} | {_f(st.get('max_error_um'))} | {settle_text} | "
             f"{'yes' if is_converged(conv) else 'no'} | {frac} |")
+
+
+def _rep_row_1hz(with_rc: str, kind: str, sim: dict[str, Any] | None,
+                 study: dict[str, Any] | None) -> str:
+    """The row of the 1 Hz robust feedforward design with or without the repetitive part:
+    its case ii run (``sim``) where it ran, and its mismatch study with the 95th
+    percentile."""
+    frac = ("-" if not study else f"{_pct(study['fraction_meeting_tolerance'])} (95th "
+            f"percentile {_f(study['p95_max_error_um'])} um, seed {study.get('seed', '-')})")
+    if sim and sim.get("metrics"):
+        return _rep_row("feedforward (robust)", with_rc, "case-ii", kind, sim, {}, "1 Hz", frac)
+    return f"| feedforward (robust), 1 Hz | {with_rc} | case-ii | {kind} | - | - | - | - | {frac} |"
 
 
 def _mismatch_50hz(s: dict[str, Any], structure: str) -> str:

@@ -216,19 +216,25 @@ def _sweep(path: Path) -> dict[str, Any] | None:
 
 
 def _repetitive(results: Path, scanned: dict[str, dict[str, Any]]) -> dict[str, Any] | None:
-    """The repetitive runs and mismatch studies (make repetitive-50hz, repetitive-1hz)."""
+    """The repetitive runs and mismatch studies (make repetitive-50hz, repetitive-1hz);
+    ``-off`` studies and ``sim1off`` runs are the same structure without the repetitive
+    part (make repetitive-1hz runs them beside)."""
     fast, slow = results / "repetitive", results / "repetitive-1hz"
     if not fast.is_dir() and not slow.is_dir():
         return None
     mismatch: dict[tuple[str, str, str], dict[str, Any]] = {}
+    off: dict[tuple[str, str, str], dict[str, Any]] = {}
     for folder, rate in ((fast, "50 Hz"), (slow, "1 Hz")):
         for case in ("ii", "iii"):
             for kind in KINDS:
-                path = folder / f"study-mismatch-{case}-{kind}.h5"
-                if path.exists():
-                    mismatch[(rate, case, kind)] = _guarded(path, study_result.read)["summary"]
+                for found, tag in ((mismatch, ""), (off, "-off")):
+                    path = folder / f"study-mismatch-{case}-{kind}{tag}.h5"
+                    if path.exists():
+                        found[(rate, case, kind)] = _guarded(path, study_result.read)["summary"]
     return {"sims": _simulations(fast, "sim50", scanned) if fast.is_dir() else {},
-            "mismatch": mismatch}
+            "mismatch": mismatch, "mismatch_off": off,
+            "sims_1hz": _simulations(slow, "sim1", scanned) if slow.is_dir() else {},
+            "sims_1hz_off": _simulations(slow, "sim1off", scanned) if slow.is_dir() else {}}
 
 
 def collect(results: Path) -> ResultsFolder:
