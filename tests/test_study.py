@@ -142,6 +142,23 @@ def test_study_cli_writes_table_and_figure(tmp_path: Path,
     assert (tmp_path / "study-mismatch.png").stat().st_size > 0
 
 
+def test_a_case_iii_mismatch_study_runs_the_case_iii_design(tmp_path: Path,
+                                                             capsys: pytest.CaptureFixture[str]
+                                                             ) -> None:
+    # simulate case-iii reads synth-<kind>-iii.h5; so does the mismatch study of case iii
+    # (it read the case ii design before).  The ii file here is not a controller file, so
+    # a study that read it would fail (exit 2).
+    sim = write_config(tmp_path)
+    write_pi(tmp_path / "synth-h2-iii.h5")
+    (tmp_path / "synth-h2-ii.h5").write_text("not a controller file")
+    cfg = tmp_path / "study.yaml"
+    cfg.write_text(yaml.safe_dump({"simulate_config": str(sim),
+                                   "mismatch": {"draws": 1, "end_time": 0.6,
+                                                "case": "case-iii"}}))
+    assert main(["study", "mismatch", str(cfg), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["case"] == "case-iii"
+
+
 def test_unknown_study_is_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["study", "speed-of-light"]) == 2
     err = capsys.readouterr().err

@@ -124,8 +124,9 @@ def _run(name: str, cfg: st.StudyConfig, sim: SimulateConfig, kind: str,
         result = st.run_speed(cfg, sim, {k: v[0] for k, v in ctrls.items()}, weights, runner)
         used = {f"{n}-{k}-{d}": v for (n, k, d), v in ctrls.items()}
     elif name == "mismatch":
-        used["ii"] = obtain_controller(sim, kind, "ii", None)
-        result = st.run_mismatch(cfg, sim, used["ii"][0], runner=runner)
+        design = DESIGN_FOR_CASE[cfg.mismatch.case]  # case iii runs the case iii design
+        used[design] = obtain_controller(sim, kind, design, None)
+        result = st.run_mismatch(cfg, sim, used[design][0], runner=runner)
     elif name == "robust":
         from hystctl.experiments.synth import SynthConfig, vary
         from hystctl.io.batch import Store, design_runner

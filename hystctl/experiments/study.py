@@ -112,7 +112,8 @@ class MismatchStudy:
         Shorter horizon to keep the Monte Carlo cheap: two milling periods at
         1 Hz, metrics over the second [s].
     case : str
-        Disturbance case simulated [-].
+        Disturbance case simulated, with that case's design (``synth-<kind>-iii.h5``
+        for ``case-iii``, else ``-ii``) [-].
     """
 
     draws: int = 50
