@@ -29,9 +29,13 @@ loop:                 # LoopSettings
   scale_factor: null        # case iii kappa; null = chord slope of the biased loop
   tolerance: 2.0e-6         # [m]
   divergence_limit: 1.0e-3  # [m] |r - y| beyond this: unstable, stop
-quadrature:           # of (14): 64 x 64 relays (one relay jump ~ 1 % of the stroke in M)
-  coercive_points: 64
-  interaction_points: 64
+quadrature:           # of (14): 256 x 256 relays, as configs/simulate-repetitive-50hz.yaml.  At
+  coercive_points: 256     # 64 x 64 one relay jump is ~1 % of the stroke in M (~1 um of y): a
+  interaction_points: 256  # mismatched rod's relays switch where the nominal inverse's do not,
+                           # a staircase no loop can follow, and it decides the 1 Hz mismatch
+                           # peak.  Draw 137 of seed 20240 (H2, judged peak) at 64 / 128 / 192 /
+                           # 256 / 384 / 512 points: 2.18 / 0.67 / 0.48 / 0.35 / 0.28 / 0.25 um
+                           # (without the repetitive part 2.15 um at 64, 0.54 um at 256)
   points_per_panel: 8
   truncation: 4.0
 controllers:

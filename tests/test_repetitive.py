@@ -256,6 +256,37 @@ def test_the_check_refuses_a_gain_too_high_for_the_preview_inverse(loop_1hz) -> 
         design(settings, plant, ctrl.system, ctrl.reference)
 
 
+def test_the_1hz_mismatch_peak_is_the_quadratures_relay_staircase(loop_1hz) -> None:
+    # Why configs/simulate-repetitive-1hz.yaml integrates (14) on 256 x 256 relays: at
+    # 64 x 64 one relay jump is ~1 % of the stroke in M, and a mismatched rod's relays
+    # switch where the nominal inverse's do not, a staircase of ~1 um steps that neither
+    # the feedback nor the learning can follow.  Draw 137 of the shipped study's seed
+    # (20240), the worst of its 200 at 64 x 64, with the shipped 1 Hz H2 design judged
+    # after 2 learning periods on a 5 s horizon (the shipped study: 8 learning, 13 s):
+    # measured 2.19 um at 64 x 64 and 0.39 um at 256 x 256 (2026-12-24; the 13 s run
+    # gives 2.18 / 0.35 um, and 0.25 um at 512 x 512).  The bounds, 1.8 and 0.6 um, sit
+    # between the two with room for the relay jitter of the periods (~0.1 um).
+    from hystctl.experiments.simulate import SimulateConfig, run_simulation
+    from hystctl.experiments.study import StudyConfig, perturbed_parameters
+
+    cfg, plant, ctrl = loop_1hz
+    rc, _ = design(cfg.repetitive, plant, ctrl.system, ctrl.reference)
+    ctrl = dataclasses.replace(ctrl, repetitive=dataclasses.replace(rc, judge_after_periods=2))
+    sim = load_config(SimulateConfig, REPO / "configs" / "simulate-repetitive-1hz.yaml")
+    study = load_config(StudyConfig, REPO / "configs" / "study-repetitive-1hz.yaml")
+    rod = dataclasses.replace(sim.material,
+                              **perturbed_parameters(sim.material, study.mismatch)[137])
+    peaks = {}
+    for points in (64, 256):
+        run = dataclasses.replace(
+            sim, reference=dataclasses.replace(sim.reference, end_time=5.0),
+            quadrature=dataclasses.replace(sim.quadrature, coercive_points=points,
+                                           interaction_points=points))
+        peaks[points] = run_simulation(run, "case-ii", ctrl, material=rod).metrics.max_error_um
+    assert sim.quadrature.coercive_points == sim.quadrature.interaction_points == 256
+    assert peaks[64] > 1.8 and peaks[256] < 0.6
+
+
 def test_the_report_has_a_row_per_structure_with_and_without_the_repetitive_part() -> None:
     # The records are made up (the report only formats them): each structure's row says
     # whether it has the repetitive part, its judged and settled peaks, the periods to
@@ -289,3 +320,27 @@ def test_the_report_has_a_row_per_structure_with_and_without_the_repetitive_part
         "99 % (95th percentile 0.95 um, seed 20240) |",
         "| feedforward (robust), 1 Hz | yes | case-ii | h2 | 0.21 | 0.19 | 1 | yes | "
         "100 % (95th percentile 0.61 um, seed 20240) |"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["h2", "hinf"])
+def test_the_judged_peak_converges_as_the_control_rate_rises(design_h2, kind: str) -> None:
+    # Sampled-data honesty (issue 26): the continuous feedback does not know the ZOH, so
+    # the 20 kHz loop need not be its limit; the repetitive part is re-designed at each
+    # rate (repetitive_design.at_rate, N = rate / 50 Hz).  The shipped 50 Hz case ii loop
+    # (configs/simulate-repetitive-50hz.yaml, no checks), H2: judged peaks measured
+    # 0.2669 / 0.2671 / 0.2669 um at 20 / 40 / 80 kHz, H-infinity 0.3082 / 0.3087 /
+    # 0.3072 um (2026-12-24): within 0.5 %.  The bound: every rate within 2 % of the
+    # 80 kHz peak (the issue's 5 % convergence threshold, with room for relay jitter).
+    from hystctl.experiments.simulate import SimulateConfig, run_simulation
+
+    cfg, result = design_h2
+    if kind != "h2":
+        result = run_synth(cfg, kind, "ii")
+    ctrl = result.synthesis.controller
+    sim = load_config(SimulateConfig, REPO / "configs" / "simulate-repetitive-50hz.yaml")
+    peaks = []
+    for rate in (20000.0, 40000.0, 80000.0):
+        run = dataclasses.replace(sim, loop=dataclasses.replace(sim.loop, control_rate=rate))
+        peaks.append(run_simulation(run, "case-ii", ctrl).metrics.max_error_um)
+    assert np.all(np.abs(np.array(peaks) / peaks[-1] - 1.0) < 0.02)
