@@ -12,7 +12,8 @@ repetitive:
                           # at 50 Hz, where this 1-DOF loop's phase turns)
   q_gain: 0.99
   learning_gain: 0.8      # each period keeps 0.3-0.5 of what repeats at 1-10 Hz (0.5: 0.6-0.74;
-                          # after 5 periods the 95th percentile of 200 draws was 1.86 um)
+                          # after 5 periods the 95th percentile of 200 draws was 1.86 um at
+                          # 64 x 64 relays; the 256 x 256 loop: CHANGELOG.md, 2026-12-24)
   learning_filter: phase  # L = g e^(-j arg T): L T = g |T| >= 0
   learning_taps: 150
   notch_frequency: 60.0   # [Hz] the sensor tone is not learned
