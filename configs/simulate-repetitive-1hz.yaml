@@ -11,7 +11,7 @@ reference:            # Figure 1b (hystctl.simulation.reference.ReferenceTraject
   stroke: 1.0e-4          # [m] peak-to-peak; the paper's reference magnitude.  CHOICE THAT
                           # DECIDES PASS/FAIL: the paper's "magnitude 1e-4" with the 5e-6 m
                           # tone as "5% noise to data" means max |r| = 1e-4 m, i.e. this
-                          # peak-to-peak reading.  Read as an amplitude (the issue's words:
+                          # peak-to-peak reading.  Read as an amplitude (another reading:
                           # stroke 2e-4, hold 1e-4) cases i/ii fail 2 um (2.7-2.9 um) and
                           # case iii reaches 6.5/7.8 um: `hystctl study stroke` runs both.
   stroke_frequency: 1.0   # [Hz] normalized milling frequency (Section 4)
@@ -43,7 +43,7 @@ controllers:
   synth_config: configs/synth-repetitive-1hz.yaml
 checks:               # RunChecks: stored with every result and shown in the report
   halved_step: true           # re-run at 2 x control_rate; store the change of the peak
-  convergence_threshold: 0.05 # the issue's 5 %: above it the run is marked NOT converged
+  convergence_threshold: 0.05 # 5 % (a choice): above it the run is marked NOT converged
   convergence_probes: 3       # and 3 round-off probes per rate must agree within it too
   no_tone: true               # re-run with noise.amplitude 0; store its peak (diagnostics)
   settled: true               # also run to the periodic steady state: settled peak / RMS

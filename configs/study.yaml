@@ -31,7 +31,7 @@ stroke:                     # the reference "magnitude" 1e-4 m, read two ways (S
   # The paper: "the magnitude of the reference trajectory is 1x10^-4, [so the 5e-6 m tone]
   # represents a 5% noise to data ratio".  The default reading (configs/simulate.yaml) is
   # a 1e-4 m peak-to-peak stroke, r in [0, 1e-4] m: max |r| = 1e-4 m and the tone is 5 % of
-  # it, as the paper says.  The issue's "amplitude 1e-4 m" taken literally doubles the
+  # it, as the paper says.  The reading "amplitude 1e-4 m" taken literally doubles the
   # stroke (r in [0, 2e-4] m, max |r| 2e-4 m, tone 2.5 %) and decides pass / fail: see the
   # study table in the report.
   readings:

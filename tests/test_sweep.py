@@ -84,6 +84,27 @@ def test_static_form_of_a_foreign_family_is_no_false_positive() -> None:
     assert sw.is_confusion("sensor_offset", "sensor_delay", "ja")
 
 
+def test_a_further_cause_beside_the_hidden_one_is_reported_not_scored() -> None:
+    # a rate set naming rate_dependence with sensor_delay in also is right (the rate is
+    # named) and no confusion, but the delay is said (GeneratorSweep.extra); the static
+    # form of a foreign family and the parts of a compound are not "further"
+    assert sw.extra_causes("rate_dependence", "rate_dependence", "hem",
+                           ["sensor_delay"]) == ("sensor_delay",)
+    assert sw.extra_causes("sensor_delay", "density_shape", "ja", ["sensor_delay"]) == ()
+    assert sw.extra_causes("sensor_delay", "density_shape", "hem",
+                           ["sensor_delay"]) == ("density_shape",)
+    assert sw.extra_causes("rate_dependence+sensor_delay", "rate_dependence", "hem",
+                           ["sensor_delay"]) == ()
+    assert sw.extra_causes("lognormal_coercivity", "density_shape") == ()
+    rows = [{**_row("hem", "rate_dependence", "rate_dependence"), "also": ["sensor_delay"]},
+            _row("hem", "rate_dependence", "rate_dependence", seed=1)]
+    g = sw.score("hem", rows, 2, 0)
+    assert g.hits["rate_dependence"] == 2 and g.confusions == ()
+    assert [x["extra"] for x in g.extra] == [["sensor_delay"]]
+    assert "naming a further cause beside the hidden one: 1" in sw.markdown(
+        {"generators": {"hem": g.summary()}})
+
+
 def test_matrix_bookkeeping_and_generators_kept_apart() -> None:
     rows = [_row("hem", "sensor_delay", "sensor_delay"), _row("hem", "sensor_delay", NONE),
             _row("ja", "sensor_delay", "rate_dependence"),

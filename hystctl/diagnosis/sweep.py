@@ -246,6 +246,17 @@ def is_correct(effect: str, cause: str, generator: str = "hem",
     return not set(also) - {DENSITY_SHAPE} if effect == NONE else effect in also
 
 
+def extra_causes(effect: str, cause: str, generator: str = "hem",
+                 also: Sequence[str] = ()) -> tuple[str, ...]:
+    """The causes a row names beside the hidden ones (``cause`` and ``also``): not a
+    confusion, but said; the static form of a :data:`FOREIGN_STATIC` generator is not
+    counted [-]."""
+    hidden = {a for p in catalogue.parts(effect) for a in ACCEPTED.get(p, (p,))}
+    named = [p for c in (cause, *also) for p in catalogue.parts(c)]
+    skip = hidden | ({DENSITY_SHAPE} if generator in FOREIGN_STATIC else set())
+    return tuple(dict.fromkeys(p for p in named if p not in skip))
+
+
 def is_confusion(effect: str, cause: str, generator: str = "hem") -> bool:
     """A hidden effect named as another catalogued cause (a miss, ``none``, is not one;
     nor is the static form of a :data:`FOREIGN_STATIC` generator)."""
@@ -370,6 +381,9 @@ class GeneratorSweep:
     static_form_nulls : int
         Null sets naming ``density_shape`` and nothing else (a false positive on
         ``hem``, the generator's true static form on :data:`FOREIGN_STATIC` ones) [-].
+    extra : tuple of dict
+        Effect sets naming a further cause beside the hidden one(s)
+        (:func:`extra_causes`; not part of the criteria, reported) [-].
     criteria : tuple of Criterion
     seconds : float
         Summed diagnosis time of the generator's rows [s].
@@ -388,6 +402,7 @@ class GeneratorSweep:
     criteria: tuple[Criterion, ...]
     seconds: float
     static_form_nulls: int = 0
+    extra: tuple[dict, ...] = ()
 
     def summary(self) -> dict:
         """JSON-ready fields (criteria as name -> {passed, full_size, detail})."""
@@ -397,6 +412,7 @@ class GeneratorSweep:
                 "null_runs": self.null_runs, "false_positives": self.false_positives,
                 "false_positive_rate": self.false_positive_rate,
                 "static_form_nulls": self.static_form_nulls,
+                "extra": list(self.extra),
                 "criteria": {c.name: {"passed": c.passed, "full_size": c.full_size,
                                       "detail": c.detail} for c in self.criteria},
                 "seconds": self.seconds}
@@ -468,8 +484,12 @@ def score(generator: str, rows: Sequence[dict], seeds: int, null_seeds: int,
                       and not set(r.get("also", ())) - {DENSITY_SHAPE})
     crit = criteria(effects, hits, runs, confusions, fp, nulls, seeds if all_effects else 0,
                     null_seeds, static_form if generator in FOREIGN_STATIC else 0)
+    extra = tuple({"effect": r["effect"], "seed": r["seed"], "extra": list(x)}
+                  for r in mine if r["effect"] != NONE
+                  and (x := extra_causes(r["effect"], r["cause"], generator, r.get("also", ()))))
     return GeneratorSweep(generator, effects, columns, matrix, hits, runs, confusions, nulls,
-                          fp, rate, crit, float(sum(r["seconds"] for r in mine)), static_form)
+                          fp, rate, crit, float(sum(r["seconds"] for r in mine)), static_form,
+                          extra)
 
 
 def criteria(effects, hits, runs, confusions, fp, nulls, seeds, null_seeds,
@@ -564,6 +584,12 @@ def markdown(summary: dict) -> str:
                 f"; of them naming only `density_shape`: {static}")
         lines += ["", f"Null false positives: {r['false_positives']}/{r['null_runs']} "
                   f"({rate_text}){form}; summed diagnosis time {r['seconds']:.0f} s.", ""]
+        extra = r.get("extra", [])
+        if extra:
+            listed = ", ".join(f"{x['effect']} {x['seed']}: {'+'.join(x['extra'])}"
+                               for x in extra)
+            lines += [f"Effect sets naming a further cause beside the hidden one: "
+                      f"{len(extra)} ({listed}); not a confusion, not in the criteria.", ""]
         for name in sorted(r["criteria"], key=_criterion_order):
             c = r["criteria"][name]
             verdict = "pass" if c["passed"] else "FAIL"
