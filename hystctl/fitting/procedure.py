@@ -232,6 +232,24 @@ class _Procedure:
         self.build = hem_observable_parametrization(base, quad)
         has_strain = any(e.strain is not None for e in experiments)
         self.use_strain = fs.use_strain and has_strain
+        self._hold_fixed(base, quad, fs)
+        self.names = [n for n in HEM_OBSERVABLE_NAMES if n not in self.fixed]
+        self.amp_fixed = {k: v for k, v in self.fixed.items() if k in HEM_AMPLITUDE_NAMES}
+        self.shape_fixed = {k: v for k, v in self.fixed.items() if k in HEM_SHAPE_NAMES}
+        self.vp = HEMVariableProjection(base, quad, experiments, use_strain=self.use_strain,
+                                        strain_weight=fs.strain_weight, fixed=self.amp_fixed)
+        self.grid = hem_shape_grid(
+            experiments, base, points=(fs.profile_points, fs.search_points,
+                                       fs.search_points + 2))
+        self.shape_free = [n for n in HEM_SHAPE_NAMES if n not in self.fixed]
+        self.profiled = [n for n in fs.profile if n in self.shape_free]
+        self.bounds: dict[str, tuple[float, float]] = {}
+        self.nfev = 0
+
+    def _hold_fixed(self, base: HEMParameters, quad: QuadratureSettings,
+                    fs: FitSettings) -> None:
+        """The values the fit holds (zeta without strain data, ``fit.hold_if_weak``) in
+        :attr:`fixed` and :attr:`held`, each with its note in :attr:`notes`."""
         self.notes = [
             "fitted in the observables chi = C sum(w)/eta (reversible susceptibility) and "
             "M_irr = C M_R sum(w) (irreversible saturation) with the density shape; C, M_R "
@@ -250,18 +268,6 @@ class _Procedure:
         for n, v in self.held.items():
             self.notes.append(f"{n} held at the configured reference {v:.4g} (fit.hold_if_weak)")
         self.fixed.update(self.held)
-        self.names = [n for n in HEM_OBSERVABLE_NAMES if n not in self.fixed]
-        self.amp_fixed = {k: v for k, v in self.fixed.items() if k in HEM_AMPLITUDE_NAMES}
-        self.shape_fixed = {k: v for k, v in self.fixed.items() if k in HEM_SHAPE_NAMES}
-        self.vp = HEMVariableProjection(base, quad, experiments, use_strain=self.use_strain,
-                                        strain_weight=fs.strain_weight, fixed=self.amp_fixed)
-        self.grid = hem_shape_grid(
-            experiments, base, points=(fs.profile_points, fs.search_points,
-                                       fs.search_points + 2))
-        self.shape_free = [n for n in HEM_SHAPE_NAMES if n not in self.fixed]
-        self.profiled = [n for n in fs.profile if n in self.shape_free]
-        self.bounds: dict[str, tuple[float, float]] = {}
-        self.nfev = 0
 
     # -- step 1: global search and the first fit -------------------------------------------
     def global_search(self) -> tuple[ProjectedFit, dict[str, list]]:

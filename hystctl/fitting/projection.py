@@ -153,11 +153,25 @@ class HEMVariableProjection:
     def project(self, shape: Mapping[str, float], iterations: int = 4) -> ProjectedFit:
         """Exact amplitudes (chi, M_irr, zeta) for ``shape`` and the resulting cost."""
         cols = self.basis(shape)
+        amp, free = self._linear_amplitudes(cols)
+        if self.use_strain:
+            if "zeta" not in self.fixed:
+                amp["zeta"] = self._strain_coupling(cols, amp)
+                free.append("zeta")
+            amp, cost = self._gauss_newton(cols, amp, free, iterations)
+        else:
+            r, _ = self._residual(cols, amp)
+            cost = 0.5 * float(r @ r)
+        return self._projected(shape, amp, cost)
+
+    def _linear_amplitudes(self, cols: list[np.ndarray]) -> tuple[dict[str, float], list[str]]:
+        """Stage 1 of :meth:`project`: (chi, M_irr) by linear least squares on the M
+        residuals, the fixed ones held; returns the amplitudes (zeta at its start or fixed
+        value) and the free amplitude names so far."""
         amp = {"chi": 0.0, "M_irr": 0.0,
                "zeta": self.fixed.get("zeta", self.base.magnetoelastic_coupling)}
         amp.update(self.fixed)
         lin = [n for n in ("chi", "M_irr") if n not in self.fixed]
-        # (chi, M_irr) by linear least squares on the M residuals.
         a = np.vstack(cols)
         rhs = np.concatenate(self.m_data) - sum(
             (amp[n] * a[:, j] for j, n in enumerate(("chi", "M_irr")) if n in self.fixed),
@@ -166,42 +180,57 @@ class HEMVariableProjection:
             idx = [0 if n == "chi" else 1 for n in lin]
             coef, *_ = np.linalg.lstsq(a[:, idx], rhs, rcond=None)
             amp.update({n: float(c) for n, c in zip(lin, coef, strict=True)})
-        free = list(lin)
-        if self.use_strain:
-            if "zeta" not in self.fixed:
-                m2 = np.concatenate([(amp["chi"] * c[:, 0] + amp["M_irr"] * c[:, 1]) ** 2
-                                     for c, e in zip(cols, self.experiments, strict=True)
-                                     if e.strain is not None])
-                lam = np.concatenate([e.strain for e in self.experiments if e.strain is not None])
-                amp["zeta"] = float(m2 @ lam / (m2 @ m2)) if m2 @ m2 > 0 else 0.0
-                free.append("zeta")
-            # Joint optimum: Gauss-Newton with step halving (nearly linear problem).
-            r, ms = self._residual(cols, amp)
-            cost = 0.5 * float(r @ r)
-            for _ in range(iterations if free else 0):
-                jac = self._jacobian(cols, ms, amp, free)
-                scale = np.linalg.norm(jac, axis=0)
-                scale[scale == 0] = 1.0
-                step, *_ = np.linalg.lstsq(jac / scale, -r, rcond=None)
-                step = step / scale
-                t = 1.0
-                for _ in range(8):
-                    trial = {**amp, **{n: amp[n] + t * s for n, s in zip(free, step,
-                                                                         strict=True)}}
-                    r_t, ms_t = self._residual(cols, trial)
-                    c_t = 0.5 * float(r_t @ r_t)
-                    if c_t <= cost:
-                        break
-                    t *= 0.5
-                else:
-                    break  # no decrease along the Gauss-Newton step: at the optimum
-                done = cost - c_t <= 1e-10 * cost
-                amp, r, ms, cost = trial, r_t, ms_t, c_t
-                if done:
-                    break
-        else:
-            r, _ = self._residual(cols, amp)
-            cost = 0.5 * float(r @ r)
+        return amp, list(lin)
+
+    def _strain_coupling(self, cols: list[np.ndarray], amp: Mapping[str, float]) -> float:
+        """Stage 2 of :meth:`project`: zeta by linear least squares of the strain on M^2
+        (0 where M^2 vanishes)."""
+        m2 = np.concatenate([(amp["chi"] * c[:, 0] + amp["M_irr"] * c[:, 1]) ** 2
+                             for c, e in zip(cols, self.experiments, strict=True)
+                             if e.strain is not None])
+        lam = np.concatenate([e.strain for e in self.experiments if e.strain is not None])
+        return float(m2 @ lam / (m2 @ m2)) if m2 @ m2 > 0 else 0.0
+
+    def _gauss_newton(self, cols: list[np.ndarray], amp: dict[str, float], free: list[str],
+                      iterations: int) -> tuple[dict[str, float], float]:
+        """Stage 3 of :meth:`project`: the joint optimum of the M and strain residuals by
+        Gauss-Newton with step halving (a nearly linear problem); returns the amplitudes
+        and their cost."""
+        r, ms = self._residual(cols, amp)
+        cost = 0.5 * float(r @ r)
+        for _ in range(iterations if free else 0):
+            jac = self._jacobian(cols, ms, amp, free)
+            scale = np.linalg.norm(jac, axis=0)
+            scale[scale == 0] = 1.0
+            step, *_ = np.linalg.lstsq(jac / scale, -r, rcond=None)
+            found = self._halved_step(cols, amp, free, step / scale, cost)
+            if found is None:
+                break  # no decrease along the Gauss-Newton step: at the optimum
+            trial, r_t, ms_t, c_t = found
+            done = cost - c_t <= 1e-10 * cost
+            amp, r, ms, cost = trial, r_t, ms_t, c_t
+            if done:
+                break
+        return amp, cost
+
+    def _halved_step(self, cols: list[np.ndarray], amp: dict[str, float], free: list[str],
+                     step: np.ndarray, cost: float):
+        """The first of eight halvings of the Gauss-Newton ``step`` that does not raise
+        ``cost``: (amplitudes, residual, magnetizations, cost), or None if none does."""
+        t = 1.0
+        for _ in range(8):
+            trial = {**amp, **{n: amp[n] + t * s for n, s in zip(free, step, strict=True)}}
+            r_t, ms_t = self._residual(cols, trial)
+            c_t = 0.5 * float(r_t @ r_t)
+            if c_t <= cost:
+                return trial, r_t, ms_t, c_t
+            t *= 0.5
+        return None
+
+    def _projected(self, shape: Mapping[str, float], amp: Mapping[str, float],
+                   cost: float) -> ProjectedFit:
+        """Stage 4 of :meth:`project`: shape and amplitudes together, the cost ``inf``
+        where an amplitude is not positive (outside the model)."""
         values = {**{n: float(shape[n]) for n in HEM_SHAPE_NAMES}, **amp}
         if not all(values[n] > 0 for n in ("chi", "M_irr")) or (
                 self.use_strain and values["zeta"] <= 0):
@@ -242,27 +271,9 @@ class HEMVariableProjection:
                                                 zip(names, u, strict=True)}}
         if not names:
             return [self.project(fixed_shape)]
-        mesh = np.meshgrid(*axes, indexing="ij")
-        costs = np.full(mesh[0].shape, math.inf)
-        for idx in np.ndindex(costs.shape):
-            costs[idx] = self.project(shape_of([m[idx] for m in mesh])).cost
-        if not np.isfinite(costs).any():
-            raise FitError("no density shape on the search grid gives positive amplitudes "
-                           "(chi, M_irr, zeta); check the data's sign convention and units")
-        # Grid-local minima (no lower neighbour), lowest first.
-        minima = []
-        for idx in np.ndindex(costs.shape):
-            c = costs[idx]
-            if not math.isfinite(c):
-                continue
-            neigh = [costs[tuple(np.clip(np.add(idx, d), 0, np.array(costs.shape) - 1))]
-                     for d in _offsets(len(names))]
-            if all(c <= x for x in neigh):
-                minima.append((c, idx))
-        minima.sort(key=lambda t: t[0])
-        steps = [float(np.mean(np.diff(a))) if a.size > 1 else 0.1 for a in axes]
-        bounds = {n: (math.exp(a[0] - s), math.exp(a[-1] + s))
-                  for n, a, s in zip(names, axes, steps, strict=True)}
+        costs = self._grid_costs(axes, shape_of)
+        minima = _grid_minima(costs)
+        steps, bounds = _grid_steps(names, axes)
         out = []
         for _, idx in minima[:max(refine, 1)]:
             start = shape_of([a[i] for a, i in zip(axes, idx, strict=True)])
@@ -270,6 +281,19 @@ class HEMVariableProjection:
                                    max_nfev=max_nfev, xatol=xatol))
         out.sort(key=lambda p: p.cost)
         return out
+
+    def _grid_costs(self, axes: list[np.ndarray],
+                    shape_of: Callable[[list[float]], dict[str, float]]) -> np.ndarray:
+        """Stage 1 of :meth:`search`: the projected cost at every point of the ln(shape)
+        grid ``axes``; a :class:`FitError` if none is finite."""
+        mesh = np.meshgrid(*axes, indexing="ij")
+        costs = np.full(mesh[0].shape, math.inf)
+        for idx in np.ndindex(costs.shape):
+            costs[idx] = self.project(shape_of([m[idx] for m in mesh])).cost
+        if not np.isfinite(costs).any():
+            raise FitError("no density shape on the search grid gives positive amplitudes "
+                           "(chi, M_irr, zeta); check the data's sign convention and units")
+        return costs
 
     def refine(self, start: Mapping[str, float], names: Sequence[str],
                steps: Mapping[str, float] | None = None,
@@ -290,12 +314,7 @@ class HEMVariableProjection:
         st = [float((steps or {}).get(n, 0.3)) for n in names]
         simplex = np.vstack([u0] + [u0 + 0.5 * s * np.eye(len(names))[k]
                                     for k, s in enumerate(st)])
-        bnd = None
-        if bounds:
-            bnd = [(math.log(bounds[n][0]), math.log(bounds[n][1])) if n in bounds
-                   else (None, None) for n in names]
-            simplex = np.clip(simplex, [b[0] if b[0] is not None else -np.inf for b in bnd],
-                              [b[1] if b[1] is not None else np.inf for b in bnd])
+        bnd, simplex = _log_bounds(names, bounds, simplex)
         sol = optimize.minimize(
             lambda u: min(self.project(shape_of(u)).cost, 1e300), u0, method="Nelder-Mead",
             bounds=bnd, options=dict(initial_simplex=simplex, xatol=xatol, fatol=0.0,
@@ -303,6 +322,46 @@ class HEMVariableProjection:
         best = self.project(shape_of(sol.x))
         first = self.project(base_shape)
         return best if best.cost <= first.cost else first
+
+
+def _grid_minima(costs: np.ndarray) -> list[tuple[float, tuple[int, ...]]]:
+    """Stage 2 of :meth:`HEMVariableProjection.search`: the finite grid-local minima (no
+    lower neighbour) of ``costs`` as (cost, index), lowest first."""
+    minima = []
+    for idx in np.ndindex(costs.shape):
+        c = costs[idx]
+        if not math.isfinite(c):
+            continue
+        neigh = [costs[tuple(np.clip(np.add(idx, d), 0, np.array(costs.shape) - 1))]
+                 for d in _offsets(costs.ndim)]
+        if all(c <= x for x in neigh):
+            minima.append((c, idx))
+    minima.sort(key=lambda t: t[0])
+    return minima
+
+
+def _grid_steps(names: Sequence[str], axes: list[np.ndarray]
+                ) -> tuple[list[float], dict[str, tuple[float, float]]]:
+    """Stage 3 of :meth:`HEMVariableProjection.search`: the mean grid step of each axis in
+    ln(shape) (0.1 on a one-point axis) and the refinement bounds, the grid widened by one
+    step each side [SI]."""
+    steps = [float(np.mean(np.diff(a))) if a.size > 1 else 0.1 for a in axes]
+    bounds = {n: (math.exp(a[0] - s), math.exp(a[-1] + s))
+              for n, a, s in zip(names, axes, steps, strict=True)}
+    return steps, bounds
+
+
+def _log_bounds(names: Sequence[str], bounds: Mapping[str, tuple[float, float]] | None,
+                simplex: np.ndarray) -> tuple[list | None, np.ndarray]:
+    """The Nelder-Mead bounds of :meth:`HEMVariableProjection.refine` in ln(shape) (None
+    where unbounded) and the initial ``simplex`` clipped into them."""
+    if not bounds:
+        return None, simplex
+    bnd = [(math.log(bounds[n][0]), math.log(bounds[n][1])) if n in bounds
+           else (None, None) for n in names]
+    simplex = np.clip(simplex, [b[0] if b[0] is not None else -np.inf for b in bnd],
+                      [b[1] if b[1] is not None else np.inf for b in bnd])
+    return bnd, simplex
 
 
 def _offsets(dim: int) -> list[tuple[int, ...]]:
