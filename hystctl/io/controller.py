@@ -155,6 +155,24 @@ def read_controller(path: str | Path, n_inputs: int = 1, n_outputs: int = 1) -> 
         ff_attrs = (checked_attrs(sub, [MAX_READ_ITEMS]) if isinstance(sub, h5py.Group)
                     else None)
         repetitive = _repetitive(path, names.get(REPETITIVE))
+    _check_attributes(path, kind, gamma, structure)
+    feedforward = _feedforward(path, structure, ff_attrs)
+    A, B, C, D = mats["A"], mats["B"], mats["C"], mats["D"]
+    _check_sizes(path, mats, structure, n_inputs, n_outputs)
+    try:
+        if structure == "2dof":
+            ctrl = Controller.from_joint(A, B, C, D, kind, gamma)
+        else:
+            ctrl = Controller.from_matrices(A=A, B=B, C=C, D=D, kind=kind, gamma=gamma,
+                                            structure=structure, feedforward=feedforward)
+    except HystctlError as exc:
+        raise DataFormatError(f"{path}: {exc}") from None
+    return ctrl if repetitive is None else dataclasses.replace(ctrl, repetitive=repetitive)
+
+
+def _check_attributes(path: Path, kind: Any, gamma: Any, structure: Any) -> None:
+    """A :class:`DataFormatError` unless the controller's ``kind`` is a string, its
+    ``gamma`` a finite real number and its ``structure`` one of :data:`STRUCTURES`."""
     if not isinstance(kind, str):
         raise DataFormatError(f"{path}: controller attribute 'kind' is not a string "
                               f"({value_repr(kind)}); use h2 or hinf")
@@ -165,7 +183,13 @@ def read_controller(path: str | Path, n_inputs: int = 1, n_outputs: int = 1) -> 
     if structure not in STRUCTURES:
         raise DataFormatError(f"{path}: controller structure {value_repr(structure)} is "
                               f"unknown; use one of {', '.join(STRUCTURES)}")
-    feedforward = _feedforward(path, structure, ff_attrs)
+
+
+def _check_sizes(path: Path, mats: dict[str, np.ndarray], structure: str, n_inputs: int,
+                 n_outputs: int) -> None:
+    """A :class:`DataFormatError` unless A, B, C, D agree in the state size and have
+    ``n_inputs`` inputs (2 for structure 2dof: K reads (r, y_measured)) and ``n_outputs``
+    outputs."""
     A, B, C, D = mats["A"], mats["B"], mats["C"], mats["D"]
     n = A.shape[0]
     if A.shape != (n, n) or B.shape[0] != n or C.shape[1] != n:
@@ -182,15 +206,6 @@ def read_controller(path: str | Path, n_inputs: int = 1, n_outputs: int = 1) -> 
             f"{path}: controller has {B.shape[1]} input(s) and {C.shape[0]} output(s) "
             f"(D {D.shape}); expected {what} and {n_outputs} output (u [A/m])"
             + ("; a two-input K needs structure 2dof" if B.shape[1] == 2 else ""))
-    try:
-        if structure == "2dof":
-            ctrl = Controller.from_joint(A, B, C, D, kind, gamma)
-        else:
-            ctrl = Controller.from_matrices(A=A, B=B, C=C, D=D, kind=kind, gamma=gamma,
-                                            structure=structure, feedforward=feedforward)
-    except HystctlError as exc:
-        raise DataFormatError(f"{path}: {exc}") from None
-    return ctrl if repetitive is None else dataclasses.replace(ctrl, repetitive=repetitive)
 
 
 def _repetitive(path: Path, group: Any) -> RepetitiveController | None:

@@ -164,16 +164,7 @@ def _split_host_port(rest: str) -> tuple[str, str]:
     if "/" in rest or "?" in rest or "#" in rest or "@" in rest:
         raise _Bad("a path, query or user part beside HOST:PORT")
     if rest.startswith("["):
-        host, sep, tail = rest[1:].partition("]")
-        if not sep or "[" in host or "[" in tail or "]" in tail:
-            raise _Bad("unbalanced brackets")
-        try:
-            ipaddress.IPv6Address(host)
-        except ValueError:
-            raise _Bad(f"{value_repr(host)} in brackets is not an IPv6 address") from None
-        if not tail.startswith(":"):
-            raise _Bad("no ':PORT' after the bracketed address")
-        return host, tail[1:]
+        return _split_bracketed(rest)
     if "[" in rest or "]" in rest:
         raise _Bad("unbalanced brackets")
     host, sep, port = rest.rpartition(":")
@@ -182,6 +173,20 @@ def _split_host_port(rest: str) -> tuple[str, str]:
     if ":" in host:
         raise _Bad("too many ':'; an IPv6 address goes in brackets, e.g. tcp://[::1]:8786")
     return host, port
+
+
+def _split_bracketed(rest: str) -> tuple[str, str]:
+    """``(IPv6 host, port text)`` of ``[IPv6]:PORT``; ``_Bad`` otherwise."""
+    host, sep, tail = rest[1:].partition("]")
+    if not sep or "[" in host or "[" in tail or "]" in tail:
+        raise _Bad("unbalanced brackets")
+    try:
+        ipaddress.IPv6Address(host)
+    except ValueError:
+        raise _Bad(f"{value_repr(host)} in brackets is not an IPv6 address") from None
+    if not tail.startswith(":"):
+        raise _Bad("no ':PORT' after the bracketed address")
+    return host, tail[1:]
 
 
 def _check_port(text: str) -> int:
