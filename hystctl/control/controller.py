@@ -34,6 +34,20 @@ STRUCTURE_INPUTS = {
 }
 
 
+
+def _check_system(sys) -> None:
+    """A :class:`SynthesisError` unless ``sys`` is a continuous-time
+    :class:`StateSpace` with finite matrices."""
+    if not isinstance(sys, StateSpace):
+        raise SynthesisError(f"controller system must be a control.StateSpace, got "
+                             f"{type(sys).__name__}")
+    if not sys.isctime():
+        raise SynthesisError("controller system must be continuous-time (dt = 0)")
+    for name in ("A", "B", "C", "D"):
+        if not np.all(np.isfinite(getattr(sys, name))):
+            raise SynthesisError(f"controller matrix {name} has non-finite entries")
+
+
 @dataclass(frozen=True, eq=False)
 class Controller:
     """A linear controller K: e [m] -> u [A/m], in physical units, with its design data.
@@ -96,14 +110,7 @@ class Controller:
 
     def __post_init__(self) -> None:
         sys = self.system
-        if not isinstance(sys, StateSpace):
-            raise SynthesisError(f"controller system must be a control.StateSpace, got "
-                                 f"{type(sys).__name__}")
-        if not sys.isctime():
-            raise SynthesisError("controller system must be continuous-time (dt = 0)")
-        for name in ("A", "B", "C", "D"):
-            if not np.all(np.isfinite(getattr(sys, name))):
-                raise SynthesisError(f"controller matrix {name} has non-finite entries")
+        _check_system(sys)
         check_kind(self.kind)
         object.__setattr__(self, "gamma", float(self.gamma))
         if math.isnan(self.gamma):
@@ -119,7 +126,12 @@ class Controller:
                 f"controller has {sys.ninputs} inputs and {sys.noutputs} outputs, but its "
                 f"structure {self.structure!r} reads one input (e) and drives u: a "
                 "two-input file needs structure 2dof (hystctl synth --structure 2dof)")
-        ref = self.reference
+        self._check_reference()
+
+    def _check_reference(self) -> None:
+        """A :class:`SynthesisError` unless exactly a 2dof controller has a reference part,
+        one-input and sharing A and C with the feedback part."""
+        ref, sys = self.reference, self.system
         if (ref is not None) != (self.structure == "2dof"):
             raise SynthesisError("a 2dof controller needs its reference part, and only it "
                                  "has one")

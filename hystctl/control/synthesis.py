@@ -36,7 +36,9 @@ regularized: eps_e = 1e-8 is used as published.
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -212,6 +214,65 @@ def _sign_function_solution(H: np.ndarray, n: int, max_iter: int = 100
     return 0.5 * (X + X.T), cond
 
 
+def _ordered_schur(H: np.ndarray) -> tuple[np.ndarray, int, np.ndarray]:
+    """Stage 1 of :func:`_care`: (U, number of stable eigenvalues, eigenvalues) of the
+    ordered real Schur form of the Hamiltonian ``H``, stable ones first; sdim -1 (U zero)
+    where LAPACK could not reorder."""
+    try:
+        T, U, sdim = sla.schur(H, sort="lhp")
+        hev = _quasi_triangular_eigvals(T)
+    except np.linalg.LinAlgError:
+        # LAPACK could not reorder (round-off moved an eigenvalue across the axis while
+        # sorting, "leading eigenvalues do not satisfy sort condition"): the matrix sign
+        # function below gives the stable subspace without a reordering
+        U, sdim = np.zeros_like(H), -1
+        hev = np.linalg.eigvals(H)
+    return U, sdim, hev
+
+
+def _stable_subspace_solution(H: np.ndarray, U: np.ndarray, sdim: int,
+                              n: int) -> tuple[np.ndarray, float]:
+    """Stage 2 of :func:`_care`: X = U21 U11^-1 of the stable invariant subspace and
+    cond(U11), from the Schur vectors ``U`` when the reordering gave n stable ones and
+    U11 is well conditioned, else from the matrix sign function."""
+    U11, U21 = U[:n, :n], U[n:, :n]
+    cond = float(np.linalg.cond(U11)) if sdim == n else float("inf")
+    if sdim == n and np.isfinite(cond) and cond < 1e14:
+        X = np.linalg.solve(U11.T, U21.T).T
+        return 0.5 * (X + X.T), cond
+    # Reordering clustered eigenvalues (the W_r poles come in near-equal groups) can
+    # misplace one: take the stable subspace from the matrix sign function instead.
+    return _sign_function_solution(H, n)
+
+
+def _care_residual(A: np.ndarray, B: np.ndarray, Q: np.ndarray, Ri: np.ndarray,
+                   S: np.ndarray, X: np.ndarray) -> tuple[float, np.ndarray]:
+    """Relative 1-norm residual of the Riccati equation of :func:`_care` at ``X`` and the
+    gain K = R^-1 (B^T X + S^T)."""
+    K = Ri @ (B.T @ X + S.T)
+    res = A.T @ X + X @ A - (X @ B + S) @ K + Q
+    scale = (2 * np.linalg.norm(A, 1) * np.linalg.norm(X, 1) + np.linalg.norm(Q, 1)
+             + np.linalg.norm(X @ B + S, 1) * np.linalg.norm(K, 1) + 1e-300)
+    return float(np.linalg.norm(res, 1) / scale), K
+
+
+def _scipy_fallback(residual: Callable, problem: tuple, X: np.ndarray, rel: float, K):
+    """Stage 3 of :func:`_care`: ``scipy.linalg.solve_continuous_are`` (balanced pencil)
+    on ``problem`` = (A, B, Q, R, S), kept as (X, residual, K) where its residual is
+    lower than ``rel``."""
+    A, B, Q, R, S = problem
+    try:
+        with np.errstate(all="ignore"):
+            X2 = sla.solve_continuous_are(A, B, Q, R, s=S)
+        X2 = 0.5 * (X2 + X2.T)
+        rel2, K2 = residual(X2)
+        if rel2 < rel:
+            return X2, rel2, K2
+    except (np.linalg.LinAlgError, ValueError):
+        pass
+    return X, rel, K
+
+
 def _care(name: str, A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
           S: np.ndarray) -> tuple[np.ndarray, RiccatiInfo]:
     """Stabilizing X of A^T X + X A - (X B + S) R^-1 (B^T X + S^T) + Q = 0 (R may be indefinite).
@@ -225,15 +286,7 @@ def _care(name: str, A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
     n = A.shape[0]
     Ri = np.linalg.inv(R)
     H = riccati_hamiltonian(A, B, Q, R, S)
-    try:
-        T, U, sdim = sla.schur(H, sort="lhp")
-        hev = _quasi_triangular_eigvals(T)
-    except np.linalg.LinAlgError:
-        # LAPACK could not reorder (round-off moved an eigenvalue across the axis while
-        # sorting, "leading eigenvalues do not satisfy sort condition"): the matrix sign
-        # function below gives the stable subspace without a reordering
-        U, sdim = np.zeros_like(H), -1
-        hev = np.linalg.eigvals(H)
+    U, sdim, hev = _ordered_schur(H)
     radius = max(float(np.abs(hev).max()), 1.0)
     axis = float(np.abs(hev.real).min())
     if axis_margin(hev) <= AXIS_TOL:
@@ -241,36 +294,12 @@ def _care(name: str, A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
             f"{name}: Hamiltonian has eigenvalues on the imaginary axis "
             f"(|Re| = {axis:.1e} <= {AXIS_TOL * radius:.1e}), not in dom(Ric)"
         )
-    U11, U21 = U[:n, :n], U[n:, :n]
-    cond = float(np.linalg.cond(U11)) if sdim == n else float("inf")
-    if sdim == n and np.isfinite(cond) and cond < 1e14:
-        X = np.linalg.solve(U11.T, U21.T).T
-        X = 0.5 * (X + X.T)
-    else:
-        # Reordering clustered eigenvalues (the W_r poles come in near-equal groups) can
-        # misplace one: take the stable subspace from the matrix sign function instead.
-        X, cond = _sign_function_solution(H, n)
-
-    def residual(X: np.ndarray) -> tuple[float, np.ndarray]:
-        K = Ri @ (B.T @ X + S.T)
-        res = A.T @ X + X @ A - (X @ B + S) @ K + Q
-        scale = (2 * np.linalg.norm(A, 1) * np.linalg.norm(X, 1) + np.linalg.norm(Q, 1)
-                 + np.linalg.norm(X @ B + S, 1) * np.linalg.norm(K, 1) + 1e-300)
-        return float(np.linalg.norm(res, 1) / scale), K
-
+    X, cond = _stable_subspace_solution(H, U, sdim, n)
+    residual = functools.partial(_care_residual, A, B, Q, Ri, S)
     rel, K = residual(X) if np.all(np.isfinite(X)) else (float("inf"), None)
     from_schur = rel <= 1e-9
     if not from_schur:
-        try:
-            with np.errstate(all="ignore"):
-                X2 = sla.solve_continuous_are(A, B, Q, R, s=S)
-            X2 = 0.5 * (X2 + X2.T)
-            rel2, K2 = residual(X2)
-            if rel2 < rel:
-                X, rel, K = X2, rel2, K2
-                from_schur = False
-        except (np.linalg.LinAlgError, ValueError):
-            pass
+        X, rel, K = _scipy_fallback(residual, (A, B, Q, R, S), X, rel, K)
     if K is None or not np.all(np.isfinite(X)):
         raise _RiccatiFailure(f"{name}: Riccati equation has no stabilizing solution")
     # from the Schur solution the closed-loop eigenvalues are the stable Hamiltonian ones
