@@ -45,24 +45,35 @@ def _energy_panel(ax, result: DiagnosisResult) -> None:
     fy, uy = _scale([[loops[n].energy_per_cycle.upper for n in g] for g in groups], "J/m^3")
     for k, names in enumerate(groups):
         f = [loops[n].frequency for n in names]
-        w = [loops[n].energy_per_cycle for n in names]
-        ax.errorbar(f, [x.value * fy for x in w],
-                    yerr=[[(x.value - x.lower) * fy for x in w],
-                          [(x.upper - x.value) * fy for x in w]],
-                    fmt="o", capsize=3, color=f"C{k}", label="data (95 %)" if k == 0 else None)
-        d = [files.get(by_name.get(n, ""), {}) for n in names]
-        if all("energy_model" in x for x in d):
-            ax.plot(f, [x["energy_model"] * fy for x in d], "s--", color=f"C{k}", alpha=0.6,
-                    label="base" if k == 0 else None)
-        if all("energy_extended" in x for x in d):
-            ax.plot(f, [x["energy_extended"] * fy for x in d], "^-", color=f"C{k}",
-                    label=f"extended ({result.cause})" if k == 0 else None)
+        _energy_data(ax, k, f, [loops[n].energy_per_cycle for n in names], fy)
+        _energy_models(ax, k, f, [files.get(by_name.get(n, ""), {}) for n in names], fy,
+                       result.cause)
     ax.set_xscale("log")
     ax.legend(fontsize=7)
     ax.set_xlabel("drive frequency [Hz]")
     ax.set_ylabel(f"energy per cycle -mu0 oint M dH [{uy}]")
     ax.set_title("rate_dependence: loop energy vs frequency\n"
                  "(data: model-free 95 % intervals)")
+
+
+def _energy_data(ax, k: int, f: list, w: list, fy: float) -> None:
+    """Group ``k``'s measured energies per cycle ``w`` at frequencies ``f`` with their
+    model-free 95 % intervals, scaled by ``fy``."""
+    ax.errorbar(f, [x.value * fy for x in w],
+                yerr=[[(x.value - x.lower) * fy for x in w],
+                      [(x.upper - x.value) * fy for x in w]],
+                fmt="o", capsize=3, color=f"C{k}", label="data (95 %)" if k == 0 else None)
+
+
+def _energy_models(ax, k: int, f: list, d: list[dict], fy: float, cause: str | None) -> None:
+    """Group ``k``'s base and extended model energies per cycle (from the per-file
+    fingerprints ``d``) where every file of the group has them, scaled by ``fy``."""
+    if all("energy_model" in x for x in d):
+        ax.plot(f, [x["energy_model"] * fy for x in d], "s--", color=f"C{k}", alpha=0.6,
+                label="base" if k == 0 else None)
+    if all("energy_extended" in x for x in d):
+        ax.plot(f, [x["energy_extended"] * fy for x in d], "^-", color=f"C{k}",
+                label=f"extended ({cause})" if k == 0 else None)
 
 
 def plot_diagnosis(result: DiagnosisResult, residuals: str | Path,

@@ -291,30 +291,13 @@ def config_references(mapping: dict[str, Any], source: str, command: str
     section that gives ``from`` beside other keys, or a reference whose dynamic field
     collides with an explicit dynamic-loss section, is one line.
     """
-    out = dict(mapping)
-    for alias, section in ALIASES.items():
-        if alias not in out:
-            continue
-        if section in out:
-            raise ConfigError(f"{source}: give '{alias}' or '{section}', not both (the same "
-                              "model)")
-        value = out.pop(alias)
-        out[section] = {"from": value} if isinstance(value, str) else value
-        if not (isinstance(out[section], dict) and set(out[section]) == {"from"}):
-            raise ConfigError(f"{source}: '{alias}' must be a model reference, e.g. "
-                              f"{alias}: {{from: results/fit.h5}}")
+    out = _expand_aliases(mapping, source)
     loaded: dict[str, LoadedModel] = {}
     for section, dynamic_section in MODEL_SECTIONS.items():
         value = out.get(section)
         if not (isinstance(value, dict) and "from" in value):
             continue
-        if set(value) != {"from"}:
-            extra = sorted(set(value) - {"from"})[0]
-            raise ConfigError(f"{source}: '{section}' gives 'from' and '{extra}'; give either "
-                              "a model reference or the parameters")
-        if not isinstance(value["from"], str):
-            raise ConfigError(f"{source}: {section}.from must be a file or a set name, e.g. "
-                              "results/fit.h5 or terfenol-d")
+        _check_reference(value, section, source)
         try:
             model = read_model(value["from"], command)
         except HystctlError as exc:
@@ -327,6 +310,36 @@ def config_references(mapping: dict[str, Any], source: str, command: str
         if dynamic_section not in out:  # a static reference means no dynamic field
             out[dynamic_section] = dataclasses.asdict(model.dynamic_loss)
     return out, loaded
+
+
+def _expand_aliases(mapping: dict[str, Any], source: str) -> dict[str, Any]:
+    """A copy of ``mapping`` with each top-level alias of :data:`ALIASES` replaced by its
+    section's ``{from: REF}``; one line where both are given or the alias is no
+    reference."""
+    out = dict(mapping)
+    for alias, section in ALIASES.items():
+        if alias not in out:
+            continue
+        if section in out:
+            raise ConfigError(f"{source}: give '{alias}' or '{section}', not both (the same "
+                              "model)")
+        value = out.pop(alias)
+        out[section] = {"from": value} if isinstance(value, str) else value
+        if not (isinstance(out[section], dict) and set(out[section]) == {"from"}):
+            raise ConfigError(f"{source}: '{alias}' must be a model reference, e.g. "
+                              f"{alias}: {{from: results/fit.h5}}")
+    return out
+
+
+def _check_reference(value: dict[str, Any], section: str, source: str) -> None:
+    """One line unless the section ``value`` gives ``from`` alone, a file or set name."""
+    if set(value) != {"from"}:
+        extra = sorted(set(value) - {"from"})[0]
+        raise ConfigError(f"{source}: '{section}' gives 'from' and '{extra}'; give either "
+                          "a model reference or the parameters")
+    if not isinstance(value["from"], str):
+        raise ConfigError(f"{source}: {section}.from must be a file or a set name, e.g. "
+                          "results/fit.h5 or terfenol-d")
 
 
 def load_config_with_models(cls: type[T], path: str | Path | None, command: str
