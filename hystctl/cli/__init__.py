@@ -68,6 +68,80 @@ def _run(args: list[str], threads: str | None) -> int:
     return int(result) if isinstance(result, int) else 0
 
 
+def _on_hystctl_error(exc: HystctlError, debug: bool) -> int:
+    """Bad input or a refused run: one line, exit code 2."""
+    if debug:
+        traceback.print_exc()
+    sys.stderr.write(f"hystctl: error: {one_line(exc)}\n")
+    return 2
+
+
+def _on_stopped(exc: Stopped, debug: bool) -> int:
+    """Stopped by a signal: what was kept, exit code 128 + the signal number."""
+    name = signal.Signals(exc.signum).name
+    sys.stderr.write(f"hystctl: stopped by {name}; the workers were ended and the runs "
+                     "already finished are kept\n")
+    return 128 + exc.signum
+
+
+def _on_os_error(exc: OSError, debug: bool) -> int:
+    """An input or output the command could not reach: one line, exit code 2."""
+    if debug:
+        traceback.print_exc()
+    where = f"{exc.filename}: " if exc.filename else ""
+    reason = exc.strerror or one_line(exc)
+    sys.stderr.write(f"hystctl: error: {where}{reason}; check the path, the free space "
+                     "and the permissions\n")
+    return 2
+
+
+def _on_exit(exc: Exit, debug: bool) -> int:
+    """An explicit exit: its code."""
+    return exc.exit_code
+
+
+def _on_abort(exc: Abort, debug: bool) -> int:
+    """Aborted (e.g. Ctrl-C at a prompt): exit code 130."""
+    sys.stderr.write("hystctl: aborted\n")
+    return 130
+
+
+def _on_usage_error(exc: TyperException, debug: bool) -> int:
+    """A usage error of the command line: click's message, exit code 2."""
+    if debug:
+        traceback.print_exc()
+    if hasattr(exc, "show"):
+        exc.show()
+    else:
+        sys.stderr.write(f"hystctl: error: {exc.format_message()}\n")
+    return 2
+
+
+def _on_internal_error(exc: Exception, debug: bool) -> int:
+    """An internal error, not bad input: its type and message (or the traceback with
+    ``--debug``), exit code 1."""
+    if debug:
+        traceback.print_exc()
+    else:
+        sys.stderr.write(
+            f"hystctl: internal error: {type(exc).__name__}: {one_line(exc)} "
+            "(rerun with --debug)\n"
+        )
+    return 1
+
+
+#: Exception type -> its handler (message, exit code), the first that matches wins.
+ERROR_HANDLERS = (
+    (HystctlError, _on_hystctl_error),
+    (Stopped, _on_stopped),
+    (OSError, _on_os_error),
+    (Exit, _on_exit),
+    (Abort, _on_abort),
+    (TyperException, _on_usage_error),
+    (Exception, _on_internal_error),
+)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; return (and, as a console script, exit with) the exit code."""
     args = list(sys.argv[1:] if argv is None else argv)
@@ -76,46 +150,9 @@ def main(argv: list[str] | None = None) -> int:
     _process_policy()
     try:
         code = _run(*_threads_option(args))
-    except HystctlError as exc:
-        if debug:
-            traceback.print_exc()
-        sys.stderr.write(f"hystctl: error: {one_line(exc)}\n")
-        code = 2
-    except Stopped as exc:
-        name = signal.Signals(exc.signum).name
-        sys.stderr.write(f"hystctl: stopped by {name}; the workers were ended and the runs "
-                         "already finished are kept\n")
-        code = 128 + exc.signum
-    except OSError as exc:  # an input or output the command could not reach
-        if debug:
-            traceback.print_exc()
-        where = f"{exc.filename}: " if exc.filename else ""
-        reason = exc.strerror or one_line(exc)
-        sys.stderr.write(f"hystctl: error: {where}{reason}; check the path, the free space "
-                         "and the permissions\n")
-        code = 2
-    except Exit as exc:
-        code = exc.exit_code
-    except Abort:
-        sys.stderr.write("hystctl: aborted\n")
-        code = 130
-    except TyperException as exc:
-        if debug:
-            traceback.print_exc()
-        if hasattr(exc, "show"):
-            exc.show()
-        else:
-            sys.stderr.write(f"hystctl: error: {exc.format_message()}\n")
-        code = 2
-    except Exception as exc:  # an internal error, not bad input
-        if debug:
-            traceback.print_exc()
-        else:
-            sys.stderr.write(
-                f"hystctl: internal error: {type(exc).__name__}: {one_line(exc)} "
-                "(rerun with --debug)\n"
-            )
-        code = 1
+    except (Exception, Stopped) as exc:
+        code = next(handle(exc, debug) for kind, handle in ERROR_HANDLERS
+                    if isinstance(exc, kind))
     if argv is None:
         sys.exit(code)
     return code

@@ -103,6 +103,37 @@ def _outputs(out: Path) -> tuple[Path, Path, Path, Path]:
             out.with_name(out.stem + "-learning.png"))
 
 
+def _summary_text(result: Any, run: str, design: str, summary: dict, attrs: dict,
+                  outputs: tuple[Path, Path, Path]) -> str:
+    """The text summary of one simulation ``run`` ("case / kind"): its errors against the
+    tolerance, convergence, settling, learning, ensemble and diagnostics, the paper's
+    numbers and the files written (``outputs``: the result and its two figures)."""
+    written, fig1, fig2 = outputs
+    m = result.metrics
+    if m.unstable:
+        return (f"{run}: UNSTABLE, stopped at t = {m.stopped_at:.4g} s; partial "
+                f"series in {written}")
+    verdict = {"pass": "meets", "fail": "FAILS"}.get(
+        result.verdict, f"verdict {result.verdict.upper()} against")
+    return "\n".join([
+        f"{run} ({design} design, {result.control_rate:g} Hz): milling peak "
+        f"{m.max_error_um:.3f} um, RMS {m.rms_error_um:.3f} um, hold peak "
+        f"{m.hold_max_error_um:.3f} um"
+        + (" (member 0 of the ensemble below)" if result.ensemble is not None else "")
+        + f" -> {verdict} the {m.tolerance_um:g} um tolerance",
+        f"  {convergence_text(result.convergence)}",
+        f"  {settled_text(result.settled)}",
+        *([f"  {learning_text(result.learning, m.tolerance_um)}"]
+          if result.learning is not None else []),
+        *([f"  {ensemble_text(result.ensemble)}"] if result.ensemble is not None else []),
+        *([diagnostics_text(result.diagnostics)] if result.diagnostics else []),
+        f"  paper: {summary['paper']}"
+        + (" (the paper's Terfenol-D rod, not this model)" if "model_source" in attrs
+           else ""),
+        f"  wrote {written}, {fig1.name}, {fig2.name}",
+    ])
+
+
 @app.command()
 def simulate(
     case: str = typer.Argument(..., metavar="CASE",
@@ -184,29 +215,8 @@ def simulate(
     summary = simulation_summary(result, case, kind, source)
     summary.update({"out": str(written), "figures": [str(f) for f in figures], **attrs})
     m = result.metrics
-    if m.unstable:
-        text = (f"{case} / {kind}: UNSTABLE, stopped at t = {m.stopped_at:.4g} s; partial "
-                f"series in {written}")
-    else:
-        verdict = {"pass": "meets", "fail": "FAILS"}.get(
-            result.verdict, f"verdict {result.verdict.upper()} against")
-        text = "\n".join([
-            f"{case} / {kind} ({design} design, {result.control_rate:g} Hz): milling peak "
-            f"{m.max_error_um:.3f} um, RMS {m.rms_error_um:.3f} um, hold peak "
-            f"{m.hold_max_error_um:.3f} um"
-            + (" (member 0 of the ensemble below)" if result.ensemble is not None else "")
-            + f" -> {verdict} the {m.tolerance_um:g} um tolerance",
-            f"  {convergence_text(result.convergence)}",
-            f"  {settled_text(result.settled)}",
-            *([f"  {learning_text(result.learning, m.tolerance_um)}"]
-              if result.learning is not None else []),
-            *([f"  {ensemble_text(result.ensemble)}"] if result.ensemble is not None else []),
-            *([diagnostics_text(result.diagnostics)] if result.diagnostics else []),
-            f"  paper: {summary['paper']}"
-            + (" (the paper's Terfenol-D rod, not this model)" if "model_source" in attrs
-               else ""),
-            f"  wrote {written}, {fig1.name}, {fig2.name}",
-        ])
+    text = _summary_text(result, f"{case} / {kind}", design, summary, attrs,
+                         (written, fig1, fig2))
     emit(summary, as_json, text)
     for line in warnings:
         warn(line)
