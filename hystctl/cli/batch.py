@@ -158,10 +158,8 @@ def build_tasks(command: str, choices: dict[str, str], base: dict[str, Any], sou
     ``--vary`` gives it values itself (then each value is one run, and ``--seeds`` over
     1 is refused: both would set it).  Runs that take no seed are made once.
     """
-    from hystctl.io.config import from_mapping
-    from hystctl.io.data import data_files
-    from hystctl.io.limits import check_batch_runs, check_resources
-    from hystctl.runs import Task, file_hashes
+    from hystctl.io.limits import check_batch_runs
+    from hystctl.runs import Task
 
     cls = _config_class(command)
     keys = list(vary)
@@ -174,28 +172,54 @@ def build_tasks(command: str, choices: dict[str, str], base: dict[str, Any], sou
     checked: dict[tuple, list[Path]] = {}
     tasks = []
     for combo in itertools.product(*(vary[k] for k in keys)):
+        varied = dict(zip(keys, combo, strict=True))
         for seed in range(own_seeds):
-            mapping = copy.deepcopy(base)
-            for name, value in zip(keys, combo, strict=True):
-                _set(mapping, name, value, source)
-            if key is not None and key not in vary:
-                _set(mapping, key, seed, source)
-            label = ", ".join(f"{k}={v}" for k, v in zip(keys, combo, strict=True))
-            where = f"{source} ({label or 'base'})"
-            try:
-                check_resources(from_mapping(cls, copy.deepcopy(mapping), where), where)
-            except ConfigError:
-                raise
-            except HystctlError as exc:
-                raise ConfigError(f"{where}: {exc}") from None
+            mapping = _task_mapping(cls, base, varied, key if key not in vary else None,
+                                    seed, source)
             run_seed = _get(mapping, key) if key is not None else 0
-            inputs = (_fit_inputs(mapping, checked) if command == "fit" else
-                      file_hashes(data_files(choices["data"]))
-                      if command == "diagnose" and choices.get("data") else {})
+            inputs = _task_inputs(command, mapping, choices, checked)
             tasks.append(Task(command, dict(choices), mapping,
                               run_seed if isinstance(run_seed, int) else 0,
                               dict(zip(keys, combo, strict=True)), controller, inputs))
     return tasks
+
+
+def _task_mapping(cls: type, base: dict[str, Any], varied: dict[str, Any],
+                  seed_name: str | None, seed: int, source: str) -> dict[str, Any]:
+    """The config mapping of one task: ``base`` with the ``varied`` values and, where
+    ``seed_name`` is given, the seed set; checked (keys, values, the resource guard) so a
+    bad value is one line naming the combination."""
+    from hystctl.io.config import from_mapping
+    from hystctl.io.limits import check_resources
+
+    mapping = copy.deepcopy(base)
+    for name, value in varied.items():
+        _set(mapping, name, value, source)
+    if seed_name is not None:
+        _set(mapping, seed_name, seed, source)
+    label = ", ".join(f"{k}={v}" for k, v in varied.items())
+    where = f"{source} ({label or 'base'})"
+    try:
+        check_resources(from_mapping(cls, copy.deepcopy(mapping), where), where)
+    except ConfigError:
+        raise
+    except HystctlError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+    return mapping
+
+
+def _task_inputs(command: str, mapping: dict[str, Any], choices: dict[str, Any],
+                 checked: dict[tuple, list[Path]]) -> dict[str, str]:
+    """The SHA-256 of the data files one task reads: a fit's (:func:`_fit_inputs`), a
+    diagnosis's ``--data`` files, none for the other commands."""
+    from hystctl.io.data import data_files
+    from hystctl.runs import file_hashes
+
+    if command == "fit":
+        return _fit_inputs(mapping, checked)
+    if command == "diagnose" and choices.get("data"):
+        return file_hashes(data_files(choices["data"]))
+    return {}
 
 
 def _fit_inputs(mapping: dict[str, Any], checked: dict[tuple, list[Path]]) -> dict[str, str]:
