@@ -116,54 +116,97 @@ def _run(name: str, cfg: st.StudyConfig, sim: SimulateConfig, kind: str,
     Every closed-loop run goes through the run engine (:mod:`hystctl.runs`):
     ``engine`` = (workers, scheduler); 1 worker runs them in this process.
     """
+    runner = study_runner(sim, engine, f"study {name}")
+    return _STUDY_RUNS.get(name, _bias_study)(cfg, sim, kind, runner, engine)
+
+
+#: What :func:`_run` returns: the study's result and the controllers it used by name.
+Ran = tuple["st.StudyResult", dict[str, tuple["Controller", str]]]
+
+
+def _speed_study(cfg: st.StudyConfig, sim: SimulateConfig, kind: str, runner: Any,
+                 engine: tuple[int, str | None]) -> Ran:
+    """``study milling-50hz``: the speed variants' controllers of both kinds at 50 Hz."""
+    ctrls, weights = _speed_controllers(cfg, KINDS)
+    result = st.run_speed(cfg, sim, {k: v[0] for k, v in ctrls.items()}, weights, runner)
+    return result, {f"{n}-{k}-{d}": v for (n, k, d), v in ctrls.items()}
+
+
+def _mismatch_study(cfg: st.StudyConfig, sim: SimulateConfig, kind: str, runner: Any,
+                    engine: tuple[int, str | None]) -> Ran:
+    """``study mismatch``: the case ii controller against rod parameter draws."""
+    used = {"ii": obtain_controller(sim, kind, "ii", None)}
+    return st.run_mismatch(cfg, sim, used["ii"][0], runner=runner), used
+
+
+def _robust_study(cfg: st.StudyConfig, sim: SimulateConfig, kind: str, runner: Any,
+                  engine: tuple[int, str | None]) -> Ran:
+    """``study robust``: the weight search, its designs through the run engine."""
+    from hystctl.experiments.synth import SynthConfig, vary
+    from hystctl.io.config import load_config
+    from hystctl.runs import Store, design_runner
+
+    workers, scheduler = engine
+    with progress("robust weight search", 2 * cfg.robust.candidates) as advance:
+        designs = design_runner(
+            Store(Path(sim.controllers.results_dir) / "store"), workers=workers,
+            scheduler=scheduler,
+            numba_cache=str(Path(sim.controllers.results_dir) / "numba-cache"),
+            progress=advance)
+        result = st.run_robust(cfg, sim, load_config(SynthConfig,
+                                                     Path(cfg.robust.synth_config)),
+                               vary, designs)
+    return result, {}
+
+
+def _delta_h_study(cfg: st.StudyConfig, sim: SimulateConfig, kind: str, runner: Any,
+                   engine: tuple[int, str | None]) -> Ran:
+    """``study delta-h``: Algorithm 1's Delta-H with the case ii controller."""
+    used = {"ii": obtain_controller(sim, kind, "ii", None)}
+    return st.run_delta_h(cfg, sim, used["ii"][0], runner), used
+
+
+def _stroke_study(cfg: st.StudyConfig, sim: SimulateConfig, kind: str, runner: Any,
+                  engine: tuple[int, str | None]) -> Ran:
+    """``study stroke``: every kind and design under both stroke readings."""
+    pairs = {(k, design): obtain_controller(sim, k, design, None)
+             for k in KINDS for design in DESIGNS}
+    used = {f"{k}-{design}": v for (k, design), v in pairs.items()}
+    return st.run_stroke(cfg, sim, {pair: v[0] for pair, v in pairs.items()}, runner), used
+
+
+def _scale_factor_study(cfg: st.StudyConfig, sim: SimulateConfig, kind: str, runner: Any,
+                        engine: tuple[int, str | None]) -> Ran:
+    """``study scale-factor``: both kinds of the configured case's design over kappa."""
     from hystctl.experiments.simulate import DESIGN_FOR_CASE
 
-    used: dict[str, tuple[Controller, str]] = {}
-    runner = study_runner(sim, engine, f"study {name}")
-    if name == "milling-50hz":
-        ctrls, weights = _speed_controllers(cfg, KINDS)
-        result = st.run_speed(cfg, sim, {k: v[0] for k, v in ctrls.items()}, weights, runner)
-        used = {f"{n}-{k}-{d}": v for (n, k, d), v in ctrls.items()}
-    elif name == "mismatch":
-        used["ii"] = obtain_controller(sim, kind, "ii", None)
-        result = st.run_mismatch(cfg, sim, used["ii"][0], runner=runner)
-    elif name == "robust":
-        from hystctl.experiments.synth import SynthConfig, vary
-        from hystctl.io.config import load_config
-        from hystctl.runs import Store, design_runner
+    design = DESIGN_FOR_CASE[cfg.scale_factor.case]
+    by_kind = {k: obtain_controller(sim, k, design, None) for k in KINDS}
+    used = {f"{k}-{design}": v for k, v in by_kind.items()}
+    return st.run_scale_factor(cfg, sim, {k: v[0] for k, v in by_kind.items()}, runner), used
 
-        workers, scheduler = engine
-        with progress("robust weight search", 2 * cfg.robust.candidates) as advance:
-            designs = design_runner(
-                Store(Path(sim.controllers.results_dir) / "store"), workers=workers,
-                scheduler=scheduler,
-                numba_cache=str(Path(sim.controllers.results_dir) / "numba-cache"),
-                progress=advance)
-            result = st.run_robust(cfg, sim, load_config(SynthConfig,
-                                                         Path(cfg.robust.synth_config)),
-                                   vary, designs)
-    elif name == "delta-h":
-        used["ii"] = obtain_controller(sim, kind, "ii", None)
-        result = st.run_delta_h(cfg, sim, used["ii"][0], runner)
-    elif name == "stroke":
-        pairs = {(k, design): obtain_controller(sim, k, design, None)
-                 for k in KINDS for design in DESIGNS}
-        used = {f"{k}-{design}": v for (k, design), v in pairs.items()}
-        result = st.run_stroke(cfg, sim, {pair: v[0] for pair, v in pairs.items()}, runner)
-    elif name == "scale-factor":
-        design = DESIGN_FOR_CASE[cfg.scale_factor.case]
-        by_kind = {k: obtain_controller(sim, k, design, None) for k in KINDS}
-        used = {f"{k}-{design}": v for k, v in by_kind.items()}
-        result = st.run_scale_factor(cfg, sim, {k: v[0] for k, v in by_kind.items()}, runner)
-    else:
-        used["ii"] = obtain_controller(sim, kind, "ii", None)
-        if cfg.bias.case_iii_design == "iii":
-            try:
-                used["iii"] = obtain_controller(sim, kind, "iii", None)
-            except HystctlError:
-                pass  # the case iii rows say so
-        result = st.run_bias(cfg, sim, {k: v[0] for k, v in used.items()}, runner)
-    return result, used
+
+def _bias_study(cfg: st.StudyConfig, sim: SimulateConfig, kind: str, runner: Any,
+                engine: tuple[int, str | None]) -> Ran:
+    """``study bias``: the case ii controller and, where configured and found, case iii's."""
+    used = {"ii": obtain_controller(sim, kind, "ii", None)}
+    if cfg.bias.case_iii_design == "iii":
+        try:
+            used["iii"] = obtain_controller(sim, kind, "iii", None)
+        except HystctlError:
+            pass  # the case iii rows say so
+    return st.run_bias(cfg, sim, {k: v[0] for k, v in used.items()}, runner), used
+
+
+#: Study name -> the function that runs it (:func:`_run`); any other name is the bias study.
+_STUDY_RUNS = {
+    "milling-50hz": _speed_study,
+    "mismatch": _mismatch_study,
+    "robust": _robust_study,
+    "delta-h": _delta_h_study,
+    "stroke": _stroke_study,
+    "scale-factor": _scale_factor_study,
+}
 
 
 def _run_discrepancy(cfg: st.StudyConfig, sim: SimulateConfig, diagnosis: Path
@@ -230,18 +273,13 @@ def _run_round_trip(cfg: st.StudyConfig, sim: SimulateConfig, fit: Path,
     from hystctl.results import fit as fit_result
 
     tree = fit_result.read(fit)
-    sources = [g.get("@attrs", {}).get("source", "") for g in tree.get("fit_data", {}).values()
-               if isinstance(g, dict)]
-    if not sources or not all(str(src).startswith("synthetic") for src in sources):
-        raise ConfigError(f"{fit}: its fit data are not generated ({sources[:1]}); study "
-                          "round-trip needs a 'hystctl fit' of its own synthetic data")
+    _check_generated(fit, tree)
     fitted = fit_result.read_model(fit)
     try:
         truth = from_mapping(HEMParameters, tree["config"]["model"], str(fit), "config.model.")
     except (KeyError, TypeError):
         raise ConfigError(f"{fit}: no config.model section (the generating set)") from None
-    intervals = {k: (float(v[0]), float(v[1])) for k, v in tree.get("intervals", {}).items()
-                 if k != "@attrs" and len(v) == 2 and all(math.isfinite(x) for x in v)}
+    intervals = _finite_intervals(tree)
     used: dict[str, tuple[Controller, str]] = {}
     for kind in KINDS:
         for design in sorted({DESIGN_FOR_CASE[c] for c in cfg.round_trip.cases}):
@@ -250,6 +288,22 @@ def _run_round_trip(cfg: st.StudyConfig, sim: SimulateConfig, fit: Path,
                                {tuple(k.split("-")): v[0] for k, v in used.items()},
                                study_runner(sim, engine, "study round-trip"))
     return result, used, fitted.provenance()
+
+
+def _check_generated(fit: Path, tree: dict[str, Any]) -> None:
+    """A :class:`ConfigError` unless every data set of the fit result ``tree`` was
+    generated (there is no truth to compare a fit of measured data with)."""
+    sources = [g.get("@attrs", {}).get("source", "") for g in tree.get("fit_data", {}).values()
+               if isinstance(g, dict)]
+    if not sources or not all(str(src).startswith("synthetic") for src in sources):
+        raise ConfigError(f"{fit}: its fit data are not generated ({sources[:1]}); study "
+                          "round-trip needs a 'hystctl fit' of its own synthetic data")
+
+
+def _finite_intervals(tree: dict[str, Any]) -> dict[str, tuple[float, float]]:
+    """The fit result's finite 95 % intervals by parameter [SI]."""
+    return {k: (float(v[0]), float(v[1])) for k, v in tree.get("intervals", {}).items()
+            if k != "@attrs" and len(v) == 2 and all(math.isfinite(x) for x in v)}
 
 
 def _figures(name: str, result: st.StudyResult, cfg: st.StudyConfig, sim: SimulateConfig,
@@ -360,16 +414,7 @@ def study(
     if name not in STUDIES:
         raise SimulationError(f"unknown study {name!r}; use one of {', '.join(STUDIES)}")
     kind = check_kind(controller)
-    source = None
-    if name in RESULT_STUDIES:
-        if config is None:
-            what = RESULT_STUDIES[name]
-            raise ConfigError(f"study {name} needs a 'hystctl {what}' result: hystctl study "
-                              f"{name} {what.upper()}_RESULT [CONFIG]")
-        source, config = config, discrepancy_config
-    elif discrepancy_config is not None:
-        raise ConfigError(f"study {name} takes one CONFIG, got {config} and "
-                          f"{discrepancy_config}")
+    source, config = _result_and_config(name, config, discrepancy_config)
     cfg = load_config(st.StudyConfig, config)
     sim, references = load_config_with_models(SimulateConfig, Path(cfg.simulate_config),
                                               "study")
@@ -381,15 +426,7 @@ def study(
     scheduler = scheduler_address(scheduler)
     if workers < 1:
         raise ConfigError(f"--workers {workers}: must be >= 1")
-    engine = (workers, scheduler)
-    if name == "discrepancy":
-        result, used, model_attrs = _run_discrepancy(cfg, sim, source)
-        attrs.update(model_attrs)
-    elif name == "round-trip":
-        result, used, model_attrs = _run_round_trip(cfg, sim, source, engine)
-        attrs.update(model_attrs)
-    else:
-        result, used = _run(name, cfg, sim, kind, engine)
+    result, used = _run_study(name, cfg, sim, kind, source, (workers, scheduler), attrs)
     # these studies run both controllers whatever --controller says
     kinds = ("h2+hinf" if name in ("stroke", "scale-factor", "robust", *RESULT_STUDIES)
              else kind)
@@ -405,13 +442,52 @@ def study(
             if tmp.stat().st_size == 0:
                 tmp.unlink()  # a figure that was not drawn is not committed
         figures = [f for f, tmp in zip(figures, tmp_figures, strict=True) if tmp.exists()]
+    summary = _summary(name, kinds, result, written, figures, attrs)
+    emit(summary, as_json, _text(name, result, written))
+
+
+def _result_and_config(name: str, config: Path | None, discrepancy_config: Path | None
+                       ) -> tuple[Path | None, Path | None]:
+    """(the result a study of :data:`RESULT_STUDIES` reads, the study config) from the
+    positional arguments; one line where a result is missing or a CONFIG too many."""
+    if name in RESULT_STUDIES:
+        if config is None:
+            what = RESULT_STUDIES[name]
+            raise ConfigError(f"study {name} needs a 'hystctl {what}' result: hystctl study "
+                              f"{name} {what.upper()}_RESULT [CONFIG]")
+        return config, discrepancy_config
+    if discrepancy_config is not None:
+        raise ConfigError(f"study {name} takes one CONFIG, got {config} and "
+                          f"{discrepancy_config}")
+    return None, config
+
+
+def _run_study(name: str, cfg: st.StudyConfig, sim: SimulateConfig, kind: str,
+               source: Path | None, engine: tuple[int, str | None],
+               attrs: dict[str, Any]) -> Ran:
+    """Run study ``name``: the result studies on their ``source``, whose models'
+    provenance goes into ``attrs``, the others by :func:`_run`."""
+    if name == "discrepancy":
+        result, used, model_attrs = _run_discrepancy(cfg, sim, source)
+    elif name == "round-trip":
+        result, used, model_attrs = _run_round_trip(cfg, sim, source, engine)
+    else:
+        return _run(name, cfg, sim, kind, engine)
+    attrs.update(model_attrs)
+    return result, used
+
+
+def _summary(name: str, kinds: str, result: st.StudyResult, written: Path,
+             figures: list[Path], attrs: dict[str, Any]) -> dict[str, Any]:
+    """The JSON summary of a study: its result's summary and rows, the files written and
+    ``attrs``; for a result study also the runs of its ways (not the static-part check)."""
     summary: dict[str, Any] = {"study": name, "controller": kinds, **result.summary,
                                "rows": result.rows, "out": str(written),
                                "figures": [str(f) for f in figures], **attrs}
     if name in RESULT_STUDIES:  # the runs of the study's ways (not the static-part check)
         summary["runs"] = [r for r in result.rows
                            if "error" not in r and r.get("plant") != "extended-static"]
-    emit(summary, as_json, _text(name, result, written))
+    return summary
 
 
 def _text(name: str, result: st.StudyResult, written: Path) -> str:
