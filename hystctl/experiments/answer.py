@@ -155,13 +155,8 @@ def answer_section(sims: dict[tuple[str, str], dict[str, Any]],
            "and where it fails, the change that is over the threshold.", "", *HEADER,
            inverse_row(first)]
     out += [claim_row(case, kind, sims.get((case, kind))) for case in CASES for kind in KINDS]
-    chosen = {id(s) for s in sims.values()}
-    others = sorted((r for r in runs if id(r) not in chosen),
-                    key=lambda r: (r["label"].group, r["label"].stroke_hz, r["label"].case,
-                                   r["label"].kind, r["label"].path))
-    beyond = ([inverse_row(i, "inverse error d") for i in inverses if i is not first]
-              + [_beyond_run_row(r) for r in others]
-              + [diagnosis_row(name, d) for name, d in (diagnoses or {}).items()])
+    others = _other_runs(sims, runs)
+    beyond = _beyond_rows(inverses, first, others, diagnoses)
     if beyond:
         out += ["", "Beyond the paper (every other result in the folder, grouped by model "
                 "and structure; repetitive control, the 50 Hz stroke, other models, the "
@@ -171,3 +166,21 @@ def answer_section(sims: dict[tuple[str, str], dict[str, Any]],
         out += ["", "Physics warnings the runs stored (the run is still reported; its "
                 "numbers hold for the model as extrapolated):", "", *warnings]
     return out + [""]
+
+
+def _other_runs(sims: dict[tuple[str, str], dict[str, Any]],
+                runs: tuple[dict[str, Any], ...]) -> list[dict[str, Any]]:
+    """The runs that are not the paper's chosen ones, by group, stroke, case, kind, file."""
+    chosen = {id(s) for s in sims.values()}
+    return sorted((r for r in runs if id(r) not in chosen),
+                  key=lambda r: (r["label"].group, r["label"].stroke_hz, r["label"].case,
+                                 r["label"].kind, r["label"].path))
+
+
+def _beyond_rows(inverses: tuple[dict[str, Any], ...], first: dict[str, Any] | None,
+                 others: list[dict[str, Any]],
+                 diagnoses: dict[str, dict[str, Any]] | None) -> list[str]:
+    """The beyond-paper table's rows: the other inverses, the other runs, the diagnoses."""
+    return ([inverse_row(i, "inverse error d") for i in inverses if i is not first]
+            + [_beyond_run_row(r) for r in others]
+            + [diagnosis_row(name, d) for name, d in (diagnoses or {}).items()])

@@ -35,7 +35,7 @@ import numpy as np
 
 from hystctl.errors import ConfigError, FitError
 from hystctl.fitting import RMSE, FitResult, predict, rmse
-from hystctl.fitting.procedure import FitSettings, fit_hem
+from hystctl.fitting.procedure import FitSettings, HEMFit, fit_hem
 from hystctl.measurements import Experiment
 from hystctl.models.hem import HomogenizedEnergyModel
 from hystctl.models.parameters import TERFENOL_D, HEMParameters, QuadratureSettings
@@ -376,12 +376,7 @@ def run_fit(
         raise FitError("no fit data; give --data FILE_OR_DIR or use the synthetic default")
     fit = fit_hem(config.model, config.quadrature, config.fit, list(fit_experiments))
     best, use_strain = fit.best, fit.use_strain
-    identifiable = {k: float(v) for k, v in fit.estimates.items()
-                    if k not in fit.fixed and k not in fit.profiles
-                    and fit.half_widths.get(k) is not None}
-    identifiable_conf = {k: float(fit.half_widths[k]) for k in identifiable}
-    intervals = {k: (None if iv is None else [None if x is None else float(x) for x in iv])
-                 for k, iv in fit.intervals.items() if k not in fit.fixed}
+    identifiable, identifiable_conf, intervals = _identified(fit)
     fit_curves = [predict(fit.model, e) for e in fit_experiments]
     val_curves = [predict(fit.model, e) for e in validate_experiments]
     each = [_channel_rmse([e], [c], use_strain) for e, c in
@@ -400,6 +395,20 @@ def run_fit(
         intervals=intervals, profiles=fit.profiles, kappa=fit.kappa, total_nfev=fit.nfev,
         one_sided=fit.one_sided, weak_directions=fit.weak_directions,
     )
+
+
+def _identified(fit: HEMFit) -> tuple[dict[str, float], dict[str, float],
+                                   dict[str, list | None]]:
+    """The identifiable estimates of a :func:`fit_hem` result (neither held nor profiled,
+    with a half-width), their half-widths and the intervals of every free parameter
+    [SI]."""
+    identifiable = {k: float(v) for k, v in fit.estimates.items()
+                    if k not in fit.fixed and k not in fit.profiles
+                    and fit.half_widths.get(k) is not None}
+    identifiable_conf = {k: float(fit.half_widths[k]) for k in identifiable}
+    intervals = {k: (None if iv is None else [None if x is None else float(x) for x in iv])
+                 for k, iv in fit.intervals.items() if k not in fit.fixed}
+    return identifiable, identifiable_conf, intervals
 
 
 def _channel_rmse(experiments, curves, use_strain: bool) -> dict[str, RMSE]:
