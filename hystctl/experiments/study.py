@@ -532,19 +532,35 @@ def run_speed(config: StudyConfig, sim: SimulateConfig,
                 if ctrl is None:
                     jobs.append(({**head, "error": "synthesis failed"}, None))
                     continue
-                s_f = abs(sensitivity(ctrl, sim, s.stroke_frequency))
-                s_t = sensitivity(ctrl, sim, tone)
-                head.update({"stroke_frequency_hz": s.stroke_frequency,
-                             "S_at_stroke": s_f, "S_at_tone": abs(s_t),
-                             "S_bound_at_stroke": bounds.get(variant, math.nan),
-                             "linear_error_estimate_um": s_f * cfg.reference.stroke / 2 * 1e6,
-                             "tone_in_y_um": abs(1.0 - s_t) * sim.noise.amplitude * 1e6})
+                head.update(_speed_linear(ctrl, sim, cfg, s.stroke_frequency,
+                                          bounds.get(variant, math.nan)))
                 jobs.append((head, StudyRun(checked, case, ctrl, trace=True)))
     done = _run_in_order(runner or in_process_runner(), jobs)
     rows = _rows_of(done)
     runs = {f"{head['variant']}-{head['case']}-{head['controller']}":
             TrackingTrace.from_dict(out["trace"])
             for head, out in done if out is not None and "error" not in out}
+    return StudyResult("milling-50hz", rows, _speed_summary(rows, s, tone, bounds), runs)
+
+
+def _speed_linear(ctrl: Controller, sim: SimulateConfig, cfg: SimulateConfig,
+                  stroke_frequency: float, bound: float) -> dict[str, float]:
+    """The linear columns of one :func:`run_speed` row: |S| at the stroke and at the
+    sensor tone, the bound on |S| at the stroke, the quasi-static tracking error estimate
+    and the tone passed into y [1, um]."""
+    s_f = abs(sensitivity(ctrl, sim, stroke_frequency))
+    s_t = sensitivity(ctrl, sim, sim.noise.frequency)
+    return {"stroke_frequency_hz": stroke_frequency,
+            "S_at_stroke": s_f, "S_at_tone": abs(s_t),
+            "S_bound_at_stroke": bound,
+            "linear_error_estimate_um": s_f * cfg.reference.stroke / 2 * 1e6,
+            "tone_in_y_um": abs(1.0 - s_t) * sim.noise.amplitude * 1e6}
+
+
+def _speed_summary(rows: list[dict], s: SpeedStudy, tone: float,
+                   bounds: dict[str, float]) -> dict:
+    """The summary of :func:`run_speed`: the runs meeting the tolerance or undetermined
+    and the bound on |S| at the stroke of each variant."""
     ok = [r for r in rows if "error" not in r]
     summary: dict = {
         "stroke_frequency_hz": s.stroke_frequency,
@@ -554,7 +570,7 @@ def run_speed(config: StudyConfig, sim: SimulateConfig,
         "runs": len(rows),
     }
     summary.update({f"S_bound_{v}": b for v, b in bounds.items()})
-    return StudyResult("milling-50hz", rows, summary, runs)
+    return summary
 
 
 def perturbed_parameters(nominal: HEMParameters, study: MismatchStudy) -> list[dict]:
@@ -948,25 +964,7 @@ def run_discrepancy(config: StudyConfig, sim: SimulateConfig,
                 if ctrl is None:
                     rows.append({**head, "error": "no controller (synthesis failed)"})
                     continue
-                peaks = {}
-                for plant, inverse, meaning in DISCREPANCY_WAYS:
-                    way = dataclasses.replace(
-                        cfg, material=models[plant][0], dynamic_loss=models[plant][1],
-                        inverse_material=models[inverse][0],
-                        inverse_dynamic_loss=models[inverse][1])
-                    try:
-                        res = run_simulation(way, case, ctrl)
-                    except SimulationError as exc:
-                        rows.append({**head, "plant": plant, "inverse": inverse,
-                                     "error": str(exc)})
-                        continue
-                    probe = probe_peaks(way, case, ctrl, d.probes) if d.probes else []
-                    spread = (float(np.ptp([res.metrics.max_error_um, *probe]))
-                              if probe else 0.0)
-                    rows.append(_result_row(res, kind, **head, plant=plant, inverse=inverse,
-                                            meaning=meaning, roundoff_spread_um=spread))
-                    peaks[(plant, inverse)] = (res.metrics.max_error_um, spread)
-                    runs[f"{freq:g}Hz-{case}-{kind}-{plant}-{inverse}"] = res
+                peaks = _discrepancy_ways(cfg, case, ctrl, head, models, d.probes, rows, runs)
                 if len(peaks) == len(DISCREPANCY_WAYS):
                     group = _discrepancy_group(head, peaks, d.min_difference * 1e6)
                     if "extended-static" in models:
@@ -991,6 +989,37 @@ def run_discrepancy(config: StudyConfig, sim: SimulateConfig,
                  "recovered_all_cases includes it"),
     }
     return StudyResult("discrepancy", rows, summary, runs)
+
+
+def _discrepancy_ways(cfg: SimulateConfig, case: str, ctrl: Controller, head: dict,
+                      models: dict[str, tuple[HEMParameters, DynamicLoss]], probes: int,
+                      rows: list[dict], runs: dict[str, ClosedLoopResult]
+                      ) -> dict[tuple[str, str], tuple[float, float]]:
+    """One (frequency, case, controller) group of :func:`run_discrepancy` run the three
+    ways of :data:`DISCREPANCY_WAYS`: each way's row appended to ``rows`` (its error where
+    it fails) and its result to ``runs``; returns (plant, inverse) -> (peak, round-off
+    spread of the ``probes``) of the ways that ran [um]."""
+    freq, kind = head["stroke_frequency_hz"], head["controller"]
+    peaks = {}
+    for plant, inverse, meaning in DISCREPANCY_WAYS:
+        way = dataclasses.replace(
+            cfg, material=models[plant][0], dynamic_loss=models[plant][1],
+            inverse_material=models[inverse][0],
+            inverse_dynamic_loss=models[inverse][1])
+        try:
+            res = run_simulation(way, case, ctrl)
+        except SimulationError as exc:
+            rows.append({**head, "plant": plant, "inverse": inverse,
+                         "error": str(exc)})
+            continue
+        probe = probe_peaks(way, case, ctrl, probes) if probes else []
+        spread = (float(np.ptp([res.metrics.max_error_um, *probe]))
+                  if probe else 0.0)
+        rows.append(_result_row(res, kind, **head, plant=plant, inverse=inverse,
+                                meaning=meaning, roundoff_spread_um=spread))
+        peaks[(plant, inverse)] = (res.metrics.max_error_um, spread)
+        runs[f"{freq:g}Hz-{case}-{kind}-{plant}-{inverse}"] = res
+    return peaks
 
 
 def _static_part(cfg: SimulateConfig, case: str, ctrl: Controller,
@@ -1056,6 +1085,34 @@ def run_round_trip(config: StudyConfig, sim: SimulateConfig, fitted: HEMParamete
     same model in every run (no mismatch), as a user who fits their own rod has it.
     """
     rt = config.round_trip
+    movable = [q for q in rt.quantities if q in intervals]
+    jobs, plan = _round_trip_plan(rt, sim, fitted, fit_quadrature, intervals, truth,
+                                  controllers)
+    outs = (runner or in_process_runner())([j for _, j in jobs])
+    for (head, _), out in zip(jobs, outs, strict=True):
+        if "error" in out:
+            raise SimulationError(f"round-trip {head}: {out['error']}")
+    rows = [_row(out, **head) for (head, _), out in zip(jobs, outs, strict=True)]
+    groups = [_round_trip_group(outs, *entry) for entry in plan]
+    summary = {
+        "consistent_groups": sum(g["consistent"] for g in groups),
+        "groups_total": len(groups),
+        "max_abs_difference_um": max(abs(g["difference_um"]) for g in groups),
+        "propagated": movable,
+        "not_propagated": [q for q in rt.quantities if q not in intervals],
+        "groups": groups,
+        "runs_total": len(rows),
+    }
+    return StudyResult("round-trip", rows, summary)
+
+
+def _round_trip_plan(rt: RoundTripStudy, sim: SimulateConfig, fitted: HEMParameters,
+                     fit_quadrature: QuadratureSettings,
+                     intervals: dict[str, tuple[float, float]], truth: HEMParameters,
+                     controllers: dict[tuple[str, str], Controller]
+                     ) -> tuple[list[tuple[dict, StudyRun]], list[tuple]]:
+    """The runs of :func:`run_round_trip` as (row head, run), and its plan: per kind and
+    case (head, truth run, fit run, {q: (lower-end run, upper-end run)}) by run index."""
     estimate = hem_observables(fitted, fit_quadrature)
     movable = [q for q in rt.quantities if q in intervals]
     jobs: list[tuple[dict, StudyRun]] = []
@@ -1084,33 +1141,23 @@ def run_round_trip(config: StudyConfig, sim: SimulateConfig, fitted: HEMParamete
                                                       model="fit-interval-end", quantity=q,
                                                       end=end))
             plan.append((head, i_truth, i_fit, ends))
-    outs = (runner or in_process_runner())([j for _, j in jobs])
-    for (head, _), out in zip(jobs, outs, strict=True):
-        if "error" in out:
-            raise SimulationError(f"round-trip {head}: {out['error']}")
-    rows = [_row(out, **head) for (head, _), out in zip(jobs, outs, strict=True)]
-    groups: list[dict] = []
-    for head, i_truth, i_fit, ends in plan:
-        p_truth, p_fit = _num(outs[i_truth]["max_error_um"]), _num(outs[i_fit]["max_error_um"])
-        deltas = {q: max(abs(_num(outs[i]["max_error_um"]) - p_fit) for i in idx)
-                  for q, idx in ends.items()}
-        unc = math.sqrt(sum(d * d for d in deltas.values()))
-        diff = p_fit - p_truth
-        groups.append({**head, "truth_max_error_um": p_truth, "fit_max_error_um": p_fit,
-                       "difference_um": diff, "uncertainty_um": unc,
-                       "worst_case_um": sum(deltas.values()),
-                       "consistent": bool(abs(diff) <= unc),
-                       **{f"delta_{q}_um": d for q, d in deltas.items()}})
-    summary = {
-        "consistent_groups": sum(g["consistent"] for g in groups),
-        "groups_total": len(groups),
-        "max_abs_difference_um": max(abs(g["difference_um"]) for g in groups),
-        "propagated": movable,
-        "not_propagated": [q for q in rt.quantities if q not in intervals],
-        "groups": groups,
-        "runs_total": len(rows),
-    }
-    return StudyResult("round-trip", rows, summary)
+    return jobs, plan
+
+
+def _round_trip_group(outs: list[dict], head: dict, i_truth: int, i_fit: int,
+                      ends: dict[str, list[int]]) -> dict:
+    """One kind and case of :func:`run_round_trip`: the truth's and the fit's peaks, their
+    difference and the fit's propagated uncertainty (``delta_<q>_um`` per quantity) [um]."""
+    p_truth, p_fit = _num(outs[i_truth]["max_error_um"]), _num(outs[i_fit]["max_error_um"])
+    deltas = {q: max(abs(_num(outs[i]["max_error_um"]) - p_fit) for i in idx)
+              for q, idx in ends.items()}
+    unc = math.sqrt(sum(d * d for d in deltas.values()))
+    diff = p_fit - p_truth
+    return {**head, "truth_max_error_um": p_truth, "fit_max_error_um": p_fit,
+            "difference_um": diff, "uncertainty_um": unc,
+            "worst_case_um": sum(deltas.values()),
+            "consistent": bool(abs(diff) <= unc),
+            **{f"delta_{q}_um": d for q, d in deltas.items()}}
 
 
 def robust_candidates(study: RobustStudy) -> list[dict[str, float]]:
@@ -1173,25 +1220,12 @@ class DesignRun:
         return design_summary(self.study, self.sim, ctrl)
 
 
-def run_robust(config: StudyConfig, sim: SimulateConfig, synth_config: Any,
-               vary_key: Callable[[Any, str, float], Any], runner: Runner | None = None
-               ) -> StudyResult:
-    """The weight search: per candidate and controller kind, the nominal case i and ii
-    peaks and the fraction of mismatch draws within the tolerance.
-
-    ``synth_config`` is the base synthesis config and ``vary_key(config, key, value)``
-    sets one dotted key of it; ``runner`` runs the designs (:class:`DesignRun` jobs;
-    default here, one after another; a failed synthesis comes back as ``{"error": ...}``
-    and its row says so).  A candidate is ``admissible``
-    when its nominal case i peak is at most 1 um (the paper's "about 1 um") and case ii
-    is within the tolerance, for both kinds.  The summary names the admissible
-    candidate with the largest smaller-of-the-two fractions (``best``).
-    """
-    r = config.robust
-    mm = dataclasses.replace(config, mismatch=dataclasses.replace(config.mismatch,
-                                                                  draws=r.draws))
-    tol = sim.loop.tolerance * 1e6
-    candidates = robust_candidates(r)
+def _robust_designs(r: RobustStudy, synth_config: Any,
+                    vary_key: Callable[[Any, str, float], Any],
+                    candidates: list[dict[str, float]], mm: StudyConfig,
+                    sim: SimulateConfig) -> tuple[list[DesignRun], list[dict]]:
+    """Stage 1 of :func:`run_robust`: one design per candidate and kind, with its row
+    head (candidate, controller, the varied weights)."""
     designs, heads = [], []
     for i, values in enumerate(candidates):
         synth = synth_config
@@ -1200,16 +1234,30 @@ def run_robust(config: StudyConfig, sim: SimulateConfig, synth_config: Any,
         for kind in KINDS:
             designs.append(DesignRun(synth, kind, r.structure, mm, sim))
             heads.append({"candidate": i, "controller": kind, **values})
+    return designs, heads
+
+
+def _robust_rows(heads: list[dict], summaries: list[dict]
+                 ) -> tuple[list[dict], dict[int, dict[str, dict]]]:
+    """Stage 2 of :func:`run_robust`: a row per design (its error where its synthesis
+    failed) and the successful rows by candidate and kind."""
     rows: list[dict] = []
     by_candidate: dict[int, dict[str, dict]] = {}
-    for head, summary in zip(heads, (runner or in_process())(designs),
-                             strict=True):
+    for head, summary in zip(heads, summaries, strict=True):
         if "error" in summary:
             rows.append({**head, "error": str(summary["error"])[:200]})
             continue
         row = {**head, **summary}
         rows.append(row)
         by_candidate.setdefault(head["candidate"], {})[head["controller"]] = row
+    return rows, by_candidate
+
+
+def _robust_summary(r: RobustStudy, candidates: list[dict[str, float]],
+                    by_candidate: dict[int, dict[str, dict]], tol: float) -> dict[str, Any]:
+    """Stage 3 of :func:`run_robust`: the admissible candidates (both kinds: nominal case
+    i at most 1 um, case ii within ``tol`` [um]), the best by its smaller fraction, and the
+    baseline's fractions."""
     scored = []
     for i, kinds in by_candidate.items():
         if len(kinds) < 2:
@@ -1236,4 +1284,29 @@ def run_robust(config: StudyConfig, sim: SimulateConfig, synth_config: Any,
             summary[f"best_nominal_case_i_{kind}_um"] = row["nominal_case_i_um"]
             summary[f"best_nominal_case_ii_{kind}_um"] = row["nominal_case_ii_um"]
         summary["best_weights"] = dict(candidates[best[2]])
+    return summary
+
+
+def run_robust(config: StudyConfig, sim: SimulateConfig, synth_config: Any,
+               vary_key: Callable[[Any, str, float], Any], runner: Runner | None = None
+               ) -> StudyResult:
+    """The weight search: per candidate and controller kind, the nominal case i and ii
+    peaks and the fraction of mismatch draws within the tolerance.
+
+    ``synth_config`` is the base synthesis config and ``vary_key(config, key, value)``
+    sets one dotted key of it; ``runner`` runs the designs (:class:`DesignRun` jobs;
+    default here, one after another; a failed synthesis comes back as ``{"error": ...}``
+    and its row says so).  A candidate is ``admissible``
+    when its nominal case i peak is at most 1 um (the paper's "about 1 um") and case ii
+    is within the tolerance, for both kinds.  The summary names the admissible
+    candidate with the largest smaller-of-the-two fractions (``best``).
+    """
+    r = config.robust
+    mm = dataclasses.replace(config, mismatch=dataclasses.replace(config.mismatch,
+                                                                  draws=r.draws))
+    tol = sim.loop.tolerance * 1e6
+    candidates = robust_candidates(r)
+    designs, heads = _robust_designs(r, synth_config, vary_key, candidates, mm, sim)
+    rows, by_candidate = _robust_rows(heads, (runner or in_process())(designs))
+    summary = _robust_summary(r, candidates, by_candidate, tol)
     return StudyResult("robust", rows, summary, {})
