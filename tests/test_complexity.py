@@ -14,8 +14,8 @@ Two kinds of function are let through, each named here with its reason:
   or has come down to the threshold fails the test until it is taken off the list, so
   the list only shrinks.
 
-The threshold is the worst function left today; issue 28 asks for 15.  Lower it as the
-functions above 15 are split into named stages.
+The threshold is issue 28's 15; the exceptions come off the list as their functions are
+split into named stages.
 """
 
 from __future__ import annotations
@@ -29,32 +29,58 @@ from radon.visitors import Class, Function
 
 PKG = Path(__file__).resolve().parents[1] / "hystctl"
 
-#: Largest radon cyclomatic complexity a function of hystctl may have [-].
-THRESHOLD = 25
+#: Largest radon cyclomatic complexity a function of hystctl may have [-] (issue 28).
+THRESHOLD = 15
 
 #: Decorators that compile a function (numba); such a kernel is exempt (module doc).
 COMPILERS = {"njit", "jit"}
 
-#: ``path::qualified name`` -> why it is over :data:`THRESHOLD` for now.  diagnosis/ was
-#: not refactored by the change that added this check, because another change is
-#: reworking that package (issue 28); its four are to be split there.
+#: ``path::qualified name`` -> why it is over :data:`THRESHOLD` for now: the parts of
+#: hystctl that other changes of issue 28 are reworking (diagnosis/, control/repetitive.py,
+#: simulation/), each to be split there.
 EXCEPTIONS = {
+    "control/repetitive.py::RepetitiveSettings.__post_init__": (
+        "control/repetitive.py is reworked by another change; to be split there"),
     "diagnosis/engine.py::diagnose": (
-        "the whole diagnosis (base fit, evidence, every candidate, the choice) in one "
-        "function; diagnosis/ is being reworked"),
-    "diagnosis/stages/refits.py::fit_one": (
-        "the refit of one extension on either base, nested or not; diagnosis/ is being "
-        "reworked"),
+        "the whole diagnosis (base fit, evidence, every candidate, the choice) in one function; "
+        "diagnosis/ is measured by another change; to be split there"),
+    "diagnosis/evidence.py::collect": (
+        "diagnosis/ is measured by another change; to be split there"),
+    "diagnosis/evidence.py::same_path_groups": (
+        "diagnosis/ is measured by another change; to be split there"),
+    "diagnosis/guess.py::initial_guess": (
+        "diagnosis/ is measured by another change; to be split there"),
+    "diagnosis/stages/decide.py::also_causes": (
+        "diagnosis/ is measured by another change; to be split there"),
+    "diagnosis/stages/density_bases.py::provisional_density": (
+        "diagnosis/ is measured by another change; to be split there"),
+    "diagnosis/stages/explain.py::explain": (
+        "diagnosis/ is measured by another change; to be split there"),
     "diagnosis/stages/gates.py::candidate_gates": (
-        "every named acceptance gate of a candidate in one function; diagnosis/ is being "
-        "reworked"),
+        "every named acceptance gate of a candidate in one function; diagnosis/ is measured by "
+        "another change; to be split there"),
+    "diagnosis/stages/gates.py::loop_area_gate": (
+        "diagnosis/ is measured by another change; to be split there"),
     "diagnosis/stages/prepare.py::choose_holdout": (
-        "the held-out files from --holdout patterns or the default rules, each with its "
-        "reason; diagnosis/ is being reworked"),
-    "fitting/projection.py::HEMVariableProjection.project": (
-        "the exact amplitudes (chi, M_irr, zeta) of one shape by linear least squares, "
-        "with the fixed ones held; a split is a change to the fit's numerics, to be made "
-        "with its own regression checks"),
+        "the held-out files from --holdout patterns or the default rules; diagnosis/ is "
+        "measured by another change; to be split there"),
+    "diagnosis/stages/refits.py::fit_one": (
+        "the refit of one extension on either base, nested or not; diagnosis/ is measured by "
+        "another change; to be split there"),
+    "diagnosis/stages/settings.py::DiagnosisSettings.__post_init__": (
+        "diagnosis/ is measured by another change; to be split there"),
+    "diagnosis/static.py::quasi_static_loops": (
+        "diagnosis/ is measured by another change; to be split there"),
+    "diagnosis/sweep.py::SweepSettings.__post_init__": (
+        "diagnosis/ is measured by another change; to be split there"),
+    "diagnosis/sweep.py::criteria": (
+        "diagnosis/ is measured by another change; to be split there"),
+    "diagnosis/sweep.py::score": (
+        "diagnosis/ is measured by another change; to be split there"),
+    "diagnosis/synthetic.py::_scaled_effect": (
+        "diagnosis/ is measured by another change; to be split there"),
+    "simulation/closed_loop.py::simulate": (
+        "simulation/ is reworked by another change; to be split there"),
 }
 
 
