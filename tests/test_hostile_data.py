@@ -30,7 +30,7 @@ from hystctl.io.data import (
     line_count,
     read_dataset,
 )
-from hystctl.io.data import datafile as data_module  # the parser (its rows are patched)
+from hystctl.io.data import datafile as data_module  # the parser
 from tests.test_hostile_input import _csv, empty, one_line_exit_2
 
 REPO = Path(__file__).resolve().parents[1]
@@ -195,26 +195,22 @@ def test_3_line_count_is_what_splitlines_gives() -> None:
         assert line_count(text) == len(text.splitlines()), repr(text)
 
 
-def test_3_too_many_rows_is_refused_before_parsing(tmp_path: Path, capsys,
-                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+def test_3_too_many_rows_is_refused_before_parsing(tmp_path: Path, capsys) -> None:
+    # short rows past the bound, the first of them bad: had the rows been parsed before
+    # the bound was checked, the bad cell would be the error
     path = tmp_path / "long.csv"
-    path.write_text("H,M\n" + "0,0\n" * MAX_DATA_ROWS)  # 4 MB of short rows
-    monkeypatch.setattr(data_module, "_rows", _never)
+    path.write_text("H,M\n0,zz\n" + "0,0\n" * MAX_DATA_ROWS)
     start = time.perf_counter()
     err = refused(capsys, tmp_path, path, path)
     assert time.perf_counter() - start < 5.0
-    assert f"{MAX_DATA_ROWS + 1} lines" in err and f"{MAX_DATA_ROWS}-line bound" in err
-    assert "split the record" in err and "decimate" in err
+    assert f"{MAX_DATA_ROWS + 2} lines" in err and f"{MAX_DATA_ROWS}-line bound" in err
+    assert "split the record" in err and "decimate" in err and "zz" not in err
 
 
 def test_3_carriage_return_rows_are_counted_too() -> None:
     text = "H,M\r" + "0,0\r" * MAX_DATA_ROWS  # old-Mac line ends: no "\n" at all
     with pytest.raises(DataFormatError, match="lines, over the"):
         data_module.parse_experiment(text, source="cr.csv")
-
-
-def _never(*args, **kwargs):
-    pytest.fail("the rows were parsed before the bound was checked")
 
 
 def test_3_too_many_bytes_is_refused_before_reading(tmp_path: Path, capsys) -> None:

@@ -37,7 +37,9 @@ NUMERICS = {
     "hystctl.cli.invert": ("run_invert",),
     "hystctl.cli.synth": ("run_synth",),
     "hystctl.cli.simulate": ("run_checked_simulation", "obtain_controller"),
-    "hystctl.cli.study": ("obtain_controller", "_speed_controllers"),
+    "hystctl.cli.study": ("obtain_controller",),
+    # every synthesis a study runs itself (the 50 Hz designs, the robust search)
+    "hystctl.experiments.synth": ("run_synth",),
     "hystctl.cli.diagnose": ("run_diagnose", "synthetic_dataset"),
     "hystctl.cli.report": ("build_report",),
 }
