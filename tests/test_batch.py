@@ -358,7 +358,12 @@ def test_the_diagnosis_sweep_gives_the_same_rows_through_the_engine(tmp_path: Pa
         return [jsonable({k: v for k, v in r.items() if k != "seconds"}) for r in rows]
 
     assert plain(engine.rows) == plain(here.rows)
-    assert [r["cause"] for r in here.rows] == ["sensor_delay", "none"] * 2
+    # the JA null names density_shape, the family's own static form (scored right:
+    # sweep.FOREIGN_STATIC), since the density's folds choose their penalties without
+    # a training split
+    assert [r["cause"] for r in here.rows] == ["sensor_delay", "none", "sensor_delay",
+                                                "density_shape"]
+    assert all(r["correct"] for r in here.rows)
 
 
 def test_every_study_gives_the_same_rows_through_the_engine(tmp_path: Path) -> None:

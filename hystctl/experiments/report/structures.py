@@ -102,7 +102,18 @@ def repetitive_section(rep: dict[str, Any] | None,
            "| structure | repetitive | case | controller | peak [um] | settled peak [um] | "
            "periods to settle | converged | mismatch within 2 um |",
            "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
-    mm = rep.get("mismatch", {})
+    out += _rows_50hz(rep, two_dof, two_dof_studies) + _rows_1hz(rep)
+    ff = ff_studies.get("mismatch", {}).get("summary")
+    if ff:
+        out.append(f"| feedforward, 50 Hz | no | case-ii | h2 | - | - | - | - | "
+                   f"{_pct(ff['fraction_meeting_tolerance'])} |")
+    return out + [""]
+
+
+def _rows_50hz(rep: dict[str, Any], two_dof: dict[tuple[str, str], dict[str, Any]],
+               two_dof_studies: dict[str, dict[str, Any]]) -> list[str]:
+    """The 50 Hz 2-DOF rows, each case and kind without and with the repetitive part."""
+    out, mm = [], rep.get("mismatch", {})
     for kind in KINDS:
         for case in ("case-ii", "case-iii"):
             base = two_dof.get((case, kind))
@@ -114,6 +125,12 @@ def repetitive_section(rep: dict[str, Any] | None,
             if sim and sim.get("metrics"):
                 out.append(_rep_row("2dof", "yes", case, kind, sim,
                                     mm.get(("50 Hz", case[5:], kind), {})))
+    return out
+
+
+def _rows_1hz(rep: dict[str, Any]) -> list[str]:
+    """The 1 Hz robust feedforward rows, each kind without and with the repetitive part."""
+    out = []
     for kind in KINDS:
         for with_rc, sims, studies in (("no", "sims_1hz_off", "mismatch_off"),
                                        ("yes", "sims_1hz", "mismatch")):
@@ -121,11 +138,7 @@ def repetitive_section(rep: dict[str, Any] | None,
             s = rep.get(studies, {}).get(("1 Hz", "ii", kind))
             if s or (sim and sim.get("metrics")):
                 out.append(_rep_row_1hz(with_rc, kind, sim, s))
-    ff = ff_studies.get("mismatch", {}).get("summary")
-    if ff:
-        out.append(f"| feedforward, 50 Hz | no | case-ii | h2 | - | - | - | - | "
-                   f"{_pct(ff['fraction_meeting_tolerance'])} |")
-    return out + [""]
+    return out
 
 
 def _rep_row(structure: str, with_rc: str, case: str, kind: str, sim: dict[str, Any],
