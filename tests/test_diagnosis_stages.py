@@ -395,6 +395,7 @@ def _row(cause: str, status: str, fingerprint: float | None = None, explains=(),
 
 class _Setup:
     settings = DiagnosisSettings()
+    experiments = ()  # no files a cause's physics could confine it to
 
 
 def test_a_hold_drift_a_static_cause_leaves_is_contrary_evidence() -> None:

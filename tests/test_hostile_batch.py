@@ -248,7 +248,8 @@ def test_killing_the_sweep_parent_ends_its_workers(tmp_path: Path, sig: int) -> 
 
 
 # --- 6. modes under any umask -------------------------------------------------------------
-@pytest.mark.parametrize("method", ["fork", "spawn"])
+# the spawned form (the fallback start method, HYSTCTL_START_METHOD=spawn) is slow: 10 s
+@pytest.mark.parametrize("method", ["fork", pytest.param("spawn", marks=pytest.mark.slow)])
 def test_nothing_created_is_group_or_world_writable_under_umask_000(tmp_path: Path,
                                                                      method: str) -> None:
     # spawned workers also make their numba cache folders (forked ones use the parent's)
