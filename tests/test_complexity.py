@@ -39,8 +39,6 @@ COMPILERS = {"njit", "jit"}
 #: hystctl that other changes of issue 28 are reworking (diagnosis/, control/repetitive.py,
 #: simulation/), each to be split there.
 EXCEPTIONS = {
-    "control/repetitive.py::RepetitiveSettings.__post_init__": (
-        "control/repetitive.py is reworked by another change; to be split there"),
     "diagnosis/engine.py::diagnose": (
         "the whole diagnosis (base fit, evidence, every candidate, the choice) in one function; "
         "diagnosis/ is measured by another change; to be split there"),
@@ -67,11 +65,7 @@ EXCEPTIONS = {
     "diagnosis/stages/refits.py::fit_one": (
         "the refit of one extension on either base, nested or not; diagnosis/ is measured by "
         "another change; to be split there"),
-    "diagnosis/stages/settings.py::DiagnosisSettings.__post_init__": (
-        "diagnosis/ is measured by another change; to be split there"),
     "diagnosis/static.py::quasi_static_loops": (
-        "diagnosis/ is measured by another change; to be split there"),
-    "diagnosis/sweep.py::SweepSettings.__post_init__": (
         "diagnosis/ is measured by another change; to be split there"),
     "diagnosis/sweep.py::criteria": (
         "diagnosis/ is measured by another change; to be split there"),

@@ -162,6 +162,14 @@ class RepetitiveSettings:
     judge_after_periods: int = 20
 
     def __post_init__(self) -> None:
+        n = self._check_period()
+        self._check_gains()
+        self._check_learning(n)
+        self._check_notch_and_inject()
+        self._check_robustness()
+
+    def _check_period(self) -> int:
+        """The stroke frequency and control rate; the whole samples per period N."""
         if not (self.stroke_frequency > 0 and self.control_rate > 0):
             raise ConfigError("repetitive.stroke_frequency and control_rate must be > 0 [Hz]")
         n = self.control_rate / self.stroke_frequency
@@ -170,6 +178,10 @@ class RepetitiveSettings:
                 f"repetitive: control_rate / stroke_frequency = {n:g} samples per period "
                 "must be a whole number >= 4; choose a control rate that is a multiple of "
                 "the stroke frequency")
+        return round(n)
+
+    def _check_gains(self) -> None:
+        """The Q filter's cut-off and gain and the learning gain."""
         if not 0 < self.q_cutoff < self.control_rate / 2:
             raise ConfigError(f"repetitive.q_cutoff = {self.q_cutoff!r} must be in (0, "
                               f"{self.control_rate / 2:g}) Hz (below Nyquist)")
@@ -179,7 +191,9 @@ class RepetitiveSettings:
         if not 0 < self.learning_gain < 2:
             raise ConfigError(f"repetitive.learning_gain = {self.learning_gain!r} must be in "
                               "(0, 2), e.g. 0.5")
-        self._check_learning(round(n))
+
+    def _check_notch_and_inject(self) -> None:
+        """The notch on the learned error and where the correction goes."""
         if self.notch_frequency is not None and not (
                 0 < self.notch_frequency < self.control_rate / 2
                 and 0 < self.notch_width < self.notch_frequency):
@@ -189,6 +203,9 @@ class RepetitiveSettings:
         if self.inject not in ("auto", "error", "reference"):
             raise ConfigError(f"repetitive.inject = {self.inject!r}: use auto, error or "
                               "reference")
+
+    def _check_robustness(self) -> None:
+        """The margin, the perturbed loops' spread and the judged periods."""
         if not 0 <= self.margin < 1:
             raise ConfigError(f"repetitive.margin = {self.margin!r} must be in [0, 1)")
         if not 0 <= self.plant_spread < 1:

@@ -144,6 +144,11 @@ class SweepSettings:
     def __post_init__(self) -> None:
         object.__setattr__(self, "generators", tuple(self.generators))
         object.__setattr__(self, "effects", tuple(self.effects))
+        self._check_names()
+        self._check_counts()
+
+    def _check_names(self) -> None:
+        """The effects and generators: known, some, each once."""
         bad = [e for e in self.effects if e not in HIDDEN]
         if bad or not self.effects or len(set(self.effects)) != len(self.effects):
             raise ConfigError(f"--effect {', '.join(map(repr, bad)) or '(none or repeated)'}: "
@@ -154,6 +159,9 @@ class SweepSettings:
                               f"use {', '.join(GENERATORS)}, both or all")
         if len(set(self.generators)) != len(self.generators):
             raise ConfigError("--generator: name each generator once")
+
+    def _check_counts(self) -> None:
+        """The seed, job and sample counts and the effect noise."""
         for name, low in (("seeds", 0), ("null_seeds", 0), ("jobs", 1),
                           ("samples_per_cycle", 40)):
             if getattr(self, name) < low:

@@ -124,6 +124,11 @@ class DiagnosisSettings:
     symmetric_density: bool = True
 
     def __post_init__(self) -> None:
+        self._check_causes_and_counts()
+        self._check_misfit_and_spreads()
+
+    def _check_causes_and_counts(self) -> None:
+        """The causes, the quadrature, the positive bars and the start counts."""
         bad = [c for c in self.causes if c not in CATALOGUE]
         if bad:
             raise ConfigError(
@@ -145,6 +150,9 @@ class DiagnosisSettings:
             raise ConfigError("DiagnosisSettings.restarts must be >= 0")
         if not 1 <= self.base_starts <= 3:
             raise ConfigError("DiagnosisSettings.base_starts must be 1, 2 or 3")
+
+    def _check_misfit_and_spreads(self) -> None:
+        """The misfit estimator's keys, the lognormal spreads and the fingerprint share."""
         if not 0 < self.misfit_rho <= DIFFERENCE_RHO_CLIP:
             raise ConfigError(f"DiagnosisSettings.misfit_rho must be in "
                               f"(0, {DIFFERENCE_RHO_CLIP:g}] ({DIFFERENCE_RHO_CLIP:g} is the "
