@@ -67,10 +67,6 @@ EXCEPTIONS = {
         "another change; to be split there"),
     "diagnosis/static.py::quasi_static_loops": (
         "diagnosis/ is measured by another change; to be split there"),
-    "diagnosis/sweep.py::criteria": (
-        "diagnosis/ is measured by another change; to be split there"),
-    "diagnosis/sweep.py::score": (
-        "diagnosis/ is measured by another change; to be split there"),
     "diagnosis/synthetic.py::_scaled_effect": (
         "diagnosis/ is measured by another change; to be split there"),
     "simulation/closed_loop.py::simulate": (

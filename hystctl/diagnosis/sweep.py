@@ -470,34 +470,98 @@ def columns_for(rows: Sequence[dict]) -> tuple[str, ...]:
     return (*known, *extra, NONE)
 
 
+def _matrix(mine: Sequence[dict], effects: tuple[str, ...],
+            columns: tuple[str, ...]) -> dict[str, dict[str, int]]:
+    """Hidden effect -> named cause -> count of ``mine`` [-]."""
+    matrix = {e: {c: 0 for c in columns} for e in effects}
+    for r in mine:
+        matrix[r["effect"]][r["cause"]] += 1
+    return matrix
+
+
+def _hits(mine: Sequence[dict], effects: tuple[str, ...], generator: str) -> dict[str, int]:
+    """Hidden effect -> rows of ``mine`` that name it right (:func:`is_correct`) [-]."""
+    return {e: sum(1 for r in mine if r["effect"] == e
+                   and is_correct(e, r["cause"], generator, r.get("also", ())))
+            for e in effects}
+
+
+def _confusions(mine: Sequence[dict], generator: str) -> tuple[dict, ...]:
+    """Effect, seed, noise and cause of each row of ``mine`` that is a confusion [-]."""
+    return tuple({k: r[k] for k in ("effect", "seed", "noise", "cause")}
+                 for r in mine if is_confusion(r["effect"], r["cause"], generator))
+
+
+def _static_form(mine: Sequence[dict]) -> int:
+    """Null rows of ``mine`` that name only ``density_shape`` [-]."""
+    return sum(1 for r in mine if r["effect"] == NONE and r["cause"] == DENSITY_SHAPE
+               and not set(r.get("also", ())) - {DENSITY_SHAPE})
+
+
+def _extras(mine: Sequence[dict], generator: str) -> tuple[dict, ...]:
+    """Effect, seed and the extra causes (:func:`extra_causes`) of each effect row that
+    names some [-]."""
+    return tuple({"effect": r["effect"], "seed": r["seed"], "extra": list(x)}
+                 for r in mine if r["effect"] != NONE
+                 and (x := extra_causes(r["effect"], r["cause"], generator, r.get("also", ()))))
+
+
 def score(generator: str, rows: Sequence[dict], seeds: int, null_seeds: int,
           all_effects: bool = True) -> GeneratorSweep:
     """Confusion matrix, hits, confusions, false positives and criteria of ``rows``."""
     mine = [r for r in rows if r["generator"] == generator]
     effects = tuple(e for e in HIDDEN if any(r["effect"] == e for r in mine)) + (NONE,)
     columns = columns_for(mine)
-    matrix = {e: {c: 0 for c in columns} for e in effects}
-    for r in mine:
-        matrix[r["effect"]][r["cause"]] += 1
+    matrix = _matrix(mine, effects, columns)
     runs = {e: sum(matrix[e].values()) for e in effects}
-    hits = {e: sum(1 for r in mine if r["effect"] == e
-                   and is_correct(e, r["cause"], generator, r.get("also", ())))
-            for e in effects}
-    confusions = tuple({k: r[k] for k in ("effect", "seed", "noise", "cause")}
-                       for r in mine if is_confusion(r["effect"], r["cause"], generator))
+    hits = _hits(mine, effects, generator)
+    confusions = _confusions(mine, generator)
     nulls = runs[NONE]
     fp = nulls - hits[NONE]
     rate = fp / nulls if nulls else math.nan
-    static_form = sum(1 for r in mine if r["effect"] == NONE and r["cause"] == DENSITY_SHAPE
-                      and not set(r.get("also", ())) - {DENSITY_SHAPE})
+    static_form = _static_form(mine)
     crit = criteria(effects, hits, runs, confusions, fp, nulls, seeds if all_effects else 0,
                     null_seeds, static_form if generator in FOREIGN_STATIC else 0)
-    extra = tuple({"effect": r["effect"], "seed": r["seed"], "extra": list(x)}
-                  for r in mine if r["effect"] != NONE
-                  and (x := extra_causes(r["effect"], r["cause"], generator, r.get("also", ()))))
+    extra = _extras(mine, generator)
     return GeneratorSweep(generator, effects, columns, matrix, hits, runs, confusions, nulls,
                           fp, rate, crit, float(sum(r["seconds"] for r in mine)), static_form,
                           extra)
+
+
+def _named_criterion(hidden: list[str], hits, runs, seeds: int) -> Criterion:
+    """The ``named`` criterion: every hidden effect named in enough of its seeds."""
+    per_effect = max(runs[e] for e in hidden) if hidden else 0
+    need = math.ceil(NAMED_FRACTION * per_effect - 1e-9)
+    both = math.ceil(COMPOUND_FRACTION * per_effect - 1e-9)
+    short = [f"{e} {hits[e]}/{runs[e]}" for e in hidden
+             if hits[e] < (both if catalogue.is_compound(e) else need)]
+    pairs = f"; each compound with both causes in >= {both}" if any(
+        catalogue.is_compound(e) for e in hidden) else ""
+    return Criterion(
+        "named", bool(hidden) and not short, seeds >= FULL_SEEDS,
+        (f"every effect named in >= {need} of {per_effect} seeds{pairs}"
+         if hidden and not short else
+         "no effect sets run" if not hidden else f"named too rarely: {', '.join(short)}"))
+
+
+def _confusion_criterion(hidden: list[str], confusions, seeds: int) -> Criterion:
+    """The ``no_confusion`` criterion: no hidden effect named as another cause."""
+    return Criterion(
+        "no_confusion", bool(hidden) and not confusions, seeds >= FULL_SEEDS,
+        "no effect sets run" if not hidden else
+        "; ".join(f"{c['effect']} seed {c['seed']} named {c['cause']}" for c in confusions)
+        or "no effect named as another cause")
+
+
+def _false_positive_criterion(fp: int, nulls: int, null_seeds: int,
+                              static_form: int) -> Criterion:
+    """The ``false_positives`` criterion: few enough null sets named a cause."""
+    limit = math.floor(FALSE_POSITIVE_LIMIT * nulls + 1e-9)
+    return Criterion(
+        "false_positives", nulls > 0 and fp <= limit, null_seeds >= FULL_NULL_SEEDS,
+        (f"{fp}/{nulls} null sets named a cause (at most {limit} allowed)"
+         + (f"; {static_form} more named only `density_shape`, this generator's static "
+            "form" if static_form else "")) if nulls else "no null sets run")
 
 
 def criteria(effects, hits, runs, confusions, fp, nulls, seeds, null_seeds,
@@ -510,29 +574,9 @@ def criteria(effects, hits, runs, confusions, fp, nulls, seeds, null_seeds,
     static form (scored right, and said in the detail).
     """
     hidden = [e for e in effects if e != NONE]
-    per_effect = max(runs[e] for e in hidden) if hidden else 0
-    need = math.ceil(NAMED_FRACTION * per_effect - 1e-9)
-    both = math.ceil(COMPOUND_FRACTION * per_effect - 1e-9)
-    short = [f"{e} {hits[e]}/{runs[e]}" for e in hidden
-             if hits[e] < (both if catalogue.is_compound(e) else need)]
-    pairs = f"; each compound with both causes in >= {both}" if any(
-        catalogue.is_compound(e) for e in hidden) else ""
-    named = Criterion(
-        "named", bool(hidden) and not short, seeds >= FULL_SEEDS,
-        (f"every effect named in >= {need} of {per_effect} seeds{pairs}"
-         if hidden and not short else
-         "no effect sets run" if not hidden else f"named too rarely: {', '.join(short)}"))
-    confused = Criterion(
-        "no_confusion", bool(hidden) and not confusions, seeds >= FULL_SEEDS,
-        "no effect sets run" if not hidden else
-        "; ".join(f"{c['effect']} seed {c['seed']} named {c['cause']}" for c in confusions)
-        or "no effect named as another cause")
-    limit = math.floor(FALSE_POSITIVE_LIMIT * nulls + 1e-9)
-    false_pos = Criterion(
-        "false_positives", nulls > 0 and fp <= limit, null_seeds >= FULL_NULL_SEEDS,
-        (f"{fp}/{nulls} null sets named a cause (at most {limit} allowed)"
-         + (f"; {static_form} more named only `density_shape`, this generator's static "
-            "form" if static_form else "")) if nulls else "no null sets run")
+    named = _named_criterion(hidden, hits, runs, seeds)
+    confused = _confusion_criterion(hidden, confusions, seeds)
+    false_pos = _false_positive_criterion(fp, nulls, null_seeds, static_form)
     return named, confused, false_pos
 
 
