@@ -52,8 +52,6 @@ EXCEPTIONS = {
         "diagnosis/ is measured by another change; to be split there"),
     "diagnosis/stages/density_bases.py::provisional_density": (
         "diagnosis/ is measured by another change; to be split there"),
-    "diagnosis/stages/explain.py::explain": (
-        "diagnosis/ is measured by another change; to be split there"),
     "diagnosis/stages/gates.py::candidate_gates": (
         "every named acceptance gate of a candidate in one function; diagnosis/ is measured by "
         "another change; to be split there"),

@@ -48,30 +48,49 @@ def explain(best: Candidate | None, accepted: Sequence[Candidate], also: Sequenc
     hints = (f"; the model-free evidence hints {', '.join(ev.hinted)}" if ev is not None
              and ev.hinted else "")
     if best is not None:
-        others = [c.cause for c in accepted if c is not best and c.cause not in
-                  {a.cause for a in also if a.accepted}]
-        on_np = best.static_base == "nonparametric"
-        return (
-            f"{best.cause} explains the discrepancy: {best.reason}"
-            + ((" (tested on the nonparametric static density, which itself improved on "
-                "the parametric base)" if "density refitted" not in best.variant else
-                " (tested on a nonparametric static density, its weights refitted with "
-                f"{best.cause}'s parameters: the parametric base could not carry them)")
-               if on_np else "")
-            + (f"; its fit also removes the fingerprints of "
-               f"{', '.join(x for x in best.explains if x != best.cause)}"
-               if len(best.explains) > 1 else "")
-            + "".join(f"; also {a.cause}: {a.detail}" for a in also if a.accepted)
-            + (f"; also accepted alone but not adding on top or ranked lower: "
-               f"{', '.join(dict.fromkeys(others))}" if others else "")
-            + hints
-            + _adequacy(extended, "the extended model's", base.noise_M, base.noise_rho)
-            + (f"; accepted in the misfit-dominated regime (no measurable noise floor: a "
-               f"held-out gain >= {settings.misfit_gain:.0%} on every held-out file, or the "
-               "model-free evidence and a smaller gain, replaced the noise-floor z and BIC "
-               "margin)" if base.misfit else "")
-            + "."
-        )
+        return _explain_named(best, accepted, also, base, extended, settings, hints)
+    return _explain_none(candidates, base, settings, hints)
+
+
+def _nonparametric_note(best: Candidate) -> str:
+    """What the text says of a cause tested on the nonparametric static density."""
+    if best.static_base != "nonparametric":
+        return ""
+    if "density refitted" not in best.variant:
+        return (" (tested on the nonparametric static density, which itself improved on "
+                "the parametric base)")
+    return (" (tested on a nonparametric static density, its weights refitted with "
+            f"{best.cause}'s parameters: the parametric base could not carry them)")
+
+
+def _explain_named(best: Candidate, accepted: Sequence[Candidate], also: Sequence[AlsoCause],
+                   base: Base, extended: ModelFit, settings: DiagnosisSettings,
+                   hints: str) -> str:
+    """The evidence when ``best`` is named."""
+    others = [c.cause for c in accepted if c is not best and c.cause not in
+              {a.cause for a in also if a.accepted}]
+    return (
+        f"{best.cause} explains the discrepancy: {best.reason}"
+        + _nonparametric_note(best)
+        + (f"; its fit also removes the fingerprints of "
+           f"{', '.join(x for x in best.explains if x != best.cause)}"
+           if len(best.explains) > 1 else "")
+        + "".join(f"; also {a.cause}: {a.detail}" for a in also if a.accepted)
+        + (f"; also accepted alone but not adding on top or ranked lower: "
+           f"{', '.join(dict.fromkeys(others))}" if others else "")
+        + hints
+        + _adequacy(extended, "the extended model's", base.noise_M, base.noise_rho)
+        + (f"; accepted in the misfit-dominated regime (no measurable noise floor: a "
+           f"held-out gain >= {settings.misfit_gain:.0%} on every held-out file, or the "
+           "model-free evidence and a smaller gain, replaced the noise-floor z and BIC "
+           "margin)" if base.misfit else "")
+        + "."
+    )
+
+
+def _explain_none(candidates: Sequence[Candidate], base: Base, settings: DiagnosisSettings,
+                  hints: str) -> str:
+    """The evidence when no extension is named."""
     untestable = [c.cause for c in candidates if c.status == "untestable"]
     failed = [c.cause for c in candidates if c.status == "failed"]
     return (
