@@ -46,8 +46,6 @@ EXCEPTIONS = {
         "diagnosis/ is measured by another change; to be split there"),
     "diagnosis/evidence.py::same_path_groups": (
         "diagnosis/ is measured by another change; to be split there"),
-    "diagnosis/guess.py::initial_guess": (
-        "diagnosis/ is measured by another change; to be split there"),
     "diagnosis/stages/decide.py::also_causes": (
         "diagnosis/ is measured by another change; to be split there"),
     "diagnosis/stages/density_bases.py::provisional_density": (

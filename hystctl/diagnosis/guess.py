@@ -49,23 +49,7 @@ def initial_guess(experiments: Sequence[Experiment]) -> dict[str, Bounds]:
     h, m = e.field, e.magnetization
     hmax = float(np.max(np.abs(h)))
     mmax = float(np.max(np.abs(m)))
-    top = np.abs(h) > 0.85 * hmax
-    chi_hi = 0.0
-    if np.count_nonzero(top) >= 3 and np.ptp(h[top]) > 0:
-        hs, ms = h[top], m[top]
-        sign = np.sign(hs)
-        chi_hi = float(np.polyfit(hs, ms - 0 * sign, 1)[0]) if np.ptp(sign) == 0 else float(
-            np.sum((hs - hs.mean()) * (ms - ms.mean())) / np.sum((hs - hs.mean()) ** 2)
-        )
-        # with both tips present the pooled slope mixes them; use each tip's own slope
-        slopes = []
-        for sg in (-1.0, 1.0):
-            sel = sign == sg
-            if np.count_nonzero(sel) >= 3 and np.ptp(hs[sel]) > 0:
-                slopes.append(float(np.polyfit(hs[sel], ms[sel], 1)[0]))
-        if slopes:
-            chi_hi = float(np.median(slopes))
-    chi_hi = max(chi_hi, 1e-3 * mmax / hmax)
+    chi_hi = max(_high_field_slope(h, m, hmax), 1e-3 * mmax / hmax)
     m_irr = max(mmax - chi_hi * hmax, 0.2 * mmax)
     dh = np.diff(h)
     crossings = np.flatnonzero((np.sign(m[:-1]) != np.sign(m[1:]))
@@ -86,11 +70,42 @@ def initial_guess(experiments: Sequence[Experiment]) -> dict[str, Bounds]:
         "irreversible_magnetization": Bounds(m_irr, 0.02 * m_irr, 50.0 * m_irr),
         "reversible_susceptibility": Bounds(0.7 * chi_hi, 1e-4 * chi_hi, 100.0 * chi_hi),
     }
-    strains = [(x.magnetization, x.strain) for x in experiments if x.strain is not None]
-    if strains:
-        mm = np.concatenate([a for a, _ in strains])
-        ss = np.concatenate([b for _, b in strains])
-        zeta = float(np.sum(ss * mm**2) / max(np.sum(mm**4), 1e-300))
-        zeta = abs(zeta) if zeta != 0 else 1e-15
-        guess[STRAIN_NAME] = Bounds(zeta, zeta / 100.0, zeta * 100.0)
+    strain = _strain_guess(experiments)
+    if strain is not None:
+        guess[STRAIN_NAME] = strain
     return guess
+
+
+def _high_field_slope(h: np.ndarray, m: np.ndarray, hmax: float) -> float:
+    """Slope dM/dH of the top 15 % of |H| (each tip's own, their median, when both tips
+    have one); 0 when the top holds too few distinct fields."""
+    top = np.abs(h) > 0.85 * hmax
+    chi_hi = 0.0
+    if np.count_nonzero(top) >= 3 and np.ptp(h[top]) > 0:
+        hs, ms = h[top], m[top]
+        sign = np.sign(hs)
+        chi_hi = float(np.polyfit(hs, ms - 0 * sign, 1)[0]) if np.ptp(sign) == 0 else float(
+            np.sum((hs - hs.mean()) * (ms - ms.mean())) / np.sum((hs - hs.mean()) ** 2)
+        )
+        # with both tips present the pooled slope mixes them; use each tip's own slope
+        slopes = []
+        for sg in (-1.0, 1.0):
+            sel = sign == sg
+            if np.count_nonzero(sel) >= 3 and np.ptp(hs[sel]) > 0:
+                slopes.append(float(np.polyfit(hs[sel], ms[sel], 1)[0]))
+        if slopes:
+            chi_hi = float(np.median(slopes))
+    return chi_hi
+
+
+def _strain_guess(experiments: Sequence[Experiment]) -> Bounds | None:
+    """The magnetostriction coefficient's start and bounds from the files with strain;
+    None when none has it."""
+    strains = [(x.magnetization, x.strain) for x in experiments if x.strain is not None]
+    if not strains:
+        return None
+    mm = np.concatenate([a for a, _ in strains])
+    ss = np.concatenate([b for _, b in strains])
+    zeta = float(np.sum(ss * mm**2) / max(np.sum(mm**4), 1e-300))
+    zeta = abs(zeta) if zeta != 0 else 1e-15
+    return Bounds(zeta, zeta / 100.0, zeta * 100.0)
