@@ -42,10 +42,6 @@ EXCEPTIONS = {
     "diagnosis/engine.py::diagnose": (
         "the whole diagnosis (base fit, evidence, every candidate, the choice) in one function; "
         "diagnosis/ is measured by another change; to be split there"),
-    "diagnosis/evidence.py::collect": (
-        "diagnosis/ is measured by another change; to be split there"),
-    "diagnosis/evidence.py::same_path_groups": (
-        "diagnosis/ is measured by another change; to be split there"),
     "diagnosis/stages/decide.py::also_causes": (
         "diagnosis/ is measured by another change; to be split there"),
     "diagnosis/stages/density_bases.py::provisional_density": (

@@ -194,14 +194,26 @@ class EvidenceSummary:
 def same_path_groups(experiments: Sequence[Experiment], tolerance: float = 0.01
                      ) -> list[list[int]]:
     """Indices of periodic experiments sharing amplitude, bias and waveform (2+ rates)."""
-    keys = []
-    for k, e in enumerate(experiments):
-        f = e.frequency
-        if not f or f <= 0 or e.time is None or not closed_cycles(e.field):
-            continue
-        h = np.asarray(e.field, float)
-        keys.append((k, 0.5 * float(np.ptp(h)), 0.5 * float(h.max() + h.min()),
-                     e.metadata.get("waveform", ""), f))
+    keys = [key for k, e in enumerate(experiments) if (key := _path_key(k, e)) is not None]
+    groups = _group_by_path(keys, tolerance)
+    freq = {k: f for k, *_, f in keys}
+    return [sorted(g, key=lambda k: freq[k]) for g in groups if len({freq[k] for k in g}) > 1]
+
+
+def _path_key(k: int, e: Experiment) -> tuple | None:
+    """(index, amplitude, bias, waveform, frequency) of a timed periodic experiment; None
+    for any other."""
+    f = e.frequency
+    if not f or f <= 0 or e.time is None or not closed_cycles(e.field):
+        return None
+    h = np.asarray(e.field, float)
+    return (k, 0.5 * float(np.ptp(h)), 0.5 * float(h.max() + h.min()),
+            e.metadata.get("waveform", ""), f)
+
+
+def _group_by_path(keys: Sequence[tuple], tolerance: float) -> list[list[int]]:
+    """The indices of ``keys`` grouped by waveform, amplitude and bias (each within
+    ``tolerance`` of the group's first amplitude)."""
     groups: list[list[int]] = []
     for k, amp, bias, wave, _ in keys:
         for g in groups:
@@ -212,8 +224,7 @@ def same_path_groups(experiments: Sequence[Experiment], tolerance: float = 0.01
                 break
         else:
             groups.append([k])
-    freq = {k: f for k, *_, f in keys}
-    return [sorted(g, key=lambda k: freq[k]) for g in groups if len({freq[k] for k in g}) > 1]
+    return groups
 
 
 def _symmetric(e: Experiment) -> bool:
@@ -237,12 +248,7 @@ def collect(experiments: Sequence[Experiment], seed: int = 0) -> EvidenceSummary
     exps = list(experiments)
     periodic = [k for k, e in enumerate(exps) if closed_cycles(e.field)]
     metrics = {k: loop_metrics(exps[k], seed=seed) for k in periodic}
-    groups = []
-    for g in same_path_groups(exps):
-        loops = tuple(metrics[k] for k in g)
-        sep = loss_separation(loops, seed=seed) if len(loops) >= 3 else None
-        groups.append(RateGroup(loops, rate_contrast(loops), sep,
-                                lag_discrimination(exps[g[0]], exps[g[-1]])))
+    groups = _rate_groups(exps, metrics, seed)
     holds = tuple(d for e in exps if e.time is not None for d in hold_drift(e))
     centre = _centre([metrics[k] for k in periodic], [exps[k] for k in periodic])
     # each cause's own score (its record's ``evidence``, in its module), catalogue order
@@ -251,6 +257,18 @@ def collect(experiments: Sequence[Experiment], seed: int = 0) -> EvidenceSummary
     return EvidenceSummary(tuple(metrics[k] for k in periodic), tuple(groups), holds, centre,
                            scores, _amplitude_law([metrics[k] for k in periodic],
                                                   [exps[k] for k in periodic], seed))
+
+
+def _rate_groups(exps: Sequence[Experiment], metrics: dict[int, LoopMetrics],
+                 seed: int) -> list[RateGroup]:
+    """The :class:`RateGroup` of each group of :func:`same_path_groups`."""
+    groups = []
+    for g in same_path_groups(exps):
+        loops = tuple(metrics[k] for k in g)
+        sep = loss_separation(loops, seed=seed) if len(loops) >= 3 else None
+        groups.append(RateGroup(loops, rate_contrast(loops), sep,
+                                lag_discrimination(exps[g[0]], exps[g[-1]])))
+    return groups
 
 
 def _amplitude_law(loops: Sequence[LoopMetrics], experiments: Sequence[Experiment],
