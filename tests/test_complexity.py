@@ -42,15 +42,9 @@ EXCEPTIONS = {
     "diagnosis/engine.py::diagnose": (
         "the whole diagnosis (base fit, evidence, every candidate, the choice) in one function; "
         "diagnosis/ is measured by another change; to be split there"),
-    "diagnosis/stages/decide.py::also_causes": (
-        "diagnosis/ is measured by another change; to be split there"),
-    "diagnosis/stages/density_bases.py::provisional_density": (
-        "diagnosis/ is measured by another change; to be split there"),
     "diagnosis/stages/gates.py::candidate_gates": (
         "every named acceptance gate of a candidate in one function; diagnosis/ is measured by "
         "another change; to be split there"),
-    "diagnosis/stages/gates.py::loop_area_gate": (
-        "diagnosis/ is measured by another change; to be split there"),
     "diagnosis/stages/prepare.py::choose_holdout": (
         "the held-out files from --holdout patterns or the default rules; diagnosis/ is "
         "measured by another change; to be split there"),

@@ -238,11 +238,8 @@ def also_causes(setup: Setup, best: Candidate, pool: Sequence[Candidate], base: 
     """
     out, current = [], best
     static = best.static_model if best.static_model is not None else base.static
-    for c in sorted((c for c in pool if c.accepted and c is not best and c.cause != best.cause
-                     and len(parts(c.cause)) == 1),  # a pair's parts are tested alone
-                    key=lambda c: -(c.judgement.gain if c.judgement is not None else 0.0)):
-        if c.cause in STATIC_CAUSES and parts(current.cause) and any(
-                p in STATIC_CAUSES for p in parts(current.cause)):
+    for c in _further_in_rank(best, pool):
+        if _alternative_density(c, current):
             continue  # an alternative density, not an addition
         if current.folds is None:
             break
@@ -250,15 +247,35 @@ def also_causes(setup: Setup, best: Candidate, pool: Sequence[Candidate], base: 
             out.append(AlsoCause(c.cause, False, f"does not combine with {current.cause} "
                                  "in one model"))
             continue
-        try:
-            entry, nxt = _add_on_top(setup, current, c, base, static)
-        except Exception as exc:  # noqa: BLE001 - a failed combination adds nothing
-            entry, nxt = AlsoCause(c.cause, False, f"combined fit failed: "
-                                   f"{' '.join(str(exc).split())}"), None
+        entry, nxt = _try_on_top(setup, current, c, base, static)
         out.append(entry)
         if nxt is not None:
             current = nxt
     return out, current
+
+
+def _further_in_rank(best: Candidate, pool: Sequence[Candidate]) -> list[Candidate]:
+    """The accepted single causes of ``pool`` other than ``best``'s, by held-out gain
+    (largest first)."""
+    return sorted((c for c in pool if c.accepted and c is not best and c.cause != best.cause
+                   and len(parts(c.cause)) == 1),  # a pair's parts are tested alone
+                  key=lambda c: -(c.judgement.gain if c.judgement is not None else 0.0))
+
+
+def _alternative_density(c: Candidate, current: Candidate) -> bool:
+    """``c`` is a static density and the model so far already has one."""
+    return bool(c.cause in STATIC_CAUSES and parts(current.cause) and any(
+        p in STATIC_CAUSES for p in parts(current.cause)))
+
+
+def _try_on_top(setup: Setup, current: Candidate, c: Candidate, base: Base,
+                static: HysteresisModel | None) -> tuple[AlsoCause, Candidate | None]:
+    """:func:`_add_on_top`, a failed combined fit as an entry that adds nothing."""
+    try:
+        return _add_on_top(setup, current, c, base, static)
+    except Exception as exc:  # noqa: BLE001 - a failed combination adds nothing
+        return AlsoCause(c.cause, False, f"combined fit failed: "
+                         f"{' '.join(str(exc).split())}"), None
 
 
 def split_pair(pair: Candidate, candidates: Sequence[Candidate], setup: Setup

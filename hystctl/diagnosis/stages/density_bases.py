@@ -84,13 +84,31 @@ def provisional_density(candidates: Sequence[Candidate], setup: Setup,
     base.  Unconfirmed, the density stays rejected and the rows on it are returned
     rejected (reported, never named): (None, None, rows).
     """
-    d = next((c for c in candidates if is_general_density(c.cause) and c.status == "rejected"
-              and c.gates and {g.name for g in c.gates if not g.passed} in (
-                  {"fingerprint"}, {"hold_drift"}, {"fingerprint", "hold_drift"})), None)
+    d = _fingerprint_only_density(candidates)
     if d is None or d.train_signals is None:
         return None, None, []
     prov = as_base(setup, d)
     rows = rows_on(prov, setup, ev, tick)
+    confirming = _confirming_rows(d, rows, setup, ev)
+    if not confirming:
+        return None, None, rows  # reported, all rejected: the density stays rejected
+    _confirm_density(d, confirming, ev)
+    return d, prov, rows
+
+
+def _fingerprint_only_density(candidates: Sequence[Candidate]) -> Candidate | None:
+    """The rejected general density whose only failed gates are its fingerprint and hold
+    drift; None when there is none."""
+    return next((c for c in candidates if is_general_density(c.cause)
+                 and c.status == "rejected" and c.gates
+                 and {g.name for g in c.gates if not g.passed} in (
+                     {"fingerprint"}, {"hold_drift"}, {"fingerprint", "hold_drift"})), None)
+
+
+def _confirming_rows(d: Candidate, rows: Sequence[Candidate], setup: Setup,
+                     ev: EvidenceSummary | None) -> list[tuple[Candidate, float]]:
+    """(row, its density fingerprint) of each accepted row on the provisional base that
+    confirms ``d``; each other accepted row is rejected, with the reason."""
     confirming = []
     for r in rows:
         if not r.accepted:
@@ -104,8 +122,12 @@ def provisional_density(candidates: Sequence[Candidate], setup: Setup,
             r.reason += (f"; on a provisional density base: it neither takes the "
                          f"density's static fingerprint ({d.fingerprint:.1f} -> "
                          f"{after:.1f}) nor has the model-free evidence's backing")
-    if not confirming:
-        return None, None, rows  # reported, all rejected: the density stays rejected
+    return confirming
+
+
+def _confirm_density(d: Candidate, confirming: Sequence[tuple[Candidate, float]],
+                     ev: EvidenceSummary | None) -> None:
+    """Accept ``d``, its fingerprint and hold-drift gates left to the best confirming row."""
     r, after = min(confirming, key=lambda x: (not backed(x[0], ev), x[1]))
     how = ("the model-free evidence backs it" if backed(r, ev) else
            f"it takes the density's static fingerprint ({d.fingerprint:.1f} -> {after:.1f})")
@@ -115,7 +137,6 @@ def provisional_density(candidates: Sequence[Candidate], setup: Setup,
                     for g in d.gates)
     d.reason = (f"held-out RMSE -{d.gain:.0%}; the static base of {r.cause} ({how}); "
                 f"alone its fingerprint stays ({d.fingerprint:.1f} -> {d.fingerprint_after:.1f})")
-    return d, prov, rows
 
 
 #: Causes refitted together with the density where the parametric HEM cannot carry them

@@ -142,35 +142,47 @@ def loop_area_gate(setup: Setup, ev: EvidenceSummary | None, fit: ModelFit) -> G
     by_name = {e.name: e for e in setup.experiments}
     held = {e.name for e in setup.hold}
     for e in setup.hold:
-        g, slow = _rate_group_of(ev, e.name)
-        if g is None or slow.name == e.name or not slow.energy_per_cycle.value > 0:
+        checked = _loop_area_check(e, ev, fit, by_name, held)
+        if checked is None:
             continue
-        w_s = slow.energy_per_cycle.value
-        se = by_name[slow.name]
-        train = [lp for lp in g.loops[1:] if lp.name not in held]
-        try:
-            train_err = [abs(_growth(fit, by_name[lp.name], se) / rel - 1.0)
-                         for lp in train
-                         if abs(rel := lp.energy_per_cycle.value / w_s - 1.0) > 0]
-            growth = _growth(fit, e, se)
-        except (KeyError, ValueError, ZeroDivisionError):
-            continue
-        loop = next(lp for lp in g.loops if lp.name == e.name)
-        d = evidence.difference_estimate(slow.energy_per_cycle, loop.energy_per_cycle)
-        value, half = d.value / w_s, 0.5 * (d.upper - d.lower) / w_s
-        r = max(train_err, default=0.0)
-        u = max((_relative_half_width(slow, lp) for lp in train), default=0.0)
-        tol = half + (r + u) * abs(value)
-        inside = abs(growth - value) <= tol
+        inside, detail = checked
         ok = ok and inside
-        details.append(f"loop-area growth of {file_label(e)} from {slow.frequency:g} Hz: "
-                       f"model {growth:+.1%}, data {value:+.1%} +- {tol:.1%} (95 % interval "
-                       f"+- {half:.1%}, widened by the model's {r:.0%} error on the training "
-                       f"rates and the {u:.1%} relative interval of the training growth it "
-                       "was fitted to)" + ("" if inside else " -- outside"))
+        details.append(detail)
     if not details:
         return None
     return Gate("loop_area", ok, "; ".join(details))
+
+
+def _loop_area_check(e, ev: EvidenceSummary, fit: ModelFit, by_name: dict,
+                     held: set[str]) -> tuple[bool, str] | None:
+    """Whether the held-out file ``e``'s loop-area growth from its group's slowest loop is
+    inside the data's widened interval, and the detail; None when it has no slower
+    partner or the growth cannot be computed."""
+    g, slow = _rate_group_of(ev, e.name)
+    if g is None or slow.name == e.name or not slow.energy_per_cycle.value > 0:
+        return None
+    w_s = slow.energy_per_cycle.value
+    se = by_name[slow.name]
+    train = [lp for lp in g.loops[1:] if lp.name not in held]
+    try:
+        train_err = [abs(_growth(fit, by_name[lp.name], se) / rel - 1.0)
+                     for lp in train
+                     if abs(rel := lp.energy_per_cycle.value / w_s - 1.0) > 0]
+        growth = _growth(fit, e, se)
+    except (KeyError, ValueError, ZeroDivisionError):
+        return None
+    loop = next(lp for lp in g.loops if lp.name == e.name)
+    d = evidence.difference_estimate(slow.energy_per_cycle, loop.energy_per_cycle)
+    value, half = d.value / w_s, 0.5 * (d.upper - d.lower) / w_s
+    r = max(train_err, default=0.0)
+    u = max((_relative_half_width(slow, lp) for lp in train), default=0.0)
+    tol = half + (r + u) * abs(value)
+    inside = abs(growth - value) <= tol
+    return inside, (f"loop-area growth of {file_label(e)} from {slow.frequency:g} Hz: "
+                    f"model {growth:+.1%}, data {value:+.1%} +- {tol:.1%} (95 % interval "
+                    f"+- {half:.1%}, widened by the model's {r:.0%} error on the training "
+                    f"rates and the {u:.1%} relative interval of the training growth it "
+                    "was fitted to)" + ("" if inside else " -- outside"))
 
 
 def candidate_gates(cause: str, cand: Candidate, setup: Setup, base: Base,
