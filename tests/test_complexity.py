@@ -45,16 +45,9 @@ EXCEPTIONS = {
     "diagnosis/stages/gates.py::candidate_gates": (
         "every named acceptance gate of a candidate in one function; diagnosis/ is measured by "
         "another change; to be split there"),
-    "diagnosis/stages/prepare.py::choose_holdout": (
-        "the held-out files from --holdout patterns or the default rules; diagnosis/ is "
-        "measured by another change; to be split there"),
     "diagnosis/stages/refits.py::fit_one": (
         "the refit of one extension on either base, nested or not; diagnosis/ is measured by "
         "another change; to be split there"),
-    "diagnosis/static.py::quasi_static_loops": (
-        "diagnosis/ is measured by another change; to be split there"),
-    "diagnosis/synthetic.py::_scaled_effect": (
-        "diagnosis/ is measured by another change; to be split there"),
     "simulation/closed_loop.py::simulate": (
         "simulation/ is reworked by another change; to be split there"),
 }

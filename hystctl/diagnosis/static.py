@@ -192,18 +192,34 @@ def quasi_static_loops(experiments: Sequence[Experiment]
 
     Returns (loops, [(name, why left out)], a one-line description of the selection).
     """
-    loops, excluded = [], []
-    for e in sorted(experiments, key=lambda x: x.name):
-        if dwell_segments(e):
-            excluded.append((e.name, "holds the field (creep and relaxation are not static)"))
-        else:
-            loops.append(e)
+    loops, excluded = _without_holds(experiments)
     if any(e.time is None for e in loops):
         excluded += [(e.name, "timed, in a set with untimed (quasi-static) loops")
                      for e in loops if e.time is not None]
         return [e for e in loops if e.time is None], excluded, "untimed loops"
     freqs = [e.frequency for e in loops if e.frequency is not None and e.frequency > 0]
     low = min(freqs) if freqs else math.inf
+    keep = _at_lowest_frequency(loops, low, excluded)
+    return keep, excluded, (f"periodic loops at the lowest drive frequency, {low:g} Hz"
+                            if freqs else "no untimed or periodic loops")
+
+
+def _without_holds(experiments: Sequence[Experiment]
+                   ) -> tuple[list[Experiment], list[tuple[str, str]]]:
+    """The experiments that hold no field, sorted by name, and (name, why) of the others."""
+    loops, excluded = [], []
+    for e in sorted(experiments, key=lambda x: x.name):
+        if dwell_segments(e):
+            excluded.append((e.name, "holds the field (creep and relaxation are not static)"))
+        else:
+            loops.append(e)
+    return loops, excluded
+
+
+def _at_lowest_frequency(loops: Sequence[Experiment], low: float,
+                         excluded: list[tuple[str, str]]) -> list[Experiment]:
+    """The loops driven at ``low`` [Hz]; (name, why) of each other one goes to
+    ``excluded``."""
     keep = []
     for e in loops:
         if e.frequency is not None and math.isclose(e.frequency, low, rel_tol=1e-9):
@@ -213,8 +229,7 @@ def quasi_static_loops(experiments: Sequence[Experiment]
         else:
             excluded.append((e.name, f"driven at {e.frequency:g} Hz, above the lowest "
                                      f"frequency {low:g} Hz"))
-    return keep, excluded, (f"periodic loops at the lowest drive frequency, {low:g} Hz"
-                            if freqs else "no untimed or periodic loops")
+    return keep
 
 
 def distinct_amplitudes(loops: Sequence[Experiment]) -> list[float]:

@@ -403,15 +403,7 @@ def _scaled_effect(effect: str, params, conds, clean, target: float, sigma_m: fl
     s = ref
     for _ in range(4):  # scale the strength until the RMS change hits the target
         trial = simulate(_effect_model(effect, params, s), conds)
-        proj = (np.concatenate([c[0] for c in clean]) ** 2
-                if effect == "quartic_magnetostriction" else None)
-        if effect == "thermal_relaxation":
-            # thermal activation also softens every loop, which a refit of the
-            # base model largely absorbs; its own signature is creep in a hold,
-            # so that is what is scaled to the target
-            rms = dwell_creep(trial, clean, conds)
-        else:
-            rms = _rms(trial, clean, channel, proj)
+        rms = _effect_rms(effect, trial, clean, conds, channel)
         if rms <= 0:
             break
         ratio = target * sigma / rms
@@ -424,6 +416,19 @@ def _scaled_effect(effect: str, params, conds, clean, target: float, sigma_m: fl
             s * mmax**2 / params.magnetoelastic_coupling)
     strength[STRENGTH_KEY[effect]] = s
     return truth
+
+
+def _effect_rms(effect: str, trial, clean, conds, channel: int) -> float:
+    """The RMS change of ``trial`` from ``clean`` that :func:`_scaled_effect` scales to its
+    target (the creep in a hold for thermal relaxation)."""
+    proj = (np.concatenate([c[0] for c in clean]) ** 2
+            if effect == "quartic_magnetostriction" else None)
+    if effect == "thermal_relaxation":
+        # thermal activation also softens every loop, which a refit of the
+        # base model largely absorbs; its own signature is creep in a hold,
+        # so that is what is scaled to the target
+        return dwell_creep(trial, clean, conds)
+    return _rms(trial, clean, channel, proj)
 
 
 def compound_model(strengths: dict[str, float], params: HEMParameters,

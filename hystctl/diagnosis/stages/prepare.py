@@ -123,55 +123,68 @@ def choose_holdout(
 ) -> tuple[list[int], str]:
     """Indices of the held-out files and the reason."""
     if patterns:
-        idx = [i for i, e in enumerate(experiments) if any(_matches(e, p) for p in patterns)]
-        if not idx:
-            raise DiagnosisError(
-                f"--holdout {' '.join(patterns)} matches no file; files are: "
-                + ", ".join(file_label(e) for e in experiments)
-            )
-        if len(idx) == len(experiments):
-            raise DiagnosisError(
-                f"--holdout {' '.join(patterns)} matches every file; leave some to fit"
-            )
-        return idx, f"chosen by --holdout {' '.join(patterns)}"
+        return _holdout_by_patterns(experiments, patterns)
     timed = [i for i, e in enumerate(experiments)
              if e.time is not None and e.frequency is not None and e.frequency > 0]
     freqs = {experiments[i].frequency for i in timed}
     dwells = [i for i, e in enumerate(experiments)
               if e.time is not None and dwell_segments(e)]
     if len(freqs) >= 2:
-        fmax = max(freqs)
-        top = [i for i in timed if experiments[i].frequency == fmax]
-        i = max(top, key=lambda k: float(np.ptp(experiments[k].field)))
-        idx, why = [i], (
-            f"the highest drive frequency ({fmax:g} Hz): rate effects grow with frequency, "
-            "so predicting it from slower drives is the hardest test"
-        )
-        periodic = [k for k in timed if k != i]
-        if len(periodic) >= 4:
-            # the smallest-amplitude loop too: static (density) effects show in how the
-            # model carries from large loops to small ones, not at a higher frequency
-            small = min(periodic, key=lambda k: (float(np.max(np.abs(experiments[k].field))),
-                                                 file_label(experiments[k])))
-            idx.append(small)
-            why += (f"; and the smallest-amplitude loop ({file_label(experiments[small])}):"
-                    " static effects show in carrying large loops over to small ones")
-        others = [k for k in dwells if k != i]
-        if len(others) >= 2:
-            # a dwell too, so after-effects are tested on held-out data; one stays in
-            # training for the dwell fingerprint
-            d = max(others, key=lambda k: file_label(experiments[k]))
-            idx.append(d)
-            why += (f"; and one of the {len(others)} dwell files "
-                    f"({file_label(experiments[d])}): creep must be predicted in a hold "
-                    "the fit has not seen")
-        return idx, why
+        return _holdout_by_rate(experiments, timed, freqs, dwells)
     amps = [float(np.ptp(e.field)) for e in experiments]
     i = int(np.argmin(amps))
     return [i], (
         "the smallest-amplitude loop: fit the larger loops and predict the small one "
         "(no set of frequencies to extrapolate in)"
     )
+
+
+def _holdout_by_patterns(experiments: Sequence[Experiment], patterns: Sequence[str]
+                         ) -> tuple[list[int], str]:
+    """The files ``--holdout`` names: some, not all."""
+    idx = [i for i, e in enumerate(experiments) if any(_matches(e, p) for p in patterns)]
+    if not idx:
+        raise DiagnosisError(
+            f"--holdout {' '.join(patterns)} matches no file; files are: "
+            + ", ".join(file_label(e) for e in experiments)
+        )
+    if len(idx) == len(experiments):
+        raise DiagnosisError(
+            f"--holdout {' '.join(patterns)} matches every file; leave some to fit"
+        )
+    return idx, f"chosen by --holdout {' '.join(patterns)}"
+
+
+def _holdout_by_rate(experiments: Sequence[Experiment], timed: list[int], freqs: set,
+                     dwells: list[int]) -> tuple[list[int], str]:
+    """The widest loop at the highest drive frequency, with the smallest-amplitude loop
+    (4+ other timed loops) and a dwell file (2+ others) too."""
+    fmax = max(freqs)
+    top = [i for i in timed if experiments[i].frequency == fmax]
+    i = max(top, key=lambda k: float(np.ptp(experiments[k].field)))
+    idx, why = [i], (
+        f"the highest drive frequency ({fmax:g} Hz): rate effects grow with frequency, "
+        "so predicting it from slower drives is the hardest test"
+    )
+    periodic = [k for k in timed if k != i]
+    if len(periodic) >= 4:
+        # the smallest-amplitude loop too: static (density) effects show in how the
+        # model carries from large loops to small ones, not at a higher frequency
+        small = min(periodic, key=lambda k: (float(np.max(np.abs(experiments[k].field))),
+                                             file_label(experiments[k])))
+        idx.append(small)
+        why += (f"; and the smallest-amplitude loop ({file_label(experiments[small])}):"
+                " static effects show in carrying large loops over to small ones")
+    others = [k for k in dwells if k != i]
+    if len(others) >= 2:
+        # a dwell too, so after-effects are tested on held-out data; one stays in
+        # training for the dwell fingerprint
+        d = max(others, key=lambda k: file_label(experiments[k]))
+        idx.append(d)
+        why += (f"; and one of the {len(others)} dwell files "
+                f"({file_label(experiments[d])}): creep must be predicted in a hold "
+                "the fit has not seen")
+    return idx, why
 
 
 class Scorer:
