@@ -48,8 +48,6 @@ EXCEPTIONS = {
     "diagnosis/stages/refits.py::fit_one": (
         "the refit of one extension on either base, nested or not; diagnosis/ is measured by "
         "another change; to be split there"),
-    "simulation/closed_loop.py::simulate": (
-        "simulation/ is reworked by another change; to be split there"),
 }
 
 

@@ -758,12 +758,7 @@ def simulate(
     reference = reference or ReferenceTrajectory()
     noise = noise or SensorNoise()
     settings = settings or LoopSettings()
-    ctrl = as_statespace(controller, "controller", SimulationError)
-    _require_siso(ctrl, "controller", "tracking error e [m]", "u [A/m]")
-    plant = as_statespace(plant, "plant", SimulationError)
-    _require_siso(plant, "plant", "v [A/m]", "y [m]")
-    if plant.A.shape != (2, 2):
-        raise SimulationError(f"plant has {plant.A.shape[0]} states; (21) has 2")
+    ctrl, plant = _checked_loop(controller, plant)
     inverse_model = inverse_model or model
     rod, plant_tau, plant_g = loop_model(model, "rod")
     nominal, inv_tau, inv_g = loop_model(inverse_model, "inverse")
@@ -790,10 +785,8 @@ def simulate(
            else np.ascontiguousarray(feedforward(t, dt), dtype=float))
 
     if repetitive is not None:  # the same design at this rate (the halved-step check)
-        repetitive = at_rate(repetitive, settings.control_rate, plant, ctrl,
-                             None if reference_part is None
-                             else as_statespace(reference_part, "reference part",
-                                                SimulationError))
+        repetitive = _repetitive_at_rate(repetitive, settings.control_rate, plant, ctrl,
+                                         reference_part)
     rc = _repetitive_arrays(repetitive, settings.control_rate, reference, t)
     out = [np.full(n, np.nan) for _ in range(5)]
     start = time.perf_counter()
@@ -830,6 +823,26 @@ def simulate(
                                                                noise.frequency)),
         learning=learning,
     )
+
+
+def _checked_loop(controller: Any, plant: Any) -> tuple[StateSpace, StateSpace]:
+    """The controller and the plant as single-input single-output state spaces, the
+    plant with the two states of (21)."""
+    ctrl = as_statespace(controller, "controller", SimulationError)
+    _require_siso(ctrl, "controller", "tracking error e [m]", "u [A/m]")
+    plant = as_statespace(plant, "plant", SimulationError)
+    _require_siso(plant, "plant", "v [A/m]", "y [m]")
+    if plant.A.shape != (2, 2):
+        raise SimulationError(f"plant has {plant.A.shape[0]} states; (21) has 2")
+    return ctrl, plant
+
+
+def _repetitive_at_rate(repetitive: Any, control_rate: float, plant: StateSpace,
+                        ctrl: StateSpace, reference_part: Any) -> Any:
+    """The repetitive part's design at ``control_rate`` (:func:`at_rate`)."""
+    return at_rate(repetitive, control_rate, plant, ctrl,
+                   None if reference_part is None
+                   else as_statespace(reference_part, "reference part", SimulationError))
 
 
 def _repetitive_arrays(rc: Any, control_rate: float, reference: ReferenceTrajectory,
