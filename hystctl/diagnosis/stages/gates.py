@@ -189,63 +189,17 @@ def candidate_gates(cause: str, cand: Candidate, setup: Setup, base: Base,
            ev: EvidenceSummary | None, fp: Fingerprint, by: str) -> list[Gate]:
     """The named acceptance gates of one refitted candidate (see the module docstring)."""
     s = setup.settings
-    ch, cand.gain_on = channel(cause, setup)
-    gain, z, worse = heldout_stats(setup, base.sh, cand.sh, ch)
-    cand.gain, cand.holdout_z = gain, z
-    rss1, _, _ = training_stats(setup.scorer, cand.train_signals)
-    k1 = base.k + cand.k_extra
-    cand.criterion = (bic(rss1, base.n, base.n_eff, k1)
-                      - bic(base.rss, base.n, base.n_eff, base.k))
-    gates = []
+    gain, z, worse = _score_candidate(cause, cand, setup, base)
     area = loop_area_gate(setup, ev, cand.fit) if has_part(cause, "family") else None
-    backed = by == "evidence" or (ev is not None and any(p in ev.hinted for p in parts(cause)))
-    backed = backed and (area is None or area.passed)
-    if is_general_density(cause):
-        backed = setup.static_backed
+    backed = _is_backed(cause, setup, ev, by, area)
     if base.misfit:
-        need = s.min_gain if backed else s.misfit_gain
-        gates.append(Gate("holdout_gain", gain >= need,
-                          f"held-out gain {gain:.1%} "
-                          + (">=" if gain >= need else "<") + f" {need:.0%}"
-                          + ("" if backed else " (misfit-dominated: a material gain is needed)")
-                          + (" (misfit-dominated; the model-free evidence backs it)"
-                             if backed and not is_general_density(cause) else "")
-                          + (" (misfit-dominated; the leave-one-loop-out static validation "
-                             "of the training loops backs it)"
-                             if backed and is_general_density(cause) else "")))
-        gates.append(Gate("every_holdout_improved", not worse,
-                          f"held-out {', '.join(worse)} not improved" if worse
-                          else "every held-out file improved"))
-        gates.append(Gate("bic", cand.criterion < 0, f"BIC change {cand.criterion:+.1f}"
-                          + (" >= 0" if not cand.criterion < 0 else "")))
+        gates = _misfit_gates(cause, cand, gain, worse, backed, s)
     else:
-        gates.append(Gate("holdout_gain", gain >= s.min_gain,
-                          f"held-out gain {gain:.1%}"
-                          + (f" < {s.min_gain:.0%}" if not gain >= s.min_gain else "")))
-        gates.append(Gate("holdout_z", z > s.holdout_z,
-                          f"held-out improvement z = {z:.1f}" +
-                          (f" <= {s.holdout_z:g} (within the noise)" if not z > s.holdout_z
-                           else "")))
-        gates.append(Gate("bic", cand.criterion < -s.bic_margin,
-                          f"BIC change {cand.criterion:+.1f}"
-                          + (f" > -{s.bic_margin:g}" if not cand.criterion < -s.bic_margin
-                             else "")))
+        gates = _noise_gates(cand, gain, z, s)
     if is_general_density(cause) and setup.static_check is not None:
-        # a penalized nonparametric fit has no clean parameter count: its information
-        # criterion is the cross-validation itself (the training loops, leave one out)
-        v = setup.static_check
-        gates = [g for g in gates if g.name != "bic"]
-        gates.append(Gate("static_validation", setup.static_backed,
-                          "training loops left out in turn, median inside-range error "
-                          f"parametric {v.median_inside('parametric'):.2f} %, nonparametric "
-                          f"{v.median_inside('nonparametric'):.2f} % of each loop's range"
-                          + ("" if setup.static_backed else " (not better by 10 %)")))
+        gates = _with_static_validation(gates, setup)
     gates.append(_fingerprint_gate(cause, cand, base, fp, by, s))
-    at_bound = [p.name for p in cand.params if p.name not in setup.base_names
-                and p.name in cand.values and is_at_bound(p, cand.values[p.name])]
-    bad = [f"{', '.join(at_bound)} at a bound (implausible)"] if at_bound else []
-    bad += implausible(cause, cand.values, setup.experiments)
-    gates.append(Gate("plausible", not bad, "; ".join(bad) or "plausible"))
+    gates.append(_plausible_gate(cause, cand, setup))
     if area is not None:
         gates.append(area)
     lag = _lag_preference(ev)
@@ -254,6 +208,94 @@ def candidate_gates(cause: str, cand: Candidate, setup: Setup, base: Base,
         gates.append(Gate("lag", lag != other,
                           f"the model-free lag test prefers {lag}"))
     return gates
+
+
+def _score_candidate(cause: str, cand: Candidate, setup: Setup, base: Base
+                     ) -> tuple[float, float, list[str]]:
+    """The held-out gain, its z and the held-out files not improved; the candidate's
+    gain, z, channel and BIC change set on it."""
+    ch, cand.gain_on = channel(cause, setup)
+    gain, z, worse = heldout_stats(setup, base.sh, cand.sh, ch)
+    cand.gain, cand.holdout_z = gain, z
+    rss1, _, _ = training_stats(setup.scorer, cand.train_signals)
+    k1 = base.k + cand.k_extra
+    cand.criterion = (bic(rss1, base.n, base.n_eff, k1)
+                      - bic(base.rss, base.n, base.n_eff, base.k))
+    return gain, z, worse
+
+
+def _is_backed(cause: str, setup: Setup, ev: EvidenceSummary | None, by: str,
+               area: Gate | None) -> bool:
+    """Whether evidence outside the refit backs the cause: the model-free evidence (and
+    its loop-area gate) or, for the general density, the static validation."""
+    backed = by == "evidence" or (ev is not None and any(p in ev.hinted for p in parts(cause)))
+    backed = backed and (area is None or area.passed)
+    if is_general_density(cause):
+        backed = setup.static_backed
+    return backed
+
+
+def _misfit_gates(cause: str, cand: Candidate, gain: float, worse: list[str], backed: bool,
+                  s: DiagnosisSettings) -> list[Gate]:
+    """The held-out gain, every-file and BIC gates of the misfit-dominated regime."""
+    need = s.min_gain if backed else s.misfit_gain
+    return [
+        Gate("holdout_gain", gain >= need,
+             f"held-out gain {gain:.1%} "
+             + (">=" if gain >= need else "<") + f" {need:.0%}"
+             + ("" if backed else " (misfit-dominated: a material gain is needed)")
+             + (" (misfit-dominated; the model-free evidence backs it)"
+                if backed and not is_general_density(cause) else "")
+             + (" (misfit-dominated; the leave-one-loop-out static validation "
+                "of the training loops backs it)"
+                if backed and is_general_density(cause) else "")),
+        Gate("every_holdout_improved", not worse,
+             f"held-out {', '.join(worse)} not improved" if worse
+             else "every held-out file improved"),
+        Gate("bic", cand.criterion < 0, f"BIC change {cand.criterion:+.1f}"
+             + (" >= 0" if not cand.criterion < 0 else "")),
+    ]
+
+
+def _noise_gates(cand: Candidate, gain: float, z: float, s: DiagnosisSettings) -> list[Gate]:
+    """The held-out gain, held-out z and BIC margin gates against the noise floor."""
+    return [
+        Gate("holdout_gain", gain >= s.min_gain,
+             f"held-out gain {gain:.1%}"
+             + (f" < {s.min_gain:.0%}" if not gain >= s.min_gain else "")),
+        Gate("holdout_z", z > s.holdout_z,
+             f"held-out improvement z = {z:.1f}" +
+             (f" <= {s.holdout_z:g} (within the noise)" if not z > s.holdout_z
+              else "")),
+        Gate("bic", cand.criterion < -s.bic_margin,
+             f"BIC change {cand.criterion:+.1f}"
+             + (f" > -{s.bic_margin:g}" if not cand.criterion < -s.bic_margin
+                else "")),
+    ]
+
+
+def _with_static_validation(gates: list[Gate], setup: Setup) -> list[Gate]:
+    """``gates`` with the BIC gate replaced by the static validation (the general
+    density)."""
+    # a penalized nonparametric fit has no clean parameter count: its information
+    # criterion is the cross-validation itself (the training loops, leave one out)
+    v = setup.static_check
+    gates = [g for g in gates if g.name != "bic"]
+    gates.append(Gate("static_validation", setup.static_backed,
+                      "training loops left out in turn, median inside-range error "
+                      f"parametric {v.median_inside('parametric'):.2f} %, nonparametric "
+                      f"{v.median_inside('nonparametric'):.2f} % of each loop's range"
+                      + ("" if setup.static_backed else " (not better by 10 %)")))
+    return gates
+
+
+def _plausible_gate(cause: str, cand: Candidate, setup: Setup) -> Gate:
+    """No extra parameter at a bound, none implausible for the data."""
+    at_bound = [p.name for p in cand.params if p.name not in setup.base_names
+                and p.name in cand.values and is_at_bound(p, cand.values[p.name])]
+    bad = [f"{', '.join(at_bound)} at a bound (implausible)"] if at_bound else []
+    bad += implausible(cause, cand.values, setup.experiments)
+    return Gate("plausible", not bad, "; ".join(bad) or "plausible")
 
 
 def _fingerprint_gate(cause: str, cand: Candidate, base: Base, fp: Fingerprint, by: str,
