@@ -42,9 +42,6 @@ EXCEPTIONS = {
     "diagnosis/engine.py::diagnose": (
         "the whole diagnosis (base fit, evidence, every candidate, the choice) in one function; "
         "diagnosis/ is measured by another change; to be split there"),
-    "diagnosis/stages/refits.py::fit_one": (
-        "the refit of one extension on either base, nested or not; diagnosis/ is measured by "
-        "another change; to be split there"),
 }
 
 

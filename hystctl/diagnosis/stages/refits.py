@@ -204,15 +204,9 @@ def fit_one(cause: str, fp: Fingerprint, setup: Setup, base: Base, extra,
     own = entry(cause)  # None for a composed cause
     replaces = {r for p in parts(cause) for r in CATALOGUE[p].replaces}
     static = base.static
-    start = dict(base.values)
-    local_guess = dict(setup.guess)
-    for x in extra:
-        local_guess[x.name] = x.bounds(train, base.values, fp)
-        start[x.name] = local_guess[x.name].initial
-    if start_values:
-        start.update({k: v for k, v in start_values.items() if k in start})
+    start, local_guess = _extra_starts(extra, setup, base, fp, start_values)
     extra_names = [x.name for x in extra]
-    m_names = [] if static is not None else [n for n in BASE_NAMES if n not in replaces]
+    m_names = _refitted_m_names(static, replaces)
     if own is not None and own.fit == "linear":
         # only the strain relation changes: the M parameters stay those of the base fit
         # and gamma_1, gamma_2 are a linear least-squares fit
@@ -223,38 +217,107 @@ def fit_one(cause: str, fp: Fingerprint, setup: Setup, base: Base, extra,
     starts = _starts(cause, start, more_starts, extra_names, base.values,
                      s.lognormal_log_spreads)
     if own is not None and own.scan is not None:
-        # more extra parameters, with scanned starts (kT/V of the thermal kernel); set
-        # in ``start`` itself, the first of ``starts``
-        density = static if isinstance(static, NonparametricRelayModel) else None
-        for name, (b, value) in own.scan(train, base.values, density, quad).items():
-            local_guess[name] = b
-            start[name] = value
-            extra_names = extra_names + [name]
+        extra_names = _scanned(own, static, setup, base, local_guess, start, extra_names)
     names = m_names + extra_names
-    fixed = {**M_FIXED, **({k: v for k, v in base.values.items() if k != STRAIN_NAME}
-                            if static is not None else {})}
+    fixed = _fixed_values(static, base)
     best, best_params, errors = _best_of_starts(cause, starts, local_guess, names, train,
                                                 quad, fixed, s, static)
-    if not replaces and (static is not None or best is None
-                         or not lower_cost(best, base.cost)):
-        # never worse than the base: the extension nests the base model at its extra
-        # parameters' "off" value, so refit from there (base solution mapped in)
-        nested = dict(base.values)
-        for name in extra_names:
-            b = local_guess[name]
-            nested[name] = 0.0 if not b.log and b.lower < 0.0 < b.upper else b.lower
-        best, best_params = _better_of(best, best_params, errors, _best_of_starts(
-            cause, [nested], local_guess, names, train, quad, fixed, s, static))
-    if replaces and static is None and own is not None and own.retry_starts is not None and (
-            best is None or not lower_cost(best, base.cost)):
-        # the cause's own retry (the lognormal density: the mapping from the fitted
-        # normal is not exact, a normal truncated at H_c = 0 has no lognormal twin): its
-        # starts from the data alone
-        best, best_params = _better_of(best, best_params, errors, _best_of_starts(
-            cause, [{**start, **st} for st in own.retry_starts(
-                train, s.lognormal_log_spreads)], local_guess, names, train, quad, fixed, s))
+    if not replaces and _nests_better(static, best, base):
+        best, best_params = _better_of(best, best_params, errors, _nested_refit(
+            cause, base, local_guess, extra_names, names, setup, fixed, static))
+    if replaces and static is None and _retries(own, best, base):
+        best, best_params = _better_of(best, best_params, errors, _retry_refit(
+            cause, own, start, local_guess, names, setup, fixed))
     if best is None:
         raise FitError(errors[0])
+    return _finished(cause, own, best, best_params, setup, base, fixed, static,
+                     len(extra_names) - len(replaces))
+
+
+def _extra_starts(extra, setup: Setup, base: Base, fp: Fingerprint,
+                  start_values: dict[str, float] | None
+                  ) -> tuple[dict[str, float], dict]:
+    """The start (the base solution, each extra parameter at its initial value, then
+    ``start_values`` where they name a parameter) and the bounds with the extra ones."""
+    start = dict(base.values)
+    local_guess = dict(setup.guess)
+    for x in extra:
+        local_guess[x.name] = x.bounds(setup.train, base.values, fp)
+        start[x.name] = local_guess[x.name].initial
+    if start_values:
+        start.update({k: v for k, v in start_values.items() if k in start})
+    return start, local_guess
+
+
+def _scanned(own, static, setup: Setup, base: Base, local_guess: dict,
+             start: dict[str, float], extra_names: list[str]) -> list[str]:
+    """``extra_names`` with the cause's scanned parameters; their bounds go into
+    ``local_guess`` and their starts into ``start``."""
+    # more extra parameters, with scanned starts (kT/V of the thermal kernel); set
+    # in ``start`` itself, the first of ``starts``
+    density = static if isinstance(static, NonparametricRelayModel) else None
+    for name, (b, value) in own.scan(setup.train, base.values, density, setup.quad).items():
+        local_guess[name] = b
+        start[name] = value
+        extra_names = extra_names + [name]
+    return extra_names
+
+
+def _refitted_m_names(static, replaces: set[str]) -> list[str]:
+    """The base's M parameters refitted with the extra ones: none on a given static base,
+    else those the cause does not replace."""
+    return [] if static is not None else [n for n in BASE_NAMES if n not in replaces]
+
+
+def _nests_better(static, best, base: Base) -> bool:
+    """A nested refit from the base solution is due: on a given static base always, else
+    when the cause's own starts ended no better than the base."""
+    return static is not None or best is None or not lower_cost(best, base.cost)
+
+
+def _fixed_values(static, base: Base) -> dict[str, float]:
+    """The fixed values of a refit: :data:`M_FIXED`, and on a given static base (the
+    nonparametric one) the base's M parameters too."""
+    return {**M_FIXED, **({k: v for k, v in base.values.items() if k != STRAIN_NAME}
+                          if static is not None else {})}
+
+
+def _retries(own, best, base: Base) -> bool:
+    """The cause has its own retry starts and its fit ended no better than the base."""
+    return own is not None and own.retry_starts is not None and (
+        best is None or not lower_cost(best, base.cost))
+
+
+def _retry_refit(cause: str, own, start: dict[str, float], local_guess: dict,
+                 names: list[str], setup: Setup, fixed: dict):
+    """:func:`_best_of_starts` from the cause's own retry starts."""
+    # the cause's own retry (the lognormal density: the mapping from the fitted
+    # normal is not exact, a normal truncated at H_c = 0 has no lognormal twin): its
+    # starts from the data alone
+    s, train = setup.settings, setup.train
+    return _best_of_starts(
+        cause, [{**start, **st} for st in own.retry_starts(
+            train, s.lognormal_log_spreads)], local_guess, names, train, setup.quad, fixed, s)
+
+
+def _nested_refit(cause: str, base: Base, local_guess: dict,
+                  extra_names: list[str], names: list[str], setup: Setup, fixed: dict,
+                  static):
+    """:func:`_best_of_starts` from the base solution with the extra parameters off."""
+    # never worse than the base: the extension nests the base model at its extra
+    # parameters' "off" value, so refit from there (base solution mapped in)
+    nested = dict(base.values)
+    for name in extra_names:
+        b = local_guess[name]
+        nested[name] = 0.0 if not b.log and b.lower < 0.0 < b.upper else b.lower
+    return _best_of_starts(cause, [nested], local_guess, names, setup.train, setup.quad,
+                           fixed, setup.settings, static)
+
+
+def _finished(cause: str, own, best, best_params, setup: Setup, base: Base, fixed: dict,
+              static, k_extra: int) -> _Fitted:
+    """The best fit restarted, with the strain relation fitted (or the base's kept)."""
+    s, quad, train = setup.settings, setup.quad, setup.train
     best = restarted_fit(lambda v: build_model(cause, v, quad, static=static), best, train,
                          s.restarts if own is None or own.max_restarts is None
                          else min(s.restarts, own.max_restarts),
@@ -264,8 +327,7 @@ def fit_one(cause: str, fp: Fingerprint, setup: Setup, base: Base, extra,
         values.update(strain_fit(cause, values, train, quad, static=static))
     elif STRAIN_NAME in base.values:
         values[STRAIN_NAME] = base.values[STRAIN_NAME]
-    return _Fitted(values, best.nfev, best_params,
-                   k_extra=len(extra_names) - len(replaces), cost=best.cost)
+    return _Fitted(values, best.nfev, best_params, k_extra=k_extra, cost=best.cost)
 
 
 def _best_of_starts(cause, starts, local_guess, names, train, quad, fixed, settings,
