@@ -39,9 +39,6 @@ COMPILERS = {"njit", "jit"}
 #: hystctl that other changes of issue 28 are reworking (diagnosis/, control/repetitive.py,
 #: simulation/), each to be split there.
 EXCEPTIONS = {
-    "diagnosis/engine.py::diagnose": (
-        "the whole diagnosis (base fit, evidence, every candidate, the choice) in one function; "
-        "diagnosis/ is measured by another change; to be split there"),
 }
 
 

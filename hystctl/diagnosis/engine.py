@@ -189,14 +189,65 @@ def diagnose(
     mark_explains(candidates, settings)
     static_leaves_drift(candidates, setup)
     accepted = [c for c in candidates if c.accepted]
-    if accepted and not _extra_starts:
-        start = stuck_base(setup, base, accepted)
-        if start is not None:
-            # the comparison was unfair to the base: redo the diagnosis from that start
-            again = diagnose(experiments, settings, progress, _extra_starts=[start],
-                             _cache=cache)
-            again.seconds = _time.perf_counter() - t_start
-            return again
+    start = stuck_base(setup, base, accepted) if accepted and not _extra_starts else None
+    if start is not None:
+        # the comparison was unfair to the base: redo the diagnosis from that start
+        again = diagnose(experiments, settings, progress, _extra_starts=[start],
+                         _cache=cache)
+        again.seconds = _time.perf_counter() - t_start
+        return again
+    dens, np_base, np_rows, joint = _density_rows(candidates, setup, ev, tick)
+    density_row = _density_alone(dens, candidates)
+    best = rank(candidates, np_rows, density_row)
+    np_base = next((b for b, row in joint if row is best), np_base)
+    on_np = best is not None and best.static_base == "nonparametric"
+    cause, also, extended = forward_steps(best, candidates, np_rows, setup, base, np_base,
+                                          dens, ev)
+    _drop_signals(candidates + np_rows)
+    gain_split, gain, gain_channel = _gains(best, also, density_row, base, extended)
+    text = explain(best, accepted + [c for c in np_rows if c.accepted], also,
+                   candidates + np_rows, base, extended, ev, settings)
+    fp_data = figure_data(base, extended, candidates, setup.quad)
+    return DiagnosisResult(
+        cause=cause, evidence=text, **_setup_fields(setup, base, cause, on_np),
+        extended=extended, candidates=candidates + np_rows, gain=gain,
+        gain_channel=gain_channel, gain_split=gain_split, fingerprints=fp_data,
+        settings=settings, seconds=_time.perf_counter() - t_start, also=also,
+        model_free=ev, model_free_note=ev_note, static_validation=report_check,
+        static_validation_note=report_note,
+    )
+
+
+def _drop_signals(rows: Sequence[Candidate]) -> None:
+    """Free each row's training signals (not part of the result)."""
+    for c in rows:
+        c.train_signals = None
+
+
+def _density_alone(dens: Candidate | None, candidates: Sequence[Candidate]
+                   ) -> Candidate | None:
+    """The density alone against the parametric base, accepted or not: the factor that
+    composes a row on a density into a gain against the parametric base."""
+    return dens or next((c for c in candidates if is_general_density(c.cause)
+                         and c.judgement is not None), None)
+
+
+def _setup_fields(setup, base, cause: str, on_np: bool) -> dict:
+    """The fields of a :class:`DiagnosisResult` that the set-up and the base give: the
+    held-out and training files, the base fit, its noise and regime, the static base."""
+    return dict(
+        holdout=[file_label(e) for e in setup.hold], holdout_reason=setup.hold_reason,
+        training=[file_label(e) for e in setup.train], base=base.fit,
+        noise_M=base.noise_M, noise_rho_M=base.noise_rho,
+        regime="misfit-dominated" if base.misfit else "noise floor",
+        experiments=setup.experiments,
+        static_base="nonparametric" if on_np or is_general_density(cause) else "parametric",
+    )
+
+
+def _density_rows(candidates: list[Candidate], setup, ev, tick):
+    """The general density as a base (accepted, else provisional) and the rows on it,
+    the joint density rows among them: (density, its base, rows, [(base, joint row)])."""
     dens = next((c for c in candidates if is_general_density(c.cause) and c.accepted), None)
     np_base = as_base(setup, dens) if dens is not None else None
     np_rows = rows_on(np_base, setup, ev, tick) if np_base is not None else []
@@ -205,37 +256,16 @@ def diagnose(
     joint = [] if any(c.accepted for c in np_rows) else joint_density_rows(
         candidates, setup, ev, tick)
     np_rows = np_rows + [row for _, row in joint]
-    # the density alone against the parametric base, accepted or not: the factor that
-    # composes a row on a density into a gain against the parametric base
-    density_row = dens or next((c for c in candidates if is_general_density(c.cause)
-                                and c.judgement is not None), None)
-    best = rank(candidates, np_rows, density_row)
-    np_base = next((b for b, row in joint if row is best), np_base)
-    on_np = best is not None and best.static_base == "nonparametric"
-    cause, also, extended = forward_steps(best, candidates, np_rows, setup, base, np_base,
-                                          dens, ev)
-    for c in candidates + np_rows:
-        c.train_signals = None
+    return dens, np_base, np_rows, joint
+
+
+def _gains(best, also, density_row, base, extended) -> tuple[float, float, float]:
+    """(split gain of the extended model over the base on the held-out files, the chained
+    gain, the named cause's own channel gain), each 0 when nothing is named [1]."""
     gain_split = (float(np.clip(1.0 - extended.holdout_rmse / base.fit.holdout_rmse, 0.0,
                                 1.0)) if best is not None and base.fit.holdout_rmse > 0
                   else 0.0)
     gain = chain_gain(best, also, density_row)
     gain_channel = (float(np.clip(best.judgement.gain, 0.0, 1.0))
                     if best is not None and best.judgement is not None else 0.0)
-    text = explain(best, accepted + [c for c in np_rows if c.accepted], also,
-                   candidates + np_rows, base, extended, ev, settings)
-    fp_data = figure_data(base, extended, candidates, setup.quad)
-    return DiagnosisResult(
-        cause=cause, evidence=text,
-        holdout=[file_label(e) for e in setup.hold], holdout_reason=setup.hold_reason,
-        training=[file_label(e) for e in setup.train], base=base.fit, extended=extended,
-        candidates=candidates + np_rows, gain=gain, gain_channel=gain_channel,
-        gain_split=gain_split,
-        noise_M=base.noise_M, noise_rho_M=base.noise_rho,
-        regime="misfit-dominated" if base.misfit else "noise floor",
-        experiments=setup.experiments, fingerprints=fp_data, settings=settings,
-        seconds=_time.perf_counter() - t_start, also=also,
-        static_base="nonparametric" if on_np or is_general_density(cause) else "parametric",
-        model_free=ev, model_free_note=ev_note, static_validation=report_check,
-        static_validation_note=report_note,
-    )
+    return gain_split, gain, gain_channel
