@@ -14,8 +14,8 @@ Two kinds of function are let through, each named here with its reason:
   or has come down to the threshold fails the test until it is taken off the list, so
   the list only shrinks.
 
-The threshold is issue 28's 15; the exceptions come off the list as their functions are
-split into named stages.
+The threshold is issue 28's 15; the exceptions came off the list as their functions were
+split into named stages, and the list is now empty.
 """
 
 from __future__ import annotations
@@ -35,11 +35,9 @@ THRESHOLD = 15
 #: Decorators that compile a function (numba); such a kernel is exempt (module doc).
 COMPILERS = {"njit", "jit"}
 
-#: ``path::qualified name`` -> why it is over :data:`THRESHOLD` for now: the parts of
-#: hystctl that other changes of issue 28 are reworking (diagnosis/, control/repetitive.py,
-#: simulation/), each to be split there.
-EXCEPTIONS = {
-}
+#: ``path::qualified name`` -> why it is over :data:`THRESHOLD` for now.  Empty: the last
+#: ones (diagnosis/, control/repetitive.py, simulation/) are split into named stages.
+EXCEPTIONS: dict[str, str] = {}
 
 
 def _blocks(blocks: list, prefix: str = "") -> list[tuple[str, int, int]]:
