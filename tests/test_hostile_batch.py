@@ -212,9 +212,11 @@ def _alive(pid: int) -> bool:
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=["TERM", "KILL"])
 def test_killing_the_sweep_parent_ends_its_workers(tmp_path: Path, sig: int) -> None:
-    # Forty runs on two workers: the batch is still running when the parent is killed.
+    # Two hundred runs on two workers: the batch is still running when the parent is
+    # killed (forked workers finish forty of these runs in about a second, and a SIGTERM
+    # after the batch is the default action, not the batch's cleanup).
     config = _setup(tmp_path)
-    values = ",".join(str(250 * k) for k in range(40))
+    values = ",".join(str(50 * k) for k in range(200))
     proc = subprocess.Popen([sys.executable, "-c", CLI, *_sweep(config, tmp_path / "s",
                                                                   values, "--workers", "2")],
                             cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
@@ -227,6 +229,7 @@ def test_killing_the_sweep_parent_ends_its_workers(tmp_path: Path, sig: int) -> 
         assert len(workers) >= 2, "the workers never started"
         time.sleep(1.0)  # let them take up runs
         everyone = _children(proc.pid)
+        assert proc.poll() is None, "the batch ended before the signal"
         proc.send_signal(sig)
         proc.wait(30)
         time.sleep(5.0)  # the audit's check: 5 s later, nothing of the batch is alive

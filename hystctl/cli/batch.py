@@ -343,6 +343,7 @@ def _command_sweep(command: str, target: list[str], vary: list[str], seeds: int,
     """``hystctl sweep COMMAND``: every run of the product through the run engine."""
     from hystctl.io.config import load_config, to_mapping
     from hystctl.runs import Store, controller_record, run_batch
+    from hystctl.runs.workers import stop_on_signals
 
     if command not in SWEEPABLE:
         raise ConfigError(f"sweep: command {command!r} is not batchable; use one of "
@@ -373,13 +374,17 @@ def _command_sweep(command: str, target: list[str], vary: list[str], seeds: int,
         sys.stderr.write(f"hystctl: note: sweep {command} runs take no seed (its data are "
                          f"files or it draws nothing): --seeds {seeds} computes each run "
                          "once\n")
-    with progress(f"sweep {command}", len(tasks)) as advance:
-        outcome = run_batch(tasks, Store(out / "store"), workers=workers, scheduler=scheduler,
-                            numba_cache=str(out / "numba-cache"), progress=advance)
-    runs = [_run_row(t, r) for t, r in zip(tasks, outcome.records, strict=True)]
-    written = _write(out, command, choices, runs, {"vary": vary, "seeds": seeds,
-                                                   "base": base})
-    figures = _figures(out, command, runs, list(varied))
+    # SIGTERM / SIGHUP from here to the written result stop the command cleanly (exit
+    # 128 + N, what was kept said), the batch's runs and the writing of its result alike
+    with stop_on_signals():
+        with progress(f"sweep {command}", len(tasks)) as advance:
+            outcome = run_batch(tasks, Store(out / "store"), workers=workers,
+                                scheduler=scheduler, numba_cache=str(out / "numba-cache"),
+                                progress=advance)
+        runs = [_run_row(t, r) for t, r in zip(tasks, outcome.records, strict=True)]
+        written = _write(out, command, choices, runs, {"vary": vary, "seeds": seeds,
+                                                       "base": base})
+        figures = _figures(out, command, runs, list(varied))
     summary = {"command": command, **choices, "runs": runs, "failed": outcome.failed,
                "computed": outcome.computed, "reused": outcome.reused, "out": str(written),
                "figures": [str(f) for f in figures],

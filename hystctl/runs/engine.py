@@ -97,8 +97,11 @@ def run_batch(tasks: Iterable[Task], store: Store, *, workers: int = 1,
     killed halfway keeps what it finished.
     """
     plan = _Plan(store, progress or (lambda n: None))
-    for i, record in _execute(plan.pending(tasks), workers, scheduler, numba_cache):
-        plan.done(i, record)
+    # a SIGTERM or SIGHUP while the tasks are still being made stops the batch as one
+    # during the runs does (:class:`Stopped`), not by the signal's default action
+    with stop_on_signals():
+        for i, record in _execute(plan.pending(tasks), workers, scheduler, numba_cache):
+            plan.done(i, record)
     return plan.outcome()
 
 

@@ -138,12 +138,16 @@ def rank(candidates: Sequence[Candidate], np_rows: Sequence[Candidate],
     held-out gain against the parametric base (:func:`credible_gain`, the rule's
     evidence-adjusted lower quantile): single causes first (a pair is
     the second step, :func:`pair_step`); a row on a relay density counts with the
-    density's own gain composed in.  Ties go to fewer extra parameters, then to the
-    catalogue's order.
+    density's own gain composed in, and only where that composed gain is positive.  Ties
+    go to fewer extra parameters, then to the catalogue's order.
     """
     singles = [c for c in candidates if c.accepted and len(parts(c.cause)) == 1]
     if dens is not None and dens.judgement is not None:
-        singles += [c for c in np_rows if c.accepted]
+        # a row on a relay density is named only where the density and the cause
+        # together predict the held-out files better than the parametric base they would
+        # replace (a creep that clears against a density 23 % worse than the base does
+        # not make a better model)
+        singles += [c for c in np_rows if c.accepted and gain_vs_base(c, dens) > 0.0]
     pool = singles or [c for c in candidates if c.accepted]
     if not pool:
         return None
