@@ -264,7 +264,12 @@ def test_fit_command_verdict_is_stable(tmp_path: Path) -> None:
 # variants.  (Thermal seeds 1000 and 1001 were known misses until the creep was also
 # refitted on the density with kT/V, docs/diagnosis.md; they are named since.)
 SWEEP = [(e, k) for e in CATALOGUED for k in range(3)]
-KNOWN_MISSES: dict[tuple[str, int], str] = {}
+KNOWN_MISSES: dict[tuple[str, int], str] = {
+    # seed 1002: the creep clears against a relay density refitted with kT/V (+9.2 %), but
+    # that density predicts 22.8 % worse than the parametric base, -11.5 % composed, so
+    # no better model is named (stages.decide.rank; measured 2026-12-24)
+    ("thermal_relaxation", 2): "none",
+}
 
 
 @pytest.mark.slow

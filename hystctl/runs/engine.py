@@ -142,11 +142,10 @@ def _on_local_pool(todo: Iterable[tuple[int, Task]], workers: int,
     pool = cf.ProcessPoolExecutor(workers, mp_context=ctx, initializer=init_worker,
                                   initargs=(numba_cache, counter, os.getpid(),
                                             method == "fork"))
-    try:
-        with stop_on_signals():
-            futures = {pool.submit(run_one, task): i for i, task in todo}
-            for fut in cf.as_completed(futures):
-                yield futures[fut], fut.result()
+    try:  # SIGTERM / SIGHUP raise Stopped here: run_batch's stop_on_signals
+        futures = {pool.submit(run_one, task): i for i, task in todo}
+        for fut in cf.as_completed(futures):
+            yield futures[fut], fut.result()
     except cf.process.BrokenProcessPool:
         _end_workers(pool)
         raise BatchError("a batch worker process died (killed, out of memory or over a "
