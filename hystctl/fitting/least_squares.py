@@ -88,138 +88,33 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import optimize
 
-from hystctl.canonical import canonical_sign
-from hystctl.errors import ConfigError, FitError, HystctlError
+from hystctl.errors import FitError, HystctlError
+from hystctl.fitting.identifiability import (  # noqa: F401  (re-exported)
+    DEFAULT_RCOND,
+    LOADING_THRESHOLD,
+    FitParameter,
+    Identifiability,
+    NullDirection,
+    _combination,
+    _parameter_confidence,
+    identifiability,
+)
 from hystctl.fitting.intervals import (
     degrees_of_freedom,
-    positive_interval_reason,
     residual_variance,
     t_quantile,
+)
+from hystctl.fitting.jacobian import (  # noqa: F401  (re-exported)
+    COVARIANCE_STEP,
+    _central_jacobian,
+    _Shifted,
+    lattice_spacing,
 )
 from hystctl.measurements import Experiment
 from hystctl.models.base import HysteresisModel
 from hystctl.runtime import evaluation_threads
 
 Build = Callable[[dict[str, float]], HysteresisModel]
-
-
-DEFAULT_RCOND = 1e-3
-"""Relative singular value below which a direction is called not identifiable [1]."""
-
-COVARIANCE_STEP = 0.1
-"""Smallest central-difference step (z units) of the Jacobian behind the intervals [1].
-
-A relay model's residuals carry a staircase of relay jumps; a step of 10 %
-averages over many of them, where a small one makes J^T J too large (the jump
-noise adds to it) and the intervals too narrow."""
-
-LOADING_THRESHOLD = 0.1
-"""|component| of a null direction above which a parameter is said to load on it [1]."""
-
-
-@dataclass(frozen=True)
-class FitParameter:
-    """One fitted parameter.
-
-    Attributes
-    ----------
-    name : str
-        Name passed to the model factory [-].
-    initial : float
-        Starting value [unit of the parameter].
-    lower, upper : float
-        Bounds, ``lower < initial < upper`` [unit of the parameter].
-    log : bool
-        Fit ln(p) (requires ``lower > 0``): for positive scale parameters [-].
-    """
-
-    name: str
-    initial: float
-    lower: float
-    upper: float
-    log: bool = True
-
-    def __post_init__(self) -> None:
-        for attr in ("initial", "lower", "upper"):
-            if not math.isfinite(getattr(self, attr)):
-                raise ConfigError(f"FitParameter {self.name!r}: {attr} must be finite")
-        if not self.lower < self.upper:
-            raise ConfigError(
-                f"FitParameter {self.name!r}: lower = {self.lower!r} must be below "
-                f"upper = {self.upper!r}"
-            )
-        if not self.lower <= self.initial <= self.upper:
-            raise ConfigError(
-                f"FitParameter {self.name!r}: initial = {self.initial!r} is outside "
-                f"[{self.lower!r}, {self.upper!r}]; widen the bounds or move the initial value"
-            )
-        if self.log and self.lower <= 0:
-            raise ConfigError(
-                f"FitParameter {self.name!r}: a log parameter needs lower > 0, got "
-                f"{self.lower!r}; use log=False or a positive bound"
-            )
-
-    # -- coordinates ---------------------------------------------------------------
-    @property
-    def _scale(self) -> float:
-        return abs(self.initial) if self.initial != 0 else (self.upper - self.lower)
-
-    def to_z(self, value: float) -> float:
-        """Fitted coordinate of a parameter value [1]."""
-        return math.log(value) if self.log else value / self._scale
-
-    def from_z(self, z: float) -> float:
-        """Parameter value of a fitted coordinate [unit of the parameter]."""
-        return math.exp(z) if self.log else z * self._scale
-
-    def dvalue_dz(self, value: float) -> float:
-        """dp/dz at ``value`` (delta method) [unit of the parameter]."""
-        return value if self.log else self._scale
-
-
-@dataclass(frozen=True)
-class NullDirection:
-    """A direction of parameter space the data do not determine.
-
-    Attributes
-    ----------
-    relative_singular_value : float
-        Its singular value over the largest one [1].
-    loadings : dict
-        Parameter name -> component of the unit right singular vector [1].
-    combination : str
-        ``prod p_i^{v_i}`` normalized to the largest exponent 1, e.g.
-        ``"C^1 * eta^1 * M_R^-1"``: moving along it leaves the fit unchanged [-].
-    """
-
-    relative_singular_value: float
-    loadings: dict[str, float]
-    combination: str
-
-
-@dataclass(frozen=True)
-class Identifiability:
-    """SVD of the scaled Jacobian and what it says.
-
-    Attributes
-    ----------
-    singular_values : ndarray
-        Singular values of J in the fitted coordinates, decreasing [1].
-    relative_singular_values : ndarray
-        Singular values over the largest [1].
-    rcond : float
-        Threshold on the relative singular value [1].
-    null_directions : list of NullDirection
-        Directions below ``rcond``.
-    notes : list of str
-        Human-readable findings (one sentence each) [-].
-    """
-
-    singular_values: np.ndarray
-    relative_singular_values: np.ndarray
-    rcond: float
-    null_directions: list[NullDirection]
-    notes: list[str]
 
 
 @dataclass(frozen=True)
@@ -433,139 +328,6 @@ class _Objective:
         if not np.all(np.isfinite(r)):
             raise FitError(f"the model gives NaN or inf at {self.values(z)}; tighten the bounds")
         return r
-
-
-def lattice_spacing(step: float) -> float:
-    """Spacing of the evaluation lattice for a finite-difference step [1].
-
-    The power of two at or below ``step / 64``: it is computed from the data (the
-    step is), so a round-off change of the data must not change it, and a power
-    of two changes only where ``step / 64`` crosses one.
-    """
-    return float(2.0 ** math.floor(math.log2(step / 64.0)))
-
-
-class _Shifted:
-    """The objective in shifted coordinates u = z - shift, evaluated on the lattice.
-
-    A point is rounded to the lattice in absolute z (multiples of ``q``, within the
-    bounds), so it does not depend on the start's last digits.  The Jacobian is a
-    forward difference with a step ``h`` that is itself a multiple of ``q`` (within
-    ``q / 2`` of the requested step; backward where the bound is nearer) in every
-    coordinate: scipy's own "2-point" rule scales a given ``diff_step`` by ``|u|``,
-    which is 0 at the start, where it falls back to a 1.5e-8 step that sees no relay
-    switch.  The last evaluation is reused when scipy asks for the Jacobian there.
-    ``q = 0`` evaluates the points as they are.
-    """
-
-    def __init__(self, objective, shift, lower, upper, step: float, q: float) -> None:
-        self.objective, self.shift, self.lower, self.upper = objective, shift, lower, upper
-        self.q = q
-        self.step = float(np.round(step / q) * q) if q > 0 else step
-        self._last: tuple[bytes, np.ndarray] | None = None
-
-    def snap(self, u: np.ndarray) -> np.ndarray:
-        """The lattice point (absolute z) nearest to u + shift, in the bounds."""
-        z = np.asarray(u, dtype=float) + self.shift
-        if self.q > 0:
-            z = np.round(z / self.q) * self.q
-        return np.clip(z, self.lower, self.upper)
-
-    def _at(self, z: np.ndarray) -> np.ndarray:
-        key = z.tobytes()
-        if self._last is None or self._last[0] != key:
-            self._last = (key, self.objective(z))
-        return self._last[1]
-
-    def __call__(self, u: np.ndarray) -> np.ndarray:
-        return self._at(self.snap(u))
-
-    def jacobian(self, u: np.ndarray) -> np.ndarray:
-        z = self.snap(u)
-        f0 = self._at(z)
-        shifted, steps = [], []
-        for k in range(z.size):
-            h = self.step if z[k] + self.step <= self.upper[k] else -self.step
-            zp = z.copy()
-            zp[k] = np.clip(z[k] + h, self.lower[k], self.upper[k])
-            steps.append(zp[k] - z[k])
-            if steps[-1] != 0:
-                shifted.append(zp)
-        values = iter(self.objective.at_all(shifted))
-        return np.column_stack([np.zeros_like(f0) if dz == 0 else (next(values) - f0) / dz
-                                for dz in steps])
-
-
-def _central_jacobian(objective: _Objective, z: np.ndarray, lower, upper,
-                      step: float) -> np.ndarray:
-    points = []
-    for k in range(z.size):
-        h = step  # z is ln p or p/|p0|: the same relative step for every parameter
-        zp, zm = z.copy(), z.copy()
-        zp[k] = min(z[k] + h, upper[k])
-        zm[k] = max(z[k] - h, lower[k])
-        points += [zp, zm]
-    f = objective.at_all(points)
-    return np.column_stack([(f[2 * k] - f[2 * k + 1]) / (points[2 * k][k] - points[2 * k + 1][k])
-                            for k in range(z.size)])
-
-
-def _combination(names: Sequence[str], v: np.ndarray, log: Sequence[bool]) -> str:
-    big = float(np.max(np.abs(v)))
-    terms = []
-    for name, vi, lg in zip(names, v, log, strict=True):
-        if abs(vi) <= LOADING_THRESHOLD * big:
-            continue
-        e = vi / big
-        terms.append(f"{name}^{e:.2g}" if lg else f"{e:+.2g}*{name}")
-    return " * ".join(terms)
-
-
-def identifiability(
-    jacobian: np.ndarray, parameters: Sequence[FitParameter], rcond: float = DEFAULT_RCOND
-) -> Identifiability:
-    """SVD of a Jacobian in fitted coordinates, and its non-identifiable directions."""
-    names = [p.name for p in parameters]
-    _, s, vt = np.linalg.svd(jacobian, full_matrices=False)
-    rel = s / s[0] if s.size and s[0] > 0 else np.zeros_like(s)
-    nulls = []
-    notes = []
-    for k in np.flatnonzero(rel < rcond):
-        v = vt[k]
-        v = canonical_sign(v)  # sign rule of hystctl.canonical: no round-off ties
-        combo = _combination(names, v, [p.log for p in parameters])
-        nulls.append(NullDirection(float(rel[k]), dict(zip(names, map(float, v), strict=True)),
-                                   combo))
-        notes.append(
-            f"not identifiable: the data do not determine {combo} (relative singular value "
-            f"{rel[k]:.1e} < {rcond:g}); fix one of its parameters or fit a combination"
-        )
-    return Identifiability(s, rel, rcond, nulls, notes)
-
-
-def _parameter_confidence(parameters: Sequence[FitParameter], values: dict[str, float],
-                          ident: Identifiability, cov: np.ndarray, tq: float
-                          ) -> tuple[dict[str, float | None], dict[str, str]]:
-    """Each parameter's 95 % half-width, or None with the reason (null direction, or an
-    interval of a positive parameter that reaches zero); the latter noted in ``ident``."""
-    confidence: dict[str, float | None] = {}
-    reasons: dict[str, str] = {}
-    for k, p in enumerate(parameters):
-        null = [d for d in ident.null_directions if abs(d.loadings[p.name]) > LOADING_THRESHOLD]
-        if null:
-            confidence[p.name] = None
-            reasons[p.name] = f"not identifiable: it enters the undetermined combination " \
-                              f"{null[0].combination}"
-            continue
-        half = tq * math.sqrt(max(cov[k, k], 0.0)) * p.dvalue_dz(values[p.name])
-        why = positive_interval_reason(values[p.name], half) if p.log else None
-        if why is not None:
-            confidence[p.name] = None
-            reasons[p.name] = why
-            ident.notes.append(f"{p.name}: {why}")
-        else:
-            confidence[p.name] = half
-    return confidence, reasons
 
 
 def _residual_curves(objective: _Objective, z: np.ndarray, experiments: Sequence[Experiment]
