@@ -29,11 +29,12 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 
 import numpy as np
 
-from hystctl.errors import ConfigError, FitError
+from hystctl.errors import FitError
+from hystctl.fitting.fit_settings import FitSettings
 from hystctl.fitting.hem import (
     HEM_OBSERVABLE_NAMES,
     HEM_SYMBOL_FIELDS,
@@ -41,6 +42,7 @@ from hystctl.fitting.hem import (
     hem_observable_parametrization,
     hem_observables,
 )
+from hystctl.fitting.hem_fit import HEMFit
 from hystctl.fitting.intervals import (
     Profile,
     autocorrelation_factor,
@@ -61,7 +63,6 @@ from hystctl.fitting.projection import (
     hem_shape_grid,
 )
 from hystctl.measurements import Experiment
-from hystctl.models.base import HysteresisModel
 from hystctl.models.parameters import HEMParameters, QuadratureSettings
 
 #: Multiples of the estimate at which every profile is refitted after the sweep [1].
@@ -69,154 +70,6 @@ PROFILE_FACTORS = (0.5, 0.75, 4.0 / 3.0, 2.0)
 
 #: Relative shape change of the staircase-jitter probe, and the number of probes [1], [-].
 JITTER_STEP, JITTER_PROBES = 0.003, 8
-
-
-@dataclass(frozen=True)
-class FitSettings:
-    """How the least-squares fit runs.
-
-    Attributes
-    ----------
-    use_strain : bool
-        Fit strain-H data where present (and zeta with it) [-].
-    strain_weight : float
-        Weight of the range-scaled strain residuals against the M ones [1].
-    max_nfev : int
-        Most residual evaluations per least-squares run [-].
-    bounds_factor : float
-        Each parameter is bounded to [initial / f, initial * f] [1].
-    weak_threshold : float
-        Relative singular value of the final fit's scaled Jacobian below which
-        a direction is reported as poorly determined (below rcond = 1e-3 it is
-        not identifiable, so the effective threshold is max(this, rcond)), in the
-        notes and ``weak_directions`` [1].
-    hold_if_weak : tuple of str
-        Parameters held at their reference value (paper symbols); empty by
-        default: holding a parameter at the truth is not a recovery [-].
-    profile : tuple of str
-        Weakly determined parameters given a profile-likelihood interval
-        instead of a Jacobian one (default Hc_bar) [-].
-    profile_points : int
-        Sweep points of the profiled parameter over its data-driven range
-        (:func:`hystctl.fitting.hem_shape_grid`; 4 refinements around the
-        estimate follow), 3..16 [-].
-    search_points : int
-        Grid points per density width in the variable-projection search (the
-        interaction width gets 2 more), 4..24 [-].
-    resolution_check : float
-        Second-quadrature refit at this fraction of the points (0: off) [1].
-    """
-
-    use_strain: bool = True
-    strain_weight: float = 1.0
-    max_nfev: int = 200
-    bounds_factor: float = 1000.0
-    weak_threshold: float = 1e-2
-    hold_if_weak: tuple[str, ...] = ()
-    profile: tuple[str, ...] = ("Hc_bar",)
-    profile_points: int = 7
-    search_points: int = 10
-    resolution_check: float = 0.75
-
-    def __post_init__(self) -> None:
-        if self.max_nfev < 1:
-            raise ConfigError(f"FitSettings.max_nfev = {self.max_nfev} must be >= 1")
-        if not (self.strain_weight > 0 and math.isfinite(self.strain_weight)):
-            raise ConfigError(f"FitSettings.strain_weight = {self.strain_weight!r} must be > 0")
-        if not self.bounds_factor > 1:
-            raise ConfigError(f"FitSettings.bounds_factor = {self.bounds_factor!r} must be > 1")
-        if not (0 < self.weak_threshold < 1):
-            raise ConfigError(
-                f"FitSettings.weak_threshold = {self.weak_threshold!r} must be in (0, 1)"
-            )
-        for name in self.profile:
-            if name not in HEM_SHAPE_NAMES:
-                raise ConfigError(
-                    f"FitSettings.profile: {name!r} cannot be profiled; profile a shape "
-                    f"parameter ({', '.join(HEM_SHAPE_NAMES)})"
-                )
-        for key in ("hold_if_weak", "profile"):
-            for name in getattr(self, key):
-                if name not in HEM_OBSERVABLE_NAMES:
-                    raise ConfigError(
-                        f"FitSettings.{key}: unknown parameter {name!r}; use "
-                        f"{', '.join(HEM_OBSERVABLE_NAMES)}"
-                    )
-        if not 3 <= self.profile_points <= 16:
-            raise ConfigError(
-                f"FitSettings.profile_points = {self.profile_points} must be in 3..16"
-            )
-        if not 4 <= self.search_points <= 24:
-            raise ConfigError(
-                f"FitSettings.search_points = {self.search_points} must be in 4..24"
-            )
-        if not 0 <= self.resolution_check < 1:
-            raise ConfigError(
-                f"FitSettings.resolution_check = {self.resolution_check!r} must be in [0, 1)"
-            )
-
-
-@dataclass(frozen=True)
-class HEMFit:
-    """What :func:`fit_hem` found (values [SI] unless stated).
-
-    Attributes
-    ----------
-    best, first : FitResult
-        The final least-squares fit and the first one (the same object when no
-        profile refit beat it).
-    model : HysteresisModel
-        The fitted model (14).
-    parameters : HEMParameters
-        Its parameters.
-    symbols, confidence : dict
-        Paper symbol -> value, and -> 95 % half-width or None (see ``reasons``).
-    estimates : dict
-        Every reported quantity (fitted observables, C/eta, C*M_R) -> value.
-    half_widths : dict
-        Quantity -> 95 % half-width, or None.
-    intervals : dict
-        Quantity -> (lower, upper) with None for an open side, or None.
-    one_sided : dict
-        Quantity -> {"lower": ..., "upper": ...} of a one-sided profile interval.
-    reasons : dict
-        Symbol or quantity -> why it has no interval [-].
-    held, fixed : dict
-        Parameters held at the configured reference (fit.hold_if_weak), and every
-        fixed value (those and zeta without strain data).
-    profiles : dict
-        Profiled parameter -> :class:`~hystctl.fitting.intervals.Profile`.
-    kappa : float
-        Residual autocorrelation inflation of the variances [1].
-    nfev : int
-        Model evaluations over all refits [-].
-    weak_directions : list of dict
-        Jacobian directions below max(weak_threshold, rcond) (see FitRunResult) [-].
-    use_strain : bool
-        Whether strain data were fitted [-].
-    notes : list of str
-        Every step and finding, in order [-].
-    """
-
-    best: FitResult
-    first: FitResult
-    model: HysteresisModel
-    parameters: HEMParameters
-    symbols: dict[str, float]
-    confidence: dict[str, float | None]
-    estimates: dict[str, float]
-    half_widths: dict[str, float | None]
-    intervals: dict[str, tuple[float, float | None] | None]
-    one_sided: dict[str, dict[str, float | None]]
-    reasons: dict[str, str]
-    held: dict[str, float]
-    fixed: dict[str, float]
-    profiles: dict[str, Profile]
-    kappa: float
-    nfev: int
-    weak_directions: list[dict]
-    use_strain: bool
-    notes: list[str] = field(default_factory=list)
 
 
 #: A refitted profile point: (profiled value, cost, the other fitted values).
