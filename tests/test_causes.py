@@ -30,9 +30,9 @@ NAMES = "|".join(catalogue.CANDIDATES)
 COMPARISON = re.compile(rf'"({NAMES})"|== *(RATE|DELAY|OFFSET|THERMAL|LOGNORMAL|QUARTIC|'
                         r'DENSITY_SHAPE)\b')
 #: Modules that may still name causes: the generators (their per-cause hooks), the sweep
-#: and judging (another change owns them).
-NAMING = {"synthetic.py", "sweep.py", "judging.py", "jiles_atherton.py", "bouc_wen.py",
-          "multifrequency.py"}
+#: (its scoring, sweep_scoring.py, moved out of sweep.py) and judging.
+NAMING = {"synthetic.py", "sweep.py", "sweep_scoring.py", "judging.py", "jiles_atherton.py",
+          "bouc_wen.py", "multifrequency.py"}
 
 
 def test_every_built_in_cause_is_one_registered_module() -> None:
