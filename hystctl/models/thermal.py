@@ -107,6 +107,11 @@ FROZEN_EXPONENT = -40.0
 moves by less than exp(-40) = 4e-18 of its distance to equilibrium, under the
 round-off of a fraction in [0, 1], so the exponentials are skipped [1]."""
 
+RELAXED_EXPONENT = math.log(-FROZEN_EXPONENT)
+"""Above this ln(p_{+-} dt) (or ln(p_{-+} dt)) a relay reaches equilibrium over the step:
+(p_{+-} + p_{-+}) dt > 40, so it is left less than exp(-40) = 4e-18 of its distance from
+x_eq, and x = x_eq is set without the exponentials [1]."""
+
 
 @njit(cache=True, nogil=True)
 def _relax(hc, he, weights, x, field, dt, eta, kt, tau):
@@ -125,15 +130,22 @@ def _relax(hc, he, weights, x, field, dt, eta, kt, tau):
         elif h <= -c:  # the positive well is gone
             x[r] = 0.0
         elif dt > 0.0 and c - abs(h) < frozen:
-            b_plus = (c + h) * (c + h) / (2.0 * eta)  # barrier + -> -
-            b_minus = (c - h) * (c - h) / (2.0 * eta)  # barrier - -> +
+            # the lower barrier (c - |h|)^2 / (2 eta); the two differ by 2 c |h| / eta
+            # (barrier + -> - is (c + h)^2 / (2 eta), - -> + is (c - h)^2 / (2 eta))
+            a = c - abs(h)
             # (p_{+-} + p_{-+}) dt in log form: no underflow for long holds
-            b_low = min(b_plus, b_minus)
-            exponent = log_dt_tau - b_low / kt
+            exponent = log_dt_tau - a * a / (2.0 * eta * kt)
             if exponent > FROZEN_EXPONENT:
-                rate_dt = math.exp(exponent) * (1.0 + math.exp(-abs(b_plus - b_minus) / kt))
-                x_eq = 1.0 / (1.0 + math.exp(-2.0 * c * h / (eta * kt)))
-                x[r] = x_eq + (x[r] - x_eq) * math.exp(-rate_dt)
+                # exp(-|b_+ - b_-| / kT), which also gives x_eq = 1 / (1 + exp(-2 c h /
+                # (eta kT))): 1 / (1 + e) for h >= 0, e / (1 + e) for h < 0
+                q = 2.0 * c * abs(h) / (eta * kt)
+                e = math.exp(-q) if q < -FROZEN_EXPONENT else 0.0
+                x_eq = 1.0 / (1.0 + e) if h >= 0.0 else e / (1.0 + e)
+                if exponent > RELAXED_EXPONENT:
+                    x[r] = x_eq  # relaxed: rate_dt > 40, exp(-rate_dt) is under 4e-18
+                else:
+                    rate_dt = math.exp(exponent) * (1.0 + e)
+                    x[r] = x_eq + (x[r] - x_eq) * math.exp(-rate_dt)
         s += weights[r] * (2.0 * x[r] - 1.0)
     return s
 

@@ -34,7 +34,7 @@ from hystctl.diagnosis.stages.base import Base, lower_cost
 from hystctl.diagnosis.stages.gates import candidate_gates, fingerprint
 from hystctl.diagnosis.stages.judging import fit_and_judge, model_free_support
 from hystctl.diagnosis.stages.prepare import Setup, model_fit, refit_costs
-from hystctl.diagnosis.stages.refits import fit_extension, fit_one
+from hystctl.diagnosis.stages.refits import fit_extension, fit_one, off_value
 from hystctl.diagnosis.stages.results import Candidate
 from hystctl.diagnosis.stages.settings import DiagnosisSettings
 
@@ -171,14 +171,22 @@ def _evaluate_pair(first: Candidate, second: Candidate, setup: Setup, base: Base
                      nominated_by=f"{first.cause} and {second.cause} both refitted")
     try:
         t0 = _time.perf_counter()
-        fits = [fit_one(cause, Fingerprint(0.0, None, ""), setup, base, extra,
-                         start_values=st) for st in starts]
-        fitted = fits[0] if not lower_cost(fits[1].cost, fits[0].cost) else fits[1]
+        fitted = _best_pair_fit(cause, extra, starts, setup, base)
+        fit = _pair_fit(cause, fitted, setup, base, t0)
+        if fit[0].fit_rmse >= min(first.fit.fit_rmse, second.fit.fit_rmse):
+            # the pair nests each part: refit from the better part with the other's
+            # extra parameters off, so that it ends no worse than that part
+            better, other = sorted((first, second), key=lambda c: c.fit.fit_rmse)
+            off = {x.name: off_value(x.bounds(setup.train, base.values,
+                                              Fingerprint(0.0, None, "")))
+                   for x in extra_of(other.cause, other.variant)}
+            nested = _best_pair_fit(cause, extra, [{**better.values, **off}], setup, base)
+            again = _pair_fit(cause, nested, setup, base, t0)
+            if again[0].fit_rmse < fit[0].fit_rmse:
+                fitted, fit = nested, again
         cand.values, cand.params, cand.k_extra = fitted.values, fitted.params, fitted.k_extra
         cand.variant = first.variant
-        cand.fit, cand.train_signals, cand.sh = model_fit(
-            cause, cand.values, setup.quad, setup.scorer, setup.train, setup.hold,
-            fitted.nfev, _time.perf_counter() - t0, static=base.static)
+        cand.fit, cand.train_signals, cand.sh = fit
         cand.holdout_rmse = cand.fit.holdout_rmse
         cand.gates = tuple(g for g in candidate_gates(cause, cand, setup, base, ev,
                                              Fingerprint(0.0, None, ""), "pair")
@@ -194,6 +202,23 @@ def _evaluate_pair(first: Candidate, second: Candidate, setup: Setup, base: Base
                          f"{' '.join(str(exc).split())}", static_base=base.label)
     cand.reason += f" ({_strength(cand, base)})"
     return cand
+
+
+def _best_pair_fit(cause: str, extra, starts, setup: Setup, base: Base):
+    """The lowest-cost refit of the pair ``cause`` from each of ``starts`` (the earlier
+    one keeps a tie)."""
+    best = None
+    for st in starts:
+        fit = fit_one(cause, Fingerprint(0.0, None, ""), setup, base, extra, start_values=st)
+        if best is None or lower_cost(fit.cost, best.cost):
+            best = fit
+    return best
+
+
+def _pair_fit(cause: str, fitted, setup: Setup, base: Base, t0: float):
+    """(fit, training signals, held-out statistics) of the pair's refit ``fitted``."""
+    return model_fit(cause, fitted.values, setup.quad, setup.scorer, setup.train,
+                     setup.hold, fitted.nfev, _time.perf_counter() - t0, static=base.static)
 
 
 def pair_candidates(candidates: Sequence[Candidate], setup: Setup, base: Base,

@@ -176,13 +176,14 @@ def pair_step(best: Candidate, candidates: Sequence[Candidate], setup: Setup
     """The forward selection's second step through a pair row: the pair that contains
     ``best`` judged against ``best`` itself (the other part's contrary evidence
     counts); None where there is no such pair."""
+    candidates = _same_base(best, candidates)
     for pair in candidates:
         ps = parts(pair.cause)
         if len(ps) != 2 or best.cause not in ps or pair.folds is None or best.folds is None:
             continue
         other = ps[1] if ps[0] == best.cause else ps[0]
         rows = {c.cause: c for c in candidates}
-        extra = contrary_evidence(rows[other].gates) if other in rows else ()
+        extra = contrary_evidence(rows[other].gates, ps) if other in rows else ()
         probe = Candidate(pair.cause, "rejected", "", gates=(), folds=pair.folds,
                           support=rows[other].support if other in rows else ())
         j = judge_row(probe, setup, best.folds, best.cause, extra)
@@ -192,6 +193,12 @@ def pair_step(best: Candidate, candidates: Sequence[Candidate], setup: Setup
                           j.gain, None, extras)
         return entry, pair
     return None
+
+
+def _same_base(best: Candidate, rows: Sequence[Candidate]) -> list[Candidate]:
+    """The rows on the same static base as ``best`` (the parametric one, or the same relay
+    density): the pairs among them nest ``best``."""
+    return [c for c in rows if c.static_model is best.static_model]
 
 
 def _add_on_top(setup: Setup, current: Candidate, other: Candidate, base: Base,
@@ -219,7 +226,8 @@ def _add_on_top(setup: Setup, current: Candidate, other: Candidate, base: Base,
                     holdout_z=current.holdout_z, static_model=static)
     nxt.folds = candidate_folds(nxt, setup, base)
     nxt.support = other.support
-    j = judge_row(nxt, setup, current.folds, current.cause, contrary_evidence(other.gates))
+    j = judge_row(nxt, setup, current.folds, current.cause,
+                  contrary_evidence(other.gates, parts(current.cause)))
     ok = j.cleared
     detail = f"on top of {current.cause}: {j.line()}"
     also = AlsoCause(other.cause, ok, detail, j.gain, None,
@@ -328,7 +336,7 @@ def forward_steps(best: Candidate | None, candidates: Sequence[Candidate],
     if len(parts(best.cause)) > 1:
         cause, entry = split_pair(best, np_rows if on_np else candidates, setup)
         return cause, [*also, entry], best.fit
-    step = None if on_np else pair_step(best, candidates, setup)
+    step = pair_step(best, np_rows if on_np else candidates, setup)
     if step is not None and step[0].accepted:
         return best.cause, [*also, step[0]], step[1].fit
     more, final = also_causes(setup, best, np_rows if on_np else candidates,

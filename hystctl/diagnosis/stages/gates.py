@@ -206,7 +206,7 @@ def candidate_gates(cause: str, cand: Candidate, setup: Setup, base: Base,
     other = paired(cause)  # the other cause of its lag
     if other and lag is not None:
         gates.append(Gate("lag", lag != other,
-                          f"the model-free lag test prefers {lag}"))
+                          f"the model-free lag test prefers {lag}", favours=lag))
     return gates
 
 

@@ -269,6 +269,12 @@ def _refitted_m_names(static, replaces: set[str]) -> list[str]:
     return [] if static is not None else [n for n in BASE_NAMES if n not in replaces]
 
 
+def off_value(bounds) -> float:
+    """The value of an extra parameter at which its extension is off (nests the model it
+    extends): 0 where its linear bounds hold it, else its lower bound [SI]."""
+    return 0.0 if not bounds.log and bounds.lower < 0.0 < bounds.upper else bounds.lower
+
+
 def _nests_better(static, best, base: Base) -> bool:
     """A nested refit from the base solution is due: on a given static base always, else
     when the cause's own starts ended no better than the base."""
@@ -308,8 +314,7 @@ def _nested_refit(cause: str, base: Base, local_guess: dict,
     # parameters' "off" value, so refit from there (base solution mapped in)
     nested = dict(base.values)
     for name in extra_names:
-        b = local_guess[name]
-        nested[name] = 0.0 if not b.log and b.lower < 0.0 < b.upper else b.lower
+        nested[name] = off_value(local_guess[name])
     return _best_of_starts(cause, [nested], local_guess, names, setup.train, setup.quad,
                            fixed, setup.settings, static)
 

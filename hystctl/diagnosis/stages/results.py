@@ -211,11 +211,16 @@ class Gate:
     passed : bool
     detail : str
         The numbers behind it, in words [-].
+    favours : str
+        The cause the failed test's evidence prefers instead (the lag test's preferred
+        cause), or "" [-].  Once that cause is in the model, the failure says nothing
+        against adding this one on top (:func:`~.stages.rule.contrary_evidence`).
     """
 
     name: str
     passed: bool
     detail: str
+    favours: str = ""
 
 
 @dataclass(frozen=True)

@@ -42,7 +42,9 @@ was fitted to: every file is held out in turn (:mod:`~.stages.folds`).
 5. Forward selection (:mod:`~.stages.decide`): the primary cause is the one of largest
    credible gain (the quantile of 3, the evidence-adjusted lower bound) among those that
    clear against the base; a further cause is added while its model clears against the
-   model so far.
+   model so far.  There a failed test whose evidence prefers a cause already in the model
+   (the lag test preferring the dynamic loss to a delay) is not contrary evidence
+   (:func:`contrary_evidence`'s ``present``).
 6. ``none``: no candidate clears.
 
 No constant here is per cause.
@@ -140,6 +142,14 @@ def judge(candidate: FoldScores, reference: FoldScores, contrary: Sequence[str],
                      tuple(confined))
 
 
-def contrary_evidence(gates) -> tuple[str, ...]:
-    """The failed gates that are contrary evidence (:data:`CONTRARY`) [-]."""
-    return tuple(g.name for g in gates if g.name in CONTRARY and not g.passed)
+def contrary_evidence(gates, present: Sequence[str] = ()) -> tuple[str, ...]:
+    """The failed gates that are contrary evidence (:data:`CONTRARY`) [-].
+
+    ``present``: the causes already in the model a forward step adds to.  A test that
+    failed only because its evidence prefers one of them (the lag test preferring the
+    dynamic loss over a delay, as the one explanation of a lag) says nothing against the
+    addition, so it does not count.
+    """
+    present = set(present)
+    return tuple(g.name for g in gates if g.name in CONTRARY and not g.passed
+                 and not (g.favours and g.favours in present))
