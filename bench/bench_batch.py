@@ -27,7 +27,9 @@ load less than the ratio does):
 * ``batch_load_1min``: the 1-minute load average over the bench (2 cores: above 2, the
   ratio is depressed by other work on the machine).
 
-``HYSTCTL_BENCH_DRAWS`` (default 200) and ``HYSTCTL_BENCH_REPEATS`` (default 1) size it.
+``HYSTCTL_BENCH_DRAWS`` (default 200) and ``HYSTCTL_BENCH_REPEATS`` (default 3) size it:
+the ratio is the median over that many interleaved pairs of runs (one pair measured
+1.78 and, on the same quiet machine, 2.27).
 """
 
 from __future__ import annotations
@@ -59,7 +61,7 @@ from hystctl.runs import (
 
 ROOT = Path(__file__).resolve().parents[1]
 DRAWS = int(os.environ.get("HYSTCTL_BENCH_DRAWS", "200"))
-REPEATS = int(os.environ.get("HYSTCTL_BENCH_REPEATS", "1"))
+REPEATS = int(os.environ.get("HYSTCTL_BENCH_REPEATS", "3"))
 TRIVIAL = {"reference": {"ramp_start": 0.001, "ramp_end": 0.002, "milling_start": 0.003,
                          "end_time": 0.01, "stroke_frequency": 200.0},
            "quadrature": {"coercive_points": 8, "interaction_points": 8},
