@@ -141,19 +141,23 @@ def rank(candidates: Sequence[Candidate], np_rows: Sequence[Candidate],
     density's own gain composed in, and only where that composed gain is positive.  Ties
     go to fewer extra parameters, then to the catalogue's order.
     """
-    singles = [c for c in candidates if c.accepted and len(parts(c.cause)) == 1]
-    if dens is not None and dens.judgement is not None:
-        # a row on a relay density is named only where the density and the cause
-        # together predict the held-out files better than the parametric base they would
-        # replace (a creep that clears against a density 23 % worse than the base does
-        # not make a better model)
-        singles += [c for c in np_rows if c.accepted and gain_vs_base(c, dens) > 0.0]
-    pool = singles or [c for c in candidates if c.accepted]
+    on_density = _beating_base(np_rows, dens)
+    rows = [c for c in candidates if c.accepted] + on_density
+    pool = [c for c in rows if len(parts(c.cause)) == 1] or rows
     if not pool:
         return None
     order = {id(c): k for k, c in enumerate(pool)}
     return max(pool, key=lambda c: (round(credible_gain(c, dens), 12), -c.k_extra,
                                     -order[id(c)]))
+
+
+def _beating_base(np_rows: Sequence[Candidate], dens: Candidate | None) -> list[Candidate]:
+    """The accepted rows on a relay density whose gain composed with the density's beats
+    the parametric base: only they may be named (a creep that clears against a density
+    23 % worse than the base does not make a better model)."""
+    if dens is None or dens.judgement is None:
+        return []
+    return [c for c in np_rows if c.accepted and gain_vs_base(c, dens) > 0.0]
 
 
 def credible_gain(c: Candidate, dens: Candidate | None) -> float:
