@@ -11,6 +11,12 @@ thermal set is diagnosed twice: in-process, and written to CSV files, read back
 thermal set is also diagnosed with its model runs on two threads (``--threads 2``,
 :func:`hystctl.runtime.evaluation_threads`): ``diagnose_thermal_2_threads_seconds``,
 the ratio to one thread, and whether the verdicts agree to the last digit.
+
+The slowest set of the diagnosis sweep (:data:`SLOWEST_SWEEP_SET`: a Bouc-Wen creep set,
+whose creep refits keep most relays thermally active at every sample) is diagnosed on
+two threads, as ``hystctl diagnose --threads 2`` on 2 cores would:
+``diagnose_slowest_sweep_set_seconds`` and its ratio to one forward evaluation of the
+base model over that set.
 """
 
 from __future__ import annotations
@@ -25,6 +31,33 @@ from hystctl.io.data import read_dataset, write_experiment
 from hystctl.models.extensions import quasi_static
 from hystctl.models.parameters import TERFENOL_D, QuadratureSettings
 from hystctl.runtime import evaluations_limited
+
+SLOWEST_SWEEP_SET = ("bw", "thermal_relaxation", 1)
+"""(generator, hidden effect, index) of the slowest set of ``hystctl sweep diagnosis``
+(:func:`hystctl.diagnosis.sweep.effect_spec`; seed 1001), measured on the full sweep."""
+
+
+def _slowest_sweep_set() -> dict:
+    """Seconds of :data:`SLOWEST_SWEEP_SET` on 2 threads, and over one forward evaluation."""
+    from hystctl.diagnosis import sweep
+
+    g, effect, k = SLOWEST_SWEEP_SET
+    exps = sweep.dataset(g, sweep.synthetic_spec(sweep.effect_spec(effect, k, generator=g))
+                         ).experiments
+    model = quasi_static(TERFENOL_D, QuadratureSettings(64, 64, 8, 4.0))
+    t0 = time.perf_counter()
+    for e in exps:
+        model.magnetization(e.field, e.time)
+    ref = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    with evaluations_limited(2):
+        r = diagnose(exps)
+    wall = time.perf_counter() - t0
+    return {"diagnose_slowest_sweep_set": f"{g} {effect} {k}",
+            "diagnose_slowest_sweep_set_seconds": wall,
+            "diagnose_slowest_sweep_set_over_one_forward_evaluation": wall / max(ref, 1e-9),
+            "diagnose_slowest_sweep_set_under_60_s": wall < 60.0,
+            "diagnose_slowest_sweep_set_cause": r.cause}
 
 
 def run() -> dict:
@@ -67,4 +100,5 @@ def run() -> dict:
             "diagnose_slowest_set_under_60_s": max(wall, wall_t) < 60.0,
             "diagnose_thermal_cause_found": rt.cause,
             "diagnose_thermal_cause_from_files": from_files,
-            "diagnose_thermal_same_from_files": from_files == rt.cause}
+            "diagnose_thermal_same_from_files": from_files == rt.cause,
+            **_slowest_sweep_set()}

@@ -87,6 +87,7 @@ from hystctl.diagnosis.stages.density_bases import (
 )
 from hystctl.diagnosis.stages.explain import explain, figure_data, fingerprint_data, loop_area
 from hystctl.diagnosis.stages.gates import fingerprint_gone, implausible, loop_area_gate
+from hystctl.diagnosis.stages.judging import against_parametric
 from hystctl.diagnosis.stages.prepare import (
     MIN_SAMPLES_PER_FILE,
     MIN_TRAINING_SAMPLES,
@@ -197,6 +198,7 @@ def diagnose(
         again.seconds = _time.perf_counter() - t_start
         return again
     dens, np_base, np_rows, joint = _density_rows(candidates, setup, ev, tick)
+    against_parametric(np_rows, setup, base)
     density_row = _density_alone(dens, candidates)
     best = rank(candidates, np_rows, density_row)
     np_base = next((b for b, row in joint if row is best), np_base)
@@ -227,7 +229,8 @@ def _drop_signals(rows: Sequence[Candidate]) -> None:
 def _density_alone(dens: Candidate | None, candidates: Sequence[Candidate]
                    ) -> Candidate | None:
     """The density alone against the parametric base, accepted or not: the factor that
-    composes a row on a density into a gain against the parametric base."""
+    composes a row on a density into a gain against the parametric base where the row has
+    no judgement of its own against it (``Candidate.vs_base``)."""
     return dens or next((c for c in candidates if is_general_density(c.cause)
                          and c.judgement is not None), None)
 

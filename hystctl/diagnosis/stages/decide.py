@@ -117,15 +117,19 @@ def backed(c: Candidate, ev: EvidenceSummary | None) -> bool:
 def gain_vs_base(c: Candidate, dens: Candidate | None) -> float:
     """A row's held-out gain against the parametric base [1].
 
-    A row on the relay density is judged against the density; its gain against the
-    parametric base composes the two held-out RMSE ratios (the rule's gain is one minus
-    such a ratio, and ratios multiply): ``1 - (1 - G_row)(1 - G_density)``, with
-    ``G_density`` the general density's own gain against the base, whether it cleared or
-    not (an approximation: the row's folds keep the density's weights, the density's own
-    folds refit them).
+    A row on a relay density is judged against that density; against the parametric
+    base it is judged by the same held-out scores (``vs_base``,
+    :func:`~.stages.judging.against_parametric`).  Without that judgement the two gains
+    are composed, ``1 - (1 - G_row)(1 - G_density)``, with ``G_density`` the general
+    density's own gain against the base (its folds refit the weights, the row's keep
+    them).
     """
     g = c.judgement.gain if c.judgement is not None else -math.inf
-    if c.static_base == "parametric" or dens is None or dens.judgement is None:
+    if c.static_base == "parametric":
+        return g
+    if c.vs_base is not None:
+        return c.vs_base.gain
+    if dens is None or dens.judgement is None:
         return g
     return 1.0 - (1.0 - g) * (1.0 - dens.judgement.gain)
 
@@ -152,25 +156,32 @@ def rank(candidates: Sequence[Candidate], np_rows: Sequence[Candidate],
 
 
 def _beating_base(np_rows: Sequence[Candidate], dens: Candidate | None) -> list[Candidate]:
-    """The accepted rows on a relay density whose gain composed with the density's beats
-    the parametric base: only they may be named (a creep that clears against a density
-    23 % worse than the base does not make a better model)."""
+    """The accepted rows on a relay density that predict the held-out files better than
+    the parametric base (:func:`gain_vs_base`): only they may be named (a creep that
+    clears against its density does not make a better model where density and creep
+    together predict worse than the base)."""
     if dens is None or dens.judgement is None:
-        return []
+        return [c for c in np_rows if c.accepted and c.vs_base is not None
+                and c.vs_base.gain > 0.0]
     return [c for c in np_rows if c.accepted and gain_vs_base(c, dens) > 0.0]
 
 
 def credible_gain(c: Candidate, dens: Candidate | None) -> float:
     """The gain a row can claim against the parametric base at the rule's confidence: its
-    bootstrap quantile at the evidence-adjusted tail (:attr:`Judgement.bound`), composed
-    with the density's gain for a row on a density [1].  Contrary evidence (the lag test
+    bootstrap quantile at the evidence-adjusted tail (:attr:`Judgement.bound`); for a row
+    on a density, that of its judgement against the parametric base (``vs_base``; else
+    composed with the density's gain) [1].  Contrary evidence (the lag test
     preferring the other of a delay and a dynamic loss, a fingerprint left standing)
     lowers it, supporting evidence raises it: the evidence decides between candidates as
     it decides each one."""
     if c.judgement is None:
         return -math.inf
     b = c.judgement.bound
-    if c.static_base == "parametric" or dens is None or dens.judgement is None:
+    if c.static_base == "parametric":
+        return b
+    if c.vs_base is not None:
+        return c.vs_base.bound
+    if dens is None or dens.judgement is None:
         return b
     return 1.0 - (1.0 - b) * (1.0 - dens.judgement.gain)
 

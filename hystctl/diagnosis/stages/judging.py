@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 from hystctl.diagnosis.catalogue import DENSITY_SHAPE, NONE, build_model, confined_to, parts
 from hystctl.diagnosis.stages import folds
@@ -86,6 +87,28 @@ def judge_row(cand: Candidate, setup: Setup, reference: FoldScores, against: str
     details = [g.detail for g in cand.gates if g.name in contrary and not g.passed]
     cand.reason = j.line() + "".join(f"; {d}" for d in details)
     return j
+
+
+def against_parametric(rows: Sequence[Candidate], setup: Setup, base: Base) -> None:
+    """Judge each row on a relay density against the parametric ``base`` too, by its own
+    held-out scores (``vs_base``: what ranking and naming compare).
+
+    A row's held-out scores keep the weights its density was fitted with on the training
+    files, as its reference's do, so against that reference the density cancels; against
+    the parametric base the same scores say whether density and cause together predict
+    better than the model they would replace, on the files held out from both.
+    """
+    for c in rows:
+        if c.folds is None or c.judgement is None:
+            continue
+        ch, _ = channel(c.cause, setup)
+        ref = reference_folds(setup, base, ch)
+        if ref.labels != c.folds.labels:
+            continue
+        confined = tuple(file_label(e) for e, k in zip(
+            setup.experiments, confined_to(c.cause, setup.experiments), strict=True) if k)
+        c.vs_base = judge(c.folds, ref, c.judgement.contrary, setup.settings.min_gain,
+                          label(base), c.support, confined)
 
 
 def fit_and_judge(cand: Candidate, setup: Setup, base: Base) -> None:

@@ -289,6 +289,9 @@ class Candidate:
     penalty: float | None = None
     #: supporting evidence for the rule (the model-free evidence hints the cause)
     support: tuple[str, ...] = ()
+    #: a row on a relay density: the rule's verdict of its own scores against the
+    #: parametric base's (:func:`~.stages.judging.against_parametric`)
+    vs_base: Judgement | None = None
 
     @property
     def accepted(self) -> bool:
