@@ -35,6 +35,7 @@ from hystctl.diagnosis.catalogue import (
     combine,
     is_general_density,
     parts,
+    strain_only,
     with_capability,
 )
 from hystctl.diagnosis.evidence import EvidenceSummary
@@ -243,6 +244,10 @@ def _add_on_top(setup: Setup, current: Candidate, other: Candidate, base: Base,
     nxt.support = other.support
     j = judge_row(nxt, setup, current.folds, current.cause,
                   contrary_evidence(other.gates, parts(current.cause)))
+    if _strain_law_on_top(other, current):
+        # the strain law is judged at the measured M, so on top of any M model its
+        # held-out gain is its own against the base's law (the M channel cannot show it)
+        j = other.judgement
     ok = j.cleared
     detail = f"on top of {current.cause}: {j.line()}"
     also = AlsoCause(other.cause, ok, detail, j.gain, None,
@@ -252,6 +257,12 @@ def _add_on_top(setup: Setup, current: Candidate, other: Candidate, base: Base,
     nxt.status, nxt.reason = "accepted", detail
     nxt.sh = sh
     return also, nxt
+
+
+def _strain_law_on_top(other: Candidate, current: Candidate) -> bool:
+    """``other`` changes the strain law only, and was judged on it; ``current`` does not."""
+    return bool(strain_only(other.cause) and not strain_only(current.cause)
+                and other.judgement is not None and other.folds is not None)
 
 
 def also_causes(setup: Setup, best: Candidate, pool: Sequence[Candidate], base: Base,
