@@ -255,3 +255,23 @@ def test_collect_never_hints_a_wrong_cause():
                     missed.append((effect, seed, noise))
     assert bad == []
     assert len(missed) <= 2, missed
+
+
+def test_the_loop_centre_comes_from_the_widest_loops_not_a_minor_loop() -> None:
+    # A symmetric minor loop entered from a major loop's branch sits off M = 0 in a
+    # material without any offset: on Bouc-Wen null 2001 its centre is 3.3 kA/m, 39
+    # standard errors, while the three major loops' are within 1 standard error of 0
+    # (measured 2026-12-24).  Pooled with them it hinted a sensor offset (score 32.7,
+    # threshold 5); from the major loops alone it does not.  On Bouc-Wen offset set 1000
+    # (hidden -5897 A/m) the minor loop pulled the pooled centre to -1617 A/m; the
+    # major loops give it to within their 95 % interval (+-663 A/m here).
+    from hystctl.diagnosis import sweep
+
+    null = sweep.dataset("bw", sweep.synthetic_spec(sweep.null_spec(1, generator="bw")))
+    summary = ev.collect(null.experiments)
+    assert summary.scores["sensor_offset"] < ev.HINT_THRESHOLD
+    shifted = sweep.dataset("bw", sweep.synthetic_spec(
+        sweep.effect_spec("sensor_offset", 0, generator="bw")))
+    centre = ev.collect(shifted.experiments).centre
+    assert centre.lower <= shifted.strength["offset"] <= centre.upper
+    assert "sensor_offset" in ev.collect(shifted.experiments).hinted

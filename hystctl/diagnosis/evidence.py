@@ -37,6 +37,7 @@ import numpy as np
 from scipy import stats
 
 from hystctl.diagnosis.catalogue import CATALOGUE
+from hystctl.diagnosis.causes.base import in_minor_loops
 from hystctl.diagnosis.drift import HoldDrift, hold_drift, holds
 from hystctl.diagnosis.lag import (
     STRONG_EVIDENCE,
@@ -233,7 +234,17 @@ def _symmetric(e: Experiment) -> bool:
 
 
 def _centre(loops: Sequence[LoopMetrics], experiments: Sequence[Experiment]) -> Estimate | None:
-    sym = [lp for lp, e in zip(loops, experiments, strict=True) if _symmetric(e)]
+    """Inverse-variance mean of the centres of the symmetric loops that are not minor
+    loops (:func:`~hystctl.diagnosis.causes.base.in_minor_loops`).
+
+    A minor loop's centre depends on the history it was reached from (a symmetric minor
+    loop entered from a major loop's branch sits off M = 0 in a material without any
+    offset: the Bouc-Wen nulls' at 1.5-48 kA/m, their major loops' within noise of 0), so
+    only the loops that span the widest field say where the material's zero is.
+    """
+    widest = [e for e in experiments if not in_minor_loops(e, experiments)]
+    sym = [lp for lp, e in zip(loops, experiments, strict=True)
+           if _symmetric(e) and any(e is w for w in widest)]
     if not sym:
         return None
     se = np.array([max(lp.centre.standard_error, 1e-300) for lp in sym])
