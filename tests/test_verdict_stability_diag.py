@@ -265,10 +265,11 @@ def test_fit_command_verdict_is_stable(tmp_path: Path) -> None:
 # refitted on the density with kT/V, docs/diagnosis.md; they are named since.)
 SWEEP = [(e, k) for e in CATALOGUED for k in range(3)]
 KNOWN_MISSES: dict[tuple[str, int], str] = {
-    # seed 1002: the creep clears against a relay density refitted with kT/V (+9.2 %), but
-    # that density predicts 22.8 % worse than the parametric base, -11.5 % composed, so
-    # no better model is named (stages.decide.rank; measured 2026-12-24)
-    ("thermal_relaxation", 2): "none",
+    # (effect, seed) -> the verdict named instead, with the measured reason.  Empty: HEM
+    # thermal 1002, listed here as `none` while a row on a density was named by its gain
+    # composed with the free density's, is named since rows are judged by their own
+    # scores against the parametric base (Candidate.vs_base; the full sweep of
+    # 2026-12-24, fifth session: HEM thermal 6/6).
 }
 
 
