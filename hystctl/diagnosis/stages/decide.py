@@ -142,8 +142,9 @@ def rank(candidates: Sequence[Candidate], np_rows: Sequence[Candidate],
     Among the rows that clear the rule (accepted), the one with the largest credible
     held-out gain against the parametric base (:func:`credible_gain`, the rule's
     evidence-adjusted lower quantile): single causes first (a pair is
-    the second step, :func:`pair_step`); a row on a relay density counts with the
-    density's own gain composed in, and only where that composed gain is positive.  Ties
+    the second step, :func:`pair_step`); a row on a relay density counts by its own
+    scores judged against the parametric base (``vs_base``), and only where that gain is
+    positive.  Ties
     go to fewer extra parameters, then to the catalogue's order.
     """
     on_density = _beating_base(np_rows, dens)

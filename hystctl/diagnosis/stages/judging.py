@@ -107,8 +107,10 @@ def against_parametric(rows: Sequence[Candidate], setup: Setup, base: Base) -> N
             continue
         confined = tuple(file_label(e) for e, k in zip(
             setup.experiments, confined_to(c.cause, setup.experiments), strict=True) if k)
-        c.vs_base = judge(c.folds, ref, c.judgement.contrary, setup.settings.min_gain,
-                          label(base), c.support, confined)
+        c.vs_base = v = judge(c.folds, ref, c.judgement.contrary, setup.settings.min_gain,
+                              label(base), c.support, confined)
+        c.reason += (f"; by the same scores against the parametric base {v.gain:+.1%} "
+                     f"(90 % interval {v.low:+.1%} to {v.high:+.1%}), what ranks it")
 
 
 def fit_and_judge(cand: Candidate, setup: Setup, base: Base) -> None:
