@@ -37,6 +37,16 @@ SLOWEST_SWEEP_SET = ("bw", "thermal_relaxation", 1)
 (:func:`hystctl.diagnosis.sweep.effect_spec`; seed 1001), measured on the full sweep."""
 
 
+def _one_forward_evaluation(experiments) -> float:
+    """Seconds of one forward evaluation of the base model over ``experiments``: the
+    reference of the ratios [s]."""
+    model = quasi_static(TERFENOL_D, QuadratureSettings(64, 64, 8, 4.0))
+    t0 = time.perf_counter()
+    for e in experiments:
+        model.magnetization(e.field, e.time)
+    return time.perf_counter() - t0
+
+
 def _slowest_sweep_set() -> dict:
     """Seconds of :data:`SLOWEST_SWEEP_SET` on 2 threads, and over one forward evaluation."""
     from hystctl.diagnosis import sweep
@@ -44,11 +54,7 @@ def _slowest_sweep_set() -> dict:
     g, effect, k = SLOWEST_SWEEP_SET
     exps = sweep.dataset(g, sweep.synthetic_spec(sweep.effect_spec(effect, k, generator=g))
                          ).experiments
-    model = quasi_static(TERFENOL_D, QuadratureSettings(64, 64, 8, 4.0))
-    t0 = time.perf_counter()
-    for e in exps:
-        model.magnetization(e.field, e.time)
-    ref = time.perf_counter() - t0
+    ref = _one_forward_evaluation(exps)
     t0 = time.perf_counter()
     with evaluations_limited(2):
         r = diagnose(exps)
@@ -63,12 +69,7 @@ def _slowest_sweep_set() -> dict:
 def run() -> dict:
     ds = generate(SyntheticSpec(effect="sensor_delay", seed=1))
     n = sum(len(e) for e in ds.experiments)
-    # reference: one forward evaluation of the base model over the whole set
-    model = quasi_static(TERFENOL_D, QuadratureSettings(64, 64, 8, 4.0))
-    t0 = time.perf_counter()
-    for e in ds.experiments:
-        model.magnetization(e.field, e.time)
-    ref = time.perf_counter() - t0
+    ref = _one_forward_evaluation(ds.experiments)
     t0 = time.perf_counter()
     r = diagnose(ds.experiments)
     wall = time.perf_counter() - t0

@@ -199,14 +199,13 @@ def diagnose(
         return again
     dens, np_base, np_rows, joint = _density_rows(candidates, setup, ev, tick)
     against_parametric(np_rows, setup, base)
-    density_row = _density_alone(dens, candidates)
-    best = rank(candidates, np_rows, density_row)
+    best = rank(candidates, np_rows)
     np_base = next((b for b, row in joint if row is best), np_base)
     on_np = best is not None and best.static_base == "nonparametric"
     cause, also, extended = forward_steps(best, candidates, np_rows, setup, base, np_base,
                                           dens, ev)
     _drop_signals(candidates + np_rows)
-    gain_split, gain, gain_channel = _gains(best, also, density_row, base, extended)
+    gain_split, gain, gain_channel = _gains(best, also, base, extended)
     text = explain(best, accepted + [c for c in np_rows if c.accepted], also,
                    candidates + np_rows, base, extended, ev, settings)
     fp_data = figure_data(base, extended, candidates, setup.quad)
@@ -224,15 +223,6 @@ def _drop_signals(rows: Sequence[Candidate]) -> None:
     """Free each row's training signals (not part of the result)."""
     for c in rows:
         c.train_signals = None
-
-
-def _density_alone(dens: Candidate | None, candidates: Sequence[Candidate]
-                   ) -> Candidate | None:
-    """The density alone against the parametric base, accepted or not: the factor that
-    composes a row on a density into a gain against the parametric base where the row has
-    no judgement of its own against it (``Candidate.vs_base``)."""
-    return dens or next((c for c in candidates if is_general_density(c.cause)
-                         and c.judgement is not None), None)
 
 
 def _setup_fields(setup, base, cause: str, on_np: bool) -> dict:
@@ -262,13 +252,13 @@ def _density_rows(candidates: list[Candidate], setup, ev, tick):
     return dens, np_base, np_rows, joint
 
 
-def _gains(best, also, density_row, base, extended) -> tuple[float, float, float]:
+def _gains(best, also, base, extended) -> tuple[float, float, float]:
     """(split gain of the extended model over the base on the held-out files, the chained
     gain, the named cause's own channel gain), each 0 when nothing is named [1]."""
     gain_split = (float(np.clip(1.0 - extended.holdout_rmse / base.fit.holdout_rmse, 0.0,
                                 1.0)) if best is not None and base.fit.holdout_rmse > 0
                   else 0.0)
-    gain = chain_gain(best, also, density_row)
+    gain = chain_gain(best, also)
     gain_channel = (float(np.clip(best.judgement.gain, 0.0, 1.0))
                     if best is not None and best.judgement is not None else 0.0)
     return gain_split, gain, gain_channel

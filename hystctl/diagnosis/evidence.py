@@ -242,9 +242,8 @@ def _centre(loops: Sequence[LoopMetrics], experiments: Sequence[Experiment]) -> 
     offset: the Bouc-Wen nulls' at 1.5-48 kA/m, their major loops' within noise of 0), so
     only the loops that span the widest field say where the material's zero is.
     """
-    widest = [e for e in experiments if not in_minor_loops(e, experiments)]
     sym = [lp for lp, e in zip(loops, experiments, strict=True)
-           if _symmetric(e) and any(e is w for w in widest)]
+           if _symmetric(e) and not in_minor_loops(e, experiments)]
     if not sym:
         return None
     se = np.array([max(lp.centre.standard_error, 1e-300) for lp in sym])

@@ -115,28 +115,17 @@ def backed(c: Candidate, ev: EvidenceSummary | None) -> bool:
                 and all(g.passed for g in c.gates if g.name in ("loop_area", "lag")))
 
 
-def gain_vs_base(c: Candidate, dens: Candidate | None) -> float:
-    """A row's held-out gain against the parametric base [1].
-
-    A row on a relay density is judged against that density; against the parametric
-    base it is judged by the same held-out scores (``vs_base``,
-    :func:`~.stages.judging.against_parametric`).  Without that judgement the two gains
-    are composed, ``1 - (1 - G_row)(1 - G_density)``, with ``G_density`` the general
-    density's own gain against the base (its folds refit the weights, the row's keep
-    them).
+def gain_vs_base(c: Candidate) -> float:
+    """A row's held-out gain against the parametric base [1]: its own judgement's for a
+    row on the parametric base; for a row on a relay density (judged against that
+    density), that of the same held-out scores judged against the parametric base
+    (``vs_base``, :func:`~.stages.judging.against_parametric`); -inf for an unjudged row.
     """
-    g = c.judgement.gain if c.judgement is not None else -math.inf
-    if c.static_base == "parametric":
-        return g
-    if c.vs_base is not None:
-        return c.vs_base.gain
-    if dens is None or dens.judgement is None:
-        return g
-    return 1.0 - (1.0 - g) * (1.0 - dens.judgement.gain)
+    j = c.judgement if c.static_base == "parametric" else c.vs_base
+    return j.gain if j is not None else -math.inf
 
 
-def rank(candidates: Sequence[Candidate], np_rows: Sequence[Candidate],
-         dens: Candidate | None = None) -> Candidate | None:
+def rank(candidates: Sequence[Candidate], np_rows: Sequence[Candidate]) -> Candidate | None:
     """Stage 5, the first step of the forward selection: the primary cause, or None.
 
     Among the rows that clear the rule (accepted), the one with the largest credible
@@ -147,45 +136,33 @@ def rank(candidates: Sequence[Candidate], np_rows: Sequence[Candidate],
     positive.  Ties
     go to fewer extra parameters, then to the catalogue's order.
     """
-    on_density = _beating_base(np_rows, dens)
+    on_density = _beating_base(np_rows)
     rows = [c for c in candidates if c.accepted] + on_density
     pool = [c for c in rows if len(parts(c.cause)) == 1] or rows
     if not pool:
         return None
     order = {id(c): k for k, c in enumerate(pool)}
-    return max(pool, key=lambda c: (round(credible_gain(c, dens), 12), -c.k_extra,
+    return max(pool, key=lambda c: (round(credible_gain(c), 12), -c.k_extra,
                                     -order[id(c)]))
 
 
-def _beating_base(np_rows: Sequence[Candidate], dens: Candidate | None) -> list[Candidate]:
+def _beating_base(np_rows: Sequence[Candidate]) -> list[Candidate]:
     """The accepted rows on a relay density that predict the held-out files better than
     the parametric base (:func:`gain_vs_base`): only they may be named (a creep that
     clears against its density does not make a better model where density and creep
     together predict worse than the base)."""
-    if dens is None or dens.judgement is None:
-        return [c for c in np_rows if c.accepted and c.vs_base is not None
-                and c.vs_base.gain > 0.0]
-    return [c for c in np_rows if c.accepted and gain_vs_base(c, dens) > 0.0]
+    return [c for c in np_rows if c.accepted and gain_vs_base(c) > 0.0]
 
 
-def credible_gain(c: Candidate, dens: Candidate | None) -> float:
-    """The gain a row can claim against the parametric base at the rule's confidence: its
-    bootstrap quantile at the evidence-adjusted tail (:attr:`Judgement.bound`); for a row
-    on a density, that of its judgement against the parametric base (``vs_base``; else
-    composed with the density's gain) [1].  Contrary evidence (the lag test
+def credible_gain(c: Candidate) -> float:
+    """The gain a row can claim against the parametric base at the rule's confidence: the
+    bootstrap quantile at the evidence-adjusted tail (:attr:`Judgement.bound`) of the
+    judgement :func:`gain_vs_base` reads [1].  Contrary evidence (the lag test
     preferring the other of a delay and a dynamic loss, a fingerprint left standing)
     lowers it, supporting evidence raises it: the evidence decides between candidates as
     it decides each one."""
-    if c.judgement is None:
-        return -math.inf
-    b = c.judgement.bound
-    if c.static_base == "parametric":
-        return b
-    if c.vs_base is not None:
-        return c.vs_base.bound
-    if dens is None or dens.judgement is None:
-        return b
-    return 1.0 - (1.0 - b) * (1.0 - dens.judgement.gain)
+    j = c.judgement if c.static_base == "parametric" else c.vs_base
+    return j.bound if j is not None else -math.inf
 
 
 def pair_step(best: Candidate, candidates: Sequence[Candidate], setup: Setup
@@ -241,14 +218,17 @@ def _add_on_top(setup: Setup, current: Candidate, other: Candidate, base: Base,
     nxt = Candidate(combined, "rejected", "", holdout_rmse=fit.holdout_rmse, values=values,
                     fit=fit, params=list(current.params) + params, gain=current.gain,
                     holdout_z=current.holdout_z, static_model=static)
-    nxt.folds = candidate_folds(nxt, setup, base)
     nxt.support = other.support
-    j = judge_row(nxt, setup, current.folds, current.cause,
-                  contrary_evidence(other.gates, parts(current.cause)))
     if _strain_law_on_top(other, current):
         # the strain law is judged at the measured M, so on top of any M model its
-        # held-out gain is its own against the base's law (the M channel cannot show it)
+        # held-out gain is its own against the base's law (the M channel cannot show
+        # it); the M model is the one so far (its values held), and so are its scores
+        nxt.folds, nxt.judgement = current.folds, other.judgement
         j = other.judgement
+    else:
+        nxt.folds = candidate_folds(nxt, setup, base)
+        j = judge_row(nxt, setup, current.folds, current.cause,
+                      contrary_evidence(other.gates, parts(current.cause)))
     ok = j.cleared
     detail = f"on top of {current.cause}: {j.line()}"
     also = AlsoCause(other.cause, ok, detail, j.gain, None,
@@ -371,14 +351,13 @@ def forward_steps(best: Candidate | None, candidates: Sequence[Candidate],
     return best.cause, also + ([step[0]] if step is not None else []) + more, final.fit
 
 
-def chain_gain(best: Candidate | None, also: Sequence[AlsoCause],
-               dens: Candidate | None) -> float:
+def chain_gain(best: Candidate | None, also: Sequence[AlsoCause]) -> float:
     """The held-out gain over every file of the final model against the parametric base,
     in [0, 1]: the primary's (:func:`gain_vs_base`) and each accepted addition's gain on
     top of the model before it, composed (the ratios multiply) [1]."""
     if best is None or best.judgement is None:
         return 0.0
-    ratio = 1.0 - gain_vs_base(best, dens)
+    ratio = 1.0 - gain_vs_base(best)
     for a in also:
         if a.accepted and not is_general_density(a.cause) and a.gain is not None:
             ratio *= 1.0 - a.gain

@@ -73,15 +73,19 @@ def label(base: Base) -> str:
     return "the parametric base" if base.label == "parametric" else "the relay density"
 
 
+def _confined(cause: str, setup: Setup) -> tuple[str, ...]:
+    """The files ``cause``'s physics confines its effect to (its ``shows_in``) [-]."""
+    return tuple(file_label(e) for e, c in zip(
+        setup.experiments, confined_to(cause, setup.experiments), strict=True) if c)
+
+
 def judge_row(cand: Candidate, setup: Setup, reference: FoldScores, against: str,
               extra_contrary: tuple[str, ...] = ()) -> Judgement:
     """The rule for a fitted row against ``reference``; sets its judgement, status and
     reason (the rule's line, then the contrary evidence's details)."""
     contrary = contrary_evidence(cand.gates) + extra_contrary
-    confined = tuple(file_label(e) for e, c in zip(
-        setup.experiments, confined_to(cand.cause, setup.experiments), strict=True) if c)
     j = judge(cand.folds, reference, contrary, setup.settings.min_gain, against,
-              cand.support, confined)
+              cand.support, _confined(cand.cause, setup))
     cand.judgement, cand.reference = j, reference
     cand.status = "accepted" if j.cleared else "rejected"
     details = [g.detail for g in cand.gates if g.name in contrary and not g.passed]
@@ -105,10 +109,8 @@ def against_parametric(rows: Sequence[Candidate], setup: Setup, base: Base) -> N
         ref = reference_folds(setup, base, ch)
         if ref.labels != c.folds.labels:
             continue
-        confined = tuple(file_label(e) for e, k in zip(
-            setup.experiments, confined_to(c.cause, setup.experiments), strict=True) if k)
         c.vs_base = v = judge(c.folds, ref, c.judgement.contrary, setup.settings.min_gain,
-                              label(base), c.support, confined)
+                              label(base), c.support, _confined(c.cause, setup))
         c.reason += (f"; by the same scores against the parametric base {v.gain:+.1%} "
                      f"(90 % interval {v.low:+.1%} to {v.high:+.1%}), what ranks it")
 
