@@ -59,7 +59,8 @@ def test_capabilities_give_the_tables_they_replaced() -> None:
 
     assert engine.ON_NONPARAMETRIC == ("rate_dependence", "quartic_magnetostriction",
                                        "sensor_delay", "sensor_offset")
-    assert engine.JOINT_DENSITY == ("rate_dependence", "thermal_relaxation", "sensor_offset")
+    assert engine.JOINT_DENSITY == ("rate_dependence", "thermal_relaxation", "sensor_delay",
+                                    "sensor_offset")
     assert engine.PAIRS == (("rate_dependence", "sensor_delay"),)
     assert engine.HOLD_DRIFT == "thermal_relaxation"
     assert catalogue.STATIC_CAUSES == ("lognormal_coercivity", "density_shape")

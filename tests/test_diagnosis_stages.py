@@ -436,10 +436,10 @@ def test_a_hold_drift_a_static_cause_leaves_is_contrary_evidence() -> None:
 
 def test_the_joint_density_refits_run_only_where_the_hem_cannot(monkeypatch) -> None:
     """``joint_density_rows`` runs for a cause the evidence hints (a dynamic loss, a
-    creep, an offset) whose HEM row is rejected or failed, never where that row is
+    creep, an offset, a delay) whose HEM row is rejected or failed, never where that row is
     accepted, untestable or not hinted (each costs 5-90 s)."""
     class Ev:
-        hinted = ("rate_dependence", "thermal_relaxation", "sensor_offset")
+        hinted = ("rate_dependence", "thermal_relaxation", "sensor_offset", "sensor_delay")
         rate_groups = ()
 
     def boom(*a, **k):
@@ -449,6 +449,7 @@ def test_the_joint_density_refits_run_only_where_the_hem_cannot(monkeypatch) -> 
     monkeypatch.setattr(density_bases, "DynamicDensityFitter", boom)
     monkeypatch.setattr(density_bases, "ThermalDensityFitter", boom)
     monkeypatch.setattr(density_bases, "OffsetDensityFitter", boom)
+    monkeypatch.setattr(density_bases, "DelayDensityFitter", boom)
     for cause in engine.JOINT_DENSITY:
         for status, ev in (("accepted", Ev()), ("untestable", Ev()), ("not nominated", Ev()),
                            ("rejected", None)):

@@ -222,8 +222,8 @@ def test_offset_fitted_with_the_density_is_the_hidden_one() -> None:
     joint fit nests the static one, so its training cost is not higher.
     """
     from hystctl.diagnosis import sweep
-    from hystctl.diagnosis.dynamic_density import OffsetDensityFitter
     from hystctl.diagnosis.generators.jiles_atherton import generate as ja_generate
+    from hystctl.diagnosis.sensor_density import OffsetDensityFitter
     from hystctl.models.extensions import SensorOffset
 
     ds = ja_generate(sweep.effect_spec("sensor_offset", 3, generator="ja"))

@@ -309,3 +309,18 @@ def test_bench_thermal_set_is_stable(tmp_path: Path) -> None:
     # the bench's set (seed 1): once named three ways (in-process, from files, README)
     check_diagnosis(SyntheticSpec(effect="thermal_relaxation", seed=1),
                     ("perturbed", "reversed", "threads", "kernel"), tmp_path)
+
+
+# The Bouc-Wen sets first named through the density refitted with the delay (delay 2),
+# or because a rate-proportional gain may rest on the fastest drive (delay 5, rate 5)
+# (2026-12-24, sixth session); the first also under the other OpenBLAS kernel.
+BW_JOINT = [("sensor_delay", 2), ("sensor_delay", 5), ("rate_dependence", 5)]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("effect", "seed"), BW_JOINT)
+def test_bouc_wen_sets_found_on_the_fastest_drive_are_stable(
+        effect: str, seed: int, tmp_path: Path) -> None:
+    first = (effect, seed) == BW_JOINT[0]
+    check_diagnosis(effect_spec(effect, seed), ("perturbed", "reversed")
+                    + (("kernel",) if first else ()), tmp_path, effect, generator="bw")

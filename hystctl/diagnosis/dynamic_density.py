@@ -1,6 +1,5 @@
-"""Dynamic loss, thermal creep and a sensor offset on a nonparametric relay density, its
-weights refitted with them (:class:`DynamicDensityFitter`, :class:`ThermalDensityFitter`,
-:class:`OffsetDensityFitter`).
+"""Dynamic loss and thermal creep on a nonparametric relay density, its weights refitted
+with them (:class:`DynamicDensityFitter`, :class:`ThermalDensityFitter`).
 
 Why this exists (issue 10, items 2 and 4).  On loops that the parametric HEM (normal
 densities) cannot fit, a Jiles-Atherton or a measured soft-magnetic loop, a refit of
@@ -33,14 +32,14 @@ populations depend on the field history alone, so M is exactly linear in the wei
 (:func:`~hystctl.models.thermal.population_design`); kT/V minimizes the forward
 training cost, as (tau, g) above.
 
-A sensor offset (:class:`OffsetDensityFitter`): M + offset is linear in the weights
-and the offset together; the two are one NNLS fit.
+The sensor effects on the density (an offset, a delay) are in
+:mod:`hystctl.diagnosis.sensor_density`.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -50,7 +49,7 @@ from hystctl.diagnosis import density as dens
 from hystctl.diagnosis.thermal import ATTEMPT_TIME
 from hystctl.measurements import Experiment
 from hystctl.models.base import HysteresisModel, time_steps
-from hystctl.models.extensions import DynamicLossHEM, SensorOffset
+from hystctl.models.extensions import DynamicLossHEM
 from hystctl.models.nonparametric import (
     NonparametricRelayModel,
     RelayWeights,
@@ -174,7 +173,32 @@ def effective_field(e: Experiment, rate: np.ndarray, tau: float, g: float) -> np
             - g * np.sign(rate) * np.sqrt(np.abs(rate)))
 
 
-class _OnRelays:
+def log_search(at: Callable, bounds: tuple[float, float], points: int, what: str):
+    """The record of ``at(x)`` with the lowest ``cost`` for x in ``bounds`` (both > 0):
+    the best of a log grid of ``points``, then bounded Brent in log(x) between that
+    point's neighbours (for a profile that need not be unimodal over the bounds); each
+    x fitted once."""
+    lo, hi = (math.log(b) for b in bounds)
+    if not lo < hi:
+        raise ValueError(f"{what} bounds: need 0 < lower < upper")
+    fits: dict[float, object] = {}
+
+    def fit(u: float):
+        u = float(u)
+        if u not in fits:
+            fits[u] = at(math.exp(u))
+        return fits[u]
+
+    grid = np.linspace(lo, hi, points)
+    k = int(np.argmin([fit(u).cost for u in grid]))
+    a, b = grid[max(k - 1, 0)], grid[min(k + 1, points - 1)]
+    res = optimize.minimize_scalar(lambda u: fit(u).cost, bounds=(a, b), method="bounded",
+                                   options={"xatol": math.log1p(PROFILE_RTOL),
+                                            "maxiter": MAX_EVALUATIONS})
+    return min([fit(res.x), *(fit(u) for u in grid)], key=lambda f: f.cost)
+
+
+class OnRelays:
     """What a fitted density record derives from its ``relays``."""
 
     relays: RelayWeights
@@ -186,7 +210,7 @@ class _OnRelays:
 
 
 @dataclass(frozen=True)
-class DynamicDensity(_OnRelays):
+class DynamicDensity(OnRelays):
     """A fitted density with its dynamic field.
 
     Attributes
@@ -220,7 +244,7 @@ class DynamicDensity(_OnRelays):
         return DynamicLossHEM(self.static, self.time_constant, self.excess_coefficient)
 
 
-class _Profile:
+class WeightProfile:
     """Weights by NNLS at given (tau, g); the forward training cost of the result."""
 
     def __init__(self, train: Sequence[Experiment], grid: SmearedGrid) -> None:
@@ -303,7 +327,7 @@ class DynamicDensityFitter:
     def __init__(self, train: Sequence[Experiment], penalty_at: Mapping[str, float],
                  settings: dens.DensitySettings | None = None, sub: int = SUB_RELAYS) -> None:
         settings = settings or dens.DensitySettings(history="as_recorded", weighting="pooled")
-        self.profile = _Profile(train, smeared_grid(train, settings, sub))
+        self.profile = WeightProfile(train, smeared_grid(train, settings, sub))
         self.profile.fit(float(penalty_at.get("time_constant", 0.0)),
                          float(penalty_at.get("excess_coefficient", 0.0)))
 
@@ -370,7 +394,7 @@ class DynamicDensityFitter:
 # Thermal relaxation on the density: the same profile, kT/V for (tau, g)
 # --------------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class ThermalDensity(_OnRelays):
+class ThermalDensity(OnRelays):
     """A fitted density with the thermally activated kernel (5)-(6).
 
     Attributes
@@ -398,7 +422,7 @@ class ThermalDensity(_OnRelays):
                                                             ATTEMPT_TIME))
 
 
-class _ThermalProfile(_Profile):
+class _ThermalProfile(WeightProfile):
     """For fixed kT/V the populations x_r(t) depend on the field history alone, so M is
     linear in the weights *exactly* (no rate taken from the data): the columns are the
     cells' mean 2 x_r - 1 (:func:`~hystctl.models.thermal.population_design`)."""
@@ -430,29 +454,33 @@ class _ThermalProfile(_Profile):
                               effective_dof=effective_dof, cost=math.nan, evaluations=0)
 
 
-class ThermalDensityFitter:
-    """The density and kT/V of the thermal kernel, fitted to one set of training files.
+class OneParameterFitter:
+    """A density and one parameter of the model around it, fitted to one set of training
+    files: the weights by NNLS at each value (the profile's), the value by
+    :func:`log_search` over its bounds.
 
     The penalty is chosen once, by leave-one-loop-out cross-validation of the static
-    density (kT/V = 0), and held.  kT/V: the best of a log grid over the bounds (the
-    creep is not monotonic in kT/V: too cold, nothing crosses a barrier; too hot, all
-    is at equilibrium within a sample), then bounded Brent in log(kT/V) between that
-    point's neighbours.
+    density (the parameter 0), and held.  Subclasses name the profile (``profile_type``),
+    what the parameter is (``what``) and the log grid's points (``points``).
 
     Parameters
     ----------
     train : sequence of Experiment
-        Timed training files (with holds, for the creep to be seen).
+        Timed training files.
     settings : DensitySettings or None
         As :class:`DynamicDensityFitter`.
     sub : int
         Sub-relays per cell along each axis [-].
     """
 
+    profile_type: type = WeightProfile
+    what = "parameter"
+    points = 11
+
     def __init__(self, train: Sequence[Experiment],
                  settings: dens.DensitySettings | None = None, sub: int = SUB_RELAYS) -> None:
         settings = settings or dens.DensitySettings(history="as_recorded", weighting="pooled")
-        self.profile = _ThermalProfile(train, smeared_grid(train, settings, sub))
+        self.profile = self.profile_type(train, smeared_grid(train, settings, sub))
         self._static = self.profile.fit(0.0)
 
     @property
@@ -460,109 +488,31 @@ class ThermalDensityFitter:
         """Forward evaluations so far [-]."""
         return self.profile.evaluations
 
-    def static(self) -> ThermalDensity:
-        """The density at kT/V = 0 (the static base) [-]."""
+    def static(self):
+        """The density with the parameter 0 (the static base) [-]."""
         return self._static
 
-    def at(self, thermal_energy_density: float) -> ThermalDensity:
-        """The weights refitted at fixed eta kT/V [A^2/m^2]."""
-        return self.profile.fit(float(thermal_energy_density))
+    def at(self, value: float):
+        """The weights refitted at a fixed value of the parameter [SI]."""
+        return self.profile.fit(float(value))
 
-    def fit(self, bounds: tuple[float, float], points: int = 11) -> ThermalDensity:
-        """kT/V in ``bounds`` (both > 0) [A^2/m^2] at its lowest forward training cost
-        (``points``: the log grid; 11 over the default bounds' factor 1e8 of kT/V, a
-        factor 6.3 apart)."""
-        lo, hi = (math.log(b) for b in bounds)
-        if not lo < hi:
-            raise ValueError("thermal bounds: need 0 < lower < upper")
-        fits: dict[float, ThermalDensity] = {}
-
-        def at(u: float) -> ThermalDensity:  # each log(kT/V) fitted once
-            u = float(u)
-            if u not in fits:
-                fits[u] = self.at(math.exp(u))
-            return fits[u]
-
-        grid = np.linspace(lo, hi, points)
-        k = int(np.argmin([at(u).cost for u in grid]))
-        a, b = grid[max(k - 1, 0)], grid[min(k + 1, points - 1)]
-        res = optimize.minimize_scalar(lambda u: at(u).cost, bounds=(a, b), method="bounded",
-                                       options={"xatol": math.log1p(PROFILE_RTOL),
-                                                "maxiter": MAX_EVALUATIONS})
-        best = min([at(res.x), *(at(u) for u in grid)], key=lambda f: f.cost)
+    def fit(self, bounds: tuple[float, float], points: int | None = None):
+        """The parameter in ``bounds`` (both > 0) [SI] at its lowest forward training cost
+        (``points``: the log grid, default the class's)."""
+        best = log_search(self.at, bounds, points or self.points, self.what)
         return replace(best, evaluations=self.profile.evaluations)
 
 
-@dataclass(frozen=True)
-class OffsetDensity(_OnRelays):
-    """A fitted density with a constant offset of the measured M.
+class ThermalDensityFitter(OneParameterFitter):
+    """The density and kT/V of the thermal kernel (:class:`OneParameterFitter`).
 
-    Attributes
-    ----------
-    relays : RelayWeights
-        The relay population, its own M_0 zero [A/m].
-    offset : float
-        The constant added to the model's M [A/m].
-    penalty, effective_dof, cost, evaluations
-        As :class:`DynamicDensity`.
+    kT/V [A^2/m^2]: the best of a log grid of 11 points over the bounds (the default
+    bounds' factor 1e8, a factor 6.3 apart; the creep is not monotonic in kT/V: too cold,
+    nothing crosses a barrier; too hot, all is at equilibrium within a sample), then
+    bounded Brent in log(kT/V) between that point's neighbours.  The training files
+    need holds for the creep to be seen.
     """
 
-    relays: RelayWeights
-    offset: float
-    penalty: float
-    effective_dof: float
-    cost: float
-    evaluations: int
-
-    def model(self) -> HysteresisModel:
-        """The relays seen through the offset sensor (offset 0: the static relays)."""
-        return SensorOffset(self.static, self.offset) if self.offset else self.static
-
-
-class OffsetDensityFitter:
-    """The density and a constant M offset fitted together, to one set of training files.
-
-    A density fitted alone bends to carry part of an offset (on the Jiles-Atherton
-    offset set 1000 it left -683 of the hidden -4774 A/m to an offset fitted on top of
-    it); fitted together, a relay density cannot: at the tips of a saturating loop every
-    relay is up (down), so its M is point-symmetric there, M(H_max) = -M(-H_max), which a
-    constant breaks.  The model is exactly linear in (weights, chi, offset): the offset
-    is a pair of non-negative columns +1 and -1 of the NNLS (``fit_offset`` of
-    :func:`~hystctl.diagnosis.density.fit_density`).  The penalty is the static fit's,
-    chosen by its cross-validation, and held, so that the two differ by the offset only.
-
-    Parameters
-    ----------
-    train : sequence of Experiment
-        Training files.
-    settings : DensitySettings or None
-        As :class:`DynamicDensityFitter` (``fit_offset`` is set here) [-].
-    """
-
-    def __init__(self, train: Sequence[Experiment],
-                 settings: dens.DensitySettings | None = None) -> None:
-        self.train = list(train)
-        self.settings = settings or dens.DensitySettings(history="as_recorded",
-                                                         weighting="pooled")
-        self.span = float(np.ptp(np.concatenate([e.magnetization for e in self.train])))
-        self.evaluations = 0
-        self._static = self._record(dens.fit_density(
-            self.train, replace(self.settings, fit_offset=False)))
-
-    def _record(self, fit: dens.DensityFit) -> OffsetDensity:
-        self.evaluations += len(fit.penalties) * len(fit.folds) + 1
-        relays = replace(fit.weights, offset=0.0)
-        model = SensorOffset(NonparametricRelayModel(relays), fit.weights.offset)
-        cost = sum(float(np.sum(((model.magnetization(e.field, e.time) - e.magnetization)
-                                 / self.span) ** 2)) for e in self.train)
-        return OffsetDensity(relays, float(fit.weights.offset), fit.penalty,
-                             fit.effective_dof, cost, self.evaluations)
-
-    def static(self) -> OffsetDensity:
-        """The density without the offset (the static base) [-]."""
-        return self._static
-
-    def fit(self) -> OffsetDensity:
-        """The weights and the offset together, at the static fit's penalty [-]."""
-        return self._record(dens.fit_density(self.train, replace(
-            self.settings, fit_offset=True, penalties=(self._static.penalty,), refine=False)))
+    profile_type = _ThermalProfile
+    what = "thermal"
+    points = 11

@@ -83,7 +83,8 @@ class Cause:
         Tested again on the accepted general density's fixed weights [-].
     joint_density : str
         The joint density refit it joins where the HEM cannot carry it (``"dynamic"``,
-        ``"thermal"``, ``"offset"``: :mod:`hystctl.diagnosis.dynamic_density`), or ``""``.
+        ``"thermal"``: :mod:`hystctl.diagnosis.dynamic_density`; ``"offset"``,
+        ``"delay"``: :mod:`hystctl.diagnosis.sensor_density`), or ``""``.
     pair : str
         The cause refitted together with it when both are nominated (one lag, two
         explanations), or ``""`` [-].
@@ -138,8 +139,9 @@ class Cause:
         ``shows_in(experiment, experiments)``: is ``experiment`` one of the files its
         physics confines the effect to (creep: the holds, where a static model predicts
         no change; a coercivity distribution's shape: the minor loops, where a density
-        fitted to the large loops is carried over)?  The rule lets such a cause's gain
-        rest on one of those files (``None``: on no single file) [-].
+        fitted to the large loops is carried over; a delay or a dynamic loss: the fastest
+        drives, their change of M proportional to the rate)?  The rule lets such a
+        cause's gain rest on one of those files (``None``: on no single file) [-].
     """
 
     name: str
@@ -195,6 +197,36 @@ def in_minor_loops(e: Experiment, experiments: Sequence[Experiment]) -> bool:
     file's."""
     widest = max(float(np.ptp(x.field)) for x in experiments)
     return float(np.ptp(e.field)) < MINOR_LOOP * widest
+
+
+FASTEST_DRIVE = 0.5
+"""A file whose drive rate is at least this fraction of the fastest file's is one of the
+fastest drives, where a rate-proportional effect shows (a delay's and the classical
+loss's change of M scale with dM/dt, the excess loss's with its root: at half the rate
+they are half, 0.7, of the largest; at the sweep's 1/4/16 Hz only the 16 Hz loop is
+one, at 100-200 Hz the loops from 100 Hz up) [1]."""
+
+
+def drive_rate(e: Experiment) -> float:
+    """The file's drive rate, robust to a noisy field channel: the 95th percentile of
+    |H(t + s) - H(t)| / s over a stride of 1 % of the record (a field step of a few
+    samples' noise is then a small part of the change) [A/(m s)]; 0 untimed."""
+    if e.time is None or len(e) < 3:
+        return 0.0
+    h, t = np.asarray(e.field, dtype=float), np.asarray(e.time, dtype=float)
+    s = max(1, h.size // 100)
+    dt = t[s:] - t[:-s]
+    ok = dt > 0
+    if not np.any(ok):
+        return 0.0
+    return float(np.quantile(np.abs(h[s:] - h[:-s])[ok] / dt[ok], 0.95))
+
+
+def at_fastest_drive(e: Experiment, experiments: Sequence[Experiment]) -> bool:
+    """``e`` is one of the fastest drives: its :func:`drive_rate` is at least
+    :data:`FASTEST_DRIVE` of the largest (a rate-proportional effect's files)."""
+    top = max(drive_rate(x) for x in experiments)
+    return top > 0 and drive_rate(e) >= FASTEST_DRIVE * top
 
 
 def needs_time(all_e, train) -> str | None:

@@ -17,6 +17,7 @@ import numpy as np
 from hystctl.diagnosis.causes.base import (
     Cause,
     ExtraParameter,
+    at_fastest_drive,
     fastest_frequency,
     min_dt,
     needs_frequencies,
@@ -131,5 +132,5 @@ CAUSE = Cause(
     fingerprint_rate, needs_frequencies,
     plausible=plausible, kind="dynamic", on_nonparametric=True, joint_density="dynamic",
     pair="sensor_delay", lag="dynamic", evidence=evidence, family=RATE_FAMILY, step=step,
-    order=1,
+    order=1, shows_in=at_fastest_drive,
 )

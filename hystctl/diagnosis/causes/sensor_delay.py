@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from hystctl.diagnosis.causes.base import (
     Cause,
     ExtraParameter,
+    at_fastest_drive,
     fastest_frequency,
     min_dt,
     needs_time,
@@ -57,6 +58,7 @@ CAUSE = Cause(
     "SensorDelay: output observed at t - tau_d",
     (ExtraParameter("delay", "s", delay_bounds),),
     fingerprint_delay, needs_time,
-    plausible=plausible, on_nonparametric=True, pair="rate_dependence", lag="delay",
-    evidence=evidence, step=step, order=3,
+    plausible=plausible, on_nonparametric=True, joint_density="delay", pair="rate_dependence",
+    lag="delay",
+    evidence=evidence, step=step, order=3, shows_in=at_fastest_drive,
 )

@@ -35,7 +35,6 @@ from hystctl.diagnosis.catalogue import (
     parts,
     with_capability,
 )
-from hystctl.diagnosis.dynamic_density import DynamicDensityFitter, ThermalDensityFitter
 from hystctl.diagnosis.stages.prepare import Setup, model_fit, training_stats
 from hystctl.diagnosis.stages.results import Candidate, ModelFit
 from hystctl.diagnosis.statistics import difference_noise, effective_size
@@ -88,8 +87,9 @@ class Base:
     static: HysteresisModel | None = None  # the relay model extended (nonparametric only)
     res: object = None  # the parametric FitResult
     #: the joint density fitter of a base built by :func:`~.density_bases.joint_density_rows` (its
-    #: rate-dependence or thermal refit fits the weights with the dynamics)
-    dynamic: DynamicDensityFitter | ThermalDensityFitter | None = None
+    #: refit of the cause fits the weights with the cause's own parameters; one of
+    #: :data:`~.refits.JOINT_FITS`' fitters)
+    dynamic: object = None
 
 
 def regime(setup: Setup, fit: ModelFit, st: Sequence[Signals]) -> tuple[float, float, bool]:

@@ -31,10 +31,10 @@ from hystctl.diagnosis.catalogue import (
 from hystctl.diagnosis.density import DensitySettings
 from hystctl.diagnosis.dynamic_density import (
     DynamicDensityFitter,
-    OffsetDensityFitter,
     ThermalDensityFitter,
 )
 from hystctl.diagnosis.evidence import EvidenceSummary
+from hystctl.diagnosis.sensor_density import DelayDensityFitter, OffsetDensityFitter
 from hystctl.diagnosis.stages.base import Base, regime
 from hystctl.diagnosis.stages.candidates import evaluate, pair_candidates
 from hystctl.diagnosis.stages.decide import backed
@@ -160,25 +160,29 @@ FITTERS: dict[str, Callable] = {
     "dynamic": _dynamic_fitter,
     "offset": _offset_fitter,
     "thermal": lambda setup, ev: ThermalDensityFitter(setup.train),
+    "delay": lambda setup, ev: DelayDensityFitter(setup.train),
 }
 
 
 def joint_density_rows(candidates: Sequence[Candidate], setup: Setup,
                         ev: EvidenceSummary | None, tick: Callable[[int], None]
                         ) -> list[tuple[Base, Candidate]]:
-    """Rate dependence, thermal relaxation or a sensor offset on a density fitted with
-    it, where the HEM cannot carry the effect.
+    """Rate dependence, thermal relaxation, a sensor offset or delay on a density fitted
+    with it, where the HEM cannot carry the effect.
 
-    Where the model-free evidence hints a dynamic loss (the loop grows with frequency
-    along one field path), a creep (M drifts in the holds) or an offset (the symmetric
-    loops' centre is off zero) but the refit on the parametric HEM is not accepted, the
-    HEM's static misfit may have hidden the effect or taken its parameters (issue 10's
-    blind soft-magnetic sets: half the growth predicted; the Jiles-Atherton creep sets:
-    the creep fingerprint barely down; its offset sets: the offset found, but the
-    held-out loops no better for the misfit).  The static base is
+    Where the model-free evidence hints a dynamic loss or a delay (the loop grows with
+    frequency along one field path; the lag test tells the two apart), a creep (M
+    drifts in the holds) or an offset (the symmetric loops' centre is off zero) but the
+    refit on the parametric HEM is not accepted, the HEM's static misfit may have hidden
+    the effect or taken its parameters (issue 10's blind soft-magnetic sets: half the
+    growth predicted; the Jiles-Atherton creep sets: the creep fingerprint barely down;
+    its offset sets: the offset found, but the held-out loops no better for the misfit;
+    the Bouc-Wen delay sets: the delay 3-4 times the hidden one, the held-out 16 Hz loop
+    worse).  The static base is
     then the nonparametric density on the training files (the effect off), and the
     cause is tested against it with every gate, its refit fitting the weights together
-    with its own parameters (:mod:`hystctl.diagnosis.dynamic_density`).  Also where the
+    with its own parameters (:mod:`hystctl.diagnosis.dynamic_density`,
+    :mod:`hystctl.diagnosis.sensor_density`).  Also where the
     HEM row cleared the rule and so did the density, but no row on the density's fixed
     weights (a creep on a Jiles-Atherton loop; an offset the free weights absorb).
     Returns (base, row) pairs, none where the case does not arise.

@@ -3,8 +3,9 @@
 :func:`fit_extension` dispatches by the cause's record (its ``fit``, ``joint_density``
 and ``family``) and the base: the general density
 (``fit == "density"``: relay weights by NNLS with cross-validated smoothness, cached in
-the setup); a cause on a density fitted jointly with it (rate family, kT/V, offset:
-:mod:`hystctl.diagnosis.dynamic_density`); the rate family on the HEM member by member
+the setup); a cause on a density fitted jointly with it (rate family, kT/V:
+:mod:`hystctl.diagnosis.dynamic_density`; offset, delay:
+:mod:`hystctl.diagnosis.sensor_density`); the rate family on the HEM member by member
 (lowest training BIC wins; starts from :func:`evidence_starts`, the model-free loss
 separation); every other cause by :func:`fit_one`: the base values plus the extra
 parameters' starts (multi-start for the lognormal density and thermal scan starts),
@@ -40,14 +41,15 @@ from hystctl.diagnosis.catalogue import (
     parts,
     signals,
 )
+from hystctl.diagnosis.causes.base import fastest_frequency, min_dt
 from hystctl.diagnosis.density import DensitySettings, fit_density
 from hystctl.diagnosis.dynamic_density import (
     VARIANTS,
     DynamicDensityFitter,
-    OffsetDensityFitter,
     ThermalDensityFitter,
 )
 from hystctl.diagnosis.evidence import EvidenceSummary
+from hystctl.diagnosis.sensor_density import DelayDensityFitter, OffsetDensityFitter
 from hystctl.diagnosis.stages.base import (
     COST_TIE,
     M_FIXED,
@@ -453,7 +455,7 @@ def _fit_thermal_density(cause: str, fp: Fingerprint, setup: Setup, base: Base,
 def _fit_offset_density(cause: str, fp: Fingerprint, setup: Setup, base: Base,
                         ev: EvidenceSummary | None) -> _Fitted:
     """The offset on the density of ``base``, the weights refitted with it
-    (:class:`~hystctl.diagnosis.dynamic_density.OffsetDensityFitter`), in the
+    (:class:`~hystctl.diagnosis.sensor_density.OffsetDensityFitter`), in the
     catalogue's bounds."""
     fitter = base.dynamic
     b = CATALOGUE[cause].extra[0].bounds(setup.train, base.values, fp)
@@ -464,8 +466,36 @@ def _fit_offset_density(cause: str, fp: Fingerprint, setup: Setup, base: Base,
                    "density refitted", 1, best.static, best.cost)
 
 
+def delay_search_range(train: Sequence[Experiment], bounds: tuple[float, float]
+                       ) -> tuple[float, float]:
+    """The catalogue's delay ``bounds`` [s] narrowed to where a delay is both visible and
+    plausible: from a hundredth of the shortest sample step (a smaller shift changes no
+    sample by more than round-off of the interpolation) to a tenth of the fastest drive
+    period (the cause's plausibility limit) [s]."""
+    lo, hi = bounds
+    fmax = fastest_frequency(train)
+    lo2 = max(lo, 1e-2 * min_dt(train))
+    hi2 = min(hi, 0.1 / fmax) if fmax else hi
+    return (lo2, hi2) if lo2 < hi2 else (lo, hi)
+
+
+def _fit_delay_density(cause: str, fp: Fingerprint, setup: Setup, base: Base,
+                       ev: EvidenceSummary | None) -> _Fitted:
+    """The delay on the density of ``base``, the weights refitted with it
+    (:class:`~hystctl.diagnosis.sensor_density.DelayDensityFitter`), in the catalogue's
+    bounds."""
+    fitter = base.dynamic
+    b = CATALOGUE[cause].extra[0].bounds(setup.train, base.values, fp)
+    best = fitter.fit(delay_search_range(setup.train, (b.lower, b.upper)))
+    delay = float(np.clip(best.delay, b.lower, b.upper))
+    return _Fitted({"delay": delay}, fitter.evaluations,
+                   [FitParameter("delay", delay, b.lower, b.upper, log=True)],
+                   "density refitted", 1, best.static, best.cost)
+
+
 #: The joint density refits (:attr:`~hystctl.diagnosis.causes.base.Cause.joint_density`):
 #: the fitter of the base it runs on, and the refit.
 JOINT_FITS = {"dynamic": (DynamicDensityFitter, _fit_dynamic_density),
               "thermal": (ThermalDensityFitter, _fit_thermal_density),
-              "offset": (OffsetDensityFitter, _fit_offset_density)}
+              "offset": (OffsetDensityFitter, _fit_offset_density),
+              "delay": (DelayDensityFitter, _fit_delay_density)}

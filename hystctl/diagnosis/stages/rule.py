@@ -37,7 +37,9 @@ was fitted to: every file is held out in turn (:mod:`~.stages.folds`).
    the minor loops, where a density fitted to the large loops is carried over) may rest
    on one of those, unless there is contrary evidence (a gain on one file is weak
    evidence, believed only where nothing speaks against it): the file left out is then
-   the most influential of the others.  A constant offset or a delay acts on every
+   the most influential of the others.  So may a delay or a dynamic loss on one of the
+   fastest drives (their change of M proportional to the rate: at the sweep's 1/4/16 Hz
+   the 16 Hz loop carries 16 times the 1 Hz one's).  A constant offset acts on every
    file, so it may rest on none.
 5. Forward selection (:mod:`~.stages.decide`): the primary cause is the one of largest
    credible gain (the quantile of 3, the evidence-adjusted lower bound) among those that
