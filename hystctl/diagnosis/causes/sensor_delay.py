@@ -59,6 +59,5 @@ CAUSE = Cause(
     (ExtraParameter("delay", "s", delay_bounds),),
     fingerprint_delay, needs_time,
     plausible=plausible, on_nonparametric=True, joint_density="delay", pair="rate_dependence",
-    lag="delay",
-    evidence=evidence, step=step, order=3, shows_in=at_fastest_drive,
+    lag="delay", evidence=evidence, step=step, order=3, shows_in=at_fastest_drive,
 )
