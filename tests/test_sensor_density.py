@@ -12,9 +12,9 @@ import pytest
 
 from hystctl.diagnosis import density as dens
 from hystctl.diagnosis import sweep
+from hystctl.diagnosis.causes.sensor_delay import delay_search_range
 from hystctl.diagnosis.generators.jiles_atherton import generate as ja_generate
 from hystctl.diagnosis.sensor_density import DelayDensityFitter, shifted
-from hystctl.diagnosis.stages.refits import delay_search_range
 from hystctl.models.extensions import SensorDelay
 
 SETTINGS = dens.DensitySettings(history="as_recorded", weighting="pooled")
@@ -84,7 +84,7 @@ def test_fastest_drive_is_the_16_hz_loop_even_with_a_noisy_field(field_noise) ->
     range (the top of issue 25's 0.1-1 %) leaves that so.  The rate of a sine of
     amplitude a at f is 2 pi f a at its peak; the 95th percentile over a stride of 1 %
     of the record is within 2 % of it for the 16 Hz loop (reference: the drive's
-    formula)."""
+    formula; measured 0.995 of it)."""
     from dataclasses import replace
 
     from hystctl.diagnosis.causes.base import at_fastest_drive, drive_rate

@@ -473,9 +473,9 @@ class OneParameterFitter:
         Sub-relays per cell along each axis [-].
     """
 
-    profile_type: type = WeightProfile
-    what = "parameter"
-    points = 11
+    profile_type: type
+    what: str
+    points: int
 
     def __init__(self, train: Sequence[Experiment],
                  settings: dens.DensitySettings | None = None, sub: int = SUB_RELAYS) -> None:

@@ -25,6 +25,9 @@ from hystctl.models.extensions import SensorDelay
 
 NAME = "sensor_delay"
 
+MAX_LAG_CYCLES = 0.1
+"""A plausible sensor lag is under this fraction of the fastest drive period [1]."""
+
 
 def delay_bounds(es, base, fp) -> Bounds:
     dt = min_dt(es)
@@ -38,9 +41,23 @@ def plausible(values: dict[str, float], experiments: Sequence[Experiment]) -> li
     read ahead)."""
     fmax = fastest_frequency(experiments)
     d = values["delay"]
-    if d <= 0 or (fmax and not d * fmax < 0.1):
+    if d <= 0 or (fmax and not d * fmax < MAX_LAG_CYCLES):
         return [f"delay {d:.3g} s is not a small positive sensor lag"]
     return []
+
+
+def delay_search_range(train: Sequence[Experiment], bounds: tuple[float, float]
+                       ) -> tuple[float, float]:
+    """The delay ``bounds`` [s] narrowed, for the joint density fit, to where a delay is
+    both visible and plausible: from a hundredth of the shortest sample step (a smaller
+    shift changes no sample by more than round-off of the interpolation) to
+    :data:`MAX_LAG_CYCLES` of the fastest drive period (:func:`plausible`'s limit);
+    ``bounds`` as given where the two do not overlap [s]."""
+    lo, hi = bounds
+    fmax = fastest_frequency(train)
+    lo2 = max(lo, 1e-2 * min_dt(train))
+    hi2 = min(hi, MAX_LAG_CYCLES / fmax) if fmax else hi
+    return (lo2, hi2) if lo2 < hi2 else (lo, hi)
 
 
 def evidence(groups, holds, centre) -> float:

@@ -43,7 +43,7 @@ from hystctl.diagnosis.stages.base import Base, strain_fit
 from hystctl.diagnosis.stages.gates import fingerprint, fingerprint_gone
 from hystctl.diagnosis.stages.judging import candidate_folds, judge_row
 from hystctl.diagnosis.stages.prepare import Setup, channel, heldout_stats, model_fit
-from hystctl.diagnosis.stages.results import AlsoCause, Candidate, Gate, ModelFit
+from hystctl.diagnosis.stages.results import AlsoCause, Candidate, Gate, Judgement, ModelFit
 from hystctl.diagnosis.stages.rule import contrary_evidence
 from hystctl.diagnosis.stages.settings import DiagnosisSettings
 from hystctl.fitting import fit_model
@@ -121,8 +121,14 @@ def gain_vs_base(c: Candidate) -> float:
     density), that of the same held-out scores judged against the parametric base
     (``vs_base``, :func:`~.stages.judging.against_parametric`); -inf for an unjudged row.
     """
-    j = c.judgement if c.static_base == "parametric" else c.vs_base
+    j = _against_base(c)
     return j.gain if j is not None else -math.inf
+
+
+def _against_base(c: Candidate) -> Judgement | None:
+    """The judgement of ``c`` against the parametric base: its own on that base, else its
+    ``vs_base`` (None where there is none)."""
+    return c.judgement if c.static_base == "parametric" else c.vs_base
 
 
 def rank(candidates: Sequence[Candidate], np_rows: Sequence[Candidate]) -> Candidate | None:
@@ -161,7 +167,7 @@ def credible_gain(c: Candidate) -> float:
     preferring the other of a delay and a dynamic loss, a fingerprint left standing)
     lowers it, supporting evidence raises it: the evidence decides between candidates as
     it decides each one."""
-    j = c.judgement if c.static_base == "parametric" else c.vs_base
+    j = _against_base(c)
     return j.bound if j is not None else -math.inf
 
 

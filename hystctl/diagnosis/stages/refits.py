@@ -41,7 +41,7 @@ from hystctl.diagnosis.catalogue import (
     parts,
     signals,
 )
-from hystctl.diagnosis.causes.base import fastest_frequency, min_dt
+from hystctl.diagnosis.causes.sensor_delay import delay_search_range
 from hystctl.diagnosis.density import DensitySettings, fit_density
 from hystctl.diagnosis.dynamic_density import (
     VARIANTS,
@@ -464,19 +464,6 @@ def _fit_offset_density(cause: str, fp: Fingerprint, setup: Setup, base: Base,
     return _Fitted({"offset": offset}, fitter.evaluations,
                    [FitParameter("offset", offset, b.lower, b.upper, log=False)],
                    "density refitted", 1, best.static, best.cost)
-
-
-def delay_search_range(train: Sequence[Experiment], bounds: tuple[float, float]
-                       ) -> tuple[float, float]:
-    """The catalogue's delay ``bounds`` [s] narrowed to where a delay is both visible and
-    plausible: from a hundredth of the shortest sample step (a smaller shift changes no
-    sample by more than round-off of the interpolation) to a tenth of the fastest drive
-    period (the cause's plausibility limit) [s]."""
-    lo, hi = bounds
-    fmax = fastest_frequency(train)
-    lo2 = max(lo, 1e-2 * min_dt(train))
-    hi2 = min(hi, 0.1 / fmax) if fmax else hi
-    return (lo2, hi2) if lo2 < hi2 else (lo, hi)
 
 
 def _fit_delay_density(cause: str, fp: Fingerprint, setup: Setup, base: Base,
