@@ -8,13 +8,16 @@ squares (numpy's lstsq), an independent computation.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
+from hystctl.diagnosis.causes.base import RATE_CONTROL
 from hystctl.diagnosis.stages import folds
 from hystctl.diagnosis.stages.folds import BLOCKS, FoldScores
 from hystctl.diagnosis.stages.prepare import Scorer
-from hystctl.diagnosis.stages.rule import ALPHA, STRICTER, judge
+from hystctl.diagnosis.stages.rule import ALPHA, STRICTER, against_control, judge
 from hystctl.fitting import FitParameter
 from hystctl.measurements import Experiment
 
@@ -199,3 +202,86 @@ def test_a_white_noise_residual_has_its_own_noise_floor() -> None:
     smooth = 30.0 * np.sin(np.linspace(0.0, 6.0 * np.pi, 4000))
     assert folds.noise_floor(e) == pytest.approx(4000.0, rel=0.08)
     assert folds.noise_floor(e + smooth) == pytest.approx(4000.0, rel=0.08)
+
+
+def test_a_gain_that_does_not_come_from_the_drive_rate_does_not_clear() -> None:
+    # A rate cause's negative control (rule.against_control): the same held-out
+    # predictions with every periodic file at one common rate.  Constructed sums: the
+    # candidate gains 20 % on every file against the base.  (a) Its control at 16 Hz
+    # predicts as well as it on the files that changes (the "rate" part changes nothing
+    # that matters, a Bouc-Wen null's excess loss): it does not clear.  (b) Its control
+    # is far worse on the changed files (a real loss): it clears.  Files f0, f1 are at
+    # the control rate, so unchanged, and the test is over the other files only.
+    r = _noisy(5, np.ones(5), 11)
+    c = 0.64 * r
+    same = c * (1.0 + 0.001 * _noisy(5, np.ones(5), 12))
+    worse = c.copy()
+    worse[2:] *= 4.0
+    same[:2] = c[:2]  # f0, f1 at the control's rate: the candidate's own residual
+    for ctrl, clears in ((same, False), (worse, True)):
+        cand = FoldScores(_scores(c).labels, c, "m", controls=(("at one rate", "16 Hz", ctrl),))
+        control = against_control(cand, (), 0.02)
+        assert control.per_file.keys() == {"f2.csv", "f3.csv", "f4.csv"}
+        assert "16 Hz" in control.reference
+        j = judge(cand, _scores(r), (), 0.02, "b")
+        assert j.cleared  # against the base alone it clears
+        j = replace(j, control=control)
+        assert j.cleared is clears
+        if not clears:
+            assert "does not come from its physics" in j.line()
+            assert j.row()["control"]["gain"] == pytest.approx(control.gain)
+    # several rates: each changed file's control is the mean of its sums over the
+    # rates that change it (definition), here (worse + same) / 2 on f2-f4
+    cand = FoldScores(_scores(c).labels, c, "m",
+                      controls=(("at one rate", "1 Hz", worse), ("at one rate", "16 Hz", same)))
+    both = against_control(cand, (), 0.02)
+    assert both.reference == "at one rate (1 Hz, 16 Hz)"
+    mean = 0.5 * (worse[2:] + same[2:])
+    assert both.gain == pytest.approx(1 - np.sqrt(c[2:].sum() / mean.sum()), rel=1e-12)
+    assert against_control(_scores(c), (), 0.02) is None
+
+
+class _Rate:
+    """M = a H + b dH/dt: the toy rate model of the control's time axis test."""
+
+    def __init__(self, v):
+        self.a, self.b = v["a"], v["b"]
+
+    def magnetization(self, field, time=None):
+        rate = np.gradient(np.asarray(field), time) if time is not None else 0.0
+        return self.a * np.asarray(field) + self.b * rate
+
+    def strain(self, m):
+        raise NotImplementedError
+
+
+def test_a_rate_control_drives_each_loop_of_a_shared_path_at_the_other_rates() -> None:
+    # folds.parametric with the rate cause's control (causes.base.RATE_CONTROL): for each
+    # drive rate of the set, a loop at another rate is predicted by its fold's model
+    # with its time axis scaled by f / f_ref, i.e. at f_ref; a file at f_ref and a file
+    # with no frequency (a dwell) keep their residual, and only loops along a field path
+    # driven at two or more rates are retimed.  Reference: the toy model M = a H + b dH/dt
+    # driven at 1 Hz predicts the 4 Hz loop's rate term a quarter of its size.
+    exps = []
+    for k, f in enumerate((1.0, 4.0, None)):
+        t = np.linspace(0.0, 2.0 / (f or 1.0), 400)  # two cycles: one complete
+        h = 1000.0 * np.sin(2 * np.pi * (f or 1.0) * t)
+        meta = {"frequency_Hz": f"{f:g}"} if f else {}
+        m = 2.0 * h + 0.5 * np.gradient(h, t) + 5.0 * np.cos(7.0 * t)
+        exps.append(Experiment(f"f{k}", h, m, time=t, source=f"f{k}.csv", metadata=meta))
+    assert {k: dict(v) for k, v in RATE_CONTROL.variants(exps).items()} == {
+        "1 Hz": {1: 1.0}, "4 Hz": {0: 4.0}}
+    # a loop with no partner at another rate (another amplitude) is not retimed
+    small = Experiment("f3", 0.5 * exps[1].field, exps[1].magnetization, time=exps[1].time,
+                       source="f3.csv", metadata={"frequency_Hz": "4"})
+    assert 3 not in RATE_CONTROL.variants(exps + [small])["1 Hz"]
+    assert RATE_CONTROL.variants(exps[:1] + exps[2:]) == {}
+    scorer = Scorer(exps)
+    params = [FitParameter("a", 2.0, 0.1, 10.0), FitParameter("b", 0.5, 0.01, 5.0)]
+    got = folds.parametric(_Rate, params, {"a": 2.0, "b": 0.5}, exps, scorer, (RATE_CONTROL,))
+    (w1, l1, at1), (w4, l4, at4) = got.controls
+    assert (l1, l4) == ("1 Hz", "4 Hz") and w1 == w4 == RATE_CONTROL.what
+    np.testing.assert_array_equal(at1[[0, 2]], got.blocks[[0, 2]])
+    np.testing.assert_array_equal(at4[[1, 2]], got.blocks[[1, 2]])
+    # driven at 1 Hz the 4 Hz file's dH/dt term is a quarter: a far worse prediction
+    assert at1[1].sum() > 10 * got.blocks[1].sum()

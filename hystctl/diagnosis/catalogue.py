@@ -72,7 +72,8 @@ __all__ = [
     "BUILT_IN", "CANDIDATES", "CATALOGUE", "CAUSES", "DENSITY_SHAPE", "DYNAMIC_CAUSES", "NONE",
     "RATE_FAMILY", "REFIT_TOLERANCE", "STATIC_CAUSES", "Cause", "ExtraParameter",
     "build_model", "by_lag", "candidates", "changes_strain_law", "combinable", "combine",
-    "complaints", "entry", "extra_of", "has_part", "is_compound", "is_general_density", "max_rate",
+    "complaints", "controls_of", "entry", "extra_of", "has_part", "is_compound",
+    "is_general_density", "max_rate",
     "paired", "parts", "plugin_complaints", "strain_only", "with_capability",
     "refit_failure", "register", "static_parameters", "tau_unit",
     "unregister",
@@ -232,6 +233,13 @@ def confined_to(cause: str, experiments: Sequence[Experiment]) -> tuple[bool, ..
     parts) confines its effect to (:attr:`~hystctl.diagnosis.causes.base.Cause.shows_in`)?"""
     tests = [c.shows_in for p in parts(cause) if (c := entry(p)) is not None and c.shows_in]
     return tuple(any(t(e, experiments) for t in tests) for e in experiments)
+
+
+def controls_of(cause: str) -> tuple:
+    """The distinct negative controls of the parts of ``cause``
+    (:attr:`~hystctl.diagnosis.causes.base.Cause.control`) [-]."""
+    found = [c.control for p in parts(cause) if (c := entry(p)) is not None and c.control]
+    return tuple(dict.fromkeys(found))
 
 
 def combine(*causes: str) -> str:

@@ -57,6 +57,7 @@ from hystctl.diagnosis.loops import (
     loop_metrics,
     noise_model,
     noise_residual,
+    same_path_groups,
 )
 from hystctl.diagnosis.loss import (
     FIT_REPLICATES,
@@ -190,42 +191,6 @@ class EvidenceSummary:
         return {"loops": loops, "rate_groups": groups, "holds": holds, "rayleigh": rayleigh,
                 "centre_A_per_m": est(self.centre), "scores": dict(self.scores),
                 "hinted": list(self.hinted), "hint_threshold": HINT_THRESHOLD}
-
-
-def same_path_groups(experiments: Sequence[Experiment], tolerance: float = 0.01
-                     ) -> list[list[int]]:
-    """Indices of periodic experiments sharing amplitude, bias and waveform (2+ rates)."""
-    keys = [key for k, e in enumerate(experiments) if (key := _path_key(k, e)) is not None]
-    groups = _group_by_path(keys, tolerance)
-    freq = {k: f for k, *_, f in keys}
-    return [sorted(g, key=lambda k: freq[k]) for g in groups if len({freq[k] for k in g}) > 1]
-
-
-def _path_key(k: int, e: Experiment) -> tuple | None:
-    """(index, amplitude, bias, waveform, frequency) of a timed periodic experiment; None
-    for any other."""
-    f = e.frequency
-    if not f or f <= 0 or e.time is None or not closed_cycles(e.field):
-        return None
-    h = np.asarray(e.field, float)
-    return (k, 0.5 * float(np.ptp(h)), 0.5 * float(h.max() + h.min()),
-            e.metadata.get("waveform", ""), f)
-
-
-def _group_by_path(keys: Sequence[tuple], tolerance: float) -> list[list[int]]:
-    """The indices of ``keys`` grouped by waveform, amplitude and bias (each within
-    ``tolerance`` of the group's first amplitude)."""
-    groups: list[list[int]] = []
-    for k, amp, bias, wave, _ in keys:
-        for g in groups:
-            _, amp0, bias0, wave0, _ = next(x for x in keys if x[0] == g[0])
-            if wave == wave0 and abs(amp - amp0) <= tolerance * amp0 \
-                    and abs(bias - bias0) <= tolerance * amp0:
-                g.append(k)
-                break
-        else:
-            groups.append([k])
-    return groups
 
 
 def _symmetric(e: Experiment) -> bool:

@@ -7,6 +7,7 @@
   95 % interval;
 * :func:`closed_cycles` -- the complete cycles of a field history, and
   :func:`cycle_energy`, the energy per cycle of a model's prediction;
+* :func:`same_path_groups` -- the loops along one field path at two or more rates;
 * the noise model behind the intervals: :func:`noise_residual`,
   :func:`noise_model`, :func:`ar1_noise`.
 
@@ -32,6 +33,7 @@ which makes the intervals conservative, never optimistic.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -275,3 +277,39 @@ def loop_metrics(experiment: Experiment, seed: int = 0,
         experiment.name, experiment.frequency, amp, *est, cycles=len(cycles),
         interval_method=f"parametric AR(1) bootstrap of the noise (sigma {sigma:.4g} A/m, "
                         f"rho {rho:.3f}; {replicates} replicates, seed {seed})")
+
+
+def same_path_groups(experiments: Sequence[Experiment], tolerance: float = 0.01
+                     ) -> list[list[int]]:
+    """Indices of periodic experiments sharing amplitude, bias and waveform (2+ rates)."""
+    keys = [key for k, e in enumerate(experiments) if (key := _path_key(k, e)) is not None]
+    groups = _group_by_path(keys, tolerance)
+    freq = {k: f for k, *_, f in keys}
+    return [sorted(g, key=lambda k: freq[k]) for g in groups if len({freq[k] for k in g}) > 1]
+
+
+def _path_key(k: int, e: Experiment) -> tuple | None:
+    """(index, amplitude, bias, waveform, frequency) of a timed periodic experiment; None
+    for any other."""
+    f = e.frequency
+    if not f or f <= 0 or e.time is None or not closed_cycles(e.field):
+        return None
+    h = np.asarray(e.field, float)
+    return (k, 0.5 * float(np.ptp(h)), 0.5 * float(h.max() + h.min()),
+            e.metadata.get("waveform", ""), f)
+
+
+def _group_by_path(keys: Sequence[tuple], tolerance: float) -> list[list[int]]:
+    """The indices of ``keys`` grouped by waveform, amplitude and bias (each within
+    ``tolerance`` of the group's first amplitude)."""
+    groups: list[list[int]] = []
+    for k, amp, bias, wave, _ in keys:
+        for g in groups:
+            _, amp0, bias0, wave0, _ = next(x for x in keys if x[0] == g[0])
+            if wave == wave0 and abs(amp - amp0) <= tolerance * amp0 \
+                    and abs(bias - bias0) <= tolerance * amp0:
+                g.append(k)
+                break
+        else:
+            groups.append([k])
+    return groups

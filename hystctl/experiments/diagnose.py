@@ -207,7 +207,10 @@ def rule_lines(result: DiagnosisResult) -> list[str]:
            f"least {result.settings.min_gain:.0%} whose lower bootstrap quantile (5 %, "
            "three times smaller for each piece of contrary evidence, three times larger "
            "where the model-free evidence hints the cause) is above zero, also without "
-           "the one file the gain rests on most.  Beside it, the improvement's size in "
+           "the one file the gain rests on most.  A dynamic loss or a delay must also "
+           "clear, over the loops of a field path driven at several rates, against its "
+           "negative control: the same model with each of them driven at the other rates "
+           "instead of its own.  Beside it, the improvement's size in "
            "noise sigmas on its best file (reported, not part of the rule).", "",
            "| cause | static base | against | held-out gain (90 % interval) | quantile "
            "tested | size (noise sigmas) | contrary evidence | why |",

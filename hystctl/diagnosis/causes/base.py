@@ -12,6 +12,7 @@ model (see the attributes).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
@@ -19,6 +20,7 @@ import numpy as np
 
 from hystctl.diagnosis.coordinates import Bounds, dwell_segments
 from hystctl.diagnosis.fingerprints import Fingerprint, Signals, drive_frequencies
+from hystctl.diagnosis.loops import same_path_groups
 from hystctl.measurements import Experiment
 from hystctl.models.base import HysteresisModel
 
@@ -35,6 +37,30 @@ class ExtraParameter:
     name: str
     unit: str
     bounds: Callable[[Sequence[Experiment], dict[str, float], Fingerprint], Bounds]
+
+
+@dataclass(frozen=True)
+class Control:
+    """A cause's negative control: its fitted model with what is distinctive of the cause
+    taken out, which the cause's gain must beat (the rule's step 4b,
+    :func:`~hystctl.diagnosis.stages.rule.against_control`).
+
+    Attributes
+    ----------
+    what : str
+        What the control does, in words (the reference of its judgement) [-].
+    variants : callable
+        ``variants(experiments)``: {label: {file index: argument}}, for each variant
+        the files it changes and the argument ``predict`` takes for each; a file no
+        variant changes is left out of the comparison [-].
+    predict : callable
+        ``predict(model, experiment, argument)``: the control's M of one changed file
+        [A/m].
+    """
+
+    what: str
+    variants: Callable[[Sequence[Experiment]], Mapping[str, Mapping[int, object]]]
+    predict: Callable[[HysteresisModel, Experiment, object], np.ndarray]
 
 
 @dataclass(frozen=True)
@@ -142,6 +168,11 @@ class Cause:
         fitted to the large loops is carried over; a delay or a dynamic loss: the fastest
         drives, their change of M proportional to the rate)?  The rule lets such a
         cause's gain rest on one of those files (``None``: on no single file) [-].
+    control : Control or None
+        Its negative control (:class:`Control`): the fitted model with what is
+        distinctive of the cause taken out (a rate effect's change with the drive rate:
+        :data:`RATE_CONTROL`).  Its gain must come from there: the rule also compares
+        the row with its control [-].
     """
 
     name: str
@@ -179,6 +210,7 @@ class Cause:
     order: int = 0
     strain_of_true_m: bool = False
     shows_in: Callable[[Experiment, Sequence[Experiment]], bool] | None = None
+    control: Control | None = None
 
 
 MINOR_LOOP = 0.9
@@ -283,3 +315,30 @@ def fastest_frequency(experiments: Sequence[Experiment]) -> float | None:
 def all_magnetization(experiments: Sequence[Experiment]) -> np.ndarray:
     """Every file's M, concatenated [A/m]."""
     return np.concatenate([np.asarray(e.magnetization, dtype=float) for e in experiments])
+
+
+def _rate_variants(experiments: Sequence[Experiment]) -> dict[str, dict[int, float]]:
+    """Each drive rate of the loops along a field path driven at two or more rates
+    (:func:`~hystctl.diagnosis.loops.same_path_groups`, where a change with the rate is
+    observed; a loop with no partner at another rate is left out, its misfit being
+    static), and the loops at another rate it drives at it."""
+    files = sorted(k for g in same_path_groups(experiments) for k in g)
+    rates = sorted({float(experiments[k].frequency) for k in files})
+    return {f"{f:g} Hz": {k: f for k in files
+                          if not math.isclose(experiments[k].frequency, f, rel_tol=1e-9)}
+            for f in rates}
+
+
+def _at_rate(model: HysteresisModel, e: Experiment, frequency: float) -> np.ndarray:
+    """M of the periodic file ``e`` driven at ``frequency``: its time axis scaled by
+    f_e / frequency [A/m]."""
+    return model.magnetization(e.field, np.asarray(e.time, dtype=float)
+                               * (e.frequency / frequency))
+
+
+RATE_CONTROL = Control(
+    "the same model with each loop of a field path driven at the set's other rates",
+    _rate_variants, _at_rate)
+"""The negative control of a change with the drive rate (a dynamic loss, a sensor
+delay): an extra term that only reshapes the static loop predicts as well at any one
+rate."""

@@ -15,6 +15,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from hystctl.diagnosis.causes.base import (
+    RATE_CONTROL,
     Cause,
     ExtraParameter,
     at_fastest_drive,
@@ -132,5 +133,5 @@ CAUSE = Cause(
     fingerprint_rate, needs_frequencies,
     plausible=plausible, kind="dynamic", on_nonparametric=True, joint_density="dynamic",
     pair="sensor_delay", lag="dynamic", evidence=evidence, family=RATE_FAMILY, step=step,
-    order=1, shows_in=at_fastest_drive,
+    order=1, shows_in=at_fastest_drive, control=RATE_CONTROL,
 )

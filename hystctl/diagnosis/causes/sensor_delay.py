@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from hystctl.diagnosis.causes.base import (
+    RATE_CONTROL,
     Cause,
     ExtraParameter,
     at_fastest_drive,
@@ -77,4 +78,5 @@ CAUSE = Cause(
     fingerprint_delay, needs_time,
     plausible=plausible, on_nonparametric=True, joint_density="delay", pair="rate_dependence",
     lag="delay", evidence=evidence, step=step, order=3, shows_in=at_fastest_drive,
+    control=RATE_CONTROL,
 )

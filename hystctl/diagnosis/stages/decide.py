@@ -327,13 +327,30 @@ def split_pair(pair: Candidate, candidates: Sequence[Candidate], setup: Setup
                               extras)
 
 
+def density_entry(best: Candidate, np_base: Base | None, dens: Candidate | None
+                  ) -> list[AlsoCause]:
+    """The relay density a primary on a relay density stands on, as the first entry of
+    ``also``: the accepted density, or one whose weights were refitted with the cause
+    (the model holds a general relay density either way, and the verdict says so) [-]."""
+    if np_base is None:
+        return []
+    if np_base.dynamic is not None:
+        return [AlsoCause(DENSITY_SHAPE, True, "the static base: a relay density whose "
+                          f"weights were refitted together with {best.cause}")]
+    if dens is None:
+        return []
+    return [AlsoCause(DENSITY_SHAPE, True, f"the static base: {dens.reason}",
+                      dens.judgement.gain if dens.judgement else dens.gain, None)]
+
+
 def forward_steps(best: Candidate | None, candidates: Sequence[Candidate],
                   np_rows: Sequence[Candidate], setup: Setup, base: Base, np_base: Base | None,
                   dens: Candidate | None, ev: EvidenceSummary | None
                   ) -> tuple[str, list[AlsoCause], ModelFit]:
     """Stage 6, the forward selection after the primary: (cause, also, final fit).
 
-    A row on the relay density names the density in ``also`` first.  Where only a pair
+    A row on a relay density (the accepted one, or one refitted with the cause) names
+    the density in ``also`` first.  Where only a pair
     cleared, its primary part is the cause and the other is in ``also``
     (:func:`split_pair`); else the pair containing the primary is the second step
     (:func:`pair_step`), and where it does not clear, further single causes are added
@@ -341,11 +358,8 @@ def forward_steps(best: Candidate | None, candidates: Sequence[Candidate],
     """
     if best is None:
         return NONE, [], base.fit
-    also: list[AlsoCause] = []
     on_np = best.static_base == "nonparametric"
-    if on_np and np_base is not None and np_base.dynamic is None and dens is not None:
-        also.append(AlsoCause(DENSITY_SHAPE, True, f"the static base: {dens.reason}",
-                              dens.judgement.gain if dens.judgement else dens.gain, None))
+    also = density_entry(best, np_base, dens) if on_np else []
     if len(parts(best.cause)) > 1:
         cause, entry = split_pair(best, np_rows if on_np else candidates, setup)
         return cause, [*also, entry], best.fit

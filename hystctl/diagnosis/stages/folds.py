@@ -34,6 +34,7 @@ from dataclasses import replace
 import numpy as np
 
 from hystctl.diagnosis.catalogue import STRAIN_NAME
+from hystctl.diagnosis.causes.base import Control
 from hystctl.diagnosis.density import DensitySettings, leave_one_out, leave_one_out_chosen
 from hystctl.diagnosis.stages.prepare import Scorer, file_label
 from hystctl.diagnosis.stages.results import FoldScores
@@ -65,10 +66,10 @@ def noise_floor(residual: np.ndarray) -> float:
 
 
 def _scores(experiments: Sequence[Experiment], residuals: Sequence[np.ndarray],
-            method: str) -> FoldScores:
+            method: str, controls: tuple = ()) -> FoldScores:
     return FoldScores(tuple(file_label(e) for e in experiments),
                       np.array([block_sums(r) for r in residuals]), method,
-                      np.array([noise_floor(r) for r in residuals]))
+                      np.array([noise_floor(r) for r in residuals]), controls)
 
 
 def _m_residual(model: HysteresisModel, e: Experiment, scorer: Scorer) -> np.ndarray:
@@ -84,13 +85,17 @@ def fixed(model: HysteresisModel, experiments: Sequence[Experiment], scorer: Sco
 
 def parametric(build: Callable[[dict[str, float]], HysteresisModel],
                params: Sequence[FitParameter], values: Mapping[str, float],
-               experiments: Sequence[Experiment], scorer: Scorer) -> FoldScores:
+               experiments: Sequence[Experiment], scorer: Scorer,
+               controls: Sequence[Control] = ()) -> FoldScores:
     """Leave-one-file-out M residuals of a least-squares fit (module docstring).
 
     ``build(values)`` makes the model; ``params`` are the fitted parameters (their
     bounds), ``values`` every value the model needs, at the fit.  Each fold is
     :data:`FOLD_STEPS` trust-region steps of the same least squares on the other files
-    from those values (:func:`hystctl.fitting.settle`).
+    from those values (:func:`hystctl.fitting.settle`).  ``controls``: the cause's negative
+    controls (:class:`~hystctl.diagnosis.causes.base.Control`): each fold's model also
+    predicts its held-out file as each variant of each control that changes it
+    (``FoldScores.controls``; a file a variant leaves alone keeps its residual).
     """
     names = {p.name for p in params}
     params = [replace(p, initial=float(np.clip(values[p.name], p.lower, p.upper)))
@@ -99,12 +104,28 @@ def parametric(build: Callable[[dict[str, float]], HysteresisModel],
     if not params:
         return fixed(build(dict(values)), exps, scorer)
     fixed_values = {k: v for k, v in values.items() if k not in names}
-    held = []
+    variants = [(c, label, files) for c in controls
+                for label, files in c.variants(exps).items() if files]
+    held, control = [], []
     for k, e in enumerate(exps):
         others = [x for q, x in enumerate(exps) if q != k]
         at = settle(build, params, others, max_nfev=FOLD_STEPS, fixed=fixed_values)
-        held.append(_m_residual(build({**values, **at}), e, scorer))
-    return _scores(exps, held, f"refitted without the file ({FOLD_STEPS} steps from the fit)")
+        model = build({**values, **at})
+        held.append(r := _m_residual(model, e, scorer))
+        control.append(_control_residuals(model, k, e, r, variants, scorer))
+    blocks = tuple((c.what, label, np.array([block_sums(x[v]) for x in control]))
+                   for v, (c, label, _) in enumerate(variants))
+    return _scores(exps, held, f"refitted without the file ({FOLD_STEPS} steps from the fit)",
+                   blocks)
+
+
+def _control_residuals(model: HysteresisModel, k: int, e: Experiment, residual: np.ndarray,
+                       variants: Sequence[tuple], scorer: Scorer) -> list[np.ndarray]:
+    """File ``k``'s held-out residual under each control variant (its own residual where
+    the variant leaves it alone)."""
+    return [residual if k not in files else
+            (e.magnetization - c.predict(model, e, files[k])) / scorer.m_range
+            for c, _, files in variants]
 
 
 def density(experiments: Sequence[Experiment], penalty: float, symmetric: bool,

@@ -13,14 +13,22 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import replace
 
-from hystctl.diagnosis.catalogue import DENSITY_SHAPE, NONE, build_model, confined_to, parts
+from hystctl.diagnosis.catalogue import (
+    DENSITY_SHAPE,
+    NONE,
+    build_model,
+    confined_to,
+    controls_of,
+    parts,
+)
 from hystctl.diagnosis.stages import folds
 from hystctl.diagnosis.stages.base import Base
 from hystctl.diagnosis.stages.folds import FoldScores
 from hystctl.diagnosis.stages.prepare import STRAIN_LAW, Setup, channel, file_label
 from hystctl.diagnosis.stages.results import Candidate
-from hystctl.diagnosis.stages.rule import Judgement, contrary_evidence, judge
+from hystctl.diagnosis.stages.rule import Judgement, against_control, contrary_evidence, judge
 
 
 def _key(base: Base, ch) -> tuple:
@@ -65,7 +73,8 @@ def candidate_folds(cand: Candidate, setup: Setup, base: Base) -> FoldScores:
     ch, _ = channel(cand.cause, setup)
     if ch == STRAIN_LAW:
         return folds.strain_law(folds.strain_names(cand.values), exps, sc)
-    return folds.parametric(build, cand.params, cand.values, exps, sc)
+    return folds.parametric(build, cand.params, cand.values, exps, sc,
+                            controls_of(cand.cause))
 
 
 def label(base: Base) -> str:
@@ -84,8 +93,13 @@ def judge_row(cand: Candidate, setup: Setup, reference: FoldScores, against: str
     """The rule for a fitted row against ``reference``; sets its judgement, status and
     reason (the rule's line, then the contrary evidence's details)."""
     contrary = contrary_evidence(cand.gates) + extra_contrary
+    confined = _confined(cand.cause, setup)
     j = judge(cand.folds, reference, contrary, setup.settings.min_gain, against,
-              cand.support, _confined(cand.cause, setup))
+              cand.support, confined)
+    if cand.folds.controls:
+        j = replace(j, control=against_control(cand.folds, contrary,
+                                               setup.settings.min_gain, cand.support,
+                                               confined))
     cand.judgement, cand.reference = j, reference
     cand.status = "accepted" if j.cleared else "rejected"
     details = [g.detail for g in cand.gates if g.name in contrary and not g.passed]
@@ -109,8 +123,9 @@ def against_parametric(rows: Sequence[Candidate], setup: Setup, base: Base) -> N
         ref = reference_folds(setup, base, ch)
         if ref.labels != c.folds.labels:
             continue
-        c.vs_base = v = judge(c.folds, ref, c.judgement.contrary, setup.settings.min_gain,
-                              label(base), c.support, _confined(c.cause, setup))
+        c.vs_base = v = replace(
+            judge(c.folds, ref, c.judgement.contrary, setup.settings.min_gain, label(base),
+                  c.support, _confined(c.cause, setup)), control=c.judgement.control)
         c.reason += (f"; by the same scores against the parametric base {v.gain:+.1%} "
                      f"(90 % interval {v.low:+.1%} to {v.high:+.1%}), what ranks it")
 

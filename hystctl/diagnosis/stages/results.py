@@ -44,12 +44,18 @@ class FoldScores:
         times the square of the noise sigma of its held-out residual, from the
         residual's differences (:func:`~hystctl.diagnosis.statistics.difference_noise`,
         which a smooth misfit and steep switching do not inflate) [1].
+    controls : tuple of (str, str, ndarray)
+        The negative controls of the cause (``Cause.control``): for each variant of
+        each, what the control does, the variant's label and the same held-out block
+        sums with the variant's prediction of each file it changes (a file it leaves
+        alone keeps its residual) [-, -, 1].
     """
 
     labels: tuple[str, ...]
     blocks: np.ndarray
     method: str
     noise: np.ndarray | None = None
+    controls: tuple[tuple[str, str, np.ndarray], ...] = ()
 
     @property
     def sse(self) -> np.ndarray:
@@ -102,6 +108,12 @@ class Judgement:
         The files the cause's physics confines its effect to (its ``shows_in``: the
         holds of creep, the minor loops of a density's shape); the gain may rest on one
         of them [-].
+    control : Judgement or None
+        The row's judgement against its cause's negative control (``Cause.control``:
+        the same held-out predictions with what is distinctive of the cause taken out,
+        over the files that changes,
+        :func:`~hystctl.diagnosis.stages.rule.against_control`); the row clears only if
+        this clears too [-].
     """
 
     reference: str
@@ -120,6 +132,7 @@ class Judgement:
     support: tuple[str, ...] = ()
     effect: float = math.nan
     confined: tuple[str, ...] = ()
+    control: Judgement | None = None
 
     @property
     def one_file(self) -> bool:
@@ -129,17 +142,27 @@ class Judgement:
     @property
     def cleared(self) -> bool:
         """The candidate clears the rule [-]."""
-        return bool(self.gain >= self.min_gain and self.bound > 0.0 and not self.one_file)
+        return bool(self.gain >= self.min_gain and self.bound > 0.0 and not self.one_file
+                    and (self.control is None or self.control.cleared))
 
     def line(self) -> str:
         """One line: the gain, its interval, and where it stands against the rule."""
         against = (f"; contrary evidence: {', '.join(self.contrary)}" if self.contrary
                    else "") + (f"; supporting evidence: {', '.join(self.support)}"
                                if self.support else "")
+        ctrl = self.control
         if self.cleared:
             verdict = "clears the rule" + (
                 f" (its gain may rest on {', '.join(self.confined)}: its physics confines "
-                "it there)" if self.confined else "")
+                "it there)" if self.confined else "") + (
+                f"; against {ctrl.reference} {ctrl.gain:+.1%} (its quantile "
+                f"{ctrl.bound:+.1%})" if ctrl is not None else "")
+        elif (self.gain >= self.min_gain and self.bound > 0.0 and not self.one_file
+              and ctrl is not None):
+            verdict = ("does not clear the rule: its gain does not come from its physics "
+                       f"(against {ctrl.reference}, over the files that changes, "
+                       f"{ctrl.gain:+.1%}, 90 % interval {ctrl.low:+.1%} to {ctrl.high:+.1%}, "
+                       f"its quantile {ctrl.bound:+.1%})")
         elif self.gain < self.min_gain:
             verdict = f"does not clear the rule: gain under {self.min_gain:.0%}"
         elif not self.bound > 0.0:
@@ -161,7 +184,8 @@ class Judgement:
                 "method": self.method, "rests_on": self.rests_on,
                 "support": list(self.support),
                 "without": self.without, "without_bound": self.without_bound,
-                "effect": self.effect, "confined": list(self.confined)}
+                "effect": self.effect, "confined": list(self.confined),
+                "control": None if self.control is None else self.control.row()}
 
 
 @dataclass
@@ -477,4 +501,5 @@ def verdict(c: Candidate, result: DiagnosisResult) -> dict:
             "interval": [j.low, j.high] if j else None, "level": j.level if j else None,
             "bound": j.bound if j else None, "contrary": list(j.contrary) if j else [],
             "per_file": dict(j.per_file) if j else {},
-            "effect_sigmas": j.effect if j else None, "why": _why(c, result)}
+            "effect_sigmas": j.effect if j else None,
+            "control": j.control.row() if j and j.control else None, "why": _why(c, result)}

@@ -41,6 +41,15 @@ was fitted to: every file is held out in turn (:mod:`~.stages.folds`).
    fastest drives (their change of M proportional to the rate: at the sweep's 1/4/16 Hz
    the 16 Hz loop carries 16 times the 1 Hz one's).  A constant offset acts on every
    file, so it may rest on none.
+   4b. A gain must come from the cause's physics.  A cause with a negative control
+   (``Cause.control``) is also compared, by the same test over the files the control
+   changes, with the same held-out predictions (each fold's model) with what is
+   distinctive of the cause taken out (:func:`against_control`): for a dynamic loss or
+   a sensor delay, each loop along a field path driven at two or more rates predicted
+   at the set's other rates instead of its own (the mean of their errors).  An extra
+   term that only reshapes the static loop predicts as well without its distinctive
+   part and fails.  The pooled test only (the gain and its quantile): the row has
+   passed the single-file check against its reference.
 5. Forward selection (:mod:`~.stages.decide`): the primary cause is the one of largest
    credible gain (the quantile of 3, the evidence-adjusted lower bound) among those that
    clear against the base; a further cause is added while its model clears against the
@@ -56,6 +65,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 
@@ -142,6 +152,47 @@ def judge(candidate: FoldScores, reference: FoldScores, contrary: Sequence[str],
                      dict(zip(candidate.labels, per.tolist(), strict=True)), method,
                      rests_on, without, without_bound, tuple(support), effect,
                      tuple(confined))
+
+
+def against_control(candidate: FoldScores, contrary: Sequence[str], min_gain: float,
+                    support: Sequence[str] = (), confined: Sequence[str] = ()
+                    ) -> Judgement | None:
+    """A row's rule against its cause's negative control (module docstring, step 4b).
+
+    ``candidate.controls`` holds, for each variant of each control (a rate effect's: each
+    drive rate of the set), the same held-out predictions with the files the variant
+    changes predicted by it.  A file's control is the mean of its sums of squares over
+    the variants that change it (for a rate effect the same model with one rate for
+    every loop, the rate not chosen).  The rule (:func:`judge`, the same tail) compares
+    the candidate with it over the files it changes (the pooled test: gain and quantile,
+    not the single-file check the row passed against its reference); with several
+    controls (a composed cause's) the least favourable judgement is returned (a failed
+    one first).  None without controls.
+
+    The least favourable single variant was tried instead and rejected: the control
+    then picks its rate on the held-out files, and a Bouc-Wen delay set (seed 1003),
+    whose delay refitted without the 16 Hz loop is too long for it, lost to itself at
+    4 Hz by 99 % on that loop although its gain against the base is +16 %.
+    """
+    worst = None
+    for what in dict.fromkeys(w for w, _, _ in candidate.controls):
+        stack = np.array([b for w, _, b in candidate.controls if w == what])
+        changed = ~np.all(stack == candidate.blocks[None], axis=2)  # (variants, files)
+        files = np.flatnonzero(changed.any(axis=0))
+        if files.size == 0:
+            continue
+        mean = np.array([stack[changed[:, k], k].mean(axis=0) for k in files])
+        labels = tuple(candidate.labels[k] for k in files)
+        names = ", ".join(v for w, v, _ in candidate.controls if w == what)
+        j = judge(FoldScores(labels, candidate.blocks[files], candidate.method),
+                  FoldScores(labels, mean, candidate.method), contrary, min_gain,
+                  f"{what} ({names})", support, tuple(n for n in confined if n in labels))
+        # the pooled test only: the row has passed "no single file decides" against its
+        # reference, and a control asks only where its gain comes from
+        j = replace(j, rests_on="", without=math.nan, without_bound=math.nan, confined=())
+        if worst is None or (j.cleared, j.bound) < (worst.cleared, worst.bound):
+            worst = j
+    return worst
 
 
 def contrary_evidence(gates, present: Sequence[str] = ()) -> tuple[str, ...]:
