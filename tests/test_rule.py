@@ -285,3 +285,26 @@ def test_a_rate_control_drives_each_loop_of_a_shared_path_at_the_other_rates() -
     np.testing.assert_array_equal(at4[[1, 2]], got.blocks[[1, 2]])
     # driven at 1 Hz the 4 Hz file's dH/dt term is a quarter: a far worse prediction
     assert at1[1].sum() > 10 * got.blocks[1].sum()
+
+
+def test_the_offset_control_takes_the_offset_off_the_centred_major_loops() -> None:
+    # causes.sensor_offset.CONTROL: the loops centred on H = 0 that are not minor loops
+    # (a minor loop's centre depends on its history) get the model's reading without its
+    # offset: SensorOffset's definition, M_obs = M + offset, read backwards (exact)
+    from hystctl.diagnosis.causes.sensor_offset import CONTROL
+    from hystctl.models.extensions import SensorOffset
+
+    t = np.linspace(0.0, 2.0, 400)
+    wave = np.sin(2 * np.pi * t)
+    major = Experiment("major", 1e3 * wave, wave, time=t, source="major.csv")
+    minor = Experiment("minor", 2e2 * wave, wave, time=t, source="minor.csv")
+    biased = Experiment("biased", 1e3 * wave + 500.0, wave, time=t, source="biased.csv")
+    ramp = Experiment("ramp", np.linspace(-1e3, 1e3, 400), wave, time=t, source="ramp.csv")
+    (files,) = CONTROL.variants([major, minor, biased, ramp]).values()
+    assert list(files) == [0]
+    class _Inner:
+        def magnetization(self, field, time=None, state=None):
+            return 2.0 * np.asarray(field)
+
+    got = CONTROL.predict(SensorOffset(_Inner(), 321.0), major, None)
+    np.testing.assert_allclose(got, 2.0 * major.field, rtol=0, atol=1e-12)

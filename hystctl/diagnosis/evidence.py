@@ -58,6 +58,7 @@ from hystctl.diagnosis.loops import (
     noise_model,
     noise_residual,
     same_path_groups,
+    symmetric_drive,
 )
 from hystctl.diagnosis.loss import (
     FIT_REPLICATES,
@@ -193,11 +194,6 @@ class EvidenceSummary:
                 "hinted": list(self.hinted), "hint_threshold": HINT_THRESHOLD}
 
 
-def _symmetric(e: Experiment) -> bool:
-    """A loop centred on H = 0 (its field extremes cancel to 1 % of the span)."""
-    return abs(float(np.max(e.field) + np.min(e.field))) <= 0.01 * float(np.ptp(e.field))
-
-
 def _centre(loops: Sequence[LoopMetrics], experiments: Sequence[Experiment]) -> Estimate | None:
     """Inverse-variance mean of the centres of the symmetric loops that are not minor
     loops (:func:`~hystctl.diagnosis.causes.base.in_minor_loops`).
@@ -208,7 +204,7 @@ def _centre(loops: Sequence[LoopMetrics], experiments: Sequence[Experiment]) -> 
     only the loops that span the widest field say where the material's zero is.
     """
     sym = [lp for lp, e in zip(loops, experiments, strict=True)
-           if _symmetric(e) and not in_minor_loops(e, experiments)]
+           if symmetric_drive(e) and not in_minor_loops(e, experiments)]
     if not sym:
         return None
     se = np.array([max(lp.centre.standard_error, 1e-300) for lp in sym])
@@ -250,7 +246,7 @@ def _amplitude_law(loops: Sequence[LoopMetrics], experiments: Sequence[Experimen
                    seed: int) -> RayleighFit | None:
     """The Rayleigh fit over the symmetric loops at the lowest drive frequency (or
     untimed), where two or more amplitudes differ; None otherwise."""
-    sym = [(lp, e) for lp, e in zip(loops, experiments, strict=True) if _symmetric(e)]
+    sym = [(lp, e) for lp, e in zip(loops, experiments, strict=True) if symmetric_drive(e)]
     freqs = [lp.frequency for lp, _ in sym if lp.frequency]
     slow = min(freqs) if freqs else None
     chosen = [lp for lp, _ in sym if lp.frequency == slow or lp.frequency is None]

@@ -313,3 +313,8 @@ def _group_by_path(keys: Sequence[tuple], tolerance: float) -> list[list[int]]:
         else:
             groups.append([k])
     return groups
+
+
+def symmetric_drive(e: Experiment) -> bool:
+    """A drive centred on H = 0 (its field extremes cancel to 1 % of the span)."""
+    return abs(float(np.max(e.field) + np.min(e.field))) <= 0.01 * float(np.ptp(e.field))

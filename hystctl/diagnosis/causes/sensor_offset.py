@@ -1,8 +1,9 @@
 """``sensor_offset``: M_obs = M + offset (a constant offset of the M reading).
 
 Owns the offset's bounds, the plausibility check (under 10 % of the M range), the
-model-free score (the symmetric loops' centre off zero) and the model step; the strain
-follows the true magnetization, not the reading.
+model-free score (the symmetric loops' centre off zero), its negative control (the
+offset taken off the loops whose centre no history moves) and the model step; the
+strain follows the true magnetization, not the reading.
 """
 
 from __future__ import annotations
@@ -11,9 +12,17 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from hystctl.diagnosis.causes.base import Cause, ExtraParameter, all_magnetization, always
+from hystctl.diagnosis.causes.base import (
+    Cause,
+    Control,
+    ExtraParameter,
+    all_magnetization,
+    always,
+    in_minor_loops,
+)
 from hystctl.diagnosis.coordinates import Bounds
 from hystctl.diagnosis.fingerprints import fingerprint_offset
+from hystctl.diagnosis.loops import closed_cycles, symmetric_drive
 from hystctl.measurements import Experiment
 from hystctl.models.extensions import SensorOffset
 
@@ -38,6 +47,33 @@ def evidence(groups, holds, centre) -> float:
     return 0.0 if centre is None else abs(centre.value) / max(centre.standard_error, 1e-300)
 
 
+def _centred_loops(experiments: Sequence[Experiment]) -> dict[str, dict[int, None]]:
+    """The periodic loops centred on H = 0 that are not minor loops: where a material's
+    zero shows free of history (a minor loop's centre depends on the branch it was
+    entered from: a Bouc-Wen null's sits 1.5-48 kA/m off M = 0)."""
+    files = {k: None for k, e in enumerate(experiments)
+             if closed_cycles(e.field) and symmetric_drive(e)
+             and not in_minor_loops(e, experiments)}
+    return {"centred loops": files}
+
+
+def _without_offset(model, e: Experiment, _) -> np.ndarray:
+    """The model's reading of ``e`` with its sensor offset taken off [A/m]."""
+    m, layer = model.magnetization(e.field, e.time), model
+    while not isinstance(layer, SensorOffset):
+        layer = layer.inner  # the offset wraps the model (its step is the outermost)
+    return m - layer.offset
+
+
+CONTROL = Control("the same model without its offset on the centred loops that span the "
+                  "widest field", _centred_loops, _without_offset)
+"""The negative control of an offset: an offset is the same on every file, so it must
+gain on the loops whose centre no history moves; one that fits the history-dependent
+centres of minor loops and dwells and worsens the centred major loops (Bouc-Wen null
+2006: +46 % on a dwell, -3 to -4.5 % on each major loop) does not beat the model
+without it there."""
+
+
 def step(model, values, params, quadrature):
     return SensorOffset(model, values["offset"])
 
@@ -50,4 +86,5 @@ CAUSE = Cause(
     fingerprint_offset, always,
     plausible=plausible, on_nonparametric=True, joint_density="offset",
     generic_fingerprint=True, evidence=evidence, step=step, order=4, strain_of_true_m=True,
+    control=CONTROL,
 )
