@@ -30,8 +30,9 @@ def _rate_row(spec):
 
 def test_an_excess_loss_on_a_bouc_wen_null_fails_its_negative_control() -> None:
     """BW null 2024 (measured: +3.6 % against the base, 90 % interval +2.7 to +4.4 %,
-    clears that test; against itself with each loop at the other rates +0.1 %): the
-    excess term reshapes the static loop, not the change with the rate."""
+    clears that test; against itself with each loop at the other rates -0.0 %, the
+    rule's 2 % bar far off): the excess term reshapes the static loop, not the change
+    with the rate."""
     r, row = _rate_row(sweep.null_spec(24, generator="bw"))
     j = row.judgement
     assert j.gain >= j.min_gain and j.bound > 0 and not j.one_file
@@ -43,8 +44,9 @@ def test_an_excess_loss_on_a_bouc_wen_null_fails_its_negative_control() -> None:
 
 @pytest.mark.slow
 def test_a_bouc_wen_dynamic_loss_beats_its_negative_control() -> None:
-    """BW rate 1003 (measured: +21.8 % against the base, about +22 % against its
-    control; the bar is a tenth of that, the gain being several intervals wide)."""
+    """BW rate 1003 (measured, causes limited to the rate family as here and in a full
+    diagnosis alike: +30.1 % against the base, +28.2 % against its control, 90 %
+    interval +19.0 to +35.9 %; the bar of +10 % is under that interval's lower end)."""
     r, row = _rate_row(sweep.effect_spec("rate_dependence", 3, generator="bw"))
     j = row.judgement
     assert j.control is not None and j.control.cleared and j.control.gain > 0.1

@@ -218,8 +218,10 @@ def test_a_gain_that_does_not_come_from_the_drive_rate_does_not_clear() -> None:
     worse = c.copy()
     worse[2:] *= 4.0
     same[:2] = c[:2]  # f0, f1 at the control's rate: the candidate's own residual
+    changed = np.arange(5) >= 2
     for ctrl, clears in ((same, False), (worse, True)):
-        cand = FoldScores(_scores(c).labels, c, "m", controls=(("at one rate", "16 Hz", ctrl),))
+        cand = FoldScores(_scores(c).labels, c, "m",
+                          controls=(("at one rate", "16 Hz", ctrl, changed),))
         control = against_control(cand, (), 0.02)
         assert control.per_file.keys() == {"f2.csv", "f3.csv", "f4.csv"}
         assert "16 Hz" in control.reference
@@ -233,7 +235,8 @@ def test_a_gain_that_does_not_come_from_the_drive_rate_does_not_clear() -> None:
     # several rates: each changed file's control is the mean of its sums over the
     # rates that change it (definition), here (worse + same) / 2 on f2-f4
     cand = FoldScores(_scores(c).labels, c, "m",
-                      controls=(("at one rate", "1 Hz", worse), ("at one rate", "16 Hz", same)))
+                      controls=(("at one rate", "1 Hz", worse, changed),
+                                ("at one rate", "16 Hz", same, changed)))
     both = against_control(cand, (), 0.02)
     assert both.reference == "at one rate (1 Hz, 16 Hz)"
     mean = 0.5 * (worse[2:] + same[2:])
@@ -279,7 +282,8 @@ def test_a_rate_control_drives_each_loop_of_a_shared_path_at_the_other_rates() -
     scorer = Scorer(exps)
     params = [FitParameter("a", 2.0, 0.1, 10.0), FitParameter("b", 0.5, 0.01, 5.0)]
     got = folds.parametric(_Rate, params, {"a": 2.0, "b": 0.5}, exps, scorer, (RATE_CONTROL,))
-    (w1, l1, at1), (w4, l4, at4) = got.controls
+    (w1, l1, at1, c1), (w4, l4, at4, c4) = got.controls
+    assert c1.tolist() == [False, True, False] and c4.tolist() == [True, False, False]
     assert (l1, l4) == ("1 Hz", "4 Hz") and w1 == w4 == RATE_CONTROL.what
     np.testing.assert_array_equal(at1[[0, 2]], got.blocks[[0, 2]])
     np.testing.assert_array_equal(at4[[1, 2]], got.blocks[[1, 2]])

@@ -37,7 +37,7 @@ import numpy as np
 from scipy import stats
 
 from hystctl.diagnosis.catalogue import CATALOGUE
-from hystctl.diagnosis.causes.base import in_minor_loops
+from hystctl.diagnosis.causes.base import centred_loops
 from hystctl.diagnosis.drift import HoldDrift, hold_drift, holds
 from hystctl.diagnosis.lag import (
     STRONG_EVIDENCE,
@@ -194,17 +194,13 @@ class EvidenceSummary:
                 "hinted": list(self.hinted), "hint_threshold": HINT_THRESHOLD}
 
 
-def _centre(loops: Sequence[LoopMetrics], experiments: Sequence[Experiment]) -> Estimate | None:
-    """Inverse-variance mean of the centres of the symmetric loops that are not minor
-    loops (:func:`~hystctl.diagnosis.causes.base.in_minor_loops`).
-
-    A minor loop's centre depends on the history it was reached from (a symmetric minor
-    loop entered from a major loop's branch sits off M = 0 in a material without any
-    offset: the Bouc-Wen nulls' at 1.5-48 kA/m, their major loops' within noise of 0), so
-    only the loops that span the widest field say where the material's zero is.
-    """
-    sym = [lp for lp, e in zip(loops, experiments, strict=True)
-           if symmetric_drive(e) and not in_minor_loops(e, experiments)]
+def _centre(metrics: dict[int, LoopMetrics], experiments: Sequence[Experiment]
+            ) -> Estimate | None:
+    """Inverse-variance mean of the centres of the centred loops that span the widest
+    field (:func:`~hystctl.diagnosis.causes.base.centred_loops`): a minor loop's centre
+    depends on the history it was reached from, so only these say where the material's
+    zero is."""
+    sym = [metrics[k] for k in centred_loops(experiments)]
     if not sym:
         return None
     se = np.array([max(lp.centre.standard_error, 1e-300) for lp in sym])
@@ -221,7 +217,7 @@ def collect(experiments: Sequence[Experiment], seed: int = 0) -> EvidenceSummary
     metrics = {k: loop_metrics(exps[k], seed=seed) for k in periodic}
     groups = _rate_groups(exps, metrics, seed)
     holds = tuple(d for e in exps if e.time is not None for d in hold_drift(e))
-    centre = _centre([metrics[k] for k in periodic], [exps[k] for k in periodic])
+    centre = _centre(metrics, exps)
     # each cause's own score (its record's ``evidence``, in its module), catalogue order
     scores = {c.name: c.evidence(tuple(groups), holds, centre)
               for c in CATALOGUE.values() if c.evidence is not None}

@@ -20,7 +20,7 @@ import numpy as np
 
 from hystctl.diagnosis.coordinates import Bounds, dwell_segments
 from hystctl.diagnosis.fingerprints import Fingerprint, Signals, drive_frequencies
-from hystctl.diagnosis.loops import same_path_groups
+from hystctl.diagnosis.loops import closed_cycles, same_path_groups, symmetric_drive
 from hystctl.measurements import Experiment
 from hystctl.models.base import HysteresisModel
 
@@ -229,6 +229,17 @@ def in_minor_loops(e: Experiment, experiments: Sequence[Experiment]) -> bool:
     file's."""
     widest = max(float(np.ptp(x.field)) for x in experiments)
     return float(np.ptp(e.field)) < MINOR_LOOP * widest
+
+
+def centred_loops(experiments: Sequence[Experiment]) -> list[int]:
+    """Indices of the periodic loops centred on H = 0 that are not minor loops among the
+    periodic ones: where a material's zero shows free of history (a minor loop's centre
+    depends on the branch it was entered from; a symmetric minor loop of a Bouc-Wen null
+    sits 1.5-48 kA/m off M = 0, its major loops within noise of it) [-]."""
+    periodic = [k for k, e in enumerate(experiments) if closed_cycles(e.field)]
+    loops = [experiments[k] for k in periodic]
+    return [k for k in periodic if symmetric_drive(experiments[k])
+            and not in_minor_loops(experiments[k], loops)]
 
 
 FASTEST_DRIVE = 0.5

@@ -18,11 +18,10 @@ from hystctl.diagnosis.causes.base import (
     ExtraParameter,
     all_magnetization,
     always,
-    in_minor_loops,
+    centred_loops,
 )
 from hystctl.diagnosis.coordinates import Bounds
 from hystctl.diagnosis.fingerprints import fingerprint_offset
-from hystctl.diagnosis.loops import closed_cycles, symmetric_drive
 from hystctl.measurements import Experiment
 from hystctl.models.extensions import SensorOffset
 
@@ -48,13 +47,9 @@ def evidence(groups, holds, centre) -> float:
 
 
 def _centred_loops(experiments: Sequence[Experiment]) -> dict[str, dict[int, None]]:
-    """The periodic loops centred on H = 0 that are not minor loops: where a material's
-    zero shows free of history (a minor loop's centre depends on the branch it was
-    entered from: a Bouc-Wen null's sits 1.5-48 kA/m off M = 0)."""
-    files = {k: None for k, e in enumerate(experiments)
-             if closed_cycles(e.field) and symmetric_drive(e)
-             and not in_minor_loops(e, experiments)}
-    return {"centred loops": files}
+    """The loops whose centre no history moves (:func:`~.causes.base.centred_loops`, the
+    model-free evidence's loop centre comes from the same loops)."""
+    return {"centred loops": dict.fromkeys(centred_loops(experiments))}
 
 
 def _without_offset(model, e: Experiment, _) -> np.ndarray:

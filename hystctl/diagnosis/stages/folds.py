@@ -113,10 +113,17 @@ def parametric(build: Callable[[dict[str, float]], HysteresisModel],
         model = build({**values, **at})
         held.append(r := _m_residual(model, e, scorer))
         control.append(_control_residuals(model, k, e, r, variants, scorer))
-    blocks = tuple((c.what, label, np.array([block_sums(x[v]) for x in control]))
-                   for v, (c, label, _) in enumerate(variants))
     return _scores(exps, held, f"refitted without the file ({FOLD_STEPS} steps from the fit)",
-                   blocks)
+                   _control_blocks(control, variants))
+
+
+def _control_blocks(control: Sequence[list[np.ndarray]], variants: Sequence[tuple]
+                    ) -> tuple[tuple[str, str, np.ndarray, np.ndarray], ...]:
+    """``FoldScores.controls`` from each file's residuals under each variant: what the
+    control does, the variant's label, its block sums and the files it changes."""
+    return tuple((c.what, label, np.array([block_sums(x[v]) for x in control]),
+                  np.array([k in files for k in range(len(control))]))
+                 for v, (c, label, files) in enumerate(variants))
 
 
 def _control_residuals(model: HysteresisModel, k: int, e: Experiment, residual: np.ndarray,

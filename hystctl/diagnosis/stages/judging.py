@@ -98,8 +98,7 @@ def judge_row(cand: Candidate, setup: Setup, reference: FoldScores, against: str
               cand.support, confined)
     if cand.folds.controls:
         j = replace(j, control=against_control(cand.folds, contrary,
-                                               setup.settings.min_gain, cand.support,
-                                               confined))
+                                               setup.settings.min_gain, cand.support))
     cand.judgement, cand.reference = j, reference
     cand.status = "accepted" if j.cleared else "rejected"
     details = [g.detail for g in cand.gates if g.name in contrary and not g.passed]

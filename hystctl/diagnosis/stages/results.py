@@ -44,18 +44,18 @@ class FoldScores:
         times the square of the noise sigma of its held-out residual, from the
         residual's differences (:func:`~hystctl.diagnosis.statistics.difference_noise`,
         which a smooth misfit and steep switching do not inflate) [1].
-    controls : tuple of (str, str, ndarray)
+    controls : tuple of (str, str, ndarray, ndarray)
         The negative controls of the cause (``Cause.control``): for each variant of
-        each, what the control does, the variant's label and the same held-out block
-        sums with the variant's prediction of each file it changes (a file it leaves
-        alone keeps its residual) [-, -, 1].
+        each, what the control does, the variant's label, the same held-out block sums
+        with the variant's prediction of each file it changes (a file it leaves alone
+        keeps its residual) and which files it changes [-, -, 1, -].
     """
 
     labels: tuple[str, ...]
     blocks: np.ndarray
     method: str
     noise: np.ndarray | None = None
-    controls: tuple[tuple[str, str, np.ndarray], ...] = ()
+    controls: tuple[tuple[str, str, np.ndarray, np.ndarray], ...] = ()
 
     @property
     def sse(self) -> np.ndarray:
@@ -140,10 +140,14 @@ class Judgement:
         return bool(self.rests_on) and not self.without_bound > 0.0
 
     @property
+    def clears_reference(self) -> bool:
+        """The candidate clears the rule against its reference, its control aside [-]."""
+        return bool(self.gain >= self.min_gain and self.bound > 0.0 and not self.one_file)
+
+    @property
     def cleared(self) -> bool:
-        """The candidate clears the rule [-]."""
-        return bool(self.gain >= self.min_gain and self.bound > 0.0 and not self.one_file
-                    and (self.control is None or self.control.cleared))
+        """The candidate clears the rule: against its reference and its control [-]."""
+        return self.clears_reference and (self.control is None or self.control.cleared)
 
     def line(self) -> str:
         """One line: the gain, its interval, and where it stands against the rule."""
@@ -157,8 +161,7 @@ class Judgement:
                 "it there)" if self.confined else "") + (
                 f"; against {ctrl.reference} {ctrl.gain:+.1%} (its quantile "
                 f"{ctrl.bound:+.1%})" if ctrl is not None else "")
-        elif (self.gain >= self.min_gain and self.bound > 0.0 and not self.one_file
-              and ctrl is not None):
+        elif self.clears_reference and ctrl is not None:
             verdict = ("does not clear the rule: its gain does not come from its physics "
                        f"(against {ctrl.reference}, over the files that changes, "
                        f"{ctrl.gain:+.1%}, 90 % interval {ctrl.low:+.1%} to {ctrl.high:+.1%}, "

@@ -155,8 +155,7 @@ def judge(candidate: FoldScores, reference: FoldScores, contrary: Sequence[str],
 
 
 def against_control(candidate: FoldScores, contrary: Sequence[str], min_gain: float,
-                    support: Sequence[str] = (), confined: Sequence[str] = ()
-                    ) -> Judgement | None:
+                    support: Sequence[str] = ()) -> Judgement | None:
     """A row's rule against its cause's negative control (module docstring, step 4b).
 
     ``candidate.controls`` holds, for each variant of each control (a rate effect's: each
@@ -175,21 +174,21 @@ def against_control(candidate: FoldScores, contrary: Sequence[str], min_gain: fl
     4 Hz by 99 % on that loop although its gain against the base is +16 %.
     """
     worst = None
-    for what in dict.fromkeys(w for w, _, _ in candidate.controls):
-        stack = np.array([b for w, _, b in candidate.controls if w == what])
-        changed = ~np.all(stack == candidate.blocks[None], axis=2)  # (variants, files)
+    for what in dict.fromkeys(w for w, *_ in candidate.controls):
+        mine = [(v, b, c) for w, v, b, c in candidate.controls if w == what]
+        stack = np.array([b for _, b, _ in mine])
+        changed = np.array([c for _, _, c in mine])  # (variants, files)
         files = np.flatnonzero(changed.any(axis=0))
         if files.size == 0:
             continue
         mean = np.array([stack[changed[:, k], k].mean(axis=0) for k in files])
         labels = tuple(candidate.labels[k] for k in files)
-        names = ", ".join(v for w, v, _ in candidate.controls if w == what)
         j = judge(FoldScores(labels, candidate.blocks[files], candidate.method),
                   FoldScores(labels, mean, candidate.method), contrary, min_gain,
-                  f"{what} ({names})", support, tuple(n for n in confined if n in labels))
+                  f"{what} ({', '.join(v for v, _, _ in mine)})", support)
         # the pooled test only: the row has passed "no single file decides" against its
         # reference, and a control asks only where its gain comes from
-        j = replace(j, rests_on="", without=math.nan, without_bound=math.nan, confined=())
+        j = replace(j, rests_on="", without=math.nan, without_bound=math.nan)
         if worst is None or (j.cleared, j.bound) < (worst.cleared, worst.bound):
             worst = j
     return worst
