@@ -8,8 +8,9 @@ from pathlib import Path
 import pytest
 
 from hystctl.cli import main
+from hystctl.diagnosis.engine import choose_holdout
 from hystctl.diagnosis.synthetic import SyntheticSpec, generate
-from hystctl.io.data import write_experiment
+from hystctl.io.data import read_dataset, write_experiment
 from hystctl.io.hdf5 import read_result
 
 
@@ -51,19 +52,18 @@ def test_diagnose_json_and_outputs(dataset: Path, tmp_path: Path, capsys) -> Non
 
 
 def test_holdout_pattern_overrides(dataset: Path, tmp_path: Path, capsys) -> None:
-    # plumbing of --holdout only: one cause, 16 x 16 relays (a config a user could write
-    # to try patterns fast; the static validation is skipped without density_shape)
+    # a pattern matches the file name; the library's choice, no fit needed
+    experiments = read_dataset(dataset)
+    idx, _ = choose_holdout(experiments, ["minor_biased*"])
+    assert [experiments[i].name for i in idx] == ["minor_biased_1Hz"]
+
+    # end to end, the plumbing of --holdout: the flag repeats, and a pattern with a folder
+    # matches the end of the path.  One cause, 16 x 16 relays (a config a user could
+    # write to try patterns fast; the static validation is skipped without density_shape)
     cfg = tmp_path / "quick.yaml"
     cfg.write_text("diagnose:\n  quadrature_points: 16\n  causes: [sensor_delay]\n")
-    quick = [str(cfg)]  # the config, after the data
-    code = main(["diagnose", str(dataset), "--holdout", "minor_biased*", "--out",
-                 str(tmp_path / "o"), "--json", *quick])
-    assert code == 0
-    assert json.loads(capsys.readouterr().out)["holdout"] == ["minor_biased_1Hz.csv"]
-
-    # the flag repeats, and a pattern with a folder matches the end of the path
     code = main(["diagnose", str(dataset), "--holdout", f"{dataset.name}/dwell_b.csv",
-                 "--holdout", "major_4*", "--out", str(tmp_path / "o2"), "--json", *quick])
+                 "--holdout", "major_4*", "--out", str(tmp_path / "o2"), "--json", str(cfg)])
     assert code == 0
     assert sorted(json.loads(capsys.readouterr().out)["holdout"]) == [
         "dwell_b.csv", "major_4Hz.csv"]

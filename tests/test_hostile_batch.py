@@ -232,8 +232,14 @@ def test_killing_the_sweep_parent_ends_its_workers(tmp_path: Path, sig: int) -> 
         assert proc.poll() is None, "the batch ended before the signal"
         proc.send_signal(sig)
         proc.wait(30)
-        time.sleep(5.0)  # the audit's check: 5 s later, nothing of the batch is alive
-        assert not [p for p in everyone if _alive(p)]
+        # the audit's check: 5 s later, nothing of the batch is alive (polled: a process
+        # of ``everyone`` found dead stays dead, so the first empty poll decides)
+        left = [p for p in everyone if _alive(p)]
+        stop = time.monotonic() + 5.0
+        while left and time.monotonic() < stop:
+            time.sleep(0.05)
+            left = [p for p in left if _alive(p)]
+        assert not left
         err = proc.stderr.read().decode()
         if sig == signal.SIGTERM:
             assert proc.returncode == 128 + signal.SIGTERM, err

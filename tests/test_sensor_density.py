@@ -45,6 +45,7 @@ def test_shifted_reads_the_columns_as_the_sensor_delay_model(delay) -> None:
         np.testing.assert_allclose(got[:, j], ref, rtol=0, atol=1e-12)
 
 
+@pytest.mark.slow  # 30-45 s under make test's two workers: over its share of the budget
 def test_joint_fit_finds_a_hidden_delay_on_a_foreign_loop() -> None:
     """A JA delay set (seed 1003, 1.5-3 noise sigmas of RMS change), trained on the
     diagnosis's default training files.  The delay fitted with the weights is within

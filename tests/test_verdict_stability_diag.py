@@ -12,9 +12,9 @@ must not change under round-off-level changes of its input or of the arithmetic:
     (the subprocess checks that its OpenBLAS runs another kernel than the test's, so
     the variant cannot pass without switching).
 
-Fast (``make test``; about 60 s of CPU: two diagnoses): the sensor-delay set
-(seed 1) under (d), and a 16 x 16 HEM fit with a null direction under (a)-(d).
-Slow (``make test-slow``): the sensor-delay set under (a)-(c); (a)
+Fast (``make test``; about 25 s of CPU: two diagnoses): the HEM null set (seed 1)
+under (d), and a 16 x 16 HEM fit with a null direction under (a)-(d).
+Slow (``make test-slow``): the sensor-delay set (seed 1) under (a)-(d); (a)
 and (b) over every effect set of the diagnosis sweep (6 effects x seeds 1000-1002)
 and the first 4 null seeds, (c) and (d) over seed 1000 of each effect and the
 bench's thermal set (seed 1), (a) and (b) over five Jiles-Atherton sets found on a
@@ -146,19 +146,18 @@ def check_diagnosis(spec: SyntheticSpec, variants: tuple[str, ...], tmp_path: Pa
         assert got == base, (variant, base, got)
 
 
-def test_delay_diagnosis_is_stable(tmp_path: Path) -> None:
-    # fast form: another OpenBLAS kernel, as another machine would run it (a diagnosis
-    # costs about 30 s); round-off, file order and the thread count run in the slow
-    # form below, and over every sweep set there
-    check_diagnosis(SyntheticSpec(effect="sensor_delay", seed=1), ("kernel",), tmp_path,
-                    "sensor_delay")
+def test_null_diagnosis_is_stable_under_another_kernel(tmp_path: Path) -> None:
+    # fast form: another OpenBLAS kernel, as another machine would run it, on the
+    # cheapest full diagnosis (a null: every candidate refitted and judged, none named;
+    # about 8 s in process); the delay set runs (a)-(d) in the slow form below, and
+    # every sweep set there
+    check_diagnosis(SyntheticSpec(effect="none", seed=1), ("kernel",), tmp_path, "none")
 
 
 @pytest.mark.slow
-def test_delay_diagnosis_is_stable_under_round_off_file_order_and_threads(
-        tmp_path: Path) -> None:
+def test_delay_diagnosis_is_stable(tmp_path: Path) -> None:
     check_diagnosis(SyntheticSpec(effect="sensor_delay", seed=1),
-                    ("perturbed", "reversed", "threads"), tmp_path, "sensor_delay")
+                    ("perturbed", "reversed", "threads", "kernel"), tmp_path, "sensor_delay")
 
 
 # -- fit: identifiable / not identifiable --------------------------------------------------
