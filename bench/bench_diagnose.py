@@ -21,6 +21,7 @@ base model over that set.
 
 from __future__ import annotations
 
+import math
 import tempfile
 import time
 from pathlib import Path
@@ -39,12 +40,18 @@ SLOWEST_SWEEP_SET = ("bw", "thermal_relaxation", 1)
 
 def _one_forward_evaluation(experiments) -> float:
     """Seconds of one forward evaluation of the base model over ``experiments``: the
-    reference of the ratios [s]."""
+    reference of the ratios [s]: the fastest of five runs, after one that loads the
+    compiled kernels (the first run of a fresh process loads them from numba's cache,
+    about 20 times one run, and made the ratio depend on what ran before it)."""
     model = quasi_static(TERFENOL_D, QuadratureSettings(64, 64, 8, 4.0))
-    t0 = time.perf_counter()
-    for e in experiments:
-        model.magnetization(e.field, e.time)
-    return time.perf_counter() - t0
+    best = math.inf
+    for k in range(6):
+        t0 = time.perf_counter()
+        for e in experiments:
+            model.magnetization(e.field, e.time)
+        if k:
+            best = min(best, time.perf_counter() - t0)
+    return best
 
 
 def _slowest_sweep_set() -> dict:
