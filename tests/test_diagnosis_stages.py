@@ -53,6 +53,18 @@ def test_composed_names_and_rules() -> None:
         build_model(DENSITY_SHAPE, BASE)
 
 
+def test_the_joint_density_fit_a_cause_names() -> None:
+    """The forward selection refits an offset added on top of a dynamic loss together with
+    that loss's density (stages.decide._joint_on_top) only where the records say so: a
+    single cause names its joint density fit (its record's ``joint_density``), a pair
+    names none, and a static cause has none."""
+    assert decide._joint_kind("rate_dependence") == "dynamic"
+    assert decide._joint_kind("sensor_offset") == "offset"
+    assert decide._joint_kind("sensor_delay") == "delay"
+    assert decide._joint_kind("rate_dependence+sensor_delay") is None
+    assert decide._joint_kind("lognormal_coercivity") == ""
+
+
 def test_composed_model_equals_the_hand_built_stack() -> None:
     values = {**BASE, "time_constant": 2e-5, "excess_coefficient": 5e-3, "delay": 3e-4,
               "offset": 1e3}

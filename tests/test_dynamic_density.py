@@ -242,3 +242,35 @@ def test_offset_fitted_with_the_density_is_the_hidden_one() -> None:
     assert joint.relays.offset == 0.0 and isinstance(joint.model(), SensorOffset)
     assert joint.cost <= static.cost
     assert joint.penalty == static.penalty
+
+
+@pytest.mark.slow  # about 75 s: a JA compound set generated and two profile fits
+def test_offset_fitted_with_the_dynamic_density_is_the_hidden_one() -> None:
+    """A dynamic loss and a sensor offset on a Jiles-Atherton set (the sweep's compound
+    seed 1003: offset -1012 A/m, a family the diagnosis does not fit), the forward
+    selection's joint step (stages.decide._joint_on_top): the rate profile's weights
+    with the offset's two NNLS columns, at the same dynamics and the same penalty.
+
+    Without the columns the weights bend to carry part of the offset; with them the
+    offset is found to within 10 % (measured -1028 A/m, 1.6 % off: the noise and the
+    JA loop the relays approximate), the fit nests the one without (training cost not
+    higher) and the penalty is the one it was given.
+    """
+    from hystctl.diagnosis import sweep
+    from hystctl.diagnosis.generators.jiles_atherton import generate as ja_generate
+    from hystctl.models.extensions import SensorOffset
+
+    ds = ja_generate(sweep.effect_spec("rate_dependence+sensor_offset", 3, generator="ja"))
+    train = [e for e in ds.experiments
+             if e.name not in ("major_16Hz", "minor_moderate_1Hz", "dwell_b")]
+    free = DynamicDensityFitter(train, {})
+    alone = free.fit("excess", [], {"excess_coefficient": (1e-6, 1.0)})
+    joint = DynamicDensityFitter(train, {}, fit_offset=True,
+                                 penalty=free.profile.penalty).at(
+        alone.time_constant, alone.excess_coefficient)
+    hidden = ds.strength["offset"]
+    assert joint.offset == pytest.approx(hidden, rel=0.1)
+    assert alone.offset == 0.0 and joint.relays.offset == 0.0
+    assert isinstance(joint.model(), SensorOffset)
+    assert joint.cost <= alone.cost
+    assert joint.penalty == alone.penalty

@@ -49,7 +49,7 @@ from hystctl.diagnosis import density as dens
 from hystctl.diagnosis.thermal import ATTEMPT_TIME
 from hystctl.measurements import Experiment
 from hystctl.models.base import HysteresisModel, time_steps
-from hystctl.models.extensions import DynamicLossHEM
+from hystctl.models.extensions import DynamicLossHEM, SensorOffset
 from hystctl.models.nonparametric import (
     NonparametricRelayModel,
     RelayWeights,
@@ -229,6 +229,8 @@ class DynamicDensity(OnRelays):
         Forward training cost: sum of squared residuals over the pooled M range [1].
     evaluations : int
         Forward evaluations spent [-].
+    offset : float
+        A constant offset of the M reading fitted with the weights (0: none) [A/m].
     """
 
     relays: RelayWeights
@@ -238,18 +240,28 @@ class DynamicDensity(OnRelays):
     effective_dof: float
     cost: float
     evaluations: int
+    offset: float = 0.0
 
-    def model(self) -> DynamicLossHEM:
-        """The relays inside the dynamic field (tau = g = 0: the static model's loops)."""
-        return DynamicLossHEM(self.static, self.time_constant, self.excess_coefficient)
+    def model(self) -> HysteresisModel:
+        """The relays inside the dynamic field (tau = g = 0: the static model's loops),
+        read through the sensor offset where one was fitted with them."""
+        model = DynamicLossHEM(self.static, self.time_constant, self.excess_coefficient)
+        return SensorOffset(model, self.offset) if self.offset else model
 
 
 class WeightProfile:
-    """Weights by NNLS at given (tau, g); the forward training cost of the result."""
+    """Weights by NNLS at given (tau, g); the forward training cost of the result.
 
-    def __init__(self, train: Sequence[Experiment], grid: SmearedGrid) -> None:
+    ``fit_offset``: a constant M offset is fitted with the weights, as the pair of
+    non-negative columns +1 and -1 of the NNLS (as :func:`~.density.fit_density` does):
+    for fixed dynamics the model is linear in the weights, chi and the offset together.
+    """
+
+    def __init__(self, train: Sequence[Experiment], grid: SmearedGrid,
+                 fit_offset: bool = False) -> None:
         self.train = list(train)
         self.grid = grid
+        self.fit_offset = fit_offset
         self.rates = [smoothed_rate(e) for e in self.train]
         self.span = float(np.ptp(np.concatenate([e.magnetization for e in self.train])))
         self.lap = dens.smoothness_operator(grid.cells.coercive_fields,
@@ -263,8 +275,10 @@ class WeightProfile:
         out = []
         for e, r in zip(self.train, self.rates, strict=True):
             h = effective_field(e, r, tau, g)
-            states = self.grid.columns(h)
-            out.append(np.hstack([states, h[:, None]]) / self.span)
+            cols = [self.grid.columns(h), h[:, None]]
+            if self.fit_offset:
+                cols.append(np.column_stack([np.ones(h.size), -np.ones(h.size)]))
+            out.append(np.hstack(cols) / self.span)
         return out
 
     def weights(self, *p: float) -> tuple[np.ndarray, float, float]:
@@ -295,6 +309,8 @@ class WeightProfile:
         n_cells = self.grid.n_cells
         rec = self._record(self.grid.relays(x[:n_cells], float(x[n_cells])), tuple(p), pen,
                            edf)
+        if self.fit_offset:
+            rec = replace(rec, offset=float(x[n_cells + 1] - x[n_cells + 2]))
         model = rec.model()
         cost = 0.0
         for e in self.train:
@@ -322,12 +338,19 @@ class DynamicDensityFitter:
         range, as every fit of the diagnosis.
     sub : int
         Sub-relays per cell along each axis [-].
+    fit_offset : bool
+        Fit a constant M offset with the weights (:class:`WeightProfile`) [-].
+    penalty : float or None
+        Hold this relative smoothness penalty instead of choosing one (a fit that must
+        differ from another by its offset alone) [1].
     """
 
     def __init__(self, train: Sequence[Experiment], penalty_at: Mapping[str, float],
-                 settings: dens.DensitySettings | None = None, sub: int = SUB_RELAYS) -> None:
+                 settings: dens.DensitySettings | None = None, sub: int = SUB_RELAYS,
+                 fit_offset: bool = False, penalty: float | None = None) -> None:
         settings = settings or dens.DensitySettings(history="as_recorded", weighting="pooled")
-        self.profile = WeightProfile(train, smeared_grid(train, settings, sub))
+        self.profile = WeightProfile(train, smeared_grid(train, settings, sub), fit_offset)
+        self.profile.penalty = penalty
         self.profile.fit(float(penalty_at.get("time_constant", 0.0)),
                          float(penalty_at.get("excess_coefficient", 0.0)))
 

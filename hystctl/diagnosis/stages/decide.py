@@ -25,6 +25,7 @@ import numpy as np
 
 from hystctl.diagnosis.catalogue import (
     BASE_NAMES,
+    CATALOGUE,
     CAUSES,
     DENSITY_SHAPE,
     NONE,
@@ -38,6 +39,7 @@ from hystctl.diagnosis.catalogue import (
     strain_only,
     with_capability,
 )
+from hystctl.diagnosis.dynamic_density import VARIANTS, DynamicDensityFitter
 from hystctl.diagnosis.evidence import EvidenceSummary
 from hystctl.diagnosis.stages.base import Base, strain_fit
 from hystctl.diagnosis.stages.gates import fingerprint, fingerprint_gone
@@ -201,6 +203,49 @@ def _same_base(best: Candidate, rows: Sequence[Candidate]) -> list[Candidate]:
     return [c for c in rows if c.static_model is best.static_model]
 
 
+def _joint_on_top(setup: Setup, current: Candidate, other: Candidate, base: Base,
+                  extras: Sequence) -> tuple[dict[str, float], list, HysteresisModel, int]:
+    """An offset added on top of a dynamic loss found on a density refitted with it: the
+    weights, the dynamics and the offset refitted together (values, parameters, the new
+    weights' static model, evaluations).
+
+    The density the dynamics were fitted with bends to carry part of an offset (the
+    reason :class:`~hystctl.diagnosis.sensor_density.OffsetDensityFitter` fits the two
+    together); an offset fitted on top of those weights would find only what they left.
+    Both are linear in the NNLS design, so the joint fit is the dynamics' own profile
+    with the offset's two columns, at the dynamics' penalty (held: the two fits differ
+    by the offset alone), from the dynamics' solution.
+    """
+    names = [p.name for p in current.params]
+    variant = next(v for v, ns in VARIANTS.items() if list(ns) == names)
+    joint = DynamicDensityFitter(setup.train, current.values, fit_offset=True,
+                                 penalty=base.dynamic.profile.penalty)
+    f = joint.fit(variant, [current.values], {p.name: (p.lower, p.upper)
+                                              for p in current.params})
+    values = {**current.values, **{n: getattr(f, n) for n in names}}
+    params = [replace(p, initial=float(np.clip(values[p.name], p.lower, p.upper)))
+              for p in current.params]
+    for p in extras:
+        values[p.name] = float(np.clip(f.offset, p.lower, p.upper))
+        params.append(replace(p, initial=values[p.name]))
+    return values, params, f.static, joint.evaluations
+
+
+def _joins_the_density(current: Candidate, other: Candidate, base: Base) -> bool:
+    """``current`` is a dynamic loss on a density refitted with it, and ``other`` is an
+    offset, which is linear in the same design (:func:`_joint_on_top`)."""
+    return bool(isinstance(base.dynamic, DynamicDensityFitter)
+                and current.static_model is not None
+                and _joint_kind(current.cause) == "dynamic"
+                and _joint_kind(other.cause) == "offset")
+
+
+def _joint_kind(cause: str) -> str | None:
+    """The joint density fit a single cause's record names (None for a pair) [-]."""
+    ps = parts(cause)
+    return CATALOGUE[ps[0]].joint_density if len(ps) == 1 else None
+
+
 def _add_on_top(setup: Setup, current: Candidate, other: Candidate, base: Base,
                 static: HysteresisModel | None) -> tuple[AlsoCause, Candidate | None]:
     """Fit ``other``'s extra parameters on top of ``current`` and test the held-out gain."""
@@ -210,6 +255,10 @@ def _add_on_top(setup: Setup, current: Candidate, other: Candidate, base: Base,
               and p.name in other.values and p.name not in current.values]
     if not extras:
         return AlsoCause(other.cause, False, "nothing to add on top"), None
+    if _joins_the_density(current, other, base):
+        values, params, static, nfev = _joint_on_top(setup, current, other, base, extras)
+        return _judged_on_top(setup, current, other, base, static, combined, values,
+                              params, nfev, "the density refitted with both")
     fixed = {**current.values, STRAIN_NAME: 1e-15}
     params = [replace(p, initial=float(np.clip(other.values[p.name], p.lower, p.upper)))
               for p in extras]
@@ -217,12 +266,21 @@ def _add_on_top(setup: Setup, current: Candidate, other: Candidate, base: Base,
                     setup.train, use_strain=False, max_nfev=s.max_nfev, fixed=fixed,
                     lattice=None)
     values = {**current.values, **res.values}
+    return _judged_on_top(setup, current, other, base, static, combined, values,
+                          list(current.params) + params, res.nfev, "")
+
+
+def _judged_on_top(setup: Setup, current: Candidate, other: Candidate, base: Base,
+                   static: HysteresisModel | None, combined: str, values: dict[str, float],
+                   params: list, nfev: int, how: str) -> tuple[AlsoCause, Candidate | None]:
+    """The combined row at ``values`` judged against ``current`` (``how``: how it was
+    fitted, for the entry's line)."""
     if setup.use_strain:
         values.update(strain_fit(combined, values, setup.train, setup.quad, static=static))
     fit, st, sh = model_fit(combined, values, setup.quad, setup.scorer, setup.train,
-                             setup.hold, res.nfev, 0.0, static=static)
+                             setup.hold, nfev, 0.0, static=static)
     nxt = Candidate(combined, "rejected", "", holdout_rmse=fit.holdout_rmse, values=values,
-                    fit=fit, params=list(current.params) + params, gain=current.gain,
+                    fit=fit, params=params, gain=current.gain,
                     holdout_z=current.holdout_z, static_model=static)
     nxt.support = other.support
     if _strain_law_on_top(other, current):
@@ -236,9 +294,9 @@ def _add_on_top(setup: Setup, current: Candidate, other: Candidate, base: Base,
         j = judge_row(nxt, setup, current.folds, current.cause,
                       contrary_evidence(other.gates, parts(current.cause)))
     ok = j.cleared
-    detail = f"on top of {current.cause}: {j.line()}"
+    detail = f"on top of {current.cause}{f' ({how})' if how else ''}: {j.line()}"
     also = AlsoCause(other.cause, ok, detail, j.gain, None,
-                     {p.name: values[p.name] for p in extras})
+                     {p.name: values[p.name] for p in params if p.name not in current.values})
     if not ok:
         return also, None
     nxt.status, nxt.reason = "accepted", detail
