@@ -7,8 +7,11 @@ registry, no name comparisons outside them; compound effects in every generator.
 * A compound effect (``"rate_dependence+sensor_delay"``, ``"sensor_offset"`` with another)
   hides both effects, each at the strength the single effect gets from the same seed,
   in the HEM, Jiles-Atherton and Bouc-Wen generators.
-* A single-effect set is bit for bit what it was before the causes moved (digests
-  recorded on the code before the change, on this project's machine).
+* A single-effect set is what it was before the causes moved: its per-channel moments
+  (:func:`_fingerprint`) to 1e-9 of the channel's RMS.  Until 2026-12-25 the check was
+  a SHA-256 of the arrays' bytes, recorded on an AVX-512 machine; on an AVX2 one (AMD
+  EPYC, the same code and libraries) the HEM sets differ in the last bits (the math
+  library's vector paths), so a byte digest tests the machine, not the code.
 """
 
 from __future__ import annotations
@@ -111,25 +114,98 @@ def test_compound_set_differs_from_each_single(generator) -> None:
         assert not np.allclose(both, m(part))
 
 
-def _digest(ds) -> str:
-    h = hashlib.sha256()
-    for e in ds.experiments:
-        for a in (e.field, e.magnetization, e.time, e.strain):
-            h.update(np.ascontiguousarray(a, dtype=float).tobytes())
-        h.update(json.dumps(e.metadata, sort_keys=True).encode())
-    h.update(json.dumps(ds.strength, sort_keys=True).encode())
-    return h.hexdigest()
+CHANNELS = ("field", "magnetization", "time", "strain")
 
 
-#: Digests of single-effect sets made by the generators before the causes moved.
+def _fingerprint(ds) -> list[float]:
+    """Per channel over the set's files in order: the RMS [its unit], the mean and the
+    ramp-weighted mean over the RMS [-] (the last sees the samples' order), the sample
+    count; then the hidden strengths.  A change of the generated data above round-off
+    moves these far beyond 1e-9; a last-bit difference of a machine's math library does
+    not."""
+    out: list[float] = []
+    for name in CHANNELS:
+        parts = [getattr(e, name) for e in ds.experiments if getattr(e, name) is not None]
+        a = np.concatenate([np.asarray(p, dtype=float) for p in parts]) if parts else np.zeros(1)
+        rms = float(np.sqrt(np.mean(a * a))) or 1.0
+        ramp = np.linspace(0.0, 1.0, a.size)
+        out += [rms, float(np.mean(a)) / rms, float(np.mean(a * ramp)) / rms, float(a.size)]
+    return out + [float(ds.strength[k]) for k in sorted(ds.strength)]
+
+
+def _metadata(ds) -> str:
+    """The files' names and metadata, floats to 9 significant digits."""
+    def rounded(v):
+        if isinstance(v, float):
+            return float(f"{v:.9g}")
+        if isinstance(v, dict):
+            return {k: rounded(x) for k, x in v.items()}
+        if isinstance(v, list | tuple):
+            return [rounded(x) for x in v]
+        return v
+    meta = [[e.name, rounded(e.metadata)] for e in ds.experiments]
+    return hashlib.sha256(json.dumps(meta, sort_keys=True).encode()).hexdigest()
+
+
+#: Fingerprints of single-effect sets made by the generators before the causes moved
+#: (each set's byte digest then was that of the old test, and the sets are unchanged
+#: since: the JA and BW ones still match it byte for byte on the AVX2 machine these
+#: moments were computed on).
 BEFORE = {
-    "hem:rate_dependence:1000": "d81cc859b47f11ca7ba84bdb6235921169926abf18500298e79adeb56f08bf43",
-    "hem:sensor_offset:1001": "047ae13ca8e6cd626d9445c603b4fc71119ea025e574f7c744a0a4fde5f0149b",
-    "ja:sensor_delay:1000": "d3348448591c2f8746163b614a59dde4533c5fcb78c6ea968de80b2ffbb3e690",
-    "ja:lognormal_coercivity:1000":
-        "5ba9e9dfe4c399436f6a09788dc4f353d58593c18947dae4831fe69f59e5c94e",
-    "bw:rate_dependence:1000": "e7e368756e2d6ab14368435423eb6b1cc3a6a60661d1f54bbf0ce7be1d75893e",
-    "bw:sensor_offset:1001": "fc22fe84d25de561388b194df0979540c9402c85b9cb73b1067f54c82b647d1f",
+    "bw:rate_dependence:1000": (
+        [
+         927.0745628983859, 0.08930435224986291, 0.036414957981557784, 9452.0,
+         295515.5827159092, 0.10059601558585837, 0.038685221983367414, 9452.0,
+         2.3799416040682613, 0.6751176727007371, 0.4878700805112782, 9452.0,
+         0.0003576988862406349, 0.788009099878578, 0.36926757790572795, 9452.0,
+         1.4062358208476224e-07, 2.34166917164182, 0.0003779473730217548, 2.327507665096821,
+        ],
+        '6255387eee172cb0297559043dd001952ca485c606b22b764d095ceae0cf7050'),
+    "bw:sensor_offset:1001": (
+        [
+         1933.7617325667538, 0.08864556082117787, 0.0358791091110435, 9452.0,
+         20249.80547413727, 0.09227480510672764, 0.03244559544012711, 9452.0,
+         2.3799416040682613, 0.6751176727007371, 0.4878700805112782, 9452.0,
+         5.4402830917872565e-05, 0.7790896491915059, 0.3715744113150513, 9452.0,
+         1.7283066067654582, 301.11599865977627, 1.7283066067654496,
+        ],
+        '940a44fe764689dc8adee080c62dd074f9a84e93ddb6c9644b37e9e6198ba9b8'),
+    "hem:rate_dependence:1000": (
+        [
+         50414.94079341786, 0.09964644145194718, 0.051000052434455774, 9452.0,
+         333478.83699785394, 0.15725919880815165, 0.08479968490741484, 9452.0,
+         2.3799416040682613, 0.6751176727007371, 0.4878700805112782, 9452.0,
+         0.0006436038642954715, 0.7931188177413846, 0.2867702608349595, 9452.0,
+         2.327507665096821, 2.6093751270992654e-05,
+        ],
+        '298ae5965e510b670a1be3302a717d41e631a80849ae9950f3fd67b52b49e265'),
+    "hem:sensor_offset:1001": (
+        [
+         48605.0398580068, 0.09952666009187136, 0.05110928808703191, 9452.0,
+         346214.08820722735, 0.17137350274578844, 0.0923379782843811, 9452.0,
+         2.3799416040682613, 0.6751176727007371, 0.4878700805112782, 9452.0,
+         0.0006843004678405277, 0.7923349261759749, 0.28529104801561483, 9452.0,
+         1.7283066067654496, 5042.109196596583,
+        ],
+        'a1ddcee34412b81e4b20766e69ac1c404669c46cac740044aedbb1fb46fe8fc6'),
+    "ja:lognormal_coercivity:1000": (
+        [
+         1703.7412934386261, 0.09964644145194715, 0.05100005243445577, 9452.0,
+         281096.5040264599, 0.1486181069574613, 0.07973837810020373, 9452.0,
+         2.3799416040682613, 0.6751176727007371, 0.4878700805112782, 9452.0,
+         8.737893874474242e-05, 0.7686528866247467, 0.2695139679160123, 9452.0,
+         7.441395956653895, 0.29228025869859897, 0.41033435534624285,
+        ],
+        '8a50f0c876f2cf390bce17acb87565562c2fc9c08beab76cbec9e990ac2b8c43'),
+    "ja:sensor_delay:1000": (
+        [
+         1703.7412934386261, 0.09964644145194715, 0.05100005243445577, 9452.0,
+         278172.58462666563, 0.1505764018992935, 0.0818686403908955, 9452.0,
+         2.3799416040682613, 0.6751176727007371, 0.4878700805112782, 9452.0,
+         8.612529558548403e-05, 0.763699190644208, 0.2658696441105064, 9452.0,
+         0.0003082910318545728, 1.9177433283942942,
+        ],
+        '8a50f0c876f2cf390bce17acb87565562c2fc9c08beab76cbec9e990ac2b8c43'),
 }
 
 
@@ -138,4 +214,8 @@ def test_single_effect_sets_are_unchanged(key) -> None:
     generator, effect, seed = key.split(":")
     ds = sweep.dataset(generator, SyntheticSpec(effect=effect, seed=int(seed),
                                                 noise="ar1" if int(seed) % 2 else "white"))
-    assert _digest(ds) == BEFORE[key]
+    want, meta = BEFORE[key]
+    got = _fingerprint(ds)
+    assert len(got) == len(want) and _metadata(ds) == meta
+    # 1e-9: round-off of the moments over ~1e5 samples is ~1e-13; a data change is >> 1e-6
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=0.0)

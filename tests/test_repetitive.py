@@ -183,17 +183,21 @@ def test_fir_response_is_the_direct_sum() -> None:
 
 
 def test_the_check_sees_the_narrow_violation_next_to_the_notch(design_h2) -> None:
-    # The setting before the check was made exact (learning gain 0.5, +-150 taps): next
-    # to the 60 Hz notch the notch turns L T's phase past 90 degrees over about 1 Hz,
-    # between the 2.5 Hz points of the old 4000-point grid (which reported 0.988; the
-    # condition is 1.004 at 59.5 Hz).  The check refines its largest values and refuses
-    # it; a 1 mHz direct evaluation over 55-65 Hz (the independent reference) agrees
-    # with what it reports.
+    # The setting before the check was made exact (learning gain 0.5, +-150 taps), with
+    # Q's gain at 1: next to the 60 Hz notch the notch turns L T's phase past 90 degrees
+    # over about 1 Hz, between the 2.5 Hz points of the old 4000-point grid (0.998 there,
+    # 0.988 with Q's gain at 0.99; the condition is 1.006 at 60 Hz on an AVX2 machine).  The check
+    # refines its largest values and refuses it; a 1 mHz direct evaluation over 55-65 Hz
+    # (the independent reference) agrees with what it reports.  (With Q's gain at 0.99
+    # the peak was 1.004 on an AVX-512 machine and 0.9955 on an AVX2 one: the narrow
+    # peak moves by about 1 % with the machine's round-off in the H2 controller's
+    # response, so the setting keeps its violation clear of that.)
     cfg, result = design_h2
     ctrl = result.synthesis.controller
     plant = plant_system(cfg.transducer)
-    settings = dataclasses.replace(cfg.repetitive, learning_gain=0.5, learning_taps=150)
-    with pytest.raises(SynthesisError, match=r"= 1\.00\d at (59|60) Hz"):
+    settings = dataclasses.replace(cfg.repetitive, learning_gain=0.5, learning_taps=150,
+                                   q_gain=1.0)
+    with pytest.raises(SynthesisError, match=r"= 1\.0[0-2]\d at (59|60) Hz"):
         design(settings, plant, ctrl.system, ctrl.reference)
     rc, _ = design(dataclasses.replace(settings, margin=0.0, q_gain=0.9), plant,
                    ctrl.system, ctrl.reference)

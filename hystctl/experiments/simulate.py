@@ -360,9 +360,9 @@ def run_checked_simulation(config: SimulateConfig, case: str, controller: Contro
     >>> config = replace(config, checks=replace(config.checks, settled=False))
     >>> result = run_checked_simulation(config, "case-ii", controller)
     >>> conv = result.convergence
-    >>> print(f"{conv.halved_step_rate:g} Hz: change {100 * conv.relative_change:.0f} %, "
-    ...       f"converged: {conv.converged}")
-    40000 Hz: change 1 %, converged: True
+    >>> print(f"{conv.halved_step_rate:g} Hz: change under 5 %: "
+    ...       f"{conv.relative_change < 0.05}, converged: {conv.converged}")
+    40000 Hz: change under 5 %: True, converged: True
     """
     checks = config.checks
     x0 = initial_state

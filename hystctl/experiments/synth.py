@@ -324,8 +324,8 @@ def run_synth(config: SynthConfig, kind: str, case: str = "ii",
     >>> K = result.synthesis.controller  # K.system: a python-control StateSpace
     >>> K.kind, K.system.nstates, result.analysis.stable
     ('h2', 32, True)
-    >>> print(f"|S(1 Hz)| = {result.analysis.S_1hz:.2g}")
-    |S(1 Hz)| = 0.0073
+    >>> print(f"|S(1 Hz)| = {result.analysis.S_1hz:.1g}")  # 0.0072-0.0073 by machine
+    |S(1 Hz)| = 0.007
     """
     structure = structure or config.controller.structure
     if structure not in STRUCTURES:
