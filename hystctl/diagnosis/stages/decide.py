@@ -203,7 +203,7 @@ def _same_base(best: Candidate, rows: Sequence[Candidate]) -> list[Candidate]:
     return [c for c in rows if c.static_model is best.static_model]
 
 
-def _joint_on_top(setup: Setup, current: Candidate, other: Candidate, base: Base,
+def _joint_on_top(setup: Setup, current: Candidate, base: Base,
                   extras: Sequence) -> tuple[dict[str, float], list, HysteresisModel, int]:
     """An offset added on top of a dynamic loss found on a density refitted with it: the
     weights, the dynamics and the offset refitted together (values, parameters, the new
@@ -217,7 +217,7 @@ def _joint_on_top(setup: Setup, current: Candidate, other: Candidate, base: Base
     by the offset alone), from the dynamics' solution.
     """
     names = [p.name for p in current.params]
-    variant = next(v for v, ns in VARIANTS.items() if list(ns) == names)
+    variant = _variant(current)
     joint = DynamicDensityFitter(setup.train, current.values, fit_offset=True,
                                  penalty=base.dynamic.profile.penalty)
     f = joint.fit(variant, [current.values], {p.name: (p.lower, p.upper)
@@ -232,12 +232,20 @@ def _joint_on_top(setup: Setup, current: Candidate, other: Candidate, base: Base
 
 
 def _joins_the_density(current: Candidate, other: Candidate, base: Base) -> bool:
-    """``current`` is a dynamic loss on a density refitted with it, and ``other`` is an
-    offset, which is linear in the same design (:func:`_joint_on_top`)."""
+    """``current`` is a dynamic loss on a density refitted with it (one of the profile's
+    variants), and ``other`` is an offset, which is linear in the same design
+    (:func:`_joint_on_top`)."""
     return bool(isinstance(base.dynamic, DynamicDensityFitter)
                 and current.static_model is not None
                 and _joint_kind(current.cause) == "dynamic"
-                and _joint_kind(other.cause) == "offset")
+                and _joint_kind(other.cause) == "offset"
+                and _variant(current) is not None)
+
+
+def _variant(current: Candidate) -> str | None:
+    """The dynamic profile's variant whose parameters ``current`` fitted (None: none)."""
+    names = [p.name for p in current.params]
+    return next((v for v, ns in VARIANTS.items() if list(ns) == names), None)
 
 
 def _joint_kind(cause: str) -> str | None:
@@ -256,7 +264,7 @@ def _add_on_top(setup: Setup, current: Candidate, other: Candidate, base: Base,
     if not extras:
         return AlsoCause(other.cause, False, "nothing to add on top"), None
     if _joins_the_density(current, other, base):
-        values, params, static, nfev = _joint_on_top(setup, current, other, base, extras)
+        values, params, static, nfev = _joint_on_top(setup, current, base, extras)
         return _judged_on_top(setup, current, other, base, static, combined, values,
                               params, nfev, "the density refitted with both")
     fixed = {**current.values, STRAIN_NAME: 1e-15}
