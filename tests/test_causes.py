@@ -9,9 +9,9 @@ registry, no name comparisons outside them; compound effects in every generator.
   in the HEM, Jiles-Atherton and Bouc-Wen generators.
 * A single-effect set is what it was before the causes moved: its per-channel moments
   (:func:`_fingerprint`) to 1e-9 of the channel's RMS.  Until 2026-12-25 the check was
-  a SHA-256 of the arrays' bytes, recorded on an AVX-512 machine; on an AVX2 one (AMD
-  EPYC, the same code and libraries) the HEM sets differ in the last bits (the math
-  library's vector paths), so a byte digest tests the machine, not the code.
+  a SHA-256 of the arrays' bytes, recorded on an earlier machine; on an AVX2 one (AMD
+  EPYC, the same code and libraries) the HEM sets differ in the last bits (presumably the
+  math library's CPU-specific paths), so a byte digest tests the machine, not the code.
 """
 
 from __future__ import annotations

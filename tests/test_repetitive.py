@@ -189,7 +189,7 @@ def test_the_check_sees_the_narrow_violation_next_to_the_notch(design_h2) -> Non
     # 0.988 with Q's gain at 0.99; the condition is 1.006 at 60 Hz on an AVX2 machine).  The check
     # refines its largest values and refuses it; a 1 mHz direct evaluation over 55-65 Hz
     # (the independent reference) agrees with what it reports.  (With Q's gain at 0.99
-    # the peak was 1.004 on an AVX-512 machine and 0.9955 on an AVX2 one: the narrow
+    # the peak was 1.004 on an earlier machine and 0.9955 on an AVX2 one: the narrow
     # peak moves by about 1 % with the machine's round-off in the H2 controller's
     # response, so the setting keeps its violation clear of that.)
     cfg, result = design_h2
