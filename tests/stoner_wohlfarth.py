@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
+from scipy.special import ndtri
 
 from hystctl.diagnosis.generators.conditions import LabConditions, conditions_rng, record
 from hystctl.diagnosis.loops import ar1_noise
@@ -151,7 +152,6 @@ def random_ensemble(rng: np.random.Generator, coercive_range=(10.0, 5.0e4),
     x, wx = np.polynomial.legendre.leggauss(16)
     cos_psi, w_psi = 0.5 * (x + 1.0), 0.5 * wx
     q = (np.arange(32) + 0.5) / 32.0
-    from scipy.special import ndtri
     hk = (hc / 0.48) * np.exp(spread * ndtri(q))
     psi = np.repeat(np.arccos(cos_psi), hk.size)
     weights = np.repeat(w_psi, hk.size) / hk.size
