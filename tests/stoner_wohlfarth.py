@@ -174,11 +174,12 @@ class SWDataset:
     strength: dict
 
 
-def _truth(ens: Ensemble, conds, effect: str, s: float) -> list[np.ndarray]:
+def _truth(ens: Ensemble, conds, clean: list[np.ndarray], effect: str, s: float
+           ) -> list[np.ndarray]:
+    """M of every drive with ``effect`` at strength ``s`` (``clean``: M without it)."""
     if effect == "rate_dependence":
         dyn = Ensemble(ens.saturation, ens.psi, ens.anisotropy, ens.weights, s)
         return [dyn.magnetization(h, t) for _, t, h, _, _ in conds]
-    clean = [ens.magnetization(h, t) for _, t, h, _, _ in conds]
     if effect == "sensor_delay":
         return [np.interp(t - s, t, m, left=m[0])
                 for (_, t, _, _, _), m in zip(conds, clean, strict=True)]
@@ -197,7 +198,7 @@ def generate(effect: str = "none", seed: int = 0, noise_level: float = 0.003,
     ens, amplitude = random_ensemble(rng)
     dwell = min(1.1 * _steepest(ens, amplitude), amplitude / 1.5)
     conds = drives(amplitude, samples_per_cycle, dwell)
-    clean = _truth(ens, conds, "none", 0.0)
+    clean = [ens.magnetization(h, t) for _, t, h, _, _ in conds]
     m_range = float(np.ptp(np.concatenate(clean)))
     sigma = noise_level * m_range
     target = float(rng.uniform(1.5, 3.0))
@@ -209,7 +210,7 @@ def generate(effect: str = "none", seed: int = 0, noise_level: float = 0.003,
         s = {"rate_dependence": 0.05 * amplitude / rate, "sensor_delay": 2e-3 / fastest,
              "sensor_offset": sigma * (1.0 if rng.uniform() < 0.5 else -1.0)}[effect]
         for _ in range(6):
-            truth = _truth(ens, conds, effect, s)
+            truth = _truth(ens, conds, clean, effect, s)
             size = float(np.sqrt(np.mean(np.concatenate(
                 [a - b for a, b in zip(truth, clean, strict=True)]) ** 2))) / sigma
             if size <= 0 or abs(target / size - 1.0) < 0.01:

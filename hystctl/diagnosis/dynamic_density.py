@@ -255,10 +255,11 @@ class WeightProfile:
     ``fit_offset``: a constant M offset is fitted with the weights, as the pair of
     non-negative columns +1 and -1 of the NNLS (as :func:`~.density.fit_density` does):
     for fixed dynamics the model is linear in the weights, chi and the offset together.
+    ``penalty``: the relative smoothness penalty to hold (None: chosen at the first fit).
     """
 
     def __init__(self, train: Sequence[Experiment], grid: SmearedGrid,
-                 fit_offset: bool = False) -> None:
+                 fit_offset: bool = False, penalty: float | None = None) -> None:
         self.train = list(train)
         self.grid = grid
         self.fit_offset = fit_offset
@@ -267,7 +268,7 @@ class WeightProfile:
         self.lap = dens.smoothness_operator(grid.cells.coercive_fields,
                                             grid.cells.interaction_fields)
         self.ys = [np.asarray(e.magnetization, dtype=float) / self.span for e in self.train]
-        self.penalty: float | None = None
+        self.penalty = penalty  # None: chosen at the first fit, then held
         self.evaluations = 0
 
     def _design(self, *p: float) -> list[np.ndarray]:
@@ -349,8 +350,8 @@ class DynamicDensityFitter:
                  settings: dens.DensitySettings | None = None, sub: int = SUB_RELAYS,
                  fit_offset: bool = False, penalty: float | None = None) -> None:
         settings = settings or dens.DensitySettings(history="as_recorded", weighting="pooled")
-        self.profile = WeightProfile(train, smeared_grid(train, settings, sub), fit_offset)
-        self.profile.penalty = penalty
+        self.profile = WeightProfile(train, smeared_grid(train, settings, sub), fit_offset,
+                                     penalty)
         self.profile.fit(float(penalty_at.get("time_constant", 0.0)),
                          float(penalty_at.get("excess_coefficient", 0.0)))
 
