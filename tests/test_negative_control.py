@@ -51,3 +51,43 @@ def test_a_bouc_wen_dynamic_loss_beats_its_negative_control() -> None:
     j = row.judgement
     assert j.control is not None and j.control.cleared and j.control.gain > 0.1
     assert r.cause == "rate_dependence"
+
+
+THERMAL_ONLY = DiagnosisSettings(causes=["thermal_relaxation"])
+
+
+def _thermal_rows(spec):
+    es = sweep.dataset("bw", sweep.synthetic_spec(spec)).experiments
+    with pinned_threads(1), evaluations_limited(1):
+        r = diagnose(es, THERMAL_ONLY)
+    return r, [c for c in r.candidates if c.cause == "thermal_relaxation"
+               and c.judgement is not None]
+
+
+@pytest.mark.slow
+def test_a_creep_on_a_bouc_wen_null_is_refuted_by_its_flat_holds() -> None:
+    """BW null 2007 (measured in a full diagnosis, 2026-12-25: the creep +25 to +32 %
+    against the base, 90 % interval from +21 %, on every file but one; the same model
+    with each hold flat at its own mean there predicts the dwell files 3.0 % better,
+    quantile +0.9 %).  The Bouc-Wen holds do not drift; the kT/V relaxes within the
+    first samples of a hold and reshapes the loops.  Before the refutation test this set
+    was named `thermal_relaxation`."""
+    r, rows = _thermal_rows(sweep.null_spec(7, generator="bw"))
+    parametric = next(c for c in rows if c.static_base == "parametric")
+    j = parametric.judgement
+    assert j.clears_reference and j.gain > 0.2  # it gains, and would clear alone
+    assert j.control is not None and j.control.refutation
+    assert j.control.gain > 0.02 and j.control.bound > 0  # the flat holds predict better
+    assert not j.cleared and "refute" in parametric.reason
+    assert r.cause == "none"
+
+
+@pytest.mark.slow
+def test_a_bouc_wen_creep_is_not_refuted_by_its_flat_holds() -> None:
+    """BW thermal 1000 (measured in a full diagnosis: +50.1 % against the base; the
+    model with flat holds 12.6 % worse on the dwell files, its quantile -20.5 %)."""
+    r, rows = _thermal_rows(sweep.effect_spec("thermal_relaxation", 0, generator="bw"))
+    parametric = next(c for c in rows if c.static_base == "parametric")
+    j = parametric.judgement
+    assert j.control is not None and j.control.refutation and j.control.gain < -0.05
+    assert j.cleared and r.cause == "thermal_relaxation"

@@ -244,6 +244,41 @@ def test_a_gain_that_does_not_come_from_the_drive_rate_does_not_clear() -> None:
     assert against_control(_scores(c), (), 0.02) is None
 
 
+def test_a_refutation_control_fails_a_row_only_where_it_predicts_better() -> None:
+    # A control that takes out one consequence of the cause (Control.refutes: a creep's
+    # drift in the holds).  Constructed sums: the row gains 20 % on every file against
+    # the base.  Its control, each hold flat, on f2-f4: (a) as good as the row (the
+    # drift is too small to matter; the sweep's HEM creep sets): the row clears, where
+    # a control to beat would fail it; (b) 20 % worse: it clears; (c) better than the
+    # row on every changed file (the data refute the drift: Bouc-Wen null 2007): it
+    # fails, and its line says why.  The refutation is the rule with the two swapped:
+    # the control's gain over the row, 1 - sqrt(SSE_row / SSE_control) inverted.
+    r = _noisy(5, np.ones(5), 21)
+    c = 0.64 * r
+    changed = np.arange(5) >= 2
+    same = c * (1.0 + 0.001 * _noisy(5, np.ones(5), 22))
+    same[:2] = c[:2]
+    worse, better = c * 1.44, c * 0.81
+    worse[:2], better[:2] = c[:2], c[:2]
+    j0 = judge(FoldScores(_scores(c).labels, c, "m"), _scores(r), (), 0.02, "b")
+    assert j0.cleared
+    for ctrl, clears in ((same, True), (worse, True), (better, False)):
+        cand = FoldScores(_scores(c).labels, c, "m",
+                          controls=(("each hold flat", "holds", ctrl, changed),))
+        control = against_control(cand, (), 0.02, refutes=["each hold flat"])
+        assert control.refutation
+        assert control.gain == pytest.approx(
+            1 - np.sqrt(ctrl[2:].sum() / c[2:].sum()), rel=1e-12)
+        j = replace(j0, control=control)
+        assert j.cleared is clears
+        if not clears:
+            assert "refute" in j.line() and j.row()["control"]["refutation"]
+    # the same control not marked as a refutation must be beaten: (a) then fails
+    cand = FoldScores(_scores(c).labels, c, "m",
+                      controls=(("each hold flat", "holds", same, changed),))
+    assert not replace(j0, control=against_control(cand, (), 0.02)).cleared
+
+
 class _Rate:
     """M = a H + b dH/dt: the toy rate model of the control's time axis test."""
 

@@ -168,3 +168,33 @@ def test_frozen_relays_skipped_change_nothing(kt: float) -> None:
     m = model.magnetization(field, time)
     ref = _reference_trajectory(model, field, time)
     np.testing.assert_allclose(m, ref, rtol=0, atol=1e-12 * np.ptp(ref))
+
+
+def test_the_creep_control_flattens_only_the_holds() -> None:
+    # The creep's negative control (causes.thermal_relaxation.CONTROL, a refutation
+    # test): the same model's M with each hold flat at the model's own mean there.  On
+    # a ramp - hold - ramp record the model creeps in the hold (kT/V = 5e4 A^2/m^2, as
+    # in the after-effect test above); the control equals the model outside the hold
+    # bit for bit and is constant inside it at the model's mean.  A file without a
+    # hold is no variant of the control.
+    from hystctl.diagnosis.causes.thermal_relaxation import CONTROL
+    from hystctl.measurements import Experiment
+
+    model = ThermalHEM(TERFENOL_D, Q16, ThermalParameters(5e4, 1e-9))
+    field = np.concatenate([np.linspace(0.0, 8e3, 200), np.full(300, 8e3),
+                            np.linspace(8e3, -8e3, 200)])
+    time = np.arange(field.size) * 1e-3
+    dwell = Experiment("dwell", field, np.zeros(field.size), time)
+    ramp = Experiment("ramp", field[:200], np.zeros(200), time[:200])
+    assert CONTROL.refutes
+    assert {k for v in CONTROL.variants([ramp, dwell]).values() for k in v} == {1}
+    m = model.magnetization(field, time)
+    # the hold: every sample at 8e3 A/m (the up ramp's last, the 300 held ones and the
+    # down ramp's first)
+    held = slice(199, 501)
+    assert np.ptp(m[held]) > 1e-3 * np.ptp(m)  # it creeps there
+    ctrl = CONTROL.predict(model, dwell, None)
+    outside = np.ones(field.size, bool)
+    outside[held] = False
+    np.testing.assert_array_equal(ctrl[outside], m[outside])
+    np.testing.assert_allclose(ctrl[held], m[held].mean(), rtol=1e-15)

@@ -56,11 +56,17 @@ class Control:
     predict : callable
         ``predict(model, experiment, argument)``: the control's M of one changed file
         [A/m].
+    refutes : bool
+        The control takes out one consequence of the cause, not all of its physics (a
+        creep's drift in the holds; its reshaping of the driven loops stays): the row
+        need not beat it, but fails where the control beats the row by the same test
+        (the held-out data refute that consequence) [-].
     """
 
     what: str
     variants: Callable[[Sequence[Experiment]], Mapping[str, Mapping[int, object]]]
     predict: Callable[[HysteresisModel, Experiment, object], np.ndarray]
+    refutes: bool = False
 
 
 @dataclass(frozen=True)

@@ -97,8 +97,10 @@ def judge_row(cand: Candidate, setup: Setup, reference: FoldScores, against: str
     j = judge(cand.folds, reference, contrary, setup.settings.min_gain, against,
               cand.support, confined)
     if cand.folds.controls:
+        refutes = [c.what for c in controls_of(cand.cause) if c.refutes]
         j = replace(j, control=against_control(cand.folds, contrary,
-                                               setup.settings.min_gain, cand.support))
+                                               setup.settings.min_gain, cand.support,
+                                               refutes))
     cand.judgement, cand.reference = j, reference
     cand.status = "accepted" if j.cleared else "rejected"
     details = [g.detail for g in cand.gates if g.name in contrary and not g.passed]

@@ -113,7 +113,10 @@ class Judgement:
         the same held-out predictions with what is distinctive of the cause taken out,
         over the files that changes,
         :func:`~hystctl.diagnosis.stages.rule.against_control`); the row clears only if
-        this clears too [-].
+        it passes this (:attr:`control_passed`) [-].
+    refutation : bool
+        This judgement is a refutation test of a row's control (``Control.refutes``):
+        the control judged as the candidate, the row as its reference [-].
     """
 
     reference: str
@@ -133,6 +136,7 @@ class Judgement:
     effect: float = math.nan
     confined: tuple[str, ...] = ()
     control: Judgement | None = None
+    refutation: bool = False
 
     @property
     def one_file(self) -> bool:
@@ -147,7 +151,14 @@ class Judgement:
     @property
     def cleared(self) -> bool:
         """The candidate clears the rule: against its reference and its control [-]."""
-        return self.clears_reference and (self.control is None or self.control.cleared)
+        return self.clears_reference and (self.control is None or self.control.control_passed)
+
+    @property
+    def control_passed(self) -> bool:
+        """As a row's control, the row passes it: a control to beat when the row cleared
+        it; a refutation (:attr:`refutation`) when the control did not clear against the
+        row [-]."""
+        return self.clears_reference != self.refutation
 
     def line(self) -> str:
         """One line: the gain, its interval, and where it stands against the rule."""
@@ -159,8 +170,16 @@ class Judgement:
             verdict = "clears the rule" + (
                 f" (its gain may rest on {', '.join(self.confined)}: its physics confines "
                 "it there)" if self.confined else "") + (
+                "" if ctrl is None else
+                f"; {ctrl.reference} no better {ctrl.gain:+.1%} (its quantile "
+                f"{ctrl.bound:+.1%})" if ctrl.refutation else
                 f"; against {ctrl.reference} {ctrl.gain:+.1%} (its quantile "
-                f"{ctrl.bound:+.1%})" if ctrl is not None else "")
+                f"{ctrl.bound:+.1%})")
+        elif self.clears_reference and ctrl is not None and ctrl.refutation:
+            verdict = ("does not clear the rule: the held-out data refute what is "
+                       f"distinctive of it ({ctrl.reference} predicts the files that "
+                       f"changes better, {ctrl.gain:+.1%}, 90 % interval {ctrl.low:+.1%} "
+                       f"to {ctrl.high:+.1%}, its quantile {ctrl.bound:+.1%})")
         elif self.clears_reference and ctrl is not None:
             verdict = ("does not clear the rule: its gain does not come from its physics "
                        f"(against {ctrl.reference}, over the files that changes, "
@@ -188,7 +207,8 @@ class Judgement:
                 "support": list(self.support),
                 "without": self.without, "without_bound": self.without_bound,
                 "effect": self.effect, "confined": list(self.confined),
-                "control": None if self.control is None else self.control.row()}
+                "control": None if self.control is None else self.control.row(),
+                "refutation": self.refutation}
 
 
 @dataclass

@@ -49,7 +49,11 @@ was fitted to: every file is held out in turn (:mod:`~.stages.folds`).
    at the set's other rates instead of its own (the mean of their errors).  An extra
    term that only reshapes the static loop predicts as well without its distinctive
    part and fails.  The pooled test only (the gain and its quantile): the row has
-   passed the single-file check against its reference.
+   passed the single-file check against its reference.  A control that takes out one
+   consequence of the cause only (``Control.refutes``: creep's drift in the holds, its
+   reshaping of the driven loops left in) is a refutation test: the row need not beat
+   it, but fails where the control clears the same test against the row (the two
+   swapped, the evidence the other way round).
 5. Forward selection (:mod:`~.stages.decide`): the primary cause is the one of largest
    credible gain (the quantile of 3, the evidence-adjusted lower bound) among those that
    clear against the base; a further cause is added while its model clears against the
@@ -155,7 +159,8 @@ def judge(candidate: FoldScores, reference: FoldScores, contrary: Sequence[str],
 
 
 def against_control(candidate: FoldScores, contrary: Sequence[str], min_gain: float,
-                    support: Sequence[str] = ()) -> Judgement | None:
+                    support: Sequence[str] = (), refutes: Sequence[str] = ()
+                    ) -> Judgement | None:
     """A row's rule against its cause's negative control (module docstring, step 4b).
 
     ``candidate.controls`` holds, for each variant of each control (a rate effect's: each
@@ -167,6 +172,12 @@ def against_control(candidate: FoldScores, contrary: Sequence[str], min_gain: fl
     not the single-file check the row passed against its reference); with several
     controls (a composed cause's) the least favourable judgement is returned (a failed
     one first).  None without controls.
+
+    ``refutes``: the controls (their ``what``) that take out one consequence of the cause
+    only (``Control.refutes``): there the control is judged as the candidate and the row
+    as its reference, by the same test with the evidence the other way round (the row's
+    supporting evidence counts against the control, its contrary evidence for it), and
+    the row fails only where the control clears (``Judgement.refutation``).
 
     The least favourable single variant was tried instead and rejected: the control
     then picks its rate on the held-out files, and a Bouc-Wen delay set (seed 1003),
@@ -183,15 +194,27 @@ def against_control(candidate: FoldScores, contrary: Sequence[str], min_gain: fl
             continue
         mean = np.array([stack[changed[:, k], k].mean(axis=0) for k in files])
         labels = tuple(candidate.labels[k] for k in files)
-        j = judge(FoldScores(labels, candidate.blocks[files], candidate.method),
-                  FoldScores(labels, mean, candidate.method), contrary, min_gain,
-                  f"{what} ({', '.join(v for v, _, _ in mine)})", support)
-        # the pooled test only: the row has passed "no single file decides" against its
-        # reference, and a control asks only where its gain comes from
-        j = replace(j, rests_on="", without=math.nan, without_bound=math.nan)
-        if worst is None or (j.cleared, j.bound) < (worst.cleared, worst.bound):
-            worst = j
-    return worst
+        j = _control_test(FoldScores(labels, candidate.blocks[files], candidate.method),
+                          FoldScores(labels, mean, candidate.method),
+                          f"{what} ({', '.join(v for v, _, _ in mine)})",
+                          what in set(refutes), contrary, min_gain, support)
+        key = (j.control_passed, -j.bound if j.refutation else j.bound)
+        if worst is None or key < worst[0]:
+            worst = (key, j)
+    return None if worst is None else worst[1]
+
+
+def _control_test(row: FoldScores, ctrl: FoldScores, name: str, refutation: bool,
+                  contrary: Sequence[str], min_gain: float, support: Sequence[str]
+                  ) -> Judgement:
+    """The row against one control, or the control against the row (a refutation, the
+    evidence the other way round): the pooled test only, since the row has passed "no
+    single file decides" against its reference and a control asks only where its gain
+    comes from."""
+    j = (judge(ctrl, row, support, min_gain, name, contrary) if refutation
+         else judge(row, ctrl, contrary, min_gain, name, support))
+    return replace(j, rests_on="", without=math.nan, without_bound=math.nan,
+                   refutation=refutation)
 
 
 def contrary_evidence(gates, present: Sequence[str] = ()) -> tuple[str, ...]:
