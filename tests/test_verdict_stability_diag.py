@@ -18,7 +18,8 @@ Slow (``make test-slow``): the sensor-delay set (seed 1) under (a)-(d); (a)
 and (b) over every effect set of the diagnosis sweep (6 effects x seeds 1000-1002)
 and the first 4 null seeds, (c) and (d) over seed 1000 of each effect and the
 bench's thermal set (seed 1), (a) and (b) over five Jiles-Atherton sets found on a
-density refitted with the cause (and (d) over two of them), and the
+density refitted with the cause (and (d) over two of them), (a)-(d) over the
+Bouc-Wen null whose creep is refuted (seed 2007), and the
 ``configs/fit.yaml`` fit command under (a), (c), (d); with
 tests/test_diagnosis.py's null sweep, 13 min wall with ``-n 2`` on a machine loaded
 by other jobs (load average about 7).
@@ -323,3 +324,12 @@ def test_bouc_wen_sets_found_on_the_fastest_drive_are_stable(
     first = (effect, seed) == BW_JOINT[0]
     check_diagnosis(effect_spec(effect, seed), ("perturbed", "reversed")
                     + (("kernel",) if first else ()), tmp_path, effect, generator="bw")
+
+
+@pytest.mark.slow
+def test_bouc_wen_null_whose_creep_is_refuted_is_stable(tmp_path: Path) -> None:
+    # BW null 2007: `none` since its creep row is refuted by the same model with its
+    # holds flat (2026-12-25, eleventh session; the refutation's quantile +0.9 %, the
+    # nearest to zero of the verdicts pinned here), so under every variant
+    check_diagnosis(null_spec(7), ("perturbed", "reversed", "threads", "kernel"), tmp_path,
+                    "none", generator="bw")
