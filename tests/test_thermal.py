@@ -8,9 +8,11 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from hystctl.errors import ConfigError
+from hystctl.models import thermal
 from hystctl.models.hem import HomogenizedEnergyModel
+from hystctl.models.nonparametric import RelayWeights
 from hystctl.models.parameters import TERFENOL_D, HEMParameters, QuadratureSettings
-from hystctl.models.thermal import ThermalHEM, ThermalParameters, ThermalState
+from hystctl.models.thermal import ThermalHEM, ThermalParameters, ThermalRelays, ThermalState
 
 Q16 = QuadratureSettings(coercive_points=16, interaction_points=16)
 RELAY = HomogenizedEnergyModel(TERFENOL_D, Q16)
@@ -111,7 +113,10 @@ def test_step_matches_trajectory_and_state_copy() -> None:
     dts = np.concatenate([[0.0], np.diff(time)])
     stepped = np.array([model.step(st_, float(h), float(d)) for h, d in zip(field, dts,
                                                                               strict=True)])
-    np.testing.assert_array_equal(whole, stepped)
+    # the trajectory sums sum_r w_r (2 x_r - 1) over the relays that moved (the
+    # populations themselves agree bit for bit: test_banded_kernel_is_the_stepped_one);
+    # 1e-12 of the M range allows that order of the sum, nothing more
+    np.testing.assert_allclose(whole, stepped, rtol=0, atol=1e-12 * np.ptp(stepped))
     assert not np.array_equal(snap.x_plus, st_.x_plus)
     np.testing.assert_array_equal(model.magnetization(field, time), whole)  # deterministic
 
@@ -198,3 +203,67 @@ def test_the_creep_control_flattens_only_the_holds() -> None:
     outside[held] = False
     np.testing.assert_array_equal(ctrl[outside], m[outside])
     np.testing.assert_allclose(ctrl[held], m[held].mean(), rtol=1e-15)
+
+
+def _lab_drive(seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Ramps, exact holds at a constant sample time, a noisy field channel and a jump
+    past saturation: every path of the banded kernel ([A/m], [s])."""
+    rng = np.random.default_rng(seed)
+    ramp = _drive(seed, 300, 3e4)
+    hold = np.full(int(rng.integers(50, 200)), ramp[-1])
+    noisy = np.linspace(ramp[-1], -2e4, 200) + rng.normal(0.0, 30.0, 200)
+    field = np.concatenate([ramp, hold, noisy, np.full(100, -2e4), [6e4], np.full(50, 6e4),
+                            np.linspace(6e4, 0.0, 100)])
+    return field, np.arange(field.size) * float(rng.choice([1e-5, 1e-3, 1e-1]))
+
+
+def _relay_models(kt: float) -> list:
+    """ThermalHEM (relays already sorted by (H_c, H_e)) and ThermalRelays on the same
+    relays shuffled, with uneven groups of equal H_c (the order a density gives)."""
+    hem = ThermalHEM(TERFENOL_D, Q16, ThermalParameters(kt, 1e-9))
+    order = np.random.default_rng(0).permutation(hem.relay_weights.size)[:200]
+    weights = RelayWeights(hem.relay_coercive_fields[order],
+                           hem.relay_interaction_fields[order],
+                           hem.jump_scale * hem.relay_weights[order], 0.1, 5.0)
+    return [hem, ThermalRelays(weights, ThermalParameters(kt * TERFENOL_D.reciprocal_slope,
+                                                         1e-9))]
+
+
+@given(seed=st.integers(0, 2**31 - 1), kt=st.sampled_from([1e-6, 2e3, 5e4, 5e5]))
+def test_banded_kernel_is_the_stepped_one(seed: int, kt: float) -> None:
+    # The trajectory kernel (_banded_trajectory) visits only the relays that can move
+    # in a step and repeats each relay's last step through a hold; the reference is
+    # model.step (_relax: every relay, every step).  The populations must agree bit for
+    # bit (the same arithmetic, _move, in both); M to 1e-12 of its range, the order of
+    # the sum sum_r w_r (2 x_r - 1), which the banded kernel advances by the relays
+    # that moved.  kT/V from frozen (1e-6) to hot (5e5 A^2/m^2).
+    field, time = _lab_drive(seed)
+    dts = np.diff(time, prepend=time[0])
+    for model in _relay_models(kt):
+        state = model.initial_state(float(field[0]))
+        order, hc, he, w, starts = model._bands()
+        x = state.x_plus.copy() if order is None else state.x_plus[order]
+        banded = np.empty(field.size)
+        thermal._banded_trajectory(hc, he, w, starts, x, field, dts,
+                                   *model.switching_constants(), model.slope, model.offset,
+                                   model.jump_scale, banded)
+        stepped = np.array([model.step(state, float(h), float(d))
+                            for h, d in zip(field, dts, strict=True)])
+        np.testing.assert_array_equal(x, state.x_plus if order is None
+                                      else state.x_plus[order])
+        np.testing.assert_allclose(banded, stepped, rtol=0, atol=1e-12 * np.ptp(stepped))
+        np.testing.assert_array_equal(model.magnetization(field, time), banded)
+
+
+def test_non_finite_field_uses_the_plain_kernel() -> None:
+    # A NaN field sample gives NaN there and leaves the populations as _relax leaves
+    # them (no comparison holds): the banded kernel's edges would call it saturated.
+    model = ThermalHEM(TERFENOL_D, Q16, ThermalParameters(5e4, 1e-9))
+    field = np.concatenate([np.linspace(0.0, 8e3, 50), [np.nan], np.linspace(8e3, 0, 50)])
+    time = np.arange(field.size) * 1e-3
+    m = model.magnetization(field, time)
+    state = model.initial_state(0.0)
+    stepped = np.array([model.step(state, float(h), float(d))
+                        for h, d in zip(field, np.diff(time, prepend=0.0), strict=True)])
+    np.testing.assert_array_equal(np.isnan(m), np.isnan(field))
+    np.testing.assert_array_equal(m, stepped)

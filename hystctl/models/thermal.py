@@ -113,15 +113,51 @@ RELAXED_EXPONENT = math.log(-FROZEN_EXPONENT)
 x_eq, and x = x_eq is set without the exponentials [1]."""
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _step_constants(dt, tau, eta, kt):
+    """(ln(dt / tau), the frozen distance [A/m]) of a step: a relay whose nearer barrier
+    (c - |h|)^2 / (2 eta) exceeds kT (ln(dt/tau) - FROZEN) is frozen, so relays are
+    compared by the distance c - |h| with no exponentials; -1 when nothing can move."""
+    log_dt_tau = math.log(dt / tau) if dt > 0.0 else -math.inf
+    reach = log_dt_tau - FROZEN_EXPONENT
+    frozen = math.sqrt(2.0 * eta * kt * reach) if reach > 0.0 else -1.0
+    return log_dt_tau, frozen
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _move(h, c, log_dt_tau, frozen, inv_b, inv_q):
+    """How a relay inside both wells (-c < h < c) moves over the step: (0, -, -) frozen,
+    (1, x_eq, -) relaxed to x_eq, (2, x_eq, decay) for x_eq + (x - x_eq) decay.
+
+    ``inv_b`` = 1 / (2 eta kT), ``inv_q`` = 2 c / (eta kT), each computed once by the
+    caller in the same way, so :func:`_relax` and :func:`_creep` agree bit for bit."""
+    a = c - abs(h)  # the lower barrier (c - |h|)^2 / (2 eta); the two differ by 2 c |h| / eta
+    if not a < frozen:  # (so that a NaN field moves nothing)
+        return 0, 0.0, 0.0
+    # (p_{+-} + p_{-+}) dt in log form: no underflow for long holds
+    exponent = log_dt_tau - a * a * inv_b
+    if not exponent > FROZEN_EXPONENT:
+        return 0, 0.0, 0.0
+    # exp(-|b_+ - b_-| / kT), which also gives x_eq = 1 / (1 + exp(-2 c h / (eta kT))):
+    # 1 / (1 + e) for h >= 0, e / (1 + e) for h < 0 (exactly 1 or 0 where e underflows)
+    q = abs(h) * inv_q
+    if q < -FROZEN_EXPONENT:
+        e = math.exp(-q)
+        x_eq = 1.0 / (1.0 + e) if h >= 0.0 else e / (1.0 + e)
+    else:
+        e = 0.0
+        x_eq = 1.0 if h >= 0.0 else 0.0
+    if exponent > RELAXED_EXPONENT:
+        return 1, x_eq, 0.0  # relaxed: rate_dt > 40, exp(-rate_dt) is under 4e-18
+    return 2, x_eq, math.exp(-(math.exp(exponent) * (1.0 + e)))
+
+
 @njit(cache=True, nogil=True)
 def _relax(hc, he, weights, x, field, dt, eta, kt, tau):
     """Advance every population to ``field`` [A/m] over ``dt`` [s]; return sum w (2x - 1)."""
+    log_dt_tau, frozen = _step_constants(dt, tau, eta, kt)
+    inv_ekt = 1.0 / (eta * kt)
     s = 0.0
-    log_dt_tau = math.log(dt / tau) if dt > 0.0 else -math.inf
-    # a relay whose nearer barrier (c - |h|)^2 / (2 eta) exceeds kT (ln(dt/tau) - FROZEN)
-    # is frozen: compare the distance c - |h| with the frozen distance, no exponentials
-    reach = log_dt_tau - FROZEN_EXPONENT
-    frozen = math.sqrt(2.0 * eta * kt * reach) if reach > 0.0 else -1.0
     for r in range(x.size):
         h = field + he[r]
         c = hc[r]
@@ -129,31 +165,160 @@ def _relax(hc, he, weights, x, field, dt, eta, kt, tau):
             x[r] = 1.0
         elif h <= -c:  # the positive well is gone
             x[r] = 0.0
-        elif dt > 0.0 and c - abs(h) < frozen:
-            # the lower barrier (c - |h|)^2 / (2 eta); the two differ by 2 c |h| / eta
-            # (barrier + -> - is (c + h)^2 / (2 eta), - -> + is (c - h)^2 / (2 eta))
-            a = c - abs(h)
-            # (p_{+-} + p_{-+}) dt in log form: no underflow for long holds
-            exponent = log_dt_tau - a * a / (2.0 * eta * kt)
-            if exponent > FROZEN_EXPONENT:
-                # exp(-|b_+ - b_-| / kT), which also gives x_eq = 1 / (1 + exp(-2 c h /
-                # (eta kT))): 1 / (1 + e) for h >= 0, e / (1 + e) for h < 0
-                q = 2.0 * c * abs(h) / (eta * kt)
-                e = math.exp(-q) if q < -FROZEN_EXPONENT else 0.0
-                x_eq = 1.0 / (1.0 + e) if h >= 0.0 else e / (1.0 + e)
-                if exponent > RELAXED_EXPONENT:
-                    x[r] = x_eq  # relaxed: rate_dt > 40, exp(-rate_dt) is under 4e-18
-                else:
-                    rate_dt = math.exp(exponent) * (1.0 + e)
-                    x[r] = x_eq + (x[r] - x_eq) * math.exp(-rate_dt)
+        else:
+            mode, x_eq, decay = _move(h, c, log_dt_tau, frozen, 0.5 * inv_ekt,
+                                      2.0 * c * inv_ekt)
+            if mode == 1:
+                x[r] = x_eq
+            elif mode == 2:
+                x[r] = x_eq + (x[r] - x_eq) * decay
         s += weights[r] * (2.0 * x[r] - 1.0)
     return s
-
 
 @njit(cache=True, nogil=True)
 def _trajectory(hc, he, weights, x, fields, dts, eta, kt, tau, slope, offset, jump, out):
     for k in range(fields.size):
         s = _relax(hc, he, weights, x, fields[k], dts[k], eta, kt, tau)
+        out[k] = slope * fields[k] + offset + jump * s
+
+
+#: Steps between two exact re-summations of sum_r w_r (2 x_r - 1) in the banded
+#: kernel; in between it is advanced by the changes of the relays that moved [1].
+RESUM_STEPS = 256
+
+
+@njit(cache=True, nogil=True)
+def _walk(he, a, b, p, field, bound, strict):
+    """First j in [a, b) with field + he[j] >= bound (> bound if ``strict``), else b.
+
+    ``he`` is sorted on [a, b), so the predicate is false then true; the walk starts at
+    the last step's answer ``p`` and moves only as far as the field has."""
+    p = min(max(p, a), b)
+
+    def above(j):
+        v = field + he[j]
+        return v > bound if strict else v >= bound
+
+    while p > a and above(p - 1):
+        p -= 1
+    while p < b and not above(p):
+        p += 1
+    return p
+
+
+@njit(cache=True, nogil=True)
+def _creep(he, w, x, mode, x_eq_of, decay_of, j0, j1, c, field, log_dt_tau, frozen,
+           inv_ekt):
+    """:func:`_relax`'s arithmetic on relays j0..j1-1 of coercive field ``c`` (none past
+    it), caching each one's step for a hold; return sum w (x_new - x_old)."""
+    moved = 0.0
+    inv_b, inv_q = 0.5 * inv_ekt, 2.0 * c * inv_ekt
+    for j in range(j0, j1):
+        how, x_eq, decay = _move(field + he[j], c, log_dt_tau, frozen, inv_b, inv_q)
+        mode[j] = how
+        if how == 0:
+            continue
+        old = x[j]
+        x_eq_of[j], decay_of[j] = x_eq, decay
+        x[j] = x_eq if how == 1 else x_eq + (old - x_eq) * decay
+        moved += w[j] * (x[j] - old)
+    return moved
+
+
+@njit(cache=True, nogil=True)
+def _held(w, x, mode, x_eq_of, decay_of, j0, j1):
+    """Repeat each relay's last step (the field and dt unchanged); sum w (x_new - x_old)."""
+    moved = 0.0
+    for j in range(j0, j1):
+        if mode[j] == 0:
+            continue
+        old = x[j]
+        if mode[j] == 1:
+            x[j] = x_eq_of[j]
+        else:
+            x[j] = x_eq_of[j] + (old - x_eq_of[j]) * decay_of[j]
+        moved += w[j] * (x[j] - old)
+    return moved
+
+
+@njit(cache=True, nogil=True)
+def _set(w, x, j0, j1, value):
+    """Set x = ``value`` on j0..j1-1 (relays past their coercive field); sum w dx."""
+    moved = 0.0
+    for j in range(j0, j1):
+        moved += w[j] * (value - x[j])
+        x[j] = value
+    return moved
+
+
+@njit(cache=True, nogil=True)
+def _banded_step(hc, he, w, starts, x, edges, mode, x_eq_of, decay_of, field, dt, held,
+                 eta, kt, tau):
+    """Advance one step as :func:`_relax` does, touching only the relays that can move.
+
+    Per group g of equal H_c (sorted by H_e, from ``starts[g]``), ``edges[g]`` holds
+    (first relay with h > -H_c, first with h >= H_c, the frozen core's two ends): below
+    the first every relay is at x = 0, from the second at x = 1, and inside the core
+    (|h| at most H_c - frozen, less a margin over round-off) no relay moves.  Only the
+    relays that crossed a coercive field since the last step and the two bands between
+    the edges and the core are visited.  Return sum w (x_new - x_old)."""
+    log_dt_tau, frozen = _step_constants(dt, tau, eta, kt)
+    inv_ekt = 1.0 / (eta * kt)
+    moved = 0.0
+    for g in range(starts.size - 1):
+        a, b = starts[g], starts[g + 1]
+        c = hc[a]
+        if held:
+            moved += _held(w, x, mode, x_eq_of, decay_of, edges[g, 0], edges[g, 2])
+            moved += _held(w, x, mode, x_eq_of, decay_of, edges[g, 3], edges[g, 1])
+            continue
+        lo_old, hi_old = edges[g, 0], edges[g, 1]
+        hi = _walk(he, a, b, hi_old, field, c, False)
+        lo = min(_walk(he, a, b, lo_old, field, -c, True), hi)
+        if lo > lo_old:
+            moved += _set(w, x, lo_old, lo, 0.0)
+        if hi < hi_old:
+            moved += _set(w, x, hi, hi_old, 1.0)
+        c0, c1 = lo, hi  # nothing moves inside the wells (dt = 0 or too short)
+        if frozen > 0.0:
+            core = (c - frozen) - 1e-12 * (c + frozen)
+            if core >= 0.0:
+                c0 = min(max(_walk(he, a, b, edges[g, 2], field, -core, False), lo), hi)
+                c1 = min(max(_walk(he, a, b, edges[g, 3], field, core, True), c0), hi)
+            else:
+                c0 = c1 = hi
+            moved += _creep(he, w, x, mode, x_eq_of, decay_of, lo, c0, c, field,
+                            log_dt_tau, frozen, inv_ekt)
+            moved += _creep(he, w, x, mode, x_eq_of, decay_of, c1, hi, c, field,
+                            log_dt_tau, frozen, inv_ekt)
+        edges[g, 0], edges[g, 1], edges[g, 2], edges[g, 3] = lo, hi, c0, c1
+    return moved
+
+
+@njit(cache=True, nogil=True)
+def _banded_trajectory(hc, he, w, starts, x, fields, dts, eta, kt, tau, slope, offset,
+                       jump, out):
+    """:func:`_trajectory` on relays sorted by (H_c, H_e) in groups ``starts``: the same
+    populations x, bit for bit; M to round-off, as sum w (2 x - 1) is advanced by the
+    relays that moved and summed afresh every :data:`RESUM_STEPS` steps."""
+    n_groups = starts.size - 1
+    edges = np.empty((n_groups, 4), dtype=np.int64)
+    for g in range(n_groups):  # as if every relay had crossed at the first step
+        edges[g, 0] = starts[g]
+        edges[g, 1] = starts[g + 1]
+        edges[g, 2] = edges[g, 3] = starts[g]
+    mode = np.zeros(x.size, dtype=np.int8)
+    x_eq_of = np.zeros(x.size)
+    decay_of = np.zeros(x.size)
+    s = 0.0
+    for k in range(fields.size):
+        held = k > 0 and fields[k] == fields[k - 1] and dts[k] == dts[k - 1]
+        s += 2.0 * _banded_step(hc, he, w, starts, x, edges, mode, x_eq_of, decay_of,
+                                fields[k], dts[k], held, eta, kt, tau)
+        if k % RESUM_STEPS == 0:
+            s = 0.0
+            for r in range(x.size):
+                s += w[r] * (2.0 * x[r] - 1.0)
         out[k] = slope * fields[k] + offset + jump * s
 
 
@@ -199,9 +364,37 @@ class _Populations(HysteresisModel):
             raise ValueError("time must be non-decreasing")
         st = self.initial_state(float(field[0])) if state is None else state.copy()
         out = np.empty_like(field)
-        _trajectory(*self._relays(), st.x_plus, field, dts, *self.switching_constants(),
-                    self.slope, self.offset, self.jump_scale, out)
+        constants = (*self.switching_constants(), self.slope, self.offset, self.jump_scale)
+        bands = self._bands()
+        if bands is None or not np.all(np.isfinite(field)):
+            _trajectory(*self._relays(), st.x_plus, field, dts, *constants, out)
+            return out
+        order, hc, he, w, starts = bands
+        x = st.x_plus if order is None else st.x_plus[order]
+        _banded_trajectory(hc, he, w, starts, np.ascontiguousarray(x), field, dts,
+                           *constants, out)
         return out
+
+    def _bands(self) -> tuple | None:
+        """The relays sorted by (H_c, H_e), with the start of each group of equal H_c,
+        for :func:`_banded_trajectory`: (order or None where already sorted, H_c, H_e, w,
+        starts); None where a coercive field is negative (the plain kernel then)."""
+        cached = getattr(self, "_band_cache", None)
+        if cached is not None:
+            return cached or None
+        hc, he, w = self._relays()
+        if hc.size == 0 or np.any(hc < 0) or not np.all(np.isfinite(hc + he)):
+            self._band_cache = ()
+            return None
+        order = np.lexsort((he, hc))
+        if np.array_equal(order, np.arange(order.size)):
+            sorted_ = (None, hc, he, w)
+        else:
+            sorted_ = (order, *(np.ascontiguousarray(v[order]) for v in (hc, he, w)))
+        new_group = np.flatnonzero(sorted_[1][1:] != sorted_[1][:-1]) + 1
+        starts = np.concatenate(([0], new_group, [hc.size])).astype(np.int64)
+        self._band_cache = (*sorted_, starts)
+        return self._band_cache
 
 
 class ThermalHEM(_Populations):
