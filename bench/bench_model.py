@@ -11,6 +11,13 @@ compiled on the same incremental relay kernel as the exact inverse (the hardest)
 compiled with every forward evaluation a full O(N) sum (14), as Section 2.2 costs
 it (:func:`hystctl.models.relay_kernels.algorithm1_full_sum_trajectory`); and the
 published loop in plain Python over the model's ``step``.
+
+Thermal kernel (5)-(6): the banded trajectory of
+:meth:`hystctl.models.thermal.ThermalHEM.magnetization` against the plain kernel that
+advances every relay at every sample (``_trajectory``, as ``step`` does), on the
+diagnosis quadrature (64 x 64) at a creep width of about 1 % of the drive: a 1 Hz
+major-minor drive sampled at 1 kHz, and the same with a 1 s hold at each peak (the
+held samples repeat their step).  Best of five runs each, after one that compiles.
 """
 
 from __future__ import annotations
@@ -94,7 +101,48 @@ def run() -> dict:
         "inverse_rms_rel_error_exact": s["exact"]["rms_rel_error"],
         "inverse_rms_rel_error_algorithm1": s["algorithm1"]["rms_rel_error"],
         "inverse_jump_bound_rel": s["jump_bound_rel"],
+        **_thermal_kernel(),
     }
+
+
+def _thermal_kernel() -> dict:
+    """The banded thermal trajectory over the plain one (module doc), loops and holds."""
+    from hystctl.diagnosis.thermal import kt_for_width
+    from hystctl.models import thermal
+
+    model = thermal.ThermalHEM(TERFENOL_D, QuadratureSettings(64, 64),
+                               thermal.ThermalParameters(
+                                   kt_for_width(400.0, TERFENOL_D.reciprocal_slope), 1e-9))
+    t = np.arange(2000) / 1e3
+    loops = 3.7e4 * np.sin(2 * np.pi * t) * (1.0 + 0.3 * np.sin(2 * np.pi * 7.3 * t))
+    peaks = np.sin(2 * np.pi * np.arange(1000) / 1e3) * 3e4
+    held = np.concatenate([peaks[:250], np.full(1000, peaks[249]), peaks[250:750],
+                           np.full(1000, peaks[749]), peaks[750:]])
+    out: dict = {}
+    for name, field in (("loops", loops), ("holds", held)):
+        time_ = np.arange(field.size) / 1e3
+        dts = np.diff(time_, prepend=0.0)
+        constants = (*model.switching_constants(), model.slope, model.offset,
+                     model.jump_scale)
+
+        def plain(f=field, d=dts, c=constants) -> np.ndarray:
+            m = np.empty(f.size)
+            thermal._trajectory(*model._relays(), model.initial_state(0.0).x_plus, f, d,
+                                *c, m)
+            return m
+
+        def banded(f=field, ts=time_) -> np.ndarray:
+            return model.magnetization(f, ts)
+
+        best = {}
+        for label, fn in (("plain", plain), ("banded", banded)):
+            fn()
+            best[label] = _per_step(fn, field.size, 5)
+        diff = np.max(np.abs(banded() - plain())) / np.ptp(plain())
+        out[f"thermal_banded_speedup_vs_plain_{name}"] = best["plain"] / best["banded"]
+        out[f"thermal_banded_us_per_sample_{name}"] = best["banded"]
+        out[f"thermal_banded_max_rel_difference_{name}"] = float(diff)
+    return out
 
 
 def _algorithm1_full_sum_us(algo: Algorithm1Inverse, target: np.ndarray,

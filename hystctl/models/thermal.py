@@ -40,6 +40,20 @@ x_+(t + dt) = x_eq + (x_+(t) - x_eq) exp(-(p_{+-} + p_{-+}) dt), with
 x_eq = p_{-+} / (p_{+-} + p_{-+}) = 1 / (1 + exp(-2 H_c h V / (eta kT))).
 With dt = 0 (``time=None``) nothing relaxes: the model is the relay model.
 The magnetoelastic term of (7) is not included (epsilon = 0, as in the paper).
+
+Which relays a step visits.  ``step`` (:func:`_relax`) advances every relay.  A
+trajectory (:meth:`_Populations.magnetization`, :func:`_banded_trajectory`) sorts the
+relays by (H_c, H_e) once and, per group of equal H_c, keeps four edges that move with
+the field: the relays below the first are at x = 0, those past the second at x = 1, and
+those in the frozen core between the last two (|h| under H_c less the frozen distance)
+cannot move.  A step visits only the relays that crossed an edge and the two creeping
+bands; a held sample (the same field and dt as the last) repeats each banded relay's
+cached step.  The populations are :func:`_relax`'s bit for bit (the same per-relay
+arithmetic, :func:`_move`); M = ... + sum_r w_r (2 x_r - 1) is advanced by the relays
+that moved and summed afresh every :data:`RESUM_STEPS` steps, so it agrees to
+round-off (1e-14 of its range in the tests).  On the slowest set of the diagnosis
+sweep the creep kernel's time fell from 160 s to 83 s (one thread); ``make bench``
+reports the ratio on a fixed drive (``thermal_banded_speedup_vs_plain_*``).
 """
 
 from __future__ import annotations
@@ -125,9 +139,11 @@ def _step_constants(dt, tau, eta, kt):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _move(h, c, log_dt_tau, frozen, inv_b, inv_q):
-    """How a relay inside both wells (-c < h < c) moves over the step: (0, -, -) frozen,
-    (1, x_eq, -) relaxed to x_eq, (2, x_eq, decay) for x_eq + (x - x_eq) decay.
+def _move(h, c, x, log_dt_tau, frozen, inv_b, inv_q):
+    """How a relay inside both wells (-c < h < c), at population ``x``, moves over the
+    step: (0, -, -) not at all (frozen, or already at x_eq: x_eq + (x - x_eq) decay is
+    then x itself, so the exponentials are skipped), (1, x_eq, -) relaxed to x_eq,
+    (2, x_eq, decay) for x_eq + (x - x_eq) decay.
 
     ``inv_b`` = 1 / (2 eta kT), ``inv_q`` = 2 c / (eta kT), each computed once by the
     caller in the same way, so :func:`_relax` and :func:`_creep` agree bit for bit."""
@@ -147,6 +163,8 @@ def _move(h, c, log_dt_tau, frozen, inv_b, inv_q):
     else:
         e = 0.0
         x_eq = 1.0 if h >= 0.0 else 0.0
+    if x == x_eq:  # e.g. a relay back from past its coercive field, on the same side
+        return 0, x_eq, 0.0
     if exponent > RELAXED_EXPONENT:
         return 1, x_eq, 0.0  # relaxed: rate_dt > 40, exp(-rate_dt) is under 4e-18
     return 2, x_eq, math.exp(-(math.exp(exponent) * (1.0 + e)))
@@ -166,7 +184,7 @@ def _relax(hc, he, weights, x, field, dt, eta, kt, tau):
         elif h <= -c:  # the positive well is gone
             x[r] = 0.0
         else:
-            mode, x_eq, decay = _move(h, c, log_dt_tau, frozen, 0.5 * inv_ekt,
+            mode, x_eq, decay = _move(h, c, x[r], log_dt_tau, frozen, 0.5 * inv_ekt,
                                       2.0 * c * inv_ekt)
             if mode == 1:
                 x[r] = x_eq
@@ -214,7 +232,7 @@ def _creep(he, w, x, mode, x_eq_of, decay_of, j0, j1, c, field, log_dt_tau, froz
     moved = 0.0
     inv_b, inv_q = 0.5 * inv_ekt, 2.0 * c * inv_ekt
     for j in range(j0, j1):
-        how, x_eq, decay = _move(field + he[j], c, log_dt_tau, frozen, inv_b, inv_q)
+        how, x_eq, decay = _move(field + he[j], c, x[j], log_dt_tau, frozen, inv_b, inv_q)
         mode[j] = how
         if how == 0:
             continue
