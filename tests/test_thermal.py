@@ -113,10 +113,7 @@ def test_step_matches_trajectory_and_state_copy() -> None:
     dts = np.concatenate([[0.0], np.diff(time)])
     stepped = np.array([model.step(st_, float(h), float(d)) for h, d in zip(field, dts,
                                                                               strict=True)])
-    # the trajectory sums sum_r w_r (2 x_r - 1) over the relays that moved (the
-    # populations themselves agree bit for bit: test_banded_kernel_is_the_stepped_one);
-    # 1e-12 of the M range allows that order of the sum, nothing more
-    np.testing.assert_allclose(whole, stepped, rtol=0, atol=1e-12 * np.ptp(stepped))
+    np.testing.assert_array_equal(whole, stepped)
     assert not np.array_equal(snap.x_plus, st_.x_plus)
     np.testing.assert_array_equal(model.magnetization(field, time), whole)  # deterministic
 
@@ -233,25 +230,25 @@ def _relay_models(kt: float) -> list:
 def test_banded_kernel_is_the_stepped_one(seed: int, kt: float) -> None:
     # The trajectory kernel (_banded_trajectory) visits only the relays that can move
     # in a step and repeats each relay's last step through a hold; the reference is
-    # model.step (_relax: every relay, every step).  The populations must agree bit for
-    # bit (the same arithmetic, _move, in both); M to 1e-12 of its range, the order of
-    # the sum sum_r w_r (2 x_r - 1), which the banded kernel advances by the relays
-    # that moved.  kT/V from frozen (1e-6) to hot (5e5 A^2/m^2).
+    # model.step (_relax: every relay, every step).  Both the populations and M must
+    # agree bit for bit (the same arithmetic, _move, and the same sum in the model's
+    # order), so the diagnosis' verdicts cannot move with the kernel.  kT/V from frozen
+    # (1e-6) to hot (5e5 A^2/m^2); relays sorted already (ThermalHEM) and shuffled.
     field, time = _lab_drive(seed)
     dts = np.diff(time, prepend=time[0])
     for model in _relay_models(kt):
         state = model.initial_state(float(field[0]))
-        order, hc, he, w, starts = model._bands()
+        order, rank, hc, he, starts = model._bands()
         x = state.x_plus.copy() if order is None else state.x_plus[order]
         banded = np.empty(field.size)
-        thermal._banded_trajectory(hc, he, w, starts, x, field, dts,
+        thermal._banded_trajectory(hc, he, model._relays()[2], rank, starts, x, field, dts,
                                    *model.switching_constants(), model.slope, model.offset,
                                    model.jump_scale, banded)
         stepped = np.array([model.step(state, float(h), float(d))
                             for h, d in zip(field, dts, strict=True)])
         np.testing.assert_array_equal(x, state.x_plus if order is None
                                       else state.x_plus[order])
-        np.testing.assert_allclose(banded, stepped, rtol=0, atol=1e-12 * np.ptp(stepped))
+        np.testing.assert_array_equal(banded, stepped)
         np.testing.assert_array_equal(model.magnetization(field, time), banded)
 
 

@@ -49,11 +49,15 @@ those in the frozen core between the last two (|h| under H_c less the frozen dis
 cannot move.  A step visits only the relays that crossed an edge and the two creeping
 bands; a held sample (the same field and dt as the last) repeats each banded relay's
 cached step.  The populations are :func:`_relax`'s bit for bit (the same per-relay
-arithmetic, :func:`_move`); M = ... + sum_r w_r (2 x_r - 1) is advanced by the relays
-that moved and summed afresh every :data:`RESUM_STEPS` steps, so it agrees to
-round-off (1e-14 of its range in the tests).  On the slowest set of the diagnosis
-sweep the creep kernel's time fell from 160 s to 83 s (one thread); ``make bench``
-reports the ratio on a fixed drive (``thermal_banded_speedup_vs_plain_*``).
+arithmetic, :func:`_move`), and M = ... + sum_r w_r (2 x_r - 1) is summed as
+:func:`_relax` sums it, over every relay in the model's order, so a trajectory is
+``step``'s to the last digit.  A creeping relay already at its x_eq (one back from
+past its coercive field, on the same side) is left as it is without the exponentials.
+On 86 fit trajectories sampled from the slowest set of the diagnosis sweep (BW creep
+1001) this kernel takes 1.39 s where the kernel before it (every relay, every sample)
+took 2.23 s (the hold files 2 times faster); the sum over all relays in order, kept for
+the last digit, is most of what is left.  ``make bench`` reports the ratio to the plain
+kernel on a fixed drive (``thermal_banded_speedup_vs_plain_*``).
 """
 
 from __future__ import annotations
@@ -139,24 +143,25 @@ def _step_constants(dt, tau, eta, kt):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _move(h, c, x, log_dt_tau, frozen, inv_b, inv_q):
+def _move(h, c, x, log_dt_tau, frozen, eta, kt):
     """How a relay inside both wells (-c < h < c), at population ``x``, moves over the
     step: (0, -, -) not at all (frozen, or already at x_eq: x_eq + (x - x_eq) decay is
     then x itself, so the exponentials are skipped), (1, x_eq, -) relaxed to x_eq,
     (2, x_eq, decay) for x_eq + (x - x_eq) decay.
 
-    ``inv_b`` = 1 / (2 eta kT), ``inv_q`` = 2 c / (eta kT), each computed once by the
-    caller in the same way, so :func:`_relax` and :func:`_creep` agree bit for bit."""
+    :func:`_relax` and :func:`_creep` both call it, so their populations agree bit for
+    bit (the divisions are kept as they were written before the banded kernel, so the
+    populations are also those of every earlier version)."""
     a = c - abs(h)  # the lower barrier (c - |h|)^2 / (2 eta); the two differ by 2 c |h| / eta
     if not a < frozen:  # (so that a NaN field moves nothing)
         return 0, 0.0, 0.0
     # (p_{+-} + p_{-+}) dt in log form: no underflow for long holds
-    exponent = log_dt_tau - a * a * inv_b
+    exponent = log_dt_tau - a * a / (2.0 * eta * kt)
     if not exponent > FROZEN_EXPONENT:
         return 0, 0.0, 0.0
     # exp(-|b_+ - b_-| / kT), which also gives x_eq = 1 / (1 + exp(-2 c h / (eta kT))):
     # 1 / (1 + e) for h >= 0, e / (1 + e) for h < 0 (exactly 1 or 0 where e underflows)
-    q = abs(h) * inv_q
+    q = 2.0 * c * abs(h) / (eta * kt)
     if q < -FROZEN_EXPONENT:
         e = math.exp(-q)
         x_eq = 1.0 / (1.0 + e) if h >= 0.0 else e / (1.0 + e)
@@ -174,7 +179,6 @@ def _move(h, c, x, log_dt_tau, frozen, inv_b, inv_q):
 def _relax(hc, he, weights, x, field, dt, eta, kt, tau):
     """Advance every population to ``field`` [A/m] over ``dt`` [s]; return sum w (2x - 1)."""
     log_dt_tau, frozen = _step_constants(dt, tau, eta, kt)
-    inv_ekt = 1.0 / (eta * kt)
     s = 0.0
     for r in range(x.size):
         h = field + he[r]
@@ -184,8 +188,7 @@ def _relax(hc, he, weights, x, field, dt, eta, kt, tau):
         elif h <= -c:  # the positive well is gone
             x[r] = 0.0
         else:
-            mode, x_eq, decay = _move(h, c, x[r], log_dt_tau, frozen, 0.5 * inv_ekt,
-                                      2.0 * c * inv_ekt)
+            mode, x_eq, decay = _move(h, c, x[r], log_dt_tau, frozen, eta, kt)
             if mode == 1:
                 x[r] = x_eq
             elif mode == 2:
@@ -193,16 +196,12 @@ def _relax(hc, he, weights, x, field, dt, eta, kt, tau):
         s += weights[r] * (2.0 * x[r] - 1.0)
     return s
 
+
 @njit(cache=True, nogil=True)
 def _trajectory(hc, he, weights, x, fields, dts, eta, kt, tau, slope, offset, jump, out):
     for k in range(fields.size):
         s = _relax(hc, he, weights, x, fields[k], dts[k], eta, kt, tau)
         out[k] = slope * fields[k] + offset + jump * s
-
-
-#: Steps between two exact re-summations of sum_r w_r (2 x_r - 1) in the banded
-#: kernel; in between it is advanced by the changes of the relays that moved [1].
-RESUM_STEPS = 256
 
 
 @njit(cache=True, nogil=True)
@@ -225,52 +224,29 @@ def _walk(he, a, b, p, field, bound, strict):
 
 
 @njit(cache=True, nogil=True)
-def _creep(he, w, x, mode, x_eq_of, decay_of, j0, j1, c, field, log_dt_tau, frozen,
-           inv_ekt):
+def _creep(he, x, mode, x_eq_of, decay_of, j0, j1, c, field, log_dt_tau, frozen, eta, kt):
     """:func:`_relax`'s arithmetic on relays j0..j1-1 of coercive field ``c`` (none past
-    it), caching each one's step for a hold; return sum w (x_new - x_old)."""
-    moved = 0.0
-    inv_b, inv_q = 0.5 * inv_ekt, 2.0 * c * inv_ekt
+    it), caching each one's step for a hold."""
     for j in range(j0, j1):
-        how, x_eq, decay = _move(field + he[j], c, x[j], log_dt_tau, frozen, inv_b, inv_q)
+        how, x_eq, decay = _move(field + he[j], c, x[j], log_dt_tau, frozen, eta, kt)
         mode[j] = how
-        if how == 0:
-            continue
-        old = x[j]
-        x_eq_of[j], decay_of[j] = x_eq, decay
-        x[j] = x_eq if how == 1 else x_eq + (old - x_eq) * decay
-        moved += w[j] * (x[j] - old)
-    return moved
+        if how != 0:
+            x_eq_of[j], decay_of[j] = x_eq, decay
+            x[j] = x_eq if how == 1 else x_eq + (x[j] - x_eq) * decay
 
 
 @njit(cache=True, nogil=True)
-def _held(w, x, mode, x_eq_of, decay_of, j0, j1):
-    """Repeat each relay's last step (the field and dt unchanged); sum w (x_new - x_old)."""
-    moved = 0.0
+def _held(x, mode, x_eq_of, decay_of, j0, j1):
+    """Repeat each relay's last step on j0..j1-1 (the field and dt unchanged)."""
     for j in range(j0, j1):
-        if mode[j] == 0:
-            continue
-        old = x[j]
         if mode[j] == 1:
             x[j] = x_eq_of[j]
-        else:
-            x[j] = x_eq_of[j] + (old - x_eq_of[j]) * decay_of[j]
-        moved += w[j] * (x[j] - old)
-    return moved
+        elif mode[j] == 2:
+            x[j] = x_eq_of[j] + (x[j] - x_eq_of[j]) * decay_of[j]
 
 
 @njit(cache=True, nogil=True)
-def _set(w, x, j0, j1, value):
-    """Set x = ``value`` on j0..j1-1 (relays past their coercive field); sum w dx."""
-    moved = 0.0
-    for j in range(j0, j1):
-        moved += w[j] * (value - x[j])
-        x[j] = value
-    return moved
-
-
-@njit(cache=True, nogil=True)
-def _banded_step(hc, he, w, starts, x, edges, mode, x_eq_of, decay_of, field, dt, held,
+def _banded_step(hc, he, starts, x, edges, mode, x_eq_of, decay_of, field, dt, held,
                  eta, kt, tau):
     """Advance one step as :func:`_relax` does, touching only the relays that can move.
 
@@ -279,24 +255,20 @@ def _banded_step(hc, he, w, starts, x, edges, mode, x_eq_of, decay_of, field, dt
     the first every relay is at x = 0, from the second at x = 1, and inside the core
     (|h| at most H_c - frozen, less a margin over round-off) no relay moves.  Only the
     relays that crossed a coercive field since the last step and the two bands between
-    the edges and the core are visited.  Return sum w (x_new - x_old)."""
+    the edges and the core are visited."""
     log_dt_tau, frozen = _step_constants(dt, tau, eta, kt)
-    inv_ekt = 1.0 / (eta * kt)
-    moved = 0.0
     for g in range(starts.size - 1):
         a, b = starts[g], starts[g + 1]
         c = hc[a]
         if held:
-            moved += _held(w, x, mode, x_eq_of, decay_of, edges[g, 0], edges[g, 2])
-            moved += _held(w, x, mode, x_eq_of, decay_of, edges[g, 3], edges[g, 1])
+            _held(x, mode, x_eq_of, decay_of, edges[g, 0], edges[g, 2])
+            _held(x, mode, x_eq_of, decay_of, edges[g, 3], edges[g, 1])
             continue
         lo_old, hi_old = edges[g, 0], edges[g, 1]
         hi = _walk(he, a, b, hi_old, field, c, False)
         lo = min(_walk(he, a, b, lo_old, field, -c, True), hi)
-        if lo > lo_old:
-            moved += _set(w, x, lo_old, lo, 0.0)
-        if hi < hi_old:
-            moved += _set(w, x, hi, hi_old, 1.0)
+        x[lo_old:lo] = 0.0  # crossed -H_c since the last step (empty unless lo grew)
+        x[hi:hi_old] = 1.0  # crossed +H_c
         c0, c1 = lo, hi  # nothing moves inside the wells (dt = 0 or too short)
         if frozen > 0.0:
             core = (c - frozen) - 1e-12 * (c + frozen)
@@ -305,20 +277,20 @@ def _banded_step(hc, he, w, starts, x, edges, mode, x_eq_of, decay_of, field, dt
                 c1 = min(max(_walk(he, a, b, edges[g, 3], field, core, True), c0), hi)
             else:
                 c0 = c1 = hi
-            moved += _creep(he, w, x, mode, x_eq_of, decay_of, lo, c0, c, field,
-                            log_dt_tau, frozen, inv_ekt)
-            moved += _creep(he, w, x, mode, x_eq_of, decay_of, c1, hi, c, field,
-                            log_dt_tau, frozen, inv_ekt)
+            _creep(he, x, mode, x_eq_of, decay_of, lo, c0, c, field, log_dt_tau, frozen,
+                   eta, kt)
+            _creep(he, x, mode, x_eq_of, decay_of, c1, hi, c, field, log_dt_tau, frozen,
+                   eta, kt)
         edges[g, 0], edges[g, 1], edges[g, 2], edges[g, 3] = lo, hi, c0, c1
-    return moved
 
 
 @njit(cache=True, nogil=True)
-def _banded_trajectory(hc, he, w, starts, x, fields, dts, eta, kt, tau, slope, offset,
-                       jump, out):
-    """:func:`_trajectory` on relays sorted by (H_c, H_e) in groups ``starts``: the same
-    populations x, bit for bit; M to round-off, as sum w (2 x - 1) is advanced by the
-    relays that moved and summed afresh every :data:`RESUM_STEPS` steps."""
+def _banded_trajectory(hc, he, weights, rank, starts, x, fields, dts, eta, kt, tau, slope,
+                       offset, jump, out):
+    """:func:`_trajectory` on relays sorted by (H_c, H_e) in groups ``starts`` (relay r of
+    the model's own order at ``rank[r]``), bit for bit: the same populations x, and
+    sum_r w_r (2 x_r - 1) summed as :func:`_relax` sums it, in the model's order, with
+    ``weights`` in that order."""
     n_groups = starts.size - 1
     edges = np.empty((n_groups, 4), dtype=np.int64)
     for g in range(n_groups):  # as if every relay had crossed at the first step
@@ -328,15 +300,13 @@ def _banded_trajectory(hc, he, w, starts, x, fields, dts, eta, kt, tau, slope, o
     mode = np.zeros(x.size, dtype=np.int8)
     x_eq_of = np.zeros(x.size)
     decay_of = np.zeros(x.size)
-    s = 0.0
     for k in range(fields.size):
         held = k > 0 and fields[k] == fields[k - 1] and dts[k] == dts[k - 1]
-        s += 2.0 * _banded_step(hc, he, w, starts, x, edges, mode, x_eq_of, decay_of,
-                                fields[k], dts[k], held, eta, kt, tau)
-        if k % RESUM_STEPS == 0:
-            s = 0.0
-            for r in range(x.size):
-                s += w[r] * (2.0 * x[r] - 1.0)
+        _banded_step(hc, he, starts, x, edges, mode, x_eq_of, decay_of, fields[k], dts[k],
+                     held, eta, kt, tau)
+        s = 0.0
+        for r in range(rank.size):
+            s += weights[r] * (2.0 * x[rank[r]] - 1.0)
         out[k] = slope * fields[k] + offset + jump * s
 
 
@@ -387,31 +357,34 @@ class _Populations(HysteresisModel):
         if bands is None or not np.all(np.isfinite(field)):
             _trajectory(*self._relays(), st.x_plus, field, dts, *constants, out)
             return out
-        order, hc, he, w, starts = bands
+        order, rank, hc, he, starts = bands
         x = st.x_plus if order is None else st.x_plus[order]
-        _banded_trajectory(hc, he, w, starts, np.ascontiguousarray(x), field, dts,
-                           *constants, out)
+        _banded_trajectory(hc, he, self._relays()[2], rank, starts, np.ascontiguousarray(x),
+                           field, dts, *constants, out)
         return out
 
     def _bands(self) -> tuple | None:
         """The relays sorted by (H_c, H_e), with the start of each group of equal H_c,
-        for :func:`_banded_trajectory`: (order or None where already sorted, H_c, H_e, w,
-        starts); None where a coercive field is negative (the plain kernel then)."""
+        for :func:`_banded_trajectory`: (order, or None where already sorted; the rank
+        of each relay in that order; H_c and H_e sorted; the starts); None where a
+        coercive field is negative (the plain kernel then)."""
         cached = getattr(self, "_band_cache", None)
         if cached is not None:
             return cached or None
-        hc, he, w = self._relays()
+        hc, he, _ = self._relays()
         if hc.size == 0 or np.any(hc < 0) or not np.all(np.isfinite(hc + he)):
             self._band_cache = ()
             return None
         order = np.lexsort((he, hc))
-        if np.array_equal(order, np.arange(order.size)):
-            sorted_ = (None, hc, he, w)
-        else:
-            sorted_ = (order, *(np.ascontiguousarray(v[order]) for v in (hc, he, w)))
-        new_group = np.flatnonzero(sorted_[1][1:] != sorted_[1][:-1]) + 1
+        rank = np.empty(order.size, dtype=np.int64)
+        rank[order] = np.arange(order.size)
+        if np.array_equal(order, rank):  # sorted already: the identity
+            order = None
+        hcs, hes = (hc, he) if order is None else (np.ascontiguousarray(hc[order]),
+                                                   np.ascontiguousarray(he[order]))
+        new_group = np.flatnonzero(hcs[1:] != hcs[:-1]) + 1
         starts = np.concatenate(([0], new_group, [hc.size])).astype(np.int64)
-        self._band_cache = (*sorted_, starts)
+        self._band_cache = (order, rank, hcs, hes, starts)
         return self._band_cache
 
 
