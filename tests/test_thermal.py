@@ -264,3 +264,53 @@ def test_non_finite_field_uses_the_plain_kernel() -> None:
                         for h, d in zip(field, np.diff(time, prepend=0.0), strict=True)])
     np.testing.assert_array_equal(np.isnan(m), np.isnan(field))
     np.testing.assert_array_equal(m, stepped)
+
+
+def _relax_as_written(hc, he, w, x, field, dt, eta, kt, tau) -> float:
+    """The kernel of (6) as first written (before the banded trajectory), in plain
+    Python: every relay, every step; return sum w (2 x - 1) in order."""
+    import math
+
+    s = 0.0
+    log_dt_tau = math.log(dt / tau) if dt > 0.0 else -math.inf
+    reach = log_dt_tau + 40.0
+    frozen = math.sqrt(2.0 * eta * kt * reach) if reach > 0.0 else -1.0
+    for r in range(x.size):
+        h, c = field + he[r], hc[r]
+        if h >= c:
+            x[r] = 1.0
+        elif h <= -c:
+            x[r] = 0.0
+        elif dt > 0.0 and c - abs(h) < frozen:
+            a = c - abs(h)
+            exponent = log_dt_tau - a * a / (2.0 * eta * kt)
+            if exponent > -40.0:
+                q = 2.0 * c * abs(h) / (eta * kt)
+                e = math.exp(-q) if q < 40.0 else 0.0
+                x_eq = 1.0 / (1.0 + e) if h >= 0.0 else e / (1.0 + e)
+                if exponent > math.log(40.0):
+                    x[r] = x_eq
+                else:
+                    x[r] = x_eq + (x[r] - x_eq) * math.exp(-(math.exp(exponent) * (1.0 + e)))
+        s += w[r] * (2.0 * x[r] - 1.0)
+    return s
+
+
+@pytest.mark.parametrize("kt", [2e3, 5e4])
+def test_trajectory_is_the_kernel_as_first_written(kt: float) -> None:
+    # The diagnosis' verdicts were measured with this arithmetic; the banded kernel
+    # (and its skips: frozen relays, relays at x_eq, held samples) must not move M by a
+    # single digit, or a verdict resting on the last digits (BW null 2032's creep refit
+    # fails by 0.20 % of its training cost) can flip.  Bit for bit, on ramps, a hold and
+    # a noisy field, ThermalHEM's own relay order.
+    model = _relay_models(kt)[0]
+    field, time = _lab_drive(11)
+    field, time = field[::3].copy(), time[::3].copy()
+    eta, kt_, tau = model.switching_constants()
+    hc, he, w = model._relays()
+    x = model.initial_state(float(field[0])).x_plus.copy()
+    dts = np.diff(time, prepend=time[0])
+    written = np.array([model.slope * h + model.offset + model.jump_scale
+                        * _relax_as_written(hc, he, w, x, float(h), float(d), eta, kt_, tau)
+                        for h, d in zip(field, dts, strict=True)])
+    np.testing.assert_array_equal(model.magnetization(field, time), written)
