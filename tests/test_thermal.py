@@ -215,15 +215,19 @@ def _lab_drive(seed: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _relay_models(kt: float) -> list:
-    """ThermalHEM (relays already sorted by (H_c, H_e)) and ThermalRelays on the same
-    relays shuffled, with uneven groups of equal H_c (the order a density gives)."""
+    """ThermalHEM (relays already sorted by (H_c, H_e)), and ThermalRelays on the same
+    relays shuffled (uneven groups of equal H_c, the order a density gives) and in
+    reverse order (a sorting permutation that is its own inverse)."""
     hem = ThermalHEM(TERFENOL_D, Q16, ThermalParameters(kt, 1e-9))
-    order = np.random.default_rng(0).permutation(hem.relay_weights.size)[:200]
-    weights = RelayWeights(hem.relay_coercive_fields[order],
-                           hem.relay_interaction_fields[order],
-                           hem.jump_scale * hem.relay_weights[order], 0.1, 5.0)
-    return [hem, ThermalRelays(weights, ThermalParameters(kt * TERFENOL_D.reciprocal_slope,
-                                                         1e-9))]
+    n = hem.relay_weights.size
+    models = [hem]
+    for order in (np.random.default_rng(0).permutation(n)[:200], np.arange(n)[::-1]):
+        weights = RelayWeights(hem.relay_coercive_fields[order],
+                               hem.relay_interaction_fields[order],
+                               hem.jump_scale * hem.relay_weights[order], 0.1, 5.0)
+        models.append(ThermalRelays(weights, ThermalParameters(
+            kt * TERFENOL_D.reciprocal_slope, 1e-9)))
+    return models
 
 
 @given(seed=st.integers(0, 2**31 - 1), kt=st.sampled_from([1e-6, 2e3, 5e4, 5e5]))

@@ -378,7 +378,7 @@ class _Populations(HysteresisModel):
         order = np.lexsort((he, hc))
         rank = np.empty(order.size, dtype=np.int64)
         rank[order] = np.arange(order.size)
-        if np.array_equal(order, rank):  # sorted already: the identity
+        if np.array_equal(order, np.arange(order.size)):  # sorted already
             order = None
         hcs, hes = (hc, he) if order is None else (np.ascontiguousarray(hc[order]),
                                                    np.ascontiguousarray(he[order]))
