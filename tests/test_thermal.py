@@ -237,12 +237,13 @@ def test_banded_kernel_is_the_stepped_one(seed: int, kt: float) -> None:
     # model.step (_relax: every relay, every step).  Both the populations and M must
     # agree bit for bit (the same arithmetic, _move, and the same sum in the model's
     # order), so the diagnosis' verdicts cannot move with the kernel.  kT/V from frozen
-    # (1e-6) to hot (5e5 A^2/m^2); relays sorted already (ThermalHEM) and shuffled.
+    # (1e-6) to hot (5e5 A^2/m^2); relays sorted already (ThermalHEM), shuffled and
+    # reversed (_relay_models).
     field, time = _lab_drive(seed)
     dts = np.diff(time, prepend=time[0])
     for model in _relay_models(kt):
         state = model.initial_state(float(field[0]))
-        order, rank, hc, he, starts = model._bands()
+        order, rank, hc, he, starts = model._bands
         x = state.x_plus.copy() if order is None else state.x_plus[order]
         banded = np.empty(field.size)
         thermal._banded_trajectory(hc, he, model._relays()[2], rank, starts, x, field, dts,

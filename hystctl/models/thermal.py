@@ -64,6 +64,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from functools import cached_property
 
 import numpy as np
 from numba import njit
@@ -271,6 +272,9 @@ def _banded_step(hc, he, starts, x, edges, mode, x_eq_of, decay_of, field, dt, h
         x[hi:hi_old] = 1.0  # crossed +H_c
         c0, c1 = lo, hi  # nothing moves inside the wells (dt = 0 or too short)
         if frozen > 0.0:
+            # the core's bound less a margin well over the round-off of c - |h| (a
+            # relay between the core and the true frozen edge is visited and gets
+            # _move's own test, so the margin costs only work, never a digit)
             core = (c - frozen) - 1e-12 * (c + frozen)
             if core >= 0.0:
                 c0 = min(max(_walk(he, a, b, edges[g, 2], field, -core, False), lo), hi)
@@ -353,7 +357,7 @@ class _Populations(HysteresisModel):
         st = self.initial_state(float(field[0])) if state is None else state.copy()
         out = np.empty_like(field)
         constants = (*self.switching_constants(), self.slope, self.offset, self.jump_scale)
-        bands = self._bands()
+        bands = self._bands
         if bands is None or not np.all(np.isfinite(field)):
             _trajectory(*self._relays(), st.x_plus, field, dts, *constants, out)
             return out
@@ -363,17 +367,15 @@ class _Populations(HysteresisModel):
                            field, dts, *constants, out)
         return out
 
+    @cached_property
     def _bands(self) -> tuple | None:
         """The relays sorted by (H_c, H_e), with the start of each group of equal H_c,
         for :func:`_banded_trajectory`: (order, or None where already sorted; the rank
         of each relay in that order; H_c and H_e sorted; the starts); None where a
-        coercive field is negative (the plain kernel then)."""
-        cached = getattr(self, "_band_cache", None)
-        if cached is not None:
-            return cached or None
+        coercive field is negative or a field is not finite (the plain kernel then).
+        Computed once per model (its relays do not change)."""
         hc, he, _ = self._relays()
         if hc.size == 0 or np.any(hc < 0) or not np.all(np.isfinite(hc + he)):
-            self._band_cache = ()
             return None
         order = np.lexsort((he, hc))
         rank = np.empty(order.size, dtype=np.int64)
@@ -384,8 +386,7 @@ class _Populations(HysteresisModel):
                                                    np.ascontiguousarray(he[order]))
         new_group = np.flatnonzero(hcs[1:] != hcs[:-1]) + 1
         starts = np.concatenate(([0], new_group, [hc.size])).astype(np.int64)
-        self._band_cache = (order, rank, hcs, hes, starts)
-        return self._band_cache
+        return order, rank, hcs, hes, starts
 
 
 class ThermalHEM(_Populations):
