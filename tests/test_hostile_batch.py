@@ -256,6 +256,28 @@ def test_killing_the_sweep_parent_ends_its_workers(tmp_path: Path, sig: int) -> 
         assert Store(store).done(path.stem) is not None
 
 
+
+def test_ending_the_workers_ends_the_pools_manager_thread() -> None:
+    # The SIGTERM test above failed about 1 run in 8 on a loaded 2-core machine: a
+    # manager thread still running at exit raced with CPython 3.11's exit hook for pools
+    # and printed "Exception ignored ... Bad file descriptor".  The race needs an exit;
+    # its precondition (the thread alive after the cleanup) is checked here directly:
+    # without the join in ``_end_workers`` the thread is alive when it returns.
+    import concurrent.futures as cf
+    import multiprocessing
+
+    from hystctl.runs.workers import _end_workers
+
+    if "fork" not in multiprocessing.get_all_start_methods():
+        pytest.skip("the race and this check are the forked pool's")
+    pool = cf.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"))
+    pool.submit(time.sleep, 30)
+    manager = pool._executor_manager_thread
+    time.sleep(0.5)  # the worker has taken the task
+    _end_workers(pool)
+    assert manager is not None and not manager.is_alive()
+
+
 # --- 6. modes under any umask -------------------------------------------------------------
 # the spawned form (the fallback start method, HYSTCTL_START_METHOD=spawn) is slow: 10 s
 @pytest.mark.parametrize("method", ["fork", pytest.param("spawn", marks=pytest.mark.slow)])

@@ -145,7 +145,16 @@ def _end_workers(pool: cf.ProcessPoolExecutor) -> None:
         if proc.is_alive():
             proc.kill()
             proc.join(2.0)
+    # The pool's manager thread is joined too (bounded: its workers are dead, so it
+    # only marks the futures and closes its pipes).  Left running, it races with the
+    # interpreter's exit hook for pools (CPython 3.11 ``_python_exit``), which writes to
+    # the thread's wake-up pipe while the thread closes it: "Exception ignored ... OSError:
+    # [Errno 9] Bad file descriptor" after the batch's one-line stop message.
+    # ``shutdown(wait=False)`` forgets the thread, so it is taken first.
+    manager = getattr(pool, "_executor_manager_thread", None)
     pool.shutdown(wait=False, cancel_futures=True)
+    if manager is not None:
+        manager.join(5.0)
 
 
 #: Signals that stop a batch cleanly (SIGINT already raises KeyboardInterrupt).
