@@ -75,6 +75,25 @@ def test_holds_are_found_under_field_noise_and_quantization(
             assert inside.mean() > 0.95  # nearly every sample inside a hold is held
 
 
+
+@pytest.mark.parametrize("generator", ["hem", "ja", "bw"])
+def test_the_holds_of_evidence_and_model_agree_under_round_off(generator: str) -> None:
+    # BW null 2000 named thermal_relaxation under 1e-12 N(0, 1) relative noise on its
+    # channels (the verdict-stability test's perturbation): the evidence's holds used a
+    # 1e-12-of-the-range step rule, so its four 2.5 s holds became 40-odd pieces, whose
+    # drifts hinted a creep (score 1.0 -> 9.4).  The model's holds (dwell_segments)
+    # never moved.  Both now read the same holds, with and without the round-off.
+    from hystctl.diagnosis.sweep import dataset, null_spec
+
+    rng = np.random.default_rng(0)
+    for e in dataset(generator, null_spec(0)).experiments:
+        jittered = e.field * (1.0 + 1e-12 * rng.standard_normal(e.field.size))
+        want = [(a, b - 1) for a, b in co.dwell_segments(e, 10)]
+        assert ev.holds(e.field) == want, e.name
+        assert ev.holds(jittered) == want, e.name
+        assert [(a, b - 1) for a, b in co.dwell_segments(e.with_(field=jittered), 10)] == want
+
+
 def test_a_noiseless_record_keeps_the_exact_step_rule() -> None:
     for e in _set("hem"):
         tol = co.HELD_FIELD * float(np.max(np.abs(e.field)))

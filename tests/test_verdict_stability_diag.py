@@ -19,8 +19,8 @@ and (b) over every effect set of the diagnosis sweep (6 effects x seeds 1000-100
 and the first 4 null seeds, (c) and (d) over seed 1000 of each effect and the
 bench's thermal set (seed 1), (a) and (b) over five Jiles-Atherton sets found on a
 density refitted with the cause (and (d) over two of them), (a)-(d) over the
-Bouc-Wen null whose creep is refuted (seed 2007) (and, strict xfails, the Bouc-Wen
-nulls 2000 and 2032, whose verdicts move under (a)), and the
+Bouc-Wen null whose creep is refuted (seed 2007) and the Bouc-Wen nulls 2000 and 2032
+(whose verdicts moved under (a) until the evidence read the model's holds), and the
 ``configs/fit.yaml`` fit command under (a), (c), (d); with
 tests/test_diagnosis.py's null sweep, 13 min wall with ``-n 2`` on a machine loaded
 by other jobs (load average about 7).
@@ -337,20 +337,17 @@ def test_bouc_wen_null_whose_creep_is_refuted_is_stable(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
-    "known instability (2026-12-25, twelfth session): BW nulls 2000 and 2032 are `none` "
-    "as given, but times 1 + 1e-12 N(0, 1) they name thermal_relaxation (2000: the "
-    "parametric creep, +27.2 %, not nominated unperturbed with the same fingerprint "
-    "-0.386; 2032: a creep row on the relay density, +6.5 %, that the unperturbed run "
-    "never builds); the other 38 BW nulls keep their verdict under that noise (seed 0)"))
 @pytest.mark.parametrize("seed", [0, 32])
-def test_bouc_wen_nulls_whose_creep_moves_under_round_off_are_stable(
+def test_bouc_wen_nulls_whose_holds_broke_under_round_off_are_stable(
         seed: int, tmp_path: Path) -> None:
-    # BW null 2032 (AR(1) noise): its parametric creep refit ends 0.20 % of training
-    # cost above the base (`failed`), so `none`; with M's sum advanced by the relays
-    # that moved (round-off of 1e-14 of M's range, not kept) that refit succeeded and
-    # `lognormal_coercivity` was named.  Both sets flip under 1e-12 noise on the data
-    # (see the xfail; found by perturbing every BW null once, seed 0).  When this
-    # passes, take the xfail off.
+    # BW nulls 2000 and 2032 were `none` as given and named thermal_relaxation times
+    # 1 + 1e-12 N(0, 1) (strict xfails, twelfth session): the model-free evidence found
+    # its holds by a 1e-12-of-the-range step rule, so the round-off broke each hold into
+    # pieces whose drifts hinted a creep (2000: thermal score 1.0 -> 9.4, the creep
+    # nominated by that hint and accepted +27.2 %; 2032: a creep row on the relay
+    # density built for the hint, +6.5 %).  The evidence now reads the model's holds
+    # (drift.holds = coordinates.hold_runs; tests/test_lab_conditions.py), and both
+    # sets stay `none` under every variant.  2032's parametric creep refit still ends
+    # 0.20 % of training cost above its base (`failed`).
     check_diagnosis(null_spec(seed), ("reversed", "threads", "perturbed", "kernel"),
                     tmp_path, "none", generator="bw")

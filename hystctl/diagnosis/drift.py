@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
-from hystctl.diagnosis.coordinates import exact_record, hold_runs
+from hystctl.diagnosis.coordinates import hold_runs
 from hystctl.diagnosis.loops import LEVEL, Estimate
 from hystctl.fitting import autocorrelation_factor
 from hystctl.measurements import Experiment
@@ -48,29 +48,17 @@ class HoldDrift:
 
 
 def holds(field: np.ndarray, min_samples: int = 10) -> list[tuple[int, int]]:
-    """Index ranges [start, stop] (inclusive) where the field stays constant.
+    """Index ranges [start, stop] (inclusive) where the field is held: the holds of
+    :func:`hystctl.diagnosis.coordinates.hold_runs`, the ones the creep model and its
+    fingerprint see (steps within ``HELD_FIELD`` of max|H| or one ADC step on a
+    noiseless record; the noise-aware test on a record with field noise).
 
-    Constant to 1e-12 of the field range: a drive computed as h0 + (h1 - h0) k / n
-    can step by an ulp within a hold.  A record with noise on its field channel has no
-    constant samples (nor a quantized one); its holds are the noise-aware ones of
-    :func:`hystctl.diagnosis.coordinates.hold_runs`.
+    One definition for the evidence and the model: a tighter one here (it was 1e-12 of
+    the range) broke each 2.5 s hold of a Bouc-Wen null into 40 pieces under round-off
+    noise of 1e-12 on the field, and the pieces' drifts hinted a creep that the
+    unperturbed set did not.
     """
-    h = np.asarray(field, dtype=float)
-    if not exact_record(h):
-        return [(a, b - 1) for a, b in hold_runs(h, min_samples)]
-    same = np.concatenate(([False], np.abs(np.diff(h)) <= 1e-12 * float(np.ptp(h))))
-    out, k = [], 1
-    while k < h.size:
-        if same[k]:
-            j = k
-            while j + 1 < h.size and same[j + 1]:
-                j += 1
-            if j - k + 2 >= min_samples:
-                out.append((k - 1, j))
-            k = j + 1
-        else:
-            k += 1
-    return out
+    return [(a, b - 1) for a, b in hold_runs(np.asarray(field, dtype=float), min_samples)]
 
 
 def hold_drift(experiment: Experiment, skip: int = 3) -> list[HoldDrift]:
