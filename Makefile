@@ -10,7 +10,7 @@ SHARED  ?= ../shared
 SYNTH_DEP ?= synth
 FIT_DEP   ?= fit
 
-.PHONY: setup test test-slow lint all studies fit invert synth simulate study study-extra diagnose diagnose-measured diagnose-sweep e2e milling-50hz repetitive-50hz repetitive-1hz robust report bench clean
+.PHONY: setup test test-slow lint all studies fit invert synth simulate study study-extra diagnose diagnose-measured diagnose-sweep stability-pass e2e milling-50hz repetitive-50hz repetitive-1hz robust report bench clean
 
 setup:
 	$(PY) -m venv $(VENV)
@@ -102,11 +102,16 @@ diagnose-measured:
 	    --out $(R)/diagnose-m130 --json > $(R)/diagnose-m130.json || exit 1; wait $$p; \
 	fi
 
-# Confusion matrix and null false-positive rate of diagnose, for the HEM and the
-# Jiles-Atherton generator (6 seeds per effect, 40 null seeds each).
+# Confusion matrix and null false-positive rate of diagnose, for the HEM, the
+# Jiles-Atherton and the Bouc-Wen generator (6 seeds per effect, 40 null seeds each).
 diagnose-sweep:
-	$(HYST) diagnose-sweep --generator both --seeds 6 --null-seeds 40 --jobs 2 \
+	$(HYST) diagnose-sweep --generator all --seeds 6 --null-seeds 40 --jobs 2 \
 	  configs/diagnose.yaml --out $(R)/diagnose-sweep.h5 --json > $(R)/diagnose-sweep.json
+
+# Every sweep set diagnosed as generated and times 1 + 1e-12 N(0, 1); exit 1 if a verdict
+# moves (tests/stability_pass.py; about 2 hours on 2 processes, so not in make studies).
+stability-pass:
+	$(BIN)/python -m tests.stability_pass --generator all --jobs 2 --out $(R)/stability-pass.json
 
 # End to end on one generated rod with a known effect (rate dependence), in the
 # measured-data format: fit its slow major loop, diagnose every file, simulate case ii

@@ -53,3 +53,11 @@ def test_make_studies_runs_the_long_ones(tmp_path: Path) -> None:
         assert fragment in text, fragment
     # the controllers and the fit once, then each target without re-synthesizing
     assert text.count("synth --$k configs/synth.yaml --case case-$c --out") == 1
+
+
+def test_the_stability_pass_has_a_target_of_its_own(tmp_path: Path) -> None:
+    # about 2 hours on 2 cores (each of 264 sets diagnosed twice): in neither make all
+    # nor make studies
+    assert "-m tests.stability_pass --generator all" in _dry_run("stability-pass", tmp_path)
+    for target in ("all", "studies"):
+        assert "tests.stability_pass" not in _dry_run(target, tmp_path), target
