@@ -152,3 +152,22 @@ def test_a_noisy_field_is_denoised_before_the_model_sees_it() -> None:
         noise_before = np.std(e.field - clean[e.name])
         noise_after = np.std(d.field - clean[e.name])
         assert noise_after < 0.6 * noise_before
+
+
+def test_the_model_slope_is_finite_at_the_ends_of_a_clamped_hold() -> None:
+    # Bouc-Wen thermal 1000 with 0.5 % field noise: the denoised field of dwell_b is
+    # constant through each hold (clamped_holds), but 13 samples at the holds' ends fail
+    # the noise-aware test of `held`, so chi = dM/dH was 0 / 0 there (NaN, and a
+    # RuntimeWarning in every diagnosis of such a set).  Any finite M stands in for the
+    # model's here: the slope must be finite wherever the field does not move.
+    from hystctl.diagnosis.fingerprints import Signals
+    from hystctl.diagnosis.generators import bouc_wen as bw
+
+    spec = bw.spec_from_synthetic(SyntheticSpec(effect="thermal_relaxation", seed=1000,
+                                                field_noise=0.005))
+    e = co.clamped_holds(next(x for x in bw.generate(spec).experiments if x.name == "dwell_b"))
+    flat = np.gradient(e.field) == 0
+    assert (flat & ~co.held(e.field)).sum() > 0  # the case this test is about is there
+    m = np.cumsum(np.abs(np.diff(e.field, prepend=e.field[0])))  # M moves where H does
+    _, chi, _ = Signals(e, m, None, None).rates()
+    assert np.all(np.isfinite(chi)) and np.all(chi[flat] == 0)

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hystctl.diagnosis.coordinates import dwell_segments, held
+from hystctl.diagnosis.coordinates import HELD_FIELD, dwell_segments, held
 from hystctl.diagnosis.statistics import effective_size, regression_t
 from hystctl.measurements import Experiment
 from hystctl.models.base import HysteresisModel
@@ -84,7 +84,10 @@ class Signals:
         dhdt = np.gradient(h, t)
         dm = np.gradient(self.m_model)
         dh = np.gradient(h)
-        small = held(h)
+        # held, or a step within round-off of zero: no slope to divide by (a noisy
+        # record's clamped hold is constant, but its first and last samples can fail the
+        # noise-aware test of ``held``, and 0 / 0 made chi NaN there)
+        small = held(h) | (np.abs(dh) <= HELD_FIELD * max(float(np.max(np.abs(h))), 1e-300))
         chi = np.where(small, 0.0, dm / np.where(small, 1.0, dh))
         chi = np.clip(chi, 0.0, None)
         return dmdt, chi, dhdt
