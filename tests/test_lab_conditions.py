@@ -171,3 +171,28 @@ def test_the_model_slope_is_finite_at_the_ends_of_a_clamped_hold() -> None:
     m = np.cumsum(np.abs(np.diff(e.field, prepend=e.field[0])))  # M moves where H does
     _, chi, _ = Signals(e, m, None, None).rates()
     assert np.all(np.isfinite(chi)) and np.all(chi[flat] == 0)
+
+
+@pytest.mark.parametrize(("generator", "effect", "seed"), [
+    ("bw", "sensor_delay", 1003), ("ja", "sensor_delay", 1002), ("hem", "sensor_delay", 1000),
+    ("bw", "rate_dependence", 1000)])
+def test_the_lag_test_reads_through_field_noise(generator: str, effect: str, seed: int) -> None:
+    # 0.5 % noise on the field channel, 1 Hz against 16 Hz major loops.  Before: the
+    # cycle's phase came from the sample at the drive's top, which the noise moves by
+    # several samples (more than a delay of 3-5 samples), so the fitted delay was 0 or
+    # 2-4 times the truth (BW delay 1003 and JA delay 1002 preferred no lag or a rate
+    # lag, the sweep then naming rate_dependence for a delay); and the rate transform
+    # read the slow branch at the noisy fast field, so BW rate 1000 preferred a delay.
+    # Now the phase is the field's fundamental and a noisy field is denoised first.
+    # Measured: delays 0.74-1.14 of the truth under the noise; within 1 % without it.
+    from hystctl.diagnosis.lag import lag_discrimination
+    from hystctl.diagnosis.sweep import FROM_SYNTHETIC, dataset
+
+    for noise, tolerance in ((0.005, 0.35), (0.0, 0.02)):
+        spec = SyntheticSpec(effect=effect, seed=seed, samples_per_cycle=600, field_noise=noise)
+        d = dataset(generator, FROM_SYNTHETIC[generator](spec))
+        files = {e.name: e for e in d.experiments}
+        lag = lag_discrimination(files["major_1Hz"], files["major_16Hz"])
+        assert lag.preferred == effect, (noise, lag)
+        if effect == "sensor_delay":
+            assert abs(lag.delay / d.strength["delay"] - 1) < tolerance, (noise, lag.delay)

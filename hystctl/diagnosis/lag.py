@@ -20,6 +20,7 @@ import numpy as np
 from scipy import optimize
 
 from hystctl.diagnosis.catalogue import by_lag
+from hystctl.diagnosis.coordinates import clamped_holds
 from hystctl.diagnosis.loops import closed_cycles, noise_residual
 from hystctl.fitting import autocorrelation_factor
 from hystctl.measurements import MU0, Experiment
@@ -94,6 +95,24 @@ def _one_cycle(experiment: Experiment) -> tuple[np.ndarray, np.ndarray, np.ndarr
             float), np.asarray(experiment.magnetization[a:b + 1], float))
 
 
+def _phase(t: np.ndarray, h: np.ndarray, frequency: float) -> np.ndarray:
+    """The drive's phase at each sample of one cycle [cycles]: f (t - t_0) less the phase
+    of the field's fundamental, a least-squares estimate over the cycle.
+
+    The cycle begins at a top of the field (:func:`closed_cycles`), but under field noise
+    that sample moves by several samples (a sine's top is flat: 0.2 % of the range of
+    noise hides about 9 of 600 samples), more than a sensor delay of a few samples; the
+    fundamental's phase averages the noise over the cycle.  On a noiseless drive whose
+    top is a sample it is that sample, to round-off.
+    """
+    u = (t - t[0]) * frequency
+    x = h[:-1] - float(np.mean(h[:-1]))  # the closing sample repeats the first
+    angle = 2 * np.pi * u[:-1]
+    # H ~ cos(2 pi u - theta)
+    theta = math.atan2(float(x @ np.sin(angle)), float(x @ np.cos(angle)))
+    return u - theta / (2 * np.pi)
+
+
 def _branch_lookup(h_ref, m_ref, h_query, descending):
     """M of the reference cycle's descending (or ascending) branch at fields ``h_query``."""
     k = int(np.argmin(h_ref))
@@ -121,11 +140,15 @@ def lag_discrimination(slow: Experiment, fast: Experiment) -> LagDiscrimination:
     f_slow, f_fast = slow.frequency, fast.frequency
     if not (f_slow and f_fast and f_fast > f_slow):
         raise ValueError("lag_discrimination needs two periodic loops, the second faster")
-    ts, hs, ms = _one_cycle(slow)
-    tf, hf, mf = _one_cycle(fast)
+    # a noisy field channel is denoised first, as the model is fed it (clamped_holds;
+    # a noiseless record is unchanged): the dynamic transform looks the slow branch up at
+    # the fast loop's field, where field noise times the loop's slope would swamp a rate
+    # lag and leave the delay transform, which does not read H, the better fit
+    ts, hs, ms = _one_cycle(clamped_holds(slow))
+    tf, hf, mf = _one_cycle(clamped_holds(fast))
     ms = ms - noise_residual(ms, ms.size)  # interpolating noisy samples would average noise
-    phase_s = (ts - ts[0]) * f_slow
-    phase_f = (tf - tf[0]) * f_fast
+    phase_s = _phase(ts, hs, f_slow)
+    phase_f = _phase(tf, hf, f_fast)
     smooth = mf - noise_residual(mf, mf.size)
     rate = np.gradient(smooth, tf)
     desc = np.arange(mf.size) <= int(np.argmin(hf))

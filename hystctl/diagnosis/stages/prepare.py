@@ -397,7 +397,8 @@ def collect_evidence(setup: Setup) -> tuple[EvidenceSummary | None, str]:
     """Stage 2: model-free evidence on every file (:func:`hystctl.diagnosis.evidence.collect`).
 
     Returns the summary (None where it cannot be computed) and a note.  Evidence
-    uses the data alone, as measured (a noisy field not denoised), so the held-out files
+    uses the data alone, as measured (a noisy field is denoised only inside the lag test,
+    as :func:`~hystctl.diagnosis.coordinates.clamped_holds` does), so the held-out files
     take part: it nominates causes, and the gates still judge every refit on held-out
     data.
     """
