@@ -175,16 +175,19 @@ def test_the_model_slope_is_finite_at_the_ends_of_a_clamped_hold() -> None:
 
 @pytest.mark.parametrize(("generator", "effect", "seed"), [
     ("bw", "sensor_delay", 1003), ("ja", "sensor_delay", 1002), ("hem", "sensor_delay", 1000),
-    ("bw", "rate_dependence", 1000)])
+    ("bw", "rate_dependence", 1000), ("ja", "rate_dependence", 1002),
+    ("ja", "rate_dependence", 1004), ("hem", "rate_dependence", 1001)])
 def test_the_lag_test_reads_through_field_noise(generator: str, effect: str, seed: int) -> None:
     # 0.5 % noise on the field channel, 1 Hz against 16 Hz major loops.  Before: the
     # cycle's phase came from the sample at the drive's top, which the noise moves by
     # several samples (more than a delay of 3-5 samples), so the fitted delay was 0 or
     # 2-4 times the truth (BW delay 1003 and JA delay 1002 preferred no lag or a rate
     # lag, the sweep then naming rate_dependence for a delay); and the rate transform
-    # read the slow branch at the noisy fast field, so BW rate 1000 preferred a delay.
-    # Now the phase is the field's fundamental and a noisy field is denoised first.
-    # Measured: delays 0.74-1.14 of the truth under the noise; within 1 % without it.
+    # read the slow branch at the noisy fast field, so BW rate 1000 preferred a delay,
+    # and with the field denoised as the model is fed it JA rate 1002 still did (JA rate
+    # 1004, HEM rate 1001: undecided).  Now the phase is the field's fundamental and a
+    # noisy field is smoothed over the periodic cycle too (lag._lag_cycle).  Measured:
+    # delays 0.74-1.14 of the truth under the noise; within 1 % without it.
     from hystctl.diagnosis.lag import lag_discrimination
     from hystctl.diagnosis.sweep import FROM_SYNTHETIC, dataset
 

@@ -17,10 +17,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import optimize
+from scipy import optimize, signal
 
 from hystctl.diagnosis.catalogue import by_lag
-from hystctl.diagnosis.coordinates import clamped_holds
+from hystctl.diagnosis.coordinates import clamped_holds, noisy_field
 from hystctl.diagnosis.loops import closed_cycles, noise_residual
 from hystctl.fitting import autocorrelation_factor
 from hystctl.measurements import MU0, Experiment
@@ -113,6 +113,34 @@ def _phase(t: np.ndarray, h: np.ndarray, frequency: float) -> np.ndarray:
     return u - theta / (2 * np.pi)
 
 
+#: Window of the periodic smoothing of a noisy field over one cycle in the lag test
+#: [fraction of the cycle's samples].
+LAG_FIELD_SMOOTHING = 1 / 20
+
+
+def _lag_cycle(experiment: Experiment) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t, H, M) of the cycle the lag test compares; a noisy field channel
+    (:func:`~hystctl.diagnosis.coordinates.noisy_field`) denoised, a noiseless one as it is.
+
+    The dynamic transform reads the slow loop's branch at the fast loop's field, so field
+    noise times the loop's slope enters it twice, while the delay transform does not read
+    H at all: under 0.5 % field noise the delay fitted rate sets better (JA rate 1002 and
+    1004, BW rate 1000: a delay or undecided).  The field is denoised as the model is fed
+    it (:func:`~hystctl.diagnosis.coordinates.clamped_holds`), then over the cycle, which
+    is periodic, by a quadratic Savitzky-Golay filter of :data:`LAG_FIELD_SMOOTHING` of
+    it (29 of 600 samples: 0.28 of white noise left; a sine moves by 2e-6 of its
+    amplitude, a triangle's corner by 1.8 %, alike in both loops of one field path).
+    """
+    t, h, m = _one_cycle(clamped_holds(experiment))
+    if noisy_field(np.asarray(experiment.field, dtype=float)) == 0:
+        return t, h, m
+    window = 2 * int(LAG_FIELD_SMOOTHING * (h.size - 1) / 2) + 1
+    if window >= 5:
+        ring = signal.savgol_filter(h[:-1], window, 2, mode="wrap")  # last repeats first
+        h = np.append(ring, ring[0])
+    return t, h, m
+
+
 def _branch_lookup(h_ref, m_ref, h_query, descending):
     """M of the reference cycle's descending (or ascending) branch at fields ``h_query``."""
     k = int(np.argmin(h_ref))
@@ -140,12 +168,8 @@ def lag_discrimination(slow: Experiment, fast: Experiment) -> LagDiscrimination:
     f_slow, f_fast = slow.frequency, fast.frequency
     if not (f_slow and f_fast and f_fast > f_slow):
         raise ValueError("lag_discrimination needs two periodic loops, the second faster")
-    # a noisy field channel is denoised first, as the model is fed it (clamped_holds;
-    # a noiseless record is unchanged): the dynamic transform looks the slow branch up at
-    # the fast loop's field, where field noise times the loop's slope would swamp a rate
-    # lag and leave the delay transform, which does not read H, the better fit
-    ts, hs, ms = _one_cycle(clamped_holds(slow))
-    tf, hf, mf = _one_cycle(clamped_holds(fast))
+    ts, hs, ms = _lag_cycle(slow)
+    tf, hf, mf = _lag_cycle(fast)
     ms = ms - noise_residual(ms, ms.size)  # interpolating noisy samples would average noise
     phase_s = _phase(ts, hs, f_slow)
     phase_f = _phase(tf, hf, f_fast)
