@@ -15,6 +15,7 @@ import json
 from contextlib import redirect_stdout
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from hystctl.cli import main
@@ -175,6 +176,25 @@ def test_small_sweep_is_not_full_size() -> None:
     assert not _verdicts(g)["false_positives"] and g.false_positive_rate != 0.0
 
 
+def test_field_noise_reaches_every_set_and_zero_is_the_sets_as_before() -> None:
+    # --field-noise: the lab condition on the field channel of each generated set (the
+    # issue's sweep covers a noisy field channel); 0 gives the same specs, hence the
+    # same run-engine keys and data, as before the option existed
+    plain = sw.SweepSettings(generators=("hem", "bw"), effects=("sensor_delay",), seeds=1,
+                             null_seeds=1)
+    noisy = sw.SweepSettings(generators=("hem", "bw"), effects=("sensor_delay",), seeds=1,
+                             null_seeds=1, field_noise=0.005)
+    assert sw.specs(plain) == sw.specs(sw.SweepSettings(
+        generators=("hem", "bw"), effects=("sensor_delay",), seeds=1, null_seeds=1,
+        field_noise=0.0))
+    for (g, a), (_, b) in zip(sw.specs(plain), sw.specs(noisy), strict=True):
+        clean, rough = sw.dataset(g, sw.synthetic_spec(a)), sw.dataset(g, sw.synthetic_spec(b))
+        for e, f in zip(clean.experiments, rough.experiments, strict=True):
+            spread = float(np.std(f.field - e.field)) / float(np.ptp(np.concatenate(
+                [x.field for x in clean.experiments])))
+            assert 0.004 < spread < 0.006, (g, e.name, spread)
+
+
 def test_specs_order_seeds_and_noise() -> None:
     config = sw.SweepSettings(generators=("hem", "ja"), effects=("sensor_delay", "sensor_offset"),
                               seeds=2, null_seeds=3, effect_noise="ar1")
@@ -199,6 +219,9 @@ def test_specs_order_seeds_and_noise() -> None:
     ({"seeds": -1}, "--seeds -1"),
     ({"jobs": 0}, "--jobs 0"),
     ({"effect_noise": "pink"}, "--effect-noise 'pink'"),
+    ({"field_noise": -0.01}, "--field-noise -0.01"),
+    ({"field_noise": float("nan")}, "--field-noise nan"),
+    ({"field_noise": 0.5}, "--field-noise 0.5"),
 ])
 def test_bad_settings(kwargs, match) -> None:
     with pytest.raises(ConfigError, match=match):
@@ -298,6 +321,7 @@ def test_report_renders_the_sweep(tiny_cli, tmp_path: Path, capsys) -> None:
     (["--generator", "preisach"], "--generator 'preisach'"),
     (["--effect", "eddy"], "--effect 'eddy'"),
     (["--effect-noise", "pink"], "--effect-noise"),
+    (["--field-noise", "-1"], "--field-noise -1"),
 ])
 def test_cli_bad_input_exit_2(args, match, tmp_path: Path, capsys) -> None:
     out = tmp_path / "s.h5"

@@ -315,6 +315,9 @@ def sweep(
                                           help="diagnosis: samples per drive period."),
     effect_noise: str = typer.Option("white", "--effect-noise",
                                      help="diagnosis: noise of the effect sets, white or ar1."),
+    field_noise: float = typer.Option(0.0, "--field-noise",
+                                      help="diagnosis: white noise on the field channel of "
+                                           "every set, a fraction of its range (0.005: 0.5 %)."),
     out: Path | None = typer.Option(None, "--out", help="Output folder (default "
                                     "results/sweep-<command>): sweep.h5, figures, store/."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON summary."),
@@ -329,7 +332,7 @@ def sweep(
                         opts["seeds"], null_seeds, opts["workers"], scheduler,
                         samples_per_cycle, effect_noise,
                         (out or Path(f"results/sweep-{DIAGNOSIS}")) / "diagnose-sweep.h5",
-                        as_json)
+                        as_json, field_noise)
         return
     seeds, workers = (1 if seeds is None else seeds), (1 if workers is None else workers)
     _command_sweep(command, list(target or []), vary or [], seeds, workers, scheduler,
@@ -477,6 +480,9 @@ def diagnose_sweep(
                                           help="Samples per drive period."),
     effect_noise: str = typer.Option("white", "--effect-noise",
                                      help="Noise of the effect sets: white or ar1."),
+    field_noise: float = typer.Option(0.0, "--field-noise",
+                                      help="White noise on the field channel of every set, "
+                                           "a fraction of its range (0.005: 0.5 %)."),
     config_option: Path | None = typer.Option(None, "--config", hidden=True,
                                               help=OLD_CONFIG_HELP),
     out: Path = typer.Option(Path("results/diagnose-sweep.h5"), "--out",
@@ -488,13 +494,13 @@ def diagnose_sweep(
     The old name of ``hystctl sweep diagnosis`` (here OUT is the HDF5 file)."""
     diagnosis_sweep(config_argument(config, config_option, "hystctl diagnose-sweep CONFIG"),
                     generator, effect, seeds, null_seeds, jobs, scheduler, samples_per_cycle,
-                    effect_noise, out, as_json)
+                    effect_noise, out, as_json, field_noise)
 
 
 def diagnosis_sweep(config_path: Path | None, generator: str, effect: list[str] | None,
                     seeds: int, null_seeds: int, jobs: int, scheduler: str | None,
                     samples_per_cycle: int, effect_noise: str, out: Path,
-                    as_json: bool) -> None:
+                    as_json: bool, field_noise: float = 0.0) -> None:
     """The preset: every generated set a content-addressed run of the run engine (its
     store beside ``out``), scored per generator; the result written to ``out``."""
     from hystctl.diagnosis.sweep import HIDDEN, SweepSettings, generator_set
@@ -511,7 +517,8 @@ def diagnosis_sweep(config_path: Path | None, generator: str, effect: list[str] 
     settings = SweepSettings(generators=generator_set(generator),
                              effects=tuple(effect) if effect else HIDDEN, seeds=seeds,
                              null_seeds=null_seeds, jobs=jobs,
-                             samples_per_cycle=samples_per_cycle, effect_noise=effect_noise)
+                             samples_per_cycle=samples_per_cycle, effect_noise=effect_noise,
+                             field_noise=field_noise)
     check_batch_runs(settings.runs(), "diagnose-sweep", "--seeds / --null-seeds")
     config = SweepConfig(settings, load_config(DiagnoseConfig, config_path).diagnose)
     scheduler = scheduler_address(scheduler)

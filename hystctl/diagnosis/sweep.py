@@ -113,6 +113,10 @@ class SweepSettings:
         Samples per drive period of every generated set [-].
     effect_noise : str
         Noise of the effect sets, ``white`` or ``ar1`` [-].
+    field_noise : float
+        White noise on the field channel of every set, a fraction of its range
+        (:class:`~hystctl.diagnosis.generators.conditions.LabConditions`; the material
+        sees the true field); 0: none, the sets as before [1].
     """
 
     generators: tuple[str, ...] = BOTH
@@ -122,6 +126,7 @@ class SweepSettings:
     jobs: int = 2
     samples_per_cycle: int = 600
     effect_noise: str = "white"
+    field_noise: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "generators", tuple(self.generators))
@@ -154,27 +159,33 @@ class SweepSettings:
                               "one effect seed or one null seed")
         if self.effect_noise not in ("white", "ar1"):
             raise ConfigError(f"--effect-noise {self.effect_noise!r}: use white or ar1")
+        if not 0.0 <= self.field_noise <= 0.1:  # NaN fails too
+            raise ConfigError(f"--field-noise {self.field_noise}: give a fraction of the "
+                              "field range in [0, 0.1], e.g. 0.005 (0.5 %)")
 
     def runs(self) -> int:
         """Data sets the sweep diagnoses [-]."""
         return len(self.generators) * (len(self.effects) * self.seeds + self.null_seeds)
 
 
-def null_spec(seed: int, samples_per_cycle: int = 600, generator: str = "hem"):
+def null_spec(seed: int, samples_per_cycle: int = 600, generator: str = "hem",
+              field_noise: float = 0.0):
     """The k-th null set: seed 2000 + k, AR(1) noise for even k, white for odd [-]."""
     return _spec(generator, NONE, NULL_SEED0 + seed, "ar1" if seed % 2 == 0 else "white",
-                 samples_per_cycle)
+                 samples_per_cycle, field_noise)
 
 
 def effect_spec(effect: str, seed: int, samples_per_cycle: int = 600,
-                noise: str = "white", generator: str = "hem"):
+                noise: str = "white", generator: str = "hem", field_noise: float = 0.0):
     """The k-th set with ``effect`` hidden: seed 1000 + k, white noise by default [-]."""
-    return _spec(generator, effect, EFFECT_SEED0 + seed, noise, samples_per_cycle)
+    return _spec(generator, effect, EFFECT_SEED0 + seed, noise, samples_per_cycle,
+                 field_noise)
 
 
-def _spec(generator: str, effect: str, seed: int, noise: str, samples_per_cycle: int):
+def _spec(generator: str, effect: str, seed: int, noise: str, samples_per_cycle: int,
+          field_noise: float = 0.0):
     spec = SyntheticSpec(effect=effect, seed=seed, noise=noise,
-                         samples_per_cycle=samples_per_cycle)
+                         samples_per_cycle=samples_per_cycle, field_noise=field_noise)
     return FROM_SYNTHETIC[check_generator(generator)](spec)
 
 
@@ -215,9 +226,10 @@ def specs(settings: SweepSettings) -> list[tuple[str, object]]:
     """(generator, spec) of every set, in row order."""
     out = []
     for g in settings.generators:
-        out += [(g, effect_spec(e, k, settings.samples_per_cycle, settings.effect_noise, g))
+        out += [(g, effect_spec(e, k, settings.samples_per_cycle, settings.effect_noise, g,
+                                settings.field_noise))
                 for e in settings.effects for k in range(settings.seeds)]
-        out += [(g, null_spec(k, settings.samples_per_cycle, g))
+        out += [(g, null_spec(k, settings.samples_per_cycle, g, settings.field_noise))
                 for k in range(settings.null_seeds)]
     return out
 
