@@ -331,7 +331,7 @@ class SweepResult:
                              "seeds": s.seeds,
                              "null_seeds": s.null_seeds, "jobs": s.jobs,
                              "samples_per_cycle": s.samples_per_cycle,
-                             "effect_noise": s.effect_noise},
+                             "effect_noise": s.effect_noise, "field_noise": s.field_noise},
                 "runs": len(self.rows), "passed": self.passed, "seconds": self.seconds,
                 "generators": {g: r.summary() for g, r in self.generators.items()}}
 
@@ -342,10 +342,11 @@ def sweep(generators: Sequence[str] = BOTH, seeds: int = FULL_SEEDS,
           null_seeds: int = FULL_NULL_SEEDS, jobs: int = 2, samples_per_cycle: int = 600,
           effect_noise: str = "white", settings: DiagnosisSettings | None = None,
           progress: Callable[[int], None] | None = None,
-          effects: Sequence[str] = CATALOGUED, runner: Runner | None = None) -> SweepResult:
+          effects: Sequence[str] = CATALOGUED, runner: Runner | None = None,
+          field_noise: float = 0.0) -> SweepResult:
     """Run the sweep (module docstring); ``progress(1)`` after each diagnosed set."""
     config = SweepSettings(tuple(generators), tuple(effects), seeds, null_seeds, jobs,
-                           samples_per_cycle, effect_noise)
+                           samples_per_cycle, effect_noise, field_noise)
     return run_sweep(config, settings, progress, runner)
 
 
