@@ -301,13 +301,34 @@ def _relax_as_written(hc, he, w, x, field, dt, eta, kt, tau) -> float:
     return s
 
 
+def _blocked_sum(w: np.ndarray, x: np.ndarray) -> float:
+    """sum_r w_r (2 x_r - 1) in the kernel's blocked order (thermal module doc), written
+    out in plain Python: blocks of 8 relays, groups of 8 blocks, each sum from 0.0."""
+    terms = [float(wr) * (2.0 * float(xr) - 1.0) for wr, xr in zip(w, x, strict=True)]
+    blocks = []
+    for b in range(0, len(terms), 8):
+        acc = 0.0
+        for t in terms[b:b + 8]:
+            acc += t
+        blocks.append(acc)
+    s = 0.0
+    for g in range(0, len(blocks), 8):
+        acc = 0.0
+        for v in blocks[g:g + 8]:
+            acc += v
+        s += acc
+    return s
+
+
 @pytest.mark.parametrize("kt", [2e3, 5e4])
 def test_trajectory_is_the_kernel_as_first_written(kt: float) -> None:
-    # The diagnosis' verdicts were measured with this arithmetic; the banded kernel
-    # (and its skips: frozen relays, relays at x_eq, held samples) must not move M by a
-    # single digit, or a verdict resting on the last digits (BW null 2032's creep refit
-    # fails by 0.20 % of its training cost) can flip.  Bit for bit, on ramps, a hold and
-    # a noisy field, ThermalHEM's own relay order.
+    # The diagnosis' verdicts were first measured with this arithmetic.  The banded
+    # kernel (and its skips: frozen relays, relays at x_eq, held samples) must give its
+    # populations bit for bit, and M as the blocked sum of them bit for bit; the blocked
+    # sum (2026-12-25, the sum is recomputed only where relays moved) differs from the
+    # sum in order by round-off alone: within 1e-13 of M's range (measured 4e-15 of
+    # a sample; the sweep's verdicts are stable under 1e-12 perturbations of the data,
+    # `make stability-pass`).  On ramps, a hold and a noisy field, ThermalHEM's order.
     model = _relay_models(kt)[0]
     field, time = _lab_drive(11)
     field, time = field[::3].copy(), time[::3].copy()
@@ -315,7 +336,11 @@ def test_trajectory_is_the_kernel_as_first_written(kt: float) -> None:
     hc, he, w = model._relays()
     x = model.initial_state(float(field[0])).x_plus.copy()
     dts = np.diff(time, prepend=time[0])
-    written = np.array([model.slope * h + model.offset + model.jump_scale
-                        * _relax_as_written(hc, he, w, x, float(h), float(d), eta, kt_, tau)
-                        for h, d in zip(field, dts, strict=True)])
-    np.testing.assert_array_equal(model.magnetization(field, time), written)
+    in_order, blocked = [], []
+    for h, d in zip(field, dts, strict=True):
+        s = _relax_as_written(hc, he, w, x, float(h), float(d), eta, kt_, tau)
+        in_order.append(model.slope * h + model.offset + model.jump_scale * s)
+        blocked.append(model.slope * h + model.offset + model.jump_scale * _blocked_sum(w, x))
+    m = model.magnetization(field, time)
+    np.testing.assert_array_equal(m, np.array(blocked))
+    np.testing.assert_allclose(m, np.array(in_order), rtol=0, atol=1e-13 * np.ptp(m))

@@ -49,15 +49,25 @@ those in the frozen core between the last two (|h| under H_c less the frozen dis
 cannot move.  A step visits only the relays that crossed an edge and the two creeping
 bands; a held sample (the same field and dt as the last) repeats each banded relay's
 cached step.  The populations are :func:`_relax`'s bit for bit (the same per-relay
-arithmetic, :func:`_move`), and M = ... + sum_r w_r (2 x_r - 1) is summed as
-:func:`_relax` sums it, over every relay in the model's order, so a trajectory is
-``step``'s to the last digit.  A creeping relay already at its x_eq (one back from
-past its coercive field, on the same side) is left as it is without the exponentials.
-On 86 fit trajectories sampled from the slowest set of the diagnosis sweep (BW creep
-1001) this kernel takes 1.39 s where the kernel before it (every relay, every sample)
-took 2.23 s (the hold files 2 times faster); the sum over all relays in order, kept for
-the last digit, is most of what is left.  ``make bench`` reports the ratio to the plain
-kernel on a fixed drive (``thermal_banded_speedup_vs_plain_*``).
+arithmetic, :func:`_move`).  A creeping relay already at its x_eq (one back from past
+its coercive field, on the same side) is left as it is without the exponentials.
+
+The sum M = ... + sum_r w_r (2 x_r - 1).  Over relays in the model's order, in blocks
+of :data:`SUM_BLOCK` relays; the block sums in groups of :data:`SUM_GROUP` blocks; the
+group sums in order; each sum from 0.0, left to right (:func:`_weighted_sum`, which
+``step`` uses).  A block whose relays did not move in a step has the same terms in the
+same order, so its sum is the last step's to the last digit: a trajectory sums again
+only the blocks a moved relay marks, and their groups, and is ``step``'s bit for bit.
+Until 2026-12-25 the sum ran over every relay in order at every sample, where 9 % of
+the relays move per sample on the fits of the slowest diagnosis set (10.5 % of the
+blocks of 8 are marked); the blocked order differs from that by round-off alone (4e-15
+of M on the test drive).
+On 90 fit trajectories sampled from the slowest set of the diagnosis sweep (BW creep
+1001) the banded kernel took 1.48 s with the sum in order and takes 1.26 s with the
+blocked one (best of 4, same process kind, same hour); the kernel before the bands
+(every relay, every sample) took 2.23 s on 86 such trajectories.  The rest is the
+populations' own arithmetic (their exponentials).  ``make bench`` reports the ratio to
+the plain kernel on a fixed drive (``thermal_banded_speedup_vs_plain_*``).
 """
 
 from __future__ import annotations
@@ -126,6 +136,12 @@ FROZEN_EXPONENT = -40.0
 moves by less than exp(-40) = 4e-18 of its distance to equilibrium, under the
 round-off of a fraction in [0, 1], so the exponentials are skipped [1]."""
 
+SUM_BLOCK = 8
+"""Relays per block of the sum M = ... + sum_r w_r (2 x_r - 1) (module doc) [-]."""
+
+SUM_GROUP = 8
+"""Blocks per group of that sum [-]."""
+
 RELAXED_EXPONENT = math.log(-FROZEN_EXPONENT)
 """Above this ln(p_{+-} dt) (or ln(p_{-+} dt)) a relay reaches equilibrium over the step:
 (p_{+-} + p_{-+}) dt > 40, so it is left less than exp(-40) = 4e-18 of its distance from
@@ -177,10 +193,9 @@ def _move(h, c, x, log_dt_tau, frozen, eta, kt):
 
 
 @njit(cache=True, nogil=True)
-def _relax(hc, he, weights, x, field, dt, eta, kt, tau):
-    """Advance every population to ``field`` [A/m] over ``dt`` [s]; return sum w (2x - 1)."""
+def _update(hc, he, x, field, dt, eta, kt, tau):
+    """Advance every population to ``field`` [A/m] over ``dt`` [s]."""
     log_dt_tau, frozen = _step_constants(dt, tau, eta, kt)
-    s = 0.0
     for r in range(x.size):
         h = field + he[r]
         c = hc[r]
@@ -194,8 +209,34 @@ def _relax(hc, he, weights, x, field, dt, eta, kt, tau):
                 x[r] = x_eq
             elif mode == 2:
                 x[r] = x_eq + (x[r] - x_eq) * decay
-        s += weights[r] * (2.0 * x[r] - 1.0)
+
+
+@njit(cache=True, nogil=True)
+def _weighted_sum(weights, x):
+    """sum_r w_r (2 x_r - 1) over relays in the model's order, in the blocked order of
+    the module doc: in blocks of :data:`SUM_BLOCK` relays, their sums in groups of
+    :data:`SUM_GROUP` blocks, the group sums in order; each sum from 0.0, left to right
+    (the order :func:`_banded_trajectory` keeps, recomputing only the changed blocks)."""
+    n = x.size
+    n_blocks = (n + SUM_BLOCK - 1) // SUM_BLOCK
+    s = 0.0
+    for g0 in range(0, n_blocks, SUM_GROUP):
+        group = 0.0
+        for b in range(g0, min(g0 + SUM_GROUP, n_blocks)):
+            block = 0.0
+            for r in range(b * SUM_BLOCK, min((b + 1) * SUM_BLOCK, n)):
+                block += weights[r] * (2.0 * x[r] - 1.0)
+            group += block
+        s += group
     return s
+
+
+@njit(cache=True, nogil=True)
+def _relax(hc, he, weights, x, field, dt, eta, kt, tau):
+    """Advance every population to ``field`` [A/m] over ``dt`` [s]; return sum w (2x - 1)
+    (:func:`_weighted_sum`)."""
+    _update(hc, he, x, field, dt, eta, kt, tau)
+    return _weighted_sum(weights, x)
 
 
 @njit(cache=True, nogil=True)
@@ -225,30 +266,43 @@ def _walk(he, a, b, p, field, bound, strict):
 
 
 @njit(cache=True, nogil=True)
-def _creep(he, x, mode, x_eq_of, decay_of, j0, j1, c, field, log_dt_tau, frozen, eta, kt):
+def _creep(he, x, mode, x_eq_of, decay_of, j0, j1, c, field, log_dt_tau, frozen, eta, kt,
+           model_of, dirty):
     """:func:`_relax`'s arithmetic on relays j0..j1-1 of coercive field ``c`` (none past
-    it), caching each one's step for a hold."""
+    it), caching each one's step for a hold; marks the sum block of each relay moved."""
     for j in range(j0, j1):
         how, x_eq, decay = _move(field + he[j], c, x[j], log_dt_tau, frozen, eta, kt)
         mode[j] = how
         if how != 0:
             x_eq_of[j], decay_of[j] = x_eq, decay
             x[j] = x_eq if how == 1 else x_eq + (x[j] - x_eq) * decay
+            dirty[model_of[j] // SUM_BLOCK] = True
 
 
 @njit(cache=True, nogil=True)
-def _held(x, mode, x_eq_of, decay_of, j0, j1):
+def _held(x, mode, x_eq_of, decay_of, j0, j1, model_of, dirty):
     """Repeat each relay's last step on j0..j1-1 (the field and dt unchanged)."""
     for j in range(j0, j1):
         if mode[j] == 1:
             x[j] = x_eq_of[j]
         elif mode[j] == 2:
             x[j] = x_eq_of[j] + (x[j] - x_eq_of[j]) * decay_of[j]
+        else:
+            continue
+        dirty[model_of[j] // SUM_BLOCK] = True
+
+
+@njit(cache=True, nogil=True)
+def _set(x, j0, j1, value, model_of, dirty):
+    """x = ``value`` on relays j0..j1-1 (they crossed a coercive field), marked."""
+    for j in range(j0, j1):
+        x[j] = value
+        dirty[model_of[j] // SUM_BLOCK] = True
 
 
 @njit(cache=True, nogil=True)
 def _banded_step(hc, he, starts, x, edges, mode, x_eq_of, decay_of, field, dt, held,
-                 eta, kt, tau):
+                 eta, kt, tau, model_of, dirty):
     """Advance one step as :func:`_relax` does, touching only the relays that can move.
 
     Per group g of equal H_c (sorted by H_e, from ``starts[g]``), ``edges[g]`` holds
@@ -256,20 +310,21 @@ def _banded_step(hc, he, starts, x, edges, mode, x_eq_of, decay_of, field, dt, h
     the first every relay is at x = 0, from the second at x = 1, and inside the core
     (|h| at most H_c - frozen, less a margin over round-off) no relay moves.  Only the
     relays that crossed a coercive field since the last step and the two bands between
-    the edges and the core are visited."""
+    the edges and the core are visited.  Each relay it moves marks its block of the sum
+    (``dirty``, by its index ``model_of`` in the model's order)."""
     log_dt_tau, frozen = _step_constants(dt, tau, eta, kt)
     for g in range(starts.size - 1):
         a, b = starts[g], starts[g + 1]
         c = hc[a]
         if held:
-            _held(x, mode, x_eq_of, decay_of, edges[g, 0], edges[g, 2])
-            _held(x, mode, x_eq_of, decay_of, edges[g, 3], edges[g, 1])
+            _held(x, mode, x_eq_of, decay_of, edges[g, 0], edges[g, 2], model_of, dirty)
+            _held(x, mode, x_eq_of, decay_of, edges[g, 3], edges[g, 1], model_of, dirty)
             continue
         lo_old, hi_old = edges[g, 0], edges[g, 1]
         hi = _walk(he, a, b, hi_old, field, c, False)
         lo = min(_walk(he, a, b, lo_old, field, -c, True), hi)
-        x[lo_old:lo] = 0.0  # crossed -H_c since the last step (empty unless lo grew)
-        x[hi:hi_old] = 1.0  # crossed +H_c
+        _set(x, lo_old, lo, 0.0, model_of, dirty)  # crossed -H_c since the last step
+        _set(x, hi, hi_old, 1.0, model_of, dirty)  # crossed +H_c
         c0, c1 = lo, hi  # nothing moves inside the wells (dt = 0 or too short)
         if frozen > 0.0:
             # the core's bound less a margin well over the round-off of c - |h| (a
@@ -282,9 +337,9 @@ def _banded_step(hc, he, starts, x, edges, mode, x_eq_of, decay_of, field, dt, h
             else:
                 c0 = c1 = hi
             _creep(he, x, mode, x_eq_of, decay_of, lo, c0, c, field, log_dt_tau, frozen,
-                   eta, kt)
+                   eta, kt, model_of, dirty)
             _creep(he, x, mode, x_eq_of, decay_of, c1, hi, c, field, log_dt_tau, frozen,
-                   eta, kt)
+                   eta, kt, model_of, dirty)
         edges[g, 0], edges[g, 1], edges[g, 2], edges[g, 3] = lo, hi, c0, c1
 
 
@@ -293,24 +348,50 @@ def _banded_trajectory(hc, he, weights, rank, starts, x, fields, dts, eta, kt, t
                        offset, jump, out):
     """:func:`_trajectory` on relays sorted by (H_c, H_e) in groups ``starts`` (relay r of
     the model's own order at ``rank[r]``), bit for bit: the same populations x, and
-    sum_r w_r (2 x_r - 1) summed as :func:`_relax` sums it, in the model's order, with
-    ``weights`` in that order."""
+    sum_r w_r (2 x_r - 1) summed as :func:`_weighted_sum` sums it, with ``weights`` in
+    the model's order.  The sum of a block whose relays did not move is the last step's
+    (the same terms in the same order), so only the marked blocks and their groups are
+    summed again."""
     n_groups = starts.size - 1
+    n = x.size
     edges = np.empty((n_groups, 4), dtype=np.int64)
     for g in range(n_groups):  # as if every relay had crossed at the first step
         edges[g, 0] = starts[g]
         edges[g, 1] = starts[g + 1]
         edges[g, 2] = edges[g, 3] = starts[g]
-    mode = np.zeros(x.size, dtype=np.int8)
-    x_eq_of = np.zeros(x.size)
-    decay_of = np.zeros(x.size)
+    mode = np.zeros(n, dtype=np.int8)
+    x_eq_of = np.zeros(n)
+    decay_of = np.zeros(n)
+    model_of = np.empty(n, dtype=np.int64)
+    for r in range(n):
+        model_of[rank[r]] = r
+    n_blocks = (n + SUM_BLOCK - 1) // SUM_BLOCK
+    n_sums = (n_blocks + SUM_GROUP - 1) // SUM_GROUP
+    dirty = np.ones(n_blocks, dtype=np.bool_)
+    block = np.zeros(n_blocks)
+    group = np.zeros(n_sums)
     for k in range(fields.size):
         held = k > 0 and fields[k] == fields[k - 1] and dts[k] == dts[k - 1]
         _banded_step(hc, he, starts, x, edges, mode, x_eq_of, decay_of, fields[k], dts[k],
-                     held, eta, kt, tau)
+                     held, eta, kt, tau, model_of, dirty)
+        for q in range(n_sums):
+            moved = False
+            for b in range(q * SUM_GROUP, min((q + 1) * SUM_GROUP, n_blocks)):
+                if dirty[b]:
+                    acc = 0.0
+                    for r in range(b * SUM_BLOCK, min((b + 1) * SUM_BLOCK, n)):
+                        acc += weights[r] * (2.0 * x[rank[r]] - 1.0)
+                    block[b] = acc
+                    dirty[b] = False
+                    moved = True
+            if moved:
+                acc = 0.0
+                for b in range(q * SUM_GROUP, min((q + 1) * SUM_GROUP, n_blocks)):
+                    acc += block[b]
+                group[q] = acc
         s = 0.0
-        for r in range(rank.size):
-            s += weights[r] * (2.0 * x[rank[r]] - 1.0)
+        for q in range(n_sums):
+            s += group[q]
         out[k] = slope * fields[k] + offset + jump * s
 
 
@@ -519,8 +600,7 @@ def population_design(hc, he, cell, share, x, fields, dts, eta, kt, tau, out):
     (a cell's weight spread over its relays in the shares ``share``).  ``x`` holds the
     initial populations and is advanced.
     """
-    zero = np.zeros(x.size)
     for k in range(fields.size):
-        _relax(hc, he, zero, x, fields[k], dts[k], eta, kt, tau)
+        _update(hc, he, x, fields[k], dts[k], eta, kt, tau)
         for r in range(x.size):
             out[k, cell[r]] += share[r] * (2.0 * x[r] - 1.0)
