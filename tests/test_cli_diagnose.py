@@ -59,10 +59,18 @@ def test_holdout_pattern_overrides(dataset: Path, tmp_path: Path, capsys) -> Non
 
     # end to end, the plumbing of --holdout: the flag repeats, and a pattern with a folder
     # matches the end of the path.  One cause, 16 x 16 relays (a config a user could
-    # write to try patterns fast; the static validation is skipped without density_shape)
+    # write to try patterns fast; the static validation is skipped without density_shape),
+    # on every 4th sample of the files (the plumbing reads names, not samples: 16 s of
+    # the suite's time on the full files, about a quarter of it on these)
+    short = tmp_path / "short"
+    short.mkdir()
+    for e in experiments:
+        write_experiment(short / f"{e.name}.csv", e.with_(
+            field=e.field[::4], magnetization=e.magnetization[::4], time=e.time[::4],
+            strain=None if e.strain is None else e.strain[::4]))
     cfg = tmp_path / "quick.yaml"
     cfg.write_text("diagnose:\n  quadrature_points: 16\n  causes: [sensor_delay]\n")
-    code = main(["diagnose", str(dataset), "--holdout", f"{dataset.name}/dwell_b.csv",
+    code = main(["diagnose", str(short), "--holdout", "short/dwell_b.csv",
                  "--holdout", "major_4*", "--out", str(tmp_path / "o2"), "--json", str(cfg)])
     assert code == 0
     assert sorted(json.loads(capsys.readouterr().out)["holdout"]) == [
