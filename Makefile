@@ -16,6 +16,7 @@ setup:
 	$(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m hystctl.warmup
 
 lint:
 	$(BIN)/ruff check hystctl tests bench
