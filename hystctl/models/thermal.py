@@ -58,16 +58,10 @@ group sums in order; each sum from 0.0, left to right (:func:`_weighted_sum`, wh
 ``step`` uses).  A block whose relays did not move in a step has the same terms in the
 same order, so its sum is the last step's to the last digit: a trajectory sums again
 only the blocks a moved relay marks, and their groups, and is ``step``'s bit for bit.
-Until 2026-12-25 the sum ran over every relay in order at every sample, where 9 % of
-the relays move per sample on the fits of the slowest diagnosis set (10.5 % of the
-blocks of 8 are marked); the blocked order differs from that by round-off alone (4e-15
-of M on the test drive).
-On 90 fit trajectories sampled from the slowest set of the diagnosis sweep (BW creep
-1001) the banded kernel took 1.48 s with the sum in order and takes 1.26 s with the
-blocked one (best of 4, same process kind, same hour); the kernel before the bands
-(every relay, every sample) took 2.23 s on 86 such trajectories.  The rest is the
-populations' own arithmetic (their exponentials).  ``make bench`` reports the ratio to
-the plain kernel on a fixed drive (``thermal_banded_speedup_vs_plain_*``).
+The blocked order differs from one sum over every relay in order (the kernel until
+2026-12-25) by round-off alone; its measured speed is in docs/diagnosis.md ("Known
+gaps").  ``make bench`` reports the banded kernel's ratio to the plain kernel on a fixed
+drive (``thermal_banded_speedup_vs_plain_*``).
 """
 
 from __future__ import annotations
@@ -214,9 +208,7 @@ def _update(hc, he, x, field, dt, eta, kt, tau):
 @njit(cache=True, nogil=True)
 def _weighted_sum(weights, x):
     """sum_r w_r (2 x_r - 1) over relays in the model's order, in the blocked order of
-    the module doc: in blocks of :data:`SUM_BLOCK` relays, their sums in groups of
-    :data:`SUM_GROUP` blocks, the group sums in order; each sum from 0.0, left to right
-    (the order :func:`_banded_trajectory` keeps, recomputing only the changed blocks)."""
+    the module doc (the order :func:`_banded_trajectory` keeps)."""
     n = x.size
     n_blocks = (n + SUM_BLOCK - 1) // SUM_BLOCK
     s = 0.0
